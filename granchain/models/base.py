@@ -1,0 +1,110 @@
+"""What every model level shares: the run result, and time scales derived from the scene."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from granchain.scene import (
+    Scene,
+    bead_bead_hertz,
+    bead_sensor_hertz,
+    bead_striker_hertz,
+    impact_energy,
+    nesterenko_speed,
+    reduced_mass,
+)
+
+# Stable-and-accurate fraction of the stiffest oscillator's period 2 pi / omega_max used by
+# dt: auto (times solver.dt_safety). Chosen so that halving dt moves no peak force of the
+# paper's matrix by more than 0.1 % (tests/test_convergence.py) and the undamped energy
+# drift stays below 1e-6 of the impact energy.
+DT_FRACTION_OF_PERIOD = 1.0 / 400.0
+
+
+@dataclass
+class RunResult:
+    """What a worker hands back to the driver: arrays and numbers, nothing else."""
+
+    run_id: str
+    model: str
+    status: str  # ok | failed
+    error: str = ""
+    dt: float = math.nan
+    n_steps: int = 0
+    wall_time: float = 0.0
+    histories: dict[str, np.ndarray] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+    time_bases: dict[str, str] = field(default_factory=dict)  # history -> its time dataset
+    derived: dict[str, float] = field(default_factory=dict)
+    meta: dict[str, float | int | str] = field(default_factory=dict)
+
+
+class SimulationError(RuntimeError):
+    """A run that cannot produce a trustworthy result (blow-up, energy growth, bad setup)."""
+
+
+def peak_force_bound(scene: Scene) -> float:
+    """An upper bound on any bead contact force during the run.
+
+    No contact can hold more elastic energy than the impact brought in, so the overlap of a
+    contact with Hertz coefficient A is at most (5 E / (2 A))^(2/5), on top of the static
+    preload of the whole chain's weight.
+    """
+    a_max = max(bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene))
+    energy = impact_energy(scene) + scene.striker.mass * scene.gravity * scene.beads.radius
+    weight = (scene.beads.count * scene.beads.mass + scene.striker.mass) * scene.gravity
+    delta = (2.5 * energy / a_max) ** 0.4 + (weight / a_max) ** (2.0 / 3.0)
+    return a_max * delta**1.5
+
+
+def max_contact_frequency(scene: Scene) -> float:
+    """omega_max of the stiffest bead oscillator: a bead between two contacts at the bound."""
+    a_max = max(bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene))
+    f = peak_force_bound(scene)
+    k = 1.5 * a_max ** (2.0 / 3.0) * f ** (1.0 / 3.0)  # dF/d(delta) at that force
+    m_min = min(scene.beads.mass, scene.striker.mass)
+    return 2.0 * math.sqrt(k / m_min)
+
+
+def auto_dt(scene: Scene) -> float:
+    return scene.solver.dt_safety * DT_FRACTION_OF_PERIOD * 2 * math.pi / max_contact_frequency(
+        scene
+    )
+
+
+def striker_contact_force(scene: Scene) -> float:
+    """Peak force of a lone striker-on-bead Hertz impact: a floor for the wave's amplitude."""
+    a = bead_striker_hertz(scene)
+    m_eff = reduced_mass(scene.striker.mass, scene.beads.mass)
+    v = scene.striker.impact_velocity
+    delta = (1.25 * m_eff * v * v / a) ** 0.4
+    return a * delta**1.5
+
+
+def transit_time_estimate(scene: Scene) -> float:
+    """Time for the wave to cross the chain, from the Nesterenko speed at a low amplitude."""
+    path = 2 * scene.beads.radius * (scene.beads.count - 1) + scene.beads.radius
+    return path / nesterenko_speed(scene, 0.5 * striker_contact_force(scene))
+
+
+def force_window_end(scene: Scene) -> float:
+    """t by which the force analysis window has closed (with a 50 % margin on the transit)."""
+    a = scene.analysis
+    return 1.5 * transit_time_estimate(scene) + (a.window - a.arrival_at) + 1e-4
+
+
+def sampling(scene: Scene, t_end: float, dt_max: float) -> tuple[float, int, int, int]:
+    """(dt, steps between samples, n_steps, n_samples) with samples falling on steps."""
+    interval = 1.0 / scene.solver.sample_rate
+    if scene.solver.dt is not None:
+        dt = scene.solver.dt
+        every = max(1, round(interval / dt))
+    else:
+        every = max(1, math.ceil(interval / dt_max))
+        dt = interval / every
+    n_samples = int(math.floor(t_end / (dt * every) + 1e-9)) + 1
+    return dt, every, (n_samples - 1) * every, n_samples
+

@@ -1,0 +1,119 @@
+"""chain1d level: a straight chain in rigid guides, one axis, normal contacts only.
+
+Builds the kernel arrays from a scene, places the chain in static equilibrium under its
+own weight (exact for a 1-D chain: contact c carries the weight of the c beads above it),
+runs ``core.chain1d`` and packs a RunResult.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from granchain.core.chain1d import STATUS_OK, integrate_chain1d
+from granchain.models.base import (
+    RunResult,
+    SimulationError,
+    auto_dt,
+    force_window_end,
+    sampling,
+)
+from granchain.scene import (
+    Scene,
+    bead_bead_hertz,
+    bead_sensor_hertz,
+    bead_striker_hertz,
+    impact_energy,
+    reduced_mass,
+    tsuji_coefficient,
+)
+
+
+def chain_arrays(scene: Scene) -> dict[str, np.ndarray]:
+    """Masses, contact lengths and Hertz/Tsuji coefficients for bodies 0..N, contacts 0..N."""
+    n, r, m = scene.beads.count, scene.beads.radius, scene.beads.mass
+    mass = np.full(n + 1, m)
+    mass[0] = scene.striker.mass
+    length = np.full(n + 1, 2 * r)
+    length[0] = r  # striker face on the top bead
+    length[n] = r  # last bead on the sensor face
+    a = np.full(n + 1, bead_bead_hertz(scene))
+    a[0] = bead_striker_hertz(scene)
+    a[n] = bead_sensor_hertz(scene)
+    m_eff = np.full(n + 1, reduced_mass(m, m))
+    m_eff[0] = reduced_mass(scene.striker.mass, m)
+    m_eff[n] = m  # the sensor is fixed
+    alpha = scene.contact.alpha_n
+    gamma = np.array([tsuji_coefficient(alpha, me, ac) for me, ac in zip(m_eff, a, strict=True)])
+    return {"mass": mass, "length": length, "a_coef": a, "gamma_coef": gamma}
+
+
+def initial_state(scene: Scene, arrays: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities at t = 0: chain settled (if asked), striker face just touching."""
+    n = scene.beads.count
+    length, a = arrays["length"], arrays["a_coef"]
+    g = scene.gravity if scene.solver.settle else 0.0
+    z = np.zeros(n + 1)
+    below = 0.0
+    for c in range(n, 0, -1):  # from the sensor up; contact c carries beads 1..c
+        delta = (c * scene.beads.mass * g / a[c]) ** (2.0 / 3.0)
+        z[c] = below + length[c] - delta
+        below = z[c]
+    z[0] = z[1] + length[0]
+    v = np.zeros(n + 1)
+    v[0] = -scene.striker.impact_velocity
+    return z, v
+
+
+def t_end(scene: Scene) -> float:
+    return scene.solver.t_end if scene.solver.t_end is not None else force_window_end(scene)
+
+
+def simulate(scene: Scene) -> RunResult:
+    arrays = chain_arrays(scene)
+    z, v = initial_state(scene, arrays)
+    dt, every, n_steps, n_samples = sampling(scene, t_end(scene), auto_dt(scene))
+    nc = scene.beads.count + 1
+    forces = np.zeros((n_samples, nc))
+    energy = np.zeros((n_samples, 4))
+    e_in = impact_energy(scene)
+    start = time.perf_counter()
+    status, steps, k = integrate_chain1d(
+        z, v, arrays["mass"], arrays["length"], arrays["a_coef"], arrays["gamma_coef"],
+        scene.gravity, dt, n_steps, every, e_in, scene.solver.energy_tolerance, forces, energy,
+    )
+    wall = time.perf_counter() - start
+    if status != STATUS_OK:
+        raise SimulationError(_failure_message(status, steps * dt, dt, scene))
+    t = np.arange(n_samples) * dt * every
+    total = energy.sum(axis=1)
+    histories = {
+        "t": t,
+        "sensor_force": forces[:, -1].copy(),
+        "striker_force": forces[:, 0].copy(),
+        "contact_forces": forces,
+        "energy_kinetic": energy[:, 0].copy(),
+        "energy_contact": energy[:, 1].copy(),
+        "energy_gravity": energy[:, 2] - energy[0, 2],
+        "energy_dissipated": energy[:, 3].copy(),
+        "energy_error": total - total[0],
+    }
+    units = {k: "J" for k in histories if k.startswith("energy_")}
+    units.update(t="s", sensor_force="N", striker_force="N", contact_forces="N")
+    return RunResult(
+        run_id=scene.run_id, model="chain1d", status="ok", dt=dt, n_steps=steps,
+        wall_time=wall, histories=histories, units=units,
+        time_bases={k: "t" for k in histories if k != "t"},
+        meta={"sample_every": every, "impact_energy_J": e_in},
+    )
+
+
+def _failure_message(status: int, t_fail: float, dt: float, scene: Scene) -> str:
+    what = {1: "a non-finite value appeared", 2: "the energy balance drifted by more than "
+            f"{scene.solver.energy_tolerance:g} of the impact energy"}.get(status, "it stopped")
+    stable = auto_dt(scene)
+    return (f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms with dt = {dt:.3g} s; "
+            f"dt: auto would use {stable:.3g} s" if not math.isclose(dt, stable) else
+            f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms with dt = {dt:.3g} s")
