@@ -19,6 +19,7 @@ from typing import Any
 
 import yaml
 
+from granchain.errors import GranchainError
 from granchain.scene import (
     Analysis,
     Beads,
@@ -32,8 +33,8 @@ from granchain.scene import (
 from granchain.units import UnitError, to_si
 
 
-class ConfigError(ValueError):
-    """Invalid user input; its message is the whole, one-line explanation."""
+class ConfigError(GranchainError, ValueError):
+    """Invalid user input; its message names the file, the key, what was expected and given."""
 
 
 # --- schema ------------------------------------------------------------------------------------

@@ -194,7 +194,7 @@ def mindlin_coefficient(r_eff: float, g_eff: float) -> float:
 
 
 def tsuji_coefficient(alpha: float, m_eff: float, a_coef: float) -> float:
-    """gamma / delta^(1/4) = alpha sqrt(m_ij A) (convention: reduced mass m_ij, MODEL.md section 8)."""
+    """gamma / delta^(1/4) = alpha sqrt(m_ij A) (convention: reduced mass m_ij, MODEL.md §8)."""
     return alpha * math.sqrt(m_eff * a_coef)
 
 
@@ -227,12 +227,12 @@ def impact_energy(scene: Scene) -> float:
 
 
 def hertz_contact_time(m_eff: float, r_eff: float, e_eff: float, v: float) -> float:
-    """Two-body Hertz contact duration t_c = 2.87 (m*^2 / (R* E*^2 v))^(1/5) (MODEL.md section 8)."""
+    """Two-body Hertz contact duration t_c = 2.87 (m*^2 / (R* E*^2 v))^(1/5) (MODEL.md §8)."""
     return 2.87 * (m_eff**2 / (r_eff * e_eff**2 * v)) ** 0.2
 
 
 def nesterenko_speed(scene: Scene, peak_force: float) -> float:
-    """Long-wave solitary-wave speed V_s for a wave of peak contact force F_m (MODEL.md section 8)."""
+    """Long-wave solitary-wave speed V_s of a wave with peak contact force F_m (MODEL.md §8)."""
     m = scene.beads.material
     a = 2 * scene.beads.radius
     rho = scene.beads.mass / (4.0 / 3.0 * math.pi * scene.beads.radius**3)

@@ -49,7 +49,9 @@ def to_si(value: object, kind: str) -> float:
         raise UnitError(f"expected a {kind} (number or string with unit), got {value!r}")
     if not math.isfinite(out):
         raise UnitError(f"expected a finite {kind}, got {value!r}")
-    return out
+    # Unit conversion leaves binary noise ("565 g" -> 0.5650000000000001 kg); round it off
+    # so that equal inputs give equal scenes and run ids however they were written.
+    return float(f"{out:.15g}")
 
 
 def _parse(text: str, kind: str) -> float:

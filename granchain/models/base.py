@@ -17,10 +17,8 @@ from granchain.scene import (
     reduced_mass,
 )
 
-# Stable-and-accurate fraction of the stiffest oscillator's period 2 pi / omega_max used by
-# dt: auto (times solver.dt_safety). Chosen so that halving dt moves no peak force of the
-# paper's matrix by more than 0.1 % (tests/test_convergence.py) and the undamped energy
-# drift stays below 1e-6 of the impact energy.
+# Fraction of the stiffest oscillator's period 2 pi / omega_max that dt: auto uses (times
+# solver.dt_safety), unless a level asks for its own. Verlet is stable below 1 / pi.
 DT_FRACTION_OF_PERIOD = 1.0 / 400.0
 
 
@@ -69,10 +67,9 @@ def max_contact_frequency(scene: Scene) -> float:
     return 2.0 * math.sqrt(k / m_min)
 
 
-def auto_dt(scene: Scene) -> float:
-    return scene.solver.dt_safety * DT_FRACTION_OF_PERIOD * 2 * math.pi / max_contact_frequency(
-        scene
-    )
+def auto_dt(scene: Scene, fraction: float = DT_FRACTION_OF_PERIOD) -> float:
+    period = 2 * math.pi / max_contact_frequency(scene)
+    return scene.solver.dt_safety * fraction * period
 
 
 def striker_contact_force(scene: Scene) -> float:

@@ -30,6 +30,16 @@ from granchain.scene import (
     tsuji_coefficient,
 )
 
+# dt: auto for chain1d, as a fraction of the stiffest contact period (models.base). A step
+# costs ~0.1 us here, so the level affords the accuracy that keeps the undamped energy
+# error below 1e-6 of the impact energy and moves no peak force by 1e-4 when dt halves
+# (tests/core/test_chain1d.py, tests/test_convergence.py).
+PERIOD_FRACTION = 1.0 / 1000.0
+
+
+def chain1d_dt(scene: Scene) -> float:
+    return auto_dt(scene, PERIOD_FRACTION)
+
 
 def chain_arrays(scene: Scene) -> dict[str, np.ndarray]:
     """Masses, contact lengths and Hertz/Tsuji coefficients for bodies 0..N, contacts 0..N."""
@@ -74,7 +84,7 @@ def t_end(scene: Scene) -> float:
 def simulate(scene: Scene) -> RunResult:
     arrays = chain_arrays(scene)
     z, v = initial_state(scene, arrays)
-    dt, every, n_steps, n_samples = sampling(scene, t_end(scene), auto_dt(scene))
+    dt, every, n_steps, n_samples = sampling(scene, t_end(scene), chain1d_dt(scene))
     nc = scene.beads.count + 1
     forces = np.zeros((n_samples, nc))
     energy = np.zeros((n_samples, 4))
@@ -113,7 +123,7 @@ def simulate(scene: Scene) -> RunResult:
 def _failure_message(status: int, t_fail: float, dt: float, scene: Scene) -> str:
     what = {1: "a non-finite value appeared", 2: "the energy balance drifted by more than "
             f"{scene.solver.energy_tolerance:g} of the impact energy"}.get(status, "it stopped")
-    stable = auto_dt(scene)
+    stable = chain1d_dt(scene)
     return (f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms with dt = {dt:.3g} s; "
             f"dt: auto would use {stable:.3g} s" if not math.isclose(dt, stable) else
             f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms with dt = {dt:.3g} s")

@@ -1,0 +1,37 @@
+"""The ``granchain`` command: one click group, one module per command."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from granchain import __version__
+from granchain.errors import GranchainError
+
+
+class Group(click.Group):
+    """Turns every GranchainError into one line on stderr and exit code 2 (no traceback)."""
+
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except GranchainError as exc:
+            click.echo(f"granchain: error: {exc}", err=True)
+            sys.exit(2)
+
+
+@click.group(cls=Group)
+@click.version_option(__version__, prog_name="granchain")
+def cli() -> None:
+    """Impacts on chains of spheres in straight and curved elastic guides."""
+
+
+def _register() -> None:
+    from granchain_cli import report, show, sweep
+
+    for module in (sweep, report, show):
+        cli.add_command(module.command)
+
+
+_register()

@@ -1,0 +1,5 @@
+"""The errors a user can cause. The CLI prints their message as one line and exits 2."""
+
+
+class GranchainError(Exception):
+    """Base of every user-facing error: its message is the whole, one-line explanation."""

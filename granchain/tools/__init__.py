@@ -1,0 +1,1 @@
+"""Services around the library: progress display and other non-physics helpers."""
