@@ -1,0 +1,48 @@
+# The full experiment of Yang, Dunatunga & Daraio, Acta Mechanica 223, 549-562 (2012):
+# 4 offsets x 13 strikers. Every value below is the paper's (../shared/MODEL.md section 1).
+# Delta = 0 is the straight chain between rigid steel rods (model level chain1d); the curved
+# chains sit between soft PTFE tubes (model level dem-fe).
+name: paper
+offsets: [0 mm, 11.4 mm, 24.1 mm, 40.5 mm]
+striker:
+  masses: [14.1 g, 21.2 g, 28.2 g, 35.3 g, 42.3 g, 49.4 g, 56.5 g, 113 g, 226 g, 339 g,
+           452 g, 565 g, 678 g]
+  diameter: 19.1 mm
+  drop_height: 1 cm          # v0 = sqrt(2 g h) = 0.443 m/s
+  material: steel_440c
+beads:
+  count: 21
+  radius: 9.53 mm
+  mass: 28.2 g
+  material: steel_440c
+sensor:
+  material: steel_440c
+guides:
+  material: ptfe
+  radius: 6.35 mm
+  shape: sine                # x(y) = Delta sin(pi y / H)
+  elements: 40               # per guide
+  rigid: false
+  mass_matrix: lumped
+  rayleigh_alpha: 0          # the paper used no structural damping
+  rayleigh_beta: 0
+  bottom_fixed: [axial, lateral, rotation]   # clamped to the bottom plate
+  top_fixed: [lateral]                       # top linkage: free along the guide and in rotation
+materials:
+  steel_440c: {youngs_modulus: 200 GPa, poisson_ratio: 0.28, density: 7800 kg/m^3}
+  ptfe: {youngs_modulus: 0.46 GPa, poisson_ratio: 0.46, density: 4302 kg/m^3}
+contact:
+  alpha_n: 0.01
+  alpha_t_ratio: 10
+  friction: {steel_steel: 0.099, steel_guide: 0.04}
+  sphere_cylinder_lambda: 0.656
+gravity: 9.81 m/s^2
+solver:
+  model: auto
+  integrator: verlet
+  dt: auto
+  t_end: auto
+  sample_rate: 1 MHz
+analysis:
+  window: 1.2 ms
+  arrival_at: 0.45 ms

@@ -1,0 +1,167 @@
+"""chain1d against analytic limits: Hertz impact, restitution, solitary waves, invariants."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from granchain.core.chain1d import STATUS_OK, integrate_chain1d
+from granchain.models import chain1d
+from granchain.scene import (
+    bead_striker_hertz,
+    effective_modulus,
+    hertz_contact_time,
+    nesterenko_speed,
+    reduced_mass,
+    tsuji_coefficient,
+)
+from tests.conftest import CONSERVATIVE, make_scene, with_solver
+
+R, M_BEAD = 9.53e-3, 28.2e-3
+
+
+def two_body_impact(m_striker: float, v: float, alpha: float, steps_per_contact: int = 4000):
+    """A flat striker hits a free bead far from the sensor; returns (contact time, e, v_out)."""
+    scene = make_scene({"contact.alpha_n": alpha}, mass=m_striker)
+    a = bead_striker_hertz(scene)
+    m_eff = reduced_mass(m_striker, M_BEAD)
+    e_eff = effective_modulus(scene.beads.material, scene.striker.material)
+    t_c = hertz_contact_time(m_eff, R, e_eff, v)
+    dt = t_c / steps_per_contact
+    mass = np.array([m_striker, M_BEAD])
+    length = np.array([R, R])
+    a_coef = np.array([a, a])
+    gamma = np.array([tsuji_coefficient(alpha, m_eff, a), 0.0])
+    z = np.array([1.0 + R, 1.0])  # bead 1 m above the sensor: only the impact happens
+    vel = np.array([-v, 0.0])
+    n = 2 * steps_per_contact
+    forces = np.zeros((n + 1, 2))
+    energy = np.zeros((n + 1, 4))
+    status, _, _ = integrate_chain1d(z, vel, mass, length, a_coef, gamma, 0.0, dt, n, 1,
+                                     0.5 * m_striker * v * v, 1.0, forces, energy)
+    assert status == STATUS_OK
+    f = forces[:, 0]
+    on = np.flatnonzero(f > 0)
+    # the contact closes between the last positive sample and the next one
+    last = on[-1]
+    frac = f[last] / (f[last] - f[last + 1]) if f[last + 1] == 0 else 0.0
+    duration = (last + min(frac, 1.0)) * dt
+    e = (vel[0] - vel[1]) / v  # separation over approach speed
+    return duration, t_c, e
+
+
+@pytest.mark.parametrize("m_striker", [14.1e-3, 28.2e-3, 678e-3])
+def test_hertz_two_body_contact_time_and_elastic_rebound(m_striker):
+    duration, t_c, e = two_body_impact(m_striker, 0.443, alpha=0.0)
+    assert duration == pytest.approx(t_c, rel=3e-3)  # 2.87 is Hertz's 2.9432 (15/16)^0.4
+    assert e == pytest.approx(1.0, abs=1e-7)
+
+
+def tsuji_restitution_reference(alpha: float) -> float:
+    """e from the scalar Tsuji-Hertz ODE in dimensionless form, solved by scipy."""
+    # x'' = -(x^1.5 + alpha x^0.25 x')+ with x(0)=0, x'(0)=1: e is independent of m, A, v.
+    def rhs(_, y):
+        x, xd = y
+        f = max(0.0, max(x, 0.0) ** 1.5 + alpha * max(x, 0.0) ** 0.25 * xd) if x > 0 else 0.0
+        return [xd, -f]
+
+    def leave(_, y):
+        return y[0]
+
+    leave.terminal, leave.direction = True, -1
+    sol = solve_ivp(rhs, (0, 50), [1e-12, 1.0], events=leave, rtol=1e-11, atol=1e-14)
+    return -sol.y_events[0][0][1]
+
+
+@pytest.mark.parametrize("alpha", [0.01, 0.1])
+def test_tsuji_restitution_matches_scalar_ode_and_is_speed_independent(alpha):
+    e_ref = tsuji_restitution_reference(alpha)
+    e_slow = two_body_impact(28.2e-3, 0.1, alpha)[2]
+    e_fast = two_body_impact(28.2e-3, 1.0, alpha)[2]
+    assert e_slow == pytest.approx(e_ref, abs=2e-4)
+    assert e_fast == pytest.approx(e_ref, abs=2e-4)
+    if alpha == 0.01:  # the stated convention (m_ij): MODEL.md section 8 expects 0.98-0.99
+        assert 0.98 <= e_ref <= 0.995
+
+
+def test_solitary_wave_speed_matches_nesterenko():
+    scene = make_scene({**CONSERVATIVE, "beads.count": 70, "solver.sample_rate": "10 MHz"},
+                       mass=0.5 * M_BEAD)
+    res = chain1d.simulate(scene)
+    t, f = res.histories["t"], res.histories["contact_forces"]
+
+    def peak_time(c):
+        i = int(np.argmax(f[:, c]))
+        y0, y1, y2 = f[i - 1:i + 2, c]
+        return t[i] + 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2) * (t[1] - t[0])
+
+    c1, c2 = 30, 55
+    speed = (c2 - c1) * 2 * R / (peak_time(c2) - peak_time(c1))
+    f_m = 0.5 * (f[:, c1].max() + f[:, c2].max())
+    assert f[:, c2].max() == pytest.approx(f[:, c1].max(), rel=0.01)  # a steady wave
+    v_s = nesterenko_speed(scene, f_m)
+    assert speed == pytest.approx(v_s, rel=0.03)
+    assert speed > v_s  # the discrete chain is slightly faster than the long-wave limit
+
+
+def test_energy_conserved_without_damping_and_gravity():
+    for mass in (14.1e-3, 678e-3):
+        res = chain1d.simulate(make_scene(CONSERVATIVE, mass=mass))
+        err = np.abs(res.histories["energy_error"]).max() / res.meta["impact_energy_J"]
+        assert err < 1e-6
+        assert res.histories["energy_dissipated"][-1] == 0.0
+
+
+def test_impulse_balance_with_gravity_and_damping():
+    scene = make_scene({}, mass=56.5e-3)
+    arrays = chain1d.chain_arrays(scene)
+    z, v = chain1d.initial_state(scene, arrays)
+    dt, n = 2e-7, 10000
+    p0 = float(np.dot(arrays["mass"], v))
+    forces = np.zeros((n + 1, scene.beads.count + 1))
+    energy = np.zeros((n + 1, 4))
+    status, _, _ = integrate_chain1d(z, v, arrays["mass"], arrays["length"], arrays["a_coef"],
+                                     arrays["gamma_coef"], scene.gravity, dt, n, 1, 1.0, 1.0,
+                                     forces, energy)
+    assert status == STATUS_OK
+    p1 = float(np.dot(arrays["mass"], v))
+    sensor_impulse = np.trapezoid(forces[:, -1], dx=dt)
+    gravity_impulse = arrays["mass"].sum() * scene.gravity * n * dt
+    assert sensor_impulse > 0.01
+    assert p1 - p0 == pytest.approx(sensor_impulse - gravity_impulse, rel=1e-9, abs=1e-12)
+
+
+def test_settled_chain_is_in_static_equilibrium():
+    scene = make_scene({}, mass=14.1e-3)
+    arrays = chain1d.chain_arrays(scene)
+    z, _ = chain1d.initial_state(scene, arrays)
+    v = np.zeros_like(z)
+    v[0] = 0.0
+    z[0] += 1.0  # lift the striker away: the settled chain alone must stay put
+    n = 2000
+    forces = np.zeros((n + 1, scene.beads.count + 1))
+    energy = np.zeros((n + 1, 4))
+    z_start = z.copy()
+    integrate_chain1d(z, v, arrays["mass"], arrays["length"], arrays["a_coef"],
+                      arrays["gamma_coef"], scene.gravity, 1e-7, n, 1,
+                      1.0, 1.0, forces, energy)
+    weight = scene.beads.count * scene.beads.mass * scene.gravity
+    assert forces[0, -1] == pytest.approx(weight, rel=1e-10)
+    assert np.abs(z[1:] - z_start[1:]).max() < 1e-12
+
+
+def test_peak_force_converges_at_second_order_in_dt():
+    scene = make_scene(CONSERVATIVE, mass=28.2e-3)
+    peaks = {}
+    for k in (2, 4, 8, 64):  # dt = 1 us / k, samples on the same 1 MHz grid
+        res = chain1d.simulate(with_solver(scene, dt=1e-6 / k))
+        peaks[k] = res.histories["sensor_force"]
+    i = int(np.argmax(peaks[64]))
+    err = {k: abs(peaks[k][i] - peaks[64][i]) for k in (2, 4, 8)}
+    order1 = math.log2(err[2] / err[4])
+    order2 = math.log2(err[4] / err[8])
+    assert 1.8 < order1 < 2.2
+    assert 1.8 < order2 < 2.3

@@ -1,0 +1,86 @@
+"""Configs: units to SI, defaults, overrides, matrix expansion, one-line errors."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from click.testing import CliRunner
+from granchain_cli.main import cli
+
+from granchain.config import ConfigError, apply_overrides, build_config, load_config
+from granchain.units import UnitError, to_si
+
+
+@pytest.mark.parametrize("text, kind, si", [
+    ("9.53 mm", "length", 9.53e-3), ("14.1 g", "mass", 14.1e-3), ("1 MHz", "frequency", 1e6),
+    ("200 GPa", "pressure", 200e9), ("1.2 ms", "time", 1.2e-3), (0.5, "length", 0.5),
+    ("7800 kg/m^3", "density", 7800.0), ("565 g", "mass", 0.565),
+])
+def test_units_convert_to_si(text, kind, si):
+    assert to_si(text, kind) == si
+
+
+@pytest.mark.parametrize("text, kind", [("3 kg", "length"), ("fast", "speed"), (True, "mass")])
+def test_units_refuse_wrong_dimension(text, kind):
+    with pytest.raises(UnitError):
+        to_si(text, kind)
+
+
+def test_paper_config_resolves_to_si_and_expands_the_matrix():
+    cfg = load_config("configs/paper.yaml")
+    assert len(cfg.scenes) == 4 * 13
+    assert {round(s.offset * 1e3, 1) for s in cfg.scenes} == {0.0, 11.4, 24.1, 40.5}
+    s = cfg.scenes[0]
+    assert s.beads.radius == 9.53e-3 and s.beads.mass == 28.2e-3
+    assert s.striker.impact_velocity == pytest.approx(math.sqrt(2 * 9.81 * 0.01))
+    assert s.guides.material.youngs_modulus == 0.46e9
+    assert s.contact.alpha_t == pytest.approx(0.1)
+    assert len({sc.run_id for sc in cfg.scenes}) == 52
+
+
+def test_set_overrides_parse_yaml_values_and_dotted_keys():
+    raw = apply_overrides({"name": "x"}, ["striker.masses=[10 g, 20 g]", "beads.count=5"])
+    cfg = build_config(raw)
+    assert [s.striker.mass for s in cfg.scenes] == [0.01, 0.02]
+    assert cfg.scenes[0].beads.count == 5
+
+
+def test_run_id_ignores_the_config_name_but_not_the_physics():
+    a = build_config({"name": "a", "striker": {"masses": ["14.1 g"]}}).scenes[0]
+    b = build_config({"name": "b", "striker": {"masses": [0.0141]}}).scenes[0]
+    c = build_config({"name": "a", "striker": {"masses": ["14.2 g"]}}).scenes[0]
+    assert a.run_id == b.run_id != c.run_id
+
+
+@pytest.mark.parametrize("raw, needle", [
+    ({"beads": {"radiuss": 1}}, "beads.radiuss: unknown key (did you mean 'beads.radius'?)"),
+    ({"striker": {"masses": ["-3 g"]}}, "striker.masses[0]: expected a positive value"),
+    ({"materials": {"steel_440c": {"poisson_ratio": 0.5}}},
+     "materials.steel_440c.poisson_ratio: expected a Poisson ratio in (-1, 0.5), got 0.5"),
+    ({"beads": {"radius": "3 kg"}}, "beads.radius: expected a length, got '3 kg'"),
+    ({"solver": {"model": "fem"}}, "solver.model: expected one of auto | chain1d"),
+])
+def test_config_errors_name_key_expectation_and_value(raw, needle):
+    with pytest.raises(ConfigError) as info:
+        build_config({"name": "x", **raw}, "cfg.yaml")
+    assert needle in str(info.value)
+    assert str(info.value).startswith("cfg.yaml: ")
+
+
+@pytest.mark.parametrize("yaml_text, needle", [
+    ("beads:\n  radiuss: 1\n", "unknown key"),
+    ("striker:\n  masses: [-3 g]\n", "expected a positive value"),
+    ("materials:\n  steel_440c: {poisson_ratio: 0.6}\n", "Poisson ratio"),
+    ("beads: {radius: 3 parsecs per fortnight}\n", "beads.radius"),
+    ("beads: [1, 2\n", "not valid YAML"),
+])
+def test_cli_config_errors_are_one_line_exit_2_without_traceback(tmp_path, yaml_text, needle):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(yaml_text)
+    result = CliRunner().invoke(cli, ["sweep", str(cfg), "-o", str(tmp_path / "s.h5")])
+    assert result.exit_code == 2
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "bad.yaml" in lines[0]
+    assert "Traceback" not in result.output
+    assert not (tmp_path / "s.h5").exists()
