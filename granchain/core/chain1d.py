@@ -145,3 +145,143 @@ def integrate_chain1d(
             if abs(total - e0) > energy_tolerance * energy_scale:
                 return STATUS_ENERGY_GROWTH, step, k
     return STATUS_OK, n_steps, k
+
+
+# --- Dormand-Prince 5(4), the adaptive accuracy reference ---------------------------------
+
+# Butcher tableau of DOPRI5 (Dormand & Prince 1980; Hairer, Norsett & Wanner, Table II.5.2).
+_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
+_A = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [1 / 5, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [3 / 40, 9 / 40, 0.0, 0.0, 0.0, 0.0],
+    [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0, 0.0],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0],
+    [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
+])
+_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0])
+_E = _B - np.array([5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100,
+                    1 / 40])
+
+
+@njit(cache=True)
+def _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, mass, gravity, force, accel, z, v, dy):
+    """dy/dt for y = [u (displacement from z_ref), v, dissipated energy]."""
+    nb = z_ref.shape[0]
+    for i in range(nb):
+        z[i] = z_ref[i] + y[i]
+        v[i] = y[nb + i]
+    power = chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, mass, gravity)
+    for i in range(nb):
+        dy[i] = v[i]
+        dy[nb + i] = accel[i]
+    dy[2 * nb] = power
+
+
+@njit(cache=True)
+def integrate_chain1d_dopri5(
+    z,
+    v,
+    mass,
+    length,
+    a_coef,
+    gamma_coef,
+    gravity,
+    sample_interval,
+    n_samples,
+    rtol,
+    atol,
+    h0,
+    energy_scale,
+    energy_tolerance,
+    out_force,
+    out_energy,
+):
+    """Adaptive DOPRI5 on the chain1d equations, landing on every sample time.
+
+    The state is the displacement from the initial positions (not the positions), so the
+    error control sees overlaps of micrometres, not heights of decimetres. Error norm: RMS of
+    err_i / (atol + rtol max(|y_i|, |y_new_i|)), standard step-size control with safety 0.9.
+    Returns (status, accepted steps, samples written); z and v hold the final state.
+    """
+    nb = z.shape[0]
+    n = 2 * nb + 1
+    z_ref = z.copy()
+    y = np.zeros(n)
+    for i in range(nb):
+        y[nb + i] = v[i]
+    k = np.zeros((7, n))
+    y_stage = np.zeros(n)
+    force = np.zeros(nb)
+    accel = np.zeros(nb)
+    zw = np.zeros(nb)
+    vw = np.zeros(nb)
+    energy = np.zeros(3)
+    _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, mass, gravity, force, accel, zw, vw, k[0])
+    chain1d_energy(zw, vw, length, a_coef, mass, gravity, energy)
+    e0 = energy[0] + energy[1] + energy[2]
+    for c in range(nb):
+        out_force[0, c] = force[c]
+    out_energy[0, 0] = energy[0]
+    out_energy[0, 1] = energy[1]
+    out_energy[0, 2] = energy[2]
+    out_energy[0, 3] = 0.0
+    t = 0.0
+    h = h0
+    steps = 0
+    for s in range(1, n_samples):
+        t_target = s * sample_interval
+        while t < t_target * (1 - 1e-14):
+            # h is the controller's proposal; a step is clipped to land on the sample time
+            last = t + h >= t_target
+            hs = t_target - t if last else h
+            for st in range(1, 7):
+                for j in range(n):
+                    acc = y[j]
+                    for q in range(st):
+                        acc += hs * _A[st, q] * k[q, j]
+                    y_stage[j] = acc
+                _chain1d_rhs(y_stage, z_ref, length, a_coef, gamma_coef, mass, gravity, force,
+                             accel, zw, vw, k[st])
+            # the 7th stage (FSAL) was evaluated at the 5th-order solution itself
+            err = 0.0
+            for j in range(n):
+                e = 0.0
+                for q in range(7):
+                    e += _E[q] * k[q, j]
+                sc = atol + rtol * max(abs(y[j]), abs(y_stage[j]))
+                err += (hs * e / sc) ** 2
+            err = math.sqrt(err / n)
+            if not math.isfinite(err):
+                return STATUS_NONFINITE, steps, s
+            factor = 0.9 * err ** -0.2 if err > 1e-10 else 5.0
+            if err <= 1.0:
+                t = t_target if last else t + hs
+                for j in range(n):
+                    y[j] = y_stage[j]
+                    k[0, j] = k[6, j]
+                steps += 1
+                h_next = hs * min(5.0, max(0.2, factor))
+                h = max(h, h_next) if last else h_next
+            else:
+                h = hs * max(0.2, factor)
+            if h < 1e-18:
+                return STATUS_NONFINITE, steps, s
+        # force, zw and vw hold the last stage evaluation, which is at the accepted state
+        chain1d_energy(zw, vw, length, a_coef, mass, gravity, energy)
+        for c in range(nb):
+            out_force[s, c] = force[c]
+        out_energy[s, 0] = energy[0]
+        out_energy[s, 1] = energy[1]
+        out_energy[s, 2] = energy[2]
+        out_energy[s, 3] = y[2 * nb]
+        total = energy[0] + energy[1] + energy[2] + y[2 * nb]
+        if not math.isfinite(total):
+            return STATUS_NONFINITE, steps, s + 1
+        if abs(total - e0) > energy_tolerance * energy_scale:
+            return STATUS_ENERGY_GROWTH, steps, s + 1
+    for i in range(nb):
+        z[i] = zw[i]
+        v[i] = vw[i]
+    return STATUS_OK, steps, n_samples

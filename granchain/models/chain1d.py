@@ -7,12 +7,11 @@ runs ``core.chain1d`` and packs a RunResult.
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 
-from granchain.core.chain1d import STATUS_OK, integrate_chain1d
+from granchain.core.chain1d import STATUS_OK, integrate_chain1d, integrate_chain1d_dopri5
 from granchain.models.base import (
     RunResult,
     SimulationError,
@@ -90,13 +89,24 @@ def simulate(scene: Scene) -> RunResult:
     energy = np.zeros((n_samples, 4))
     e_in = impact_energy(scene)
     start = time.perf_counter()
-    status, steps, k = integrate_chain1d(
-        z, v, arrays["mass"], arrays["length"], arrays["a_coef"], arrays["gamma_coef"],
-        scene.gravity, dt, n_steps, every, e_in, scene.solver.energy_tolerance, forces, energy,
-    )
+    if scene.solver.integrator == "dopri5":
+        status, steps, k = integrate_chain1d_dopri5(
+            z, v, arrays["mass"], arrays["length"], arrays["a_coef"], arrays["gamma_coef"],
+            scene.gravity, dt * every, n_samples, scene.solver.rtol, scene.solver.atol, dt,
+            e_in, scene.solver.energy_tolerance, forces, energy,
+        )
+        t_reached = (k - 1) * dt * every
+        dt_used = t_reached / max(steps, 1)  # the mean accepted step
+    else:
+        status, steps, k = integrate_chain1d(
+            z, v, arrays["mass"], arrays["length"], arrays["a_coef"], arrays["gamma_coef"],
+            scene.gravity, dt, n_steps, every, e_in, scene.solver.energy_tolerance, forces,
+            energy,
+        )
+        t_reached, dt_used = steps * dt, dt
     wall = time.perf_counter() - start
     if status != STATUS_OK:
-        raise SimulationError(_failure_message(status, steps * dt, dt, scene))
+        raise SimulationError(_failure_message(status, t_reached, dt_used, scene))
     t = np.arange(n_samples) * dt * every
     total = energy.sum(axis=1)
     histories = {
@@ -113,17 +123,22 @@ def simulate(scene: Scene) -> RunResult:
     units = {k: "J" for k in histories if k.startswith("energy_")}
     units.update(t="s", sensor_force="N", striker_force="N", contact_forces="N")
     return RunResult(
-        run_id=scene.run_id, model="chain1d", status="ok", dt=dt, n_steps=steps,
+        run_id=scene.run_id, model="chain1d", status="ok", dt=dt_used, n_steps=steps,
         wall_time=wall, histories=histories, units=units,
         time_bases={k: "t" for k in histories if k != "t"},
-        meta={"sample_every": every, "impact_energy_J": e_in},
+        meta={"sample_every": every, "impact_energy_J": e_in,
+              "integrator": scene.solver.integrator},
     )
 
 
 def _failure_message(status: int, t_fail: float, dt: float, scene: Scene) -> str:
+    """What went wrong, when, and which setting would be stable."""
     what = {1: "a non-finite value appeared", 2: "the energy balance drifted by more than "
             f"{scene.solver.energy_tolerance:g} of the impact energy"}.get(status, "it stopped")
-    stable = chain1d_dt(scene)
-    return (f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms with dt = {dt:.3g} s; "
-            f"dt: auto would use {stable:.3g} s" if not math.isclose(dt, stable) else
-            f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms with dt = {dt:.3g} s")
+    if scene.solver.integrator == "dopri5":
+        hint = f"try solver.rtol below {scene.solver.rtol:g}"
+    elif scene.solver.dt is not None:
+        hint = f"dt: auto would use {chain1d_dt(scene):.3g} s"
+    else:
+        hint = "try solver.dt_safety below 1"
+    return f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms with dt = {dt:.3g} s; {hint}"
