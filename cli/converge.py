@@ -1,0 +1,65 @@
+"""granchain converge CONFIG: the speed/accuracy ladder for each scene (or one)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from granchain_cli.options import set_option
+
+
+@click.command("converge")
+@click.argument("config", type=click.Path(path_type=str))
+@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False), default=None,
+              help="Folder for the CSV and PNG (default: reports/<name>/converge/).")
+@click.option("--only", "only", multiple=True, metavar="RUN_ID|INDEX",
+              help="Only this scene (run id, or its index in the run matrix). Repeatable.")
+@click.option("--axes", default="dt,rtol,mesh,model", show_default=True,
+              help="Comma-separated ladder axes.")
+@set_option
+def command(config, out_dir, only, axes, overrides) -> None:
+    """Run a ladder of settings per scene and measure cost against error."""
+    import pandas as pd
+
+    from granchain.config import ConfigError, load_config
+    from granchain.converge import plot_ladder, run_ladder
+
+    cfg = load_config(config, overrides)
+    scenes = list(cfg.scenes)
+    if only:
+        picked = []
+        for key in only:
+            match = [s for s in scenes if s.run_id == key]
+            if not match and key.isdigit() and int(key) < len(scenes):
+                match = [scenes[int(key)]]
+            if not match:
+                raise ConfigError(f"--only: expected a run id or an index below {len(scenes)}, "
+                                  f"got {key!r}")
+            picked.extend(match)
+        scenes = picked
+    wanted = tuple(a.strip() for a in axes.split(",") if a.strip())
+    bad = [a for a in wanted if a not in ("dt", "rtol", "mesh", "model")]
+    if bad:
+        raise ConfigError(f"--axes: expected names from dt, rtol, mesh, model, got {bad[0]!r}")
+    out = Path(out_dir or Path("reports") / cfg.name / "converge")
+    out.mkdir(parents=True, exist_ok=True)
+    tables = []
+    for scene in scenes:
+        tag = f"offset {scene.offset * 1e3:.1f} mm, M {scene.striker.mass * 1e3:.1f} g"
+
+        def progress(rung, res, i, n, tag=tag):
+            click.echo(f"[{tag}] {i}/{n} {rung.label}: {res.status} {res.wall_time:.3f} s",
+                       err=True)
+
+        table = run_ladder(scene, wanted, progress)
+        table.insert(0, "run_id", scene.run_id)
+        table.insert(1, "offset_mm", scene.offset * 1e3)
+        table.insert(2, "striker_mass_g", scene.striker.mass * 1e3)
+        png = out / f"converge_{scene.run_id}.png"
+        plot_ladder(table, f"{cfg.name}: {tag}", png)
+        tables.append(table)
+        click.echo(f"{tag}: {png}")
+    csv = out / "converge.csv"
+    pd.concat(tables).to_csv(csv, index=False)
+    click.echo(f"table: {csv}")

@@ -1,0 +1,155 @@
+"""The speed/accuracy ladder of one scene: what each setting costs and how far it moves the answer.
+
+For a scene, ``ladder`` builds rungs along each axis the scene has:
+
+* ``dt``:    velocity Verlet at dt_safety 4, 2, 1 (the default), 1/2, 1/4, 1/8;
+* ``rtol``:  DOPRI5 at rtol 1e-5 ... 1e-11;
+* ``mesh``:  guide elements x 1/2, 1 (the default), 2, 4 (dem-fe only);
+* ``model``: every model level that can represent the scene (a straight chain: all three).
+
+Each rung is compared with the most accurate rung of its own axis (its reference): relative
+error in peak force, transmitted energy, momentum and maximum deflection, with wall time,
+steps and energy-balance error. The Pareto front is over wall time against the largest of
+those errors. Wall times are measured one run at a time in this process, side by side.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from granchain.models import select_level
+from granchain.scene import Scene
+from granchain.sweep import execute
+
+QUANTITIES = ("peak_force_N", "energy_J", "impulse_Ns", "max_deflection_m")
+DT_SAFETY = (4.0, 2.0, 1.0, 0.5, 0.25, 0.125)
+RTOLS = (1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
+MESH_FACTORS = (0.5, 1.0, 2.0, 4.0)
+
+
+@dataclass(frozen=True)
+class Rung:
+    axis: str  # dt | rtol | mesh | model
+    label: str
+    scene: Scene
+    is_default: bool
+    is_reference: bool
+
+
+def _solver(scene: Scene, **changes) -> Scene:
+    return scene.replace(solver=dataclasses.replace(scene.solver, **changes))
+
+
+def ladder(scene: Scene, axes: tuple[str, ...] = ("dt", "rtol", "mesh", "model")) -> list[Rung]:
+    level = select_level(scene)
+    base = _solver(scene, model=level)
+    rungs: list[Rung] = []
+    if "dt" in axes:
+        for f in DT_SAFETY:
+            s = _solver(base, integrator="verlet", dt=None, dt_safety=f * scene.solver.dt_safety)
+            rungs.append(Rung("dt", f"verlet dt x{f:g}", s, f == 1.0, f == DT_SAFETY[-1]))
+    if "rtol" in axes:
+        for r in RTOLS:
+            s = _solver(base, integrator="dopri5", rtol=r)
+            rungs.append(Rung("rtol", f"dopri5 rtol {r:.0e}", s,
+                              scene.solver.integrator == "dopri5" and r == scene.solver.rtol,
+                              r == RTOLS[-1]))
+    if "mesh" in axes and level == "dem-fe":
+        n0 = scene.guides.elements
+        for f in MESH_FACTORS:
+            g = dataclasses.replace(scene.guides, elements=max(2, int(round(n0 * f))))
+            rungs.append(Rung("mesh", f"{g.elements} elements", base.replace(guides=g),
+                              f == 1.0, f == MESH_FACTORS[-1]))
+    if "model" in axes:
+        levels = ["chain1d", "dem2d", "dem-fe"] if scene.is_straight else [level]
+        if len(levels) > 1:
+            for lv in levels:
+                rungs.append(Rung("model", lv, _solver(base, model=lv), lv == level,
+                                  lv == "dem-fe"))
+    return rungs
+
+
+def _rel(value: float, ref: float) -> float:
+    if not (math.isfinite(value) and math.isfinite(ref)) or ref == 0:
+        return math.nan
+    return abs(value / ref - 1.0)
+
+
+def run_ladder(scene: Scene, axes: tuple[str, ...] = ("dt", "rtol", "mesh", "model"),
+               progress=None) -> pd.DataFrame:
+    """Run every rung (serially, for comparable wall times) and tabulate the trade."""
+    rungs = ladder(scene, axes)
+    results = []
+    for i, rung in enumerate(rungs, start=1):
+        res = execute(rung.scene)
+        results.append(res)
+        if progress is not None:
+            progress(rung, res, i, len(rungs))
+    rows = []
+    for rung, res in zip(rungs, results, strict=True):
+        rows.append({"axis": rung.axis, "setting": rung.label, "default": rung.is_default,
+                     "reference": rung.is_reference, "status": res.status, "error": res.error,
+                     "model": res.model, "wall_time_s": res.wall_time, "n_steps": res.n_steps,
+                     "dt_s": res.dt,
+                     **{q: res.derived.get(q, math.nan) for q in QUANTITIES},
+                     "energy_error_rel": res.derived.get("energy_error_rel", math.nan)})
+    table = pd.DataFrame(rows)
+    for q in QUANTITIES:
+        table[f"err_{q}"] = math.nan
+    for _, group in table.groupby("axis"):
+        ref = group[group["reference"] & (group["status"] == "ok")]
+        if ref.empty:
+            continue
+        for q in QUANTITIES:
+            table.loc[group.index, f"err_{q}"] = [
+                _rel(v, ref[q].iloc[0]) for v in group[q]]
+    errs = table[[f"err_{q}" for q in QUANTITIES]]
+    table["err_max"] = errs.max(axis=1, skipna=True)
+    table["pareto"] = pareto_front(table["wall_time_s"].to_numpy(), table["err_max"].to_numpy(),
+                                   (~table["reference"] & (table["status"] == "ok")).to_numpy())
+    return table
+
+
+def pareto_front(cost: np.ndarray, error: np.ndarray, eligible: np.ndarray) -> np.ndarray:
+    """True where no other eligible point is both cheaper (or equal) and more accurate."""
+    out = np.zeros(cost.shape, dtype=bool)
+    for i in np.flatnonzero(eligible & np.isfinite(error)):
+        others = eligible & np.isfinite(error) & (np.arange(cost.size) != i)
+        dominated = others & (cost <= cost[i]) & (error <= error[i]) & (
+            (cost < cost[i]) | (error < error[i]))
+        out[i] = not dominated.any()
+    return out
+
+
+def plot_ladder(table: pd.DataFrame, title: str, path: Path) -> None:
+    """Error against wall time, one marker style per axis, Pareto front joined, default ringed."""
+    from granchain.tools.figures import _pyplot as pyplot
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(5.0, 3.6))
+    ok = table[(table["status"] == "ok") & ~table["reference"] & np.isfinite(table["err_max"])]
+    markers = {"dt": "o", "rtol": "s", "mesh": "^", "model": "D"}
+    for axis, group in ok.groupby("axis"):
+        ax.loglog(group["wall_time_s"], np.maximum(group["err_max"], 1e-16),
+                  markers.get(axis, "o"), label=axis, alpha=0.85)
+    front = ok[ok["pareto"]].sort_values("wall_time_s")
+    if not front.empty:
+        ax.loglog(front["wall_time_s"], np.maximum(front["err_max"], 1e-16), "k-", lw=0.8,
+                  label="Pareto front")
+    default = ok[ok["default"]]
+    if not default.empty:
+        ax.loglog(default["wall_time_s"], np.maximum(default["err_max"], 1e-16), "o", ms=12,
+                  mfc="none", mec="crimson", label="default")
+    ax.set_xlabel("wall time per run (s)")
+    ax.set_ylabel("max relative error vs reference")
+    ax.set_title(title, fontsize=8)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
