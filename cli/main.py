@@ -28,9 +28,9 @@ def cli() -> None:
 
 
 def _register() -> None:
-    from granchain_cli import report, show, sweep
+    from granchain_cli import converge, report, show, store, sweep
 
-    for module in (sweep, report, show):
+    for module in (sweep, report, show, store, converge):
         cli.add_command(module.command)
 
 

@@ -14,6 +14,11 @@ workers_option = click.option(
     help="Worker processes (default: all cores).",
 )
 
+wait_option = click.option(
+    "--wait", is_flag=True,
+    help="When another sweep is writing the store, wait for it instead of refusing.",
+)
+
 store_argument = click.argument(
     "store", type=click.Path(dir_okay=False, path_type=str),
 )

@@ -1,8 +1,10 @@
-"""The HDF5 results store: layout, atomic per-run writes, resume, and the read API.
+"""The HDF5 results store: layout, crash-safe per-run writes, resume, check/salvage, read API.
 
 Layout (``LAYOUT_VERSION`` 1; docs/store.md is the full reference)::
 
-    /                       attrs: layout, layout_version, granchain_version, created
+    STORE                   the HDF5 file
+    /                       attrs: layout, layout_version, created, granchain_version,
+                            numpy_version, numba_version, h5py_version (of its creator)
     /runs/<run_id>/         one group per run; run_id = Scene.run_id (hash of the scene)
         attrs               scene (JSON, SI), config (JSON of the source config), model,
                             status (ok | failed), error, offset_m, striker_mass_kg,
@@ -10,12 +12,25 @@ Layout (``LAYOUT_VERSION`` 1; docs/store.md is the full reference)::
                             h5py_version, dt_s, n_steps, wall_time_s, written_at, and every
                             derived value of analysis.derive (peak_force_N, ...)
         <history>           datasets (t, sensor_force, ...); attrs units, time_base
-    /summary                one row per run (compound dataset), rebuilt from /runs on demand
+    /summary                one row per run (compound dataset), rebuilt at each commit
+    STORE.journal/<id>.h5   finished runs not yet committed into STORE (one small file each)
+    STORE.lock              the writer's lock (fcntl), holds the writer's pid
 
-Atomicity: a run is written into ``/runs/.partial-<run_id>``, flushed, then renamed to
-``/runs/<run_id>`` (one link operation) and the file is closed. A writer killed mid-run
-leaves at most a ``.partial-`` group, which readers ignore and the next writer removes.
-Only the driver writes, one run at a time, holding an exclusive lock file beside the store.
+Crash safety, in two steps (why: an HDF5 file modified in place can be left with torn
+metadata by a SIGKILL during a flush, and HDF5 has no journal of its own):
+
+1. *Journal*: each finished run is written to ``STORE.journal/.tmp-<id>-<pid>.h5``, fsynced
+   and renamed to ``<id>.h5``. A run is reported done only after that rename, so a kill at
+   any moment leaves either the whole run or nothing (a ``.tmp-`` file, ignored).
+2. *Commit*: the driver copies STORE to ``.STORE.commit-<pid>``, adds the journal runs to the
+   copy, fsyncs it and renames it over STORE, then deletes the committed journal files. STORE
+   itself is never modified in place, so a kill leaves either the old or the new file.
+   Commits run at most every ``commit_interval`` seconds (and never take more than ~10 % of
+   the sweep's time), at the end of a sweep and when it is interrupted.
+
+Readers (``Store``) see the committed runs and the journal runs alike; the next writer
+commits a journal left behind by a killed one. Only the driver writes, one process at a
+time, holding an exclusive lock file beside the store.
 """
 
 from __future__ import annotations
@@ -25,6 +40,8 @@ import fcntl
 import json
 import math
 import os
+import shutil
+import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -37,6 +54,7 @@ from granchain.errors import GranchainError
 
 LAYOUT = "granchain-store"
 LAYOUT_VERSION = 1
+JOURNAL_LAYOUT = "granchain-journal-run"
 PARTIAL = ".partial-"
 
 SUMMARY_FIELDS: tuple[tuple[str, str], ...] = (
@@ -62,12 +80,34 @@ class StoreError(GranchainError):
     """A store that cannot be opened, is locked, or is not a granchain store."""
 
 
-def _versions() -> dict[str, str]:
+def versions() -> dict[str, str]:
     import h5py
     import numba
 
     return {"granchain_version": __version__, "numpy_version": np.__version__,
             "numba_version": numba.__version__, "h5py_version": h5py.__version__}
+
+
+_versions = versions  # the old private name
+
+
+def journal_dir(path: str | Path) -> Path:
+    p = Path(path)
+    return p.with_name(p.name + ".journal")
+
+
+def lock_path(path: str | Path) -> Path:
+    p = Path(path)
+    return p.with_name(p.name + ".lock")
+
+
+def _journal_files(path: Path) -> dict[str, Path]:
+    """Complete journal runs (``<run_id>.h5``); ``.tmp-`` files are unfinished writes."""
+    d = journal_dir(path)
+    if not d.is_dir():
+        return {}
+    return {p.name[:-3]: p for p in sorted(d.iterdir())
+            if p.name.endswith(".h5") and not p.name.startswith(".")}
 
 
 def _open_h5(path: Path, mode: str, wait: float = 10.0):
@@ -78,25 +118,34 @@ def _open_h5(path: Path, mode: str, wait: float = 10.0):
     while True:
         try:
             return h5py.File(path, mode)
+        except FileNotFoundError:
+            raise StoreError(f"{path}: store not found") from None
         except (OSError, ValueError) as exc:
             text = str(exc)
             if "lock" in text.lower() and time.monotonic() < deadline:
                 time.sleep(0.05)
                 continue
+            if "signature" in text or "truncated" in text or "file image" in text:
+                what = "truncated or corrupted" if path.stat().st_size else "empty"
+                raise StoreError(f"{path}: not a readable HDF5 file ({what}); see what can be "
+                                 f"saved with: granchain store check {path}") from None
             msg = text.split("(")[0].strip() or type(exc).__name__
-            raise StoreError(f"{path}: cannot open as an HDF5 store ({msg})") from None
+            raise StoreError(f"{path}: cannot open as an HDF5 store ({msg}); see what can be "
+                             f"saved with: granchain store check {path}") from None
 
 
 def _check_layout(path: Path, f) -> None:
-    layout = f.attrs.get("layout")
+    layout = _attr(f.attrs.get("layout"))
     if layout is None and len(f.keys()) == 0:
         return
     if layout != LAYOUT:
         raise StoreError(f"{path}: not a granchain store (no '{LAYOUT}' layout attribute)")
     version = int(f.attrs.get("layout_version", -1))
     if version != LAYOUT_VERSION:
-        raise StoreError(f"{path}: store layout version {version}, this granchain reads "
-                         f"version {LAYOUT_VERSION}")
+        made_by = _attr(f.attrs.get("granchain_version", "?"))
+        raise StoreError(f"{path}: store layout version {version} (written by granchain "
+                         f"{made_by}), this granchain {__version__} reads version "
+                         f"{LAYOUT_VERSION} only; use a matching granchain to read it")
 
 
 def _attr(value):
@@ -125,8 +174,19 @@ class StoredRun:
         return self.attrs["status"]
 
 
+def _read_group(run_id: str, g) -> StoredRun:
+    arrays = {k: g[k][()] for k in g}
+    units = {k: _attr(g[k].attrs.get("units", "")) for k in g}
+    bases = {k: _attr(g[k].attrs.get("time_base", "")) for k in g}
+    attrs = {k: _attr(v) for k, v in g.attrs.items()}
+    return StoredRun(run_id, attrs, arrays, units, bases)
+
+
 class Store:
-    """Read access to a store. Opens the file only for the duration of each call."""
+    """Read access to a store. Opens the file only for the duration of each call.
+
+    Runs still in the journal (finished, not yet committed) are read like committed ones.
+    """
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
@@ -143,35 +203,45 @@ class Store:
         finally:
             f.close()
 
+    def _journal_attrs(self) -> dict[str, dict]:
+        out = {}
+        for rid, p in _journal_files(self.path).items():
+            with contextlib.suppress(OSError, KeyError):  # committed meanwhile, or damaged
+                with _open_h5(p, "r") as j:
+                    out[rid] = {k: _attr(v) for k, v in j["run"].attrs.items()}
+        return out
+
     def run_ids(self) -> list[str]:
         with self._h5() as f:
-            return _complete_runs(f)
+            ids = set(_complete_runs(f))
+        return sorted(ids | set(_journal_files(self.path)))
 
     @property
     def summary(self):
         """One row per complete run, from the run attributes (the authoritative copy)."""
         import pandas as pd
 
-        rows = []
+        by_id: dict[str, dict] = {}
         with self._h5() as f:
             for rid in _complete_runs(f):
-                a = f["runs"][rid].attrs
-                rows.append({name: _attr(a.get(name, _missing(kind)))
-                             for name, kind in SUMMARY_FIELDS if name != "run_id"}
-                            | {"run_id": rid})
+                by_id[rid] = dict(f["runs"][rid].attrs)
+        by_id.update(self._journal_attrs())
+        rows = [{name: _attr(a.get(name, _missing(kind)))
+                 for name, kind in SUMMARY_FIELDS if name != "run_id"} | {"run_id": rid}
+                for rid, a in sorted(by_id.items())]
         cols = [name for name, _ in SUMMARY_FIELDS]
         return pd.DataFrame(rows, columns=cols)
 
     def run(self, run_id: str) -> StoredRun:
+        journal = _journal_files(self.path).get(run_id)
+        if journal is not None:
+            with contextlib.suppress(OSError, KeyError):  # committed meanwhile: read STORE
+                with _open_h5(journal, "r") as j:
+                    return _read_group(run_id, j["run"])
         with self._h5() as f:
             if "runs" not in f or run_id not in f["runs"]:
                 raise StoreError(f"{self.path}: no run {run_id!r} in this store")
-            g = f["runs"][run_id]
-            arrays = {k: g[k][()] for k in g}
-            units = {k: _attr(g[k].attrs.get("units", "")) for k in g}
-            bases = {k: _attr(g[k].attrs.get("time_base", "")) for k in g}
-            attrs = {k: _attr(v) for k, v in g.attrs.items()}
-        return StoredRun(run_id, attrs, arrays, units, bases)
+            return _read_group(run_id, f["runs"][run_id])
 
     def attrs(self) -> dict:
         with self._h5() as f:
@@ -192,97 +262,348 @@ def open_store(path: str | Path) -> Store:
     return Store(path)
 
 
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_dir(path: Path) -> None:
+    with contextlib.suppress(OSError):  # not every file system lets a directory be fsynced
+        _fsync(path)
+
+
+def _init_root(f) -> None:
+    f.attrs["layout"] = LAYOUT
+    f.attrs["layout_version"] = LAYOUT_VERSION
+    f.attrs["created"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    for k, v in versions().items():
+        f.attrs[k] = v
+
+
+def _run_attrs(result, scene_json: str, config_json: str, scene_meta: dict) -> dict:
+    attrs = {
+        "scene": scene_json, "config": config_json, "model": result.model,
+        "status": result.status, "error": result.error, "dt_s": result.dt,
+        "n_steps": int(result.n_steps), "wall_time_s": float(result.wall_time),
+        "written_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        **scene_meta, **versions(),
+    }
+    attrs.update(dict(result.derived))
+    attrs.update({f"meta_{k}": v for k, v in result.meta.items()})
+    return attrs
+
+
+def _write_group(g, result, attrs: dict) -> None:
+    for name, arr in result.histories.items():
+        arr = np.asarray(arr)
+        kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True} \
+            if arr.size > 1024 else {}
+        d = g.create_dataset(name, data=arr, **kw)
+        d.attrs["units"] = result.units.get(name, "")
+        if name in result.time_bases:
+            d.attrs["time_base"] = result.time_bases[name]
+    for k, v in attrs.items():
+        g.attrs[k] = v
+
+
 class StoreWriter:
-    """The single writer of a store (the sweep driver). Use as a context manager."""
+    """The single writer of a store (the sweep driver). Use as a context manager.
 
-    def __init__(self, path: str | Path):
+    ``wait``: when another writer holds the lock, wait for it (True: forever; a number: at
+    most that many seconds) instead of refusing. ``commit_interval``: the least time between
+    two commits of the journal into the store file (0: commit after every run).
+    """
+
+    def __init__(self, path: str | Path, wait: bool | float = False,
+                 commit_interval: float = 30.0, on_wait=None):
         self.path = Path(path)
+        self.wait = wait
+        self.commit_interval = commit_interval
+        self.on_wait = on_wait
         self._lock_fd: int | None = None
+        self._last_commit = time.monotonic()
+        self._commit_cost = 0.0
+        self._statuses: dict[str, str] = {}
 
-    def __enter__(self) -> StoreWriter:
+    # --- lock ---------------------------------------------------------------------------
+
+    def _lock(self) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        lock_path = self.path.with_name(self.path.name + ".lock")
-        fd = os.open(lock_path, os.O_CREAT | os.O_RDWR, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            raise StoreError(f"{self.path}: another sweep is writing this store") from None
+        lp = lock_path(self.path)
+        fd = os.open(lp, os.O_CREAT | os.O_RDWR, 0o644)
+        deadline = None if self.wait is True or not self.wait else \
+            time.monotonic() + float(self.wait)
+        told = False
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
+                if not self.wait or (deadline is not None and time.monotonic() > deadline):
+                    os.close(fd)
+                    hint = "" if self.wait else " (add --wait to wait for it)"
+                    raise StoreError(f"{self.path}: another sweep (pid {holder}) is writing "
+                                     f"this store{hint}") from None
+                if not told and self.on_wait is not None:
+                    self.on_wait(f"{self.path}: waiting for the sweep with pid {holder} to "
+                                 "finish writing this store")
+                told = True
+                time.sleep(0.2)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
         self._lock_fd = fd
-        with _open_h5(self.path, "a") as f:
-            _check_layout(self.path, f)
-            if "layout" not in f.attrs:
-                f.attrs["layout"] = LAYOUT
-                f.attrs["layout_version"] = LAYOUT_VERSION
-                f.attrs["granchain_version"] = __version__
-                f.attrs["created"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-            runs = f.require_group("runs")
-            for name in [k for k in runs if k.startswith(PARTIAL)]:
-                del runs[name]  # left by a writer that was killed mid-run
-        return self
 
-    def __exit__(self, *exc) -> None:
+    def _unlock(self) -> None:
         if self._lock_fd is not None:
             fcntl.flock(self._lock_fd, fcntl.LOCK_UN)
             os.close(self._lock_fd)
             self._lock_fd = None
 
+    def __enter__(self) -> StoreWriter:
+        self._lock()
+        try:
+            if self.path.exists():
+                with _open_h5(self.path, "r") as f:  # read-only: a refused store is untouched
+                    _check_layout(self.path, f)
+                    self._statuses = {rid: _attr(f["runs"][rid].attrs.get("status", ""))
+                                      for rid in _complete_runs(f)}
+            self._clean_journal()
+            self.commit(force=True)  # a journal left by a killed sweep, or a new store
+        except BaseException:
+            self._unlock()
+            raise
+        return self
+
+    def __exit__(self, *exc) -> None:
+        try:
+            self.commit(force=True)
+        finally:
+            self._unlock()
+
+    # --- journal ------------------------------------------------------------------------
+
+    def _clean_journal(self) -> None:
+        d = journal_dir(self.path)
+        if not d.is_dir():
+            return
+        for p in d.iterdir():
+            if p.name.startswith(".tmp-"):
+                p.unlink(missing_ok=True)  # an unfinished write of a killed sweep
+        for rid, p in _journal_files(self.path).items():
+            try:
+                with _open_h5(p, "r") as j:
+                    self._statuses[rid] = _attr(j["run"].attrs["status"])
+            except (StoreError, KeyError, OSError):
+                p.rename(p.with_name(p.name + ".damaged"))  # kept for a post-mortem
+                print(f"granchain: warning: {p}: unreadable journal run set aside",
+                      file=sys.stderr)
+        for p in self.path.parent.glob(f".{self.path.name}.commit-*"):
+            p.unlink(missing_ok=True)  # a commit interrupted before its rename
+
     def statuses(self) -> dict[str, str]:
-        with _open_h5(self.path, "r") as f:
-            return {rid: _attr(f["runs"][rid].attrs.get("status", "")) for rid in
-                    _complete_runs(f)}
+        """run_id -> status of every run in the store or its journal."""
+        return dict(self._statuses)
 
     def write(self, result, scene_json: str, config_json: str, scene_meta: dict) -> None:
-        """Write one run atomically (replacing a stored failed run of the same id)."""
-        with _open_h5(self.path, "a") as f:
-            runs = f["runs"]
-            tmp = PARTIAL + result.run_id
-            if tmp in runs:
-                del runs[tmp]
-            g = runs.create_group(tmp)
-            for name, arr in result.histories.items():
-                arr = np.asarray(arr)
-                kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True} \
-                    if arr.size > 1024 else {}
-                d = g.create_dataset(name, data=arr, **kw)
-                d.attrs["units"] = result.units.get(name, "")
-                if name in result.time_bases:
-                    d.attrs["time_base"] = result.time_bases[name]
-            attrs = {
-                "scene": scene_json, "config": config_json, "model": result.model,
-                "status": result.status, "error": result.error, "dt_s": result.dt,
-                "n_steps": int(result.n_steps), "wall_time_s": float(result.wall_time),
-                "written_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                **scene_meta, **_versions(),
-            }
-            attrs.update({k: v for k, v in result.derived.items()})
-            attrs.update({f"meta_{k}": v for k, v in result.meta.items()})
-            for k, v in attrs.items():
-                g.attrs[k] = v
-            f.flush()
-            if result.run_id in runs:
-                del runs[result.run_id]
-            runs.move(tmp, result.run_id)
-            _append_summary(f, result.run_id)
-            f.flush()
+        """Journal one run durably (replacing a stored failed run of the same id)."""
+        import h5py
+
+        d = journal_dir(self.path)
+        d.mkdir(exist_ok=True)
+        tmp = d / f".tmp-{result.run_id}-{os.getpid()}.h5"
+        try:
+            with h5py.File(tmp, "w") as f:
+                f.attrs["layout"] = JOURNAL_LAYOUT
+                f.attrs["layout_version"] = LAYOUT_VERSION
+                _write_group(f.create_group("run"), result,
+                             _run_attrs(result, scene_json, config_json, scene_meta))
+            _fsync(tmp)
+            os.replace(tmp, d / f"{result.run_id}.h5")
+            _fsync_dir(d)
+        finally:
+            tmp.unlink(missing_ok=True)
+        self._statuses[result.run_id] = result.status
+        self.commit()
+
+    # --- commit -------------------------------------------------------------------------
+
+    def commit(self, force: bool = False) -> int:
+        """Move journal runs into the store file by copy-and-rename; returns how many."""
+        now = time.monotonic()
+        if not force and now - self._last_commit < max(self.commit_interval,
+                                                       10 * self._commit_cost):
+            return 0
+        files = _journal_files(self.path)
+        if not files and self.path.exists():
+            return 0
+        import h5py
+
+        start = time.monotonic()
+        tmp = self.path.with_name(f".{self.path.name}.commit-{os.getpid()}")
+        try:
+            if self.path.exists():
+                shutil.copyfile(self.path, tmp)
+            with h5py.File(tmp, "a") as f:
+                if "layout" not in f.attrs:
+                    _init_root(f)
+                runs = f.require_group("runs")
+                for name in [k for k in runs if k.startswith(PARTIAL)]:
+                    del runs[name]  # left by a writer of an older granchain, killed mid-run
+                for rid, p in files.items():
+                    with h5py.File(p, "r") as j:
+                        if rid in runs:
+                            del runs[rid]  # a failed run retried, or a commit redone
+                        f.copy(j["run"], runs, name=PARTIAL + rid)
+                        runs.move(PARTIAL + rid, rid)
+                _rebuild_summary(f)
+            _fsync(tmp)
+            os.replace(tmp, self.path)
+            _fsync_dir(self.path.parent)
+        finally:
+            tmp.unlink(missing_ok=True)
+        for p in files.values():
+            p.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            journal_dir(self.path).rmdir()  # only when empty
+        self._last_commit = time.monotonic()
+        self._commit_cost = self._last_commit - start
+        return len(files)
 
 
-def _append_summary(f, run_id: str) -> None:
-    """Add or replace this run's row in /summary (a convenience copy of the run attrs)."""
+def _rebuild_summary(f) -> None:
+    """/summary: one row per run, a convenience copy of the run attrs (which are authoritative)."""
     dtype = np.dtype(list(SUMMARY_FIELDS))
-    a = f["runs"][run_id].attrs
-    row = np.zeros(1, dtype=dtype)
-    for name, kind in SUMMARY_FIELDS:
-        value = run_id if name == "run_id" else _attr(a.get(name, _missing(kind)))
-        row[name] = value.encode() if kind.startswith("S") else value
-    if "summary" not in f:
-        f.create_dataset("summary", data=row, maxshape=(None,), chunks=True)
-        return
-    table = f["summary"]
-    ids = table["run_id"]
-    hit = np.flatnonzero(ids == run_id.encode())
-    if hit.size:
-        table[int(hit[0])] = row[0]
-    else:
-        table.resize((table.shape[0] + 1,))
-        table[-1] = row[0]
+    ids = _complete_runs(f)
+    table = np.zeros(len(ids), dtype=dtype)
+    for i, rid in enumerate(ids):
+        a = f["runs"][rid].attrs
+        for name, kind in SUMMARY_FIELDS:
+            value = rid if name == "run_id" else _attr(a.get(name, _missing(kind)))
+            table[i][name] = value.encode() if kind.startswith("S") else value
+    if "summary" in f:
+        del f["summary"]
+    f.create_dataset("summary", data=table, maxshape=(None,), chunks=True)
+
+
+# --- check and salvage ---------------------------------------------------------------------
+
+
+@dataclass
+class CheckReport:
+    path: Path
+    readable_file: bool
+    file_error: str
+    layout_error: str
+    ok: list[str]
+    failed: dict[str, str]  # run_id -> error
+    damaged: dict[str, str]  # run_id -> what could not be read
+    journal: list[str]  # runs finished but not yet committed
+
+    @property
+    def intact(self) -> bool:
+        return self.readable_file and not self.layout_error and not self.damaged
+
+
+def _check_group(g) -> None:
+    """Read every dataset and attribute of a run group; raises if anything is unreadable."""
+    attrs = {k: _attr(v) for k, v in g.attrs.items()}
+    for key in ("scene", "status", "model"):
+        if key not in attrs:
+            raise KeyError(f"attribute {key!r} missing")
+    json.loads(attrs["scene"])
+    for k in g:
+        np.asarray(g[k][()])
+
+
+def check_store(path: str | Path) -> CheckReport:
+    """Open a store defensively, and say which runs can be read in full."""
+    import h5py
+
+    p = Path(path)
+    rep = CheckReport(p, False, "", "", [], {}, {}, [])
+    if not p.exists() and not journal_dir(p).is_dir():
+        raise StoreError(f"{p}: store not found")
+    if p.exists():
+        try:
+            f = h5py.File(p, "r")
+        except (OSError, ValueError) as exc:
+            rep.file_error = str(exc).split("(")[0].strip() or type(exc).__name__
+        else:
+            rep.readable_file = True
+            with f:
+                try:
+                    _check_layout(p, f)
+                except StoreError as exc:
+                    rep.layout_error = str(exc)
+                runs = f.get("runs") if not rep.layout_error else None
+                for rid in sorted(runs) if runs is not None else []:
+                    if rid.startswith(PARTIAL):
+                        continue
+                    try:
+                        g = runs[rid]
+                        _check_group(g)
+                        status = _attr(g.attrs["status"])
+                    except Exception as exc:  # noqa: BLE001 - any damage is reported, not raised
+                        rep.damaged[rid] = f"{type(exc).__name__}: {exc}".split("\n")[0]
+                        continue
+                    if status == "ok":
+                        rep.ok.append(rid)
+                    else:
+                        rep.failed[rid] = _attr(g.attrs.get("error", ""))
+    for rid, jp in _journal_files(p).items():
+        try:
+            with h5py.File(jp, "r") as j:
+                _check_group(j["run"])
+                status = _attr(j["run"].attrs["status"])
+                error = _attr(j["run"].attrs.get("error", ""))
+        except Exception as exc:  # noqa: BLE001
+            rep.damaged[rid] = f"journal: {type(exc).__name__}: {exc}".split("\n")[0]
+            continue
+        rep.journal.append(rid)
+        rep.damaged.pop(rid, None)
+        rep.failed.pop(rid, None)
+        if rid in rep.ok:
+            rep.ok.remove(rid)
+        (rep.ok.append(rid) if status == "ok" else rep.failed.__setitem__(rid, error))
+    rep.ok.sort()
+    return rep
+
+
+def salvage(path: str | Path, new: str | Path) -> int:
+    """Copy every fully readable run of ``path`` (and its journal) into a new store ``new``."""
+    import h5py
+
+    src, dst = Path(path), Path(new)
+    if dst.exists():
+        raise StoreError(f"{dst}: already exists; salvage writes a new store only")
+    if dst.resolve() == src.resolve():
+        raise StoreError(f"{dst}: salvage needs a new file, not the damaged store itself")
+    rep = check_store(src)
+    keep = set(rep.ok) | set(rep.failed)
+    journal = _journal_files(src)
+    tmp = dst.with_name(f".{dst.name}.salvage-{os.getpid()}")
+    n = 0
+    try:
+        with h5py.File(tmp, "w") as out:
+            _init_root(out)
+            out.attrs["salvaged_from"] = str(src)
+            runs = out.create_group("runs")
+            if rep.readable_file and not rep.layout_error:
+                with h5py.File(src, "r") as f:
+                    for rid in sorted(keep - set(journal)):
+                        out.copy(f["runs"][rid], runs, name=rid)
+                        n += 1
+            for rid in sorted(keep & set(journal)):
+                with h5py.File(journal[rid], "r") as j:
+                    out.copy(j["run"], runs, name=rid)
+                    n += 1
+            _rebuild_summary(out)
+        _fsync(tmp)
+        os.replace(tmp, dst)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return n

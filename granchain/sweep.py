@@ -1,7 +1,8 @@
 """Sweeps: config -> run matrix -> executor -> store (the driver is the only writer).
 
 ``execute`` is what a worker runs for one scene: it never raises, it returns a RunResult
-with status "failed" and the error instead, so one bad scene cannot stop a sweep.
+with status "failed" and the error instead, so one bad scene cannot stop a sweep. A scene
+whose worker dies or goes past ``solver.max_wall_time`` comes back as failed too (``lost``).
 """
 
 from __future__ import annotations
@@ -14,9 +15,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from granchain import analysis
-from granchain.config import SweepConfig
+from granchain.config import ConfigError, SweepConfig
 from granchain.executors import Executor, SerialExecutor
 from granchain.models import RunResult, SimulationError, select_level, simulate
+from granchain.models.base import transit_time_estimate
 from granchain.scene import Scene, bead_sensor_hertz, impact_energy
 from granchain.store import StoreWriter
 
@@ -32,6 +34,11 @@ def execute(scene: Scene) -> RunResult:
             arrival_fraction=scene.analysis.arrival_fraction,
             a_wall=bead_sensor_hertz(scene), impact_energy=impact_energy(scene),
         )
+        limit = scene.solver.max_wall_time
+        elapsed = time.perf_counter() - start
+        if limit is not None and elapsed > limit:
+            # Serial and dask cannot stop a running kernel: the overrun is reported after it.
+            result = _failed(scene, wall_time_error(limit, f"took {elapsed:.3g} s"))
     except SimulationError as exc:
         result = _failed(scene, str(exc))
     except Exception as exc:  # noqa: BLE001 - isolate the sweep from any one scene
@@ -45,6 +52,42 @@ def execute(scene: Scene) -> RunResult:
 def _failed(scene: Scene, error: str) -> RunResult:
     return RunResult(run_id=scene.run_id, model=select_level(scene), status="failed",
                      error=error)
+
+
+def wall_time_error(limit: float, what: str) -> str:
+    return f"exceeded solver.max_wall_time = {limit:g} s ({what})"
+
+
+def wall_time_limit(scene: Scene) -> float | None:
+    return scene.solver.max_wall_time
+
+
+def lost_result(scene: Scene, why: str) -> RunResult:
+    """The failed result of a scene whose worker died or was stopped by the executor."""
+    if why.startswith("exceeded the wall-time limit"):
+        result = _failed(scene, wall_time_error(scene.solver.max_wall_time,
+                                                "its worker was stopped"))
+        result.wall_time = scene.solver.max_wall_time
+        return result
+    return _failed(scene, why)
+
+
+def validate(config: SweepConfig) -> None:
+    """Checks that need the model layer (config.py sits below it): t_end vs the transit."""
+    for i, scene in enumerate(config.scenes):
+        t_end = scene.solver.t_end
+        if t_end is None:
+            continue
+        try:
+            transit = transit_time_estimate(scene)
+        except (ArithmeticError, ValueError):
+            continue  # no estimate for this scene: nothing to compare against
+        if t_end < transit:
+            raise ConfigError(
+                f"{config.source}: solver.t_end: expected a time longer than the wave's "
+                f"transit of the chain ({transit * 1e3:.3g} ms for scene {i}: offset "
+                f"{scene.offset * 1e3:g} mm, striker {scene.striker.mass * 1e3:g} g), "
+                f"got {t_end * 1e3:g} ms")
 
 
 def match_key(scene: Scene) -> str:
@@ -85,21 +128,32 @@ def plan(config: SweepConfig, store_statuses: dict[str, str], retry_failed: bool
 
 def run_sweep(
     config: SweepConfig,
-    store_path: str | Path,
+    store: str | Path | StoreWriter,
     executor: Executor | None = None,
     retry_failed: bool = False,
     on_result: Callable[[Scene, RunResult, int, int], None] | None = None,
+    on_plan: Callable[[int, int], None] | None = None,
 ) -> SweepOutcome:
-    """Run what the store is missing; write each result as it arrives."""
+    """Run what the store is missing; journal each result as it arrives.
+
+    ``store`` is a path, or a StoreWriter already entered (the CLI opens it first so that a
+    locked or foreign store is refused before any worker starts).
+    """
+    validate(config)
     executor = executor or SerialExecutor()
+    if not isinstance(store, StoreWriter):
+        with StoreWriter(store) as writer:
+            return run_sweep(config, writer, executor, retry_failed, on_result, on_plan)
     config_json = json.dumps(config.raw, sort_keys=True, default=str)
-    with StoreWriter(store_path) as store:
-        todo = plan(config, store.statuses(), retry_failed)
-        unique = len({s.run_id for s in config.scenes})
-        outcome = SweepOutcome(total=unique, skipped=unique - len(todo))
-        for i, (scene, result) in enumerate(executor.map_unordered(execute, todo), start=1):
-            store.write(result, scene.to_json(), config_json, scene_meta(scene))
-            outcome.done.append(result)
-            if on_result is not None:
-                on_result(scene, result, i, len(todo))
+    todo = plan(config, store.statuses(), retry_failed)
+    unique = len({s.run_id for s in config.scenes})
+    outcome = SweepOutcome(total=unique, skipped=unique - len(todo))
+    if on_plan is not None:
+        on_plan(len(todo), outcome.skipped)
+    results = executor.map_unordered(execute, todo, limit=wall_time_limit, lost=lost_result)
+    for i, (scene, result) in enumerate(results, start=1):
+        store.write(result, scene.to_json(), config_json, scene_meta(scene))
+        outcome.done.append(result)  # reported only once it is durable in the journal
+        if on_result is not None:
+            on_result(scene, result, i, len(todo))
     return outcome

@@ -11,6 +11,12 @@ class Progress:
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self._bar = None
 
+    def start(self, todo: int, skipped: int) -> None:
+        """The plan: how many runs will execute, how many the store already holds."""
+        if skipped:
+            print(f"resuming: {skipped} run(s) already stored, {todo} to run",
+                  file=self.stream, flush=True)
+
     def update(self, scene, result, done: int, total: int) -> None:
         label = (f"offset {scene.offset * 1e3:.1f} mm, M {scene.striker.mass * 1e3:.1f} g: "
                  f"{result.status}")

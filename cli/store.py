@@ -1,0 +1,46 @@
+"""granchain store check STORE [--salvage NEW]: what in a store is readable; save it."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+from granchain_cli.options import store_argument
+
+
+@click.group("store")
+def command() -> None:
+    """Inspect and repair result stores."""
+
+
+@command.command("check")
+@store_argument
+@click.option("--salvage", "new", type=click.Path(dir_okay=False, path_type=str), default=None,
+              metavar="NEW", help="Copy every intact run into the new store NEW.")
+@click.option("--errors/--no-errors", default=True, show_default=True,
+              help="List the error of each failed run.")
+def check(store, new, errors) -> None:
+    """Report the runs of STORE that read in full (exit 1 if anything is damaged)."""
+    from granchain.store import check_store, salvage
+
+    rep = check_store(store)
+    if not rep.readable_file:
+        what = rep.file_error or "no store file (only a journal)"
+        click.echo(f"{store}: the HDF5 file cannot be opened: {what}")
+    elif rep.layout_error:
+        click.echo(rep.layout_error)
+    n_runs = len(rep.ok) + len(rep.failed)
+    click.echo(f"{store}: {n_runs} readable run(s): {len(rep.ok)} ok, {len(rep.failed)} failed; "
+               f"{len(rep.damaged)} damaged; {len(rep.journal)} not yet committed (journal)")
+    if errors:
+        for rid, err in sorted(rep.failed.items()):
+            click.echo(f"  failed  {rid}  {err}")
+    for rid, err in sorted(rep.damaged.items()):
+        click.echo(f"  damaged {rid}  {err}")
+    if new is not None:
+        n = salvage(store, new)
+        click.echo(f"{new}: {n} intact run(s) salvaged")
+    elif not rep.intact:
+        click.echo(f"save the intact runs with: granchain store check {store} --salvage NEW.h5")
+    if not rep.intact:
+        sys.exit(1)
