@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import click
+
 from granchain_cli.options import set_option, wait_option, workers_option
 
 
