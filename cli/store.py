@@ -6,10 +6,10 @@ import sys
 
 import click
 
-from granchain_cli.options import store_argument
+from granchain_cli.options import OneLineGroup, store_argument
 
 
-@click.group("store")
+@click.group("store", cls=OneLineGroup)
 def command() -> None:
     """Inspect and repair result stores."""
 

@@ -8,7 +8,13 @@ from pathlib import Path
 
 import click
 
-from granchain_cli.options import set_option, wait_option, workers_option
+from granchain_cli.options import (
+    OneLineCommand,
+    UsageLine,
+    set_option,
+    wait_option,
+    workers_option,
+)
 
 
 class Stopped(BaseException):
@@ -19,7 +25,7 @@ def _on_sigterm(signum, frame) -> None:
     raise Stopped()
 
 
-@click.command("sweep")
+@click.command("sweep", cls=OneLineCommand)
 @click.argument("config", type=click.Path(path_type=str))
 @click.option("-o", "--output", "store", type=click.Path(dir_okay=False), default=None,
               help="HDF5 store (default: results/<name>.h5).")
@@ -51,7 +57,7 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
     from granchain.tools.progress import Progress
 
     if scheduler and executor != "dask":
-        raise click.UsageError("--scheduler is only used with --executor dask")
+        raise UsageLine("granchain sweep: --scheduler is only used with --executor dask")
     cfg = load_config(config, overrides)
     validate(cfg)
     store = store or str(Path("results") / f"{cfg.name}.h5")

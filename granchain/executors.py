@@ -231,7 +231,7 @@ class DaskExecutor:
     name = "dask"
 
     def __init__(self, address: str | None = None, workers: int | None = None,
-                 connect_timeout: float = 30.0):
+                 connect_timeout: float = 20.0):
         try:
             from distributed import Client, LocalCluster
         except ImportError:
@@ -246,7 +246,7 @@ class DaskExecutor:
                                              threads_per_worker=1, processes=True,
                                              dashboard_address=None)
                 self._client = Client(self._cluster)
-        except OSError as exc:
+        except (OSError, ValueError) as exc:  # unreachable, or a malformed address
             where = address or "a local cluster"
             raise GranchainError(f"--scheduler: cannot reach the dask scheduler at {where} "
                                  f"({str(exc).splitlines()[0]})") from None

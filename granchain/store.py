@@ -372,15 +372,16 @@ class StoreWriter:
                     self._statuses = {rid: _attr(f["runs"][rid].attrs.get("status", ""))
                                       for rid in _complete_runs(f)}
             self._clean_journal()
-            self.commit(force=True)  # a journal left by a killed sweep, or a new store
+            self.commit(force=True, create=False)  # a journal left by a killed sweep
         except BaseException:
             self._unlock()
             raise
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, *exc) -> None:
         try:
-            self.commit(force=True)
+            # A sweep that failed before its first run leaves no new, empty store behind.
+            self.commit(force=True, create=exc_type is None)
         finally:
             self._unlock()
 
@@ -431,14 +432,17 @@ class StoreWriter:
 
     # --- commit -------------------------------------------------------------------------
 
-    def commit(self, force: bool = False) -> int:
-        """Move journal runs into the store file by copy-and-rename; returns how many."""
+    def commit(self, force: bool = False, create: bool = True) -> int:
+        """Move journal runs into the store file by copy-and-rename; returns how many.
+
+        ``create``: with nothing to commit, create a new store file when there is none.
+        """
         now = time.monotonic()
         if not force and now - self._last_commit < max(self.commit_interval,
                                                        10 * self._commit_cost):
             return 0
         files = _journal_files(self.path)
-        if not files and self.path.exists():
+        if not files and (self.path.exists() or not create):
             return 0
         import h5py
 
