@@ -1,9 +1,31 @@
 """Derived quantities (MODEL.md section 6): pure functions of a run's arrays.
 
-Every derived number in the store, the summary and the report comes from here.
-Integrals over the analysis window use the trapezoid rule on the sampled signal, with
-the window's edges linearly interpolated, so they converge at second order in the
-sample interval and do not depend on where samples happen to fall.
+Every derived number in the store, the summary and the report comes from here; nothing
+else computes a peak, an arrival, a window, an integral or a ratio.
+
+Definitions (SI units; F is the sensor force, the normal force between the last bead and
+the sensor face, *including* the static preload of the settled chain's weight):
+
+* peak force: max F over the run.
+* arrival: the first time F rises through ``arrival_fraction`` x peak (config
+  ``analysis.arrival_fraction``, default 0.05), linearly interpolated between samples.
+* analysis window [t_i, t_f]: ``analysis.window`` long (default 1.2 ms), placed so the
+  arrival sits ``analysis.arrival_at`` (default 0.45 ms) after t_i, as the paper aligns its
+  signals; it leaves out the reflection from the striker.
+* momentum transferred: integral of F dt over the window (N s).
+* transmitted energy: Psi-bar = (2/5) A_w^(-2/3) (1 / (t_f - t_i)) integral of F^(5/3) dt over
+  the window (J), A_w the Hertz coefficient of the last-bead / sensor contact. This is the
+  Hertz energy stored in the wall contact, averaged over the window; for samples at rate f_s
+  it is MODEL.md's (2 / (5 f_s (t_f - t_i))) A_w^(-2/3) sum F^(5/3).
+* energy ratio: Psi-bar(Delta, M) / Psi-bar(0, M), curved over the straight run that equals
+  it in every other scene parameter (the store's ``match_key``).
+* maximum guide deflection: max |delta(t)| over the run.
+
+Integrals over the window use the trapezoid rule on the sampled signal, with the window's
+edges linearly interpolated, so they converge at second order in the sample interval and
+do not depend on where samples happen to fall. Before t = 0 (the striker's first touch) the
+chain is at rest, so where a window starts before the first sample the signal is taken as
+its first sample (the static preload) there.
 """
 
 from __future__ import annotations
@@ -15,104 +37,150 @@ import numpy as np
 
 NAN = float("nan")
 
+# Defaults of the config's ``analysis`` section (granchain.config.SCHEMA holds the same).
+DEFAULT_ARRIVAL_FRACTION = 0.05
+DEFAULT_WINDOW = 1.2e-3  # s
+DEFAULT_ARRIVAL_AT = 0.45e-3  # s
+
 
 def peak_force(force: np.ndarray) -> float:
+    """Largest sensor force of the run (N); NaN for an empty signal."""
     return float(np.max(force)) if force.size else NAN
 
 
-def arrival_time(t: np.ndarray, force: np.ndarray, fraction: float) -> float:
-    """First time the force reaches ``fraction`` of its peak (linear interpolation)."""
+def arrival_time(t: np.ndarray, force: np.ndarray, fraction: float = DEFAULT_ARRIVAL_FRACTION
+                 ) -> float:
+    """First time the force rises through ``fraction`` of its peak (s), interpolated.
+
+    The crossing is upward: a signal that already starts at or above the level (a preload
+    larger than fraction x peak) arrives at its first upward crossing after it has dropped
+    below the level, or at t[0] when it never does. NaN when the peak is not positive.
+    """
     peak = peak_force(force)
     if not peak > 0:
         return NAN
     level = fraction * peak
-    i = int(np.argmax(force >= level))
-    if i == 0:
+    above = force >= level
+    rising = np.flatnonzero(above[1:] & ~above[:-1]) + 1
+    if rising.size == 0:
         return float(t[0])
+    i = int(rising[0])
     f0, f1 = force[i - 1], force[i]
     return float(t[i - 1] + (level - f0) / (f1 - f0) * (t[i] - t[i - 1]))
 
 
-def analysis_window(arrival: float, window: float, arrival_at: float) -> tuple[float, float]:
-    """(t_i, t_f): ``window`` long, with the arrival ``arrival_at`` after its start."""
+def analysis_window(arrival: float, window: float = DEFAULT_WINDOW,
+                    arrival_at: float = DEFAULT_ARRIVAL_AT) -> tuple[float, float]:
+    """(t_i, t_f) in s: ``window`` long, with the arrival ``arrival_at`` after its start."""
     start = arrival - arrival_at
     return start, start + window
 
 
 def window_integral(t: np.ndarray, y: np.ndarray, t_i: float, t_f: float) -> float:
-    """Integral of y dt over [t_i, t_f] (trapezoid, edges interpolated); NaN if not covered."""
-    if not (math.isfinite(t_i) and math.isfinite(t_f)) or t_f > t[-1] * (1 + 1e-12):
+    """Integral of y dt over [t_i, t_f] (trapezoid, edges interpolated).
+
+    NaN when the window is not finite or ends after the last sample (the run is too short
+    for it). Before t[0] the signal is held at y[0] (the system is at rest before t = 0).
+    """
+    if t.size < 2 or not (math.isfinite(t_i) and math.isfinite(t_f)):
         return NAN
-    t_i = max(t_i, float(t[0]))  # y = 0 before the impact for forces at the sensor
+    if t_f > t[-1] * (1 + 1e-12):
+        return NAN
+    before = 0.0
+    if t_i < t[0]:
+        before = float(y[0]) * (min(t_f, float(t[0])) - t_i)
+        t_i = float(t[0])
+    if t_f <= t_i:
+        return before
     inside = (t > t_i) & (t < t_f)
     ts = np.concatenate(([t_i], t[inside], [t_f]))
     ys = np.concatenate(([np.interp(t_i, t, y)], y[inside], [np.interp(t_f, t, y)]))
-    return float(np.trapezoid(ys, ts))
+    return before + float(np.trapezoid(ys, ts))
 
 
 def impulse(t: np.ndarray, force: np.ndarray, t_i: float, t_f: float) -> float:
-    """Momentum transferred: integral of F dt over the window (N s)."""
+    """Momentum transferred to the sensor: integral of F dt over the window (N s)."""
     return window_integral(t, force, t_i, t_f)
 
 
 def transmitted_energy(
     t: np.ndarray, force: np.ndarray, t_i: float, t_f: float, a_wall: float
 ) -> float:
-    """Psi-bar = (2/5) A_w^(-2/3) <F^(5/3)> over the window (J): the Hertz energy of the wall
-    contact, averaged over the window (MODEL.md section 6)."""
+    """Psi-bar = (2/5) A_w^(-2/3) <F^(5/3)> over the window (J).
+
+    The Hertz energy of the wall contact (overlap (F/A_w)^(2/3)), averaged over the window
+    (MODEL.md section 6). Negative samples (none for a contact force) count as 0.
+    """
     mean = window_integral(t, np.maximum(force, 0.0) ** (5.0 / 3.0), t_i, t_f) / (t_f - t_i)
     return 0.4 * a_wall ** (-2.0 / 3.0) * mean
 
 
 def max_abs(y: np.ndarray) -> float:
+    """max |y| (for the guide deflection: the maximum deflection of the run); NaN if empty."""
     return float(np.max(np.abs(y))) if y.size else NAN
+
+
+def max_deflection(deflection: np.ndarray) -> float:
+    """Maximum |delta| of the guide's mid-height lateral deflection over the run (m)."""
+    return max_abs(deflection)
 
 
 def derive(
     histories: dict[str, np.ndarray],
     *,
-    window: float,
-    arrival_at: float,
-    arrival_fraction: float,
+    window: float = DEFAULT_WINDOW,
+    arrival_at: float = DEFAULT_ARRIVAL_AT,
+    arrival_fraction: float = DEFAULT_ARRIVAL_FRACTION,
     a_wall: float,
     impact_energy: float,
 ) -> dict[str, float]:
-    """All per-run derived quantities, in SI, keyed as stored in the run's attributes."""
+    """All per-run derived quantities, in SI, keyed as stored in the run's attributes.
+
+    ``histories`` needs ``t`` and ``sensor_force``; ``guide_deflection`` (on any time base)
+    and ``energy_error`` are used when present, else their values are NaN.
+    ``energy_error_rel`` is max |energy balance error| / impact energy.
+    """
     t, f = histories["t"], histories["sensor_force"]
     arrival = arrival_time(t, f, arrival_fraction)
     t_i, t_f = analysis_window(arrival, window, arrival_at)
-    out = {
+    deflection = histories.get("guide_deflection")
+    error = histories.get("energy_error")
+    return {
         "peak_force_N": peak_force(f),
         "arrival_s": arrival,
         "window_start_s": t_i,
         "window_end_s": t_f,
         "impulse_Ns": impulse(t, f, t_i, t_f),
         "energy_J": transmitted_energy(t, f, t_i, t_f, a_wall),
-        "max_deflection_m": max_abs(histories["guide_deflection"])
-        if "guide_deflection" in histories else NAN,
-        "energy_error_rel": max_abs(histories["energy_error"]) / impact_energy
-        if "energy_error" in histories else NAN,
+        "max_deflection_m": max_deflection(deflection) if deflection is not None else NAN,
+        "energy_error_rel": max_abs(error) / impact_energy if error is not None else NAN,
     }
-    return out
 
 
 def energy_ratios(summary, match_on: list[str]) -> np.ndarray:
     """Psi-bar(Delta, M) / Psi-bar(0, M) for each row of ``summary`` (a DataFrame).
 
-    Rows are matched to the straight run (offset 0) with equal values in every column of
-    ``match_on`` (striker mass and every other scene parameter). Where the straight run is
-    absent or failed the ratio is NaN, with a warning naming how many.
+    ``summary`` needs columns status, offset_m, energy_J and those of ``match_on``. Each row
+    is matched to the straight run (offset 0, status ok) with equal values in every column
+    of ``match_on``: in the store that is ``match_key``, the run id of the scene with its
+    offset set to 0, so striker mass and every other scene parameter must agree. Straight
+    runs get 1. Where the straight run is absent or failed the ratio is NaN, with one
+    warning naming how many runs had no match.
     """
     import pandas as pd
 
+    if len(summary) == 0:
+        return np.zeros(0)
     ok = summary[(summary["status"] == "ok") & (summary["offset_m"] == 0.0)]
     straight = ok.drop_duplicates(match_on).set_index(match_on)["energy_J"]
-    keys = pd.MultiIndex.from_frame(summary[match_on]) if len(match_on) > 1 else summary[
-        match_on[0]]
+    if len(match_on) > 1:
+        keys = pd.MultiIndex.from_frame(summary[match_on])
+    else:
+        keys = pd.Index(summary[match_on[0]])
     ref = straight.reindex(keys).to_numpy(dtype=float)
     ratio = summary["energy_J"].to_numpy(dtype=float) / ref
     missing = int(np.sum(np.isnan(ref) & (summary["status"] == "ok").to_numpy()))
     if missing:
-        warnings.warn(f"energy_ratio: no straight run (offset 0) to match for {missing} run(s)",
-                      stacklevel=2)
+        warnings.warn(f"energy_ratio: no straight run (offset 0) to match for {missing} "
+                      "run(s); their ratio is NaN", stacklevel=2)
     return ratio
