@@ -28,9 +28,9 @@ def cli() -> None:
 
 
 def _register() -> None:
-    from granchain_cli import converge, report, show, store, sweep
+    from granchain_cli import converge, export, report, show, store, sweep
 
-    for module in (sweep, report, show, store, converge):
+    for module in (sweep, report, show, store, converge, export):
         cli.add_command(module.command)
 
 

@@ -1,10 +1,12 @@
-"""granchain report STORE: summary.csv and figures."""
+"""granchain report STORE: summary.csv, PNG figures and report.md."""
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import click
+
 from granchain_cli.options import store_argument
 
 
@@ -13,10 +15,18 @@ from granchain_cli.options import store_argument
 @click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False), default=None,
               help="Report folder (default: reports/<store name>/).")
 def command(store, out_dir) -> None:
-    """Write summary.csv and PNG figures for the runs in STORE."""
+    """Write summary.csv, PNG figures and report.md for the runs in STORE.
+
+    Works on a partial store (a sweep still running or stopped): report.md lists the
+    planned runs that are missing and the failed runs with their errors.
+    """
     from granchain.report import write_report
 
     out_dir = out_dir or str(Path("reports") / Path(store).stem)
-    written = write_report(store, out_dir)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        written = write_report(store, out_dir)
+    for w in caught:
+        click.echo(f"warning: {w.message}", err=True)
     for name, path in written.items():
         click.echo(f"{name}: {path}")

@@ -3,33 +3,63 @@
 from __future__ import annotations
 
 import json
+import math
+import warnings
 
 import click
+
 from granchain_cli.options import store_argument
+
+# Derived values of a run, in the order shown, with their display scale and unit.
+DERIVED = (("peak_force_N", 1.0, "N"), ("arrival_s", 1e3, "ms"), ("window_start_s", 1e3, "ms"),
+           ("window_end_s", 1e3, "ms"), ("impulse_Ns", 1.0, "N s"), ("energy_J", 1.0, "J"),
+           ("max_deflection_m", 1e3, "mm"), ("energy_error_rel", 1.0, "of the impact energy"))
+HEAD = ("status", "error", "model", "offset_m", "striker_mass_kg", "match_key")
 
 
 @click.command("show")
 @store_argument
 @click.argument("run_id", required=False)
 def command(store, run_id) -> None:
-    """Print the store's summary, or one run's parameters and derived values."""
-    import pandas as pd
-
-    from granchain.report import summary_table
+    """Print the store's summary and what is missing or failed, or one run in full."""
+    from granchain.report import completeness, format_summary, run_attributes, summary_table
     from granchain.store import Store
 
     s = Store(store)
     if run_id is None:
-        table = summary_table(s)
-        with pd.option_context("display.max_rows", None, "display.width", 200):
-            click.echo(table.drop(columns=["dt_s", "n_steps"]).to_string(index=False))
+        attrs = run_attributes(s)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the missing ratios are listed below instead
+            table = summary_table(s, attrs)
+        click.echo(format_summary(table) if len(table) else "(no runs stored)")
+        click.echo("")
+        for line in completeness(table, attrs).lines():
+            click.echo(line)
+        for w in table.attrs.get("warnings", []):
+            click.echo(f"warning: {w}")
         return
     run = s.run(run_id)
     attrs = dict(run.attrs)
-    scene = json.loads(attrs.pop("scene"))
+    scene = json.loads(attrs.pop("scene", "{}") or "{}")
     attrs.pop("config", None)
+    click.echo(f"run {run_id}")
+    for key in HEAD:
+        if key in attrs and (key != "error" or attrs[key]):
+            click.echo(f"  {key}: {attrs.pop(key)}")
+    click.echo("derived:")
+    for key, scale, unit in DERIVED:
+        v = attrs.pop(key, math.nan)
+        text = "-" if not math.isfinite(float(v)) else f"{float(v) * scale:.6g}"
+        click.echo(f"  {key.rsplit('_', 1)[0] if scale != 1.0 else key}: {text} {unit}")
+    click.echo("run:")
     for key in sorted(attrs):
-        click.echo(f"{key}: {attrs[key]}")
+        click.echo(f"  {key}: {attrs[key]}")
     click.echo("scene: " + json.dumps(scene, indent=2, sort_keys=True))
-    click.echo("histories: " + ", ".join(f"{k} [{run.units[k]}] {run.arrays[k].shape}"
-                                         for k in sorted(run.arrays)))
+    if run.arrays:
+        click.echo("histories:")
+        for k in sorted(run.arrays):
+            base = run.time_bases.get(k)
+            click.echo(f"  {k} [{run.units.get(k, '')}] {run.arrays[k].shape}"
+                       + (f" on {base}" if base else ""))
+    else:
+        click.echo("histories: none stored")

@@ -1,23 +1,73 @@
-"""Reports from a store: summary.csv and figures (PNG). Works on partial stores."""
+"""Reports from a store: summary.csv, PNG figures and report.md. Works on partial stores.
+
+Every number comes from the store (the derived values analysis.derive stored with each run);
+nothing is recomputed here except the energy ratio, which needs two runs
+(analysis.energy_ratios). docs/report.md describes each column and figure.
+
+A store may be partial (a sweep still running, or stopped) or hold failed runs: the report
+expands the run matrix of every config stored with the runs (the ``config`` attribute is
+the raw YAML mapping as JSON) and lists what is planned but not stored, and which runs
+failed with their errors. Figures that cannot be drawn are skipped with the reason.
+"""
 
 from __future__ import annotations
 
+import json
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from granchain import analysis
+from granchain import __version__, analysis
 from granchain.store import Store
 
 # The contract columns of summary.csv, in order; extra columns follow.
 SUMMARY_COLUMNS = ("run_id", "offset_mm", "striker_mass_g", "model", "status", "peak_force_N",
                    "arrival_ms", "impulse_Ns", "energy_J", "energy_ratio", "max_deflection_mm")
+EXTRA_COLUMNS = ("window_start_ms", "window_end_ms", "energy_error_rel", "dt_s", "n_steps",
+                 "wall_time_s", "match_key", "error")
+TEXT_COLUMNS = ("run_id", "model", "status", "match_key", "error")
+
+# Time bases: histories without a ``time_base`` attribute are on "t".
+DEFAULT_BASE = "t"
 
 
-def summary_table(store: Store) -> pd.DataFrame:
-    """One row per run in report units, sorted by offset then striker mass."""
+def run_attributes(store: Store) -> dict[str, dict]:
+    """Attributes of every complete run (committed or journalled), without the arrays.
+
+    Read-only. Uses the store's own file access (private helpers of granchain.store: a
+    candidate for a public Store method); falls back to reading whole runs if those change.
+    """
+    try:
+        from granchain.store import _attr, _complete_runs
+
+        with store._h5() as f:
+            out = {rid: {k: _attr(v) for k, v in f["runs"][rid].attrs.items()}
+                   for rid in _complete_runs(f)}
+        out.update(store._journal_attrs())
+        return out
+    except (ImportError, AttributeError):
+        return {rid: store.run(rid).attrs for rid in store.run_ids()}
+
+
+def summary_table(store: Store, attrs: dict[str, dict] | None = None) -> pd.DataFrame:
+    """One row per run in report units, sorted by offset then striker mass.
+
+    Columns: SUMMARY_COLUMNS (the contract, in order), then EXTRA_COLUMNS.
+    """
     raw = store.summary
+    attrs = run_attributes(store) if attrs is None else attrs
+
+    def per_run(key: str, default):
+        return [attrs.get(rid, {}).get(key, default) for rid in raw["run_id"]]
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ratio = analysis.energy_ratios(raw, ["match_key"])
     out = pd.DataFrame({
         "run_id": raw["run_id"],
         "offset_mm": raw["offset_m"] * 1e3,
@@ -28,36 +78,387 @@ def summary_table(store: Store) -> pd.DataFrame:
         "arrival_ms": raw["arrival_s"] * 1e3,
         "impulse_Ns": raw["impulse_Ns"],
         "energy_J": raw["energy_J"],
-        "energy_ratio": analysis.energy_ratios(raw, ["match_key"]) if len(raw) else [],
+        "energy_ratio": ratio,
         "max_deflection_mm": raw["max_deflection_m"] * 1e3,
+        "window_start_ms": np.asarray(per_run("window_start_s", math.nan), dtype=float) * 1e3,
+        "window_end_ms": np.asarray(per_run("window_end_s", math.nan), dtype=float) * 1e3,
         "energy_error_rel": raw["energy_error_rel"],
         "dt_s": raw["dt_s"],
         "n_steps": raw["n_steps"],
         "wall_time_s": raw["wall_time_s"],
-    })
-    return out.sort_values(["offset_mm", "striker_mass_g"], kind="stable").reset_index(drop=True)
-
-
-def write_report(store_path: str | Path, out_dir: str | Path) -> dict[str, Path]:
-    """Write summary.csv and the figures into ``out_dir``; returns what was written."""
-    store = Store(store_path)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    table = summary_table(store)
-    written = {"summary": out / "summary.csv"}
-    table.to_csv(written["summary"], index=False)
-    from granchain.tools import figures
-
-    written.update(figures.write_all(store, table, out))
-    return written
+        "match_key": raw["match_key"],
+        "error": per_run("error", ""),
+    }, columns=[*SUMMARY_COLUMNS, *EXTRA_COLUMNS])
+    for col in out.columns:  # an empty store gives object columns: make numbers numbers
+        if col not in TEXT_COLUMNS:
+            out[col] = pd.to_numeric(out[col], errors="coerce").astype(
+                "int64" if col == "n_steps" else "float64")
+    out = out.sort_values(["offset_mm", "striker_mass_g"], kind="stable").reset_index(drop=True)
+    # Kept with the table so the report can print them; re-raised for library callers.
+    out.attrs["warnings"] = [str(w.message) for w in caught]
+    for message in out.attrs["warnings"]:
+        warnings.warn(message, stacklevel=2)
+    return out
 
 
 def ok_rows(table: pd.DataFrame) -> pd.DataFrame:
     return table[table["status"] == "ok"]
 
 
+# --- completeness: what the stored configs planned against what the store holds -----------
+
+
+@dataclass
+class Completeness:
+    """The run matrix of the stored configs against the runs in the store."""
+
+    config_names: list[str]
+    planned: int | None  # unique planned run ids; None when no config could be expanded
+    stored: int
+    ok: int
+    failed: pd.DataFrame  # run_id, offset_mm, striker_mass_g, error
+    missing: pd.DataFrame  # run_id, offset_mm, striker_mass_g: planned, not stored
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def is_complete(self) -> bool:
+        return self.planned is not None and self.missing.empty and self.failed.empty
+
+    def lines(self) -> list[str]:
+        """Plain-text account, one fact a line (report.md and ``granchain show``)."""
+        out = []
+        names = ", ".join(self.config_names) or "unknown"
+        if self.planned is None:
+            out.append(f"{self.stored} run(s) stored ({self.ok} ok, {len(self.failed)} failed); "
+                       "the planned matrix is unknown.")
+        else:
+            out.append(f"config {names}: {self.planned} run(s) planned, {self.stored} stored "
+                       f"({self.ok} ok, {len(self.failed)} failed), {len(self.missing)} missing.")
+        if not self.missing.empty:
+            for offset, rows in self.missing.groupby("offset_mm"):
+                masses = ", ".join(f"{m:g}" for m in sorted(rows["striker_mass_g"]))
+                out.append(f"missing at Δ = {offset:g} mm: M = {masses} g")
+        for row in self.failed.itertuples():
+            out.append(f"failed {row.run_id} (Δ = {row.offset_mm:g} mm, "
+                       f"M = {row.striker_mass_g:g} g): {_one_line(row.error)}")
+        out.extend(self.notes)
+        return out
+
+
+def _one_line(text: str, limit: int = 300) -> str:
+    text = " ".join(str(text).split()) or "(no error message stored)"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _point(offset_mm: float, mass_g: float) -> tuple[float, float]:
+    return round(float(offset_mm), 6), round(float(mass_g), 6)
+
+
+def completeness(table: pd.DataFrame, attrs: dict[str, dict]) -> Completeness:
+    from granchain.config import build_config
+
+    configs = sorted({a["config"] for a in attrs.values() if a.get("config")})
+    names, planned, notes = [], {}, []
+    for text in configs:
+        try:
+            raw = json.loads(text)
+            cfg = build_config(raw, "<stored config>")
+        except Exception as exc:  # noqa: BLE001 - an old or foreign config must not stop a report
+            notes.append(f"a stored config could not be expanded ({type(exc).__name__}: {exc})")
+            continue
+        names.append(cfg.name)
+        for scene in cfg.scenes:
+            planned[scene.run_id] = (scene.offset * 1e3, scene.striker.mass * 1e3)
+    stored = set(table["run_id"])
+    unmatched = [rid for rid in planned if rid not in stored]
+    extra = stored - set(planned)
+    # A store written by another granchain version may hash the same scenes differently:
+    # fall back to (offset, mass) for those, and say so.
+    by_point = {}
+    for rid in extra:
+        row = table[table["run_id"] == rid].iloc[0]
+        by_point.setdefault(_point(row["offset_mm"], row["striker_mass_g"]), rid)
+    matched_loosely = 0
+    missing_rows = []
+    for rid in unmatched:
+        off, m = planned[rid]
+        hit = by_point.pop(_point(off, m), None)
+        if hit is None:
+            missing_rows.append((rid, off, m))
+        else:
+            matched_loosely += 1
+            extra.discard(hit)
+    if matched_loosely:
+        notes.append(f"{matched_loosely} stored run(s) match the planned matrix by offset and "
+                     "mass only: their scene differs from what this granchain expands from the "
+                     "stored config (written by another version?)")
+    missing = pd.DataFrame(missing_rows, columns=["run_id", "offset_mm", "striker_mass_g"])
+    failed = table.loc[table["status"] != "ok", ["run_id", "offset_mm", "striker_mass_g",
+                                                  "error"]].reset_index(drop=True)
+    if planned and extra:
+        notes.append(f"{len(extra)} stored run(s) are not in any stored config's matrix")
+    return Completeness(
+        config_names=sorted(set(names)), planned=len(planned) if planned else None,
+        stored=len(table), ok=int((table["status"] == "ok").sum()), failed=failed,
+        missing=missing.sort_values(["offset_mm", "striker_mass_g"]).reset_index(drop=True),
+        notes=notes)
+
+
+# --- everything the figures need, loaded once ----------------------------------------------
+
+
+@dataclass
+class Curves:
+    """The histories of one run that the figures draw (SI)."""
+
+    t: np.ndarray
+    force: np.ndarray
+    t_guide: np.ndarray | None
+    deflection: np.ndarray | None
+
+
+@dataclass
+class ReportData:
+    store: Store
+    table: pd.DataFrame
+    attrs: dict[str, dict]
+    completeness: Completeness
+    offsets_mm: list[float]  # every offset planned or stored: fixes the colour of each
+    window_ms: float
+    arrival_at_ms: float
+    _curves: dict[str, Curves] = field(default_factory=dict, repr=False)
+
+    @property
+    def ok(self) -> pd.DataFrame:
+        return ok_rows(self.table)
+
+    def curves(self, run_id: str) -> Curves:
+        """Sensor force and guide deflection of one run (read once, then cached)."""
+        if run_id not in self._curves:
+            run = self.store.run(run_id)
+            arrays = run.arrays
+            t_guide = deflection = None
+            if "guide_deflection" in arrays:
+                base = run.time_bases.get("guide_deflection") or DEFAULT_BASE
+                t_guide, deflection = arrays[base], arrays["guide_deflection"]
+            self._curves[run_id] = Curves(arrays["t"], arrays["sensor_force"], t_guide,
+                                          deflection)
+        return self._curves[run_id]
+
+    def caption(self) -> str:
+        """One line naming the store, the config(s) and the code versions."""
+        versions = sorted({str(a.get("granchain_version", "?")) for a in self.attrs.values()})
+        names = ", ".join(self.completeness.config_names) or "unknown"
+        return (f"store {self.store.path.name} · config {names} · "
+                f"{self.completeness.ok}/{self.completeness.planned or self.completeness.stored}"
+                f" runs ok · runs by granchain {', '.join(versions) or '?'} · "
+                f"report by granchain {__version__}")
+
+
+def load(store_path: str | Path) -> ReportData:
+    store = Store(store_path)
+    attrs = run_attributes(store)
+    table = summary_table(store, attrs)
+    comp = completeness(table, attrs)
+    offsets = set(np.round(table["offset_mm"], 9))
+    offsets |= set(np.round(comp.missing["offset_mm"], 9))
+    window, arrival_at = analysis.DEFAULT_WINDOW, analysis.DEFAULT_ARRIVAL_AT
+    for a in attrs.values():  # the analysis settings of the runs (one sweep: all equal)
+        if a.get("scene"):
+            an = json.loads(a["scene"]).get("analysis", {})
+            window, arrival_at = an.get("window", window), an.get("arrival_at", arrival_at)
+            break
+    return ReportData(store, table, attrs, comp, sorted(float(o) for o in offsets),
+                      window * 1e3, arrival_at * 1e3)
+
+
+# --- writing --------------------------------------------------------------------------------
+
+
+def write_report(store_path: str | Path, out_dir: str | Path) -> dict[str, Path]:
+    """Write summary.csv, the figures and report.md into ``out_dir``; returns what was written.
+
+    Figures that cannot be drawn are left out (report.md says why).
+    """
+    data = load(store_path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = {"summary": out / "summary.csv"}
+    data.table.to_csv(written["summary"], index=False)
+    from granchain.tools import figures
+
+    drawn, skipped = figures.write_all(data, out)
+    written.update(drawn)
+    written["report"] = out / "report.md"
+    written["report"].write_text(render_markdown(data, drawn, skipped), encoding="utf-8")
+    return written
+
+
+# Markdown table of the summary: (column, header, format).
+MD_COLUMNS = (
+    ("offset_mm", "Δ (mm)", "{:.1f}"),
+    ("striker_mass_g", "M (g)", "{:g}"),
+    ("model", "model", "{}"),
+    ("status", "status", "{}"),
+    ("peak_force_N", "F_peak (N)", "{:.1f}"),
+    ("arrival_ms", "arrival (ms)", "{:.3f}"),
+    ("impulse_Ns", "∫F dt (mN s)", "{:.2f}"),
+    ("energy_J", "Ψ̄ (µJ)", "{:.2f}"),
+    ("energy_ratio", "Ψ̄/Ψ̄₀", "{:.3f}"),
+    ("max_deflection_mm", "max \\|δ\\| (mm)", "{:.4f}"),
+    ("energy_error_rel", "energy err.", "{:.1e}"),
+)
+MD_SCALE = {"impulse_Ns": 1e3, "energy_J": 1e6}
+
+
+def markdown_table(table: pd.DataFrame) -> str:
+    lines = ["| " + " | ".join(h for _, h, _ in MD_COLUMNS) + " |",
+             "|" + "|".join("---:" if f != "{}" else ":---" for _, _, f in MD_COLUMNS) + "|"]
+    for _, row in table.iterrows():
+        cells = []
+        for col, _, fmt in MD_COLUMNS:
+            v = row[col]
+            if isinstance(v, float):
+                v = v * MD_SCALE.get(col, 1.0)
+                cells.append("–" if not math.isfinite(v) else fmt.format(v))
+            else:
+                cells.append(fmt.format(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str, str]) -> str:
+    from granchain.tools.figures import FIGURES
+
+    comp = data.completeness
+    md = [f"# granchain report: {', '.join(comp.config_names) or data.store.path.stem}", "",
+          f"Store `{data.store.path}` · written {time.strftime('%Y-%m-%d %H:%M')} · "
+          f"{data.caption()}.", ""]
+    md += ["## Completeness", ""]
+    md += [f"- {line}" for line in comp.lines()]
+    if comp.is_complete:
+        md.append("- every planned run is stored and ok.")
+    md += [f"- warning: {w}" for w in data.table.attrs.get("warnings", [])]
+    md += ["", "## Figures", ""]
+    for name, title, caption in FIGURES:
+        md.append(f"### {title}")
+        md.append("")
+        if name in drawn:
+            md += [f"![{title}]({drawn[name].name})", "", caption]
+        else:
+            md.append(f"*Not drawn: {skipped.get(name, 'no data')}.*")
+        md.append("")
+    md += ["## Summary", "",
+           f"Window: {data.window_ms:g} ms with the arrival at {data.arrival_at_ms:g} ms; "
+           "Ψ̄/Ψ̄₀ is the energy ratio to the matching straight run. All columns, in SI-derived "
+           "units, are in [summary.csv](summary.csv) (docs/report.md explains each).", "",
+           markdown_table(data.table), ""]
+    return "\n".join(md)
+
+
 def history(store: Store, run_id: str, name: str) -> tuple[np.ndarray, np.ndarray]:
     """(time, values) of one stored history, on its own time base."""
     run = store.run(run_id)
-    base = run.time_bases.get(name) or "t"
+    base = run.time_bases.get(name) or DEFAULT_BASE
     return run.arrays[base], run.arrays[name]
+
+
+# --- terminal table (granchain show) --------------------------------------------------------
+
+# (column, header, scale, format) of the terminal summary.
+SHOW_COLUMNS = (
+    ("run_id", "run_id", None, "{}"),
+    ("offset_mm", "Δ mm", 1.0, "{:.1f}"),
+    ("striker_mass_g", "M g", 1.0, "{:g}"),
+    ("model", "model", None, "{}"),
+    ("status", "status", None, "{}"),
+    ("peak_force_N", "F_peak N", 1.0, "{:.1f}"),
+    ("arrival_ms", "arrival ms", 1.0, "{:.4f}"),
+    ("impulse_Ns", "∫F dt mN·s", 1e3, "{:.3f}"),
+    ("energy_J", "Ψ̄ µJ", 1e6, "{:.3f}"),
+    ("energy_ratio", "ratio", 1.0, "{:.3f}"),
+    ("max_deflection_mm", "max|δ| mm", 1.0, "{:.4g}"),
+    ("energy_error_rel", "E err", 1.0, "{:.1e}"),
+    ("wall_time_s", "wall s", 1.0, "{:.2f}"),
+)
+
+
+def format_summary(table: pd.DataFrame) -> str:
+    """The summary as an aligned plain-text table (NaN shown as '-')."""
+    header = [h for _, h, _, _ in SHOW_COLUMNS]
+    rows = []
+    for _, r in table.iterrows():
+        cells = []
+        for col, _, scale, fmt in SHOW_COLUMNS:
+            v = r[col]
+            if scale is not None:
+                v = float(v) * scale
+                cells.append("-" if not math.isfinite(v) else fmt.format(v))
+            else:
+                cells.append(fmt.format(v))
+        rows.append(cells)
+    widths = [max(len(h), *(len(c[i]) for c in rows)) if rows else len(h)
+              for i, h in enumerate(header)]
+    text = ["  ".join(h.rjust(w) if i > 0 else h.ljust(w)
+                      for i, (h, w) in enumerate(zip(header, widths, strict=True)))]
+    text += ["  ".join(c.rjust(w) if i > 0 else c.ljust(w)
+                       for i, (c, w) in enumerate(zip(cells, widths, strict=True)))
+             for cells in rows]
+    return "\n".join(text)
+
+
+# --- CSV export of one run's histories -----------------------------------------------------
+
+
+def export_csv(store_path: str | Path, run_id: str, path: str | Path) -> list[Path]:
+    """Write one run's time histories as CSV; returns the files written.
+
+    ``path`` gets the histories sampled on ``t`` (the fast base: sensor and striker force,
+    energies ...): a column ``t [s]``, then one column per history, headed ``name [unit]``;
+    a 2-D history (e.g. contact_forces, one column per contact) gives ``name[j] [unit]``.
+    A history on another time base (the guide's slower ``t_guide``) goes, with its base, to
+    a second file beside it, ``<stem>.<base>.csv``: no interpolation, so every exported value
+    is a stored sample. Values are written with 17 significant digits (exact round trip).
+    """
+    run = Store(store_path).run(run_id)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if DEFAULT_BASE not in run.arrays:
+        why = f" (status {run.status}: {_one_line(run.attrs.get('error', ''))})" \
+            if run.status != "ok" else ""
+        raise _export_error(store_path, run_id, "stores no time histories" + why)
+    time_sets = {DEFAULT_BASE} | {b for b in run.time_bases.values() if b}
+    bases: dict[str, list[str]] = {}
+    for name in run.arrays:
+        if name not in time_sets:
+            bases.setdefault(run.time_bases.get(name) or DEFAULT_BASE, []).append(name)
+    written = []
+    first = ("sensor_force", "striker_force")
+    for base in [DEFAULT_BASE, *sorted(b for b in bases if b != DEFAULT_BASE)]:
+        if base not in run.arrays:
+            continue
+        t = run.arrays[base]
+        columns = {f"{base} [{run.units.get(base) or 's'}]": t}
+        names = sorted(bases.get(base, []), key=lambda n: (first.index(n) if n in first
+                                                            else len(first), n))
+        for name in names:
+            arr = np.asarray(run.arrays[name])
+            if arr.shape[:1] != t.shape:
+                continue  # not a history on this base (e.g. a stored constant)
+            unit = run.units.get(name, "")
+            if arr.ndim == 1:
+                columns[f"{name} [{unit}]"] = arr
+            else:
+                flat = arr.reshape(len(t), -1)
+                for j in range(flat.shape[1]):
+                    columns[f"{name}[{j}] [{unit}]"] = flat[:, j]
+        target = path if base == DEFAULT_BASE else path.with_name(f"{path.stem}.{base}.csv")
+        pd.DataFrame(columns).to_csv(target, index=False, float_format="%.17g")
+        written.append(target)
+    return written
+
+
+def _export_error(store_path, run_id: str, what: str):
+    from granchain.errors import GranchainError
+
+    return GranchainError(f"{store_path}: run {run_id} {what}")

@@ -1,12 +1,39 @@
-"""Publication figures from a store (matplotlib, Agg backend)."""
+"""Publication figures from a store (matplotlib, Agg backend).
+
+Each figure function takes the report's data (granchain.report.ReportData) and returns a
+matplotlib Figure, or raises Skip with the reason it cannot be drawn (no curved runs, no
+deflection histories ...). ``write_all`` saves what can be drawn and reports the rest.
+Colours are fixed per offset Δ over the whole report: straight black, curved chains along
+a sequential colour map in order of Δ, so a Δ has one colour in every figure.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import math
+import textwrap
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import pandas as pd
+import numpy as np
 
-from granchain.store import Store
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from granchain.report import ReportData
+
+DPI = 200
+WIDTH = 7.0  # in: a two-column journal figure
+STYLE = {"font.size": 8, "axes.labelsize": 8, "axes.titlesize": 8, "legend.fontsize": 7,
+         "xtick.labelsize": 7, "ytick.labelsize": 7, "axes.grid": True, "grid.alpha": 0.3,
+         "grid.linewidth": 0.5, "legend.frameon": False, "lines.linewidth": 1.1,
+         "lines.markersize": 3.5, "axes.spines.top": False, "axes.spines.right": False}
+CAPTION_SIZE = 5.5  # pt
+MAP_SAMPLES = 480  # time samples per row of the normalised force maps
+
+
+class Skip(Exception):
+    """This figure cannot be drawn from this store; the message says why."""
 
 
 def _pyplot():
@@ -15,46 +42,243 @@ def _pyplot():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    plt.rcParams.update({"figure.dpi": 150, "font.size": 9, "axes.grid": True,
-                         "grid.alpha": 0.3, "legend.frameon": False})
     return plt
 
 
-def caption(fig, store: Store) -> None:
-    attrs = store.attrs()
-    fig.text(0.01, 0.005, f"store: {store.path.name}, granchain {attrs.get('granchain_version')}",
-             fontsize=6, color="0.4")
-
-
-def force_profiles(store: Store, table: pd.DataFrame, out: Path):
-    """Sensor force against time for the lightest and heaviest striker, one line per offset."""
+@contextlib.contextmanager
+def _style():
     plt = _pyplot()
-    ok = table[table["status"] == "ok"]
-    fig, axes = plt.subplots(1, 2, figsize=(7.0, 2.8), sharey=False)
+    with plt.rc_context(STYLE):
+        yield plt
+
+
+def _caption_lines(data: ReportData, width: float) -> list[str]:
+    # ~3 pt per character at CAPTION_SIZE: wrap so narrow figures keep the whole caption
+    return textwrap.wrap(data.caption(), width=int(width * 72 / (0.55 * CAPTION_SIZE)))
+
+
+def _figure(plt, data: ReportData, width: float, height: float, ncols: int = 1, **kw):
+    """Figure and axes in constrained layout, with the caption line(s) at the bottom."""
+    fig, axes = plt.subplots(1, ncols, figsize=(width, height), layout="constrained",
+                             squeeze=False, **kw)
+    lines = _caption_lines(data, width)
+    band = (len(lines) * 1.3 * CAPTION_SIZE + 3) / (72 * height)
+    fig.get_layout_engine().set(rect=(0, band, 1, 1 - band))  # (left, bottom, w, h)
+    fig.text(0.005, 0.004, "\n".join(lines), fontsize=CAPTION_SIZE, color="0.35", ha="left",
+             va="bottom", linespacing=1.2)
+    return fig, list(axes[0])
+
+
+def _mass_axis(ax) -> None:
+    """Log striker-mass axis labelled at round masses (the default labels collide)."""
+    from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
+
+    ax.set_xscale("log")
+    ax.xaxis.set_major_locator(FixedLocator([5, 10, 20, 50, 100, 200, 500, 1000, 2000]))
+    ax.xaxis.set_major_formatter(ScalarFormatter())
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
+def colour(data: ReportData, offset_mm: float):
+    """The colour of offset Δ (mm) in every figure of this report."""
+    import matplotlib
+
+    if offset_mm == 0.0:
+        return "black"
+    curved = [o for o in data.offsets_mm if o > 0]
+    i = curved.index(offset_mm) if offset_mm in curved else 0
+    pos = 0.5 if len(curved) < 2 else i / (len(curved) - 1)
+    return matplotlib.colormaps["plasma"](0.1 + 0.72 * pos)
+
+
+def _delta_label(offset_mm: float) -> str:
+    return "straight (Δ = 0)" if offset_mm == 0 else f"Δ = {offset_mm:g} mm"
+
+
+def _by_offset(rows):
+    return [(float(o), g.sort_values("striker_mass_g")) for o, g in rows.groupby("offset_mm")]
+
+
+def data_lines(ax) -> list:
+    """The plotted data lines of an axes (reference lines are labelled '_...')."""
+    return [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]
+
+
+# --- the figures ----------------------------------------------------------------------------
+
+
+def force_profiles(data: ReportData) -> Figure:
+    """Sensor force F(t) for the lightest and heaviest striker, one line per Δ."""
+    ok = data.ok
     if ok.empty:
-        plt.close(fig)
-        return fig, None
-    masses = [ok["striker_mass_g"].min(), ok["striker_mass_g"].max()]
-    for ax, mass in zip(axes, masses, strict=True):
-        for offset, rows in ok[ok["striker_mass_g"] == mass].groupby("offset_mm"):
-            run = store.run(rows["run_id"].iloc[0])
-            t, f = run.arrays["t"], run.arrays["sensor_force"]
-            ax.plot(t * 1e3, f, lw=1.0, label=f"Δ = {offset:.1f} mm")
-        ax.set_title(f"M = {mass:.1f} g")
-        ax.set_xlabel("time (ms)")
-        ax.set_ylabel("sensor force (N)")
+        raise Skip("no successful runs in the store")
+    masses = sorted({ok["striker_mass_g"].min(), ok["striker_mass_g"].max()})
+    with _style() as plt:
+        fig, axes = _figure(plt, data, WIDTH, 2.8, ncols=len(masses))
+        for ax, mass in zip(axes, masses, strict=True):
+            t_max = 0.0
+            for offset, rows in _by_offset(ok[ok["striker_mass_g"] == mass]):
+                row = rows.iloc[0]
+                c = data.curves(row["run_id"])
+                end = row["window_end_ms"] if math.isfinite(row["window_end_ms"]) \
+                    else c.t[-1] * 1e3
+                t_max = max(t_max, end)
+                ax.plot(c.t * 1e3, c.force, color=colour(data, offset),
+                        label=_delta_label(offset))
+            which = "lightest" if mass == masses[0] else "heaviest"
+            ax.set_title(f"M = {mass:g} g ({which} striker)" if len(masses) > 1
+                         else f"M = {mass:g} g")
+            ax.set_xlim(0, t_max)
+            ax.set_xlabel("time since impact t (ms)")
+            ax.set_ylabel("sensor force F (N)")
+            ax.legend(loc="upper left")
+    return fig
+
+
+def force_maps(data: ReportData) -> Figure:
+    """Per Δ, every striker's F / F_peak against aligned time (image), striker mass upward."""
+    ok = data.ok[np.isfinite(data.ok["arrival_ms"]) & (data.ok["peak_force_N"] > 0)]
+    if ok.empty:
+        raise Skip("no successful runs with an arrival")
+    groups = _by_offset(ok)
+    masses = sorted(set(ok["striker_mass_g"]))  # one row per mass in every panel: rows align
+    tau = np.linspace(0.0, data.window_ms, MAP_SAMPLES + 1)
+    centres = 0.5 * (tau[1:] + tau[:-1])
+    with _style() as plt:
+        fig, axes = _figure(plt, data, WIDTH, 3.0, ncols=len(groups), sharey=True)
+        image = None
+        for ax, (offset, rows) in zip(axes, groups, strict=True):
+            z = np.full((len(masses), MAP_SAMPLES), np.nan)  # NaN (blank): no run
+            for row in rows.itertuples():
+                c = data.curves(row.run_id)
+                aligned = c.t * 1e3 - row.arrival_ms + data.arrival_at_ms
+                z[masses.index(row.striker_mass_g)] = np.interp(
+                    centres, aligned, c.force / row.peak_force_N, left=np.nan, right=np.nan)
+            edges = np.arange(len(masses) + 1) - 0.5
+            image = ax.pcolormesh(tau, edges, np.ma.masked_invalid(z), vmin=0.0, vmax=1.0,
+                                  cmap="viridis", shading="flat", rasterized=True)
+            ax.axvline(data.arrival_at_ms, color="white", lw=0.7, ls="--", label="_arrival")
+            ax.set_yticks(np.arange(len(masses)), [f"{m:g}" for m in masses])
+            ax.set_facecolor("0.85")  # what a missing or failed run leaves
+            ax.grid(False)
+            ax.set_title(_delta_label(offset), color=colour(data, offset))
+            ax.set_xlabel("aligned time τ (ms)")
+        axes[0].set_ylabel("striker mass M (g)")
+        cbar = fig.colorbar(image, ax=axes, shrink=0.9, pad=0.01)
+        cbar.set_label(r"$F\,/\,F_\mathrm{peak}$")
+    return fig
+
+
+def _per_mass(data: ReportData, column: str, scale: float, curved_only: bool,
+              ylabel: str, logy: bool, skip: str, reference: float | None = None) -> Figure:
+    rows = data.ok[np.isfinite(data.ok[column])]
+    if curved_only:
+        rows = rows[rows["offset_mm"] > 0]
+    if logy:
+        rows = rows[rows[column] > 0]
+    if rows.empty:
+        raise Skip(skip)
+    with _style() as plt:
+        fig, (ax,) = _figure(plt, data, 3.6, 2.8)
+        for offset, g in _by_offset(rows):
+            ax.plot(g["striker_mass_g"], g[column] * scale, marker="o",
+                    color=colour(data, offset), label=_delta_label(offset))
+        if reference is not None:
+            ax.axhline(reference, color="0.5", lw=0.7, ls=":", label="_reference")
+        _mass_axis(ax)
+        if logy:
+            ax.set_yscale("log")
+        ax.set_xlabel("striker mass M (g)")
+        ax.set_ylabel(ylabel)
         ax.legend()
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
-    caption(fig, store)
-    path = out / "force_profiles.png"
-    fig.savefig(path)
-    plt.close(fig)
-    return fig, path
+    return fig
 
 
-def write_all(store: Store, table: pd.DataFrame, out: Path) -> dict[str, Path]:
-    written = {}
-    _, path = force_profiles(store, table, out)
-    if path is not None:
-        written["force_profiles"] = path
-    return written
+def transmitted_energy(data: ReportData) -> Figure:
+    """Ψ̄ against striker mass, one line per Δ (log-log: slope 1 = linear growth)."""
+    return _per_mass(data, "energy_J", 1.0, False, r"transmitted energy $\bar\Psi$ (J)", True,
+                     "no successful runs with a transmitted energy")
+
+
+def energy_ratio(data: ReportData) -> Figure:
+    """Ψ̄(Δ, M) / Ψ̄(0, M) against striker mass, one line per curved Δ."""
+    fig = _per_mass(data, "energy_ratio", 1.0, True,
+                    r"energy ratio $\bar\Psi(\Delta)\,/\,\bar\Psi(0)$", False,
+                    "no curved runs (Δ > 0) with a matching straight run", reference=1.0)
+    fig.axes[0].set_ylim(bottom=0)
+    return fig
+
+
+def max_deflection(data: ReportData) -> Figure:
+    """max |δ| of the guide against striker mass, one line per curved Δ."""
+    return _per_mass(data, "max_deflection_mm", 1.0, True, "max guide deflection |δ| (mm)",
+                     True, "no curved runs (Δ > 0) with a guide deflection")
+
+
+def deflection_history(data: ReportData) -> Figure:
+    """δ(t) of the guide at mid-height, heaviest striker at the largest Δ."""
+    rows = data.ok[(data.ok["offset_mm"] > 0) & np.isfinite(data.ok["max_deflection_mm"])]
+    if rows.empty:
+        raise Skip("no curved runs (Δ > 0) with a guide deflection history")
+    rows = rows[rows["offset_mm"] == rows["offset_mm"].max()]
+    row = rows.sort_values("striker_mass_g").iloc[-1]
+    c = data.curves(row["run_id"])
+    if c.deflection is None:
+        raise Skip(f"run {row['run_id']} stores no guide_deflection history")
+    with _style() as plt:
+        fig, (ax,) = _figure(plt, data, 3.6, 2.8)
+        offset = float(row["offset_mm"])
+        ax.plot(c.t_guide * 1e3, c.deflection * 1e3, color=colour(data, offset),
+                label=_delta_label(offset))
+        k = int(np.argmax(np.abs(c.deflection)))
+        ax.plot(c.t_guide[k] * 1e3, c.deflection[k] * 1e3, "o", color="0.2", ms=4,
+                label=f"max |δ| = {abs(c.deflection[k]) * 1e3:.3g} mm")
+        ax.axhline(0.0, color="0.5", lw=0.6, label="_zero")
+        ax.set_title(f"M = {row['striker_mass_g']:g} g, {_delta_label(offset)}")
+        ax.set_xlabel("time since impact t (ms)")
+        ax.set_ylabel("guide deflection δ at mid-height (mm)")
+        ax.legend()
+    return fig
+
+
+# name (file stem), title, caption in report.md; the order of the report.
+FIGURES: tuple[tuple[str, str, str], ...] = (
+    ("force_profiles", "Sensor force, lightest and heaviest striker",
+     "Force F(t) between the last bead and the sensor, straight chain against each curved "
+     "offset Δ, from the impact (t = 0) to the end of the analysis window."),
+    ("force_maps", "Normalised force profiles, every striker",
+     "F(τ) / F_peak of each run on the analysis window, arrivals aligned at the dashed line "
+     "(analysis.arrival_at); one row per striker mass, one panel per Δ. Light strikers give "
+     "one compact pulse, heavy strikers a train of pulses."),
+    ("transmitted_energy", "Transmitted energy",
+     "Ψ̄ = (2/5) A_w^(-2/3) mean(F^(5/3)) over the window, against striker mass (log-log)."),
+    ("energy_ratio", "Energy ratio",
+     "Ψ̄(Δ, M) / Ψ̄(0, M): curved over the straight run that matches it in every other "
+     "parameter; below 1 the guides took energy out of the wave."),
+    ("max_deflection", "Maximum guide deflection",
+     "Maximum |δ| over the run of the right-hand guide's lateral displacement at "
+     "mid-height, against striker mass (log-log)."),
+    ("deflection_history", "Guide deflection, heaviest striker at the largest Δ",
+     "δ(t) of the right-hand guide at mid-height, from its position at t = 0."),
+)
+
+FUNCTIONS = {"force_profiles": force_profiles, "force_maps": force_maps,
+             "transmitted_energy": transmitted_energy, "energy_ratio": energy_ratio,
+             "max_deflection": max_deflection, "deflection_history": deflection_history}
+
+
+def write_all(data: ReportData, out: Path) -> tuple[dict[str, Path], dict[str, str]]:
+    """Save every figure that can be drawn as out/<name>.png: (written, skipped reasons)."""
+    plt = _pyplot()
+    written, skipped = {}, {}
+    for name, _, _ in FIGURES:
+        try:
+            fig = FUNCTIONS[name](data)
+        except Skip as why:
+            skipped[name] = str(why)
+            continue
+        path = out / f"{name}.png"
+        fig.savefig(path, dpi=DPI)
+        plt.close(fig)
+        written[name] = path
+    return written, skipped

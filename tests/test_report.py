@@ -1,0 +1,266 @@
+"""Report, figures, show and export on synthetic stores (tests/helpers_store.py)."""
+
+from __future__ import annotations
+
+import warnings
+
+import matplotlib
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from granchain import report
+from granchain.store import Store, StoreWriter
+from granchain.tools import figures
+from granchain_cli.main import cli
+from tests.helpers_store import FAILED_ERROR, make_store
+
+matplotlib.use("Agg")
+
+OFFSETS = (0.0, 11.4, 40.5)
+MASSES = (14.1, 113.0, 678.0)
+ALL_FIGURES = {name for name, _, _ in figures.FIGURES}
+
+
+@pytest.fixture(scope="module")
+def full_store(tmp_path_factory):
+    return make_store(tmp_path_factory.mktemp("full") / "full.h5", OFFSETS, MASSES)
+
+
+@pytest.fixture(scope="module")
+def partial_store(tmp_path_factory):
+    # a failed straight run (its curved twins lose their ratio), a failed curved run, and
+    # the heaviest striker at the largest offset never written (a stopped sweep)
+    return make_store(tmp_path_factory.mktemp("partial") / "partial.h5", OFFSETS, MASSES,
+                      failed=[(0.0, 113.0), (11.4, 14.1)], missing=[(40.5, 678.0)])
+
+
+@pytest.fixture(scope="module")
+def full_data(full_store):
+    return report.load(full_store)
+
+
+def labels(ax) -> list[str]:
+    return [ln.get_label() for ln in figures.data_lines(ax)]
+
+
+def close(fig):
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_summary_table_contract_columns_and_units(full_data):
+    t = full_data.table
+    assert list(t.columns[: len(report.SUMMARY_COLUMNS)]) == list(report.SUMMARY_COLUMNS)
+    assert len(t) == 9 and set(t["status"]) == {"ok"}
+    assert sorted(set(t["offset_mm"])) == pytest.approx(list(OFFSETS))
+    assert sorted(set(t["striker_mass_g"])) == pytest.approx(list(MASSES))
+    straight = t[t["offset_mm"] == 0]
+    assert np.allclose(straight["energy_ratio"], 1.0)
+    curved = t[t["offset_mm"] > 0]
+    assert np.all((curved["energy_ratio"] > 0) & (curved["energy_ratio"] < 1))
+    assert np.all(curved["max_deflection_mm"] > 0) and straight["max_deflection_mm"].isna().all()
+    # window columns: the arrival sits arrival_at into a window-long window
+    assert np.allclose(t["arrival_ms"] - t["window_start_ms"], 0.45)
+    assert np.allclose(t["window_end_ms"] - t["window_start_ms"], 1.2)
+
+
+def test_energy_ratio_row_matches_its_straight_twin(full_data):
+    t = full_data.table.set_index(["offset_mm", "striker_mass_g"])
+    for mass in MASSES:
+        expected = t.loc[(40.5, mass), "energy_J"] / t.loc[(0.0, mass), "energy_J"]
+        assert t.loc[(40.5, mass), "energy_ratio"] == pytest.approx(expected)
+
+
+def test_force_profiles_figure(full_data):
+    fig = figures.force_profiles(full_data)
+    axes = fig.axes
+    assert len(axes) == 2
+    assert [ax.get_title() for ax in axes] == ["M = 14.1 g (lightest striker)",
+                                              "M = 678 g (heaviest striker)"]
+    for ax in axes:
+        assert ax.get_xlabel() == "time since impact t (ms)"
+        assert ax.get_ylabel() == "sensor force F (N)"
+        assert labels(ax) == ["straight (Δ = 0)", "Δ = 11.4 mm", "Δ = 40.5 mm"]
+        assert ax.get_legend() is not None
+    # one colour per offset, the same in every figure
+    colours = [ln.get_color() for ln in figures.data_lines(axes[0])]
+    assert colours == [ln.get_color() for ln in figures.data_lines(axes[1])]
+    assert len({str(c) for c in colours}) == 3
+    assert any("synthetic" in t.get_text() for t in fig.texts)  # the caption names the config
+    close(fig)
+
+
+def test_force_maps_figure(full_data):
+    fig = figures.force_maps(full_data)
+    panels, bar = fig.axes[:-1], fig.axes[-1]
+    assert len(panels) == len(OFFSETS)
+    assert [ax.get_title() for ax in panels] == ["straight (Δ = 0)", "Δ = 11.4 mm",
+                                                "Δ = 40.5 mm"]
+    assert panels[0].get_ylabel() == "striker mass M (g)"
+    assert all(ax.get_xlabel() == "aligned time τ (ms)" for ax in panels)
+    assert [t.get_text() for t in panels[0].get_yticklabels()] == ["14.1", "113", "678"]
+    assert "F_\\mathrm{peak}" in bar.get_ylabel()
+    mesh = panels[0].collections[0]
+    z = np.asarray(mesh.get_array()).reshape(len(MASSES), -1)
+    assert np.nanmax(z) == pytest.approx(1.0, abs=0.02)  # normalised by its own peak
+    # aligned: the pulse rises at arrival_at for every striker
+    tau = np.linspace(0, 1.2, figures.MAP_SAMPLES + 1)
+    centres = 0.5 * (tau[1:] + tau[:-1])
+    for row in z:
+        first = centres[np.argmax(row >= 0.05)]
+        assert first == pytest.approx(0.45, abs=2 * 1.2 / figures.MAP_SAMPLES)
+    close(fig)
+
+
+@pytest.mark.parametrize("name, ylabel, lines", [
+    ("transmitted_energy", r"transmitted energy $\bar\Psi$ (J)", 3),
+    ("energy_ratio", r"energy ratio $\bar\Psi(\Delta)\,/\,\bar\Psi(0)$", 2),
+    ("max_deflection", "max guide deflection |δ| (mm)", 2),
+])
+def test_per_mass_figures(full_data, name, ylabel, lines):
+    fig = figures.FUNCTIONS[name](full_data)
+    (ax,) = fig.axes
+    assert ax.get_xlabel() == "striker mass M (g)" and ax.get_ylabel() == ylabel
+    assert ax.get_xscale() == "log"
+    assert len(figures.data_lines(ax)) == lines
+    for ln in figures.data_lines(ax):
+        assert len(ln.get_xdata()) == len(MASSES)
+    if name != "transmitted_energy":
+        assert "straight (Δ = 0)" not in labels(ax)
+    close(fig)
+
+
+def test_deflection_history_is_the_heaviest_at_the_largest_offset(full_data):
+    fig = figures.deflection_history(full_data)
+    (ax,) = fig.axes
+    assert ax.get_title() == "M = 678 g, Δ = 40.5 mm"
+    assert ax.get_xlabel() == "time since impact t (ms)"
+    assert ax.get_ylabel() == "guide deflection δ at mid-height (mm)"
+    line, marker = figures.data_lines(ax)
+    peak = full_data.table.query("offset_mm == 40.5 and striker_mass_g == 678")
+    assert np.max(np.abs(line.get_ydata())) == pytest.approx(
+        peak["max_deflection_mm"].iloc[0])
+    assert line.get_xdata()[-1] == pytest.approx(30.0)  # on the guide's own time base, in ms
+    close(fig)
+
+
+def test_write_report_writes_every_figure_and_markdown(full_store, tmp_path):
+    written = report.write_report(full_store, tmp_path)
+    for name in ALL_FIGURES:
+        assert written[name].stat().st_size > 10_000, name
+    md = (tmp_path / "report.md").read_text()
+    for name in ALL_FIGURES:
+        assert f"]({name}.png)" in md
+    assert "Not drawn" not in md and "every planned run is stored and ok" in md
+    csv = pd.read_csv(tmp_path / "summary.csv")
+    assert list(csv.columns[: len(report.SUMMARY_COLUMNS)]) == list(report.SUMMARY_COLUMNS)
+    assert md.count("\n| ") >= 1 + len(csv)  # the summary table, one row per run
+
+
+def test_report_on_a_partial_store_with_failed_runs(partial_store, tmp_path):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        written = report.write_report(partial_store, tmp_path)
+    assert any("no straight run" in str(w.message) for w in caught)
+    md = (tmp_path / "report.md").read_text()
+    assert "9 run(s) planned, 8 stored (6 ok, 2 failed), 1 missing" in md
+    assert "missing at Δ = 40.5 mm: M = 678 g" in md
+    assert md.count(FAILED_ERROR) == 2
+    assert "warning: energy_ratio" in md
+    assert set(written) >= ALL_FIGURES  # still drawable from what is there
+    csv = pd.read_csv(tmp_path / "summary.csv")
+    assert len(csv) == 8 and (csv["status"] == "failed").sum() == 2
+    twin = csv[(csv["offset_mm"] == 40.5) & (csv["striker_mass_g"] == 113)]
+    assert twin["energy_ratio"].isna().all()  # its straight run failed
+    assert csv.loc[csv["status"] == "failed", "error"].eq(FAILED_ERROR).all()
+
+
+def test_report_on_a_straight_only_store_skips_the_curved_figures(tmp_path):
+    store = make_store(tmp_path / "straight.h5", (0.0,), MASSES)
+    written = report.write_report(store, tmp_path / "out")
+    drawn = {"force_profiles", "force_maps", "transmitted_energy"}
+    assert drawn <= set(written) and not (ALL_FIGURES - drawn) & set(written)
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert md.count("*Not drawn: no curved runs") == 3
+
+
+def test_report_on_an_empty_store(tmp_path):
+    with StoreWriter(tmp_path / "empty.h5"):
+        pass
+    written = report.write_report(tmp_path / "empty.h5", tmp_path / "out")
+    assert not ALL_FIGURES & set(written)
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert "0 run(s) stored" in md and md.count("*Not drawn") == len(ALL_FIGURES)
+    assert list(pd.read_csv(written["summary"]).columns[:3]) == ["run_id", "offset_mm",
+                                                                  "striker_mass_g"]
+
+
+def test_cli_report_show_and_export(partial_store, tmp_path):
+    runner = CliRunner()
+    rep = runner.invoke(cli, ["report", str(partial_store), "-o", str(tmp_path / "r")])
+    assert rep.exit_code == 0, rep.output
+    assert (tmp_path / "r" / "report.md").is_file()
+
+    shown = runner.invoke(cli, ["show", str(partial_store)])
+    assert shown.exit_code == 0, shown.output
+    assert "Ψ̄ µJ" in shown.output and shown.output.count("failed") >= 4
+    assert FAILED_ERROR in shown.output and "missing at Δ = 40.5 mm" in shown.output
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        table = report.summary_table(Store(partial_store))
+    failed_id = table.loc[table["status"] == "failed", "run_id"].iloc[0]
+    one = runner.invoke(cli, ["show", str(partial_store), failed_id])
+    assert one.exit_code == 0 and f"error: {FAILED_ERROR}" in one.output
+    assert "histories: none stored" in one.output
+    bad = runner.invoke(cli, ["export", str(partial_store), failed_id, "--csv",
+                              str(tmp_path / "f.csv")])
+    assert bad.exit_code == 2 and "stores no time histories" in bad.output
+
+
+def test_export_csv_round_trips_the_arrays(full_store, tmp_path):
+    s = Store(full_store)
+    table = report.summary_table(s)
+    rid = table.query("offset_mm == 40.5 and striker_mass_g == 14.1")["run_id"].iloc[0]
+    result = CliRunner().invoke(cli, ["export", str(full_store), rid, "--csv",
+                                      str(tmp_path / "run.csv")])
+    assert result.exit_code == 0, result.output
+    run = s.run(rid)
+    fast = pd.read_csv(tmp_path / "run.csv")
+    assert list(fast.columns[:3]) == ["t [s]", "sensor_force [N]", "striker_force [N]"]
+    for name in ("t", "sensor_force", "striker_force", "energy_error"):
+        col = f"{name} [{run.units[name]}]"
+        np.testing.assert_array_equal(fast[col].to_numpy(), run.arrays[name])
+    slow = pd.read_csv(tmp_path / "run.t_guide.csv")
+    assert list(slow.columns) == ["t_guide [s]", "guide_deflection [m]"]
+    np.testing.assert_array_equal(slow["t_guide [s]"].to_numpy(), run.arrays["t_guide"])
+    np.testing.assert_array_equal(slow["guide_deflection [m]"].to_numpy(),
+                                  run.arrays["guide_deflection"])
+    assert "guide_deflection [m]" not in fast.columns
+    assert str(tmp_path / "run.t_guide.csv") in result.output
+
+
+def test_export_expands_2d_histories(tmp_path):
+    from granchain.config import build_config
+    from granchain.models.base import RunResult
+    from granchain.sweep import scene_meta
+
+    scene = build_config({"name": "x", "offsets": ["0 mm"],
+                          "striker": {"masses": ["14.1 g"]}}).scenes[0]
+    t = np.linspace(0, 1e-3, 5)
+    forces = np.arange(15.0).reshape(5, 3)
+    res = RunResult(run_id=scene.run_id, model="chain1d", status="ok",
+                    histories={"t": t, "sensor_force": forces[:, -1].copy(),
+                               "contact_forces": forces},
+                    units={"t": "s", "sensor_force": "N", "contact_forces": "N"},
+                    time_bases={"sensor_force": "t", "contact_forces": "t"})
+    with StoreWriter(tmp_path / "s.h5") as w:
+        w.write(res, scene.to_json(), "{}", scene_meta(scene))
+    (path,) = report.export_csv(tmp_path / "s.h5", scene.run_id, tmp_path / "e.csv")
+    df = pd.read_csv(path)
+    assert list(df.columns) == ["t [s]", "sensor_force [N]", "contact_forces[0] [N]",
+                                "contact_forces[1] [N]", "contact_forces[2] [N]"]
+    np.testing.assert_array_equal(df.iloc[:, 2:].to_numpy(), forces)
