@@ -7,9 +7,11 @@ For a scene, ``ladder`` builds rungs along each axis the scene has:
 * ``mesh``:  guide elements x 1/2, 1 (the default), 2, 4 (dem-fe only);
 * ``model``: every model level that can represent the scene (a straight chain: all three).
 
-Each rung is compared with the most accurate rung of its own axis (its reference): relative
-error in peak force, transmitted energy, momentum and maximum deflection, with wall time,
-steps and energy-balance error. The Pareto front is over wall time against the largest of
+Each rung is compared with a reference: for the time axes (dt and rtol together) the
+finest DOPRI5 rung (the finest Verlet rung where DOPRI5 is not available), for the mesh
+axis the finest mesh, for the model axis the full dem-fe model. The table gives the
+relative error in peak force, transmitted energy, momentum and maximum deflection, with
+wall time, steps and energy-balance error. The Pareto front is over wall time against the largest of
 those errors. Wall times are measured one run at a time in this process, side by side.
 """
 
@@ -85,6 +87,9 @@ def run_ladder(scene: Scene, axes: tuple[str, ...] = ("dt", "rtol", "mesh", "mod
                progress=None) -> pd.DataFrame:
     """Run every rung (serially, for comparable wall times) and tabulate the trade."""
     rungs = ladder(scene, axes)
+    # Load each kernel once, untimed, so no rung pays for numba's compile or cache load.
+    for kind in {(r.scene.solver.model, r.scene.solver.integrator) for r in rungs}:
+        execute(_solver(scene, model=kind[0], integrator=kind[1], t_end=1e-5))
     results = []
     for i, rung in enumerate(rungs, start=1):
         res = execute(rung.scene)
@@ -102,8 +107,13 @@ def run_ladder(scene: Scene, axes: tuple[str, ...] = ("dt", "rtol", "mesh", "mod
     table = pd.DataFrame(rows)
     for q in QUANTITIES:
         table[f"err_{q}"] = math.nan
-    for _, group in table.groupby("axis"):
+    table["ref_group"] = table["axis"].replace({"dt": "time", "rtol": "time"})
+    for _, group in table.groupby("ref_group"):
         ref = group[group["reference"] & (group["status"] == "ok")]
+        if len(ref) > 1:  # both time axes have a finest rung: DOPRI5's is the reference
+            ref = ref[ref["axis"] == "rtol"]
+            table.loc[group.index[(group["axis"] == "dt") & group["reference"]], "reference"] = (
+                False)
         if ref.empty:
             continue
         for q in QUANTITIES:
@@ -146,6 +156,9 @@ def plot_ladder(table: pd.DataFrame, title: str, path: Path) -> None:
     if not default.empty:
         ax.loglog(default["wall_time_s"], np.maximum(default["err_max"], 1e-16), "o", ms=12,
                   mfc="none", mec="crimson", label="default")
+    from matplotlib.ticker import NullFormatter
+
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("wall time per run (s)")
     ax.set_ylabel("max relative error vs reference")
     ax.set_title(title, fontsize=8)

@@ -1,0 +1,39 @@
+"""The speed/accuracy ladder: errors fall at the integrator's order; the Pareto front is right."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granchain.converge import pareto_front, run_ladder
+from tests.conftest import make_scene
+
+
+def test_dt_ladder_errors_fall_at_second_order_against_the_dopri5_reference():
+    # Undamped: Verlet's second order shows cleanly. (With Tsuji damping the d^(1/4) term
+    # is not smooth where a contact opens, and errors of ~1e-7 fall at first order:
+    # docs/accuracy.md.)
+    table = run_ladder(make_scene({"contact.alpha_n": 0.0}, mass=113e-3), axes=("dt", "rtol"))
+    assert (table["status"] == "ok").all()
+    ref = table[table["reference"]]
+    assert list(ref["setting"]) == ["dopri5 rtol 1e-11"]
+    dt = table[table["axis"] == "dt"].iloc[:5]  # dt_safety 4 ... 1/4: well above roundoff
+    for q in ("err_peak_force_N", "err_impulse_Ns"):
+        err = dt[q].to_numpy()
+        orders = np.log2(err[:-1] / err[1:])
+        assert np.all((orders > 1.7) & (orders < 2.3)), (q, orders)
+
+
+def test_default_settings_are_converged_with_damping_on():
+    table = run_ladder(make_scene({}, mass=113e-3), axes=("dt", "rtol"))
+    default = table[table["default"]].iloc[0]
+    assert default["setting"] == "verlet dt x1"
+    assert default["err_max"] < 1e-5
+    coarse = table[table["setting"] == "verlet dt x4"].iloc[0]
+    assert coarse["err_max"] > default["err_max"]
+
+
+def test_pareto_front_keeps_only_undominated_points():
+    cost = np.array([1.0, 2.0, 3.0, 2.5, 4.0])
+    error = np.array([1e-2, 1e-3, 1e-4, 1e-2, 1e-4])
+    front = pareto_front(cost, error, np.ones(5, dtype=bool))
+    assert list(front) == [True, True, True, False, False]
