@@ -177,6 +177,7 @@ class ProcessPoolExecutor:
                     try:
                         index, ok, out = w.conn.recv()
                     except (EOFError, OSError):  # the worker died
+                        w.proc.join(timeout=5)  # reap it, to say how it died
                         code = w.proc.exitcode
                         self._retire(w)
                         self._spawn()

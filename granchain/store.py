@@ -135,6 +135,8 @@ def _open_h5(path: Path, mode: str, wait: float = 10.0):
 
 
 def _check_layout(path: Path, f) -> None:
+    if not hasattr(f, "attrs"):
+        return  # no store file yet: only a journal
     layout = _attr(f.attrs.get("layout"))
     if layout is None and len(f.keys()) == 0:
         return
@@ -190,13 +192,16 @@ class Store:
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        if not self.path.is_file():
+        if not self.path.is_file() and not _journal_files(self.path):
             raise StoreError(f"{self.path}: store not found")
         with self._h5() as f:
             _check_layout(self.path, f)
 
     @contextlib.contextmanager
     def _h5(self) -> Iterator:
+        if not self.path.is_file():  # a first sweep killed before its first commit
+            yield {}
+            return
         f = _open_h5(self.path, "r")
         try:
             yield f
@@ -245,7 +250,7 @@ class Store:
 
     def attrs(self) -> dict:
         with self._h5() as f:
-            return {k: _attr(v) for k, v in f.attrs.items()}
+            return {k: _attr(v) for k, v in getattr(f, "attrs", {}).items()}
 
 
 def _missing(kind: str):
