@@ -77,8 +77,13 @@ def ladder(scene: Scene, axes: tuple[str, ...] = ("dt", "rtol", "mesh", "model")
     return rungs
 
 
-def _rel(value: float, ref: float) -> float:
-    if not (math.isfinite(value) and math.isfinite(ref)) or ref == 0:
+# Below this a maximum deflection is numerical noise (a straight chain does not bend its
+# guides), and a relative error against it means nothing.
+DEFLECTION_FLOOR_M = 1e-9
+
+
+def _rel(value: float, ref: float, floor: float = 0.0) -> float:
+    if not (math.isfinite(value) and math.isfinite(ref)) or abs(ref) <= floor or ref == 0:
         return math.nan
     return abs(value / ref - 1.0)
 
@@ -117,8 +122,9 @@ def run_ladder(scene: Scene, axes: tuple[str, ...] = ("dt", "rtol", "mesh", "mod
         if ref.empty:
             continue
         for q in QUANTITIES:
+            floor = DEFLECTION_FLOOR_M if q == "max_deflection_m" else 0.0
             table.loc[group.index, f"err_{q}"] = [
-                _rel(v, ref[q].iloc[0]) for v in group[q]]
+                _rel(v, ref[q].iloc[0], floor) for v in group[q]]
     errs = table[[f"err_{q}" for q in QUANTITIES]]
     table["err_max"] = errs.max(axis=1, skipna=True)
     table["pareto"] = pareto_front(table["wall_time_s"].to_numpy(), table["err_max"].to_numpy(),
