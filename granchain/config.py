@@ -139,6 +139,7 @@ SCHEMA: dict[str, Any] = {
         "atol": Field("dimensionless", default=1e-12, check=positive),
         "energy_tolerance": Field("dimensionless", default=0.05, check=positive),
         "max_wall_time": Field("time", default=None, check=positive, optional=True),
+        "slow_sample_rate": Field("frequency", default=20e3, check=positive),
     },
     "analysis": {
         "window": Field("time", default=1.2e-3, check=positive),

@@ -104,6 +104,7 @@ class Solver:
     atol: float
     energy_tolerance: float  # stability guard: allowed energy growth, fraction of the input
     max_wall_time: float | None  # s
+    slow_sample_rate: float = 20e3  # Hz: guide deflection and energies (dem2d, dem-fe)
 
 
 @dataclass(frozen=True)
@@ -220,6 +221,27 @@ def bead_guide_hertz(scene: Scene) -> float:
     lam = scene.contact.sphere_cylinder_lambda
     return hertz_coefficient(lam * scene.beads.radius,
                              effective_modulus(scene.beads.material, scene.guides.material))
+
+
+def bead_bead_mindlin(scene: Scene) -> float:
+    """K / sqrt(delta) = 8 sqrt(R_ij) G_ij for two beads."""
+    b = scene.beads
+    return mindlin_coefficient(effective_radius(b.radius, b.radius),
+                               effective_shear_modulus(b.material, b.material))
+
+
+def bead_flat_mindlin(scene: Scene, flat: Material) -> float:
+    """K / sqrt(delta) for a bead on a flat face (striker or sensor): R_ij = R."""
+    return mindlin_coefficient(scene.beads.radius,
+                               effective_shear_modulus(scene.beads.material, flat))
+
+
+def bead_guide_mindlin(scene: Scene) -> float:
+    """K / sqrt(delta) = 8 sqrt(lambda R) G' for the sphere-on-cylinder contact."""
+    lam = scene.contact.sphere_cylinder_lambda
+    return mindlin_coefficient(lam * scene.beads.radius,
+                               effective_shear_modulus(scene.beads.material,
+                                                       scene.guides.material))
 
 
 def impact_energy(scene: Scene) -> float:

@@ -70,3 +70,41 @@ def mindlin_tangential(
     if slid:
         damp = 0.0  # a sliding contact transmits only the Coulomb force
     return spring + damp, xi_new, spring, slid
+
+
+@njit(cache=True, inline="always")
+def mindlin_coulomb(
+    xi: float,
+    xi_dot: float,
+    dt: float,
+    delta: float,
+    k_coef: float,
+    gamma_t_coef: float,
+    mu: float,
+    f_n: float,
+    incremental: bool,
+    spring_prev: float,
+):
+    """``mindlin_tangential`` plus the energy the step dissipated by sliding.
+
+    Returns (tangential force, new xi, new spring force, sliding dissipation, damping force).
+    Sliding dissipation = cap x slip, slip = (|trial spring| - cap) / K: the Coulomb work of
+    the part of the tangential displacement the capped spring did not take up.
+    """
+    root = math.sqrt(delta)
+    k = k_coef * root
+    xi_new = xi + xi_dot * dt
+    if incremental:
+        spring = spring_prev - k * xi_dot * dt
+    else:
+        spring = -k * xi_new
+    cap = mu * abs(f_n)
+    slide = 0.0
+    damp = -gamma_t_coef * math.sqrt(root) * xi_dot
+    if abs(spring) > cap:
+        if k > 0.0:
+            slide = cap * (abs(spring) - cap) / k
+        spring = math.copysign(cap, spring)
+        xi_new = -spring / k if k > 0.0 else 0.0
+        damp = 0.0  # a sliding contact transmits only the Coulomb force
+    return spring + damp, xi_new, spring, slide, damp

@@ -1,0 +1,270 @@
+"""2-D Euler-Bernoulli frame elements for the guides (MODEL.md section 4).
+
+Each node carries three DOF in its own *nodal frame*: (axial, lateral, rotation), with the
+axial direction along the stress-free guide's tangent at that node. Nodal frames make the
+end conditions of a tilted guide end ("held sideways, free along the guide axis") plain
+fixed DOFs. An element is straight between its nodes (chord angle beta); its local DOF are
+(u1, w1, theta1, u2, w2, theta2) and the nodal-frame DOF map to them through a rotation
+by (phi_node - beta).
+
+The stress-free reference centre line inside an element is *curved*: the cubic Hermite
+interpolant of the nodal positions and nodal tangents (local slopes tan(phi - beta)). The
+contact search and the work-consistent load vectors use the same Hermite shape functions
+for the reference shape and for the displacement, so a bead resting on the curved guide
+sees no polygon facets (a chord would sag by ~40 um at the default mesh, far more than a
+contact overlap). The stiffness is the straight element's (a shallow-element
+approximation, exact in the limit of fine meshes).
+
+Numpy functions here are set-up (run once per scene); the ``@njit`` ones are hot-path.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+# Columns of the float element table ``elem`` used by the kernels.
+E_X1, E_Y1, E_C, E_S, E_L, E_RC1, E_RS1, E_RC2, E_RS2, E_SL1, E_SL2 = range(11)
+N_ELEM_COLS = 11
+
+
+def stiffness_local(ea: float, ei: float, length: float) -> np.ndarray:
+    """6x6 Euler-Bernoulli frame stiffness in element-local DOF (u1, w1, t1, u2, w2, t2)."""
+    L = length
+    k = np.zeros((6, 6))
+    a = ea / L
+    k[0, 0] = k[3, 3] = a
+    k[0, 3] = k[3, 0] = -a
+    b = ei / L**3
+    idx = (1, 2, 4, 5)
+    kb = b * np.array([[12, 6 * L, -12, 6 * L],
+                       [6 * L, 4 * L * L, -6 * L, 2 * L * L],
+                       [-12, -6 * L, 12, -6 * L],
+                       [6 * L, 2 * L * L, -6 * L, 4 * L * L]])
+    k[np.ix_(idx, idx)] = kb
+    return k
+
+
+def mass_consistent_local(rho_a: float, length: float) -> np.ndarray:
+    """6x6 consistent mass (linear axial, Hermite cubic transverse) in element-local DOF."""
+    L = length
+    m = np.zeros((6, 6))
+    ma = rho_a * L / 6.0
+    m[0, 0] = m[3, 3] = 2 * ma
+    m[0, 3] = m[3, 0] = ma
+    idx = (1, 2, 4, 5)
+    mb = rho_a * L / 420.0 * np.array([[156, 22 * L, 54, -13 * L],
+                                       [22 * L, 4 * L * L, 13 * L, -3 * L * L],
+                                       [54, 13 * L, 156, -22 * L],
+                                       [-13 * L, -3 * L * L, -22 * L, 4 * L * L]])
+    m[np.ix_(idx, idx)] = mb
+    return m
+
+
+def mass_lumped_local(rho_a: float, length: float) -> np.ndarray:
+    """HRZ lumped mass: m/2 per node in both translations, rotation inertia m L^2 / 78.
+
+    HRZ scales the consistent diagonal so the translational terms add up to the element
+    mass: the rotational term becomes (4 L^2 / 420) (420 / 312) m = m L^2 / 78.
+    The translational part is isotropic, so it is the same in any frame.
+    """
+    m = rho_a * length
+    return np.diag([0.5 * m, 0.5 * m, m * length**2 / 78.0] * 2)
+
+
+def node_to_element(d1: float, d2: float) -> np.ndarray:
+    """T with local = T @ nodal, for nodal frames at angles beta + d1, beta + d2."""
+    t = np.eye(6)
+    for k, d in ((0, d1), (3, d2)):
+        c, s = math.cos(d), math.sin(d)
+        t[k:k + 2, k:k + 2] = [[c, -s], [s, c]]
+    return t
+
+
+@dataclass
+class Frame:
+    """One or more guides as a single FE model (block-diagonal), ready for the kernels."""
+
+    nodes: np.ndarray  # (n_nodes, 2) reference positions
+    node_angle: np.ndarray  # (n_nodes,) nodal frame angles (tangent of the reference line)
+    elem_nodes: np.ndarray  # (n_el, 2) int
+    elem: np.ndarray  # (n_el, N_ELEM_COLS) float table
+    ke: np.ndarray  # (n_el, 6, 6) stiffness in nodal-frame DOF
+    me: np.ndarray  # (n_el, 6, 6) mass in nodal-frame DOF (lumped or consistent)
+    stiffness: np.ndarray  # (n_dof, n_dof) assembled K
+    mass: np.ndarray  # (n_dof, n_dof) assembled M
+    free: np.ndarray  # (n_dof,) bool: False for fixed DOF
+    guide_elems: np.ndarray  # (n_guides, 2) int: element range [first, last) of each guide
+    lumped: bool
+
+    @property
+    def n_dof(self) -> int:
+        return 3 * self.nodes.shape[0]
+
+    def inverse_mass(self) -> np.ndarray:
+        """M^-1 on the free DOF (zero rows and columns for fixed DOF), dense."""
+        f = self.free
+        inv = np.zeros_like(self.mass)
+        inv[np.ix_(f, f)] = np.linalg.inv(self.mass[np.ix_(f, f)])
+        return inv
+
+    def inverse_mass_diagonal(self) -> np.ndarray:
+        """Diagonal of M^-1 for a lumped model (zero on fixed DOF)."""
+        d = np.diag(self.mass)
+        return np.where(self.free, 1.0 / np.where(d > 0, d, 1.0), 0.0)
+
+    def eigen(self, count: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Angular frequencies (rad/s, ascending) and mode shapes on the free DOF."""
+        from scipy.linalg import eigh
+
+        f = self.free
+        k = self.stiffness[np.ix_(f, f)]
+        m = self.mass[np.ix_(f, f)]
+        sub = None if count is None else (0, min(count, k.shape[0]) - 1)
+        w2, vec = eigh(k, m, subset_by_index=sub)
+        full = np.zeros((self.n_dof, vec.shape[1]))
+        full[f] = vec
+        return np.sqrt(np.maximum(w2, 0.0)), full
+
+    def max_frequency(self) -> float:
+        """omega_max of the FE model (rad/s): the beam's own explicit stability limit is 2/omega."""
+        from scipy.linalg import eigh
+
+        f = self.free
+        w2 = eigh(self.stiffness[np.ix_(f, f)], self.mass[np.ix_(f, f)], eigvals_only=True,
+                  subset_by_index=(int(f.sum()) - 1, int(f.sum()) - 1))
+        return float(math.sqrt(max(w2[-1], 0.0)))
+
+
+def build_frame(
+    guides: list[tuple[np.ndarray, np.ndarray]],
+    youngs_modulus: float,
+    area: float,
+    second_moment: float,
+    density: float,
+    lumped: bool = True,
+    fixed: list[tuple[int, int]] | None = None,
+) -> Frame:
+    """Assemble guides given as (nodes (n, 2), tangent angles (n,)) lines of elements.
+
+    ``fixed`` lists (node index within the frame, DOF 0 axial | 1 lateral | 2 rotation).
+    """
+    all_nodes, all_angles, en, rows, kes, mes, ranges = [], [], [], [], [], [], []
+    base = 0
+    for pts, ang in guides:
+        pts = np.asarray(pts, float)
+        ang = np.asarray(ang, float)
+        first = len(en)
+        for e in range(pts.shape[0] - 1):
+            x1, x2 = pts[e], pts[e + 1]
+            d = x2 - x1
+            L = float(np.hypot(*d))
+            beta = math.atan2(d[1], d[0])
+            d1 = _wrap(ang[e] - beta)
+            d2 = _wrap(ang[e + 1] - beta)
+            t = node_to_element(d1, d2)
+            kl = stiffness_local(youngs_modulus * area, youngs_modulus * second_moment, L)
+            ml = (mass_lumped_local if lumped else mass_consistent_local)(density * area, L)
+            kes.append(t.T @ kl @ t)
+            mes.append(ml if lumped else t.T @ ml @ t)
+            rows.append([x1[0], x1[1], math.cos(beta), math.sin(beta), L, math.cos(d1),
+                         math.sin(d1), math.cos(d2), math.sin(d2), math.tan(d1), math.tan(d2)])
+            en.append([base + e, base + e + 1])
+        ranges.append([first, len(en)])
+        all_nodes.append(pts)
+        all_angles.append(ang)
+        base += pts.shape[0]
+    nodes = np.vstack(all_nodes)
+    n_dof = 3 * nodes.shape[0]
+    elem_nodes = np.array(en, dtype=np.int64)
+    ke = np.array(kes)
+    me = np.array(mes)
+    k_glob = np.zeros((n_dof, n_dof))
+    m_glob = np.zeros((n_dof, n_dof))
+    for e, (a, b) in enumerate(elem_nodes):
+        idx = np.r_[3 * a:3 * a + 3, 3 * b:3 * b + 3]
+        k_glob[np.ix_(idx, idx)] += ke[e]
+        m_glob[np.ix_(idx, idx)] += me[e]
+    free = np.ones(n_dof, dtype=bool)
+    for node, dof in fixed or []:
+        free[3 * node + dof] = False
+    return Frame(nodes=nodes, node_angle=np.concatenate(all_angles), elem_nodes=elem_nodes,
+                 elem=np.array(rows), ke=ke, me=me, stiffness=k_glob, mass=m_glob, free=free,
+                 guide_elems=np.array(ranges, dtype=np.int64), lumped=lumped)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+# --- hot path ------------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def hermite(xi: float):
+    """Cubic Hermite shape functions on [0, 1] (H2, H4 to be multiplied by L) and d/dxi."""
+    x2 = xi * xi
+    x3 = x2 * xi
+    h1 = 1.0 - 3.0 * x2 + 2.0 * x3
+    h2 = xi - 2.0 * x2 + x3
+    h3 = 3.0 * x2 - 2.0 * x3
+    h4 = x3 - x2
+    d1 = 6.0 * (x2 - xi)
+    d2 = 1.0 - 4.0 * xi + 3.0 * x2
+    d3 = -d1
+    d4 = 3.0 * x2 - 2.0 * xi
+    return h1, h2, h3, h4, d1, d2, d3, d4
+
+
+@njit(cache=True, inline="always")
+def element_local_dofs(e, u, elem_nodes, elem, out):
+    """Element-local DOF (u1, w1, t1, u2, w2, t2) of element e from nodal-frame ``u``."""
+    n1 = elem_nodes[e, 0]
+    n2 = elem_nodes[e, 1]
+    c1 = elem[e, E_RC1]
+    s1 = elem[e, E_RS1]
+    c2 = elem[e, E_RC2]
+    s2 = elem[e, E_RS2]
+    a = u[3 * n1]
+    b = u[3 * n1 + 1]
+    out[0] = c1 * a - s1 * b
+    out[1] = s1 * a + c1 * b
+    out[2] = u[3 * n1 + 2]
+    a = u[3 * n2]
+    b = u[3 * n2 + 1]
+    out[3] = c2 * a - s2 * b
+    out[4] = s2 * a + c2 * b
+    out[5] = u[3 * n2 + 2]
+
+
+@njit(cache=True)
+def internal_force(u, ke, elem_nodes, f):
+    """f -= K u, element by element (f holds the external loads on entry)."""
+    for e in range(ke.shape[0]):
+        n1 = 3 * elem_nodes[e, 0]
+        n2 = 3 * elem_nodes[e, 1]
+        for i in range(6):
+            gi = n1 + i if i < 3 else n2 + i - 3
+            acc = 0.0
+            for j in range(3):
+                acc += ke[e, i, j] * u[n1 + j] + ke[e, i, j + 3] * u[n2 + j]
+            f[gi] -= acc
+
+
+@njit(cache=True)
+def strain_energy(u, ke, elem_nodes) -> float:
+    """(1/2) u^T K u, element by element."""
+    total = 0.0
+    for e in range(ke.shape[0]):
+        n1 = 3 * elem_nodes[e, 0]
+        n2 = 3 * elem_nodes[e, 1]
+        for i in range(6):
+            ui = u[n1 + i] if i < 3 else u[n2 + i - 3]
+            acc = 0.0
+            for j in range(3):
+                acc += ke[e, i, j] * u[n1 + j] + ke[e, i, j + 3] * u[n2 + j]
+            total += 0.5 * ui * acc
+    return total

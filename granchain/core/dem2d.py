@@ -1,0 +1,570 @@
+"""dem2d / dem-fe stepper: beads with spin between a flat striker, a flat sensor and FE guides.
+
+Unit-free numba kernel (MODEL.md sections 2-5). Bodies and conventions:
+
+* beads 0..nb-1, top to bottom: centre ``pos[i]`` (x, y), velocity ``vel[i]``, spin ``omg[i]``
+  (counter-clockwise positive);
+* the striker: flat face at height ``st[0]`` moving vertically at ``st[1]`` (it is guided:
+  the horizontal reaction of its contact goes into its guide and does no work);
+* the sensor: flat face fixed at y = 0;
+* guides: a ``beam.Frame`` (nodal-frame DOF ``u``, velocities ``gv``), one or more lines of
+  elements; with ``integrate_beam = 0`` (rigid guides) ``u`` stays zero and only the
+  contacts with the reference centre line are evaluated.
+
+Contact c = 0 is striker / bead 0, c = 1..nb-1 joins bead c-1 (i, above) and bead c (j),
+c = nb is bead nb-1 / sensor. Only these neighbours can touch in a guided chain. The unit
+normal n points from j to i (flat faces: the face normal), t = (-n_y, n_x). Relative
+tangential velocity xi_dot = (v_i - v_j).t - (R_i w_i + R_j w_j); the force on i is
+f_n n + f_t t and the torque on each body is r_c x f_t = -R f_t (r_c = -R_i n for i and
++R_j n for j, both give the same sign). Bead-guide contacts: closest point c(xi) on the
+deformed Hermite centre line of the guide (local Newton search from the bead's previous
+element), normal from c to the bead, the guide's surface point moving with the
+interpolated velocity and rotation rate; the reaction -F goes to the element's nodes with
+the shape functions and the tangential force adds a moment -R_G f_t on the beam.
+
+Integration: velocity Verlet; the velocity-dependent forces (Tsuji and tangential dashpots,
+Rayleigh damping) see the second-order predictor v + dt/2 a of the end-of-step velocity
+(as in chain1d), so damping-free runs are plain symplectic velocity Verlet.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from granchain.core.beam import (
+    E_C,
+    E_L,
+    E_RC1,
+    E_RC2,
+    E_RS1,
+    E_RS2,
+    E_S,
+    E_SL1,
+    E_SL2,
+    E_X1,
+    E_Y1,
+    element_local_dofs,
+    hermite,
+    internal_force,
+    strain_energy,
+)
+from granchain.core.chain1d import STATUS_ENERGY_GROWTH, STATUS_NONFINITE, STATUS_OK
+from granchain.core.contact import hertz_energy, hertz_normal, mindlin_coulomb
+
+__all__ = ["STATUS_OK", "STATUS_NONFINITE", "STATUS_ENERGY_GROWTH", "SLOW_COLUMNS",
+           "FLAG_BEAM", "FLAG_INCREMENTAL", "FLAG_FRICTION", "FLAG_LUMPED", "FLAG_RAYLEIGH",
+           "closest_point", "dem2d_forces", "dem2d_energy", "integrate_dem2d"]
+
+# ``flags`` entries
+FLAG_BEAM, FLAG_INCREMENTAL, FLAG_FRICTION, FLAG_LUMPED, FLAG_RAYLEIGH = range(5)
+# ``cc`` columns (per bead-bead / bead-flat contact) and ``gp`` entries (bead-guide)
+C_A, C_GN, C_KT, C_GT, C_MU = range(5)
+G_B, G_GN, G_KT, G_GT, G_MU, G_RG = range(6)
+# ``pw`` entries: powers of the damping forces and the step's sliding dissipation
+P_NORMAL, P_TANG, P_STRUCT, P_SLIDE = range(4)
+# columns of the slow history
+SLOW_COLUMNS = ("guide_deflection", "kinetic", "contact", "guide_strain", "gravity",
+                "dissipated_normal", "dissipated_tangential", "dissipated_sliding",
+                "dissipated_structural")
+
+
+@njit(cache=True)
+def closest_point(e0, first, last, sx, sy, u, elem_nodes, elem, q):
+    """Closest point to (sx, sy) on the deformed centre line of one guide.
+
+    Starts in element ``e0`` and walks to a neighbour while the parameter leaves [0, 1]
+    (elements ``first``..``last-1`` form the guide). ``q`` (6,) receives the element-local
+    DOF. Returns (element, xi in [0, 1]).
+    """
+    e = e0
+    xi = 0.5
+    for _walk in range(last - first + 1):
+        element_local_dofs(e, u, elem_nodes, elem, q)
+        c = elem[e, E_C]
+        s = elem[e, E_S]
+        L = elem[e, E_L]
+        dx = sx - elem[e, E_X1]
+        dy = sy - elem[e, E_Y1]
+        px = c * dx + s * dy
+        py = -s * dx + c * dy
+        a1 = L * (elem[e, E_SL1] + q[2])
+        a2 = L * (elem[e, E_SL2] + q[5])
+        xp = L + q[3] - q[0]
+        xi = (px - q[0]) / xp
+        for _it in range(6):
+            h1, h2, h3, h4, d1, d2, d3, d4 = hermite(xi)
+            x = xi * L + (1.0 - xi) * q[0] + xi * q[3]
+            y = h1 * q[1] + h2 * a1 + h3 * q[4] + h4 * a2
+            yp = d1 * q[1] + d2 * a1 + d3 * q[4] + d4 * a2
+            ypp = (12.0 * xi - 6.0) * (q[1] - q[4]) + (6.0 * xi - 4.0) * a1 \
+                + (6.0 * xi - 2.0) * a2
+            g1 = (x - px) * xp + (y - py) * yp
+            g2 = xp * xp + yp * yp + (y - py) * ypp
+            step = g1 / g2
+            xi -= step
+            if abs(step) < 1e-13:
+                break
+        if xi < 0.0 and e > first:
+            e -= 1
+        elif xi > 1.0 and e < last - 1:
+            e += 1
+        else:
+            break
+    if xi < 0.0:
+        xi = 0.0
+    elif xi > 1.0:
+        xi = 1.0
+    return e, xi
+
+
+@njit(cache=True, inline="always")
+def _curve_point(e, xi, elem, q, qv):
+    """Global position, velocity and rotation rate of the guide centre line at (e, xi)."""
+    c = elem[e, E_C]
+    s = elem[e, E_S]
+    L = elem[e, E_L]
+    h1, h2, h3, h4, d1, d2, d3, d4 = hermite(xi)
+    a1 = L * (elem[e, E_SL1] + q[2])
+    a2 = L * (elem[e, E_SL2] + q[5])
+    x = xi * L + (1.0 - xi) * q[0] + xi * q[3]
+    y = h1 * q[1] + h2 * a1 + h3 * q[4] + h4 * a2
+    vx = (1.0 - xi) * qv[0] + xi * qv[3]
+    vy = h1 * qv[1] + h2 * L * qv[2] + h3 * qv[4] + h4 * L * qv[5]
+    rate = (d1 * qv[1] + d3 * qv[4]) / L + d2 * qv[2] + d4 * qv[5]
+    cx = elem[e, E_X1] + c * x - s * y
+    cy = elem[e, E_Y1] + s * x + c * y
+    return cx, cy, c * vx - s * vy, s * vx + c * vy, rate
+
+
+@njit(cache=True, inline="always")
+def _spread(e, xi, fx, fy, m, elem_nodes, elem, fg):
+    """Add a point force (fx, fy) (global) and moment m at (e, xi) to the nodal loads fg."""
+    c = elem[e, E_C]
+    s = elem[e, E_S]
+    L = elem[e, E_L]
+    lx = c * fx + s * fy
+    ly = -s * fx + c * fy
+    h1, h2, h3, h4, d1, d2, d3, d4 = hermite(xi)
+    p0 = (1.0 - xi) * lx
+    p1 = h1 * ly + m * d1 / L
+    p2 = L * h2 * ly + m * d2
+    p3 = xi * lx
+    p4 = h3 * ly + m * d3 / L
+    p5 = L * h4 * ly + m * d4
+    n1 = 3 * elem_nodes[e, 0]
+    n2 = 3 * elem_nodes[e, 1]
+    rc = elem[e, E_RC1]
+    rs = elem[e, E_RS1]
+    fg[n1] += rc * p0 + rs * p1
+    fg[n1 + 1] += -rs * p0 + rc * p1
+    fg[n1 + 2] += p2
+    rc = elem[e, E_RC2]
+    rs = elem[e, E_RS2]
+    fg[n2] += rc * p3 + rs * p4
+    fg[n2 + 1] += -rs * p3 + rc * p4
+    fg[n2 + 2] += p5
+
+
+@njit(cache=True, inline="always")
+def _tangential(tan, k, xidot, dt, delta, kt, gt, mu, fn, incremental, pw):
+    """Advance tangential state tan[k] = (xi, spring); returns f_t and books the powers."""
+    ft, xi_new, spring, slide, damp = mindlin_coulomb(
+        tan[k, 0], xidot, dt, delta, kt, gt, mu, fn, incremental, tan[k, 1])
+    tan[k, 0] = xi_new
+    tan[k, 1] = spring
+    pw[P_TANG] -= damp * xidot
+    pw[P_SLIDE] += slide
+    return ft
+
+
+@njit(cache=True)
+def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravity, cc, gp,
+                 elem_nodes, elem, ke, guide_elems, bg_elem, tan_bb, tan_bg, flags, ray,
+                 mfull, fb, tb, fg, fn_out, q, qv, pw):
+    """All forces at one state; the tangential histories advance by dt (0: no advance).
+
+    Writes bead forces ``fb`` (nb, 2, gravity included), torques ``tb``, guide nodal forces
+    ``fg`` (contact reactions minus K u and Rayleigh damping when the beam is integrated),
+    normal contact forces ``fn_out`` (nb + 1); returns the vertical force on the striker
+    (gravity included). ``pw`` receives the damping powers and the sliding dissipation.
+    """
+    nb = pos.shape[0]
+    beam = flags[FLAG_BEAM] != 0
+    incremental = flags[FLAG_INCREMENTAL] != 0
+    friction = flags[FLAG_FRICTION] != 0
+    for k in range(4):
+        pw[k] = 0.0
+    for i in range(nb):
+        fb[i, 0] = 0.0
+        fb[i, 1] = -mass * gravity
+        tb[i] = 0.0
+    if ray[2] > 0.0:  # viscous drag on the beads (used only to settle, as a relaxation)
+        for i in range(nb):
+            fb[i, 0] -= ray[2] * mass * vel[i, 0]
+            fb[i, 1] -= ray[2] * mass * vel[i, 1]
+            pw[P_STRUCT] += ray[2] * mass * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
+    for k in range(fg.shape[0]):
+        fg[k] = 0.0
+    f_striker = -striker_mass * gravity
+    # striker / bead 0: n = (0, -1), t = (1, 0)
+    delta = radius - (st[0] - pos[0, 1])
+    fn_out[0] = 0.0
+    if delta > 0.0:
+        ddot = vel[0, 1] - st[1]
+        fn, fel = hertz_normal(delta, ddot, cc[0, C_A], cc[0, C_GN])
+        pw[P_NORMAL] += (fn - fel) * ddot
+        fn_out[0] = fn
+        fb[0, 1] -= fn
+        f_striker += fn
+        if friction and cc[0, C_MU] > 0.0:
+            xidot = vel[0, 0] - radius * omg[0]
+            ft = _tangential(tan_bb, 0, xidot, dt, delta, cc[0, C_KT], cc[0, C_GT],
+                             cc[0, C_MU], fn, incremental, pw)
+            fb[0, 0] += ft
+            tb[0] -= radius * ft
+    else:
+        tan_bb[0, 0] = 0.0
+        tan_bb[0, 1] = 0.0
+    # bead / bead
+    for c in range(1, nb):
+        i = c - 1
+        j = c
+        dx = pos[i, 0] - pos[j, 0]
+        dy = pos[i, 1] - pos[j, 1]
+        d = math.sqrt(dx * dx + dy * dy)
+        delta = 2.0 * radius - d
+        fn_out[c] = 0.0
+        if delta > 0.0:
+            nx = dx / d
+            ny = dy / d
+            rvx = vel[i, 0] - vel[j, 0]
+            rvy = vel[i, 1] - vel[j, 1]
+            ddot = -(rvx * nx + rvy * ny)
+            fn, fel = hertz_normal(delta, ddot, cc[c, C_A], cc[c, C_GN])
+            pw[P_NORMAL] += (fn - fel) * ddot
+            fn_out[c] = fn
+            fx = fn * nx
+            fy = fn * ny
+            if friction and cc[c, C_MU] > 0.0:
+                xidot = -rvx * ny + rvy * nx - radius * (omg[i] + omg[j])
+                ft = _tangential(tan_bb, c, xidot, dt, delta, cc[c, C_KT], cc[c, C_GT],
+                                 cc[c, C_MU], fn, incremental, pw)
+                fx -= ft * ny
+                fy += ft * nx
+                tb[i] -= radius * ft
+                tb[j] -= radius * ft
+            fb[i, 0] += fx
+            fb[i, 1] += fy
+            fb[j, 0] -= fx
+            fb[j, 1] -= fy
+        else:
+            tan_bb[c, 0] = 0.0
+            tan_bb[c, 1] = 0.0
+    # last bead / sensor: n = (0, 1), t = (-1, 0)
+    i = nb - 1
+    delta = radius - pos[i, 1]
+    fn_out[nb] = 0.0
+    if delta > 0.0:
+        ddot = -vel[i, 1]
+        fn, fel = hertz_normal(delta, ddot, cc[nb, C_A], cc[nb, C_GN])
+        pw[P_NORMAL] += (fn - fel) * ddot
+        fn_out[nb] = fn
+        fb[i, 1] += fn
+        if friction and cc[nb, C_MU] > 0.0:
+            xidot = -vel[i, 0] - radius * omg[i]
+            ft = _tangential(tan_bb, nb, xidot, dt, delta, cc[nb, C_KT], cc[nb, C_GT],
+                             cc[nb, C_MU], fn, incremental, pw)
+            fb[i, 0] -= ft
+            tb[i] -= radius * ft
+    else:
+        tan_bb[nb, 0] = 0.0
+        tan_bb[nb, 1] = 0.0
+    # beads / guides
+    ng = guide_elems.shape[0]
+    rg = gp[G_RG]
+    reach = radius + rg
+    guide_friction = friction and gp[G_MU] > 0.0
+    for i in range(nb):
+        for g in range(ng):
+            e, xi = closest_point(bg_elem[i, g], guide_elems[g, 0], guide_elems[g, 1],
+                                  pos[i, 0], pos[i, 1], u, elem_nodes, elem, q)
+            bg_elem[i, g] = e
+            element_local_dofs(e, gv, elem_nodes, elem, qv)
+            cx, cy, cvx, cvy, rate = _curve_point(e, xi, elem, q, qv)
+            dx = pos[i, 0] - cx
+            dy = pos[i, 1] - cy
+            d = math.sqrt(dx * dx + dy * dy)
+            delta = reach - d
+            if delta <= 0.0:
+                tan_bg[i * ng + g, 0] = 0.0
+                tan_bg[i * ng + g, 1] = 0.0
+                continue
+            nx = dx / d
+            ny = dy / d
+            rvx = vel[i, 0] - cvx
+            rvy = vel[i, 1] - cvy
+            ddot = -(rvx * nx + rvy * ny)
+            fn, fel = hertz_normal(delta, ddot, gp[G_B], gp[G_GN])
+            pw[P_NORMAL] += (fn - fel) * ddot
+            fx = fn * nx
+            fy = fn * ny
+            m = 0.0
+            if guide_friction:
+                xidot = -rvx * ny + rvy * nx - (radius * omg[i] + rg * rate)
+                ft = _tangential(tan_bg, i * ng + g, xidot, dt, delta, gp[G_KT], gp[G_GT],
+                                 gp[G_MU], fn, incremental, pw)
+                fx -= ft * ny
+                fy += ft * nx
+                tb[i] -= radius * ft
+                m = -rg * ft
+            fb[i, 0] += fx
+            fb[i, 1] += fy
+            if beam:
+                _spread(e, xi, -fx, -fy, m, elem_nodes, elem, fg)
+    if beam:
+        internal_force(u, ke, elem_nodes, fg)
+        if flags[FLAG_RAYLEIGH] != 0:
+            pw[P_STRUCT] += _rayleigh(gv, ray, ke, elem_nodes, mfull, flags[FLAG_LUMPED] != 0,
+                                      fg)
+    return f_striker
+
+
+@njit(cache=True)
+def _rayleigh(gv, ray, ke, elem_nodes, mfull, lumped, fg):
+    """fg -= (alpha M + beta K) v, ray = (alpha, beta, bead drag); returns the power dissipated."""
+    n = gv.shape[0]
+    power = 0.0
+    if ray[0] > 0.0:
+        for a in range(n):
+            if lumped:
+                f = ray[0] * mfull[a, a] * gv[a]
+            else:
+                f = 0.0
+                for b in range(n):
+                    f += mfull[a, b] * gv[b]
+                f *= ray[0]
+            fg[a] -= f
+            power += f * gv[a]
+    if ray[1] > 0.0:
+        for e in range(ke.shape[0]):
+            n1 = 3 * elem_nodes[e, 0]
+            n2 = 3 * elem_nodes[e, 1]
+            for i in range(6):
+                gi = n1 + i if i < 3 else n2 + i - 3
+                acc = 0.0
+                for j in range(3):
+                    acc += ke[e, i, j] * gv[n1 + j] + ke[e, i, j + 3] * gv[n2 + j]
+                fg[gi] -= ray[1] * acc
+                power += ray[1] * acc * gv[gi]
+    return power
+
+
+@njit(cache=True)
+def dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity, cc,
+                 gp, elem_nodes, elem, ke, guide_elems, bg_elem, tan_bb, tan_bg, flags, mfull,
+                 q, out):
+    """out[0:4] = kinetic (beads, striker, guides), contact (Hertz + tangential springs),
+    guide strain, gravity (beads and striker, zero at y = 0)."""
+    nb = pos.shape[0]
+    ke_sum = 0.5 * striker_mass * st[1] * st[1]
+    pg = striker_mass * gravity * st[0]
+    for i in range(nb):
+        ke_sum += 0.5 * mass * (vel[i, 0] ** 2 + vel[i, 1] ** 2) + 0.5 * inertia * omg[i] ** 2
+        pg += mass * gravity * pos[i, 1]
+    beam = flags[FLAG_BEAM] != 0
+    if beam:
+        n = gv.shape[0]
+        if flags[FLAG_LUMPED] != 0:
+            for a in range(n):
+                ke_sum += 0.5 * mfull[a, a] * gv[a] * gv[a]
+        else:
+            for a in range(n):
+                acc = 0.0
+                for b in range(n):
+                    acc += mfull[a, b] * gv[b]
+                ke_sum += 0.5 * gv[a] * acc
+    pc = 0.0
+    for c in range(nb + 1):
+        if c == 0:
+            delta = radius - (st[0] - pos[0, 1])
+        elif c == nb:
+            delta = radius - pos[nb - 1, 1]
+        else:
+            delta = 2.0 * radius - math.sqrt((pos[c - 1, 0] - pos[c, 0]) ** 2
+                                             + (pos[c - 1, 1] - pos[c, 1]) ** 2)
+        if delta > 0.0:
+            pc += hertz_energy(delta, cc[c, C_A])
+            kt = cc[c, C_KT] * math.sqrt(delta)
+            if kt > 0.0:
+                pc += 0.5 * tan_bb[c, 1] ** 2 / kt
+    ng = guide_elems.shape[0]
+    reach = radius + gp[G_RG]
+    for i in range(nb):
+        for g in range(ng):
+            e, xi = closest_point(bg_elem[i, g], guide_elems[g, 0], guide_elems[g, 1],
+                                  pos[i, 0], pos[i, 1], u, elem_nodes, elem, q)
+            cx, cy, _vx, _vy, _r = _curve_point(e, xi, elem, q, q)
+            delta = reach - math.sqrt((pos[i, 0] - cx) ** 2 + (pos[i, 1] - cy) ** 2)
+            if delta > 0.0:
+                pc += hertz_energy(delta, gp[G_B])
+                kt = gp[G_KT] * math.sqrt(delta)
+                if kt > 0.0:
+                    pc += 0.5 * tan_bg[i * ng + g, 1] ** 2 / kt
+    out[0] = ke_sum
+    out[1] = pc
+    out[2] = strain_energy(u, ke, elem_nodes) if beam else 0.0
+    out[3] = pg
+
+
+@njit(cache=True)
+def _guide_accel(fg, minv_diag, minv, lumped, ga):
+    nd = fg.shape[0]
+    if lumped:
+        for a in range(nd):
+            ga[a] = minv_diag[a] * fg[a]
+    else:
+        for a in range(nd):
+            s = 0.0
+            for b in range(nd):
+                s += minv[a, b] * fg[b]
+            ga[a] = s
+
+
+@njit(cache=True)
+def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity,
+                    cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, tan_bb, tan_bg, flags,
+                    ray, mfull, minv_diag, minv, monitor, dt, n_steps, fast_every, slow_every,
+                    energy_scale, energy_tolerance, out_fast, out_slow):
+    """Advance the state ``n_steps`` steps of ``dt`` in place (velocity Verlet).
+
+    Fast history ``out_fast[k] = (sensor force, striker force)`` every ``fast_every`` steps
+    while rows remain; slow history ``out_slow[k, SLOW_COLUMNS]`` every ``slow_every``
+    steps (both start with the initial state). ``monitor = (dof_axial, cos phi, sin phi)``
+    of the node whose global x displacement is the guide deflection (dof < 0: none).
+    Lumped mass uses ``minv_diag``, consistent mass the dense ``minv``.
+    The stability guard (non-finite state or energy drift > tolerance x scale) is checked
+    at each slow sample. Returns (status, steps taken, fast rows, slow rows).
+    """
+    nb = pos.shape[0]
+    nd = u.shape[0]
+    beam = flags[FLAG_BEAM] != 0
+    lumped = flags[FLAG_LUMPED] != 0
+    fb = np.zeros((nb, 2))
+    tb = np.zeros(nb)
+    fg = np.zeros(nd)
+    ga = np.zeros(nd)
+    gvp = np.zeros(nd)
+    vp = np.zeros((nb, 2))
+    wp = np.zeros(nb)
+    stp = np.zeros(2)
+    fn_out = np.zeros(nb + 1)
+    q = np.zeros(6)
+    qv = np.zeros(6)
+    pw = np.zeros(4)
+    en = np.zeros(4)
+    acc = np.zeros((nb, 2))
+    alp = np.zeros(nb)
+    mon = int(monitor[0])
+    inv_m = 1.0 / mass
+    inv_i = 1.0 / inertia
+    inv_ms = 1.0 / striker_mass
+
+    fs = dem2d_forces(pos, vel, omg, st, u, gv, 0.0, radius, mass, striker_mass, gravity, cc,
+                      gp, elem_nodes, elem, ke, guide_elems, bg_elem, tan_bb, tan_bg, flags,
+                      ray, mfull, fb, tb, fg, fn_out, q, qv, pw)
+    for i in range(nb):
+        acc[i, 0] = fb[i, 0] * inv_m
+        acc[i, 1] = fb[i, 1] * inv_m
+        alp[i] = tb[i] * inv_i
+    sa = fs * inv_ms
+    if beam:
+        _guide_accel(fg, minv_diag, minv, lumped, ga)
+    p_old = np.zeros(3)
+    p_old[0] = pw[P_NORMAL]
+    p_old[1] = pw[P_TANG]
+    p_old[2] = pw[P_STRUCT]
+    diss = np.zeros(4)
+    u0 = u[mon] if mon >= 0 else 0.0
+    u1 = u[mon + 1] if mon >= 0 else 0.0
+    n_fast = out_fast.shape[0]
+    n_slow = out_slow.shape[0]
+    out_fast[0, 0] = fn_out[nb]
+    out_fast[0, 1] = fn_out[0]
+    dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity, cc,
+                 gp, elem_nodes, elem, ke, guide_elems, bg_elem, tan_bb, tan_bg, flags, mfull,
+                 q, en)
+    e0 = en[0] + en[1] + en[2] + en[3]
+    out_slow[0, 0] = 0.0
+    for k in range(4):
+        out_slow[0, 1 + k] = en[k]
+        out_slow[0, 5 + k] = 0.0
+    kf = 1
+    ks = 1
+    half = 0.5 * dt
+    for step in range(1, n_steps + 1):
+        for i in range(nb):
+            vel[i, 0] += half * acc[i, 0]
+            vel[i, 1] += half * acc[i, 1]
+            omg[i] += half * alp[i]
+            pos[i, 0] += dt * vel[i, 0]
+            pos[i, 1] += dt * vel[i, 1]
+            vp[i, 0] = vel[i, 0] + half * acc[i, 0]
+            vp[i, 1] = vel[i, 1] + half * acc[i, 1]
+            wp[i] = omg[i] + half * alp[i]
+        st[1] += half * sa
+        st[0] += dt * st[1]
+        stp[0] = st[0]
+        stp[1] = st[1] + half * sa
+        if beam:
+            for a in range(nd):
+                gv[a] += half * ga[a]
+                u[a] += dt * gv[a]
+                gvp[a] = gv[a] + half * ga[a]
+        fs = dem2d_forces(pos, vp, wp, stp, u, gvp, dt, radius, mass, striker_mass, gravity,
+                          cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, tan_bb, tan_bg,
+                          flags, ray, mfull, fb, tb, fg, fn_out, q, qv, pw)
+        for i in range(nb):
+            acc[i, 0] = fb[i, 0] * inv_m
+            acc[i, 1] = fb[i, 1] * inv_m
+            alp[i] = tb[i] * inv_i
+            vel[i, 0] += half * acc[i, 0]
+            vel[i, 1] += half * acc[i, 1]
+            omg[i] += half * alp[i]
+        sa = fs * inv_ms
+        st[1] += half * sa
+        if beam:
+            _guide_accel(fg, minv_diag, minv, lumped, ga)
+            for a in range(nd):
+                gv[a] += half * ga[a]
+        diss[0] += half * (p_old[0] + pw[P_NORMAL])
+        diss[1] += half * (p_old[1] + pw[P_TANG])
+        diss[2] += pw[P_SLIDE]
+        diss[3] += half * (p_old[2] + pw[P_STRUCT])
+        p_old[0] = pw[P_NORMAL]
+        p_old[1] = pw[P_TANG]
+        p_old[2] = pw[P_STRUCT]
+        if kf < n_fast and step % fast_every == 0:
+            out_fast[kf, 0] = fn_out[nb]
+            out_fast[kf, 1] = fn_out[0]
+            kf += 1
+        if step % slow_every == 0:
+            dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass,
+                         gravity, cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, tan_bb,
+                         tan_bg, flags, mfull, q, en)
+            total = en[0] + en[1] + en[2] + en[3] + diss[0] + diss[1] + diss[2] + diss[3]
+            if ks < n_slow:
+                if mon >= 0:
+                    out_slow[ks, 0] = (monitor[1] * (u[mon] - u0)
+                                       - monitor[2] * (u[mon + 1] - u1))
+                for k in range(4):
+                    out_slow[ks, 1 + k] = en[k]
+                    out_slow[ks, 5 + k] = diss[k]
+                ks += 1
+            if not math.isfinite(total):
+                return STATUS_NONFINITE, step, kf, ks
+            if abs(total - e0) > energy_tolerance * energy_scale:
+                return STATUS_ENERGY_GROWTH, step, kf, ks
+    return STATUS_OK, n_steps, kf, ks

@@ -1,0 +1,136 @@
+"""Chain shapes, guide centre lines and the initial placement (MODEL.md section 4).
+
+Coordinates: x horizontal (the chain bows towards +x), y up, the sensor face at y = 0.
+The chain's centre line is x(s) for the curve parameter s measured from the bottom bead's
+centre (world y = R + s) to the top bead's centre (s = H):
+
+* ``sine``:    x = Delta sin(pi s / H)
+* ``arc``:     the circular arc through both end centres with sagitta Delta
+* ``clamped``: x = (Delta / 2) (1 - cos(2 pi s / H))  (vertical ends)
+
+Bead centres sit on the curve with consecutive centres exactly 2R apart (chord); H is
+the root of "the N-th centre lands at s = H" (H = 2R(N-1) for a straight chain).
+
+Guides (our choice, documented in docs/model.md): the offset curves of the chain's centre
+line at distance R + R_G + clearance on both sides, each spanning from the sensor face
+plane (y = 0) to the plane of the top of the top bead (y = 2R + H, where the striker face
+touches at t = 0), meshed with elements of equal arc length. Guide 0 is the left (-x)
+guide, guide 1 the right (+x) one; nodes run from bottom to top.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+Curve = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]  # s -> (x, dx/ds)
+
+
+def centre_line(shape: str, offset: float, height: float) -> Curve:
+    """x(s) and x'(s) of the chain's centre line (valid a little beyond [0, H])."""
+    d, h = offset, height
+    if d == 0.0:
+        return lambda s: (np.zeros_like(np.asarray(s, float)), np.zeros_like(np.asarray(s, float)))
+    if shape == "sine":
+        k = math.pi / h
+        return lambda s: (d * np.sin(k * np.asarray(s)), d * k * np.cos(k * np.asarray(s)))
+    if shape == "clamped":
+        k = 2 * math.pi / h
+        return lambda s: (0.5 * d * (1 - np.cos(k * np.asarray(s))),
+                          0.5 * d * k * np.sin(k * np.asarray(s)))
+    if shape == "arc":
+        rho = (0.25 * h * h + d * d) / (2 * d)
+
+        def arc(s):
+            z = np.asarray(s, float) - 0.5 * h
+            root = np.sqrt(rho * rho - z * z)
+            return root - (rho - d), -z / root
+
+        return arc
+    raise ValueError(f"unknown chain shape {shape!r} (sine | arc | clamped)")
+
+
+def _march(curve: Curve, count: int, spacing: float) -> np.ndarray:
+    """Parameters s_k of ``count`` points on the curve with chord ``spacing``, from s = 0."""
+    if float(np.max(np.abs(curve(np.linspace(0.0, spacing * count, 7))[1]))) == 0.0:
+        return spacing * np.arange(count)  # straight
+    s = [0.0]
+    for _ in range(count - 1):
+        s0 = s[-1]
+        x0 = float(curve(s0)[0])
+
+        def gap(t, s0=s0, x0=x0):
+            return math.hypot(float(curve(t)[0]) - x0, t - s0) - spacing
+
+        s.append(brentq(gap, s0 + 1e-12 * spacing, s0 + spacing, xtol=1e-15, rtol=1e-15))
+    return np.array(s)
+
+
+def chain_height(shape: str, offset: float, count: int, radius: float) -> float:
+    """H: the height between end centres so that consecutive centres are 2R apart."""
+    straight = 2 * radius * (count - 1)
+    if offset == 0.0 or count < 2:
+        return straight
+
+    def miss(h):
+        return _march(centre_line(shape, offset, h), count, 2 * radius)[-1] - h
+
+    return brentq(miss, 0.5 * straight, straight, xtol=1e-14, rtol=1e-14)
+
+
+@dataclass
+class ChainGeometry:
+    height: float  # H, between the end bead centres
+    top: float  # y of the top of the top bead (striker face at t = 0)
+    beads: np.ndarray  # (N, 2) centres, top bead first
+    guides: list[tuple[np.ndarray, np.ndarray]]  # (nodes (n, 2), tangent angles) left, right
+    monitor: int  # node index (within the right guide) nearest mid-height
+
+
+def _offset_point(curve: Curve, s: float, dist: float, radius: float) -> tuple[float, float]:
+    x, xp = curve(s)
+    norm = math.hypot(float(xp), 1.0)
+    return float(x) + dist / norm, radius + s - dist * float(xp) / norm
+
+
+def build_geometry(shape: str, offset: float, count: int, radius: float, guide_radius: float,
+                   clearance: float, elements: int) -> ChainGeometry:
+    h = chain_height(shape, offset, count, radius)
+    curve = centre_line(shape, offset, h)
+    s = _march(curve, count, 2 * radius)
+    x = np.asarray(curve(s)[0], float)
+    beads = np.column_stack([x, radius + s])[::-1].copy()
+    top = h + 2 * radius
+    guides = []
+    monitor = 0
+    for side in (-1.0, 1.0):
+        dist = side * (radius + guide_radius + clearance)
+
+        def world_y(t, dist=dist):
+            return _offset_point(curve, t, dist, radius)[1]
+
+        span = radius + guide_radius + clearance
+        s_lo = brentq(lambda t: world_y(t), -radius - 2 * span, h, xtol=1e-15)
+        s_hi = brentq(lambda t: world_y(t) - top, 0.0, h + radius + 2 * span, xtol=1e-15)
+        dense = np.linspace(s_lo, s_hi, 40 * elements + 1)
+        pts = np.array([_offset_point(curve, t, dist, radius) for t in dense])
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        # equal arc length stations, refined on the exact offset curve
+        stations = np.interp(np.linspace(0, arc[-1], elements + 1), arc, dense)
+        nodes = np.array([_offset_point(curve, t, dist, radius) for t in stations])
+        slope = np.asarray(curve(stations)[1], float)
+        angles = np.arctan2(1.0, slope)
+        guides.append((nodes, angles))
+        if side > 0:
+            monitor = int(np.argmin(np.abs(nodes[:, 1] - 0.5 * top)))
+    return ChainGeometry(height=h, top=top, beads=beads, guides=guides, monitor=monitor)
+
+
+def scene_geometry(scene) -> ChainGeometry:
+    g = scene.guides
+    return build_geometry(g.shape, scene.offset, scene.beads.count, scene.beads.radius,
+                          g.radius, g.clearance, g.elements)

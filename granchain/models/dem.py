@@ -1,0 +1,431 @@
+"""dem2d and dem-fe levels: 2-D discrete elements in rigid (dem2d) or FE beam (dem-fe) guides.
+
+scene -> geometry (granchain.geometry) -> FE frame (core.beam) -> kernel arrays -> settle ->
+run (core.dem2d) -> RunResult. Choices (see docs/model.md):
+
+* settle: a static solve (Levenberg-Marquardt on the force residual of beads and free guide
+  DOF, frictionless, striker away); the run starts from that state with zero velocities
+  and zero tangential histories, and the guide deflection is measured from it;
+* dt = min(models.base.auto_dt, half the beam's explicit limit 2 / omega_max of the FE
+  model); guides are soft, so the contact limit usually rules;
+* t_end (auto) = max(force_window_end, one period of the guides' first bending mode) for
+  dem-fe, force_window_end for dem2d (rigid guides have no slow response);
+* forces are sampled at solver.sample_rate up to force_window_end only ("t"), guide
+  deflection and energies at solver.slow_sample_rate over the whole run ("t_guide").
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from granchain.core.beam import Frame, build_frame
+from granchain.core.dem2d import (
+    FLAG_BEAM,
+    FLAG_FRICTION,
+    FLAG_INCREMENTAL,
+    FLAG_LUMPED,
+    FLAG_RAYLEIGH,
+    SLOW_COLUMNS,
+    STATUS_OK,
+    dem2d_energy,
+    dem2d_forces,
+    integrate_dem2d,
+)
+from granchain.geometry import ChainGeometry, scene_geometry
+from granchain.models.base import RunResult, SimulationError, auto_dt, force_window_end
+from granchain.scene import (
+    Scene,
+    bead_bead_hertz,
+    bead_bead_mindlin,
+    bead_flat_mindlin,
+    bead_guide_hertz,
+    bead_guide_mindlin,
+    bead_sensor_hertz,
+    bead_striker_hertz,
+    impact_energy,
+    reduced_mass,
+    tsuji_coefficient,
+)
+
+DOF_INDEX = {"axial": 0, "lateral": 1, "rotation": 2}
+BEAM_DT_FRACTION = 0.5  # of the FE model's explicit stability limit 2 / omega_max
+STATIC_TOLERANCE = 1e-6  # settle: target max residual force, in units of one bead's weight
+# A residual force below this is accepted when Newton stalls: finite differences cannot
+# resolve contacts that sit exactly at zero overlap (B h^1.5 ~ 1e-8 N for h = 1e-10 m).
+STATIC_ACCEPT = 1e-4
+
+
+@dataclass
+class DemSetup:
+    """Everything the kernel needs for one scene, plus what the result reports."""
+
+    geometry: ChainGeometry
+    frame: Frame
+    arrays: dict
+    flags: np.ndarray
+    first_bending_frequency: float  # Hz
+    max_frequency: float  # rad/s of the FE model
+    monitor: np.ndarray
+
+
+def guide_frame(scene: Scene, geometry: ChainGeometry) -> Frame:
+    g = scene.guides
+    n_per = g.elements + 1
+    fixed = []
+    for gi in range(len(geometry.guides)):
+        fixed += [(gi * n_per, DOF_INDEX[d]) for d in g.bottom_fixed]
+        fixed += [(gi * n_per + g.elements, DOF_INDEX[d]) for d in g.top_fixed]
+    return build_frame(geometry.guides, g.material.youngs_modulus, g.area, g.second_moment,
+                       g.material.density, lumped=g.mass_matrix == "lumped", fixed=fixed)
+
+
+def contact_table(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """cc (N+1, 5) for striker/bead, bead/bead, bead/sensor and gp (6,) for bead/guide."""
+    n, m = scene.beads.count, scene.beads.mass
+    c = scene.contact
+    cc = np.zeros((n + 1, 5))
+    a = np.full(n + 1, bead_bead_hertz(scene))
+    a[0], a[n] = bead_striker_hertz(scene), bead_sensor_hertz(scene)
+    kt = np.full(n + 1, bead_bead_mindlin(scene))
+    kt[0] = bead_flat_mindlin(scene, scene.striker.material)
+    kt[n] = bead_flat_mindlin(scene, scene.sensor)
+    m_eff = np.full(n + 1, reduced_mass(m, m))
+    m_eff[0], m_eff[n] = reduced_mass(scene.striker.mass, m), m  # the sensor is fixed
+    cc[:, 0] = a
+    cc[:, 1] = [tsuji_coefficient(c.alpha_n, me, ac) for me, ac in zip(m_eff, a, strict=True)]
+    cc[:, 2] = kt
+    cc[:, 3] = c.alpha_t_ratio * cc[:, 1]
+    cc[:, 4] = c.mu_steel_steel
+    b = bead_guide_hertz(scene)
+    gn = tsuji_coefficient(c.alpha_n, m, b)  # effective mass: the bead's (our choice)
+    gp = np.array([b, gn, bead_guide_mindlin(scene), c.alpha_t_ratio * gn, c.mu_steel_guide,
+                   scene.guides.radius])
+    return cc, gp
+
+
+def setup(scene: Scene, level: str) -> DemSetup:
+    geometry = scene_geometry(scene)
+    frame = guide_frame(scene, geometry)
+    cc, gp = contact_table(scene)
+    g = scene.guides
+    beam = level == "dem-fe" and not g.rigid
+    rayleigh = beam and (g.rayleigh_alpha > 0 or g.rayleigh_beta > 0)
+    friction = scene.contact.mu_steel_steel > 0 or scene.contact.mu_steel_guide > 0
+    flags = np.array([beam, scene.contact.tangential == "incremental", friction,
+                      frame.lumped, rayleigh], dtype=np.int64)
+    w, _ = frame.eigen(1)
+    w_max = frame.max_frequency() if beam else 0.0
+    n_per = g.elements + 1
+    node = n_per + geometry.monitor  # right guide
+    phi = frame.node_angle[node]
+    monitor = np.array([3 * node if beam else -1, math.cos(phi), math.sin(phi)])
+    n = scene.beads.count
+    arrays = {
+        "radius": scene.beads.radius, "mass": scene.beads.mass,
+        "inertia": scene.beads.moment_of_inertia, "striker_mass": scene.striker.mass,
+        "gravity": scene.gravity, "cc": cc, "gp": gp, "elem_nodes": frame.elem_nodes,
+        "elem": frame.elem, "ke": frame.ke, "guide_elems": frame.guide_elems,
+        "ray": np.array([g.rayleigh_alpha, g.rayleigh_beta, 0.0]), "mfull": frame.mass,
+        "minv_diag": frame.inverse_mass_diagonal() if frame.lumped else np.zeros(frame.n_dof),
+        "minv": frame.inverse_mass() if not frame.lumped else np.zeros((1, 1)),
+        "bg_elem": _start_elements(geometry, frame, n),
+    }
+    return DemSetup(geometry=geometry, frame=frame, arrays=arrays, flags=flags,
+                    first_bending_frequency=float(w[0]) / (2 * math.pi), max_frequency=w_max,
+                    monitor=monitor)
+
+
+def _start_elements(geometry: ChainGeometry, frame: Frame, n: int) -> np.ndarray:
+    """Each bead's nearest element on each guide (the local search starts there)."""
+    out = np.zeros((n, len(geometry.guides)), dtype=np.int64)
+    for g, (first, last) in enumerate(frame.guide_elems):
+        mids = 0.5 * (frame.nodes[frame.elem_nodes[first:last, 0]]
+                      + frame.nodes[frame.elem_nodes[first:last, 1]])
+        for i, p in enumerate(geometry.beads):
+            out[i, g] = first + int(np.argmin(np.hypot(*(mids - p).T)))
+    return out
+
+
+def guide_bending_period(s: DemSetup) -> float:
+    return 1.0 / s.first_bending_frequency
+
+
+def run_end(scene: Scene, s: DemSetup) -> float:
+    if scene.solver.t_end is not None:
+        return scene.solver.t_end
+    t = force_window_end(scene)
+    if s.flags[FLAG_BEAM]:
+        t = max(t, guide_bending_period(s))
+    return t
+
+
+def stable_dt(scene: Scene, s: DemSetup) -> float:
+    dt = auto_dt(scene)
+    if s.flags[FLAG_BEAM] and s.max_frequency > 0:
+        dt = min(dt, BEAM_DT_FRACTION * 2.0 / s.max_frequency)
+    return dt
+
+
+class _State:
+    """Mutable kernel state (positions, velocities, histories)."""
+
+    def __init__(self, s: DemSetup, n: int):
+        self.pos = s.geometry.beads.copy()
+        self.vel = np.zeros((n, 2))
+        self.omg = np.zeros(n)
+        self.st = np.zeros(2)
+        self.u = np.zeros(s.frame.n_dof)
+        self.gv = np.zeros(s.frame.n_dof)
+        self.tan_bb = np.zeros((n + 1, 2))
+        self.tan_bg = np.zeros((n * len(s.geometry.guides), 2))
+        self.bg_elem = s.arrays["bg_elem"].copy()
+
+
+def _forces(s: DemSetup, x: _State, flags: np.ndarray, dt: float = 0.0):
+    a = s.arrays
+    n = x.pos.shape[0]
+    fb = np.zeros((n, 2))
+    tb = np.zeros(n)
+    fg = np.zeros(s.frame.n_dof)
+    fn = np.zeros(n + 1)
+    pw = np.zeros(4)
+    fs = dem2d_forces(x.pos, x.vel, x.omg, x.st, x.u, x.gv, dt, a["radius"], a["mass"],
+                      a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"],
+                      a["elem"], a["ke"], a["guide_elems"], x.bg_elem, x.tan_bb, x.tan_bg,
+                      flags, a["ray"], a["mfull"], fb, tb, fg, fn, np.zeros(6), np.zeros(6), pw)
+    return fb, tb, fg, fn, fs
+
+
+def _energy(s: DemSetup, x: _State, flags: np.ndarray) -> float:
+    """Potential energy of a state (contacts, guide strain, gravity)."""
+    a = s.arrays
+    out = np.zeros(4)
+    dem2d_energy(x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
+                 a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"],
+                 a["ke"], a["guide_elems"], x.bg_elem, x.tan_bb, x.tan_bg, flags, a["mfull"],
+                 np.zeros(6), out)
+    return out[1] + out[2] + out[3]
+
+
+def relax(scene: Scene, s: DemSetup, x: _State, flags: np.ndarray, weight: float) -> int:
+    """Damped dynamic relaxation towards the static state (soft guides), in place.
+
+    Real masses, gravity on, friction off, the striker away; a viscous drag on the beads and
+    mass-proportional damping on the guides, both at the rate of the guides' first bending
+    mode (near-critical for it; every faster mode decays at least as fast). dt is set by
+    the static contact stiffness and the beam, not by the impact. Returns the steps taken.
+    """
+    a = s.arrays
+    n = scene.beads.count
+    w1 = 2 * math.pi * s.first_bending_frequency
+    load = 3.0 * n * weight  # the chain's weight, with a margin for its thrust
+    a_max = float(a["cc"][:, 0].max())
+    k = 1.5 * a_max ** (2 / 3) * load ** (1 / 3)
+    w_max = max(2 * math.sqrt(k / scene.beads.mass), s.max_frequency)
+    dt = 0.5 * 2.0 / w_max
+    chunk = max(1, int(math.ceil(1.0 / (w1 * dt))))
+    ray = np.array([w1, 0.0, w1])
+    rflags = flags.copy()
+    rflags[FLAG_RAYLEIGH] = 1
+    out_fast = np.zeros((1, 2))
+    out_slow = np.zeros((2, len(SLOW_COLUMNS)))
+    steps = 0
+    for _ in range(80):
+        integrate_dem2d(x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"],
+                        a["inertia"], a["striker_mass"], a["gravity"], a["cc"], a["gp"],
+                        a["elem_nodes"], a["elem"], a["ke"], a["guide_elems"], x.bg_elem,
+                        x.tan_bb, x.tan_bg, rflags, ray, a["mfull"], a["minv_diag"],
+                        a["minv"], s.monitor, dt, chunk, chunk, chunk, 1.0, 1e300,
+                        out_fast, out_slow)
+        steps += chunk
+        fb, _tb, fg, _fn, _fs = _forces(s, x, flags)
+        if max(np.abs(fb).max(), np.abs(fg[s.frame.free]).max()) < STATIC_ACCEPT * weight:
+            break
+    x.vel[:] = 0.0
+    x.omg[:] = 0.0
+    x.gv[:] = 0.0
+    return steps
+
+
+def settle(scene: Scene, s: DemSetup, x: _State, max_iter: int = 60) -> dict:
+    """Static equilibrium under gravity (frictionless), in place. Returns diagnostics.
+
+    The frictionless forces are exactly minus the gradient of the potential energy (contacts,
+    guide strain, gravity), so the equilibrium is its minimum: Newton steps on the
+    finite-difference Hessian, Levenberg-regularised and accepted when the energy falls.
+    With soft guides, a damped dynamic relaxation (``relax``) first brings the state close,
+    and Newton polishes it.
+    """
+    n = scene.beads.count
+    a = s.arrays
+    weight = scene.beads.mass * scene.gravity
+    # first guess: the 1-D preload (contact c from the top carries c + 1 bead weights)
+    below = np.array([((n - i) * weight / a["cc"][i + 1, 0]) ** (2 / 3) for i in range(n)])
+    x.pos[:, 1] -= np.cumsum(below[::-1])[::-1]
+    beam = bool(s.flags[FLAG_BEAM])
+    free = np.flatnonzero(s.frame.free) if beam else np.zeros(0, dtype=np.int64)
+    flags = s.flags.copy()
+    flags[FLAG_FRICTION] = 0
+    x.st[:] = (1e3 * s.geometry.top + 1.0, 0.0)  # striker out of reach
+    relax_steps = relax(scene, s, x, flags, weight) if beam else 0
+    step = np.full(2 * n + free.size, 1e-10)  # finite-difference steps: m, and rad
+    step[2 * n:][(free % 3) == 2] = 1e-8
+
+    def put(z):
+        x.pos[:] = z[:2 * n].reshape(n, 2)
+        x.u[free] = z[2 * n:]
+
+    def force(z):
+        put(z)
+        fb, _tb, fg, _fn, _fs = _forces(s, x, flags)
+        return np.concatenate([fb.ravel(), fg[free]])
+
+    def energy(z):
+        put(z)
+        return _energy(s, x, flags)
+
+    z = np.concatenate([x.pos.ravel(), x.u[free]])
+    lam = 1e-8
+    max_step = 0.05 * scene.beads.radius
+    r = force(z)
+    pi = energy(z)
+    evaluations = 2
+    best_z, best_r = z.copy(), np.abs(r).max()
+    for iteration in range(max_iter):  # noqa: B007
+        if np.abs(r).max() < STATIC_TOLERANCE * weight:
+            break
+        hess = np.empty((z.size, z.size))
+        for j in range(z.size):
+            zj = z.copy()
+            zj[j] += step[j]
+            hess[:, j] = -(force(zj) - r) / step[j]
+        evaluations += z.size
+        hess = 0.5 * (hess + hess.T)
+        d = np.maximum(np.abs(np.diag(hess)), 1e-12 * np.abs(np.diag(hess)).max())
+        while True:
+            try:
+                dz = np.linalg.solve(hess + lam * np.diag(d), r)
+            except np.linalg.LinAlgError:
+                lam *= 10
+                continue
+            big = np.abs(dz).max() / max_step
+            if big > 1.0:  # trust region: no bead may jump across a guide
+                dz /= big
+            z_new = z + dz
+            pi_new = energy(z_new)
+            r_new = force(z_new)
+            evaluations += 2
+            if (pi_new < pi or np.abs(r_new).max() < np.abs(r).max()) or lam > 1e12:
+                break
+            lam *= 10
+        z, pi, r = z_new, pi_new, r_new
+        if np.abs(r).max() < best_r:
+            best_z, best_r = z.copy(), np.abs(r).max()
+        lam = max(lam / 100, 1e-12)
+        if lam > 1e3 and np.abs(r).max() < STATIC_ACCEPT * weight:
+            break  # stalled at an acceptable residual
+    put(best_z)
+    res = float(best_r / weight)
+    if not np.isfinite(res) or res > STATIC_ACCEPT:
+        raise SimulationError(f"settle: no static equilibrium found (residual {res:.3g} bead "
+                              f"weights after {iteration} Newton iterations)")
+    return {"settle_residual": res, "settle_iterations": iteration,
+            "settle_relaxation_steps": relax_steps,
+            "settle_evaluations": evaluations}
+
+
+def simulate(scene: Scene, level: str) -> RunResult:
+    if level not in ("dem2d", "dem-fe"):
+        raise SimulationError(f"models.dem runs dem2d or dem-fe, not {level!r}")
+    if scene.solver.integrator != "verlet":
+        raise SimulationError(f"{level}: only solver.integrator: verlet is implemented")
+    s = setup(scene, level)
+    n = scene.beads.count
+    x = _State(s, n)
+    diag = {}
+    if scene.solver.settle and scene.gravity > 0:
+        diag = settle(scene, s, x)
+    x.st[:] = (x.pos[0, 1] + scene.beads.radius, -scene.striker.impact_velocity)
+    x.tan_bb[:] = 0.0
+    x.tan_bg[:] = 0.0
+    t_end = run_end(scene, s)
+    t_force = min(t_end, force_window_end(scene))
+    dt_max = stable_dt(scene, s)
+    interval = 1.0 / scene.solver.sample_rate
+    if scene.solver.dt is not None:
+        dt = scene.solver.dt
+        every = max(1, round(interval / dt))
+    else:
+        every = max(1, math.ceil(interval / dt_max))
+        dt = interval / every
+    slow_every = every * max(1, round(scene.solver.sample_rate / scene.solver.slow_sample_rate))
+    n_steps = int(math.ceil(t_end / dt - 1e-9))
+    n_fast = int(math.floor(t_force / (dt * every) + 1e-9)) + 1
+    n_slow = n_steps // slow_every + 1
+    out_fast = np.zeros((n_fast, 2))
+    out_slow = np.zeros((n_slow, len(SLOW_COLUMNS)))
+    e_in = impact_energy(scene)
+    a = s.arrays
+    start = time.perf_counter()
+    status, steps, kf, ks = integrate_dem2d(
+        x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
+        a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"], a["ke"],
+        a["guide_elems"], x.bg_elem, x.tan_bb, x.tan_bg, s.flags, a["ray"], a["mfull"],
+        a["minv_diag"], a["minv"], s.monitor, dt, n_steps, every, slow_every, e_in,
+        scene.solver.energy_tolerance, out_fast, out_slow)
+    wall = time.perf_counter() - start
+    if status != STATUS_OK:
+        raise SimulationError(_failure_message(status, steps * dt, dt, dt_max, scene))
+    return _pack(scene, level, s, dt, every, slow_every, steps, wall, out_fast[:kf],
+                 out_slow[:ks], e_in, diag)
+
+
+def _pack(scene, level, s, dt, every, slow_every, steps, wall, fast, slow, e_in, diag):
+    e = {name: slow[:, k].copy() for k, name in enumerate(SLOW_COLUMNS)}
+    gravity = e["gravity"] - e["gravity"][0]
+    total = (e["kinetic"] + e["contact"] + e["guide_strain"] + gravity + e["dissipated_normal"]
+             + e["dissipated_tangential"] + e["dissipated_sliding"]
+             + e["dissipated_structural"])
+    histories = {
+        "t": np.arange(fast.shape[0]) * dt * every,
+        "sensor_force": fast[:, 0].copy(),
+        "striker_force": fast[:, 1].copy(),
+        "t_guide": np.arange(slow.shape[0]) * dt * slow_every,
+        "guide_deflection": e["guide_deflection"],
+        "energy_kinetic": e["kinetic"],
+        "energy_contact": e["contact"],
+        "energy_guide_strain": e["guide_strain"],
+        "energy_gravity": gravity,
+        "energy_dissipated_normal": e["dissipated_normal"],
+        "energy_dissipated_tangential": e["dissipated_tangential"],
+        "energy_dissipated_sliding": e["dissipated_sliding"],
+        "energy_dissipated_structural": e["dissipated_structural"],
+        "energy_error": total - total[0],
+    }
+    units = {k: "J" for k in histories if k.startswith("energy_")}
+    units.update(t="s", t_guide="s", sensor_force="N", striker_force="N", guide_deflection="m")
+    bases = {k: ("t" if k in ("sensor_force", "striker_force") else "t_guide")
+             for k in histories if k not in ("t", "t_guide")}
+    meta = {"impact_energy_J": e_in, "sample_every": every, "slow_sample_every": slow_every,
+            "guide_first_bending_frequency_Hz": s.first_bending_frequency,
+            "guide_elements": scene.guides.elements, "chain_height_m": s.geometry.height,
+            "t_end": steps * dt, "beam_integrated": int(s.flags[FLAG_BEAM]),
+            "mass_matrix": scene.guides.mass_matrix, **diag}
+    return RunResult(run_id=scene.run_id, model=level, status="ok", dt=dt, n_steps=steps,
+                     wall_time=wall, histories=histories, units=units, time_bases=bases,
+                     meta=meta)
+
+
+def _failure_message(status: int, t_fail: float, dt: float, dt_max: float, scene: Scene) -> str:
+    what = {1: "a non-finite value appeared", 2: "the energy balance drifted by more than "
+            f"{scene.solver.energy_tolerance:g} of the impact energy"}.get(status, "it stopped")
+    return (f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms with dt = {dt:.3g} s; a stable "
+            f"dt for this scene is at most {dt_max:.3g} s (dt: auto)")
+
+
+__all__ = ["simulate", "setup", "settle", "run_end", "stable_dt", "guide_frame",
+           "contact_table", "DemSetup", "FLAG_INCREMENTAL", "FLAG_LUMPED", "FLAG_RAYLEIGH"]
