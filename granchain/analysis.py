@@ -37,6 +37,12 @@ import numpy as np
 
 NAN = float("nan")
 
+# Why the preload matters (docs/report.md): with the chain settled under gravity the sensor
+# carries ~5.8 N before the wave arrives; over a 1.2 ms window that is ~7 mN s, as much as the
+# lightest striker's own momentum, and ~7 % of its Psi-bar (~2 % for the heaviest).
+PRELOAD_NOTE = ("F includes the static preload F(0) of the settled chain unless "
+                "preload='subtract'")
+
 # Defaults of the config's ``analysis`` section (granchain.config.SCHEMA holds the same).
 DEFAULT_ARRIVAL_FRACTION = 0.05
 DEFAULT_WINDOW = 1.2e-3  # s
@@ -133,14 +139,24 @@ def derive(
     arrival_fraction: float = DEFAULT_ARRIVAL_FRACTION,
     a_wall: float,
     impact_energy: float,
+    preload: str = "keep",
 ) -> dict[str, float]:
     """All per-run derived quantities, in SI, keyed as stored in the run's attributes.
 
     ``histories`` needs ``t`` and ``sensor_force``; ``guide_deflection`` (on any time base)
     and ``energy_error`` are used when present, else their values are NaN.
     ``energy_error_rel`` is max |energy balance error| / impact energy.
+    ``preload_N`` is F(t = 0), the static force of the settled chain on the sensor (the
+    striker only just touches at t = 0). ``preload="keep"`` (default, MODEL.md section 6 read
+    literally) analyses the total contact force; ``"subtract"`` analyses F - F(0), the
+    dynamic force a piezoelectric sensor reports. See PRELOAD_NOTE.
     """
+    if preload not in ("keep", "subtract"):
+        raise ValueError(f"preload: expected 'keep' or 'subtract', got {preload!r}")
     t, f = histories["t"], histories["sensor_force"]
+    f0 = float(f[0]) if f.size else NAN
+    if preload == "subtract" and f.size:
+        f = f - f0
     arrival = arrival_time(t, f, arrival_fraction)
     t_i, t_f = analysis_window(arrival, window, arrival_at)
     deflection = histories.get("guide_deflection")
@@ -154,6 +170,7 @@ def derive(
         "energy_J": transmitted_energy(t, f, t_i, t_f, a_wall),
         "max_deflection_m": max_deflection(deflection) if deflection is not None else NAN,
         "energy_error_rel": max_abs(error) / impact_energy if error is not None else NAN,
+        "preload_N": f0,
     }
 
 

@@ -28,8 +28,8 @@ from granchain.store import Store
 # The contract columns of summary.csv, in order; extra columns follow.
 SUMMARY_COLUMNS = ("run_id", "offset_mm", "striker_mass_g", "model", "status", "peak_force_N",
                    "arrival_ms", "impulse_Ns", "energy_J", "energy_ratio", "max_deflection_mm")
-EXTRA_COLUMNS = ("window_start_ms", "window_end_ms", "energy_error_rel", "dt_s", "n_steps",
-                 "wall_time_s", "match_key", "error")
+EXTRA_COLUMNS = ("window_start_ms", "window_end_ms", "preload_N", "energy_error_rel", "dt_s",
+                 "n_steps", "wall_time_s", "match_key", "error")
 TEXT_COLUMNS = ("run_id", "model", "status", "match_key", "error")
 
 # Time bases: histories without a ``time_base`` attribute are on "t".
@@ -82,6 +82,7 @@ def summary_table(store: Store, attrs: dict[str, dict] | None = None) -> pd.Data
         "max_deflection_mm": raw["max_deflection_m"] * 1e3,
         "window_start_ms": np.asarray(per_run("window_start_s", math.nan), dtype=float) * 1e3,
         "window_end_ms": np.asarray(per_run("window_end_s", math.nan), dtype=float) * 1e3,
+        "preload_N": np.asarray(per_run("preload_N", math.nan), dtype=float),
         "energy_error_rel": raw["energy_error_rel"],
         "dt_s": raw["dt_s"],
         "n_steps": raw["n_steps"],

@@ -149,3 +149,20 @@ def test_energy_ratio_without_any_straight_run_warns():
         r = analysis.energy_ratios(s, ["match_key"])
     assert np.isnan(r[0])
     assert analysis.energy_ratios(summary([]), ["match_key"]).size == 0
+
+
+def test_preload_is_reported_and_can_be_subtracted():
+    t, f = sampled()
+    static = 5.8
+    kw = {"window": WINDOW, "arrival_at": ARRIVAL_AT, "arrival_fraction": FRACTION,
+          "a_wall": A_W, "impact_energy": 1e-3}
+    total = analysis.derive({"t": t, "sensor_force": f + static}, **kw)
+    dynamic = analysis.derive({"t": t, "sensor_force": f + static}, preload="subtract", **kw)
+    bare = analysis.derive({"t": t, "sensor_force": f}, **kw)
+    assert total["preload_N"] == dynamic["preload_N"] == pytest.approx(static)
+    assert total["peak_force_N"] == pytest.approx(F0 + static)
+    for key in ("peak_force_N", "arrival_s", "impulse_Ns", "energy_J"):
+        assert dynamic[key] == pytest.approx(bare[key], rel=1e-12), key
+    assert total["impulse_Ns"] == pytest.approx(bare["impulse_Ns"] + static * WINDOW, rel=1e-3)
+    with pytest.raises(ValueError):
+        analysis.derive({"t": t, "sensor_force": f}, preload="tare", **kw)
