@@ -122,7 +122,8 @@ def _open_h5(path: Path, mode: str, wait: float = 10.0):
             raise StoreError(f"{path}: store not found") from None
         except (OSError, ValueError) as exc:
             text = str(exc)
-            if "lock" in text.lower() and time.monotonic() < deadline:
+            # HDF5's own file lock ("unable to lock file"); not "sblock" of a truncated file
+            if "unable to lock" in text.lower() and time.monotonic() < deadline:
                 time.sleep(0.05)
                 continue
             if "signature" in text or "truncated" in text or "file image" in text:

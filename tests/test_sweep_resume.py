@@ -19,7 +19,6 @@ from click.testing import CliRunner
 import granchain.sweep as sweep_mod
 from granchain.config import load_config
 from granchain.executors import SerialExecutor
-from granchain.models import SimulationError
 from granchain.store import Store, StoreWriter, check_store, journal_dir
 from granchain.sweep import run_sweep
 from granchain_cli.main import cli
@@ -150,7 +149,7 @@ def test_sigterm_and_sigint_stop_cleanly_and_say_how_to_resume(tmp_path, sig, co
     assert not journal_dir(store).exists()  # committed on the way out
     assert set(reported) <= set(Store(store).run_ids())
     r = CliRunner().invoke(cli, ["sweep", SMOKE, "-o", str(store), *LONG, "--dry-run"])
-    assert r.exit_code == 0 and f"already stored" in r.output
+    assert r.exit_code == 0 and "already stored" in r.output
 
 
 # --- failure isolation -------------------------------------------------------------------------
