@@ -139,9 +139,19 @@ class Completeness:
             for offset, rows in self.missing.groupby("offset_mm"):
                 masses = ", ".join(f"{m:g}" for m in sorted(rows["striker_mass_g"]))
                 out.append(f"missing at Δ = {offset:g} mm: M = {masses} g")
-        for row in self.failed.itertuples():
-            out.append(f"failed {row.run_id} (Δ = {row.offset_mm:g} mm, "
-                       f"M = {row.striker_mass_g:g} g): {_one_line(row.error)}")
+        # one line per distinct error, so a sweep-wide failure does not fill the page
+        errors = self.failed.assign(message=[_one_line(e) for e in self.failed["error"]])
+        for message, rows in errors.groupby("message", sort=False):
+            if len(rows) == 1:
+                row = rows.iloc[0]
+                where = (f"{row['run_id']} (Δ = {row['offset_mm']:g} mm, "
+                         f"M = {row['striker_mass_g']:g} g)")
+            else:
+                where = f"{len(rows)} runs (" + "; ".join(
+                    f"Δ = {off:g} mm: M = " + ", ".join(f"{m:g}" for m in
+                                                       sorted(g["striker_mass_g"])) + " g"
+                    for off, g in rows.groupby("offset_mm")) + ")"
+            out.append(f"failed {where}: {message}")
         out.extend(self.notes)
         return out
 

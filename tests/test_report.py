@@ -168,7 +168,9 @@ def test_report_on_a_partial_store_with_failed_runs(partial_store, tmp_path):
     md = (tmp_path / "report.md").read_text()
     assert "9 run(s) planned, 8 stored (6 ok, 2 failed), 1 missing" in md
     assert "missing at Δ = 40.5 mm: M = 678 g" in md
-    assert md.count(FAILED_ERROR) == 2
+    # the two failures share their error: one line names both
+    assert md.count(FAILED_ERROR) == 1
+    assert "failed 2 runs (Δ = 0 mm: M = 113 g; Δ = 11.4 mm: M = 14.1 g)" in md
     assert "warning: energy_ratio" in md
     assert set(written) >= ALL_FIGURES  # still drawable from what is there
     csv = pd.read_csv(tmp_path / "summary.csv")
@@ -206,7 +208,7 @@ def test_cli_report_show_and_export(partial_store, tmp_path):
 
     shown = runner.invoke(cli, ["show", str(partial_store)])
     assert shown.exit_code == 0, shown.output
-    assert "Ψ̄ µJ" in shown.output and shown.output.count("failed") >= 4
+    assert "Ψ̄ µJ" in shown.output and shown.output.count("failed") >= 4  # 2 rows + 2 lines
     assert FAILED_ERROR in shown.output and "missing at Δ = 40.5 mm" in shown.output
 
     with warnings.catch_warnings():
@@ -264,3 +266,17 @@ def test_export_expands_2d_histories(tmp_path):
     assert list(df.columns) == ["t [s]", "sensor_force [N]", "contact_forces[0] [N]",
                                 "contact_forces[1] [N]", "contact_forces[2] [N]"]
     np.testing.assert_array_equal(df.iloc[:, 2:].to_numpy(), forces)
+
+
+def test_completeness_lines_group_failures_by_error():
+    failed = pd.DataFrame({"run_id": ["a", "b", "c"], "offset_mm": [11.4, 11.4, 40.5],
+                           "striker_mass_g": [14.1, 678.0, 14.1],
+                           "error": ["boom", "boom", "other\n  trace"]})
+    missing = pd.DataFrame({"run_id": ["d"], "offset_mm": [40.5], "striker_mass_g": [678.0]})
+    c = report.Completeness(["paper"], 6, 5, 2, failed, missing)
+    lines = c.lines()
+    assert lines[0] == "config paper: 6 run(s) planned, 5 stored (2 ok, 3 failed), 1 missing."
+    assert "missing at Δ = 40.5 mm: M = 678 g" in lines
+    assert "failed 2 runs (Δ = 11.4 mm: M = 14.1, 678 g): boom" in lines
+    assert "failed c (Δ = 40.5 mm, M = 14.1 g): other trace" in lines
+    assert not c.is_complete
