@@ -360,11 +360,40 @@ def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str,
             md.append(f"*Not drawn: {skipped.get(name, 'no data')}.*")
         md.append("")
     md += ["## Summary", "",
-           f"Window: {data.window_ms:g} ms with the arrival at {data.arrival_at_ms:g} ms; "
-           "Ψ̄/Ψ̄₀ is the energy ratio to the matching straight run. All columns, in SI-derived "
-           "units, are in [summary.csv](summary.csv) (docs/report.md explains each).", "",
-           markdown_table(data.table), ""]
+           f"Window: {data.window_ms:g} ms with the arrival at {data.arrival_at_ms:g} ms. "
+           "Transmitted energy Ψ̄ in µJ, with the energy ratio Ψ̄/Ψ̄₀ to the matching straight "
+           "run in brackets and max |δ| of the guide in mm; – = no ok run. Every column of "
+           "every run is in [summary.csv](summary.csv) (docs/report.md explains each).", "",
+           pivot_table(data.table), "",
+           "<details><summary>Every run</summary>", "", markdown_table(data.table), "",
+           "</details>", ""]
     return "\n".join(md)
+
+
+def pivot_table(table: pd.DataFrame) -> str:
+    """Striker mass down, offset across: 'Ψ̄ [ratio] · max|δ|' per cell (markdown)."""
+    ok = ok_rows(table)
+    if ok.empty:
+        return "*No successful runs.*"
+    offsets = sorted(set(table["offset_mm"]))
+    lines = ["| M (g) | " + " | ".join(f"Δ = {o:g} mm" for o in offsets) + " |",
+             "|---:|" + "---:|" * len(offsets)]
+    for mass in sorted(set(table["striker_mass_g"])):
+        cells = []
+        for off in offsets:
+            hit = ok[(ok["striker_mass_g"] == mass) & (ok["offset_mm"] == off)]
+            if hit.empty:
+                cells.append("–")
+                continue
+            r = hit.iloc[0]
+            cell = f"{r['energy_J'] * 1e6:.1f}"
+            if off > 0 and math.isfinite(r["energy_ratio"]):
+                cell += f" [{r['energy_ratio']:.2f}]"
+            if off > 0 and math.isfinite(r["max_deflection_mm"]):
+                cell += f" · {r['max_deflection_mm']:.3g} mm"
+            cells.append(cell)
+        lines.append(f"| {mass:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def history(store: Store, run_id: str, name: str) -> tuple[np.ndarray, np.ndarray]:
