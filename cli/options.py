@@ -59,3 +59,8 @@ class OneLineGroup(click.Group):
             return super().resolve_command(ctx, args)
         except click.UsageError as exc:
             raise _one_line(ctx.command_path, exc) from None
+
+
+def one_line(message: str) -> str:
+    """A user error as exactly one line, whatever text (a YAML key with a newline) it quotes."""
+    return " ".join(message.replace("\r", "\n").split("\n")).strip()

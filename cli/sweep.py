@@ -11,6 +11,7 @@ import click
 from granchain_cli.options import (
     OneLineCommand,
     UsageLine,
+    one_line,
     set_option,
     wait_option,
     workers_option,
@@ -49,7 +50,7 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
     Exit status: 0 all runs ok, 1 some runs failed (stored with their error), 2 bad input
     or an unusable store, 130/143 interrupted (Ctrl-C / SIGTERM; run again to resume).
     """
-    from granchain.config import load_config
+    from granchain.config import ConfigError, load_config
     from granchain.errors import GranchainError
     from granchain.executors import make_executor
     from granchain.store import StoreWriter
@@ -58,8 +59,11 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
 
     if scheduler and executor != "dask":
         raise UsageLine("granchain sweep: --scheduler is only used with --executor dask")
-    cfg = load_config(config, overrides)
-    validate(cfg)
+    try:
+        cfg = load_config(config, overrides)
+        validate(cfg)
+    except ConfigError as exc:  # raw keys and values are quoted as given: keep it one line
+        raise ConfigError(one_line(str(exc))) from None
     store = store or str(Path("results") / f"{cfg.name}.h5")
     if dry_run:
         statuses = _peek_statuses(store)

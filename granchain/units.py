@@ -55,13 +55,13 @@ def to_si(value: object, kind: str) -> float:
 
 
 def _parse(text: str, kind: str) -> float:
-    import pint
-
     si_unit, dim = DIMENSIONS[kind]
     ureg = _registry()
     try:
         q = ureg.Quantity(text)
-    except (pint.errors.PintError, ValueError, SyntaxError, TypeError, AttributeError) as exc:
+    # pint's parser fails on stray punctuation (")", ":") with AssertionError, TokenError
+    # ...: whatever it raises, the user's text is not a quantity.
+    except Exception as exc:  # noqa: BLE001
         raise UnitError(f"cannot read {text!r} as a {kind}: {exc}") from None
     if not isinstance(q, ureg.Quantity):  # a bare number in a string
         return float(q)
