@@ -89,7 +89,9 @@ def mindlin_coulomb(
 
     Returns (tangential force, new xi, new spring force, sliding dissipation, damping force).
     Sliding dissipation = cap x slip, slip = (|trial spring| - cap) / K: the Coulomb work of
-    the part of the tangential displacement the capped spring did not take up.
+    the part of the tangential displacement the capped spring did not take up. The total
+    (spring + dashpot) is also held to mu |f_n| (our choice: MODEL.md caps the spring part;
+    without this a stiff dashpot could exceed Coulomb at the onset of stick).
     """
     root = math.sqrt(delta)
     k = k_coef * root
@@ -107,4 +109,7 @@ def mindlin_coulomb(
         spring = math.copysign(cap, spring)
         xi_new = -spring / k if k > 0.0 else 0.0
         damp = 0.0  # a sliding contact transmits only the Coulomb force
+    elif abs(spring + damp) > cap:
+        # our choice: the dashpot may not push the total past Coulomb either
+        damp = math.copysign(cap, spring + damp) - spring
     return spring + damp, xi_new, spring, slide, damp

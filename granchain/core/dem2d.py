@@ -72,17 +72,20 @@ SLOW_COLUMNS = ("guide_deflection", "kinetic", "contact", "guide_strain", "gravi
 
 
 @njit(cache=True)
-def closest_point(e0, first, last, sx, sy, u, elem_nodes, elem, q):
-    """Closest point to (sx, sy) on the deformed centre line of one guide.
+def closest_point(e0, xi0, first, last, sx, sy, u, deformed, elem_nodes, elem, q):
+    """Closest point to (sx, sy) on the (deformed, if ``deformed``) centre line of one guide.
 
-    Starts in element ``e0`` and walks to a neighbour while the parameter leaves [0, 1]
-    (elements ``first``..``last-1`` form the guide). ``q`` (6,) receives the element-local
-    DOF. Returns (element, xi in [0, 1]).
+    Newton on the squared distance, from (element ``e0``, parameter ``xi0``: the previous
+    step's answer), walking to a neighbour while the parameter leaves [0, 1] (elements
+    ``first``..``last-1`` form the guide). The distance is stationary in xi, so a 1e-9
+    tolerance on xi is far below any overlap. ``q`` (6,) receives the element-local DOF.
+    Returns (element, xi in [0, 1]).
     """
     e = e0
-    xi = 0.5
+    xi = xi0
     for _walk in range(last - first + 1):
-        element_local_dofs(e, u, elem_nodes, elem, q)
+        if deformed:
+            element_local_dofs(e, u, elem_nodes, elem, q)
         c = elem[e, E_C]
         s = elem[e, E_S]
         L = elem[e, E_L]
@@ -93,8 +96,9 @@ def closest_point(e0, first, last, sx, sy, u, elem_nodes, elem, q):
         a1 = L * (elem[e, E_SL1] + q[2])
         a2 = L * (elem[e, E_SL2] + q[5])
         xp = L + q[3] - q[0]
-        xi = (px - q[0]) / xp
-        for _it in range(6):
+        if e != e0:
+            xi = (px - q[0]) / xp
+        for _it in range(8):
             h1, h2, h3, h4, d1, d2, d3, d4 = hermite(xi)
             x = xi * L + (1.0 - xi) * q[0] + xi * q[3]
             y = h1 * q[1] + h2 * a1 + h3 * q[4] + h4 * a2
@@ -105,7 +109,7 @@ def closest_point(e0, first, last, sx, sy, u, elem_nodes, elem, q):
             g2 = xp * xp + yp * yp + (y - py) * ypp
             step = g1 / g2
             xi -= step
-            if abs(step) < 1e-13:
+            if abs(step) < 1e-9:
                 break
         if xi < 0.0 and e > first:
             e -= 1
@@ -121,22 +125,29 @@ def closest_point(e0, first, last, sx, sy, u, elem_nodes, elem, q):
 
 
 @njit(cache=True, inline="always")
-def _curve_point(e, xi, elem, q, qv):
-    """Global position, velocity and rotation rate of the guide centre line at (e, xi)."""
+def _curve_position(e, xi, elem, q):
+    """Global position of the guide centre line at (e, xi), element-local DOF ``q``."""
+    c = elem[e, E_C]
+    s = elem[e, E_S]
+    L = elem[e, E_L]
+    h1, h2, h3, h4, _d1, _d2, _d3, _d4 = hermite(xi)
+    x = xi * L + (1.0 - xi) * q[0] + xi * q[3]
+    y = h1 * q[1] + h2 * L * (elem[e, E_SL1] + q[2]) + h3 * q[4] \
+        + h4 * L * (elem[e, E_SL2] + q[5])
+    return elem[e, E_X1] + c * x - s * y, elem[e, E_Y1] + s * x + c * y
+
+
+@njit(cache=True, inline="always")
+def _curve_velocity(e, xi, elem, qv):
+    """Global velocity and rotation rate of the centre line at (e, xi), local rates ``qv``."""
     c = elem[e, E_C]
     s = elem[e, E_S]
     L = elem[e, E_L]
     h1, h2, h3, h4, d1, d2, d3, d4 = hermite(xi)
-    a1 = L * (elem[e, E_SL1] + q[2])
-    a2 = L * (elem[e, E_SL2] + q[5])
-    x = xi * L + (1.0 - xi) * q[0] + xi * q[3]
-    y = h1 * q[1] + h2 * a1 + h3 * q[4] + h4 * a2
     vx = (1.0 - xi) * qv[0] + xi * qv[3]
     vy = h1 * qv[1] + h2 * L * qv[2] + h3 * qv[4] + h4 * L * qv[5]
     rate = (d1 * qv[1] + d3 * qv[4]) / L + d2 * qv[2] + d4 * qv[5]
-    cx = elem[e, E_X1] + c * x - s * y
-    cy = elem[e, E_Y1] + s * x + c * y
-    return cx, cy, c * vx - s * vy, s * vx + c * vy, rate
+    return c * vx - s * vy, s * vx + c * vy, rate
 
 
 @njit(cache=True, inline="always")
@@ -182,8 +193,8 @@ def _tangential(tan, k, xidot, dt, delta, kt, gt, mu, fn, incremental, pw):
 
 @njit(cache=True)
 def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravity, cc, gp,
-                 elem_nodes, elem, ke, guide_elems, bg_elem, tan_bb, tan_bg, flags, ray,
-                 mfull, fb, tb, fg, fn_out, q, qv, pw):
+                 elem_nodes, elem, ke, guide_elems, bg_elem, bg_xi, tan_bb, tan_bg, flags,
+                 ray, mfull, fb, tb, fg, fn_out, q, qv, pw):
     """All forces at one state; the tangential histories advance by dt (0: no advance).
 
     Writes bead forces ``fb`` (nb, 2, gravity included), torques ``tb``, guide nodal forces
@@ -289,19 +300,27 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
     guide_friction = friction and gp[G_MU] > 0.0
     for i in range(nb):
         for g in range(ng):
-            e, xi = closest_point(bg_elem[i, g], guide_elems[g, 0], guide_elems[g, 1],
-                                  pos[i, 0], pos[i, 1], u, elem_nodes, elem, q)
+            k = i * ng + g
+            e, xi = closest_point(bg_elem[i, g], bg_xi[k], guide_elems[g, 0],
+                                  guide_elems[g, 1], pos[i, 0], pos[i, 1], u, beam,
+                                  elem_nodes, elem, q)
             bg_elem[i, g] = e
-            element_local_dofs(e, gv, elem_nodes, elem, qv)
-            cx, cy, cvx, cvy, rate = _curve_point(e, xi, elem, q, qv)
+            bg_xi[k] = xi
+            cx, cy = _curve_position(e, xi, elem, q)
             dx = pos[i, 0] - cx
             dy = pos[i, 1] - cy
             d = math.sqrt(dx * dx + dy * dy)
             delta = reach - d
             if delta <= 0.0:
-                tan_bg[i * ng + g, 0] = 0.0
-                tan_bg[i * ng + g, 1] = 0.0
+                tan_bg[k, 0] = 0.0
+                tan_bg[k, 1] = 0.0
                 continue
+            cvx = 0.0
+            cvy = 0.0
+            rate = 0.0
+            if beam:
+                element_local_dofs(e, gv, elem_nodes, elem, qv)
+                cvx, cvy, rate = _curve_velocity(e, xi, elem, qv)
             nx = dx / d
             ny = dy / d
             rvx = vel[i, 0] - cvx
@@ -314,7 +333,7 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
             m = 0.0
             if guide_friction:
                 xidot = -rvx * ny + rvy * nx - (radius * omg[i] + rg * rate)
-                ft = _tangential(tan_bg, i * ng + g, xidot, dt, delta, gp[G_KT], gp[G_GT],
+                ft = _tangential(tan_bg, k, xidot, dt, delta, gp[G_KT], gp[G_GT],
                                  gp[G_MU], fn, incremental, pw)
                 fx -= ft * ny
                 fy += ft * nx
@@ -364,8 +383,8 @@ def _rayleigh(gv, ray, ke, elem_nodes, mfull, lumped, fg):
 
 @njit(cache=True)
 def dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity, cc,
-                 gp, elem_nodes, elem, ke, guide_elems, bg_elem, tan_bb, tan_bg, flags, mfull,
-                 q, out):
+                 gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_xi, tan_bb, tan_bg, flags,
+                 mfull, q, out):
     """out[0:4] = kinetic (beads, striker, guides), contact (Hertz + tangential springs),
     guide strain, gravity (beads and striker, zero at y = 0)."""
     nb = pos.shape[0]
@@ -404,9 +423,10 @@ def dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, 
     reach = radius + gp[G_RG]
     for i in range(nb):
         for g in range(ng):
-            e, xi = closest_point(bg_elem[i, g], guide_elems[g, 0], guide_elems[g, 1],
-                                  pos[i, 0], pos[i, 1], u, elem_nodes, elem, q)
-            cx, cy, _vx, _vy, _r = _curve_point(e, xi, elem, q, q)
+            e, xi = closest_point(bg_elem[i, g], bg_xi[i * ng + g], guide_elems[g, 0],
+                                  guide_elems[g, 1], pos[i, 0], pos[i, 1], u, beam,
+                                  elem_nodes, elem, q)
+            cx, cy = _curve_position(e, xi, elem, q)
             delta = reach - math.sqrt((pos[i, 0] - cx) ** 2 + (pos[i, 1] - cy) ** 2)
             if delta > 0.0:
                 pc += hertz_energy(delta, gp[G_B])
@@ -435,9 +455,9 @@ def _guide_accel(fg, minv_diag, minv, lumped, ga):
 
 @njit(cache=True)
 def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity,
-                    cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, tan_bb, tan_bg, flags,
-                    ray, mfull, minv_diag, minv, monitor, dt, n_steps, fast_every, slow_every,
-                    energy_scale, energy_tolerance, out_fast, out_slow):
+                    cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_xi, tan_bb, tan_bg,
+                    flags, ray, mfull, minv_diag, minv, monitor, dt, n_steps, fast_every,
+                    slow_every, energy_scale, energy_tolerance, out_fast, out_slow):
     """Advance the state ``n_steps`` steps of ``dt`` in place (velocity Verlet).
 
     Fast history ``out_fast[k] = (sensor force, striker force)`` every ``fast_every`` steps
@@ -473,8 +493,8 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
     inv_ms = 1.0 / striker_mass
 
     fs = dem2d_forces(pos, vel, omg, st, u, gv, 0.0, radius, mass, striker_mass, gravity, cc,
-                      gp, elem_nodes, elem, ke, guide_elems, bg_elem, tan_bb, tan_bg, flags,
-                      ray, mfull, fb, tb, fg, fn_out, q, qv, pw)
+                      gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_xi, tan_bb, tan_bg,
+                      flags, ray, mfull, fb, tb, fg, fn_out, q, qv, pw)
     for i in range(nb):
         acc[i, 0] = fb[i, 0] * inv_m
         acc[i, 1] = fb[i, 1] * inv_m
@@ -494,8 +514,8 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
     out_fast[0, 0] = fn_out[nb]
     out_fast[0, 1] = fn_out[0]
     dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity, cc,
-                 gp, elem_nodes, elem, ke, guide_elems, bg_elem, tan_bb, tan_bg, flags, mfull,
-                 q, en)
+                 gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_xi, tan_bb, tan_bg, flags,
+                 mfull, q, en)
     e0 = en[0] + en[1] + en[2] + en[3]
     out_slow[0, 0] = 0.0
     for k in range(4):
@@ -524,8 +544,8 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
                 u[a] += dt * gv[a]
                 gvp[a] = gv[a] + half * ga[a]
         fs = dem2d_forces(pos, vp, wp, stp, u, gvp, dt, radius, mass, striker_mass, gravity,
-                          cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, tan_bb, tan_bg,
-                          flags, ray, mfull, fb, tb, fg, fn_out, q, qv, pw)
+                          cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_xi, tan_bb,
+                          tan_bg, flags, ray, mfull, fb, tb, fg, fn_out, q, qv, pw)
         for i in range(nb):
             acc[i, 0] = fb[i, 0] * inv_m
             acc[i, 1] = fb[i, 1] * inv_m
@@ -552,8 +572,8 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
             kf += 1
         if step % slow_every == 0:
             dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass,
-                         gravity, cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, tan_bb,
-                         tan_bg, flags, mfull, q, en)
+                         gravity, cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_xi,
+                         tan_bb, tan_bg, flags, mfull, q, en)
             total = en[0] + en[1] + en[2] + en[3] + diss[0] + diss[1] + diss[2] + diss[3]
             if ks < n_slow:
                 if mon >= 0:

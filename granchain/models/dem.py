@@ -183,6 +183,7 @@ class _State:
         self.tan_bb = np.zeros((n + 1, 2))
         self.tan_bg = np.zeros((n * len(s.geometry.guides), 2))
         self.bg_elem = s.arrays["bg_elem"].copy()
+        self.bg_xi = np.full(n * len(s.geometry.guides), 0.5)
 
 
 def _forces(s: DemSetup, x: _State, flags: np.ndarray, dt: float = 0.0):
@@ -195,7 +196,7 @@ def _forces(s: DemSetup, x: _State, flags: np.ndarray, dt: float = 0.0):
     pw = np.zeros(4)
     fs = dem2d_forces(x.pos, x.vel, x.omg, x.st, x.u, x.gv, dt, a["radius"], a["mass"],
                       a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"],
-                      a["elem"], a["ke"], a["guide_elems"], x.bg_elem, x.tan_bb, x.tan_bg,
+                      a["elem"], a["ke"], a["guide_elems"], x.bg_elem, x.bg_xi, x.tan_bb, x.tan_bg,
                       flags, a["ray"], a["mfull"], fb, tb, fg, fn, np.zeros(6), np.zeros(6), pw)
     return fb, tb, fg, fn, fs
 
@@ -206,8 +207,8 @@ def _energy(s: DemSetup, x: _State, flags: np.ndarray) -> float:
     out = np.zeros(4)
     dem2d_energy(x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
                  a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"],
-                 a["ke"], a["guide_elems"], x.bg_elem, x.tan_bb, x.tan_bg, flags, a["mfull"],
-                 np.zeros(6), out)
+                 a["ke"], a["guide_elems"], x.bg_elem, x.bg_xi, x.tan_bb, x.tan_bg, flags,
+                 a["mfull"], np.zeros(6), out)
     return out[1] + out[2] + out[3]
 
 
@@ -238,7 +239,7 @@ def relax(scene: Scene, s: DemSetup, x: _State, flags: np.ndarray, weight: float
         integrate_dem2d(x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"],
                         a["inertia"], a["striker_mass"], a["gravity"], a["cc"], a["gp"],
                         a["elem_nodes"], a["elem"], a["ke"], a["guide_elems"], x.bg_elem,
-                        x.tan_bb, x.tan_bg, rflags, ray, a["mfull"], a["minv_diag"],
+                        x.bg_xi, x.tan_bb, x.tan_bg, rflags, ray, a["mfull"], a["minv_diag"],
                         a["minv"], s.monitor, dt, chunk, chunk, chunk, 1.0, 1e300,
                         out_fast, out_slow)
         steps += chunk
@@ -374,7 +375,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
     status, steps, kf, ks = integrate_dem2d(
         x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
         a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"], a["ke"],
-        a["guide_elems"], x.bg_elem, x.tan_bb, x.tan_bg, s.flags, a["ray"], a["mfull"],
+        a["guide_elems"], x.bg_elem, x.bg_xi, x.tan_bb, x.tan_bg, s.flags, a["ray"], a["mfull"],
         a["minv_diag"], a["minv"], s.monitor, dt, n_steps, every, slow_every, e_in,
         scene.solver.energy_tolerance, out_fast, out_slow)
     wall = time.perf_counter() - start

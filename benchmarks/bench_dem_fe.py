@@ -1,0 +1,46 @@
+"""Cost per time step of the dem-fe and dem2d levels on the paper scene.
+
+Paper scene: Delta = 40.5 mm, 21 beads, PTFE guides with 40 elements each, default
+friction and damping, striker 28.2 g. Runs a fixed simulated time (settle excluded from the
+timing: it is reported separately) after a warm-up run that compiles the kernels.
+
+    .venv/bin/python benchmarks/bench_dem_fe.py [--t-end 0.005] [--elements 40]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from granchain.config import build_config
+from granchain.models import dem
+
+
+def scene(t_end: float, elements: int, offset: float, mass: float):
+    raw = {"offsets": [offset], "striker": {"masses": [mass]},
+           "guides": {"elements": elements}, "solver": {"t_end": t_end}}
+    return build_config(raw).scenes[0]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--t-end", type=float, default=5e-3, help="simulated time per run [s]")
+    p.add_argument("--elements", type=int, default=40)
+    p.add_argument("--offset", type=float, default=40.5e-3)
+    p.add_argument("--mass", type=float, default=28.2e-3)
+    args = p.parse_args()
+    dem.simulate(scene(2e-5, args.elements, args.offset, args.mass), "dem-fe")  # compile
+    dem.simulate(scene(2e-5, args.elements, args.offset, args.mass), "dem2d")
+    for level in ("dem-fe", "dem2d"):
+        s = scene(args.t_end, args.elements, args.offset, args.mass)
+        t0 = time.perf_counter()
+        r = dem.simulate(s, level)
+        total = time.perf_counter() - t0
+        us = r.wall_time / r.n_steps * 1e6
+        print(f"{level:7s} Delta={args.offset * 1e3:.1f} mm elements={args.elements} "
+              f"dt={r.dt:.3g} s steps={r.n_steps} kernel={r.wall_time:.3f} s "
+              f"-> {us:.2f} us/step (setup + settle {total - r.wall_time:.2f} s)")
+
+
+if __name__ == "__main__":
+    main()

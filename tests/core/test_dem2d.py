@@ -1,0 +1,166 @@
+"""The dem2d / dem-fe kernel on small hand-built systems (MODEL.md sections 2-3)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from granchain.core.beam import build_frame
+from granchain.core.dem2d import (
+    SLOW_COLUMNS,
+    STATUS_OK,
+    dem2d_energy,
+    dem2d_forces,
+    integrate_dem2d,
+)
+
+R, M = 9.53e-3, 28.2e-3
+E_G, NU_G, RHO_G, R_G = 0.46e9, 0.46, 4302.0, 6.35e-3
+E_S, NU_S = 200e9, 0.28
+E_EFF = 1.0 / ((1 - NU_S**2) / E_S + (1 - NU_G**2) / E_G)
+B = 4.0 / 3.0 * math.sqrt(0.656 * R) * E_EFF
+AREA, INERTIA = math.pi * R_G**2, 0.25 * math.pi * R_G**4
+G = 9.81
+COL = {name: k for k, name in enumerate(SLOW_COLUMNS)}
+
+
+class Kernel:
+    """One bead (or a few) and one horizontal guide at height ``y0``; no striker, no sensor."""
+
+    def __init__(self, beads, length=0.2, elements=10, y0=1.0, beam=False, mu=0.0,
+                 gamma_n=0.0, gamma_t=0.0, k_t=0.0, fixed=None, gravity=G):
+        nodes = np.column_stack([np.linspace(-0.5 * length, 0.5 * length, elements + 1),
+                                 np.full(elements + 1, y0)])
+        self.frame = build_frame([(nodes, np.zeros(elements + 1))], E_G, AREA, INERTIA, RHO_G,
+                                 fixed=fixed or [])
+        nb = len(beads)
+        self.pos = np.array(beads, float)
+        self.vel = np.zeros((nb, 2))
+        self.omg = np.zeros(nb)
+        self.st = np.array([100.0, 0.0])  # striker out of reach
+        nd = self.frame.n_dof
+        self.u = np.zeros(nd)
+        self.gv = np.zeros(nd)
+        self.cc = np.zeros((nb + 1, 5))
+        self.cc[:, 0] = 1e10
+        self.gp = np.array([B, gamma_n, k_t, gamma_t, mu, R_G])
+        self.bg_elem = np.full((nb, 1), elements // 2, dtype=np.int64)
+        self.bg_xi = np.full(nb, 0.5)
+        self.tan_bb = np.zeros((nb + 1, 2))
+        self.tan_bg = np.zeros((nb, 2))
+        self.flags = np.array([beam, 1, mu > 0, 1, 1], dtype=np.int64)
+        self.ray = np.zeros(3)
+        self.gravity = gravity
+
+    def args(self):
+        f = self.frame
+        return (self.pos, self.vel, self.omg, self.st, self.u, self.gv, R, M, 0.4 * M * R * R,
+                1.0, self.gravity, self.cc, self.gp, f.elem_nodes, f.elem, f.ke, f.guide_elems,
+                self.bg_elem, self.bg_xi, self.tan_bb, self.tan_bg, self.flags)
+
+    def run(self, dt, n_steps, slow_every=None):
+        slow_every = slow_every or n_steps
+        out_fast = np.zeros((1, 2))
+        out_slow = np.zeros((n_steps // slow_every + 1, len(SLOW_COLUMNS)))
+        a = self.args()
+        status, steps, _kf, ks = integrate_dem2d(
+            *a, self.ray, self.frame.mass,
+            self.frame.inverse_mass_diagonal(), np.zeros((1, 1)), np.array([-1.0, 1.0, 0.0]),
+            dt, n_steps, n_steps, slow_every, 1.0, 1e300, out_fast, out_slow)
+        assert status == STATUS_OK
+        return out_slow[:ks]
+
+    def forces(self):
+        nb = self.pos.shape[0]
+        fb, tb, fg = np.zeros((nb, 2)), np.zeros(nb), np.zeros(self.frame.n_dof)
+        a = self.args()
+        dem2d_forces(*a[:6], 0.0, a[6], a[7], a[9], a[10], *a[11:], self.ray, self.frame.mass,
+                     fb, tb, fg, np.zeros(nb + 1), np.zeros(6), np.zeros(6), np.zeros(4))
+        return fb, tb, fg
+
+    def potential(self):
+        out = np.zeros(4)
+        dem2d_energy(*self.args(), self.frame.mass, np.zeros(6), out)
+        return out[1] + out[2] + out[3]
+
+
+def test_lone_bead_rests_at_hertz_overlap_on_rigid_guide():
+    k = Kernel([[0.0, 1.0 + R + R_G]])
+    k.ray[2] = 400.0  # drag: settles in a few contact periods
+    k.run(2e-6, 40000)
+    overlap = R + R_G - (k.pos[0, 1] - 1.0)
+    assert overlap == pytest.approx((M * G / B) ** (2 / 3), rel=1e-4)
+    assert abs(k.pos[0, 0]) < 1e-12
+
+
+def test_bead_on_flexible_beam_deflects_it_by_beam_theory():
+    """Simply supported beam, bead over the mid node: drop = P L^3 / (48 E I) + (P / B)^(2/3)."""
+    length, n = 0.2, 10
+    k = Kernel([[0.0, 1.0 + R + R_G]], length=length, elements=n, beam=True,
+               fixed=[(0, 0), (0, 1), (n, 1)])
+    w1 = math.pi**2 / length**2 * math.sqrt(E_G * INERTIA / (RHO_G * AREA))
+    k.ray[:] = (w1, 0.0, w1)
+    k.flags[4] = 1
+    k.run(1e-5, 30000)
+    beam = M * G * length**3 / (48 * E_G * INERTIA)
+    drop = R + R_G + 1.0 - k.pos[0, 1]
+    assert drop == pytest.approx(beam + (M * G / B) ** (2 / 3), rel=1e-3)
+    assert -k.u[3 * (n // 2) + 1] == pytest.approx(beam, rel=1e-3)
+
+
+def test_forces_are_minus_the_energy_gradient():
+    """Frictionless contact forces on beads and guide DOF are work-consistent with the energy."""
+    length, n = 0.2, 7
+    rng = np.random.default_rng(1)
+    beads = [[-0.031, 1.0 + R + R_G - 3e-6], [0.0123, 1.0 + R + R_G - 5e-6],
+             [0.055, 1.0 - R - R_G + 4e-6]]  # one bead under the guide
+    # gravity off: its large potential would drown the contact energy's variations
+    k = Kernel(beads, length=length, elements=n, beam=True, fixed=[(0, 0), (0, 1), (n, 1)],
+               gravity=0.0)
+    k.u[:] = 2e-6 * rng.standard_normal(k.u.size)
+    k.u[2::3] *= 20.0  # rotations: a few 1e-5 rad
+    fb, _tb, fg = k.forces()
+    h = 1e-10
+    for arr, idx, f in [(k.pos, (i, c), fb[i, c]) for i in range(3) for c in range(2)] + \
+            [(k.u, (j,), fg[j]) for j in range(k.u.size) if abs(fg[j]) > 1e-3]:
+        arr[idx] += h
+        ep = k.potential()
+        arr[idx] -= 2 * h
+        em = k.potential()
+        arr[idx] += h
+        grad = -(ep - em) / (2 * h)
+        assert grad == pytest.approx(f, rel=2e-4, abs=5e-7)
+
+
+def test_coulomb_sliding_dissipates_mu_fn_times_slip():
+    """A bead launched sliding on a rigid guide: slides, spins up, rolls at 5/7 v0.
+
+    Sliding dissipation = mu f_n x slip distance = m v0^2 / 7, and the r_c x f_t torque
+    sign is what makes the slip stop (the wrong sign would spin the bead the other way).
+    """
+    mu, v0 = 0.3, 0.1
+    k_t = 8 * math.sqrt(0.656 * R) * 2e9  # a Mindlin-like stiffness; value is not critical
+    static = (M * G / B) ** (2 / 3)
+    # a tangential dashpot (inactive while sliding) damps the elastic ringing once it rolls
+    k = Kernel([[-0.05, 1.0 + R + R_G - static]], mu=mu, k_t=k_t, gamma_t=3000.0)
+    k.vel[0, 0] = v0
+    dt, chunk = 2e-7, 50
+    slip, last, slide, damped, sliding = 0.0, v0, 0.0, 0.0, True
+    e0 = 0.5 * M * v0**2
+    for _ in range(2400):  # 24 ms: the slip phase lasts v0 / (3.5 mu g) = 9.7 ms
+        out = k.run(dt, chunk)
+        slide += out[-1, COL["dissipated_sliding"]]
+        damped += out[-1, COL["dissipated_tangential"]]
+        now = k.vel[0, 0] + R * k.omg[0]  # speed of the bead's contact point
+        if sliding:  # until the contact point first stops (then it rolls)
+            sliding = now > 0.0
+            slip += 0.5 * (last + max(now, 0.0)) * dt * chunk
+        last = now
+    assert slide == pytest.approx(mu * M * G * slip, rel=2e-3)
+    assert slide == pytest.approx(M * v0**2 / 7, rel=2e-3)
+    assert k.vel[0, 0] == pytest.approx(5 / 7 * v0, rel=2e-3)
+    assert k.omg[0] == pytest.approx(-5 / 7 * v0 / R, rel=2e-3)  # rolls towards +x
+    kinetic = 0.5 * M * (k.vel[0] ** 2).sum() + 0.2 * M * R * R * k.omg[0] ** 2
+    assert kinetic + slide + damped == pytest.approx(e0, rel=2e-3)
