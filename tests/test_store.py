@@ -10,8 +10,8 @@ import time
 from pathlib import Path
 
 import h5py
-import numpy as np
 import numba
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
