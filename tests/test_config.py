@@ -6,10 +6,10 @@ import math
 
 import pytest
 from click.testing import CliRunner
-from granchain_cli.main import cli
 
 from granchain.config import ConfigError, apply_overrides, build_config, load_config
 from granchain.units import UnitError, to_si
+from granchain_cli.main import cli
 
 
 @pytest.mark.parametrize("text, kind, si", [

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 from click.testing import CliRunner
-from granchain_cli.main import cli
 
 from granchain import open_store
+from granchain_cli.main import cli
 
 
 def test_smoke_sweep_report_and_resume(tmp_path):
