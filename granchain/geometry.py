@@ -47,7 +47,7 @@ def centre_line(shape: str, offset: float, height: float) -> Curve:
 
         def arc(s):
             z = np.asarray(s, float) - 0.5 * h
-            root = np.sqrt(rho * rho - z * z)
+            root = np.sqrt(np.maximum(rho * rho - z * z, 1e-30))
             return root - (rho - d), -z / root
 
         return arc
@@ -79,7 +79,10 @@ def chain_height(shape: str, offset: float, count: int, radius: float) -> float:
     def miss(h):
         return _march(centre_line(shape, offset, h), count, 2 * radius)[-1] - h
 
-    return brentq(miss, 0.5 * straight, straight, xtol=1e-14, rtol=1e-14)
+    lo = 0.95 * straight  # widen the bracket only as far as needed (an arc needs s < rho)
+    while miss(lo) <= 0.0 and lo > 0.3 * straight:
+        lo *= 0.95
+    return brentq(miss, lo, straight, xtol=1e-14, rtol=1e-14)
 
 
 @dataclass

@@ -116,11 +116,20 @@ class Frame:
         d = np.diag(self.mass)
         return np.where(self.free, 1.0 / np.where(d > 0, d, 1.0), 0.0)
 
-    def eigen(self, count: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Angular frequencies (rad/s, ascending) and mode shapes on the free DOF."""
+    def eigen(self, count: int | None = None, guide: int | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Angular frequencies (rad/s, ascending) and mode shapes on the free DOF.
+
+        ``guide``: only that guide's DOF (guides do not couple through the frame).
+        """
         from scipy.linalg import eigh
 
-        f = self.free
+        f = self.free.copy()
+        if guide is not None:
+            first, last = self.guide_elems[guide]
+            lo, hi = 3 * self.elem_nodes[first, 0], 3 * self.elem_nodes[last - 1, 1] + 3
+            f[:lo] = False
+            f[hi:] = False
         k = self.stiffness[np.ix_(f, f)]
         m = self.mass[np.ix_(f, f)]
         sub = None if count is None else (0, min(count, k.shape[0]) - 1)
@@ -128,6 +137,15 @@ class Frame:
         full = np.zeros((self.n_dof, vec.shape[1]))
         full[f] = vec
         return np.sqrt(np.maximum(w2, 0.0)), full
+
+    def max_frequency_bound(self) -> float:
+        """An upper bound on omega_max: the largest element eigenvalue (Irons' bound), cheap."""
+        from scipy.linalg import eigh
+
+        worst = 0.0
+        for k, m in zip(self.ke, self.me, strict=True):
+            worst = max(worst, float(eigh(k, m, eigvals_only=True)[-1]))
+        return math.sqrt(worst)
 
     def max_frequency(self) -> float:
         """omega_max of the FE model (rad/s): the beam's own explicit stability limit is 2/omega."""

@@ -6,8 +6,9 @@ run (core.dem2d) -> RunResult. Choices (see docs/model.md):
 * settle: a static solve (Levenberg-Marquardt on the force residual of beads and free guide
   DOF, frictionless, striker away); the run starts from that state with zero velocities
   and zero tangential histories, and the guide deflection is measured from it;
-* dt = min(models.base.auto_dt, half the beam's explicit limit 2 / omega_max of the FE
-  model); guides are soft, so the contact limit usually rules;
+* dt = min(models.base.auto_dt, half the beam's explicit limit 2 / omega_max, with
+  omega_max bounded above by the largest element eigenvalue); guides are soft, so the
+  contact limit usually rules;
 * t_end (auto) = max(force_window_end, one period of the guides' first bending mode) for
   dem-fe, force_window_end for dem2d (rigid guides have no slow response);
 * forces are sampled at solver.sample_rate up to force_window_end only ("t"), guide
@@ -16,6 +17,7 @@ run (core.dem2d) -> RunResult. Choices (see docs/model.md):
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -68,7 +70,7 @@ class DemSetup:
     arrays: dict
     flags: np.ndarray
     first_bending_frequency: float  # Hz
-    max_frequency: float  # rad/s of the FE model
+    max_frequency: float  # rad/s: an upper bound on the FE model's highest frequency
     monitor: np.ndarray
 
 
@@ -107,9 +109,28 @@ def contact_table(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     return cc, gp
 
 
+@dataclass(frozen=True)
+class _GuideKey:
+    """The part of a scene the guides depend on."""
+
+    offset: float
+    beads: object
+    guides: object
+
+
+@functools.lru_cache(maxsize=16)
+def _guides(offset: float, beads, guides) -> tuple:
+    """Geometry, frame and its frequencies: the same for every striker of a sweep."""
+    scene_like = _GuideKey(offset=offset, beads=beads, guides=guides)
+    geometry = scene_geometry(scene_like)
+    frame = guide_frame(scene_like, geometry)
+    w, _ = frame.eigen(1, guide=1)  # both guides are mirror images: same spectrum
+    minv = frame.inverse_mass_diagonal() if frame.lumped else frame.inverse_mass()
+    return geometry, frame, float(w[0]), frame.max_frequency_bound(), minv
+
+
 def setup(scene: Scene, level: str) -> DemSetup:
-    geometry = scene_geometry(scene)
-    frame = guide_frame(scene, geometry)
+    geometry, frame, w1, w_bound, minv = _guides(scene.offset, scene.beads, scene.guides)
     cc, gp = contact_table(scene)
     g = scene.guides
     beam = level == "dem-fe" and not g.rigid
@@ -117,8 +138,7 @@ def setup(scene: Scene, level: str) -> DemSetup:
     friction = scene.contact.mu_steel_steel > 0 or scene.contact.mu_steel_guide > 0
     flags = np.array([beam, scene.contact.tangential == "incremental", friction,
                       frame.lumped, rayleigh], dtype=np.int64)
-    w, _ = frame.eigen(1)
-    w_max = frame.max_frequency() if beam else 0.0
+    w_max = w_bound if beam else 0.0
     n_per = g.elements + 1
     node = n_per + geometry.monitor  # right guide
     phi = frame.node_angle[node]
@@ -130,12 +150,12 @@ def setup(scene: Scene, level: str) -> DemSetup:
         "gravity": scene.gravity, "cc": cc, "gp": gp, "elem_nodes": frame.elem_nodes,
         "elem": frame.elem, "ke": frame.ke, "guide_elems": frame.guide_elems,
         "ray": np.array([g.rayleigh_alpha, g.rayleigh_beta, 0.0]), "mfull": frame.mass,
-        "minv_diag": frame.inverse_mass_diagonal() if frame.lumped else np.zeros(frame.n_dof),
-        "minv": frame.inverse_mass() if not frame.lumped else np.zeros((1, 1)),
+        "minv_diag": minv if frame.lumped else np.zeros(frame.n_dof),
+        "minv": minv if not frame.lumped else np.zeros((1, 1)),
         "bg_elem": _start_elements(geometry, frame, n),
     }
     return DemSetup(geometry=geometry, frame=frame, arrays=arrays, flags=flags,
-                    first_bending_frequency=float(w[0]) / (2 * math.pi), max_frequency=w_max,
+                    first_bending_frequency=w1 / (2 * math.pi), max_frequency=w_max,
                     monitor=monitor)
 
 
@@ -244,7 +264,7 @@ def relax(scene: Scene, s: DemSetup, x: _State, flags: np.ndarray, weight: float
                         out_fast, out_slow)
         steps += chunk
         fb, _tb, fg, _fn, _fs = _forces(s, x, flags)
-        if max(np.abs(fb).max(), np.abs(fg[s.frame.free]).max()) < STATIC_ACCEPT * weight:
+        if max(np.abs(fb).max(), np.abs(fg[s.frame.free]).max()) < STATIC_TOLERANCE * weight:
             break
     x.vel[:] = 0.0
     x.omg[:] = 0.0

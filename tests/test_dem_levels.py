@@ -1,0 +1,165 @@
+"""dem2d and dem-fe model levels: physics checks on short scenes (MODEL.md sections 2-5)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from granchain.config import build_config
+from granchain.core.beam import build_frame
+from granchain.core.dem2d import _curve_position, closest_point
+from granchain.geometry import build_geometry
+from granchain.models import SimulationError, chain1d, dem
+from granchain.models.base import force_window_end
+
+PAPER_DELTA = 40.5e-3
+
+
+def scene(offset=0.0, mass=28.2e-3, t_end=1.5e-3, conservative=False, **sections):
+    raw = {"offsets": [offset], "striker": {"masses": [mass]}, "solver": {"t_end": t_end}}
+    if conservative:  # damping, friction and gravity off
+        raw["gravity"] = 0.0
+        raw["striker"]["impact_velocity"] = 0.443
+        raw["contact"] = {"alpha_n": 0.0, "friction": {"steel_steel": 0.0, "steel_guide": 0.0}}
+    for key, value in sections.items():
+        raw.setdefault(key, {}).update(value)
+    return build_config(raw).scenes[0]
+
+
+@pytest.mark.parametrize("shape", ["sine", "arc", "clamped"])
+def test_geometry_beads_touch_and_guides_are_offset(shape):
+    r, rg, n = 9.53e-3, 6.35e-3, 21
+    geo = build_geometry(shape, PAPER_DELTA, n, r, rg, 0.0, 40)
+    gaps = np.hypot(*np.diff(geo.beads, axis=0).T)
+    assert np.allclose(gaps, 2 * r, rtol=0, atol=1e-12)
+    assert geo.beads[-1] == pytest.approx([0.0, r], abs=1e-12)  # bottom bead on the sensor
+    assert geo.beads[0, 0] == pytest.approx(0.0, abs=1e-12)
+    assert geo.top == pytest.approx(geo.beads[0, 1] + r)
+    if shape != "clamped" or n % 2:  # mid-height offset
+        mid = np.interp(0.5 * (geo.beads[0, 1] + r), geo.beads[::-1, 1], geo.beads[::-1, 0])
+        assert mid == pytest.approx(PAPER_DELTA, rel=2e-3)
+    frame = build_frame(geo.guides, 0.46e9, 1.0, 1.0, 1.0)
+    q = np.zeros(6)
+    for g, (first, last) in enumerate(frame.guide_elems):
+        assert geo.guides[g][0][0, 1] == pytest.approx(0.0, abs=1e-12)  # from the sensor face
+        assert geo.guides[g][0][-1, 1] == pytest.approx(geo.top, abs=1e-12)  # to the chain top
+        for p in geo.beads:
+            e, xi = closest_point(first, 0.5, first, last, p[0], p[1], q, False,
+                                  frame.elem_nodes, frame.elem, q)
+            c = _curve_position(e, xi, frame.elem, q)
+            assert math.hypot(p[0] - c[0], p[1] - c[1]) == pytest.approx(r + rg, abs=1e-7)
+
+
+def test_straight_height_is_21_diameters():
+    assert build_geometry("sine", 0.0, 21, 9.53e-3, 6.35e-3, 0.0, 40).top == pytest.approx(
+        0.40026)
+
+
+@pytest.mark.parametrize("level", ["dem2d", "dem-fe"])
+def test_straight_chain_agrees_with_chain1d(level):
+    s = scene()
+    ref = chain1d.simulate(s).histories
+    got = dem.simulate(s, level).histories
+    assert got["t"][-1] == pytest.approx(ref["t"][-1])
+    peak = ref["sensor_force"].max()
+    n = min(got["t"].size, ref["t"].size)
+    assert np.abs(got["sensor_force"][:n] - ref["sensor_force"][:n]).max() < 1e-3 * peak
+    assert got["sensor_force"][0] == pytest.approx(21 * 28.2e-3 * 9.81, rel=1e-5)  # settled
+
+
+def test_energy_balance_closes_and_converges_at_second_order():
+    s = scene(PAPER_DELTA, conservative=True)
+    coarse = dem.simulate(s, "dem-fe")
+    fine = dem.simulate(scene(PAPER_DELTA, conservative=True, solver={"dt": coarse.dt / 2}),
+                        "dem-fe")
+    e_in = coarse.meta["impact_energy_J"]
+    err_c = np.abs(coarse.histories["energy_error"]).max()
+    err_f = np.abs(fine.histories["energy_error"]).max()
+    assert err_c < 1e-4 * e_in
+    assert 3.5 < err_c / err_f < 4.5
+    # the guides took part: strain energy and deflection are not zero
+    assert coarse.histories["energy_guide_strain"].max() > 1e-3 * e_in
+    assert np.abs(coarse.histories["guide_deflection"]).max() > 0
+
+
+def test_first_bending_frequency_matches_beam_theory():
+    """Straight guide, bottom clamped, top held sideways only: clamped-pinned, beta L = 3.9266."""
+    s = scene()
+    setup = dem.setup(s, "dem-fe")
+    g = s.guides
+    length = setup.geometry.top
+    exact = 3.926602312**2 / (2 * math.pi * length**2) * math.sqrt(
+        g.material.youngs_modulus * g.second_moment / (g.material.density * g.area))
+    assert setup.first_bending_frequency == pytest.approx(exact, rel=1e-2)
+    # the cheap bound used for dt is an upper bound of the real highest frequency
+    assert setup.max_frequency >= setup.frame.max_frequency() * (1 - 1e-9)
+
+
+def test_t_end_auto_covers_the_first_bending_period():
+    s = scene(PAPER_DELTA, t_end="auto")
+    fe = dem.setup(s, "dem-fe")
+    assert dem.run_end(s, fe) == pytest.approx(1 / fe.first_bending_frequency)
+    assert dem.run_end(s, fe) > force_window_end(s)
+    assert dem.run_end(s, dem.setup(s, "dem2d")) == pytest.approx(force_window_end(s))
+
+
+def test_mesh_convergence_of_the_guide_deflection():
+    """Lighter version of benchmarks/mesh_convergence.py (a full run there): 8 ms."""
+    maxima = []
+    for elements in (40, 80):
+        r = dem.simulate(scene(PAPER_DELTA, mass=113e-3, t_end=8e-3,
+                               guides={"elements": elements}), "dem-fe")
+        maxima.append(np.abs(r.histories["guide_deflection"]).max())
+    assert maxima[0] > 1e-4
+    assert maxima[1] == pytest.approx(maxima[0], rel=1e-2)
+
+
+def test_run_result_contract():
+    r = dem.simulate(scene(PAPER_DELTA, t_end=1e-3), "dem-fe")
+    h = r.histories
+    need = ["t", "sensor_force", "striker_force", "t_guide", "guide_deflection",
+            "energy_kinetic", "energy_contact", "energy_guide_strain", "energy_gravity",
+            "energy_dissipated_normal", "energy_dissipated_tangential",
+            "energy_dissipated_sliding", "energy_error"]
+    assert set(need) <= set(h)
+    assert r.model == "dem-fe" and r.status == "ok" and r.n_steps > 0 and r.dt > 0
+    for name in (k for k in need if k not in ("t", "t_guide")):
+        base = r.time_bases[name]
+        assert base in ("t", "t_guide") and h[name].shape == h[base].shape, name
+        assert name in r.units
+    assert r.time_bases["sensor_force"] == "t" and r.time_bases["guide_deflection"] == "t_guide"
+    assert np.allclose(np.diff(h["t"]), 1e-6)
+    assert np.allclose(np.diff(h["t_guide"]), 50e-6)
+    for key in ("impact_energy_J", "sample_every", "guide_first_bending_frequency_Hz",
+                "guide_elements"):
+        assert key in r.meta
+    assert h["energy_dissipated_normal"][-1] > 0
+    assert np.abs(h["energy_error"]).max() < 0.01 * r.meta["impact_energy_J"]
+    rigid = dem.simulate(scene(PAPER_DELTA, t_end=1e-3), "dem2d")
+    assert rigid.model == "dem2d" and not rigid.histories["guide_deflection"].any()
+    assert rigid.histories["sensor_force"].max() > 0
+
+
+def test_unstable_dt_raises_with_a_stable_suggestion():
+    with pytest.raises(SimulationError, match=r"dt .* at most"):
+        dem.simulate(scene(PAPER_DELTA, t_end=2e-3, solver={"dt": 4e-5}), "dem-fe")
+
+
+def test_rayleigh_damping_and_consistent_mass_options():
+    base = dem.simulate(scene(PAPER_DELTA, mass=113e-3, t_end=3e-3), "dem-fe")
+    damped = dem.simulate(scene(PAPER_DELTA, mass=113e-3, t_end=3e-3,
+                                guides={"rayleigh_alpha": 50.0}), "dem-fe")
+    h = damped.histories
+    assert h["energy_dissipated_structural"][-1] > 0
+    assert np.abs(h["energy_error"]).max() < 0.01 * damped.meta["impact_energy_J"]
+    assert np.abs(h["guide_deflection"]).max() < np.abs(
+        base.histories["guide_deflection"]).max()
+    consistent = dem.setup(scene(PAPER_DELTA, guides={"mass_matrix": "consistent"}), "dem-fe")
+    lumped = dem.setup(scene(PAPER_DELTA), "dem-fe")
+    assert consistent.first_bending_frequency == pytest.approx(lumped.first_bending_frequency,
+                                                               rel=1e-2)
+    run = dem.simulate(scene(PAPER_DELTA, t_end=0.5e-3, conservative=True,
+                             guides={"mass_matrix": "consistent"}), "dem-fe")
+    assert np.abs(run.histories["energy_error"]).max() < 1e-4 * run.meta["impact_energy_J"]
