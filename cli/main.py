@@ -8,16 +8,25 @@ import click
 
 from granchain import __version__
 from granchain.errors import GranchainError
+from granchain_cli.options import OneLineGroup, one_line
 
 
-class Group(click.Group):
-    """Turns every GranchainError into one line on stderr and exit code 2 (no traceback)."""
+class Group(OneLineGroup):
+    """Turns every GranchainError, and every bad argument, into one line on stderr and exit
+    code 2 (no traceback, no usage dump)."""
+
+    def main(self, *args, **kwargs):
+        try:
+            return super().main(*args, **kwargs)
+        except GranchainError as exc:
+            click.echo(f"granchain: error: {one_line(str(exc))}", err=True)
+            sys.exit(2)
 
     def invoke(self, ctx: click.Context):
         try:
             return super().invoke(ctx)
         except GranchainError as exc:
-            click.echo(f"granchain: error: {exc}", err=True)
+            click.echo(f"granchain: error: {one_line(str(exc))}", err=True)
             sys.exit(2)
 
 

@@ -145,6 +145,7 @@ SCHEMA: dict[str, Any] = {
         "window": Field("time", default=1.2e-3, check=positive),
         "arrival_at": Field("time", default=0.45e-3, check=nonnegative),
         "arrival_fraction": Field("dimensionless", default=0.05, check=unit_interval),
+        "preload": Field("choice", default="keep", choices=("keep", "subtract")),
     },
 }
 

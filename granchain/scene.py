@@ -112,6 +112,7 @@ class Analysis:
     window: float  # s
     arrival_at: float  # s, where the arrival sits inside the window
     arrival_fraction: float  # arrival = first time F exceeds this fraction of its peak
+    preload: str  # keep | subtract: the settled chain's static force F(0) in the derived values
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ def execute(scene: Scene) -> RunResult:
         result.derived = analysis.derive(
             result.histories, window=scene.analysis.window,
             arrival_at=scene.analysis.arrival_at,
-            arrival_fraction=scene.analysis.arrival_fraction,
+            arrival_fraction=scene.analysis.arrival_fraction, preload=scene.analysis.preload,
             a_wall=bead_sensor_hertz(scene), impact_energy=impact_energy(scene),
         )
         limit = scene.solver.max_wall_time
