@@ -22,12 +22,12 @@ HEAD = ("status", "error", "model", "offset_m", "striker_mass_kg", "match_key")
 @click.argument("run_id", required=False)
 def command(store, run_id) -> None:
     """Print the store's summary and what is missing or failed, or one run in full."""
-    from granchain.report import completeness, format_summary, run_attributes, summary_table
+    from granchain.report import completeness, format_summary, summary_table
     from granchain.store import Store
 
     s = Store(store)
     if run_id is None:
-        attrs = run_attributes(s)
+        attrs = s.run_attrs()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the missing ratios are listed below instead
             table = summary_table(s, attrs)

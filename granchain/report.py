@@ -36,31 +36,13 @@ TEXT_COLUMNS = ("run_id", "model", "status", "match_key", "error")
 DEFAULT_BASE = "t"
 
 
-def run_attributes(store: Store) -> dict[str, dict]:
-    """Attributes of every complete run (committed or journalled), without the arrays.
-
-    Read-only. Uses the store's own file access (private helpers of granchain.store: a
-    candidate for a public Store method); falls back to reading whole runs if those change.
-    """
-    try:
-        from granchain.store import _attr, _complete_runs
-
-        with store._h5() as f:
-            out = {rid: {k: _attr(v) for k, v in f["runs"][rid].attrs.items()}
-                   for rid in _complete_runs(f)}
-        out.update(store._journal_attrs())
-        return out
-    except (ImportError, AttributeError):
-        return {rid: store.run(rid).attrs for rid in store.run_ids()}
-
-
 def summary_table(store: Store, attrs: dict[str, dict] | None = None) -> pd.DataFrame:
     """One row per run in report units, sorted by offset then striker mass.
 
     Columns: SUMMARY_COLUMNS (the contract, in order), then EXTRA_COLUMNS.
     """
     raw = store.summary
-    attrs = run_attributes(store) if attrs is None else attrs
+    attrs = store.run_attrs() if attrs is None else attrs
 
     def per_run(key: str, default):
         return [attrs.get(rid, {}).get(key, default) for rid in raw["run_id"]]
@@ -268,7 +250,7 @@ class ReportData:
 
 def load(store_path: str | Path) -> ReportData:
     store = Store(store_path)
-    attrs = run_attributes(store)
+    attrs = store.run_attrs()
     table = summary_table(store, attrs)
     comp = completeness(table, attrs)
     offsets = set(np.round(table["offset_mm"], 9))

@@ -222,19 +222,23 @@ class Store:
             ids = set(_complete_runs(f))
         return sorted(ids | set(_journal_files(self.path)))
 
+    def run_attrs(self) -> dict[str, dict]:
+        """Attributes of every complete run (committed or journalled), without the arrays."""
+        by_id: dict[str, dict] = {}
+        with self._h5() as f:
+            for rid in _complete_runs(f):
+                by_id[rid] = {k: _attr(v) for k, v in f["runs"][rid].attrs.items()}
+        by_id.update(self._journal_attrs())
+        return by_id
+
     @property
     def summary(self):
         """One row per complete run, from the run attributes (the authoritative copy)."""
         import pandas as pd
 
-        by_id: dict[str, dict] = {}
-        with self._h5() as f:
-            for rid in _complete_runs(f):
-                by_id[rid] = dict(f["runs"][rid].attrs)
-        by_id.update(self._journal_attrs())
-        rows = [{name: _attr(a.get(name, _missing(kind)))
+        rows = [{name: a.get(name, _missing(kind))
                  for name, kind in SUMMARY_FIELDS if name != "run_id"} | {"run_id": rid}
-                for rid, a in sorted(by_id.items())]
+                for rid, a in sorted(self.run_attrs().items())]
         cols = [name for name, _ in SUMMARY_FIELDS]
         return pd.DataFrame(rows, columns=cols)
 
