@@ -4,13 +4,13 @@ Paper scene: Delta = 40.5 mm, 21 beads, PTFE guides with 40 elements each, defau
 friction and damping, striker 28.2 g. Runs a fixed simulated time (settle excluded from the
 timing: it is reported separately) after a warm-up run that compiles the kernels.
 
-    .venv/bin/python benchmarks/bench_dem_fe.py [--t-end 0.005] [--elements 40]
+    .venv/bin/python benchmarks/bench_dem_fe.py [--t-end 0.005] [--elements 40] [--repeat 3]
 """
 
 from __future__ import annotations
 
 import argparse
-import time
+import math
 
 from granchain.config import build_config
 from granchain.models import dem
@@ -28,19 +28,20 @@ def main() -> None:
     p.add_argument("--elements", type=int, default=40)
     p.add_argument("--offset", type=float, default=40.5e-3)
     p.add_argument("--mass", type=float, default=28.2e-3)
+    p.add_argument("--repeat", type=int, default=3)
     args = p.parse_args()
     dem.simulate(scene(2e-5, args.elements, args.offset, args.mass), "dem-fe")  # compile
     dem.simulate(scene(2e-5, args.elements, args.offset, args.mass), "dem2d")
     for level in ("dem-fe", "dem2d"):
-        s = scene(args.t_end, args.elements, args.offset, args.mass)
-        t0 = time.perf_counter()
-        r = dem.simulate(s, level)
-        total = time.perf_counter() - t0
-        us = r.wall_time / r.n_steps * 1e6
+        # kernel wall time only (setup and settle excluded); best of --repeat runs, since on
+        # a shared machine the best run is the one least disturbed by other processes
+        best = math.inf
+        for _ in range(args.repeat):
+            r = dem.simulate(scene(args.t_end, args.elements, args.offset, args.mass), level)
+            best = min(best, r.wall_time / r.n_steps)
         print(f"{level:7s} Delta={args.offset * 1e3:.1f} mm elements={args.elements} "
-              f"dt={r.dt:.3g} s steps={r.n_steps} kernel={r.wall_time:.3f} s "
-              f"-> {us:.2f} us/step (setup + settle {total - r.wall_time:.2f} s)")
-
+              f"dt={r.dt:.3g} s steps={r.n_steps}: {best * 1e6:.2f} us/step "
+              f"(best of {args.repeat})")
 
 if __name__ == "__main__":
     main()

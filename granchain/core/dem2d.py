@@ -62,7 +62,7 @@ __all__ = ["STATUS_OK", "STATUS_NONFINITE", "STATUS_ENERGY_GROWTH", "SLOW_COLUMN
 FLAG_BEAM, FLAG_INCREMENTAL, FLAG_FRICTION, FLAG_LUMPED, FLAG_RAYLEIGH = range(5)
 # ``cc`` columns (per bead-bead / bead-flat contact) and ``gp`` entries (bead-guide)
 C_A, C_GN, C_KT, C_GT, C_MU = range(5)
-G_B, G_GN, G_KT, G_GT, G_MU, G_RG = range(6)
+G_B, G_GN, G_KT, G_GT, G_MU, G_RG, G_LMAX = range(7)
 # ``pw`` entries: powers of the damping forces and the step's sliding dissipation
 P_NORMAL, P_TANG, P_STRUCT, P_SLIDE = range(4)
 # columns of the slow history
@@ -77,8 +77,10 @@ def closest_point(e0, xi0, first, last, sx, sy, u, deformed, elem_nodes, elem, q
 
     Newton on the squared distance, from (element ``e0``, parameter ``xi0``: the previous
     step's answer), walking to a neighbour while the parameter leaves [0, 1] (elements
-    ``first``..``last-1`` form the guide). The distance is stationary in xi, so a 1e-9
-    tolerance on xi is far below any overlap. ``q`` (6,) receives the element-local DOF.
+    ``first``..``last-1`` form the guide). Newton converges quadratically and the distance
+    is stationary in xi: once a step is below 1e-6 the remaining error (~1e-12 in xi) is far
+    below any overlap, so a warm start usually needs one iteration. ``q`` (6,) receives the
+    element-local DOF.
     Returns (element, xi in [0, 1]).
     """
     e = e0
@@ -109,7 +111,7 @@ def closest_point(e0, xi0, first, last, sx, sy, u, deformed, elem_nodes, elem, q
             g2 = xp * xp + yp * yp + (y - py) * ypp
             step = g1 / g2
             xi -= step
-            if abs(step) < 1e-9:
+            if abs(step) < 1e-6:  # Newton is quadratic: xi is now good to ~1e-12
                 break
         if xi < 0.0 and e > first:
             e -= 1
@@ -193,9 +195,13 @@ def _tangential(tan, k, xidot, dt, delta, kt, gt, mu, fn, incremental, pw):
 
 @njit(cache=True)
 def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravity, cc, gp,
-                 elem_nodes, elem, ke, guide_elems, bg_elem, bg_xi, tan_bb, tan_bg, flags,
+                 elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb, tan_bg, flags,
                  ray, mfull, fb, tb, fg, fn_out, q, qv, pw):
     """All forces at one state; the tangential histories advance by dt (0: no advance).
+
+    Bead-guide search state: ``bg_elem[i, g]`` the element, ``bg_state[i * ng + g]`` =
+    (xi, travel at which an open pair is looked at again), ``bg_state[nb * ng, 0]`` the
+    travel so far. dt = 0 evaluates every pair (initial state, static solves).
 
     Writes bead forces ``fb`` (nb, 2, gravity included), torques ``tb``, guide nodal forces
     ``fg`` (contact reactions minus K u and Rayleigh damping when the beam is integrated),
@@ -298,14 +304,36 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
     rg = gp[G_RG]
     reach = radius + rg
     guide_friction = friction and gp[G_MU] > 0.0
+    # Skip open pairs that cannot have closed yet: ``travel`` accumulates twice a bound on
+    # how fast any bead and any point of a guide move (Hermite: |v| <= max nodal |v| +
+    # 0.3 L max |theta'|), and a pair found open by a gap h is looked at again once the
+    # travel has grown by h. Only while integrating (dt > 0): a static solve jumps.
+    skip = dt > 0.0
+    nk = nb * ng
+    travel = bg_state[nk, 0]
+    if skip:
+        vmax = 0.0
+        for i in range(nb):
+            vmax = max(vmax, abs(vel[i, 0]) + abs(vel[i, 1]))
+        if beam:
+            vg = 0.0
+            wg = 0.0
+            for a in range(gv.shape[0] // 3):
+                vg = max(vg, abs(gv[3 * a]) + abs(gv[3 * a + 1]))
+                wg = max(wg, abs(gv[3 * a + 2]))
+            vmax += vg + 0.3 * gp[G_LMAX] * wg
+        travel += 2.0 * vmax * dt
+        bg_state[nk, 0] = travel
     for i in range(nb):
         for g in range(ng):
             k = i * ng + g
-            e, xi = closest_point(bg_elem[i, g], bg_xi[k], guide_elems[g, 0],
+            if skip and travel < bg_state[k, 1]:
+                continue
+            e, xi = closest_point(bg_elem[i, g], bg_state[k, 0], guide_elems[g, 0],
                                   guide_elems[g, 1], pos[i, 0], pos[i, 1], u, beam,
                                   elem_nodes, elem, q)
             bg_elem[i, g] = e
-            bg_xi[k] = xi
+            bg_state[k, 0] = xi
             cx, cy = _curve_position(e, xi, elem, q)
             dx = pos[i, 0] - cx
             dy = pos[i, 1] - cy
@@ -314,7 +342,9 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
             if delta <= 0.0:
                 tan_bg[k, 0] = 0.0
                 tan_bg[k, 1] = 0.0
+                bg_state[k, 1] = travel - delta
                 continue
+            bg_state[k, 1] = -1.0  # in contact: look every step
             cvx = 0.0
             cvy = 0.0
             rate = 0.0
@@ -383,8 +413,8 @@ def _rayleigh(gv, ray, ke, elem_nodes, mfull, lumped, fg):
 
 @njit(cache=True)
 def dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity, cc,
-                 gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_xi, tan_bb, tan_bg, flags,
-                 mfull, q, out):
+                 gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb, tan_bg,
+                 flags, mfull, q, out):
     """out[0:4] = kinetic (beads, striker, guides), contact (Hertz + tangential springs),
     guide strain, gravity (beads and striker, zero at y = 0)."""
     nb = pos.shape[0]
@@ -423,8 +453,9 @@ def dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, 
     reach = radius + gp[G_RG]
     for i in range(nb):
         for g in range(ng):
-            e, xi = closest_point(bg_elem[i, g], bg_xi[i * ng + g], guide_elems[g, 0],
-                                  guide_elems[g, 1], pos[i, 0], pos[i, 1], u, beam,
+            e, xi = closest_point(bg_elem[i, g], bg_state[i * ng + g, 0],
+                                  guide_elems[g, 0], guide_elems[g, 1], pos[i, 0], pos[i, 1],
+                                  u, beam,
                                   elem_nodes, elem, q)
             cx, cy = _curve_position(e, xi, elem, q)
             delta = reach - math.sqrt((pos[i, 0] - cx) ** 2 + (pos[i, 1] - cy) ** 2)
@@ -455,8 +486,8 @@ def _guide_accel(fg, minv_diag, minv, lumped, ga):
 
 @njit(cache=True)
 def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity,
-                    cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_xi, tan_bb, tan_bg,
-                    flags, ray, mfull, minv_diag, minv, monitor, dt, n_steps, fast_every,
+                    cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb,
+                    tan_bg, flags, ray, mfull, minv_diag, minv, monitor, dt, n_steps, fast_every,
                     slow_every, energy_scale, energy_tolerance, out_fast, out_slow):
     """Advance the state ``n_steps`` steps of ``dt`` in place (velocity Verlet).
 
@@ -493,8 +524,8 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
     inv_ms = 1.0 / striker_mass
 
     fs = dem2d_forces(pos, vel, omg, st, u, gv, 0.0, radius, mass, striker_mass, gravity, cc,
-                      gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_xi, tan_bb, tan_bg,
-                      flags, ray, mfull, fb, tb, fg, fn_out, q, qv, pw)
+                      gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb,
+                      tan_bg, flags, ray, mfull, fb, tb, fg, fn_out, q, qv, pw)
     for i in range(nb):
         acc[i, 0] = fb[i, 0] * inv_m
         acc[i, 1] = fb[i, 1] * inv_m
@@ -514,8 +545,8 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
     out_fast[0, 0] = fn_out[nb]
     out_fast[0, 1] = fn_out[0]
     dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity, cc,
-                 gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_xi, tan_bb, tan_bg, flags,
-                 mfull, q, en)
+                 gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb, tan_bg,
+                 flags, mfull, q, en)
     e0 = en[0] + en[1] + en[2] + en[3]
     out_slow[0, 0] = 0.0
     for k in range(4):
@@ -544,7 +575,7 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
                 u[a] += dt * gv[a]
                 gvp[a] = gv[a] + half * ga[a]
         fs = dem2d_forces(pos, vp, wp, stp, u, gvp, dt, radius, mass, striker_mass, gravity,
-                          cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_xi, tan_bb,
+                          cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb,
                           tan_bg, flags, ray, mfull, fb, tb, fg, fn_out, q, qv, pw)
         for i in range(nb):
             acc[i, 0] = fb[i, 0] * inv_m
@@ -572,7 +603,7 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
             kf += 1
         if step % slow_every == 0:
             dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass,
-                         gravity, cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_xi,
+                         gravity, cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state,
                          tan_bb, tan_bg, flags, mfull, q, en)
             total = en[0] + en[1] + en[2] + en[3] + diss[0] + diss[1] + diss[2] + diss[3]
             if ks < n_slow:

@@ -105,7 +105,7 @@ def contact_table(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     b = bead_guide_hertz(scene)
     gn = tsuji_coefficient(c.alpha_n, m, b)  # effective mass: the bead's (our choice)
     gp = np.array([b, gn, bead_guide_mindlin(scene), c.alpha_t_ratio * gn, c.mu_steel_guide,
-                   scene.guides.radius])
+                   scene.guides.radius, 0.0])  # [6]: longest element, set by setup
     return cc, gp
 
 
@@ -132,6 +132,7 @@ def _guides(offset: float, beads, guides) -> tuple:
 def setup(scene: Scene, level: str) -> DemSetup:
     geometry, frame, w1, w_bound, minv = _guides(scene.offset, scene.beads, scene.guides)
     cc, gp = contact_table(scene)
+    gp[6] = float(frame.elem[:, 4].max())
     g = scene.guides
     beam = level == "dem-fe" and not g.rigid
     rayleigh = beam and (g.rayleigh_alpha > 0 or g.rayleigh_beta > 0)
@@ -203,7 +204,8 @@ class _State:
         self.tan_bb = np.zeros((n + 1, 2))
         self.tan_bg = np.zeros((n * len(s.geometry.guides), 2))
         self.bg_elem = s.arrays["bg_elem"].copy()
-        self.bg_xi = np.full(n * len(s.geometry.guides), 0.5)
+        self.bg_state = np.zeros((n * len(s.geometry.guides) + 1, 2))
+        self.bg_state[:-1, 0] = 0.5
 
 
 def _forces(s: DemSetup, x: _State, flags: np.ndarray, dt: float = 0.0):
@@ -216,8 +218,9 @@ def _forces(s: DemSetup, x: _State, flags: np.ndarray, dt: float = 0.0):
     pw = np.zeros(4)
     fs = dem2d_forces(x.pos, x.vel, x.omg, x.st, x.u, x.gv, dt, a["radius"], a["mass"],
                       a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"],
-                      a["elem"], a["ke"], a["guide_elems"], x.bg_elem, x.bg_xi, x.tan_bb, x.tan_bg,
-                      flags, a["ray"], a["mfull"], fb, tb, fg, fn, np.zeros(6), np.zeros(6), pw)
+                      a["elem"], a["ke"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb,
+                      x.tan_bg, flags, a["ray"], a["mfull"], fb, tb, fg, fn, np.zeros(6),
+                      np.zeros(6), pw)
     return fb, tb, fg, fn, fs
 
 
@@ -227,7 +230,7 @@ def _energy(s: DemSetup, x: _State, flags: np.ndarray) -> float:
     out = np.zeros(4)
     dem2d_energy(x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
                  a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"],
-                 a["ke"], a["guide_elems"], x.bg_elem, x.bg_xi, x.tan_bb, x.tan_bg, flags,
+                 a["ke"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, flags,
                  a["mfull"], np.zeros(6), out)
     return out[1] + out[2] + out[3]
 
@@ -259,7 +262,7 @@ def relax(scene: Scene, s: DemSetup, x: _State, flags: np.ndarray, weight: float
         integrate_dem2d(x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"],
                         a["inertia"], a["striker_mass"], a["gravity"], a["cc"], a["gp"],
                         a["elem_nodes"], a["elem"], a["ke"], a["guide_elems"], x.bg_elem,
-                        x.bg_xi, x.tan_bb, x.tan_bg, rflags, ray, a["mfull"], a["minv_diag"],
+                        x.bg_state, x.tan_bb, x.tan_bg, rflags, ray, a["mfull"], a["minv_diag"],
                         a["minv"], s.monitor, dt, chunk, chunk, chunk, 1.0, 1e300,
                         out_fast, out_slow)
         steps += chunk
@@ -395,7 +398,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
     status, steps, kf, ks = integrate_dem2d(
         x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
         a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"], a["ke"],
-        a["guide_elems"], x.bg_elem, x.bg_xi, x.tan_bb, x.tan_bg, s.flags, a["ray"], a["mfull"],
+        a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags, a["ray"], a["mfull"],
         a["minv_diag"], a["minv"], s.monitor, dt, n_steps, every, slow_every, e_in,
         scene.solver.energy_tolerance, out_fast, out_slow)
     wall = time.perf_counter() - start

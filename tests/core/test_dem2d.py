@@ -45,9 +45,10 @@ class Kernel:
         self.gv = np.zeros(nd)
         self.cc = np.zeros((nb + 1, 5))
         self.cc[:, 0] = 1e10
-        self.gp = np.array([B, gamma_n, k_t, gamma_t, mu, R_G])
+        self.gp = np.array([B, gamma_n, k_t, gamma_t, mu, R_G, length / elements])
         self.bg_elem = np.full((nb, 1), elements // 2, dtype=np.int64)
-        self.bg_xi = np.full(nb, 0.5)
+        self.bg_state = np.zeros((nb + 1, 2))
+        self.bg_state[:-1, 0] = 0.5
         self.tan_bb = np.zeros((nb + 1, 2))
         self.tan_bg = np.zeros((nb, 2))
         self.flags = np.array([beam, 1, mu > 0, 1, 1], dtype=np.int64)
@@ -58,7 +59,7 @@ class Kernel:
         f = self.frame
         return (self.pos, self.vel, self.omg, self.st, self.u, self.gv, R, M, 0.4 * M * R * R,
                 1.0, self.gravity, self.cc, self.gp, f.elem_nodes, f.elem, f.ke, f.guide_elems,
-                self.bg_elem, self.bg_xi, self.tan_bb, self.tan_bg, self.flags)
+                self.bg_elem, self.bg_state, self.tan_bb, self.tan_bg, self.flags)
 
     def run(self, dt, n_steps, slow_every=None):
         slow_every = slow_every or n_steps
