@@ -84,32 +84,57 @@ def mindlin_coulomb(
     f_n: float,
     incremental: bool,
     spring_prev: float,
+    k_prev: float,
 ):
-    """``mindlin_tangential`` plus the energy the step dissipated by sliding.
+    """One step of a Mindlin spring + dashpot with a Coulomb cap, with its energy account.
 
-    Returns (tangential force, new xi, new spring force, sliding dissipation, damping force).
-    Sliding dissipation = cap x slip, slip = (|trial spring| - cap) / K: the Coulomb work of
-    the part of the tangential displacement the capped spring did not take up. The total
-    (spring + dashpot) is also held to mu |f_n| (our choice: MODEL.md caps the spring part;
-    without this a stiff dashpot could exceed Coulomb at the onset of stick).
+    ``xi`` is the stored tangential displacement (total form, the paper's: spring = -K xi),
+    ``spring_prev`` the stored spring force (incremental form: dF = -K dxi) and ``k_prev``
+    the stiffness K = k_coef sqrt(delta) of the previous step (0 for a new contact).
+    Returns (tangential force, new xi, new spring force, new K, sliding dissipation,
+    stiffness dissipation, damping force).
+
+    * Stored energy: spring^2 / (2 K) (incremental) or K xi^2 / 2 (total).
+    * K changes with delta. Incremental (our default): on unloading the spring force is
+      scaled by K_new / K_old (the contact shrinks, as in Mindlin-Deresiewicz unloading), so
+      a change of K never raises the stored energy; the energy it removes is returned as
+      stiffness dissipation (>= 0). Total: xi is kept, so the stored energy follows K up and
+      down; the change is returned with its sign (the paper's form is not conservative:
+      loading at fixed xi creates energy). Either way the energy balance closes.
+    * Sliding dissipation = work put into the spring over the step (trapezoid rule, which
+      is exact for the elastic spring) minus the change of its stored energy: exactly
+      mu |f_n| x slip in steady sliding, and it also books the energy released when the
+      cap drops (unloading), so the balance closes.
+    * The spring part is capped at mu |f_n| (MODEL.md); the total (spring + dashpot) is also
+      held to mu |f_n| (our choice: a stiff dashpot could exceed Coulomb at stick onset).
     """
     root = math.sqrt(delta)
     k = k_coef * root
     xi_new = xi + xi_dot * dt
+    stiff = 0.0
     if incremental:
-        spring = spring_prev - k * xi_dot * dt
+        spring0 = spring_prev
+        if k_prev > 0.0:
+            if k < k_prev:
+                spring0 = spring_prev * (k / k_prev)
+            stiff = 0.5 * spring_prev * spring_prev / k_prev - 0.5 * spring0 * spring0 / k
+        spring = spring0 - k * xi_dot * dt
     else:
+        stiff = 0.5 * (k_prev - k) * xi * xi
+        spring0 = -k * xi
         spring = -k * xi_new
     cap = mu * abs(f_n)
     slide = 0.0
     damp = -gamma_t_coef * math.sqrt(root) * xi_dot
     if abs(spring) > cap:
+        trial = spring
+        spring = math.copysign(cap, trial)
         if k > 0.0:
-            slide = cap * (abs(spring) - cap) / k
-        spring = math.copysign(cap, spring)
+            # work put in over the step (trapezoid, as the elastic part) minus energy stored
+            slide = (-0.5 * (spring0 + spring) * xi_dot * dt
+                     + 0.5 * (spring0 * spring0 - spring * spring) / k)
         xi_new = -spring / k if k > 0.0 else 0.0
         damp = 0.0  # a sliding contact transmits only the Coulomb force
     elif abs(spring + damp) > cap:
-        # our choice: the dashpot may not push the total past Coulomb either
         damp = math.copysign(cap, spring + damp) - spring
-    return spring + damp, xi_new, spring, slide, damp
+    return spring + damp, xi_new, spring, k, slide, stiff, damp

@@ -63,8 +63,9 @@ FLAG_BEAM, FLAG_INCREMENTAL, FLAG_FRICTION, FLAG_LUMPED, FLAG_RAYLEIGH = range(5
 # ``cc`` columns (per bead-bead / bead-flat contact) and ``gp`` entries (bead-guide)
 C_A, C_GN, C_KT, C_GT, C_MU = range(5)
 G_B, G_GN, G_KT, G_GT, G_MU, G_RG, G_LMAX = range(7)
-# ``pw`` entries: powers of the damping forces and the step's sliding dissipation
-P_NORMAL, P_TANG, P_STRUCT, P_SLIDE = range(4)
+# ``pw`` entries: powers of the damping forces; the step's sliding and tangential-stiffness
+# dissipation (energies, not powers)
+P_NORMAL, P_TANG, P_STRUCT, P_SLIDE, P_TSTIFF = range(5)
 # columns of the slow history
 SLOW_COLUMNS = ("guide_deflection", "kinetic", "contact", "guide_strain", "gravity",
                 "dissipated_normal", "dissipated_tangential", "dissipated_sliding",
@@ -85,7 +86,8 @@ def closest_point(e0, xi0, first, last, sx, sy, u, deformed, elem_nodes, elem, q
     """
     e = e0
     xi = xi0
-    for _walk in range(last - first + 1):
+    came_from = -1
+    for walk in range(last - first + 1):
         if deformed:
             element_local_dofs(e, u, elem_nodes, elem, q)
         c = elem[e, E_C]
@@ -98,8 +100,8 @@ def closest_point(e0, xi0, first, last, sx, sy, u, deformed, elem_nodes, elem, q
         a1 = L * (elem[e, E_SL1] + q[2])
         a2 = L * (elem[e, E_SL2] + q[5])
         xp = L + q[3] - q[0]
-        if e != e0:
-            xi = (px - q[0]) / xp
+        if walk > 0:  # a new element: start from the projection on its chord
+            xi = min(1.0, max(0.0, (px - q[0]) / xp))
         for _it in range(8):
             h1, h2, h3, h4, d1, d2, d3, d4 = hermite(xi)
             x = xi * L + (1.0 - xi) * q[0] + xi * q[3]
@@ -108,14 +110,25 @@ def closest_point(e0, xi0, first, last, sx, sy, u, deformed, elem_nodes, elem, q
             ypp = (12.0 * xi - 6.0) * (q[1] - q[4]) + (6.0 * xi - 4.0) * a1 \
                 + (6.0 * xi - 2.0) * a2
             g1 = (x - px) * xp + (y - py) * yp
-            g2 = xp * xp + yp * yp + (y - py) * ypp
+            gn = xp * xp + yp * yp
+            g2 = gn + (y - py) * ypp
+            if g2 < 0.25 * gn:  # far on the concave side: Gauss-Newton keeps it downhill
+                g2 = gn
             step = g1 / g2
-            xi -= step
+            xi = min(1.5, max(-0.5, xi - step))  # past an end: the walk takes over
             if abs(step) < 1e-6:  # Newton is quadratic: xi is now good to ~1e-12
                 break
         if xi < 0.0 and e > first:
+            if came_from == e - 1:  # both neighbours point at their shared node
+                xi = 0.0
+                break
+            came_from = e
             e -= 1
         elif xi > 1.0 and e < last - 1:
+            if came_from == e + 1:
+                xi = 1.0
+                break
+            came_from = e
             e += 1
         else:
             break
@@ -183,14 +196,32 @@ def _spread(e, xi, fx, fy, m, elem_nodes, elem, fg):
 
 @njit(cache=True, inline="always")
 def _tangential(tan, k, xidot, dt, delta, kt, gt, mu, fn, incremental, pw):
-    """Advance tangential state tan[k] = (xi, spring); returns f_t and books the powers."""
-    ft, xi_new, spring, slide, damp = mindlin_coulomb(
-        tan[k, 0], xidot, dt, delta, kt, gt, mu, fn, incremental, tan[k, 1])
+    """Advance tangential state tan[k] = (xi, spring, K); returns f_t and books the energy."""
+    ft, xi_new, spring, k_new, slide, stiff, damp = mindlin_coulomb(
+        tan[k, 0], xidot, dt, delta, kt, gt, mu, fn, incremental, tan[k, 1], tan[k, 2])
     tan[k, 0] = xi_new
     tan[k, 1] = spring
+    tan[k, 2] = k_new
     pw[P_TANG] -= damp * xidot
     pw[P_SLIDE] += slide
+    pw[P_TSTIFF] += stiff
     return ft
+
+
+@njit(cache=True, inline="always")
+def _open(tan, k):
+    tan[k, 0] = 0.0
+    tan[k, 1] = 0.0
+    tan[k, 2] = 0.0
+
+
+@njit(cache=True, inline="always")
+def _spring_energy(tan, k, incremental):
+    if tan[k, 2] <= 0.0:
+        return 0.0
+    if incremental:
+        return 0.5 * tan[k, 1] ** 2 / tan[k, 2]
+    return 0.5 * tan[k, 2] * tan[k, 0] ** 2
 
 
 @njit(cache=True)
@@ -212,7 +243,7 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
     beam = flags[FLAG_BEAM] != 0
     incremental = flags[FLAG_INCREMENTAL] != 0
     friction = flags[FLAG_FRICTION] != 0
-    for k in range(4):
+    for k in range(5):
         pw[k] = 0.0
     for i in range(nb):
         fb[i, 0] = 0.0
@@ -243,8 +274,7 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
             fb[0, 0] += ft
             tb[0] -= radius * ft
     else:
-        tan_bb[0, 0] = 0.0
-        tan_bb[0, 1] = 0.0
+        _open(tan_bb, 0)
     # bead / bead
     for c in range(1, nb):
         i = c - 1
@@ -278,8 +308,7 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
             fb[j, 0] -= fx
             fb[j, 1] -= fy
         else:
-            tan_bb[c, 0] = 0.0
-            tan_bb[c, 1] = 0.0
+            _open(tan_bb, c)
     # last bead / sensor: n = (0, 1), t = (-1, 0)
     i = nb - 1
     delta = radius - pos[i, 1]
@@ -297,8 +326,7 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
             fb[i, 0] -= ft
             tb[i] -= radius * ft
     else:
-        tan_bb[nb, 0] = 0.0
-        tan_bb[nb, 1] = 0.0
+        _open(tan_bb, nb)
     # beads / guides
     ng = guide_elems.shape[0]
     rg = gp[G_RG]
@@ -340,8 +368,7 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
             d = math.sqrt(dx * dx + dy * dy)
             delta = reach - d
             if delta <= 0.0:
-                tan_bg[k, 0] = 0.0
-                tan_bg[k, 1] = 0.0
+                _open(tan_bg, k)
                 bg_state[k, 1] = travel - delta
                 continue
             bg_state[k, 1] = -1.0  # in contact: look every step
@@ -418,6 +445,7 @@ def dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, 
     """out[0:4] = kinetic (beads, striker, guides), contact (Hertz + tangential springs),
     guide strain, gravity (beads and striker, zero at y = 0)."""
     nb = pos.shape[0]
+    incremental = flags[FLAG_INCREMENTAL] != 0
     ke_sum = 0.5 * striker_mass * st[1] * st[1]
     pg = striker_mass * gravity * st[0]
     for i in range(nb):
@@ -445,10 +473,7 @@ def dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, 
             delta = 2.0 * radius - math.sqrt((pos[c - 1, 0] - pos[c, 0]) ** 2
                                              + (pos[c - 1, 1] - pos[c, 1]) ** 2)
         if delta > 0.0:
-            pc += hertz_energy(delta, cc[c, C_A])
-            kt = cc[c, C_KT] * math.sqrt(delta)
-            if kt > 0.0:
-                pc += 0.5 * tan_bb[c, 1] ** 2 / kt
+            pc += hertz_energy(delta, cc[c, C_A]) + _spring_energy(tan_bb, c, incremental)
     ng = guide_elems.shape[0]
     reach = radius + gp[G_RG]
     for i in range(nb):
@@ -460,10 +485,8 @@ def dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, 
             cx, cy = _curve_position(e, xi, elem, q)
             delta = reach - math.sqrt((pos[i, 0] - cx) ** 2 + (pos[i, 1] - cy) ** 2)
             if delta > 0.0:
-                pc += hertz_energy(delta, gp[G_B])
-                kt = gp[G_KT] * math.sqrt(delta)
-                if kt > 0.0:
-                    pc += 0.5 * tan_bg[i * ng + g, 1] ** 2 / kt
+                pc += hertz_energy(delta, gp[G_B]) + _spring_energy(tan_bg, i * ng + g,
+                                                                     incremental)
     out[0] = ke_sum
     out[1] = pc
     out[2] = strain_energy(u, ke, elem_nodes) if beam else 0.0
@@ -514,7 +537,7 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
     fn_out = np.zeros(nb + 1)
     q = np.zeros(6)
     qv = np.zeros(6)
-    pw = np.zeros(4)
+    pw = np.zeros(5)
     en = np.zeros(4)
     acc = np.zeros((nb, 2))
     alp = np.zeros(nb)
@@ -592,6 +615,7 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
                 gv[a] += half * ga[a]
         diss[0] += half * (p_old[0] + pw[P_NORMAL])
         diss[1] += half * (p_old[1] + pw[P_TANG])
+        diss[1] += pw[P_TSTIFF]
         diss[2] += pw[P_SLIDE]
         diss[3] += half * (p_old[2] + pw[P_STRUCT])
         p_old[0] = pw[P_NORMAL]

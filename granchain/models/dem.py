@@ -201,8 +201,8 @@ class _State:
         self.st = np.zeros(2)
         self.u = np.zeros(s.frame.n_dof)
         self.gv = np.zeros(s.frame.n_dof)
-        self.tan_bb = np.zeros((n + 1, 2))
-        self.tan_bg = np.zeros((n * len(s.geometry.guides), 2))
+        self.tan_bb = np.zeros((n + 1, 3))
+        self.tan_bg = np.zeros((n * len(s.geometry.guides), 3))
         self.bg_elem = s.arrays["bg_elem"].copy()
         self.bg_state = np.zeros((n * len(s.geometry.guides) + 1, 2))
         self.bg_state[:-1, 0] = 0.5
@@ -215,7 +215,7 @@ def _forces(s: DemSetup, x: _State, flags: np.ndarray, dt: float = 0.0):
     tb = np.zeros(n)
     fg = np.zeros(s.frame.n_dof)
     fn = np.zeros(n + 1)
-    pw = np.zeros(4)
+    pw = np.zeros(5)
     fs = dem2d_forces(x.pos, x.vel, x.omg, x.st, x.u, x.gv, dt, a["radius"], a["mass"],
                       a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"],
                       a["elem"], a["ke"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb,

@@ -49,8 +49,8 @@ class Kernel:
         self.bg_elem = np.full((nb, 1), elements // 2, dtype=np.int64)
         self.bg_state = np.zeros((nb + 1, 2))
         self.bg_state[:-1, 0] = 0.5
-        self.tan_bb = np.zeros((nb + 1, 2))
-        self.tan_bg = np.zeros((nb, 2))
+        self.tan_bb = np.zeros((nb + 1, 3))
+        self.tan_bg = np.zeros((nb, 3))
         self.flags = np.array([beam, 1, mu > 0, 1, 1], dtype=np.int64)
         self.ray = np.zeros(3)
         self.gravity = gravity
@@ -78,7 +78,7 @@ class Kernel:
         fb, tb, fg = np.zeros((nb, 2)), np.zeros(nb), np.zeros(self.frame.n_dof)
         a = self.args()
         dem2d_forces(*a[:6], 0.0, a[6], a[7], a[9], a[10], *a[11:], self.ray, self.frame.mass,
-                     fb, tb, fg, np.zeros(nb + 1), np.zeros(6), np.zeros(6), np.zeros(4))
+                     fb, tb, fg, np.zeros(nb + 1), np.zeros(6), np.zeros(6), np.zeros(5))
         return fb, tb, fg
 
     def potential(self):
@@ -165,3 +165,35 @@ def test_coulomb_sliding_dissipates_mu_fn_times_slip():
     assert k.omg[0] == pytest.approx(-5 / 7 * v0 / R, rel=2e-3)  # rolls towards +x
     kinetic = 0.5 * M * (k.vel[0] ** 2).sum() + 0.2 * M * R * R * k.omg[0] ** 2
     assert kinetic + slide + damped == pytest.approx(e0, rel=2e-3)
+
+
+def test_closest_point_from_any_start_finds_the_global_minimum():
+    """The local search (warm start, walk, node kinks) agrees with a brute-force scan."""
+    from granchain.core.dem2d import _curve_position, closest_point
+
+    rng = np.random.default_rng(3)
+    n = 12
+    ang = np.linspace(-0.6, 0.6, n + 1)
+    nodes = np.column_stack([0.3 * np.cos(ang), 0.3 * np.sin(ang)])
+    frame = build_frame([(nodes, ang + math.pi / 2)], E_G, AREA, INERTIA, RHO_G)
+    u = np.zeros(frame.n_dof)
+    u[1::3] = 2e-3 * rng.standard_normal(n + 1)  # lateral wiggles: kinks at some nodes
+    u[2::3] = 0.05 * rng.standard_normal(n + 1)
+    q = np.zeros(6)
+    dense = []
+    for e in range(n):
+        from granchain.core.beam import element_local_dofs
+
+        element_local_dofs(e, u, frame.elem_nodes, frame.elem, q)
+        dense += [(e, xi, *_curve_position(e, xi, frame.elem, q))
+                  for xi in np.linspace(0, 1, 401)]
+    dense = np.array(dense)
+    for _ in range(2000):
+        j = rng.integers(len(dense))
+        p = dense[j, 2:] * (1 + rng.uniform(-0.02, 0.02))  # off the curve, either side
+        e, xi = closest_point(int(rng.integers(n)), rng.uniform(0, 1), 0, n, p[0], p[1], u,
+                              True, frame.elem_nodes, frame.elem, q)
+        c = _curve_position(e, xi, frame.elem, q)
+        got = math.hypot(*(p - np.array(c)))
+        best = np.hypot(*(dense[:, 2:] - p).T).min()
+        assert got <= best + 1e-9
