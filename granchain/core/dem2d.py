@@ -22,6 +22,10 @@ element), normal from c to the bead, the guide's surface point moving with the
 interpolated velocity and rotation rate; the reaction -F goes to the element's nodes with
 the shape functions and the tangential force adds a moment -R_G f_t on the beam.
 
+Open bead-guide pairs are skipped while a bound on the speeds of beads and guide points
+says their gap cannot have closed (``bg_state``); the tangential laws and their energy
+account are in ``contact.mindlin_coulomb``. Choices are documented in docs/model.md.
+
 Integration: velocity Verlet; the velocity-dependent forces (Tsuji and tangential dashpots,
 Rayleigh damping) see the second-order predictor v + dt/2 a of the end-of-step velocity
 (as in chain1d), so damping-free runs are plain symplectic velocity Verlet.
