@@ -498,15 +498,19 @@ def dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, 
 
 
 @njit(cache=True)
-def _guide_accel(fg, minv_diag, minv, lumped, ga):
+def _guide_accel(fg, minv_diag, minv, lumped, guide_elems, elem_nodes, ga):
+    """ga = M^-1 fg: diagonal (lumped) or dense per guide (consistent; guides don't couple)."""
     nd = fg.shape[0]
     if lumped:
         for a in range(nd):
             ga[a] = minv_diag[a] * fg[a]
-    else:
-        for a in range(nd):
+        return
+    for g in range(guide_elems.shape[0]):
+        lo = 3 * elem_nodes[guide_elems[g, 0], 0]
+        hi = 3 * elem_nodes[guide_elems[g, 1] - 1, 1] + 3
+        for a in range(lo, hi):
             s = 0.0
-            for b in range(nd):
+            for b in range(lo, hi):
                 s += minv[a, b] * fg[b]
             ga[a] = s
 
@@ -559,7 +563,7 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
         alp[i] = tb[i] * inv_i
     sa = fs * inv_ms
     if beam:
-        _guide_accel(fg, minv_diag, minv, lumped, ga)
+        _guide_accel(fg, minv_diag, minv, lumped, guide_elems, elem_nodes, ga)
     p_old = np.zeros(3)
     p_old[0] = pw[P_NORMAL]
     p_old[1] = pw[P_TANG]
@@ -614,7 +618,7 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
         sa = fs * inv_ms
         st[1] += half * sa
         if beam:
-            _guide_accel(fg, minv_diag, minv, lumped, ga)
+            _guide_accel(fg, minv_diag, minv, lumped, guide_elems, elem_nodes, ga)
             for a in range(nd):
                 gv[a] += half * ga[a]
         diss[0] += half * (p_old[0] + pw[P_NORMAL])

@@ -125,9 +125,11 @@ def _guides(offset: float, beads, guides) -> tuple:
     scene_like = _GuideKey(offset=offset, beads=beads, guides=guides)
     geometry = scene_geometry(scene_like)
     frame = guide_frame(scene_like, geometry)
-    w, _ = frame.eigen(1, guide=1)  # both guides are mirror images: same spectrum
+    # the guides do not couple through the frame: the lowest mode of either (the inner,
+    # shorter guide of a curved chain is a little stiffer than the outer one)
+    w = min(frame.eigen(1, guide=g)[0][0] for g in range(len(geometry.guides)))
     minv = frame.inverse_mass_diagonal() if frame.lumped else frame.inverse_mass()
-    return geometry, frame, float(w[0]), frame.max_frequency_bound(), minv
+    return geometry, frame, float(w), frame.max_frequency_bound(), minv
 
 
 def setup(scene: Scene, level: str) -> DemSetup:
