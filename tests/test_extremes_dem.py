@@ -1,0 +1,68 @@
+"""Stability at the extremes for the 2-D levels: a sane result or a clean failure.
+
+Sane: finite, no tension at the sensor, the energy balance closes, and the elastic energy
+stored in contacts never exceeds what the impact and gravity brought in (so no bead can
+pass through a neighbour, a guide or the sensor: that would need an unbounded overlap).
+Runs are cut to a few milliseconds (the force window) to keep the suite fast; the
+guide-period runs of the paper matrix are covered by `make demo` and docs/results.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from granchain.models.base import max_contact_frequency
+from granchain.sweep import execute
+from tests.conftest import make_scene
+
+SHORT = {"solver.t_end": "3 ms"}
+CASES = {
+    "offset 80 mm": ({**SHORT}, 80e-3, 28.2e-3),
+    "guides 100x stiffer": ({**SHORT, "materials.ptfe.youngs_modulus": "46 GPa"}, 40.5e-3,
+                            28.2e-3),
+    "friction 0": ({**SHORT, "contact.friction.steel_steel": 0.0,
+                    "contact.friction.steel_guide": 0.0}, 40.5e-3, 678e-3),
+    "friction 1": ({**SHORT, "contact.friction.steel_steel": 1.0,
+                    "contact.friction.steel_guide": 1.0}, 40.5e-3, 678e-3),
+    "striker 10 kg": ({**SHORT}, 40.5e-3, 10.0),
+    "striker 0.1 g": ({**SHORT}, 40.5e-3, 1e-4),
+    "rigid guides, 80 mm": ({**SHORT, "guides.rigid": True}, 80e-3, 678e-3),
+}
+
+
+def test_guides_too_soft_to_hold_the_chain_fail_cleanly_at_settle():
+    # 100x softer than PTFE, the guides cannot hold the curved chain's weight within small
+    # displacements: the settle finds no equilibrium and says so, instead of running on.
+    scene = make_scene({**SHORT, "materials.ptfe.youngs_modulus": "4.6 MPa"}, mass=28.2e-3,
+                       offset=40.5e-3)
+    result = execute(scene)
+    assert result.status == "failed"
+    assert result.error.startswith("settle: no static equilibrium found")
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_dem_extremes_are_sane(name):
+    overrides, offset, mass = CASES[name]
+    scene = make_scene(overrides, mass=mass, offset=offset)
+    result = execute(scene)
+    assert result.status == "ok", result.error
+    h = result.histories
+    assert all(np.all(np.isfinite(v)) for v in h.values())
+    assert h["sensor_force"].min() >= 0.0
+    e_in = result.meta["impact_energy_J"]
+    assert result.derived["energy_error_rel"] < 1e-3
+    gravity_work = max(0.0, -float(h["energy_gravity"].min()))
+    headroom = h["energy_contact"][0] + h["energy_guide_strain"][0] + e_in + gravity_work
+    assert (h["energy_contact"] + h["energy_guide_strain"]).max() <= headroom * (1 + 1e-3)
+
+
+@pytest.mark.parametrize("factor", [1.5, 4.0])
+def test_dem_fe_past_its_stable_step_fails_cleanly(factor):
+    base = make_scene(SHORT, mass=678e-3, offset=40.5e-3)
+    dt = factor * 2.0 / max_contact_frequency(base)  # omega dt = 2 x factor: past Verlet's limit
+    scene = make_scene({**SHORT, "solver.dt": dt, "solver.sample_rate": 1.0 / dt},
+                       mass=678e-3, offset=40.5e-3)
+    result = execute(scene)
+    assert result.status == "failed"
+    assert "dt" in result.error and "stable" in result.error
