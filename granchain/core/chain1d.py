@@ -74,6 +74,17 @@ def chain1d_energy(z, v, length, a_coef, mass, gravity, out):
     out[2] = pg
 
 
+@njit(cache=True, inline="always")
+def _record(k, force, energy, dissipated, out_force, out_energy):
+    """Write sample k: contact forces and the ENERGY_COLUMNS."""
+    for c in range(force.shape[0]):
+        out_force[k, c] = force[c]
+    out_energy[k, 0] = energy[0]
+    out_energy[k, 1] = energy[1]
+    out_energy[k, 2] = energy[2]
+    out_energy[k, 3] = dissipated
+
+
 @njit(cache=True)
 def integrate_chain1d(
     z,
@@ -109,12 +120,7 @@ def integrate_chain1d(
     e0 = energy[0] + energy[1] + energy[2]
     dissipated = 0.0
     n_samples = out_force.shape[0]
-    for c in range(nb):
-        out_force[0, c] = force[c]
-    out_energy[0, 0] = energy[0]
-    out_energy[0, 1] = energy[1]
-    out_energy[0, 2] = energy[2]
-    out_energy[0, 3] = 0.0
+    _record(0, force, energy, 0.0, out_force, out_energy)
     k = 1
     half = 0.5 * dt
     for step in range(1, n_steps + 1):
@@ -133,12 +139,7 @@ def integrate_chain1d(
             chain1d_energy(z, v, length, a_coef, mass, gravity, energy)
             total = energy[0] + energy[1] + energy[2] + dissipated
             if k < n_samples:
-                for c in range(nb):
-                    out_force[k, c] = force[c]
-                out_energy[k, 0] = energy[0]
-                out_energy[k, 1] = energy[1]
-                out_energy[k, 2] = energy[2]
-                out_energy[k, 3] = dissipated
+                _record(k, force, energy, dissipated, out_force, out_energy)
                 k += 1
             if not math.isfinite(total):
                 return STATUS_NONFINITE, step, k
@@ -221,12 +222,7 @@ def integrate_chain1d_dopri5(
     _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, mass, gravity, force, accel, zw, vw, k[0])
     chain1d_energy(zw, vw, length, a_coef, mass, gravity, energy)
     e0 = energy[0] + energy[1] + energy[2]
-    for c in range(nb):
-        out_force[0, c] = force[c]
-    out_energy[0, 0] = energy[0]
-    out_energy[0, 1] = energy[1]
-    out_energy[0, 2] = energy[2]
-    out_energy[0, 3] = 0.0
+    _record(0, force, energy, 0.0, out_force, out_energy)
     t = 0.0
     h = h0
     steps = 0
@@ -270,12 +266,7 @@ def integrate_chain1d_dopri5(
                 return STATUS_NONFINITE, steps, s
         # force, zw and vw hold the last stage evaluation, which is at the accepted state
         chain1d_energy(zw, vw, length, a_coef, mass, gravity, energy)
-        for c in range(nb):
-            out_force[s, c] = force[c]
-        out_energy[s, 0] = energy[0]
-        out_energy[s, 1] = energy[1]
-        out_energy[s, 2] = energy[2]
-        out_energy[s, 3] = y[2 * nb]
+        _record(s, force, energy, y[2 * nb], out_force, out_energy)
         total = energy[0] + energy[1] + energy[2] + y[2 * nb]
         if not math.isfinite(total):
             return STATUS_NONFINITE, steps, s + 1
