@@ -192,6 +192,28 @@ def bench_sweeps(quick: bool) -> None:
     say()
 
 
+def bench_dem_scaling() -> None:
+    say("## dem-fe cost per step against bead count")
+    say()
+    say("Δ = 40.5 mm, 2 guide elements per bead (40 at 21 beads), no gravity and no settle")
+    say("(the settle's dense Newton solve does not scale to thousands of beads), 0.2 ms of")
+    say("simulated time; kernel time only, best of 3.")
+    say()
+    say("| beads | elements per guide | steps | µs/step | ns/step/bead |")
+    say("|---|---|---|---|---|")
+    from granchain.models import dem
+
+    for n in (21, 210, 2100):
+        sc = scene(beads__count=n, guides__elements=2 * n - 2, offsets=[40.5e-3], gravity=0.0,
+                   striker__impact_velocity=0.443, solver__settle=False, solver__t_end=2e-4)
+        dem.simulate(sc, "dem-fe")  # compile / load cache
+        best = min((dem.simulate(sc, "dem-fe") for _ in range(3)),
+                   key=lambda r: r.wall_time / r.n_steps)
+        say(f"| {n} | {2 * n - 2} | {best.n_steps} | {best.wall_time / best.n_steps * 1e6:.2f} | "
+            f"{best.wall_time / best.n_steps / n * 1e9:.0f} |")
+    say()
+
+
 def bench_dem() -> None:
     script = ROOT / "benchmarks" / "bench_dem_fe.py"
     if not script.exists():
@@ -222,6 +244,7 @@ def main() -> None:
     bench_chain1d_vs_minimal()
     bench_solve_ivp()
     bench_dem()
+    bench_dem_scaling()
     if not args.skip_sweep:
         bench_sweeps(args.quick)
     (ROOT / "benchmarks" / "last_run.md").write_text("\n".join(LINES) + "\n")

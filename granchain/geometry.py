@@ -66,7 +66,10 @@ def _march(curve: Curve, count: int, spacing: float) -> np.ndarray:
         def gap(t, s0=s0, x0=x0):
             return math.hypot(float(curve(t)[0]) - x0, t - s0) - spacing
 
-        s.append(brentq(gap, s0 + 1e-12 * spacing, s0 + spacing, xtol=1e-15, rtol=1e-15))
+        # the chord reaches `spacing` by t = s0 + spacing; the margin keeps f(b) > 0 where
+        # s0 + spacing - s0 rounds below spacing (long, nearly straight chains)
+        s.append(brentq(gap, s0 + 1e-12 * spacing, s0 + spacing * (1 + 1e-9), xtol=1e-15,
+                        rtol=1e-15))
     return np.array(s)
 
 
