@@ -238,13 +238,29 @@ def _energy(s: DemSetup, x: _State, flags: np.ndarray) -> float:
     return out[1] + out[2] + out[3]
 
 
-def relax(scene: Scene, s: DemSetup, x: _State, flags: np.ndarray, weight: float) -> int:
+RAMP_STEPS = 8  # settle: gravity is raised in this many equal load steps, ...
+RAMP_TOLERANCE = 5e-2  # ... each relaxed to this residual (bead weights) before the next
+RAMP_HOLD = 8  # ... within at most this many chunks of 1 / omega_1 (10x for the last)
+COLLAPSE_GAP = 0.02  # settle: a gap of this many radii between beads = the chain collapsed
+
+
+def relax(scene: Scene, s: DemSetup, x: _State, flags: np.ndarray, weight: float) -> tuple:
     """Damped dynamic relaxation towards the static state (soft guides), in place.
 
-    Real masses, gravity on, friction off, the striker away; a viscous drag on the beads and
+    Real masses, friction off, the striker away; a viscous drag on the beads and
     mass-proportional damping on the guides, both at the rate of the guides' first bending
     mode (near-critical for it; every faster mode decays at least as fast). dt is set by
-    the static contact stiffness and the beam, not by the impact. Returns the steps taken.
+    the static contact stiffness and the beam, not by the impact.
+
+    Gravity is *ramped*: raised in ``RAMP_STEPS`` equal load steps, each relaxed close to
+    its equilibrium before the next (quasi-static loading), the last one fully. Soft guides
+    make the chain's static state a geometrically nonlinear one (the upper beads rest on
+    the inner guide, the lower ones on the outer guide, and the guides spread where the
+    chain changes sides); switching full gravity on at once throws the chain over a small
+    barrier to another, more collapsed state even where the gently loaded chain has an
+    equilibrium. Following the load path also tells where an equilibrium stops existing
+    (a fold): the chain collapses (consecutive beads come apart) at a fraction of
+    gravity. Returns (steps taken, gravity fraction at collapse or None).
     """
     a = s.arrays
     n = scene.beads.count
@@ -254,28 +270,42 @@ def relax(scene: Scene, s: DemSetup, x: _State, flags: np.ndarray, weight: float
     k = 1.5 * a_max ** (2 / 3) * load ** (1 / 3)
     w_max = max(2 * math.sqrt(k / scene.beads.mass), s.max_frequency)
     dt = 0.5 * 2.0 / w_max
-    chunk = max(1, int(math.ceil(1.0 / (w1 * dt))))
+    m = max(1, int(math.ceil(1.0 / (w1 * dt))))  # steps per chunk: 1 / omega_1
     ray = np.array([w1, 0.0, w1])
     rflags = flags.copy()
     rflags[FLAG_RAYLEIGH] = 1
     out_fast = np.zeros((1, 2))
     out_slow = np.zeros((2, len(SLOW_COLUMNS)))
     steps = 0
-    for _ in range(80):
-        integrate_dem2d(x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"],
-                        a["inertia"], a["striker_mass"], a["gravity"], a["cc"], a["gp"],
-                        a["elem_nodes"], a["elem"], a["ke"], a["guide_elems"], x.bg_elem,
-                        x.bg_state, x.tan_bb, x.tan_bg, rflags, ray, a["mfull"], a["minv_diag"],
-                        a["minv"], s.monitor, dt, chunk, chunk, chunk, 1.0, 1e300,
-                        out_fast, out_slow)
-        steps += chunk
-        fb, _tb, fg, _fn, _fs = _forces(s, x, flags)
-        if max(np.abs(fb).max(), np.abs(fg[s.frame.free]).max()) < STATIC_TOLERANCE * weight:
+    collapse = None
+    for c in range(RAMP_STEPS):
+        frac = (c + 1) / RAMP_STEPS
+        last = c == RAMP_STEPS - 1
+        # quasi-static: each load step is relaxed before the next one (to RAMP_TOLERANCE;
+        # the last one to STATIC_TOLERANCE)
+        tol = (STATIC_TOLERANCE if last else RAMP_TOLERANCE) * weight
+        for _ in range(RAMP_HOLD * (10 if last else 1)):
+            integrate_dem2d(x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"],
+                            a["inertia"], a["striker_mass"], frac * a["gravity"], a["cc"],
+                            a["gp"], a["elem_nodes"], a["elem"], a["ke"], a["guide_elems"],
+                            x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, rflags, ray,
+                            a["mfull"], a["minv_diag"], a["minv"], s.monitor, dt, m, m, m,
+                            1.0, 1e300, out_fast, out_slow)
+            steps += m
+            fb, _tb, fg, _fn, _fs = _forces(s, x, flags)
+            fb[:, 1] += (1.0 - frac) * weight  # the residual at this fraction of gravity
+            gap = np.hypot(*np.diff(x.pos, axis=0).T) - 2 * scene.beads.radius
+            if gap.max() > COLLAPSE_GAP * scene.beads.radius:  # buckled in its guides
+                collapse = frac
+                break
+            if max(np.abs(fb).max(), np.abs(fg[s.frame.free]).max()) < tol:
+                break
+        if collapse is not None:
             break
     x.vel[:] = 0.0
     x.omg[:] = 0.0
     x.gv[:] = 0.0
-    return steps
+    return steps, collapse
 
 
 def settle(scene: Scene, s: DemSetup, x: _State, max_iter: int = 60) -> dict:
@@ -291,14 +321,18 @@ def settle(scene: Scene, s: DemSetup, x: _State, max_iter: int = 60) -> dict:
     a = s.arrays
     weight = scene.beads.mass * scene.gravity
     # first guess: the 1-D preload (contact c from the top carries c + 1 bead weights)
-    below = np.array([((n - i) * weight / a["cc"][i + 1, 0]) ** (2 / 3) for i in range(n)])
-    x.pos[:, 1] -= np.cumsum(below[::-1])[::-1]
     beam = bool(s.flags[FLAG_BEAM])
+    first = 1.0 / RAMP_STEPS if beam else 1.0  # relax starts at this fraction of gravity
+    below = np.array([((n - i) * first * weight / a["cc"][i + 1, 0]) ** (2 / 3)
+                      for i in range(n)])
+    x.pos[:, 1] -= np.cumsum(below[::-1])[::-1]
     free = np.flatnonzero(s.frame.free) if beam else np.zeros(0, dtype=np.int64)
     flags = s.flags.copy()
     flags[FLAG_FRICTION] = 0
     x.st[:] = (1e3 * s.geometry.top + 1.0, 0.0)  # striker out of reach
-    relax_steps = relax(scene, s, x, flags, weight) if beam else 0
+    relax_steps, collapse = relax(scene, s, x, flags, weight) if beam else (0, None)
+    if collapse is not None:
+        raise SimulationError(_buckling_message(scene, collapse))
     step = np.full(2 * n + free.size, 1e-10)  # finite-difference steps: m, and rad
     step[2 * n:][(free % 3) == 2] = 1e-8
 
@@ -363,6 +397,18 @@ def settle(scene: Scene, s: DemSetup, x: _State, max_iter: int = 60) -> dict:
     return {"settle_residual": res, "settle_iterations": iteration,
             "settle_relaxation_steps": relax_steps,
             "settle_evaluations": evaluations}
+
+
+def _buckling_message(scene: Scene, fraction: float) -> str:
+    e = scene.guides.material.youngs_modulus
+    # the guides' deflection and the chain's thrust both scale with weight / (E I): the
+    # chain that buckles at a fraction f of gravity needs guides about 1 / f stiffer
+    # (a lower bound: the collapse shows up after the load step that passed the fold)
+    return (f"settle: no static equilibrium: the chain buckles sideways in its guides under "
+            f"its own weight (it collapsed at {fraction:.0%} of gravity with guide E = "
+            f"{e / 1e6:.3g} MPa; an equilibrium needs E above at least {e / fraction / 1e6:.3g}"
+            f" MPa at this offset; about 177 MPa for the paper's 40.5 mm); use stiffer guides,"
+            f" a smaller offset, guides.clearance, or solver.settle: false")
 
 
 def simulate(scene: Scene, level: str) -> RunResult:
