@@ -197,13 +197,15 @@ def bench_dem_scaling() -> None:
     say()
     say("Δ = 40.5 mm, 2 guide elements per bead (40 at 21 beads), no gravity and no settle")
     say("(the settle's dense Newton solve does not scale to thousands of beads), 0.2 ms of")
-    say("simulated time; kernel time only, best of 3.")
+    say("simulated time; kernel time only, best of 3. Stops at 210 beads: the FE setup")
+    say("assembles dense matrices and solves a dense eigenproblem for the first bending mode,")
+    say("which is out of reach at 2,100 beads (12,600 DOF per guide).")
     say()
     say("| beads | elements per guide | steps | µs/step | ns/step/bead |")
     say("|---|---|---|---|---|")
     from granchain.models import dem
 
-    for n in (21, 210, 2100):
+    for n in (21, 70, 210):
         sc = scene(beads__count=n, guides__elements=2 * n - 2, offsets=[40.5e-3], gravity=0.0,
                    striker__impact_velocity=0.443, solver__settle=False, solver__t_end=2e-4)
         dem.simulate(sc, "dem-fe")  # compile / load cache

@@ -19,6 +19,8 @@ from tests.conftest import make_scene
 SHORT = {"solver.t_end": "3 ms"}
 CASES = {
     "offset 80 mm": ({**SHORT}, 80e-3, 28.2e-3),
+    "guides 2x softer": ({**SHORT, "materials.ptfe.youngs_modulus": "230 MPa"}, 40.5e-3,
+                         28.2e-3),
     "guides 100x stiffer": ({**SHORT, "materials.ptfe.youngs_modulus": "46 GPa"}, 40.5e-3,
                             28.2e-3),
     "friction 0": ({**SHORT, "contact.friction.steel_steel": 0.0,
@@ -32,13 +34,13 @@ CASES = {
 
 
 def test_guides_too_soft_to_hold_the_chain_fail_cleanly_at_settle():
-    # 100x softer than PTFE, the guides cannot hold the curved chain's weight within small
-    # displacements: the settle finds no equilibrium and says so, instead of running on.
+    # 100x softer than PTFE, the guides cannot hold the curved chain's weight: it buckles
+    # sideways (below about 177 MPa at 40.5 mm, docs/model.md), and the settle says so.
     scene = make_scene({**SHORT, "materials.ptfe.youngs_modulus": "4.6 MPa"}, mass=28.2e-3,
                        offset=40.5e-3)
     result = execute(scene)
     assert result.status == "failed"
-    assert result.error.startswith("settle: no static equilibrium found")
+    assert result.error.startswith("settle: no static equilibrium: the chain buckles")
 
 
 @pytest.mark.parametrize("name", list(CASES))

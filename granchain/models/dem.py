@@ -407,8 +407,8 @@ def _buckling_message(scene: Scene, fraction: float) -> str:
     return (f"settle: no static equilibrium: the chain buckles sideways in its guides under "
             f"its own weight (it collapsed at {fraction:.0%} of gravity with guide E = "
             f"{e / 1e6:.3g} MPa; an equilibrium needs E above at least {e / fraction / 1e6:.3g}"
-            f" MPa at this offset; about 177 MPa for the paper's 40.5 mm); use stiffer guides,"
-            f" a smaller offset, guides.clearance, or solver.settle: false")
+            f" MPa at this offset, docs/model.md); use stiffer guides, a smaller offset,"
+            f" guides.clearance, or solver.settle: false")
 
 
 def simulate(scene: Scene, level: str) -> RunResult:
