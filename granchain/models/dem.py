@@ -37,6 +37,7 @@ from granchain.core.dem2d import (
     dem2d_energy,
     dem2d_forces,
     integrate_dem2d,
+    integrate_dem2d_dopri5,
 )
 from granchain.geometry import ChainGeometry, scene_geometry
 from granchain.models.base import RunResult, SimulationError, auto_dt, force_window_end
@@ -368,8 +369,8 @@ def settle(scene: Scene, s: DemSetup, x: _State, max_iter: int = 60) -> dict:
 def simulate(scene: Scene, level: str) -> RunResult:
     if level not in ("dem2d", "dem-fe"):
         raise SimulationError(f"models.dem runs dem2d or dem-fe, not {level!r}")
-    if scene.solver.integrator != "verlet":
-        raise SimulationError(f"{level}: only solver.integrator: verlet is implemented")
+    if scene.solver.integrator not in ("verlet", "dopri5"):
+        raise SimulationError(f"{level}: solver.integrator must be verlet or dopri5")
     s = setup(scene, level)
     n = scene.beads.count
     x = _State(s, n)
@@ -398,30 +399,44 @@ def simulate(scene: Scene, level: str) -> RunResult:
     e_in = impact_energy(scene)
     a = s.arrays
     start = time.perf_counter()
-    status, steps, kf, ks = integrate_dem2d(
-        x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
-        a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"], a["ke"],
-        a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags, a["ray"], a["mfull"],
-        a["minv_diag"], a["minv"], s.monitor, dt, n_steps, every, slow_every, e_in,
-        scene.solver.energy_tolerance, out_fast, out_slow)
+    if scene.solver.integrator == "dopri5":
+        # the same sample times as Verlet's; the run ends at the last slow sample
+        status, steps, kf, ks, t_reached = integrate_dem2d_dopri5(
+            x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
+            a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"],
+            a["ke"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags,
+            a["ray"], a["mfull"], a["minv_diag"], a["minv"], s.monitor, dt * every,
+            slow_every // every, scene.solver.rtol, scene.solver.atol, dt, e_in,
+            scene.solver.energy_tolerance, out_fast, out_slow)
+        dt_used = t_reached / max(steps, 1)  # the mean accepted step
+    else:
+        status, steps, kf, ks = integrate_dem2d(
+            x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
+            a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"],
+            a["ke"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags,
+            a["ray"], a["mfull"], a["minv_diag"], a["minv"], s.monitor, dt, n_steps, every,
+            slow_every, e_in, scene.solver.energy_tolerance, out_fast, out_slow)
+        t_reached, dt_used = steps * dt, dt
     wall = time.perf_counter() - start
     if status != STATUS_OK:
-        raise SimulationError(_failure_message(status, steps * dt, dt, dt_max, scene))
-    return _pack(scene, level, s, dt, every, slow_every, steps, wall, out_fast[:kf],
-                 out_slow[:ks], e_in, diag)
+        raise SimulationError(_failure_message(status, t_reached, dt_used, dt_max, scene))
+    return _pack(scene, level, s, dt_used, dt * every, every, slow_every, steps, t_reached,
+                 wall, out_fast[:kf], out_slow[:ks], e_in, diag)
 
 
-def _pack(scene, level, s, dt, every, slow_every, steps, wall, fast, slow, e_in, diag):
+def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reached, wall, fast,
+          slow, e_in, diag):
+    """RunResult; ``dt`` is the step (DOPRI5: the mean accepted step), ``steps`` accepted."""
     e = {name: slow[:, k].copy() for k, name in enumerate(SLOW_COLUMNS)}
     gravity = e["gravity"] - e["gravity"][0]
     total = (e["kinetic"] + e["contact"] + e["guide_strain"] + gravity + e["dissipated_normal"]
              + e["dissipated_tangential"] + e["dissipated_sliding"]
              + e["dissipated_structural"])
     histories = {
-        "t": np.arange(fast.shape[0]) * dt * every,
+        "t": np.arange(fast.shape[0]) * fast_interval,
         "sensor_force": fast[:, 0].copy(),
         "striker_force": fast[:, 1].copy(),
-        "t_guide": np.arange(slow.shape[0]) * dt * slow_every,
+        "t_guide": np.arange(slow.shape[0]) * fast_interval * (slow_every // every),
         "guide_deflection": e["guide_deflection"],
         "energy_kinetic": e["kinetic"],
         "energy_contact": e["contact"],
@@ -440,7 +455,8 @@ def _pack(scene, level, s, dt, every, slow_every, steps, wall, fast, slow, e_in,
     meta = {"impact_energy_J": e_in, "sample_every": every, "slow_sample_every": slow_every,
             "guide_first_bending_frequency_Hz": s.first_bending_frequency,
             "guide_elements": scene.guides.elements, "chain_height_m": s.geometry.height,
-            "t_end": steps * dt, "beam_integrated": int(s.flags[FLAG_BEAM]),
+            "t_end": t_reached, "integrator": scene.solver.integrator,
+            "beam_integrated": int(s.flags[FLAG_BEAM]),
             "mass_matrix": scene.guides.mass_matrix, **diag}
     return RunResult(run_id=scene.run_id, model=level, status="ok", dt=dt, n_steps=steps,
                      wall_time=wall, histories=histories, units=units, time_bases=bases,
@@ -450,6 +466,9 @@ def _pack(scene, level, s, dt, every, slow_every, steps, wall, fast, slow, e_in,
 def _failure_message(status: int, t_fail: float, dt: float, dt_max: float, scene: Scene) -> str:
     what = {1: "a non-finite value appeared", 2: "the energy balance drifted by more than "
             f"{scene.solver.energy_tolerance:g} of the impact energy"}.get(status, "it stopped")
+    if scene.solver.integrator == "dopri5":
+        return (f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms (DOPRI5, mean accepted step "
+                f"{dt:.3g} s); try solver.rtol below {scene.solver.rtol:g}")
     return (f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms with dt = {dt:.3g} s; a stable "
             f"dt for this scene is at most {dt_max:.3g} s (dt: auto)")
 
