@@ -203,8 +203,8 @@ def _spread(e, xi, fx, fy, m, elem_nodes, elem, fg):
 def _tangential(tan, k, xidot, ddot, dt, delta, kt, gt, mu, fn, incremental, pw):
     """Advance tangential state tan[k] = (xi, spring, K); returns f_t and books the energy.
 
-    A history with five columns (the DOPRI5 driver's) also receives the rates the ODE form
-    needs: tan[k, 3] = xi' and tan[k, 4] = K'/K = delta' / (2 delta).
+    A history with six columns (the DOPRI5 driver's) also receives what the ODE form needs:
+    tan[k, 3] = xi', tan[k, 4] = K'/K = delta' / (2 delta), tan[k, 5] = the cap mu |f_n|.
     """
     ft, xi_new, spring, k_new, slide, stiff, damp = mindlin_coulomb(
         tan[k, 0], xidot, dt, delta, kt, gt, mu, fn, incremental, tan[k, 1], tan[k, 2])
@@ -214,6 +214,7 @@ def _tangential(tan, k, xidot, ddot, dt, delta, kt, gt, mu, fn, incremental, pw)
     if tan.shape[1] > 3:
         tan[k, 3] = xidot
         tan[k, 4] = 0.5 * ddot / delta
+        tan[k, 5] = mu * abs(fn)
     pw[P_TANG] -= damp * xidot
     pw[P_SLIDE] += slide
     pw[P_TSTIFF] += stiff
@@ -684,14 +685,20 @@ def _layout(nb, nu, nt):
     return o_v, o_w, o_sv, o_gv, o_t, o_t + nt
 
 
+# A spring within this fraction of the Coulomb cap counts as at the cap (the projection
+# leaves it there up to roundoff).
+AT_CAP = 1e-9
+
+
 @njit(cache=True, inline="always")
 def _tangential_rates(tan, k, incremental):
     """(d state / dt, spring power in, stiffness loss) of one contact after a law evaluation.
 
-    Uses the law's own (Coulomb-capped) spring tan[k, 1] and K = tan[k, 2] (0: open or
-    frictionless), so the rates depend on the state only through its capped value.
-    Incremental: dF/dt = -K xi' + F min(K'/K, 0) (unloading scales F with K), loss E |K'/K|;
-    total: d xi / dt = xi', loss -E K'/K; E = F^2 / (2 K) the stored energy.
+    Uses the law's own (Coulomb-capped) spring F = tan[k, 1] and K = tan[k, 2] (0: open or
+    frictionless). Sticking: incremental dF/dt = -K xi' + F min(K'/K, 0) (unloading scales
+    F with K), total d xi / dt = xi'. At the cap and moving outwards (F xi' < 0: sliding)
+    the state is held (rate 0), so it never overshoots the cap and a reversal leaves the cap
+    at once. Stiffness loss (E = F^2 / (2 K) stored): incremental E |K'/K|, total -E K'/K.
     """
     kk = tan[k, 2]
     if kk <= 0.0:
@@ -700,9 +707,11 @@ def _tangential_rates(tan, k, incremental):
     xd = tan[k, 3]
     r = tan[k, 4]
     es = 0.5 * spring * spring / kk
+    sliding = abs(spring) >= (1.0 - AT_CAP) * tan[k, 5] and spring * xd < 0.0
     if incremental:
-        return -kk * xd + spring * min(r, 0.0), -spring * xd, es * abs(r)
-    return xd, -spring * xd, -es * r
+        rate = 0.0 if sliding else -kk * xd + spring * min(r, 0.0)
+        return rate, -spring * xd, es * abs(r)
+    return 0.0 if sliding else xd, -spring * xd, -es * r
 
 
 @njit(cache=True)
@@ -735,11 +744,11 @@ def _dem2d_rhs(y, pos_ref, st_ref, u_ref, radius, mass, inertia, striker_mass, g
         gv[a] = y[o_gv + a]
     col = 1 if incremental else 0
     for k in range(nbb):
-        for j in range(5):
+        for j in range(6):
             tan_bb[k, j] = 0.0
         tan_bb[k, col] = y[o_t + k]
     for k in range(nbg):
-        for j in range(5):
+        for j in range(6):
             tan_bg[k, j] = 0.0
         tan_bg[k, col] = y[o_t + nbb + k]
     fs = dem2d_forces(pos, vel, omg, st, u, gv, 0.0, radius, mass, striker_mass, gravity, cc,
@@ -800,7 +809,12 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
     the run ends at the last sample time. Tangential histories are ODE states (see the
     layout above and docs/model.md, "DOPRI5 for the 2-D levels"): at each accepted step the
     Coulomb cap is applied to the stored state (a projection) and the histories of contacts
-    that opened are reset. Error norm and step control as ``chain1d``'s DOPRI5.
+    that opened are reset. Step control as ``chain1d``'s DOPRI5; the error norm is the max
+    (not the RMS) of |err_i| / (atol + rtol max(|y_i|, |y_new_i|)) over all states but the
+    tangential ones: an RMS over the ~650 states of a dem-fe chain dilutes one contact's
+    error by ~sqrt(n), and the tangential states kink where a contact starts to slide, a
+    kink the forces never see (they see the capped spring), so their errors reach the
+    norm through the velocities.
     Returns (status, accepted steps, fast rows, slow rows, time reached); the state arrays
     hold the final state.
     """
@@ -838,8 +852,8 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
     sw = np.zeros(2)
     uw = u.copy()
     gw = gv.copy()
-    tb5 = np.zeros((nbb, 5))
-    tg5 = np.zeros((nbg, 5))
+    tb5 = np.zeros((nbb, 6))
+    tg5 = np.zeros((nbg, 6))
     fb = np.zeros((nb, 2))
     tb = np.zeros(nb)
     fg = np.zeros(nd)
@@ -894,14 +908,16 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
                            striker_mass, gravity, cc, gp, elem_nodes, elem, ke, guide_elems,
                            bg_elem, bg_state, flags, ray, mfull, minv_diag, minv, pw_, vw, ww,
                            sw, uw, gw, tb5, tg5, fb, tb, fg, ga, fn_out, q, qv, pw, kst[s])
+            # max norm, tangential states left out (see the docstring)
             err = 0.0
             for j in range(n):
+                if o_t <= j < o_e:
+                    continue
                 e = 0.0
                 for r in range(7):
                     e += _E[r] * kst[r, j]
                 sc = atol + rtol * max(abs(y[j]), abs(y_stage[j]))
-                err += (hs * e / sc) ** 2
-            err = math.sqrt(err / n)
+                err = max(err, abs(hs * e / sc))
             if not math.isfinite(err):
                 return STATUS_NONFINITE, steps, kf, ks, t
             factor = 0.9 * err ** -0.2 if err > 1e-10 else 5.0
