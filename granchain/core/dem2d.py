@@ -29,6 +29,9 @@ account are in ``contact.mindlin_coulomb``. Choices are documented in docs/model
 Integration: velocity Verlet; the velocity-dependent forces (Tsuji and tangential dashpots,
 Rayleigh damping) see the second-order predictor v + dt/2 a of the end-of-step velocity
 (as in chain1d), so damping-free runs are plain symplectic velocity Verlet.
+``integrate_dem2d_dopri5`` is the adaptive DOPRI5 reference on the same forces (tangential
+histories as ODE states, the Coulomb cap as a projection at accepted steps; docs/model.md,
+"DOPRI5 for the 2-D levels").
 """
 
 from __future__ import annotations
@@ -203,8 +206,8 @@ def _spread(e, xi, fx, fy, m, elem_nodes, elem, fg):
 def _tangential(tan, k, xidot, ddot, dt, delta, kt, gt, mu, fn, incremental, pw):
     """Advance tangential state tan[k] = (xi, spring, K); returns f_t and books the energy.
 
-    A history with six columns (the DOPRI5 driver's) also receives what the ODE form needs:
-    tan[k, 3] = xi', tan[k, 4] = K'/K = delta' / (2 delta), tan[k, 5] = the cap mu |f_n|.
+    A history with five columns (the DOPRI5 driver's) also receives what the ODE form needs:
+    tan[k, 3] = xi' and tan[k, 4] = K'/K = delta' / (2 delta).
     """
     ft, xi_new, spring, k_new, slide, stiff, damp = mindlin_coulomb(
         tan[k, 0], xidot, dt, delta, kt, gt, mu, fn, incremental, tan[k, 1], tan[k, 2])
@@ -214,7 +217,6 @@ def _tangential(tan, k, xidot, ddot, dt, delta, kt, gt, mu, fn, incremental, pw)
     if tan.shape[1] > 3:
         tan[k, 3] = xidot
         tan[k, 4] = 0.5 * ddot / delta
-        tan[k, 5] = mu * abs(fn)
     pw[P_TANG] -= damp * xidot
     pw[P_SLIDE] += slide
     pw[P_TSTIFF] += stiff
@@ -685,20 +687,15 @@ def _layout(nb, nu, nt):
     return o_v, o_w, o_sv, o_gv, o_t, o_t + nt
 
 
-# A spring within this fraction of the Coulomb cap counts as at the cap (the projection
-# leaves it there up to roundoff).
-AT_CAP = 1e-9
-
-
 @njit(cache=True, inline="always")
 def _tangential_rates(tan, k, incremental):
     """(d state / dt, spring power in, stiffness loss) of one contact after a law evaluation.
 
     Uses the law's own (Coulomb-capped) spring F = tan[k, 1] and K = tan[k, 2] (0: open or
-    frictionless). Sticking: incremental dF/dt = -K xi' + F min(K'/K, 0) (unloading scales
-    F with K), total d xi / dt = xi'. At the cap and moving outwards (F xi' < 0: sliding)
-    the state is held (rate 0), so it never overshoots the cap and a reversal leaves the cap
-    at once. Stiffness loss (E = F^2 / (2 K) stored): incremental E |K'/K|, total -E K'/K.
+    frictionless). Incremental dF/dt = -K xi' + F min(K'/K, 0) (unloading scales F with K),
+    total d xi / dt = xi'; the state may pass the cap inside a step (the force is capped) and
+    the projection at the accepted step puts it back. Stiffness loss (E = F^2 / (2 K)
+    stored): incremental E |K'/K|, total -E K'/K.
     """
     kk = tan[k, 2]
     if kk <= 0.0:
@@ -707,11 +704,9 @@ def _tangential_rates(tan, k, incremental):
     xd = tan[k, 3]
     r = tan[k, 4]
     es = 0.5 * spring * spring / kk
-    sliding = abs(spring) >= (1.0 - AT_CAP) * tan[k, 5] and spring * xd < 0.0
     if incremental:
-        rate = 0.0 if sliding else -kk * xd + spring * min(r, 0.0)
-        return rate, -spring * xd, es * abs(r)
-    return 0.0 if sliding else xd, -spring * xd, -es * r
+        return -kk * xd + spring * min(r, 0.0), -spring * xd, es * abs(r)
+    return xd, -spring * xd, -es * r
 
 
 @njit(cache=True)
@@ -744,11 +739,11 @@ def _dem2d_rhs(y, pos_ref, st_ref, u_ref, radius, mass, inertia, striker_mass, g
         gv[a] = y[o_gv + a]
     col = 1 if incremental else 0
     for k in range(nbb):
-        for j in range(6):
+        for j in range(5):
             tan_bb[k, j] = 0.0
         tan_bb[k, col] = y[o_t + k]
     for k in range(nbg):
-        for j in range(6):
+        for j in range(5):
             tan_bg[k, j] = 0.0
         tan_bg[k, col] = y[o_t + nbb + k]
     fs = dem2d_forces(pos, vel, omg, st, u, gv, 0.0, radius, mass, striker_mass, gravity, cc,
@@ -812,9 +807,9 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
     that opened are reset. Step control as ``chain1d``'s DOPRI5; the error norm is the max
     (not the RMS) of |err_i| / (atol + rtol max(|y_i|, |y_new_i|)) over all states but the
     tangential ones: an RMS over the ~650 states of a dem-fe chain dilutes one contact's
-    error by ~sqrt(n), and the tangential states kink where a contact starts to slide, a
-    kink the forces never see (they see the capped spring), so their errors reach the
-    norm through the velocities.
+    error by ~sqrt(n), and a tangential state is reset by the projection wherever a contact
+    slides, which its error estimate would take for error although the forces see only the
+    capped spring; its errors reach the norm through the velocities and spins it drives.
     Returns (status, accepted steps, fast rows, slow rows, time reached); the state arrays
     hold the final state.
     """
@@ -852,8 +847,8 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
     sw = np.zeros(2)
     uw = u.copy()
     gw = gv.copy()
-    tb5 = np.zeros((nbb, 6))
-    tg5 = np.zeros((nbg, 6))
+    tb5 = np.zeros((nbb, 5))
+    tg5 = np.zeros((nbg, 5))
     fb = np.zeros((nb, 2))
     tb = np.zeros(nb)
     fg = np.zeros(nd)

@@ -12,6 +12,8 @@ run (core.dem2d) -> RunResult. Choices (see docs/model.md, which is the full acc
   contact limit usually rules;
 * t_end (auto) = max(force_window_end, one period of the guides' first bending mode) for
   dem-fe, force_window_end for dem2d (rigid guides have no slow response);
+* solver.integrator: verlet (dt above) or dopri5 (adaptive, rtol / atol; the same sample
+  times; RunResult.dt = the mean accepted step);
 * forces are sampled at solver.sample_rate up to force_window_end only ("t"), guide
   deflection and energies at solver.slow_sample_rate over the whole run ("t_guide").
 """
