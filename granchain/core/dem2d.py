@@ -807,9 +807,9 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
     that opened are reset. Step control as ``chain1d``'s DOPRI5; the error norm is the max
     (not the RMS) of |err_i| / (atol + rtol max(|y_i|, |y_new_i|)) over all states but the
     tangential ones: an RMS over the ~650 states of a dem-fe chain dilutes one contact's
-    error by ~sqrt(n), and a tangential state is reset by the projection wherever a contact
-    slides, which its error estimate would take for error although the forces see only the
-    capped spring; its errors reach the norm through the velocities and spins it drives.
+    error by ~sqrt(n); the tangential states act only through the capped spring, whose
+    effect on the velocities and spins is in the norm already (including them costs
+    1.3-1.5x the steps: docs/model.md).
     Returns (status, accepted steps, fast rows, slow rows, time reached); the state arrays
     hold the final state.
     """
