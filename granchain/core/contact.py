@@ -33,46 +33,6 @@ def hertz_energy(delta: float, a_coef: float) -> float:
 
 
 @njit(cache=True, inline="always")
-def mindlin_tangential(
-    xi: float,
-    xi_dot: float,
-    dt: float,
-    delta: float,
-    k_coef: float,
-    gamma_t_coef: float,
-    mu: float,
-    f_n: float,
-    incremental: bool,
-    spring_prev: float,
-):
-    """Advance one Mindlin-Coulomb contact by ``dt``.
-
-    ``xi`` is the stored tangential displacement (total form) and ``spring_prev`` the stored
-    spring force (incremental form: dF = K dxi). Returns
-    (tangential force, new xi, new spring force, slid) with the force along +t opposing xi.
-    The spring part is capped at mu |f_n|; when capped, xi is reset to the cap so the spring
-    stores no more than the cap (MODEL.md section 2).
-    """
-    root = math.sqrt(delta)
-    k = k_coef * root
-    xi_new = xi + xi_dot * dt
-    if incremental:
-        spring = spring_prev - k * xi_dot * dt
-    else:
-        spring = -k * xi_new
-    cap = mu * abs(f_n)
-    slid = False
-    if abs(spring) > cap:
-        spring = math.copysign(cap, spring)
-        xi_new = -spring / k if k > 0.0 else 0.0
-        slid = True
-    damp = -gamma_t_coef * math.sqrt(root) * xi_dot
-    if slid:
-        damp = 0.0  # a sliding contact transmits only the Coulomb force
-    return spring + damp, xi_new, spring, slid
-
-
-@njit(cache=True, inline="always")
 def mindlin_coulomb(
     xi: float,
     xi_dot: float,

@@ -93,15 +93,19 @@ def force_window_end(scene: Scene) -> float:
     return 1.5 * transit_time_estimate(scene) + (a.window - a.arrival_at) + 1e-4
 
 
-def sampling(scene: Scene, t_end: float, dt_max: float) -> tuple[float, int, int, int]:
-    """(dt, steps between samples, n_steps, n_samples) with samples falling on steps."""
+def step_and_stride(scene: Scene, dt_max: float) -> tuple[float, int]:
+    """(dt, steps between samples): the user's dt, or the largest step up to ``dt_max`` that
+    divides the sample interval, so that samples fall exactly on steps."""
     interval = 1.0 / scene.solver.sample_rate
     if scene.solver.dt is not None:
-        dt = scene.solver.dt
-        every = max(1, round(interval / dt))
-    else:
-        every = max(1, math.ceil(interval / dt_max))
-        dt = interval / every
+        return scene.solver.dt, max(1, round(interval / scene.solver.dt))
+    every = max(1, math.ceil(interval / dt_max))
+    return interval / every, every
+
+
+def sampling(scene: Scene, t_end: float, dt_max: float) -> tuple[float, int, int, int]:
+    """(dt, steps between samples, n_steps, n_samples) with samples falling on steps."""
+    dt, every = step_and_stride(scene, dt_max)
     n_samples = int(math.floor(t_end / (dt * every) + 1e-9)) + 1
     return dt, every, (n_samples - 1) * every, n_samples
 

@@ -42,7 +42,13 @@ from granchain.core.dem2d import (
     integrate_dem2d_dopri5,
 )
 from granchain.geometry import ChainGeometry, scene_geometry
-from granchain.models.base import RunResult, SimulationError, auto_dt, force_window_end
+from granchain.models.base import (
+    RunResult,
+    SimulationError,
+    auto_dt,
+    force_window_end,
+    step_and_stride,
+)
 from granchain.scene import (
     Scene,
     bead_bead_hertz,
@@ -431,13 +437,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
     t_end = run_end(scene, s)
     t_force = min(t_end, force_window_end(scene))
     dt_max = stable_dt(scene, s)
-    interval = 1.0 / scene.solver.sample_rate
-    if scene.solver.dt is not None:
-        dt = scene.solver.dt
-        every = max(1, round(interval / dt))
-    else:
-        every = max(1, math.ceil(interval / dt_max))
-        dt = interval / every
+    dt, every = step_and_stride(scene, dt_max)
     slow_every = every * max(1, round(scene.solver.sample_rate / scene.solver.slow_sample_rate))
     n_steps = int(math.ceil(t_end / dt - 1e-9))
     n_fast = int(math.floor(t_force / (dt * every) + 1e-9)) + 1
