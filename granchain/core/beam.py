@@ -259,8 +259,9 @@ def element_local_dofs(e, u, elem_nodes, elem, out):
 
 
 @njit(cache=True)
-def internal_force(u, ke, elem_nodes, f):
-    """f -= K u, element by element (f holds the external loads on entry)."""
+def subtract_stiffness_product(x, ke, elem_nodes, scale, f):
+    """f -= scale K x, element by element; returns x . (scale K x)."""
+    dot = 0.0
     for e in range(ke.shape[0]):
         n1 = 3 * elem_nodes[e, 0]
         n2 = 3 * elem_nodes[e, 1]
@@ -268,8 +269,16 @@ def internal_force(u, ke, elem_nodes, f):
             gi = n1 + i if i < 3 else n2 + i - 3
             acc = 0.0
             for j in range(3):
-                acc += ke[e, i, j] * u[n1 + j] + ke[e, i, j + 3] * u[n2 + j]
-            f[gi] -= acc
+                acc += ke[e, i, j] * x[n1 + j] + ke[e, i, j + 3] * x[n2 + j]
+            f[gi] -= scale * acc
+            dot += scale * acc * x[gi]
+    return dot
+
+
+@njit(cache=True)
+def internal_force(u, ke, elem_nodes, f):
+    """f -= K u, element by element (f holds the external loads on entry)."""
+    subtract_stiffness_product(u, ke, elem_nodes, 1.0, f)
 
 
 @njit(cache=True)

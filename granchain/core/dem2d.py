@@ -57,6 +57,7 @@ from granchain.core.beam import (
     hermite,
     internal_force,
     strain_energy,
+    subtract_stiffness_product,
 )
 from granchain.core.chain1d import _A, _E, STATUS_ENERGY_GROWTH, STATUS_NONFINITE, STATUS_OK
 from granchain.core.contact import hertz_energy, hertz_normal, mindlin_coulomb
@@ -439,16 +440,7 @@ def _rayleigh(gv, ray, ke, elem_nodes, mfull, lumped, fg):
             fg[a] -= f
             power += f * gv[a]
     if ray[1] > 0.0:
-        for e in range(ke.shape[0]):
-            n1 = 3 * elem_nodes[e, 0]
-            n2 = 3 * elem_nodes[e, 1]
-            for i in range(6):
-                gi = n1 + i if i < 3 else n2 + i - 3
-                acc = 0.0
-                for j in range(3):
-                    acc += ke[e, i, j] * gv[n1 + j] + ke[e, i, j + 3] * gv[n2 + j]
-                fg[gi] -= ray[1] * acc
-                power += ray[1] * acc * gv[gi]
+        power += subtract_stiffness_product(gv, ke, elem_nodes, ray[1], fg)
     return power
 
 
