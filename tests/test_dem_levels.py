@@ -156,6 +156,11 @@ def test_rayleigh_damping_and_consistent_mass_options():
     assert np.abs(h["energy_error"]).max() < 0.01 * damped.meta["impact_energy_J"]
     assert np.abs(h["guide_deflection"]).max() < np.abs(
         base.histories["guide_deflection"]).max()
+    # stiffness-proportional damping: its power is booked, so the balance still closes
+    beta = dem.simulate(scene(PAPER_DELTA, mass=113e-3, t_end=3e-3,
+                              guides={"rayleigh_beta": 1e-5}), "dem-fe").histories
+    assert beta["energy_dissipated_structural"][-1] > 0
+    assert np.abs(beta["energy_error"]).max() < 0.01 * damped.meta["impact_energy_J"]
     consistent = dem.setup(scene(PAPER_DELTA, guides={"mass_matrix": "consistent"}), "dem-fe")
     lumped = dem.setup(scene(PAPER_DELTA), "dem-fe")
     assert consistent.first_bending_frequency == pytest.approx(lumped.first_bending_frequency,
