@@ -64,8 +64,12 @@ from granchain.core.contact import hertz_energy, hertz_normal, mindlin_coulomb
 
 __all__ = ["STATUS_OK", "STATUS_NONFINITE", "STATUS_ENERGY_GROWTH", "SLOW_COLUMNS",
            "FLAG_BEAM", "FLAG_INCREMENTAL", "FLAG_FRICTION", "FLAG_LUMPED", "FLAG_RAYLEIGH",
-           "closest_point", "dem2d_forces", "dem2d_energy", "integrate_dem2d",
-           "integrate_dem2d_dopri5"]
+           "TANGENTIAL_COLUMNS", "closest_point", "dem2d_forces", "dem2d_energy",
+           "integrate_dem2d", "integrate_dem2d_dopri5"]
+
+# Columns of a tangential history: xi, spring force, K, and the rates xi' and K'/K that the
+# DOPRI5 driver reads (Verlet writes them too: cheaper than a branch in the inner loop).
+TANGENTIAL_COLUMNS = 5
 
 # ``flags`` entries
 FLAG_BEAM, FLAG_INCREMENTAL, FLAG_FRICTION, FLAG_LUMPED, FLAG_RAYLEIGH = range(5)
@@ -207,17 +211,16 @@ def _spread(e, xi, fx, fy, m, elem_nodes, elem, fg):
 def _tangential(tan, k, xidot, ddot, dt, delta, kt, gt, mu, fn, incremental, pw):
     """Advance tangential state tan[k] = (xi, spring, K); returns f_t and books the energy.
 
-    A history with five columns (the DOPRI5 driver's) also receives what the ODE form needs:
-    tan[k, 3] = xi' and tan[k, 4] = K'/K = delta' / (2 delta).
+    Also writes what the DOPRI5 driver's ODE form needs: tan[k, 3] = xi' and
+    tan[k, 4] = K'/K = delta' / (2 delta) (TANGENTIAL_COLUMNS).
     """
     ft, xi_new, spring, k_new, slide, stiff, damp = mindlin_coulomb(
         tan[k, 0], xidot, dt, delta, kt, gt, mu, fn, incremental, tan[k, 1], tan[k, 2])
     tan[k, 0] = xi_new
     tan[k, 1] = spring
     tan[k, 2] = k_new
-    if tan.shape[1] > 3:
-        tan[k, 3] = xidot
-        tan[k, 4] = 0.5 * ddot / delta
+    tan[k, 3] = xidot
+    tan[k, 4] = 0.5 * ddot / delta
     pw[P_TANG] -= damp * xidot
     pw[P_SLIDE] += slide
     pw[P_TSTIFF] += stiff
@@ -254,6 +257,9 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
     normal contact forces ``fn_out`` (nb + 1); returns the vertical force on the striker
     (gravity included). ``pw`` receives the damping powers and the sliding dissipation.
     """
+    # numba does not check bounds: a narrower history would be written past its end
+    if tan_bb.shape[1] < TANGENTIAL_COLUMNS or tan_bg.shape[1] < TANGENTIAL_COLUMNS:
+        raise ValueError("tangential histories need TANGENTIAL_COLUMNS columns")
     nb = pos.shape[0]
     beam = flags[FLAG_BEAM] != 0
     incremental = flags[FLAG_INCREMENTAL] != 0
@@ -839,8 +845,8 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
     sw = np.zeros(2)
     uw = u.copy()
     gw = gv.copy()
-    tb5 = np.zeros((nbb, 5))
-    tg5 = np.zeros((nbg, 5))
+    tb5 = np.zeros((nbb, TANGENTIAL_COLUMNS))
+    tg5 = np.zeros((nbg, TANGENTIAL_COLUMNS))
     fb = np.zeros((nb, 2))
     tb = np.zeros(nb)
     fg = np.zeros(nd)

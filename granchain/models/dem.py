@@ -36,6 +36,7 @@ from granchain.core.dem2d import (
     FLAG_RAYLEIGH,
     SLOW_COLUMNS,
     STATUS_OK,
+    TANGENTIAL_COLUMNS,
     dem2d_energy,
     dem2d_forces,
     integrate_dem2d,
@@ -213,8 +214,8 @@ class _State:
         self.st = np.zeros(2)
         self.u = np.zeros(s.frame.n_dof)
         self.gv = np.zeros(s.frame.n_dof)
-        self.tan_bb = np.zeros((n + 1, 3))
-        self.tan_bg = np.zeros((n * len(s.geometry.guides), 3))
+        self.tan_bb = np.zeros((n + 1, TANGENTIAL_COLUMNS))
+        self.tan_bg = np.zeros((n * len(s.geometry.guides), TANGENTIAL_COLUMNS))
         self.bg_elem = s.arrays["bg_elem"].copy()
         self.bg_state = np.zeros((n * len(s.geometry.guides) + 1, 2))
         self.bg_state[:-1, 0] = 0.5

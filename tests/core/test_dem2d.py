@@ -11,6 +11,7 @@ from granchain.core.beam import build_frame
 from granchain.core.dem2d import (
     SLOW_COLUMNS,
     STATUS_OK,
+    TANGENTIAL_COLUMNS,
     dem2d_energy,
     dem2d_forces,
     integrate_dem2d,
@@ -49,8 +50,8 @@ class Kernel:
         self.bg_elem = np.full((nb, 1), elements // 2, dtype=np.int64)
         self.bg_state = np.zeros((nb + 1, 2))
         self.bg_state[:-1, 0] = 0.5
-        self.tan_bb = np.zeros((nb + 1, 3))
-        self.tan_bg = np.zeros((nb, 3))
+        self.tan_bb = np.zeros((nb + 1, TANGENTIAL_COLUMNS))
+        self.tan_bg = np.zeros((nb, TANGENTIAL_COLUMNS))
         self.flags = np.array([beam, 1, mu > 0, 1, 1], dtype=np.int64)
         self.ray = np.zeros(3)
         self.gravity = gravity
