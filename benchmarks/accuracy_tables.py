@@ -1,8 +1,13 @@
-"""Markdown tables of a `granchain converge` CSV, as quoted in docs/accuracy.md.
+"""Markdown tables of `granchain converge` CSVs, as quoted in docs/accuracy.md.
 
     .venv/bin/granchain converge configs/paper.yaml --only 0 --only 12 --only 39 --only 51 \
         -o reports/paper/converge
-    .venv/bin/python benchmarks/accuracy_tables.py reports/paper/converge/converge.csv
+    .venv/bin/granchain converge configs/paper.yaml --only 39 --only 51 --axes dt,rtol \
+        -o reports/paper/converge-time
+    .venv/bin/python benchmarks/accuracy_tables.py reports/paper/converge/converge.csv \
+        reports/paper/converge-time/converge.csv
+
+A later CSV replaces the (scene, axis) rows of an earlier one.
 """
 
 from __future__ import annotations
@@ -16,8 +21,15 @@ def fmt(x: float) -> str:
     return "–" if pd.isna(x) else f"{x:.1e}"
 
 
-def tables(csv: str) -> str:
-    t = pd.read_csv(csv)
+def tables(*csvs: str) -> str:
+    t = pd.DataFrame()
+    for csv in csvs:
+        new = pd.read_csv(csv)
+        keys = ["run_id", "ref_group"]
+        if not t.empty:
+            drop = t.set_index(keys).index.isin(new.set_index(keys).index)
+            t = t[~drop]
+        t = pd.concat([t, new], ignore_index=True)
     out = []
     for (offset, mass), g in t.groupby(["offset_mm", "striker_mass_g"]):
         out += [f"\n### Δ = {offset:g} mm, M = {mass:g} g\n",
@@ -38,4 +50,4 @@ def tables(csv: str) -> str:
 
 
 if __name__ == "__main__":
-    print(tables(sys.argv[1]))
+    print(tables(*sys.argv[1:]))
