@@ -29,6 +29,10 @@ CASES = {
                     "contact.friction.steel_guide": 1.0}, 40.5e-3, 678e-3),
     "striker 10 kg": ({**SHORT}, 40.5e-3, 10.0),
     "striker 0.1 g": ({**SHORT}, 40.5e-3, 1e-4),
+    "drop 1 mm": ({**SHORT, "striker.drop_height": "1 mm"}, 40.5e-3, 28.2e-3),
+    "drop 1 m": ({**SHORT, "striker.drop_height": "1 m"}, 40.5e-3, 678e-3),
+    "alpha_n 0": ({**SHORT, "contact.alpha_n": 0.0}, 40.5e-3, 113e-3),
+    "alpha_n 0.5": ({**SHORT, "contact.alpha_n": 0.5}, 40.5e-3, 113e-3),
     "rigid guides, 80 mm": ({**SHORT, "guides.rigid": True}, 80e-3, 678e-3),
 }
 
