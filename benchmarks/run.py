@@ -114,7 +114,7 @@ def bench_solve_ivp() -> None:
     arrays = chain1d.chain_arrays(sc)
     z0, v0 = chain1d.initial_state(sc, arrays)
     chosen = None
-    for rtol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8):
+    for rtol in (1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6, 1e-7, 1e-8):
         f, nfev = solve_ivp_rk45(z0, v0, arrays["mass"], arrays["length"], arrays["a_coef"],
                                  arrays["gamma_coef"], sc.gravity, t[-1], t, rtol, 1e-12)
         err = abs(f.max() / peak_ref - 1)

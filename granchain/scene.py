@@ -7,6 +7,7 @@ reads the coefficients below, so each contact law constant has one home.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -138,9 +139,11 @@ class Scene:
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
 
-    @property
+    @functools.cached_property
     def run_id(self) -> str:
-        """Stable hash of everything that changes the result (the config's name does not)."""
+        """Stable hash of everything that changes the result (the config's name does not).
+
+        Cached: a Scene is immutable, and hashing its JSON costs as much as a short run."""
         d = self.to_dict()
         d.pop("name")
         blob = json.dumps(d, sort_keys=True, separators=(",", ":"), default=repr)

@@ -164,6 +164,11 @@ _A = np.array([
 _B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0])
 _E = _B - np.array([5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100,
                     1 / 40])
+# Dense output (Hairer & Wanner's DOPRI5 code, contd5): samples between steps cost one
+# right-hand side each instead of a step that lands on them.
+_D = np.array([-12715105075 / 11282082432, 0.0, 87487479700 / 32700410799,
+               -10690763975 / 1880347072, 701980252875 / 199316789632,
+               -1453857185 / 822651844, 69997945 / 29380423])
 
 
 @njit(cache=True)
@@ -199,7 +204,7 @@ def integrate_chain1d_dopri5(
     out_force,
     out_energy,
 ):
-    """Adaptive DOPRI5 on the chain1d equations, landing on every sample time.
+    """Adaptive DOPRI5 on the chain1d equations; samples from its continuous extension.
 
     The state is the displacement from the initial positions (not the positions), so the
     error control sees overlaps of micrometres, not heights of decimetres. Error norm: RMS of
@@ -226,53 +231,75 @@ def integrate_chain1d_dopri5(
     t = 0.0
     h = h0
     steps = 0
-    for s in range(1, n_samples):
-        t_target = s * sample_interval
-        while t < t_target * (1 - 1e-14):
-            # h is the controller's proposal; a step is clipped to land on the sample time
-            last = t + h >= t_target
-            hs = t_target - t if last else h
-            for st in range(1, 7):
-                for j in range(n):
-                    acc = y[j]
-                    for q in range(st):
-                        acc += hs * _A[st, q] * k[q, j]
-                    y_stage[j] = acc
-                _chain1d_rhs(y_stage, z_ref, length, a_coef, gamma_coef, mass, gravity, force,
-                             accel, zw, vw, k[st])
-            # the 7th stage (FSAL) was evaluated at the 5th-order solution itself
-            err = 0.0
+    t_final = (n_samples - 1) * sample_interval
+    rc = np.zeros((5, n))  # dense-output coefficients of the last accepted step
+    yi = np.zeros(n)
+    dyi = np.zeros(n)
+    s_next = 1
+    while s_next < n_samples:
+        last = t + h >= t_final
+        hs = t_final - t if last else h
+        for st in range(1, 7):
             for j in range(n):
-                e = 0.0
-                for q in range(7):
-                    e += _E[q] * k[q, j]
-                sc = atol + rtol * max(abs(y[j]), abs(y_stage[j]))
-                err += (hs * e / sc) ** 2
-            err = math.sqrt(err / n)
-            if not math.isfinite(err):
-                return STATUS_NONFINITE, steps, s
-            factor = 0.9 * err ** -0.2 if err > 1e-10 else 5.0
-            if err <= 1.0:
-                t = t_target if last else t + hs
-                for j in range(n):
-                    y[j] = y_stage[j]
-                    k[0, j] = k[6, j]
-                steps += 1
-                h_next = hs * min(5.0, max(0.2, factor))
-                h = max(h, h_next) if last else h_next
-            else:
-                h = hs * max(0.2, factor)
+                acc = y[j]
+                for q in range(st):
+                    acc += hs * _A[st, q] * k[q, j]
+                y_stage[j] = acc
+            _chain1d_rhs(y_stage, z_ref, length, a_coef, gamma_coef, mass, gravity, force,
+                         accel, zw, vw, k[st])
+        # the 7th stage (FSAL) was evaluated at the 5th-order solution itself
+        err = 0.0
+        for j in range(n):
+            e = 0.0
+            for q in range(7):
+                e += _E[q] * k[q, j]
+            sc = atol + rtol * max(abs(y[j]), abs(y_stage[j]))
+            err += (hs * e / sc) ** 2
+        err = math.sqrt(err / n)
+        if not math.isfinite(err):
+            return STATUS_NONFINITE, steps, s_next
+        factor = 0.9 * err ** -0.2 if err > 1e-10 else 5.0
+        if err > 1.0:
+            h = hs * max(0.2, factor)
             if h < 1e-18:
-                return STATUS_NONFINITE, steps, s
-        # force, zw and vw hold the last stage evaluation, which is at the accepted state
-        chain1d_energy(zw, vw, length, a_coef, mass, gravity, energy)
-        _record(s, force, energy, y[2 * nb], out_force, out_energy)
-        total = energy[0] + energy[1] + energy[2] + y[2 * nb]
-        if not math.isfinite(total):
-            return STATUS_NONFINITE, steps, s + 1
-        if abs(total - e0) > energy_tolerance * energy_scale:
-            return STATUS_ENERGY_GROWTH, steps, s + 1
+                return STATUS_NONFINITE, steps, s_next
+            continue
+        for j in range(n):  # Hairer's continuous extension of order 4 (contd5)
+            ydiff = y_stage[j] - y[j]
+            bspl = hs * k[0, j] - ydiff
+            dense = 0.0
+            for q in range(7):
+                dense += _D[q] * k[q, j]
+            rc[0, j] = y[j]
+            rc[1, j] = ydiff
+            rc[2, j] = bspl
+            rc[3, j] = ydiff - hs * k[6, j] - bspl
+            rc[4, j] = hs * dense
+            y[j] = y_stage[j]
+            k[0, j] = k[6, j]
+        t_old = t
+        t = t_final if last else t + hs
+        steps += 1
+        h_next = hs * min(5.0, max(0.2, factor))
+        h = max(h, h_next) if last else h_next
+        # every sample inside this step, from the dense output
+        while s_next < n_samples and s_next * sample_interval <= t * (1 + 1e-14):
+            theta = (s_next * sample_interval - t_old) / hs
+            th1 = 1.0 - theta
+            for j in range(n):
+                yi[j] = rc[0, j] + theta * (rc[1, j] + th1 * (rc[2, j] + theta * (
+                    rc[3, j] + th1 * rc[4, j])))
+            _chain1d_rhs(yi, z_ref, length, a_coef, gamma_coef, mass, gravity, force, accel,
+                         zw, vw, dyi)
+            chain1d_energy(zw, vw, length, a_coef, mass, gravity, energy)
+            _record(s_next, force, energy, yi[2 * nb], out_force, out_energy)
+            total = energy[0] + energy[1] + energy[2] + yi[2 * nb]
+            s_next += 1
+            if not math.isfinite(total):
+                return STATUS_NONFINITE, steps, s_next
+            if abs(total - e0) > energy_tolerance * energy_scale:
+                return STATUS_ENERGY_GROWTH, steps, s_next
     for i in range(nb):
-        z[i] = zw[i]
-        v[i] = vw[i]
+        z[i] = z_ref[i] + y[i]
+        v[i] = y[nb + i]
     return STATUS_OK, steps, n_samples
