@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from granchain.core.contact import hertz_energy, hertz_normal
+from granchain.core.dopri5 import D, E, stage_state
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -150,27 +151,6 @@ def integrate_chain1d(
 
 # --- Dormand-Prince 5(4), the adaptive accuracy reference ---------------------------------
 
-# Butcher tableau of DOPRI5 (Dormand & Prince 1980; Hairer, Norsett & Wanner, Table II.5.2).
-_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
-_A = np.array([
-    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    [1 / 5, 0.0, 0.0, 0.0, 0.0, 0.0],
-    [3 / 40, 9 / 40, 0.0, 0.0, 0.0, 0.0],
-    [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0, 0.0],
-    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0],
-    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0],
-    [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
-])
-_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0])
-_E = _B - np.array([5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100,
-                    1 / 40])
-# Dense output (Hairer & Wanner's DOPRI5 code, contd5): samples between steps cost one
-# right-hand side each instead of a step that lands on them.
-_D = np.array([-12715105075 / 11282082432, 0.0, 87487479700 / 32700410799,
-               -10690763975 / 1880347072, 701980252875 / 199316789632,
-               -1453857185 / 822651844, 69997945 / 29380423])
-
-
 @njit(cache=True)
 def _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, mass, gravity, force, accel, z, v, dy):
     """dy/dt for y = [u (displacement from z_ref), v, dissipated energy]."""
@@ -240,11 +220,7 @@ def integrate_chain1d_dopri5(
         last = t + h >= t_final
         hs = t_final - t if last else h
         for st in range(1, 7):
-            for j in range(n):
-                acc = y[j]
-                for q in range(st):
-                    acc += hs * _A[st, q] * k[q, j]
-                y_stage[j] = acc
+            stage_state(y, k, st, hs, y_stage)
             _chain1d_rhs(y_stage, z_ref, length, a_coef, gamma_coef, mass, gravity, force,
                          accel, zw, vw, k[st])
         # the 7th stage (FSAL) was evaluated at the 5th-order solution itself
@@ -252,7 +228,7 @@ def integrate_chain1d_dopri5(
         for j in range(n):
             e = 0.0
             for q in range(7):
-                e += _E[q] * k[q, j]
+                e += E[q] * k[q, j]
             sc = atol + rtol * max(abs(y[j]), abs(y_stage[j]))
             err += (hs * e / sc) ** 2
         err = math.sqrt(err / n)
@@ -269,7 +245,7 @@ def integrate_chain1d_dopri5(
             bspl = hs * k[0, j] - ydiff
             dense = 0.0
             for q in range(7):
-                dense += _D[q] * k[q, j]
+                dense += D[q] * k[q, j]
             rc[0, j] = y[j]
             rc[1, j] = ydiff
             rc[2, j] = bspl

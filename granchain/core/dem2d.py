@@ -59,8 +59,9 @@ from granchain.core.beam import (
     strain_energy,
     subtract_stiffness_product,
 )
-from granchain.core.chain1d import _A, _E, STATUS_ENERGY_GROWTH, STATUS_NONFINITE, STATUS_OK
+from granchain.core.chain1d import STATUS_ENERGY_GROWTH, STATUS_NONFINITE, STATUS_OK
 from granchain.core.contact import hertz_energy, hertz_normal, mindlin_coulomb
+from granchain.core.dopri5 import E, stage_state
 
 __all__ = ["STATUS_OK", "STATUS_NONFINITE", "STATUS_ENERGY_GROWTH", "SLOW_COLUMNS",
            "FLAG_BEAM", "FLAG_INCREMENTAL", "FLAG_FRICTION", "FLAG_LUMPED", "FLAG_RAYLEIGH",
@@ -892,11 +893,7 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
             last = t + h >= t_target
             hs = t_target - t if last else h
             for s in range(1, 7):
-                for j in range(n):
-                    acc = y[j]
-                    for r in range(s):
-                        acc += hs * _A[s, r] * kst[r, j]
-                    y_stage[j] = acc
+                stage_state(y, kst, s, hs, y_stage)
                 _dem2d_rhs(y_stage, pos_ref, st_ref, u_ref, radius, mass, inertia,
                            striker_mass, gravity, cc, gp, elem_nodes, elem, ke, guide_elems,
                            bg_elem, bg_state, flags, ray, mfull, minv_diag, minv, pw_, vw, ww,
@@ -908,7 +905,7 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
                     continue
                 e = 0.0
                 for r in range(7):
-                    e += _E[r] * kst[r, j]
+                    e += E[r] * kst[r, j]
                 sc = atol + rtol * max(abs(y[j]), abs(y_stage[j]))
                 err = max(err, abs(hs * e / sc))
             if not math.isfinite(err):
