@@ -372,7 +372,7 @@ def _expand(source: str, t: dict, materials: Mapping[str, Material]) -> Iterable
         if delta > 0.35 * chain_height:
             raise _fail(source, f"offsets[{i}]",
                         f"an offset below {0.35 * chain_height * 1e3:.1f} mm for this chain",
-                        delta)
+                        f"{delta * 1e3:g} mm")
     for delta, mass in itertools.product(t["offsets"], s["masses"]):
         striker = Striker(mass=mass, diameter=s["diameter"], drop_height=s["drop_height"],
                           impact_velocity=v0, material=striker_mat)
