@@ -378,13 +378,6 @@ def pivot_table(table: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def history(store: Store, run_id: str, name: str) -> tuple[np.ndarray, np.ndarray]:
-    """(time, values) of one stored history, on its own time base."""
-    run = store.run(run_id)
-    base = run.time_bases.get(name) or DEFAULT_BASE
-    return run.arrays[base], run.arrays[name]
-
-
 # --- terminal table (granchain show) --------------------------------------------------------
 
 # (column, header, scale, format) of the terminal summary.

@@ -36,7 +36,7 @@ class Skip(Exception):
     """This figure cannot be drawn from this store; the message says why."""
 
 
-def _pyplot():
+def pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
@@ -47,7 +47,7 @@ def _pyplot():
 
 @contextlib.contextmanager
 def _style():
-    plt = _pyplot()
+    plt = pyplot()
     with plt.rc_context(STYLE):
         yield plt
 
@@ -269,7 +269,7 @@ FUNCTIONS = {"force_profiles": force_profiles, "force_maps": force_maps,
 
 def write_all(data: ReportData, out: Path) -> tuple[dict[str, Path], dict[str, str]]:
     """Save every figure that can be drawn as out/<name>.png: (written, skipped reasons)."""
-    plt = _pyplot()
+    plt = pyplot()
     written, skipped = {}, {}
     for name, _, _ in FIGURES:
         try:
