@@ -15,15 +15,15 @@ from granchain_cli.options import set_option
               help="Folder for the CSV and PNG (default: reports/<name>/converge/).")
 @click.option("--only", "only", multiple=True, metavar="RUN_ID|INDEX",
               help="Only this scene (run id, or its index in the run matrix). Repeatable.")
-@click.option("--axes", default="dt,rtol,mesh,model", show_default=True,
-              help="Comma-separated ladder axes.")
+@click.option("--axes", default="dt,rtol,mesh,model,perturb", show_default=True,
+              help="Comma-separated ladder axes (perturb: the sensitivity floor).")
 @set_option
 def command(config, out_dir, only, axes, overrides) -> None:
     """Run a ladder of settings per scene and measure cost against error."""
     import pandas as pd
 
     from granchain.config import ConfigError, load_config
-    from granchain.converge import plot_ladder, run_ladder
+    from granchain.converge import AXES, plot_ladder, run_ladder
 
     cfg = load_config(config, overrides)
     scenes = list(cfg.scenes)
@@ -39,9 +39,9 @@ def command(config, out_dir, only, axes, overrides) -> None:
             picked.extend(match)
         scenes = picked
     wanted = tuple(a.strip() for a in axes.split(",") if a.strip())
-    bad = [a for a in wanted if a not in ("dt", "rtol", "mesh", "model")]
+    bad = [a for a in wanted if a not in AXES]
     if bad:
-        raise ConfigError(f"--axes: expected names from dt, rtol, mesh, model, got {bad[0]!r}")
+        raise ConfigError(f"--axes: expected names from {', '.join(AXES)}, got {bad[0]!r}")
     out = Path(out_dir or Path("reports") / cfg.name / "converge")
     out.mkdir(parents=True, exist_ok=True)
     tables = []

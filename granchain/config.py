@@ -9,6 +9,7 @@ names the file, the key, what was expected and what was given.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import difflib
 import itertools
 import math
@@ -146,6 +147,9 @@ SCHEMA: dict[str, Any] = {
         "arrival_at": Field("time", default=0.45e-3, check=nonnegative),
         "arrival_fraction": Field("dimensionless", default=0.05, check=unit_interval),
         "preload": Field("choice", default="keep", choices=("keep", "subtract")),
+        "replicas": Field("int", default=0,
+                          check=lambda n: None if n >= 0 else "zero or more"),
+        "replica_perturbation": Field("dimensionless", default=1e-9, check=positive),
     },
 }
 
@@ -373,9 +377,17 @@ def _expand(source: str, t: dict, materials: Mapping[str, Material]) -> Iterable
             raise _fail(source, f"offsets[{i}]",
                         f"an offset below {0.35 * chain_height * 1e3:.1f} mm for this chain",
                         f"{delta * 1e3:g} mm")
+    base = []
     for delta, mass in itertools.product(t["offsets"], s["masses"]):
         striker = Striker(mass=mass, diameter=s["diameter"], drop_height=s["drop_height"],
                           impact_velocity=v0, material=striker_mat)
-        yield Scene(name=t["name"], offset=delta, beads=beads, striker=striker,
-                    sensor=sensor_mat, guides=guides, contact=contact, gravity=t["gravity"],
-                    solver=solver, analysis=analysis)
+        base.append(Scene(name=t["name"], offset=delta, beads=beads, striker=striker,
+                          sensor=sensor_mat, guides=guides, contact=contact,
+                          gravity=t["gravity"], solver=solver, analysis=analysis))
+    yield from base
+    # replicas after the whole matrix: a stopped sweep has every configured scene first
+    for k in range(1, analysis.replicas + 1):
+        for scene in base:
+            v = scene.striker.impact_velocity * (1.0 + k * analysis.replica_perturbation)
+            yield scene.replace(striker=dataclasses.replace(scene.striker, impact_velocity=v),
+                                replica=k, replica_of=scene.run_id)

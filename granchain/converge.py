@@ -5,7 +5,12 @@ For a scene, ``ladder`` builds rungs along each axis the scene has:
 * ``dt``:    velocity Verlet at dt_safety 4, 2, 1 (the default), 1/2, 1/4, 1/8;
 * ``rtol``:  DOPRI5 at rtol 1e-5 ... 1e-11;
 * ``mesh``:  guide elements x 1/2, 1 (the default), 2, 4 (dem-fe only);
-* ``model``: every model level that can represent the scene (a straight chain: all three).
+* ``model``: every model level that can represent the scene (a straight chain: all three);
+* ``perturb``: the default setting with the impact speed perturbed by 1e-9 and 1e-6
+  (relative), against the unperturbed default: the *sensitivity floor*. No setting can
+  converge a quantity below the change a 1e-9 perturbation makes to it (the guides'
+  maximum deflection is such a quantity, docs/accuracy.md); its rungs are not settings
+  and stay off the Pareto front.
 
 Each rung is compared with a reference: for the time axes (dt and rtol together) the
 finest DOPRI5 rung (the finest Verlet rung where DOPRI5 is not available), for the mesh
@@ -33,6 +38,9 @@ QUANTITIES = ("peak_force_N", "energy_J", "impulse_Ns", "max_deflection_m")
 DT_SAFETY = (4.0, 2.0, 1.0, 0.5, 0.25, 0.125)
 RTOLS = (1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
 MESH_FACTORS = (0.5, 1.0, 2.0, 4.0)
+PERTURBATIONS = (0.0, 1e-9, 1e-6)
+AXES = ("dt", "rtol", "mesh", "model", "perturb")
+DEFAULT_AXES = AXES
 
 
 @dataclass(frozen=True)
@@ -48,7 +56,7 @@ def _solver(scene: Scene, **changes) -> Scene:
     return scene.replace(solver=dataclasses.replace(scene.solver, **changes))
 
 
-def ladder(scene: Scene, axes: tuple[str, ...] = ("dt", "rtol", "mesh", "model")) -> list[Rung]:
+def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES) -> list[Rung]:
     level = select_level(scene)
     base = _solver(scene, model=level)
     rungs: list[Rung] = []
@@ -74,6 +82,12 @@ def ladder(scene: Scene, axes: tuple[str, ...] = ("dt", "rtol", "mesh", "model")
             for lv in levels:
                 rungs.append(Rung("model", lv, _solver(base, model=lv), lv == level,
                                   lv == "dem-fe"))
+    if "perturb" in axes:
+        for p in PERTURBATIONS:
+            v = scene.striker.impact_velocity * (1.0 + p)
+            s = base.replace(striker=dataclasses.replace(scene.striker, impact_velocity=v))
+            rungs.append(Rung("perturb", "unperturbed" if p == 0 else f"impact speed x(1+{p:g})",
+                              s, False, p == 0))
     return rungs
 
 
@@ -88,8 +102,7 @@ def _rel(value: float, ref: float, floor: float = 0.0) -> float:
     return abs(value / ref - 1.0)
 
 
-def run_ladder(scene: Scene, axes: tuple[str, ...] = ("dt", "rtol", "mesh", "model"),
-               progress=None) -> pd.DataFrame:
+def run_ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES, progress=None) -> pd.DataFrame:
     """Run every rung (serially, for comparable wall times) and tabulate the trade."""
     rungs = ladder(scene, axes)
     # Load each kernel once, untimed, so no rung pays for numba's compile or cache load.
@@ -127,8 +140,9 @@ def run_ladder(scene: Scene, axes: tuple[str, ...] = ("dt", "rtol", "mesh", "mod
                 _rel(v, ref[q].iloc[0], floor) for v in group[q]]
     errs = table[[f"err_{q}" for q in QUANTITIES]]
     table["err_max"] = errs.max(axis=1, skipna=True)
+    settings = ~table["reference"] & (table["status"] == "ok") & (table["axis"] != "perturb")
     table["pareto"] = pareto_front(table["wall_time_s"].to_numpy(), table["err_max"].to_numpy(),
-                                   (~table["reference"] & (table["status"] == "ok")).to_numpy())
+                                   settings.to_numpy())
     return table
 
 
@@ -151,6 +165,11 @@ def plot_ladder(table: pd.DataFrame, title: str, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(5.0, 3.6))
     ok = table[(table["status"] == "ok") & ~table["reference"] & np.isfinite(table["err_max"])]
     markers = {"dt": "o", "rtol": "s", "mesh": "^", "model": "D"}
+    floor = ok[(ok["axis"] == "perturb") & ok["setting"].str.contains("1e-09")]
+    for value in floor["err_max"]:  # no setting can do better than this
+        ax.axhline(max(value, 1e-16), color="0.4", ls=":", lw=0.8,
+                   label="sensitivity floor (1e-9)")
+    ok = ok[ok["axis"] != "perturb"]
     for axis, group in ok.groupby("axis"):
         ax.loglog(group["wall_time_s"], np.maximum(group["err_max"], 1e-16),
                   markers.get(axis, "o"), label=axis, alpha=0.85)

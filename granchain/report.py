@@ -29,8 +29,10 @@ from granchain.store import Store
 SUMMARY_COLUMNS = ("run_id", "offset_mm", "striker_mass_g", "model", "status", "peak_force_N",
                    "arrival_ms", "impulse_Ns", "energy_J", "energy_ratio", "max_deflection_mm")
 EXTRA_COLUMNS = ("window_start_ms", "window_end_ms", "preload_N", "energy_error_rel", "dt_s",
-                 "n_steps", "wall_time_s", "match_key", "error")
-TEXT_COLUMNS = ("run_id", "model", "status", "match_key", "error")
+                 "n_steps", "wall_time_s", "match_key", "error", "replica", "replica_of")
+TEXT_COLUMNS = ("run_id", "model", "status", "match_key", "error", "replica_of")
+# Quantities whose spread over a scene's replicas is reported as <column>_spread.
+SPREAD_COLUMNS = ("peak_force_N", "impulse_Ns", "energy_J", "energy_ratio", "max_deflection_mm")
 
 # Time bases: histories without a ``time_base`` attribute are on "t".
 DEFAULT_BASE = "t"
@@ -71,12 +73,16 @@ def summary_table(store: Store, attrs: dict[str, dict] | None = None) -> pd.Data
         "wall_time_s": raw["wall_time_s"],
         "match_key": raw["match_key"],
         "error": per_run("error", ""),
+        "replica": raw["replica"],
+        "replica_of": raw["replica_of"],
     }, columns=[*SUMMARY_COLUMNS, *EXTRA_COLUMNS])
     for col in out.columns:  # an empty store gives object columns: make numbers numbers
         if col not in TEXT_COLUMNS:
             out[col] = pd.to_numeric(out[col], errors="coerce").astype(
-                "int64" if col == "n_steps" else "float64")
-    out = out.sort_values(["offset_mm", "striker_mass_g"], kind="stable").reset_index(drop=True)
+                "int64" if col in ("n_steps", "replica") else "float64")
+    out = with_spread(out)
+    out = out.sort_values(["replica", "offset_mm", "striker_mass_g"],
+                          kind="stable").reset_index(drop=True)
     # Kept with the table so the report can print them; re-raised for library callers.
     out.attrs["warnings"] = [str(w.message) for w in caught]
     for message in out.attrs["warnings"]:
@@ -84,8 +90,34 @@ def summary_table(store: Store, attrs: dict[str, dict] | None = None) -> pd.Data
     return out
 
 
+def with_spread(table: pd.DataFrame) -> pd.DataFrame:
+    """Add ``<q>_spread`` (sample standard deviation over a configured scene and its ok
+    replicas; NaN without replicas) and ``replicas_ok`` to the rows of configured scenes."""
+    out = table.copy()
+    ok = out[out["status"] == "ok"]
+    members = {rid: [rid] for rid in ok.loc[ok["replica"] == 0, "run_id"]}
+    for rid, base in zip(ok["run_id"], ok["replica_of"], strict=True):
+        if base in members:
+            members[base].append(rid)
+    by_id = ok.set_index("run_id")
+    out["replicas_ok"] = 0
+    for col in SPREAD_COLUMNS:
+        out[f"{col}_spread"] = math.nan
+    for base, ids in members.items():
+        if len(ids) < 2:
+            continue
+        row = out.index[out["run_id"] == base]
+        out.loc[row, "replicas_ok"] = len(ids) - 1
+        for col in SPREAD_COLUMNS:
+            values = by_id.loc[ids, col].to_numpy(dtype=float)
+            if np.isfinite(values).all():
+                out.loc[row, f"{col}_spread"] = float(np.std(values, ddof=1))
+    return out
+
+
 def ok_rows(table: pd.DataFrame) -> pd.DataFrame:
-    return table[table["status"] == "ok"]
+    """The successful runs of configured scenes (replicas only feed the spread columns)."""
+    return table[(table["status"] == "ok") & (table["replica"] == 0)]
 
 
 # --- completeness: what the stored configs planned against what the store holds -----------
@@ -345,11 +377,23 @@ def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str,
            f"Window: {data.window_ms:g} ms with the arrival at {data.arrival_at_ms:g} ms. "
            "Transmitted energy Ψ̄ in µJ, with the energy ratio Ψ̄/Ψ̄₀ to the matching straight "
            "run in brackets and max |δ| of the guide in mm; – = no ok run. Every column of "
-           "every run is in [summary.csv](summary.csv) (docs/report.md explains each).", "",
+           "every run is in [summary.csv](summary.csv) (docs/report.md explains each).",
+           *replica_note(data.table), "",
            pivot_table(data.table), "",
            "<details><summary>Every run</summary>", "", markdown_table(data.table), "",
            "</details>", ""]
     return "\n".join(md)
+
+
+def replica_note(table: pd.DataFrame) -> list[str]:
+    """What the ± in the summary means, when the store holds replicas."""
+    counts = table.loc[table["replica"] == 0, "replicas_ok"]
+    if counts.empty or counts.max() == 0:
+        return []
+    return [f"± is the sample standard deviation of max |δ| over each scene and its "
+            f"{counts.min()}-{counts.max()} ok replicas (impact velocity perturbed by k times "
+            "analysis.replica_perturbation): the quantity's intrinsic spread, which no "
+            "refinement of dt or mesh removes (docs/accuracy.md)."]
 
 
 def pivot_table(table: pd.DataFrame) -> str:
@@ -372,7 +416,10 @@ def pivot_table(table: pd.DataFrame) -> str:
             if off > 0 and math.isfinite(r["energy_ratio"]):
                 cell += f" [{r['energy_ratio']:.2f}]"
             if off > 0 and math.isfinite(r["max_deflection_mm"]):
-                cell += f" · {r['max_deflection_mm']:.3g} mm"
+                cell += f" · {r['max_deflection_mm']:.3g}"
+                if math.isfinite(r["max_deflection_mm_spread"]):
+                    cell += f" ± {r['max_deflection_mm_spread']:.2g}"
+                cell += " mm"
             cells.append(cell)
         lines.append(f"| {mass:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -114,6 +114,11 @@ class Analysis:
     arrival_at: float  # s, where the arrival sits inside the window
     arrival_fraction: float  # arrival = first time F exceeds this fraction of its peak
     preload: str  # keep | subtract: the settled chain's static force F(0) in the derived values
+    # Extra runs per scene, each with the impact velocity perturbed by k * replica_perturbation
+    # (relative), k = 1..replicas: the spread of a derived quantity over them measures its
+    # intrinsic sensitivity (docs/accuracy.md). They shape the matrix, not a run's result.
+    replicas: int = 0
+    replica_perturbation: float = 1e-9
 
 
 @dataclass(frozen=True)
@@ -128,6 +133,8 @@ class Scene:
     gravity: float  # m/s^2
     solver: Solver
     analysis: Analysis
+    replica: int = 0  # 0: the scene as configured; k > 0: its k-th perturbed replica
+    replica_of: str = ""  # run_id of the unperturbed scene (replicas only; not hashed)
 
     @property
     def is_straight(self) -> bool:
@@ -145,7 +152,14 @@ class Scene:
 
         Cached: a Scene is immutable, and hashing its JSON costs as much as a short run."""
         d = self.to_dict()
-        d.pop("name")
+        # what does not change a run's result stays out of the hash, so adding a
+        # replica setting leaves the run ids of existing stores as they were
+        for key in ("name", "replica_of"):
+            d.pop(key)
+        if d["replica"] == 0:
+            d.pop("replica")
+        for key in ("replicas", "replica_perturbation"):
+            d["analysis"].pop(key)
         blob = json.dumps(d, sort_keys=True, separators=(",", ":"), default=repr)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 

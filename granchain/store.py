@@ -8,8 +8,9 @@ Layout (``LAYOUT_VERSION`` 1; docs/store.md is the full reference)::
     /runs/<run_id>/         one group per run; run_id = Scene.run_id (hash of the scene)
         attrs               scene (JSON, SI), config (JSON of the source config), model,
                             status (ok | failed), error, offset_m, striker_mass_kg,
-                            match_key, granchain_version, numpy_version, numba_version,
-                            h5py_version, dt_s, n_steps, wall_time_s, written_at, and every
+                            match_key, replica, replica_of, granchain_version,
+                            numpy_version, numba_version, h5py_version, dt_s, n_steps,
+                            wall_time_s, written_at, and every
                             derived value of analysis.derive (peak_force_N, ...)
         <history>           datasets (t, sensor_force, ...); attrs units, time_base
     /summary                one row per run (compound dataset), rebuilt at each commit
@@ -73,6 +74,8 @@ SUMMARY_FIELDS: tuple[tuple[str, str], ...] = (
     ("n_steps", "i8"),
     ("wall_time_s", "f8"),
     ("match_key", "S16"),
+    ("replica", "i8"),  # 0: a configured scene; k > 0: its k-th perturbed replica
+    ("replica_of", "S16"),  # the configured scene's run_id (replicas only)
 )
 
 

@@ -97,7 +97,8 @@ def match_key(scene: Scene) -> str:
 
 def scene_meta(scene: Scene) -> dict:
     return {"offset_m": scene.offset, "striker_mass_kg": scene.striker.mass,
-            "match_key": match_key(scene)}
+            "match_key": match_key(scene), "replica": scene.replica,
+            "replica_of": scene.replica_of}
 
 
 @dataclass

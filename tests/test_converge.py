@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from granchain.converge import pareto_front, run_ladder
 from tests.conftest import make_scene
@@ -37,3 +38,17 @@ def test_pareto_front_keeps_only_undominated_points():
     error = np.array([1e-2, 1e-3, 1e-4, 1e-2, 1e-4])
     front = pareto_front(cost, error, np.ones(5, dtype=bool))
     assert list(front) == [True, True, True, False, False]
+
+
+def test_sensitivity_floor_follows_hertz_scaling_and_stays_off_the_front():
+    # gravity off: the damped Hertz chain is scale-invariant, so a speed x (1 + e) moves the
+    # peak force by (6/5) e and the momentum by e (tests/test_replicas.py has the argument)
+    table = run_ladder(make_scene({"gravity": 0.0, "striker.impact_velocity": 0.443},
+                                  mass=14.1e-3), axes=("dt", "perturb"))
+    floor = table[table["axis"] == "perturb"].set_index("setting")
+    assert floor.loc["unperturbed", "reference"]
+    big = floor.loc["impact speed x(1+1e-06)"]
+    assert big["err_peak_force_N"] == pytest.approx(1.2e-6, rel=0.1)
+    assert big["err_impulse_Ns"] == pytest.approx(1e-6, rel=0.05)
+    assert floor.loc["impact speed x(1+1e-09)", "err_impulse_Ns"] < 1e-8
+    assert not floor["pareto"].any()

@@ -180,9 +180,14 @@ def _per_mass(data: ReportData, column: str, scale: float, curved_only: bool,
         raise Skip(skip)
     with _style() as plt:
         fig, (ax,) = _figure(plt, data, 3.6, 2.8)
+        spread = f"{column}_spread"
         for offset, g in _by_offset(rows):
-            ax.plot(g["striker_mass_g"], g[column] * scale, marker="o",
-                    color=colour(data, offset), label=_delta_label(offset))
+            # replicas' standard deviation as error bars (NaN where the store has none)
+            x, y = g["striker_mass_g"], g[column] * scale
+            ax.plot(x, y, marker="o", color=colour(data, offset), label=_delta_label(offset))
+            if spread in g and np.isfinite(g[spread]).any():
+                ax.errorbar(x, y, yerr=g[spread] * scale, fmt="none", capsize=2,
+                            color=colour(data, offset), label="_spread")
         if reference is not None:
             ax.axhline(reference, color="0.5", lw=0.7, ls=":", label="_reference")
         _mass_axis(ax)

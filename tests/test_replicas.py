@@ -1,0 +1,63 @@
+"""Replicas (analysis.replicas): perturbed copies of each scene that measure a derived
+quantity's intrinsic spread, carried through the matrix, the store and the report."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from granchain import report
+from granchain.config import build_config
+from granchain.sweep import run_sweep
+
+
+def _raw(replicas: int | None, perturbation: float = 1e-9) -> dict:
+    raw = {"name": "replicas", "offsets": [0.0, 40.5e-3],
+           "striker": {"masses": [14.1e-3, 28.2e-3]}}
+    if replicas is not None:
+        raw["analysis"] = {"replicas": replicas, "replica_perturbation": perturbation}
+    return raw
+
+
+def test_replicas_leave_the_configured_run_ids_alone_and_follow_the_matrix():
+    plain = build_config(_raw(None)).scenes
+    with_two = build_config(_raw(2)).scenes
+    assert [s.run_id for s in build_config(_raw(0)).scenes] == [s.run_id for s in plain]
+    assert len(with_two) == 3 * len(plain)
+    assert [s.run_id for s in with_two[:len(plain)]] == [s.run_id for s in plain]
+    replicas = with_two[len(plain):]
+    assert len({s.run_id for s in with_two}) == len(with_two)  # every replica runs
+    for i, s in enumerate(replicas):
+        k, base = divmod(i, len(plain))
+        assert s.replica == k + 1 and s.replica_of == plain[base].run_id
+        v0 = plain[base].striker.impact_velocity
+        assert s.striker.impact_velocity == pytest.approx(v0 * (1 + (k + 1) * 1e-9), rel=1e-15)
+        unperturbed = s.replace(striker=plain[base].striker, replica=0, replica_of="")
+        assert unperturbed.run_id == plain[base].run_id and unperturbed == with_two[base]
+
+
+def test_spread_of_the_momentum_follows_hertz_scaling(tmp_path):
+    """Without gravity a Hertz chain with Tsuji damping is scale-invariant: impact speed x
+    (1 + e) scales forces by (1 + e)^(6/5) and times by (1 + e)^(-1/5), so the momentum the
+    sensor receives scales with (1 + e). Replicas at e = k eps, k = 0, 1, 2, therefore have a
+    standard deviation of eps x (momentum), while the peak force's is (6/5) eps x peak."""
+    eps = 1e-3
+    raw = {"name": "replicas", "offsets": [0.0], "striker": {"masses": [14.1e-3],
+                                                             "impact_velocity": 0.443},
+           "gravity": 0.0, "analysis": {"replicas": 2, "replica_perturbation": eps,
+                                        "window": "3 ms"}}
+    config = build_config(raw)
+    store = tmp_path / "replicas.h5"
+    run_sweep(config, store)
+    table = report.summary_table(report.Store(store))
+    assert list(table["replica"]) == [0, 1, 2]
+    base = report.ok_rows(table)
+    assert len(base) == 1 and base["replicas_ok"].iloc[0] == 2
+    row = base.iloc[0]
+    assert row["impulse_Ns_spread"] / row["impulse_Ns"] == pytest.approx(eps, rel=0.02)
+    assert row["peak_force_N_spread"] / row["peak_force_N"] == pytest.approx(1.2 * eps, rel=0.1)
+    # the spread is the sample standard deviation of the three stored runs
+    assert row["energy_J_spread"] == pytest.approx(np.std(table["energy_J"], ddof=1), rel=1e-12)
+    assert np.isnan(row["max_deflection_mm_spread"])  # a straight chain has no guide
+    md = report.pivot_table(table)
+    assert md.count("\n") == 2  # one mass row: replicas are not listed as scenes
