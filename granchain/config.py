@@ -141,6 +141,9 @@ SCHEMA: dict[str, Any] = {
         "energy_tolerance": Field("dimensionless", default=0.05, check=positive),
         "max_wall_time": Field("time", default=None, check=positive, optional=True),
         "slow_sample_rate": Field("frequency", default=20e3, check=positive),
+        "guide_periods": Field("dimensionless", default=1.0, check=nonnegative),
+        "max_steps": Field("int", default=500_000_000,
+                           check=lambda n: None if n >= 1 else "at least 1"),
     },
     "analysis": {
         "window": Field("time", default=1.2e-3, check=positive),

@@ -13,6 +13,13 @@ import json
 import math
 from dataclasses import dataclass
 
+# Bumped whenever a default numerical choice that no config key records changes (the
+# dt: auto rule, a tolerance), so a store never mixes runs of two numerics under one id.
+NUMERICS_VERSION = 2
+# Settings that shape a sweep but not the result of any one run.
+NOT_HASHED = (("solver", "max_steps"), ("analysis", "replicas"),
+              ("analysis", "replica_perturbation"))
+
 
 @dataclass(frozen=True)
 class Material:
@@ -106,6 +113,8 @@ class Solver:
     energy_tolerance: float  # stability guard: allowed energy growth, fraction of the input
     max_wall_time: float | None  # s
     slow_sample_rate: float = 20e3  # Hz: guide deflection and energies (dem2d, dem-fe)
+    guide_periods: float = 1.0  # dem-fe, t_end auto: first-bending periods covered (0: forces)
+    max_steps: int = 500_000_000  # a run needing more steps fails before it starts
 
 
 @dataclass(frozen=True)
@@ -152,14 +161,14 @@ class Scene:
 
         Cached: a Scene is immutable, and hashing its JSON costs as much as a short run."""
         d = self.to_dict()
-        # what does not change a run's result stays out of the hash, so adding a
-        # replica setting leaves the run ids of existing stores as they were
+        # what does not change a run's result stays out of the hash
         for key in ("name", "replica_of"):
             d.pop(key)
         if d["replica"] == 0:
             d.pop("replica")
-        for key in ("replicas", "replica_perturbation"):
-            d["analysis"].pop(key)
+        for section, key in NOT_HASHED:
+            d[section].pop(key)
+        d["numerics"] = NUMERICS_VERSION
         blob = json.dumps(d, sort_keys=True, separators=(",", ":"), default=repr)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 

@@ -109,3 +109,11 @@ def sampling(scene: Scene, t_end: float, dt_max: float) -> tuple[float, int, int
     n_samples = int(math.floor(t_end / (dt * every) + 1e-9)) + 1
     return dt, every, (n_samples - 1) * every, n_samples
 
+
+
+def check_step_budget(scene: Scene, n_steps: int, dt: float, t_end: float, hint: str) -> None:
+    """Refuse, before it starts, a run that needs more than ``solver.max_steps`` steps."""
+    if n_steps > scene.solver.max_steps:
+        raise SimulationError(
+            f"the run needs {n_steps:.3g} steps (t_end = {t_end * 1e3:.4g} ms at dt = {dt:.3g} s)"
+            f", more than solver.max_steps = {scene.solver.max_steps:.3g}; {hint}")

@@ -10,8 +10,9 @@ run (core.dem2d) -> RunResult. Choices (see docs/model.md, which is the full acc
 * dt = min(models.base.auto_dt, half the beam's explicit limit 2 / omega_max, with
   omega_max bounded above by the largest element eigenvalue); guides are soft, so the
   contact limit usually rules;
-* t_end (auto) = max(force_window_end, one period of the guides' first bending mode) for
-  dem-fe, force_window_end for dem2d (rigid guides have no slow response);
+* t_end (auto) = max(force_window_end, solver.guide_periods (default 1) periods of the
+  guides' first bending mode) for dem-fe, force_window_end for dem2d (rigid guides have no
+  slow response); a run needing more than solver.max_steps steps fails before it starts;
 * solver.integrator: verlet (dt above) or dopri5 (adaptive, rtol / atol; the same sample
   times; RunResult.dt = the mean accepted step);
 * forces are sampled at solver.sample_rate up to force_window_end only ("t"), guide
@@ -47,6 +48,7 @@ from granchain.models.base import (
     RunResult,
     SimulationError,
     auto_dt,
+    check_step_budget,
     force_window_end,
     step_and_stride,
 )
@@ -193,8 +195,16 @@ def run_end(scene: Scene, s: DemSetup) -> float:
         return scene.solver.t_end
     t = force_window_end(scene)
     if s.flags[FLAG_BEAM]:
-        t = max(t, guide_bending_period(s))
+        t = max(t, scene.solver.guide_periods * guide_bending_period(s))
     return t
+
+
+def _budget_hint(scene: Scene, s: DemSetup) -> str:
+    if scene.solver.t_end is None and s.flags[FLAG_BEAM]:
+        return (f"t_end: auto covers {scene.solver.guide_periods:g} period(s) of the guides' "
+                f"first bending mode ({guide_bending_period(s) * 1e3:.4g} ms); set "
+                "solver.guide_periods (0: the force window only) or solver.t_end")
+    return "set a shorter solver.t_end or a larger solver.dt_safety"
 
 
 def stable_dt(scene: Scene, s: DemSetup) -> float:
@@ -441,6 +451,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
     dt, every = step_and_stride(scene, dt_max)
     slow_every = every * max(1, round(scene.solver.sample_rate / scene.solver.slow_sample_rate))
     n_steps = int(math.ceil(t_end / dt - 1e-9))
+    check_step_budget(scene, n_steps, dt, t_end, _budget_hint(scene, s))
     n_fast = int(math.floor(t_force / (dt * every) + 1e-9)) + 1
     n_slow = n_steps // slow_every + 1
     out_fast = np.zeros((n_fast, 2))
