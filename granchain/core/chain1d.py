@@ -33,11 +33,16 @@ ENERGY_COLUMNS = ("kinetic", "contact", "gravity", "dissipated")
 
 @njit(cache=True)
 def chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, mass, gravity):
-    """Contact forces into ``force`` and accelerations into ``accel``; returns damping power."""
+    """Contact forces into ``force`` and accelerations into ``accel``.
+
+    Returns (damping power, sum of delta * elastic force): the contact energy is 2/5 of the
+    latter (Hertz: (2/5) A d^(5/2) = (2/5) d f_el), so samples need no extra sqrt.
+    """
     nb = z.shape[0]
     for i in range(nb):
         accel[i] = -gravity
     power = 0.0
+    work = 0.0
     for c in range(nb):
         lower_z = z[c + 1] if c + 1 < nb else 0.0
         lower_v = v[c + 1] if c + 1 < nb else 0.0
@@ -46,24 +51,22 @@ def chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, mass, gravity
             ddot = -(v[c] - lower_v)
             f, f_el = hertz_normal(delta, ddot, a_coef[c], gamma_coef[c])
             power += (f - f_el) * ddot
+            work += delta * f_el
             force[c] = f
             accel[c] += f / mass[c]
             if c + 1 < nb:
                 accel[c + 1] -= f / mass[c + 1]
         else:
             force[c] = 0.0
-    return power
+    return power, work
 
 
 @njit(cache=True)
 def chain1d_energy(z, v, length, a_coef, mass, gravity, out):
-    """Kinetic, contact and gravitational energy into out[0:3]."""
+    """Kinetic, contact and gravitational energy into out[0:3], contact energy by the direct
+    Hertz formula (the kernels take it from chain1d_forces; tests compare the two)."""
+    ke, pg = _kinetic_gravity(z, v, mass, gravity)
     nb = z.shape[0]
-    ke = 0.0
-    pg = 0.0
-    for i in range(nb):
-        ke += 0.5 * mass[i] * v[i] * v[i]
-        pg += mass[i] * gravity * z[i]
     pc = 0.0
     for c in range(nb):
         lower_z = z[c + 1] if c + 1 < nb else 0.0
@@ -76,13 +79,24 @@ def chain1d_energy(z, v, length, a_coef, mass, gravity, out):
 
 
 @njit(cache=True, inline="always")
-def _record(k, force, energy, dissipated, out_force, out_energy):
+def _kinetic_gravity(z, v, mass, gravity):
+    """(kinetic, gravitational) energy."""
+    ke = 0.0
+    pg = 0.0
+    for i in range(z.shape[0]):
+        ke += 0.5 * mass[i] * v[i] * v[i]
+        pg += mass[i] * gravity * z[i]
+    return ke, pg
+
+
+@njit(cache=True, inline="always")
+def _record(k, force, kinetic, contact, gravity_pe, dissipated, out_force, out_energy):
     """Write sample k: contact forces and the ENERGY_COLUMNS."""
     for c in range(force.shape[0]):
         out_force[k, c] = force[c]
-    out_energy[k, 0] = energy[0]
-    out_energy[k, 1] = energy[1]
-    out_energy[k, 2] = energy[2]
+    out_energy[k, 0] = kinetic
+    out_energy[k, 1] = contact
+    out_energy[k, 2] = gravity_pe
     out_energy[k, 3] = dissipated
 
 
@@ -114,33 +128,33 @@ def integrate_chain1d(
     nb = z.shape[0]
     force = np.zeros(nb)
     accel = np.zeros(nb)
-    energy = np.zeros(3)
     vp = np.zeros(nb)
-    power = chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, mass, gravity)
-    chain1d_energy(z, v, length, a_coef, mass, gravity, energy)
-    e0 = energy[0] + energy[1] + energy[2]
+    power, work = chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, mass, gravity)
+    ke, pg = _kinetic_gravity(z, v, mass, gravity)
+    e0 = ke + 0.4 * work + pg
     dissipated = 0.0
     n_samples = out_force.shape[0]
-    _record(0, force, energy, 0.0, out_force, out_energy)
+    _record(0, force, ke, 0.4 * work, pg, 0.0, out_force, out_energy)
     k = 1
     half = 0.5 * dt
     for step in range(1, n_steps + 1):
         for i in range(nb):
             v[i] += half * accel[i]
             z[i] += dt * v[i]
-        # predictor of v(t + dt) for the velocity-dependent damping force
-        for i in range(nb):
+            # predictor of v(t + dt) for the velocity-dependent damping force
             vp[i] = v[i] + half * accel[i]
-        p_new = chain1d_forces(z, vp, length, a_coef, gamma_coef, force, accel, mass, gravity)
+        p_new, work = chain1d_forces(z, vp, length, a_coef, gamma_coef, force, accel, mass,
+                                     gravity)
         for i in range(nb):
             v[i] += half * accel[i]
         dissipated += half * (power + p_new)
         power = p_new
         if step % sample_every == 0:
-            chain1d_energy(z, v, length, a_coef, mass, gravity, energy)
-            total = energy[0] + energy[1] + energy[2] + dissipated
+            ke, pg = _kinetic_gravity(z, v, mass, gravity)
+            pc = 0.4 * work
+            total = ke + pc + pg + dissipated
             if k < n_samples:
-                _record(k, force, energy, dissipated, out_force, out_energy)
+                _record(k, force, ke, pc, pg, dissipated, out_force, out_energy)
                 k += 1
             if not math.isfinite(total):
                 return STATUS_NONFINITE, step, k
@@ -153,16 +167,19 @@ def integrate_chain1d(
 
 @njit(cache=True)
 def _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, mass, gravity, force, accel, z, v, dy):
-    """dy/dt for y = [u (displacement from z_ref), v, dissipated energy]."""
+    """dy/dt for y = [u (displacement from z_ref), v, dissipated energy]; returns the sum of
+    delta * elastic force (chain1d_forces)."""
     nb = z_ref.shape[0]
     for i in range(nb):
         z[i] = z_ref[i] + y[i]
         v[i] = y[nb + i]
-    power = chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, mass, gravity)
+    power, work = chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, mass,
+                                 gravity)
     for i in range(nb):
         dy[i] = v[i]
         dy[nb + i] = accel[i]
     dy[2 * nb] = power
+    return work
 
 
 @njit(cache=True)
@@ -203,11 +220,11 @@ def integrate_chain1d_dopri5(
     accel = np.zeros(nb)
     zw = np.zeros(nb)
     vw = np.zeros(nb)
-    energy = np.zeros(3)
-    _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, mass, gravity, force, accel, zw, vw, k[0])
-    chain1d_energy(zw, vw, length, a_coef, mass, gravity, energy)
-    e0 = energy[0] + energy[1] + energy[2]
-    _record(0, force, energy, 0.0, out_force, out_energy)
+    work = _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, mass, gravity, force, accel,
+                        zw, vw, k[0])
+    ke, pg = _kinetic_gravity(zw, vw, mass, gravity)
+    e0 = ke + 0.4 * work + pg
+    _record(0, force, ke, 0.4 * work, pg, 0.0, out_force, out_energy)
     t = 0.0
     h = h0
     steps = 0
@@ -265,11 +282,12 @@ def integrate_chain1d_dopri5(
             for j in range(n):
                 yi[j] = rc[0, j] + theta * (rc[1, j] + th1 * (rc[2, j] + theta * (
                     rc[3, j] + th1 * rc[4, j])))
-            _chain1d_rhs(yi, z_ref, length, a_coef, gamma_coef, mass, gravity, force, accel,
-                         zw, vw, dyi)
-            chain1d_energy(zw, vw, length, a_coef, mass, gravity, energy)
-            _record(s_next, force, energy, yi[2 * nb], out_force, out_energy)
-            total = energy[0] + energy[1] + energy[2] + yi[2 * nb]
+            work = _chain1d_rhs(yi, z_ref, length, a_coef, gamma_coef, mass, gravity, force,
+                                accel, zw, vw, dyi)
+            ke, pg = _kinetic_gravity(zw, vw, mass, gravity)
+            pc = 0.4 * work
+            _record(s_next, force, ke, pc, pg, yi[2 * nb], out_force, out_energy)
+            total = ke + pc + pg + yi[2 * nb]
             s_next += 1
             if not math.isfinite(total):
                 return STATUS_NONFINITE, steps, s_next
