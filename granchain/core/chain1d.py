@@ -32,15 +32,15 @@ ENERGY_COLUMNS = ("kinetic", "contact", "gravity", "dissipated")
 
 
 @njit(cache=True)
-def chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, mass, gravity):
+def chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, inv_mass, gravity):
     """Contact forces into ``force`` and accelerations into ``accel``.
 
     Returns (damping power, sum of delta * elastic force): the contact energy is 2/5 of the
     latter (Hertz: (2/5) A d^(5/2) = (2/5) d f_el), so samples need no extra sqrt.
+    Takes 1 / mass: the divider is shared with the two square roots per contact, and a
+    division per body instead of two per contact was a third of the step's cost.
     """
     nb = z.shape[0]
-    for i in range(nb):
-        accel[i] = -gravity
     power = 0.0
     work = 0.0
     for c in range(nb):
@@ -53,11 +53,12 @@ def chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, mass, gravity
             power += (f - f_el) * ddot
             work += delta * f_el
             force[c] = f
-            accel[c] += f / mass[c]
-            if c + 1 < nb:
-                accel[c + 1] -= f / mass[c + 1]
         else:
             force[c] = 0.0
+    # contact c pushes body c up and body c + 1 down
+    accel[0] = force[0] * inv_mass[0] - gravity
+    for i in range(1, nb):
+        accel[i] = (force[i] - force[i - 1]) * inv_mass[i] - gravity
     return power, work
 
 
@@ -129,7 +130,9 @@ def integrate_chain1d(
     force = np.zeros(nb)
     accel = np.zeros(nb)
     vp = np.zeros(nb)
-    power, work = chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, mass, gravity)
+    inv_mass = 1.0 / mass
+    power, work = chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, inv_mass,
+                                 gravity)
     ke, pg = _kinetic_gravity(z, v, mass, gravity)
     e0 = ke + 0.4 * work + pg
     dissipated = 0.0
@@ -143,8 +146,8 @@ def integrate_chain1d(
             z[i] += dt * v[i]
             # predictor of v(t + dt) for the velocity-dependent damping force
             vp[i] = v[i] + half * accel[i]
-        p_new, work = chain1d_forces(z, vp, length, a_coef, gamma_coef, force, accel, mass,
-                                     gravity)
+        p_new, work = chain1d_forces(z, vp, length, a_coef, gamma_coef, force, accel,
+                                     inv_mass, gravity)
         for i in range(nb):
             v[i] += half * accel[i]
         dissipated += half * (power + p_new)
@@ -166,14 +169,15 @@ def integrate_chain1d(
 # --- Dormand-Prince 5(4), the adaptive accuracy reference ---------------------------------
 
 @njit(cache=True)
-def _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, mass, gravity, force, accel, z, v, dy):
+def _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force, accel, z, v,
+                 dy):
     """dy/dt for y = [u (displacement from z_ref), v, dissipated energy]; returns the sum of
     delta * elastic force (chain1d_forces)."""
     nb = z_ref.shape[0]
     for i in range(nb):
         z[i] = z_ref[i] + y[i]
         v[i] = y[nb + i]
-    power, work = chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, mass,
+    power, work = chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, inv_mass,
                                  gravity)
     for i in range(nb):
         dy[i] = v[i]
@@ -220,7 +224,8 @@ def integrate_chain1d_dopri5(
     accel = np.zeros(nb)
     zw = np.zeros(nb)
     vw = np.zeros(nb)
-    work = _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, mass, gravity, force, accel,
+    inv_mass = 1.0 / mass
+    work = _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force, accel,
                         zw, vw, k[0])
     ke, pg = _kinetic_gravity(zw, vw, mass, gravity)
     e0 = ke + 0.4 * work + pg
@@ -238,8 +243,8 @@ def integrate_chain1d_dopri5(
         hs = t_final - t if last else h
         for st in range(1, 7):
             stage_state(y, k, st, hs, y_stage)
-            _chain1d_rhs(y_stage, z_ref, length, a_coef, gamma_coef, mass, gravity, force,
-                         accel, zw, vw, k[st])
+            _chain1d_rhs(y_stage, z_ref, length, a_coef, gamma_coef, inv_mass, gravity,
+                         force, accel, zw, vw, k[st])
         # the 7th stage (FSAL) was evaluated at the 5th-order solution itself
         err = 0.0
         for j in range(n):
@@ -282,8 +287,8 @@ def integrate_chain1d_dopri5(
             for j in range(n):
                 yi[j] = rc[0, j] + theta * (rc[1, j] + th1 * (rc[2, j] + theta * (
                     rc[3, j] + th1 * rc[4, j])))
-            work = _chain1d_rhs(yi, z_ref, length, a_coef, gamma_coef, mass, gravity, force,
-                                accel, zw, vw, dyi)
+            work = _chain1d_rhs(yi, z_ref, length, a_coef, gamma_coef, inv_mass, gravity,
+                                force, accel, zw, vw, dyi)
             ke, pg = _kinetic_gravity(zw, vw, mass, gravity)
             pc = 0.4 * work
             _record(s_next, force, ke, pc, pg, yi[2 * nb], out_force, out_energy)
