@@ -43,37 +43,39 @@ def chain1d_dt(scene: Scene) -> float:
 def chain_arrays(scene: Scene) -> dict[str, np.ndarray]:
     """Masses, contact lengths and Hertz/Tsuji coefficients for bodies 0..N, contacts 0..N."""
     n, r, m = scene.beads.count, scene.beads.radius, scene.beads.mass
+    m_s, alpha = scene.striker.mass, scene.contact.alpha_n
+    # three kinds of contact: striker-bead (0), bead-bead, bead-sensor (N)
+    a_bb, a_s, a_w = bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene)
     mass = np.full(n + 1, m)
-    mass[0] = scene.striker.mass
+    mass[0] = m_s
     length = np.full(n + 1, 2 * r)
     length[0] = r  # striker face on the top bead
     length[n] = r  # last bead on the sensor face
-    a = np.full(n + 1, bead_bead_hertz(scene))
-    a[0] = bead_striker_hertz(scene)
-    a[n] = bead_sensor_hertz(scene)
-    m_eff = np.full(n + 1, reduced_mass(m, m))
-    m_eff[0] = reduced_mass(scene.striker.mass, m)
-    m_eff[n] = m  # the sensor is fixed
-    alpha = scene.contact.alpha_n
-    gamma = np.array([tsuji_coefficient(alpha, me, ac) for me, ac in zip(m_eff, a, strict=True)])
+    a = np.full(n + 1, a_bb)
+    a[0] = a_s
+    a[n] = a_w
+    gamma = np.full(n + 1, tsuji_coefficient(alpha, reduced_mass(m, m), a_bb))
+    gamma[0] = tsuji_coefficient(alpha, reduced_mass(m_s, m), a_s)
+    gamma[n] = tsuji_coefficient(alpha, m, a_w)  # the sensor is fixed
     return {"mass": mass, "length": length, "a_coef": a, "gamma_coef": gamma}
 
 
 def initial_state(scene: Scene, arrays: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """Positions and velocities at t = 0: chain settled (if asked), striker face just touching."""
     n = scene.beads.count
-    length, a = arrays["length"], arrays["a_coef"]
+    length, a = arrays["length"].tolist(), arrays["a_coef"].tolist()  # floats: fast scalars
     g = scene.gravity if scene.solver.settle else 0.0
-    z = np.zeros(n + 1)
+    m = scene.beads.mass
+    z = [0.0] * (n + 1)
     below = 0.0
     for c in range(n, 0, -1):  # from the sensor up; contact c carries beads 1..c
-        delta = (c * scene.beads.mass * g / a[c]) ** (2.0 / 3.0)
+        delta = (c * m * g / a[c]) ** (2.0 / 3.0)
         z[c] = below + length[c] - delta
         below = z[c]
     z[0] = z[1] + length[0]
     v = np.zeros(n + 1)
     v[0] = -scene.striker.impact_velocity
-    return z, v
+    return np.array(z), v
 
 
 def t_end(scene: Scene) -> float:
@@ -85,8 +87,9 @@ def simulate(scene: Scene) -> RunResult:
     z, v = initial_state(scene, arrays)
     dt, every, n_steps, n_samples = sampling(scene, t_end(scene), chain1d_dt(scene))
     nc = scene.beads.count + 1
-    forces = np.zeros((n_samples, nc))
-    energy = np.zeros((n_samples, 4))
+    # every row is written by a run that returns STATUS_OK
+    forces = np.empty((n_samples, nc))
+    energy = np.empty((n_samples, 4))
     e_in = impact_energy(scene)
     start = time.perf_counter()
     if scene.solver.integrator == "dopri5":
@@ -108,7 +111,8 @@ def simulate(scene: Scene) -> RunResult:
     if status != STATUS_OK:
         raise SimulationError(_failure_message(status, t_reached, dt_used, scene))
     t = np.arange(n_samples) * dt * every
-    total = energy.sum(axis=1)
+    # = energy.sum(axis=1), bit for bit, without numpy's slow 4-wide row reduction
+    total = energy[:, 0] + energy[:, 1] + energy[:, 2] + energy[:, 3]
     histories = {
         "t": t,
         "sensor_force": forces[:, -1].copy(),
