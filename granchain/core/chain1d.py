@@ -31,35 +31,34 @@ STATUS_WALL_TIME = 3
 ENERGY_COLUMNS = ("kinetic", "contact", "gravity", "dissipated")
 
 
-@njit(cache=True)
-def chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, inv_mass, gravity):
-    """Contact forces into ``force`` and accelerations into ``accel``.
+@njit(cache=True, inline="always")
+def _contact(d, d_dot, a_coef, gamma_coef):
+    """(force, damping power, d * elastic force) of one contact; d = 0 (open) gives zeros."""
+    f, f_el = hertz_normal(d, d_dot, a_coef, gamma_coef)
+    return f, (f - f_el) * d_dot, d * f_el
 
-    Returns (damping power, sum of delta * elastic force): the contact energy is 2/5 of the
-    latter (Hertz: (2/5) A d^(5/2) = (2/5) d f_el), so samples need no extra sqrt.
-    Takes 1 / mass: the divider is shared with the two square roots per contact, and a
-    division per body instead of two per contact was a third of the step's cost.
+
+@njit(cache=True, inline="always")
+def chain1d_forces(z, v, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
+                   accel):
+    """Per contact: force, damping power and overlap * elastic force; accelerations.
+
+    The contact energy is 2/5 of ``work`` (Hertz: (2/5) A d^(5/2) = (2/5) d f_el), so a
+    sample needs no extra square root. Branch-free (an open contact is evaluated at d = 0)
+    and without sums, so the contact loop vectorizes; accelerations take 1 / mass, as the
+    divider is shared with the two square roots per contact.
     """
     nb = z.shape[0]
-    power = 0.0
-    work = 0.0
-    for c in range(nb):
-        lower_z = z[c + 1] if c + 1 < nb else 0.0
-        lower_v = v[c + 1] if c + 1 < nb else 0.0
-        delta = length[c] - (z[c] - lower_z)
-        if delta > 0.0:
-            ddot = -(v[c] - lower_v)
-            f, f_el = hertz_normal(delta, ddot, a_coef[c], gamma_coef[c])
-            power += (f - f_el) * ddot
-            work += delta * f_el
-            force[c] = f
-        else:
-            force[c] = 0.0
+    for c in range(nb - 1):
+        d = max(length[c] - (z[c] - z[c + 1]), 0.0)
+        force[c], power[c], work[c] = _contact(d, v[c + 1] - v[c], a_coef[c], gamma_coef[c])
+    c = nb - 1  # the last bead on the fixed sensor
+    d = max(length[c] - z[c], 0.0)
+    force[c], power[c], work[c] = _contact(d, -v[c], a_coef[c], gamma_coef[c])
     # contact c pushes body c up and body c + 1 down
     accel[0] = force[0] * inv_mass[0] - gravity
     for i in range(1, nb):
         accel[i] = (force[i] - force[i - 1]) * inv_mass[i] - gravity
-    return power, work
 
 
 @njit(cache=True)
@@ -88,6 +87,14 @@ def _kinetic_gravity(z, v, mass, gravity):
         ke += 0.5 * mass[i] * v[i] * v[i]
         pg += mass[i] * gravity * z[i]
     return ke, pg
+
+
+@njit(cache=True, inline="always")
+def _total(x):
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i]
+    return s
 
 
 @njit(cache=True, inline="always")
@@ -128,16 +135,19 @@ def integrate_chain1d(
     """
     nb = z.shape[0]
     force = np.zeros(nb)
+    power = np.zeros(nb)
+    work = np.zeros(nb)
     accel = np.zeros(nb)
     vp = np.zeros(nb)
+    # dissipated energy per contact (trapezoid rule in time), summed only at samples
+    dissipated = np.zeros(nb)
     inv_mass = 1.0 / mass
-    power, work = chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, inv_mass,
-                                 gravity)
+    chain1d_forces(z, v, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
+                   accel)
     ke, pg = _kinetic_gravity(z, v, mass, gravity)
-    e0 = ke + 0.4 * work + pg
-    dissipated = 0.0
+    e0 = ke + 0.4 * _total(work) + pg
     n_samples = out_force.shape[0]
-    _record(0, force, ke, 0.4 * work, pg, 0.0, out_force, out_energy)
+    _record(0, force, ke, 0.4 * _total(work), pg, 0.0, out_force, out_energy)
     k = 1
     half = 0.5 * dt
     for step in range(1, n_steps + 1):
@@ -146,18 +156,19 @@ def integrate_chain1d(
             z[i] += dt * v[i]
             # predictor of v(t + dt) for the velocity-dependent damping force
             vp[i] = v[i] + half * accel[i]
-        p_new, work = chain1d_forces(z, vp, length, a_coef, gamma_coef, force, accel,
-                                     inv_mass, gravity)
+            dissipated[i] += half * power[i]
+        chain1d_forces(z, vp, length, a_coef, gamma_coef, inv_mass, gravity, force, power,
+                       work, accel)
         for i in range(nb):
             v[i] += half * accel[i]
-        dissipated += half * (power + p_new)
-        power = p_new
+            dissipated[i] += half * power[i]
         if step % sample_every == 0:
             ke, pg = _kinetic_gravity(z, v, mass, gravity)
-            pc = 0.4 * work
-            total = ke + pc + pg + dissipated
+            pc = 0.4 * _total(work)
+            diss = _total(dissipated)
+            total = ke + pc + pg + diss
             if k < n_samples:
-                _record(k, force, ke, pc, pg, dissipated, out_force, out_energy)
+                _record(k, force, ke, pc, pg, diss, out_force, out_energy)
                 k += 1
             if not math.isfinite(total):
                 return STATUS_NONFINITE, step, k
@@ -169,21 +180,19 @@ def integrate_chain1d(
 # --- Dormand-Prince 5(4), the adaptive accuracy reference ---------------------------------
 
 @njit(cache=True)
-def _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force, accel, z, v,
-                 dy):
-    """dy/dt for y = [u (displacement from z_ref), v, dissipated energy]; returns the sum of
-    delta * elastic force (chain1d_forces)."""
+def _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
+                 accel, z, v, dy):
+    """dy/dt for y = [u (displacement from z_ref), v, dissipated energy]."""
     nb = z_ref.shape[0]
     for i in range(nb):
         z[i] = z_ref[i] + y[i]
         v[i] = y[nb + i]
-    power, work = chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, inv_mass,
-                                 gravity)
+    chain1d_forces(z, v, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
+                   accel)
     for i in range(nb):
         dy[i] = v[i]
         dy[nb + i] = accel[i]
-    dy[2 * nb] = power
-    return work
+    dy[2 * nb] = _total(power)
 
 
 @njit(cache=True)
@@ -221,15 +230,17 @@ def integrate_chain1d_dopri5(
     k = np.zeros((7, n))
     y_stage = np.zeros(n)
     force = np.zeros(nb)
+    power = np.zeros(nb)
+    work = np.zeros(nb)
     accel = np.zeros(nb)
     zw = np.zeros(nb)
     vw = np.zeros(nb)
     inv_mass = 1.0 / mass
-    work = _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force, accel,
-                        zw, vw, k[0])
+    _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
+                 accel, zw, vw, k[0])
     ke, pg = _kinetic_gravity(zw, vw, mass, gravity)
-    e0 = ke + 0.4 * work + pg
-    _record(0, force, ke, 0.4 * work, pg, 0.0, out_force, out_energy)
+    e0 = ke + 0.4 * _total(work) + pg
+    _record(0, force, ke, 0.4 * _total(work), pg, 0.0, out_force, out_energy)
     t = 0.0
     h = h0
     steps = 0
@@ -244,7 +255,7 @@ def integrate_chain1d_dopri5(
         for st in range(1, 7):
             stage_state(y, k, st, hs, y_stage)
             _chain1d_rhs(y_stage, z_ref, length, a_coef, gamma_coef, inv_mass, gravity,
-                         force, accel, zw, vw, k[st])
+                         force, power, work, accel, zw, vw, k[st])
         # the 7th stage (FSAL) was evaluated at the 5th-order solution itself
         err = 0.0
         for j in range(n):
@@ -287,10 +298,10 @@ def integrate_chain1d_dopri5(
             for j in range(n):
                 yi[j] = rc[0, j] + theta * (rc[1, j] + th1 * (rc[2, j] + theta * (
                     rc[3, j] + th1 * rc[4, j])))
-            work = _chain1d_rhs(yi, z_ref, length, a_coef, gamma_coef, inv_mass, gravity,
-                                force, accel, zw, vw, dyi)
+            _chain1d_rhs(yi, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force,
+                         power, work, accel, zw, vw, dyi)
             ke, pg = _kinetic_gravity(zw, vw, mass, gravity)
-            pc = 0.4 * work
+            pc = 0.4 * _total(work)
             _record(s_next, force, ke, pc, pg, yi[2 * nb], out_force, out_energy)
             total = ke + pc + pg + yi[2 * nb]
             s_next += 1
