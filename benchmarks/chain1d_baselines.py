@@ -71,4 +71,9 @@ def solve_ivp_rk45(z, v, mass, length, a_coef, gamma_coef, gravity, t_end, t_eva
 
     y0 = np.concatenate((np.zeros(nb), v))
     sol = solve_ivp(rhs, (0.0, t_end), y0, method="RK45", t_eval=t_eval, rtol=rtol, atol=atol)
-    return np.array([forces(z_ref + y[:nb], y[nb:])[-1] for y in sol.y.T]), sol.nfev
+    # the sensor force (forces()[-1]: the last bead on the fixed face) at all samples at once;
+    # a Python loop over the samples cost 20 ms, more than half of the solve itself
+    d = length[-1] - (z_ref[-1] + sol.y[nb - 1])
+    dp = np.where(d > 0, d, 0.0)
+    f = np.where(d > 0, a_coef[-1] * dp**1.5 - gamma_coef[-1] * dp**0.25 * sol.y[-1], 0.0)
+    return np.maximum(f, 0.0), sol.nfev

@@ -150,7 +150,7 @@ def bench_solve_ivp() -> None:
     default_wall = best_of(lambda: chain1d.simulate(sc))
     default = chain1d.simulate(sc)
     err_default = abs(default.histories["sensor_force"].max() / peak_ref - 1)
-    t_ivp = best_of(ivp, 2)
+    t_ivp = best_of(ivp)  # as many repeats as our side: a noisy machine favours more
     say(f"Scene: paper chain, M = 28.2 g, t_end = {t[-1] * 1e3:.2f} ms, 1 MHz output; "
         "reference DOPRI5 rtol 1e-11. Each row is the cheapest setting of that "
         "implementation whose peak force is within 1e-4 of the reference (wall time of a "
