@@ -39,14 +39,12 @@ def _contact(d, d_dot, a_coef, gamma_coef):
 
 
 @njit(cache=True, inline="always")
-def chain1d_forces(z, v, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
-                   accel):
-    """Per contact: force, damping power and overlap * elastic force; accelerations.
+def chain1d_contacts(z, v, length, a_coef, gamma_coef, force, power, work):
+    """Per contact: force, damping power and overlap * elastic force.
 
     The contact energy is 2/5 of ``work`` (Hertz: (2/5) A d^(5/2) = (2/5) d f_el), so a
     sample needs no extra square root. Branch-free (an open contact is evaluated at d = 0)
-    and without sums, so the contact loop vectorizes; accelerations take 1 / mass, as the
-    divider is shared with the two square roots per contact.
+    and without sums, so the loop vectorizes.
     """
     nb = z.shape[0]
     for c in range(nb - 1):
@@ -55,20 +53,51 @@ def chain1d_forces(z, v, length, a_coef, gamma_coef, inv_mass, gravity, force, p
     c = nb - 1  # the last bead on the fixed sensor
     d = max(length[c] - z[c], 0.0)
     force[c], power[c], work[c] = _contact(d, -v[c], a_coef[c], gamma_coef[c])
-    # contact c pushes body c up and body c + 1 down
-    accel[0] = force[0] * inv_mass[0] - gravity
-    for i in range(1, nb):
-        accel[i] = (force[i] - force[i - 1]) * inv_mass[i] - gravity
+
+
+@njit(cache=True, inline="always")
+def _accel(i, force, inv_mass, gravity):
+    """Acceleration of body i: contact i pushes it up, contact i - 1 down. Takes 1 / mass,
+    as the divider is shared with the two square roots per contact."""
+    if i == 0:
+        return force[0] * inv_mass[0] - gravity
+    return (force[i] - force[i - 1]) * inv_mass[i] - gravity
+
+
+@njit(cache=True, inline="always")
+def chain1d_forces(z, v, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
+                   accel):
+    """chain1d_contacts, then the accelerations into ``accel``."""
+    chain1d_contacts(z, v, length, a_coef, gamma_coef, force, power, work)
+    accel[0] = _accel(0, force, inv_mass, gravity)
+    for i in range(1, z.shape[0]):
+        accel[i] = _accel(i, force, inv_mass, gravity)
+
+
+@njit(cache=True, inline="always")
+def _energies(z, v, half_mass, weight, work):
+    """(kinetic, contact, gravitational) energy; half_mass = m / 2, weight = m g."""
+    ke = 0.0
+    pc = 0.0
+    pg = 0.0
+    for i in range(z.shape[0]):
+        ke += half_mass[i] * v[i] * v[i]
+        pc += work[i]
+        pg += weight[i] * z[i]
+    return ke, 0.4 * pc, pg
 
 
 @njit(cache=True)
 def chain1d_energy(z, v, length, a_coef, mass, gravity, out):
     """Kinetic, contact and gravitational energy into out[0:3], contact energy by the direct
-    Hertz formula (the kernels take it from chain1d_forces; tests compare the two)."""
-    ke, pg = _kinetic_gravity(z, v, mass, gravity)
-    nb = z.shape[0]
+    Hertz formula (the kernels take it from chain1d_contacts; tests compare the two)."""
+    ke = 0.0
+    pg = 0.0
     pc = 0.0
+    nb = z.shape[0]
     for c in range(nb):
+        ke += 0.5 * mass[c] * v[c] * v[c]
+        pg += mass[c] * gravity * z[c]
         lower_z = z[c + 1] if c + 1 < nb else 0.0
         delta = length[c] - (z[c] - lower_z)
         if delta > 0.0:
@@ -76,17 +105,6 @@ def chain1d_energy(z, v, length, a_coef, mass, gravity, out):
     out[0] = ke
     out[1] = pc
     out[2] = pg
-
-
-@njit(cache=True, inline="always")
-def _kinetic_gravity(z, v, mass, gravity):
-    """(kinetic, gravitational) energy."""
-    ke = 0.0
-    pg = 0.0
-    for i in range(z.shape[0]):
-        ke += 0.5 * mass[i] * v[i] * v[i]
-        pg += mass[i] * gravity * z[i]
-    return ke, pg
 
 
 @njit(cache=True, inline="always")
@@ -142,12 +160,14 @@ def integrate_chain1d(
     # dissipated energy per contact (trapezoid rule in time), summed only at samples
     dissipated = np.zeros(nb)
     inv_mass = 1.0 / mass
+    half_mass = 0.5 * mass
+    weight = mass * gravity
     chain1d_forces(z, v, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
                    accel)
-    ke, pg = _kinetic_gravity(z, v, mass, gravity)
-    e0 = ke + 0.4 * _total(work) + pg
+    ke, pc, pg = _energies(z, v, half_mass, weight, work)
+    e0 = ke + pc + pg
     n_samples = out_force.shape[0]
-    _record(0, force, ke, 0.4 * _total(work), pg, 0.0, out_force, out_energy)
+    _record(0, force, ke, pc, pg, 0.0, out_force, out_energy)
     k = 1
     half = 0.5 * dt
     for step in range(1, n_steps + 1):
@@ -157,15 +177,22 @@ def integrate_chain1d(
             # predictor of v(t + dt) for the velocity-dependent damping force
             vp[i] = v[i] + half * accel[i]
             dissipated[i] += half * power[i]
-        chain1d_forces(z, vp, length, a_coef, gamma_coef, inv_mass, gravity, force, power,
-                       work, accel)
-        for i in range(nb):
+        chain1d_contacts(z, vp, length, a_coef, gamma_coef, force, power, work)
+        for i in range(nb):  # one pass: new accelerations, closing kick, dissipation
+            accel[i] = _accel(i, force, inv_mass, gravity)
             v[i] += half * accel[i]
             dissipated[i] += half * power[i]
         if step % sample_every == 0:
-            ke, pg = _kinetic_gravity(z, v, mass, gravity)
-            pc = 0.4 * _total(work)
-            diss = _total(dissipated)
+            ke = 0.0
+            pc = 0.0
+            pg = 0.0
+            diss = 0.0
+            for i in range(nb):  # _energies and the dissipation in one pass
+                ke += half_mass[i] * v[i] * v[i]
+                pc += work[i]
+                pg += weight[i] * z[i]
+                diss += dissipated[i]
+            pc *= 0.4
             total = ke + pc + pg + diss
             if k < n_samples:
                 _record(k, force, ke, pc, pg, diss, out_force, out_energy)
@@ -236,11 +263,13 @@ def integrate_chain1d_dopri5(
     zw = np.zeros(nb)
     vw = np.zeros(nb)
     inv_mass = 1.0 / mass
+    half_mass = 0.5 * mass
+    weight = mass * gravity
     _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
                  accel, zw, vw, k[0])
-    ke, pg = _kinetic_gravity(zw, vw, mass, gravity)
-    e0 = ke + 0.4 * _total(work) + pg
-    _record(0, force, ke, 0.4 * _total(work), pg, 0.0, out_force, out_energy)
+    ke, pc, pg = _energies(zw, vw, half_mass, weight, work)
+    e0 = ke + pc + pg
+    _record(0, force, ke, pc, pg, 0.0, out_force, out_energy)
     t = 0.0
     h = h0
     steps = 0
@@ -300,8 +329,7 @@ def integrate_chain1d_dopri5(
                     rc[3, j] + th1 * rc[4, j])))
             _chain1d_rhs(yi, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force,
                          power, work, accel, zw, vw, dyi)
-            ke, pg = _kinetic_gravity(zw, vw, mass, gravity)
-            pc = 0.4 * _total(work)
+            ke, pc, pg = _energies(zw, vw, half_mass, weight, work)
             _record(s_next, force, ke, pc, pg, yi[2 * nb], out_force, out_energy)
             total = ke + pc + pg + yi[2 * nb]
             s_next += 1
