@@ -82,6 +82,12 @@ def t_end(scene: Scene) -> float:
     return scene.solver.t_end if scene.solver.t_end is not None else force_window_end(scene)
 
 
+_UNITS = {"t": "s", "sensor_force": "N", "striker_force": "N", "contact_forces": "N",
+          **{k: "J" for k in ("energy_kinetic", "energy_contact", "energy_gravity",
+                              "energy_dissipated", "energy_error")}}
+_TIME_BASES = {k: "t" for k in _UNITS if k != "t"}
+
+
 def simulate(scene: Scene) -> RunResult:
     arrays = chain_arrays(scene)
     z, v = initial_state(scene, arrays)
@@ -110,9 +116,16 @@ def simulate(scene: Scene) -> RunResult:
     wall = time.perf_counter() - start
     if status != STATUS_OK:
         raise SimulationError(_failure_message(status, t_reached, dt_used, scene))
-    t = np.arange(n_samples) * dt * every
-    # = energy.sum(axis=1), bit for bit, without numpy's slow 4-wide row reduction
-    total = energy[:, 0] + energy[:, 1] + energy[:, 2] + energy[:, 3]
+    # in place, bit for bit as np.arange(n) * dt * every and energy.sum(axis=1) (numpy's
+    # 4-wide row reduction is slow): at 0.4 ms a run, each temporary array shows
+    t = np.arange(n_samples, dtype=np.float64)
+    t *= dt
+    t *= every
+    error = energy[:, 0] + energy[:, 1]
+    error += energy[:, 2]
+    error += energy[:, 3]
+    error -= error[0]
+    gravity_pe = energy[:, 2] - energy[0, 2]
     histories = {
         "t": t,
         "sensor_force": forces[:, -1].copy(),
@@ -120,16 +133,13 @@ def simulate(scene: Scene) -> RunResult:
         "contact_forces": forces,
         "energy_kinetic": energy[:, 0].copy(),
         "energy_contact": energy[:, 1].copy(),
-        "energy_gravity": energy[:, 2] - energy[0, 2],
+        "energy_gravity": gravity_pe,
         "energy_dissipated": energy[:, 3].copy(),
-        "energy_error": total - total[0],
+        "energy_error": error,
     }
-    units = {k: "J" for k in histories if k.startswith("energy_")}
-    units.update(t="s", sensor_force="N", striker_force="N", contact_forces="N")
     return RunResult(
         run_id=scene.run_id, model="chain1d", status="ok", dt=dt_used, n_steps=steps,
-        wall_time=wall, histories=histories, units=units,
-        time_bases={k: "t" for k in histories if k != "t"},
+        wall_time=wall, histories=histories, units=dict(_UNITS), time_bases=dict(_TIME_BASES),
         meta={"sample_every": every, "impact_energy_J": e_in,
               "integrator": scene.solver.integrator},
     )
