@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from granchain.core.chain1d import STATUS_OK, integrate_chain1d
+from granchain.core.chain1d import (
+    STATUS_OK,
+    chain1d_contacts,
+    chain1d_energy,
+    integrate_chain1d,
+    integrate_chain1d_dopri5,
+)
 from granchain.models import chain1d
 from granchain.scene import (
     bead_striker_hertz,
@@ -113,6 +119,76 @@ def test_energy_conserved_without_damping_and_gravity():
         err = np.abs(res.histories["energy_error"]).max() / res.meta["impact_energy_J"]
         assert err < 1e-6
         assert res.histories["energy_dissipated"][-1] == 0.0
+
+
+def test_energy_conserved_without_damping_with_gravity():
+    # the settled chain under gravity: contact, kinetic and gravitational energy exchange
+    for mass in (14.1e-3, 678e-3):
+        res = chain1d.simulate(make_scene({"contact.alpha_n": 0.0}, mass=mass))
+        err = np.abs(res.histories["energy_error"]).max() / res.meta["impact_energy_J"]
+        assert err < 1e-6
+        assert res.histories["energy_dissipated"][-1] == 0.0
+
+
+def test_damped_energy_balance_closes_with_the_dissipation_booked_per_contact():
+    res = chain1d.simulate(make_scene({}, mass=14.1e-3))
+    h, e_in = res.histories, res.meta["impact_energy_J"]
+    assert h["energy_dissipated"][-1] > 0.1 * e_in  # damping does take energy out
+    assert np.all(np.diff(h["energy_dissipated"]) >= 0.0)
+    assert np.abs(h["energy_error"]).max() < 1e-6 * e_in
+
+
+def _verlet_state(scene, n_steps, dt=2e-7):
+    """Run n_steps; return (arrays, z, v, recorded force row, recorded energy row) at the end."""
+    arrays = chain1d.chain_arrays(scene)
+    z, v = chain1d.initial_state(scene, arrays)
+    rows = 2 if n_steps else 1
+    forces, energy = np.zeros((rows, z.size)), np.zeros((rows, 4))
+    status, _, _ = integrate_chain1d(z, v, arrays["mass"], arrays["length"], arrays["a_coef"],
+                                     arrays["gamma_coef"], scene.gravity, dt, n_steps,
+                                     max(n_steps, 1), 1.0, 1e9, forces, energy)
+    assert status == STATUS_OK
+    return arrays, z, v, forces[-1], energy[-1]
+
+
+def test_contact_energy_from_the_force_loop_equals_the_direct_hertz_formula():
+    # the kernels book (2/5) d f_el from the force loop; chain1d_energy is (2/5) A d^(5/2)
+    scene = make_scene({}, mass=56.5e-3)
+    open_counts = []
+    for n in (0, 2000, 20000):  # all contacts preloaded; the wave inside; gaps behind it
+        arrays, z, v, f_row, e_row = _verlet_state(scene, n)
+        direct = np.zeros(3)
+        chain1d_energy(z, v, arrays["length"], arrays["a_coef"], arrays["mass"], scene.gravity,
+                       direct)
+        assert e_row[1] == pytest.approx(direct[1], rel=1e-14)
+        assert e_row[0] == direct[0] and e_row[2] == direct[2]  # the same formulas
+        open_counts.append(int((f_row == 0.0).sum()))
+    assert open_counts[0] == 0 and open_counts[-1] > 5  # open contacts book exactly nothing
+
+    # DOPRI5: its last sample (dense output at the final step's end) against the final state
+    arrays = chain1d.chain_arrays(scene)
+    z, v = chain1d.initial_state(scene, arrays)
+    forces, energy = np.zeros((501, z.size)), np.zeros((501, 4))
+    status, _, _ = integrate_chain1d_dopri5(
+        z, v, arrays["mass"], arrays["length"], arrays["a_coef"], arrays["gamma_coef"],
+        scene.gravity, 1e-6, 501, 1e-8, 1e-12, 1e-8, 1.0, 1e9, forces, energy)
+    assert status == STATUS_OK
+    direct = np.zeros(3)
+    chain1d_energy(z, v, arrays["length"], arrays["a_coef"], arrays["mass"], scene.gravity,
+                   direct)
+    assert energy[-1, :3] == pytest.approx(direct, rel=1e-10)
+
+
+def test_contacts_are_branch_free_zero_when_open():
+    # d <= 0 is evaluated at d = 0: exactly zero force, damping power and work, even closing
+    z = np.array([1.0, 0.5])  # striker far above bead 1, bead 1 pressed 1 um into the sensor
+    v = np.array([-3.0, 0.0])
+    length, a, g = np.array([0.01, 0.5 + 1e-6]), np.array([1e10, 1e10]), np.array([50.0, 50.0])
+    force, power, work = np.full(2, np.nan), np.full(2, np.nan), np.full(2, np.nan)
+    chain1d_contacts(z, v, length, a, g, force, power, work)
+    assert force[0] == 0.0 and power[0] == 0.0 and work[0] == 0.0
+    assert force[1] == pytest.approx(1e10 * 1e-9, rel=1e-9)  # A d^(3/2), at rest
+    assert work[1] == pytest.approx(1e-6 * force[1], rel=1e-12) and power[1] == 0.0
 
 
 def test_impulse_balance_with_gravity_and_damping():
