@@ -31,6 +31,9 @@ from granchain.core.chain1d import integrate_chain1d  # noqa: E402
 from granchain.models import chain1d  # noqa: E402
 
 REPEATS = 5
+# rtol grid of both adaptive RK45/DOPRI5 implementations: each is taken at its cheapest
+# setting that meets 1e-4 in peak force, from the same candidates
+RTOLS = (1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6, 1e-7, 1e-8)
 LINES: list[str] = []
 
 
@@ -114,7 +117,7 @@ def bench_solve_ivp() -> None:
     arrays = chain1d.chain_arrays(sc)
     z0, v0 = chain1d.initial_state(sc, arrays)
     chosen = None
-    for rtol in (1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6, 1e-7, 1e-8):
+    for rtol in RTOLS:
         f, nfev = solve_ivp_rk45(z0, v0, arrays["mass"], arrays["length"], arrays["a_coef"],
                                  arrays["gamma_coef"], sc.gravity, t[-1], t, rtol, 1e-12)
         err = abs(f.max() / peak_ref - 1)
@@ -146,11 +149,13 @@ def bench_solve_ivp() -> None:
         sc, solver=dataclasses.replace(solver, dt_safety=f))) for f in (1, 2, 4, 8, 16, 32)])
     dopri = cheapest([(f"DOPRI5 rtol {r:g}", dataclasses.replace(
         sc, solver=dataclasses.replace(solver, integrator="dopri5", rtol=r)))
-        for r in (1e-5, 1e-6, 1e-7, 1e-8)])
+        for r in RTOLS])
     default_wall = best_of(lambda: chain1d.simulate(sc))
     default = chain1d.simulate(sc)
     err_default = abs(default.histories["sensor_force"].max() / peak_ref - 1)
-    t_ivp = best_of(ivp)  # as many repeats as our side: a noisy machine favours more
+    # a 30 ms run is far more likely than a 0.4 ms one to be hit by another process on a
+    # shared machine, and a slowed baseline inflates the ratio: give it more repeats
+    t_ivp = best_of(ivp, 3 * REPEATS)
     say(f"Scene: paper chain, M = 28.2 g, t_end = {t[-1] * 1e3:.2f} ms, 1 MHz output; "
         "reference DOPRI5 rtol 1e-11. Each row is the cheapest setting of that "
         "implementation whose peak force is within 1e-4 of the reference (wall time of a "
