@@ -31,41 +31,73 @@ STATUS_WALL_TIME = 3
 ENERGY_COLUMNS = ("kinetic", "contact", "gravity", "dissipated")
 
 
-@njit(cache=True)
-def chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, mass, gravity):
-    """Contact forces into ``force`` and accelerations into ``accel``; returns damping power."""
+@njit(cache=True, inline="always")
+def _contact(d, d_dot, a_coef, gamma_coef):
+    """(force, damping power, d * elastic force) of one contact; d = 0 (open) gives zeros."""
+    f, f_el = hertz_normal(d, d_dot, a_coef, gamma_coef)
+    return f, (f - f_el) * d_dot, d * f_el
+
+
+@njit(cache=True, inline="always")
+def chain1d_contacts(z, v, length, a_coef, gamma_coef, force, power, work):
+    """Per contact: force, damping power and overlap * elastic force.
+
+    The contact energy is 2/5 of ``work`` (Hertz: (2/5) A d^(5/2) = (2/5) d f_el), so a
+    sample needs no extra square root. Branch-free (an open contact is evaluated at d = 0)
+    and without sums, so the loop vectorizes.
+    """
     nb = z.shape[0]
-    for i in range(nb):
-        accel[i] = -gravity
-    power = 0.0
-    for c in range(nb):
-        lower_z = z[c + 1] if c + 1 < nb else 0.0
-        lower_v = v[c + 1] if c + 1 < nb else 0.0
-        delta = length[c] - (z[c] - lower_z)
-        if delta > 0.0:
-            ddot = -(v[c] - lower_v)
-            f, f_el = hertz_normal(delta, ddot, a_coef[c], gamma_coef[c])
-            power += (f - f_el) * ddot
-            force[c] = f
-            accel[c] += f / mass[c]
-            if c + 1 < nb:
-                accel[c + 1] -= f / mass[c + 1]
-        else:
-            force[c] = 0.0
-    return power
+    for c in range(nb - 1):
+        d = max(length[c] - (z[c] - z[c + 1]), 0.0)
+        force[c], power[c], work[c] = _contact(d, v[c + 1] - v[c], a_coef[c], gamma_coef[c])
+    c = nb - 1  # the last bead on the fixed sensor
+    d = max(length[c] - z[c], 0.0)
+    force[c], power[c], work[c] = _contact(d, -v[c], a_coef[c], gamma_coef[c])
+
+
+@njit(cache=True, inline="always")
+def _accel(i, force, inv_mass, gravity):
+    """Acceleration of body i: contact i pushes it up, contact i - 1 down. Takes 1 / mass,
+    as the divider is shared with the two square roots per contact."""
+    if i == 0:
+        return force[0] * inv_mass[0] - gravity
+    return (force[i] - force[i - 1]) * inv_mass[i] - gravity
+
+
+@njit(cache=True, inline="always")
+def chain1d_forces(z, v, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
+                   accel):
+    """chain1d_contacts, then the accelerations into ``accel``."""
+    chain1d_contacts(z, v, length, a_coef, gamma_coef, force, power, work)
+    accel[0] = _accel(0, force, inv_mass, gravity)
+    for i in range(1, z.shape[0]):
+        accel[i] = _accel(i, force, inv_mass, gravity)
+
+
+@njit(cache=True, inline="always")
+def _energies(z, v, half_mass, weight, work):
+    """(kinetic, contact, gravitational) energy; half_mass = m / 2, weight = m g."""
+    ke = 0.0
+    pc = 0.0
+    pg = 0.0
+    for i in range(z.shape[0]):
+        ke += half_mass[i] * v[i] * v[i]
+        pc += work[i]
+        pg += weight[i] * z[i]
+    return ke, 0.4 * pc, pg
 
 
 @njit(cache=True)
 def chain1d_energy(z, v, length, a_coef, mass, gravity, out):
-    """Kinetic, contact and gravitational energy into out[0:3]."""
-    nb = z.shape[0]
+    """Kinetic, contact and gravitational energy into out[0:3], contact energy by the direct
+    Hertz formula (the kernels take it from chain1d_contacts; tests compare the two)."""
     ke = 0.0
     pg = 0.0
-    for i in range(nb):
-        ke += 0.5 * mass[i] * v[i] * v[i]
-        pg += mass[i] * gravity * z[i]
     pc = 0.0
+    nb = z.shape[0]
     for c in range(nb):
+        ke += 0.5 * mass[c] * v[c] * v[c]
+        pg += mass[c] * gravity * z[c]
         lower_z = z[c + 1] if c + 1 < nb else 0.0
         delta = length[c] - (z[c] - lower_z)
         if delta > 0.0:
@@ -76,13 +108,21 @@ def chain1d_energy(z, v, length, a_coef, mass, gravity, out):
 
 
 @njit(cache=True, inline="always")
-def _record(k, force, energy, dissipated, out_force, out_energy):
+def _total(x):
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i]
+    return s
+
+
+@njit(cache=True, inline="always")
+def _record(k, force, kinetic, contact, gravity_pe, dissipated, out_force, out_energy):
     """Write sample k: contact forces and the ENERGY_COLUMNS."""
     for c in range(force.shape[0]):
         out_force[k, c] = force[c]
-    out_energy[k, 0] = energy[0]
-    out_energy[k, 1] = energy[1]
-    out_energy[k, 2] = energy[2]
+    out_energy[k, 0] = kinetic
+    out_energy[k, 1] = contact
+    out_energy[k, 2] = gravity_pe
     out_energy[k, 3] = dissipated
 
 
@@ -113,34 +153,49 @@ def integrate_chain1d(
     """
     nb = z.shape[0]
     force = np.zeros(nb)
+    power = np.zeros(nb)
+    work = np.zeros(nb)
     accel = np.zeros(nb)
-    energy = np.zeros(3)
     vp = np.zeros(nb)
-    power = chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, mass, gravity)
-    chain1d_energy(z, v, length, a_coef, mass, gravity, energy)
-    e0 = energy[0] + energy[1] + energy[2]
-    dissipated = 0.0
+    # dissipated energy per contact (trapezoid rule in time), summed only at samples
+    dissipated = np.zeros(nb)
+    inv_mass = 1.0 / mass
+    half_mass = 0.5 * mass
+    weight = mass * gravity
+    chain1d_forces(z, v, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
+                   accel)
+    ke, pc, pg = _energies(z, v, half_mass, weight, work)
+    e0 = ke + pc + pg
     n_samples = out_force.shape[0]
-    _record(0, force, energy, 0.0, out_force, out_energy)
+    _record(0, force, ke, pc, pg, 0.0, out_force, out_energy)
     k = 1
     half = 0.5 * dt
     for step in range(1, n_steps + 1):
         for i in range(nb):
             v[i] += half * accel[i]
             z[i] += dt * v[i]
-        # predictor of v(t + dt) for the velocity-dependent damping force
-        for i in range(nb):
+            # predictor of v(t + dt) for the velocity-dependent damping force
             vp[i] = v[i] + half * accel[i]
-        p_new = chain1d_forces(z, vp, length, a_coef, gamma_coef, force, accel, mass, gravity)
-        for i in range(nb):
+            dissipated[i] += half * power[i]
+        chain1d_contacts(z, vp, length, a_coef, gamma_coef, force, power, work)
+        for i in range(nb):  # one pass: new accelerations, closing kick, dissipation
+            accel[i] = _accel(i, force, inv_mass, gravity)
             v[i] += half * accel[i]
-        dissipated += half * (power + p_new)
-        power = p_new
+            dissipated[i] += half * power[i]
         if step % sample_every == 0:
-            chain1d_energy(z, v, length, a_coef, mass, gravity, energy)
-            total = energy[0] + energy[1] + energy[2] + dissipated
+            ke = 0.0
+            pc = 0.0
+            pg = 0.0
+            diss = 0.0
+            for i in range(nb):  # _energies and the dissipation in one pass
+                ke += half_mass[i] * v[i] * v[i]
+                pc += work[i]
+                pg += weight[i] * z[i]
+                diss += dissipated[i]
+            pc *= 0.4
+            total = ke + pc + pg + diss
             if k < n_samples:
-                _record(k, force, energy, dissipated, out_force, out_energy)
+                _record(k, force, ke, pc, pg, diss, out_force, out_energy)
                 k += 1
             if not math.isfinite(total):
                 return STATUS_NONFINITE, step, k
@@ -152,17 +207,19 @@ def integrate_chain1d(
 # --- Dormand-Prince 5(4), the adaptive accuracy reference ---------------------------------
 
 @njit(cache=True)
-def _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, mass, gravity, force, accel, z, v, dy):
+def _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
+                 accel, z, v, dy):
     """dy/dt for y = [u (displacement from z_ref), v, dissipated energy]."""
     nb = z_ref.shape[0]
     for i in range(nb):
         z[i] = z_ref[i] + y[i]
         v[i] = y[nb + i]
-    power = chain1d_forces(z, v, length, a_coef, gamma_coef, force, accel, mass, gravity)
+    chain1d_forces(z, v, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
+                   accel)
     for i in range(nb):
         dy[i] = v[i]
         dy[nb + i] = accel[i]
-    dy[2 * nb] = power
+    dy[2 * nb] = _total(power)
 
 
 @njit(cache=True)
@@ -200,14 +257,19 @@ def integrate_chain1d_dopri5(
     k = np.zeros((7, n))
     y_stage = np.zeros(n)
     force = np.zeros(nb)
+    power = np.zeros(nb)
+    work = np.zeros(nb)
     accel = np.zeros(nb)
     zw = np.zeros(nb)
     vw = np.zeros(nb)
-    energy = np.zeros(3)
-    _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, mass, gravity, force, accel, zw, vw, k[0])
-    chain1d_energy(zw, vw, length, a_coef, mass, gravity, energy)
-    e0 = energy[0] + energy[1] + energy[2]
-    _record(0, force, energy, 0.0, out_force, out_energy)
+    inv_mass = 1.0 / mass
+    half_mass = 0.5 * mass
+    weight = mass * gravity
+    _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
+                 accel, zw, vw, k[0])
+    ke, pc, pg = _energies(zw, vw, half_mass, weight, work)
+    e0 = ke + pc + pg
+    _record(0, force, ke, pc, pg, 0.0, out_force, out_energy)
     t = 0.0
     h = h0
     steps = 0
@@ -221,8 +283,8 @@ def integrate_chain1d_dopri5(
         hs = t_final - t if last else h
         for st in range(1, 7):
             stage_state(y, k, st, hs, y_stage)
-            _chain1d_rhs(y_stage, z_ref, length, a_coef, gamma_coef, mass, gravity, force,
-                         accel, zw, vw, k[st])
+            _chain1d_rhs(y_stage, z_ref, length, a_coef, gamma_coef, inv_mass, gravity,
+                         force, power, work, accel, zw, vw, k[st])
         # the 7th stage (FSAL) was evaluated at the 5th-order solution itself
         err = 0.0
         for j in range(n):
@@ -265,11 +327,11 @@ def integrate_chain1d_dopri5(
             for j in range(n):
                 yi[j] = rc[0, j] + theta * (rc[1, j] + th1 * (rc[2, j] + theta * (
                     rc[3, j] + th1 * rc[4, j])))
-            _chain1d_rhs(yi, z_ref, length, a_coef, gamma_coef, mass, gravity, force, accel,
-                         zw, vw, dyi)
-            chain1d_energy(zw, vw, length, a_coef, mass, gravity, energy)
-            _record(s_next, force, energy, yi[2 * nb], out_force, out_energy)
-            total = energy[0] + energy[1] + energy[2] + yi[2 * nb]
+            _chain1d_rhs(yi, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force,
+                         power, work, accel, zw, vw, dyi)
+            ke, pc, pg = _energies(zw, vw, half_mass, weight, work)
+            _record(s_next, force, ke, pc, pg, yi[2 * nb], out_force, out_energy)
+            total = ke + pc + pg + yi[2 * nb]
             s_next += 1
             if not math.isfinite(total):
                 return STATUS_NONFINITE, steps, s_next
