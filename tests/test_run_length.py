@@ -42,3 +42,8 @@ def test_the_step_budget_does_not_change_run_ids():
     a = make_scene({}, mass=28.2e-3, offset=40.5e-3)
     assert make_scene({"solver.max_steps": 10}, mass=28.2e-3, offset=40.5e-3).run_id == a.run_id
     assert make_scene({"solver.guide_periods": 2}, mass=28.2e-3, offset=40.5e-3).run_id != a.run_id
+
+
+def test_chain1d_over_the_step_budget_fails_cleanly():
+    result = execute(make_scene({"solver.max_steps": 100}, mass=28.2e-3))
+    assert result.status == "failed" and "solver.max_steps = 100" in result.error

@@ -16,6 +16,7 @@ from granchain.models.base import (
     RunResult,
     SimulationError,
     auto_dt,
+    check_step_budget,
     force_window_end,
     sampling,
 )
@@ -92,6 +93,9 @@ def simulate(scene: Scene) -> RunResult:
     arrays = chain_arrays(scene)
     z, v = initial_state(scene, arrays)
     dt, every, n_steps, n_samples = sampling(scene, t_end(scene), chain1d_dt(scene))
+    if scene.solver.integrator == "verlet":
+        check_step_budget(scene, n_steps, dt, t_end(scene),
+                          "set a shorter solver.t_end or a larger solver.dt_safety")
     nc = scene.beads.count + 1
     # every row is written by a run that returns STATUS_OK
     forces = np.empty((n_samples, nc))
