@@ -29,6 +29,7 @@ from granchain.scene import (
     Scene,
     Solver,
     Striker,
+    auto_guide_elements,
 )
 from granchain.units import UnitError, to_si
 
@@ -107,7 +108,8 @@ SCHEMA: dict[str, Any] = {
         "material": Field("str", default="ptfe"),
         "radius": Field("length", default=6.35e-3, check=positive),
         "wall": Field("length", default=0.0, check=nonnegative),
-        "elements": Field("int", default=40, check=lambda n: None if n >= 2 else "at least 2"),
+        "elements": Field("int", default="auto", check=lambda n: None if n >= 2 else "at least 2",
+                          auto=True),  # auto: scene.auto_guide_elements (40 for 21 beads)
         "shape": Field("choice", default="sine", choices=("sine", "arc", "clamped")),
         "clearance": Field("length", default=0.0, check=nonnegative),
         "rigid": Field("bool", default=False),
@@ -353,6 +355,7 @@ def _expand(source: str, t: dict, materials: Mapping[str, Material]) -> Iterable
         v0 = math.sqrt(2 * t["gravity"] * s["drop_height"])
     if g["wall"] >= g["radius"]:
         raise _fail(source, "guides.wall", "a wall thinner than guides.radius", g["wall"])
+    g = dict(g, elements=g["elements"] or auto_guide_elements(beads.count))
     guides = Guides(material=guide_mat, **{k: v for k, v in g.items() if k != "material"})
     contact = Contact(
         alpha_n=c["alpha_n"], alpha_t_ratio=c["alpha_t_ratio"],

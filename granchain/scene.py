@@ -52,12 +52,22 @@ class Striker:
         return self.mass / (self.material.density * math.pi * (0.5 * self.diameter) ** 2)
 
 
+def auto_guide_elements(bead_count: int) -> int:
+    """``guides.elements: auto``: 2 (N - 1), at least 4: about one element per bead radius of
+    chain height (H = 2 R (N - 1)), so the mesh follows the chain (40 for the paper's 21).
+
+    At 40 elements per guide the mesh is converged for the paper chain (docs/accuracy.md);
+    a fixed 40 on a 2,000-bead chain would give 1 m elements, 50 beads each.
+    """
+    return max(4, 2 * (bead_count - 1))
+
+
 @dataclass(frozen=True)
 class Guides:
     material: Material
     radius: float  # m, outer radius of the tube
     wall: float  # m, tube wall thickness; 0 = solid circular section
-    elements: int  # per guide
+    elements: int  # per guide (config ``auto``: auto_guide_elements)
     shape: str  # sine | arc | clamped
     clearance: float  # m, radial gap between bead and guide at rest
     rigid: bool

@@ -97,6 +97,49 @@ def test_first_bending_frequency_matches_beam_theory():
     assert setup.max_frequency >= setup.frame.max_frequency() * (1 - 1e-9)
 
 
+def test_dem_fe_setup_at_2000_beads_is_sparse_fast_and_right():
+    """2,000 beads, guides.elements auto (3,998 per guide, 24k DOF), settle off: nothing of
+    size n_dof^2 (dense K and M would be 9 GB), built in seconds, and the first bending mode
+    of the 38 m guide is the clamped-pinned beam's (beta L = 3.9266)."""
+    import time
+    import tracemalloc
+
+    from granchain.geometry import scene_geometry
+
+    s = scene(beads={"count": 2000}, solver={"settle": False, "t_end": 4e-6,
+                                             "slow_sample_rate": 1e6})
+    assert s.guides.elements == 2 * (2000 - 1)
+    dem._guides.cache_clear()
+    start = time.perf_counter()
+    setup = dem.setup(s, "dem-fe")
+    wall = time.perf_counter() - start
+    frame = setup.frame
+    n_dof, n_el = frame.n_dof, frame.elem_nodes.shape[0]
+    assert n_dof == 2 * 3 * (s.guides.elements + 1)
+    assert wall < 30.0  # ~2 s on an idle 2-core machine; generous for a shared one
+    # every kernel array is O(n_dof): the largest are the (n_el, 6, 6) element matrices
+    assert max(np.asarray(v).size for v in setup.arrays.values()) <= 36 * n_el < 12 * n_dof
+    assert frame.stiffness.nnz <= 36 * n_el and frame.mass.nnz <= 36 * n_el
+    # the FE part (the geometry is O(n) by construction, and slow under tracemalloc)
+    geometry = scene_geometry(s)
+    tracemalloc.start()
+    fe = dem.guide_frame(s, geometry)
+    fe.eigen(1, guide=0)
+    fe.max_frequency_bound()
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 0.01 * 2 * 8 * n_dof**2  # bytes: 1 % of a dense K and M (~30 MB here)
+    g = s.guides
+    length = setup.geometry.top
+    exact = 3.926602312**2 / (2 * math.pi * length**2) * math.sqrt(
+        g.material.youngs_modulus * g.second_moment / (g.material.density * g.area))
+    assert setup.first_bending_frequency == pytest.approx(exact, rel=1e-4)
+    # and it runs: a few steps of the real kernel, the energy balance sampled every 1 us
+    r = dem.simulate(s, "dem-fe")
+    assert r.status == "ok" and r.n_steps > 20 and r.histories["t_guide"].size == 5
+    assert np.abs(r.histories["energy_error"]).max() < 1e-4 * r.meta["impact_energy_J"]
+
+
 def test_t_end_auto_covers_the_first_bending_period():
     s = scene(PAPER_DELTA, t_end="auto")
     fe = dem.setup(s, "dem-fe")

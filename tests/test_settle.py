@@ -35,7 +35,7 @@ def _drift(scene, s, x, t=2e-3):
         x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
         a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"], a["ke"],
         a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags, a["ray"],
-        a["mfull"], a["minv_diag"], a["minv"], s.monitor, dt, n, n, n, 1.0, 1e300,
+        a["mdiag"], a["me"], a["minv_diag"], a["mchol"], s.monitor, dt, n, n, n, 1.0, 1e300,
         out_fast, out_slow)
     assert status == 0
     return float(np.abs(x.vel).max())

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+from scipy import sparse
 
 # Columns of the float element table ``elem`` used by the kernels.
 E_X1, E_Y1, E_C, E_S, E_L, E_RC1, E_RS1, E_RC2, E_RS2, E_SL1, E_SL2 = range(11)
@@ -84,9 +85,17 @@ def node_to_element(d1: float, d2: float) -> np.ndarray:
     return t
 
 
+MASS_BANDWIDTH = 5  # half-bandwidth of M (and K) within a guide: nodes in order, 3 DOF each
+DENSE_EIGEN_MAX = 400  # free DOF: at or below this, eigen problems use dense eigh
+
+
 @dataclass
 class Frame:
-    """One or more guides as a single FE model (block-diagonal), ready for the kernels."""
+    """One or more guides as a single FE model (block-diagonal), ready for the kernels.
+
+    K and M are assembled as sparse (CSR) matrices: nothing of size n_dof^2 is ever formed.
+    The kernels work element by element from ``ke`` / ``me``.
+    """
 
     nodes: np.ndarray  # (n_nodes, 2) reference positions
     node_angle: np.ndarray  # (n_nodes,) nodal frame angles (tangent of the reference line)
@@ -94,8 +103,8 @@ class Frame:
     elem: np.ndarray  # (n_el, N_ELEM_COLS) float table
     ke: np.ndarray  # (n_el, 6, 6) stiffness in nodal-frame DOF
     me: np.ndarray  # (n_el, 6, 6) mass in nodal-frame DOF (lumped or consistent)
-    stiffness: np.ndarray  # (n_dof, n_dof) assembled K
-    mass: np.ndarray  # (n_dof, n_dof) assembled M
+    stiffness: sparse.csr_matrix  # (n_dof, n_dof) assembled K
+    mass: sparse.csr_matrix  # (n_dof, n_dof) assembled M
     free: np.ndarray  # (n_dof,) bool: False for fixed DOF
     guide_elems: np.ndarray  # (n_guides, 2) int: element range [first, last) of each guide
     lumped: bool
@@ -104,57 +113,139 @@ class Frame:
     def n_dof(self) -> int:
         return 3 * self.nodes.shape[0]
 
-    def inverse_mass(self) -> np.ndarray:
-        """M^-1 on the free DOF (zero rows and columns for fixed DOF), dense."""
-        f = self.free
-        inv = np.zeros_like(self.mass)
-        inv[np.ix_(f, f)] = np.linalg.inv(self.mass[np.ix_(f, f)])
-        return inv
+    def mass_diagonal(self) -> np.ndarray:
+        """Diagonal of the assembled M, (n_dof,) (the whole of M for a lumped model)."""
+        return self.mass.diagonal()
 
     def inverse_mass_diagonal(self) -> np.ndarray:
-        """Diagonal of M^-1 for a lumped model (zero on fixed DOF)."""
-        d = np.diag(self.mass)
+        """1 / M_aa on the free DOF, zero on fixed DOF (M^-1 itself for a lumped model)."""
+        d = self.mass_diagonal()
         return np.where(self.free, 1.0 / np.where(d > 0, d, 1.0), 0.0)
 
-    def eigen(self, count: int | None = None, guide: int | None = None
-              ) -> tuple[np.ndarray, np.ndarray]:
-        """Angular frequencies (rad/s, ascending) and mode shapes on the free DOF.
+    def mass_cholesky_banded(self) -> np.ndarray:
+        """Lower banded Cholesky factor L (MASS_BANDWIDTH + 1, n_dof) of M on the free DOF.
 
-        ``guide``: only that guide's DOF (guides do not couple through the frame).
+        Fixed DOF are decoupled (their rows and columns replaced by the unit diagonal), so
+        solving with a load that is zero on them gives zero there and M_ff^-1 f on the free
+        DOF. ``L[i, j]`` is the factor's entry (j + i, j) (scipy's ``cholesky_banded``
+        lower form); ``mass_solve`` applies it. Guides do not couple, so one factor of
+        the block-diagonal M serves all of them.
         """
-        from scipy.linalg import eigh
+        from scipy.linalg import cholesky_banded
 
+        keep = sparse.diags(self.free.astype(float))
+        m = (keep @ self.mass @ keep + sparse.diags((~self.free).astype(float))).tocoo()
+        if m.nnz and np.abs(m.row - m.col).max() > MASS_BANDWIDTH:
+            raise ValueError("mass matrix is not banded: nodes must be numbered along guides")
+        ab = np.zeros((MASS_BANDWIDTH + 1, self.n_dof))
+        m = m.tocsr()
+        for i in range(MASS_BANDWIDTH + 1):
+            ab[i, :self.n_dof - i] = m.diagonal(-i)
+        return cholesky_banded(ab, lower=True)
+
+    def _dofs(self, guide: int | None) -> np.ndarray:
+        """Indices of the free DOF, of one guide only if ``guide`` is given."""
         f = self.free.copy()
         if guide is not None:
             first, last = self.guide_elems[guide]
             lo, hi = 3 * self.elem_nodes[first, 0], 3 * self.elem_nodes[last - 1, 1] + 3
             f[:lo] = False
             f[hi:] = False
-        k = self.stiffness[np.ix_(f, f)]
-        m = self.mass[np.ix_(f, f)]
-        sub = None if count is None else (0, min(count, k.shape[0]) - 1)
-        w2, vec = eigh(k, m, subset_by_index=sub)
+        return np.flatnonzero(f)
+
+    def eigen(self, count: int | None = None, guide: int | None = None,
+              method: str = "auto") -> tuple[np.ndarray, np.ndarray]:
+        """The lowest ``count`` (None: all) angular frequencies (rad/s, ascending) and mode
+        shapes (M-orthonormal, zero on fixed DOF).
+
+        ``guide``: only that guide's DOF (guides do not couple through the frame).
+        ``method``: ``sparse`` (eigsh in shift-invert mode about 0), ``dense`` (eigh), or
+        ``auto``: dense for all modes or at most DENSE_EIGEN_MAX free DOF, else sparse.
+        """
+        idx = self._dofs(guide)
+        k = self.stiffness[idx][:, idx]
+        m = self.mass[idx][:, idx]
+        n = idx.size
+        count = n if count is None else min(count, n)
+        if method == "auto":
+            method = "dense" if count == n or n <= DENSE_EIGEN_MAX else "sparse"
+        if method == "dense" or count >= n - 1:  # eigsh finds at most n - 1 modes
+            from scipy.linalg import eigh
+
+            w2, vec = eigh(k.toarray(), m.toarray(), subset_by_index=(0, count - 1))
+        elif method == "sparse":
+            w2, vec = _eigsh_lowest(k.tocsc(), m.tocsc(), count)
+        else:
+            raise ValueError(f"eigen: method must be auto, dense or sparse, not {method!r}")
         full = np.zeros((self.n_dof, vec.shape[1]))
-        full[f] = vec
+        full[idx] = vec
         return np.sqrt(np.maximum(w2, 0.0)), full
 
     def max_frequency_bound(self) -> float:
-        """An upper bound on omega_max: the largest element eigenvalue (Irons' bound), cheap."""
-        from scipy.linalg import eigh
+        """An upper bound on omega_max: the largest element eigenvalue (Irons' bound), cheap.
 
-        worst = 0.0
-        for k, m in zip(self.ke, self.me, strict=True):
-            worst = max(worst, float(eigh(k, m, eigvals_only=True)[-1]))
-        return math.sqrt(worst)
+        All elements at once: with M_e = L L^T, the eigenvalues of K_e x = w^2 M_e x are
+        those of the symmetric L^-1 K_e L^-T.
+        """
+        low = np.linalg.cholesky(self.me)
+        a = np.linalg.solve(low, self.ke)  # L^-1 K
+        a = np.linalg.solve(low, np.swapaxes(a, 1, 2))  # L^-1 K L^-T (K symmetric)
+        w2 = np.linalg.eigvalsh(0.5 * (a + np.swapaxes(a, 1, 2)))
+        return math.sqrt(max(float(w2.max()), 0.0))
 
-    def max_frequency(self) -> float:
-        """omega_max of the FE model (rad/s): the beam's own explicit stability limit is 2/omega."""
-        from scipy.linalg import eigh
+    def max_frequency(self, method: str = "auto") -> float:
+        """omega_max of the FE model (rad/s): the beam's own explicit stability limit is 2/omega.
 
-        f = self.free
-        w2 = eigh(self.stiffness[np.ix_(f, f)], self.mass[np.ix_(f, f)], eigvals_only=True,
-                  subset_by_index=(int(f.sum()) - 1, int(f.sum()) - 1))
-        return float(math.sqrt(max(w2[-1], 0.0)))
+        Sparse: eigsh in shift-invert mode about a shift just above Irons' bound, where the
+        nearest eigenvalue is the largest; dense eigh at most DENSE_EIGEN_MAX free DOF.
+        """
+        idx = self._dofs(None)
+        k = self.stiffness[idx][:, idx]
+        m = self.mass[idx][:, idx]
+        n = idx.size
+        if method == "auto":
+            method = "dense" if n <= DENSE_EIGEN_MAX else "sparse"
+        if method == "dense" or n < 3:
+            from scipy.linalg import eigh
+
+            w2 = eigh(k.toarray(), m.toarray(), eigvals_only=True,
+                      subset_by_index=(n - 1, n - 1))
+        elif method == "sparse":
+            from scipy.sparse.linalg import eigsh
+
+            sigma = 1.01 * self.max_frequency_bound() ** 2
+            w2 = eigsh(k.tocsc(), k=1, M=m.tocsc(), sigma=sigma, which="LM", v0=_start(n),
+                       return_eigenvectors=False)
+        else:
+            raise ValueError(f"max_frequency: method must be auto, dense or sparse, not {method!r}")
+        return float(math.sqrt(max(float(np.max(w2)), 0.0)))
+
+
+def _eigsh_lowest(k: sparse.csc_matrix, m: sparse.csc_matrix, count: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The ``count`` lowest eigenpairs of K x = w^2 M x (K semi-definite, M definite).
+
+    Shift-invert about sigma = 0: the eigenvalues nearest 0 are the lowest, each to
+    relative accuracy (dense eigh's error is eps * w_max^2, which fine meshes make large
+    against w_1^2). If K is singular (a guide free to move as a rigid body), a slightly
+    negative shift instead.
+    """
+    from scipy.sparse.linalg import eigsh
+
+    v0 = _start(k.shape[0])
+    try:
+        w2, vec = eigsh(k, k=count, M=m, sigma=0.0, which="LM", v0=v0)
+    except RuntimeError:  # K exactly singular: factor K - sigma M with sigma < 0
+        scale = float(k.diagonal().sum() / m.diagonal().sum())
+        w2, vec = eigsh(k, k=count, M=m, sigma=-1e-8 * scale, which="LM", v0=v0)
+    order = np.argsort(w2)
+    return w2[order], vec[:, order]
+
+
+def _start(n: int) -> np.ndarray:
+    """A fixed Lanczos start vector: ARPACK's default is random, and results would differ
+    between runs in the last digits (a scene must give the same run every time)."""
+    return np.random.default_rng(12345).uniform(0.5, 1.5, n)
 
 
 def build_frame(
@@ -200,18 +291,25 @@ def build_frame(
     elem_nodes = np.array(en, dtype=np.int64)
     ke = np.array(kes)
     me = np.array(mes)
-    k_glob = np.zeros((n_dof, n_dof))
-    m_glob = np.zeros((n_dof, n_dof))
-    for e, (a, b) in enumerate(elem_nodes):
-        idx = np.r_[3 * a:3 * a + 3, 3 * b:3 * b + 3]
-        k_glob[np.ix_(idx, idx)] += ke[e]
-        m_glob[np.ix_(idx, idx)] += me[e]
+    # COO triplets of every element matrix; duplicates (shared nodes) add up in tocsr()
+    dofs = (3 * elem_nodes[:, :, None] + np.arange(3)).reshape(-1, 6)
+    r_idx = np.repeat(dofs, 6, axis=1).ravel()  # entry (e, i, j) sits at (dofs[e, i], dofs[e, j])
+    c_idx = np.tile(dofs, (1, 6)).ravel()
+    k_glob = _assemble(ke, r_idx, c_idx, n_dof)
+    m_glob = _assemble(me, r_idx, c_idx, n_dof)
     free = np.ones(n_dof, dtype=bool)
     for node, dof in fixed or []:
         free[3 * node + dof] = False
     return Frame(nodes=nodes, node_angle=np.concatenate(all_angles), elem_nodes=elem_nodes,
                  elem=np.array(rows), ke=ke, me=me, stiffness=k_glob, mass=m_glob, free=free,
                  guide_elems=np.array(ranges, dtype=np.int64), lumped=lumped)
+
+
+def _assemble(ae: np.ndarray, rows: np.ndarray, cols: np.ndarray, n: int
+              ) -> sparse.csr_matrix:
+    out = sparse.coo_matrix((ae.ravel(), (rows, cols)), shape=(n, n)).tocsr()
+    out.eliminate_zeros()  # HRZ lumping: only the diagonal is stored
+    return out
 
 
 def _wrap(a: float) -> float:
@@ -295,3 +393,23 @@ def strain_energy(u, ke, elem_nodes) -> float:
                 acc += ke[e, i, j] * u[n1 + j] + ke[e, i, j + 3] * u[n2 + j]
             total += 0.5 * ui * acc
     return total
+
+
+@njit(cache=True)
+def mass_solve(low, b):
+    """b <- M^-1 b in place, M = L L^T with L lower banded (``Frame.mass_cholesky_banded``).
+
+    Forward then back substitution, O(n_dof * bandwidth).
+    """
+    n = b.shape[0]
+    w = low.shape[0] - 1
+    for j in range(n):
+        s = b[j]
+        for k in range(max(0, j - w), j):
+            s -= low[j - k, k] * b[k]
+        b[j] = s / low[0, j]
+    for j in range(n - 1, -1, -1):
+        s = b[j]
+        for k in range(j + 1, min(n, j + w + 1)):
+            s -= low[k - j, j] * b[k]
+        b[j] = s / low[0, j]

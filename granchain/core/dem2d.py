@@ -56,6 +56,7 @@ from granchain.core.beam import (
     element_local_dofs,
     hermite,
     internal_force,
+    mass_solve,
     strain_energy,
     subtract_stiffness_product,
 )
@@ -246,8 +247,11 @@ def _spring_energy(tan, k, incremental):
 @njit(cache=True)
 def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravity, cc, gp,
                  elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb, tan_bg, flags,
-                 ray, mfull, fb, tb, fg, fn_out, q, qv, pw):
+                 ray, mdiag, me, fb, tb, fg, fn_out, q, qv, pw):
     """All forces at one state; the tangential histories advance by dt (0: no advance).
+
+    Guide mass (Rayleigh alpha M v): ``mdiag`` the diagonal of M (lumped), ``me`` the
+    element mass matrices (consistent, applied element by element).
 
     Bead-guide search state: ``bg_elem[i, g]`` the element, ``bg_state[i * ng + g]`` =
     (xi, travel at which an open pair is looked at again), ``bg_state[nb * ng, 0]`` the
@@ -425,27 +429,26 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
     if beam:
         internal_force(u, ke, elem_nodes, fg)
         if flags[FLAG_RAYLEIGH] != 0:
-            pw[P_STRUCT] += _rayleigh(gv, ray, ke, elem_nodes, mfull, flags[FLAG_LUMPED] != 0,
-                                      fg)
+            pw[P_STRUCT] += _rayleigh(gv, ray, ke, elem_nodes, mdiag, me,
+                                      flags[FLAG_LUMPED] != 0, fg)
     return f_striker
 
 
 @njit(cache=True)
-def _rayleigh(gv, ray, ke, elem_nodes, mfull, lumped, fg):
-    """fg -= (alpha M + beta K) v, ray = (alpha, beta, bead drag); returns the power dissipated."""
-    n = gv.shape[0]
+def _rayleigh(gv, ray, ke, elem_nodes, mdiag, me, lumped, fg):
+    """fg -= (alpha M + beta K) v, ray = (alpha, beta, bead drag); returns the power dissipated.
+
+    M: the diagonal ``mdiag`` if lumped, else element by element from ``me``.
+    """
     power = 0.0
     if ray[0] > 0.0:
-        for a in range(n):
-            if lumped:
-                f = ray[0] * mfull[a, a] * gv[a]
-            else:
-                f = 0.0
-                for b in range(n):
-                    f += mfull[a, b] * gv[b]
-                f *= ray[0]
-            fg[a] -= f
-            power += f * gv[a]
+        if lumped:
+            for a in range(gv.shape[0]):
+                f = ray[0] * mdiag[a] * gv[a]
+                fg[a] -= f
+                power += f * gv[a]
+        else:
+            power += subtract_stiffness_product(gv, me, elem_nodes, ray[0], fg)
     if ray[1] > 0.0:
         power += subtract_stiffness_product(gv, ke, elem_nodes, ray[1], fg)
     return power
@@ -454,9 +457,11 @@ def _rayleigh(gv, ray, ke, elem_nodes, mfull, lumped, fg):
 @njit(cache=True)
 def dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity, cc,
                  gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb, tan_bg,
-                 flags, mfull, q, out):
+                 flags, mdiag, me, q, out):
     """out[0:4] = kinetic (beads, striker, guides), contact (Hertz + tangential springs),
-    guide strain, gravity (beads and striker, zero at y = 0)."""
+    guide strain, gravity (beads and striker, zero at y = 0).
+
+    Guide kinetic energy (1/2) v^T M v from ``mdiag`` (lumped) or ``me`` (consistent)."""
     nb = pos.shape[0]
     incremental = flags[FLAG_INCREMENTAL] != 0
     ke_sum = 0.5 * striker_mass * st[1] * st[1]
@@ -466,16 +471,11 @@ def dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, 
         pg += mass * gravity * pos[i, 1]
     beam = flags[FLAG_BEAM] != 0
     if beam:
-        n = gv.shape[0]
         if flags[FLAG_LUMPED] != 0:
-            for a in range(n):
-                ke_sum += 0.5 * mfull[a, a] * gv[a] * gv[a]
-        else:
-            for a in range(n):
-                acc = 0.0
-                for b in range(n):
-                    acc += mfull[a, b] * gv[b]
-                ke_sum += 0.5 * gv[a] * acc
+            for a in range(gv.shape[0]):
+                ke_sum += 0.5 * mdiag[a] * gv[a] * gv[a]
+        else:  # the same element-by-element quadratic form as the strain energy
+            ke_sum += strain_energy(gv, me, elem_nodes)
     pc = 0.0
     for c in range(nb + 1):
         if c == 0:
@@ -507,35 +507,37 @@ def dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, 
 
 
 @njit(cache=True)
-def _guide_accel(fg, minv_diag, minv, lumped, guide_elems, elem_nodes, ga):
-    """ga = M^-1 fg: diagonal (lumped) or dense per guide (consistent; guides don't couple)."""
+def _guide_accel(fg, minv_diag, mchol, lumped, ga):
+    """ga = M^-1 fg on the free DOF, 0 on fixed DOF (where ``minv_diag`` is 0).
+
+    Lumped: the diagonal ``minv_diag``. Consistent: a banded solve with the Cholesky factor
+    ``mchol`` (``beam.Frame.mass_cholesky_banded``: fixed DOF decoupled, so their zeroed
+    load gives zero acceleration).
+    """
     nd = fg.shape[0]
     if lumped:
         for a in range(nd):
             ga[a] = minv_diag[a] * fg[a]
         return
-    for g in range(guide_elems.shape[0]):
-        lo = 3 * elem_nodes[guide_elems[g, 0], 0]
-        hi = 3 * elem_nodes[guide_elems[g, 1] - 1, 1] + 3
-        for a in range(lo, hi):
-            s = 0.0
-            for b in range(lo, hi):
-                s += minv[a, b] * fg[b]
-            ga[a] = s
+    for a in range(nd):
+        ga[a] = fg[a] if minv_diag[a] != 0.0 else 0.0
+    mass_solve(mchol, ga)
 
 
 @njit(cache=True)
 def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity,
                     cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb,
-                    tan_bg, flags, ray, mfull, minv_diag, minv, monitor, dt, n_steps, fast_every,
-                    slow_every, energy_scale, energy_tolerance, out_fast, out_slow):
+                    tan_bg, flags, ray, mdiag, me, minv_diag, mchol, monitor, dt, n_steps,
+                    fast_every, slow_every, energy_scale, energy_tolerance, out_fast, out_slow):
     """Advance the state ``n_steps`` steps of ``dt`` in place (velocity Verlet).
 
     Fast history ``out_fast[k] = (sensor force, striker force)`` every ``fast_every`` steps
     while rows remain; slow history ``out_slow[k, SLOW_COLUMNS]`` every ``slow_every``
     steps (both start with the initial state). ``monitor = (dof_axial, cos phi, sin phi)``
     of the node whose global x displacement is the guide deflection (dof < 0: none).
-    Lumped mass uses ``minv_diag``, consistent mass the dense ``minv``.
+    Guide mass: ``mdiag`` (diagonal of M) and ``minv_diag`` (of M^-1, 0 on fixed DOF) for
+    lumped mass; ``me`` (element matrices) and ``mchol`` (banded Cholesky factor of M,
+    ``minv_diag`` then only marks the fixed DOF by 0) for consistent mass.
     The stability guard (non-finite state or energy drift > tolerance x scale) is checked
     at each slow sample. Returns (status, steps taken, fast rows, slow rows).
     """
@@ -565,14 +567,14 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
 
     fs = dem2d_forces(pos, vel, omg, st, u, gv, 0.0, radius, mass, striker_mass, gravity, cc,
                       gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb,
-                      tan_bg, flags, ray, mfull, fb, tb, fg, fn_out, q, qv, pw)
+                      tan_bg, flags, ray, mdiag, me, fb, tb, fg, fn_out, q, qv, pw)
     for i in range(nb):
         acc[i, 0] = fb[i, 0] * inv_m
         acc[i, 1] = fb[i, 1] * inv_m
         alp[i] = tb[i] * inv_i
     sa = fs * inv_ms
     if beam:
-        _guide_accel(fg, minv_diag, minv, lumped, guide_elems, elem_nodes, ga)
+        _guide_accel(fg, minv_diag, mchol, lumped, ga)
     p_old = np.zeros(3)
     p_old[0] = pw[P_NORMAL]
     p_old[1] = pw[P_TANG]
@@ -586,7 +588,7 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
     out_fast[0, 1] = fn_out[0]
     dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity, cc,
                  gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb, tan_bg,
-                 flags, mfull, q, en)
+                 flags, mdiag, me, q, en)
     e0 = en[0] + en[1] + en[2] + en[3]
     out_slow[0, 0] = 0.0
     for k in range(4):
@@ -616,7 +618,7 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
                 gvp[a] = gv[a] + half * ga[a]
         fs = dem2d_forces(pos, vp, wp, stp, u, gvp, dt, radius, mass, striker_mass, gravity,
                           cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb,
-                          tan_bg, flags, ray, mfull, fb, tb, fg, fn_out, q, qv, pw)
+                          tan_bg, flags, ray, mdiag, me, fb, tb, fg, fn_out, q, qv, pw)
         for i in range(nb):
             acc[i, 0] = fb[i, 0] * inv_m
             acc[i, 1] = fb[i, 1] * inv_m
@@ -627,7 +629,7 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
         sa = fs * inv_ms
         st[1] += half * sa
         if beam:
-            _guide_accel(fg, minv_diag, minv, lumped, guide_elems, elem_nodes, ga)
+            _guide_accel(fg, minv_diag, mchol, lumped, ga)
             for a in range(nd):
                 gv[a] += half * ga[a]
         diss[0] += half * (p_old[0] + pw[P_NORMAL])
@@ -645,7 +647,7 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
         if step % slow_every == 0:
             dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass,
                          gravity, cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state,
-                         tan_bb, tan_bg, flags, mfull, q, en)
+                         tan_bb, tan_bg, flags, mdiag, me, q, en)
             total = en[0] + en[1] + en[2] + en[3] + diss[0] + diss[1] + diss[2] + diss[3]
             if ks < n_slow:
                 if mon >= 0:
@@ -710,8 +712,8 @@ def _tangential_rates(tan, k, incremental):
 
 @njit(cache=True)
 def _dem2d_rhs(y, pos_ref, st_ref, u_ref, radius, mass, inertia, striker_mass, gravity, cc, gp,
-               elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, flags, ray, mfull,
-               minv_diag, minv, pos, vel, omg, st, u, gv, tan_bb, tan_bg, fb, tb, fg, ga,
+               elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, flags, ray, mdiag, me,
+               minv_diag, mchol, pos, vel, omg, st, u, gv, tan_bb, tan_bg, fb, tb, fg, ga,
                fn_out, q, qv, pw, dy):
     """dy/dt at state y; the work arrays (pos ... tan_bg, fn_out) are left at that state.
 
@@ -747,7 +749,7 @@ def _dem2d_rhs(y, pos_ref, st_ref, u_ref, radius, mass, inertia, striker_mass, g
         tan_bg[k, col] = y[o_t + nbb + k]
     fs = dem2d_forces(pos, vel, omg, st, u, gv, 0.0, radius, mass, striker_mass, gravity, cc,
                       gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb, tan_bg,
-                      flags, ray, mfull, fb, tb, fg, fn_out, q, qv, pw)
+                      flags, ray, mdiag, me, fb, tb, fg, fn_out, q, qv, pw)
     inv_m = 1.0 / mass
     for i in range(nb):
         dy[2 * i] = vel[i, 0]
@@ -758,7 +760,7 @@ def _dem2d_rhs(y, pos_ref, st_ref, u_ref, radius, mass, inertia, striker_mass, g
     dy[2 * nb] = st[1]
     dy[o_sv] = fs / striker_mass
     if beam:
-        _guide_accel(fg, minv_diag, minv, flags[FLAG_LUMPED] != 0, guide_elems, elem_nodes, ga)
+        _guide_accel(fg, minv_diag, mchol, flags[FLAG_LUMPED] != 0, ga)
         for a in range(nu):
             dy[2 * nb + 1 + a] = gv[a]
             dy[o_gv + a] = ga[a]
@@ -793,7 +795,7 @@ def _stored_spring_energy(tan):
 @njit(cache=True)
 def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass,
                            gravity, cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem,
-                           bg_state, tan_bb, tan_bg, flags, ray, mfull, minv_diag, minv,
+                           bg_state, tan_bb, tan_bg, flags, ray, mdiag, me, minv_diag, mchol,
                            monitor, sample_interval, slow_ratio, rtol, atol, h0, energy_scale,
                            energy_tolerance, out_fast, out_slow):
     """Adaptive DOPRI5 on the dem2d / dem-fe equations, landing on every sample time.
@@ -865,14 +867,14 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
     m_end = max(n_fast - 1, (n_slow - 1) * slow_ratio)
 
     _dem2d_rhs(y, pos_ref, st_ref, u_ref, radius, mass, inertia, striker_mass, gravity, cc, gp,
-               elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, flags, ray, mfull,
-               minv_diag, minv, pw_, vw, ww, sw, uw, gw, tb5, tg5, fb, tb, fg, ga, fn_out, q,
+               elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, flags, ray, mdiag, me,
+               minv_diag, mchol, pw_, vw, ww, sw, uw, gw, tb5, tg5, fb, tb, fg, ga, fn_out, q,
                qv, pw, kst[0])
     out_fast[0, 0] = fn_out[nb]
     out_fast[0, 1] = fn_out[0]
     dem2d_energy(pw_, vw, ww, sw, uw, gw, radius, mass, inertia, striker_mass, gravity, cc, gp,
-                 elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tb5, tg5, flags, mfull,
-                 q, en)
+                 elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tb5, tg5, flags, mdiag,
+                 me, q, en)
     e0 = en[0] + en[1] + en[2] + en[3]
     out_slow[0, 0] = 0.0
     for k in range(4):
@@ -896,8 +898,8 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
                 stage_state(y, kst, s, hs, y_stage)
                 _dem2d_rhs(y_stage, pos_ref, st_ref, u_ref, radius, mass, inertia,
                            striker_mass, gravity, cc, gp, elem_nodes, elem, ke, guide_elems,
-                           bg_elem, bg_state, flags, ray, mfull, minv_diag, minv, pw_, vw, ww,
-                           sw, uw, gw, tb5, tg5, fb, tb, fg, ga, fn_out, q, qv, pw, kst[s])
+                           bg_elem, bg_state, flags, ray, mdiag, me, minv_diag, mchol, pw_, vw,
+                           ww, sw, uw, gw, tb5, tg5, fb, tb, fg, ga, fn_out, q, qv, pw, kst[s])
             # max norm, tangential states left out (see the docstring)
             err = 0.0
             for j in range(n):
@@ -938,7 +940,7 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
         if slow:
             dem2d_energy(pw_, vw, ww, sw, uw, gw, radius, mass, inertia, striker_mass, gravity,
                          cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tb5,
-                         tg5, flags, mfull, q, en)
+                         tg5, flags, mdiag, me, q, en)
             stored = _stored_spring_energy(tb5) + _stored_spring_energy(tg5)
             d_norm = y[o_e]
             d_tang = y[o_e + 1] + y[o_e + 4]

@@ -131,19 +131,23 @@ class _GuideKey:
 
 @functools.lru_cache(maxsize=16)
 def _guides(offset: float, beads, guides) -> tuple:
-    """Geometry, frame and its frequencies: the same for every striker of a sweep."""
+    """Geometry, frame, its frequencies and mass factor: the same for every striker of a sweep.
+
+    Nothing of size n_dof^2: sparse eigsh for the first mode (dense below a few hundred
+    DOF), the consistent mass as a banded Cholesky factor.
+    """
     scene_like = _GuideKey(offset=offset, beads=beads, guides=guides)
     geometry = scene_geometry(scene_like)
     frame = guide_frame(scene_like, geometry)
     # the guides do not couple through the frame: the lowest mode of either (the inner,
     # shorter guide of a curved chain is a little stiffer than the outer one)
     w = min(frame.eigen(1, guide=g)[0][0] for g in range(len(geometry.guides)))
-    minv = frame.inverse_mass_diagonal() if frame.lumped else frame.inverse_mass()
-    return geometry, frame, float(w), frame.max_frequency_bound(), minv
+    mchol = np.zeros((1, 1)) if frame.lumped else frame.mass_cholesky_banded()
+    return geometry, frame, float(w), frame.max_frequency_bound(), mchol
 
 
 def setup(scene: Scene, level: str) -> DemSetup:
-    geometry, frame, w1, w_bound, minv = _guides(scene.offset, scene.beads, scene.guides)
+    geometry, frame, w1, w_bound, mchol = _guides(scene.offset, scene.beads, scene.guides)
     cc, gp = contact_table(scene)
     gp[6] = float(frame.elem[:, 4].max())
     g = scene.guides
@@ -163,9 +167,10 @@ def setup(scene: Scene, level: str) -> DemSetup:
         "inertia": scene.beads.moment_of_inertia, "striker_mass": scene.striker.mass,
         "gravity": scene.gravity, "cc": cc, "gp": gp, "elem_nodes": frame.elem_nodes,
         "elem": frame.elem, "ke": frame.ke, "guide_elems": frame.guide_elems,
-        "ray": np.array([g.rayleigh_alpha, g.rayleigh_beta, 0.0]), "mfull": frame.mass,
-        "minv_diag": minv if frame.lumped else np.zeros(frame.n_dof),
-        "minv": minv if not frame.lumped else np.zeros((1, 1)),
+        "ray": np.array([g.rayleigh_alpha, g.rayleigh_beta, 0.0]),
+        # guide mass: O(n_dof) arrays only (docs/model.md, "Guides")
+        "mdiag": frame.mass_diagonal(), "me": frame.me,
+        "minv_diag": frame.inverse_mass_diagonal(), "mchol": mchol,
         "bg_elem": _start_elements(geometry, frame, n),
     }
     return DemSetup(geometry=geometry, frame=frame, arrays=arrays, flags=flags,
@@ -232,7 +237,7 @@ def _forces(s: DemSetup, x: _State, flags: np.ndarray, dt: float = 0.0):
     fs = dem2d_forces(x.pos, x.vel, x.omg, x.st, x.u, x.gv, dt, a["radius"], a["mass"],
                       a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"],
                       a["elem"], a["ke"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb,
-                      x.tan_bg, flags, a["ray"], a["mfull"], fb, tb, fg, fn, np.zeros(6),
+                      x.tan_bg, flags, a["ray"], a["mdiag"], a["me"], fb, tb, fg, fn, np.zeros(6),
                       np.zeros(6), pw)
     return fb, tb, fg, fn, fs
 
@@ -244,7 +249,7 @@ def _energy(s: DemSetup, x: _State, flags: np.ndarray) -> float:
     dem2d_energy(x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
                  a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"],
                  a["ke"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, flags,
-                 a["mfull"], np.zeros(6), out)
+                 a["mdiag"], a["me"], np.zeros(6), out)
     return out[1] + out[2] + out[3]
 
 
@@ -299,7 +304,8 @@ def relax(scene: Scene, s: DemSetup, x: _State, flags: np.ndarray, weight: float
                             a["inertia"], a["striker_mass"], frac * a["gravity"], a["cc"],
                             a["gp"], a["elem_nodes"], a["elem"], a["ke"], a["guide_elems"],
                             x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, rflags, ray,
-                            a["mfull"], a["minv_diag"], a["minv"], s.monitor, dt, m, m, m,
+                            a["mdiag"], a["me"], a["minv_diag"], a["mchol"], s.monitor, dt,
+                            m, m, m,
                             1.0, 1e300, out_fast, out_slow)
             steps += m
             fb, _tb, fg, _fn, _fs = _forces(s, x, flags)
@@ -454,7 +460,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
             x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
             a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"],
             a["ke"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags,
-            a["ray"], a["mfull"], a["minv_diag"], a["minv"], s.monitor, dt * every,
+            a["ray"], a["mdiag"], a["me"], a["minv_diag"], a["mchol"], s.monitor, dt * every,
             slow_every // every, scene.solver.rtol, scene.solver.atol, dt, e_in,
             scene.solver.energy_tolerance, out_fast, out_slow)
         dt_used = t_reached / max(steps, 1)  # the mean accepted step
@@ -463,8 +469,8 @@ def simulate(scene: Scene, level: str) -> RunResult:
             x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
             a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"],
             a["ke"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags,
-            a["ray"], a["mfull"], a["minv_diag"], a["minv"], s.monitor, dt, n_steps, every,
-            slow_every, e_in, scene.solver.energy_tolerance, out_fast, out_slow)
+            a["ray"], a["mdiag"], a["me"], a["minv_diag"], a["mchol"], s.monitor, dt, n_steps,
+            every, slow_every, e_in, scene.solver.energy_tolerance, out_fast, out_slow)
         t_reached, dt_used = steps * dt, dt
     wall = time.perf_counter() - start
     if status != STATUS_OK:

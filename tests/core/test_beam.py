@@ -27,7 +27,7 @@ def line(length: float, elements: int, angle: float = 0.0, bow: float = 0.0):
 def solve_static(frame, load):
     f = frame.free
     u = np.zeros(frame.n_dof)
-    u[f] = np.linalg.solve(frame.stiffness[np.ix_(f, f)], load[f])
+    u[f] = np.linalg.solve(frame.stiffness.toarray()[np.ix_(f, f)], load[f])
     return u
 
 
@@ -82,7 +82,7 @@ def test_clamped_guided_first_frequency():
 def test_lumped_mass_and_rigid_body_modes():
     length, n = 0.4, 12
     frame = build_frame([line(length, n, 0.4, bow=0.02)], E, AREA, INERTIA, RHO)
-    m = frame.mass
+    m = frame.mass.toarray()
     assert np.allclose(m, np.diag(np.diag(m)))  # HRZ: diagonal
     # a global translation costs no strain and carries the whole mass
     phi = frame.node_angle
@@ -90,7 +90,7 @@ def test_lumped_mass_and_rigid_body_modes():
         u = np.zeros(frame.n_dof)
         u[0::3] = dx * np.cos(phi) + dy * np.sin(phi)  # nodal frames: axial, lateral
         u[1::3] = -dx * np.sin(phi) + dy * np.cos(phi)
-        assert np.abs(frame.stiffness @ u).max() < 1e-9 * np.abs(frame.stiffness).max()
+        assert np.abs(frame.stiffness @ u).max() < 1e-9 * abs(frame.stiffness).max()
         total = RHO * AREA * np.hypot(*np.diff(frame.nodes, axis=0).T).sum()
         assert u @ m @ u == pytest.approx(total)
 
@@ -121,3 +121,132 @@ def test_curved_reference_has_no_facets():
             worst = max(worst, abs(math.hypot(x, y) - rho_c))
     chord_sag = (rho_c * 1.0 / n) ** 2 / (8 * rho_c)
     assert worst < 1e-4 * chord_sag
+
+
+def _two_guides(lumped: bool, n: int = 12):
+    """A curved and a straight guide in one frame, ends fixed as the dem-fe defaults."""
+    fixed = [(0, 0), (0, 1), (0, 2), (n, 1), (n + 1, 0), (n + 1, 1), (n + 1, 2), (2 * n + 1, 1)]
+    return build_frame([line(0.4, n, math.pi / 2, bow=0.03), line(0.35, n, 1.2)], E, AREA,
+                       INERTIA, RHO, lumped=lumped, fixed=fixed)
+
+
+def _dense_assembly(frame, ae):
+    """The old dense assembly, element by element."""
+    out = np.zeros((frame.n_dof, frame.n_dof))
+    for e, (a, b) in enumerate(frame.elem_nodes):
+        idx = np.r_[3 * a:3 * a + 3, 3 * b:3 * b + 3]
+        out[np.ix_(idx, idx)] += ae[e]
+    return out
+
+
+@pytest.mark.parametrize("lumped", [True, False])
+def test_sparse_assembly_equals_the_dense_one(lumped):
+    frame = _two_guides(lumped)
+    for sp, ae in ((frame.stiffness, frame.ke), (frame.mass, frame.me)):
+        assert sp.format == "csr"
+        dense = _dense_assembly(frame, ae)
+        assert np.allclose(sp.toarray(), dense, rtol=0, atol=1e-14 * np.abs(dense).max())
+        assert sp.nnz <= 36 * frame.elem_nodes.shape[0]  # O(n_dof) storage
+    if lumped:  # HRZ: only the diagonal is stored
+        assert frame.mass.nnz == frame.n_dof
+        assert np.array_equal(frame.mass_diagonal(), np.diag(_dense_assembly(frame, frame.me)))
+
+
+@pytest.mark.parametrize("lumped", [True, False])
+def test_sparse_eigen_matches_dense_and_beam_theory(lumped):
+    """eigsh (shift-invert about 0) against dense eigh, and the cantilever's beta L."""
+    from granchain.core.beam import DENSE_EIGEN_MAX
+
+    length = 0.4
+    fixed = [(0, 0), (0, 1), (0, 2)]
+    # 30 elements: dense eigh is good to eps * w_max^2 / w^2 ~ 1e-9 here (it degrades with
+    # the mesh: the shift-invert modes do not), so the two must agree
+    small = build_frame([line(length, 30, 0.7)], E, AREA, INERTIA, RHO, lumped=lumped,
+                        fixed=fixed)
+    w_sparse, v_sparse = small.eigen(3, method="sparse")
+    w_dense, v_dense = small.eigen(3, method="dense")
+    assert np.allclose(w_sparse, w_dense, rtol=2e-8)
+    m = small.mass.toarray()
+    for k in range(3):  # the same modes (up to sign), M-normalised, zero on fixed DOF
+        assert abs(v_sparse[:, k] @ m @ v_dense[:, k]) == pytest.approx(1.0, rel=1e-7)
+        assert np.all(v_sparse[~small.free, k] == 0.0)
+    # 200 elements (600 DOF): auto takes the sparse path; bending modes 1 to 3
+    frame = build_frame([line(length, 200, 0.7)], E, AREA, INERTIA, RHO, lumped=lumped,
+                        fixed=fixed)
+    assert frame.free.sum() > DENSE_EIGEN_MAX
+    w = frame.eigen(3)[0]
+    assert np.array_equal(w, frame.eigen(3, method="sparse")[0])
+    c = math.sqrt(E * INERTIA / (RHO * AREA)) / length**2
+    for wk, beta_l in zip(w, (1.875104069, 4.694091133, 7.854757438), strict=True):
+        assert wk == pytest.approx(beta_l**2 * c, rel=2e-4)
+    # the highest frequency: sparse (shift just above Irons' bound) = dense <= the bound
+    top = frame.max_frequency(method="sparse")
+    assert top == pytest.approx(frame.max_frequency(method="dense"), rel=1e-9)
+    assert frame.max_frequency_bound() >= top
+
+
+def test_sparse_eigen_of_a_clamped_pinned_guide_per_guide():
+    """Two guides in one frame: each guide's lowest mode on its own DOF (beta L = 3.9266)."""
+    n = 150
+    fixed = [(0, 0), (0, 1), (0, 2), (n, 1), (n + 1, 0), (n + 1, 1), (n + 1, 2), (2 * n + 1, 1)]
+    frame = build_frame([line(0.4, n, math.pi / 2), line(0.3, n, math.pi / 2)], E, AREA,
+                        INERTIA, RHO, fixed=fixed)
+    for g, length in enumerate((0.4, 0.3)):
+        w, vec = frame.eigen(1, guide=g)
+        exact = 3.926602312**2 / length**2 * math.sqrt(E * INERTIA / (RHO * AREA))
+        assert w[0] == pytest.approx(exact, rel=2e-4)
+        other = slice(3 * (n + 1), None) if g == 0 else slice(0, 3 * (n + 1))
+        assert np.all(vec[other] == 0.0)
+
+
+def test_vectorised_irons_bound_equals_the_per_element_eigenvalues():
+    from scipy.linalg import eigh
+
+    for lumped in (True, False):
+        frame = _two_guides(lumped)
+        ref = max(eigh(k, m, eigvals_only=True)[-1] for k, m in zip(frame.ke, frame.me,
+                                                                      strict=True))
+        assert frame.max_frequency_bound() == pytest.approx(math.sqrt(ref), rel=1e-12)
+
+
+def test_banded_consistent_mass_solve_equals_the_dense_solve():
+    from granchain.core.beam import MASS_BANDWIDTH, mass_solve
+    from granchain.core.dem2d import _guide_accel
+
+    frame = _two_guides(lumped=False)
+    low = frame.mass_cholesky_banded()
+    assert low.shape == (MASS_BANDWIDTH + 1, frame.n_dof)
+    f = np.random.default_rng(3).normal(size=frame.n_dof)
+    m = frame.mass.toarray()
+    free = frame.free
+    ref = np.zeros(frame.n_dof)
+    ref[free] = np.linalg.solve(m[np.ix_(free, free)], f[free])
+    ga = np.zeros(frame.n_dof)
+    _guide_accel(f, frame.inverse_mass_diagonal(), low, False, ga)
+    assert np.allclose(ga, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    assert np.all(ga[~free] == 0.0)  # fixed DOF do not accelerate
+    x = np.where(free, f, 0.0)
+    mass_solve(low, x)
+    assert np.array_equal(x, ga)
+    # lumped: the same kernel entry point is the diagonal
+    lumped = _two_guides(lumped=True)
+    _guide_accel(f, lumped.inverse_mass_diagonal(), np.zeros((1, 1)), True, ga)
+    assert np.allclose(ga[free], f[free] / lumped.mass_diagonal()[free], rtol=1e-15)
+
+
+@pytest.mark.parametrize("lumped", [True, False])
+def test_element_mass_products_equal_the_assembled_matrix(lumped):
+    """Kinetic energy 1/2 v^T M v and the Rayleigh force alpha M v, element by element."""
+    from granchain.core.dem2d import _rayleigh
+
+    frame = _two_guides(lumped)
+    v = np.random.default_rng(4).normal(size=frame.n_dof)
+    mv = frame.mass @ v
+    assert strain_energy(v, frame.me, frame.elem_nodes) == pytest.approx(0.5 * v @ mv,
+                                                                        rel=1e-13)
+    alpha = 3.0
+    fg = np.zeros(frame.n_dof)
+    power = _rayleigh(v, np.array([alpha, 0.0, 0.0]), frame.ke, frame.elem_nodes,
+                      frame.mass_diagonal(), frame.me, lumped, fg)
+    assert np.allclose(fg, -alpha * mv, rtol=0, atol=1e-13 * np.abs(alpha * mv).max())
+    assert power == pytest.approx(alpha * v @ mv, rel=1e-13)

@@ -68,7 +68,7 @@ class Kernel:
         out_slow = np.zeros((n_steps // slow_every + 1, len(SLOW_COLUMNS)))
         a = self.args()
         status, steps, _kf, ks = integrate_dem2d(
-            *a, self.ray, self.frame.mass,
+            *a, self.ray, self.frame.mass_diagonal(), self.frame.me,
             self.frame.inverse_mass_diagonal(), np.zeros((1, 1)), np.array([-1.0, 1.0, 0.0]),
             dt, n_steps, n_steps, slow_every, 1.0, 1e300, out_fast, out_slow)
         assert status == STATUS_OK
@@ -78,13 +78,14 @@ class Kernel:
         nb = self.pos.shape[0]
         fb, tb, fg = np.zeros((nb, 2)), np.zeros(nb), np.zeros(self.frame.n_dof)
         a = self.args()
-        dem2d_forces(*a[:6], 0.0, a[6], a[7], a[9], a[10], *a[11:], self.ray, self.frame.mass,
-                     fb, tb, fg, np.zeros(nb + 1), np.zeros(6), np.zeros(6), np.zeros(5))
+        dem2d_forces(*a[:6], 0.0, a[6], a[7], a[9], a[10], *a[11:], self.ray,
+                     self.frame.mass_diagonal(), self.frame.me, fb, tb, fg, np.zeros(nb + 1),
+                     np.zeros(6), np.zeros(6), np.zeros(5))
         return fb, tb, fg
 
     def potential(self):
         out = np.zeros(4)
-        dem2d_energy(*self.args(), self.frame.mass, np.zeros(6), out)
+        dem2d_energy(*self.args(), self.frame.mass_diagonal(), self.frame.me, np.zeros(6), out)
         return out[1] + out[2] + out[3]
 
 
