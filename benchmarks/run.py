@@ -193,26 +193,18 @@ def bench_sweeps(quick: bool) -> None:
 
 
 def bench_dem_scaling() -> None:
+    from benchmarks.bench_dem_fe import scaling
+
     say("## dem-fe cost per step against bead count")
     say()
-    say("Δ = 40.5 mm, 2 guide elements per bead (40 at 21 beads), no gravity and no settle")
-    say("(the settle's dense Newton solve does not scale to thousands of beads), 0.2 ms of")
-    say("simulated time; kernel time only, best of 3. Stops at 210 beads: the FE setup")
-    say("assembles dense matrices and solves a dense eigenproblem for the first bending mode,")
-    say("which is out of reach at 2,100 beads (12,600 DOF per guide).")
+    say("Δ = 40.5 mm, guides.elements auto (2 (N - 1) per guide, 40 at 21 beads), no gravity")
+    say("and no settle (the settle's dense Newton solve does not scale to thousands of beads),")
+    say("0.2 ms of simulated time; kernel time per step, best of 3 (lumped, and consistent")
+    say("mass). Setup, best of 3: the geometry, then frame + eigen (sparse K and M, the first")
+    say("bending mode of each guide by eigsh, Irons' bound, the mass factor).")
     say()
-    say("| beads | elements per guide | steps | µs/step | ns/step/bead |")
-    say("|---|---|---|---|---|")
-    from granchain.models import dem
-
-    for n in (21, 70, 210):
-        sc = scene(beads__count=n, guides__elements=2 * n - 2, offsets=[40.5e-3], gravity=0.0,
-                   striker__impact_velocity=0.443, solver__settle=False, solver__t_end=2e-4)
-        dem.simulate(sc, "dem-fe")  # compile / load cache
-        best = min((dem.simulate(sc, "dem-fe") for _ in range(3)),
-                   key=lambda r: r.wall_time / r.n_steps)
-        say(f"| {n} | {2 * n - 2} | {best.n_steps} | {best.wall_time / best.n_steps * 1e6:.2f} | "
-            f"{best.wall_time / best.n_steps / n * 1e9:.0f} |")
+    for line in scaling((21, 210, 2100), repeat=3):
+        say(line)
     say()
 
 

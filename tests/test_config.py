@@ -46,6 +46,23 @@ def test_set_overrides_parse_yaml_values_and_dotted_keys():
     assert cfg.scenes[0].beads.count == 5
 
 
+def test_guide_elements_auto_follows_the_bead_count():
+    """auto = 2 (N - 1), at least 4: one element per bead radius of chain height."""
+    def elements(**guides_and_beads):
+        raw = {"beads": {"count": guides_and_beads.pop("count", 21)}, "guides": guides_and_beads}
+        return build_config(raw).scenes[0]
+
+    paper = elements()
+    assert paper.guides.elements == 40  # the paper's mesh: paper results do not change
+    assert paper.run_id == elements(elements=40).run_id == elements(elements="auto").run_id
+    assert [elements(count=n).guides.elements for n in (1, 3, 210, 2000)] == [4, 4, 418, 3998]
+    assert elements(count=2000, elements=40).guides.elements == 40  # an integer is kept
+    cfg = build_config(apply_overrides({}, ["beads.count=210", "guides.elements=auto"]))
+    assert cfg.scenes[0].guides.elements == 418
+    with pytest.raises(ConfigError, match="guides.elements: expected an integer"):
+        build_config({"guides": {"elements": "many"}})
+
+
 def test_run_id_ignores_the_config_name_but_not_the_physics():
     a = build_config({"name": "a", "striker": {"masses": ["14.1 g"]}}).scenes[0]
     b = build_config({"name": "b", "striker": {"masses": [0.0141]}}).scenes[0]
