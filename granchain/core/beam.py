@@ -28,8 +28,10 @@ from numba import njit
 from scipy import sparse
 
 # Columns of the float element table ``elem`` used by the kernels.
-E_X1, E_Y1, E_C, E_S, E_L, E_RC1, E_RS1, E_RC2, E_RS2, E_SL1, E_SL2 = range(11)
-N_ELEM_COLS = 11
+# E_EA, E_EI: the section's axial and bending stiffness (internal_force works in element
+# axes with them, half the arithmetic of the assembled 6x6 ke).
+E_X1, E_Y1, E_C, E_S, E_L, E_RC1, E_RS1, E_RC2, E_RS2, E_SL1, E_SL2, E_EA, E_EI = range(13)
+N_ELEM_COLS = 13
 
 
 def stiffness_local(ea: float, ei: float, length: float) -> np.ndarray:
@@ -280,7 +282,8 @@ def build_frame(
             kes.append(t.T @ kl @ t)
             mes.append(ml if lumped else t.T @ ml @ t)
             rows.append([x1[0], x1[1], math.cos(beta), math.sin(beta), L, math.cos(d1),
-                         math.sin(d1), math.cos(d2), math.sin(d2), math.tan(d1), math.tan(d2)])
+                         math.sin(d1), math.cos(d2), math.sin(d2), math.tan(d1), math.tan(d2),
+                         youngs_modulus * area, youngs_modulus * second_moment])
             en.append([base + e, base + e + 1])
         ranges.append([first, len(en)])
         all_nodes.append(pts)
@@ -374,9 +377,43 @@ def subtract_stiffness_product(x, ke, elem_nodes, scale, f):
 
 
 @njit(cache=True)
-def internal_force(u, ke, elem_nodes, f):
-    """f -= K u, element by element (f holds the external loads on entry)."""
-    subtract_stiffness_product(u, ke, elem_nodes, 1.0, f)
+def internal_force(u, elem_nodes, elem, f):
+    """f -= K u, element by element (f holds the external loads on entry).
+
+    The same K as the assembled ``ke = T^T k_local T``, applied as T^T (k_local (T u)): the
+    local stiffness is sparse (axial pair, 4x4 bending block), so this costs about half
+    the multiply-adds of the dense 6x6 product (and is the hot path of dem-fe).
+    """
+    for e in range(elem_nodes.shape[0]):
+        n1 = 3 * elem_nodes[e, 0]
+        n2 = 3 * elem_nodes[e, 1]
+        c1 = elem[e, E_RC1]
+        s1 = elem[e, E_RS1]
+        c2 = elem[e, E_RC2]
+        s2 = elem[e, E_RS2]
+        length = elem[e, E_L]
+        a = u[n1]
+        b = u[n1 + 1]
+        q0 = c1 * a - s1 * b
+        q1 = s1 * a + c1 * b
+        q2 = u[n1 + 2]
+        a = u[n2]
+        b = u[n2 + 1]
+        q3 = c2 * a - s2 * b
+        q4 = s2 * a + c2 * b
+        q5 = u[n2 + 2]
+        axial = elem[e, E_EA] / length * (q0 - q3)
+        k = elem[e, E_EI] / (length * length * length)
+        w = q1 - q4
+        shear = k * (12.0 * w + 6.0 * length * (q2 + q5))  # on w1; -shear on w2
+        m1 = k * length * (6.0 * w + length * (4.0 * q2 + 2.0 * q5))
+        m2 = k * length * (6.0 * w + length * (2.0 * q2 + 4.0 * q5))
+        f[n1] -= c1 * axial + s1 * shear
+        f[n1 + 1] -= c1 * shear - s1 * axial
+        f[n1 + 2] -= m1
+        f[n2] -= -c2 * axial - s2 * shear
+        f[n2 + 1] -= s2 * axial - c2 * shear
+        f[n2 + 2] -= m2
 
 
 @njit(cache=True)

@@ -427,7 +427,7 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
             if beam:
                 _spread(e, xi, -fx, -fy, m, elem_nodes, elem, fg)
     if beam:
-        internal_force(u, ke, elem_nodes, fg)
+        internal_force(u, elem_nodes, elem, fg)
         if flags[FLAG_RAYLEIGH] != 0:
             pw[P_STRUCT] += _rayleigh(gv, ray, ke, elem_nodes, mdiag, me,
                                       flags[FLAG_LUMPED] != 0, fg)

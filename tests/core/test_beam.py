@@ -44,7 +44,7 @@ def test_cantilever_tip_load_matches_beam_theory(angle, lumped):
     assert u[3 * n + 2] == pytest.approx(p * length**2 / (2 * E * INERTIA), rel=1e-9)
     # the element-by-element kernels agree with the assembled matrix
     f = np.zeros(frame.n_dof)
-    internal_force(u, frame.ke, frame.elem_nodes, f)
+    internal_force(u, frame.elem_nodes, frame.elem, f)
     assert np.allclose(-f, frame.stiffness @ u, atol=1e-12)
     assert strain_energy(u, frame.ke, frame.elem_nodes) == pytest.approx(0.5 * u @ load)
 
@@ -250,3 +250,17 @@ def test_element_mass_products_equal_the_assembled_matrix(lumped):
                       frame.mass_diagonal(), frame.me, lumped, fg)
     assert np.allclose(fg, -alpha * mv, rtol=0, atol=1e-13 * np.abs(alpha * mv).max())
     assert power == pytest.approx(alpha * v @ mv, rel=1e-13)
+
+
+def test_internal_force_in_element_axes_equals_the_assembled_stiffness():
+    # a curved guide pair (nodal frames turn against each chord): the element-axes kernel
+    # applies exactly the assembled K, including the rotations of tilted guide ends
+    from granchain.models import dem
+    from tests.conftest import make_scene
+
+    s = dem.setup(make_scene({}, mass=28.2e-3, offset=40.5e-3), "dem-fe")
+    u = np.random.default_rng(3).normal(size=s.frame.n_dof) * 1e-4
+    f = np.zeros(s.frame.n_dof)
+    internal_force(u, s.frame.elem_nodes, s.frame.elem, f)
+    expected = s.frame.stiffness @ u
+    assert np.abs(-f - expected).max() < 1e-12 * np.abs(expected).max()
