@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 # Bumped whenever a default numerical choice that no config key records changes (the
 # dt: auto rule, a tolerance), so a store never mixes runs of two numerics under one id.
-NUMERICS_VERSION = 2
+NUMERICS_VERSION = 2  # 2: dem levels' dt: auto at 1/200 of the contact period (was 1/400)
 # Settings that shape a sweep but not the result of any one run.
 NOT_HASHED = (("solver", "max_steps"), ("analysis", "replicas"),
               ("analysis", "replica_perturbation"))
@@ -60,13 +60,14 @@ class Striker:
 
 
 def auto_guide_elements(bead_count: int) -> int:
-    """``guides.elements: auto``: 2 (N - 1), at least 4: about one element per bead radius of
-    chain height (H = 2 R (N - 1)), so the mesh follows the chain (40 for the paper's 21).
+    """``guides.elements: auto``: 3 (N - 1), at least 4: three elements per bead diameter of
+    chain height (H = 2 R (N - 1)), so the mesh follows the chain (60 for the paper's 21).
 
-    At 40 elements per guide the mesh is converged for the paper chain (docs/accuracy.md);
-    a fixed 40 on a 2,000-bead chain would give 1 m elements, 50 beads each.
+    At 60 elements per guide Ψ̄ and ∫F dt of the paper's heaviest striker are within 4e-4
+    of a 4x finer mesh (40 elements: 1.7e-3, over the 0.1 % target; docs/accuracy.md); a
+    fixed count on a 2,000-bead chain would give metre-long elements.
     """
-    return max(4, 2 * (bead_count - 1))
+    return max(4, 3 * (bead_count - 1))
 
 
 @dataclass(frozen=True)

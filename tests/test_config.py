@@ -47,18 +47,18 @@ def test_set_overrides_parse_yaml_values_and_dotted_keys():
 
 
 def test_guide_elements_auto_follows_the_bead_count():
-    """auto = 2 (N - 1), at least 4: one element per bead radius of chain height."""
+    """auto = 3 (N - 1), at least 4: three elements per bead diameter of chain height."""
     def elements(**guides_and_beads):
         raw = {"beads": {"count": guides_and_beads.pop("count", 21)}, "guides": guides_and_beads}
         return build_config(raw).scenes[0]
 
     paper = elements()
-    assert paper.guides.elements == 40  # the paper's mesh: paper results do not change
-    assert paper.run_id == elements(elements=40).run_id == elements(elements="auto").run_id
-    assert [elements(count=n).guides.elements for n in (1, 3, 210, 2000)] == [4, 4, 418, 3998]
+    assert paper.guides.elements == 60  # the paper's mesh, converged to 4e-4 in Ψ̄
+    assert paper.run_id == elements(elements=60).run_id == elements(elements="auto").run_id
+    assert [elements(count=n).guides.elements for n in (1, 3, 210, 2000)] == [4, 6, 627, 5997]
     assert elements(count=2000, elements=40).guides.elements == 40  # an integer is kept
     cfg = build_config(apply_overrides({}, ["beads.count=210", "guides.elements=auto"]))
-    assert cfg.scenes[0].guides.elements == 418
+    assert cfg.scenes[0].guides.elements == 627
     with pytest.raises(ConfigError, match="guides.elements: expected an integer"):
         build_config({"guides": {"elements": "many"}})
 

@@ -7,9 +7,9 @@ run (core.dem2d) -> RunResult. Choices (see docs/model.md, which is the full acc
   dynamic relaxation (FE guides), then Newton on the potential energy (finite-difference
   Hessian); the run starts from it with zero velocities and zero tangential histories,
   and the guide deflection is measured from it;
-* dt = min(models.base.auto_dt, half the beam's explicit limit 2 / omega_max, with
-  omega_max bounded above by the largest element eigenvalue); guides are soft, so the
-  contact limit usually rules;
+* dt = min(models.base.auto_dt at PERIOD_FRACTION, half the beam's explicit limit
+  2 / omega_max, with omega_max bounded above by the largest element eigenvalue); guides
+  are soft, so the contact limit usually rules;
 * t_end (auto) = max(force_window_end, solver.guide_periods (default 1) periods of the
   guides' first bending mode) for dem-fe, force_window_end for dem2d (rigid guides have no
   slow response); a run needing more than solver.max_steps steps fails before it starts;
@@ -68,6 +68,10 @@ from granchain.scene import (
 
 DOF_INDEX = {"axial": 0, "lateral": 1, "rotation": 2}
 BEAM_DT_FRACTION = 0.5  # of the FE model's explicit stability limit 2 / omega_max
+# dt: auto = this fraction of the stiffest contact's period (x solver.dt_safety): peak force,
+# Psi and momentum within 1e-4 of the DOPRI5 reference on the paper scenes, ten times
+# inside the 0.1 % target (docs/accuracy.md); half the cost of 1/400.
+PERIOD_FRACTION = 1.0 / 200.0
 STATIC_TOLERANCE = 1e-6  # settle: target max residual force, in units of one bead's weight
 # A residual force below this is accepted when Newton stalls: finite differences cannot
 # resolve contacts that sit exactly at zero overlap (B h^1.5 ~ 1e-8 N for h = 1e-10 m).
@@ -213,7 +217,7 @@ def _budget_hint(scene: Scene, s: DemSetup) -> str:
 
 
 def stable_dt(scene: Scene, s: DemSetup) -> float:
-    dt = auto_dt(scene)
+    dt = auto_dt(scene, PERIOD_FRACTION)
     if s.flags[FLAG_BEAM] and s.max_frequency > 0:
         dt = min(dt, BEAM_DT_FRACTION * 2.0 / s.max_frequency)
     return dt
