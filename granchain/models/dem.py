@@ -501,8 +501,8 @@ def _newton(p: _Static, z: np.ndarray, tol: float, accept: float, max_iter: int,
         d = sp.diags(p.levenberg_scale(hess))
         near = r_max < NEWTON_ROUNDING * p.weight
         while True:
-            lu, negative = _ldl(hess + lam * d)
-            if lu is not None and negative == 0:
+            lu, _negative = _ldl(hess + lam * d)
+            if lu is not None:
                 dz = lu.solve(r)
                 big = np.abs(dz * p.scale).max() / reach
                 if big > 1.0:
@@ -672,16 +672,15 @@ def _settle(scene: Scene, s: DemSetup, x: _State, max_iter: int) -> dict:
                                                         scene.beads.radius)
     if collapse is not None and beam:  # no equilibrium continues the load path: the fold
         raise SimulationError(_buckling_message(scene, collapse[0]))
-    p.put(z)
-    p.force(z)  # leaves the contact search state at the final positions
     res = float(res / weight)
     if collapse is not None or not np.isfinite(res) or res > STATIC_ACCEPT:
         raise SimulationError(f"settle: no static equilibrium found (residual {res:.3g} bead "
                               f"weights after {iterations} Newton iterations)")
     hess, _colours = p.hessian(z, p.force(z))
+    negative = _ldl(hess)[1]  # 0: a minimum of the energy (stable); > 0: a saddle
+    p.force(z)  # the state (and the contact search state) at the solution, not perturbed
     return {"settle_residual": res, "settle_iterations": iterations, "settle_load_steps": steps,
-            "settle_evaluations": p.evaluations,
-            "settle_negative_modes": _ldl(hess)[1]}
+            "settle_evaluations": p.evaluations, "settle_negative_modes": negative}
 
 
 def _buckling_message(scene: Scene, fraction: float) -> str:
