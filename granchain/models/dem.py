@@ -3,10 +3,11 @@
 scene -> geometry (granchain.geometry) -> FE frame (core.beam) -> kernel arrays -> settle ->
 run (core.dem2d) -> RunResult. Choices (see docs/model.md, which is the full account):
 
-* settle: the frictionless static state under gravity with the striker away: damped
-  dynamic relaxation (FE guides), then Newton on the potential energy (finite-difference
-  Hessian); the run starts from it with zero velocities and zero tangential histories,
-  and the guide deflection is measured from it;
+* settle: the frictionless static state under gravity with the striker away: Newton on
+  the potential energy (sparse Hessian by coloured finite differences), gravity ramped in
+  load steps on FE guides; cached per process (not striker-dependent); the run starts from
+  it with zero velocities and zero tangential histories, and the guide deflection is
+  measured from it;
 * dt = min(models.base.auto_dt, half the beam's explicit limit 2 / omega_max, with
   omega_max bounded above by the largest element eigenvalue); guides are soft, so the
   contact limit usually rules;
