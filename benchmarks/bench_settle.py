@@ -40,10 +40,10 @@ def _baseline(rev: str):
     return module
 
 
-def _scene(beads: int, elements: int, offset: float, modulus: str):
+def _scene(beads: int, elements: int, offset: float, modulus: str, rigid: bool = False):
     return make_scene({"beads.count": beads, "guides.elements": elements,
-                       "materials.ptfe.youngs_modulus": modulus, "solver.t_end": "3 ms"},
-                      mass=0.0282, offset=offset)
+                       "materials.ptfe.youngs_modulus": modulus, "solver.t_end": "3 ms",
+                       "guides.rigid": rigid}, mass=0.0282, offset=offset)
 
 
 def _time(module, scene, repeat: int) -> tuple[float, dict, str]:
@@ -78,19 +78,22 @@ def main(argv: list[str] | None = None) -> None:
     modules = [("new", dem)] + ([("old", _baseline(args.baseline))] if args.baseline else [])
     # longer chains: guide elements 2 per bead; offset and guide modulus scaled with the
     # chain length L (offset ~ L keeps the shape, E ~ L^3 the guides' deflection angles)
-    cases = [("paper, 40 elements", 21, 40, 0.0405, "460 MPa"),
-             ("paper, 80 elements", 21, 80, 0.0405, "460 MPa")]
+    cases = [("paper, 40 elements", 21, 40, 0.0405, "460 MPa", False),
+             ("paper, 80 elements", 21, 80, 0.0405, "460 MPa", False)]
     if args.long:
         for n in (42, 105, 210):
             k = (n - 1) / 20
             cases.append((f"{n} beads, scaled", n, 2 * n - 2, 0.0405 * k,
-                          f"{0.46 * k ** 3:.4g} GPa"))
+                          f"{0.46 * k ** 3:.4g} GPa", False))
+        # the cost of the machinery at 210 beads where the load path is easy
+        cases += [("210 beads, straight", 210, 418, 0.0, "460 GPa", False),
+                  ("210 beads, rigid guides", 210, 418, 0.405, "460 MPa", True)]
     for _name, module in modules:  # compile / load every kernel first
         _time(module, _scene(21, 40, 0.0405, "460 MPa"), 1)
     print(f"{'case':24s} {'code':4s} {'settle s':>9s} {'evaluations':>12s} {'Newton it':>9s}"
           "  note")
-    for case, n, elements, offset, modulus in cases:
-        scene = _scene(n, elements, offset, modulus)
+    for case, n, elements, offset, modulus, rigid in cases:
+        scene = _scene(n, elements, offset, modulus, rigid)
         for name, module in modules:
             if name == "old" and n > 21:
                 continue  # the dense Newton and relaxation: minutes at 105 beads
