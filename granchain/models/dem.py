@@ -260,8 +260,9 @@ RAMP_ITERATIONS = 20  # Newton iterations at one load step before it counts as n
 RAMP_FIRST = 4  # ... (this many times more for the first, from the placed chain)
 RAMP_EASY = 8  # ... and a step solved within this many is doubled again (up to the first)
 COLLAPSE_GAP = 0.02  # settle: a gap of this many radii between beads = the chain collapsed
-# A bead's contact force on a guide depends on the DOF of its contact element and of this
-# many elements either side (a perturbation may move the contact point across a node).
+# The Hessian pattern couples a bead to the DOF of its contact element on each guide and of
+# this many elements either side (0 suffices: a 1e-10 m perturbation moves a contact point
+# across a node only when it sits on one; tests/test_settle.py checks the dense Hessian).
 HESSIAN_WINDOW = 0
 SETTLE_CACHE_SIZE = 16  # settled states kept per process: a sweep settles each offset once
 
@@ -481,10 +482,11 @@ def _keep_contacts(p: _Static, z: np.ndarray, dz: np.ndarray) -> np.ndarray:
 def _newton(p: _Static, z: np.ndarray, tol: float, accept: float, max_iter: int,
             max_step: float, gap_max: float) -> tuple:
     """Minimise Pi at p.frac from z: Levenberg-Marquardt on the coloured-FD Hessian
-    (H + lambda diag|H|, lambda raised until positive definite) with lambda steered by how
-    well the quadratic model predicted the energy drop, each step also capped to a trust
-    region; near convergence (the energy change lost in rounding) a step is accepted when
-    it lowers the residual.
+    (H + lambda diag|H|, sparse LDL^T) with lambda steered by how well the quadratic model
+    predicted the energy drop (a step is accepted when the energy falls by more than a
+    tenth of the prediction; near convergence, where the energy change is lost in
+    rounding, when the residual falls), each step also capped to a trust region that grows
+    while the model is good and kept from opening bead-bead contacts (``_keep_contacts``).
 
     Returns (z, |r|_max, status, iterations); status "converged" (|r| < tol), "stalled"
     (lambda gave up below ``accept``), "collapsed" (beads far apart) or "failed".
@@ -543,7 +545,8 @@ def _newton(p: _Static, z: np.ndarray, tol: float, accept: float, max_iter: int,
 def _continuation(p: _Static, guess, first: float, max_iter: int, radius: float) -> tuple:
     """Follow the static state as gravity is raised in steps of ``first`` to 1, Newton at
     each load step from the previous solution (the first from ``guess(fraction)``); a step
-    Newton cannot follow is halved (``RAMP_HALVINGS`` times at most).
+    Newton cannot follow is halved (down to 2^-RAMP_HALVINGS of ``first``), a step it
+    solves within ``RAMP_EASY`` iterations doubled (up to ``first``).
 
     Returns (z, |r|_max, iterations, load steps, collapse): collapse is None or (fraction
     at which no equilibrium continued the load path, how it failed).
