@@ -32,7 +32,7 @@ def test_a_run_over_the_step_budget_fails_before_it_starts():
     scene = make_scene({"solver.max_steps": 1000}, mass=28.2e-3, offset=40.5e-3)
     start = time.perf_counter()
     result = execute(scene)
-    assert time.perf_counter() - start < 30  # refused, not run (the settle still runs)
+    assert time.perf_counter() - start < 30  # refused before the settle, not run
     assert result.status == "failed" and result.n_steps == 0
     assert "solver.max_steps" in result.error and "solver.guide_periods" in result.error
     assert "\n" not in result.error

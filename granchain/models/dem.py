@@ -724,6 +724,13 @@ def simulate(scene: Scene, level: str) -> RunResult:
     if scene.solver.integrator not in ("verlet", "dopri5"):
         raise SimulationError(f"{level}: solver.integrator must be verlet or dopri5")
     s = setup(scene, level)
+    t_end = run_end(scene, s)
+    t_force = min(t_end, force_window_end(scene))
+    dt_max = stable_dt(scene, s)
+    dt, every = step_and_stride(scene, dt_max)
+    slow_every = every * max(1, round(scene.solver.sample_rate / scene.solver.slow_sample_rate))
+    n_steps = int(math.ceil(t_end / dt - 1e-9))
+    check_step_budget(scene, n_steps, dt, t_end, _budget_hint(scene, s))  # before the settle
     n = scene.beads.count
     x = _State(s, n)
     diag = {}
@@ -732,13 +739,6 @@ def simulate(scene: Scene, level: str) -> RunResult:
     x.st[:] = (x.pos[0, 1] + scene.beads.radius, -scene.striker.impact_velocity)
     x.tan_bb[:] = 0.0
     x.tan_bg[:] = 0.0
-    t_end = run_end(scene, s)
-    t_force = min(t_end, force_window_end(scene))
-    dt_max = stable_dt(scene, s)
-    dt, every = step_and_stride(scene, dt_max)
-    slow_every = every * max(1, round(scene.solver.sample_rate / scene.solver.slow_sample_rate))
-    n_steps = int(math.ceil(t_end / dt - 1e-9))
-    check_step_budget(scene, n_steps, dt, t_end, _budget_hint(scene, s))
     n_fast = int(math.floor(t_force / (dt * every) + 1e-9)) + 1
     n_slow = n_steps // slow_every + 1
     out_fast = np.zeros((n_fast, 2))
