@@ -39,12 +39,13 @@ CASES = {
 
 def test_guides_too_soft_to_hold_the_chain_fail_cleanly_at_settle():
     # 100x softer than PTFE, the guides cannot hold the curved chain's weight: it buckles
-    # sideways (below about 177 MPa at 40.5 mm, docs/model.md), and the settle says so.
+    # sideways (below about 148 MPa at 40.5 mm, docs/model.md), and the settle says so.
     scene = make_scene({**SHORT, "materials.ptfe.youngs_modulus": "4.6 MPa"}, mass=28.2e-3,
                        offset=40.5e-3)
     result = execute(scene)
     assert result.status == "failed"
-    assert result.error.startswith("settle: no static equilibrium: the chain buckles")
+    assert result.error.startswith("settle: no static equilibrium")
+    assert "buckles sideways" in result.error and "\n" not in result.error
 
 
 @pytest.mark.parametrize("name", list(CASES))

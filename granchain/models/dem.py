@@ -693,8 +693,19 @@ def _settle(scene: Scene, s: DemSetup, x: _State, max_iter: int) -> dict:
 
     z, res, iterations, steps, collapse = _continuation(p, guess, first, max_iter,
                                                         scene.beads.radius)
-    if collapse is not None and beam:  # no equilibrium continues the load path: the fold
+    if collapse is not None and beam and collapse[1] == "collapsed":  # the chain came apart
         raise SimulationError(_buckling_message(scene, collapse[0]))
+    if collapse is not None and beam:  # Newton lost the load path: most likely the fold
+        e = scene.guides.material.youngs_modulus
+        smallest = round(1.0 / (first * 0.5**RAMP_HALVINGS))
+        raise SimulationError(
+            f"settle: no static equilibrium could be followed past {100 * collapse[0]:.2g}% of "
+            f"gravity (Newton {collapse[1]} at load steps of 1/{smallest}): the chain probably "
+            f"buckles sideways in its guides under its own weight (a fold: guide E = "
+            f"{e / 1e6:.3g} MPa would need to be above about {e / collapse[0] / 1e6:.3g} MPa), "
+            "unless its load path is too intricate for the settle (long soft chains, "
+            "docs/model.md); use stiffer guides, a smaller offset, guides.clearance, or "
+            "solver.settle: false")
     res = float(res / weight)
     if collapse is not None or not np.isfinite(res) or res > STATIC_ACCEPT:
         raise SimulationError(f"settle: no static equilibrium found (residual {res:.3g} bead "
