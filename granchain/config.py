@@ -20,6 +20,7 @@ from typing import Any
 
 import yaml
 
+from granchain import geometry
 from granchain.errors import GranchainError
 from granchain.scene import (
     Analysis,
@@ -383,6 +384,17 @@ def _expand(source: str, t: dict, materials: Mapping[str, Material]) -> Iterable
             raise _fail(source, f"offsets[{i}]",
                         f"an offset below {0.35 * chain_height * 1e3:.1f} mm for this chain",
                         f"{delta * 1e3:g} mm")
+        reach = beads.radius + guides.radius + guides.clearance  # centre line to guide axis
+        h = geometry.chain_height(guides.shape, delta, beads.count, beads.radius)
+        kappa = geometry.max_curvature(guides.shape, delta, h)
+        if kappa * reach >= 1.0:
+            limit = geometry.folding_offset(guides.shape, delta, beads.count, beads.radius,
+                                            reach)
+            raise _fail(source, f"offsets[{i}]",
+                        f"an offset below {limit * 1e3:.3g} mm for this chain (bent further, "
+                        f"the {guides.shape} centre line turns tighter than the "
+                        f"{reach * 1e3:.3g} mm from it to the guides' axes, and the inner "
+                        "guide would fold over itself)", f"{delta * 1e3:g} mm")
     base = []
     for delta, mass in itertools.product(t["offsets"], s["masses"]):
         striker = Striker(mass=mass, diameter=s["diameter"], drop_height=s["drop_height"],

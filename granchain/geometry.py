@@ -54,6 +54,31 @@ def centre_line(shape: str, offset: float, height: float) -> Curve:
     raise ValueError(f"unknown chain shape {shape!r} (sine | arc | clamped)")
 
 
+def max_curvature(shape: str, offset: float, height: float) -> float:
+    """The centre line's largest curvature (1/m): where its offset curves (the guides, at
+    R + R_G) would fold over themselves once it exceeds 1 / (R + R_G)."""
+    d, h = offset, height
+    if d == 0.0:
+        return 0.0
+    if shape == "sine":  # at mid-height, where the slope is 0
+        return d * math.pi**2 / h**2
+    if shape == "clamped":  # at the ends and at mid-height
+        return 2 * d * math.pi**2 / h**2
+    if shape == "arc":
+        return 2 * d / (0.25 * h * h + d * d)
+    raise ValueError(f"unknown chain shape {shape!r} (sine | arc | clamped)")
+
+
+def folding_offset(shape: str, above: float, count: int, radius: float, reach: float) -> float:
+    """The offset (below ``above``, where the guides fold) at which the centre line's largest
+    curvature reaches 1 / ``reach``: the largest offset whose guides stay simple curves."""
+
+    def excess(d: float) -> float:
+        return max_curvature(shape, d, chain_height(shape, d, count, radius)) * reach - 1.0
+
+    return brentq(excess, 1e-9 * above, above, xtol=1e-12 * above)
+
+
 def _march(curve: Curve, count: int, spacing: float) -> np.ndarray:
     """Parameters s_k of ``count`` points on the curve with chord ``spacing``, from s = 0."""
     if float(np.max(np.abs(curve(np.linspace(0.0, spacing * count, 7))[1]))) == 0.0:

@@ -101,3 +101,24 @@ def test_cli_config_errors_are_one_line_exit_2_without_traceback(tmp_path, yaml_
     assert len(lines) == 1 and needle in lines[0] and "bad.yaml" in lines[0]
     assert "Traceback" not in result.output
     assert not (tmp_path / "s.h5").exists()
+
+
+@pytest.mark.parametrize("shape, count, too_far", [("sine", 3, 0.012), ("clamped", 3, 0.012),
+                                                   ("arc", 2, 0.006)])
+def test_offset_limit_is_where_the_inner_guide_would_fold(shape, count, too_far):
+    """The guides are offset curves at R + R_G from the centre line: a centre line bent
+    tighter than that folds the inner guide. The limit quoted by the error is that offset."""
+    from granchain import geometry
+
+    def scene(offset):
+        return build_config({"beads": {"count": count}, "guides": {"shape": shape},
+                             "offsets": [offset]}).scenes[0]
+
+    reach = 9.53e-3 + 6.35e-3
+    with pytest.raises(ConfigError, match="fold over itself") as err:
+        scene(too_far)
+    limit = float(str(err.value).split("below ")[1].split(" mm")[0]) * 1e-3
+    for ok in (0.98 * limit, 0.9 * limit):
+        s = scene(ok)
+        h = geometry.chain_height(shape, ok, count, s.beads.radius)
+        assert geometry.max_curvature(shape, ok, h) * reach < 1.0

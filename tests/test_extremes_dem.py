@@ -34,6 +34,14 @@ CASES = {
     "alpha_n 0": ({**SHORT, "contact.alpha_n": 0.0}, 40.5e-3, 113e-3),
     "alpha_n 0.5": ({**SHORT, "contact.alpha_n": 0.5}, 40.5e-3, 113e-3),
     "rigid guides, 80 mm": ({**SHORT, "guides.rigid": True}, 80e-3, 678e-3),
+    "2 beads, straight FE guides": ({**SHORT, "beads.count": 2, "solver.model": "dem-fe"},
+                                    0.0, 28.2e-3),
+    # both beads wedged between a flat face and the tilted guides: the energy balance at the
+    # default dt is 1.3e-3 of the impact energy, 7.6e-4 at half of it (first order), which
+    # this case uses
+    "2 beads, rigid curved guides": ({**SHORT, "beads.count": 2, "guides.rigid": True,
+                                      "solver.dt_safety": 0.5}, 2e-3, 28.2e-3),
+    "3 beads, curved FE guides": ({**SHORT, "beads.count": 3}, 5e-3, 678e-3),
 }
 
 
