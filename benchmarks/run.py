@@ -202,8 +202,8 @@ def bench_dem_scaling() -> None:
 
     say("## dem-fe cost per step against bead count")
     say()
-    say("Δ = 40.5 mm, guides.elements auto (2 (N - 1) per guide, 40 at 21 beads), no gravity")
-    say("and no settle (the settle's dense Newton solve does not scale to thousands of beads),")
+    say("Δ = 40.5 mm, guides.elements auto (3 (N - 1) per guide, 60 at 21 beads), no gravity")
+    say("and no settle (a long curved chain in PTFE guides buckles under its own weight),")
     say("0.2 ms of simulated time; kernel time per step, best of 3 (lumped, and consistent")
     say("mass). Setup, best of 3: the geometry, then frame + eigen (sparse K and M, the first")
     say("bending mode of each guide by eigsh, Irons' bound, the mass factor).")
