@@ -1,17 +1,17 @@
 """Cost per time step of the dem-fe and dem2d levels on the paper scene.
 
-Paper scene: Delta = 40.5 mm, 21 beads, PTFE guides with 40 elements each, default
+Paper scene: Delta = 40.5 mm, 21 beads, PTFE guides with 60 elements each (auto), default
 friction and damping, striker 28.2 g. Runs a fixed simulated time (settle excluded from the
 timing: it is reported separately) after a warm-up run that compiles the kernels.
 
-    .venv/bin/python benchmarks/bench_dem_fe.py [--t-end 0.005] [--elements 40] [--repeat 3]
+    .venv/bin/python benchmarks/bench_dem_fe.py [--t-end 0.005] [--elements 60] [--repeat 3]
                                                 [--integrator verlet|dopri5] [--rtol 1e-8]
     .venv/bin/python benchmarks/bench_dem_fe.py --scaling [--counts 21 210 2100]
 
 DOPRI5: cost per accepted step (six force evaluations, rejected steps included).
 
 ``--scaling``: dem-fe against bead count (``scaling``; benchmarks/run.py prints the same
-table): guides.elements auto (2 (N - 1), 40 at 21 beads), no gravity and no settle, 0.2 ms
+table): guides.elements auto (3 (N - 1), 60 at 21 beads), no gravity and no settle, 0.2 ms
 after the impact; kernel ns per bead per step (lumped and consistent mass) and the setup
 time: geometry, then frame + eigen (sparse assembly, the first bending mode of each guide
 by eigsh, Irons' bound, the consistent-mass banded factor).
@@ -28,10 +28,10 @@ from granchain.geometry import scene_geometry
 from granchain.models import dem
 
 
-def scene(t_end: float, elements: int, offset: float, mass: float, integrator: str = "verlet",
-          rtol: float = 1e-8):
+def scene(t_end: float, elements: int | None, offset: float, mass: float,
+          integrator: str = "verlet", rtol: float = 1e-8):
     raw = {"offsets": [offset], "striker": {"masses": [mass]},
-           "guides": {"elements": elements},
+           "guides": {"elements": "auto" if elements is None else elements},
            "solver": {"t_end": t_end, "integrator": integrator, "rtol": rtol}}
     return build_config(raw).scenes[0]
 
@@ -98,7 +98,7 @@ def scaling(counts=(21, 210, 2100), repeat: int = 3, t_end: float = 2e-4) -> lis
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--t-end", type=float, default=5e-3, help="simulated time per run [s]")
-    p.add_argument("--elements", type=int, default=40)
+    p.add_argument("--elements", type=int, default=None, help="default: auto")
     p.add_argument("--offset", type=float, default=40.5e-3)
     p.add_argument("--mass", type=float, default=28.2e-3)
     p.add_argument("--repeat", type=int, default=3)
@@ -123,7 +123,7 @@ def main() -> None:
             best = min(best, r.wall_time / r.n_steps)
         print(f"{level:7s} {args.integrator}"
               + (f" rtol={args.rtol:g}" if args.integrator == "dopri5" else "")
-              + f" Delta={args.offset * 1e3:.1f} mm elements={args.elements} "
+              + f" Delta={args.offset * 1e3:.1f} mm elements={r.meta['guide_elements']} "
               f"dt={r.dt:.3g} s steps={r.n_steps}: {best * 1e6:.2f} us/step "
               f"(best of {args.repeat})")
 
