@@ -59,8 +59,21 @@ def test_guides_too_soft_to_hold_the_chain_fail_cleanly_at_settle():
 @pytest.mark.parametrize("name", list(CASES))
 def test_dem_extremes_are_sane(name):
     overrides, offset, mass = CASES[name]
-    scene = make_scene(overrides, mass=mass, offset=offset)
+    _assert_sane(execute(make_scene(overrides, mass=mass, offset=offset)))
+
+
+def test_2000_beads_in_rigid_curved_guides_settle_and_run():
+    # 38 m of chain: the settle's Newton continuation at 2,000 beads, then 3 ms of the run
+    scene = make_scene({**SHORT, "beads.count": 2000, "guides.rigid": True}, mass=28.2e-3,
+                       offset=40.5e-3)
     result = execute(scene)
+    _assert_sane(result)
+    # frictionless settle, near-vertical guides: the sensor carries the chain's weight
+    weight = scene.beads.count * scene.beads.mass * scene.gravity
+    assert result.histories["sensor_force"][0] == pytest.approx(weight, rel=1e-4)
+
+
+def _assert_sane(result) -> None:
     assert result.status == "ok", result.error
     h = result.histories
     assert all(np.all(np.isfinite(v)) for v in h.values())

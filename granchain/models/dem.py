@@ -81,6 +81,14 @@ STATIC_TOLERANCE = 1e-6  # settle: target max residual force, in units of one be
 # A residual force below this is accepted when Newton stalls: finite differences cannot
 # resolve contacts that sit exactly at zero overlap (B h^1.5 ~ 1e-8 N for h = 1e-10 m).
 STATIC_ACCEPT = 1e-4
+# ... or this fraction of the chain's weight (the largest static contact force), if more: on
+# a long chain the finite-difference Hessian cannot resolve one bead weight in a thousand
+STATIC_ACCEPT_CHAIN = 1e-6
+
+
+def static_accept(bead_count: int) -> float:
+    """The residual (bead weights) a settle may end at."""
+    return max(STATIC_ACCEPT, STATIC_ACCEPT_CHAIN * bead_count)
 
 
 @dataclass
@@ -582,8 +590,9 @@ def _continuation(p: _Static, guess, first: float, max_iter: int, radius: float)
             frac = 1.0
         last = frac == 1.0
         p.frac = frac
-        tol = (STATIC_TOLERANCE if last else RAMP_TOLERANCE) * weight
-        accept = (STATIC_ACCEPT if last else RAMP_TOLERANCE) * weight
+        ramp = max(RAMP_TOLERANCE, 10 * STATIC_ACCEPT_CHAIN * p.n)  # a long chain: looser
+        tol = (STATIC_TOLERANCE if last else ramp) * weight
+        accept = (static_accept(p.n) if last else ramp) * weight
         # the first step starts from the placed chain, every bead just touching both
         # guides (no lateral stiffness yet): it may take longer
         z_new, res_new, status, it = _newton(
@@ -707,7 +716,7 @@ def _settle(scene: Scene, s: DemSetup, x: _State, max_iter: int) -> dict:
             "docs/model.md); use stiffer guides, a smaller offset, guides.clearance, or "
             "solver.settle: false")
     res = float(res / weight)
-    if collapse is not None or not np.isfinite(res) or res > STATIC_ACCEPT:
+    if collapse is not None or not np.isfinite(res) or res > static_accept(n):
         raise SimulationError(f"settle: no static equilibrium found (residual {res:.3g} bead "
                               f"weights after {iterations} Newton iterations)")
     hess, _colours = p.hessian(z, p.force(z))
