@@ -2,12 +2,9 @@
 
     .venv/bin/granchain converge configs/paper.yaml --only 0 --only 12 --only 39 --only 51 \
         -o reports/paper/converge
-    .venv/bin/granchain converge configs/paper.yaml --only 39 --only 51 --axes dt,rtol \
-        -o reports/paper/converge-time
-    .venv/bin/python benchmarks/accuracy_tables.py reports/paper/converge/converge.csv \
-        reports/paper/converge-time/converge.csv
+    .venv/bin/python benchmarks/accuracy_tables.py reports/paper/converge/converge.csv
 
-A later CSV replaces the (scene, axis) rows of an earlier one.
+Several CSVs may be given: a later one replaces the (scene, axis) rows of an earlier one.
 """
 
 from __future__ import annotations

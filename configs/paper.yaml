@@ -21,7 +21,7 @@ guides:
   material: ptfe
   radius: 6.35 mm
   shape: sine                # x(y) = Delta sin(pi y / H)
-  elements: 40               # per guide
+  elements: auto             # per guide: 3 (N - 1) = 60 (docs/accuracy.md)
   rigid: false
   mass_matrix: lumped
   rayleigh_alpha: 0          # the paper used no structural damping
