@@ -17,13 +17,16 @@ from granchain_cli.options import set_option
               help="Only this scene (run id, or its index in the run matrix). Repeatable.")
 @click.option("--axes", default="dt,rtol,mesh,model,perturb", show_default=True,
               help="Comma-separated ladder axes (perturb: the sensitivity floor).")
+@click.option("--rtols", default=None, metavar="R1,R2,...",
+              help="DOPRI5 tolerances of the rtol axis (default 1e-5 ... 1e-11); the "
+                   "tightest is the reference of the time axes.")
 @set_option
-def command(config, out_dir, only, axes, overrides) -> None:
+def command(config, out_dir, only, axes, rtols, overrides) -> None:
     """Run a ladder of settings per scene and measure cost against error."""
     import pandas as pd
 
     from granchain.config import ConfigError, load_config
-    from granchain.converge import AXES, plot_ladder, run_ladder
+    from granchain.converge import AXES, RTOLS, plot_ladder, run_ladder
 
     cfg = load_config(config, overrides)
     scenes = list(cfg.scenes)
@@ -42,6 +45,15 @@ def command(config, out_dir, only, axes, overrides) -> None:
     bad = [a for a in wanted if a not in AXES]
     if bad:
         raise ConfigError(f"--axes: expected names from {', '.join(AXES)}, got {bad[0]!r}")
+    tolerances = RTOLS
+    if rtols:
+        try:
+            tolerances = tuple(float(r) for r in rtols.split(",") if r.strip())
+        except ValueError:
+            tolerances = ()
+        if not tolerances or min(tolerances) <= 0:
+            raise ConfigError(f"--rtols: expected positive numbers separated by commas, got "
+                              f"{rtols!r}")
     out = Path(out_dir or Path("reports") / cfg.name / "converge")
     out.mkdir(parents=True, exist_ok=True)
     tables = []
@@ -52,7 +64,7 @@ def command(config, out_dir, only, axes, overrides) -> None:
             click.echo(f"[{tag}] {i}/{n} {rung.label}: {res.status} {res.wall_time:.3f} s",
                        err=True)
 
-        table = run_ladder(scene, wanted, progress)
+        table = run_ladder(scene, wanted, progress, tolerances)
         table.insert(0, "run_id", scene.run_id)
         table.insert(1, "offset_mm", scene.offset * 1e3)
         table.insert(2, "striker_mass_g", scene.striker.mass * 1e3)

@@ -3,7 +3,10 @@
 For a scene, ``ladder`` builds rungs along each axis the scene has:
 
 * ``dt``:    velocity Verlet at dt_safety 4, 2, 1 (the default), 1/2, 1/4, 1/8;
-* ``rtol``:  DOPRI5 at rtol 1e-5 ... 1e-11;
+* ``rtol``:  DOPRI5 at rtol 1e-5 ... 1e-11 (or the tolerances given: on curved chains with
+  friction the Coulomb cap's stick-slip switches at the guides' highest frequencies, and
+  DOPRI5's steps shrink with the mesh, so a very tight rtol over a guide period can cost
+  hours there; docs/accuracy.md);
 * ``mesh``:  guide elements x 1/2, 1 (the default), 2, 4 (dem-fe only);
 * ``model``: every model level that can represent the scene (a straight chain: all three);
 * ``perturb``: the default setting with the impact speed perturbed by 1e-9 and 1e-6
@@ -56,7 +59,8 @@ def _solver(scene: Scene, **changes) -> Scene:
     return scene.replace(solver=dataclasses.replace(scene.solver, **changes))
 
 
-def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES) -> list[Rung]:
+def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES,
+           rtols: tuple[float, ...] = RTOLS) -> list[Rung]:
     level = select_level(scene)
     base = _solver(scene, model=level)
     rungs: list[Rung] = []
@@ -65,11 +69,11 @@ def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES) -> list[Rung]:
             s = _solver(base, integrator="verlet", dt=None, dt_safety=f * scene.solver.dt_safety)
             rungs.append(Rung("dt", f"verlet dt x{f:g}", s, f == 1.0, f == DT_SAFETY[-1]))
     if "rtol" in axes:
-        for r in RTOLS:
+        for r in sorted(rtols, reverse=True):
             s = _solver(base, integrator="dopri5", rtol=r)
             rungs.append(Rung("rtol", f"dopri5 rtol {r:.0e}", s,
                               scene.solver.integrator == "dopri5" and r == scene.solver.rtol,
-                              r == RTOLS[-1]))
+                              r == min(rtols)))
     if "mesh" in axes and level == "dem-fe":
         n0 = scene.guides.elements
         for f in MESH_FACTORS:
@@ -102,9 +106,10 @@ def _rel(value: float, ref: float, floor: float = 0.0) -> float:
     return abs(value / ref - 1.0)
 
 
-def run_ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES, progress=None) -> pd.DataFrame:
+def run_ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES, progress=None,
+               rtols: tuple[float, ...] = RTOLS) -> pd.DataFrame:
     """Run every rung (serially, for comparable wall times) and tabulate the trade."""
-    rungs = ladder(scene, axes)
+    rungs = ladder(scene, axes, rtols)
     # Load each kernel once, untimed, so no rung pays for numba's compile or cache load.
     for kind in {(r.scene.solver.model, r.scene.solver.integrator) for r in rungs}:
         execute(_solver(scene, model=kind[0], integrator=kind[1], t_end=1e-5))
