@@ -97,7 +97,7 @@ def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES,
 
 # Below this a maximum deflection is numerical noise (a straight chain does not bend its
 # guides), and a relative error against it means nothing.
-DEFLECTION_FLOOR_M = 1e-9
+DEFLECTION_FLOOR_M = 1e-8  # 10 nm: a straight dem-fe chain shows ~1e-9 m of roundoff
 
 
 def _rel(value: float, ref: float, floor: float = 0.0) -> float:
