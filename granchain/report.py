@@ -387,13 +387,16 @@ def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str,
 
 def replica_note(table: pd.DataFrame) -> list[str]:
     """What the ± in the summary means, when the store holds replicas."""
-    counts = table.loc[table["replica"] == 0, "replicas_ok"]
-    if counts.empty or counts.max() == 0:
+    base = table[table["replica"] == 0]
+    if base.empty or not np.isfinite(base["max_deflection_mm_spread"]).any():
         return []
-    return [f"± is the sample standard deviation of max |δ| over each scene and its "
-            f"{counts.min()}-{counts.max()} ok replicas (impact velocity perturbed by k times "
-            "analysis.replica_perturbation): the quantity's intrinsic spread, which no "
-            "refinement of dt or mesh removes (docs/accuracy.md)."]
+    counts = base.loc[np.isfinite(base["max_deflection_mm_spread"]), "replicas_ok"]
+    many = (f"{counts.min()}" if counts.min() == counts.max()
+            else f"{counts.min()} to {counts.max()}")
+    return [f"± is the sample standard deviation of max |δ| over each scene and its {many} ok "
+            "replicas (impact speed perturbed by k times analysis.replica_perturbation): the "
+            "quantity's intrinsic spread, which no refinement of dt or mesh removes "
+            "(docs/accuracy.md)."]
 
 
 def pivot_table(table: pd.DataFrame) -> str:

@@ -61,3 +61,23 @@ def test_spread_of_the_momentum_follows_hertz_scaling(tmp_path):
     assert np.isnan(row["max_deflection_mm_spread"])  # a straight chain has no guide
     md = report.pivot_table(table)
     assert md.count("\n") == 2  # one mass row: replicas are not listed as scenes
+
+
+def test_the_report_quotes_the_deflection_spread_of_curved_scenes():
+    import pandas as pd
+
+    rows = [("a", 40.5, 14.1, 0, "", 1.00e-4), ("b", 40.5, 14.1, 1, "a", 1.02e-4),
+            ("c", 40.5, 14.1, 2, "a", 0.98e-4), ("s", 0.0, 14.1, 0, "", 0.0)]
+    table = pd.DataFrame({
+        "run_id": [r[0] for r in rows], "offset_mm": [r[1] for r in rows],
+        "striker_mass_g": [r[2] for r in rows], "replica": [r[3] for r in rows],
+        "replica_of": [r[4] for r in rows], "status": "ok", "peak_force_N": 100.0,
+        "impulse_Ns": 0.02, "energy_J": 3e-5, "energy_ratio": 0.8,
+        "max_deflection_mm": [r[5] * 1e3 for r in rows]})
+    out = report.with_spread(table)
+    base = out[out["run_id"] == "a"].iloc[0]
+    assert base["replicas_ok"] == 2
+    assert base["max_deflection_mm_spread"] == pytest.approx(0.002, rel=1e-9)  # std of 3
+    assert base["peak_force_N_spread"] == 0.0
+    assert "its 2 ok replicas" in report.replica_note(out)[0]
+    assert "0.1 ± 0.002 mm" in report.pivot_table(out)
