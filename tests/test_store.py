@@ -147,9 +147,16 @@ def test_second_writer_is_refused_or_waits(tmp_path, smoke_store):
         waiter = subprocess.Popen([GRANCHAIN, "sweep", SMOKE, "-o", str(path), "--wait",
                                    "--set", "striker.masses=[14.1 g, 21.2 g]", "-j", "1"],
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(3)
+        # hold the lock until the waiter says it waits (however slow its start-up is)
+        seen = []
+        while not any("waiting for the sweep with pid" in line for line in seen):
+            line = waiter.stderr.readline()
+            assert line, "the waiter ended without waiting: " + "".join(seen)
+            seen.append(line)
+        time.sleep(0.5)
         assert waiter.poll() is None  # still waiting for the lock
     out, err = waiter.communicate(timeout=120)
+    err = "".join(seen) + err
     assert waiter.returncode == 0, err
     assert "waiting for the sweep with pid" in err
     assert "1 run(s) done, 1 already stored" in out
