@@ -108,6 +108,14 @@ def chain1d_energy(z, v, length, a_coef, mass, gravity, out):
 
 
 @njit(cache=True, inline="always")
+def _workspace(mass, gravity):
+    """Per-contact force, damping power and work, accelerations, and the mass factors."""
+    nb = mass.shape[0]
+    return (np.zeros(nb), np.zeros(nb), np.zeros(nb), np.zeros(nb), 1.0 / mass, 0.5 * mass,
+            mass * gravity)
+
+
+@njit(cache=True, inline="always")
 def _total(x):
     s = 0.0
     for i in range(x.shape[0]):
@@ -152,16 +160,10 @@ def integrate_chain1d(
     Returns (status, steps taken, samples written).
     """
     nb = z.shape[0]
-    force = np.zeros(nb)
-    power = np.zeros(nb)
-    work = np.zeros(nb)
-    accel = np.zeros(nb)
+    force, power, work, accel, inv_mass, half_mass, weight = _workspace(mass, gravity)
     vp = np.zeros(nb)
     # dissipated energy per contact (trapezoid rule in time), summed only at samples
     dissipated = np.zeros(nb)
-    inv_mass = 1.0 / mass
-    half_mass = 0.5 * mass
-    weight = mass * gravity
     chain1d_forces(z, v, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
                    accel)
     ke, pc, pg = _energies(z, v, half_mass, weight, work)
@@ -256,15 +258,9 @@ def integrate_chain1d_dopri5(
         y[nb + i] = v[i]
     k = np.zeros((7, n))
     y_stage = np.zeros(n)
-    force = np.zeros(nb)
-    power = np.zeros(nb)
-    work = np.zeros(nb)
-    accel = np.zeros(nb)
+    force, power, work, accel, inv_mass, half_mass, weight = _workspace(mass, gravity)
     zw = np.zeros(nb)
     vw = np.zeros(nb)
-    inv_mass = 1.0 / mass
-    half_mass = 0.5 * mass
-    weight = mass * gravity
     _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
                  accel, zw, vw, k[0])
     ke, pc, pg = _energies(zw, vw, half_mass, weight, work)

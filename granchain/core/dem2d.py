@@ -155,29 +155,33 @@ def closest_point(e0, xi0, first, last, sx, sy, u, deformed, elem_nodes, elem, q
 
 
 @njit(cache=True, inline="always")
-def _curve_position(e, xi, elem, q):
-    """Global position of the guide centre line at (e, xi), element-local DOF ``q``."""
+def _element_point(e, xi, elem, ox, oy, x0, u1, w1, t1, u2, w2, t2):
+    """(ox, oy) + R (x, y) with x = x0 + (1 - xi) u1 + xi u2 (linear axial) and
+    y = H1 w1 + H2 L t1 + H3 w2 + H4 L t2 (Hermite lateral), R the element's rotation."""
     c = elem[e, E_C]
     s = elem[e, E_S]
     L = elem[e, E_L]
     h1, h2, h3, h4, _d1, _d2, _d3, _d4 = hermite(xi)
-    x = xi * L + (1.0 - xi) * q[0] + xi * q[3]
-    y = h1 * q[1] + h2 * L * (elem[e, E_SL1] + q[2]) + h3 * q[4] \
-        + h4 * L * (elem[e, E_SL2] + q[5])
-    return elem[e, E_X1] + c * x - s * y, elem[e, E_Y1] + s * x + c * y
+    x = x0 + (1.0 - xi) * u1 + xi * u2
+    y = h1 * w1 + h2 * L * t1 + h3 * w2 + h4 * L * t2
+    return ox + c * x - s * y, oy + s * x + c * y
+
+
+@njit(cache=True, inline="always")
+def _curve_position(e, xi, elem, q):
+    """Global position of the guide centre line at (e, xi), element-local DOF ``q``."""
+    return _element_point(e, xi, elem, elem[e, E_X1], elem[e, E_Y1], xi * elem[e, E_L], q[0],
+                          q[1], elem[e, E_SL1] + q[2], q[3], q[4], elem[e, E_SL2] + q[5])
 
 
 @njit(cache=True, inline="always")
 def _curve_velocity(e, xi, elem, qv):
     """Global velocity and rotation rate of the centre line at (e, xi), local rates ``qv``."""
-    c = elem[e, E_C]
-    s = elem[e, E_S]
-    L = elem[e, E_L]
-    h1, h2, h3, h4, d1, d2, d3, d4 = hermite(xi)
-    vx = (1.0 - xi) * qv[0] + xi * qv[3]
-    vy = h1 * qv[1] + h2 * L * qv[2] + h3 * qv[4] + h4 * L * qv[5]
-    rate = (d1 * qv[1] + d3 * qv[4]) / L + d2 * qv[2] + d4 * qv[5]
-    return c * vx - s * vy, s * vx + c * vy, rate
+    vx, vy = _element_point(e, xi, elem, 0.0, 0.0, 0.0, qv[0], qv[1], qv[2], qv[3], qv[4],
+                            qv[5])
+    _h1, _h2, _h3, _h4, d1, d2, d3, d4 = hermite(xi)
+    rate = (d1 * qv[1] + d3 * qv[4]) / elem[e, E_L] + d2 * qv[2] + d4 * qv[5]
+    return vx, vy, rate
 
 
 @njit(cache=True, inline="always")
