@@ -528,6 +528,19 @@ def _guide_accel(fg, minv_diag, mchol, lumped, ga):
     mass_solve(mchol, ga)
 
 
+@njit(cache=True, inline="always")
+def _first_samples(fn_out, en, out_fast, out_slow):
+    """Row 0 of both histories, the state at t = 0 (no dissipation yet); returns its energy."""
+    nb = fn_out.shape[0] - 1
+    out_fast[0, 0] = fn_out[nb]
+    out_fast[0, 1] = fn_out[0]
+    out_slow[0, 0] = 0.0
+    for k in range(4):
+        out_slow[0, 1 + k] = en[k]
+        out_slow[0, 5 + k] = 0.0
+    return en[0] + en[1] + en[2] + en[3]
+
+
 @njit(cache=True)
 def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity,
                     cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb,
@@ -588,16 +601,10 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
     u1 = u[mon + 1] if mon >= 0 else 0.0
     n_fast = out_fast.shape[0]
     n_slow = out_slow.shape[0]
-    out_fast[0, 0] = fn_out[nb]
-    out_fast[0, 1] = fn_out[0]
     dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity, cc,
                  gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb, tan_bg,
                  flags, mdiag, me, q, en)
-    e0 = en[0] + en[1] + en[2] + en[3]
-    out_slow[0, 0] = 0.0
-    for k in range(4):
-        out_slow[0, 1 + k] = en[k]
-        out_slow[0, 5 + k] = 0.0
+    e0 = _first_samples(fn_out, en, out_fast, out_slow)
     kf = 1
     ks = 1
     half = 0.5 * dt
@@ -874,16 +881,10 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
                elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, flags, ray, mdiag, me,
                minv_diag, mchol, pw_, vw, ww, sw, uw, gw, tb5, tg5, fb, tb, fg, ga, fn_out, q,
                qv, pw, kst[0])
-    out_fast[0, 0] = fn_out[nb]
-    out_fast[0, 1] = fn_out[0]
     dem2d_energy(pw_, vw, ww, sw, uw, gw, radius, mass, inertia, striker_mass, gravity, cc, gp,
                  elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tb5, tg5, flags, mdiag,
                  me, q, en)
-    e0 = en[0] + en[1] + en[2] + en[3]
-    out_slow[0, 0] = 0.0
-    for k in range(4):
-        out_slow[0, 1 + k] = en[k]
-        out_slow[0, 5 + k] = 0.0
+    e0 = _first_samples(fn_out, en, out_fast, out_slow)
     kf = 1
     ks = 1
     t = 0.0
