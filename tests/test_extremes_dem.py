@@ -41,6 +41,7 @@ CASES = {
     # this case uses
     "2 beads, rigid curved guides": ({**SHORT, "beads.count": 2, "guides.rigid": True,
                                       "solver.dt_safety": 0.5}, 2e-3, 28.2e-3),
+    "2 beads, curved FE guides": ({**SHORT, "beads.count": 2}, 1e-3, 28.2e-3),
     "3 beads, curved FE guides": ({**SHORT, "beads.count": 3}, 5e-3, 678e-3),
 }
 
