@@ -17,10 +17,6 @@ from granchain.scene import (
     reduced_mass,
 )
 
-# Fraction of the stiffest oscillator's period 2 pi / omega_max that dt: auto uses (times
-# solver.dt_safety), unless a level asks for its own. Verlet is stable below 1 / pi.
-DT_FRACTION_OF_PERIOD = 1.0 / 400.0
-
 
 @dataclass
 class RunResult:
@@ -67,7 +63,9 @@ def max_contact_frequency(scene: Scene) -> float:
     return 2.0 * math.sqrt(k / m_min)
 
 
-def auto_dt(scene: Scene, fraction: float = DT_FRACTION_OF_PERIOD) -> float:
+def auto_dt(scene: Scene, fraction: float) -> float:
+    """dt: auto = ``fraction`` (each level's own) x solver.dt_safety x the period 2 pi /
+    omega_max of the stiffest oscillator (Verlet is stable for fractions below 1 / pi)."""
     period = 2 * math.pi / max_contact_frequency(scene)
     return scene.solver.dt_safety * fraction * period
 
