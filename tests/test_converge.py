@@ -52,3 +52,12 @@ def test_sensitivity_floor_follows_hertz_scaling_and_stays_off_the_front():
     assert big["err_impulse_Ns"] == pytest.approx(1e-6, rel=0.05)
     assert floor.loc["impact speed x(1+1e-09)", "err_impulse_Ns"] < 1e-8
     assert not floor["pareto"].any()
+
+
+def test_chosen_tolerances_set_the_reference_and_errors_fall_with_them():
+    table = run_ladder(make_scene({}, mass=113e-3), axes=("rtol",), rtols=(1e-5, 1e-9, 1e-7))
+    assert list(table["setting"]) == ["dopri5 rtol 1e-05", "dopri5 rtol 1e-07",
+                                      "dopri5 rtol 1e-09"]
+    assert list(table["reference"]) == [False, False, True]
+    err = table["err_peak_force_N"].to_numpy()
+    assert err[0] > err[1] > err[2] == 0.0
