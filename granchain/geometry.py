@@ -107,6 +107,8 @@ def chain_height(shape: str, offset: float, count: int, radius: float) -> float:
     def miss(h):
         return _march(centre_line(shape, offset, h), count, 2 * radius)[-1] - h
 
+    if miss(straight) >= 0.0:  # an offset too small to shorten the chain in floating point
+        return straight
     lo = 0.95 * straight  # widen the bracket only as far as needed (an arc needs s < rho)
     while miss(lo) <= 0.0 and lo > 0.3 * straight:
         lo *= 0.95

@@ -122,3 +122,15 @@ def test_offset_limit_is_where_the_inner_guide_would_fold(shape, count, too_far)
         s = scene(ok)
         h = geometry.chain_height(shape, ok, count, s.beads.radius)
         assert geometry.max_curvature(shape, ok, h) * reach < 1.0
+
+
+def test_a_vanishing_offset_gives_the_straight_chain_height():
+    # hypothesis found it: an offset too small to shorten the chain in floating point must
+    # not break the bracket of the height's root solve (config load checks the fold)
+    from granchain import geometry
+
+    straight = 2 * 9.53e-3 * 20
+    for offset in (2.225073858507e-311, 1e-300):
+        assert geometry.chain_height("sine", offset, 21, 9.53e-3) == straight
+        assert build_config({"offsets": [offset]}).scenes[0].offset == offset
+    assert geometry.chain_height("sine", 40.5e-3, 21, 9.53e-3) < straight
