@@ -111,7 +111,7 @@ SCHEMA: dict[str, Any] = {
         "radius": Field("length", default=6.35e-3, check=positive),
         "wall": Field("length", default=0.0, check=nonnegative),
         "elements": Field("int", default="auto", check=lambda n: None if n >= 2 else "at least 2",
-                          auto=True),  # auto: scene.auto_guide_elements (40 for 21 beads)
+                          auto=True),  # auto: scene.auto_guide_elements (60 for 21 beads)
         "shape": Field("choice", default="sine", choices=("sine", "arc", "clamped")),
         "clearance": Field("length", default=0.0, check=nonnegative),
         "rigid": Field("bool", default=False),
@@ -385,9 +385,7 @@ def _expand(source: str, t: dict, materials: Mapping[str, Material]) -> Iterable
                         f"an offset below {0.35 * chain_height * 1e3:.1f} mm for this chain",
                         f"{delta * 1e3:g} mm")
         reach = beads.radius + guides.radius + guides.clearance  # centre line to guide axis
-        h = geometry.chain_height(guides.shape, delta, beads.count, beads.radius)
-        kappa = geometry.max_curvature(guides.shape, delta, h)
-        if kappa * reach >= 1.0:
+        if geometry.fold_excess(guides.shape, delta, beads.count, beads.radius, reach) >= 0.0:
             limit = geometry.folding_offset(guides.shape, delta, beads.count, beads.radius,
                                             reach)
             raise _fail(source, f"offsets[{i}]",

@@ -69,14 +69,18 @@ def max_curvature(shape: str, offset: float, height: float) -> float:
     raise ValueError(f"unknown chain shape {shape!r} (sine | arc | clamped)")
 
 
+def fold_excess(shape: str, offset: float, count: int, radius: float, reach: float) -> float:
+    """max curvature x ``reach`` - 1 of the chain's centre line: >= 0 where its offset curve
+    at ``reach`` (the inner guide's axis) folds over itself."""
+    h = chain_height(shape, offset, count, radius)
+    return max_curvature(shape, offset, h) * reach - 1.0
+
+
 def folding_offset(shape: str, above: float, count: int, radius: float, reach: float) -> float:
     """The offset (below ``above``, where the guides fold) at which the centre line's largest
     curvature reaches 1 / ``reach``: the largest offset whose guides stay simple curves."""
-
-    def excess(d: float) -> float:
-        return max_curvature(shape, d, chain_height(shape, d, count, radius)) * reach - 1.0
-
-    return brentq(excess, 1e-9 * above, above, xtol=1e-12 * above)
+    return brentq(lambda d: fold_excess(shape, d, count, radius, reach), 1e-9 * above, above,
+                  xtol=1e-12 * above)
 
 
 def _march(curve: Curve, count: int, spacing: float) -> np.ndarray:
