@@ -339,24 +339,27 @@ def hermite(xi: float):
 
 
 @njit(cache=True, inline="always")
-def element_local_dofs(e, u, elem_nodes, elem, out):
-    """Element-local DOF (u1, w1, t1, u2, w2, t2) of element e from nodal-frame ``u``."""
-    n1 = elem_nodes[e, 0]
-    n2 = elem_nodes[e, 1]
+def _local_dofs(e, u, elem_nodes, elem):
+    """Element-local DOF (u1, w1, t1, u2, w2, t2) of element e from nodal-frame ``u``, as six
+    numbers (no array: the hot paths keep them in registers)."""
+    n1 = 3 * elem_nodes[e, 0]
+    n2 = 3 * elem_nodes[e, 1]
     c1 = elem[e, E_RC1]
     s1 = elem[e, E_RS1]
     c2 = elem[e, E_RC2]
     s2 = elem[e, E_RS2]
-    a = u[3 * n1]
-    b = u[3 * n1 + 1]
-    out[0] = c1 * a - s1 * b
-    out[1] = s1 * a + c1 * b
-    out[2] = u[3 * n1 + 2]
-    a = u[3 * n2]
-    b = u[3 * n2 + 1]
-    out[3] = c2 * a - s2 * b
-    out[4] = s2 * a + c2 * b
-    out[5] = u[3 * n2 + 2]
+    a1 = u[n1]
+    b1 = u[n1 + 1]
+    a2 = u[n2]
+    b2 = u[n2 + 1]
+    return (c1 * a1 - s1 * b1, s1 * a1 + c1 * b1, u[n1 + 2],
+            c2 * a2 - s2 * b2, s2 * a2 + c2 * b2, u[n2 + 2])
+
+
+@njit(cache=True, inline="always")
+def element_local_dofs(e, u, elem_nodes, elem, out):
+    """``_local_dofs`` into ``out`` (6,)."""
+    out[0], out[1], out[2], out[3], out[4], out[5] = _local_dofs(e, u, elem_nodes, elem)
 
 
 @njit(cache=True)
@@ -392,16 +395,7 @@ def internal_force(u, elem_nodes, elem, f):
         c2 = elem[e, E_RC2]
         s2 = elem[e, E_RS2]
         length = elem[e, E_L]
-        a = u[n1]
-        b = u[n1 + 1]
-        q0 = c1 * a - s1 * b
-        q1 = s1 * a + c1 * b
-        q2 = u[n1 + 2]
-        a = u[n2]
-        b = u[n2 + 1]
-        q3 = c2 * a - s2 * b
-        q4 = s2 * a + c2 * b
-        q5 = u[n2 + 2]
+        q0, q1, q2, q3, q4, q5 = _local_dofs(e, u, elem_nodes, elem)
         axial = elem[e, E_EA] / length * (q0 - q3)
         k = elem[e, E_EI] / (length * length * length)
         w = q1 - q4
