@@ -382,10 +382,8 @@ class _Static:
         return np.append(2 * radius - np.hypot(*np.diff(p, axis=0).T), radius - p[-1, 1])
 
     def gap(self, z: np.ndarray) -> float:
-        """The largest gap between consecutive beads (m)."""
-        p = z[:2 * self.n].reshape(self.n, 2)
-        return float((np.hypot(*np.diff(p, axis=0).T) - 2 * self.s.arrays["radius"]).max(
-            initial=-np.inf))
+        """The largest gap between consecutive beads (m): the most negative overlap."""
+        return float(-self.overlaps(z)[:-1].min(initial=np.inf))
 
     def pattern(self) -> sp.csr_matrix:
         """Which unknowns each force can depend on, at the current contact elements.
@@ -584,13 +582,13 @@ def _continuation(p: _Static, guess, first: float, max_iter: int, radius: float)
     df = first
     iterations = steps = 0
     res = math.inf
+    ramp = max(RAMP_TOLERANCE, 10 * STATIC_ACCEPT_CHAIN * p.n)  # a long chain: looser
     while done < 1.0:
         frac = min(1.0, done + df)
         if 1.0 - frac < 1e-9:
             frac = 1.0
         last = frac == 1.0
         p.frac = frac
-        ramp = max(RAMP_TOLERANCE, 10 * STATIC_ACCEPT_CHAIN * p.n)  # a long chain: looser
         tol = (STATIC_TOLERANCE if last else ramp) * weight
         accept = (static_accept(p.n) if last else ramp) * weight
         # the first step starts from the placed chain, every bead just touching both
@@ -702,19 +700,9 @@ def _settle(scene: Scene, s: DemSetup, x: _State, max_iter: int) -> dict:
 
     z, res, iterations, steps, collapse = _continuation(p, guess, first, max_iter,
                                                         scene.beads.radius)
-    if collapse is not None and beam and collapse[1] == "collapsed":  # the chain came apart
-        raise SimulationError(_buckling_message(scene, collapse[0]))
-    if collapse is not None and beam:  # Newton lost the load path: most likely the fold
-        e = scene.guides.material.youngs_modulus
-        smallest = round(1.0 / (first * 0.5**RAMP_HALVINGS))
-        raise SimulationError(
-            f"settle: no static equilibrium could be followed past {100 * collapse[0]:.2g}% of "
-            f"gravity (Newton {collapse[1]} at load steps of 1/{smallest}): the chain probably "
-            f"buckles sideways in its guides under its own weight (a fold: guide E = "
-            f"{e / 1e6:.3g} MPa would need to be above about {e / collapse[0] / 1e6:.3g} MPa), "
-            "unless its load path is too intricate for the settle (long soft chains, "
-            "docs/model.md); use stiffer guides, a smaller offset, guides.clearance, or "
-            "solver.settle: false")
+    if collapse is not None and beam:
+        raise SimulationError(_buckling_message(scene, *collapse,
+                                                smallest_step=first * 0.5**RAMP_HALVINGS))
     res = float(res / weight)
     if collapse is not None or not np.isfinite(res) or res > static_accept(n):
         raise SimulationError(f"settle: no static equilibrium found (residual {res:.3g} bead "
@@ -726,16 +714,28 @@ def _settle(scene: Scene, s: DemSetup, x: _State, max_iter: int) -> dict:
             "settle_evaluations": p.evaluations, "settle_negative_modes": negative}
 
 
-def _buckling_message(scene: Scene, fraction: float) -> str:
+def _buckling_message(scene: Scene, fraction: float, how: str, smallest_step: float) -> str:
+    """Why the load path ended at ``fraction`` of gravity: the chain came apart (``how`` =
+    "collapsed"), or Newton lost it at load steps of ``smallest_step`` (most likely the fold,
+    but a load path too intricate for the settle looks the same)."""
     e = scene.guides.material.youngs_modulus
     # the guides' deflection and the chain's thrust both scale with weight / (E I): the
     # chain that buckles at a fraction f of gravity needs guides about 1 / f stiffer
     # (a lower bound: the collapse shows up after the load step that passed the fold)
-    return (f"settle: no static equilibrium: the chain buckles sideways in its guides under "
-            f"its own weight (it collapsed at {100 * fraction:.2g}% of gravity with guide E = "
-            f"{e / 1e6:.3g} MPa; an equilibrium needs E above at least {e / fraction / 1e6:.3g}"
-            f" MPa at this offset, docs/model.md); use stiffer guides, a smaller offset,"
-            f" guides.clearance, or solver.settle: false")
+    if how == "collapsed":
+        head = (f"settle: no static equilibrium: the chain buckles sideways in its guides "
+                f"under its own weight (it collapsed at {100 * fraction:.2g}% of gravity with "
+                f"guide E = {e / 1e6:.3g} MPa; an equilibrium needs E above at least "
+                f"{e / fraction / 1e6:.3g} MPa at this offset, docs/model.md)")
+    else:
+        head = (f"settle: no static equilibrium could be followed past {100 * fraction:.2g}% "
+                f"of gravity (Newton {how} at load steps of 1/{round(1.0 / smallest_step)}): "
+                f"the chain probably buckles sideways in its guides under its own weight (a "
+                f"fold: guide E = {e / 1e6:.3g} MPa would need to be above about "
+                f"{e / fraction / 1e6:.3g} MPa), unless its load path is too intricate for "
+                f"the settle (long soft chains, docs/model.md)")
+    return (head + "; use stiffer guides, a smaller offset, guides.clearance, or "
+            "solver.settle: false")
 
 
 def simulate(scene: Scene, level: str) -> RunResult:
