@@ -15,6 +15,7 @@ from granchain.scene import (
     impact_energy,
     nesterenko_speed,
     reduced_mass,
+    tsuji_coefficient,
 )
 
 
@@ -61,6 +62,22 @@ def max_contact_frequency(scene: Scene) -> float:
     k = 1.5 * a_max ** (2.0 / 3.0) * f ** (1.0 / 3.0)  # dF/d(delta) at that force
     m_min = min(scene.beads.mass, scene.striker.mass)
     return 2.0 * math.sqrt(k / m_min)
+
+
+def normal_contacts(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Hertz A and Tsuji gamma / delta^(1/4) of contacts 0..N along the chain: striker-bead
+    (0), bead-bead, bead-sensor (N; the sensor is fixed, so the effective mass is the
+    bead's). Every level's contact table starts from these."""
+    n, m, m_s = scene.beads.count, scene.beads.mass, scene.striker.mass
+    alpha = scene.contact.alpha_n
+    a_bb, a_s, a_w = bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene)
+    a = np.full(n + 1, a_bb)
+    a[0] = a_s
+    a[n] = a_w
+    gamma = np.full(n + 1, tsuji_coefficient(alpha, reduced_mass(m, m), a_bb))
+    gamma[0] = tsuji_coefficient(alpha, reduced_mass(m_s, m), a_s)
+    gamma[n] = tsuji_coefficient(alpha, m, a_w)
+    return a, gamma
 
 
 def auto_dt(scene: Scene, fraction: float) -> float:

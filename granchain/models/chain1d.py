@@ -18,16 +18,12 @@ from granchain.models.base import (
     auto_dt,
     check_step_budget,
     force_window_end,
+    normal_contacts,
     sampling,
 )
 from granchain.scene import (
     Scene,
-    bead_bead_hertz,
-    bead_sensor_hertz,
-    bead_striker_hertz,
     impact_energy,
-    reduced_mass,
-    tsuji_coefficient,
 )
 
 # dt: auto for chain1d, as a fraction of the stiffest contact period (models.base). A step
@@ -43,21 +39,13 @@ def chain1d_dt(scene: Scene) -> float:
 
 def chain_arrays(scene: Scene) -> dict[str, np.ndarray]:
     """Masses, contact lengths and Hertz/Tsuji coefficients for bodies 0..N, contacts 0..N."""
-    n, r, m = scene.beads.count, scene.beads.radius, scene.beads.mass
-    m_s, alpha = scene.striker.mass, scene.contact.alpha_n
-    # three kinds of contact: striker-bead (0), bead-bead, bead-sensor (N)
-    a_bb, a_s, a_w = bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene)
-    mass = np.full(n + 1, m)
-    mass[0] = m_s
+    n, r = scene.beads.count, scene.beads.radius
+    mass = np.full(n + 1, scene.beads.mass)
+    mass[0] = scene.striker.mass
     length = np.full(n + 1, 2 * r)
     length[0] = r  # striker face on the top bead
     length[n] = r  # last bead on the sensor face
-    a = np.full(n + 1, a_bb)
-    a[0] = a_s
-    a[n] = a_w
-    gamma = np.full(n + 1, tsuji_coefficient(alpha, reduced_mass(m, m), a_bb))
-    gamma[0] = tsuji_coefficient(alpha, reduced_mass(m_s, m), a_s)
-    gamma[n] = tsuji_coefficient(alpha, m, a_w)  # the sensor is fixed
+    a, gamma = normal_contacts(scene)
     return {"mass": mass, "length": length, "a_coef": a, "gamma_coef": gamma}
 
 

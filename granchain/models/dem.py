@@ -55,19 +55,16 @@ from granchain.models.base import (
     auto_dt,
     check_step_budget,
     force_window_end,
+    normal_contacts,
     step_and_stride,
 )
 from granchain.scene import (
     Scene,
-    bead_bead_hertz,
     bead_bead_mindlin,
     bead_flat_mindlin,
     bead_guide_hertz,
     bead_guide_mindlin,
-    bead_sensor_hertz,
-    bead_striker_hertz,
     impact_energy,
-    reduced_mass,
     tsuji_coefficient,
 )
 
@@ -120,15 +117,12 @@ def contact_table(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     n, m = scene.beads.count, scene.beads.mass
     c = scene.contact
     cc = np.zeros((n + 1, 5))
-    a = np.full(n + 1, bead_bead_hertz(scene))
-    a[0], a[n] = bead_striker_hertz(scene), bead_sensor_hertz(scene)
+    a, gamma = normal_contacts(scene)
     kt = np.full(n + 1, bead_bead_mindlin(scene))
     kt[0] = bead_flat_mindlin(scene, scene.striker.material)
     kt[n] = bead_flat_mindlin(scene, scene.sensor)
-    m_eff = np.full(n + 1, reduced_mass(m, m))
-    m_eff[0], m_eff[n] = reduced_mass(scene.striker.mass, m), m  # the sensor is fixed
     cc[:, 0] = a
-    cc[:, 1] = [tsuji_coefficient(c.alpha_n, me, ac) for me, ac in zip(m_eff, a, strict=True)]
+    cc[:, 1] = gamma
     cc[:, 2] = kt
     cc[:, 3] = c.alpha_t_ratio * cc[:, 1]
     cc[:, 4] = c.mu_steel_steel
