@@ -357,6 +357,23 @@ def _local_dofs(e, u, elem_nodes, elem):
 
 
 @njit(cache=True, inline="always")
+def _subtract_local(e, f, elem_nodes, elem, f0, f1, f2, f3, f4, f5):
+    """f -= T^T (f0..f5): element-local nodal forces (the transpose of ``_local_dofs``)."""
+    n1 = 3 * elem_nodes[e, 0]
+    n2 = 3 * elem_nodes[e, 1]
+    c1 = elem[e, E_RC1]
+    s1 = elem[e, E_RS1]
+    c2 = elem[e, E_RC2]
+    s2 = elem[e, E_RS2]
+    f[n1] -= c1 * f0 + s1 * f1
+    f[n1 + 1] -= c1 * f1 - s1 * f0
+    f[n1 + 2] -= f2
+    f[n2] -= c2 * f3 + s2 * f4
+    f[n2 + 1] -= c2 * f4 - s2 * f3
+    f[n2 + 2] -= f5
+
+
+@njit(cache=True, inline="always")
 def element_local_dofs(e, u, elem_nodes, elem, out):
     """``_local_dofs`` into ``out`` (6,)."""
     out[0], out[1], out[2], out[3], out[4], out[5] = _local_dofs(e, u, elem_nodes, elem)
@@ -388,12 +405,6 @@ def internal_force(u, elem_nodes, elem, f):
     the multiply-adds of the dense 6x6 product (and is the hot path of dem-fe).
     """
     for e in range(elem_nodes.shape[0]):
-        n1 = 3 * elem_nodes[e, 0]
-        n2 = 3 * elem_nodes[e, 1]
-        c1 = elem[e, E_RC1]
-        s1 = elem[e, E_RS1]
-        c2 = elem[e, E_RC2]
-        s2 = elem[e, E_RS2]
         length = elem[e, E_L]
         q0, q1, q2, q3, q4, q5 = _local_dofs(e, u, elem_nodes, elem)
         axial = elem[e, E_EA] / length * (q0 - q3)
@@ -402,12 +413,7 @@ def internal_force(u, elem_nodes, elem, f):
         shear = k * (12.0 * w + 6.0 * length * (q2 + q5))  # on w1; -shear on w2
         m1 = k * length * (6.0 * w + length * (4.0 * q2 + 2.0 * q5))
         m2 = k * length * (6.0 * w + length * (2.0 * q2 + 4.0 * q5))
-        f[n1] -= c1 * axial + s1 * shear
-        f[n1 + 1] -= c1 * shear - s1 * axial
-        f[n1 + 2] -= m1
-        f[n2] -= -c2 * axial - s2 * shear
-        f[n2 + 1] -= s2 * axial - c2 * shear
-        f[n2 + 2] -= m2
+        _subtract_local(e, f, elem_nodes, elem, axial, shear, m1, -axial, -shear, m2)
 
 
 @njit(cache=True)
