@@ -147,6 +147,9 @@ def bench_solve_ivp() -> None:
     solver = sc.solver
     verlet = cheapest([(f"Verlet dt_safety {f:g}", dataclasses.replace(
         sc, solver=dataclasses.replace(solver, dt_safety=f))) for f in (1, 2, 4, 8, 16, 32)])
+    ti = cheapest([(f"Takahashi-Imada dt_safety {f:g}", dataclasses.replace(
+        sc, solver=dataclasses.replace(solver, integrator="takahashi_imada", dt_safety=f)))
+        for f in (4, 8, 16, 24)])
     dopri = cheapest([(f"DOPRI5 rtol {r:g}", dataclasses.replace(
         sc, solver=dataclasses.replace(solver, integrator="dopri5", rtol=r)))
         for r in RTOLS])
@@ -165,13 +168,13 @@ def bench_solve_ivp() -> None:
     say("|---|---|---|---|---|")
     say(f"| solve_ivp RK45 (numpy RHS) | rtol {rtol:g}, {nfev} RHS calls | {err_ivp:.1e} | "
         f"{t_ivp:.4f} | 1 |")
-    for label, err, wall, res in (verlet, dopri):
+    for label, err, wall, res in (verlet, ti, dopri):
         say(f"| granchain chain1d | {label}, {res.n_steps} steps | {err:.1e} | {wall:.5f} | "
             f"{t_ivp / wall:.0f}x faster |")
     say(f"| granchain chain1d, defaults | Verlet dt {default.dt:.3g} s, {default.n_steps} steps "
         f"| {err_default:.1e} | {default_wall:.5f} | {t_ivp / default_wall:.0f}x faster |")
     say()
-    t_ours = min(verlet[2], dopri[2])
+    t_ours = min(verlet[2], ti[2], dopri[2])
     say(f"Speed-up at equal or better accuracy: **{t_ivp / t_ours:.0f}x**.")
     say()
 

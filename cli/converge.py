@@ -15,8 +15,9 @@ from granchain_cli.options import set_option
               help="Folder for the CSV and PNG (default: reports/<name>/converge/).")
 @click.option("--only", "only", multiple=True, metavar="RUN_ID|INDEX",
               help="Only this scene (run id, or its index in the run matrix). Repeatable.")
-@click.option("--axes", default="dt,rtol,mesh,model,perturb", show_default=True,
-              help="Comma-separated ladder axes (perturb: the sensitivity floor).")
+@click.option("--axes", default="dt,ti,rtol,mesh,model,perturb", show_default=True,
+              help="Comma-separated ladder axes (ti: Takahashi-Imada, chain1d only; perturb: "
+                   "the sensitivity floor).")
 @click.option("--rtols", default=None, metavar="R1,R2,...",
               help="DOPRI5 tolerances of the rtol axis (default 1e-5 ... 1e-11); the "
                    "tightest is the reference of the time axes.")

@@ -133,7 +133,8 @@ SCHEMA: dict[str, Any] = {
     },
     "solver": {
         "model": Field("choice", default="auto", choices=("auto", "chain1d", "dem2d", "dem-fe")),
-        "integrator": Field("choice", default="verlet", choices=("verlet", "dopri5")),
+        "integrator": Field("choice", default="verlet",
+                            choices=("verlet", "dopri5", "takahashi_imada")),
         "dt": Field("time", default="auto", check=positive, auto=True),
         "dt_safety": Field("dimensionless", default=1.0, check=positive),
         "t_end": Field("time", default="auto", check=positive, auto=True),
@@ -346,6 +347,19 @@ def _material(source: str, key: str, name: str, materials: Mapping[str, Material
     return materials[name]
 
 
+def _check_chain1d_only(source: str, solver: Solver, offsets: list[float]) -> None:
+    """The Takahashi-Imada scheme needs the chain's stiffness matrix, which only chain1d (the
+    straight chain, model level auto or chain1d) has."""
+    only = "verlet or dopri5 (takahashi_imada runs on chain1d, the straight chain, only)"
+    if solver.model not in ("auto", "chain1d"):
+        raise _fail(source, "solver.integrator", f"{only} with solver.model {solver.model}",
+                    solver.integrator)
+    for i, delta in enumerate(offsets):
+        if delta != 0:
+            raise _fail(source, "solver.integrator",
+                        f"{only}, and offsets[{i}] is {delta * 1e3:g} mm", solver.integrator)
+
+
 def _expand(source: str, t: dict, materials: Mapping[str, Material]) -> Iterable[Scene]:
     b, s, g, c, sv, an = (t[k] for k in ("beads", "striker", "guides", "contact", "solver",
                                          "analysis"))
@@ -371,6 +385,8 @@ def _expand(source: str, t: dict, materials: Mapping[str, Material]) -> Iterable
         sphere_cylinder_lambda=c["sphere_cylinder_lambda"], tangential=c["tangential"],
     )
     solver = Solver(**sv)
+    if solver.integrator == "takahashi_imada":
+        _check_chain1d_only(source, solver, t["offsets"])
     if an["arrival_at"] >= an["window"]:
         raise _fail(source, "analysis.arrival_at", "a time shorter than analysis.window",
                     an["arrival_at"])

@@ -3,6 +3,8 @@
 For a scene, ``ladder`` builds rungs along each axis the scene has:
 
 * ``dt``:    velocity Verlet at dt_safety 4, 2, 1 (the default), 1/2, 1/4, 1/8;
+* ``ti``:    the Takahashi-Imada scheme at dt_safety 24, 16, 8, 4, 2, 1 (chain1d only: its
+  cheap, accurate end);
 * ``rtol``:  DOPRI5 at rtol 1e-5 ... 1e-11 (or the tolerances given: on curved chains with
   friction the Coulomb cap's stick-slip switches at the guides' highest frequencies, and
   DOPRI5's steps shrink with the mesh, so a very tight rtol over a guide period can cost
@@ -39,16 +41,17 @@ from granchain.sweep import execute
 
 QUANTITIES = ("peak_force_N", "energy_J", "impulse_Ns", "max_deflection_m")
 DT_SAFETY = (4.0, 2.0, 1.0, 0.5, 0.25, 0.125)
+TI_DT_SAFETY = (24.0, 16.0, 8.0, 4.0, 2.0, 1.0)
 RTOLS = (1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
 MESH_FACTORS = (0.5, 1.0, 2.0, 4.0)
 PERTURBATIONS = (0.0, 1e-9, 1e-6)
-AXES = ("dt", "rtol", "mesh", "model", "perturb")
+AXES = ("dt", "ti", "rtol", "mesh", "model", "perturb")
 DEFAULT_AXES = AXES
 
 
 @dataclass(frozen=True)
 class Rung:
-    axis: str  # dt | rtol | mesh | model
+    axis: str  # one of AXES
     label: str
     scene: Scene
     is_default: bool
@@ -67,7 +70,14 @@ def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES,
     if "dt" in axes:
         for f in DT_SAFETY:
             s = _solver(base, integrator="verlet", dt=None, dt_safety=f * scene.solver.dt_safety)
-            rungs.append(Rung("dt", f"verlet dt x{f:g}", s, f == 1.0, f == DT_SAFETY[-1]))
+            rungs.append(Rung("dt", f"verlet dt x{f:g}", s,
+                              f == 1.0 and scene.solver.integrator == "verlet", f == DT_SAFETY[-1]))
+    if "ti" in axes and level == "chain1d":
+        for f in TI_DT_SAFETY:
+            s = _solver(base, integrator="takahashi_imada", dt=None,
+                        dt_safety=f * scene.solver.dt_safety)
+            rungs.append(Rung("ti", f"takahashi-imada dt x{f:g}", s,
+                              f == 1.0 and scene.solver.integrator == "takahashi_imada", False))
     if "rtol" in axes:
         for r in sorted(rtols, reverse=True):
             s = _solver(base, integrator="dopri5", rtol=r)
@@ -130,7 +140,7 @@ def run_ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES, progress=None
     table = pd.DataFrame(rows)
     for q in QUANTITIES:
         table[f"err_{q}"] = math.nan
-    table["ref_group"] = table["axis"].replace({"dt": "time", "rtol": "time"})
+    table["ref_group"] = table["axis"].replace({"dt": "time", "ti": "time", "rtol": "time"})
     for _, group in table.groupby("ref_group"):
         ref = group[group["reference"] & (group["status"] == "ok")]
         if len(ref) > 1:  # both time axes have a finest rung: DOPRI5's is the reference
@@ -169,7 +179,7 @@ def plot_ladder(table: pd.DataFrame, title: str, path: Path) -> None:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.0, 3.6))
     ok = table[(table["status"] == "ok") & ~table["reference"] & np.isfinite(table["err_max"])]
-    markers = {"dt": "o", "rtol": "s", "mesh": "^", "model": "D"}
+    markers = {"dt": "o", "ti": "v", "rtol": "s", "mesh": "^", "model": "D"}
     floor = ok[(ok["axis"] == "perturb") & ok["setting"].str.contains("1e-09")]
     for value in floor["err_max"]:  # no setting can do better than this
         ax.axhline(max(value, 1e-16), color="0.4", ls=":", lw=0.8,

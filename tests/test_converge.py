@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from granchain.converge import pareto_front, run_ladder
+from granchain.converge import ladder, pareto_front, run_ladder
 from tests.conftest import make_scene
 
 
@@ -61,3 +61,18 @@ def test_chosen_tolerances_set_the_reference_and_errors_fall_with_them():
     assert list(table["reference"]) == [False, False, True]
     err = table["err_peak_force_N"].to_numpy()
     assert err[0] > err[1] > err[2] == 0.0
+
+
+def test_takahashi_imada_rungs_beat_verlet_at_equal_steps_on_chain1d_only():
+    table = run_ladder(make_scene({"contact.alpha_n": 0.0}, mass=113e-3),
+                       axes=("dt", "ti", "rtol"))
+    assert (table["status"] == "ok").all()
+    rows = table.set_index("setting")
+    for f in ("4", "2"):  # the same dt, the same number of steps
+        ti, verlet = rows.loc[f"takahashi-imada dt x{f}"], rows.loc[f"verlet dt x{f}"]
+        assert ti["n_steps"] == verlet["n_steps"]
+        assert ti["err_peak_force_N"] < verlet["err_peak_force_N"] / 5
+        assert ti["energy_error_rel"] < verlet["energy_error_rel"] / 5
+    assert not rows.loc["takahashi-imada dt x1", "default"]  # the default is Verlet
+    curved = make_scene({"offsets": ["40.5 mm"], "guides.rigid": True}, mass=113e-3)
+    assert ladder(curved, axes=("ti",)) == []  # a dem level: no stiffness-matrix scheme

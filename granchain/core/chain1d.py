@@ -206,6 +206,163 @@ def integrate_chain1d(
     return STATUS_OK, n_steps, k
 
 
+# --- Takahashi-Imada: processed Verlet, fourth order for smooth forces ---------------------
+#
+# Velocity Verlet on the modified force F - (dt^2 / 12) K M^-1 F (K: the contact stiffness
+# matrix), with the output processor z^ = z + (dt^2 / 12) a, v^ = v + (dt^2 / 12) M^-1 K v
+# applied to every sample (Takahashi & Imada, J. Phys. Soc. Jpn. 53, 3765 (1984)). Both
+# need K times a vector, which on a chain is one pass over the contacts with the stiffness
+# k_c = (3/2) A sqrt(d_c) whose square root the force already took: a step costs no square
+# root more than Verlet. The processor's effect on the forces and the contact energy is
+# taken to first order in dt^2 (an O(dt^4) remainder). The Tsuji damping force enters the
+# dynamics fully but not the correction terms, and its d^(1/4) onset is not smooth, so with
+# damping on the scheme is fourth order only in its elastic part.
+
+
+@njit(cache=True, inline="always")
+def _stiffness_contact(d, d_dot, a_coef, gamma_coef):
+    """(force, damping power, elastic stiffness (3/2) A sqrt(d)) of one contact."""
+    root = math.sqrt(d)
+    f_el = a_coef * d * root
+    f = max(f_el + gamma_coef * math.sqrt(root) * d_dot, 0.0)
+    return f, (f - f_el) * d_dot, 1.5 * a_coef * root
+
+
+@njit(cache=True, inline="always")
+def _stiffness_contacts(z, v, length, a_coef, gamma_coef, force, power, overlap, stiff):
+    """Per contact: force, damping power, overlap and elastic stiffness; branch-free like
+    chain1d_contacts."""
+    nb = z.shape[0]
+    for c in range(nb - 1):
+        d = max(length[c] - (z[c] - z[c + 1]), 0.0)
+        overlap[c] = d
+        force[c], power[c], stiff[c] = _stiffness_contact(d, v[c + 1] - v[c], a_coef[c],
+                                                          gamma_coef[c])
+    c = nb - 1
+    d = max(length[c] - z[c], 0.0)
+    overlap[c] = d
+    force[c], power[c], stiff[c] = _stiffness_contact(d, -v[c], a_coef[c], gamma_coef[c])
+
+
+@njit(cache=True, inline="always")
+def _stiffness_times(x, stiff, out):
+    """out[c] = k_c (x_{c+1} - x_c): the change of contact force c when the bodies move by
+    x (the sensor, body N + 1, stays)."""
+    nb = x.shape[0]
+    for c in range(nb - 1):
+        out[c] = stiff[c] * (x[c + 1] - x[c])
+    out[nb - 1] = -stiff[nb - 1] * x[nb - 1]
+
+
+@njit(cache=True, inline="always")
+def _kick_modified(force, power, stiff, inv_mass, gravity, eps, half, accel, accel_mod, corr,
+                   v, dissipated):
+    """New accelerations from the contact forces (``accel``) and from the modified force
+    F + eps J a (``accel_mod``, ``corr`` = J a per contact), then the closing half kick."""
+    nb = force.shape[0]
+    for i in range(nb):
+        accel[i] = _accel(i, force, inv_mass, gravity)
+    _stiffness_times(accel, stiff, corr)
+    accel_mod[0] = accel[0] + eps * corr[0] * inv_mass[0]
+    for i in range(1, nb):
+        accel_mod[i] = accel[i] + eps * (corr[i] - corr[i - 1]) * inv_mass[i]
+    for i in range(nb):
+        v[i] += half * accel_mod[i]
+        dissipated[i] += half * power[i]
+
+
+@njit(cache=True, inline="always")
+def _processed_sample(k, z, v, force, overlap, stiff, corr, accel, half_mass, weight,
+                      inv_mass, eps, dissipated, vcorr, out_force, out_energy):
+    """Record sample k at the processed state z + eps a, v - eps M^-1 J v; return its total
+    energy. A contact's overlap moves by corr / k, so its force by corr and its energy by
+    f_el corr / k = (2/3) d corr."""
+    nb = z.shape[0]
+    _stiffness_times(v, stiff, vcorr)
+    ke = 0.0
+    pc = 0.0
+    pg = 0.0
+    diss = 0.0
+    for i in range(nb):  # one pass: four independent sums
+        vi = v[i] - eps * (vcorr[i] - (vcorr[i - 1] if i > 0 else 0.0)) * inv_mass[i]
+        ke += half_mass[i] * vi * vi
+        d = overlap[i]
+        pc += d * (0.4 * stiff[i] * d + eps * corr[i])
+        pg += weight[i] * (z[i] + eps * accel[i])
+        diss += dissipated[i]
+        out_force[k, i] = force[i] + eps * corr[i]
+    pc *= 2.0 / 3.0
+    out_energy[k, 0] = ke
+    out_energy[k, 1] = pc
+    out_energy[k, 2] = pg
+    out_energy[k, 3] = diss
+    return ke + pc + pg + diss
+
+
+# reassoc lets LLVM vectorise the sample's four energy sums (about 25 ns of a 150 ns step
+# at one sample per step); the forces come out bit-identical, the sums differ at 1e-16
+@njit(cache=True, fastmath={"reassoc"})
+def integrate_chain1d_ti(
+    z,
+    v,
+    mass,
+    length,
+    a_coef,
+    gamma_coef,
+    gravity,
+    dt,
+    n_steps,
+    sample_every,
+    energy_scale,
+    energy_tolerance,
+    out_force,
+    out_energy,
+):
+    """``integrate_chain1d`` with the Takahashi-Imada scheme; same arguments and returns.
+
+    z and v hold the kernel's (unprocessed) state at the end; the samples are processed.
+    The initial state is taken as processed already: at t = 0 the striker's contact is
+    unloaded (zero stiffness) and the chain rests, so the inverse processor is the identity
+    up to the static preload's O(dt^2 g) shift.
+    """
+    nb = z.shape[0]
+    force, power, overlap, accel, inv_mass, half_mass, weight = _workspace(mass, gravity)
+    stiff = np.zeros(nb)
+    corr = np.zeros(nb)
+    vcorr = np.zeros(nb)
+    accel_mod = np.zeros(nb)
+    vp = np.zeros(nb)
+    dissipated = np.zeros(nb)
+    eps = dt * dt / 12.0
+    _stiffness_contacts(z, v, length, a_coef, gamma_coef, force, power, overlap, stiff)
+    _kick_modified(force, power, stiff, inv_mass, gravity, eps, 0.0, accel, accel_mod, corr,
+                   v, dissipated)
+    e0 = _processed_sample(0, z, v, force, overlap, stiff, corr, accel, half_mass, weight,
+                           inv_mass, eps, dissipated, vcorr, out_force, out_energy)
+    n_samples = out_force.shape[0]
+    k = 1
+    half = 0.5 * dt
+    for step in range(1, n_steps + 1):
+        for i in range(nb):
+            v[i] += half * accel_mod[i]
+            z[i] += dt * v[i]
+            vp[i] = v[i] + half * accel_mod[i]
+            dissipated[i] += half * power[i]
+        _stiffness_contacts(z, vp, length, a_coef, gamma_coef, force, power, overlap, stiff)
+        _kick_modified(force, power, stiff, inv_mass, gravity, eps, half, accel, accel_mod,
+                       corr, v, dissipated)
+        if step % sample_every == 0 and k < n_samples:
+            total = _processed_sample(k, z, v, force, overlap, stiff, corr, accel, half_mass,
+                                      weight, inv_mass, eps, dissipated, vcorr, out_force,
+                                      out_energy)
+            k += 1
+            if not math.isfinite(total):
+                return STATUS_NONFINITE, step, k
+            if abs(total - e0) > energy_tolerance * energy_scale:
+                return STATUS_ENERGY_GROWTH, step, k
+    return STATUS_OK, n_steps, k
+
+
 # --- Dormand-Prince 5(4), the adaptive accuracy reference ---------------------------------
 
 @njit(cache=True)

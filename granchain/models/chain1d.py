@@ -11,7 +11,12 @@ import time
 
 import numpy as np
 
-from granchain.core.chain1d import STATUS_OK, integrate_chain1d, integrate_chain1d_dopri5
+from granchain.core.chain1d import (
+    STATUS_OK,
+    integrate_chain1d,
+    integrate_chain1d_dopri5,
+    integrate_chain1d_ti,
+)
 from granchain.models.base import (
     RunResult,
     SimulationError,
@@ -31,6 +36,10 @@ from granchain.scene import (
 # error below 1e-6 of the impact energy and moves no peak force by 1e-4 when dt halves
 # (tests/core/test_chain1d.py, tests/test_convergence.py).
 PERIOD_FRACTION = 1.0 / 1000.0
+
+
+# solver.integrator for the Takahashi-Imada scheme (core.chain1d.integrate_chain1d_ti)
+TI = "takahashi_imada"
 
 
 def chain1d_dt(scene: Scene) -> float:
@@ -81,7 +90,7 @@ def simulate(scene: Scene) -> RunResult:
     arrays = chain_arrays(scene)
     z, v = initial_state(scene, arrays)
     dt, every, n_steps, n_samples = sampling(scene, t_end(scene), chain1d_dt(scene))
-    if scene.solver.integrator == "verlet":
+    if scene.solver.integrator != "dopri5":
         check_step_budget(scene, n_steps, dt, t_end(scene),
                           "set a shorter solver.t_end or a larger solver.dt_safety")
     nc = scene.beads.count + 1
@@ -99,7 +108,8 @@ def simulate(scene: Scene) -> RunResult:
         t_reached = (k - 1) * dt * every
         dt_used = t_reached / max(steps, 1)  # the mean accepted step
     else:
-        status, steps, k = integrate_chain1d(
+        fixed_step = integrate_chain1d_ti if scene.solver.integrator == TI else integrate_chain1d
+        status, steps, k = fixed_step(
             z, v, arrays["mass"], arrays["length"], arrays["a_coef"], arrays["gamma_coef"],
             scene.gravity, dt, n_steps, every, e_in, scene.solver.energy_tolerance, forces,
             energy,
