@@ -272,26 +272,43 @@ def _kick_modified(force, power, stiff, inv_mass, gravity, eps, half, accel, acc
 
 
 @njit(cache=True, inline="always")
-def _processed_sample(k, z, v, force, overlap, stiff, corr, accel, half_mass, weight,
-                      inv_mass, eps, dissipated, vcorr, out_force, out_energy):
-    """Record sample k at the processed state z + eps a, v - eps M^-1 J v; return its total
-    energy. A contact's overlap moves by corr / k, so its force by corr and its energy by
-    f_el corr / k = (2/3) d corr."""
+def _processed_terms(i, dv, v, z, overlap, stiff, corr, accel, half_mass, weight, eps):
+    """Body i's kinetic and gravitational energy and contact i's energy at the processed
+    state, to first order in eps. Kinetic: (1/2) v^T M v + eps v^T K v, with contact i's
+    share k_i dv^2 (dv: its closing speed). Contact: its overlap moves by corr / k, so its
+    energy by f_el corr / k = (2/3) d corr, written as (2/3) of the bracket below."""
+    d = overlap[i]
+    return (half_mass[i] * v[i] * v[i] + eps * stiff[i] * dv * dv,
+            d * (0.4 * stiff[i] * d + eps * corr[i]),
+            weight[i] * (z[i] + eps * accel[i]))
+
+
+@njit(cache=True, inline="always")
+def _processed_sample(k, z, v, force, overlap, stiff, corr, accel, half_mass, weight, eps,
+                      dissipated, out_force, out_energy):
+    """Record sample k at the processed state z + eps a, v + eps M^-1 K v (one pass; the
+    processed force of contact c is f_c + eps corr_c); return its total energy."""
     nb = z.shape[0]
-    _stiffness_times(v, stiff, vcorr)
     ke = 0.0
     pc = 0.0
     pg = 0.0
     diss = 0.0
-    for i in range(nb):  # one pass: four independent sums
-        vi = v[i] - eps * (vcorr[i] - (vcorr[i - 1] if i > 0 else 0.0)) * inv_mass[i]
-        ke += half_mass[i] * vi * vi
-        d = overlap[i]
-        pc += d * (0.4 * stiff[i] * d + eps * corr[i])
-        pg += weight[i] * (z[i] + eps * accel[i])
+    for i in range(nb - 1):
+        t_ke, t_pc, t_pg = _processed_terms(i, v[i + 1] - v[i], v, z, overlap, stiff, corr,
+                                            accel, half_mass, weight, eps)
+        ke += t_ke
+        pc += t_pc
+        pg += t_pg
         diss += dissipated[i]
         out_force[k, i] = force[i] + eps * corr[i]
-    pc *= 2.0 / 3.0
+    i = nb - 1  # the last contact: the sensor does not move
+    t_ke, t_pc, t_pg = _processed_terms(i, -v[i], v, z, overlap, stiff, corr, accel,
+                                        half_mass, weight, eps)
+    ke += t_ke
+    pc = (pc + t_pc) * (2.0 / 3.0)
+    pg += t_pg
+    diss += dissipated[i]
+    out_force[k, i] = force[i] + eps * corr[i]
     out_energy[k, 0] = ke
     out_energy[k, 1] = pc
     out_energy[k, 2] = pg
@@ -299,8 +316,8 @@ def _processed_sample(k, z, v, force, overlap, stiff, corr, accel, half_mass, we
     return ke + pc + pg + diss
 
 
-# reassoc lets LLVM vectorise the sample's four energy sums (about 25 ns of a 150 ns step
-# at one sample per step); the forces come out bit-identical, the sums differ at 1e-16
+# reassoc lets LLVM vectorise the sample's energy sums: 147 -> 114 ns a step at one sample
+# per step (21 beads); the forces come out bit-identical, the energies differ at 1e-16
 @njit(cache=True, fastmath={"reassoc"})
 def integrate_chain1d_ti(
     z,
@@ -329,7 +346,6 @@ def integrate_chain1d_ti(
     force, power, overlap, accel, inv_mass, half_mass, weight = _workspace(mass, gravity)
     stiff = np.zeros(nb)
     corr = np.zeros(nb)
-    vcorr = np.zeros(nb)
     accel_mod = np.zeros(nb)
     vp = np.zeros(nb)
     dissipated = np.zeros(nb)
@@ -338,7 +354,7 @@ def integrate_chain1d_ti(
     _kick_modified(force, power, stiff, inv_mass, gravity, eps, 0.0, accel, accel_mod, corr,
                    v, dissipated)
     e0 = _processed_sample(0, z, v, force, overlap, stiff, corr, accel, half_mass, weight,
-                           inv_mass, eps, dissipated, vcorr, out_force, out_energy)
+                           eps, dissipated, out_force, out_energy)
     n_samples = out_force.shape[0]
     k = 1
     half = 0.5 * dt
@@ -353,8 +369,7 @@ def integrate_chain1d_ti(
                        corr, v, dissipated)
         if step % sample_every == 0 and k < n_samples:
             total = _processed_sample(k, z, v, force, overlap, stiff, corr, accel, half_mass,
-                                      weight, inv_mass, eps, dissipated, vcorr, out_force,
-                                      out_energy)
+                                      weight, eps, dissipated, out_force, out_energy)
             k += 1
             if not math.isfinite(total):
                 return STATUS_NONFINITE, step, k
