@@ -42,12 +42,21 @@ def say(line: str = "") -> None:
     LINES.append(line)
 
 
+# Each timing is the best of at least REPEATS calls and of as many as fit in TIME_BUDGET
+# seconds (at most MAX_REPEATS): a sub-millisecond run gets hundreds of tries, a 30 ms one
+# about 30, so both see the machine at its quietest over the same wall time.
+TIME_BUDGET = 1.0
+MAX_REPEATS = 500
+
+
 def best_of(fn, repeats: int = REPEATS) -> float:
-    times = []
-    for _ in range(repeats):
+    times: list[float] = []
+    spent = 0.0
+    while len(times) < repeats or (spent < TIME_BUDGET and len(times) < MAX_REPEATS):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
+        spent += times[-1]
     return min(times)
 
 
@@ -156,9 +165,7 @@ def bench_solve_ivp() -> None:
     default_wall = best_of(lambda: chain1d.simulate(sc))
     default = chain1d.simulate(sc)
     err_default = abs(default.histories["sensor_force"].max() / peak_ref - 1)
-    # a 30 ms run is far more likely than a 0.4 ms one to be hit by another process on a
-    # shared machine, and a slowed baseline inflates the ratio: give it more repeats
-    t_ivp = best_of(ivp, 3 * REPEATS)
+    t_ivp = best_of(ivp)
     say(f"Scene: paper chain, M = 28.2 g, t_end = {t[-1] * 1e3:.2f} ms, 1 MHz output; "
         "reference DOPRI5 rtol 1e-11. Each row is the cheapest setting of that "
         "implementation whose peak force is within 1e-4 of the reference (wall time of a "
