@@ -14,6 +14,7 @@ from granchain.core.chain1d import (
     chain1d_energy,
     integrate_chain1d,
     integrate_chain1d_dopri5,
+    integrate_chain1d_ti,
 )
 from granchain.models import chain1d
 from granchain.scene import (
@@ -191,7 +192,10 @@ def test_contacts_are_branch_free_zero_when_open():
     assert work[1] == pytest.approx(1e-6 * force[1], rel=1e-12) and power[1] == 0.0
 
 
-def test_impulse_balance_with_gravity_and_damping():
+@pytest.mark.parametrize("kernel", [integrate_chain1d, integrate_chain1d_ti])
+def test_impulse_balance_with_gravity_and_damping(kernel):
+    # Takahashi-Imada: the sum over bodies of its modified force telescopes to the sensor's
+    # processed (recorded) force, so the balance is as exact as Verlet's
     scene = make_scene({}, mass=56.5e-3)
     arrays = chain1d.chain_arrays(scene)
     z, v = chain1d.initial_state(scene, arrays)
@@ -199,9 +203,9 @@ def test_impulse_balance_with_gravity_and_damping():
     p0 = float(np.dot(arrays["mass"], v))
     forces = np.zeros((n + 1, scene.beads.count + 1))
     energy = np.zeros((n + 1, 4))
-    status, _, _ = integrate_chain1d(z, v, arrays["mass"], arrays["length"], arrays["a_coef"],
-                                     arrays["gamma_coef"], scene.gravity, dt, n, 1, 1.0, 1.0,
-                                     forces, energy)
+    status, _, _ = kernel(z, v, arrays["mass"], arrays["length"], arrays["a_coef"],
+                          arrays["gamma_coef"], scene.gravity, dt, n, 1, 1.0, 1.0, forces,
+                          energy)
     assert status == STATUS_OK
     p1 = float(np.dot(arrays["mass"], v))
     sensor_impulse = np.trapezoid(forces[:, -1], dx=dt)
@@ -210,7 +214,9 @@ def test_impulse_balance_with_gravity_and_damping():
     assert p1 - p0 == pytest.approx(sensor_impulse - gravity_impulse, rel=1e-9, abs=1e-12)
 
 
-def test_settled_chain_is_in_static_equilibrium():
+@pytest.mark.parametrize("kernel", [integrate_chain1d, integrate_chain1d_ti])
+def test_settled_chain_is_in_static_equilibrium(kernel):
+    # (Takahashi-Imada: at rest every acceleration is zero, and so are its corrections)
     scene = make_scene({}, mass=14.1e-3)
     arrays = chain1d.chain_arrays(scene)
     z, _ = chain1d.initial_state(scene, arrays)
@@ -221,9 +227,8 @@ def test_settled_chain_is_in_static_equilibrium():
     forces = np.zeros((n + 1, scene.beads.count + 1))
     energy = np.zeros((n + 1, 4))
     z_start = z.copy()
-    integrate_chain1d(z, v, arrays["mass"], arrays["length"], arrays["a_coef"],
-                      arrays["gamma_coef"], scene.gravity, 1e-7, n, 1,
-                      1.0, 1.0, forces, energy)
+    kernel(z, v, arrays["mass"], arrays["length"], arrays["a_coef"], arrays["gamma_coef"],
+           scene.gravity, 1e-7, n, 1, 1.0, 1.0, forces, energy)
     weight = scene.beads.count * scene.beads.mass * scene.gravity
     assert forces[0, -1] == pytest.approx(weight, rel=1e-10)
     assert np.abs(z[1:] - z_start[1:]).max() < 1e-12

@@ -1,4 +1,6 @@
-"""The Takahashi-Imada scheme (processed Verlet) against Verlet, DOPRI5 and the invariants."""
+"""The Takahashi-Imada scheme (processed Verlet) against Verlet and DOPRI5: order, energy,
+accuracy at one step per sample, stability. (Its impulse balance and static equilibrium are
+checked with Verlet's in test_chain1d.py.)"""
 
 from __future__ import annotations
 
@@ -7,7 +9,6 @@ import math
 import numpy as np
 import pytest
 
-from granchain.core.chain1d import STATUS_OK, integrate_chain1d_ti
 from granchain.models import chain1d
 from granchain.models.base import max_contact_frequency
 from granchain.sweep import execute
@@ -63,44 +64,6 @@ def test_one_step_per_sample_holds_peak_force_to_1e_4_with_damping_and_gravity(m
     assert abs(peak / peak_ref - 1) < 1e-4
     verlet = chain1d.simulate(with_solver(scene, integrator="verlet", dt_safety=24))
     assert abs(peak / peak_ref - 1) < abs(verlet.histories["sensor_force"].max() / peak_ref - 1)
-
-
-def test_impulse_balance_is_exact_for_the_processed_sensor_force():
-    # Sum over bodies of the modified force telescopes to the sensor's processed force, so
-    # the kernel's momentum changes by exactly the recorded sensor impulse minus gravity's.
-    scene = make_scene({}, mass=56.5e-3)
-    arrays = chain1d.chain_arrays(scene)
-    z, v = chain1d.initial_state(scene, arrays)
-    dt, n = 5e-7, 4000
-    p0 = float(np.dot(arrays["mass"], v))
-    forces, energy = np.zeros((n + 1, z.size)), np.zeros((n + 1, 4))
-    status, _, _ = integrate_chain1d_ti(z, v, arrays["mass"], arrays["length"],
-                                        arrays["a_coef"], arrays["gamma_coef"], scene.gravity,
-                                        dt, n, 1, 1.0, 1e9, forces, energy)
-    assert status == STATUS_OK
-    p1 = float(np.dot(arrays["mass"], v))
-    sensor_impulse = np.trapezoid(forces[:, -1], dx=dt)
-    gravity_impulse = arrays["mass"].sum() * scene.gravity * n * dt
-    assert sensor_impulse > 0.01
-    assert p1 - p0 == pytest.approx(sensor_impulse - gravity_impulse, rel=1e-9, abs=1e-12)
-
-
-def test_settled_chain_stays_put_and_carries_its_weight():
-    # at rest every acceleration is zero, so the correction terms vanish
-    scene = make_scene({}, mass=14.1e-3)
-    arrays = chain1d.chain_arrays(scene)
-    z, v = chain1d.initial_state(scene, arrays)
-    v[:] = 0.0
-    z[0] += 1.0
-    z_start = z.copy()
-    n = 2000
-    forces, energy = np.zeros((n + 1, z.size)), np.zeros((n + 1, 4))
-    integrate_chain1d_ti(z, v, arrays["mass"], arrays["length"], arrays["a_coef"],
-                         arrays["gamma_coef"], scene.gravity, 1e-6, n, 1, 1.0, 1e9, forces,
-                         energy)
-    weight = scene.beads.count * scene.beads.mass * scene.gravity
-    assert forces[-1, -1] == pytest.approx(weight, rel=1e-10)
-    assert np.abs(z[1:] - z_start[1:]).max() < 1e-12
 
 
 def test_dt_past_the_stability_limit_fails_cleanly():
