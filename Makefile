@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install test demo bench lint clean
+.PHONY: install test demo bench bench-deflection lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +23,10 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
+
+# the maximum deflection's ensemble convergence (about 20 min on 2 cores; resumable)
+bench-deflection: $(STAMP)
+	$(BIN)/python benchmarks/deflection_ensemble.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check granchain cli tests benchmarks

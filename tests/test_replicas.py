@@ -3,6 +3,8 @@ quantity's intrinsic spread, carried through the matrix, the store and the repor
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -81,3 +83,27 @@ def test_the_report_quotes_the_deflection_spread_of_curved_scenes():
     assert base["peak_force_N_spread"] == 0.0
     assert "its 2 ok replicas" in report.replica_note(out)[0]
     assert "0.1 ± 0.002 mm" in report.pivot_table(out)
+
+
+def test_curved_chain_guide_deflection_amplifies_a_perturbation_its_forces_do_not():
+    """Why the maximum deflection is reported with a spread: in the undamped soft guides the
+    beads' rattling amplifies a 1e-9 change of the impact speed until it shows in the guide's
+    slow response, while the force quantities move by the perturbation's own size."""
+    from granchain.sweep import execute
+
+    raw = {"name": "chaos", "offsets": [40.5e-3], "striker": {"masses": [678e-3]}}
+    scene = build_config(raw).scenes[0]
+    v = scene.striker.impact_velocity
+    a = execute(scene)
+    b = execute(scene.replace(striker=dataclasses.replace(scene.striker,
+                                                          impact_velocity=v * (1 + 1e-9))))
+    assert a.status == b.status == "ok"
+    for q in ("peak_force_N", "energy_J", "impulse_Ns"):
+        assert abs(b.derived[q] / a.derived[q] - 1) < 1e-7, q
+    t = a.histories["t_guide"]
+    d_a, d_b = a.histories["guide_deflection"], b.histories["guide_deflection"]
+    scale = np.abs(d_a).max()
+    early, late = t < 5e-3, t > 30e-3
+    assert np.abs(d_b - d_a)[early].max() < 1e-6 * scale  # still the perturbation's size
+    assert np.abs(d_b - d_a)[late].max() > 1e-4 * scale  # amplified by 1e5 and more
+    assert abs(b.derived["max_deflection_m"] / a.derived["max_deflection_m"] - 1) > 1e-5
