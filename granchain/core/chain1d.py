@@ -27,6 +27,19 @@ STATUS_NONFINITE = 1
 STATUS_ENERGY_GROWTH = 2
 STATUS_WALL_TIME = 3
 
+
+
+@njit(cache=True, inline="always")
+def energy_guard(total, e0, allowed):
+    """The stability guard's verdict on a sample's total energy: STATUS_NONFINITE,
+    STATUS_ENERGY_GROWTH (drift from e0 beyond ``allowed``) or STATUS_OK."""
+    if not math.isfinite(total):
+        return STATUS_NONFINITE
+    if abs(total - e0) > allowed:
+        return STATUS_ENERGY_GROWTH
+    return STATUS_OK
+
+
 # Columns of the energy history written by the kernels.
 ENERGY_COLUMNS = ("kinetic", "contact", "gravity", "dissipated")
 
@@ -199,10 +212,9 @@ def integrate_chain1d(
             if k < n_samples:
                 _record(k, force, ke, pc, pg, diss, out_force, out_energy)
                 k += 1
-            if not math.isfinite(total):
-                return STATUS_NONFINITE, step, k
-            if abs(total - e0) > energy_tolerance * energy_scale:
-                return STATUS_ENERGY_GROWTH, step, k
+            status = energy_guard(total, e0, energy_tolerance * energy_scale)
+            if status != STATUS_OK:
+                return status, step, k
     return STATUS_OK, n_steps, k
 
 
@@ -371,10 +383,9 @@ def integrate_chain1d_ti(
             total = _processed_sample(k, z, v, force, overlap, stiff, corr, accel, half_mass,
                                       weight, eps, dissipated, out_force, out_energy)
             k += 1
-            if not math.isfinite(total):
-                return STATUS_NONFINITE, step, k
-            if abs(total - e0) > energy_tolerance * energy_scale:
-                return STATUS_ENERGY_GROWTH, step, k
+            status = energy_guard(total, e0, energy_tolerance * energy_scale)
+            if status != STATUS_OK:
+                return status, step, k
     return STATUS_OK, n_steps, k
 
 
@@ -501,10 +512,9 @@ def integrate_chain1d_dopri5(
             _record(s_next, force, ke, pc, pg, yi[2 * nb], out_force, out_energy)
             total = ke + pc + pg + yi[2 * nb]
             s_next += 1
-            if not math.isfinite(total):
-                return STATUS_NONFINITE, steps, s_next
-            if abs(total - e0) > energy_tolerance * energy_scale:
-                return STATUS_ENERGY_GROWTH, steps, s_next
+            status = energy_guard(total, e0, energy_tolerance * energy_scale)
+            if status != STATUS_OK:
+                return status, steps, s_next
     for i in range(nb):
         z[i] = z_ref[i] + y[i]
         v[i] = y[nb + i]

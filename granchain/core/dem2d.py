@@ -60,7 +60,12 @@ from granchain.core.beam import (
     strain_energy,
     subtract_stiffness_product,
 )
-from granchain.core.chain1d import STATUS_ENERGY_GROWTH, STATUS_NONFINITE, STATUS_OK
+from granchain.core.chain1d import (
+    STATUS_ENERGY_GROWTH,
+    STATUS_NONFINITE,
+    STATUS_OK,
+    energy_guard,
+)
 from granchain.core.contact import hertz_energy, hertz_normal, mindlin_coulomb
 from granchain.core.dopri5 import E, stage_state
 
@@ -668,10 +673,9 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
                     out_slow[ks, 1 + k] = en[k]
                     out_slow[ks, 5 + k] = diss[k]
                 ks += 1
-            if not math.isfinite(total):
-                return STATUS_NONFINITE, step, kf, ks
-            if abs(total - e0) > energy_tolerance * energy_scale:
-                return STATUS_ENERGY_GROWTH, step, kf, ks
+            status = energy_guard(total, e0, energy_tolerance * energy_scale)
+            if status != STATUS_OK:
+                return status, step, kf, ks
     return STATUS_OK, n_steps, kf, ks
 
 
@@ -961,10 +965,9 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
             out_slow[ks, 7] = d_slide
             out_slow[ks, 8] = d_struct
             ks += 1
-            if not math.isfinite(total):
-                return STATUS_NONFINITE, steps, kf, ks, t
-            if abs(total - e0) > energy_tolerance * energy_scale:
-                return STATUS_ENERGY_GROWTH, steps, kf, ks, t
+            status = energy_guard(total, e0, energy_tolerance * energy_scale)
+            if status != STATUS_OK:
+                return status, steps, kf, ks, t
     for i in range(nb):
         for c in range(2):
             pos[i, c] = pw_[i, c]
