@@ -13,7 +13,11 @@ standard deviation and standard error, and each refinement's shift of the mean w
 standard error.
 
     .venv/bin/python benchmarks/deflection_ensemble.py [--replicas-light 100]
-        [--replicas-heavy 100] [--out reports/paper/deflection-ensemble]
+        [--replicas-heavy 100] [--strikers light,heavy] [--settings default,dt/2,...]
+        [--set KEY=VALUE ...] [--out reports/paper/deflection-ensemble]
+
+``--set`` changes the physics of every ensemble (for example friction off, to see which
+part of the model the discretisation error comes from); use its own ``--out``.
 """
 
 from __future__ import annotations
@@ -35,12 +39,13 @@ SETTINGS = {"default": [], "dt/2": ["solver.dt_safety=0.5"], "dt/4": ["solver.dt
 PERTURBATION = 1e-6
 
 
-def ensemble(out: Path, striker: str, setting: str, replicas: int) -> list[float]:
+def ensemble(out: Path, striker: str, setting: str, replicas: int,
+             extra: list[str]) -> list[float]:
     """Maximum deflections (m) of one ensemble, running whatever its store still lacks."""
     store = out / f"{striker}-{setting.replace('/', '').replace(' ', '')}.h5"
     sets = ["offsets=[40.5 mm]", f"striker.masses=[{STRIKERS[striker]}]",
             f"analysis.replicas={replicas - 1}",
-            f"analysis.replica_perturbation={PERTURBATION:g}", *SETTINGS[setting]]
+            f"analysis.replica_perturbation={PERTURBATION:g}", *extra, *SETTINGS[setting]]
     cmd = [str(ROOT / ".venv/bin/granchain"), "sweep", str(ROOT / "configs/paper.yaml"),
            "-o", str(store)]
     for s in sets:
@@ -64,17 +69,27 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--replicas-light", type=int, default=100)
     ap.add_argument("--replicas-heavy", type=int, default=100)
+    ap.add_argument("--strikers", default=",".join(STRIKERS))
+    ap.add_argument("--settings", default=",".join(SETTINGS))
+    ap.add_argument("--set", dest="extra", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--out", type=Path, default=ROOT / "reports/paper/deflection-ensemble")
     args = ap.parse_args()
+    strikers = args.strikers.split(",")
+    settings = args.settings.split(",")
+    for name, known in ((strikers, STRIKERS), (settings, SETTINGS)):
+        bad = [x for x in name if x not in known]
+        if bad:
+            raise SystemExit(f"expected names from {', '.join(known)}, got {bad[0]!r}")
     args.out.mkdir(parents=True, exist_ok=True)
     counts = {"light": args.replicas_light, "heavy": args.replicas_heavy}
     rows = ["| striker | setting | replicas | mean max δ (mm) | sd / mean | "
             "standard error / mean | mean shift vs default (± 1 s.e.) |",
             "|---|---|---|---|---|---|---|"]
-    for striker in STRIKERS:
+    for striker in strikers:
         base = None
-        for setting in SETTINGS:
-            mean, sd, se = stats(ensemble(args.out, striker, setting, counts[striker]))
+        for setting in settings:
+            mean, sd, se = stats(ensemble(args.out, striker, setting, counts[striker],
+                                          args.extra))
             if base is None:
                 base = (mean, se)
                 shift = "–"

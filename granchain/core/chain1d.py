@@ -147,6 +147,18 @@ def _record(k, force, kinetic, contact, gravity_pe, dissipated, out_force, out_e
     out_energy[k, 3] = dissipated
 
 
+@njit(cache=True, inline="always")
+def _kick_drift(v, z, vp, dissipated, accel, power, half, dt):
+    """The opening half kick and the drift of a Verlet step; ``vp`` gets the predictor of
+    v(t + dt) for the velocity-dependent damping force, ``dissipated`` the step's first
+    half of the trapezoid rule."""
+    for i in range(v.shape[0]):
+        v[i] += half * accel[i]
+        z[i] += dt * v[i]
+        vp[i] = v[i] + half * accel[i]
+        dissipated[i] += half * power[i]
+
+
 @njit(cache=True)
 def integrate_chain1d(
     z,
@@ -186,12 +198,7 @@ def integrate_chain1d(
     k = 1
     half = 0.5 * dt
     for step in range(1, n_steps + 1):
-        for i in range(nb):
-            v[i] += half * accel[i]
-            z[i] += dt * v[i]
-            # predictor of v(t + dt) for the velocity-dependent damping force
-            vp[i] = v[i] + half * accel[i]
-            dissipated[i] += half * power[i]
+        _kick_drift(v, z, vp, dissipated, accel, power, half, dt)
         chain1d_contacts(z, vp, length, a_coef, gamma_coef, force, power, work)
         for i in range(nb):  # one pass: new accelerations, closing kick, dissipation
             accel[i] = _accel(i, force, inv_mass, gravity)
@@ -371,11 +378,7 @@ def integrate_chain1d_ti(
     k = 1
     half = 0.5 * dt
     for step in range(1, n_steps + 1):
-        for i in range(nb):
-            v[i] += half * accel_mod[i]
-            z[i] += dt * v[i]
-            vp[i] = v[i] + half * accel_mod[i]
-            dissipated[i] += half * power[i]
+        _kick_drift(v, z, vp, dissipated, accel_mod, power, half, dt)
         _stiffness_contacts(z, vp, length, a_coef, gamma_coef, force, power, overlap, stiff)
         _kick_modified(force, power, stiff, inv_mass, gravity, eps, half, accel, accel_mod,
                        corr, v, dissipated)
