@@ -26,10 +26,11 @@ CASES = {
 }
 
 
+@pytest.mark.parametrize("integrator", ["verlet", "takahashi_imada"])
 @pytest.mark.parametrize("name", list(CASES))
-def test_chain1d_extremes_are_sane(name):
+def test_chain1d_extremes_are_sane(name, integrator):
     overrides, mass = CASES[name]
-    scene = make_scene(overrides, mass=mass)
+    scene = make_scene({**overrides, "solver.integrator": integrator}, mass=mass)
     result = execute(scene)
     assert result.status == "ok", result.error
     forces = result.histories["contact_forces"]
