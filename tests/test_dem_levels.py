@@ -84,6 +84,17 @@ def test_energy_balance_closes_and_converges_at_second_order():
     assert np.abs(coarse.histories["guide_deflection"]).max() > 0
 
 
+@pytest.mark.parametrize("mass", [14.1e-3, 678e-3])
+def test_energy_balance_closes_with_friction_and_damping_at_the_default_dt(mass):
+    # Everything on, 10 ms of the paper's curved chain: the Mindlin springs advance with the
+    # half-step sliding rate (the midpoint rule, as the positions). With the end-of-step
+    # rate they were a backward-Euler sum, and the balance was 3-5e-4 here, 10x worse.
+    res = dem.simulate(scene(PAPER_DELTA, mass=mass, t_end=10e-3), "dem-fe")
+    h = res.histories
+    assert h["energy_dissipated_sliding"][-1] > 0.0  # friction did slide
+    assert np.abs(h["energy_error"]).max() < 1e-4 * res.meta["impact_energy_J"]
+
+
 def test_first_bending_frequency_matches_beam_theory():
     """Straight guide, bottom clamped, top held sideways only: clamped-pinned, beta L = 3.9266."""
     s = scene()

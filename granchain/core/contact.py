@@ -36,7 +36,7 @@ def hertz_energy(delta: float, a_coef: float) -> float:
 def mindlin_coulomb(
     xi: float,
     xi_dot: float,
-    dt: float,
+    xi_step: float,
     delta: float,
     k_coef: float,
     gamma_t_coef: float,
@@ -49,6 +49,10 @@ def mindlin_coulomb(
     """One step of a Mindlin spring + dashpot with a Coulomb cap, with its energy account.
 
     ``xi`` is the stored tangential displacement (total form, the paper's: spring = -K xi),
+    ``xi_step`` its change over the step, ``xi_dot`` the sliding rate the dashpot sees. A
+    Verlet step passes the half-step rate times dt as ``xi_step`` (the midpoint rule, as for
+    the positions; the end-of-step rate would make the spring a first-order backward-Euler
+    sum, docs/model.md) and the predicted end-of-step rate as ``xi_dot``.
     ``spring_prev`` the stored spring force (incremental form: dF = -K dxi) and ``k_prev``
     the stiffness K = k_coef sqrt(delta) of the previous step (0 for a new contact).
     Returns (tangential force, new xi, new spring force, new K, sliding dissipation,
@@ -70,7 +74,7 @@ def mindlin_coulomb(
     """
     root = math.sqrt(delta)
     k = k_coef * root
-    xi_new = xi + xi_dot * dt
+    xi_new = xi + xi_step
     stiff = 0.0
     if incremental:
         spring0 = spring_prev
@@ -78,7 +82,7 @@ def mindlin_coulomb(
             if k < k_prev:
                 spring0 = spring_prev * (k / k_prev)
             stiff = 0.5 * spring_prev * spring_prev / k_prev - 0.5 * spring0 * spring0 / k
-        spring = spring0 - k * xi_dot * dt
+        spring = spring0 - k * xi_step
     else:
         stiff = 0.5 * (k_prev - k) * xi * xi
         spring0 = -k * xi
@@ -91,7 +95,7 @@ def mindlin_coulomb(
         spring = math.copysign(cap, trial)
         if k > 0.0:
             # work put in over the step (trapezoid, as the elastic part) minus energy stored
-            slide = (-0.5 * (spring0 + spring) * xi_dot * dt
+            slide = (-0.5 * (spring0 + spring) * xi_step
                      + 0.5 * (spring0 * spring0 - spring * spring) / k)
         xi_new = -spring / k if k > 0.0 else 0.0
         damp = 0.0  # a sliding contact transmits only the Coulomb force

@@ -219,14 +219,14 @@ def _spread(e, xi, fx, fy, m, elem_nodes, elem, fg):
 
 
 @njit(cache=True, inline="always")
-def _tangential(tan, k, xidot, ddot, dt, delta, kt, gt, mu, fn, incremental, pw):
+def _tangential(tan, k, xidot, xi_step, ddot, delta, kt, gt, mu, fn, incremental, pw):
     """Advance tangential state tan[k] = (xi, spring, K); returns f_t and books the energy.
 
     Also writes what the DOPRI5 driver's ODE form needs: tan[k, 3] = xi' and
     tan[k, 4] = K'/K = delta' / (2 delta) (TANGENTIAL_COLUMNS).
     """
     ft, xi_new, spring, k_new, slide, stiff, damp = mindlin_coulomb(
-        tan[k, 0], xidot, dt, delta, kt, gt, mu, fn, incremental, tan[k, 1], tan[k, 2])
+        tan[k, 0], xidot, xi_step, delta, kt, gt, mu, fn, incremental, tan[k, 1], tan[k, 2])
     tan[k, 0] = xi_new
     tan[k, 1] = spring
     tan[k, 2] = k_new
@@ -254,10 +254,15 @@ def _spring_energy(tan, k, incremental):
 
 
 @njit(cache=True)
-def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravity, cc, gp,
-                 elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb, tan_bg, flags,
-                 ray, mdiag, me, fb, tb, fg, fn_out, q, qv, pw):
+def dem2d_forces(pos, vel, omg, st, u, gv, vel_h, omg_h, gv_h, dt, radius, mass, striker_mass,
+                 gravity, cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb,
+                 tan_bg, flags, ray, mdiag, me, fb, tb, fg, fn_out, q, qv, pw):
     """All forces at one state; the tangential histories advance by dt (0: no advance).
+
+    ``vel``, ``omg``, ``st``, ``gv`` are the velocities the forces see (a Verlet step: the
+    predicted end-of-step ones); ``vel_h``, ``omg_h``, ``gv_h`` the velocities that advance
+    the tangential springs over dt (a Verlet step: the half-step ones, the midpoint rule).
+    With dt = 0 pass the same arrays twice.
 
     Guide mass (Rayleigh alpha M v): ``mdiag`` the diagonal of M (lumped), ``me`` the
     element mass matrices (consistent, applied element by element).
@@ -304,7 +309,8 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
         f_striker += fn
         if friction and cc[0, C_MU] > 0.0:
             xidot = vel[0, 0] - radius * omg[0]
-            ft = _tangential(tan_bb, 0, xidot, ddot, dt, delta, cc[0, C_KT], cc[0, C_GT],
+            step = (vel_h[0, 0] - radius * omg_h[0]) * dt
+            ft = _tangential(tan_bb, 0, xidot, step, ddot, delta, cc[0, C_KT], cc[0, C_GT],
                              cc[0, C_MU], fn, incremental, pw)
             fb[0, 0] += ft
             tb[0] -= radius * ft
@@ -332,7 +338,10 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
             fy = fn * ny
             if friction and cc[c, C_MU] > 0.0:
                 xidot = -rvx * ny + rvy * nx - radius * (omg[i] + omg[j])
-                ft = _tangential(tan_bb, c, xidot, ddot, dt, delta, cc[c, C_KT], cc[c, C_GT],
+                hx = vel_h[i, 0] - vel_h[j, 0]
+                hy = vel_h[i, 1] - vel_h[j, 1]
+                step = (-hx * ny + hy * nx - radius * (omg_h[i] + omg_h[j])) * dt
+                ft = _tangential(tan_bb, c, xidot, step, ddot, delta, cc[c, C_KT], cc[c, C_GT],
                                  cc[c, C_MU], fn, incremental, pw)
                 fx -= ft * ny
                 fy += ft * nx
@@ -356,7 +365,8 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
         fb[i, 1] += fn
         if friction and cc[nb, C_MU] > 0.0:
             xidot = -vel[i, 0] - radius * omg[i]
-            ft = _tangential(tan_bb, nb, xidot, ddot, dt, delta, cc[nb, C_KT], cc[nb, C_GT],
+            step = (-vel_h[i, 0] - radius * omg_h[i]) * dt
+            ft = _tangential(tan_bb, nb, xidot, step, ddot, delta, cc[nb, C_KT], cc[nb, C_GT],
                              cc[nb, C_MU], fn, incremental, pw)
             fb[i, 0] -= ft
             tb[i] -= radius * ft
@@ -425,7 +435,16 @@ def dem2d_forces(pos, vel, omg, st, u, gv, dt, radius, mass, striker_mass, gravi
             m = 0.0
             if guide_friction:
                 xidot = -rvx * ny + rvy * nx - (radius * omg[i] + rg * rate)
-                ft = _tangential(tan_bg, k, xidot, ddot, dt, delta, gp[G_KT], gp[G_GT],
+                hvx = 0.0
+                hvy = 0.0
+                hrate = 0.0
+                if beam and dt > 0.0:
+                    element_local_dofs(e, gv_h, elem_nodes, elem, qv)
+                    hvx, hvy, hrate = _curve_velocity(e, xi, elem, qv)
+                hx = vel_h[i, 0] - hvx
+                hy = vel_h[i, 1] - hvy
+                step = (-hx * ny + hy * nx - (radius * omg_h[i] + rg * hrate)) * dt
+                ft = _tangential(tan_bg, k, xidot, step, ddot, delta, gp[G_KT], gp[G_GT],
                                  gp[G_MU], fn, incremental, pw)
                 fx -= ft * ny
                 fy += ft * nx
@@ -587,8 +606,8 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
     inv_i = 1.0 / inertia
     inv_ms = 1.0 / striker_mass
 
-    fs = dem2d_forces(pos, vel, omg, st, u, gv, 0.0, radius, mass, striker_mass, gravity, cc,
-                      gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb,
+    fs = dem2d_forces(pos, vel, omg, st, u, gv, vel, omg, gv, 0.0, radius, mass, striker_mass,
+                      gravity, cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb,
                       tan_bg, flags, ray, mdiag, me, fb, tb, fg, fn_out, q, qv, pw)
     for i in range(nb):
         acc[i, 0] = fb[i, 0] * inv_m
@@ -632,9 +651,11 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
                 gv[a] += half * ga[a]
                 u[a] += dt * gv[a]
                 gvp[a] = gv[a] + half * ga[a]
-        fs = dem2d_forces(pos, vp, wp, stp, u, gvp, dt, radius, mass, striker_mass, gravity,
-                          cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb,
-                          tan_bg, flags, ray, mdiag, me, fb, tb, fg, fn_out, q, qv, pw)
+        # vel, omg, gv hold the half-step velocities: they advance the tangential springs
+        fs = dem2d_forces(pos, vp, wp, stp, u, gvp, vel, omg, gv, dt, radius, mass,
+                          striker_mass, gravity, cc, gp, elem_nodes, elem, ke, guide_elems,
+                          bg_elem, bg_state, tan_bb, tan_bg, flags, ray, mdiag, me, fb, tb, fg,
+                          fn_out, q, qv, pw)
         for i in range(nb):
             acc[i, 0] = fb[i, 0] * inv_m
             acc[i, 1] = fb[i, 1] * inv_m
@@ -762,9 +783,9 @@ def _dem2d_rhs(y, pos_ref, st_ref, u_ref, radius, mass, inertia, striker_mass, g
         for j in range(5):
             tan_bg[k, j] = 0.0
         tan_bg[k, col] = y[o_t + nbb + k]
-    fs = dem2d_forces(pos, vel, omg, st, u, gv, 0.0, radius, mass, striker_mass, gravity, cc,
-                      gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state, tan_bb, tan_bg,
-                      flags, ray, mdiag, me, fb, tb, fg, fn_out, q, qv, pw)
+    fs = dem2d_forces(pos, vel, omg, st, u, gv, vel, omg, gv, 0.0, radius, mass, striker_mass,
+                      gravity, cc, gp, elem_nodes, elem, ke, guide_elems, bg_elem, bg_state,
+                      tan_bb, tan_bg, flags, ray, mdiag, me, fb, tb, fg, fn_out, q, qv, pw)
     inv_m = 1.0 / mass
     for i in range(nb):
         dy[2 * i] = vel[i, 0]

@@ -255,7 +255,8 @@ def _forces(s: DemSetup, x: _State, flags: np.ndarray, dt: float = 0.0):
     fg = np.zeros(s.frame.n_dof)
     fn = np.zeros(n + 1)
     pw = np.zeros(5)
-    fs = dem2d_forces(x.pos, x.vel, x.omg, x.st, x.u, x.gv, dt, a["radius"], a["mass"],
+    fs = dem2d_forces(x.pos, x.vel, x.omg, x.st, x.u, x.gv, x.vel, x.omg, x.gv, dt,
+                      a["radius"], a["mass"],
                       a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"],
                       a["elem"], a["ke"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb,
                       x.tan_bg, flags, a["ray"], a["mdiag"], a["me"], fb, tb, fg, fn, np.zeros(6),

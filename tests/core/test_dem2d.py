@@ -78,7 +78,8 @@ class Kernel:
         nb = self.pos.shape[0]
         fb, tb, fg = np.zeros((nb, 2)), np.zeros(nb), np.zeros(self.frame.n_dof)
         a = self.args()
-        dem2d_forces(*a[:6], 0.0, a[6], a[7], a[9], a[10], *a[11:], self.ray,
+        dem2d_forces(*a[:6], a[1], a[2], a[5], 0.0, a[6], a[7], a[9], a[10], *a[11:],
+                     self.ray,
                      self.frame.mass_diagonal(), self.frame.me, fb, tb, fg, np.zeros(nb + 1),
                      np.zeros(6), np.zeros(6), np.zeros(5))
         return fb, tb, fg
