@@ -52,6 +52,7 @@ import numpy as np
 
 from granchain import __version__
 from granchain.errors import GranchainError
+from granchain.scene import NUMERICS_VERSION
 
 LAYOUT = "granchain-store"
 LAYOUT_VERSION = 1
@@ -87,8 +88,9 @@ def versions() -> dict[str, str]:
     import h5py
     import numba
 
-    return {"granchain_version": __version__, "numpy_version": np.__version__,
-            "numba_version": numba.__version__, "h5py_version": h5py.__version__}
+    return {"granchain_version": __version__, "numerics_version": NUMERICS_VERSION,
+            "numpy_version": np.__version__, "numba_version": numba.__version__,
+            "h5py_version": h5py.__version__}
 
 
 _versions = versions  # the old private name

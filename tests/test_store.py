@@ -18,6 +18,7 @@ from click.testing import CliRunner
 from granchain import __version__
 from granchain.config import load_config
 from granchain.executors import SerialExecutor
+from granchain.scene import NUMERICS_VERSION
 from granchain.store import (
     LAYOUT,
     LAYOUT_VERSION,
@@ -47,8 +48,9 @@ def _fingerprint(path: Path) -> tuple[bytes, int]:
 
 def test_layout_and_versions_are_recorded(smoke_store):
     s = Store(smoke_store)
-    expected = {"granchain_version": __version__, "numpy_version": np.__version__,
-                "numba_version": numba.__version__, "h5py_version": h5py.__version__}
+    expected = {"granchain_version": __version__, "numerics_version": NUMERICS_VERSION,
+                "numpy_version": np.__version__, "numba_version": numba.__version__,
+                "h5py_version": h5py.__version__}
     root = s.attrs()
     assert root["layout"] == LAYOUT and root["layout_version"] == LAYOUT_VERSION
     assert expected.items() <= root.items()
