@@ -22,12 +22,18 @@ HEAD = ("status", "error", "model", "offset_m", "striker_mass_kg", "match_key")
 @click.argument("run_id", required=False)
 def command(store, run_id) -> None:
     """Print the store's summary and what is missing or failed, or one run in full."""
-    from granchain.report import completeness, format_summary, summary_table
+    from granchain.report import (
+        completeness,
+        format_summary,
+        newest_numerics,
+        older_numerics_note,
+        summary_table,
+    )
     from granchain.store import Store
 
     s = Store(store)
     if run_id is None:
-        attrs = s.run_attrs()
+        attrs, older = newest_numerics(s.run_attrs())
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the missing ratios are listed below instead
             table = summary_table(s, attrs)
@@ -35,6 +41,8 @@ def command(store, run_id) -> None:
         click.echo("")
         for line in completeness(table, attrs).lines():
             click.echo(line)
+        if older:
+            click.echo(older_numerics_note(older))
         for w in table.attrs.get("warnings", []):
             click.echo(f"warning: {w}")
         return

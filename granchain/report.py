@@ -38,13 +38,34 @@ SPREAD_COLUMNS = ("peak_force_N", "impulse_Ns", "energy_J", "energy_ratio", "max
 DEFAULT_BASE = "t"
 
 
+def newest_numerics(attrs: dict[str, dict]) -> tuple[dict[str, dict], int]:
+    """The runs of the newest numerics version in a store, and how many older ones it holds.
+
+    A NUMERICS_VERSION bump changes every run id, so resuming a sweep into an older store
+    adds each scene again beside its old run; reports and ``show`` use the newest version's
+    runs only. Runs written before the version was recorded (numerics 2 and older) count
+    as version 0.
+    """
+    version = {rid: int(a.get("numerics_version", 0)) for rid, a in attrs.items()}
+    newest = max(version.values(), default=0)
+    keep = {rid: a for rid, a in attrs.items() if version[rid] == newest}
+    return keep, len(attrs) - len(keep)
+
+
+def older_numerics_note(older: int) -> str:
+    return (f"{older} stored run(s) of an older numerics version are left out (the store "
+            "also holds runs of a newer one; a fresh store keeps them apart)")
+
+
 def summary_table(store: Store, attrs: dict[str, dict] | None = None) -> pd.DataFrame:
-    """One row per run in report units, sorted by offset then striker mass.
+    """One row per run of the newest numerics version in report units, sorted by offset
+    then striker mass.
 
     Columns: SUMMARY_COLUMNS (the contract, in order), then EXTRA_COLUMNS.
     """
+    attrs = newest_numerics(store.run_attrs() if attrs is None else attrs)[0]
     raw = store.summary
-    attrs = store.run_attrs() if attrs is None else attrs
+    raw = raw[raw["run_id"].isin(list(attrs))].reset_index(drop=True)
 
     def per_run(key: str, default):
         return [attrs.get(rid, {}).get(key, default) for rid in raw["run_id"]]
@@ -282,9 +303,11 @@ class ReportData:
 
 def load(store_path: str | Path) -> ReportData:
     store = Store(store_path)
-    attrs = store.run_attrs()
+    attrs, older = newest_numerics(store.run_attrs())
     table = summary_table(store, attrs)
     comp = completeness(table, attrs)
+    if older:
+        comp.notes.append(older_numerics_note(older))
     offsets = set(np.round(table["offset_mm"], 9))
     offsets |= set(np.round(comp.missing["offset_mm"], 9))
     window, arrival_at = analysis.DEFAULT_WINDOW, analysis.DEFAULT_ARRIVAL_AT

@@ -280,3 +280,30 @@ def test_completeness_lines_group_failures_by_error():
     assert "failed 2 runs (Δ = 11.4 mm: M = 14.1, 678 g): boom" in lines
     assert "failed c (Δ = 40.5 mm, M = 14.1 g): other trace" in lines
     assert not c.is_complete
+
+
+def test_a_store_with_two_numerics_versions_is_reported_by_the_newest(tmp_path, monkeypatch):
+    # A NUMERICS_VERSION bump changes every run id: a sweep resumed into an old store adds
+    # each scene again. The report and show must use one version, the newest, and say so.
+    import granchain.scene
+    import granchain.store
+
+    path = tmp_path / "two.h5"
+    current = granchain.scene.NUMERICS_VERSION
+    monkeypatch.setattr(granchain.scene, "NUMERICS_VERSION", current - 1)
+    monkeypatch.setattr(granchain.store, "NUMERICS_VERSION", current - 1)
+    make_store(path, (0.0, 40.5), (14.1, 678.0))
+    older_ids = set(Store(path).run_ids())
+    monkeypatch.setattr(granchain.scene, "NUMERICS_VERSION", current)
+    monkeypatch.setattr(granchain.store, "NUMERICS_VERSION", current)
+    make_store(path, (0.0, 40.5), (14.1, 678.0))
+    store = Store(path)
+    assert len(store.run_ids()) == 8 and len(older_ids) == 4
+    data = report.load(path)
+    assert len(data.table) == 4 and not set(data.table["run_id"]) & older_ids
+    assert data.completeness.is_complete  # the current matrix, complete
+    assert report.older_numerics_note(4) in data.completeness.lines()
+    curved = data.table[data.table["offset_mm"] > 0]
+    assert curved["energy_ratio"].notna().all()  # each paired with its own version's twin
+    out = CliRunner().invoke(cli, ["show", str(path)])
+    assert out.exit_code == 0 and report.older_numerics_note(4) in out.output
