@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
-from granchain.core.contact import hertz_energy, hertz_normal
+from granchain.core.contact import hertz_energy, hertz_normal, hertz_normal_root
 from granchain.core.dopri5 import D, E, stage_state
 
 STATUS_OK = 0
@@ -241,9 +241,7 @@ def integrate_chain1d(
 @njit(cache=True, inline="always")
 def _stiffness_contact(d, d_dot, a_coef, gamma_coef):
     """(force, damping power, elastic stiffness (3/2) A sqrt(d)) of one contact."""
-    root = math.sqrt(d)
-    f_el = a_coef * d * root
-    f = max(f_el + gamma_coef * math.sqrt(root) * d_dot, 0.0)
+    f, f_el, root = hertz_normal_root(d, d_dot, a_coef, gamma_coef)
     return f, (f - f_el) * d_dot, 1.5 * a_coef * root
 
 

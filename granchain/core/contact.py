@@ -12,17 +12,25 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
+def hertz_normal_root(delta: float, delta_dot: float, a_coef: float, gamma_coef: float):
+    """``hertz_normal`` and sqrt(delta), for a caller that also needs the contact stiffness
+    dF_el/d delta = (3/2) A sqrt(delta) without a second square root."""
+    root = math.sqrt(delta)
+    f_el = a_coef * delta * root
+    f = f_el + gamma_coef * math.sqrt(root) * delta_dot
+    if f < 0.0:
+        f = 0.0
+    return f, f_el, root
+
+
+@njit(cache=True, inline="always")
 def hertz_normal(delta: float, delta_dot: float, a_coef: float, gamma_coef: float):
     """Return (applied force, elastic part) for overlap ``delta`` > 0 closing at ``delta_dot``.
 
     The applied force never pulls (clipped at 0); ``applied - elastic`` is the damping force
     that actually acts, so ``(applied - elastic) * delta_dot >= 0`` is the dissipated power.
     """
-    root = math.sqrt(delta)
-    f_el = a_coef * delta * root
-    f = f_el + gamma_coef * math.sqrt(root) * delta_dot
-    if f < 0.0:
-        f = 0.0
+    f, f_el, _ = hertz_normal_root(delta, delta_dot, a_coef, gamma_coef)
     return f, f_el
 
 
