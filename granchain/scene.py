@@ -15,8 +15,9 @@ from dataclasses import dataclass
 
 # Bumped whenever a default numerical choice that no config key records changes (the
 # dt: auto rule, a tolerance), so a store never mixes runs of two numerics under one id.
-NUMERICS_VERSION = 3  # 3: Verlet advances the tangential springs with the half-step velocity
-# (2: dem levels' dt: auto at 1/200 of the contact period, was 1/400)
+NUMERICS_VERSION = 4  # 4: a loading Mindlin spring steps with the midpoint stiffness, and its
+# energy account books the work the beads felt (3: Verlet advances the tangential springs with
+# the half-step velocity; 2: dem levels' dt: auto at 1/200 of the contact period, was 1/400)
 # Settings that shape a sweep but not the result of any one run.
 NOT_HASHED = (("solver", "max_steps"), ("analysis", "replicas"),
               ("analysis", "replica_perturbation"))

@@ -85,14 +85,38 @@ def test_energy_balance_closes_and_converges_at_second_order():
 
 
 @pytest.mark.parametrize("mass", [14.1e-3, 678e-3])
-def test_energy_balance_closes_with_friction_and_damping_at_the_default_dt(mass):
-    # Everything on, 10 ms of the paper's curved chain: the Mindlin springs advance with the
-    # half-step sliding rate (the midpoint rule, as the positions). With the end-of-step
-    # rate they were a backward-Euler sum, and the balance was 3-5e-4 here, 10x worse.
-    res = dem.simulate(scene(PAPER_DELTA, mass=mass, t_end=10e-3), "dem-fe")
-    h = res.histories
+def test_energy_balance_closes_at_second_order_with_friction_and_damping(mass):
+    # Everything on, 10 ms of the paper's curved chain. The Mindlin springs advance with the
+    # half-step sliding rate and, loading, with the midpoint stiffness, and their account
+    # books the work of the forces the beads felt: the balance is second order in dt. With
+    # the end-of-step rate it was 3-5e-4 here; with the end-of-step stiffness and the
+    # account's trapezoid begun at the rescaled force, 3-7e-5 and first order.
+    coarse = dem.simulate(scene(PAPER_DELTA, mass=mass, t_end=10e-3), "dem-fe")
+    fine = dem.simulate(scene(PAPER_DELTA, mass=mass, t_end=10e-3,
+                              solver={"dt": coarse.dt / 2}), "dem-fe")
+    h = coarse.histories
     assert h["energy_dissipated_sliding"][-1] > 0.0  # friction did slide
-    assert np.abs(h["energy_error"]).max() < 1e-4 * res.meta["impact_energy_J"]
+    assert h["energy_dissipated_tangential"][-1] > 0.0
+    err_c = np.abs(h["energy_error"]).max()
+    err_f = np.abs(fine.histories["energy_error"]).max()
+    assert err_c < 1e-5 * coarse.meta["impact_energy_J"]
+    assert 3.0 < err_c / err_f < 5.0
+
+
+def test_stuck_contacts_converge_at_second_order():
+    # mu = 1 on the steel contacts: the bead-bead springs stick and are loaded and unloaded
+    # by every wave. Successive dt halvings of the guide deflection and the sensor force
+    # shrink 4-7x (with the end-of-step stiffness on loading 1.8x and 2.3x: first order).
+    runs = []
+    for dt_safety in (1.0, 0.5, 0.25):
+        runs.append(dem.simulate(scene(PAPER_DELTA, mass=678e-3, t_end=4e-3,
+                                       contact={"friction": {"steel_steel": 1.0,
+                                                             "steel_guide": 0.0}},
+                                       solver={"dt_safety": dt_safety}), "dem-fe").histories)
+    for key in ("guide_deflection", "sensor_force"):
+        a, b, c = (r[key] for r in runs)
+        ratio = np.abs(a - b).max() / np.abs(b - c).max()
+        assert 3.0 < ratio < 8.0, (key, ratio)
 
 
 def test_first_bending_frequency_matches_beam_theory():

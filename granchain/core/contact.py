@@ -67,46 +67,58 @@ def mindlin_coulomb(
     stiffness dissipation, damping force).
 
     * Stored energy: spring^2 / (2 K) (incremental) or K xi^2 / 2 (total).
-    * K changes with delta. Incremental (our default): on unloading the spring force is
-      scaled by K_new / K_old (the contact shrinks, as in Mindlin-Deresiewicz unloading), so
-      a change of K never raises the stored energy; the energy it removes is returned as
-      stiffness dissipation (>= 0). Total: xi is kept, so the stored energy follows K up and
-      down; the change is returned with its sign (the paper's form is not conservative:
-      loading at fixed xi creates energy). Either way the energy balance closes.
-    * Sliding dissipation = work put into the spring over the step (trapezoid rule, which
-      is exact for the elastic spring) minus the change of its stored energy: exactly
-      mu |f_n| x slip in steady sliding, and it also books the energy released when the
-      cap drops (unloading), so the balance closes.
+    * K changes with delta. Incremental (our default), the Mindlin-Deresiewicz rule
+      dF = -K dxi + F dK / K on unloading (dK < 0: the contact shrinks), dF = -K dxi on
+      loading. Over a step the unloading rule is exact (F / K - xi is conserved); loading
+      takes K at the step's midpoint, (K_old + K_new) / 2, which makes the spring second
+      order (K_new alone made a stuck contact's force first order in dt). The energy the
+      rule removes is the stiffness dissipation (>= 0 in the continuum). Total: xi is
+      kept, so the stored energy follows K up and down, and the change is booked with its
+      sign (the paper's form is not conservative: loading at fixed xi creates energy).
+    * The account: the work put into the spring over the step is the trapezoid of the
+      spring forces the beads felt at its two ends, as in their Verlet kick, times the
+      increment; that minus the change of the stored energy is the step's loss, booked as
+      sliding dissipation beyond the stiffness part when the cap acts (exactly
+      mu |f_n| x slip in steady sliding, and also the energy released when the cap drops),
+      and as stiffness dissipation otherwise. So the balance closes to the integrator's
+      order: second (it was first when the trapezoid began at the rescaled force).
     * The spring part is capped at mu |f_n| (MODEL.md); the total (spring + dashpot) is also
       held to mu |f_n| (our choice: a stiff dashpot could exceed Coulomb at stick onset).
     """
     root = math.sqrt(delta)
     k = k_coef * root
     xi_new = xi + xi_step
-    stiff = 0.0
     if incremental:
+        e_prev = 0.5 * spring_prev * spring_prev / k_prev if k_prev > 0.0 else 0.0
         spring0 = spring_prev
+        k_step = k
         if k_prev > 0.0:
-            if k < k_prev:
+            if k < k_prev:  # unloading: F / K - xi is conserved, exactly so over the step
                 spring0 = spring_prev * (k / k_prev)
-            stiff = 0.5 * spring_prev * spring_prev / k_prev - 0.5 * spring0 * spring0 / k
-        spring = spring0 - k * xi_step
+            else:  # loading: dF = -K dxi with K at the step's midpoint (second order)
+                k_step = 0.5 * (k_prev + k)
+        stiff = e_prev - 0.5 * spring0 * spring0 / k if k > 0.0 else e_prev
+        spring = spring0 - k_step * xi_step
     else:
+        e_prev = 0.5 * k_prev * xi * xi
         stiff = 0.5 * (k_prev - k) * xi * xi
-        spring0 = -k * xi
         spring = -k * xi_new
     cap = mu * abs(f_n)
-    slide = 0.0
     damp = -gamma_t_coef * math.sqrt(root) * xi_dot
-    if abs(spring) > cap:
-        trial = spring
-        spring = math.copysign(cap, trial)
-        if k > 0.0:
-            # work put in over the step (trapezoid, as the elastic part) minus energy stored
-            slide = (-0.5 * (spring0 + spring) * xi_step
-                     + 0.5 * (spring0 * spring0 - spring * spring) / k)
+    capped = abs(spring) > cap
+    if capped:
+        spring = math.copysign(cap, spring)
         xi_new = -spring / k if k > 0.0 else 0.0
         damp = 0.0  # a sliding contact transmits only the Coulomb force
     elif abs(spring + damp) > cap:
         damp = math.copysign(cap, spring + damp) - spring
+    # the work the beads put into the spring over the step (the trapezoid of the forces they
+    # felt, as in their Verlet kick) minus the change of the stored energy is the loss
+    e_new = 0.5 * spring * spring / k if k > 0.0 else 0.0
+    loss = -0.5 * (spring_prev + spring) * xi_step - (e_new - e_prev)
+    slide = 0.0
+    if capped:
+        slide = loss - stiff
+    else:
+        stiff = loss
     return spring + damp, xi_new, spring, k, slide, stiff, damp
