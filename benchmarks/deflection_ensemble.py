@@ -7,7 +7,7 @@ distribution: over an ensemble of replicas (impact speed x (1 + k 1e-6), k = 0 .
 the mean of the maximum deflection must not move when dt halves or the mesh doubles. This
 script runs, for the paper's lightest and heaviest strikers at Δ = 40.5 mm, one ensemble at
 the defaults and one per refinement (`solver.dt_safety` 0.5 and 0.25, `guides.elements` 120
-and 240), with
+and 240, and 120 elements at dt/2 and dt/4), with
 `granchain sweep` (resumable: run it again after a stop), and prints each ensemble's mean,
 standard deviation and standard error, and each refinement's shift of the mean with its
 standard error.
@@ -35,7 +35,9 @@ from granchain.store import open_store  # noqa: E402
 
 STRIKERS = {"light": "14.1 g", "heavy": "678 g"}
 SETTINGS = {"default": [], "dt/2": ["solver.dt_safety=0.5"], "dt/4": ["solver.dt_safety=0.25"],
-            "mesh x2": ["guides.elements=120"], "mesh x4": ["guides.elements=240"]}
+            "mesh x2": ["guides.elements=120"], "mesh x4": ["guides.elements=240"],
+            "mesh x2 dt/2": ["guides.elements=120", "solver.dt_safety=0.5"],
+            "mesh x2 dt/4": ["guides.elements=120", "solver.dt_safety=0.25"]}
 PERTURBATION = 1e-6
 
 
