@@ -4,11 +4,13 @@ Paper scene: Delta = 40.5 mm, 21 beads, PTFE guides with 60 elements each (auto)
 friction and damping, striker 28.2 g. Runs a fixed simulated time (settle excluded from the
 timing: it is reported separately) after a warm-up run that compiles the kernels.
 
-    .venv/bin/python benchmarks/bench_dem_fe.py [--t-end 0.005] [--elements 60] [--repeat 3]
+    .venv/bin/python benchmarks/bench_dem_fe.py [--t-end 0.005] [--elements 60] [--repeat 5]
                                                 [--integrator verlet|dopri5] [--rtol 1e-8]
     .venv/bin/python benchmarks/bench_dem_fe.py --scaling [--counts 21 210 2100]
 
-DOPRI5: cost per accepted step (six force evaluations, rejected steps included).
+DOPRI5: cost per accepted step (six force evaluations, rejected steps included). Every
+time is the best of at least --repeat calls and of as many as fit in 1 s
+(benchmarks/timing.py).
 
 ``--scaling``: dem-fe against bead count (``scaling``; benchmarks/run.py prints the same
 table): guides.elements auto (3 (N - 1), 60 at 21 beads), no gravity and no settle, 0.2 ms
@@ -20,12 +22,15 @@ by eigsh, Irons' bound, the consistent-mass banded factor).
 from __future__ import annotations
 
 import argparse
-import math
-import time
+import sys
+from pathlib import Path
 
-from granchain.config import build_config
-from granchain.geometry import scene_geometry
-from granchain.models import dem
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks.timing import REPEATS, best_of, best_result  # noqa: E402
+from granchain.config import build_config  # noqa: E402
+from granchain.geometry import scene_geometry  # noqa: E402
+from granchain.models import dem  # noqa: E402
 
 
 def scene(t_end: float, elements: int | None, offset: float, mass: float,
@@ -45,17 +50,8 @@ def scaling_scene(count: int, mass_matrix: str = "lumped", t_end: float = 2e-4):
     return build_config(raw).scenes[0]
 
 
-def _best(fn, repeat: int) -> float:
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
-def setup_times(sc, repeat: int = 3) -> tuple[float, float]:
-    """Best-of-``repeat`` wall times (s): geometry, and frame + eigen (what ``dem._guides``
+def setup_times(sc, repeat: int = REPEATS) -> tuple[float, float]:
+    """Best wall times (s), benchmarks/timing.py: geometry, and frame + eigen (what ``dem._guides``
     does after the geometry: assembly, first mode per guide, Irons' bound, mass factor)."""
     geometry = scene_geometry(sc)
 
@@ -67,18 +63,24 @@ def setup_times(sc, repeat: int = 3) -> tuple[float, float]:
         if not frame.lumped:
             frame.mass_cholesky_banded()
 
-    return _best(lambda: scene_geometry(sc), repeat), _best(fe, repeat)
+    return best_of(lambda: scene_geometry(sc), repeat), best_of(fe, repeat)
 
 
-def step_cost(sc, repeat: int = 3):
-    """(best kernel seconds per step, steps, elements per guide) of dem-fe on ``sc``."""
-    dem.simulate(sc, "dem-fe")  # compile / load the cache, and fill the guide cache
-    best = min((dem.simulate(sc, "dem-fe") for _ in range(repeat)),
-               key=lambda r: r.wall_time / r.n_steps)
+def kernel_cost(sc, level: str = "dem-fe", repeat: int = REPEATS):
+    """The run of ``level`` on ``sc`` with the smallest kernel time per step (setup and
+    settle excluded), under the timing rule; the first call compiles and fills caches."""
+    dem.simulate(sc, level)
+    return best_result(lambda: dem.simulate(sc, level), key=lambda r: r.wall_time / r.n_steps,
+                       repeats=repeat)
+
+
+def step_cost(sc, repeat: int = REPEATS):
+    """(best kernel seconds per step, steps) of dem-fe on ``sc``."""
+    best = kernel_cost(sc, "dem-fe", repeat)
     return best.wall_time / best.n_steps, best.n_steps
 
 
-def scaling(counts=(21, 210, 2100), repeat: int = 3, t_end: float = 2e-4) -> list[str]:
+def scaling(counts=(21, 210, 2100), repeat: int = REPEATS, t_end: float = 2e-4) -> list[str]:
     """Markdown table of dem-fe cost per step and setup time against bead count."""
     lines = ["| beads | elements per guide | guide DOF | steps | lumped µs/step | "
              "lumped ns/step/bead | consistent ns/step/bead | geometry (s) | "
@@ -101,7 +103,7 @@ def main() -> None:
     p.add_argument("--elements", type=int, default=None, help="default: auto")
     p.add_argument("--offset", type=float, default=40.5e-3)
     p.add_argument("--mass", type=float, default=28.2e-3)
-    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--repeat", type=int, default=REPEATS, help="at least this many calls")
     p.add_argument("--integrator", choices=("verlet", "dopri5"), default="verlet")
     p.add_argument("--rtol", type=float, default=1e-8, help="DOPRI5 only")
     p.add_argument("--scaling", action="store_true", help="dem-fe against bead count instead")
@@ -111,21 +113,16 @@ def main() -> None:
         print("\n".join(scaling(tuple(args.counts), args.repeat)))
         return
     how = (args.integrator, args.rtol)
-    dem.simulate(scene(2e-5, args.elements, args.offset, args.mass, *how), "dem-fe")  # compile
-    dem.simulate(scene(2e-5, args.elements, args.offset, args.mass, *how), "dem2d")
     for level in ("dem-fe", "dem2d"):
-        # kernel wall time only (setup and settle excluded); best of --repeat runs, since on
-        # a shared machine the best run is the one least disturbed by other processes
-        best = math.inf
-        for _ in range(args.repeat):
-            r = dem.simulate(scene(args.t_end, args.elements, args.offset, args.mass, *how),
-                             level)
-            best = min(best, r.wall_time / r.n_steps)
+        # kernel wall time only (setup and settle excluded), the least disturbed run
+        r = kernel_cost(scene(args.t_end, args.elements, args.offset, args.mass, *how), level,
+                        args.repeat)
         print(f"{level:7s} {args.integrator}"
               + (f" rtol={args.rtol:g}" if args.integrator == "dopri5" else "")
               + f" Delta={args.offset * 1e3:.1f} mm elements={r.meta['guide_elements']} "
-              f"dt={r.dt:.3g} s steps={r.n_steps}: {best * 1e6:.2f} us/step "
-              f"(best of {args.repeat})")
+              f"dt={r.dt:.3g} s steps={r.n_steps}: {r.wall_time / r.n_steps * 1e6:.2f} us/step "
+              f"(best of >= {args.repeat} calls and 1 s)")
+
 
 if __name__ == "__main__":
     main()

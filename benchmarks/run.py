@@ -1,7 +1,8 @@
 """granchain benchmarks (``make bench``): cost per step, scaling, baselines, end-to-end sweeps.
 
-Every ratio is measured side by side in this one process run, best of ``REPEATS`` timings,
-because shared machines are noisy. Prints a markdown report (docs/performance.md quotes it)
+Every ratio is measured side by side in this one process run, each time under the rule of
+benchmarks/timing.py (best of at least 5 calls and of as many as fit in 1 s), because
+shared machines are noisy. Prints a markdown report (docs/performance.md quotes it)
 and writes it to benchmarks/last_run.md.
 
     .venv/bin/python benchmarks/run.py [--quick] [--skip-sweep]
@@ -26,11 +27,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.chain1d_baselines import minimal_numba, solve_ivp_rk45  # noqa: E402
+from benchmarks.timing import best_of  # noqa: E402
 from granchain.config import build_config  # noqa: E402
 from granchain.core.chain1d import integrate_chain1d  # noqa: E402
 from granchain.models import chain1d  # noqa: E402
 
-REPEATS = 5
 # rtol grid of both adaptive RK45/DOPRI5 implementations: each is taken at its cheapest
 # setting that meets 1e-4 in peak force, from the same candidates
 RTOLS = (1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6, 1e-7, 1e-8)
@@ -42,22 +43,6 @@ def say(line: str = "") -> None:
     LINES.append(line)
 
 
-# Each timing is the best of at least REPEATS calls and of as many as fit in TIME_BUDGET
-# seconds (at most MAX_REPEATS): a sub-millisecond run gets hundreds of tries, a 30 ms one
-# about 30, so both see the machine at its quietest over the same wall time.
-TIME_BUDGET = 1.0
-MAX_REPEATS = 500
-
-
-def best_of(fn, repeats: int = REPEATS) -> float:
-    times: list[float] = []
-    spent = 0.0
-    while len(times) < repeats or (spent < TIME_BUDGET and len(times) < MAX_REPEATS):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-        spent += times[-1]
-    return min(times)
 
 
 def scene(**over):
@@ -214,11 +199,11 @@ def bench_dem_scaling() -> None:
     say()
     say("Δ = 40.5 mm, guides.elements auto (3 (N - 1) per guide, 60 at 21 beads), no gravity")
     say("and no settle (a long curved chain in PTFE guides buckles under its own weight),")
-    say("0.2 ms of simulated time; kernel time per step, best of 3 (lumped, and consistent")
-    say("mass). Setup, best of 3: the geometry, then frame + eigen (sparse K and M, the first")
-    say("bending mode of each guide by eigsh, Irons' bound, the mass factor).")
+    say("0.2 ms of simulated time; kernel time per step under the timing rule (lumped, and")
+    say("consistent mass). Setup, likewise: the geometry, then frame + eigen (sparse K and M,")
+    say("the first bending mode of each guide by eigsh, Irons' bound, the mass factor).")
     say()
-    for line in scaling((21, 210, 2100), repeat=3):
+    for line in scaling((21, 210, 2100)):
         say(line)
     say()
 
