@@ -25,8 +25,12 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 
 # the maximum deflection's ensemble convergence (about 20 min on 2 cores; resumable)
+# the study of docs/accuracy.md (about 35 min on 2 cores; resumable)
 bench-deflection: $(STAMP)
-	$(BIN)/python benchmarks/deflection_ensemble.py
+	$(BIN)/python benchmarks/deflection_ensemble.py --strikers light --settings "default,dt/2,mesh x2"
+	$(BIN)/python benchmarks/deflection_ensemble.py --strikers heavy --replicas-heavy 400 --settings "default,dt/2"
+	$(BIN)/python benchmarks/deflection_ensemble.py --strikers heavy --replicas-heavy 100 --settings "default,dt/4"
+	$(BIN)/python benchmarks/deflection_ensemble.py --strikers heavy --replicas-heavy 800 --settings "default,mesh x2"
 
 lint: $(STAMP)
 	$(BIN)/ruff check granchain cli tests benchmarks
