@@ -97,11 +97,11 @@ def mindlin_coulomb(
                 spring0 = spring_prev * (k / k_prev)
             else:  # loading: dF = -K dxi with K at the step's midpoint (second order)
                 k_step = 0.5 * (k_prev + k)
-        stiff = e_prev - 0.5 * spring0 * spring0 / k if k > 0.0 else e_prev
+        rescale_loss = e_prev - 0.5 * spring0 * spring0 / k if k > 0.0 else e_prev
         spring = spring0 - k_step * xi_step
     else:
         e_prev = 0.5 * k_prev * xi * xi
-        stiff = 0.5 * (k_prev - k) * xi * xi
+        rescale_loss = 0.5 * (k_prev - k) * xi * xi
         spring = -k * xi_new
     cap = mu * abs(f_n)
     damp = -gamma_t_coef * math.sqrt(root) * xi_dot
@@ -116,9 +116,10 @@ def mindlin_coulomb(
     # felt, as in their Verlet kick) minus the change of the stored energy is the loss
     e_new = 0.5 * spring * spring / k if k > 0.0 else 0.0
     loss = -0.5 * (spring_prev + spring) * xi_step - (e_new - e_prev)
-    slide = 0.0
-    if capped:
-        slide = loss - stiff
+    if capped:  # the loss beyond the stiffness change's is the sliding's
+        stiff = rescale_loss
+        slide = loss - rescale_loss
     else:
         stiff = loss
+        slide = 0.0
     return spring + damp, xi_new, spring, k, slide, stiff, damp
