@@ -339,15 +339,18 @@ def hermite(xi: float):
 
 
 @njit(cache=True, inline="always")
+def _element_frame(e, elem_nodes, elem):
+    """(first DOF of node 1, of node 2, cos and sin of node 1's and node 2's rotation from
+    the nodal frame to the element's axes): T of ``_local_dofs``."""
+    return (3 * elem_nodes[e, 0], 3 * elem_nodes[e, 1], elem[e, E_RC1], elem[e, E_RS1],
+            elem[e, E_RC2], elem[e, E_RS2])
+
+
+@njit(cache=True, inline="always")
 def _local_dofs(e, u, elem_nodes, elem):
     """Element-local DOF (u1, w1, t1, u2, w2, t2) of element e from nodal-frame ``u``, as six
     numbers (no array: the hot paths keep them in registers)."""
-    n1 = 3 * elem_nodes[e, 0]
-    n2 = 3 * elem_nodes[e, 1]
-    c1 = elem[e, E_RC1]
-    s1 = elem[e, E_RS1]
-    c2 = elem[e, E_RC2]
-    s2 = elem[e, E_RS2]
+    n1, n2, c1, s1, c2, s2 = _element_frame(e, elem_nodes, elem)
     a1 = u[n1]
     b1 = u[n1 + 1]
     a2 = u[n2]
@@ -357,14 +360,9 @@ def _local_dofs(e, u, elem_nodes, elem):
 
 
 @njit(cache=True, inline="always")
-def _subtract_local(e, f, elem_nodes, elem, f0, f1, f2, f3, f4, f5):
+def subtract_local(e, f, elem_nodes, elem, f0, f1, f2, f3, f4, f5):
     """f -= T^T (f0..f5): element-local nodal forces (the transpose of ``_local_dofs``)."""
-    n1 = 3 * elem_nodes[e, 0]
-    n2 = 3 * elem_nodes[e, 1]
-    c1 = elem[e, E_RC1]
-    s1 = elem[e, E_RS1]
-    c2 = elem[e, E_RC2]
-    s2 = elem[e, E_RS2]
+    n1, n2, c1, s1, c2, s2 = _element_frame(e, elem_nodes, elem)
     f[n1] -= c1 * f0 + s1 * f1
     f[n1 + 1] -= c1 * f1 - s1 * f0
     f[n1 + 2] -= f2
@@ -413,7 +411,7 @@ def internal_force(u, elem_nodes, elem, f):
         shear = k * (12.0 * w + 6.0 * length * (q2 + q5))  # on w1; -shear on w2
         m1 = k * length * (6.0 * w + length * (4.0 * q2 + 2.0 * q5))
         m2 = k * length * (6.0 * w + length * (2.0 * q2 + 4.0 * q5))
-        _subtract_local(e, f, elem_nodes, elem, axial, shear, m1, -axial, -shear, m2)
+        subtract_local(e, f, elem_nodes, elem, axial, shear, m1, -axial, -shear, m2)
 
 
 @njit(cache=True)

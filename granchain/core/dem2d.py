@@ -44,10 +44,6 @@ from numba import njit
 from granchain.core.beam import (
     E_C,
     E_L,
-    E_RC1,
-    E_RC2,
-    E_RS1,
-    E_RS2,
     E_S,
     E_SL1,
     E_SL2,
@@ -58,6 +54,7 @@ from granchain.core.beam import (
     internal_force,
     mass_solve,
     strain_energy,
+    subtract_local,
     subtract_stiffness_product,
 )
 from granchain.core.chain1d import (
@@ -204,18 +201,7 @@ def _spread(e, xi, fx, fy, m, elem_nodes, elem, fg):
     p3 = xi * lx
     p4 = h3 * ly + m * d3 / L
     p5 = L * h4 * ly + m * d4
-    n1 = 3 * elem_nodes[e, 0]
-    n2 = 3 * elem_nodes[e, 1]
-    rc = elem[e, E_RC1]
-    rs = elem[e, E_RS1]
-    fg[n1] += rc * p0 + rs * p1
-    fg[n1 + 1] += -rs * p0 + rc * p1
-    fg[n1 + 2] += p2
-    rc = elem[e, E_RC2]
-    rs = elem[e, E_RS2]
-    fg[n2] += rc * p3 + rs * p4
-    fg[n2 + 1] += -rs * p3 + rc * p4
-    fg[n2 + 2] += p5
+    subtract_local(e, fg, elem_nodes, elem, -p0, -p1, -p2, -p3, -p4, -p5)  # fg += T^T p
 
 
 @njit(cache=True, inline="always")
