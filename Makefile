@@ -35,5 +35,8 @@ bench-deflection: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check granchain cli tests benchmarks
 
+# every cache: the venv, compiled kernels (granchain/core/__pycache__/kernels-<source hash>,
+# and the user-level fallback ~/.cache/granchain), bytecode, tool caches
 clean:
-	rm -rf $(VENV) reports .pytest_cache
+	rm -rf $(VENV) reports .pytest_cache .ruff_cache .hypothesis $${XDG_CACHE_HOME:-$$HOME/.cache}/granchain
+	find . -name __pycache__ -not -path './.git/*' -prune -exec rm -rf {} +

@@ -88,7 +88,10 @@ def versions() -> dict[str, str]:
     import h5py
     import numba
 
+    from granchain.core import KERNEL_SOURCE_HASH
+
     return {"granchain_version": __version__, "numerics_version": NUMERICS_VERSION,
+            "kernel_source_hash": KERNEL_SOURCE_HASH,
             "numpy_version": np.__version__, "numba_version": numba.__version__,
             "h5py_version": h5py.__version__}
 

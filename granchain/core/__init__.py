@@ -1,0 +1,64 @@
+"""Unit-free numba kernels: arrays in, arrays out; no units, YAML, HDF5 or CLI here.
+
+Every njit kernel of granchain lives in this package (tests/core/test_kernel_cache.py checks
+it). numba's ``cache=True`` keys a cached kernel by its own file only, so a kernel whose
+helper in another file changed would load stale machine code. Importing this package first
+points numba's cache at a directory named after a hash of every source file here: any edit
+to any kernel or helper recompiles them all, and an unchanged tree reuses its cache.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+from pathlib import Path
+
+from numba.core import config as _numba_config
+
+CORE_DIR = Path(__file__).resolve().parent
+CACHE_PREFIX = "kernels-"
+
+
+def kernel_source_hash() -> str:
+    """sha256 (first 16 hex digits) over the relative path and bytes of every core source."""
+    h = hashlib.sha256()
+    for path in sorted(CORE_DIR.rglob("*.py")):
+        h.update(path.relative_to(CORE_DIR).as_posix().encode())
+        h.update(b"\0")
+        h.update(path.read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()[:16]
+
+
+KERNEL_SOURCE_HASH = kernel_source_hash()
+
+
+def _writable(folder: Path) -> bool:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return False
+    return os.access(folder, os.W_OK)
+
+
+def kernel_cache_dir() -> Path:
+    """Where this tree's compiled kernels live: $GRANCHAIN_CACHE_DIR, else the package's
+    own __pycache__ (stale siblings removed), else the user's cache directory."""
+    name = CACHE_PREFIX + KERNEL_SOURCE_HASH
+    if os.environ.get("GRANCHAIN_CACHE_DIR"):
+        return Path(os.environ["GRANCHAIN_CACHE_DIR"]) / name
+    in_tree = CORE_DIR / "__pycache__"
+    if _writable(in_tree):
+        target = in_tree / name
+        if not target.exists():
+            for old in in_tree.glob(CACHE_PREFIX + "*"):  # other trees' code: never loadable
+                shutil.rmtree(old, ignore_errors=True)
+        return target
+    user = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "granchain"
+    return user / name
+
+
+# numba reads CACHE_DIR when a kernel is decorated, so this must run before any kernel module
+# is imported; every module of this package imports this one first.
+_numba_config.CACHE_DIR = str(kernel_cache_dir())

@@ -21,24 +21,7 @@ from numba import njit
 
 from granchain.core.contact import hertz_energy, hertz_normal, hertz_normal_root
 from granchain.core.dopri5 import D, E, stage_state
-
-STATUS_OK = 0
-STATUS_NONFINITE = 1
-STATUS_ENERGY_GROWTH = 2
-STATUS_WALL_TIME = 3
-
-
-
-@njit(cache=True, inline="always")
-def energy_guard(total, e0, allowed):
-    """The stability guard's verdict on a sample's total energy: STATUS_NONFINITE,
-    STATUS_ENERGY_GROWTH (drift from e0 beyond ``allowed``) or STATUS_OK."""
-    if not math.isfinite(total):
-        return STATUS_NONFINITE
-    if abs(total - e0) > allowed:
-        return STATUS_ENERGY_GROWTH
-    return STATUS_OK
-
+from granchain.core.status import STATUS_NONFINITE, STATUS_OK, energy_guard
 
 # Columns of the energy history written by the kernels.
 ENERGY_COLUMNS = ("kinetic", "contact", "gravity", "dissipated")

@@ -57,16 +57,11 @@ from granchain.core.beam import (
     subtract_local,
     subtract_stiffness_product,
 )
-from granchain.core.chain1d import (
-    STATUS_ENERGY_GROWTH,
-    STATUS_NONFINITE,
-    STATUS_OK,
-    energy_guard,
-)
 from granchain.core.contact import hertz_energy, hertz_normal, mindlin_coulomb
 from granchain.core.dopri5 import E, stage_state
+from granchain.core.status import STATUS_NONFINITE, STATUS_OK, energy_guard
 
-__all__ = ["STATUS_OK", "STATUS_NONFINITE", "STATUS_ENERGY_GROWTH", "SLOW_COLUMNS",
+__all__ = ["SLOW_COLUMNS",
            "FLAG_BEAM", "FLAG_INCREMENTAL", "FLAG_FRICTION", "FLAG_LUMPED", "FLAG_RAYLEIGH",
            "TANGENTIAL_COLUMNS", "closest_point", "dem2d_forces", "dem2d_energy",
            "integrate_dem2d", "integrate_dem2d_dopri5"]

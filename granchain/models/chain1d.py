@@ -12,11 +12,11 @@ import time
 import numpy as np
 
 from granchain.core.chain1d import (
-    STATUS_OK,
     integrate_chain1d,
     integrate_chain1d_dopri5,
     integrate_chain1d_ti,
 )
+from granchain.core.status import STATUS_OK, status_text
 from granchain.models.base import (
     RunResult,
     SimulationError,
@@ -149,8 +149,7 @@ def simulate(scene: Scene) -> RunResult:
 
 def _failure_message(status: int, t_fail: float, dt: float, scene: Scene) -> str:
     """What went wrong, when, and which setting would be stable."""
-    what = {1: "a non-finite value appeared", 2: "the energy balance drifted by more than "
-            f"{scene.solver.energy_tolerance:g} of the impact energy"}.get(status, "it stopped")
+    what = status_text(status, scene.solver.energy_tolerance)
     if scene.solver.integrator == "dopri5":
         hint = f"try solver.rtol below {scene.solver.rtol:g}"
     elif scene.solver.dt is not None:

@@ -30,10 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from numba import njit
 from scipy.sparse.linalg import splu
 
 from granchain.core.beam import Frame, build_frame
+from granchain.core.colouring import greedy_colouring
 from granchain.core.dem2d import (
     FLAG_BEAM,
     FLAG_FRICTION,
@@ -41,13 +41,13 @@ from granchain.core.dem2d import (
     FLAG_LUMPED,
     FLAG_RAYLEIGH,
     SLOW_COLUMNS,
-    STATUS_OK,
     TANGENTIAL_COLUMNS,
     dem2d_energy,
     dem2d_forces,
     integrate_dem2d,
     integrate_dem2d_dopri5,
 )
+from granchain.core.status import STATUS_OK, status_text
 from granchain.geometry import ChainGeometry, scene_geometry
 from granchain.models.base import (
     RunResult,
@@ -289,28 +289,6 @@ HESSIAN_WINDOW = 0
 SETTLE_CACHE_SIZE = 16  # settled states kept per process: a sweep settles each offset once
 
 
-@njit(cache=True)
-def _greedy_colouring(indptr: np.ndarray, indices: np.ndarray) -> np.ndarray:
-    """Colours of the columns of a sparse pattern, no two columns of a colour sharing a row.
-
-    (indptr, indices): the CSR column-intersection graph (column j conflicts with every
-    column listed in its row); first-fit in column order.
-    """
-    n = indptr.size - 1
-    colour = np.full(n, -1, dtype=np.int64)
-    seen = np.full(n + 1, -1, dtype=np.int64)
-    for j in range(n):
-        for k in range(indptr[j], indptr[j + 1]):
-            c = colour[indices[k]]
-            if c >= 0:
-                seen[c] = j
-        c = 0
-        while seen[c] == j:
-            c += 1
-        colour[j] = c
-    return colour
-
-
 class _Static:
     """The frictionless static problem at a fraction of gravity, on the kernel's forces.
 
@@ -427,7 +405,7 @@ class _Static:
         p = self.pattern()
         p.sort_indices()
         conflict = (p @ p).tocsr()  # p is symmetric: the columns sharing a row
-        colour = _greedy_colouring(conflict.indptr.astype(np.int64),
+        colour = greedy_colouring(conflict.indptr.astype(np.int64),
                                    conflict.indices.astype(np.int64))
         q = p.tocoo()  # CSR order
         order = np.argsort(colour[q.col], kind="stable")
@@ -826,8 +804,7 @@ def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reache
 
 
 def _failure_message(status: int, t_fail: float, dt: float, dt_max: float, scene: Scene) -> str:
-    what = {1: "a non-finite value appeared", 2: "the energy balance drifted by more than "
-            f"{scene.solver.energy_tolerance:g} of the impact energy"}.get(status, "it stopped")
+    what = status_text(status, scene.solver.energy_tolerance)
     if scene.solver.integrator == "dopri5":
         return (f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms (DOPRI5, mean accepted step "
                 f"{dt:.3g} s); try solver.rtol below {scene.solver.rtol:g}")

@@ -9,13 +9,13 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from granchain.core.chain1d import (
-    STATUS_OK,
     chain1d_contacts,
     chain1d_energy,
     integrate_chain1d,
     integrate_chain1d_dopri5,
     integrate_chain1d_ti,
 )
+from granchain.core.status import STATUS_OK
 from granchain.models import chain1d
 from granchain.scene import (
     bead_striker_hertz,

@@ -10,12 +10,12 @@ import pytest
 from granchain.core.beam import build_frame
 from granchain.core.dem2d import (
     SLOW_COLUMNS,
-    STATUS_OK,
     TANGENTIAL_COLUMNS,
     dem2d_energy,
     dem2d_forces,
     integrate_dem2d,
 )
+from granchain.core.status import STATUS_OK
 
 R, M = 9.53e-3, 28.2e-3
 E_G, NU_G, RHO_G, R_G = 0.46e9, 0.46, 4302.0, 6.35e-3
