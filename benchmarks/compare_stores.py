@@ -20,13 +20,17 @@ import numpy as np
 DEFAULT_KEYS = ("offset_m", "striker_mass_kg", "replica")
 
 
+def _named(keys: tuple[str, ...], values: tuple) -> dict:
+    return dict(zip(keys, values, strict=True))
+
+
 def _runs(path: str, keys: tuple[str, ...]) -> dict[tuple, h5py.Group]:
     f = h5py.File(path, "r")
     out = {}
-    for rid, g in f["runs"].items():
+    for g in f["runs"].values():
         key = tuple(float(g.attrs.get(k, 0)) for k in keys)
         if key in out:
-            raise SystemExit(f"{path}: two runs share the scene {dict(zip(keys, key))}; "
+            raise SystemExit(f"{path}: two runs share the scene {_named(keys, key)}; "
                              "pass --keys that tell them apart")
         out[key] = g
     return out
@@ -35,11 +39,11 @@ def _runs(path: str, keys: tuple[str, ...]) -> dict[tuple, h5py.Group]:
 def compare(old: str, new: str, keys: tuple[str, ...] = DEFAULT_KEYS) -> list[str]:
     """Lines describing every difference (empty: bit-identical histories and statuses)."""
     a, b = _runs(old, keys), _runs(new, keys)
-    problems = [f"only in {old}: {dict(zip(keys, k))}" for k in sorted(a.keys() - b.keys())]
-    problems += [f"only in {new}: {dict(zip(keys, k))}" for k in sorted(b.keys() - a.keys())]
+    problems = [f"only in {old}: {_named(keys, k)}" for k in sorted(a.keys() - b.keys())]
+    problems += [f"only in {new}: {_named(keys, k)}" for k in sorted(b.keys() - a.keys())]
     for k in sorted(a.keys() & b.keys()):
         ga, gb = a[k], b[k]
-        where = ", ".join(f"{n}={v:g}" for n, v in zip(keys, k))
+        where = ", ".join(f"{n}={v:g}" for n, v in zip(keys, k, strict=True))
         if ga.attrs["status"] != gb.attrs["status"]:
             problems.append(f"{where}: status {ga.attrs['status']} -> {gb.attrs['status']}")
             continue
