@@ -22,6 +22,7 @@ import yaml
 
 from granchain import geometry
 from granchain.errors import GranchainError
+from granchain.models import registry
 from granchain.scene import (
     Analysis,
     Beads,
@@ -132,9 +133,8 @@ SCHEMA: dict[str, Any] = {
         "tangential": Field("choice", default="incremental", choices=("incremental", "total")),
     },
     "solver": {
-        "model": Field("choice", default="auto", choices=("auto", "chain1d", "dem2d", "dem-fe")),
-        "integrator": Field("choice", default="verlet",
-                            choices=("verlet", "dopri5", "takahashi_imada")),
+        "model": Field("choice", default="auto", choices=("auto", *registry.LEVELS)),
+        "integrator": Field("choice", default="verlet", choices=tuple(registry.INTEGRATORS)),
         "dt": Field("time", default="auto", check=positive, auto=True),
         "dt_safety": Field("dimensionless", default=1.0, check=positive),
         "t_end": Field("time", default="auto", check=positive, auto=True),
@@ -347,17 +347,16 @@ def _material(source: str, key: str, name: str, materials: Mapping[str, Material
     return materials[name]
 
 
-def _check_chain1d_only(source: str, solver: Solver, offsets: list[float]) -> None:
-    """The Takahashi-Imada scheme needs the chain's stiffness matrix, which only chain1d (the
-    straight chain, model level auto or chain1d) has."""
-    only = "verlet or dopri5 (takahashi_imada runs on chain1d, the straight chain, only)"
-    if solver.model not in ("auto", "chain1d"):
-        raise _fail(source, "solver.integrator", f"{only} with solver.model {solver.model}",
-                    solver.integrator)
+def _check_integrator(source: str, solver: Solver, offsets: list[float], rigid: bool) -> None:
+    """The integrator must run on the level each offset's scene runs at (models.registry)."""
+    expected = registry.refusal_at_level(solver.integrator, solver.model)
+    if expected is not None:
+        raise _fail(source, "solver.integrator", expected, solver.integrator)
     for i, delta in enumerate(offsets):
-        if delta != 0:
+        expected = registry.refusal_for_layout(solver.integrator, delta == 0, rigid)
+        if expected is not None:
             raise _fail(source, "solver.integrator",
-                        f"{only}, and offsets[{i}] is {delta * 1e3:g} mm", solver.integrator)
+                        f"{expected}, and offsets[{i}] is {delta * 1e3:g} mm", solver.integrator)
 
 
 def _expand(source: str, t: dict, materials: Mapping[str, Material]) -> Iterable[Scene]:
@@ -385,8 +384,7 @@ def _expand(source: str, t: dict, materials: Mapping[str, Material]) -> Iterable
         sphere_cylinder_lambda=c["sphere_cylinder_lambda"], tangential=c["tangential"],
     )
     solver = Solver(**sv)
-    if solver.integrator == "takahashi_imada":
-        _check_chain1d_only(source, solver, t["offsets"])
+    _check_integrator(source, solver, t["offsets"], guides.rigid)
     if an["arrival_at"] >= an["window"]:
         raise _fail(source, "analysis.arrival_at", "a time shorter than analysis.window",
                     an["arrival_at"])

@@ -1,21 +1,26 @@
 """The speed/accuracy ladder of one scene: what each setting costs and how far it moves the answer.
 
-For a scene, ``ladder`` builds rungs along each axis the scene has:
+For a scene, ``ladder`` builds rungs along each axis the scene's level has. The axes follow
+the registry (granchain.models.registry): one per integrator the level runs, then the mesh
+of levels with beam guides, the model levels and the sensitivity floor:
 
 * ``dt``:    velocity Verlet at dt_safety 4, 2, 1 (the default), 1/2, 1/4, 1/8;
-* ``ti``:    the Takahashi-Imada scheme at dt_safety 24, 16, 8, 4, 2, 1 (chain1d only: its
-  cheap, accurate end);
+* ``ti``:    the Takahashi-Imada scheme at dt_safety 24, 16, 8, 4, 2, 1 (on the levels that
+  run it, chain1d: its cheap, accurate end);
 * ``rtol``:  DOPRI5 at rtol 1e-5 ... 1e-11 (or the tolerances given: on curved chains with
   friction the Coulomb cap's stick-slip switches at the guides' highest frequencies, and
   DOPRI5's steps shrink with the mesh, so a very tight rtol over a guide period can cost
   hours there; docs/accuracy.md);
-* ``mesh``:  guide elements x 1/2, 1 (the default), 2, 4 (dem-fe only);
-* ``model``: every model level that can represent the scene (a straight chain: all three);
+* ``mesh``:  guide elements x 1/2, 1 (the default), 2, 4 (levels with beam guides: dem-fe);
+* ``model``: every model level that holds the scene (a straight chain: all three);
 * ``perturb``: the default setting with the impact speed perturbed by 1e-9 and 1e-6
   (relative), against the unperturbed default: the *sensitivity floor*. No setting can
   converge a quantity below the change a 1e-9 perturbation makes to it (the guides'
   maximum deflection is such a quantity, docs/accuracy.md); its rungs are not settings
   and stay off the Pareto front.
+
+A newly registered fixed-step integrator gets a dt_safety axis named after it, an adaptive
+one a tolerance axis.
 
 Each rung is compared with a reference: for the time axes (dt and rtol together) the
 finest DOPRI5 rung (the finest Verlet rung where DOPRI5 is not available), for the mesh
@@ -35,7 +40,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from granchain.models import select_level
+from granchain.models import registry
 from granchain.scene import Scene
 from granchain.sweep import execute
 
@@ -45,7 +50,17 @@ TI_DT_SAFETY = (24.0, 16.0, 8.0, 4.0, 2.0, 1.0)
 RTOLS = (1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
 MESH_FACTORS = (0.5, 1.0, 2.0, 4.0)
 PERTURBATIONS = (0.0, 1e-9, 1e-6)
-AXES = ("dt", "ti", "rtol", "mesh", "model", "perturb")
+# An integrator's axis is its name unless named here; its dt_safety factors are DT_SAFETY
+# unless given here.
+AXIS_NAMES = {"verlet": "dt", "takahashi_imada": "ti", "dopri5": "rtol"}
+DT_FACTORS = {"takahashi_imada": TI_DT_SAFETY}
+# fixed-step first: the adaptive axes end with the reference of the time axes
+TIME_INTEGRATORS = tuple(sorted(registry.INTEGRATORS.values(), key=lambda i: i.adaptive))
+# Where no adaptive rung runs, the finest rung of the first fixed-step integrator (Verlet) is
+# the time axes' reference.
+FALLBACK_REFERENCE = TIME_INTEGRATORS[0].name
+TIME_AXES = tuple(AXIS_NAMES.get(i.name, i.name) for i in TIME_INTEGRATORS)
+AXES = (*TIME_AXES, "mesh", "model", "perturb")
 DEFAULT_AXES = AXES
 
 
@@ -64,38 +79,25 @@ def _solver(scene: Scene, **changes) -> Scene:
 
 def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES,
            rtols: tuple[float, ...] = RTOLS) -> list[Rung]:
-    level = select_level(scene)
-    base = _solver(scene, model=level)
+    level = registry.level_for(scene)
+    base = _solver(scene, model=level.name)
     rungs: list[Rung] = []
-    if "dt" in axes:
-        for f in DT_SAFETY:
-            s = _solver(base, integrator="verlet", dt=None, dt_safety=f * scene.solver.dt_safety)
-            rungs.append(Rung("dt", f"verlet dt x{f:g}", s,
-                              f == 1.0 and scene.solver.integrator == "verlet", f == DT_SAFETY[-1]))
-    if "ti" in axes and level == "chain1d":
-        for f in TI_DT_SAFETY:
-            s = _solver(base, integrator="takahashi_imada", dt=None,
-                        dt_safety=f * scene.solver.dt_safety)
-            rungs.append(Rung("ti", f"takahashi-imada dt x{f:g}", s,
-                              f == 1.0 and scene.solver.integrator == "takahashi_imada", False))
-    if "rtol" in axes:
-        for r in sorted(rtols, reverse=True):
-            s = _solver(base, integrator="dopri5", rtol=r)
-            rungs.append(Rung("rtol", f"dopri5 rtol {r:.0e}", s,
-                              scene.solver.integrator == "dopri5" and r == scene.solver.rtol,
-                              r == min(rtols)))
-    if "mesh" in axes and level == "dem-fe":
+    for integrator in TIME_INTEGRATORS:
+        axis = AXIS_NAMES.get(integrator.name, integrator.name)
+        if axis in axes and integrator.name in level.integrators:
+            rungs.extend(_time_rungs(scene, base, axis, integrator, rtols))
+    if "mesh" in axes and level.beam_guides:
         n0 = scene.guides.elements
         for f in MESH_FACTORS:
             g = dataclasses.replace(scene.guides, elements=max(2, int(round(n0 * f))))
             rungs.append(Rung("mesh", f"{g.elements} elements", base.replace(guides=g),
                               f == 1.0, f == MESH_FACTORS[-1]))
     if "model" in axes:
-        levels = ["chain1d", "dem2d", "dem-fe"] if scene.is_straight else [level]
-        if len(levels) > 1:
+        levels = registry.levels_holding(scene)
+        if len(levels) > 1:  # the fullest level is the reference
             for lv in levels:
-                rungs.append(Rung("model", lv, _solver(base, model=lv), lv == level,
-                                  lv == "dem-fe"))
+                rungs.append(Rung("model", lv.name, _solver(base, model=lv.name), lv == level,
+                                  lv == levels[-1]))
     if "perturb" in axes:
         for p in PERTURBATIONS:
             v = scene.striker.impact_velocity * (1.0 + p)
@@ -103,6 +105,22 @@ def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES,
             rungs.append(Rung("perturb", "unperturbed" if p == 0 else f"impact speed x(1+{p:g})",
                               s, False, p == 0))
     return rungs
+
+
+def _time_rungs(scene: Scene, base: Scene, axis: str, integrator: registry.Integrator,
+                rtols: tuple[float, ...]) -> list[Rung]:
+    """An adaptive integrator at each tolerance, a fixed-step one at each dt_safety factor."""
+    name, label = integrator.name, integrator.name.replace("_", "-")
+    is_current = scene.solver.integrator == name
+    if integrator.adaptive:
+        return [Rung(axis, f"{label} rtol {r:.0e}", _solver(base, integrator=name, rtol=r),
+                     is_current and r == scene.solver.rtol, r == min(rtols))
+                for r in sorted(rtols, reverse=True)]
+    factors = DT_FACTORS.get(name, DT_SAFETY)
+    return [Rung(axis, f"{label} dt x{f:g}",
+                 _solver(base, integrator=name, dt=None, dt_safety=f * scene.solver.dt_safety),
+                 f == 1.0 and is_current, f == factors[-1] and name == FALLBACK_REFERENCE)
+            for f in factors]
 
 
 # Below this a maximum deflection is numerical noise (a straight chain does not bend its
@@ -140,13 +158,12 @@ def run_ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES, progress=None
     table = pd.DataFrame(rows)
     for q in QUANTITIES:
         table[f"err_{q}"] = math.nan
-    table["ref_group"] = table["axis"].replace({"dt": "time", "ti": "time", "rtol": "time"})
+    table["ref_group"] = table["axis"].replace(dict.fromkeys(TIME_AXES, "time"))
     for _, group in table.groupby("ref_group"):
         ref = group[group["reference"] & (group["status"] == "ok")]
-        if len(ref) > 1:  # both time axes have a finest rung: DOPRI5's is the reference
-            ref = ref[ref["axis"] == "rtol"]
-            table.loc[group.index[(group["axis"] == "dt") & group["reference"]], "reference"] = (
-                False)
+        if len(ref) > 1:  # fixed-step and adaptive finest rungs: the adaptive (last) one is
+            table.loc[ref.index[:-1], "reference"] = False
+            ref = ref.iloc[-1:]
         if ref.empty:
             continue
         for q in QUANTITIES:

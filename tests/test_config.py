@@ -134,3 +134,36 @@ def test_a_vanishing_offset_gives_the_straight_chain_height():
         assert geometry.chain_height("sine", offset, 21, 9.53e-3) == straight
         assert build_config({"offsets": [offset]}).scenes[0].offset == offset
     assert geometry.chain_height("sine", 40.5e-3, 21, 9.53e-3) < straight
+
+
+def test_solver_choices_and_integrator_checks_follow_the_model_registry():
+    from granchain.config import SCHEMA
+    from granchain.models import registry
+
+    assert SCHEMA["solver"]["model"].choices == ("auto", *registry.LEVELS)
+    assert SCHEMA["solver"]["integrator"].choices == tuple(registry.INTEGRATORS)
+    for level in registry.LEVELS.values():
+        for integrator in registry.INTEGRATORS:
+            raw = {"striker": {"masses": ["14.1 g"]},
+                   "solver": {"model": level.name, "integrator": integrator}}
+            if integrator in level.integrators:
+                scene = build_config(raw).scenes[0]
+                assert registry.level_for(scene) is level
+                continue
+            with pytest.raises(ConfigError) as info:
+                build_config(raw, "cfg.yaml")
+            assert (f"solver.integrator: expected {registry.either(level.integrators)} "
+                    f"({integrator} runs on chain1d, the straight chain, only) with "
+                    f"solver.model {level.name}, got {integrator!r}") in str(info.value)
+
+
+@pytest.mark.parametrize("offset, rigid, level", [(0.0, False, "chain1d"), (0.0, True, "chain1d"),
+                                                  (0.0114, True, "dem2d"),
+                                                  (0.0114, False, "dem-fe")])
+def test_auto_picks_the_cheapest_registered_level_that_holds_the_scene(offset, rigid, level):
+    from granchain.models import registry, select_level
+
+    scene = build_config({"offsets": [offset], "guides": {"rigid": rigid}}).scenes[0]
+    assert registry.level_for(scene).name == select_level(scene) == level
+    holding = [lv.name for lv in registry.levels_holding(scene)]
+    assert holding == (list(registry.LEVELS) if offset == 0 else [level])

@@ -76,3 +76,19 @@ def test_takahashi_imada_rungs_beat_verlet_at_equal_steps_on_chain1d_only():
     assert not rows.loc["takahashi-imada dt x1", "default"]  # the default is Verlet
     curved = make_scene({"offsets": ["40.5 mm"], "guides.rigid": True}, mass=113e-3)
     assert ladder(curved, axes=("ti",)) == []  # a dem level: no stiffness-matrix scheme
+
+
+@pytest.mark.parametrize("overrides, axes", [
+    ({}, ["dt", "ti", "rtol", "model", "perturb"]),
+    ({"offsets": ["11.4 mm"], "guides.rigid": True}, ["dt", "rtol", "perturb"]),
+    ({"offsets": ["11.4 mm"]}, ["dt", "rtol", "mesh", "perturb"]),
+])
+def test_ladder_axes_follow_the_registered_integrators_and_levels(overrides, axes):
+    # straight: chain1d runs takahashi_imada and every level holds the scene; curved: only the
+    # 2-D level of the guides' kind holds it, and only dem-fe has a guide mesh
+    rungs = ladder(make_scene(overrides, mass=113e-3))
+    assert list(dict.fromkeys(r.axis for r in rungs)) == axes
+    model = [r for r in rungs if r.axis == "model"]
+    assert [(r.label, r.is_default, r.is_reference) for r in model] in (
+        [], [("chain1d", True, False), ("dem2d", False, False), ("dem-fe", False, True)])
+    assert sum(r.is_reference for r in rungs if r.axis in ("dt", "ti", "rtol")) == 2
