@@ -1,9 +1,11 @@
 """YAML configs -> validated, SI, typed scenes; ``--set`` overrides; matrix expansion.
 
-Everything a user can write is declared once in ``SCHEMA`` with its kind, its
-default (the paper's experiment, MODEL.md section 1) and its check. A config is
-checked once, here; a failure raises ``ConfigError`` whose one-line message
-names the file, the key, what was expected and what was given.
+Everything a user can write is declared once, on the scene field it sets
+(granchain.scene: ``setting(kind, default, ...)``, the default being the paper's
+experiment, MODEL.md section 1); ``SCHEMA`` is derived from those declarations and
+the scenes are built from the resolved config field by field, so a new key needs
+no code here. A config is checked once, here; a failure raises ``ConfigError``
+whose one-line message names the file, the key, what was expected and what was given.
 """
 
 from __future__ import annotations
@@ -12,8 +14,7 @@ import copy
 import dataclasses
 import difflib
 import itertools
-import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,15 +25,16 @@ from granchain import geometry
 from granchain.errors import GranchainError
 from granchain.models import registry
 from granchain.scene import (
-    Analysis,
-    Beads,
-    Contact,
-    Guides,
+    DOFS,
+    Field,
     Material,
     Scene,
     Solver,
-    Striker,
-    auto_guide_elements,
+    Unresolvable,
+    get_path,
+    replace_path,
+    sections,
+    settings,
 )
 from granchain.units import UnitError, to_si
 
@@ -41,123 +43,34 @@ class ConfigError(GranchainError, ValueError):
     """Invalid user input; its message names the file, the key, what was expected and given."""
 
 
-# --- schema ------------------------------------------------------------------------------------
-
-Check = Callable[[Any], str | None]  # returns what was expected when the value fails
+# --- schema: derived from the scene's declarations --------------------------------------------
 
 
-def positive(v: float) -> str | None:
-    return None if v > 0 else "a positive value"
+def _schema_of(cls: type) -> dict[str, Any]:
+    """The config keys of a scene section, nested as in the YAML: a setting's key (its field's
+    name, or the dotted key it declares) holds its Field, a section holds its own keys."""
+    tree: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        spec = f.metadata.get("setting")
+        if spec is not None:
+            *parents, leaf = (spec.key or f.name).split(".")
+            node = tree
+            for part in parents:
+                node = node.setdefault(part, {})
+            if callable(spec.choices):  # a registry's names, known once it is importable
+                spec = dataclasses.replace(spec, choices=spec.choices())
+            node[leaf] = spec
+        elif f.name in sections(cls):
+            tree[f.name] = _schema_of(sections(cls)[f.name])
+    return tree
 
 
-def nonnegative(v: float) -> str | None:
-    return None if v >= 0 else "a value >= 0"
-
-
-def poisson(v: float) -> str | None:
-    return None if -1.0 < v < 0.5 else "a Poisson ratio in (-1, 0.5)"
-
-
-def unit_interval(v: float) -> str | None:
-    return None if 0.0 < v < 1.0 else "a fraction in (0, 1)"
-
-
-@dataclass(frozen=True)
-class Field:
-    kind: str  # a units.DIMENSIONS kind, or int | str | bool | choice | dofs
-    default: Any = None
-    check: Check | None = None
-    choices: tuple[str, ...] = ()
-    many: bool = False  # a list: expands the run matrix
-    auto: bool = False  # the string "auto" is allowed (resolved to None)
-    optional: bool = False  # null is allowed
-
-
-DOFS = ("axial", "lateral", "rotation")
-
-MATERIAL_SCHEMA: dict[str, Field] = {
-    "youngs_modulus": Field("pressure", check=positive),
-    "poisson_ratio": Field("dimensionless", check=poisson),
-    "density": Field("density", check=positive),
-}
+SCHEMA: dict[str, Any] = _schema_of(Scene)
+MATERIAL_SCHEMA: dict[str, Field] = _schema_of(Material)
 
 DEFAULT_MATERIALS = {
     "steel_440c": {"youngs_modulus": 200e9, "poisson_ratio": 0.28, "density": 7800.0},
     "ptfe": {"youngs_modulus": 0.46e9, "poisson_ratio": 0.46, "density": 4302.0},
-}
-
-PAPER_STRIKER_MASSES_G = (14.1, 21.2, 28.2, 35.3, 42.3, 49.4, 56.5, 113, 226, 339, 452, 565, 678)
-
-SCHEMA: dict[str, Any] = {
-    "name": Field("str", default="granchain"),
-    "offsets": Field("length", default=[0.0], check=nonnegative, many=True),
-    "gravity": Field("acceleration", default=9.81, check=nonnegative),
-    "beads": {
-        "count": Field("int", default=21, check=lambda n: None if n >= 1 else "at least 1 bead"),
-        "radius": Field("length", default=9.53e-3, check=positive),
-        "mass": Field("mass", default=28.2e-3, check=positive),
-        "material": Field("str", default="steel_440c"),
-    },
-    "striker": {
-        "masses": Field("mass", default=[m * 1e-3 for m in PAPER_STRIKER_MASSES_G],
-                        check=positive, many=True),
-        "diameter": Field("length", default=19.1e-3, check=positive),
-        "drop_height": Field("length", default=1e-2, check=positive),
-        "impact_velocity": Field("speed", default="auto", check=positive, auto=True),
-        "material": Field("str", default="steel_440c"),
-    },
-    "sensor": {"material": Field("str", default="steel_440c")},
-    "guides": {
-        "material": Field("str", default="ptfe"),
-        "radius": Field("length", default=6.35e-3, check=positive),
-        "wall": Field("length", default=0.0, check=nonnegative),
-        "elements": Field("int", default="auto", check=lambda n: None if n >= 2 else "at least 2",
-                          auto=True),  # auto: scene.auto_guide_elements (60 for 21 beads)
-        "shape": Field("choice", default="sine", choices=("sine", "arc", "clamped")),
-        "clearance": Field("length", default=0.0, check=nonnegative),
-        "rigid": Field("bool", default=False),
-        "mass_matrix": Field("choice", default="lumped", choices=("lumped", "consistent")),
-        "rayleigh_alpha": Field("frequency", default=0.0, check=nonnegative),
-        "rayleigh_beta": Field("time", default=0.0, check=nonnegative),
-        "bottom_fixed": Field("dofs", default=list(DOFS)),
-        "top_fixed": Field("dofs", default=["lateral"]),
-    },
-    "contact": {
-        "alpha_n": Field("dimensionless", default=0.01, check=nonnegative),
-        "alpha_t_ratio": Field("dimensionless", default=10.0, check=nonnegative),
-        "friction": {
-            "steel_steel": Field("dimensionless", default=0.099, check=nonnegative),
-            "steel_guide": Field("dimensionless", default=0.04, check=nonnegative),
-        },
-        "sphere_cylinder_lambda": Field("dimensionless", default=0.656, check=positive),
-        "tangential": Field("choice", default="incremental", choices=("incremental", "total")),
-    },
-    "solver": {
-        "model": Field("choice", default="auto", choices=("auto", *registry.LEVELS)),
-        "integrator": Field("choice", default="verlet", choices=tuple(registry.INTEGRATORS)),
-        "dt": Field("time", default="auto", check=positive, auto=True),
-        "dt_safety": Field("dimensionless", default=1.0, check=positive),
-        "t_end": Field("time", default="auto", check=positive, auto=True),
-        "sample_rate": Field("frequency", default=1e6, check=positive),
-        "settle": Field("bool", default=True),
-        "rtol": Field("dimensionless", default=1e-8, check=positive),
-        "atol": Field("dimensionless", default=1e-12, check=positive),
-        "energy_tolerance": Field("dimensionless", default=0.05, check=positive),
-        "max_wall_time": Field("time", default=None, check=positive, optional=True),
-        "slow_sample_rate": Field("frequency", default=20e3, check=positive),
-        "guide_periods": Field("dimensionless", default=1.0, check=nonnegative),
-        "max_steps": Field("int", default=500_000_000,
-                           check=lambda n: None if n >= 1 else "at least 1"),
-    },
-    "analysis": {
-        "window": Field("time", default=1.2e-3, check=positive),
-        "arrival_at": Field("time", default=0.45e-3, check=nonnegative),
-        "arrival_fraction": Field("dimensionless", default=0.05, check=unit_interval),
-        "preload": Field("choice", default="keep", choices=("keep", "subtract")),
-        "replicas": Field("int", default=0,
-                          check=lambda n: None if n >= 0 else "zero or more"),
-        "replica_perturbation": Field("dimensionless", default=1e-9, check=positive),
-    },
 }
 
 
@@ -229,7 +142,8 @@ def _convert(source: str, key: str, field: Field, value: Any) -> Any:
     if value is None:
         if field.optional:
             return None
-        raise _fail(source, key, f"a value ({field.kind})", value)
+        shown = "str" if field.kind == "material" else field.kind  # a material by its name
+        raise _fail(source, key, f"a value ({shown})", value)
     if field.auto and value == "auto":
         return None
     if field.many:
@@ -239,7 +153,7 @@ def _convert(source: str, key: str, field: Field, value: Any) -> Any:
         single = Field(field.kind, check=field.check, choices=field.choices)
         return [_convert(source, f"{key}[{i}]", single, v) for i, v in enumerate(items)]
     kind = field.kind
-    if kind == "str":
+    if kind in ("str", "material"):
         if not isinstance(value, str) or not value:
             raise _fail(source, key, "a non-empty string", value)
         out: Any = value
@@ -256,7 +170,7 @@ def _convert(source: str, key: str, field: Field, value: Any) -> Any:
             raise _fail(source, key, "one of " + " | ".join(field.choices), value)
         out = value
     elif kind == "dofs":
-        items = value if isinstance(value, list) else [value]
+        items = value if isinstance(value, (list, tuple)) else [value]
         bad = [v for v in items if v not in DOFS]
         if bad:
             raise _fail(source, key, "a list drawn from " + ", ".join(DOFS), value)
@@ -359,39 +273,71 @@ def _check_integrator(source: str, solver: Solver, offsets: list[float], rigid: 
                         f"{expected}, and offsets[{i}] is {delta * 1e3:g} mm", solver.integrator)
 
 
+def _lookup(tree: Mapping[str, Any], key: str) -> Any:
+    for part in key.split("."):
+        tree = tree[part]
+    return tree
+
+
+def _build(cls: type, source: str, tree: dict, materials: Mapping[str, Material],
+           picks: Mapping[str, Any], key: str = "") -> Any:
+    """One scene section from the resolved config, field by field: a setting takes its key's
+    value (a matrix key its value in this scene, ``picks``), a material by name."""
+    values = {}
+    for f in dataclasses.fields(cls):
+        spec = f.metadata.get("setting")
+        if spec is None:
+            if f.name in sections(cls):
+                values[f.name] = _build(sections(cls)[f.name], source, tree, materials, picks,
+                                        f"{key}{f.name}.")
+            continue
+        full_key = key + (spec.key or f.name)
+        value = picks[full_key] if spec.many else _lookup(tree, full_key)
+        if spec.kind == "material":
+            value = _material(source, full_key, value, materials)
+        values[f.name] = value
+    return cls(**values)
+
+
+def _resolve_autos(source: str, scene: Scene) -> Scene:
+    """Each ``auto`` that has a rule (Field.resolve) set to the rule's value for the scene."""
+    for path, key, spec in settings():
+        if spec.resolve is not None and get_path(scene, path) is None:
+            try:
+                scene = replace_path(scene, path, spec.resolve(scene))
+            except Unresolvable as exc:
+                raise _fail(source, key, str(exc), "auto") from None
+    return scene
+
+
 def _expand(source: str, t: dict, materials: Mapping[str, Material]) -> Iterable[Scene]:
-    b, s, g, c, sv, an = (t[k] for k in ("beads", "striker", "guides", "contact", "solver",
-                                         "analysis"))
-    bead_mat = _material(source, "beads.material", b["material"], materials)
-    striker_mat = _material(source, "striker.material", s["material"], materials)
-    sensor_mat = _material(source, "sensor.material", t["sensor"]["material"], materials)
-    guide_mat = _material(source, "guides.material", g["material"], materials)
-    beads = Beads(count=b["count"], radius=b["radius"], mass=b["mass"], material=bead_mat)
+    matrix_keys = [key for _, key, spec in settings() if spec.many]
+    base = []
+    for values in itertools.product(*(_lookup(t, key) for key in matrix_keys)):
+        scene = _build(Scene, source, t, materials, dict(zip(matrix_keys, values, strict=True)))
+        base.append(_resolve_autos(source, scene))
+    _check_scene(source, base[0], t["offsets"])
+    yield from base
+    # replicas after the whole matrix: a stopped sweep has every configured scene first
+    for k in range(1, base[0].analysis.replicas + 1):
+        for scene in base:
+            v = scene.striker.impact_velocity * (1.0 + k * scene.analysis.replica_perturbation)
+            yield scene.replace(striker=dataclasses.replace(scene.striker, impact_velocity=v),
+                                replica=k, replica_of=scene.run_id)
 
-    v0 = s["impact_velocity"]
-    if v0 is None:
-        if t["gravity"] <= 0:
-            raise _fail(source, "striker.impact_velocity",
-                        "a speed (auto = sqrt(2 g h) needs gravity > 0)", "auto")
-        v0 = math.sqrt(2 * t["gravity"] * s["drop_height"])
-    if g["wall"] >= g["radius"]:
-        raise _fail(source, "guides.wall", "a wall thinner than guides.radius", g["wall"])
-    g = dict(g, elements=g["elements"] or auto_guide_elements(beads.count))
-    guides = Guides(material=guide_mat, **{k: v for k, v in g.items() if k != "material"})
-    contact = Contact(
-        alpha_n=c["alpha_n"], alpha_t_ratio=c["alpha_t_ratio"],
-        mu_steel_steel=c["friction"]["steel_steel"], mu_steel_guide=c["friction"]["steel_guide"],
-        sphere_cylinder_lambda=c["sphere_cylinder_lambda"], tangential=c["tangential"],
-    )
-    solver = Solver(**sv)
-    _check_integrator(source, solver, t["offsets"], guides.rigid)
-    if an["arrival_at"] >= an["window"]:
+
+def _check_scene(source: str, scene: Scene, offsets: list[float]) -> None:
+    """Checks between keys, on the first scene of the matrix (every section but the striker
+    is the same in all) and each offset."""
+    beads, guides, analysis = scene.beads, scene.guides, scene.analysis
+    if guides.wall >= guides.radius:
+        raise _fail(source, "guides.wall", "a wall thinner than guides.radius", guides.wall)
+    _check_integrator(source, scene.solver, offsets, guides.rigid)
+    if analysis.arrival_at >= analysis.window:
         raise _fail(source, "analysis.arrival_at", "a time shorter than analysis.window",
-                    an["arrival_at"])
-    analysis = Analysis(**an)
-
+                    analysis.arrival_at)
     chain_height = 2 * beads.radius * (beads.count - 1)
-    for i, delta in enumerate(t["offsets"]):
+    for i, delta in enumerate(offsets):
         # A half sine of N touching beads cannot bow out further than about a third of its
         # height before consecutive chords fold back; refuse long before that.
         if delta > 0.35 * chain_height:
@@ -407,17 +353,3 @@ def _expand(source: str, t: dict, materials: Mapping[str, Material]) -> Iterable
                         f"the {guides.shape} centre line turns tighter than the "
                         f"{reach * 1e3:.3g} mm from it to the guides' axes, and the inner "
                         "guide would fold over itself)", f"{delta * 1e3:g} mm")
-    base = []
-    for delta, mass in itertools.product(t["offsets"], s["masses"]):
-        striker = Striker(mass=mass, diameter=s["diameter"], drop_height=s["drop_height"],
-                          impact_velocity=v0, material=striker_mat)
-        base.append(Scene(name=t["name"], offset=delta, beads=beads, striker=striker,
-                          sensor=sensor_mat, guides=guides, contact=contact,
-                          gravity=t["gravity"], solver=solver, analysis=analysis))
-    yield from base
-    # replicas after the whole matrix: a stopped sweep has every configured scene first
-    for k in range(1, analysis.replicas + 1):
-        for scene in base:
-            v = scene.striker.impact_velocity * (1.0 + k * analysis.replica_perturbation)
-            yield scene.replace(striker=dataclasses.replace(scene.striker, impact_velocity=v),
-                                replica=k, replica_of=scene.run_id)

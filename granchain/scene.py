@@ -2,6 +2,11 @@
 
 A Scene is immutable and hashable into a stable ``run_id``. Every model level
 reads the coefficients below, so each contact law constant has one home.
+
+Each field of a scene section that a user can set declares its config key here, once, with
+``setting(kind, default, ...)``: its kind, default, check and choices. granchain.config
+derives its schema from these declarations and builds the sections from the resolved config
+without per-key code.
 """
 
 from __future__ import annotations
@@ -11,54 +16,95 @@ import functools
 import hashlib
 import json
 import math
+import typing
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import Any
 
 # Bumped whenever a default numerical choice that no config key records changes (the
-# dt: auto rule, a tolerance), so a store never mixes runs of two numerics under one id.
+# dt: auto rule, a tolerance, a key's default), so a store never mixes runs of two numerics
+# under one id.
 NUMERICS_VERSION = 4  # 4: a loading Mindlin spring steps with the midpoint stiffness, and its
 # energy account books the work the beads felt (3: Verlet advances the tangential springs with
 # the half-step velocity; 2: dem levels' dt: auto at 1/200 of the contact period, was 1/400)
-# Settings that shape a sweep but not the result of any one run.
-NOT_HASHED = (("solver", "max_steps"), ("analysis", "replicas"),
-              ("analysis", "replica_perturbation"))
+
+
+# --- settings: the config keys, declared on the fields they set ------------------------------
+
+Check = Callable[[Any], str | None]  # returns what was expected when the value fails
+
+
+def positive(v: float) -> str | None:
+    return None if v > 0 else "a positive value"
+
+
+def nonnegative(v: float) -> str | None:
+    return None if v >= 0 else "a value >= 0"
+
+
+def poisson(v: float) -> str | None:
+    return None if -1.0 < v < 0.5 else "a Poisson ratio in (-1, 0.5)"
+
+
+def unit_interval(v: float) -> str | None:
+    return None if 0.0 < v < 1.0 else "a fraction in (0, 1)"
+
+
+def at_least(n: int, what: str) -> Check:
+    return lambda v: None if v >= n else what
+
+
+class Unresolvable(ValueError):
+    """An ``auto`` rule that does not apply to the scene; its message is what was expected."""
+
+
+DOFS = ("axial", "lateral", "rotation")
 
 
 @dataclass(frozen=True)
-class Material:
-    name: str
-    youngs_modulus: float  # Pa
-    poisson_ratio: float
-    density: float  # kg/m^3
+class Field:
+    """One config key: how it is read, checked and defaulted, and how the run id treats it."""
 
-    @property
-    def shear_modulus(self) -> float:
-        return self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
-
-
-@dataclass(frozen=True)
-class Beads:
-    count: int
-    radius: float  # m
-    mass: float  # kg
-    material: Material
-
-    @property
-    def moment_of_inertia(self) -> float:
-        return 0.4 * self.mass * self.radius**2
+    kind: str  # a units.DIMENSIONS kind, or int | str | bool | choice | dofs | material
+    default: Any = None  # the config's value when the key is not given (raw: SI, "auto")
+    check: Check | None = None
+    # a zero-argument function where the choices come from a registry above this module
+    choices: tuple[str, ...] | Callable[[], tuple[str, ...]] = ()
+    many: bool = False  # a list: expands the run matrix
+    auto: bool = False  # the string "auto" is allowed (resolved to None)
+    resolve: Callable[[Scene], Any] | None = None  # auto resolved at load; else by the models
+    optional: bool = False  # null is allowed
+    key: str = ""  # the dotted config key under the section, when not the field's name
+    hashed: bool = True  # False: shapes a sweep, not the result of any one run
 
 
-@dataclass(frozen=True)
-class Striker:
-    mass: float  # kg
-    diameter: float  # m
-    drop_height: float  # m
-    impact_velocity: float  # m/s, resolved (sqrt(2 g h) unless given)
-    material: Material
+def setting(kind: str, default: Any = None, **options: Any) -> Any:
+    """A scene field that a config key sets (``options``: the rest of ``Field``)."""
+    return dataclasses.field(metadata={"setting": Field(kind, default, **options)})
 
-    @property
-    def length(self) -> float:
-        """Length of the steel cylinder of this mass (MODEL.md section 1)."""
-        return self.mass / (self.material.density * math.pi * (0.5 * self.diameter) ** 2)
+
+def unhashed(default: Any) -> Any:
+    """A scene field that is not a config key and stays out of the run id."""
+    return dataclasses.field(default=default, metadata={"hashed": False})
+
+
+def _model_choices() -> tuple[str, ...]:
+    from granchain.models.registry import LEVELS  # the models import this module
+
+    return ("auto", *LEVELS)
+
+
+def _integrator_choices() -> tuple[str, ...]:
+    from granchain.models.registry import INTEGRATORS
+
+    return tuple(INTEGRATORS)
+
+
+def free_fall_speed(scene: Scene) -> float:
+    """``striker.impact_velocity: auto``: sqrt(2 g h)."""
+    if scene.gravity <= 0:
+        raise Unresolvable("a speed (auto = sqrt(2 g h) needs gravity > 0)")
+    return math.sqrt(2 * scene.gravity * scene.striker.drop_height)
 
 
 def auto_guide_elements(bead_count: int) -> int:
@@ -72,20 +118,71 @@ def auto_guide_elements(bead_count: int) -> int:
     return max(4, 3 * (bead_count - 1))
 
 
+PAPER_STRIKER_MASSES_G = (14.1, 21.2, 28.2, 35.3, 42.3, 49.4, 56.5, 113, 226, 339, 452, 565, 678)
+
+
+# --- scene sections --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Material:
+    name: str  # its key under ``materials``
+    youngs_modulus: float = setting("pressure", check=positive)  # Pa
+    poisson_ratio: float = setting("dimensionless", check=poisson)
+    density: float = setting("density", check=positive)  # kg/m^3
+
+    @property
+    def shear_modulus(self) -> float:
+        return self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
+
+
+@dataclass(frozen=True)
+class Beads:
+    count: int = setting("int", 21, check=at_least(1, "at least 1 bead"))
+    radius: float = setting("length", 9.53e-3, check=positive)  # m
+    mass: float = setting("mass", 28.2e-3, check=positive)  # kg
+    material: Material = setting("material", "steel_440c")
+
+    @property
+    def moment_of_inertia(self) -> float:
+        return 0.4 * self.mass * self.radius**2
+
+
+@dataclass(frozen=True)
+class Striker:
+    mass: float = setting("mass", [m * 1e-3 for m in PAPER_STRIKER_MASSES_G], check=positive,
+                          many=True, key="masses")  # kg
+    diameter: float = setting("length", 19.1e-3, check=positive)  # m
+    drop_height: float = setting("length", 1e-2, check=positive)  # m
+    impact_velocity: float = setting("speed", "auto", check=positive, auto=True,
+                                     resolve=free_fall_speed)  # m/s
+    material: Material = setting("material", "steel_440c")
+
+    @property
+    def length(self) -> float:
+        """Length of the steel cylinder of this mass (MODEL.md section 1)."""
+        return self.mass / (self.material.density * math.pi * (0.5 * self.diameter) ** 2)
+
+
 @dataclass(frozen=True)
 class Guides:
-    material: Material
-    radius: float  # m, outer radius of the tube
-    wall: float  # m, tube wall thickness; 0 = solid circular section
-    elements: int  # per guide (config ``auto``: auto_guide_elements)
-    shape: str  # sine | arc | clamped
-    clearance: float  # m, radial gap between bead and guide at rest
-    rigid: bool
-    mass_matrix: str  # lumped | consistent
-    rayleigh_alpha: float  # 1/s, mass-proportional damping
-    rayleigh_beta: float  # s, stiffness-proportional damping
-    bottom_fixed: tuple[str, ...]  # subset of ("axial", "lateral", "rotation")
-    top_fixed: tuple[str, ...]
+    material: Material = setting("material", "ptfe")
+    radius: float = setting("length", 6.35e-3, check=positive)  # m, outer radius of the tube
+    # m, tube wall thickness; 0 = solid circular section
+    wall: float = setting("length", 0.0, check=nonnegative)
+    elements: int = setting("int", "auto", check=at_least(2, "at least 2"), auto=True,
+                            resolve=lambda scene: auto_guide_elements(scene.beads.count))
+    shape: str = setting("choice", "sine", choices=("sine", "arc", "clamped"))
+    # m, radial gap between bead and guide at rest
+    clearance: float = setting("length", 0.0, check=nonnegative)
+    rigid: bool = setting("bool", False)
+    mass_matrix: str = setting("choice", "lumped", choices=("lumped", "consistent"))
+    # 1/s, mass-proportional damping
+    rayleigh_alpha: float = setting("frequency", 0.0, check=nonnegative)
+    # s, stiffness-proportional damping
+    rayleigh_beta: float = setting("time", 0.0, check=nonnegative)
+    bottom_fixed: tuple[str, ...] = setting("dofs", DOFS)  # a subset of DOFS
+    top_fixed: tuple[str, ...] = setting("dofs", ("lateral",))
 
     @property
     def area(self) -> float:
@@ -100,12 +197,15 @@ class Guides:
 
 @dataclass(frozen=True)
 class Contact:
-    alpha_n: float
-    alpha_t_ratio: float
-    mu_steel_steel: float
-    mu_steel_guide: float
-    sphere_cylinder_lambda: float
-    tangential: str  # total (paper: K(delta_n) * total delta_t) | incremental
+    alpha_n: float = setting("dimensionless", 0.01, check=nonnegative)
+    alpha_t_ratio: float = setting("dimensionless", 10.0, check=nonnegative)
+    mu_steel_steel: float = setting("dimensionless", 0.099, check=nonnegative,
+                                    key="friction.steel_steel")
+    mu_steel_guide: float = setting("dimensionless", 0.04, check=nonnegative,
+                                    key="friction.steel_guide")
+    sphere_cylinder_lambda: float = setting("dimensionless", 0.656, check=positive)
+    # total (paper: K(delta_n) * total delta_t) | incremental
+    tangential: str = setting("choice", "incremental", choices=("incremental", "total"))
 
     @property
     def alpha_t(self) -> float:
@@ -114,49 +214,59 @@ class Contact:
 
 @dataclass(frozen=True)
 class Solver:
-    model: str  # auto | chain1d | dem2d | dem-fe
-    integrator: str  # verlet | dopri5
-    dt: float | None  # s; None = auto
-    dt_safety: float  # fraction of the stiffest contact's time scale used by dt: auto
-    t_end: float | None  # s; None = auto
-    sample_rate: float  # Hz
-    settle: bool
-    rtol: float
-    atol: float
-    energy_tolerance: float  # stability guard: allowed energy growth, fraction of the input
-    max_wall_time: float | None  # s
-    slow_sample_rate: float = 20e3  # Hz: guide deflection and energies (dem2d, dem-fe)
-    guide_periods: float = 1.0  # dem-fe, t_end auto: first-bending periods covered (0: forces)
-    max_steps: int = 500_000_000  # a run needing more steps fails before it starts
+    model: str = setting("choice", "auto", choices=_model_choices)  # auto | a registered level
+    integrator: str = setting("choice", "verlet", choices=_integrator_choices)
+    dt: float | None = setting("time", "auto", check=positive, auto=True)  # s; None = auto
+    # fraction of the stiffest contact's time scale used by dt: auto
+    dt_safety: float = setting("dimensionless", 1.0, check=positive)
+    t_end: float | None = setting("time", "auto", check=positive, auto=True)  # s; None = auto
+    sample_rate: float = setting("frequency", 1e6, check=positive)  # Hz
+    settle: bool = setting("bool", True)
+    rtol: float = setting("dimensionless", 1e-8, check=positive)
+    atol: float = setting("dimensionless", 1e-12, check=positive)
+    # stability guard: allowed energy growth, fraction of the input
+    energy_tolerance: float = setting("dimensionless", 0.05, check=positive)
+    max_wall_time: float | None = setting("time", None, check=positive, optional=True)  # s
+    # Hz: guide deflection and energies (dem2d, dem-fe)
+    slow_sample_rate: float = setting("frequency", 20e3, check=positive)
+    # dem-fe, t_end auto: first-bending periods covered (0: forces)
+    guide_periods: float = setting("dimensionless", 1.0, check=nonnegative)
+    # a run needing more steps fails before it starts
+    max_steps: int = setting("int", 500_000_000, check=at_least(1, "at least 1"), hashed=False)
 
 
 @dataclass(frozen=True)
 class Analysis:
-    window: float  # s
-    arrival_at: float  # s, where the arrival sits inside the window
-    arrival_fraction: float  # arrival = first time F exceeds this fraction of its peak
-    preload: str  # keep | subtract: the settled chain's static force F(0) in the derived values
+    window: float = setting("time", 1.2e-3, check=positive)  # s
+    # s, where the arrival sits inside the window
+    arrival_at: float = setting("time", 0.45e-3, check=nonnegative)
+    # arrival = first time F exceeds this fraction of its peak
+    arrival_fraction: float = setting("dimensionless", 0.05, check=unit_interval)
+    # keep | subtract: the settled chain's static force F(0) in the derived values
+    preload: str = setting("choice", "keep", choices=("keep", "subtract"))
     # Extra runs per scene, each with the impact velocity perturbed by k * replica_perturbation
     # (relative), k = 1..replicas: the spread of a derived quantity over them measures its
     # intrinsic sensitivity (docs/accuracy.md). They shape the matrix, not a run's result.
-    replicas: int = 0
-    replica_perturbation: float = 1e-9
+    replicas: int = setting("int", 0, check=at_least(0, "zero or more"), hashed=False)
+    replica_perturbation: float = setting("dimensionless", 1e-9, check=positive, hashed=False)
 
 
 @dataclass(frozen=True)
 class Scene:
-    name: str
-    offset: float  # m, Delta; 0 = straight chain
+    name: str = setting("str", "granchain", hashed=False)  # the config's; not the physics
+    offset: float = setting("length", [0.0], check=nonnegative, many=True,
+                            key="offsets")  # m, Delta; 0 = straight chain
+    gravity: float = setting("acceleration", 9.81, check=nonnegative)  # m/s^2
     beads: Beads
     striker: Striker
-    sensor: Material
+    sensor: Material = setting("material", "steel_440c", key="sensor.material")
     guides: Guides
     contact: Contact
-    gravity: float  # m/s^2
     solver: Solver
     analysis: Analysis
-    replica: int = 0  # 0: the scene as configured; k > 0: its k-th perturbed replica
-    replica_of: str = ""  # run_id of the unperturbed scene (replicas only; not hashed)
+    # 0: the scene as configured; k > 0: its k-th perturbed replica
+    replica: int = 0
+    replica_of: str = unhashed("")  # run_id of the unperturbed scene (replicas only)
 
     @property
     def is_straight(self) -> bool:
@@ -174,19 +284,61 @@ class Scene:
 
         Cached: a Scene is immutable, and hashing its JSON costs as much as a short run."""
         d = self.to_dict()
-        # what does not change a run's result stays out of the hash
-        for key in ("name", "replica_of"):
-            d.pop(key)
+        for path in (*NOT_HASHED, "replica_of"):
+            *parents, key = path.split(".")
+            node = d
+            for part in parents:
+                node = node[part]
+            node.pop(key)
         if d["replica"] == 0:
             d.pop("replica")
-        for section, key in NOT_HASHED:
-            d[section].pop(key)
         d["numerics"] = NUMERICS_VERSION
         blob = json.dumps(d, sort_keys=True, separators=(",", ":"), default=repr)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
     def replace(self, **changes) -> Scene:
         return dataclasses.replace(self, **changes)
+
+
+# --- the declarations, walked ----------------------------------------------------------------
+
+
+@functools.cache
+def sections(cls: type) -> dict[str, type]:
+    """Fields of ``cls`` that are scene sections (their type is a dataclass), by name."""
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls)
+            if "setting" not in f.metadata and dataclasses.is_dataclass(hints[f.name])}
+
+
+def settings(cls: type | None = None, path: str = "",
+             key: str = "") -> Iterator[tuple[str, str, Field]]:
+    """(dotted field path, dotted config key, Field) of every setting of ``cls`` (default
+    Scene) and of its sections, in declaration order. A section's config key is its name."""
+    cls = Scene if cls is None else cls
+    for f in dataclasses.fields(cls):
+        spec = f.metadata.get("setting")
+        if spec is not None:
+            yield path + f.name, key + (spec.key or f.name), spec
+        elif f.name in sections(cls):
+            yield from settings(sections(cls)[f.name], f"{path}{f.name}.", f"{key}{f.name}.")
+
+
+def get_path(obj: Any, path: str) -> Any:
+    for part in path.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def replace_path(obj: Any, path: str, value: Any) -> Any:
+    """``obj`` with the field at the dotted ``path`` (through nested sections) set."""
+    head, _, rest = path.partition(".")
+    if rest:
+        value = replace_path(getattr(obj, head), rest, value)
+    return dataclasses.replace(obj, **{head: value})
+
+
+NOT_HASHED = tuple(path for path, _, spec in settings() if not spec.hashed)
 
 
 # --- contact coefficients (MODEL.md sections 2 and 3) -------------------------------------

@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 
+import granchain
 from granchain.config import ConfigError, apply_overrides, build_config, load_config
 from granchain.units import UnitError, to_si
 from granchain_cli.main import cli
@@ -167,3 +174,50 @@ def test_auto_picks_the_cheapest_registered_level_that_holds_the_scene(offset, r
     assert registry.level_for(scene).name == select_level(scene) == level
     holding = [lv.name for lv in registry.levels_holding(scene)]
     assert holding == (list(registry.LEVELS) if offset == 0 else [level])
+
+
+PACKAGE = Path(granchain.__file__).resolve().parent
+PAPER = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"
+
+
+def with_declaration(tmp_path: Path, section: str, line: str, probe: str) -> dict:
+    """Run ``probe`` (Python that prints one JSON line; ``PAPER`` is the paper config's path)
+    in a fresh interpreter on a copy of the package whose scene section ``section`` has
+    ``line`` as its first field: a key declared once, as a contributor would add it."""
+    shutil.copytree(PACKAGE, tmp_path / "granchain", ignore=shutil.ignore_patterns("__pycache__"))
+    scene_py = tmp_path / "granchain" / "scene.py"
+    head = f"class {section}:\n"
+    text = scene_py.read_text()
+    assert text.count(head) == 1
+    scene_py.write_text(text.replace(head, f"{head}    {line}\n"))
+    env = dict(os.environ, PYTHONPATH=str(tmp_path))
+    r = subprocess.run([sys.executable, "-c", f"PAPER = {str(PAPER)!r}\n{probe}"],
+                       capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+NEW_KEY_PROBE = """
+import json
+from granchain.config import KNOWN_KEYS, ConfigError, load_config
+from granchain.scene import Solver
+paper, on = load_config(PAPER), load_config(PAPER, ["solver.probe=true"])
+try:
+    load_config(PAPER, ["solver.probe=3"])
+except ConfigError as exc:
+    error = str(exc)
+print(json.dumps({"known": "solver.probe" in KNOWN_KEYS, "error": error,
+                  "field": Solver.__dataclass_fields__["probe"].type,
+                  "default": sorted({s.solver.probe for s in paper.scenes}),
+                  "set": sorted({s.solver.probe for s in on.scenes}),
+                  "ids": [s.run_id for s in paper.scenes],
+                  "ids_set": [s.run_id for s in on.scenes]}))
+"""
+
+
+def test_a_key_declared_once_on_its_scene_field_reaches_the_scene(tmp_path):
+    got = with_declaration(tmp_path, "Solver", 'probe: bool = setting("bool", False)',
+                           NEW_KEY_PROBE)
+    assert got["known"] and got["field"] == "bool"
+    assert got["default"] == [False] and got["set"] == [True]
+    assert got["error"].endswith("solver.probe: expected true or false, got 3")
