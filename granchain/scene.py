@@ -4,9 +4,10 @@ A Scene is immutable and hashable into a stable ``run_id``. Every model level
 reads the coefficients below, so each contact law constant has one home.
 
 Each field of a scene section that a user can set declares its config key here, once, with
-``setting(kind, default, ...)``: its kind, default, check and choices. granchain.config
-derives its schema from these declarations and builds the sections from the resolved config
-without per-key code.
+``setting(kind, default, ...)``: its kind, default, check, choices and neutral value.
+granchain.config derives its schema from these declarations and builds the sections from the
+resolved config without per-key code; the run id leaves out every key at its neutral value
+(``canonical``), so a key added at its neutral value changes no id.
 """
 
 from __future__ import annotations
@@ -21,12 +22,17 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
+from granchain.units import DIMENSIONS, to_si
+
 # Bumped whenever a default numerical choice that no config key records changes (the
 # dt: auto rule, a tolerance, a key's default), so a store never mixes runs of two numerics
 # under one id.
 NUMERICS_VERSION = 4  # 4: a loading Mindlin spring steps with the midpoint stiffness, and its
 # energy account books the work the beads felt (3: Verlet advances the tangential springs with
 # the half-step velocity; 2: dem levels' dt: auto at 1/200 of the contact period, was 1/400)
+# The form of the run id (``canonical``). 2: the resolved scene without the keys at their
+# neutral value; 1: every field of the scene.
+RUN_ID_VERSION = 2
 
 
 # --- settings: the config keys, declared on the fields they set ------------------------------
@@ -58,6 +64,14 @@ class Unresolvable(ValueError):
     """An ``auto`` rule that does not apply to the scene; its message is what was expected."""
 
 
+class _Unset:
+    def __repr__(self) -> str:
+        return "<no neutral value>"
+
+
+NO_NEUTRAL: Any = _Unset()  # a key always in the run id (a matrix axis, a material property)
+_SAME_AS_DEFAULT: Any = _Unset()
+
 DOFS = ("axial", "lateral", "rotation")
 
 
@@ -75,7 +89,34 @@ class Field:
     resolve: Callable[[Scene], Any] | None = None  # auto resolved at load; else by the models
     optional: bool = False  # null is allowed
     key: str = ""  # the dotted config key under the section, when not the field's name
+    # The value that reproduces granchain as it was before the key existed, frozen when the
+    # key is introduced (for the keys of run id version 2: their default then); a scene at
+    # it leaves the key out of its run id. Without one, the key is always in the id: a matrix
+    # key unless given (its value in one scene), a material (its name and properties), a key
+    # without a default.
+    neutral: Any = _SAME_AS_DEFAULT
     hashed: bool = True  # False: shapes a sweep, not the result of any one run
+
+    def __post_init__(self) -> None:
+        if self.neutral is _SAME_AS_DEFAULT:
+            none = self.many or self.kind == "material" or (
+                self.default is None and not self.optional)
+            object.__setattr__(self, "neutral", NO_NEUTRAL if none else self.default)
+
+    def resolved_neutral(self, scene: Scene) -> Any:
+        """The neutral value as ``scene`` would hold it: SI, and ``auto`` resolved where the
+        config resolves it (None where the models do, as for solver.dt)."""
+        value = self.neutral
+        if self.auto and value == "auto":
+            if self.resolve is None:
+                return None
+            try:
+                return self.resolve(scene)
+            except Unresolvable:
+                return NO_NEUTRAL
+        if self.kind in DIMENSIONS and isinstance(value, (int, float, str)):
+            return to_si(value, self.kind)
+        return value
 
 
 def setting(kind: str, default: Any = None, **options: Any) -> Any:
@@ -86,6 +127,11 @@ def setting(kind: str, default: Any = None, **options: Any) -> Any:
 def unhashed(default: Any) -> Any:
     """A scene field that is not a config key and stays out of the run id."""
     return dataclasses.field(default=default, metadata={"hashed": False})
+
+
+def neutral_at(default: Any) -> Any:
+    """A scene field that is not a config key and enters the run id unless at ``default``."""
+    return dataclasses.field(default=default, metadata={"neutral": default})
 
 
 def _model_choices() -> tuple[str, ...]:
@@ -265,7 +311,7 @@ class Scene:
     solver: Solver
     analysis: Analysis
     # 0: the scene as configured; k > 0: its k-th perturbed replica
-    replica: int = 0
+    replica: int = neutral_at(0)
     replica_of: str = unhashed("")  # run_id of the unperturbed scene (replicas only)
 
     @property
@@ -280,20 +326,10 @@ class Scene:
 
     @functools.cached_property
     def run_id(self) -> str:
-        """Stable hash of everything that changes the result (the config's name does not).
+        """Stable hash of the canonical form: everything that changes the result.
 
-        Cached: a Scene is immutable, and hashing its JSON costs as much as a short run."""
-        d = self.to_dict()
-        for path in (*NOT_HASHED, "replica_of"):
-            *parents, key = path.split(".")
-            node = d
-            for part in parents:
-                node = node[part]
-            node.pop(key)
-        if d["replica"] == 0:
-            d.pop("replica")
-        d["numerics"] = NUMERICS_VERSION
-        blob = json.dumps(d, sort_keys=True, separators=(",", ":"), default=repr)
+        Cached: a Scene is immutable, and hashing it costs as much as a short run."""
+        blob = json.dumps(canonical(self), separators=(",", ":"), default=repr)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
     def replace(self, **changes) -> Scene:
@@ -339,6 +375,33 @@ def replace_path(obj: Any, path: str, value: Any) -> Any:
 
 
 NOT_HASHED = tuple(path for path, _, spec in settings() if not spec.hashed)
+
+
+def canonical(scene: Scene) -> dict[str, Any]:
+    """What the run id hashes: the resolved scene as dotted field paths -> SI values, sorted,
+    without the fields that do not change a run's result (``hashed=False``) and without the
+    settings at their neutral value; then the numerics and run id versions. So a key added
+    at its neutral value keeps every id, and ``auto`` shares an id with what it resolves to."""
+    out: dict[str, Any] = {}
+    _flatten(scene, scene, "", out)
+    out["numerics"] = NUMERICS_VERSION
+    out["run_id_version"] = RUN_ID_VERSION
+    return dict(sorted(out.items()))
+
+
+def _flatten(scene: Scene, obj: Any, prefix: str, out: dict[str, Any]) -> None:
+    for f in dataclasses.fields(obj):
+        path, value = prefix + f.name, getattr(obj, f.name)
+        spec = f.metadata.get("setting")
+        if not (spec.hashed if spec else f.metadata.get("hashed", True)):
+            continue
+        if dataclasses.is_dataclass(value):  # a section, or a material: each of its fields
+            _flatten(scene, value, path + ".", out)
+            continue
+        neutral = spec.resolved_neutral(scene) if spec else f.metadata.get("neutral",
+                                                                           NO_NEUTRAL)
+        if neutral is NO_NEUTRAL or value != neutral:
+            out[path] = list(value) if isinstance(value, tuple) else value
 
 
 # --- contact coefficients (MODEL.md sections 2 and 3) -------------------------------------

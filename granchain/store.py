@@ -52,7 +52,7 @@ import numpy as np
 
 from granchain import __version__
 from granchain.errors import GranchainError
-from granchain.scene import NUMERICS_VERSION
+from granchain.scene import NUMERICS_VERSION, RUN_ID_VERSION
 
 LAYOUT = "granchain-store"
 LAYOUT_VERSION = 1
@@ -91,7 +91,7 @@ def versions() -> dict[str, str]:
     from granchain.core import KERNEL_SOURCE_HASH
 
     return {"granchain_version": __version__, "numerics_version": NUMERICS_VERSION,
-            "kernel_source_hash": KERNEL_SOURCE_HASH,
+            "run_id_version": RUN_ID_VERSION, "kernel_source_hash": KERNEL_SOURCE_HASH,
             "numpy_version": np.__version__, "numba_version": numba.__version__,
             "h5py_version": h5py.__version__}
 

@@ -1,0 +1,193 @@
+"""Run ids survive new keys: the id hashes the resolved scene without the keys at their
+neutral value, so a key added at its neutral value changes no id, while every setting that
+changes a run's result still tells two scenes apart (docs/store.md, "Run ids")."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from granchain.config import build_config, load_config
+from granchain.scene import (
+    NO_NEUTRAL,
+    NOT_HASHED,
+    NUMERICS_VERSION,
+    RUN_ID_VERSION,
+    canonical,
+    settings,
+)
+from tests.test_config import PAPER, with_declaration
+
+NEW_KEY_PROBE = """
+import json
+from granchain.config import load_config
+paper, on = load_config(PAPER), load_config(PAPER, [{override!r}])
+print(json.dumps({{"ids": [s.run_id for s in paper.scenes],
+                  "ids_set": [s.run_id for s in on.scenes],
+                  "value": getattr(paper.scenes[0].{section}, "probe")}}))
+"""
+
+
+@pytest.mark.parametrize("section, line, override, value", [
+    ("Solver", 'probe: bool = setting("bool", False)', "solver.probe=true", False),
+    # a key whose default is an ``auto`` the config resolves: its neutral is that rule
+    ("Guides", 'probe: int = setting("int", "auto", auto=True, '
+               'resolve=lambda scene: 2 * scene.beads.count)', "guides.probe=7", 42),
+])
+def test_a_key_added_at_its_neutral_value_keeps_every_paper_id(tmp_path, section, line,
+                                                              override, value):
+    got = with_declaration(tmp_path, section, line, NEW_KEY_PROBE.format(
+        override=override, section=section.lower()))
+    paper = [s.run_id for s in load_config(PAPER).scenes]
+    assert got["value"] == value  # the key reached the scene, at its default
+    assert got["ids"] == paper
+    assert len(set(got["ids_set"])) == len(paper) and not set(got["ids_set"]) & set(paper)
+
+
+def _scene(**keys):
+    """The paper's scene at 113 g, straight, with config ``keys`` (``a__b`` for a.b) set; the
+    first of its replicas."""
+    raw: dict = {"striker": {"masses": ["113 g"]}}
+    for key, v in keys.items():
+        node = raw
+        *parents, leaf = key.split("__")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = v
+    return build_config(raw).scenes[0]
+
+
+def _other(key: str, value, kind: str):
+    """A valid value of the key other than ``value`` (the default scene's)."""
+    others = {"solver.model": "chain1d", "solver.integrator": "dopri5", "solver.dt": 1e-7,
+              "solver.t_end": 5e-3, "solver.max_wall_time": 10.0, "guides.elements": 40,
+              "striker.impact_velocity": 0.5, "guides.bottom_fixed": ["axial", "lateral"],
+              "guides.top_fixed": ["lateral", "rotation"], "guides.wall": 1e-3,
+              "guides.clearance": 1e-5, "guides.rayleigh_alpha": 10.0,
+              "guides.rayleigh_beta": 1e-7, "beads.material": "ptfe",
+              "striker.material": "ptfe", "sensor.material": "ptfe", "guides.material":
+              "steel_440c", "analysis.arrival_fraction": 0.1}
+    if key in others:
+        return others[key]
+    if kind == "bool":
+        return not value
+    if kind == "choice":
+        return {"sine": "arc", "lumped": "consistent", "incremental": "total",
+                "keep": "subtract"}[value]
+    if kind == "int":
+        return value + 1
+    return value * 1.5
+
+
+HASHED_KEYS = [(key, spec.kind) for path, key, spec in settings()
+               if spec.hashed and not spec.many and key != "name"]
+
+
+@pytest.mark.parametrize("key, kind", HASHED_KEYS)
+def test_every_setting_tells_two_scenes_apart_and_its_default_written_out_does_not(key, kind):
+    base = _scene()
+    path, spec = next((p, f) for p, k, f in settings() if k == key)
+    value = base
+    for part in path.split("."):
+        value = getattr(value, part)
+    other = _other(key, value, kind)
+    assert _scene(**{key.replace(".", "__"): other}).run_id != base.run_id, key
+    written = {tuple: list, type(None): lambda _: "auto" if spec.auto else None,
+               type(base.sensor): lambda material: material.name}
+    explicit = written.get(type(value), lambda v: v)(value)  # as a config would write it
+    assert _scene(**{key.replace(".", "__"): explicit}).run_id == base.run_id, key
+
+
+def test_auto_and_the_value_it_resolves_to_share_an_id():
+    base = _scene()
+    assert base.guides.elements == 60
+    assert _scene(guides__elements=60).run_id == _scene(guides__elements="auto").run_id == \
+        base.run_id
+    assert _scene(guides__elements=40).run_id != base.run_id
+    v0 = math.sqrt(2 * 9.81 * 0.01)
+    assert _scene(striker__impact_velocity=v0).run_id == base.run_id
+    assert _scene(striker__impact_velocity=v0 * (1 + 1e-15)).run_id != base.run_id
+    # without gravity the auto rule does not apply: an explicit speed is always in the id
+    weightless = _scene(gravity=0.0, striker__impact_velocity=v0)
+    assert "striker.impact_velocity" in canonical(weightless)
+    # dt and t_end are resolved by the models: the id holds the rule "auto", not its value
+    assert "solver.dt" not in canonical(base)
+    assert _scene(solver__dt=1e-7).run_id != base.run_id
+
+
+def test_a_paper_scene_hashes_its_matrix_axes_materials_and_versions_only():
+    scene = load_config(PAPER).scenes[20]
+    form = canonical(scene)
+    assert form["offset"] == scene.offset and form["striker.mass"] == scene.striker.mass
+    assert (form["numerics"], form["run_id_version"]) == (NUMERICS_VERSION, RUN_ID_VERSION) \
+        == (NUMERICS_VERSION, 2)
+    materials = {k for k in form if k.split(".")[-1] in ("name", "youngs_modulus",
+                                                         "poisson_ratio", "density")}
+    assert len(materials) == 16  # beads, striker, sensor, guides: name and three properties
+    assert set(form) - materials == {"offset", "striker.mass", "numerics", "run_id_version"}
+
+
+def test_the_paper_matrix_offsets_integrators_and_replicas_stay_apart():
+    paper = load_config(PAPER).scenes
+    assert len({s.run_id for s in paper}) == 52
+    assert _scene(offsets=[0.0114]).run_id != _scene(offsets=[0.0241]).run_id
+    ids = {i: _scene(solver__integrator=i).run_id for i in ("verlet", "dopri5",
+                                                             "takahashi_imada")}
+    assert len(set(ids.values())) == 3
+    cfg = build_config({"striker": {"masses": ["14.1 g", "113 g"]},
+                        "analysis": {"replicas": 2}})
+    assert len({s.run_id for s in cfg.scenes}) == 6
+    replica = cfg.scenes[2]
+    assert replica.replica == 1 and replica.replica_of == cfg.scenes[0].run_id
+    # the replica number is hashed as well as the perturbed speed
+    same_speed = dataclasses.replace(cfg.scenes[0], replica=1)
+    assert same_speed.run_id != cfg.scenes[0].run_id
+
+
+@pytest.mark.parametrize("key, value", [("name", "other"), ("solver__max_steps", 1000),
+                                        ("analysis__replicas", 3),
+                                        ("analysis__replica_perturbation", 1e-6)])
+def test_keys_that_shape_a_sweep_leave_the_id(key, value):
+    assert _scene(**{key: value}).run_id == _scene().run_id
+    assert set(NOT_HASHED) == {"name", "solver.max_steps", "analysis.replicas",
+                               "analysis.replica_perturbation"}
+
+
+# The neutral values of the keys of run id version 2, frozen: they are the defaults these keys
+# had then. Changing a default leaves the key's neutral value here (write it as ``neutral=``
+# beside the key) and bumps NUMERICS_VERSION; a new key adds its own.
+FROZEN_NEUTRALS = {
+    "gravity": 9.81, "beads.count": 21, "beads.radius": 0.00953, "beads.mass": 0.0282,
+    "striker.diameter": 0.0191, "striker.drop_height": 0.01, "striker.impact_velocity": "auto",
+    "guides.radius": 0.00635, "guides.wall": 0.0, "guides.elements": "auto",
+    "guides.shape": "sine", "guides.clearance": 0.0, "guides.rigid": False,
+    "guides.mass_matrix": "lumped", "guides.rayleigh_alpha": 0.0, "guides.rayleigh_beta": 0.0,
+    "guides.bottom_fixed": ("axial", "lateral", "rotation"), "guides.top_fixed": ("lateral",),
+    "contact.alpha_n": 0.01, "contact.alpha_t_ratio": 10.0,
+    "contact.friction.steel_steel": 0.099, "contact.friction.steel_guide": 0.04,
+    "contact.sphere_cylinder_lambda": 0.656, "contact.tangential": "incremental",
+    "solver.model": "auto", "solver.integrator": "verlet", "solver.dt": "auto",
+    "solver.dt_safety": 1.0, "solver.t_end": "auto", "solver.sample_rate": 1e6,
+    "solver.settle": True, "solver.rtol": 1e-8, "solver.atol": 1e-12,
+    "solver.energy_tolerance": 0.05, "solver.max_wall_time": None,
+    "solver.slow_sample_rate": 20e3, "solver.guide_periods": 1.0, "analysis.window": 1.2e-3,
+    "analysis.arrival_at": 0.45e-3, "analysis.arrival_fraction": 0.05,
+    "analysis.preload": "keep",
+}
+ALWAYS_HASHED = {"offsets", "striker.masses", "beads.material", "striker.material",
+                 "sensor.material", "guides.material"}
+
+
+def test_neutral_values_stay_frozen():
+    neutral = {key: spec.neutral for _, key, spec in settings() if spec.hashed}
+    moved = {k: (v, neutral.get(k)) for k, v in FROZEN_NEUTRALS.items() if neutral.get(k) != v}
+    assert not moved, f"neutral values changed (was, now): {moved}; keep the old one as neutral="
+    assert {k for k, v in neutral.items() if v is NO_NEUTRAL} == ALWAYS_HASHED
+
+
+def test_the_run_id_version_is_recorded_with_every_store_and_run():
+    from granchain.store import versions
+
+    assert versions()["run_id_version"] == RUN_ID_VERSION == 2
