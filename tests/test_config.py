@@ -221,3 +221,14 @@ def test_a_key_declared_once_on_its_scene_field_reaches_the_scene(tmp_path):
     assert got["known"] and got["field"] == "bool"
     assert got["default"] == [False] and got["set"] == [True]
     assert got["error"].endswith("solver.probe: expected true or false, got 3")
+
+
+def test_loading_a_config_imports_no_model_module_nor_numba():
+    # the registry names the levels' modules; they (and numba) load only when a level runs
+    probe = ("import sys; from granchain.config import load_config; load_config(PAPER); "
+             "print([m for m in ('numba', 'granchain.models.chain1d', 'granchain.models.dem')"
+             " if m in sys.modules])")
+    r = subprocess.run([sys.executable, "-c", f"PAPER = {str(PAPER)!r}; {probe}"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"
