@@ -47,21 +47,16 @@ class ConfigError(GranchainError, ValueError):
 
 
 def _schema_of(cls: type) -> dict[str, Any]:
-    """The config keys of a scene section, nested as in the YAML: a setting's key (its field's
-    name, or the dotted key it declares) holds its Field, a section holds its own keys."""
+    """The config keys of a scene section, nested as in the YAML, each holding its Field."""
     tree: dict[str, Any] = {}
-    for f in dataclasses.fields(cls):
-        spec = f.metadata.get("setting")
-        if spec is not None:
-            *parents, leaf = (spec.key or f.name).split(".")
-            node = tree
-            for part in parents:
-                node = node.setdefault(part, {})
-            if callable(spec.choices):  # a registry's names, known once it is importable
-                spec = dataclasses.replace(spec, choices=spec.choices())
-            node[leaf] = spec
-        elif f.name in sections(cls):
-            tree[f.name] = _schema_of(sections(cls)[f.name])
+    for _, key, spec in settings(cls):
+        *parents, leaf = key.split(".")
+        node = tree
+        for part in parents:
+            node = node.setdefault(part, {})
+        if callable(spec.choices):  # a registry's names, known once it is importable
+            spec = dataclasses.replace(spec, choices=spec.choices())
+        node[leaf] = spec
     return tree
 
 
