@@ -1,4 +1,7 @@
-"""Stability at the extremes for the 2-D levels: a sane result or a clean failure.
+"""dem2d and dem-fe levels (models/dem.py): the extremes of their inputs, their stable step,
+and how long a run lasts (t_end from solver.guide_periods, the step budget).
+
+At the extremes a run gives a sane result or a clean failure.
 
 Sane: finite, no tension at the sensor, the energy balance closes, and the elastic energy
 stored in contacts never exceeds what the impact and gravity brought in (so no bead can
@@ -12,9 +15,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from granchain.models.base import max_contact_frequency
+from granchain.models import dem
+from granchain.models.base import force_window_end, max_contact_frequency
 from granchain.sweep import execute
-from tests.conftest import make_scene
+from tests.scenes import make_scene
 
 SHORT = {"solver.t_end": "3 ms"}
 CASES = {
@@ -89,9 +93,53 @@ def _assert_sane(result) -> None:
 @pytest.mark.parametrize("factor", [1.5, 4.0])
 def test_dem_fe_past_its_stable_step_fails_cleanly(factor):
     base = make_scene(SHORT, mass=678e-3, offset=40.5e-3)
-    dt = factor * 2.0 / max_contact_frequency(base)  # omega dt = 2 x factor: past Verlet's limit
+    limit = 2.0 / max_contact_frequency(base)
+    dt = factor * limit  # omega dt = 2 x factor: past Verlet's limit
     scene = make_scene({**SHORT, "solver.dt": dt, "solver.sample_rate": 1.0 / dt},
                        mass=678e-3, offset=40.5e-3)
     result = execute(scene)
-    assert result.status == "failed"
-    assert "dt" in result.error and "stable" in result.error
+    assert result.status == "failed" and result.error.startswith("unstable run: ")
+    advice = f"with dt = {dt:.3g} s; a stable dt for this scene is at most "
+    assert advice in result.error and result.error.endswith(" s (dt: auto)")
+    advised = float(result.error.split(advice)[1].split()[0])
+    assert advised == pytest.approx(dem.stable_dt(scene, dem.setup(scene, "dem-fe")), rel=5e-3)
+    assert advised < limit
+
+
+# --- how long a run lasts ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("periods", [0.0, 0.5, 1.0, 2.0])
+def test_dem_fe_auto_t_end_covers_the_requested_guide_periods(periods):
+    scene = make_scene({"solver.guide_periods": periods}, mass=28.2e-3, offset=40.5e-3)
+    s = dem.setup(scene, "dem-fe")
+    period = dem.guide_bending_period(s)
+    assert 0.05 < period < 0.1  # the PTFE guides' first bending mode: ~14 Hz
+    expected = max(force_window_end(scene), periods * period)
+    assert dem.run_end(scene, s) == pytest.approx(expected, rel=1e-12)
+
+
+def test_rigid_guides_stop_at_the_force_window():
+    scene = make_scene({"solver.guide_periods": 3.0}, mass=28.2e-3, offset=40.5e-3)
+    s = dem.setup(scene, "dem2d")
+    assert dem.run_end(scene, s) == pytest.approx(force_window_end(scene), rel=1e-12)
+
+
+def test_a_run_over_the_step_budget_fails_before_it_settles(monkeypatch):
+    def settle(*args, **kwargs):
+        raise AssertionError("settled a run the budget refuses")
+
+    monkeypatch.setattr(dem, "settle", settle)
+    scene = make_scene({"solver.max_steps": 100}, mass=28.2e-3, offset=40.5e-3)
+    result = execute(scene)
+    assert result.status == "failed" and result.n_steps == 0
+    assert result.error.startswith("the run needs ")
+    assert "more than solver.max_steps = 100;" in result.error
+    assert "solver.guide_periods" in result.error
+    assert "\n" not in result.error
+
+
+def test_the_step_budget_does_not_change_run_ids():
+    a = make_scene({}, mass=28.2e-3, offset=40.5e-3)
+    assert make_scene({"solver.max_steps": 10}, mass=28.2e-3, offset=40.5e-3).run_id == a.run_id
+    assert make_scene({"solver.guide_periods": 2}, mass=28.2e-3, offset=40.5e-3).run_id != a.run_id
