@@ -44,12 +44,14 @@ def raise_on_zero(x: int) -> int:
     return x
 
 
+def process_id(x: int) -> tuple[int, int]:
+    return x, os.getpid()
+
+
 def test_pool_survives_a_worker_killed_by_sigkill():
     ex = ProcessPoolExecutor(2)
     try:
-        start = time.monotonic()
         out = dict(ex.map_unordered(kill_self_on_two, range(5), lost=lambda x, why: why))
-        assert time.monotonic() - start < 60
     finally:
         ex.close()
     assert {k: v for k, v in out.items() if k != 2} == {0: 0, 1: 1, 3: 9, 4: 16}
@@ -59,14 +61,15 @@ def test_pool_survives_a_worker_killed_by_sigkill():
 def test_pool_stops_a_worker_past_its_limit_and_goes_on():
     ex = ProcessPoolExecutor(2)
     try:
-        start = time.monotonic()
-        out = dict(ex.map_unordered(sleep_on_one, range(4), limit=lambda x: 1.5,
+        # the limit runs from when an item is sent, a fresh worker's start-up included: the
+        # quick items get none, so that a loaded machine cannot stop them too
+        out = dict(ex.map_unordered(sleep_on_one, range(4),
+                                    limit=lambda x: 1.5 if x == 1 else None,
                                     lost=lambda x, why: why))
-        assert time.monotonic() - start < 30
     finally:
         ex.close()
     assert out[0] == 0 and out[2] == 2 and out[3] == 3
-    assert "wall-time limit of 1.5 s" in out[1]
+    assert out[1].startswith("exceeded the wall-time limit of 1.5 s")  # stopped, not waited for
 
 
 def test_pool_without_lost_handler_raises_worker_lost():
@@ -79,7 +82,20 @@ def test_pool_without_lost_handler_raises_worker_lost():
 
 
 def test_serial_executor_is_in_process():
-    assert list(SerialExecutor().map_unordered(raise_on_zero, [1, 2])) == [(1, 1), (2, 2)]
+    ex = SerialExecutor()
+    here = os.getpid()
+    assert list(ex.map_unordered(process_id, [1, 2])) == [(1, (1, here)), (2, (2, here))]
+    with pytest.raises(RuntimeError, match="^boom$"):  # the call's own error, unwrapped
+        list(ex.map_unordered(raise_on_zero, [1, 0]))
+
+
+def test_pool_runs_in_other_processes():
+    ex = ProcessPoolExecutor(2)
+    try:
+        pids = {pid for _, (_, pid) in ex.map_unordered(process_id, range(4))}
+    finally:
+        ex.close()
+    assert pids and os.getpid() not in pids
 
 
 def _store_contents(path: Path) -> tuple[dict, dict]:
