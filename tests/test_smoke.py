@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 from click.testing import CliRunner
+from matplotlib import image as plt_image
 
 from granchain import open_store
 from granchain_cli.main import cli
@@ -45,4 +46,11 @@ def test_smoke_sweep_report_and_resume(tmp_path):
                                       "peak_force_N", "arrival_ms", "impulse_Ns", "energy_J",
                                       "energy_ratio", "max_deflection_mm"]
     assert np.allclose(csv["energy_ratio"], 1.0)  # straight runs are their own reference
-    assert (out / "force_profiles.png").stat().st_size > 10_000
+    # the figure decodes, is drawn (ink on a white page, not a blank or black one) and the
+    # report shows it
+    image = plt_image.imread(out / "force_profiles.png")
+    height, width = image.shape[:2]
+    assert width > height > 100
+    ink = (image[..., :3] < 0.9).any(axis=-1).mean()
+    assert 0.01 < ink < 0.5, ink
+    assert "](force_profiles.png)" in (out / "report.md").read_text()
