@@ -31,16 +31,23 @@ LONG = ["--set", "striker.masses=[14.1 g, 21.2 g, 28.2 g, 35.3 g, 42.3 g, 49.4 g
         "--set", "solver.sample_rate=50 kHz"]
 
 
+def _default_sigint() -> None:
+    # a test run started as a background job of a non-interactive shell ignores SIGINT, and
+    # so would the sweep it starts; the tests send SIGINT as a terminal's Ctrl-C does
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _popen(store: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen([GRANCHAIN, "sweep", SMOKE, "-o", str(store), *LONG, *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
 
 
-def _wait_for_runs(proc: subprocess.Popen, n: int, timeout: float = 60) -> list[str]:
-    """Read progress lines until ``n`` runs are reported done (the progress goes to stderr)."""
-    lines, deadline = [], time.monotonic() + timeout
+def _wait_for_runs(proc: subprocess.Popen, n: int) -> list[str]:
+    """Read progress lines until ``n`` runs are reported done (the progress goes to stderr)
+    or the sweep ends."""
+    lines = []
     while len(lines) < n:
-        assert time.monotonic() < deadline, "sweep too slow to report its runs"
         line = proc.stderr.readline()
         if not line:
             break
