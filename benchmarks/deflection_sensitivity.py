@@ -17,8 +17,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from granchain.config import build_config  # noqa: E402
 from granchain.sweep import execute  # noqa: E402
+from tests.scenes import make_scene  # noqa: E402
 
 QUANTITIES = ("peak_force_N", "energy_J", "impulse_Ns", "max_deflection_m")
 PERTURBATIONS = (0.0, 1e-12, 1e-9, 1e-6)
@@ -31,8 +31,7 @@ def main() -> None:
     for mass in (14.1e-3, 678e-3):
         values = {q: [] for q in QUANTITIES}
         for p in PERTURBATIONS:
-            raw = {"offsets": [40.5e-3], "striker": {"masses": [mass * (1 + p)]}}
-            res = execute(build_config(raw).scenes[0])
+            res = execute(make_scene({}, mass=mass * (1 + p), offset=40.5e-3, name="bench"))
             for q in QUANTITIES:
                 values[q].append(res.derived[q])
         for q in QUANTITIES:

@@ -11,12 +11,16 @@ shorter version of the same check.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from granchain.config import build_config
-from granchain.models import dem
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from granchain.models import dem  # noqa: E402
+from tests.scenes import make_scene  # noqa: E402
 
 
 def main() -> None:
@@ -27,10 +31,10 @@ def main() -> None:
     args = p.parse_args()
     maxima = []
     for elements in (args.elements, 2 * args.elements):
-        raw = {"offsets": [args.offset], "striker": {"masses": [args.mass]},
-               "guides": {"elements": elements}}
+        scene = make_scene({"guides.elements": elements}, mass=args.mass, offset=args.offset,
+                           name="bench")
         t0 = time.perf_counter()
-        r = dem.simulate(build_config(raw).scenes[0], "dem-fe")
+        r = dem.simulate(scene, "dem-fe")
         d = np.abs(r.histories["guide_deflection"])
         maxima.append(d.max())
         print(f"elements={elements:3d} t_end={r.meta['t_end'] * 1e3:.1f} ms "

@@ -11,7 +11,6 @@ and writes it to benchmarks/last_run.md.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import platform
 import shutil
@@ -28,9 +27,9 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.chain1d_baselines import minimal_numba, solve_ivp_rk45  # noqa: E402
 from benchmarks.timing import best_of  # noqa: E402
-from granchain.config import build_config  # noqa: E402
 from granchain.core.chain1d import integrate_chain1d  # noqa: E402
 from granchain.models import chain1d  # noqa: E402
+from tests.scenes import make_scene, with_solver  # noqa: E402
 
 # rtol grid of both adaptive RK45/DOPRI5 implementations: each is taken at its cheapest
 # setting that meets 1e-4 in peak force, from the same candidates
@@ -45,17 +44,6 @@ def say(line: str = "") -> None:
 
 
 
-def scene(**over):
-    raw: dict = {"name": "bench", "striker": {"masses": [over.pop("mass", 28.2e-3)]}}
-    for key, value in over.items():
-        node = raw
-        parts = key.split("__")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = value
-    return build_config(raw).scenes[0]
-
-
 def kernel_inputs(sc):
     arrays = chain1d.chain_arrays(sc)
     z, v = chain1d.initial_state(sc, arrays)
@@ -65,7 +53,7 @@ def kernel_inputs(sc):
 
 def _kernel_pair(n: int) -> tuple[int, float, float]:
     """ns per step per body of the chain1d kernel and of the minimal loop, n beads."""
-    sc = scene(beads__count=n)
+    sc = make_scene({"beads.count": n}, mass=28.2e-3, name="bench")
     arrays, z0, v0, dt, every, n_steps, _ = kernel_inputs(sc)
     n_steps = min(n_steps, 200_000 // max(1, n // 21))
     n_samples = n_steps // every + 1
@@ -102,9 +90,8 @@ def bench_chain1d_vs_minimal() -> None:
 def bench_solve_ivp() -> None:
     say("## chain1d against numpy + scipy.integrate.solve_ivp (RK45) at equal accuracy")
     say()
-    sc = scene(mass=28.2e-3)
-    ref = chain1d.simulate(dataclasses.replace(sc, solver=dataclasses.replace(
-        sc.solver, integrator="dopri5", rtol=1e-11)))
+    sc = make_scene({}, mass=28.2e-3, name="bench")
+    ref = chain1d.simulate(with_solver(sc, integrator="dopri5", rtol=1e-11))
     f_ref = ref.histories["sensor_force"]
     peak_ref = f_ref.max()
     t = ref.histories["t"]
@@ -138,15 +125,13 @@ def bench_solve_ivp() -> None:
                 best = (label, err, wall, res)
         return best
 
-    solver = sc.solver
-    verlet = cheapest([(f"Verlet dt_safety {f:g}", dataclasses.replace(
-        sc, solver=dataclasses.replace(solver, dt_safety=f))) for f in (1, 2, 4, 8, 16, 32)])
-    ti = cheapest([(f"Takahashi-Imada dt_safety {f:g}", dataclasses.replace(
-        sc, solver=dataclasses.replace(solver, integrator="takahashi_imada", dt_safety=f)))
-        for f in (4, 8, 16, 24)])
-    dopri = cheapest([(f"DOPRI5 rtol {r:g}", dataclasses.replace(
-        sc, solver=dataclasses.replace(solver, integrator="dopri5", rtol=r)))
-        for r in RTOLS])
+    verlet = cheapest([(f"Verlet dt_safety {f:g}", with_solver(sc, dt_safety=f))
+                       for f in (1, 2, 4, 8, 16, 32)])
+    ti = cheapest([(f"Takahashi-Imada dt_safety {f:g}",
+                    with_solver(sc, integrator="takahashi_imada", dt_safety=f))
+                   for f in (4, 8, 16, 24)])
+    dopri = cheapest([(f"DOPRI5 rtol {r:g}", with_solver(sc, integrator="dopri5", rtol=r))
+                      for r in RTOLS])
     default_wall = best_of(lambda: chain1d.simulate(sc))
     default = chain1d.simulate(sc)
     err_default = abs(default.histories["sensor_force"].max() / peak_ref - 1)

@@ -10,7 +10,6 @@ energy-balance error, at dt = 1 us (one step per sample) and 0.5 us.
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -18,8 +17,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.run import scene  # noqa: E402
 from granchain.models import chain1d  # noqa: E402
+from tests.scenes import make_scene, with_solver  # noqa: E402
 
 
 def main() -> None:
@@ -28,13 +27,12 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|")
     for mass in (14.1e-3, 28.2e-3, 678e-3):
         for alpha in (0.01, 0.0):
-            sc = scene(mass=mass, contact__alpha_n=alpha)
-            ref = chain1d.simulate(dataclasses.replace(sc, solver=dataclasses.replace(
-                sc.solver, integrator="dopri5", rtol=1e-11))).histories["sensor_force"]
+            sc = make_scene({"contact.alpha_n": alpha}, mass=mass, name="bench")
+            ref = chain1d.simulate(with_solver(sc, integrator="dopri5", rtol=1e-11)
+                                   ).histories["sensor_force"]
             for dt in (1e-6, 5e-7):
                 for integrator in ("verlet", "takahashi_imada"):
-                    res = chain1d.simulate(dataclasses.replace(sc, solver=dataclasses.replace(
-                        sc.solver, integrator=integrator, dt=dt)))
+                    res = chain1d.simulate(with_solver(sc, integrator=integrator, dt=dt))
                     f = res.histories["sensor_force"]
                     energy = np.abs(res.histories["energy_error"]).max() / res.meta[
                         "impact_energy_J"]
