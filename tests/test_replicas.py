@@ -11,6 +11,7 @@ import pytest
 from granchain import report
 from granchain.config import build_config
 from granchain.sweep import run_sweep
+from tests.scenes import make_scene
 
 
 def _raw(replicas: int | None, perturbation: float = 1e-9) -> dict:
@@ -91,8 +92,7 @@ def test_curved_chain_guide_deflection_amplifies_a_perturbation_its_forces_do_no
     slow response, while the force quantities move by the perturbation's own size."""
     from granchain.sweep import execute
 
-    raw = {"name": "chaos", "offsets": [40.5e-3], "striker": {"masses": [678e-3]}}
-    scene = build_config(raw).scenes[0]
+    scene = make_scene({}, mass=678e-3, offset=40.5e-3)
     v = scene.striker.impact_velocity
     a = execute(scene)
     b = execute(scene.replace(striker=dataclasses.replace(scene.striker,
