@@ -29,16 +29,16 @@ import pytest
 from scipy.integrate import cumulative_trapezoid
 
 from granchain.config import KNOWN_KEYS
-from granchain.models import RunResult, SimulationError, simulate
+from granchain.models import RunResult, SimulationError
 from granchain.models.base import max_contact_frequency, transit_time_estimate
+from granchain.models.registry import INTEGRATORS, LEVELS, level_integrator_pairs
 from granchain.scene import Scene, impact_energy
-from tests.scenes import reduced_scene, with_solver
+from tests.scenes import REDUCED_LEVELS, reduced_scene, with_solver
 
-# Every registered (level, integrator) pair.
-PAIRS = [("chain1d", "verlet"), ("chain1d", "takahashi_imada"), ("chain1d", "dopri5"),
-         ("dem2d", "verlet"), ("dem2d", "dopri5"), ("dem-fe", "verlet"), ("dem-fe", "dopri5")]
+PAIRS = level_integrator_pairs()
 PAIR_IDS = [f"{level}-{integrator}" for level, integrator in PAIRS]
-ADAPTIVE = {"dopri5"}  # integrators whose step follows the error estimate, not solver.dt
+# integrators whose step follows the error estimate, not solver.dt
+ADAPTIVE = {name for name, integrator in INTEGRATORS.items() if integrator.adaptive}
 
 # Largest |energy account(t) - account(0)| / impact energy on the reduced scene, at dt: auto
 # (DOPRI5: rtol 1e-8). chain1d: below 1e-6 by the choice of its dt: auto (docs/model.md;
@@ -78,9 +78,9 @@ SECONDS = re.compile(r"(\d+(?:\.\d+)?(?:e[+-]?\d+)?) s\b")
 
 
 def run_level(level: str, scene: Scene) -> RunResult:
-    """The level's own run of ``scene`` (reduced scenes name their level: solver.model)."""
+    """The registered level's own run of ``scene`` (reduced scenes name it: solver.model)."""
     assert scene.solver.model == level
-    return simulate(scene)
+    return LEVELS[level].simulate(scene)
 
 
 @pytest.fixture(scope="module", params=PAIRS, ids=PAIR_IDS)
@@ -288,7 +288,9 @@ def test_a_run_over_the_step_budget_is_refused_naming_solver_max_steps(level, in
     assert hints and hints <= set(KNOWN_KEYS), message
 
 
-def test_every_pair_declares_its_bounds():
+def test_every_registered_pair_has_a_reduced_scene_and_its_bounds():
+    # a level or an integrator registered later joins this suite by declaring these
+    assert PAIRS and set(REDUCED_LEVELS) == set(LEVELS)
     assert set(ENERGY_BOUND) == set(PAIRS)
     assert {integrator for _, integrator in PAIRS} <= set(IMPULSE_BOUND)
     assert all(math.isfinite(b) and b > 0 for b in ENERGY_BOUND.values())
