@@ -10,10 +10,6 @@ import click
 
 from granchain_cli.options import store_argument
 
-# Derived values of a run, in the order shown, with their display scale and unit.
-DERIVED = (("peak_force_N", 1.0, "N"), ("arrival_s", 1e3, "ms"), ("window_start_s", 1e3, "ms"),
-           ("window_end_s", 1e3, "ms"), ("impulse_Ns", 1.0, "N s"), ("energy_J", 1.0, "J"),
-           ("max_deflection_m", 1e3, "mm"), ("energy_error_rel", 1.0, "of the impact energy"))
 HEAD = ("status", "error", "model", "offset_m", "striker_mass_kg", "match_key")
 
 
@@ -22,6 +18,7 @@ HEAD = ("status", "error", "model", "offset_m", "striker_mass_kg", "match_key")
 @click.argument("run_id", required=False)
 def command(store, run_id) -> None:
     """Print the store's summary and what is missing or failed, or one run in full."""
+    from granchain.quantities import PER_RUN
     from granchain.report import (
         completeness,
         format_summary,
@@ -55,10 +52,12 @@ def command(store, run_id) -> None:
         if key in attrs and (key != "error" or attrs[key]):
             click.echo(f"  {key}: {attrs.pop(key)}")
     click.echo("derived:")
-    for key, scale, unit in DERIVED:
-        v = attrs.pop(key, math.nan)
-        text = "-" if not math.isfinite(float(v)) else f"{float(v) * scale:.6g}"
-        click.echo(f"  {key.rsplit('_', 1)[0] if scale != 1.0 else key}: {text} {unit}")
+    for q in PER_RUN:  # in the column's unit, named without the stored unit when rescaled
+        v = float(attrs.pop(q.name, math.nan))
+        text = "-" if not math.isfinite(v) else f"{v * q.column_scale:.6g}"
+        label = q.name.rsplit("_", 1)[0] if q.column_scale != 1.0 else q.name
+        unit = "" if q.column_unit == "1" else f" {q.column_unit}"
+        click.echo(f"  {label}: {text}{unit}")
     click.echo("run:")
     for key in sorted(attrs):
         click.echo(f"  {key}: {attrs[key]}")

@@ -1,17 +1,18 @@
 """Derived quantities (MODEL.md section 6): pure functions of a run's arrays.
 
 Every derived number in the store, the summary and the report comes from here; nothing
-else computes a peak, an arrival, a window, an integral or a ratio.
+else computes a peak, an arrival, a window, an integral or a ratio. granchain/quantities.py
+declares which quantities a run gets and feeds these functions (its ``derive``).
 
 Definitions (SI units; F is the sensor force, the normal force between the last bead and
 the sensor face, *including* the static preload of the settled chain's weight):
 
-* peak force: max F over the run.
+* peak force: max F over the run; its time: the first sample where F is largest.
 * arrival: the first time F rises through ``arrival_fraction`` x peak (config
-  ``analysis.arrival_fraction``, default 0.05), linearly interpolated between samples.
-* analysis window [t_i, t_f]: ``analysis.window`` long (default 1.2 ms), placed so the
-  arrival sits ``analysis.arrival_at`` (default 0.45 ms) after t_i, as the paper aligns its
-  signals; it leaves out the reflection from the striker.
+  ``analysis.arrival_fraction``), linearly interpolated between samples.
+* analysis window [t_i, t_f]: ``analysis.window`` long, placed so the arrival sits
+  ``analysis.arrival_at`` after t_i, as the paper aligns its signals; it leaves out the
+  reflection from the striker. (Defaults: granchain.config.SCHEMA.)
 * momentum transferred: integral of F dt over the window (N s).
 * transmitted energy: Psi-bar = (2/5) A_w^(-2/3) (1 / (t_f - t_i)) integral of F^(5/3) dt over
   the window (J), A_w the Hertz coefficient of the last-bead / sensor contact. This is the
@@ -20,6 +21,8 @@ the sensor face, *including* the static preload of the settled chain's weight):
 * energy ratio: Psi-bar(Delta, M) / Psi-bar(0, M), curved over the straight run that equals
   it in every other scene parameter (the store's ``match_key``).
 * maximum guide deflection: max |delta(t)| over the run.
+* energy balance error: max |energy account error| / impact energy.
+* preload: F(t = 0), the static force of the settled chain on the sensor.
 
 Integrals over the window use the trapezoid rule on the sampled signal, with the window's
 edges linearly interpolated, so they converge at second order in the sample interval and
@@ -43,19 +46,24 @@ NAN = float("nan")
 PRELOAD_NOTE = ("F includes the static preload F(0) of the settled chain unless "
                 "preload='subtract'")
 
-# Defaults of the config's ``analysis`` section (granchain.config.SCHEMA holds the same).
-DEFAULT_ARRIVAL_FRACTION = 0.05
-DEFAULT_WINDOW = 1.2e-3  # s
-DEFAULT_ARRIVAL_AT = 0.45e-3  # s
-
 
 def peak_force(force: np.ndarray) -> float:
     """Largest sensor force of the run (N); NaN for an empty signal."""
     return float(np.max(force)) if force.size else NAN
 
 
-def arrival_time(t: np.ndarray, force: np.ndarray, fraction: float = DEFAULT_ARRIVAL_FRACTION
-                 ) -> float:
+def peak_time(t: np.ndarray, force: np.ndarray) -> float:
+    """Time of the peak force (s): the first sample where F is largest; NaN if empty."""
+    return float(t[int(np.argmax(force))]) if force.size else NAN
+
+
+def static_preload(force: np.ndarray) -> float:
+    """F(t = 0) (N): the settled chain's weight on the sensor, as the striker only just
+    touches at t = 0; NaN for an empty signal."""
+    return float(force[0]) if force.size else NAN
+
+
+def arrival_time(t: np.ndarray, force: np.ndarray, fraction: float) -> float:
     """First time the force rises through ``fraction`` of its peak (s), interpolated.
 
     The crossing is upward: a signal that already starts at or above the level (a preload
@@ -75,8 +83,7 @@ def arrival_time(t: np.ndarray, force: np.ndarray, fraction: float = DEFAULT_ARR
     return float(t[i - 1] + (level - f0) / (f1 - f0) * (t[i] - t[i - 1]))
 
 
-def analysis_window(arrival: float, window: float = DEFAULT_WINDOW,
-                    arrival_at: float = DEFAULT_ARRIVAL_AT) -> tuple[float, float]:
+def analysis_window(arrival: float, window: float, arrival_at: float) -> tuple[float, float]:
     """(t_i, t_f) in s: ``window`` long, with the arrival ``arrival_at`` after its start."""
     start = arrival - arrival_at
     return start, start + window
@@ -131,47 +138,9 @@ def max_deflection(deflection: np.ndarray) -> float:
     return max_abs(deflection)
 
 
-def derive(
-    histories: dict[str, np.ndarray],
-    *,
-    window: float = DEFAULT_WINDOW,
-    arrival_at: float = DEFAULT_ARRIVAL_AT,
-    arrival_fraction: float = DEFAULT_ARRIVAL_FRACTION,
-    a_wall: float,
-    impact_energy: float,
-    preload: str = "keep",
-) -> dict[str, float]:
-    """All per-run derived quantities, in SI, keyed as stored in the run's attributes.
-
-    ``histories`` needs ``t`` and ``sensor_force``; ``guide_deflection`` (on any time base)
-    and ``energy_error`` are used when present, else their values are NaN.
-    ``energy_error_rel`` is max |energy balance error| / impact energy.
-    ``preload_N`` is F(t = 0), the static force of the settled chain on the sensor (the
-    striker only just touches at t = 0). ``preload="keep"`` (default, MODEL.md section 6 read
-    literally) analyses the total contact force; ``"subtract"`` analyses F - F(0), the
-    dynamic force a piezoelectric sensor reports. See PRELOAD_NOTE.
-    """
-    if preload not in ("keep", "subtract"):
-        raise ValueError(f"preload: expected 'keep' or 'subtract', got {preload!r}")
-    t, f = histories["t"], histories["sensor_force"]
-    f0 = float(f[0]) if f.size else NAN
-    if preload == "subtract" and f.size:
-        f = f - f0
-    arrival = arrival_time(t, f, arrival_fraction)
-    t_i, t_f = analysis_window(arrival, window, arrival_at)
-    deflection = histories.get("guide_deflection")
-    error = histories.get("energy_error")
-    return {
-        "peak_force_N": peak_force(f),
-        "arrival_s": arrival,
-        "window_start_s": t_i,
-        "window_end_s": t_f,
-        "impulse_Ns": impulse(t, f, t_i, t_f),
-        "energy_J": transmitted_energy(t, f, t_i, t_f, a_wall),
-        "max_deflection_m": max_deflection(deflection) if deflection is not None else NAN,
-        "energy_error_rel": max_abs(error) / impact_energy if error is not None else NAN,
-        "preload_N": f0,
-    }
+def relative_energy_error(error: np.ndarray, impact_energy: float) -> float:
+    """max |energy balance error| / impact energy: a diagnostic of accuracy."""
+    return max_abs(error) / impact_energy
 
 
 def energy_ratios(summary, match_on: list[str]) -> np.ndarray:

@@ -35,11 +35,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from granchain import quantities
 from granchain.models import select_level
 from granchain.scene import Scene
 from granchain.sweep import execute
 
-QUANTITIES = ("peak_force_N", "energy_J", "impulse_Ns", "max_deflection_m")
+# The quantities the rungs are compared in, by stored name (granchain.quantities).
+QUANTITIES = tuple(q.name for q in quantities.QUANTITIES if q.converge)
 DT_SAFETY = (4.0, 2.0, 1.0, 0.5, 0.25, 0.125)
 TI_DT_SAFETY = (24.0, 16.0, 8.0, 4.0, 2.0, 1.0)
 RTOLS = (1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
@@ -105,11 +107,6 @@ def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES,
     return rungs
 
 
-# Below this a maximum deflection is numerical noise (a straight chain does not bend its
-# guides), and a relative error against it means nothing.
-DEFLECTION_FLOOR_M = 1e-8  # 10 nm: a straight dem-fe chain shows ~1e-9 m of roundoff
-
-
 def _rel(value: float, ref: float, floor: float = 0.0) -> float:
     if not (math.isfinite(value) and math.isfinite(ref)) or abs(ref) <= floor or ref == 0:
         return math.nan
@@ -150,7 +147,7 @@ def run_ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES, progress=None
         if ref.empty:
             continue
         for q in QUANTITIES:
-            floor = DEFLECTION_FLOOR_M if q == "max_deflection_m" else 0.0
+            floor = quantities.BY_NAME[q].noise_floor
             table.loc[group.index, f"err_{q}"] = [
                 _rel(v, ref[q].iloc[0], floor) for v in group[q]]
     errs = table[[f"err_{q}" for q in QUANTITIES]]

@@ -1,7 +1,7 @@
 """Reports from a store: summary.csv, PNG figures and report.md. Works on partial stores.
 
-Every number comes from the store (the derived values analysis.derive stored with each run);
-nothing is recomputed here except the energy ratio, which needs two runs
+Every number comes from the store (the derived values quantities.derive stored with each
+run); nothing is recomputed here except the energy ratio, which needs two runs
 (analysis.energy_ratios). docs/report.md describes each column and figure.
 
 A store may be partial (a sweep still running, or stopped) or hold failed runs: the report
@@ -22,17 +22,27 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from granchain import __version__, analysis
-from granchain.store import Store
+from granchain import __version__
+from granchain.config import SCHEMA
+from granchain.quantities import PER_RUN, QUANTITIES, Display
+from granchain.store import SUMMARY_FIELDS, Store, summary_frame
 
+# Columns of the run around the quantities' (granchain.quantities declares those).
+RUN_COLUMNS = ("run_id", "offset_mm", "striker_mass_g", "model", "status")
+RUN_TAIL_COLUMNS = ("dt_s", "n_steps", "wall_time_s", "match_key", "error", "replica",
+                    "replica_of")
 # The contract columns of summary.csv, in order; extra columns follow.
-SUMMARY_COLUMNS = ("run_id", "offset_mm", "striker_mass_g", "model", "status", "peak_force_N",
-                   "arrival_ms", "impulse_Ns", "energy_J", "energy_ratio", "max_deflection_mm")
-EXTRA_COLUMNS = ("window_start_ms", "window_end_ms", "preload_N", "energy_error_rel", "dt_s",
-                 "n_steps", "wall_time_s", "match_key", "error", "replica", "replica_of")
+SUMMARY_COLUMNS = (*RUN_COLUMNS, *(q.column for q in QUANTITIES if q.contract))
+EXTRA_COLUMNS = (*(q.column for q in QUANTITIES if not q.contract), *RUN_TAIL_COLUMNS)
 TEXT_COLUMNS = ("run_id", "model", "status", "match_key", "error", "replica_of")
+INT_COLUMNS = ("n_steps", "replica")
 # Quantities whose spread over a scene's replicas is reported as <column>_spread.
-SPREAD_COLUMNS = ("peak_force_N", "impulse_Ns", "energy_J", "energy_ratio", "max_deflection_mm")
+SPREAD_COLUMNS = tuple(q.column for q in QUANTITIES if q.spread)
+# What summary_table reads of each run: the /summary fields, the other per-run quantities,
+# and the error of a failed run.
+_READ_FIELDS = (*SUMMARY_FIELDS,
+                *((q.name, "f8") for q in PER_RUN if (q.name, "f8") not in SUMMARY_FIELDS),
+                ("error", "S"))
 
 # Time bases: histories without a ``time_base`` attribute are on "t".
 DEFAULT_BASE = "t"
@@ -64,43 +74,21 @@ def summary_table(store: Store, attrs: dict[str, dict] | None = None) -> pd.Data
     Columns: SUMMARY_COLUMNS (the contract, in order), then EXTRA_COLUMNS.
     """
     attrs = newest_numerics(store.run_attrs() if attrs is None else attrs)[0]
-    raw = store.summary
-    raw = raw[raw["run_id"].isin(list(attrs))].reset_index(drop=True)
-
-    def per_run(key: str, default):
-        return [attrs.get(rid, {}).get(key, default) for rid in raw["run_id"]]
-
+    raw = summary_frame(attrs, _READ_FIELDS)
+    columns = {"run_id": raw["run_id"], "offset_mm": raw["offset_m"] * 1e3,
+               "striker_mass_g": raw["striker_mass_kg"] * 1e3, "model": raw["model"],
+               "status": raw["status"]}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        ratio = analysis.energy_ratios(raw, ["match_key"])
-    out = pd.DataFrame({
-        "run_id": raw["run_id"],
-        "offset_mm": raw["offset_m"] * 1e3,
-        "striker_mass_g": raw["striker_mass_kg"] * 1e3,
-        "model": raw["model"],
-        "status": raw["status"],
-        "peak_force_N": raw["peak_force_N"],
-        "arrival_ms": raw["arrival_s"] * 1e3,
-        "impulse_Ns": raw["impulse_Ns"],
-        "energy_J": raw["energy_J"],
-        "energy_ratio": ratio,
-        "max_deflection_mm": raw["max_deflection_m"] * 1e3,
-        "window_start_ms": np.asarray(per_run("window_start_s", math.nan), dtype=float) * 1e3,
-        "window_end_ms": np.asarray(per_run("window_end_s", math.nan), dtype=float) * 1e3,
-        "preload_N": np.asarray(per_run("preload_N", math.nan), dtype=float),
-        "energy_error_rel": raw["energy_error_rel"],
-        "dt_s": raw["dt_s"],
-        "n_steps": raw["n_steps"],
-        "wall_time_s": raw["wall_time_s"],
-        "match_key": raw["match_key"],
-        "error": per_run("error", ""),
-        "replica": raw["replica"],
-        "replica_of": raw["replica_of"],
-    }, columns=[*SUMMARY_COLUMNS, *EXTRA_COLUMNS])
+        for q in QUANTITIES:
+            columns[q.column] = (q.of_runs(raw) if q.compute is None
+                                 else raw[q.name] * q.column_scale)
+    columns |= {col: raw[col] for col in RUN_TAIL_COLUMNS}
+    out = pd.DataFrame(columns, columns=[*SUMMARY_COLUMNS, *EXTRA_COLUMNS])
     for col in out.columns:  # an empty store gives object columns: make numbers numbers
         if col not in TEXT_COLUMNS:
             out[col] = pd.to_numeric(out[col], errors="coerce").astype(
-                "int64" if col in ("n_steps", "replica") else "float64")
+                "int64" if col in INT_COLUMNS else "float64")
     out = with_spread(out)
     out = out.sort_values(["replica", "offset_mm", "striker_mass_g"],
                           kind="stable").reset_index(drop=True)
@@ -310,7 +298,8 @@ def load(store_path: str | Path) -> ReportData:
         comp.notes.append(older_numerics_note(older))
     offsets = set(np.round(table["offset_mm"], 9))
     offsets |= set(np.round(comp.missing["offset_mm"], 9))
-    window, arrival_at = analysis.DEFAULT_WINDOW, analysis.DEFAULT_ARRIVAL_AT
+    defaults = SCHEMA["analysis"]
+    window, arrival_at = defaults["window"].default, defaults["arrival_at"].default
     for a in attrs.values():  # the analysis settings of the runs (one sweep: all equal)
         if a.get("scene"):
             an = json.loads(a["scene"]).get("analysis", {})
@@ -342,35 +331,29 @@ def write_report(store_path: str | Path, out_dir: str | Path) -> dict[str, Path]
     return written
 
 
-# Markdown table of the summary: (column, header, format).
-MD_COLUMNS = (
-    ("offset_mm", "Δ (mm)", "{:.1f}"),
-    ("striker_mass_g", "M (g)", "{:g}"),
-    ("model", "model", "{}"),
-    ("status", "status", "{}"),
-    ("peak_force_N", "F_peak (N)", "{:.1f}"),
-    ("arrival_ms", "arrival (ms)", "{:.3f}"),
-    ("impulse_Ns", "∫F dt (mN s)", "{:.2f}"),
-    ("energy_J", "Ψ̄ (µJ)", "{:.2f}"),
-    ("energy_ratio", "Ψ̄/Ψ̄₀", "{:.3f}"),
-    ("max_deflection_mm", "max \\|δ\\| (mm)", "{:.4f}"),
-    ("energy_error_rel", "energy err.", "{:.1e}"),
+# Markdown table of the summary: (column, display), the run's then the quantities'.
+MD_COLUMNS: tuple[tuple[str, Display], ...] = (
+    ("offset_mm", Display("Δ (mm)", "{:.1f}")),
+    ("striker_mass_g", Display("M (g)", "{:g}")),
+    ("model", Display("model", "{}")),
+    ("status", Display("status", "{}")),
+    *((q.column, q.markdown) for q in QUANTITIES if q.markdown is not None),
 )
-MD_SCALE = {"impulse_Ns": 1e3, "energy_J": 1e6}
+
+
+def _cell(value, display: Display, missing: str) -> str:
+    """A table cell: text as it is, a number scaled and formatted ('missing' for NaN)."""
+    if display.fmt == "{}":
+        return display.fmt.format(value)
+    value = float(value) * display.scale
+    return missing if not math.isfinite(value) else display.fmt.format(value)
 
 
 def markdown_table(table: pd.DataFrame) -> str:
-    lines = ["| " + " | ".join(h for _, h, _ in MD_COLUMNS) + " |",
-             "|" + "|".join("---:" if f != "{}" else ":---" for _, _, f in MD_COLUMNS) + "|"]
+    lines = ["| " + " | ".join(d.header for _, d in MD_COLUMNS) + " |",
+             "|" + "|".join("---:" if d.fmt != "{}" else ":---" for _, d in MD_COLUMNS) + "|"]
     for _, row in table.iterrows():
-        cells = []
-        for col, _, fmt in MD_COLUMNS:
-            v = row[col]
-            if isinstance(v, float):
-                v = v * MD_SCALE.get(col, 1.0)
-                cells.append("–" if not math.isfinite(v) else fmt.format(v))
-            else:
-                cells.append(fmt.format(v))
+        cells = [_cell(row[col], d, "–") for col, d in MD_COLUMNS]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -453,38 +436,22 @@ def pivot_table(table: pd.DataFrame) -> str:
 
 # --- terminal table (granchain show) --------------------------------------------------------
 
-# (column, header, scale, format) of the terminal summary.
-SHOW_COLUMNS = (
-    ("run_id", "run_id", None, "{}"),
-    ("offset_mm", "Δ mm", 1.0, "{:.1f}"),
-    ("striker_mass_g", "M g", 1.0, "{:g}"),
-    ("model", "model", None, "{}"),
-    ("status", "status", None, "{}"),
-    ("peak_force_N", "F_peak N", 1.0, "{:.1f}"),
-    ("arrival_ms", "arrival ms", 1.0, "{:.4f}"),
-    ("impulse_Ns", "∫F dt mN·s", 1e3, "{:.3f}"),
-    ("energy_J", "Ψ̄ µJ", 1e6, "{:.3f}"),
-    ("energy_ratio", "ratio", 1.0, "{:.3f}"),
-    ("max_deflection_mm", "max|δ| mm", 1.0, "{:.4g}"),
-    ("energy_error_rel", "E err", 1.0, "{:.1e}"),
-    ("wall_time_s", "wall s", 1.0, "{:.2f}"),
+# (column, display) of the terminal summary: the run's, the quantities', the wall time.
+SHOW_COLUMNS: tuple[tuple[str, Display], ...] = (
+    ("run_id", Display("run_id", "{}")),
+    ("offset_mm", Display("Δ mm", "{:.1f}")),
+    ("striker_mass_g", Display("M g", "{:g}")),
+    ("model", Display("model", "{}")),
+    ("status", Display("status", "{}")),
+    *((q.column, q.show) for q in QUANTITIES if q.show is not None),
+    ("wall_time_s", Display("wall s", "{:.2f}")),
 )
 
 
 def format_summary(table: pd.DataFrame) -> str:
     """The summary as an aligned plain-text table (NaN shown as '-')."""
-    header = [h for _, h, _, _ in SHOW_COLUMNS]
-    rows = []
-    for _, r in table.iterrows():
-        cells = []
-        for col, _, scale, fmt in SHOW_COLUMNS:
-            v = r[col]
-            if scale is not None:
-                v = float(v) * scale
-                cells.append("-" if not math.isfinite(v) else fmt.format(v))
-            else:
-                cells.append(fmt.format(v))
-        rows.append(cells)
+    header = [d.header for _, d in SHOW_COLUMNS]
+    rows = [[_cell(r[col], d, "-") for col, d in SHOW_COLUMNS] for _, r in table.iterrows()]
     widths = [max(len(h), *(len(c[i]) for c in rows)) if rows else len(h)
               for i, h in enumerate(header)]
     text = ["  ".join(h.rjust(w) if i > 0 else h.ljust(w)

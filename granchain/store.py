@@ -11,7 +11,7 @@ Layout (``LAYOUT_VERSION`` 1; docs/store.md is the full reference)::
                             match_key, replica, replica_of, granchain_version,
                             numpy_version, numba_version, h5py_version, dt_s, n_steps,
                             wall_time_s, written_at, and every
-                            derived value of analysis.derive (peak_force_N, ...)
+                            derived value of quantities.derive (peak_force_N, ...)
         <history>           datasets (t, sensor_force, ...); attrs units, time_base
     /summary                one row per run (compound dataset), rebuilt at each commit
     STORE.journal/<id>.h5   finished runs not yet committed into STORE (one small file each)
@@ -50,7 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granchain import __version__
+from granchain import __version__, quantities
 from granchain.errors import GranchainError
 from granchain.scene import NUMERICS_VERSION
 
@@ -59,24 +59,27 @@ LAYOUT_VERSION = 1
 JOURNAL_LAYOUT = "granchain-journal-run"
 PARTIAL = ".partial-"
 
-SUMMARY_FIELDS: tuple[tuple[str, str], ...] = (
+# /summary: the run's identity, every quantity declared stored_summary (in their order),
+# then how it ran.
+RUN_FIELDS: tuple[tuple[str, str], ...] = (
     ("run_id", "S16"),
     ("offset_m", "f8"),
     ("striker_mass_kg", "f8"),
     ("model", "S8"),
     ("status", "S8"),
-    ("peak_force_N", "f8"),
-    ("arrival_s", "f8"),
-    ("impulse_Ns", "f8"),
-    ("energy_J", "f8"),
-    ("max_deflection_m", "f8"),
-    ("energy_error_rel", "f8"),
+)
+RUN_TAIL_FIELDS: tuple[tuple[str, str], ...] = (
     ("dt_s", "f8"),
     ("n_steps", "i8"),
     ("wall_time_s", "f8"),
     ("match_key", "S16"),
     ("replica", "i8"),  # 0: a configured scene; k > 0: its k-th perturbed replica
     ("replica_of", "S16"),  # the configured scene's run_id (replicas only)
+)
+SUMMARY_FIELDS: tuple[tuple[str, str], ...] = (
+    *RUN_FIELDS,
+    *((q.name, "f8") for q in quantities.QUANTITIES if q.stored_summary),
+    *RUN_TAIL_FIELDS,
 )
 
 
@@ -242,13 +245,7 @@ class Store:
     @property
     def summary(self):
         """One row per complete run, from the run attributes (the authoritative copy)."""
-        import pandas as pd
-
-        rows = [{name: a.get(name, _missing(kind))
-                 for name, kind in SUMMARY_FIELDS if name != "run_id"} | {"run_id": rid}
-                for rid, a in sorted(self.run_attrs().items())]
-        cols = [name for name, _ in SUMMARY_FIELDS]
-        return pd.DataFrame(rows, columns=cols)
+        return summary_frame(self.run_attrs())
 
     def run(self, run_id: str) -> StoredRun:
         journal = _journal_files(self.path).get(run_id)
@@ -264,6 +261,16 @@ class Store:
     def attrs(self) -> dict:
         with self._h5() as f:
             return {k: _attr(v) for k, v in getattr(f, "attrs", {}).items()}
+
+
+def summary_frame(attrs: dict[str, dict], fields=SUMMARY_FIELDS):
+    """One row per run of ``attrs`` (run_id -> attributes), sorted by run id, with the
+    columns ``fields`` (name, HDF5 kind); a missing value is NaN, 0 or empty."""
+    import pandas as pd
+
+    rows = [{name: a.get(name, _missing(kind)) for name, kind in fields if name != "run_id"}
+            | {"run_id": rid} for rid, a in sorted(attrs.items())]
+    return pd.DataFrame(rows, columns=[name for name, _ in fields])
 
 
 def _missing(kind: str):

@@ -14,12 +14,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from granchain import analysis
+from granchain import quantities
 from granchain.config import ConfigError, SweepConfig
 from granchain.executors import Executor, SerialExecutor
 from granchain.models import RunResult, SimulationError, select_level, simulate
 from granchain.models.base import transit_time_estimate
-from granchain.scene import Scene, bead_sensor_hertz, impact_energy
+from granchain.quantities import AnalysisInputs
+from granchain.scene import Scene
 from granchain.store import StoreWriter
 
 
@@ -28,12 +29,8 @@ def execute(scene: Scene) -> RunResult:
     start = time.perf_counter()
     try:
         result = simulate(scene)
-        result.derived = analysis.derive(
-            result.histories, window=scene.analysis.window,
-            arrival_at=scene.analysis.arrival_at,
-            arrival_fraction=scene.analysis.arrival_fraction, preload=scene.analysis.preload,
-            a_wall=bead_sensor_hertz(scene), impact_energy=impact_energy(scene),
-        )
+        result.derived = quantities.derive(result.histories, AnalysisInputs.of_scene(scene),
+                                           result.model)
         limit = scene.solver.max_wall_time
         elapsed = time.perf_counter() - start
         if limit is not None and elapsed > limit:

@@ -16,10 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from granchain import analysis
+from granchain import quantities
 from granchain.config import build_config
 from granchain.models.base import RunResult
-from granchain.scene import Scene, bead_sensor_hertz, impact_energy
+from granchain.quantities import AnalysisInputs
+from granchain.scene import Scene
 from granchain.store import StoreWriter
 from granchain.sweep import scene_meta
 
@@ -72,10 +73,7 @@ def synthetic_result(scene: Scene) -> RunResult:
     result = RunResult(run_id=scene.run_id, model=model, status="ok", dt=SAMPLE / 10,
                        n_steps=10 * (len(t) - 1), wall_time=0.01, histories=histories,
                        units=units, time_bases=bases)
-    result.derived = analysis.derive(
-        histories, window=scene.analysis.window, arrival_at=scene.analysis.arrival_at,
-        arrival_fraction=scene.analysis.arrival_fraction, a_wall=bead_sensor_hertz(scene),
-        impact_energy=impact_energy(scene))
+    result.derived = quantities.derive(histories, AnalysisInputs.of_scene(scene), model)
     return result
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 
@@ -9,12 +10,20 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from granchain import analysis
+from granchain import analysis, quantities
+from granchain.config import SCHEMA
+from granchain.quantities import AnalysisInputs
 from tests.helpers_store import half_sine, half_sine_integrals
 
 A_W = 1.0e10  # N / m^1.5, a Hertz coefficient of the right order for 440C on a flat
 F0, T0, T = 400.0, 0.6e-3, 0.1e-3  # amplitude N, start s, duration s of the pulse
 WINDOW, ARRIVAL_AT, FRACTION = 1.2e-3, 0.45e-3, 0.05
+INPUTS = AnalysisInputs(window=WINDOW, arrival_at=ARRIVAL_AT, arrival_fraction=FRACTION,
+                        preload="keep", a_wall=A_W, impact_energy=1e-3)
+
+
+def derive(histories, **changes):
+    return quantities.derive(histories, dataclasses.replace(INPUTS, **changes))
 
 
 def sampled(dt: float = 1e-6, t_end: float = 2.5e-3) -> tuple[np.ndarray, np.ndarray]:
@@ -39,7 +48,7 @@ def test_arrival_is_the_first_crossing_of_the_fraction_of_the_peak():
     t, f = sampled()
     assert analysis.peak_force(f) == pytest.approx(F0, rel=1e-6)
     assert analysis.arrival_time(t, f, FRACTION) == pytest.approx(exact_arrival(), abs=2e-8)
-    assert analysis.DEFAULT_ARRIVAL_FRACTION == 0.05
+    assert SCHEMA["analysis"]["arrival_fraction"].default == FRACTION  # the config's default
     # a later, larger fraction arrives later
     assert analysis.arrival_time(t, f, 0.5) > analysis.arrival_time(t, f, 0.05)
 
@@ -61,8 +70,7 @@ def test_window_places_the_arrival_at_arrival_at():
     t_i, t_f = analysis.analysis_window(0.7e-3, WINDOW, ARRIVAL_AT)
     assert t_i == pytest.approx(0.25e-3) and t_f == pytest.approx(1.45e-3)
     t, f = sampled()
-    d = analysis.derive({"t": t, "sensor_force": f}, window=WINDOW, arrival_at=ARRIVAL_AT,
-                        arrival_fraction=FRACTION, a_wall=A_W, impact_energy=1e-3)
+    d = derive({"t": t, "sensor_force": f})
     assert d["arrival_s"] - d["window_start_s"] == pytest.approx(ARRIVAL_AT)
     assert d["window_end_s"] - d["window_start_s"] == pytest.approx(WINDOW)
     assert math.isnan(d["max_deflection_m"]) and math.isnan(d["energy_error_rel"])
@@ -113,9 +121,8 @@ def test_max_deflection_is_the_largest_magnitude():
     y = np.array([0.0, 1e-4, -3e-4, 2e-4])
     assert analysis.max_deflection(y) == pytest.approx(3e-4)
     t, f = sampled()
-    d = analysis.derive({"t": t, "sensor_force": f, "guide_deflection": y,
-                         "energy_error": np.array([0.0, -2e-6])},
-                        a_wall=A_W, impact_energy=1e-3)
+    d = derive({"t": t, "sensor_force": f, "guide_deflection": y,
+                "energy_error": np.array([0.0, -2e-6])})
     assert d["max_deflection_m"] == pytest.approx(3e-4)
     assert d["energy_error_rel"] == pytest.approx(2e-3)
 
@@ -154,15 +161,13 @@ def test_energy_ratio_without_any_straight_run_warns():
 def test_preload_is_reported_and_can_be_subtracted():
     t, f = sampled()
     static = 5.8
-    kw = {"window": WINDOW, "arrival_at": ARRIVAL_AT, "arrival_fraction": FRACTION,
-          "a_wall": A_W, "impact_energy": 1e-3}
-    total = analysis.derive({"t": t, "sensor_force": f + static}, **kw)
-    dynamic = analysis.derive({"t": t, "sensor_force": f + static}, preload="subtract", **kw)
-    bare = analysis.derive({"t": t, "sensor_force": f}, **kw)
+    total = derive({"t": t, "sensor_force": f + static})
+    dynamic = derive({"t": t, "sensor_force": f + static}, preload="subtract")
+    bare = derive({"t": t, "sensor_force": f})
     assert total["preload_N"] == dynamic["preload_N"] == pytest.approx(static)
     assert total["peak_force_N"] == pytest.approx(F0 + static)
     for key in ("peak_force_N", "arrival_s", "impulse_Ns", "energy_J"):
         assert dynamic[key] == pytest.approx(bare[key], rel=1e-12), key
     assert total["impulse_Ns"] == pytest.approx(bare["impulse_Ns"] + static * WINDOW, rel=1e-3)
     with pytest.raises(ValueError):
-        analysis.derive({"t": t, "sensor_force": f}, preload="tare", **kw)
+        derive({"t": t, "sensor_force": f}, preload="tare")
