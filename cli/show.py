@@ -21,9 +21,11 @@ def command(store, run_id) -> None:
     from granchain.quantities import PER_RUN
     from granchain.report import (
         completeness,
+        current_analysis,
         format_summary,
         newest_numerics,
         older_numerics_note,
+        recomputed_note,
         summary_table,
     )
     from granchain.store import Store
@@ -40,17 +42,22 @@ def command(store, run_id) -> None:
             click.echo(line)
         if older:
             click.echo(older_numerics_note(older))
+        if table.attrs["recomputed"]:
+            click.echo(recomputed_note(table.attrs["recomputed"]))
         for w in table.attrs.get("warnings", []):
             click.echo(f"warning: {w}")
         return
     run = s.run(run_id)
-    attrs = dict(run.attrs)
+    attrs, recomputed = current_analysis(s, {run_id: run.attrs})
+    attrs = dict(attrs[run_id])
     scene = json.loads(attrs.pop("scene", "{}") or "{}")
     attrs.pop("config", None)
     click.echo(f"run {run_id}")
     for key in HEAD:
         if key in attrs and (key != "error" or attrs[key]):
             click.echo(f"  {key}: {attrs.pop(key)}")
+    if recomputed:
+        click.echo(f"note: {recomputed_note(recomputed)}")
     click.echo("derived:")
     for q in PER_RUN:  # in the column's unit, named without the stored unit when rescaled
         v = float(attrs.pop(q.name, math.nan))

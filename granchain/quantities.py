@@ -15,15 +15,22 @@ analysis.py, then append a declaration here, e.g. the peak's time::
              column_scale=1e3, stored_summary=True)
 
 Appending keeps every existing column in place (the first eleven columns of summary.csv
-are a contract).
+are a contract). A new quantity, or a change to how one is computed, bumps
+ANALYSIS_VERSION.
+
+Runs store their derived values with the ANALYSIS_VERSION that computed them; ``rederive``
+computes them again from a stored run's histories and scene JSON, so a report never mixes
+two definitions (docs/store.md, "Derived values and the analysis version").
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -32,6 +39,12 @@ from granchain.scene import bead_sensor_hertz, impact_energy
 
 NAN = math.nan
 PRELOAD_CHOICES = ("keep", "subtract")
+
+# Bumped whenever a derived quantity is added or computed differently. 2: peak_time_s, and
+# max_deflection_m on dem-fe runs only (NaN on dem2d's rigid guides); 1: the definitions of
+# the runs stored before the version was recorded (no ``analysis_version`` attribute).
+ANALYSIS_VERSION = 2
+UNRECORDED_ANALYSIS_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -191,3 +204,20 @@ def derive(histories: dict[str, np.ndarray], inputs: AnalysisInputs,
     signals = RunSignals(histories, inputs)
     return {q.name: float(q.compute(signals)) if q.applies_to(model) else NAN
             for q in PER_RUN}
+
+
+def analysis_version(attrs: dict) -> int:
+    """The analysis version a stored run's derived values were computed with."""
+    return int(attrs.get("analysis_version", UNRECORDED_ANALYSIS_VERSION))
+
+
+def stored_scene(scene_json: str) -> SimpleNamespace:
+    """A stored run's scene JSON with attribute access, as the scene's helpers read it."""
+    return json.loads(scene_json, object_hook=lambda d: SimpleNamespace(**d))
+
+
+def rederive(histories: dict[str, np.ndarray], scene_json: str,
+             model: str | None) -> dict[str, float]:
+    """``derive`` for a stored run: its histories, its scene JSON (attribute ``scene``) and
+    its model; the values a run of this ANALYSIS_VERSION would have stored."""
+    return derive(histories, AnalysisInputs.of_scene(stored_scene(scene_json)), model)

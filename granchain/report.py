@@ -2,7 +2,8 @@
 
 Every number comes from the store (the derived values quantities.derive stored with each
 run); nothing is recomputed here except the energy ratio, which needs two runs
-(analysis.energy_ratios). docs/report.md describes each column and figure.
+(analysis.energy_ratios), and the derived values of runs stored by another analysis
+version (``current_analysis``). docs/report.md describes each column and figure.
 
 A store may be partial (a sweep still running, or stopped) or hold failed runs: the report
 expands the run matrix of every config stored with the runs (the ``config`` attribute is
@@ -24,7 +25,14 @@ import pandas as pd
 
 from granchain import __version__
 from granchain.config import SCHEMA
-from granchain.quantities import PER_RUN, QUANTITIES, Display
+from granchain.quantities import (
+    ANALYSIS_VERSION,
+    PER_RUN,
+    QUANTITIES,
+    Display,
+    analysis_version,
+    rederive,
+)
 from granchain.store import SUMMARY_FIELDS, Store, summary_frame
 
 # Columns of the run around the quantities' (granchain.quantities declares those).
@@ -49,31 +57,62 @@ DEFAULT_BASE = "t"
 
 
 def newest_numerics(attrs: dict[str, dict]) -> tuple[dict[str, dict], int]:
-    """The runs of the newest numerics version in a store, and how many older ones it holds.
+    """The runs of the newest numerics and run id version in a store, and how many older
+    ones it holds.
 
-    A NUMERICS_VERSION bump changes every run id, so resuming a sweep into an older store
-    adds each scene again beside its old run; reports and ``show`` use the newest version's
-    runs only. Runs written before the version was recorded (numerics 2 and older) count
-    as version 0.
+    A NUMERICS_VERSION bump, or a change of how run ids are formed (``run_id_version``),
+    changes every run id, so resuming a sweep into an older store adds each scene again
+    beside its old run; reports and ``show`` use the newest version's runs only. Runs
+    written before a version was recorded count as numerics version 0 (numerics 2 and
+    older) and run id version 1.
     """
-    version = {rid: int(a.get("numerics_version", 0)) for rid, a in attrs.items()}
-    newest = max(version.values(), default=0)
+    version = {rid: (int(a.get("numerics_version", 0)), int(a.get("run_id_version", 1)))
+               for rid, a in attrs.items()}
+    newest = max(version.values(), default=(0, 1))
     keep = {rid: a for rid, a in attrs.items() if version[rid] == newest}
     return keep, len(attrs) - len(keep)
 
 
 def older_numerics_note(older: int) -> str:
-    return (f"{older} stored run(s) of an older numerics version are left out (the store "
-            "also holds runs of a newer one; a fresh store keeps them apart)")
+    return (f"{older} stored run(s) of an older numerics or run id version are left out (the "
+            "store also holds runs of a newer one; a fresh store keeps them apart)")
+
+
+def current_analysis(store: Store, attrs: dict[str, dict]) -> tuple[dict[str, dict], dict]:
+    """``attrs`` with the derived values of every ok run stored under another analysis
+    version recomputed from its histories (quantities.rederive), and how many runs of
+    each stored version that took ({version: count})."""
+    out, recomputed = {}, {}
+    for rid, a in attrs.items():
+        version = analysis_version(a)
+        if version != ANALYSIS_VERSION and a.get("status") == "ok":
+            run = store.run(rid)
+            a = a | rederive(run.arrays, a["scene"], a.get("model")) | {
+                "analysis_version": ANALYSIS_VERSION}
+            recomputed[version] = recomputed.get(version, 0) + 1
+        out[rid] = a
+    return out, recomputed
+
+
+def recomputed_note(recomputed: dict[int, int]) -> str:
+    """One line: which runs' derived values the report recomputed (empty: none)."""
+    if not recomputed:
+        return ""
+    stored = ", ".join(f"{n} from version {v}" for v, n in sorted(recomputed.items()))
+    return (f"the derived values of {sum(recomputed.values())} stored run(s) come from another "
+            f"analysis version ({stored}): recomputed from their stored histories with "
+            f"version {ANALYSIS_VERSION}")
 
 
 def summary_table(store: Store, attrs: dict[str, dict] | None = None) -> pd.DataFrame:
     """One row per run of the newest numerics version in report units, sorted by offset
-    then striker mass.
+    then striker mass; derived values of another analysis version are recomputed
+    (``current_analysis``; the table's ``attrs["recomputed"]`` says how many).
 
     Columns: SUMMARY_COLUMNS (the contract, in order), then EXTRA_COLUMNS.
     """
     attrs = newest_numerics(store.run_attrs() if attrs is None else attrs)[0]
+    attrs, recomputed = current_analysis(store, attrs)
     raw = summary_frame(attrs, _READ_FIELDS)
     columns = {"run_id": raw["run_id"], "offset_mm": raw["offset_m"] * 1e3,
                "striker_mass_g": raw["striker_mass_kg"] * 1e3, "model": raw["model"],
@@ -92,6 +131,7 @@ def summary_table(store: Store, attrs: dict[str, dict] | None = None) -> pd.Data
     out = with_spread(out)
     out = out.sort_values(["replica", "offset_mm", "striker_mass_g"],
                           kind="stable").reset_index(drop=True)
+    out.attrs["recomputed"] = recomputed
     # Kept with the table so the report can print them; re-raised for library callers.
     out.attrs["warnings"] = [str(w.message) for w in caught]
     for message in out.attrs["warnings"]:
@@ -296,6 +336,8 @@ def load(store_path: str | Path) -> ReportData:
     comp = completeness(table, attrs)
     if older:
         comp.notes.append(older_numerics_note(older))
+    if table.attrs["recomputed"]:
+        comp.notes.append(recomputed_note(table.attrs["recomputed"]))
     offsets = set(np.round(table["offset_mm"], 9))
     offsets |= set(np.round(comp.missing["offset_mm"], 9))
     defaults = SCHEMA["analysis"]

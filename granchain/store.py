@@ -10,8 +10,9 @@ Layout (``LAYOUT_VERSION`` 1; docs/store.md is the full reference)::
                             status (ok | failed), error, offset_m, striker_mass_kg,
                             match_key, replica, replica_of, granchain_version,
                             numpy_version, numba_version, h5py_version, dt_s, n_steps,
-                            wall_time_s, written_at, and every
-                            derived value of quantities.derive (peak_force_N, ...)
+                            wall_time_s, written_at, every derived value of
+                            quantities.derive (peak_force_N, ...) and the
+                            analysis_version that computed them
         <history>           datasets (t, sensor_force, ...); attrs units, time_base
     /summary                one row per run (compound dataset), rebuilt at each commit
     STORE.journal/<id>.h5   finished runs not yet committed into STORE (one small file each)
@@ -317,6 +318,7 @@ def _run_attrs(result, scene_json: str, config_json: str, scene_meta: dict) -> d
         **scene_meta, **versions(),
     }
     attrs.update(dict(result.derived))
+    attrs["analysis_version"] = quantities.ANALYSIS_VERSION  # of the derived values
     attrs.update({f"meta_{k}": v for k, v in result.meta.items()})
     return attrs
 

@@ -105,3 +105,13 @@ def test_peak_time_reaches_the_run_attrs_summary_csv_and_show(chain1d_store, tmp
     shown = runner.invoke(cli, ["show", str(chain1d_store), rid])
     assert shown.exit_code == 0, shown.output
     assert f"  peak_time: {peak_time * 1e3:.6g} ms\n" in shown.output
+
+
+def test_a_stored_run_is_recomputed_bit_for_bit_from_its_histories_and_scene(chain1d_store):
+    (rid,) = Store(chain1d_store).run_ids()
+    run = Store(chain1d_store).run(rid)
+    assert run.attrs["analysis_version"] == quantities.ANALYSIS_VERSION
+    again = quantities.rederive(run.arrays, run.attrs["scene"], run.attrs["model"])
+    stored = {q.name: run.attrs[q.name] for q in quantities.PER_RUN}
+    np.testing.assert_array_equal(list(again.values()), list(stored.values()))  # NaN == NaN
+    assert list(again) == list(stored) and np.isnan(again["max_deflection_m"])  # chain1d

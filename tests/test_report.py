@@ -307,3 +307,56 @@ def test_a_store_with_two_numerics_versions_is_reported_by_the_newest(tmp_path, 
     assert curved["energy_ratio"].notna().all()  # each paired with its own version's twin
     out = CliRunner().invoke(cli, ["show", str(path)])
     assert out.exit_code == 0 and report.older_numerics_note(4) in out.output
+
+
+def test_derived_values_of_an_older_analysis_version_are_recomputed(tmp_path):
+    # A run stored by an older analysis (another definition, or a quantity it did not have)
+    # is reported with the values of this one, computed again from its stored histories.
+    import h5py
+
+    from granchain.quantities import ANALYSIS_VERSION
+
+    path = make_store(tmp_path / "old.h5", (0.0, 40.5), (14.1, 678.0))
+    fresh = report.summary_table(Store(path)).set_index("run_id")
+    assert fresh.attrs["recomputed"] == {}
+    with h5py.File(path, "r+") as f:
+        old = sorted(f["runs"])[:2]
+        for rid in old:
+            g = f["runs"][rid]
+            g.attrs["energy_J"] = 2 * g.attrs["energy_J"]  # what another definition gave
+            del g.attrs["peak_time_s"]  # a quantity the older analysis did not have
+        del f["runs"][old[0]].attrs["analysis_version"]  # stored before it was recorded: 1
+        f["runs"][old[1]].attrs["analysis_version"] = ANALYSIS_VERSION + 1  # a newer granchain
+    data = report.load(path)
+    table = data.table.set_index("run_id")
+    assert table.attrs["recomputed"] == {1: 1, ANALYSIS_VERSION + 1: 1}
+    pd.testing.assert_frame_equal(table, fresh)  # every value as this analysis computes it
+    note = report.recomputed_note(table.attrs["recomputed"])
+    assert note.startswith("the derived values of 2 stored run(s) come from another analysis")
+    assert note in data.completeness.lines()
+
+    runner = CliRunner()
+    shown = runner.invoke(cli, ["show", str(path)])
+    assert shown.exit_code == 0 and note in shown.output
+    one = runner.invoke(cli, ["show", str(path), old[1]])
+    assert one.exit_code == 0, one.output
+    energy = fresh.loc[old[1], "energy_J"]
+    assert f"  energy_J: {energy:.6g} J\n" in one.output
+    assert f"  peak_time: {fresh.loc[old[1], 'peak_time_ms']:.6g} ms\n" in one.output
+    assert "note: the derived values of 1 stored run(s)" in one.output
+    # the store itself still holds what was stored
+    assert Store(path).run(old[1]).attrs["energy_J"] == 2 * energy
+
+
+def test_runs_of_an_older_run_id_version_are_left_out(tmp_path):
+    import h5py
+
+    path = make_store(tmp_path / "ids.h5", (0.0,), (14.1, 678.0))
+    with h5py.File(path, "r+") as f:
+        newer, older = sorted(f["runs"])
+        f["runs"][newer].attrs["run_id_version"] = 2  # absent on the other: version 1
+    kept, left_out = report.newest_numerics(Store(path).run_attrs())
+    assert list(kept) == [newer] and left_out == 1
+    data = report.load(path)
+    assert list(data.table["run_id"]) == [newer]
+    assert report.older_numerics_note(1) in data.completeness.lines()
