@@ -20,7 +20,7 @@ def command(store, run_id, csv_path) -> None:
     per contact, 'name[j] [unit]'. Slower time bases are not interpolated: they get their
     own file.
     """
-    from granchain.report import export_csv
+    from granchain.report.export import export_csv
 
     for path in export_csv(store, run_id, csv_path):
         click.echo(str(path))

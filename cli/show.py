@@ -5,12 +5,49 @@ from __future__ import annotations
 import json
 import math
 import warnings
+from typing import TYPE_CHECKING
 
 import click
 
 from granchain_cli.options import store_argument
 
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from granchain.quantities import Display
+
 HEAD = ("status", "error", "model", "offset_m", "striker_mass_kg", "match_key")
+
+
+def show_columns() -> tuple[tuple[str, Display], ...]:
+    """(column, display) of the terminal summary: the run's, the quantities', the wall time
+    (imported when used: the CLI starts without numpy)."""
+    from granchain.quantities import QUANTITIES, Display
+
+    return (
+        ("run_id", Display("run_id", "{}")),
+        ("offset_mm", Display("Δ mm", "{:.1f}")),
+        ("striker_mass_g", Display("M g", "{:g}")),
+        ("model", Display("model", "{}")),
+        ("status", Display("status", "{}")),
+        *((q.column, q.show) for q in QUANTITIES if q.show is not None),
+        ("wall_time_s", Display("wall s", "{:.2f}")),
+    )
+
+
+def format_summary(table: pd.DataFrame) -> str:
+    """The summary as an aligned plain-text table (NaN shown as '-')."""
+    columns = show_columns()
+    header = [d.header for _, d in columns]
+    rows = [[d.cell(r[col], "-") for col, d in columns] for _, r in table.iterrows()]
+    widths = [max(len(h), *(len(c[i]) for c in rows)) if rows else len(h)
+              for i, h in enumerate(header)]
+    text = ["  ".join(h.rjust(w) if i > 0 else h.ljust(w)
+                      for i, (h, w) in enumerate(zip(header, widths, strict=True)))]
+    text += ["  ".join(c.rjust(w) if i > 0 else c.ljust(w)
+                       for i, (c, w) in enumerate(zip(cells, widths, strict=True)))
+             for cells in rows]
+    return "\n".join(text)
 
 
 @click.command("show")
@@ -19,10 +56,9 @@ HEAD = ("status", "error", "model", "offset_m", "striker_mass_kg", "match_key")
 def command(store, run_id) -> None:
     """Print the store's summary and what is missing or failed, or one run in full."""
     from granchain.quantities import PER_RUN
-    from granchain.report import (
+    from granchain.report.data import (
         completeness,
         current_analysis,
-        format_summary,
         newest_numerics,
         older_numerics_note,
         recomputed_note,

@@ -55,7 +55,7 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
     from granchain.executors import make_executor
     from granchain.store import StoreWriter
     from granchain.sweep import plan, run_sweep, validate
-    from granchain.tools.progress import Progress
+    from granchain_cli.progress import Progress
 
     if scheduler and executor != "dask":
         raise UsageLine("granchain sweep: --scheduler is only used with --executor dask")

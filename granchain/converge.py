@@ -171,7 +171,7 @@ def pareto_front(cost: np.ndarray, error: np.ndarray, eligible: np.ndarray) -> n
 
 def plot_ladder(table: pd.DataFrame, title: str, path: Path) -> None:
     """Error against wall time, one marker style per axis, Pareto front joined, default ringed."""
-    from granchain.tools.figures import pyplot
+    from granchain.report.figures import pyplot
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.0, 3.6))

@@ -103,8 +103,20 @@ class Display:
     """How a table shows a column: header, format, and a scale on top of the column's."""
 
     header: str
-    fmt: str
+    fmt: str  # "{}": text, shown as it is
     scale: float = 1.0
+
+    @property
+    def is_text(self) -> bool:
+        return self.fmt == "{}"
+
+    def cell(self, value, missing: str) -> str:
+        """``value`` as a table cell: text as it is, a number scaled and formatted, and
+        ``missing`` for NaN."""
+        if self.is_text:
+            return self.fmt.format(value)
+        value = float(value) * self.scale
+        return missing if not math.isfinite(value) else self.fmt.format(value)
 
 
 @dataclass(frozen=True)

@@ -59,6 +59,7 @@ LAYOUT = "granchain-store"
 LAYOUT_VERSION = 1
 JOURNAL_LAYOUT = "granchain-journal-run"
 PARTIAL = ".partial-"
+DEFAULT_TIME_BASE = "t"  # the time base of a history without a ``time_base`` attribute
 
 # /summary: the run's identity, every quantity declared stored_summary (in their order),
 # then how it ran.
@@ -187,6 +188,10 @@ class StoredRun:
     @property
     def status(self) -> str:
         return self.attrs["status"]
+
+    def time_base(self, name: str) -> str:
+        """The dataset holding the sample times of history ``name``."""
+        return self.time_bases.get(name) or DEFAULT_TIME_BASE
 
 
 def _read_group(run_id: str, g) -> StoredRun:

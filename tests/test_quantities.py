@@ -13,7 +13,7 @@ from granchain import quantities
 from granchain.converge import QUANTITIES as CONVERGE_QUANTITIES
 from granchain.models import LEVELS
 from granchain.quantities import BY_NAME, QUANTITIES, AnalysisInputs
-from granchain.report import EXTRA_COLUMNS, SPREAD_COLUMNS, SUMMARY_COLUMNS
+from granchain.report.data import EXTRA_COLUMNS, SPREAD_COLUMNS, SUMMARY_COLUMNS
 from granchain.store import SUMMARY_FIELDS, Store
 from granchain_cli.main import cli
 from tests.conftest import make_scene

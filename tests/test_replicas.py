@@ -8,8 +8,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from granchain import report
 from granchain.config import build_config
+from granchain.report import data, markdown
+from granchain.store import Store
 from granchain.sweep import run_sweep
 
 
@@ -51,9 +52,9 @@ def test_spread_of_the_momentum_follows_hertz_scaling(tmp_path):
     config = build_config(raw)
     store = tmp_path / "replicas.h5"
     run_sweep(config, store)
-    table = report.summary_table(report.Store(store))
+    table = data.summary_table(Store(store))
     assert list(table["replica"]) == [0, 1, 2]
-    base = report.ok_rows(table)
+    base = data.ok_rows(table)
     assert len(base) == 1 and base["replicas_ok"].iloc[0] == 2
     row = base.iloc[0]
     assert row["impulse_Ns_spread"] / row["impulse_Ns"] == pytest.approx(eps, rel=0.02)
@@ -61,7 +62,7 @@ def test_spread_of_the_momentum_follows_hertz_scaling(tmp_path):
     # the spread is the sample standard deviation of the three stored runs
     assert row["energy_J_spread"] == pytest.approx(np.std(table["energy_J"], ddof=1), rel=1e-12)
     assert np.isnan(row["max_deflection_mm_spread"])  # a straight chain has no guide
-    md = report.pivot_table(table)
+    md = markdown.pivot_table(table)
     assert md.count("\n") == 2  # one mass row: replicas are not listed as scenes
 
 
@@ -76,13 +77,13 @@ def test_the_report_quotes_the_deflection_spread_of_curved_scenes():
         "replica_of": [r[4] for r in rows], "status": "ok", "peak_force_N": 100.0,
         "impulse_Ns": 0.02, "energy_J": 3e-5, "energy_ratio": 0.8,
         "max_deflection_mm": [r[5] * 1e3 for r in rows]})
-    out = report.with_spread(table)
+    out = data.with_spread(table)
     base = out[out["run_id"] == "a"].iloc[0]
     assert base["replicas_ok"] == 2
     assert base["max_deflection_mm_spread"] == pytest.approx(0.002, rel=1e-9)  # std of 3
     assert base["peak_force_N_spread"] == 0.0
-    assert "its 2 ok replicas" in report.replica_note(out)[0]
-    assert "0.1 ± 0.002 mm" in report.pivot_table(out)
+    assert "its 2 ok replicas" in markdown.replica_note(out)[0]
+    assert "0.1 ± 0.002 mm" in markdown.pivot_table(out)
 
 
 def test_curved_chain_guide_deflection_amplifies_a_perturbation_its_forces_do_not():

@@ -11,8 +11,16 @@ import pytest
 from click.testing import CliRunner
 
 from granchain import report
+from granchain.report import figures
+from granchain.report.data import (
+    SUMMARY_COLUMNS,
+    Completeness,
+    newest_numerics,
+    older_numerics_note,
+    recomputed_note,
+)
+from granchain.report.export import export_csv
 from granchain.store import Store, StoreWriter
-from granchain.tools import figures
 from granchain_cli.main import cli
 from tests.helpers_store import FAILED_ERROR, make_store
 
@@ -53,7 +61,7 @@ def close(fig):
 
 def test_summary_table_contract_columns_and_units(full_data):
     t = full_data.table
-    assert list(t.columns[: len(report.SUMMARY_COLUMNS)]) == list(report.SUMMARY_COLUMNS)
+    assert list(t.columns[: len(SUMMARY_COLUMNS)]) == list(SUMMARY_COLUMNS)
     assert len(t) == 9 and set(t["status"]) == {"ok"}
     assert sorted(set(t["offset_mm"])) == pytest.approx(list(OFFSETS))
     assert sorted(set(t["striker_mass_g"])) == pytest.approx(list(MASSES))
@@ -156,7 +164,7 @@ def test_write_report_writes_every_figure_and_markdown(full_store, tmp_path):
         assert f"]({name}.png)" in md
     assert "Not drawn" not in md and "every planned run is stored and ok" in md
     csv = pd.read_csv(tmp_path / "summary.csv")
-    assert list(csv.columns[: len(report.SUMMARY_COLUMNS)]) == list(report.SUMMARY_COLUMNS)
+    assert list(csv.columns[: len(SUMMARY_COLUMNS)]) == list(SUMMARY_COLUMNS)
     assert md.count("\n| ") >= 1 + len(csv)  # the summary table, one row per run
 
 
@@ -261,7 +269,7 @@ def test_export_expands_2d_histories(tmp_path):
                     time_bases={"sensor_force": "t", "contact_forces": "t"})
     with StoreWriter(tmp_path / "s.h5") as w:
         w.write(res, scene.to_json(), "{}", scene_meta(scene))
-    (path,) = report.export_csv(tmp_path / "s.h5", scene.run_id, tmp_path / "e.csv")
+    (path,) = export_csv(tmp_path / "s.h5", scene.run_id, tmp_path / "e.csv")
     df = pd.read_csv(path)
     assert list(df.columns) == ["t [s]", "sensor_force [N]", "contact_forces[0] [N]",
                                 "contact_forces[1] [N]", "contact_forces[2] [N]"]
@@ -273,7 +281,7 @@ def test_completeness_lines_group_failures_by_error():
                            "striker_mass_g": [14.1, 678.0, 14.1],
                            "error": ["boom", "boom", "other\n  trace"]})
     missing = pd.DataFrame({"run_id": ["d"], "offset_mm": [40.5], "striker_mass_g": [678.0]})
-    c = report.Completeness(["paper"], 6, 5, 2, failed, missing)
+    c = Completeness(["paper"], 6, 5, 2, failed, missing)
     lines = c.lines()
     assert lines[0] == "config paper: 6 run(s) planned, 5 stored (2 ok, 3 failed), 1 missing."
     assert "missing at Δ = 40.5 mm: M = 678 g" in lines
@@ -302,11 +310,11 @@ def test_a_store_with_two_numerics_versions_is_reported_by_the_newest(tmp_path, 
     data = report.load(path)
     assert len(data.table) == 4 and not set(data.table["run_id"]) & older_ids
     assert data.completeness.is_complete  # the current matrix, complete
-    assert report.older_numerics_note(4) in data.completeness.lines()
+    assert older_numerics_note(4) in data.completeness.lines()
     curved = data.table[data.table["offset_mm"] > 0]
     assert curved["energy_ratio"].notna().all()  # each paired with its own version's twin
     out = CliRunner().invoke(cli, ["show", str(path)])
-    assert out.exit_code == 0 and report.older_numerics_note(4) in out.output
+    assert out.exit_code == 0 and older_numerics_note(4) in out.output
 
 
 def test_derived_values_of_an_older_analysis_version_are_recomputed(tmp_path):
@@ -331,7 +339,7 @@ def test_derived_values_of_an_older_analysis_version_are_recomputed(tmp_path):
     table = data.table.set_index("run_id")
     assert table.attrs["recomputed"] == {1: 1, ANALYSIS_VERSION + 1: 1}
     pd.testing.assert_frame_equal(table, fresh)  # every value as this analysis computes it
-    note = report.recomputed_note(table.attrs["recomputed"])
+    note = recomputed_note(table.attrs["recomputed"])
     assert note.startswith("the derived values of 2 stored run(s) come from another analysis")
     assert note in data.completeness.lines()
 
@@ -355,8 +363,8 @@ def test_runs_of_an_older_run_id_version_are_left_out(tmp_path):
     with h5py.File(path, "r+") as f:
         newer, older = sorted(f["runs"])
         f["runs"][newer].attrs["run_id_version"] = 2  # absent on the other: version 1
-    kept, left_out = report.newest_numerics(Store(path).run_attrs())
+    kept, left_out = newest_numerics(Store(path).run_attrs())
     assert list(kept) == [newer] and left_out == 1
     data = report.load(path)
     assert list(data.table["run_id"]) == [newer]
-    assert report.older_numerics_note(1) in data.completeness.lines()
+    assert older_numerics_note(1) in data.completeness.lines()

@@ -1,6 +1,7 @@
-"""Reports from a store: summary.csv, PNG figures and report.md. Works on partial stores.
+"""What a report shows, read from a store: the summary table, completeness, the curves.
 
-Every number comes from the store (the derived values quantities.derive stored with each
+The bottom of the report package (data <- figures <- markdown): nothing here draws or
+renders. Every number comes from the store (the derived values quantities.derive stored with each
 run); nothing is recomputed here except the energy ratio, which needs two runs
 (analysis.energy_ratios), and the derived values of runs stored by another analysis
 version (``current_analysis``). docs/report.md describes each column and figure.
@@ -8,14 +9,13 @@ version (``current_analysis``). docs/report.md describes each column and figure.
 A store may be partial (a sweep still running, or stopped) or hold failed runs: the report
 expands the run matrix of every config stored with the runs (the ``config`` attribute is
 the raw YAML mapping as JSON) and lists what is planned but not stored, and which runs
-failed with their errors. Figures that cannot be drawn are skipped with the reason.
+failed with their errors.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,12 +24,11 @@ import numpy as np
 import pandas as pd
 
 from granchain import __version__
-from granchain.config import SCHEMA
+from granchain.config import SCHEMA, build_config
 from granchain.quantities import (
     ANALYSIS_VERSION,
     PER_RUN,
     QUANTITIES,
-    Display,
     analysis_version,
     rederive,
 )
@@ -51,9 +50,6 @@ SPREAD_COLUMNS = tuple(q.column for q in QUANTITIES if q.spread)
 _READ_FIELDS = (*SUMMARY_FIELDS,
                 *((q.name, "f8") for q in PER_RUN if (q.name, "f8") not in SUMMARY_FIELDS),
                 ("error", "S"))
-
-# Time bases: histories without a ``time_base`` attribute are on "t".
-DEFAULT_BASE = "t"
 
 
 def newest_numerics(attrs: dict[str, dict]) -> tuple[dict[str, dict], int]:
@@ -203,7 +199,7 @@ class Completeness:
                 masses = ", ".join(f"{m:g}" for m in sorted(rows["striker_mass_g"]))
                 out.append(f"missing at Δ = {offset:g} mm: M = {masses} g")
         # one line per distinct error, so a sweep-wide failure does not fill the page
-        errors = self.failed.assign(message=[_one_line(e) for e in self.failed["error"]])
+        errors = self.failed.assign(message=[one_line(e) for e in self.failed["error"]])
         for message, rows in errors.groupby("message", sort=False):
             if len(rows) == 1:
                 row = rows.iloc[0]
@@ -219,7 +215,7 @@ class Completeness:
         return out
 
 
-def _one_line(text: str, limit: int = 300) -> str:
+def one_line(text: str, limit: int = 300) -> str:
     text = " ".join(str(text).split()) or "(no error message stored)"
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
@@ -229,8 +225,6 @@ def _point(offset_mm: float, mass_g: float) -> tuple[float, float]:
 
 
 def completeness(table: pd.DataFrame, attrs: dict[str, dict]) -> Completeness:
-    from granchain.config import build_config
-
     configs = sorted({a["config"] for a in attrs.values() if a.get("config")})
     names, planned, notes = [], {}, []
     for text in configs:
@@ -313,14 +307,15 @@ class ReportData:
             arrays = run.arrays
             t_guide = deflection = None
             if "guide_deflection" in arrays:
-                base = run.time_bases.get("guide_deflection") or DEFAULT_BASE
-                t_guide, deflection = arrays[base], arrays["guide_deflection"]
+                t_guide = arrays[run.time_base("guide_deflection")]
+                deflection = arrays["guide_deflection"]
             self._curves[run_id] = Curves(arrays["t"], arrays["sensor_force"], t_guide,
                                           deflection)
         return self._curves[run_id]
 
-    def caption(self) -> str:
-        """One line naming the store, the config(s) and the code versions."""
+    def provenance(self) -> str:
+        """One line naming the store, the config(s), how many runs are ok and the code
+        versions: every figure's caption band and report.md's header carry it."""
         versions = sorted({str(a.get("granchain_version", "?")) for a in self.attrs.values()})
         names = ", ".join(self.completeness.config_names) or "unknown"
         return (f"store {self.store.path.name} · config {names} · "
@@ -330,6 +325,7 @@ class ReportData:
 
 
 def load(store_path: str | Path) -> ReportData:
+    """Everything a report of the store at ``store_path`` shows (histories read on demand)."""
     store = Store(store_path)
     attrs, older = newest_numerics(store.run_attrs())
     table = summary_table(store, attrs)
@@ -349,213 +345,3 @@ def load(store_path: str | Path) -> ReportData:
             break
     return ReportData(store, table, attrs, comp, sorted(float(o) for o in offsets),
                       window * 1e3, arrival_at * 1e3)
-
-
-# --- writing --------------------------------------------------------------------------------
-
-
-def write_report(store_path: str | Path, out_dir: str | Path) -> dict[str, Path]:
-    """Write summary.csv, the figures and report.md into ``out_dir``; returns what was written.
-
-    Figures that cannot be drawn are left out (report.md says why).
-    """
-    data = load(store_path)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = {"summary": out / "summary.csv"}
-    data.table.to_csv(written["summary"], index=False)
-    from granchain.tools import figures
-
-    drawn, skipped = figures.write_all(data, out)
-    written.update(drawn)
-    written["report"] = out / "report.md"
-    written["report"].write_text(render_markdown(data, drawn, skipped), encoding="utf-8")
-    return written
-
-
-# Markdown table of the summary: (column, display), the run's then the quantities'.
-MD_COLUMNS: tuple[tuple[str, Display], ...] = (
-    ("offset_mm", Display("Δ (mm)", "{:.1f}")),
-    ("striker_mass_g", Display("M (g)", "{:g}")),
-    ("model", Display("model", "{}")),
-    ("status", Display("status", "{}")),
-    *((q.column, q.markdown) for q in QUANTITIES if q.markdown is not None),
-)
-
-
-def _cell(value, display: Display, missing: str) -> str:
-    """A table cell: text as it is, a number scaled and formatted ('missing' for NaN)."""
-    if display.fmt == "{}":
-        return display.fmt.format(value)
-    value = float(value) * display.scale
-    return missing if not math.isfinite(value) else display.fmt.format(value)
-
-
-def markdown_table(table: pd.DataFrame) -> str:
-    lines = ["| " + " | ".join(d.header for _, d in MD_COLUMNS) + " |",
-             "|" + "|".join("---:" if d.fmt != "{}" else ":---" for _, d in MD_COLUMNS) + "|"]
-    for _, row in table.iterrows():
-        cells = [_cell(row[col], d, "–") for col, d in MD_COLUMNS]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str, str]) -> str:
-    from granchain.tools.figures import FIGURES
-
-    comp = data.completeness
-    md = [f"# granchain report: {', '.join(comp.config_names) or data.store.path.stem}", "",
-          f"Store `{data.store.path}` · written {time.strftime('%Y-%m-%d %H:%M')} · "
-          f"{data.caption()}.", ""]
-    md += ["## Completeness", ""]
-    md += [f"- {line}" for line in comp.lines()]
-    if comp.is_complete:
-        md.append("- every planned run is stored and ok.")
-    md += [f"- warning: {w}" for w in data.table.attrs.get("warnings", [])]
-    md += ["", "## Figures", ""]
-    for name, title, caption in FIGURES:
-        md.append(f"### {title}")
-        md.append("")
-        if name in drawn:
-            md += [f"![{title}]({drawn[name].name})", "", caption]
-        else:
-            md.append(f"*Not drawn: {skipped.get(name, 'no data')}.*")
-        md.append("")
-    md += ["## Summary", "",
-           f"Window: {data.window_ms:g} ms with the arrival at {data.arrival_at_ms:g} ms. "
-           "Transmitted energy Ψ̄ in µJ, with the energy ratio Ψ̄/Ψ̄₀ to the matching straight "
-           "run in brackets and max |δ| of the guide in mm; – = no ok run. Every column of "
-           "every run is in [summary.csv](summary.csv) (docs/report.md explains each).",
-           *replica_note(data.table), "",
-           pivot_table(data.table), "",
-           "<details><summary>Every run</summary>", "", markdown_table(data.table), "",
-           "</details>", ""]
-    return "\n".join(md)
-
-
-def replica_note(table: pd.DataFrame) -> list[str]:
-    """What the ± in the summary means, when the store holds replicas."""
-    base = table[table["replica"] == 0]
-    if base.empty or not np.isfinite(base["max_deflection_mm_spread"]).any():
-        return []
-    counts = base.loc[np.isfinite(base["max_deflection_mm_spread"]), "replicas_ok"]
-    many = (f"{counts.min()}" if counts.min() == counts.max()
-            else f"{counts.min()} to {counts.max()}")
-    return [f"± is the sample standard deviation of max |δ| over each scene and its {many} ok "
-            "replicas (impact speed perturbed by k times analysis.replica_perturbation): the "
-            "quantity's intrinsic spread, which no refinement of dt or mesh removes "
-            "(docs/accuracy.md)."]
-
-
-def pivot_table(table: pd.DataFrame) -> str:
-    """Striker mass down, offset across: 'Ψ̄ [ratio] · max|δ|' per cell (markdown)."""
-    ok = ok_rows(table)
-    if ok.empty:
-        return "*No successful runs.*"
-    offsets = sorted(set(table["offset_mm"]))
-    lines = ["| M (g) | " + " | ".join(f"Δ = {o:g} mm" for o in offsets) + " |",
-             "|---:|" + "---:|" * len(offsets)]
-    for mass in sorted(set(table["striker_mass_g"])):
-        cells = []
-        for off in offsets:
-            hit = ok[(ok["striker_mass_g"] == mass) & (ok["offset_mm"] == off)]
-            if hit.empty:
-                cells.append("–")
-                continue
-            r = hit.iloc[0]
-            cell = f"{r['energy_J'] * 1e6:.1f}"
-            if off > 0 and math.isfinite(r["energy_ratio"]):
-                cell += f" [{r['energy_ratio']:.2f}]"
-            if off > 0 and math.isfinite(r["max_deflection_mm"]):
-                cell += f" · {r['max_deflection_mm']:.3g}"
-                if math.isfinite(r["max_deflection_mm_spread"]):
-                    cell += f" ± {r['max_deflection_mm_spread']:.2g}"
-                cell += " mm"
-            cells.append(cell)
-        lines.append(f"| {mass:g} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-# --- terminal table (granchain show) --------------------------------------------------------
-
-# (column, display) of the terminal summary: the run's, the quantities', the wall time.
-SHOW_COLUMNS: tuple[tuple[str, Display], ...] = (
-    ("run_id", Display("run_id", "{}")),
-    ("offset_mm", Display("Δ mm", "{:.1f}")),
-    ("striker_mass_g", Display("M g", "{:g}")),
-    ("model", Display("model", "{}")),
-    ("status", Display("status", "{}")),
-    *((q.column, q.show) for q in QUANTITIES if q.show is not None),
-    ("wall_time_s", Display("wall s", "{:.2f}")),
-)
-
-
-def format_summary(table: pd.DataFrame) -> str:
-    """The summary as an aligned plain-text table (NaN shown as '-')."""
-    header = [d.header for _, d in SHOW_COLUMNS]
-    rows = [[_cell(r[col], d, "-") for col, d in SHOW_COLUMNS] for _, r in table.iterrows()]
-    widths = [max(len(h), *(len(c[i]) for c in rows)) if rows else len(h)
-              for i, h in enumerate(header)]
-    text = ["  ".join(h.rjust(w) if i > 0 else h.ljust(w)
-                      for i, (h, w) in enumerate(zip(header, widths, strict=True)))]
-    text += ["  ".join(c.rjust(w) if i > 0 else c.ljust(w)
-                       for i, (c, w) in enumerate(zip(cells, widths, strict=True)))
-             for cells in rows]
-    return "\n".join(text)
-
-
-# --- CSV export of one run's histories -----------------------------------------------------
-
-
-def export_csv(store_path: str | Path, run_id: str, path: str | Path) -> list[Path]:
-    """Write one run's time histories as CSV; returns the files written.
-
-    ``path`` gets the histories sampled on ``t`` (the fast base: sensor and striker force,
-    energies ...): a column ``t [s]``, then one column per history, headed ``name [unit]``;
-    a 2-D history (e.g. contact_forces, one column per contact) gives ``name[j] [unit]``.
-    A history on another time base (the guide's slower ``t_guide``) goes, with its base, to
-    a second file beside it, ``<stem>.<base>.csv``: no interpolation, so every exported value
-    is a stored sample. Values are written with 17 significant digits (exact round trip).
-    """
-    run = Store(store_path).run(run_id)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if DEFAULT_BASE not in run.arrays:
-        why = f" (status {run.status}: {_one_line(run.attrs.get('error', ''))})" \
-            if run.status != "ok" else ""
-        raise _export_error(store_path, run_id, "stores no time histories" + why)
-    time_sets = {DEFAULT_BASE} | {b for b in run.time_bases.values() if b}
-    bases: dict[str, list[str]] = {}
-    for name in run.arrays:
-        if name not in time_sets:
-            bases.setdefault(run.time_bases.get(name) or DEFAULT_BASE, []).append(name)
-    written = []
-    first = ("sensor_force", "striker_force")
-    for base in [DEFAULT_BASE, *sorted(b for b in bases if b != DEFAULT_BASE)]:
-        if base not in run.arrays:
-            continue
-        t = run.arrays[base]
-        columns = {f"{base} [{run.units.get(base) or 's'}]": t}
-        names = sorted(bases.get(base, []), key=lambda n: (first.index(n) if n in first
-                                                            else len(first), n))
-        for name in names:
-            arr = np.asarray(run.arrays[name])
-            if arr.shape[:1] != t.shape:
-                continue  # not a history on this base (e.g. a stored constant)
-            unit = run.units.get(name, "")
-            if arr.ndim == 1:
-                columns[f"{name} [{unit}]"] = arr
-            else:
-                flat = arr.reshape(len(t), -1)
-                for j in range(flat.shape[1]):
-                    columns[f"{name}[{j}] [{unit}]"] = flat[:, j]
-        target = path if base == DEFAULT_BASE else path.with_name(f"{path.stem}.{base}.csv")
-        pd.DataFrame(columns).to_csv(target, index=False, float_format="%.17g")
-        written.append(target)
-    return written
-
-
-def _export_error(store_path, run_id: str, what: str):
-    from granchain.errors import GranchainError
-
-    return GranchainError(f"{store_path}: run {run_id} {what}")

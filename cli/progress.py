@@ -1,4 +1,5 @@
-"""Sweep progress: a bar on a terminal, one plain line per run otherwise (logs, CI)."""
+"""Sweep progress for `granchain sweep`: a bar on a terminal, one plain line per run otherwise
+(logs, CI)."""
 
 from __future__ import annotations
 

@@ -1,8 +1,9 @@
-"""Publication figures from a store (matplotlib, Agg backend).
+"""Publication figures from a store (matplotlib, Agg backend), with their captions.
 
-Each figure function takes the report's data (granchain.report.ReportData) and returns a
-matplotlib Figure, or raises Skip with the reason it cannot be drawn (no curved runs, no
-deflection histories ...). ``write_all`` saves what can be drawn and reports the rest.
+Each figure function takes the report's data (granchain.report.data.ReportData) and returns
+a matplotlib Figure, or raises Skip with the reason it cannot be drawn (no curved runs, no
+deflection histories ...). ``FIGURES`` gives each its title and the caption report.md prints
+under it; ``write_all`` saves what can be drawn and reports the rest.
 Colours are fixed per offset Δ over the whole report: straight black, curved chains along
 a sequential colour map in order of Δ, so a Δ has one colour in every figure.
 """
@@ -17,10 +18,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from granchain.report.data import ReportData
+
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
-
-    from granchain.report import ReportData
 
 DPI = 200
 WIDTH = 7.0  # in: a two-column journal figure
@@ -54,7 +55,7 @@ def _style():
 
 def _caption_lines(data: ReportData, width: float) -> list[str]:
     # ~3 pt per character at CAPTION_SIZE: wrap so narrow figures keep the whole caption
-    return textwrap.wrap(data.caption(), width=int(width * 72 / (0.55 * CAPTION_SIZE)))
+    return textwrap.wrap(data.provenance(), width=int(width * 72 / (0.55 * CAPTION_SIZE)))
 
 
 def _figure(plt, data: ReportData, width: float, height: float, ncols: int = 1, **kw):

@@ -1,0 +1,38 @@
+"""Reports from a store: summary.csv, PNG figures and report.md. Works on partial stores.
+
+Three modules, each depending only on the ones before it:
+
+* ``data``: the summary table (summary.csv), completeness, the curves (``ReportData``);
+* ``figures``: the PNG figures and their captions, from ``ReportData``;
+* ``markdown``: report.md, from ``ReportData`` and the figures drawn.
+
+``export`` writes one run's histories as CSV (``granchain export``).
+docs/report.md describes each column and figure.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from granchain.report.data import ReportData, load, summary_table
+from granchain.report.figures import write_all
+from granchain.report.markdown import render_markdown
+
+__all__ = ["ReportData", "load", "summary_table", "write_report"]
+
+
+def write_report(store_path: str | Path, out_dir: str | Path) -> dict[str, Path]:
+    """Write summary.csv, the figures and report.md into ``out_dir``; returns what was written.
+
+    Figures that cannot be drawn are left out (report.md says why).
+    """
+    data = load(store_path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = {"summary": out / "summary.csv"}
+    data.table.to_csv(written["summary"], index=False)
+    drawn, skipped = write_all(data, out)
+    written.update(drawn)
+    written["report"] = out / "report.md"
+    written["report"].write_text(render_markdown(data, drawn, skipped), encoding="utf-8")
+    return written

@@ -1,0 +1,111 @@
+"""report.md: the completeness account, the figures with their captions, the summary tables.
+
+The top of the report package (data <- figures <- markdown).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from granchain.quantities import QUANTITIES, Display
+from granchain.report.data import ReportData, ok_rows
+from granchain.report.figures import FIGURES
+
+# Markdown table of the summary: (column, display), the run's then the quantities'.
+MD_COLUMNS: tuple[tuple[str, Display], ...] = (
+    ("offset_mm", Display("Δ (mm)", "{:.1f}")),
+    ("striker_mass_g", Display("M (g)", "{:g}")),
+    ("model", Display("model", "{}")),
+    ("status", Display("status", "{}")),
+    *((q.column, q.markdown) for q in QUANTITIES if q.markdown is not None),
+)
+
+
+def markdown_table(table: pd.DataFrame) -> str:
+    lines = ["| " + " | ".join(d.header for _, d in MD_COLUMNS) + " |",
+             "|" + "|".join(":---" if d.is_text else "---:" for _, d in MD_COLUMNS) + "|"]
+    for _, row in table.iterrows():
+        cells = [d.cell(row[col], "–") for col, d in MD_COLUMNS]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str, str]) -> str:
+    comp = data.completeness
+    """report.md: completeness, each figure drawn (or why not) with its caption, the
+    summary tables."""
+    md = [f"# granchain report: {', '.join(comp.config_names) or data.store.path.stem}", "",
+          f"Store `{data.store.path}` · written {time.strftime('%Y-%m-%d %H:%M')} · "
+          f"{data.provenance()}.", ""]
+    md += ["## Completeness", ""]
+    md += [f"- {line}" for line in comp.lines()]
+    if comp.is_complete:
+        md.append("- every planned run is stored and ok.")
+    md += [f"- warning: {w}" for w in data.table.attrs.get("warnings", [])]
+    md += ["", "## Figures", ""]
+    for name, title, caption in FIGURES:
+        md.append(f"### {title}")
+        md.append("")
+        if name in drawn:
+            md += [f"![{title}]({drawn[name].name})", "", caption]
+        else:
+            md.append(f"*Not drawn: {skipped.get(name, 'no data')}.*")
+        md.append("")
+    md += ["## Summary", "",
+           f"Window: {data.window_ms:g} ms with the arrival at {data.arrival_at_ms:g} ms. "
+           "Transmitted energy Ψ̄ in µJ, with the energy ratio Ψ̄/Ψ̄₀ to the matching straight "
+           "run in brackets and max |δ| of the guide in mm; – = no ok run. Every column of "
+           "every run is in [summary.csv](summary.csv) (docs/report.md explains each).",
+           *replica_note(data.table), "",
+           pivot_table(data.table), "",
+           "<details><summary>Every run</summary>", "", markdown_table(data.table), "",
+           "</details>", ""]
+    return "\n".join(md)
+
+
+def replica_note(table: pd.DataFrame) -> list[str]:
+    """What the ± in the summary means, when the store holds replicas."""
+    base = table[table["replica"] == 0]
+    if base.empty or not np.isfinite(base["max_deflection_mm_spread"]).any():
+        return []
+    counts = base.loc[np.isfinite(base["max_deflection_mm_spread"]), "replicas_ok"]
+    many = (f"{counts.min()}" if counts.min() == counts.max()
+            else f"{counts.min()} to {counts.max()}")
+    return [f"± is the sample standard deviation of max |δ| over each scene and its {many} ok "
+            "replicas (impact speed perturbed by k times analysis.replica_perturbation): the "
+            "quantity's intrinsic spread, which no refinement of dt or mesh removes "
+            "(docs/accuracy.md)."]
+
+
+def pivot_table(table: pd.DataFrame) -> str:
+    """Striker mass down, offset across: 'Ψ̄ [ratio] · max|δ|' per cell (markdown)."""
+    ok = ok_rows(table)
+    if ok.empty:
+        return "*No successful runs.*"
+    offsets = sorted(set(table["offset_mm"]))
+    lines = ["| M (g) | " + " | ".join(f"Δ = {o:g} mm" for o in offsets) + " |",
+             "|---:|" + "---:|" * len(offsets)]
+    for mass in sorted(set(table["striker_mass_g"])):
+        cells = []
+        for off in offsets:
+            hit = ok[(ok["striker_mass_g"] == mass) & (ok["offset_mm"] == off)]
+            if hit.empty:
+                cells.append("–")
+                continue
+            r = hit.iloc[0]
+            cell = f"{r['energy_J'] * 1e6:.1f}"
+            if off > 0 and math.isfinite(r["energy_ratio"]):
+                cell += f" [{r['energy_ratio']:.2f}]"
+            if off > 0 and math.isfinite(r["max_deflection_mm"]):
+                cell += f" · {r['max_deflection_mm']:.3g}"
+                if math.isfinite(r["max_deflection_mm_spread"]):
+                    cell += f" ± {r['max_deflection_mm_spread']:.2g}"
+                cell += " mm"
+            cells.append(cell)
+        lines.append(f"| {mass:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)

@@ -1,1 +1,0 @@
-"""Services around the library: progress display and other non-physics helpers."""
