@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import io
 import warnings
 
 import matplotlib
+import matplotlib.image
 import numpy as np
 import pandas as pd
 import pytest
@@ -29,6 +31,7 @@ matplotlib.use("Agg")
 OFFSETS = (0.0, 11.4, 40.5)
 MASSES = (14.1, 113.0, 678.0)
 ALL_FIGURES = {name for name, _, _ in figures.FIGURES}
+LABELS = {0.0: "straight (Δ = 0)", 11.4: "Δ = 11.4 mm", 40.5: "Δ = 40.5 mm"}
 
 
 @pytest.fixture(scope="module")
@@ -57,6 +60,20 @@ def close(fig):
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def stored(data, offset_mm: float, mass_g: float):
+    """The stored run at (offset, mass) and its summary row."""
+    row = data.table.query(f"offset_mm == {offset_mm} and striker_mass_g == {mass_g}").iloc[0]
+    return data.store.run(row["run_id"]), row
+
+
+def pixels(fig) -> np.ndarray:
+    """The figure as write_report saves it, decoded."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=figures.DPI)
+    buffer.seek(0)
+    return matplotlib.image.imread(buffer)
 
 
 def test_summary_table_contract_columns_and_units(full_data):
@@ -93,6 +110,14 @@ def test_force_profiles_figure(full_data):
         assert ax.get_ylabel() == "sensor force F (N)"
         assert labels(ax) == ["straight (Δ = 0)", "Δ = 11.4 mm", "Δ = 40.5 mm"]
         assert ax.get_legend() is not None
+    # each line is a stored history, in ms and N, up to the end of the analysis window
+    for ax, mass in zip(axes, (MASSES[0], MASSES[-1]), strict=True):
+        for line, offset in zip(figures.data_lines(ax), OFFSETS, strict=True):
+            run, row = stored(full_data, offset, mass)
+            np.testing.assert_array_equal(line.get_xdata(), run.arrays["t"] * 1e3)
+            np.testing.assert_array_equal(line.get_ydata(), run.arrays["sensor_force"])
+        latest = full_data.table.query(f"striker_mass_g == {mass}")["window_end_ms"].max()
+        assert ax.get_xlim() == pytest.approx((0.0, latest))
     # one colour per offset, the same in every figure
     colours = [ln.get_color() for ln in figures.data_lines(axes[0])]
     assert colours == [ln.get_color() for ln in figures.data_lines(axes[1])]
@@ -120,24 +145,37 @@ def test_force_maps_figure(full_data):
     for row in z:
         first = centres[np.argmax(row >= 0.05)]
         assert first == pytest.approx(0.45, abs=2 * 1.2 / figures.MAP_SAMPLES)
+    # one row per striker, bottom up: its stored force over its own peak, shifted so the
+    # arrival sits at arrival_at
+    for panel, offset in zip(panels, OFFSETS, strict=True):
+        z = np.asarray(panel.collections[0].get_array()).reshape(len(MASSES), -1)
+        for k, mass in enumerate(MASSES):
+            run, row = stored(full_data, offset, mass)
+            aligned = run.arrays["t"] * 1e3 - row["arrival_ms"] + 0.45
+            expected = np.interp(centres, aligned, run.arrays["sensor_force"]
+                                 / row["peak_force_N"])
+            np.testing.assert_allclose(z[k], expected, rtol=1e-12)
     close(fig)
 
 
-@pytest.mark.parametrize("name, ylabel, lines", [
-    ("transmitted_energy", r"transmitted energy $\bar\Psi$ (J)", 3),
-    ("energy_ratio", r"energy ratio $\bar\Psi(\Delta)\,/\,\bar\Psi(0)$", 2),
-    ("max_deflection", "max guide deflection |δ| (mm)", 2),
+@pytest.mark.parametrize("name, ylabel, column, offsets", [
+    ("transmitted_energy", r"transmitted energy $\bar\Psi$ (J)", "energy_J", OFFSETS),
+    ("energy_ratio", r"energy ratio $\bar\Psi(\Delta)\,/\,\bar\Psi(0)$", "energy_ratio",
+     OFFSETS[1:]),
+    ("max_deflection", "max guide deflection |δ| (mm)", "max_deflection_mm", OFFSETS[1:]),
 ])
-def test_per_mass_figures(full_data, name, ylabel, lines):
+def test_per_mass_figures(full_data, name, ylabel, column, offsets):
     fig = figures.FUNCTIONS[name](full_data)
     (ax,) = fig.axes
     assert ax.get_xlabel() == "striker mass M (g)" and ax.get_ylabel() == ylabel
     assert ax.get_xscale() == "log"
-    assert len(figures.data_lines(ax)) == lines
-    for ln in figures.data_lines(ax):
-        assert len(ln.get_xdata()) == len(MASSES)
-    if name != "transmitted_energy":
-        assert "straight (Δ = 0)" not in labels(ax)
+    # one line per offset drawn (curved only for the ratio and the deflection), one point
+    # per striker: the summary's values
+    assert labels(ax) == [LABELS[o] for o in offsets]
+    for line, offset in zip(figures.data_lines(ax), offsets, strict=True):
+        rows = full_data.table.query(f"offset_mm == {offset}").sort_values("striker_mass_g")
+        np.testing.assert_array_equal(line.get_xdata(), list(MASSES))
+        np.testing.assert_array_equal(line.get_ydata(), rows[column].to_numpy())
     close(fig)
 
 
@@ -148,24 +186,42 @@ def test_deflection_history_is_the_heaviest_at_the_largest_offset(full_data):
     assert ax.get_xlabel() == "time since impact t (ms)"
     assert ax.get_ylabel() == "guide deflection δ at mid-height (mm)"
     line, marker = figures.data_lines(ax)
-    peak = full_data.table.query("offset_mm == 40.5 and striker_mass_g == 678")
-    assert np.max(np.abs(line.get_ydata())) == pytest.approx(
-        peak["max_deflection_mm"].iloc[0])
-    assert line.get_xdata()[-1] == pytest.approx(30.0)  # on the guide's own time base, in ms
+    run, row = stored(full_data, 40.5, 678.0)
+    # the stored history on the guide's own time base, in ms and mm
+    np.testing.assert_array_equal(line.get_xdata(), run.arrays["t_guide"] * 1e3)
+    np.testing.assert_array_equal(line.get_ydata(), run.arrays["guide_deflection"] * 1e3)
+    assert np.max(np.abs(line.get_ydata())) == pytest.approx(row["max_deflection_mm"])
+    # the marker sits on the largest |δ|, and its label quotes it
+    k = np.argmax(np.abs(run.arrays["guide_deflection"]))
+    assert list(marker.get_xdata()) == [run.arrays["t_guide"][k] * 1e3]
+    assert marker.get_label() == f"max |δ| = {row['max_deflection_mm']:.3g} mm"
     close(fig)
 
 
-def test_write_report_writes_every_figure_and_markdown(full_store, tmp_path):
+def test_write_report_saves_each_figure_under_its_caption(full_store, full_data, tmp_path):
     written = report.write_report(full_store, tmp_path)
-    for name in ALL_FIGURES:
-        assert written[name].stat().st_size > 10_000, name
+    assert set(written) == ALL_FIGURES | {"summary", "report"}
+    for name in ALL_FIGURES:  # the saved file is the figure its function draws
+        fig = figures.FUNCTIONS[name](full_data)
+        np.testing.assert_array_equal(matplotlib.image.imread(written[name]), pixels(fig))
+        close(fig)
     md = (tmp_path / "report.md").read_text()
-    for name in ALL_FIGURES:
-        assert f"]({name}.png)" in md
+    for name, title, caption in figures.FIGURES:
+        assert f"### {title}\n\n![{title}]({name}.png)\n\n{caption}\n" in md
     assert "Not drawn" not in md and "every planned run is stored and ok" in md
     csv = pd.read_csv(tmp_path / "summary.csv")
-    assert list(csv.columns[: len(SUMMARY_COLUMNS)]) == list(SUMMARY_COLUMNS)
-    assert md.count("\n| ") >= 1 + len(csv)  # the summary table, one row per run
+    assert list(csv.columns) == list(full_data.table.columns)
+    numbers = full_data.table.select_dtypes("number").columns
+    np.testing.assert_array_equal(csv[numbers].to_numpy(float),
+                                  full_data.table[numbers].to_numpy(float))
+    # the per-run table: one row per run, in report units
+    _, row = stored(full_data, 40.5, 678.0)
+    assert (f"| 40.5 | 678 | dem-fe | ok | {row['peak_force_N']:.1f} | "
+            f"{row['arrival_ms']:.3f} | {row['impulse_Ns'] * 1e3:.2f} | "
+            f"{row['energy_J'] * 1e6:.2f} | {row['energy_ratio']:.3f} | "
+            f"{row['max_deflection_mm']:.4f} | {row['energy_error_rel']:.1e} |") in md
+    details = md[md.index("<details>"):]
+    assert details.count("\n| ") == 1 + len(csv)  # the header, then one row per run
 
 
 def test_report_on_a_partial_store_with_failed_runs(partial_store, tmp_path):
@@ -181,6 +237,12 @@ def test_report_on_a_partial_store_with_failed_runs(partial_store, tmp_path):
     assert "failed 2 runs (Δ = 0 mm: M = 113 g; Δ = 11.4 mm: M = 14.1 g)" in md
     assert "warning: energy_ratio" in md
     assert set(written) >= ALL_FIGURES  # still drawable from what is there
+    # ... and drawn from the ok runs only: a ratio needs its straight twin ok
+    with pytest.warns(UserWarning, match="no straight run"):
+        fig = figures.energy_ratio(report.load(partial_store))
+    points = {ln.get_label(): list(ln.get_xdata()) for ln in figures.data_lines(fig.axes[0])}
+    assert points == {"Δ = 11.4 mm": [678.0], "Δ = 40.5 mm": [14.1]}
+    close(fig)
     csv = pd.read_csv(tmp_path / "summary.csv")
     assert len(csv) == 8 and (csv["status"] == "failed").sum() == 2
     twin = csv[(csv["offset_mm"] == 40.5) & (csv["striker_mass_g"] == 113)]
@@ -212,7 +274,10 @@ def test_cli_report_show_and_export(partial_store, tmp_path):
     runner = CliRunner()
     rep = runner.invoke(cli, ["report", str(partial_store), "-o", str(tmp_path / "r")])
     assert rep.exit_code == 0, rep.output
-    assert (tmp_path / "r" / "report.md").is_file()
+    assert f"report: {tmp_path / 'r' / 'report.md'}" in rep.output
+    assert "warning: energy_ratio: no straight run" in rep.output
+    md = (tmp_path / "r" / "report.md").read_text()
+    assert "9 run(s) planned, 8 stored (6 ok, 2 failed), 1 missing" in md
 
     shown = runner.invoke(cli, ["show", str(partial_store)])
     assert shown.exit_code == 0, shown.output
