@@ -5,16 +5,49 @@ from __future__ import annotations
 import json
 import math
 import warnings
+from typing import TYPE_CHECKING
 
 import click
 
 from granchain_cli.options import store_argument
 
-# Derived values of a run, in the order shown, with their display scale and unit.
-DERIVED = (("peak_force_N", 1.0, "N"), ("arrival_s", 1e3, "ms"), ("window_start_s", 1e3, "ms"),
-           ("window_end_s", 1e3, "ms"), ("impulse_Ns", 1.0, "N s"), ("energy_J", 1.0, "J"),
-           ("max_deflection_m", 1e3, "mm"), ("energy_error_rel", 1.0, "of the impact energy"))
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from granchain.quantities import Display
+
 HEAD = ("status", "error", "model", "offset_m", "striker_mass_kg", "match_key")
+
+
+def show_columns() -> tuple[tuple[str, Display], ...]:
+    """(column, display) of the terminal summary: the run's, the quantities', the wall time
+    (imported when used: the CLI starts without numpy)."""
+    from granchain.quantities import QUANTITIES, Display
+
+    return (
+        ("run_id", Display("run_id", "{}")),
+        ("offset_mm", Display("Δ mm", "{:.1f}")),
+        ("striker_mass_g", Display("M g", "{:g}")),
+        ("model", Display("model", "{}")),
+        ("status", Display("status", "{}")),
+        *((q.column, q.show) for q in QUANTITIES if q.show is not None),
+        ("wall_time_s", Display("wall s", "{:.2f}")),
+    )
+
+
+def format_summary(table: pd.DataFrame) -> str:
+    """The summary as an aligned plain-text table (NaN shown as '-')."""
+    columns = show_columns()
+    header = [d.header for _, d in columns]
+    rows = [[d.cell(r[col], "-") for col, d in columns] for _, r in table.iterrows()]
+    widths = [max(len(h), *(len(c[i]) for c in rows)) if rows else len(h)
+              for i, h in enumerate(header)]
+    text = ["  ".join(h.rjust(w) if i > 0 else h.ljust(w)
+                      for i, (h, w) in enumerate(zip(header, widths, strict=True)))]
+    text += ["  ".join(c.rjust(w) if i > 0 else c.ljust(w)
+                       for i, (c, w) in enumerate(zip(cells, widths, strict=True)))
+             for cells in rows]
+    return "\n".join(text)
 
 
 @click.command("show")
@@ -22,11 +55,13 @@ HEAD = ("status", "error", "model", "offset_m", "striker_mass_kg", "match_key")
 @click.argument("run_id", required=False)
 def command(store, run_id) -> None:
     """Print the store's summary and what is missing or failed, or one run in full."""
-    from granchain.report import (
+    from granchain.quantities import PER_RUN
+    from granchain.report.data import (
         completeness,
-        format_summary,
+        current_analysis,
         newest_numerics,
         older_numerics_note,
+        recomputed_note,
         summary_table,
     )
     from granchain.store import Store
@@ -43,22 +78,29 @@ def command(store, run_id) -> None:
             click.echo(line)
         if older:
             click.echo(older_numerics_note(older))
+        if table.attrs["recomputed"]:
+            click.echo(recomputed_note(table.attrs["recomputed"]))
         for w in table.attrs.get("warnings", []):
             click.echo(f"warning: {w}")
         return
     run = s.run(run_id)
-    attrs = dict(run.attrs)
+    attrs, recomputed = current_analysis(s, {run_id: run.attrs})
+    attrs = dict(attrs[run_id])
     scene = json.loads(attrs.pop("scene", "{}") or "{}")
     attrs.pop("config", None)
     click.echo(f"run {run_id}")
     for key in HEAD:
         if key in attrs and (key != "error" or attrs[key]):
             click.echo(f"  {key}: {attrs.pop(key)}")
+    if recomputed:
+        click.echo(f"note: {recomputed_note(recomputed)}")
     click.echo("derived:")
-    for key, scale, unit in DERIVED:
-        v = attrs.pop(key, math.nan)
-        text = "-" if not math.isfinite(float(v)) else f"{float(v) * scale:.6g}"
-        click.echo(f"  {key.rsplit('_', 1)[0] if scale != 1.0 else key}: {text} {unit}")
+    for q in PER_RUN:  # in the column's unit, named without the stored unit when rescaled
+        v = float(attrs.pop(q.name, math.nan))
+        text = "-" if not math.isfinite(v) else f"{v * q.column_scale:.6g}"
+        label = q.name.rsplit("_", 1)[0] if q.column_scale != 1.0 else q.name
+        unit = "" if q.column_unit == "1" else f" {q.column_unit}"
+        click.echo(f"  {label}: {text}{unit}")
     click.echo("run:")
     for key in sorted(attrs):
         click.echo(f"  {key}: {attrs[key]}")

@@ -10,8 +10,9 @@ Layout (``LAYOUT_VERSION`` 1; docs/store.md is the full reference)::
                             status (ok | failed), error, offset_m, striker_mass_kg,
                             match_key, replica, replica_of, granchain_version,
                             numpy_version, numba_version, h5py_version, dt_s, n_steps,
-                            wall_time_s, written_at, and every
-                            derived value of analysis.derive (peak_force_N, ...)
+                            wall_time_s, written_at, every derived value of
+                            quantities.derive (peak_force_N, ...) and the
+                            analysis_version that computed them
         <history>           datasets (t, sensor_force, ...); attrs units, time_base
     /summary                one row per run (compound dataset), rebuilt at each commit
     STORE.journal/<id>.h5   finished runs not yet committed into STORE (one small file each)
@@ -50,7 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granchain import __version__
+from granchain import __version__, quantities
 from granchain.errors import GranchainError
 from granchain.scene import NUMERICS_VERSION, RUN_ID_VERSION
 
@@ -58,25 +59,29 @@ LAYOUT = "granchain-store"
 LAYOUT_VERSION = 1
 JOURNAL_LAYOUT = "granchain-journal-run"
 PARTIAL = ".partial-"
+DEFAULT_TIME_BASE = "t"  # the time base of a history without a ``time_base`` attribute
 
-SUMMARY_FIELDS: tuple[tuple[str, str], ...] = (
+# /summary: the run's identity, every quantity declared stored_summary (in their order),
+# then how it ran.
+RUN_FIELDS: tuple[tuple[str, str], ...] = (
     ("run_id", "S16"),
     ("offset_m", "f8"),
     ("striker_mass_kg", "f8"),
     ("model", "S8"),
     ("status", "S8"),
-    ("peak_force_N", "f8"),
-    ("arrival_s", "f8"),
-    ("impulse_Ns", "f8"),
-    ("energy_J", "f8"),
-    ("max_deflection_m", "f8"),
-    ("energy_error_rel", "f8"),
+)
+RUN_TAIL_FIELDS: tuple[tuple[str, str], ...] = (
     ("dt_s", "f8"),
     ("n_steps", "i8"),
     ("wall_time_s", "f8"),
     ("match_key", "S16"),
     ("replica", "i8"),  # 0: a configured scene; k > 0: its k-th perturbed replica
     ("replica_of", "S16"),  # the configured scene's run_id (replicas only)
+)
+SUMMARY_FIELDS: tuple[tuple[str, str], ...] = (
+    *RUN_FIELDS,
+    *((q.name, "f8") for q in quantities.QUANTITIES if q.stored_summary),
+    *RUN_TAIL_FIELDS,
 )
 
 
@@ -184,6 +189,10 @@ class StoredRun:
     def status(self) -> str:
         return self.attrs["status"]
 
+    def time_base(self, name: str) -> str:
+        """The dataset holding the sample times of history ``name``."""
+        return self.time_bases.get(name) or DEFAULT_TIME_BASE
+
 
 def _read_group(run_id: str, g) -> StoredRun:
     arrays = {k: g[k][()] for k in g}
@@ -242,13 +251,7 @@ class Store:
     @property
     def summary(self):
         """One row per complete run, from the run attributes (the authoritative copy)."""
-        import pandas as pd
-
-        rows = [{name: a.get(name, _missing(kind))
-                 for name, kind in SUMMARY_FIELDS if name != "run_id"} | {"run_id": rid}
-                for rid, a in sorted(self.run_attrs().items())]
-        cols = [name for name, _ in SUMMARY_FIELDS]
-        return pd.DataFrame(rows, columns=cols)
+        return summary_frame(self.run_attrs())
 
     def run(self, run_id: str) -> StoredRun:
         journal = _journal_files(self.path).get(run_id)
@@ -264,6 +267,16 @@ class Store:
     def attrs(self) -> dict:
         with self._h5() as f:
             return {k: _attr(v) for k, v in getattr(f, "attrs", {}).items()}
+
+
+def summary_frame(attrs: dict[str, dict], fields=SUMMARY_FIELDS):
+    """One row per run of ``attrs`` (run_id -> attributes), sorted by run id, with the
+    columns ``fields`` (name, HDF5 kind); a missing value is NaN, 0 or empty."""
+    import pandas as pd
+
+    rows = [{name: a.get(name, _missing(kind)) for name, kind in fields if name != "run_id"}
+            | {"run_id": rid} for rid, a in sorted(attrs.items())]
+    return pd.DataFrame(rows, columns=[name for name, _ in fields])
 
 
 def _missing(kind: str):
@@ -310,6 +323,7 @@ def _run_attrs(result, scene_json: str, config_json: str, scene_meta: dict) -> d
         **scene_meta, **versions(),
     }
     attrs.update(dict(result.derived))
+    attrs["analysis_version"] = quantities.ANALYSIS_VERSION  # of the derived values
     attrs.update({f"meta_{k}": v for k, v in result.meta.items()})
     return attrs
 
