@@ -427,7 +427,8 @@ def test_runs_of_an_older_run_id_version_are_left_out(tmp_path):
     path = make_store(tmp_path / "ids.h5", (0.0,), (14.1, 678.0))
     with h5py.File(path, "r+") as f:
         newer, older = sorted(f["runs"])
-        f["runs"][newer].attrs["run_id_version"] = 2  # absent on the other: version 1
+        assert f["runs"][newer].attrs["run_id_version"] == 2  # what this code records
+        del f["runs"][older].attrs["run_id_version"]  # written before it was: version 1
     kept, left_out = newest_numerics(Store(path).run_attrs())
     assert list(kept) == [newer] and left_out == 1
     data = report.load(path)
