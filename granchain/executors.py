@@ -278,17 +278,21 @@ class DaskExecutor:
                 self._cluster.close()
 
 
-EXECUTORS = ("pool", "serial", "dask")
+# name -> factory(workers, scheduler): registering an executor here makes it a choice of
+# ``granchain sweep --executor`` (docs/extending.md)
+EXECUTORS: dict[str, Callable[[int | None, str | None], Executor]] = {
+    "pool": lambda workers, scheduler: ProcessPoolExecutor(workers),
+    "serial": lambda workers, scheduler: SerialExecutor(),
+    "dask": lambda workers, scheduler: DaskExecutor(scheduler, workers),
+}
+SCHEDULED = ("dask",)  # executors that take a scheduler address
 
 
 def make_executor(kind: str = "pool", workers: int | None = None,
                   scheduler: str | None = None) -> Executor:
-    if scheduler and kind != "dask":
-        raise GranchainError("--scheduler: only used with --executor dask")
-    if kind == "serial":
-        return SerialExecutor()
-    if kind == "pool":
-        return ProcessPoolExecutor(workers)
-    if kind == "dask":
-        return DaskExecutor(scheduler, workers)
-    raise GranchainError(f"--executor: expected one of {', '.join(EXECUTORS)}, got {kind!r}")
+    if kind not in EXECUTORS:
+        raise GranchainError(
+            f"--executor: expected one of {', '.join(EXECUTORS)}, got {kind!r}")
+    if scheduler and kind not in SCHEDULED:
+        raise GranchainError(f"--scheduler: only used with --executor {' or '.join(SCHEDULED)}")
+    return EXECUTORS[kind](workers, scheduler)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import click
 
+from granchain.executors import EXECUTORS
 from granchain_cli.options import (
     OneLineCommand,
     UsageLine,
@@ -31,7 +32,7 @@ def _on_sigterm(signum, frame) -> None:
 @click.option("-o", "--output", "store", type=click.Path(dir_okay=False), default=None,
               help="HDF5 store (default: results/<name>.h5).")
 @workers_option
-@click.option("--executor", type=click.Choice(["pool", "serial", "dask"]), default="pool",
+@click.option("--executor", type=click.Choice(list(EXECUTORS)), default="pool",
               show_default=True, help="Where runs execute.")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="dask scheduler address, e.g. tcp://host:8786 (with --executor dask; "
