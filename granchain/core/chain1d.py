@@ -20,7 +20,16 @@ import numpy as np
 from numba import njit
 
 from granchain.core.contact import hertz_energy, hertz_normal, hertz_normal_root
-from granchain.core.dopri5 import D, E, stage_state
+from granchain.core.dopri5 import (
+    accept_step,
+    dense_coefficients,
+    dense_state,
+    error_norm_rms,
+    next_step_size,
+    stage_state,
+    step_collapsed,
+    trial_step,
+)
 from granchain.core.status import STATUS_NONFINITE, STATUS_OK, energy_guard
 
 # Columns of the energy history written by the kernels.
@@ -414,7 +423,7 @@ def integrate_chain1d_dopri5(
 
     The state is the displacement from the initial positions (not the positions), so the
     error control sees overlaps of micrometres, not heights of decimetres. Error norm: RMS of
-    err_i / (atol + rtol max(|y_i|, |y_new_i|)), standard step-size control with safety 0.9.
+    err_i / (atol + rtol max(|y_i|, |y_new_i|)); step control and dense output: core.dopri5.
     Returns (status, accepted steps, samples written); z and v hold the final state.
     """
     nb = z.shape[0]
@@ -442,63 +451,35 @@ def integrate_chain1d_dopri5(
     dyi = np.zeros(n)
     s_next = 1
     while s_next < n_samples:
-        last = t + h >= t_final
-        hs = t_final - t if last else h
+        last, hs = trial_step(t, h, t_final)
         for st in range(1, 7):
             stage_state(y, k, st, hs, y_stage)
             _chain1d_rhs(y_stage, z_ref, length, a_coef, gamma_coef, inv_mass, gravity,
                          force, power, work, accel, zw, vw, k[st])
-        # the 7th stage (FSAL) was evaluated at the 5th-order solution itself
-        err = 0.0
-        for j in range(n):
-            e = 0.0
-            for q in range(7):
-                e += E[q] * k[q, j]
-            sc = atol + rtol * max(abs(y[j]), abs(y_stage[j]))
-            err += (hs * e / sc) ** 2
-        err = math.sqrt(err / n)
+        err = error_norm_rms(y, y_stage, k, hs, rtol, atol)
         if not math.isfinite(err):
             return STATUS_NONFINITE, steps, s_next
-        factor = 0.9 * err ** -0.2 if err > 1e-10 else 5.0
-        if err > 1.0:
-            h = hs * max(0.2, factor)
-            if h < 1e-18:
-                return STATUS_NONFINITE, steps, s_next
-            continue
-        for j in range(n):  # Hairer's continuous extension of order 4 (contd5)
-            ydiff = y_stage[j] - y[j]
-            bspl = hs * k[0, j] - ydiff
-            dense = 0.0
-            for q in range(7):
-                dense += D[q] * k[q, j]
-            rc[0, j] = y[j]
-            rc[1, j] = ydiff
-            rc[2, j] = bspl
-            rc[3, j] = ydiff - hs * k[6, j] - bspl
-            rc[4, j] = hs * dense
-            y[j] = y_stage[j]
-            k[0, j] = k[6, j]
-        t_old = t
-        t = t_final if last else t + hs
-        steps += 1
-        h_next = hs * min(5.0, max(0.2, factor))
-        h = max(h, h_next) if last else h_next
-        # every sample inside this step, from the dense output
-        while s_next < n_samples and s_next * sample_interval <= t * (1 + 1e-14):
-            theta = (s_next * sample_interval - t_old) / hs
-            th1 = 1.0 - theta
-            for j in range(n):
-                yi[j] = rc[0, j] + theta * (rc[1, j] + th1 * (rc[2, j] + theta * (
-                    rc[3, j] + th1 * rc[4, j])))
-            _chain1d_rhs(yi, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force,
-                         power, work, accel, zw, vw, dyi)
-            ke, pc, pg = _energies(zw, vw, half_mass, weight, work)
-            _record(s_next, force, ke, pc, pg, yi[2 * nb], out_force, out_energy)
-            total = ke + pc + pg + yi[2 * nb]
-            s_next += 1
-            status = energy_guard(total, e0, energy_tolerance * energy_scale)
-            if status != STATUS_OK:
-                return status, steps, s_next
+        accepted, h = next_step_size(err, hs, h, last)
+        if accepted:
+            dense_coefficients(y, y_stage, k, hs, rc)
+            accept_step(y, y_stage, k)
+            t_old = t
+            t = t_final if last else t + hs
+            steps += 1
+            # every sample inside this step, from the dense output
+            while s_next < n_samples and s_next * sample_interval <= t * (1 + 1e-14):
+                dense_state(rc, (s_next * sample_interval - t_old) / hs, yi)
+                _chain1d_rhs(yi, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force,
+                             power, work, accel, zw, vw, dyi)
+                ke, pc, pg = _energies(zw, vw, half_mass, weight, work)
+                _record(s_next, force, ke, pc, pg, yi[2 * nb], out_force, out_energy)
+                total = ke + pc + pg + yi[2 * nb]
+                s_next += 1
+                status = energy_guard(total, e0, energy_tolerance * energy_scale)
+                if status != STATUS_OK:
+                    return status, steps, s_next
+        if step_collapsed(h):
+            return STATUS_NONFINITE, steps, s_next
     for i in range(nb):
         z[i] = z_ref[i] + y[i]
         v[i] = y[nb + i]

@@ -1,10 +1,37 @@
-"""Dormand-Prince 5(4): the tableau and the stage arithmetic shared by every level's driver.
+"""Dormand-Prince 5(4) for every level's driver: the tableau, the stage arithmetic, the
+error norms, the step-size control and the dense output.
 
 Coefficients from Dormand & Prince (1980) and Hairer, Norsett & Wanner, Solving ODEs I,
 Table II.5.2; the dense-output weights are those of Hairer's DOPRI5 code (contd5).
+
+How a driver uses it. Each level writes its own loop around its own right-hand side (a
+kernel that took the right-hand side as an argument would recompile in every process);
+every helper here is inlined into that loop. With ``k`` of shape (7, n), ``k[0]`` the
+derivative at ``y``:
+
+    last, hs = trial_step(t, h, t_end)          # t_end: the next time the step must land on
+    for stage in range(1, 7):
+        stage_state(y, k, stage, hs, y_new)
+        rhs(y_new) -> k[stage]                  # stage 6: y_new is the 5th-order solution
+    err = error_norm_rms(y, y_new, k, hs, rtol, atol)   # or error_norm_max (the level's own)
+    if not math.isfinite(err):
+        give up (STATUS_NONFINITE)
+    accepted, h = next_step_size(err, hs, h, last)
+    if accepted:
+        dense_coefficients(y, y_new, k, hs, rc) # only if samples fall inside the step
+        accept_step(y, y_new, k)                # y = y_new, k[0] = k[6] (FSAL)
+        t = t_end if last else t + hs
+        samples at t_old + theta hs: dense_state(rc, theta, y_sample), 0 < theta <= 1
+    if step_collapsed(h):
+        give up (STATUS_NONFINITE)
+
+A step that lands on ``t_end`` (``last``) keeps the larger of the step size it came with and
+the one the control proposes, so landing on a sample time does not shrink the steps after it.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit
@@ -38,3 +65,104 @@ def stage_state(y, k, stage, h, out):
         for q in range(stage):
             acc += h * A[stage, q] * k[q, j]
         out[j] = acc
+
+
+# Step-size control (Hairer, Norsett & Wanner II.4): h_new = h SAFETY err^(-1/5), the factor
+# held to [MIN_FACTOR, MAX_FACTOR]; an error below TINY_ERROR takes the largest factor.
+SAFETY = 0.9
+MIN_FACTOR = 0.2
+MAX_FACTOR = 5.0
+TINY_ERROR = 1e-10
+# a step size below this (s) means the solution has left the equations' range: give up
+MIN_STEP = 1e-18
+
+
+@njit(cache=True, inline="always")
+def trial_step(t, h, t_end):
+    """(lands on t_end, step size to try): h, or what is left to t_end if h reaches it."""
+    last = t + h >= t_end
+    return last, t_end - t if last else h
+
+
+@njit(cache=True, inline="always")
+def scaled_error(y, y_new, k, j, h, rtol, atol):
+    """Component j of the local error estimate h sum_q E_q k_q over its tolerance
+    atol + rtol max(|y_j|, |y_new_j|)."""
+    e = 0.0
+    for q in range(7):
+        e += E[q] * k[q, j]
+    sc = atol + rtol * max(abs(y[j]), abs(y_new[j]))
+    return h * e / sc
+
+
+@njit(cache=True, inline="always")
+def error_norm_rms(y, y_new, k, h, rtol, atol):
+    """RMS over every component of ``scaled_error``."""
+    n = y.shape[0]
+    err = 0.0
+    for j in range(n):
+        err += scaled_error(y, y_new, k, j, h, rtol, atol) ** 2
+    return math.sqrt(err / n)
+
+
+@njit(cache=True, inline="always")
+def error_norm_max(y, y_new, k, h, rtol, atol, skip_start, skip_stop):
+    """Max of |``scaled_error``| over the components outside [skip_start, skip_stop)."""
+    err = 0.0
+    for j in range(y.shape[0]):
+        if skip_start <= j < skip_stop:
+            continue
+        err = max(err, abs(scaled_error(y, y_new, k, j, h, rtol, atol)))
+    return err
+
+
+@njit(cache=True, inline="always")
+def next_step_size(err, hs, h, last):
+    """(accepted, next step size) after a trial step of size ``hs`` with finite error norm
+    ``err``; ``h`` is the step size the trial came with, ``last`` whether it landed on t_end.
+    """
+    factor = SAFETY * err ** -0.2 if err > TINY_ERROR else MAX_FACTOR
+    if err <= 1.0:
+        h_next = hs * min(MAX_FACTOR, max(MIN_FACTOR, factor))
+        return True, max(h, h_next) if last else h_next
+    return False, hs * max(MIN_FACTOR, factor)
+
+
+@njit(cache=True, inline="always")
+def step_collapsed(h):
+    """Whether the next step size is too small to go on with (the driver gives up)."""
+    return h < MIN_STEP
+
+
+@njit(cache=True, inline="always")
+def accept_step(y, y_new, k):
+    """y = y_new and k[0] = k[6]: the last stage was evaluated at y_new (FSAL)."""
+    for j in range(y.shape[0]):
+        y[j] = y_new[j]
+        k[0, j] = k[6, j]
+
+
+@njit(cache=True, inline="always")
+def dense_coefficients(y, y_new, k, h, rc):
+    """Coefficients rc (5, n) of Hairer's continuous extension of order 4 (contd5) over the
+    step from y to y_new; call before ``accept_step``."""
+    for j in range(y.shape[0]):
+        ydiff = y_new[j] - y[j]
+        bspl = h * k[0, j] - ydiff
+        dense = 0.0
+        for q in range(7):
+            dense += D[q] * k[q, j]
+        rc[0, j] = y[j]
+        rc[1, j] = ydiff
+        rc[2, j] = bspl
+        rc[3, j] = ydiff - h * k[6, j] - bspl
+        rc[4, j] = h * dense
+
+
+@njit(cache=True, inline="always")
+def dense_state(rc, theta, out):
+    """The state at the fraction ``theta`` (0..1) of the step ``rc`` describes."""
+    th1 = 1.0 - theta
+    for j in range(rc.shape[1]):
+        out[j] = rc[0, j] + theta * (rc[1, j] + th1 * (rc[2, j] + theta * (
+            rc[3, j] + th1 * rc[4, j])))

@@ -1,10 +1,25 @@
-"""The adaptive DOPRI5 reference against velocity Verlet and against itself."""
+"""The adaptive DOPRI5 reference against velocity Verlet and against itself, and the shared
+DOPRI5 helpers of core/dopri5.py on problems with known solutions."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
 
+from granchain.core.dopri5 import (
+    MIN_STEP,
+    accept_step,
+    dense_coefficients,
+    dense_state,
+    error_norm_max,
+    error_norm_rms,
+    next_step_size,
+    stage_state,
+    step_collapsed,
+    trial_step,
+)
 from granchain.models import SimulationError, chain1d
 from tests.conftest import CONSERVATIVE, make_scene, with_solver
 
@@ -38,3 +53,61 @@ def test_dopri5_too_loose_fails_cleanly_with_a_hint():
                         atol=1e-3, sample_rate=2e4)
     with pytest.raises(SimulationError, match="solver.rtol below"):
         chain1d.simulate(scene)
+
+
+def _exponential_step(h: float):
+    """One DOPRI5 step of y' = y from y = 1 with the shared helpers: (y, y_new, k, rc)."""
+    y, y_new, k, rc = np.ones(1), np.zeros(1), np.zeros((7, 1)), np.zeros((5, 1))
+    k[0] = y
+    for stage in range(1, 7):
+        stage_state(y, k, stage, h, y_new)
+        k[stage] = y_new
+    dense_coefficients(y, y_new, k, h, rc)
+    return y, y_new, k, rc
+
+
+def test_step_dense_output_and_error_estimate_have_their_orders():
+    # local error of the 5th-order solution ~ h^6, of the 4th-order dense output ~ h^5, and
+    # the embedded estimate (the 4th-order solution's error) ~ h^5
+    sol, mid, est = [], [], []
+    for h in (0.1, 0.05):
+        y, y_new, k, rc = _exponential_step(h)
+        sol.append(abs(y_new[0] - math.exp(h)))
+        out = np.zeros(1)
+        dense_state(rc, 0.5, out)
+        mid.append(abs(out[0] - math.exp(0.5 * h)))
+        est.append(error_norm_rms(y, y_new, k, h, 1.0, 0.0) * max(1.0, y_new[0]))
+        dense_state(rc, 0.0, out)
+        assert out[0] == 1.0  # the dense output starts at y
+        dense_state(rc, 1.0, out)
+        assert out[0] == pytest.approx(y_new[0], rel=1e-15)  # and ends at y_new
+        accept_step(y, y_new, k)
+        assert y[0] == y_new[0] and k[0, 0] == k[6, 0]  # FSAL
+    assert math.log2(sol[0] / sol[1]) == pytest.approx(6.0, abs=0.3)
+    assert math.log2(mid[0] / mid[1]) == pytest.approx(5.0, abs=0.3)
+    assert math.log2(est[0] / est[1]) == pytest.approx(5.0, abs=0.3)
+
+
+def test_error_norms_rms_over_all_and_max_outside_the_skipped_range():
+    y, y_new = np.ones(3), np.ones(3)
+    k = np.zeros((7, 3))
+    k[6] = [1.0, 4.0, 2.0]  # E[6] = -1/40: the estimate is -h k[6] / 40
+    scaled = 0.1 * np.array([1.0, 4.0, 2.0]) / 40 / 2.0  # atol 1 + rtol 1 x |y| = 2
+    assert error_norm_rms(y, y_new, k, 0.1, 1.0, 1.0) == pytest.approx(
+        math.sqrt(np.mean(scaled**2)), rel=1e-14)
+    assert error_norm_max(y, y_new, k, 0.1, 1.0, 1.0, 1, 2) == pytest.approx(scaled[2],
+                                                                              rel=1e-14)
+    assert error_norm_max(y, y_new, k, 0.1, 1.0, 1.0, 3, 3) == pytest.approx(scaled[1],
+                                                                              rel=1e-14)
+
+
+def test_step_size_control():
+    assert next_step_size(1.0, 2.0, 2.0, False) == (True, pytest.approx(1.8))  # safety 0.9
+    assert next_step_size(1.0 + 1e-12, 2.0, 2.0, False) == (False, pytest.approx(1.8))
+    assert next_step_size(0.0, 2.0, 2.0, False) == (True, 10.0)  # grows at most 5x
+    assert next_step_size(1e6, 2.0, 2.0, False) == (False, pytest.approx(0.4))  # shrinks <= 5x
+    # a step cut short to land on t_end keeps the step size it came with
+    assert next_step_size(1.0, 0.5, 2.0, True) == (True, 2.0)
+    assert trial_step(0.0, 2.0, 1.5) == (True, 1.5)
+    assert trial_step(0.0, 1.0, 1.5) == (False, 1.0)
+    assert step_collapsed(0.5 * MIN_STEP) and not step_collapsed(MIN_STEP)
