@@ -19,7 +19,13 @@ import math
 import numpy as np
 from numba import njit
 
-from granchain.core.contact import hertz_energy, hertz_normal, hertz_normal_root
+from granchain.core.contact import (
+    HERTZ_ENERGY_PER_WORK,
+    hertz_energy,
+    hertz_normal,
+    hertz_normal_root,
+    hertz_stiffness_of_root,
+)
 from granchain.core.dopri5 import (
     accept_step,
     dense_coefficients,
@@ -89,7 +95,7 @@ def _energies(z, v, half_mass, weight, work):
         ke += half_mass[i] * v[i] * v[i]
         pc += work[i]
         pg += weight[i] * z[i]
-    return ke, 0.4 * pc, pg
+    return ke, HERTZ_ENERGY_PER_WORK * pc, pg
 
 
 @njit(cache=True)
@@ -206,7 +212,7 @@ def integrate_chain1d(
                 pc += work[i]
                 pg += weight[i] * z[i]
                 diss += dissipated[i]
-            pc *= 0.4
+            pc *= HERTZ_ENERGY_PER_WORK
             total = ke + pc + pg + diss
             if k < n_samples:
                 _record(k, force, ke, pc, pg, diss, out_force, out_energy)
@@ -222,19 +228,20 @@ def integrate_chain1d(
 # Velocity Verlet on the modified force F - (dt^2 / 12) K M^-1 F (K: the contact stiffness
 # matrix), with the output processor z^ = z + (dt^2 / 12) a, v^ = v + (dt^2 / 12) M^-1 K v
 # applied to every sample (Takahashi & Imada, J. Phys. Soc. Jpn. 53, 3765 (1984)). Both
-# need K times a vector, which on a chain is one pass over the contacts with the stiffness
-# k_c = (3/2) A sqrt(d_c) whose square root the force already took: a step costs no square
-# root more than Verlet. The processor's effect on the forces and the contact energy is
-# taken to first order in dt^2 (an O(dt^4) remainder). The Tsuji damping force enters the
-# dynamics fully but not the correction terms, and its d^(1/4) onset is not smooth, so with
-# damping on the scheme is fourth order only in its elastic part.
+# need K times a vector, which on a chain is one pass over the contacts with the law's
+# stiffness k_c = (3/2) A sqrt(d_c) (contact.hertz_stiffness_of_root), whose square root the
+# force already took: a step costs no square root more than Verlet. The processor's effect
+# on the forces and the contact energy is taken to first order in dt^2 (an O(dt^4)
+# remainder). The Tsuji damping force enters the dynamics fully but not the correction
+# terms, and its d^(1/4) onset is not smooth, so with damping on the scheme is fourth order
+# only in its elastic part.
 
 
 @njit(cache=True, inline="always")
 def _stiffness_contact(d, d_dot, a_coef, gamma_coef):
-    """(force, damping power, elastic stiffness (3/2) A sqrt(d)) of one contact."""
+    """(force, damping power, elastic stiffness) of one contact."""
     f, f_el, root = hertz_normal_root(d, d_dot, a_coef, gamma_coef)
-    return f, (f - f_el) * d_dot, 1.5 * a_coef * root
+    return f, (f - f_el) * d_dot, hertz_stiffness_of_root(a_coef, root)
 
 
 @njit(cache=True, inline="always")
@@ -288,7 +295,7 @@ def _processed_terms(i, dv, v, z, overlap, stiff, corr, accel, half_mass, weight
     energy by f_el corr / k = (2/3) d corr, written as (2/3) of the bracket below."""
     d = overlap[i]
     return (half_mass[i] * v[i] * v[i] + eps * stiff[i] * dv * dv,
-            d * (0.4 * stiff[i] * d + eps * corr[i]),
+            d * (HERTZ_ENERGY_PER_WORK * stiff[i] * d + eps * corr[i]),
             weight[i] * (z[i] + eps * accel[i]))
 
 

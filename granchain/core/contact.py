@@ -1,7 +1,27 @@
 """Contact laws (MODEL.md sections 2-3), unit-free numba functions shared by every model level.
 
-Normal: damped Hertz with Tsuji damping, f_n = A d^(3/2) + gamma d^(1/4) d', clipped at 0.
+Normal: the Hertz-Tsuji law, one law declared in one place below: its force
+f_n = A d^(3/2) + gamma d^(1/4) d' clipped at 0 (``hertz_normal``, ``hertz_normal_root``),
+its elastic stiffness dF_el/dd = (3/2) A d^(1/2) (``hertz_stiffness``,
+``hertz_stiffness_of_root``) and its stored energy (2/5) A d^(5/2) = (2/5) d F_el
+(``hertz_energy``, ``HERTZ_ENERGY_PER_WORK``).
 Tangential: Mindlin spring K = k sqrt(d) with dashpot, Coulomb-capped.
+
+What else assumes Hertz, and why (a new normal law must revisit each):
+
+* Psi-bar (analysis.transmitted_energy) is the Hertz energy of the sensor contact at the
+  measured force, (2/5) A_w^(-2/3) F^(5/3), by definition: the paper's quantity, not the
+  energy of whatever law the run used.
+* Takahashi-Imada (core/chain1d.py) modifies the force with the contact stiffness K and
+  processes its output with it: it takes ``hertz_stiffness_of_root``, and its processed
+  contact energy uses (2/5) d F_el = (2/5) K d^2 / (3/2).
+* The chain1d kernels book each contact's energy as (2/5) d F_el from the force loop
+  (``HERTZ_ENERGY_PER_WORK``), which holds for F_el ~ d^(3/2) only.
+* Tsuji's damping gamma d^(1/4) d' with gamma = alpha sqrt(m A) (scene.tsuji_coefficient)
+  gives a restitution independent of the impact speed for Hertz's d^(3/2) only.
+* The dt bound (models/base.py: the stiffness (3/2) A^(2/3) F^(1/3) at the peak-force
+  bound, and that bound from the energy (2/5) A d^(5/2)), and the static preload of the
+  settled chain (models/chain1d.py: d = (W / A)^(2/3)) invert the Hertz force by hand.
 """
 
 from __future__ import annotations
@@ -10,11 +30,16 @@ import math
 
 from numba import njit
 
+# --- the Hertz-Tsuji normal law: force, stiffness and stored energy -------------------------
+
+# stored energy over overlap x elastic force: (2/5) A d^(5/2) = (2/5) d F_el
+HERTZ_ENERGY_PER_WORK = 0.4
+
 
 @njit(cache=True, inline="always")
 def hertz_normal_root(delta: float, delta_dot: float, a_coef: float, gamma_coef: float):
     """``hertz_normal`` and sqrt(delta), for a caller that also needs the contact stiffness
-    dF_el/d delta = (3/2) A sqrt(delta) without a second square root."""
+    (``hertz_stiffness_of_root``) without a second square root."""
     root = math.sqrt(delta)
     f_el = a_coef * delta * root
     f = f_el + gamma_coef * math.sqrt(root) * delta_dot
@@ -35,9 +60,25 @@ def hertz_normal(delta: float, delta_dot: float, a_coef: float, gamma_coef: floa
 
 
 @njit(cache=True, inline="always")
+def hertz_stiffness_of_root(a_coef: float, root: float) -> float:
+    """Elastic stiffness dF_el/d delta = (3/2) A sqrt(delta), from ``root`` = sqrt(delta)."""
+    return 1.5 * a_coef * root
+
+
+@njit(cache=True, inline="always")
+def hertz_stiffness(delta: float, a_coef: float) -> float:
+    """Elastic stiffness dF_el/d delta = (3/2) A sqrt(delta) of a Hertz contact."""
+    return hertz_stiffness_of_root(a_coef, math.sqrt(delta))
+
+
+@njit(cache=True, inline="always")
 def hertz_energy(delta: float, a_coef: float) -> float:
-    """Elastic energy (2/5) A d^(5/2) stored in a Hertz contact."""
+    """Elastic energy (2/5) A d^(5/2) = HERTZ_ENERGY_PER_WORK d F_el stored in a Hertz
+    contact."""
     return 0.4 * a_coef * delta * delta * math.sqrt(delta)
+
+
+# --- the Mindlin-Coulomb tangential law ------------------------------------------------------
 
 
 @njit(cache=True, inline="always")

@@ -1,12 +1,22 @@
-"""core/contact.py: the Mindlin-Coulomb step against the exact solution of its ODE."""
+"""core/contact.py: the Hertz-Tsuji law's force, stiffness and energy as one law, and the
+Mindlin-Coulomb step against the exact solution of its ODE."""
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
-from granchain.core.contact import mindlin_coulomb
+from granchain.core.contact import (
+    HERTZ_ENERGY_PER_WORK,
+    hertz_energy,
+    hertz_normal,
+    hertz_normal_root,
+    hertz_stiffness,
+    hertz_stiffness_of_root,
+    mindlin_coulomb,
+)
 
 T = 1.0
 
@@ -51,3 +61,38 @@ def test_energy_account_closes_step_by_step(cap):
     _spring, work, stored, stiff, slide = _spring_after(200, root, cap)
     assert work == pytest.approx(stored + stiff + slide, rel=1e-12)
     assert (slide > 0.1) == (cap < 10)  # the capped run slid, the other did not
+
+
+@pytest.mark.parametrize("delta", [1e-7, 3e-6, 2e-5])
+def test_hertz_law_stiffness_and_energy_are_its_force_s_derivative_and_integral(delta):
+    a_coef = 1.2e10
+    f_el = hertz_normal(delta, 0.0, a_coef, 0.0)[1]
+    assert f_el == pytest.approx(a_coef * delta**1.5, rel=1e-14)
+    h = 1e-4 * delta  # central difference of the elastic force: error ~ h^2
+    slope = (hertz_normal(delta + h, 0.0, a_coef, 0.0)[1]
+             - hertz_normal(delta - h, 0.0, a_coef, 0.0)[1]) / (2 * h)
+    assert hertz_stiffness(delta, a_coef) == pytest.approx(slope, rel=1e-8)
+    _f, _f_el, root = hertz_normal_root(delta, 0.0, a_coef, 0.0)
+    assert hertz_stiffness_of_root(a_coef, root) == hertz_stiffness(delta, a_coef)
+    # the stored energy is the work of the elastic force from 0 to delta (Simpson on a
+    # fine grid in sqrt(delta), where the integrand is smooth), and (2/5) delta F_el
+    s = np.linspace(0.0, math.sqrt(delta), 2001)
+    work = np.sum(np.diff(s) / 6 * (_integrand(s[:-1], a_coef) + 4 * _integrand(
+        0.5 * (s[:-1] + s[1:]), a_coef) + _integrand(s[1:], a_coef)))
+    assert hertz_energy(delta, a_coef) == pytest.approx(work, rel=1e-10)
+    assert hertz_energy(delta, a_coef) == pytest.approx(HERTZ_ENERGY_PER_WORK * delta * f_el,
+                                                        rel=1e-14)
+
+
+def _integrand(s, a_coef):
+    """F_el(d) dd/ds at d = s^2: A s^3 x 2 s."""
+    return 2.0 * a_coef * s**4
+
+
+def test_tsuji_damping_scales_with_the_quarter_power_and_never_pulls():
+    a_coef, gamma = 1.2e10, 40.0
+    for delta in (1e-6, 16e-6):
+        f, f_el = hertz_normal(delta, 0.3, a_coef, gamma)
+        assert f - f_el == pytest.approx(gamma * delta**0.25 * 0.3, rel=1e-13)
+    f, _ = hertz_normal(1e-9, -1e3, a_coef, gamma)  # fast opening: the dashpot would pull
+    assert f == 0.0
