@@ -6,7 +6,9 @@
   energy account, stability guard) may cost.
 * ``solve_ivp_rk45``: numpy right-hand side + scipy.integrate.solve_ivp (RK45), the
   approach a user without granchain would take.
-Both take the arrays of ``granchain.models.chain1d.chain_arrays`` and ``initial_state``.
+``minimal_numba`` takes the arrays of ``granchain.models.chain1d.build_chain`` and
+``initial_state`` one by one, as a hand-written loop would; ``solve_ivp_rk45`` the two
+structures themselves.
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ import math
 import numpy as np
 from numba import njit
 from scipy.integrate import solve_ivp
+
+from granchain.core.structs import Chain1d, Chain1dState
 
 
 @njit(cache=True)
@@ -48,8 +52,11 @@ def minimal_numba(z, v, mass, length, a_coef, gamma_coef, gravity, dt, n_steps, 
     return out
 
 
-def solve_ivp_rk45(z, v, mass, length, a_coef, gamma_coef, gravity, t_end, t_eval, rtol, atol):
+def solve_ivp_rk45(chain: Chain1d, state: Chain1dState, t_end, t_eval, rtol, atol):
     """The same equations with a vectorised numpy RHS; returns the sensor force at t_eval."""
+    z, v = state.height, state.velocity
+    mass, length, gravity = chain.mass, chain.contact_length, chain.gravity
+    a_coef, gamma_coef = chain.hertz_coef, chain.tsuji_coef
     nb = z.size
     z_ref = z.copy()
 

@@ -30,6 +30,7 @@ from benchmarks.chain1d_baselines import minimal_numba, solve_ivp_rk45  # noqa: 
 from benchmarks.timing import best_of  # noqa: E402
 from granchain.config import build_config  # noqa: E402
 from granchain.core.chain1d import integrate_chain1d  # noqa: E402
+from granchain.core.structs import Chain1dFixedSteps, Chain1dState, chain1d_samples  # noqa: E402
 from granchain.models import chain1d  # noqa: E402
 
 # rtol grid of both adaptive RK45/DOPRI5 implementations: each is taken at its cheapest
@@ -57,30 +58,31 @@ def scene(**over):
 
 
 def kernel_inputs(sc):
-    arrays = chain1d.chain_arrays(sc)
-    z, v = chain1d.initial_state(sc, arrays)
+    chain = chain1d.build_chain(sc)
+    state = chain1d.initial_state(sc, chain)
     dt, every, n_steps, n_samples = chain1d.sampling(sc, chain1d.t_end(sc), chain1d.chain1d_dt(sc))
-    return arrays, z, v, dt, every, n_steps, n_samples
+    return chain, state, dt, every, n_steps, n_samples
 
 
 def _kernel_pair(n: int) -> tuple[int, float, float]:
     """ns per step per body of the chain1d kernel and of the minimal loop, n beads."""
     sc = scene(beads__count=n)
-    arrays, z0, v0, dt, every, n_steps, _ = kernel_inputs(sc)
+    chain, state, dt, every, n_steps, _ = kernel_inputs(sc)
     n_steps = min(n_steps, 200_000 // max(1, n // 21))
     n_samples = n_steps // every + 1
+    z0, v0 = state
     nb = z0.size
-    forces = np.zeros((n_samples, nb))
-    energy = np.zeros((n_samples, 4))
+    samples = chain1d_samples(n_samples, nb)
     out = np.zeros(n_samples)
-    args = (arrays["mass"], arrays["length"], arrays["a_coef"], arrays["gamma_coef"],
-            sc.gravity, dt, n_steps, every)
+    run = Chain1dFixedSteps(dt=dt, n_steps=n_steps, sample_every=every, energy_scale=1.0,
+                            energy_tolerance=1e9)
 
     def full():
-        integrate_chain1d(z0.copy(), v0.copy(), *args, 1.0, 1e9, forces, energy)
+        integrate_chain1d(chain, Chain1dState(z0.copy(), v0.copy()), run, samples)
 
     def minimal():
-        minimal_numba(z0.copy(), v0.copy(), *args, out)
+        minimal_numba(z0.copy(), v0.copy(), chain.mass, chain.contact_length, chain.hertz_coef,
+                      chain.tsuji_coef, chain.gravity, dt, n_steps, every, out)
 
     full(), minimal()  # compile or load the cache first
     t_full, t_min = best_of(full), best_of(minimal)
@@ -108,12 +110,11 @@ def bench_solve_ivp() -> None:
     f_ref = ref.histories["sensor_force"]
     peak_ref = f_ref.max()
     t = ref.histories["t"]
-    arrays = chain1d.chain_arrays(sc)
-    z0, v0 = chain1d.initial_state(sc, arrays)
+    chain = chain1d.build_chain(sc)
+    state = chain1d.initial_state(sc, chain)
     chosen = None
     for rtol in RTOLS:
-        f, nfev = solve_ivp_rk45(z0, v0, arrays["mass"], arrays["length"], arrays["a_coef"],
-                                 arrays["gamma_coef"], sc.gravity, t[-1], t, rtol, 1e-12)
+        f, nfev = solve_ivp_rk45(chain, state, t[-1], t, rtol, 1e-12)
         err = abs(f.max() / peak_ref - 1)
         if err <= 1e-4:
             chosen = (rtol, err, nfev)
@@ -122,8 +123,7 @@ def bench_solve_ivp() -> None:
     rtol, err_ivp, nfev = chosen
 
     def ivp():
-        solve_ivp_rk45(z0, v0, arrays["mass"], arrays["length"], arrays["a_coef"],
-                       arrays["gamma_coef"], sc.gravity, t[-1], t, rtol, 1e-12)
+        solve_ivp_rk45(chain, state, t[-1], t, rtol, 1e-12)
 
     def cheapest(variants):
         """The fastest granchain setting whose peak force is within 1e-4 of the reference."""

@@ -10,6 +10,11 @@ where L_c is the sum of the radii that meet (a flat face counts 0). Forces push 
 and body c+1 down. Velocity Verlet; the Tsuji damping force is evaluated with a
 second-order predictor of the end-of-step velocity, so the scheme stays second order with
 damping on and is exactly velocity Verlet (symplectic) with damping off.
+
+The three kernels (Verlet, Takahashi-Imada, DOPRI5) take the same four structures of
+core/structs.py: the chain (``Chain1d``), its state (``Chain1dState``, advanced in place),
+the run's settings (``Chain1dFixedSteps`` or ``Chain1dAdaptiveSteps``) and the output
+(``Chain1dSamples``).
 """
 
 from __future__ import annotations
@@ -37,9 +42,12 @@ from granchain.core.dopri5 import (
     trial_step,
 )
 from granchain.core.status import STATUS_NONFINITE, STATUS_OK, energy_guard
-
-# Columns of the energy history written by the kernels.
-ENERGY_COLUMNS = ("kinetic", "contact", "gravity", "dissipated")
+from granchain.core.structs import (
+    CHAIN1D_CONTACT_ENERGY,
+    CHAIN1D_DISSIPATED_ENERGY,
+    CHAIN1D_GRAVITY_ENERGY,
+    CHAIN1D_KINETIC_ENERGY,
+)
 
 
 @njit(cache=True, inline="always")
@@ -50,13 +58,15 @@ def _contact(d, d_dot, a_coef, gamma_coef):
 
 
 @njit(cache=True, inline="always")
-def chain1d_contacts(z, v, length, a_coef, gamma_coef, force, power, work):
-    """Per contact: force, damping power and overlap * elastic force.
+def chain1d_contacts(z, v, chain, force, power, work):
+    """Per contact of ``chain`` (structs.Chain1d) at heights z, velocities v: force, damping
+    power and overlap * elastic force.
 
     The contact energy is 2/5 of ``work`` (Hertz: (2/5) A d^(5/2) = (2/5) d f_el), so a
     sample needs no extra square root. Branch-free (an open contact is evaluated at d = 0)
     and without sums, so the loop vectorizes.
     """
+    length, a_coef, gamma_coef = chain.contact_length, chain.hertz_coef, chain.tsuji_coef
     nb = z.shape[0]
     for c in range(nb - 1):
         d = max(length[c] - (z[c] - z[c + 1]), 0.0)
@@ -76,13 +86,12 @@ def _accel(i, force, inv_mass, gravity):
 
 
 @njit(cache=True, inline="always")
-def chain1d_forces(z, v, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
-                   accel):
+def chain1d_forces(z, v, chain, inv_mass, force, power, work, accel):
     """chain1d_contacts, then the accelerations into ``accel``."""
-    chain1d_contacts(z, v, length, a_coef, gamma_coef, force, power, work)
-    accel[0] = _accel(0, force, inv_mass, gravity)
+    chain1d_contacts(z, v, chain, force, power, work)
+    accel[0] = _accel(0, force, inv_mass, chain.gravity)
     for i in range(1, z.shape[0]):
-        accel[i] = _accel(i, force, inv_mass, gravity)
+        accel[i] = _accel(i, force, inv_mass, chain.gravity)
 
 
 @njit(cache=True, inline="always")
@@ -100,8 +109,9 @@ def _energies(z, v, half_mass, weight, work):
 
 @njit(cache=True)
 def chain1d_energy(z, v, length, a_coef, mass, gravity, out):
-    """Kinetic, contact and gravitational energy into out[0:3], contact energy by the direct
-    Hertz formula (the kernels take it from chain1d_contacts; tests compare the two)."""
+    """Kinetic, contact and gravitational energy into out (CHAIN1D_ENERGY_COLUMNS but the
+    last), the contact energy by the direct Hertz formula (the kernels take it from
+    chain1d_contacts; tests compare the two)."""
     ke = 0.0
     pg = 0.0
     pc = 0.0
@@ -113,17 +123,18 @@ def chain1d_energy(z, v, length, a_coef, mass, gravity, out):
         delta = length[c] - (z[c] - lower_z)
         if delta > 0.0:
             pc += hertz_energy(delta, a_coef[c])
-    out[0] = ke
-    out[1] = pc
-    out[2] = pg
+    out[CHAIN1D_KINETIC_ENERGY] = ke
+    out[CHAIN1D_CONTACT_ENERGY] = pc
+    out[CHAIN1D_GRAVITY_ENERGY] = pg
 
 
 @njit(cache=True, inline="always")
-def _workspace(mass, gravity):
+def _workspace(chain):
     """Per-contact force, damping power and work, accelerations, and the mass factors."""
+    mass = chain.mass
     nb = mass.shape[0]
     return (np.zeros(nb), np.zeros(nb), np.zeros(nb), np.zeros(nb), 1.0 / mass, 0.5 * mass,
-            mass * gravity)
+            mass * chain.gravity)
 
 
 @njit(cache=True, inline="always")
@@ -135,14 +146,20 @@ def _total(x):
 
 
 @njit(cache=True, inline="always")
-def _record(k, force, kinetic, contact, gravity_pe, dissipated, out_force, out_energy):
-    """Write sample k: contact forces and the ENERGY_COLUMNS."""
+def _record(k, force, kinetic, contact, gravity_pe, dissipated, samples):
+    """Write sample k: contact forces and the CHAIN1D_ENERGY_COLUMNS."""
     for c in range(force.shape[0]):
-        out_force[k, c] = force[c]
-    out_energy[k, 0] = kinetic
-    out_energy[k, 1] = contact
-    out_energy[k, 2] = gravity_pe
-    out_energy[k, 3] = dissipated
+        samples.contact_force[k, c] = force[c]
+    _record_energy(k, kinetic, contact, gravity_pe, dissipated, samples)
+
+
+@njit(cache=True, inline="always")
+def _record_energy(k, kinetic, contact, gravity_pe, dissipated, samples):
+    energy = samples.energy
+    energy[k, CHAIN1D_KINETIC_ENERGY] = kinetic
+    energy[k, CHAIN1D_CONTACT_ENERGY] = contact
+    energy[k, CHAIN1D_GRAVITY_ENERGY] = gravity_pe
+    energy[k, CHAIN1D_DISSIPATED_ENERGY] = dissipated
 
 
 @njit(cache=True, inline="always")
@@ -158,46 +175,34 @@ def _kick_drift(v, z, vp, dissipated, accel, power, half, dt):
 
 
 @njit(cache=True)
-def integrate_chain1d(
-    z,
-    v,
-    mass,
-    length,
-    a_coef,
-    gamma_coef,
-    gravity,
-    dt,
-    n_steps,
-    sample_every,
-    energy_scale,
-    energy_tolerance,
-    out_force,
-    out_energy,
-):
-    """Advance the chain ``n_steps`` steps of ``dt`` in place.
+def integrate_chain1d(chain, state, run, samples):
+    """Advance ``state`` (structs.Chain1dState) of ``chain`` (structs.Chain1d) by velocity
+    Verlet, ``run.n_steps`` steps of ``run.dt`` (structs.Chain1dFixedSteps), in place.
 
-    Samples every ``sample_every`` steps, starting with the initial state, into
-    ``out_force[k, c]`` (contact forces) and ``out_energy[k, :]`` (ENERGY_COLUMNS).
-    The stability guard stops the run when a value is not finite or when the energy balance
-    has drifted by more than ``energy_tolerance * energy_scale``.
+    Samples every ``run.sample_every`` steps, starting with the initial state, into
+    ``samples`` (structs.Chain1dSamples) while rows remain. The stability guard stops the
+    run when a value is not finite or when the energy balance has drifted by more than
+    ``run.energy_tolerance * run.energy_scale``.
     Returns (status, steps taken, samples written).
     """
+    z, v = state.height, state.velocity
+    gravity = chain.gravity
+    dt, n_steps, sample_every = run.dt, run.n_steps, run.sample_every
     nb = z.shape[0]
-    force, power, work, accel, inv_mass, half_mass, weight = _workspace(mass, gravity)
+    force, power, work, accel, inv_mass, half_mass, weight = _workspace(chain)
     vp = np.zeros(nb)
     # dissipated energy per contact (trapezoid rule in time), summed only at samples
     dissipated = np.zeros(nb)
-    chain1d_forces(z, v, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
-                   accel)
+    chain1d_forces(z, v, chain, inv_mass, force, power, work, accel)
     ke, pc, pg = _energies(z, v, half_mass, weight, work)
     e0 = ke + pc + pg
-    n_samples = out_force.shape[0]
-    _record(0, force, ke, pc, pg, 0.0, out_force, out_energy)
+    n_samples = samples.energy.shape[0]
+    _record(0, force, ke, pc, pg, 0.0, samples)
     k = 1
     half = 0.5 * dt
     for step in range(1, n_steps + 1):
         _kick_drift(v, z, vp, dissipated, accel, power, half, dt)
-        chain1d_contacts(z, vp, length, a_coef, gamma_coef, force, power, work)
+        chain1d_contacts(z, vp, chain, force, power, work)
         for i in range(nb):  # one pass: new accelerations, closing kick, dissipation
             accel[i] = _accel(i, force, inv_mass, gravity)
             v[i] += half * accel[i]
@@ -215,9 +220,9 @@ def integrate_chain1d(
             pc *= HERTZ_ENERGY_PER_WORK
             total = ke + pc + pg + diss
             if k < n_samples:
-                _record(k, force, ke, pc, pg, diss, out_force, out_energy)
+                _record(k, force, ke, pc, pg, diss, samples)
                 k += 1
-            status = energy_guard(total, e0, energy_tolerance * energy_scale)
+            status = energy_guard(total, e0, run.energy_tolerance * run.energy_scale)
             if status != STATUS_OK:
                 return status, step, k
     return STATUS_OK, n_steps, k
@@ -245,9 +250,10 @@ def _stiffness_contact(d, d_dot, a_coef, gamma_coef):
 
 
 @njit(cache=True, inline="always")
-def _stiffness_contacts(z, v, length, a_coef, gamma_coef, force, power, overlap, stiff):
+def _stiffness_contacts(z, v, chain, force, power, overlap, stiff):
     """Per contact: force, damping power, overlap and elastic stiffness; branch-free like
     chain1d_contacts."""
+    length, a_coef, gamma_coef = chain.contact_length, chain.hertz_coef, chain.tsuji_coef
     nb = z.shape[0]
     for c in range(nb - 1):
         d = max(length[c] - (z[c] - z[c + 1]), 0.0)
@@ -301,7 +307,7 @@ def _processed_terms(i, dv, v, z, overlap, stiff, corr, accel, half_mass, weight
 
 @njit(cache=True, inline="always")
 def _processed_sample(k, z, v, force, overlap, stiff, corr, accel, half_mass, weight, eps,
-                      dissipated, out_force, out_energy):
+                      dissipated, samples):
     """Record sample k at the processed state z + eps a, v + eps M^-1 K v (one pass; the
     processed force of contact c is f_c + eps corr_c); return its total energy."""
     nb = z.shape[0]
@@ -316,7 +322,7 @@ def _processed_sample(k, z, v, force, overlap, stiff, corr, accel, half_mass, we
         pc += t_pc
         pg += t_pg
         diss += dissipated[i]
-        out_force[k, i] = force[i] + eps * corr[i]
+        samples.contact_force[k, i] = force[i] + eps * corr[i]
     i = nb - 1  # the last contact: the sensor does not move
     t_ke, t_pc, t_pg = _processed_terms(i, -v[i], v, z, overlap, stiff, corr, accel,
                                         half_mass, weight, eps)
@@ -324,33 +330,15 @@ def _processed_sample(k, z, v, force, overlap, stiff, corr, accel, half_mass, we
     pc = (pc + t_pc) * (2.0 / 3.0)
     pg += t_pg
     diss += dissipated[i]
-    out_force[k, i] = force[i] + eps * corr[i]
-    out_energy[k, 0] = ke
-    out_energy[k, 1] = pc
-    out_energy[k, 2] = pg
-    out_energy[k, 3] = diss
+    samples.contact_force[k, i] = force[i] + eps * corr[i]
+    _record_energy(k, ke, pc, pg, diss, samples)
     return ke + pc + pg + diss
 
 
 # reassoc lets LLVM vectorise the sample's energy sums: 147 -> 114 ns a step at one sample
 # per step (21 beads); the forces come out bit-identical, the energies differ at 1e-16
 @njit(cache=True, fastmath={"reassoc"})
-def integrate_chain1d_ti(
-    z,
-    v,
-    mass,
-    length,
-    a_coef,
-    gamma_coef,
-    gravity,
-    dt,
-    n_steps,
-    sample_every,
-    energy_scale,
-    energy_tolerance,
-    out_force,
-    out_energy,
-):
+def integrate_chain1d_ti(chain, state, run, samples):
     """``integrate_chain1d`` with the Takahashi-Imada scheme; same arguments and returns.
 
     z and v hold the kernel's (unprocessed) state at the end; the samples are processed.
@@ -358,32 +346,35 @@ def integrate_chain1d_ti(
     unloaded (zero stiffness) and the chain rests, so the inverse processor is the identity
     up to the static preload's O(dt^2 g) shift.
     """
+    z, v = state.height, state.velocity
+    gravity = chain.gravity
+    dt, n_steps, sample_every = run.dt, run.n_steps, run.sample_every
     nb = z.shape[0]
-    force, power, overlap, accel, inv_mass, half_mass, weight = _workspace(mass, gravity)
+    force, power, overlap, accel, inv_mass, half_mass, weight = _workspace(chain)
     stiff = np.zeros(nb)
     corr = np.zeros(nb)
     accel_mod = np.zeros(nb)
     vp = np.zeros(nb)
     dissipated = np.zeros(nb)
     eps = dt * dt / 12.0
-    _stiffness_contacts(z, v, length, a_coef, gamma_coef, force, power, overlap, stiff)
+    _stiffness_contacts(z, v, chain, force, power, overlap, stiff)
     _kick_modified(force, power, stiff, inv_mass, gravity, eps, 0.0, accel, accel_mod, corr,
                    v, dissipated)
     e0 = _processed_sample(0, z, v, force, overlap, stiff, corr, accel, half_mass, weight,
-                           eps, dissipated, out_force, out_energy)
-    n_samples = out_force.shape[0]
+                           eps, dissipated, samples)
+    n_samples = samples.energy.shape[0]
     k = 1
     half = 0.5 * dt
     for step in range(1, n_steps + 1):
         _kick_drift(v, z, vp, dissipated, accel_mod, power, half, dt)
-        _stiffness_contacts(z, vp, length, a_coef, gamma_coef, force, power, overlap, stiff)
+        _stiffness_contacts(z, vp, chain, force, power, overlap, stiff)
         _kick_modified(force, power, stiff, inv_mass, gravity, eps, half, accel, accel_mod,
                        corr, v, dissipated)
         if step % sample_every == 0 and k < n_samples:
             total = _processed_sample(k, z, v, force, overlap, stiff, corr, accel, half_mass,
-                                      weight, eps, dissipated, out_force, out_energy)
+                                      weight, eps, dissipated, samples)
             k += 1
-            status = energy_guard(total, e0, energy_tolerance * energy_scale)
+            status = energy_guard(total, e0, run.energy_tolerance * run.energy_scale)
             if status != STATUS_OK:
                 return status, step, k
     return STATUS_OK, n_steps, k
@@ -392,15 +383,13 @@ def integrate_chain1d_ti(
 # --- Dormand-Prince 5(4), the adaptive accuracy reference ---------------------------------
 
 @njit(cache=True)
-def _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
-                 accel, z, v, dy):
+def _chain1d_rhs(y, z_ref, chain, inv_mass, force, power, work, accel, z, v, dy):
     """dy/dt for y = [u (displacement from z_ref), v, dissipated energy]."""
     nb = z_ref.shape[0]
     for i in range(nb):
         z[i] = z_ref[i] + y[i]
         v[i] = y[nb + i]
-    chain1d_forces(z, v, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
-                   accel)
+    chain1d_forces(z, v, chain, inv_mass, force, power, work, accel)
     for i in range(nb):
         dy[i] = v[i]
         dy[nb + i] = accel[i]
@@ -408,31 +397,18 @@ def _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force,
 
 
 @njit(cache=True)
-def integrate_chain1d_dopri5(
-    z,
-    v,
-    mass,
-    length,
-    a_coef,
-    gamma_coef,
-    gravity,
-    sample_interval,
-    n_samples,
-    rtol,
-    atol,
-    h0,
-    energy_scale,
-    energy_tolerance,
-    out_force,
-    out_energy,
-):
-    """Adaptive DOPRI5 on the chain1d equations; samples from its continuous extension.
+def integrate_chain1d_dopri5(chain, state, run, samples):
+    """Adaptive DOPRI5 on the chain1d equations, ``run`` a structs.Chain1dAdaptiveSteps;
+    samples from its continuous extension at multiples of ``run.sample_interval``.
 
     The state is the displacement from the initial positions (not the positions), so the
     error control sees overlaps of micrometres, not heights of decimetres. Error norm: RMS of
     err_i / (atol + rtol max(|y_i|, |y_new_i|)); step control and dense output: core.dopri5.
-    Returns (status, accepted steps, samples written); z and v hold the final state.
+    Returns (status, accepted steps, samples written); ``state`` holds the final state.
     """
+    z, v = state.height, state.velocity
+    sample_interval, n_samples = run.sample_interval, run.n_samples
+    rtol, atol = run.rtol, run.atol
     nb = z.shape[0]
     n = 2 * nb + 1
     z_ref = z.copy()
@@ -441,16 +417,15 @@ def integrate_chain1d_dopri5(
         y[nb + i] = v[i]
     k = np.zeros((7, n))
     y_stage = np.zeros(n)
-    force, power, work, accel, inv_mass, half_mass, weight = _workspace(mass, gravity)
+    force, power, work, accel, inv_mass, half_mass, weight = _workspace(chain)
     zw = np.zeros(nb)
     vw = np.zeros(nb)
-    _chain1d_rhs(y, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force, power, work,
-                 accel, zw, vw, k[0])
+    _chain1d_rhs(y, z_ref, chain, inv_mass, force, power, work, accel, zw, vw, k[0])
     ke, pc, pg = _energies(zw, vw, half_mass, weight, work)
     e0 = ke + pc + pg
-    _record(0, force, ke, pc, pg, 0.0, out_force, out_energy)
+    _record(0, force, ke, pc, pg, 0.0, samples)
     t = 0.0
-    h = h0
+    h = run.first_step
     steps = 0
     t_final = (n_samples - 1) * sample_interval
     rc = np.zeros((5, n))  # dense-output coefficients of the last accepted step
@@ -461,8 +436,8 @@ def integrate_chain1d_dopri5(
         last, hs = trial_step(t, h, t_final)
         for st in range(1, 7):
             stage_state(y, k, st, hs, y_stage)
-            _chain1d_rhs(y_stage, z_ref, length, a_coef, gamma_coef, inv_mass, gravity,
-                         force, power, work, accel, zw, vw, k[st])
+            _chain1d_rhs(y_stage, z_ref, chain, inv_mass, force, power, work, accel, zw, vw,
+                         k[st])
         err = error_norm_rms(y, y_stage, k, hs, rtol, atol)
         if not math.isfinite(err):
             return STATUS_NONFINITE, steps, s_next
@@ -476,13 +451,12 @@ def integrate_chain1d_dopri5(
             # every sample inside this step, from the dense output
             while s_next < n_samples and s_next * sample_interval <= t * (1 + 1e-14):
                 dense_state(rc, (s_next * sample_interval - t_old) / hs, yi)
-                _chain1d_rhs(yi, z_ref, length, a_coef, gamma_coef, inv_mass, gravity, force,
-                             power, work, accel, zw, vw, dyi)
+                _chain1d_rhs(yi, z_ref, chain, inv_mass, force, power, work, accel, zw, vw, dyi)
                 ke, pc, pg = _energies(zw, vw, half_mass, weight, work)
-                _record(s_next, force, ke, pc, pg, yi[2 * nb], out_force, out_energy)
+                _record(s_next, force, ke, pc, pg, yi[2 * nb], samples)
                 total = ke + pc + pg + yi[2 * nb]
                 s_next += 1
-                status = energy_guard(total, e0, energy_tolerance * energy_scale)
+                status = energy_guard(total, e0, run.energy_tolerance * run.energy_scale)
                 if status != STATUS_OK:
                     return status, steps, s_next
         if step_collapsed(h):

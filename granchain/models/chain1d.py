@@ -17,6 +17,19 @@ from granchain.core.chain1d import (
     integrate_chain1d_ti,
 )
 from granchain.core.status import STATUS_OK, status_text
+from granchain.core.structs import (
+    CHAIN1D_CONTACT_ENERGY,
+    CHAIN1D_DISSIPATED_ENERGY,
+    CHAIN1D_GRAVITY_ENERGY,
+    CHAIN1D_KINETIC_ENERGY,
+    CHAIN1D_SENSOR_CONTACT,
+    CHAIN1D_STRIKER_CONTACT,
+    Chain1d,
+    Chain1dAdaptiveSteps,
+    Chain1dFixedSteps,
+    Chain1dState,
+    chain1d_samples,
+)
 from granchain.models.base import (
     RunResult,
     SimulationError,
@@ -46,7 +59,7 @@ def chain1d_dt(scene: Scene) -> float:
     return auto_dt(scene, PERIOD_FRACTION)
 
 
-def chain_arrays(scene: Scene) -> dict[str, np.ndarray]:
+def build_chain(scene: Scene) -> Chain1d:
     """Masses, contact lengths and Hertz/Tsuji coefficients for bodies 0..N, contacts 0..N."""
     n, r = scene.beads.count, scene.beads.radius
     mass = np.full(n + 1, scene.beads.mass)
@@ -55,13 +68,14 @@ def chain_arrays(scene: Scene) -> dict[str, np.ndarray]:
     length[0] = r  # striker face on the top bead
     length[n] = r  # last bead on the sensor face
     a, gamma = normal_contacts(scene)
-    return {"mass": mass, "length": length, "a_coef": a, "gamma_coef": gamma}
+    return Chain1d(mass=mass, contact_length=length, hertz_coef=a, tsuji_coef=gamma,
+                   gravity=scene.gravity)
 
 
-def initial_state(scene: Scene, arrays: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+def initial_state(scene: Scene, chain: Chain1d) -> Chain1dState:
     """Positions and velocities at t = 0: chain settled (if asked), striker face just touching."""
     n = scene.beads.count
-    length, a = arrays["length"].tolist(), arrays["a_coef"].tolist()  # floats: fast scalars
+    length, a = chain.contact_length.tolist(), chain.hertz_coef.tolist()  # floats: fast scalars
     g = scene.gravity if scene.solver.settle else 0.0
     m = scene.beads.mass
     z = [0.0] * (n + 1)
@@ -73,7 +87,7 @@ def initial_state(scene: Scene, arrays: dict[str, np.ndarray]) -> tuple[np.ndarr
     z[0] = z[1] + length[0]
     v = np.zeros(n + 1)
     v[0] = -scene.striker.impact_velocity
-    return np.array(z), v
+    return Chain1dState(height=np.array(z), velocity=v)
 
 
 def t_end(scene: Scene) -> float:
@@ -87,33 +101,29 @@ _TIME_BASES = {k: "t" for k in _UNITS if k != "t"}
 
 
 def simulate(scene: Scene) -> RunResult:
-    arrays = chain_arrays(scene)
-    z, v = initial_state(scene, arrays)
+    chain = build_chain(scene)
+    state = initial_state(scene, chain)
     dt, every, n_steps, n_samples = sampling(scene, t_end(scene), chain1d_dt(scene))
     if scene.solver.integrator != "dopri5":
         check_step_budget(scene, n_steps, dt, t_end(scene),
                           "set a shorter solver.t_end or a larger solver.dt_safety")
-    nc = scene.beads.count + 1
-    # every row is written by a run that returns STATUS_OK
-    forces = np.empty((n_samples, nc))
-    energy = np.empty((n_samples, 4))
+    samples = chain1d_samples(n_samples, scene.beads.count + 1)
     e_in = impact_energy(scene)
+    tolerance = scene.solver.energy_tolerance
     start = time.perf_counter()
     if scene.solver.integrator == "dopri5":
-        status, steps, k = integrate_chain1d_dopri5(
-            z, v, arrays["mass"], arrays["length"], arrays["a_coef"], arrays["gamma_coef"],
-            scene.gravity, dt * every, n_samples, scene.solver.rtol, scene.solver.atol, dt,
-            e_in, scene.solver.energy_tolerance, forces, energy,
-        )
+        run = Chain1dAdaptiveSteps(
+            sample_interval=dt * every, n_samples=n_samples, rtol=scene.solver.rtol,
+            atol=scene.solver.atol, first_step=dt, energy_scale=e_in,
+            energy_tolerance=tolerance)
+        status, steps, k = integrate_chain1d_dopri5(chain, state, run, samples)
         t_reached = (k - 1) * dt * every
         dt_used = t_reached / max(steps, 1)  # the mean accepted step
     else:
         fixed_step = integrate_chain1d_ti if scene.solver.integrator == TI else integrate_chain1d
-        status, steps, k = fixed_step(
-            z, v, arrays["mass"], arrays["length"], arrays["a_coef"], arrays["gamma_coef"],
-            scene.gravity, dt, n_steps, every, e_in, scene.solver.energy_tolerance, forces,
-            energy,
-        )
+        run = Chain1dFixedSteps(dt=dt, n_steps=n_steps, sample_every=every, energy_scale=e_in,
+                                energy_tolerance=tolerance)
+        status, steps, k = fixed_step(chain, state, run, samples)
         t_reached, dt_used = steps * dt, dt
     wall = time.perf_counter() - start
     if status != STATUS_OK:
@@ -123,20 +133,22 @@ def simulate(scene: Scene) -> RunResult:
     t = np.arange(n_samples, dtype=np.float64)
     t *= dt
     t *= every
-    error = energy[:, 0] + energy[:, 1]
-    error += energy[:, 2]
-    error += energy[:, 3]
+    forces, energy = samples
+    kinetic, contact = energy[:, CHAIN1D_KINETIC_ENERGY], energy[:, CHAIN1D_CONTACT_ENERGY]
+    gravity, dissipated = energy[:, CHAIN1D_GRAVITY_ENERGY], energy[:, CHAIN1D_DISSIPATED_ENERGY]
+    error = kinetic + contact
+    error += gravity
+    error += dissipated
     error -= error[0]
-    gravity_pe = energy[:, 2] - energy[0, 2]
     histories = {
         "t": t,
-        "sensor_force": forces[:, -1].copy(),
-        "striker_force": forces[:, 0].copy(),
+        "sensor_force": forces[:, CHAIN1D_SENSOR_CONTACT].copy(),
+        "striker_force": forces[:, CHAIN1D_STRIKER_CONTACT].copy(),
         "contact_forces": forces,
-        "energy_kinetic": energy[:, 0].copy(),
-        "energy_contact": energy[:, 1].copy(),
-        "energy_gravity": gravity_pe,
-        "energy_dissipated": energy[:, 3].copy(),
+        "energy_kinetic": kinetic.copy(),
+        "energy_contact": contact.copy(),
+        "energy_gravity": gravity - gravity[0],
+        "energy_dissipated": dissipated.copy(),
         "energy_error": error,
     }
     return RunResult(

@@ -16,6 +16,16 @@ from granchain.core.chain1d import (
     integrate_chain1d_ti,
 )
 from granchain.core.status import STATUS_OK
+from granchain.core.structs import (
+    CHAIN1D_CONTACT_ENERGY,
+    CHAIN1D_GRAVITY_ENERGY,
+    CHAIN1D_KINETIC_ENERGY,
+    Chain1d,
+    Chain1dAdaptiveSteps,
+    Chain1dFixedSteps,
+    Chain1dState,
+    chain1d_samples,
+)
 from granchain.models import chain1d
 from granchain.scene import (
     bead_striker_hertz,
@@ -38,25 +48,24 @@ def two_body_impact(m_striker: float, v: float, alpha: float, steps_per_contact:
     e_eff = effective_modulus(scene.beads.material, scene.striker.material)
     t_c = hertz_contact_time(m_eff, R, e_eff, v)
     dt = t_c / steps_per_contact
-    mass = np.array([m_striker, M_BEAD])
-    length = np.array([R, R])
-    a_coef = np.array([a, a])
-    gamma = np.array([tsuji_coefficient(alpha, m_eff, a), 0.0])
-    z = np.array([1.0 + R, 1.0])  # bead 1 m above the sensor: only the impact happens
-    vel = np.array([-v, 0.0])
+    chain = Chain1d(mass=np.array([m_striker, M_BEAD]), contact_length=np.array([R, R]),
+                    hertz_coef=np.array([a, a]),
+                    tsuji_coef=np.array([tsuji_coefficient(alpha, m_eff, a), 0.0]), gravity=0.0)
+    # bead 1 m above the sensor: only the impact happens
+    state = Chain1dState(height=np.array([1.0 + R, 1.0]), velocity=np.array([-v, 0.0]))
     n = 2 * steps_per_contact
-    forces = np.zeros((n + 1, 2))
-    energy = np.zeros((n + 1, 4))
-    status, _, _ = integrate_chain1d(z, vel, mass, length, a_coef, gamma, 0.0, dt, n, 1,
-                                     0.5 * m_striker * v * v, 1.0, forces, energy)
+    samples = chain1d_samples(n + 1, 2)
+    run = Chain1dFixedSteps(dt=dt, n_steps=n, sample_every=1,
+                            energy_scale=0.5 * m_striker * v * v, energy_tolerance=1.0)
+    status, _, _ = integrate_chain1d(chain, state, run, samples)
     assert status == STATUS_OK
-    f = forces[:, 0]
+    f = samples.contact_force[:, 0]
     on = np.flatnonzero(f > 0)
     # the contact closes between the last positive sample and the next one
     last = on[-1]
     frac = f[last] / (f[last] - f[last + 1]) if f[last + 1] == 0 else 0.0
     duration = (last + min(frac, 1.0)) * dt
-    e = (vel[0] - vel[1]) / v  # separation over approach speed
+    e = (state.velocity[0] - state.velocity[1]) / v  # separation over approach speed
     return duration, t_c, e
 
 
@@ -139,17 +148,30 @@ def test_damped_energy_balance_closes_with_the_dissipation_booked_per_contact():
     assert np.abs(h["energy_error"]).max() < 1e-6 * e_in
 
 
+def _fixed_steps(dt: float, n_steps: int, sample_every: int = 1,
+                 energy_tolerance: float = 1.0) -> Chain1dFixedSteps:
+    return Chain1dFixedSteps(dt=dt, n_steps=n_steps, sample_every=sample_every,
+                             energy_scale=1.0, energy_tolerance=energy_tolerance)
+
+
+def _direct_energy(chain: Chain1d, state: Chain1dState) -> np.ndarray:
+    """chain1d_energy's (kinetic, contact, gravity) at ``state``."""
+    out = np.zeros(3)
+    chain1d_energy(state.height, state.velocity, chain.contact_length, chain.hertz_coef,
+                   chain.mass, chain.gravity, out)
+    return out
+
+
 def _verlet_state(scene, n_steps, dt=2e-7):
-    """Run n_steps; return (arrays, z, v, recorded force row, recorded energy row) at the end."""
-    arrays = chain1d.chain_arrays(scene)
-    z, v = chain1d.initial_state(scene, arrays)
-    rows = 2 if n_steps else 1
-    forces, energy = np.zeros((rows, z.size)), np.zeros((rows, 4))
-    status, _, _ = integrate_chain1d(z, v, arrays["mass"], arrays["length"], arrays["a_coef"],
-                                     arrays["gamma_coef"], scene.gravity, dt, n_steps,
-                                     max(n_steps, 1), 1.0, 1e9, forces, energy)
+    """Run n_steps; return (chain, state, recorded force row, recorded energy row) at the
+    end."""
+    chain = chain1d.build_chain(scene)
+    state = chain1d.initial_state(scene, chain)
+    samples = chain1d_samples(2 if n_steps else 1, state.height.size)
+    status, _, _ = integrate_chain1d(chain, state, _fixed_steps(dt, n_steps, max(n_steps, 1),
+                                                                1e9), samples)
     assert status == STATUS_OK
-    return arrays, z, v, forces[-1], energy[-1]
+    return chain, state, samples.contact_force[-1], samples.energy[-1]
 
 
 def test_contact_energy_from_the_force_loop_equals_the_direct_hertz_formula():
@@ -157,36 +179,35 @@ def test_contact_energy_from_the_force_loop_equals_the_direct_hertz_formula():
     scene = make_scene({}, mass=56.5e-3)
     open_counts = []
     for n in (0, 2000, 20000):  # all contacts preloaded; the wave inside; gaps behind it
-        arrays, z, v, f_row, e_row = _verlet_state(scene, n)
-        direct = np.zeros(3)
-        chain1d_energy(z, v, arrays["length"], arrays["a_coef"], arrays["mass"], scene.gravity,
-                       direct)
-        assert e_row[1] == pytest.approx(direct[1], rel=1e-14)
-        assert e_row[0] == direct[0] and e_row[2] == direct[2]  # the same formulas
+        chain, state, f_row, e_row = _verlet_state(scene, n)
+        direct = _direct_energy(chain, state)
+        contact, kinetic, gravity = (CHAIN1D_CONTACT_ENERGY, CHAIN1D_KINETIC_ENERGY,
+                                     CHAIN1D_GRAVITY_ENERGY)
+        assert e_row[contact] == pytest.approx(direct[contact], rel=1e-14)
+        assert e_row[kinetic] == direct[kinetic] and e_row[gravity] == direct[gravity]
         open_counts.append(int((f_row == 0.0).sum()))
     assert open_counts[0] == 0 and open_counts[-1] > 5  # open contacts book exactly nothing
 
     # DOPRI5: its last sample (dense output at the final step's end) against the final state
-    arrays = chain1d.chain_arrays(scene)
-    z, v = chain1d.initial_state(scene, arrays)
-    forces, energy = np.zeros((501, z.size)), np.zeros((501, 4))
-    status, _, _ = integrate_chain1d_dopri5(
-        z, v, arrays["mass"], arrays["length"], arrays["a_coef"], arrays["gamma_coef"],
-        scene.gravity, 1e-6, 501, 1e-8, 1e-12, 1e-8, 1.0, 1e9, forces, energy)
+    chain = chain1d.build_chain(scene)
+    state = chain1d.initial_state(scene, chain)
+    samples = chain1d_samples(501, state.height.size)
+    run = Chain1dAdaptiveSteps(sample_interval=1e-6, n_samples=501, rtol=1e-8, atol=1e-12,
+                               first_step=1e-8, energy_scale=1.0, energy_tolerance=1e9)
+    status, _, _ = integrate_chain1d_dopri5(chain, state, run, samples)
     assert status == STATUS_OK
-    direct = np.zeros(3)
-    chain1d_energy(z, v, arrays["length"], arrays["a_coef"], arrays["mass"], scene.gravity,
-                   direct)
-    assert energy[-1, :3] == pytest.approx(direct, rel=1e-10)
+    assert samples.energy[-1, :3] == pytest.approx(_direct_energy(chain, state), rel=1e-10)
 
 
 def test_contacts_are_branch_free_zero_when_open():
     # d <= 0 is evaluated at d = 0: exactly zero force, damping power and work, even closing
     z = np.array([1.0, 0.5])  # striker far above bead 1, bead 1 pressed 1 um into the sensor
     v = np.array([-3.0, 0.0])
-    length, a, g = np.array([0.01, 0.5 + 1e-6]), np.array([1e10, 1e10]), np.array([50.0, 50.0])
+    chain = Chain1d(mass=np.ones(2), contact_length=np.array([0.01, 0.5 + 1e-6]),
+                    hertz_coef=np.array([1e10, 1e10]), tsuji_coef=np.array([50.0, 50.0]),
+                    gravity=0.0)
     force, power, work = np.full(2, np.nan), np.full(2, np.nan), np.full(2, np.nan)
-    chain1d_contacts(z, v, length, a, g, force, power, work)
+    chain1d_contacts(z, v, chain, force, power, work)
     assert force[0] == 0.0 and power[0] == 0.0 and work[0] == 0.0
     assert force[1] == pytest.approx(1e10 * 1e-9, rel=1e-9)  # A d^(3/2), at rest
     assert work[1] == pytest.approx(1e-6 * force[1], rel=1e-12) and power[1] == 0.0
@@ -197,19 +218,16 @@ def test_impulse_balance_with_gravity_and_damping(kernel):
     # Takahashi-Imada: the sum over bodies of its modified force telescopes to the sensor's
     # processed (recorded) force, so the balance is as exact as Verlet's
     scene = make_scene({}, mass=56.5e-3)
-    arrays = chain1d.chain_arrays(scene)
-    z, v = chain1d.initial_state(scene, arrays)
+    chain = chain1d.build_chain(scene)
+    state = chain1d.initial_state(scene, chain)
     dt, n = 2e-7, 10000
-    p0 = float(np.dot(arrays["mass"], v))
-    forces = np.zeros((n + 1, scene.beads.count + 1))
-    energy = np.zeros((n + 1, 4))
-    status, _, _ = kernel(z, v, arrays["mass"], arrays["length"], arrays["a_coef"],
-                          arrays["gamma_coef"], scene.gravity, dt, n, 1, 1.0, 1.0, forces,
-                          energy)
+    p0 = float(np.dot(chain.mass, state.velocity))
+    samples = chain1d_samples(n + 1, scene.beads.count + 1)
+    status, _, _ = kernel(chain, state, _fixed_steps(dt, n), samples)
     assert status == STATUS_OK
-    p1 = float(np.dot(arrays["mass"], v))
-    sensor_impulse = np.trapezoid(forces[:, -1], dx=dt)
-    gravity_impulse = arrays["mass"].sum() * scene.gravity * n * dt
+    p1 = float(np.dot(chain.mass, state.velocity))
+    sensor_impulse = np.trapezoid(samples.contact_force[:, -1], dx=dt)
+    gravity_impulse = chain.mass.sum() * scene.gravity * n * dt
     assert sensor_impulse > 0.01
     assert p1 - p0 == pytest.approx(sensor_impulse - gravity_impulse, rel=1e-9, abs=1e-12)
 
@@ -218,19 +236,17 @@ def test_impulse_balance_with_gravity_and_damping(kernel):
 def test_settled_chain_is_in_static_equilibrium(kernel):
     # (Takahashi-Imada: at rest every acceleration is zero, and so are its corrections)
     scene = make_scene({}, mass=14.1e-3)
-    arrays = chain1d.chain_arrays(scene)
-    z, _ = chain1d.initial_state(scene, arrays)
-    v = np.zeros_like(z)
-    v[0] = 0.0
+    chain = chain1d.build_chain(scene)
+    z = chain1d.initial_state(scene, chain).height
     z[0] += 1.0  # lift the striker away: the settled chain alone must stay put
+    state = Chain1dState(height=z, velocity=np.zeros_like(z))
     n = 2000
-    forces = np.zeros((n + 1, scene.beads.count + 1))
-    energy = np.zeros((n + 1, 4))
+    samples = chain1d_samples(n + 1, scene.beads.count + 1)
     z_start = z.copy()
-    kernel(z, v, arrays["mass"], arrays["length"], arrays["a_coef"], arrays["gamma_coef"],
-           scene.gravity, 1e-7, n, 1, 1.0, 1.0, forces, energy)
+    status, _, _ = kernel(chain, state, _fixed_steps(1e-7, n), samples)
+    assert status == STATUS_OK
     weight = scene.beads.count * scene.beads.mass * scene.gravity
-    assert forces[0, -1] == pytest.approx(weight, rel=1e-10)
+    assert samples.contact_force[0, -1] == pytest.approx(weight, rel=1e-10)
     assert np.abs(z[1:] - z_start[1:]).max() < 1e-12
 
 
