@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from granchain.core.contact import (
-    HERTZ_ENERGY_PER_WORK,
+    HERTZ_ENERGY_FRACTION,
     hertz_energy,
     hertz_normal,
     hertz_normal_root,
@@ -51,29 +51,30 @@ from granchain.core.structs import (
 
 
 @njit(cache=True, inline="always")
-def _contact(d, d_dot, a_coef, gamma_coef):
+def _contact_terms(d, d_dot, a_coef, gamma_coef):
     """(force, damping power, d * elastic force) of one contact; d = 0 (open) gives zeros."""
     f, f_el = hertz_normal(d, d_dot, a_coef, gamma_coef)
     return f, (f - f_el) * d_dot, d * f_el
 
 
 @njit(cache=True, inline="always")
-def chain1d_contacts(z, v, chain, force, power, work):
+def chain1d_contacts(z, v, chain, force, power, overlap_force):
     """Per contact of ``chain`` (structs.Chain1d) at heights z, velocities v: force, damping
     power and overlap * elastic force.
 
-    The contact energy is 2/5 of ``work`` (Hertz: (2/5) A d^(5/2) = (2/5) d f_el), so a
-    sample needs no extra square root. Branch-free (an open contact is evaluated at d = 0)
+    The contact energy is 2/5 of ``overlap_force`` (Hertz: (2/5) A d^(5/2) = (2/5) d f_el),
+    so a sample needs no extra square root. Branch-free (an open contact is evaluated at d = 0)
     and without sums, so the loop vectorizes.
     """
     length, a_coef, gamma_coef = chain.contact_length, chain.hertz_coef, chain.tsuji_coef
     nb = z.shape[0]
     for c in range(nb - 1):
         d = max(length[c] - (z[c] - z[c + 1]), 0.0)
-        force[c], power[c], work[c] = _contact(d, v[c + 1] - v[c], a_coef[c], gamma_coef[c])
+        force[c], power[c], overlap_force[c] = _contact_terms(d, v[c + 1] - v[c], a_coef[c],
+                                                              gamma_coef[c])
     c = nb - 1  # the last bead on the fixed sensor
     d = max(length[c] - z[c], 0.0)
-    force[c], power[c], work[c] = _contact(d, -v[c], a_coef[c], gamma_coef[c])
+    force[c], power[c], overlap_force[c] = _contact_terms(d, -v[c], a_coef[c], gamma_coef[c])
 
 
 @njit(cache=True, inline="always")
@@ -86,25 +87,25 @@ def _accel(i, force, inv_mass, gravity):
 
 
 @njit(cache=True, inline="always")
-def chain1d_forces(z, v, chain, inv_mass, force, power, work, accel):
+def chain1d_forces(z, v, chain, inv_mass, force, power, overlap_force, accel):
     """chain1d_contacts, then the accelerations into ``accel``."""
-    chain1d_contacts(z, v, chain, force, power, work)
+    chain1d_contacts(z, v, chain, force, power, overlap_force)
     accel[0] = _accel(0, force, inv_mass, chain.gravity)
     for i in range(1, z.shape[0]):
         accel[i] = _accel(i, force, inv_mass, chain.gravity)
 
 
 @njit(cache=True, inline="always")
-def _energies(z, v, half_mass, weight, work):
+def _energies(z, v, half_mass, weight, overlap_force):
     """(kinetic, contact, gravitational) energy; half_mass = m / 2, weight = m g."""
-    ke = 0.0
-    pc = 0.0
-    pg = 0.0
+    kinetic = 0.0
+    contact = 0.0
+    gravity_pe = 0.0
     for i in range(z.shape[0]):
-        ke += half_mass[i] * v[i] * v[i]
-        pc += work[i]
-        pg += weight[i] * z[i]
-    return ke, HERTZ_ENERGY_PER_WORK * pc, pg
+        kinetic += half_mass[i] * v[i] * v[i]
+        contact += overlap_force[i]
+        gravity_pe += weight[i] * z[i]
+    return kinetic, HERTZ_ENERGY_FRACTION * contact, gravity_pe
 
 
 @njit(cache=True)
@@ -112,25 +113,26 @@ def chain1d_energy(z, v, length, a_coef, mass, gravity, out):
     """Kinetic, contact and gravitational energy into out (CHAIN1D_ENERGY_COLUMNS but the
     last), the contact energy by the direct Hertz formula (the kernels take it from
     chain1d_contacts; tests compare the two)."""
-    ke = 0.0
-    pg = 0.0
-    pc = 0.0
+    kinetic = 0.0
+    gravity_pe = 0.0
+    contact = 0.0
     nb = z.shape[0]
     for c in range(nb):
-        ke += 0.5 * mass[c] * v[c] * v[c]
-        pg += mass[c] * gravity * z[c]
+        kinetic += 0.5 * mass[c] * v[c] * v[c]
+        gravity_pe += mass[c] * gravity * z[c]
         lower_z = z[c + 1] if c + 1 < nb else 0.0
         delta = length[c] - (z[c] - lower_z)
         if delta > 0.0:
-            pc += hertz_energy(delta, a_coef[c])
-    out[CHAIN1D_KINETIC_ENERGY] = ke
-    out[CHAIN1D_CONTACT_ENERGY] = pc
-    out[CHAIN1D_GRAVITY_ENERGY] = pg
+            contact += hertz_energy(delta, a_coef[c])
+    out[CHAIN1D_KINETIC_ENERGY] = kinetic
+    out[CHAIN1D_CONTACT_ENERGY] = contact
+    out[CHAIN1D_GRAVITY_ENERGY] = gravity_pe
 
 
 @njit(cache=True, inline="always")
 def _workspace(chain):
-    """Per-contact force, damping power and work, accelerations, and the mass factors."""
+    """Per-contact force, damping power and overlap x elastic force, accelerations, and the
+    mass factors."""
     mass = chain.mass
     nb = mass.shape[0]
     return (np.zeros(nb), np.zeros(nb), np.zeros(nb), np.zeros(nb), 1.0 / mass, 0.5 * mass,
@@ -146,32 +148,32 @@ def _total(x):
 
 
 @njit(cache=True, inline="always")
-def _record(k, force, kinetic, contact, gravity_pe, dissipated, samples):
-    """Write sample k: contact forces and the CHAIN1D_ENERGY_COLUMNS."""
+def _record(row, force, kinetic, contact, gravity_pe, dissipated, samples):
+    """Write sample row: contact forces and the CHAIN1D_ENERGY_COLUMNS."""
     for c in range(force.shape[0]):
-        samples.contact_force[k, c] = force[c]
-    _record_energy(k, kinetic, contact, gravity_pe, dissipated, samples)
+        samples.contact_force[row, c] = force[c]
+    _record_energy(row, kinetic, contact, gravity_pe, dissipated, samples)
 
 
 @njit(cache=True, inline="always")
-def _record_energy(k, kinetic, contact, gravity_pe, dissipated, samples):
+def _record_energy(row, kinetic, contact, gravity_pe, dissipated, samples):
     energy = samples.energy
-    energy[k, CHAIN1D_KINETIC_ENERGY] = kinetic
-    energy[k, CHAIN1D_CONTACT_ENERGY] = contact
-    energy[k, CHAIN1D_GRAVITY_ENERGY] = gravity_pe
-    energy[k, CHAIN1D_DISSIPATED_ENERGY] = dissipated
+    energy[row, CHAIN1D_KINETIC_ENERGY] = kinetic
+    energy[row, CHAIN1D_CONTACT_ENERGY] = contact
+    energy[row, CHAIN1D_GRAVITY_ENERGY] = gravity_pe
+    energy[row, CHAIN1D_DISSIPATED_ENERGY] = dissipated
 
 
 @njit(cache=True, inline="always")
-def _kick_drift(v, z, vp, dissipated, accel, power, half, dt):
-    """The opening half kick and the drift of a Verlet step; ``vp`` gets the predictor of
-    v(t + dt) for the velocity-dependent damping force, ``dissipated`` the step's first
-    half of the trapezoid rule."""
+def _kick_drift(v, z, v_predicted, dissipated, accel, power, half_dt, dt):
+    """The opening half kick and the drift of a Verlet step; ``v_predicted`` gets the
+    predictor of v(t + dt) for the velocity-dependent damping force, ``dissipated`` the
+    step's first half of the trapezoid rule."""
     for i in range(v.shape[0]):
-        v[i] += half * accel[i]
+        v[i] += half_dt * accel[i]
         z[i] += dt * v[i]
-        vp[i] = v[i] + half * accel[i]
-        dissipated[i] += half * power[i]
+        v_predicted[i] = v[i] + half_dt * accel[i]
+        dissipated[i] += half_dt * power[i]
 
 
 @njit(cache=True)
@@ -188,44 +190,45 @@ def integrate_chain1d(chain, state, run, samples):
     z, v = state.height, state.velocity
     gravity = chain.gravity
     dt, n_steps, sample_every = run.dt, run.n_steps, run.sample_every
+    allowed_drift = run.energy_tolerance * run.energy_scale
     nb = z.shape[0]
-    force, power, work, accel, inv_mass, half_mass, weight = _workspace(chain)
-    vp = np.zeros(nb)
+    force, power, overlap_force, accel, inv_mass, half_mass, weight = _workspace(chain)
+    v_predicted = np.zeros(nb)
     # dissipated energy per contact (trapezoid rule in time), summed only at samples
     dissipated = np.zeros(nb)
-    chain1d_forces(z, v, chain, inv_mass, force, power, work, accel)
-    ke, pc, pg = _energies(z, v, half_mass, weight, work)
-    e0 = ke + pc + pg
+    chain1d_forces(z, v, chain, inv_mass, force, power, overlap_force, accel)
+    kinetic, contact, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
+    energy_start = kinetic + contact + gravity_pe
     n_samples = samples.energy.shape[0]
-    _record(0, force, ke, pc, pg, 0.0, samples)
-    k = 1
-    half = 0.5 * dt
+    _record(0, force, kinetic, contact, gravity_pe, 0.0, samples)
+    row = 1
+    half_dt = 0.5 * dt
     for step in range(1, n_steps + 1):
-        _kick_drift(v, z, vp, dissipated, accel, power, half, dt)
-        chain1d_contacts(z, vp, chain, force, power, work)
+        _kick_drift(v, z, v_predicted, dissipated, accel, power, half_dt, dt)
+        chain1d_contacts(z, v_predicted, chain, force, power, overlap_force)
         for i in range(nb):  # one pass: new accelerations, closing kick, dissipation
             accel[i] = _accel(i, force, inv_mass, gravity)
-            v[i] += half * accel[i]
-            dissipated[i] += half * power[i]
+            v[i] += half_dt * accel[i]
+            dissipated[i] += half_dt * power[i]
         if step % sample_every == 0:
-            ke = 0.0
-            pc = 0.0
-            pg = 0.0
-            diss = 0.0
+            kinetic = 0.0
+            contact = 0.0
+            gravity_pe = 0.0
+            dissipated_sum = 0.0
             for i in range(nb):  # _energies and the dissipation in one pass
-                ke += half_mass[i] * v[i] * v[i]
-                pc += work[i]
-                pg += weight[i] * z[i]
-                diss += dissipated[i]
-            pc *= HERTZ_ENERGY_PER_WORK
-            total = ke + pc + pg + diss
-            if k < n_samples:
-                _record(k, force, ke, pc, pg, diss, samples)
-                k += 1
-            status = energy_guard(total, e0, run.energy_tolerance * run.energy_scale)
+                kinetic += half_mass[i] * v[i] * v[i]
+                contact += overlap_force[i]
+                gravity_pe += weight[i] * z[i]
+                dissipated_sum += dissipated[i]
+            contact *= HERTZ_ENERGY_FRACTION
+            total = kinetic + contact + gravity_pe + dissipated_sum
+            if row < n_samples:
+                _record(row, force, kinetic, contact, gravity_pe, dissipated_sum, samples)
+                row += 1
+            status = energy_guard(total, energy_start, allowed_drift)
             if status != STATUS_OK:
-                return status, step, k
-    return STATUS_OK, n_steps, k
+                return status, step, row
+    return STATUS_OK, n_steps, row
 
 
 # --- Takahashi-Imada: processed Verlet, fourth order for smooth forces ---------------------
@@ -243,14 +246,14 @@ def integrate_chain1d(chain, state, run, samples):
 
 
 @njit(cache=True, inline="always")
-def _stiffness_contact(d, d_dot, a_coef, gamma_coef):
+def _contact_terms_with_stiffness(d, d_dot, a_coef, gamma_coef):
     """(force, damping power, elastic stiffness) of one contact."""
     f, f_el, root = hertz_normal_root(d, d_dot, a_coef, gamma_coef)
     return f, (f - f_el) * d_dot, hertz_stiffness_of_root(a_coef, root)
 
 
 @njit(cache=True, inline="always")
-def _stiffness_contacts(z, v, chain, force, power, overlap, stiff):
+def _contacts_with_stiffness(z, v, chain, force, power, overlap, stiff):
     """Per contact: force, damping power, overlap and elastic stiffness; branch-free like
     chain1d_contacts."""
     length, a_coef, gamma_coef = chain.contact_length, chain.hertz_coef, chain.tsuji_coef
@@ -258,12 +261,13 @@ def _stiffness_contacts(z, v, chain, force, power, overlap, stiff):
     for c in range(nb - 1):
         d = max(length[c] - (z[c] - z[c + 1]), 0.0)
         overlap[c] = d
-        force[c], power[c], stiff[c] = _stiffness_contact(d, v[c + 1] - v[c], a_coef[c],
-                                                          gamma_coef[c])
+        force[c], power[c], stiff[c] = _contact_terms_with_stiffness(
+            d, v[c + 1] - v[c], a_coef[c], gamma_coef[c])
     c = nb - 1
     d = max(length[c] - z[c], 0.0)
     overlap[c] = d
-    force[c], power[c], stiff[c] = _stiffness_contact(d, -v[c], a_coef[c], gamma_coef[c])
+    force[c], power[c], stiff[c] = _contact_terms_with_stiffness(d, -v[c], a_coef[c],
+                                                                 gamma_coef[c])
 
 
 @njit(cache=True, inline="always")
@@ -277,7 +281,7 @@ def _stiffness_times(x, stiff, out):
 
 
 @njit(cache=True, inline="always")
-def _kick_modified(force, power, stiff, inv_mass, gravity, eps, half, accel, accel_mod, corr,
+def _kick_modified(force, power, stiff, inv_mass, gravity, eps, half_dt, accel, accel_mod, corr,
                    v, dissipated):
     """New accelerations from the contact forces (``accel``) and from the modified force
     F + eps J a (``accel_mod``, ``corr`` = J a per contact), then the closing half kick."""
@@ -289,8 +293,8 @@ def _kick_modified(force, power, stiff, inv_mass, gravity, eps, half, accel, acc
     for i in range(1, nb):
         accel_mod[i] = accel[i] + eps * (corr[i] - corr[i - 1]) * inv_mass[i]
     for i in range(nb):
-        v[i] += half * accel_mod[i]
-        dissipated[i] += half * power[i]
+        v[i] += half_dt * accel_mod[i]
+        dissipated[i] += half_dt * power[i]
 
 
 @njit(cache=True, inline="always")
@@ -301,38 +305,38 @@ def _processed_terms(i, dv, v, z, overlap, stiff, corr, accel, half_mass, weight
     energy by f_el corr / k = (2/3) d corr, written as (2/3) of the bracket below."""
     d = overlap[i]
     return (half_mass[i] * v[i] * v[i] + eps * stiff[i] * dv * dv,
-            d * (HERTZ_ENERGY_PER_WORK * stiff[i] * d + eps * corr[i]),
+            d * (HERTZ_ENERGY_FRACTION * stiff[i] * d + eps * corr[i]),
             weight[i] * (z[i] + eps * accel[i]))
 
 
 @njit(cache=True, inline="always")
-def _processed_sample(k, z, v, force, overlap, stiff, corr, accel, half_mass, weight, eps,
+def _processed_sample(row, z, v, force, overlap, stiff, corr, accel, half_mass, weight, eps,
                       dissipated, samples):
-    """Record sample k at the processed state z + eps a, v + eps M^-1 K v (one pass; the
+    """Record sample row at the processed state z + eps a, v + eps M^-1 K v (one pass; the
     processed force of contact c is f_c + eps corr_c); return its total energy."""
     nb = z.shape[0]
-    ke = 0.0
-    pc = 0.0
-    pg = 0.0
-    diss = 0.0
+    kinetic = 0.0
+    contact = 0.0
+    gravity_pe = 0.0
+    dissipated_sum = 0.0
     for i in range(nb - 1):
-        t_ke, t_pc, t_pg = _processed_terms(i, v[i + 1] - v[i], v, z, overlap, stiff, corr,
-                                            accel, half_mass, weight, eps)
-        ke += t_ke
-        pc += t_pc
-        pg += t_pg
-        diss += dissipated[i]
-        samples.contact_force[k, i] = force[i] + eps * corr[i]
+        kinetic_i, contact_i, gravity_pe_i = _processed_terms(
+            i, v[i + 1] - v[i], v, z, overlap, stiff, corr, accel, half_mass, weight, eps)
+        kinetic += kinetic_i
+        contact += contact_i
+        gravity_pe += gravity_pe_i
+        dissipated_sum += dissipated[i]
+        samples.contact_force[row, i] = force[i] + eps * corr[i]
     i = nb - 1  # the last contact: the sensor does not move
-    t_ke, t_pc, t_pg = _processed_terms(i, -v[i], v, z, overlap, stiff, corr, accel,
-                                        half_mass, weight, eps)
-    ke += t_ke
-    pc = (pc + t_pc) * (2.0 / 3.0)
-    pg += t_pg
-    diss += dissipated[i]
-    samples.contact_force[k, i] = force[i] + eps * corr[i]
-    _record_energy(k, ke, pc, pg, diss, samples)
-    return ke + pc + pg + diss
+    kinetic_i, contact_i, gravity_pe_i = _processed_terms(
+        i, -v[i], v, z, overlap, stiff, corr, accel, half_mass, weight, eps)
+    kinetic += kinetic_i
+    contact = (contact + contact_i) * (2.0 / 3.0)
+    gravity_pe += gravity_pe_i
+    dissipated_sum += dissipated[i]
+    samples.contact_force[row, i] = force[i] + eps * corr[i]
+    _record_energy(row, kinetic, contact, gravity_pe, dissipated_sum, samples)
+    return kinetic + contact + gravity_pe + dissipated_sum
 
 
 # reassoc lets LLVM vectorise the sample's energy sums: 147 -> 114 ns a step at one sample
@@ -349,47 +353,48 @@ def integrate_chain1d_ti(chain, state, run, samples):
     z, v = state.height, state.velocity
     gravity = chain.gravity
     dt, n_steps, sample_every = run.dt, run.n_steps, run.sample_every
+    allowed_drift = run.energy_tolerance * run.energy_scale
     nb = z.shape[0]
     force, power, overlap, accel, inv_mass, half_mass, weight = _workspace(chain)
     stiff = np.zeros(nb)
     corr = np.zeros(nb)
     accel_mod = np.zeros(nb)
-    vp = np.zeros(nb)
+    v_predicted = np.zeros(nb)
     dissipated = np.zeros(nb)
     eps = dt * dt / 12.0
-    _stiffness_contacts(z, v, chain, force, power, overlap, stiff)
+    _contacts_with_stiffness(z, v, chain, force, power, overlap, stiff)
     _kick_modified(force, power, stiff, inv_mass, gravity, eps, 0.0, accel, accel_mod, corr,
                    v, dissipated)
-    e0 = _processed_sample(0, z, v, force, overlap, stiff, corr, accel, half_mass, weight,
-                           eps, dissipated, samples)
+    energy_start = _processed_sample(0, z, v, force, overlap, stiff, corr, accel, half_mass,
+                                     weight, eps, dissipated, samples)
     n_samples = samples.energy.shape[0]
-    k = 1
-    half = 0.5 * dt
+    row = 1
+    half_dt = 0.5 * dt
     for step in range(1, n_steps + 1):
-        _kick_drift(v, z, vp, dissipated, accel_mod, power, half, dt)
-        _stiffness_contacts(z, vp, chain, force, power, overlap, stiff)
-        _kick_modified(force, power, stiff, inv_mass, gravity, eps, half, accel, accel_mod,
+        _kick_drift(v, z, v_predicted, dissipated, accel_mod, power, half_dt, dt)
+        _contacts_with_stiffness(z, v_predicted, chain, force, power, overlap, stiff)
+        _kick_modified(force, power, stiff, inv_mass, gravity, eps, half_dt, accel, accel_mod,
                        corr, v, dissipated)
-        if step % sample_every == 0 and k < n_samples:
-            total = _processed_sample(k, z, v, force, overlap, stiff, corr, accel, half_mass,
+        if step % sample_every == 0 and row < n_samples:
+            total = _processed_sample(row, z, v, force, overlap, stiff, corr, accel, half_mass,
                                       weight, eps, dissipated, samples)
-            k += 1
-            status = energy_guard(total, e0, run.energy_tolerance * run.energy_scale)
+            row += 1
+            status = energy_guard(total, energy_start, allowed_drift)
             if status != STATUS_OK:
-                return status, step, k
-    return STATUS_OK, n_steps, k
+                return status, step, row
+    return STATUS_OK, n_steps, row
 
 
 # --- Dormand-Prince 5(4), the adaptive accuracy reference ---------------------------------
 
 @njit(cache=True)
-def _chain1d_rhs(y, z_ref, chain, inv_mass, force, power, work, accel, z, v, dy):
+def _chain1d_rhs(y, z_ref, chain, inv_mass, force, power, overlap_force, accel, z, v, dy):
     """dy/dt for y = [u (displacement from z_ref), v, dissipated energy]."""
     nb = z_ref.shape[0]
     for i in range(nb):
         z[i] = z_ref[i] + y[i]
         v[i] = y[nb + i]
-    chain1d_forces(z, v, chain, inv_mass, force, power, work, accel)
+    chain1d_forces(z, v, chain, inv_mass, force, power, overlap_force, accel)
     for i in range(nb):
         dy[i] = v[i]
         dy[nb + i] = accel[i]
@@ -409,58 +414,62 @@ def integrate_chain1d_dopri5(chain, state, run, samples):
     z, v = state.height, state.velocity
     sample_interval, n_samples = run.sample_interval, run.n_samples
     rtol, atol = run.rtol, run.atol
+    allowed_drift = run.energy_tolerance * run.energy_scale
     nb = z.shape[0]
     n = 2 * nb + 1
     z_ref = z.copy()
     y = np.zeros(n)
     for i in range(nb):
         y[nb + i] = v[i]
-    k = np.zeros((7, n))
+    stages = np.zeros((7, n))
     y_stage = np.zeros(n)
-    force, power, work, accel, inv_mass, half_mass, weight = _workspace(chain)
-    zw = np.zeros(nb)
-    vw = np.zeros(nb)
-    _chain1d_rhs(y, z_ref, chain, inv_mass, force, power, work, accel, zw, vw, k[0])
-    ke, pc, pg = _energies(zw, vw, half_mass, weight, work)
-    e0 = ke + pc + pg
-    _record(0, force, ke, pc, pg, 0.0, samples)
+    force, power, overlap_force, accel, inv_mass, half_mass, weight = _workspace(chain)
+    z_eval = np.zeros(nb)
+    v_eval = np.zeros(nb)
+    _chain1d_rhs(y, z_ref, chain, inv_mass, force, power, overlap_force, accel, z_eval, v_eval,
+                 stages[0])
+    kinetic, contact, gravity_pe = _energies(z_eval, v_eval, half_mass, weight, overlap_force)
+    energy_start = kinetic + contact + gravity_pe
+    _record(0, force, kinetic, contact, gravity_pe, 0.0, samples)
     t = 0.0
     h = run.first_step
     steps = 0
     t_final = (n_samples - 1) * sample_interval
-    rc = np.zeros((5, n))  # dense-output coefficients of the last accepted step
-    yi = np.zeros(n)
-    dyi = np.zeros(n)
-    s_next = 1
-    while s_next < n_samples:
+    dense = np.zeros((5, n))  # dense-output coefficients of the last accepted step
+    y_sample = np.zeros(n)
+    dy_sample = np.zeros(n)
+    row = 1
+    while row < n_samples:
         last, hs = trial_step(t, h, t_final)
-        for st in range(1, 7):
-            stage_state(y, k, st, hs, y_stage)
-            _chain1d_rhs(y_stage, z_ref, chain, inv_mass, force, power, work, accel, zw, vw,
-                         k[st])
-        err = error_norm_rms(y, y_stage, k, hs, rtol, atol)
+        for stage in range(1, 7):
+            stage_state(y, stages, stage, hs, y_stage)
+            _chain1d_rhs(y_stage, z_ref, chain, inv_mass, force, power, overlap_force, accel,
+                         z_eval, v_eval, stages[stage])
+        err = error_norm_rms(y, y_stage, stages, hs, rtol, atol)
         if not math.isfinite(err):
-            return STATUS_NONFINITE, steps, s_next
+            return STATUS_NONFINITE, steps, row
         accepted, h = next_step_size(err, hs, h, last)
         if accepted:
-            dense_coefficients(y, y_stage, k, hs, rc)
-            accept_step(y, y_stage, k)
+            dense_coefficients(y, y_stage, stages, hs, dense)
+            accept_step(y, y_stage, stages)
             t_old = t
             t = t_final if last else t + hs
             steps += 1
             # every sample inside this step, from the dense output
-            while s_next < n_samples and s_next * sample_interval <= t * (1 + 1e-14):
-                dense_state(rc, (s_next * sample_interval - t_old) / hs, yi)
-                _chain1d_rhs(yi, z_ref, chain, inv_mass, force, power, work, accel, zw, vw, dyi)
-                ke, pc, pg = _energies(zw, vw, half_mass, weight, work)
-                _record(s_next, force, ke, pc, pg, yi[2 * nb], samples)
-                total = ke + pc + pg + yi[2 * nb]
-                s_next += 1
-                status = energy_guard(total, e0, run.energy_tolerance * run.energy_scale)
+            while row < n_samples and row * sample_interval <= t * (1 + 1e-14):
+                dense_state(dense, (row * sample_interval - t_old) / hs, y_sample)
+                _chain1d_rhs(y_sample, z_ref, chain, inv_mass, force, power, overlap_force,
+                             accel, z_eval, v_eval, dy_sample)
+                kinetic, contact, gravity_pe = _energies(z_eval, v_eval, half_mass, weight,
+                                                         overlap_force)
+                _record(row, force, kinetic, contact, gravity_pe, y_sample[2 * nb], samples)
+                total = kinetic + contact + gravity_pe + y_sample[2 * nb]
+                row += 1
+                status = energy_guard(total, energy_start, allowed_drift)
                 if status != STATUS_OK:
-                    return status, steps, s_next
+                    return status, steps, row
         if step_collapsed(h):
-            return STATUS_NONFINITE, steps, s_next
+            return STATUS_NONFINITE, steps, row
     for i in range(nb):
         z[i] = z_ref[i] + y[i]
         v[i] = y[nb + i]

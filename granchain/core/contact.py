@@ -4,7 +4,7 @@ Normal: the Hertz-Tsuji law, one law declared in one place below: its force
 f_n = A d^(3/2) + gamma d^(1/4) d' clipped at 0 (``hertz_normal``, ``hertz_normal_root``),
 its elastic stiffness dF_el/dd = (3/2) A d^(1/2) (``hertz_stiffness``,
 ``hertz_stiffness_of_root``) and its stored energy (2/5) A d^(5/2) = (2/5) d F_el
-(``hertz_energy``, ``HERTZ_ENERGY_PER_WORK``).
+(``hertz_energy``, ``HERTZ_ENERGY_FRACTION``).
 Tangential: Mindlin spring K = k sqrt(d) with dashpot, Coulomb-capped.
 
 What else assumes Hertz, and why (a new normal law must revisit each):
@@ -16,7 +16,7 @@ What else assumes Hertz, and why (a new normal law must revisit each):
   processes its output with it: it takes ``hertz_stiffness_of_root``, and its processed
   contact energy uses (2/5) d F_el = (2/5) K d^2 / (3/2).
 * The chain1d kernels book each contact's energy as (2/5) d F_el from the force loop
-  (``HERTZ_ENERGY_PER_WORK``), which holds for F_el ~ d^(3/2) only.
+  (``HERTZ_ENERGY_FRACTION``), which holds for F_el ~ d^(3/2) only.
 * Tsuji's damping gamma d^(1/4) d' with gamma = alpha sqrt(m A) (scene.tsuji_coefficient)
   gives a restitution independent of the impact speed for Hertz's d^(3/2) only.
 * The dt bound (models/base.py: the stiffness (3/2) A^(2/3) F^(1/3) at the peak-force
@@ -32,8 +32,8 @@ from numba import njit
 
 # --- the Hertz-Tsuji normal law: force, stiffness and stored energy -------------------------
 
-# stored energy over overlap x elastic force: (2/5) A d^(5/2) = (2/5) d F_el
-HERTZ_ENERGY_PER_WORK = 0.4
+# stored energy over (overlap x elastic force): (2/5) A d^(5/2) = (2/5) d F_el
+HERTZ_ENERGY_FRACTION = 0.4
 
 
 @njit(cache=True, inline="always")
@@ -73,7 +73,7 @@ def hertz_stiffness(delta: float, a_coef: float) -> float:
 
 @njit(cache=True, inline="always")
 def hertz_energy(delta: float, a_coef: float) -> float:
-    """Elastic energy (2/5) A d^(5/2) = HERTZ_ENERGY_PER_WORK d F_el stored in a Hertz
+    """Elastic energy (2/5) A d^(5/2) = HERTZ_ENERGY_FRACTION d F_el stored in a Hertz
     contact."""
     return 0.4 * a_coef * delta * delta * math.sqrt(delta)
 

@@ -116,14 +116,14 @@ def simulate(scene: Scene) -> RunResult:
             sample_interval=dt * every, n_samples=n_samples, rtol=scene.solver.rtol,
             atol=scene.solver.atol, first_step=dt, energy_scale=e_in,
             energy_tolerance=tolerance)
-        status, steps, k = integrate_chain1d_dopri5(chain, state, run, samples)
-        t_reached = (k - 1) * dt * every
+        status, steps, rows = integrate_chain1d_dopri5(chain, state, run, samples)
+        t_reached = (rows - 1) * dt * every
         dt_used = t_reached / max(steps, 1)  # the mean accepted step
     else:
         fixed_step = integrate_chain1d_ti if scene.solver.integrator == TI else integrate_chain1d
         run = Chain1dFixedSteps(dt=dt, n_steps=n_steps, sample_every=every, energy_scale=e_in,
                                 energy_tolerance=tolerance)
-        status, steps, k = fixed_step(chain, state, run, samples)
+        status, steps, _rows = fixed_step(chain, state, run, samples)
         t_reached, dt_used = steps * dt, dt
     wall = time.perf_counter() - start
     if status != STATUS_OK:
@@ -135,9 +135,10 @@ def simulate(scene: Scene) -> RunResult:
     t *= every
     forces, energy = samples
     kinetic, contact = energy[:, CHAIN1D_KINETIC_ENERGY], energy[:, CHAIN1D_CONTACT_ENERGY]
-    gravity, dissipated = energy[:, CHAIN1D_GRAVITY_ENERGY], energy[:, CHAIN1D_DISSIPATED_ENERGY]
+    gravity_pe = energy[:, CHAIN1D_GRAVITY_ENERGY]
+    dissipated = energy[:, CHAIN1D_DISSIPATED_ENERGY]
     error = kinetic + contact
-    error += gravity
+    error += gravity_pe
     error += dissipated
     error -= error[0]
     histories = {
@@ -147,7 +148,7 @@ def simulate(scene: Scene) -> RunResult:
         "contact_forces": forces,
         "energy_kinetic": kinetic.copy(),
         "energy_contact": contact.copy(),
-        "energy_gravity": gravity - gravity[0],
+        "energy_gravity": gravity_pe - gravity_pe[0],
         "energy_dissipated": dissipated.copy(),
         "energy_error": error,
     }

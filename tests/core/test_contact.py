@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from granchain.core.contact import (
-    HERTZ_ENERGY_PER_WORK,
+    HERTZ_ENERGY_FRACTION,
     hertz_energy,
     hertz_normal,
     hertz_normal_root,
@@ -80,7 +80,7 @@ def test_hertz_law_stiffness_and_energy_are_its_force_s_derivative_and_integral(
     work = np.sum(np.diff(s) / 6 * (_integrand(s[:-1], a_coef) + 4 * _integrand(
         0.5 * (s[:-1] + s[1:]), a_coef) + _integrand(s[1:], a_coef)))
     assert hertz_energy(delta, a_coef) == pytest.approx(work, rel=1e-10)
-    assert hertz_energy(delta, a_coef) == pytest.approx(HERTZ_ENERGY_PER_WORK * delta * f_el,
+    assert hertz_energy(delta, a_coef) == pytest.approx(HERTZ_ENERGY_FRACTION * delta * f_el,
                                                         rel=1e-14)
 
 
