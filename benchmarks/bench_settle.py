@@ -1,10 +1,11 @@
-"""Settle under gravity (models.dem.settle): wall time and force evaluations.
+"""Settle under gravity (models.settle): wall time and force evaluations.
 
 Paper scene (Delta = 40.5 mm, 21 beads, PTFE guides) at 40 and 80 guide elements, and
 longer chains. Best of --repeat, the settle cache cleared before every call. With
 --baseline REV the settle of granchain/models/dem.py at git revision REV (the damped
-relaxation + dense Newton before the continuation) runs side by side in the same process
-on the same kernels (it needs the kernels' argument lists of that revision).
+relaxation + dense Newton before the continuation; a revision from before the settle moved
+to models/settle.py) runs side by side in the same process on the same kernels (it needs
+the kernels' argument lists of that revision).
 
     python -m benchmarks.bench_settle --baseline 24e377e
 """
@@ -17,15 +18,19 @@ import subprocess
 import sys
 import tempfile
 import time
+import types
 from pathlib import Path
 
 import numpy as np
 
-from granchain.models import dem
+from granchain.models import dem, settle
 from granchain.models.base import SimulationError
 from tests.conftest import make_scene
 
 ROOT = Path(__file__).resolve().parents[1]
+# this tree's settle, with the names the old single-module revisions had
+CURRENT = types.SimpleNamespace(setup=dem.setup, _State=dem._State, settle=settle.settle,
+                                settle_cache_clear=settle.settle_cache_clear)
 
 
 def _baseline(rev: str):
@@ -75,7 +80,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--baseline", help="git revision of the old settle to run alongside")
     ap.add_argument("--long", action="store_true", help="also 42, 105 and 210 beads")
     args = ap.parse_args(argv)
-    modules = [("new", dem)] + ([("old", _baseline(args.baseline))] if args.baseline else [])
+    modules = [("new", CURRENT)] + ([("old", _baseline(args.baseline))] if args.baseline else [])
     # longer chains: guide elements 2 per bead; offset and guide modulus scaled with the
     # chain length L (offset ~ L keeps the shape, E ~ L^3 the guides' deflection angles)
     cases = [("paper, 40 elements", 21, 40, 0.0405, "460 MPa", False),

@@ -9,7 +9,7 @@ import pytest
 
 from granchain.config import build_config
 from granchain.core.beam import build_frame
-from granchain.core.dem2d import _curve_position, closest_point
+from granchain.core.guide_contact import closest_point, curve_position
 from granchain.geometry import build_geometry
 from granchain.models import SimulationError, chain1d, dem
 from granchain.models.base import force_window_end
@@ -48,7 +48,7 @@ def test_geometry_beads_touch_and_guides_are_offset(shape):
         for p in geo.beads:
             e, xi = closest_point(first, 0.5, first, last, p[0], p[1], q, False,
                                   frame.elem_nodes, frame.elem, q)
-            c = _curve_position(e, xi, frame.elem, q)
+            c = curve_position(e, xi, frame.elem, q)
             assert math.hypot(p[0] - c[0], p[1] - c[1]) == pytest.approx(r + rg, abs=1e-7)
 
 

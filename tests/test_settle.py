@@ -1,4 +1,4 @@
-"""Static settle under gravity on soft guides (models.dem.settle: Newton continuation).
+"""Static settle under gravity on soft guides (models.settle: Newton continuation).
 
 The curved chain (offset 40.5 mm) in FE guides: the paper's PTFE (0.46 GPa) and softer
 guides down to just above the fold at ~147 MPa (docs/model.md, "Settling under gravity")
@@ -10,8 +10,8 @@ on what it depends on, not on the striker.
 import numpy as np
 import pytest
 
-from granchain.core.dem2d import SLOW_COLUMNS, integrate_dem2d
-from granchain.models import dem
+from granchain.core.dem2d import FLAG_FRICTION, SLOW_COLUMNS, integrate_dem2d
+from granchain.models import dem, settle
 from granchain.models.base import SimulationError
 from tests.conftest import make_scene
 
@@ -25,7 +25,7 @@ def _settled(modulus="460 MPa", scene=None):
     scene = scene or _scene(modulus)
     s = dem.setup(scene, "dem-fe")
     x = dem._State(s, scene.beads.count)
-    diag = dem.settle(scene, s, x)
+    diag = settle.settle(scene, s, x)
     return scene, s, x, diag
 
 
@@ -39,9 +39,9 @@ def _drift(scene, s, x, t=2e-3):
     out_slow = np.zeros((2, len(SLOW_COLUMNS)))
     status, *_ = integrate_dem2d(
         x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
-        a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"], a["ke"],
+        a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"], a["k_el"],
         a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags, a["ray"],
-        a["mdiag"], a["me"], a["minv_diag"], a["mchol"], s.monitor, dt, n, n, n, 1.0, 1e300,
+        a["mdiag"], a["m_el"], a["minv_diag"], a["mchol"], s.monitor, dt, n, n, n, 1.0, 1e300,
         out_fast, out_slow)
     assert status == 0
     return float(np.abs(x.vel).max())
@@ -50,7 +50,7 @@ def _drift(scene, s, x, t=2e-3):
 @pytest.mark.parametrize("modulus", ["460 MPa", "250 MPa", "150 MPa"])
 def test_soft_guides_settle_to_a_static_state(modulus):
     scene, s, x, diag = _settled(modulus)
-    assert diag["settle_residual"] < dem.STATIC_ACCEPT
+    assert diag["settle_residual"] < settle.STATIC_ACCEPT
     assert diag["settle_negative_modes"] == 0  # a minimum of the energy, not a saddle
     start = x.pos.copy()
     assert _drift(scene, s, x) < 1e-4  # m/s: the beads stay put
@@ -72,12 +72,12 @@ def test_paper_guides_keep_their_static_state():
 def test_the_state_does_not_depend_on_the_ramp(monkeypatch):
     # quasi-static loading: halving every load step changes the settled state by rounding
     # only (the coarse damped relaxation this replaces did not pass this test)
-    dem.settle_cache_clear()
+    settle.settle_cache_clear()
     _, _, coarse, _ = _settled("250 MPa")
-    monkeypatch.setattr(dem, "RAMP_STEPS", 2 * dem.RAMP_STEPS)
-    dem.settle_cache_clear()
+    monkeypatch.setattr(settle, "RAMP_STEPS", 2 * settle.RAMP_STEPS)
+    settle.settle_cache_clear()
     _, _, fine, _ = _settled("250 MPa")
-    dem.settle_cache_clear()
+    settle.settle_cache_clear()
     assert np.abs(fine.pos - coarse.pos).max() < 1e-9
     assert np.abs(fine.u - coarse.u).max() < 1e-9
 
@@ -95,8 +95,8 @@ def test_coloured_hessian_is_the_finite_difference_hessian():
     # (280), and the same matrix as perturbing every unknown on its own
     _scene, s, x, _diag = _settled("460 MPa")
     flags = s.flags.copy()
-    flags[dem.FLAG_FRICTION] = 0
-    p = dem._Static(_scene, s, x, flags)
+    flags[FLAG_FRICTION] = 0
+    p = settle._Static(_scene, s, x, flags)
     z = p.z()
     r = p.force(z)
     hess, colours = p.hessian(z, r)
@@ -118,8 +118,8 @@ def test_colours_do_not_grow_with_the_chain():
         s = dem.setup(scene, "dem-fe")
         x = dem._State(s, n)
         flags = s.flags.copy()
-        flags[dem.FLAG_FRICTION] = 0
-        p = dem._Static(scene, s, x, flags)
+        flags[FLAG_FRICTION] = 0
+        p = settle._Static(scene, s, x, flags)
         counts.append(p.hessian(p.z(), p.force(p.z()))[1])
     assert counts[1] <= counts[0] + 2
 
@@ -129,7 +129,7 @@ def _state(x):
 
 
 def test_the_settled_state_is_cached_without_the_striker():
-    dem.settle_cache_clear()
+    settle.settle_cache_clear()
     _, _, first, diag = _settled(scene=_scene(mass=0.0282))
     assert diag["settle_cached"] == 0
     # another striker (mass, drop height): the same settled state, from the cache
@@ -140,7 +140,7 @@ def test_the_settled_state_is_cached_without_the_striker():
     _, _, soft, diag = _settled("250 MPa")
     assert diag["settle_cached"] == 0
     assert np.abs(soft.u - first.u).max() > 1e-4
-    dem.settle_cache_clear()
+    settle.settle_cache_clear()
 
 
 def test_damping_and_friction_do_not_change_the_settled_state():
@@ -149,16 +149,16 @@ def test_damping_and_friction_do_not_change_the_settled_state():
     states = []
     for overrides in ({}, {"contact.alpha_n": 0.0, "contact.friction.steel_steel": 0.0,
                            "contact.friction.steel_guide": 0.0}):
-        dem.settle_cache_clear()
+        settle.settle_cache_clear()
         states.append(_state(_settled(scene=_scene(**overrides))[2]))
-    dem.settle_cache_clear()
+    settle.settle_cache_clear()
     assert all(np.array_equal(a, b) for a, b in zip(*states, strict=True))
 
 
 def test_a_failed_settle_is_cached_too():
-    dem.settle_cache_clear()
+    settle.settle_cache_clear()
     for _ in range(2):
         with pytest.raises(SimulationError, match="buckles sideways"):
             _settled(scene=_scene("46 MPa"))
-    assert len(dem._SETTLED) == 1
-    dem.settle_cache_clear()
+    assert len(settle._SETTLED) == 1
+    settle.settle_cache_clear()

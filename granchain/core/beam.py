@@ -29,7 +29,7 @@ from scipy import sparse
 
 # Columns of the float element table ``elem`` used by the kernels.
 # E_EA, E_EI: the section's axial and bending stiffness (internal_force works in element
-# axes with them, half the arithmetic of the assembled 6x6 ke).
+# axes with them, half the arithmetic of the assembled 6x6 element stiffness).
 E_X1, E_Y1, E_C, E_S, E_L, E_RC1, E_RS1, E_RC2, E_RS2, E_SL1, E_SL2, E_EA, E_EI = range(13)
 N_ELEM_COLS = 13
 
@@ -96,15 +96,15 @@ class Frame:
     """One or more guides as a single FE model (block-diagonal), ready for the kernels.
 
     K and M are assembled as sparse (CSR) matrices: nothing of size n_dof^2 is ever formed.
-    The kernels work element by element from ``ke`` / ``me``.
+    The kernels work element by element from ``element_stiffness`` / ``element_mass``.
     """
 
     nodes: np.ndarray  # (n_nodes, 2) reference positions
     node_angle: np.ndarray  # (n_nodes,) nodal frame angles (tangent of the reference line)
     elem_nodes: np.ndarray  # (n_el, 2) int
     elem: np.ndarray  # (n_el, N_ELEM_COLS) float table
-    ke: np.ndarray  # (n_el, 6, 6) stiffness in nodal-frame DOF
-    me: np.ndarray  # (n_el, 6, 6) mass in nodal-frame DOF (lumped or consistent)
+    element_stiffness: np.ndarray  # (n_el, 6, 6) in nodal-frame DOF
+    element_mass: np.ndarray  # (n_el, 6, 6) in nodal-frame DOF (lumped or consistent)
     stiffness: sparse.csr_matrix  # (n_dof, n_dof) assembled K
     mass: sparse.csr_matrix  # (n_dof, n_dof) assembled M
     free: np.ndarray  # (n_dof,) bool: False for fixed DOF
@@ -189,8 +189,8 @@ class Frame:
         All elements at once: with M_e = L L^T, the eigenvalues of K_e x = w^2 M_e x are
         those of the symmetric L^-1 K_e L^-T.
         """
-        low = np.linalg.cholesky(self.me)
-        a = np.linalg.solve(low, self.ke)  # L^-1 K
+        low = np.linalg.cholesky(self.element_mass)
+        a = np.linalg.solve(low, self.element_stiffness)  # L^-1 K
         a = np.linalg.solve(low, np.swapaxes(a, 1, 2))  # L^-1 K L^-T (K symmetric)
         w2 = np.linalg.eigvalsh(0.5 * (a + np.swapaxes(a, 1, 2)))
         return math.sqrt(max(float(w2.max()), 0.0))
@@ -292,19 +292,20 @@ def build_frame(
     nodes = np.vstack(all_nodes)
     n_dof = 3 * nodes.shape[0]
     elem_nodes = np.array(en, dtype=np.int64)
-    ke = np.array(kes)
-    me = np.array(mes)
+    k_el = np.array(kes)
+    m_el = np.array(mes)
     # COO triplets of every element matrix; duplicates (shared nodes) add up in tocsr()
     dofs = (3 * elem_nodes[:, :, None] + np.arange(3)).reshape(-1, 6)
     r_idx = np.repeat(dofs, 6, axis=1).ravel()  # entry (e, i, j) sits at (dofs[e, i], dofs[e, j])
     c_idx = np.tile(dofs, (1, 6)).ravel()
-    k_glob = _assemble(ke, r_idx, c_idx, n_dof)
-    m_glob = _assemble(me, r_idx, c_idx, n_dof)
+    k_glob = _assemble(k_el, r_idx, c_idx, n_dof)
+    m_glob = _assemble(m_el, r_idx, c_idx, n_dof)
     free = np.ones(n_dof, dtype=bool)
     for node, dof in fixed or []:
         free[3 * node + dof] = False
     return Frame(nodes=nodes, node_angle=np.concatenate(all_angles), elem_nodes=elem_nodes,
-                 elem=np.array(rows), ke=ke, me=me, stiffness=k_glob, mass=m_glob, free=free,
+                 elem=np.array(rows), element_stiffness=k_el, element_mass=m_el,
+                 stiffness=k_glob, mass=m_glob, free=free,
                  guide_elems=np.array(ranges, dtype=np.int64), lumped=lumped)
 
 
@@ -378,17 +379,18 @@ def element_local_dofs(e, u, elem_nodes, elem, out):
 
 
 @njit(cache=True)
-def subtract_stiffness_product(x, ke, elem_nodes, scale, f):
-    """f -= scale K x, element by element; returns x . (scale K x)."""
+def subtract_matrix_product(x, matrices, elem_nodes, scale, f):
+    """f -= scale A x, A assembled from the element ``matrices`` (nodal-frame DOF, e.g. the
+    stiffness or the mass), element by element; returns x . (scale A x)."""
     dot = 0.0
-    for e in range(ke.shape[0]):
+    for e in range(matrices.shape[0]):
         n1 = 3 * elem_nodes[e, 0]
         n2 = 3 * elem_nodes[e, 1]
         for i in range(6):
             gi = n1 + i if i < 3 else n2 + i - 3
             acc = 0.0
             for j in range(3):
-                acc += ke[e, i, j] * x[n1 + j] + ke[e, i, j + 3] * x[n2 + j]
+                acc += matrices[e, i, j] * x[n1 + j] + matrices[e, i, j + 3] * x[n2 + j]
             f[gi] -= scale * acc
             dot += scale * acc * x[gi]
     return dot
@@ -398,9 +400,10 @@ def subtract_stiffness_product(x, ke, elem_nodes, scale, f):
 def internal_force(u, elem_nodes, elem, f):
     """f -= K u, element by element (f holds the external loads on entry).
 
-    The same K as the assembled ``ke = T^T k_local T``, applied as T^T (k_local (T u)): the
-    local stiffness is sparse (axial pair, 4x4 bending block), so this costs about half
-    the multiply-adds of the dense 6x6 product (and is the hot path of dem-fe).
+    The same K as the assembled ``element_stiffness = T^T k_local T``, applied as
+    T^T (k_local (T u)): the local stiffness is sparse (axial pair, 4x4 bending block), so
+    this costs about half the multiply-adds of the dense 6x6 product (and is the hot path
+    of dem-fe).
     """
     for e in range(elem_nodes.shape[0]):
         length = elem[e, E_L]
@@ -415,18 +418,19 @@ def internal_force(u, elem_nodes, elem, f):
 
 
 @njit(cache=True)
-def strain_energy(u, ke, elem_nodes) -> float:
-    """(1/2) u^T K u, element by element."""
+def quadratic_energy(x, matrices, elem_nodes) -> float:
+    """(1/2) x^T A x, A assembled from the element ``matrices``, element by element: the
+    strain energy for (u, the element stiffness), the kinetic energy for (v, the mass)."""
     total = 0.0
-    for e in range(ke.shape[0]):
+    for e in range(matrices.shape[0]):
         n1 = 3 * elem_nodes[e, 0]
         n2 = 3 * elem_nodes[e, 1]
         for i in range(6):
-            ui = u[n1 + i] if i < 3 else u[n2 + i - 3]
+            x_i = x[n1 + i] if i < 3 else x[n2 + i - 3]
             acc = 0.0
             for j in range(3):
-                acc += ke[e, i, j] * u[n1 + j] + ke[e, i, j + 3] * u[n2 + j]
-            total += 0.5 * ui * acc
+                acc += matrices[e, i, j] * x[n1 + j] + matrices[e, i, j + 3] * x[n2 + j]
+            total += 0.5 * x_i * acc
     return total
 
 

@@ -1,13 +1,14 @@
 """dem2d and dem-fe levels: 2-D discrete elements in rigid (dem2d) or FE beam (dem-fe) guides.
 
 scene -> geometry (granchain.geometry) -> FE frame (core.beam) -> kernel arrays -> settle ->
-run (core.dem2d) -> RunResult. Choices (see docs/model.md, which is the full account):
+run (core.dem2d, core.dem2d_dopri5) -> RunResult. Choices (see docs/model.md, which is the
+full account):
 
-* settle: the frictionless static state under gravity with the striker away: Newton on
-  the potential energy (sparse Hessian by coloured finite differences), gravity ramped in
-  load steps on FE guides; cached per process (not striker-dependent); the run starts from
-  it with zero velocities and zero tangential histories, and the guide deflection is
-  measured from it;
+* settle (models.settle): the frictionless static state under gravity with the striker
+  away: Newton on the potential energy (sparse Hessian by coloured finite differences),
+  gravity ramped in load steps on FE guides; cached per process (not striker-dependent);
+  the run starts from it with zero velocities and zero tangential histories, and the
+  guide deflection is measured from it;
 * dt = min(models.base.auto_dt at PERIOD_FRACTION, half the beam's explicit limit
   2 / omega_max, with omega_max bounded above by the largest element eigenvalue); guides
   are soft, so the contact limit usually rules;
@@ -22,31 +23,24 @@ run (core.dem2d) -> RunResult. Choices (see docs/model.md, which is the full acc
 
 from __future__ import annotations
 
-import collections
 import functools
 import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 
 from granchain.core.beam import Frame, build_frame
-from granchain.core.colouring import greedy_colouring
 from granchain.core.dem2d import (
     FLAG_BEAM,
-    FLAG_FRICTION,
     FLAG_INCREMENTAL,
     FLAG_LUMPED,
     FLAG_RAYLEIGH,
     SLOW_COLUMNS,
     TANGENTIAL_COLUMNS,
-    dem2d_energy,
-    dem2d_forces,
     integrate_dem2d,
-    integrate_dem2d_dopri5,
 )
+from granchain.core.dem2d_dopri5 import integrate_dem2d_dopri5
 from granchain.core.status import STATUS_OK, status_text
 from granchain.geometry import ChainGeometry, scene_geometry
 from granchain.models.base import (
@@ -58,6 +52,7 @@ from granchain.models.base import (
     normal_contacts,
     step_and_stride,
 )
+from granchain.models.settle import settle
 from granchain.scene import (
     Scene,
     bead_bead_mindlin,
@@ -74,18 +69,6 @@ BEAM_DT_FRACTION = 0.5  # of the FE model's explicit stability limit 2 / omega_m
 # Psi and momentum within 1e-4 of the DOPRI5 reference on the paper scenes, ten times
 # inside the 0.1 % target (docs/accuracy.md); half the cost of 1/400.
 PERIOD_FRACTION = 1.0 / 200.0
-STATIC_TOLERANCE = 1e-6  # settle: target max residual force, in units of one bead's weight
-# A residual force below this is accepted when Newton stalls: finite differences cannot
-# resolve contacts that sit exactly at zero overlap (B h^1.5 ~ 1e-8 N for h = 1e-10 m).
-STATIC_ACCEPT = 1e-4
-# ... or this fraction of the chain's weight (the largest static contact force), if more: on
-# a long chain the finite-difference Hessian cannot resolve one bead weight in a thousand
-STATIC_ACCEPT_CHAIN = 1e-6
-
-
-def static_accept(bead_count: int) -> float:
-    """The residual (bead weights) a settle may end at."""
-    return max(STATIC_ACCEPT, STATIC_ACCEPT_CHAIN * bead_count)
 
 
 @dataclass
@@ -179,10 +162,10 @@ def setup(scene: Scene, level: str) -> DemSetup:
         "radius": scene.beads.radius, "mass": scene.beads.mass,
         "inertia": scene.beads.moment_of_inertia, "striker_mass": scene.striker.mass,
         "gravity": scene.gravity, "cc": cc, "gp": gp, "elem_nodes": frame.elem_nodes,
-        "elem": frame.elem, "ke": frame.ke, "guide_elems": frame.guide_elems,
+        "elem": frame.elem, "k_el": frame.element_stiffness, "guide_elems": frame.guide_elems,
         "ray": np.array([g.rayleigh_alpha, g.rayleigh_beta, 0.0]),
         # guide mass: O(n_dof) arrays only (docs/model.md, "Guides")
-        "mdiag": frame.mass_diagonal(), "me": frame.me,
+        "mdiag": frame.mass_diagonal(), "m_el": frame.element_mass,
         "minv_diag": frame.inverse_mass_diagonal(), "mchol": mchol,
         "bg_elem": _start_elements(geometry, frame, n),
     }
@@ -247,470 +230,6 @@ class _State:
         self.bg_state[:-1, 0] = 0.5
 
 
-def _forces(s: DemSetup, x: _State, flags: np.ndarray, dt: float = 0.0):
-    a = s.arrays
-    n = x.pos.shape[0]
-    fb = np.zeros((n, 2))
-    tb = np.zeros(n)
-    fg = np.zeros(s.frame.n_dof)
-    fn = np.zeros(n + 1)
-    pw = np.zeros(5)
-    fs = dem2d_forces(x.pos, x.vel, x.omg, x.st, x.u, x.gv, x.vel, x.omg, x.gv, dt,
-                      a["radius"], a["mass"],
-                      a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"],
-                      a["elem"], a["ke"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb,
-                      x.tan_bg, flags, a["ray"], a["mdiag"], a["me"], fb, tb, fg, fn, np.zeros(6),
-                      np.zeros(6), pw)
-    return fb, tb, fg, fn, fs
-
-
-def _energy(s: DemSetup, x: _State, flags: np.ndarray) -> float:
-    """Potential energy of a state (contacts, guide strain, gravity)."""
-    a = s.arrays
-    out = np.zeros(4)
-    dem2d_energy(x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
-                 a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"],
-                 a["ke"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, flags,
-                 a["mdiag"], a["me"], np.zeros(6), out)
-    return out[1] + out[2] + out[3]
-
-
-RAMP_STEPS = 8  # settle (soft guides): gravity is raised in this many equal load steps, ...
-RAMP_TOLERANCE = 1e-3  # ... each solved to this residual (bead weights), the last one fully;
-RAMP_HALVINGS = 6  # ... a load step Newton cannot follow is halved, down to 2^-this of one
-RAMP_ITERATIONS = 20  # Newton iterations at one load step before it counts as not followed
-RAMP_FIRST = 4  # ... (this many times more for the first, from the placed chain)
-RAMP_EASY = 8  # ... and a step solved within this many is doubled again (up to the first)
-COLLAPSE_GAP = 0.02  # settle: a gap of this many radii between beads = the chain collapsed
-# The Hessian pattern couples a bead to the DOF of its contact element on each guide and of
-# this many elements either side (0 suffices: a 1e-10 m perturbation moves a contact point
-# across a node only when it sits on one; tests/test_settle.py checks the dense Hessian).
-HESSIAN_WINDOW = 0
-SETTLE_CACHE_SIZE = 16  # settled states kept per process: a sweep settles each offset once
-
-
-class _Static:
-    """The frictionless static problem at a fraction of gravity, on the kernel's forces.
-
-    Unknowns z = (bead centres, free guide DOF); the residual r(z) = bead forces and guide
-    nodal forces = -dPi/dz, Pi the potential energy (contacts, guide strain, gravity). Every
-    r and Pi is one ``_forces`` / ``_energy`` call (counted in ``evaluations``).
-    """
-
-    def __init__(self, scene: Scene, s: DemSetup, x: _State, flags: np.ndarray):
-        self.s, self.x, self.flags = s, x, flags
-        n = self.n = scene.beads.count
-        self.weight = scene.beads.mass * scene.gravity
-        beam = bool(flags[FLAG_BEAM])
-        self.free = np.flatnonzero(s.frame.free) if beam else np.zeros(0, dtype=np.int64)
-        size = 2 * n + self.free.size
-        rotation = np.zeros(size, dtype=bool)
-        rotation[2 * n:] = (self.free % 3) == 2
-        self.step = np.where(rotation, 1e-8, 1e-10)  # finite-difference steps: m, and rad
-        # trust region: a rotation theta moves the guide's points by up to about theta L
-        self.scale = np.where(rotation, float(s.arrays["gp"][6]), 1.0)
-        self.col = np.full(s.frame.n_dof, -1, dtype=np.int64)  # DOF -> unknown (-1: fixed)
-        self.col[self.free] = 2 * n + np.arange(self.free.size)
-        self.size = size
-        self.frac = 1.0
-        self.evaluations = 0
-        self._plan_key = None
-        self._plan_value = ()
-
-    def z(self) -> np.ndarray:
-        return np.concatenate([self.x.pos.ravel(), self.x.u[self.free]])
-
-    def put(self, z: np.ndarray) -> None:
-        self.x.pos[:] = z[:2 * self.n].reshape(self.n, 2)
-        self.x.u[self.free] = z[2 * self.n:]
-
-    def force(self, z: np.ndarray) -> np.ndarray:
-        self.put(z)
-        fb, _tb, fg, _fn, _fs = _forces(self.s, self.x, self.flags)
-        fb[:, 1] += (1.0 - self.frac) * self.weight  # the part of gravity not yet on
-        self.evaluations += 1
-        return np.concatenate([fb.ravel(), fg[self.free]])
-
-    def energy(self, z: np.ndarray) -> float:
-        self.put(z)
-        self.evaluations += 1
-        pi = _energy(self.s, self.x, self.flags)
-        return pi - (1.0 - self.frac) * self.weight * float(z[1:2 * self.n:2].sum())
-
-    def levenberg_scale(self, hess: sp.spmatrix) -> np.ndarray:
-        """|diag H|, floored per kind of unknown (lengths, rotations) at a fraction of its
-        median: a bead barely touching its guides has almost no stiffness of its own, and
-        without the floor no multiple of the diagonal would damp it."""
-        d = np.abs(hess.diagonal())
-        rotation = self.scale != 1.0
-        for kind in (rotation, ~rotation):
-            if kind.any():
-                d[kind] = np.maximum(d[kind], LEVENBERG_FLOOR * np.median(d[kind]))
-        return d
-
-    def overlaps(self, z: np.ndarray) -> np.ndarray:
-        """Bead-bead overlaps (m; negative: open) and the last bead's on the sensor."""
-        p = z[:2 * self.n].reshape(self.n, 2)
-        radius = self.s.arrays["radius"]
-        return np.append(2 * radius - np.hypot(*np.diff(p, axis=0).T), radius - p[-1, 1])
-
-    def gap(self, z: np.ndarray) -> float:
-        """The largest gap between consecutive beads (m): the most negative overlap."""
-        return float(-self.overlaps(z)[:-1].min(initial=np.inf))
-
-    def pattern(self) -> sp.csr_matrix:
-        """Which unknowns each force can depend on, at the current contact elements.
-
-        Cliques of mutually coupled unknowns: a bead with itself and its neighbours
-        (bead-bead contacts), the six DOF of each element (K), and on each guide a bead
-        with the DOF of the elements around its contact element (the contact force on the
-        bead and its reaction spread on those elements).
-        """
-        n = self.n
-        b = np.arange(n)
-        cliques = [np.column_stack([2 * b, 2 * b + 1]),
-                   np.column_stack([2 * b[:-1], 2 * b[:-1] + 1, 2 * b[1:], 2 * b[1:] + 1])]
-        if self.free.size:
-            frame = self.s.frame
-
-            def dof(nodes):  # (m, k) nodes -> (m, 3k) unknowns
-                d = 3 * nodes[:, :, None] + np.arange(3)
-                return self.col[d.reshape(nodes.shape[0], -1)]
-
-            cliques.append(dof(frame.elem_nodes))
-            window = np.arange(-HESSIAN_WINDOW, HESSIAN_WINDOW + 1)
-            for g, (first, last) in enumerate(frame.guide_elems):
-                e = np.clip(self.x.bg_elem[:, g][:, None] + window, first, last - 1)
-                nodes = frame.elem_nodes[e].reshape(n, -1)
-                cliques.append(np.column_stack([2 * b, 2 * b + 1, dof(nodes)]))
-        rows, cols = [], []
-        for c in cliques:
-            r = np.broadcast_to(c[:, :, None], c.shape + (c.shape[1],))
-            k = np.broadcast_to(c[:, None, :], c.shape + (c.shape[1],))
-            keep = (r >= 0) & (k >= 0)
-            rows.append(r[keep])
-            cols.append(k[keep])
-        rows, cols = np.concatenate(rows), np.concatenate(cols)
-        p = sp.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(self.size, self.size))
-        p.data[:] = 1.0  # duplicates were summed
-        return p
-
-    def _plan(self) -> tuple:
-        """The finite-difference plan for the current contact elements (kept while they do
-        not change): the pattern's CSR structure, the colours, the entries each colour
-        fills, and where each entry's transpose sits."""
-        key = self.x.bg_elem.tobytes()
-        if self._plan_key == key:
-            return self._plan_value
-        p = self.pattern()
-        p.sort_indices()
-        conflict = (p @ p).tocsr()  # p is symmetric: the columns sharing a row
-        colour = greedy_colouring(conflict.indptr.astype(np.int64),
-                                   conflict.indices.astype(np.int64))
-        q = p.tocoo()  # CSR order
-        order = np.argsort(colour[q.col], kind="stable")
-        bounds = np.searchsorted(colour[q.col][order], np.arange(colour.max() + 2))
-        t = sp.csr_matrix((np.arange(1.0, q.nnz + 1), (q.col, q.row)), shape=p.shape)
-        t.sort_indices()
-        transpose = t.data.astype(np.int64) - 1
-        perturb = [np.where(colour == c, self.step, 0.0) for c in range(colour.max() + 1)]
-        self._plan_key = key
-        self._plan_value = (p.indptr, p.indices, order, bounds, q.row[order],
-                            q.col[order], transpose, perturb)
-        return self._plan_value
-
-    def hessian(self, z: np.ndarray, r: np.ndarray) -> tuple[sp.csr_matrix, int]:
-        """The sparse Hessian of Pi at z (r = force(z)) by coloured finite differences.
-
-        Curtis-Powell-Reid: unknowns whose pattern columns share no row are perturbed
-        together, so one Hessian costs one force evaluation per colour (a few tens, set by
-        the local coupling, not by the bead count). Symmetrised. Returns (H, colours).
-        """
-        indptr, indices, order, bounds, rows, cols, transpose, perturb = self._plan()
-        vals = np.empty(rows.size)
-        for c, dz in enumerate(perturb):
-            df = self.force(z + dz) - r
-            sl = slice(bounds[c], bounds[c + 1])
-            vals[order[sl]] = -df[rows[sl]] / self.step[cols[sl]]
-        h = sp.csr_matrix((0.5 * (vals + vals[transpose]), indices, indptr),
-                          shape=(self.size, self.size))
-        return h, len(perturb)
-
-
-def _ldl(h: sp.spmatrix):
-    """SuperLU of a symmetric matrix with a symmetric ordering and diagonal pivots (so an
-    LDL^T, D = diag U) and its count of negative pivots = of negative eigenvalues
-    (Sylvester); a matrix that needed an off-diagonal pivot is not positive definite
-    (counted as at least one). Returns (factor or None if singular, negative count)."""
-    try:
-        lu = splu(h.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                  options={"SymmetricMode": True})
-    except RuntimeError:  # exactly singular
-        return None, 1
-    negative = int((lu.U.diagonal() <= 0).sum())
-    if not np.array_equal(lu.perm_r, lu.perm_c):
-        negative = max(negative, 1)
-    return lu, negative
-
-
-NEWTON_ROUNDING = 1e-2  # below this residual (bead weights) a Newton step is accepted when it
-# lowers the residual: the energy change is then lost in the rounding of the energy
-
-
-LEVENBERG_FLOOR = 1e-2  # of the median diagonal entry of its kind: the least Levenberg scale
-TRUST_GROWTH = 64  # the trust region starts at max_step and may grow to this many times it
-KEEP_OVERLAP = 0.25  # a Newton step may shrink a bead-bead overlap to this fraction at most,
-KEEP_FLOOR = 1e-10  # m: ... unless it is below this (a contact that is opening)
-
-
-def _keep_contacts(p: _Static, z: np.ndarray, dz: np.ndarray) -> np.ndarray:
-    """dz shortened (halved) until no bead-bead contact loses more than 1 - KEEP_OVERLAP of
-    its overlap: Hertz stiffness vanishes as the overlap does, so the linear step opens the
-    lightly loaded contacts of a curved chain (where it changes guides) that the load
-    step's solution keeps closed, and Newton then crawls back."""
-    d0 = p.overlaps(z)
-    closed = d0 > KEEP_FLOOR
-    for _ in range(10):
-        if np.all(p.overlaps(z + dz)[closed] >= KEEP_OVERLAP * d0[closed]):
-            break
-        dz = 0.5 * dz
-    return dz
-
-
-def _newton(p: _Static, z: np.ndarray, tol: float, accept: float, max_iter: int,
-            max_step: float, gap_max: float) -> tuple:
-    """Minimise Pi at p.frac from z: Levenberg-Marquardt on the coloured-FD Hessian
-    (H + lambda diag|H|, sparse LDL^T) with lambda steered by how well the quadratic model
-    predicted the energy drop (a step is accepted when the energy falls by more than a
-    tenth of the prediction; near convergence, where the energy change is lost in
-    rounding, when the residual falls), each step also capped to a trust region that grows
-    while the model is good and kept from opening bead-bead contacts (``_keep_contacts``).
-
-    Returns (z, |r|_max, status, iterations); status "converged" (|r| < tol), "stalled"
-    (lambda gave up below ``accept``), "collapsed" (beads far apart) or "failed".
-    """
-    r = p.force(z)
-    pi = p.energy(z)
-    lam = 1e-8
-    reach = max_step  # the trust region's radius: grows while the model predicts well
-    best_z, best_r = z.copy(), np.abs(r).max()
-    for iteration in range(max_iter):
-        r_max = np.abs(r).max()
-        if r_max < tol:
-            return z, r_max, "converged", iteration
-        hess, _colours = p.hessian(z, r)
-        d = sp.diags(p.levenberg_scale(hess))
-        near = r_max < NEWTON_ROUNDING * p.weight
-        while True:
-            lu, _negative = _ldl(hess + lam * d)
-            if lu is not None:
-                dz = lu.solve(r)
-                big = np.abs(dz * p.scale).max() / reach
-                if big > 1.0:
-                    dz /= big
-                dz = _keep_contacts(p, z, dz)
-                predicted = float(r @ dz - 0.5 * dz @ (hess @ dz))
-                z_new = z + dz
-                pi_new = p.energy(z_new)
-                r_new = p.force(z_new)
-                r_new_max = np.abs(r_new).max()
-                rho = (pi - pi_new) / predicted if predicted > 0 else -1.0
-                if rho > 0.1 or (near and r_new_max < r_max):
-                    break
-            lam = max(10 * lam, 1e-8)
-            if lam > 1e12:
-                status = "stalled" if best_r < accept else "failed"
-                return best_z, best_r, status, iteration + 1
-        z, pi, r = z_new, pi_new, r_new
-        if not np.isfinite(r_new_max):
-            return best_z, best_r, "failed", iteration + 1
-        if p.gap(z) > gap_max:  # far gone: do not wait for max_iter
-            return z, r_new_max, "collapsed", iteration + 1
-        if r_new_max < best_r:
-            best_z, best_r = z.copy(), r_new_max
-        if rho > 0.75 or near:
-            lam = max(lam / 10, 1e-12)
-            if big > 1.0:
-                reach = min(2.0 * reach, TRUST_GROWTH * max_step)
-        elif rho < 0.25:
-            lam *= 4
-            reach = max(0.5 * reach, max_step)
-    if np.abs(r).max() < tol:
-        return z, np.abs(r).max(), "converged", max_iter
-    return best_z, best_r, ("stalled" if best_r < accept else "failed"), max_iter
-
-
-def _continuation(p: _Static, guess, first: float, max_iter: int, radius: float) -> tuple:
-    """Follow the static state as gravity is raised in steps of ``first`` to 1, Newton at
-    each load step from the previous solution (the first from ``guess(fraction)``); a step
-    Newton cannot follow is halved (down to 2^-RAMP_HALVINGS of ``first``), a step it
-    solves within ``RAMP_EASY`` iterations doubled (up to ``first``).
-
-    Returns (z, |r|_max, iterations, load steps, collapse): collapse is None or (fraction
-    at which no equilibrium continued the load path, how it failed).
-    """
-    weight = p.weight
-    done = 0.0  # the fraction solved so far (0: none)
-    z = None
-    df = first
-    iterations = steps = 0
-    res = math.inf
-    ramp = max(RAMP_TOLERANCE, 10 * STATIC_ACCEPT_CHAIN * p.n)  # a long chain: looser
-    while done < 1.0:
-        frac = min(1.0, done + df)
-        if 1.0 - frac < 1e-9:
-            frac = 1.0
-        last = frac == 1.0
-        p.frac = frac
-        tol = (STATIC_TOLERANCE if last else ramp) * weight
-        accept = (static_accept(p.n) if last else ramp) * weight
-        # the first step starts from the placed chain, every bead just touching both
-        # guides (no lateral stiffness yet): it may take longer
-        z_new, res_new, status, it = _newton(
-            p, guess(frac) if z is None else z, tol, accept,
-            max_iter * (RAMP_FIRST if z is None else 1), 0.05 * radius, radius)
-        iterations += it
-        steps += 1
-        if p.gap(z_new) > COLLAPSE_GAP * radius:  # an equilibrium, but the chain came apart
-            status = "collapsed"
-        if status in ("converged", "stalled"):
-            z, res, done = z_new, res_new, frac
-            if it <= RAMP_EASY:  # an easy step: try a longer one (up to the first)
-                df = min(first, 2.0 * df)
-            continue
-        if df <= first * 0.5 ** RAMP_HALVINGS:
-            return z_new, res_new, iterations, steps, (frac, status)
-        df *= 0.5
-    return z, res, iterations, steps, None
-
-
-_SETTLED: collections.OrderedDict = collections.OrderedDict()
-
-
-def _settle_key(scene: Scene, s: DemSetup, max_iter: int) -> tuple:
-    """Everything the settled state depends on: the placement and the guides (offset, beads,
-    guides, as in ``_guides``), the static forces (normal Hertz coefficients of every contact
-    but the striker's, the bead-guide one, the guide radius, gravity) and whether the guides
-    are integrated. Not the striker (held out of reach), damping (velocities are zero) or
-    friction (off in the static solve)."""
-    a = s.arrays
-    return (scene.offset, scene.beads, scene.guides, bool(s.flags[FLAG_BEAM]), scene.gravity,
-            tuple(a["cc"][1:, 0].tolist()), float(a["gp"][0]), float(a["gp"][5]), max_iter)
-
-
-def settle_cache_clear() -> None:
-    """Forget the settled states of this process."""
-    _SETTLED.clear()
-
-
-def settle(scene: Scene, s: DemSetup, x: _State, max_iter: int = RAMP_ITERATIONS) -> dict:
-    """Static equilibrium under gravity (frictionless, striker away), in place: the beads'
-    centres and the guide DOF, from the placed chain (a fresh ``_State``). Returns
-    diagnostics; raises SimulationError where no equilibrium continues the load path.
-
-    The frictionless forces are exactly minus the gradient of the potential energy
-    (contacts, guide strain, gravity), so the equilibrium is its minimum. Soft guides: a
-    Newton continuation in the gravity fraction (``_continuation``: ``RAMP_STEPS`` load
-    steps, each solved by ``_newton`` from the previous state, halved where it cannot be
-    followed), which keeps to the loaded branch and finds the fold (the chain collapses);
-    rigid guides: Newton at full gravity. The Hessian is sparse, by coloured finite
-    differences, so a Newton step costs a few tens of force evaluations and a sparse solve
-    whatever the bead count.
-
-    Cached per process on ``_settle_key`` (a sweep's strikers share it): a hit copies the
-    stored state (or raises the stored failure).
-    """
-    fresh = (np.array_equal(x.pos, s.geometry.beads) and not x.u.any()
-             and np.array_equal(x.bg_elem, s.arrays["bg_elem"]))
-    key = _settle_key(scene, s, max_iter) if fresh else None
-    if key is not None and key in _SETTLED:
-        _SETTLED.move_to_end(key)
-        got = _SETTLED[key]
-        if isinstance(got, str):
-            raise SimulationError(got)
-        pos, u, bg_elem, bg_state, diag = got
-        x.pos[:], x.u[:], x.bg_elem[:], x.bg_state[:] = pos, u, bg_elem, bg_state
-        x.vel[:] = x.omg[:] = x.gv[:] = 0.0
-        x.st[:] = (1e3 * s.geometry.top + 1.0, 0.0)
-        return {**diag, "settle_cached": 1}
-    try:
-        diag = _settle(scene, s, x, max_iter)
-    except SimulationError as err:
-        if key is not None:
-            _remember(key, str(err))
-        raise
-    if key is not None:
-        _remember(key, (x.pos.copy(), x.u.copy(), x.bg_elem.copy(), x.bg_state.copy(), diag))
-    return {**diag, "settle_cached": 0}
-
-
-def _remember(key: tuple, value) -> None:
-    _SETTLED[key] = value
-    while len(_SETTLED) > SETTLE_CACHE_SIZE:
-        _SETTLED.popitem(last=False)
-
-
-def _settle(scene: Scene, s: DemSetup, x: _State, max_iter: int) -> dict:
-    n = scene.beads.count
-    a = s.arrays
-    weight = scene.beads.mass * scene.gravity
-    beam = bool(s.flags[FLAG_BEAM])
-    first = 1.0 / RAMP_STEPS if beam else 1.0  # the first load step
-    flags = s.flags.copy()
-    flags[FLAG_FRICTION] = 0
-    x.st[:] = (1e3 * s.geometry.top + 1.0, 0.0)  # striker out of reach
-    x.vel[:] = x.omg[:] = x.gv[:] = 0.0
-    p = _Static(scene, s, x, flags)
-    placed = p.z()
-
-    def guess(frac: float) -> np.ndarray:
-        # the 1-D preload at this fraction (contact c from the top carries c + 1 weights)
-        below = np.array([((n - i) * frac * weight / a["cc"][i + 1, 0]) ** (2 / 3)
-                          for i in range(n)])
-        z = placed.copy()
-        z[1:2 * n:2] -= np.cumsum(below[::-1])[::-1]
-        return z
-
-    z, res, iterations, steps, collapse = _continuation(p, guess, first, max_iter,
-                                                        scene.beads.radius)
-    if collapse is not None and beam:
-        raise SimulationError(_buckling_message(scene, *collapse,
-                                                smallest_step=first * 0.5**RAMP_HALVINGS))
-    res = float(res / weight)
-    if collapse is not None or not np.isfinite(res) or res > static_accept(n):
-        raise SimulationError(f"settle: no static equilibrium found (residual {res:.3g} bead "
-                              f"weights after {iterations} Newton iterations)")
-    hess, _colours = p.hessian(z, p.force(z))
-    negative = _ldl(hess)[1]  # 0: a minimum of the energy (stable); > 0: a saddle
-    p.force(z)  # the state (and the contact search state) at the solution, not perturbed
-    return {"settle_residual": res, "settle_iterations": iterations, "settle_load_steps": steps,
-            "settle_evaluations": p.evaluations, "settle_negative_modes": negative}
-
-
-def _buckling_message(scene: Scene, fraction: float, how: str, smallest_step: float) -> str:
-    """Why the load path ended at ``fraction`` of gravity: the chain came apart (``how`` =
-    "collapsed"), or Newton lost it at load steps of ``smallest_step`` (most likely the fold,
-    but a load path too intricate for the settle looks the same)."""
-    e = scene.guides.material.youngs_modulus
-    # the guides' deflection and the chain's thrust both scale with weight / (E I): the
-    # chain that buckles at a fraction f of gravity needs guides about 1 / f stiffer
-    # (a lower bound: the collapse shows up after the load step that passed the fold)
-    if how == "collapsed":
-        head = (f"settle: no static equilibrium: the chain buckles sideways in its guides "
-                f"under its own weight (it collapsed at {100 * fraction:.2g}% of gravity with "
-                f"guide E = {e / 1e6:.3g} MPa; an equilibrium needs E above at least "
-                f"{e / fraction / 1e6:.3g} MPa at this offset, docs/model.md)")
-    else:
-        head = (f"settle: no static equilibrium could be followed past {100 * fraction:.2g}% "
-                f"of gravity (Newton {how} at load steps of 1/{round(1.0 / smallest_step)}): "
-                f"the chain probably buckles sideways in its guides under its own weight (a "
-                f"fold: guide E = {e / 1e6:.3g} MPa would need to be above about "
-                f"{e / fraction / 1e6:.3g} MPa), unless its load path is too intricate for "
-                f"the settle (long soft chains, docs/model.md)")
-    return (head + "; use stiffer guides, a smaller offset, guides.clearance, or "
-            "solver.settle: false")
-
-
 def simulate(scene: Scene, level: str) -> RunResult:
     if level not in ("dem2d", "dem-fe"):
         raise SimulationError(f"models.dem runs dem2d or dem-fe, not {level!r}")
@@ -744,8 +263,8 @@ def simulate(scene: Scene, level: str) -> RunResult:
         status, steps, kf, ks, t_reached = integrate_dem2d_dopri5(
             x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
             a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"],
-            a["ke"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags,
-            a["ray"], a["mdiag"], a["me"], a["minv_diag"], a["mchol"], s.monitor, dt * every,
+            a["k_el"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags,
+            a["ray"], a["mdiag"], a["m_el"], a["minv_diag"], a["mchol"], s.monitor, dt * every,
             slow_every // every, scene.solver.rtol, scene.solver.atol, dt, e_in,
             scene.solver.energy_tolerance, out_fast, out_slow)
         dt_used = t_reached / max(steps, 1)  # the mean accepted step
@@ -753,8 +272,8 @@ def simulate(scene: Scene, level: str) -> RunResult:
         status, steps, kf, ks = integrate_dem2d(
             x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
             a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"],
-            a["ke"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags,
-            a["ray"], a["mdiag"], a["me"], a["minv_diag"], a["mchol"], s.monitor, dt, n_steps,
+            a["k_el"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags,
+            a["ray"], a["mdiag"], a["m_el"], a["minv_diag"], a["mchol"], s.monitor, dt, n_steps,
             every, slow_every, e_in, scene.solver.energy_tolerance, out_fast, out_slow)
         t_reached, dt_used = steps * dt, dt
     wall = time.perf_counter() - start

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from granchain.core.beam import build_frame, hermite, internal_force, strain_energy
+from granchain.core.beam import build_frame, hermite, internal_force, quadratic_energy
 
 E, R_G, RHO = 0.46e9, 6.35e-3, 4302.0
 AREA = math.pi * R_G**2
@@ -46,7 +46,8 @@ def test_cantilever_tip_load_matches_beam_theory(angle, lumped):
     f = np.zeros(frame.n_dof)
     internal_force(u, frame.elem_nodes, frame.elem, f)
     assert np.allclose(-f, frame.stiffness @ u, atol=1e-12)
-    assert strain_energy(u, frame.ke, frame.elem_nodes) == pytest.approx(0.5 * u @ load)
+    strain = quadratic_energy(u, frame.element_stiffness, frame.elem_nodes)
+    assert strain == pytest.approx(0.5 * u @ load)
 
 
 def test_simply_supported_midspan_load():
@@ -107,7 +108,7 @@ def test_hermite_shape_functions():
 
 def test_curved_reference_has_no_facets():
     """The Hermite reference line of a meshed arc stays on the arc (chords would sag ~ L^2/8rho)."""
-    from granchain.core.dem2d import _curve_position
+    from granchain.core.guide_contact import curve_position
 
     rho_c, n = 0.36, 40
     ang = np.linspace(-0.5, 0.5, n + 1)
@@ -117,7 +118,7 @@ def test_curved_reference_has_no_facets():
     worst = 0.0
     for e in range(n):
         for xi in np.linspace(0, 1, 9):
-            x, y = _curve_position(e, xi, frame.elem, q)
+            x, y = curve_position(e, xi, frame.elem, q)
             worst = max(worst, abs(math.hypot(x, y) - rho_c))
     chord_sag = (rho_c * 1.0 / n) ** 2 / (8 * rho_c)
     assert worst < 1e-4 * chord_sag
@@ -142,14 +143,15 @@ def _dense_assembly(frame, ae):
 @pytest.mark.parametrize("lumped", [True, False])
 def test_sparse_assembly_equals_the_dense_one(lumped):
     frame = _two_guides(lumped)
-    for sp, ae in ((frame.stiffness, frame.ke), (frame.mass, frame.me)):
+    for sp, ae in ((frame.stiffness, frame.element_stiffness), (frame.mass, frame.element_mass)):
         assert sp.format == "csr"
         dense = _dense_assembly(frame, ae)
         assert np.allclose(sp.toarray(), dense, rtol=0, atol=1e-14 * np.abs(dense).max())
         assert sp.nnz <= 36 * frame.elem_nodes.shape[0]  # O(n_dof) storage
     if lumped:  # HRZ: only the diagonal is stored
         assert frame.mass.nnz == frame.n_dof
-        assert np.array_equal(frame.mass_diagonal(), np.diag(_dense_assembly(frame, frame.me)))
+        assert np.array_equal(frame.mass_diagonal(),
+                              np.diag(_dense_assembly(frame, frame.element_mass)))
 
 
 @pytest.mark.parametrize("lumped", [True, False])
@@ -204,14 +206,14 @@ def test_vectorised_irons_bound_equals_the_per_element_eigenvalues():
 
     for lumped in (True, False):
         frame = _two_guides(lumped)
-        ref = max(eigh(k, m, eigvals_only=True)[-1] for k, m in zip(frame.ke, frame.me,
-                                                                      strict=True))
+        ref = max(eigh(k, m, eigvals_only=True)[-1]
+                  for k, m in zip(frame.element_stiffness, frame.element_mass, strict=True))
         assert frame.max_frequency_bound() == pytest.approx(math.sqrt(ref), rel=1e-12)
 
 
 def test_banded_consistent_mass_solve_equals_the_dense_solve():
     from granchain.core.beam import MASS_BANDWIDTH, mass_solve
-    from granchain.core.dem2d import _guide_accel
+    from granchain.core.dem2d import guide_acceleration
 
     frame = _two_guides(lumped=False)
     low = frame.mass_cholesky_banded()
@@ -222,7 +224,7 @@ def test_banded_consistent_mass_solve_equals_the_dense_solve():
     ref = np.zeros(frame.n_dof)
     ref[free] = np.linalg.solve(m[np.ix_(free, free)], f[free])
     ga = np.zeros(frame.n_dof)
-    _guide_accel(f, frame.inverse_mass_diagonal(), low, False, ga)
+    guide_acceleration(f, frame.inverse_mass_diagonal(), low, False, ga)
     assert np.allclose(ga, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
     assert np.all(ga[~free] == 0.0)  # fixed DOF do not accelerate
     x = np.where(free, f, 0.0)
@@ -230,7 +232,7 @@ def test_banded_consistent_mass_solve_equals_the_dense_solve():
     assert np.array_equal(x, ga)
     # lumped: the same kernel entry point is the diagonal
     lumped = _two_guides(lumped=True)
-    _guide_accel(f, lumped.inverse_mass_diagonal(), np.zeros((1, 1)), True, ga)
+    guide_acceleration(f, lumped.inverse_mass_diagonal(), np.zeros((1, 1)), True, ga)
     assert np.allclose(ga[free], f[free] / lumped.mass_diagonal()[free], rtol=1e-15)
 
 
@@ -242,12 +244,12 @@ def test_element_mass_products_equal_the_assembled_matrix(lumped):
     frame = _two_guides(lumped)
     v = np.random.default_rng(4).normal(size=frame.n_dof)
     mv = frame.mass @ v
-    assert strain_energy(v, frame.me, frame.elem_nodes) == pytest.approx(0.5 * v @ mv,
+    assert quadratic_energy(v, frame.element_mass, frame.elem_nodes) == pytest.approx(0.5 * v @ mv,
                                                                         rel=1e-13)
     alpha = 3.0
     fg = np.zeros(frame.n_dof)
-    power = _rayleigh(v, np.array([alpha, 0.0, 0.0]), frame.ke, frame.elem_nodes,
-                      frame.mass_diagonal(), frame.me, lumped, fg)
+    power = _rayleigh(v, np.array([alpha, 0.0, 0.0]), frame.element_stiffness, frame.elem_nodes,
+                      frame.mass_diagonal(), frame.element_mass, lumped, fg)
     assert np.allclose(fg, -alpha * mv, rtol=0, atol=1e-13 * np.abs(alpha * mv).max())
     assert power == pytest.approx(alpha * v @ mv, rel=1e-13)
 

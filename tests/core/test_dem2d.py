@@ -59,8 +59,8 @@ class Kernel:
     def args(self):
         f = self.frame
         return (self.pos, self.vel, self.omg, self.st, self.u, self.gv, R, M, 0.4 * M * R * R,
-                1.0, self.gravity, self.cc, self.gp, f.elem_nodes, f.elem, f.ke, f.guide_elems,
-                self.bg_elem, self.bg_state, self.tan_bb, self.tan_bg, self.flags)
+                1.0, self.gravity, self.cc, self.gp, f.elem_nodes, f.elem, f.element_stiffness,
+                f.guide_elems, self.bg_elem, self.bg_state, self.tan_bb, self.tan_bg, self.flags)
 
     def run(self, dt, n_steps, slow_every=None):
         slow_every = slow_every or n_steps
@@ -68,7 +68,7 @@ class Kernel:
         out_slow = np.zeros((n_steps // slow_every + 1, len(SLOW_COLUMNS)))
         a = self.args()
         status, steps, _kf, ks = integrate_dem2d(
-            *a, self.ray, self.frame.mass_diagonal(), self.frame.me,
+            *a, self.ray, self.frame.mass_diagonal(), self.frame.element_mass,
             self.frame.inverse_mass_diagonal(), np.zeros((1, 1)), np.array([-1.0, 1.0, 0.0]),
             dt, n_steps, n_steps, slow_every, 1.0, 1e300, out_fast, out_slow)
         assert status == STATUS_OK
@@ -80,13 +80,14 @@ class Kernel:
         a = self.args()
         dem2d_forces(*a[:6], a[1], a[2], a[5], 0.0, a[6], a[7], a[9], a[10], *a[11:],
                      self.ray,
-                     self.frame.mass_diagonal(), self.frame.me, fb, tb, fg, np.zeros(nb + 1),
-                     np.zeros(6), np.zeros(6), np.zeros(5))
+                     self.frame.mass_diagonal(), self.frame.element_mass, fb, tb, fg,
+                     np.zeros(nb + 1), np.zeros(6), np.zeros(6), np.zeros(5))
         return fb, tb, fg
 
     def potential(self):
         out = np.zeros(4)
-        dem2d_energy(*self.args(), self.frame.mass_diagonal(), self.frame.me, np.zeros(6), out)
+        dem2d_energy(*self.args(), self.frame.mass_diagonal(), self.frame.element_mass,
+                     np.zeros(6), out)
         return out[1] + out[2] + out[3]
 
 
@@ -172,7 +173,7 @@ def test_coulomb_sliding_dissipates_mu_fn_times_slip():
 
 def test_closest_point_from_any_start_finds_the_global_minimum():
     """The local search (warm start, walk, node kinks) agrees with a brute-force scan."""
-    from granchain.core.dem2d import _curve_position, closest_point
+    from granchain.core.guide_contact import closest_point, curve_position
 
     rng = np.random.default_rng(3)
     n = 12
@@ -188,7 +189,7 @@ def test_closest_point_from_any_start_finds_the_global_minimum():
         from granchain.core.beam import element_local_dofs
 
         element_local_dofs(e, u, frame.elem_nodes, frame.elem, q)
-        dense += [(e, xi, *_curve_position(e, xi, frame.elem, q))
+        dense += [(e, xi, *curve_position(e, xi, frame.elem, q))
                   for xi in np.linspace(0, 1, 401)]
     dense = np.array(dense)
     for _ in range(2000):
@@ -196,7 +197,7 @@ def test_closest_point_from_any_start_finds_the_global_minimum():
         p = dense[j, 2:] * (1 + rng.uniform(-0.02, 0.02))  # off the curve, either side
         e, xi = closest_point(int(rng.integers(n)), rng.uniform(0, 1), 0, n, p[0], p[1], u,
                               True, frame.elem_nodes, frame.elem, q)
-        c = _curve_position(e, xi, frame.elem, q)
+        c = curve_position(e, xi, frame.elem, q)
         got = math.hypot(*(p - np.array(c)))
         best = np.hypot(*(dense[:, 2:] - p).T).min()
         assert got <= best + 1e-9
