@@ -47,7 +47,7 @@ from granchain.scene import (
 # dt: auto for chain1d, as a fraction of the stiffest contact period (models.base). A step
 # costs ~0.1 us here, so the level affords the accuracy that keeps the undamped energy
 # error below 1e-6 of the impact energy and moves no peak force by 1e-4 when dt halves
-# (tests/core/test_chain1d.py, tests/test_convergence.py).
+# (tests/core/test_chain1d.py, tests/models/test_chain1d.py).
 PERIOD_FRACTION = 1.0 / 1000.0
 
 

@@ -243,8 +243,8 @@ def test_settled_chain_is_in_static_equilibrium(kernel):
     n = 2000
     samples = chain1d_samples(n + 1, scene.beads.count + 1)
     z_start = z.copy()
-    status, _, _ = kernel(chain, state, _fixed_steps(1e-7, n), samples)
-    assert status == STATUS_OK
+    status, steps, rows = kernel(chain, state, _fixed_steps(1e-7, n), samples)
+    assert (status, steps, rows) == (STATUS_OK, n, n + 1)  # every step run, every row written
     weight = scene.beads.count * scene.beads.mass * scene.gravity
     assert samples.contact_force[0, -1] == pytest.approx(weight, rel=1e-10)
     assert np.abs(z[1:] - z_start[1:]).max() < 1e-12
