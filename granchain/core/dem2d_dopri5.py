@@ -25,7 +25,14 @@ from granchain.core.dem2d import (
     first_samples,
     guide_acceleration,
 )
-from granchain.core.dopri5 import E, stage_state
+from granchain.core.dopri5 import (
+    accept_step,
+    error_norm_max,
+    next_step_size,
+    stage_state,
+    step_collapsed,
+    trial_step,
+)
 from granchain.core.status import STATUS_NONFINITE, STATUS_OK, energy_guard
 
 __all__ = ["integrate_dem2d_dopri5"]
@@ -250,8 +257,7 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
             continue
         t_target = m * sample_interval
         while t < t_target * (1 - 1e-14):
-            last = t + h >= t_target
-            hs = t_target - t if last else h
+            last, hs = trial_step(t, h, t_target)
             for s in range(1, 7):
                 stage_state(y, kst, s, hs, y_stage)
                 _dem2d_rhs(y_stage, pos_ref, st_ref, u_ref, radius, mass, inertia,
@@ -259,23 +265,13 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
                            bg_elem, bg_state, flags, ray, mdiag, m_el, minv_diag, mchol, pw_, vw,
                            ww, sw, uw, gw, tb5, tg5, fb, tb, fg, ga, fn_out, q, qv, pw, kst[s])
             # max norm, tangential states left out (see the docstring)
-            err = 0.0
-            for j in range(n):
-                if o_t <= j < o_e:
-                    continue
-                e = 0.0
-                for r in range(7):
-                    e += E[r] * kst[r, j]
-                sc = atol + rtol * max(abs(y[j]), abs(y_stage[j]))
-                err = max(err, abs(hs * e / sc))
+            err = error_norm_max(y, y_stage, kst, hs, rtol, atol, o_t, o_e)
             if not math.isfinite(err):
                 return STATUS_NONFINITE, steps, kf, ks, t
-            factor = 0.9 * err ** -0.2 if err > 1e-10 else 5.0
-            if err <= 1.0:
+            accepted, h = next_step_size(err, hs, h, last)
+            if accepted:
                 t = t_target if last else t + hs
-                for j in range(n):
-                    y[j] = y_stage[j]
-                    kst[0, j] = kst[6, j]
+                accept_step(y, y_stage, kst)
                 # Coulomb cap as a projection: store the law's capped state (the last stage
                 # was evaluated at the accepted state); opened contacts forget. The rates
                 # see the state only through its capped value, so kst[0] stays valid.
@@ -284,11 +280,7 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
                 for k in range(nbg):
                     y[o_t + nbb + k] = tg5[k, col] if tg5[k, 2] > 0.0 else 0.0
                 steps += 1
-                h_next = hs * min(5.0, max(0.2, factor))
-                h = max(h, h_next) if last else h_next
-            else:
-                h = hs * max(0.2, factor)
-            if h < 1e-18:
+            if step_collapsed(h):
                 return STATUS_NONFINITE, steps, kf, ks, t
         # the work arrays hold the last evaluation, which is at the accepted state
         if fast:
