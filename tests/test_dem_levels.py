@@ -132,11 +132,10 @@ def test_first_bending_frequency_matches_beam_theory():
     assert setup.max_frequency >= setup.frame.max_frequency() * (1 - 1e-9)
 
 
-def test_dem_fe_setup_at_2000_beads_is_sparse_fast_and_right():
+def test_dem_fe_setup_at_2000_beads_is_sparse_and_right():
     """2,000 beads, guides.elements auto (5,997 per guide, 36k DOF), settle off: nothing of
     size n_dof^2 (dense K and M would be 9 GB), built in seconds, and the first bending mode
     of the 38 m guide is the clamped-pinned beam's (beta L = 3.9266)."""
-    import time
     import tracemalloc
 
     from granchain.geometry import scene_geometry
@@ -145,13 +144,10 @@ def test_dem_fe_setup_at_2000_beads_is_sparse_fast_and_right():
                                              "slow_sample_rate": 1e6})
     assert s.guides.elements == 3 * (2000 - 1)
     dem._guides.cache_clear()
-    start = time.perf_counter()
-    setup = dem.setup(s, "dem-fe")
-    wall = time.perf_counter() - start
+    setup = dem.setup(s, "dem-fe")  # its time is benchmarks/bench_dem_fe.py's (scaling)
     frame = setup.frame
     n_dof, n_el = frame.n_dof, frame.elem_nodes.shape[0]
     assert n_dof == 2 * 3 * (s.guides.elements + 1)
-    assert wall < 30.0  # ~2 s on an idle 2-core machine; generous for a shared one
     # every kernel array is O(n_dof): the largest are the (n_el, 6, 6) element matrices
     assert max(np.asarray(v).size for v in setup.arrays.values()) <= 36 * n_el < 12 * n_dof
     assert frame.stiffness.nnz <= 36 * n_el and frame.mass.nnz <= 36 * n_el

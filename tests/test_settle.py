@@ -62,7 +62,9 @@ def test_paper_guides_keep_their_static_state():
     # damped relaxation with 8 coarse load steps (before the Newton continuation) threw
     # bead 6 over to the inner guide (1.5317 mm, 1.554 mm: another, neighbouring minimum);
     # the same relaxation with 32 load steps each relaxed to 1e-3 weights gives this state.
-    _scene, s, x, _diag = _settled("460 MPa")
+    scene, s, x, diag = _settled("460 MPa")
+    assert diag["settle_residual"] < settle.static_accept(scene.beads.count)
+    assert diag["settle_negative_modes"] == 0  # a minimum of the energy, not a saddle
     assert np.abs(x.u[1::3]).max() == pytest.approx(1.4939e-3, rel=2e-3)
     shift = (x.pos - s.geometry.beads)[:, 0]
     assert shift.max() == pytest.approx(1.5158e-3, rel=5e-3)
@@ -73,10 +75,13 @@ def test_the_state_does_not_depend_on_the_ramp(monkeypatch):
     # quasi-static loading: halving every load step changes the settled state by rounding
     # only (the coarse damped relaxation this replaces did not pass this test)
     settle.settle_cache_clear()
-    _, _, coarse, _ = _settled("250 MPa")
+    scene, _, coarse, coarse_diag = _settled("250 MPa")
     monkeypatch.setattr(settle, "RAMP_STEPS", 2 * settle.RAMP_STEPS)
     settle.settle_cache_clear()
-    _, _, fine, _ = _settled("250 MPa")
+    _, _, fine, fine_diag = _settled("250 MPa")
+    for diag in (coarse_diag, fine_diag):
+        assert diag["settle_residual"] < settle.static_accept(scene.beads.count)
+        assert diag["settle_negative_modes"] == 0
     settle.settle_cache_clear()
     assert np.abs(fine.pos - coarse.pos).max() < 1e-9
     assert np.abs(fine.u - coarse.u).max() < 1e-9
