@@ -79,24 +79,63 @@ SLOW_COLUMNS = ("guide_deflection", "kinetic", "contact", "guide_strain", "gravi
                 "dissipated_normal", "dissipated_tangential", "dissipated_sliding",
                 "dissipated_structural")
 
-@njit(cache=True, inline="always")
-def _tangential(tan, k, xidot, xi_step, ddot, delta, kt, gt, mu, fn, incremental, pw):
-    """Advance tangential state tan[k] = (xi, spring, K); returns f_t and books the energy.
 
-    Also writes what the DOPRI5 driver's ODE form needs: tan[k, 3] = xi' and
-    tan[k, 4] = K'/K = delta' / (2 delta) (TANGENTIAL_COLUMNS).
+@njit(cache=True, inline="always")
+def _pair_contact(i, delta, nx, ny, rvx, rvy, spin, hvx, hvy, half_spin, dt, radius, a_coef,
+                  gamma_n, k_t, gamma_t, mu, friction, incremental, tan, k, fb, tb, pw):
+    """One closed contact (overlap ``delta`` > 0) of bead i with another body j: the normal
+    (Hertz + Tsuji) and tangential (Mindlin-Coulomb) forces. Returns (f_n, f_x, f_y, f_t):
+    the force (f_x, f_y) on i (already added to fb[i], with the torque -R f_t to tb[i]);
+    the caller applies the reaction on j.
+
+    Unit normal (nx, ny) from j to i; (rvx, rvy) = v_i - v_j and ``spin`` = R_i w_i + R_j w_j
+    at the velocities the forces see, (hvx, hvy) and ``half_spin`` the same at the velocities
+    that advance the tangential spring over dt (only their tangential part enters). Books
+    the powers in ``pw`` and advances the tangential history ``tan[k]`` = (xi, spring, K,
+    xi', K'/K = delta' / (2 delta)), the last two for the DOPRI5 driver's ODE form
+    (TANGENTIAL_COLUMNS); a frictionless contact keeps its history.
+
+    Speed: numba increfs every array argument of an inlined function and prunes the pair
+    only when nothing else is released in between, so the arrays here are written after
+    the law, unconditionally (an array used inside a branch kept its pair: ~30 % of a dem2d
+    step), and callers read what they need before the call (an array whose last use fell
+    inside it would be released there).
     """
-    ft, xi_new, spring, k_new, slide, stiff, damp = mindlin_coulomb(
-        tan[k, 0], xidot, xi_step, delta, kt, gt, mu, fn, incremental, tan[k, 1], tan[k, 2])
-    tan[k, 0] = xi_new
+    ddot = -(rvx * nx + rvy * ny)
+    fn, fel = hertz_normal(delta, ddot, a_coef, gamma_n)
+    fx = fn * nx
+    fy = fn * ny
+    xi = tan[k, 0]
+    spring = tan[k, 1]
+    k_spring = tan[k, 2]
+    xidot = tan[k, 3]
+    log_rate = tan[k, 4]
+    ft = 0.0
+    damp_power = 0.0
+    sliding_loss = 0.0
+    stiffness_loss = 0.0
+    if friction and mu > 0.0:
+        xidot = -rvx * ny + rvy * nx - spin
+        step = (-hvx * ny + hvy * nx - half_spin) * dt
+        ft, xi, spring, k_spring, sliding_loss, stiffness_loss, damp = mindlin_coulomb(
+            xi, xidot, step, delta, k_t, gamma_t, mu, fn, incremental, spring, k_spring)
+        log_rate = 0.5 * ddot / delta
+        damp_power = damp * xidot
+        fx -= ft * ny
+        fy += ft * nx
+    tan[k, 0] = xi
     tan[k, 1] = spring
-    tan[k, 2] = k_new
+    tan[k, 2] = k_spring
     tan[k, 3] = xidot
-    tan[k, 4] = 0.5 * ddot / delta
-    pw[P_TANG] -= damp * xidot
-    pw[P_SLIDE] += slide
-    pw[P_TSTIFF] += stiff
-    return ft
+    tan[k, 4] = log_rate
+    pw[P_NORMAL] += (fn - fel) * ddot
+    pw[P_TANG] -= damp_power
+    pw[P_SLIDE] += sliding_loss
+    pw[P_TSTIFF] += stiffness_loss
+    fb[i, 0] += fx
+    fb[i, 1] += fy
+    tb[i] -= radius * ft
+    return fn, fx, fy, ft
 
 
 @njit(cache=True, inline="always")
@@ -158,23 +197,17 @@ def dem2d_forces(pos, vel, omg, st, u, gv, vel_h, omg_h, gv_h, dt, radius, mass,
     for k in range(fg.shape[0]):
         fg[k] = 0.0
     f_striker = -striker_mass * gravity
-    # striker / bead 0: n = (0, -1), t = (1, 0)
+    # striker / bead 0: n = (0, -1), t = (1, 0); the striker neither moves sideways nor spins
     delta = radius - (st[0] - pos[0, 1])
+    closing = vel[0, 1] - st[1]  # st's last use, before the helper (see _pair_contact)
     fn_out[0] = 0.0
     if delta > 0.0:
-        ddot = vel[0, 1] - st[1]
-        fn, fel = hertz_normal(delta, ddot, cc[0, C_A], cc[0, C_GN])
-        pw[P_NORMAL] += (fn - fel) * ddot
+        fn, _fx, fy, _ft = _pair_contact(
+            0, delta, 0.0, -1.0, vel[0, 0], closing, radius * omg[0],
+            vel_h[0, 0], 0.0, radius * omg_h[0], dt, radius, cc[0, C_A], cc[0, C_GN],
+            cc[0, C_KT], cc[0, C_GT], cc[0, C_MU], friction, incremental, tan_bb, 0, fb, tb, pw)
         fn_out[0] = fn
-        fb[0, 1] -= fn
-        f_striker += fn
-        if friction and cc[0, C_MU] > 0.0:
-            xidot = vel[0, 0] - radius * omg[0]
-            step = (vel_h[0, 0] - radius * omg_h[0]) * dt
-            ft = _tangential(tan_bb, 0, xidot, step, ddot, delta, cc[0, C_KT], cc[0, C_GT],
-                             cc[0, C_MU], fn, incremental, pw)
-            fb[0, 0] += ft
-            tb[0] -= radius * ft
+        f_striker -= fy
     else:
         _open(tan_bb, 0)
     # bead / bead
@@ -187,50 +220,31 @@ def dem2d_forces(pos, vel, omg, st, u, gv, vel_h, omg_h, gv_h, dt, radius, mass,
         delta = 2.0 * radius - d
         fn_out[c] = 0.0
         if delta > 0.0:
-            nx = dx / d
-            ny = dy / d
-            rvx = vel[i, 0] - vel[j, 0]
-            rvy = vel[i, 1] - vel[j, 1]
-            ddot = -(rvx * nx + rvy * ny)
-            fn, fel = hertz_normal(delta, ddot, cc[c, C_A], cc[c, C_GN])
-            pw[P_NORMAL] += (fn - fel) * ddot
+            fn, fx, fy, ft = _pair_contact(
+                i, delta, dx / d, dy / d, vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1],
+                radius * (omg[i] + omg[j]), vel_h[i, 0] - vel_h[j, 0], vel_h[i, 1] - vel_h[j, 1],
+                radius * (omg_h[i] + omg_h[j]), dt, radius, cc[c, C_A], cc[c, C_GN],
+                cc[c, C_KT], cc[c, C_GT], cc[c, C_MU], friction, incremental, tan_bb, c, fb, tb,
+                pw)
             fn_out[c] = fn
-            fx = fn * nx
-            fy = fn * ny
-            if friction and cc[c, C_MU] > 0.0:
-                xidot = -rvx * ny + rvy * nx - radius * (omg[i] + omg[j])
-                hx = vel_h[i, 0] - vel_h[j, 0]
-                hy = vel_h[i, 1] - vel_h[j, 1]
-                step = (-hx * ny + hy * nx - radius * (omg_h[i] + omg_h[j])) * dt
-                ft = _tangential(tan_bb, c, xidot, step, ddot, delta, cc[c, C_KT], cc[c, C_GT],
-                                 cc[c, C_MU], fn, incremental, pw)
-                fx -= ft * ny
-                fy += ft * nx
-                tb[i] -= radius * ft
-                tb[j] -= radius * ft
-            fb[i, 0] += fx
-            fb[i, 1] += fy
             fb[j, 0] -= fx
             fb[j, 1] -= fy
+            tb[j] -= radius * ft
         else:
             _open(tan_bb, c)
     # last bead / sensor: n = (0, 1), t = (-1, 0)
     i = nb - 1
     delta = radius - pos[i, 1]
     fn_out[nb] = 0.0
+    # cc's last use, before the helper (see _pair_contact)
+    a_coef, gamma_n, k_t, gamma_t, mu = (cc[nb, C_A], cc[nb, C_GN], cc[nb, C_KT], cc[nb, C_GT],
+                                         cc[nb, C_MU])
     if delta > 0.0:
-        ddot = -vel[i, 1]
-        fn, fel = hertz_normal(delta, ddot, cc[nb, C_A], cc[nb, C_GN])
-        pw[P_NORMAL] += (fn - fel) * ddot
+        fn, _fx, _fy, _ft = _pair_contact(
+            i, delta, 0.0, 1.0, vel[i, 0], vel[i, 1], radius * omg[i], vel_h[i, 0],
+            vel_h[i, 1], radius * omg_h[i], dt, radius, a_coef, gamma_n, k_t, gamma_t, mu,
+            friction, incremental, tan_bb, nb, fb, tb, pw)
         fn_out[nb] = fn
-        fb[i, 1] += fn
-        if friction and cc[nb, C_MU] > 0.0:
-            xidot = -vel[i, 0] - radius * omg[i]
-            step = (-vel_h[i, 0] - radius * omg_h[i]) * dt
-            ft = _tangential(tan_bb, nb, xidot, step, ddot, delta, cc[nb, C_KT], cc[nb, C_GT],
-                             cc[nb, C_MU], fn, incremental, pw)
-            fb[i, 0] -= ft
-            tb[i] -= radius * ft
     else:
         _open(tan_bb, nb)
     # beads / guides
@@ -278,42 +292,26 @@ def dem2d_forces(pos, vel, omg, st, u, gv, vel_h, omg_h, gv_h, dt, radius, mass,
                 bg_state[k, 1] = travel - delta
                 continue
             bg_state[k, 1] = -1.0  # in contact: look every step
+            # the guide's surface point: its velocity and rotation rate, seen and half-step
             cvx = 0.0
             cvy = 0.0
             rate = 0.0
             if beam:
                 element_local_dofs(e, gv, elem_nodes, elem, qv)
                 cvx, cvy, rate = curve_velocity(e, xi, elem, qv)
-            nx = dx / d
-            ny = dy / d
-            rvx = vel[i, 0] - cvx
-            rvy = vel[i, 1] - cvy
-            ddot = -(rvx * nx + rvy * ny)
-            fn, fel = hertz_normal(delta, ddot, gp[G_B], gp[G_GN])
-            pw[P_NORMAL] += (fn - fel) * ddot
-            fx = fn * nx
-            fy = fn * ny
-            m = 0.0
-            if guide_friction:
-                xidot = -rvx * ny + rvy * nx - (radius * omg[i] + rg * rate)
-                hvx = 0.0
-                hvy = 0.0
-                hrate = 0.0
-                if beam and dt > 0.0:
-                    element_local_dofs(e, gv_h, elem_nodes, elem, qv)
-                    hvx, hvy, hrate = curve_velocity(e, xi, elem, qv)
-                hx = vel_h[i, 0] - hvx
-                hy = vel_h[i, 1] - hvy
-                step = (-hx * ny + hy * nx - (radius * omg_h[i] + rg * hrate)) * dt
-                ft = _tangential(tan_bg, k, xidot, step, ddot, delta, gp[G_KT], gp[G_GT],
-                                 gp[G_MU], fn, incremental, pw)
-                fx -= ft * ny
-                fy += ft * nx
-                tb[i] -= radius * ft
-                m = -rg * ft
-            fb[i, 0] += fx
-            fb[i, 1] += fy
-            if beam:
+            hvx = 0.0
+            hvy = 0.0
+            hrate = 0.0
+            if guide_friction and beam and dt > 0.0:
+                element_local_dofs(e, gv_h, elem_nodes, elem, qv)
+                hvx, hvy, hrate = curve_velocity(e, xi, elem, qv)
+            _fn, fx, fy, ft = _pair_contact(
+                i, delta, dx / d, dy / d, vel[i, 0] - cvx, vel[i, 1] - cvy,
+                radius * omg[i] + rg * rate, vel_h[i, 0] - hvx, vel_h[i, 1] - hvy,
+                radius * omg_h[i] + rg * hrate, dt, radius, gp[G_B], gp[G_GN], gp[G_KT],
+                gp[G_GT], gp[G_MU], friction, incremental, tan_bg, k, fb, tb, pw)
+            if beam:  # the reaction, and the tangential force's moment -R_G f_t on the beam
+                m = -rg * ft if guide_friction else 0.0
                 spread_point_load(e, xi, -fx, -fy, m, elem_nodes, elem, fg)
     if beam:
         internal_force(u, elem_nodes, elem, fg)
