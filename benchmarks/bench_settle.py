@@ -29,7 +29,8 @@ from tests.conftest import make_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 # this tree's settle, with the names the old single-module revisions had
-CURRENT = types.SimpleNamespace(setup=dem.setup, _State=dem._State, settle=settle.settle,
+CURRENT = types.SimpleNamespace(setup=dem.setup, _State=lambda s, _n: dem.initial_state(s),
+                                settle=settle.settle,
                                 settle_cache_clear=settle.settle_cache_clear)
 
 

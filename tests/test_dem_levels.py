@@ -153,7 +153,9 @@ def test_dem_fe_setup_at_2000_beads_is_sparse_fast_and_right():
     assert n_dof == 2 * 3 * (s.guides.elements + 1)
     assert wall < 30.0  # ~2 s on an idle 2-core machine; generous for a shared one
     # every kernel array is O(n_dof): the largest are the (n_el, 6, 6) element matrices
-    assert max(np.asarray(v).size for v in setup.arrays.values()) <= 36 * n_el < 12 * n_dof
+    model = setup.model
+    arrays = [*model.contacts, *model.guides, model.flags, setup.start_elements]
+    assert max(np.asarray(v).size for v in arrays) <= 36 * n_el < 12 * n_dof
     assert frame.stiffness.nnz <= 36 * n_el and frame.mass.nnz <= 36 * n_el
     # the FE part (the geometry is O(n) by construction, and slow under tracemalloc)
     geometry = scene_geometry(s)

@@ -10,7 +10,8 @@ on what it depends on, not on the striker.
 import numpy as np
 import pytest
 
-from granchain.core.dem2d import FLAG_FRICTION, SLOW_COLUMNS, integrate_dem2d
+from granchain.core.dem2d import integrate_dem2d
+from granchain.core.structs import FLAG_FRICTION, Dem2dVerletRun, dem2d_histories
 from granchain.models import dem, settle
 from granchain.models.base import SimulationError
 from tests.conftest import make_scene
@@ -24,25 +25,18 @@ def _scene(modulus="460 MPa", mass=0.0282, **overrides):
 def _settled(modulus="460 MPa", scene=None):
     scene = scene or _scene(modulus)
     s = dem.setup(scene, "dem-fe")
-    x = dem._State(s, scene.beads.count)
+    x = dem.initial_state(s)
     diag = settle.settle(scene, s, x)
     return scene, s, x, diag
 
 
 def _drift(scene, s, x, t=2e-3):
     """Max bead speed over a short run from the settled state (friction on, striker away)."""
-    a = s.arrays
-    x.st[:] = (1e3 * s.geometry.top + 1.0, 0.0)
+    x.striker[:] = (1e3 * s.geometry.top + 1.0, 0.0)
     dt = dem.stable_dt(scene, s)
     n = int(t / dt)
-    out_fast = np.zeros((1, 2))
-    out_slow = np.zeros((2, len(SLOW_COLUMNS)))
-    status, *_ = integrate_dem2d(
-        x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
-        a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"], a["k_el"],
-        a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags, a["ray"],
-        a["mdiag"], a["m_el"], a["minv_diag"], a["mchol"], s.monitor, dt, n, n, n, 1.0, 1e300,
-        out_fast, out_slow)
+    status, *_ = integrate_dem2d(s.model, x, Dem2dVerletRun(dt, n, n, n, 1.0, 1e300),
+                                 dem2d_histories(1, 2, s.monitor))
     assert status == 0
     return float(np.abs(x.vel).max())
 
@@ -63,7 +57,7 @@ def test_paper_guides_keep_their_static_state():
     # bead 6 over to the inner guide (1.5317 mm, 1.554 mm: another, neighbouring minimum);
     # the same relaxation with 32 load steps each relaxed to 1e-3 weights gives this state.
     _scene, s, x, _diag = _settled("460 MPa")
-    assert np.abs(x.u[1::3]).max() == pytest.approx(1.4939e-3, rel=2e-3)
+    assert np.abs(x.guide_dof[1::3]).max() == pytest.approx(1.4939e-3, rel=2e-3)
     shift = (x.pos - s.geometry.beads)[:, 0]
     assert shift.max() == pytest.approx(1.5158e-3, rel=5e-3)
     assert shift[5] < 0 < shift[6]
@@ -79,7 +73,7 @@ def test_the_state_does_not_depend_on_the_ramp(monkeypatch):
     _, _, fine, _ = _settled("250 MPa")
     settle.settle_cache_clear()
     assert np.abs(fine.pos - coarse.pos).max() < 1e-9
-    assert np.abs(fine.u - coarse.u).max() < 1e-9
+    assert np.abs(fine.guide_dof - coarse.guide_dof).max() < 1e-9
 
 
 @pytest.mark.parametrize("modulus", ["140 MPa", "46 MPa"])
@@ -94,7 +88,7 @@ def test_coloured_hessian_is_the_finite_difference_hessian():
     # Curtis-Powell-Reid colouring: ~20 force evaluations instead of one per unknown
     # (280), and the same matrix as perturbing every unknown on its own
     _scene, s, x, _diag = _settled("460 MPa")
-    flags = s.flags.copy()
+    flags = s.model.flags.copy()
     flags[FLAG_FRICTION] = 0
     p = settle._Static(_scene, s, x, flags)
     z = p.z()
@@ -116,8 +110,8 @@ def test_colours_do_not_grow_with_the_chain():
         scene = make_scene({"beads.count": n, "guides.elements": 2 * n - 2}, mass=0.0282,
                            offset=0.0405)
         s = dem.setup(scene, "dem-fe")
-        x = dem._State(s, n)
-        flags = s.flags.copy()
+        x = dem.initial_state(s)
+        flags = s.model.flags.copy()
         flags[FLAG_FRICTION] = 0
         p = settle._Static(scene, s, x, flags)
         counts.append(p.hessian(p.z(), p.force(p.z()))[1])
@@ -125,7 +119,7 @@ def test_colours_do_not_grow_with_the_chain():
 
 
 def _state(x):
-    return x.pos, x.u, x.bg_elem, x.bg_state
+    return x.pos, x.guide_dof, x.guide_element, x.guide_search
 
 
 def test_the_settled_state_is_cached_without_the_striker():
@@ -139,7 +133,7 @@ def test_the_settled_state_is_cached_without_the_striker():
     # softer guides: not the cached state
     _, _, soft, diag = _settled("250 MPa")
     assert diag["settle_cached"] == 0
-    assert np.abs(soft.u - first.u).max() > 1e-4
+    assert np.abs(soft.guide_dof - first.guide_dof).max() > 1e-4
     settle.settle_cache_clear()
 
 

@@ -1,15 +1,17 @@
 """dem2d / dem-fe forces and stepper: beads with spin between a flat striker, a flat sensor and
 FE guides.
 
-Unit-free numba kernels (MODEL.md sections 2-5). Bodies and conventions:
+Unit-free numba kernels (MODEL.md sections 2-5) on the structures of ``core.structs``
+(``Dem2dModel``: bodies, contact laws, guides, flags; ``Dem2dState``: what moves). Bodies
+and conventions:
 
-* beads 0..nb-1, top to bottom: centre ``pos[i]`` (x, y), velocity ``vel[i]``, spin ``omg[i]``
-  (counter-clockwise positive);
-* the striker: flat face at height ``st[0]`` moving vertically at ``st[1]`` (it is guided:
-  the horizontal reaction of its contact goes into its guide and does no work);
+* beads 0..nb-1, top to bottom: centre ``pos[i]`` (x, y), velocity ``vel[i]``, spin
+  ``spin[i]`` (counter-clockwise positive);
+* the striker: flat face at height ``striker[0]`` moving vertically at ``striker[1]`` (it is
+  guided: the horizontal reaction of its contact goes into its guide and does no work);
 * the sensor: flat face fixed at y = 0;
-* guides: a ``beam.Frame`` (nodal-frame DOF ``u``, velocities ``gv``), one or more lines of
-  elements; with ``integrate_beam = 0`` (rigid guides) ``u`` stays zero and only the
+* guides: a ``beam.Frame`` (nodal-frame DOF ``guide_dof`` u, velocities ``guide_vel``), one
+  or more lines of elements; with FLAG_BEAM off (rigid guides) u stays zero and only the
   contacts with the reference centre line are evaluated.
 
 Contact c = 0 is striker / bead 0, c = 1..nb-1 joins bead c-1 (i, above) and bead c (j),
@@ -25,7 +27,7 @@ reaction -F goes to the element's nodes with the shape functions and the tangent
 adds a moment -R_G f_t on the beam.
 
 Open bead-guide pairs are skipped while a bound on the speeds of beads and guide points
-says their gap cannot have closed (``bg_state``); the tangential laws and their energy
+says their gap cannot have closed (``guide_search``); the tangential laws and their energy
 account are in ``contact.mindlin_coulomb``. Choices are documented in docs/model.md.
 
 Integration: velocity Verlet; the velocity-dependent forces (Tsuji and tangential dashpots,
@@ -56,28 +58,68 @@ from granchain.core.guide_contact import (
     spread_point_load,
 )
 from granchain.core.status import STATUS_OK, energy_guard
+from granchain.core.structs import (
+    BEAD_DRAG,
+    DISSIPATED_ENTRIES,
+    DISSIPATED_NORMAL,
+    DISSIPATED_SLIDING,
+    DISSIPATED_STRUCTURAL,
+    DISSIPATED_TANGENTIAL,
+    ENERGY_CONTACT,
+    ENERGY_ENTRIES,
+    ENERGY_GRAVITY,
+    ENERGY_KINETIC,
+    ENERGY_STRAIN,
+    FAST_SENSOR,
+    FAST_STRIKER,
+    FLAG_BEAM,
+    FLAG_FRICTION,
+    FLAG_INCREMENTAL,
+    FLAG_LUMPED,
+    FLAG_RAYLEIGH,
+    GUIDE_FRICTION,
+    GUIDE_HERTZ,
+    GUIDE_LONGEST_ELEMENT,
+    GUIDE_MINDLIN,
+    GUIDE_RADIUS,
+    GUIDE_TANGENTIAL_DAMPING,
+    GUIDE_TSUJI,
+    LOSS_SLIDING,
+    LOSS_STIFFNESS,
+    MONITOR_COS,
+    MONITOR_DOF,
+    MONITOR_SIN,
+    PAIR_FRICTION,
+    PAIR_HERTZ,
+    PAIR_MINDLIN,
+    PAIR_TANGENTIAL_DAMPING,
+    PAIR_TSUJI,
+    POWER_ENTRIES,
+    POWER_NORMAL,
+    POWER_STRUCTURAL,
+    POWER_TANGENTIAL,
+    RAYLEIGH_MASS,
+    RAYLEIGH_STIFFNESS,
+    SEARCH_REVISIT,
+    SEARCH_TRAVEL,
+    SEARCH_XI,
+    SLOW_DEFLECTION,
+    SLOW_DISSIPATED,
+    SLOW_ENERGY,
+    TANGENTIAL_COLUMNS,
+    TANGENTIAL_RATE,
+    TANGENTIAL_SPRING,
+    TANGENTIAL_STIFFNESS,
+    TANGENTIAL_STIFFNESS_RATE,
+    TANGENTIAL_XI,
+    Dem2dState,
+    Dem2dVelocities,
+    Dem2dWork,
+)
 
-__all__ = ["SLOW_COLUMNS",
-           "FLAG_BEAM", "FLAG_INCREMENTAL", "FLAG_FRICTION", "FLAG_LUMPED", "FLAG_RAYLEIGH",
-           "TANGENTIAL_COLUMNS", "dem2d_forces", "dem2d_energy", "integrate_dem2d",
-           "guide_acceleration", "first_samples"]
-
-# Columns of a tangential history: xi, spring force, K, and the rates xi' and K'/K that the
-# DOPRI5 driver reads (Verlet writes them too: cheaper than a branch in the inner loop).
-TANGENTIAL_COLUMNS = 5
-
-# ``flags`` entries
-FLAG_BEAM, FLAG_INCREMENTAL, FLAG_FRICTION, FLAG_LUMPED, FLAG_RAYLEIGH = range(5)
-# ``cc`` columns (per bead-bead / bead-flat contact) and ``gp`` entries (bead-guide)
-C_A, C_GN, C_KT, C_GT, C_MU = range(5)
-G_B, G_GN, G_KT, G_GT, G_MU, G_RG, G_LMAX = range(7)
-# ``pw`` entries: powers of the damping forces; the step's sliding and tangential-stiffness
-# dissipation (energies, not powers)
-P_NORMAL, P_TANG, P_STRUCT, P_SLIDE, P_TSTIFF = range(5)
-# columns of the slow history
-SLOW_COLUMNS = ("guide_deflection", "kinetic", "contact", "guide_strain", "gravity",
-                "dissipated_normal", "dissipated_tangential", "dissipated_sliding",
-                "dissipated_structural")
+__all__ = ["dem2d_forces", "dem2d_energy", "dem2d_work", "integrate_dem2d",
+           "guide_acceleration", "clear_history", "energy_balance", "record_fast",
+           "record_slow", "first_samples", "deflection_start", "guide_deflection"]
 
 
 @njit(cache=True, inline="always")
@@ -91,9 +133,9 @@ def _pair_contact(i, delta, nx, ny, rvx, rvy, spin, hvx, hvy, half_spin, dt, rad
     Unit normal (nx, ny) from j to i; (rvx, rvy) = v_i - v_j and ``spin`` = R_i w_i + R_j w_j
     at the velocities the forces see, (hvx, hvy) and ``half_spin`` the same at the velocities
     that advance the tangential spring over dt (only their tangential part enters). Books
-    the powers in ``pw`` and advances the tangential history ``tan[k]`` = (xi, spring, K,
-    xi', K'/K = delta' / (2 delta)), the last two for the DOPRI5 driver's ODE form
-    (TANGENTIAL_COLUMNS); a frictionless contact keeps its history.
+    the powers in ``pw`` (POWER_*, LOSS_*) and advances the tangential history ``tan[k]``
+    (TANGENTIAL_*: the rates for the DOPRI5 driver's ODE form too); a frictionless contact
+    keeps its history.
 
     Speed: numba increfs every array argument of an inlined function and prunes the pair
     only when nothing else is released in between, so the arrays here are written after
@@ -105,11 +147,11 @@ def _pair_contact(i, delta, nx, ny, rvx, rvy, spin, hvx, hvy, half_spin, dt, rad
     fn, fel = hertz_normal(delta, ddot, a_coef, gamma_n)
     fx = fn * nx
     fy = fn * ny
-    xi = tan[k, 0]
-    spring = tan[k, 1]
-    k_spring = tan[k, 2]
-    xidot = tan[k, 3]
-    log_rate = tan[k, 4]
+    xi = tan[k, TANGENTIAL_XI]
+    spring = tan[k, TANGENTIAL_SPRING]
+    k_spring = tan[k, TANGENTIAL_STIFFNESS]
+    xidot = tan[k, TANGENTIAL_RATE]
+    stiffness_rate = tan[k, TANGENTIAL_STIFFNESS_RATE]
     ft = 0.0
     damp_power = 0.0
     sliding_loss = 0.0
@@ -119,19 +161,19 @@ def _pair_contact(i, delta, nx, ny, rvx, rvy, spin, hvx, hvy, half_spin, dt, rad
         step = (-hvx * ny + hvy * nx - half_spin) * dt
         ft, xi, spring, k_spring, sliding_loss, stiffness_loss, damp = mindlin_coulomb(
             xi, xidot, step, delta, k_t, gamma_t, mu, fn, incremental, spring, k_spring)
-        log_rate = 0.5 * ddot / delta
+        stiffness_rate = 0.5 * ddot / delta  # K'/K = delta' / (2 delta)
         damp_power = damp * xidot
         fx -= ft * ny
         fy += ft * nx
-    tan[k, 0] = xi
-    tan[k, 1] = spring
-    tan[k, 2] = k_spring
-    tan[k, 3] = xidot
-    tan[k, 4] = log_rate
-    pw[P_NORMAL] += (fn - fel) * ddot
-    pw[P_TANG] -= damp_power
-    pw[P_SLIDE] += sliding_loss
-    pw[P_TSTIFF] += stiffness_loss
+    tan[k, TANGENTIAL_XI] = xi
+    tan[k, TANGENTIAL_SPRING] = spring
+    tan[k, TANGENTIAL_STIFFNESS] = k_spring
+    tan[k, TANGENTIAL_RATE] = xidot
+    tan[k, TANGENTIAL_STIFFNESS_RATE] = stiffness_rate
+    pw[POWER_NORMAL] += (fn - fel) * ddot
+    pw[POWER_TANGENTIAL] -= damp_power
+    pw[LOSS_SLIDING] += sliding_loss
+    pw[LOSS_STIFFNESS] += stiffness_loss
     fb[i, 0] += fx
     fb[i, 1] += fy
     tb[i] -= radius * ft
@@ -139,43 +181,76 @@ def _pair_contact(i, delta, nx, ny, rvx, rvy, spin, hvx, hvy, half_spin, dt, rad
 
 
 @njit(cache=True, inline="always")
-def _open(tan, k):
+def clear_history(tan, k):
+    """Forget tangential history k (the contact opened)."""
     for j in range(tan.shape[1]):
         tan[k, j] = 0.0
 
 
 @njit(cache=True, inline="always")
 def _spring_energy(tan, k, incremental):
-    if tan[k, 2] <= 0.0:
+    if tan[k, TANGENTIAL_STIFFNESS] <= 0.0:
         return 0.0
     if incremental:
-        return 0.5 * tan[k, 1] ** 2 / tan[k, 2]
-    return 0.5 * tan[k, 2] * tan[k, 0] ** 2
+        return 0.5 * tan[k, TANGENTIAL_SPRING] ** 2 / tan[k, TANGENTIAL_STIFFNESS]
+    return 0.5 * tan[k, TANGENTIAL_STIFFNESS] * tan[k, TANGENTIAL_XI] ** 2
 
 
 @njit(cache=True)
-def dem2d_forces(pos, vel, omg, st, u, gv, vel_h, omg_h, gv_h, dt, radius, mass, striker_mass,
-                 gravity, cc, gp, elem_nodes, elem, k_el, guide_elems, bg_elem, bg_state, tan_bb,
-                 tan_bg, flags, ray, mdiag, m_el, fb, tb, fg, fn_out, q, qv, pw):
-    """All forces at one state; the tangential histories advance by dt (0: no advance).
+def dem2d_work(bead_count, n_dof):
+    """Zeroed arrays for ``dem2d_forces`` to write."""
+    return Dem2dWork(np.zeros((bead_count, 2)), np.zeros(bead_count), np.zeros(n_dof),
+                     np.zeros(bead_count + 1), np.zeros(POWER_ENTRIES), np.zeros(6),
+                     np.zeros(6))
 
-    ``vel``, ``omg``, ``st``, ``gv`` are the velocities the forces see (a Verlet step: the
-    predicted end-of-step ones); ``vel_h``, ``omg_h``, ``gv_h`` the velocities that advance
+
+@njit(cache=True)
+def dem2d_forces(model, at, springs, dt, work):
+    """All forces of ``model`` (a Dem2dModel) at the state ``at`` (a Dem2dState); its
+    tangential histories advance by dt (0: no advance).
+
+    ``at`` holds the positions and the velocities the forces see (a Verlet step: the
+    predicted end-of-step ones); ``springs`` (Dem2dVelocities) the velocities that advance
     the tangential springs over dt (a Verlet step: the half-step ones, the midpoint rule).
-    With dt = 0 pass the same arrays twice.
+    With dt = 0 pass ``at``'s own. The bead-guide search state in ``at``: dt = 0 evaluates
+    every pair (initial state, static solves).
 
-    Guide mass (Rayleigh alpha M v): ``mdiag`` the diagonal of M (lumped), ``m_el`` the
-    element mass matrices (consistent, applied element by element).
-
-    Bead-guide search state: ``bg_elem[i, g]`` the element, ``bg_state[i * ng + g]`` =
-    (xi, travel at which an open pair is looked at again), ``bg_state[nb * ng, 0]`` the
-    travel so far. dt = 0 evaluates every pair (initial state, static solves).
-
-    Writes bead forces ``fb`` (nb, 2, gravity included), torques ``tb``, guide nodal forces
-    ``fg`` (contact reactions minus K u and Rayleigh damping when the beam is integrated),
-    normal contact forces ``fn_out`` (nb + 1); returns the vertical force on the striker
-    (gravity included). ``pw`` receives the damping powers and the sliding dissipation.
+    Writes ``work`` (Dem2dWork): bead forces (gravity included), torques, guide nodal forces
+    (contact reactions minus K u and Rayleigh damping when the guides are integrated),
+    normal contact forces, the damping powers and the step's sliding and stiffness losses;
+    returns the vertical force on the striker (gravity included).
     """
+    radius = model.bodies.radius
+    mass = model.bodies.mass
+    striker_mass = model.bodies.striker_mass
+    gravity = model.bodies.gravity
+    cc = model.contacts.pairs
+    gp = model.contacts.guide
+    elem_nodes = model.guides.elem_nodes
+    elem = model.guides.elem
+    guide_elems = model.guides.guide_elems
+    damping = model.guides.damping
+    flags = model.flags
+    pos = at.pos
+    vel = at.vel
+    omg = at.spin
+    st = at.striker
+    u = at.guide_dof
+    gv = at.guide_vel
+    tan_bb = at.tan_pairs
+    tan_bg = at.tan_guides
+    bg_elem = at.guide_element
+    bg_state = at.guide_search
+    vel_h = springs.vel
+    omg_h = springs.spin
+    gv_h = springs.guide_vel
+    fb = work.bead_force
+    tb = work.bead_torque
+    fg = work.guide_force
+    fn_out = work.normal_force
+    pw = work.power
+    q = work.local_dof
+    qv = work.local_rate
     # numba does not check bounds: a narrower history would be written past its end
     if tan_bb.shape[1] < TANGENTIAL_COLUMNS or tan_bg.shape[1] < TANGENTIAL_COLUMNS:
         raise ValueError("tangential histories need TANGENTIAL_COLUMNS columns")
@@ -183,17 +258,18 @@ def dem2d_forces(pos, vel, omg, st, u, gv, vel_h, omg_h, gv_h, dt, radius, mass,
     beam = flags[FLAG_BEAM] != 0
     incremental = flags[FLAG_INCREMENTAL] != 0
     friction = flags[FLAG_FRICTION] != 0
-    for k in range(5):
+    for k in range(POWER_ENTRIES):
         pw[k] = 0.0
     for i in range(nb):
         fb[i, 0] = 0.0
         fb[i, 1] = -mass * gravity
         tb[i] = 0.0
-    if ray[2] > 0.0:  # viscous drag on the beads (used only to settle, as a relaxation)
+    drag = damping[BEAD_DRAG]
+    if drag > 0.0:  # viscous drag on the beads (used only to settle, as a relaxation)
         for i in range(nb):
-            fb[i, 0] -= ray[2] * mass * vel[i, 0]
-            fb[i, 1] -= ray[2] * mass * vel[i, 1]
-            pw[P_STRUCT] += ray[2] * mass * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
+            fb[i, 0] -= drag * mass * vel[i, 0]
+            fb[i, 1] -= drag * mass * vel[i, 1]
+            pw[POWER_STRUCTURAL] += drag * mass * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
     for k in range(fg.shape[0]):
         fg[k] = 0.0
     f_striker = -striker_mass * gravity
@@ -203,13 +279,14 @@ def dem2d_forces(pos, vel, omg, st, u, gv, vel_h, omg_h, gv_h, dt, radius, mass,
     fn_out[0] = 0.0
     if delta > 0.0:
         fn, _fx, fy, _ft = _pair_contact(
-            0, delta, 0.0, -1.0, vel[0, 0], closing, radius * omg[0],
-            vel_h[0, 0], 0.0, radius * omg_h[0], dt, radius, cc[0, C_A], cc[0, C_GN],
-            cc[0, C_KT], cc[0, C_GT], cc[0, C_MU], friction, incremental, tan_bb, 0, fb, tb, pw)
+            0, delta, 0.0, -1.0, vel[0, 0], closing, radius * omg[0], vel_h[0, 0], 0.0,
+            radius * omg_h[0], dt, radius, cc[0, PAIR_HERTZ], cc[0, PAIR_TSUJI],
+            cc[0, PAIR_MINDLIN], cc[0, PAIR_TANGENTIAL_DAMPING], cc[0, PAIR_FRICTION],
+            friction, incremental, tan_bb, 0, fb, tb, pw)
         fn_out[0] = fn
         f_striker -= fy
     else:
-        _open(tan_bb, 0)
+        clear_history(tan_bb, 0)
     # bead / bead
     for c in range(1, nb):
         i = c - 1
@@ -223,22 +300,23 @@ def dem2d_forces(pos, vel, omg, st, u, gv, vel_h, omg_h, gv_h, dt, radius, mass,
             fn, fx, fy, ft = _pair_contact(
                 i, delta, dx / d, dy / d, vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1],
                 radius * (omg[i] + omg[j]), vel_h[i, 0] - vel_h[j, 0], vel_h[i, 1] - vel_h[j, 1],
-                radius * (omg_h[i] + omg_h[j]), dt, radius, cc[c, C_A], cc[c, C_GN],
-                cc[c, C_KT], cc[c, C_GT], cc[c, C_MU], friction, incremental, tan_bb, c, fb, tb,
-                pw)
+                radius * (omg_h[i] + omg_h[j]), dt, radius, cc[c, PAIR_HERTZ],
+                cc[c, PAIR_TSUJI], cc[c, PAIR_MINDLIN], cc[c, PAIR_TANGENTIAL_DAMPING],
+                cc[c, PAIR_FRICTION], friction, incremental, tan_bb, c, fb, tb, pw)
             fn_out[c] = fn
             fb[j, 0] -= fx
             fb[j, 1] -= fy
             tb[j] -= radius * ft
         else:
-            _open(tan_bb, c)
+            clear_history(tan_bb, c)
     # last bead / sensor: n = (0, 1), t = (-1, 0)
     i = nb - 1
     delta = radius - pos[i, 1]
     fn_out[nb] = 0.0
     # cc's last use, before the helper (see _pair_contact)
-    a_coef, gamma_n, k_t, gamma_t, mu = (cc[nb, C_A], cc[nb, C_GN], cc[nb, C_KT], cc[nb, C_GT],
-                                         cc[nb, C_MU])
+    a_coef, gamma_n, k_t, gamma_t, mu = (
+        cc[nb, PAIR_HERTZ], cc[nb, PAIR_TSUJI], cc[nb, PAIR_MINDLIN],
+        cc[nb, PAIR_TANGENTIAL_DAMPING], cc[nb, PAIR_FRICTION])
     if delta > 0.0:
         fn, _fx, _fy, _ft = _pair_contact(
             i, delta, 0.0, 1.0, vel[i, 0], vel[i, 1], radius * omg[i], vel_h[i, 0],
@@ -246,19 +324,19 @@ def dem2d_forces(pos, vel, omg, st, u, gv, vel_h, omg_h, gv_h, dt, radius, mass,
             friction, incremental, tan_bb, nb, fb, tb, pw)
         fn_out[nb] = fn
     else:
-        _open(tan_bb, nb)
+        clear_history(tan_bb, nb)
     # beads / guides
     ng = guide_elems.shape[0]
-    rg = gp[G_RG]
+    rg = gp[GUIDE_RADIUS]
     reach = radius + rg
-    guide_friction = friction and gp[G_MU] > 0.0
+    guide_friction = friction and gp[GUIDE_FRICTION] > 0.0
     # Skip open pairs that cannot have closed yet: ``travel`` accumulates twice a bound on
     # how fast any bead and any point of a guide move (Hermite: |v| <= max nodal |v| +
     # 0.3 L max |theta'|), and a pair found open by a gap h is looked at again once the
     # travel has grown by h. Only while integrating (dt > 0): a static solve jumps.
     skip = dt > 0.0
     nk = nb * ng
-    travel = bg_state[nk, 0]
+    travel = bg_state[nk, SEARCH_TRAVEL]
     if skip:
         vmax = 0.0
         for i in range(nb):
@@ -269,29 +347,29 @@ def dem2d_forces(pos, vel, omg, st, u, gv, vel_h, omg_h, gv_h, dt, radius, mass,
             for a in range(gv.shape[0] // 3):
                 vg = max(vg, abs(gv[3 * a]) + abs(gv[3 * a + 1]))
                 wg = max(wg, abs(gv[3 * a + 2]))
-            vmax += vg + 0.3 * gp[G_LMAX] * wg
+            vmax += vg + 0.3 * gp[GUIDE_LONGEST_ELEMENT] * wg
         travel += 2.0 * vmax * dt
-        bg_state[nk, 0] = travel
+        bg_state[nk, SEARCH_TRAVEL] = travel
     for i in range(nb):
         for g in range(ng):
             k = i * ng + g
-            if skip and travel < bg_state[k, 1]:
+            if skip and travel < bg_state[k, SEARCH_REVISIT]:
                 continue
-            e, xi = closest_point(bg_elem[i, g], bg_state[k, 0], guide_elems[g, 0],
+            e, xi = closest_point(bg_elem[i, g], bg_state[k, SEARCH_XI], guide_elems[g, 0],
                                   guide_elems[g, 1], pos[i, 0], pos[i, 1], u, beam,
                                   elem_nodes, elem, q)
             bg_elem[i, g] = e
-            bg_state[k, 0] = xi
+            bg_state[k, SEARCH_XI] = xi
             cx, cy = curve_position(e, xi, elem, q)
             dx = pos[i, 0] - cx
             dy = pos[i, 1] - cy
             d = math.sqrt(dx * dx + dy * dy)
             delta = reach - d
             if delta <= 0.0:
-                _open(tan_bg, k)
-                bg_state[k, 1] = travel - delta
+                clear_history(tan_bg, k)
+                bg_state[k, SEARCH_REVISIT] = travel - delta
                 continue
-            bg_state[k, 1] = -1.0  # in contact: look every step
+            bg_state[k, SEARCH_REVISIT] = -1.0  # in contact: look every step
             # the guide's surface point: its velocity and rotation rate, seen and half-step
             cvx = 0.0
             cvy = 0.0
@@ -308,61 +386,73 @@ def dem2d_forces(pos, vel, omg, st, u, gv, vel_h, omg_h, gv_h, dt, radius, mass,
             _fn, fx, fy, ft = _pair_contact(
                 i, delta, dx / d, dy / d, vel[i, 0] - cvx, vel[i, 1] - cvy,
                 radius * omg[i] + rg * rate, vel_h[i, 0] - hvx, vel_h[i, 1] - hvy,
-                radius * omg_h[i] + rg * hrate, dt, radius, gp[G_B], gp[G_GN], gp[G_KT],
-                gp[G_GT], gp[G_MU], friction, incremental, tan_bg, k, fb, tb, pw)
+                radius * omg_h[i] + rg * hrate, dt, radius, gp[GUIDE_HERTZ], gp[GUIDE_TSUJI],
+                gp[GUIDE_MINDLIN], gp[GUIDE_TANGENTIAL_DAMPING], gp[GUIDE_FRICTION], friction,
+                incremental, tan_bg, k, fb, tb, pw)
             if beam:  # the reaction, and the tangential force's moment -R_G f_t on the beam
                 m = -rg * ft if guide_friction else 0.0
                 spread_point_load(e, xi, -fx, -fy, m, elem_nodes, elem, fg)
     if beam:
         internal_force(u, elem_nodes, elem, fg)
         if flags[FLAG_RAYLEIGH] != 0:
-            pw[P_STRUCT] += _rayleigh(gv, ray, k_el, elem_nodes, mdiag, m_el,
-                                      flags[FLAG_LUMPED] != 0, fg)
+            pw[POWER_STRUCTURAL] += _rayleigh(
+                gv, damping, model.guides.element_stiffness, elem_nodes,
+                model.guides.mass_diagonal, model.guides.element_mass,
+                flags[FLAG_LUMPED] != 0, fg)
     return f_striker
 
 
 @njit(cache=True)
-def _rayleigh(gv, ray, k_el, elem_nodes, mdiag, m_el, lumped, fg):
-    """fg -= (alpha M + beta K) v, ray = (alpha, beta, bead drag); returns the power dissipated.
-
-    M: the diagonal ``mdiag`` if lumped, else element by element from ``m_el``.
+def _rayleigh(gv, damping, k_el, elem_nodes, mdiag, m_el, lumped, fg):
+    """fg -= (alpha M + beta K) v (``damping``: Dem2dGuides.damping); returns the power
+    dissipated. M: the diagonal ``mdiag`` if lumped, else element by element from ``m_el``;
+    K element by element from ``k_el``.
     """
     power = 0.0
-    if ray[0] > 0.0:
+    alpha = damping[RAYLEIGH_MASS]
+    beta = damping[RAYLEIGH_STIFFNESS]
+    if alpha > 0.0:
         if lumped:
             for a in range(gv.shape[0]):
-                f = ray[0] * mdiag[a] * gv[a]
+                f = alpha * mdiag[a] * gv[a]
                 fg[a] -= f
                 power += f * gv[a]
         else:
-            power += subtract_matrix_product(gv, m_el, elem_nodes, ray[0], fg)
-    if ray[1] > 0.0:
-        power += subtract_matrix_product(gv, k_el, elem_nodes, ray[1], fg)
+            power += subtract_matrix_product(gv, m_el, elem_nodes, alpha, fg)
+    if beta > 0.0:
+        power += subtract_matrix_product(gv, k_el, elem_nodes, beta, fg)
     return power
 
 
 @njit(cache=True)
-def dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity, cc,
-                 gp, elem_nodes, elem, k_el, guide_elems, bg_elem, bg_state, tan_bb, tan_bg,
-                 flags, mdiag, m_el, q, out):
-    """out[0:4] = kinetic (beads, striker, guides), contact (Hertz + tangential springs),
-    guide strain, gravity (beads and striker, zero at y = 0).
-
-    Guide kinetic energy (1/2) v^T M v from ``mdiag`` (lumped) or ``m_el`` (consistent)."""
+def dem2d_energy(model, state, work, energies):
+    """``energies`` (ENERGY_ENTRIES) of ``model`` at ``state``: kinetic (beads, striker,
+    guides: (1/2) v^T M v from the diagonal (lumped) or element by element (consistent)),
+    contact (Hertz and tangential springs), guide strain, gravity (beads and striker, zero
+    at y = 0). ``work.local_dof`` is its scratch."""
+    bodies = model.bodies
+    radius = bodies.radius
+    guides = model.guides
+    flags = model.flags
+    pos = state.pos
+    st = state.striker
+    q = work.local_dof
     nb = pos.shape[0]
     incremental = flags[FLAG_INCREMENTAL] != 0
-    kinetic = 0.5 * striker_mass * st[1] * st[1]
-    pg = striker_mass * gravity * st[0]
+    kinetic = 0.5 * bodies.striker_mass * st[1] * st[1]
+    pg = bodies.striker_mass * bodies.gravity * st[0]
     for i in range(nb):
-        kinetic += 0.5 * mass * (vel[i, 0] ** 2 + vel[i, 1] ** 2) + 0.5 * inertia * omg[i] ** 2
-        pg += mass * gravity * pos[i, 1]
+        kinetic += (0.5 * bodies.mass * (state.vel[i, 0] ** 2 + state.vel[i, 1] ** 2)
+                    + 0.5 * bodies.inertia * state.spin[i] ** 2)
+        pg += bodies.mass * bodies.gravity * pos[i, 1]
     beam = flags[FLAG_BEAM] != 0
     if beam:
+        gv = state.guide_vel
         if flags[FLAG_LUMPED] != 0:
             for a in range(gv.shape[0]):
-                kinetic += 0.5 * mdiag[a] * gv[a] * gv[a]
+                kinetic += 0.5 * guides.mass_diagonal[a] * gv[a] * gv[a]
         else:  # the same element-by-element quadratic form as the strain energy
-            kinetic += quadratic_energy(gv, m_el, elem_nodes)
+            kinetic += quadratic_energy(gv, guides.element_mass, guides.elem_nodes)
     pc = 0.0
     for c in range(nb + 1):
         if c == 0:
@@ -373,24 +463,27 @@ def dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, 
             delta = 2.0 * radius - math.sqrt((pos[c - 1, 0] - pos[c, 0]) ** 2
                                              + (pos[c - 1, 1] - pos[c, 1]) ** 2)
         if delta > 0.0:
-            pc += hertz_energy(delta, cc[c, C_A]) + _spring_energy(tan_bb, c, incremental)
+            pc += (hertz_energy(delta, model.contacts.pairs[c, PAIR_HERTZ])
+                   + _spring_energy(state.tan_pairs, c, incremental))
+    guide_elems = guides.guide_elems
     ng = guide_elems.shape[0]
-    reach = radius + gp[G_RG]
+    reach = radius + model.contacts.guide[GUIDE_RADIUS]
     for i in range(nb):
         for g in range(ng):
-            e, xi = closest_point(bg_elem[i, g], bg_state[i * ng + g, 0],
-                                  guide_elems[g, 0], guide_elems[g, 1], pos[i, 0], pos[i, 1],
-                                  u, beam,
-                                  elem_nodes, elem, q)
-            cx, cy = curve_position(e, xi, elem, q)
+            e, xi = closest_point(state.guide_element[i, g],
+                                  state.guide_search[i * ng + g, SEARCH_XI], guide_elems[g, 0],
+                                  guide_elems[g, 1], pos[i, 0], pos[i, 1], state.guide_dof,
+                                  beam, guides.elem_nodes, guides.elem, q)
+            cx, cy = curve_position(e, xi, guides.elem, q)
             delta = reach - math.sqrt((pos[i, 0] - cx) ** 2 + (pos[i, 1] - cy) ** 2)
             if delta > 0.0:
-                pc += hertz_energy(delta, gp[G_B]) + _spring_energy(tan_bg, i * ng + g,
-                                                                     incremental)
-    out[0] = kinetic
-    out[1] = pc
-    out[2] = quadratic_energy(u, k_el, elem_nodes) if beam else 0.0
-    out[3] = pg
+                pc += (hertz_energy(delta, model.contacts.guide[GUIDE_HERTZ])
+                       + _spring_energy(state.tan_guides, i * ng + g, incremental))
+    energies[ENERGY_KINETIC] = kinetic
+    energies[ENERGY_CONTACT] = pc
+    energies[ENERGY_STRAIN] = (quadratic_energy(state.guide_dof, guides.element_stiffness,
+                                                guides.elem_nodes) if beam else 0.0)
+    energies[ENERGY_GRAVITY] = pg
 
 
 @njit(cache=True)
@@ -412,62 +505,116 @@ def guide_acceleration(fg, minv_diag, mchol, lumped, ga):
 
 
 @njit(cache=True, inline="always")
+def energy_balance(en, dissipated):
+    """The total energy: the energies (ENERGY_*) plus what was dissipated (DISSIPATED_*)."""
+    return (en[ENERGY_KINETIC] + en[ENERGY_CONTACT] + en[ENERGY_STRAIN] + en[ENERGY_GRAVITY]
+            + dissipated[DISSIPATED_NORMAL] + dissipated[DISSIPATED_TANGENTIAL]
+            + dissipated[DISSIPATED_SLIDING] + dissipated[DISSIPATED_STRUCTURAL])
+
+
+@njit(cache=True, inline="always")
+def record_fast(out_fast, row, fn_out):
+    """A fast history row: the sensor's and the striker's contact forces."""
+    out_fast[row, FAST_SENSOR] = fn_out[fn_out.shape[0] - 1]
+    out_fast[row, FAST_STRIKER] = fn_out[0]
+
+
+@njit(cache=True, inline="always")
+def record_slow(out_slow, row, deflection, en, dissipated):
+    """A slow history row (SLOW_COLUMNS)."""
+    out_slow[row, SLOW_DEFLECTION] = deflection
+    for k in range(ENERGY_ENTRIES):
+        out_slow[row, SLOW_ENERGY + k] = en[k]
+    for k in range(DISSIPATED_ENTRIES):
+        out_slow[row, SLOW_DISSIPATED + k] = dissipated[k]
+
+
+@njit(cache=True, inline="always")
 def first_samples(fn_out, en, out_fast, out_slow):
-    """Row 0 of both histories, the state at t = 0 (no dissipation yet); returns its energy."""
-    nb = fn_out.shape[0] - 1
-    out_fast[0, 0] = fn_out[nb]
-    out_fast[0, 1] = fn_out[0]
-    out_slow[0, 0] = 0.0
-    for k in range(4):
-        out_slow[0, 1 + k] = en[k]
-        out_slow[0, 5 + k] = 0.0
-    return en[0] + en[1] + en[2] + en[3]
+    """Row 0 of both histories, the state at t = 0 (no deflection, no dissipation yet);
+    returns its energy."""
+    nothing = np.zeros(DISSIPATED_ENTRIES)
+    record_fast(out_fast, 0, fn_out)
+    record_slow(out_slow, 0, 0.0, en, nothing)
+    return energy_balance(en, nothing)
+
+
+@njit(cache=True, inline="always")
+def deflection_start(monitor, u):
+    """The monitored node's DOF (Dem2dHistories.monitor) at the start, the deflection's
+    reference (zeros if there is no deflection history)."""
+    start = np.zeros(2)
+    dof = int(monitor[MONITOR_DOF])
+    if dof >= 0:
+        start[0] = u[dof]
+        start[1] = u[dof + 1]
+    return start
+
+
+@njit(cache=True, inline="always")
+def guide_deflection(monitor, u, u_start):
+    """The guide deflection: the global x displacement of the monitored node since
+    ``u_start`` (0 if there is no deflection history)."""
+    dof = int(monitor[MONITOR_DOF])
+    if dof < 0:
+        return 0.0
+    return (monitor[MONITOR_COS] * (u[dof] - u_start[0])
+            - monitor[MONITOR_SIN] * (u[dof + 1] - u_start[1]))
 
 
 @njit(cache=True)
-def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity,
-                    cc, gp, elem_nodes, elem, k_el, guide_elems, bg_elem, bg_state, tan_bb,
-                    tan_bg, flags, ray, mdiag, m_el, minv_diag, mchol, monitor, dt, n_steps,
-                    fast_every, slow_every, energy_scale, energy_tolerance, out_fast, out_slow):
-    """Advance the state ``n_steps`` steps of ``dt`` in place (velocity Verlet).
+def integrate_dem2d(model, state, run, out):
+    """Advance ``state`` (Dem2dState) in place ``run.n_steps`` steps of ``run.dt`` (a
+    Dem2dVerletRun) by velocity Verlet.
 
-    Fast history ``out_fast[k] = (sensor force, striker force)`` every ``fast_every`` steps
-    while rows remain; slow history ``out_slow[k, SLOW_COLUMNS]`` every ``slow_every``
-    steps (both start with the initial state). ``monitor = (dof_axial, cos phi, sin phi)``
-    of the node whose global x displacement is the guide deflection (dof < 0: none).
-    Guide mass: ``mdiag`` (diagonal of M) and ``minv_diag`` (of M^-1, 0 on fixed DOF) for
-    lumped mass; ``m_el`` (element matrices) and ``mchol`` (banded Cholesky factor of M,
-    ``minv_diag`` then only marks the fixed DOF by 0) for consistent mass.
+    Histories (``out``, a Dem2dHistories): fast rows every ``run.fast_every`` steps while
+    rows remain, slow rows every ``run.slow_every`` steps (both start with the initial
+    state); the guide deflection is that of ``out.monitor`` (MONITOR_DOF < 0: none).
+    Guide mass (``model.guides``): the inverse diagonal (lumped) or the banded Cholesky
+    factor (consistent, the inverse diagonal then only marks the fixed DOF by 0).
     The stability guard (non-finite state or energy drift > tolerance x scale) is checked
     at each slow sample. Returns (status, steps taken, fast rows, slow rows).
     """
+    dt = run.dt
+    n_steps = run.n_steps
+    fast_every = run.fast_every
+    slow_every = run.slow_every
+    allowed = run.energy_tolerance * run.energy_scale
+    minv_diag = model.guides.inverse_mass_diagonal
+    mchol = model.guides.mass_cholesky
+    flags = model.flags
+    pos, vel, omg, st = state.pos, state.vel, state.spin, state.striker
+    u, gv = state.guide_dof, state.guide_vel
+    out_fast, out_slow, monitor = out.fast, out.slow, out.monitor
     nb = pos.shape[0]
     nd = u.shape[0]
     beam = flags[FLAG_BEAM] != 0
     lumped = flags[FLAG_LUMPED] != 0
-    fb = np.zeros((nb, 2))
-    tb = np.zeros(nb)
-    fg = np.zeros(nd)
+    work = dem2d_work(nb, nd)
+    fb = work.bead_force
+    tb = work.bead_torque
+    fg = work.guide_force
+    fn_out = work.normal_force
+    pw = work.power
     ga = np.zeros(nd)
     gvp = np.zeros(nd)
     vp = np.zeros((nb, 2))
     wp = np.zeros(nb)
     stp = np.zeros(2)
-    fn_out = np.zeros(nb + 1)
-    q = np.zeros(6)
-    qv = np.zeros(6)
-    pw = np.zeros(5)
-    en = np.zeros(4)
+    en = np.zeros(ENERGY_ENTRIES)
     acc = np.zeros((nb, 2))
     alp = np.zeros(nb)
-    mon = int(monitor[0])
-    inv_m = 1.0 / mass
-    inv_i = 1.0 / inertia
-    inv_ms = 1.0 / striker_mass
+    # the forces see the predicted end-of-step velocities; the half-step ones (the state's
+    # own during a step) advance the tangential springs
+    predicted = Dem2dState(pos, vp, wp, stp, u, gvp, state.tan_pairs, state.tan_guides,
+                           state.guide_element, state.guide_search)
+    half_step = Dem2dVelocities(vel, omg, gv)
+    u_start = deflection_start(monitor, u)
+    inv_m = 1.0 / model.bodies.mass
+    inv_i = 1.0 / model.bodies.inertia
+    inv_ms = 1.0 / model.bodies.striker_mass
 
-    fs = dem2d_forces(pos, vel, omg, st, u, gv, vel, omg, gv, 0.0, radius, mass, striker_mass,
-                      gravity, cc, gp, elem_nodes, elem, k_el, guide_elems, bg_elem, bg_state,
-                      tan_bb, tan_bg, flags, ray, mdiag, m_el, fb, tb, fg, fn_out, q, qv, pw)
+    fs = dem2d_forces(model, state, half_step, 0.0, work)
     for i in range(nb):
         acc[i, 0] = fb[i, 0] * inv_m
         acc[i, 1] = fb[i, 1] * inv_m
@@ -475,18 +622,15 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
     sa = fs * inv_ms
     if beam:
         guide_acceleration(fg, minv_diag, mchol, lumped, ga)
+    # the damping powers at the last step's end (trapezoid rule for their work)
     p_old = np.zeros(3)
-    p_old[0] = pw[P_NORMAL]
-    p_old[1] = pw[P_TANG]
-    p_old[2] = pw[P_STRUCT]
-    diss = np.zeros(4)
-    u0 = u[mon] if mon >= 0 else 0.0
-    u1 = u[mon + 1] if mon >= 0 else 0.0
+    p_old[0] = pw[POWER_NORMAL]
+    p_old[1] = pw[POWER_TANGENTIAL]
+    p_old[2] = pw[POWER_STRUCTURAL]
+    diss = np.zeros(DISSIPATED_ENTRIES)
     n_fast = out_fast.shape[0]
     n_slow = out_slow.shape[0]
-    dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass, gravity, cc,
-                 gp, elem_nodes, elem, k_el, guide_elems, bg_elem, bg_state, tan_bb, tan_bg,
-                 flags, mdiag, m_el, q, en)
+    dem2d_energy(model, state, work, en)
     e0 = first_samples(fn_out, en, out_fast, out_slow)
     kf = 1
     ks = 1
@@ -510,11 +654,7 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
                 gv[a] += half * ga[a]
                 u[a] += dt * gv[a]
                 gvp[a] = gv[a] + half * ga[a]
-        # vel, omg, gv hold the half-step velocities: they advance the tangential springs
-        fs = dem2d_forces(pos, vp, wp, stp, u, gvp, vel, omg, gv, dt, radius, mass,
-                          striker_mass, gravity, cc, gp, elem_nodes, elem, k_el, guide_elems,
-                          bg_elem, bg_state, tan_bb, tan_bg, flags, ray, mdiag, m_el, fb, tb, fg,
-                          fn_out, q, qv, pw)
+        fs = dem2d_forces(model, predicted, half_step, dt, work)
         for i in range(nb):
             acc[i, 0] = fb[i, 0] * inv_m
             acc[i, 1] = fb[i, 1] * inv_m
@@ -528,34 +668,24 @@ def integrate_dem2d(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mas
             guide_acceleration(fg, minv_diag, mchol, lumped, ga)
             for a in range(nd):
                 gv[a] += half * ga[a]
-        diss[0] += half * (p_old[0] + pw[P_NORMAL])
-        diss[1] += half * (p_old[1] + pw[P_TANG])
-        diss[1] += pw[P_TSTIFF]
-        diss[2] += pw[P_SLIDE]
-        diss[3] += half * (p_old[2] + pw[P_STRUCT])
-        p_old[0] = pw[P_NORMAL]
-        p_old[1] = pw[P_TANG]
-        p_old[2] = pw[P_STRUCT]
+        diss[DISSIPATED_NORMAL] += half * (p_old[0] + pw[POWER_NORMAL])
+        diss[DISSIPATED_TANGENTIAL] += half * (p_old[1] + pw[POWER_TANGENTIAL])
+        diss[DISSIPATED_TANGENTIAL] += pw[LOSS_STIFFNESS]
+        diss[DISSIPATED_SLIDING] += pw[LOSS_SLIDING]
+        diss[DISSIPATED_STRUCTURAL] += half * (p_old[2] + pw[POWER_STRUCTURAL])
+        p_old[0] = pw[POWER_NORMAL]
+        p_old[1] = pw[POWER_TANGENTIAL]
+        p_old[2] = pw[POWER_STRUCTURAL]
         if kf < n_fast and step % fast_every == 0:
-            out_fast[kf, 0] = fn_out[nb]
-            out_fast[kf, 1] = fn_out[0]
+            record_fast(out_fast, kf, fn_out)
             kf += 1
         if step % slow_every == 0:
-            dem2d_energy(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass,
-                         gravity, cc, gp, elem_nodes, elem, k_el, guide_elems, bg_elem, bg_state,
-                         tan_bb, tan_bg, flags, mdiag, m_el, q, en)
-            total = en[0] + en[1] + en[2] + en[3] + diss[0] + diss[1] + diss[2] + diss[3]
+            dem2d_energy(model, state, work, en)
+            total = energy_balance(en, diss)
             if ks < n_slow:
-                if mon >= 0:
-                    out_slow[ks, 0] = (monitor[1] * (u[mon] - u0)
-                                       - monitor[2] * (u[mon + 1] - u1))
-                for k in range(4):
-                    out_slow[ks, 1 + k] = en[k]
-                    out_slow[ks, 5 + k] = diss[k]
+                record_slow(out_slow, ks, guide_deflection(monitor, u, u_start), en, diss)
                 ks += 1
-            status = energy_guard(total, e0, energy_tolerance * energy_scale)
+            status = energy_guard(total, e0, allowed)
             if status != STATUS_OK:
                 return status, step, kf, ks
     return STATUS_OK, n_steps, kf, ks
-
-

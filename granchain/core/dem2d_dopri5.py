@@ -13,20 +13,41 @@ import numpy as np
 from numba import njit
 
 from granchain.core.dem2d import (
-    FLAG_BEAM,
-    FLAG_INCREMENTAL,
-    FLAG_LUMPED,
-    P_NORMAL,
-    P_STRUCT,
-    P_TANG,
-    TANGENTIAL_COLUMNS,
+    clear_history,
+    deflection_start,
     dem2d_energy,
     dem2d_forces,
+    dem2d_work,
+    energy_balance,
     first_samples,
     guide_acceleration,
+    guide_deflection,
+    record_fast,
+    record_slow,
 )
 from granchain.core.dopri5 import E, stage_state
 from granchain.core.status import STATUS_NONFINITE, STATUS_OK, energy_guard
+from granchain.core.structs import (
+    DISSIPATED_ENTRIES,
+    DISSIPATED_NORMAL,
+    DISSIPATED_SLIDING,
+    DISSIPATED_STRUCTURAL,
+    DISSIPATED_TANGENTIAL,
+    ENERGY_ENTRIES,
+    FLAG_BEAM,
+    FLAG_INCREMENTAL,
+    FLAG_LUMPED,
+    POWER_NORMAL,
+    POWER_STRUCTURAL,
+    POWER_TANGENTIAL,
+    TANGENTIAL_RATE,
+    TANGENTIAL_SPRING,
+    TANGENTIAL_STIFFNESS,
+    TANGENTIAL_STIFFNESS_RATE,
+    TANGENTIAL_XI,
+    Dem2dState,
+    Dem2dVelocities,
+)
 
 __all__ = ["integrate_dem2d_dopri5"]
 
@@ -34,10 +55,12 @@ __all__ = ["integrate_dem2d_dopri5"]
 # striker displacement (1), guide DOF displacements from t = 0 (nu: 0 for rigid guides),
 # bead velocities (2 nb), spins (nb), striker velocity (1), guide DOF velocities (nu), one
 # tangential state per contact (nb + 1 bead-bead / bead-flat, then nb x ng bead-guide: xi
-# for the total form, the spring force for the incremental form), then five energies: the
-# work of the normal dashpots, of the tangential dashpots, of the Rayleigh damping, the
-# work put into the tangential springs W, and the springs' stiffness-change loss S.
+# for the total form, the spring force for the incremental form), then five energies (from
+# offset o_e, in this order): the work of the normal dashpots, of the tangential dashpots,
+# of the structural damping, the work put into the tangential springs W, and the springs'
+# stiffness-change loss S.
 # Bead rotation angles are not states: no force depends on them (spheres).
+WORK_NORMAL, WORK_TANGENTIAL, WORK_STRUCTURAL, WORK_SPRINGS, LOSS_SPRING_STIFFNESS = range(5)
 N_ENERGY_STATES = 5
 
 
@@ -56,18 +79,18 @@ def _layout(nb, nu, nt):
 def _tangential_rates(tan, k, incremental):
     """(d state / dt, spring power in, stiffness loss) of one contact after a law evaluation.
 
-    Uses the law's own (Coulomb-capped) spring F = tan[k, 1] and K = tan[k, 2] (0: open or
-    frictionless). Incremental dF/dt = -K xi' + F min(K'/K, 0) (unloading scales F with K),
-    total d xi / dt = xi'; the state may pass the cap inside a step (the force is capped) and
-    the projection at the accepted step puts it back. Stiffness loss (E = F^2 / (2 K)
-    stored): incremental E |K'/K|, total -E K'/K.
+    Uses the law's own (Coulomb-capped) spring F and K (0: open or frictionless).
+    Incremental dF/dt = -K xi' + F min(K'/K, 0) (unloading scales F with K), total
+    d xi / dt = xi'; the state may pass the cap inside a step (the force is capped) and the
+    projection at the accepted step puts it back. Stiffness loss (E = F^2 / (2 K) stored):
+    incremental E |K'/K|, total -E K'/K.
     """
-    kk = tan[k, 2]
+    kk = tan[k, TANGENTIAL_STIFFNESS]
     if kk <= 0.0:
         return 0.0, 0.0, 0.0
-    spring = tan[k, 1]
-    xd = tan[k, 3]
-    r = tan[k, 4]
+    spring = tan[k, TANGENTIAL_SPRING]
+    xd = tan[k, TANGENTIAL_RATE]
+    r = tan[k, TANGENTIAL_STIFFNESS_RATE]
     es = 0.5 * spring * spring / kk
     if incremental:
         return -kk * xd + spring * min(r, 0.0), -spring * xd, es * abs(r)
@@ -75,109 +98,115 @@ def _tangential_rates(tan, k, incremental):
 
 
 @njit(cache=True)
-def _dem2d_rhs(y, pos_ref, st_ref, u_ref, radius, mass, inertia, striker_mass, gravity, cc, gp,
-               elem_nodes, elem, k_el, guide_elems, bg_elem, bg_state, flags, ray, mdiag, m_el,
-               minv_diag, mchol, pos, vel, omg, st, u, gv, tan_bb, tan_bg, fb, tb, fg, ga,
-               fn_out, q, qv, pw, dy):
-    """dy/dt at state y; the work arrays (pos ... tan_bg, fn_out) are left at that state.
+def _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, dy):
+    """dy/dt at state y; ``at`` (a Dem2dState of work arrays) and ``work`` are left at that
+    state.
 
     The forces are ``dem2d_forces`` with dt = 0 (the tangential laws evaluated at the stage's
     tangential state, Coulomb cap applied, nothing advanced), the one contact law.
     """
+    flags = model.flags
+    pos = at.pos
+    vel = at.vel
     nb = pos.shape[0]
     beam = flags[FLAG_BEAM] != 0
     incremental = flags[FLAG_INCREMENTAL] != 0
-    nu = u.shape[0] if beam else 0
-    nbb = tan_bb.shape[0]
-    nbg = tan_bg.shape[0]
+    nu = at.guide_dof.shape[0] if beam else 0
+    nbb = at.tan_pairs.shape[0]
+    nbg = at.tan_guides.shape[0]
     o_v, o_w, o_sv, o_gv, o_t, o_e = _layout(nb, nu, nbb + nbg)
     for i in range(nb):
         pos[i, 0] = pos_ref[i, 0] + y[2 * i]
         pos[i, 1] = pos_ref[i, 1] + y[2 * i + 1]
         vel[i, 0] = y[o_v + 2 * i]
         vel[i, 1] = y[o_v + 2 * i + 1]
-        omg[i] = y[o_w + i]
-    st[0] = st_ref + y[2 * nb]
-    st[1] = y[o_sv]
+        at.spin[i] = y[o_w + i]
+    at.striker[0] = st_ref + y[2 * nb]
+    at.striker[1] = y[o_sv]
     for a in range(nu):
-        u[a] = u_ref[a] + y[2 * nb + 1 + a]
-        gv[a] = y[o_gv + a]
-    col = 1 if incremental else 0
+        at.guide_dof[a] = u_ref[a] + y[2 * nb + 1 + a]
+        at.guide_vel[a] = y[o_gv + a]
+    col = TANGENTIAL_SPRING if incremental else TANGENTIAL_XI
     for k in range(nbb):
-        for j in range(5):
-            tan_bb[k, j] = 0.0
-        tan_bb[k, col] = y[o_t + k]
+        clear_history(at.tan_pairs, k)
+        at.tan_pairs[k, col] = y[o_t + k]
     for k in range(nbg):
-        for j in range(5):
-            tan_bg[k, j] = 0.0
-        tan_bg[k, col] = y[o_t + nbb + k]
-    fs = dem2d_forces(pos, vel, omg, st, u, gv, vel, omg, gv, 0.0, radius, mass, striker_mass,
-                      gravity, cc, gp, elem_nodes, elem, k_el, guide_elems, bg_elem, bg_state,
-                      tan_bb, tan_bg, flags, ray, mdiag, m_el, fb, tb, fg, fn_out, q, qv, pw)
-    inv_m = 1.0 / mass
+        clear_history(at.tan_guides, k)
+        at.tan_guides[k, col] = y[o_t + nbb + k]
+    fs = dem2d_forces(model, at, Dem2dVelocities(vel, at.spin, at.guide_vel), 0.0, work)
+    inv_m = 1.0 / model.bodies.mass
     for i in range(nb):
         dy[2 * i] = vel[i, 0]
         dy[2 * i + 1] = vel[i, 1]
-        dy[o_v + 2 * i] = fb[i, 0] * inv_m
-        dy[o_v + 2 * i + 1] = fb[i, 1] * inv_m
-        dy[o_w + i] = tb[i] / inertia
-    dy[2 * nb] = st[1]
-    dy[o_sv] = fs / striker_mass
+        dy[o_v + 2 * i] = work.bead_force[i, 0] * inv_m
+        dy[o_v + 2 * i + 1] = work.bead_force[i, 1] * inv_m
+        dy[o_w + i] = work.bead_torque[i] / model.bodies.inertia
+    dy[2 * nb] = at.striker[1]
+    dy[o_sv] = fs / model.bodies.striker_mass
     if beam:
-        guide_acceleration(fg, minv_diag, mchol, flags[FLAG_LUMPED] != 0, ga)
+        guide_acceleration(work.guide_force, model.guides.inverse_mass_diagonal,
+                           model.guides.mass_cholesky, flags[FLAG_LUMPED] != 0, ga)
         for a in range(nu):
-            dy[2 * nb + 1 + a] = gv[a]
+            dy[2 * nb + 1 + a] = at.guide_vel[a]
             dy[o_gv + a] = ga[a]
     w_in = 0.0
     s_loss = 0.0
     for k in range(nbb):
-        d, w, s = _tangential_rates(tan_bb, k, incremental)
+        d, w, s = _tangential_rates(at.tan_pairs, k, incremental)
         dy[o_t + k] = d
         w_in += w
         s_loss += s
     for k in range(nbg):
-        d, w, s = _tangential_rates(tan_bg, k, incremental)
+        d, w, s = _tangential_rates(at.tan_guides, k, incremental)
         dy[o_t + nbb + k] = d
         w_in += w
         s_loss += s
-    dy[o_e] = pw[P_NORMAL]
-    dy[o_e + 1] = pw[P_TANG]
-    dy[o_e + 2] = pw[P_STRUCT]
-    dy[o_e + 3] = w_in
-    dy[o_e + 4] = s_loss
+    dy[o_e + WORK_NORMAL] = work.power[POWER_NORMAL]
+    dy[o_e + WORK_TANGENTIAL] = work.power[POWER_TANGENTIAL]
+    dy[o_e + WORK_STRUCTURAL] = work.power[POWER_STRUCTURAL]
+    dy[o_e + WORK_SPRINGS] = w_in
+    dy[o_e + LOSS_SPRING_STIFFNESS] = s_loss
 
 
 @njit(cache=True, inline="always")
 def _stored_spring_energy(tan):
     total = 0.0
     for k in range(tan.shape[0]):
-        if tan[k, 2] > 0.0:
-            total += 0.5 * tan[k, 1] * tan[k, 1] / tan[k, 2]
+        if tan[k, TANGENTIAL_STIFFNESS] > 0.0:
+            total += (0.5 * tan[k, TANGENTIAL_SPRING] * tan[k, TANGENTIAL_SPRING]
+                      / tan[k, TANGENTIAL_STIFFNESS])
     return total
 
 
 @njit(cache=True)
-def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, striker_mass,
-                           gravity, cc, gp, elem_nodes, elem, k_el, guide_elems, bg_elem,
-                           bg_state, tan_bb, tan_bg, flags, ray, mdiag, m_el, minv_diag, mchol,
-                           monitor, sample_interval, slow_ratio, rtol, atol, h0, energy_scale,
-                           energy_tolerance, out_fast, out_slow):
-    """Adaptive DOPRI5 on the dem2d / dem-fe equations, landing on every sample time.
+def integrate_dem2d_dopri5(model, state, run, out):
+    """Adaptive DOPRI5 (``run``: a Dem2dDopri5Run) on the dem2d / dem-fe equations of
+    ``model``, from ``state``, landing on every sample time.
 
-    Fast samples (``out_fast``, as ``integrate_dem2d``) at k x ``sample_interval`` while rows
-    remain, slow samples (``out_slow``, SLOW_COLUMNS) every ``slow_ratio`` fast intervals;
-    the run ends at the last sample time. Tangential histories are ODE states (see the
-    layout above and docs/model.md, "DOPRI5 for the 2-D levels"): at each accepted step the
-    Coulomb cap is applied to the stored state (a projection) and the histories of contacts
-    that opened are reset. Step control as ``chain1d``'s DOPRI5; the error norm is the max
-    (not the RMS) of |err_i| / (atol + rtol max(|y_i|, |y_new_i|)) over all states but the
-    tangential ones: an RMS over the ~650 states of a dem-fe chain dilutes one contact's
-    error by ~sqrt(n); the tangential states act only through the capped spring, whose
-    effect on the velocities and spins is in the norm already (including them costs
-    1.3-1.5x the steps: docs/model.md).
-    Returns (status, accepted steps, fast rows, slow rows, time reached); the state arrays
-    hold the final state.
+    Fast samples (``out.fast``, as ``integrate_dem2d``) at k x ``run.sample_interval`` while
+    rows remain, slow samples (``out.slow``) every ``run.slow_ratio`` fast intervals; the run
+    ends at the last sample time. Tangential histories are ODE states (see the layout above
+    and docs/model.md, "DOPRI5 for the 2-D levels"): at each accepted step the Coulomb cap
+    is applied to the stored state (a projection) and the histories of contacts that opened
+    are reset. Step control as ``chain1d``'s DOPRI5; the error norm is the max (not the RMS)
+    of |err_i| / (atol + rtol max(|y_i|, |y_new_i|)) over all states but the tangential
+    ones: an RMS over the ~650 states of a dem-fe chain dilutes one contact's error by
+    ~sqrt(n); the tangential states act only through the capped spring, whose effect on the
+    velocities and spins is in the norm already (including them costs 1.3-1.5x the steps:
+    docs/model.md).
+    Returns (status, accepted steps, fast rows, slow rows, time reached); ``state`` holds
+    the final state.
     """
+    sample_interval = run.sample_interval
+    slow_ratio = run.slow_ratio
+    rtol = run.rtol
+    atol = run.atol
+    allowed = run.energy_tolerance * run.energy_scale
+    flags = model.flags
+    pos, vel, omg, st = state.pos, state.vel, state.spin, state.striker
+    u, gv = state.guide_dof, state.guide_vel
+    tan_bb, tan_bg = state.tan_pairs, state.tan_guides
+    out_fast, out_slow, monitor = out.fast, out.slow, out.monitor
     nb = pos.shape[0]
     beam = flags[FLAG_BEAM] != 0
     incremental = flags[FLAG_INCREMENTAL] != 0
@@ -188,7 +217,7 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
     nt = nbb + nbg
     o_v, o_w, o_sv, o_gv, o_t, o_e = _layout(nb, nu, nt)
     n = o_e + N_ENERGY_STATES
-    col = 1 if incremental else 0
+    col = TANGENTIAL_SPRING if incremental else TANGENTIAL_XI
     pos_ref = pos.copy()
     st_ref = st[0]
     u_ref = u.copy()
@@ -206,42 +235,30 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
         y[o_t + nbb + k] = tan_bg[k, col]
     kst = np.zeros((7, n))
     y_stage = np.zeros(n)
-    pw_ = np.zeros((nb, 2))  # work copies of the state, filled by each evaluation
-    vw = np.zeros((nb, 2))
-    ww = np.zeros(nb)
-    sw = np.zeros(2)
-    uw = u.copy()
-    gw = gv.copy()
-    tb5 = np.zeros((nbb, TANGENTIAL_COLUMNS))
-    tg5 = np.zeros((nbg, TANGENTIAL_COLUMNS))
-    fb = np.zeros((nb, 2))
-    tb = np.zeros(nb)
-    fg = np.zeros(nd)
+    # the state of each evaluation (work copies; the search state is the run's own)
+    at = Dem2dState(np.zeros((nb, 2)), np.zeros((nb, 2)), np.zeros(nb), np.zeros(2), u.copy(),
+                    gv.copy(), np.zeros_like(tan_bb), np.zeros_like(tan_bg),
+                    state.guide_element, state.guide_search)
+    tb5 = at.tan_pairs
+    tg5 = at.tan_guides
+    uw = at.guide_dof
+    work = dem2d_work(nb, nd)
+    fn_out = work.normal_force
     ga = np.zeros(nd)
-    fn_out = np.zeros(nb + 1)
-    q = np.zeros(6)
-    qv = np.zeros(6)
-    pw = np.zeros(5)
-    en = np.zeros(4)
-    mon = int(monitor[0])
-    u0 = u[mon] if mon >= 0 else 0.0
-    u1 = u[mon + 1] if mon >= 0 else 0.0
+    en = np.zeros(ENERGY_ENTRIES)
+    u_start = deflection_start(monitor, u)
+    diss = np.zeros(DISSIPATED_ENTRIES)
     n_fast = out_fast.shape[0]
     n_slow = out_slow.shape[0]
     m_end = max(n_fast - 1, (n_slow - 1) * slow_ratio)
 
-    _dem2d_rhs(y, pos_ref, st_ref, u_ref, radius, mass, inertia, striker_mass, gravity, cc, gp,
-               elem_nodes, elem, k_el, guide_elems, bg_elem, bg_state, flags, ray, mdiag, m_el,
-               minv_diag, mchol, pw_, vw, ww, sw, uw, gw, tb5, tg5, fb, tb, fg, ga, fn_out, q,
-               qv, pw, kst[0])
-    dem2d_energy(pw_, vw, ww, sw, uw, gw, radius, mass, inertia, striker_mass, gravity, cc, gp,
-                 elem_nodes, elem, k_el, guide_elems, bg_elem, bg_state, tb5, tg5, flags, mdiag,
-                 m_el, q, en)
+    _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, kst[0])
+    dem2d_energy(model, at, work, en)
     e0 = first_samples(fn_out, en, out_fast, out_slow)
     kf = 1
     ks = 1
     t = 0.0
-    h = h0
+    h = run.first_step
     steps = 0
     for m in range(1, m_end + 1):
         fast = m < n_fast
@@ -254,10 +271,7 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
             hs = t_target - t if last else h
             for s in range(1, 7):
                 stage_state(y, kst, s, hs, y_stage)
-                _dem2d_rhs(y_stage, pos_ref, st_ref, u_ref, radius, mass, inertia,
-                           striker_mass, gravity, cc, gp, elem_nodes, elem, k_el, guide_elems,
-                           bg_elem, bg_state, flags, ray, mdiag, m_el, minv_diag, mchol, pw_, vw,
-                           ww, sw, uw, gw, tb5, tg5, fb, tb, fg, ga, fn_out, q, qv, pw, kst[s])
+                _dem2d_rhs(y_stage, pos_ref, st_ref, u_ref, model, at, work, ga, kst[s])
             # max norm, tangential states left out (see the docstring)
             err = 0.0
             for j in range(n):
@@ -280,9 +294,9 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
                 # was evaluated at the accepted state); opened contacts forget. The rates
                 # see the state only through its capped value, so kst[0] stays valid.
                 for k in range(nbb):
-                    y[o_t + k] = tb5[k, col] if tb5[k, 2] > 0.0 else 0.0
+                    y[o_t + k] = tb5[k, col] if tb5[k, TANGENTIAL_STIFFNESS] > 0.0 else 0.0
                 for k in range(nbg):
-                    y[o_t + nbb + k] = tg5[k, col] if tg5[k, 2] > 0.0 else 0.0
+                    y[o_t + nbb + k] = tg5[k, col] if tg5[k, TANGENTIAL_STIFFNESS] > 0.0 else 0.0
                 steps += 1
                 h_next = hs * min(5.0, max(0.2, factor))
                 h = max(h, h_next) if last else h_next
@@ -292,45 +306,38 @@ def integrate_dem2d_dopri5(pos, vel, omg, st, u, gv, radius, mass, inertia, stri
                 return STATUS_NONFINITE, steps, kf, ks, t
         # the work arrays hold the last evaluation, which is at the accepted state
         if fast:
-            out_fast[kf, 0] = fn_out[nb]
-            out_fast[kf, 1] = fn_out[0]
+            record_fast(out_fast, kf, fn_out)
             kf += 1
         if slow:
-            dem2d_energy(pw_, vw, ww, sw, uw, gw, radius, mass, inertia, striker_mass, gravity,
-                         cc, gp, elem_nodes, elem, k_el, guide_elems, bg_elem, bg_state, tb5,
-                         tg5, flags, mdiag, m_el, q, en)
+            dem2d_energy(model, at, work, en)
+            # the springs' work in minus their stored energy and their stiffness loss is
+            # what sliding dissipated
             stored = _stored_spring_energy(tb5) + _stored_spring_energy(tg5)
-            d_norm = y[o_e]
-            d_tang = y[o_e + 1] + y[o_e + 4]
-            d_slide = y[o_e + 3] - stored - y[o_e + 4]
-            d_struct = y[o_e + 2]
-            total = en[0] + en[1] + en[2] + en[3] + d_norm + d_tang + d_slide + d_struct
-            if mon >= 0:
-                out_slow[ks, 0] = monitor[1] * (uw[mon] - u0) - monitor[2] * (uw[mon + 1] - u1)
-            for k in range(4):
-                out_slow[ks, 1 + k] = en[k]
-            out_slow[ks, 5] = d_norm
-            out_slow[ks, 6] = d_tang
-            out_slow[ks, 7] = d_slide
-            out_slow[ks, 8] = d_struct
+            diss[DISSIPATED_NORMAL] = y[o_e + WORK_NORMAL]
+            diss[DISSIPATED_TANGENTIAL] = y[o_e + WORK_TANGENTIAL] + y[o_e + LOSS_SPRING_STIFFNESS]
+            diss[DISSIPATED_SLIDING] = (y[o_e + WORK_SPRINGS] - stored
+                                        - y[o_e + LOSS_SPRING_STIFFNESS])
+            diss[DISSIPATED_STRUCTURAL] = y[o_e + WORK_STRUCTURAL]
+            total = energy_balance(en, diss)
+            record_slow(out_slow, ks, guide_deflection(monitor, uw, u_start), en, diss)
             ks += 1
-            status = energy_guard(total, e0, energy_tolerance * energy_scale)
+            status = energy_guard(total, e0, allowed)
             if status != STATUS_OK:
                 return status, steps, kf, ks, t
     for i in range(nb):
         for c in range(2):
-            pos[i, c] = pw_[i, c]
-            vel[i, c] = vw[i, c]
-        omg[i] = ww[i]
-    st[0] = sw[0]
-    st[1] = sw[1]
+            pos[i, c] = at.pos[i, c]
+            vel[i, c] = at.vel[i, c]
+        omg[i] = at.spin[i]
+    st[0] = at.striker[0]
+    st[1] = at.striker[1]
     for a in range(nu):
         u[a] = uw[a]
-        gv[a] = gw[a]
+        gv[a] = at.guide_vel[a]
     for k in range(nbb):
-        for j in range(3):
+        for j in range(TANGENTIAL_STIFFNESS + 1):  # the law's state, not the rates
             tan_bb[k, j] = tb5[k, j]
     for k in range(nbg):
-        for j in range(3):
+        for j in range(TANGENTIAL_STIFFNESS + 1):
             tan_bg[k, j] = tg5[k, j]
     return STATUS_OK, steps, kf, ks, t

@@ -1,8 +1,8 @@
 """dem2d and dem-fe levels: 2-D discrete elements in rigid (dem2d) or FE beam (dem-fe) guides.
 
-scene -> geometry (granchain.geometry) -> FE frame (core.beam) -> kernel arrays -> settle ->
-run (core.dem2d, core.dem2d_dopri5) -> RunResult. Choices (see docs/model.md, which is the
-full account):
+scene -> geometry (granchain.geometry) -> FE frame (core.beam) -> kernel structures
+(core.structs, built once per run) -> settle (models.settle) -> run (core.dem2d,
+core.dem2d_dopri5) -> RunResult. Choices (see docs/model.md, which is the full account):
 
 * settle (models.settle): the frictionless static state under gravity with the striker
   away: Newton on the potential energy (sparse Hessian by coloured finite differences),
@@ -30,18 +30,36 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granchain.core.beam import Frame, build_frame
-from granchain.core.dem2d import (
-    FLAG_BEAM,
-    FLAG_INCREMENTAL,
-    FLAG_LUMPED,
-    FLAG_RAYLEIGH,
-    SLOW_COLUMNS,
-    TANGENTIAL_COLUMNS,
-    integrate_dem2d,
-)
+from granchain.core.beam import E_L, Frame, build_frame
+from granchain.core.dem2d import integrate_dem2d
 from granchain.core.dem2d_dopri5 import integrate_dem2d_dopri5
 from granchain.core.status import STATUS_OK, status_text
+from granchain.core.structs import (
+    FAST_SENSOR,
+    FAST_STRIKER,
+    FLAG_BEAM,
+    PAIR_COLUMNS,
+    PAIR_FRICTION,
+    PAIR_HERTZ,
+    PAIR_MINDLIN,
+    PAIR_TANGENTIAL_DAMPING,
+    PAIR_TSUJI,
+    SEARCH_XI,
+    SLOW_COLUMNS,
+    TANGENTIAL_COLUMNS,
+    Dem2dBodies,
+    Dem2dContacts,
+    Dem2dDopri5Run,
+    Dem2dGuides,
+    Dem2dModel,
+    Dem2dState,
+    Dem2dVerletRun,
+    dem2d_flags,
+    dem2d_histories,
+    dem2d_monitor,
+    guide_contact_law,
+    guide_damping,
+)
 from granchain.geometry import ChainGeometry, scene_geometry
 from granchain.models.base import (
     RunResult,
@@ -73,15 +91,16 @@ PERIOD_FRACTION = 1.0 / 200.0
 
 @dataclass
 class DemSetup:
-    """Everything the kernel needs for one scene, plus what the result reports."""
+    """Everything the kernels need for one scene (built once per run), plus what the result
+    reports."""
 
     geometry: ChainGeometry
     frame: Frame
-    arrays: dict
-    flags: np.ndarray
+    model: Dem2dModel
+    start_elements: np.ndarray  # (n, n_guides): each bead's nearest element on each guide
     first_bending_frequency: float  # Hz
     max_frequency: float  # rad/s: an upper bound on the FE model's highest frequency
-    monitor: np.ndarray
+    monitor: np.ndarray  # (MONITOR_ENTRIES,): the node whose x displacement is the deflection
 
 
 def guide_frame(scene: Scene, geometry: ChainGeometry) -> Frame:
@@ -95,25 +114,29 @@ def guide_frame(scene: Scene, geometry: ChainGeometry) -> Frame:
                        g.material.density, lumped=g.mass_matrix == "lumped", fixed=fixed)
 
 
-def contact_table(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    """cc (N+1, 5) for striker/bead, bead/bead, bead/sensor and gp (6,) for bead/guide."""
+def contact_table(scene: Scene, longest_element: float = 0.0) -> Dem2dContacts:
+    """The contact laws' constants: one row per striker / bead, bead / bead and bead /
+    sensor contact, one law for every bead / guide pair (with the guide's radius and its
+    longest element, which bounds how fast a guide point moves)."""
     n, m = scene.beads.count, scene.beads.mass
     c = scene.contact
-    cc = np.zeros((n + 1, 5))
+    pairs = np.zeros((n + 1, PAIR_COLUMNS))
     a, gamma = normal_contacts(scene)
     kt = np.full(n + 1, bead_bead_mindlin(scene))
     kt[0] = bead_flat_mindlin(scene, scene.striker.material)
     kt[n] = bead_flat_mindlin(scene, scene.sensor)
-    cc[:, 0] = a
-    cc[:, 1] = gamma
-    cc[:, 2] = kt
-    cc[:, 3] = c.alpha_t_ratio * cc[:, 1]
-    cc[:, 4] = c.mu_steel_steel
+    pairs[:, PAIR_HERTZ] = a
+    pairs[:, PAIR_TSUJI] = gamma
+    pairs[:, PAIR_MINDLIN] = kt
+    pairs[:, PAIR_TANGENTIAL_DAMPING] = c.alpha_t_ratio * pairs[:, PAIR_TSUJI]
+    pairs[:, PAIR_FRICTION] = c.mu_steel_steel
     b = bead_guide_hertz(scene)
     gn = tsuji_coefficient(c.alpha_n, m, b)  # effective mass: the bead's (our choice)
-    gp = np.array([b, gn, bead_guide_mindlin(scene), c.alpha_t_ratio * gn, c.mu_steel_guide,
-                   scene.guides.radius, 0.0])  # [6]: longest element, set by setup
-    return cc, gp
+    guide = guide_contact_law(hertz=b, tsuji=gn, mindlin=bead_guide_mindlin(scene),
+                              tangential_damping=c.alpha_t_ratio * gn,
+                              friction=c.mu_steel_guide, radius=scene.guides.radius,
+                              longest_element=longest_element)
+    return Dem2dContacts(pairs=pairs, guide=guide)
 
 
 @dataclass(frozen=True)
@@ -144,34 +167,34 @@ def _guides(offset: float, beads, guides) -> tuple:
 
 def setup(scene: Scene, level: str) -> DemSetup:
     geometry, frame, w1, w_bound, mchol = _guides(scene.offset, scene.beads, scene.guides)
-    cc, gp = contact_table(scene)
-    gp[6] = float(frame.elem[:, 4].max())
     g = scene.guides
     beam = level == "dem-fe" and not g.rigid
-    rayleigh = beam and (g.rayleigh_alpha > 0 or g.rayleigh_beta > 0)
-    friction = scene.contact.mu_steel_steel > 0 or scene.contact.mu_steel_guide > 0
-    flags = np.array([beam, scene.contact.tangential == "incremental", friction,
-                      frame.lumped, rayleigh], dtype=np.int64)
-    w_max = w_bound if beam else 0.0
+    contact = scene.contact
+    flags = dem2d_flags(beam=beam, incremental=contact.tangential == "incremental",
+                        friction=contact.mu_steel_steel > 0 or contact.mu_steel_guide > 0,
+                        lumped=frame.lumped,
+                        rayleigh=beam and (g.rayleigh_alpha > 0 or g.rayleigh_beta > 0))
+    bodies = Dem2dBodies(radius=float(scene.beads.radius), mass=float(scene.beads.mass),
+                         inertia=float(scene.beads.moment_of_inertia),
+                         striker_mass=float(scene.striker.mass), gravity=float(scene.gravity))
+    # guide mass: O(n_dof) arrays only (docs/model.md, "Guides")
+    guides = Dem2dGuides(elem_nodes=frame.elem_nodes, elem=frame.elem,
+                         element_stiffness=frame.element_stiffness,
+                         element_mass=frame.element_mass, guide_elems=frame.guide_elems,
+                         mass_diagonal=frame.mass_diagonal(),
+                         inverse_mass_diagonal=frame.inverse_mass_diagonal(),
+                         mass_cholesky=mchol,
+                         damping=guide_damping(g.rayleigh_alpha, g.rayleigh_beta))
+    model = Dem2dModel(bodies=bodies,
+                       contacts=contact_table(scene, float(frame.elem[:, E_L].max())),
+                       guides=guides, flags=flags)
     n_per = g.elements + 1
     node = n_per + geometry.monitor  # right guide
-    phi = frame.node_angle[node]
-    monitor = np.array([3 * node if beam else -1, math.cos(phi), math.sin(phi)])
-    n = scene.beads.count
-    arrays = {
-        "radius": scene.beads.radius, "mass": scene.beads.mass,
-        "inertia": scene.beads.moment_of_inertia, "striker_mass": scene.striker.mass,
-        "gravity": scene.gravity, "cc": cc, "gp": gp, "elem_nodes": frame.elem_nodes,
-        "elem": frame.elem, "k_el": frame.element_stiffness, "guide_elems": frame.guide_elems,
-        "ray": np.array([g.rayleigh_alpha, g.rayleigh_beta, 0.0]),
-        # guide mass: O(n_dof) arrays only (docs/model.md, "Guides")
-        "mdiag": frame.mass_diagonal(), "m_el": frame.element_mass,
-        "minv_diag": frame.inverse_mass_diagonal(), "mchol": mchol,
-        "bg_elem": _start_elements(geometry, frame, n),
-    }
-    return DemSetup(geometry=geometry, frame=frame, arrays=arrays, flags=flags,
-                    first_bending_frequency=w1 / (2 * math.pi), max_frequency=w_max,
-                    monitor=monitor)
+    monitor = dem2d_monitor(3 * node if beam else -1, frame.node_angle[node])
+    return DemSetup(geometry=geometry, frame=frame, model=model,
+                    start_elements=_start_elements(geometry, frame, scene.beads.count),
+                    first_bending_frequency=w1 / (2 * math.pi),
+                    max_frequency=w_bound if beam else 0.0, monitor=monitor)
 
 
 def _start_elements(geometry: ChainGeometry, frame: Frame, n: int) -> np.ndarray:
@@ -193,13 +216,13 @@ def run_end(scene: Scene, s: DemSetup) -> float:
     if scene.solver.t_end is not None:
         return scene.solver.t_end
     t = force_window_end(scene)
-    if s.flags[FLAG_BEAM]:
+    if s.model.flags[FLAG_BEAM]:
         t = max(t, scene.solver.guide_periods * guide_bending_period(s))
     return t
 
 
 def _budget_hint(scene: Scene, s: DemSetup) -> str:
-    if scene.solver.t_end is None and s.flags[FLAG_BEAM]:
+    if scene.solver.t_end is None and s.model.flags[FLAG_BEAM]:
         return (f"t_end: auto covers {scene.solver.guide_periods:g} period(s) of the guides' "
                 f"first bending mode ({guide_bending_period(s) * 1e3:.4g} ms); set "
                 "solver.guide_periods (0: the force window only) or solver.t_end")
@@ -208,26 +231,24 @@ def _budget_hint(scene: Scene, s: DemSetup) -> str:
 
 def stable_dt(scene: Scene, s: DemSetup) -> float:
     dt = auto_dt(scene, PERIOD_FRACTION)
-    if s.flags[FLAG_BEAM] and s.max_frequency > 0:
+    if s.model.flags[FLAG_BEAM] and s.max_frequency > 0:
         dt = min(dt, BEAM_DT_FRACTION * 2.0 / s.max_frequency)
     return dt
 
 
-class _State:
-    """Mutable kernel state (positions, velocities, histories)."""
-
-    def __init__(self, s: DemSetup, n: int):
-        self.pos = s.geometry.beads.copy()
-        self.vel = np.zeros((n, 2))
-        self.omg = np.zeros(n)
-        self.st = np.zeros(2)
-        self.u = np.zeros(s.frame.n_dof)
-        self.gv = np.zeros(s.frame.n_dof)
-        self.tan_bb = np.zeros((n + 1, TANGENTIAL_COLUMNS))
-        self.tan_bg = np.zeros((n * len(s.geometry.guides), TANGENTIAL_COLUMNS))
-        self.bg_elem = s.arrays["bg_elem"].copy()
-        self.bg_state = np.zeros((n * len(s.geometry.guides) + 1, 2))
-        self.bg_state[:-1, 0] = 0.5
+def initial_state(s: DemSetup) -> Dem2dState:
+    """The placed chain at rest, the guides undeformed, no tangential history, every bead's
+    search starting at its nearest element (mid-element)."""
+    n = s.geometry.beads.shape[0]
+    pairs = n * len(s.geometry.guides)
+    search = np.zeros((pairs + 1, 2))
+    search[:-1, SEARCH_XI] = 0.5
+    return Dem2dState(pos=s.geometry.beads.copy(), vel=np.zeros((n, 2)), spin=np.zeros(n),
+                      striker=np.zeros(2), guide_dof=np.zeros(s.frame.n_dof),
+                      guide_vel=np.zeros(s.frame.n_dof),
+                      tan_pairs=np.zeros((n + 1, TANGENTIAL_COLUMNS)),
+                      tan_guides=np.zeros((pairs, TANGENTIAL_COLUMNS)),
+                      guide_element=s.start_elements.copy(), guide_search=search)
 
 
 def simulate(scene: Scene, level: str) -> RunResult:
@@ -243,44 +264,36 @@ def simulate(scene: Scene, level: str) -> RunResult:
     slow_every = every * max(1, round(scene.solver.sample_rate / scene.solver.slow_sample_rate))
     n_steps = int(math.ceil(t_end / dt - 1e-9))
     check_step_budget(scene, n_steps, dt, t_end, _budget_hint(scene, s))  # before the settle
-    n = scene.beads.count
-    x = _State(s, n)
+    x = initial_state(s)
     diag = {}
     if scene.solver.settle and scene.gravity > 0:
         diag = settle(scene, s, x)
-    x.st[:] = (x.pos[0, 1] + scene.beads.radius, -scene.striker.impact_velocity)
-    x.tan_bb[:] = 0.0
-    x.tan_bg[:] = 0.0
+    x.striker[:] = (x.pos[0, 1] + scene.beads.radius, -scene.striker.impact_velocity)
+    x.tan_pairs[:] = 0.0
+    x.tan_guides[:] = 0.0
     n_fast = int(math.floor(t_force / (dt * every) + 1e-9)) + 1
     n_slow = n_steps // slow_every + 1
-    out_fast = np.zeros((n_fast, 2))
-    out_slow = np.zeros((n_slow, len(SLOW_COLUMNS)))
+    out = dem2d_histories(n_fast, n_slow, s.monitor)
     e_in = impact_energy(scene)
-    a = s.arrays
+    tolerance = scene.solver.energy_tolerance
     start = time.perf_counter()
     if scene.solver.integrator == "dopri5":
         # the same sample times as Verlet's; the run ends at the last slow sample
-        status, steps, kf, ks, t_reached = integrate_dem2d_dopri5(
-            x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
-            a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"],
-            a["k_el"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags,
-            a["ray"], a["mdiag"], a["m_el"], a["minv_diag"], a["mchol"], s.monitor, dt * every,
-            slow_every // every, scene.solver.rtol, scene.solver.atol, dt, e_in,
-            scene.solver.energy_tolerance, out_fast, out_slow)
+        run = Dem2dDopri5Run(sample_interval=dt * every, slow_ratio=slow_every // every,
+                             rtol=float(scene.solver.rtol), atol=float(scene.solver.atol),
+                             first_step=dt, energy_scale=e_in, energy_tolerance=tolerance)
+        status, steps, kf, ks, t_reached = integrate_dem2d_dopri5(s.model, x, run, out)
         dt_used = t_reached / max(steps, 1)  # the mean accepted step
     else:
-        status, steps, kf, ks = integrate_dem2d(
-            x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
-            a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"],
-            a["k_el"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, s.flags,
-            a["ray"], a["mdiag"], a["m_el"], a["minv_diag"], a["mchol"], s.monitor, dt, n_steps,
-            every, slow_every, e_in, scene.solver.energy_tolerance, out_fast, out_slow)
+        run = Dem2dVerletRun(dt=dt, n_steps=n_steps, fast_every=every, slow_every=slow_every,
+                             energy_scale=e_in, energy_tolerance=tolerance)
+        status, steps, kf, ks = integrate_dem2d(s.model, x, run, out)
         t_reached, dt_used = steps * dt, dt
     wall = time.perf_counter() - start
     if status != STATUS_OK:
         raise SimulationError(_failure_message(status, t_reached, dt_used, dt_max, scene))
     return _pack(scene, level, s, dt_used, dt * every, every, slow_every, steps, t_reached,
-                 wall, out_fast[:kf], out_slow[:ks], e_in, diag)
+                 wall, out.fast[:kf], out.slow[:ks], e_in, diag)
 
 
 def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reached, wall, fast,
@@ -293,8 +306,8 @@ def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reache
              + e["dissipated_structural"])
     histories = {
         "t": np.arange(fast.shape[0]) * fast_interval,
-        "sensor_force": fast[:, 0].copy(),
-        "striker_force": fast[:, 1].copy(),
+        "sensor_force": fast[:, FAST_SENSOR].copy(),
+        "striker_force": fast[:, FAST_STRIKER].copy(),
         "t_guide": np.arange(slow.shape[0]) * fast_interval * (slow_every // every),
         "guide_deflection": e["guide_deflection"],
         "energy_kinetic": e["kinetic"],
@@ -315,7 +328,7 @@ def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reache
             "guide_first_bending_frequency_Hz": s.first_bending_frequency,
             "guide_elements": scene.guides.elements, "chain_height_m": s.geometry.height,
             "t_end": t_reached, "integrator": scene.solver.integrator,
-            "beam_integrated": int(s.flags[FLAG_BEAM]),
+            "beam_integrated": int(s.model.flags[FLAG_BEAM]),
             "mass_matrix": scene.guides.mass_matrix, **diag}
     return RunResult(run_id=scene.run_id, model=level, status="ok", dt=dt, n_steps=steps,
                      wall_time=wall, histories=histories, units=units, time_bases=bases,
@@ -331,5 +344,5 @@ def _failure_message(status: int, t_fail: float, dt: float, dt_max: float, scene
             f"dt for this scene is at most {dt_max:.3g} s (dt: auto)")
 
 
-__all__ = ["simulate", "setup", "settle", "run_end", "stable_dt", "guide_frame",
-           "contact_table", "DemSetup", "FLAG_INCREMENTAL", "FLAG_LUMPED", "FLAG_RAYLEIGH"]
+__all__ = ["simulate", "setup", "initial_state", "settle", "run_end", "stable_dt",
+           "guide_frame", "contact_table", "DemSetup"]

@@ -20,7 +20,22 @@ from scipy.sparse.linalg import splu
 
 from granchain.core.beam import Frame
 from granchain.core.colouring import greedy_colouring
-from granchain.core.dem2d import FLAG_BEAM, FLAG_FRICTION, dem2d_energy, dem2d_forces
+from granchain.core.dem2d import dem2d_energy, dem2d_forces, dem2d_work
+from granchain.core.structs import (
+    ENERGY_CONTACT,
+    ENERGY_ENTRIES,
+    ENERGY_GRAVITY,
+    ENERGY_STRAIN,
+    FLAG_BEAM,
+    FLAG_FRICTION,
+    GUIDE_HERTZ,
+    GUIDE_LONGEST_ELEMENT,
+    GUIDE_RADIUS,
+    PAIR_HERTZ,
+    Dem2dModel,
+    Dem2dState,
+    Dem2dVelocities,
+)
 from granchain.geometry import ChainGeometry
 from granchain.models.base import SimulationError
 from granchain.scene import Scene
@@ -33,23 +48,8 @@ class SettleSetup(Protocol):
 
     geometry: ChainGeometry
     frame: Frame
-    arrays: dict
-    flags: np.ndarray
-
-
-class KernelState(Protocol):
-    """The kernel state the settle moves (``models.dem`` builds it)."""
-
-    pos: np.ndarray
-    vel: np.ndarray
-    omg: np.ndarray
-    st: np.ndarray
-    u: np.ndarray
-    gv: np.ndarray
-    tan_bb: np.ndarray
-    tan_bg: np.ndarray
-    bg_elem: np.ndarray
-    bg_state: np.ndarray
+    model: Dem2dModel
+    start_elements: np.ndarray  # the search state's elements of the placed chain
 
 
 STATIC_TOLERANCE = 1e-6  # settle: target max residual force, in units of one bead's weight
@@ -64,36 +64,6 @@ STATIC_ACCEPT_CHAIN = 1e-6
 def static_accept(bead_count: int) -> float:
     """The residual (bead weights) a settle may end at."""
     return max(STATIC_ACCEPT, STATIC_ACCEPT_CHAIN * bead_count)
-
-
-def _forces(s: SettleSetup, x: KernelState, flags: np.ndarray, dt: float = 0.0):
-    """The kernel's forces at a state: (bead forces, torques, guide nodal forces, normal
-    contact forces, striker force)."""
-    a = s.arrays
-    n = x.pos.shape[0]
-    fb = np.zeros((n, 2))
-    tb = np.zeros(n)
-    fg = np.zeros(s.frame.n_dof)
-    fn = np.zeros(n + 1)
-    pw = np.zeros(5)
-    fs = dem2d_forces(x.pos, x.vel, x.omg, x.st, x.u, x.gv, x.vel, x.omg, x.gv, dt,
-                      a["radius"], a["mass"],
-                      a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"],
-                      a["elem"], a["k_el"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb,
-                      x.tan_bg, flags, a["ray"], a["mdiag"], a["m_el"], fb, tb, fg, fn, np.zeros(6),
-                      np.zeros(6), pw)
-    return fb, tb, fg, fn, fs
-
-
-def _energy(s: SettleSetup, x: KernelState, flags: np.ndarray) -> float:
-    """Potential energy of a state (contacts, guide strain, gravity)."""
-    a = s.arrays
-    out = np.zeros(4)
-    dem2d_energy(x.pos, x.vel, x.omg, x.st, x.u, x.gv, a["radius"], a["mass"], a["inertia"],
-                 a["striker_mass"], a["gravity"], a["cc"], a["gp"], a["elem_nodes"], a["elem"],
-                 a["k_el"], a["guide_elems"], x.bg_elem, x.bg_state, x.tan_bb, x.tan_bg, flags,
-                 a["mdiag"], a["m_el"], np.zeros(6), out)
-    return out[1] + out[2] + out[3]
 
 
 RAMP_STEPS = 8  # settle (soft guides): gravity is raised in this many equal load steps, ...
@@ -115,12 +85,15 @@ class _Static:
 
     Unknowns z = (bead centres, free guide DOF); the residual r(z) = bead forces and guide
     nodal forces = -dPi/dz, Pi the potential energy (contacts, guide strain, gravity). Every
-    r and Pi is one ``_forces`` / ``_energy`` call (counted in ``evaluations``).
+    r and Pi is one ``dem2d_forces`` / ``dem2d_energy`` call (counted in ``evaluations``).
     """
 
-    def __init__(self, scene: Scene, s: SettleSetup, x: KernelState, flags: np.ndarray):
-        self.s, self.x, self.flags = s, x, flags
+    def __init__(self, scene: Scene, s: SettleSetup, x: Dem2dState, flags: np.ndarray):
+        self.s, self.x = s, x
         n = self.n = scene.beads.count
+        self.model = s.model._replace(flags=flags)
+        self.work = dem2d_work(n, s.frame.n_dof)
+        self.springs = Dem2dVelocities(x.vel, x.spin, x.guide_vel)  # dt = 0: none advance
         self.weight = scene.beads.mass * scene.gravity
         beam = bool(flags[FLAG_BEAM])
         self.free = np.flatnonzero(s.frame.free) if beam else np.zeros(0, dtype=np.int64)
@@ -129,7 +102,8 @@ class _Static:
         rotation[2 * n:] = (self.free % 3) == 2
         self.step = np.where(rotation, 1e-8, 1e-10)  # finite-difference steps: m, and rad
         # trust region: a rotation theta moves the guide's points by up to about theta L
-        self.scale = np.where(rotation, float(s.arrays["gp"][6]), 1.0)
+        self.scale = np.where(rotation,
+                              float(s.model.contacts.guide[GUIDE_LONGEST_ELEMENT]), 1.0)
         self.col = np.full(s.frame.n_dof, -1, dtype=np.int64)  # DOF -> unknown (-1: fixed)
         self.col[self.free] = 2 * n + np.arange(self.free.size)
         self.size = size
@@ -139,15 +113,16 @@ class _Static:
         self._plan_value = ()
 
     def z(self) -> np.ndarray:
-        return np.concatenate([self.x.pos.ravel(), self.x.u[self.free]])
+        return np.concatenate([self.x.pos.ravel(), self.x.guide_dof[self.free]])
 
     def put(self, z: np.ndarray) -> None:
         self.x.pos[:] = z[:2 * self.n].reshape(self.n, 2)
-        self.x.u[self.free] = z[2 * self.n:]
+        self.x.guide_dof[self.free] = z[2 * self.n:]
 
     def force(self, z: np.ndarray) -> np.ndarray:
         self.put(z)
-        fb, _tb, fg, _fn, _fs = _forces(self.s, self.x, self.flags)
+        dem2d_forces(self.model, self.x, self.springs, 0.0, self.work)
+        fb, fg = self.work.bead_force, self.work.guide_force
         fb[:, 1] += (1.0 - self.frac) * self.weight  # the part of gravity not yet on
         self.evaluations += 1
         return np.concatenate([fb.ravel(), fg[self.free]])
@@ -155,7 +130,9 @@ class _Static:
     def energy(self, z: np.ndarray) -> float:
         self.put(z)
         self.evaluations += 1
-        pi = _energy(self.s, self.x, self.flags)
+        out = np.zeros(ENERGY_ENTRIES)
+        dem2d_energy(self.model, self.x, self.work, out)
+        pi = out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY]
         return pi - (1.0 - self.frac) * self.weight * float(z[1:2 * self.n:2].sum())
 
     def levenberg_scale(self, hess: sp.spmatrix) -> np.ndarray:
@@ -172,7 +149,7 @@ class _Static:
     def overlaps(self, z: np.ndarray) -> np.ndarray:
         """Bead-bead overlaps (m; negative: open) and the last bead's on the sensor."""
         p = z[:2 * self.n].reshape(self.n, 2)
-        radius = self.s.arrays["radius"]
+        radius = self.s.model.bodies.radius
         return np.append(2 * radius - np.hypot(*np.diff(p, axis=0).T), radius - p[-1, 1])
 
     def gap(self, z: np.ndarray) -> float:
@@ -201,7 +178,7 @@ class _Static:
             cliques.append(dof(frame.elem_nodes))
             window = np.arange(-HESSIAN_WINDOW, HESSIAN_WINDOW + 1)
             for g, (first, last) in enumerate(frame.guide_elems):
-                e = np.clip(self.x.bg_elem[:, g][:, None] + window, first, last - 1)
+                e = np.clip(self.x.guide_element[:, g][:, None] + window, first, last - 1)
                 nodes = frame.elem_nodes[e].reshape(n, -1)
                 cliques.append(np.column_stack([2 * b, 2 * b + 1, dof(nodes)]))
         rows, cols = [], []
@@ -220,7 +197,7 @@ class _Static:
         """The finite-difference plan for the current contact elements (kept while they do
         not change): the pattern's CSR structure, the colours, the entries each colour
         fills, and where each entry's transpose sits."""
-        key = self.x.bg_elem.tobytes()
+        key = self.x.guide_element.tobytes()
         if self._plan_key == key:
             return self._plan_value
         p = self.pattern()
@@ -414,9 +391,10 @@ def _settle_key(scene: Scene, s: SettleSetup, max_iter: int) -> tuple:
     but the striker's, the bead-guide one, the guide radius, gravity) and whether the guides
     are integrated. Not the striker (held out of reach), damping (velocities are zero) or
     friction (off in the static solve)."""
-    a = s.arrays
-    return (scene.offset, scene.beads, scene.guides, bool(s.flags[FLAG_BEAM]), scene.gravity,
-            tuple(a["cc"][1:, 0].tolist()), float(a["gp"][0]), float(a["gp"][5]), max_iter)
+    contacts = s.model.contacts
+    return (scene.offset, scene.beads, scene.guides, bool(s.model.flags[FLAG_BEAM]),
+            scene.gravity, tuple(contacts.pairs[1:, PAIR_HERTZ].tolist()),
+            float(contacts.guide[GUIDE_HERTZ]), float(contacts.guide[GUIDE_RADIUS]), max_iter)
 
 
 def settle_cache_clear() -> None:
@@ -424,7 +402,7 @@ def settle_cache_clear() -> None:
     _SETTLED.clear()
 
 
-def settle(scene: Scene, s: SettleSetup, x: KernelState, max_iter: int = RAMP_ITERATIONS) -> dict:
+def settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int = RAMP_ITERATIONS) -> dict:
     """Static equilibrium under gravity (frictionless, striker away), in place: the beads'
     centres and the guide DOF, from the placed chain (a fresh state). Returns
     diagnostics; raises SimulationError where no equilibrium continues the load path.
@@ -441,18 +419,19 @@ def settle(scene: Scene, s: SettleSetup, x: KernelState, max_iter: int = RAMP_IT
     Cached per process on ``_settle_key`` (a sweep's strikers share it): a hit copies the
     stored state (or raises the stored failure).
     """
-    fresh = (np.array_equal(x.pos, s.geometry.beads) and not x.u.any()
-             and np.array_equal(x.bg_elem, s.arrays["bg_elem"]))
+    fresh = (np.array_equal(x.pos, s.geometry.beads) and not x.guide_dof.any()
+             and np.array_equal(x.guide_element, s.start_elements))
     key = _settle_key(scene, s, max_iter) if fresh else None
     if key is not None and key in _SETTLED:
         _SETTLED.move_to_end(key)
         got = _SETTLED[key]
         if isinstance(got, str):
             raise SimulationError(got)
-        pos, u, bg_elem, bg_state, diag = got
-        x.pos[:], x.u[:], x.bg_elem[:], x.bg_state[:] = pos, u, bg_elem, bg_state
-        x.vel[:] = x.omg[:] = x.gv[:] = 0.0
-        x.st[:] = (1e3 * s.geometry.top + 1.0, 0.0)
+        pos, u, guide_element, guide_search, diag = got
+        x.pos[:], x.guide_dof[:], x.guide_element[:], x.guide_search[:] = (
+            pos, u, guide_element, guide_search)
+        x.vel[:] = x.spin[:] = x.guide_vel[:] = 0.0
+        x.striker[:] = (1e3 * s.geometry.top + 1.0, 0.0)
         return {**diag, "settle_cached": 1}
     try:
         diag = _settle(scene, s, x, max_iter)
@@ -461,7 +440,8 @@ def settle(scene: Scene, s: SettleSetup, x: KernelState, max_iter: int = RAMP_IT
             _remember(key, str(err))
         raise
     if key is not None:
-        _remember(key, (x.pos.copy(), x.u.copy(), x.bg_elem.copy(), x.bg_state.copy(), diag))
+        _remember(key, (x.pos.copy(), x.guide_dof.copy(), x.guide_element.copy(),
+                        x.guide_search.copy(), diag))
     return {**diag, "settle_cached": 0}
 
 
@@ -471,22 +451,22 @@ def _remember(key: tuple, value) -> None:
         _SETTLED.popitem(last=False)
 
 
-def _settle(scene: Scene, s: SettleSetup, x: KernelState, max_iter: int) -> dict:
+def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int) -> dict:
     n = scene.beads.count
-    a = s.arrays
+    hertz = s.model.contacts.pairs[:, PAIR_HERTZ]
     weight = scene.beads.mass * scene.gravity
-    beam = bool(s.flags[FLAG_BEAM])
+    beam = bool(s.model.flags[FLAG_BEAM])
     first = 1.0 / RAMP_STEPS if beam else 1.0  # the first load step
-    flags = s.flags.copy()
+    flags = s.model.flags.copy()
     flags[FLAG_FRICTION] = 0
-    x.st[:] = (1e3 * s.geometry.top + 1.0, 0.0)  # striker out of reach
-    x.vel[:] = x.omg[:] = x.gv[:] = 0.0
+    x.striker[:] = (1e3 * s.geometry.top + 1.0, 0.0)  # striker out of reach
+    x.vel[:] = x.spin[:] = x.guide_vel[:] = 0.0
     p = _Static(scene, s, x, flags)
     placed = p.z()
 
     def guess(frac: float) -> np.ndarray:
         # the 1-D preload at this fraction (contact c from the top carries c + 1 weights)
-        below = np.array([((n - i) * frac * weight / a["cc"][i + 1, 0]) ** (2 / 3)
+        below = np.array([((n - i) * frac * weight / hertz[i + 1]) ** (2 / 3)
                           for i in range(n)])
         z = placed.copy()
         z[1:2 * n:2] -= np.cumsum(below[::-1])[::-1]

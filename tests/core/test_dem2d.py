@@ -8,14 +8,32 @@ import numpy as np
 import pytest
 
 from granchain.core.beam import build_frame
-from granchain.core.dem2d import (
+from granchain.core.dem2d import dem2d_energy, dem2d_forces, dem2d_work, integrate_dem2d
+from granchain.core.status import STATUS_OK
+from granchain.core.structs import (
+    BEAD_DRAG,
+    ENERGY_CONTACT,
+    ENERGY_ENTRIES,
+    ENERGY_GRAVITY,
+    ENERGY_STRAIN,
+    FLAG_RAYLEIGH,
+    PAIR_COLUMNS,
+    PAIR_HERTZ,
+    SEARCH_XI,
     SLOW_COLUMNS,
     TANGENTIAL_COLUMNS,
-    dem2d_energy,
-    dem2d_forces,
-    integrate_dem2d,
+    Dem2dBodies,
+    Dem2dContacts,
+    Dem2dGuides,
+    Dem2dModel,
+    Dem2dState,
+    Dem2dVelocities,
+    Dem2dVerletRun,
+    dem2d_flags,
+    dem2d_histories,
+    dem2d_monitor,
+    guide_contact_law,
 )
-from granchain.core.status import STATUS_OK
 
 R, M = 9.53e-3, 28.2e-3
 E_G, NU_G, RHO_G, R_G = 0.46e9, 0.46, 4302.0, 6.35e-3
@@ -37,63 +55,57 @@ class Kernel:
         self.frame = build_frame([(nodes, np.zeros(elements + 1))], E_G, AREA, INERTIA, RHO_G,
                                  fixed=fixed or [])
         nb = len(beads)
-        self.pos = np.array(beads, float)
-        self.vel = np.zeros((nb, 2))
-        self.omg = np.zeros(nb)
-        self.st = np.array([100.0, 0.0])  # striker out of reach
         nd = self.frame.n_dof
-        self.u = np.zeros(nd)
-        self.gv = np.zeros(nd)
-        self.cc = np.zeros((nb + 1, 5))
-        self.cc[:, 0] = 1e10
-        self.gp = np.array([B, gamma_n, k_t, gamma_t, mu, R_G, length / elements])
-        self.bg_elem = np.full((nb, 1), elements // 2, dtype=np.int64)
-        self.bg_state = np.zeros((nb + 1, 2))
-        self.bg_state[:-1, 0] = 0.5
-        self.tan_bb = np.zeros((nb + 1, TANGENTIAL_COLUMNS))
-        self.tan_bg = np.zeros((nb, TANGENTIAL_COLUMNS))
-        self.flags = np.array([beam, 1, mu > 0, 1, 1], dtype=np.int64)
-        self.ray = np.zeros(3)
-        self.gravity = gravity
-
-    def args(self):
+        self.state = Dem2dState(
+            pos=np.array(beads, float), vel=np.zeros((nb, 2)), spin=np.zeros(nb),
+            striker=np.array([100.0, 0.0]),  # out of reach
+            guide_dof=np.zeros(nd), guide_vel=np.zeros(nd),
+            tan_pairs=np.zeros((nb + 1, TANGENTIAL_COLUMNS)),
+            tan_guides=np.zeros((nb, TANGENTIAL_COLUMNS)),
+            guide_element=np.full((nb, 1), elements // 2, dtype=np.int64),
+            guide_search=np.zeros((nb + 1, 2)))
+        self.state.guide_search[:-1, SEARCH_XI] = 0.5
+        self.pos, self.vel, self.omg, self.u = (self.state.pos, self.state.vel,
+                                                self.state.spin, self.state.guide_dof)
+        pairs = np.zeros((nb + 1, PAIR_COLUMNS))
+        pairs[:, PAIR_HERTZ] = 1e10
+        guide = guide_contact_law(B, gamma_n, k_t, gamma_t, mu, R_G, length / elements)
+        self.flags = dem2d_flags(beam=beam, incremental=True, friction=mu > 0, lumped=True,
+                                 rayleigh=True)
+        self.ray = np.zeros(3)  # Rayleigh alpha, beta, bead drag
         f = self.frame
-        return (self.pos, self.vel, self.omg, self.st, self.u, self.gv, R, M, 0.4 * M * R * R,
-                1.0, self.gravity, self.cc, self.gp, f.elem_nodes, f.elem, f.element_stiffness,
-                f.guide_elems, self.bg_elem, self.bg_state, self.tan_bb, self.tan_bg, self.flags)
+        self.model = Dem2dModel(
+            Dem2dBodies(R, M, 0.4 * M * R * R, 1.0, gravity), Dem2dContacts(pairs, guide),
+            Dem2dGuides(f.elem_nodes, f.elem, f.element_stiffness, f.element_mass,
+                        f.guide_elems, f.mass_diagonal(), f.inverse_mass_diagonal(),
+                        np.zeros((1, 1)), self.ray),
+            self.flags)
 
     def run(self, dt, n_steps, slow_every=None):
         slow_every = slow_every or n_steps
-        out_fast = np.zeros((1, 2))
-        out_slow = np.zeros((n_steps // slow_every + 1, len(SLOW_COLUMNS)))
-        a = self.args()
+        out = dem2d_histories(1, n_steps // slow_every + 1, dem2d_monitor(-1, 0.0))
         status, steps, _kf, ks = integrate_dem2d(
-            *a, self.ray, self.frame.mass_diagonal(), self.frame.element_mass,
-            self.frame.inverse_mass_diagonal(), np.zeros((1, 1)), np.array([-1.0, 1.0, 0.0]),
-            dt, n_steps, n_steps, slow_every, 1.0, 1e300, out_fast, out_slow)
+            self.model, self.state, Dem2dVerletRun(dt, n_steps, n_steps, slow_every, 1.0, 1e300),
+            out)
         assert status == STATUS_OK
-        return out_slow[:ks]
+        return out.slow[:ks]
 
     def forces(self):
-        nb = self.pos.shape[0]
-        fb, tb, fg = np.zeros((nb, 2)), np.zeros(nb), np.zeros(self.frame.n_dof)
-        a = self.args()
-        dem2d_forces(*a[:6], a[1], a[2], a[5], 0.0, a[6], a[7], a[9], a[10], *a[11:],
-                     self.ray,
-                     self.frame.mass_diagonal(), self.frame.element_mass, fb, tb, fg,
-                     np.zeros(nb + 1), np.zeros(6), np.zeros(6), np.zeros(5))
-        return fb, tb, fg
+        work = dem2d_work(self.pos.shape[0], self.frame.n_dof)
+        x = self.state
+        dem2d_forces(self.model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work)
+        return work.bead_force, work.bead_torque, work.guide_force
 
     def potential(self):
-        out = np.zeros(4)
-        dem2d_energy(*self.args(), self.frame.mass_diagonal(), self.frame.element_mass,
-                     np.zeros(6), out)
-        return out[1] + out[2] + out[3]
+        out = np.zeros(ENERGY_ENTRIES)
+        dem2d_energy(self.model, self.state, dem2d_work(self.pos.shape[0], self.frame.n_dof),
+                     out)
+        return out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY]
 
 
 def test_lone_bead_rests_at_hertz_overlap_on_rigid_guide():
     k = Kernel([[0.0, 1.0 + R + R_G]])
-    k.ray[2] = 400.0  # drag: settles in a few contact periods
+    k.ray[BEAD_DRAG] = 400.0  # drag: settles in a few contact periods
     k.run(2e-6, 40000)
     overlap = R + R_G - (k.pos[0, 1] - 1.0)
     assert overlap == pytest.approx((M * G / B) ** (2 / 3), rel=1e-4)
@@ -107,7 +119,7 @@ def test_bead_on_flexible_beam_deflects_it_by_beam_theory():
                fixed=[(0, 0), (0, 1), (n, 1)])
     w1 = math.pi**2 / length**2 * math.sqrt(E_G * INERTIA / (RHO_G * AREA))
     k.ray[:] = (w1, 0.0, w1)
-    k.flags[4] = 1
+    k.flags[FLAG_RAYLEIGH] = 1
     k.run(1e-5, 30000)
     beam = M * G * length**3 / (48 * E_G * INERTIA)
     drop = R + R_G + 1.0 - k.pos[0, 1]

@@ -1,0 +1,252 @@
+"""Named kernel interfaces: the NamedTuples the kernels take instead of long positional lists,
+and the column indices of the arrays they pack, defined once for producers and readers.
+
+numba passes a NamedTuple of arrays and numbers by value; a kernel reads the fields by name
+at its top. One section per model level.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+# =========================================================================================
+# dem2d / dem-fe (core/dem2d.py, core/dem2d_dopri5.py): beads 0..nb-1 top to bottom, with
+# spin, a flat striker above bead 0, a flat sensor below bead nb-1 and one or more guides of
+# frame elements (core/beam.py). Contact c = 0 is striker / bead 0, c = 1..nb-1 joins bead
+# c-1 and bead c, c = nb is bead nb-1 / sensor; bead-guide pair k = i * n_guides + g.
+# =========================================================================================
+
+
+class Dem2dBodies(NamedTuple):
+    """The beads and the striker, and the gravity they fall in."""
+
+    radius: float  # of a bead
+    mass: float  # of a bead
+    inertia: float  # a bead's moment of inertia about its centre
+    striker_mass: float
+    gravity: float
+
+
+# columns of Dem2dContacts.pairs (one row per contact c) and entries of Dem2dContacts.guide
+# (one law for every bead-guide pair): Hertz A, Tsuji gamma_n, Mindlin k (K = k sqrt(d)),
+# tangential damping gamma_t, Coulomb mu; the guide's radius and its longest element
+PAIR_HERTZ, PAIR_TSUJI, PAIR_MINDLIN, PAIR_TANGENTIAL_DAMPING, PAIR_FRICTION = range(5)
+PAIR_COLUMNS = 5
+(GUIDE_HERTZ, GUIDE_TSUJI, GUIDE_MINDLIN, GUIDE_TANGENTIAL_DAMPING, GUIDE_FRICTION,
+ GUIDE_RADIUS, GUIDE_LONGEST_ELEMENT) = range(7)
+GUIDE_ENTRIES = 7
+
+
+class Dem2dContacts(NamedTuple):
+    """The contact laws' constants (core/contact.py)."""
+
+    pairs: np.ndarray  # (nb + 1, PAIR_COLUMNS): striker, bead-bead and sensor contacts
+    guide: np.ndarray  # (GUIDE_ENTRIES,): every bead-guide pair
+
+
+def guide_contact_law(hertz: float, tsuji: float, mindlin: float, tangential_damping: float,
+                      friction: float, radius: float, longest_element: float) -> np.ndarray:
+    """Dem2dContacts.guide."""
+    law = np.zeros(GUIDE_ENTRIES)
+    law[GUIDE_HERTZ] = hertz
+    law[GUIDE_TSUJI] = tsuji
+    law[GUIDE_MINDLIN] = mindlin
+    law[GUIDE_TANGENTIAL_DAMPING] = tangential_damping
+    law[GUIDE_FRICTION] = friction
+    law[GUIDE_RADIUS] = radius
+    law[GUIDE_LONGEST_ELEMENT] = longest_element
+    return law
+
+
+# entries of Dem2dGuides.damping: Rayleigh alpha (of M) and beta (of K), and a viscous drag
+# on the beads (per unit mass; a relaxation, not physics)
+RAYLEIGH_MASS, RAYLEIGH_STIFFNESS, BEAD_DRAG = range(3)
+DAMPING_ENTRIES = 3
+
+
+def guide_damping(rayleigh_mass: float, rayleigh_stiffness: float,
+                  bead_drag: float = 0.0) -> np.ndarray:
+    """Dem2dGuides.damping."""
+    damping = np.zeros(DAMPING_ENTRIES)
+    damping[RAYLEIGH_MASS] = rayleigh_mass
+    damping[RAYLEIGH_STIFFNESS] = rayleigh_stiffness
+    damping[BEAD_DRAG] = bead_drag
+    return damping
+
+
+class Dem2dGuides(NamedTuple):
+    """The guides' FE model (``beam.Frame``) as the kernels use it: element by element, and
+    the guide mass as a diagonal (lumped) or element matrices and a banded factor
+    (consistent); nothing of size n_dof^2."""
+
+    elem_nodes: np.ndarray  # (n_el, 2) int
+    elem: np.ndarray  # (n_el, beam.N_ELEM_COLS)
+    element_stiffness: np.ndarray  # (n_el, 6, 6) nodal-frame DOF
+    element_mass: np.ndarray  # (n_el, 6, 6) nodal-frame DOF
+    guide_elems: np.ndarray  # (n_guides, 2) int: element range [first, last) of each guide
+    mass_diagonal: np.ndarray  # (n_dof,) of M
+    inverse_mass_diagonal: np.ndarray  # (n_dof,) of M^-1 if lumped; 0 marks a fixed DOF
+    mass_cholesky: np.ndarray  # banded factor of M (consistent mass; unused if lumped)
+    damping: np.ndarray  # (DAMPING_ENTRIES,)
+
+
+# entries of Dem2dModel.flags (int, 0 or 1)
+FLAG_BEAM, FLAG_INCREMENTAL, FLAG_FRICTION, FLAG_LUMPED, FLAG_RAYLEIGH = range(5)
+FLAG_ENTRIES = 5
+
+
+def dem2d_flags(beam: bool, incremental: bool, friction: bool, lumped: bool,
+                rayleigh: bool) -> np.ndarray:
+    """Dem2dModel.flags."""
+    flags = np.zeros(FLAG_ENTRIES, dtype=np.int64)
+    flags[FLAG_BEAM] = beam
+    flags[FLAG_INCREMENTAL] = incremental
+    flags[FLAG_FRICTION] = friction
+    flags[FLAG_LUMPED] = lumped
+    flags[FLAG_RAYLEIGH] = rayleigh
+    return flags
+
+
+class Dem2dModel(NamedTuple):
+    """Everything constant in a run: the bodies, the contact laws, the guides and which
+    parts of the model are on (``flags``: the guides integrated (else rigid), the
+    incremental tangential form (else total), friction, lumped guide mass, Rayleigh)."""
+
+    bodies: Dem2dBodies
+    contacts: Dem2dContacts
+    guides: Dem2dGuides
+    flags: np.ndarray  # (FLAG_ENTRIES,) int64
+
+
+# columns of a tangential history (one row per contact): the displacement xi, the spring
+# force, the stiffness K, and the rates xi' and K'/K the DOPRI5 driver reads
+(TANGENTIAL_XI, TANGENTIAL_SPRING, TANGENTIAL_STIFFNESS, TANGENTIAL_RATE,
+ TANGENTIAL_STIFFNESS_RATE) = range(5)
+TANGENTIAL_COLUMNS = 5
+# columns of Dem2dState.guide_search: row k (a bead-guide pair) = (xi of its closest point,
+# the travel at which an open pair is looked at again); the last row's SEARCH_XI column
+# holds the travel so far (SEARCH_TRAVEL)
+SEARCH_XI, SEARCH_REVISIT = range(2)
+SEARCH_TRAVEL = SEARCH_XI
+
+
+class Dem2dState(NamedTuple):
+    """What the kernels advance in place. Bead-guide search state: ``guide_element[i, g]``
+    the element of bead i's closest point on guide g, ``guide_search`` its parameter and
+    when an open pair is looked at again."""
+
+    pos: np.ndarray  # (nb, 2) bead centres
+    vel: np.ndarray  # (nb, 2)
+    spin: np.ndarray  # (nb,) counter-clockwise
+    striker: np.ndarray  # (2,) face height, vertical velocity
+    guide_dof: np.ndarray  # (n_dof,) nodal-frame displacements u
+    guide_vel: np.ndarray  # (n_dof,)
+    tan_pairs: np.ndarray  # (nb + 1, TANGENTIAL_COLUMNS) per contact c
+    tan_guides: np.ndarray  # (nb * n_guides, TANGENTIAL_COLUMNS) per bead-guide pair
+    guide_element: np.ndarray  # (nb, n_guides) int
+    guide_search: np.ndarray  # (nb * n_guides + 1, 2)
+
+
+class Dem2dVelocities(NamedTuple):
+    """Velocities alone: those that advance the tangential springs over a step."""
+
+    vel: np.ndarray  # (nb, 2)
+    spin: np.ndarray  # (nb,)
+    guide_vel: np.ndarray  # (n_dof,)
+
+
+# entries of Dem2dWork.power: the powers of the normal and tangential dashpots and of the
+# structural damping (Rayleigh, bead drag); the step's sliding and tangential-stiffness
+# losses (energies, not powers)
+POWER_NORMAL, POWER_TANGENTIAL, POWER_STRUCTURAL, LOSS_SLIDING, LOSS_STIFFNESS = range(5)
+POWER_ENTRIES = 5
+
+
+class Dem2dWork(NamedTuple):
+    """What ``dem2d_forces`` writes (and its scratch)."""
+
+    bead_force: np.ndarray  # (nb, 2), gravity included
+    bead_torque: np.ndarray  # (nb,)
+    guide_force: np.ndarray  # (n_dof,) nodal forces (zero for rigid guides)
+    normal_force: np.ndarray  # (nb + 1,) per contact c
+    power: np.ndarray  # (POWER_ENTRIES,)
+    local_dof: np.ndarray  # (6,) scratch: an element's local DOF
+    local_rate: np.ndarray  # (6,) scratch: their rates
+
+
+def dem2d_work(bead_count: int, n_dof: int) -> Dem2dWork:
+    return Dem2dWork(np.zeros((bead_count, 2)), np.zeros(bead_count), np.zeros(n_dof),
+                     np.zeros(bead_count + 1), np.zeros(POWER_ENTRIES), np.zeros(6),
+                     np.zeros(6))
+
+
+# entries of an energy vector (``dem2d_energy``): kinetic (beads, striker, guides), contact
+# (Hertz and tangential springs), guide strain, gravity (zero at y = 0)
+ENERGY_KINETIC, ENERGY_CONTACT, ENERGY_STRAIN, ENERGY_GRAVITY = range(4)
+ENERGY_ENTRIES = 4
+# entries of Dem2dHistories.monitor: the DOF whose global x displacement is the guide
+# deflection (its axial DOF; < 0: none) and cos, sin of that node's frame angle
+MONITOR_DOF, MONITOR_COS, MONITOR_SIN = range(3)
+MONITOR_ENTRIES = 3
+
+
+def dem2d_monitor(dof: int, frame_angle: float) -> np.ndarray:
+    """Dem2dHistories.monitor: ``dof`` the node's axial DOF (< 0: no deflection history),
+    ``frame_angle`` its nodal frame's angle."""
+    monitor = np.zeros(MONITOR_ENTRIES)
+    monitor[MONITOR_DOF] = dof
+    monitor[MONITOR_COS] = math.cos(frame_angle)
+    monitor[MONITOR_SIN] = math.sin(frame_angle)
+    return monitor
+# columns of the fast history (forces) and of the slow one (deflection, the energies in
+# ENERGY_* order from SLOW_ENERGY, the dissipated energies from SLOW_DISSIPATED)
+FAST_COLUMNS = ("sensor_force", "striker_force")
+FAST_SENSOR, FAST_STRIKER = range(2)
+SLOW_COLUMNS = ("guide_deflection", "kinetic", "contact", "guide_strain", "gravity",
+                "dissipated_normal", "dissipated_tangential", "dissipated_sliding",
+                "dissipated_structural")
+SLOW_DEFLECTION = 0
+SLOW_ENERGY = 1
+SLOW_DISSIPATED = SLOW_ENERGY + ENERGY_ENTRIES
+(DISSIPATED_NORMAL, DISSIPATED_TANGENTIAL, DISSIPATED_SLIDING,
+ DISSIPATED_STRUCTURAL) = range(4)
+DISSIPATED_ENTRIES = 4
+
+
+class Dem2dHistories(NamedTuple):
+    """The kernels' output, one row per sample, the first the initial state."""
+
+    fast: np.ndarray  # (n_fast, FAST_COLUMNS)
+    slow: np.ndarray  # (n_slow, SLOW_COLUMNS)
+    monitor: np.ndarray  # (MONITOR_ENTRIES,): which DOF the deflection is
+
+
+def dem2d_histories(n_fast: int, n_slow: int, monitor: np.ndarray) -> Dem2dHistories:
+    return Dem2dHistories(np.zeros((n_fast, len(FAST_COLUMNS))),
+                          np.zeros((n_slow, len(SLOW_COLUMNS))), monitor)
+
+
+class Dem2dVerletRun(NamedTuple):
+    """A velocity-Verlet run and its stability guard (checked at every slow sample)."""
+
+    dt: float
+    n_steps: int
+    fast_every: int  # steps between fast samples (while rows remain)
+    slow_every: int  # steps between slow samples
+    energy_scale: float  # the impact energy
+    energy_tolerance: float  # the guard stops a run whose balance drifts by more (x scale)
+
+
+class Dem2dDopri5Run(NamedTuple):
+    """An adaptive DOPRI5 run landing on every sample time, and its stability guard."""
+
+    sample_interval: float  # between fast samples
+    slow_ratio: int  # fast intervals per slow sample
+    rtol: float
+    atol: float
+    first_step: float
+    energy_scale: float
+    energy_tolerance: float
