@@ -25,7 +25,14 @@ from granchain.core.dem2d import (
     record_fast,
     record_slow,
 )
-from granchain.core.dopri5 import E, stage_state
+from granchain.core.dopri5 import (
+    accept_step,
+    error_norm_max,
+    next_step_size,
+    stage_state,
+    step_collapsed,
+    trial_step,
+)
 from granchain.core.status import STATUS_NONFINITE, STATUS_OK, energy_guard
 from granchain.core.structs import (
     DISSIPATED_ENTRIES,
@@ -188,10 +195,11 @@ def integrate_dem2d_dopri5(model, state, run, out):
     ends at the last sample time. Tangential histories are ODE states (see the layout above
     and docs/model.md, "DOPRI5 for the 2-D levels"): at each accepted step the Coulomb cap
     is applied to the stored state (a projection) and the histories of contacts that opened
-    are reset. Step control as ``chain1d``'s DOPRI5; the error norm is the max (not the RMS)
-    of |err_i| / (atol + rtol max(|y_i|, |y_new_i|)) over all states but the tangential
-    ones: an RMS over the ~650 states of a dem-fe chain dilutes one contact's error by
-    ~sqrt(n); the tangential states act only through the capped spring, whose effect on the
+    are reset. The step control is core.dopri5's (shared with chain1d's driver); the error
+    norm is the max (``error_norm_max``, not chain1d's RMS) of
+    |err_i| / (atol + rtol max(|y_i|, |y_new_i|)) over all states but the tangential ones:
+    an RMS over the ~650 states of a dem-fe chain dilutes one contact's error by ~sqrt(n);
+    the tangential states act only through the capped spring, whose effect on the
     velocities and spins is in the norm already (including them costs 1.3-1.5x the steps:
     docs/model.md).
     Returns (status, accepted steps, fast rows, slow rows, time reached); ``state`` holds
@@ -267,29 +275,18 @@ def integrate_dem2d_dopri5(model, state, run, out):
             continue
         t_target = m * sample_interval
         while t < t_target * (1 - 1e-14):
-            last = t + h >= t_target
-            hs = t_target - t if last else h
+            last, hs = trial_step(t, h, t_target)
             for s in range(1, 7):
                 stage_state(y, kst, s, hs, y_stage)
                 _dem2d_rhs(y_stage, pos_ref, st_ref, u_ref, model, at, work, ga, kst[s])
             # max norm, tangential states left out (see the docstring)
-            err = 0.0
-            for j in range(n):
-                if o_t <= j < o_e:
-                    continue
-                e = 0.0
-                for r in range(7):
-                    e += E[r] * kst[r, j]
-                sc = atol + rtol * max(abs(y[j]), abs(y_stage[j]))
-                err = max(err, abs(hs * e / sc))
+            err = error_norm_max(y, y_stage, kst, hs, rtol, atol, o_t, o_e)
             if not math.isfinite(err):
                 return STATUS_NONFINITE, steps, kf, ks, t
-            factor = 0.9 * err ** -0.2 if err > 1e-10 else 5.0
-            if err <= 1.0:
+            accepted, h = next_step_size(err, hs, h, last)
+            if accepted:
                 t = t_target if last else t + hs
-                for j in range(n):
-                    y[j] = y_stage[j]
-                    kst[0, j] = kst[6, j]
+                accept_step(y, y_stage, kst)
                 # Coulomb cap as a projection: store the law's capped state (the last stage
                 # was evaluated at the accepted state); opened contacts forget. The rates
                 # see the state only through its capped value, so kst[0] stays valid.
@@ -298,11 +295,7 @@ def integrate_dem2d_dopri5(model, state, run, out):
                 for k in range(nbg):
                     y[o_t + nbb + k] = tg5[k, col] if tg5[k, TANGENTIAL_STIFFNESS] > 0.0 else 0.0
                 steps += 1
-                h_next = hs * min(5.0, max(0.2, factor))
-                h = max(h, h_next) if last else h_next
-            else:
-                h = hs * max(0.2, factor)
-            if h < 1e-18:
+            if step_collapsed(h):
                 return STATUS_NONFINITE, steps, kf, ks, t
         # the work arrays hold the last evaluation, which is at the accepted state
         if fast:
