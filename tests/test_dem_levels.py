@@ -149,7 +149,9 @@ def test_dem_fe_setup_at_2000_beads_is_sparse_and_right():
     n_dof, n_el = frame.n_dof, frame.elem_nodes.shape[0]
     assert n_dof == 2 * 3 * (s.guides.elements + 1)
     # every kernel array is O(n_dof): the largest are the (n_el, 6, 6) element matrices
-    assert max(np.asarray(v).size for v in setup.arrays.values()) <= 36 * n_el < 12 * n_dof
+    model = setup.model
+    arrays = [*model.contacts, *model.guides, model.flags, setup.start_elements]
+    assert max(np.asarray(v).size for v in arrays) <= 36 * n_el < 12 * n_dof
     assert frame.stiffness.nnz <= 36 * n_el and frame.mass.nnz <= 36 * n_el
     # the FE part (the geometry is O(n) by construction, and slow under tracemalloc)
     geometry = scene_geometry(s)
