@@ -28,26 +28,23 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.timing import REPEATS, best_of, best_result  # noqa: E402
-from granchain.config import build_config  # noqa: E402
 from granchain.geometry import scene_geometry  # noqa: E402
 from granchain.models import dem  # noqa: E402
+from tests.scenes import make_scene  # noqa: E402
 
 
 def scene(t_end: float, elements: int | None, offset: float, mass: float,
           integrator: str = "verlet", rtol: float = 1e-8):
-    raw = {"offsets": [offset], "striker": {"masses": [mass]},
-           "guides": {"elements": "auto" if elements is None else elements},
-           "solver": {"t_end": t_end, "integrator": integrator, "rtol": rtol}}
-    return build_config(raw).scenes[0]
+    return make_scene({"guides.elements": "auto" if elements is None else elements,
+                       "solver.t_end": t_end, "solver.integrator": integrator,
+                       "solver.rtol": rtol}, mass=mass, offset=offset, name="bench")
 
 
 def scaling_scene(count: int, mass_matrix: str = "lumped", t_end: float = 2e-4):
-    raw = {"name": "bench", "offsets": [40.5e-3], "striker": {"masses": [28.2e-3],
-                                                              "impact_velocity": 0.443},
-           "beads": {"count": count}, "gravity": 0.0,
-           "guides": {"elements": "auto", "mass_matrix": mass_matrix},
-           "solver": {"settle": False, "t_end": t_end}}
-    return build_config(raw).scenes[0]
+    return make_scene({"striker.impact_velocity": 0.443, "beads.count": count, "gravity": 0.0,
+                       "guides.elements": "auto", "guides.mass_matrix": mass_matrix,
+                       "solver.settle": False, "solver.t_end": t_end},
+                      mass=28.2e-3, offset=40.5e-3, name="bench")
 
 
 def setup_times(sc, repeat: int = REPEATS) -> tuple[float, float]:

@@ -7,25 +7,26 @@ import math
 import numpy as np
 import pytest
 
-from granchain.config import build_config
 from granchain.core.beam import build_frame
 from granchain.core.guide_contact import closest_point, curve_position
 from granchain.geometry import build_geometry
 from granchain.models import SimulationError, chain1d, dem
 from granchain.models.base import force_window_end
+from tests.scenes import CONSERVATIVE, make_scene
 
 PAPER_DELTA = 40.5e-3
 
 
 def scene(offset=0.0, mass=28.2e-3, t_end=1.5e-3, conservative=False, **sections):
-    raw = {"offsets": [offset], "striker": {"masses": [mass]}, "solver": {"t_end": t_end}}
-    if conservative:  # damping, friction and gravity off
-        raw["gravity"] = 0.0
-        raw["striker"]["impact_velocity"] = 0.443
-        raw["contact"] = {"alpha_n": 0.0, "friction": {"steel_steel": 0.0, "steel_guide": 0.0}}
-    for key, value in sections.items():
-        raw.setdefault(key, {}).update(value)
-    return build_config(raw).scenes[0]
+    """make_scene with whole config sections (``beads={"count": 5}``) as keyword arguments;
+    ``conservative``: damping, friction and gravity off."""
+    overrides = {"solver.t_end": t_end}
+    if conservative:
+        overrides |= {**CONSERVATIVE, "contact.friction.steel_steel": 0.0,
+                      "contact.friction.steel_guide": 0.0}
+    for section, values in sections.items():
+        overrides |= {f"{section}.{key}": value for key, value in values.items()}
+    return make_scene(overrides, mass=mass, offset=offset)
 
 
 @pytest.mark.parametrize("shape", ["sine", "arc", "clamped"])
