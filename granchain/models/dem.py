@@ -252,10 +252,10 @@ def initial_state(s: DemSetup) -> Dem2dState:
 
 
 def simulate(scene: Scene, level: str) -> RunResult:
+    """Run ``scene`` at ``level``; registry.Level.simulate, the entry point, has checked
+    that the level runs the scene's integrator."""
     if level not in ("dem2d", "dem-fe"):
         raise SimulationError(f"models.dem runs dem2d or dem-fe, not {level!r}")
-    if scene.solver.integrator not in ("verlet", "dopri5"):
-        raise SimulationError(f"{level}: solver.integrator must be verlet or dopri5")
     s = setup(scene, level)
     t_end = run_end(scene, s)
     t_force = min(t_end, force_window_end(scene))

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from granchain.models import SimulationError, select_level, simulate
-from tests.scenes import REDUCED_OFFSET, make_scene, reduced_scene
+from tests.scenes import REDUCED_OFFSET, make_scene, reduced_scene, with_solver
 
 
 @pytest.mark.parametrize("offset, rigid, level", [
@@ -30,3 +30,13 @@ def test_chain1d_refuses_a_curved_chain():
     scene = reduced_scene("chain1d", offset=REDUCED_OFFSET)
     with pytest.raises(SimulationError, match=r"^solver.model: chain1d needs a straight chain"):
         simulate(scene)
+
+
+@pytest.mark.parametrize("level", ["dem2d", "dem-fe"])
+def test_a_level_refuses_an_integrator_it_does_not_run(level):
+    # the config refuses this combination at load; a scene built past it reaches the
+    # registry's check, the one check of which integrators a level runs
+    scene = with_solver(reduced_scene(level, "verlet"), integrator="takahashi_imada")
+    with pytest.raises(SimulationError) as err:
+        simulate(scene)
+    assert str(err.value) == f"{level}: solver.integrator must be verlet or dopri5"
