@@ -10,6 +10,7 @@ whose one-line message names the file, the key, what was expected and what was g
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import datetime
@@ -18,17 +19,18 @@ import functools
 import itertools
 import math
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from granchain import geometry
+from granchain import geometry, study
 from granchain.errors import GranchainError
 from granchain.models import base, registry
 from granchain.scene import (
+    CONTACT_ROLES,
     DOFS,
     Field,
     Material,
@@ -39,6 +41,7 @@ from granchain.scene import (
     effective_modulus,
     get_path,
     hertz_contact_time,
+    of_role,
     reduced_mass,
     replace_path,
     sections,
@@ -269,19 +272,29 @@ def _apply(raw: dict, overrides: Iterable[str]) -> tuple[dict, dict[str, str]]:
         except ConfigError as exc:
             raise ConfigError(f"{exc} (VALUE is read as YAML: quote a value with ':', '#', "
                               "'[' or '{' in it)") from None
-        node = out
-        parts = key.split(".")
-        for depth, part in enumerate(parts[:-1]):
-            nxt = node.get(part)
-            if not isinstance(nxt, dict):
-                # a scalar per-role key set for one role: the scalar stays every other role's
-                roles = _roles_of(parts[:depth + 1])
-                nxt = {r: nxt for r in roles} if roles and nxt is not None else {}
-                node[part] = nxt
-            node = nxt
-        node[parts[-1]] = value
         origins[key] = item
+        if key.startswith("matrix.") and isinstance(out.get("matrix", {}), dict | None):
+            # the rest is one dotted key of the matrix section, not a nested path
+            out["matrix"] = dict(out.get("matrix") or {}) | {key[len("matrix."):]: value}
+            continue
+        _set_raw(out, key, value)
     return out, origins
+
+
+def _set_raw(out: dict, key: str, value: Any) -> None:
+    """``out`` (a raw config) with the dotted ``key`` set to ``value``; a per-role key's
+    scalar becomes a map of its roles where one role is set."""
+    node = out
+    parts = key.split(".")
+    for depth, part in enumerate(parts[:-1]):
+        nxt = node.get(part)
+        if not isinstance(nxt, dict):
+            # a scalar per-role key set for one role: the scalar stays every other role's
+            roles = _roles_of(parts[:depth + 1])
+            nxt = {r: nxt for r in roles} if roles and nxt is not None else {}
+            node[part] = nxt
+        node = nxt
+    node[parts[-1]] = value
 
 
 def _roles_of(parts: list[str]) -> tuple[str, ...]:
@@ -306,16 +319,31 @@ class _Resolver:
     """Reads raw config values into SI, one key at a time, remembering what the user typed
     (for later messages) and which values are implausible (the scenes' warnings)."""
 
-    def __init__(self, origins: Origins) -> None:
+    def __init__(self, origins: Origins, names: Mapping[str, str] | None = None) -> None:
         self.origins = origins
+        # what messages call a key's value where it is not the key itself: a study point's
+        # axis value ("matrix.beads.count[2]"), its offset's place in the config's offsets
+        self.names = dict(names or {})
         self.typed: dict[str, Any] = {}
         self.warnings: dict[str, str] = {}
         self.failed_key = ""
         self.offsets: list[float] = []  # the matrix's offsets, in the config's order
 
+    def name(self, key: str) -> str:
+        """What messages call ``key`` (a sub-key of a renamed key is renamed with it)."""
+        if key in self.names:
+            return self.names[key]
+        head = key
+        while "." in head:
+            head = head.rsplit(".", 1)[0]
+            if head in self.names:
+                return self.names[head] + key[len(head):]
+        return key
+
     def fail(self, key: str, expected: str, got: Any) -> ConfigError:
         self.failed_key = key
-        return _fail(self.origins.of(key), key, expected, got)
+        shown_key = self.name(key)
+        return _fail(self.origins.of(shown_key), shown_key, expected, got)
 
     def typed_or(self, key: str, value: Any) -> Any:
         return self.typed.get(key, value)
@@ -359,8 +387,9 @@ class _Resolver:
         default); one float when the roles agree, so the map shares the scalar's run id."""
         for role in value:
             if role not in field.roles:
-                where = excerpt(f"{key}.{role}", VALUE_EXCERPT)
-                raise ConfigError(f"{self.origins.of(key)}: {where}: unknown role of {key}, "
+                where = excerpt(f"{self.name(key)}.{role}", VALUE_EXCERPT)
+                raise ConfigError(f"{self.origins.of(self.name(key))}: {where}: unknown role "
+                                  f"of {key}, "
                                   f"expected one of {' | '.join(field.roles)}"
                                   f"{_suggest(str(role), field.roles)}")
         single = dataclasses.replace(field, roles=())
@@ -465,8 +494,8 @@ class _Resolver:
         bare = not isinstance(typed, str) or not split_quantity(typed.strip())[1]
         as_typed = format_si(si, field.kind) if bare else excerpt(typed.strip(), VALUE_EXCERPT)
         note = f"; a bare number is read in SI ({unit})" if bare and unit else ""
-        self.warnings[key] = (f"{key} = {as_typed} is outside the plausible range {low} - "
-                              f"{high} for this key{note}")
+        self.warnings[key] = (f"{self.name(key)} = {as_typed} is outside the plausible range "
+                              f"{low} - {high} for this key{note}")
 
 
 @functools.cache
@@ -500,12 +529,14 @@ def _resolve_tree(res: _Resolver, schema: Mapping, raw: Mapping, prefix: str = "
 
 @dataclass(frozen=True)
 class SweepConfig:
-    """A validated config: its scenes in matrix order, and the raw mapping it came from."""
+    """A validated config: its scenes in matrix order, and the raw mapping it came from
+    (with a study section: ``study``, its axes and points; granchain.study)."""
 
     name: str
     source: str
     raw: dict
     scenes: tuple[Scene, ...]
+    study: study.Study | None = None
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -518,16 +549,7 @@ def load_config(path: str | Path, overrides: Iterable[str] = ()) -> SweepConfig:
     and what running them would do (``check_runs``)."""
     source = str(path)
     raw, set_by = _apply(read_yaml(path), overrides)
-    config, resolver = _build_config(raw, Origins(source, set_by))
-    try:
-        check_runs(config, resolver)
-    except ConfigError as exc:
-        # an implausible value elsewhere (a bare number read in SI) is often the cause
-        others = [w for key, w in resolver.warnings.items() if key != resolver.failed_key]
-        if not others:
-            raise
-        raise ConfigError(f"{exc} (note: {others[0]})") from None
-    return config
+    return _build_config(raw, Origins(source, set_by), check=True)[0]
 
 
 def build_config(raw: dict, source: str = "<config>") -> SweepConfig:
@@ -539,16 +561,293 @@ def build_config(raw: dict, source: str = "<config>") -> SweepConfig:
     return _build_config(raw, Origins(source))[0]
 
 
-def _build_config(raw: dict, origins: Origins) -> tuple[SweepConfig, _Resolver]:
+def _build_config(raw: dict, origins: Origins,
+                  check: bool = False) -> tuple[SweepConfig, _Resolver]:
     res = _Resolver(origins)
     if not isinstance(raw, dict):
         raise res.fail("<top level>", "a mapping of keys", raw)
     body = dict(raw)
+    given = {k: body.pop(k) for k in study.SECTIONS if k in body}
+    if given:
+        return _build_study(raw, body, given, origins, check)
     materials_raw = body.pop("materials", {}) or {}
     tree = _resolve_tree(res, SCHEMA, body)
     materials = _resolve_materials(res, materials_raw)
     scenes = tuple(_expand(res, tree, materials))
-    return SweepConfig(name=tree["name"], source=origins.source, raw=raw, scenes=scenes), res
+    config = SweepConfig(name=tree["name"], source=origins.source, raw=raw, scenes=scenes)
+    if check:
+        _checked(res, lambda: check_runs(config, res))
+    return config, res
+
+
+def _checked(res: _Resolver, run: Callable[[], Any]) -> Any:
+    """``run()`` (checks of what the runs would do), its ConfigError noting an implausible
+    value elsewhere (a bare number read in SI is often the cause)."""
+    try:
+        return run()
+    except ConfigError as exc:
+        others = [w for key, w in res.warnings.items() if key != res.failed_key]
+        if not others:
+            raise
+        raise ConfigError(f"{exc} (note: {others[0]})") from None
+
+
+# --- studies: any key as an axis (granchain.study) ------------------------------------------
+
+# config key -> dotted field path of the scene, for every setting (materials aside)
+_PATHS = {key: path for path, key, _ in settings()}
+_SCENE_MATERIALS = ("beads.material", "striker.material", "sensor", "guides.material")
+
+
+def axis_keys(material_names: Iterable[str] = DEFAULT_MATERIALS) -> list[str]:
+    """Every key a study may vary: each leaf key of the schema that enters the run id (not
+    offsets and striker.masses, the matrix's own axes), each role of a per-role key, and
+    each property of each named material."""
+    out = []
+    for _, key, spec in settings():
+        if spec.hashed and not spec.many:
+            out.append(key)
+            out.extend(f"{key}.{role}" for role in spec.roles)
+    out += [f"materials.{name}.{prop}" for name in material_names for prop in MATERIAL_SCHEMA
+            if MATERIAL_SCHEMA[prop].hashed]
+    return out
+
+
+def field_of(res: _Resolver, name: str, key: str, material_names: Iterable[str]) -> Field:
+    """The Field of the dotted config ``key`` a study varies; a one-line error naming
+    ``name`` for a key that is unknown, a section, or out of the run id."""
+    names = list(material_names)
+    origin = res.origins.of(name)
+    shown_name = excerpt(name, VALUE_EXCERPT)
+    parts = key.split(".")
+    if parts[0] == "materials" and len(parts) == 3:
+        if parts[1] not in names:
+            raise ConfigError(f"{origin}: {shown_name}: unknown material {shown(parts[1])} "
+                              f"(materials: {', '.join(names)}){_suggest(parts[1], names)}")
+        node: Any = MATERIAL_SCHEMA.get(parts[2])
+    else:
+        node = SCHEMA
+        for i, part in enumerate(parts):
+            if isinstance(node, Field) and i == len(parts) - 1 and part in node.roles:
+                node = dataclasses.replace(node, roles=())
+            else:
+                node = node.get(part) if isinstance(node, dict) else None
+    if isinstance(node, dict):
+        first = _leaf_keys(node, key + ".")[0]
+        raise ConfigError(f"{origin}: {shown_name}: expected a config key of one value (such "
+                          f"as {first}), got the section {excerpt(key, VALUE_EXCERPT)}")
+    if not isinstance(node, Field):
+        raise ConfigError(f"{origin}: {shown_name}: unknown key"
+                          f"{_suggest(key, axis_keys(names))}")
+    if not node.hashed:
+        raise ConfigError(f"{origin}: {shown_name}: {excerpt(key, VALUE_EXCERPT)} changes no "
+                          "run's result (it is not in the run id), so it cannot be an axis")
+    return node
+
+
+def resolved_value(scene: Scene, key: str,
+                   materials: Mapping[str, Material] | None = None) -> Any:
+    """The SI value of the dotted config ``key`` in ``scene`` (``auto`` resolved where the
+    config resolves it): offsets and striker.masses give the scene's offset and mass, a
+    material key the material's name, ``materials.<name>.<property>`` the property of the
+    scene's material of that name (else of ``materials[name]``)."""
+    if key == study.OFFSET_KEY:
+        return scene.offset
+    if key == study.MASS_KEY:
+        return scene.striker.mass
+    if key in _PATHS:
+        value = get_path(scene, _PATHS[key])
+        if isinstance(value, Material):
+            return value.name
+        if isinstance(value, RoleValues):
+            return dataclasses.asdict(value)
+        return list(value) if isinstance(value, tuple) else value
+    parent, _, last = key.rpartition(".")
+    if parent in _PATHS and last in CONTACT_ROLES:
+        return of_role(get_path(scene, _PATHS[parent]), last)
+    parts = key.split(".")
+    if parts[0] == "materials" and len(parts) == 3:
+        used = {get_path(scene, path).name: get_path(scene, path) for path in _SCENE_MATERIALS}
+        material = used.get(parts[1]) or (materials or {}).get(parts[1])
+        if material is not None and hasattr(material, parts[2]):
+            value = getattr(material, parts[2])
+            return list(value) if isinstance(value, tuple) else value
+    raise KeyError(key)
+
+
+class _StudyBase:
+    """A study config's base (study.Base): its body resolved once (every key checked as in a
+    plain config), and the scenes of its points, built group by group (the points that set
+    the same keys to the same values share one build of offsets x striker.masses)."""
+
+    def __init__(self, body: dict, origins: Origins) -> None:
+        self.body = body
+        self.origins = origins
+        self.source = origins.source
+        self.res = _Resolver(origins)
+        rest = {k: v for k, v in body.items() if k != "materials"}
+        self.tree = _resolve_tree(self.res, SCHEMA, rest)
+        self.materials = _resolve_materials(self.res, body.get("materials", {}) or {})
+        self.offsets: list[float] = list(self.tree["offsets"])
+        self.masses: list[float] = list(self.tree["striker"]["masses"])
+        self._built: dict[str, tuple[list[Scene], _Resolver, dict[str, Material]]] = {}
+        self._checked: set[str] = set()
+
+    # study.Base
+    def origin(self, name: str) -> str:
+        return self.origins.of(name)
+
+    def fail(self, name: str, expected: str, got: Any) -> ConfigError:
+        return self.res.fail(name, expected, got)
+
+    def field(self, name: str, key: str) -> Field:
+        return field_of(self.res, name, key, self.materials)
+
+    def convert(self, name: str, key: str, value: Any) -> Any:
+        spec = self.field(name, key)
+        out = self.res.convert(name, spec, value)
+        if spec.kind == "material":
+            _material(self.res, name, out, self.materials)
+        return out
+
+    def nominal(self, point: study.Point, key: str) -> Any:
+        scenes, _, materials = self._group([point])
+        return resolved_value(scenes[0], key, materials)
+
+    # building
+    def _group(self, points: list[study.Point],
+               check: bool = False) -> tuple[list[Scene], _Resolver, dict[str, Material]]:
+        """The scenes of ``points`` (one set of overrides), in their order: one build of
+        their offsets x striker masses, cached."""
+        first = points[0]
+        offsets = list(dict.fromkeys((p.offset_index, p.offset) for p in points))
+        masses = list(dict.fromkeys((p.mass_index, p.striker_mass) for p in points))
+        if len(points) == 1 and first.offset == self.offsets[first.offset_index] and \
+                first.striker_mass == self.masses[first.mass_index]:
+            offsets = list(enumerate(self.offsets))  # the point's share of the full build
+            masses = list(enumerate(self.masses))
+        cache_key = repr((first.overrides, first.names, offsets, masses))
+        if cache_key not in self._built:
+            self._built[cache_key] = self._build(first, offsets, masses)
+        scenes, res, materials = self._built[cache_key]
+        if check and cache_key not in self._checked:
+            with _at_point(first, res):
+                _checked(res, lambda: check_scenes(scenes, res, self.source, size=False))
+            self._checked.add(cache_key)
+        at = {(oi, mi): scenes[a * len(masses) + b] for a, (oi, _) in enumerate(offsets)
+              for b, (mi, _) in enumerate(masses)}
+        return [at[p.offset_index, p.mass_index] for p in points], res, materials
+
+    def _typed(self, key: str, index: int, value: float) -> Any:
+        """The config's own spelling of offsets[index] (striker.masses[index]) when the
+        point keeps that value, else the SI number."""
+        node: Any = self.body
+        for part in key.split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        items = node if isinstance(node, list) else [node]
+        own = self.offsets if key == study.OFFSET_KEY else self.masses
+        if node is not None and index < len(items) and own[index] == value:
+            return items[index]
+        return value
+
+    def _build(self, point: study.Point, offsets: list[tuple[int, float]],
+               masses: list[tuple[int, float]]
+               ) -> tuple[list[Scene], _Resolver, dict[str, Material]]:
+        raw = copy.deepcopy(self.body)
+        for key, value in point.overrides:
+            _set_raw(raw, key, value)
+        _set_raw(raw, study.OFFSET_KEY, [self._typed(study.OFFSET_KEY, i, v) for i, v in offsets])
+        _set_raw(raw, study.MASS_KEY, [self._typed(study.MASS_KEY, i, v) for i, v in masses])
+        names = dict(point.names)
+        for key, places in ((study.OFFSET_KEY, offsets), (study.MASS_KEY, masses)):
+            names |= {f"{key}[{j}]": f"{key}[{i}]" for j, (i, _) in enumerate(places) if i != j}
+        res = _Resolver(self.origins, names)
+        with _at_point(point, res):
+            rest = {k: v for k, v in raw.items() if k != "materials"}
+            tree = _resolve_tree(res, SCHEMA, rest)
+            materials = _resolve_materials(res, raw.get("materials", {}) or {})
+            scenes = list(_expand(res, tree, materials, replicas=False))
+        return scenes, res, materials
+
+    def scenes(self, points: tuple[study.Point, ...], check: bool) -> list[Scene]:
+        """One scene per point, in the points' order, each carrying its axes, draws and
+        sample."""
+        groups: dict[str, list[int]] = {}
+        for i, p in enumerate(points):
+            groups.setdefault(repr((p.overrides, p.names)), []).append(i)
+        out: list[Scene | None] = [None] * len(points)
+        for members in groups.values():
+            chosen = [points[i] for i in members]
+            scenes, _, materials = self._group(chosen, check)
+            for i, p, scene in zip(members, chosen, scenes, strict=True):
+                axes = tuple((key, resolved_value(scene, key, materials)) for key, _ in p.axes)
+                out[i] = scene.replace(axes=axes, draws=p.draws, sample=p.sample)
+        return out  # type: ignore[return-value]
+
+
+@contextlib.contextmanager
+def _at_point(point: study.Point, res: _Resolver) -> Iterator[None]:
+    """A ConfigError raised building ``point`` names the point's values, unless it names
+    one of them already."""
+    try:
+        yield
+    except ConfigError as exc:
+        own = {name for _, name in point.names}
+        if not point.names or res.name(res.failed_key) in own:
+            raise
+        where = ", ".join(f"{name} = {shown(value)}" for (_, name), (_, value)
+                          in zip(point.names, point.overrides, strict=False))
+        raise ConfigError(f"{exc} (at the study point {where})") from None
+
+
+def _build_study(raw: dict, body: dict, given: dict, origins: Origins,
+                 check: bool) -> tuple[SweepConfig, _Resolver]:
+    """The scenes of a config with a study section: its points (study.expand), each built
+    through the resolver with its keys set, then the replicas of every point."""
+    base = _StudyBase(body, origins)
+    plan = study.expand(given, base)
+    _refuse_set_axes(origins, plan)
+    points = plan.points
+    scenes = base.scenes(points, check)
+    _refuse_same_runs(origins.source, points, scenes)
+    scenes += list(_replicas(scenes))
+    config = SweepConfig(name=base.tree["name"], source=origins.source, raw=raw,
+                         scenes=tuple(scenes), study=plan)
+    if check and scenes:
+        unique = {scene.run_id: scene for scene in scenes}.values()
+        total = sum(run_plan(scene).output_bytes for scene in unique)
+        _check_output_size(base.res, scenes[0].solver, total, len(unique))
+    return config, base.res
+
+
+def _refuse_set_axes(origins: Origins, plan: study.Study) -> None:
+    """``--set KEY=...`` on a key a study axis varies would be silently replaced by each
+    axis value: refused, naming the way to set the axis."""
+    for axis in plan.axes:
+        for key in axis.keys:
+            item = origins.overrides.get(key)
+            if item is not None:
+                how = (f"--set matrix.{key}=[...]" if axis.section == "matrix"
+                       else f"--set {axis.section.split('[')[0]}=[...]")
+                raise ConfigError(f"--set {excerpt(item, VALUE_EXCERPT)}: {key} is an axis of "
+                                  f"this config ({axis.section}.{key}), which gives it its "
+                                  f"values: set them with {how}")
+
+
+def _refuse_same_runs(source: str, points: tuple[study.Point, ...],
+                      scenes: list[Scene]) -> None:
+    """Two points of a study that give one run: an axis whose values change nothing."""
+    first: dict[str, int] = {}
+    for i, scene in enumerate(scenes):
+        j = first.setdefault(scene.run_id, i)
+        if j == i:
+            continue
+        a, b = dict(points[j].names), dict(points[i].names)
+        differ = [key for key in b if a.get(key) != b[key]] or list(b)
+        key = differ[0]
+        raise ConfigError(f"{source}: {a.get(key, key)} and {b[key]}: expected values that "
+                          f"change the runs, got two giving the same run ({scene.run_id}, "
+                          f"{_label(i, scene)}): does {key} enter these scenes?")
 
 
 def _resolve_materials(res: _Resolver, raw: Any) -> dict[str, Material]:
@@ -809,7 +1108,8 @@ def _resolve_autos(res: _Resolver, scene: Scene) -> Scene:
     return scene
 
 
-def _expand(res: _Resolver, t: dict, materials: Mapping[str, Material]) -> Iterable[Scene]:
+def _expand(res: _Resolver, t: dict, materials: Mapping[str, Material],
+            replicas: bool = True) -> Iterable[Scene]:
     matrix_keys = [key for _, key, spec in settings() if spec.many]
     per_item = {f"{key}[{i}]" for key in matrix_keys for i in range(len(_lookup(t, key)))}
     common = tuple(w for key, w in res.warnings.items() if key not in per_item)
@@ -827,7 +1127,15 @@ def _expand(res: _Resolver, t: dict, materials: Mapping[str, Material]) -> Itera
     for scene in base:
         _check_speed(res, scene)
     yield from base
-    # replicas after the whole matrix: a stopped sweep has every configured scene first
+    if replicas:
+        yield from _replicas(base)
+
+
+def _replicas(base: list[Scene]) -> Iterable[Scene]:
+    """The replicas of the configured scenes ``base`` (analysis.replicas of them), after
+    the whole matrix: a stopped sweep has every configured scene first."""
+    if not base:
+        return
     for k in range(1, base[0].analysis.replicas + 1):
         for scene in base:
             v = scene.striker.impact_velocity * (1.0 + k * scene.analysis.replica_perturbation)
@@ -1046,10 +1354,13 @@ def run_plan(scene: Scene) -> RunPlan:
 
 
 def _label(i: int, scene: Scene) -> str:
-    return f"scene {i}: offset {scene.offset * 1e3:g} mm, striker {scene.striker.mass * 1e3:g} g"
+    axes = "".join(f", {key} = {value:.4g}" if isinstance(value, float) else
+                   f", {key} = {value}" for key, value in scene.axes)
+    return (f"scene {i}: offset {scene.offset * 1e3:g} mm, striker "
+            f"{scene.striker.mass * 1e3:g} g{axes}")
 
 
-def _si_text(value: float, unit: str) -> str:
+def si_text(value: float, unit: str) -> str:
     """3 significant digits with an SI prefix: '392 kHz', '51.2 us', '1.2 GB'."""
     if value == 0 or not math.isfinite(value):
         return f"{value:g} {unit}"
@@ -1067,20 +1378,26 @@ def check_runs(config: SweepConfig, res: _Resolver | None = None) -> None:
     if res is None:
         res = _Resolver(Origins(config.source))
         res.offsets = list(dict.fromkeys(scene.offset for scene in config.scenes))
-    scenes = list({scene.run_id: scene for scene in config.scenes}.values())
+    check_scenes(list(config.scenes), res, config.source)
+
+
+def check_scenes(scenes: list[Scene], res: _Resolver, source: str, size: bool = True) -> int:
+    """``check_runs`` on ``scenes`` (of one resolved config: ``res``); ``size``: the store
+    size against solver.max_output_size too. Returns the histories' bytes."""
+    scenes = list({scene.run_id: scene for scene in scenes}.values())
     if not scenes:
-        return
+        return 0
     try:
-        _check_runs(scenes, res)
+        return _check_runs(scenes, res, size)
     except ConfigError:
         raise
     except (ArithmeticError, ValueError) as exc:  # a derived value out of floating range
-        raise ConfigError(f"{config.source}: the scenes' time scales cannot be computed "
+        raise ConfigError(f"{source}: the scenes' time scales cannot be computed "
                           f"({type(exc).__name__}: {excerpt(str(exc), VALUE_EXCERPT)}); check "
                           "the values outside their plausible range") from None
 
 
-def _check_runs(scenes: list[Scene], res: _Resolver) -> None:
+def _check_runs(scenes: list[Scene], res: _Resolver, size: bool = True) -> int:
     solver = scenes[0].solver
     typed = res.typed_or
     _check_straight_only(res, solver, res.offsets)
@@ -1090,7 +1407,7 @@ def _check_runs(scenes: list[Scene], res: _Resolver) -> None:
         off = " (or solver.dt_check: off)"
         if solver.dt > interval * (1 + 1e-9):
             raise res.fail("solver.dt", f"at most the output interval 1 / solver.sample_rate = "
-                           f"{_si_text(interval, 's')}{off}", typed("solver.dt", solver.dt))
+                           f"{si_text(interval, 's')}{off}", typed("solver.dt", solver.dt))
         if not registry.INTEGRATORS[solver.integrator].adaptive:
             limit, i = min((2.0 / base.max_contact_frequency(sc), i)
                            for i, sc in enumerate(scenes))
@@ -1104,8 +1421,8 @@ def _check_runs(scenes: list[Scene], res: _Resolver) -> None:
     if solver.sample_rate < need * (1 - 1e-12):
         duration, what = shortest_contact(scenes[i])
         raise res.fail("solver.sample_rate",
-                       f"at least {_si_text(need, 'Hz')} ({SAMPLES_PER_CONTACT} samples across "
-                       f"the shortest contact, {_si_text(duration, 's')}: {what}; "
+                       f"at least {si_text(need, 'Hz')} ({SAMPLES_PER_CONTACT} samples across "
+                       f"the shortest contact, {si_text(duration, 's')}: {what}; "
                        f"{_label(i, scenes[i])})", typed("solver.sample_rate", solver.sample_rate))
     beams = [(i, sc) for i, sc in enumerate(scenes)
              if registry.level_for(sc).beam_guides and not sc.guides.rigid]
@@ -1113,9 +1430,9 @@ def _check_runs(scenes: list[Scene], res: _Resolver) -> None:
         slow_need = max(SAMPLES_PER_BENDING_PERIOD / guide_bending_period(sc) for _, sc in beams)
         if min(solver.slow_sample_rate, solver.sample_rate) < slow_need * (1 - 1e-12):
             raise res.fail("solver.slow_sample_rate",
-                           f"at least {_si_text(slow_need, 'Hz')} ({SAMPLES_PER_BENDING_PERIOD} "
+                           f"at least {si_text(slow_need, 'Hz')} ({SAMPLES_PER_BENDING_PERIOD} "
                            "samples per first bending period of the guides, estimated "
-                           f"{_si_text(SAMPLES_PER_BENDING_PERIOD / slow_need, 's')})",
+                           f"{si_text(SAMPLES_PER_BENDING_PERIOD / slow_need, 's')})",
                            typed("solver.slow_sample_rate", solver.slow_sample_rate))
     # the analysis window against an explicit t_end
     if solver.t_end is not None:
@@ -1149,13 +1466,19 @@ def _check_runs(scenes: list[Scene], res: _Resolver) -> None:
                            f"{plan.steps:.3g}: t_end = {plan.t_end * 1e3:.4g} ms at dt = "
                            f"{plan.dt:.3g} s; {hint})", _typed_rule(res, plan, sc))
         total += plan.output_bytes
+    if size:
+        _check_output_size(res, solver, total, len(scenes))
+    return total
+
+
+def _check_output_size(res: _Resolver, solver: Solver, total: int, runs: int) -> None:
     if total > solver.max_output_size:
         raise res.fail("solver.max_output_size",
-                       f"at least {_si_text(total, 'B')}, the histories this sweep would store "
-                       f"({len(scenes)} runs at solver.sample_rate = "
-                       f"{_si_text(solver.sample_rate, 'Hz')}, solver.slow_sample_rate = "
-                       f"{_si_text(solver.slow_sample_rate, 'Hz')}; raise it, or lower the rates "
-                       "or solver.t_end)", typed("solver.max_output_size", "1 GB"))
+                       f"at least {si_text(total, 'B')}, the histories this sweep would store "
+                       f"({runs} runs at solver.sample_rate = "
+                       f"{si_text(solver.sample_rate, 'Hz')}, solver.slow_sample_rate = "
+                       f"{si_text(solver.slow_sample_rate, 'Hz')}; raise it, or lower the rates "
+                       "or solver.t_end)", res.typed_or("solver.max_output_size", "1 GB"))
 
 
 def _typed_rule(res: _Resolver, plan: RunPlan, scene: Scene) -> Any:

@@ -482,6 +482,14 @@ class Scene:
     replica_of: str = unhashed("")  # run_id of the unperturbed scene (replicas only)
     # what the config found implausible in this scene (printed once, stored with the run)
     warnings: tuple[str, ...] = unhashed(())
+    # a study's coordinates of this scene (granchain.study), out of the run id: the values
+    # are already in the physics above. (dotted config key, SI value) of every matrix: /
+    # matrix_zip: key it takes, in config order (offset and striker mass have their own
+    # fields); of every key an uncertainty: section drew for it; and the uncertainty sample
+    # index (-1 outside an ensemble)
+    axes: tuple[tuple[str, Any], ...] = unhashed(())
+    draws: tuple[tuple[str, Any], ...] = unhashed(())
+    sample: int = unhashed(-1)
 
     @property
     def is_straight(self) -> bool:

@@ -102,9 +102,15 @@ def run_warnings(scene: Scene, result: RunResult) -> list[str]:
 
 
 def scene_meta(scene: Scene) -> dict:
+    """The run attributes that place a scene in its sweep: the matrix's own axes, the
+    straight partner, the replica; a study's axes and draws (JSON objects {dotted key: SI
+    value}, config order) and its uncertainty sample (-1 outside an ensemble)."""
     return {"offset_m": scene.offset, "striker_mass_kg": scene.striker.mass,
             "match_key": match_key(scene), "replica": scene.replica,
-            "replica_of": scene.replica_of}
+            "replica_of": scene.replica_of,
+            "axes": json.dumps(dict(scene.axes), ensure_ascii=False),
+            "draws": json.dumps(dict(scene.draws), ensure_ascii=False),
+            "sample": scene.sample}
 
 
 @dataclass
