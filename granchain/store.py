@@ -680,19 +680,25 @@ class Store:
     def summary(self):
         """One row per complete run, from the run attributes (the authoritative copy): the
         columns ``TABLE_FIELDS`` (summary.csv's per-run columns in its order, in SI, with
-        the energy ratio over the stored runs), rows sorted by offset then striker mass;
+        the energy ratio over the stored runs), then a study's (``axis_columns``), rows
+        sorted by offset, striker mass, then a study's numeric columns;
         ``.attrs["units"]`` gives each column's unit. Values as stored: no run is left out
         or recomputed (``granchain.report.summary_table`` does that)."""
         import warnings
 
         from granchain.analysis import energy_ratios
 
-        table = summary_frame(self.run_attrs(), TABLE_FIELDS)
+        attrs = self.run_attrs()
+        table = summary_frame(attrs, TABLE_FIELDS)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # a missing straight twin is NaN, as documented
             table["energy_ratio"] = energy_ratios(table, ["match_key"])
-        table = table.sort_values(list(ROW_ORDER), kind="stable").reset_index(drop=True)
+        study = [col for col in axis_columns(attrs).columns[1:]
+                 if table[col].dtype.kind in "fiu"]  # a study's runs by their axes too
+        order = [*ROW_ORDER[:2], *study, *ROW_ORDER[2:]]
+        table = table.sort_values(order, kind="stable").reset_index(drop=True)
         table.attrs["units"] = {name: FIELD_UNITS.get(name, "") for name, _ in TABLE_FIELDS}
+        table.attrs["units"] |= axis_columns(attrs).attrs["units"]
         return table
 
     def resolve(self, prefix: str) -> str:
@@ -754,12 +760,80 @@ def _nearest(ids: list[str], wanted: str) -> list[str]:
 
 def summary_frame(attrs: dict[str, dict], fields=SUMMARY_FIELDS):
     """One row per run of ``attrs`` (run_id -> attributes), sorted by run id, with the
-    columns ``fields`` (name, HDF5 kind); a missing value is NaN, 0 or empty."""
+    columns ``fields`` (name, HDF5 kind); a missing value is NaN, 0 or empty. A store
+    holding a study's runs adds its columns after them (``axis_columns``)."""
     import pandas as pd
 
     rows = [{name: a.get(name, _missing(kind)) for name, kind in fields if name != "run_id"}
             | {"run_id": rid} for rid, a in sorted(attrs.items())]
-    return pd.DataFrame(rows, columns=[name for name, _ in fields])
+    table = pd.DataFrame(rows, columns=[name for name, _ in fields])
+    study = axis_columns(attrs)
+    for col in study.columns[1:]:
+        if col not in table.columns:
+            table[col] = study[col].to_numpy()
+    return table
+
+
+# The run attributes of a study (granchain.sweep.scene_meta): JSON objects {dotted key: SI
+# value} of its axes and of its draws, and the uncertainty sample index.
+STUDY_ATTRS = ("axes", "draws")
+NO_SAMPLE = -1
+
+
+def _study_values(a: dict, name: str) -> dict:
+    text = a.get(name)
+    if not text:
+        return {}
+    try:
+        values = json.loads(text)
+    except (TypeError, ValueError):
+        return {}
+    return values if isinstance(values, dict) else {}
+
+
+def axis_columns(attrs: dict[str, dict]):
+    """A study's columns of the summary: one row per run of ``attrs`` (run_id ->
+    attributes), sorted by run id as ``summary_frame``: ``run_id``, one column per axis key
+    and per drawn key, named by the dotted config key (its SI value; NaN where a run has no
+    such key; a drawn value wins over an axis value of one key), in the order the runs give
+    them (a config's own), then ``sample`` (-1 outside an ensemble). ``.attrs["units"]``:
+    each column's SI unit. A store without study runs (no axes, no draws, no sample) gives
+    the ``run_id`` column alone."""
+    import pandas as pd
+
+    from granchain.study import key_unit
+
+    ids = sorted(attrs)
+    per_run = [{**_study_values(attrs[rid], "axes"), **_study_values(attrs[rid], "draws")}
+               for rid in ids]
+    samples = [attrs[rid].get("sample", NO_SAMPLE) for rid in ids]
+    keys = list(dict.fromkeys(key for values in per_run for key in values))
+    table = pd.DataFrame({"run_id": ids})
+    if keys or any(k != NO_SAMPLE for k in samples):
+        for key in keys:
+            column = [values.get(key, math.nan) for values in per_run]
+            table[key] = pd.Series(column, dtype=None if any(
+                isinstance(v, (str, list, dict, bool)) for v in column) else "float64")
+        table["sample"] = pd.Series(samples, dtype="int64")
+    table.attrs["units"] = {key: key_unit(key) for key in keys} | (
+        {"sample": ""} if "sample" in table.columns else {})
+    return table
+
+
+def with_axis_columns(table, attrs: dict[str, dict]):
+    """``table`` (rows with a ``run_id`` column) with the study's columns of ``attrs``
+    (``axis_columns``) it lacks appended, matched by run id; their units join
+    ``table.attrs["units"]`` when it has them."""
+    columns = axis_columns(attrs)
+    units = columns.attrs["units"]
+    study = columns.set_index("run_id")
+    out = table.copy()
+    added = [col for col in study.columns if col not in out.columns]
+    for col in added:
+        out[col] = out["run_id"].map(study[col]).to_numpy()
+    if "units" in out.attrs:
+        out.attrs["units"] = dict(out.attrs["units"]) | {col: units[col] for col in added}
+    return out
 
 
 def _missing(kind: str):

@@ -113,6 +113,42 @@ def scene_meta(scene: Scene) -> dict:
             "sample": scene.sample}
 
 
+# s per step of one run of the paper's chain (21 beads; dem-fe: 60 elements per guide), by
+# model level: the medians of wall_time_s / n_steps of configs/paper.yaml swept with two
+# workers on the project's 2-core machine while it ran other work (a quiet machine is about
+# twice as fast: docs/performance.md); dem2d from dem-fe's by their per-step ratio there
+# (2.78 / 3.27 us). A run's cost is taken linear in its bead count (docs/performance.md).
+STEP_COST_S = {"chain1d": 0.19e-6, "dem2d": 5.8e-6, "dem-fe": 6.8e-6}
+STEP_COST_BEADS = 21
+
+
+@dataclass(frozen=True)
+class LevelCost:
+    """What the runs of one model level would cost (``estimate_cost``)."""
+
+    level: str
+    runs: int
+    steps: int  # config.run_plan's estimate, summed
+    seconds: float  # of one worker: steps x STEP_COST_S x beads / STEP_COST_BEADS
+
+
+def estimate_cost(scenes: list[Scene]) -> list[LevelCost]:
+    """The runs of ``scenes`` by model level (in the registry's order): how many, their
+    steps (config.run_plan) and the seconds one worker would take (STEP_COST_S)."""
+    from granchain.config import run_plan
+    from granchain.models.registry import LEVELS
+
+    runs: dict[str, list[int]] = {}
+    seconds: dict[str, float] = {}
+    for scene in scenes:
+        plan = run_plan(scene)
+        runs.setdefault(plan.level, []).append(plan.steps)
+        seconds[plan.level] = seconds.get(plan.level, 0.0) + plan.steps * STEP_COST_S.get(
+            plan.level, max(STEP_COST_S.values())) * scene.beads.count / STEP_COST_BEADS
+    return [LevelCost(level, len(runs[level]), sum(runs[level]), seconds[level])
+            for level in LEVELS if level in runs]
+
+
 @dataclass
 class SweepOutcome:
     total: int

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import warnings
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import click
@@ -22,6 +23,7 @@ if TYPE_CHECKING:
     from granchain.store import Store
 
 HEAD = ("status", "error", "model", "offset_m", "striker_mass_kg", "match_key")
+STUDY_FORMAT = "{:.4g}"  # a study column's SI value in the terminal table
 FORMATS = ("table", "csv", "json")
 
 
@@ -65,15 +67,19 @@ def pick_run(store: Store, command: str, run_id: str | None, offset: float | Non
     return select_run(store, run_id, offset, mass, replica)
 
 
-def show_columns() -> tuple[tuple[str, Display], ...]:
-    """(column, display) of the terminal summary: the run's, the quantities', the wall time
-    (imported when used: the CLI starts without numpy)."""
+def show_columns(study: Sequence[tuple[str, str, bool]] = ()
+                 ) -> tuple[tuple[str, Display], ...]:
+    """(column, display) of the terminal summary: the run's, a study's (``study``: column,
+    unit, whether numeric; headed by the dotted key and its SI unit), the quantities', the
+    wall time (imported when used: the CLI starts without numpy)."""
     from granchain.quantities import QUANTITIES, Display
 
     return (
         ("run_id", Display("run_id", "{}")),
         ("offset_mm", Display("Δ mm", "{:.1f}")),
         ("striker_mass_g", Display("M g", "{:g}")),
+        *((col, Display(f"{col} {unit}".strip(), STUDY_FORMAT if numeric else "{}"))
+          for col, unit, numeric in study),
         ("model", Display("model", "{}")),
         ("status", Display("status", "{}")),
         *((q.column, q.show) for q in QUANTITIES if q.show is not None),
@@ -81,9 +87,25 @@ def show_columns() -> tuple[tuple[str, Display], ...]:
     )
 
 
-def format_summary(table: pd.DataFrame) -> str:
-    """The summary as an aligned plain-text table (NaN shown as '-')."""
-    columns = show_columns()
+def study_columns(table: pd.DataFrame, attrs: dict[str, dict]) -> list[tuple[str, str, bool]]:
+    """(column, SI unit, numeric) of the study columns of ``table`` (granchain.store.
+    axis_columns of ``attrs``): each axis and drawn key, then sample where an ensemble is."""
+    from granchain.store import axis_columns
+
+    columns = axis_columns(attrs)
+    units = columns.attrs["units"]
+    out = []
+    for col in columns.columns[1:]:
+        if col == "sample" and not (table[col] >= 0).any():
+            continue
+        out.append((col, units.get(col, ""), table[col].dtype.kind in "fiu"))
+    return out
+
+
+def format_summary(table: pd.DataFrame, study: Sequence[tuple[str, str, bool]] = ()) -> str:
+    """The summary as an aligned plain-text table (NaN shown as '-'), with ``study``'s
+    columns (``study_columns``) after the offset and striker mass."""
+    columns = show_columns(study)
     header = [d.header for _, d in columns]
     records = table[[col for col, _ in columns]].to_dict(orient="records")  # no attrs copied
     rows = [[d.cell(r[col], "-") for col, d in columns] for r in records]
@@ -148,11 +170,13 @@ def _summary(s: Store, offset: float | None, mass: float | None, fmt: str) -> No
         warning_groups,
         warnings_count_line,
     )
+    from granchain.store import with_axis_columns
 
     attrs, older = newest_numerics(s.run_attrs())
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the missing ratios are listed below instead
-        table = summary_table(s, attrs)
+        table = with_axis_columns(summary_table(s, attrs), attrs)
+    study = study_columns(table, attrs)
     shown = select_runs(table, offset, mass, None) if offset is not None or mass is not None \
         else table
     if fmt == "csv":
@@ -166,7 +190,7 @@ def _summary(s: Store, offset: float | None, mass: float | None, fmt: str) -> No
         rows = shown[shown["variant"] == label]
         if label:
             click.echo(f"{label}:")
-        click.echo(format_summary(rows) if len(rows) else "(no runs stored)")
+        click.echo(format_summary(rows, study) if len(rows) else "(no runs stored)")
         click.echo("")
     for line in completeness(table, attrs).lines():
         click.echo(line)
@@ -253,10 +277,12 @@ def _variant_of(s: Store, run_id: str) -> str:
 def _run_row(s: Store, run_id: str) -> pd.DataFrame:
     """The summary.csv row of one run (its own version's table when of older numerics)."""
     from granchain.report.data import newest_numerics, summary_table
+    from granchain.store import with_axis_columns
 
     attrs = s.run_attrs()
     newest = newest_numerics(attrs)[0]
+    chosen = newest if run_id in newest else {run_id: attrs[run_id]}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        table = summary_table(s, newest if run_id in newest else {run_id: attrs[run_id]})
+        table = with_axis_columns(summary_table(s, chosen), chosen)
     return table[table["run_id"] == run_id]

@@ -108,6 +108,9 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
             "--retry-failed)" if failed_before else ""
         click.echo(f"{store}: {len(todo)} run(s) to do, {unique - len(todo)} already stored "
                    f"(of {unique}){failed_note}")
+        if cfg.study is not None:
+            for line in study_listing(cfg, todo, workers):
+                click.echo(line)
         return
     resume = _resume_command()
     progress = Progress()
@@ -154,6 +157,50 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
                    f"granchain store check {store}; run them again with: {resume} "
                    f"--retry-failed", err=True)
         sys.exit(1)
+
+
+def study_listing(cfg, todo, workers: int | None) -> list[str]:
+    """What a study's dry run lists: its axes (offsets and striker masses first) with their
+    values in SI units, the run count, and the runs to do by model level with their steps
+    and the wall time they would take (granchain.sweep.estimate_cost)."""
+    import math
+    import os
+
+    from granchain.study.axes import format_value
+    from granchain.sweep import estimate_cost
+
+    offsets = [format_value(v, "length") for v in dict.fromkeys(s.offset for s in cfg.scenes)]
+    masses = [format_value(v, "mass")
+              for v in dict.fromkeys(s.striker.mass for s in cfg.scenes)]
+    lines = ["axes:", f"  offsets: {', '.join(offsets)} ({len(offsets)} values)",
+             f"  striker.masses: {', '.join(masses)} ({len(masses)} values)"]
+    lines += [f"  {line}" for axis in cfg.study.axes for line in axis.lines()]
+    sizes = [len(offsets), len(masses), *(len(axis) for axis in cfg.study.axes)]
+    points = len(cfg.study.points)
+    replicas = len(cfg.scenes) - points
+    extra = f" + {replicas} replicas" if replicas else ""
+    count = " x ".join(str(n) for n in sizes)
+    product = math.prod(sizes)
+    lines.append(f"runs: {count} = {points}{extra}" if points == product
+                 else f"runs: {points}{extra}")
+    costs = estimate_cost(todo)
+    for cost in costs:
+        lines.append(f"  {cost.level}: {cost.runs} run(s) to do, {cost.steps:.3g} steps, about "
+                     f"{clock_text(cost.seconds)} on one worker")
+    n = workers or os.cpu_count() or 1
+    total = sum(cost.seconds for cost in costs)
+    lines.append(f"estimate: about {clock_text(total / min(n, max(len(todo), 1)))} on {n} "
+                 f"worker(s) (granchain.sweep.STEP_COST_S: docs/cli.md)")
+    return lines
+
+
+def clock_text(seconds: float) -> str:
+    """A duration for an estimate: '0.5 s', '42 s', '3.2 min', '1.5 h'."""
+    if seconds < 60:
+        return f"{seconds:.2g} s" if seconds < 10 else f"{seconds:.0f} s"
+    if seconds < 3600:
+        return f"{seconds / 60:.2g} min"
+    return f"{seconds / 3600:.2g} h"
 
 
 def _first_os_error(exc: BaseException) -> OSError:

@@ -62,8 +62,11 @@ def format_value(value: Any, kind: str) -> str:
     """An SI value for listings: 3 significant digits with an SI prefix ("150 MPa")."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return "auto" if value is None else excerpt(str(value), 40)
-    if kind in DIMENSIONS and DIMENSIONS[kind][0]:
-        return si_text(float(value), DIMENSIONS[kind][0])
+    unit = DIMENSIONS.get(kind, ("",))[0]
+    if unit == "kg":  # prefixed as grams: "14.1 g", not "14.1 mkg"
+        return si_text(float(value) * 1e3, "g")
+    if unit:
+        return si_text(float(value), unit)
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
@@ -114,7 +117,7 @@ def _axis(base: Base, section: str, spec: Mapping[Any, Any]) -> Axis:
         keys.append(key)
         kinds.append(field.kind)
         columns.append(_values(base, name, key, field, values))
-    lengths = [len(c) for c in columns]
+    lengths = [len(typed) for typed, _ in columns]
     if len(set(lengths)) > 1:
         given = ", ".join(f"{k}: {n} value{'s' * (n != 1)}"
                           for k, n in zip(keys, lengths, strict=True))
