@@ -35,6 +35,7 @@ guides:
   top_fixed: [lateral]                       # top linkage: free along the guide and in rotation
 materials:
   steel_440c: {youngs_modulus: 200 GPa, poisson_ratio: 0.28, density: 7800 kg/m^3}
+  # ptfe's youngs_modulus is the matrix axis below (the axis wins; 0.46 GPa without it)
   ptfe: {youngs_modulus: 0.46 GPa, poisson_ratio: 0.46, density: 4302 kg/m^3}
 contact:
   alpha_n: 0.01
