@@ -432,7 +432,7 @@ class _Resolver:
                 raise self.fail(key, "a list drawn from " + ", ".join(DOFS), value)
             return tuple(d for d in DOFS if d in items)
         try:
-            return to_si(value, kind)
+            return _text_si(value, kind) if isinstance(value, str) else to_si(value, kind)
         except UnitError as exc:  # the message names key and value, then what is wrong
             raise ConfigError(f"{self.fail(key, a_kind(kind), value)}: {exc}") from None
 
@@ -500,6 +500,13 @@ class _Resolver:
 
 @functools.cache
 def plausible_si(text: str, kind: str) -> float:
+    return to_si(text, kind)
+
+
+@functools.lru_cache(maxsize=4096)
+def _text_si(text: str, kind: str) -> float:
+    """``to_si`` of a quantity string, remembered: a study resolves the same strings once
+    per point."""
     return to_si(text, kind)
 
 
@@ -620,7 +627,11 @@ def field_of(res: _Resolver, name: str, key: str, material_names: Iterable[str])
     origin = res.origins.of(name)
     shown_name = excerpt(name, VALUE_EXCERPT)
     parts = key.split(".")
-    if parts[0] == "materials" and len(parts) == 3:
+    if parts[0] == "materials" and len(parts) != 3:
+        raise ConfigError(f"{origin}: {shown_name}: expected a material's property as "
+                          "materials.<name>.<property> (one dotted key, e.g. "
+                          f"materials.ptfe.youngs_modulus), got {shown(key)}")
+    if parts[0] == "materials":
         if parts[1] not in names:
             raise ConfigError(f"{origin}: {shown_name}: unknown material {shown(parts[1])} "
                               f"(materials: {', '.join(names)}){_suggest(parts[1], names)}")

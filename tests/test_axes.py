@@ -120,6 +120,9 @@ BAD_AXES = [
     ({"matrix": {"materials.ptfe.youngs_modulos": [1e9]}},
      "matrix.materials.ptfe.youngs_modulos: unknown key (did you mean "
      "'materials.ptfe.youngs_modulus'?)"),
+    ({"matrix": {"materials": {"ptfe": {"density": [4000]}}}},
+     "matrix.materials: expected a material's property as materials.<name>.<property> (one "
+     "dotted key, e.g. materials.ptfe.youngs_modulus), got 'materials'"),
     ({"matrix": {"contact.friction": [0.1]}},
      "matrix.contact.friction: expected a config key of one value (such as "
      "contact.friction.steel_steel), got the section contact.friction"),
