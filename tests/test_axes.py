@@ -153,6 +153,10 @@ BAD_AXES = [
     ({"matrix": {"beads.count": [5, 7]}, "matrix_zip": [{"beads.count": [9, 11]}]},
      "matrix_zip[0].beads.count: beads.count is an axis already (matrix.beads.count); give "
      "each key one place"),
+    ({"matrix": {"beads.count": {"linspace": [1, 10000, 10000]},
+                 "contact.friction.steel_steel": {"linspace": [0, 1, 200]}}},
+     "matrix: 1 x 3 x 10000 x 200 = 6,000,000 runs, more than a study can hold (1,000,000); "
+     "use fewer values"),
     ({"matrix": {"materials.ptfe_viscoelastic.density": ["4000 kg/m^3", "4500 kg/m^3"]}},
      "matrix.materials.ptfe_viscoelastic.density[0] and matrix.materials.ptfe_viscoelastic."
      "density[1]: expected values that change the runs, got two giving the same run"),
