@@ -1,0 +1,29 @@
+"""granchain plot STORE RUN_ID... [--quantity Q] [-o FILE]: runs' histories as a figure."""
+
+from __future__ import annotations
+
+import click
+
+from granchain_cli.options import OneLineCommand, store_argument
+
+QUANTITY_CHOICES = ("sensor_force", "striker_force", "guide_deflection", "energy")
+
+
+@click.command("plot", cls=OneLineCommand)
+@store_argument
+@click.argument("run_ids", nargs=-1, required=True)
+@click.option("--quantity", type=click.Choice(QUANTITY_CHOICES), default="sensor_force",
+              show_default=True, help="The history to draw (energy: every energy_* history).")
+@click.option("-o", "--output", "out", type=click.Path(dir_okay=False), default=None,
+              help="Figure file, .png, .pdf or .svg (default: "
+                   "reports/<store>/plot-<quantity>-<run id>.png).")
+def command(store, run_ids, quantity, out) -> None:
+    """Draw one run's history, or an overlay of several runs.
+
+    RUN_ID may be any unique prefix of a run id. Time in ms, forces in N, the guide
+    deflection in mm, energies in mJ; the legend names each run by its offset, striker
+    mass and the keys the runs differ in.
+    """
+    from granchain.report.runs import write_run_figure
+
+    click.echo(str(write_run_figure(store, list(run_ids), quantity, out)))

@@ -1,0 +1,162 @@
+"""The histories of chosen runs as one figure (``granchain plot``): one run, or an overlay.
+
+Time in ms, forces in N, the guide deflection in mm, energies in mJ; each run labelled by
+its offset, striker mass, replica or sample, and by the values of the keys the chosen runs
+differ in (matrix axes, parameter variants: report.variants). ``energy`` draws every
+``energy_*`` history: of one run in one panel, of several one panel per history.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from granchain import __version__
+from granchain.errors import GranchainError
+from granchain.report.data import one_line
+from granchain.report.variants import find_variants
+from granchain.store import Store, StoredRun
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+
+@dataclass(frozen=True)
+class Drawn:
+    """A quantity ``granchain plot`` draws: its histories, scale to the shown unit, label."""
+
+    label: str  # y axis, with the unit shown
+    scale: float  # stored SI value x scale = the value drawn
+    prefix: bool = False  # every history whose name starts with ``history``
+    history: str = ""
+
+
+PLOTTED: dict[str, Drawn] = {
+    "sensor_force": Drawn("sensor force F (N)", 1.0, history="sensor_force"),
+    "striker_force": Drawn("striker force (N)", 1.0, history="striker_force"),
+    "guide_deflection": Drawn("guide deflection δ at mid-height (mm)", 1e3,
+                              history="guide_deflection"),
+    "energy": Drawn("energy (mJ)", 1e3, prefix=True, history="energy_"),
+}
+TIME_SCALE = 1e3  # s -> ms
+
+
+class PlotError(GranchainError):
+    """A run or quantity that cannot be drawn."""
+
+
+def histories_of(run: StoredRun, quantity: str) -> list[str]:
+    """The stored histories of ``run`` that ``quantity`` draws (on a time base)."""
+    drawn = PLOTTED[quantity]
+    names = sorted(n for n in run.arrays if n.startswith(drawn.history)) if drawn.prefix \
+        else [drawn.history] if drawn.history in run.arrays else []
+    return [n for n in names if run.time_base(n) in run.arrays
+            and run.arrays[n].shape[:1] == run.arrays[run.time_base(n)].shape]
+
+
+def run_label(point: dict, variant: str) -> str:
+    """"Δ = 40.5 mm, M = 14.1 g" (+ replica / sample, + the variant's values)."""
+    offset = point.get("offset_m", 0.0) * 1e3
+    parts = ["straight (Δ = 0)" if offset == 0 else f"Δ = {offset:g} mm",
+             f"M = {point.get('striker_mass_kg', 0.0) * 1e3:g} g"]
+    if int(point.get("replica", 0) or 0):
+        parts.append(f"replica {int(point['replica'])}")
+    if int(point.get("sample", -1) if point.get("sample") is not None else -1) >= 0:
+        parts.append(f"sample {int(point['sample'])}")
+    if variant:
+        parts.append(variant)
+    return ", ".join(parts)
+
+
+def run_figure(store: Store, run_ids: list[str], quantity: str) -> Figure:
+    """The histories ``quantity`` of the runs ``run_ids`` (full ids) of ``store``."""
+    from granchain.report.figures import CAPTION_SIZE, STYLE, WIDTH, pyplot
+
+    if quantity not in PLOTTED:
+        raise PlotError(f"--quantity {quantity}: expected one of {', '.join(PLOTTED)}")
+    runs = [store.run(rid) for rid in run_ids]
+    drawn = PLOTTED[quantity]
+    for run in runs:
+        if "t" not in run.arrays:
+            why = f" (status {run.status}: {one_line(run.attrs.get('error', ''))})" \
+                if run.status != "ok" else ""
+            raise PlotError(f"{store.path}: run {run.run_id} stores no time histories{why}")
+    names = {run.run_id: histories_of(run, quantity) for run in runs}
+    lacking = [rid for rid, n in names.items() if not n]
+    if lacking:
+        models = ", ".join(f"{rid} (model {store.run(rid).attrs.get('model', '?')})"
+                           for rid in lacking)
+        raise PlotError(f"{store.path}: run(s) {models} store no {drawn.history}"
+                        f"{'*' if drawn.prefix else ''} history")
+    variants = find_variants({run.run_id: run.attrs for run in runs})
+    labels = {run.run_id: run_label(run.attrs, variants.labels.get(run.run_id, ""))
+              for run in runs}
+    if len(set(labels.values())) < len(labels):  # the same point twice: tell them apart
+        labels = {rid: f"{label} ({rid[:8]})" for rid, label in labels.items()}
+    panels = (sorted({n for ns in names.values() for n in ns})
+              if drawn.prefix and len(runs) > 1 else [None])
+    plt = pyplot()
+    ncols = min(3, len(panels))
+    nrows = -(-len(panels) // ncols)
+    with plt.rc_context(STYLE):
+        fig, axes = plt.subplots(nrows, ncols, figsize=(WIDTH if ncols > 1 else 3.6,
+                                                        0.5 + 2.4 * nrows),
+                                 layout="constrained", squeeze=False)
+        axes = list(axes.ravel())
+        colours = plt.get_cmap("viridis")
+        for ax, panel in zip(axes, panels, strict=False):
+            for i, run in enumerate(runs):
+                colour = colours(0.85 * i / max(1, len(runs) - 1)) if len(runs) > 1 else "k"
+                for j, name in enumerate(names[run.run_id]):
+                    if panel is not None and name != panel:
+                        continue
+                    t = run.arrays[run.time_base(name)]
+                    values = np.asarray(run.arrays[name])
+                    label = labels[run.run_id] if panel is not None or not drawn.prefix \
+                        else name.removeprefix("energy_").replace("_", " ")
+                    style = {"color": colour} if panel is not None or not drawn.prefix \
+                        else {"color": plt.get_cmap("tab10")(j % 10)}
+                    ax.plot(t * TIME_SCALE, values * drawn.scale, label=label, **style)
+            ax.set_xlabel("time since impact t (ms)")
+            ax.set_ylabel(drawn.label)
+            if panel is not None:
+                ax.set_title(panel.removeprefix("energy_").replace("_", " "))
+        for ax in axes[len(panels):]:
+            ax.set_visible(False)
+        if len(panels) == 1:
+            axes[0].legend()
+            if drawn.prefix:
+                axes[0].set_title(labels[runs[0].run_id])
+        else:
+            handles, texts = axes[0].get_legend_handles_labels()
+            fig.legend(handles, texts, loc="outside lower center", ncols=min(3, len(texts)))
+        fig.text(0.005, 0.998, f"store {store.path.name} · run(s) "
+                 f"{', '.join(r[:8] for r in run_ids)} · granchain {__version__}",
+                 fontsize=CAPTION_SIZE, color="0.35", ha="left", va="top")
+        fig.get_layout_engine().set(rect=(0, 0, 1, 1 - 0.1 / fig.get_figheight()))
+    return fig
+
+
+def default_path(store_path: str | Path, run_ids: list[str], quantity: str) -> Path:
+    """reports/<store stem>/plot-<quantity>-<first run id, 8 digits>[+n].png"""
+    more = f"+{len(run_ids) - 1}" if len(run_ids) > 1 else ""
+    return Path("reports") / Path(store_path).stem / f"plot-{quantity}-{run_ids[0][:8]}{more}.png"
+
+
+def write_run_figure(store_path: str | Path, prefixes: list[str], quantity: str,
+                     out: str | Path | None = None) -> Path:
+    """Draw the runs that ``prefixes`` (unique run id prefixes) name; save it (the format
+    from the file's suffix: .png, .pdf, .svg); return the file written."""
+    from granchain.report.figures import DPI, pyplot
+
+    with Store(store_path) as store:
+        run_ids = list(dict.fromkeys(store.resolve(p) for p in prefixes))
+        fig = run_figure(store, run_ids, quantity)
+    path = Path(out) if out is not None else default_path(store_path, run_ids, quantity)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI)
+    pyplot().close(fig)
+    return path
