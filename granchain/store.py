@@ -737,6 +737,14 @@ class Store:
         """The root attributes of the index (of a layout-1 file: of the file)."""
         return dict(self._catalog().root)
 
+    def to_xarray(self, histories: bool = True):
+        """The summary as an xarray Dataset over the axes, and (``histories``) the histories
+        as one Dataset per time base, NaN-padded (granchain.netcdf; needs the optional extra
+        granchain[xarray])."""
+        from granchain.netcdf import store_datasets
+
+        return store_datasets(self, histories)
+
 
 def _listing(ids: list[str], limit: int = 8) -> str:
     shown = ", ".join(ids[:limit])

@@ -1,10 +1,10 @@
-"""granchain export STORE [RUN_ID] --csv FILE: one run's time histories as CSV."""
+"""granchain export STORE [RUN_ID] --csv FILE | --netcdf FILE: histories as CSV or netCDF."""
 
 from __future__ import annotations
 
 import click
 
-from granchain_cli.options import OneLineCommand, store_argument
+from granchain_cli.options import OneLineCommand, UsageLine, store_argument
 from granchain_cli.show import pick_run, selection_options
 
 
@@ -12,21 +12,39 @@ from granchain_cli.show import pick_run, selection_options
 @store_argument
 @click.argument("run_id", required=False)
 @selection_options
-@click.option("--csv", "csv_path", type=click.Path(dir_okay=False), required=True,
-              help="CSV file for the histories on t; histories on another time base (the "
-                   "guide's t_guide) go to FILE's stem + .<base>.csv beside it.")
-def command(store, run_id, offset, mass, replica, csv_path) -> None:
-    """Write one run's time histories (t and every stored history) as CSV.
+@click.option("--csv", "csv_path", type=click.Path(dir_okay=False), default=None,
+              help="CSV file for one run's histories on t; histories on another time base "
+                   "(the guide's t_guide) go to FILE's stem + .<base>.csv beside it.")
+@click.option("--netcdf", "netcdf_path", type=click.Path(dir_okay=False), default=None,
+              help="netCDF-4 file of the summary over the axes and the histories, one group "
+                   "per time base (every run, or the one chosen); needs granchain[xarray].")
+def command(store, run_id, offset, mass, replica, csv_path, netcdf_path) -> None:
+    """Write one run's time histories as CSV, or the store (or one run) as netCDF.
 
-    The run: RUN_ID (any unique prefix of a run id), or --offset and --mass. Columns are
-    headed 'name [unit]'; a 2-D history such as contact_forces gives one column per
-    contact, 'name[j] [unit]'. Every value is written in the shortest form that reads back
-    to the same float. Slower time bases are not interpolated: they get their own file.
+    The run: RUN_ID (any unique prefix of a run id), or --offset and --mass; required for
+    --csv, optional for --netcdf. CSV columns are headed 'name [unit]'; a 2-D history such
+    as contact_forces gives one column per contact, 'name[j] [unit]'. Every value is
+    written in the shortest form that reads back to the same float. Slower time bases are
+    not interpolated: they get their own file. The netCDF file (docs/store.md) holds the
+    groups /summary, /histories/<time base> (runs padded with NaN) and /extrema.
     """
-    from granchain.report.export import export_csv
     from granchain.store import Store
 
+    if csv_path is None and netcdf_path is None:
+        raise UsageLine("granchain export: give --csv FILE (one run) or --netcdf FILE "
+                        "(see: granchain export --help)")
+    chosen = run_id is not None or offset is not None or mass is not None
     with Store(store) as s:
-        rid = pick_run(s, "export", run_id, offset, mass, replica)
-    for path in export_csv(store, rid, csv_path):
-        click.echo(str(path))
+        rid = pick_run(s, "export", run_id, offset, mass, replica) \
+            if csv_path is not None or chosen else None
+        if netcdf_path is not None:
+            from granchain.netcdf import require_xarray, store_datasets, write_netcdf
+
+            require_xarray()
+            data = store_datasets(s, run_ids=None if rid is None else [rid])
+            click.echo(str(write_netcdf(data, netcdf_path)))
+    if csv_path is not None:
+        from granchain.report.export import export_csv
+
+        for path in export_csv(store, rid, csv_path):
+            click.echo(str(path))
