@@ -33,7 +33,7 @@ from granchain.errors import GranchainError
 from granchain.quantities import QUANTITIES, Quantity
 from granchain.report.data import newest_numerics, summary_table
 from granchain.report.variants import format_value, grouping_key, signature, unit_of
-from granchain.store import Store
+from granchain.store import SIGNATURE, Store
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -102,6 +102,17 @@ def _shown(key: str, values: set) -> str:
         isinstance(v, (int, float)) and not isinstance(v, bool) for v in ordered) else "")
 
 
+def is_hdf5(path: Path) -> bool:
+    """Whether ``path`` starts like an HDF5 file (True when it cannot be read: the store
+    says why); a store without its index file (shards only) counts as one."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(2056)
+    except OSError:
+        return True
+    return any(head[at:at + 8] == SIGNATURE for at in (0, 512, 1024, 2048))
+
+
 @dataclass
 class Side:
     """One store of a comparison: its runs' keys and its summary table (report units)."""
@@ -112,6 +123,9 @@ class Side:
 
     @classmethod
     def load(cls, path: str | Path) -> Side:
+        if not is_hdf5(Path(path)):
+            raise CompareError(f"{path}: not a granchain store (not an HDF5 file); compare "
+                               "takes a second store, or measured data as a .csv file")
         with Store(path) as store:
             attrs = newest_numerics(store.run_attrs())[0]
             if not attrs:
