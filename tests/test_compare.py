@@ -117,8 +117,8 @@ def test_figure_draws_each_quantity_relative_difference(stores):
         line = series.lines[0]
         np.testing.assert_array_equal(np.asarray(line.get_xdata(), float),
                                       c.table["striker_mass_g"])
-        np.testing.assert_allclose(np.asarray(line.get_ydata(), float), 100 * c.table[f"{q.column}_rel"],
-                                   rtol=1e-12)
+        np.testing.assert_allclose(np.asarray(line.get_ydata(), float),
+                                   100 * c.table[f"{q.column}_rel"], rtol=1e-12)
         assert ax.get_xlabel() == "striker mass M (g)"
         assert ax.get_xscale() == "log"
     assert panels[0].get_ylabel() == "relative difference (%)"
