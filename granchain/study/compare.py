@@ -327,7 +327,8 @@ def comparison_figure(c: Comparison, x: str | None = None) -> Figure:
                                  layout="constrained", squeeze=False)
         axes = list(axes.ravel())
         groups = list(c.table.groupby(series_keys, sort=True)) if series_keys else [((), c.table)]
-        cmap = plt.get_cmap("viridis")
+        cmap = plt.get_cmap("plasma" if series_keys[:1] == ["offset_mm"] else "viridis")
+        offsets = sorted(o for o in set(c.table["offset_mm"]) if o > 0)
         for ax, q in zip(axes, drawn, strict=False):
             for i, (values, rows) in enumerate(groups):
                 values = values if isinstance(values, tuple) else (values,)
@@ -336,7 +337,7 @@ def comparison_figure(c: Comparison, x: str | None = None) -> Figure:
                 stats = stats[np.isfinite(stats["mean"])]
                 if stats.empty:
                     continue
-                colour = cmap(0.85 * i / max(1, len(groups) - 1)) if len(groups) > 1 else "k"
+                colour = _colour(cmap, series_keys, values, offsets, i, len(groups))
                 xs = stats.index.to_numpy()
                 if not all(isinstance(v, (int, float, np.number)) for v in xs):
                     xs = [format_value(v) for v in xs]  # text values: categories
@@ -344,7 +345,7 @@ def comparison_figure(c: Comparison, x: str | None = None) -> Figure:
                     stats["count"] > 1), color=colour, marker=MARKERS[i % len(MARKERS)],
                     capsize=2, label=_series_label(series_keys, values))
             ax.axhline(0.0, color="0.5", lw=0.6, label="_zero")
-            ax.set_title("\n".join(_wrap(_headline(q.meaning), 36)))
+            ax.set_title("\n".join(_wrap(_headline(q.meaning), 30)))
             ax.set_xlabel(_axis_label(x))
             if x == "striker_mass_kg" and c.table[xcol].min() > 0:
                 mass_axis(ax)
@@ -364,6 +365,17 @@ def _wrap(text: str, width: int) -> list[str]:
     import textwrap
 
     return textwrap.wrap(text, width=width) or [""]
+
+
+def _colour(cmap, keys: Sequence[str], values: tuple, offsets: list[float], i: int, n: int):
+    """Series by offset as in the report (straight black, curved along plasma in order of
+    Δ); any other series along the colour map in order; one series black."""
+    if keys[:1] == ["offset_mm"]:
+        if values[0] == 0:
+            return "black"
+        pos = 0.5 if len(offsets) < 2 else offsets.index(values[0]) / (len(offsets) - 1)
+        return cmap(0.1 + 0.72 * pos)
+    return cmap(0.85 * i / max(1, n - 1)) if n > 1 else "black"
 
 
 def _headline(meaning: str) -> str:
