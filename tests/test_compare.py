@@ -195,8 +195,9 @@ def test_csv_other_goes_to_the_measured_data_comparison(stores, tmp_path, monkey
                                           "this granchain)\n")
     calls = []
     fake = types.ModuleType("granchain.validation.compare")
-    fake.compare_with_data = lambda *args: calls.append(args) or "compared"
+    fake.compare_with_data = lambda *args: calls.append(args) or types.SimpleNamespace(
+        lines=["peak_force_N ...", "wrote x/data_comparison.csv"])
     monkeypatch.setitem(sys.modules, "granchain.validation.compare", fake)
     r = invoke("compare", a, data, "-o", tmp_path / "x")
-    assert r.exit_code == 0, r.output
+    assert (r.exit_code, r.output) == (0, "peak_force_N ...\nwrote x/data_comparison.csv\n")
     assert calls == [(str(a), str(data), tmp_path / "x")]

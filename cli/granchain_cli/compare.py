@@ -58,6 +58,5 @@ def _with_data(store: str, data: str, out: Path) -> None:
     except ImportError:
         raise GranchainError(f"{data}: measured-data comparison needs granchain.validation "
                              "(not in this granchain)") from None
-    result = compare_with_data(store, data, out)
-    if result is not None:
-        click.echo(str(result))
+    for line in compare_with_data(store, data, out).lines:  # the table, then what it wrote
+        click.echo(line)
