@@ -201,3 +201,13 @@ def test_csv_other_goes_to_the_measured_data_comparison(stores, tmp_path, monkey
     r = invoke("compare", a, data, "-o", tmp_path / "x")
     assert (r.exit_code, r.output) == (0, "peak_force_N ...\nwrote x/data_comparison.csv\n")
     assert calls == [(str(a), str(data), tmp_path / "x")]
+
+
+def test_bad_x_key_writes_nothing(stores, tmp_path):
+    """issue 16 item 5: --x a key the comparison has no values of: one line naming the
+    choices, exit 2, nothing written."""
+    a, b = stores
+    r = invoke("compare", a, b, "-o", tmp_path / "out", "--x", "gravity")
+    assert (r.exit_code, r.output) == (2, "granchain: error: --x gravity: expected one of "
+                                          "striker_mass_kg, offset_m\n")
+    assert not (tmp_path / "out").exists()

@@ -414,6 +414,9 @@ def write_comparison(c: Comparison, out_dir: str | Path, x: str | None = None
     """compare.csv (every matched scene), unmatched.csv and compare.png into ``out_dir``."""
     from granchain.report.figures import DPI, pyplot
 
+    x = x or default_x(c)
+    if x not in x_choices(c):  # before anything is written
+        raise CompareError(f"--x {x}: expected one of {', '.join(x_choices(c))}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = {"table": out / "compare.csv", "unmatched": out / "unmatched.csv",
