@@ -43,6 +43,7 @@ ALWAYS_MATCHED = ("offset_m", "striker_mass_kg", "replica", "sample")
 # Their columns in the tables (report units, as summary.csv has them).
 POINT_COLUMNS = {"offset_m": ("offset_mm", 1e3), "striker_mass_kg": ("striker_mass_g", 1e3),
                  "replica": ("replica", 1), "sample": ("sample", 1)}
+ROW_ORDER = ("replica", "sample", "offset_m", "striker_mass_kg")  # of the table's rows
 ABSENT = "<absent>"  # the value of a key a run's scene does not have
 # The quantities of the printed table (every quantity is in the CSV and the figure).
 PRINTED = ("peak_force_N", "impulse_Ns", "energy_J", "energy_ratio", "max_deflection_m",
@@ -178,6 +179,10 @@ def compare_stores(store: str | Path, other: str | Path) -> Comparison:
             unmatched += [_unmatched_row(side, rid, reason) for rid in ids]
     if not pairs:
         raise CompareError(_nothing_matches(a, b, compared, matched_on))
+    # configured scenes first, then replicas, each by sample, offset and striker mass
+    pairs.sort(key=lambda p: tuple(a.keys[p[0]][k] for k in ROW_ORDER))
+    unmatched.sort(key=lambda r: (r["store"] != str(a.path), r["replica"], r["sample"],
+                                  r["offset_mm"], r["striker_mass_g"]))
     configured = [rid for rid, _ in pairs if a.keys[rid]["replica"] == 0] or \
         [rid for rid, _ in pairs]
     varying = tuple(k for k in matched_on if k not in ALWAYS_MATCHED
