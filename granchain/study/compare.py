@@ -78,7 +78,8 @@ def run_keys(attrs: dict[str, dict]) -> dict[str, dict[str, Hashable]]:
         keys["offset_m"] = float(a.get("offset_m", math.nan))
         keys["striker_mass_kg"] = float(a.get("striker_mass_kg", math.nan))
         keys["replica"] = int(a.get("replica", 0) or 0)
-        keys["sample"] = int(a.get("sample", -1) if a.get("sample") is not None else -1)
+        sample = a.get("sample")  # absent before ensembles existed: -1, as outside one
+        keys["sample"] = -1 if sample is None else int(sample)
         out[rid] = keys
     return out
 
