@@ -211,3 +211,27 @@ def test_bad_x_key_writes_nothing(stores, tmp_path):
     assert (r.exit_code, r.output) == (2, "granchain: error: --x gravity: expected one of "
                                           "striker_mass_kg, offset_m\n")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_varying_key_is_matched_and_drawn_against(tmp_path):
+    """issue 16 item 5: a key both stores vary (gravity 9.81 and 5 m/s^2) is matched, not
+    compared; it is a column of the table and an x of the figure, while the impact speed it
+    sets is not a key of its own (fixed by the gravity)."""
+    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
+    for gravity in ("9.81 m/s^2", "5 m/s^2"):
+        chain1d_store(a, "[14.1 g]", f"gravity={gravity}")
+        chain1d_store(b, "[14.1 g]", f"gravity={gravity}", "contact.alpha_n=0.05")
+    c = compare_stores(a, b)
+    assert list(c.compared) == ["contact.alpha_n"]
+    assert c.varying == ("gravity",)
+    assert sorted(c.table["gravity"]) == [5.0, 9.81] and c.unmatched.empty
+    sa = Store(a).summary.set_index("run_id")
+    sb = Store(b).summary.set_index("run_id")
+    for r in c.table.itertuples():
+        assert r.energy_J_rel == pytest.approx(
+            (sb.at[r.run_id_other, "energy_J"] - sa.at[r.run_id, "energy_J"])
+            / sa.at[r.run_id, "energy_J"], rel=1e-12)
+    fig = comparison_figure(c, "gravity")
+    (series,) = fig.axes[0].containers
+    np.testing.assert_array_equal(np.asarray(series.lines[0].get_xdata(), float), [5.0, 9.81])
+    assert fig.axes[0].get_xlabel() == "gravity (m/s²)"

@@ -122,6 +122,7 @@ class Side:
     path: Path
     keys: dict[str, dict[str, Hashable]]
     table: pd.DataFrame  # report.summary_table, indexed by run_id
+    axes: list[str] = field(default_factory=list)  # matrix axis keys (the runs' ``axes``)
 
     @classmethod
     def load(cls, path: str | Path) -> Side:
@@ -135,7 +136,12 @@ class Side:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # a ratio without its straight run is NaN
                 table = summary_table(store, attrs)
-        return cls(Path(path), run_keys(attrs), table.set_index("run_id", drop=False))
+        axes: list[str] = []
+        for a in attrs.values():
+            value = a.get("axes") or "{}"  # {key: SI value}, as JSON text in the store
+            axes += [k for k in (value if isinstance(value, dict) else json.loads(value))
+                     if k not in axes]
+        return cls(Path(path), run_keys(attrs), table.set_index("run_id", drop=False), axes)
 
 
 @dataclass
@@ -186,14 +192,30 @@ def compare_stores(store: str | Path, other: str | Path) -> Comparison:
                                   r["offset_mm"], r["striker_mass_g"]))
     configured = [rid for rid, _ in pairs if a.keys[rid]["replica"] == 0] or \
         [rid for rid, _ in pairs]
-    varying = tuple(k for k in matched_on if k not in ALWAYS_MATCHED
-                    and len({a.keys[rid].get(k, ABSENT) for rid in configured}) > 1)
+    varying = _independent([a.keys[rid] for rid in configured],
+                           [k for k in matched_on if k not in ALWAYS_MATCHED], a.axes)
     return Comparison(
         a.path, b.path,
         {k: (_shown(k, _values(a.keys, k)), _shown(k, _values(b.keys, k))) for k in compared},
         varying, _pair_table(a, b, pairs, compared, varying),
         pd.DataFrame(unmatched, columns=["store", "run_id", "offset_mm", "striker_mass_g",
                                          "replica", "sample", "status", "reason"]))
+
+
+def _independent(rows: list[dict[str, Hashable]], keys: list[str], axes: list[str]
+                 ) -> tuple[str, ...]:
+    """The keys that vary among ``rows`` and are not fixed by the offset, the striker mass
+    and the keys kept before them (the matrix axes first): a gravity axis is kept, the
+    impact speed it sets is not."""
+    kept: list[str] = []
+    for key in sorted(keys, key=lambda k: (k not in axes, axes.index(k) if k in axes else 0)):
+        seen: dict[tuple, set] = {}
+        for row in rows:
+            point = tuple(row.get(k, ABSENT) for k in ("offset_m", "striker_mass_kg", *kept))
+            seen.setdefault(point, set()).add(row.get(key, ABSENT))
+        if any(len(values) > 1 for values in seen.values()):
+            kept.append(key)
+    return tuple(kept)
 
 
 def _groups(keys: dict[str, dict[str, Hashable]], on: Sequence[str]) -> dict[tuple, list[str]]:
@@ -399,7 +421,7 @@ def _axis_label(key: str) -> str:
         return "striker mass M (g)"
     if key == "offset_m":
         return "offset Δ (mm)"
-    unit = unit_of(key)
+    unit = unit_of(key).replace("**2", "²").replace("**3", "³")
     return f"{key} ({unit})" if unit else key
 
 
