@@ -190,9 +190,7 @@ def compare_stores(store: str | Path, other: str | Path) -> Comparison:
     pairs.sort(key=lambda p: tuple(a.keys[p[0]][k] for k in ROW_ORDER))
     unmatched.sort(key=lambda r: (r["store"] != str(a.path), r["replica"], r["sample"],
                                   r["offset_mm"], r["striker_mass_g"]))
-    configured = [rid for rid, _ in pairs if a.keys[rid]["replica"] == 0] or \
-        [rid for rid, _ in pairs]
-    varying = _independent([a.keys[rid] for rid in configured],
+    varying = _independent([a.keys[rid] for rid, _ in pairs],
                            [k for k in matched_on if k not in ALWAYS_MATCHED], a.axes)
     return Comparison(
         a.path, b.path,
@@ -204,14 +202,14 @@ def compare_stores(store: str | Path, other: str | Path) -> Comparison:
 
 def _independent(rows: list[dict[str, Hashable]], keys: list[str], axes: list[str]
                  ) -> tuple[str, ...]:
-    """The keys that vary among ``rows`` and are not fixed by the offset, the striker mass
-    and the keys kept before them (the matrix axes first): a gravity axis is kept, the
-    impact speed it sets is not."""
+    """The keys that vary among ``rows`` and are not fixed by the offset, the striker mass,
+    the replica and sample numbers and the keys kept before them (the matrix axes first): a
+    gravity axis is kept, the impact speed it sets is not, nor an ensemble's draws."""
     kept: list[str] = []
     for key in sorted(keys, key=lambda k: (k not in axes, axes.index(k) if k in axes else 0)):
         seen: dict[tuple, set] = {}
         for row in rows:
-            point = tuple(row.get(k, ABSENT) for k in ("offset_m", "striker_mass_kg", *kept))
+            point = tuple(row.get(k, ABSENT) for k in (*ALWAYS_MATCHED, *kept))
             seen.setdefault(point, set()).add(row.get(key, ABSENT))
         if any(len(values) > 1 for values in seen.values()):
             kept.append(key)
