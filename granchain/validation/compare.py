@@ -263,6 +263,7 @@ class ComparedRow:
     model: float = NAN  # SI
     model_spread: float = NAN  # SI: standard deviation over the matched runs (0: one run)
     extra_std: float = 0.0  # SI: an uncertainty of the model added to the residual's
+    fixed_uncertainty: float | None = None  # SI: the residual's u, when set (calibrate's)
 
     @property
     def difference(self) -> float:
@@ -276,7 +277,9 @@ class ComparedRow:
     @property
     def uncertainty(self) -> float:
         """The residual's standard uncertainty: the measurement's, the matched runs' spread
-        and ``extra_std`` in quadrature."""
+        and ``extra_std`` in quadrature (or ``fixed_uncertainty`` where set)."""
+        if self.fixed_uncertainty is not None:
+            return self.fixed_uncertainty
         spread = self.model_spread if math.isfinite(self.model_spread) else 0.0
         return math.sqrt(self.measurement.std**2 + spread**2 + self.extra_std**2)
 
