@@ -75,9 +75,9 @@ def cli(ctx: click.Context, verbose: bool) -> None:
 
 
 def _register() -> None:
-    from granchain_cli import converge, export, report, show, store, sweep
+    from granchain_cli import calibrate, converge, export, report, show, store, sweep
 
-    for module in (sweep, report, show, store, converge, export):
+    for module in (sweep, report, show, store, converge, export, calibrate):
         cli.add_command(module.command)
 
 

@@ -632,8 +632,10 @@ def set_in_text(text: str, parts: list[str], value: str, note: str) -> str | Non
         line = lines[found]
         head, _, rest = line.partition(":")
         body = _COMMENT.sub("", rest).strip()
+        comment = _COMMENT.search(rest)
+        kept = f"; {comment.group(0).strip()[1:].strip()}" if comment else ""
         if depth == len(parts) - 1:
-            lines[found] = f"{head}: {value}  # {note}"
+            lines[found] = f"{head}: {value}  # {note}{kept}"
             return "\n".join(lines) + "\n"
         if body.startswith("{") and depth == len(parts) - 2:
             leaf = parts[-1]
@@ -642,7 +644,7 @@ def set_in_text(text: str, parts: list[str], value: str, note: str) -> str | Non
                 body = pattern.sub(lambda mt: mt.group(1) + value, body, count=1)
             else:
                 body = body.rstrip("}").rstrip() + f", {leaf}: {value}}}"
-            lines[found] = f"{head}: {body}  # {parts[-1]} {note}"
+            lines[found] = f"{head}: {body}  # {parts[-1]} {note}{kept}"
             return "\n".join(lines) + "\n"
         if body:
             return None

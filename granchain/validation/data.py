@@ -417,13 +417,13 @@ def _unit_scale(unit: str, spec: QuantitySpec, fail) -> float:
 def _scene_value(col: _Column, text: str, fail) -> Any:
     sk = col.scene_key
     kind = sk.kind
-    if col.unit is not None:
-        text = f"{text} {col.unit}"
     if kind in DIMENSIONS:
         try:
-            out = to_si(text, kind)
+            out = to_si(text if col.unit is None else _number(text, UnitError) * to_si(
+                f"1 {col.unit}", kind), kind)
         except UnitError as exc:
-            raise fail(f"{'a number' if col.unit else a_kind(kind)} ({exc})") from None
+            raise fail(f"a number (in {col.unit}, the column's unit)" if col.unit else
+                       f"{a_kind(kind)} ({exc})") from None
     elif kind == "int":
         try:
             out = int(text)

@@ -1,0 +1,86 @@
+"""granchain calibrate CONFIG DATA.csv --fit KEY=LO:HI: fit the keys no measurement fixes."""
+
+from __future__ import annotations
+
+import signal
+import sys
+from pathlib import Path
+
+import click
+
+from granchain.executors import EXECUTORS
+from granchain_cli.options import (
+    OneLineCommand,
+    StoreFile,
+    UsageLine,
+    echo_config_warnings,
+    set_option,
+    wait_option,
+    workers_option,
+)
+
+
+@click.command("calibrate", cls=OneLineCommand)
+@click.argument("config", type=click.Path(path_type=str))
+@click.argument("data", type=click.Path(path_type=str))
+@click.option("--fit", "fits", multiple=True, required=True, metavar="KEY=LO:HI",
+              help="A config key to fit and its bounds with their unit, e.g. "
+                   "contact.alpha_n=0.005:0.2 or 'materials.ptfe.youngs_modulus=0.3 GPa:0.7 "
+                   "GPa'. Repeatable.")
+@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=str),
+              default=None, help="Folder of the results (default: results/<name>-calibration).")
+@click.option("--store", "store", type=StoreFile(), default=None,
+              help="The store every evaluation runs into (default: DIR/calibration.h5); "
+                   "running again resumes it.")
+@click.option("--diff-step", type=float, default=1e-2, show_default=True,
+              help="Relative finite-difference step of the Jacobian (at least 1e-2: the "
+                   "maximum deflection is chaotic at smaller perturbations).")
+@click.option("--max-evaluations", type=click.IntRange(min=1), default=None,
+              help="Stop the optimiser after this many evaluations (default: scipy's).")
+@workers_option
+@click.option("--executor", type=click.Choice(list(EXECUTORS)), default="pool",
+              show_default=True, help="Where runs execute.")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="dask scheduler address (with --executor dask).")
+@wait_option
+@set_option
+def command(config, data, fits, out_dir, store, diff_step, max_evaluations, workers, executor,
+            scheduler, wait, overrides) -> None:
+    """Fit the --fit keys of CONFIG to the measurements of DATA.csv (its sidecar DATA.yaml
+    beside it) by bounded least squares on the residuals in standard uncertainties.
+
+    Each evaluation runs exactly the scenes the data needs into one store; equal parameters
+    give equal run ids, so a stopped calibration resumes and nothing runs twice. Writes
+    DIR/calibrated.yaml (CONFIG with the fitted keys set), calibration.md, calibration.json
+    and the calibrated model's data comparison (docs/validation.md). Exit status: 0 done,
+    2 bad input, 130 interrupted (run again to resume).
+    """
+    from granchain.config import load_config
+    from granchain.executors import make_executor
+    from granchain.validation.calibrate import calibrate
+
+    if scheduler and executor != "dask":
+        raise UsageLine("granchain calibrate: --scheduler is only used with --executor dask")
+    cfg = load_config(config, overrides)
+    echo_config_warnings(cfg.warnings)
+    out = Path(out_dir) if out_dir else Path("results") / f"{cfg.name}-calibration"
+
+    def tell(ev) -> None:
+        values = ", ".join(f"{k} = {v:.6g}" for k, v in ev.values.items())
+        click.echo(f"evaluation {ev.number}: {values}: cost {ev.cost:.6g} ({ev.ran} of "
+                   f"{ev.runs} run(s) run)", err=True)
+
+    ex = make_executor(executor, workers, scheduler)
+    try:
+        result = calibrate(config, data, fits, out, ex, overrides, store, diff_step,
+                           max_evaluations, on_evaluation=tell, wait=wait)
+    except KeyboardInterrupt:
+        click.echo(f"\ninterrupted: every finished run is saved in the store "
+                   f"({store or out / 'calibration.h5'}); run the same command again to "
+                   "resume (nothing done is run again)", err=True)
+        sys.exit(128 + signal.SIGINT)
+    finally:
+        ex.close()
+    for line in result.lines:
+        click.echo(line)
+    click.echo(f"wrote {', '.join(str(f) for f in result.files)}")

@@ -1,0 +1,201 @@
+"""The model against measured data (issue 17 item 2): each measurement matched to its run by
+the scene keys, its quantity recomputed from the stored histories under the data's
+conventions, the unmatched listed, the energy ratio over the curved run's straight partner."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from granchain import analysis
+from granchain.config import build_config
+from granchain.executors import SerialExecutor
+from granchain.quantities import AnalysisInputs, derive
+from granchain.store import Store
+from granchain.sweep import match_key, run_sweep
+from granchain.validation.compare import (
+    Candidate,
+    RunHistories,
+    compare_rows,
+    compare_with_data,
+)
+from granchain.validation.data import load_data
+from tests.scenes import make_scene
+
+HEADER = "quantity,offset_mm,striker_mass_g,value,std,unit,source\n"
+ROWS = ("peak_force,0,14.1,234,12,N,a\nimpulse,0,14.1,0.0155,0.001,N s,b\n"
+        "peak_force,0,678,1301,65,N,c\nimpulse,0,678,0.36,0.02,N s,d\n")
+
+
+@pytest.fixture(scope="module")
+def straight_store(tmp_path_factory):
+    """Two straight chain1d runs (the paper's chain, 14.1 g and 678 g strikers)."""
+    path = tmp_path_factory.mktemp("store") / "s.h5"
+    raw = {"name": "s", "offsets": ["0 mm"], "striker": {"masses": ["14.1 g", "678 g"]},
+           "solver": {"model": "chain1d"}}
+    run_sweep(build_config(raw), path, SerialExecutor())
+    return path
+
+
+def write(tmp_path, rows: str, sidecar: str | None):
+    path = tmp_path / "data.csv"
+    path.write_text(HEADER + rows)
+    if sidecar is not None:
+        path.with_suffix(".yaml").write_text(sidecar)
+    else:
+        path.with_suffix(".yaml").unlink(missing_ok=True)
+    return path
+
+
+def _by_mass(store_path) -> dict[float, tuple[str, dict, dict]]:
+    """striker mass (kg, rounded) -> (run id, attributes, histories) of each stored run."""
+    with Store(store_path) as store:
+        return {round(attrs["striker_mass_kg"], 6): (rid, attrs, store.run(rid).arrays)
+                for rid, attrs in store.run_attrs().items()}
+
+
+def test_preload_subtract_is_analysis_on_the_histories_minus_f0(straight_store, tmp_path):
+    """issue 17 item 2: under the data's `preload: subtract` the peak is the stored peak (of
+    F with its preload) minus F(0), and the impulse is the integral of F - F(0) over the
+    data's window placed on the run's arrival: recomputed from the histories, not re-run."""
+    path = write(tmp_path, ROWS, "analysis: {preload: subtract, window: 1.0 ms, "
+                                 "arrival_at: 0.3 ms}\n")
+    result = compare_with_data(straight_store, path, tmp_path / "out")
+    runs = _by_mass(straight_store)
+    for row in result.rows:
+        rid, attrs, arrays = runs[round(row.measurement.striker_mass, 6)]
+        t, force = arrays["t"], arrays["sensor_force"]
+        f0 = force[0]
+        assert f0 > 5.0  # the settled chain's weight: subtracting it matters
+        assert (row.status, row.run_ids) == ("ok", (rid,))
+        if row.measurement.name == "peak_force":
+            assert row.model == pytest.approx(attrs["peak_force_N"] - attrs["preload_N"],
+                                              rel=1e-13)
+        else:
+            t_i, t_f = analysis.analysis_window(attrs["arrival_s"], 1.0e-3, 0.3e-3)
+            assert row.model == pytest.approx(analysis.impulse(t, force - f0, t_i, t_f),
+                                              rel=1e-13)
+            assert row.model < attrs["impulse_Ns"] - 0.9e-3 * f0  # F(0) x about 1 ms less
+        z = (row.model - row.measurement.value) / row.measurement.std
+        assert row.residual == pytest.approx(z, rel=1e-13)
+
+
+def test_without_conventions_the_stored_values_come_back(straight_store, tmp_path):
+    """issue 17 item 2: data without a sidecar is compared under each run's own analysis:
+    the recomputed values are the stored ones."""
+    result = compare_with_data(straight_store, write(tmp_path, ROWS, None), tmp_path / "out")
+    runs = _by_mass(straight_store)
+    for row in result.rows:
+        _, attrs, _ = runs[round(row.measurement.striker_mass, 6)]
+        key = "peak_force_N" if row.measurement.name == "peak_force" else "impulse_Ns"
+        assert row.model == pytest.approx(attrs[key], rel=1e-13)
+
+
+def test_impulse_over_the_whole_record(straight_store, tmp_path):
+    """issue 17 item 2: `impulse_window: run` integrates F - F(0) over every sample."""
+    result = compare_with_data(straight_store, write(
+        tmp_path, "impulse,0,678,0.36,0.02,N s,d\n",
+        "analysis: {preload: subtract}\nimpulse_window: run\n"), tmp_path / "out")
+    (row,) = result.rows
+    _, _, arrays = _by_mass(straight_store)[0.678]
+    t, force = arrays["t"], arrays["sensor_force"]
+    assert row.model == pytest.approx(np.trapezoid(force - force[0], t), rel=1e-12)
+
+
+def test_unmatched_measurements_are_listed_not_dropped(straight_store, tmp_path):
+    """issue 17 item 2: a measurement with no run keeps its row in the table, with why; the
+    printed table lists it."""
+    rows = ROWS + "peak_force,40.5,14.1,202,10,N,e\npeak_force,0,99,500,10,N,f\n"
+    result = compare_with_data(straight_store, write(tmp_path, rows, None), tmp_path / "out")
+    assert [r.status for r in result.rows] == ["ok"] * 4 + ["no run"] * 2
+    assert result.rows[4].why == "no run at offset 40.5 mm (the runs have offset 0 mm)"
+    assert result.rows[5].why == ("no run at striker 99 g (those at offset 0 mm have striker "
+                                  "14.1 g; striker 678 g)")
+    with open(tmp_path / "out" / "data_comparison.csv") as fh:
+        table = list(csv.DictReader(fh))
+    assert [(r["offset_mm"], r["striker_mass_g"], r["status"]) for r in table] == [
+        ("0", "14.1", "ok"), ("0", "14.1", "ok"), ("0", "678", "ok"), ("0", "678", "ok"),
+        ("40.5", "14.1", "no run"), ("0", "99", "no run")]
+    assert table[0]["model"] != "" and table[4]["model"] == ""
+    assert "2 measurement(s) not compared:" in result.lines
+    assert ("  row 6 (line 7): peak_force at Δ 0 mm, M 99 g: no run: no run at striker 99 g "
+            "(those at offset 0 mm have striker 14.1 g; striker 678 g)") in result.lines
+    assert [p.name for p in result.files] == [
+        "data_comparison.csv", "data_comparison.md", "data_peak_force.png",
+        "data_impulse.png", "data_residuals.png"]
+
+
+# --- the energy ratio and ambiguity, on runs made up from real scenes (no simulation) ---------
+
+T = np.linspace(0.0, 3e-3, 3001)
+
+
+def _histories(amplitude: float, arrival: float, preload: float = 5.8) -> dict:
+    pulse = amplitude * np.exp(-(((T - arrival - 0.2e-3) / 0.1e-3) ** 2))
+    return {"t": T, "sensor_force": preload + pulse}
+
+
+def _candidate(scene, status: str = "ok") -> Candidate:
+    return Candidate(scene.run_id, scene.to_dict(), status, match_key(scene))
+
+
+def test_energy_ratio_over_the_curved_runs_straight_partner(tmp_path):
+    """issue 17 item 2: the energy ratio of a measurement is Ψ̄ of the matched curved run
+    over Ψ̄ of its straight partner (the run its match_key names), both under the data's
+    conventions; a straight run of another striker is not its partner."""
+    curved = make_scene({"solver.model": "dem2d", "guides.rigid": True}, mass=14.1e-3,
+                        offset=4e-3)
+    straight = curved.replace(offset=0.0)
+    other = make_scene({"solver.model": "dem2d", "guides.rigid": True}, mass=678e-3)
+    runs = {curved.run_id: _histories(150.0, 0.5e-3), straight.run_id: _histories(220.0, 0.4e-3),
+            other.run_id: _histories(900.0, 0.3e-3)}
+
+    def read(run_id):
+        scene = {s.run_id: s for s in (curved, straight, other)}[run_id]
+        return RunHistories(runs[run_id], scene.to_json(), "dem2d")
+
+    candidates = [_candidate(s) for s in (curved, straight, other)]
+    for sidecar, preload in (("analysis: {preload: subtract}\n", "subtract"), (None, "keep")):
+        data = load_data(write(tmp_path, "energy_ratio,4,14.1,0.7,0.05,1,x\n", sidecar))
+        (row,) = compare_rows(data, candidates, read)
+        energies = []
+        for scene in (curved, straight):
+            inputs = AnalysisInputs.of_scene(scene)
+            inputs = type(inputs)(**{**inputs.__dict__, "preload": preload})
+            energies.append(derive(runs[scene.run_id], inputs)["energy_J"])
+        assert row.status == "ok" and row.run_ids == (curved.run_id,)
+        assert row.model == pytest.approx(energies[0] / energies[1], rel=1e-13)
+        assert 0.3 < row.model < 0.9
+    # without its partner the ratio cannot be formed, and says why
+    (row,) = compare_rows(data, [candidates[0], candidates[2]], read)
+    assert row.status == "not computable"
+    assert row.why == (f"no straight partner (run {straight.run_id}, offset 0) of run "
+                       f"{curved.run_id} for the energy ratio")
+
+
+def test_several_scenes_at_one_offset_and_mass_are_ambiguous_until_a_column_picks(tmp_path):
+    """issue 17 item 2: two runs at the data's offset and mass that differ in another key
+    are not averaged: the row says which key to add; with that column it matches one."""
+    a = make_scene({"solver.model": "chain1d"}, mass=14.1e-3)
+    b = make_scene({"solver.model": "chain1d", "contact.alpha_n": 0.02}, mass=14.1e-3)
+    runs = {s.run_id: (s, _histories(200.0, 0.4e-3)) for s in (a, b)}
+
+    def read(run_id):
+        scene, hist = runs[run_id]
+        return RunHistories(hist, scene.to_json(), "chain1d")
+
+    candidates = [_candidate(a), _candidate(b)]
+    data = load_data(write(tmp_path, "peak_force,0,14.1,234,12,N,x\n", None))
+    (row,) = compare_rows(data, candidates, read)
+    assert (row.status, row.why) == ("ambiguous", "2 different scenes match (they differ in "
+                                                  "contact.alpha_n: add a column for it)")
+    path = tmp_path / "keyed.csv"
+    path.write_text("quantity,offset_mm,striker_mass_g,contact.alpha_n,value,std,unit\n"
+                    "peak_force,0,14.1,0.02,234,12,N\n")
+    (row,) = compare_rows(load_data(path), candidates, read)
+    assert (row.status, row.run_ids) == ("ok", (b.run_id,))
+    assert row.model == pytest.approx(205.8, rel=1e-12)  # the pulse's peak on the preload
+    assert json.loads(b.to_json())["contact"]["alpha_n"] == 0.02
