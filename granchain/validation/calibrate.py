@@ -387,12 +387,13 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
               overrides: Sequence[str] = (), store_path: str | Path | None = None,
               diff_step: float = MIN_DIFF_STEP, max_evaluations: int | None = None,
               on_evaluation: Callable[[Evaluation], None] | None = None,
-              wait: bool = False) -> Calibration:
+              wait: bool = False, figures: bool = True) -> Calibration:
     """Fit the ``fits`` keys (KEY=LO:HI) of the config at ``config_path`` to the data at
     ``data_path`` (least squares on the residuals in standard uncertainties, scipy's trf
     within the bounds); runs into ``store_path`` (default: out_dir/calibration.h5), writes
     out_dir/calibrated.yaml, calibration.md, calibration.json and the data comparison of the
-    calibrated model. Refuses (CalibrationError) what cannot be fitted."""
+    calibrated model (its figures unless ``figures`` is False). Refuses (CalibrationError)
+    what cannot be fitted."""
     from scipy.optimize import least_squares
 
     from granchain.store import StoreWriter
@@ -444,7 +445,8 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
     result = Calibration(keys, values, se, corr, start, final, len(model.evaluations),
                          sum(e.ran for e in model.evaluations), used, model.excluded, diff_step,
                          str(fit.message), at_bound)
-    result.files = write_outputs(result, config_path, str(data_path), data, store, out)
+    result.files = write_outputs(result, config_path, str(data_path), data, store, out,
+                                 figures)
     result.lines = summary_lines(result, store)
     return result
 
@@ -485,7 +487,7 @@ def summary_lines(c: Calibration, store: Path) -> list[str]:
 
 
 def write_outputs(c: Calibration, config_path: str, data_path: str, data: MeasuredData,
-                  store: Path, out: Path) -> list[Path]:
+                  store: Path, out: Path, figures: bool = True) -> list[Path]:
     files = []
     calibrated = out / CALIBRATED_NAME
     calibrated.write_text(calibrated_yaml(c, config_path, data_path))
@@ -502,8 +504,9 @@ def write_outputs(c: Calibration, config_path: str, data_path: str, data: Measur
     files.append(write_markdown(rows, data, out / "data_comparison.md",
                                 title=f"the calibrated {Path(config_path).name} against "
                                       f"{Path(data_path).name}"))
-    files += write_figures(rows, out, f"calibrated {Path(config_path).name} against "
-                                      f"{Path(data_path).name}")
+    if figures:
+        files += write_figures(rows, out, f"calibrated {Path(config_path).name} against "
+                                          f"{Path(data_path).name}")
     return files
 
 

@@ -1,0 +1,205 @@
+"""Calibration (issue 17 item 3): known parameters recovered from synthetic data the model
+made itself (noise-free: to a tight tolerance; with seeded noise: within three reported
+standard errors), the refusals, a resumed calibration that runs nothing again, and the
+calibrated config that reproduces the fitted runs."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from granchain.config import load_config
+from granchain.executors import SerialExecutor
+from granchain.sweep import run_sweep
+from granchain.validation.calibrate import CalibrationError, calibrate
+from granchain.validation.compare import compare_with_data
+from granchain_cli.main import cli
+
+# a straight chain1d chain (the paper's, 21 beads): each run takes milliseconds
+CONFIG = """\
+# a straight chain for the calibration tests
+name: cal
+offsets: [0 mm]
+striker:
+  masses: [14.1 g, 678 g]
+  drop_height: 1 cm          # v0 = sqrt(2 g h)
+contact:
+  alpha_n: 0.01
+  friction: {steel_steel: 0.099, steel_guide: 0.04}
+solver:
+  model: chain1d
+"""
+TRUTH = {"contact.alpha_n": 0.02, "striker.drop_height": 0.015}
+FITS = ["contact.alpha_n=0.001:0.1", "striker.drop_height=0.5 cm:3 cm"]
+SIDECAR = "analysis: {preload: subtract}\ndefault_uncertainty: {peak_force: 0.01, impulse: 0.01}\n"
+HEADER = "quantity,offset_mm,striker_mass_g,value,std,unit,source\n"
+
+
+def _synthetic(folder, noise_seed: int | None = None):
+    """peak_force and impulse of both strikers from the model at TRUTH (1 % uncertainty),
+    with seeded Gaussian noise of that size when ``noise_seed`` is given."""
+    config = folder / "cal.yaml"
+    config.write_text(CONFIG)
+    placeholder = folder / "truth.csv"
+    placeholder.write_text(HEADER + "".join(f"{q},0,{m},1,,{u},model\n" for q, u in (
+        ("peak_force", "N"), ("impulse", "N s")) for m in (14.1, 678)))
+    placeholder.with_suffix(".yaml").write_text(SIDECAR)
+    truth = load_config(config, [f"{k}={v!r}" for k, v in TRUTH.items()])
+    run_sweep(truth, folder / "truth.h5", SerialExecutor())
+    rows = compare_with_data(folder / "truth.h5", placeholder, folder / "truth-cmp").rows
+    rng = np.random.default_rng(noise_seed) if noise_seed is not None else None
+    lines = []
+    for r in rows:
+        m = r.measurement
+        value = r.model + (0.01 * r.model * rng.normal() if rng is not None else 0.0)
+        lines.append(f"{m.name},0,{m.striker_mass * 1e3:g},{value / m.scale!r},,{m.unit},model\n")
+    data = folder / "synthetic.csv"
+    data.write_text(HEADER + "".join(lines))
+    data.with_suffix(".yaml").write_text(SIDECAR)
+    return config, data
+
+
+@pytest.fixture(scope="module")
+def noise_free(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("cal")
+    config, data = _synthetic(folder)
+    result = calibrate(config, data, FITS, folder / "out", SerialExecutor(), figures=False)
+    return folder, config, data, result
+
+
+def test_noise_free_synthetic_data_gives_back_the_parameters(noise_free):
+    """issue 17 item 3: two keys (the damping alpha_n and the drop height) recovered from the
+    model's own peak forces and impulses to 1e-6, the cost to ~0, from a start half-way off."""
+    _, _, _, result = noise_free
+    assert [k.key for k in result.keys] == list(TRUTH)
+    for k, value in zip(result.keys, result.values, strict=True):
+        assert value == pytest.approx(TRUTH[k.key], rel=1e-6)
+    assert [k.start for k in result.keys] == [0.01, 0.01]
+    assert result.start.cost > 100.0  # the start is tens of standard uncertainties off
+    assert result.final.cost < 1e-10
+    assert np.all(np.abs(result.final.residuals) < 1e-5)
+    # the Jacobian's standard errors: finite, positive, a correlation in (-1, 1)
+    assert np.all(result.standard_errors > 0) and np.all(np.isfinite(result.standard_errors))
+    assert abs(result.correlations[0, 1]) < 1 and result.correlations[0, 0] == pytest.approx(1)
+    assert result.diff_step == 1e-2
+    # every evaluation ran its two scenes, the finite differences 1 % from the point
+    assert result.runs_run == 2 * result.evaluations
+
+
+def test_seeded_noise_is_recovered_within_three_standard_errors(tmp_path):
+    """issue 17 item 3: data with 1 % Gaussian noise (seeded): each fitted key within three
+    of its reported standard errors of the truth."""
+    config, data = _synthetic(tmp_path, noise_seed=17)
+    result = calibrate(config, data, FITS, tmp_path / "out", SerialExecutor(), figures=False)
+    for k, value, se in zip(result.keys, result.values, result.standard_errors, strict=True):
+        assert abs(value - TRUTH[k.key]) < 3 * se, (k.key, value, se)
+        assert abs(value - TRUTH[k.key]) > 1e-4 * TRUTH[k.key]  # the noise moved it
+    assert 0 < result.final.cost < result.start.cost
+
+
+def test_a_second_calibration_resumes_and_runs_nothing(noise_free):
+    """issue 17 item 3: the same calibration again, into the same store: the same
+    evaluations, each found in the store (same parameters, same run ids): no run."""
+    folder, config, data, first = noise_free
+    again = calibrate(config, data, FITS, folder / "out", SerialExecutor(), figures=False)
+    assert again.runs_run == 0
+    assert again.evaluations == first.evaluations
+    assert np.array_equal(again.values, first.values)
+
+
+def test_the_calibrated_config_reproduces_the_fitted_runs(noise_free):
+    """issue 17 item 3: calibrated.yaml is the original with the fitted keys set (its
+    comments kept, the fit stated on top): its scenes are the final evaluation's runs."""
+    folder, _, _, result = noise_free
+    path = folder / "out" / "calibrated.yaml"
+    text = path.read_text()
+    final_ids = {rid for row in result.final.rows for rid in row.run_ids}
+    assert {s.run_id for s in load_config(path).scenes} == final_ids
+    assert re.search(r"^#   contact\.alpha_n = 0\.02 ± \S+ \(bounds 0\.001 - 0\.1\)$", text, re.M)
+    assert re.search(r"^  drop_height: 0\.015\d* m  # calibrated \(was 0\.01 m\); "
+                     r"v0 = sqrt\(2 g h\)$", text, re.M)
+    assert "# a straight chain for the calibration tests" in text
+    assert load_config(path).name == "cal-calibrated"
+
+
+def test_more_free_keys_than_independent_measurements_is_refused(tmp_path):
+    """issue 17 item 3: two keys and one measurement (given twice: a repeat is not
+    independent) are refused before anything runs."""
+    config = tmp_path / "cal.yaml"
+    config.write_text(CONFIG)
+    data = tmp_path / "one.csv"
+    data.write_text(HEADER + "peak_force,0,14.1,300,,N,a\npeak_force,0,14.1,301,,N,b\n")
+    data.with_suffix(".yaml").write_text(SIDECAR)
+    with pytest.raises(CalibrationError) as err:
+        calibrate(config, data, FITS, tmp_path / "out", SerialExecutor())
+    assert str(err.value) == (f"calibrate: 2 free keys but 1 independent measurement(s) of "
+                              f"{data} the config's scenes give: a fit needs at least as many "
+                              "measurements as keys")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("fit, message", [
+    ("contact.alpha=0:1", "--fit contact.alpha=0:1: contact.alpha: unknown config key (did you "
+                          "mean 'contact.alpha_n'?)"),
+    ("contact.alpha_n=0.2:0.1", "--fit contact.alpha_n=0.2:0.1: expected LO < HI, got LO = 0.2 "
+                                "and HI = 0.1"),
+    ("contact.alpha_n=0.1:0.1", "--fit contact.alpha_n=0.1:0.1: expected LO < HI, got LO = 0.1 "
+                                "and HI = 0.1"),
+    ("contact.alpha_n=-0.1:0.1", "--fit contact.alpha_n=-0.1:0.1: LO = -0.1 is outside what "
+                                 "contact.alpha_n accepts: expected a value >= 0"),
+    ("materials.steel_440c.poisson_ratio=0.2:0.6",
+     "--fit materials.steel_440c.poisson_ratio=0.2:0.6: HI = 0.6 is outside what "
+     "materials.steel_440c.poisson_ratio accepts: expected a Poisson ratio in (-1, 0.5)"),
+    ("striker.drop_height=1 kg:2 kg", "--fit striker.drop_height=1 kg:2 kg: LO: expected a "
+                                      "length, got '1 kg' ('kg' is not a unit of length (m))"),
+    ("contact.alpha_n", "--fit contact.alpha_n: expected KEY=LO:HI, a dotted config key and its "
+                        "bounds with their unit (e.g. contact.alpha_n=0.005:0.2 or "
+                        "materials.ptfe.youngs_modulus=0.3 GPa:0.7 GPa)"),
+    ("striker.masses=1 g:2 g", "--fit striker.masses=1 g:2 g: striker.masses is a matrix key "
+                               "(the measurements' own scene key), not a constant to fit"),
+    ("materials.wood.density=1:2", "--fit materials.wood.density=1:2: the config's scenes use "
+                                   "no material 'wood'"),
+])
+def test_bad_fits_are_refused_with_one_line(tmp_path, fit, message):
+    """issue 17 item 3: an unknown key, LO >= HI, a bound outside the key's checks, a bound
+    without its unit's dimension, a matrix key: one line each, before anything runs."""
+    config, data = tmp_path / "cal.yaml", tmp_path / "d.csv"
+    config.write_text(CONFIG)
+    data.write_text(HEADER + "peak_force,0,14.1,300,3,N,a\nimpulse,0,14.1,0.02,0.001,N s,b\n")
+    with pytest.raises(CalibrationError) as err:
+        calibrate(config, data, [fit], tmp_path / "out", SerialExecutor())
+    assert str(err.value) == message
+
+
+def test_a_finite_difference_step_below_one_percent_is_refused(tmp_path):
+    """issue 17 item 3: the maximum deflection is chaotic at small perturbations (a 1e-9
+    change of impact speed moves it by up to 0.74 %): a step below 1e-2 is refused."""
+    with pytest.raises(CalibrationError, match=r"^--diff-step: expected a relative step of at "
+                                               r"least 0\.01 .*got 1e-08$"):
+        calibrate("x.yaml", "x.csv", FITS, tmp_path, diff_step=1e-8)
+
+
+def test_the_command_line_resumes_and_reports_the_fit(noise_free):
+    """issue 17 item 3: `granchain calibrate` prints the fitted values with their standard
+    errors, the cost before and after and the residuals; into the noise-free calibration's
+    store it runs nothing."""
+    folder, config, data, first = noise_free
+    result = CliRunner().invoke(cli, ["calibrate", str(config), str(data), "--fit", FITS[0],
+                                      "--fit", FITS[1], "-o", str(folder / "out"),
+                                      "--executor", "serial"], prog_name="granchain")
+    assert result.exit_code == 0, result.output
+    out = result.stdout
+    se = first.standard_errors
+    assert f"  contact.alpha_n = {first.values[0]:.6g} ± {se[0]:.2g}  (start 0.01, bounds " \
+           "0.001 - 0.1)" in out
+    assert "finite-difference step 0.01 (relative)" in out
+    assert f"{first.evaluations} evaluation(s), 0 run(s) run" in out
+    assert re.search(r"cost 0\.5 sum z\^2: \S+ at the start -> \S+, chi\^2 / dof = \S+ "
+                     r"\(dof 2\)", out)
+    assert re.search(r"^evaluation 1: contact\.alpha_n = 0\.01, striker\.drop_height = 0\.01: "
+                     r"cost \S+ \(0 of 2 run\(s\) run\)$", result.stderr, re.M)
+    assert math.isfinite(first.reduced_chi2)
