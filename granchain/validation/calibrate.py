@@ -426,14 +426,17 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
         used = [data.measurements[i] for i in model.used]
         _check_count(keys, len({(m.quantity, m.scene) for m in used}), data)
 
+        lo, hi = (np.array([getattr(k, b) for k in keys]) / scale for b in ("lo", "hi"))
+
         def residuals(p: np.ndarray) -> np.ndarray:
             return model.evaluate(p * scale).residuals
 
+        def jacobian(p: np.ndarray) -> np.ndarray:
+            return forward_differences(residuals, p, hi, diff_step)
+
         fit = least_squares(residuals, np.array([k.start for k in keys]) / scale,
-                            bounds=(np.array([k.lo for k in keys]) / scale,
-                                    np.array([k.hi for k in keys]) / scale),
-                            method="trf", x_scale=np.ones(len(keys)), diff_step=diff_step,
-                            jac="2-point", max_nfev=max_evaluations)
+                            bounds=(lo, hi), method="trf", x_scale=np.ones(len(keys)),
+                            jac=jacobian, max_nfev=max_evaluations)
         final = model.evaluate(fit.x * scale)
     values = np.array(list(final.values.values()))
     jac = fit.jac / scale  # d residual / d value (SI)
@@ -449,6 +452,23 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
                                  figures)
     result.lines = summary_lines(result, store)
     return result
+
+
+def forward_differences(fun: Callable[[np.ndarray], np.ndarray], p: np.ndarray,
+                        upper: np.ndarray, diff_step: float) -> np.ndarray:
+    """d fun / d p by forward differences (backward where the step would pass ``upper``),
+    the step of p_j diff_step x max(|p_j|, 1): relative to the value, and never below
+    diff_step of the key's scale (p = value / scale), so a key at 0 is not differentiated
+    with a step of roundoff size."""
+    f0 = fun(p)
+    jac = np.empty((f0.size, p.size))
+    for j in range(p.size):
+        h = diff_step * max(abs(p[j]), 1.0)
+        step = h if p[j] + h <= upper[j] else -h
+        q = p.copy()
+        q[j] += step
+        jac[:, j] = (fun(q) - f0) / step
+    return jac
 
 
 def _check_count(keys: Sequence[FitKey], independent: int, data: MeasuredData) -> None:
