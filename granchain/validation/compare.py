@@ -492,7 +492,7 @@ def write_figures(rows: Sequence[ComparedRow], out: Path, caption: str) -> list[
             files.append(path)
         compared = [r for r in rows if r.status == OK]
         if compared:
-            fig, ax = plt.subplots(figsize=(4.6, 0.9 + 0.17 * len(compared)),
+            fig, ax = plt.subplots(figsize=(5.0, 1.1 + 0.17 * len(compared)),
                                    layout="constrained")
             _residual_panel(ax, compared)
             fig.text(0.005, 0.003, caption, fontsize=5.5, color="0.35")
@@ -514,10 +514,13 @@ def offset_colour(offset: float | None, offsets: Sequence[float]):
     return matplotlib.colormaps["plasma"](0.1 + 0.72 * pos)
 
 
-AXIS_LABELS = {"peak_force": "peak force", "impulse": "∫F dt", "energy": "transmitted energy Ψ̄",
-               "energy_ratio": "energy ratio Ψ̄(Δ) / Ψ̄(0)", "max_deflection": "max guide "
-               "deflection |δ|", "arrival": "arrival time", "peak_time": "time of the peak",
-               "preload": "preload F(0)"}
+AXIS_LABELS = {"peak_force": "peak force", "impulse": r"momentum $\int F\,dt$",
+               "energy": r"transmitted energy $\bar\Psi$",
+               "energy_ratio": r"energy ratio $\bar\Psi(\Delta)\,/\,\bar\Psi(0)$",
+               "max_deflection": r"max guide deflection $|\delta|$", "arrival": "arrival time",
+               "peak_time": "time of the peak", "preload": "preload F(0)"}
+LOG_SPAN = 20.0  # a quantity whose values span more than this factor gets a log axis
+MODEL_SHIFT = 1.06  # the model's marker this factor right of the data's (on a log mass axis)
 
 
 def _quantity_panel(ax, group: Sequence[ComparedRow], offsets: Sequence[float],
@@ -537,8 +540,9 @@ def _quantity_panel(ax, group: Sequence[ComparedRow], offsets: Sequence[float],
                     label=f"data, {delta}" if first else "_data")
         if r.status == OK:
             spread = r.model_spread / m.scale if r.model_spread > 0 else None
-            ax.errorbar(x, _in_unit(r, r.model), yerr=spread, fmt="s", mfc="none", color=c,
-                        capsize=2, label=f"model, {delta}" if first else "_model")
+            ax.errorbar(x * MODEL_SHIFT if by_mass else i + 0.15, _in_unit(r, r.model),
+                        yerr=spread, fmt="s", mfc="none", color=c, capsize=2,
+                        label=f"model, {delta}" if first else "_model")
     if by_mass:
         mass_axis(ax)
         ax.set_xlabel("striker mass M (g)")
@@ -547,6 +551,11 @@ def _quantity_panel(ax, group: Sequence[ComparedRow], offsets: Sequence[float],
     unit_text = "" if unit == "1" else f" ({unit})"
     ax.set_ylabel(AXIS_LABELS.get(group[0].measurement.name, group[0].measurement.name)
                   + unit_text)
+    shown_values = [v for r in group for v in (r.measurement.value, r.model) if v == v]
+    if group[0].measurement.name == "energy_ratio":
+        ax.set_ylim(bottom=0)
+    elif min(shown_values) > 0 and max(shown_values) > LOG_SPAN * min(shown_values):
+        ax.set_yscale("log")  # a light and a heavy striker decades apart
     ax.legend()
 
 
@@ -558,7 +567,7 @@ def _residual_panel(ax, rows: Sequence[ComparedRow]) -> None:
     ax.axvline(0, color="0.4", lw=0.7, label="_zero")
     ax.plot(z, y, "o", color="black", label="(model − data) / u")
     ax.set_yticks(y, [f"{r.measurement.name}, {r.measurement.label()}" for r in rows])
-    ax.set_xlabel("residual (model − data) / u  (standard uncertainties)")
+    ax.set_xlabel("residual (model − data) / u, in standard uncertainties u")
     limit = max(3.0, float(np.nanmax(np.abs(z))) * 1.1) if np.isfinite(z).any() else 3.0
     ax.set_xlim(-limit, limit)
-    ax.legend(loc="lower right")
+    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=3)
