@@ -5,6 +5,7 @@ calibrated config that reproduces the fitted runs."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 
@@ -94,7 +95,11 @@ def test_seeded_noise_is_recovered_within_three_standard_errors(tmp_path):
     """issue 17 item 3: data with 1 % Gaussian noise (seeded): each fitted key within three
     of its reported standard errors of the truth."""
     config, data = _synthetic(tmp_path, noise_seed=17)
+    with open(data, "a") as fh:  # a measurement this straight chain cannot give: left out
+        fh.write("max_deflection,0,678,1.86,0.163,mm,x\n")
     result = calibrate(config, data, FITS, tmp_path / "out", SerialExecutor(), figures=False)
+    assert result.excluded == {4: "not computable: chain1d runs have no max_deflection"}
+    assert len(result.used) == 4
     for k, value, se in zip(result.keys, result.values, result.standard_errors, strict=True):
         assert abs(value - TRUTH[k.key]) < 3 * se, (k.key, value, se)
         assert abs(value - TRUTH[k.key]) > 1e-4 * TRUTH[k.key]  # the noise moved it
@@ -203,3 +208,26 @@ def test_the_command_line_resumes_and_reports_the_fit(noise_free):
     assert re.search(r"^evaluation 1: contact\.alpha_n = 0\.01, striker\.drop_height = 0\.01: "
                      r"cost \S+ \(0 of 2 run\(s\) run\)$", result.stderr, re.M)
     assert math.isfinite(first.reduced_chi2)
+
+
+def test_each_evaluation_runs_exactly_the_scenes_the_data_needs():
+    """issue 17 item 3: the paper's config restricted to the data's offsets and masses: the
+    paper's measurements need its four scenes at 0 and 40.5 mm for 14.1 and 678 g (run ids
+    as in the full matrix), an energy ratio alone its curved scene and the straight partner."""
+    from pathlib import Path
+
+    from granchain.validation.calibrate import needed_scenes
+    from granchain.validation.data import load_data
+
+    paper = load_config("configs/paper.yaml")
+    wanted = {(round(s.offset, 6), round(s.striker.mass, 6)): s.run_id for s in paper.scenes}
+    data = load_data(Path(__file__).parent / "data" / "yang2012_measured.csv")
+    scenes = needed_scenes("configs/paper.yaml", [], data, [])
+    assert sorted(s.run_id for s in scenes.config.scenes) == sorted(
+        wanted[key] for key in ((0.0, 0.0141), (0.0, 0.678), (0.0405, 0.0141), (0.0405, 0.678)))
+    assert scenes.unmatched == {}
+    ratio_only = dataclasses.replace(data, measurements=data.measurements[-1:])
+    scenes = needed_scenes("configs/paper.yaml", [], ratio_only, ["contact.alpha_n=0.02"])
+    assert sorted((s.offset, s.striker.mass) for s in scenes.config.scenes) == [
+        (0.0, 0.678), (0.0405, 0.678)]
+    assert {s.contact.alpha_n for s in scenes.config.scenes} == {0.02}
