@@ -231,3 +231,26 @@ def test_each_evaluation_runs_exactly_the_scenes_the_data_needs():
     assert sorted((s.offset, s.striker.mass) for s in scenes.config.scenes) == [
         (0.0, 0.678), (0.0405, 0.678)]
     assert {s.contact.alpha_n for s in scenes.config.scenes} == {0.02}
+
+
+def test_the_calibrated_text_keeps_the_config_and_sets_each_form_of_key():
+    """issue 17 item 3: fitted keys written into the paper's config text in place: a block
+    key (its comment kept), a flow mapping's entry, one role of a per-role key (the scalar
+    becomes a map), a key the config did not have; the text reads as the config with those
+    keys set."""
+    from granchain.config import apply_overrides, parse_yaml
+    from granchain.validation.calibrate import set_in_text
+
+    text = open("configs/paper.yaml").read()
+    sets = {"guides.rayleigh_alpha": "3 Hz", "materials.ptfe.youngs_modulus": "5e8 Pa",
+            "contact.alpha_n.steel_guide": "0.05", "sensor.stiffness": "1e8 N/m"}
+    expected = apply_overrides(parse_yaml(text, "paper"), [f"{k}={v}" for k, v in sets.items()])
+    for key, value in sets.items():
+        text = set_in_text(text, key.split("."), value, "calibrated", expected)
+    assert parse_yaml(text, "paper") == expected
+    assert "  rayleigh_alpha: 3 Hz  # calibrated; the paper used no structural damping\n" in text
+    assert ("  ptfe: {youngs_modulus: 5e8 Pa, poisson_ratio: 0.46, density: 4302 kg/m^3}  "
+            "# youngs_modulus calibrated\n") in text
+    assert "  alpha_n: {steel_guide: 0.05, steel_steel: 0.01}  # steel_guide calibrated\n" in text
+    assert "sensor:\n  material: steel_440c\n  stiffness: 1e8 N/m  # calibrated\n" in text
+    assert text.startswith("# The full experiment of Yang, Dunatunga & Daraio")

@@ -77,11 +77,11 @@ def test_the_papers_file_reads_into_si(tmp_path):
 
 def test_dotted_config_keys_as_scene_columns_carry_their_units(tmp_path):
     """issue 17 item 1: any config key can be a scene column, its values with their unit."""
-    csv = ("quantity,offset,materials.ptfe.youngs_modulus,gravity,contact.alpha_n,value,std,"
-           "unit\npeak_force,40.5 mm,0.5 GPa,9.81 m/s^2,0.02,1.2,0.1,kN\n")
+    csv = ("quantity,offset,materials.ptfe.youngs_modulus,gravity,contact.alpha_n.steel_guide,"
+           "value,std,unit\npeak_force,40.5 mm,0.5 GPa,9.81 m/s^2,0.02,1.2,0.1,kN\n")
     (m,) = load_data(write(tmp_path, csv, None)).measurements
     assert m.keys == {"offsets": pytest.approx(0.0405), "materials.ptfe.youngs_modulus": 5e8,
-                      "gravity": 9.81, "contact.alpha_n": 0.02}
+                      "gravity": 9.81, "contact.alpha_n.steel_guide": 0.02}
     assert (m.value, m.std) == (pytest.approx(1200.0), pytest.approx(100.0))
 
 

@@ -141,8 +141,9 @@ def fit_keys(items: Sequence[str], config: SweepConfig, data: MeasuredData,
             raise CalibrationError(f"{where}: the config's scenes use no material "
                                    f"{sk.material!r}")
         if isinstance(start, dict):
-            raise CalibrationError(f"{where}: {key} has per-role values in the config; fit "
-                                   "it as one value (set it to one value first)")
+            roles = " or ".join(f"{key}.{r}" for r in sk.field.roles)
+            raise CalibrationError(f"{where}: {key} has per-role values in the config: fit "
+                                   f"one role ({roles})")
         lo, hi = (_bound(where, name, text, sk.kind) for name, text in (("LO", lo_text),
                                                                          ("HI", hi_text)))
         if not lo < hi:
@@ -600,7 +601,7 @@ def calibrated_yaml(c: Calibration, config_path: str, data_path: str) -> str:
     expected = apply_overrides(raw, [f"{k}={v}" for k, v in sets.items()])
     text = original
     for key, value in sets.items():
-        text = set_in_text(text, key.split("."), value, notes[key]) or ""
+        text = set_in_text(text, key.split("."), value, notes[key], expected) or ""
         if not text:
             break
     if not text or parse_yaml(text, config_path) != expected:
@@ -625,11 +626,13 @@ def calibrated_yaml(c: Calibration, config_path: str, data_path: str) -> str:
 _COMMENT = re.compile(r"\s+#.*$")
 
 
-def set_in_text(text: str, parts: list[str], value: str, note: str) -> str | None:
+def set_in_text(text: str, parts: list[str], value: str, note: str,
+                expected: dict | None = None) -> str | None:
     """``text`` (YAML) with the dotted key ``parts`` set to ``value`` in place, its line
     ending in ``# note``; block mappings and a last level written as a flow mapping
-    ({a: 1, b: 2}) are edited, an absent key is added. None where the text's form is not
-    one of those (the caller then writes the mapping out whole)."""
+    ({a: 1, b: 2}) are edited, an absent key is added, a scalar where ``parts`` go deeper
+    (a per-role key set for one role) is written as ``expected``'s map. None where the
+    text's form is not one of those (the caller then writes the mapping out whole)."""
     lines = text.splitlines()
     start, end, indent = 0, len(lines), -1
     for depth, part in enumerate(parts):
@@ -668,6 +671,15 @@ def set_in_text(text: str, parts: list[str], value: str, note: str) -> str | Non
             else:
                 body = body.rstrip("}").rstrip() + f", {leaf}: {value}}}"
             lines[found] = f"{head}: {body}  # {parts[-1]} {note}{kept}"
+            return "\n".join(lines) + "\n"
+        if body and expected is not None:  # a scalar made a map (one role set): write it so
+            import yaml
+
+            node: Any = expected
+            for p in parts[:depth + 1]:
+                node = node[p]
+            flow = yaml.safe_dump(node, default_flow_style=True, width=10**6).strip()
+            lines[found] = f"{head}: {flow}  # {parts[-1]} {note}{kept}"
             return "\n".join(lines) + "\n"
         if body:
             return None

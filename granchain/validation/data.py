@@ -84,6 +84,7 @@ class SceneKey:
     path: str | None = None
     material: str | None = None  # materials.<name>.<prop>: name
     prop: str | None = None
+    role: str | None = None  # a per-role key's role (contact.alpha_n.steel_guide)
 
     @property
     def kind(self) -> str:
@@ -96,6 +97,8 @@ class SceneKey:
             node: Any = scene
             for part in self.path.split("."):
                 node = node[part]
+            if self.role is not None and isinstance(node, Mapping):
+                return node[self.role]  # the roles differ (a RoleValues); else one float
             return node
         for path in MATERIAL_PATHS:
             node = scene
@@ -117,6 +120,10 @@ def scene_key(key: str) -> SceneKey | None:
     if key in _BY_KEY:
         path, spec = _BY_KEY[key]
         return SceneKey(key, spec, path=path)
+    head, _, role = key.rpartition(".")
+    if head in _BY_KEY and role in _BY_KEY[head][1].roles:
+        path, spec = _BY_KEY[head]
+        return SceneKey(key, dataclasses.replace(spec, roles=()), path=path, role=role)
     parts = key.split(".")
     if len(parts) == 3 and parts[0] == "materials" and parts[2] in MATERIAL_SCHEMA:
         return SceneKey(key, MATERIAL_SCHEMA[parts[2]], material=parts[1], prop=parts[2])
@@ -124,7 +131,8 @@ def scene_key(key: str) -> SceneKey | None:
 
 
 def known_scene_keys() -> list[str]:
-    return [*_BY_KEY, *(f"materials.<name>.{k}" for k in MATERIAL_SCHEMA)]
+    roles = [f"{key}.{role}" for key, (_, spec) in _BY_KEY.items() for role in spec.roles]
+    return [*_BY_KEY, *roles, *(f"materials.<name>.{k}" for k in MATERIAL_SCHEMA)]
 
 
 def _suggest(word: str, options) -> str:
