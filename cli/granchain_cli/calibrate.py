@@ -36,7 +36,9 @@ from granchain_cli.options import (
               help="Relative finite-difference step of the Jacobian (at least 1e-2: the "
                    "maximum deflection is chaotic at smaller perturbations).")
 @click.option("--max-evaluations", type=click.IntRange(min=1), default=None,
-              help="Stop the optimiser after this many evaluations (default: scipy's).")
+              help="Stop the optimiser after this many evaluations of its trial points "
+                   "(scipy's max_nfev; the finite differences come on top; default: "
+                   "scipy's, 100 per key).")
 @workers_option
 @click.option("--executor", type=click.Choice(list(EXECUTORS)), default="pool",
               show_default=True, help="Where runs execute.")
