@@ -6,6 +6,7 @@ calibrated config that reproduces the fitted runs."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import re
 
@@ -75,7 +76,7 @@ def noise_free(tmp_path_factory):
 def test_noise_free_synthetic_data_gives_back_the_parameters(noise_free):
     """issue 17 item 3: two keys (the damping alpha_n and the drop height) recovered from the
     model's own peak forces and impulses to 1e-6, the cost to ~0, from a start half-way off."""
-    _, _, _, result = noise_free
+    folder, _, _, result = noise_free
     assert [k.key for k in result.keys] == list(TRUTH)
     for k, value in zip(result.keys, result.values, strict=True):
         assert value == pytest.approx(TRUTH[k.key], rel=1e-6)
@@ -89,6 +90,12 @@ def test_noise_free_synthetic_data_gives_back_the_parameters(noise_free):
     assert result.diff_step == 1e-2
     # every evaluation ran its two scenes, the finite differences 1 % from the point
     assert result.runs_run == 2 * result.evaluations
+    # calibration.json: the fitted values and their covariance, in the keys' order
+    report = json.loads((folder / "out" / "calibration.json").read_text())
+    assert list(report["fitted"]) == list(TRUTH)
+    assert [report["fitted"][k]["value"] for k in TRUTH] == list(result.values)
+    cov = np.array(report["covariance"])
+    assert np.sqrt(np.diag(cov)) == pytest.approx(result.standard_errors, rel=1e-12)
 
 
 def test_seeded_noise_is_recovered_within_three_standard_errors(tmp_path):

@@ -362,6 +362,7 @@ class Calibration:
     values: np.ndarray  # SI
     standard_errors: np.ndarray  # SI, from (J^T J)^-1, not scaled by the residual variance
     correlations: np.ndarray
+    covariance: np.ndarray  # SI, (J^T J)^-1
     start: Evaluation
     final: Evaluation
     evaluations: int
@@ -446,7 +447,7 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
     at_bound = [k.key for k, active in zip(keys, fit.active_mask, strict=True) if active]
-    result = Calibration(keys, values, se, corr, start, final, len(model.evaluations),
+    result = Calibration(keys, values, se, corr, cov, start, final, len(model.evaluations),
                          sum(e.ran for e in model.evaluations), used, model.excluded, diff_step,
                          str(fit.message), at_bound)
     result.files = write_outputs(result, config_path, str(data_path), data, store, out,
@@ -537,10 +538,12 @@ def _result_record(c: Calibration, config_path: str, data_path: str, store: Path
         "config": config_path, "data": data_path, "store": str(store),
         "granchain_version": __version__, "diff_step": c.diff_step, "method": "trf",
         "evaluations": c.evaluations, "runs_run": c.runs_run, "message": c.message,
-        "keys": [{"key": k.key, "unit": k.unit, "value": float(v), "standard_error": float(se),
-                  "standard_error_scaled": float(se * scaled), "start": k.start, "lo": k.lo,
-                  "hi": k.hi, "at_bound": k.key in c.at_bound}
-                 for k, v, se in zip(c.keys, c.values, c.standard_errors, strict=True)],
+        # in the keys' order (SI, units as "unit" says)
+        "fitted": {k.key: {"unit": k.unit, "value": float(v), "standard_error": float(se),
+                           "standard_error_scaled": float(se * scaled), "start": k.start,
+                           "lo": k.lo, "hi": k.hi, "at_bound": k.key in c.at_bound}
+                   for k, v, se in zip(c.keys, c.values, c.standard_errors, strict=True)},
+        "covariance": c.covariance.tolist(),
         "correlations": np.where(np.isfinite(c.correlations), c.correlations, 0.0).tolist(),
         "cost_start": c.start.cost, "cost": c.final.cost, "dof": c.dof,
         "reduced_chi2": c.reduced_chi2 if c.dof > 0 else None,
