@@ -199,3 +199,35 @@ def test_several_scenes_at_one_offset_and_mass_are_ambiguous_until_a_column_pick
     assert (row.status, row.run_ids) == ("ok", (b.run_id,))
     assert row.model == pytest.approx(205.8, rel=1e-12)  # the pulse's peak on the preload
     assert json.loads(b.to_json())["contact"]["alpha_n"] == 0.02
+
+
+def test_granchain_compare_with_a_csv_prints_the_table_and_writes_it(straight_store, tmp_path):
+    """issue 17 item 2: `granchain compare STORE DATA.csv -o DIR` prints the comparison's
+    short table (the unmatched listed) and writes the table; a bad data file is one line,
+    exit 2."""
+    from click.testing import CliRunner
+
+    from granchain_cli.main import cli
+
+    rows = ROWS + "peak_force,40.5,14.1,202,10,N,e\n"
+    data = write(tmp_path, rows, "analysis: {preload: subtract}\n")
+    out = tmp_path / "out"
+    result = CliRunner().invoke(cli, ["compare", str(straight_store), str(data), "-o", str(out)],
+                                prog_name="granchain")
+    assert result.exit_code == 0, result.output
+    expected = compare_with_data(straight_store, data, tmp_path / "again").lines
+    printed = result.stdout.splitlines()
+    assert printed[:-1] == expected[:-1]  # the last line names the files written (DIR)
+    assert printed[-1] == expected[-1].replace(str(tmp_path / "again"), str(out))
+    assert "  row 5 (line 6): peak_force at Δ 40.5 mm, M 14.1 g: no run: no run at offset " \
+           "40.5 mm (the runs have offset 0 mm)" in printed
+    with open(out / "data_comparison.csv") as fh:
+        assert [r["status"] for r in csv.DictReader(fh)] == ["ok"] * 4 + ["no run"]
+    data.write_text(HEADER + "peak_forse,0,14.1,234,12,N,x\n")
+    bad = CliRunner().invoke(cli, ["compare", str(straight_store), str(data), "-o", str(out)],
+                             prog_name="granchain")
+    assert bad.exit_code == 2
+    assert bad.stderr == (f"granchain: error: {data}: row 1 (line 2), column quantity: unknown "
+                          "quantity 'peak_forse', expected one of peak_force, impulse, energy, "
+                          "energy_ratio, max_deflection, arrival, peak_time, preload (did you "
+                          "mean 'peak_force'?)\n")
