@@ -1,0 +1,337 @@
+"""Uncertainty ensembles: the ``uncertainty:`` section, its unit-cube samples and their draws.
+
+A section (docs/uncertainty.md)::
+
+    uncertainty:
+      samples: 16              # per scene
+      sampling: sobol          # sobol | lhs | random (scipy.stats.qmc; sobol: a power of 2)
+      seed: 1                  # the same seed gives the same draws, so the same run ids
+      inputs:
+        striker.drop_height: {normal: [nominal, 0.5 mm]}
+        striker.masses: {normal: [nominal, 0.05 %]}
+        materials.ptfe.youngs_modulus: {lognormal: [nominal, 10 %]}
+        contact.friction.steel_guide: {uniform: [0.03, 0.05]}
+        offsets: {truncnormal: [nominal, 0.5 mm, -1 mm, 1 mm]}
+
+is read once, here, into an ``Uncertainty`` in SI: each input's distribution with its
+parameters either absolute (a quantity with a unit of the key's kind), ``nominal`` (the
+scene's own value of the key) or relative (``"x %"``: an sd of the mean, a bound of the
+nominal value, nominal (1 + x/100)). Sample k of every scene is the unit-cube row u_k (the
+same row for every scene: common random numbers), and each input's value is its
+distribution's inverse CDF at its coordinate of u_k. An uncertain offset applies to curved
+scenes only, its distribution truncated at zero (conditioned on a positive offset, so it
+stays a monotone map of u_k).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import stats
+from scipy.stats import qmc
+
+from granchain.config import MATERIAL_SCHEMA, SCHEMA, ConfigError, Origins, shown
+from granchain.scene import Field
+from granchain.units import DIMENSIONS, UnitError, a_kind, excerpt, format_si, to_si
+
+SAMPLINGS = ("sobol", "lhs", "random")
+# distribution -> its parameters, as a message names them
+DISTRIBUTIONS: dict[str, tuple[str, ...]] = {
+    "normal": ("mean", "sd"),
+    "uniform": ("lo", "hi"),
+    "lognormal": ("median", "sd of ln"),
+    "truncnormal": ("mean", "sd", "lo", "hi"),
+}
+GRAMMAR = ("one of {normal: [mean, sd]} | {uniform: [lo, hi]} | {lognormal: [median, "
+           "sd of ln]} | {truncnormal: [mean, sd, lo, hi]}")
+OFFSET_KEY = "offsets"  # drawn for curved scenes only, truncated at zero
+MAX_SAMPLES = 1_000_000
+# u at the edge of the cube would map to an infinite draw of an unbounded distribution
+CUBE_EPS = 1e-12
+_PERCENT = re.compile(r"\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*%\s*")
+# the continuous kinds an input may have (not an integer, a choice or a store size)
+CONTINUOUS = tuple(k for k in DIMENSIONS if k != "information")
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter of a distribution: absolute (SI), the nominal value, or relative."""
+
+    si: float | None = None
+    nominal: bool = False
+    relative: float | None = None  # a fraction: "0.5 %" -> 0.005
+
+    def value(self, nominal: float, of: float | None = None) -> float:
+        """SI: a relative parameter is a fraction of ``of`` (an sd: of the mean) or, as a
+        bound, the nominal value moved by it."""
+        if self.nominal:
+            return nominal
+        if self.relative is not None:
+            return abs(of) * self.relative if of is not None else nominal * (1 + self.relative)
+        return float(self.si)
+
+
+@dataclass(frozen=True)
+class Input:
+    """One uncertain key: its distribution and parameters, the Field it sets (kind, check)."""
+
+    key: str
+    field: Field
+    distribution: str
+    params: tuple[Param, ...]
+    typed: Any  # the distribution as written, for messages
+
+    @property
+    def where(self) -> str:
+        return f"uncertainty.inputs.{self.key}"
+
+    def frozen(self, nominal: float):
+        """The scipy distribution of this input for a scene whose value of the key is
+        ``nominal``."""
+        p = self.params
+        if self.distribution == "uniform":
+            lo, hi = p[0].value(nominal), p[1].value(nominal)
+            return stats.uniform(loc=lo, scale=hi - lo), (lo, hi)
+        centre = p[0].value(nominal)
+        spread = p[1].value(nominal, of=centre)
+        if self.distribution == "normal":
+            return stats.norm(loc=centre, scale=spread), None
+        if self.distribution == "lognormal":
+            return stats.lognorm(s=spread, scale=centre), None
+        lo, hi = p[2].value(nominal), p[3].value(nominal)
+        return stats.truncnorm((lo - centre) / spread, (hi - centre) / spread, loc=centre,
+                               scale=spread), (lo, hi)
+
+    def check_parameters(self, nominal: float, source: str) -> None:
+        """Refuse parameters that define no distribution for this nominal value."""
+        p = self.params
+        if self.distribution == "uniform":
+            lo, hi = p[0].value(nominal), p[1].value(nominal)
+            if not lo < hi:
+                raise self.error(source, "[lo, hi] with lo < hi", self.typed,
+                                 f" ({self.si(lo)} and {self.si(hi)} for a nominal "
+                                 f"{self.si(nominal)})")
+            return
+        centre = p[0].value(nominal)
+        spread = p[1].value(nominal, of=centre)
+        what = DISTRIBUTIONS[self.distribution]
+        if not spread > 0:
+            raise self.error(source, f"a positive {what[1]}", self.typed)
+        if self.distribution == "lognormal" and not centre > 0:
+            raise self.error(source, "a positive median", self.typed)
+        if self.distribution == "truncnormal":
+            lo, hi = p[2].value(nominal), p[3].value(nominal)
+            if not (lo < hi and lo <= centre <= hi):
+                raise self.error(source, "[mean, sd, lo, hi] with lo <= mean <= hi, lo < hi",
+                                 self.typed,
+                                 f" ({self.si(lo)}, {self.si(centre)}, {self.si(hi)} for a "
+                                 f"nominal {self.si(nominal)};"
+                                 " a bound in 'x %' is relative to the nominal value)")
+
+    def si(self, value: float) -> str:
+        return format_si(value, self.field.kind)
+
+    def error(self, source: str, expected: str, got: Any, note: str = "") -> ConfigError:
+        return ConfigError(f"{source}: {excerpt(self.where, 80)}: expected {expected}, got "
+                           f"{shown(got)}{note}")
+
+    def ppf(self, u: np.ndarray, nominal: float, curved: bool = True) -> np.ndarray:
+        """The draws at unit-cube coordinates ``u`` for a scene whose value is ``nominal``
+        (an offset: truncated at zero)."""
+        dist, _ = self.frozen(nominal)
+        u = np.clip(np.asarray(u, dtype=float), CUBE_EPS, 1.0 - CUBE_EPS)
+        if self.key == OFFSET_KEY:
+            below = float(dist.cdf(0.0))
+            u = below + u * (1.0 - below)
+        return np.asarray(dist.ppf(u), dtype=float)
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """A validated ``uncertainty:`` section, in SI."""
+
+    samples: int
+    sampling: str
+    seed: int
+    inputs: tuple[Input, ...]
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        return tuple(i.key for i in self.inputs)
+
+    def unit_cube(self) -> np.ndarray:
+        """(samples, inputs) rows u_k in (0, 1): the same for every scene of the config."""
+        return unit_cube(self.samples, len(self.inputs), self.sampling, self.seed)
+
+    def draws(self, u_row: Sequence[float], nominal: Callable[[str], float], curved: bool,
+              source: str = "<config>", sample: int = 0) -> tuple[tuple[str, float], ...]:
+        """(key, SI value) of every input the scene takes at row ``u_row`` (an offset: curved
+        scenes only), each value checked as the key's own check would check it."""
+        out = []
+        for inp, u in zip(self.inputs, u_row, strict=True):
+            if inp.key == OFFSET_KEY and not curved:
+                continue
+            centre = nominal(inp.key)
+            inp.check_parameters(centre, source)
+            value = float(f"{float(inp.ppf(np.array([u]), centre)[0]):.15g}")
+            expected = inp.field.check(value) if inp.field.check is not None else None
+            if expected is not None or not math.isfinite(value):
+                raise inp.error(source, f"a distribution whose draws are each "
+                                f"{expected or 'finite'}", inp.typed,
+                                f" (sample {sample} draws {inp.si(value)} for a nominal "
+                                f"{inp.si(centre)}; a truncnormal keeps draws within its bounds)")
+            out.append((inp.key, value))
+        return tuple(out)
+
+
+def unit_cube(samples: int, dimensions: int, sampling: str, seed: int) -> np.ndarray:
+    """``samples`` points of the unit cube of ``dimensions``: scrambled Sobol' (seeded),
+    a Latin hypercube (seeded) or independent uniforms (numpy's default generator)."""
+    if dimensions == 0:
+        return np.zeros((samples, 0))
+    if sampling == "sobol":
+        engine = qmc.Sobol(d=dimensions, scramble=True, seed=seed)
+        m = int(round(math.log2(samples)))
+        if 2**m == samples:
+            return engine.random_base2(m)
+        with warnings.catch_warnings():  # refused at load; kept for direct callers
+            warnings.simplefilter("ignore")
+            return engine.random(samples)
+    if sampling == "lhs":
+        return qmc.LatinHypercube(d=dimensions, seed=seed).random(samples)
+    return np.random.default_rng(seed).random((samples, dimensions))
+
+
+# --- reading the section ------------------------------------------------------------------
+
+
+def input_field(key: str, materials: Sequence[str] = ()) -> Field | None:
+    """The Field of dotted config ``key`` (a role of a per-role key: ``contact.alpha_n.
+    steel_guide``; a material property: ``materials.<name>.<property>``), or None."""
+    parts = key.split(".")
+    if parts[0] == "materials" and len(parts) == 3:
+        spec = MATERIAL_SCHEMA.get(parts[2])
+        return spec if isinstance(spec, Field) and (not materials or parts[1] in materials) \
+            else None
+    node: Any = SCHEMA
+    for depth, part in enumerate(parts):
+        if isinstance(node, Field):
+            # a role of a per-role key: the key with that role's value only
+            return node if depth == len(parts) - 1 and part in node.roles else None
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node if isinstance(node, Field) else None
+
+
+def parse_uncertainty(raw: Any, origins: Origins | str = "<config>",
+                      materials: Sequence[str] = ()) -> Uncertainty:
+    """The ``uncertainty:`` section ``raw`` validated into SI. Errors are one line naming
+    the file (or --set) and ``uncertainty.<key>``."""
+    origins = origins if isinstance(origins, Origins) else Origins(origins)
+
+    def fail(key: str, expected: str, got: Any) -> ConfigError:
+        return ConfigError(f"{origins.of(key)}: {excerpt(key, 80)}: expected {expected}, got "
+                           f"{shown(got)}")
+
+    if not isinstance(raw, Mapping):
+        raise fail("uncertainty", "a mapping with samples, sampling, seed and inputs", raw)
+    known = ("samples", "sampling", "seed", "inputs")
+    for k in raw:
+        if k not in known:
+            raise ConfigError(f"{origins.of(f'uncertainty.{k}')}: "
+                              f"{excerpt(f'uncertainty.{k}', 80)}: unknown key (expected "
+                              f"{', '.join(known)})")
+    sampling = raw.get("sampling", "sobol")
+    if sampling not in SAMPLINGS:
+        raise fail("uncertainty.sampling", "one of " + " | ".join(SAMPLINGS), sampling)
+    samples = raw.get("samples")
+    if isinstance(samples, bool) or not isinstance(samples, int) or not \
+            1 <= samples <= MAX_SAMPLES:
+        raise fail("uncertainty.samples", f"an integer of samples per scene, 1 to "
+                   f"{MAX_SAMPLES}", samples)
+    if sampling == "sobol":
+        check_power_of_two(samples, "uncertainty.samples", origins,
+                           "with sampling: sobol (scrambled Sobol' points are balanced in "
+                           "powers of 2 only; or sampling: lhs)")
+    seed = raw.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise fail("uncertainty.seed", "a non-negative integer", seed)
+    inputs_raw = raw.get("inputs")
+    if not isinstance(inputs_raw, Mapping) or not inputs_raw:
+        raise fail("uncertainty.inputs", "a mapping of dotted config keys to distributions",
+                   inputs_raw)
+    inputs = tuple(_read_input(str(key), value, origins, materials)
+                   for key, value in inputs_raw.items())
+    return Uncertainty(samples=samples, sampling=sampling, seed=seed, inputs=inputs)
+
+
+def check_power_of_two(n: int, key: str, origins: Origins, why: str) -> None:
+    if n & (n - 1) == 0:
+        return
+    lower = 2 ** int(math.floor(math.log2(n)))
+    raise ConfigError(f"{origins.of(key)}: {key}: expected a power of 2 {why}, got {n} "
+                      f"(nearest: {lower} or {2 * lower})")
+
+
+def _read_input(key: str, value: Any, origins: Origins, materials: Sequence[str]) -> Input:
+    where = f"uncertainty.inputs.{key}"
+    source = origins.of(where)
+    spec = input_field(key, materials)
+    if spec is None:
+        from granchain.config import KNOWN_KEYS, _suggest
+
+        hint = _suggest(key, KNOWN_KEYS) if key not in ("striker.mass", "offset") else (
+            f" (did you mean {'striker.masses' if key == 'striker.mass' else 'offsets'!r}?)")
+        raise ConfigError(f"{source}: {excerpt(where, 80)}: unknown key{hint}")
+    if spec.kind not in CONTINUOUS:
+        raise ConfigError(f"{source}: {excerpt(where, 80)}: expected a key of a continuous "
+                          f"quantity (a length, mass, modulus, ratio ...), got a key of kind "
+                          f"{spec.kind}")
+    if not isinstance(value, Mapping) or len(value) != 1:
+        raise ConfigError(f"{source}: {excerpt(where, 80)}: expected {GRAMMAR}, got "
+                          f"{shown(value)}")
+    (name, params), = value.items()
+    if name not in DISTRIBUTIONS:
+        raise ConfigError(f"{source}: {excerpt(where, 80)}: expected {GRAMMAR}, got "
+                          f"{shown(value)}")
+    names = DISTRIBUTIONS[name]
+    if not isinstance(params, list) or len(params) != len(names):
+        raise ConfigError(f"{source}: {excerpt(where, 80)}: expected {name}: "
+                          f"[{', '.join(names)}], got {shown(value)}")
+    read = []
+    for role, p in zip(names, params, strict=True):
+        is_spread = role in ("sd", "sd of ln")
+        kind = "dimensionless" if role == "sd of ln" else spec.kind
+        read.append(_read_param(p, kind, is_spread, role == "sd of ln", f"{where} ({role})",
+                                source, value))
+    return Input(key=key, field=spec, distribution=name, params=tuple(read), typed=value)
+
+
+def _read_param(p: Any, kind: str, spread: bool, log_spread: bool, where: str, source: str,
+                typed: Any) -> Param:
+    """``nominal`` (not a spread), "x %" (a spread: of the mean; a bound: of the nominal,
+    signed), or a quantity of ``kind``."""
+    if p == "nominal":
+        if spread:
+            raise ConfigError(f"{source}: {where}: expected a spread (a quantity or 'x %'), "
+                              f"got {shown(p)}")
+        return Param(nominal=True)
+    if isinstance(p, str) and (m := _PERCENT.fullmatch(p)):
+        fraction = float(m.group(1)) / 100.0
+        if log_spread:
+            return Param(si=fraction)  # sd of ln: 10 % is 0.1
+        return Param(relative=fraction)
+    try:
+        return Param(si=to_si(p, kind))
+    except UnitError as exc:
+        expected = ("a number or 'x %'" if kind == "dimensionless"
+                    else f"{a_kind(kind)}, 'x %' or nominal")
+        raise ConfigError(f"{source}: {where}: expected {expected} ({exc}), got "
+                          f"{shown(p)} in {shown(typed)}") from None
