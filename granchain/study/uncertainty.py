@@ -230,10 +230,16 @@ def input_field(key: str, materials: Sequence[str] = ()) -> Field | None:
     return node if isinstance(node, Field) else None
 
 
+FieldOf = Callable[[str, str], Field]  # (name for messages, dotted key) -> its Field
+
+
 def parse_uncertainty(raw: Any, origins: Origins | str = "<config>",
-                      materials: Sequence[str] = ()) -> Uncertainty:
+                      materials: Sequence[str] = (), field_of: FieldOf | None = None,
+                      saltelli: bool = False) -> Uncertainty:
     """The ``uncertainty:`` section ``raw`` validated into SI. Errors are one line naming
-    the file (or --set) and ``uncertainty.<key>``."""
+    the file (or --set) and ``uncertainty.<key>``. ``field_of``: the config's own lookup of
+    a key's Field (its errors name the key); ``saltelli``: a sensitivity section gives the
+    rows, so samples and sampling are not the section's to give."""
     origins = origins if isinstance(origins, Origins) else Origins(origins)
 
     def fail(key: str, expected: str, got: Any) -> ConfigError:
@@ -248,6 +254,13 @@ def parse_uncertainty(raw: Any, origins: Origins | str = "<config>",
             raise ConfigError(f"{origins.of(f'uncertainty.{k}')}: "
                               f"{excerpt(f'uncertainty.{k}', 80)}: unknown key (expected "
                               f"{', '.join(known)})")
+    if saltelli:
+        for k in ("samples", "sampling"):
+            if k in raw:
+                raise ConfigError(f"{origins.of(f'uncertainty.{k}')}: uncertainty.{k}: not "
+                                  "used with a sensitivity section (Saltelli's design gives "
+                                  "the rows: set sensitivity.samples, its N)")
+        raw = {**raw, "samples": 1, "sampling": "lhs"}
     sampling = raw.get("sampling", "sobol")
     if sampling not in SAMPLINGS:
         raise fail("uncertainty.sampling", "one of " + " | ".join(SAMPLINGS), sampling)
@@ -267,7 +280,7 @@ def parse_uncertainty(raw: Any, origins: Origins | str = "<config>",
     if not isinstance(inputs_raw, Mapping) or not inputs_raw:
         raise fail("uncertainty.inputs", "a mapping of dotted config keys to distributions",
                    inputs_raw)
-    inputs = tuple(_read_input(str(key), value, origins, materials)
+    inputs = tuple(_read_input(str(key), value, origins, materials, field_of)
                    for key, value in inputs_raw.items())
     return Uncertainty(samples=samples, sampling=sampling, seed=seed, inputs=inputs)
 
@@ -280,10 +293,14 @@ def check_power_of_two(n: int, key: str, origins: Origins, why: str) -> None:
                       f"(nearest: {lower} or {2 * lower})")
 
 
-def _read_input(key: str, value: Any, origins: Origins, materials: Sequence[str]) -> Input:
+def _read_input(key: str, value: Any, origins: Origins, materials: Sequence[str],
+                field_of: FieldOf | None) -> Input:
     where = f"uncertainty.inputs.{key}"
     source = origins.of(where)
-    spec = input_field(key, materials)
+    if field_of is not None and key not in ("striker.mass", "offset"):
+        spec = field_of(where, key)  # the config's own lookup: its one-line error
+    else:
+        spec = input_field(key, materials)
     if spec is None:
         from granchain.config import KNOWN_KEYS, _suggest
 
@@ -335,3 +352,63 @@ def _read_param(p: Any, kind: str, spread: bool, log_spread: bool, where: str, s
                     else f"{a_kind(kind)}, 'x %' or nominal")
         raise ConfigError(f"{source}: {where}: expected {expected} ({exc}), got "
                           f"{shown(p)} in {shown(typed)}") from None
+
+
+# --- the study's points times the samples (granchain.study.with_samples) ------------------
+
+
+class _BaseOrigins(Origins):
+    """Origins read from a study base (the config file, or the --set that gave a key)."""
+
+    def __init__(self, base: Any) -> None:
+        super().__init__(base.source)
+        self.base = base
+
+    def of(self, key: str) -> str:
+        return self.base.origin(key)
+
+
+def sample_points(sections: Mapping[str, Any], points: list, base: Any) -> list:
+    """The study's matrix points times the rows of the uncertainty section (Saltelli's with
+    a sensitivity section), sample-major: every point's sample 0, then every point's sample
+    1, ... (a stopped sweep holds whole samples of every point). Row k is the same for every
+    point (common random numbers); a point whose key is a matrix value takes that value as
+    its nominal, any other key the point's resolved value."""
+    from granchain.study import sensitivity
+
+    if "uncertainty" not in sections:
+        if "sensitivity" in sections:
+            raise base.fail("sensitivity", "an uncertainty: section beside it, whose inputs "
+                            "the indices are of", sections["sensitivity"])
+        return points
+    origins = _BaseOrigins(base)
+    sens = (sensitivity.parse_sensitivity(sections["sensitivity"], origins)
+            if "sensitivity" in sections else None)
+    uq = parse_uncertainty(sections["uncertainty"], origins,
+                           materials=tuple(getattr(base, "materials", ())),
+                           field_of=base.field, saltelli=sens is not None)
+    rows = sensitivity.design(uq, sens)
+    nominals = [_nominals(uq, p, base) for p in points]
+    out = []
+    for k, u in enumerate(rows):
+        for p, nominal in zip(points, nominals, strict=True):
+            draws = uq.draws(u, nominal.__getitem__, p.offset > 0,
+                             origins.of("uncertainty.inputs"), k)
+            out.append(p.with_draws(dict(draws), k))
+    return out
+
+
+def _nominals(uq: Uncertainty, point: Any, base: Any) -> dict[str, float]:
+    """SI nominal of each uncertain key at ``point``: its matrix value, else the resolved
+    value of its scene. A per-role key whose roles differ is refused (draw one role)."""
+    own = point.values()
+    out = {}
+    for inp in uq.inputs:
+        value = own[inp.key] if inp.key in own else base.nominal(point, inp.key)
+        if isinstance(value, Mapping):
+            roles = " or ".join(f"{inp.key}.{r}" for r in value)
+            raise ConfigError(f"{base.origin(inp.where)}: {inp.where}: expected a key of one "
+                              f"value, got a key whose roles differ ({shown(value)}): draw "
+                              f"{roles}")
+        out[inp.key] = float(value)
+    return out

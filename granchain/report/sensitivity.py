@@ -1,0 +1,99 @@
+"""The Sobol' indices of a store's Saltelli design: a table and one bar chart per quantity.
+
+``write_sensitivity(indices, out)`` writes ``sensitivity.csv`` (per study point, quantity
+and uncertain input: S1, S1_conf, ST, ST_conf, the 95 % confidence half-widths, with N, D
+and the runs used) and ``sensitivity_<quantity>.png``: first-order and total indices per
+input as bars with their confidence intervals, one panel per study point.
+``python -m granchain.report.sensitivity STORE OUT`` computes the indices of a store
+(granchain.study.sensitivity.store_indices) and writes them (``make sobol``).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from granchain.report.figures import DPI, STYLE, WIDTH, pyplot
+from granchain.study.sensitivity import CONFIDENCE, store_indices
+
+CSV_NAME = "sensitivity.csv"
+# quantity -> what the chart calls it
+LABELS = {"energy_ratio": "energy ratio Ψ̄(Δ)/Ψ̄(0)",
+          "max_deflection_m": "maximum guide deflection max |δ|",
+          "energy_J": "transmitted energy Ψ̄", "peak_force_N": "peak sensor force"}
+PANEL_HEIGHT = 2.2  # in
+S1_COLOUR, ST_COLOUR = "#4c72b0", "#dd8452"
+
+
+def _point_label(row: pd.Series) -> str:
+    where = "straight (Δ = 0)" if row["offset_mm"] == 0 else f"Δ = {row['offset_mm']:.4g} mm"
+    return f"{where}, M = {row['striker_mass_g']:.4g} g"
+
+
+def write_sensitivity(indices: pd.DataFrame, out: Path | str) -> dict[str, Path]:
+    """The table and one chart per quantity of ``indices`` (store_indices' columns) under
+    ``out``; returns {name: path} of what was written (nothing but the table when empty)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = {"table": out / CSV_NAME}
+    indices.to_csv(written["table"], index=False, float_format="%.6g")
+    plt = pyplot()
+    for quantity, rows in indices.groupby("quantity", sort=False):
+        points = list(dict.fromkeys(_point_label(r) for _, r in rows.iterrows()))
+        with plt.rc_context(STYLE):
+            fig, axes = plt.subplots(len(points), 1, figsize=(WIDTH, PANEL_HEIGHT * len(points)),
+                                     layout="constrained", squeeze=False, sharey=True)
+            for ax, label in zip(axes[:, 0], points, strict=True):
+                panel = rows[[_point_label(r) == label for _, r in rows.iterrows()]]
+                _bars(ax, panel)
+                first = panel.iloc[0]
+                ax.set_title(f"{label}: N = {int(first['N'])}, D = {int(first['D'])}, "
+                             f"{int(first['runs'])} runs; sd/mean = "
+                             f"{first['sd'] / abs(first['mean']):.2%}", loc="left")
+            axes[0, 0].legend(loc="upper right")
+            fig.suptitle(f"Sobol' indices of the {LABELS.get(quantity, quantity)} "
+                         f"(bars: {CONFIDENCE:.0%} confidence intervals, bootstrap)",
+                         fontsize=STYLE["axes.titlesize"])
+            path = out / f"sensitivity_{quantity}.png"
+            fig.savefig(path, dpi=DPI)
+            plt.close(fig)
+        written[str(quantity)] = path
+    return written
+
+
+def _bars(ax, panel: pd.DataFrame) -> None:
+    x = np.arange(len(panel))
+    width = 0.38
+    for shift, name, colour in ((-0.5, "S1", S1_COLOUR), (0.5, "ST", ST_COLOUR)):
+        ax.bar(x + shift * width, panel[name], width, yerr=panel[f"{name}_conf"],
+               color=colour, capsize=2, error_kw={"linewidth": 0.7},
+               label="first order S1" if name == "S1" else "total ST")
+    ax.set_xticks(x, [i.replace(".", ".\u200b") for i in panel["input"]], fontsize=6)
+    ax.set_ylabel("Sobol' index (1)")
+    ax.axhline(0.0, color="0.3", linewidth=0.6)
+
+
+def main(argv: list[str]) -> int:
+    """``python -m granchain.report.sensitivity STORE OUT``: the indices of STORE into OUT."""
+    if len(argv) != 2:
+        print("usage: python -m granchain.report.sensitivity STORE OUT", file=sys.stderr)
+        return 2
+    from granchain.errors import GranchainError
+    from granchain.store import Store
+
+    try:
+        indices = store_indices(Store(argv[0]))
+    except GranchainError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    written = write_sensitivity(indices, argv[1])
+    for name, path in written.items():
+        print(f"{name}: {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
