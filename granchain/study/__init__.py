@@ -19,7 +19,7 @@ from typing import Any, Protocol
 
 # The top-level config sections of a study, in the order they are read: a config holding
 # none of them is a plain config. (A section added by another study module appends itself.)
-SECTIONS: list[str] = ["matrix", "matrix_zip"]
+SECTIONS: list[str] = ["matrix", "matrix_zip", "uncertainty", "sensitivity"]
 
 OFFSET_KEY = "offsets"
 MASS_KEY = "striker.masses"
@@ -119,5 +119,8 @@ def expand(sections: Mapping[str, Any], base: Base) -> Study:
 # other key at p. A sample k of p is p.with_draws({key: SI value, ...}, k): its overrides
 # gain the drawn values (read in SI), Scene.draws and Scene.sample follow from it.
 def with_samples(sections: Mapping[str, Any], points: list[Point], base: Base) -> list[Point]:
-    """The matrix points times the samples of an uncertainty section (none yet: as given)."""
-    return points
+    """The matrix points times the samples of an uncertainty section (Saltelli's rows with a
+    sensitivity section; granchain.study.uncertainty.sample_points); as given without."""
+    from granchain.study.uncertainty import sample_points
+
+    return sample_points(sections, points, base)

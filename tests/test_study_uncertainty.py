@@ -1,0 +1,74 @@
+"""Uncertainty ensembles and Saltelli designs through the config and a sweep: reproducible
+run ids from the seed, resumption that runs nothing twice, common random numbers paired by
+match_key in real runs (issue 16 items 3 and 4)."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+
+from granchain.config import build_config
+from granchain.store import Store
+from granchain.sweep import match_key, run_sweep
+
+# a reduced chain (tests/scenes.py): five beads, 0.6 ms; straight (chain1d) and curved in
+# rigid guides (dem2d)
+RAW = {"name": "uq", "offsets": [0.0, "4 mm"], "striker": {"masses": ["56.5 g"]},
+       "beads": {"count": 5}, "guides": {"rigid": True},
+       "solver": {"t_end": "0.6 ms"}, "analysis": {"window": "0.4 ms", "arrival_at": "0.1 ms"},
+       "uncertainty": {"samples": 4, "sampling": "sobol", "seed": 2, "inputs": {
+           "striker.drop_height": {"normal": ["nominal", "5 %"]},
+           "offsets": {"normal": ["nominal", "0.02 mm"]}}}}
+
+
+def _raw(**uncertainty) -> dict:
+    raw = copy.deepcopy(RAW)
+    raw["uncertainty"] |= uncertainty
+    return raw
+
+
+def test_same_seed_same_run_ids_sample_major_with_crn_partners():
+    """issue 16 item 3: the same seed gives the same scenes and run ids, another seed others;
+    scenes come sample-major (every point's sample 0, then 1 ...); sample k of the curved
+    point draws the straight one's drop height and its match_key is the straight sample k's
+    run id; the straight point takes no offset draw."""
+    scenes = build_config(_raw()).scenes
+    assert [s.run_id for s in scenes] == [s.run_id for s in build_config(_raw()).scenes]
+    other = build_config(_raw(seed=3)).scenes
+    assert not {s.run_id for s in scenes} & {s.run_id for s in other}
+    assert [s.sample for s in scenes] == [0, 0, 1, 1, 2, 2, 3, 3]
+    for straight, curved in zip(scenes[::2], scenes[1::2], strict=True):
+        assert straight.offset == 0 and curved.offset > 0
+        s, c = dict(straight.draws), dict(curved.draws)
+        assert set(s) == {"striker.drop_height"} and set(c) == {"striker.drop_height",
+                                                                 "offsets"}
+        assert s["striker.drop_height"] == c["striker.drop_height"]
+        assert straight.striker.drop_height == s["striker.drop_height"]
+        assert curved.offset == c["offsets"]
+        assert match_key(curved) == straight.run_id
+    heights = [dict(s.draws)["striker.drop_height"] for s in scenes[::2]]
+    assert len(set(heights)) == 4
+
+
+def test_a_resumed_ensemble_runs_nothing_twice(tmp_path):
+    """issue 16 item 3: sweeping 2 Sobol samples, then 4 (scrambled Sobol points with one seed
+    share their first 2), then 4 again runs 4, 4 and 0 runs: the second sweep runs only the
+    missing samples. In real runs, the energy ratio of sample k over its straight partner k
+    (common random numbers, match_key) spreads far less than the energy itself."""
+    store = tmp_path / "uq.h5"
+    first = run_sweep(build_config(_raw(samples=2)), store)
+    assert (len(first.done), first.skipped) == (4, 0)
+    second = run_sweep(build_config(_raw(samples=4)), store)
+    assert (len(second.done), second.skipped) == (4, 4)
+    assert run_sweep(build_config(_raw(samples=4)), store).done == []
+    table = Store(store).summary
+    assert (table["status"] == "ok").all() and len(table) == 8
+    by_id = table.set_index("run_id")
+    curved = table[table["offset_m"] > 0].copy()
+    straight = by_id.loc[curved["match_key"]]
+    assert curved["energy_ratio"].to_numpy() == pytest.approx(
+        curved["energy_J"].to_numpy() / straight["energy_J"].to_numpy(), rel=1e-14)
+    cv_energy = curved["energy_J"].std() / curved["energy_J"].mean()
+    cv_ratio = curved["energy_ratio"].std() / curved["energy_ratio"].mean()
+    assert cv_energy > 0.02 and cv_ratio < cv_energy / 10
