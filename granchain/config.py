@@ -774,7 +774,9 @@ class _StudyBase:
         sample."""
         groups: dict[str, list[int]] = {}
         for i, p in enumerate(points):
-            groups.setdefault(repr((p.overrides, p.names)), []).append(i)
+            # a drawn offset or striker mass is not among the overrides: its own group, so
+            # that two samples differing in it alone are not taken for one scene
+            groups.setdefault(repr((p.overrides, p.names, p.draws)), []).append(i)
         out: list[Scene | None] = [None] * len(points)
         for members in groups.values():
             chosen = [points[i] for i in members]
@@ -840,7 +842,9 @@ def _refuse_same_runs(source: str, points: tuple[study.Point, ...],
     first: dict[str, int] = {}
     for i, scene in enumerate(scenes):
         j = first.setdefault(scene.run_id, i)
-        if j == i:
+        # two samples may give one run (a straight scene ignores an offset's draw): the
+        # sweep runs it once
+        if j == i or points[j].sample != points[i].sample:
             continue
         a, b = dict(points[j].names), dict(points[i].names)
         differ = [key for key in b if a.get(key) != b[key]] or list(b)

@@ -21,7 +21,7 @@ V = A**2 / 8 + B * math.pi**4 / 5 + B**2 * math.pi**8 / 18 + 0.5
 V1, V2, V13 = 0.5 * (1 + B * math.pi**4 / 5) ** 2, A**2 / 8, B**2 * math.pi**8 * (1 / 18 - 1 / 50)
 S1 = (V1 / V, V2 / V, 0.0)
 ST = ((V1 + V13) / V, V2 / V, V13 / V)
-KEYS = ("striker.drop_height", "beads.radius", "contact.friction.steel_guide")
+KEYS = ("beads.radius", "contact.friction.steel_guide", "striker.drop_height")  # x1, x2, x3
 
 
 def test_the_analytic_indices_are_the_known_ones():

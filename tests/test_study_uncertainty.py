@@ -72,3 +72,51 @@ def test_a_resumed_ensemble_runs_nothing_twice(tmp_path):
     cv_energy = curved["energy_J"].std() / curved["energy_J"].mean()
     cv_ratio = curved["energy_ratio"].std() / curved["energy_ratio"].mean()
     assert cv_energy > 0.02 and cv_ratio < cv_energy / 10
+
+
+def test_samples_differing_in_a_drawn_striker_mass_alone_are_distinct_scenes():
+    """issue 16 item 3: Saltelli rows that differ only in the striker mass (or the offset)
+    give scenes of their own drawn mass, not one scene for both."""
+    raw = _raw()
+    raw["uncertainty"] = {"seed": 2, "inputs": {
+        "striker.masses": {"normal": ["nominal", "1 %"]},
+        "striker.drop_height": {"normal": ["nominal", "1 %"]}}}
+    raw["sensitivity"] = {"samples": 2}
+    scenes = build_config(raw).scenes
+    assert len(scenes) == 2 * 2 * (2 + 2)
+    for s in scenes:
+        assert s.striker.mass == dict(s.draws)["striker.masses"]
+    assert len({s.run_id for s in scenes}) == len(scenes)
+
+
+def test_sobol_indices_of_a_stored_saltelli_design(tmp_path):
+    """issue 16 item 4: a Saltelli sweep (N = 16, D = 2) gives per scene and quantity S1, ST
+    and their CIs from the store; on the straight chain (chain1d, no tangential contact)
+    steel-steel friction changes nothing, so its total index is exactly 0, and the drop
+    height takes all the energy's variance (S1 = ST = 1, within the CIs); the table and
+    charts are written."""
+    from granchain.report.sensitivity import write_sensitivity
+    from granchain.study.sensitivity import store_indices
+
+    raw = _raw()
+    raw["offsets"] = [0.0]
+    raw["uncertainty"] = {"seed": 2, "inputs": {
+        "striker.drop_height": {"normal": ["nominal", "5 %"]},
+        "contact.friction.steel_steel": {"uniform": [0.05, 0.15]}}}
+    raw["sensitivity"] = {"method": "sobol", "samples": 16}
+    run_sweep(build_config(raw), tmp_path / "s.h5")
+    indices = store_indices(Store(tmp_path / "s.h5"))
+    energy = indices[indices["quantity"] == "energy_J"].set_index("input")
+    assert list(energy.index) == ["contact.friction.steel_steel", "striker.drop_height"]
+    assert (energy["N"] == 16).all() and (energy["D"] == 2).all()
+    assert (energy["runs"] == 64).all()
+    assert energy.loc["contact.friction.steel_steel", "ST"] == 0.0
+    height = energy.loc["striker.drop_height"]
+    assert abs(height["ST"] - 1.0) <= height["ST_conf"] and height["ST"] > 0.8
+    assert abs(height["S1"] - 1.0) <= height["S1_conf"] and height["S1"] > 0.8
+    assert set(indices["quantity"]) == {"energy_J", "peak_force_N"}  # no ratio when straight
+    written = write_sensitivity(indices, tmp_path / "out")
+    assert set(written) == {"table", "energy_J", "peak_force_N"}
+    table = __import__("pandas").read_csv(written["table"])
+    assert list(table.columns[:4]) == ["offset_mm", "striker_mass_g", "quantity", "input"]
+    assert len(table) == 4

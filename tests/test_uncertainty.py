@@ -93,17 +93,20 @@ def test_draws_are_the_inverse_cdfs_of_nominal_and_relative_parameters():
     }, samples=64), "s.yaml")
     nominal = {"striker.drop_height": 0.01, "contact.friction.steel_guide": 0.04,
                "materials.ptfe.youngs_modulus": 0.46e9, "beads.radius": 9.53e-3}
-    u = uq.unit_cube()
+    cube = uq.unit_cube()
+    u = {key: cube[:, uq.keys.index(key)] for key in nominal}  # columns in sorted key order
     d = _draw_all(uq, nominal)
     assert d["striker.drop_height"] == pytest.approx(
-        0.01 * (1 + 0.02 * stats.norm.ppf(u[:, 0])), rel=1e-13)
-    assert d["contact.friction.steel_guide"] == pytest.approx(0.03 + 0.02 * u[:, 1], rel=1e-13)
+        0.01 * (1 + 0.02 * stats.norm.ppf(u["striker.drop_height"])), rel=1e-13)
+    assert d["contact.friction.steel_guide"] == pytest.approx(
+        0.03 + 0.02 * u["contact.friction.steel_guide"], rel=1e-13)
     assert d["materials.ptfe.youngs_modulus"] == pytest.approx(
-        0.46e9 * np.exp(0.1 * stats.norm.ppf(u[:, 2])), rel=1e-13)
+        0.46e9 * np.exp(0.1 * stats.norm.ppf(u["materials.ptfe.youngs_modulus"])), rel=1e-13)
     r = d["beads.radius"]
     assert r.min() >= 9.53e-3 * 0.999 and r.max() <= 9.53e-3 * 1.001
     a = b = 9.53e-6 / 1e-5  # the bounds, in sds from the mean
-    assert r == pytest.approx(stats.truncnorm.ppf(u[:, 3], -a, b, 9.53e-3, 1e-5), rel=1e-13)
+    assert r == pytest.approx(stats.truncnorm.ppf(u["beads.radius"], -a, b, 9.53e-3, 1e-5),
+                              rel=1e-13)
 
 
 def test_an_uncertain_offset_applies_to_curved_scenes_only_truncated_at_zero():
@@ -136,3 +139,16 @@ def test_same_seed_same_draws_another_seed_others(sampling):
     if sampling != "random":
         for j in range(3):
             assert sorted(np.floor(a[:, j] * 16).astype(int)) == list(range(16))
+
+
+def test_the_draws_do_not_depend_on_the_order_the_inputs_are_written_in():
+    """issue 16 item 3: the unit cube's columns go to the keys in sorted order, so a config
+    stored as JSON with sorted keys draws what the config as written drew."""
+    inputs = {"striker.drop_height": {"normal": ["nominal", "1 %"]},
+              "beads.mass": {"normal": ["nominal", "1 %"]}}
+    a = parse_uncertainty(_section(inputs), "s.yaml")
+    b = parse_uncertainty(_section(dict(reversed(inputs.items()))), "s.yaml")
+    assert a.keys == b.keys == ("beads.mass", "striker.drop_height")
+    nominal = {"striker.drop_height": 0.01, "beads.mass": 0.0282}
+    assert [a.draws(u, nominal.__getitem__, True) for u in a.unit_cube()] == \
+        [b.draws(u, nominal.__getitem__, True) for u in b.unit_cube()]

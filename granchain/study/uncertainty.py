@@ -280,8 +280,10 @@ def parse_uncertainty(raw: Any, origins: Origins | str = "<config>",
     if not isinstance(inputs_raw, Mapping) or not inputs_raw:
         raise fail("uncertainty.inputs", "a mapping of dotted config keys to distributions",
                    inputs_raw)
-    inputs = tuple(_read_input(str(key), value, origins, materials, field_of)
-                   for key, value in inputs_raw.items())
+    # columns of the unit cube in the keys' sorted order, not the mapping's: a stored config
+    # (JSON with sorted keys) then draws exactly what the config drew
+    inputs = tuple(_read_input(str(key), inputs_raw[key], origins, materials, field_of)
+                   for key in sorted(inputs_raw, key=str))
     return Uncertainty(samples=samples, sampling=sampling, seed=seed, inputs=inputs)
 
 
