@@ -1,9 +1,12 @@
 # Sobol' sensitivity indices of the energy ratio and the maximum deflection at
 # Delta = 40.5 mm for the light (14.1 g) and heavy (678 g) strikers, over the tolerances of
-# configs/paper_scatter.yaml (D = 9 inputs). Saltelli's design (SALib), N = 16 base samples,
-# first-order and total indices (no second order): N (D + 2) = 176 rows per scene, 704 runs
-# (352 of them dem-fe, 20-30 min on 2 cores). `make sobol` runs it (resumable) and writes
-# the indices to reports/paper_sobol (docs/uncertainty.md, docs/results.md).
+# configs/paper_scatter.yaml (D = 9 inputs). Saltelli's design (SALib), N = 8 base samples,
+# first-order and total indices (no second order): N (D + 2) = 88 rows per scene, 352 rows,
+# 336 distinct runs (a straight scene ignores the offset's column), 176 of them dem-fe
+# (about 15-25 min on 2 shared cores). `make sobol` runs it (resumable) and writes the
+# indices to reports/paper_sobol (docs/uncertainty.md, docs/results.md). N = 16 narrows the
+# confidence intervals by about sqrt(2) and reuses every run of N = 8 (Saltelli's rows of
+# N = 8 are the first rows of N = 16).
 name: paper_sobol
 offsets: [0 mm, 40.5 mm]          # the curved chain and its straight partner (the ratio)
 striker:
@@ -49,7 +52,7 @@ analysis:
   arrival_at: 0.45 ms
 sensitivity:
   method: sobol
-  samples: 16                # Saltelli's N (a power of 2)
+  samples: 8                 # Saltelli's N (a power of 2)
   second_order: false
 uncertainty:
   seed: 16

@@ -10,6 +10,7 @@ import pytest
 
 from granchain.config import build_config
 from granchain.store import Store
+from granchain.study.ensemble import store_ensembles
 from granchain.sweep import match_key, run_sweep
 
 # a reduced chain (tests/scenes.py): five beads, 0.6 ms; straight (chain1d) and curved in
@@ -72,6 +73,16 @@ def test_a_resumed_ensemble_runs_nothing_twice(tmp_path):
     cv_energy = curved["energy_J"].std() / curved["energy_J"].mean()
     cv_ratio = curved["energy_ratio"].std() / curved["energy_ratio"].mean()
     assert cv_energy > 0.02 and cv_ratio < cv_energy / 10
+    # the statistics per study point: grouped under the nominal offset the draws are about
+    stats = store_ensembles(Store(store))
+    assert stats["offset_mm"].tolist() == [0.0, 4.0]
+    assert stats["striker_mass_g"].tolist() == [56.5, 56.5]
+    assert stats["n_samples"].tolist() == [4, 4]
+    assert stats["energy_ratio_mean"].iloc[0] == 1.0
+    assert stats["energy_ratio_mean"].iloc[1] == pytest.approx(curved["energy_ratio"].mean())
+    assert stats["energy_J_sd"].iloc[1] == pytest.approx(curved["energy_J"].std())
+    assert stats["energy_ratio_q05"].iloc[1] == pytest.approx(
+        curved["energy_ratio"].quantile(0.05))
 
 
 def test_samples_differing_in_a_drawn_striker_mass_alone_are_distinct_scenes():

@@ -64,3 +64,66 @@ def ensemble_stats(table: pd.DataFrame, by: Sequence[str], quantities: Sequence[
             row[N_COLUMN] = len(group)
             rows.append(row)
     return pd.DataFrame(rows, columns=columns)
+
+
+# --- from a store ----------------------------------------------------------------------------
+
+
+def ensemble_configs(attrs) -> list[dict]:
+    """The distinct stored configs (raw mappings) of ``attrs``' runs with an uncertainty
+    section and no sensitivity section, in the order first met."""
+    import json
+
+    seen: dict[str, dict] = {}
+    for a in attrs.values():
+        text = a.get("config")
+        if not text or text in seen:
+            continue
+        raw = json.loads(text) if isinstance(text, (str, bytes)) else dict(text)
+        if isinstance(raw, dict) and "uncertainty" in raw and "sensitivity" not in raw:
+            seen[text] = raw
+    return list(seen.values())
+
+
+def store_ensembles(store) -> pd.DataFrame:
+    """The ensemble statistics of a store's uncertainty configs: one row per study point,
+    columns offset_mm and striker_mass_g (nominal: the config's values, about which an
+    offset or a mass is drawn), the point's matrix axes (dotted keys, SI), then for each
+    quantity with a spread (granchain.quantities, in the report's columns and units:
+    peak_force_N, impulse_Ns, energy_J, energy_ratio, max_deflection_mm) ``<q>_mean``,
+    ``<q>_sd``, ``<q>_q05``, ``<q>_q95``, and n_samples. Each sample of each point is the
+    run of its scene (the config expanded again: the same seed, the same run ids); the energy
+    ratio is per sample, over the straight partner's same sample (match_key). A sample of a
+    point that several stored configs hold (a sweep extended to more samples) counts once."""
+    from granchain.config import build_config
+    from granchain.quantities import QUANTITIES
+    from granchain.study.uncertainty import nominal_point
+
+    summary = store.summary.set_index("run_id")
+    spread = [q for q in QUANTITIES if q.spread]
+    rows, axis_keys = [], []
+    for raw in ensemble_configs(store.run_attrs()):
+        config = build_config(raw, "<stored config>")
+        for i, scene in enumerate(config.scenes):
+            if scene.sample < 0 or scene.run_id not in summary.index:
+                continue
+            run = summary.loc[scene.run_id]
+            offset, mass = nominal_point(raw, config, i)
+            row = {"offset_mm": 1e3 * offset, "striker_mass_g": 1e3 * mass,
+                   **dict(scene.axes), "sample": scene.sample, "status": run["status"],
+                   "run_id": scene.run_id}
+            axis_keys += [k for k, _ in scene.axes if k not in axis_keys]
+            for q in spread:
+                value = run.get(q.name, run.get(q.column, np.nan))
+                scale = q.column_scale if q.name in run.index else 1.0
+                row[q.column] = float(value) * scale
+            rows.append(row)
+    quantities = [q.column for q in spread]
+    if not rows:
+        return ensemble_stats(pd.DataFrame(columns=["offset_mm", "striker_mass_g", "sample",
+                                                    "status", *quantities]),
+                              ["offset_mm", "striker_mass_g"], quantities)
+    by = ["offset_mm", "striker_mass_g", *axis_keys]
+    # a sample two stored configs share (the same seed, more samples) counts once
+    table = pd.DataFrame(rows).drop_duplicates([*by, "sample", "run_id"])
+    return ensemble_stats(table, by, quantities)

@@ -142,7 +142,8 @@ QUANTITIES = (("energy_ratio", True), ("max_deflection_m", True), ("energy_J", F
 
 def saltelli_configs(attrs: Mapping[str, Mapping]) -> list[dict]:
     """The distinct stored configs (raw mappings) of ``attrs``' runs that hold a sensitivity
-    section, in the order first met."""
+    section, in the order first met; of configs that differ only in Saltelli's N, the one
+    of the largest N."""
     import json
 
     seen: dict[str, dict] = {}
@@ -153,7 +154,22 @@ def saltelli_configs(attrs: Mapping[str, Mapping]) -> list[dict]:
         raw = json.loads(text) if isinstance(text, (str, bytes)) else dict(text)
         if isinstance(raw, dict) and "sensitivity" in raw:
             seen[text] = raw
-    return list(seen.values())
+    # a design extended to a larger N (its first rows are the smaller N's): the largest only
+    largest: dict[str, dict] = {}
+    for raw in seen.values():
+        sens = raw["sensitivity"] if isinstance(raw["sensitivity"], Mapping) else {}
+        rest = json.dumps({**raw, "sensitivity": {k: v for k, v in sens.items()
+                                                  if k != "samples"}}, sort_keys=True,
+                          default=str)
+        have = largest.get(rest)
+        if have is None or _samples(raw) > _samples(have):
+            largest[rest] = raw
+    return list(largest.values())
+
+
+def _samples(raw: Mapping) -> int:
+    sens = raw.get("sensitivity")
+    return int(sens.get("samples", 0)) if isinstance(sens, Mapping) else 0
 
 
 def has_saltelli_design(store: Any) -> bool:
@@ -182,7 +198,7 @@ def store_indices(store: Any) -> pd.DataFrame:
         for i in range(n_points):
             members = scenes[i::n_points]  # sample-major: point i's samples 0 ... rows - 1
             first = members[0]
-            offset, mass = _nominal(raw, config, i)
+            offset, mass = uncertainty.nominal_point(raw, config, i)
             for quantity, curved_only in QUANTITIES:
                 if curved_only and offset == 0:
                     continue
@@ -208,17 +224,3 @@ def store_indices(store: Any) -> pd.DataFrame:
         return pd.DataFrame(columns=["offset_mm", "striker_mass_g", "quantity", "input",
                                      *INDEX_COLUMNS, "N", "D", "runs", "mean", "sd"])
     return pd.concat(frames, ignore_index=True)
-
-
-def _nominal(raw: Mapping, config: Any, i: int) -> tuple[float, float]:
-    """The nominal offset and striker mass (SI) of matrix point ``i`` of a study config."""
-    from granchain.config import SCHEMA
-    from granchain.units import to_si
-
-    point = config.study.points[i]
-    offsets = raw.get("offsets", SCHEMA["offsets"].default)
-    masses = (raw.get("striker") or {}).get("masses", SCHEMA["striker"]["masses"].default)
-    offsets = offsets if isinstance(offsets, list) else [offsets]
-    masses = masses if isinstance(masses, list) else [masses]
-    return (to_si(offsets[point.offset_index], "length"),
-            to_si(masses[point.mass_index], "mass"))

@@ -414,3 +414,17 @@ def _nominals(uq: Uncertainty, point: Any, base: Any) -> dict[str, float]:
                               f"{roles}")
         out[inp.key] = float(value)
     return out
+
+
+def nominal_point(raw: Mapping, config: Any, i: int) -> tuple[float, float]:
+    """The nominal offset and striker mass (SI) of scene ``i`` of a study config built from
+    ``raw`` (a drawn offset or mass: the config's value it was drawn about)."""
+    from granchain.config import SCHEMA
+
+    point = config.study.points[i]
+    offsets = raw.get("offsets", SCHEMA["offsets"].default)
+    masses = (raw.get("striker") or {}).get("masses", SCHEMA["striker"]["masses"].default)
+    offsets = offsets if isinstance(offsets, list) else [offsets]
+    masses = masses if isinstance(masses, list) else [masses]
+    return (to_si(offsets[point.offset_index], "length"),
+            to_si(masses[point.mass_index], "mass"))
