@@ -24,7 +24,9 @@ CSV_NAME = "sensitivity.csv"
 LABELS = {"energy_ratio": "energy ratio Ψ̄(Δ)/Ψ̄(0)",
           "max_deflection_m": "maximum guide deflection max |δ|",
           "energy_J": "transmitted energy Ψ̄", "peak_force_N": "peak sensor force"}
-PANEL_HEIGHT = 2.2  # in
+PANEL_HEIGHT = 2.4  # in
+# indices lie in [0, 1]; an estimate (or an interval) outside this range is cut by the axes
+Y_RANGE = (-0.25, 1.25)
 S1_COLOUR, ST_COLOUR = "#4c72b0", "#dd8452"
 
 
@@ -53,9 +55,11 @@ def write_sensitivity(indices: pd.DataFrame, out: Path | str) -> dict[str, Path]
                 ax.set_title(f"{label}: N = {int(first['N'])}, D = {int(first['D'])}, "
                              f"{int(first['runs'])} runs; sd/mean = "
                              f"{first['sd'] / abs(first['mean']):.2%}", loc="left")
-            axes[0, 0].legend(loc="upper right")
-            fig.suptitle(f"Sobol' indices of the {LABELS.get(quantity, quantity)} "
-                         f"(bars: {CONFIDENCE:.0%} confidence intervals, bootstrap)",
+            handles, labels = axes[0, 0].get_legend_handles_labels()
+            fig.legend(handles, labels, loc="outside upper right", ncols=2)
+            fig.suptitle(f"Sobol' indices of the {LABELS.get(quantity, quantity)}\n"
+                         f"error bars: {CONFIDENCE:.0%} confidence intervals (bootstrap); "
+                         f"axes cut at {Y_RANGE[0]:g} and {Y_RANGE[1]:g}", x=0.02, ha="left",
                          fontsize=STYLE["axes.titlesize"])
             path = out / f"sensitivity_{quantity}.png"
             fig.savefig(path, dpi=DPI)
@@ -71,8 +75,10 @@ def _bars(ax, panel: pd.DataFrame) -> None:
         ax.bar(x + shift * width, panel[name], width, yerr=panel[f"{name}_conf"],
                color=colour, capsize=2, error_kw={"linewidth": 0.7},
                label="first order S1" if name == "S1" else "total ST")
-    ax.set_xticks(x, [i.replace(".", ".\u200b") for i in panel["input"]], fontsize=6)
+    ax.set_xticks(x, list(panel["input"]), fontsize=6, rotation=20, ha="right",
+                  rotation_mode="anchor")
     ax.set_ylabel("Sobol' index (1)")
+    ax.set_ylim(*Y_RANGE)
     ax.axhline(0.0, color="0.3", linewidth=0.6)
 
 

@@ -72,17 +72,10 @@ def ensemble_stats(table: pd.DataFrame, by: Sequence[str], quantities: Sequence[
 def ensemble_configs(attrs) -> list[dict]:
     """The distinct stored configs (raw mappings) of ``attrs``' runs with an uncertainty
     section and no sensitivity section, in the order first met."""
-    import json
+    from granchain.study.uncertainty import stored_configs
 
-    seen: dict[str, dict] = {}
-    for a in attrs.values():
-        text = a.get("config")
-        if not text or text in seen:
-            continue
-        raw = json.loads(text) if isinstance(text, (str, bytes)) else dict(text)
-        if isinstance(raw, dict) and "uncertainty" in raw and "sensitivity" not in raw:
-            seen[text] = raw
-    return list(seen.values())
+    return [raw for raw in stored_configs(attrs)
+            if "uncertainty" in raw and "sensitivity" not in raw]
 
 
 def store_ensembles(store) -> pd.DataFrame:

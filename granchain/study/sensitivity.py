@@ -146,17 +146,11 @@ def saltelli_configs(attrs: Mapping[str, Mapping]) -> list[dict]:
     of the largest N."""
     import json
 
-    seen: dict[str, dict] = {}
-    for a in attrs.values():
-        text = a.get("config")
-        if not text or text in seen:
-            continue
-        raw = json.loads(text) if isinstance(text, (str, bytes)) else dict(text)
-        if isinstance(raw, dict) and "sensitivity" in raw:
-            seen[text] = raw
+    from granchain.study.uncertainty import stored_configs
+
     # a design extended to a larger N (its first rows are the smaller N's): the largest only
     largest: dict[str, dict] = {}
-    for raw in seen.values():
+    for raw in (r for r in stored_configs(attrs) if "sensitivity" in r):
         sens = raw["sensitivity"] if isinstance(raw["sensitivity"], Mapping) else {}
         rest = json.dumps({**raw, "sensitivity": {k: v for k, v in sens.items()
                                                   if k != "samples"}}, sort_keys=True,

@@ -428,3 +428,19 @@ def nominal_point(raw: Mapping, config: Any, i: int) -> tuple[float, float]:
     masses = masses if isinstance(masses, list) else [masses]
     return (to_si(offsets[point.offset_index], "length"),
             to_si(masses[point.mass_index], "mass"))
+
+
+def stored_configs(attrs: Mapping[str, Mapping]) -> list[dict]:
+    """The distinct configs (raw mappings, from the ``config`` attribute) that ``attrs``'
+    runs (run id -> attributes) were swept from, in the order first met."""
+    import json
+
+    seen: dict[str, dict] = {}
+    for a in attrs.values():
+        text = a.get("config")
+        if not text or text in seen:
+            continue
+        raw = json.loads(text) if isinstance(text, (str, bytes)) else dict(text)
+        if isinstance(raw, dict):
+            seen[text] = raw
+    return list(seen.values())
