@@ -131,3 +131,33 @@ def test_sobol_indices_of_a_stored_saltelli_design(tmp_path):
     table = __import__("pandas").read_csv(written["table"])
     assert list(table.columns[:4]) == ["offset_mm", "striker_mass_g", "quantity", "input"]
     assert len(table) == 4
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"sensitivity": {"samples": 4}, "uncertainty": None},
+     "<config>: sensitivity: expected an uncertainty: section beside it, whose inputs the "
+     "indices are of, got {samples: 4}"),
+    ({"sensitivity": {"samples": 4}},
+     "<config>: uncertainty.samples: not used with a sensitivity section (Saltelli's design "
+     "gives the rows: set sensitivity.samples, its N)"),
+    ({"contact": {"alpha_n": {"steel_steel": 0.01, "steel_guide": 0.1}},
+      "uncertainty": {"samples": 2, "inputs": {"contact.alpha_n": {"normal": ["nominal",
+                                                                              "1 %"]}}}},
+     "<config>: uncertainty.inputs.contact.alpha_n: expected a key of one value, got a key "
+     "whose roles differ ({steel_guide: 0.1, steel_steel: 0.01}): draw "
+     "contact.alpha_n.steel_steel or contact.alpha_n.steel_guide"),
+])
+def test_sections_that_cannot_go_together_are_refused_in_one_line(change, message):
+    """issue 16 items 3 and 4: a sensitivity section without inputs, an ensemble's sample
+    count beside Saltelli's, and a per-role key drawn whole where its roles differ."""
+    from granchain.config import ConfigError
+
+    raw = _raw()
+    for key, value in change.items():
+        if value is None:
+            raw.pop(key)
+        else:
+            raw[key] = value
+    with pytest.raises(ConfigError) as info:
+        build_config(raw)
+    assert str(info.value) == message
