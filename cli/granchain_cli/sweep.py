@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import signal
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import click
@@ -100,17 +101,16 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
     store = store or str(Path("results") / f"{cfg.name}.h5")
     check_store_writable(store)
     if dry_run:
-        statuses = _peek_statuses(store)
-        todo = plan(cfg, statuses, retry_failed)
+        stored = _peek_store(store)
+        todo = plan(cfg, stored.statuses, retry_failed)
         unique = len({s.run_id for s in cfg.scenes})
-        failed_before = stored_failures(cfg, statuses, todo)
+        failed_before = stored_failures(cfg, stored.statuses, todo)
         failed_note = f", {len(failed_before)} of them failed (run them again with " \
             "--retry-failed)" if failed_before else ""
         click.echo(f"{store}: {len(todo)} run(s) to do, {unique - len(todo)} already stored "
                    f"(of {unique}){failed_note}")
-        if cfg.study is not None:
-            for line in study_listing(cfg, todo, workers):
-                click.echo(line)
+        for line in dry_run_listing(cfg, todo, workers, stored):
+            click.echo(line)
         return
     resume = _resume_command()
     progress = Progress()
@@ -159,39 +159,78 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
         sys.exit(1)
 
 
-def study_listing(cfg, todo, workers: int | None) -> list[str]:
-    """What a study's dry run lists: its axes (offsets and striker masses first) with their
-    values in SI units, the run count, and the runs to do by model level with their steps
-    and the wall time they would take (granchain.sweep.estimate_cost)."""
+def dry_run_listing(cfg, todo, workers: int | None, stored: PeekedStore) -> list[str]:
+    """What a dry run lists after its first line: the axes (offsets and striker masses
+    first, then a study's) with their values in units, the run count, the runs of each model
+    level and those to do with their steps and the wall time they would take
+    (granchain.sweep.estimate_cost), the store's runs of this config when it exists (what a
+    resume skips), and the sweep's estimated wall time."""
     import math
     import os
 
-    from granchain.study.axes import format_value
-    from granchain.sweep import estimate_cost
+    from granchain.sweep import estimate_cost, plan
 
-    offsets = [format_value(v, "length") for v in dict.fromkeys(s.offset for s in cfg.scenes)]
-    masses = [format_value(v, "mass")
-              for v in dict.fromkeys(s.striker.mass for s in cfg.scenes)]
+    offsets = _values_text(dict.fromkeys(s.offset for s in cfg.scenes), "length")
+    masses = _values_text(dict.fromkeys(s.striker.mass for s in cfg.scenes), "mass")
     lines = ["axes:", f"  offsets: {', '.join(offsets)} ({len(offsets)} values)",
              f"  striker.masses: {', '.join(masses)} ({len(masses)} values)"]
-    lines += [f"  {line}" for axis in cfg.study.axes for line in axis.lines()]
-    sizes = [len(offsets), len(masses), *(len(axis) for axis in cfg.study.axes)]
-    points = len(cfg.study.points)
+    sizes = [len(offsets), len(masses)]
+    if cfg.study is not None:
+        lines += [f"  {line}" for axis in cfg.study.axes for line in axis.lines()]
+        sizes += [len(axis) for axis in cfg.study.axes]
+        points = len(cfg.study.points)
+    else:
+        points = sum(1 for s in cfg.scenes if s.replica == 0)
     replicas = len(cfg.scenes) - points
     extra = f" + {replicas} replicas" if replicas else ""
     count = " x ".join(str(n) for n in sizes)
-    product = math.prod(sizes)
-    lines.append(f"runs: {count} = {points}{extra}" if points == product
+    lines.append(f"runs: {count} = {points}{extra}" if points == math.prod(sizes)
                  else f"runs: {points}{extra}")
-    costs = estimate_cost(todo)
-    for cost in costs:
-        lines.append(f"  {cost.level}: {cost.runs} run(s) to do, {cost.steps:.3g} steps, about "
-                     f"{clock_text(cost.seconds)} on one worker")
+    matrix = plan(cfg, {}, retry_failed=False)  # every run id once
+    costs = {cost.level: cost for cost in estimate_cost(todo)}
+    for level in estimate_cost(matrix):
+        cost = costs.get(level.level)
+        if cost is None:
+            lines.append(f"  {level.level}: {level.runs} run(s), 0 to do")
+            continue
+        lines.append(f"  {level.level}: {level.runs} run(s), {cost.runs} to do: "
+                     f"{cost.steps:.3g} steps, about {clock_text(cost.seconds)} on one worker")
+    if stored.exists:
+        lines.append(_stored_line(stored, matrix, todo))
     n = workers or os.cpu_count() or 1
-    total = sum(cost.seconds for cost in costs)
+    total = sum(cost.seconds for cost in costs.values())
     lines.append(f"estimate: about {clock_text(total / min(n, max(len(todo), 1)))} on {n} "
                  f"worker(s) (granchain.sweep.STEP_COST_S: docs/cli.md)")
     return lines
+
+
+def _values_text(values, kind: str) -> list[str]:
+    """Values of one axis in SI units with a prefix; a zero in the unit of the others
+    ("0 mm, 11.4 mm", as a config gives offsets), not "0 m"."""
+    from granchain.study.axes import format_value
+
+    texts = [format_value(v, kind) for v in values]
+    units = [t.split(" ", 1)[1] for v, t in zip(values, texts, strict=True)
+             if v and " " in t]
+    if units:
+        texts = [f"0 {units[0]}" if v == 0 and " " in t else t
+                 for v, t in zip(values, texts, strict=True)]
+    return texts
+
+
+def _stored_line(stored: PeekedStore, matrix, todo) -> str:
+    """How many of the config's runs the store holds, by status, and what a resume runs."""
+    ids = [scene.run_id for scene in matrix]
+    held = [stored.statuses[rid] for rid in ids if rid in stored.statuses]
+    ok = held.count("ok")
+    again = {scene.run_id for scene in todo}
+    retried = sum(1 for rid in ids if rid in again and rid in stored.statuses)
+    unreadable = sum(1 for rid in ids if rid in stored.unreadable)
+    notes = [f"{retried} stored as failed, with --retry-failed"] if retried else []
+    notes += [f"{unreadable} stored but unreadable"] if unreadable else []
+    runs_again = f" ({', '.join(notes)})" if notes else ""
+    return (f"stored: {len(held)} of {len(ids)} run(s) ({ok} ok, {len(held) - ok} failed); "
+            f"a resume runs {len(todo)}{runs_again}")
 
 
 def clock_text(seconds: float) -> str:
@@ -213,15 +252,35 @@ def _first_os_error(exc: BaseException) -> OSError:
     return first
 
 
-def _peek_statuses(store: str) -> dict[str, str]:
-    """Statuses of a store, read-only (a dry run changes nothing)."""
-    from granchain.store import Store
+@dataclass(frozen=True)
+class PeekedStore:
+    """A store as a sweep of it would find it, read without changing it (a dry run)."""
+
+    exists: bool
+    statuses: dict[str, str]  # run_id -> status of every run read in full (StoreWriter's)
+    unreadable: frozenset[str]  # runs the store holds that cannot be read: they run again
+
+
+def _peek_store(store: str) -> PeekedStore:
+    """The statuses a StoreWriter would find, read-only: a run the store lists but cannot
+    read in full (its shard changed since the index vouched for it: checked as the writer
+    checks it) is not stored, a sweep runs it again."""
+    from granchain.store import Store, _check_shard
 
     if not Path(store).exists():
-        return {}
+        return PeekedStore(False, {}, frozenset())
     s = Store(store)
     table = s.summary
-    return dict(zip(table["run_id"], table["status"], strict=True))
+    statuses = dict(zip(table["run_id"], table["status"], strict=True))
+    cat = s._catalog()
+    unreadable = set(cat.damaged)
+    for shard in cat.unverified:
+        unreadable |= set(_check_shard(cat.files[shard], [rid for rid, e in cat.entries.items()
+                                                          if e.shard == shard]))
+    unreadable -= set(s._journal_attrs())  # a journalled copy that reads replaces it
+    for rid in unreadable:
+        statuses.pop(rid, None)
+    return PeekedStore(True, statuses, frozenset(unreadable))
 
 
 def _resume_command() -> str:

@@ -1,0 +1,98 @@
+"""sweep --dry-run on every config: the axes, the run count, the runs by model level with
+their steps and wall time, and what the store already holds (issue 16 item 1)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+from click.testing import CliRunner
+
+from granchain.config import load_config, run_plan
+from granchain.store import StoreWriter
+from granchain.sweep import STEP_COST_S
+from granchain_cli.main import cli
+from tests.helpers_store import make_store, raw_config
+from tests.test_store_damage import damage
+
+PAPER = "configs/paper.yaml"
+POINTS = dict(offsets_mm=(0.0, 40.5), masses_g=(14.1, 113.0, 678.0))
+
+
+def _dry(*args: str):
+    r = CliRunner().invoke(cli, ["sweep", *args, "--dry-run"])
+    assert r.exit_code == 0, r.output
+    return r.stdout.splitlines()
+
+
+def _config(tmp_path: Path) -> str:
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(raw_config(**POINTS)))
+    return str(path)
+
+
+def test_a_plain_config_lists_its_axes_runs_levels_and_estimate(tmp_path):
+    """issue 16 item 1: the dry run of configs/paper.yaml (no study section) lists its two
+    axes in the units the config gives, 4 x 13 = 52 runs, the 13 straight chain1d runs and
+    the 39 curved dem-fe runs with their steps and time, and the wall time on -j 2."""
+    store = tmp_path / "paper.h5"
+    lines = _dry(PAPER, "-j", "2", "-o", str(store))
+    masses = ("14.1 g, 21.2 g, 28.2 g, 35.3 g, 42.3 g, 49.4 g, 56.5 g, 113 g, 226 g, 339 g, "
+              "452 g, 565 g, 678 g")
+    assert lines[:5] == [f"{store}: 52 run(s) to do, 0 already stored (of 52)",
+                         "axes:",
+                         "  offsets: 0 mm, 11.4 mm, 24.1 mm, 40.5 mm (4 values)",
+                         f"  striker.masses: {masses} (13 values)",
+                         "runs: 4 x 13 = 52"]
+    scenes = load_config(PAPER).scenes
+    seconds = 0.0
+    for line, level, runs in zip(lines[5:7], ("chain1d", "dem-fe"), (13, 39), strict=True):
+        group = [s for s in scenes if (s.offset > 0) == (level == "dem-fe")]
+        steps = sum(run_plan(s).steps for s in group)
+        assert len(group) == runs and {run_plan(s).level for s in group} == {level}
+        assert line.startswith(f"  {level}: {runs} run(s), {runs} to do: {steps:.3g} steps, "
+                               "about "), line
+        seconds += steps * STEP_COST_S[level]  # 21 beads: the cost's own bead count
+    assert 10 < seconds / 2 < 60  # so shown in whole seconds
+    assert lines[7].startswith(f"estimate: about {seconds / 2:.0f} s on 2 worker(s) ")
+    assert len(lines) == 8 and not store.exists()
+
+
+def test_the_listing_says_what_the_store_holds_and_what_a_resume_runs(tmp_path):
+    """issue 16 item 1: with a store, the dry run says how many of the config's runs it
+    holds (ok, failed) and how many a resume runs, per model level too; --retry-failed
+    counts the failed ones in."""
+    store = make_store(tmp_path / "s.h5", **POINTS, failed=[(40.5, 113.0)],
+                       missing=[(0.0, 678.0), (40.5, 678.0)])
+    before = store.read_bytes()
+    cfg = _config(tmp_path)
+    lines = _dry(cfg, "-o", str(store))
+    assert lines[0] == (f"{store}: 2 run(s) to do, 4 already stored (of 6), 1 of them failed "
+                        "(run them again with --retry-failed)")
+    assert lines[4] == "runs: 2 x 3 = 6"
+    assert lines[5].startswith("  chain1d: 3 run(s), 1 to do: ")
+    assert lines[6].startswith("  dem-fe: 3 run(s), 1 to do: ")
+    assert lines[7] == "stored: 4 of 6 run(s) (3 ok, 1 failed); a resume runs 2"
+    retry = _dry(cfg, "-o", str(store), "--retry-failed")
+    assert retry[6].startswith("  dem-fe: 3 run(s), 2 to do: ")
+    assert retry[7] == ("stored: 4 of 6 run(s) (3 ok, 1 failed); a resume runs 3 "
+                        "(1 stored as failed, with --retry-failed)")
+    full = make_store(tmp_path / "full.h5", **POINTS)
+    done = _dry(cfg, "-o", str(full))
+    assert done[5:8] == ["  chain1d: 3 run(s), 0 to do", "  dem-fe: 3 run(s), 0 to do",
+                         "stored: 6 of 6 run(s) (6 ok, 0 failed); a resume runs 0"]
+    assert done[8].startswith("estimate: about 0 s on ")
+    assert store.read_bytes() == before  # a dry run writes nothing
+
+
+def test_a_run_whose_data_cannot_be_read_is_not_counted_as_stored(tmp_path):
+    """issue 16 item 1: a run whose data is damaged (its index record still reads) is not
+    stored for the dry run, as for the sweep's writer, which runs it again."""
+    store = make_store(tmp_path / "s.h5", **POINTS)
+    lost = damage(store, "data")
+    lines = _dry(_config(tmp_path), "-o", str(store))
+    assert lines[0] == f"{store}: 1 run(s) to do, 5 already stored (of 6)"
+    assert "stored: 5 of 6 run(s) (5 ok, 0 failed); a resume runs 1 (1 stored but " \
+           "unreadable)" in lines
+    with StoreWriter(store) as writer:  # what the sweep finds: the same five
+        assert len(writer.statuses()) == 5 and not lost & set(writer.statuses())
