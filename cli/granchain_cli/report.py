@@ -14,11 +14,21 @@ from granchain_cli.options import store_argument
 @store_argument
 @click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False), default=None,
               help="Report folder (default: reports/<store name>/).")
-def command(store, out_dir) -> None:
+@click.option("--x", "x", metavar="KEY", default=None,
+              help="Draw the energy, energy ratio and deflection figures against KEY: "
+                   "offset, striker.mass (the default) or a dotted config key the runs "
+                   "differ in (a matrix axis, a parameter variant's key).")
+@click.option("--series", metavar="KEY", default=None,
+              help="One line per value of KEY (default: offset).")
+@click.option("--facet", metavar="KEY", default=None,
+              help="One panel per value of KEY (default: one panel).")
+def command(store, out_dir, x, series, facet) -> None:
     """Write summary.csv, PNG figures and report.md for the runs in STORE.
 
     Works on a partial store (a sweep still running or stopped): report.md lists the
-    planned runs that are missing and the failed runs with their errors.
+    planned runs that are missing and the failed runs with their errors. An ensemble
+    (an uncertainty: section) draws each quantity's mean, its standard deviation as error
+    bars and its 5-95 % band, and writes ensemble.csv.
     """
     from granchain.report import write_report
 
@@ -27,7 +37,7 @@ def command(store, out_dir) -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            written = write_report(store, out_dir, notes)
+            written = write_report(store, out_dir, notes, x, series, facet)
         except OSError as exc:
             if exc.filename is not None or exc.errno is None or "name = '" in str(exc):
                 raise  # it names its file (HDF5 names it in its message)

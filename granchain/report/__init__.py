@@ -22,14 +22,18 @@ __all__ = ["ReportData", "load", "summary_table", "write_report"]
 
 
 def write_report(store_path: str | Path, out_dir: str | Path,
-                 notes: list[str] | None = None) -> dict[str, Path]:
+                 notes: list[str] | None = None, x: str | None = None,
+                 series: str | None = None, facet: str | None = None) -> dict[str, Path]:
     """Write summary.csv, the figures and report.md into ``out_dir``; returns what was written.
 
+    ``x``, ``series``, ``facet``: the keys the transmitted energy, energy ratio and maximum
+    deflection figures are drawn over (``load``; default: against striker mass, one series
+    per offset). An ensemble store also gets ensemble.csv, its statistics per scene group.
     Figures that cannot be drawn are left out (report.md says why). ``notes``, when given,
     gets the lines a terminal should show too: the parameter variants' note and how many
     runs carry warnings.
     """
-    data = load(store_path)
+    data = load(store_path, x, series, facet)
     if notes is not None:
         notes.extend(line for line in (data.variants.note(),
                                        warnings_count_line(data.table)) if line)
@@ -37,6 +41,9 @@ def write_report(store_path: str | Path, out_dir: str | Path,
     out.mkdir(parents=True, exist_ok=True)
     written = {"summary": out / "summary.csv"}
     data.table.to_csv(written["summary"], index=False)
+    if data.ensemble is not None:
+        written["ensemble"] = out / "ensemble.csv"
+        data.ensemble.to_csv(written["ensemble"], index=False)
     drawn, skipped = write_all(data, out)
     written.update(drawn)
     written["report"] = out / "report.md"

@@ -32,7 +32,14 @@ from granchain.quantities import (
     analysis_version,
     rederive,
 )
-from granchain.report.variants import Variants, find_variants, label_of, scene_signature
+from granchain.report.axes import View, make_view
+from granchain.report.variants import (
+    Variants,
+    find_variants,
+    format_value,
+    label_of,
+    scene_signature,
+)
 from granchain.store import TABLE_FIELDS, Store, StoreError, run_warnings, summary_frame
 
 # Columns of the run around the quantities' (granchain.quantities declares those).
@@ -121,7 +128,7 @@ def summary_table(store: Store, attrs: dict[str, dict] | None = None) -> pd.Data
     attrs = newest_numerics(store.run_attrs() if attrs is None else attrs)[0]
     attrs, recomputed = current_analysis(store, attrs)
     found = find_variants(attrs)
-    variants = SharedVariants(found.keys, found.labels, found.order)
+    variants = SharedVariants(found.keys, found.labels, found.order, found.values)
     raw = summary_frame(attrs, TABLE_FIELDS)
     columns = {"run_id": raw["run_id"], "offset_mm": raw["offset_m"] * 1e3,
                "striker_mass_g": raw["striker_mass_kg"] * 1e3, "model": raw["model"],
@@ -140,16 +147,66 @@ def summary_table(store: Store, attrs: dict[str, dict] | None = None) -> pd.Data
     out = with_spread(out)
     out["variant"] = [variants.labels.get(rid, "") for rid in out["run_id"]]
     out["n_warnings"] = raw["n_warnings"].to_numpy(dtype="int64")
+    study = study_columns(attrs, list(out["run_id"]), variants)
+    for col, values in study.items():
+        out[col] = values
     rank = out["variant"].map(variants.rank)
     out = out.assign(_rank=rank).sort_values(
-        ["replica", "_rank", "offset_mm", "striker_mass_g"], kind="stable").drop(
-        columns="_rank").reset_index(drop=True)
+        ["replica", "_rank", "offset_mm", "striker_mass_g", *study.attrs["axis_keys"],
+         "sample"], kind="stable").drop(columns="_rank").reset_index(drop=True)
+    out.attrs |= study.attrs
     out.attrs["recomputed"] = recomputed
     out.attrs["variants"] = variants
     # Kept with the table so the report can print them; re-raised for library callers.
     out.attrs["warnings"] = [str(w.message) for w in caught]
     for message in out.attrs["warnings"]:
         warnings.warn(message, stacklevel=2)
+    return out
+
+
+def _json_object(value) -> dict:
+    """A stored ``axes`` or ``draws`` attribute ({key: SI value} as JSON) as a dict."""
+    if not value:
+        return {}
+    return dict(json.loads(value) if isinstance(value, (str, bytes)) else value)
+
+
+class StudyColumns(dict):
+    """column -> values (in run order), with ``attrs``: axis_keys, draw_keys, study_keys."""
+
+    attrs: dict
+
+
+def study_columns(attrs: dict[str, dict], run_ids: list[str],
+                  variants: Variants) -> StudyColumns:
+    """The summary columns of a study, for the runs ``run_ids``: one per ``matrix:`` axis
+    key and per ``uncertainty:`` key drawn (named by the dotted key, SI values, NaN where a
+    run has no such key), one per key the parameter variants differ in that is neither (its
+    SI value; text for a text key), then ``sample`` (-1 outside an ensemble).
+
+    ``attrs``: axis_keys and draw_keys, and study_keys: the keys a figure can be drawn
+    over besides offset and striker mass (axes, then the variants' keys).
+    """
+    axes = [_json_object(attrs[rid].get("axes")) for rid in run_ids]
+    draws = [_json_object(attrs[rid].get("draws")) for rid in run_ids]
+    axis_keys = list(dict.fromkeys(k for a in axes for k in a))
+    draw_keys = list(dict.fromkeys(k for d in draws for k in d if k not in axis_keys))
+    out = StudyColumns()
+    for keys, values in ((axis_keys, axes), (draw_keys, draws)):
+        for key in keys:
+            out[key] = np.array([float(v.get(key, math.nan)) for v in values])
+    variant_keys = [k for k in variants.keys if k not in out]
+    for key in variant_keys:
+        i = variants.keys.index(key)
+        column = [variants.values.get(variants.labels.get(rid, ""), (None,) * len(
+            variants.keys))[i] for rid in run_ids]
+        numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in column)
+        out[key] = (np.array(column, dtype=float) if numbers
+                    else np.array([format_value(v) for v in column], dtype=object))
+    out["sample"] = np.array([int(attrs[rid].get("sample", -1)) for rid in run_ids],
+                             dtype="int64")
+    out.attrs = {"axis_keys": tuple(axis_keys), "draw_keys": tuple(draw_keys),
+                 "study_keys": (*axis_keys, *variant_keys)}
     return out
 
 
@@ -435,7 +492,14 @@ class ReportData:
     offsets_mm: list[float]  # every offset planned or stored: fixes the colour of each
     window_ms: float
     arrival_at_ms: float
+    view: View  # what the per-run figures draw along x, as series and as panels
+    # an ensemble's statistics, one row per scene group (None: not an ensemble)
+    ensemble: pd.DataFrame | None = None
     _curves: dict[str, Curves] = field(default_factory=dict, repr=False)
+
+    def figure_rows(self) -> pd.DataFrame:
+        """The rows the per-run figures draw: the ensemble's scene groups, or the ok runs."""
+        return self.ok if self.ensemble is None else self.ensemble
 
     @property
     def ok(self) -> pd.DataFrame:
@@ -478,8 +542,14 @@ class ReportData:
                 f"report by granchain {__version__}")
 
 
-def load(store_path: str | Path) -> ReportData:
-    """Everything a report of the store at ``store_path`` shows (histories read on demand)."""
+def load(store_path: str | Path, x: str | None = None, series: str | None = None,
+         facet: str | None = None) -> ReportData:
+    """Everything a report of the store at ``store_path`` shows (histories read on demand).
+
+    ``x``, ``series``, ``facet``: the keys the per-run figures are drawn over
+    (report.axes.make_view; None: striker mass along x, one series per offset, no panels);
+    a key the runs do not have is a GranchainError listing those they have.
+    """
     store = Store(store_path)
     store.__enter__()  # the shards stay open while the figures read the runs' histories
     attrs, older = newest_numerics(store.run_attrs())
@@ -498,8 +568,21 @@ def load(store_path: str | Path) -> ReportData:
             an = json.loads(a["scene"]).get("analysis", {})
             window, arrival_at = an.get("window", window), an.get("arrival_at", arrival_at)
             break
+    ensemble = ensemble_table(table)
+    view = make_view(table if ensemble is None else ensemble, table.attrs["study_keys"],
+                     str(store_path), x, series, facet)
     return ReportData(store, table, attrs, comp, sorted(float(o) for o in offsets),
-                      window * 1e3, arrival_at * 1e3)
+                      window * 1e3, arrival_at * 1e3, view, ensemble)
+
+
+def ensemble_table(table: pd.DataFrame) -> pd.DataFrame | None:
+    """The ensemble statistics of a store whose runs are samples of an ``uncertainty:``
+    section (``sample`` >= 0): one row per scene group; None for any other store."""
+    if not (table["sample"] >= 0).any():
+        return None
+    from granchain.study.ensemble import ensemble_statistics
+
+    return ensemble_statistics(table)
 
 
 # --- one run, chosen by id prefix or by its point in the matrix ---------------------------

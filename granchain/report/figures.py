@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from granchain.report.axes import Key, View, ordered, split
 from granchain.report.data import ReportData
 
 if TYPE_CHECKING:
@@ -216,55 +217,130 @@ def map_masses(masses: list[float]) -> list[float]:
     return [masses[i] for i in picks]
 
 
-def _per_mass(data: ReportData, column: str, scale: float, curved_only: bool,
+def _series_colour(data: ReportData, view: View, value) -> object:
+    """The colour of a series value: an offset's own colour (``colour``), else a place on
+    a sequential map in order of the key's values over the report (text keys: a cycle)."""
+    import matplotlib
+
+    if view.series.key == "offset":
+        return colour(data, float(value))
+    values = ordered(data.figure_rows()[view.series.column])
+    i = values.index(value) if value in values else 0
+    if not view.series.numeric:
+        return matplotlib.colormaps["tab10"](i % 10)
+    pos = 0.5 if len(values) < 2 else i / (len(values) - 1)
+    return matplotlib.colormaps["viridis"](0.05 + 0.8 * pos)
+
+
+def _x_axis(ax, key: Key, x: np.ndarray) -> None:
+    """Striker mass: log with round masses labelled (today's figures); offset: linear;
+    another key: log when its values span a decade or more, else linear."""
+    if key.key == "striker.mass":
+        _mass_axis(ax)
+    elif key.numeric and key.key != "offset" and len(x) and np.all(x > 0) \
+            and x.max() >= 10 * x.min():
+        ax.set_xscale("log")
+    ax.set_xlabel(key.label)
+
+
+def _x_values(key: Key, rows, categories: list) -> np.ndarray:
+    if key.numeric:
+        return key.shown(rows[key.column])
+    return np.array([categories.index(v) for v in rows[key.column]], dtype=float)
+
+
+def _per_axis(data: ReportData, column: str, scale: float, curved_only: bool,
               ylabel: str, logy: bool, skip: str, reference: float | None = None) -> Figure:
-    rows = data.ok[np.isfinite(data.ok[column])]
-    if curved_only:
+    """``column`` (times ``scale``) against the view's x: one line per series value and
+    combination of the other keys that vary, one panel per facet value. Replicas' spread
+    as error bars; an ensemble's mean with its sd as error bars and its 90 % band
+    (q05-q95) shaded."""
+    view = data.view
+    ensemble = data.ensemble is not None
+    table = data.figure_rows()
+    y_col = f"{column}_mean" if ensemble else column
+    rows = table[np.isfinite(table[y_col])]
+    if curved_only and view.x.key != "offset":  # along Δ the straight chain is its start
         rows = rows[rows["offset_mm"] > 0]
     if logy:
-        rows = rows[rows[column] > 0]
+        rows = rows[rows[y_col] > 0]
     if rows.empty:
         raise Skip(skip)
+    facets, lines = split(view, rows, table)
+    categories = [] if view.x.numeric else ordered(table[view.x.column])
+    ncols = min(len(facets), 3)
+    nrows = math.ceil(len(facets) / ncols)
+    width = 3.6 if ncols == 1 else WIDTH
     with _style() as plt:
-        fig, (ax,) = _figure(plt, data, 3.6, 2.8)
-        spread = f"{column}_spread"
-        for offset, variant, g in _series(data, rows):
-            # replicas' standard deviation as error bars (NaN where the store has none)
-            x, y = g["striker_mass_g"], g[column] * scale
-            ax.plot(x, y, color=colour(data, offset), **_style_of(data, variant),
-                    label=_series_label(offset, variant))
-            if spread in g and np.isfinite(g[spread]).any():
-                ax.errorbar(x, y, yerr=g[spread] * scale, fmt="none", capsize=2,
-                            color=colour(data, offset), label="_spread")
-        if reference is not None:
-            ax.axhline(reference, color="0.5", lw=0.7, ls=":", label="_reference")
-        _mass_axis(ax)
-        if logy:
-            ax.set_yscale("log")
-        ax.set_xlabel("striker mass M (g)")
-        ax.set_ylabel(ylabel)
-        ax.legend()
+        fig, axes = _figure(plt, data, width, 0.4 + 2.4 * nrows, ncols=ncols, nrows=nrows,
+                            sharey=len(facets) > 1)
+        panel = dict(zip(facets, axes, strict=False))
+        for line in lines:
+            ax = panel[line.facet]
+            g = line.rows
+            x, y = _x_values(view.x, g, categories), g[y_col].to_numpy(dtype=float) * scale
+            c = _series_colour(data, view, line.value)
+            label = ", ".join([view.series.value_label(line.value),
+                               *(k.value_label(v) for k, v in zip(line.keys, line.rest,
+                                                                  strict=True))])
+            ax.plot(x, y, color=c, **_rest_style(line.rank), label=label)
+            if ensemble:  # sd as error bars, the 90 % band shaded
+                ax.errorbar(x, y, yerr=g[f"{column}_sd"].to_numpy(dtype=float) * scale,
+                            fmt="none", capsize=2, color=c, label="_sd")
+                ax.fill_between(x, g[f"{column}_q05"].to_numpy(dtype=float) * scale,
+                                g[f"{column}_q95"].to_numpy(dtype=float) * scale, color=c,
+                                alpha=0.18, lw=0, label="_band")
+            elif f"{column}_spread" in g and np.isfinite(g[f"{column}_spread"]).any():
+                # replicas' standard deviation as error bars (NaN where the store has none)
+                ax.errorbar(x, y, yerr=g[f"{column}_spread"] * scale, fmt="none", capsize=2,
+                            color=c, label="_spread")
+        for f, ax in panel.items():
+            if reference is not None:
+                ax.axhline(reference, color="0.5", lw=0.7, ls=":", label="_reference")
+            _x_axis(ax, view.x, _x_values(view.x, rows, categories))
+            if categories:
+                ax.set_xticks(range(len(categories)), [str(v) for v in categories])
+            if logy:
+                ax.set_yscale("log")
+            if view.facet is not None:
+                ax.set_title(view.facet.value_label(f))
+            if ax is axes[0] or view.facet is None:
+                ax.set_ylabel(ylabel)
+        for ax in axes[len(facets):]:
+            ax.set_visible(False)
+        axes[0].legend()
+        if ensemble:
+            axes[0].text(0.99, 0.01, "mean ± sd; band: 5-95 %", transform=axes[0].transAxes,
+                         ha="right", va="bottom", fontsize=6, color="0.35")
     return fig
 
 
+def _rest_style(rank: int) -> dict:
+    """Line style and marker of the rank-th combination of the other keys."""
+    return {"ls": LINESTYLES[rank % len(LINESTYLES)], "marker": MARKERS[rank % len(MARKERS)]}
+
+
 def transmitted_energy(data: ReportData) -> Figure:
-    """Ψ̄ against striker mass, one line per Δ (log-log: slope 1 = linear growth)."""
-    return _per_mass(data, "energy_J", 1.0, False, r"transmitted energy $\bar\Psi$ (J)", True,
-                     "no successful runs with a transmitted energy")
+    """Ψ̄ against the view's x (striker mass: log-log, slope 1 = linear growth), one line
+    per series value."""
+    return _per_axis(data, "energy_J", 1.0, False, r"transmitted energy $\bar\Psi$ (J)",
+                     True, "no successful runs with a transmitted energy")
 
 
 def energy_ratio(data: ReportData) -> Figure:
-    """Ψ̄(Δ, M) / Ψ̄(0, M) against striker mass, one line per curved Δ."""
-    fig = _per_mass(data, "energy_ratio", 1.0, True,
+    """Ψ̄(Δ, ...) / Ψ̄(0, ...) against the view's x, curved runs (and along Δ the straight
+    one), each over the straight run equal in every other key."""
+    fig = _per_axis(data, "energy_ratio", 1.0, True,
                     r"energy ratio $\bar\Psi(\Delta)\,/\,\bar\Psi(0)$", False,
                     "no curved runs (Δ > 0) with a matching straight run", reference=1.0)
-    fig.axes[0].set_ylim(bottom=0)
+    for ax in fig.axes:
+        ax.set_ylim(bottom=0)
     return fig
 
 
 def max_deflection(data: ReportData) -> Figure:
-    """max |δ| of the guide against striker mass, one line per curved Δ."""
-    return _per_mass(data, "max_deflection_mm", 1.0, True, "max guide deflection |δ| (mm)",
+    """max |δ| of the guide against the view's x, curved runs."""
+    return _per_axis(data, "max_deflection_mm", 1.0, True, "max guide deflection |δ| (mm)",
                      True, "no curved runs (Δ > 0) with a guide deflection")
 
 

@@ -16,7 +16,7 @@ import dataclasses
 import json
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from granchain.scene import Material, Scene, sections, settings
@@ -117,6 +117,8 @@ class Variants:
     keys: tuple[str, ...]  # dotted config keys whose values differ, sorted
     labels: dict[str, str]  # run_id -> its variant's label ("" when there is one variant)
     order: tuple[str, ...]  # the labels, in order of their values
+    # label -> its values of ``keys`` (SI, as the stored scenes hold them)
+    values: dict[str, tuple] = field(default_factory=dict)
 
     @property
     def many(self) -> bool:
@@ -198,19 +200,38 @@ def find_variants(attrs: dict[str, dict]) -> Variants:
         if base_sig is None:
             base_sig = sig
         base[rid] = base_sig
-    distinct = set(base.values())
+    # Runs of a study (a matrix axis, an uncertainty draw) differ in the keys of their study
+    # point, and in whatever those resolve (a drop height: the impact speed): variants are
+    # the keys that differ among runs of one study point.
+    by_point: dict[str, set[Signature]] = {}
+    for rid, sig in base.items():
+        by_point.setdefault(study_point(attrs.get(rid, {})), set()).add(sig)
     keys: set[str] = set()
-    if len(distinct) > 1:
-        every = {k for sig in distinct for k, _ in sig}
-        for k in every:
-            if len({dict(sig).get(k, "<absent>") for sig in distinct}) > 1:
-                keys.add(k)
+    for sigs in by_point.values():
+        keys |= _differing(sigs)
+    distinct = set(base.values())
     differing = tuple(sorted(keys))
     by_sig = {sig: label_of(differing, sig) for sig in distinct}
     values = {label: tuple(_order(dict(sig).get(k)) for k in differing)
               for sig, label in by_sig.items()}
     order = tuple(sorted(set(by_sig.values()), key=lambda label: values[label]))
-    return Variants(differing, {rid: by_sig[sig] for rid, sig in base.items()}, order)
+    return Variants(differing, {rid: by_sig[sig] for rid, sig in base.items()}, order,
+                    {label: tuple(dict(sig).get(k) for k in differing)
+                     for sig, label in by_sig.items()})
+
+
+def _differing(sigs: set[Signature]) -> set[str]:
+    """The keys whose values differ among ``sigs`` (a key absent from one of them too)."""
+    if len(sigs) < 2:
+        return set()
+    every = {k for sig in sigs for k, _ in sig}
+    return {k for k in every if len({dict(sig).get(k, "<absent>") for sig in sigs}) > 1}
+
+
+def study_point(attrs: dict) -> str:
+    """The study point of a stored run as text: its ``axes`` and ``draws`` attributes and
+    its ``sample`` (empty strings outside a study)."""
+    return "|".join(str(attrs.get(name, "") or "") for name in ("axes", "draws", "sample"))
 
 
 def scene_signature(scene: Scene) -> Signature:
