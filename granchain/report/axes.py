@@ -191,10 +191,11 @@ class Series:
 def split(view: View, rows: pd.DataFrame, reference: pd.DataFrame | None = None
           ) -> tuple[list, list[Series]]:
     """(panel values, series) of ``rows``: by panel, series value, then the values of the
-    other keys that vary over ``reference`` (default: ``rows``; the whole report, so a
-    line style means the same in every figure); each series' rows in order of x."""
+    other keys that vary among ``rows``, their line style ranked over ``reference``
+    (default: ``rows``; the whole report, so a style means the same in every figure);
+    each series' rows in order of x."""
     reference = rows if reference is None else reference
-    varying = tuple(k for k in view.others if len(ordered(reference[k.column])) > 1)
+    varying = tuple(k for k in view.others if len(ordered(rows[k.column])) > 1)
     ranks = {t: i for i, t in enumerate(ordered_tuples(reference, varying))}
     facets = ordered(rows[view.facet.column]) if view.facet else [None]
     out = []

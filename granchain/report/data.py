@@ -32,7 +32,7 @@ from granchain.quantities import (
     analysis_version,
     rederive,
 )
-from granchain.report.axes import View, make_view
+from granchain.report.axes import View, make_view, ordered
 from granchain.report.variants import (
     Variants,
     find_variants,
@@ -496,6 +496,28 @@ class ReportData:
     # an ensemble's statistics, one row per scene group (None: not an ensemble)
     ensemble: pd.DataFrame | None = None
     _curves: dict[str, Curves] = field(default_factory=dict, repr=False)
+
+    def history_fixed(self) -> dict[str, object]:
+        """The value each study key is held at in the figures of histories (force profiles
+        and maps, the deflection history), which draw one run per offset, mass and variant:
+        each matrix axis at the middle of its values, an ensemble at its first sample."""
+        ok = self.ok
+        fixed: dict[str, object] = {}
+        for key in self.table.attrs.get("axis_keys", ()):
+            values = ordered(ok[key])
+            if len(values) > 1:
+                fixed[key] = values[(len(values) - 1) // 2]
+        if len(ok) and (ok["sample"] >= 0).any():
+            fixed["sample"] = int(ok["sample"].min())
+        return fixed
+
+    def history_rows(self) -> pd.DataFrame:
+        """The ok runs the figures of histories draw (``history_fixed``)."""
+        ok = self.ok
+        for key, value in self.history_fixed().items():
+            ok = ok[np.isclose(ok[key].to_numpy(dtype=float), float(value), rtol=1e-12,
+                               atol=0.0)]
+        return ok
 
     def figure_rows(self) -> pd.DataFrame:
         """The rows the per-run figures draw: the ensemble's scene groups, or the ok runs."""

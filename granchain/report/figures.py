@@ -134,7 +134,7 @@ def data_lines(ax) -> list:
 
 def force_profiles(data: ReportData) -> Figure:
     """Sensor force F(t) for the lightest and heaviest striker, one line per Δ."""
-    ok = data.ok
+    ok = data.history_rows()
     if ok.empty:
         raise Skip("no successful runs in the store")
     masses = sorted({ok["striker_mass_g"].min(), ok["striker_mass_g"].max()})
@@ -162,7 +162,8 @@ def force_profiles(data: ReportData) -> Figure:
 
 def force_maps(data: ReportData) -> Figure:
     """Per Δ, every striker's F / F_peak against aligned time (image), striker mass upward."""
-    ok = data.ok[np.isfinite(data.ok["arrival_ms"]) & (data.ok["peak_force_N"] > 0)]
+    ok = data.history_rows()
+    ok = ok[np.isfinite(ok["arrival_ms"]) & (ok["peak_force_N"] > 0)]
     if ok.empty:
         raise Skip("no successful runs with an arrival")
     offsets = sorted(set(ok["offset_mm"]))
@@ -239,7 +240,12 @@ def _x_axis(ax, key: Key, x: np.ndarray) -> None:
         _mass_axis(ax)
     elif key.numeric and key.key != "offset" and len(x) and np.all(x > 0) \
             and x.max() >= 10 * x.min():
-        ax.set_xscale("log")
+        from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+        ax.set_xscale("log")  # labelled at 1, 2 and 5 of each decade, as plain numbers
+        ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel(key.label)
 
 
@@ -346,7 +352,8 @@ def max_deflection(data: ReportData) -> Figure:
 
 def deflection_history(data: ReportData) -> Figure:
     """δ(t) of the guide at mid-height, heaviest striker at the largest Δ."""
-    rows = data.ok[(data.ok["offset_mm"] > 0) & np.isfinite(data.ok["max_deflection_mm"])]
+    rows = data.history_rows()
+    rows = rows[(rows["offset_mm"] > 0) & np.isfinite(rows["max_deflection_mm"])]
     if rows.empty:
         raise Skip("no curved runs (Δ > 0) with a guide deflection history")
     rows = rows[rows["offset_mm"] == rows["offset_mm"].max()]

@@ -14,8 +14,10 @@ import numpy as np
 import pandas as pd
 
 from granchain.quantities import QUANTITIES, Display
+from granchain.report.axes import ordered
 from granchain.report.data import ReportData, ok_rows, warnings_count_line
 from granchain.report.figures import FIGURES
+from granchain.report.variants import format_value, unit_of
 
 # Markdown table of the summary: (column, display), the run's then the quantities'.
 MD_COLUMNS: tuple[tuple[str, Display], ...] = (
@@ -49,7 +51,7 @@ def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str,
         md.append("- every planned run is stored and ok.")
     md.append(f"- {warnings_count_line(data.table)}")
     md += [f"- warning: {w}" for w in data.table.attrs.get("warnings", [])]
-    md += ["", *warnings_section(data), "## Figures", ""]
+    md += ["", *warnings_section(data), "## Figures", "", *view_lines(data), ""]
     for name, title, caption in FIGURES:
         md.append(f"### {title}")
         md.append("")
@@ -64,6 +66,8 @@ def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str,
            "run in brackets and max |δ| of the guide in mm; – = no ok run. Every column of "
            "every run is in [summary.csv](summary.csv) (docs/report.md explains each).",
            *replica_note(data.table), ""]
+    if data.ensemble is not None:
+        md += ensemble_section(data)
     for label in data.variants.order or ("",):  # one set of tables per parameter variant
         rows = data.table[data.table["variant"] == label]
         if label:
@@ -72,6 +76,56 @@ def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str,
                "<details><summary>Every run</summary>", "", markdown_table(rows), "",
                "</details>", ""]
     return "\n".join(md)
+
+
+def view_lines(data: ReportData) -> list[str]:
+    """What the per-run figures are drawn over, and where the figures of histories hold the
+    study's other keys."""
+    view = data.view
+    text = (f"The transmitted energy, energy ratio and maximum deflection are drawn against "
+            f"{view.x.key}, one line per value of {view.series.key}")
+    text += f", one panel per value of {view.facet.key}" if view.facet else ""
+    varying = [k.key for k in view.others if len(ordered(data.figure_rows()[k.column])) > 1]
+    text += (f"; each line split further by {', '.join(varying)}" if varying else "") + "."
+    if data.ensemble is not None:
+        text += (" Each point is a scene group's mean over its samples, the error bars its "
+                 "standard deviation, the shaded band its 5-95 % range.")
+    fixed = data.history_fixed()
+    if fixed:
+        held = ", ".join(f"sample {v}" if k == "sample" else
+                         f"{k} = {format_value(v, unit_of(k))}" for k, v in fixed.items())
+        text += f" The force profiles, force maps and deflection history show the runs at {held}."
+    return [text]
+
+
+ENSEMBLE_COLUMNS = (("energy_J", "Ψ̄ (µJ)", 1e6, "{:.1f}"),
+                    ("energy_ratio", "Ψ̄/Ψ̄₀", 1.0, "{:.3f}"),
+                    ("max_deflection_mm", "max |δ| (mm)", 1.0, "{:.3g}"))
+
+
+def ensemble_section(data: ReportData) -> list[str]:
+    """One row per scene group: each quantity's mean ± sd [5 %, 95 %] over its samples."""
+    ens = data.ensemble
+    keys = [k for k in data.table.attrs.get("study_keys", ()) if k in ens.columns]
+    head = ["Δ (mm)", "M (g)", *keys, "samples", *(h for _, h, _, _ in ENSEMBLE_COLUMNS)]
+    md = ["### Ensemble", "",
+          "Mean ± standard deviation over each scene group's samples, [5 %, 95 %] "
+          "quantiles in brackets; the energy ratio per sample (its straight partner's same "
+          "sample), then summarized. Every column is in [ensemble.csv](ensemble.csv).", "",
+          "| " + " | ".join(head) + " |", "|" + "---:|" * len(head)]
+    for row in ens.to_dict("records"):
+        cells = [f"{row['offset_mm']:g}", f"{row['striker_mass_g']:g}",
+                 *(format_value(row[k]) for k in keys), f"{int(row['n_samples'])}"]
+        for col, _, scale, fmt in ENSEMBLE_COLUMNS:
+            mean = row.get(f"{col}_mean", math.nan)
+            if not math.isfinite(mean):
+                cells.append("–")
+                continue
+            cells.append(f"{fmt.format(mean * scale)} ± {fmt.format(row[f'{col}_sd'] * scale)} "
+                         f"[{fmt.format(row[f'{col}_q05'] * scale)}, "
+                         f"{fmt.format(row[f'{col}_q95'] * scale)}]")
+        md.append("| " + " | ".join(cells) + " |")
+    return [*md, ""]
 
 
 def warnings_section(data: ReportData) -> list[str]:
