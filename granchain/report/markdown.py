@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from granchain.quantities import QUANTITIES, Display
-from granchain.report.axes import ordered
+from granchain.report.axes import Key, ordered, ordered_tuples
 from granchain.report.data import ReportData, ok_rows, warnings_count_line
 from granchain.report.figures import FIGURES
 from granchain.report.variants import format_value, unit_of
@@ -29,11 +29,16 @@ MD_COLUMNS: tuple[tuple[str, Display], ...] = (
 )
 
 
-def markdown_table(table: pd.DataFrame) -> str:
-    lines = ["| " + " | ".join(d.header for _, d in MD_COLUMNS) + " |",
-             "|" + "|".join(":---" if d.is_text else "---:" for _, d in MD_COLUMNS) + "|"]
-    for row in table[[col for col, _ in MD_COLUMNS]].to_dict("records"):
-        cells = [d.cell(row[col], "–") for col, d in MD_COLUMNS]
+def markdown_table(table: pd.DataFrame, keys: tuple[str, ...] = ()) -> str:
+    """The per-run table; ``keys``: study columns shown after Δ and M (SI, as stored), and
+    the sample number when the runs are an ensemble's."""
+    columns = [*MD_COLUMNS[:2], *((k, Display(k, "{:.6g}")) for k in keys),
+               *((("sample", Display("sample", "{:.0f}")),) if (table["sample"] >= 0).any()
+                 else ()), *MD_COLUMNS[2:]]
+    lines = ["| " + " | ".join(d.header for _, d in columns) + " |",
+             "|" + "|".join(":---" if d.is_text else "---:" for _, d in columns) + "|"]
+    for row in table[[col for col, _ in columns]].to_dict("records"):
+        cells = [d.cell(row[col], "–") for col, d in columns]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -56,7 +61,7 @@ def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str,
         md.append(f"### {title}")
         md.append("")
         if name in drawn:
-            md += [f"![{title}]({drawn[name].name})", "", caption]
+            md += [f"![{title}]({drawn[name].name})", "", view_caption(data, caption)]
         else:
             md.append(f"*Not drawn: {skipped.get(name, 'no data')}.*")
         md.append("")
@@ -68,14 +73,43 @@ def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str,
            *replica_note(data.table), ""]
     if data.ensemble is not None:
         md += ensemble_section(data)
+    axis_keys = tuple(k for k in data.table.attrs.get("axis_keys", ())
+                      if len(ordered(data.table[k])) > 1)
     for label in data.variants.order or ("",):  # one set of tables per parameter variant
         rows = data.table[data.table["variant"] == label]
         if label:
             md += [f"### {label}", ""]
-        md += [pivot_table(rows), "",
-               "<details><summary>Every run</summary>", "", markdown_table(rows), "",
-               "</details>", ""]
+        if data.ensemble is None:  # an ensemble's compact table is the one above
+            md += study_pivots(data, rows)
+        md += ["<details><summary>Every run</summary>", "",
+               markdown_table(rows, axis_keys), "", "</details>", ""]
     return "\n".join(md)
+
+
+def study_pivots(data: ReportData, rows: pd.DataFrame) -> list[str]:
+    """The compact table of ``rows``, one per combination of the matrix axes' values (each
+    under a heading naming them) when the store has axes besides offset and mass."""
+    keys = [k for k in data.table.attrs.get("axis_keys", ()) if len(ordered(rows[k])) > 1]
+    if not keys:
+        return [pivot_table(rows), ""]
+    md = []
+    for values in ordered_tuples(rows, [Key(k, k, 1.0, "") for k in keys]):
+        sub = rows
+        for k, v in zip(keys, values, strict=True):
+            sub = sub[np.isclose(sub[k].to_numpy(dtype=float), float(v), rtol=1e-12, atol=0)]
+        heading = ", ".join(f"{k} = {format_value(v, unit_of(k))}"
+                            for k, v in zip(keys, values, strict=True))
+        md += [f"#### {heading}", "", pivot_table(sub), ""]
+    return md
+
+
+def view_caption(data: ReportData, caption: str) -> str:
+    """A figure's caption, its "against striker mass" left out when the view draws it
+    against another key (the line above the figures names it)."""
+    if data.view.x.key == "striker.mass":
+        return caption
+    return caption.replace(", against striker mass (log-log).", ".").replace(
+        " against striker mass (log-log).", ".")
 
 
 def view_lines(data: ReportData) -> list[str]:
