@@ -21,6 +21,21 @@ from granchain.report.markdown import render_markdown
 __all__ = ["ReportData", "load", "summary_table", "write_report"]
 
 
+def sensitivity(data: ReportData, out: Path) -> dict[str, Path]:
+    """The Sobol' indices of a store with a Saltelli design (a stored config with a
+    ``sensitivity:`` section): sensitivity.csv and a bar chart per quantity
+    (granchain.report.sensitivity); nothing for any other store."""
+    from granchain.study.sensitivity import saltelli_configs, store_indices
+
+    if not saltelli_configs(data.attrs):
+        return {}
+    from granchain.report.sensitivity import write_sensitivity
+
+    written = write_sensitivity(store_indices(data.store), out)
+    return {("sensitivity" if name == "table" else f"sensitivity_{name}"): path
+            for name, path in written.items()}
+
+
 def write_report(store_path: str | Path, out_dir: str | Path,
                  notes: list[str] | None = None, x: str | None = None,
                  series: str | None = None, facet: str | None = None) -> dict[str, Path]:
@@ -46,6 +61,8 @@ def write_report(store_path: str | Path, out_dir: str | Path,
         data.ensemble.to_csv(written["ensemble"], index=False)
     drawn, skipped = write_all(data, out)
     written.update(drawn)
+    indices = sensitivity(data, out)
+    written.update(indices)
     written["report"] = out / "report.md"
-    written["report"].write_text(render_markdown(data, drawn, skipped), encoding="utf-8")
+    written["report"].write_text(render_markdown(data, drawn, skipped, indices), encoding="utf-8")
     return written

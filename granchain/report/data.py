@@ -581,8 +581,14 @@ def load(store_path: str | Path, x: str | None = None, series: str | None = None
         comp.notes.append(older_numerics_note(older))
     if table.attrs["recomputed"]:
         comp.notes.append(recomputed_note(table.attrs["recomputed"]))
-    offsets = set(np.round(table["offset_mm"], 9))
-    offsets |= set(np.round(comp.missing["offset_mm"], 9))
+    ensemble = ensemble_table(table, attrs)
+    # an ensemble's offsets are its groups' nominal ones (a drawn offset takes the colour
+    # of the nearest, figures.colour)
+    if ensemble is None:
+        offsets = set(np.round(table["offset_mm"], 9)) | set(np.round(
+            comp.missing["offset_mm"], 9))
+    else:
+        offsets = set(np.round(ensemble["offset_mm"], 9))
     defaults = SCHEMA["analysis"]
     window, arrival_at = defaults["window"].default, defaults["arrival_at"].default
     for a in attrs.values():  # the analysis settings of the runs (one sweep: all equal)
@@ -590,21 +596,63 @@ def load(store_path: str | Path, x: str | None = None, series: str | None = None
             an = json.loads(a["scene"]).get("analysis", {})
             window, arrival_at = an.get("window", window), an.get("arrival_at", arrival_at)
             break
-    ensemble = ensemble_table(table)
     view = make_view(table if ensemble is None else ensemble, table.attrs["study_keys"],
                      str(store_path), x, series, facet)
     return ReportData(store, table, attrs, comp, sorted(float(o) for o in offsets),
                       window * 1e3, arrival_at * 1e3, view, ensemble)
 
 
-def ensemble_table(table: pd.DataFrame) -> pd.DataFrame | None:
-    """The ensemble statistics of a store whose runs are samples of an ``uncertainty:``
-    section (``sample`` >= 0): one row per scene group; None for any other store."""
-    if not (table["sample"] >= 0).any():
-        return None
-    from granchain.study.ensemble import ensemble_statistics
+# The quantities an ensemble summarizes (summary columns, report units).
+ENSEMBLE_QUANTITIES = ("peak_force_N", "arrival_ms", "impulse_Ns", "energy_J", "energy_ratio",
+                       "max_deflection_mm")
 
-    return ensemble_statistics(table)
+
+def ensemble_table(table: pd.DataFrame, attrs: dict[str, dict]) -> pd.DataFrame | None:
+    """The ensemble statistics of a store whose runs are samples of an ``uncertainty:`` (or
+    ``sensitivity:``) section (``sample`` >= 0): one row per scene group (its nominal
+    offset and striker mass, its matrix axes and variant keys, its variant) with each of
+    ENSEMBLE_QUANTITIES' mean, sd, q05 and q95 over the group's ok samples and n_samples
+    (granchain.study.ensemble); None for any other store. The energy ratio is the table's:
+    each sample over its straight partner's same sample (``match_key``)."""
+    if not len(table) or not (table["sample"] >= 0).any():
+        return None
+    from granchain.study.ensemble import ensemble_stats
+
+    runs = table[(table["sample"] >= 0) & (table["replica"] == 0)]
+    nominal = nominal_points(attrs)  # a drawn offset or mass: its group is the nominal's
+    at = [nominal.get(rid) for rid in runs["run_id"]]
+    runs = runs.assign(
+        offset_mm=[n[0] if n else o for n, o in zip(at, runs["offset_mm"], strict=True)],
+        striker_mass_g=[n[1] if n else m for n, m in zip(at, runs["striker_mass_g"],
+                                                         strict=True)])
+    by = ["variant", "offset_mm", "striker_mass_g", *table.attrs["study_keys"]]
+    out = ensemble_stats(runs, by, ENSEMBLE_QUANTITIES)
+    rank = out["variant"].map(table.attrs["variants"].rank)
+    out = out.assign(_rank=rank).sort_values(["_rank", "offset_mm", "striker_mass_g"],
+                                             kind="stable").drop(columns="_rank")
+    return out[[*by[1:], "variant", *out.columns[len(by):]]].reset_index(drop=True)
+
+
+def nominal_points(attrs: dict[str, dict]) -> dict[str, tuple[float, float]]:
+    """run_id -> (nominal offset mm, nominal striker mass g) of every scene of the stored
+    configs with an ``uncertainty:`` or ``sensitivity:`` section: the matrix point it is a
+    sample of (its drawn offset or mass aside)."""
+    from granchain.study.sensitivity import _nominal
+
+    out = {}
+    for text in sorted({a["config"] for a in attrs.values() if a.get("config")}):
+        raw = json.loads(text)
+        if not isinstance(raw, dict) or not ({"uncertainty", "sensitivity"} & set(raw)):
+            continue
+        try:
+            cfg = build_config(raw, "<stored config>")
+        except Exception:  # noqa: BLE001 - completeness says why; the runs keep their own
+            continue
+        points = cfg.study.points if cfg.study is not None else ()
+        for i, scene in enumerate(cfg.scenes[:len(points)]):
+            offset, mass = _nominal(raw, cfg, i)
+            out[scene.run_id] = (offset * 1e3, mass * 1e3)
+    return out
 
 
 # --- one run, chosen by id prefix or by its point in the matrix ---------------------------

@@ -97,7 +97,8 @@ def colour(data: ReportData, offset_mm: float):
     if offset_mm == 0.0:
         return "black"
     curved = [o for o in data.offsets_mm if o > 0]
-    i = curved.index(offset_mm) if offset_mm in curved else 0
+    # an offset not in the list (a drawn one): the colour of the nearest
+    i = int(np.argmin([abs(o - offset_mm) for o in curved])) if curved else 0
     pos = 0.5 if len(curved) < 2 else i / (len(curved) - 1)
     return matplotlib.colormaps["plasma"](0.1 + 0.72 * pos)
 

@@ -43,7 +43,8 @@ def markdown_table(table: pd.DataFrame, keys: tuple[str, ...] = ()) -> str:
     return "\n".join(lines)
 
 
-def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str, str]) -> str:
+def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str, str],
+                    sensitivity: dict[str, Path] | None = None) -> str:
     comp = data.completeness
     """report.md: completeness, each figure drawn (or why not) with its caption, the
     summary tables."""
@@ -65,6 +66,7 @@ def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str,
         else:
             md.append(f"*Not drawn: {skipped.get(name, 'no data')}.*")
         md.append("")
+    md += sensitivity_section(sensitivity or {})
     md += ["## Summary", "",
            f"Window: {data.window_ms:g} ms with the arrival at {data.arrival_at_ms:g} ms. "
            "Transmitted energy Ψ̄ in µJ, with the energy ratio Ψ̄/Ψ̄₀ to the matching straight "
@@ -103,6 +105,20 @@ def study_pivots(data: ReportData, rows: pd.DataFrame) -> list[str]:
     return md
 
 
+def sensitivity_section(written: dict[str, Path]) -> list[str]:
+    """## Sensitivity: the Sobol' indices' table and their bar charts, when written."""
+    if not written:
+        return []
+    md = ["## Sensitivity", "",
+          "First-order (S1) and total (ST) Sobol' indices of each derived quantity over the "
+          "uncertain inputs, with their 95 % confidence intervals, from the store's Saltelli "
+          f"design: [{written['sensitivity'].name}]({written['sensitivity'].name}).", ""]
+    for name, path in written.items():
+        if name != "sensitivity":
+            md += [f"![{name}]({path.name})", ""]
+    return md
+
+
 def view_caption(data: ReportData, caption: str) -> str:
     """A figure's caption, its "against striker mass" left out when the view draws it
     against another key (the line above the figures names it)."""
@@ -134,7 +150,7 @@ def view_lines(data: ReportData) -> list[str]:
 
 ENSEMBLE_COLUMNS = (("energy_J", "Ψ̄ (µJ)", 1e6, "{:.1f}"),
                     ("energy_ratio", "Ψ̄/Ψ̄₀", 1.0, "{:.3f}"),
-                    ("max_deflection_mm", "max |δ| (mm)", 1.0, "{:.3g}"))
+                    ("max_deflection_mm", "max \\|δ\\| (mm)", 1.0, "{:.3g}"))
 
 
 def ensemble_section(data: ReportData) -> list[str]:
