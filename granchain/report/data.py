@@ -40,7 +40,15 @@ from granchain.report.variants import (
     label_of,
     scene_signature,
 )
-from granchain.store import TABLE_FIELDS, Store, StoreError, run_warnings, summary_frame
+from granchain.store import (
+    NO_SAMPLE,
+    TABLE_FIELDS,
+    Store,
+    StoreError,
+    axis_columns,
+    run_warnings,
+    summary_frame,
+)
 
 # Columns of the run around the quantities' (granchain.quantities declares those).
 RUN_COLUMNS = ("run_id", "offset_mm", "striker_mass_g", "model", "status")
@@ -164,13 +172,6 @@ def summary_table(store: Store, attrs: dict[str, dict] | None = None) -> pd.Data
     return out
 
 
-def _json_object(value) -> dict:
-    """A stored ``axes`` or ``draws`` attribute ({key: SI value} as JSON) as a dict."""
-    if not value:
-        return {}
-    return dict(json.loads(value) if isinstance(value, (str, bytes)) else value)
-
-
 class StudyColumns(dict):
     """column -> values (in run order), with ``attrs``: axis_keys, draw_keys, study_keys."""
 
@@ -180,21 +181,21 @@ class StudyColumns(dict):
 def study_columns(attrs: dict[str, dict], run_ids: list[str],
                   variants: Variants) -> StudyColumns:
     """The summary columns of a study, for the runs ``run_ids``: one per ``matrix:`` axis
-    key and per ``uncertainty:`` key drawn (named by the dotted key, SI values, NaN where a
-    run has no such key), one per key the parameter variants differ in that is neither (its
-    SI value; text for a text key), then ``sample`` (-1 outside an ensemble).
+    key and per ``uncertainty:`` key drawn (store.axis_columns: named by the dotted key, SI
+    values, NaN where a run has no such key), one per key the parameter variants differ in
+    that is neither (its SI value; text for a text key), then ``sample`` (-1 outside an
+    ensemble, here for every store).
 
     ``attrs``: axis_keys and draw_keys, and study_keys: the keys a figure can be drawn
     over besides offset and striker mass (axes, then the variants' keys).
     """
-    axes = [_json_object(attrs[rid].get("axes")) for rid in run_ids]
-    draws = [_json_object(attrs[rid].get("draws")) for rid in run_ids]
-    axis_keys = list(dict.fromkeys(k for a in axes for k in a))
-    draw_keys = list(dict.fromkeys(k for d in draws for k in d if k not in axis_keys))
+    study = axis_columns({rid: attrs[rid] for rid in run_ids}).set_index("run_id")
+    axis_keys = list(dict.fromkeys(k for rid in run_ids
+                                   for k in json.loads(attrs[rid].get("axes") or "{}")))
     out = StudyColumns()
-    for keys, values in ((axis_keys, axes), (draw_keys, draws)):
-        for key in keys:
-            out[key] = np.array([float(v.get(key, math.nan)) for v in values])
+    for key in study.columns.drop("sample", errors="ignore"):
+        out[key] = study[key].reindex(run_ids).to_numpy()
+    draw_keys = [k for k in out if k not in axis_keys]
     variant_keys = [k for k in variants.keys if k not in out]
     for key in variant_keys:
         i = variants.keys.index(key)
@@ -203,7 +204,7 @@ def study_columns(attrs: dict[str, dict], run_ids: list[str],
         numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in column)
         out[key] = (np.array(column, dtype=float) if numbers
                     else np.array([format_value(v) for v in column], dtype=object))
-    out["sample"] = np.array([int(attrs[rid].get("sample", -1)) for rid in run_ids],
+    out["sample"] = np.array([int(attrs[rid].get("sample", NO_SAMPLE)) for rid in run_ids],
                              dtype="int64")
     out.attrs = {"axis_keys": tuple(axis_keys), "draw_keys": tuple(draw_keys),
                  "study_keys": (*axis_keys, *variant_keys)}
