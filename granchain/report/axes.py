@@ -84,6 +84,15 @@ def display_unit(si_unit: str, values) -> tuple[float, str]:
     return factor * 10.0 ** -exponent, PREFIXES[exponent] + base
 
 
+def value_text(key: str, value: Any, among) -> str:
+    """"key = value unit" with the unit prefix that suits ``among`` (the key's values):
+    "materials.ptfe.youngs_modulus = 474.3 MPa"; a text value as it is."""
+    if not _is_number(value):
+        return f"{key} = {format_value(value)}"
+    scale, unit = display_unit(unit_of(key), among)
+    return f"{key} = {float(value) * scale:.4g}" + (f" {unit}" if unit else "")
+
+
 def available(table: pd.DataFrame, keys: tuple[str, ...]) -> list[str]:
     """The keys a figure can be drawn over: offset, striker.mass, then ``keys`` (the
     table's study columns) that the table has."""

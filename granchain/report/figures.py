@@ -240,7 +240,7 @@ def _x_axis(ax, key: Key, x: np.ndarray) -> None:
     if key.key == "striker.mass":
         _mass_axis(ax)
     elif key.numeric and key.key != "offset" and len(x) and np.all(x > 0) \
-            and x.max() >= 10 * x.min():
+            and x.max() >= (10 - 1e-6) * x.min():  # a logspace over a decade, rounded
         from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
         ax.set_xscale("log")  # labelled at 1, 2 and 5 of each decade, as plain numbers

@@ -14,10 +14,10 @@ import numpy as np
 import pandas as pd
 
 from granchain.quantities import QUANTITIES, Display
-from granchain.report.axes import Key, ordered, ordered_tuples
+from granchain.report.axes import Key, ordered, ordered_tuples, value_text
 from granchain.report.data import ReportData, ok_rows, warnings_count_line
 from granchain.report.figures import FIGURES
-from granchain.report.variants import format_value, unit_of
+from granchain.report.variants import format_value
 
 # Markdown table of the summary: (column, display), the run's then the quantities'.
 MD_COLUMNS: tuple[tuple[str, Display], ...] = (
@@ -99,8 +99,8 @@ def study_pivots(data: ReportData, rows: pd.DataFrame) -> list[str]:
         sub = rows
         for k, v in zip(keys, values, strict=True):
             sub = sub[np.isclose(sub[k].to_numpy(dtype=float), float(v), rtol=1e-12, atol=0)]
-        heading = ", ".join(f"{k} = {format_value(v, unit_of(k))}"
-                            for k, v in zip(keys, values, strict=True))
+        heading = ", ".join(value_text(k, v, rows[k]) for k, v in zip(keys, values,
+                                                                     strict=True))
         md += [f"#### {heading}", "", pivot_table(sub), ""]
     return md
 
@@ -142,8 +142,8 @@ def view_lines(data: ReportData) -> list[str]:
                  "standard deviation, the shaded band its 5-95 % range.")
     fixed = data.history_fixed()
     if fixed:
-        held = ", ".join(f"sample {v}" if k == "sample" else
-                         f"{k} = {format_value(v, unit_of(k))}" for k, v in fixed.items())
+        held = ", ".join(f"sample {v}" if k == "sample" else value_text(k, v, data.ok[k])
+                         for k, v in fixed.items())
         text += f" The force profiles, force maps and deflection history show the runs at {held}."
     return [text]
 
