@@ -297,38 +297,31 @@ def test_ensemble_means_error_bars_and_bands_are_the_table_values(store, table):
 
 
 SAMPLES = 8
+UNCERTAINTY = {"samples": SAMPLES, "sampling": "sobol", "seed": 5, "inputs": {
+    "striker.masses": {"normal": ["nominal", "5 %"]},
+    "offsets": {"normal": ["nominal", "2 mm"]},
+    "contact.alpha_n": {"uniform": [0.005, 0.02]}}}
 
 
-def sample_scale(alpha: float, offset_mm: float) -> float:
-    """Force factor of a sample: its drawn damping takes more out of the curved chain."""
-    return 1.0 - 2.0 * alpha - (0.004 * offset_mm * alpha / 0.01)
-
-
-def ensemble_store(path: Path) -> Path:
-    """An ensemble as a sweep stores one: every scene of the matrix SAMPLES times, sample k
-    with contact.alpha_n drawn (the same draw for every scene: common random numbers), its
-    ``draws`` and ``sample`` attributes; the force scaled by ``sample_scale``."""
-    draws = np.random.default_rng(5).uniform(0.005, 0.02, SAMPLES)
+def ensemble_store(path: Path, leave_out_sample: int | None = None) -> Path:
+    """An ensemble as a sweep stores it: the scenes of a config with an ``uncertainty:``
+    section (striker mass, offset and damping drawn; common random numbers), synthetic runs
+    (their pulse follows the drawn mass and offset), optionally without one sample."""
+    raw = raw_config((0.0, 40.5), MASSES, {"uncertainty": UNCERTAINTY})
     with StoreWriter(path) as writer:
-        for k, alpha in enumerate(draws):
-            raw = raw_config((0.0, 40.5), MASSES, {"contact": {"alpha_n": float(alpha)}})
-            for scene in build_config(raw).scenes:
-                scene = scene.replace(draws=(("contact.alpha_n", float(alpha)),), sample=k)
-                result = synthetic_result(scene)
-                result.histories["sensor_force"] = result.histories["sensor_force"] * \
-                    sample_scale(alpha, scene.offset * 1e3)
-                result.derived = quantities.derive(result.histories,
-                                                   AnalysisInputs.of_scene(scene), result.model)
-                writer.write(result, scene.to_json(), json.dumps(raw, sort_keys=True),
-                             scene_meta(scene))
+        for scene in build_config(raw).scenes:
+            if scene.sample == leave_out_sample:
+                continue
+            writer.write(synthetic_result(scene), scene.to_json(),
+                         json.dumps(raw, sort_keys=True), scene_meta(scene))
     return path
 
 
 def test_an_ensemble_is_summarized_per_scene_with_the_ratio_per_sample(tmp_path):
-    """issue 16 item 3: summary.csv keeps one row per run (sample, draw column), the
-    ensemble table one per scene; the energy ratio's mean is the mean of the per-sample
-    ratios (curved sample k over straight sample k), not the ratio of the means; the
-    figures draw those means."""
+    """issue 16 item 3: summary.csv keeps one row per run (sample, drawn columns), the
+    ensemble table one per scene at its nominal offset and mass; the energy ratio's mean is
+    the mean of the per-sample ratios (curved sample k over straight sample k, the same
+    drawn mass), not the ratio of the means; the figures draw those means."""
     path = ensemble_store(tmp_path / "ens.h5")
     data = report.load(path)
     assert data.variants.keys == ()  # the draws make samples, not variants
@@ -338,20 +331,27 @@ def test_an_ensemble_is_summarized_per_scene_with_the_ratio_per_sample(tmp_path)
     assert len(runs) == 2 * len(MASSES) * SAMPLES
     assert sorted(set(runs["sample"])) == list(range(SAMPLES))
     assert runs["contact.alpha_n"].nunique() == SAMPLES
+    # drawn offsets and masses: each group at its nominal point
+    assert runs.loc[runs["offset_mm"] > 0, "offset_mm"].nunique() == SAMPLES
     assert list(ens[["offset_mm", "striker_mass_g"]].itertuples(index=False, name=None)) == [
         (0.0, 14.1), (0.0, 678.0), (40.5, 14.1), (40.5, 678.0)]
     assert (ens["n_samples"] == SAMPLES).all()
+    energy = dict(zip(runs["run_id"], runs["energy_J"], strict=True))
+    runs["nominal_g"] = [min(MASSES, key=lambda m, v=v: abs(m - v))
+                         for v in runs["striker_mass_g"]]
     for mass in MASSES:
-        curved = runs[(runs["offset_mm"] == 40.5) & (runs["striker_mass_g"] == mass)
-                      ].sort_values("sample")
-        straight = runs[(runs["offset_mm"] == 0) & (runs["striker_mass_g"] == mass)
-                        ].sort_values("sample")
-        per_sample = curved["energy_J"].to_numpy() / straight["energy_J"].to_numpy()
+        curved = runs[(runs["offset_mm"] > 0) & (runs["nominal_g"] == mass)]
+        assert sorted(curved["sample"]) == list(range(SAMPLES))
+        straight = [energy[key] for key in curved["match_key"]]  # sample k's partner
+        partner = runs.set_index("run_id").loc[curved["match_key"]]
+        assert list(partner["sample"]) == list(curved["sample"])
+        assert list(partner["offset_mm"]) == [0.0] * SAMPLES
+        per_sample = curved["energy_J"].to_numpy() / np.array(straight)
         row = ens[(ens["offset_mm"] == 40.5) & (ens["striker_mass_g"] == mass)].iloc[0]
         assert row["energy_ratio_mean"] == pytest.approx(per_sample.mean(), rel=1e-12)
         assert row["energy_ratio_sd"] == pytest.approx(per_sample.std(ddof=1), rel=1e-9)
         assert row["energy_ratio_q05"] == pytest.approx(np.quantile(per_sample, 0.05))
-        ratio_of_means = curved["energy_J"].mean() / straight["energy_J"].mean()
+        ratio_of_means = curved["energy_J"].mean() / np.mean(straight)
         assert abs(row["energy_ratio_mean"] / ratio_of_means - 1) > 1e-6
     fig = figures.energy_ratio(data)
     (ax,) = fig.axes
@@ -364,3 +364,15 @@ def test_an_ensemble_is_summarized_per_scene_with_the_ratio_per_sample(tmp_path)
     assert (f"| 40.5 | 678 | {SAMPLES} | {row['energy_J_mean'] * 1e6:.1f} ± "
             f"{row['energy_J_sd'] * 1e6:.1f} [{row['energy_J_q05'] * 1e6:.1f}, "
             f"{row['energy_J_q95'] * 1e6:.1f}] | {row['energy_ratio_mean']:.3f} ± ") in md
+
+
+def test_a_partial_ensemble_lists_its_missing_runs_by_sample(tmp_path):
+    """issue 16 item 3: an ensemble stopped before its last sample says so by sample, and
+    its groups count the samples they have."""
+    path = ensemble_store(tmp_path / "part.h5", leave_out_sample=SAMPLES - 1)
+    data = report.load(path)
+    assert data.completeness.lines()[:2] == [
+        f"config synthetic: {4 * SAMPLES} run(s) planned, {4 * (SAMPLES - 1)} stored "
+        f"({4 * (SAMPLES - 1)} ok, 0 failed), 4 missing.",
+        f"missing by ensemble sample (runs missing): {SAMPLES - 1} (4)"]
+    assert (data.ensemble["n_samples"] == SAMPLES - 1).all() and len(data.ensemble) == 4

@@ -263,6 +263,8 @@ class Completeness:
     notes: list[str] = field(default_factory=list)
     # one line per parameter variant when the store holds several (their own counts)
     variant_lines: list[str] = field(default_factory=list)
+    # an ensemble's missing runs by sample: {sample k: how many of its runs are missing}
+    missing_samples: dict[int, int] = field(default_factory=dict)
 
     @property
     def is_complete(self) -> bool:
@@ -279,7 +281,10 @@ class Completeness:
             out.append(f"config {names}: {self.planned} run(s) planned, {self.stored} stored "
                        f"({self.ok} ok, {len(self.failed)} failed), {len(self.missing)} missing.")
         out.extend(self.variant_lines)
-        if not self.missing.empty:
+        if self.missing_samples:  # drawn offsets and masses: by sample, not by point
+            listed = ", ".join(f"{k} ({n})" for k, n in sorted(self.missing_samples.items()))
+            out.append(f"missing by ensemble sample (runs missing): {listed}")
+        elif not self.missing.empty:
             for (label, offset), rows in _by_variant_offset(self.missing):
                 masses = ", ".join(f"{m:g}" for m in sorted(rows["striker_mass_g"]))
                 out.append(f"missing at Δ = {offset:g} mm{_also(label)}: M = {masses} g")
@@ -329,9 +334,9 @@ def _point(offset_mm: float, mass_g: float) -> tuple[float, float]:
 
 
 def _planned(configs: list[str], variants: Variants
-             ) -> tuple[list[str], dict[str, tuple[float, float, str]], list[str]]:
-    """(config names, run_id -> (offset mm, mass g, variant label), notes) of the stored
-    configs' run matrices."""
+             ) -> tuple[list[str], dict[str, tuple[float, float, str, int]], list[str]]:
+    """(config names, run_id -> (offset mm, mass g, variant label, sample), notes) of the
+    stored configs' run matrices."""
     names, planned, notes = [], {}, []
     for text in configs:
         try:
@@ -347,7 +352,8 @@ def _planned(configs: list[str], variants: Variants
             if label is None:
                 label = label_of(variants.keys, scene_signature(scene))
             labels[scene.run_id] = label
-            planned[scene.run_id] = (scene.offset * 1e3, scene.striker.mass * 1e3, label)
+            planned[scene.run_id] = (scene.offset * 1e3, scene.striker.mass * 1e3, label,
+                                     scene.sample)
     return names, planned, notes
 
 
@@ -368,11 +374,14 @@ def completeness(table: pd.DataFrame, attrs: dict[str, dict]) -> Completeness:
         by_point.setdefault((label, *_point(offset_mm, mass_g)), rid)
     matched_loosely = 0
     missing_rows = []
+    missing_samples: dict[int, int] = {}
     for rid in unmatched:
-        off, m, label = planned[rid]
+        off, m, label, sample = planned[rid]
         hit = by_point.pop((label, *_point(off, m)), None)
         if hit is None:
             missing_rows.append((rid, off, m, label))
+            if sample >= 0:
+                missing_samples[sample] = missing_samples.get(sample, 0) + 1
         else:
             matched_loosely += 1
             extra.discard(hit)
@@ -392,7 +401,7 @@ def completeness(table: pd.DataFrame, attrs: dict[str, dict]) -> Completeness:
     if variants.many:
         for label in variants.order:
             rows = table[table["variant"] == label]
-            n_planned = sum(1 for *_, lab in planned.values() if lab == label)
+            n_planned = sum(1 for _, _, lab, _ in planned.values() if lab == label)
             n_failed = int((rows["status"] != "ok").sum())
             n_missing = int((missing["variant"] == label).sum())
             counts = f"{n_planned} run(s) planned, " if planned else ""
@@ -401,7 +410,8 @@ def completeness(table: pd.DataFrame, attrs: dict[str, dict]) -> Completeness:
     return Completeness(
         config_names=sorted(set(names)), planned=len(planned) if planned else None,
         stored=len(table), ok=int((table["status"] == "ok").sum()), failed=failed,
-        missing=missing, notes=notes, variant_lines=variant_lines)
+        missing=missing, notes=notes, variant_lines=variant_lines,
+        missing_samples=missing_samples)
 
 
 # --- the runs' warnings, grouped ----------------------------------------------------------
