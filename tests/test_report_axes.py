@@ -376,3 +376,29 @@ def test_a_partial_ensemble_lists_its_missing_runs_by_sample(tmp_path):
         f"({4 * (SAMPLES - 1)} ok, 0 failed), 4 missing.",
         f"missing by ensemble sample (runs missing): {SAMPLES - 1} (4)"]
     assert (data.ensemble["n_samples"] == SAMPLES - 1).all() and len(data.ensemble) == 4
+
+
+def test_a_saltelli_store_gets_its_sobol_indices_in_the_report(tmp_path):
+    """issue 16 item 3 (report side of item 4): write_report of a store with a Saltelli
+    design writes the Sobol' indices (granchain.report.sensitivity) beside the figures and
+    shows them in report.md: per point and quantity, the one uncertain input's indices."""
+    raw = raw_config((0.0, 40.5), (113.0,), {
+        "sensitivity": {"method": "sobol", "samples": 4},
+        "uncertainty": {"seed": 2, "inputs": {"striker.masses": {"normal": ["nominal", "5 %"]}}}})
+    path = tmp_path / "sobol.h5"
+    with StoreWriter(path) as writer:
+        for scene in build_config(raw).scenes:
+            writer.write(synthetic_result(scene), scene.to_json(),
+                         json.dumps(raw, sort_keys=True), scene_meta(scene))
+    written = report.write_report(path, tmp_path / "rep")
+    indices = pd.read_csv(written["sensitivity"])
+    assert set(indices["input"]) == {"striker.masses"}
+    assert sorted(zip(indices["offset_mm"], indices["quantity"], strict=True)) == sorted(
+        [(0.0, "energy_J"), (0.0, "peak_force_N"), (40.5, "energy_J"),
+         (40.5, "energy_ratio"), (40.5, "max_deflection_m"), (40.5, "peak_force_N")])
+    assert np.isfinite(indices[["S1", "ST"]].to_numpy()).all()
+    charts = [name for name in written if name.startswith("sensitivity_")]
+    assert charts and all(written[name].exists() for name in charts)
+    md = written["report"].read_text()
+    assert "## Sensitivity" in md
+    assert all(f"![{name}]({written[name].name})" in md for name in charts)

@@ -647,21 +647,20 @@ def ensemble_table(table: pd.DataFrame, attrs: dict[str, dict]) -> pd.DataFrame 
 def nominal_points(attrs: dict[str, dict]) -> dict[str, tuple[float, float]]:
     """run_id -> (nominal offset mm, nominal striker mass g) of every scene of the stored
     configs with an ``uncertainty:`` or ``sensitivity:`` section: the matrix point it is a
-    sample of (its drawn offset or mass aside)."""
-    from granchain.study.sensitivity import _nominal
+    sample of (its drawn offset or mass aside; granchain.study.uncertainty.nominal_point)."""
+    from granchain.study.uncertainty import nominal_point, stored_configs
 
     out = {}
-    for text in sorted({a["config"] for a in attrs.values() if a.get("config")}):
-        raw = json.loads(text)
-        if not isinstance(raw, dict) or not ({"uncertainty", "sensitivity"} & set(raw)):
+    for raw in stored_configs(attrs):
+        if not {"uncertainty", "sensitivity"} & set(raw):
             continue
         try:
             cfg = build_config(raw, "<stored config>")
         except Exception:  # noqa: BLE001 - completeness says why; the runs keep their own
             continue
         points = cfg.study.points if cfg.study is not None else ()
-        for i, scene in enumerate(cfg.scenes[:len(points)]):
-            offset, mass = _nominal(raw, cfg, i)
+        for i, scene in enumerate(cfg.scenes[:len(points)]):  # replicas follow the points
+            offset, mass = nominal_point(raw, cfg, i)
             out[scene.run_id] = (offset * 1e3, mass * 1e3)
     return out
 
