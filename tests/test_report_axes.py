@@ -312,8 +312,10 @@ def ensemble_store(path: Path, leave_out_sample: int | None = None) -> Path:
         for scene in build_config(raw).scenes:
             if scene.sample == leave_out_sample:
                 continue
+            warned = [f"bead_guide contact: p0 = {20 + scene.striker.mass:.4f} MPa"] \
+                if scene.offset > 0 else []
             writer.write(synthetic_result(scene), scene.to_json(),
-                         json.dumps(raw, sort_keys=True), scene_meta(scene))
+                         json.dumps(raw, sort_keys=True), scene_meta(scene), warnings=warned)
     return path
 
 
@@ -367,8 +369,8 @@ def test_an_ensemble_is_summarized_per_scene_with_the_ratio_per_sample(tmp_path)
 
 
 def test_a_partial_ensemble_lists_its_missing_runs_by_sample(tmp_path):
-    """issue 16 item 3: an ensemble stopped before its last sample says so by sample, and
-    its groups count the samples they have."""
+    """issue 16 item 3: an ensemble stopped before its last sample says so by sample, its
+    groups count the samples they have, and its warnings name the nominal points."""
     path = ensemble_store(tmp_path / "part.h5", leave_out_sample=SAMPLES - 1)
     data = report.load(path)
     assert data.completeness.lines()[:2] == [
@@ -376,6 +378,10 @@ def test_a_partial_ensemble_lists_its_missing_runs_by_sample(tmp_path):
         f"({4 * (SAMPLES - 1)} ok, 0 failed), 4 missing.",
         f"missing by ensemble sample (runs missing): {SAMPLES - 1} (4)"]
     assert (data.ensemble["n_samples"] == SAMPLES - 1).all() and len(data.ensemble) == 4
+    # the samples' warnings named by their nominal points, not by each drawn point
+    (group,) = data.warning_groups()
+    assert group.line().endswith(f"; on {2 * (SAMPLES - 1)} runs (Δ = 40.5 mm: M = 14.1, "
+                                 "678 g)")
 
 
 def test_a_saltelli_store_gets_its_sobol_indices_in_the_report(tmp_path):

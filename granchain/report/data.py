@@ -543,7 +543,12 @@ class ReportData:
         return self.table.attrs["variants"]
 
     def warning_groups(self) -> list[WarningGroup]:
-        return warning_groups(self.table, self.attrs)
+        """The runs' warnings grouped; an ensemble's runs named by their nominal points (a
+        drawn offset or mass would name each sample apart)."""
+        table = self.table
+        if self.ensemble is not None:
+            table = at_nominal_points(table, nominal_points(self.attrs))
+        return warning_groups(table, self.attrs)
 
     def curves(self, run_id: str) -> Curves:
         """Sensor force and guide deflection of one run (read once, then cached)."""
@@ -630,18 +635,25 @@ def ensemble_table(table: pd.DataFrame, attrs: dict[str, dict]) -> pd.DataFrame 
     from granchain.study.ensemble import ensemble_stats
 
     runs = table[(table["sample"] >= 0) & (table["replica"] == 0)]
-    nominal = nominal_points(attrs)  # a drawn offset or mass: its group is the nominal's
-    at = [nominal.get(rid) for rid in runs["run_id"]]
-    runs = runs.assign(
-        offset_mm=[n[0] if n else o for n, o in zip(at, runs["offset_mm"], strict=True)],
-        striker_mass_g=[n[1] if n else m for n, m in zip(at, runs["striker_mass_g"],
-                                                         strict=True)])
+    # a drawn offset or mass: its group is the nominal's
+    runs = at_nominal_points(runs, nominal_points(attrs))
     by = ["variant", "offset_mm", "striker_mass_g", *table.attrs["study_keys"]]
     out = ensemble_stats(runs, by, ENSEMBLE_QUANTITIES)
     rank = out["variant"].map(table.attrs["variants"].rank)
     out = out.assign(_rank=rank).sort_values(["_rank", "offset_mm", "striker_mass_g"],
                                              kind="stable").drop(columns="_rank")
     return out[[*by[1:], "variant", *out.columns[len(by):]]].reset_index(drop=True)
+
+
+def at_nominal_points(table: pd.DataFrame, nominal: dict[str, tuple[float, float]]
+                      ) -> pd.DataFrame:
+    """``table`` with the offset_mm and striker_mass_g of the runs in ``nominal`` (run_id
+    -> nominal offset mm, mass g) set to their nominal values."""
+    at = [nominal.get(rid) for rid in table["run_id"]]
+    return table.assign(
+        offset_mm=[n[0] if n else o for n, o in zip(at, table["offset_mm"], strict=True)],
+        striker_mass_g=[n[1] if n else m for n, m in zip(at, table["striker_mass_g"],
+                                                         strict=True)])
 
 
 def nominal_points(attrs: dict[str, dict]) -> dict[str, tuple[float, float]]:
