@@ -21,7 +21,7 @@ from granchain.report.markdown import render_markdown
 __all__ = ["ReportData", "load", "summary_table", "write_report"]
 
 
-def sensitivity(data: ReportData, out: Path) -> dict[str, Path]:
+def write_sobol(data: ReportData, out: Path) -> dict[str, Path]:
     """The Sobol' indices of a store with a Saltelli design (a stored config with a
     ``sensitivity:`` section): sensitivity.csv and a bar chart per quantity
     (granchain.report.sensitivity); nothing for any other store."""
@@ -61,7 +61,7 @@ def write_report(store_path: str | Path, out_dir: str | Path,
         data.ensemble.to_csv(written["ensemble"], index=False)
     drawn, skipped = write_all(data, out)
     written.update(drawn)
-    indices = sensitivity(data, out)
+    indices = write_sobol(data, out)  # (the name "sensitivity" is the submodule)
     written.update(indices)
     written["report"] = out / "report.md"
     written["report"].write_text(render_markdown(data, drawn, skipped, indices), encoding="utf-8")
