@@ -32,8 +32,23 @@ from granchain.quantities import (
     analysis_version,
     rederive,
 )
-from granchain.report.variants import Variants, find_variants, label_of, scene_signature
-from granchain.store import TABLE_FIELDS, Store, StoreError, run_warnings, summary_frame
+from granchain.report.axes import View, make_view, ordered
+from granchain.report.variants import (
+    Variants,
+    find_variants,
+    format_value,
+    label_of,
+    scene_signature,
+)
+from granchain.store import (
+    NO_SAMPLE,
+    TABLE_FIELDS,
+    Store,
+    StoreError,
+    axis_columns,
+    run_warnings,
+    summary_frame,
+)
 
 # Columns of the run around the quantities' (granchain.quantities declares those).
 RUN_COLUMNS = ("run_id", "offset_mm", "striker_mass_g", "model", "status")
@@ -121,7 +136,7 @@ def summary_table(store: Store, attrs: dict[str, dict] | None = None) -> pd.Data
     attrs = newest_numerics(store.run_attrs() if attrs is None else attrs)[0]
     attrs, recomputed = current_analysis(store, attrs)
     found = find_variants(attrs)
-    variants = SharedVariants(found.keys, found.labels, found.order)
+    variants = SharedVariants(found.keys, found.labels, found.order, found.values)
     raw = summary_frame(attrs, TABLE_FIELDS)
     columns = {"run_id": raw["run_id"], "offset_mm": raw["offset_m"] * 1e3,
                "striker_mass_g": raw["striker_mass_kg"] * 1e3, "model": raw["model"],
@@ -140,16 +155,59 @@ def summary_table(store: Store, attrs: dict[str, dict] | None = None) -> pd.Data
     out = with_spread(out)
     out["variant"] = [variants.labels.get(rid, "") for rid in out["run_id"]]
     out["n_warnings"] = raw["n_warnings"].to_numpy(dtype="int64")
+    study = study_columns(attrs, list(out["run_id"]), variants)
+    for col, values in study.items():
+        out[col] = values
     rank = out["variant"].map(variants.rank)
     out = out.assign(_rank=rank).sort_values(
-        ["replica", "_rank", "offset_mm", "striker_mass_g"], kind="stable").drop(
-        columns="_rank").reset_index(drop=True)
+        ["replica", "_rank", "offset_mm", "striker_mass_g", *study.attrs["axis_keys"],
+         "sample"], kind="stable").drop(columns="_rank").reset_index(drop=True)
+    out.attrs |= study.attrs
     out.attrs["recomputed"] = recomputed
     out.attrs["variants"] = variants
     # Kept with the table so the report can print them; re-raised for library callers.
     out.attrs["warnings"] = [str(w.message) for w in caught]
     for message in out.attrs["warnings"]:
         warnings.warn(message, stacklevel=2)
+    return out
+
+
+class StudyColumns(dict):
+    """column -> values (in run order), with ``attrs``: axis_keys, draw_keys, study_keys."""
+
+    attrs: dict
+
+
+def study_columns(attrs: dict[str, dict], run_ids: list[str],
+                  variants: Variants) -> StudyColumns:
+    """The summary columns of a study, for the runs ``run_ids``: one per ``matrix:`` axis
+    key and per ``uncertainty:`` key drawn (store.axis_columns: named by the dotted key, SI
+    values, NaN where a run has no such key), one per key the parameter variants differ in
+    that is neither (its SI value; text for a text key), then ``sample`` (-1 outside an
+    ensemble, here for every store).
+
+    ``attrs``: axis_keys and draw_keys, and study_keys: the keys a figure can be drawn
+    over besides offset and striker mass (axes, then the variants' keys).
+    """
+    study = axis_columns({rid: attrs[rid] for rid in run_ids}).set_index("run_id")
+    axis_keys = list(dict.fromkeys(k for rid in run_ids
+                                   for k in json.loads(attrs[rid].get("axes") or "{}")))
+    out = StudyColumns()
+    for key in study.columns.drop("sample", errors="ignore"):
+        out[key] = study[key].reindex(run_ids).to_numpy()
+    draw_keys = [k for k in out if k not in axis_keys]
+    variant_keys = [k for k in variants.keys if k not in out]
+    for key in variant_keys:
+        i = variants.keys.index(key)
+        column = [variants.values.get(variants.labels.get(rid, ""), (None,) * len(
+            variants.keys))[i] for rid in run_ids]
+        numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in column)
+        out[key] = (np.array(column, dtype=float) if numbers
+                    else np.array([format_value(v) for v in column], dtype=object))
+    out["sample"] = np.array([int(attrs[rid].get("sample", NO_SAMPLE)) for rid in run_ids],
+                             dtype="int64")
+    out.attrs = {"axis_keys": tuple(axis_keys), "draw_keys": tuple(draw_keys),
+                 "study_keys": (*axis_keys, *variant_keys)}
     return out
 
 
@@ -205,6 +263,8 @@ class Completeness:
     notes: list[str] = field(default_factory=list)
     # one line per parameter variant when the store holds several (their own counts)
     variant_lines: list[str] = field(default_factory=list)
+    # an ensemble's missing runs by sample: {sample k: how many of its runs are missing}
+    missing_samples: dict[int, int] = field(default_factory=dict)
 
     @property
     def is_complete(self) -> bool:
@@ -221,7 +281,10 @@ class Completeness:
             out.append(f"config {names}: {self.planned} run(s) planned, {self.stored} stored "
                        f"({self.ok} ok, {len(self.failed)} failed), {len(self.missing)} missing.")
         out.extend(self.variant_lines)
-        if not self.missing.empty:
+        if self.missing_samples:  # drawn offsets and masses: by sample, not by point
+            listed = ", ".join(f"{k} ({n})" for k, n in sorted(self.missing_samples.items()))
+            out.append(f"missing by ensemble sample (runs missing): {listed}")
+        elif not self.missing.empty:
             for (label, offset), rows in _by_variant_offset(self.missing):
                 masses = ", ".join(f"{m:g}" for m in sorted(rows["striker_mass_g"]))
                 out.append(f"missing at Δ = {offset:g} mm{_also(label)}: M = {masses} g")
@@ -271,9 +334,9 @@ def _point(offset_mm: float, mass_g: float) -> tuple[float, float]:
 
 
 def _planned(configs: list[str], variants: Variants
-             ) -> tuple[list[str], dict[str, tuple[float, float, str]], list[str]]:
-    """(config names, run_id -> (offset mm, mass g, variant label), notes) of the stored
-    configs' run matrices."""
+             ) -> tuple[list[str], dict[str, tuple[float, float, str, int]], list[str]]:
+    """(config names, run_id -> (offset mm, mass g, variant label, sample), notes) of the
+    stored configs' run matrices."""
     names, planned, notes = [], {}, []
     for text in configs:
         try:
@@ -289,7 +352,8 @@ def _planned(configs: list[str], variants: Variants
             if label is None:
                 label = label_of(variants.keys, scene_signature(scene))
             labels[scene.run_id] = label
-            planned[scene.run_id] = (scene.offset * 1e3, scene.striker.mass * 1e3, label)
+            planned[scene.run_id] = (scene.offset * 1e3, scene.striker.mass * 1e3, label,
+                                     scene.sample)
     return names, planned, notes
 
 
@@ -310,11 +374,14 @@ def completeness(table: pd.DataFrame, attrs: dict[str, dict]) -> Completeness:
         by_point.setdefault((label, *_point(offset_mm, mass_g)), rid)
     matched_loosely = 0
     missing_rows = []
+    missing_samples: dict[int, int] = {}
     for rid in unmatched:
-        off, m, label = planned[rid]
+        off, m, label, sample = planned[rid]
         hit = by_point.pop((label, *_point(off, m)), None)
         if hit is None:
             missing_rows.append((rid, off, m, label))
+            if sample >= 0:
+                missing_samples[sample] = missing_samples.get(sample, 0) + 1
         else:
             matched_loosely += 1
             extra.discard(hit)
@@ -334,7 +401,7 @@ def completeness(table: pd.DataFrame, attrs: dict[str, dict]) -> Completeness:
     if variants.many:
         for label in variants.order:
             rows = table[table["variant"] == label]
-            n_planned = sum(1 for *_, lab in planned.values() if lab == label)
+            n_planned = sum(1 for _, _, lab, _ in planned.values() if lab == label)
             n_failed = int((rows["status"] != "ok").sum())
             n_missing = int((missing["variant"] == label).sum())
             counts = f"{n_planned} run(s) planned, " if planned else ""
@@ -343,7 +410,8 @@ def completeness(table: pd.DataFrame, attrs: dict[str, dict]) -> Completeness:
     return Completeness(
         config_names=sorted(set(names)), planned=len(planned) if planned else None,
         stored=len(table), ok=int((table["status"] == "ok").sum()), failed=failed,
-        missing=missing, notes=notes, variant_lines=variant_lines)
+        missing=missing, notes=notes, variant_lines=variant_lines,
+        missing_samples=missing_samples)
 
 
 # --- the runs' warnings, grouped ----------------------------------------------------------
@@ -435,7 +503,36 @@ class ReportData:
     offsets_mm: list[float]  # every offset planned or stored: fixes the colour of each
     window_ms: float
     arrival_at_ms: float
+    view: View  # what the per-run figures draw along x, as series and as panels
+    # an ensemble's statistics, one row per scene group (None: not an ensemble)
+    ensemble: pd.DataFrame | None = None
     _curves: dict[str, Curves] = field(default_factory=dict, repr=False)
+
+    def history_fixed(self) -> dict[str, object]:
+        """The value each study key is held at in the figures of histories (force profiles
+        and maps, the deflection history), which draw one run per offset, mass and variant:
+        each matrix axis at the middle of its values, an ensemble at its first sample."""
+        ok = self.ok
+        fixed: dict[str, object] = {}
+        for key in self.table.attrs.get("axis_keys", ()):
+            values = ordered(ok[key])
+            if len(values) > 1:
+                fixed[key] = values[(len(values) - 1) // 2]
+        if len(ok) and (ok["sample"] >= 0).any():
+            fixed["sample"] = int(ok["sample"].min())
+        return fixed
+
+    def history_rows(self) -> pd.DataFrame:
+        """The ok runs the figures of histories draw (``history_fixed``)."""
+        ok = self.ok
+        for key, value in self.history_fixed().items():
+            ok = ok[np.isclose(ok[key].to_numpy(dtype=float), float(value), rtol=1e-12,
+                               atol=0.0)]
+        return ok
+
+    def figure_rows(self) -> pd.DataFrame:
+        """The rows the per-run figures draw: the ensemble's scene groups, or the ok runs."""
+        return self.ok if self.ensemble is None else self.ensemble
 
     @property
     def ok(self) -> pd.DataFrame:
@@ -446,7 +543,12 @@ class ReportData:
         return self.table.attrs["variants"]
 
     def warning_groups(self) -> list[WarningGroup]:
-        return warning_groups(self.table, self.attrs)
+        """The runs' warnings grouped; an ensemble's runs named by their nominal points (a
+        drawn offset or mass would name each sample apart)."""
+        table = self.table
+        if self.ensemble is not None:
+            table = at_nominal_points(table, nominal_points(self.attrs))
+        return warning_groups(table, self.attrs)
 
     def curves(self, run_id: str) -> Curves:
         """Sensor force and guide deflection of one run (read once, then cached)."""
@@ -478,8 +580,14 @@ class ReportData:
                 f"report by granchain {__version__}")
 
 
-def load(store_path: str | Path) -> ReportData:
-    """Everything a report of the store at ``store_path`` shows (histories read on demand)."""
+def load(store_path: str | Path, x: str | None = None, series: str | None = None,
+         facet: str | None = None) -> ReportData:
+    """Everything a report of the store at ``store_path`` shows (histories read on demand).
+
+    ``x``, ``series``, ``facet``: the keys the per-run figures are drawn over
+    (report.axes.make_view; None: striker mass along x, one series per offset, no panels);
+    a key the runs do not have is a GranchainError listing those they have.
+    """
     store = Store(store_path)
     store.__enter__()  # the shards stay open while the figures read the runs' histories
     attrs, older = newest_numerics(store.run_attrs())
@@ -489,8 +597,14 @@ def load(store_path: str | Path) -> ReportData:
         comp.notes.append(older_numerics_note(older))
     if table.attrs["recomputed"]:
         comp.notes.append(recomputed_note(table.attrs["recomputed"]))
-    offsets = set(np.round(table["offset_mm"], 9))
-    offsets |= set(np.round(comp.missing["offset_mm"], 9))
+    ensemble = ensemble_table(table, attrs)
+    # an ensemble's offsets are its groups' nominal ones (a drawn offset takes the colour
+    # of the nearest, figures.colour)
+    if ensemble is None:
+        offsets = set(np.round(table["offset_mm"], 9)) | set(np.round(
+            comp.missing["offset_mm"], 9))
+    else:
+        offsets = set(np.round(ensemble["offset_mm"], 9))
     defaults = SCHEMA["analysis"]
     window, arrival_at = defaults["window"].default, defaults["arrival_at"].default
     for a in attrs.values():  # the analysis settings of the runs (one sweep: all equal)
@@ -498,8 +612,69 @@ def load(store_path: str | Path) -> ReportData:
             an = json.loads(a["scene"]).get("analysis", {})
             window, arrival_at = an.get("window", window), an.get("arrival_at", arrival_at)
             break
+    view = make_view(table if ensemble is None else ensemble, table.attrs["study_keys"],
+                     str(store_path), x, series, facet)
     return ReportData(store, table, attrs, comp, sorted(float(o) for o in offsets),
-                      window * 1e3, arrival_at * 1e3)
+                      window * 1e3, arrival_at * 1e3, view, ensemble)
+
+
+# The quantities an ensemble summarizes (summary columns, report units).
+ENSEMBLE_QUANTITIES = ("peak_force_N", "arrival_ms", "impulse_Ns", "energy_J", "energy_ratio",
+                       "max_deflection_mm")
+
+
+def ensemble_table(table: pd.DataFrame, attrs: dict[str, dict]) -> pd.DataFrame | None:
+    """The ensemble statistics of a store whose runs are samples of an ``uncertainty:`` (or
+    ``sensitivity:``) section (``sample`` >= 0): one row per scene group (its nominal
+    offset and striker mass, its matrix axes and variant keys, its variant) with each of
+    ENSEMBLE_QUANTITIES' mean, sd, q05 and q95 over the group's ok samples and n_samples
+    (granchain.study.ensemble); None for any other store. The energy ratio is the table's:
+    each sample over its straight partner's same sample (``match_key``)."""
+    if not len(table) or not (table["sample"] >= 0).any():
+        return None
+    from granchain.study.ensemble import ensemble_stats
+
+    runs = table[(table["sample"] >= 0) & (table["replica"] == 0)]
+    # a drawn offset or mass: its group is the nominal's
+    runs = at_nominal_points(runs, nominal_points(attrs))
+    by = ["variant", "offset_mm", "striker_mass_g", *table.attrs["study_keys"]]
+    out = ensemble_stats(runs, by, ENSEMBLE_QUANTITIES)
+    rank = out["variant"].map(table.attrs["variants"].rank)
+    out = out.assign(_rank=rank).sort_values(["_rank", "offset_mm", "striker_mass_g"],
+                                             kind="stable").drop(columns="_rank")
+    return out[[*by[1:], "variant", *out.columns[len(by):]]].reset_index(drop=True)
+
+
+def at_nominal_points(table: pd.DataFrame, nominal: dict[str, tuple[float, float]]
+                      ) -> pd.DataFrame:
+    """``table`` with the offset_mm and striker_mass_g of the runs in ``nominal`` (run_id
+    -> nominal offset mm, mass g) set to their nominal values."""
+    at = [nominal.get(rid) for rid in table["run_id"]]
+    return table.assign(
+        offset_mm=[n[0] if n else o for n, o in zip(at, table["offset_mm"], strict=True)],
+        striker_mass_g=[n[1] if n else m for n, m in zip(at, table["striker_mass_g"],
+                                                         strict=True)])
+
+
+def nominal_points(attrs: dict[str, dict]) -> dict[str, tuple[float, float]]:
+    """run_id -> (nominal offset mm, nominal striker mass g) of every scene of the stored
+    configs with an ``uncertainty:`` or ``sensitivity:`` section: the matrix point it is a
+    sample of (its drawn offset or mass aside; granchain.study.uncertainty.nominal_point)."""
+    from granchain.study.uncertainty import nominal_point, stored_configs
+
+    out = {}
+    for raw in stored_configs(attrs):
+        if not {"uncertainty", "sensitivity"} & set(raw):
+            continue
+        try:
+            cfg = build_config(raw, "<stored config>")
+        except Exception:  # noqa: BLE001 - completeness says why; the runs keep their own
+            continue
+        points = cfg.study.points if cfg.study is not None else ()
+        for i, scene in enumerate(cfg.scenes[:len(points)]):  # replicas follow the points
+            offset, mass = nominal_point(raw, cfg, i)
+            out[scene.run_id] = (offset * 1e3, mass * 1e3)
+    return out
 
 
 # --- one run, chosen by id prefix or by its point in the matrix ---------------------------
