@@ -161,3 +161,21 @@ def test_sections_that_cannot_go_together_are_refused_in_one_line(change, messag
     with pytest.raises(ConfigError) as info:
         build_config(raw)
     assert str(info.value) == message
+
+
+def test_replicas_of_an_ensemble_are_not_samples(tmp_path):
+    """issue 16 item 3: with analysis.replicas, the perturbed replicas follow the study's
+    points; the ensemble statistics count each point's samples (replica 0) only, and group
+    them at the nominal offset as without replicas."""
+    raw = _raw(samples=2)
+    raw["analysis"] = dict(raw["analysis"], replicas=1)
+    config = build_config(raw)
+    assert [s.replica for s in config.scenes] == [0] * 4 + [1] * 4
+    store = tmp_path / "uq.h5"
+    run_sweep(config, store)
+    stats = store_ensembles(Store(store))
+    assert stats["offset_mm"].tolist() == [0.0, 4.0]
+    assert stats["n_samples"].tolist() == [2, 2]
+    base = Store(store).summary
+    base = base[(base["replica"] == 0) & (base["offset_m"] > 0)]
+    assert stats["energy_J_mean"].iloc[1] == pytest.approx(base["energy_J"].mean(), rel=1e-14)

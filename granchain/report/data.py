@@ -49,6 +49,7 @@ from granchain.store import (
     run_warnings,
     summary_frame,
 )
+from granchain.study.uncertainty import nominal_points
 
 # Columns of the run around the quantities' (granchain.quantities declares those).
 RUN_COLUMNS = ("run_id", "offset_mm", "striker_mass_g", "model", "status")
@@ -654,27 +655,6 @@ def at_nominal_points(table: pd.DataFrame, nominal: dict[str, tuple[float, float
         offset_mm=[n[0] if n else o for n, o in zip(at, table["offset_mm"], strict=True)],
         striker_mass_g=[n[1] if n else m for n, m in zip(at, table["striker_mass_g"],
                                                          strict=True)])
-
-
-def nominal_points(attrs: dict[str, dict]) -> dict[str, tuple[float, float]]:
-    """run_id -> (nominal offset mm, nominal striker mass g) of every scene of the stored
-    configs with an ``uncertainty:`` or ``sensitivity:`` section: the matrix point it is a
-    sample of (its drawn offset or mass aside; granchain.study.uncertainty.nominal_point)."""
-    from granchain.study.uncertainty import nominal_point, stored_configs
-
-    out = {}
-    for raw in stored_configs(attrs):
-        if not {"uncertainty", "sensitivity"} & set(raw):
-            continue
-        try:
-            cfg = build_config(raw, "<stored config>")
-        except Exception:  # noqa: BLE001 - completeness says why; the runs keep their own
-            continue
-        points = cfg.study.points if cfg.study is not None else ()
-        for i, scene in enumerate(cfg.scenes[:len(points)]):  # replicas follow the points
-            offset, mass = nominal_point(raw, cfg, i)
-            out[scene.run_id] = (offset * 1e3, mass * 1e3)
-    return out
 
 
 # --- one run, chosen by id prefix or by its point in the matrix ---------------------------

@@ -97,7 +97,8 @@ def store_ensembles(store) -> pd.DataFrame:
     rows, axis_keys = [], []
     for raw in ensemble_configs(store.run_attrs()):
         config = build_config(raw, "<stored config>")
-        for i, scene in enumerate(config.scenes):
+        points = config.study.points  # replicas (analysis.replicas) follow them: not samples
+        for i, scene in enumerate(config.scenes[:len(points)]):
             if scene.sample < 0 or scene.run_id not in summary.index:
                 continue
             run = summary.loc[scene.run_id]

@@ -430,6 +430,27 @@ def nominal_point(raw: Mapping, config: Any, i: int) -> tuple[float, float]:
             to_si(masses[point.mass_index], "mass"))
 
 
+def nominal_points(attrs: dict[str, dict]) -> dict[str, tuple[float, float]]:
+    """run_id -> (nominal offset mm, nominal striker mass g) of every scene of the stored
+    configs with an ``uncertainty:`` or ``sensitivity:`` section: the matrix point it is a
+    sample of (its drawn offset or mass aside; ``nominal_point``). Replicas are left out."""
+    from granchain.config import build_config
+
+    out = {}
+    for raw in stored_configs(attrs):
+        if not {"uncertainty", "sensitivity"} & set(raw):
+            continue
+        try:
+            cfg = build_config(raw, "<stored config>")
+        except Exception:  # noqa: BLE001 - completeness says why; the runs keep their own
+            continue
+        points = cfg.study.points if cfg.study is not None else ()
+        for i, scene in enumerate(cfg.scenes[:len(points)]):  # replicas follow the points
+            offset, mass = nominal_point(raw, cfg, i)
+            out[scene.run_id] = (offset * 1e3, mass * 1e3)
+    return out
+
+
 def stored_configs(attrs: Mapping[str, Mapping]) -> list[dict]:
     """The distinct configs (raw mappings, from the ``config`` attribute) that ``attrs``'
     runs (run id -> attributes) were swept from, in the order first met."""
