@@ -45,3 +45,12 @@ lint: $(STAMP)
 clean:
 	rm -rf $(VENV) reports .pytest_cache .ruff_cache .hypothesis $${XDG_CACHE_HOME:-$$HOME/.cache}/granchain
 	find . -name __pycache__ -not -path './.git/*' -prune -exec rm -rf {} +
+
+# issue 17's study (docs/validation.md, "The study"): the paper's and the full model against
+# ../shared/data, the mechanism attribution at 40.5 mm, the two-stage calibration (writes
+# configs/calibrated.yaml) and its prediction over the paper's matrix; tables and figures in
+# docs/validation/ (about 1.5 h on a loaded 2-core machine; resumable: run it again after a stop)
+.PHONY: validation
+validation: $(STAMP)
+	$(BIN)/python benchmarks/validation_study.py --steps paper,attribution,calibrate,compare
+	$(BIN)/python benchmarks/validation_study.py --steps prediction --rel-step 5e-2

@@ -18,7 +18,7 @@ results/validation/, which runs only what the store still lacks):
   finite differences: docs/validation/prediction.csv, prediction.png.
 
     .venv/bin/python benchmarks/validation_study.py [--steps paper,attribution,prediction]
-        [--workers 2] [--config configs/calibrated.yaml] [--calibration DIR]
+        [--workers 2] [--config configs/calibrated.yaml] [--no-fit] [--tables-only]
 """
 
 from __future__ import annotations
@@ -37,11 +37,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
-import yaml  # noqa: E402
 
 from granchain.energy import split_of  # noqa: E402
 from granchain.report.figures import DPI, STYLE, WIDTH  # noqa: E402
 from granchain.store import open_store  # noqa: E402
+from granchain.validation.compare import compare_with_data  # noqa: E402
+from granchain.validation.data import load_data  # noqa: E402
 
 DATA = ROOT.parent / "shared/data/yang2012_measured.csv"
 SIDECAR = DATA.with_suffix(".yaml")
@@ -58,9 +59,6 @@ DATA_SCENES = [f"offsets=[0 mm, {CURVED_MM} mm]",
 # the data's convention (yang2012_measured.yaml): a piezoelectric sensor, preload drained
 DATA_CONVENTION = ["analysis.preload=subtract"]
 
-# data quantity -> (summary column, factor from the data's unit to SI)
-QUANTITIES = {"peak_force": ("peak_force_N", 1.0), "impulse": ("impulse_Ns", 1.0),
-              "max_deflection": ("max_deflection_m", 1e-3), "energy_ratio": ("energy_ratio", 1.0)}
 # one run's maximum deflection is a sample of a distribution (docs/accuracy.md): its sd over
 # replicas at Delta = 40.5 mm, relative, light and heavy striker
 DEFLECTION_SPREAD = {14.1: 0.0029, 678.0: 0.0100}
@@ -150,34 +148,26 @@ def sweep(config: Path, store: Path, sets: list[str], workers: int) -> None:
         raise SystemExit(f"{store}: the sweep ended with status {done.returncode}")
 
 
+RUN = {"sweep": True}  # --tables-only: read the stores as they are
+
+
 def run_variant(v: Variant, workers: int) -> Path:
     store = STORES / f"{v.name}.h5"
-    sweep(v.config, store, DATA_SCENES + v.sets, workers)
+    if RUN["sweep"] or not store.exists():
+        sweep(v.config, store, DATA_SCENES + v.sets, workers)
     return store
 
 
 # --- the data -------------------------------------------------------------------------------
 def read_data() -> list[dict]:
-    """The measurements with their standard uncertainty: the row's std, else the sidecar's
-    default (relative; for max_deflection the relative and absolute parts in quadrature)."""
-    defaults = yaml.safe_load(SIDECAR.read_text())["default_uncertainty"]
+    """The measurements (granchain.validation.data: the row's std, else the sidecar's
+    default), in the data's units."""
     rows = []
-    with DATA.open() as f:
-        for row in csv.DictReader(f):
-            value = float(row["value"])
-            if row["std"]:
-                std = float(row["std"])
-            elif row["quantity"] == "max_deflection":
-                d = defaults["max_deflection"]
-                absolute = float(d["absolute"].split()[0])  # "0.015 mm", the data's unit
-                std = math.hypot(d["relative"] * value, absolute)
-            elif row["quantity"] == "energy_ratio":
-                std = float(defaults["energy_ratio"])
-            else:
-                std = float(defaults[row["quantity"]]) * value
-            rows.append({"quantity": row["quantity"], "offset_mm": float(row["offset_mm"]),
-                         "striker_mass_g": float(row["striker_mass_g"]), "value": value,
-                         "std": std, "unit": row["unit"]})
+    for m in load_data(DATA).measurements:
+        keys = m.keys
+        rows.append({"quantity": m.name, "offset_mm": round(keys["offsets"] * 1e3, 3),
+                     "striker_mass_g": round(keys["striker.masses"] * 1e3, 3),
+                     "value": m.value / m.scale, "std": m.std / m.scale, "unit": m.unit})
     return rows
 
 
@@ -186,26 +176,13 @@ def summary_of(store: Path):
     return table[table["status"] == "ok"]
 
 
-def model_value(table, quantity: str, offset_mm: float, mass_g: float) -> float:
-    column, factor = QUANTITIES[quantity]
-    hit = table[np.isclose(table["offset_m"], offset_mm * 1e-3)
-                & np.isclose(table["striker_mass_kg"], mass_g * 1e-3)]
-    return float(hit[column].iloc[0]) / factor if len(hit) else math.nan
-
-
-def against_data(store: Path) -> list[dict]:
-    """Every measurement with the model's value, the miss (model - data) in % and in
-    standard uncertainties (the data's, and for the deflection also the model's spread)."""
-    table = summary_of(store)
-    out = []
-    for row in read_data():
-        m = model_value(table, row["quantity"], row["offset_mm"], row["striker_mass_g"])
-        std = row["std"]
-        if row["quantity"] == "max_deflection":
-            std = math.hypot(std, DEFLECTION_SPREAD[row["striker_mass_g"]] * m)
-        out.append({**row, "model": m, "miss_percent": 100 * (m - row["value"]) / row["value"],
-                    "miss_sigma": (m - row["value"]) / std, "std_used": std})
-    return out
+def compare(name: str) -> list[str]:
+    """``granchain compare STORE DATA.csv`` of results/validation/NAME.h5 into
+    docs/validation/compare_NAME/ (table and figures); its printed lines."""
+    out = OUT / f"compare_{name}"
+    lines = compare_with_data(STORES / f"{name}.h5", DATA, out).lines
+    print("\n".join(lines))
+    return lines
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
@@ -218,18 +195,6 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     print("wrote", path.relative_to(ROOT))
 
 
-def markdown_table(rows: list[dict], columns: dict[str, str]) -> str:
-    lines = ["| " + " | ".join(columns.values()) + " |",
-             "|" + "---|" * len(columns)]
-    for r in rows:
-        cells = []
-        for k in columns:
-            v = r[k]
-            cells.append(f"{v:.4g}" if isinstance(v, float) else str(v))
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
 # --- the energy account ----------------------------------------------------------------------
 CHAIN_CONTACTS = ("striker_bead", "bead_bead", "bead_sensor")
 
@@ -237,8 +202,10 @@ CHAIN_CONTACTS = ("striker_bead", "bead_bead", "bead_sensor")
 def energy_split(store: Path, run_id: str) -> dict[str, float]:
     """Where the impact energy went over the run, as fractions of 1/2 M v0^2: the contacts'
     dissipation (chain contacts; bead-guide normal dashpots; bead-guide tangential dashpots
-    and sliding), the guides' Maxwell arms, the top slider, and what is left at t_end
-    (kinetic, contact, guide strain and gravity energy, and the balance's error)."""
+    and sliding), the guides' Maxwell arms, the top slider, Rayleigh damping, what is stored
+    at t_end (kinetic, contact and guide strain energy) and the work gravity did after the
+    impact (the heavy striker keeps sinking: it adds to what can be dissipated), and the
+    balance's error. dissipated + stored = 1 + gravity_work + error."""
     run = open_store(store).run(run_id)
     impact = float(run.attrs["meta_impact_energy_J"])
     split = split_of(run.attrs)
@@ -251,27 +218,25 @@ def energy_split(store: Path, run_id: str) -> dict[str, float]:
         a = run.arrays.get(name)
         return float(a[-1]) if a is not None and a.size else 0.0
 
-    visco = last("energy_dissipated_viscoelastic")
-    slider = last("energy_dissipated_top_slider")
-    structural = last("energy_dissipated_structural")
-    dissipated = chain + guide_normal + guide_tangential + visco + slider + structural
+    stored = sum(last(n) - float(run.arrays[n][0]) if n in run.arrays else 0.0
+                 for n in ("energy_kinetic", "energy_contact", "energy_guide_strain"))
     return {"chain_contacts": chain / impact, "bead_guide_normal": guide_normal / impact,
             "bead_guide_tangential_sliding": guide_tangential / impact,
-            "viscoelastic": visco / impact, "top_slider": slider / impact,
-            "structural": structural / impact, "left_at_t_end": 1.0 - dissipated / impact,
+            "viscoelastic": last("energy_dissipated_viscoelastic") / impact,
+            "top_slider": last("energy_dissipated_top_slider") / impact,
+            "structural": last("energy_dissipated_structural") / impact,
+            "stored_at_t_end": (stored + impact) / impact,
+            "gravity_work": -last("energy_gravity") / impact,
+            "balance_error": last("energy_error") / impact,
             "t_end_s": float(run.attrs["meta_t_end"])}
 
 
 # --- steps ----------------------------------------------------------------------------------
 def step_paper(workers: int) -> None:
-    rows = against_data(run_variant(VARIANT["paper"], workers))
-    write_csv(OUT / "paper_vs_data.csv", rows)
-    print(markdown_table(rows, COMPARE_COLUMNS))
+    run_variant(VARIANT["paper"], workers)
+    compare("paper")
 
 
-COMPARE_COLUMNS = {"quantity": "quantity", "offset_mm": "Δ (mm)", "striker_mass_g": "M (g)",
-                   "value": "data", "std_used": "u", "model": "model", "unit": "unit",
-                   "miss_percent": "miss (%)", "miss_sigma": "miss (u)"}
 ATTR_QUANTITIES = {"peak_force_N": "peak force (N)", "impulse_Ns": "∫F dt (N s)",
                    "energy_ratio": "energy ratio", "max_deflection_m": "max deflection (m)"}
 
@@ -303,7 +268,54 @@ def step_attribution(workers: int) -> None:
                            **energy_split(store, c["run_id"])})
     write_csv(OUT / "attribution.csv", rows)
     write_csv(OUT / "energy_split.csv", splits)
+    (OUT / "attribution.md").write_text(attribution_markdown(rows, splits))
+    print("wrote", (OUT / "attribution.md").relative_to(ROOT))
     attribution_figure(rows)
+
+
+def attribution_markdown(rows: list[dict], splits: list[dict]) -> str:
+    """The attribution's two tables as docs/validation.md shows them: the four quantities
+    (with the change from the reference: the full model for "off", the paper's for "on"),
+    and the energy split in % of the impact energy."""
+    ref = {(r["variant"], r["striker_g"]): r for r in rows}
+    out = []
+    for mass in STRIKERS_G:
+        out += [f"**{mass:g} g, Δ = {CURVED_MM} mm** (change from the reference in brackets: "
+                "the full model for a mechanism off, the paper's model for one on)", "",
+                "| model | peak force (N) | ∫F dt (mN s) | energy ratio | max deflection (mm) |"
+                " straight peak (N) |", "|---|---|---|---|---|---|"]
+        for r in rows:
+            if r["striker_g"] != mass:
+                continue
+            base = ref.get(("rig" if r["group"] == "off" else "paper", mass))
+            cells = []
+            for q, scale, fmt in (("peak_force_N", 1, ".0f"), ("impulse_Ns", 1e3, ".1f"),
+                                  ("energy_ratio", 1, ".3f"), ("max_deflection_m", 1e3, ".3g")):
+                v = r[q] * scale
+                cell = "–" if math.isnan(v) else f"{v:{fmt}}"
+                if base is not None and base is not r and r["group"] in ("on", "off") \
+                        and not math.isnan(v):
+                    b = base[q] * scale
+                    cell += (f" ({v - b:+.3f})" if q == "energy_ratio"
+                             else f" ({(v - b) / b * 100:+.0f} %)")
+                cells.append(cell)
+            cells.append(f"{r['straight_peak_force_N']:.0f}")
+            out.append(f"| {r['label']} | " + " | ".join(cells) + " |")
+        out.append("")
+    out += ["Where the impact energy went over the run (% of ½ M v0²; t_end = one guide period, "
+            "about 70 ms; rigid guides: 2 ms): dissipated in the chain's contacts (striker, "
+            "beads, sensor), in the bead-guide normal dashpots, in the bead-guide tangential "
+            "dashpots and sliding, in the guides' Maxwell arms and in the top slider; stored "
+            "at t_end; the work gravity did after the impact.", "",
+            "| model | M (g) | chain contacts | bead-guide normal | bead-guide tangential + "
+            "sliding | viscoelastic | top slider | stored at t_end | gravity work |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for sp in splits:
+        cells = [f"{sp[k] * 100:.1f}" for k in (
+            "chain_contacts", "bead_guide_normal", "bead_guide_tangential_sliding",
+            "viscoelastic", "top_slider", "stored_at_t_end", "gravity_work")]
+        out.append(f"| {sp['label']} | {sp['striker_g']:g} | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
 
 
 def attribution_figure(rows: list[dict]) -> None:
@@ -351,60 +363,160 @@ def attribution_figure(rows: list[dict]) -> None:
     print("wrote", (OUT / "attribution.png").relative_to(ROOT))
 
 
-def comparison_figure(results: dict[str, list[dict]], path: Path) -> None:
-    """Model against data: each measurement's value (normalised by the data) with the data's
-    standard uncertainty as an error bar, one marker per model."""
+def comparison_figure(results: dict[str, list], path: Path) -> None:
+    """Model against data: each model's value over the measured one (log scale), the data's
+    standard uncertainty as an error bar about 1, one marker per model."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    markers = ("o", "s", "^", "D")
+    markers = ("o", "s", "^", "D", "v")
     with plt.rc_context(STYLE):
-        fig, ax = plt.subplots(figsize=(WIDTH, 3.0))
+        fig, ax = plt.subplots(figsize=(WIDTH, 3.2))
         first = next(iter(results.values()))
         x = np.arange(len(first))
-        ax.errorbar(x, np.ones(len(first)), yerr=[r["std_used"] / r["value"] for r in first],
+        ax.errorbar(x, np.ones(len(first)),
+                    yerr=[r.measurement.std / r.measurement.value for r in first],
                     fmt="_", color="tab:green", capsize=3, label="measured ± u")
         for k, (name, rows) in enumerate(results.items()):
-            ax.plot(x + 0.12 * (k + 1), [r["model"] / r["value"] for r in rows],
+            ax.plot(x + 0.1 * (k + 1), [r.model / r.measurement.value for r in rows],
                     markers[k % len(markers)], label=name)
         ax.set_yscale("log")
-        ax.set_xticks(x, [f"{r['quantity']}\n{r['offset_mm']:g} mm, {r['striker_mass_g']:g} g"
-                          for r in first], rotation=60, ha="right")
+        ax.set_xticks(x, [f"{r.measurement.name}, {r.measurement.label()}" for r in first],
+                      rotation=50, ha="right")
         ax.set_ylabel("model / measured")
-        ax.legend()
+        ax.legend(ncol=2)
         fig.tight_layout()
         fig.savefig(path, dpi=DPI // 2)
         plt.close(fig)
     print("wrote", path.relative_to(ROOT))
 
 
-def step_compare_figure() -> None:
+MODELS = {"paper": "paper's model", "rig": "full model (rig.yaml)",
+          "rig-plate": "full model, plate variant", "calibrated": "calibrated"}
+
+
+def step_compare() -> None:
+    """granchain compare of every model store there is, and one figure of them all."""
     results = {}
-    for name, label in (("paper", "paper's model"), ("rig", "full model (rig.yaml)"),
-                        ("calibrated", "calibrated")):
-        store = STORES / f"{name}.h5"
-        if store.exists():
-            rows = against_data(store)
-            results[label] = rows
-            write_csv(OUT / f"{name}_vs_data.csv", rows)
+    if CALIBRATED.exists():
+        run_variant(Variant("calibrated", "calibrated", CALIBRATED, [], "full"), 2)
+    for name, label in MODELS.items():
+        if (STORES / f"{name}.h5").exists():
+            compare(name)
+            results[label] = compare_with_data(STORES / f"{name}.h5", DATA,
+                                               OUT / f"compare_{name}").rows
     comparison_figure(results, OUT / "model_vs_data.png")
+
+
+# --- the calibration ------------------------------------------------------------------------
+# at most three keys, the ones no measurement fixes, within their physical bounds
+# (docs/validation.md, "c. The calibration"): stage 1, the straight chain's four measurements
+# (chain1d: only the steel contacts' damping and the sensor act there) fit the steel-steel
+# damping; stage 2, with it fixed, all twelve measurements fit the guide keys
+STRAIGHT_FIT = "contact.alpha_n=0.005:0.077"  # e = 0.997 ... 0.90 (docs/model.md section 2.5)
+GUIDE_FITS = ["guides.top_slide_force=1 N:100 N",
+              "materials.ptfe_viscoelastic.loss_factor=0.05:0.15"]
+# relative steps: the straight chain's quantities are smooth (the default 1e-2); the
+# deflection's response to F_c (d ln δ / d ln F_c about -0.64) must stand above its 1 % spread
+STRAIGHT_STEP, GUIDE_STEP = 1e-2, 5e-2
+
+
+def calibrate(config: Path, data: Path, fits: list[str], out: Path, sets: list[str],
+              workers: int, step: float) -> dict:
+    cmd = ["nice", "-n", "10", str(ROOT / ".venv/bin/granchain"), "calibrate", str(config),
+           str(data), "-o", str(out), "--workers", str(workers), "--diff-step", f"{step:g}"]
+    if step == GUIDE_STEP:
+        cmd += ["--max-evaluations", "24"]
+    for f in fits:
+        cmd += ["--fit", f]
+    for x in sets:
+        cmd += ["--set", x]
+    print("$", " ".join(cmd[3:]), flush=True)
+    if subprocess.run(cmd, cwd=ROOT).returncode != 0:
+        raise SystemExit(f"{out}: the calibration failed")
+    return json.loads((out / "calibration.json").read_text())
+
+
+def fitted(report: dict) -> dict[str, float]:
+    if "fitted" in report:
+        return {k: float(v["value"]) for k, v in report["fitted"].items()}
+    return {k["key"]: float(k["value"]) for k in report["keys"]}
+
+
+def step_calibrate(workers: int) -> None:
+    straight = STORES / "yang2012_straight.csv"
+    lines = DATA.read_text().splitlines()
+    straight.write_text("\n".join([lines[0]] + [x for x in lines[1:]
+                                                if x.split(",")[1] == "0"]) + "\n")
+    straight.with_suffix(".yaml").write_text(SIDECAR.read_text())
+    stage1 = calibrate(RIG, straight, [STRAIGHT_FIT], STORES / "calibration-straight",
+                       ["contact.alpha_n=0.01"], 1, STRAIGHT_STEP)
+    alpha = fitted(stage1)["contact.alpha_n"]
+    text = RIG.read_text().replace(
+        "alpha_n: {steel_steel: 0.01, steel_guide: 0.217}",
+        f"alpha_n: {{steel_steel: {alpha:.4g}, steel_guide: 0.217}}  # steel_steel fitted to "
+        "the straight chain (docs/validation.md)").replace("name: rig\n",
+                                                           "name: rig-straight-fit\n")
+    stage_config = STORES / "rig-straight-fit.yaml"
+    stage_config.write_text(text)
+    calibrate(stage_config, DATA, GUIDE_FITS, STORES / "calibration", [], workers, GUIDE_STEP)
+    body = (STORES / "calibration" / "calibrated.yaml").read_text()
+    header = ("# configs/calibrated.yaml: written by benchmarks/validation_study.py --steps "
+              "calibrate from\n# configs/rig.yaml in two granchain calibrate stages "
+              "(docs/validation.md, \"c. The calibration\"):\n"
+              f"#   stage 1 (the straight chain's data): contact.alpha_n.steel_steel = "
+              f"{alpha:.4g} ± {stage1_se(stage1):.2g}\n#   stage 2 (below, from "
+              "results/validation/rig-straight-fit.yaml = rig.yaml with stage 1's value):\n")
+    CALIBRATED.write_text(header + body.replace("name: rig-straight-fit-calibrated",
+                                                "name: calibrated"))
+    print("wrote", CALIBRATED.relative_to(ROOT))
+
+
+def stage1_se(report: dict) -> float:
+    if "fitted" in report:
+        return float(next(iter(report["fitted"].values()))["standard_error"])
+    return float(report["keys"][0]["standard_error"])
 
 
 # --- the prediction ---------------------------------------------------------------------------
 PREDICT_MM = (11.4, 24.1)
 
 
-def fit_report(calibration: Path) -> tuple[dict[str, float], np.ndarray] | None:
-    """(fitted key -> value, covariance) from a calibration's JSON report, if there is one."""
-    path = calibration / "calibration.json"
-    if not path.exists():
-        return None
-    report = json.loads(path.read_text())
-    keys = list(report["fitted"])
-    values = {k: float(report["fitted"][k]["value"]) for k in keys}
-    cov = np.array(report["covariance"], dtype=float)
+# the calibration's two stages (docs/validation.md): the straight chain's data fit the steel
+# contacts' damping (as the one value contact.alpha_n of a straight-only fit, which is
+# contact.alpha_n.steel_steel of the full model), then the 40.5 mm data the guide keys
+CALIBRATIONS = {STORES / "calibration-straight": {"contact.alpha_n": "contact.alpha_n.steel_steel"},
+                STORES / "calibration": {}}
+
+
+def fit_report(calibrations: dict[Path, dict[str, str]]
+               ) -> tuple[dict[str, float], np.ndarray] | None:
+    """(fitted key -> value, covariance) from ``granchain calibrate``'s calibration.json of
+    each stage (cov = se_i se_j corr_ij within a stage; the stages taken as independent)."""
+    values: dict[str, float] = {}
+    blocks = []
+    for folder, rename in calibrations.items():
+        path = folder / "calibration.json"
+        if not path.exists():
+            return None
+        report = json.loads(path.read_text())
+        if "fitted" in report:  # {key: {value, standard_error, ...}} and the covariance
+            values.update({rename.get(k, k): float(v["value"])
+                           for k, v in report["fitted"].items()})
+            blocks.append(np.array(report["covariance"], dtype=float))
+            continue
+        values.update({rename.get(k["key"], k["key"]): float(k["value"])
+                       for k in report["keys"]})
+        se = np.array([float(k["standard_error"]) for k in report["keys"]])
+        blocks.append(np.outer(se, se) * np.array(report["correlations"], dtype=float))
+    n = sum(len(b) for b in blocks)
+    cov = np.zeros((n, n))
+    i = 0
+    for block in blocks:
+        cov[i:i + len(block), i:i + len(block)] = block
+        i += len(block)
     return values, cov
 
 
@@ -418,8 +530,7 @@ def prediction_table(store: Path) -> dict[tuple[float, float], dict[str, float]]
     return out
 
 
-def step_prediction(config: Path, calibration: Path | None, workers: int,
-                    rel_step: float) -> None:
+def step_prediction(config: Path, with_fit: bool, workers: int, rel_step: float) -> None:
     """``config`` over the full matrix; with a fit, each fitted key stepped by ``rel_step``
     (relative, at least 1e-2) over the predicted offsets, and the covariance propagated:
     var = J C J^T, plus the deflection's intrinsic spread (docs/accuracy.md)."""
@@ -427,7 +538,7 @@ def step_prediction(config: Path, calibration: Path | None, workers: int,
     base_store = STORES / f"{name}-matrix.h5"
     sweep(config, base_store, [], workers)
     base = prediction_table(base_store)
-    fit = fit_report(calibration) if calibration else None
+    fit = fit_report(CALIBRATIONS) if with_fit else None
     jac: dict[str, dict] = {}
     if fit:
         values, cov = fit
@@ -512,11 +623,14 @@ def main() -> None:
     ap.add_argument("--steps", default="paper,attribution,compare")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--config", type=Path, default=CALIBRATED if CALIBRATED.exists() else RIG)
-    ap.add_argument("--calibration", type=Path, default=None,
-                    help="the calibration's output folder (its calibration.json)")
+    ap.add_argument("--no-fit", action="store_true",
+                    help="predict without the fit's covariance (only the deflection's spread)")
     ap.add_argument("--rel-step", type=float, default=2e-2)
     ap.add_argument("--variants", default="", help="only these attribution variants")
+    ap.add_argument("--tables-only", action="store_true",
+                    help="write the tables and figures from the stores as they are")
     args = ap.parse_args()
+    RUN["sweep"] = not args.tables_only
     os.chdir(ROOT)
     STORES.mkdir(parents=True, exist_ok=True)
     OUT.mkdir(parents=True, exist_ok=True)
@@ -529,9 +643,11 @@ def main() -> None:
         elif step == "attribution":
             step_attribution(args.workers)
         elif step == "compare":
-            step_compare_figure()
+            step_compare()
+        elif step == "calibrate":
+            step_calibrate(args.workers)
         elif step == "prediction":
-            step_prediction(args.config, args.calibration, args.workers, args.rel_step)
+            step_prediction(args.config, not args.no_fit, args.workers, args.rel_step)
         else:
             raise SystemExit(f"unknown step {step!r}")
 
