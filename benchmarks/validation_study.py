@@ -428,7 +428,7 @@ def calibrate(config: Path, data: Path, fits: list[str], out: Path, sets: list[s
     cmd = ["nice", "-n", "10", str(ROOT / ".venv/bin/granchain"), "calibrate", str(config),
            str(data), "-o", str(out), "--workers", str(workers), "--diff-step", f"{step:g}"]
     if step == GUIDE_STEP:
-        cmd += ["--max-evaluations", "24"]
+        cmd += ["--max-evaluations", "8"]
     for f in fits:
         cmd += ["--fit", f]
     for x in sets:
