@@ -318,9 +318,14 @@ def attribution_markdown(rows: list[dict], splits: list[dict]) -> str:
     return "\n".join(out) + "\n"
 
 
+ATTR_PANELS = {"peak_force_N": ("peak (N)", 1.0), "impulse_Ns": ("∫F dt (mN s)", 1e3),
+               "energy_ratio": ("energy ratio", 1.0), "max_deflection_m": ("max δ (mm)", 1e3)}
+
+
 def attribution_figure(rows: list[dict]) -> None:
-    """Each variant's value of the four quantities relative to its reference (the full model
-    for "off", the paper's model for "on"), per striker, with the data's value marked."""
+    """Each model's four quantities per striker: the reference models dark, a mechanism on
+    alone in the paper's model blue, one off alone from the full model red; the measured
+    value and its standard uncertainty as a green line and band."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -330,34 +335,32 @@ def attribution_figure(rows: list[dict]) -> None:
             if r["offset_mm"] == CURVED_MM}
     keys = {"peak_force_N": "peak_force", "impulse_Ns": "impulse",
             "energy_ratio": "energy_ratio", "max_deflection_m": "max_deflection"}
+    colour = {"paper": "0.25", "full": "0.25", "on": "tab:blue", "off": "tab:red"}
     with plt.rc_context(STYLE):
-        fig, axes = plt.subplots(2, 4, figsize=(WIDTH, 5.2), sharey=True)
+        fig, axes = plt.subplots(2, 4, figsize=(WIDTH, 7.0), sharey=True)
         for i, mass in enumerate(STRIKERS_G):
             sel = [r for r in rows if r["striker_g"] == mass]
-            names = [r["label"] for r in sel]
             y = np.arange(len(sel))
-            for j, (q, title) in enumerate(ATTR_QUANTITIES.items()):
+            for j, (q, (title, scale)) in enumerate(ATTR_PANELS.items()):
                 ax = axes[i, j]
-                factor = 1e3 if q == "max_deflection_m" else 1.0
-                vals = np.array([r[q] for r in sel]) * factor
-                colours = ["0.2" if r["group"] in ("paper", "full") else
-                           ("tab:blue" if r["group"] == "on" else "tab:red") for r in sel]
-                ax.barh(y, vals, color=colours, height=0.7)
+                vals = np.array([r[q] for r in sel]) * scale
+                ax.barh(y, np.nan_to_num(vals), color=[colour[r["group"]] for r in sel],
+                        height=0.7)
                 d = data.get((keys[q], mass))
                 if d is not None:
-                    ax.axvspan(d["value"] - d["std"], d["value"] + d["std"], color="tab:green",
-                               alpha=0.25, lw=0)
-                    ax.axvline(d["value"], color="tab:green", lw=1.0, label="measured ± u")
-                if q == "max_deflection_m":
-                    ax.set_xscale("log")
-                ax.set_title(f"{title.replace('(m)', '(mm)')}, {mass:g} g")
-                ax.set_yticks(y, names)
-                ax.invert_yaxis() if j == 0 and i == 0 else None
-        axes[0, 0].legend(loc="lower right")
-        fig.suptitle(f"Mechanism attribution at Δ = {CURVED_MM} mm: dark = reference models, "
-                     "blue = switched on alone in the paper's model, red = switched off alone "
-                     "from the full model", fontsize=7)
-        fig.tight_layout()
+                    dscale = scale * (1e-3 if q == "max_deflection_m" else 1.0)
+                    v, u = d["value"] * dscale, d["std"] * dscale
+                    ax.axvspan(v - u, v + u, color="tab:green", alpha=0.25, lw=0)
+                    ax.axvline(v, color="tab:green", lw=1.0,
+                               label="measured ± u" if i == j == 0 else None)
+                ax.set_title(f"{title}, {mass:g} g")
+                ax.set_yticks(y, [r["label"] for r in sel])
+        axes[0, 0].invert_yaxis()
+        fig.legend(loc="lower center", ncol=1, frameon=False)
+        fig.suptitle(f"Δ = {CURVED_MM} mm. Dark: the paper's and the full model; blue: "
+                     "switched on alone in the paper's model;\nred: switched off alone from "
+                     "the full model", fontsize=7)
+        fig.tight_layout(rect=(0, 0.03, 1, 1))
         fig.savefig(OUT / "attribution.png", dpi=DPI // 2)
         plt.close(fig)
     print("wrote", (OUT / "attribution.png").relative_to(ROOT))
@@ -371,6 +374,8 @@ def comparison_figure(results: dict[str, list], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from matplotlib.ticker import FuncFormatter
+
     markers = ("o", "s", "^", "D", "v")
     with plt.rc_context(STYLE):
         fig, ax = plt.subplots(figsize=(WIDTH, 3.2))
@@ -383,6 +388,9 @@ def comparison_figure(results: dict[str, list], path: Path) -> None:
             ax.plot(x + 0.1 * (k + 1), [r.model / r.measurement.value for r in rows],
                     markers[k % len(markers)], label=name)
         ax.set_yscale("log")
+        plain = FuncFormatter(lambda v, _: f"{v:g}")
+        ax.yaxis.set_major_formatter(plain)
+        ax.yaxis.set_minor_formatter(plain)
         ax.set_xticks(x, [f"{r.measurement.name}, {r.measurement.label()}" for r in first],
                       rotation=50, ha="right")
         ax.set_ylabel("model / measured")
@@ -393,20 +401,21 @@ def comparison_figure(results: dict[str, list], path: Path) -> None:
     print("wrote", path.relative_to(ROOT))
 
 
-MODELS = {"paper": "paper's model", "rig": "full model (rig.yaml)",
-          "rig-plate": "full model, plate variant", "calibrated": "calibrated"}
+# model -> its store at (at least) the data's scenes; the calibrated model's is the
+# prediction's matrix (the same run ids as the calibration's last evaluation)
+MODELS = {"paper": ("paper's model", "paper.h5"), "rig": ("full model (rig.yaml)", "rig.h5"),
+          "rig-plate": ("full model, plate variant", "rig-plate.h5"),
+          "calibrated": ("calibrated", "calibrated-matrix.h5")}
 
 
 def step_compare() -> None:
     """granchain compare of every model store there is, and one figure of them all."""
     results = {}
-    if CALIBRATED.exists():
-        run_variant(Variant("calibrated", "calibrated", CALIBRATED, [], "full"), 2)
-    for name, label in MODELS.items():
-        if (STORES / f"{name}.h5").exists():
-            compare(name)
-            results[label] = compare_with_data(STORES / f"{name}.h5", DATA,
-                                               OUT / f"compare_{name}").rows
+    for name, (label, store) in MODELS.items():
+        if (STORES / store).exists():
+            comparison = compare_with_data(STORES / store, DATA, OUT / f"compare_{name}")
+            print("\n".join(comparison.lines))
+            results[label] = comparison.rows
     comparison_figure(results, OUT / "model_vs_data.png")
 
 
