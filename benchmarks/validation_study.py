@@ -373,7 +373,6 @@ def comparison_figure(results: dict[str, list], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
     from matplotlib.ticker import FuncFormatter
 
     markers = ("o", "s", "^", "D", "v")
