@@ -75,8 +75,17 @@ def cli(ctx: click.Context, verbose: bool) -> None:
 
 
 def _register() -> None:
-    from granchain_cli import (calibrate, compare, converge, export, plot, report, show, store,
-                               sweep)
+    from granchain_cli import (
+        calibrate,
+        compare,
+        converge,
+        export,
+        plot,
+        report,
+        show,
+        store,
+        sweep,
+    )
 
     for module in (sweep, report, show, store, converge, export, compare, plot, calibrate):
         cli.add_command(module.command)

@@ -141,8 +141,9 @@ def fit_keys(items: Sequence[str], config: SweepConfig, data: MeasuredData,
             raise CalibrationError(f"{where}: the config's scenes use no material "
                                    f"{sk.material!r}")
         if isinstance(start, dict):
-            raise CalibrationError(f"{where}: {key} has per-role values in the config; fit "
-                                   "it as one value (set it to one value first)")
+            roles = " or ".join(f"{key}.{r}" for r in sk.field.roles)
+            raise CalibrationError(f"{where}: {key} has per-role values in the config: fit "
+                                   f"one role ({roles})")
         lo, hi = (_bound(where, name, text, sk.kind) for name, text in (("LO", lo_text),
                                                                          ("HI", hi_text)))
         if not lo < hi:
@@ -361,6 +362,7 @@ class Calibration:
     values: np.ndarray  # SI
     standard_errors: np.ndarray  # SI, from (J^T J)^-1, not scaled by the residual variance
     correlations: np.ndarray
+    covariance: np.ndarray  # SI, (J^T J)^-1
     start: Evaluation
     final: Evaluation
     evaluations: int
@@ -387,12 +389,13 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
               overrides: Sequence[str] = (), store_path: str | Path | None = None,
               diff_step: float = MIN_DIFF_STEP, max_evaluations: int | None = None,
               on_evaluation: Callable[[Evaluation], None] | None = None,
-              wait: bool = False) -> Calibration:
+              wait: bool = False, figures: bool = True) -> Calibration:
     """Fit the ``fits`` keys (KEY=LO:HI) of the config at ``config_path`` to the data at
     ``data_path`` (least squares on the residuals in standard uncertainties, scipy's trf
     within the bounds); runs into ``store_path`` (default: out_dir/calibration.h5), writes
     out_dir/calibrated.yaml, calibration.md, calibration.json and the data comparison of the
-    calibrated model. Refuses (CalibrationError) what cannot be fitted."""
+    calibrated model (its figures unless ``figures`` is False). Refuses (CalibrationError)
+    what cannot be fitted."""
     from scipy.optimize import least_squares
 
     from granchain.store import StoreWriter
@@ -425,14 +428,17 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
         used = [data.measurements[i] for i in model.used]
         _check_count(keys, len({(m.quantity, m.scene) for m in used}), data)
 
+        lo, hi = (np.array([getattr(k, b) for k in keys]) / scale for b in ("lo", "hi"))
+
         def residuals(p: np.ndarray) -> np.ndarray:
             return model.evaluate(p * scale).residuals
 
+        def jacobian(p: np.ndarray) -> np.ndarray:
+            return forward_differences(residuals, p, hi, diff_step)
+
         fit = least_squares(residuals, np.array([k.start for k in keys]) / scale,
-                            bounds=(np.array([k.lo for k in keys]) / scale,
-                                    np.array([k.hi for k in keys]) / scale),
-                            method="trf", x_scale=np.ones(len(keys)), diff_step=diff_step,
-                            jac="2-point", max_nfev=max_evaluations)
+                            bounds=(lo, hi), method="trf", x_scale=np.ones(len(keys)),
+                            jac=jacobian, max_nfev=max_evaluations)
         final = model.evaluate(fit.x * scale)
     values = np.array(list(final.values.values()))
     jac = fit.jac / scale  # d residual / d value (SI)
@@ -441,12 +447,30 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
     at_bound = [k.key for k, active in zip(keys, fit.active_mask, strict=True) if active]
-    result = Calibration(keys, values, se, corr, start, final, len(model.evaluations),
+    result = Calibration(keys, values, se, corr, cov, start, final, len(model.evaluations),
                          sum(e.ran for e in model.evaluations), used, model.excluded, diff_step,
                          str(fit.message), at_bound)
-    result.files = write_outputs(result, config_path, str(data_path), data, store, out)
+    result.files = write_outputs(result, config_path, str(data_path), data, store, out,
+                                 figures)
     result.lines = summary_lines(result, store)
     return result
+
+
+def forward_differences(fun: Callable[[np.ndarray], np.ndarray], p: np.ndarray,
+                        upper: np.ndarray, diff_step: float) -> np.ndarray:
+    """d fun / d p by forward differences (backward where the step would pass ``upper``),
+    the step of p_j diff_step x max(|p_j|, 1): relative to the value, and never below
+    diff_step of the key's scale (p = value / scale), so a key at 0 is not differentiated
+    with a step of roundoff size."""
+    f0 = fun(p)
+    jac = np.empty((f0.size, p.size))
+    for j in range(p.size):
+        h = diff_step * max(abs(p[j]), 1.0)
+        step = h if p[j] + h <= upper[j] else -h
+        q = p.copy()
+        q[j] += step
+        jac[:, j] = (fun(q) - f0) / step
+    return jac
 
 
 def _check_count(keys: Sequence[FitKey], independent: int, data: MeasuredData) -> None:
@@ -485,7 +509,7 @@ def summary_lines(c: Calibration, store: Path) -> list[str]:
 
 
 def write_outputs(c: Calibration, config_path: str, data_path: str, data: MeasuredData,
-                  store: Path, out: Path) -> list[Path]:
+                  store: Path, out: Path, figures: bool = True) -> list[Path]:
     files = []
     calibrated = out / CALIBRATED_NAME
     calibrated.write_text(calibrated_yaml(c, config_path, data_path))
@@ -502,8 +526,9 @@ def write_outputs(c: Calibration, config_path: str, data_path: str, data: Measur
     files.append(write_markdown(rows, data, out / "data_comparison.md",
                                 title=f"the calibrated {Path(config_path).name} against "
                                       f"{Path(data_path).name}"))
-    files += write_figures(rows, out, f"calibrated {Path(config_path).name} against "
-                                      f"{Path(data_path).name}")
+    if figures:
+        files += write_figures(rows, out, f"calibrated {Path(config_path).name} against "
+                                          f"{Path(data_path).name}")
     return files
 
 
@@ -513,10 +538,12 @@ def _result_record(c: Calibration, config_path: str, data_path: str, store: Path
         "config": config_path, "data": data_path, "store": str(store),
         "granchain_version": __version__, "diff_step": c.diff_step, "method": "trf",
         "evaluations": c.evaluations, "runs_run": c.runs_run, "message": c.message,
-        "keys": [{"key": k.key, "unit": k.unit, "value": float(v), "standard_error": float(se),
-                  "standard_error_scaled": float(se * scaled), "start": k.start, "lo": k.lo,
-                  "hi": k.hi, "at_bound": k.key in c.at_bound}
-                 for k, v, se in zip(c.keys, c.values, c.standard_errors, strict=True)],
+        # in the keys' order (SI, units as "unit" says)
+        "fitted": {k.key: {"unit": k.unit, "value": float(v), "standard_error": float(se),
+                           "standard_error_scaled": float(se * scaled), "start": k.start,
+                           "lo": k.lo, "hi": k.hi, "at_bound": k.key in c.at_bound}
+                   for k, v, se in zip(c.keys, c.values, c.standard_errors, strict=True)},
+        "covariance": c.covariance.tolist(),
         "correlations": np.where(np.isfinite(c.correlations), c.correlations, 0.0).tolist(),
         "cost_start": c.start.cost, "cost": c.final.cost, "dof": c.dof,
         "reduced_chi2": c.reduced_chi2 if c.dof > 0 else None,
@@ -577,7 +604,7 @@ def calibrated_yaml(c: Calibration, config_path: str, data_path: str) -> str:
     expected = apply_overrides(raw, [f"{k}={v}" for k, v in sets.items()])
     text = original
     for key, value in sets.items():
-        text = set_in_text(text, key.split("."), value, notes[key]) or ""
+        text = set_in_text(text, key.split("."), value, notes[key], expected) or ""
         if not text:
             break
     if not text or parse_yaml(text, config_path) != expected:
@@ -602,11 +629,13 @@ def calibrated_yaml(c: Calibration, config_path: str, data_path: str) -> str:
 _COMMENT = re.compile(r"\s+#.*$")
 
 
-def set_in_text(text: str, parts: list[str], value: str, note: str) -> str | None:
+def set_in_text(text: str, parts: list[str], value: str, note: str,
+                expected: dict | None = None) -> str | None:
     """``text`` (YAML) with the dotted key ``parts`` set to ``value`` in place, its line
     ending in ``# note``; block mappings and a last level written as a flow mapping
-    ({a: 1, b: 2}) are edited, an absent key is added. None where the text's form is not
-    one of those (the caller then writes the mapping out whole)."""
+    ({a: 1, b: 2}) are edited, an absent key is added, a scalar where ``parts`` go deeper
+    (a per-role key set for one role) is written as ``expected``'s map. None where the
+    text's form is not one of those (the caller then writes the mapping out whole)."""
     lines = text.splitlines()
     start, end, indent = 0, len(lines), -1
     for depth, part in enumerate(parts):
@@ -645,6 +674,15 @@ def set_in_text(text: str, parts: list[str], value: str, note: str) -> str | Non
             else:
                 body = body.rstrip("}").rstrip() + f", {leaf}: {value}}}"
             lines[found] = f"{head}: {body}  # {parts[-1]} {note}{kept}"
+            return "\n".join(lines) + "\n"
+        if body and expected is not None:  # a scalar made a map (one role set): write it so
+            import yaml
+
+            node: Any = expected
+            for p in parts[:depth + 1]:
+                node = node[p]
+            flow = yaml.safe_dump(node, default_flow_style=True, width=10**6).strip()
+            lines[found] = f"{head}: {flow}  # {parts[-1]} {note}{kept}"
             return "\n".join(lines) + "\n"
         if body:
             return None
