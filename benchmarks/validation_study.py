@@ -407,6 +407,9 @@ MODELS = {"paper": ("paper's model", "paper.h5"), "rig": ("full model (rig.yaml)
           "calibrated": ("calibrated", "calibrated-matrix.h5")}
 
 
+FIGURES_OF = ("paper", "calibrated")  # whose comparison figures docs/validation/ keeps
+
+
 def step_compare() -> None:
     """granchain compare of every model store there is, and one figure of them all."""
     results = {}
@@ -414,6 +417,9 @@ def step_compare() -> None:
         if (STORES / store).exists():
             comparison = compare_with_data(STORES / store, DATA, OUT / f"compare_{name}")
             print("\n".join(comparison.lines))
+            if name not in FIGURES_OF:  # keep the committed folder small: the table only
+                for png in (OUT / f"compare_{name}").glob("*.png"):
+                    png.unlink()
             results[label] = comparison.rows
     comparison_figure(results, OUT / "model_vs_data.png")
 
@@ -544,7 +550,8 @@ def step_prediction(config: Path, with_fit: bool, workers: int, rel_step: float)
     var = J C J^T, plus the deflection's intrinsic spread (docs/accuracy.md)."""
     name = config.stem
     base_store = STORES / f"{name}-matrix.h5"
-    sweep(config, base_store, [], workers)
+    if RUN["sweep"]:
+        sweep(config, base_store, [], workers)
     base = prediction_table(base_store)
     fit = fit_report(CALIBRATIONS) if with_fit else None
     jac: dict[str, dict] = {}
@@ -555,8 +562,9 @@ def step_prediction(config: Path, with_fit: bool, workers: int, rel_step: float)
         for key, value in values.items():
             h = rel_step * abs(value)
             store = STORES / f"{name}-step-{key}.h5"
-            sweep(config, store, [f"offsets=[0 mm, {PREDICT_MM[0]} mm, {PREDICT_MM[1]} mm]",
-                                  f"{key}={value + h!r}"], workers)
+            if RUN["sweep"]:
+                sweep(config, store, [f"offsets=[0 mm, {PREDICT_MM[0]} mm, {PREDICT_MM[1]} mm]",
+                                      f"{key}={value + h!r}"], workers)
             stepped = prediction_table(store)
             jac[key] = {k: {q: (stepped[k][q] - base[k][q]) / h for q in base[k]}
                         for k in stepped if k[0] in PREDICT_MM}
@@ -578,6 +586,24 @@ def step_prediction(config: Path, with_fit: bool, workers: int, rel_step: float)
             row[q + "_u"] = math.sqrt(var)
         rows.append(row)
     write_csv(OUT / f"prediction_{name}.csv", rows)
+    lines = ["| M (g) | " + " | ".join(f"Δ = {o:g} mm: energy ratio | max deflection (mm)"
+                                      for o in PREDICT_MM) + " |",
+             "|---|" + "---|---|" * len(PREDICT_MM)]
+    for mass in sorted({r["striker_g"] for r in rows}):
+        cells = []
+        for o in PREDICT_MM:
+            r = next(x for x in rows if x["striker_g"] == mass and x["offset_mm"] == o)
+            cells += [f"{r['energy_ratio']:.3f} ± {r['energy_ratio_u']:.3f}",
+                      f"{r['max_deflection_m'] * 1e3:.3g} ± {r['max_deflection_m_u'] * 1e3:.2g}"]
+        lines.append(f"| {mass:g} | " + " | ".join(cells) + " |")
+    if fit:
+        lines += ["", "Sensitivities (change per +1 standard error of each key, at 678 g): "
+                  + "; ".join(f"{k}: ratio {jac[k][(o, 678.0)]['energy_ratio'] * se:+.4f}, "
+                              f"δ {jac[k][(o, 678.0)]['max_deflection_m'] * se * 1e3:+.3f} mm "
+                              f"(Δ = {o:g} mm)"
+                              for k, se in zip(fit[0], np.sqrt(np.diag(fit[1])), strict=True)
+                              for o in PREDICT_MM)]
+    (OUT / f"prediction_{name}.md").write_text("\n".join(lines) + "\n")
     prediction_figure(base, rows, OUT / f"prediction_{name}.png")
 
 
