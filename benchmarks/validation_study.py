@@ -44,7 +44,8 @@ from granchain.store import open_store  # noqa: E402
 from granchain.validation.compare import compare_with_data  # noqa: E402
 from granchain.validation.data import load_data  # noqa: E402
 
-DATA = ROOT.parent / "shared/data/yang2012_measured.csv"
+# the paper's measurements (a byte-for-byte copy of ../shared/data in the repository)
+DATA = ROOT / "tests/data/yang2012_measured.csv"
 SIDECAR = DATA.with_suffix(".yaml")
 STORES = ROOT / "results/validation"
 OUT = ROOT / "docs/validation"
