@@ -614,6 +614,7 @@ def prediction_figure(base: dict, rows: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib import colormaps
+    from matplotlib.ticker import NullFormatter
 
     offsets = sorted({k[0] for k in base if k[0] > 0})
     cmap = colormaps["viridis"]
@@ -642,11 +643,15 @@ def prediction_figure(base: dict, rows: list[dict], path: Path) -> None:
                             capsize=2)
         for ax in (a1, a2):
             ax.set_xscale("log")
+            ax.xaxis.set_minor_formatter(NullFormatter())
+            ax.set_xticks([14.1, 28.2, 56.5, 113, 226, 452, 678],
+                          ["14.1", "28.2", "56.5", "113", "226", "452", "678"])
             ax.set_xlabel("striker mass M (g)")
         a2.set_yscale("log")
         a1.set_ylabel("energy ratio Ψ̄(Δ)/Ψ̄(0)")
         a2.set_ylabel("maximum guide deflection (mm)")
-        a1.legend(title="model (band: ±1 u); ★ measured at 40.5 mm", fontsize=6)
+        a1.legend(title="model (band: ±1 u at 11.4, 24.1 mm); ★ measured, 40.5 mm",
+                  fontsize=6, title_fontsize=6)
         fig.tight_layout()
         fig.savefig(path, dpi=DPI // 2)
         plt.close(fig)
