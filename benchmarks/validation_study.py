@@ -181,7 +181,7 @@ def compare(name: str) -> list[str]:
     """``granchain compare STORE DATA.csv`` of results/validation/NAME.h5 into
     docs/validation/compare_NAME/ (table and figures); its printed lines."""
     out = OUT / f"compare_{name}"
-    lines = compare_with_data(STORES / f"{name}.h5", DATA, out).lines
+    lines = compare_with_data(_rel(STORES / f"{name}.h5"), _rel(DATA), _rel(out)).lines
     print("\n".join(lines))
     return lines
 
@@ -416,7 +416,8 @@ def step_compare() -> None:
     results = {}
     for name, (label, store) in MODELS.items():
         if (STORES / store).exists():
-            comparison = compare_with_data(STORES / store, DATA, OUT / f"compare_{name}")
+            comparison = compare_with_data(_rel(STORES / store), _rel(DATA),
+                                           _rel(OUT / f"compare_{name}"))
             print("\n".join(comparison.lines))
             if name not in FIGURES_OF:  # keep the committed folder small: the table only
                 for png in (OUT / f"compare_{name}").glob("*.png"):
@@ -438,10 +439,15 @@ GUIDE_FITS = ["guides.top_slide_force=1 N:100 N",
 STRAIGHT_STEP, GUIDE_STEP = 1e-2, 5e-2
 
 
+def _rel(path: Path) -> str:
+    """``path`` relative to the repository: what the written files name (no machine paths)."""
+    return os.path.relpath(path, ROOT)
+
+
 def calibrate(config: Path, data: Path, fits: list[str], out: Path, sets: list[str],
               workers: int, step: float) -> dict:
-    cmd = ["nice", "-n", "10", str(ROOT / ".venv/bin/granchain"), "calibrate", str(config),
-           str(data), "-o", str(out), "--workers", str(workers), "--diff-step", f"{step:g}"]
+    cmd = ["nice", "-n", "10", str(ROOT / ".venv/bin/granchain"), "calibrate", _rel(config),
+           _rel(data), "-o", _rel(out), "--workers", str(workers), "--diff-step", f"{step:g}"]
     if step == GUIDE_STEP:
         cmd += ["--max-evaluations", "8"]
     for f in fits:

@@ -2,8 +2,8 @@
 # configs/rig.yaml in two granchain calibrate stages (docs/validation.md, "c. The calibration"):
 #   stage 1 (the straight chain's data): contact.alpha_n.steel_steel = 0.04632 ± 0.0069
 #   stage 2 (below, from results/validation/rig-straight-fit.yaml = rig.yaml with stage 1's value):
-# Calibrated by granchain 0.1.0 calibrate (2026-12-15 06:28 UTC) from /work/wt-study/results/validation/rig-straight-fit.yaml
-# against /work/shared/data/yang2012_measured.csv: bounded least squares (trf) on 12 residuals in standard
+# Calibrated by granchain 0.1.0 calibrate (2026-12-15 06:28 UTC) from results/validation/rig-straight-fit.yaml
+# against tests/data/yang2012_measured.csv: bounded least squares (trf) on 12 residuals in standard
 # uncertainties, finite-difference step 0.05 (relative); cost 166.1 -> 14.67, chi^2/dof 2.93.
 # Fitted (standard errors from the Jacobian at the solution, not scaled):
 #   guides.top_slide_force = 30.9751 N ± 7.3 N (bounds 1 N - 100 N)
