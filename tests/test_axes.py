@@ -298,3 +298,20 @@ def test_a_study_sweep_stores_its_axes(tmp_path):
     assert speeds == [math.sqrt(2 * 9.81 * h) for h in (0.01, 0.02)]
     r = CliRunner().invoke(cli, args)
     assert r.exit_code == 0 and "0 run(s) done, 2 already stored" in r.stdout
+
+
+def test_an_axis_listing_shows_a_zero_in_the_unit_of_its_other_values(tmp_path):
+    """issue 16 item 2: Axis.lines() formats its values as the dry run's offsets line does
+    (granchain.study.axes.values_text): a zero in the prefixed unit of the other values
+    ("0 us, 1 us"), not "0 s"; the dry run prints the same line."""
+    from granchain.study.axes import values_text
+
+    path = _config(tmp_path, offsets=["24.1 mm"], striker={"masses": ["14.1 g"]},
+                   matrix={"guides.rayleigh_beta": ["0 s", "1 us", "10 us"]})
+    (axis,) = load_config(path).study.axes
+    assert axis.lines() == ["guides.rayleigh_beta: 0 us, 1 us, 10 us (3 values)"]
+    assert values_text([0.0, 11.4e-3, 40.5e-3], "length") == ["0 mm", "11.4 mm", "40.5 mm"]
+    assert values_text([0, 3, 5], "int") == ["0", "3", "5"]  # no unit: nothing to borrow
+    r = CliRunner().invoke(cli, ["sweep", path, "--dry-run", "-o", str(tmp_path / "s.h5")])
+    assert r.exit_code == 0, r.output
+    assert "  guides.rayleigh_beta: 0 us, 1 us, 10 us (3 values)" in r.stdout.splitlines()

@@ -168,10 +168,11 @@ def dry_run_listing(cfg, todo, workers: int | None, stored: PeekedStore) -> list
     import math
     import os
 
+    from granchain.study.axes import values_text
     from granchain.sweep import estimate_cost, plan
 
-    offsets = _values_text(dict.fromkeys(s.offset for s in cfg.scenes), "length")
-    masses = _values_text(dict.fromkeys(s.striker.mass for s in cfg.scenes), "mass")
+    offsets = values_text(dict.fromkeys(s.offset for s in cfg.scenes), "length")
+    masses = values_text(dict.fromkeys(s.striker.mass for s in cfg.scenes), "mass")
     lines = ["axes:", f"  offsets: {', '.join(offsets)} ({len(offsets)} values)",
              f"  striker.masses: {', '.join(masses)} ({len(masses)} values)"]
     sizes = [len(offsets), len(masses)]
@@ -202,20 +203,6 @@ def dry_run_listing(cfg, todo, workers: int | None, stored: PeekedStore) -> list
     lines.append(f"estimate: about {clock_text(total / min(n, max(len(todo), 1)))} on {n} "
                  f"worker(s) (granchain.sweep.STEP_COST_S: docs/cli.md)")
     return lines
-
-
-def _values_text(values, kind: str) -> list[str]:
-    """Values of one axis in SI units with a prefix; a zero in the unit of the others
-    ("0 mm, 11.4 mm", as a config gives offsets), not "0 m"."""
-    from granchain.study.axes import format_value
-
-    texts = [format_value(v, kind) for v in values]
-    units = [t.split(" ", 1)[1] for v, t in zip(values, texts, strict=True)
-             if v and " " in t]
-    if units:
-        texts = [f"0 {units[0]}" if v == 0 and " " in t else t
-                 for v, t in zip(values, texts, strict=True)]
-    return texts
 
 
 def _stored_line(stored: PeekedStore, matrix, todo) -> str:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -50,7 +50,7 @@ class Axis:
         """Each key with its values in SI units, for listings (``sweep --dry-run``)."""
         out = []
         for j, (key, kind) in enumerate(zip(self.keys, self.kinds, strict=True)):
-            values = [format_value(pos[j], kind) for pos in self.si]
+            values = values_text([pos[j] for pos in self.si], kind)
             if len(values) > SHOWN_VALUES:
                 values = values[:SHOWN_VALUES - 1] + ["...", values[-1]]
             zipped = f" (zipped: {self.section})" if self.section != "matrix" else ""
@@ -68,6 +68,18 @@ def format_value(value: Any, kind: str) -> str:
     if unit:
         return si_text(float(value), unit)
     return f"{value:.4g}" if isinstance(value, float) else str(value)
+
+
+def values_text(values: Sequence[Any], kind: str) -> list[str]:
+    """The values of one axis for listings (``format_value``), a zero in the unit of the
+    others ("0 mm, 11.4 mm", as a config gives offsets), not "0 m"."""
+    texts = [format_value(v, kind) for v in values]
+    units = [t.split(" ", 1)[1] for v, t in zip(values, texts, strict=True)
+             if v and " " in t]
+    if units:
+        texts = [f"0 {units[0]}" if v == 0 and " " in t else t
+                 for v, t in zip(values, texts, strict=True)]
+    return texts
 
 
 def parse(sections: Mapping[str, Any], base: Base) -> list[Axis]:
