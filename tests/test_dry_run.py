@@ -96,3 +96,63 @@ def test_a_run_whose_data_cannot_be_read_is_not_counted_as_stored(tmp_path):
            "unreadable)" in lines
     with StoreWriter(store) as writer:  # what the sweep finds: the same five
         assert len(writer.statuses()) == 5 and not lost & set(writer.statuses())
+
+
+def _ensemble(tmp_path: Path, **sections) -> str:
+    raw = raw_config(offsets_mm=(0.0, 24.1), masses_g=(14.1,), extra={
+        "guides": {"elements": 20}, "solver": {"t_end": "3 ms"},
+        "uncertainty": {"seed": 3, "inputs": {
+            "striker.drop_height": {"normal": ["nominal", "0.5 mm"]},
+            "offsets": {"uniform": ["-0.5 %", "0.5 %"]}}}})
+    raw["uncertainty"] |= sections.pop("uncertainty", {})
+    path = tmp_path / "ensemble.yaml"
+    path.write_text(yaml.safe_dump(raw | sections, sort_keys=False))
+    return str(path)
+
+
+def test_an_ensemble_lists_its_nominal_axes_then_its_uncertainty(tmp_path):
+    """issue 16 item 1: the dry run of an ensemble lists the offsets and striker masses as
+    configured (not the drawn values), then the uncertainty section (inputs with their
+    distributions as written, samples, sampling, seed) and the runs as matrix x samples."""
+    store = tmp_path / "e.h5"
+    path = _ensemble(tmp_path, uncertainty={"samples": 4, "sampling": "lhs"})
+    lines = _dry(path, "-o", str(store))
+    assert lines[:8] == [f"{store}: 8 run(s) to do, 0 already stored (of 8)",
+                         "axes:",
+                         "  offsets: 0 mm, 24.1 mm (2 values)",
+                         "  striker.masses: 14.1 g (1 values)",
+                         "uncertainty: 2 input(s), 4 samples per scene, sampling lhs, seed 3",
+                         "  offsets: {uniform: [-0.5 %, 0.5 %]}",
+                         "  striker.drop_height: {normal: [nominal, 0.5 mm]}",
+                         "runs: 2 x 1 x 4 samples = 8"]
+    assert lines[8].startswith("  chain1d: 4 run(s), 4 to do: ")
+    assert lines[9].startswith("  dem-fe: 4 run(s), 4 to do: ")
+
+
+def test_a_sensitivity_study_counts_distinct_runs_and_the_rows_that_collapse(tmp_path):
+    """issue 16 item 1: with a sensitivity section the listing gives Saltelli's N, D and
+    N (D + 2) rows per scene, and the runs as distinct runs: a straight scene ignores the
+    offset's draw, so its row that differs from another in the offset's column alone
+    (N of them) repeats that row's run."""
+    store = tmp_path / "s.h5"
+    path = _ensemble(tmp_path, sensitivity={"method": "sobol", "samples": 2}, uncertainty={
+        "inputs": {"striker.drop_height": {"normal": ["nominal", "0.5 mm"]},
+                   "offsets": {"uniform": ["-0.5 %", "0.5 %"]},
+                   "beads.mass": {"normal": ["nominal", "0.1 %"]}}})
+    lines = _dry(path, "-o", str(store))
+    assert lines[:9] == [f"{store}: 18 run(s) to do, 0 already stored (of 18)",
+                         "axes:",
+                         "  offsets: 0 mm, 24.1 mm (2 values)",
+                         "  striker.masses: 14.1 g (1 values)",
+                         "uncertainty: 3 input(s), Saltelli's design for Sobol' indices "
+                         "(first order and total): N = 2, D = 3, N (D + 2) = 10 rows per "
+                         "scene, seed 3",
+                         "  beads.mass: {normal: [nominal, 0.1 %]}",
+                         "  offsets: {uniform: [-0.5 %, 0.5 %]}",
+                         "  striker.drop_height: {normal: [nominal, 0.5 mm]}",
+                         "runs: 2 x 1 x 10 rows = 20, 18 distinct (2 row(s) repeat another "
+                         "row's run: a straight scene ignores the offset's draw)"]
+    assert lines[9].startswith("  chain1d: 8 run(s), 8 to do: ")
+    assert lines[10].startswith("  dem-fe: 10 run(s), 10 to do: ")
+    cfg = load_config(path)
+    assert len(cfg.study.points) == 20 and len({s.run_id for s in cfg.scenes}) == 18

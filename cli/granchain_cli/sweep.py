@@ -161,7 +161,9 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
 
 def dry_run_listing(cfg, todo, workers: int | None, stored: PeekedStore) -> list[str]:
     """What a dry run lists after its first line: the axes (offsets and striker masses
-    first, then a study's) with their values in units, the run count, the runs of each model
+    first, as configured, then a study's) with their values in units, an ensemble's design
+    and inputs (``design_lines``), the run count (distinct runs where rows of an ensemble
+    give one), the runs of each model
     level and those to do with their steps and the wall time they would take
     (granchain.sweep.estimate_cost), the store's runs of this config when it exists (what a
     resume skips), and the sweep's estimated wall time."""
@@ -171,22 +173,32 @@ def dry_run_listing(cfg, todo, workers: int | None, stored: PeekedStore) -> list
     from granchain.study.axes import values_text
     from granchain.sweep import estimate_cost, plan
 
-    offsets = values_text(dict.fromkeys(s.offset for s in cfg.scenes), "length")
-    masses = values_text(dict.fromkeys(s.striker.mass for s in cfg.scenes), "mass")
+    study = cfg.study
+    if study is not None:  # the nominal values, about which an uncertainty draws
+        offsets, masses = values_text(study.offsets, "length"), values_text(study.masses, "mass")
+    else:
+        offsets = values_text(dict.fromkeys(s.offset for s in cfg.scenes), "length")
+        masses = values_text(dict.fromkeys(s.striker.mass for s in cfg.scenes), "mass")
     lines = ["axes:", f"  offsets: {', '.join(offsets)} ({len(offsets)} values)",
              f"  striker.masses: {', '.join(masses)} ({len(masses)} values)"]
-    sizes = [len(offsets), len(masses)]
-    if cfg.study is not None:
-        lines += [f"  {line}" for axis in cfg.study.axes for line in axis.lines()]
-        sizes += [len(axis) for axis in cfg.study.axes]
-        points = len(cfg.study.points)
+    sizes = [str(len(offsets)), str(len(masses))]
+    if study is not None:
+        lines += [f"  {line}" for axis in study.axes for line in axis.lines()]
+        sizes += [str(len(axis)) for axis in study.axes]
+        if study.uncertainty is not None:
+            lines += design_lines(study.uncertainty, study.sensitivity)
+            sizes.append(f"{study.rows} {'rows' if study.sensitivity else 'samples'}")
+        rows = len(study.points)
     else:
-        points = sum(1 for s in cfg.scenes if s.replica == 0)
-    replicas = len(cfg.scenes) - points
-    extra = f" + {replicas} replicas" if replicas else ""
-    count = " x ".join(str(n) for n in sizes)
-    lines.append(f"runs: {count} = {points}{extra}" if points == math.prod(sizes)
-                 else f"runs: {points}{extra}")
+        rows = sum(1 for s in cfg.scenes if s.replica == 0)
+    distinct = len({s.run_id for s in cfg.scenes if s.replica == 0})
+    replicas = len({s.run_id for s in cfg.scenes}) - distinct
+    count = " x ".join(sizes)
+    product = math.prod(int(size.split()[0]) for size in sizes)
+    runs = f"runs: {count} = {rows}" if rows == product else f"runs: {rows}"
+    if distinct < rows:
+        runs += f", {distinct} distinct ({_collapsed_note(cfg, rows - distinct)})"
+    lines.append(runs + (f" + {replicas} replicas" if replicas else ""))
     matrix = plan(cfg, {}, retry_failed=False)  # every run id once
     costs = {cost.level: cost for cost in estimate_cost(todo)}
     for level in estimate_cost(matrix):
@@ -203,6 +215,52 @@ def dry_run_listing(cfg, todo, workers: int | None, stored: PeekedStore) -> list
     lines.append(f"estimate: about {clock_text(total / min(n, max(len(todo), 1)))} on {n} "
                  f"worker(s) (granchain.sweep.STEP_COST_S: docs/cli.md)")
     return lines
+
+
+def design_lines(uq, sens) -> list[str]:
+    """An uncertainty section for listings: its design (samples, sampling and seed, or
+    Saltelli's N, D and rows per scene), then each input's distribution as written, in the
+    order of the unit cube's columns."""
+    d = len(uq.inputs)
+    if sens is not None:
+        order = "first order, total and second order" if sens.second_order else \
+            "first order and total"
+        form = "N (2D + 2)" if sens.second_order else "N (D + 2)"
+        head = (f"uncertainty: {d} input(s), Saltelli's design for Sobol' indices ({order}): "
+                f"N = {sens.samples}, D = {d}, {form} = {sens.rows(d)} rows per scene, "
+                f"seed {uq.seed}")
+    else:
+        head = (f"uncertainty: {d} input(s), {uq.samples} samples per scene, sampling "
+                f"{uq.sampling}, seed {uq.seed}")
+    return [head] + [f"  {inp.key}: {_as_written(inp.typed)}" for inp in uq.inputs]
+
+
+def _as_written(value) -> str:
+    """A distribution as the config writes it, in YAML's flow style: "{normal: [nominal,
+    0.5 mm]}"."""
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k}: {_as_written(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_as_written(v) for v in value) + "]"
+    return str(value)
+
+
+def _collapsed_note(cfg, collapsed: int) -> str:
+    """Why ``collapsed`` rows of an ensemble repeat another row's run: the keys a row
+    differs in do not enter its scene (most often a straight scene and an offset's draw)."""
+    from granchain.study import OFFSET_KEY
+
+    seen: set[str] = set()
+    straight = 0
+    for scene in cfg.scenes:
+        if scene.replica == 0:
+            straight += scene.run_id in seen and scene.offset == 0
+            seen.add(scene.run_id)
+    offset_drawn = OFFSET_KEY in cfg.study.uncertainty.keys
+    what = f"{collapsed} row(s) repeat another row's run"
+    if straight == collapsed and offset_drawn:
+        return f"{what}: a straight scene ignores the offset's draw"
+    return f"{what}: the keys they differ in do not enter their scenes"
 
 
 def _stored_line(stored: PeekedStore, matrix, todo) -> str:

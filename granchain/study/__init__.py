@@ -120,10 +120,24 @@ class Base(Protocol):
 
 @dataclass(frozen=True)
 class Study:
-    """A study's axes (for listings: ``granchain sweep --dry-run``) and its points in order."""
+    """A study's axes and design (for listings: ``granchain sweep --dry-run``) and its
+    points in order."""
 
     axes: tuple[Any, ...]  # granchain.study.axes.Axis
     points: tuple[Point, ...]
+    # the nominal offsets (m) and striker masses (kg) as configured: the first two axes,
+    # about which an uncertainty section may draw
+    offsets: tuple[float, ...] = ()
+    masses: tuple[float, ...] = ()
+    uncertainty: Any = None  # granchain.study.uncertainty.Uncertainty, or None
+    sensitivity: Any = None  # granchain.study.sensitivity.Sensitivity, or None
+
+    @property
+    def rows(self) -> int:
+        """Uncertainty rows per matrix point: samples, Saltelli's rows, 1 without."""
+        if self.sensitivity is not None:
+            return self.sensitivity.rows(len(self.uncertainty.inputs))
+        return self.uncertainty.samples if self.uncertainty is not None else 1
 
 
 def expand(sections: Mapping[str, Any], base: Base) -> Study:
@@ -133,7 +147,25 @@ def expand(sections: Mapping[str, Any], base: Base) -> Study:
     matrix = axes.parse(sections, base)
     points = axes.matrix_points(matrix, base)
     points = with_samples(sections, points, base)
-    return Study(axes=tuple(matrix), points=tuple(points))
+    uncertainty, sensitivity = _design(sections, base)
+    return Study(axes=tuple(matrix), points=tuple(points), offsets=tuple(base.offsets),
+                 masses=tuple(base.masses), uncertainty=uncertainty, sensitivity=sensitivity)
+
+
+def _design(sections: Mapping[str, Any], base: Base) -> tuple[Any, Any]:
+    """The uncertainty and sensitivity sections read as ``with_samples`` read them (which
+    refused any error in them already); (None, None) without an uncertainty section."""
+    from granchain.study.sensitivity import parse_sensitivity
+    from granchain.study.uncertainty import parse_uncertainty
+
+    if "uncertainty" not in sections:
+        return None, None
+    sens = (parse_sensitivity(sections["sensitivity"], base.source)
+            if "sensitivity" in sections else None)
+    uq = parse_uncertainty(sections["uncertainty"], base.source,
+                           materials=tuple(getattr(base, "materials", ())),
+                           field_of=base.field, saltelli=sens is not None)
+    return uq, sens
 
 
 # --- STUDY HOOK: uncertainty ---------------------------------------------------------------
