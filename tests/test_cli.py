@@ -183,3 +183,25 @@ def test_sweep_prints_the_config_warnings_once_before_running(tmp_path, warned_c
     lines = r.stderr.splitlines()
     assert lines[:2] == expected and len(lines) > 2  # then the progress of the run
     assert r.stderr.count("warning: ") == 2
+
+
+EXECUTOR_OPTIONS = ("workers", "executor", "scheduler")
+
+
+def test_sweep_and_calibrate_share_their_executor_options():
+    """issue 16 item 4: --workers/-j, --executor and --scheduler are one definition
+    (options.executor_options) on both commands that run scenes: the same flags, types,
+    defaults and help; a --scheduler without --executor dask is the same one line on both."""
+    from granchain_cli import calibrate, sweep
+
+    def described(command) -> list[tuple]:
+        params = {p.name: p for p in command.params}
+        return [(params[n].opts, params[n].secondary_opts, repr(params[n].type),
+                 params[n].default, params[n].help) for n in EXECUTOR_OPTIONS]
+
+    assert described(sweep.command) == described(calibrate.command)
+    assert described(sweep.command)[0][0] == ["--workers", "-j"]
+    for words in (["sweep", SMOKE], ["calibrate", SMOKE, "data.csv", "--fit", "k=0:1"]):
+        r = run([*words, "--scheduler", "tcp://127.0.0.1:8786"])
+        _one_line(r, f"granchain: error: granchain {words[0]}: --scheduler is only used "
+                     "with --executor dask")

@@ -8,15 +8,14 @@ from pathlib import Path
 
 import click
 
-from granchain.executors import EXECUTORS
 from granchain_cli.options import (
     OneLineCommand,
     StoreFile,
-    UsageLine,
+    check_executor,
     echo_config_warnings,
+    executor_options,
     set_option,
     wait_option,
-    workers_option,
 )
 
 
@@ -39,11 +38,7 @@ from granchain_cli.options import (
               help="Stop the optimiser after this many evaluations of its trial points "
                    "(scipy's max_nfev; the finite differences come on top; default: "
                    "scipy's, 100 per key).")
-@workers_option
-@click.option("--executor", type=click.Choice(list(EXECUTORS)), default="pool",
-              show_default=True, help="Where runs execute.")
-@click.option("--scheduler", default=None, metavar="ADDRESS",
-              help="dask scheduler address (with --executor dask).")
+@executor_options
 @wait_option
 @set_option
 def command(config, data, fits, out_dir, store, diff_step, max_evaluations, workers, executor,
@@ -61,8 +56,7 @@ def command(config, data, fits, out_dir, store, diff_step, max_evaluations, work
     from granchain.executors import make_executor
     from granchain.validation.calibrate import calibrate
 
-    if scheduler and executor != "dask":
-        raise UsageLine("granchain calibrate: --scheduler is only used with --executor dask")
+    check_executor("calibrate", executor, scheduler)
     cfg = load_config(config, overrides)
     echo_config_warnings(cfg.warnings)
     out = Path(out_dir) if out_dir else Path("results") / f"{cfg.name}-calibration"

@@ -24,6 +24,27 @@ workers_option = click.option(
     help="Worker processes (default: all cores).",
 )
 
+
+def executor_options(command):
+    """--workers/-j, --executor and --scheduler: where and on how many workers runs execute
+    (granchain.executors); check them with ``check_executor``."""
+    from granchain.executors import EXECUTORS
+
+    command = click.option(
+        "--scheduler", default=None, metavar="ADDRESS",
+        help="dask scheduler address, e.g. tcp://host:8786 (with --executor dask; without "
+             "it a local dask cluster is started).")(command)
+    command = click.option("--executor", type=click.Choice(list(EXECUTORS)), default="pool",
+                           show_default=True, help="Where runs execute.")(command)
+    return workers_option(command)
+
+
+def check_executor(command: str, executor: str, scheduler: str | None) -> None:
+    """A --scheduler without --executor dask is refused (one line naming ``command``)."""
+    if scheduler and executor != "dask":
+        raise UsageLine(f"granchain {command}: --scheduler is only used with --executor dask")
+
+
 wait_option = click.option(
     "--wait", is_flag=True,
     help="When another sweep is writing the store, wait for it instead of refusing.",

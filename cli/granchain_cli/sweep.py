@@ -10,17 +10,16 @@ from pathlib import Path
 
 import click
 
-from granchain.executors import EXECUTORS
 from granchain_cli.options import (
     OneLineCommand,
     StoreFile,
-    UsageLine,
     as_os_error,
+    check_executor,
     echo_config_warnings,
+    executor_options,
     os_error_text,
     set_option,
     wait_option,
-    workers_option,
 )
 
 # The signals that stop a sweep cleanly (commit, then exit 128 + signal number), and what the
@@ -64,12 +63,7 @@ def _tell(message: str) -> None:
 @click.argument("config", type=click.Path(path_type=str))
 @click.option("-o", "--output", "store", type=StoreFile(), default=None,
               help="HDF5 store (default: results/<name>.h5).")
-@workers_option
-@click.option("--executor", type=click.Choice(list(EXECUTORS)), default="pool",
-              show_default=True, help="Where runs execute.")
-@click.option("--scheduler", default=None, metavar="ADDRESS",
-              help="dask scheduler address, e.g. tcp://host:8786 (with --executor dask; "
-                   "without it a local dask cluster is started).")
+@executor_options
 @click.option("--retry-failed", is_flag=True, help="Run again the runs stored as failed.")
 @wait_option
 @click.option("--dry-run", is_flag=True,
@@ -93,8 +87,7 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
     from granchain.sweep import check_store_writable, plan, run_sweep, stored_failures, validate
     from granchain_cli.progress import Progress, clock
 
-    if scheduler and executor != "dask":
-        raise UsageLine("granchain sweep: --scheduler is only used with --executor dask")
+    check_executor("sweep", executor, scheduler)
     cfg = load_config(config, overrides)
     validate(cfg)
     echo_config_warnings(cfg.warnings)
