@@ -261,3 +261,54 @@ def test_the_calibrated_text_keeps_the_config_and_sets_each_form_of_key():
     assert "  alpha_n: {steel_guide: 0.05, steel_steel: 0.01}  # steel_guide calibrated\n" in text
     assert "sensor:\n  material: steel_440c\n  stiffness: 1e8 N/m  # calibrated\n" in text
     assert text.startswith("# The full experiment of Yang, Dunatunga & Daraio")
+
+
+# each chain1d run ~0.2 s (t_end 60 ms): a calibration lasts long enough to be stopped
+SLOW = ["--set", "solver.t_end=60 ms", "--set", "solver.sample_rate=500 kHz"]
+EVALUATION = re.compile(r"^(evaluation \d+: .*): cost \S+ \((\d+) of (\d+) run\(s\) run\)$")
+
+
+def test_a_calibration_stopped_by_sigterm_resumes_and_runs_nothing_twice(tmp_path):
+    """issue 17 item 3: SIGTERM mid-calibration (as `kill`, `scancel` send it) stops it as
+    it stops a sweep: the store committed (no journal left), one line saying how to resume,
+    no traceback, exit 143. The same command then finds every run the stopped one finished:
+    its evaluations run nothing again, and the runs of the two together are the store's
+    runs, each once."""
+    import shlex
+    import signal
+    import subprocess
+
+    from granchain.store import Store, journal_dir
+    from tests.test_sweep_resume import GRANCHAIN
+
+    config, data = _synthetic(tmp_path)
+    out = tmp_path / "out"
+    store = out / "calibration.h5"
+    args = ["calibrate", str(config), str(data), "--fit", FITS[0], "--fit", FITS[1], "-o",
+            str(out), "--executor", "serial", "--max-evaluations", "3", *SLOW]
+    proc = subprocess.Popen([GRANCHAIN, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    finished = []
+    try:
+        while len(finished) < 2 and (line := proc.stderr.readline()):
+            if found := EVALUATION.match(line.rstrip("\n")):
+                finished.append(found)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert len(finished) == 2 and proc.returncode == 143, err
+    assert "Traceback" not in err
+    assert err.splitlines()[-1] == (f"terminated: every finished run is saved in {store}; "
+                                    f"resume with: granchain {shlex.join(args)}")
+    assert not journal_dir(store).exists()
+    stored = set(Store(store).run_ids())
+    assert len(stored) >= sum(int(f.group(2)) for f in finished) > 0
+    resumed = CliRunner().invoke(cli, args, prog_name="granchain")
+    assert resumed.exit_code == 0, resumed.output
+    again = [EVALUATION.match(line) for line in resumed.stderr.splitlines()
+             if line.startswith("evaluation ")]
+    assert [(f.group(1), f.group(2)) for f in again[:2]] == [(f.group(1), "0") for f in finished]
+    ran = sum(int(f.group(2)) for f in again)
+    assert len(set(Store(store).run_ids())) == len(stored) + ran

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import signal
-import sys
 from pathlib import Path
 
 import click
@@ -17,6 +15,7 @@ from granchain_cli.options import (
     set_option,
     wait_option,
 )
+from granchain_cli.stopping import resume_command, stopping
 
 
 @click.command("calibrate", cls=OneLineCommand)
@@ -50,11 +49,11 @@ def command(config, data, fits, out_dir, store, diff_step, max_evaluations, work
     give equal run ids, so a stopped calibration resumes and nothing runs twice. Writes
     DIR/calibrated.yaml (CONFIG with the fitted keys set), calibration.md, calibration.json
     and the calibrated model's data comparison (docs/validation.md). Exit status: 0 done,
-    2 bad input, 130 interrupted (run again to resume).
+    2 bad input, 130/143/129 interrupted (Ctrl-C / SIGTERM / SIGHUP; run again to resume).
     """
     from granchain.config import load_config
     from granchain.executors import make_executor
-    from granchain.validation.calibrate import calibrate
+    from granchain.validation.calibrate import STORE_NAME, calibrate
 
     check_executor("calibrate", executor, scheduler)
     cfg = load_config(config, overrides)
@@ -66,17 +65,14 @@ def command(config, data, fits, out_dir, store, diff_step, max_evaluations, work
         click.echo(f"evaluation {ev.number}: {values}: cost {ev.cost:.6g} ({ev.ran} of "
                    f"{ev.runs} run(s) run)", err=True)
 
+    store = store or str(out / STORE_NAME)
     ex = make_executor(executor, workers, scheduler)
-    try:
-        result = calibrate(config, data, fits, out, ex, overrides, store, diff_step,
-                           max_evaluations, on_evaluation=tell, wait=wait)
-    except KeyboardInterrupt:
-        click.echo(f"\ninterrupted: every finished run is saved in the store "
-                   f"({store or out / 'calibration.h5'}); run the same command again to "
-                   "resume (nothing done is run again)", err=True)
-        sys.exit(128 + signal.SIGINT)
-    finally:
-        ex.close()
+    with stopping(f"every finished run is saved in {store}; resume with: {resume_command()}"):
+        try:
+            result = calibrate(config, data, fits, out, ex, overrides, store, diff_step,
+                               max_evaluations, on_evaluation=tell, wait=wait)
+        finally:  # the store is committed by then; the message follows
+            ex.close()
     for line in result.lines:
         click.echo(line)
     click.echo(f"wrote {', '.join(str(f) for f in result.files)}")

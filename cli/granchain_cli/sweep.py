@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import signal
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,42 +19,7 @@ from granchain_cli.options import (
     set_option,
     wait_option,
 )
-
-# The signals that stop a sweep cleanly (commit, then exit 128 + signal number), and what the
-# message calls them. SIGHUP: the terminal closed, an ssh connection dropped.
-STOP_SIGNALS: dict[int, str] = {signal.SIGTERM: "terminated",
-                                signal.SIGHUP: "hung up (SIGHUP: the terminal closed)"}
-
-
-class Stopped(BaseException):
-    """SIGTERM or SIGHUP, turned into an exception so that the store is committed on the way
-    out."""
-
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signum = signum
-
-
-def _on_stop_signal(signum, frame) -> None:
-    for other in STOP_SIGNALS:  # a second signal must not cut the closing commit short
-        signal.signal(other, signal.SIG_IGN)
-    raise Stopped(signum)
-
-
-def _catch_stop_signals() -> dict[int, object]:
-    """Install the handler for every stop signal not ignored (``nohup`` ignores SIGHUP: the
-    sweep then goes on without its terminal, as asked); returns the previous handlers."""
-    previous = {}
-    for signum in STOP_SIGNALS:
-        if signal.getsignal(signum) is not signal.SIG_IGN:
-            previous[signum] = signal.signal(signum, _on_stop_signal)
-    return previous
-
-
-def _tell(message: str) -> None:
-    """A last message on stderr, which may be gone with its terminal (SIGHUP): then none."""
-    with contextlib.suppress(OSError):
-        click.echo(message, err=True)
+from granchain_cli.stopping import resume_command, stopping
 
 
 @click.command("sweep", cls=OneLineCommand)
@@ -105,39 +68,30 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
         for line in dry_run_listing(cfg, todo, workers, stored):
             click.echo(line)
         return
-    resume = _resume_command()
+    resume = resume_command(drop=("--retry-failed",))
     progress = Progress()
-    previous = _catch_stop_signals()
     ex = None
-    try:
-        with StoreWriter(store, wait=wait, commit_interval=commit_interval,
-                         on_wait=lambda msg: click.echo(msg, err=True)) as writer:
-            ex = make_executor(executor, workers, scheduler)
-            outcome = run_sweep(cfg, writer, ex, retry_failed, on_result=progress.update,
-                                on_plan=progress.start)
-            ex.close()  # before the final commit: stop workers while the store is written
-            ex = None
-    except (KeyboardInterrupt, Stopped) as exc:
-        progress.close()
-        if ex is not None:
-            ex.close()
-        what = STOP_SIGNALS[exc.signum] if isinstance(exc, Stopped) else "interrupted"
-        _tell(f"\n{what}: every finished run is saved in {store}; resume with: {resume}")
-        sys.exit(128 + (exc.signum if isinstance(exc, Stopped) else signal.SIGINT))
-    except (OSError, RuntimeError) as exc:  # the journal keeps every finished run
-        if as_os_error(exc) is None:
-            raise
-        progress.close()
-        raise GranchainError(f"{os_error_text(_first_os_error(exc))} (writing the store "
-                             f"{store}); every finished run is saved: fix that, then resume "
-                             f"with: {resume}") from exc
-    except GranchainError:
-        raise
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        if ex is not None:
-            ex.close()
+    # the workers are stopped (finally, below) and the store committed before the message
+    with stopping(f"every finished run is saved in {store}; resume with: {resume}",
+                  progress.close):
+        try:
+            with StoreWriter(store, wait=wait, commit_interval=commit_interval,
+                             on_wait=lambda msg: click.echo(msg, err=True)) as writer:
+                ex = make_executor(executor, workers, scheduler)
+                outcome = run_sweep(cfg, writer, ex, retry_failed, on_result=progress.update,
+                                    on_plan=progress.start)
+                ex.close()  # before the final commit: stop workers while the store is written
+                ex = None
+        except (OSError, RuntimeError) as exc:  # the journal keeps every finished run
+            if as_os_error(exc) is None:
+                raise
+            progress.close()
+            raise GranchainError(f"{os_error_text(_first_os_error(exc))} (writing the store "
+                                 f"{store}); every finished run is saved: fix that, then "
+                                 f"resume with: {resume}") from exc
+        finally:
+            if ex is not None:
+                ex.close()
     progress.close()
     failed, failed_before = outcome.failed, outcome.stored_failed
     before = f" ({len(failed_before)} failed)" if failed_before else ""
@@ -319,10 +273,3 @@ def _peek_store(store: str) -> PeekedStore:
     for rid in unreadable:
         statuses.pop(rid, None)
     return PeekedStore(True, statuses, frozenset(unreadable))
-
-
-def _resume_command() -> str:
-    import shlex
-
-    args = [a for a in sys.argv[1:] if a != "--retry-failed"]
-    return "granchain " + " ".join(shlex.quote(a) for a in args)

@@ -1,0 +1,73 @@
+"""Stopping a command that runs scenes (sweep, calibrate) cleanly: Ctrl-C, SIGTERM or SIGHUP
+ends it with its store committed, one line saying how to resume, and exit 128 + signal."""
+
+from __future__ import annotations
+
+import contextlib
+import shlex
+import signal
+import sys
+from collections.abc import Callable, Iterator, Sequence
+
+import click
+
+# The signals that stop a command cleanly, and what the message calls them. SIGHUP: the
+# terminal closed, an ssh connection dropped.
+STOP_SIGNALS: dict[int, str] = {signal.SIGTERM: "terminated",
+                                signal.SIGHUP: "hung up (SIGHUP: the terminal closed)"}
+
+
+class Stopped(BaseException):
+    """SIGTERM or SIGHUP, turned into an exception so that the store is committed on the way
+    out."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_stop_signal(signum, frame) -> None:
+    for other in STOP_SIGNALS:  # a second signal must not cut the closing commit short
+        signal.signal(other, signal.SIG_IGN)
+    raise Stopped(signum)
+
+
+def _catch_stop_signals() -> dict[int, object]:
+    """Install the handler for every stop signal not ignored (``nohup`` ignores SIGHUP: the
+    command then goes on without its terminal, as asked); returns the previous handlers."""
+    previous = {}
+    for signum in STOP_SIGNALS:
+        if signal.getsignal(signum) is not signal.SIG_IGN:
+            previous[signum] = signal.signal(signum, _on_stop_signal)
+    return previous
+
+
+def tell(message: str) -> None:
+    """A last message on stderr, which may be gone with its terminal (SIGHUP): then none."""
+    with contextlib.suppress(OSError):
+        click.echo(message, err=True)
+
+
+@contextlib.contextmanager
+def stopping(saved: str, on_stop: Callable[[], None] = lambda: None) -> Iterator[None]:
+    """The block with SIGTERM and SIGHUP trapped. Ctrl-C, SIGTERM or SIGHUP in it (once the
+    block's own context managers, a StoreWriter, have committed on the way out): ``on_stop()``
+    (close a progress bar, stop the workers), then the one line "WHAT: SAVED" on stderr
+    ("interrupted", "terminated", "hung up ..."), exit 130 / 143 / 129."""
+    previous = _catch_stop_signals()
+    try:
+        yield
+    except (KeyboardInterrupt, Stopped) as exc:
+        on_stop()
+        stopped = isinstance(exc, Stopped)
+        tell(f"\n{STOP_SIGNALS[exc.signum] if stopped else 'interrupted'}: {saved}")
+        sys.exit(128 + (exc.signum if stopped else signal.SIGINT))
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def resume_command(drop: Sequence[str] = ()) -> str:
+    """The command line that resumes this one: its own arguments but ``drop``."""
+    args = [a for a in sys.argv[1:] if a not in drop]
+    return "granchain " + " ".join(shlex.quote(a) for a in args)
