@@ -47,6 +47,7 @@ from granchain.scene import (
     sections,
     settings,
 )
+from granchain.text_files import TextFile, read_text_file
 from granchain.units import (
     DIMENSIONS,
     UnitError,
@@ -218,20 +219,14 @@ def parse_yaml(text: str, where: str) -> Any:
         loader.dispose()
 
 
+CONFIG_FILE = TextFile("config file", MAX_CONFIG_BYTES, sized_as="config",
+                       hint=" (give a YAML file, e.g. configs/paper.yaml)",
+                       not_text="not a text file")
+
+
 def read_yaml(path: str | Path) -> dict:
     p = Path(path)
-    if p.is_dir():
-        raise ConfigError(f"{p}: a directory, not a config file (give a YAML file, e.g. "
-                          "configs/paper.yaml)")
-    if not p.is_file():
-        raise ConfigError(f"{p}: config file not found")
-    if p.stat().st_size > MAX_CONFIG_BYTES:
-        raise ConfigError(f"{p}: {p.stat().st_size / 1e6:.3g} MB, more than a config can be "
-                          f"({MAX_CONFIG_BYTES / 1e6:g} MB)")
-    try:
-        data = parse_yaml(p.read_text(), str(p))
-    except UnicodeDecodeError:
-        raise ConfigError(f"{p}: not a text file") from None
+    data = parse_yaml(read_text_file(p, CONFIG_FILE, ConfigError), str(p))
     if data is None:
         data = {}
     if not isinstance(data, dict):

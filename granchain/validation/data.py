@@ -25,6 +25,7 @@ from typing import Any
 from granchain.config import MATERIAL_SCHEMA, SCHEMA, ConfigError, parse_yaml, shown
 from granchain.errors import GranchainError
 from granchain.scene import Field, settings
+from granchain.text_files import TextFile, read_text_file
 from granchain.units import DIMENSIONS, UnitError, _registry, a_kind, excerpt, to_si
 
 
@@ -60,6 +61,8 @@ REQUIRED_COLUMNS = ("quantity", "value", "unit")
 # column stems that carry their unit in the column's name: offset_mm, striker_mass_g
 UNIT_COLUMNS = {"offset": ("offsets", "length"), "striker_mass": ("striker.masses", "mass")}
 MAX_DATA_BYTES = 10_000_000
+DATA_FILE = TextFile("measured-data file", MAX_DATA_BYTES)
+SIDECAR_FILE = TextFile("data sidecar", MAX_DATA_BYTES)
 
 # The sidecar's keys: free text describing the measurement, and the conventions
 DESCRIPTION_KEYS = ("source", "sensor", "deflection", "notes")
@@ -248,7 +251,7 @@ def load_data(path: str | Path, sidecar: str | Path | None = None) -> MeasuredDa
     """The CSV at ``path`` and its sidecar (default: the CSV's stem with .yaml, if present),
     validated; DataError (one line) on the first problem."""
     p = Path(path)
-    text = _read_text(p, "measured-data file")
+    text = read_text_file(p, DATA_FILE, DataError)
     side = Path(sidecar) if sidecar is not None else sidecar_path(p)
     if sidecar is not None or side.is_file():
         conventions, defaults, description = _load_sidecar(side)
@@ -262,20 +265,6 @@ def load_data(path: str | Path, sidecar: str | Path | None = None) -> MeasuredDa
         raise DataError(f"{p}: no measurements (a header and no rows)")
     return MeasuredData(str(p), side_name, measurements, conventions, description,
                         tuple(c.key for c in columns.values() if c is not None))
-
-
-def _read_text(p: Path, what: str) -> str:
-    if p.is_dir():
-        raise DataError(f"{p}: a directory, not a {what}")
-    if not p.is_file():
-        raise DataError(f"{p}: {what} not found")
-    if p.stat().st_size > MAX_DATA_BYTES:
-        raise DataError(f"{p}: {p.stat().st_size / 1e6:.3g} MB, more than a {what} can be "
-                        f"({MAX_DATA_BYTES / 1e6:g} MB)")
-    try:
-        return p.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError:
-        raise DataError(f"{p}: not a UTF-8 text file") from None
 
 
 @dataclass(frozen=True)
@@ -458,7 +447,7 @@ def _scene_value(col: _Column, text: str, fail) -> Any:
 
 def _load_sidecar(p: Path) -> tuple[Conventions, dict[str, Uncertainty],
                                     tuple[tuple[str, str], ...]]:
-    text = _read_text(p, "data sidecar")
+    text = read_text_file(p, SIDECAR_FILE, DataError)
     try:
         raw = parse_yaml(text, str(p))
     except ConfigError as exc:
