@@ -19,6 +19,9 @@ COMMANDS = [
     ([], "[COMMAND] [ARGS]..."),
     (["sweep"], "CONFIG"),
     (["converge"], "CONFIG"),
+    (["calibrate"], "CONFIG DATA"),
+    (["compare"], "STORE OTHER"),
+    (["plot"], "STORE RUN_IDS..."),
     (["report"], "STORE"),
     (["show"], "STORE [RUN_ID]"),
     (["export"], "STORE [RUN_ID]"),
@@ -62,7 +65,8 @@ def test_unknown_option_is_one_line_on_every_command(words, usage):
                  f"(see: {path} --help)")
 
 
-MISSING = [(["sweep"], "CONFIG"), (["converge"], "CONFIG"), (["report"], "STORE"),
+MISSING = [(["sweep"], "CONFIG"), (["converge"], "CONFIG"), (["calibrate"], "CONFIG"),
+           (["report"], "STORE"),
            (["show"], "STORE"), (["export"], "STORE"), (["store", "check"], "STORE")]
 
 
