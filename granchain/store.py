@@ -404,6 +404,16 @@ class Catalog:
     def unexplained(self) -> dict[str, str]:
         return {rid: why for rid, why in self.damaged.items() if rid not in self.explained}
 
+    def unreadable(self) -> dict[str, str]:
+        """run_id -> why, of the listed runs that cannot be read: the damaged ones, and
+        those of a shard no index stamp vouches for (written by a killed sweep, or changed
+        since indexed) that do not read in full (each checked, its data read)."""
+        out = dict(self.damaged)
+        for shard in self.unverified:
+            out |= _check_shard(self.files[shard], [rid for rid, e in self.entries.items()
+                                                    if e.shard == shard])
+        return out
+
 
 def _read_shard_rows(p: Path, from_attrs: bool, statuses_only: bool = False
                      ) -> tuple[list[tuple[str, dict]], dict[str, str], str]:
@@ -636,6 +646,15 @@ class Store:
     def damaged(self) -> dict[str, str]:
         """run_id -> why, of the runs known to be in the store that cannot be read."""
         return dict(self._catalog().damaged)
+
+    def unreadable_runs(self) -> dict[str, str]:
+        """run_id -> why, of the runs the store lists that a sweep into it would run again,
+        as its StoreWriter finds them: the damaged ones and those of a shard no index stamp
+        vouches for that do not read in full, but a run whose journalled copy reads.
+        Read-only (``sweep --dry-run``)."""
+        journalled = self._journal_attrs()
+        return {rid: why for rid, why in self._catalog().unreadable().items()
+                if rid not in journalled}
 
     @contextlib.contextmanager
     def _h5(self, path: Path) -> Iterator:
@@ -1059,10 +1078,7 @@ class StoreWriter:
         self._created = _attr(cat.root.get("created")) if cat.root else None
         for line in cat.problems:
             _warn(self.path, line)
-        self._damaged = dict(cat.damaged)
-        for shard in cat.unverified:  # written by a killed sweep, or changed since indexed
-            self._damaged |= _check_shard(cat.files[shard], [rid for rid, e in cat.entries.items()
-                                                          if e.shard == shard])
+        self._damaged = cat.unreadable()  # a journalled copy that reads: _clean_journal
         if self._damaged:
             _warn(self.path, f"{len(self._damaged)} run(s) cannot be read "
                              f"({_listing(sorted(self._damaged), 4)}): they run again")

@@ -157,6 +157,26 @@ def test_a_resume_runs_the_damaged_runs_again(tmp_path, pristine, kind):
     assert shown.exit_code == 0 and "granchain: warning" not in shown.output  # index rewritten
 
 
+@pytest.mark.parametrize("kind", ["object header", "data", "shard missing", "shard garbage",
+                                  "index superblock"])
+def test_unreadable_runs_are_those_the_writer_runs_again(tmp_path, pristine, kind):
+    """issue 16 item 1: Store.unreadable_runs() (what sweep --dry-run reads, without
+    changing the store) are the runs a StoreWriter does not count as stored: the runs the
+    store lists but those are exactly the writer's."""
+    store = copy_store(pristine, tmp_path)
+    lost = damage(store, kind)
+    s = Store(store)
+    unreadable = s.unreadable_runs()
+    listed = set(s.run_ids())
+    assert set(unreadable) <= lost and all(why.startswith("shard ") for why in unreadable.values())
+    if kind in ("object header", "data"):  # the run itself damaged, its shard reads
+        assert set(unreadable) == lost
+    if kind == "data":  # its records read: listed, though its data is gone
+        assert lost <= listed
+    with StoreWriter(store) as w:
+        assert set(w.statuses()) == listed - set(unreadable)
+
+
 def test_a_store_with_nothing_readable_exits_2(tmp_path, pristine):
     """issue 14 item 2: exit 2 only where nothing is readable: the index garbled and every
     shard gone."""

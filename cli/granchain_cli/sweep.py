@@ -255,21 +255,16 @@ class PeekedStore:
 
 def _peek_store(store: str) -> PeekedStore:
     """The statuses a StoreWriter would find, read-only: a run the store lists but cannot
-    read in full (its shard changed since the index vouched for it: checked as the writer
-    checks it) is not stored, a sweep runs it again."""
-    from granchain.store import Store, _check_shard
+    read in full (Store.unreadable_runs, checked as the writer checks it) is not stored, a
+    sweep runs it again."""
+    from granchain.store import Store
 
     if not Path(store).exists():
         return PeekedStore(False, {}, frozenset())
     s = Store(store)
     table = s.summary
     statuses = dict(zip(table["run_id"], table["status"], strict=True))
-    cat = s._catalog()
-    unreadable = set(cat.damaged)
-    for shard in cat.unverified:
-        unreadable |= set(_check_shard(cat.files[shard], [rid for rid, e in cat.entries.items()
-                                                          if e.shard == shard]))
-    unreadable -= set(s._journal_attrs())  # a journalled copy that reads replaces it
+    unreadable = s.unreadable_runs()
     for rid in unreadable:
         statuses.pop(rid, None)
     return PeekedStore(True, statuses, frozenset(unreadable))
