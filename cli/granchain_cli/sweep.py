@@ -2,74 +2,31 @@
 
 from __future__ import annotations
 
-import contextlib
-import signal
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import click
 
-from granchain.executors import EXECUTORS
 from granchain_cli.options import (
     OneLineCommand,
     StoreFile,
-    UsageLine,
     as_os_error,
+    check_executor,
     echo_config_warnings,
+    executor_options,
     os_error_text,
     set_option,
     wait_option,
-    workers_option,
 )
-
-# The signals that stop a sweep cleanly (commit, then exit 128 + signal number), and what the
-# message calls them. SIGHUP: the terminal closed, an ssh connection dropped.
-STOP_SIGNALS: dict[int, str] = {signal.SIGTERM: "terminated",
-                                signal.SIGHUP: "hung up (SIGHUP: the terminal closed)"}
-
-
-class Stopped(BaseException):
-    """SIGTERM or SIGHUP, turned into an exception so that the store is committed on the way
-    out."""
-
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signum = signum
-
-
-def _on_stop_signal(signum, frame) -> None:
-    for other in STOP_SIGNALS:  # a second signal must not cut the closing commit short
-        signal.signal(other, signal.SIG_IGN)
-    raise Stopped(signum)
-
-
-def _catch_stop_signals() -> dict[int, object]:
-    """Install the handler for every stop signal not ignored (``nohup`` ignores SIGHUP: the
-    sweep then goes on without its terminal, as asked); returns the previous handlers."""
-    previous = {}
-    for signum in STOP_SIGNALS:
-        if signal.getsignal(signum) is not signal.SIG_IGN:
-            previous[signum] = signal.signal(signum, _on_stop_signal)
-    return previous
-
-
-def _tell(message: str) -> None:
-    """A last message on stderr, which may be gone with its terminal (SIGHUP): then none."""
-    with contextlib.suppress(OSError):
-        click.echo(message, err=True)
+from granchain_cli.stopping import resume_command, stopping
 
 
 @click.command("sweep", cls=OneLineCommand)
 @click.argument("config", type=click.Path(path_type=str))
 @click.option("-o", "--output", "store", type=StoreFile(), default=None,
               help="HDF5 store (default: results/<name>.h5).")
-@workers_option
-@click.option("--executor", type=click.Choice(list(EXECUTORS)), default="pool",
-              show_default=True, help="Where runs execute.")
-@click.option("--scheduler", default=None, metavar="ADDRESS",
-              help="dask scheduler address, e.g. tcp://host:8786 (with --executor dask; "
-                   "without it a local dask cluster is started).")
+@executor_options
 @click.option("--retry-failed", is_flag=True, help="Run again the runs stored as failed.")
 @wait_option
 @click.option("--dry-run", is_flag=True,
@@ -93,8 +50,7 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
     from granchain.sweep import check_store_writable, plan, run_sweep, stored_failures, validate
     from granchain_cli.progress import Progress, clock
 
-    if scheduler and executor != "dask":
-        raise UsageLine("granchain sweep: --scheduler is only used with --executor dask")
+    check_executor("sweep", executor, scheduler)
     cfg = load_config(config, overrides)
     validate(cfg)
     echo_config_warnings(cfg.warnings)
@@ -112,39 +68,30 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
         for line in dry_run_listing(cfg, todo, workers, stored):
             click.echo(line)
         return
-    resume = _resume_command()
+    resume = resume_command(drop=("--retry-failed",))
     progress = Progress()
-    previous = _catch_stop_signals()
     ex = None
-    try:
-        with StoreWriter(store, wait=wait, commit_interval=commit_interval,
-                         on_wait=lambda msg: click.echo(msg, err=True)) as writer:
-            ex = make_executor(executor, workers, scheduler)
-            outcome = run_sweep(cfg, writer, ex, retry_failed, on_result=progress.update,
-                                on_plan=progress.start)
-            ex.close()  # before the final commit: stop workers while the store is written
-            ex = None
-    except (KeyboardInterrupt, Stopped) as exc:
-        progress.close()
-        if ex is not None:
-            ex.close()
-        what = STOP_SIGNALS[exc.signum] if isinstance(exc, Stopped) else "interrupted"
-        _tell(f"\n{what}: every finished run is saved in {store}; resume with: {resume}")
-        sys.exit(128 + (exc.signum if isinstance(exc, Stopped) else signal.SIGINT))
-    except (OSError, RuntimeError) as exc:  # the journal keeps every finished run
-        if as_os_error(exc) is None:
-            raise
-        progress.close()
-        raise GranchainError(f"{os_error_text(_first_os_error(exc))} (writing the store "
-                             f"{store}); every finished run is saved: fix that, then resume "
-                             f"with: {resume}") from exc
-    except GranchainError:
-        raise
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        if ex is not None:
-            ex.close()
+    # the workers are stopped (finally, below) and the store committed before the message
+    with stopping(f"every finished run is saved in {store}; resume with: {resume}",
+                  progress.close):
+        try:
+            with StoreWriter(store, wait=wait, commit_interval=commit_interval,
+                             on_wait=lambda msg: click.echo(msg, err=True)) as writer:
+                ex = make_executor(executor, workers, scheduler)
+                outcome = run_sweep(cfg, writer, ex, retry_failed, on_result=progress.update,
+                                    on_plan=progress.start)
+                ex.close()  # before the final commit: stop workers while the store is written
+                ex = None
+        except (OSError, RuntimeError) as exc:  # the journal keeps every finished run
+            if as_os_error(exc) is None:
+                raise
+            progress.close()
+            raise GranchainError(f"{os_error_text(_first_os_error(exc))} (writing the store "
+                                 f"{store}); every finished run is saved: fix that, then "
+                                 f"resume with: {resume}") from exc
+        finally:
+            if ex is not None:
+                ex.close()
     progress.close()
     failed, failed_before = outcome.failed, outcome.stored_failed
     before = f" ({len(failed_before)} failed)" if failed_before else ""
@@ -161,31 +108,44 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
 
 def dry_run_listing(cfg, todo, workers: int | None, stored: PeekedStore) -> list[str]:
     """What a dry run lists after its first line: the axes (offsets and striker masses
-    first, then a study's) with their values in units, the run count, the runs of each model
+    first, as configured, then a study's) with their values in units, an ensemble's design
+    and inputs (``design_lines``), the run count (distinct runs where rows of an ensemble
+    give one), the runs of each model
     level and those to do with their steps and the wall time they would take
     (granchain.sweep.estimate_cost), the store's runs of this config when it exists (what a
     resume skips), and the sweep's estimated wall time."""
     import math
     import os
 
+    from granchain.study.axes import values_text
     from granchain.sweep import estimate_cost, plan
 
-    offsets = _values_text(dict.fromkeys(s.offset for s in cfg.scenes), "length")
-    masses = _values_text(dict.fromkeys(s.striker.mass for s in cfg.scenes), "mass")
+    study = cfg.study
+    if study is not None:  # the nominal values, about which an uncertainty draws
+        offsets, masses = values_text(study.offsets, "length"), values_text(study.masses, "mass")
+    else:
+        offsets = values_text(dict.fromkeys(s.offset for s in cfg.scenes), "length")
+        masses = values_text(dict.fromkeys(s.striker.mass for s in cfg.scenes), "mass")
     lines = ["axes:", f"  offsets: {', '.join(offsets)} ({len(offsets)} values)",
              f"  striker.masses: {', '.join(masses)} ({len(masses)} values)"]
-    sizes = [len(offsets), len(masses)]
-    if cfg.study is not None:
-        lines += [f"  {line}" for axis in cfg.study.axes for line in axis.lines()]
-        sizes += [len(axis) for axis in cfg.study.axes]
-        points = len(cfg.study.points)
+    sizes = [str(len(offsets)), str(len(masses))]
+    if study is not None:
+        lines += [f"  {line}" for axis in study.axes for line in axis.lines()]
+        sizes += [str(len(axis)) for axis in study.axes]
+        if study.uncertainty is not None:
+            lines += design_lines(study.uncertainty, study.sensitivity)
+            sizes.append(f"{study.rows} {'rows' if study.sensitivity else 'samples'}")
+        rows = len(study.points)
     else:
-        points = sum(1 for s in cfg.scenes if s.replica == 0)
-    replicas = len(cfg.scenes) - points
-    extra = f" + {replicas} replicas" if replicas else ""
-    count = " x ".join(str(n) for n in sizes)
-    lines.append(f"runs: {count} = {points}{extra}" if points == math.prod(sizes)
-                 else f"runs: {points}{extra}")
+        rows = sum(1 for s in cfg.scenes if s.replica == 0)
+    distinct = len({s.run_id for s in cfg.scenes if s.replica == 0})
+    replicas = len({s.run_id for s in cfg.scenes}) - distinct
+    count = " x ".join(sizes)
+    product = math.prod(int(size.split()[0]) for size in sizes)
+    runs = f"runs: {count} = {rows}" if rows == product else f"runs: {rows}"
+    if distinct < rows:
+        runs += f", {distinct} distinct ({_collapsed_note(cfg, rows - distinct)})"
+    lines.append(runs + (f" + {replicas} replicas" if replicas else ""))
     matrix = plan(cfg, {}, retry_failed=False)  # every run id once
     costs = {cost.level: cost for cost in estimate_cost(todo)}
     for level in estimate_cost(matrix):
@@ -204,18 +164,50 @@ def dry_run_listing(cfg, todo, workers: int | None, stored: PeekedStore) -> list
     return lines
 
 
-def _values_text(values, kind: str) -> list[str]:
-    """Values of one axis in SI units with a prefix; a zero in the unit of the others
-    ("0 mm, 11.4 mm", as a config gives offsets), not "0 m"."""
-    from granchain.study.axes import format_value
+def design_lines(uq, sens) -> list[str]:
+    """An uncertainty section for listings: its design (samples, sampling and seed, or
+    Saltelli's N, D and rows per scene), then each input's distribution as written, in the
+    order of the unit cube's columns."""
+    d = len(uq.inputs)
+    if sens is not None:
+        order = "first order, total and second order" if sens.second_order else \
+            "first order and total"
+        form = "N (2D + 2)" if sens.second_order else "N (D + 2)"
+        head = (f"uncertainty: {d} input(s), Saltelli's design for Sobol' indices ({order}): "
+                f"N = {sens.samples}, D = {d}, {form} = {sens.rows(d)} rows per scene, "
+                f"seed {uq.seed}")
+    else:
+        head = (f"uncertainty: {d} input(s), {uq.samples} samples per scene, sampling "
+                f"{uq.sampling}, seed {uq.seed}")
+    return [head] + [f"  {inp.key}: {_as_written(inp.typed)}" for inp in uq.inputs]
 
-    texts = [format_value(v, kind) for v in values]
-    units = [t.split(" ", 1)[1] for v, t in zip(values, texts, strict=True)
-             if v and " " in t]
-    if units:
-        texts = [f"0 {units[0]}" if v == 0 and " " in t else t
-                 for v, t in zip(values, texts, strict=True)]
-    return texts
+
+def _as_written(value) -> str:
+    """A distribution as the config writes it, in YAML's flow style: "{normal: [nominal,
+    0.5 mm]}"."""
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k}: {_as_written(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_as_written(v) for v in value) + "]"
+    return str(value)
+
+
+def _collapsed_note(cfg, collapsed: int) -> str:
+    """Why ``collapsed`` rows of an ensemble repeat another row's run: the keys a row
+    differs in do not enter its scene (most often a straight scene and an offset's draw)."""
+    from granchain.study import OFFSET_KEY
+
+    seen: set[str] = set()
+    straight = 0
+    for scene in cfg.scenes:
+        if scene.replica == 0:
+            straight += scene.run_id in seen and scene.offset == 0
+            seen.add(scene.run_id)
+    offset_drawn = OFFSET_KEY in cfg.study.uncertainty.keys
+    what = f"{collapsed} row(s) repeat another row's run"
+    if straight == collapsed and offset_drawn:
+        return f"{what}: a straight scene ignores the offset's draw"
+    return f"{what}: the keys they differ in do not enter their scenes"
 
 
 def _stored_line(stored: PeekedStore, matrix, todo) -> str:
@@ -263,28 +255,16 @@ class PeekedStore:
 
 def _peek_store(store: str) -> PeekedStore:
     """The statuses a StoreWriter would find, read-only: a run the store lists but cannot
-    read in full (its shard changed since the index vouched for it: checked as the writer
-    checks it) is not stored, a sweep runs it again."""
-    from granchain.store import Store, _check_shard
+    read in full (Store.unreadable_runs, checked as the writer checks it) is not stored, a
+    sweep runs it again."""
+    from granchain.store import Store
 
     if not Path(store).exists():
         return PeekedStore(False, {}, frozenset())
     s = Store(store)
     table = s.summary
     statuses = dict(zip(table["run_id"], table["status"], strict=True))
-    cat = s._catalog()
-    unreadable = set(cat.damaged)
-    for shard in cat.unverified:
-        unreadable |= set(_check_shard(cat.files[shard], [rid for rid, e in cat.entries.items()
-                                                          if e.shard == shard]))
-    unreadable -= set(s._journal_attrs())  # a journalled copy that reads replaces it
+    unreadable = s.unreadable_runs()
     for rid in unreadable:
         statuses.pop(rid, None)
     return PeekedStore(True, statuses, frozenset(unreadable))
-
-
-def _resume_command() -> str:
-    import shlex
-
-    args = [a for a in sys.argv[1:] if a != "--retry-failed"]
-    return "granchain " + " ".join(shlex.quote(a) for a in args)
