@@ -7,19 +7,12 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
-from granchain.report import variants
 from granchain_cli.main import cli
 
 ENSEMBLE = {"name": "ensemble", "offsets": ["0 mm"], "striker": {"masses": ["14.1 g", "678 g"]},
             "uncertainty": {"samples": 4, "sampling": "lhs", "seed": 1, "inputs": {
                 "striker.drop_height": {"normal": ["nominal", "0.5 mm"]}}}}
 HEADER = "run_id            Δ mm   M g  striker.drop_height m  sample"
-
-# Grouping the runs of a study by their study point (the axes, draws and sample stored with
-# each run) is report.variants' (branch i16-report); show lists the variants it finds.
-pytestmark = pytest.mark.skipif(not hasattr(variants, "study_point"),
-                                reason="needs report.variants.study_point (i16-report)")
-
 
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
