@@ -38,8 +38,8 @@ bench-deflection: $(STAMP)
 	$(BIN)/python benchmarks/deflection_ensemble.py --strikers heavy --replicas-heavy 800 --settings "default,mesh x2"
 
 # Sobol' indices of the energy ratio and the maximum deflection at Delta = 40.5 mm, light and
-# heavy strikers (configs/paper_sobol.yaml: Saltelli N = 8, D = 9, N (D + 2) = 88 rows per
-# scene, 336 distinct runs; about 15-25 min on 2 cores; resumable: run it again after a stop)
+# heavy strikers (configs/paper_sobol.yaml: Saltelli N = 64, D = 9, N (D + 2) = 704 rows per
+# scene, 2688 distinct runs; about 1 h on 2 loaded cores; resumable: run it again after a stop)
 sobol: $(STAMP)
 	$(BIN)/granchain sweep configs/paper_sobol.yaml
 	$(BIN)/python -m granchain.report.sensitivity results/paper_sobol.h5 reports/paper_sobol

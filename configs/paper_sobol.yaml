@@ -1,12 +1,12 @@
 # Sobol' sensitivity indices of the energy ratio and the maximum deflection at
 # Delta = 40.5 mm for the light (14.1 g) and heavy (678 g) strikers, over the tolerances of
-# configs/paper_scatter.yaml (D = 9 inputs). Saltelli's design (SALib), N = 8 base samples,
-# first-order and total indices (no second order): N (D + 2) = 88 rows per scene, 352 rows,
-# 336 distinct runs (a straight scene ignores the offset's column), 176 of them dem-fe
-# (about 15-25 min on 2 shared cores). `make sobol` runs it (resumable) and writes the
-# indices to reports/paper_sobol (docs/uncertainty.md, docs/results.md). N = 16 narrows the
-# confidence intervals by about sqrt(2) and reuses every run of N = 8 (Saltelli's rows of
-# N = 8 are the first rows of N = 16).
+# configs/paper_scatter.yaml (D = 9 inputs). Saltelli's design (SALib), N = 64 base samples,
+# first-order and total indices (no second order): N (D + 2) = 704 rows per scene, 2816
+# rows, 2688 distinct runs (a straight scene ignores the offset's column), 1408 of them
+# dem-fe (56 min on 2 loaded cores; the dry run estimates 25 min). `make sobol` runs it
+# (resumable) and writes the indices to reports/paper_sobol (docs/uncertainty.md,
+# docs/results.md). Saltelli's rows of N are the first rows of 2N, so doubling N reuses
+# every run; N = 8 and N = 16 are prefixes of this design.
 name: paper_sobol
 offsets: [0 mm, 40.5 mm]          # the curved chain and its straight partner (the ratio)
 striker:
@@ -52,7 +52,7 @@ analysis:
   arrival_at: 0.45 ms
 sensitivity:
   method: sobol
-  samples: 8                 # Saltelli's N (a power of 2)
+  samples: 64                # Saltelli's N (a power of 2)
   second_order: false
 uncertainty:
   seed: 16
