@@ -49,6 +49,7 @@ from granchain.store import (
     run_warnings,
     summary_frame,
 )
+from granchain.study.ensemble import at_nominal_points, ensemble_table
 from granchain.study.uncertainty import nominal_points
 
 # Columns of the run around the quantities' (granchain.quantities declares those).
@@ -617,44 +618,6 @@ def load(store_path: str | Path, x: str | None = None, series: str | None = None
                      str(store_path), x, series, facet)
     return ReportData(store, table, attrs, comp, sorted(float(o) for o in offsets),
                       window * 1e3, arrival_at * 1e3, view, ensemble)
-
-
-# The quantities an ensemble summarizes (summary columns, report units).
-ENSEMBLE_QUANTITIES = ("peak_force_N", "arrival_ms", "impulse_Ns", "energy_J", "energy_ratio",
-                       "max_deflection_mm")
-
-
-def ensemble_table(table: pd.DataFrame, attrs: dict[str, dict]) -> pd.DataFrame | None:
-    """The ensemble statistics of a store whose runs are samples of an ``uncertainty:`` (or
-    ``sensitivity:``) section (``sample`` >= 0): one row per scene group (its nominal
-    offset and striker mass, its matrix axes and variant keys, its variant) with each of
-    ENSEMBLE_QUANTITIES' mean, sd, q05 and q95 over the group's ok samples and n_samples
-    (granchain.study.ensemble); None for any other store. The energy ratio is the table's:
-    each sample over its straight partner's same sample (``match_key``)."""
-    if not len(table) or not (table["sample"] >= 0).any():
-        return None
-    from granchain.study.ensemble import ensemble_stats
-
-    runs = table[(table["sample"] >= 0) & (table["replica"] == 0)]
-    # a drawn offset or mass: its group is the nominal's
-    runs = at_nominal_points(runs, nominal_points(attrs))
-    by = ["variant", "offset_mm", "striker_mass_g", *table.attrs["study_keys"]]
-    out = ensemble_stats(runs, by, ENSEMBLE_QUANTITIES)
-    rank = out["variant"].map(table.attrs["variants"].rank)
-    out = out.assign(_rank=rank).sort_values(["_rank", "offset_mm", "striker_mass_g"],
-                                             kind="stable").drop(columns="_rank")
-    return out[[*by[1:], "variant", *out.columns[len(by):]]].reset_index(drop=True)
-
-
-def at_nominal_points(table: pd.DataFrame, nominal: dict[str, tuple[float, float]]
-                      ) -> pd.DataFrame:
-    """``table`` with the offset_mm and striker_mass_g of the runs in ``nominal`` (run_id
-    -> nominal offset mm, mass g) set to their nominal values."""
-    at = [nominal.get(rid) for rid in table["run_id"]]
-    return table.assign(
-        offset_mm=[n[0] if n else o for n, o in zip(at, table["offset_mm"], strict=True)],
-        striker_mass_g=[n[1] if n else m for n, m in zip(at, table["striker_mass_g"],
-                                                         strict=True)])
 
 
 # --- one run, chosen by id prefix or by its point in the matrix ---------------------------

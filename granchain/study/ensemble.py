@@ -11,7 +11,7 @@ those of every key the two share), and only then summarized.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 
 import numpy as np
 import pandas as pd
@@ -66,7 +66,51 @@ def ensemble_stats(table: pd.DataFrame, by: Sequence[str], quantities: Sequence[
     return pd.DataFrame(rows, columns=columns)
 
 
-# --- from a store ----------------------------------------------------------------------------
+# --- from a summary table or a store ---------------------------------------------------------
+
+# The quantities the report's ensemble table summarizes (summary columns, report units).
+REPORT_QUANTITIES = ("peak_force_N", "arrival_ms", "impulse_Ns", "energy_J", "energy_ratio",
+                     "max_deflection_mm")
+
+
+def at_nominal_points(table: pd.DataFrame, nominal: dict[str, tuple[float, float]]
+                      ) -> pd.DataFrame:
+    """``table`` with the offset_mm and striker_mass_g of the runs in ``nominal`` (run_id
+    -> nominal offset mm, mass g) set to their nominal values."""
+    at = [nominal.get(rid) for rid in table["run_id"]]
+    return table.assign(
+        offset_mm=[n[0] if n else o for n, o in zip(at, table["offset_mm"], strict=True)],
+        striker_mass_g=[n[1] if n else m for n, m in zip(at, table["striker_mass_g"],
+                                                         strict=True)])
+
+
+def ensemble_table(table: pd.DataFrame, attrs: dict[str, dict],
+                   quantities: Sequence[str] = REPORT_QUANTITIES,
+                   run_ids: Collection[str] | None = None) -> pd.DataFrame | None:
+    """The ensemble statistics of a summary table (report.data.summary_table: report units,
+    a ``variant`` column, ``attrs`` study_keys and variants) whose runs are samples of an
+    ``uncertainty:`` (or ``sensitivity:``) section (``sample`` >= 0): one row per study point
+    and variant (its nominal offset and striker mass, its matrix axes and variant keys, its
+    variant), variant by variant, with each of ``quantities``' mean, sd, q05 and q95 over
+    the group's ok samples (replica 0) and n_samples; None for a table without samples.
+    ``run_ids``: only those runs (None: every sample). ``attrs``: the runs' stored
+    attributes, whose configs give each sample's nominal point (a drawn offset or mass is
+    grouped at the value it was drawn about). The energy ratio is the table's: each sample
+    over its straight partner's same sample (``match_key``)."""
+    from granchain.study.uncertainty import nominal_points
+
+    if not len(table) or not (table["sample"] >= 0).any():
+        return None
+    runs = table[(table["sample"] >= 0) & (table["replica"] == 0)]
+    if run_ids is not None:
+        runs = runs[runs["run_id"].isin(set(run_ids))]
+    runs = at_nominal_points(runs, nominal_points(attrs))
+    by = ["variant", "offset_mm", "striker_mass_g", *table.attrs["study_keys"]]
+    out = ensemble_stats(runs, by, quantities)
+    rank = out["variant"].map(table.attrs["variants"].rank)
+    out = out.assign(_rank=rank).sort_values(["_rank", "offset_mm", "striker_mass_g"],
+                                             kind="stable").drop(columns="_rank")
+    return out[[*by[1:], "variant", *out.columns[len(by):]]].reset_index(drop=True)
 
 
 def ensemble_configs(attrs) -> list[dict]:
@@ -78,46 +122,39 @@ def ensemble_configs(attrs) -> list[dict]:
             if "uncertainty" in raw and "sensitivity" not in raw]
 
 
-def store_ensembles(store) -> pd.DataFrame:
-    """The ensemble statistics of a store's uncertainty configs: one row per study point,
-    columns offset_mm and striker_mass_g (nominal: the config's values, about which an
-    offset or a mass is drawn), the point's matrix axes (dotted keys, SI), then for each
-    quantity with a spread (granchain.quantities, in the report's columns and units:
-    peak_force_N, impulse_Ns, energy_J, energy_ratio, max_deflection_mm) ``<q>_mean``,
-    ``<q>_sd``, ``<q>_q05``, ``<q>_q95``, and n_samples. Each sample of each point is the
-    run of its scene (the config expanded again: the same seed, the same run ids); the energy
-    ratio is per sample, over the straight partner's same sample (match_key). A sample of a
-    point that several stored configs hold (a sweep extended to more samples) counts once."""
+def ensemble_run_ids(attrs) -> set[str]:
+    """The run ids of the samples (replica 0) of ``attrs``' uncertainty configs
+    (``ensemble_configs``), each config expanded again: the same seed, the same run ids."""
     from granchain.config import build_config
-    from granchain.quantities import QUANTITIES
-    from granchain.study.uncertainty import nominal_point
 
-    summary = store.summary.set_index("run_id")
-    spread = [q for q in QUANTITIES if q.spread]
-    rows, axis_keys = [], []
-    for raw in ensemble_configs(store.run_attrs()):
+    ids = set()
+    for raw in ensemble_configs(attrs):
         config = build_config(raw, "<stored config>")
         points = config.study.points  # replicas (analysis.replicas) follow them: not samples
-        for i, scene in enumerate(config.scenes[:len(points)]):
-            if scene.sample < 0 or scene.run_id not in summary.index:
-                continue
-            run = summary.loc[scene.run_id]
-            offset, mass = nominal_point(raw, config, i)
-            row = {"offset_mm": 1e3 * offset, "striker_mass_g": 1e3 * mass,
-                   **dict(scene.axes), "sample": scene.sample, "status": run["status"],
-                   "run_id": scene.run_id}
-            axis_keys += [k for k, _ in scene.axes if k not in axis_keys]
-            for q in spread:
-                value = run.get(q.name, run.get(q.column, np.nan))
-                scale = q.column_scale if q.name in run.index else 1.0
-                row[q.column] = float(value) * scale
-            rows.append(row)
-    quantities = [q.column for q in spread]
-    if not rows:
+        ids |= {s.run_id for s in config.scenes[:len(points)] if s.sample >= 0}
+    return ids
+
+
+def store_ensembles(store) -> pd.DataFrame:
+    """The ensemble statistics of a store's uncertainty configs (``ensemble_table`` over the
+    report's summary table, the runs of ``ensemble_run_ids``): one row per study point and
+    parameter variant, columns offset_mm and striker_mass_g (nominal: the config's values,
+    about which an offset or a mass is drawn), the point's matrix axes and variant keys
+    (dotted keys, SI), variant (its label, empty when the store holds one), then for each
+    quantity with a spread (granchain.quantities, in the report's columns and units:
+    peak_force_N, impulse_Ns, energy_J, energy_ratio, max_deflection_mm) ``<q>_mean``,
+    ``<q>_sd``, ``<q>_q05``, ``<q>_q95``, and n_samples. The energy ratio is per sample, over
+    the straight partner's same sample (match_key). A sample that several stored configs
+    plan (a sweep extended to more samples) is one run and counts once."""
+    from granchain.quantities import QUANTITIES
+    from granchain.report.data import summary_table  # the summary with its variants
+
+    attrs = store.run_attrs()
+    quantities = [q.column for q in QUANTITIES if q.spread]
+    out = ensemble_table(summary_table(store, attrs), attrs, quantities,
+                         ensemble_run_ids(attrs))
+    if out is None:
         return ensemble_stats(pd.DataFrame(columns=["offset_mm", "striker_mass_g", "sample",
                                                     "status", *quantities]),
                               ["offset_mm", "striker_mass_g"], quantities)
-    by = ["offset_mm", "striker_mass_g", *axis_keys]
-    # a sample two stored configs share (the same seed, more samples) counts once
-    table = pd.DataFrame(rows).drop_duplicates([*by, "sample", "run_id"])
-    return ensemble_stats(table, by, quantities)
+    return out
