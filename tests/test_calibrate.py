@@ -312,3 +312,61 @@ def test_a_calibration_stopped_by_sigterm_resumes_and_runs_nothing_twice(tmp_pat
     assert [(f.group(1), f.group(2)) for f in again[:2]] == [(f.group(1), "0") for f in finished]
     ran = sum(int(f.group(2)) for f in again)
     assert len(set(Store(store).run_ids())) == len(stored) + ran
+
+
+def test_the_evaluation_limit_counts_every_evaluation_and_returns_the_best(tmp_path):
+    """issue 17 item 3: --max-evaluations 4 with two keys is exactly four evaluations of the
+    model: the start, the two Jacobian columns (each key 1 % up), one step; each ran its two
+    scenes. The fit stops there, saying so, its result the evaluation of least cost; the
+    command line into the same store reports the same, running nothing."""
+    config, data = _synthetic(tmp_path)
+    seen = []
+    result = calibrate(config, data, FITS, tmp_path / "out", SerialExecutor(),
+                       max_evaluations=4, on_evaluation=seen.append, figures=False)
+    assert [e.number for e in seen] == [1, 2, 3, 4]
+    assert result.evaluations == 4 and result.runs_run == 8
+    start, up_alpha, up_height = ([e.values[k] for k in TRUTH] for e in seen[:3])
+    assert start == [0.01, 0.01]
+    assert up_alpha == pytest.approx([0.0101, 0.01], rel=1e-12)
+    assert up_height == pytest.approx([0.01, 0.0101], rel=1e-12)
+    best = min(seen, key=lambda e: e.cost)
+    assert result.final is best and best.number == 4 and best.cost < result.start.cost
+    assert list(result.values) == [best.values[k] for k in TRUTH]
+    assert result.message == ("stopped at the evaluation limit (4 evaluations): the result "
+                              "is the evaluation of least cost so far (evaluation 4), its "
+                              "standard errors from the last Jacobian")
+    assert np.all(np.isfinite(result.standard_errors))
+    report = json.loads((tmp_path / "out" / "calibration.json").read_text())
+    assert report["message"] == result.message and report["evaluations"] == 4
+    cli_run = CliRunner().invoke(cli, ["calibrate", str(config), str(data), "--fit", FITS[0],
+                                       "--fit", FITS[1], "-o", str(tmp_path / "cli"),
+                                       "--store", str(tmp_path / "out" / "calibration.h5"),
+                                       "--executor", "serial", "--max-evaluations", "4"],
+                                 prog_name="granchain")
+    assert cli_run.exit_code == 0, cli_run.output
+    assert f"4 evaluation(s), 0 run(s) run (the rest read from {tmp_path}" in cli_run.stdout
+    assert "relative); stopped at the evaluation limit (4 evaluations)" in cli_run.stdout
+    assert len([line for line in cli_run.stderr.splitlines()
+                if line.startswith("evaluation ")]) == 4
+
+
+def test_the_cost_tolerance_is_scipys_ftol(tmp_path):
+    """issue 17 item 3: on the seeded noisy data (a cost that does not go to 0) a coarse
+    cost tolerance, 0.5, stops on scipy's ftol after fewer evaluations than the default
+    1e-3 (which also recovers the noise-free parameters to 1e-6: the test above); one
+    outside (0, 1) is refused in one line before anything runs."""
+    config, data = _synthetic(tmp_path, noise_seed=17)
+    store = tmp_path / "calibration.h5"
+    fine = calibrate(config, data, FITS, tmp_path / "fine", SerialExecutor(),
+                     store_path=store, figures=False)
+    coarse = calibrate(config, data, FITS, tmp_path / "coarse", SerialExecutor(),
+                       store_path=store, figures=False, cost_tolerance=0.5)
+    assert coarse.message == "`ftol` termination condition is satisfied."
+    assert coarse.evaluations < fine.evaluations and coarse.runs_run == 0
+    assert coarse.final.cost >= fine.final.cost
+    for bad in (0.0, 1.0, -1e-3):
+        with pytest.raises(CalibrationError) as err:
+            calibrate(config, data, FITS, tmp_path / "bad", cost_tolerance=bad)
+        assert str(err.value) == ("--cost-tolerance: expected a relative change of the cost "
+                                  f"in (0, 1), got {bad:g}")
+    assert not (tmp_path / "bad").exists()

@@ -34,14 +34,20 @@ from granchain_cli.stopping import resume_command, stopping
               help="Relative finite-difference step of the Jacobian (at least 1e-2: the "
                    "maximum deflection is chaotic at smaller perturbations).")
 @click.option("--max-evaluations", type=click.IntRange(min=1), default=None,
-              help="Stop the optimiser after this many evaluations of its trial points "
-                   "(scipy's max_nfev; the finite differences come on top; default: "
-                   "scipy's, 100 per key).")
+              help="Stop after this many evaluations of the model (the start, each step's "
+                   "and each Jacobian column's; one read back from the store counts), the "
+                   "result the one of least cost so far (\"stopped at the evaluation "
+                   "limit\"). Default: no limit but scipy's (100 steps per key).")
+@click.option("--cost-tolerance", type=float, default=None,
+              help="Stop when a step lowers the cost by less than this fraction of it "
+                   "(scipy's ftol; default 1e-3): the maximum deflection's intrinsic "
+                   "spread makes the cost noisy at the 1e-3 level, so a finer tolerance "
+                   "never stops a fit that includes it.")
 @executor_options
 @wait_option
 @set_option
-def command(config, data, fits, out_dir, store, diff_step, max_evaluations, workers, executor,
-            scheduler, wait, overrides) -> None:
+def command(config, data, fits, out_dir, store, diff_step, max_evaluations, cost_tolerance,
+            workers, executor, scheduler, wait, overrides) -> None:
     """Fit the --fit keys of CONFIG to the measurements of DATA.csv (its sidecar DATA.yaml
     beside it) by bounded least squares on the residuals in standard uncertainties.
 
@@ -53,7 +59,7 @@ def command(config, data, fits, out_dir, store, diff_step, max_evaluations, work
     """
     from granchain.config import load_config
     from granchain.executors import make_executor
-    from granchain.validation.calibrate import STORE_NAME, calibrate
+    from granchain.validation.calibrate import COST_TOLERANCE, STORE_NAME, calibrate
 
     check_executor("calibrate", executor, scheduler)
     cfg = load_config(config, overrides)
@@ -70,7 +76,9 @@ def command(config, data, fits, out_dir, store, diff_step, max_evaluations, work
     with stopping(f"every finished run is saved in {store}; resume with: {resume_command()}"):
         try:
             result = calibrate(config, data, fits, out, ex, overrides, store, diff_step,
-                               max_evaluations, on_evaluation=tell, wait=wait)
+                               max_evaluations, on_evaluation=tell, wait=wait,
+                               cost_tolerance=COST_TOLERANCE if cost_tolerance is None
+                               else cost_tolerance)
         finally:  # the store is committed by then; the message follows
             ex.close()
     for line in result.lines:

@@ -52,6 +52,11 @@ from granchain.validation.data import (
 )
 
 MIN_DIFF_STEP = 1e-2  # relative finite-difference step, at least (the deflection is chaotic)
+# the fit stops when a step lowers the cost by less than this fraction of it (scipy's ftol):
+# the maximum deflection's intrinsic spread (INTRINSIC_DEFLECTION_SPREAD) makes the cost of a
+# fit that includes it noisy at the 1e-3 level, so a finer tolerance never stops such a fit
+COST_TOLERANCE = 1e-3
+EVALUATION_LIMIT_MESSAGE = "stopped at the evaluation limit"
 # One run's maximum deflection is a sample with a spread of 0.2-1 % of itself (docs/
 # accuracy.md, the standard deviation over replicas): the upper end, added to its uncertainty
 INTRINSIC_DEFLECTION_SPREAD = 0.01
@@ -65,6 +70,10 @@ FITTABLE = tuple(k for k in DIMENSIONS if k != "information")
 
 class CalibrationError(GranchainError, ValueError):
     """A calibration that cannot be done as asked (one line)."""
+
+
+class EvaluationLimit(Exception):
+    """Raised by Model.evaluate instead of a new evaluation past the limit."""
 
 
 # --- the fitted keys ---------------------------------------------------------------------------
@@ -256,8 +265,10 @@ class Model:
 
     def __init__(self, config_path: str, overrides: Sequence[str], data: MeasuredData,
                  keys: Sequence[FitKey], writer, executor: Executor,
-                 on_evaluation: Callable[[Evaluation], None] | None = None):
+                 on_evaluation: Callable[[Evaluation], None] | None = None,
+                 limit: int | None = None):
         self.config_path, self.overrides, self.data = config_path, list(overrides), data
+        self.limit = limit  # new evaluations allowed (the start, steps, Jacobian columns)
         self.keys = list(keys)
         self.writer, self.executor, self.on_evaluation = writer, executor, on_evaluation
         self.memo: dict[tuple[float, ...], Evaluation] = {}
@@ -274,6 +285,8 @@ class Model:
         values = tuple(float(f"{v:.15g}") for v in values)
         if values in self.memo:
             return self.memo[values]
+        if self.limit is not None and len(self.evaluations) >= self.limit:
+            raise EvaluationLimit
         scenes = needed_scenes(self.config_path, self.overrides, self.data, self.sets(values))
         outcome = run_sweep(scenes.config, self.writer, self.executor)
         failed = [r for r in outcome.done if r.status != "ok"] or [
@@ -389,13 +402,20 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
               overrides: Sequence[str] = (), store_path: str | Path | None = None,
               diff_step: float = MIN_DIFF_STEP, max_evaluations: int | None = None,
               on_evaluation: Callable[[Evaluation], None] | None = None,
-              wait: bool = False, figures: bool = True) -> Calibration:
+              wait: bool = False, figures: bool = True,
+              cost_tolerance: float = COST_TOLERANCE) -> Calibration:
     """Fit the ``fits`` keys (KEY=LO:HI) of the config at ``config_path`` to the data at
     ``data_path`` (least squares on the residuals in standard uncertainties, scipy's trf
     within the bounds); runs into ``store_path`` (default: out_dir/calibration.h5), writes
     out_dir/calibrated.yaml, calibration.md, calibration.json and the data comparison of the
     calibrated model (its figures unless ``figures`` is False). Refuses (CalibrationError)
-    what cannot be fitted."""
+    what cannot be fitted.
+
+    ``max_evaluations`` counts every new evaluation of the model (the start, each step's,
+    each Jacobian column's; one read back from the store counts too, one repeated within
+    the fit does not): on reaching it the fit stops and its result is the evaluation of
+    least cost so far (EVALUATION_LIMIT_MESSAGE). ``cost_tolerance`` is scipy's ftol: the
+    fit stops when a step lowers the cost by less than that fraction of it."""
     from scipy.optimize import least_squares
 
     from granchain.store import StoreWriter
@@ -406,6 +426,9 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
         raise CalibrationError(f"--diff-step: expected a relative step of at least "
                                f"{MIN_DIFF_STEP:g} (the maximum deflection is chaotic at "
                                f"smaller perturbations: docs/validation.md), got {diff_step:g}")
+    if not 0.0 < cost_tolerance < 1.0:
+        raise CalibrationError(f"--cost-tolerance: expected a relative change of the cost in "
+                               f"(0, 1), got {cost_tolerance:g}")
     if not fits:
         raise CalibrationError("calibrate: expected at least one --fit KEY=LO:HI")
     data = load_data(data_path)
@@ -423,33 +446,47 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
     executor = executor or SerialExecutor()
     scale = np.array([k.scale for k in keys])
     with StoreWriter(store, wait=wait) as writer:
-        model = Model(config_path, overrides, data, keys, writer, executor, on_evaluation)
+        model = Model(config_path, overrides, data, keys, writer, executor, on_evaluation,
+                      max_evaluations)
         start = model.evaluate([k.start for k in keys])
         used = [data.measurements[i] for i in model.used]
         _check_count(keys, len({(m.quantity, m.scene) for m in used}), data)
 
         lo, hi = (np.array([getattr(k, b) for k in keys]) / scale for b in ("lo", "hi"))
+        jacobians: list[np.ndarray] = []  # in scaled parameters, the last one last
 
         def residuals(p: np.ndarray) -> np.ndarray:
             return model.evaluate(p * scale).residuals
 
         def jacobian(p: np.ndarray) -> np.ndarray:
-            return forward_differences(residuals, p, hi, diff_step)
+            jacobians.append(forward_differences(residuals, p, hi, diff_step))
+            return jacobians[-1]
 
-        fit = least_squares(residuals, np.array([k.start for k in keys]) / scale,
-                            bounds=(lo, hi), method="trf", x_scale=np.ones(len(keys)),
-                            jac=jacobian, max_nfev=max_evaluations)
-        final = model.evaluate(fit.x * scale)
+        try:
+            fit = least_squares(residuals, np.array([k.start for k in keys]) / scale,
+                                bounds=(lo, hi), method="trf", x_scale=np.ones(len(keys)),
+                                jac=jacobian, ftol=cost_tolerance)
+            final = model.evaluate(fit.x * scale)
+            message = str(fit.message)
+        except EvaluationLimit:
+            final = min(model.evaluations, key=lambda e: e.cost)
+            message = (f"{EVALUATION_LIMIT_MESSAGE} ({max_evaluations} evaluations): the "
+                       f"result is the evaluation of least cost so far (evaluation "
+                       f"{final.number}), its standard errors from the last Jacobian")
     values = np.array(list(final.values.values()))
-    jac = fit.jac / scale  # d residual / d value (SI)
-    cov = np.linalg.pinv(jac.T @ jac)
+    if jacobians:
+        jac = jacobians[-1] / scale  # d residual / d value (SI)
+        cov = np.linalg.pinv(jac.T @ jac)
+    else:  # stopped before the first Jacobian
+        cov = np.full((len(keys), len(keys)), np.nan)
     se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
-    at_bound = [k.key for k, active in zip(keys, fit.active_mask, strict=True) if active]
+    at_bound = [k.key for k, v in zip(keys, values, strict=True)
+                if min(v - k.lo, k.hi - v) <= 1e-6 * k.scale]
     result = Calibration(keys, values, se, corr, cov, start, final, len(model.evaluations),
                          sum(e.ran for e in model.evaluations), used, model.excluded, diff_step,
-                         str(fit.message), at_bound)
+                         message, at_bound)
     result.files = write_outputs(result, config_path, str(data_path), data, store, out,
                                  figures)
     result.lines = summary_lines(result, store)
