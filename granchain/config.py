@@ -427,7 +427,7 @@ class _Resolver:
                 raise self.fail(key, "a list drawn from " + ", ".join(DOFS), value)
             return tuple(d for d in DOFS if d in items)
         try:
-            return _text_si(value, kind) if isinstance(value, str) else to_si(value, kind)
+            return text_si(value, kind) if isinstance(value, str) else to_si(value, kind)
         except UnitError as exc:  # the message names key and value, then what is wrong
             raise ConfigError(f"{self.fail(key, a_kind(kind), value)}: {exc}") from None
 
@@ -483,7 +483,7 @@ class _Resolver:
 
     def _check_plausible(self, key: str, field: Field, typed: Any, si: float) -> None:
         low, high = field.plausible
-        if plausible_si(low, field.kind) <= si <= plausible_si(high, field.kind):
+        if text_si(low, field.kind) <= si <= text_si(high, field.kind):
             return
         unit = DIMENSIONS[field.kind][0]
         bare = not isinstance(typed, str) or not split_quantity(typed.strip())[1]
@@ -493,15 +493,10 @@ class _Resolver:
                               f"{low} - {high} for this key{note}")
 
 
-@functools.cache
-def plausible_si(text: str, kind: str) -> float:
-    return to_si(text, kind)
-
-
 @functools.lru_cache(maxsize=4096)
-def _text_si(text: str, kind: str) -> float:
+def text_si(text: str, kind: str) -> float:
     """``to_si`` of a quantity string, remembered: a study resolves the same strings once
-    per point."""
+    per point, and every plausible range is checked per value."""
     return to_si(text, kind)
 
 
