@@ -571,11 +571,18 @@ def canonical(scene: Scene) -> dict[str, Any]:
     return dict(sorted(out.items()))
 
 
+def is_hashed(f: dataclasses.Field) -> bool:
+    """Whether the scene field ``f`` enters the run id (a setting's ``hashed``; a plain
+    field unless declared ``unhashed``)."""
+    spec = f.metadata.get("setting")
+    return spec.hashed if spec else f.metadata.get("hashed", True)
+
+
 def _flatten(scene: Scene, obj: Any, prefix: str, out: dict[str, Any]) -> None:
     for f in dataclasses.fields(obj):
         path, value = prefix + f.name, getattr(obj, f.name)
         spec = f.metadata.get("setting")
-        if not (spec.hashed if spec else f.metadata.get("hashed", True)):
+        if not is_hashed(f):
             continue
         if dataclasses.is_dataclass(value):  # a section, or a material: each of its fields
             _flatten(scene, value, path + ".", out)

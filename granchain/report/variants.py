@@ -19,7 +19,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
-from granchain.scene import Material, Scene, sections, settings
+from granchain.scene import Material, Scene, is_hashed, sections, settings
 from granchain.units import DIMENSIONS
 
 # Field paths a variant never differs in: the run matrix's axes and the replica number.
@@ -31,8 +31,7 @@ REPLICA_PERTURBED = "striker.impact_velocity"
 def _unhashed_paths(cls: type = Scene, prefix: str = "") -> set[str]:
     out = set()
     for f in dataclasses.fields(cls):
-        spec = f.metadata.get("setting")
-        if not (spec.hashed if spec else f.metadata.get("hashed", True)):
+        if not is_hashed(f):
             out.add(prefix + f.name)
         elif f.name in sections(cls):
             out |= _unhashed_paths(sections(cls)[f.name], f"{prefix}{f.name}.")

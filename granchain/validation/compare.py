@@ -10,6 +10,7 @@ run, or with several distinct scenes, is listed with the reason, not dropped.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -21,7 +22,7 @@ import numpy as np
 
 from granchain import analysis
 from granchain.quantities import BY_NAME, AnalysisInputs, RunSignals, stored_scene
-from granchain.scene import settings
+from granchain.scene import Scene, is_hashed, settings
 from granchain.validation.data import (
     BY_REGISTRY,
     Conventions,
@@ -134,7 +135,8 @@ def match(measurement: Measurement, candidates: Sequence[Candidate]) -> Match:
 
 
 _KEY_OF_PATH = {path: key for path, key, _ in settings()}
-_UNHASHED = {"name", "replica", "replica_of", "warnings", "axes", "draws", "sample"}
+# the scene's fields that are not its physics (name, warnings, study tags), and the replica
+_UNHASHED = {f.name for f in dataclasses.fields(Scene) if not is_hashed(f)} | {"replica"}
 
 
 def scene_differences(a: Mapping, b: Mapping, skip: Iterable[str] = ()) -> list[str]:
