@@ -216,3 +216,69 @@ def test_the_run_id_version_is_recorded_with_every_store_and_run():
     from granchain.store import versions
 
     assert versions()["run_id_version"] == RUN_ID_VERSION == 2
+
+
+# configs/paper.yaml's 52 run ids as e2f98d4 computed them, by (offset mm, striker mass g):
+# a change that moves any of them re-runs every stored paper run, so it must be deliberate
+# (a NUMERICS_VERSION bump) and this table updated with it.
+PAPER_RUN_IDS = {
+    (0, 14.1): "93fabdb3b262d37f",
+    (0, 21.2): "fbac07f625d2657d",
+    (0, 28.2): "aa432cd8e89f485d",
+    (0, 35.3): "8bbb0a2ad6d49241",
+    (0, 42.3): "2bd95505f33cfa14",
+    (0, 49.4): "b63e4b0efce2290d",
+    (0, 56.5): "c09151668dcbd6a0",
+    (0, 113): "ccdf9404eea31fcc",
+    (0, 226): "666afdd2a6acc134",
+    (0, 339): "f84b0fc526402dc8",
+    (0, 452): "2103d57b5bd99530",
+    (0, 565): "4b616cd088291e30",
+    (0, 678): "dbdb99407e36a63e",
+    (11.4, 14.1): "fc01f1ff39c8ebad",
+    (11.4, 21.2): "f324d96323dbcb4e",
+    (11.4, 28.2): "f9d3cff1e4eba15b",
+    (11.4, 35.3): "d703c7d6e553a04c",
+    (11.4, 42.3): "61ffa12845d588bb",
+    (11.4, 49.4): "4111e3f3b8790820",
+    (11.4, 56.5): "31418f102beab477",
+    (11.4, 113): "861821b39c5b801a",
+    (11.4, 226): "60b26c4978efff97",
+    (11.4, 339): "a36df944e0e9462a",
+    (11.4, 452): "365d1b1e443bbbb3",
+    (11.4, 565): "2e493c9eadb19ba0",
+    (11.4, 678): "7bcdc3e1b32a7960",
+    (24.1, 14.1): "748efe36af68b240",
+    (24.1, 21.2): "89c5168a407df66c",
+    (24.1, 28.2): "43b6470d71e3557f",
+    (24.1, 35.3): "ec75330c115c7595",
+    (24.1, 42.3): "c6af4c6c0a3c7a86",
+    (24.1, 49.4): "36748bb10f6aff39",
+    (24.1, 56.5): "172ebd0e7eda7e06",
+    (24.1, 113): "0627707714ea87be",
+    (24.1, 226): "65d6e849fd9716b9",
+    (24.1, 339): "86d6a6342a6da164",
+    (24.1, 452): "7cf35d932a834ec5",
+    (24.1, 565): "3a2cddc3df4d15e8",
+    (24.1, 678): "aa8dc76b41314b41",
+    (40.5, 14.1): "6473e4fca8b3f45d",
+    (40.5, 21.2): "90f0856e77800e49",
+    (40.5, 28.2): "00a0631eafc0a558",
+    (40.5, 35.3): "b6fc53136a58c475",
+    (40.5, 42.3): "2419c1c7c2db64d5",
+    (40.5, 49.4): "13d25018795ed492",
+    (40.5, 56.5): "5900ea6885735bc0",
+    (40.5, 113): "46031e5dd617950f",
+    (40.5, 226): "33ce5df9e11f08eb",
+    (40.5, 339): "beb4ee07559b2b19",
+    (40.5, 452): "f9d015d2f9d7c664",
+    (40.5, 565): "1d259cfd831e68d7",
+    (40.5, 678): "9437b3dd02d70b3a",
+}
+
+
+def test_the_paper_run_ids_are_those_of_e2f98d4():
+    """Issue 22 must-show: the 52 paper run ids pinned, not only recomputed."""
+    got = {(round(s.offset * 1e3, 4), round(s.striker.mass * 1e3, 4)): s.run_id
+           for s in load_config(PAPER).scenes}
+    assert got == PAPER_RUN_IDS
