@@ -111,16 +111,29 @@ class StoreError(GranchainError):
     """A store that cannot be opened, is locked, or is not a granchain store."""
 
 
+# The libraries whose versions are stored with every run and at the store's root, after
+# granchain's own (``VERSION_KEYS``, in that order; ``granchain show`` prints them): what the
+# bits of a history depend on (numpy, scipy, numba and the LLVM it compiles with) and what
+# wrote them (h5py).
+LIBRARIES = ("numpy", "scipy", "numba", "llvmlite", "h5py")
+VERSION_KEYS = ("granchain_version", "numerics_version", "run_id_version",
+                "kernel_source_hash", *(f"{name}_version" for name in LIBRARIES))
+
+
 def versions() -> dict[str, str]:
+    """granchain's version, numerics, run id version and kernel source hash, then the
+    version of each of ``LIBRARIES`` (``<name>_version``)."""
     import h5py
+    import llvmlite
     import numba
+    import scipy
 
     from granchain.core import KERNEL_SOURCE_HASH
 
+    found = {"numpy": np, "scipy": scipy, "numba": numba, "llvmlite": llvmlite, "h5py": h5py}
     return {"granchain_version": __version__, "numerics_version": NUMERICS_VERSION,
             "run_id_version": RUN_ID_VERSION, "kernel_source_hash": KERNEL_SOURCE_HASH,
-            "numpy_version": np.__version__, "numba_version": numba.__version__,
-            "h5py_version": h5py.__version__}
+            **{f"{name}_version": found[name].__version__ for name in LIBRARIES}}
 
 
 _versions = versions  # the old private name

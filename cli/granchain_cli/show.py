@@ -119,6 +119,34 @@ def format_summary(table: pd.DataFrame, study: Sequence[tuple[str, str, bool]] =
     return "\n".join(text)
 
 
+def version_text(attrs: dict) -> str:
+    """The versions a store or a run recorded (granchain.store.VERSION_KEYS, in order), as
+    one line: "granchain 0.1.0, numerics 4, ..., h5py 3.16.0"; a key the writer did not
+    record (stores before it was added) reads "not recorded"."""
+    from granchain.store import VERSION_KEYS
+
+    names = {"kernel_source_hash": "kernel", "run_id_version": "run ids"}
+    return ", ".join(f"{names.get(key, key.removesuffix('_version'))} "
+                     f"{attrs.get(key, 'not recorded')}" for key in VERSION_KEYS)
+
+
+def version_lines(root: dict, runs: dict[str, dict]) -> list[str]:
+    """The summary's lines on versions: the store's (its root, the last writer of the index
+    or the file), then each set of versions its runs were written with, with its count."""
+    from collections import Counter
+
+    lines = [f"store written with: {version_text(root)}"]
+    sets = Counter(version_text(a) for a in runs.values())
+    if len(sets) == 1:
+        ((text, n),) = sets.items()
+        lines.append(f"runs written with ({n} run(s)): {text}")
+    elif sets:
+        lines.append(f"runs written with ({len(sets)} sets of versions):")
+        lines += [f"  {n} run(s): {text}" for text, n in sorted(sets.items(),
+                                                                key=lambda kv: -kv[1])]
+    return lines
+
+
 def plain(value: Any) -> Any:
     """A value as JSON holds it: numpy scalars as Python numbers, NaN and inf as null."""
     if hasattr(value, "item") and not isinstance(value, (list, dict, str)):
@@ -203,6 +231,8 @@ def _summary(s: Store, offset: float | None, mass: float | None, fmt: str) -> No
     click.echo(warnings_count_line(table))
     for group in warning_groups(table, attrs):
         click.echo(f"  {group.line()}")
+    for line in version_lines(s.attrs(), s.run_attrs()):
+        click.echo(line)
 
 
 def _one_run(s: Store, run_id: str, fmt: str) -> None:
@@ -249,7 +279,11 @@ def _one_run(s: Store, run_id: str, fmt: str) -> None:
         unit = "" if q.column_unit == "1" else f" {q.column_unit}"
         click.echo(f"  {label}: {text}{unit}")
     from granchain.energy import format_by_contact  # its attributes leave "run:"
+    from granchain.store import VERSION_KEYS
     click.echo(format_by_contact(attrs), nl=False)
+    click.echo(f"versions: {version_text(attrs)}")
+    for key in VERSION_KEYS:
+        attrs.pop(key, None)
     click.echo("run:")
     for key in sorted(attrs):
         click.echo(f"  {key}: {attrs[key]}")
