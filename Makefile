@@ -3,16 +3,38 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+LOCK   := requirements.lock
 
-.PHONY: install test demo bench bench-store bench-deflection sobol lint clean
+.PHONY: install lock test demo bench bench-store bench-deflection sobol lint clean
 
-$(STAMP): pyproject.toml
+# The exact versions of requirements.lock, every one (pip, the build backend, every runtime
+# and test dependency): nothing is resolved, so a new numpy or numba on PyPI cannot change
+# the bits of a history. pip check fails when pyproject.toml needs a package the lock lacks.
+$(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e ".[test]"
+	$(BIN)/pip install --quiet "$$(grep '^pip==' $(LOCK))"
+	$(BIN)/pip install --quiet --no-deps -r $(LOCK)
+	$(BIN)/pip install --quiet --no-deps --no-build-isolation -e .
+	$(BIN)/pip check || { echo "$(LOCK) does not hold what pyproject.toml needs: run make lock"; exit 1; }
 	touch $(STAMP)
 
 install: $(STAMP)
+
+# requirements.lock anew: the newest versions pyproject.toml allows (with the test extra),
+# resolved by pip in a scratch venv of $(PYTHON), written whole or not at all. Then run
+# make test, and compare a sweep's store with one of the old lock
+# (benchmarks/compare_stores.py): a new numpy or numba may change the last bits.
+lock:
+	rm -rf .venv-lock
+	$(PYTHON) -m venv .venv-lock
+	.venv-lock/bin/pip install --quiet --upgrade pip setuptools wheel
+	.venv-lock/bin/pip install --quiet -e ".[test]"
+	.venv-lock/bin/pip check
+	{ echo "# The exact versions make install installs (make lock refreshes them), resolved on"; \
+	  echo "# $$(.venv-lock/bin/python -c 'import platform as p; print("Python", p.python_version(), p.system(), p.machine())') on $$(date +%Y-%m-%d)."; \
+	  .venv-lock/bin/pip freeze --all --exclude-editable | LC_ALL=C sort -f; } > $(LOCK).tmp
+	mv $(LOCK).tmp $(LOCK)
+	rm -rf .venv-lock
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
@@ -50,13 +72,15 @@ lint: $(STAMP)
 # every cache: the venv, compiled kernels (granchain/core/__pycache__/kernels-<source hash>,
 # and the user-level fallback ~/.cache/granchain), bytecode, tool caches
 clean:
-	rm -rf $(VENV) reports .pytest_cache .ruff_cache .hypothesis $${XDG_CACHE_HOME:-$$HOME/.cache}/granchain
+	rm -rf $(VENV) .venv-lock reports .pytest_cache .ruff_cache .hypothesis $${XDG_CACHE_HOME:-$$HOME/.cache}/granchain
 	find . -name __pycache__ -not -path './.git/*' -prune -exec rm -rf {} +
 
 # issue 17's study (docs/validation.md, "The study"): the paper's and the full model against
-# ../shared/data, the mechanism attribution at 40.5 mm, the two-stage calibration (writes
-# configs/calibrated.yaml) and its prediction over the paper's matrix; tables and figures in
-# docs/validation/ (about 1.5 h on a loaded 2-core machine; resumable: run it again after a stop)
+# the paper's measurements, read from tests/data/yang2012_measured.csv (the repository's copy
+# of the shared data folder's file), the mechanism attribution at 40.5 mm, the two-stage
+# calibration (writes configs/calibrated.yaml) and its prediction over the paper's matrix;
+# tables and figures in docs/validation/ (about 1.5 h on a loaded 2-core machine; resumable:
+# run it again after a stop)
 .PHONY: validation
 validation: $(STAMP)
 	$(BIN)/python benchmarks/validation_study.py --steps paper,attribution,calibrate,compare

@@ -1,5 +1,8 @@
 """Issue 17's study (docs/validation.md, "The study"): the model against the measurements of
-Yang, Dunatunga & Daraio (2012) in ../shared/data, mechanism by mechanism.
+Yang, Dunatunga & Daraio (2012), mechanism by mechanism. The measurements are read from the
+repository's copy, tests/data/yang2012_measured.csv and its sidecar (``DATA``; byte for byte
+the shared data folder's file, which tests/test_validation_data.py checks where that folder
+is at hand), never from the shared folder itself.
 
 Steps (each resumable: every scene set is a ``granchain sweep`` into its own store under
 results/validation/, which runs only what the store still lacks):
@@ -44,7 +47,8 @@ from granchain.store import open_store  # noqa: E402
 from granchain.validation.compare import compare_with_data  # noqa: E402
 from granchain.validation.data import load_data  # noqa: E402
 
-# the paper's measurements (a byte-for-byte copy of ../shared/data in the repository)
+# the paper's measurements: the repository's byte-for-byte copy of the shared data folder's
+# file (read here, so the study runs from a clone alone)
 DATA = ROOT / "tests/data/yang2012_measured.csv"
 SIDECAR = DATA.with_suffix(".yaml")
 STORES = ROOT / "results/validation"
