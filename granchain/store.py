@@ -1477,3 +1477,132 @@ def salvage(path: str | Path, new: str | Path) -> int:
     _write_index(dst_target, entries, {key: _stamp_of(d / shard)}, None,
                  {"salvaged_from": str(src)})
     return len(items)
+
+
+# --- pack: one self-contained file --------------------------------------------------------
+
+
+@dataclass
+class Packed:
+    """What ``pack`` wrote: the runs (ok and failed) in the file, and what it left out."""
+
+    path: Path
+    runs: dict[str, str]  # run_id -> status, of every run in the file
+    left_out: dict[str, str]  # run_id -> why it cannot be read (a damaged run)
+    problems: list[str]  # one line per kind of damage (as ``Store.problems``)
+
+
+class _Changed(Exception):
+    """The source changed under a pack (a commit took a journal run, a migration replaced a
+    layout-1 file): the snapshot is taken again."""
+
+
+@dataclass
+class _Snapshot:
+    items: list[ShardItem]  # the newest copy of each readable run, grouped by file
+    damaged: dict[str, str]
+    problems: list[str]
+    root: dict  # the source's root attributes (its index's, or a layout-1 file's)
+    legacy: list[int] | None  # a layout-1 source's stamp: unchanged until the copy ends
+
+
+def _snapshot(target: Path, name: Path) -> _Snapshot:
+    """The runs of the store at ``target`` as of one catalog read, each checked in full as
+    ``check_store`` does. The journal is listed just before the catalog is read, so a run
+    committed in between is in the catalog too; a run is taken from its journal file while
+    that file exists (the newest copy: a failed run retried). The journal's runs come first
+    in the items, so that the copy reads them soon after the listing."""
+    import h5py
+
+    journal = _journal_files(target)
+    cat = _read_catalog(target, name)
+    legacy = _stamp_of(target) if cat.version == 1 else None
+    found: dict[str, ShardItem] = {}
+    damaged: dict[str, str] = {}
+    for rid, p in journal.items():
+        try:
+            with h5py.File(p, "r") as j:
+                _check_group(j["run"])
+                found[rid] = (rid, p, "run", _group_attrs(j["run"]))
+        except FileNotFoundError:
+            if rid not in cat.entries and rid not in cat.damaged:
+                raise _Changed from None  # committed after the catalog was read
+        except Exception as exc:  # noqa: BLE001
+            damaged[rid] = f"journal: {_why(exc)}"
+    damaged = {rid: why for rid, why in damaged.items() if rid not in cat.entries}
+    damaged |= {rid: why for rid, why in cat.damaged.items() if rid not in found}
+    by_file: dict[Path, list[str]] = {}
+    for rid, e in cat.entries.items():
+        if rid not in found:
+            by_file.setdefault(e.file, []).append(rid)
+    for file, ids in by_file.items():
+        try:
+            f = h5py.File(file, "r")
+        except Exception as exc:  # noqa: BLE001 - its runs are left out, and named
+            damaged |= {rid: _why(exc) for rid in ids}
+            continue
+        with f:
+            if cat.version == 1 and int(f.attrs.get("layout_version", 0)) != 1:
+                raise _Changed  # migrated since the catalog was read
+            for rid in sorted(ids):
+                attrs = cat.entries[rid].attrs  # the records: every attribute
+                try:
+                    _check_attrs(attrs)
+                    _check_data(f["runs"][rid])
+                except Exception as exc:  # noqa: BLE001
+                    damaged[rid] = _why(exc)
+                    continue
+                found[rid] = (rid, file, f"runs/{rid}", attrs)
+    hurt = {rid: why for rid, why in damaged.items() if rid not in cat.explained}
+    problems = cat.problems + ([_damage_line(name, hurt)] if hurt else [])
+    return _Snapshot(list(found.values()), damaged, problems, cat.root, legacy)
+
+
+def pack(path: str | Path, out: str | Path, attempts: int = 10) -> Packed:
+    """Write every readable run of the store at ``path`` into one new, self-contained HDF5
+    file ``out``: a layout-1 store (every run's group in the file, no external link) that
+    also holds a shard's tables (/summary, /records, /configs). It reads without its source;
+    a sweep into it resumes it (its first commit migrates it, docs/store.md).
+
+    A consistent snapshot while a sweep writes the source: the runs of one catalog read
+    (and of the journal listed just before it), each checked in full, copied by the shard
+    writer; when the source changes under the copy (a commit took a journal file, a
+    layout-1 source was migrated), the snapshot is taken again, at most ``attempts`` times.
+    Damaged runs are left out, and returned. Written under a temporary name and renamed:
+    ``out`` appears whole or not at all."""
+    import h5py
+
+    src, dst = Path(path), Path(out)
+    target, dst_target = src.resolve(), dst.resolve()
+    for taken in (dst, shards_dir(dst), journal_dir(dst)):
+        if taken.exists() or taken.is_symlink():
+            raise StoreError(f"{dst}: {taken} already exists; pack writes a new file only")
+    if not (target.is_file() or _journal_files(target) or _shard_files(target)):
+        raise StoreError(f"{src}: store not found")
+    dst_target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst_target.with_name(f".{dst_target.name}.pack-{os.getpid()}")
+    for _ in range(attempts):
+        try:
+            snap = _snapshot(target, src)
+            with _atomic(dst_target, tmp):
+                try:
+                    _write_shard(tmp, snap.items)
+                except FileNotFoundError:
+                    if all(p.exists() for _, p, _, _ in snap.items):
+                        raise
+                    raise _Changed from None  # a journal file committed during the copy
+                if snap.legacy is not None and _stamp_of(target) != snap.legacy:
+                    raise _Changed
+                with h5py.File(tmp, "r+") as f:  # still under its temporary name
+                    f.attrs["layout"] = LAYOUT
+                    f.attrs["layout_version"] = 1  # one file holding every run
+                    if snap.root.get("created"):
+                        f.attrs["created"] = snap.root["created"]
+                    f.attrs["packed_from"] = str(src)
+                    f.attrs["packed_at"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+        except _Changed:
+            continue
+        runs = {rid: str(attrs.get("status", "")) for rid, _, _, attrs in snap.items}
+        return Packed(dst, dict(sorted(runs.items())), snap.damaged, snap.problems)
+    raise StoreError(f"{src}: changed under each of {attempts} attempts to pack it (a sweep "
+                     "committing faster than the copy); pack it when the sweep has ended")

@@ -1,4 +1,5 @@
-"""granchain store check STORE [--salvage NEW]: what in a store is readable; save it."""
+"""granchain store check STORE [--salvage NEW]: what in a store is readable; save it.
+granchain store pack STORE OUT.h5: the store as one self-contained file, to share or archive."""
 
 from __future__ import annotations
 
@@ -47,4 +48,29 @@ def check(store, new, errors) -> None:
     elif not rep.intact:
         click.echo(f"save the intact runs with: granchain store check {store} --salvage NEW.h5")
     if not rep.intact:
+        sys.exit(1)
+
+
+@command.command("pack")
+@store_argument
+@click.argument("out", type=StoreFile())
+@click.option("--partial", is_flag=True,
+              help="Exit 0 when damaged runs were left out (they are still named).")
+def pack(store, out, partial) -> None:
+    """Write STORE as one self-contained HDF5 file OUT (every run in it, no link to STORE's
+    shards): what to mail or archive. A snapshot of the runs STORE holds now, also while a
+    sweep writes it. OUT reads with every command and with plain h5py; a sweep into OUT
+    resumes it (and turns it back into an index and shards: pack again to share).
+    Damaged runs are left out and named (exit 1 unless --partial)."""
+    from collections import Counter
+
+    from granchain.store import _warn, pack
+
+    done = pack(store, out)
+    for line in done.problems:
+        _warn(store, line)
+    statuses = Counter(done.runs.values())
+    click.echo(f"{out}: {len(done.runs)} run(s) packed from {store} ({statuses['ok']} ok, "
+               f"{len(done.runs) - statuses['ok']} failed); one self-contained file")
+    if done.left_out and not partial:
         sys.exit(1)
