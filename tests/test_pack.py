@@ -48,7 +48,7 @@ def _delete(path: Path) -> None:
 
 
 def _every_output(a: Path, b: Path, data: Path, rid: str, out: Path) -> dict[str, object]:
-    """What show, report, export, compare and store check print and write for the stores
+    """What show, report, export, compare, plot and store check print and write for the stores
     ``a`` and ``b`` (their folder's path replaced by "<dir>")."""
     out.mkdir()
     got: dict[str, object] = {}
@@ -61,6 +61,7 @@ def _every_output(a: Path, b: Path, data: Path, rid: str, out: Path) -> dict[str
         "export netcdf": ["export", a, "--netcdf", out / "all.nc"],
         "compare": ["compare", a, b, "-o", out / "cmp"],
         "compare data": ["compare", a, data, "-o", out / "data"],
+        "plot": ["plot", a, rid, "-o", out / "run.png"],
         "check": ["store", "check", a],
     }.items():
         code, text = invoke(*args)
@@ -71,6 +72,7 @@ def _every_output(a: Path, b: Path, data: Path, rid: str, out: Path) -> dict[str
     nc = read_netcdf(out / "all.nc")
     got["netcdf summary"] = nc.summary.drop_attrs().to_dataframe().to_csv()
     got["netcdf t"] = {k: np.asarray(v) for k, v in nc.histories["t"].data_vars.items()}
+    got["plot size"] = (out / "run.png").stat().st_size > 10_000
     return got
 
 
@@ -88,7 +90,7 @@ def test_a_pack_reads_with_every_command_and_h5py_with_the_source_deleted(tmp_pa
     """issue 22 item 8: STORE is an index and a shards folder, and the index alone (what
     mailing results/paper.h5 sends) holds no run; the pack of STORE is one file, and show
     (table, csv, json, one run), report, export (CSV and netCDF), compare (with another
-    store, with measured data) and store check print and write from it, with every file of
+    store, with measured data), plot and store check print and write from it, with every file of
     the source deleted, exactly what they did from the source; plain h5py reads every run
     from it, without following a single external link."""
     src, packed, alone = tmp_path / "src", tmp_path / "packed", tmp_path / "alone"
@@ -368,3 +370,21 @@ def test_a_pack_stopped_midway_leaves_no_file(tmp_path, monkeypatch, fault):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.h5", "s.h5.lock", "s.h5.shards"]
     assert check_store(src).intact
 
+
+
+def test_a_source_that_changes_under_every_attempt_is_one_line(tmp_path, monkeypatch):
+    """issue 22 item 8: when every snapshot is overtaken by the source changing under the
+    copy (a sweep committing faster than the copy), the pack gives up after 10 attempts
+    with one line, exit 2, and writes nothing."""
+    src = make_store(tmp_path / "s.h5", (0.0,), (14.1,))
+    tries = []
+
+    def always_changed(target, name):
+        tries.append(target)
+        raise store_mod._Changed
+
+    monkeypatch.setattr(store_mod, "_snapshot", always_changed)
+    assert invoke("store", "pack", src, tmp_path / "p.h5") == (
+        2, f"granchain: error: {src}: changed under each of 10 attempts to pack it (a sweep "
+           "committing faster than the copy); pack it when the sweep has ended\n")
+    assert len(tries) == 10 and not (tmp_path / "p.h5").exists()
