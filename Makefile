@@ -8,10 +8,11 @@ LOCK   := requirements.lock
 .PHONY: install lock test demo bench bench-store bench-deflection sobol lint clean
 
 # The exact versions of requirements.lock, every one (pip, the build backend, every runtime
-# and test dependency): nothing is resolved, so a new numpy or numba on PyPI cannot change
-# the bits of a history. pip check fails when pyproject.toml needs a package the lock lacks.
+# and test dependency), into a venv emptied first (--clear: nothing of an older lock stays):
+# nothing is resolved, so a new numpy or numba on PyPI cannot change the bits of a history.
+# pip check fails when pyproject.toml needs a package the lock lacks.
 $(STAMP): pyproject.toml $(LOCK)
-	$(PYTHON) -m venv $(VENV)
+	$(PYTHON) -m venv --clear $(VENV)
 	$(BIN)/pip install --quiet "$$(grep '^pip==' $(LOCK))"
 	$(BIN)/pip install --quiet --no-deps -r $(LOCK)
 	$(BIN)/pip install --quiet --no-deps --no-build-isolation -e .

@@ -89,10 +89,11 @@ def _make_n(target: str) -> str:
 
 def test_make_install_installs_the_lock_and_ci_uses_it():
     """issue 22 item 9: make install (and make test, CI's command: .ci/run) installs the
-    lock's versions with nothing resolved (--no-deps) and the project without its
-    dependencies, then checks them (pip check); it is redone when the lock changes; make
-    lock resolves anew in a scratch venv and writes the pins (pip freeze)."""
+    lock's versions into an emptied venv with nothing resolved (--no-deps) and the project
+    without its dependencies, then checks them (pip check); it is redone when the lock
+    changes; make lock resolves anew in a scratch venv and writes the pins (pip freeze)."""
     install = _make_n("install")
+    assert install.startswith("python3 -m venv --clear .venv\n")  # nothing of an old lock
     assert "pip install --quiet --no-deps -r requirements.lock" in install
     assert "pip install --quiet --no-deps --no-build-isolation -e ." in install
     assert "pip check" in install
