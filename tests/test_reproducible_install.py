@@ -6,6 +6,7 @@ Makefile's words about where the measured data are read from are the code's."""
 from __future__ import annotations
 
 import importlib.metadata
+import os
 import re
 import subprocess
 import sys
@@ -83,8 +84,10 @@ def test_the_lock_pins_every_dependency_exactly_and_the_tests_run_on_it():
 def _make_n(target: str) -> str:
     """The commands make would run for ``target`` (-n: printed, not run; -B: as if nothing
     were built yet, as on a fresh clone)."""
-    return subprocess.run(["make", "-n", "-B", target], cwd=ROOT, capture_output=True,
-                          text=True, check=True).stdout
+    env = {k: v for k, v in os.environ.items()  # also when make test runs the tests
+           if k not in ("MAKELEVEL", "MAKEFLAGS", "MFLAGS", "PYTHON")}
+    return subprocess.run(["make", "--no-print-directory", "-n", "-B", target], cwd=ROOT,
+                          env=env, capture_output=True, text=True, check=True).stdout
 
 
 def test_make_install_installs_the_lock_and_ci_uses_it():
