@@ -8,6 +8,7 @@ from __future__ import annotations
 import importlib.metadata
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -25,7 +26,7 @@ from packaging.utils import canonicalize_name
 from granchain import __version__
 from granchain.core import KERNEL_SOURCE_HASH
 from granchain.scene import NUMERICS_VERSION
-from granchain.store import VERSION_KEYS, Store
+from granchain.store import VERSION_KEYS, Store, shards_dir
 from granchain_cli.main import cli
 from tests.helpers_store import as_layout_1, make_store
 
@@ -126,7 +127,7 @@ def test_show_prints_the_versions_of_the_store_and_of_a_run(tmp_path):
     """issue 22 item 9: ``show STORE`` prints the versions the store was written with and
     each set its runs were written with (a count each); ``show STORE RUN`` the run's, on one
     line, out of the attribute list; a version a store of before this change did not record
-    reads "not recorded"."""
+    reads "not recorded"; a store without a readable index has no store line."""
     path = make_store(tmp_path / "s.h5", (0.0,), (14.1, 28.2, 678.0))
     r = CliRunner().invoke(cli, ["show", str(path)])
     assert r.exit_code == 0, r.output
@@ -153,6 +154,13 @@ def test_show_prints_the_versions_of_the_store_and_of_a_run(tmp_path):
     first = sorted(Store(old).run_ids())[0]
     r = CliRunner().invoke(cli, ["show", str(old), first])
     assert f"versions: {before}" in r.output.splitlines()
+
+    bare = tmp_path / "bare.h5"  # shards without an index: no root to speak of
+    shutil.copytree(shards_dir(path), shards_dir(bare))
+    r = CliRunner().invoke(cli, ["show", str(bare)])
+    assert r.exit_code == 0, r.output
+    assert r.output.splitlines()[-1] == f"runs written with (3 run(s)): {VERSIONS_LINE}"
+    assert "store written with" not in r.output
 
 
 def test_the_studys_and_the_makefiles_words_name_the_file_the_study_reads():

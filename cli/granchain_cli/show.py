@@ -132,10 +132,14 @@ def version_text(attrs: dict) -> str:
 
 def version_lines(root: dict, runs: dict[str, dict]) -> list[str]:
     """The summary's lines on versions: the store's (its root, the last writer of the index
-    or the file), then each set of versions its runs were written with, with its count."""
+    or the file; none when no index could be read), then each set of versions its runs were
+    written with, with its count."""
     from collections import Counter
 
-    lines = [f"store written with: {version_text(root)}"]
+    from granchain.store import VERSION_KEYS
+
+    lines = [f"store written with: {version_text(root)}"] \
+        if any(key in root for key in VERSION_KEYS) else []
     sets = Counter(version_text(a) for a in runs.values())
     if len(sets) == 1:
         ((text, n),) = sets.items()
