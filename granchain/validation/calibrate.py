@@ -31,11 +31,14 @@ from granchain.executors import Executor, SerialExecutor
 from granchain.sweep import match_key, run_sweep
 from granchain.units import DIMENSIONS, UnitError, a_kind, excerpt, to_si
 from granchain.validation.compare import (
+    NO_RUN,
     OK,
     Candidate,
     ComparedRow,
     Evaluator,
-    match,
+    Match,
+    match_all,
+    model_rows,
     partners_of,
     store_reader,
     write_csv,
@@ -228,8 +231,8 @@ def needed_scenes(config_path: str, overrides: Sequence[str], data: MeasuredData
     everything = [Candidate(s.run_id, s.to_dict(), "ok", match_key(s), s.replica, s.replica_of)
                   for s in scenes]
     matches, unmatched, used = {}, {}, set()
-    for i, m in enumerate(data.measurements):
-        found = match(m, everything)
+    for i, (m, found) in enumerate(zip(data.measurements, match_all(data.measurements,
+                                                                    everything), strict=True)):
         if found.status != OK:
             unmatched[i] = found.why
             continue
@@ -289,8 +292,9 @@ class Model:
             raise EvaluationLimit
         scenes = needed_scenes(self.config_path, self.overrides, self.data, self.sets(values))
         outcome = run_sweep(scenes.config, self.writer, self.executor)
+        statuses = self.writer.statuses()  # a copy of the store's: once, not once a run
         failed = [r for r in outcome.done if r.status != "ok"] or [
-            c for c in scenes.candidates if self.writer.statuses().get(c.run_id) != "ok"]
+            c for c in scenes.candidates if statuses.get(c.run_id) != "ok"]
         if failed:
             first = failed[0]
             why = getattr(first, "error", "") or "stored as failed"
@@ -321,21 +325,14 @@ class Model:
         return ev
 
     def _rows(self, scenes: Scenes, store) -> list[ComparedRow]:
-        evaluator = Evaluator(store_reader(store), self.data.conventions)
-        partners = partners_of(scenes.candidates)
-        rows = []
-        for i, m in enumerate(self.data.measurements):
-            if i in scenes.unmatched:
-                rows.append(ComparedRow(m, "no run", scenes.unmatched[i]))
-                continue
-            runs = scenes.matches[i]
-            value, spread, why = evaluator.value(m, runs, partners)
-            row = ComparedRow(m, "not computable" if why else OK, why,
-                              tuple(c.run_id for c in runs), value, spread)
-            if i in self.extra:
-                row.extra_std = self.extra[i]
-                row.fixed_uncertainty = math.hypot(m.std, self.extra[i])
-            rows.append(row)
+        found = [Match(NO_RUN, scenes.unmatched[i]) if i in scenes.unmatched else
+                 Match(OK, runs=scenes.matches[i]) for i in range(len(self.data.measurements))]
+        rows = model_rows(self.data.measurements, found,
+                          Evaluator(store_reader(store), self.data.conventions),
+                          partners_of(scenes.candidates))
+        for i, extra in self.extra.items():
+            rows[i].extra_std = extra
+            rows[i].fixed_uncertainty = math.hypot(rows[i].measurement.std, extra)
         return rows
 
     def _choose(self, scenes: Scenes, rows: list[ComparedRow]) -> None:

@@ -13,7 +13,7 @@ import csv
 import dataclasses
 import json
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,6 +40,8 @@ OK, NO_RUN, AMBIGUOUS, FAILED, NOT_COMPUTABLE = ("ok", "no run", "ambiguous", "f
 TABLE_CSV = "data_comparison.csv"
 TABLE_MD = "data_comparison.md"
 RESIDUALS_PNG = "data_residuals.png"
+PRINTED_ROWS = 50  # the printed table's rows at most (the written tables hold every row)
+PRINTED_UNCOMPARED = 20  # the measurements not compared listed when printed, at most
 
 
 # --- the runs a measurement can be matched to ---------------------------------------------------
@@ -99,28 +101,84 @@ def _shown(key: str, value: Any) -> str:
     return f"{key} = {value:g}" if isinstance(value, float) else f"{key} = {value}"
 
 
-def match(measurement: Measurement, candidates: Sequence[Candidate]) -> Match:
+class CandidateIndex:
+    """The candidates by the value each scene key has in them, built once per key: matching
+    a measurement then looks its values up (a number by bisection within same_value's
+    tolerance, anything else in a dict) instead of filtering every run once per row, so
+    matching N rows against R runs costs O(N log R), not O(N x R)."""
+
+    def __init__(self, candidates: Sequence[Candidate]):
+        self.candidates = list(candidates)
+        self._by_key: dict[str, _KeyValues] = {}
+
+    def values(self, key: str) -> _KeyValues:
+        if key not in self._by_key:
+            sk = scene_key(key)
+            self._by_key[key] = _KeyValues([sk.value_in(c.scene) for c in self.candidates])
+        return self._by_key[key]
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+class _KeyValues:
+    """One scene key's value in each candidate (by position), indexed for lookup."""
+
+    def __init__(self, values: list[Any]):
+        self.of = values
+        numbers = sorted((v, i) for i, v in enumerate(values) if _is_number(v))
+        self._numbers = np.array([v for v, _ in numbers], dtype=float)
+        self._number_ids = [i for _, i in numbers]
+        self._other: dict[Any, list[int]] = {}
+        for i, v in enumerate(values):
+            if not _is_number(v) and v is not None and isinstance(v, Hashable):
+                self._other.setdefault((type(v), v), []).append(i)
+
+    def at(self, value: Any) -> set[int]:
+        """The positions of the candidates whose value is same_value as ``value``."""
+        if not _is_number(value):
+            hit = self._other.get((type(value), value), []) if isinstance(value, Hashable) \
+                else []
+            return {i for i in hit if same_value(self.of[i], value)}
+        # same_value is math.isclose(rel_tol=1e-9, abs_tol=1e-15): every match lies within
+        # this window (widened a little), and each in it is checked exactly
+        tol = max(1e-9 * abs(value) / (1.0 - 1e-9), 1e-15) * (1.0 + 1e-6)
+        lo = int(np.searchsorted(self._numbers, value - tol, side="left"))
+        hi = int(np.searchsorted(self._numbers, value + tol, side="right"))
+        return {self._number_ids[j] for j in range(lo, hi)
+                if same_value(self.of[self._number_ids[j]], value)}
+
+
+def match(measurement: Measurement, candidates: Sequence[Candidate] | CandidateIndex
+          ) -> Match:
     """The runs of ``candidates`` whose scene agrees with every key ``measurement`` gives,
     all of one scene (replicas and ensemble samples of it count as one)."""
-    runs = list(candidates)
+    index = candidates if isinstance(candidates, CandidateIndex) else \
+        CandidateIndex(candidates)
+    everyone = index.candidates
+    runs: set[int] | None = None  # None: every candidate
     pinned: list[str] = []
     for key, value in measurement.scene:
-        sk = scene_key(key)
-        kept = [c for c in runs if same_value(sk.value_in(c.scene), value)]
+        values = index.values(key)
+        at = values.at(value)
+        kept = at if runs is None else runs & at
         if not kept:
-            held = sorted({sk.value_in(c.scene) for c in runs} - {None},
-                          key=lambda v: (str(type(v)), v))
+            among = range(len(everyone)) if runs is None else runs
+            held = sorted({values.of[i] for i in among if isinstance(values.of[i], Hashable)}
+                          - {None}, key=lambda v: (str(type(v)), v))
             whose = f"those at {', '.join(pinned)}" if pinned else "the runs"
             have = "; ".join(_shown(key, v) for v in held[:8])
             return Match(NO_RUN, f"no run at {_shown(key, value)}"
                          + (f" ({whose} have {have})" if held else ""))
         runs = kept
         pinned.append(_shown(key, value))
-    if not runs:
+    found = everyone if runs is None else [everyone[i] for i in sorted(runs)]
+    if not found:
         return Match(NO_RUN, "the store holds no runs")
-    ok = [c for c in runs if c.status == "ok"]
+    ok = [c for c in found if c.status == "ok"]
     if not ok:
-        return Match(FAILED, f"the matching run(s) failed: {', '.join(c.run_id for c in runs)}")
+        return Match(FAILED, f"the matching run(s) failed: {', '.join(c.run_id for c in found)}")
     groups: dict[tuple, list[Candidate]] = {}
     for c in ok:
         groups.setdefault(c.group, []).append(c)
@@ -132,6 +190,20 @@ def match(measurement: Measurement, candidates: Sequence[Candidate]) -> Match:
             else ""
         return Match(AMBIGUOUS, f"{len(groups)} different scenes match{hint}")
     return Match(OK, runs=next(iter(groups.values())))
+
+
+def match_all(measurements: Sequence[Measurement], candidates: Sequence[Candidate]
+              ) -> list[Match]:
+    """``match`` of each measurement, each distinct scene matched once (a match depends on
+    the measurement's scene only) against one CandidateIndex."""
+    index = CandidateIndex(candidates)
+    by_scene: dict[tuple, Match] = {}
+    out = []
+    for m in measurements:
+        if m.scene not in by_scene:
+            by_scene[m.scene] = match(m, index)
+        out.append(by_scene[m.scene])
+    return out
 
 
 _KEY_OF_PATH = {path: key for path, key, _ in settings()}
@@ -291,23 +363,34 @@ class ComparedRow:
         return self.difference / self.uncertainty if self.status == OK else NAN
 
 
-def compare_rows(data: MeasuredData, candidates: Sequence[Candidate], read: Reader,
-                 extra_std: Callable[[Measurement], float] | None = None) -> list[ComparedRow]:
-    """Every measurement of ``data`` against ``candidates``, in the data's order."""
-    evaluator = Evaluator(read, data.conventions)
-    partners = partners_of(candidates)
+def model_rows(measurements: Sequence[Measurement], matches: Sequence[Match],
+               evaluator: Evaluator, partners: Mapping[str, str]) -> list[ComparedRow]:
+    """A ComparedRow of each measurement and its match, the model's value computed once per
+    quantity and set of matched runs (the rows that repeat one measurement share it)."""
+    values: dict[tuple[str, tuple[str, ...]], tuple[float, float, str]] = {}
     out = []
-    for m in data.measurements:
-        found = match(m, candidates)
+    for m, found in zip(measurements, matches, strict=True):
         if found.status != OK:
             out.append(ComparedRow(m, found.status, found.why))
             continue
         ids = tuple(c.run_id for c in found.runs)
-        value, spread, why = evaluator.value(m, found.runs, partners)
-        status = NOT_COMPUTABLE if why else OK
-        out.append(ComparedRow(m, status, why, ids, value, spread,
-                               extra_std(m) if extra_std else 0.0))
+        if (m.quantity, ids) not in values:
+            values[m.quantity, ids] = evaluator.value(m, found.runs, partners)
+        value, spread, why = values[m.quantity, ids]
+        out.append(ComparedRow(m, NOT_COMPUTABLE if why else OK, why, ids, value, spread))
     return out
+
+
+def compare_rows(data: MeasuredData, candidates: Sequence[Candidate], read: Reader,
+                 extra_std: Callable[[Measurement], float] | None = None) -> list[ComparedRow]:
+    """Every measurement of ``data`` against ``candidates``, in the data's order."""
+    rows = model_rows(data.measurements, match_all(data.measurements, candidates),
+                      Evaluator(read, data.conventions), partners_of(candidates))
+    if extra_std is not None:
+        for r in rows:
+            if r.status == OK:
+                r.extra_std = extra_std(r.measurement)
+    return rows
 
 
 @dataclass
@@ -373,12 +456,13 @@ def _signed(value: float, fmt: str) -> str:
 
 
 def table_lines(rows: Sequence[ComparedRow]) -> list[str]:
-    """The short table: quantity, scene, data ± u, model, (model - data) / data, residual;
-    then the measurements with no comparison, with why."""
+    """The short table: quantity, scene, data ± u, model, (model - data) / data, residual
+    (the first PRINTED_ROWS rows); then the measurements with no comparison, with why (the
+    first PRINTED_UNCOMPARED). Every row is in the written table."""
     head = f"{'quantity':<15} {'scene':<22} {'data ± u':>22} {'model':>11} {'Δ/data':>8} " \
            f"{'z':>6}"
     lines = [head]
-    for r in rows:
+    for r in rows[:PRINTED_ROWS]:
         m = r.measurement
         data = f"{_fmt(m.value / m.scale)} ± {_fmt(m.std / m.scale, 2)} {m.unit}"
         if r.status == OK:
@@ -388,11 +472,19 @@ def table_lines(rows: Sequence[ComparedRow]) -> list[str]:
                          f"{_signed(r.residual, '.2f'):>6}")
         else:
             lines.append(f"{m.name:<15} {m.label():<22} {data:>22} {r.status:>11}")
+    if len(rows) > PRINTED_ROWS:
+        compared = sum(r.status == OK for r in rows)
+        lines.append(f"... {len(rows) - PRINTED_ROWS} more row(s) ({len(rows)} in all, "
+                     f"{compared} compared): every row is in {TABLE_CSV} and {TABLE_MD}")
     missing = [r for r in rows if r.status != OK]
     if missing:
         lines.append(f"{len(missing)} measurement(s) not compared:")
         lines += [f"  {r.measurement.where()}: {r.measurement.name} at "
-                  f"{r.measurement.label()}: {r.status}: {r.why}" for r in missing]
+                  f"{r.measurement.label()}: {r.status}: {r.why}"
+                  for r in missing[:PRINTED_UNCOMPARED]]
+        if len(missing) > PRINTED_UNCOMPARED:
+            lines.append(f"  ... {len(missing) - PRINTED_UNCOMPARED} more, each with why in "
+                         f"{TABLE_CSV} (column why)")
     return lines
 
 
@@ -414,12 +506,13 @@ CSV_COLUMNS = ("quantity", "registry_quantity", "unit", "data", "std", "std_from
                "status", "why", "run_ids", "source")
 
 
-def row_record(r: ComparedRow, data: MeasuredData) -> dict[str, Any]:
-    """One row of the table, in the data's units."""
+def row_record(r: ComparedRow, data: MeasuredData,
+               columns: list[tuple[str, str, float]] | None = None) -> dict[str, Any]:
+    """One row of the table, in the data's units (``columns``: _scene_columns(data))."""
     m = r.measurement
     keys = m.keys
     record: dict[str, Any] = {"quantity": m.name, "registry_quantity": m.quantity}
-    for key, column, scale in _scene_columns(data):
+    for key, column, scale in columns if columns is not None else _scene_columns(data):
         value = keys.get(key)
         record[column] = "" if value is None else (value * scale if isinstance(
             value, float) else value)
@@ -434,15 +527,14 @@ def row_record(r: ComparedRow, data: MeasuredData) -> dict[str, Any]:
 
 
 def write_csv(rows: Sequence[ComparedRow], data: MeasuredData, path: Path) -> Path:
-    names = [c for _, c, _ in _scene_columns(data)]
-    columns = [CSV_COLUMNS[0], CSV_COLUMNS[1], *names, *CSV_COLUMNS[2:]]
+    scene_columns = _scene_columns(data)
+    names = [c for _, c, _ in scene_columns]
     with open(path, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=columns)
-        writer.writeheader()
-        for r in rows:
-            record = row_record(r, data)
-            writer.writerow({k: (_fmt(v, 6) if isinstance(v, float) else v)
-                             for k, v in record.items()})
+        writer = csv.writer(fh)
+        writer.writerow([CSV_COLUMNS[0], CSV_COLUMNS[1], *names, *CSV_COLUMNS[2:]])
+        for r in rows:  # a record's keys are in the header's order
+            writer.writerow([_fmt(v, 6) if isinstance(v, float) else v
+                             for v in row_record(r, data, scene_columns).values()])
     return path
 
 
@@ -494,8 +586,8 @@ def write_figures(rows: Sequence[ComparedRow], out: Path, caption: str) -> list[
             files.append(path)
         compared = [r for r in rows if r.status == OK]
         if compared:
-            fig, ax = plt.subplots(figsize=(5.0, 1.1 + 0.17 * len(compared)),
-                                   layout="constrained")
+            height = 1.1 + 0.17 * len(compared) if len(compared) <= RESIDUAL_LABELS else 3.0
+            fig, ax = plt.subplots(figsize=(5.0, height), layout="constrained")
             _residual_panel(ax, compared)
             fig.text(0.005, 0.003, caption, fontsize=5.5, color="0.35")
             path = out / RESIDUALS_PNG
@@ -523,33 +615,46 @@ AXIS_LABELS = {"peak_force": "peak force", "impulse": r"momentum $\int F\,dt$",
                "peak_time": "time of the peak", "preload": "preload F(0)"}
 LOG_SPAN = 20.0  # a quantity whose values span more than this factor gets a log axis
 MODEL_SHIFT = 1.06  # the model's marker this factor right of the data's (on a log mass axis)
+LABELLED_ROWS = 40  # a quantity panel without striker masses labels at most this many rows
+RESIDUAL_LABELS = 60  # the residual figure gives a labelled line to at most this many rows
+BAR_WIDTH = 1.1  # the bars' and caps' line width: report.figures.STYLE's lines
+BEST_LEGEND_POINTS = 1000  # beyond, the legend goes in a corner, not where points are fewest
 
 
 def _quantity_panel(ax, group: Sequence[ComparedRow], offsets: Sequence[float],
                     mass_axis) -> None:
+    """Model and data of one quantity: one errorbar series per offset for the data and one
+    for the model (a series per row would cost milliseconds a row)."""
     by_mass = all(r.measurement.striker_mass for r in group)
-    labels = [r.measurement.label() for r in group]
     unit = group[0].measurement.unit
-    seen: set = set()
+    series: dict[str, list[tuple[int, ComparedRow]]] = {}  # Δ label -> rows, in data order
     for i, r in enumerate(group):
-        m = r.measurement
-        x = m.striker_mass * 1e3 if by_mass else i
-        c = offset_colour(m.offset, offsets)
-        delta = "straight (Δ = 0)" if not m.offset else f"Δ = {m.offset * 1e3:g} mm"
-        first = delta not in seen
-        seen.add(delta)
-        ax.errorbar(x, m.value / m.scale, yerr=m.std / m.scale, fmt="o", color=c, capsize=2,
-                    label=f"data, {delta}" if first else "_data")
-        if r.status == OK:
-            spread = r.model_spread / m.scale if r.model_spread > 0 else None
-            ax.errorbar(x * MODEL_SHIFT if by_mass else i + 0.15, _in_unit(r, r.model),
-                        yerr=spread, fmt="s", mfc="none", color=c, capsize=2,
-                        label=f"model, {delta}" if first else "_model")
+        offset = r.measurement.offset
+        series.setdefault("straight (Δ = 0)" if not offset else f"Δ = {offset * 1e3:g} mm",
+                          []).append((i, r))
+    for delta, members in series.items():
+        c = offset_colour(members[0][1].measurement.offset, offsets)
+        x = np.array([r.measurement.striker_mass * 1e3 if by_mass else i
+                      for i, r in members], dtype=float)
+        scale = np.array([r.measurement.scale for _, r in members])
+        value = np.array([r.measurement.value for _, r in members]) / scale
+        std = np.array([r.measurement.std for _, r in members]) / scale
+        _error_bars(ax, x, value, std, "o", c, f"data, {delta}")
+        ok = np.array([r.status == OK for _, r in members])
+        if ok.any():
+            model = np.array([r.model for _, r in members]) / scale
+            spread = np.array([r.model_spread for _, r in members]) / scale
+            spread = np.where(spread > 0, spread, np.nan)  # no bar where one run gives it
+            _error_bars(ax, x[ok] * MODEL_SHIFT if by_mass else x[ok] + 0.15, model[ok],
+                        spread[ok], "s", c, f"model, {delta}", filled=False)
     if by_mass:
         mass_axis(ax)
         ax.set_xlabel("striker mass M (g)")
-    else:
-        ax.set_xticks(range(len(group)), labels, rotation=30, ha="right")
+    elif len(group) <= LABELLED_ROWS:
+        ax.set_xticks(range(len(group)), [r.measurement.label() for r in group], rotation=30,
+                      ha="right")
+    else:  # too many to label: the row's place among this quantity's rows
+        ax.set_xlabel(f"measurement ({len(group)}, in the data's order)")
     unit_text = "" if unit == "1" else f" ({unit})"
     ax.set_ylabel(AXIS_LABELS.get(group[0].measurement.name, group[0].measurement.name)
                   + unit_text)
@@ -558,18 +663,59 @@ def _quantity_panel(ax, group: Sequence[ComparedRow], offsets: Sequence[float],
         ax.set_ylim(bottom=0)
     elif min(shown_values) > 0 and max(shown_values) > LOG_SPAN * min(shown_values):
         ax.set_yscale("log")  # a light and a heavy striker decades apart
-    ax.legend()
+    # matplotlib's "best" place tries every point: a fixed corner for a crowded panel
+    ax.legend(loc="best" if len(group) <= BEST_LEGEND_POINTS else "upper left")
+
+
+def _error_bars(ax, x: np.ndarray, y: np.ndarray, err: np.ndarray, marker: str, colour,
+                label: str, filled: bool = True) -> None:
+    """Markers at (x, y) with bars of ±err and caps (none where err is NaN). The first
+    point is matplotlib's errorbar (so that the legend shows a marker with its bar), the
+    rest three artists whatever their number: errorbar makes a path per bar, and on a log
+    axis transforms each one apart (seconds at 10^5 points)."""
+    mfc = None if filled else "none"
+    first_err = err[:1] if np.isfinite(err[:1]).all() else None
+    ax.errorbar(x[:1], y[:1], yerr=first_err, fmt=marker, color=colour, mfc=mfc, capsize=2,
+                label=label)
+    x, y, err = x[1:], y[1:], err[1:]
+    has = np.isfinite(err)
+    if has.any():
+        xs, lo, hi = x[has], y[has] - err[has], y[has] + err[has]
+        nan = np.full(xs.size, np.nan)
+        ax.plot(np.column_stack([xs, xs, nan]).ravel(), np.column_stack([lo, hi, nan]).ravel(),
+                "-", color=colour, lw=BAR_WIDTH, label="_bars")
+        ax.plot(np.concatenate([xs, xs]), np.concatenate([lo, hi]), "_", color=colour,
+                ms=4, mew=BAR_WIDTH, label="_caps")  # errorbar's capsize 2: 2 points a side
+    if x.size:
+        ax.plot(x, y, marker, ls="none", color=colour, mfc=mfc, label="_points")
 
 
 def _residual_panel(ax, rows: Sequence[ComparedRow]) -> None:
+    """Each residual on a labelled line of its own; beyond RESIDUAL_LABELS rows, each
+    against its row of the data (one series per quantity)."""
+    z = np.array([r.residual for r in rows])
+    limit = max(3.0, float(np.nanmax(np.abs(z))) * 1.1) if np.isfinite(z).any() else 3.0
+    if len(rows) > RESIDUAL_LABELS:
+        for band, shade in ((2, "0.93"), (1, "0.85")):
+            ax.axhspan(-band, band, color=shade, lw=0, label=f"±{band} u")
+        ax.axhline(0, color="0.4", lw=0.7, label="_zero")
+        by_name: dict[str, list[ComparedRow]] = {}
+        for r in rows:
+            by_name.setdefault(r.measurement.name, []).append(r)
+        for name, members in by_name.items():
+            ax.plot([r.measurement.row for r in members], [r.residual for r in members], ".",
+                    ms=2, label=name)
+        ax.set_xlabel(f"row of the data ({len(rows)} compared)")
+        ax.set_ylabel("(model − data) / u")
+        ax.set_ylim(-limit, limit)
+        ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=4)
+        return
     y = np.arange(len(rows))[::-1]
-    z = [r.residual for r in rows]
     for band, shade in ((2, "0.93"), (1, "0.85")):
         ax.axvspan(-band, band, color=shade, lw=0, label=f"±{band} u")
     ax.axvline(0, color="0.4", lw=0.7, label="_zero")
     ax.plot(z, y, "o", color="black", label="(model − data) / u")
     ax.set_yticks(y, [f"{r.measurement.name}, {r.measurement.label()}" for r in rows])
     ax.set_xlabel("residual (model − data) / u, in standard uncertainties u")
-    limit = max(3.0, float(np.nanmax(np.abs(z))) * 1.1) if np.isfinite(z).any() else 3.0
     ax.set_xlim(-limit, limit)
     ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=3)

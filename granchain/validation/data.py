@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from granchain.config import MATERIAL_SCHEMA, SCHEMA, ConfigError, parse_yaml, shown
+from granchain.config import MATERIAL_SCHEMA, SCHEMA, ConfigError, parse_yaml, shown, text_si
 from granchain.errors import GranchainError
 from granchain.scene import Field, settings
 from granchain.text_files import TextFile, read_text_file
@@ -201,13 +201,20 @@ class Measurement:
     def keys(self) -> dict[str, Any]:
         return dict(self.scene)
 
+    def key(self, name: str) -> Any:
+        """The value this measurement gives ``name`` (a dotted config key), None if none."""
+        for k, v in self.scene:
+            if k == name:
+                return v
+        return None
+
     @property
     def offset(self) -> float | None:
-        return self.keys.get("offsets")
+        return self.key("offsets")
 
     @property
     def striker_mass(self) -> float | None:
-        return self.keys.get("striker.masses")
+        return self.key("striker.masses")
 
     def label(self) -> str:
         """The scene as a short text: 'Δ 40.5 mm, M 14.1 g, contact.alpha_n 0.02'."""
@@ -259,8 +266,9 @@ def load_data(path: str | Path, sidecar: str | Path | None = None) -> MeasuredDa
     else:
         conventions, defaults, description, side_name = Conventions(), {}, (), None
     header, columns, rows = _read_csv(p, text)
-    measurements = tuple(_row(p, header, columns, cells, row, line, defaults, side_name)
-                         for row, (line, cells) in enumerate(rows, start=1))
+    scales: dict[tuple[str, str], float] = {}  # (unit, quantity) -> SI per unit, once each
+    measurements = tuple(_row(p, header, columns, cells, row, line, defaults, side_name,
+                              scales) for row, (line, cells) in enumerate(rows, start=1))
     if not measurements:
         raise DataError(f"{p}: no measurements (a header and no rows)")
     return MeasuredData(str(p), side_name, measurements, conventions, description,
@@ -272,6 +280,7 @@ class _Column:
     key: str  # dotted config key
     scene_key: SceneKey
     unit: str | None  # from the column's name (offset_mm: mm); None: the values carry it
+    scale: float = 1.0  # SI per one ``unit`` (parsed once, at the header)
 
 
 def _read_csv(p: Path, text: str) -> tuple[list[str], dict[int, _Column | None],
@@ -283,10 +292,13 @@ def _read_csv(p: Path, text: str) -> tuple[list[str], dict[int, _Column | None],
                         f"{', '.join(REQUIRED_COLUMNS)}, scene keys, std, source)")
     parsed = []
     for n, line in lines:
-        try:
-            cells = next(csv.reader(io.StringIO(line), skipinitialspace=True))
-        except csv.Error as exc:
-            raise DataError(f"{p}: line {n}: not a CSV row ({exc})") from None
+        if '"' in line or "\0" in line:  # quoting: the csv module's reading of the line
+            try:
+                cells = next(csv.reader(io.StringIO(line), skipinitialspace=True))
+            except csv.Error as exc:
+                raise DataError(f"{p}: line {n}: not a CSV row ({exc})") from None
+        else:  # no quote: the csv module's cells are the comma-separated pieces
+            cells = line.split(",")
         parsed.append((n, [c.strip() for c in cells]))
     (header_line, header), rows = parsed[0], parsed[1:]
     seen: set[str] = set()
@@ -315,11 +327,11 @@ def _scene_column(p: Path, line: int, name: str) -> _Column:
         if name.startswith(stem + "_") and name != stem:
             unit = name[len(stem) + 1:]
             try:
-                to_si(f"1 {unit}", kind)
+                scale = to_si(f"1 {unit}", kind)
             except UnitError as exc:
                 raise DataError(f"{p}: line {line}: column {name!r}: the unit after "
                                 f"{stem}_ must be a unit of {kind} ({exc})") from None
-            return _Column(key, scene_key(key), unit)
+            return _Column(key, scene_key(key), unit, scale)
     key = {"offset": "offsets", "striker_mass": "striker.masses"}.get(name, name)
     sk = scene_key(key)
     if sk is None:
@@ -336,7 +348,7 @@ def _scene_column(p: Path, line: int, name: str) -> _Column:
 
 def _row(p: Path, header: list[str], columns: dict[int, _Column | None], cells: list[str],
          row: int, line: int, defaults: dict[str, Uncertainty],
-         side_name: str | None) -> Measurement:
+         side_name: str | None, scales: dict[tuple[str, str], float]) -> Measurement:
     where = f"{p}: row {row} (line {line})"
     cell = dict(zip(header, cells, strict=True))
 
@@ -352,7 +364,10 @@ def _row(p: Path, header: list[str], columns: dict[int, _Column | None], cells: 
                         f"{_suggest(name, [*QUANTITY_NAMES, *BY_REGISTRY])}")
     spec = QUANTITY_NAMES[spec_name]
     unit = cell["unit"]
-    scale = _unit_scale(unit, spec, lambda expected: fail("unit", expected, unit))
+    if (unit, spec_name) not in scales:  # pint parses each distinct unit once per file
+        scales[unit, spec_name] = _unit_scale(unit, spec, lambda expected: fail(
+            "unit", expected, unit))
+    scale = scales[unit, spec_name]
     value = _number(cell["value"], lambda: fail("value", f"a number (in {unit})",
                                                 cell["value"]))
     value_si = value * scale
@@ -416,8 +431,8 @@ def _scene_value(col: _Column, text: str, fail) -> Any:
     kind = sk.kind
     if kind in DIMENSIONS:
         try:
-            out = to_si(text if col.unit is None else _number(text, UnitError) * to_si(
-                f"1 {col.unit}", kind), kind)
+            out = text_si(text, kind) if col.unit is None else to_si(
+                _number(text, UnitError) * col.scale, kind)
         except UnitError as exc:
             raise fail(f"a number (in {col.unit}, the column's unit)" if col.unit else
                        f"{a_kind(kind)} ({exc})") from None
