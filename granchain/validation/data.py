@@ -61,6 +61,11 @@ REQUIRED_COLUMNS = ("quantity", "value", "unit")
 # column stems that carry their unit in the column's name: offset_mm, striker_mass_g
 UNIT_COLUMNS = {"offset": ("offsets", "length"), "striker_mass": ("striker.masses", "mass")}
 MAX_DATA_BYTES = 10_000_000
+# The largest |value| and std, and the smallest std, in SI that a row may give: the residual
+# z = (model - data) / u and the cost 1/2 sum z^2 are then finite floats (|z| < ~1e150, so
+# z^2 < 1e300 even summed over millions of rows); beyond, u's squares or z^2 overflow (1e308
+# raised OverflowError) or a tiny u's square underflows to 0. No measurement is near them.
+MAGNITUDE = 1e75
 DATA_FILE = TextFile("measured-data file", MAX_DATA_BYTES)
 SIDECAR_FILE = TextFile("data sidecar", MAX_DATA_BYTES)
 
@@ -260,7 +265,7 @@ def load_data(path: str | Path, sidecar: str | Path | None = None) -> MeasuredDa
     p = Path(path)
     text = read_text_file(p, DATA_FILE, DataError)
     side = Path(sidecar) if sidecar is not None else sidecar_path(p)
-    if sidecar is not None or side.is_file():
+    if sidecar is not None or side.exists():  # present but not a file: refused by name
         conventions, defaults, description = _load_sidecar(side)
         side_name: str | None = str(side)
     else:
@@ -371,17 +376,29 @@ def _row(p: Path, header: list[str], columns: dict[int, _Column | None], cells: 
     value = _number(cell["value"], lambda: fail("value", f"a number (in {unit})",
                                                 cell["value"]))
     value_si = value * scale
+    if not abs(value_si) <= MAGNITUDE:
+        raise fail("value", f"a number (in {unit}) of magnitude at most {MAGNITUDE:g} in SI "
+                   "units (beyond, the uncertainty arithmetic overflows)", cell["value"])
     std_text = cell.get("std", "")
     if std_text:
         std = _number(std_text, lambda: fail("std", f"a number (in {unit})", std_text))
         if not std > 0:
             raise fail("std", f"a positive standard uncertainty (in {unit})", std_text)
         std_si, std_from = std * scale, "row"
+        if not 1 / MAGNITUDE <= std_si <= MAGNITUDE:
+            raise fail("std", f"a standard uncertainty (in {unit}) between {1 / MAGNITUDE:g} "
+                       f"and {MAGNITUDE:g} in SI units (beyond, the uncertainty arithmetic "
+                       "overflows)", std_text)
     elif spec_name in defaults:
         std_si, std_from = defaults[spec_name].of(value_si), "default"
         if not std_si > 0:
             raise fail("std", "a standard uncertainty: the sidecar's default gives 0 for this "
                        "value", std_text)
+        if not 1 / MAGNITUDE <= std_si <= MAGNITUDE:
+            raise fail("std", f"a standard uncertainty: the sidecar's default gives "
+                       f"{std_si:g} in SI units for this value, outside {1 / MAGNITUDE:g} to "
+                       f"{MAGNITUDE:g} (beyond, the uncertainty arithmetic overflows)",
+                       std_text)
     else:
         whose = (f"{side_name} has no default_uncertainty for {spec_name}" if side_name
                  else "no sidecar .yaml gives a default_uncertainty")
