@@ -1,11 +1,30 @@
 """A text file a user gives (a config, measured data, its sidecar), read once at the
-boundary: a directory, a missing file, one too big and one that is not UTF-8 text are each
-refused in one line naming the file."""
+boundary: a directory, a device or other special file, a missing file, one too big and one
+that is not UTF-8 text are each refused in one line naming the file."""
 
 from __future__ import annotations
 
+import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
+
+# what a path that exists and is neither a regular file nor a directory is, in a message
+_SPECIAL = ((stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+            (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISSOCK, "a socket"))
+
+
+def special_file(path: str | Path) -> str | None:
+    """'a character device', 'a FIFO (named pipe)' ... when ``path`` (its symlinks followed)
+    is neither a regular file nor a directory; None when it is one of those or is missing.
+    Reading such a file blocks (a FIFO) or never ends (/dev/zero): say what it is instead."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return None  # missing, unreadable: the caller's own check says so
+    if stat.S_ISREG(mode) or stat.S_ISDIR(mode):
+        return None
+    return next((what for test, what in _SPECIAL if test(mode)), "not a regular file")
 
 
 @dataclass(frozen=True)
@@ -25,6 +44,9 @@ def read_text_file(path: str | Path, kind: TextFile, error: type[Exception]) -> 
     p = Path(path)
     if p.is_dir():
         raise error(f"{p}: a directory, not a {kind.name}{kind.hint}")
+    special = special_file(p)
+    if special is not None:
+        raise error(f"{p}: {special}, not a {kind.name}{kind.hint}")
     if not p.is_file():
         raise error(f"{p}: {kind.name} not found")
     size = p.stat().st_size

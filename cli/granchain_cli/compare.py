@@ -37,7 +37,8 @@ def command(store, other, out_dir, x_key) -> None:
     side (unmatched.csv).
     """
     out = Path(out_dir) if out_dir else _default_dir(store, other)
-    if other.lower().endswith(".csv"):
+    _check_arguments(store, other)
+    if _is_csv(other):
         _with_data(store, other, out)
         return
     from granchain.study.compare import compare_stores, format_comparison, write_comparison
@@ -47,6 +48,32 @@ def command(store, other, out_dir, x_key) -> None:
     click.echo(format_comparison(comparison))
     for name, path in written.items():
         click.echo(f"{name}: {path}")
+
+
+def _is_csv(path: str) -> bool:
+    return path.lower().endswith(".csv")
+
+
+def _check_arguments(store: str, other: str) -> None:
+    """One line for arguments compare cannot take as they are: a device or FIFO (named, and
+    not opened: reading one blocks or never ends), and a CSV file where STORE goes."""
+    from granchain.errors import GranchainError
+    from granchain.study.compare import is_hdf5
+    from granchain.text_files import special_file
+
+    for path, expected in ((store, "a granchain store"),
+                           (other, "a granchain store or a measured-data .csv file")):
+        special = special_file(path)
+        if special is not None:
+            raise GranchainError(f"{path}: {special}, not {expected}")
+    if _is_csv(store) and _is_csv(other):
+        raise GranchainError(f"compare: both arguments are CSV files ({store}, {other}): the "
+                             "first, STORE, must be a granchain store (.h5), the measured data "
+                             f"second: granchain compare STORE.h5 {other}")
+    if _is_csv(store) and Path(other).is_file() and is_hdf5(Path(other)):
+        raise GranchainError(f"compare: {store} is a CSV file and {other} a store: STORE, the "
+                             "first argument, must be the store, the measured data second: "
+                             f"granchain compare {other} {store}")
 
 
 def _with_data(store: str, data: str, out: Path) -> None:

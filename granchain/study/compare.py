@@ -34,6 +34,7 @@ from granchain.quantities import QUANTITIES, Quantity
 from granchain.report.data import newest_numerics, summary_table
 from granchain.report.variants import format_value, grouping_key, signature, unit_of
 from granchain.store import SIGNATURE, Store
+from granchain.text_files import special_file
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -106,7 +107,10 @@ def _shown(key: str, values: set) -> str:
 
 def is_hdf5(path: Path) -> bool:
     """Whether ``path`` starts like an HDF5 file (True when it cannot be read: the store
-    says why); a store without its index file (shards only) counts as one."""
+    says why); a store without its index file (shards only) counts as one. A device or a
+    FIFO is not one (and is not opened: reading a FIFO would block)."""
+    if special_file(path) is not None:
+        return False
     try:
         with open(path, "rb") as fh:
             head = fh.read(2056)
