@@ -370,3 +370,128 @@ def test_the_cost_tolerance_is_scipys_ftol(tmp_path):
         assert str(err.value) == ("--cost-tolerance: expected a relative change of the cost "
                                   f"in (0, 1), got {bad:g}")
     assert not (tmp_path / "bad").exists()
+
+
+# --- issue 22 item 3: what the data cannot determine ---------------------------------------
+
+NO_EFFECT = "contact.friction.steel_guide=0.01:0.2"  # a straight chain1d chain has no guides
+
+
+def test_a_key_with_no_effect_on_the_data_is_not_determined_and_not_written(tmp_path):
+    """issue 22 item 3: the guides' friction moves nothing a straight chain1d run computes:
+    its Jacobian column is 0, the scaled Jacobian's smallest singular value 0 (condition
+    number infinite). It is reported as not determined, with its direction and no standard
+    error (pinv(JᵀJ) printed '± 0'); calibrated.yaml is not written, the command exits 1
+    saying so, and writes it only with --allow-undetermined. The key the data fix (alpha_n,
+    from the seeded noisy data, the drop height set to the truth's) keeps its standard
+    error, the truth within three of it (a coarse cost tolerance: fewer evaluations)."""
+    config, data = _synthetic(tmp_path, noise_seed=17)
+    config.write_text(CONFIG.replace("drop_height: 1 cm", "drop_height: 1.5 cm"))
+    fits = [FITS[0], NO_EFFECT]
+    result = calibrate(config, data, fits, tmp_path / "out", SerialExecutor(), figures=False,
+                       cost_tolerance=0.5)
+    assert result.undetermined == ["contact.friction.steel_guide"]
+    d = result.determined
+    assert d.singular_values[0] > 0 and d.singular_values[1] == 0.0
+    assert d.condition == math.inf
+    assert [(value, list(v)) for value, v in d.directions] == [(0.0, [0.0, 1.0])]
+    se = result.standard_errors
+    assert se[0] > 0 and math.isnan(se[1])
+    assert abs(result.values[0] - TRUTH["contact.alpha_n"]) < 3 * se[0]
+    assert "  contact.friction.steel_guide = 0.04 (not determined by these data: no standard " \
+           "error)  (start 0.04, bounds 0.01 - 0.2)" in result.lines
+    assert "  near-null direction (singular value 0): +1 contact.friction.steel_guide" in \
+        result.lines
+    assert any(line.startswith("scaled Jacobian (d z / d (value / start value)) at the "
+                               "solution: singular values ") and line.endswith(
+        ", 0; condition number inf") for line in result.lines)
+    assert not any("± 0 " in line or line.endswith("± 0") for line in result.lines)
+    out = tmp_path / "out"
+    assert not (out / "calibrated.yaml").exists()
+    assert [p.name for p in result.files] == ["calibration.md", "calibration.json",
+                                              "data_comparison.csv", "data_comparison.md"]
+    report = json.loads((out / "calibration.json").read_text())
+    steel_guide = report["fitted"]["contact.friction.steel_guide"]
+    assert (steel_guide["standard_error"], steel_guide["determined"]) == (None, False)
+    assert report["fitted"]["contact.alpha_n"]["standard_error"] == result.standard_errors[0]
+    assert report["condition_number"] is None and report["calibrated_config_written"] is False
+    assert report["undetermined"] == [{"singular_value": 0.0, "direction": {
+        "contact.alpha_n": 0.0, "contact.friction.steel_guide": 1.0}}]
+    assert "| contact.friction.steel_guide | 0.04 | not determined by these data |" in \
+        (out / "calibration.md").read_text()
+
+    def cli_run(*extra):
+        return CliRunner().invoke(cli, ["calibrate", str(config), str(data),
+                                        *(a for f in fits for a in ("--fit", f)), "-o",
+                                        str(out), "--executor", "serial",
+                                        "--cost-tolerance", "0.5", *extra],
+                                  prog_name="granchain")
+
+    allowed = cli_run("--allow-undetermined")  # the same store: nothing runs again
+    assert allowed.exit_code == 0, allowed.output
+    text = (out / "calibrated.yaml").read_text()
+    assert "#   contact.friction.steel_guide = 0.04 (not determined by these data: no " \
+           "standard error) (bounds 0.01 - 0.2)\n" in text
+    assert "# Written with --allow-undetermined: contact.friction.steel_guide not determined " \
+           "by these data" in text
+    refused = cli_run()
+    assert refused.exit_code == 1
+    assert refused.stderr.splitlines()[-1] == (
+        "calibrate: contact.friction.steel_guide not determined by these data: "
+        f"{out / 'calibrated.yaml'} not written (the report says which directions; fit fewer "
+        "keys, add measurements that move them, or give --allow-undetermined to write it)")
+    assert not (out / "calibrated.yaml").exists()  # the earlier one is not left standing
+    assert "Traceback" not in refused.output
+
+
+def test_singular_values_below_1e_6_of_the_largest_are_the_undetermined_directions():
+    """issue 22 item 3: the scaled Jacobian's singular values decide: two keys that move the
+    residuals only together (proportional columns, or to 1e-9) are one near-null direction
+    naming both, with no standard error for either; a third key the data fix keeps its
+    covariance; a well-conditioned Jacobian has none and (JᵀJ)⁻¹ as its covariance."""
+    from granchain.validation.calibrate import FitKey, determination, direction_text
+
+    a = np.array([1.0, 2.0, 3.0, 4.0])
+    c = np.array([2.0, -1.0, 0.0, 0.0])  # orthogonal to a: its variance is 1 / |c|^2
+    scale = np.array([2.0, 0.5, 10.0])
+    keys = [FitKey(k, "dimensionless", 0.0, 1.0, 0.5, "") for k in ("a", "b", "c")]
+    for tilt in (0.0, 1e-9):
+        jac = np.column_stack([a, 2.0 * a + tilt * np.array([0, 1, 0, -1]), c])
+        d = determination(jac, scale)
+        assert d.undetermined == (0, 1)
+        ((value, v),) = d.directions
+        assert value < 1e-6 * d.singular_values[0]
+        assert v == pytest.approx(np.array([2.0, -1.0, 0.0]) / math.sqrt(5.0), abs=1e-6)
+        assert direction_text(keys, v) == "+0.894 a -0.447 b"
+        assert d.condition > 1e6
+        assert np.isnan(d.covariance[:2]).all() and np.isnan(d.covariance[:, :2]).all()
+        assert d.covariance[2, 2] == pytest.approx(scale[2] ** 2 / (c @ c), rel=1e-9)
+    well = np.column_stack([a, c])
+    d = determination(well, scale[:2])
+    assert d.directions == [] and d.undetermined == ()
+    assert d.condition == pytest.approx(np.linalg.cond(well), rel=1e-12)
+    assert d.covariance == pytest.approx(np.linalg.inv(well.T @ well) * np.outer(scale[:2],
+                                                                                scale[:2]),
+                                         rel=1e-10)
+
+
+def test_a_key_on_its_bound_with_an_error_wider_than_its_range_is_not_fixed(tmp_path):
+    """issue 22 item 3: alpha_n fitted within 0.0100 - 0.0101 to data made at 0.02 ends on a
+    bound with a standard error (about 1e-3) ten times the bounds' range: it is reported as
+    'at its bound, not fixed by the data' with that standard error, and written."""
+    config, data = _synthetic(tmp_path)
+    result = calibrate(config, data, ["contact.alpha_n=0.0100:0.0101"], tmp_path / "out",
+                       SerialExecutor(), figures=False)
+    assert result.at_bound == ["contact.alpha_n"] and result.undetermined == []
+    se = result.standard_errors[0]
+    assert se > 0.0101 - 0.0100
+    assert result.state(0) == "at its bound, not fixed by the data"
+    v = result.values[0]
+    assert f"  contact.alpha_n = {v:.6g} ± {se:.2g}  (start 0.01, bounds 0.01 - 0.0101) (at its " \
+           "bound, not fixed by the data)" in result.lines
+    text = (tmp_path / "out" / "calibrated.yaml").read_text()
+    assert f"#   contact.alpha_n = {v:.6g} ± {se:.2g} (bounds 0.01 - 0.0101) at its bound, not " \
+           "fixed by the data\n" in text
+    report = json.loads((tmp_path / "out" / "calibration.json").read_text())
+    assert report["fitted"]["contact.alpha_n"]["state"] == "at its bound, not fixed by the data"
+    assert report["fitted"]["contact.alpha_n"]["standard_error"] == se

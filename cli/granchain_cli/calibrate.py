@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import click
@@ -43,11 +44,16 @@ from granchain_cli.stopping import resume_command, stopping
                    "(scipy's ftol; default 1e-3): the maximum deflection's intrinsic "
                    "spread makes the cost noisy at the 1e-3 level, so a finer tolerance "
                    "never stops a fit that includes it.")
+@click.option("--allow-undetermined", is_flag=True, default=False,
+              help="Write calibrated.yaml even when the data do not determine some fitted "
+                   "key (a singular value of the scaled Jacobian below 1e-6 of the largest; "
+                   "such a key is reported without a standard error). Without it, "
+                   "calibrated.yaml is not written and the exit status is 1.")
 @executor_options
 @wait_option
 @set_option
 def command(config, data, fits, out_dir, store, diff_step, max_evaluations, cost_tolerance,
-            workers, executor, scheduler, wait, overrides) -> None:
+            allow_undetermined, workers, executor, scheduler, wait, overrides) -> None:
     """Fit the --fit keys of CONFIG to the measurements of DATA.csv (its sidecar DATA.yaml
     beside it) by bounded least squares on the residuals in standard uncertainties.
 
@@ -55,11 +61,19 @@ def command(config, data, fits, out_dir, store, diff_step, max_evaluations, cost
     give equal run ids, so a stopped calibration resumes and nothing runs twice. Writes
     DIR/calibrated.yaml (CONFIG with the fitted keys set), calibration.md, calibration.json
     and the calibrated model's data comparison (docs/validation.md). Exit status: 0 done,
-    2 bad input, 130/143/129 interrupted (Ctrl-C / SIGTERM / SIGHUP; run again to resume).
+    1 done but a fitted key is not determined by the data (calibrated.yaml not written
+    without --allow-undetermined), 2 bad input, 130/143/129 interrupted (Ctrl-C / SIGTERM /
+    SIGHUP; run again to resume).
     """
     from granchain.config import load_config
     from granchain.executors import make_executor
-    from granchain.validation.calibrate import COST_TOLERANCE, STORE_NAME, calibrate
+    from granchain.validation.calibrate import (
+        CALIBRATED_NAME,
+        COST_TOLERANCE,
+        NOT_DETERMINED,
+        STORE_NAME,
+        calibrate,
+    )
 
     check_executor("calibrate", executor, scheduler)
     cfg = load_config(config, overrides)
@@ -78,9 +92,15 @@ def command(config, data, fits, out_dir, store, diff_step, max_evaluations, cost
             result = calibrate(config, data, fits, out, ex, overrides, store, diff_step,
                                max_evaluations, on_evaluation=tell, wait=wait,
                                cost_tolerance=COST_TOLERANCE if cost_tolerance is None
-                               else cost_tolerance)
+                               else cost_tolerance, allow_undetermined=allow_undetermined)
         finally:  # the store is committed by then; the message follows
             ex.close()
     for line in result.lines:
         click.echo(line)
     click.echo(f"wrote {', '.join(str(f) for f in result.files)}")
+    if result.undetermined and not allow_undetermined:
+        click.echo(f"calibrate: {', '.join(result.undetermined)} {NOT_DETERMINED}: "
+                   f"{out / CALIBRATED_NAME} not written (the report says which directions; "
+                   "fit fewer keys, add measurements that move them, or give "
+                   "--allow-undetermined to write it)", err=True)
+        sys.exit(1)

@@ -33,6 +33,8 @@ from granchain.units import DIMENSIONS, UnitError, a_kind, excerpt, to_si
 from granchain.validation.compare import (
     NO_RUN,
     OK,
+    PRINTED_ROWS,
+    PRINTED_UNCOMPARED,
     Candidate,
     ComparedRow,
     Evaluator,
@@ -63,6 +65,16 @@ EVALUATION_LIMIT_MESSAGE = "stopped at the evaluation limit"
 # One run's maximum deflection is a sample with a spread of 0.2-1 % of itself (docs/
 # accuracy.md, the standard deviation over replicas): the upper end, added to its uncertainty
 INTRINSIC_DEFLECTION_SPREAD = 0.01
+# A singular value of the scaled Jacobian (d z / d (value / start value) at the solution)
+# below this fraction of the largest is a direction of the keys the data do not determine:
+# along it the residuals move a millionth of what they move along the best-determined one,
+# and (J^T J)^-1 would give its keys an infinite standard error, or pinv's silent 0
+UNDETERMINED = 1e-6
+# a key takes part in a near-null direction (and is not determined) when its component in
+# that unit vector is at least this (a unit vector over n keys has one of at least 1/sqrt(n))
+DIRECTION_COMPONENT = 1e-2
+NOT_DETERMINED = "not determined by these data"
+NOT_FIXED = "at its bound, not fixed by the data"
 STORE_NAME = "calibration.h5"
 CALIBRATED_NAME = "calibrated.yaml"
 REPORT_NAME = "calibration.md"
@@ -364,6 +376,55 @@ class Model:
 # --- the fit ------------------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class Determination:
+    """What the data determine of the fitted keys: the scaled Jacobian J (d z / d p, p each
+    key's value over its start value) at the solution, by its singular values."""
+
+    singular_values: np.ndarray  # of J, largest first, one per key (0 past J's rank)
+    directions: list[tuple[float, np.ndarray]]  # (singular value, unit vector in p) of each
+    # near-null one (below UNDETERMINED of the largest), its largest component positive
+    undetermined: tuple[int, ...]  # the keys (indices) with a component in one of them
+    covariance: np.ndarray  # SI: V diag(1/s^2) V^T over the other singular values; NaN in
+    # the rows and columns of the undetermined keys
+
+    @property
+    def condition(self) -> float:
+        """Largest over smallest singular value (inf when the smallest is 0)."""
+        s = self.singular_values
+        return math.inf if not s[-1] > 0 else float(s[0] / s[-1])
+
+
+def determination(jac: np.ndarray, scale: np.ndarray) -> Determination:
+    """The Determination of the scaled Jacobian ``jac`` (m residuals x n keys, in p = value
+    / ``scale``): its near-null directions, the keys in them, and the covariance in SI of
+    the others from the singular values that are not near null (for a key with no
+    component in a near-null direction that is its covariance; the near-null ones would
+    only add their rounding noise)."""
+    n = jac.shape[1]
+    _, s, vt = np.linalg.svd(jac, full_matrices=True)
+    s = np.concatenate([s, np.zeros(n - s.size)])  # fewer residuals than keys: the rest 0
+    near = s < UNDETERMINED * s[0] if s[0] > 0 else np.ones(n, dtype=bool)
+    directions = []
+    for value, v in zip(s[near], vt[near], strict=True):
+        directions.append((float(value), v if v[np.argmax(np.abs(v))] > 0 else -v))
+    undetermined = tuple(sorted({int(j) for _, v in directions
+                                 for j in np.flatnonzero(np.abs(v) >= DIRECTION_COMPONENT)}))
+    kept = vt[~near].T  # n x r: the determined directions
+    cov = (kept / s[~near] ** 2) @ kept.T * np.outer(scale, scale)
+    cov[list(undetermined), :] = np.nan
+    cov[:, list(undetermined)] = np.nan
+    return Determination(s, directions, undetermined, cov)
+
+
+def direction_text(keys: Sequence[FitKey], v: np.ndarray) -> str:
+    """'+0.707 contact.alpha_n -0.707 striker.drop_height': the components of at least
+    DIRECTION_COMPONENT, largest first."""
+    order = sorted((j for j in range(len(keys)) if abs(v[j]) >= DIRECTION_COMPONENT),
+                   key=lambda j: -abs(v[j]))
+    return " ".join(f"{v[j]:+.3g} {keys[j].key}" for j in order)
+
+
 @dataclass
 class Calibration:
     """What ``calibrate`` found and wrote."""
@@ -382,8 +443,31 @@ class Calibration:
     diff_step: float
     message: str
     at_bound: list[str]
+    determined: Determination | None = None  # None: stopped before the first Jacobian
     lines: list[str] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
+
+    @property
+    def undetermined(self) -> list[str]:
+        """The keys these data do not determine (no standard error is given for them)."""
+        return [] if self.determined is None else [self.keys[j].key for j in
+                                                   self.determined.undetermined]
+
+    def state(self, i: int) -> str:
+        """What the fit says of key ``i`` beyond its value: NOT_DETERMINED, NOT_FIXED (on a
+        bound, its standard error wider than the bounds' range), 'at a bound' or ''."""
+        k = self.keys[i]
+        if k.key in self.undetermined:
+            return NOT_DETERMINED
+        if k.key in self.at_bound:
+            return NOT_FIXED if self.standard_errors[i] > k.hi - k.lo else "at a bound"
+        return ""
+
+    def error_text(self, i: int, digits: int = 2) -> str:
+        """'± 0.0012' (with the key's unit), or the reason there is none."""
+        if self.state(i) == NOT_DETERMINED:
+            return f"({NOT_DETERMINED}: no standard error)"
+        return f"± {self.keys[i].shown(self.standard_errors[i], digits)}"
 
     @property
     def dof(self) -> int:
@@ -400,7 +484,8 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
               diff_step: float = MIN_DIFF_STEP, max_evaluations: int | None = None,
               on_evaluation: Callable[[Evaluation], None] | None = None,
               wait: bool = False, figures: bool = True,
-              cost_tolerance: float = COST_TOLERANCE) -> Calibration:
+              cost_tolerance: float = COST_TOLERANCE,
+              allow_undetermined: bool = False) -> Calibration:
     """Fit the ``fits`` keys (KEY=LO:HI) of the config at ``config_path`` to the data at
     ``data_path`` (least squares on the residuals in standard uncertainties, scipy's trf
     within the bounds); runs into ``store_path`` (default: out_dir/calibration.h5), writes
@@ -412,7 +497,11 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
     each Jacobian column's; one read back from the store counts too, one repeated within
     the fit does not): on reaching it the fit stops and its result is the evaluation of
     least cost so far (EVALUATION_LIMIT_MESSAGE). ``cost_tolerance`` is scipy's ftol: the
-    fit stops when a step lowers the cost by less than that fraction of it."""
+    fit stops when a step lowers the cost by less than that fraction of it.
+
+    A key the data do not determine (Determination) gets no standard error, and
+    calibrated.yaml is not written unless ``allow_undetermined`` (Calibration.undetermined
+    names them; the report and the data comparison are written either way)."""
     from scipy.optimize import least_squares
 
     from granchain.store import StoreWriter
@@ -471,9 +560,9 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
                        f"result is the evaluation of least cost so far (evaluation "
                        f"{final.number}), its standard errors from the last Jacobian")
     values = np.array(list(final.values.values()))
-    if jacobians:
-        jac = jacobians[-1] / scale  # d residual / d value (SI)
-        cov = np.linalg.pinv(jac.T @ jac)
+    determined = determination(jacobians[-1], scale) if jacobians else None
+    if determined is not None:
+        cov = determined.covariance
     else:  # stopped before the first Jacobian
         cov = np.full((len(keys), len(keys)), np.nan)
     se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
@@ -483,9 +572,10 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
                 if min(v - k.lo, k.hi - v) <= 1e-6 * k.scale]
     result = Calibration(keys, values, se, corr, cov, start, final, len(model.evaluations),
                          sum(e.ran for e in model.evaluations), used, model.excluded, diff_step,
-                         message, at_bound)
+                         message, at_bound, determined)
     result.files = write_outputs(result, config_path, str(data_path), data, store, out,
-                                 figures)
+                                 figures, write_config=allow_undetermined or
+                                 not result.undetermined)
     result.lines = summary_lines(result, store)
     return result
 
@@ -523,37 +613,77 @@ def summary_lines(c: Calibration, store: Path) -> list[str]:
              f"finite-difference step {c.diff_step:g} (relative); {c.message}",
              "fitted (standard errors from the Jacobian at the solution, (J^T J)^-1, not "
              "scaled by the residual variance):"]
-    for k, v, se in zip(c.keys, c.values, c.standard_errors, strict=True):
-        bound = " (at a bound)" if k.key in c.at_bound else ""
-        lines.append(f"  {k.key} = {k.shown(v, 6)} ± {k.shown(se, 2)}  (start "
+    for i, (k, v) in enumerate(zip(c.keys, c.values, strict=True)):
+        state = c.state(i)
+        bound = f" ({state})" if state and state != NOT_DETERMINED else ""
+        lines.append(f"  {k.key} = {k.shown(v, 6)} {c.error_text(i)}  (start "
                      f"{k.shown(k.start)}, bounds {k.shown(k.lo)} - {k.shown(k.hi)}){bound}")
     if len(c.keys) > 1:
         lines.append("correlations: " + "; ".join(
-            f"{a.key} / {b.key} {c.correlations[i, j]:+.3f}" for i, a in enumerate(c.keys)
-            for j, b in enumerate(c.keys) if j > i))
+            f"{a.key} / {b.key} {_correlation(c.correlations[i, j])}"
+            for i, a in enumerate(c.keys) for j, b in enumerate(c.keys) if j > i))
+    lines += determination_lines(c)
     chi = f", chi^2 / dof = {c.reduced_chi2:.3g} (dof {c.dof})" if c.dof > 0 else ""
     lines.append(f"cost 0.5 sum z^2: {c.start.cost:.4g} at the start -> {c.final.cost:.4g}{chi}")
     lines.append("residuals z = (model - data) / u, start -> fitted:")
-    for m, z0, z1 in zip(c.used, c.start.residuals, c.final.residuals, strict=True):
+    for m, z0, z1 in list(zip(c.used, c.start.residuals, c.final.residuals,
+                              strict=True))[:PRINTED_ROWS]:
         lines.append(f"  {m.name:<15} {m.label():<22} {z0:+8.2f} -> {z1:+8.2f}")
-    for i, why in c.excluded.items():
+    if len(c.used) > PRINTED_ROWS:
+        lines.append(f"  ... {len(c.used) - PRINTED_ROWS} more: every residual is in "
+                     f"{REPORT_NAME} and {RESULT_NAME}")
+    excluded = list(c.excluded.items())
+    for i, why in excluded[:PRINTED_UNCOMPARED]:
         lines.append(f"not fitted: {c.final.rows[i].measurement.where()} "
                      f"({c.final.rows[i].measurement.name}): {why}")
+    if len(excluded) > PRINTED_UNCOMPARED:
+        lines.append(f"not fitted: {len(excluded) - PRINTED_UNCOMPARED} more, each with why "
+                     f"in {RESULT_NAME} (not_fitted)")
+    return lines
+
+
+def _correlation(value: float) -> str:
+    return f"{value:+.3f}" if math.isfinite(value) else "undefined"
+
+
+def determination_lines(c: Calibration) -> list[str]:
+    """The scaled Jacobian's singular values and condition number; the keys the data do
+    not determine and the near-null directions they lie in."""
+    d = c.determined
+    if d is None:
+        return []
+    sv = ", ".join(f"{x:.3g}" for x in d.singular_values)
+    lines = [f"scaled Jacobian (d z / d (value / start value)) at the solution: singular "
+             f"values {sv}; condition number {d.condition:.3g}"]
+    if d.directions:
+        lines.append(f"{NOT_DETERMINED}: {', '.join(c.undetermined)} ({len(d.directions)} "
+                     f"singular value(s) below {UNDETERMINED:g} of the largest: the residuals "
+                     "do not change along these directions of the values, each divided by "
+                     "its start value)")
+        lines += [f"  near-null direction (singular value {value:.3g}): "
+                  f"{direction_text(c.keys, v)}" for value, v in d.directions]
     return lines
 
 
 def write_outputs(c: Calibration, config_path: str, data_path: str, data: MeasuredData,
-                  store: Path, out: Path, figures: bool = True) -> list[Path]:
+                  store: Path, out: Path, figures: bool = True,
+                  write_config: bool = True) -> list[Path]:
+    """The calibration's files in ``out`` (calibrated.yaml only if ``write_config``: one
+    left from an earlier calibration into the same folder is removed otherwise, so that
+    the folder never holds a config this calibration does not stand behind)."""
     files = []
     calibrated = out / CALIBRATED_NAME
-    calibrated.write_text(calibrated_yaml(c, config_path, data_path))
-    files.append(calibrated)
+    if write_config:
+        calibrated.write_text(calibrated_yaml(c, config_path, data_path))
+        files.append(calibrated)
+    else:
+        calibrated.unlink(missing_ok=True)
     report = out / REPORT_NAME
     report.write_text(_report_markdown(c, config_path, data_path, store))
     files.append(report)
     result = out / RESULT_NAME
-    result.write_text(json.dumps(_result_record(c, config_path, data_path, store), indent=2)
-                      + "\n")
+    result.write_text(json.dumps(_result_record(c, config_path, data_path, store,
+                                                write_config), indent=2) + "\n")
     files.append(result)
     rows = c.final.rows
     files.append(write_csv(rows, data, out / "data_comparison.csv"))
@@ -566,19 +696,40 @@ def write_outputs(c: Calibration, config_path: str, data_path: str, data: Measur
     return files
 
 
-def _result_record(c: Calibration, config_path: str, data_path: str, store: Path) -> dict:
+def _finite(value: float) -> float | None:
+    """A float for JSON: null for NaN and infinities (JSON has neither)."""
+    return float(value) if math.isfinite(value) else None
+
+
+def _result_record(c: Calibration, config_path: str, data_path: str, store: Path,
+                   write_config: bool = True) -> dict:
     scaled = math.sqrt(c.reduced_chi2) if c.dof > 0 else math.nan
+    d = c.determined
     return {
         "config": config_path, "data": data_path, "store": str(store),
         "granchain_version": __version__, "diff_step": c.diff_step, "method": "trf",
         "evaluations": c.evaluations, "runs_run": c.runs_run, "message": c.message,
         # in the keys' order (SI, units as "unit" says)
-        "fitted": {k.key: {"unit": k.unit, "value": float(v), "standard_error": float(se),
-                           "standard_error_scaled": float(se * scaled), "start": k.start,
-                           "lo": k.lo, "hi": k.hi, "at_bound": k.key in c.at_bound}
-                   for k, v, se in zip(c.keys, c.values, c.standard_errors, strict=True)},
-        "covariance": c.covariance.tolist(),
-        "correlations": np.where(np.isfinite(c.correlations), c.correlations, 0.0).tolist(),
+        # in the keys' order (SI, units as "unit" says); null: no standard error (a key the
+        # data do not determine, or no Jacobian)
+        "fitted": {k.key: {"unit": k.unit, "value": float(v),
+                           "standard_error": _finite(se),
+                           "standard_error_scaled": _finite(se * scaled), "start": k.start,
+                           "lo": k.lo, "hi": k.hi, "at_bound": k.key in c.at_bound,
+                           "determined": k.key not in c.undetermined,
+                           "state": c.state(i)}
+                   for i, (k, v, se) in enumerate(zip(c.keys, c.values, c.standard_errors,
+                                                      strict=True))},
+        "covariance": [[_finite(x) for x in row] for row in c.covariance],
+        "correlations": [[_finite(x) for x in row] for row in c.correlations],
+        "singular_values": None if d is None else [float(x) for x in d.singular_values],
+        # null when the smallest singular value is 0 (an infinite condition number)
+        "condition_number": None if d is None else _finite(d.condition),
+        "undetermined": [] if d is None else [
+            {"singular_value": value, "direction": {c.keys[j].key: float(v[j])
+                                                    for j in range(len(c.keys))}}
+            for value, v in d.directions],
+        "calibrated_config_written": write_config,
         "cost_start": c.start.cost, "cost": c.final.cost, "dof": c.dof,
         "reduced_chi2": c.reduced_chi2 if c.dof > 0 else None,
         "residuals": [{"quantity": m.name, "scene": m.label(), "row": m.row,
@@ -598,9 +749,11 @@ def _report_markdown(c: Calibration, config_path: str, data_path: str, store: Pa
              f"{c.diff_step:g}; {c.evaluations} evaluations, {c.runs_run} runs run, store "
              f"{store}. {c.message}", "",
              "| key | fitted | standard error | start | bounds |", "|---|---|---|---|---|"]
-    for k, v, se in zip(c.keys, c.values, c.standard_errors, strict=True):
-        bound = " (at a bound)" if k.key in c.at_bound else ""
-        lines.append(f"| {k.key} | {k.shown(v, 6)}{bound} | {k.shown(se, 2)} | "
+    for i, (k, v) in enumerate(zip(c.keys, c.values, strict=True)):
+        state = c.state(i)
+        bound = f" ({state})" if state and state != NOT_DETERMINED else ""
+        se = NOT_DETERMINED if state == NOT_DETERMINED else k.shown(c.standard_errors[i], 2)
+        lines.append(f"| {k.key} | {k.shown(v, 6)}{bound} | {se} | "
                      f"{k.shown(k.start)} | {k.shown(k.lo)} – {k.shown(k.hi)} |")
     lines += ["", "Standard errors: sqrt of the diagonal of (JᵀJ)⁻¹, J the Jacobian of the "
               "residuals at the solution, not scaled by the residual variance (the "
@@ -610,8 +763,19 @@ def _report_markdown(c: Calibration, config_path: str, data_path: str, store: Pa
         lines += ["| correlation | " + " | ".join(k.key for k in c.keys) + " |",
                   "|---|" + "---|" * len(c.keys)]
         for i, k in enumerate(c.keys):
-            lines.append(f"| {k.key} | " + " | ".join(f"{c.correlations[i, j]:+.3f}"
+            lines.append(f"| {k.key} | " + " | ".join(_correlation(c.correlations[i, j])
                                                      for j in range(len(c.keys))) + " |")
+        lines.append("")
+    if c.determined is not None:
+        shown = determination_lines(c)
+        lines += [shown[0].replace("d z / d (value / start value)", "∂z / ∂(value / start "
+                                   "value)"), ""]
+        if len(shown) > 1:
+            lines += [shown[1], "", *(f"- {line.strip()}" for line in shown[2:])]
+        if c.undetermined:
+            lines += ["", f"No standard error is given for a key {NOT_DETERMINED}: (JᵀJ)⁻¹ "
+                      "is infinite along a near-null direction (a pseudo-inverse would "
+                      "print 0). calibrated.yaml is written only with --allow-undetermined."]
         lines.append("")
     lines += [f"Cost ½ Σ z²: {c.start.cost:.4g} at the start, {c.final.cost:.4g} fitted.", "",
               "| measurement | scene | z at the start | z fitted |", "|---|---|---|---|"]
@@ -653,9 +817,14 @@ def calibrated_yaml(c: Calibration, config_path: str, data_path: str) -> str:
               f"# uncertainties, finite-difference step {c.diff_step:g} (relative); cost "
               f"{c.start.cost:.4g} -> {c.final.cost:.4g}{chi}.",
               "# Fitted (standard errors from the Jacobian at the solution, not scaled):"]
-    header += [f"#   {k.key} = {k.shown(v, 6)} ± {k.shown(se, 2)} (bounds {k.shown(k.lo)} - "
-               f"{k.shown(k.hi)})" for k, v, se in zip(c.keys, c.values, c.standard_errors,
-                                                        strict=True)]
+    for i, (k, v) in enumerate(zip(c.keys, c.values, strict=True)):
+        state = c.state(i)
+        note = f" {state}" if state and state != NOT_DETERMINED else ""
+        header.append(f"#   {k.key} = {k.shown(v, 6)} {c.error_text(i)} (bounds "
+                      f"{k.shown(k.lo)} - {k.shown(k.hi)}){note}")
+    if c.undetermined:
+        header.append(f"# Written with --allow-undetermined: {', '.join(c.undetermined)} "
+                      f"{NOT_DETERMINED} (their values are where the fit left them).")
     header.append("# Below: the original config with the fitted keys set.")
     return "\n".join(header) + "\n" + text
 
