@@ -495,3 +495,38 @@ def test_a_key_on_its_bound_with_an_error_wider_than_its_range_is_not_fixed(tmp_
     report = json.loads((tmp_path / "out" / "calibration.json").read_text())
     assert report["fitted"]["contact.alpha_n"]["state"] == "at its bound, not fixed by the data"
     assert report["fitted"]["contact.alpha_n"]["standard_error"] == se
+
+
+def test_calibrate_bookkeeping_is_per_distinct_scene_not_per_row(tmp_path, monkeypatch):
+    """issue 22 item 6: the same calibration (alpha_n, three evaluations) on the synthetic
+    data's four measurements repeated 25 and 250 times: the same runs, the same number of
+    scene-value comparisons and model evaluations (before: every row matched against every
+    scene and evaluated in every evaluation), the same fitted value."""
+    from granchain.validation import compare
+
+    config, data = _synthetic(tmp_path)
+    text = data.read_text().splitlines(keepends=True)
+    counts: dict[str, int] = {}
+
+    def counting(name, f):
+        def wrapped(*args, **kwargs):
+            counts[name] = counts.get(name, 0) + 1
+            return f(*args, **kwargs)
+        return wrapped
+
+    monkeypatch.setattr(compare, "same_value", counting("same_value", compare.same_value))
+    monkeypatch.setattr(compare.Evaluator, "value",
+                        counting("model values", compare.Evaluator.value))
+    seen = []
+    for repeats in (25, 250):
+        many = tmp_path / f"many{repeats}.csv"
+        many.write_text(text[0] + "".join(text[1:]) * repeats)
+        many.with_suffix(".yaml").write_text(SIDECAR)
+        counts.clear()
+        result = calibrate(config, many, [FITS[0]], tmp_path / f"out{repeats}",
+                           SerialExecutor(), store_path=tmp_path / "cal.h5", max_evaluations=3,
+                           figures=False)
+        assert len(result.used) == 4 * repeats
+        seen.append((dict(counts), result.evaluations, list(result.values)))
+    assert seen[0] == seen[1]
+    assert seen[0][0]["model values"] == 4 * 3  # four measurements, three evaluations

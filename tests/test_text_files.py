@@ -61,3 +61,37 @@ def test_measured_data_and_sidecars_keep_their_messages(tmp_path, monkeypatch):
     with pytest.raises(DataError) as exc:
         load_data(good, sidecar=tmp_path / "nope.yaml")
     assert str(exc.value) == f"{tmp_path / 'nope.yaml'}: data sidecar not found"
+
+
+def test_a_device_or_a_fifo_is_named_as_such(tmp_path):
+    """issue 22 item 6: /dev/null (a character device) and a FIFO were 'not found' (and a
+    FIFO beside the data as its sidecar was skipped in silence): each is now one line
+    saying what it is, for a config, a data file, a sidecar given and one beside the CSV;
+    nothing is opened (reading a FIFO would block)."""
+    import os
+
+    fifo = tmp_path / "pipe.yaml"
+    os.mkfifo(fifo)
+    for path, what in (("/dev/null", "a character device"), (fifo, "a FIFO (named pipe)")):
+        with pytest.raises(ConfigError) as exc:
+            read_yaml(path)
+        assert str(exc.value) == (f"{path}: {what}, not a config file (give a YAML file, e.g. "
+                                  "configs/paper.yaml)")
+        with pytest.raises(DataError) as exc:
+            load_data(path)
+        assert str(exc.value) == f"{path}: {what}, not a measured-data file"
+    good = tmp_path / "good.csv"
+    good.write_text("quantity,offset_mm,striker_mass_g,value,std,unit\n"
+                    "peak_force,0,14.1,300,10,N\n")
+    for sidecar in ("/dev/null", fifo):
+        with pytest.raises(DataError) as exc:
+            load_data(good, sidecar=sidecar)
+        assert str(exc.value).startswith(f"{sidecar}: ") and ", not a data sidecar" in \
+            str(exc.value)
+    beside = tmp_path / "pipe.csv"
+    beside.write_text(good.read_text())
+    with pytest.raises(DataError) as exc:
+        load_data(beside)  # its sidecar pipe.yaml is the FIFO
+    assert str(exc.value) == f"{fifo}: a FIFO (named pipe), not a data sidecar"
+    assert text_files.special_file(good) is None and text_files.special_file(tmp_path) is None
+    assert text_files.special_file(tmp_path / "missing") is None

@@ -231,3 +231,138 @@ def test_granchain_compare_with_a_csv_prints_the_table_and_writes_it(straight_st
                           "quantity 'peak_forse', expected one of peak_force, impulse, energy, "
                           "energy_ratio, max_deflection, arrival, peak_time, preload (did you "
                           "mean 'peak_force'?)\n")
+
+
+# --- issue 22 item 6: measured data at any size ----------------------------------------------
+
+QUANTITY_CYCLE = (("peak_force", "N", 234.0), ("impulse", "N s", 0.0155), ("energy", "J", 1e-3))
+
+
+def many_rows(tmp_path, n: int):
+    """``n`` measurements of three quantities on the store's two scenes (a few scenes, many
+    repeats: a long measurement campaign), values spread by up to 1 %."""
+    lines = []
+    for i in range(n):
+        q, unit, v = QUANTITY_CYCLE[i % 3]
+        value = v * (1 + 0.01 * ((i * 7919) % 1000) / 1000)
+        lines.append(f"{q},0,{(14.1, 678)[i % 2]},{value!r},{v * 0.05!r},{unit},r{i}\n")
+    path = tmp_path / f"rows{n}.csv"
+    path.write_text(HEADER + "".join(lines))
+    return path
+
+
+def test_compare_does_per_distinct_scene_what_it_did_per_row(straight_store, tmp_path,
+                                                             monkeypatch):
+    """issue 22 item 6: 100 and 1,000 rows on the same two scenes cost the same number of
+    scene-value comparisons, model evaluations and unit parses (before: each row filtered
+    against every run, evaluated and parsed its unit again), and draw the same number of
+    artists in figures of the same size (before: an errorbar per row, and a residual
+    figure 0.17 in taller per row)."""
+    import matplotlib.figure
+
+    from granchain.validation import compare, data
+
+    counts: dict[str, int] = {}
+
+    def counting(name, f):
+        def wrapped(*args, **kwargs):
+            counts[name] = counts.get(name, 0) + 1
+            return f(*args, **kwargs)
+        return wrapped
+
+    monkeypatch.setattr(compare, "same_value", counting("same_value", compare.same_value))
+    monkeypatch.setattr(data, "_unit_scale", counting("unit parses", data._unit_scale))
+    monkeypatch.setattr(compare.Evaluator, "value",
+                        counting("model values", compare.Evaluator.value))
+    drawn = []
+    save = matplotlib.figure.Figure.savefig
+
+    def savefig(fig, path, *args, **kwargs):
+        ax = fig.axes[0]
+        drawn.append((path.name, len(ax.lines) + len(ax.collections) + len(ax.containers),
+                      tuple(fig.get_size_inches())))
+        return save(fig, path, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
+    seen = []
+    for n in (100, 1000):
+        counts.clear()
+        drawn.clear()
+        result = compare_with_data(straight_store, many_rows(tmp_path, n), tmp_path / f"o{n}")
+        assert [r.status for r in result.rows] == ["ok"] * n
+        seen.append((dict(counts), list(drawn)))
+    (small, small_figures), (large, large_figures) = seen
+    assert large == small
+    assert small["model values"] == 6  # 3 quantities x 2 scenes
+    assert small["unit parses"] == 3  # N, N s, J
+    assert small["same_value"] <= 4 * 2  # per distinct scene: its two keys, two runs each
+    assert large_figures == small_figures
+    assert [name for name, _, _ in large_figures] == [
+        "data_peak_force.png", "data_impulse.png", "data_energy.png", "data_residuals.png"]
+    assert large_figures[-1][2] == (5.0, 3.0)
+
+
+def test_compare_time_per_row_does_not_grow_with_the_rows(straight_store, tmp_path):
+    """issue 22 item 6: compare (tables and figures) of 1,000 and of 10,000 rows: the time
+    per row at 10,000 at most that at 1,000 (whose fixed costs, the figures' layout, are
+    shared by fewer rows) times 1.5, and below 2 ms (before: about 20 ms a row; the 1,000
+    rows alone then took 20-40 s, so the test stops there when they take more than 15)."""
+    import time
+
+    compare_with_data(straight_store, many_rows(tmp_path, 30), tmp_path / "warm")  # imports
+    per_row = {}
+    for n in (1000, 10000):
+        data = many_rows(tmp_path, n)
+        start = time.perf_counter()
+        compare_with_data(straight_store, data, tmp_path / f"t{n}")
+        per_row[n] = (time.perf_counter() - start) / n
+        assert per_row[n] * n < 15.0, f"{n} rows: {per_row[n] * n:.1f} s"
+    assert per_row[10000] < 2e-3, f"{per_row[10000] * 1e3:.2f} ms a row at 10,000 rows"
+    assert per_row[10000] <= 1.5 * per_row[1000], per_row
+
+
+def test_compare_says_which_argument_must_be_the_store(straight_store, tmp_path):
+    """issue 22 item 6: two CSV files, or the data first and the store second, were read as
+    a damaged store ('not a readable HDF5 file ... granchain store check'): one line now
+    says that STORE, the first argument, must be the store; exit 2."""
+    from click.testing import CliRunner
+
+    from granchain_cli.main import cli
+
+    data = write(tmp_path, ROWS, None)
+    other = tmp_path / "other.csv"
+    other.write_text(HEADER + ROWS)
+    cases = {
+        (data, other): f"compare: both arguments are CSV files ({data}, {other}): the first, "
+                       f"STORE, must be a granchain store (.h5), the measured data second: "
+                       f"granchain compare STORE.h5 {other}",
+        (data, straight_store): f"compare: {data} is a CSV file and {straight_store} a store: "
+                                "STORE, the first argument, must be the store, the measured "
+                                f"data second: granchain compare {straight_store} {data}",
+    }
+    for (first, second), message in cases.items():
+        r = CliRunner().invoke(cli, ["compare", str(first), str(second), "-o",
+                                     str(tmp_path / "o")], prog_name="granchain")
+        assert (r.exit_code, r.stderr) == (2, f"granchain: error: {message}\n")
+    assert not (tmp_path / "o").exists()
+
+
+def test_compare_names_a_device_or_a_fifo_and_does_not_block(straight_store, tmp_path):
+    """issue 22 item 6: a FIFO as OTHER blocked `compare` for ever (is_hdf5 opened it to
+    read its signature), /dev/null as STORE was 'store not found': each is one line naming
+    what the file is, exit 2 (run as a process with a timeout, so that a block fails)."""
+    import os
+    import subprocess
+
+    from tests.test_sweep_resume import GRANCHAIN
+
+    fifo = tmp_path / "other.h5"
+    os.mkfifo(fifo)
+    data = write(tmp_path, ROWS, None)
+    cases = [([str(straight_store), str(fifo)], f"{fifo}: a FIFO (named pipe), not a granchain "
+                                                "store or a measured-data .csv file"),
+             (["/dev/null", str(data)], "/dev/null: a character device, not a granchain store")]
+    for args, message in cases:
+        r = subprocess.run([GRANCHAIN, "compare", *args, "-o", str(tmp_path / "o")],
+                           capture_output=True, text=True, timeout=120)
+        assert (r.returncode, r.stderr) == (2, f"granchain: error: {message}\n")

@@ -194,3 +194,55 @@ def test_a_missing_file_and_an_empty_one(tmp_path):
         load_data(tmp_path / "nope.csv")
     with pytest.raises(DataError, match=r"d\.csv: no measurements \(a header and no rows\)$"):
         load_data(write(tmp_path, HEADER))
+
+
+@pytest.mark.parametrize("row, sidecar, message", [
+    ("peak_force,0,14.1,1e308,12,N,x", None,
+     "column value: expected a number (in N) of magnitude at most 1e+75 in SI units (beyond, "
+     "the uncertainty arithmetic overflows), got '1e308'"),
+    ("peak_force,0,14.1,1e306,12,kN,x", None,  # finite as written, 1e309 N in SI: inf
+     "column value: expected a number (in kN) of magnitude at most 1e+75 in SI units "
+     "(beyond, the uncertainty arithmetic overflows), got '1e306'"),
+    ("peak_force,0,14.1,234,1e308,N,x", None,
+     "column std: expected a standard uncertainty (in N) between 1e-75 and 1e+75 in SI units "
+     "(beyond, the uncertainty arithmetic overflows), got '1e308'"),
+    ("peak_force,0,14.1,234,1e-300,N,x", None,  # its square underflows to 0: u = 0
+     "column std: expected a standard uncertainty (in N) between 1e-75 and 1e+75 in SI units "
+     "(beyond, the uncertainty arithmetic overflows), got '1e-300'"),
+    ("peak_force,0,14.1,234,,N,x", "default_uncertainty: {peak_force: 1e300 N}\n",
+     "column std: expected a standard uncertainty: the sidecar's default gives 1e+300 in SI "
+     "units for this value, outside 1e-75 to 1e+75 (beyond, the uncertainty arithmetic "
+     "overflows), got an empty cell"),
+])
+def test_values_that_overflow_the_uncertainty_arithmetic_are_refused(tmp_path, row, sidecar,
+                                                                     message):
+    """issue 22 item 6: a value of 1e308 raised OverflowError (std**2 in the residual's
+    uncertainty); with a std of 12 it printed a 300-digit z. A value or std beyond 1e75 in
+    SI, or a std below 1e-75 (its square underflows), is one line naming the row and the
+    column, as is one the sidecar's default gives."""
+    path = write(tmp_path, HEADER + row + "\n", sidecar)
+    with pytest.raises(DataError) as err:
+        load_data(path)
+    assert str(err.value) == f"{path}: row 1 (line 2), {message}"
+
+
+def test_an_overflowing_value_is_one_line_from_compare_and_calibrate(tmp_path):
+    """issue 22 item 6: the command line says it in one line, exit 2, no traceback, for
+    compare and for calibrate (which reads the data before running anything)."""
+    from click.testing import CliRunner
+
+    from granchain_cli.main import cli
+
+    path = write(tmp_path, HEADER + "peak_force,0,14.1,1e308,12,N,x\n", None)
+    config = tmp_path / "c.yaml"
+    config.write_text("name: c\noffsets: [0 mm]\nstriker: {masses: [14.1 g]}\n"
+                      "solver: {model: chain1d}\n")
+    line = (f"granchain: error: {path}: row 1 (line 2), column value: expected a number (in "
+            "N) of magnitude at most 1e+75 in SI units (beyond, the uncertainty arithmetic "
+            "overflows), got '1e308'\n")
+    for args in (["compare", str(tmp_path / "none.h5"), str(path)],
+                 ["calibrate", str(config), str(path), "--fit", "contact.alpha_n=0.001:0.1",
+                  "-o", str(tmp_path / "cal")]):
+        r = CliRunner().invoke(cli, args, prog_name="granchain")
+        assert (r.exit_code, r.stderr) == (2, line), args
+    assert not (tmp_path / "cal").exists()
