@@ -366,3 +366,38 @@ def test_compare_names_a_device_or_a_fifo_and_does_not_block(straight_store, tmp
         r = subprocess.run([GRANCHAIN, "compare", *args, "-o", str(tmp_path / "o")],
                            capture_output=True, text=True, timeout=120)
         assert (r.returncode, r.stderr) == (2, f"granchain: error: {message}\n")
+
+
+def test_matching_against_many_runs_is_an_index_lookup(tmp_path, monkeypatch):
+    """issue 22 item 6: 2,000 measurements, each at its own striker mass, against 4,000 runs
+    (2,000 masses at two offsets): each finds its one run with a handful of exact
+    comparisons (before: every row compared with every run, 8 million), and a mass no run
+    has still says what the runs hold."""
+    import copy
+
+    from granchain.validation import compare
+    from granchain.validation.data import scene_key
+
+    base = make_scene({"solver.model": "chain1d"}, mass=14.1e-3).to_dict()
+    mass_path = scene_key("striker.masses").path.split(".")
+    candidates = []
+    for i in range(2000):
+        for offset in (0.0, 0.0405):
+            scene = copy.deepcopy(base)
+            scene["offset"] = offset
+            node = scene
+            for part in mass_path[:-1]:
+                node = node[part]
+            node[mass_path[-1]] = (10.0 + i) * 1e-3
+            candidates.append(Candidate(f"run{i}-{offset}", scene))
+    rows = "".join(f"peak_force,40.5,{10.0 + i:g},234,12,N,x\n" for i in range(2000))
+    data = load_data(write(tmp_path, rows + "peak_force,40.5,5000.5,234,12,N,x\n", None))
+    calls = []
+    exact = compare.same_value
+    monkeypatch.setattr(compare, "same_value", lambda a, b: calls.append(1) or exact(a, b))
+    found = compare.match_all(data.measurements, candidates)
+    assert [[c.run_id for c in f.runs] for f in found[:-1]] == [
+        [f"run{i}-0.0405"] for i in range(2000)]
+    assert len(calls) <= 4 * 2001
+    assert found[-1].why.startswith("no run at striker 5000.5 g (those at offset 40.5 mm "
+                                    "have striker 10 g; striker 11 g; ")

@@ -123,31 +123,40 @@ def _is_number(value: Any) -> bool:
 
 
 class _KeyValues:
-    """One scene key's value in each candidate (by position), indexed for lookup."""
+    """One scene key's value in each candidate (by position), as an inverted index: each
+    distinct value with the set of candidates that hold it (numbers sorted, for bisection)."""
 
     def __init__(self, values: list[Any]):
         self.of = values
-        numbers = sorted((v, i) for i, v in enumerate(values) if _is_number(v))
-        self._numbers = np.array([v for v, _ in numbers], dtype=float)
-        self._number_ids = [i for _, i in numbers]
-        self._other: dict[Any, list[int]] = {}
+        numbers: dict[float, set[int]] = {}
+        other: dict[tuple[type, Any], set[int]] = {}
         for i, v in enumerate(values):
-            if not _is_number(v) and v is not None and isinstance(v, Hashable):
-                self._other.setdefault((type(v), v), []).append(i)
+            if _is_number(v):
+                numbers.setdefault(v, set()).add(i)
+            elif v is not None and isinstance(v, Hashable):
+                other.setdefault((type(v), v), set()).add(i)
+        self._numbers = sorted(numbers)
+        self._sorted = np.array(self._numbers, dtype=float)
+        self._number_sets = [frozenset(numbers[v]) for v in self._numbers]
+        self._other = {k: frozenset(ids) for k, ids in other.items()}
 
-    def at(self, value: Any) -> set[int]:
+    def distinct(self) -> list[Any]:
+        """Every value the candidates hold (not None, hashable)."""
+        return [*self._numbers, *(v for _, v in self._other)]
+
+    def at(self, value: Any) -> frozenset[int]:
         """The positions of the candidates whose value is same_value as ``value``."""
         if not _is_number(value):
-            hit = self._other.get((type(value), value), []) if isinstance(value, Hashable) \
-                else []
-            return {i for i in hit if same_value(self.of[i], value)}
+            key = (type(value), value) if isinstance(value, Hashable) else None
+            return self._other.get(key, frozenset()) if key is not None else frozenset()
         # same_value is math.isclose(rel_tol=1e-9, abs_tol=1e-15): every match lies within
-        # this window (widened a little), and each in it is checked exactly
+        # this window (widened a little), and each distinct value in it is checked exactly
         tol = max(1e-9 * abs(value) / (1.0 - 1e-9), 1e-15) * (1.0 + 1e-6)
-        lo = int(np.searchsorted(self._numbers, value - tol, side="left"))
-        hi = int(np.searchsorted(self._numbers, value + tol, side="right"))
-        return {self._number_ids[j] for j in range(lo, hi)
-                if same_value(self.of[self._number_ids[j]], value)}
+        lo = int(np.searchsorted(self._sorted, value - tol, side="left"))
+        hi = int(np.searchsorted(self._sorted, value + tol, side="right"))
+        hits = [self._number_sets[j] for j in range(lo, hi)
+                if same_value(self._numbers[j], value)]
+        return hits[0] if len(hits) == 1 else frozenset().union(*hits)
 
 
 def match(measurement: Measurement, candidates: Sequence[Candidate] | CandidateIndex
@@ -157,16 +166,16 @@ def match(measurement: Measurement, candidates: Sequence[Candidate] | CandidateI
     index = candidates if isinstance(candidates, CandidateIndex) else \
         CandidateIndex(candidates)
     everyone = index.candidates
-    runs: set[int] | None = None  # None: every candidate
+    runs: frozenset[int] | None = None  # None: every candidate
     pinned: list[str] = []
     for key, value in measurement.scene:
         values = index.values(key)
         at = values.at(value)
-        kept = at if runs is None else runs & at
+        kept = at if runs is None else runs & at  # a set intersection walks the smaller
         if not kept:
-            among = range(len(everyone)) if runs is None else runs
-            held = sorted({values.of[i] for i in among if isinstance(values.of[i], Hashable)}
-                          - {None}, key=lambda v: (str(type(v)), v))
+            held_by = values.distinct() if runs is None else [values.of[i] for i in runs]
+            held = sorted({v for v in held_by if isinstance(v, Hashable)} - {None},
+                          key=lambda v: (str(type(v)), v))
             whose = f"those at {', '.join(pinned)}" if pinned else "the runs"
             have = "; ".join(_shown(key, v) for v in held[:8])
             return Match(NO_RUN, f"no run at {_shown(key, value)}"
