@@ -583,7 +583,7 @@ def write_figures(rows: Sequence[ComparedRow], out: Path, caption: str) -> list[
     by_quantity: dict[str, list[ComparedRow]] = {}
     for r in rows:
         by_quantity.setdefault(r.measurement.name, []).append(r)
-    offsets = sorted({r.measurement.offset for r in rows if r.measurement.offset is not None})
+    offsets = sorted({o for o in (r.measurement.offset for r in rows) if o is not None})
     with plt.rc_context(STYLE):
         for name, group in by_quantity.items():
             fig, ax = plt.subplots(figsize=(3.6, 2.8), layout="constrained")
@@ -634,25 +634,30 @@ def _quantity_panel(ax, group: Sequence[ComparedRow], offsets: Sequence[float],
                     mass_axis) -> None:
     """Model and data of one quantity: one errorbar series per offset for the data and one
     for the model (a series per row would cost milliseconds a row)."""
-    by_mass = all(r.measurement.striker_mass for r in group)
     unit = group[0].measurement.unit
-    series: dict[str, list[tuple[int, ComparedRow]]] = {}  # Δ label -> rows, in data order
+    # one pass over the rows: each one's columns, in the row's unit
+    columns = np.empty((len(group), 6))  # mass (g; NaN: none), value, std, model, spread, ok
+    series: dict[float | None, list[int]] = {}  # offset -> its rows, in the data's order
     for i, r in enumerate(group):
-        offset = r.measurement.offset
-        series.setdefault("straight (Δ = 0)" if not offset else f"Δ = {offset * 1e3:g} mm",
-                          []).append((i, r))
-    for delta, members in series.items():
-        c = offset_colour(members[0][1].measurement.offset, offsets)
-        x = np.array([r.measurement.striker_mass * 1e3 if by_mass else i
-                      for i, r in members], dtype=float)
-        scale = np.array([r.measurement.scale for _, r in members])
-        value = np.array([r.measurement.value for _, r in members]) / scale
-        std = np.array([r.measurement.std for _, r in members]) / scale
+        m = r.measurement
+        offset = mass = None
+        for key, v in m.scene:
+            if key == "offsets":
+                offset = v
+            elif key == "striker.masses":
+                mass = v
+        columns[i] = (mass * 1e3 if mass else np.nan, m.value / m.scale, m.std / m.scale,
+                      r.model / m.scale, r.model_spread / m.scale, r.status == OK)
+        series.setdefault(offset or None, []).append(i)
+    by_mass = bool(np.isfinite(columns[:, 0]).all())
+    for offset, members in series.items():
+        delta = "straight (Δ = 0)" if not offset else f"Δ = {offset * 1e3:g} mm"
+        c = offset_colour(offset, offsets)
+        x, value, std, model, spread, ok = columns[members].T
+        x = x if by_mass else np.array(members, dtype=float)
         _error_bars(ax, x, value, std, "o", c, f"data, {delta}")
-        ok = np.array([r.status == OK for _, r in members])
+        ok = ok.astype(bool)
         if ok.any():
-            model = np.array([r.model for _, r in members]) / scale
-            spread = np.array([r.model_spread for _, r in members]) / scale
             spread = np.where(spread > 0, spread, np.nan)  # no bar where one run gives it
             _error_bars(ax, x[ok] * MODEL_SHIFT if by_mass else x[ok] + 0.15, model[ok],
                         spread[ok], "s", c, f"model, {delta}", filled=False)
@@ -691,12 +696,15 @@ def _error_bars(ax, x: np.ndarray, y: np.ndarray, err: np.ndarray, marker: str, 
     if has.any():
         xs, lo, hi = x[has], y[has] - err[has], y[has] + err[has]
         nan = np.full(xs.size, np.nan)
+        # not in the layout: clipped to the axes, and the constrained layout would transform
+        # every point once more to find their extent
         ax.plot(np.column_stack([xs, xs, nan]).ravel(), np.column_stack([lo, hi, nan]).ravel(),
-                "-", color=colour, lw=BAR_WIDTH, label="_bars")
+                "-", color=colour, lw=BAR_WIDTH, label="_bars", in_layout=False)
         ax.plot(np.concatenate([xs, xs]), np.concatenate([lo, hi]), "_", color=colour,
-                ms=4, mew=BAR_WIDTH, label="_caps")  # errorbar's capsize 2: 2 points a side
+                ms=4, mew=BAR_WIDTH, label="_caps", in_layout=False)  # capsize 2 a side
     if x.size:
-        ax.plot(x, y, marker, ls="none", color=colour, mfc=mfc, label="_points")
+        ax.plot(x, y, marker, ls="none", color=colour, mfc=mfc, label="_points",
+                in_layout=False)
 
 
 def _residual_panel(ax, rows: Sequence[ComparedRow]) -> None:
@@ -708,12 +716,12 @@ def _residual_panel(ax, rows: Sequence[ComparedRow]) -> None:
         for band, shade in ((2, "0.93"), (1, "0.85")):
             ax.axhspan(-band, band, color=shade, lw=0, label=f"±{band} u")
         ax.axhline(0, color="0.4", lw=0.7, label="_zero")
-        by_name: dict[str, list[ComparedRow]] = {}
-        for r in rows:
-            by_name.setdefault(r.measurement.name, []).append(r)
+        by_name: dict[str, list[int]] = {}
+        for i, r in enumerate(rows):
+            by_name.setdefault(r.measurement.name, []).append(i)
+        row = np.array([r.measurement.row for r in rows])
         for name, members in by_name.items():
-            ax.plot([r.measurement.row for r in members], [r.residual for r in members], ".",
-                    ms=2, label=name)
+            ax.plot(row[members], z[members], ".", ms=2, label=name, in_layout=False)
         ax.set_xlabel(f"row of the data ({len(rows)} compared)")
         ax.set_ylabel("(model − data) / u")
         ax.set_ylim(-limit, limit)
