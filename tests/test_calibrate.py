@@ -473,6 +473,9 @@ def test_singular_values_below_1e_6_of_the_largest_are_the_undetermined_directio
     assert d.covariance == pytest.approx(np.linalg.inv(well.T @ well) * np.outer(scale[:2],
                                                                                 scale[:2]),
                                          rel=1e-10)
+    # 10^5 residuals (issue 22 item 6: data at any size): V whole, U not 10^5 x 10^5
+    tall = np.random.default_rng(22).normal(size=(100_000, 2))
+    assert determination(tall, scale[:2]).directions == []
 
 
 def test_a_key_on_its_bound_with_an_error_wider_than_its_range_is_not_fixed(tmp_path):

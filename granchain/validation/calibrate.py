@@ -401,8 +401,9 @@ def determination(jac: np.ndarray, scale: np.ndarray) -> Determination:
     the others from the singular values that are not near null (for a key with no
     component in a near-null direction that is its covariance; the near-null ones would
     only add their rounding noise)."""
-    n = jac.shape[1]
-    _, s, vt = np.linalg.svd(jac, full_matrices=True)
+    m, n = jac.shape
+    # V whole (n x n) either way; U only as wide as needed (m x n: not m x m for 10^5 rows)
+    _, s, vt = np.linalg.svd(jac, full_matrices=m < n)
     s = np.concatenate([s, np.zeros(n - s.size)])  # fewer residuals than keys: the rest 0
     near = s < UNDETERMINED * s[0] if s[0] > 0 else np.ones(n, dtype=bool)
     directions = []
