@@ -291,6 +291,12 @@ def test_compare_does_per_distinct_scene_what_it_did_per_row(straight_store, tmp
         result = compare_with_data(straight_store, many_rows(tmp_path, n), tmp_path / f"o{n}")
         assert [r.status for r in result.rows] == ["ok"] * n
         seen.append((dict(counts), list(drawn)))
+    # the printed table: the header, 50 rows, how many more, the files written
+    assert len(result.lines) == 53
+    assert result.lines[51] == ("... 950 more row(s) (1000 in all, 1000 compared): every row "
+                                "is in data_comparison.csv and data_comparison.md")
+    with open(tmp_path / "o1000" / "data_comparison.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == 1000
     (small, small_figures), (large, large_figures) = seen
     assert large == small
     assert small["model values"] == 6  # 3 quantities x 2 scenes
