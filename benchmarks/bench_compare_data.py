@@ -14,6 +14,8 @@ goes: loading the data, matching and recomputing, the two tables and the figures
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -21,7 +23,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.bench_store import _child  # noqa: E402
 from granchain.config import build_config  # noqa: E402
 from granchain.executors import SerialExecutor  # noqa: E402
 from granchain.sweep import run_sweep  # noqa: E402
@@ -29,6 +30,28 @@ from granchain.sweep import run_sweep  # noqa: E402
 MASSES_G = (14.1, 28.2, 56.5, 678.0)
 QUANTITIES = (("peak_force", "N", 234.0), ("impulse", "N s", 0.0155), ("energy", "J", 1e-3))
 HEADER = "quantity,offset_mm,striker_mass_g,value,std,unit,source\n"
+GRANCHAIN = str(Path(sys.executable).parent / "granchain")
+# Runs the command as its own child and prints its peak RSS (kB) and CPU time (user +
+# system, s): as benchmarks/bench_store.py's helper, with the CPU time, which a loaded
+# machine does not inflate as it does the wall time.
+USAGE = """
+import os, subprocess, sys
+proc = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+_, status, usage = os.wait4(proc.pid, 0)
+print(usage.ru_maxrss, usage.ru_utime + usage.ru_stime, os.waitstatus_to_exitcode(status))
+"""
+
+
+def _child(args: list[str], timeout: float) -> tuple[float, float, float]:
+    """(wall s, CPU s, peak RSS MB) of one CLI call in its own process."""
+    start = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", USAGE, GRANCHAIN, *args], capture_output=True,
+                         text=True, timeout=timeout, check=True)
+    wall = time.perf_counter() - start
+    rss, cpu, status = out.stdout.split()
+    if status != "0":
+        raise SystemExit(f"granchain {' '.join(args)}: exit {status}")
+    return wall, float(cpu), int(rss) / 1024
 
 
 def make_store(path: Path) -> None:
@@ -83,15 +106,16 @@ def main() -> None:
         folder = Path(tmp)
         store = folder / "bench.h5"
         make_store(store)
-        print("| rows | data file | `granchain compare` wall | per row | peak RSS |")
-        print("|---:|---:|---:|---:|---:|")
+        print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+        print("| rows | data file | `granchain compare` wall | CPU | CPU per row | peak RSS |")
+        print("|---:|---:|---:|---:|---:|---:|")
         for n in sizes:
             data = folder / f"d{n}.csv"
             make_data(data, n)
-            wall, rss = _child(["compare", str(store), str(data), "-o", str(folder / f"o{n}")],
-                               args.timeout)
-            print(f"| {n:,} | {data.stat().st_size / 1e6:.2g} MB | {wall:.1f} s | "
-                  f"{wall / n * 1e6:.0f} µs | {rss:.0f} MB |", flush=True)
+            wall, cpu, rss = _child(["compare", str(store), str(data), "-o",
+                                     str(folder / f"o{n}")], args.timeout)
+            print(f"| {n:,} | {data.stat().st_size / 1e6:.2g} MB | {wall:.1f} s | {cpu:.1f} s "
+                  f"| {cpu / n * 1e6:.0f} µs | {rss:.0f} MB |", flush=True)
         n = sizes[-1]
         parts = stages(store, folder / f"d{n}.csv", folder / "stages")
         print(f"\nin-process, {n:,} rows: " + ", ".join(f"{k} {v:.2f} s"
