@@ -19,7 +19,7 @@ import functools
 import itertools
 import math
 import re
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -136,7 +136,8 @@ def shown(value: Any) -> str:
         text = value
     elif isinstance(value, (dict, list)) or value is None or isinstance(value, bool):
         try:
-            text = yaml.safe_dump(value, default_flow_style=True, width=10**6).strip()
+            text = yaml.safe_dump(value, default_flow_style=True, width=10**6,
+                                  sort_keys=False).strip()  # the user's order of keys
         except (yaml.YAMLError, RecursionError):
             text = repr(value)
         text = text.removesuffix("...").strip()
@@ -364,7 +365,9 @@ class _Resolver:
             self._refuse_split_decimal(key, field, items)
             single = Field(field.kind, check=field.check, choices=field.choices,
                            plausible=field.plausible)
-            return [self.convert(f"{key}[{i}]", single, v) for i, v in enumerate(items)]
+            out = [self.convert(f"{key}[{i}]", single, v) for i, v in enumerate(items)]
+            self._refuse_repeated(key, items, out)
+            return out
         if field.roles and isinstance(value, dict):
             return self._convert_roles(key, field, value)
         self.typed[key] = value
@@ -481,6 +484,17 @@ class _Resolver:
                     f"into two items; write {joined!r} (a decimal point), or give {shown(a)} its "
                     "unit")
 
+    def _refuse_repeated(self, key: str, items: list, values: list) -> None:
+        """A value given twice in a list of the matrix's own axes (offsets, striker.masses):
+        refused as a study refuses it on an axis (both would be one run)."""
+        first: dict[Any, int] = {}
+        for i, value in enumerate(values):
+            j = first.setdefault(value, i)
+            if j != i:
+                name = self.name(f"{key}[{i}]")
+                raise ConfigError(f"{self.origins.of(name)}: {name}: expected values different "
+                                  f"from each other, got {shown(items[i])}, the same as [{j}]")
+
     def _check_plausible(self, key: str, field: Field, typed: Any, si: float) -> None:
         low, high = field.plausible
         if text_si(low, field.kind) <= si <= text_si(high, field.kind):
@@ -532,12 +546,29 @@ class SweepConfig:
     name: str
     source: str
     raw: dict
-    scenes: tuple[Scene, ...]
+    # a tuple; a StudyScenes (built on demand) for a study of more than
+    # study.FULL_CHECK_POINTS scenes
+    scenes: Sequence[Scene]
     study: study.Study | None = None
 
     @property
+    def deferred(self) -> bool:
+        """A study too large to build at load: its scenes are built on demand, and the checks
+        that need every run are the sweep's (``StudyScenes``)."""
+        return isinstance(self.scenes, StudyScenes)
+
+    @property
+    def checked_scenes(self) -> Sequence[Scene]:
+        """The scenes the load built and checked: all of them, or for a deferred study those
+        at the axes' extremes (``study.Study.corners``)."""
+        return self.scenes.checked if isinstance(self.scenes, StudyScenes) else self.scenes
+
+    @property
     def warnings(self) -> tuple[str, ...]:
-        """Every scene's config warnings, each once, in matrix order."""
+        """Every scene's config warnings, each once, in matrix order (a deferred study: those
+        of the scenes built so far)."""
+        if isinstance(self.scenes, StudyScenes):
+            return self.scenes.warnings
         return tuple(dict.fromkeys(w for scene in self.scenes for w in scene.warnings))
 
 
@@ -693,6 +724,14 @@ class _StudyBase:
         self.masses: list[float] = list(self.tree["striker"]["masses"])
         self._built: dict[str, tuple[list[Scene], _Resolver, dict[str, Material]]] = {}
         self._checked: set[str] = set()
+        # a point alone is built as its share of the full offsets x striker.masses build, which
+        # the points sharing its values reuse; a deferred study builds each point alone
+        self.share_full_build = True
+
+    def release(self) -> None:
+        """Forget the builds so far (a deferred study builds chunk by chunk)."""
+        self._built.clear()
+        self._checked.clear()
 
     # study.Base
     def origin(self, name: str) -> str:
@@ -723,7 +762,8 @@ class _StudyBase:
         first = points[0]
         offsets = list(dict.fromkeys((p.offset_index, p.offset) for p in points))
         masses = list(dict.fromkeys((p.mass_index, p.striker_mass) for p in points))
-        if len(points) == 1 and first.offset == self.offsets[first.offset_index] and \
+        if self.share_full_build and len(points) == 1 and \
+                first.offset == self.offsets[first.offset_index] and \
                 first.striker_mass == self.masses[first.mass_index]:
             offsets = list(enumerate(self.offsets))  # the point's share of the full build
             masses = list(enumerate(self.masses))
@@ -806,10 +846,27 @@ def _at_point(point: study.Point, res: _Resolver) -> Iterator[None]:
 def _build_study(raw: dict, body: dict, given: dict, origins: Origins,
                  check: bool) -> tuple[SweepConfig, _Resolver]:
     """The scenes of a config with a study section: its points (study.expand), each built
-    through the resolver with its keys set, then the replicas of every point."""
+    through the resolver with its keys set, then the replicas of every point. With ``check``
+    the points at the axes' extremes are built and checked first, and a store that even
+    their smallest runs would make too large refused, before the rest is built; a study of
+    more than study.FULL_CHECK_POINTS scenes is not built at load (``StudyScenes``)."""
     base = _StudyBase(body, origins)
     plan = study.expand(given, base)
     _refuse_set_axes(origins, plan)
+    checked: list[Scene] = []
+    if plan.deferred:
+        base.share_full_build = False
+    if check and (plan.deferred or 0 < len(plan.corner_indices) < plan.count):
+        # the axes' extremes (a small study: all its points are, built next); too many of
+        # them: the first and the last point
+        corners = plan.corners or (plan.points[0], plan.points[-1])
+        checked = base.scenes(tuple(corners), check)
+        _refuse_store_size(base, plan, checked)
+    if plan.deferred:
+        base.release()
+        config = SweepConfig(name=base.tree["name"], source=origins.source, raw=raw,
+                             scenes=StudyScenes(base, plan, check, checked), study=plan)
+        return config, base.res
     points = plan.points
     scenes = base.scenes(points, check)
     _refuse_same_runs(origins.source, points, scenes)
@@ -821,6 +878,129 @@ def _build_study(raw: dict, body: dict, given: dict, origins: Origins,
         total = sum(run_plan(scene).output_bytes for scene in unique)
         _check_output_size(base.res, scenes[0].solver, total, len(unique))
     return config, base.res
+
+
+def least_distinct_runs(plan: study.Study, replicas: int) -> int:
+    """How many distinct runs a study makes at least: each point one, except that the
+    samples of an ensemble's point may share a run (a straight scene ignores an offset's
+    draw); two points of one sample never do (``_refuse_same_runs``). Replicas: of each."""
+    points = plan.count if plan.uncertainty is None else plan.count // plan.rows
+    return points * (1 + replicas)
+
+
+def _refuse_store_size(base: _StudyBase, plan: study.Study, checked: list[Scene]) -> None:
+    """The store's size refused from the axes' extremes, before the study is built: its
+    least distinct runs (``least_distinct_runs``) at the smallest histories of the scenes
+    ``checked`` already exceed solver.max_output_size."""
+    if not checked:
+        return
+    smallest = min(run_plan(scene).output_bytes for scene in checked)
+    runs = least_distinct_runs(plan, checked[0].analysis.replicas)
+    _check_output_size(base.res, checked[0].solver, smallest * runs, runs)
+
+
+CHUNK_POINTS = 512  # scenes a deferred study builds at a time
+
+
+class StudyScenes(Sequence[Scene]):
+    """The scenes of a study of more than study.FULL_CHECK_POINTS scenes, in order (the
+    replicas after the whole study), built CHUNK_POINTS at a time and never held all at once,
+    so that its load and dry run take seconds. ``checked``: the scenes the load built and
+    checked (the axes' extremes). The first complete iteration (the sweep's ``validate``)
+    checks every run as the load checks a smaller study: each point's checks, two points
+    giving one run, the store's size; ``run_ids`` then gives every run id in order."""
+
+    def __init__(self, base: _StudyBase, plan: study.Study, check: bool,
+                 checked: Sequence[Scene]) -> None:
+        self.base = base
+        self.plan = plan
+        self.points = plan.points
+        self.check = check
+        self.checked = tuple(checked)
+        self._ids: list[str] | None = None
+        self.validated = False  # by granchain.sweep.validate, which then need not again
+        self._warnings = dict.fromkeys(w for scene in self.checked for w in scene.warnings)
+        first = self.checked[0] if self.checked else self._build([0])[0]
+        self.replicas = first.analysis.replicas  # the study's: its first scene's (_replicas)
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """The config warnings of the scenes built so far, each once."""
+        return tuple(self._warnings)
+
+    def __len__(self) -> int:
+        return len(self.points) * (1 + self.replicas)
+
+    def __getitem__(self, i: int | slice) -> Any:
+        if isinstance(i, slice):
+            return self.at(range(*i.indices(len(self))))
+        n = len(self)
+        if not -n <= i < n:
+            raise IndexError(i)
+        return self.at([i % n])[0]
+
+    def at(self, indices: Iterable[int]) -> list[Scene]:
+        """The scenes at ``indices`` (a replica from the scene it replicates), built
+        CHUNK_POINTS at a time."""
+        n = len(self.points)
+        indices = list(indices)
+        own = sorted({i % n for i in indices})
+        built: dict[int, Scene] = {}
+        for start in range(0, len(own), CHUNK_POINTS):
+            chunk = own[start:start + CHUNK_POINTS]
+            built.update(zip(chunk, self._build(chunk), strict=True))
+        return [_replica(built[i % n], i // n) if i >= n else built[i] for i in indices]
+
+    def _build(self, indices: list[int]) -> list[Scene]:
+        self.base.release()
+        points = tuple(self.points[i] for i in indices)
+        scenes = self.base.scenes(points, self.check)
+        self._warnings.update(dict.fromkeys(w for scene in scenes for w in scene.warnings))
+        return scenes
+
+    def __iter__(self) -> Iterator[Scene]:
+        n = len(self.points)
+        checking = self._ids is None
+        ids: list[str] = [""] * len(self)
+        first: dict[str, int] = {}
+        total = 0
+        for start in range(0, n, CHUNK_POINTS):
+            stop = min(n, start + CHUNK_POINTS)
+            scenes = self._build(list(range(start, stop)))
+            if checking:
+                for i, scene in enumerate(scenes, start):
+                    rid = ids[i] = scene.run_id
+                    j = first.setdefault(rid, i)
+                    if j != i:
+                        error = _same_run(self.base.source, self.points[j], self.points[i],
+                                          i, scene)
+                        if error is not None:
+                            raise error
+                        for k in range(1, self.replicas + 1):  # the same replicas too
+                            ids[k * n + i] = ids[k * n + j]
+                        continue
+                    total += run_plan(scene).output_bytes if self.check else 0
+                    for k in range(1, self.replicas + 1):
+                        replica = _replica(scene, k)
+                        ids[k * n + i] = replica.run_id
+                        total += run_plan(replica).output_bytes if self.check else 0
+            yield from scenes
+        for k in range(1, self.replicas + 1):
+            for start in range(0, n, CHUNK_POINTS):
+                yield from self.at(range(k * n + start, k * n + min(n, start + CHUNK_POINTS)))
+        if checking:
+            if self.check and self.checked:
+                runs = len(first) * (1 + self.replicas)
+                _check_output_size(self.base.res, self.checked[0].solver, total, runs)
+            self._ids = ids
+
+    def run_ids(self) -> list[str]:
+        """Every scene's run id, in order (the first call builds every scene, checking
+        them: see the class)."""
+        if self._ids is None:
+            for _ in self:
+                pass
+        return self._ids  # type: ignore[return-value]
 
 
 def _refuse_set_axes(origins: Origins, plan: study.Study) -> None:
@@ -837,22 +1017,30 @@ def _refuse_set_axes(origins: Origins, plan: study.Study) -> None:
                                   f"values: set them with {how}")
 
 
-def _refuse_same_runs(source: str, points: tuple[study.Point, ...],
+def _refuse_same_runs(source: str, points: Sequence[study.Point],
                       scenes: list[Scene]) -> None:
     """Two points of a study that give one run: an axis whose values change nothing."""
     first: dict[str, int] = {}
     for i, scene in enumerate(scenes):
         j = first.setdefault(scene.run_id, i)
-        # two samples may give one run (a straight scene ignores an offset's draw): the
-        # sweep runs it once
-        if j == i or points[j].sample != points[i].sample:
-            continue
-        a, b = dict(points[j].names), dict(points[i].names)
-        differ = [key for key in b if a.get(key) != b[key]] or list(b)
-        key = differ[0]
-        raise ConfigError(f"{source}: {a.get(key, key)} and {b[key]}: expected values that "
-                          f"change the runs, got two giving the same run ({scene.run_id}, "
-                          f"{_label(i, scene)}): does {key} enter these scenes?")
+        if j != i:
+            error = _same_run(source, points[j], points[i], i, scene)
+            if error is not None:
+                raise error
+
+
+def _same_run(source: str, a: study.Point, b: study.Point, i: int,
+              scene: Scene) -> ConfigError | None:
+    """The error of points ``a`` and ``b`` (the ``i``-th, ``scene``) giving one run; None for
+    two samples (a straight scene ignores an offset's draw): the sweep runs it once."""
+    if a.sample != b.sample:
+        return None
+    names_a, names_b = dict(a.names), dict(b.names)
+    differ = [key for key in names_b if names_a.get(key) != names_b[key]] or list(names_b)
+    key = differ[0]
+    return ConfigError(f"{source}: {names_a.get(key, key)} and {names_b[key]}: expected values "
+                       f"that change the runs, got two giving the same run ({scene.run_id}, "
+                       f"{_label(i, scene)}): does {key} enter these scenes?")
 
 
 def _resolve_materials(res: _Resolver, raw: Any) -> dict[str, Material]:
@@ -1143,9 +1331,14 @@ def _replicas(base: list[Scene]) -> Iterable[Scene]:
         return
     for k in range(1, base[0].analysis.replicas + 1):
         for scene in base:
-            v = scene.striker.impact_velocity * (1.0 + k * scene.analysis.replica_perturbation)
-            yield scene.replace(striker=dataclasses.replace(scene.striker, impact_velocity=v),
-                                replica=k, replica_of=scene.run_id)
+            yield _replica(scene, k)
+
+
+def _replica(scene: Scene, k: int) -> Scene:
+    """Replica ``k`` of a configured scene: its impact speed perturbed k times."""
+    v = scene.striker.impact_velocity * (1.0 + k * scene.analysis.replica_perturbation)
+    return scene.replace(striker=dataclasses.replace(scene.striker, impact_velocity=v),
+                         replica=k, replica_of=scene.run_id)
 
 
 # solver.energy_tolerance above this lets a run gain more energy than the impact brought in
@@ -1365,14 +1558,14 @@ def _label(i: int, scene: Scene) -> str:
             f"{scene.striker.mass * 1e3:g} g{axes}")
 
 
-def si_text(value: float, unit: str) -> str:
-    """3 significant digits with an SI prefix: '392 kHz', '51.2 us', '1.2 GB'."""
+def si_text(value: float, unit: str, digits: int = 3) -> str:
+    """3 (``digits``) significant digits with an SI prefix: '392 kHz', '51.2 us', '1.2 GB'."""
     if value == 0 or not math.isfinite(value):
         return f"{value:g} {unit}"
     exponent = min(max(int(math.floor(math.log10(abs(value)) / 3)), -5), 4)
     prefix = {-5: "f", -4: "p", -3: "n", -2: "u", -1: "m", 0: "", 1: "k", 2: "M", 3: "G",
               4: "T"}[exponent]
-    return f"{value / 10 ** (3 * exponent):.3g} {prefix}{unit}"
+    return f"{value / 10 ** (3 * exponent):.{digits}g} {prefix}{unit}"
 
 
 def check_runs(config: SweepConfig, res: _Resolver | None = None) -> None:

@@ -7,17 +7,20 @@ whose worker dies or goes past ``solver.max_wall_time`` comes back as failed too
 
 from __future__ import annotations
 
+import dataclasses
 import errno
+import itertools
 import json
 import os
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from granchain import quantities
-from granchain.config import ConfigError, SweepConfig
+from granchain.config import ConfigError, RunPlan, StudyScenes, SweepConfig
 from granchain.errors import GranchainError
 from granchain.executors import Executor, SerialExecutor
 from granchain.models import RunResult, SimulationError, select_level, simulate
@@ -72,9 +75,14 @@ def lost_result(scene: Scene, why: str) -> RunResult:
     return _failed(scene, why)
 
 
-def validate(config: SweepConfig) -> None:
-    """Checks that need the model layer (config.py sits below it): t_end vs the transit."""
-    for i, scene in enumerate(config.scenes):
+def validate(config: SweepConfig, scenes: Sequence[Scene] | None = None) -> None:
+    """Checks that need the model layer (config.py sits below it): t_end vs the transit, of
+    ``scenes`` (default: every scene; for a deferred study this builds them all, checking
+    every run: config.StudyScenes, once)."""
+    deferred = isinstance(config.scenes, StudyScenes) and scenes is None
+    if deferred and config.scenes.validated:
+        return
+    for i, scene in enumerate(config.scenes if scenes is None else scenes):
         t_end = scene.solver.t_end
         if t_end is None:
             continue
@@ -88,6 +96,8 @@ def validate(config: SweepConfig) -> None:
                 f"transit of the chain ({transit * 1e3:.3g} ms for scene {i}: offset "
                 f"{scene.offset * 1e3:g} mm, striker {scene.striker.mass * 1e3:g} g), "
                 f"got {t_end * 1e3:g} ms")
+    if deferred:
+        config.scenes.validated = True
 
 
 def match_key(scene: Scene) -> str:
@@ -132,28 +142,86 @@ class LevelCost:
     seconds: float  # of one worker: steps x STEP_COST_S x beads / STEP_COST_BEADS
 
 
-def estimate_cost(scenes: list[Scene]) -> list[LevelCost]:
+def run_cost(scene: Scene) -> tuple[RunPlan, float]:
+    """A scene's run plan (config.run_plan) and the seconds one worker would take to step
+    it: steps x STEP_COST_S x beads / STEP_COST_BEADS."""
+    from granchain.config import run_plan
+
+    plan = run_plan(scene)
+    per_step = STEP_COST_S.get(plan.level, max(STEP_COST_S.values()))
+    return plan, plan.steps * per_step * scene.beads.count / STEP_COST_BEADS
+
+
+def estimate_cost(scenes: Iterable[Scene]) -> list[LevelCost]:
     """The runs of ``scenes`` by model level (in the registry's order): how many, their
     steps (config.run_plan) and the seconds one worker would take (STEP_COST_S)."""
-    from granchain.config import run_plan
     from granchain.models.registry import LEVELS
 
     runs: dict[str, list[int]] = {}
     seconds: dict[str, float] = {}
     for scene in scenes:
-        plan = run_plan(scene)
+        plan, cost = run_cost(scene)
         runs.setdefault(plan.level, []).append(plan.steps)
-        seconds[plan.level] = seconds.get(plan.level, 0.0) + plan.steps * STEP_COST_S.get(
-            plan.level, max(STEP_COST_S.values())) * scene.beads.count / STEP_COST_BEADS
+        seconds[plan.level] = seconds.get(plan.level, 0.0) + cost
     return [LevelCost(level, len(runs[level]), sum(runs[level]), seconds[level])
             for level in LEVELS if level in runs]
+
+
+@dataclass(frozen=True)
+class Span:
+    """The least and the most of a quantity."""
+
+    least: float
+    most: float
+
+    def times(self, least: int, most: int) -> Span:
+        return Span(self.least * least, self.most * most)
+
+
+@dataclass(frozen=True)
+class RunBounds:
+    """Per run, what the runs of one model level among some scenes would take."""
+
+    level: str
+    steps: Span
+    output_bytes: Span
+    seconds: Span  # of one worker
+
+
+def run_bounds(scenes: Sequence[Scene]) -> list[RunBounds]:
+    """By model level (in the registry's order), the least and the most steps, histories
+    and one worker's seconds of a run of ``scenes`` (run_cost): for a deferred study, of the
+    scenes at its axes' extremes (config.SweepConfig.checked_scenes), between which any of
+    its runs lies where these change monotonically along each axis (docs/config.md,
+    section 5)."""
+    from granchain.models.registry import LEVELS
+
+    by_level: dict[str, list[tuple[int, int, float]]] = {}
+    for scene in scenes:
+        plan, seconds = run_cost(scene)
+        by_level.setdefault(plan.level, []).append((plan.steps, plan.output_bytes, seconds))
+    out = []
+    for level in LEVELS:
+        if level in by_level:
+            steps, size, seconds = zip(*by_level[level], strict=True)
+            out.append(RunBounds(level, Span(min(steps), max(steps)),
+                                 Span(min(size), max(size)), Span(min(seconds), max(seconds))))
+    return out
+
+
+def run_ids(config: SweepConfig) -> Sequence[str]:
+    """Every scene's run id, in order (a deferred study: built and checked once, the first
+    time: config.StudyScenes.run_ids)."""
+    if isinstance(config.scenes, StudyScenes):
+        return config.scenes.run_ids()
+    return [scene.run_id for scene in config.scenes]
 
 
 @dataclass
 class SweepOutcome:
     total: int
     skipped: int
-    done: list[RunResult] = field(default_factory=list)
+    done: list[RunResult] = field(default_factory=list)  # as stored, without histories
     stored_failed: list[str] = field(default_factory=list)  # run ids, failed before, not rerun
 
     @property
@@ -166,26 +234,60 @@ class SweepOutcome:
         return len(self.failed) + len(self.stored_failed)
 
 
-def plan(config: SweepConfig, store_statuses: dict[str, str], retry_failed: bool) -> list[Scene]:
-    """Scenes still to run: unique run ids not yet stored (or stored as failed, if retried)."""
+def plan(config: SweepConfig, store_statuses: dict[str, str],
+         retry_failed: bool) -> Sequence[Scene]:
+    """Scenes still to run: unique run ids not yet stored (or stored as failed, if retried).
+    A list; for a deferred study a ``Todo`` that builds them as they are taken."""
     todo, seen = [], set()
-    for scene in config.scenes:
-        rid = scene.run_id
+    for i, rid in enumerate(run_ids(config)):
         if rid in seen:
             continue
         seen.add(rid)
         status = store_statuses.get(rid)
         if status == "ok" or (status == "failed" and not retry_failed):
             continue
-        todo.append(scene)
-    return todo
+        todo.append(i)
+    if isinstance(config.scenes, StudyScenes):
+        return Todo(config.scenes, todo)
+    return [config.scenes[i] for i in todo]
+
+
+class Todo(Sequence[Scene]):
+    """The scenes of a deferred study still to run (their places in it), built as they are
+    taken, TODO_BATCH at a time."""
+
+    def __init__(self, scenes: StudyScenes, indices: list[int]) -> None:
+        self.scenes = scenes
+        self.indices = indices
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, i: int | slice) -> Any:
+        if isinstance(i, slice):
+            return self.scenes.at(self.indices[i])
+        return self.scenes.at([self.indices[i]])[0]
+
+    def __iter__(self) -> Iterator[Scene]:
+        for batch in self.batches():
+            yield from batch
+
+    def batches(self) -> Iterator[list[Scene]]:
+        for start in range(0, len(self.indices), TODO_BATCH):
+            yield self.scenes.at(self.indices[start:start + TODO_BATCH])
+
+
+# scenes of a deferred study handed to the executor at a time: its workers wait for the
+# slowest run of a batch before the next one starts
+TODO_BATCH = 4096
 
 
 def stored_failures(config: SweepConfig, store_statuses: dict[str, str],
-                    todo: list[Scene]) -> list[str]:
+                    todo: Sequence[Scene]) -> list[str]:
     """Run ids of the config's matrix stored as failed and not run again (no --retry-failed)."""
-    again = {scene.run_id for scene in todo}
-    unique = dict.fromkeys(scene.run_id for scene in config.scenes)
+    again = {scene.run_id for scene in todo} if isinstance(todo, list) else \
+        {run_ids(config)[i] for i in todo.indices}
+    unique = dict.fromkeys(run_ids(config))
     return [rid for rid in unique if rid not in again and rid in store_statuses
             and store_statuses[rid] != "ok"]
 
@@ -266,16 +368,21 @@ def run_sweep(
     config_json = json.dumps(config.raw, sort_keys=True, default=str)
     statuses = store.statuses()
     todo = plan(config, statuses, retry_failed)
-    unique = len({s.run_id for s in config.scenes})
+    unique = len(set(run_ids(config)))
     outcome = SweepOutcome(total=unique, skipped=unique - len(todo),
                            stored_failed=stored_failures(config, statuses, todo))
     if on_plan is not None:
         on_plan(len(todo), outcome.skipped)
-    results = executor.map_unordered(execute, todo, limit=wall_time_limit, lost=lost_result)
+    batches = todo.batches() if isinstance(todo, Todo) else [todo]
+    results = itertools.chain.from_iterable(
+        executor.map_unordered(execute, batch, limit=wall_time_limit, lost=lost_result)
+        for batch in batches)
     for i, (scene, result) in enumerate(results, start=1):
         store.write(result, scene.to_json(), config_json, scene_meta(scene),
                     warnings=run_warnings(scene, result))
-        outcome.done.append(result)  # reported only once it is durable in the journal
+        # reported only once it is durable in the journal; its histories are in the store, not
+        # held here (a sweep of 10^6 runs would hold them all)
+        outcome.done.append(dataclasses.replace(result, histories={}))
         if on_result is not None:
             on_result(scene, result, i, len(todo))
     return outcome

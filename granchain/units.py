@@ -57,6 +57,12 @@ def excerpt(text: str, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def counted(n: int, noun: str, plural: str = "") -> str:
+    """``n`` and its noun in the right number, thousands separated: '1 value', '16 rows',
+    '1,000,000 runs' (``plural``: where it is not noun + 's')."""
+    return f"{n:,} {noun if n == 1 else plural or noun + 's'}"
+
+
 @functools.lru_cache(maxsize=1)
 def _registry():
     import pint

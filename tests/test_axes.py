@@ -263,10 +263,10 @@ def test_dry_run_lists_axes_runs_levels_and_estimate(tmp_path):
     assert r.exit_code == 0, r.output
     lines = r.stdout.splitlines()
     assert lines[:6] == [
-        f"{tmp_path / 's.h5'}: 6 run(s) to do, 0 already stored (of 6)",
+        f"{tmp_path / 's.h5'}: 6 runs to do, 0 already stored (of 6)",
         "axes:",
         "  offsets: 0 mm, 24.1 mm (2 values)",
-        "  striker.masses: 14.1 g (1 values)",
+        "  striker.masses: 14.1 g (1 value)",
         "  materials.ptfe.youngs_modulus: 150 MPa, 474 MPa, 1.5 GPa (3 values)",
         "runs: 2 x 1 x 3 = 6"]
     from granchain.config import run_plan
@@ -275,10 +275,10 @@ def test_dry_run_lists_axes_runs_levels_and_estimate(tmp_path):
     cfg = load_config(path)
     fe = [s for s in cfg.scenes if s.offset > 0]
     steps = sum(run_plan(s).steps for s in fe)
-    assert lines[7] == (f"  dem-fe: 3 run(s), 3 to do: {steps:.3g} steps, about "
+    assert lines[7] == (f"  dem-fe: 3 runs, 3 to do: {steps:.3g} steps, about "
                         f"{steps * STEP_COST_S['dem-fe']:.2g} s on one worker")
-    assert lines[6].startswith("  chain1d: 3 run(s), 3 to do: ")
-    assert lines[8].startswith("estimate: about ") and "on 2 worker(s)" in lines[8]
+    assert lines[6].startswith("  chain1d: 3 runs, 3 to do: ")
+    assert lines[8].startswith("estimate: about ") and "on 2 workers" in lines[8]
 
 
 def test_a_study_sweep_stores_its_axes(tmp_path):

@@ -187,5 +187,5 @@ def test_random_configs_through_the_cli(raw, tmp_path_factory):
     if r.exit_code == 2:
         assert r.output.count("\n") == 1 and r.output.startswith("granchain: error: ")
     else:
-        assert "run(s) to do" in r.output
+        assert " to do, " in r.output and " already stored (of " in r.output
     assert not store.exists()  # a dry run writes nothing

@@ -180,7 +180,7 @@ def test_sweep_prints_the_config_warnings_once_before_running(tmp_path, warned_c
                                    "--set", "striker.masses=[678 g]"])
     assert dry.exit_code == 0, dry.output
     assert dry.stderr.splitlines() == expected
-    assert dry.stdout.splitlines()[0] == f"{store}: 1 run(s) to do, 0 already stored (of 1)"
+    assert dry.stdout.splitlines()[0] == f"{store}: 1 run to do, 0 already stored (of 1)"
     r = run(["sweep", SMOKE, "-o", str(store), "--executor", "serial",
                                  "--set", "striker.masses=[678 g]"])
     assert r.exit_code == 0, r.output

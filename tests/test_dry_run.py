@@ -39,7 +39,7 @@ def test_a_plain_config_lists_its_axes_runs_levels_and_estimate(tmp_path):
     lines = _dry(PAPER, "-j", "2", "-o", str(store))
     masses = ("14.1 g, 21.2 g, 28.2 g, 35.3 g, 42.3 g, 49.4 g, 56.5 g, 113 g, 226 g, 339 g, "
               "452 g, 565 g, 678 g")
-    assert lines[:5] == [f"{store}: 52 run(s) to do, 0 already stored (of 52)",
+    assert lines[:5] == [f"{store}: 52 runs to do, 0 already stored (of 52)",
                          "axes:",
                          "  offsets: 0 mm, 11.4 mm, 24.1 mm, 40.5 mm (4 values)",
                          f"  striker.masses: {masses} (13 values)",
@@ -50,11 +50,11 @@ def test_a_plain_config_lists_its_axes_runs_levels_and_estimate(tmp_path):
         group = [s for s in scenes if (s.offset > 0) == (level == "dem-fe")]
         steps = sum(run_plan(s).steps for s in group)
         assert len(group) == runs and {run_plan(s).level for s in group} == {level}
-        assert line.startswith(f"  {level}: {runs} run(s), {runs} to do: {steps:.3g} steps, "
+        assert line.startswith(f"  {level}: {runs} runs, {runs} to do: {steps:.3g} steps, "
                                "about "), line
         seconds += steps * STEP_COST_S[level]  # 21 beads: the cost's own bead count
     assert 10 < seconds / 2 < 60  # so shown in whole seconds
-    assert lines[7].startswith(f"estimate: about {seconds / 2:.0f} s on 2 worker(s) ")
+    assert lines[7].startswith(f"estimate: about {seconds / 2:.0f} s on 2 workers ")
     assert len(lines) == 8 and not store.exists()
 
 
@@ -67,20 +67,20 @@ def test_the_listing_says_what_the_store_holds_and_what_a_resume_runs(tmp_path):
     before = store.read_bytes()
     cfg = _config(tmp_path)
     lines = _dry(cfg, "-o", str(store))
-    assert lines[0] == (f"{store}: 2 run(s) to do, 4 already stored (of 6), 1 of them failed "
+    assert lines[0] == (f"{store}: 2 runs to do, 4 already stored (of 6), 1 of them failed "
                         "(run them again with --retry-failed)")
     assert lines[4] == "runs: 2 x 3 = 6"
-    assert lines[5].startswith("  chain1d: 3 run(s), 1 to do: ")
-    assert lines[6].startswith("  dem-fe: 3 run(s), 1 to do: ")
-    assert lines[7] == "stored: 4 of 6 run(s) (3 ok, 1 failed); a resume runs 2"
+    assert lines[5].startswith("  chain1d: 3 runs, 1 to do: ")
+    assert lines[6].startswith("  dem-fe: 3 runs, 1 to do: ")
+    assert lines[7] == "stored: 4 of 6 runs (3 ok, 1 failed); a resume runs 2"
     retry = _dry(cfg, "-o", str(store), "--retry-failed")
-    assert retry[6].startswith("  dem-fe: 3 run(s), 2 to do: ")
-    assert retry[7] == ("stored: 4 of 6 run(s) (3 ok, 1 failed); a resume runs 3 "
+    assert retry[6].startswith("  dem-fe: 3 runs, 2 to do: ")
+    assert retry[7] == ("stored: 4 of 6 runs (3 ok, 1 failed); a resume runs 3 "
                         "(1 stored as failed, with --retry-failed)")
     full = make_store(tmp_path / "full.h5", **POINTS)
     done = _dry(cfg, "-o", str(full))
-    assert done[5:8] == ["  chain1d: 3 run(s), 0 to do", "  dem-fe: 3 run(s), 0 to do",
-                         "stored: 6 of 6 run(s) (6 ok, 0 failed); a resume runs 0"]
+    assert done[5:8] == ["  chain1d: 3 runs, 0 to do", "  dem-fe: 3 runs, 0 to do",
+                         "stored: 6 of 6 runs (6 ok, 0 failed); a resume runs 0"]
     assert done[8].startswith("estimate: about 0 s on ")
     assert store.read_bytes() == before  # a dry run writes nothing
 
@@ -91,8 +91,8 @@ def test_a_run_whose_data_cannot_be_read_is_not_counted_as_stored(tmp_path):
     store = make_store(tmp_path / "s.h5", **POINTS)
     lost = damage(store, "data")
     lines = _dry(_config(tmp_path), "-o", str(store))
-    assert lines[0] == f"{store}: 1 run(s) to do, 5 already stored (of 6)"
-    assert "stored: 5 of 6 run(s) (5 ok, 0 failed); a resume runs 1 (1 stored but " \
+    assert lines[0] == f"{store}: 1 run to do, 5 already stored (of 6)"
+    assert "stored: 5 of 6 runs (5 ok, 0 failed); a resume runs 1 (1 stored but " \
            "unreadable)" in lines
     with StoreWriter(store) as writer:  # what the sweep finds: the same five
         assert len(writer.statuses()) == 5 and not lost & set(writer.statuses())
@@ -117,16 +117,16 @@ def test_an_ensemble_lists_its_nominal_axes_then_its_uncertainty(tmp_path):
     store = tmp_path / "e.h5"
     path = _ensemble(tmp_path, uncertainty={"samples": 4, "sampling": "lhs"})
     lines = _dry(path, "-o", str(store))
-    assert lines[:8] == [f"{store}: 8 run(s) to do, 0 already stored (of 8)",
+    assert lines[:8] == [f"{store}: 8 runs to do, 0 already stored (of 8)",
                          "axes:",
                          "  offsets: 0 mm, 24.1 mm (2 values)",
-                         "  striker.masses: 14.1 g (1 values)",
-                         "uncertainty: 2 input(s), 4 samples per scene, sampling lhs, seed 3",
+                         "  striker.masses: 14.1 g (1 value)",
+                         "uncertainty: 2 inputs, 4 samples per scene, sampling lhs, seed 3",
                          "  offsets: {uniform: [-0.5 %, 0.5 %]}",
                          "  striker.drop_height: {normal: [nominal, 0.5 mm]}",
                          "runs: 2 x 1 x 4 samples = 8"]
-    assert lines[8].startswith("  chain1d: 4 run(s), 4 to do: ")
-    assert lines[9].startswith("  dem-fe: 4 run(s), 4 to do: ")
+    assert lines[8].startswith("  chain1d: 4 runs, 4 to do: ")
+    assert lines[9].startswith("  dem-fe: 4 runs, 4 to do: ")
 
 
 def test_a_sensitivity_study_counts_distinct_runs_and_the_rows_that_collapse(tmp_path):
@@ -140,19 +140,19 @@ def test_a_sensitivity_study_counts_distinct_runs_and_the_rows_that_collapse(tmp
                    "offsets": {"uniform": ["-0.5 %", "0.5 %"]},
                    "beads.mass": {"normal": ["nominal", "0.1 %"]}}})
     lines = _dry(path, "-o", str(store))
-    assert lines[:9] == [f"{store}: 18 run(s) to do, 0 already stored (of 18)",
+    assert lines[:9] == [f"{store}: 18 runs to do, 0 already stored (of 18)",
                          "axes:",
                          "  offsets: 0 mm, 24.1 mm (2 values)",
-                         "  striker.masses: 14.1 g (1 values)",
-                         "uncertainty: 3 input(s), Saltelli's design for Sobol' indices "
+                         "  striker.masses: 14.1 g (1 value)",
+                         "uncertainty: 3 inputs, Saltelli's design for Sobol' indices "
                          "(first order and total): N = 2, D = 3, N (D + 2) = 10 rows per "
                          "scene, seed 3",
                          "  beads.mass: {normal: [nominal, 0.1 %]}",
                          "  offsets: {uniform: [-0.5 %, 0.5 %]}",
                          "  striker.drop_height: {normal: [nominal, 0.5 mm]}",
-                         "runs: 2 x 1 x 10 rows = 20, 18 distinct (2 row(s) repeat another "
+                         "runs: 2 x 1 x 10 rows = 20, 18 distinct (2 rows repeat another "
                          "row's run: a straight scene ignores the offset's draw)"]
-    assert lines[9].startswith("  chain1d: 8 run(s), 8 to do: ")
-    assert lines[10].startswith("  dem-fe: 10 run(s), 10 to do: ")
+    assert lines[9].startswith("  chain1d: 8 runs, 8 to do: ")
+    assert lines[10].startswith("  dem-fe: 10 runs, 10 to do: ")
     cfg = load_config(path)
     assert len(cfg.study.points) == 20 and len({s.run_id for s in cfg.scenes}) == 18

@@ -144,7 +144,7 @@ def test_sobol_indices_of_a_stored_saltelli_design(tmp_path):
       "uncertainty": {"samples": 2, "inputs": {"contact.alpha_n": {"normal": ["nominal",
                                                                               "1 %"]}}}},
      "<config>: uncertainty.inputs.contact.alpha_n: expected a key of one value, got a key "
-     "whose roles differ ({steel_guide: 0.1, steel_steel: 0.01}): draw "
+     "whose roles differ ({steel_steel: 0.01, steel_guide: 0.1}): draw "
      "contact.alpha_n.steel_steel or contact.alpha_n.steel_guide"),
 ])
 def test_sections_that_cannot_go_together_are_refused_in_one_line(change, message):

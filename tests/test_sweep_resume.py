@@ -228,9 +228,9 @@ def test_a_resumed_sweep_counts_the_failed_runs_already_stored(tmp_path, monkeyp
     r = runner.invoke(cli, [*args, "--dry-run"])
     assert r.exit_code == 0
     lines = r.stdout.splitlines()
-    assert lines[0] == (f"{store}: 1 run(s) to do, 2 already stored (of 3), 2 of them failed "
+    assert lines[0] == (f"{store}: 1 run to do, 2 already stored (of 3), 2 of them failed "
                         "(run them again with --retry-failed)")
-    assert "stored: 2 of 3 run(s) (0 ok, 2 failed); a resume runs 1" in lines
+    assert "stored: 2 of 3 runs (0 ok, 2 failed); a resume runs 1" in lines
     r = runner.invoke(cli, args)  # runs the 678 g scene only; the two failures stay stored
     assert r.exit_code == 1
     assert r.stdout.startswith(f"{store}: 1 run(s) done, 2 already stored (2 failed), "

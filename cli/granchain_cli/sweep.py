@@ -47,27 +47,45 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
     from granchain.errors import GranchainError
     from granchain.executors import make_executor
     from granchain.store import StoreWriter
-    from granchain.sweep import check_store_writable, plan, run_sweep, stored_failures, validate
+    from granchain.study import FULL_CHECK_POINTS
+    from granchain.sweep import (
+        check_store_writable,
+        plan,
+        run_ids,
+        run_sweep,
+        stored_failures,
+        validate,
+    )
+    from granchain.units import counted
     from granchain_cli.progress import Progress, clock
 
     check_executor("sweep", executor, scheduler)
     cfg = load_config(config, overrides)
-    validate(cfg)
+    validate(cfg, cfg.checked_scenes)  # a deferred study: the sweep validates every scene
     echo_config_warnings(cfg.warnings)
     store = store or str(Path("results") / f"{cfg.name}.h5")
     check_store_writable(store)
     if dry_run:
         stored = _peek_store(store)
+        if cfg.deferred:
+            for line in deferred_listing(cfg, workers, stored, store):
+                click.echo(line)
+            return
         todo = plan(cfg, stored.statuses, retry_failed)
-        unique = len({s.run_id for s in cfg.scenes})
+        unique = len(set(run_ids(cfg)))
         failed_before = stored_failures(cfg, stored.statuses, todo)
         failed_note = f", {len(failed_before)} of them failed (run them again with " \
             "--retry-failed)" if failed_before else ""
-        click.echo(f"{store}: {len(todo)} run(s) to do, {unique - len(todo)} already stored "
-                   f"(of {unique}){failed_note}")
+        click.echo(f"{store}: {counted(len(todo), 'run')} to do, {unique - len(todo):,} already "
+                   f"stored (of {unique:,}){failed_note}")
         for line in dry_run_listing(cfg, todo, workers, stored):
             click.echo(line)
         return
+    if cfg.deferred:  # before the store is locked and workers started
+        click.echo(f"{store}: {counted(len(cfg.scenes), 'run')} of a study of more than "
+                   f"{FULL_CHECK_POINTS:,} points: building and checking every one before "
+                   "running any (docs/config.md, section 5)")
+        validate(cfg)
     resume = resume_command(drop=("--retry-failed",))
     progress = Progress()
     ex = None
@@ -107,18 +125,51 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
 
 
 def dry_run_listing(cfg, todo, workers: int | None, stored: PeekedStore) -> list[str]:
-    """What a dry run lists after its first line: the axes (offsets and striker masses
-    first, as configured, then a study's) with their values in units, an ensemble's design
-    and inputs (``design_lines``), the run count (distinct runs where rows of an ensemble
-    give one), the runs of each model
-    level and those to do with their steps and the wall time they would take
+    """What a dry run lists after its first line: the axes (``axes_lines``), the run count
+    (distinct runs where rows of an ensemble give one), the runs of each model level and
+    those to do with their steps and the wall time they would take
     (granchain.sweep.estimate_cost), the store's runs of this config when it exists (what a
     resume skips), and the sweep's estimated wall time."""
-    import math
     import os
 
-    from granchain.study.axes import values_text
     from granchain.sweep import estimate_cost, plan
+    from granchain.units import counted
+
+    lines, runs = axes_lines(cfg)
+    study = cfg.study
+    rows = len(study.points) if study is not None else \
+        sum(1 for s in cfg.scenes if s.replica == 0)
+    distinct = len({s.run_id for s in cfg.scenes if s.replica == 0})
+    replicas = len({s.run_id for s in cfg.scenes}) - distinct
+    if distinct < rows:
+        runs += f", {distinct:,} distinct ({_collapsed_note(cfg, rows - distinct)})"
+    lines.append(runs + (f" + {counted(replicas, 'replica')}" if replicas else ""))
+    matrix = plan(cfg, {}, retry_failed=False)  # every run id once
+    costs = {cost.level: cost for cost in estimate_cost(todo)}
+    for level in estimate_cost(matrix):
+        cost = costs.get(level.level)
+        if cost is None:
+            lines.append(f"  {level.level}: {counted(level.runs, 'run')}, 0 to do")
+            continue
+        lines.append(f"  {level.level}: {counted(level.runs, 'run')}, {cost.runs:,} to do: "
+                     f"{cost.steps:.3g} steps, about {clock_text(cost.seconds)} on one worker")
+    if stored.exists:
+        lines.append(_stored_line(stored, matrix, todo))
+    n = workers or os.cpu_count() or 1
+    total = sum(cost.seconds for cost in costs.values())
+    lines.append(f"estimate: about {clock_text(total / min(n, max(len(todo), 1)))} on "
+                 f"{counted(n, 'worker')} (granchain.sweep.STEP_COST_S: docs/cli.md)")
+    return lines
+
+
+def axes_lines(cfg) -> tuple[list[str], str]:
+    """The axes of a dry run (offsets and striker masses first, as configured, then a
+    study's) with their values in units, an ensemble's design and inputs (``design_lines``);
+    and the run count's line, "runs: 4 x 13 = 52", counted from the axes alone."""
+    import math
+
+    from granchain.study.axes import SHOWN_VALUES, values_text
+    from granchain.units import counted
 
     study = cfg.study
     if study is not None:  # the nominal values, about which an uncertainty draws
@@ -126,76 +177,145 @@ def dry_run_listing(cfg, todo, workers: int | None, stored: PeekedStore) -> list
     else:
         offsets = values_text(dict.fromkeys(s.offset for s in cfg.scenes), "length")
         masses = values_text(dict.fromkeys(s.striker.mass for s in cfg.scenes), "mass")
-    lines = ["axes:", f"  offsets: {', '.join(offsets)} ({len(offsets)} values)",
-             f"  striker.masses: {', '.join(masses)} ({len(masses)} values)"]
+    lines = ["axes:"]
+    for key, values in (("offsets", offsets), ("striker.masses", masses)):
+        # in full as a config gives them (the paper's 13 masses), a long list cut
+        shown = values if len(values) <= 2 * SHOWN_VALUES else \
+            values[:SHOWN_VALUES - 1] + ["...", values[-1]]
+        lines.append(f"  {key}: {', '.join(shown)} ({counted(len(values), 'value')})")
     sizes = [str(len(offsets)), str(len(masses))]
+    rows = 1
     if study is not None:
         lines += [f"  {line}" for axis in study.axes for line in axis.lines()]
         sizes += [str(len(axis)) for axis in study.axes]
         if study.uncertainty is not None:
             lines += design_lines(study.uncertainty, study.sensitivity)
-            sizes.append(f"{study.rows} {'rows' if study.sensitivity else 'samples'}")
-        rows = len(study.points)
+            rows = study.rows
+            sizes.append(counted(rows, "row" if study.sensitivity else "sample"))
+    product = math.prod(int(size.split()[0]) for size in sizes[:len(sizes) - (rows > 1)])
+    count = len(study.points) if study is not None else \
+        sum(1 for s in cfg.scenes if s.replica == 0)
+    if product * rows == count:
+        return lines, f"runs: {' x '.join(sizes)} = {count:,}"
+    return lines, f"runs: {count:,}"
+
+
+def deferred_listing(cfg, workers: int | None, stored: PeekedStore, store: str) -> list[str]:
+    """The dry run of a study of more than FULL_CHECK_POINTS points, which builds no more
+    than the points at its axes' extremes (granchain.study.extreme_points): the count, the
+    axes, what those points bound (steps, histories and wall time, per run by model level
+    and in all: granchain.sweep.run_bounds), and what the sweep checks before it runs any."""
+    import os
+
+    from granchain.config import least_distinct_runs, si_text
+    from granchain.study import FULL_CHECK_POINTS, MAX_CORNERS
+    from granchain.sweep import run_bounds
+    from granchain.units import counted
+
+    study = cfg.study
+    total = len(cfg.scenes)
+    replicas = cfg.scenes.replicas
+    least = least_distinct_runs(study, replicas)
+    checked = cfg.checked_scenes
+    lines = [f"{store}: {counted(total, 'run')} planned, a study of more than "
+             f"{FULL_CHECK_POINTS:,} points: the checks that need every run id (distinct "
+             "runs, runs already stored, two points giving one run, the store's exact size) "
+             "are done by the sweep, before it runs any (docs/config.md, section 5)"]
+    axes, runs = axes_lines(cfg)
+    lines += axes + [runs + (f" + {replicas} replica{'s' * (replicas != 1)} of each"
+                             if replicas else "")]
+    if study.corner_indices:
+        lines.append(f"bounds: from the {counted(len(checked), 'point')} at the axes' extremes, "
+                     "built and checked (every run lies between them where its steps and "
+                     "histories change monotonically along each axis):")
     else:
-        rows = sum(1 for s in cfg.scenes if s.replica == 0)
-    distinct = len({s.run_id for s in cfg.scenes if s.replica == 0})
-    replicas = len({s.run_id for s in cfg.scenes}) - distinct
-    count = " x ".join(sizes)
-    product = math.prod(int(size.split()[0]) for size in sizes)
-    runs = f"runs: {count} = {rows}" if rows == product else f"runs: {rows}"
-    if distinct < rows:
-        runs += f", {distinct} distinct ({_collapsed_note(cfg, rows - distinct)})"
-    lines.append(runs + (f" + {replicas} replicas" if replicas else ""))
-    matrix = plan(cfg, {}, retry_failed=False)  # every run id once
-    costs = {cost.level: cost for cost in estimate_cost(todo)}
-    for level in estimate_cost(matrix):
-        cost = costs.get(level.level)
-        if cost is None:
-            lines.append(f"  {level.level}: {level.runs} run(s), 0 to do")
-            continue
-        lines.append(f"  {level.level}: {level.runs} run(s), {cost.runs} to do: "
-                     f"{cost.steps:.3g} steps, about {clock_text(cost.seconds)} on one worker")
+        lines.append(f"bounds: none; the axes' extremes make {counted(study.corner_count, 'point')}"
+                     f", more than a dry run builds ({MAX_CORNERS:,}); the first and the last "
+                     "point, built and checked, take:")
+    bounds = run_bounds(checked)
+    for b in bounds:
+        lines.append(f"  {b.level}: {_span(b.steps, '{:.3g}')} steps, "
+                     f"{_span(b.output_bytes, 'B')} of histories, about "
+                     f"{_span(b.seconds, 's')} on one worker, per run")
+    if study.corner_indices:
+        steps = _least(bounds, "steps").times(least, total)
+        size = _least(bounds, "output_bytes").times(least, total)
+        seconds = _least(bounds, "seconds").times(least, total)
+        limit = checked[0].solver.max_output_size
+        refused = "; the sweep refuses the study if they come to more" \
+            if size.most > limit else ""
+        lines.append(f"in all: {_span(steps, '{:.3g}')} steps, {_span(size, 'B')} of histories "
+                     f"(solver.max_output_size: {si_text(limit, 'B')}{refused})")
+        n = workers or os.cpu_count() or 1
+        lines.append(f"estimate: about {clock_text(seconds.least / min(n, least))} to "
+                     f"{clock_text(seconds.most / min(n, total))} on {counted(n, 'worker')} "
+                     "(granchain.sweep.STEP_COST_S: docs/cli.md)")
     if stored.exists:
-        lines.append(_stored_line(stored, matrix, todo))
-    n = workers or os.cpu_count() or 1
-    total = sum(cost.seconds for cost in costs.values())
-    lines.append(f"estimate: about {clock_text(total / min(n, max(len(todo), 1)))} on {n} "
-                 f"worker(s) (granchain.sweep.STEP_COST_S: docs/cli.md)")
+        lines.append(f"stored: the store holds {counted(len(stored.statuses), 'run')}; which of "
+                     "this config's are among them, the sweep finds before it runs any")
     return lines
+
+
+def _least(bounds, what: str):
+    """The least and the most of ``what`` over every level's runs."""
+    from granchain.sweep import Span
+
+    spans = [getattr(b, what) for b in bounds]
+    return Span(min(s.least for s in spans), max(s.most for s in spans))
+
+
+def _span(span, unit: str) -> str:
+    """'4.6e+04 to 3.1e+05', '1.2 MB to 8 MB', '0.5 s to 3.2 min': one value when equal."""
+    def text(v: float) -> str:
+        if unit == "s":
+            return clock_text(v)
+        if unit.startswith("{"):
+            return unit.format(v)
+        from granchain.config import si_text
+
+        return si_text(v, unit)
+
+    lo, hi = text(span.least), text(span.most)
+    return lo if lo == hi else f"{lo} to {hi}"
 
 
 def design_lines(uq, sens) -> list[str]:
     """An uncertainty section for listings: its design (samples, sampling and seed, or
     Saltelli's N, D and rows per scene), then each input's distribution as written, in the
     order of the unit cube's columns."""
+    from granchain.units import counted
+
     d = len(uq.inputs)
     if sens is not None:
         order = "first order, total and second order" if sens.second_order else \
             "first order and total"
         form = "N (2D + 2)" if sens.second_order else "N (D + 2)"
-        head = (f"uncertainty: {d} input(s), Saltelli's design for Sobol' indices ({order}): "
-                f"N = {sens.samples}, D = {d}, {form} = {sens.rows(d)} rows per scene, "
-                f"seed {uq.seed}")
+        head = (f"uncertainty: {counted(d, 'input')}, Saltelli's design for Sobol' indices "
+                f"({order}): N = {sens.samples}, D = {d}, {form} = "
+                f"{counted(sens.rows(d), 'row')} per scene, seed {uq.seed}")
     else:
-        head = (f"uncertainty: {d} input(s), {uq.samples} samples per scene, sampling "
-                f"{uq.sampling}, seed {uq.seed}")
-    return [head] + [f"  {inp.key}: {_as_written(inp.typed)}" for inp in uq.inputs]
+        head = (f"uncertainty: {counted(d, 'input')}, {counted(uq.samples, 'sample')} per "
+                f"scene, sampling {uq.sampling}, seed {uq.seed}")
+    return [head] + [f"  {inp.key}: {as_written(inp.typed)}" for inp in uq.inputs]
 
 
-def _as_written(value) -> str:
-    """A distribution as the config writes it, in YAML's flow style: "{normal: [nominal,
-    0.5 mm]}"."""
+def as_written(value) -> str:
+    """A value as a config writes it, in YAML's flow style and spelling: "{normal: [nominal,
+    0.5 mm]}", true, null; never a Python repr."""
+    from granchain.config import shown
+
     if isinstance(value, dict):
-        return "{" + ", ".join(f"{k}: {_as_written(v)}" for k, v in value.items()) + "}"
+        return "{" + ", ".join(f"{k}: {as_written(v)}" for k, v in value.items()) + "}"
     if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_as_written(v) for v in value) + "]"
-    return str(value)
+        return "[" + ", ".join(as_written(v) for v in value) + "]"
+    return value if isinstance(value, str) else shown(value)
 
 
 def _collapsed_note(cfg, collapsed: int) -> str:
     """Why ``collapsed`` rows of an ensemble repeat another row's run: the keys a row
     differs in do not enter its scene (most often a straight scene and an offset's draw)."""
     from granchain.study import OFFSET_KEY
+    from granchain.units import counted
 
     seen: set[str] = set()
     straight = 0
@@ -203,8 +323,9 @@ def _collapsed_note(cfg, collapsed: int) -> str:
         if scene.replica == 0:
             straight += scene.run_id in seen and scene.offset == 0
             seen.add(scene.run_id)
-    offset_drawn = OFFSET_KEY in cfg.study.uncertainty.keys
-    what = f"{collapsed} row(s) repeat another row's run"
+    uq = cfg.study.uncertainty if cfg.study is not None else None
+    offset_drawn = uq is not None and OFFSET_KEY in uq.keys
+    what = f"{counted(collapsed, 'row')} repeat{'s' * (collapsed == 1)} another row's run"
     if straight == collapsed and offset_drawn:
         return f"{what}: a straight scene ignores the offset's draw"
     return f"{what}: the keys they differ in do not enter their scenes"
@@ -212,26 +333,31 @@ def _collapsed_note(cfg, collapsed: int) -> str:
 
 def _stored_line(stored: PeekedStore, matrix, todo) -> str:
     """How many of the config's runs the store holds, by status, and what a resume runs."""
+    from granchain.units import counted
+
     ids = [scene.run_id for scene in matrix]
     held = [stored.statuses[rid] for rid in ids if rid in stored.statuses]
     ok = held.count("ok")
     again = {scene.run_id for scene in todo}
     retried = sum(1 for rid in ids if rid in again and rid in stored.statuses)
     unreadable = sum(1 for rid in ids if rid in stored.unreadable)
-    notes = [f"{retried} stored as failed, with --retry-failed"] if retried else []
-    notes += [f"{unreadable} stored but unreadable"] if unreadable else []
+    notes = [f"{retried:,} stored as failed, with --retry-failed"] if retried else []
+    notes += [f"{unreadable:,} stored but unreadable"] if unreadable else []
     runs_again = f" ({', '.join(notes)})" if notes else ""
-    return (f"stored: {len(held)} of {len(ids)} run(s) ({ok} ok, {len(held) - ok} failed); "
-            f"a resume runs {len(todo)}{runs_again}")
+    return (f"stored: {len(held):,} of {counted(len(ids), 'run')} ({ok:,} ok, "
+            f"{len(held) - ok:,} failed); a resume runs {len(todo):,}{runs_again}")
 
 
 def clock_text(seconds: float) -> str:
-    """A duration for an estimate: '0.5 s', '42 s', '3.2 min', '1.5 h'."""
+    """A duration for an estimate: '0.5 s', '42 s', '3.2 min', '1.5 h', '79 d'."""
     if seconds < 60:
         return f"{seconds:.2g} s" if seconds < 10 else f"{seconds:.0f} s"
     if seconds < 3600:
         return f"{seconds / 60:.2g} min"
-    return f"{seconds / 3600:.2g} h"
+    if seconds < 48 * 3600:
+        return f"{seconds / 3600:.2g} h"
+    days = seconds / 86400
+    return f"{days:.2g} d" if days < 100 else f"{days:,.0f} d"
 
 
 def _first_os_error(exc: BaseException) -> OSError:

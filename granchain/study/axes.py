@@ -13,7 +13,6 @@ it; ranges are computed in SI from lo and hi as the key reads them.
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -21,7 +20,7 @@ from typing import Any
 
 from granchain.config import ConfigError, shown, si_text
 from granchain.study import MASS_KEY, OFFSET_KEY, Base, Point
-from granchain.units import DIMENSIONS, excerpt
+from granchain.units import DIMENSIONS, counted, excerpt
 
 RANGES = ("linspace", "logspace")
 MAX_AXIS_VALUES = 10_000  # values of one axis
@@ -54,26 +53,36 @@ class Axis:
             if len(values) > SHOWN_VALUES:
                 values = values[:SHOWN_VALUES - 1] + ["...", values[-1]]
             zipped = f" (zipped: {self.section})" if self.section != "matrix" else ""
-            out.append(f"{key}: {', '.join(values)} ({len(self)} values){zipped}")
+            out.append(f"{key}: {', '.join(values)} ({counted(len(self), 'value')}){zipped}")
         return out
 
 
-def format_value(value: Any, kind: str) -> str:
-    """An SI value for listings: 3 significant digits with an SI prefix ("150 MPa")."""
+def format_value(value: Any, kind: str, digits: int = 3) -> str:
+    """A value for listings as a config would write it: an SI value to 3 (``digits``)
+    significant digits with an SI prefix ("150 MPa"), a name as written, true / false,
+    auto; never a Python repr."""
+    if value is None:
+        return "auto"
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return "auto" if value is None else excerpt(str(value), 40)
+        return excerpt(value if isinstance(value, str) else shown(value), 40)
     unit = DIMENSIONS.get(kind, ("",))[0]
     if unit == "kg":  # prefixed as grams: "14.1 g", not "14.1 mkg"
-        return si_text(float(value) * 1e3, "g")
+        return si_text(float(value) * 1e3, "g", digits)
     if unit:
-        return si_text(float(value), unit)
-    return f"{value:.4g}" if isinstance(value, float) else str(value)
+        return si_text(float(value), unit, digits)
+    return f"{value:.{digits + 1}g}" if isinstance(value, float) else str(value)
 
 
 def values_text(values: Sequence[Any], kind: str) -> list[str]:
-    """The values of one axis for listings (``format_value``), a zero in the unit of the
-    others ("0 mm, 11.4 mm", as a config gives offsets), not "0 m"."""
-    texts = [format_value(v, kind) for v in values]
+    """The values of one axis for listings (``format_value``), with as many digits as keep
+    distinct values distinct (up to 9), a zero in the unit of the others ("0 mm, 11.4 mm",
+    as a config gives offsets), not "0 m"."""
+    values = list(values)
+    distinct = len({_hashable(v) for v in values})
+    for digits in range(3, 10):
+        texts = [format_value(v, kind, digits) for v in values]
+        if len(set(texts)) >= distinct:
+            break
     units = [t.split(" ", 1)[1] for v, t in zip(values, texts, strict=True)
              if v and " " in t]
     if units:
@@ -171,7 +180,29 @@ def _values(base: Base, name: str, key: str, field: Any,
         raise base.fail(name, "a non-empty list of values", values)
     if len(typed) > MAX_AXIS_VALUES:
         raise base.fail(name, f"at most {MAX_AXIS_VALUES:,} values", f"{len(typed):,} values")
-    return typed, [base.convert(f"{name}[{i}]", key, v) for i, v in enumerate(typed)]
+    si = []
+    for i, value in enumerate(typed):
+        if field.roles and isinstance(value, Mapping):
+            _refuse_composite(base, f"{name}[{i}]", value,
+                              f"a per-role map cannot be an axis value yet: give each role "
+                              f"its own axis, e.g. {section_of(name)}.{key}.{field.roles[0]}")
+        si.append(base.convert(f"{name}[{i}]", key, value))
+        if isinstance(si[-1], (tuple, list)):
+            _refuse_composite(base, f"{name}[{i}]", value,
+                              f"a value made of several numbers cannot be an axis value yet "
+                              f"({key} is {field.kind})")
+    return typed, si
+
+
+def section_of(name: str) -> str:
+    """The section of an axis value's name: "matrix" of "matrix.KEY[2]", "matrix_zip[0]"."""
+    return name.split(".", 1)[0]
+
+
+def _refuse_composite(base: Base, name: str, value: Any, why: str) -> None:
+    """An axis value the study's columns cannot hold (every reader groups runs by their axis
+    values, one number or name each): refused, saying what works."""
+    raise base.fail(name, f"one value ({why})", value)
 
 
 def _range(base: Base, name: str, key: str, field: Any, spec: Mapping[str, Any]) -> list[Any]:
@@ -206,27 +237,70 @@ def _range(base: Base, name: str, key: str, field: Any, spec: Mapping[str, Any])
     return values
 
 
-def matrix_points(axes: list[Axis], base: Base) -> list[Point]:
-    """Every point of offsets x striker.masses x the axes, in that order (the offset
+def matrix_size(axes: list[Axis], base: Base) -> int:
+    """Points of offsets x striker.masses x the axes."""
+    return len(base.offsets) * len(base.masses) * math.prod(len(a) for a in axes)
+
+
+def refuse_size(axes: list[Axis], base: Base, rows: int = 1, what: str = "samples",
+                saltelli: bool = False) -> None:
+    """A study of more than MAX_POINTS scenes (matrix points x uncertainty rows) is refused
+    from the sizes alone, before any point is made."""
+    count = matrix_size(axes, base) * rows
+    if count <= MAX_POINTS:
+        return
+    sizes = " x ".join([str(n) for n in (len(base.offsets), len(base.masses),
+                                         *(len(a) for a in axes))]
+                       + ([f"{rows} {what}"] if rows > 1 else []))
+    if axes:
+        section, fewer = "matrix", "values" if rows == 1 else "values or samples"
+    else:
+        section = "sensitivity.samples" if saltelli else "uncertainty.samples"
+        fewer = "samples"
+    raise ConfigError(f"{base.source}: {section}: {sizes} = {count:,} runs, more than a study "
+                      f"can hold ({MAX_POINTS:,}); use fewer {fewer}")
+
+
+def matrix_index(positions: Sequence[int], sizes: Sequence[int]) -> int:
+    """The index in the matrix of the point at ``positions`` (offset, mass, each axis) along
+    axes of ``sizes``: the offset slowest, the last axis fastest."""
+    index = 0
+    for i, n in zip(positions, sizes, strict=True):
+        index = index * n + i
+    return index
+
+
+def matrix_point(axes: list[Axis], base: Base, index: int) -> Point:
+    """Point ``index`` of offsets x striker.masses x the axes, in that order (the offset
     slowest), each axis value set as the config gave it."""
-    count = len(base.offsets) * len(base.masses) * math.prod(len(a) for a in axes)
-    if count > MAX_POINTS:
-        sizes = " x ".join(str(n) for n in (len(base.offsets), len(base.masses),
-                                            *(len(a) for a in axes)))
-        raise ConfigError(f"{base.source}: matrix: {sizes} = {count:,} runs, more than a "
-                          f"study can hold ({MAX_POINTS:,}); use fewer values")
-    positions = list(itertools.product(*(range(len(a)) for a in axes)))
-    coordinates = []
-    for combo in positions:
-        overrides, names, si = [], [], []
-        for axis, i in zip(axes, combo, strict=True):
-            for j, key in enumerate(axis.keys):
-                overrides.append((key, axis.typed[i][j]))
-                names.append((key, axis.name(key, i)))
-                si.append((key, axis.si[i][j]))
-        coordinates.append((tuple(overrides), tuple(names), tuple(si)))
-    return [Point(offset=offset, striker_mass=mass, offset_index=oi, mass_index=mi,
-                  overrides=overrides, names=names, axes=si)
-            for oi, offset in enumerate(base.offsets)
-            for mi, mass in enumerate(base.masses)
-            for overrides, names, si in coordinates]
+    combo = []
+    for axis in reversed(axes):
+        index, i = divmod(index, len(axis))
+        combo.append(i)
+    combo.reverse()
+    oi, mi = divmod(index, len(base.masses))
+    overrides, names, si = [], [], []
+    for axis, i in zip(axes, combo, strict=True):
+        for j, key in enumerate(axis.keys):
+            overrides.append((key, axis.typed[i][j]))
+            names.append((key, axis.name(key, i)))
+            si.append((key, axis.si[i][j]))
+    return Point(offset=base.offsets[oi], striker_mass=base.masses[mi], offset_index=oi,
+                 mass_index=mi, overrides=tuple(overrides), names=tuple(names), axes=tuple(si))
+
+
+def extreme_positions(axis: Axis) -> list[int]:
+    """The positions of an axis that hold some key's smallest or largest number, and every
+    position of a value that is not a number (a name, a choice, ``auto``)."""
+    keep: set[int] = set()
+    for j in range(len(axis.keys)):
+        numbers = []
+        for i, pos in enumerate(axis.si):
+            value = pos[j]
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                numbers.append((value, i))
+            else:
+                keep.add(i)
+        if numbers:
+            keep |= {min(numbers)[1], max(numbers)[1]}
+    return sorted(keep)

@@ -356,10 +356,10 @@ def _read_param(p: Any, kind: str, spread: bool, log_spread: bool, where: str, s
                           f"{shown(p)} in {shown(typed)}") from None
 
 
-# --- the study's points times the samples (granchain.study.with_samples) ------------------
+# --- the study's points times the samples (granchain.study.Points) ------------------------
 
 
-class _BaseOrigins(Origins):
+class BaseOrigins(Origins):
     """Origins read from a study base (the config file, or the --set that gave a key)."""
 
     def __init__(self, base: Any) -> None:
@@ -370,39 +370,21 @@ class _BaseOrigins(Origins):
         return self.base.origin(key)
 
 
-def sample_points(sections: Mapping[str, Any], points: list, base: Any) -> list:
-    """The study's matrix points times the rows of the uncertainty section (Saltelli's with
-    a sensitivity section), sample-major: every point's sample 0, then every point's sample
-    1, ... (a stopped sweep holds whole samples of every point). Row k is the same for every
-    point (common random numbers); a point whose key is a matrix value takes that value as
-    its nominal, any other key the point's resolved value."""
-    from granchain.study import sensitivity
-
-    if "uncertainty" not in sections:
-        if "sensitivity" in sections:
-            raise base.fail("sensitivity", "an uncertainty: section beside it, whose inputs "
-                            "the indices are of", sections["sensitivity"])
-        return points
-    origins = _BaseOrigins(base)
-    sens = (sensitivity.parse_sensitivity(sections["sensitivity"], origins)
-            if "sensitivity" in sections else None)
-    uq = parse_uncertainty(sections["uncertainty"], origins,
-                           materials=tuple(getattr(base, "materials", ())),
-                           field_of=base.field, saltelli=sens is not None)
-    rows = sensitivity.design(uq, sens)
-    nominals = [_nominals(uq, p, base) for p in points]
-    out = []
-    for k, u in enumerate(rows):
-        for p, nominal in zip(points, nominals, strict=True):
-            draws = uq.draws(u, nominal.__getitem__, p.offset > 0,
-                             origins.of("uncertainty.inputs"), k)
-            out.append(p.with_draws(dict(draws), k))
-    return out
+def sample_point(uq: Uncertainty, u_row: Sequence[float], k: int, point: Any,
+                 nominal: Mapping[str, float], base: Any) -> Any:
+    """Sample ``k`` (unit-cube row ``u_row``) of the matrix point ``point`` whose nominal
+    values are ``nominal`` (``point_nominals``): the point with its draws (an offset: curved
+    points only)."""
+    draws = uq.draws(u_row, nominal.__getitem__, point.offset > 0,
+                     base.origin("uncertainty.inputs"), k)
+    return point.with_draws(dict(draws), k)
 
 
-def _nominals(uq: Uncertainty, point: Any, base: Any) -> dict[str, float]:
-    """SI nominal of each uncertain key at ``point``: its matrix value, else the resolved
-    value of its scene. A per-role key whose roles differ is refused (draw one role)."""
+def point_nominals(uq: Uncertainty, point: Any, base: Any) -> dict[str, float]:
+    """SI nominal of each uncertain key at ``point``: offsets and striker.masses the point's
+    own, any other key the resolved value of its scene (no input is a matrix axis:
+    granchain.study refuses that). A per-role key whose roles differ is refused (draw one
+    role)."""
     own = point.values()
     out = {}
     for inp in uq.inputs:
