@@ -261,7 +261,9 @@ class Completeness:
     stored: int
     ok: int
     failed: pd.DataFrame  # run_id, offset_mm, striker_mass_g, error (, variant)
-    missing: pd.DataFrame  # run_id, offset_mm, striker_mass_g (, variant): planned, not stored
+    # run_id, offset_mm, striker_mass_g, variant, axes (a study's (key, SI value) pairs):
+    # planned, not stored
+    missing: pd.DataFrame
     notes: list[str] = field(default_factory=list)
     # one line per parameter variant when the store holds several (their own counts)
     variant_lines: list[str] = field(default_factory=list)
@@ -286,6 +288,8 @@ class Completeness:
         if self.missing_samples:  # drawn offsets and masses: by sample, not by point
             listed = ", ".join(f"{k} ({n})" for k, n in sorted(self.missing_samples.items()))
             out.append(f"missing by ensemble sample (runs missing): {listed}")
+        elif not self.missing.empty and any(self.missing.get("axes", ())):
+            out.extend(_missing_points(self.missing))
         elif not self.missing.empty:
             for (label, offset), rows in _by_variant_offset(self.missing):
                 masses = ", ".join(f"{m:g}" for m in sorted(rows["striker_mass_g"]))
@@ -296,6 +300,33 @@ class Completeness:
             out.append(f"failed {runs_where(rows)}: {message}")
         out.extend(self.notes)
         return out
+
+
+MISSING_POINTS_SHOWN = 8  # a study's missing points a line names before "... and N more"
+
+
+def _missing_points(missing: pd.DataFrame) -> list[str]:
+    """A study's missing runs, one line per offset and striker mass (and variant), each
+    naming the axis values of its missing points: "missing at Δ = 0 mm, M = 14.1 g:
+    beads.count = 7; beads.count = 9"."""
+    from granchain.report.axes import _is_number as is_number
+    from granchain.report.axes import value_text
+
+    among: dict[str, list] = {}
+    for axes in missing["axes"]:
+        for key, value in axes:
+            among.setdefault(key, []).append(value)
+    out = []
+    for (label, offset), rows in _by_variant_offset(missing):
+        for mass, group in rows.groupby("striker_mass_g", sort=True):
+            points = [", ".join(value_text(k, v, [x for x in among[k] if is_number(x)])
+                                for k, v in axes) or "the point without axis values"
+                      for axes in group["axes"]]
+            more = len(points) - MISSING_POINTS_SHOWN
+            shown = "; ".join(points[:MISSING_POINTS_SHOWN]) + (
+                f"; ... and {more:,} more" if more > 0 else "")
+            out.append(f"missing at Δ = {offset:g} mm, M = {mass:g} g{_also(label)}: {shown}")
+    return out
 
 
 def _also(label: str) -> str:
@@ -336,9 +367,9 @@ def _point(offset_mm: float, mass_g: float) -> tuple[float, float]:
 
 
 def _planned(configs: list[str], variants: Variants
-             ) -> tuple[list[str], dict[str, tuple[float, float, str, int]], list[str]]:
-    """(config names, run_id -> (offset mm, mass g, variant label, sample), notes) of the
-    stored configs' run matrices."""
+             ) -> tuple[list[str], dict[str, tuple[float, float, str, int, tuple]], list[str]]:
+    """(config names, run_id -> (offset mm, mass g, variant label, sample, a study's axis
+    values: (key, SI value) pairs), notes) of the stored configs' run matrices."""
     names, planned, notes = [], {}, []
     for text in configs:
         try:
@@ -355,7 +386,7 @@ def _planned(configs: list[str], variants: Variants
                 label = label_of(variants.keys, scene_signature(scene))
             labels[scene.run_id] = label
             planned[scene.run_id] = (scene.offset * 1e3, scene.striker.mass * 1e3, label,
-                                     scene.sample)
+                                     scene.sample, scene.axes)
     return names, planned, notes
 
 
@@ -378,10 +409,10 @@ def completeness(table: pd.DataFrame, attrs: dict[str, dict]) -> Completeness:
     missing_rows = []
     missing_samples: dict[int, int] = {}
     for rid in unmatched:
-        off, m, label, sample = planned[rid]
+        off, m, label, sample, axes = planned[rid]
         hit = by_point.pop((label, *_point(off, m)), None)
         if hit is None:
-            missing_rows.append((rid, off, m, label))
+            missing_rows.append((rid, off, m, label, axes))
             if sample >= 0:
                 missing_samples[sample] = missing_samples.get(sample, 0) + 1
         else:
@@ -392,7 +423,7 @@ def completeness(table: pd.DataFrame, attrs: dict[str, dict]) -> Completeness:
                      "mass only: their scene differs from what this granchain expands from the "
                      "stored config (written by another version?)")
     missing = pd.DataFrame(missing_rows, columns=["run_id", "offset_mm", "striker_mass_g",
-                                                  "variant"])
+                                                  "variant", "axes"])
     missing = missing.assign(_rank=missing["variant"].map(variants.rank)).sort_values(
         ["_rank", "offset_mm", "striker_mass_g"]).drop(columns="_rank").reset_index(drop=True)
     failed = table.loc[table["status"] != "ok", ["run_id", "offset_mm", "striker_mass_g",
@@ -403,7 +434,7 @@ def completeness(table: pd.DataFrame, attrs: dict[str, dict]) -> Completeness:
     if variants.many:
         for label in variants.order:
             rows = table[table["variant"] == label]
-            n_planned = sum(1 for _, _, lab, _ in planned.values() if lab == label)
+            n_planned = sum(1 for _, _, lab, _, _ in planned.values() if lab == label)
             n_failed = int((rows["status"] != "ok").sum())
             n_missing = int((missing["variant"] == label).sum())
             counts = f"{n_planned} run(s) planned, " if planned else ""
