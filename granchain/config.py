@@ -596,7 +596,9 @@ def _build_config(raw: dict, origins: Origins,
         raise res.fail("<top level>", "a mapping of keys", raw)
     body = dict(raw)
     given = {k: body.pop(k) for k in study.SECTIONS if k in body}
-    if given:
+    if given or _plain_count(body) > study.FULL_CHECK_POINTS:
+        # a plain matrix that large is a study without axes: counted, refused past
+        # MAX_POINTS and built on demand as one (the same scenes and run ids)
         return _build_study(raw, body, given, origins, check)
     materials_raw = body.pop("materials", {}) or {}
     tree = _resolve_tree(res, SCHEMA, body)
@@ -606,6 +608,13 @@ def _build_config(raw: dict, origins: Origins,
     if check:
         _checked(res, lambda: check_runs(config, res))
     return config, res
+
+
+def _plain_count(body: Mapping[str, Any]) -> int:
+    """offsets x striker.masses as the raw config lists them (a value alone: one)."""
+    striker = body.get("striker")
+    masses = striker.get("masses") if isinstance(striker, Mapping) else None
+    return math.prod(len(v) if isinstance(v, list) else 1 for v in (body.get("offsets"), masses))
 
 
 def _checked(res: _Resolver, run: Callable[[], Any]) -> Any:

@@ -178,7 +178,7 @@ def test_the_dry_run_of_a_million_points_answers_in_seconds_in_bounded_memory(tm
                                            "2")
     assert code == 0, lines
     assert seconds < 60 and peak_mb < 400, (seconds, peak_mb)
-    assert lines[0] == (f"{store}: 1,000,000 runs planned, a study of more than 10,000 points: "
+    assert lines[0] == (f"{store}: 1,000,000 runs planned, a matrix of more than 10,000 points: "
                         "the checks that need every run id (distinct runs, runs already "
                         "stored, two points giving one run, the store's exact size) are done "
                         "by the sweep, before it runs any (docs/config.md, section 5)")
@@ -277,7 +277,7 @@ def test_past_full_check_points_the_sweep_checks_every_run_before_it_runs_any(tm
     store = tmp_path / "same.h5"
     r = CliRunner().invoke(cli, ["sweep", path, "-o", str(store), "--dry-run"])
     assert r.exit_code == 0, r.output
-    assert r.output.startswith(f"{store}: 8 runs planned, a study of more than 4 points: the "
+    assert r.output.startswith(f"{store}: 8 runs planned, a matrix of more than 4 points: the "
                                "checks that need every run id ")
     assert "bounds: from the 4 points at the axes' extremes" in r.output
     with pytest.raises(ConfigError) as exc:
@@ -286,7 +286,7 @@ def test_past_full_check_points_the_sweep_checks_every_run_before_it_runs_any(tm
     r = CliRunner().invoke(cli, ["sweep", path, "-o", str(store)])
     assert r.exit_code == 2 and not store.exists(), r.output
     assert r.output.splitlines() == [
-        f"{store}: 8 runs of a study of more than 4 points: building and checking every one "
+        f"{store}: 8 runs of a matrix of more than 4 points: building and checking every one "
         "before running any (docs/config.md, section 5)",
         f"granchain: error: {exc.value}"]
 
@@ -318,3 +318,56 @@ def test_a_deferred_study_has_the_scenes_and_runs_of_a_built_one(tmp_path, monke
     assert (again.total, again.skipped, again.done) == (16, 16, [])
     stored = json.loads(next(iter(Store(store).run_attrs().values()))["config"])
     assert stored["matrix"] == {"beads.count": [5, 6]}
+
+
+def test_a_dry_run_past_max_corners_bounds_nothing_and_says_so(tmp_path, monkeypatch):
+    """issue 22 item 2: when the axes' extremes are more points than a dry run builds
+    (MAX_CORNERS, lowered to 2 here), the dry run bounds nothing and says so; it builds and
+    checks the first and the last point and lists what they take; with a store it says how
+    many runs the store holds and that the sweep finds which are this config's."""
+    monkeypatch.setattr(study, "FULL_CHECK_POINTS", 4)
+    monkeypatch.setattr(study, "MAX_CORNERS", 2)
+    path = _write(tmp_path, SMALL | {"matrix": {"beads.count": [5, 6, 7],
+                                                "striker.drop_height": ["20 mm", "30 mm"]}})
+    cfg = load_config(path)
+    assert [s.beads.count for s in cfg.checked_scenes] == [5, 7]
+    store = tmp_path / "small.h5"
+    CliRunner().invoke(cli, ["sweep", _write(tmp_path, SMALL, "plain.yaml"), "-o", str(store)])
+    r = CliRunner().invoke(cli, ["sweep", path, "-o", str(store), "--dry-run"])
+    assert r.exit_code == 0, r.output
+    lines = r.output.splitlines()
+    assert lines[6] == "runs: 1 x 1 x 3 x 2 = 6"
+    assert lines[7] == ("bounds: none; the axes' extremes make 4 points, more than a dry run "
+                        "builds (2); the first and the last point, built and checked, take:")
+    plans = [run_plan(s) for s in cfg.checked_scenes]  # t_end and dt fixed: the same steps
+    assert {p.steps for p in plans} == {plans[0].steps}
+    assert lines[8].startswith(f"  chain1d: {plans[0].steps:.3g} steps, ")
+    assert lines[9:] == ["stored: the store holds 1 run; which of this config's are among "
+                         "them, the sweep finds before it runs any"]
+
+
+def test_a_large_plain_matrix_is_counted_and_deferred_with_the_paper_run_ids(tmp_path,
+                                                                             monkeypatch):
+    """issue 22 item 2: a config without a study section is a matrix too: past
+    FULL_CHECK_POINTS its offsets x striker.masses are counted, refused past MAX_POINTS and
+    built on demand as a study without axes (at e2f98d4 a 100 x 1000 plain matrix's dry
+    run had not answered after a minute); forced down that path, configs/paper.yaml keeps
+    its 52 scenes and the run ids pinned from e2f98d4."""
+    from tests.test_run_ids import PAPER_RUN_IDS
+
+    path = _write(tmp_path, {"name": "plain", "offsets": [f"{i} mm" for i in range(2000)],
+                             "striker": {"masses": [f"{14 + i / 10:.1f} g" for i in range(1000)]}})
+    code, lines, seconds, _ = _child("sweep", path, "--dry-run", "-o", str(tmp_path / "p.h5"),
+                                     timeout=60)
+    assert (code, lines) == (2, [
+        f"granchain: error: {path}: offsets, striker.masses: 2000 x 1000 = 2,000,000 runs, "
+        "more than a study can hold (1,000,000); use fewer values"])
+    assert seconds < 30
+    plain = build_config(read_yaml("configs/paper.yaml")).scenes
+    monkeypatch.setattr(study, "FULL_CHECK_POINTS", 10)
+    cfg = load_config("configs/paper.yaml")
+    assert cfg.deferred and len(cfg.scenes) == 52
+    got = {(round(s.offset * 1e3, 4), round(s.striker.mass * 1e3, 4)): s.run_id
+           for s in cfg.scenes}
+    assert got == PAPER_RUN_IDS
+    assert list(cfg.scenes) == list(plain)

@@ -82,7 +82,7 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
             click.echo(line)
         return
     if cfg.deferred:  # before the store is locked and workers started
-        click.echo(f"{store}: {counted(len(cfg.scenes), 'run')} of a study of more than "
+        click.echo(f"{store}: {counted(len(cfg.scenes), 'run')} of a matrix of more than "
                    f"{FULL_CHECK_POINTS:,} points: building and checking every one before "
                    "running any (docs/config.md, section 5)")
         validate(cfg)
@@ -217,7 +217,7 @@ def deferred_listing(cfg, workers: int | None, stored: PeekedStore, store: str) 
     replicas = cfg.scenes.replicas
     least = least_distinct_runs(study, replicas)
     checked = cfg.checked_scenes
-    lines = [f"{store}: {counted(total, 'run')} planned, a study of more than "
+    lines = [f"{store}: {counted(total, 'run')} planned, a matrix of more than "
              f"{FULL_CHECK_POINTS:,} points: the checks that need every run id (distinct "
              "runs, runs already stored, two points giving one run, the store's exact size) "
              "are done by the sweep, before it runs any (docs/config.md, section 5)"]

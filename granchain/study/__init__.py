@@ -127,8 +127,8 @@ class Base(Protocol):
 # every run id (distinct runs, runs already stored, two points giving one run, the store's
 # exact size) are done by the sweep before it runs anything; the dry run and the load check
 # the points at the axes' extremes (``Study.corners``) and bound the rest from them
-# (docs/config.md, section 5). 10,000 scenes build and check in about 35 s on the project's
-# 2-core machine (benchmarks/bench_dry_run.py).
+# (docs/config.md, section 5). The dry run of 10,000 scenes builds and checks them in 26 s
+# on the project's 2-core machine (benchmarks/bench_dry_run.py): within a minute.
 FULL_CHECK_POINTS = 10_000
 # points at the axes' extremes a study builds and checks at load (about 3 ms each): beyond
 # this the dry run bounds nothing and says so

@@ -254,9 +254,11 @@ def refuse_size(axes: list[Axis], base: Base, rows: int = 1, what: str = "sample
                        + ([f"{rows} {what}"] if rows > 1 else []))
     if axes:
         section, fewer = "matrix", "values" if rows == 1 else "values or samples"
-    else:
+    elif rows > 1:
         section = "sensitivity.samples" if saltelli else "uncertainty.samples"
         fewer = "samples"
+    else:
+        section, fewer = "offsets, striker.masses", "values"
     raise ConfigError(f"{base.source}: {section}: {sizes} = {count:,} runs, more than a study "
                       f"can hold ({MAX_POINTS:,}); use fewer {fewer}")
 
