@@ -353,8 +353,6 @@ def test_a_large_plain_matrix_is_counted_and_deferred_with_the_paper_run_ids(tmp
     built on demand as a study without axes (at e2f98d4 a 100 x 1000 plain matrix's dry
     run had not answered after a minute); forced down that path, configs/paper.yaml keeps
     its 52 scenes and the run ids pinned from e2f98d4."""
-    from tests.test_run_ids import PAPER_RUN_IDS
-
     path = _write(tmp_path, {"name": "plain", "offsets": [f"{i} mm" for i in range(2000)],
                              "striker": {"masses": [f"{14 + i / 10:.1f} g" for i in range(1000)]}})
     code, lines, seconds, _ = _child("sweep", path, "--dry-run", "-o", str(tmp_path / "p.h5"),
@@ -363,6 +361,8 @@ def test_a_large_plain_matrix_is_counted_and_deferred_with_the_paper_run_ids(tmp
         f"granchain: error: {path}: offsets, striker.masses: 2000 x 1000 = 2,000,000 runs, "
         "more than a study can hold (1,000,000); use fewer values"])
     assert seconds < 30
+    from tests.test_run_ids import PAPER_RUN_IDS
+
     plain = build_config(read_yaml("configs/paper.yaml")).scenes
     monkeypatch.setattr(study, "FULL_CHECK_POINTS", 10)
     cfg = load_config("configs/paper.yaml")
