@@ -175,10 +175,14 @@ def test_more_free_keys_than_independent_measurements_is_refused(tmp_path):
                                "(the measurements' own scene key), not a constant to fit"),
     ("materials.wood.density=1:2", "--fit materials.wood.density=1:2: the config's scenes use "
                                    "no material 'wood'"),
+    # issue 22 item 7: the article follows the kind ("an int key", not "a int key")
+    ("beads.count=10:30", "--fit beads.count=10:30: beads.count is an int key; only a number "
+                          "can be fitted"),
 ])
 def test_bad_fits_are_refused_with_one_line(tmp_path, fit, message):
     """issue 17 item 3: an unknown key, LO >= HI, a bound outside the key's checks, a bound
-    without its unit's dimension, a matrix key: one line each, before anything runs."""
+    without its unit's dimension, a matrix key: one line each, before anything runs; issue 22
+    item 7: a key's kind with its article ("an int key")."""
     config, data = tmp_path / "cal.yaml", tmp_path / "d.csv"
     config.write_text(CONFIG)
     data.write_text(HEADER + "peak_force,0,14.1,300,3,N,a\nimpulse,0,14.1,0.02,0.001,N s,b\n")

@@ -153,7 +153,7 @@ def fit_keys(items: Sequence[str], config: SweepConfig, data: MeasuredData,
             raise CalibrationError(f"{where}: {key} is a matrix key (the measurements' own "
                                    "scene key), not a constant to fit")
         if sk.kind not in FITTABLE:
-            raise CalibrationError(f"{where}: {key} is a {sk.kind} key; only a number can be "
+            raise CalibrationError(f"{where}: {key} is {a_kind(sk.kind)} key; only a number can be "
                                    "fitted")
         if key in data.scene_columns:
             raise CalibrationError(f"{where}: {key} is a scene key of the data (a column of "

@@ -346,7 +346,7 @@ def _scene_column(p: Path, line: int, name: str) -> _Column:
                         f"{', '.join(FIXED_COLUMNS)}, offset_<unit>, striker_mass_<unit> or a "
                         f"dotted config key{_suggest(name, known)}")
     if sk.kind not in MATCHABLE:
-        raise DataError(f"{p}: line {line}: column {name!r}: a {sk.kind} key, which a "
+        raise DataError(f"{p}: line {line}: column {name!r}: {a_kind(sk.kind)} key, which a "
                         "measurement cannot be matched on (give a number, a choice or a flag)")
     return _Column(key, sk, None)
 
