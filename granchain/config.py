@@ -1323,7 +1323,7 @@ def run_plan(scene: Scene) -> RunPlan:
     models.dem.simulate), from closed forms: nothing is built."""
     level = registry.level_for(scene)
     s = scene.solver
-    window_end = base.force_window_end(scene)
+    record_end = base.force_record_end(scene)  # the 2-D levels' force record
     beam = level.beam_guides and not scene.guides.rigid
     n = scene.beads.count
     if level.name == "chain1d":
@@ -1338,10 +1338,8 @@ def run_plan(scene: Scene) -> RunPlan:
         rule = "solver.dt"
     if s.t_end is not None:
         t_end = s.t_end
-    elif beam:
-        t_end = max(window_end, s.guide_periods * guide_bending_period(scene))
-    else:
-        t_end = window_end
+    else:  # the levels' own rule, with the guides' period estimated
+        t_end = base.auto_t_end(scene, guide_bending_period(scene) if beam else 0.0)
     dt, every = base.step_and_stride(scene, dt_max)
     interval = dt * every
     if level.name == "chain1d":
@@ -1351,7 +1349,7 @@ def run_plan(scene: Scene) -> RunPlan:
     else:
         steps = int(math.ceil(t_end / dt - 1e-9))
         slow_every = every * max(1, round(s.sample_rate / s.slow_sample_rate))
-        n_fast = int(math.floor(min(t_end, window_end) / interval + 1e-9)) + 1
+        n_fast = int(math.floor(min(t_end, record_end) / interval + 1e-9)) + 1
         n_slow = steps // slow_every + 1
         values = 3 * n_fast + 11 * n_slow  # t, two forces; t_guide, deflection, energies
     return RunPlan(level=level.name, dt=dt, dt_rule=rule, t_end=t_end, steps=steps,
@@ -1450,6 +1448,7 @@ def _check_runs(scenes: list[Scene], res: _Resolver, size: bool = True) -> int:
                            typed("solver.t_end", solver.t_end))
     # steps and store size
     total = 0
+    largest = (-1, 0)  # (bytes, index) of the largest run
     for i, sc in enumerate(scenes):
         try:
             plan = run_plan(sc)
@@ -1466,24 +1465,39 @@ def _check_runs(scenes: list[Scene], res: _Resolver, size: bool = True) -> int:
                                        "guides.elements",
                     "solver.dt_safety": "set a larger solver.dt_safety or a shorter "
                                         "solver.t_end"}[plan.dt_rule]
+            if solver.t_end is None and plan.dt_rule == "solver.dt_safety":
+                hint = _t_end_cause(sc)  # the physics makes the run long, not the step
             raise res.fail(plan.dt_rule, f"a value giving at most solver.max_steps = "
                            f"{solver.max_steps:,} steps ({_label(i, sc)} needs about "
                            f"{plan.steps:.3g}: t_end = {plan.t_end * 1e3:.4g} ms at dt = "
                            f"{plan.dt:.3g} s; {hint})", _typed_rule(res, plan, sc))
         total += plan.output_bytes
+        largest = max(largest, (plan.output_bytes, i))
     if size:
-        _check_output_size(res, solver, total, len(scenes))
+        one_too_long = solver.t_end is None and largest[0] > solver.max_output_size
+        _check_output_size(res, solver, total, len(scenes),
+                           scenes[largest[1]] if one_too_long else None)
     return total
 
 
-def _check_output_size(res: _Resolver, solver: Solver, total: int, runs: int) -> None:
+def _t_end_cause(scene: Scene) -> str:
+    """models.base.auto_t_end_cause with the guides' estimated period (run_plan's)."""
+    beam = registry.level_for(scene).beam_guides and not scene.guides.rigid
+    return base.auto_t_end_cause(scene, guide_bending_period(scene) if beam else 0.0)
+
+
+def _check_output_size(res: _Resolver, solver: Solver, total: int, runs: int,
+                       longest: Scene | None = None) -> None:
+    """``longest``: under t_end: auto, a scene whose run alone passes the limit: the refusal
+    says what makes its t_end so long."""
     if total > solver.max_output_size:
+        why = f"; {_t_end_cause(longest)}" if longest is not None else ""
         raise res.fail("solver.max_output_size",
                        f"at least {si_text(total, 'B')}, the histories this sweep would store "
                        f"({runs} runs at solver.sample_rate = "
                        f"{si_text(solver.sample_rate, 'Hz')}, solver.slow_sample_rate = "
                        f"{si_text(solver.slow_sample_rate, 'Hz')}; raise it, or lower the rates "
-                       "or solver.t_end)", res.typed_or("solver.max_output_size", "1 GB"))
+                       f"or solver.t_end{why})", res.typed_or("solver.max_output_size", "1 GB"))
 
 
 def _typed_rule(res: _Resolver, plan: RunPlan, scene: Scene) -> Any:

@@ -566,9 +566,29 @@ def canonical(scene: Scene) -> dict[str, Any]:
     at its neutral value keeps every id, and ``auto`` shares an id with what it resolves to."""
     out: dict[str, Any] = {}
     _flatten(scene, scene, "", out)
+    if _loading_lengthens_record(scene):
+        out[RECORD_RULE_KEY] = RECORD_RULE
     out["numerics"] = NUMERICS_VERSION
     out["run_id_version"] = RUN_ID_VERSION
     return dict(sorted(out.items()))
+
+
+# The canonical form's entry for a scene whose record the striker's loading term lengthens
+# (issue 22: t_end: auto holds a heavy striker's slow push, models.base.force_record_end):
+# present only then, so the scenes whose t_end it does not change keep their ids, and those
+# it lengthens, with new histories, get new ones.
+RECORD_RULE_KEY = "record_end"
+RECORD_RULE = "striker_loading"
+
+
+def _loading_lengthens_record(scene: Scene) -> bool:
+    from granchain.models.base import loading_lengthens_record  # the models import this module
+    from granchain.models.registry import level_for
+
+    try:
+        return loading_lengthens_record(scene, level_for(scene).name)
+    except (ArithmeticError, ValueError):  # no time scale: the config refuses the scene
+        return False
 
 
 def is_hashed(f: dataclasses.Field) -> bool:

@@ -3,24 +3,30 @@ check of a run's contacts against the Hertz model's validity (docs/validity.md).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from granchain import analysis
+from granchain.geometry import build_geometry
 from granchain.scene import (
     Scene,
+    Solver,
     bead_bead_hertz,
+    bead_guide_hertz,
     bead_sensor_hertz,
     bead_striker_hertz,
     effective_modulus,
     effective_radius,
+    free_fall_speed,
     guide_contact_material,
     impact_energy,
     nesterenko_speed,
     reduced_mass,
     tsuji_coefficient,
+    tube_holder_factors,
 )
 
 
@@ -126,6 +132,114 @@ def force_window_end(scene: Scene) -> float:
     return 1.5 * transit_time_estimate(scene) + (a.window - a.arrival_at) + 1e-4
 
 
+# t_c / 2 = HALF_CONTACT_FACTOR x delta_max / v for a mass on a Hertzian spring F = A d^(3/2):
+# the integral of (1 - x^(5/2))^(-1/2) over [0, 1] (docs/model.md section 5.3)
+HALF_CONTACT_FACTOR = 1.4716
+# t_end: auto's loading term = this x the loading time estimate. Measured over strikers of
+# 0.1-10 kg on chain1d, dem2d and dem-fe (5-40 beads, drop heights 1 mm - 1 m): the sensor
+# force peaks at 0.2-1.35 x the estimate (docs/model.md section 5.3); 1.5 also leaves every
+# paper scene to the force window (678 g: 1.54 ms, its window closes at 1.90 ms), so their
+# run ids and histories stay as they were.
+LOADING_MARGIN = 1.5
+# the levels whose force record runs to t_end; models.dem records forces up to
+# force_record_end only (its slow record runs on to t_end)
+FORCE_RECORD_TO_T_END = ("chain1d",)
+
+
+def guide_hertz(scene: Scene) -> float:
+    """The Hertz coefficient of every bead / guide pair (N / m^1.5): one tube's, times the
+    holder's factor where a side has several tubes (models.dem.contact_table)."""
+    b = bead_guide_hertz(scene)
+    if scene.guides.tubes_per_side > 1:
+        b *= tube_holder_factors(scene.guides)[0]
+    return b
+
+
+@functools.lru_cache(maxsize=64)
+def _turning_angles(shape: str, offset: float, count: int, radius: float, guide_radius: float,
+                    clearance: float, tube_cos: float) -> tuple[float, ...]:
+    """rad: where the placed chain's line of centres turns: at each end bead between its
+    chord and the axis (the striker's push, the sensor face's normal), at every other bead
+    between its two chords (geometry.build_geometry's bead centres)."""
+    beads = build_geometry(shape, offset, count, radius, guide_radius, clearance, 1,
+                           tube_cos).beads
+    chords = np.diff(beads, axis=0)
+    u = chords / np.hypot(chords[:, 0], chords[:, 1])[:, None]
+    inner = np.abs(np.arcsin(np.clip(u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0], -1, 1)))
+    ends = np.abs(np.arcsin(np.clip(u[[0, -1], 0], -1, 1)))
+    return tuple(float(a) for a in (*ends, *inner))
+
+
+def chain_spring_coefficient(scene: Scene) -> float:
+    """A (N / m^1.5) of the whole chain as one Hertzian spring F = A d^(3/2) between the
+    striker and the fixed sensor: under a slow push every contact carries the same F, so
+    their approaches (F / A_i)^(2/3) add up, over the contacts of ``normal_contacts``
+    (striker-bead, N - 1 bead-bead, bead-sensor). On rigid guides a curved chain also gives
+    way sideways: where its line of centres turns by theta, the guide holds F theta, its
+    contact (``guide_hertz`` B) yields (F theta / B)^(2/3), and the chain shortens by theta
+    times that (virtual work), so A = (sum_i A_i^(-2/3) + sum_k theta_k^(5/3) B^(-2/3))^(-3/2)
+    (docs/model.md section 5.3). Bending (FE) guides give way further and take the push
+    themselves: the sensor's peak then comes with the wave, and the straight chain's A
+    bounds the time (measured)."""
+    a_bb, a_s, a_w = bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene)
+    n = scene.beads.count
+    compliance = (n - 1) * a_bb ** (-2.0 / 3.0) + a_s ** (-2.0 / 3.0) + a_w ** (-2.0 / 3.0)
+    g = scene.guides
+    if g.rigid and not scene.is_straight:
+        angles = _turning_angles(g.shape, scene.offset, n, scene.beads.radius, g.radius,
+                                 g.clearance, g.tube_cos)
+        compliance += math.fsum(a ** (5.0 / 3.0) for a in angles) * guide_hertz(scene) ** (
+            -2.0 / 3.0)
+    return compliance**-1.5
+
+
+def loading_time_estimate(scene: Scene) -> float:
+    """s from the impact to the striker's deepest push into the chain, for a striker much
+    heavier than a bead: half the Hertz contact time of the striker M at v on the chain's
+    spring (``chain_spring_coefficient``), t_c / 2 = 1.4716 d_max / v with
+    d_max = (5 M v^2 / (4 A))^(2/5); plus, with a sensor cap on its spring, a quarter period
+    (pi / 2) sqrt(M / k) of M on that spring (springs in series load no faster than the sum
+    of their times). A light striker's peak comes with the wave, long before this."""
+    m, v = scene.striker.mass, scene.striker.impact_velocity
+    delta = (1.25 * m * v * v / chain_spring_coefficient(scene)) ** 0.4
+    t = HALF_CONTACT_FACTOR * delta / v
+    if scene.sensor_spring:
+        t += 0.5 * math.pi * math.sqrt(m / scene.sensor_stiffness)
+    return t
+
+
+def loading_end(scene: Scene) -> float:
+    """t_end: auto's loading term: LOADING_MARGIN x ``loading_time_estimate``."""
+    return LOADING_MARGIN * loading_time_estimate(scene)
+
+
+def force_record_end(scene: Scene) -> float:
+    """t the force record runs to under t_end: auto (and, on the 2-D levels, at most under
+    any t_end): the later of the force window's end and the striker's loading term, so that
+    a heavy striker's slow push is held to its peak."""
+    return max(force_window_end(scene), loading_end(scene))
+
+
+def auto_t_end(scene: Scene, guide_period: float = 0.0) -> float:
+    """t_end: auto, the one rule of every level and of the dry run's estimate:
+    ``force_record_end``, and on bending guides (dem-fe) at least solver.guide_periods x
+    their first bending period ``guide_period`` (s; 0 where the guides do not bend)."""
+    return max(force_record_end(scene), scene.solver.guide_periods * guide_period)
+
+
+def loading_lengthens_record(scene: Scene, level: str) -> bool:
+    """Whether the loading term makes ``level`` record longer than the force window alone
+    did (before issue 22): t_end: auto with the term past the window, or on a 2-D level an
+    explicit t_end past the window (its force record ran to the window's end). The run id
+    holds the rule exactly then (scene.canonical), so that a scene it does not lengthen
+    keeps its id and its histories."""
+    window = force_window_end(scene)
+    if loading_end(scene) <= window:
+        return False
+    t_end = scene.solver.t_end
+    return t_end is None or (level not in FORCE_RECORD_TO_T_END and t_end > window)
+
+
 def step_and_stride(scene: Scene, dt_max: float) -> tuple[float, int]:
     """(dt, steps between samples): the user's dt, or the largest step up to ``dt_max`` that
     divides the sample interval, so that samples fall exactly on steps."""
@@ -142,6 +256,88 @@ def sampling(scene: Scene, t_end: float, dt_max: float) -> tuple[float, int, int
     n_samples = int(math.floor(t_end / (dt * every) + 1e-9)) + 1
     return dt, every, (n_samples - 1) * every, n_samples
 
+
+
+def _duration(t: float) -> str:
+    return f"{t:.4g} s" if t >= 1.0 else f"{t * 1e3:.4g} ms"
+
+
+def speed_key(scene: Scene) -> str:
+    """The key that set the impact speed: striker.drop_height where the speed is its
+    free fall sqrt(2 g h) (impact_velocity: auto), else striker.impact_velocity."""
+    if scene.gravity > 0 and scene.striker.impact_velocity == free_fall_speed(scene):
+        return "striker.drop_height"
+    return "striker.impact_velocity"
+
+
+def auto_t_end_cause(scene: Scene, guide_period: float = 0.0) -> str:
+    """What makes t_end: auto as long as it is, in words with the keys that shorten it (a
+    refusal's hint: the physics, not the step): the guides' bending periods, a heavy
+    striker's loading time, or the wave's transit of the chain, whose Nesterenko speed
+    falls with the impact speed (as v^(1/5): a wave from 1e-9 m/s crawls)."""
+    t = auto_t_end(scene, guide_period)
+    window, loading = force_window_end(scene), loading_end(scene)
+    if scene.solver.guide_periods * guide_period > max(window, loading):
+        return (f"t_end: auto covers {scene.solver.guide_periods:g} period(s) of the guides' "
+                f"first bending mode ({guide_period * 1e3:.4g} ms); set solver.guide_periods "
+                "(0: the force window only) or solver.t_end")
+    if loading > window:
+        return (f"t_end: auto = {_duration(t)} holds the {scene.striker.mass * 1e3:g} g "
+                f"striker's push on the chain ({LOADING_MARGIN:g} x its loading time, "
+                "docs/model.md section 5.3): a lighter striker (striker.masses) or an "
+                "explicit solver.t_end shortens it")
+    transit = transit_time_estimate(scene)
+    speed = (2 * scene.beads.radius * (scene.beads.count - 1) + scene.beads.radius) / transit
+    return (f"t_end: auto = {_duration(t)} because the wave crosses the "
+            f"{scene.beads.count}-bead chain at its Nesterenko speed {speed:.3g} m/s (a "
+            f"transit of {_duration(transit)}) for an impact at "
+            f"{scene.striker.impact_velocity:.3g} m/s ({speed_key(scene)}; the wave speed "
+            "grows as v^(1/5)): a faster impact, a shorter chain or an explicit solver.t_end "
+            "shortens it")
+
+
+# The stability guard allows solver.energy_tolerance x the impact energy of drift; the
+# balance it checks sums the chain's potential energy in gravity, whose round-off in double
+# precision is 1e-15 - 3e-14 of it over a paper run (measured on chain1d, dem2d, dem-fe at
+# impact speeds 1e-5 - 1e-4 m/s). Below ENERGY_RESOLUTION of it (a factor 30 above the
+# worst) the guard measures round-off, not the integration: a failure then names the weak
+# impact, not the step.
+ENERGY_RESOLUTION = 1e-12
+
+
+def potential_energy_scale(scene: Scene) -> float:
+    """J: the chain's and the striker's potential energy in gravity above the sensor face
+    (beads at mid-height on average, the striker at the top), the largest term of a run's
+    energy balance."""
+    n, m = scene.beads.count, scene.beads.mass
+    height = 2 * scene.beads.radius * n
+    return scene.gravity * height * (0.5 * n * m + scene.striker.mass)
+
+
+# solver.energy_tolerance as declared (scene.Solver): the guard a plausible run has
+DEFAULT_ENERGY_TOLERANCE = Solver.__dataclass_fields__["energy_tolerance"].metadata[
+    "setting"].default
+
+
+def weak_impact_hint(scene: Scene) -> str | None:
+    """The physical cause of an energy-guard failure whose allowance (solver.energy_tolerance
+    x the impact energy) is lost in round-off (ENERGY_RESOLUTION), with the key to change: a
+    weak impact (even the default tolerance would not see it: the speed's key) or a
+    tolerance set too fine (solver.energy_tolerance); None where the guard can see the
+    drift (the step, or the integration, is then the suspect)."""
+    e_in, tolerance = impact_energy(scene), scene.solver.energy_tolerance
+    scale = potential_energy_scale(scene)
+    floor = ENERGY_RESOLUTION * scale
+    if tolerance * e_in >= floor:
+        return None
+    lost = (f"is lost in the round-off of the chain's {scale:.3g} J of potential energy in "
+            f"gravity (below {ENERGY_RESOLUTION:g} of it)")
+    if max(tolerance, DEFAULT_ENERGY_TOLERANCE) * e_in < floor:
+        return (f"not a step-size problem: the impact at {scene.striker.impact_velocity:.3g} "
+                f"m/s brings {e_in:.3g} J, and the guard's {tolerance:g} of it, "
+                f"{tolerance * e_in:.3g} J, {lost}; give a faster impact ({speed_key(scene)})")
+    return (f"not a step-size problem: solver.energy_tolerance = {tolerance:g} of the impact "
+            f"energy, {tolerance * e_in:.3g} J, {lost}; raise solver.energy_tolerance")
 
 
 def step_key(scene: Scene) -> str:
@@ -242,3 +438,134 @@ def check_contacts(scene: Scene, result: RunResult) -> None:
                 f"onset of yield of {weaker.name}, {_pressure(yield_onset(weaker))} = "
                 f"{factor:.3g} x its yield strength {_pressure(weaker.yield_strength)}: "
                 "plastic, outside the elastic Hertz law")
+
+
+# --- does the record hold its maximum? (check_record; docs/validity.md) ----------------------
+
+# A record may not hold its maximum when the maximum lies within its last RECORD_TAIL_SAMPLES
+# samples, or when it ends still rising at a fraction of the maximum or more: its last value
+# at least that fraction, and the mean over its last RISING_SPAN above the mean over the
+# span before by more than RISE_MIN of the maximum (a trend: an oscillation riding on a
+# plateau or a falling tail is not read as a rise). The fraction is FORCE_RISING_FRACTION
+# for the force record, which by design ends long after the wave's peak (past the analysis
+# window), so that a force still rising at half its maximum there is a push the record cut,
+# not a wave's tail; DEFLECTION_RISING_FRACTION for the guide deflection, whose record ends
+# after solver.guide_periods bending periods and so may end on the next swing. Chosen
+# against the paper's 52 runs (at e2f98d4; tests/test_record_end.py): their force records
+# peak at 34-39 % of the record and end at most at 0.27 of the peak (still rising, 452 g
+# straight); their deflection records peak at 33-65 % of theirs and end at most at 0.95 of
+# the peak (falling), 0.90 still rising (339 g at 40.5 mm). Over heavy strikers (docs/
+# validity.md, "Does the record hold the peak?") the force rule flags 135 of the 191
+# records cut at e2f98d4's t_end, and 2 of the 552 that the loading term now holds (short,
+# strongly curved chains ending on a plateau).
+RECORD_TAIL_SAMPLES = 3
+# fewer samples say nothing of a record's shape (the config asks 20 across the shortest
+# contact and per bending period; a record built past it, e.g. at 1 kHz, is not judged)
+MIN_RECORD_SAMPLES = 20
+FORCE_RISING_FRACTION = 0.5
+DEFLECTION_RISING_FRACTION = 0.95
+RISING_SPAN = 0.2  # of the record
+RISE_MIN = 0.1  # of the maximum
+
+
+def record_cut(t: np.ndarray, signal: np.ndarray, rising_fraction: float,
+               step_max: float = math.nan, step_time: float = math.nan) -> str | None:
+    """Why the record ``signal`` (on times ``t``) may not hold its maximum, or None when its
+    maximum lies inside it: the maximum within the last RECORD_TAIL_SAMPLES samples, or the
+    record still rising at its end at ``rising_fraction`` of the maximum or more (see
+    RISING_SPAN). ``step_max`` (``step_time``): the maximum over every integration step,
+    where the level tracks it; None for a record of fewer than MIN_RECORD_SAMPLES."""
+    n = signal.size
+    if n < MIN_RECORD_SAMPLES:
+        return None
+    i = int(np.argmax(signal))
+    peak, at = float(signal[i]), float(t[i])
+    if step_max > peak:  # between samples: its own time where known
+        peak = step_max
+        at = step_time if math.isfinite(step_time) else at
+    if not peak > 0:
+        return None
+    if at >= t[max(n - RECORD_TAIL_SAMPLES, 0)]:
+        return f"peaks within the record's last {RECORD_TAIL_SAMPLES} samples"
+    span = max(1, round(RISING_SPAN * n))
+    last = float(signal[-1])
+    if last < rising_fraction * peak or 2 * span > n:
+        return None
+    rise = float(np.mean(signal[-span:])) - float(np.mean(signal[-2 * span:-span]))
+    if rise > RISE_MIN * peak:
+        return (f"is still rising at its end, at {last / peak:.2f} of its maximum (its last "
+                f"{RISING_SPAN:.0%} {rise / peak:.2f} of the maximum above the "
+                f"{RISING_SPAN:.0%} before)")
+    return None
+
+
+def _scalar(histories: dict[str, np.ndarray], name: str) -> float:
+    value = histories.get(name)
+    return float(np.asarray(value).ravel()[0]) if value is not None and np.size(value) else math.nan
+
+
+def _force_cut(scene: Scene, level: str, t: np.ndarray, why: str) -> str:
+    """The warning for a force record that may not hold peak_force_N, with the t_end that
+    would hold it."""
+    end = float(t[-1])
+    rule = force_record_end(scene)
+    if rule >= end + float(t[1] - t[0]):  # an explicit t_end shorter than the rule's record
+        hold = (f"solver.t_end = {rule * 1e3:.4g} ms (what t_end: auto gives this scene, "
+                "with the striker's loading time) would hold it")
+    else:
+        hold = f"try a record twice as long, solver.t_end = {2 * end * 1e3:.4g} ms"
+        if level not in FORCE_RECORD_TO_T_END:
+            hold += (" (the 2-D levels record forces to the later of the force window's end "
+                     "and the loading term: a longer analysis.window lengthens the record)")
+    return (f"peak_force_N may be cut off by the end of the record: the sensor force {why} "
+            f"(t = {end * 1e3:.4g} ms); {hold}")
+
+
+def _deflection_cut(scene: Scene, result: RunResult, t: np.ndarray, why: str) -> str:
+    end = float(t[-1])
+    frequency = float(result.meta.get("guide_first_bending_frequency_Hz", math.nan))
+    period = 1.0 / frequency if frequency > 0 else math.nan
+    if scene.solver.t_end is None:
+        hold = (f"solver.guide_periods = {scene.solver.guide_periods + 1:g} (one more first "
+                f"bending period, {period * 1e3:.4g} ms) would hold it")
+    else:
+        hold = (f"solver.t_end = {(end + period) * 1e3:.4g} ms (one more first bending "
+                "period) would hold it")
+    return (f"max_deflection_m may be cut off by the end of the record: the guide deflection "
+            f"{why} (t = {end * 1e3:.4g} ms); {hold}")
+
+
+def check_record(scene: Scene, result: RunResult) -> None:
+    """Whether the run's records hold the maxima its derived values report: the force record
+    (``t``: the signal peak_force_N reads, with the step extremum) and the guide deflection
+    (``t_guide``: max_deflection_m) against ``record_cut``. A record that may not hold its
+    maximum fails the run (SimulationError) under t_end: auto, whose rule should have held
+    it; with an explicit solver.t_end, or for the deflection under solver.guide_periods: 0
+    (the force window only, as asked), it adds a warning to ``result.warnings`` that names
+    the quantity and the t_end that would hold it."""
+    h = result.histories
+    auto = scene.solver.t_end is None
+    failures: list[str] = []
+    transducer = scene.analysis.signal == "transducer" and "sensor_signal" in h
+    signal = h.get("sensor_signal" if transducer else "sensor_force")
+    if signal is not None and "t" in h and np.size(signal) > 1:
+        f = np.asarray(signal, dtype=float)
+        start = float(f[0])  # the static preload: the dynamic force F - F(0)
+        step = math.nan if transducer else _scalar(h, "step_peak_force") - start
+        step_time = math.nan if transducer else _scalar(h, "step_peak_time")
+        why = record_cut(h["t"], f - start, FORCE_RISING_FRACTION, step, step_time)
+        if why:
+            message = _force_cut(scene, result.model, h["t"], why)
+            (failures if auto else result.warnings).append(message)
+    deflection = h.get("guide_deflection")
+    if deflection is not None and "t_guide" in h and np.size(deflection) > 1:
+        d = np.abs(np.asarray(deflection, dtype=float))
+        why = record_cut(h["t_guide"], d, DEFLECTION_RISING_FRACTION,
+                         _scalar(h, "step_max_deflection"))
+        if why:
+            message = _deflection_cut(scene, result, h["t_guide"], why)
+            held = auto and scene.solver.guide_periods > 0
+            (failures if held else result.warnings).append(message)
+    if failures:
+        raise SimulationError("t_end: auto did not hold the record's maximum: "
+                              + "; ".join(failures))

@@ -17,7 +17,7 @@ from granchain.core.chain1d import (
     integrate_chain1d_dopri5,
     integrate_chain1d_ti,
 )
-from granchain.core.status import STATUS_OK, status_text
+from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_OK, status_text
 from granchain.core.structs import (
     CHAIN1D_CONTACT_ENERGY,
     CHAIN1D_DISSIPATED_ENERGY,
@@ -38,11 +38,13 @@ from granchain.models.base import (
     RunResult,
     SimulationError,
     auto_dt,
+    auto_t_end,
+    auto_t_end_cause,
     check_step_budget,
-    force_window_end,
     normal_contacts,
     sampling,
     step_key,
+    weak_impact_hint,
 )
 from granchain.scene import (
     Scene,
@@ -104,7 +106,9 @@ def initial_state(scene: Scene, chain: Chain1d) -> Chain1dState:
 
 
 def t_end(scene: Scene) -> float:
-    return scene.solver.t_end if scene.solver.t_end is not None else force_window_end(scene)
+    """solver.t_end, or t_end: auto (models.base.auto_t_end: the force window, or a heavy
+    striker's loading term where that is later)."""
+    return scene.solver.t_end if scene.solver.t_end is not None else auto_t_end(scene)
 
 
 # the extrema over every step: one value each (max_overlap: one per contact type, in the
@@ -125,8 +129,9 @@ def simulate(scene: Scene) -> RunResult:
     state = initial_state(scene, chain)
     dt, every, n_steps, n_samples = sampling(scene, t_end(scene), chain1d_dt(scene))
     if scene.solver.integrator != "dopri5":
-        check_step_budget(scene, n_steps, dt, t_end(scene),
-                          f"set a shorter solver.t_end or a larger {step_key(scene)}")
+        hint = (auto_t_end_cause(scene) if scene.solver.t_end is None
+                else f"set a shorter solver.t_end or a larger {step_key(scene)}")
+        check_step_budget(scene, n_steps, dt, t_end(scene), hint)
     samples = chain1d_samples(n_samples, scene.beads.count + 1)
     e_in = impact_energy(scene)
     tolerance = scene.solver.energy_tolerance
@@ -195,7 +200,10 @@ def simulate(scene: Scene) -> RunResult:
 def _failure_message(status: int, t_fail: float, dt: float, scene: Scene) -> str:
     """What went wrong, when, and which setting would be stable."""
     what = status_text(status, scene.solver.energy_tolerance)
-    if scene.solver.integrator == "dopri5":
+    weak = weak_impact_hint(scene) if status == STATUS_ENERGY_GROWTH else None
+    if weak:
+        hint = weak
+    elif scene.solver.integrator == "dopri5":
         hint = f"try solver.rtol below {scene.solver.rtol:g}"
     elif scene.solver.dt is not None:
         hint = f"dt: auto would use {chain1d_dt(scene):.3g} s"

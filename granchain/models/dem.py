@@ -12,12 +12,14 @@ core.dem2d_dopri5) -> RunResult. Choices (see docs/model.md, which is the full a
 * dt = min(models.base.auto_dt at PERIOD_FRACTION, half the beam's explicit limit
   2 / omega_max, with omega_max bounded above by the largest element eigenvalue); guides
   are soft, so the contact limit usually rules;
-* t_end (auto) = max(force_window_end, solver.guide_periods (default 1) periods of the
-  guides' first bending mode) for dem-fe, force_window_end for dem2d (rigid guides have no
-  slow response); a run needing more than solver.max_steps steps fails before it starts;
+* t_end (auto) = max(force_record_end, solver.guide_periods (default 1) periods of the
+  guides' first bending mode) for dem-fe, force_record_end for dem2d (rigid guides have no
+  slow response); force_record_end is the later of the force window's end and a heavy
+  striker's loading term (models.base.auto_t_end); a run needing more than
+  solver.max_steps steps fails before it starts;
 * solver.integrator: verlet (dt above) or dopri5 (adaptive, rtol / atol; the same sample
   times; RunResult.dt = the mean accepted step);
-* forces are sampled at solver.sample_rate up to force_window_end only ("t"), guide
+* forces are sampled at solver.sample_rate up to force_record_end only ("t"), guide
   deflection and energies at solver.slow_sample_rate over the whole run ("t_guide").
 """
 
@@ -36,7 +38,7 @@ from granchain.core.beam import E_L, Frame, build_frame
 from granchain.core.dem2d import integrate_dem2d
 from granchain.core.dem2d_dopri5 import integrate_dem2d_dopri5
 from granchain.core.prony import arm_table, visco_state
-from granchain.core.status import STATUS_OK, status_text
+from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_OK, status_text
 from granchain.core.structs import (
     CAP_ENTRIES,
     EXTREMA_MAX_DEFLECTION,
@@ -76,11 +78,15 @@ from granchain.models.base import (
     RunResult,
     SimulationError,
     auto_dt,
+    auto_t_end,
+    auto_t_end_cause,
     check_step_budget,
-    force_window_end,
+    force_record_end,
+    guide_hertz,
     normal_contacts,
     step_and_stride,
     step_key,
+    weak_impact_hint,
 )
 from granchain.models.settle import settle, settle_sensor_cap
 from granchain.scene import (
@@ -194,8 +200,9 @@ def contact_table(scene: Scene, longest_element: float = 0.0) -> Dem2dContacts:
     gt = of_role(c.alpha_t_ratio, "steel_guide") * gn
     mu = c.mu_steel_guide
     if scene.guides.tubes_per_side > 1:  # the laws of one tube, summed over the holder's
-        fb, fgn, fkt, fgt, fmu = tube_holder_factors(scene.guides)
-        b, gn, kt, gt, mu = fb * b, fgn * gn, fkt * kt, fgt * gt, fmu * mu
+        _, fgn, fkt, fgt, fmu = tube_holder_factors(scene.guides)
+        gn, kt, gt, mu = fgn * gn, fkt * kt, fgt * gt, fmu * mu
+    b = guide_hertz(scene)  # the holder's (models.base)
     guide = guide_contact_law(hertz=b, tsuji=gn, mindlin=kt, tangential_damping=gt,
                               friction=mu, radius=scene.guides.radius,
                               longest_element=longest_element,
@@ -312,19 +319,17 @@ def guide_bending_period(s: DemSetup) -> float:
 
 
 def run_end(scene: Scene, s: DemSetup) -> float:
+    """solver.t_end, or t_end: auto (models.base.auto_t_end, with the guides' first bending
+    period where they bend)."""
     if scene.solver.t_end is not None:
         return scene.solver.t_end
-    t = force_window_end(scene)
-    if s.model.flags[FLAG_BEAM]:
-        t = max(t, scene.solver.guide_periods * guide_bending_period(s))
-    return t
+    return auto_t_end(scene, guide_bending_period(s) if s.model.flags[FLAG_BEAM] else 0.0)
 
 
 def _budget_hint(scene: Scene, s: DemSetup) -> str:
-    if scene.solver.t_end is None and s.model.flags[FLAG_BEAM]:
-        return (f"t_end: auto covers {scene.solver.guide_periods:g} period(s) of the guides' "
-                f"first bending mode ({guide_bending_period(s) * 1e3:.4g} ms); set "
-                "solver.guide_periods (0: the force window only) or solver.t_end")
+    if scene.solver.t_end is None:  # what makes the run long: the physics, not the step
+        return auto_t_end_cause(scene, guide_bending_period(s) if s.model.flags[FLAG_BEAM]
+                                else 0.0)
     return f"set a shorter solver.t_end or a larger {step_key(scene)}"
 
 
@@ -362,7 +367,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
                               f"verlet and dopri5 only, not {scene.solver.integrator}")
     s = setup(scene, level)
     t_end = run_end(scene, s)
-    t_force = min(t_end, force_window_end(scene))
+    t_force = min(t_end, force_record_end(scene))
     dt_max = stable_dt(scene, s)
     dt, every = step_and_stride(scene, dt_max)
     slow_every = every * max(1, round(scene.solver.sample_rate / scene.solver.slow_sample_rate))
@@ -476,6 +481,9 @@ def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reache
 
 def _failure_message(status: int, t_fail: float, dt: float, dt_max: float, scene: Scene) -> str:
     what = status_text(status, scene.solver.energy_tolerance)
+    weak = weak_impact_hint(scene) if status == STATUS_ENERGY_GROWTH else None
+    if weak:
+        return f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms; {weak}"
     if scene.solver.integrator == "dopri5":
         return (f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms (DOPRI5, mean accepted step "
                 f"{dt:.3g} s); try solver.rtol below {scene.solver.rtol:g}")
