@@ -13,8 +13,10 @@ is made long (analysis.window: 4 loading times or twice the window's end), then 
 e2f98d4's end (the force window) and at today's (models.base.force_record_end). Per level
 and layout: runs, those whose sensor peaks after the window, the largest peak time over the
 loading estimate among them, the records cut (peak more than 0.1 % below the long record's)
-and how many of them models.base.record_cut flags, and the records it flags that are not
-cut. About 15 minutes on one core (--quick: the paper's 21-bead chain only, about 3).
+and how many of them models.base.record_cut flags, the records it flags that are not cut,
+and, for strikers of 2 kg and more, the range of the centre of the striker's impulse (the
+time by which half of it has passed) over the loading estimate. About 20 minutes on the
+project's 2-core machine (--quick: the paper's 21-bead chain only, about 5).
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ def main() -> None:
     args = ap.parse_args()
     counts: dict[str, Counter] = defaultdict(Counter)
     late: dict[str, float] = defaultdict(float)
+    centre: dict[str, list[float]] = defaultdict(list)
     for level, (beads, masses, heights, offsets) in GRID.items():
         for n in (21,) if args.quick else beads:
             for offset in (o * n / 21 for o in offsets):
@@ -80,6 +83,10 @@ def main() -> None:
                         f = run.histories["sensor_force"] - run.histories["sensor_force"][0]
                         c = counts[layout]
                         c["runs"] += 1
+                        if mass >= 2:
+                            impulse = np.cumsum(run.histories["striker_force"])
+                            half = t[np.searchsorted(impulse, 0.5 * impulse[-1])]
+                            centre[layout].append(half / t_load)
                         if t[np.argmax(f)] > window:
                             c["peak after the window"] += 1
                             late[layout] = max(late[layout], t[np.argmax(f)] / t_load)
@@ -94,12 +101,14 @@ def main() -> None:
                                 c[f"{when}: flagged, not cut"] += 1
                 print(f"{layout}, {n} beads: {dict(counts[layout])}", flush=True)
     print("| level | runs | peak after the window | its time / t_load, max | e2f98d4: cut "
-          "(flagged) | now: cut (flagged) | now: flagged, not cut |")
-    print("|---|---:|---:|---:|---:|---:|---:|")
+          "(flagged) | now: cut (flagged) | now: flagged, not cut | impulse centre / t_load "
+          "(2-10 kg) |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for layout, c in counts.items():
         print(f"| {layout} | {c['runs']} | {c['peak after the window']} | "
               f"{late[layout]:.2f} | {c['e2f98d4: cut']} ({c['e2f98d4: cut, flagged']}) | "
-              f"{c['now: cut']} ({c['now: cut, flagged']}) | {c['now: flagged, not cut']} |")
+              f"{c['now: cut']} ({c['now: cut, flagged']}) | {c['now: flagged, not cut']} | "
+              f"{min(centre[layout]):.2f}-{max(centre[layout]):.2f} |")
 
 
 if __name__ == "__main__":

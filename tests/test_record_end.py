@@ -270,14 +270,16 @@ def test_the_deflection_record_is_checked_too(monkeypatch):
     explicit t_end inside the guides' first swing warns with the t_end one bending period
     later; under t_end: auto with solver.guide_periods: 0 (the force window only, as asked)
     it warns; under t_end: auto covering the guides' periods a cut deflection fails."""
-    run = execute(reduced_scene("dem-fe"))  # 0.6 ms of a swing of some milliseconds
+    # 10 ms of the paper's guides' first swing (its maximum comes at about 30 ms)
+    run = execute(make_scene({"solver.t_end": "10 ms"}, mass="113 g", offset=40.5e-3))
     assert run.status == "ok"
     period = 1.0 / run.meta["guide_first_bending_frequency_Hz"]
     (warning,) = [w for w in run.warnings if w.startswith("max_deflection_m")]
     assert warning == (
         "max_deflection_m may be cut off by the end of the record: the guide deflection "
-        "peaks within the record's last 3 samples (t = 0.6 ms); solver.t_end = "
-        f"{(0.6e-3 + period) * 1e3:.4g} ms (one more first bending period) would hold it")
+        "peaks within the record's last 3 samples (t = 10 ms); solver.t_end = "
+        f"{(10e-3 + period) * 1e3:.4g} ms (one more first bending period) would hold it")
+    assert not [w for w in run.warnings if w.startswith("peak_force_N")]
     scene = make_scene({"solver.guide_periods": 0}, mass="113 g", offset=40.5e-3)
     run = execute(scene)
     assert run.status == "ok"
@@ -320,7 +322,8 @@ def test_a_tiny_impact_speed_names_the_physics_not_the_step(level):
     """issue 22 item 7: striker.impact_velocity: 1e-9 m/s failed with "try solver.dt_safety
     below 1" (a dem level: "a stable dt ... is at most"): the energy guard's allowance, 0.05
     of an impact energy of 7e-21 J, is below the round-off of the chain's potential energy;
-    the hint now says so and names the key."""
+    the hint now says so and names the key (solver.energy_tolerance where that is what is
+    set below round-off)."""
     scene = reduced_scene(level, striker__impact_velocity="1e-9 m/s")
     with pytest.raises(SimulationError) as err:
         LEVELS[level].simulate(scene)
@@ -338,6 +341,14 @@ def test_a_tiny_impact_speed_names_the_physics_not_the_step(level):
     assert str(err.value).endswith("give a faster impact (striker.drop_height)")
     # a plausible impact is far above the floor: its failures keep the step's hint
     assert base.weak_impact_hint(reduced_scene(level)) is None
+    # a guard set finer than round-off is the tolerance's fault, not the impact's
+    fine = with_solver(reduced_scene(level), energy_tolerance=1e-12)
+    with pytest.raises(SimulationError) as err:
+        LEVELS[level].simulate(fine)
+    assert str(err.value).endswith(
+        "; not a step-size problem: solver.energy_tolerance = 1e-12 of the impact energy, "
+        "5.54e-15 J, is lost in the round-off of the chain's 0.119 J of potential energy in "
+        "gravity (below 1e-12 of it); raise solver.energy_tolerance")
 
 
 def test_a_run_too_long_for_the_budget_names_what_makes_t_end_long():

@@ -136,10 +136,11 @@ def force_window_end(scene: Scene) -> float:
 # the integral of (1 - x^(5/2))^(-1/2) over [0, 1] (docs/model.md section 5.3)
 HALF_CONTACT_FACTOR = 1.4716
 # t_end: auto's loading term = this x the loading time estimate. Measured over strikers of
-# 0.1-10 kg on chain1d, dem2d and dem-fe (5-40 beads, drop heights 1 mm - 1 m): the sensor
-# force peaks at 0.2-1.35 x the estimate (docs/model.md section 5.3); 1.5 also leaves every
-# paper scene to the force window (678 g: 1.54 ms, its window closes at 1.90 ms), so their
-# run ids and histories stay as they were.
+# 0.1-10 kg on chain1d, dem2d and dem-fe (5-40 beads, drop heights 1 mm - 1 m;
+# benchmarks/bench_record_end.py): where the sensor peaks after the force window it peaks
+# at most at 1.30 x the estimate (but a rattling 5-bead chain in soft guides; docs/model.md
+# section 5.3); 1.5 also leaves every shipped scene to the force window (678 g: 1.54 ms,
+# its window closes at 1.90 ms), so their run ids and histories stay as they were.
 LOADING_MARGIN = 1.5
 # the levels whose force record runs to t_end; models.dem records forces up to
 # force_record_end only (its slow record runs on to t_end)
@@ -452,12 +453,13 @@ def check_contacts(scene: Scene, result: RunResult) -> None:
 # not a wave's tail; DEFLECTION_RISING_FRACTION for the guide deflection, whose record ends
 # after solver.guide_periods bending periods and so may end on the next swing. Chosen
 # against the paper's 52 runs (at e2f98d4; tests/test_record_end.py): their force records
-# peak at 34-39 % of the record and end at most at 0.27 of the peak (still rising, 452 g
-# straight); their deflection records peak at 33-65 % of theirs and end at most at 0.95 of
-# the peak (falling), 0.90 still rising (339 g at 40.5 mm). Over heavy strikers (docs/
-# validity.md, "Does the record hold the peak?") the force rule flags 135 of the 191
-# records cut at e2f98d4's t_end, and 2 of the 552 that the loading term now holds (short,
-# strongly curved chains ending on a plateau).
+# peak at 34-39 % of the record and end (as F - F(0)) at most at 0.39 of the peak (339 g at
+# 40.5 mm, a rising trend of 0.02 of it; the largest trend, 0.12, ends at 0.04); their
+# deflection records peak at 33-65 % of theirs and end at most at 0.95 of the maximum
+# (falling), none with a rising trend. Over heavy strikers
+# (benchmarks/bench_record_end.py; docs/validity.md, "Does the record hold the peak?") the
+# force rule flags 135 of the 191 records cut at e2f98d4's t_end, and 3 of the 585 that the
+# loading term now holds (short, strongly curved chains in rigid guides on a plateau).
 RECORD_TAIL_SAMPLES = 3
 # fewer samples say nothing of a record's shape (the config asks 20 across the shortest
 # contact and per bending period; a record built past it, e.g. at 1 kHz, is not judged)

@@ -63,8 +63,10 @@ def test_straight_dem2d_dopri5_matches_chain1d_dopri5():
 
 
 def test_dopri5_failure_names_the_time_and_hints_at_rtol():
-    # an energy guard no integrator can meet: the run stops at the first slow sample
+    # an energy guard rtol 1e-3 cannot meet: the run stops at the first slow sample (a
+    # tolerance below the round-off of the chain's potential energy, 1e-15, would be named
+    # itself: issue 22 item 7, tests/test_record_end.py)
     sc = with_solver(scene(offset=0.0, t_end=5e-4), integrator="dopri5", rtol=1e-3,
-                     energy_tolerance=1e-15)
+                     energy_tolerance=1e-9)
     with pytest.raises(SimulationError, match=r"at t = 0\.05 ms .*try solver.rtol below 0\.001"):
         dem.simulate(sc, "dem2d")
