@@ -562,7 +562,8 @@ NOT_HASHED = tuple(path for path, _, spec in settings() if not spec.hashed)
 def canonical(scene: Scene) -> dict[str, Any]:
     """What the run id hashes: the resolved scene as dotted field paths -> SI values, sorted,
     without the fields that do not change a run's result (``hashed=False``) and without the
-    settings at their neutral value; then the numerics and run id versions. So a key added
+    settings at their neutral value; ``RECORD_RULE_KEY`` where a heavy striker's loading
+    term lengthens the record (issue 22); then the numerics and run id versions. So a key added
     at its neutral value keeps every id, and ``auto`` shares an id with what it resolves to."""
     out: dict[str, Any] = {}
     _flatten(scene, scene, "", out)
@@ -583,10 +584,9 @@ RECORD_RULE = "striker_loading"
 
 def _loading_lengthens_record(scene: Scene) -> bool:
     from granchain.models.base import loading_lengthens_record  # the models import this module
-    from granchain.models.registry import level_for
 
     try:
-        return loading_lengthens_record(scene, level_for(scene).name)
+        return loading_lengthens_record(scene)
     except (ArithmeticError, ValueError):  # no time scale: the config refuses the scene
         return False
 

@@ -265,11 +265,13 @@ def test_under_t_end_auto_a_record_the_rule_did_not_hold_fails_the_run(monkeypat
         "try a record twice as long, solver.t_end = 3.784 ms")
 
 
-def test_the_deflection_record_is_checked_too(monkeypatch):
-    """issue 22 item 1: the same check on the guide deflection (max_deflection_m): an
-    explicit t_end inside the guides' first swing warns with the t_end one bending period
-    later; under t_end: auto with solver.guide_periods: 0 (the force window only, as asked)
-    it warns; under t_end: auto covering the guides' periods a cut deflection fails."""
+def test_the_deflection_record_is_checked_too():
+    """issue 22 item 1: the same check on the guide deflection (max_deflection_m), a
+    warning naming what would hold it: an explicit t_end inside the guides' first swing
+    (the t_end one bending period later); t_end: auto over solver.guide_periods bending
+    periods (one more period: configs/guide_modulus.yaml's softest guides, whose swing
+    beats, peak at the end of the first); never a failure, since the record's length is
+    the config's choice of periods and the run's force results stand."""
     # 10 ms of the paper's guides' first swing (its maximum comes at about 30 ms)
     run = execute(make_scene({"solver.t_end": "10 ms"}, mass="113 g", offset=40.5e-3))
     assert run.status == "ok"
@@ -288,11 +290,17 @@ def test_the_deflection_record_is_checked_too(monkeypatch):
         "peaks within the record's last 3 samples (t = 1.9 ms); solver.guide_periods = 1 "
         f"(one more first bending period, {1e3 / run.meta['guide_first_bending_frequency_Hz']:.4g}"
         " ms) would hold it"]
-    monkeypatch.setattr(dem, "guide_bending_period", lambda s: 1e-3)  # t_end: the window
-    failed = execute(make_scene({}, mass="113 g", offset=40.5e-3))
-    assert failed.status == "failed"
-    assert failed.error.startswith("t_end: auto did not hold the record's maximum: "
-                                   "max_deflection_m may be cut off by the end of the record")
+    # configs/guide_modulus.yaml's softest guides (0.15 GPa), 113 g at 24.1 mm: the same run
+    soft = make_scene({"materials.ptfe.youngs_modulus": "0.15 GPa"}, mass="113 g",
+                      offset=24.1e-3)
+    assert soft.run_id == "5da736a4c5604203"
+    run = execute(soft)
+    assert run.status == "ok"
+    assert [w for w in run.warnings if "cut off" in w] == [
+        "max_deflection_m may be cut off by the end of the record: the guide deflection is "
+        "still rising at its end, at 0.95 of its maximum (its last 20% 0.14 of the maximum "
+        "above the 20% before) (t = 114.7 ms); solver.guide_periods = 2 (one more first "
+        "bending period, 114.7 ms) would hold it"]
 
 
 PAPER_NEAREST = [  # (mass, offset): the paper's runs nearest the thresholds at e2f98d4

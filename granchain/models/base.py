@@ -11,6 +11,7 @@ import numpy as np
 
 from granchain import analysis
 from granchain.geometry import build_geometry
+from granchain.models.registry import level_for
 from granchain.scene import (
     Scene,
     Solver,
@@ -228,17 +229,19 @@ def auto_t_end(scene: Scene, guide_period: float = 0.0) -> float:
     return max(force_record_end(scene), scene.solver.guide_periods * guide_period)
 
 
-def loading_lengthens_record(scene: Scene, level: str) -> bool:
-    """Whether the loading term makes ``level`` record longer than the force window alone
-    did (before issue 22): t_end: auto with the term past the window, or on a 2-D level an
-    explicit t_end past the window (its force record ran to the window's end). The run id
-    holds the rule exactly then (scene.canonical), so that a scene it does not lengthen
-    keeps its id and its histories."""
+def loading_lengthens_record(scene: Scene) -> bool:
+    """Whether the loading term makes the scene's level record longer than the force window
+    alone did (before issue 22): t_end: auto with the term past the window, or on a 2-D
+    level an explicit t_end past the window (its force record ran to the window's end). The
+    run id holds the rule exactly then (scene.canonical), so that a scene it does not
+    lengthen keeps its id and its histories."""
     window = force_window_end(scene)
     if loading_end(scene) <= window:
         return False
     t_end = scene.solver.t_end
-    return t_end is None or (level not in FORCE_RECORD_TO_T_END and t_end > window)
+    if t_end is None:
+        return True
+    return level_for(scene).name not in FORCE_RECORD_TO_T_END and t_end > window
 
 
 def step_and_stride(scene: Scene, dt_max: float) -> tuple[float, int]:
@@ -540,11 +543,13 @@ def _deflection_cut(scene: Scene, result: RunResult, t: np.ndarray, why: str) ->
 def check_record(scene: Scene, result: RunResult) -> None:
     """Whether the run's records hold the maxima its derived values report: the force record
     (``t``: the signal peak_force_N reads, with the step extremum) and the guide deflection
-    (``t_guide``: max_deflection_m) against ``record_cut``. A record that may not hold its
-    maximum fails the run (SimulationError) under t_end: auto, whose rule should have held
-    it; with an explicit solver.t_end, or for the deflection under solver.guide_periods: 0
-    (the force window only, as asked), it adds a warning to ``result.warnings`` that names
-    the quantity and the t_end that would hold it."""
+    (``t_guide``: max_deflection_m) against ``record_cut``. A force record that may not hold
+    its maximum fails the run (SimulationError) under t_end: auto, whose loading rule should
+    have held it; with an explicit solver.t_end it adds a warning to ``result.warnings``
+    naming the quantity and the t_end that would hold it. A deflection record always warns,
+    naming the solver.guide_periods (or t_end) that would hold it: its length is those
+    periods, the config's choice (one need not hold a beating, many-mode swing), and the
+    run's force results stand."""
     h = result.histories
     auto = scene.solver.t_end is None
     failures: list[str] = []
@@ -565,9 +570,7 @@ def check_record(scene: Scene, result: RunResult) -> None:
         why = record_cut(h["t_guide"], d, DEFLECTION_RISING_FRACTION,
                          _scalar(h, "step_max_deflection"))
         if why:
-            message = _deflection_cut(scene, result, h["t_guide"], why)
-            held = auto and scene.solver.guide_periods > 0
-            (failures if held else result.warnings).append(message)
+            result.warnings.append(_deflection_cut(scene, result, h["t_guide"], why))
     if failures:
         raise SimulationError("t_end: auto did not hold the record's maximum: "
                               + "; ".join(failures))

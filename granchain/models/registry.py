@@ -56,9 +56,8 @@ class Level:
     def simulate(self, scene: Scene) -> RunResult:
         """Run one scene at this level; raises SimulationError when it cannot, or when the
         run's contacts left the model's validity (base.check_contacts: every level's result
-        passes here, and gets its yield warnings here), or when under t_end: auto its record
-        may not hold the maxima it reports (base.check_record: a warning with an explicit
-        t_end)."""
+        passes here, and gets its yield warnings here), or when under t_end: auto its force
+        record may not hold the peak it reports (base.check_record, which otherwise warns)."""
         from granchain.models.base import SimulationError, check_contacts, check_record
 
         if self.straight_only and not scene.is_straight:
