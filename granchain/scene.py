@@ -562,13 +562,33 @@ NOT_HASHED = tuple(path for path, _, spec in settings() if not spec.hashed)
 def canonical(scene: Scene) -> dict[str, Any]:
     """What the run id hashes: the resolved scene as dotted field paths -> SI values, sorted,
     without the fields that do not change a run's result (``hashed=False``) and without the
-    settings at their neutral value; then the numerics and run id versions. So a key added
+    settings at their neutral value; ``RECORD_RULE_KEY`` where a heavy striker's loading
+    term lengthens the record (issue 22); then the numerics and run id versions. So a key added
     at its neutral value keeps every id, and ``auto`` shares an id with what it resolves to."""
     out: dict[str, Any] = {}
     _flatten(scene, scene, "", out)
+    if _loading_lengthens_record(scene):
+        out[RECORD_RULE_KEY] = RECORD_RULE
     out["numerics"] = NUMERICS_VERSION
     out["run_id_version"] = RUN_ID_VERSION
     return dict(sorted(out.items()))
+
+
+# The canonical form's entry for a scene whose record the striker's loading term lengthens
+# (issue 22: t_end: auto holds a heavy striker's slow push, models.base.force_record_end):
+# present only then, so the scenes whose t_end it does not change keep their ids, and those
+# it lengthens, with new histories, get new ones.
+RECORD_RULE_KEY = "record_end"
+RECORD_RULE = "striker_loading"
+
+
+def _loading_lengthens_record(scene: Scene) -> bool:
+    from granchain.models.base import loading_lengthens_record  # the models import this module
+
+    try:
+        return loading_lengthens_record(scene)
+    except (ArithmeticError, ValueError):  # no time scale: the config refuses the scene
+        return False
 
 
 def is_hashed(f: dataclasses.Field) -> bool:
