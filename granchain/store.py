@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import hashlib
 import json
 import math
 import os
@@ -230,6 +231,8 @@ def _attr(value):
 
 def _why(exc: BaseException) -> str:
     """An exception in a few words, one line."""
+    if "filter returned failure" in str(exc):  # HDF5's Fletcher-32 check, or zlib's
+        return "a chunk fails its checksum or does not decompress"
     text = str(exc).split("\n")[0].split(" (")[0].strip()
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
@@ -265,11 +268,25 @@ def run_warnings(attrs: dict) -> list[str]:
     return list(json.loads(text)) if text else []
 
 
+class DamagedRun(StoreError):
+    """A run whose attributes or arrays fail their check (the message says which)."""
+
+
 def _read_group(run_id: str, g) -> StoredRun:
-    arrays = {k: g[k][()] for k in g}
+    """A run read in full: its attributes checked against their digest (``attrs_problem``),
+    its arrays by HDF5 (Fletcher-32 checksums, where stored). DamagedRun when either fails."""
+    attrs = {k: _attr(v) for k, v in g.attrs.items()}
+    why = attrs_problem(run_id, attrs)
+    if why:
+        raise DamagedRun(why)
+    arrays = {}
+    for k in g:
+        try:
+            arrays[k] = g[k][()]
+        except OSError as exc:  # a checksum that fails, a chunk that does not decompress
+            raise DamagedRun(f"its history {k!r} cannot be read ({_why(exc)})") from None
     units = {k: _attr(g[k].attrs.get("units", "")) for k in g}
     bases = {k: _attr(g[k].attrs.get("time_base", "")) for k in g}
-    attrs = {k: _attr(v) for k, v in g.attrs.items()}
     return StoredRun(run_id, attrs, arrays, units, bases)
 
 
@@ -277,41 +294,134 @@ def _group_attrs(g) -> dict:
     return {k: _attr(v) for k, v in g.attrs.items()}
 
 
+# --- digests: every copy of a run's values checked against what was written ----------------
+#
+# A run's attributes carry ``digest``: SHA-256 of its id and the canonical JSON of its other
+# attributes (``run_digest``), computed once, when the run is journaled. Its records (index
+# and shard) hold that JSON byte for byte, so a reader checks a record by hashing its text;
+# each /summary row carries the digest of its own values (``row_digests``), written only
+# from attributes that matched theirs. Arrays are covered by HDF5's Fletcher-32 filter. A
+# run without ``digest`` (stored before digests) is *unverified*, never damaged for that.
+
+DIGEST_PREFIX = b"granchain run digest 1\n"  # the definition's version, hashed with it
+MISMATCH = "does not match its digest"  # the words of a digest failure (one copy)
+MISMATCH_ATTRS = "do not match their digest"  # (a run's attributes, several runs)
+JSON_ATTRS = ("scene", "warnings", "axes", "draws")  # attributes holding JSON text
+NOT_DIGESTED = ("digest", "config", "config_index", "config_sha256")
+
+
+def _text_sha256(text: str) -> str:
+    return hashlib.sha256(text.encode("utf-8", "surrogateescape")).hexdigest()
+
+
+def canonical_attrs(attrs: dict) -> bytes:
+    """A run's attributes as canonical JSON (keys sorted, values as stored, UTF-8), ``config``
+    replaced by ``config_sha256`` (the runs of a sweep share one config text, stored once
+    in /configs); without ``digest``. What ``run_digest`` hashes, and a record's text."""
+    plain = {k: _attr(v) for k, v in attrs.items() if k not in NOT_DIGESTED}
+    if attrs.get("config") is not None:
+        plain["config_sha256"] = _text_sha256(str(attrs["config"]))
+    elif "config_sha256" in attrs:
+        plain["config_sha256"] = attrs["config_sha256"]
+    return json.dumps(plain, ensure_ascii=False, sort_keys=True,
+                      default=_attr).encode("utf-8", "surrogateescape")
+
+
+def _digest_of(run_id: str, canonical: bytes) -> str:
+    return hashlib.sha256(DIGEST_PREFIX + run_id.encode() + b"\n" + canonical).hexdigest()
+
+
+def run_digest(run_id: str, attrs: dict) -> str:
+    """The digest of a run's attributes (the one definition: writer, readers and check)."""
+    return _digest_of(run_id, canonical_attrs(attrs))
+
+
+def attrs_problem(run_id: str, attrs: dict) -> str:
+    """Why a run's attributes cannot be used ("" when they can): a key every run has is
+    missing, a JSON attribute does not parse, or they do not match their ``digest``."""
+    for key in ("scene", "status", "model"):
+        if key not in attrs:
+            return f"attribute {key!r} missing"
+    if "digest" in attrs and run_digest(run_id, attrs) != attrs["digest"]:
+        return f"its attributes {MISMATCH_ATTRS}"
+    for key in JSON_ATTRS:
+        text = attrs.get(key)
+        if text:
+            try:
+                json.loads(text)
+            except (TypeError, ValueError) as exc:
+                return f"its {key!r} attribute is not JSON ({_why(exc)})"
+    return ""
+
+
+def row_digests(table: np.ndarray) -> list[str]:
+    """The digest of each /summary row: SHA-256 of its fields other than ``digest``, in the
+    table's field order, packed little-endian (text NUL-padded to its width)."""
+    names = [n for n in table.dtype.names if n != "digest"]
+    packed = np.empty(len(table), dtype=[(n, table.dtype[n].newbyteorder("<"))
+                                         for n in names])
+    for n in names:
+        packed[n] = table[n]
+    raw, width = packed.tobytes(), packed.dtype.itemsize
+    return [hashlib.sha256(raw[i * width:(i + 1) * width]).hexdigest()
+            for i in range(len(table))]
+
+
 # --- records: every run's attributes as one table (what readers read instead of the runs) ---
 
 
-def _encode_records(attrs_list: Sequence[dict]) -> tuple[list[bytes], list[bytes]]:
-    """JSON of each run's attributes, the ``config`` text replaced by an index into the list
-    of distinct configs (a sweep's runs share one)."""
+def _encode_records(rows: Sequence[tuple[str, dict]]) -> tuple[list[bytes], list[bytes]]:
+    """Each run's record: its canonical attributes (``canonical_attrs``), then the index of
+    its config in the list of distinct configs and its digest, appended after the sorted
+    keys: ``{...canonical..., "config_index": 0, "digest": "..."}``. A StoreError for
+    attributes that do not match their digest (what is written is what was checked)."""
     configs: dict[str, int] = {}
     texts = []
-    for a in attrs_list:
-        a = dict(a)
-        config = a.pop("config", None)
-        if config is not None:
-            a["config_index"] = configs.setdefault(config, len(configs))
-        texts.append(json.dumps(a, ensure_ascii=False, sort_keys=True,
-                                default=_attr).encode())
+    for rid, a in rows:
+        body = canonical_attrs(a)
+        tail = []
+        if a.get("config") is not None:
+            tail.append(f'"config_index": {configs.setdefault(a["config"], len(configs))}')
+        if "digest" in a:
+            if _digest_of(rid, body) != a["digest"]:
+                raise StoreError(f"run {rid}: its attributes {MISMATCH_ATTRS}; not written")
+            tail.append(f'"digest": "{a["digest"]}"')
+        joint = ", " if len(body) > 2 and tail else ""
+        texts.append(body[:-1] + (joint + ", ".join(tail)).encode() + b"}")
     return texts, [c.encode() for c in configs]
 
 
-def _decode_records(texts, configs) -> list[dict]:
-    shared = [c.decode() if isinstance(c, bytes) else str(c) for c in configs]
-    out = []
-    for text in texts:
-        a = json.loads(text)
-        index = a.pop("config_index", None)
+def _record_problem(run_id: str, text: bytes, a: dict, config_sha: list[str]) -> str:
+    """Why a decoded record ``a`` (its text ``text``) cannot be used ("" when it can, or when
+    it carries no digest: unverified). The record's own text is hashed up to the tail the
+    writer appends; a record written otherwise is checked from its decoded values."""
+    digest = a.get("digest")
+    if digest is None:
+        return ""
+    index = a.get("config_index")
+    if index is not None:
+        if not (isinstance(index, int) and 0 <= index < len(config_sha)):
+            return f"its record {MISMATCH}"
+        if a.get("config_sha256", config_sha[index]) != config_sha[index]:
+            return f"its config {MISMATCH}"
+    tail = ((f', "config_index": {index}' if index is not None else "")
+            + f', "digest": "{digest}"}}').encode()
+    if text.endswith(tail):
+        got = _digest_of(run_id, text[:len(text) - len(tail)] + b"}")
+    else:  # written by another writer: its decoded values, canonically
+        plain = {k: v for k, v in a.items() if k != "config_index"}
         if index is not None:
-            a["config"] = shared[index]
-        out.append(a)
-    return out
+            plain["config_sha256"] = config_sha[index]
+        got = run_digest(run_id, plain)
+    return "" if got == digest else f"its record {MISMATCH}"
 
 
 def _write_texts(f, name: str, texts: list[bytes]) -> None:
-    """A fixed-width byte-string dataset, gzip-compressed (JSON compresses ~10 x)."""
+    """A fixed-width byte-string dataset, gzip-compressed (JSON compresses ~10 x), its chunks
+    checksummed (Fletcher-32)."""
     width = max((len(t) for t in texts), default=1) or 1
     data = np.array(texts, dtype=f"S{width}")
-    kw = {"compression": "gzip", "compression_opts": 4,
+    kw = {"compression": "gzip", "compression_opts": 4, "fletcher32": True,
           "chunks": (max(1, min(len(data), 2 ** 20 // width)),)} if len(data) else {}
     f.create_dataset(name, data=data, **kw)
 
@@ -329,22 +439,29 @@ def _summary_array(rows: Sequence[tuple[str, dict]], fields) -> np.ndarray:
 
 def _write_tables(f, rows: Sequence[tuple[str, dict]], shards: Sequence[str] | None = None
                   ) -> None:
-    """/summary (rows in ``ROW_ORDER``; with ``shards``, the field ``shard``), and aligned
-    with it /records and /configs."""
-    fields = SUMMARY_FIELDS + ((("shard", "i4"),) if shards is not None else ())
+    """/summary (rows in ``ROW_ORDER``; with ``shards``, the field ``shard``; each row's
+    ``digest``, empty for a run stored before digests), and aligned with it /records and
+    /configs; each chunked and checksummed (Fletcher-32)."""
+    fields = SUMMARY_FIELDS + ((("shard", "i4"),) if shards is not None else ()) \
+        + (("digest", "S64"),)
     if shards is not None:  # the row's shard: an index into /shard_paths
         paths = sorted(set(shards), key=lambda key: (_seq_of(key), key))
         number = {key: i for i, key in enumerate(paths)}
         _write_texts(f, "shard_paths", [key.encode() for key in paths])
         rows = [(rid, a | {"shard": number[s]}) for (rid, a), s in zip(rows, shards,
                                                                            strict=True)]
+    texts, configs = _encode_records([(rid, _without(a, "shard")) for rid, a in rows])
     table = _summary_array(rows, fields)
+    # a row's digest only where its attributes matched theirs (_encode_records checked)
+    verified = np.array(["digest" in a for _, a in rows], dtype=bool)
+    table["digest"] = b""
+    table["digest"][verified] = [d.encode() for d in row_digests(table[verified])]
     order = np.argsort(table, order=list(ROW_ORDER), kind="stable")
     table = table[order]
-    d = f.create_dataset("summary", data=table, maxshape=(None,), chunks=True)
+    d = f.create_dataset("summary", data=table, maxshape=(None,), chunks=True,
+                         fletcher32=True)
     d.attrs["units"] = json.dumps({name: FIELD_UNITS.get(name, "") for name, _ in fields})
-    texts, configs = _encode_records([_without(rows[i][1], "shard") for i in order])
-    _write_texts(f, "records", texts)
+    _write_texts(f, "records", [texts[i] for i in order])
     _write_texts(f, "configs", configs)
 
 
@@ -352,21 +469,49 @@ def _without(attrs: dict, key: str) -> dict:
     return {k: v for k, v in attrs.items() if k != key} if key in attrs else attrs
 
 
-def _read_records(f, statuses_only: bool = False) -> list[tuple[str, dict]]:
-    """(run_id, attributes) of every run a file's /records hold (KeyError without them);
-    ``statuses_only``: (run_id, {"status": ...}) from /summary alone (what a writer needs)."""
-    ids = [x.decode() for x in f["summary"]["run_id"]]
+def _read_records(f, statuses_only: bool = False
+                  ) -> tuple[list[tuple[str, dict]], dict[str, str], np.ndarray]:
+    """(run_id, attributes) of every run a file's /records hold whose row and record match
+    their digests (KeyError without records); run_id -> why of those that do not; the
+    /summary table. ``statuses_only``: (run_id, {"status": ...}) from /summary alone (what a
+    writer needs)."""
+    table = f["summary"][()]
+    ids = [x.decode() for x in table["run_id"]]
+    bad: dict[str, str] = {}
+    if "digest" in (table.dtype.names or ()):  # rows written before digests have none
+        rows_with = np.flatnonzero(table["digest"] != b"")
+        got = row_digests(table[rows_with])
+        for i, digest in zip(rows_with, got, strict=True):
+            if digest.encode() != table["digest"][i]:
+                bad[ids[i]] = f"its /summary row {MISMATCH}"
     if statuses_only:
         f["records"]  # noqa: B018 - a file without records is read from its runs' attributes
-        return [(rid, {"status": st.decode()})
-                for rid, st in zip(ids, f["summary"]["status"], strict=True)]
+        return ([(rid, {"status": st.decode()}) for rid, st in
+                 zip(ids, table["status"], strict=True) if rid not in bad], bad, table)
     records, configs = f["records"], f["configs"][()]
-    attrs = []
+    shared = [c.decode() if isinstance(c, bytes) else str(c) for c in configs]
+    config_sha = [_text_sha256(c) for c in shared]
+    if len(ids) != len(records):
+        raise ValueError(f"/summary has {len(ids)} rows, /records {len(records)}")
+    rows = []
     for start in range(0, len(records), 4096):  # a slice at a time: fixed-width rows are big
-        attrs += _decode_records(records[start:start + 4096], configs)
-    if len(ids) != len(attrs):
-        raise ValueError(f"/summary has {len(ids)} rows, /records {len(attrs)}")
-    return list(zip(ids, attrs, strict=True))
+        for rid, text in zip(ids[start:start + 4096], records[start:start + 4096],
+                             strict=True):
+            try:
+                a = json.loads(text)
+            except ValueError as exc:
+                bad.setdefault(rid, f"its record is not JSON ({_why(exc)})")
+                continue
+            why = bad.get(rid) or _record_problem(rid, text, a, config_sha)
+            if why:
+                bad[rid] = why
+                continue
+            a.pop("config_sha256", None)
+            index = a.pop("config_index", None)
+            if index is not None:
+                a["config"] = shared[index]
+            rows.append((rid, a))
+    return rows, bad, table
 
 
 # --- the catalog: which runs a store holds, and where ---------------------------------------
@@ -400,6 +545,8 @@ class Catalog:
     outside: list[str] = field(default_factory=list)  # shards the index does not list
     relocated: bool = False  # shards found where a copied index was written (shards_at)
     explained: set[str] = field(default_factory=set)  # damaged runs a problem line names
+    copies: dict[str, str] = field(default_factory=dict)  # run_id -> its copy that failed
+    index_copies_bad: set[str] = field(default_factory=set)  # index rows failing digests
 
     def unexplained(self) -> dict[str, str]:
         return {rid: why for rid, why in self.damaged.items() if rid not in self.explained}
@@ -415,32 +562,57 @@ class Catalog:
         return out
 
 
+def _attrs_rows(f, p: Path, names: Sequence[str]
+                ) -> tuple[list[tuple[str, dict]], dict[str, str]]:
+    """(run_id, attributes) of the runs ``names`` of an open shard, from their own
+    attributes (each checked: ``attrs_problem``); run_id -> why of those that cannot be
+    used."""
+    rows, damaged = [], {}
+    for rid in names:
+        try:
+            attrs = _group_attrs(f["runs"][rid])
+        except Exception as exc:  # noqa: BLE001
+            damaged[rid] = f"shard {p.name}: {_why(exc)}"
+            continue
+        why = attrs_problem(rid, attrs)
+        if why:
+            damaged[rid] = f"shard {p.name}: {why}"
+        else:
+            rows.append((rid, attrs))
+    return rows, damaged
+
+
 def _read_shard_rows(p: Path, from_attrs: bool, statuses_only: bool = False
-                     ) -> tuple[list[tuple[str, dict]], dict[str, str], str]:
+                     ) -> tuple[list[tuple[str, dict]], dict[str, str], str, dict[str, str]]:
     """(run_id, attributes) of a shard's runs, from its /records, or from the runs' own
-    attributes (``from_attrs``, or when the records cannot be read); the runs whose
-    attributes cannot be read; a one-line problem when the file does not open."""
+    attributes (``from_attrs``, or when the records cannot be read; for a run whose row or
+    record does not match its digest); the runs whose attributes cannot be used; a one-line
+    problem when the file does not open; run_id -> why of the shard's table copies that do
+    not match their digests (their runs read from their attributes)."""
     import h5py
 
     try:
         f = h5py.File(p, "r")
     except Exception as exc:  # noqa: BLE001 - a damaged shard leaves out its runs only
-        return [], {}, f"shard {p.name} cannot be read ({_why(exc)})"
+        return [], {}, f"shard {p.name} cannot be read ({_why(exc)})", {}
     with f:
-        if not from_attrs:
-            with contextlib.suppress(Exception):
-                return _read_records(f, statuses_only), {}, ""
-        rows, damaged = [], {}
+        tables = ""  # why the shard's own tables cannot be used
+        if not from_attrs and "records" in f:  # a layout-1 shard 0 has none: attributes
+            try:
+                rows, bad, _ = _read_records(f, statuses_only)
+            except Exception as exc:  # noqa: BLE001 - its runs' attributes are read instead
+                tables = f"its /summary or /records cannot be read ({_why(exc)})"
+            else:
+                copies = {rid: f"shard {p.name}: {why}" for rid, why in bad.items()}
+                more, damaged = _attrs_rows(f, p, sorted(bad)) if bad else ([], {})
+                return rows + more, damaged, "", copies
         try:
             names = sorted(k for k in f["runs"] if not k.startswith(PARTIAL))
         except Exception as exc:  # noqa: BLE001
-            return [], {}, f"shard {p.name}: its runs cannot be listed ({_why(exc)})"
-        for rid in names:
-            try:
-                rows.append((rid, _group_attrs(f["runs"][rid])))
-            except Exception as exc:  # noqa: BLE001
-                damaged[rid] = f"shard {p.name}: {_why(exc)}"
-        return rows, damaged, ""
+            return [], {}, f"shard {p.name}: its runs cannot be listed ({_why(exc)})", {}
+        rows, damaged = _attrs_rows(f, p, names)
+        copies = {rid: f"shard {p.name}: {tables}" for rid in names} if tables else {}
+        return rows, damaged, "", copies
 
 
 def _read_legacy(f, target: Path, cat: Catalog) -> None:
@@ -452,14 +624,22 @@ def _read_legacy(f, target: Path, cat: Catalog) -> None:
         return
     for rid in names:
         try:
-            cat.entries[rid] = Entry(target, _group_attrs(f["runs"][rid]), "")
+            attrs = _group_attrs(f["runs"][rid])
         except Exception as exc:  # noqa: BLE001
             cat.damaged[rid] = _why(exc)
+            continue
+        why = attrs_problem(rid, attrs)
+        if why:
+            cat.damaged[rid] = why
+        else:
+            cat.entries[rid] = Entry(target, attrs, "")
 
 
 def _read_index(target: Path, name: Path, cat: Catalog, can_fall_back: bool,
                 statuses_only: bool = False) -> dict[str, list[tuple[str, dict]]]:
-    """Open the index (or a layout-1 file) into ``cat``; its rows by shard."""
+    """Open the index (or a layout-1 file) into ``cat``; its rows by shard. Rows or records
+    that do not match their digests are not used: every shard is then read from its own
+    (``cat.copies``)."""
     try:
         f = _open_h5(target, "r", name=name)
     except StoreError as exc:
@@ -482,15 +662,22 @@ def _read_index(target: Path, name: Path, cat: Catalog, can_fall_back: bool,
         elif version == 2:
             try:
                 cat.indexed = json.loads(cat.root.get("shards", "{}"))
-                rows = _read_records(f, statuses_only)
+                rows, bad, table = _read_records(f, statuses_only)
                 paths = [x.decode() for x in f["shard_paths"][()]]
-                shards = [paths[i] for i in f["summary"]["shard"]]
+                shard_of = {x.decode(): paths[i]
+                            for x, i in zip(table["run_id"], table["shard"], strict=True)}
             except Exception as exc:  # noqa: BLE001
                 cat.problems.append(f"the index's records cannot be read ({_why(exc)}); its "
                                     "shards are read directly")
-                cat.indexed, rows, shards = {}, [], []
-            for row, shard in zip(rows, shards, strict=True):
-                by_shard.setdefault(shard, []).append(row)
+                cat.indexed, rows, bad, shard_of = {}, [], {}, {}
+            for rid, attrs in rows:
+                by_shard.setdefault(shard_of[rid], []).append((rid, attrs))
+            if bad:  # which row is whose cannot be trusted: each shard from its own records
+                cat.copies |= {rid: f"the index: {why}" for rid, why in bad.items()}
+                cat.index_copies_bad = set(bad)
+                cat.problems.append(f"the index's copy of {len(bad)} run(s) {MISMATCH} "
+                                    f"({_listing(sorted(bad), 4)}); its shards are read "
+                                    "directly")
     return by_shard
 
 
@@ -518,28 +705,42 @@ def _read_catalog(target: Path, name: Path | None = None, use_index: bool = True
             cat.problems.append(f"shard {shard} is missing: its {len(lost)} run(s) are left out")
             cat.damaged |= {rid: f"shard {shard} missing" for rid in lost}
             cat.explained |= set(lost)
+    shard_copies: dict[str, str] = {}
     for shard, p in sorted(cat.files.items(), key=lambda kv: (_seq_of(kv[0]), kv[0])):
         # oldest first: a newer copy of a run replaces an older
         known = shard in cat.indexed
         if known and stamp_matches(cat.indexed[shard], p):
-            rows, damaged = by_shard.get(shard, []), {}
+            if cat.index_copies_bad:  # the shard as indexed: its own records, checked
+                rows, damaged, problem, copies = _read_shard_rows(p, False, statuses_only)
+            else:
+                rows, damaged, problem, copies = by_shard.get(shard, []), {}, "", {}
         else:
             cat.unverified.append(shard)
             if not known:
                 cat.outside.append(shard)
-            rows, damaged, problem = _read_shard_rows(p, known, statuses_only)
-            if problem:
-                lost = [rid for rid, _ in by_shard.get(shard, [])]
-                cat.problems.append(problem + (f": its {len(lost)} run(s) are left out"
-                                               if lost else ": its runs are left out"))
-                damaged = {rid: problem for rid in lost}
-                cat.explained |= set(lost)
+            rows, damaged, problem, copies = _read_shard_rows(p, known, statuses_only)
+        if problem:
+            lost = [rid for rid, _ in by_shard.get(shard, [])]
+            cat.problems.append(problem + (f": its {len(lost)} run(s) are left out"
+                                           if lost else ": its runs are left out"))
+            damaged = {rid: problem for rid in lost}
+            cat.explained |= set(lost)
+        shard_copies |= copies
         for rid, why in damaged.items():
             cat.entries.pop(rid, None)
             cat.damaged[rid] = why
         for rid, attrs in rows:
             cat.entries[rid] = Entry(p, attrs, shard)
             cat.damaged.pop(rid, None)
+    for rid in cat.index_copies_bad - set(cat.entries) - set(cat.damaged):
+        cat.damaged[rid] = f"the index's copy {MISMATCH}, and no shard holds the run"
+    if shard_copies:  # one line: the runs were read from their own attributes instead
+        cat.copies |= shard_copies
+        first = sorted(shard_copies)[0]
+        cat.problems.append(f"the shard copy (/summary or /records) of {len(shard_copies)} "
+                            f"run(s) cannot be used ({_listing(sorted(shard_copies), 4)}; "
+                            f"{first}: {shard_copies[first].split(': ', 1)[-1]}): read from "
+                            "the runs' own attributes")
     return cat
 
 
@@ -567,10 +768,21 @@ def stamp_matches(stamp: list[int] | None, p: Path) -> bool:
     return stamp is not None and list(stamp) == _stamp_of(p)
 
 
-def _damage_line(name: Path, damaged: dict[str, str]) -> str:
-    ids = sorted(damaged)
-    return (f"{len(ids)} run(s) cannot be read ({_listing(ids, 4)}): left out; see what can "
-            f"be saved with: granchain store check {name}")
+def _mismatched(why: str) -> bool:
+    """Whether a damage reason is a digest failure (not an unreadable part)."""
+    return MISMATCH in why or MISMATCH_ATTRS in why
+
+
+def _damage_lines(name: Path, damaged: dict[str, str]) -> list[str]:
+    """One line per kind of damage (a count and the first ids): runs whose attributes or
+    rows do not match their digests, runs that cannot be read."""
+    mismatch = sorted(rid for rid, why in damaged.items() if _mismatched(why))
+    other = sorted(rid for rid in damaged if not _mismatched(damaged[rid]))
+    hint = f"left out; see what can be saved with: granchain store check {name}"
+    return ([f"{len(mismatch)} run(s) do not match their digest ({_listing(mismatch, 4)}): "
+             f"{hint}"] if mismatch else []) + \
+        ([f"{len(other)} run(s) cannot be read ({_listing(other, 4)}): {hint}"]
+         if other else [])
 
 
 def _warn(name: Path, message: str) -> None:
@@ -618,9 +830,7 @@ class Store:
         key = (tuple(_stamp_of(self.target) or ()), tuple(_stamp_of(d) or ()))
         if self._cat is None or key != self._cat_key:
             self._cat, self._cat_key = _read_catalog(self.target, self.path), key
-            lines = list(self._cat.problems)
-            if self._cat.unexplained():
-                lines.append(_damage_line(self.path, self._cat.unexplained()))
+            lines = self._cat.problems + _damage_lines(self.path, self._cat.unexplained())
             for line in lines:
                 if line not in self._told:
                     self._told.add(line)
@@ -640,8 +850,7 @@ class Store:
     def problems(self) -> list[str]:
         """One line for each part of the store that cannot be read (empty: all of it can)."""
         cat = self._catalog()
-        hurt = cat.unexplained()
-        return cat.problems + ([_damage_line(self.path, hurt)] if hurt else [])
+        return cat.problems + _damage_lines(self.path, cat.unexplained())
 
     def damaged(self) -> dict[str, str]:
         """run_id -> why, of the runs known to be in the store that cannot be read."""
@@ -678,15 +887,29 @@ class Store:
             f.close()
 
     def _journal_attrs(self) -> dict[str, dict]:
-        out = {}
+        """run_id -> attributes of the journal's runs whose attributes can be used (a
+        damaged one is left out, and said once)."""
+        out, bad = {}, {}
         for rid, p in _journal_files(self.target).items():
-            with contextlib.suppress(Exception):  # committed meanwhile, or damaged
+            with contextlib.suppress(Exception):  # committed meanwhile, or unreadable
                 with _open_h5(p, "r") as j:
-                    out[rid] = _group_attrs(j["run"])
+                    attrs = _group_attrs(j["run"])
+                why = attrs_problem(rid, attrs)
+                if why:
+                    bad[rid] = why
+                else:
+                    out[rid] = attrs
+        if bad:
+            first = sorted(bad)[0]
+            line = (f"{len(bad)} run(s) in the journal cannot be used "
+                    f"({_listing(sorted(bad), 4)}): left out ({first}: {bad[first]})")
+            if line not in self._told:
+                self._told.add(line)
+                _warn(self.path, line)
         return out
 
     def run_ids(self) -> list[str]:
-        return sorted(set(self._catalog().entries) | set(_journal_files(self.target)))
+        return sorted(set(self._catalog().entries) | set(self._journal_attrs()))
 
     def run_attrs(self) -> dict[str, dict]:
         """Attributes of every complete run (committed or journalled), without the arrays:
@@ -731,6 +954,10 @@ class Store:
         if hits:
             raise StoreError(f"{self.path}: run id prefix {prefix!r} matches {len(hits)} runs: "
                              f"{_listing(hits)}; give more digits")
+        damaged = self.damaged()
+        lost = [rid for rid in sorted(damaged) if wanted and rid.startswith(wanted)]
+        if len(lost) == 1:  # a run the store holds, damaged: say so, not "no such run"
+            raise StoreError(self._unreadable(lost[0], damaged[lost[0]]))
         near = _nearest(ids, wanted)
         held = f"it holds {len(ids)} run(s)" + (f", nearest: {_listing(near)}" if near
                                                  else f": {_listing(ids)}" if ids else "")
@@ -738,21 +965,27 @@ class Store:
 
     def run(self, run_id: str) -> StoredRun:
         journal = _journal_files(self.target).get(run_id)
+        journal_why = ""
         if journal is not None:
-            with contextlib.suppress(Exception):  # committed meanwhile: read the shard
+            try:
                 with _open_h5(journal, "r") as j:
                     return _read_group(run_id, j["run"])
+            except DamagedRun as exc:
+                journal_why = f"journal: {exc}"
+            except Exception:  # noqa: BLE001, S110 - committed meanwhile: read the shard
+                pass
         cat = self._catalog()
         entry = cat.entries.get(run_id)
         if entry is None:
-            if run_id in cat.damaged:
-                raise StoreError(self._unreadable(run_id, cat.damaged[run_id]))
+            if journal_why or run_id in cat.damaged:
+                raise StoreError(self._unreadable(run_id, journal_why or cat.damaged[run_id]))
             raise StoreError(f"{self.path}: no run {run_id!r} in this store")
         try:
             with self._h5(entry.file) as f:
                 return _read_group(run_id, f["runs"][run_id])
         except Exception as exc:  # noqa: BLE001 - a damaged run is one line, not a traceback
-            raise StoreError(self._unreadable(run_id, _why(exc))) from None
+            why = str(exc) if isinstance(exc, DamagedRun) else _why(exc)
+            raise StoreError(self._unreadable(run_id, why)) from None
 
     def _unreadable(self, run_id: str, why: str) -> str:
         return (f"{self.path}: run {run_id} cannot be read ({why}); see what can be saved "
@@ -771,9 +1004,13 @@ class Store:
         return store_datasets(self, histories)
 
 
-def _listing(ids: list[str], limit: int = 8) -> str:
+def listing(ids: list[str], limit: int = 8) -> str:
+    """The first ``limit`` ids, then how many more."""
     shown = ", ".join(ids[:limit])
     return shown + (f", ... ({len(ids) - limit} more)" if len(ids) > limit else "")
+
+
+_listing = listing
 
 
 def _nearest(ids: list[str], wanted: str) -> list[str]:
@@ -908,17 +1145,31 @@ def _run_attrs(result, scene_json: str, config_json: str, scene_meta: dict,
     return attrs
 
 
-def _write_group(g, result, attrs: dict) -> None:
+def _array_options(arr: np.ndarray) -> dict:
+    """How a history is stored: chunked with a Fletcher-32 checksum of each chunk (every
+    array, the small ones too: HDF5 checks it on every read), gzip-4 with shuffle over 1024
+    values. A 0-d or empty array cannot be chunked: stored as it is, unchecked."""
+    if arr.ndim == 0 or arr.size == 0:
+        return {}
+    kw: dict = {"chunks": True, "fletcher32": True}
+    if arr.size > 1024:
+        kw |= {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+    return kw
+
+
+def _write_group(g, result, attrs: dict, run_id: str | None = None) -> None:
+    """A run's histories and attributes; with ``run_id``, then its ``digest`` (of the
+    attributes as HDF5 hands them back, so every later read compares like with like)."""
     for name, arr in result.histories.items():
         arr = np.asarray(arr)
-        kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True} \
-            if arr.size > 1024 else {}
-        d = g.create_dataset(name, data=arr, **kw)
+        d = g.create_dataset(name, data=arr, **_array_options(arr))
         d.attrs["units"] = result.units.get(name, "")
         if name in result.time_bases:
             d.attrs["time_base"] = result.time_bases[name]
     for k, v in attrs.items():
         g.attrs[k] = v
+    if run_id is not None:
+        g.attrs["digest"] = run_digest(run_id, _group_attrs(g))
 
 
 @contextlib.contextmanager
@@ -1110,11 +1361,15 @@ class StoreWriter:
         for rid, p in _journal_files(self.target).items():
             try:
                 with _open_h5(p, "r") as j:
+                    why = attrs_problem(rid, _group_attrs(j["run"]))
+                    if why:
+                        raise DamagedRun(why)
                     self._statuses[rid] = _attr(j["run"].attrs["status"])
                 self._damaged.pop(rid, None)
-            except (StoreError, KeyError, OSError):
+            except (StoreError, KeyError, OSError) as exc:
                 p.rename(p.with_name(p.name + ".damaged"))  # kept for a post-mortem
-                _warn(p, "unreadable journal run set aside")
+                what = f" ({exc})" if isinstance(exc, DamagedRun) else ""
+                _warn(p, f"unreadable journal run set aside{what}")
 
     def statuses(self) -> dict[str, str]:
         """run_id -> status of every readable run in the store or its journal (a damaged
@@ -1140,7 +1395,7 @@ class StoreWriter:
                 f.attrs["layout_version"] = LAYOUT_VERSION
                 _write_group(f.create_group("run"), result,
                              _run_attrs(result, scene_json, config_json, scene_meta,
-                                        stored_warnings))
+                                        stored_warnings), result.run_id)
         self._statuses[result.run_id] = result.status
         self._damaged.pop(result.run_id, None)
         self.commit()
@@ -1171,9 +1426,19 @@ class StoreWriter:
         if self._relocated:  # a copy of STORE alone: name the original's shards absolutely
             self._rewrite_index()  # before a shard of its own makes the names ambiguous
         items: list[ShardItem] = []
-        for rid, p in files.items():
+        for rid, p in list(files.items()):
             with h5py.File(p, "r") as j:
-                items.append((rid, p, "run", _group_attrs(j["run"])))
+                attrs = _group_attrs(j["run"])
+            why = attrs_problem(rid, attrs)
+            if why:  # changed on disk since journaled: not committed, the run is not done
+                del files[rid]
+                p.rename(p.with_name(p.name + ".damaged"))
+                _warn(p, f"unreadable journal run set aside ({why})")
+                self._statuses.pop(rid, None)
+                continue
+            items.append((rid, p, "run", attrs))
+        if not items:
+            return 0
         d = shards_dir(self.target)
         d.mkdir(exist_ok=True)
         _write_shard(d / _shard_name(self._next_seq), items)
@@ -1233,9 +1498,9 @@ def _check_shard(p: Path, run_ids: Sequence[str]) -> dict[str, str]:
     with f:
         for rid in run_ids:
             try:
-                _check_group(f["runs"][rid])
+                _check_group(f["runs"][rid], rid)
             except Exception as exc:  # noqa: BLE001
-                out[rid] = f"shard {p.name}: {_why(exc)}"
+                out[rid] = f"shard {p.name}: {_failure(exc)}"
     return out
 
 
@@ -1255,6 +1520,8 @@ class CheckReport:
     journal: list[str]  # runs finished but not yet committed
     problems: list[str] = field(default_factory=list)  # what of the store cannot be read
     outside: list[str] = field(default_factory=list)  # shards committed, not yet indexed
+    copies: dict[str, str] = field(default_factory=dict)  # run_id -> its copies that fail
+    unverified: list[str] = field(default_factory=list)  # readable runs without digests
 
     @property
     def interrupted(self) -> bool:
@@ -1264,31 +1531,58 @@ class CheckReport:
 
     @property
     def intact(self) -> bool:
-        return not (self.layout_error or self.file_error or self.damaged or self.problems) \
-            and (self.readable_file or self.interrupted)
+        return not (self.layout_error or self.file_error or self.damaged or self.problems
+                    or self.copies) and (self.readable_file or self.interrupted)
 
 
-def _check_attrs(attrs: dict) -> None:
-    for key in ("scene", "status", "model"):
-        if key not in attrs:
-            raise KeyError(f"attribute {key!r} missing")
-    json.loads(attrs["scene"])
+def _failure(exc: BaseException) -> str:
+    return str(exc) if isinstance(exc, DamagedRun) else _why(exc)
 
 
-def _check_data(g) -> None:
-    """Open a run group (its object header) and read every dataset in full."""
+def _check_data(g) -> bool:
+    """Open a run group (its object header) and read every dataset in full (HDF5 checks
+    each chunk's Fletcher-32 checksum); whether every dataset has one."""
+    covered = True
     for k in g:
-        np.asarray(g[k][()])
+        d = g[k]
+        try:
+            np.asarray(d[()])
+        except OSError as exc:
+            raise DamagedRun(f"its history {k!r} cannot be read ({_why(exc)})") from None
+        covered = covered and (d.fletcher32 or d.size == 0 or d.ndim == 0)
+    return covered
 
 
-def _check_group(g) -> None:
-    """Read every dataset and attribute of a run group; raises if anything is unreadable."""
-    _check_attrs({k: _attr(v) for k, v in g.attrs.items()})
-    _check_data(g)
+def _check_group(g, run_id: str) -> bool:
+    """Read every attribute and dataset of a run group (the attributes checked:
+    ``attrs_problem``); raises if anything is unreadable or does not match. Whether the run
+    is verified: a digest and a checksum on every array."""
+    attrs = _group_attrs(g)
+    why = attrs_problem(run_id, attrs)
+    if why:
+        raise DamagedRun(why)
+    return _check_data(g) and "digest" in attrs
+
+
+def _check_tables(file: Path, where: str) -> tuple[dict[str, str], str]:
+    """run_id -> why of the rows and records of a file's tables that do not match their
+    digests; a one-line problem when the tables cannot be read."""
+    import h5py
+
+    try:
+        with h5py.File(file, "r") as f:
+            if "records" not in f:
+                return {}, ""  # a layout-1 file as shard 0: its runs' attributes only
+            _, bad, _ = _read_records(f)
+    except Exception as exc:  # noqa: BLE001
+        return {}, f"{where}: its /summary and /records cannot be read ({_why(exc)})"
+    return {rid: f"{where}: {why}" for rid, why in bad.items()}, ""
 
 
 def check_store(path: str | Path) -> CheckReport:
-    """Open a store defensively, and say which runs can be read in full."""
+    """Open a store defensively, and say which runs can be read in full: every run's
+    attributes and arrays, and every copy of its values (the index's and its shard's
+    /summary row and record) against their digests."""
     import h5py
 
     p = Path(path)
@@ -1310,6 +1604,15 @@ def check_store(path: str | Path) -> CheckReport:
     rep.problems = [line for line in cat.problems if not line.startswith("the index cannot")]
     rep.outside = list(cat.outside)
     rep.damaged = dict(cat.damaged)
+    rep.copies = dict(cat.copies)
+    for shard, file in sorted(cat.files.items()):  # the tables the catalog did not read
+        bad, problem = _check_tables(file, f"shard {Path(shard).name}")
+        if problem and not any(line.startswith(f"shard {Path(shard).name}")
+                               for line in rep.problems):
+            rep.problems.append(problem)
+        for rid, why in bad.items():
+            if why not in rep.copies.get(rid, ""):
+                rep.copies[rid] = "; ".join(filter(None, (rep.copies.get(rid), why)))
     by_file: dict[Path, list[str]] = {}
     for rid, e in cat.entries.items():
         by_file.setdefault(e.file, []).append(rid)
@@ -1321,31 +1624,37 @@ def check_store(path: str | Path) -> CheckReport:
             continue
         with f:
             for rid in sorted(ids):
-                attrs = cat.entries[rid].attrs  # the records: every attribute, read once
+                attrs = cat.entries[rid].attrs
                 try:
-                    _check_attrs(attrs)
-                    _check_data(f["runs"][rid])
+                    verified = _check_group(f["runs"][rid], rid)
                 except Exception as exc:  # noqa: BLE001
-                    rep.damaged[rid] = _why(exc)
+                    rep.damaged[rid] = _failure(exc)
                     continue
+                if not verified:
+                    rep.unverified.append(rid)
                 (rep.ok.append(rid) if attrs["status"] == "ok"
                  else rep.failed.__setitem__(rid, str(attrs.get("error", ""))))
     for rid, jp in _journal_files(target).items():
         try:
             with h5py.File(jp, "r") as j:
-                _check_group(j["run"])
+                verified = _check_group(j["run"], rid)
                 status = _attr(j["run"].attrs["status"])
                 error = _attr(j["run"].attrs.get("error", ""))
         except Exception as exc:  # noqa: BLE001
-            rep.damaged.setdefault(rid, f"journal: {_why(exc)}")
+            rep.damaged.setdefault(rid, f"journal: {_failure(exc)}")
             continue
         rep.journal.append(rid)
         rep.damaged.pop(rid, None)
         rep.failed.pop(rid, None)
         if rid in rep.ok:
             rep.ok.remove(rid)
+        if rid in rep.unverified:
+            rep.unverified.remove(rid)
+        if not verified:
+            rep.unverified.append(rid)
         (rep.ok.append(rid) if status == "ok" else rep.failed.__setitem__(rid, error))
     rep.ok.sort()
+    rep.unverified.sort()
     return rep
 
 
@@ -1411,7 +1720,7 @@ def _intact_runs(file: Path, inner: str | None = None) -> dict[str, dict]:
     with f:
         if inner is not None:
             with contextlib.suppress(Exception):
-                _check_group(f[inner])
+                _check_group(f[inner], file.name[:-3])
                 out[file.name[:-3]] = _group_attrs(f[inner])
             return out
         try:
@@ -1423,7 +1732,7 @@ def _intact_runs(file: Path, inner: str | None = None) -> dict[str, dict]:
                 if isinstance(f["runs"].get(rid, getlink=True), h5py.ExternalLink):
                     continue  # an index's link: the shard itself is read
                 g = f["runs"][rid]
-                _check_group(g)
+                _check_group(g, rid)
                 out[rid] = _group_attrs(g)
     return out
 
