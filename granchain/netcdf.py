@@ -71,6 +71,9 @@ class StoreDatasets:
     summary: xr.Dataset
     histories: dict[str, xr.Dataset] = field(default_factory=dict)
     extrema: xr.Dataset | None = None
+    # run_id -> why, of the store's runs left out of every group: those that cannot be read
+    # (found while reading their histories, or known damaged by the store)
+    left_out: dict[str, str] = field(default_factory=dict)
 
 
 def _json_attr(attrs: dict, key: str) -> dict:
@@ -205,10 +208,12 @@ def _extra_dims(name: str, ndim: int) -> list[str]:
     return [f"{name}_j" if d == 1 else f"{name}_j{d}" for d in range(1, ndim)]
 
 
-def history_datasets(store: Store, run_ids: list[str] | None = None
+def history_datasets(store: Store, run_ids: list[str] | None = None,
+                     unreadable: dict[str, str] | None = None
                      ) -> tuple[dict[str, xr.Dataset], xr.Dataset | None]:
     """One Dataset per time base, and the per-run arrays on none (see the docstring);
-    ``run_ids``: of those runs (None: every run)."""
+    ``run_ids``: of those runs (None: every run). A run that cannot be read is left out,
+    and added to ``unreadable`` (run_id -> the store's one-line message)."""
     xr = require_xarray()
     per_base: dict[str, dict[str, dict[str, np.ndarray]]] = {}  # base -> run -> name -> array
     extrema: dict[str, dict[str, np.ndarray]] = {}
@@ -218,8 +223,10 @@ def history_datasets(store: Store, run_ids: list[str] | None = None
         for rid in store.run_ids() if run_ids is None else sorted(run_ids):
             try:
                 run = store.run(rid)
-            except GranchainError:
-                continue  # a damaged run: the store has said so on stderr
+            except GranchainError as exc:  # a damaged run: left out of every group
+                if unreadable is not None:
+                    unreadable[rid] = str(exc)
+                continue
             bases = {run.time_base(n) for n in run.arrays} & set(run.arrays)
             for name, arr in run.arrays.items():
                 arr = np.asarray(arr)
@@ -260,12 +267,22 @@ def history_datasets(store: Store, run_ids: list[str] | None = None
 def store_datasets(store: Store, histories: bool = True, run_ids: list[str] | None = None
                    ) -> StoreDatasets:
     """``Store.to_xarray``: the summary, and (``histories``) the runs' histories; of the
-    runs ``run_ids`` (full ids; None: every run)."""
-    summary = summary_dataset(store, run_ids)
+    runs ``run_ids`` (full ids; None: every run). With histories, every group holds the
+    same runs: those that read in full (each run is read); ``left_out`` names the others,
+    with the runs the store knows to be damaged (None only). A run of ``run_ids`` that
+    cannot be read is a StoreError."""
+    from granchain.store import StoreError
+
     if not histories:
-        return StoreDatasets(summary)
-    per_base, extrema = history_datasets(store, run_ids)
-    return StoreDatasets(summary, per_base, extrema)
+        return StoreDatasets(summary_dataset(store, run_ids))
+    unreadable: dict[str, str] = {}
+    per_base, extrema = history_datasets(store, run_ids, unreadable)
+    if run_ids is not None and unreadable:
+        raise StoreError(unreadable[sorted(unreadable)[0]])
+    left_out = unreadable if run_ids is not None else store.damaged() | unreadable
+    readable = run_ids if not unreadable else \
+        [rid for rid in store.run_ids() if rid not in unreadable]
+    return StoreDatasets(summary_dataset(store, readable), per_base, extrema, left_out)
 
 
 def write_netcdf(data: StoreDatasets, path: str | Path) -> Path:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 from pathlib import Path
 
@@ -43,9 +44,31 @@ def command(store, out_dir, x, series, facet) -> None:
                 raise  # it names its file (HDF5 names it in its message)
             # a failed write (a full disk) of a figure or table names no file: the folder
             raise OSError(exc.errno, exc.strerror, out_dir) from exc
-    for w in caught:
-        click.echo(f"warning: {w.message}", err=True)
+    for line in _one_per_kind([str(w.message) for w in caught]):
+        click.echo(f"warning: {line}", err=True)
     for line in notes:  # what report.md says first: variants, runs with warnings
         click.echo(f"note: {line}", err=True)
     for name, path in written.items():
         click.echo(f"{name}: {path}")
+
+
+# what granchain.report.data says of each damaged run its figures would have drawn
+GAP = re.compile(r"^(?P<store>.*): run (?P<rid>[0-9a-f]{16}) cannot be read \((?P<why>.*)\); "
+                 r"see what can be saved with: granchain store check .*; left out of the "
+                 r"figures$")
+
+
+def _one_per_kind(messages: list[str]) -> list[str]:
+    """The warnings, those of damaged runs left out of the figures merged into one line (a
+    count and the first ids; the full list: granchain store check)."""
+    from granchain.store import listing
+
+    gaps = [m for m in map(GAP.match, messages) if m]
+    out = [m for m in messages if not GAP.match(m)]
+    if gaps:
+        ids = sorted({g["rid"] for g in gaps})
+        store = gaps[0]["store"]
+        out.append(f"{store}: {len(ids)} run(s) cannot be read ({listing(ids, 4)}; "
+                   f"{gaps[0]['rid']}: {gaps[0]['why']}): left out of the figures; see what "
+                   f"can be saved with: granchain store check {store}")
+    return out

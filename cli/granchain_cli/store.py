@@ -34,11 +34,19 @@ def check(store, new, errors) -> None:
     n_runs = len(rep.ok) + len(rep.failed)
     click.echo(f"{store}: {n_runs} readable run(s): {len(rep.ok)} ok, {len(rep.failed)} failed; "
                f"{len(rep.damaged)} damaged; {len(rep.journal)} not yet committed (journal)")
+    if rep.copies:
+        click.echo(f"{store}: {len(rep.copies)} run(s) with a copy of their values in /summary "
+                   "or /records that does not match its digest (listed below as 'copy')")
+    if rep.unverified:
+        click.echo(f"{store}: {len(rep.unverified)} readable run(s) unverified: stored before "
+                   "digests and checksums, so their values cannot be checked")
     if errors:
         for rid, err in sorted(rep.failed.items()):
             click.echo(f"  failed  {rid}  {err}")
     for rid, err in sorted(rep.damaged.items()):
         click.echo(f"  damaged {rid}  {err}")
+    for rid, err in sorted(rep.copies.items()):
+        click.echo(f"  copy    {rid}  {err}")
     if new is not None:
         n = salvage(store, new)
         click.echo(f"{new}: {n} intact run(s) salvaged")
