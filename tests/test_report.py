@@ -388,6 +388,7 @@ def test_derived_values_of_an_older_analysis_version_are_recomputed(tmp_path):
     import h5py
 
     from granchain.quantities import ANALYSIS_VERSION
+    from granchain.store import _group_attrs, run_digest
 
     path = make_store(tmp_path / "old.h5", (0.0, 40.5), (14.1, 678.0))
     fresh = report.summary_table(Store(path)).set_index("run_id")
@@ -399,7 +400,10 @@ def test_derived_values_of_an_older_analysis_version_are_recomputed(tmp_path):
             g.attrs["energy_J"] = 2 * g.attrs["energy_J"]  # what another definition gave
             del g.attrs["peak_time_s"]  # a quantity the older analysis did not have
         del f["runs"][old[0]].attrs["analysis_version"]  # stored before it was recorded: 1
+        del f["runs"][old[0]].attrs["digest"]  # and before digests (issue 22 item 4)
         f["runs"][old[1]].attrs["analysis_version"] = ANALYSIS_VERSION + 1  # a newer granchain
+        newer = f["runs"][old[1]]  # ... digests what it stores
+        newer.attrs["digest"] = run_digest(old[1], _group_attrs(newer))
     data = report.load(path)
     table = data.table.set_index("run_id")
     assert table.attrs["recomputed"] == {1: 1, ANALYSIS_VERSION + 1: 1}
@@ -429,6 +433,7 @@ def test_runs_of_an_older_run_id_version_are_left_out(tmp_path):
         newer, older = sorted(f["runs"])
         assert f["runs"][newer].attrs["run_id_version"] == 2  # what this code records
         del f["runs"][older].attrs["run_id_version"]  # written before it was: version 1
+        del f["runs"][older].attrs["digest"]  # and before digests (issue 22 item 4)
     kept, left_out = newest_numerics(Store(path).run_attrs())
     assert list(kept) == [newer] and left_out == 1
     data = report.load(path)
