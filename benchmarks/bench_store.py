@@ -46,6 +46,7 @@ from granchain.store import (  # noqa: E402
     _group_attrs,
     _shard_name,
     _write_shard,
+    run_digest,
     shards_dir,
 )
 from granchain.sweep import scene_meta  # noqa: E402
@@ -125,9 +126,15 @@ def grow(path: Path, n: int, written: int, config_json: str, base) -> None:
         for i in range(start, min(n, start + BATCH)):
             src = names[i % len(names)]
             rid = f"{i:016x}"  # a distinct name for a copy of the same bytes
-            items.append((rid, template, f"runs/{src}",
-                          attrs[src] | {"striker_mass_kg": 10e-3 + i * 1e-6}))
-        _write_shard(d / _shard_name(seq), items)
+            a = attrs[src] | {"striker_mass_kg": 10e-3 + i * 1e-6}
+            a["digest"] = run_digest(rid, a)  # its own id and mass: its own digest
+            items.append((rid, template, f"runs/{src}", a))
+        shard = d / _shard_name(seq)
+        _write_shard(shard, items)
+        with h5py.File(shard, "r+") as f:  # each copy's attributes as its record says
+            for rid, _, _, a in items:
+                f["runs"][rid].attrs["striker_mass_kg"] = a["striker_mass_kg"]
+                f["runs"][rid].attrs["digest"] = a["digest"]
         seq += 1
     with StoreWriter(path) as w:  # indexes the new shards on closing
         w.commit(force=True, final=True)
