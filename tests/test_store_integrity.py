@@ -524,3 +524,21 @@ def test_the_documented_digest_reads_without_granchain(pristine):
 
 def point_of(attrs: dict) -> tuple[float, float]:
     return attrs["offset_m"] * 1e3, attrs["striker_mass_kg"] * 1e3
+
+
+def test_bit_rot_under_the_indexed_stamp_is_saved_around(tmp_path, pristine):
+    """issue 22 item 4: a bit flipped in a run's attributes on the disk itself (the shard's
+    size and time as indexed): a writer, reading the index's rows only, still counts the run
+    as done; store check finds it, and salvage leaves it out, so a sweep into the salvaged
+    store runs it again (docs/store.md, *Damaged stores*)."""
+    store = copy_store(pristine, tmp_path)
+    rid, shard, attrs = run_in(store, 40.5, 113.0)
+    flip_attribute(shard, attrs["peak_force_N"])
+    with StoreWriter(store) as w:
+        assert rid in w.statuses()
+    assert "do not match their digest" in check_store(store).damaged[rid]
+    new = tmp_path / "saved.h5"
+    salvage(store, new)
+    assert set(Store(new).run_ids()) == set(Store(pristine).run_ids()) - {rid}
+    make_store(new, **POINTS)  # the sweep again: the missing run stored anew
+    assert check_store(new).intact and rid in Store(new).run_ids()
