@@ -575,21 +575,22 @@ class Catalog:
         return out
 
 
-def _attrs_rows(f, p: Path, names: Sequence[str]
+def _attrs_rows(f, p: Path, names: Sequence[str], where: str = ""
                 ) -> tuple[list[tuple[str, dict]], dict[str, str]]:
-    """(run_id, attributes) of the runs ``names`` of an open shard, from their own
-    attributes (each checked: ``attrs_problem``); run_id -> why of those that cannot be
-    used."""
+    """(run_id, attributes) of the runs ``names`` of an open shard (or pack: ``where``
+    names the file in the reasons), from their own attributes (each checked:
+    ``attrs_problem``); run_id -> why of those that cannot be used."""
+    where = where or f"shard {p.name}"
     rows, damaged = [], {}
     for rid in names:
         try:
             attrs = _group_attrs(f["runs"][rid])
         except Exception as exc:  # noqa: BLE001
-            damaged[rid] = f"shard {p.name}: {_why(exc)}"
+            damaged[rid] = f"{where}: {_why(exc)}"
             continue
         why = attrs_problem(rid, attrs)
         if why:
-            damaged[rid] = f"shard {p.name}: {why}"
+            damaged[rid] = f"{where}: {why}"
         else:
             rows.append((rid, attrs))
     return rows, damaged
@@ -629,7 +630,21 @@ def _read_shard_rows(p: Path, from_attrs: bool, statuses_only: bool = False
 
 
 def _read_legacy(f, target: Path, cat: Catalog) -> None:
-    """A layout-1 store: every run's attributes from its group (the only copy)."""
+    """A layout-1 store: every run's attributes from its group (the only copy), or, in a pack
+    (``pack``: a layout-1 file with a shard's tables), from its /records, each row and
+    record checked against its digest (a run whose copy fails is read from its group)."""
+    if "records" in f:
+        try:
+            rows, bad, _ = _read_records(f)
+        except Exception:  # noqa: BLE001 - the runs' own attributes are read instead
+            pass
+        else:
+            cat.entries |= {rid: Entry(target, attrs, "") for rid, attrs in rows}
+            more, damaged = _attrs_rows(f, target, sorted(bad), target.name)
+            cat.entries |= {rid: Entry(target, attrs, "") for rid, attrs in more}
+            cat.damaged |= damaged
+            cat.copies |= {rid: f"{target.name}: {why}" for rid, why in bad.items()}
+            return
     try:
         names = sorted(k for k in f["runs"] if not k.startswith(PARTIAL)) if "runs" in f else []
     except Exception as exc:  # noqa: BLE001
@@ -1831,13 +1846,13 @@ def _snapshot(target: Path, name: Path) -> _Snapshot:
     for rid, p in journal.items():
         try:
             with h5py.File(p, "r") as j:
-                _check_group(j["run"])
+                _check_group(j["run"], rid)
                 found[rid] = (rid, p, "run", _group_attrs(j["run"]))
         except FileNotFoundError:
             if rid not in cat.entries and rid not in cat.damaged:
                 raise _Changed from None  # committed after the catalog was read
         except Exception as exc:  # noqa: BLE001
-            damaged[rid] = f"journal: {_why(exc)}"
+            damaged[rid] = f"journal: {_failure(exc)}"
     damaged = {rid: why for rid, why in damaged.items() if rid not in cat.entries}
     damaged |= {rid: why for rid, why in cat.damaged.items() if rid not in found}
     by_file: dict[Path, list[str]] = {}
@@ -1856,14 +1871,13 @@ def _snapshot(target: Path, name: Path) -> _Snapshot:
             for rid in sorted(ids):
                 attrs = cat.entries[rid].attrs  # the records: every attribute
                 try:
-                    _check_attrs(attrs)
-                    _check_data(f["runs"][rid])
+                    _check_group(f["runs"][rid], rid)  # the copied group's own attributes
                 except Exception as exc:  # noqa: BLE001
-                    damaged[rid] = _why(exc)
+                    damaged[rid] = _failure(exc)
                     continue
                 found[rid] = (rid, file, f"runs/{rid}", attrs)
     hurt = {rid: why for rid, why in damaged.items() if rid not in cat.explained}
-    problems = cat.problems + ([_damage_line(name, hurt)] if hurt else [])
+    problems = cat.problems + _damage_lines(name, hurt)
     return _Snapshot(list(found.values()), damaged, problems, cat.root, legacy)
 
 

@@ -388,3 +388,26 @@ def test_a_source_that_changes_under_every_attempt_is_one_line(tmp_path, monkeyp
         2, f"granchain: error: {src}: changed under each of 10 attempts to pack it (a sweep "
            "committing faster than the copy); pack it when the sweep has ended\n")
     assert len(tries) == 10 and not (tmp_path / "p.h5").exists()
+
+
+def test_a_run_whose_attributes_fail_their_digest_is_left_out_of_the_pack(tmp_path):
+    """issue 22 items 4 and 8: a bit flipped in a run's stored peak force in its shard (its
+    size and mtime kept, so the index's records still vouch for it and show reads them) is
+    found by the pack, which copies the run's own group: the run is left out and named as
+    failing its digest, never copied; exit 1."""
+    from tests.test_store_integrity import flip_attribute
+
+    src = make_store(tmp_path / "s.h5", (0.0,), (14.1, 28.2))
+    (shard,) = shards_dir(src).iterdir()
+    victim = sorted(Store(src).run_ids())[0]
+    flip_attribute(shard, Store(src).run_attrs()[victim]["peak_force_N"])
+    out = tmp_path / "p.h5"
+    r = CliRunner().invoke(cli, ["store", "pack", str(src), str(out)])
+    assert r.exit_code == 1
+    assert r.stdout == f"{out}: 1 run(s) packed from {src} (1 ok, 0 failed); one " \
+                       "self-contained file\n"
+    assert r.stderr == (f"granchain: warning: {src}: 1 run(s) do not match their digest "
+                        f"({victim}): left out; see what can be saved with: granchain store "
+                        f"check {src}\n")
+    assert Store(out).run_ids() == sorted(set(Store(src).run_ids()) - {victim})
+    assert check_store(out).intact
