@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from granchain import quantities
+from granchain import output_files, quantities
 from granchain.models import registry
 from granchain.scene import Scene
 from granchain.sweep import execute
@@ -218,5 +218,8 @@ def plot_ladder(table: pd.DataFrame, title: str, path: Path) -> None:
     ax.set_title(title, fontsize=8)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        with output_files.replaced(path) as tmp:  # whole or not at all
+            fig.savefig(tmp, format=Path(path).suffix.removeprefix(".") or "png")
+    finally:
+        plt.close(fig)

@@ -28,6 +28,7 @@ root's attributes name the store and list the time bases (``time_bases``, JSON).
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import math
 from dataclasses import dataclass, field
@@ -36,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from granchain import __version__
+from granchain import __version__, output_files
 from granchain.errors import GranchainError
 from granchain.quantities import QUANTITIES
 
@@ -273,21 +274,28 @@ def write_netcdf(data: StoreDatasets, path: str | Path) -> Path:
     xr = require_xarray()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
     root = xr.Dataset(attrs={"store": data.summary.attrs.get("store", ""),
                              "granchain_version": __version__,
                              "time_bases": json.dumps(sorted(data.histories)),
                              "extrema": int(data.extrema is not None)})
+    groups = [(root, None), (data.summary, "summary"),
+              *((ds, f"histories/{base}") for base, ds in data.histories.items()),
+              *([(data.extrema, "extrema")] if data.extrema is not None else [])]
+    # built in memory, then written whole (output_files: libhdf5 never writes the disk,
+    # where a full disk can crash it); an xarray that cannot write netCDF-4 to a file
+    # object (before 2025.8) writes the temporary file itself
+    buf = io.BytesIO()
     try:
-        root.to_netcdf(tmp, mode="w", engine="h5netcdf")
-        data.summary.to_netcdf(tmp, mode="a", group="summary", engine="h5netcdf")
-        for base, ds in data.histories.items():
-            ds.to_netcdf(tmp, mode="a", group=f"histories/{base}", engine="h5netcdf")
-        if data.extrema is not None:
-            data.extrema.to_netcdf(tmp, mode="a", group="extrema", engine="h5netcdf")
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
+        root.to_netcdf(buf, mode="w", engine="h5netcdf")
+    except (TypeError, ValueError):
+        with output_files.replaced(path) as tmp:
+            for ds, group in groups:
+                ds.to_netcdf(tmp, mode="a" if group else "w", group=group, engine="h5netcdf")
+        return path
+    for ds, group in groups[1:]:
+        ds.to_netcdf(buf, mode="a", group=group, engine="h5netcdf")
+    with buf.getbuffer() as image:
+        output_files.write_bytes(path, image)
     return path
 
 

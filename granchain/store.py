@@ -52,8 +52,9 @@ from pathlib import Path
 
 import numpy as np
 
-from granchain import __version__, quantities
+from granchain import __version__, output_files, quantities
 from granchain.errors import GranchainError
+from granchain.output_files import fsync_dir as _fsync_dir
 from granchain.scene import NUMERICS_VERSION, RUN_ID_VERSION
 
 LAYOUT = "granchain-store"
@@ -871,19 +872,6 @@ def open_store(path: str | Path) -> Store:
     return Store(path)
 
 
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _fsync_dir(path: Path) -> None:
-    with contextlib.suppress(OSError):  # not every file system lets a directory be fsynced
-        _fsync(path)
-
-
 def _init_root(f, layout: str = LAYOUT, created: str | None = None) -> None:
     f.attrs["layout"] = layout
     f.attrs["layout_version"] = LAYOUT_VERSION
@@ -921,16 +909,16 @@ def _write_group(g, result, attrs: dict) -> None:
         g.attrs[k] = v
 
 
-@contextlib.contextmanager
-def _atomic(dest: Path, tmp: Path) -> Iterator[Path]:
+def _atomic(dest: Path, tmp: Path):
     """Write ``tmp``, then fsync it and rename it to ``dest`` (whole, or not at all)."""
-    try:
-        yield tmp
-        _fsync(tmp)
-        os.replace(tmp, dest)
-        _fsync_dir(dest.parent)
-    finally:
-        tmp.unlink(missing_ok=True)
+    return output_files.replaced(dest, tmp)
+
+
+def _h5_atomic(dest: Path, tmp: Path):
+    """A new HDF5 file ``dest``, built in memory and written whole under the name ``tmp``:
+    libhdf5 never writes to the disk, so a full disk is a plain OSError naming ``dest``
+    (output_files.hdf5_file: a write failing inside libhdf5 can crash the process)."""
+    return output_files.hdf5_file(dest, tmp)
 
 
 # (run_id, the file holding its group, the group's path there, its attributes)
@@ -941,8 +929,7 @@ def _write_shard(dest: Path, items: Sequence[ShardItem]) -> None:
     """A new immutable shard: the runs' groups copied as they are, and their tables."""
     import h5py
 
-    with _atomic(dest, dest.with_name(f".tmp-{dest.name}-{os.getpid()}")) as tmp, \
-            h5py.File(tmp, "w") as out:
+    with _h5_atomic(dest, dest.with_name(f".tmp-{dest.name}-{os.getpid()}")) as out:
         _init_root(out, SHARD_LAYOUT)
         runs = out.create_group("runs")
         source: tuple[Path, object] | None = None
@@ -966,8 +953,7 @@ def _write_index(target: Path, entries: dict[str, Entry],
     import h5py
 
     rows = sorted(entries.items())
-    with _atomic(target, target.with_name(f".{target.name}.index-{os.getpid()}")) as tmp, \
-            h5py.File(tmp, "w") as f:
+    with _h5_atomic(target, target.with_name(f".{target.name}.index-{os.getpid()}")) as f:
         _init_root(f, LAYOUT, created)
         f.attrs["shards"] = json.dumps(stamps)
         f.attrs["shards_at"] = str(shards_dir(target))  # where a copy of STORE alone looks
@@ -1128,19 +1114,16 @@ class StoreWriter:
         ``warnings``: the run's warnings as stored (the driver: the scene's, then the
         run's); None stores ``result.warnings``.
         """
-        import h5py
-
         stored_warnings = list(result.warnings if warnings is None else warnings)
         d = journal_dir(self.target)
         d.mkdir(exist_ok=True)
         tmp = d / f".tmp-{result.run_id}-{os.getpid()}.h5"
-        with _atomic(d / f"{result.run_id}.h5", tmp):
-            with h5py.File(tmp, "w") as f:
-                f.attrs["layout"] = JOURNAL_LAYOUT
-                f.attrs["layout_version"] = LAYOUT_VERSION
-                _write_group(f.create_group("run"), result,
-                             _run_attrs(result, scene_json, config_json, scene_meta,
-                                        stored_warnings))
+        with _h5_atomic(d / f"{result.run_id}.h5", tmp) as f:
+            f.attrs["layout"] = JOURNAL_LAYOUT
+            f.attrs["layout_version"] = LAYOUT_VERSION
+            _write_group(f.create_group("run"), result,
+                         _run_attrs(result, scene_json, config_json, scene_meta,
+                                    stored_warnings))
         self._statuses[result.run_id] = result.status
         self._damaged.pop(result.run_id, None)
         self.commit()
@@ -1458,9 +1441,17 @@ def salvage(path: str | Path, new: str | Path) -> int:
         d = shards_dir(dst_target)
         d.mkdir()
         shard = _shard_name(0)
-        _write_shard(d / shard, items)
+        try:
+            _write_shard(d / shard, items)
+        except BaseException:
+            shutil.rmtree(d, ignore_errors=True)  # a full disk, Ctrl-C: no partial new store
+            raise
     key = _shard_name(0)
     entries = {rid: Entry(d / shard, attrs, key) for rid, _, _, attrs in items}
-    _write_index(dst_target, entries, {key: _stamp_of(d / shard)}, None,
-                 {"salvaged_from": str(src)})
+    try:
+        _write_index(dst_target, entries, {key: _stamp_of(d / shard)}, None,
+                     {"salvaged_from": str(src)})
+    except BaseException:
+        shutil.rmtree(d, ignore_errors=True)
+        raise
     return len(items)

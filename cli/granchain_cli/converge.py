@@ -24,10 +24,9 @@ from granchain_cli.options import OneLineCommand, echo_config_warnings, one_line
 @set_option
 def command(config, out_dir, only, axes, rtols, overrides) -> None:
     """Run a ladder of settings per scene and measure cost against error."""
-    import pandas as pd
-
+    from granchain import output_files
     from granchain.config import ConfigError, load_config
-    from granchain.converge import AXES, RTOLS, plot_ladder, run_ladder
+    from granchain.converge import AXES, RTOLS
 
     cfg = load_config(config, overrides)
     echo_config_warnings(cfg.warnings)
@@ -56,8 +55,17 @@ def command(config, out_dir, only, axes, rtols, overrides) -> None:
         if not tolerances or min(tolerances) <= 0:
             raise ConfigError(f"--rtols: expected positive numbers separated by commas, got "
                               f"{rtols!r}")
-    out = Path(out_dir or Path("reports") / cfg.name / "converge")
-    out.mkdir(parents=True, exist_ok=True)
+    with output_files.folder(out_dir or Path("reports") / cfg.name / "converge") as out:
+        _ladders(cfg, scenes, wanted, tolerances, out)
+
+
+def _ladders(cfg, scenes, wanted, tolerances, out: Path) -> None:
+    """Each scene's ladder, its figure as soon as it is done, then the table of them all."""
+    import pandas as pd
+
+    from granchain import output_files
+    from granchain.converge import plot_ladder, run_ladder
+
     tables = []
     for scene in scenes:
         tag = f"offset {scene.offset * 1e3:.1f} mm, M {scene.striker.mass * 1e3:.1f} g"
@@ -77,5 +85,6 @@ def command(config, out_dir, only, axes, rtols, overrides) -> None:
         tables.append(table)
         click.echo(f"{tag}: {png}")
     csv = out / "converge.csv"
-    pd.concat(tables).to_csv(csv, index=False)
+    with output_files.replaced(csv) as tmp:  # whole or not at all
+        pd.concat(tables).to_csv(tmp, index=False)
     click.echo(f"table: {csv}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import errno
+import signal
 import sys
 import traceback
 from itertools import takewhile
@@ -18,6 +19,7 @@ from granchain_cli.options import (
     one_line,
     os_error_text,
 )
+from granchain_cli.stopping import tell
 
 VERBOSE_FLAGS = ("-v", "--verbose")
 
@@ -56,6 +58,12 @@ class Group(OneLineGroup):
     def invoke(self, ctx: click.Context):
         try:
             return super().invoke(ctx)
+        except KeyboardInterrupt:
+            # Ctrl-C in any command: 130, as a shell reports a process SIGINT ended (sweep
+            # and calibrate commit their store first: stopping.py). Every output is written
+            # whole or not at all (granchain.output_files), so nothing partial is left.
+            tell("\ninterrupted")
+            sys.exit(128 + signal.SIGINT)
         except (GranchainError, OSError, RuntimeError) as exc:
             if not isinstance(exc, GranchainError) and _not_ours(exc):
                 raise

@@ -36,13 +36,7 @@ def command(store, out_dir, x, series, facet) -> None:
     notes: list[str] = []
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        try:
-            written = write_report(store, out_dir, notes, x, series, facet)
-        except OSError as exc:
-            if exc.filename is not None or exc.errno is None or "name = '" in str(exc):
-                raise  # it names its file (HDF5 names it in its message)
-            # a failed write (a full disk) of a figure or table names no file: the folder
-            raise OSError(exc.errno, exc.strerror, out_dir) from exc
+        written = write_report(store, out_dir, notes, x, series, facet)  # names what failed
     for w in caught:
         click.echo(f"warning: {w.message}", err=True)
     for line in notes:  # what report.md says first: variants, runs with warnings

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from granchain.output_files import named, replaced_folder
 from granchain.report.data import ReportData, load, summary_table, warnings_count_line
 from granchain.report.figures import write_all
 from granchain.report.markdown import render_markdown
@@ -53,16 +54,33 @@ def write_report(store_path: str | Path, out_dir: str | Path,
         notes.extend(line for line in (data.variants.note(),
                                        warnings_count_line(data.table)) if line)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = {"summary": out / "summary.csv"}
-    data.table.to_csv(written["summary"], index=False)
-    if data.ensemble is not None:
-        written["ensemble"] = out / "ensemble.csv"
-        data.ensemble.to_csv(written["ensemble"], index=False)
-    drawn, skipped = write_all(data, out)
-    written.update(drawn)
-    indices = write_sobol(data, out)  # (the name "sensitivity" is the submodule)
-    written.update(indices)
-    written["report"] = out / "report.md"
-    written["report"].write_text(render_markdown(data, drawn, skipped, indices), encoding="utf-8")
-    return written
+    # built in a temporary folder that becomes ``out`` whole: a full disk or Ctrl-C leaves
+    # the earlier report (or none), never a part of this one
+    with replaced_folder(out, stale=report_file) as stage:
+        written = {"summary": stage / "summary.csv"}
+        with named(written["summary"]):
+            data.table.to_csv(written["summary"], index=False)
+        if data.ensemble is not None:
+            written["ensemble"] = stage / "ensemble.csv"
+            with named(written["ensemble"]):
+                data.ensemble.to_csv(written["ensemble"], index=False)
+        drawn, skipped = write_all(data, stage)
+        written.update(drawn)
+        indices = write_sobol(data, stage)  # (the name "sensitivity" is the submodule)
+        written.update(indices)
+        written["report"] = stage / "report.md"
+        text = render_markdown(data, drawn, skipped, indices)  # names files, not folders
+        with named(written["report"]):
+            written["report"].write_text(text, encoding="utf-8")
+    return {name: out / path.name for name, path in written.items()}
+
+
+def report_file(name: str) -> bool:
+    """A file a report writes (so an earlier report's that this one did not write again is
+    removed): its tables, report.md, its figures and Sobol' charts."""
+    from granchain.report.figures import FUNCTIONS
+    from granchain.report.sensitivity import CSV_NAME
+
+    return name in {"summary.csv", "ensemble.csv", "report.md", CSV_NAME} or \
+        name in {f"{figure}.png" for figure in FUNCTIONS} or \
+        (name.startswith("sensitivity_") and name.endswith(".png"))

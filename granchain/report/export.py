@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 from pathlib import Path
 
 import numpy as np
 
+from granchain import output_files
 from granchain.errors import GranchainError
 from granchain.report.data import one_line
 from granchain.store import DEFAULT_TIME_BASE, Store
@@ -35,7 +37,7 @@ def export_csv(store_path: str | Path, run_id: str, path: str | Path) -> list[Pa
     for name in run.arrays:
         if name not in time_sets:
             bases.setdefault(run.time_base(name), []).append(name)
-    written = []
+    tables: list[tuple[Path, dict[str, np.ndarray]]] = []
     first = ("sensor_force", "striker_force")
     for base in [DEFAULT_TIME_BASE, *sorted(b for b in bases if b != DEFAULT_TIME_BASE)]:
         if base not in run.arrays:
@@ -56,25 +58,23 @@ def export_csv(store_path: str | Path, run_id: str, path: str | Path) -> list[Pa
                 for j in range(flat.shape[1]):
                     columns[f"{name}[{j}] [{unit}]"] = flat[:, j]
         target = path if base == DEFAULT_TIME_BASE else path.with_name(f"{path.stem}.{base}.csv")
-        write_exact_csv(target, columns)
-        written.append(target)
-    return written
+        tables.append((target, columns))
+    # each file under a temporary name, all renamed once all are written (a full disk or
+    # Ctrl-C leaves neither: output_files)
+    with contextlib.ExitStack() as stack:
+        for target, columns in tables:
+            write_exact_csv(stack.enter_context(output_files.replaced(target)), columns)
+    return [target for target, _ in tables]
 
 
 def write_exact_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
     """Columns of equal length as CSV, each float as ``repr`` writes it (the shortest text
     that reads back to the same float; nan, inf and -inf as such)."""
     values = [np.asarray(v).tolist() for v in columns.values()]  # Python floats and ints
-    try:
-        with open(path, "w", newline="", encoding="utf-8") as fh:
-            out = csv.writer(fh)
-            out.writerow(columns)
-            out.writerows(zip(*values, strict=True))
-    except OSError as exc:
-        if exc.filename is not None:
-            raise
-        # a failed write or flush (a full disk, /dev/full) names no file: name it
-        raise OSError(exc.errno, exc.strerror, str(path)) from exc
+    with output_files.named(path), open(path, "w", newline="", encoding="utf-8") as fh:
+        out = csv.writer(fh)
+        out.writerow(columns)
+        out.writerows(zip(*values, strict=True))
 
 
 def _export_error(store_path, run_id: str, what: str) -> GranchainError:

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from granchain.output_files import named
 from granchain.report.axes import Key, View, ordered, split
 from granchain.report.data import ReportData
 
@@ -419,7 +420,10 @@ def write_all(data: ReportData, out: Path) -> tuple[dict[str, Path], dict[str, s
             skipped[name] = str(why)
             continue
         path = out / f"{name}.png"
-        fig.savefig(path, dpi=DPI)
-        plt.close(fig)
+        try:
+            with named(path):
+                fig.savefig(path, dpi=DPI)
+        finally:
+            plt.close(fig)
         written[name] = path
     return written, skipped

@@ -8,13 +8,14 @@ differ in (matrix axes, parameter variants: report.variants). ``energy`` draws e
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from granchain import __version__
+from granchain import __version__, output_files
 from granchain.errors import GranchainError
 from granchain.report.data import one_line
 from granchain.report.variants import find_variants
@@ -71,6 +72,22 @@ def run_label(point: dict, variant: str) -> str:
     return ", ".join(parts)
 
 
+def axis_labels(attrs: dict[str, dict]) -> dict[str, str]:
+    """run_id -> "KEY = value, ..." of a study's axis and zip keys (the run attribute
+    ``axes``, granchain.sweep.scene_meta) whose values differ among the runs ``attrs``
+    (every key of one run): a study's runs differ in them, not only in offset and mass."""
+    from granchain.report.variants import format_value, unit_of
+    from granchain.store import _study_values
+
+    values = {rid: _study_values(a, "axes") for rid, a in attrs.items()}
+    keys = list(dict.fromkeys(k for v in values.values() for k in v))
+    if len(values) > 1:
+        keys = [k for k in keys
+                if len({json.dumps(v.get(k), sort_keys=True) for v in values.values()}) > 1]
+    return {rid: ", ".join(f"{k} = {format_value(v[k], unit_of(k))}" for k in keys if k in v)
+            for rid, v in values.items()}
+
+
 def run_figure(store: Store, run_ids: list[str], quantity: str) -> Figure:
     """The histories ``quantity`` of the runs ``run_ids`` (full ids) of ``store``."""
     from granchain.report.figures import CAPTION_SIZE, STYLE, WIDTH, pyplot
@@ -92,8 +109,10 @@ def run_figure(store: Store, run_ids: list[str], quantity: str) -> Figure:
         raise PlotError(f"{store.path}: run(s) {models} store no {drawn.history}"
                         f"{'*' if drawn.prefix else ''} history")
     variants = find_variants({run.run_id: run.attrs for run in runs})
-    labels = {run.run_id: run_label(run.attrs, variants.labels.get(run.run_id, ""))
-              for run in runs}
+    axes = axis_labels({run.run_id: run.attrs for run in runs})
+    labels = {run.run_id: run_label(run.attrs, ", ".join(
+        part for part in (axes[run.run_id], variants.labels.get(run.run_id, "")) if part))
+        for run in runs}
     if len(set(labels.values())) < len(labels):  # the same point twice: tell them apart
         labels = {rid: f"{label} ({rid[:8]})" for rid, label in labels.items()}
     panels = (sorted({n for ns in names.values() for n in ns})
@@ -146,17 +165,46 @@ def default_path(store_path: str | Path, run_ids: list[str], quantity: str) -> P
     return Path("reports") / Path(store_path).stem / f"plot-{quantity}-{run_ids[0][:8]}{more}.png"
 
 
+def figure_formats() -> list[str]:
+    """The file formats matplotlib can write (its suffixes, without the dot), sorted."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return sorted(FigureCanvasBase.get_supported_filetypes())
+
+
+def figure_path(out: str | Path) -> tuple[Path, str]:
+    """The file a figure asked for as ``out`` is written to, and its format: the format
+    from the suffix, which must be one matplotlib writes (else PlotError, before anything
+    is drawn); no suffix: PNG, and ``.png`` appended (as matplotlib itself would: the path
+    printed is the path written)."""
+    path = Path(out)
+    suffix = path.suffix.lower().removeprefix(".")
+    if not suffix:
+        return path.with_name(path.name + ".png"), "png"
+    formats = figure_formats()
+    if suffix not in formats:
+        raise PlotError(f"-o {out}: expected a figure file ending in one of "
+                        f"{', '.join('.' + f for f in formats)} (the formats matplotlib "
+                        f"writes), got .{path.suffix.removeprefix('.')}")
+    return path, suffix
+
+
 def write_run_figure(store_path: str | Path, prefixes: list[str], quantity: str,
                      out: str | Path | None = None) -> Path:
     """Draw the runs that ``prefixes`` (unique run id prefixes) name; save it (the format
-    from the file's suffix: .png, .pdf, .svg); return the file written."""
+    from the file's suffix: ``figure_path``; written whole, output_files); return the file
+    written."""
     from granchain.report.figures import DPI, pyplot
 
+    asked = figure_path(out) if out is not None else None  # refused before anything is read
     with Store(store_path) as store:
         run_ids = list(dict.fromkeys(store.resolve(p) for p in prefixes))
         fig = run_figure(store, run_ids, quantity)
-    path = Path(out) if out is not None else default_path(store_path, run_ids, quantity)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
-    pyplot().close(fig)
+    try:
+        path, kind = asked or (default_path(store_path, run_ids, quantity), "png")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with output_files.replaced(path) as tmp:
+            fig.savefig(tmp, dpi=DPI, format=kind)
+    finally:
+        pyplot().close(fig)
     return path

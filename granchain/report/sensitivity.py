@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from granchain.output_files import named
 from granchain.report.figures import DPI, STYLE, WIDTH, pyplot
 from granchain.study.sensitivity import CONFIDENCE, store_indices
 
@@ -41,7 +42,8 @@ def write_sensitivity(indices: pd.DataFrame, out: Path | str) -> dict[str, Path]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = {"table": out / CSV_NAME}
-    indices.to_csv(written["table"], index=False, float_format="%.6g")
+    with named(written["table"]):
+        indices.to_csv(written["table"], index=False, float_format="%.6g")
     plt = pyplot()
     for quantity, rows in indices.groupby("quantity", sort=False):
         points = list(dict.fromkeys(_point_label(r) for _, r in rows.iterrows()))
@@ -62,8 +64,11 @@ def write_sensitivity(indices: pd.DataFrame, out: Path | str) -> dict[str, Path]
                          f"axes cut at {Y_RANGE[0]:g} and {Y_RANGE[1]:g}", x=0.02, ha="left",
                          fontsize=STYLE["axes.titlesize"])
             path = out / f"sensitivity_{quantity}.png"
-            fig.savefig(path, dpi=DPI)
-            plt.close(fig)
+            try:
+                with named(path):
+                    fig.savefig(path, dpi=DPI)
+            finally:
+                plt.close(fig)
         written[str(quantity)] = path
     return written
 

@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 
 from granchain.errors import GranchainError
+from granchain.output_files import named, replaced_folder
 from granchain.quantities import QUANTITIES, Quantity
 from granchain.report.data import newest_numerics, summary_table
 from granchain.report.variants import format_value, grouping_key, signature, unit_of
@@ -444,12 +445,15 @@ def write_comparison(c: Comparison, out_dir: str | Path, x: str | None = None
     if x not in x_choices(c):  # before anything is written
         raise CompareError(f"--x {x}: expected one of {', '.join(x_choices(c))}")
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = {"table": out / "compare.csv", "unmatched": out / "unmatched.csv",
-               "figure": out / "compare.png"}
-    c.table.to_csv(written["table"], index=False)
-    c.unmatched.to_csv(written["unmatched"], index=False)
+    names = {"table": "compare.csv", "unmatched": "unmatched.csv", "figure": "compare.png"}
     fig = comparison_figure(c, x)
-    fig.savefig(written["figure"], dpi=DPI)
-    pyplot().close(fig)
-    return written
+    try:
+        with replaced_folder(out) as stage:  # whole or not at all (output_files)
+            for name, frame in (("table", c.table), ("unmatched", c.unmatched)):
+                with named(stage / names[name]):
+                    frame.to_csv(stage / names[name], index=False)
+            with named(stage / names["figure"]):
+                fig.savefig(stage / names["figure"], dpi=DPI)
+    finally:
+        pyplot().close(fig)
+    return {name: out / file for name, file in names.items()}

@@ -28,6 +28,7 @@ from granchain import __version__
 from granchain.config import ConfigError, SweepConfig, apply_overrides, load_config, parse_yaml
 from granchain.errors import GranchainError
 from granchain.executors import Executor, SerialExecutor
+from granchain.output_files import replaced_folder
 from granchain.sweep import match_key, run_sweep
 from granchain.units import DIMENSIONS, UnitError, a_kind, excerpt, to_si
 from granchain.validation.compare import (
@@ -487,8 +488,10 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
     result = Calibration(keys, values, se, corr, cov, start, final, len(model.evaluations),
                          sum(e.ran for e in model.evaluations), used, model.excluded, diff_step,
                          message, at_bound)
-    result.files = write_outputs(result, config_path, str(data_path), data, store, out,
-                                 figures)
+    with replaced_folder(out) as stage:  # every file whole, or none (output_files)
+        staged = write_outputs(result, config_path, str(data_path), data, store, stage,
+                               figures)
+    result.files = [out / f.name for f in staged]
     result.lines = summary_lines(result, store)
     return result
 

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from granchain import analysis
+from granchain.output_files import named, replaced_folder
 from granchain.quantities import BY_NAME, AnalysisInputs, RunSignals, stored_scene
 from granchain.scene import Scene, is_hashed, settings
 from granchain.validation.data import (
@@ -347,12 +348,13 @@ def compare_with_data(store_path: str | Path, data_path: str | Path,
         candidates = stored_candidates(store.run_attrs())
         rows = compare_rows(data, candidates, store_reader(store))
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    files = [write_csv(rows, data, out / TABLE_CSV),
-             write_markdown(rows, data, out / TABLE_MD, title=f"{store_path} against "
-                                                               f"{data_path}")]
-    files += write_figures(rows, out, f"{Path(store_path).name} against "
-                                      f"{Path(data_path).name}")
+    with replaced_folder(out) as stage:  # whole or not at all (output_files)
+        staged = [write_csv(rows, data, stage / TABLE_CSV),
+                  write_markdown(rows, data, stage / TABLE_MD, title=f"{store_path} against "
+                                                                     f"{data_path}")]
+        staged += write_figures(rows, stage, f"{Path(store_path).name} against "
+                                             f"{Path(data_path).name}")
+    files = [out / f.name for f in staged]
     lines = table_lines(rows) + [f"wrote {', '.join(str(f) for f in files)}"]
     return DataComparison(str(store_path), data, rows, lines, files)
 
@@ -436,7 +438,7 @@ def row_record(r: ComparedRow, data: MeasuredData) -> dict[str, Any]:
 def write_csv(rows: Sequence[ComparedRow], data: MeasuredData, path: Path) -> Path:
     names = [c for _, c, _ in _scene_columns(data)]
     columns = [CSV_COLUMNS[0], CSV_COLUMNS[1], *names, *CSV_COLUMNS[2:]]
-    with open(path, "w", newline="") as fh:
+    with named(path), open(path, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=columns)
         writer.writeheader()
         for r in rows:
@@ -464,7 +466,8 @@ def write_markdown(rows: Sequence[ComparedRow], data: MeasuredData, path: Path,
                      f"{_signed(_in_unit(r, r.difference), '.3g')} | "
                      f"{_signed(100 * r.relative, '.1f')}{' %' if r.status == OK else ''} | "
                      f"{_signed(r.residual, '.2f')} | {status} |")
-    path.write_text("\n".join(lines) + "\n")
+    with named(path):
+        path.write_text("\n".join(lines) + "\n")
     return path
 
 
@@ -489,8 +492,11 @@ def write_figures(rows: Sequence[ComparedRow], out: Path, caption: str) -> list[
             _quantity_panel(ax, group, offsets, _mass_axis)
             fig.text(0.005, 0.003, caption, fontsize=5.5, color="0.35")
             path = out / f"data_{name}.png"
-            fig.savefig(path, dpi=DPI)
-            plt.close(fig)
+            try:
+                with named(path):
+                    fig.savefig(path, dpi=DPI)
+            finally:
+                plt.close(fig)
             files.append(path)
         compared = [r for r in rows if r.status == OK]
         if compared:
@@ -499,8 +505,11 @@ def write_figures(rows: Sequence[ComparedRow], out: Path, caption: str) -> list[
             _residual_panel(ax, compared)
             fig.text(0.005, 0.003, caption, fontsize=5.5, color="0.35")
             path = out / RESIDUALS_PNG
-            fig.savefig(path, dpi=DPI)
-            plt.close(fig)
+            try:
+                with named(path):
+                    fig.savefig(path, dpi=DPI)
+            finally:
+                plt.close(fig)
             files.append(path)
     return files
 
