@@ -3,6 +3,7 @@ item 5)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -107,3 +108,85 @@ def test_cli_prefixes_default_path_and_errors(store, tmp_path, monkeypatch):
     r = runner.invoke(cli, ["plot", str(store), ids["light"], "-o", "fig.pdf"],
                       prog_name="granchain")
     assert r.exit_code == 0 and (tmp_path / "fig.pdf").read_bytes()[:5] == b"%PDF-"
+
+
+def test_an_unknown_figure_suffix_is_refused_with_the_formats_matplotlib_writes(
+        store, tmp_path, monkeypatch):
+    """issue 22 item 7: `plot -o x.jpgx` (it raised ValueError) is refused in one line
+    naming the file, the formats matplotlib writes and the suffix given, exit 2, before the
+    store is read (a run id that does not exist is not reached) and with nothing written."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    monkeypatch.chdir(tmp_path)
+    formats = ", ".join(f".{f}" for f in sorted(FigureCanvasBase.get_supported_filetypes()))
+    assert ".png" in formats and ".pdf" in formats and ".svg" in formats
+    for run in (_ids(store)["light"], "zzz"):
+        r = CliRunner().invoke(cli, ["plot", str(store), run, "-o", "x.jpgx"],
+                               prog_name="granchain")
+        assert (r.exit_code, r.stdout) == (2, "")
+        assert r.stderr == (f"granchain: error: -o x.jpgx: expected a figure file ending in "
+                            f"one of {formats} (the formats matplotlib writes), got .jpgx\n")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_path_printed_is_the_path_written(store, tmp_path, monkeypatch):
+    """issue 22 item 7: `-o fig` (no suffix) was saved by matplotlib as fig.png while
+    `fig` was printed: now fig.png is written and printed; an upper-case suffix keeps its
+    name and its format; nothing else (no temporary) is left beside it."""
+    monkeypatch.chdir(tmp_path)
+    light = _ids(store)["light"]
+    for given, written, magic in (("fig", "fig.png", b"\x89PNG"), ("F.SVG", "F.SVG", b"<?xml"),
+                                  ("sub/f.jpeg", "sub/f.jpeg", b"\xff\xd8\xff")):
+        r = CliRunner().invoke(cli, ["plot", str(store), light, "-o", given],
+                               prog_name="granchain")
+        assert (r.exit_code, r.stdout) == (0, f"{written}\n"), r.output
+        assert (tmp_path / written).read_bytes()[:len(magic)] == magic
+    assert sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*")) == \
+        ["F.SVG", "fig.png", "sub", "sub/f.jpeg"]
+
+
+STUDY = """\
+name: study
+offsets: [0 mm]
+striker: {masses: [14.1 g]}
+solver: {model: chain1d, t_end: 3 ms}
+matrix:
+  contact.alpha_n: [0.01, 0.05]
+matrix_zip:
+  - {beads.count: [5, 7], striker.drop_height: [1 cm, 2 cm]}
+"""
+
+
+def test_legends_carry_the_axis_and_zip_values(tmp_path):
+    """issue 22 item 7: the runs of a study differ in their axis keys, not only in offset
+    and mass; each legend entry names the axis and zip values that differ among the runs
+    drawn (it gave four identical labels, told apart by run ids only), one run's all."""
+    from granchain.config import load_config
+    from granchain.executors import SerialExecutor
+    from granchain.sweep import run_sweep
+
+    config = tmp_path / "study.yaml"
+    config.write_text(STUDY)
+    path = tmp_path / "study.h5"
+    run_sweep(load_config(config), path, SerialExecutor())
+    with Store(path) as s:
+        axes = {rid: json.loads(s.run(rid).attrs["axes"]) for rid in s.run_ids()}
+        chosen = sorted(axes, key=lambda rid: (axes[rid]["contact.alpha_n"],
+                                               axes[rid]["beads.count"]))
+        fig = run_figure(s, chosen, "sensor_force")
+        labels = [ln.get_label() for ln in _lines(fig.axes[0])]
+        pyplot().close(fig)
+        assert labels == [
+            f"straight (Δ = 0), M = 14.1 g, contact.alpha_n = {a}, beads.count = {n}, "
+            f"striker.drop_height = {h} m"
+            for a, n, h in ((0.01, 5, 0.01), (0.01, 7, 0.02), (0.05, 5, 0.01),
+                            (0.05, 7, 0.02))]
+        same_alpha = chosen[:2]  # contact.alpha_n 0.01 both: only the zip group differs
+        fig = run_figure(s, same_alpha, "sensor_force")
+        assert [ln.get_label() for ln in _lines(fig.axes[0])] == [
+            "straight (Δ = 0), M = 14.1 g, beads.count = 5, striker.drop_height = 0.01 m",
+            "straight (Δ = 0), M = 14.1 g, beads.count = 7, striker.drop_height = 0.02 m"]
+        pyplot().close(fig)
+        fig = run_figure(s, chosen[:1], "sensor_force")
+        assert [ln.get_label() for ln in _lines(fig.axes[0])] == [labels[0]]
+        pyplot().close(fig)

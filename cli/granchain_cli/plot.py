@@ -15,14 +15,17 @@ QUANTITY_CHOICES = ("sensor_force", "striker_force", "guide_deflection", "energy
 @click.option("--quantity", type=click.Choice(QUANTITY_CHOICES), default="sensor_force",
               show_default=True, help="The history to draw (energy: every energy_* history).")
 @click.option("-o", "--output", "out", type=click.Path(dir_okay=False), default=None,
-              help="Figure file, .png, .pdf or .svg (default: "
-                   "reports/<store>/plot-<quantity>-<run id>.png).")
+              help="Figure file, its format from its suffix: one matplotlib writes (.png, "
+                   ".pdf, .svg, .jpeg, ...; another is refused), none: .png is appended "
+                   "(default: reports/<store>/plot-<quantity>-<run id>.png).")
 def command(store, run_ids, quantity, out) -> None:
     """Draw one run's history, or an overlay of several runs.
 
     RUN_ID may be any unique prefix of a run id. Time in ms, forces in N, the guide
     deflection in mm, energies in mJ; the legend names each run by its offset, striker
-    mass and the keys the runs differ in.
+    mass, its matrix axis and zip values that differ among the runs drawn, and the other
+    keys the runs differ in. Prints the file written (written whole: a temporary file
+    renamed).
     """
     from granchain.report.runs import write_run_figure
 
