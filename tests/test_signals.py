@@ -1,6 +1,7 @@
 """SIGHUP (a closed terminal, a dropped ssh connection) stops a sweep like SIGTERM does
 (issue 14 item 7): the driver commits, says how to resume and exits 129; the same command
-then runs only what is missing. Under ``nohup`` (SIGHUP ignored) the sweep goes on."""
+then runs only what is missing. Under ``nohup`` (SIGHUP ignored) the sweep goes on.
+Ctrl-C ends every command with exit 130, and leaves no partial output (issue 22 item 5)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import os
 import shlex
 import signal
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -126,3 +128,90 @@ def test_progress_to_a_closed_terminal_is_dropped_and_the_sweep_goes_on():
     progress.update(scene, result, 2, 2)
     progress.close()
     assert progress._gone
+
+
+# Each command with arguments it accepts (STORE: a store, CONFIG: a config, DATA: a data
+# file); `store check` is a command of the `store` group.
+EVERY_COMMAND = {
+    "sweep": ["sweep", "CONFIG", "-o", "OUT/s.h5"], "report": ["report", "STORE"],
+    "show": ["show", "STORE"], "store check": ["store", "check", "STORE"],
+    "converge": ["converge", "CONFIG"], "export": ["export", "STORE", "--csv", "OUT/h.csv"],
+    "compare": ["compare", "STORE", "STORE"], "plot": ["plot", "STORE", "0"],
+    "calibrate": ["calibrate", "CONFIG", "DATA", "--fit", "contact.alpha_n=0.001:0.1"],
+}
+
+
+def test_ctrl_c_exits_130_in_every_command(tmp_path, monkeypatch):
+    """issue 22 item 5: Ctrl-C inside any command (KeyboardInterrupt where its work is
+    done) ends it with the one line "interrupted" and exit 130, as a shell reports a
+    process Ctrl-C ended (it was click's "Aborted!" and exit 1 outside sweep and
+    calibrate); every command is covered."""
+    from click.testing import CliRunner
+
+    from granchain_cli.main import cli
+    from tests.helpers_store import make_store
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    store = make_store(tmp_path / "s.h5", offsets_mm=(0.0,), masses_g=(14.1,))
+    data = tmp_path / "d.csv"
+    data.write_text("quantity,offset_mm,striker_mass_g,value,std,unit,source\n")
+    names = {"STORE": str(store), "CONFIG": SMOKE, "DATA": str(data), "OUT": str(tmp_path)}
+    commands = {name: cmd for name, cmd in cli.commands.items() if name != "store"}
+    commands |= {f"store {name}": cmd for name, cmd in cli.commands["store"].commands.items()}
+    assert set(commands) == set(EVERY_COMMAND)  # a new command must be added here
+    for name, cmd in commands.items():
+        monkeypatch.setattr(cmd, "callback", interrupted)
+        args = [names.get(a.split("/")[0], a.split("/")[0]) + a[len(a.split("/")[0]):]
+                for a in EVERY_COMMAND[name]]
+        r = CliRunner().invoke(cli, args, prog_name="granchain")
+        assert (r.exit_code, r.stdout, r.stderr) == (130, "", "\ninterrupted\n"), name
+
+
+def _report(store: Path, out: Path) -> subprocess.Popen:
+    return subprocess.Popen([GRANCHAIN, "report", str(store), "-o", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_as_from_a_terminal())
+
+
+def _interrupt_while_written(proc: subprocess.Popen, out: Path, new: bool = True
+                             ) -> tuple[str, str]:
+    """SIGINT to ``proc`` as soon as its report's temporary folder exists (or, ``new``,
+    its first file in ``out``, where granchain before issue 22 wrote them)."""
+    signs = [out.with_name(f".{out.name}.tmp-{proc.pid}")] + ([out / "summary.csv"] if new
+                                                               else [])
+    try:
+        deadline = time.monotonic() + 120
+        while not any(p.exists() for p in signs):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+            time.sleep(0.005)
+        proc.send_signal(signal.SIGINT)
+        return proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_ctrl_c_while_a_report_is_written_leaves_no_partial_report(tmp_path):
+    """issue 22 item 5: a real Ctrl-C (SIGINT) while `granchain report` writes its figures:
+    exit 130, "interrupted" and no traceback; no report folder and no temporary one; into
+    the folder of an earlier report, that report stays byte for byte."""
+    from tests.helpers_store import make_store
+
+    store = make_store(tmp_path / "s.h5")
+    out = tmp_path / "rep"
+    proc = _report(store, out)
+    _, err = _interrupt_while_written(proc, out)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and err.splitlines()[-1] == "interrupted"
+    files = sorted(tmp_path.iterdir())  # the store's files only
+    assert not out.exists() and not [p for p in files if p.name.startswith(".")]
+    assert subprocess.run([GRANCHAIN, "report", str(store), "-o", str(out)],
+                          capture_output=True, check=False).returncode == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    proc = _report(store, out)
+    _, err = _interrupt_while_written(proc, out, new=False)
+    assert proc.returncode == 130, err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
