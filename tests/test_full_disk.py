@@ -107,7 +107,7 @@ def test_a_full_disk_during_a_sweep_is_one_line_and_loses_nothing(tmp_path):
         remount(disk, "16m")
         r = _run(*args)
         assert r.returncode == 0, r.stderr
-        assert f"resuming: 2 run(s) already stored, 2 to run" in r.stderr
+        assert "resuming: 2 run(s) already stored, 2 to run" in r.stderr
         rep = check_store(store)
         assert rep.intact and sorted(rep.ok) == sorted(planned) and not rep.journal
 
@@ -210,3 +210,27 @@ def test_a_full_disk_leaves_the_earlier_report_as_it_was(tmp_path, inputs):
         assert re.fullmatch(rf"granchain: error: {out}/\S+: {NO_SPACE}", _only_line(r.stderr))
         assert {p.name: p.read_bytes() for p in out.iterdir()} == before
         assert sorted(disk.iterdir()) == sorted([filler, out])
+
+
+def test_calibrate_on_a_full_disk_writes_none_of_its_outputs(tmp_path):
+    """issue 22 item 5: a calibration whose runs are stored (its store elsewhere) writing
+    its outputs to a full disk: exit 2, one line naming what it could not write, none of
+    calibrated.yaml, calibration.md, calibration.json, the data comparison or the figures
+    left there (all are written under temporary names, renamed once all are written)."""
+    from granchain.executors import SerialExecutor
+    from granchain.validation.calibrate import calibrate
+    from tests.test_calibrate import FITS, _synthetic
+
+    config, data = _synthetic(tmp_path)
+    first = calibrate(config, data, FITS, tmp_path / "out", SerialExecutor())
+    assert len(first.files) >= 6
+    with tmpfs(tmp_path / "disk", "4m") as disk:
+        filler = fill(disk)
+        out = disk / "cal"
+        r = _run("calibrate", str(config), str(data), "--fit", FITS[0], "--fit", FITS[1],
+                 "--store", str(tmp_path / "out" / "calibration.h5"), "-o", str(out),
+                 "--executor", "serial")
+        assert r.returncode == 2, r.stderr[-2000:]
+        assert re.fullmatch(rf"granchain: error: {out}(/\S+)?: {NO_SPACE}",
+                            _only_line(r.stderr))
+        assert [p for p in disk.rglob("*") if p.is_file()] == [filler]
