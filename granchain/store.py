@@ -967,6 +967,28 @@ def _write_index(target: Path, entries: dict[str, Entry],
         _write_tables(f, [(rid, e.attrs) for rid, e in rows], [e.shard for _, e in rows])
 
 
+# A shard is built in memory before it is written (_h5_atomic): a commit of more journal
+# bytes than this writes several shards, so that it holds about this much at a time.
+SHARD_BYTES = 128 * 2**20
+
+
+def _shard_batches(items: Sequence[ShardItem]) -> Iterator[list[ShardItem]]:
+    """``items`` (journal runs) in order, in batches of at most SHARD_BYTES bytes of their
+    journal files (one run alone when it is larger)."""
+    limit = SHARD_BYTES
+    batch: list[ShardItem] = []
+    size = 0
+    for item in items:
+        n = item[1].stat().st_size
+        if batch and size + n > limit:
+            yield batch
+            batch, size = [], 0
+        batch.append(item)
+        size += n
+    if batch:
+        yield batch
+
+
 def _shard_name(seq: int) -> str:
     return f"{seq:08d}.h5"
 
@@ -1159,14 +1181,15 @@ class StoreWriter:
                 items.append((rid, p, "run", _group_attrs(j["run"])))
         d = shards_dir(self.target)
         d.mkdir(exist_ok=True)
-        _write_shard(d / _shard_name(self._next_seq), items)
-        self._next_seq += 1
-        for p in files.values():
-            p.unlink(missing_ok=True)
+        for batch in _shard_batches(items):  # each shard is built in memory: bounded
+            _write_shard(d / _shard_name(self._next_seq), batch)
+            self._next_seq += 1
+            for _, p, _, _ in batch:
+                p.unlink(missing_ok=True)
+            self._outside_rows += len(batch)
+            self._index_stale = True
         with contextlib.suppress(OSError):
             journal_dir(self.target).rmdir()  # only when empty
-        self._outside_rows += len(items)
-        self._index_stale = True
         if final or not self.target.exists() or self._outside_rows >= self._indexed_rows:
             self._rewrite_index()
         self._last_commit = time.monotonic()

@@ -138,3 +138,21 @@ def test_a_folder_made_for_a_long_command_goes_when_it_fails_empty(tmp_path):
     with folder(tmp_path / "a" / "b") as out:
         (out / "x.png").write_text("x")
     assert (tmp_path / "a" / "b" / "x.png").exists()
+
+
+def test_a_large_commit_is_split_into_shards_of_bounded_size(tmp_path, monkeypatch):
+    """issue 22 item 5: a shard is built in memory, so a commit of more journal bytes than
+    store.SHARD_BYTES writes several shards (here: a limit below one run's journal file,
+    one shard a run); every run is then stored once, read back whole, and the journal is
+    empty."""
+    from granchain import store as store_module
+    from granchain.store import Store, check_store, journal_dir, shards_dir
+    from tests.helpers_store import make_store
+
+    monkeypatch.setattr(store_module, "SHARD_BYTES", 1)
+    path = make_store(tmp_path / "s.h5", offsets_mm=(0.0,), masses_g=(14.1, 113.0, 678.0))
+    assert len(list(shards_dir(path).glob("*.h5"))) == 3
+    assert not journal_dir(path).exists()
+    rep = check_store(path)
+    assert rep.intact and len(rep.ok) == 3
+    assert sorted(Store(path).run_ids()) == sorted(rep.ok)
