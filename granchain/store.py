@@ -972,14 +972,19 @@ def _write_index(target: Path, entries: dict[str, Entry],
 SHARD_BYTES = 128 * 2**20
 
 
-def _shard_batches(items: Sequence[ShardItem]) -> Iterator[list[ShardItem]]:
-    """``items`` (journal runs) in order, in batches of at most SHARD_BYTES bytes of their
-    journal files (one run alone when it is larger)."""
+def _journal_size(item: ShardItem) -> int:
+    return item[1].stat().st_size
+
+
+def _shard_batches(items: Sequence[ShardItem], size_of=_journal_size
+                   ) -> Iterator[list[ShardItem]]:
+    """``items`` in order, in batches of at most SHARD_BYTES bytes (``size_of(item)``: a
+    journal run's file size), one run alone when it is larger."""
     limit = SHARD_BYTES
     batch: list[ShardItem] = []
     size = 0
     for item in items:
-        n = item[1].stat().st_size
+        n = size_of(item)
         if batch and size + n > limit:
             yield batch
             batch, size = [], 0
@@ -1461,20 +1466,36 @@ def salvage(path: str | Path, new: str | Path) -> int:
             for rid_, attrs in _intact_runs(p, "run").items():
                 found[rid_] = (rid, p, "run", attrs)
         items = [found[rid] for rid in sorted(found)]
+        sizes = _stored_sizes(items)
         d = shards_dir(dst_target)
         d.mkdir()
-        shard = _shard_name(0)
-        try:
-            _write_shard(d / shard, items)
+        entries: dict[str, Entry] = {}
+        stamps: dict[str, list[int] | None] = {}
+        try:  # a full disk, Ctrl-C: no partial new store is left
+            for seq, batch in enumerate(_shard_batches(items, lambda i: sizes[i[0]])):
+                key = _shard_name(seq)  # each shard built in memory: bounded (SHARD_BYTES)
+                _write_shard(d / key, batch)
+                stamps[key] = _stamp_of(d / key)
+                entries |= {rid: Entry(d / key, attrs, key) for rid, _, _, attrs in batch}
+            _write_index(dst_target, entries, stamps, None, {"salvaged_from": str(src)})
         except BaseException:
-            shutil.rmtree(d, ignore_errors=True)  # a full disk, Ctrl-C: no partial new store
+            shutil.rmtree(d, ignore_errors=True)
             raise
-    key = _shard_name(0)
-    entries = {rid: Entry(d / shard, attrs, key) for rid, _, _, attrs in items}
-    try:
-        _write_index(dst_target, entries, {key: _stamp_of(d / shard)}, None,
-                     {"salvaged_from": str(src)})
-    except BaseException:
-        shutil.rmtree(d, ignore_errors=True)
-        raise
     return len(items)
+
+
+def _stored_sizes(items: Sequence[ShardItem]) -> dict[str, int]:
+    """run_id -> the bytes its datasets take in the file it is copied from."""
+    import h5py
+
+    by_file: dict[Path, list[tuple[str, str]]] = {}
+    for rid, path, inner, _ in items:
+        by_file.setdefault(path, []).append((rid, inner))
+    sizes: dict[str, int] = {}
+    for path, runs in by_file.items():
+        with h5py.File(path, "r") as f:
+            for rid, inner in runs:
+                g = f[inner]
+                sizes[rid] = sum(d.id.get_storage_size() for d in g.values()
+                                 if isinstance(d, h5py.Dataset))
+    return sizes

@@ -144,9 +144,9 @@ def test_a_large_commit_is_split_into_shards_of_bounded_size(tmp_path, monkeypat
     """issue 22 item 5: a shard is built in memory, so a commit of more journal bytes than
     store.SHARD_BYTES writes several shards (here: a limit below one run's journal file,
     one shard a run); every run is then stored once, read back whole, and the journal is
-    empty."""
+    empty; `store check --salvage` writes its new store in such shards too."""
     from granchain import store as store_module
-    from granchain.store import Store, check_store, journal_dir, shards_dir
+    from granchain.store import Store, check_store, journal_dir, salvage, shards_dir
     from tests.helpers_store import make_store
 
     monkeypatch.setattr(store_module, "SHARD_BYTES", 1)
@@ -156,3 +156,7 @@ def test_a_large_commit_is_split_into_shards_of_bounded_size(tmp_path, monkeypat
     rep = check_store(path)
     assert rep.intact and len(rep.ok) == 3
     assert sorted(Store(path).run_ids()) == sorted(rep.ok)
+    new = tmp_path / "salvaged.h5"
+    assert salvage(path, new) == 3  # salvage's shards likewise
+    assert len(list(shards_dir(new).glob("*.h5"))) == 3
+    assert check_store(new).intact and sorted(Store(new).run_ids()) == sorted(rep.ok)
