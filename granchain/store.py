@@ -1052,8 +1052,13 @@ class StoreWriter:
                                  "finish writing this store")
                 told = True
                 time.sleep(0.2)
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        try:
+            with output_files.named(lp):  # a full disk: the lock file is what failed
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, str(os.getpid()).encode(), 0)
+        except BaseException:
+            os.close(fd)  # and with it the lock
+            raise
         self._lock_fd = fd
 
     def _unlock(self) -> None:

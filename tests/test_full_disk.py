@@ -139,6 +139,19 @@ def test_a_full_disk_at_the_commit_keeps_the_journal(tmp_path):
         assert rep.intact and len(rep.ok) == 4 and not rep.journal
 
 
+def test_a_sweep_into_a_full_disk_names_the_file_it_could_not_write(tmp_path):
+    """issue 22 item 5: a disk full before the sweep starts: the first write (the lock
+    file's pid) fails: one line naming that file (it named none), exit 2, nothing run."""
+    with tmpfs(tmp_path / "disk", "1m") as disk:
+        fill(disk, leave=0)
+        store = disk / "s.h5"
+        r = _run("sweep", SMOKE, "-o", str(store), "--executor", "serial")
+        assert r.returncode == 2 and r.stdout == ""
+        assert _only_line(r.stderr).startswith(f"granchain: error: {store}.lock: {NO_SPACE} "
+                                               f"(writing the store {store});")
+        assert not [ln for ln in r.stderr.splitlines() if ln.startswith("[")]
+
+
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory) -> dict[str, Path]:
     """What the output commands read, on an ordinary disk: a synthetic store (9 runs), two
