@@ -11,16 +11,18 @@ one). This measures, in a fresh child process each (so that its peak RSS is its 
 - *index*: the closing commit of a store grown to 10,000 small runs (benchmarks/
   bench_store.py's ``grow``): the index rewritten, s.
 
-Run with the code on the import path, e.g. the old code side by side:
+``--baseline DIR`` (a checkout of another commit, e.g. ``git archive e2f98d4 | tar -x -C
+DIR``) times that code too, alternately with this one in each repeat (the same load on a
+shared machine for both):
 
-    .venv/bin/python benchmarks/bench_writes.py [--runs 100] [--repeat 3]
-    PYTHONPATH=/path/to/e2f98d4:/path/to/e2f98d4/cli .venv/bin/python benchmarks/bench_writes.py
+    .venv/bin/python benchmarks/bench_writes.py [--runs 200] [--repeat 3] [--baseline DIR]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import statistics
 import subprocess
@@ -107,10 +109,31 @@ def child_index(folder: Path, runs: int) -> dict:
             "rss_before_MB": before, "rss_after_MB": _rss_mb()}
 
 
-def _in_child(phase: str, runs: int) -> dict:
+def _in_child(phase: str, runs: int, code: str | None = None) -> dict:
+    """One phase in its own process, with the granchain of ``code`` (a checkout) or this."""
+    env = dict(os.environ)
+    if code is not None:
+        env["PYTHONPATH"] = os.pathsep.join([code, str(Path(code) / "cli")])
     out = subprocess.run([sys.executable, __file__, "--child", phase, "--runs", str(runs)],
-                         capture_output=True, text=True, check=True)
+                         capture_output=True, text=True, check=True, env=env)
     return json.loads(out.stdout)
+
+
+def _summary(label: str, sweeps: list[dict], indexes: list[dict], runs: int,
+             index_runs: int) -> None:
+    def med(rows, key):
+        return statistics.median(r[key] for r in rows)
+
+    print(f"{label}:")
+    print(f"  journal: {med(sweeps, 'journal_ms'):.1f} ms per run "
+          f"({med(sweeps, 'journal_MB') / runs:.2f} MB a run)")
+    print(f"  commit of {runs} runs: {med(sweeps, 'commit_s'):.2f} s, "
+          f"{med(sweeps, 'shard_MB'):.0f} MB in {med(sweeps, 'shards'):.0f} shard(s); peak "
+          f"RSS {med(sweeps, 'rss_before_MB'):.0f} MB before it, "
+          f"{med(sweeps, 'rss_after_MB'):.0f} MB after")
+    print(f"  index of {index_runs} runs: {med(indexes, 'index_s'):.2f} s, "
+          f"{med(indexes, 'index_MB'):.1f} MB; peak RSS {med(indexes, 'rss_before_MB'):.0f} "
+          f"MB before it, {med(indexes, 'rss_after_MB'):.0f} MB after")
 
 
 def main() -> None:
@@ -119,31 +142,25 @@ def main() -> None:
     parser.add_argument("--index-runs", type=int, default=10_000)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--baseline", default=None, metavar="DIR",
+                        help="a checkout of other code to time alternately with this one")
     args = parser.parse_args()
     if args.child:
         with tempfile.TemporaryDirectory(prefix="bench-writes-") as tmp:
             fn = child_sweep if args.child == "sweep" else child_index
             print(json.dumps(fn(Path(tmp), args.runs)))
         return
-    import granchain
-
-    print(f"granchain from {Path(granchain.__file__).parent}")
-    sweeps = [_in_child("sweep", args.runs) for _ in range(args.repeat)]
-    indexes = [_in_child("index", args.index_runs) for _ in range(args.repeat)]
-
-    def med(rows, key):
-        return statistics.median(r[key] for r in rows)
-
-    print(f"journal: {med(sweeps, 'journal_ms'):.1f} ms per run "
-          f"({med(sweeps, 'journal_MB') / args.runs:.2f} MB a run)")
-    print(f"commit of {args.runs} runs: {med(sweeps, 'commit_s'):.2f} s, "
-          f"{med(sweeps, 'shard_MB'):.0f} MB in {med(sweeps, 'shards'):.0f} shard(s); peak RSS "
-          f"{med(sweeps, 'rss_before_MB'):.0f} MB before it, {med(sweeps, 'rss_after_MB'):.0f} "
-          "MB after")
-    print(f"index of {args.index_runs} runs: {med(indexes, 'index_s'):.2f} s, "
-          f"{med(indexes, 'index_MB'):.1f} MB; peak RSS {med(indexes, 'rss_before_MB'):.0f} MB "
-          f"before it, {med(indexes, 'rss_after_MB'):.0f} MB after")
-    print("(medians of", args.repeat, "runs, each in its own process)")
+    codes = {"this code": None} | ({f"baseline {args.baseline}": args.baseline}
+                                   if args.baseline else {})
+    sweeps: dict[str, list[dict]] = {label: [] for label in codes}
+    indexes: dict[str, list[dict]] = {label: [] for label in codes}
+    for _ in range(args.repeat):
+        for label, code in codes.items():
+            sweeps[label].append(_in_child("sweep", args.runs, code))
+            indexes[label].append(_in_child("index", args.index_runs, code))
+    for label in codes:
+        _summary(label, sweeps[label], indexes[label], args.runs, args.index_runs)
+    print(f"(medians of {args.repeat} repeats, each phase in its own process)")
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ half closed that the file's close then dereferences: a segmentation fault
 from __future__ import annotations
 
 import contextlib
-import io
+import itertools
 import os
 import shutil
 import signal
@@ -125,16 +125,25 @@ def write_bytes(dest: str | Path, data, tmp: Path | None = None) -> None:
 
 @contextlib.contextmanager
 def hdf5_file(dest: str | Path, tmp: Path | None = None) -> Iterator:
-    """An h5py.File built in memory (a BytesIO) and written whole to ``dest`` when the block
-    ends: the disk sees one ``write_bytes``, never a write by libhdf5. Memory: the file's
-    size (the BytesIO holds it once; its buffer is written without a copy)."""
+    """An h5py.File built in memory (HDF5's core driver, no backing store) and written whole
+    to ``dest`` when the block ends: the disk sees one ``write_bytes``, never a write by
+    libhdf5. Memory: twice the file's size while its image is taken (HDF5's buffer and the
+    image), once while it is written."""
     import h5py
 
-    buf = io.BytesIO()
-    with h5py.File(buf, "w") as f:
+    # a name HDF5 never opens on disk, unique among the files open in this process
+    f = h5py.File(f"{dest}.in-memory-{os.getpid()}-{next(_IN_MEMORY)}", "w", driver="core",
+                  backing_store=False)
+    try:
         yield f
-    with buf.getbuffer() as image:
-        write_bytes(dest, image, tmp)
+        f.flush()
+        image = f.id.get_file_image()
+    finally:
+        f.close()
+    write_bytes(dest, image, tmp)
+
+
+_IN_MEMORY = itertools.count()
 
 
 @contextlib.contextmanager

@@ -967,9 +967,10 @@ def _write_index(target: Path, entries: dict[str, Entry],
         _write_tables(f, [(rid, e.attrs) for rid, e in rows], [e.shard for _, e in rows])
 
 
-# A shard is built in memory before it is written (_h5_atomic): a commit of more journal
-# bytes than this writes several shards, so that it holds about this much at a time.
-SHARD_BYTES = 128 * 2**20
+# A shard is built in memory before it is written (_h5_atomic, twice its size while its
+# image is taken): a commit of more journal bytes than this writes several shards, so that
+# a commit holds about twice this much at a time.
+SHARD_BYTES = 64 * 2**20
 
 
 def _journal_size(item: ShardItem) -> int:
