@@ -1,7 +1,8 @@
 """Every file granchain writes is written whole or not at all (docs/store.md, *Atomicity*).
 
 A file is written under a temporary name beside it, fsynced and renamed over its name; a
-folder of outputs (a report) is built as a temporary folder and renamed whole. A full disk,
+folder of outputs (a report) is built as a temporary folder and renamed whole (into a folder
+that exists: its files renamed in once all are written, ``replaced_folder``). A full disk,
 Ctrl-C or a kill therefore leaves the earlier file (or none), never a part of a new one; a
 failure removes the temporary. An OSError that names no file (a failed ``write`` or
 ``fsync``) is raised again naming the file being written, so the CLI's one line can say which.
@@ -16,6 +17,7 @@ half closed that the file's close then dereferences: a segmentation fault
 from __future__ import annotations
 
 import contextlib
+import errno
 import itertools
 import os
 import shutil
@@ -167,6 +169,27 @@ def _stage(dest: Path) -> Path:
     return dest.with_name(f".{dest.name}.tmp-{os.getpid()}")
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's
+    return True
+
+
+def _remove_orphans(dest: Path) -> None:
+    """The temporary folders of ``dest`` left by processes that were killed (SIGKILL, power
+    loss): removed; one of a live process (another report into the same folder) is not."""
+    prefix = f".{dest.name}.tmp-"
+    with contextlib.suppress(OSError):
+        for p in dest.parent.glob(f"{prefix}*"):
+            pid = p.name[len(prefix):]
+            if pid.isdigit() and p.is_dir() and not _alive(int(pid)):
+                shutil.rmtree(p, ignore_errors=True)
+
+
 @contextlib.contextmanager
 def _signals_deferred() -> Iterator[None]:
     """Ctrl-C, SIGTERM and SIGHUP held back until the block ends (then delivered)."""
@@ -217,9 +240,10 @@ def replaced_folder(dest: str | Path,
     stage = _stage(dest)
     try:
         if dest.exists() and not dest.is_dir():
-            raise NotADirectoryError(20, os.strerror(20), str(dest))
+            raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(dest))
         if stage.exists():
             shutil.rmtree(stage)  # left by a killed process with this pid
+        _remove_orphans(dest)
         dest.parent.mkdir(parents=True, exist_ok=True)
         stage.mkdir()
         yield stage

@@ -75,7 +75,8 @@ def test_hdf5_files_are_built_in_memory_and_written_by_python(tmp_path, monkeypa
 
 def test_a_new_folder_appears_whole(tmp_path):
     """issue 22 item 5: a new output folder does not exist until its last file is written,
-    then appears whole (one rename); a failure leaves no folder and no temporary."""
+    then appears whole (one rename); a failure leaves no folder and no temporary; the
+    temporary folder of a killed process is removed, a live one's is not."""
     dest = tmp_path / "sub" / "rep"
     with replaced_folder(dest) as stage:
         (stage / "a.csv").write_text("a")
@@ -88,6 +89,13 @@ def test_a_new_folder_appears_whole(tmp_path):
             _full()
     assert caught.value.filename == str(other / "b.png")  # the file asked for
     assert sorted(os.listdir(tmp_path)) == ["sub"]
+    dead = tmp_path / "sub" / ".rep.tmp-999999999"  # left by a killed process
+    dead.mkdir()
+    live = tmp_path / "sub" / f".rep.tmp-{os.getppid()}"  # another, still running
+    live.mkdir()
+    with replaced_folder(dest):
+        pass
+    assert sorted(os.listdir(tmp_path / "sub")) == [live.name, "rep"]
 
 
 def test_an_existing_folder_keeps_what_is_not_written_again(tmp_path):
