@@ -100,9 +100,12 @@ def main(argv: list[str]) -> int:
     except GranchainError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    written = write_sensitivity(indices, argv[1])
+    from granchain.output_files import replaced_folder
+
+    with replaced_folder(argv[1]) as stage:  # whole or not at all, as a report
+        written = write_sensitivity(indices, stage)
     for name, path in written.items():
-        print(f"{name}: {path}")
+        print(f"{name}: {Path(argv[1]) / path.name}")
     return 0
 
 
