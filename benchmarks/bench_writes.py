@@ -93,20 +93,30 @@ def child_index(folder: Path, runs: int) -> dict:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from bench_store import grow
 
+    from granchain import store
     from granchain.config import build_config
-    from granchain.store import StoreWriter
 
     raw = {"name": "bench", "offsets": ["0 mm"], "striker": {"masses": ["14.1 g"]}}
     base = build_config(raw).scenes[0]
     path = folder / "s.h5"
     grow(path, runs, min(runs, 1000), json.dumps(raw, sort_keys=True), base)
-    writer = StoreWriter(path)
+    writer = store.StoreWriter(path)
     writer.__enter__()
+    written = []  # the file's writing alone, without the reading of the catalog before it
+    write_index = store._write_index
+
+    def timed(*args, **kwargs):
+        start = time.perf_counter()
+        write_index(*args, **kwargs)
+        written.append(time.perf_counter() - start)
+
+    store._write_index = timed
     before = _rss_mb()
     start = time.perf_counter()
     writer._rewrite_index()
-    return {"index_s": time.perf_counter() - start, "index_MB": path.stat().st_size / 1e6,
-            "rss_before_MB": before, "rss_after_MB": _rss_mb()}
+    return {"index_s": time.perf_counter() - start, "write_s": written[0],
+            "index_MB": path.stat().st_size / 1e6, "rss_before_MB": before,
+            "rss_after_MB": _rss_mb()}
 
 
 def _in_child(phase: str, runs: int, code: str | None = None) -> dict:
@@ -125,21 +135,26 @@ def _summary(label: str, sweeps: list[dict], indexes: list[dict], runs: int,
         return statistics.median(r[key] for r in rows)
 
     print(f"{label}:")
-    print(f"  journal: {med(sweeps, 'journal_ms'):.1f} ms per run "
-          f"({med(sweeps, 'journal_MB') / runs:.2f} MB a run)")
-    print(f"  commit of {runs} runs: {med(sweeps, 'commit_s'):.2f} s, "
-          f"{med(sweeps, 'shard_MB'):.0f} MB in {med(sweeps, 'shards'):.0f} shard(s); peak "
-          f"RSS {med(sweeps, 'rss_before_MB'):.0f} MB before it, "
-          f"{med(sweeps, 'rss_after_MB'):.0f} MB after")
-    print(f"  index of {index_runs} runs: {med(indexes, 'index_s'):.2f} s, "
-          f"{med(indexes, 'index_MB'):.1f} MB; peak RSS {med(indexes, 'rss_before_MB'):.0f} "
-          f"MB before it, {med(indexes, 'rss_after_MB'):.0f} MB after")
+    if sweeps:
+        print(f"  journal: {med(sweeps, 'journal_ms'):.1f} ms per run "
+              f"({med(sweeps, 'journal_MB') / runs:.2f} MB a run)")
+        print(f"  commit of {runs} runs: {med(sweeps, 'commit_s'):.2f} s, "
+              f"{med(sweeps, 'shard_MB'):.0f} MB in {med(sweeps, 'shards'):.0f} shard(s); "
+              f"peak RSS {med(sweeps, 'rss_before_MB'):.0f} MB before it, "
+              f"{med(sweeps, 'rss_after_MB'):.0f} MB after")
+    if indexes:
+        print(f"  index of {index_runs} runs: {med(indexes, 'index_s'):.2f} s (its write "
+              f"{med(indexes, 'write_s'):.2f} s), {med(indexes, 'index_MB'):.1f} MB; peak "
+              f"RSS {med(indexes, 'rss_before_MB'):.0f} MB before it, "
+              f"{med(indexes, 'rss_after_MB'):.0f} MB after")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--runs", type=int, default=100, help="heavy runs journaled")
-    parser.add_argument("--index-runs", type=int, default=10_000)
+    parser.add_argument("--runs", type=int, default=100,
+                        help="heavy runs journaled (0: skip the journal and commit)")
+    parser.add_argument("--index-runs", type=int, default=10_000,
+                        help="runs of the indexed store (0: skip the index)")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--baseline", default=None, metavar="DIR",
@@ -156,8 +171,12 @@ def main() -> None:
     indexes: dict[str, list[dict]] = {label: [] for label in codes}
     for _ in range(args.repeat):
         for label, code in codes.items():
-            sweeps[label].append(_in_child("sweep", args.runs, code))
-            indexes[label].append(_in_child("index", args.index_runs, code))
+            if args.runs:
+                sweeps[label].append(_in_child("sweep", args.runs, code))
+                print(label, json.dumps(sweeps[label][-1]), file=sys.stderr, flush=True)
+            if args.index_runs:
+                indexes[label].append(_in_child("index", args.index_runs, code))
+                print(label, json.dumps(indexes[label][-1]), file=sys.stderr, flush=True)
     for label in codes:
         _summary(label, sweeps[label], indexes[label], args.runs, args.index_runs)
     print(f"(medians of {args.repeat} repeats, each phase in its own process)")
