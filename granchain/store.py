@@ -53,8 +53,9 @@ from pathlib import Path
 
 import numpy as np
 
-from granchain import __version__, quantities
+from granchain import __version__, output_files, quantities
 from granchain.errors import GranchainError
+from granchain.output_files import fsync_dir as _fsync_dir
 from granchain.scene import NUMERICS_VERSION, RUN_ID_VERSION
 
 LAYOUT = "granchain-store"
@@ -1136,19 +1137,6 @@ def open_store(path: str | Path) -> Store:
     return Store(path)
 
 
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _fsync_dir(path: Path) -> None:
-    with contextlib.suppress(OSError):  # not every file system lets a directory be fsynced
-        _fsync(path)
-
-
 def _init_root(f, layout: str = LAYOUT, created: str | None = None) -> None:
     f.attrs["layout"] = layout
     f.attrs["layout_version"] = LAYOUT_VERSION
@@ -1200,29 +1188,30 @@ def _write_group(g, result, attrs: dict, run_id: str | None = None) -> None:
         g.attrs["digest"] = run_digest(run_id, _group_attrs(g))
 
 
-@contextlib.contextmanager
-def _atomic(dest: Path, tmp: Path) -> Iterator[Path]:
+def _atomic(dest: Path, tmp: Path):
     """Write ``tmp``, then fsync it and rename it to ``dest`` (whole, or not at all)."""
-    try:
-        yield tmp
-        _fsync(tmp)
-        os.replace(tmp, dest)
-        _fsync_dir(dest.parent)
-    finally:
-        tmp.unlink(missing_ok=True)
+    return output_files.replaced(dest, tmp)
+
+
+def _h5_atomic(dest: Path, tmp: Path):
+    """A new HDF5 file ``dest``, built in memory and written whole under the name ``tmp``:
+    libhdf5 never writes to the disk, so a full disk is a plain OSError naming ``dest``
+    (output_files.hdf5_file: a write failing inside libhdf5 can crash the process)."""
+    return output_files.hdf5_file(dest, tmp)
 
 
 # (run_id, the file holding its group, the group's path there, its attributes)
 ShardItem = tuple[str, Path, str, dict]
 
 
-def _write_shard(dest: Path, items: Sequence[ShardItem]) -> None:
-    """A new immutable shard: the runs' groups copied as they are, and their tables."""
+def _write_shard(dest: Path, items: Sequence[ShardItem], root: dict | None = None) -> None:
+    """A new immutable shard: the runs' groups copied as they are, and their tables;
+    ``root``: root attributes set over a shard's (a pack's layout)."""
     import h5py
 
-    with _atomic(dest, dest.with_name(f".tmp-{dest.name}-{os.getpid()}")) as tmp, \
-            h5py.File(tmp, "w") as out:
+    with _h5_atomic(dest, dest.with_name(f".tmp-{dest.name}-{os.getpid()}")) as out:
         _init_root(out, SHARD_LAYOUT)
+        out.attrs.update(root or {})
         runs = out.create_group("runs")
         source: tuple[Path, object] | None = None
         try:
@@ -1245,8 +1234,7 @@ def _write_index(target: Path, entries: dict[str, Entry],
     import h5py
 
     rows = sorted(entries.items())
-    with _atomic(target, target.with_name(f".{target.name}.index-{os.getpid()}")) as tmp, \
-            h5py.File(tmp, "w") as f:
+    with _h5_atomic(target, target.with_name(f".{target.name}.index-{os.getpid()}")) as f:
         _init_root(f, LAYOUT, created)
         f.attrs["shards"] = json.dumps(stamps)
         f.attrs["shards_at"] = str(shards_dir(target))  # where a copy of STORE alone looks
@@ -1258,6 +1246,34 @@ def _write_index(target: Path, entries: dict[str, Entry],
             link = e.shard if Path(e.shard).is_absolute() else f"{folder}/{e.shard}"
             runs[rid] = h5py.ExternalLink(link, f"/runs/{rid}")
         _write_tables(f, [(rid, e.attrs) for rid, e in rows], [e.shard for _, e in rows])
+
+
+# A shard is built in memory before it is written (_h5_atomic, twice its size while its
+# image is taken): a commit of more journal bytes than this writes several shards, so that
+# a commit holds about twice this much at a time.
+SHARD_BYTES = 64 * 2**20
+
+
+def _journal_size(item: ShardItem) -> int:
+    return item[1].stat().st_size
+
+
+def _shard_batches(items: Sequence[ShardItem], size_of=_journal_size
+                   ) -> Iterator[list[ShardItem]]:
+    """``items`` in order, in batches of at most SHARD_BYTES bytes (``size_of(item)``: a
+    journal run's file size), one run alone when it is larger."""
+    limit = SHARD_BYTES
+    batch: list[ShardItem] = []
+    size = 0
+    for item in items:
+        n = size_of(item)
+        if batch and size + n > limit:
+            yield batch
+            batch, size = [], 0
+        batch.append(item)
+        size += n
+    if batch:
+        yield batch
 
 
 def _shard_name(seq: int) -> str:
@@ -1318,8 +1334,13 @@ class StoreWriter:
                                  "finish writing this store")
                 told = True
                 time.sleep(0.2)
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        try:
+            with output_files.named(lp):  # a full disk: the lock file is what failed
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, str(os.getpid()).encode(), 0)
+        except BaseException:
+            os.close(fd)  # and with it the lock
+            raise
         self._lock_fd = fd
 
     def _unlock(self) -> None:
@@ -1411,19 +1432,16 @@ class StoreWriter:
         ``warnings``: the run's warnings as stored (the driver: the scene's, then the
         run's); None stores ``result.warnings``.
         """
-        import h5py
-
         stored_warnings = list(result.warnings if warnings is None else warnings)
         d = journal_dir(self.target)
         d.mkdir(exist_ok=True)
         tmp = d / f".tmp-{result.run_id}-{os.getpid()}.h5"
-        with _atomic(d / f"{result.run_id}.h5", tmp):
-            with h5py.File(tmp, "w") as f:
-                f.attrs["layout"] = JOURNAL_LAYOUT
-                f.attrs["layout_version"] = LAYOUT_VERSION
-                _write_group(f.create_group("run"), result,
-                             _run_attrs(result, scene_json, config_json, scene_meta,
-                                        stored_warnings), result.run_id)
+        with _h5_atomic(d / f"{result.run_id}.h5", tmp) as f:
+            f.attrs["layout"] = JOURNAL_LAYOUT
+            f.attrs["layout_version"] = LAYOUT_VERSION
+            _write_group(f.create_group("run"), result,
+                         _run_attrs(result, scene_json, config_json, scene_meta,
+                                    stored_warnings), result.run_id)
         self._statuses[result.run_id] = result.status
         self._damaged.pop(result.run_id, None)
         self.commit()
@@ -1469,14 +1487,15 @@ class StoreWriter:
             return 0
         d = shards_dir(self.target)
         d.mkdir(exist_ok=True)
-        _write_shard(d / _shard_name(self._next_seq), items)
-        self._next_seq += 1
-        for p in files.values():
-            p.unlink(missing_ok=True)
+        for batch in _shard_batches(items):  # each shard is built in memory: bounded
+            _write_shard(d / _shard_name(self._next_seq), batch)
+            self._next_seq += 1
+            for _, p, _, _ in batch:
+                p.unlink(missing_ok=True)
+            self._outside_rows += len(batch)
+            self._index_stale = True
         with contextlib.suppress(OSError):
             journal_dir(self.target).rmdir()  # only when empty
-        self._outside_rows += len(items)
-        self._index_stale = True
         if final or not self.target.exists() or self._outside_rows >= self._indexed_rows:
             self._rewrite_index()
         self._last_commit = time.monotonic()
@@ -1792,15 +1811,39 @@ def salvage(path: str | Path, new: str | Path) -> int:
             for rid_, attrs in _intact_runs(p, "run").items():
                 found[rid_] = (rid, p, "run", attrs)
         items = [found[rid] for rid in sorted(found)]
+        sizes = _stored_sizes(items)
         d = shards_dir(dst_target)
         d.mkdir()
-        shard = _shard_name(0)
-        _write_shard(d / shard, items)
-    key = _shard_name(0)
-    entries = {rid: Entry(d / shard, attrs, key) for rid, _, _, attrs in items}
-    _write_index(dst_target, entries, {key: _stamp_of(d / shard)}, None,
-                 {"salvaged_from": str(src)})
+        entries: dict[str, Entry] = {}
+        stamps: dict[str, list[int] | None] = {}
+        try:  # a full disk, Ctrl-C: no partial new store is left
+            for seq, batch in enumerate(_shard_batches(items, lambda i: sizes[i[0]])):
+                key = _shard_name(seq)  # each shard built in memory: bounded (SHARD_BYTES)
+                _write_shard(d / key, batch)
+                stamps[key] = _stamp_of(d / key)
+                entries |= {rid: Entry(d / key, attrs, key) for rid, _, _, attrs in batch}
+            _write_index(dst_target, entries, stamps, None, {"salvaged_from": str(src)})
+        except BaseException:
+            shutil.rmtree(d, ignore_errors=True)
+            raise
     return len(items)
+
+
+def _stored_sizes(items: Sequence[ShardItem]) -> dict[str, int]:
+    """run_id -> the bytes its datasets take in the file it is copied from."""
+    import h5py
+
+    by_file: dict[Path, list[tuple[str, str]]] = {}
+    for rid, path, inner, _ in items:
+        by_file.setdefault(path, []).append((rid, inner))
+    sizes: dict[str, int] = {}
+    for path, runs in by_file.items():
+        with h5py.File(path, "r") as f:
+            for rid, inner in runs:
+                g = f[inner]
+                sizes[rid] = sum(d.id.get_storage_size() for d in g.values()
+                                 if isinstance(d, h5py.Dataset))
+    return sizes
 
 
 # --- pack: one self-contained file --------------------------------------------------------
@@ -1891,10 +1934,9 @@ def pack(path: str | Path, out: str | Path, attempts: int = 10) -> Packed:
     (and of the journal listed just before it), each checked in full, copied by the shard
     writer; when the source changes under the copy (a commit took a journal file, a
     layout-1 source was migrated), the snapshot is taken again, at most ``attempts`` times.
-    Damaged runs are left out, and returned. Written under a temporary name and renamed:
-    ``out`` appears whole or not at all."""
-    import h5py
-
+    Damaged runs are left out, and returned. Built in memory (twice the file's size while
+    its image is taken: output_files.hdf5_file), written under a temporary name and
+    renamed: ``out`` appears whole or not at all, and a full disk is one OSError."""
     src, dst = Path(path), Path(out)
     target, dst_target = src.resolve(), dst.resolve()
     for taken in (dst, shards_dir(dst), journal_dir(dst)):
@@ -1908,21 +1950,19 @@ def pack(path: str | Path, out: str | Path, attempts: int = 10) -> Packed:
         try:
             snap = _snapshot(target, src)
             with _atomic(dst_target, tmp):
-                try:
-                    _write_shard(tmp, snap.items)
+                root = {"layout": LAYOUT, "layout_version": 1,  # one file holding every run
+                        "packed_from": str(src),
+                        "packed_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+                if snap.root.get("created"):
+                    root["created"] = snap.root["created"]
+                try:  # built in memory (a full disk is an OSError), renamed to tmp
+                    _write_shard(tmp, snap.items, root)
                 except FileNotFoundError:
                     if all(p.exists() for _, p, _, _ in snap.items):
                         raise
                     raise _Changed from None  # a journal file committed during the copy
                 if snap.legacy is not None and _stamp_of(target) != snap.legacy:
                     raise _Changed
-                with h5py.File(tmp, "r+") as f:  # still under its temporary name
-                    f.attrs["layout"] = LAYOUT
-                    f.attrs["layout_version"] = 1  # one file holding every run
-                    if snap.root.get("created"):
-                        f.attrs["created"] = snap.root["created"]
-                    f.attrs["packed_from"] = str(src)
-                    f.attrs["packed_at"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         except _Changed:
             continue
         runs = {rid: str(attrs.get("status", "")) for rid, _, _, attrs in snap.items}

@@ -228,12 +228,12 @@ def test_a_commit_during_the_copy_takes_the_snapshot_again(tmp_path, monkeypatch
     calls = []
     real = store_mod._write_shard
 
-    def commit_first(dest, items):
+    def commit_first(dest, items, root=None):
         if dest.name.startswith(".p.h5.pack-"):  # the pack's copy, not the writer's commit
             calls.append(len(items))
         if len(calls) == 1 and dest.name.startswith(".p.h5.pack-"):
             assert w.commit(force=True) == 2  # the journal files are deleted
-        return real(dest, items)
+        return real(dest, items, root)
 
     monkeypatch.setattr(store_mod, "_write_shard", commit_first)
     done = pack(src, tmp_path / "p.h5")
@@ -254,13 +254,13 @@ def test_a_migration_during_the_copy_takes_the_snapshot_again(tmp_path, monkeypa
     calls = []
     real = store_mod._write_shard
 
-    def migrate_first(dest, items):
+    def migrate_first(dest, items, root=None):
         if dest.name.startswith(".p.h5.pack-"):  # the pack's copy, not the writer's commit
             calls.append(len(items))
         if len(calls) == 1 and dest.name.startswith(".p.h5.pack-"):
             w.commit(force=True)
             assert h5py.File(old, "r").attrs["layout_version"] == 2
-        return real(dest, items)
+        return real(dest, items, root)
 
     monkeypatch.setattr(store_mod, "_write_shard", migrate_first)
     done = pack(old, tmp_path / "p.h5")
@@ -360,8 +360,8 @@ def test_a_pack_stopped_midway_leaves_no_file(tmp_path, monkeypatch, fault):
     src = make_store(tmp_path / "s.h5", (0.0,), (14.1, 28.2))
     real = store_mod._write_shard
 
-    def stop(dest, items):
-        real(dest, items)
+    def stop(dest, items, root=None):
+        real(dest, items, root)
         raise fault
 
     monkeypatch.setattr(store_mod, "_write_shard", stop)

@@ -28,6 +28,7 @@ from granchain import __version__
 from granchain.config import ConfigError, SweepConfig, apply_overrides, load_config, parse_yaml
 from granchain.errors import GranchainError
 from granchain.executors import Executor, SerialExecutor
+from granchain.output_files import replaced_folder
 from granchain.sweep import match_key, run_sweep
 from granchain.units import DIMENSIONS, UnitError, a_kind, excerpt, to_si
 from granchain.validation.compare import (
@@ -574,9 +575,14 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
     result = Calibration(keys, values, se, corr, cov, start, final, len(model.evaluations),
                          sum(e.ran for e in model.evaluations), used, model.excluded, diff_step,
                          message, at_bound, determined)
-    result.files = write_outputs(result, config_path, str(data_path), data, store, out,
-                                 figures, write_config=allow_undetermined or
-                                 not result.undetermined)
+    write_config = allow_undetermined or not result.undetermined
+    # every file whole, or none (output_files); a calibrated.yaml an earlier calibration
+    # left in ``out`` goes when this one writes none: the folder never holds a config this
+    # calibration does not stand behind
+    with replaced_folder(out, stale=lambda name: name == CALIBRATED_NAME) as stage:
+        staged = write_outputs(result, config_path, str(data_path), data, store, stage,
+                               figures, write_config)
+    result.files = [out / f.name for f in staged]
     result.lines = summary_lines(result, store)
     return result
 
@@ -669,16 +675,12 @@ def determination_lines(c: Calibration) -> list[str]:
 def write_outputs(c: Calibration, config_path: str, data_path: str, data: MeasuredData,
                   store: Path, out: Path, figures: bool = True,
                   write_config: bool = True) -> list[Path]:
-    """The calibration's files in ``out`` (calibrated.yaml only if ``write_config``: one
-    left from an earlier calibration into the same folder is removed otherwise, so that
-    the folder never holds a config this calibration does not stand behind)."""
+    """The calibration's files in ``out`` (calibrated.yaml only if ``write_config``)."""
     files = []
     calibrated = out / CALIBRATED_NAME
     if write_config:
         calibrated.write_text(calibrated_yaml(c, config_path, data_path))
         files.append(calibrated)
-    else:
-        calibrated.unlink(missing_ok=True)
     report = out / REPORT_NAME
     report.write_text(_report_markdown(c, config_path, data_path, store))
     files.append(report)
