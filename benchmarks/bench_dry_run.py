@@ -6,35 +6,21 @@ Each matrix is the reduced chain of tests/test_study_refusals.py (straight, chai
 an axis of drop heights x an axis of bead counts (POINTS = 100 x POINTS/100, 1000 x 1000 at
 10^6), ``solver.max_output_size:
 10 TB`` so that no size refusal ends it early. ``granchain sweep CONFIG --dry-run`` runs in
-a fresh child each time, timed from its start (imports included); its peak resident memory
-is the child's VmHWM (/proc/self/status). A matrix of at most study.FULL_CHECK_POINTS
-points is built and checked in full; a larger one only at its axes' extremes
-(docs/config.md, section 5). Prints a markdown table for docs/performance.md.
+a fresh child each time (tests/helpers_child.py), timed from its start (imports
+included); its peak resident memory is the child's VmHWM (/proc/self/status). A matrix of
+at most study.FULL_CHECK_POINTS points is built and checked in full; a larger one only at
+its axes' extremes (docs/config.md, section 5). Prints a markdown table for docs/performance.md.
 """
 
 from __future__ import annotations
 
-import subprocess
 import sys
 import tempfile
-import textwrap
 from pathlib import Path
 
 import yaml
 
-CHILD = textwrap.dedent("""
-    import sys, time
-    start = time.perf_counter()
-    from click.testing import CliRunner
-    from granchain_cli.main import cli
-    r = CliRunner().invoke(cli, sys.argv[1:])
-    # the peak of this process image (VmHWM): getrusage's ru_maxrss keeps the size of the
-    # process that started it (Linux carries it across exec)
-    peak = next(line.split()[1] for line in open("/proc/self/status")
-                if line.startswith("VmHWM:"))
-    print(r.exit_code, time.perf_counter() - start, peak, file=sys.stderr)
-    sys.stdout.write(r.output)
-""")
+from tests.helpers_child import run_measured
 
 
 def config(points: int) -> dict:
@@ -53,12 +39,10 @@ def dry_run(points: int, folder: Path) -> tuple[float, float, list[str]]:
     """(seconds, peak MB, output lines) of the dry run of a matrix of ``points``."""
     path = folder / f"dry{points}.yaml"
     path.write_text(yaml.safe_dump(config(points), sort_keys=False))
-    out = subprocess.run([sys.executable, "-c", CHILD, "sweep", str(path), "--dry-run", "-j",
-                          "2", "-o", str(folder / "dry.h5")],
-                         capture_output=True, text=True, check=True)
-    code, seconds, rss = out.stderr.split()[-3:]
-    assert code == "0", out.stdout
-    return float(seconds), float(rss) / 1024, out.stdout.splitlines()
+    code, lines, seconds, peak = run_measured("sweep", str(path), "--dry-run", "-j", "2",
+                                              "-o", str(folder / "dry.h5"), timeout=None)
+    assert code == 0, lines
+    return seconds, peak, lines
 
 
 def main(argv: list[str]) -> None:

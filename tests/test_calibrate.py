@@ -20,6 +20,7 @@ from granchain.sweep import run_sweep
 from granchain.validation.calibrate import CalibrationError, calibrate
 from granchain.validation.compare import compare_with_data
 from granchain_cli.main import cli
+from tests.helpers_child import counting
 
 # a straight chain1d chain (the paper's, 21 beads): each run takes milliseconds
 CONFIG = """\
@@ -515,15 +516,10 @@ def test_calibrate_bookkeeping_is_per_distinct_scene_not_per_row(tmp_path, monke
     text = data.read_text().splitlines(keepends=True)
     counts: dict[str, int] = {}
 
-    def counting(name, f):
-        def wrapped(*args, **kwargs):
-            counts[name] = counts.get(name, 0) + 1
-            return f(*args, **kwargs)
-        return wrapped
 
-    monkeypatch.setattr(compare, "same_value", counting("same_value", compare.same_value))
+    monkeypatch.setattr(compare, "same_value", counting(counts, "same_value", compare.same_value))
     monkeypatch.setattr(compare.Evaluator, "value",
-                        counting("model values", compare.Evaluator.value))
+                        counting(counts, "model values", compare.Evaluator.value))
     seen = []
     for repeats in (25, 250):
         many = tmp_path / f"many{repeats}.csv"

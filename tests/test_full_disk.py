@@ -190,9 +190,10 @@ def _commands(inputs: dict[str, Path], disk: Path) -> dict[str, tuple[list[str],
 
 def test_every_output_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, inputs):
     """issue 22 item 5: report, export --csv and --netcdf, plot, compare (two stores; a
-    store and data), store check --salvage, store pack (item 8) and converge, each writing to a file system with
-    8 kB left: exit 2 (no crash), one line naming the file it could not write and the
-    cause, and nothing of its output left on the disk (no partial file, no temporary)."""
+    store and data), store check --salvage, store pack (item 8) and converge, each writing
+    to a file system with 8 kB left: exit 2 (no crash), one line naming the file it could
+    not write and the cause, and nothing of its output left on the disk (no partial file,
+    no temporary)."""
     with tmpfs(tmp_path / "disk", "4m") as disk:
         filler = fill(disk)
         for name, (args, out) in _commands(inputs, disk).items():

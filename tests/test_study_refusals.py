@@ -7,9 +7,6 @@ study.FULL_CHECK_POINTS."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-import textwrap
 from pathlib import Path
 
 import pytest
@@ -21,6 +18,7 @@ from granchain.config import ConfigError, _StudyBase, build_config, load_config,
 from granchain.store import Store
 from granchain.sweep import run_sweep
 from granchain_cli.main import cli
+from tests.helpers_child import run_measured
 
 SMOKE = "configs/smoke.yaml"  # straight chain1d, 14.1 g, 28.2 g and 678 g
 # a reduced chain (tests/scenes.py): five beads, 1 ms, straight (chain1d): runs in ms
@@ -132,32 +130,6 @@ def test_repeated_offsets_or_masses_are_refused_like_repeated_axis_values(tmp_pa
 
 # --- huge matrices -----------------------------------------------------------------------
 
-# Runs a command of granchain in a child, reporting (exit status, stdout, stderr, wall
-# seconds, peak resident kB); its address space capped (2 GB) so that a dry run that expands
-# what it should count fails there instead of filling the machine.
-CHILD = textwrap.dedent("""
-    import resource, sys, time
-    resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
-    start = time.perf_counter()
-    from click.testing import CliRunner
-    from granchain_cli.main import cli
-    r = CliRunner().invoke(cli, sys.argv[1:])
-    # the peak of this process image (VmHWM): getrusage's ru_maxrss keeps the size of the
-    # process that started it (Linux carries it across exec)
-    peak = next(line.split()[1] for line in open("/proc/self/status")
-                if line.startswith("VmHWM:"))
-    print(r.exit_code, time.perf_counter() - start, peak, file=sys.stderr)
-    sys.stdout.write(r.output)
-""")
-
-
-def _child(*args: str, timeout: float = 120) -> tuple[int, list[str], float, float]:
-    """(exit status, output lines, seconds, peak MB) of ``granchain ARGS`` in a child."""
-    out = subprocess.run([sys.executable, "-c", CHILD, *args], capture_output=True, text=True,
-                         timeout=timeout, check=False)
-    assert out.returncode == 0, out.stderr[-2000:]
-    code, seconds, rss = out.stderr.split()[-3:]
-    return int(code), out.stdout.splitlines(), float(seconds), float(rss) / 1024
 
 
 HUGE = SMALL | {"solver": {"t_end": "auto", "max_output_size": "10 TB"}, "matrix": {
@@ -174,7 +146,7 @@ def test_the_dry_run_of_a_million_points_answers_in_seconds_in_bounded_memory(tm
     says that the checks that need every run id are the sweep's."""
     path = _write(tmp_path, HUGE)
     store = tmp_path / "huge.h5"
-    code, lines, seconds, peak_mb = _child("sweep", path, "-o", str(store), "--dry-run", "-j",
+    code, lines, seconds, peak_mb = run_measured("sweep", path, "-o", str(store), "--dry-run", "-j",
                                            "2")
     assert code == 0, lines
     assert seconds < 60 and peak_mb < 400, (seconds, peak_mb)
@@ -215,7 +187,7 @@ def test_a_study_past_the_maximum_is_refused_from_its_sizes_alone(tmp_path):
     answers in seconds."""
     uq = {"samples": 2, "seed": 1, "inputs": {"beads.mass": {"normal": ["nominal", "0.1 %"]}}}
     path = _write(tmp_path, HUGE | {"uncertainty": uq})
-    code, lines, seconds, _ = _child("sweep", path, "--dry-run", "-o", str(tmp_path / "s.h5"),
+    code, lines, seconds, _ = run_measured("sweep", path, "--dry-run", "-o", str(tmp_path / "s.h5"),
                                      timeout=60)
     assert (code, lines) == (2, [
         f"granchain: error: {path}: matrix: 1 x 1 x 1000 x 1000 x 2 samples = 2,000,000 runs, "
@@ -355,7 +327,7 @@ def test_a_large_plain_matrix_is_counted_and_deferred_with_the_paper_run_ids(tmp
     its 52 scenes and the run ids pinned from e2f98d4."""
     path = _write(tmp_path, {"name": "plain", "offsets": [f"{i} mm" for i in range(2000)],
                              "striker": {"masses": [f"{14 + i / 10:.1f} g" for i in range(1000)]}})
-    code, lines, seconds, _ = _child("sweep", path, "--dry-run", "-o", str(tmp_path / "p.h5"),
+    code, lines, seconds, _ = run_measured("sweep", path, "--dry-run", "-o", str(tmp_path / "p.h5"),
                                      timeout=60)
     assert (code, lines) == (2, [
         f"granchain: error: {path}: offsets, striker.masses: 2000 x 1000 = 2,000,000 runs, "

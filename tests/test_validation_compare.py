@@ -23,6 +23,7 @@ from granchain.validation.compare import (
     compare_with_data,
 )
 from granchain.validation.data import load_data
+from tests.helpers_child import counting
 from tests.scenes import make_scene
 
 HEADER = "quantity,offset_mm,striker_mass_g,value,std,unit,source\n"
@@ -264,16 +265,11 @@ def test_compare_does_per_distinct_scene_what_it_did_per_row(straight_store, tmp
 
     counts: dict[str, int] = {}
 
-    def counting(name, f):
-        def wrapped(*args, **kwargs):
-            counts[name] = counts.get(name, 0) + 1
-            return f(*args, **kwargs)
-        return wrapped
 
-    monkeypatch.setattr(compare, "same_value", counting("same_value", compare.same_value))
-    monkeypatch.setattr(data, "_unit_scale", counting("unit parses", data._unit_scale))
+    monkeypatch.setattr(compare, "same_value", counting(counts, "same_value", compare.same_value))
+    monkeypatch.setattr(data, "_unit_scale", counting(counts, "unit parses", data._unit_scale))
     monkeypatch.setattr(compare.Evaluator, "value",
-                        counting("model values", compare.Evaluator.value))
+                        counting(counts, "model values", compare.Evaluator.value))
     drawn = []
     save = matplotlib.figure.Figure.savefig
 
