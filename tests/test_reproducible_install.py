@@ -144,6 +144,8 @@ def test_show_prints_the_versions_of_the_store_and_of_a_run(tmp_path):
     with h5py.File(old, "r+") as f:
         for holder in (f, *(f["runs"][k] for k in sorted(f["runs"])[:2])):
             del holder.attrs["scipy_version"], holder.attrs["llvmlite_version"]
+            if holder is not f:  # nor digests (issue 22 item 4): unverified, not damaged
+                del holder.attrs["digest"]
     before = VERSIONS_LINE.replace(f"scipy {scipy.__version__}", "scipy not recorded") \
         .replace(f"llvmlite {llvmlite.__version__}", "llvmlite not recorded")
     r = CliRunner().invoke(cli, ["show", str(old)])

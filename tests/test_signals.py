@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import shlex
+import shutil
 import signal
 import subprocess
 import time
@@ -138,6 +139,7 @@ EVERY_COMMAND = {
     "converge": ["converge", "CONFIG"], "export": ["export", "STORE", "--csv", "OUT/h.csv"],
     "compare": ["compare", "STORE", "STORE"], "plot": ["plot", "STORE", "0"],
     "calibrate": ["calibrate", "CONFIG", "DATA", "--fit", "contact.alpha_n=0.001:0.1"],
+    "store pack": ["store", "pack", "STORE", "OUT/p.h5"],
 }
 
 
@@ -193,6 +195,23 @@ def _interrupt_while_written(proc: subprocess.Popen, out: Path, new: bool = True
             proc.kill()
 
 
+def _interrupted_report(store: Path, out: Path, new: bool = True,
+                        keep: dict[str, bytes] | None = None) -> tuple[subprocess.Popen, str]:
+    """A report sent SIGINT while it writes (``_interrupt_while_written``); tried again, up
+    to 5 times, when the report ended before the signal reached it (a loaded machine can
+    starve the poll through the whole write): its folder is then put back as it was."""
+    for _ in range(5):
+        proc = _report(store, out)
+        _, err = _interrupt_while_written(proc, out, new)
+        if proc.returncode != 0:
+            return proc, err
+        shutil.rmtree(out)
+        for name, data in (keep or {}).items():
+            out.mkdir(exist_ok=True)
+            (out / name).write_bytes(data)
+    return proc, err
+
+
 def test_ctrl_c_while_a_report_is_written_leaves_no_partial_report(tmp_path):
     """issue 22 item 5: a real Ctrl-C (SIGINT) while `granchain report` writes its figures:
     exit 130, "interrupted" and no traceback; no report folder and no temporary one; into
@@ -201,8 +220,7 @@ def test_ctrl_c_while_a_report_is_written_leaves_no_partial_report(tmp_path):
 
     store = make_store(tmp_path / "s.h5")
     out = tmp_path / "rep"
-    proc = _report(store, out)
-    _, err = _interrupt_while_written(proc, out)
+    proc, err = _interrupted_report(store, out)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and err.splitlines()[-1] == "interrupted"
     files = sorted(tmp_path.iterdir())  # the store's files only
@@ -210,8 +228,7 @@ def test_ctrl_c_while_a_report_is_written_leaves_no_partial_report(tmp_path):
     assert subprocess.run([GRANCHAIN, "report", str(store), "-o", str(out)],
                           capture_output=True, check=False).returncode == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    proc = _report(store, out)
-    _, err = _interrupt_while_written(proc, out, new=False)
+    proc, err = _interrupted_report(store, out, new=False, keep=before)
     assert proc.returncode == 130, err
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
