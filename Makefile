@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 LOCK   := requirements.lock
 
-.PHONY: install lock test demo bench bench-store bench-deflection sobol lint clean
+.PHONY: install lock test demo bench bench-store bench-deflection bench-lammps sobol lint clean
 
 # The exact versions of requirements.lock, every one (pip, the build backend, every runtime
 # and test dependency), into a venv emptied first (--clear: nothing of an older lock stays):
@@ -60,6 +60,21 @@ bench-deflection: $(STAMP)
 	$(BIN)/python benchmarks/deflection_ensemble.py --strikers heavy --replicas-heavy 100 --settings "default,dt/4"
 	$(BIN)/python benchmarks/deflection_ensemble.py --strikers heavy --replicas-heavy 800 --settings "default,mesh x2"
 
+# A tapered chain's wall force against LAMMPS (docs/accuracy.md, "A tapered chain against
+# LAMMPS"): LAMMPS's PyPI wheel with its mpi extra and the mpich wheel that extra brings
+# (libmpi.so.12, which the wheel's lmp puts on its library path), pinned, in a venv of its
+# own, run serially by benchmarks/lammps_tapered.py (about 1 min with the download). Not CI.
+LAMMPS_VENV := .venv-lammps
+LAMMPS_PINS := "lammps[mpi]==2025.7.22.4.0" "mpich==5.0.2"
+
+$(LAMMPS_VENV)/.installed:
+	$(PYTHON) -m venv --clear $(LAMMPS_VENV)
+	$(LAMMPS_VENV)/bin/pip install --quiet $(LAMMPS_PINS)
+	touch $@
+
+bench-lammps: $(STAMP) $(LAMMPS_VENV)/.installed
+	$(BIN)/python benchmarks/lammps_tapered.py --lmp $(LAMMPS_VENV)/bin/lmp
+
 # Sobol' indices of the energy ratio and the maximum deflection at Delta = 40.5 mm, light and
 # heavy strikers (configs/paper_sobol.yaml: Saltelli N = 64, D = 9, N (D + 2) = 704 rows per
 # scene, 2688 distinct runs; about 1 h on 2 loaded cores; resumable: run it again after a stop)
@@ -73,7 +88,7 @@ lint: $(STAMP)
 # every cache: the venv, compiled kernels (granchain/core/__pycache__/kernels-<source hash>,
 # and the user-level fallback ~/.cache/granchain), bytecode, tool caches
 clean:
-	rm -rf $(VENV) .venv-lock reports .pytest_cache .ruff_cache .hypothesis $${XDG_CACHE_HOME:-$$HOME/.cache}/granchain
+	rm -rf $(VENV) .venv-lock .venv-lammps reports .pytest_cache .ruff_cache .hypothesis $${XDG_CACHE_HOME:-$$HOME/.cache}/granchain
 	find . -name __pycache__ -not -path './.git/*' -prune -exec rm -rf {} +
 
 # issue 17's study (docs/validation.md, "The study"): the paper's and the full model against
