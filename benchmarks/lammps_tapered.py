@@ -14,8 +14,12 @@ tests/test_lammps_tapered.py checks the chain this script builds without LAMMPS.
 The chain: N steel beads numbered 1..N from the striker end, bead 1 of radius R = 9.53 mm,
 each next one q = 0.9 times the one before, masses from the density of configs/paper.yaml's
 steel_440c (E, nu from there too), a flat striker of the paper's lightest mass at the
-paper's v0, a fixed flat wall under bead N. Pure Hertz: no damping, no friction, g = 0, the
-same velocity-Verlet step dt on both sides, every contact just touching at t = 0.
+paper's v0, a fixed flat wall under bead N. Pure Hertz (no damping), then Tsuji damping
+alpha_n = 0.01 on every contact; no friction, g = 0, the same velocity-Verlet step dt on
+both sides, every contact just touching at t = 0. With damping the two differ at O(dt):
+LAMMPS evaluates the damping force with the half-step velocity, granchain with a
+second-order predictor of the end-of-step one (core/chain1d.py), so the damped case is
+also run at dt/2 and dt/4.
 
 How LAMMPS holds it (units si, atom_style sphere, pair_style granular, fix nve/sphere):
 * bead i is atom type i, so every bead pair has its own pair_coeff: ``hertz/material E 0
@@ -26,6 +30,9 @@ How LAMMPS holds it (units si, atom_style sphere, pair_style granular, fix nve/s
 * the wall is ``fix wall/gran ... granular hertz k ... zplane 0 NULL`` (a flat: R* = R_N),
   k = A_N / sqrt(R_N); its force is the sum of the fix's per-atom z-forces (only bead N
   touches it).
+* damping: ``damping coeff_restitution`` (LAMMPS's Tsuji form on the reduced mass, as
+  granchain's) at the e of lammps_restitution(alpha), and ``limit_damping`` (a contact
+  never pulls, as granchain's).
 """
 
 from __future__ import annotations
@@ -61,6 +68,8 @@ from granchain.scene import (  # noqa: E402
     effective_modulus,
     effective_radius,
     hertz_coefficient,
+    reduced_mass,
+    tsuji_coefficient,
 )
 
 PAPER = ROOT / "configs" / "paper.yaml"
@@ -73,6 +82,7 @@ T_END = 1.2e-3  # s: the wave crosses the chain and its first wall peak has pass
 SAMPLE_EVERY = 10  # steps between the compared samples
 STRIKER_SPHERE_RADIUS = 0.1  # m: LAMMPS's stand-in for the flat striker face
 TOLERANCE = 1e-3  # of the peak wall force: the must-show
+ALPHA_N = 0.01  # the damped case: configs/paper.yaml's contact.alpha_n on every contact
 
 
 class TaperedChain(NamedTuple):
@@ -135,6 +145,21 @@ def tapered_chain(count: int = COUNT, first: float = FIRST_RADIUS,
                         length), bead
 
 
+def tsuji_coefficients(chain: TaperedChain, alpha: float) -> np.ndarray:
+    """Tsuji gamma_c / d^(1/4) = alpha sqrt(m_c A_c) of contacts 0..N, m_c the reduced mass
+    of the two bodies (the fixed wall: bead N's own), granchain's convention."""
+    bodies = np.concatenate(([chain.striker_mass], chain.masses, [math.inf]))
+    return np.array([tsuji_coefficient(alpha, reduced_mass(bodies[c], bodies[c + 1]), a)
+                     for c, a in enumerate(chain.hertz)])
+
+
+def lammps_restitution(alpha: float) -> float:
+    """The e for which LAMMPS's ``damping coeff_restitution`` (its Tsuji form: prefactor
+    -sqrt(5) ln e / sqrt(pi^2 + ln^2 e) x sqrt(m* F_el / d), m* the reduced mass) gives
+    granchain's alpha sqrt(m* A) d^(1/4)."""
+    return math.exp(-alpha * math.pi / math.sqrt(5.0 - alpha**2))
+
+
 def touching_heights(contact_length: np.ndarray) -> np.ndarray:
     """Striker face height, then bead centre heights, wall at 0, every contact at d = 0."""
     n = len(contact_length) - 1
@@ -150,16 +175,18 @@ def touching_heights(contact_length: np.ndarray) -> np.ndarray:
 def granchain_wall_force(radii: np.ndarray, masses: np.ndarray, striker_mass: float,
                          impact_velocity: float, hertz: np.ndarray,
                          contact_length: np.ndarray, dt: float, n_steps: int,
-                         sample_every: int) -> np.ndarray:
+                         sample_every: int, tsuji: np.ndarray | None = None) -> np.ndarray:
     """The wall force at steps 0, every, 2 every, ... from granchain's chain1d Verlet kernel
-    given per-body masses and per-contact Hertz coefficients (Tsuji 0, g = 0). ``radii``
+    given per-body masses and per-contact Hertz and Tsuji coefficients (no Tsuji: undamped;
+    g = 0). ``radii``
     enter through ``contact_length``; they stay in the signature for the later switch to a
     config with ``beads.radius: {taper: q, first: R}``."""
     assert len(radii) == len(masses) == len(hertz) - 1 == len(contact_length) - 1
     chain = Chain1d(mass=np.concatenate(([striker_mass], masses)),
                     contact_length=np.asarray(contact_length, dtype=float),
                     hertz_coef=np.asarray(hertz, dtype=float),
-                    tsuji_coef=np.zeros(len(hertz)), gravity=0.0)
+                    tsuji_coef=(np.zeros(len(hertz)) if tsuji is None
+                                else np.asarray(tsuji, dtype=float)), gravity=0.0)
     velocity = np.zeros(len(masses) + 1)
     velocity[0] = -impact_velocity
     state = Chain1dState(height=touching_heights(chain.contact_length), velocity=velocity)
@@ -185,10 +212,13 @@ def _num(x: float) -> str:
 
 
 def lammps_input(chain: TaperedChain, bead: Material, dt: float, n_steps: int,
-                 sample_every: int, out: str, modulus_factor: float = 1.0) -> str:
+                 sample_every: int, out: str, modulus_factor: float = 1.0,
+                 alpha: float = 0.0) -> str:
     """The LAMMPS input of the same chain, printing the wall force every ``sample_every``
     steps into ``out`` (module docstring: how LAMMPS holds the flats). ``modulus_factor``
-    scales the beads' E on the LAMMPS side only: the comparison's own sensitivity."""
+    scales the beads' E on the LAMMPS side only: the comparison's own sensitivity.
+    ``alpha`` > 0: Tsuji damping on every contact (``damping coeff_restitution`` at
+    lammps_restitution(alpha), ``limit_damping``: a contact never pulls, as granchain's)."""
     n = len(chain.radii)
     striker_type = n + 1
     z = touching_heights(chain.contact_length)
@@ -199,6 +229,10 @@ def lammps_input(chain: TaperedChain, bead: Material, dt: float, n_steps: int,
     k_wall = lammps_pair_k(chain.hertz[n], chain.radii[n - 1], math.inf)
     e, nu = bead.youngs_modulus * modulus_factor, bead.poisson_ratio
     no_friction = "tangential linear_nohistory 0.0 0.0"
+    damp = "0.0"
+    if alpha > 0:
+        damp = _num(lammps_restitution(alpha))
+        no_friction = f"damping coeff_restitution {no_friction} limit_damping"
     lines = [
         "units si", "atom_style sphere", "dimension 3", "boundary f f f",
         "atom_modify map array",
@@ -217,11 +251,11 @@ def lammps_input(chain: TaperedChain, bead: Material, dt: float, n_steps: int,
               f"set atom {striker_type} vz {_num(-chain.impact_velocity)}",
               "pair_style granular",
               # every bead pair (and a never-touching striker pair) from 440C's E and nu
-              f"pair_coeff * * hertz/material {_num(e)} 0.0 {_num(nu)} {no_friction}",
+              f"pair_coeff * * hertz/material {_num(e)} {damp} {_num(nu)} {no_friction}",
               # the flat striker face on bead 1: the flat's own A_0
-              f"pair_coeff 1 {striker_type} hertz {_num(k_striker)} 0.0 {no_friction}",
+              f"pair_coeff 1 {striker_type} hertz {_num(k_striker)} {damp} {no_friction}",
               "neighbor 0.001 bin", "neigh_modify every 1 delay 0 check yes",
-              f"fix wall all wall/gran granular hertz {_num(k_wall)} 0.0 {no_friction} "
+              f"fix wall all wall/gran granular hertz {_num(k_wall)} {damp} {no_friction} "
               "zplane 0.0 NULL contacts",
               "fix nve all nve/sphere",
               "compute wall_force all reduce sum f_wall[4]",
@@ -272,43 +306,60 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"(R_N = {chain.radii[-1] * 1e3:.3f} mm), masses {chain.masses[0] * 1e3:.2f}"
           f"..{chain.masses[-1] * 1e3:.3f} g; striker {chain.striker_mass * 1e3:g} g at "
           f"{chain.impact_velocity:.4g} m/s; dt = {DT:g} s, {n_steps} steps")
-    start = time.perf_counter()
-    ours = granchain_wall_force(chain.radii, chain.masses, chain.striker_mass,
-                                chain.impact_velocity, chain.hertz, chain.contact_length,
-                                DT, n_steps, SAMPLE_EVERY)
-    ours_time = time.perf_counter() - start
-    half = granchain_wall_force(chain.radii, chain.masses, chain.striker_mass,
-                                chain.impact_velocity, chain.hertz, chain.contact_length,
-                                DT / 2, 2 * n_steps, 2 * SAMPLE_EVERY)
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "wall_force.txt"
-        start = time.perf_counter()
-        theirs = lammps_wall_force(args.lmp, lammps_input(chain, bead, DT, n_steps,
-                                                          SAMPLE_EVERY, str(out)), out)
-        theirs_time = time.perf_counter() - start
-        stiffer = lammps_wall_force(args.lmp, lammps_input(chain, bead, DT, n_steps,
-                                                           SAMPLE_EVERY, str(out), 1.01), out)
-    if theirs.shape != ours.shape:
-        raise RuntimeError(f"LAMMPS wrote {theirs.shape[0]} samples, granchain {ours.shape[0]}")
-    peak = ours.max()
-    t_peak = ours.argmax() * SAMPLE_EVERY * DT
-    error = np.abs(ours - theirs).max() / peak
-    dt_error = np.abs(ours - half).max() / peak
-    stiffer_error = np.abs(ours - stiffer).max() / peak
     print(f"command: {command}")
     print(f"LAMMPS: {lammps_versions(args.lmp)}, serial (one process, one OpenMP thread)")
     print()
-    print("| quantity | value |")
-    print("|---|---|")
-    print(f"| peak wall force, granchain chain1d (N) | {peak:.6f} at {t_peak * 1e3:.4f} ms |")
-    print(f"| peak wall force, LAMMPS (N) | {theirs.max():.6f} |")
-    print(f"| max \\|F_granchain − F_LAMMPS\\| / peak | {error:.1e} |")
-    print(f"| max \\|F(dt) − F(dt/2)\\| / peak, granchain (for scale) | {dt_error:.1e} |")
-    print(f"| max \\|F_granchain − F_LAMMPS\\| / peak, LAMMPS's bead E 1 % higher (for "
-          f"scale) | {stiffer_error:.1e} |")
-    print(f"| wall time granchain / LAMMPS (s) | {ours_time:.2f} / {theirs_time:.2f} |")
-    ok = error <= TOLERANCE
-    print(f"\n{'PASS' if ok else 'FAIL'}: {error:.1e} {'<=' if ok else '>'} {TOLERANCE:g}")
+    print("| chain | peak wall force, granchain (N) | at (ms) | peak, LAMMPS (N) | "
+          "max \\|F_granchain − F_LAMMPS\\| / peak | for scale: max \\|F(dt) − F(dt/2)\\| "
+          "/ peak, granchain | wall time granchain / LAMMPS (s) |")
+    print("|---|---|---|---|---|---|---|")
+    worst = 0.0
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "wall_force.txt"
+        for label, alpha in (("pure Hertz", 0.0), (f"Tsuji α_n = {ALPHA_N:g}", ALPHA_N)):
+            tsuji = tsuji_coefficients(chain, alpha)
+            start = time.perf_counter()
+            ours = granchain_wall_force(chain.radii, chain.masses, chain.striker_mass,
+                                        chain.impact_velocity, chain.hertz,
+                                        chain.contact_length, DT, n_steps, SAMPLE_EVERY, tsuji)
+            ours_time = time.perf_counter() - start
+            half = granchain_wall_force(chain.radii, chain.masses, chain.striker_mass,
+                                        chain.impact_velocity, chain.hertz,
+                                        chain.contact_length, DT / 2, 2 * n_steps,
+                                        2 * SAMPLE_EVERY, tsuji)
+            start = time.perf_counter()
+            theirs = lammps_wall_force(args.lmp, lammps_input(
+                chain, bead, DT, n_steps, SAMPLE_EVERY, str(out), alpha=alpha), out)
+            theirs_time = time.perf_counter() - start
+            if theirs.shape != ours.shape:
+                raise RuntimeError(f"LAMMPS wrote {theirs.shape[0]} samples, granchain "
+                                   f"{ours.shape[0]}")
+            peak = ours.max()
+            error = np.abs(ours - theirs).max() / peak
+            worst = max(worst, error)
+            print(f"| {label} | {peak:.6f} | {ours.argmax() * SAMPLE_EVERY * DT * 1e3:.4f} | "
+                  f"{theirs.max():.6f} | {error:.1e} | {np.abs(ours - half).max() / peak:.1e} "
+                  f"| {ours_time:.2f} / {theirs_time:.2f} |")
+            if alpha > 0.0:  # LAMMPS damps with the half-step velocity: first order in dt
+                for k in (2, 4):
+                    finer = granchain_wall_force(
+                        chain.radii, chain.masses, chain.striker_mass, chain.impact_velocity,
+                        chain.hertz, chain.contact_length, DT / k, k * n_steps,
+                        k * SAMPLE_EVERY, tsuji)
+                    theirs = lammps_wall_force(args.lmp, lammps_input(
+                        chain, bead, DT / k, k * n_steps, k * SAMPLE_EVERY, str(out),
+                        alpha=alpha), out)
+                    print(f"| {label}, dt/{k} on both sides | {finer.max():.6f} | | "
+                          f"{theirs.max():.6f} | "
+                          f"{np.abs(finer - theirs).max() / finer.max():.1e} | | |")
+            if alpha == 0.0:  # the comparison's resolution: one modulus 1 % off on one side
+                stiffer = lammps_wall_force(args.lmp, lammps_input(
+                    chain, bead, DT, n_steps, SAMPLE_EVERY, str(out), 1.01), out)
+                print(f"| pure Hertz, LAMMPS's bead E 1 % higher (for scale) | | | "
+                      f"{stiffer.max():.6f} | {np.abs(ours - stiffer).max() / peak:.1e} | | |")
+    ok = worst <= TOLERANCE
+    print(f"\n{'PASS' if ok else 'FAIL'}: the largest, {worst:.1e}, "
+          f"{'<=' if ok else '>'} {TOLERANCE:g}")
     return 0 if ok else 1
 
 

@@ -1,7 +1,8 @@
 """The tapered chain of benchmarks/lammps_tapered.py (make bench-lammps), checked without
 LAMMPS: its per-contact Hertz coefficients and contact lengths against the closed form of a
 geometric taper, its masses against the density, the uniform limit against chain1d's own
-arrays, and the LAMMPS input it writes against the same chain (issue 23 item 7).
+arrays, its Tsuji coefficients and their LAMMPS restitution against the two conventions, and
+the LAMMPS input it writes against the same chain (issue 23 item 7).
 """
 
 from __future__ import annotations
@@ -16,8 +17,10 @@ from benchmarks.lammps_tapered import (
     PAPER,
     STRIKER_SPHERE_RADIUS,
     lammps_input,
+    lammps_restitution,
     tapered_chain,
     touching_heights,
+    tsuji_coefficients,
 )
 from granchain.config import load_config
 from granchain.models.chain1d import build_chain
@@ -98,3 +101,29 @@ def test_lammps_input_is_the_same_chain():
     e, nu = map(float, re.search(r"pair_coeff \* \* hertz/material (\S+) 0.0 (\S+)", text)
                 .groups())
     assert (e, nu) == (E, NU)
+
+
+def test_tsuji_coefficients_and_their_lammps_restitution():
+    """issue 23 item 7: gamma_c / d^(1/4) = alpha sqrt(m_c A_c), m_c the reduced mass of
+    the striker and bead 1, of beads c and c + 1, and bead N's own on the fixed wall; the e
+    given to LAMMPS's ``damping coeff_restitution`` makes its prefactor -sqrt(3/2) 2
+    sqrt(5/6) ln e / sqrt(pi^2 + ln^2 e) (on sqrt(m* F_el / d) = sqrt(m* A) d^(1/4)) alpha."""
+    chain, bead = tapered_chain(12, 9.53e-3, 0.9)
+    alpha = 0.01
+    m = np.concatenate(([chain.striker_mass], chain.masses))
+    m_eff = np.concatenate((m[:-1] * m[1:] / (m[:-1] + m[1:]), [m[-1]]))
+    np.testing.assert_allclose(tsuji_coefficients(chain, alpha),
+                               alpha * np.sqrt(m_eff * chain.hertz), rtol=1e-14)
+    assert not tsuji_coefficients(chain, 0.0).any()
+    for a in (1e-3, 0.01, 0.3):
+        log_e = math.log(lammps_restitution(a))
+        lammps = -math.sqrt(1.5) * 2 * math.sqrt(5 / 6) * log_e / math.sqrt(math.pi**2
+                                                                          + log_e**2)
+        assert lammps == pytest.approx(a, rel=1e-12)
+    text = lammps_input(chain, bead, 1e-8, 100, 10, "out.txt", alpha=alpha)
+    e = lammps_restitution(alpha)
+    for model in ("pair_coeff \\* \\* hertz/material \\S+", f"pair_coeff 1 {len(m)} hertz \\S+",
+                  "wall/gran granular hertz \\S+"):
+        spec = re.search(rf"{model} (\S+) (.*)", text)
+        assert float(spec[1]) == e  # the damping argument of the normal model
+        assert "damping coeff_restitution" in spec[2] and "limit_damping" in spec[2]
