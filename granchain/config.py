@@ -26,7 +26,7 @@ from typing import Any
 
 import yaml
 
-from granchain import geometry, study
+from granchain import geometry, histories, study
 from granchain.errors import GranchainError
 from granchain.models import base, registry
 from granchain.scene import (
@@ -1527,7 +1527,6 @@ def run_plan(scene: Scene) -> RunPlan:
     s = scene.solver
     record_end = base.force_record_end(scene)  # the 2-D levels' force record
     beam = level.beam_guides and not scene.guides.rigid
-    n = scene.beads.count
     if level.name == "chain1d":
         dt_max, rule = base.auto_dt(scene, CHAIN1D_PERIOD_FRACTION), "solver.dt_safety"
     else:
@@ -1547,13 +1546,14 @@ def run_plan(scene: Scene) -> RunPlan:
     if level.name == "chain1d":
         n_samples = int(math.floor(t_end / interval + 1e-9)) + 1
         steps = (n_samples - 1) * every
-        values = n_samples * (1 + 2 + (n + 1) + 5)  # t, two forces, each contact, energies
+        rows = {"t": n_samples}
     else:
         steps = int(math.ceil(t_end / dt - 1e-9))
         slow_every = every * max(1, round(s.sample_rate / s.slow_sample_rate))
         n_fast = int(math.floor(min(t_end, record_end) / interval + 1e-9)) + 1
         n_slow = steps // slow_every + 1
-        values = 3 * n_fast + 11 * n_slow  # t, two forces; t_guide, deflection, energies
+        rows = {"t": n_fast, "t_guide": n_slow}
+    values = histories.output_values(scene, level, rows)  # every history the run writes
     return RunPlan(level=level.name, dt=dt, dt_rule=rule, t_end=t_end, steps=steps,
                    output_bytes=BYTES_PER_VALUE * values)
 

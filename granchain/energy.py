@@ -17,12 +17,11 @@ from collections.abc import Mapping, MutableMapping
 import numpy as np
 
 from granchain.core.structs import DISSIPATION_CHANNELS, OVERLAP_CONTACT_TYPES
+from granchain.histories import DEM2D, channel_totals
 
 # the energy history each channel splits, on the 2-D levels (chain1d: energy_dissipated,
-# normal dashpots only)
-CHANNEL_TOTALS = {"normal": "energy_dissipated_normal",
-                  "tangential": "energy_dissipated_tangential",
-                  "sliding": "energy_dissipated_sliding"}
+# normal dashpots only): the histories declared with ``splits`` (granchain.histories)
+CHANNEL_TOTALS = channel_totals(DEM2D)
 _ATTR_PREFIX = "meta_"
 
 

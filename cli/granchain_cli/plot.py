@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import click
 
+from granchain.histories import plot_choices
 from granchain_cli.options import OneLineCommand, store_argument
 
-QUANTITY_CHOICES = ("sensor_force", "striker_force", "guide_deflection", "energy")
+# the histories' declarations name them (granchain.histories: cheap, no numpy)
+QUANTITY_CHOICES = tuple(plot_choices())
 
 
 @click.command("plot", cls=OneLineCommand)

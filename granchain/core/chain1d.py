@@ -136,7 +136,7 @@ def _energies(z, v, half_mass, weight, overlap_force):
 
 @njit(cache=True)
 def chain1d_energy(z, v, length, a_coef, mass, gravity, out):
-    """Kinetic, contact and gravitational energy into out (CHAIN1D_ENERGY_COLUMNS but the
+    """Kinetic, contact and gravitational energy into out (CHAIN1D_*_ENERGY but the
     last), the contact energy by the direct Hertz formula (the kernels take it from
     chain1d_contacts; tests compare the two)."""
     kinetic = 0.0
@@ -175,7 +175,7 @@ def _total(x):
 
 @njit(cache=True, inline="always")
 def _record(row, force, kinetic, contact, gravity_pe, dissipated, samples):
-    """Write sample row: contact forces and the CHAIN1D_ENERGY_COLUMNS."""
+    """Write sample row: contact forces and the CHAIN1D_*_ENERGY columns."""
     for c in range(force.shape[0]):
         samples.contact_force[row, c] = force[c]
     _record_energy(row, kinetic, contact, gravity_pe, dissipated, samples)

@@ -604,7 +604,7 @@ def record_fast(out_fast, row, fn_out):
 
 @njit(cache=True, inline="always")
 def record_slow(out_slow, row, deflection, en, dissipated):
-    """A slow history row (SLOW_COLUMNS)."""
+    """A slow history row (SLOW_DEFLECTION, SLOW_ENERGY + k, SLOW_DISSIPATED + k)."""
     out_slow[row, SLOW_DEFLECTION] = deflection
     for k in range(ENERGY_ENTRIES):
         out_slow[row, SLOW_ENERGY + k] = en[k]

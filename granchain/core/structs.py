@@ -17,10 +17,10 @@ import numpy as np
 # what every level's kernels find over every step (not only at the samples)
 # =========================================================================================
 
-# entries of an extrema vector (Chain1dSamples.extrema, Dem2dHistories.extrema), named as
-# the histories that carry them: the largest sensor force and its time, the largest
-# |guide deflection| (0 without a deflection history)
-EXTREMA_COLUMNS = ("step_peak_force", "step_peak_time", "step_max_deflection")
+# entries of an extrema vector (Chain1dSamples.extrema, Dem2dHistories.extrema), stored as
+# the histories step_peak_force, step_peak_time and step_max_deflection (granchain/
+# histories.py): the largest sensor force and its time, the largest |guide deflection| (0
+# without a deflection history)
 EXTREMA_PEAK_FORCE, EXTREMA_PEAK_TIME, EXTREMA_MAX_DEFLECTION = range(3)
 EXTREMA_ENTRIES = 3
 # entries of a max-overlap vector (the largest overlap of each contact type over the run,
@@ -93,7 +93,7 @@ class Chain1dSamples(NamedTuple):
     """The kernels' output: one row per sample, and the extrema over every step."""
 
     contact_force: np.ndarray  # (n_samples, N + 1): column c is contact c
-    energy: np.ndarray  # (n_samples, 4): CHAIN1D_ENERGY_COLUMNS
+    energy: np.ndarray  # (n_samples, CHAIN1D_ENERGY_ENTRIES): CHAIN1D_*_ENERGY
     extrema: np.ndarray  # (EXTREMA_ENTRIES,)
     max_overlap: np.ndarray  # (OVERLAP_ENTRIES,)
     # (OVERLAP_ENTRIES,): the dashpots' work by contact type at the last sample (NaN: none)
@@ -103,12 +103,13 @@ class Chain1dSamples(NamedTuple):
 
 
 # columns of Chain1dSamples.energy (the gravitational energy is sum m g z, not relative to
-# its start) and of Chain1dSamples.contact_force, for the kernels and their readers alike
-CHAIN1D_ENERGY_COLUMNS = ("kinetic", "contact", "gravity", "dissipated")
+# its start) and of Chain1dSamples.contact_force; the histories they are stored as are
+# declared in granchain/histories.py (tests/test_histories.py checks the two agree)
 CHAIN1D_KINETIC_ENERGY = 0
 CHAIN1D_CONTACT_ENERGY = 1
 CHAIN1D_GRAVITY_ENERGY = 2
 CHAIN1D_DISSIPATED_ENERGY = 3
+CHAIN1D_ENERGY_ENTRIES = 4
 CHAIN1D_STRIKER_CONTACT = 0
 CHAIN1D_SENSOR_CONTACT = -1  # the last contact
 
@@ -117,7 +118,7 @@ def chain1d_samples(n_samples: int, n_contacts: int) -> Chain1dSamples:
     """Output arrays for ``n_samples`` samples (every row is written by a run that returns
     STATUS_OK)."""
     return Chain1dSamples(np.empty((n_samples, n_contacts)),
-                          np.empty((n_samples, len(CHAIN1D_ENERGY_COLUMNS))),
+                          np.empty((n_samples, CHAIN1D_ENERGY_ENTRIES)),
                           np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES),
                           np.zeros(OVERLAP_ENTRIES), np.zeros(n_samples))
 
@@ -336,12 +337,11 @@ def dem2d_monitor(dof: int, frame_angle: float) -> np.ndarray:
     monitor[MONITOR_SIN] = math.sin(frame_angle)
     return monitor
 # columns of the fast history (forces) and of the slow one (deflection, the energies in
-# ENERGY_* order from SLOW_ENERGY, the dissipated energies from SLOW_DISSIPATED)
-FAST_COLUMNS = ("sensor_force", "striker_force", "sensor_signal")
+# ENERGY_* order from SLOW_ENERGY, the dissipated energies from SLOW_DISSIPATED); the
+# histories they are stored as, and when, are declared in granchain/histories.py
+# (tests/test_histories.py checks the two agree)
 FAST_SENSOR, FAST_STRIKER, FAST_SIGNAL = range(3)  # FAST_SIGNAL: written with the sensor on
-SLOW_COLUMNS = ("guide_deflection", "kinetic", "contact", "guide_strain", "gravity",
-                "dissipated_normal", "dissipated_tangential", "dissipated_sliding",
-                "dissipated_structural", "dissipated_viscoelastic", "dissipated_top_slider")
+FAST_ENTRIES = 3
 SLOW_DEFLECTION = 0
 SLOW_ENERGY = 1
 SLOW_DISSIPATED = SLOW_ENERGY + ENERGY_ENTRIES
@@ -350,14 +350,15 @@ SLOW_DISSIPATED = SLOW_ENERGY + ENERGY_ENTRIES
 DISSIPATED_VISCOELASTIC = 4  # the guides' Maxwell arms (core/prony.py)
 DISSIPATED_TOP_SLIDER = 5  # the top slider's Coulomb work (threshold x slip)
 DISSIPATED_ENTRIES = 6
+SLOW_ENTRIES = SLOW_DISSIPATED + DISSIPATED_ENTRIES
 
 
 class Dem2dHistories(NamedTuple):
     """The kernels' output: one row per sample, the first the initial state, and the
     extrema over every step."""
 
-    fast: np.ndarray  # (n_fast, FAST_COLUMNS)
-    slow: np.ndarray  # (n_slow, SLOW_COLUMNS)
+    fast: np.ndarray  # (n_fast, FAST_ENTRIES)
+    slow: np.ndarray  # (n_slow, SLOW_ENTRIES)
     monitor: np.ndarray  # (MONITOR_ENTRIES,): which DOF the deflection is
     extrema: np.ndarray  # (EXTREMA_ENTRIES,)
     max_overlap: np.ndarray  # (OVERLAP_ENTRIES,)
@@ -366,8 +367,8 @@ class Dem2dHistories(NamedTuple):
 
 
 def dem2d_histories(n_fast: int, n_slow: int, monitor: np.ndarray) -> Dem2dHistories:
-    return Dem2dHistories(np.zeros((n_fast, len(FAST_COLUMNS))),
-                          np.zeros((n_slow, len(SLOW_COLUMNS))), monitor,
+    return Dem2dHistories(np.zeros((n_fast, FAST_ENTRIES)),
+                          np.zeros((n_slow, SLOW_ENTRIES)), monitor,
                           np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES),
                           np.zeros((len(DISSIPATION_CHANNELS), OVERLAP_ENTRIES)))
 

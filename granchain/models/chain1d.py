@@ -19,14 +19,6 @@ from granchain.core.chain1d import (
 )
 from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_OK, status_text
 from granchain.core.structs import (
-    CHAIN1D_CONTACT_ENERGY,
-    CHAIN1D_DISSIPATED_ENERGY,
-    CHAIN1D_GRAVITY_ENERGY,
-    CHAIN1D_KINETIC_ENERGY,
-    CHAIN1D_SENSOR_CONTACT,
-    CHAIN1D_STRIKER_CONTACT,
-    EXTREMA_PEAK_FORCE,
-    EXTREMA_PEAK_TIME,
     Chain1d,
     Chain1dAdaptiveSteps,
     Chain1dFixedSteps,
@@ -34,6 +26,7 @@ from granchain.core.structs import (
     chain1d_samples,
 )
 from granchain.energy import by_contact_meta
+from granchain.histories import CHAIN1D, channel_totals, pack
 from granchain.models.base import (
     RunResult,
     SimulationError,
@@ -46,6 +39,7 @@ from granchain.models.base import (
     step_key,
     weak_impact_hint,
 )
+from granchain.models.registry import LEVELS
 from granchain.scene import (
     Scene,
     impact_energy,
@@ -111,16 +105,6 @@ def t_end(scene: Scene) -> float:
     return scene.solver.t_end if scene.solver.t_end is not None else auto_t_end(scene)
 
 
-# the extrema over every step: one value each (max_overlap: one per contact type, in the
-# order of structs.OVERLAP_CONTACT_TYPES), on no time base
-STEP_EXTREMA_UNITS = {"step_peak_force": "N", "step_peak_time": "s", "max_overlap": "m"}
-_SAMPLED_UNITS = {"t": "s", "sensor_force": "N", "striker_force": "N", "contact_forces": "N",
-                  **{k: "J" for k in ("energy_kinetic", "energy_contact", "energy_gravity",
-                                      "energy_dissipated", "energy_error")}}
-_UNITS = {**_SAMPLED_UNITS, **STEP_EXTREMA_UNITS}
-_TIME_BASES = {k: "t" for k in _SAMPLED_UNITS if k != "t"}
-
-
 def simulate(scene: Scene) -> RunResult:
     if scene.sensor_spring and scene.solver.integrator == TI:  # config.SENSOR_REFUSED
         raise SimulationError(f"the sensor cap (sensor.stiffness, sensor.cap_mass) runs on "
@@ -157,43 +141,22 @@ def simulate(scene: Scene) -> RunResult:
         t_reached, dt_used = steps * dt, dt
     if status != STATUS_OK:
         raise SimulationError(_failure_message(status, t_reached, dt_used, scene))
-    # in place, bit for bit as np.arange(n) * dt * every and energy.sum(axis=1) (numpy's
-    # 4-wide row reduction is slow): at 0.4 ms a run, each temporary array shows
+    # in place, bit for bit as np.arange(n) * dt * every (and histories.energy_error sums
+    # in place too): at 0.4 ms a run, each temporary array shows
     t = np.arange(n_samples, dtype=np.float64)
     t *= dt
     t *= every
-    forces, energy = samples.contact_force, samples.energy
-    kinetic, contact = energy[:, CHAIN1D_KINETIC_ENERGY], energy[:, CHAIN1D_CONTACT_ENERGY]
-    gravity_pe = energy[:, CHAIN1D_GRAVITY_ENERGY]
-    dissipated = energy[:, CHAIN1D_DISSIPATED_ENERGY]
-    error = kinetic + contact
-    error += gravity_pe
-    error += dissipated
-    error -= error[0]
-    histories = {
-        "t": t,
-        "sensor_force": forces[:, CHAIN1D_SENSOR_CONTACT].copy(),
-        "striker_force": forces[:, CHAIN1D_STRIKER_CONTACT].copy(),
-        "contact_forces": forces,
-        "energy_kinetic": kinetic.copy(),
-        "energy_contact": contact.copy(),
-        "energy_gravity": gravity_pe - gravity_pe[0],
-        "energy_dissipated": dissipated.copy(),
-        "energy_error": error,
-        "step_peak_force": samples.extrema[EXTREMA_PEAK_FORCE:EXTREMA_PEAK_FORCE + 1].copy(),
-        "step_peak_time": samples.extrema[EXTREMA_PEAK_TIME:EXTREMA_PEAK_TIME + 1].copy(),
-        "max_overlap": samples.max_overlap.copy(),
-    }
-    units, time_bases = dict(_UNITS), dict(_TIME_BASES)
-    if scene.sensor_spring:
-        histories["sensor_signal"] = samples.sensor_signal.copy()
-        units["sensor_signal"], time_bases["sensor_signal"] = "N", "t"
+    output = {"contact_force": samples.contact_force, "energy": samples.energy,
+              "extrema": samples.extrema, "max_overlap": samples.max_overlap,
+              "sensor_signal": samples.sensor_signal}
+    histories, units, time_bases = pack(scene, LEVELS["chain1d"], output, {"t": t},
+                                        raw_energy_terms=True)
     return RunResult(
         run_id=scene.run_id, model="chain1d", status="ok", dt=dt_used, n_steps=steps,
         wall_time=wall, histories=histories, units=units, time_bases=time_bases,
         meta={"sample_every": every, "impact_energy_J": e_in,
               "integrator": scene.solver.integrator, "kernel_load_time_s": kernel_load,
-              **by_contact_meta(samples.dissipated_by_contact, ("normal",))},
+              **by_contact_meta(samples.dissipated_by_contact, tuple(channel_totals(CHAIN1D)))},
     )
 
 

@@ -41,14 +41,7 @@ from granchain.core.prony import arm_table, visco_state
 from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_OK, status_text
 from granchain.core.structs import (
     CAP_ENTRIES,
-    EXTREMA_MAX_DEFLECTION,
-    EXTREMA_PEAK_FORCE,
-    EXTREMA_PEAK_TIME,
-    FAST_SENSOR,
-    FAST_SIGNAL,
-    FAST_STRIKER,
     FLAG_BEAM,
-    FLAG_VISCOELASTIC,
     PAIR_COLUMNS,
     PAIR_FRICTION,
     PAIR_HERTZ,
@@ -56,7 +49,6 @@ from granchain.core.structs import (
     PAIR_TANGENTIAL_DAMPING,
     PAIR_TSUJI,
     SEARCH_XI,
-    SLOW_COLUMNS,
     TANGENTIAL_COLUMNS,
     Dem2dBodies,
     Dem2dContacts,
@@ -74,6 +66,7 @@ from granchain.core.structs import (
 from granchain.core.top_plate import NO_PLATE, PlateModel
 from granchain.energy import by_contact_meta
 from granchain.geometry import ChainGeometry, scene_geometry
+from granchain.histories import pack
 from granchain.models.base import (
     RunResult,
     SimulationError,
@@ -88,6 +81,7 @@ from granchain.models.base import (
     step_key,
     weak_impact_hint,
 )
+from granchain.models.registry import LEVELS
 from granchain.models.settle import settle, settle_sensor_cap
 from granchain.scene import (
     Scene,
@@ -108,12 +102,6 @@ BEAM_DT_FRACTION = 0.5  # of the FE model's explicit stability limit 2 / omega_m
 # Psi and momentum within 1e-4 of the DOPRI5 reference on the paper scenes, ten times
 # inside the 0.1 % target (docs/accuracy.md); half the cost of 1/400.
 PERIOD_FRACTION = 1.0 / 200.0
-# the extrema over every step (structs.EXTREMA_COLUMNS; max_overlap: one per contact type,
-# in the order of structs.OVERLAP_CONTACT_TYPES): one value each, on no time base
-STEP_EXTREMA_UNITS = {"step_peak_force": "N", "step_peak_time": "s", "max_overlap": "m",
-                      "step_max_deflection": "m"}
-
-
 @dataclass
 class DemSetup:
     """Everything the kernels need for one scene (built once per run), plus what the result
@@ -411,62 +399,16 @@ def simulate(scene: Scene, level: str) -> RunResult:
                  wall, out, kf, ks, e_in, {**diag, "kernel_load_time_s": kernel_load})
 
 
-def _step_extrema(s: DemSetup, out) -> dict[str, np.ndarray]:
-    """The extrema over every step (structs.EXTREMA_*, OVERLAP_*), one value each (the
-    overlaps: one per contact type); the deflection where the guides are elastic."""
-    extrema = {"step_peak_force": out.extrema[EXTREMA_PEAK_FORCE:EXTREMA_PEAK_FORCE + 1],
-               "step_peak_time": out.extrema[EXTREMA_PEAK_TIME:EXTREMA_PEAK_TIME + 1],
-               "max_overlap": out.max_overlap}
-    if s.model.flags[FLAG_BEAM]:
-        extrema["step_max_deflection"] = out.extrema[EXTREMA_MAX_DEFLECTION:
-                                                     EXTREMA_MAX_DEFLECTION + 1]
-    return {k: v.copy() for k, v in extrema.items()}
-
-
 def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reached, wall, out,
           kf, ks, e_in, diag):
     """RunResult; ``dt`` is the step (DOPRI5: the mean accepted step), ``steps`` accepted;
     ``out`` the kernel's Dem2dHistories, of which ``kf`` fast and ``ks`` slow rows hold."""
     fast, slow = out.fast[:kf], out.slow[:ks]
-    e = {name: slow[:, k].copy() for k, name in enumerate(SLOW_COLUMNS)}
-    gravity = e["gravity"] - e["gravity"][0]
-    total = (e["kinetic"] + e["contact"] + e["guide_strain"] + gravity + e["dissipated_normal"]
-             + e["dissipated_tangential"] + e["dissipated_sliding"]
-             + e["dissipated_structural"] + e["dissipated_viscoelastic"])
-    slider = s.model.guides.top_slider.size > 0
-    if slider:  # only where there is one: the paper's histories stay as they were
-        total = total + e["dissipated_top_slider"]
-    histories = {
-        "t": np.arange(fast.shape[0]) * fast_interval,
-        "sensor_force": fast[:, FAST_SENSOR].copy(),
-        "striker_force": fast[:, FAST_STRIKER].copy(),
-        "t_guide": np.arange(slow.shape[0]) * fast_interval * (slow_every // every),
-        "guide_deflection": e["guide_deflection"],
-        "energy_kinetic": e["kinetic"],
-        "energy_contact": e["contact"],
-        "energy_guide_strain": e["guide_strain"],
-        "energy_gravity": gravity,
-        "energy_dissipated_normal": e["dissipated_normal"],
-        "energy_dissipated_tangential": e["dissipated_tangential"],
-        "energy_dissipated_sliding": e["dissipated_sliding"],
-        "energy_dissipated_structural": e["dissipated_structural"],
-        "energy_error": total - total[0],
-    }
-    if scene.sensor_spring:  # what the transducer reads, on the contact force's time base
-        histories["sensor_signal"] = fast[:, FAST_SIGNAL].copy()
-    if s.model.flags[FLAG_VISCOELASTIC]:  # only then: an elastic run's histories as before
-        histories["energy_dissipated_viscoelastic"] = e["dissipated_viscoelastic"]
-    if slider:
-        histories["energy_dissipated_top_slider"] = e["dissipated_top_slider"]
-    units = {k: "J" for k in histories if k.startswith("energy_")}
-    units.update(t="s", t_guide="s", sensor_force="N", striker_force="N", guide_deflection="m",
-                 sensor_signal="N")
-    units = {k: v for k, v in units.items() if k in histories}
-    bases = {k: ("t" if k in ("sensor_force", "striker_force", "sensor_signal") else "t_guide")
-             for k in histories if k not in ("t", "t_guide")}
-    extrema = _step_extrema(s, out)  # on no time base
-    histories.update(extrema)
-    units.update({k: STEP_EXTREMA_UNITS[k] for k in extrema})
+    times = {"t": np.arange(fast.shape[0]) * fast_interval,
+             "t_guide": np.arange(slow.shape[0]) * fast_interval * (slow_every // every)}
+    output = {"fast": fast, "slow": slow, "extrema": out.extrema,
+              "max_overlap": out.max_overlap}
+    histories, units, bases = pack(scene, LEVELS[level], output, times)
     meta = {"impact_energy_J": e_in, "sample_every": every, "slow_sample_every": slow_every,
             "guide_first_bending_frequency_Hz": s.first_bending_frequency,
             "guide_elements": scene.guides.elements, "chain_height_m": s.geometry.height,

@@ -9,6 +9,7 @@ differ in (matrix axes, parameter variants: report.variants). ``energy`` draws e
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -17,6 +18,7 @@ import numpy as np
 
 from granchain import __version__, output_files
 from granchain.errors import GranchainError
+from granchain.histories import plot_choices
 from granchain.report.data import one_line
 from granchain.report.variants import find_variants
 from granchain.store import Store, StoredRun
@@ -31,17 +33,32 @@ class Drawn:
 
     label: str  # y axis, with the unit shown
     scale: float  # stored SI value x scale = the value drawn
-    prefix: bool = False  # every history whose name starts with ``history``
-    history: str = ""
+    histories: tuple[str, ...]  # the declared histories it draws (those a run stores)
+
+    @property
+    def several(self) -> bool:
+        """A group (energy): one panel per history when several runs are drawn."""
+        return len(self.histories) > 1
+
+    @property
+    def prefix(self) -> str:
+        """A group's common name prefix ("energy_"; "" for one history)."""
+        return os.path.commonprefix(self.histories) if self.several else ""
+
+    @property
+    def what(self) -> str:
+        """The histories in a message: "sensor_force", "energy_*"."""
+        return self.prefix + "*" if self.several else self.histories[0]
+
+    def short(self, name: str) -> str:
+        """A group member's name in a legend or title: "dissipated normal"."""
+        return name.removeprefix(self.prefix).replace("_", " ")
 
 
-PLOTTED: dict[str, Drawn] = {
-    "sensor_force": Drawn("sensor force F (N)", 1.0, history="sensor_force"),
-    "striker_force": Drawn("striker force (N)", 1.0, history="striker_force"),
-    "guide_deflection": Drawn("guide deflection δ at mid-height (mm)", 1e3,
-                              history="guide_deflection"),
-    "energy": Drawn("energy (mJ)", 1e3, prefix=True, history="energy_"),
-}
+def plotted() -> dict[str, Drawn]:
+    """The ``--quantity`` choices, from the histories' declarations (granchain.histories)."""
+    return {choice: Drawn(plot.label, plot.scale, names)
+            for choice, (plot, names) in plot_choices().items()}
 TIME_SCALE = 1e3  # s -> ms
 
 
@@ -51,9 +68,8 @@ class PlotError(GranchainError):
 
 def histories_of(run: StoredRun, quantity: str) -> list[str]:
     """The stored histories of ``run`` that ``quantity`` draws (on a time base)."""
-    drawn = PLOTTED[quantity]
-    names = sorted(n for n in run.arrays if n.startswith(drawn.history)) if drawn.prefix \
-        else [drawn.history] if drawn.history in run.arrays else []
+    drawn = plotted()[quantity]
+    names = sorted(n for n in drawn.histories if n in run.arrays)
     return [n for n in names if run.time_base(n) in run.arrays
             and run.arrays[n].shape[:1] == run.arrays[run.time_base(n)].shape]
 
@@ -92,10 +108,11 @@ def run_figure(store: Store, run_ids: list[str], quantity: str) -> Figure:
     """The histories ``quantity`` of the runs ``run_ids`` (full ids) of ``store``."""
     from granchain.report.figures import CAPTION_SIZE, STYLE, WIDTH, pyplot
 
-    if quantity not in PLOTTED:
-        raise PlotError(f"--quantity {quantity}: expected one of {', '.join(PLOTTED)}")
+    choices = plotted()
+    if quantity not in choices:
+        raise PlotError(f"--quantity {quantity}: expected one of {', '.join(choices)}")
     runs = [store.run(rid) for rid in run_ids]
-    drawn = PLOTTED[quantity]
+    drawn = choices[quantity]
     for run in runs:
         if "t" not in run.arrays:
             why = f" (status {run.status}: {one_line(run.attrs.get('error', ''))})" \
@@ -106,8 +123,7 @@ def run_figure(store: Store, run_ids: list[str], quantity: str) -> Figure:
     if lacking:
         models = ", ".join(f"{rid} (model {store.run(rid).attrs.get('model', '?')})"
                            for rid in lacking)
-        raise PlotError(f"{store.path}: run(s) {models} store no {drawn.history}"
-                        f"{'*' if drawn.prefix else ''} history")
+        raise PlotError(f"{store.path}: run(s) {models} store no {drawn.what} history")
     variants = find_variants({run.run_id: run.attrs for run in runs})
     axes = axis_labels({run.run_id: run.attrs for run in runs})
     labels = {run.run_id: run_label(run.attrs, ", ".join(
@@ -116,7 +132,7 @@ def run_figure(store: Store, run_ids: list[str], quantity: str) -> Figure:
     if len(set(labels.values())) < len(labels):  # the same point twice: tell them apart
         labels = {rid: f"{label} ({rid[:8]})" for rid, label in labels.items()}
     panels = (sorted({n for ns in names.values() for n in ns})
-              if drawn.prefix and len(runs) > 1 else [None])
+              if drawn.several and len(runs) > 1 else [None])
     plt = pyplot()
     ncols = min(3, len(panels))
     nrows = -(-len(panels) // ncols)
@@ -134,20 +150,20 @@ def run_figure(store: Store, run_ids: list[str], quantity: str) -> Figure:
                         continue
                     t = run.arrays[run.time_base(name)]
                     values = np.asarray(run.arrays[name])
-                    label = labels[run.run_id] if panel is not None or not drawn.prefix \
-                        else name.removeprefix("energy_").replace("_", " ")
-                    style = {"color": colour} if panel is not None or not drawn.prefix \
+                    label = labels[run.run_id] if panel is not None or not drawn.several \
+                        else drawn.short(name)
+                    style = {"color": colour} if panel is not None or not drawn.several \
                         else {"color": plt.get_cmap("tab10")(j % 10)}
                     ax.plot(t * TIME_SCALE, values * drawn.scale, label=label, **style)
             ax.set_xlabel("time since impact t (ms)")
             ax.set_ylabel(drawn.label)
             if panel is not None:
-                ax.set_title(panel.removeprefix("energy_").replace("_", " "))
+                ax.set_title(drawn.short(panel))
         for ax in axes[len(panels):]:
             ax.set_visible(False)
         if len(panels) == 1:
             axes[0].legend()
-            if drawn.prefix:
+            if drawn.several:
                 axes[0].set_title(labels[runs[0].run_id])
         else:
             handles, texts = axes[0].get_legend_handles_labels()

@@ -12,6 +12,8 @@ from granchain.core.dem2d import dem2d_energy, dem2d_forces, dem2d_work, integra
 from granchain.core.status import STATUS_OK
 from granchain.core.structs import (
     BEAD_DRAG,
+    DISSIPATED_SLIDING,
+    DISSIPATED_TANGENTIAL,
     ENERGY_CONTACT,
     ENERGY_ENTRIES,
     ENERGY_GRAVITY,
@@ -20,7 +22,7 @@ from granchain.core.structs import (
     PAIR_COLUMNS,
     PAIR_HERTZ,
     SEARCH_XI,
-    SLOW_COLUMNS,
+    SLOW_DISSIPATED,
     TANGENTIAL_COLUMNS,
     Dem2dBodies,
     Dem2dContacts,
@@ -42,7 +44,6 @@ E_EFF = 1.0 / ((1 - NU_S**2) / E_S + (1 - NU_G**2) / E_G)
 B = 4.0 / 3.0 * math.sqrt(0.656 * R) * E_EFF
 AREA, INERTIA = math.pi * R_G**2, 0.25 * math.pi * R_G**4
 G = 9.81
-COL = {name: k for k, name in enumerate(SLOW_COLUMNS)}
 
 
 class Kernel:
@@ -168,8 +169,8 @@ def test_coulomb_sliding_dissipates_mu_fn_times_slip():
     e0 = 0.5 * M * v0**2
     for _ in range(2400):  # 24 ms: the slip phase lasts v0 / (3.5 mu g) = 9.7 ms
         out = k.run(dt, chunk)
-        slide += out[-1, COL["dissipated_sliding"]]
-        damped += out[-1, COL["dissipated_tangential"]]
+        slide += out[-1, SLOW_DISSIPATED + DISSIPATED_SLIDING]
+        damped += out[-1, SLOW_DISSIPATED + DISSIPATED_TANGENTIAL]
         now = k.vel[0, 0] + R * k.omg[0]  # speed of the bead's contact point
         if sliding:  # until the contact point first stops (then it rolls)
             sliding = now > 0.0

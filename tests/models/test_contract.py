@@ -29,7 +29,7 @@ import pytest
 from scipy.integrate import cumulative_trapezoid
 
 from granchain.config import KNOWN_KEYS
-from granchain.core.structs import EXTREMA_COLUMNS
+from granchain.histories import HISTORIES
 from granchain.models import RunResult, SimulationError
 from granchain.models.base import max_contact_frequency, transit_time_estimate
 from granchain.models.registry import INTEGRATORS, LEVELS, level_integrator_pairs
@@ -93,7 +93,7 @@ def reduced(request) -> tuple[str, str, Scene, RunResult]:
 
 # the extrema over every step: one value each (max_overlap: one per contact type), on no time
 # base (tests/test_step_extrema.py checks them)
-STEP_EXTREMA = {*EXTREMA_COLUMNS, "max_overlap"}
+STEP_EXTREMA = {h.name for h in HISTORIES if all(h.time_base(k) is None for k in h.kernels)}
 
 
 def time_datasets(result: RunResult) -> set[str]:
