@@ -87,7 +87,8 @@ def test_a_store_larger_than_max_output_size_is_refused_unless_raised():
     paper = load_config(PAPER).scenes
     total = sum(run_plan(s).output_bytes for s in paper)
     assert 10e6 < total < 15e6  # the paper store holds 10.5 MB
-    assert run_plan(paper[0]).output_bytes == 483_120  # chain1d 14.1 g: exact, as stored
+    # chain1d 14.1 g: exact, as stored (issue 23 item 4: 483_120 before, the extrema left out)
+    assert run_plan(paper[0]).output_bytes == 483_168
     message = refusal(["solver.sample_rate=1 GHz"])
     assert message == (
         "configs/smoke.yaml: solver.max_output_size: expected at least 1.41 GB, the histories "
