@@ -6,6 +6,7 @@ declaration reaches the estimate, the packing and the plot choices (issue 23 ite
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -207,3 +208,27 @@ def test_a_toy_history_reaches_the_estimate_the_packing_and_the_plot(stored, mon
     choices = report_runs.plotted()
     assert choices["toy_force"].histories == ("toy_force",)
     assert "energy_toy" in choices["energy"].histories
+
+
+def _table_rows() -> list[str]:
+    """docs/store.md's histories table, rendered from the declaration."""
+    def base(h: History, kernel: str) -> str:
+        if kernel not in h.kernels:
+            return "—"
+        b = h.time_base(kernel)
+        return "its own" if b == h.name else f"`{b}`" if b else "once"
+
+    width = {1: "1", "contacts": "N + 1"}
+    return [f"| `{h.name}` | {h.unit} | {width.get(h.width, str(h.width))} | "
+            f"{base(h, CHAIN1D)} | {base(h, DEM2D)} | "
+            f"{histories.CONDITIONS[h.written_when][1]} |" for h in HISTORIES]
+
+
+def test_store_doc_lists_the_declared_histories():
+    """issue 23 item 4: docs/store.md's table of histories is the declaration, row by row
+    (name, unit, values per sample, time base on each kernel, when written)."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "store.md").read_text()
+    start = text.index("<!-- histories table")
+    end = text.index("<!-- end histories table -->")
+    rows = [line for line in text[start:end].splitlines() if line.startswith("| `")]
+    assert rows == _table_rows()
