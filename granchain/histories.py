@@ -16,9 +16,10 @@ that they agree and that each kernel array's columns are declared once each.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 if TYPE_CHECKING:
     from granchain.models.registry import Level
@@ -69,8 +70,7 @@ class History:
 
     def written(self, scene: Scene, level: Level) -> bool:
         """Whether a run of ``scene`` at ``level`` stores this history."""
-        return (kernel_of(level) in self.kernels and self.needs <= level_capabilities(level)
-                and CONDITIONS[self.written_when][0](scene, level))
+        return self in written(scene, level)
 
     def time_base(self, kernel: str) -> str | None:
         """The dataset holding its sample times as ``kernel`` records it (a time base: its
@@ -84,6 +84,7 @@ class History:
         return width * (rows[base] if base else 1)
 
 
+@functools.cache
 def level_capabilities(level: Level) -> frozenset[str]:
     """The capabilities of a level, from today's Level flags (a stand-in for item 3's
     declared set): every level has a sensor cap; the 2-D levels hold a curved chain, the
@@ -184,13 +185,45 @@ def declared(name: str) -> History:
     raise KeyError(name)
 
 
+class Recorded(NamedTuple):
+    """A history as one kernel records it."""
+
+    history: History
+    field: str
+    column: int | str | None
+    time_base: str | None
+
+
+# (kernel, capabilities) -> (the HISTORIES it was made from, what such a level can write):
+# a run packs in microseconds (chain1d's whole run takes 0.4 ms)
+_CANDIDATES: dict[tuple[str, frozenset[str]], tuple[tuple[History, ...], list[Recorded]]] = {}
+
+
+def _candidates(kernel: str, caps: frozenset[str]) -> list[Recorded]:
+    """What a level of this kernel and these capabilities can write, in storing order: the
+    sampled histories, then those found over every step (no time base)."""
+    cached = _CANDIDATES.get((kernel, caps))
+    if cached is None or cached[0] is not HISTORIES:  # a test may extend HISTORIES
+        rows = [Recorded(h, *h.kernels[kernel], h.time_base(kernel)) for h in HISTORIES
+                if kernel in h.kernels and h.needs <= caps]
+        cached = HISTORIES, ([r for r in rows if r.time_base]
+                             + [r for r in rows if not r.time_base])
+        _CANDIDATES[(kernel, caps)] = cached
+    return cached[1]
+
+
+def recorded(scene: Scene, level: Level) -> list[Recorded]:
+    """The histories a run of ``scene`` at ``level`` stores, as its kernel records them,
+    in the order it stores them."""
+    return [r for r in _candidates(kernel_of(level), level_capabilities(level))
+            if r.history.written_when == "always"
+            or CONDITIONS[r.history.written_when][0](scene, level)]
+
+
 def written(scene: Scene, level: Level) -> list[History]:
     """The histories a run of ``scene`` at ``level`` stores, in the order it stores them:
     the sampled ones, then those found over every step (no time base)."""
-    kernel = kernel_of(level)
-    chosen = [h for h in HISTORIES if h.written(scene, level)]
-    return ([h for h in chosen if h.time_base(kernel)]
-            + [h for h in chosen if not h.time_base(kernel)])
+    return [r.history for r in recorded(scene, level)]
 
 
 def units_and_time_bases(histories: list[History], kernel: str
@@ -236,26 +269,25 @@ def pack(scene: Scene, level: Level, output: Mapping[str, Any], times: Mapping[s
     bases. energy_error sums the written energy terms as stored, or (``raw_energy_terms``,
     chain1d) as the kernel recorded them: the absolute gravitational energy, whose constant
     drops out of the drift; each level keeps its own sum bit for bit."""
-    chosen = written(scene, level)
-    kernel = kernel_of(level)
     out: dict[str, Any] = {}
+    units: dict[str, str] = {}
+    bases: dict[str, str] = {}
     terms = []
-    for h in chosen:
-        field, column = h.kernels[kernel]
+    for h, field, column, base in recorded(scene, level):
+        units[h.name] = h.unit
+        if base and base != h.name:
+            bases[h.name] = base
         if column == DERIVED:
-            if h.name in times:
-                out[h.name] = times[h.name]
-            continue  # energy_error, below
-        sampled = h.time_base(kernel) is not None
-        out[h.name] = (output[field] if column is None
-                       else column_of(output[field], int(column), sampled, h.from_start))
-        if h.energy:
-            terms.append(output[field][:, column] if raw_energy_terms else out[h.name])
-    if any(h.name == "energy_error" for h in chosen):
-        # in the declaration's place (a dict keeps insertion order: rebuild it)
-        error = energy_error(terms)
-        out = {h.name: error if h.name == "energy_error" else out[h.name] for h in chosen}
-    units, bases = units_and_time_bases(chosen, kernel)
+            out[h.name] = times.get(h.name)  # energy_error: below, in its place
+            continue
+        if column is None:
+            out[h.name] = output[field]
+        else:
+            out[h.name] = column_of(output[field], int(column), base is not None, h.from_start)
+            if h.energy:
+                terms.append(output[field][:, column] if raw_energy_terms else out[h.name])
+    if "energy_error" in out:
+        out["energy_error"] = energy_error(terms)
     return out, units, bases
 
 
