@@ -1,10 +1,11 @@
 """Every history a run can store, declared once (docs/extending.md, "A history").
 
-A ``History`` names its dataset, its unit, its time base (the dataset holding its sample
-times; itself for a time base; None for a value the kernel finds over every step), where
-each kernel records it (the kernel's output field and column, structs.py's constants), the
-level capabilities it needs, the condition under which it is written, and its part in the
-energy account and in ``granchain plot``. From ``HISTORIES`` follow the levels' packing into
+A ``History`` names its dataset, its unit, where each kernel records it (the kernel's
+output field and column, structs.py's constants; the field gives its time base, the dataset
+holding its sample times: itself for a time base, none for a value the kernel finds over
+every step), the level capabilities it needs (``level_capabilities``), the condition under
+which it is written (``CONDITIONS``), and its part in the energy account and in
+``granchain plot``. From ``HISTORIES`` follow the levels' packing into
 RunResult (``pack``), the units and time bases the store records, the output-size estimate
 (``output_values``), the plot choices (``plot_choices``) and the energy channels
 (``energy_terms``, ``channel_totals``).
