@@ -26,11 +26,10 @@ from typing import Any
 
 import yaml
 
-from granchain import geometry, study
+from granchain import geometry, keys, study
 from granchain.errors import GranchainError
 from granchain.models import base, registry
 from granchain.scene import (
-    CONTACT_ROLES,
     DOFS,
     Field,
     Material,
@@ -39,11 +38,8 @@ from granchain.scene import (
     Solver,
     Unresolvable,
     effective_modulus,
-    get_path,
     hertz_contact_time,
-    of_role,
     reduced_mass,
-    replace_path,
     sections,
     settings,
 )
@@ -631,23 +627,16 @@ def _checked(res: _Resolver, run: Callable[[], Any]) -> Any:
 
 # --- studies: any key as an axis (granchain.study) ------------------------------------------
 
-# config key -> dotted field path of the scene, for every setting (materials aside)
-_PATHS = {key: path for path, key, _ in settings()}
-_SCENE_MATERIALS = ("beads.material", "striker.material", "sensor", "guides.material")
-
-
 def axis_keys(material_names: Iterable[str] = DEFAULT_MATERIALS) -> list[str]:
     """Every key a study may vary: each leaf key of the schema that enters the run id (not
     offsets and striker.masses, the matrix's own axes), each role of a per-role key, and
     each property of each named material."""
     out = []
-    for _, key, spec in settings():
+    for key, (_, spec) in keys.KEYS.items():
         if spec.hashed and not spec.many:
             out.append(key)
             out.extend(f"{key}.{role}" for role in spec.roles)
-    out += [f"materials.{name}.{prop}" for name in material_names for prop in MATERIAL_SCHEMA
-            if MATERIAL_SCHEMA[prop].hashed]
-    return out
+    return out + keys.material_keys(material_names, hashed_only=True)
 
 
 def field_of(res: _Resolver, name: str, key: str, material_names: Iterable[str]) -> Field:
@@ -657,63 +646,38 @@ def field_of(res: _Resolver, name: str, key: str, material_names: Iterable[str])
     origin = res.origins.of(name)
     shown_name = excerpt(name, VALUE_EXCERPT)
     parts = key.split(".")
-    if parts[0] == "materials" and len(parts) != 3:
+    if parts[0] == keys.MATERIALS and len(parts) != 3:
         raise ConfigError(f"{origin}: {shown_name}: expected a material's property as "
                           "materials.<name>.<property> (one dotted key, e.g. "
                           f"materials.ptfe.youngs_modulus), got {shown(key)}")
-    if parts[0] == "materials":
-        if parts[1] not in names:
-            raise ConfigError(f"{origin}: {shown_name}: unknown material {shown(parts[1])} "
-                              f"(materials: {', '.join(names)}){_suggest(parts[1], names)}")
-        node: Any = MATERIAL_SCHEMA.get(parts[2])
-    else:
-        node = SCHEMA
-        for i, part in enumerate(parts):
-            if isinstance(node, Field) and i == len(parts) - 1 and part in node.roles:
-                node = dataclasses.replace(node, roles=())
-            else:
-                node = node.get(part) if isinstance(node, dict) else None
-    if isinstance(node, dict):
-        first = _leaf_keys(node, key + ".")[0]
+    if parts[0] == keys.MATERIALS and parts[1] not in names:
+        raise ConfigError(f"{origin}: {shown_name}: unknown material {shown(parts[1])} "
+                          f"(materials: {', '.join(names)}){_suggest(parts[1], names)}")
+    path = keys.resolve(key, indexed=False)
+    if path is None and parts[0] != keys.MATERIALS and keys.is_section(key):
         raise ConfigError(f"{origin}: {shown_name}: expected a config key of one value (such "
-                          f"as {first}), got the section {excerpt(key, VALUE_EXCERPT)}")
-    if not isinstance(node, Field):
+                          f"as {keys.first_key_under(key)}), got the section "
+                          f"{excerpt(key, VALUE_EXCERPT)}")
+    if path is None:
         raise ConfigError(f"{origin}: {shown_name}: unknown key"
                           f"{_suggest(key, axis_keys(names))}")
-    if not node.hashed:
+    if not path.field.hashed:
         raise ConfigError(f"{origin}: {shown_name}: {excerpt(key, VALUE_EXCERPT)} changes no "
                           "run's result (it is not in the run id), so it cannot be an axis")
-    return node
+    return path.field
 
 
 def resolved_value(scene: Scene, key: str,
                    materials: Mapping[str, Material] | None = None) -> Any:
     """The SI value of the dotted config ``key`` in ``scene`` (``auto`` resolved where the
-    config resolves it): offsets and striker.masses give the scene's offset and mass, a
-    material key the material's name, ``materials.<name>.<property>`` the property of the
-    scene's material of that name (else of ``materials[name]``)."""
-    if key == study.OFFSET_KEY:
-        return scene.offset
-    if key == study.MASS_KEY:
-        return scene.striker.mass
-    if key in _PATHS:
-        value = get_path(scene, _PATHS[key])
-        if isinstance(value, Material):
-            return value.name
-        if isinstance(value, RoleValues):
-            return dataclasses.asdict(value)
-        return list(value) if isinstance(value, tuple) else value
-    parent, _, last = key.rpartition(".")
-    if parent in _PATHS and last in CONTACT_ROLES:
-        return of_role(get_path(scene, _PATHS[parent]), last)
-    parts = key.split(".")
-    if parts[0] == "materials" and len(parts) == 3:
-        used = {get_path(scene, path).name: get_path(scene, path) for path in _SCENE_MATERIALS}
-        material = used.get(parts[1]) or (materials or {}).get(parts[1])
-        if material is not None and hasattr(material, parts[2]):
-            value = getattr(material, parts[2])
-            return list(value) if isinstance(value, tuple) else value
-    raise KeyError(key)
+    config resolves it), as the stored scene holds it (keys.KeyPath.get): offsets and
+    striker.masses give the scene's offset and mass, a material key the material's name,
+    ``materials.<name>.<property>`` the property of the scene's material of that name (else
+    of ``materials[name]``)."""
+    path = keys.resolve(key)
+    if path is None:
+        raise KeyError(key)
+    return path.get(scene, materials)
 
 
 class _StudyBase:
@@ -1302,9 +1266,9 @@ def _build(cls: type, res: _Resolver, tree: dict, materials: Mapping[str, Materi
 def _resolve_autos(res: _Resolver, scene: Scene) -> Scene:
     """Each ``auto`` that has a rule (Field.resolve) set to the rule's value for the scene."""
     for path, key, spec in settings():
-        if spec.resolve is not None and get_path(scene, path) is None:
+        if spec.resolve is not None and keys.get_path(scene, path) is None:
             try:
-                scene = replace_path(scene, path, spec.resolve(scene))
+                scene = keys.replace_path(scene, path, spec.resolve(scene))
             except Unresolvable as exc:
                 raise res.fail(key, str(exc), "auto") from None
     return scene

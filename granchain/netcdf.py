@@ -113,7 +113,7 @@ def summary_columns(store: Store, run_ids: list[str] | None = None):
 def _unit(units: dict, name: str) -> str:
     if units.get(name):
         return units[name]
-    from granchain.report.variants import unit_of
+    from granchain.keys import unit_of
 
     return unit_of(name) if "." in name else ""
 

@@ -55,6 +55,7 @@ import numpy as np
 
 from granchain import __version__, output_files, quantities
 from granchain.errors import GranchainError
+from granchain.keys import unit_of
 from granchain.output_files import fsync_dir as _fsync_dir
 from granchain.scene import NUMERICS_VERSION, RUN_ID_VERSION
 
@@ -1094,8 +1095,6 @@ def axis_columns(attrs: dict[str, dict]):
     the ``run_id`` column alone."""
     import pandas as pd
 
-    from granchain.study import key_unit
-
     ids = sorted(attrs)
     per_run = [{**_study_values(attrs[rid], "axes"), **_study_values(attrs[rid], "draws")}
                for rid in ids]
@@ -1108,7 +1107,7 @@ def axis_columns(attrs: dict[str, dict]):
             table[key] = pd.Series(column, dtype=None if any(
                 isinstance(v, (str, list, dict, bool)) for v in column) else "float64")
         table["sample"] = pd.Series(samples, dtype="int64")
-    table.attrs["units"] = {key: key_unit(key) for key in keys} | (
+    table.attrs["units"] = {key: unit_of(key) for key in keys} | (
         {"sample": ""} if "sample" in table.columns else {})
     return table
 

@@ -19,7 +19,8 @@ import numpy as np
 import pandas as pd
 
 from granchain.errors import GranchainError
-from granchain.report.variants import format_value, unit_of
+from granchain.keys import unit_of
+from granchain.report.variants import format_value
 
 # The two classic axes: key -> (table column, factor from the column to SI, SI unit).
 CLASSIC = {"offset": ("offset_mm", 1e-3, "m"), "striker.mass": ("striker_mass_g", 1e-3, "kg")}

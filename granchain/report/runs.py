@@ -76,7 +76,8 @@ def axis_labels(attrs: dict[str, dict]) -> dict[str, str]:
     """run_id -> "KEY = value, ..." of a study's axis and zip keys (the run attribute
     ``axes``, granchain.sweep.scene_meta) whose values differ among the runs ``attrs``
     (every key of one run): a study's runs differ in them, not only in offset and mass."""
-    from granchain.report.variants import format_value, unit_of
+    from granchain.keys import unit_of
+    from granchain.report.variants import format_value
     from granchain.store import _study_values
 
     values = {rid: _study_values(a, "axes") for rid, a in attrs.items()}

@@ -19,8 +19,8 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
-from granchain.scene import Material, Scene, is_hashed, sections, settings
-from granchain.units import DIMENSIONS
+from granchain.keys import flat_stored, stored_key, unit_of
+from granchain.scene import Scene, is_hashed, sections
 
 # Field paths a variant never differs in: the run matrix's axes and the replica number.
 MATRIX_PATHS = ("offset", "striker.mass", "replica")
@@ -39,53 +39,20 @@ def _unhashed_paths(cls: type = Scene, prefix: str = "") -> set[str]:
 
 
 EXCLUDED = frozenset(MATRIX_PATHS) | _unhashed_paths()
-# dotted field path -> (dotted config key, SI unit); materials separately
-_KEYS = {path: (key, DIMENSIONS.get(spec.kind, ("",))[0])
-         for path, key, spec in settings() if spec.kind != "material"}
-_MATERIALS = {path: key for path, key, spec in settings() if spec.kind == "material"}
-_MATERIAL_UNITS = {path: DIMENSIONS.get(spec.kind, ("",))[0]
-                   for path, _, spec in settings(Material)}
-
 Signature = tuple[tuple[str, Any], ...]  # sorted (config key, value)
-
-
-def _flatten(obj: Any, prefix: str, out: dict[str, Any]) -> None:
-    for k, v in obj.items():
-        path = prefix + k
-        if isinstance(v, dict):
-            _flatten(v, path + ".", out)
-        else:
-            out[path] = tuple(v) if isinstance(v, list) else v
-
-
-def config_key(path: str, material_name: str | None = None) -> str:
-    """The dotted config key that sets the scene field at ``path`` (materials:
-    ``beads.material`` for the name, ``materials.<name>.<property>`` for a property)."""
-    head, _, leaf = path.rpartition(".")
-    if head in _MATERIALS:
-        return _MATERIALS[head] if leaf == "name" else f"materials.{material_name}.{leaf}"
-    return _KEYS.get(path, (path,))[0]
-
-
-def unit_of(key: str) -> str:
-    if key.startswith("materials."):
-        return _MATERIAL_UNITS.get(key.rsplit(".", 1)[1], "")
-    return next((unit for k, unit in _KEYS.values() if k == key), "")
 
 
 def signature(scene: dict, replica: bool = False) -> Signature:
     """What makes a stored scene (its JSON, as a dict) one variant: config key -> value of
     every field that enters the run id, but the matrix axes and the replica number.
     ``replica``: also leave out the impact speed its replica perturbs."""
-    flat: dict[str, Any] = {}
-    _flatten(scene, "", flat)
+    skip = EXCLUDED | {REPLICA_PERTURBED} if replica else EXCLUDED
+    flat = flat_stored(scene)
     out: dict[str, Any] = {}
     for path, value in flat.items():
-        if path in EXCLUDED or (replica and path == REPLICA_PERTURBED):
-            continue
-        head = path.rpartition(".")[0]
-        key = config_key(path, flat.get(f"{head}.name"))
-        out.setdefault(key, value)  # two materials of one name: one key
+        if path not in skip:  # two materials of one name: one key
+            out.setdefault(stored_key(path, flat), tuple(value) if isinstance(
+                value, list) else value)
     return tuple(sorted(out.items()))
 
 

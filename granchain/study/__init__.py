@@ -15,7 +15,6 @@ bounded without making them all (``FULL_CHECK_POINTS``).
 from __future__ import annotations
 
 import dataclasses
-import functools
 import itertools
 import math
 from collections.abc import Iterator, Mapping, Sequence
@@ -28,29 +27,6 @@ SECTIONS: list[str] = ["matrix", "matrix_zip", "uncertainty", "sensitivity"]
 
 OFFSET_KEY = "offsets"
 MASS_KEY = "striker.masses"
-
-
-@functools.cache
-def _kinds() -> dict[str, str]:
-    from granchain.scene import Material, settings
-
-    out = {OFFSET_KEY: "length", MASS_KEY: "mass"}
-    for _, key, spec in settings():
-        out[key] = spec.kind
-        out.update({f"{key}.{role}": spec.kind for role in spec.roles})
-    out.update({f"materials.*.{key}": spec.kind for _, key, spec in settings(Material)})
-    return out
-
-
-def key_unit(key: str) -> str:
-    """The SI unit of a dotted config key's values ("Pa" for materials.ptfe.youngs_modulus;
-    "" for a number, a count, a name or an unknown key)."""
-    from granchain.units import DIMENSIONS
-
-    parts = key.split(".")
-    if parts[0] == "materials" and len(parts) == 3:
-        key = f"materials.*.{parts[2]}"
-    return DIMENSIONS.get(_kinds().get(key, ""), ("",))[0]
 
 
 @dataclass(frozen=True)

@@ -30,10 +30,11 @@ import numpy as np
 import pandas as pd
 
 from granchain.errors import GranchainError
+from granchain.keys import unit_of
 from granchain.output_files import named, replaced_folder
 from granchain.quantities import QUANTITIES, Quantity
 from granchain.report.data import newest_numerics, summary_table
-from granchain.report.variants import format_value, grouping_key, signature, unit_of
+from granchain.report.variants import format_value, grouping_key, signature
 from granchain.store import SIGNATURE, Store
 from granchain.text_files import special_file
 

@@ -36,7 +36,8 @@ import numpy as np
 from scipy import stats
 from scipy.stats import qmc
 
-from granchain.config import MATERIAL_SCHEMA, SCHEMA, ConfigError, Origins, shown
+from granchain import keys
+from granchain.config import ConfigError, Origins, shown
 from granchain.scene import Field
 from granchain.units import DIMENSIONS, UnitError, a_kind, excerpt, format_si, to_si
 
@@ -214,20 +215,11 @@ def unit_cube(samples: int, dimensions: int, sampling: str, seed: int) -> np.nda
 def input_field(key: str, materials: Sequence[str] = ()) -> Field | None:
     """The Field of dotted config ``key`` (a role of a per-role key: ``contact.alpha_n.
     steel_guide``; a material property: ``materials.<name>.<property>``), or None."""
-    parts = key.split(".")
-    if parts[0] == "materials" and len(parts) == 3:
-        spec = MATERIAL_SCHEMA.get(parts[2])
-        return spec if isinstance(spec, Field) and (not materials or parts[1] in materials) \
-            else None
-    node: Any = SCHEMA
-    for depth, part in enumerate(parts):
-        if isinstance(node, Field):
-            # a role of a per-role key: the key with that role's value only
-            return node if depth == len(parts) - 1 and part in node.roles else None
-        if not isinstance(node, dict) or part not in node:
-            return None
-        node = node[part]
-    return node if isinstance(node, Field) else None
+    path = keys.resolve(key, indexed=False)
+    if path is None or path.material is not None and materials and \
+            path.material not in materials:
+        return None
+    return path.field
 
 
 FieldOf = Callable[[str, str], Field]  # (name for messages, dotted key) -> its Field

@@ -161,7 +161,7 @@ def fit_keys(items: Sequence[str], config: SweepConfig, data: MeasuredData,
                                    f"{data.path}): the measurements fix it")
         if any(f.key == key for f in out):
             raise CalibrationError(f"{where}: {key} is given twice")
-        start = sk.value_in(scene)
+        start = sk.get_stored(scene, missing=None)
         if start is None:
             raise CalibrationError(f"{where}: the config's scenes use no material "
                                    f"{sk.material!r}")

@@ -21,9 +21,10 @@ from typing import Any
 import numpy as np
 
 from granchain import analysis
+from granchain.keys import flat_stored, stored_key
 from granchain.output_files import named, replaced_folder
 from granchain.quantities import BY_NAME, AnalysisInputs, RunSignals, stored_scene
-from granchain.scene import Scene, is_hashed, settings
+from granchain.scene import Scene, is_hashed
 from granchain.validation.data import (
     BY_REGISTRY,
     Conventions,
@@ -115,7 +116,8 @@ class CandidateIndex:
     def values(self, key: str) -> _KeyValues:
         if key not in self._by_key:
             sk = scene_key(key)
-            self._by_key[key] = _KeyValues([sk.value_in(c.scene) for c in self.candidates])
+            self._by_key[key] = _KeyValues([sk.get_stored(c.scene, missing=None)
+                                              for c in self.candidates])
         return self._by_key[key]
 
 
@@ -216,7 +218,6 @@ def match_all(measurements: Sequence[Measurement], candidates: Sequence[Candidat
     return out
 
 
-_KEY_OF_PATH = {path: key for path, key, _ in settings()}
 # the scene's fields that are not its physics (name, warnings, study tags), and the replica
 _UNHASHED = {f.name for f in dataclasses.fields(Scene) if not is_hashed(f)} | {"replica"}
 
@@ -224,27 +225,16 @@ _UNHASHED = {f.name for f in dataclasses.fields(Scene) if not is_hashed(f)} | {"
 def scene_differences(a: Mapping, b: Mapping, skip: Iterable[str] = ()) -> list[str]:
     """The config keys in which two scene dicts differ (a material's property as
     materials.<name>.<property>), leaving out those of ``skip``."""
-    flat_a, flat_b = _flatten(a), _flatten(b)
+    flat_a, flat_b = flat_stored(a), flat_stored(b)
     out = []
     for path in sorted(set(flat_a) | set(flat_b)):
-        if flat_a.get(path) == flat_b.get(path):
+        if path in flat_a and path in flat_b and json.dumps(flat_a[path], sort_keys=True) \
+                == json.dumps(flat_b[path], sort_keys=True):
             continue
-        head, _, prop = path.rpartition(".")
-        material = flat_a.get(f"{head}.name") if prop and f"{head}.name" in flat_a else None
-        key = f"materials.{material}.{prop}" if material and head not in _KEY_OF_PATH else \
-            _KEY_OF_PATH.get(path, path)
+        key = stored_key(path, flat_a if path in flat_a else flat_b)
         if key not in skip and key.split(".")[0] not in _UNHASHED and key not in out:
             out.append(key)
     return out
-
-
-def _flatten(node: Any, prefix: str = "") -> dict[str, Any]:
-    if isinstance(node, Mapping):
-        out: dict[str, Any] = {}
-        for k, v in node.items():
-            out.update(_flatten(v, f"{prefix}{k}."))
-        return out
-    return {prefix.rstrip("."): json.dumps(node, sort_keys=True)}
 
 
 # --- the model's value of a measurement -----------------------------------------------------------

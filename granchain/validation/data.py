@@ -17,14 +17,15 @@ import dataclasses
 import difflib
 import io
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from granchain.config import MATERIAL_SCHEMA, SCHEMA, ConfigError, parse_yaml, shown, text_si
+from granchain import keys
+from granchain.config import SCHEMA, ConfigError, parse_yaml, shown, text_si
 from granchain.errors import GranchainError
-from granchain.scene import Field, settings
+from granchain.keys import KeyPath
+from granchain.scene import Field
 from granchain.text_files import TextFile, read_text_file
 from granchain.units import DIMENSIONS, UnitError, _registry, a_kind, excerpt, to_si
 
@@ -81,66 +82,18 @@ UNCERTAINTY_KEYS = ("relative", "absolute")
 # --- scene keys ------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class SceneKey:
-    """A config key a measurement can be matched on: its Field, and where a scene holds it
-    (``path``, a dotted field path; for ``materials.<name>.<prop>``, every material of that
-    name in the scene)."""
-
-    key: str
-    field: Field
-    path: str | None = None
-    material: str | None = None  # materials.<name>.<prop>: name
-    prop: str | None = None
-    role: str | None = None  # a per-role key's role (contact.alpha_n.steel_guide)
-
-    @property
-    def kind(self) -> str:
-        return self.field.kind
-
-    def value_in(self, scene: Mapping[str, Any]) -> Any:
-        """The key's value in a scene dict (Scene.to_dict, or a stored run's scene JSON);
-        None when the scene has no material of that name."""
-        if self.path is not None:
-            node: Any = scene
-            for part in self.path.split("."):
-                node = node[part]
-            if self.role is not None and isinstance(node, Mapping):
-                return node[self.role]  # the roles differ (a RoleValues); else one float
-            return node
-        for path in MATERIAL_PATHS:
-            node = scene
-            for part in path.split("."):
-                node = node[part]
-            if node.get("name") == self.material:
-                return node[self.prop]
-        return None
-
-
-MATERIAL_PATHS = tuple(path for path, _, spec in settings() if spec.kind == "material")
-_BY_KEY = {key: (path, spec) for path, key, spec in settings()}
 # the kinds a measurement's scene can be matched on
 MATCHABLE = (*DIMENSIONS, "int", "bool", "choice")
 
 
-def scene_key(key: str) -> SceneKey | None:
-    """The SceneKey of dotted config ``key``; None when no config key is called so."""
-    if key in _BY_KEY:
-        path, spec = _BY_KEY[key]
-        return SceneKey(key, spec, path=path)
-    head, _, role = key.rpartition(".")
-    if head in _BY_KEY and role in _BY_KEY[head][1].roles:
-        path, spec = _BY_KEY[head]
-        return SceneKey(key, dataclasses.replace(spec, roles=()), path=path, role=role)
-    parts = key.split(".")
-    if len(parts) == 3 and parts[0] == "materials" and parts[2] in MATERIAL_SCHEMA:
-        return SceneKey(key, MATERIAL_SCHEMA[parts[2]], material=parts[1], prop=parts[2])
-    return None
+def scene_key(key: str) -> KeyPath | None:
+    """The KeyPath of dotted config ``key`` (a column's scene key); None when no config key
+    is called so."""
+    return keys.resolve(key, indexed=False)
 
 
 def known_scene_keys() -> list[str]:
-    roles = [f"{key}.{role}" for key, (_, spec) in _BY_KEY.items() for role in spec.roles]
-    return [*_BY_KEY, *roles, *(f"materials.<name>.{k}" for k in MATERIAL_SCHEMA)]
+    return [*keys.KEYS, *keys.role_keys(), *keys.material_keys(["<name>"])]
 
 
 def _suggest(word: str, options) -> str:
@@ -283,7 +236,7 @@ def load_data(path: str | Path, sidecar: str | Path | None = None) -> MeasuredDa
 @dataclass(frozen=True)
 class _Column:
     key: str  # dotted config key
-    scene_key: SceneKey
+    scene_key: KeyPath
     unit: str | None  # from the column's name (offset_mm: mm); None: the values carry it
     scale: float = 1.0  # SI per one ``unit`` (parsed once, at the header)
 
