@@ -38,9 +38,9 @@ sys.path.insert(0, str(ROOT))
 
 from granchain import quantities  # noqa: E402
 from granchain.config import build_config  # noqa: E402
+from granchain.keys import replace_path  # noqa: E402
 from granchain.models.base import RunResult  # noqa: E402
 from granchain.quantities import AnalysisInputs  # noqa: E402
-from granchain.scene import replace_path  # noqa: E402
 from granchain.store import (  # noqa: E402
     StoreWriter,
     _group_attrs,

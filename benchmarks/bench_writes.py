@@ -43,9 +43,9 @@ def _rss_mb() -> float:
 
 def _heavy(config_json: str, base, i: int):
     from granchain import quantities
+    from granchain.keys import replace_path
     from granchain.models.base import RunResult
     from granchain.quantities import AnalysisInputs
-    from granchain.scene import replace_path
     from granchain.sweep import scene_meta
 
     scene = replace_path(base, "striker.mass", 0.2 + i * 1e-6)

@@ -542,20 +542,6 @@ def settings(cls: type | None = None, path: str = "",
             yield from settings(sections(cls)[f.name], f"{path}{f.name}.", f"{key}{f.name}.")
 
 
-def get_path(obj: Any, path: str) -> Any:
-    for part in path.split("."):
-        obj = getattr(obj, part)
-    return obj
-
-
-def replace_path(obj: Any, path: str, value: Any) -> Any:
-    """``obj`` with the field at the dotted ``path`` (through nested sections) set."""
-    head, _, rest = path.partition(".")
-    if rest:
-        value = replace_path(getattr(obj, head), rest, value)
-    return dataclasses.replace(obj, **{head: value})
-
-
 NOT_HASHED = tuple(path for path, _, spec in settings() if not spec.hashed)
 
 

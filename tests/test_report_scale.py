@@ -14,9 +14,9 @@ import pytest
 
 from benchmarks.bench_store import grow
 from granchain.config import build_config
+from granchain.keys import replace_path
 from granchain.report import figures, variants, write_report
 from granchain.report.data import load
-from granchain.scene import replace_path
 from granchain.store import Store
 
 SIZES = (600, 3000)
