@@ -291,10 +291,8 @@ def _set_raw(out: dict, key: str, value: Any) -> None:
 
 def _roles_of(parts: list[str]) -> tuple[str, ...]:
     """The roles of the per-role key at dotted ``parts`` (() for any other key)."""
-    node: Any = SCHEMA
-    for part in parts:
-        node = node.get(part) if isinstance(node, dict) else None
-    return node.roles if isinstance(node, Field) else ()
+    path = keys.resolve(".".join(parts), indexed=False)
+    return path.field.roles if path is not None else ()
 
 
 def apply_overrides(raw: dict, overrides: Iterable[str]) -> dict:
