@@ -181,8 +181,9 @@ class KeyPath:
             return value[self.role] if isinstance(value, Mapping) else value
         if self.index is not None:
             value = self._entry(value, scene["beads"]["count"])
-        return value.get("name", value) if isinstance(value, Mapping) and \
-            self.kind == "material" else value
+        if self.kind == "material":  # a material by its name, as in get
+            return [m["name"] for m in value] if isinstance(value, list) else value["name"]
+        return value
 
     def _entry(self, value: Any, count: int) -> Any:
         """Entry ``index`` of a per-bead value (a scalar is every bead's)."""
@@ -212,36 +213,30 @@ def resolve(key: str, indexed: bool = True) -> KeyPath | None:
     """The KeyPath of dotted config ``key``; None when no config key is called so (or, with
     ``indexed`` false, when it has an index). A one-line KeyPathError for an index that is
     not a whole number or on a key without one value per bead."""
-    index = None
-    m = _INDEXED.fullmatch(key)
+    base, index = key, None
     if "[" in key or "]" in key:
-        if not indexed:
+        m = _INDEXED.fullmatch(key)
+        if not indexed or m is None or resolve(m["key"], indexed=False) is None:
             return None
-        if m is None or resolve(m["key"], indexed=False) is None:
-            return None
-        base = m["key"]
+        base, given = m["key"], f"[{excerpt(m['index'], 20)}]"
         if base not in PER_BEAD:
             raise KeyPathError(f"{excerpt(key)}: expected {base} without an index ({base} "
                                f"holds one value, not one per bead; per-bead keys: "
-                               f"{', '.join(PER_BEAD)}), got [{excerpt(m['index'], 20)}]")
-        if not re.fullmatch(r"\d+", m["index"].strip()):
+                               f"{', '.join(PER_BEAD)}), got {given}")
+        if not re.fullmatch(r"[0-9]+", m["index"].strip()):
             raise KeyPathError(f"{excerpt(key)}: expected a whole number from 0 as the index "
-                               f"(bead i + 1 from the striker end), got "
-                               f"[{excerpt(m['index'], 20)}]")
+                               f"(bead i + 1 from the striker end), got {given}")
         index = int(m["index"])
-        key_base = base
-    else:
-        key_base = key
-    parts = key_base.split(".")
+    parts = base.split(".")
     if parts[0] == MATERIALS:
         if len(parts) != 3 or parts[2] not in MATERIAL_FIELDS:
             return None
         return KeyPath(key, _resolved(MATERIAL_FIELDS[parts[2]]), material=parts[1],
                        prop=parts[2])
-    if key_base in KEYS:
-        path, spec = KEYS[key_base]
+    if base in KEYS:
+        path, spec = KEYS[base]
         return KeyPath(key, _resolved(spec), path=path, index=index)
-    head, _, role = key_base.rpartition(".")
+    head, _, role = base.rpartition(".")
     if head in KEYS and role in KEYS[head][1].roles:
         path, spec = KEYS[head]
         return KeyPath(key, _resolved(dataclasses.replace(spec, roles=())), path=path,

@@ -192,6 +192,8 @@ def test_an_indexed_per_bead_key_gets_and_sets_one_bead():
     assert resolve("beads.material[0]").get(material) == "other"
     assert resolve("beads.material[1]").get_stored(json.loads(material.to_json())) == \
         "steel_440c"
+    assert resolve("beads.material").get_stored(json.loads(material.to_json())) == \
+        resolve("beads.material").get(material) == ["other", *["steel_440c"] * 3]
 
 
 @pytest.mark.parametrize(("key", "message"), [
