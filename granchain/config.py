@@ -32,8 +32,10 @@ from granchain.models import base, registry
 from granchain.scene import (
     CONTACT_ROLES,
     DOFS,
+    PROBE_PLACES,
     Field,
     Material,
+    Probe,
     RoleValues,
     Scene,
     Solver,
@@ -424,6 +426,8 @@ class _Resolver:
             return self._read_prony(key, value)
         if kind == "frequency_band":
             return self._read_band(key, value)
+        if kind == "probes":
+            return self._read_probes(key, value)
         if kind == "dofs":
             items = value if isinstance(value, (list, tuple)) else [value]
             if any(not isinstance(v, str) or v not in DOFS for v in items):
@@ -455,6 +459,30 @@ class _Resolver:
                                 arm)
             arms.append((e, tau))
         return tuple(arms)
+
+    def _read_probes(self, key: str, value: Any) -> tuple[Probe, ...]:
+        """sensors: a non-empty list of places, each wall, {contact: k} or {bead: k} (k an
+        integer; its range is checked against beads.count by ``_check_probes``), none twice."""
+        place = "wall, {contact: k} or {bead: k} (k an integer)"
+        if not isinstance(value, list) or not value:
+            raise self.fail(key, f"a non-empty list of places, each {place}", value)
+        probes = []
+        for i, item in enumerate(value):
+            if item == "wall":
+                probe = Probe("wall")
+            elif (isinstance(item, dict) and len(item) == 1
+                  and next(iter(item)) in PROBE_PLACES[1:]
+                  and isinstance(next(iter(item.values())), int)
+                  and not isinstance(next(iter(item.values())), bool)):
+                (where, k), = item.items()
+                probe = Probe(where, k)
+            else:
+                raise self.fail(f"{key}[{i}]", place, item)
+            if probe in probes:
+                raise self.fail(f"{key}[{i}]", f"a place not listed before (it is "
+                                f"{key}[{probes.index(probe)}])", item)
+            probes.append(probe)
+        return tuple(probes)
 
     def _read_band(self, key: str, value: Any) -> tuple[float, float]:
         """[f_lo, f_hi]: two positive frequencies, f_lo < f_hi."""
@@ -1179,6 +1207,20 @@ def _check_sensor(res: _Resolver, scene: Scene) -> None:
                        integrator)
 
 
+def _check_probes(res: _Resolver, scene: Scene) -> None:
+    """Each probe's bead or contact exists: contact k in 1..N - 1, bead k in 1..N."""
+    n = scene.beads.count
+    for i, probe in enumerate(scene.sensors):
+        last = {"contact": n - 1, "bead": n}.get(probe.place)
+        if last is not None and not 1 <= probe.index <= last:
+            what = (f"a contact 1..{last} between beads k and k + 1" if last >= 1 else
+                    "no contact: a chain of one bead has none between beads")
+            raise res.fail(f"sensors[{i}]", f"{what} (beads.count = {n}, numbered from the "
+                           "striker end)" if probe.place == "contact" else
+                           f"a bead 1..{n} (beads.count = {n}, numbered from the striker end)",
+                           probe.config_value)
+
+
 def _check_holder(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
     """The tube holder (docs/model.md section 15): one tube per side lies in the plane, more
     come in pairs at +-tube_angle; and only elastic guides (dem-fe) carry it."""
@@ -1388,6 +1430,7 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
                        res.typed_or("guides.wall", guides.wall))
     _check_level(res, scene.solver, offsets, guides.rigid)
     _check_sensor(res, scene)
+    _check_probes(res, scene)
     _check_viscoelastic_use(res, scene)
     _check_holder(res, scene, offsets)
     if analysis.arrival_at >= analysis.window:

@@ -32,6 +32,7 @@ two definitions (docs/store.md, "Derived values and the analysis version").
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Callable
@@ -41,9 +42,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from granchain import analysis
+from granchain import analysis, probes
 from granchain.models.base import contact_kinds, yield_onset
-from granchain.scene import SIGNAL_CHOICES, bead_sensor_hertz, impact_energy
+from granchain.scene import SIGNAL_CHOICES, Scene, bead_sensor_hertz, impact_energy
 
 NAN = math.nan
 PRELOAD_CHOICES = ("keep", "subtract")
@@ -328,3 +329,43 @@ def rederive(histories: dict[str, np.ndarray], scene_json: str,
     """``derive`` for a stored run: its histories, its scene JSON (attribute ``scene``) and
     its model; the values a run of this ANALYSIS_VERSION would have stored."""
     return derive(histories, AnalysisInputs.of_scene(stored_scene(scene_json)), model)
+
+
+# --- the force probes' table (granchain.probes; config sensors:) ------------------------------
+
+# the table's derived values: granchain.quantities' declarations, in this order
+PROBE_TABLE_QUANTITIES = ("peak_force_N", "peak_time_s", "arrival_s", "window_start_s",
+                    "window_end_s", "impulse_Ns", "energy_J", "preload_N")
+PROBE_TABLE_DTYPE = np.dtype([("place", "S8"), ("index", "<i8"), ("history", "S32"),
+                        ("hertz_coefficient", "<f8"),
+                        *((name, "<f8") for name in PROBE_TABLE_QUANTITIES)])
+PROBE_TABLE_UNITS = {"place": "", "index": "", "history": "", "hertz_coefficient": "N/m^1.5",
+               **{name: BY_NAME[name].unit for name in PROBE_TABLE_QUANTITIES}}
+
+
+def probe_table(scene: Scene, histories: dict[str, np.ndarray]) -> np.ndarray:
+    """One row per probe of ``scene.sensors`` (PROBE_TABLE_DTYPE): where it is, its history, the
+    Hertz coefficient its Ψ̄ uses, and its derived values by granchain.quantities' own
+    definitions on its force, as the run's wall values are on ``sensor_force`` (the wall
+    row's peak over every step too, ``step_peak_force``; the others over the samples)."""
+    base = AnalysisInputs.of_scene(scene)
+    t = histories["t"]
+    rows = np.zeros(len(scene.sensors), dtype=PROBE_TABLE_DTYPE)
+    for i, probe in enumerate(scene.sensors):
+        a = probes.probe_hertz(scene, probe)
+        own = {"t": t}
+        if probe == probes.WALL_PROBE:
+            own.update({k: histories[k] for k in (probes.WALL_HISTORY, "step_peak_force",
+                                                   "step_peak_time") if k in histories})
+        else:
+            column = probes.extra_probes(scene).index(probe)
+            own[probes.WALL_HISTORY] = histories[probes.PROBE_HISTORY][:, column]
+        inputs = dataclasses.replace(base, a_wall=a, signal="contact", sensor_bandwidth=None)
+        signals = RunSignals(own, inputs)
+        rows[i]["place"] = probe.place.encode()
+        rows[i]["index"] = probe.index
+        rows[i]["history"] = probes.history_name(probe, scene).encode()
+        rows[i]["hertz_coefficient"] = a
+        for name in PROBE_TABLE_QUANTITIES:
+            rows[i][name] = float(BY_NAME[name].compute(signals))
+    return rows

@@ -98,7 +98,8 @@ class Field:
     """One config key: how it is read, checked and defaulted, and how the run id treats it."""
 
     kind: str  # a units.DIMENSIONS kind, or int | str | bool | choice | dofs | material |
-    # prony (a list of [modulus, time] pairs) | frequency_band ([f_lo, f_hi])
+    # prony (a list of [modulus, time] pairs) | frequency_band ([f_lo, f_hi]) | probes (a
+    # list of wall | {contact: k} | {bead: k}, read into Probe)
     default: Any = None  # the config's value when the key is not given (raw: SI, "auto")
     check: Check | None = None
     # a zero-argument function where the choices come from a registry above this module
@@ -453,6 +454,33 @@ class Analysis:
     replica_perturbation: float = setting("dimensionless", 1e-9, check=positive, hashed=False)
 
 
+PROBE_PLACES = ("wall", "contact", "bead")  # sensors: the places a force probe reads
+
+
+@dataclass(frozen=True)
+class Probe:
+    """One entry of ``sensors:`` (docs/model.md, "Force probes"): ``wall``, today's sensor
+    (the sensor_force history); ``contact`` k, the normal force between beads k and k + 1;
+    ``bead`` k, inside bead k, the mean of its two contacts' normal forces. Beads are
+    numbered 1..N from the striker end; ``index`` is 0 for the wall."""
+
+    place: str
+    index: int = 0
+
+    @property
+    def label(self) -> str:
+        """``wall``, ``contact 3``, ``bead 4``: how tables name it."""
+        return self.place if self.place == "wall" else f"{self.place} {self.index}"
+
+    @property
+    def config_value(self) -> str | dict[str, int]:
+        """As ``sensors:`` writes it: ``wall``, ``{contact: k}``, ``{bead: k}``."""
+        return self.place if self.place == "wall" else {self.place: self.index}
+
+
+WALL_PROBE = Probe("wall")
+
+
 @dataclass(frozen=True)
 class Scene:
     # the config's (the store's file stem); not the physics
@@ -473,6 +501,9 @@ class Scene:
     sensor_cap_mass: float | None = setting("mass", None, check=positive, optional=True,
                                             key="sensor.cap_mass",
                                             plausible=("10 mg", "10 kg"))  # kg
+    # force probes (Probe): where force histories are recorded besides the striker's;
+    # [wall], the default, is today's sensor alone (no dataset added, every run id kept)
+    sensors: tuple[Probe, ...] = setting("probes", ["wall"], neutral=(WALL_PROBE,))
     guides: Guides
     contact: Contact
     solver: Solver
@@ -610,7 +641,8 @@ def _flatten(scene: Scene, obj: Any, prefix: str, out: dict[str, Any]) -> None:
         neutral = spec.resolved_neutral(scene) if spec else f.metadata.get("neutral",
                                                                            NO_NEUTRAL)
         if neutral is NO_NEUTRAL or value != neutral:
-            out[path] = list(value) if isinstance(value, tuple) else value
+            out[path] = ([dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v
+                          for v in value] if isinstance(value, tuple) else value)
 
 
 # --- contact coefficients (docs/model.md sections 2 and 3) -------------------------------------

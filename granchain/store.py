@@ -53,7 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granchain import __version__, output_files, quantities
+from granchain import __version__, output_files, probes, quantities
 from granchain.errors import GranchainError
 from granchain.output_files import fsync_dir as _fsync_dir
 from granchain.scene import NUMERICS_VERSION, RUN_ID_VERSION
@@ -258,6 +258,8 @@ class StoredRun:
     arrays: dict[str, np.ndarray]
     units: dict[str, str]
     time_bases: dict[str, str]
+    # the force probes' table (docs/store.md, "The probe table"); None: the run has none
+    probes: np.ndarray | None = None
 
     @property
     def scene(self) -> dict:
@@ -299,9 +301,26 @@ def _read_group(run_id: str, g) -> StoredRun:
             arrays[k] = g[k][()]
         except OSError as exc:  # a checksum that fails, a chunk that does not decompress
             raise DamagedRun(f"its history {k!r} cannot be read ({_why(exc)})") from None
-    units = {k: _attr(g[k].attrs.get("units", "")) for k in g}
-    bases = {k: _attr(g[k].attrs.get("time_base", "")) for k in g}
-    return StoredRun(run_id, attrs, arrays, units, bases)
+    table = arrays.pop(probes.PROBE_TABLE, None)
+    why = probe_table_problem(attrs, table)
+    if why:
+        raise DamagedRun(why)
+    units = {k: _attr(g[k].attrs.get("units", "")) for k in arrays}
+    bases = {k: _attr(g[k].attrs.get("time_base", "")) for k in arrays}
+    return StoredRun(run_id, attrs, arrays, units, bases, table)
+
+
+def probe_table_problem(attrs: dict, table: np.ndarray | None) -> str:
+    """Why a run's probe table cannot be used ("" when it can, or the run has none): the
+    attribute PROBE_TABLE_DIGEST, which the run's digest covers, names the table's bytes."""
+    recorded = attrs.get(probes.PROBE_TABLE_DIGEST)
+    if recorded is None:
+        return "" if table is None else "its probe table has no probes_sha256 attribute"
+    if table is None:
+        return "its probe table is missing"
+    if probes.table_digest(table) != recorded:
+        return f"its probe table {MISMATCH}"
+    return ""
 
 
 def _group_attrs(g) -> dict:
@@ -1158,6 +1177,9 @@ def _run_attrs(result, scene_json: str, config_json: str, scene_meta: dict,
     attrs.update(dict(result.derived))
     attrs["analysis_version"] = quantities.ANALYSIS_VERSION  # of the derived values
     attrs.update({f"meta_{k}": v for k, v in result.meta.items()})
+    table = getattr(result, "probe_table", None)
+    if table is not None:
+        attrs[probes.PROBE_TABLE_DIGEST] = probes.table_digest(table)
     return attrs
 
 
@@ -1182,6 +1204,10 @@ def _write_group(g, result, attrs: dict, run_id: str | None = None) -> None:
         d.attrs["units"] = result.units.get(name, "")
         if name in result.time_bases:
             d.attrs["time_base"] = result.time_bases[name]
+    table = getattr(result, "probe_table", None)
+    if table is not None:  # a compound dataset, checksummed like the histories
+        d = g.create_dataset(probes.PROBE_TABLE, data=table, chunks=True, fletcher32=True)
+        d.attrs["units"] = json.dumps(quantities.PROBE_TABLE_UNITS)
     for k, v in attrs.items():
         g.attrs[k] = v
     if run_id is not None:
@@ -1608,7 +1634,12 @@ def _check_group(g, run_id: str) -> bool:
     why = attrs_problem(run_id, attrs)
     if why:
         raise DamagedRun(why)
-    return _check_data(g) and "digest" in attrs
+    covered = _check_data(g)
+    why = probe_table_problem(attrs, g[probes.PROBE_TABLE][()] if probes.PROBE_TABLE in g
+                              else None)
+    if why:
+        raise DamagedRun(why)
+    return covered and "digest" in attrs
 
 
 def _check_tables(file: Path, where: str) -> tuple[dict[str, str], str]:

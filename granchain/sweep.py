@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from granchain import quantities
+from granchain import probes, quantities
 from granchain.config import ConfigError, RunPlan, StudyScenes, SweepConfig
 from granchain.errors import GranchainError
 from granchain.executors import Executor, SerialExecutor
@@ -37,6 +37,8 @@ def execute(scene: Scene) -> RunResult:
         result = simulate(scene)
         result.derived = quantities.derive(result.histories, AnalysisInputs.of_scene(scene),
                                            result.model)
+        if probes.has_probes(scene):
+            result.probe_table = quantities.probe_table(scene, result.histories)
         limit = scene.solver.max_wall_time
         elapsed = time.perf_counter() - start
         if limit is not None and elapsed > limit:

@@ -70,7 +70,8 @@ def _other(key: str, value, kind: str):
               "striker.material": "ptfe", "sensor.material": "ptfe", "guides.material":
               "steel_440c", "analysis.arrival_fraction": 0.1,
               "sensor.stiffness": 1e9, "sensor.cap_mass": 5.2e-3,
-              "analysis.sensor_bandwidth": 36e3, "analysis.signal": "transducer"}
+              "analysis.sensor_bandwidth": 36e3, "analysis.signal": "transducer",
+              "sensors": ["wall", {"contact": 3}]}
     others.update({"guides.top_plate.mass": 0.2, "guides.top_plate.inertia": 1e-4,
                    "guides.tube_angle": 0.7, "guides.top_plate.lateral_stiffness": 1e4,
                    "guides.top_plate.rotational_stiffness": 10.0,
@@ -114,7 +115,8 @@ def test_every_setting_tells_two_scenes_apart_and_its_default_written_out_does_n
     companions = COMPANIONS.get(key.rsplit(".", 1)[0] if key.startswith(
         "guides.top_plate.") else key, {})
     assert _scene(**{**companions, key.replace(".", "__"): other}).run_id != base.run_id, key
-    written = {tuple: list, type(None): lambda _: "auto" if spec.auto else None,
+    written = {tuple: lambda v: [p.config_value for p in v] if key == "sensors" else list(v),
+               type(None): lambda _: "auto" if spec.auto else None,
                type(base.sensor): lambda material: material.name}
     explicit = written.get(type(value), lambda v: v)(value)  # as a config would write it
     assert _scene(**{key.replace(".", "__"): explicit}).run_id == base.run_id, key

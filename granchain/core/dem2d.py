@@ -596,10 +596,14 @@ def energy_balance(en, dissipated):
 
 
 @njit(cache=True, inline="always")
-def record_fast(out_fast, row, fn_out):
-    """A fast history row: the sensor's and the striker's contact forces."""
-    out_fast[row, FAST_SENSOR] = fn_out[fn_out.shape[0] - 1]
-    out_fast[row, FAST_STRIKER] = fn_out[0]
+def record_fast(out, row, fn_out):
+    """A fast history row: the sensor's and the striker's contact forces, and the probes'
+    contact forces (``out.probe_contacts``; none: no work)."""
+    out.fast[row, FAST_SENSOR] = fn_out[fn_out.shape[0] - 1]
+    out.fast[row, FAST_STRIKER] = fn_out[0]
+    contacts, probes = out.probe_contacts, out.probe_force
+    for j in range(contacts.shape[0]):
+        probes[row, j] = fn_out[contacts[j]]
 
 
 @njit(cache=True, inline="always")
@@ -613,12 +617,12 @@ def record_slow(out_slow, row, deflection, en, dissipated):
 
 
 @njit(cache=True, inline="always")
-def first_samples(fn_out, en, out_fast, out_slow):
+def first_samples(fn_out, en, out):
     """Row 0 of both histories, the state at t = 0 (no deflection, no dissipation yet);
     returns its energy."""
     nothing = np.zeros(DISSIPATED_ENTRIES)
-    record_fast(out_fast, 0, fn_out)
-    record_slow(out_slow, 0, 0.0, en, nothing)
+    record_fast(out, 0, fn_out)
+    record_slow(out.slow, 0, 0.0, en, nothing)
     return energy_balance(en, nothing)
 
 
@@ -757,7 +761,7 @@ def integrate_dem2d(model, state, run, out):
     n_fast = out_fast.shape[0]
     n_slow = out_slow.shape[0]
     dem2d_energy(model, state, work, en)
-    e0 = first_samples(fn_out, en, out_fast, out_slow)
+    e0 = first_samples(fn_out, en, out)
     cap_accel = 0.0
     if sensor:
         cap_accel = -(fn_out[nb] + k_s * cap_w) * inv_cap_mass  # core.sensor.cap_acceleration
@@ -853,7 +857,7 @@ def integrate_dem2d(model, state, run, out):
         p_old[2] = pw[POWER_STRUCTURAL]
         accumulate_by_contact(diss_by_contact, p_old_by_contact, pw, half)
         if kf < n_fast and step % fast_every == 0:
-            record_fast(out_fast, kf, fn_out)
+            record_fast(out, kf, fn_out)
             if sensor:
                 out_fast[kf, FAST_SIGNAL] = -k_s * cap_w  # core.sensor.cap_signal
             kf += 1

@@ -376,7 +376,7 @@ def integrate_dem2d_dopri5(model, state, run, out):
 
     _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, kst[0])
     dem2d_energy(model, at, work, en)
-    e0 = first_samples(fn_out, en, out_fast, out_slow)
+    e0 = first_samples(fn_out, en, out)
     k_s = model.bodies.sensor_stiffness
     if sensor:
         out_fast[0, FAST_SIGNAL] = cap_signal(at.sensor_cap, k_s)
@@ -441,7 +441,7 @@ def integrate_dem2d_dopri5(model, state, run, out):
                 return STATUS_NONFINITE, steps, kf, ks, t
         # the work arrays hold the last evaluation, which is at the accepted state
         if fast:
-            record_fast(out_fast, kf, fn_out)
+            record_fast(out, kf, fn_out)
             if sensor:
                 out_fast[kf, FAST_SIGNAL] = cap_signal(at.sensor_cap, k_s)
             kf += 1

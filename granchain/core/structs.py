@@ -363,13 +363,21 @@ class Dem2dHistories(NamedTuple):
     max_overlap: np.ndarray  # (OVERLAP_ENTRIES,)
     # (DISSIPATION_CHANNELS, OVERLAP_ENTRIES): at the last slow sample
     dissipated_by_contact: np.ndarray
+    # the force probes' contacts (granchain.probes): column j of ``probe_force`` samples the
+    # normal force of contact ``probe_contacts[j]`` at every fast sample; none: (0,), (n_fast, 0)
+    probe_contacts: np.ndarray  # (n_probe_contacts,) int64
+    probe_force: np.ndarray  # (n_fast, n_probe_contacts)
 
 
-def dem2d_histories(n_fast: int, n_slow: int, monitor: np.ndarray) -> Dem2dHistories:
+def dem2d_histories(n_fast: int, n_slow: int, monitor: np.ndarray,
+                    probe_contacts: np.ndarray | None = None) -> Dem2dHistories:
+    contacts = (np.zeros(0, dtype=np.int64) if probe_contacts is None
+                else np.asarray(probe_contacts, dtype=np.int64))
     return Dem2dHistories(np.zeros((n_fast, len(FAST_COLUMNS))),
                           np.zeros((n_slow, len(SLOW_COLUMNS))), monitor,
                           np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES),
-                          np.zeros((len(DISSIPATION_CHANNELS), OVERLAP_ENTRIES)))
+                          np.zeros((len(DISSIPATION_CHANNELS), OVERLAP_ENTRIES)),
+                          contacts, np.zeros((n_fast, contacts.shape[0])))
 
 
 class Dem2dVerletRun(NamedTuple):

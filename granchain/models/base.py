@@ -50,6 +50,8 @@ class RunResult:
     # physics the run found questionable but not wrong (stored with the run, shown by show
     # and report); the scene's own config warnings are added by the sweep driver
     warnings: list[str] = field(default_factory=list)
+    # the force probes' table (quantities.probe_table; config sensors:), None without probes
+    probe_table: np.ndarray | None = None
 
 
 # Contact types in the order of the ``max_overlap`` history (m, shape (4,)): each entry is the

@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from granchain import probes
 from granchain.core import load_kernel
 from granchain.core.chain1d import (
     integrate_chain1d,
@@ -185,6 +186,11 @@ def simulate(scene: Scene) -> RunResult:
         "max_overlap": samples.max_overlap.copy(),
     }
     units, time_bases = dict(_UNITS), dict(_TIME_BASES)
+    if probes.has_probes(scene):  # every contact is recorded: the probes read their columns
+        histories[probes.PROBE_HISTORY] = probes.probe_forces(
+            scene, np.arange(forces.shape[1]), forces)
+        units[probes.PROBE_HISTORY] = probes.PROBE_UNIT
+        time_bases[probes.PROBE_HISTORY] = probes.PROBE_TIME_BASE
     if scene.sensor_spring:
         histories["sensor_signal"] = samples.sensor_signal.copy()
         units["sensor_signal"], time_bases["sensor_signal"] = "N", "t"

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granchain import viscoelastic
+from granchain import probes, viscoelastic
 from granchain.core import load_kernel, top_plate
 from granchain.core.beam import E_L, Frame, build_frame
 from granchain.core.dem2d import integrate_dem2d
@@ -384,7 +384,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
     x.tan_guides[:] = 0.0
     n_fast = int(math.floor(t_force / (dt * every) + 1e-9)) + 1
     n_slow = n_steps // slow_every + 1
-    out = dem2d_histories(n_fast, n_slow, s.monitor)
+    out = dem2d_histories(n_fast, n_slow, s.monitor, probes.probe_contacts(scene))
     e_in = impact_energy(scene)
     tolerance = scene.solver.energy_tolerance
     if scene.solver.integrator == "dopri5":
@@ -454,15 +454,19 @@ def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reache
     }
     if scene.sensor_spring:  # what the transducer reads, on the contact force's time base
         histories["sensor_signal"] = fast[:, FAST_SIGNAL].copy()
+    if probes.has_probes(scene):  # from the contacts the kernel sampled for them
+        histories[probes.PROBE_HISTORY] = probes.probe_forces(scene, out.probe_contacts,
+                                                              out.probe_force[:kf])
     if s.model.flags[FLAG_VISCOELASTIC]:  # only then: an elastic run's histories as before
         histories["energy_dissipated_viscoelastic"] = e["dissipated_viscoelastic"]
     if slider:
         histories["energy_dissipated_top_slider"] = e["dissipated_top_slider"]
     units = {k: "J" for k in histories if k.startswith("energy_")}
     units.update(t="s", t_guide="s", sensor_force="N", striker_force="N", guide_deflection="m",
-                 sensor_signal="N")
+                 sensor_signal="N", **{probes.PROBE_HISTORY: probes.PROBE_UNIT})
     units = {k: v for k, v in units.items() if k in histories}
-    bases = {k: ("t" if k in ("sensor_force", "striker_force", "sensor_signal") else "t_guide")
+    fast_names = ("sensor_force", "striker_force", "sensor_signal", probes.PROBE_HISTORY)
+    bases = {k: ("t" if k in fast_names else "t_guide")
              for k in histories if k not in ("t", "t_guide")}
     extrema = _step_extrema(s, out)  # on no time base
     histories.update(extrema)

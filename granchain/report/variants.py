@@ -19,7 +19,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
-from granchain.scene import Material, Scene, is_hashed, sections, settings
+from granchain.scene import Material, Probe, Scene, is_hashed, sections, settings
 from granchain.units import DIMENSIONS
 
 # Field paths a variant never differs in: the run matrix's axes and the replica number.
@@ -55,7 +55,17 @@ def _flatten(obj: Any, prefix: str, out: dict[str, Any]) -> None:
         if isinstance(v, dict):
             _flatten(v, path + ".", out)
         else:
-            out[path] = tuple(v) if isinstance(v, list) else v
+            out[path] = tuple(_item(x) for x in v) if isinstance(v, list) else v
+
+
+def _item(value: Any) -> Any:
+    """A list item as a hashable value: a force probe ({place, index}: scene.Probe) by its
+    label, another mapping as its sorted items."""
+    if isinstance(value, dict):
+        if set(value) == {"place", "index"}:
+            return Probe(**value).label
+        return tuple(sorted(value.items()))
+    return value
 
 
 def config_key(path: str, material_name: str | None = None) -> str:
