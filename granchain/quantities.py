@@ -369,3 +369,36 @@ def probe_table(scene: Scene, histories: dict[str, np.ndarray]) -> np.ndarray:
         for name in PROBE_TABLE_QUANTITIES:
             rows[i][name] = float(BY_NAME[name].compute(signals))
     return rows
+
+
+# how show and the report print a probe table: (field, show's header, markdown's header,
+# format, scale); the derived values in their quantities' units of display
+PROBE_TABLE_DISPLAY = (
+    ("hertz_coefficient", "A N/m^1.5", "A (N/m^1.5)", "{:.4g}", 1.0),
+    ("peak_force_N", "F_peak N", "F_peak (N)", "{:.1f}", 1.0),
+    ("peak_time_s", "peak ms", "peak (ms)", "{:.4f}", 1e3),
+    ("arrival_s", "arrival ms", "arrival (ms)", "{:.4f}", 1e3),
+    ("impulse_Ns", "∫F dt mN·s", "∫F dt (mN s)", "{:.3f}", 1e3),
+    ("energy_J", "Ψ̄ µJ", "Ψ̄ (µJ)", "{:.3f}", 1e6),
+    ("preload_N", "F(0) N", "F(0) (N)", "{:.3f}", 1.0),
+)
+
+
+def probe_table_lines(table: np.ndarray, markdown: bool = False) -> list[str]:
+    """A probe table (PROBE_TABLE_DTYPE) as text lines: aligned columns (``granchain show``)
+    or a markdown table (report.md); NaN as ``-``."""
+    header = ["probe", "history", *(d[2 if markdown else 1] for d in PROBE_TABLE_DISPLAY)]
+    rows = []
+    for row in table:
+        place, index = row["place"].decode(), int(row["index"])
+        cells = [place if place == "wall" else f"{place} {index}", row["history"].decode()]
+        for name, _, _, fmt, scale in PROBE_TABLE_DISPLAY:
+            value = float(row[name]) * scale
+            cells.append(fmt.format(value) if math.isfinite(value) else "-")
+        rows.append(cells)
+    if markdown:
+        return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header),
+                *("| " + " | ".join(r) + " |" for r in rows)]
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    return ["  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in
+                      enumerate(zip(r, widths, strict=True))).rstrip() for r in [header, *rows]]

@@ -257,8 +257,12 @@ def _one_run(s: Store, run_id: str, fmt: str) -> None:
         derived = {q.name: attrs.pop(q.name, math.nan) for q in PER_RUN}
         histories = {k: {"units": run.units.get(k, ""), "shape": list(run.arrays[k].shape),
                          "time_base": run.time_bases.get(k, "")} for k in sorted(run.arrays)}
-        echo_json({"run_id": run_id, "derived": derived, "warnings": run_warnings,
-                   "attrs": attrs, "scene": scene, "histories": histories})
+        payload = {"run_id": run_id, "derived": derived, "warnings": run_warnings,
+                   "attrs": attrs, "scene": scene, "histories": histories}
+        if run.probes is not None:
+            from granchain.probes import table_rows
+            payload["probes"] = table_rows(run.probes)
+        echo_json(payload)
         return
     click.echo(f"run {run_id}")
     for key in HEAD:
@@ -282,6 +286,11 @@ def _one_run(s: Store, run_id: str, fmt: str) -> None:
         label = q.name.rsplit("_", 1)[0] if q.column_scale != 1.0 else q.name
         unit = "" if q.column_unit == "1" else f" {q.column_unit}"
         click.echo(f"  {label}: {text}{unit}")
+    if run.probes is not None:  # config sensors: (docs/model.md, "Force probes")
+        from granchain.quantities import probe_table_lines
+        click.echo("probes:")
+        for line in probe_table_lines(run.probes):
+            click.echo(f"  {line}")
     from granchain.energy import format_by_contact  # its attributes leave "run:"
     from granchain.store import VERSION_KEYS
     click.echo(format_by_contact(attrs), nl=False)

@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from granchain.quantities import QUANTITIES, Display
+from granchain.errors import GranchainError
+from granchain.probes import PROBE_TABLE_DIGEST
+from granchain.quantities import QUANTITIES, Display, probe_table_lines
 from granchain.report.axes import Key, ordered, ordered_tuples, value_text
 from granchain.report.data import ReportData, ok_rows, warnings_count_line
 from granchain.report.figures import FIGURES
@@ -85,7 +87,35 @@ def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str,
             md += study_pivots(data, rows)
         md += ["<details><summary>Every run</summary>", "",
                markdown_table(rows, axis_keys), "", "</details>", ""]
+    md += probes_section(data)
     return "\n".join(md)
+
+
+def probes_section(data: ReportData) -> list[str]:
+    """## Force probes: each ok run's probe table (config sensors:; docs/model.md, "Force
+    probes"), when any run has one; a run whose table cannot be read is named, not shown."""
+    ok = data.ok
+    with_probes = [r for r in ok.to_dict("records")
+                   if PROBE_TABLE_DIGEST in data.attrs.get(r["run_id"], {})]
+    if not with_probes:
+        return []
+    md = ["## Force probes", "",
+          "Each run's probes (`sensors:`): peak, its time, arrival, ∫F dt and Ψ̄ of each "
+          "probe's own force, the window on its own arrival, Ψ̄ with the Hertz coefficient A "
+          "of its own contact (docs/model.md, *Force probes*); the wall row is the run's "
+          "sensor_force, as in the summary.", ""]
+    for row in with_probes:
+        rid = row["run_id"]
+        md += [f"### Run `{rid}` (Δ = {row['offset_mm']:g} mm, M = "
+               f"{row['striker_mass_g']:g} g{', ' + row['variant'] if row.get('variant') else ''})",
+               ""]
+        try:
+            table = data.store.run(rid).probes
+        except GranchainError as exc:
+            md += [f"*Not shown: {exc}.*", ""]
+            continue
+        md += [*probe_table_lines(table, markdown=True), ""]
+    return md
 
 
 def study_pivots(data: ReportData, rows: pd.DataFrame) -> list[str]:
