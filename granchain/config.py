@@ -26,7 +26,7 @@ from typing import Any
 
 import yaml
 
-from granchain import geometry, study
+from granchain import geometry, probes, study
 from granchain.errors import GranchainError
 from granchain.models import base, registry
 from granchain.scene import (
@@ -1590,13 +1590,15 @@ def run_plan(scene: Scene) -> RunPlan:
     if level.name == "chain1d":
         n_samples = int(math.floor(t_end / interval + 1e-9)) + 1
         steps = (n_samples - 1) * every
-        values = n_samples * (1 + 2 + (n + 1) + 5)  # t, two forces, each contact, energies
+        # t, two forces, each contact, energies, the probes' forces (granchain.probes)
+        values = n_samples * (1 + 2 + (n + 1) + 5 + len(probes.extra_probes(scene)))
     else:
         steps = int(math.ceil(t_end / dt - 1e-9))
         slow_every = every * max(1, round(s.sample_rate / s.slow_sample_rate))
         n_fast = int(math.floor(min(t_end, record_end) / interval + 1e-9)) + 1
         n_slow = steps // slow_every + 1
-        values = 3 * n_fast + 11 * n_slow  # t, two forces; t_guide, deflection, energies
+        # t, two forces, the probes' forces; t_guide, deflection, energies
+        values = (3 + len(probes.extra_probes(scene))) * n_fast + 11 * n_slow
     return RunPlan(level=level.name, dt=dt, dt_rule=rule, t_end=t_end, steps=steps,
                    output_bytes=BYTES_PER_VALUE * values)
 
