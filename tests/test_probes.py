@@ -74,13 +74,22 @@ def test_every_probe_on_the_2d_levels_agrees_with_the_chain1d_force_it_names(run
         assert error < 1e-9 * want.max(), (probe, error / want.max())
 
 
-def test_a_bead_probe_is_the_mean_of_its_two_contact_probes_on_dem2d():
-    """issue 23 item 8: dem2d's bead k probe is 0.5 (F_{k-1,k} + F_{k,k+1}) of the same run's
-    forces, bit for bit; bead 1's first contact is the striker's, bead N's last the wall's."""
-    sc = _scene(**{"solver.model": "dem2d",
-                   "sensors": [{"contact": 1}, {"contact": 2}, {"contact": 3}, {"contact": 4},
-                               {"bead": 3}, {"bead": 1}, {"bead": N}]})
-    h = dem.simulate(sc, "dem2d").histories
+@pytest.mark.parametrize("level, integrator, curved", [
+    ("dem2d", "verlet", False), ("dem2d", "dopri5", False), ("dem-fe", "verlet", True)])
+def test_a_bead_probe_is_the_mean_of_its_two_contact_probes_on_the_2d_levels(
+        level, integrator, curved):
+    """issue 23 item 8: a 2-D level's bead k probe is 0.5 (F_{k-1,k} + F_{k,k+1}) of the same
+    run's forces, bit for bit, with either integrator and in curved elastic guides; bead 1's
+    first contact is the striker's, bead N's last the wall's."""
+    over = {"solver.model": level, "solver.integrator": integrator,
+            "sensors": [{"contact": 1}, {"contact": 2}, {"contact": 3}, {"contact": 4},
+                        {"bead": 3}, {"bead": 1}, {"bead": N}]}
+    if integrator == "dopri5":
+        over |= {"solver.dt": "auto", "solver.t_end": "0.3 ms"}
+    if curved:
+        over |= {"guides.rigid": False, "guides.elements": 8, "solver.dt": "auto"}
+    sc = make_scene({**STRAIGHT, **over}, mass=MASS, offset=4e-3 if curved else 0.0)
+    h = dem.simulate(sc, level).histories
     p = h["probe_force"]
     assert np.array_equal(p[:, 4], 0.5 * (p[:, 1] + p[:, 2]))
     assert np.array_equal(p[:, 5], 0.5 * (h["striker_force"] + p[:, 0]))
