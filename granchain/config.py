@@ -1210,15 +1210,18 @@ def _check_sensor(res: _Resolver, scene: Scene) -> None:
 def _check_probes(res: _Resolver, scene: Scene) -> None:
     """Each probe's bead or contact exists: contact k in 1..N - 1, bead k in 1..N."""
     n = scene.beads.count
+    chain = f"(beads.count = {n}, numbered from the striker end)"
     for i, probe in enumerate(scene.sensors):
         last = {"contact": n - 1, "bead": n}.get(probe.place)
-        if last is not None and not 1 <= probe.index <= last:
-            what = (f"a contact 1..{last} between beads k and k + 1" if last >= 1 else
-                    "no contact: a chain of one bead has none between beads")
-            raise res.fail(f"sensors[{i}]", f"{what} (beads.count = {n}, numbered from the "
-                           "striker end)" if probe.place == "contact" else
-                           f"a bead 1..{n} (beads.count = {n}, numbered from the striker end)",
-                           probe.config_value)
+        if last is None or 1 <= probe.index <= last:
+            continue
+        if probe.place == "bead":
+            what = f"a bead 1..{n} {chain}"
+        elif last >= 1:
+            what = f"a contact 1..{last} between beads k and k + 1 {chain}"
+        else:
+            what = "wall or {bead: 1} (a chain of one bead has no contact between beads)"
+        raise res.fail(f"sensors[{i}]", what, probe.config_value)
 
 
 def _check_holder(res: _Resolver, scene: Scene, offsets: list[float]) -> None:

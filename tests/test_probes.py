@@ -196,6 +196,15 @@ def test_a_wrong_probe_is_refused_in_one_line_naming_it(sensors, key, message):
     assert "\n" not in text and f": {key}: " in text and message in text, text
 
 
+def test_a_contact_probe_on_a_one_bead_chain_is_refused():
+    """issue 23 item 8: one bead has no contact between beads; its bead probe is accepted."""
+    with pytest.raises(ConfigError, match=r"sensors\[0\]: expected wall or \{bead: 1\} \(a "
+                       r"chain of one bead has no contact between beads\), got \{contact: 1\}"):
+        build_config({"beads": {"count": 1}, "sensors": [{"contact": 1}]})
+    one = build_config({"beads": {"count": 1}, "sensors": [{"bead": 1}]}).scenes[0]
+    assert probes.contacts_of(one.sensors[0], 1) == (0, 1)  # the striker's and the wall's
+
+
 def test_a_wrong_probe_on_the_command_line_exits_2_in_one_line(tmp_path):
     """issue 23 item 8: the CLI's refusal of a probe past the chain: exit 2, one line."""
     config = tmp_path / "c.yaml"
