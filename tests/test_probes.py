@@ -302,3 +302,16 @@ def test_a_flipped_bit_in_a_probe_table_is_found_by_store_check(store, tmp_path)
     report = check_store(copy)
     assert not report.intact
     assert "its probe table does not match its digest" in report.damaged[rid]
+
+
+@pytest.mark.parametrize("level", ["chain1d", "dem2d"])
+def test_the_run_plan_counts_the_probe_history(runs, level):
+    """issue 23 item 8: the output-size estimate grows by probe_force's size, exactly: one
+    float64 per sample per probe other than the wall."""
+    from granchain.config import run_plan
+
+    plain = make_scene({**{k: v for k, v in STRAIGHT.items() if k != "sensors"},
+                        "solver.model": level}, mass=MASS)
+    probed = _scene(**{"solver.model": level})
+    grown = run_plan(probed).output_bytes - run_plan(plain).output_bytes
+    assert grown == runs[level]["probe_force"].nbytes == 8 * runs[level]["t"].size * 5
