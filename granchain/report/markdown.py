@@ -91,6 +91,9 @@ def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str,
     return "\n".join(md)
 
 
+PROBE_TABLES_SHOWN = 50  # report.md's Force probes: each table reads its run's group
+
+
 def probes_section(data: ReportData) -> list[str]:
     """## Force probes: each ok run's probe table (config sensors:; docs/model.md, "Force
     probes"), when any run has one; a run whose table cannot be read is named, not shown."""
@@ -104,7 +107,10 @@ def probes_section(data: ReportData) -> list[str]:
           "probe's own force, the window on its own arrival, Ψ̄ with the Hertz coefficient A "
           "of its own contact (docs/model.md, *Force probes*); the wall row is the run's "
           "sensor_force, as in the summary.", ""]
-    for row in with_probes:
+    if len(with_probes) > PROBE_TABLES_SHOWN:
+        md += [f"The first {PROBE_TABLES_SHOWN} of {len(with_probes)} runs with probes, in the "
+               "summary's order; `granchain show STORE RUN_ID` prints any run's.", ""]
+    for row in with_probes[:PROBE_TABLES_SHOWN]:
         rid = row["run_id"]
         md += [f"### Run `{rid}` (Δ = {row['offset_mm']:g} mm, M = "
                f"{row['striker_mass_g']:g} g{', ' + row['variant'] if row.get('variant') else ''})",
