@@ -348,27 +348,51 @@ def probe_table(scene: Scene, histories: dict[str, np.ndarray]) -> np.ndarray:
     Hertz coefficient its Ψ̄ uses, and its derived values by granchain.quantities' own
     definitions on its force, as the run's wall values are on ``sensor_force`` (the wall
     row's peak over every step too, ``step_peak_force``; the others over the samples)."""
-    base = AnalysisInputs.of_scene(scene)
-    t = histories["t"]
     rows = np.zeros(len(scene.sensors), dtype=PROBE_TABLE_DTYPE)
     for i, probe in enumerate(scene.sensors):
-        a = probes.probe_hertz(scene, probe)
-        own = {"t": t}
-        if probe == probes.WALL_PROBE:
-            own.update({k: histories[k] for k in (probes.WALL_HISTORY, "step_peak_force",
-                                                   "step_peak_time") if k in histories})
-        else:
-            column = probes.extra_probes(scene).index(probe)
-            own[probes.WALL_HISTORY] = histories[probes.PROBE_HISTORY][:, column]
-        inputs = dataclasses.replace(base, a_wall=a, signal="contact", sensor_bandwidth=None)
-        signals = RunSignals(own, inputs)
         rows[i]["place"] = probe.place.encode()
         rows[i]["index"] = probe.index
         rows[i]["history"] = probes.history_name(probe, scene).encode()
-        rows[i]["hertz_coefficient"] = a
+        rows[i]["hertz_coefficient"] = probes.probe_hertz(scene, probe)
+    return _probe_values(rows, histories, AnalysisInputs.of_scene(scene))
+
+
+def _probe_values(rows: np.ndarray, histories: dict[str, np.ndarray],
+                  base: AnalysisInputs) -> np.ndarray:
+    """``rows`` with their derived values (PROBE_TABLE_QUANTITIES) computed from where each
+    row's force is (``history``) and its ``hertz_coefficient``."""
+    for row in rows:
+        history = row["history"].decode()
+        own = {"t": histories["t"]}
+        if history == probes.WALL_HISTORY:
+            own.update({k: histories[k] for k in (probes.WALL_HISTORY, "step_peak_force",
+                                                   "step_peak_time") if k in histories})
+        else:  # probe_force[j]
+            column = int(history[len(probes.PROBE_HISTORY) + 1:-1])
+            own[probes.WALL_HISTORY] = histories[probes.PROBE_HISTORY][:, column]
+        inputs = dataclasses.replace(base, a_wall=float(row["hertz_coefficient"]),
+                                     signal="contact", sensor_bandwidth=None)
+        signals = RunSignals(own, inputs)
         for name in PROBE_TABLE_QUANTITIES:
-            rows[i][name] = float(BY_NAME[name].compute(signals))
+            row[name] = float(BY_NAME[name].compute(signals))
     return rows
+
+
+def rederive_probe_table(table: np.ndarray, histories: dict[str, np.ndarray],
+                         scene_json: str) -> np.ndarray:
+    """A stored run's probe table as this ANALYSIS_VERSION computes it: its probes, their
+    histories and Hertz coefficients as stored, the derived values again from the stored
+    histories and scene JSON (as ``rederive`` does for the run's own values)."""
+    rows = np.asarray(table).astype(PROBE_TABLE_DTYPE)
+    return _probe_values(rows, histories, AnalysisInputs.of_scene(stored_scene(scene_json)))
+
+
+def current_probe_table(run) -> np.ndarray | None:
+    """A stored run's probe table (store.StoredRun) under this ANALYSIS_VERSION: as stored,
+    or recomputed (``rederive_probe_table``) for a run of another analysis version."""
+    if run.probes is None or analysis_version(run.attrs) == ANALYSIS_VERSION:
+        return run.probes
+    return rederive_probe_table(run.probes, run.arrays, run.attrs["scene"])
 
 
 # how show and the report print a probe table: (field, show's header, markdown's header,

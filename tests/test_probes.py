@@ -259,6 +259,25 @@ def test_the_probe_table_and_history_round_trip_through_the_store(store):
     assert units["energy_J"] == "J" and units["hertz_coefficient"] == "N/m^1.5"
 
 
+def test_a_probe_table_of_another_analysis_version_is_recomputed(store, monkeypatch):
+    """issue 23 item 8: recomputed from the stored histories and scene, a stored probe table
+    is the same bit for bit; show and report use the recomputed one for a run of another
+    analysis version (here with Ψ̄'s definition swapped, so the change shows)."""
+    with Store(store) as s:
+        run = s.run(s.run_ids()[0])
+    again = quantities.rederive_probe_table(run.probes, run.arrays, run.attrs["scene"])
+    assert again.tobytes() == run.probes.astype(quantities.PROBE_TABLE_DTYPE).tobytes()
+    assert quantities.current_probe_table(run) is run.probes
+    monkeypatch.setattr(quantities, "ANALYSIS_VERSION", quantities.ANALYSIS_VERSION + 1)
+    monkeypatch.setattr(analysis, "transmitted_energy", lambda *args: -1.0)
+    recomputed = quantities.current_probe_table(run)
+    assert (recomputed["energy_J"] == -1.0).all()
+    assert np.array_equal(recomputed["impulse_Ns"], run.probes["impulse_Ns"])
+    shown = CliRunner().invoke(cli, ["show", str(store), run.run_id])
+    assert shown.exit_code == 0, shown.output
+    assert shown.output.split("probes:\n")[1].splitlines()[1].split()[7] == "-1000000.000"
+
+
 def test_show_and_report_print_the_probe_table(store, tmp_path):
     """issue 23 item 8: ``granchain show RUN`` and report.md give each probe's row."""
     with Store(store) as s:

@@ -261,7 +261,8 @@ def _one_run(s: Store, run_id: str, fmt: str) -> None:
                    "attrs": attrs, "scene": scene, "histories": histories}
         if run.probes is not None:
             from granchain.probes import table_rows
-            payload["probes"] = table_rows(run.probes)
+            from granchain.quantities import current_probe_table
+            payload["probes"] = table_rows(current_probe_table(run))
         echo_json(payload)
         return
     click.echo(f"run {run_id}")
@@ -287,9 +288,9 @@ def _one_run(s: Store, run_id: str, fmt: str) -> None:
         unit = "" if q.column_unit == "1" else f" {q.column_unit}"
         click.echo(f"  {label}: {text}{unit}")
     if run.probes is not None:  # config sensors: (docs/model.md, "Force probes")
-        from granchain.quantities import probe_table_lines
+        from granchain.quantities import current_probe_table, probe_table_lines
         click.echo("probes:")
-        for line in probe_table_lines(run.probes):
+        for line in probe_table_lines(current_probe_table(run)):
             click.echo(f"  {line}")
     from granchain.energy import format_by_contact  # its attributes leave "run:"
     from granchain.store import VERSION_KEYS

@@ -15,7 +15,7 @@ import pandas as pd
 
 from granchain.errors import GranchainError
 from granchain.probes import PROBE_TABLE_DIGEST
-from granchain.quantities import QUANTITIES, Display, probe_table_lines
+from granchain.quantities import QUANTITIES, Display, current_probe_table, probe_table_lines
 from granchain.report.axes import Key, ordered, ordered_tuples, value_text
 from granchain.report.data import ReportData, ok_rows, warnings_count_line
 from granchain.report.figures import FIGURES
@@ -116,7 +116,7 @@ def probes_section(data: ReportData) -> list[str]:
                f"{row['striker_mass_g']:g} g{', ' + row['variant'] if row.get('variant') else ''})",
                ""]
         try:
-            table = data.store.run(rid).probes
+            table = current_probe_table(data.store.run(rid))
         except GranchainError as exc:
             md += [f"*Not shown: {exc}.*", ""]
             continue
