@@ -35,8 +35,8 @@ DERIVED = "derived"
 # each kernel output field's time base (a field not here holds values found over every
 # step: extrema and max_overlap, on no time base)
 TIME_BASES: dict[str, dict[str, str]] = {
-    CHAIN1D: {"contact_force": "t", "energy": "t", "sensor_signal": "t"},
-    DEM2D: {"fast": "t", "slow": "t_guide"},
+    CHAIN1D: {"contact_force": "t", "energy": "t", "sensor_signal": "t", "probe_force": "t"},
+    DEM2D: {"fast": "t", "slow": "t_guide", "probe_force": "t"},
 }
 
 
@@ -62,7 +62,9 @@ class History:
     kernels: Mapping[str, Column]  # kernel -> where it records it (its time base follows)
     needs: frozenset[str] = frozenset()  # capabilities of the level (level_capabilities)
     written_when: str = "always"  # a key of CONDITIONS
-    width: int | str = 1  # values per sample; "contacts": one per contact (N + 1)
+    # values per sample; "contacts": one per contact (N + 1); "probes": one per force probe
+    # other than the wall (granchain.probes)
+    width: int | str = 1
     # the energy account: "stored" or "dissipated" enter energy_error; "" does not
     energy: str = ""
     splits: str = ""  # the by-contact channel it totals (granchain.energy)
@@ -80,7 +82,12 @@ class History:
 
     def values(self, scene: Scene, kernel: str, rows: Mapping[str, int]) -> int:
         """How many values it holds, ``rows`` the sample count of each time base."""
-        width = scene.beads.count + 1 if self.width == "contacts" else int(self.width)
+        if self.width == "contacts":
+            width = scene.beads.count + 1
+        elif self.width == "probes":
+            width = len(_extra_probes(scene))
+        else:
+            width = int(self.width)
         base = self.time_base(kernel)
         return width * (rows[base] if base else 1)
 
@@ -103,6 +110,11 @@ def kernel_of(level: Level) -> str:
     return CHAIN1D if level.module == "granchain.models.chain1d" else DEM2D
 
 
+def _extra_probes(scene: Scene) -> list:
+    """The force probes other than the wall (the wall's history is sensor_force)."""
+    return [p for p in scene.sensors if p.place != "wall"]
+
+
 def _guides_integrated(scene: Scene, level: Level) -> bool:
     return "beam_guides" in level_capabilities(level) and not scene.guides.rigid
 
@@ -113,6 +125,8 @@ CONDITIONS: dict[str, tuple[Callable[[Scene, Level], bool], str]] = {
     "sensor_cap": (lambda scene, level: scene.sensor_spring,
                    "the sensor cap is on (sensor.stiffness, sensor.cap_mass)"),
     "guides_integrated": (_guides_integrated, "the guides are elastic FE beams"),
+    "probes": (lambda scene, level: bool(_extra_probes(scene)),
+               "a force probe other than the wall is asked for (sensors:)"),
     "viscoelastic_guides": (
         lambda scene, level: _guides_integrated(scene, level)
         and scene.guides.material.viscoelastic, "the integrated guides are viscoelastic"),
@@ -161,6 +175,9 @@ HISTORIES: tuple[History, ...] = (
     # what the transducer reads, k_s x the cap's compression, on the contact force's base
     History("sensor_signal", "N", {CHAIN1D: ("sensor_signal", None), DEM2D: ("fast", 2)},
             needs=frozenset({"sensor_cap"}), written_when="sensor_cap"),
+    # the force probes other than the wall, one column each in sensors: order (granchain.probes)
+    History("probe_force", "N", {CHAIN1D: ("probe_force", None), DEM2D: ("probe_force", None)},
+            written_when="probes", width="probes"),
     History("energy_dissipated_viscoelastic", "J", {DEM2D: ("slow", 9)},
             needs=frozenset({"beam_guides"}), written_when="viscoelastic_guides",
             energy="dissipated", plot=_ENERGY),

@@ -82,8 +82,9 @@ def _as_stored(value: Any) -> Any:
     """A Scene's value in its stored JSON form."""
     if isinstance(value, Material):
         return value.name
-    if isinstance(value, RoleValues):
-        return dataclasses.asdict(value)
+    if isinstance(value, RoleValues) or (dataclasses.is_dataclass(value)
+                                         and not isinstance(value, type)):
+        return dataclasses.asdict(value)  # a per-role map, a force probe (scene.Probe)
     if isinstance(value, tuple):
         return [_as_stored(v) for v in value]
     return value

@@ -32,6 +32,7 @@ two definitions (docs/store.md, "Derived values and the analysis version").
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Callable
@@ -41,9 +42,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from granchain import analysis
+from granchain import analysis, probes
 from granchain.models.base import contact_kinds, yield_onset
-from granchain.scene import SIGNAL_CHOICES, bead_sensor_hertz, impact_energy
+from granchain.scene import SIGNAL_CHOICES, Scene, bead_sensor_hertz, impact_energy
 
 NAN = math.nan
 PRELOAD_CHOICES = ("keep", "subtract")
@@ -328,3 +329,100 @@ def rederive(histories: dict[str, np.ndarray], scene_json: str,
     """``derive`` for a stored run: its histories, its scene JSON (attribute ``scene``) and
     its model; the values a run of this ANALYSIS_VERSION would have stored."""
     return derive(histories, AnalysisInputs.of_scene(stored_scene(scene_json)), model)
+
+
+# --- the force probes' table (granchain.probes; config sensors:) ------------------------------
+
+# the table's derived values: granchain.quantities' declarations, in this order
+PROBE_TABLE_QUANTITIES = ("peak_force_N", "peak_time_s", "arrival_s", "window_start_s",
+                    "window_end_s", "impulse_Ns", "energy_J", "preload_N")
+PROBE_TABLE_DTYPE = np.dtype([("place", "S8"), ("index", "<i8"), ("history", "S32"),
+                        ("hertz_coefficient", "<f8"),
+                        *((name, "<f8") for name in PROBE_TABLE_QUANTITIES)])
+PROBE_TABLE_UNITS = {"place": "", "index": "", "history": "", "hertz_coefficient": "N/m^1.5",
+               **{name: BY_NAME[name].unit for name in PROBE_TABLE_QUANTITIES}}
+
+
+def probe_table(scene: Scene, histories: dict[str, np.ndarray]) -> np.ndarray:
+    """One row per probe of ``scene.sensors`` (PROBE_TABLE_DTYPE): where it is, its history, the
+    Hertz coefficient its Ψ̄ uses, and its derived values by granchain.quantities' own
+    definitions on its force, as the run's wall values are on ``sensor_force`` (the wall
+    row's peak over every step too, ``step_peak_force``; the others over the samples)."""
+    rows = np.zeros(len(scene.sensors), dtype=PROBE_TABLE_DTYPE)
+    for i, probe in enumerate(scene.sensors):
+        rows[i]["place"] = probe.place.encode()
+        rows[i]["index"] = probe.index
+        rows[i]["history"] = probes.history_name(probe, scene).encode()
+        rows[i]["hertz_coefficient"] = probes.probe_hertz(scene, probe)
+    return _probe_values(rows, histories, AnalysisInputs.of_scene(scene))
+
+
+def _probe_values(rows: np.ndarray, histories: dict[str, np.ndarray],
+                  base: AnalysisInputs) -> np.ndarray:
+    """``rows`` with their derived values (PROBE_TABLE_QUANTITIES) computed from where each
+    row's force is (``history``) and its ``hertz_coefficient``."""
+    for row in rows:
+        history = row["history"].decode()
+        own = {"t": histories["t"]}
+        if history == probes.WALL_HISTORY:
+            own.update({k: histories[k] for k in (probes.WALL_HISTORY, "step_peak_force",
+                                                   "step_peak_time") if k in histories})
+        else:  # probe_force[j]
+            column = int(history[len(probes.PROBE_HISTORY) + 1:-1])
+            own[probes.WALL_HISTORY] = histories[probes.PROBE_HISTORY][:, column]
+        inputs = dataclasses.replace(base, a_wall=float(row["hertz_coefficient"]),
+                                     signal="contact", sensor_bandwidth=None)
+        signals = RunSignals(own, inputs)
+        for name in PROBE_TABLE_QUANTITIES:
+            row[name] = float(BY_NAME[name].compute(signals))
+    return rows
+
+
+def rederive_probe_table(table: np.ndarray, histories: dict[str, np.ndarray],
+                         scene_json: str) -> np.ndarray:
+    """A stored run's probe table as this ANALYSIS_VERSION computes it: its probes, their
+    histories and Hertz coefficients as stored, the derived values again from the stored
+    histories and scene JSON (as ``rederive`` does for the run's own values)."""
+    rows = np.asarray(table).astype(PROBE_TABLE_DTYPE)
+    return _probe_values(rows, histories, AnalysisInputs.of_scene(stored_scene(scene_json)))
+
+
+def current_probe_table(run) -> np.ndarray | None:
+    """A stored run's probe table (store.StoredRun) under this ANALYSIS_VERSION: as stored,
+    or recomputed (``rederive_probe_table``) for a run of another analysis version."""
+    if run.probes is None or analysis_version(run.attrs) == ANALYSIS_VERSION:
+        return run.probes
+    return rederive_probe_table(run.probes, run.arrays, run.attrs["scene"])
+
+
+# how show and the report print a probe table: (field, show's header, markdown's header,
+# format, scale); the derived values in their quantities' units of display
+PROBE_TABLE_DISPLAY = (
+    ("hertz_coefficient", "A N/m^1.5", "A (N/m^1.5)", "{:.4g}", 1.0),
+    ("peak_force_N", "F_peak N", "F_peak (N)", "{:.1f}", 1.0),
+    ("peak_time_s", "peak ms", "peak (ms)", "{:.4f}", 1e3),
+    ("arrival_s", "arrival ms", "arrival (ms)", "{:.4f}", 1e3),
+    ("impulse_Ns", "∫F dt mN·s", "∫F dt (mN s)", "{:.3f}", 1e3),
+    ("energy_J", "Ψ̄ µJ", "Ψ̄ (µJ)", "{:.3f}", 1e6),
+    ("preload_N", "F(0) N", "F(0) (N)", "{:.3f}", 1.0),
+)
+
+
+def probe_table_lines(table: np.ndarray, markdown: bool = False) -> list[str]:
+    """A probe table (PROBE_TABLE_DTYPE) as text lines: aligned columns (``granchain show``)
+    or a markdown table (report.md); NaN as ``-``."""
+    header = ["probe", "history", *(d[2 if markdown else 1] for d in PROBE_TABLE_DISPLAY)]
+    rows = []
+    for row in table:
+        place, index = row["place"].decode(), int(row["index"])
+        cells = [place if place == "wall" else f"{place} {index}", row["history"].decode()]
+        for name, _, _, fmt, scale in PROBE_TABLE_DISPLAY:
+            value = float(row[name]) * scale
+            cells.append(fmt.format(value) if math.isfinite(value) else "-")
+        rows.append(cells)
+    if markdown:
+        return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header),
+                *("| " + " | ".join(r) + " |" for r in rows)]
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    return ["  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in
+                      enumerate(zip(r, widths, strict=True))).rstrip() for r in [header, *rows]]

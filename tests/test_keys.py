@@ -11,7 +11,7 @@ import pytest
 from granchain import keys
 from granchain.config import KNOWN_KEYS, SCHEMA, build_config
 from granchain.keys import KeyPathError, resolve, stored_keys, unit_of
-from granchain.scene import CONTACT_ROLES, Material, RoleValues
+from granchain.scene import CONTACT_ROLES, Material, Probe, RoleValues
 from granchain.store import Store
 from granchain.units import DIMENSIONS
 from granchain.validation.compare import scene_differences
@@ -55,13 +55,18 @@ def _another(kp, value):
         return ((1e6, 1e-3),)
     if kind == "frequency_band":
         return (1.0, 10.0)
+    if kind == "probes":
+        return (Probe("wall", 0), Probe("contact", 1))
     assert kind in DIMENSIONS, kind
     return 1.0 if value is None else 1.5 * value + 1.0
 
 
 def _stored(value):
-    return value.name if isinstance(value, Material) else \
-        json.loads(json.dumps(value)) if isinstance(value, tuple) else value
+    if isinstance(value, Material):
+        return value.name
+    if isinstance(value, tuple):
+        return json.loads(json.dumps(value, default=dataclasses.asdict))
+    return value
 
 
 @pytest.mark.parametrize("key", every_key())

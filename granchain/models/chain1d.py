@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from granchain import probes
 from granchain.core import load_kernel
 from granchain.core.chain1d import (
     integrate_chain1d,
@@ -149,6 +150,9 @@ def simulate(scene: Scene) -> RunResult:
     output = {"contact_force": samples.contact_force, "energy": samples.energy,
               "extrema": samples.extrema, "max_overlap": samples.max_overlap,
               "sensor_signal": samples.sensor_signal}
+    if probes.has_probes(scene):  # every contact is recorded: the probes read their columns
+        output[probes.PROBE_HISTORY] = probes.probe_forces(
+            scene, np.arange(samples.contact_force.shape[1]), samples.contact_force)
     histories, units, time_bases = pack(scene, LEVELS["chain1d"], output, {"t": t},
                                         raw_energy_terms=True)
     return RunResult(

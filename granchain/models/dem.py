@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granchain import viscoelastic
+from granchain import probes, viscoelastic
 from granchain.core import load_kernel, top_plate
 from granchain.core.beam import E_L, Frame, build_frame
 from granchain.core.dem2d import integrate_dem2d
@@ -372,7 +372,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
     x.tan_guides[:] = 0.0
     n_fast = int(math.floor(t_force / (dt * every) + 1e-9)) + 1
     n_slow = n_steps // slow_every + 1
-    out = dem2d_histories(n_fast, n_slow, s.monitor)
+    out = dem2d_histories(n_fast, n_slow, s.monitor, probes.probe_contacts(scene))
     e_in = impact_energy(scene)
     tolerance = scene.solver.energy_tolerance
     if scene.solver.integrator == "dopri5":
@@ -408,6 +408,9 @@ def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reache
              "t_guide": np.arange(slow.shape[0]) * fast_interval * (slow_every // every)}
     output = {"fast": fast, "slow": slow, "extrema": out.extrema,
               "max_overlap": out.max_overlap}
+    if probes.has_probes(scene):  # from the contacts the kernel sampled for them
+        output[probes.PROBE_HISTORY] = probes.probe_forces(scene, out.probe_contacts,
+                                                           out.probe_force[:kf])
     histories, units, bases = pack(scene, LEVELS[level], output, times)
     meta = {"impact_energy_J": e_in, "sample_every": every, "slow_sample_every": slow_every,
             "guide_first_bending_frequency_Hz": s.first_bending_frequency,

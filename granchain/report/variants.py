@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from granchain.keys import flat_stored, stored_key, unit_of
-from granchain.scene import Scene, is_hashed, sections
+from granchain.scene import Probe, Scene, is_hashed, sections
 
 # Field paths a variant never differs in: the run matrix's axes and the replica number.
 MATRIX_PATHS = ("offset", "striker.mass", "replica")
@@ -42,6 +42,16 @@ EXCLUDED = frozenset(MATRIX_PATHS) | _unhashed_paths()
 Signature = tuple[tuple[str, Any], ...]  # sorted (config key, value)
 
 
+def _item(value: Any) -> Any:
+    """A list item as a hashable value: a force probe ({place, index}: scene.Probe) by its
+    label, another mapping as its sorted items."""
+    if isinstance(value, dict):
+        if set(value) == {"place", "index"}:
+            return Probe(**value).label
+        return tuple(sorted(value.items()))
+    return value
+
+
 def signature(scene: dict, replica: bool = False) -> Signature:
     """What makes a stored scene (its JSON, as a dict) one variant: config key -> value of
     every field that enters the run id, but the matrix axes and the replica number.
@@ -51,8 +61,8 @@ def signature(scene: dict, replica: bool = False) -> Signature:
     out: dict[str, Any] = {}
     for path, value in flat.items():
         if path not in skip:  # two materials of one name: one key
-            out.setdefault(stored_key(path, flat), tuple(value) if isinstance(
-                value, list) else value)
+            out.setdefault(stored_key(path, flat), tuple(_item(x) for x in value)
+                           if isinstance(value, list) else value)
     return tuple(sorted(out.items()))
 
 
