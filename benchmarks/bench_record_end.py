@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from granchain.models import base  # noqa: E402
 from granchain.models.base import SimulationError  # noqa: E402
-from granchain.models.registry import level_for  # noqa: E402
+from granchain.scene import force_window_end, loading_time_estimate
 from tests.scenes import make_scene  # noqa: E402
 
 PAPER_OFFSETS = (0.0, 11.4e-3, 24.1e-3, 40.5e-3)  # m, on the paper's 21 beads
@@ -69,13 +69,13 @@ def main() -> None:
                         keys = {**LEVEL_KEYS[level], "solver.model": level, "beads.count": n,
                                 "striker.drop_height": height, "solver.max_overlap_ratio": 1}
                         scene = make_scene(keys, mass=mass, offset=offset)
-                        t_load = base.loading_time_estimate(scene)
-                        window = base.force_window_end(scene)
+                        t_load = loading_time_estimate(scene)
+                        window = force_window_end(scene)
                         long = max(4 * t_load, 2 * window) - (window - 0.75e-3) + 0.45e-3
                         ref = make_scene({**keys, "analysis.window": f"{long * 1e3:.4f} ms"},
                                          mass=mass, offset=offset)
                         try:
-                            run = level_for(ref).simulate(ref)
+                            run = base.simulate(ref)
                         except SimulationError as exc:
                             print(f"  {layout} {n} beads {mass} kg {height}: {exc}")
                             continue

@@ -1,11 +1,6 @@
 """granchain: impacts on chains of spheres in straight and curved elastic guides."""
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("granchain")
-except PackageNotFoundError:  # running from a source tree that was never installed
-    __version__ = "0.0.0+unknown"
+from granchain.version import __version__
 
 
 def open_store(path):

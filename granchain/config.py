@@ -14,7 +14,6 @@ import contextlib
 import copy
 import dataclasses
 import datetime
-import difflib
 import functools
 import itertools
 import math
@@ -27,7 +26,6 @@ from typing import Any
 import yaml
 
 from granchain import geometry, study
-from granchain.errors import GranchainError
 from granchain.models import base, registry
 from granchain.scene import (
     CONTACT_ROLES,
@@ -39,13 +37,27 @@ from granchain.scene import (
     Solver,
     Unresolvable,
     effective_modulus,
+    force_window_end,
     get_path,
     hertz_contact_time,
+    level_for,
     of_role,
     reduced_mass,
     replace_path,
     sections,
     settings,
+)
+from granchain.schema import (
+    KNOWN_KEYS,
+    MATERIAL_SCHEMA,
+    SCHEMA,
+    VALUE_EXCERPT,
+    ConfigError,
+    Default,
+    Origins,
+    _leaf_keys,
+    _suggest,
+    shown,
 )
 from granchain.text_files import TextFile, read_text_file
 from granchain.units import (
@@ -54,34 +66,10 @@ from granchain.units import (
     a_kind,
     excerpt,
     format_si,
+    si_text,
     split_quantity,
     to_si,
 )
-
-
-class ConfigError(GranchainError, ValueError):
-    """Invalid user input; its message names the file, the key, what was expected and given."""
-
-
-# --- schema: derived from the scene's declarations --------------------------------------------
-
-
-def _schema_of(cls: type) -> dict[str, Any]:
-    """The config keys of a scene section, nested as in the YAML, each holding its Field."""
-    tree: dict[str, Any] = {}
-    for _, key, spec in settings(cls):
-        *parents, leaf = key.split(".")
-        node = tree
-        for part in parents:
-            node = node.setdefault(part, {})
-        if callable(spec.choices):  # a registry's names, known once it is importable
-            spec = dataclasses.replace(spec, choices=spec.choices())
-        node[leaf] = spec
-    return tree
-
-
-SCHEMA: dict[str, Any] = _schema_of(Scene)
-MATERIAL_SCHEMA: dict[str, Field] = _schema_of(Material)
 
 # yield_strength (sources in docs/validity.md): hardened 440C, 0.2 % proof stress 1.9 GPa
 # (AK Steel's 440C bulletin, hardened and stress relieved, HRC 57); unfilled PTFE, compressive
@@ -103,51 +91,12 @@ DEFAULT_MATERIALS = {
 }
 
 
-def _leaf_keys(schema: Mapping[str, Any], prefix: str = "") -> list[str]:
-    out = []
-    for k, v in schema.items():
-        key = f"{prefix}{k}"
-        out.extend(_leaf_keys(v, key + ".") if isinstance(v, dict) else [key])
-    return out
-
-
-KNOWN_KEYS = _leaf_keys(SCHEMA) + [f"materials.<name>.{k}" for k in MATERIAL_SCHEMA]
-
-
 # --- loading ---------------------------------------------------------------------------------
 
 MAX_CONFIG_BYTES = 1_000_000  # a config file or --set value larger than this is refused
 MAX_YAML_NODES = 100_000  # YAML nodes a document may expand to through its aliases
-VALUE_EXCERPT = 60  # characters of a value any message shows
 MAX_PRONY_ARMS = 50  # materials.<name>.prony: Maxwell arms at most
 MAX_LOSS_DECADES = 12  # materials.<name>.loss_band: decades at most (one fitted arm each)
-
-
-class Default(str):
-    """The text of a key's default value, for messages about a key the config did not give."""
-
-
-def shown(value: Any) -> str:
-    """A value as the user typed it, for messages: YAML's own spelling (a string as written,
-    true, null, [14, 1 g]), cut to an excerpt."""
-    if isinstance(value, Default):
-        return f"{value} (the default)"
-    if isinstance(value, str):
-        text = value
-    elif isinstance(value, (dict, list)) or value is None or isinstance(value, bool):
-        try:
-            text = yaml.safe_dump(value, default_flow_style=True, width=10**6,
-                                  sort_keys=False).strip()  # the user's order of keys
-        except (yaml.YAMLError, RecursionError):
-            text = repr(value)
-        text = text.removesuffix("...").strip()
-    else:
-        try:
-            text = str(value)
-        except ValueError:  # an integer past Python's digit limit for str()
-            text = "an integer of more than 4300 digits"
-    return repr(excerpt(text, VALUE_EXCERPT)) if isinstance(value, str) else excerpt(
-        text, VALUE_EXCERPT)
 
 
 def _fail(source: str, key: str, expected: str, got: Any) -> ConfigError:
@@ -233,23 +182,6 @@ def read_yaml(path: str | Path) -> dict:
     if not isinstance(data, dict):
         raise _fail(str(p), "<top level>", "a mapping of keys", data)
     return data
-
-
-class Origins:
-    """Where each key's value came from, for messages: ``--set KEY=VALUE`` for an override
-    (the item as given), else the config file."""
-
-    def __init__(self, source: str, overrides: Mapping[str, str] | None = None) -> None:
-        self.source = source
-        self.overrides = dict(overrides or {})
-
-    def of(self, key: str) -> str:
-        plain = re.sub(r"\[\d+\]", "", key)
-        for set_key in sorted(self.overrides, key=len, reverse=True):
-            if plain == set_key or plain.startswith(set_key + ".") or set_key.startswith(
-                    plain + "."):
-                return f"--set {excerpt(self.overrides[set_key], VALUE_EXCERPT)}"
-        return self.source
 
 
 def _apply(raw: dict, overrides: Iterable[str]) -> tuple[dict, dict[str, str]]:
@@ -514,9 +446,7 @@ def text_si(text: str, kind: str) -> float:
     return to_si(text, kind)
 
 
-def _suggest(key: str, options: Iterable[str]) -> str:
-    close = difflib.get_close_matches(key, list(options), n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else ""
+
 
 
 def _resolve_tree(res: _Resolver, schema: Mapping, raw: Mapping, prefix: str = "") -> dict:
@@ -1122,7 +1052,7 @@ def _material(res: _Resolver, key: str, name: str, materials: Mapping[str, Mater
 
 def _check_straight_only(res: _Resolver, solver: Solver, offsets: list[float]) -> None:
     """A straight-only level (solver.model chain1d) with an offset, refused before anything
-    runs, as models.registry.Level.simulate would refuse each such run."""
+    runs, as models.base.simulate would refuse each such run."""
     level = registry.LEVELS.get(solver.model)
     if level is None or not level.straight_only:
         return
@@ -1523,7 +1453,7 @@ def _beam_frequency_bound(scene: Scene) -> float:
 def run_plan(scene: Scene) -> RunPlan:
     """How the scene's level would step and sample it (models.chain1d.simulate,
     models.dem.simulate), from closed forms: nothing is built."""
-    level = registry.level_for(scene)
+    level = level_for(scene)
     s = scene.solver
     record_end = base.force_record_end(scene)  # the 2-D levels' force record
     beam = level.beam_guides and not scene.guides.rigid
@@ -1563,16 +1493,6 @@ def _label(i: int, scene: Scene) -> str:
                    f", {key} = {value}" for key, value in scene.axes)
     return (f"scene {i}: offset {scene.offset * 1e3:g} mm, striker "
             f"{scene.striker.mass * 1e3:g} g{axes}")
-
-
-def si_text(value: float, unit: str, digits: int = 3) -> str:
-    """3 (``digits``) significant digits with an SI prefix: '392 kHz', '51.2 us', '1.2 GB'."""
-    if value == 0 or not math.isfinite(value):
-        return f"{value:g} {unit}"
-    exponent = min(max(int(math.floor(math.log10(abs(value)) / 3)), -5), 4)
-    prefix = {-5: "f", -4: "p", -3: "n", -2: "u", -1: "m", 0: "", 1: "k", 2: "M", 3: "G",
-              4: "T"}[exponent]
-    return f"{value / 10 ** (3 * exponent):.{digits}g} {prefix}{unit}"
 
 
 def check_runs(config: SweepConfig, res: _Resolver | None = None) -> None:
@@ -1630,7 +1550,7 @@ def _check_runs(scenes: list[Scene], res: _Resolver, size: bool = True) -> int:
                        f"the shortest contact, {si_text(duration, 's')}: {what}; "
                        f"{_label(i, scenes[i])})", typed("solver.sample_rate", solver.sample_rate))
     beams = [(i, sc) for i, sc in enumerate(scenes)
-             if registry.level_for(sc).beam_guides and not sc.guides.rigid]
+             if level_for(sc).beam_guides and not sc.guides.rigid]
     if beams:
         slow_need = max(SAMPLES_PER_BENDING_PERIOD / guide_bending_period(sc) for _, sc in beams)
         if min(solver.slow_sample_rate, solver.sample_rate) < slow_need * (1 - 1e-12):
@@ -1641,7 +1561,7 @@ def _check_runs(scenes: list[Scene], res: _Resolver, size: bool = True) -> int:
                            typed("solver.slow_sample_rate", solver.slow_sample_rate))
     # the analysis window against an explicit t_end
     if solver.t_end is not None:
-        end, i = max((base.force_window_end(sc), i) for i, sc in enumerate(scenes))
+        end, i = max((force_window_end(sc), i) for i, sc in enumerate(scenes))
         if solver.t_end < end:
             raise res.fail("solver.t_end",
                            f"at least {end * 1e3:.3g} ms, where the force analysis window closes "
@@ -1684,7 +1604,7 @@ def _check_runs(scenes: list[Scene], res: _Resolver, size: bool = True) -> int:
 
 def _t_end_cause(scene: Scene) -> str:
     """models.base.auto_t_end_cause with the guides' estimated period (run_plan's)."""
-    beam = registry.level_for(scene).beam_guides and not scene.guides.rigid
+    beam = level_for(scene).beam_guides and not scene.guides.rigid
     return base.auto_t_end_cause(scene, guide_bending_period(scene) if beam else 0.0)
 
 

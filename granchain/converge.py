@@ -42,7 +42,7 @@ import pandas as pd
 
 from granchain import output_files, quantities
 from granchain.models import registry
-from granchain.scene import Scene
+from granchain.scene import Scene, level_for, levels_holding
 from granchain.sweep import execute
 
 # The quantities the rungs are compared in, by stored name (granchain.quantities).
@@ -81,7 +81,7 @@ def _solver(scene: Scene, **changes) -> Scene:
 
 def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES,
            rtols: tuple[float, ...] = RTOLS) -> list[Rung]:
-    level = registry.level_for(scene)
+    level = level_for(scene)
     base = _solver(scene, model=level.name)
     rungs: list[Rung] = []
     for integrator in TIME_INTEGRATORS:
@@ -95,7 +95,7 @@ def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES,
             rungs.append(Rung("mesh", f"{g.elements} elements", base.replace(guides=g),
                               f == 1.0, f == MESH_FACTORS[-1]))
     if "model" in axes:
-        levels = registry.levels_holding(scene)
+        levels = levels_holding(scene)
         if len(levels) > 1:  # the fullest level is the reference
             for lv in levels:
                 rungs.append(Rung("model", lv.name, _solver(base, model=lv.name), lv == level,

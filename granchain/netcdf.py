@@ -1,4 +1,4 @@
-"""A store as xarray Datasets (``Store.to_xarray``) and as one netCDF file
+"""A store as xarray Datasets (``store_datasets``) and as one netCDF file
 (``granchain export STORE --netcdf FILE``). Needs the optional extra: pip install
 granchain[xarray] (xarray and h5netcdf).
 
@@ -37,9 +37,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from granchain import __version__, output_files
+from granchain import output_files
 from granchain.errors import GranchainError
 from granchain.quantities import QUANTITIES
+from granchain.version import __version__
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -267,7 +268,7 @@ def history_datasets(store: Store, run_ids: list[str] | None = None,
 
 def store_datasets(store: Store, histories: bool = True, run_ids: list[str] | None = None
                    ) -> StoreDatasets:
-    """``Store.to_xarray``: the summary, and (``histories``) the runs' histories; of the
+    """A store as xarray Datasets: the summary, and (``histories``) the runs' histories; of the
     runs ``run_ids`` (full ids; None: every run). With histories, every group holds the
     same runs: those that read in full (each run is read); ``left_out`` names the others,
     with the runs the store knows to be damaged (None only). A run of ``run_ids`` that

@@ -23,6 +23,10 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
+from granchain.geometry import build_geometry
+from granchain.models.registry import INTEGRATORS, LEVELS, Level, level_named
 from granchain.units import DIMENSIONS, to_si
 
 # Bumped whenever a default numerical choice that no config key records changes (the
@@ -101,7 +105,7 @@ class Field:
     # prony (a list of [modulus, time] pairs) | frequency_band ([f_lo, f_hi])
     default: Any = None  # the config's value when the key is not given (raw: SI, "auto")
     check: Check | None = None
-    # a zero-argument function where the choices come from a registry above this module
+    # a zero-argument function where the choices come from a registry, read when asked
     choices: tuple[str, ...] | Callable[[], tuple[str, ...]] = ()
     many: bool = False  # a list: expands the run matrix
     auto: bool = False  # the string "auto" is allowed (resolved to None)
@@ -161,14 +165,10 @@ def neutral_at(default: Any) -> Any:
 
 
 def _model_choices() -> tuple[str, ...]:
-    from granchain.models.registry import LEVELS  # the models import this module
-
     return ("auto", *LEVELS)
 
 
 def _integrator_choices() -> tuple[str, ...]:
-    from granchain.models.registry import INTEGRATORS
-
     return tuple(INTEGRATORS)
 
 
@@ -575,7 +575,8 @@ def canonical(scene: Scene) -> dict[str, Any]:
 
 
 # The canonical form's entry for a scene whose record the striker's loading term lengthens
-# (issue 22: t_end: auto holds a heavy striker's slow push, models.base.force_record_end):
+# (issue 22: t_end: auto holds a heavy striker's slow push, models.base.force_record_end;
+# ``loading_lengthens_record`` below):
 # present only then, so the scenes whose t_end it does not change keep their ids, and those
 # it lengthens, with new histories, get new ones.
 RECORD_RULE_KEY = "record_end"
@@ -583,8 +584,6 @@ RECORD_RULE = "striker_loading"
 
 
 def _loading_lengthens_record(scene: Scene) -> bool:
-    from granchain.models.base import loading_lengthens_record  # the models import this module
-
     try:
         return loading_lengthens_record(scene)
     except (ArithmeticError, ValueError):  # no time scale: the config refuses the scene
@@ -771,3 +770,138 @@ def nesterenko_speed(scene: Scene, peak_force: float) -> float:
     return 0.6802 * (
         4 * m.youngs_modulus**2 * peak_force / (a**2 * rho**3 * (1 - m.poisson_ratio**2) ** 2)
     ) ** (1.0 / 6.0)
+
+
+# --- the level a scene runs at (the level table: granchain.models.registry) --------------------
+
+
+def level_for(scene: Scene) -> Level:
+    """The level ``scene`` runs at (solver.model auto: the cheapest that holds the scene)."""
+    return level_named(scene.solver.model, scene.is_straight, scene.guides.rigid)
+
+
+def levels_holding(scene: Scene) -> list[Level]:
+    """Every level that models all of the scene's physics, cheapest first."""
+    return [level for level in LEVELS.values()
+            if level.covers(scene.is_straight, scene.guides.rigid)]
+
+
+# --- time scales of a scene: the wave's transit, the striker's push (docs/model.md 5.3) --------
+
+
+def striker_contact_force(scene: Scene) -> float:
+    """Peak force of a lone striker-on-bead Hertz impact: a floor for the wave's amplitude."""
+    a = bead_striker_hertz(scene)
+    m_eff = reduced_mass(scene.striker.mass, scene.beads.mass)
+    v = scene.striker.impact_velocity
+    delta = (1.25 * m_eff * v * v / a) ** 0.4
+    return a * delta**1.5
+
+
+def transit_time_estimate(scene: Scene) -> float:
+    """Time for the wave to cross the chain, from the Nesterenko speed at a low amplitude."""
+    path = 2 * scene.beads.radius * (scene.beads.count - 1) + scene.beads.radius
+    return path / nesterenko_speed(scene, 0.5 * striker_contact_force(scene))
+
+
+def force_window_end(scene: Scene) -> float:
+    """t by which the force analysis window has closed (with a 50 % margin on the transit)."""
+    a = scene.analysis
+    return 1.5 * transit_time_estimate(scene) + (a.window - a.arrival_at) + 1e-4
+
+
+# t_c / 2 = HALF_CONTACT_FACTOR x delta_max / v for a mass on a Hertzian spring F = A d^(3/2):
+# the integral of (1 - x^(5/2))^(-1/2) over [0, 1] (docs/model.md section 5.3)
+HALF_CONTACT_FACTOR = 1.4716
+# t_end: auto's loading term = this x the loading time estimate. Measured over strikers of
+# 0.1-10 kg on chain1d, dem2d and dem-fe (5-40 beads, drop heights 1 mm - 1 m;
+# benchmarks/bench_record_end.py): where the sensor peaks after the force window it peaks
+# at most at 1.30 x the estimate (but a rattling 5-bead chain in soft guides; docs/model.md
+# section 5.3); 1.5 also leaves every shipped scene to the force window (678 g: 1.54 ms,
+# its window closes at 1.90 ms), so their run ids and histories stay as they were.
+LOADING_MARGIN = 1.5
+# the levels whose force record runs to t_end; models.dem records forces up to
+# force_record_end only (its slow record runs on to t_end)
+FORCE_RECORD_TO_T_END = ("chain1d",)
+
+
+def guide_hertz(scene: Scene) -> float:
+    """The Hertz coefficient of every bead / guide pair (N / m^1.5): one tube's, times the
+    holder's factor where a side has several tubes (models.dem.contact_table)."""
+    b = bead_guide_hertz(scene)
+    if scene.guides.tubes_per_side > 1:
+        b *= tube_holder_factors(scene.guides)[0]
+    return b
+
+
+@functools.lru_cache(maxsize=64)
+def _turning_angles(shape: str, offset: float, count: int, radius: float, guide_radius: float,
+                    clearance: float, tube_cos: float) -> tuple[float, ...]:
+    """rad: where the placed chain's line of centres turns: at each end bead between its
+    chord and the axis (the striker's push, the sensor face's normal), at every other bead
+    between its two chords (geometry.build_geometry's bead centres)."""
+    beads = build_geometry(shape, offset, count, radius, guide_radius, clearance, 1,
+                           tube_cos).beads
+    chords = np.diff(beads, axis=0)
+    u = chords / np.hypot(chords[:, 0], chords[:, 1])[:, None]
+    inner = np.abs(np.arcsin(np.clip(u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0], -1, 1)))
+    ends = np.abs(np.arcsin(np.clip(u[[0, -1], 0], -1, 1)))
+    return tuple(float(a) for a in (*ends, *inner))
+
+
+def chain_spring_coefficient(scene: Scene) -> float:
+    """A (N / m^1.5) of the whole chain as one Hertzian spring F = A d^(3/2) between the
+    striker and the fixed sensor: under a slow push every contact carries the same F, so
+    their approaches (F / A_i)^(2/3) add up, over the contacts of ``normal_contacts``
+    (striker-bead, N - 1 bead-bead, bead-sensor). On rigid guides a curved chain also gives
+    way sideways: where its line of centres turns by theta, the guide holds F theta, its
+    contact (``guide_hertz`` B) yields (F theta / B)^(2/3), and the chain shortens by theta
+    times that (virtual work), so A = (sum_i A_i^(-2/3) + sum_k theta_k^(5/3) B^(-2/3))^(-3/2)
+    (docs/model.md section 5.3). Bending (FE) guides give way further and take the push
+    themselves: the sensor's peak then comes with the wave, and the straight chain's A
+    bounds the time (measured)."""
+    a_bb, a_s, a_w = bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene)
+    n = scene.beads.count
+    compliance = (n - 1) * a_bb ** (-2.0 / 3.0) + a_s ** (-2.0 / 3.0) + a_w ** (-2.0 / 3.0)
+    g = scene.guides
+    if g.rigid and not scene.is_straight:
+        angles = _turning_angles(g.shape, scene.offset, n, scene.beads.radius, g.radius,
+                                 g.clearance, g.tube_cos)
+        compliance += math.fsum(a ** (5.0 / 3.0) for a in angles) * guide_hertz(scene) ** (
+            -2.0 / 3.0)
+    return compliance**-1.5
+
+
+def loading_time_estimate(scene: Scene) -> float:
+    """s from the impact to the striker's deepest push into the chain, for a striker much
+    heavier than a bead: half the Hertz contact time of the striker M at v on the chain's
+    spring (``chain_spring_coefficient``), t_c / 2 = 1.4716 d_max / v with
+    d_max = (5 M v^2 / (4 A))^(2/5); plus, with a sensor cap on its spring, a quarter period
+    (pi / 2) sqrt(M / k) of M on that spring (springs in series load no faster than the sum
+    of their times). A light striker's peak comes with the wave, long before this."""
+    m, v = scene.striker.mass, scene.striker.impact_velocity
+    delta = (1.25 * m * v * v / chain_spring_coefficient(scene)) ** 0.4
+    t = HALF_CONTACT_FACTOR * delta / v
+    if scene.sensor_spring:
+        t += 0.5 * math.pi * math.sqrt(m / scene.sensor_stiffness)
+    return t
+
+
+def loading_end(scene: Scene) -> float:
+    """t_end: auto's loading term: LOADING_MARGIN x ``loading_time_estimate``."""
+    return LOADING_MARGIN * loading_time_estimate(scene)
+
+
+def loading_lengthens_record(scene: Scene) -> bool:
+    """Whether the loading term makes the scene's level record longer than the force window
+    alone did (before issue 22): t_end: auto with the term past the window, or on a 2-D
+    level an explicit t_end past the window (its force record ran to the window's end). The
+    run id holds the rule exactly then (scene.canonical), so that a scene it does not
+    lengthen keeps its id and its histories."""
+    window = force_window_end(scene)
+    if loading_end(scene) <= window:
+        return False
+    t_end = scene.solver.t_end
+    if t_end is None:
+        return True
+    return level_for(scene).name not in FORCE_RECORD_TO_T_END and t_end > window

@@ -53,10 +53,11 @@ from pathlib import Path
 
 import numpy as np
 
-from granchain import __version__, output_files, quantities
+from granchain import output_files, quantities
 from granchain.errors import GranchainError
 from granchain.output_files import fsync_dir as _fsync_dir
 from granchain.scene import NUMERICS_VERSION, RUN_ID_VERSION
+from granchain.version import __version__
 
 LAYOUT = "granchain-store"
 LAYOUT_VERSION = 2
@@ -1023,14 +1024,6 @@ class Store:
     def attrs(self) -> dict:
         """The root attributes of the index (of a layout-1 file: of the file)."""
         return dict(self._catalog().root)
-
-    def to_xarray(self, histories: bool = True):
-        """The summary as an xarray Dataset over the axes, and (``histories``) the histories
-        as one Dataset per time base, NaN-padded (granchain.netcdf; needs the optional extra
-        granchain[xarray])."""
-        from granchain.netcdf import store_datasets
-
-        return store_datasets(self, histories)
 
 
 def listing(ids: list[str], limit: int = 8) -> str:

@@ -23,10 +23,9 @@ from granchain import quantities
 from granchain.config import ConfigError, RunPlan, StudyScenes, SweepConfig
 from granchain.errors import GranchainError
 from granchain.executors import Executor, SerialExecutor
-from granchain.models import RunResult, SimulationError, select_level, simulate
-from granchain.models.base import transit_time_estimate
+from granchain.models.base import RunResult, SimulationError, select_level, simulate
 from granchain.quantities import AnalysisInputs
-from granchain.scene import Scene
+from granchain.scene import Scene, transit_time_estimate
 from granchain.store import StoreWriter
 
 

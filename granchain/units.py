@@ -179,3 +179,13 @@ def format_si(value: float, kind: str) -> str:
     """An SI value with its SI unit, as messages show it: '14.1 kg', '0.0095 m'."""
     unit = DIMENSIONS[kind][0] if kind in DIMENSIONS else ""
     return f"{value:g} {unit}".strip()
+
+
+def si_text(value: float, unit: str, digits: int = 3) -> str:
+    """3 (``digits``) significant digits with an SI prefix: '392 kHz', '51.2 us', '1.2 GB'."""
+    if value == 0 or not math.isfinite(value):
+        return f"{value:g} {unit}"
+    exponent = min(max(int(math.floor(math.log10(abs(value)) / 3)), -5), 4)
+    prefix = {-5: "f", -4: "p", -3: "n", -2: "u", -1: "m", 0: "", 1: "k", 2: "M", 3: "G",
+              4: "T"}[exponent]
+    return f"{value / 10 ** (3 * exponent):.{digits}g} {prefix}{unit}"

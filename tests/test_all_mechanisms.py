@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from granchain.models import simulate
+from granchain.models.base import simulate
 from granchain.scene import impact_energy
 from tests.scenes import MECHANISMS, make_scene
 

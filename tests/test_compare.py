@@ -14,13 +14,13 @@ import pytest
 from click.testing import CliRunner
 
 from granchain.quantities import QUANTITIES
-from granchain.store import Store
-from granchain.study.compare import (
+from granchain.report.compare import (
     CompareError,
     compare_stores,
     comparison_figure,
     relative_difference,
 )
+from granchain.store import Store
 from granchain_cli.main import cli
 from tests.helpers_compare import chain1d_store
 

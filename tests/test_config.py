@@ -146,6 +146,7 @@ def test_a_vanishing_offset_gives_the_straight_chain_height():
 def test_solver_choices_and_integrator_checks_follow_the_model_registry():
     from granchain.config import SCHEMA
     from granchain.models import registry
+    from granchain.scene import level_for
 
     assert SCHEMA["solver"]["model"].choices == ("auto", *registry.LEVELS)
     assert SCHEMA["solver"]["integrator"].choices == tuple(registry.INTEGRATORS)
@@ -155,7 +156,7 @@ def test_solver_choices_and_integrator_checks_follow_the_model_registry():
                    "solver": {"model": level.name, "integrator": integrator}}
             if integrator in level.integrators:
                 scene = build_config(raw).scenes[0]
-                assert registry.level_for(scene) is level
+                assert level_for(scene) is level
                 continue
             with pytest.raises(ConfigError) as info:
                 build_config(raw, "cfg.yaml")
@@ -168,11 +169,13 @@ def test_solver_choices_and_integrator_checks_follow_the_model_registry():
                                                   (0.0114, True, "dem2d"),
                                                   (0.0114, False, "dem-fe")])
 def test_auto_picks_the_cheapest_registered_level_that_holds_the_scene(offset, rigid, level):
-    from granchain.models import registry, select_level
+    from granchain.models import registry
+    from granchain.models.base import select_level
+    from granchain.scene import level_for, levels_holding
 
     scene = build_config({"offsets": [offset], "guides": {"rigid": rigid}}).scenes[0]
-    assert registry.level_for(scene).name == select_level(scene) == level
-    holding = [lv.name for lv in registry.levels_holding(scene)]
+    assert level_for(scene).name == select_level(scene) == level
+    holding = [lv.name for lv in levels_holding(scene)]
     assert holding == (list(registry.LEVELS) if offset == 0 else [level])
 
 

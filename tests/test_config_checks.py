@@ -20,8 +20,8 @@ from granchain.config import (
     run_plan,
     shortest_contact,
 )
-from granchain.models.base import force_window_end, max_contact_frequency
-from granchain.scene import hertz_contact_time, reduced_mass
+from granchain.models.base import max_contact_frequency
+from granchain.scene import force_window_end, hertz_contact_time, reduced_mass
 from granchain_cli.main import cli
 
 PAPER = "configs/paper.yaml"

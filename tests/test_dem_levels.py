@@ -10,8 +10,9 @@ import pytest
 from granchain.core.beam import build_frame
 from granchain.core.guide_contact import closest_point, curve_position
 from granchain.geometry import build_geometry
-from granchain.models import SimulationError, chain1d, dem
-from granchain.models.base import force_window_end
+from granchain.models import chain1d, dem
+from granchain.models.base import SimulationError
+from granchain.scene import force_window_end
 from tests.scenes import CONSERVATIVE, make_scene
 
 PAPER_DELTA = 40.5e-3

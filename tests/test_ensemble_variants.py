@@ -1,5 +1,5 @@
 """The ensemble statistics of a store with two parameter variants: one grouping for the
-library (study.ensemble.store_ensembles) and the report (issue 16 item 3)."""
+library (report.data.store_ensembles) and the report (issue 16 item 3)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,8 @@ import pandas as pd
 import pytest
 
 from granchain.config import build_config
-from granchain.report.data import load
+from granchain.report.data import load, store_ensembles
 from granchain.store import Store
-from granchain.study.ensemble import store_ensembles
 from granchain.sweep import run_sweep
 
 RAW = {"name": "variants", "offsets": ["0 mm"], "striker": {"masses": ["14.1 g", "678 g"]},

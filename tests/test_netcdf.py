@@ -1,4 +1,4 @@
-"""Store.to_xarray and granchain export --netcdf: the round trip (issue 16 item 5)."""
+"""netcdf.store_datasets and granchain export --netcdf: the round trip (issue 16 item 5)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from granchain.errors import GranchainError
-from granchain.netcdf import read_netcdf, write_netcdf
+from granchain.netcdf import read_netcdf, store_datasets, write_netcdf
 from granchain.store import Store
 from granchain_cli.main import cli
 from tests.helpers_compare import chain1d_store
@@ -39,7 +39,7 @@ def test_summary_on_its_grid(store):
     at its coordinates exactly, units as attrs, empty cells NaN (text "")."""
     s = Store(store)
     table = s.summary
-    ds = s.to_xarray(histories=False).summary
+    ds = store_datasets(s, histories=False).summary
     assert ds.attrs["layout"] == "grid"
     assert dict(ds.sizes) == {"offset_m": 1, "striker_mass_kg": 3, "replica": 2}
     np.testing.assert_array_equal(ds["striker_mass_kg"], [0.0141, 0.0282, 0.678])
@@ -62,7 +62,7 @@ def test_histories_padded_per_time_base(store):
     """issue 16 item 5: one Dataset per time base over run: each run's samples exactly,
     then NaN to the longest run; t_length the stored count."""
     s = Store(store)
-    data = s.to_xarray()
+    data = store_datasets(s)
     assert set(data.histories) == {"t"}
     ds = data.histories["t"]
     assert list(ds["run"].values) == s.run_ids()
@@ -89,7 +89,7 @@ def test_histories_padded_per_time_base(store):
 def test_netcdf_written_and_reopened_equal(store, tmp_path):
     """issue 16 item 5: the netCDF file (groups summary, histories/<base>, extrema) reads
     back identical to the Datasets; `granchain export STORE --netcdf` writes the same."""
-    data = Store(store).to_xarray()
+    data = store_datasets(Store(store))
     back = read_netcdf(write_netcdf(data, tmp_path / "lib.nc"))
     assert back.summary.identical(data.summary)
     assert back.histories.keys() == data.histories.keys()
@@ -129,7 +129,7 @@ def test_runs_off_a_grid_get_a_run_dimension(tmp_path):
     path = chain1d_store(tmp_path / "variants.h5", "[14.1 g]")
     chain1d_store(path, "[14.1 g]", "contact.alpha_n=0.05")
     s = Store(path)
-    ds = s.to_xarray(histories=False).summary
+    ds = store_datasets(s, histories=False).summary
     assert ds.attrs["layout"] == "run" and dict(ds.sizes) == {"run": 2}
     table = s.summary
     assert list(ds["run"].values) == list(table["run_id"])
@@ -143,7 +143,7 @@ def test_without_xarray_one_line(store, monkeypatch):
     message = ("xarray output needs the optional packages xarray and h5netcdf (xarray is not "
                "installed): pip install granchain[xarray]")
     with pytest.raises(GranchainError) as err:
-        Store(store).to_xarray()
+        store_datasets(Store(store))
     assert str(err.value) == message
     r = CliRunner().invoke(cli, ["export", str(store), "--netcdf", "x.nc"],
                            prog_name="granchain")

@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import pytest
 from click.testing import CliRunner
 
-from granchain.models import SimulationError
+from granchain.models.base import SimulationError
 from granchain_cli.main import cli
 from granchain_cli.progress import Progress, clock
 

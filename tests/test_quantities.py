@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from granchain import quantities
 from granchain.converge import QUANTITIES as CONVERGE_QUANTITIES
-from granchain.models import LEVELS
+from granchain.models.registry import LEVELS
 from granchain.quantities import BY_NAME, QUANTITIES, AnalysisInputs
 from granchain.report.data import EXTRA_COLUMNS, SPREAD_COLUMNS, SUMMARY_COLUMNS
 from granchain.store import SUMMARY_FIELDS, Store

@@ -26,9 +26,17 @@ import pytest
 from granchain.config import ConfigError, load_config, run_plan
 from granchain.executors import SerialExecutor
 from granchain.models import base, chain1d, dem
-from granchain.models.base import SimulationError, record_cut
-from granchain.models.registry import LEVELS, level_for
-from granchain.scene import RECORD_RULE, RECORD_RULE_KEY, canonical
+from granchain.models.base import SimulationError, record_cut, simulate
+from granchain.models.registry import LEVELS
+from granchain.scene import (
+    RECORD_RULE,
+    RECORD_RULE_KEY,
+    canonical,
+    force_window_end,
+    level_for,
+    loading_end,
+    loading_time_estimate,
+)
 from granchain.store import Store
 from granchain.sweep import execute, run_sweep
 from tests.scenes import make_scene, reduced_scene, with_solver
@@ -100,8 +108,8 @@ def test_a_heavy_strikers_peak_is_held_under_t_end_auto(name):
     interval = 1.0 / scene.solver.sample_rate
     assert end - interval < run.histories["t"][-1] <= end
     assert run_plan(scene).t_end == level_t_end(scene) == base.auto_t_end(scene)
-    window = base.force_window_end(scene)
-    grows = base.loading_end(scene) > window
+    window = force_window_end(scene)
+    grows = loading_end(scene) > window
     assert (RECORD_RULE_KEY in canonical(scene)) is grows
     assert (scene.run_id != E2F98D4_IDS[name]) is grows
     if name != "dem-fe-curved-10kg":  # the defect was real: the peak came after the window
@@ -158,7 +166,7 @@ def test_no_shipped_config_gets_new_ids():
         scenes = load_config(path).scenes
         grown = [s for s in scenes if RECORD_RULE_KEY in canonical(s)]
         assert not grown, path.name
-        assert max(base.loading_end(s) / base.force_window_end(s) for s in scenes) < 0.85
+        assert max(loading_end(s) / force_window_end(s) for s in scenes) < 0.85
 
 
 def test_the_loading_estimate_is_half_a_hertz_contact_on_the_chain():
@@ -173,16 +181,16 @@ def test_the_loading_estimate_is_half_a_hertz_contact_on_the_chain():
         return float(t[np.searchsorted(impulse, 0.5 * impulse[-1])])
 
     straight = make_scene({"analysis.window": LONG_WINDOW}, mass="10 kg")
-    assert centroid(execute(straight)) / base.loading_time_estimate(straight) == (
+    assert centroid(execute(straight)) / loading_time_estimate(straight) == (
         pytest.approx(1.0, abs=0.03))
     bent = make_scene({"beads.count": 10, "guides.rigid": True, "analysis.window":
                        LONG_WINDOW}, mass="2 kg", offset=19.3e-3)
     run = execute(bent)
     assert run.status == "ok", run.error
-    assert centroid(run) / base.loading_time_estimate(bent) == pytest.approx(1.0, abs=0.1)
+    assert centroid(run) / loading_time_estimate(bent) == pytest.approx(1.0, abs=0.1)
     as_straight = bent.replace(guides=bent.guides.__class__(
         **{**bent.guides.__dict__, "rigid": False}))  # the same chain without the bend term
-    assert base.loading_time_estimate(as_straight) < 0.65 * centroid(run)
+    assert loading_time_estimate(as_straight) < 0.65 * centroid(run)
 
 
 def test_a_sensor_spring_lengthens_the_loading_term_and_the_peak_is_held():
@@ -192,8 +200,8 @@ def test_a_sensor_spring_lengthens_the_loading_term_and_the_peak_is_held():
     keys = {"sensor.stiffness": 1e7, "sensor.cap_mass": "5.2 g"}
     scene = make_scene(keys, mass="10 kg")
     spring = 0.5 * math.pi * math.sqrt(10.0 / 1e7)
-    assert base.loading_time_estimate(scene) == pytest.approx(
-        base.loading_time_estimate(make_scene({}, mass="10 kg")) + spring, rel=1e-12)
+    assert loading_time_estimate(scene) == pytest.approx(
+        loading_time_estimate(make_scene({}, mass="10 kg")) + spring, rel=1e-12)
     run = execute(scene)
     reference = execute(make_scene({**keys, "analysis.window": "30 ms"}, mass="10 kg"))
     assert run.status == "ok" and run.derived["peak_force_N"] == reference.derived[
@@ -255,7 +263,7 @@ def test_under_t_end_auto_a_record_the_rule_did_not_hold_fails_the_run(monkeypat
     """issue 22 item 1: under t_end: auto a cut record fails the run (the rule should have
     held it): e2f98d4's rule (no loading term) on the 10 kg striker, in one line naming the
     quantity and a t_end to try."""
-    monkeypatch.setattr(base, "LOADING_MARGIN", 0.0)
+    monkeypatch.setattr("granchain.scene.LOADING_MARGIN", 0.0)  # loading_end reads it there
     result = execute(make_scene(mass="10 kg"))
     assert result.status == "failed"
     assert result.error == (
@@ -334,7 +342,7 @@ def test_a_tiny_impact_speed_names_the_physics_not_the_step(level):
     set below round-off)."""
     scene = reduced_scene(level, striker__impact_velocity="1e-9 m/s")
     with pytest.raises(SimulationError) as err:
-        LEVELS[level].simulate(scene)
+        simulate(scene, LEVELS[level])
     message = str(err.value)
     assert "\n" not in message and "dt_safety" not in message and "stable dt" not in message
     assert re.fullmatch(
@@ -345,14 +353,14 @@ def test_a_tiny_impact_speed_names_the_physics_not_the_step(level):
         r"1e-12 of it\); give a faster impact \(striker\.impact_velocity\)", message), message
     dropped = reduced_scene(level, striker__drop_height="1e-16 m")
     with pytest.raises(SimulationError) as err:
-        LEVELS[level].simulate(dropped)
+        simulate(dropped, LEVELS[level])
     assert str(err.value).endswith("give a faster impact (striker.drop_height)")
     # a plausible impact is far above the floor: its failures keep the step's hint
     assert base.weak_impact_hint(reduced_scene(level)) is None
     # a guard set finer than round-off is the tolerance's fault, not the impact's
     fine = with_solver(reduced_scene(level), energy_tolerance=1e-12)
     with pytest.raises(SimulationError) as err:
-        LEVELS[level].simulate(fine)
+        simulate(fine, LEVELS[level])
     assert str(err.value).endswith(
         "; not a step-size problem: solver.energy_tolerance = 1e-12 of the impact energy, "
         "5.54e-15 J, is lost in the round-off of the chain's 0.119 J of potential energy in "
@@ -383,7 +391,7 @@ def test_a_run_too_long_for_the_budget_names_what_makes_t_end_long():
     # the level's exact count says the same
     scene = with_solver(make_scene(mass="10 kg"), max_steps=10)
     with pytest.raises(SimulationError) as err:
-        LEVELS["chain1d"].simulate(scene)
+        simulate(scene, LEVELS["chain1d"])
     assert str(err.value).endswith(
         "; t_end: auto = 4.509 ms holds the 10000 g striker's push on the chain (1.5 x its "
         "loading time, docs/model.md section 5.3): a lighter striker (striker.masses) or an "

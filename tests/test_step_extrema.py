@@ -33,7 +33,8 @@ from granchain.core.structs import (
 )
 from granchain.models import chain1d as chain1d_level
 from granchain.models import dem
-from granchain.models.registry import level_for, level_integrator_pairs
+from granchain.models.base import simulate
+from granchain.models.registry import level_integrator_pairs
 from granchain.scene import bead_striker_hertz, reduced_mass
 from tests.scenes import CONSERVATIVE, make_scene, reduced_scene, with_solver
 
@@ -41,7 +42,7 @@ PAPER_LIGHT = 14.1e-3  # kg: the paper's lightest striker
 
 
 def run(scene):
-    return level_for(scene).simulate(scene)
+    return simulate(scene)
 
 
 def one(result, name: str) -> float:

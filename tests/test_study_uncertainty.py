@@ -9,8 +9,8 @@ import copy
 import pytest
 
 from granchain.config import build_config
+from granchain.report.data import store_ensembles
 from granchain.store import Store
-from granchain.study.ensemble import store_ensembles
 from granchain.sweep import match_key, run_sweep
 
 # a reduced chain (tests/scenes.py): five beads, 0.6 ms; straight (chain1d) and curved in
@@ -106,8 +106,7 @@ def test_sobol_indices_of_a_stored_saltelli_design(tmp_path):
     steel-steel friction changes nothing, so its total index is exactly 0, and the drop
     height takes all the energy's variance (S1 = ST = 1, within the CIs); the table and
     charts are written."""
-    from granchain.report.sensitivity import write_sensitivity
-    from granchain.study.sensitivity import store_indices
+    from granchain.report.sensitivity import store_indices, write_sensitivity
 
     raw = _raw()
     raw["offsets"] = [0.0]

@@ -19,6 +19,7 @@ from granchain.core.top_plate import (
     slider_forces,
 )
 from granchain.models import dem
+from granchain.models.base import simulate
 from granchain.models.registry import LEVELS
 from tests.conftest import make_scene
 
@@ -138,7 +139,7 @@ def test_energy_balance_closes_with_the_plate():
     """issue 15 item 3: the plate's kinetic and spring energies are in the account: the
     balance closes to second order (paper scene, 113 g striker, settled, 5 ms)."""
     scene = make_scene({**PLATE, "solver.t_end": "5 ms"}, mass=0.113, offset=0.0405)
-    r = LEVELS["dem-fe"].simulate(scene)
+    r = simulate(scene, LEVELS["dem-fe"])
     error = np.abs(r.histories["energy_error"]).max() / r.meta["impact_energy_J"]
     assert error < 2e-5
     assert r.meta["settle_residual"] < 1e-4
@@ -210,7 +211,7 @@ def test_top_slider_in_a_run_dissipates_and_the_balance_closes(plate):
     for force in (1e4, 0.05):
         scene = make_scene({**extra, "guides.top_slide_force": force, "solver.t_end": "10 ms"},
                            mass=0.678, offset=0.0405)
-        r = LEVELS["dem-fe"].simulate(scene)
+        r = simulate(scene, LEVELS["dem-fe"])
         h = r.histories
         e_in = r.meta["impact_energy_J"]
         assert np.abs(h["energy_error"]).max() < 2e-5 * e_in

@@ -160,14 +160,17 @@ def test_the_diagnostics_are_derived_quantities():
 
 
 def test_every_level_passes_the_check(monkeypatch):
-    """issue 13 item 3: the check sits in the registry's simulate path, not in a level."""
+    """issue 13 item 3: the check sits in the simulate path (models.base.simulate), not in
+    a level."""
     import types
+
+    from granchain.models import base
 
     level = registry.LEVELS["chain1d"]
     fake = types.SimpleNamespace(simulate=lambda scene: result_with([0.2 * R, 0, 0, math.nan]))
-    monkeypatch.setattr(registry.importlib, "import_module", lambda name: fake)
+    monkeypatch.setattr(base.importlib, "import_module", lambda name: fake)
     with pytest.raises(SimulationError, match="^striker_bead overlap 1.91 mm = 0.2 of"):
-        level.simulate(SCENE)
+        base.simulate(SCENE, level)
 
 
 # --- end to end: real runs through the sweep's worker ----------------------------------------

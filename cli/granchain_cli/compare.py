@@ -1,6 +1,6 @@
 """granchain compare STORE OTHER [-o DIR]: one store against another, or against measured data.
 
-OTHER is a second store (granchain.study.compare), or a measured-data CSV (a ``.csv`` file:
+OTHER is a second store (granchain.report.compare), or a measured-data CSV (a ``.csv`` file:
 granchain.validation, the validation issue's side).
 """
 
@@ -41,7 +41,7 @@ def command(store, other, out_dir, x_key) -> None:
     if _is_csv(other):
         _with_data(store, other, out)
         return
-    from granchain.study.compare import compare_stores, format_comparison, write_comparison
+    from granchain.report.compare import compare_stores, format_comparison, write_comparison
 
     comparison = compare_stores(store, other)
     written = write_comparison(comparison, out, x_key)
@@ -58,7 +58,7 @@ def _check_arguments(store: str, other: str) -> None:
     """One line for arguments compare cannot take as they are: a device or FIFO (named, and
     not opened: reading one blocks or never ends), and a CSV file where STORE goes."""
     from granchain.errors import GranchainError
-    from granchain.study.compare import is_hdf5
+    from granchain.report.compare import is_hdf5
     from granchain.text_files import special_file
 
     for path, expected in ((store, "a granchain store"),

@@ -3,31 +3,33 @@ check of a run's contacts against the Hertz model's validity (docs/validity.md).
 
 from __future__ import annotations
 
-import functools
+import importlib
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from granchain import analysis
-from granchain.geometry import build_geometry
-from granchain.models.registry import level_for
+from granchain.models.registry import LEVELS, Level, either
 from granchain.scene import (
+    FORCE_RECORD_TO_T_END,
+    LOADING_MARGIN,
     Scene,
     Solver,
     bead_bead_hertz,
-    bead_guide_hertz,
     bead_sensor_hertz,
     bead_striker_hertz,
     effective_modulus,
     effective_radius,
+    force_window_end,
     free_fall_speed,
     guide_contact_material,
     impact_energy,
-    nesterenko_speed,
+    level_for,
+    loading_end,
     reduced_mass,
+    transit_time_estimate,
     tsuji_coefficient,
-    tube_holder_factors,
 )
 
 
@@ -112,109 +114,6 @@ def auto_dt(scene: Scene, fraction: float) -> float:
     return scene.solver.dt_safety * fraction * period
 
 
-def striker_contact_force(scene: Scene) -> float:
-    """Peak force of a lone striker-on-bead Hertz impact: a floor for the wave's amplitude."""
-    a = bead_striker_hertz(scene)
-    m_eff = reduced_mass(scene.striker.mass, scene.beads.mass)
-    v = scene.striker.impact_velocity
-    delta = (1.25 * m_eff * v * v / a) ** 0.4
-    return a * delta**1.5
-
-
-def transit_time_estimate(scene: Scene) -> float:
-    """Time for the wave to cross the chain, from the Nesterenko speed at a low amplitude."""
-    path = 2 * scene.beads.radius * (scene.beads.count - 1) + scene.beads.radius
-    return path / nesterenko_speed(scene, 0.5 * striker_contact_force(scene))
-
-
-def force_window_end(scene: Scene) -> float:
-    """t by which the force analysis window has closed (with a 50 % margin on the transit)."""
-    a = scene.analysis
-    return 1.5 * transit_time_estimate(scene) + (a.window - a.arrival_at) + 1e-4
-
-
-# t_c / 2 = HALF_CONTACT_FACTOR x delta_max / v for a mass on a Hertzian spring F = A d^(3/2):
-# the integral of (1 - x^(5/2))^(-1/2) over [0, 1] (docs/model.md section 5.3)
-HALF_CONTACT_FACTOR = 1.4716
-# t_end: auto's loading term = this x the loading time estimate. Measured over strikers of
-# 0.1-10 kg on chain1d, dem2d and dem-fe (5-40 beads, drop heights 1 mm - 1 m;
-# benchmarks/bench_record_end.py): where the sensor peaks after the force window it peaks
-# at most at 1.30 x the estimate (but a rattling 5-bead chain in soft guides; docs/model.md
-# section 5.3); 1.5 also leaves every shipped scene to the force window (678 g: 1.54 ms,
-# its window closes at 1.90 ms), so their run ids and histories stay as they were.
-LOADING_MARGIN = 1.5
-# the levels whose force record runs to t_end; models.dem records forces up to
-# force_record_end only (its slow record runs on to t_end)
-FORCE_RECORD_TO_T_END = ("chain1d",)
-
-
-def guide_hertz(scene: Scene) -> float:
-    """The Hertz coefficient of every bead / guide pair (N / m^1.5): one tube's, times the
-    holder's factor where a side has several tubes (models.dem.contact_table)."""
-    b = bead_guide_hertz(scene)
-    if scene.guides.tubes_per_side > 1:
-        b *= tube_holder_factors(scene.guides)[0]
-    return b
-
-
-@functools.lru_cache(maxsize=64)
-def _turning_angles(shape: str, offset: float, count: int, radius: float, guide_radius: float,
-                    clearance: float, tube_cos: float) -> tuple[float, ...]:
-    """rad: where the placed chain's line of centres turns: at each end bead between its
-    chord and the axis (the striker's push, the sensor face's normal), at every other bead
-    between its two chords (geometry.build_geometry's bead centres)."""
-    beads = build_geometry(shape, offset, count, radius, guide_radius, clearance, 1,
-                           tube_cos).beads
-    chords = np.diff(beads, axis=0)
-    u = chords / np.hypot(chords[:, 0], chords[:, 1])[:, None]
-    inner = np.abs(np.arcsin(np.clip(u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0], -1, 1)))
-    ends = np.abs(np.arcsin(np.clip(u[[0, -1], 0], -1, 1)))
-    return tuple(float(a) for a in (*ends, *inner))
-
-
-def chain_spring_coefficient(scene: Scene) -> float:
-    """A (N / m^1.5) of the whole chain as one Hertzian spring F = A d^(3/2) between the
-    striker and the fixed sensor: under a slow push every contact carries the same F, so
-    their approaches (F / A_i)^(2/3) add up, over the contacts of ``normal_contacts``
-    (striker-bead, N - 1 bead-bead, bead-sensor). On rigid guides a curved chain also gives
-    way sideways: where its line of centres turns by theta, the guide holds F theta, its
-    contact (``guide_hertz`` B) yields (F theta / B)^(2/3), and the chain shortens by theta
-    times that (virtual work), so A = (sum_i A_i^(-2/3) + sum_k theta_k^(5/3) B^(-2/3))^(-3/2)
-    (docs/model.md section 5.3). Bending (FE) guides give way further and take the push
-    themselves: the sensor's peak then comes with the wave, and the straight chain's A
-    bounds the time (measured)."""
-    a_bb, a_s, a_w = bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene)
-    n = scene.beads.count
-    compliance = (n - 1) * a_bb ** (-2.0 / 3.0) + a_s ** (-2.0 / 3.0) + a_w ** (-2.0 / 3.0)
-    g = scene.guides
-    if g.rigid and not scene.is_straight:
-        angles = _turning_angles(g.shape, scene.offset, n, scene.beads.radius, g.radius,
-                                 g.clearance, g.tube_cos)
-        compliance += math.fsum(a ** (5.0 / 3.0) for a in angles) * guide_hertz(scene) ** (
-            -2.0 / 3.0)
-    return compliance**-1.5
-
-
-def loading_time_estimate(scene: Scene) -> float:
-    """s from the impact to the striker's deepest push into the chain, for a striker much
-    heavier than a bead: half the Hertz contact time of the striker M at v on the chain's
-    spring (``chain_spring_coefficient``), t_c / 2 = 1.4716 d_max / v with
-    d_max = (5 M v^2 / (4 A))^(2/5); plus, with a sensor cap on its spring, a quarter period
-    (pi / 2) sqrt(M / k) of M on that spring (springs in series load no faster than the sum
-    of their times). A light striker's peak comes with the wave, long before this."""
-    m, v = scene.striker.mass, scene.striker.impact_velocity
-    delta = (1.25 * m * v * v / chain_spring_coefficient(scene)) ** 0.4
-    t = HALF_CONTACT_FACTOR * delta / v
-    if scene.sensor_spring:
-        t += 0.5 * math.pi * math.sqrt(m / scene.sensor_stiffness)
-    return t
-
-
-def loading_end(scene: Scene) -> float:
-    """t_end: auto's loading term: LOADING_MARGIN x ``loading_time_estimate``."""
-    return LOADING_MARGIN * loading_time_estimate(scene)
-
-
 def force_record_end(scene: Scene) -> float:
     """t the force record runs to under t_end: auto (and, on the 2-D levels, at most under
     any t_end): the later of the force window's end and the striker's loading term, so that
@@ -227,21 +126,6 @@ def auto_t_end(scene: Scene, guide_period: float = 0.0) -> float:
     ``force_record_end``, and on bending guides (dem-fe) at least solver.guide_periods x
     their first bending period ``guide_period`` (s; 0 where the guides do not bend)."""
     return max(force_record_end(scene), scene.solver.guide_periods * guide_period)
-
-
-def loading_lengthens_record(scene: Scene) -> bool:
-    """Whether the loading term makes the scene's level record longer than the force window
-    alone did (before issue 22): t_end: auto with the term past the window, or on a 2-D
-    level an explicit t_end past the window (its force record ran to the window's end). The
-    run id holds the rule exactly then (scene.canonical), so that a scene it does not
-    lengthen keeps its id and its histories."""
-    window = force_window_end(scene)
-    if loading_end(scene) <= window:
-        return False
-    t_end = scene.solver.t_end
-    if t_end is None:
-        return True
-    return level_for(scene).name not in FORCE_RECORD_TO_T_END and t_end > window
 
 
 def step_and_stride(scene: Scene, dt_max: float) -> tuple[float, int]:
@@ -574,3 +458,31 @@ def check_record(scene: Scene, result: RunResult) -> None:
     if failures:
         raise SimulationError("t_end: auto did not hold the record's maximum: "
                               + "; ".join(failures))
+
+
+def simulate(scene: Scene, level: Level | None = None) -> RunResult:
+    """Run one scene at ``level`` (default: the level it asks for, scene.level_for); raises
+    SimulationError when it cannot, or when the run's contacts left the model's validity
+    (check_contacts: every level's result passes here, and gets its yield warnings here),
+    or when under t_end: auto its force record may not hold the peak it reports
+    (check_record, which otherwise warns)."""
+    level = level_for(scene) if level is None else level
+    if level.straight_only and not scene.is_straight:
+        raise SimulationError(f"solver.model: {level.name} needs a straight chain (offset 0)")
+    if scene.solver.integrator not in level.integrators:
+        raise SimulationError(
+            f"{level.name}: solver.integrator must be {either(level.integrators)}")
+    module = importlib.import_module(level.module)
+    if sum(other.module == level.module for other in LEVELS.values()) > 1:
+        result = module.simulate(scene, level.name)
+    else:
+        result = module.simulate(scene)
+    check_contacts(scene, result)
+    check_record(scene, result)
+    return result
+
+
+def select_level(scene: Scene) -> str:
+    """The name of the cheapest level that holds all the physics of the scene
+    (solver.model: auto), or the level the scene names."""
+    return level_for(scene).name

@@ -82,7 +82,6 @@ from granchain.models.base import (
     auto_t_end_cause,
     check_step_budget,
     force_record_end,
-    guide_hertz,
     normal_contacts,
     step_and_stride,
     step_key,
@@ -96,6 +95,7 @@ from granchain.scene import (
     bead_flat_mindlin,
     bead_guide_hertz,
     bead_guide_mindlin,
+    guide_hertz,
     impact_energy,
     of_role,
     tsuji_coefficient,
@@ -202,7 +202,7 @@ def contact_table(scene: Scene, longest_element: float = 0.0) -> Dem2dContacts:
     if scene.guides.tubes_per_side > 1:  # the laws of one tube, summed over the holder's
         _, fgn, fkt, fgt, fmu = tube_holder_factors(scene.guides)
         gn, kt, gt, mu = fgn * gn, fkt * kt, fgt * gt, fmu * mu
-    b = guide_hertz(scene)  # the holder's (models.base)
+    b = guide_hertz(scene)  # the holder's (scene.guide_hertz)
     guide = guide_contact_law(hertz=b, tsuji=gn, mindlin=kt, tangential_damping=gt,
                               friction=mu, radius=scene.guides.radius,
                               longest_element=longest_element,
@@ -358,7 +358,7 @@ def initial_state(s: DemSetup) -> Dem2dState:
 
 
 def simulate(scene: Scene, level: str) -> RunResult:
-    """Run ``scene`` at ``level``; registry.Level.simulate, the entry point, has checked
+    """Run ``scene`` at ``level``; base.simulate, the entry point, has checked
     that the level runs the scene's integrator."""
     if level not in ("dem2d", "dem-fe"):
         raise SimulationError(f"models.dem runs dem2d or dem-fe, not {level!r}")

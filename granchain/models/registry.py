@@ -5,19 +5,15 @@ runs on which level, the converge ladder's axes and the failure messages that na
 values are all derived from ``LEVELS`` and ``INTEGRATORS``. Registering a level or an
 integrator here is what makes it appear in all of them.
 
-Importing this module is cheap: a level's module (and numba with it) is imported only when
-the level runs.
+This module is the level table, data below the scene (which names its level) and imports
+nothing of granchain: a level's module (and numba with it) is imported only when the level
+runs (models.base.simulate); what depends on a scene (scene.level_for, the level's numerics)
+lives above.
 """
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from granchain.models.base import RunResult
-    from granchain.scene import Scene
 
 
 @dataclass(frozen=True)
@@ -49,30 +45,6 @@ class Level:
         if straight:
             return True
         return not self.straight_only and self.beam_guides != rigid_guides
-
-    def holds(self, scene: Scene) -> bool:
-        return self.covers(scene.is_straight, scene.guides.rigid)
-
-    def simulate(self, scene: Scene) -> RunResult:
-        """Run one scene at this level; raises SimulationError when it cannot, or when the
-        run's contacts left the model's validity (base.check_contacts: every level's result
-        passes here, and gets its yield warnings here), or when under t_end: auto its force
-        record may not hold the peak it reports (base.check_record, which otherwise warns)."""
-        from granchain.models.base import SimulationError, check_contacts, check_record
-
-        if self.straight_only and not scene.is_straight:
-            raise SimulationError(f"solver.model: {self.name} needs a straight chain (offset 0)")
-        if scene.solver.integrator not in self.integrators:
-            raise SimulationError(
-                f"{self.name}: solver.integrator must be {either(self.integrators)}")
-        module = importlib.import_module(self.module)
-        if sum(level.module == self.module for level in LEVELS.values()) > 1:
-            result = module.simulate(scene, self.name)
-        else:
-            result = module.simulate(scene)
-        check_contacts(scene, result)
-        check_record(scene, result)
-        return result
 
 
 def _register(*items):
@@ -109,16 +81,6 @@ def level_named(model: str, straight: bool, rigid_guides: bool) -> Level:
     if model != "auto":
         return LEVELS[model]
     return next(level for level in LEVELS.values() if level.covers(straight, rigid_guides))
-
-
-def level_for(scene: Scene) -> Level:
-    """The level ``scene`` runs at (solver.model auto: the cheapest that holds the scene)."""
-    return level_named(scene.solver.model, scene.is_straight, scene.guides.rigid)
-
-
-def levels_holding(scene: Scene) -> list[Level]:
-    """Every level that models all of the scene's physics, cheapest first."""
-    return [level for level in LEVELS.values() if level.holds(scene)]
 
 
 def level_integrator_pairs() -> list[tuple[str, str]]:

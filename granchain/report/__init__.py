@@ -26,7 +26,8 @@ def write_sobol(data: ReportData, out: Path) -> dict[str, Path]:
     """The Sobol' indices of a store with a Saltelli design (a stored config with a
     ``sensitivity:`` section): sensitivity.csv and a bar chart per quantity
     (granchain.report.sensitivity); nothing for any other store."""
-    from granchain.study.sensitivity import saltelli_configs, store_indices
+    from granchain.report.sensitivity import store_indices
+    from granchain.study.sensitivity import saltelli_configs
 
     if not saltelli_configs(data.attrs):
         return {}

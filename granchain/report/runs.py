@@ -15,11 +15,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from granchain import __version__, output_files
+from granchain import output_files
 from granchain.errors import GranchainError
 from granchain.report.data import one_line
 from granchain.report.variants import find_variants
 from granchain.store import Store, StoredRun
+from granchain.version import __version__
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

@@ -5,20 +5,30 @@ and uncertain input: S1, S1_conf, ST, ST_conf, the 95 % confidence half-widths, 
 and the runs used) and ``sensitivity_<quantity>.png``: first-order and total indices per
 input as bars with their confidence intervals, one panel per study point.
 ``python -m granchain.report.sensitivity STORE OUT`` computes the indices of a store
-(granchain.study.sensitivity.store_indices) and writes them (``make sobol``).
+(``store_indices``) and writes them (``make sobol``).
 """
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from granchain.config import build_config
 from granchain.output_files import named
 from granchain.report.figures import DPI, STYLE, WIDTH, pyplot
-from granchain.study.sensitivity import CONFIDENCE, store_indices
+from granchain.study import uncertainty
+from granchain.study.sensitivity import (
+    CONFIDENCE,
+    INDEX_COLUMNS,
+    QUANTITIES,
+    parse_sensitivity,
+    saltelli_configs,
+    sobol_indices,
+)
 
 CSV_NAME = "sensitivity.csv"
 # quantity -> what the chart calls it
@@ -29,6 +39,51 @@ PANEL_HEIGHT = 2.4  # in
 # indices lie in [0, 1]; an estimate (or an interval) outside this range is cut by the axes
 Y_RANGE = (-0.25, 1.25)
 S1_COLOUR, ST_COLOUR = "#4c72b0", "#dd8452"
+
+
+def store_indices(store: Any) -> pd.DataFrame:
+    """The Sobol' indices of every study point of every stored Saltelli config: one row per
+    point, quantity and input (``indices_columns``), from the store's summary (the energy
+    ratio per sample, over the straight partner's same sample). A run not (yet) stored
+    counts as missing: its base sample is left out (``sobol_indices``)."""
+    summary = store.summary.set_index("run_id")
+    frames = []
+    for raw in saltelli_configs(store.run_attrs()):
+        config = build_config(raw, "<stored config>")
+        sens = parse_sensitivity(raw["sensitivity"])
+        uq = uncertainty.parse_uncertainty(raw["uncertainty"], saltelli=True)
+        rows = sens.rows(len(uq.keys))
+        scenes = [s for s in config.scenes if s.sample >= 0]
+        n_points = len(scenes) // rows
+        for i in range(n_points):
+            members = scenes[i::n_points]  # sample-major: point i's samples 0 ... rows - 1
+            first = members[0]
+            offset, mass = uncertainty.nominal_point(raw, config, i)
+            for quantity, curved_only in QUANTITIES:
+                if curved_only and offset == 0:
+                    continue
+                if quantity not in summary.columns:
+                    continue
+                y = summary[quantity].reindex([s.run_id for s in members]).to_numpy(float)
+                ok = summary["status"].reindex([s.run_id for s in members]) == "ok"
+                y = np.where(ok.to_numpy(), y, np.nan)
+                table = sobol_indices(uq.keys, y, sens, seed=uq.seed).reset_index()
+                finite = y[np.isfinite(y)]
+                table.insert(0, "quantity", quantity)
+                table.insert(0, "striker_mass_g", 1e3 * mass)
+                table.insert(0, "offset_mm", 1e3 * offset)
+                for j, (key, value) in enumerate(first.axes):
+                    table.insert(2 + j, key, value)
+                table["N"] = table.attrs["N"]
+                table["D"] = table.attrs["D"]
+                table["runs"] = table.attrs["runs"]
+                table["mean"] = float(finite.mean()) if finite.size else np.nan
+                table["sd"] = float(finite.std(ddof=1)) if finite.size > 1 else np.nan
+                frames.append(table)
+    if not frames:
+        return pd.DataFrame(columns=["offset_mm", "striker_mass_g", "quantity", "input",
+                                     *INDEX_COLUMNS, "N", "D", "runs", "mean", "sd"])
+    return pd.concat(frames, ignore_index=True)
 
 
 def _point_label(row: pd.Series) -> str:

@@ -18,9 +18,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from granchain.config import ConfigError, shown, si_text
-from granchain.study import MASS_KEY, OFFSET_KEY, Base, Point
-from granchain.units import DIMENSIONS, counted, excerpt
+from granchain.schema import ConfigError, shown
+from granchain.study.points import MASS_KEY, OFFSET_KEY, Base, Point
+from granchain.units import DIMENSIONS, counted, excerpt, si_text
 
 RANGES = ("linspace", "logspace")
 MAX_AXIS_VALUES = 10_000  # values of one axis

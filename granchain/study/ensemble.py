@@ -11,7 +11,7 @@ those of every key the two share), and only then summarized.
 
 from __future__ import annotations
 
-from collections.abc import Collection, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
@@ -84,77 +84,3 @@ def at_nominal_points(table: pd.DataFrame, nominal: dict[str, tuple[float, float
                                                          strict=True)])
 
 
-def ensemble_table(table: pd.DataFrame, attrs: dict[str, dict],
-                   quantities: Sequence[str] = REPORT_QUANTITIES,
-                   run_ids: Collection[str] | None = None) -> pd.DataFrame | None:
-    """The ensemble statistics of a summary table (report.data.summary_table: report units,
-    a ``variant`` column, ``attrs`` study_keys and variants) whose runs are samples of an
-    ``uncertainty:`` (or ``sensitivity:``) section (``sample`` >= 0): one row per study point
-    and variant (its nominal offset and striker mass, its matrix axes and variant keys, its
-    variant), variant by variant, with each of ``quantities``' mean, sd, q05 and q95 over
-    the group's ok samples (replica 0) and n_samples; None for a table without samples.
-    ``run_ids``: only those runs (None: every sample). ``attrs``: the runs' stored
-    attributes, whose configs give each sample's nominal point (a drawn offset or mass is
-    grouped at the value it was drawn about). The energy ratio is the table's: each sample
-    over its straight partner's same sample (``match_key``)."""
-    from granchain.study.uncertainty import nominal_points
-
-    if not len(table) or not (table["sample"] >= 0).any():
-        return None
-    runs = table[(table["sample"] >= 0) & (table["replica"] == 0)]
-    if run_ids is not None:
-        runs = runs[runs["run_id"].isin(set(run_ids))]
-    runs = at_nominal_points(runs, nominal_points(attrs))
-    by = ["variant", "offset_mm", "striker_mass_g", *table.attrs["study_keys"]]
-    out = ensemble_stats(runs, by, quantities)
-    rank = out["variant"].map(table.attrs["variants"].rank)
-    out = out.assign(_rank=rank).sort_values(["_rank", "offset_mm", "striker_mass_g"],
-                                             kind="stable").drop(columns="_rank")
-    return out[[*by[1:], "variant", *out.columns[len(by):]]].reset_index(drop=True)
-
-
-def ensemble_configs(attrs) -> list[dict]:
-    """The distinct stored configs (raw mappings) of ``attrs``' runs with an uncertainty
-    section and no sensitivity section, in the order first met."""
-    from granchain.study.uncertainty import stored_configs
-
-    return [raw for raw in stored_configs(attrs)
-            if "uncertainty" in raw and "sensitivity" not in raw]
-
-
-def ensemble_run_ids(attrs) -> set[str]:
-    """The run ids of the samples (replica 0) of ``attrs``' uncertainty configs
-    (``ensemble_configs``), each config expanded again: the same seed, the same run ids."""
-    from granchain.config import build_config
-
-    ids = set()
-    for raw in ensemble_configs(attrs):
-        config = build_config(raw, "<stored config>")
-        points = config.study.points  # replicas (analysis.replicas) follow them: not samples
-        ids |= {s.run_id for s in config.scenes[:len(points)] if s.sample >= 0}
-    return ids
-
-
-def store_ensembles(store) -> pd.DataFrame:
-    """The ensemble statistics of a store's uncertainty configs (``ensemble_table`` over the
-    report's summary table, the runs of ``ensemble_run_ids``): one row per study point and
-    parameter variant, columns offset_mm and striker_mass_g (nominal: the config's values,
-    about which an offset or a mass is drawn), the point's matrix axes and variant keys
-    (dotted keys, SI), variant (its label, empty when the store holds one), then for each
-    quantity with a spread (granchain.quantities, in the report's columns and units:
-    peak_force_N, impulse_Ns, energy_J, energy_ratio, max_deflection_mm) ``<q>_mean``,
-    ``<q>_sd``, ``<q>_q05``, ``<q>_q95``, and n_samples. The energy ratio is per sample, over
-    the straight partner's same sample (match_key). A sample that several stored configs
-    plan (a sweep extended to more samples) is one run and counts once."""
-    from granchain.quantities import QUANTITIES
-    from granchain.report.data import summary_table  # the summary with its variants
-
-    attrs = store.run_attrs()
-    quantities = [q.column for q in QUANTITIES if q.spread]
-    out = ensemble_table(summary_table(store, attrs), attrs, quantities,
-                         ensemble_run_ids(attrs))
-    if out is None:
-        return ensemble_stats(pd.DataFrame(columns=["offset_mm", "striker_mass_g", "sample",
-                                                    "status", *quantities]),
-                              ["offset_mm", "striker_mass_g"], quantities)
-    return out

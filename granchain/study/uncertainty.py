@@ -36,8 +36,8 @@ import numpy as np
 from scipy import stats
 from scipy.stats import qmc
 
-from granchain.config import MATERIAL_SCHEMA, SCHEMA, ConfigError, Origins, shown
 from granchain.scene import Field
+from granchain.schema import MATERIAL_SCHEMA, SCHEMA, ConfigError, Origins, shown
 from granchain.units import DIMENSIONS, UnitError, a_kind, excerpt, format_si, to_si
 
 SAMPLINGS = ("sobol", "lhs", "random")
@@ -304,7 +304,7 @@ def _read_input(key: str, value: Any, origins: Origins, materials: Sequence[str]
     else:
         spec = input_field(key, materials)
     if spec is None:
-        from granchain.config import KNOWN_KEYS, _suggest
+        from granchain.schema import KNOWN_KEYS, _suggest
 
         hint = _suggest(key, KNOWN_KEYS) if key not in ("striker.mass", "offset") else (
             f" (did you mean {'striker.masses' if key == 'striker.mass' else 'offsets'!r}?)")
@@ -401,8 +401,6 @@ def point_nominals(uq: Uncertainty, point: Any, base: Any) -> dict[str, float]:
 def nominal_point(raw: Mapping, config: Any, i: int) -> tuple[float, float]:
     """The nominal offset and striker mass (SI) of scene ``i`` of a study config built from
     ``raw`` (a drawn offset or mass: the config's value it was drawn about)."""
-    from granchain.config import SCHEMA
-
     point = config.study.points[i]
     offsets = raw.get("offsets", SCHEMA["offsets"].default)
     masses = (raw.get("striker") or {}).get("masses", SCHEMA["striker"]["masses"].default)
@@ -410,27 +408,6 @@ def nominal_point(raw: Mapping, config: Any, i: int) -> tuple[float, float]:
     masses = masses if isinstance(masses, list) else [masses]
     return (to_si(offsets[point.offset_index], "length"),
             to_si(masses[point.mass_index], "mass"))
-
-
-def nominal_points(attrs: dict[str, dict]) -> dict[str, tuple[float, float]]:
-    """run_id -> (nominal offset mm, nominal striker mass g) of every scene of the stored
-    configs with an ``uncertainty:`` or ``sensitivity:`` section: the matrix point it is a
-    sample of (its drawn offset or mass aside; ``nominal_point``). Replicas are left out."""
-    from granchain.config import build_config
-
-    out = {}
-    for raw in stored_configs(attrs):
-        if not {"uncertainty", "sensitivity"} & set(raw):
-            continue
-        try:
-            cfg = build_config(raw, "<stored config>")
-        except Exception:  # noqa: BLE001 - completeness says why; the runs keep their own
-            continue
-        points = cfg.study.points if cfg.study is not None else ()
-        for i, scene in enumerate(cfg.scenes[:len(points)]):  # replicas follow the points
-            offset, mass = nominal_point(raw, cfg, i)
-            out[scene.run_id] = (offset * 1e3, mass * 1e3)
-    return out
 
 
 def stored_configs(attrs: Mapping[str, Mapping]) -> list[dict]:

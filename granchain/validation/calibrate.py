@@ -24,7 +24,6 @@ from typing import Any
 
 import numpy as np
 
-from granchain import __version__
 from granchain.config import ConfigError, SweepConfig, apply_overrides, load_config, parse_yaml
 from granchain.errors import GranchainError
 from granchain.executors import Executor, SerialExecutor
@@ -56,6 +55,7 @@ from granchain.validation.data import (
     load_data,
     scene_key,
 )
+from granchain.version import __version__
 
 MIN_DIFF_STEP = 1e-2  # relative finite-difference step, at least (the deflection is chaotic)
 # the fit stops when a step lowers the cost by less than this fraction of it (scipy's ftol):

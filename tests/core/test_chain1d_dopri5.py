@@ -20,7 +20,8 @@ from granchain.core.dopri5 import (
     step_collapsed,
     trial_step,
 )
-from granchain.models import SimulationError, chain1d
+from granchain.models import chain1d
+from granchain.models.base import SimulationError
 from tests.conftest import CONSERVATIVE, make_scene, with_solver
 
 

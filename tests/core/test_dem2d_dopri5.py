@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from granchain.models import SimulationError, chain1d, dem
+from granchain.models import chain1d, dem
+from granchain.models.base import SimulationError
 from tests.conftest import with_solver
 from tests.test_dem_levels import PAPER_DELTA, scene
 

@@ -102,9 +102,9 @@ def test_straight_sweep_defaults_are_converged_in_dt():
 FIRST_RUN_PROGRAM = """
 import json
 from tests.scenes import reduced_scene
-from granchain.models.registry import level_for
+from granchain.models.base import simulate
 scene = reduced_scene("chain1d")
-runs = [level_for(scene).simulate(scene) for _ in range(2)]
+runs = [simulate(scene) for _ in range(2)]
 print(json.dumps([[r.wall_time, r.meta["kernel_load_time_s"]] for r in runs]))
 """
 

@@ -30,10 +30,9 @@ from scipy.integrate import cumulative_trapezoid
 
 from granchain.config import KNOWN_KEYS
 from granchain.core.structs import EXTREMA_COLUMNS
-from granchain.models import RunResult, SimulationError
-from granchain.models.base import max_contact_frequency, transit_time_estimate
+from granchain.models.base import RunResult, SimulationError, max_contact_frequency, simulate
 from granchain.models.registry import INTEGRATORS, LEVELS, level_integrator_pairs
-from granchain.scene import Scene, impact_energy
+from granchain.scene import Scene, impact_energy, transit_time_estimate
 from tests.scenes import REDUCED_LEVELS, reduced_scene, with_solver
 
 PAIRS = level_integrator_pairs()
@@ -81,7 +80,7 @@ SECONDS = re.compile(r"(\d+(?:\.\d+)?(?:e[+-]?\d+)?) s\b")
 def run_level(level: str, scene: Scene) -> RunResult:
     """The registered level's own run of ``scene`` (reduced scenes name it: solver.model)."""
     assert scene.solver.model == level
-    return LEVELS[level].simulate(scene)
+    return simulate(scene, LEVELS[level])
 
 
 @pytest.fixture(scope="module", params=PAIRS, ids=PAIR_IDS)

@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from granchain.models import dem
-from granchain.models.base import force_window_end, max_contact_frequency
+from granchain.models.base import max_contact_frequency
+from granchain.scene import force_window_end
 from granchain.sweep import execute
 from tests.scenes import make_scene, reduced_scene
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from granchain.models import SimulationError, select_level, simulate
+from granchain.models.base import SimulationError, select_level, simulate
 from tests.scenes import REDUCED_OFFSET, make_scene, reduced_scene, with_solver
 
 
