@@ -103,7 +103,8 @@ def test_verbose_turns_the_one_line_error_into_the_traceback(tmp_path):
         assert loud.exit_code == 2 and loud.stdout == ""
         lines = loud.stderr.splitlines()
         assert lines[0] == "Traceback (most recent call last):"
-        assert lines[-2] == f"granchain.config.ConfigError: {missing}: config file not found"
+        # ConfigError's home since issue 23 item 6: granchain.schema (config re-exports it)
+        assert lines[-2] == f"granchain.schema.ConfigError: {missing}: config file not found"
         assert lines[-1] == line
         assert any("load_config" in s for s in lines)  # where it was raised, not re-raised
 
