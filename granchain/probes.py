@@ -14,7 +14,7 @@ The probes other than the wall share one history, ``probe_force`` (samples x pro
 derived values (peak, its time, arrival, window, ∫F dt, Ψ̄, preload) are a row of the run's
 probe table (the store's ``probes`` dataset), computed by granchain.quantities' own
 definitions on the probe's force, with Ψ̄ taken with the probe's own contact's Hertz
-coefficient (``probe_hertz``): granchain.quantities.probe_table.
+coefficient (``quantities.probe_hertz``): granchain.quantities.probe_table.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ import json
 
 import numpy as np
 
-from granchain.models.base import normal_contacts
 from granchain.scene import WALL_PROBE, Probe, Scene
 
 # the probe history (declared, with its unit and time base, in granchain.histories) and the
@@ -75,14 +74,6 @@ def probe_forces(scene: Scene, contacts: np.ndarray, forces: np.ndarray) -> np.n
         else:
             out[:, j] = 0.5 * (forces[:, column[cs[0]]] + forces[:, column[cs[1]]])
     return out
-
-
-def probe_hertz(scene: Scene, probe: Probe) -> float:
-    """The Hertz coefficient A (N/m^1.5) of the contact whose energy a probe's Ψ̄ is: the
-    wall's, contact k's, or for bead k its contact towards the wall (contact k; bead N: the
-    wall's), from the levels' per-contact coefficients (models.base.normal_contacts)."""
-    a = normal_contacts(scene)[0]
-    return float(a[contacts_of(probe, scene.beads.count)[-1]])
 
 
 def history_name(probe: Probe, scene: Scene) -> str:

@@ -43,8 +43,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from granchain import analysis, probes
-from granchain.models.base import contact_kinds, yield_onset
-from granchain.scene import SIGNAL_CHOICES, Scene, bead_sensor_hertz, impact_energy
+from granchain.models.base import contact_kinds, normal_contacts, yield_onset
+from granchain.scene import SIGNAL_CHOICES, Probe, Scene, bead_sensor_hertz, impact_energy
 
 NAN = math.nan
 PRELOAD_CHOICES = ("keep", "subtract")
@@ -333,6 +333,15 @@ def rederive(histories: dict[str, np.ndarray], scene_json: str,
 
 # --- the force probes' table (granchain.probes; config sensors:) ------------------------------
 
+
+def probe_hertz(scene: Scene, probe: Probe) -> float:
+    """The Hertz coefficient A (N/m^1.5) of the contact whose energy a probe's Ψ̄ is: the
+    wall's, contact k's, or for bead k its contact towards the wall (contact k; bead N: the
+    wall's), from the levels' per-contact coefficients (models.base.normal_contacts)."""
+    a = normal_contacts(scene)[0]
+    return float(a[probes.contacts_of(probe, scene.beads.count)[-1]])
+
+
 # the table's derived values: granchain.quantities' declarations, in this order
 PROBE_TABLE_QUANTITIES = ("peak_force_N", "peak_time_s", "arrival_s", "window_start_s",
                     "window_end_s", "impulse_Ns", "energy_J", "preload_N")
@@ -353,7 +362,7 @@ def probe_table(scene: Scene, histories: dict[str, np.ndarray]) -> np.ndarray:
         rows[i]["place"] = probe.place.encode()
         rows[i]["index"] = probe.index
         rows[i]["history"] = probes.history_name(probe, scene).encode()
-        rows[i]["hertz_coefficient"] = probes.probe_hertz(scene, probe)
+        rows[i]["hertz_coefficient"] = probe_hertz(scene, probe)
     return _probe_values(rows, histories, AnalysisInputs.of_scene(scene))
 
 

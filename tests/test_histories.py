@@ -17,8 +17,10 @@ from granchain.config import BYTES_PER_VALUE, run_plan
 from granchain.core import structs
 from granchain.energy import CHANNEL_TOTALS
 from granchain.histories import CHAIN1D, DEM2D, HISTORIES, History, Plot
-from granchain.models.registry import LEVELS, level_for
+from granchain.models.base import simulate
+from granchain.models.registry import LEVELS
 from granchain.report import runs as report_runs
+from granchain.scene import level_for
 from granchain.store import StoreWriter
 from granchain.sweep import scene_meta
 from tests.scenes import SENSOR, SLIDER, VISCO, reduced_scene
@@ -50,7 +52,7 @@ def stored(tmp_path_factory):
     with StoreWriter(path) as writer:
         for case, (level, extra) in CASES.items():
             scene = reduced_scene(level, **_keys(extra))
-            result = level_for(scene).simulate(scene)
+            result = simulate(scene)
             scenes[case], results[case] = scene, result
             writer.write(result, scene.to_json(), json.dumps({"case": case}), scene_meta(scene))
     out = {}

@@ -165,7 +165,7 @@ def test_psi_of_a_contact_probe_uses_its_own_contacts_hertz_coefficient():
     bead_wall = 4.0 / 3.0 * math.sqrt(r) * effective_modulus(steel, sc.sensor)
     want = {"wall": bead_wall, "contact": bead_bead}
     for probe in sc.sensors:
-        a = probes.probe_hertz(sc, probe)
+        a = quantities.probe_hertz(sc, probe)
         expected = bead_wall if probe.place == "bead" and probe.index == N else \
             want.get(probe.place, bead_bead)
         assert a == pytest.approx(expected, rel=1e-13), probe
