@@ -30,6 +30,7 @@ from benchmarks.timing import best_of  # noqa: E402
 from granchain.core.chain1d import integrate_chain1d  # noqa: E402
 from granchain.core.structs import Chain1dFixedSteps, Chain1dState, chain1d_samples  # noqa: E402
 from granchain.models import chain1d  # noqa: E402
+from granchain.models.registry import run_plan  # noqa: E402
 from tests.scenes import make_scene, with_solver  # noqa: E402
 
 # rtol grid of both adaptive RK45/DOPRI5 implementations: each is taken at its cheapest
@@ -48,7 +49,8 @@ def say(line: str = "") -> None:
 def kernel_inputs(sc):
     chain = chain1d.build_chain(sc)
     state = chain1d.initial_state(sc, chain)
-    dt, every, n_steps, n_samples = chain1d.sampling(sc, chain1d.t_end(sc), chain1d.chain1d_dt(sc))
+    plan = run_plan(sc)  # the level's own dt, t_end and samples (models/chain1d_plan.py)
+    dt, every, n_steps, n_samples = plan.dt, plan.strides["t"], plan.steps, plan.samples["t"]
     return chain, state, dt, every, n_steps, n_samples
 
 

@@ -29,6 +29,8 @@ import yaml
 from granchain import geometry, study
 from granchain.errors import GranchainError
 from granchain.models import base, registry
+from granchain.models.plan import RunPlan
+from granchain.models.registry import run_plan
 from granchain.scene import (
     CONTACT_ROLES,
     DOFS,
@@ -1124,11 +1126,11 @@ def _check_straight_only(res: _Resolver, solver: Solver, offsets: list[float]) -
     """A straight-only level (solver.model chain1d) with an offset, refused before anything
     runs, as models.registry.Level.simulate would refuse each such run."""
     level = registry.LEVELS.get(solver.model)
-    if level is None or not level.straight_only:
+    if level is None or "curved" in level.capabilities:
         return
     for i, delta in enumerate(offsets):
         if delta != 0.0:
-            curved = [lv.name for lv in registry.LEVELS.values() if not lv.straight_only]
+            curved = [lv.name for lv in registry.LEVELS.values() if "curved" in lv.capabilities]
             raise res.fail("solver.model",
                            f"auto or a level that runs a curved chain ({registry.either(curved)}"
                            f"; {level.name} needs a straight chain) for offsets[{i}] = "
@@ -1265,9 +1267,11 @@ def _check_elastic_guides(res: _Resolver, scene: Scene, offsets: list[float], ke
         if delta == 0.0:
             continue
         level = registry.level_named(scene.solver.model, False, scene.guides.rigid)
-        if not level.beam_guides or scene.guides.rigid:
+        if "beam_guides" not in level.capabilities or scene.guides.rigid:
+            bending = [lv.name for lv in registry.LEVELS.values()
+                       if "beam_guides" in lv.capabilities]
             raise res.fail(key, f"its default: it exists only where the guides are elastic "
-                           f"(dem-fe, guides.rigid: false), and offsets[{i}] = "
+                           f"({registry.either(bending)}, guides.rigid: false), and offsets[{i}] = "
                            f"{shown(res.typed_or(f'offsets[{i}]', delta))} runs at "
                            f"{level.name}" + (" with rigid guides" if scene.guides.rigid
                                                else ""), res.typed_or(key, typed))
@@ -1418,39 +1422,9 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
 
 # --- what running the scenes would do (load_config) --------------------------------------------
 
-# The model levels' own step rules, mirrored so that a config is checked without importing
-# a level (and numba): models.chain1d.PERIOD_FRACTION, models.dem.PERIOD_FRACTION and
-# models.dem.BEAM_DT_FRACTION (tests/test_config_checks.py pins the copies to them).
-CHAIN1D_PERIOD_FRACTION = 1.0 / 1000.0
-DEM_PERIOD_FRACTION = 1.0 / 200.0
-BEAM_DT_FRACTION = 0.5
-# Irons' bound of one Euler-Bernoulli frame element of length l (core.beam): omega^2 =
-# C_AXIAL E / (rho l^2) or C_BENDING E I / (rho A l^4), lumped (HRZ) and consistent mass.
-IRONS_AXIAL = {"lumped": 4.0, "consistent": 12.0}
-IRONS_BENDING = {"lumped": 516.0, "consistent": 8400.0}
-# The element length the estimate takes: the straight guide's over the element count,
-# lengthened by this margin so that curved guides' shorter elements keep the step count an
-# underestimate (the level's exact count refuses the rest before it steps).
-ELEMENT_LENGTH_MARGIN = 1.1
-# beta_1 L of a uniform beam's first bending mode by its end conditions (bottom, top): each
-# end clamped (lateral and rotation fixed), pinned (lateral fixed) or free.
-FIRST_MODE_BETA_L = {("clamped", "clamped"): 4.7300, ("clamped", "pinned"): 3.9266,
-                     ("pinned", "pinned"): math.pi, ("clamped", "free"): 1.8751}
+# Each level's own dt, t_end, samples and histories: its Level.plan (models/*_plan.py).
 SAMPLES_PER_CONTACT = 20  # solver.sample_rate: samples across the shortest contact
 SAMPLES_PER_BENDING_PERIOD = 20  # solver.slow_sample_rate: per first guide bending period
-BYTES_PER_VALUE = 8  # histories are float64
-
-
-@dataclass(frozen=True)
-class RunPlan:
-    """What a scene's run would do, estimated at config load from the scene alone."""
-
-    level: str
-    dt: float  # s, the fixed step (DOPRI5: its first step)
-    dt_rule: str  # the key that sets dt: solver.dt | guides.elements | solver.dt_safety
-    t_end: float  # s (auto: as the level resolves it, the guides' period estimated)
-    steps: int  # an underestimate where the guides' mesh or period enter
-    output_bytes: int  # the histories' size, float64, uncompressed
 
 
 def shortest_contact(scene: Scene) -> tuple[float, str]:
@@ -1477,85 +1451,6 @@ def shortest_contact(scene: Scene) -> tuple[float, str]:
 def minimum_sample_rate(scene: Scene) -> float:
     """Hz: SAMPLES_PER_CONTACT samples across the scene's shortest contact."""
     return SAMPLES_PER_CONTACT / shortest_contact(scene)[0]
-
-
-def _end_condition(fixed: tuple[str, ...]) -> str:
-    if "lateral" not in fixed:
-        return "free"
-    return "clamped" if "rotation" in fixed else "pinned"
-
-
-def guide_bending_period(scene: Scene) -> float:
-    """s: the first bending period of a straight guide as long as the chain (2 R N), a
-    uniform Euler-Bernoulli beam with the guides' end conditions: an estimate of the FE
-    model's (models.dem.guide_bending_period) that needs no mesh."""
-    g, b = scene.guides, scene.beads
-    ends = (_end_condition(g.bottom_fixed), _end_condition(g.top_fixed))
-    beta_l = FIRST_MODE_BETA_L.get(ends, FIRST_MODE_BETA_L.get(ends[::-1], 1.8751))
-    length = 2.0 * b.radius * b.count
-    m = g.material
-    modulus = m.youngs_modulus
-    if m.viscoelastic:  # E_inf, then the storage modulus at the mode's own frequency
-        from granchain import viscoelastic
-
-        modulus = viscoelastic.relaxed_and_arms(m)[0]
-    omega = beta_l**2 / length**2 * math.sqrt(modulus * g.second_moment / (m.density * g.area))
-    if m.viscoelastic:
-        omega = 2.0 * math.pi * viscoelastic.mode_frequency(m, omega / (2.0 * math.pi))
-    return 2.0 * math.pi / omega
-
-
-def _beam_frequency_bound(scene: Scene) -> float:
-    """rad/s: Irons' bound of the guides' elements, as models.dem's dt: auto uses it."""
-    g, b = scene.guides, scene.beads
-    mass = g.mass_matrix
-    length = ELEMENT_LENGTH_MARGIN * 2.0 * b.radius * b.count / g.elements
-    e, rho = g.material.youngs_modulus, g.material.density
-    if g.material.viscoelastic:  # the instantaneous modulus E_inf + sum E_k
-        from granchain import viscoelastic
-
-        e = viscoelastic.instantaneous_modulus(g.material)
-    axial = IRONS_AXIAL[mass] * e / (rho * length**2)
-    bending = IRONS_BENDING[mass] * e * g.second_moment / (rho * g.area * length**4)
-    return math.sqrt(max(axial, bending))
-
-
-def run_plan(scene: Scene) -> RunPlan:
-    """How the scene's level would step and sample it (models.chain1d.simulate,
-    models.dem.simulate), from closed forms: nothing is built."""
-    level = registry.level_for(scene)
-    s = scene.solver
-    record_end = base.force_record_end(scene)  # the 2-D levels' force record
-    beam = level.beam_guides and not scene.guides.rigid
-    n = scene.beads.count
-    if level.name == "chain1d":
-        dt_max, rule = base.auto_dt(scene, CHAIN1D_PERIOD_FRACTION), "solver.dt_safety"
-    else:
-        dt_max, rule = base.auto_dt(scene, DEM_PERIOD_FRACTION), "solver.dt_safety"
-        if beam:
-            beam_dt = BEAM_DT_FRACTION * 2.0 / _beam_frequency_bound(scene)
-            if beam_dt < dt_max:
-                dt_max, rule = beam_dt, "guides.elements"
-    if s.dt is not None:
-        rule = "solver.dt"
-    if s.t_end is not None:
-        t_end = s.t_end
-    else:  # the levels' own rule, with the guides' period estimated
-        t_end = base.auto_t_end(scene, guide_bending_period(scene) if beam else 0.0)
-    dt, every = base.step_and_stride(scene, dt_max)
-    interval = dt * every
-    if level.name == "chain1d":
-        n_samples = int(math.floor(t_end / interval + 1e-9)) + 1
-        steps = (n_samples - 1) * every
-        values = n_samples * (1 + 2 + (n + 1) + 5)  # t, two forces, each contact, energies
-    else:
-        steps = int(math.ceil(t_end / dt - 1e-9))
-        slow_every = every * max(1, round(s.sample_rate / s.slow_sample_rate))
-        n_fast = int(math.floor(min(t_end, record_end) / interval + 1e-9)) + 1
-        n_slow = steps // slow_every + 1
-        values = 3 * n_fast + 11 * n_slow  # t, two forces; t_guide, deflection, energies
-    return RunPlan(level=level.name, dt=dt, dt_rule=rule, t_end=t_end, steps=steps,
-                   output_bytes=BYTES_PER_VALUE * values)
 
 
 def _label(i: int, scene: Scene) -> str:
@@ -1629,10 +1524,17 @@ def _check_runs(scenes: list[Scene], res: _Resolver, size: bool = True) -> int:
                        f"at least {si_text(need, 'Hz')} ({SAMPLES_PER_CONTACT} samples across "
                        f"the shortest contact, {si_text(duration, 's')}: {what}; "
                        f"{_label(i, scenes[i])})", typed("solver.sample_rate", solver.sample_rate))
-    beams = [(i, sc) for i, sc in enumerate(scenes)
-             if registry.level_for(sc).beam_guides and not sc.guides.rigid]
-    if beams:
-        slow_need = max(SAMPLES_PER_BENDING_PERIOD / guide_bending_period(sc) for _, sc in beams)
+    # each scene's level's own dt, t_end, samples and histories (models/*_plan.py)
+    plans = []
+    for i, sc in enumerate(scenes):
+        try:
+            plans.append(run_plan(sc))
+        except (ArithmeticError, ValueError) as exc:
+            raise res.fail("solver.dt", f"a step this scene can be given ({_label(i, sc)}: "
+                           f"{exc})", typed("solver.dt", "auto")) from None
+    periods = [plan.guide_period for plan in plans if plan.guide_period > 0]
+    if periods:
+        slow_need = max(SAMPLES_PER_BENDING_PERIOD / period for period in periods)
         if min(solver.slow_sample_rate, solver.sample_rate) < slow_need * (1 - 1e-12):
             raise res.fail("solver.slow_sample_rate",
                            f"at least {si_text(slow_need, 'Hz')} ({SAMPLES_PER_BENDING_PERIOD} "
@@ -1651,24 +1553,18 @@ def _check_runs(scenes: list[Scene], res: _Resolver, size: bool = True) -> int:
     # steps and store size
     total = 0
     largest = (-1, 0)  # (bytes, index) of the largest run
-    for i, sc in enumerate(scenes):
-        try:
-            plan = run_plan(sc)
-        except (ArithmeticError, ValueError) as exc:
-            raise res.fail("solver.dt", f"a step this scene can be given ({_label(i, sc)}: "
-                           f"{exc})", typed("solver.dt", "auto")) from None
+    for i, (sc, plan) in enumerate(zip(scenes, plans, strict=True)):
         if not (math.isfinite(plan.dt) and plan.dt > 0):
             raise res.fail(plan.dt_rule, f"a value giving a finite, positive dt "
                            f"({_label(i, sc)}: dt = {plan.dt:g} s)", _typed_rule(res, plan, sc))
-        checked = plan.level != "chain1d" or not registry.INTEGRATORS[solver.integrator].adaptive
-        if checked and plan.steps > solver.max_steps:
+        if plan.budgeted and plan.steps > solver.max_steps:
             hint = {"solver.dt": "set a larger solver.dt or a shorter solver.t_end",
                     "guides.elements": "the guides' finest element sets dt: use fewer "
                                        "guides.elements",
                     "solver.dt_safety": "set a larger solver.dt_safety or a shorter "
                                         "solver.t_end"}[plan.dt_rule]
             if solver.t_end is None and plan.dt_rule == "solver.dt_safety":
-                hint = _t_end_cause(sc)  # the physics makes the run long, not the step
+                hint = _t_end_cause(sc, plan)  # the physics makes the run long, not the step
             raise res.fail(plan.dt_rule, f"a value giving at most solver.max_steps = "
                            f"{solver.max_steps:,} steps ({_label(i, sc)} needs about "
                            f"{plan.steps:.3g}: t_end = {plan.t_end * 1e3:.4g} ms at dt = "
@@ -1678,22 +1574,21 @@ def _check_runs(scenes: list[Scene], res: _Resolver, size: bool = True) -> int:
     if size:
         one_too_long = solver.t_end is None and largest[0] > solver.max_output_size
         _check_output_size(res, solver, total, len(scenes),
-                           scenes[largest[1]] if one_too_long else None)
+                           (scenes[largest[1]], plans[largest[1]]) if one_too_long else None)
     return total
 
 
-def _t_end_cause(scene: Scene) -> str:
-    """models.base.auto_t_end_cause with the guides' estimated period (run_plan's)."""
-    beam = registry.level_for(scene).beam_guides and not scene.guides.rigid
-    return base.auto_t_end_cause(scene, guide_bending_period(scene) if beam else 0.0)
+def _t_end_cause(scene: Scene, plan: RunPlan) -> str:
+    """models.base.auto_t_end_cause with the guides' period of the scene's plan."""
+    return base.auto_t_end_cause(scene, plan.guide_period)
 
 
 def _check_output_size(res: _Resolver, solver: Solver, total: int, runs: int,
-                       longest: Scene | None = None) -> None:
+                       longest: tuple[Scene, RunPlan] | None = None) -> None:
     """``longest``: under t_end: auto, a scene whose run alone passes the limit: the refusal
     says what makes its t_end so long."""
     if total > solver.max_output_size:
-        why = f"; {_t_end_cause(longest)}" if longest is not None else ""
+        why = f"; {_t_end_cause(*longest)}" if longest is not None else ""
         raise res.fail("solver.max_output_size",
                        f"at least {si_text(total, 'B')}, the histories this sweep would store "
                        f"({runs} runs at solver.sample_rate = "

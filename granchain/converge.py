@@ -88,7 +88,7 @@ def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES,
         axis = AXIS_NAMES.get(integrator.name, integrator.name)
         if axis in axes and integrator.name in level.integrators:
             rungs.extend(_time_rungs(scene, base, axis, integrator, rtols))
-    if "mesh" in axes and level.beam_guides:
+    if "mesh" in axes and "beam_guides" in level.capabilities:
         n0 = scene.guides.elements
         for f in MESH_FACTORS:
             g = dataclasses.replace(scene.guides, elements=max(2, int(round(n0 * f))))

@@ -1,4 +1,4 @@
-"""The derived quantities, each declared once: name, unit, columns, display, spread, levels.
+"""The derived quantities, each declared once: name, unit, columns, display, spread, needs.
 
 A derived quantity is one ``Quantity`` in ``QUANTITIES`` plus its pure function of the
 histories in granchain/analysis.py. Everything else is generated from this list: the values
@@ -42,6 +42,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from granchain import analysis
+from granchain.models import registry
 from granchain.models.base import contact_kinds, yield_onset
 from granchain.scene import SIGNAL_CHOICES, bead_sensor_hertz, impact_energy
 
@@ -195,7 +196,7 @@ class Quantity:
     contract: bool = False  # one of summary.csv's contract columns (its first eleven)
     stored_summary: bool = False  # a field of the store's /summary
     spread: bool = False  # <column>_spread over a scene's replicas
-    levels: tuple[str, ...] | None = None  # model levels it applies to (None: every level)
+    needs: str | None = None  # the capability of the levels it applies to (None: every level)
     markdown: Display | None = None  # report.md's per-run table
     show: Display | None = None  # granchain show's table
     converge: bool = False  # compared across the converge ladder's rungs
@@ -207,7 +208,8 @@ class Quantity:
         return self.column.rsplit("_", 1)[1] if self.column_scale != 1.0 else self.unit
 
     def applies_to(self, model: str | None) -> bool:
-        return self.levels is None or model is None or model in self.levels
+        """Whether a run at the level named ``model`` (None: any) reports it."""
+        return self.needs is None or model is None or registry.has(model, self.needs)
 
 
 def _max_deflection(s: RunSignals) -> float:
@@ -275,7 +277,7 @@ QUANTITIES: tuple[Quantity, ...] = (
              show=Display("ratio", "{:.3f}")),
     Quantity("max_deflection_m", "m", "max |δ| of the guide at mid-height", _max_deflection,
              column="max_deflection_mm", column_scale=1e3, contract=True, stored_summary=True,
-             spread=True, levels=("dem-fe",),
+             spread=True, needs="reports_deflection",
              markdown=Display("max \\|δ\\| (mm)", "{:.4f}"), show=Display("max|δ| mm", "{:.4g}"),
              # a straight dem-fe chain shows ~1e-9 m of roundoff: 10 nm is noise
              converge=True, noise_floor=1e-8),

@@ -20,11 +20,12 @@ from pathlib import Path
 from typing import Any
 
 from granchain import quantities
-from granchain.config import ConfigError, RunPlan, StudyScenes, SweepConfig
+from granchain.config import ConfigError, StudyScenes, SweepConfig
 from granchain.errors import GranchainError
 from granchain.executors import Executor, SerialExecutor
-from granchain.models import RunResult, SimulationError, select_level, simulate
+from granchain.models import RunResult, SimulationError, registry, select_level, simulate
 from granchain.models.base import transit_time_estimate
+from granchain.models.plan import RunPlan
 from granchain.quantities import AnalysisInputs
 from granchain.scene import Scene
 from granchain.store import StoreWriter
@@ -123,12 +124,10 @@ def scene_meta(scene: Scene) -> dict:
             "sample": scene.sample}
 
 
-# s per step of one run of the paper's chain (21 beads; dem-fe: 60 elements per guide), by
-# model level: the medians of wall_time_s / n_steps of configs/paper.yaml swept with two
-# workers on the project's 2-core machine while it ran other work (a quiet machine is about
-# twice as fast: docs/performance.md); dem2d from dem-fe's by their per-step ratio there
-# (2.78 / 3.27 us). A run's cost is taken linear in its bead count (docs/performance.md).
-STEP_COST_S = {"chain1d": 0.19e-6, "dem2d": 5.8e-6, "dem-fe": 6.8e-6}
+# s per step of one run of the paper's chain (21 beads), by model level: each level's own
+# (models.registry.Level.step_cost_s, where it says how it was measured). A run's cost is
+# taken linear in its bead count (docs/performance.md).
+STEP_COST_S = {level.name: level.step_cost_s for level in registry.LEVELS.values()}
 STEP_COST_BEADS = 21
 
 
@@ -139,24 +138,19 @@ class LevelCost:
     level: str
     runs: int
     steps: int  # config.run_plan's estimate, summed
-    seconds: float  # of one worker: steps x STEP_COST_S x beads / STEP_COST_BEADS
+    seconds: float  # of one worker: steps x step_cost_s x beads / STEP_COST_BEADS
 
 
 def run_cost(scene: Scene) -> tuple[RunPlan, float]:
-    """A scene's run plan (config.run_plan) and the seconds one worker would take to step
-    it: steps x STEP_COST_S x beads / STEP_COST_BEADS."""
-    from granchain.config import run_plan
-
-    plan = run_plan(scene)
-    per_step = STEP_COST_S.get(plan.level, max(STEP_COST_S.values()))
-    return plan, plan.steps * per_step * scene.beads.count / STEP_COST_BEADS
+    """A scene's run plan (its level's, models.registry.run_plan) and the seconds one worker
+    would take to step it: steps x the level's step_cost_s x beads / STEP_COST_BEADS."""
+    plan = registry.run_plan(scene)
+    return plan, plan.steps * plan.step_cost_s * scene.beads.count / STEP_COST_BEADS
 
 
 def estimate_cost(scenes: Iterable[Scene]) -> list[LevelCost]:
     """The runs of ``scenes`` by model level (in the registry's order): how many, their
-    steps (config.run_plan) and the seconds one worker would take (STEP_COST_S)."""
-    from granchain.models.registry import LEVELS
-
+    steps (models.registry.run_plan) and the seconds one worker would take (run_cost)."""
     runs: dict[str, list[int]] = {}
     seconds: dict[str, float] = {}
     for scene in scenes:
@@ -164,7 +158,7 @@ def estimate_cost(scenes: Iterable[Scene]) -> list[LevelCost]:
         runs.setdefault(plan.level, []).append(plan.steps)
         seconds[plan.level] = seconds.get(plan.level, 0.0) + cost
     return [LevelCost(level, len(runs[level]), sum(runs[level]), seconds[level])
-            for level in LEVELS if level in runs]
+            for level in registry.LEVELS if level in runs]
 
 
 @dataclass(frozen=True)
@@ -194,14 +188,12 @@ def run_bounds(scenes: Sequence[Scene]) -> list[RunBounds]:
     scenes at its axes' extremes (config.SweepConfig.checked_scenes), between which any of
     its runs lies where these change monotonically along each axis (docs/config.md,
     section 5)."""
-    from granchain.models.registry import LEVELS
-
     by_level: dict[str, list[tuple[int, int, float]]] = {}
     for scene in scenes:
         plan, seconds = run_cost(scene)
         by_level.setdefault(plan.level, []).append((plan.steps, plan.output_bytes, seconds))
     out = []
-    for level in LEVELS:
+    for level in registry.LEVELS:
         if level in by_level:
             steps, size, seconds = zip(*by_level[level], strict=True)
             out.append(RunBounds(level, Span(min(steps), max(steps)),

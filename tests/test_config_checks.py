@@ -14,13 +14,14 @@ from granchain.config import (
     MAX_YAML_NODES,
     ConfigError,
     build_config,
-    guide_bending_period,
     load_config,
     minimum_sample_rate,
     run_plan,
     shortest_contact,
 )
+from granchain.models import dem_plan
 from granchain.models.base import force_window_end, max_contact_frequency
+from granchain.models.dem_plan import guide_bending_period
 from granchain.scene import hertz_contact_time, reduced_mass
 from granchain_cli.main import cli
 
@@ -87,7 +88,8 @@ def test_a_store_larger_than_max_output_size_is_refused_unless_raised():
     paper = load_config(PAPER).scenes
     total = sum(run_plan(s).output_bytes for s in paper)
     assert 10e6 < total < 15e6  # the paper store holds 10.5 MB
-    assert run_plan(paper[0]).output_bytes == 483_120  # chain1d 14.1 g: exact, as stored
+    # chain1d 14.1 g: exact, as stored: its sampled histories and the step extrema (2 + 4)
+    assert run_plan(paper[0]).output_bytes == 483_120 + 8 * 6
     message = refusal(["solver.sample_rate=1 GHz"])
     assert message == (
         "configs/smoke.yaml: solver.max_output_size: expected at least 1.41 GB, the histories "
@@ -187,28 +189,18 @@ def test_the_step_estimate_matches_the_levels_and_refuses_before_building():
         "= 1,000 steps (scene 0: offset 0 mm, striker 14.1 g needs about 4.83e+04")
 
 
-def test_the_mirrored_step_rules_are_the_levels():
-    from granchain import config
-    from granchain.models import chain1d, dem
-
-    assert config.CHAIN1D_PERIOD_FRACTION == chain1d.PERIOD_FRACTION
-    assert config.DEM_PERIOD_FRACTION == dem.PERIOD_FRACTION
-    assert config.BEAM_DT_FRACTION == dem.BEAM_DT_FRACTION
-
-
 def test_the_beam_frequency_estimate_is_irons_bound_of_the_level():
     """The estimate of models.dem's beam limit, for a straight guide: Irons' bound of the
     frame (core.beam) with elements ELEMENT_LENGTH_MARGIN longer."""
     from scipy.linalg import eigh
 
-    from granchain import config
     from granchain.core.beam import mass_consistent_local, mass_lumped_local, stiffness_local
 
     for mass, matrix in (("lumped", mass_lumped_local), ("consistent", mass_consistent_local)):
         bending = eigh(stiffness_local(0.0, 1.0, 1.0), matrix(1.0, 1.0), eigvals_only=True)
         axial = eigh(stiffness_local(1.0, 0.0, 1.0), matrix(1.0, 1.0), eigvals_only=True)
-        assert config.IRONS_BENDING[mass] == pytest.approx(bending.max(), rel=1e-9)
-        assert config.IRONS_AXIAL[mass] == pytest.approx(axial.max(), rel=1e-9)
+        assert dem_plan.IRONS_BENDING[mass] == pytest.approx(bending.max(), rel=1e-9)
+        assert dem_plan.IRONS_AXIAL[mass] == pytest.approx(axial.max(), rel=1e-9)
 
 
 def test_a_straight_only_level_with_an_offset_is_refused_before_anything_runs():

@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from granchain import quantities
 from granchain.converge import QUANTITIES as CONVERGE_QUANTITIES
-from granchain.models import LEVELS
+from granchain.models import registry
 from granchain.quantities import BY_NAME, QUANTITIES, AnalysisInputs
 from granchain.report.data import EXTRA_COLUMNS, SPREAD_COLUMNS, SUMMARY_COLUMNS
 from granchain.store import SUMMARY_FIELDS, Store
@@ -51,7 +51,7 @@ def test_declarations_are_consistent():
     for q in QUANTITIES:
         # exactly one way to get a value: from one run, or from several
         assert (q.compute is None) != (q.of_runs is None), q.name
-        assert q.levels is None or set(q.levels) <= set(LEVELS), q.name
+        assert q.needs is None or q.needs in registry.CAPABILITIES, q.name
         # a rescaled column names its own unit; an unscaled one keeps the stored name
         assert q.column == q.name if q.column_scale == 1.0 else q.column.endswith(
             "_" + q.column_unit), q.name
@@ -63,7 +63,9 @@ def test_a_quantity_is_nan_on_the_levels_it_does_not_apply_to():
     f = np.interp(t, [0, 0.6e-3, 0.65e-3, 0.7e-3, 2e-3], [0, 0, 100.0, 0, 0])
     histories = {"t": t, "sensor_force": f, "guide_deflection": np.array([0.0, 2e-4, -3e-4])}
     inputs = AnalysisInputs.of_scene(make_scene(mass=14.1e-3))
-    assert BY_NAME["max_deflection_m"].levels == ("dem-fe",)
+    assert BY_NAME["max_deflection_m"].needs == "reports_deflection"
+    assert [lv.name for lv in registry.LEVELS.values()
+            if "reports_deflection" in lv.capabilities] == ["dem-fe"]
     assert quantities.derive(histories, inputs, "dem-fe")["max_deflection_m"] == 3e-4
     rigid = quantities.derive(histories, inputs, "dem2d")  # rigid guides do not deflect
     assert np.isnan(rigid["max_deflection_m"]) and rigid["peak_force_N"] == 100.0

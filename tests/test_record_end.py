@@ -25,7 +25,7 @@ import pytest
 
 from granchain.config import ConfigError, load_config, run_plan
 from granchain.executors import SerialExecutor
-from granchain.models import base, chain1d, dem
+from granchain.models import base, chain1d_plan, dem
 from granchain.models.base import SimulationError, record_cut
 from granchain.models.registry import LEVELS, level_for
 from granchain.scene import RECORD_RULE, RECORD_RULE_KEY, canonical
@@ -67,9 +67,9 @@ def heavy_scene(name: str, integrator: str = "verlet", **more):
 
 
 def level_t_end(scene) -> float:
-    """The level's own t_end of ``scene`` (models.chain1d.t_end, models.dem.run_end)."""
+    """The level's own t_end of ``scene`` (models.chain1d_plan.t_end, models.dem.run_end)."""
     if level_for(scene).name == "chain1d":
-        return chain1d.t_end(scene)
+        return chain1d_plan.t_end(scene)
     return dem.run_end(scene, dem.setup(scene, level_for(scene).name))
 
 

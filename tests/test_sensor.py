@@ -13,7 +13,7 @@ from granchain.config import ConfigError, build_config
 from granchain.core.chain1d import integrate_chain1d
 from granchain.core.status import STATUS_OK
 from granchain.core.structs import Chain1d, Chain1dFixedSteps, Chain1dState, chain1d_samples
-from granchain.models import chain1d, dem
+from granchain.models import chain1d, chain1d_plan, dem
 from granchain.models.base import max_contact_frequency, peak_force_bound
 from granchain.quantities import AnalysisInputs, derive
 from granchain.scene import bead_bead_hertz, bead_sensor_hertz, bead_striker_hertz
@@ -135,7 +135,7 @@ def test_dt_auto_respects_the_caps_oscillator():
     a_max = max(bead_bead_hertz(on), bead_striker_hertz(on), bead_sensor_hertz(on))
     k = 1.5 * a_max ** (2 / 3) * peak_force_bound(on) ** (1 / 3)
     assert max_contact_frequency(on) == pytest.approx(math.sqrt((k + K_S) / M_C), rel=1e-12)
-    assert chain1d.chain1d_dt(on) < chain1d.chain1d_dt(make_scene(mass=678e-3)) / 2
+    assert chain1d_plan.dt_max(on) < chain1d_plan.dt_max(make_scene(mass=678e-3)) / 2
 
 
 @pytest.mark.parametrize("level", ["chain1d", "dem2d", "dem-fe"])

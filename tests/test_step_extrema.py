@@ -32,7 +32,7 @@ from granchain.core.structs import (
     dem2d_histories,
 )
 from granchain.models import chain1d as chain1d_level
-from granchain.models import dem
+from granchain.models import chain1d_plan, dem
 from granchain.models.registry import level_for, level_integrator_pairs
 from granchain.scene import bead_striker_hertz, reduced_mass
 from tests.scenes import CONSERVATIVE, make_scene, reduced_scene, with_solver
@@ -187,7 +187,7 @@ def test_lone_hertz_impact_overlap_chain1d(kernel):
     state = chain1d_level.initial_state(scene, chain)
     state.height[:2] += LIFT
     state.velocity[0] = -IMPACT_SPEED
-    dt = chain1d_level.chain1d_dt(scene)
+    dt = chain1d_plan.dt_max(scene)
     n_steps = int(IMPACT_T_END / dt)
     samples = chain1d_samples(2, 3)
     if kernel is integrate_chain1d_dopri5:

@@ -11,7 +11,7 @@ import numpy as np
 
 from granchain import analysis
 from granchain.geometry import build_geometry
-from granchain.models.registry import level_for
+from granchain.models.registry import has, level_for
 from granchain.scene import (
     Scene,
     Solver,
@@ -143,9 +143,6 @@ HALF_CONTACT_FACTOR = 1.4716
 # section 5.3); 1.5 also leaves every shipped scene to the force window (678 g: 1.54 ms,
 # its window closes at 1.90 ms), so their run ids and histories stay as they were.
 LOADING_MARGIN = 1.5
-# the levels whose force record runs to t_end; models.dem records forces up to
-# force_record_end only (its slow record runs on to t_end)
-FORCE_RECORD_TO_T_END = ("chain1d",)
 
 
 def guide_hertz(scene: Scene) -> float:
@@ -241,7 +238,7 @@ def loading_lengthens_record(scene: Scene) -> bool:
     t_end = scene.solver.t_end
     if t_end is None:
         return True
-    return level_for(scene).name not in FORCE_RECORD_TO_T_END and t_end > window
+    return "force_record_to_t_end" not in level_for(scene).capabilities and t_end > window
 
 
 def step_and_stride(scene: Scene, dt_max: float) -> tuple[float, int]:
@@ -519,7 +516,7 @@ def _force_cut(scene: Scene, level: str, t: np.ndarray, why: str) -> str:
                 "with the striker's loading time) would hold it")
     else:
         hold = f"try a record twice as long, solver.t_end = {2 * end * 1e3:.4g} ms"
-        if level not in FORCE_RECORD_TO_T_END:
+        if not has(level, "force_record_to_t_end"):
             hold += (" (the 2-D levels record forces to the later of the force window's end "
                      "and the loading term: a longer analysis.window lengthens the record)")
     return (f"peak_force_N may be cut off by the end of the record: the sensor force {why} "

@@ -34,36 +34,24 @@ from granchain.core.structs import (
     chain1d_samples,
 )
 from granchain.energy import by_contact_meta
+from granchain.models import registry
 from granchain.models.base import (
     RunResult,
     SimulationError,
-    auto_dt,
-    auto_t_end,
     auto_t_end_cause,
     check_step_budget,
     normal_contacts,
-    sampling,
     step_key,
     weak_impact_hint,
 )
+from granchain.models.chain1d_plan import dt_max
 from granchain.scene import (
     Scene,
     impact_energy,
 )
 
-# dt: auto for chain1d, as a fraction of the stiffest contact period (models.base). A step
-# costs ~0.1 us here, so the level affords the accuracy that keeps the undamped energy
-# error below 1e-6 of the impact energy and moves no peak force by 1e-4 when dt halves
-# (tests/core/test_chain1d.py, tests/models/test_chain1d.py).
-PERIOD_FRACTION = 1.0 / 1000.0
-
-
 # solver.integrator for the Takahashi-Imada scheme (core.chain1d.integrate_chain1d_ti)
 TI = "takahashi_imada"
-
-
-def chain1d_dt(scene: Scene) -> float:
-    return auto_dt(scene, PERIOD_FRACTION)
 
 
 def build_chain(scene: Scene) -> Chain1d:
@@ -105,12 +93,6 @@ def initial_state(scene: Scene, chain: Chain1d) -> Chain1dState:
     return Chain1dState(height=np.array(z), velocity=v)
 
 
-def t_end(scene: Scene) -> float:
-    """solver.t_end, or t_end: auto (models.base.auto_t_end: the force window, or a heavy
-    striker's loading term where that is later)."""
-    return scene.solver.t_end if scene.solver.t_end is not None else auto_t_end(scene)
-
-
 # the extrema over every step: one value each (max_overlap: one per contact type, in the
 # order of structs.OVERLAP_CONTACT_TYPES), on no time base
 STEP_EXTREMA_UNITS = {"step_peak_force": "N", "step_peak_time": "s", "max_overlap": "m"}
@@ -127,11 +109,12 @@ def simulate(scene: Scene) -> RunResult:
                               f"verlet and dopri5 only, not {scene.solver.integrator}")
     chain = build_chain(scene)
     state = initial_state(scene, chain)
-    dt, every, n_steps, n_samples = sampling(scene, t_end(scene), chain1d_dt(scene))
-    if scene.solver.integrator != "dopri5":
+    plan = registry.LEVELS["chain1d"].plan(scene)  # chain1d_plan.plan: dt, t_end, samples
+    dt, every, n_steps, n_samples = plan.dt, plan.strides["t"], plan.steps, plan.samples["t"]
+    if plan.budgeted:
         hint = (auto_t_end_cause(scene) if scene.solver.t_end is None
                 else f"set a shorter solver.t_end or a larger {step_key(scene)}")
-        check_step_budget(scene, n_steps, dt, t_end(scene), hint)
+        check_step_budget(scene, n_steps, dt, plan.t_end, hint)
     samples = chain1d_samples(n_samples, scene.beads.count + 1)
     e_in = impact_energy(scene)
     tolerance = scene.solver.energy_tolerance
@@ -206,7 +189,7 @@ def _failure_message(status: int, t_fail: float, dt: float, scene: Scene) -> str
     elif scene.solver.integrator == "dopri5":
         hint = f"try solver.rtol below {scene.solver.rtol:g}"
     elif scene.solver.dt is not None:
-        hint = f"dt: auto would use {chain1d_dt(scene):.3g} s"
+        hint = f"dt: auto would use {dt_max(scene):.3g} s"
     else:
         hint = "try solver.dt_safety below 1"
     return f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms with dt = {dt:.3g} s; {hint}"

@@ -11,7 +11,8 @@ core.dem2d_dopri5) -> RunResult. Choices (see docs/model.md, which is the full a
   guide deflection is measured from it;
 * dt = min(models.base.auto_dt at PERIOD_FRACTION, half the beam's explicit limit
   2 / omega_max, with omega_max bounded above by the largest element eigenvalue); guides
-  are soft, so the contact limit usually rules;
+  are soft, so the contact limit usually rules (the rule, t_end and the samples are the
+  levels' numerics, models/dem_plan.py);
 * t_end (auto) = max(force_record_end, solver.guide_periods (default 1) periods of the
   guides' first bending mode) for dem-fe, force_record_end for dem2d (rigid guides have no
   slow response); force_record_end is the later of the force window's end and a heavy
@@ -74,20 +75,19 @@ from granchain.core.structs import (
 from granchain.core.top_plate import NO_PLATE, PlateModel
 from granchain.energy import by_contact_meta
 from granchain.geometry import ChainGeometry, scene_geometry
+from granchain.models import registry
 from granchain.models.base import (
     RunResult,
     SimulationError,
-    auto_dt,
-    auto_t_end,
     auto_t_end_cause,
     check_step_budget,
-    force_record_end,
     guide_hertz,
     normal_contacts,
-    step_and_stride,
     step_key,
     weak_impact_hint,
 )
+from granchain.models.dem_plan import bends, plan
+from granchain.models.plan import RunPlan
 from granchain.models.settle import settle, settle_sensor_cap
 from granchain.scene import (
     Scene,
@@ -103,11 +103,6 @@ from granchain.scene import (
 )
 
 DOF_INDEX = {"axial": 0, "lateral": 1, "rotation": 2}
-BEAM_DT_FRACTION = 0.5  # of the FE model's explicit stability limit 2 / omega_max
-# dt: auto = this fraction of the stiffest contact's period (x solver.dt_safety): peak force,
-# Psi and momentum within 1e-4 of the DOPRI5 reference on the paper scenes, ten times
-# inside the 0.1 % target (docs/accuracy.md); half the cost of 1/400.
-PERIOD_FRACTION = 1.0 / 200.0
 # the extrema over every step (structs.EXTREMA_COLUMNS; max_overlap: one per contact type,
 # in the order of structs.OVERLAP_CONTACT_TYPES): one value each, on no time base
 STEP_EXTREMA_UNITS = {"step_peak_force": "N", "step_peak_time": "s", "max_overlap": "m",
@@ -126,6 +121,7 @@ class DemSetup:
     first_bending_frequency: float  # Hz
     max_frequency: float  # rad/s: an upper bound on the FE model's highest frequency
     monitor: np.ndarray  # (MONITOR_ENTRIES,): the node whose x displacement is the deflection
+    level: str  # the registered level it runs as
 
 
 def guide_frame(scene: Scene, geometry: ChainGeometry) -> Frame:
@@ -264,7 +260,7 @@ def setup(scene: Scene, level: str) -> DemSetup:
     geometry, frame, w1, w_bound, mchol, plate, slider = _guides(scene.offset, scene.beads,
                                                                  scene.guides)
     g = scene.guides
-    beam = level == "dem-fe" and not g.rigid
+    beam = bends(scene, registry.LEVELS[level])
     contact = scene.contact
     flags = dem2d_flags(beam=beam, incremental=contact.tangential == "incremental",
                         friction=contact.mu_steel_steel > 0 or contact.mu_steel_guide > 0,
@@ -300,7 +296,7 @@ def setup(scene: Scene, level: str) -> DemSetup:
     return DemSetup(geometry=geometry, frame=frame, model=model,
                     start_elements=_start_elements(geometry, frame, scene.beads.count),
                     first_bending_frequency=w1 / (2 * math.pi),
-                    max_frequency=w_bound if beam else 0.0, monitor=monitor)
+                    max_frequency=w_bound if beam else 0.0, monitor=monitor, level=level)
 
 
 def _start_elements(geometry: ChainGeometry, frame: Frame, n: int) -> np.ndarray:
@@ -318,26 +314,27 @@ def guide_bending_period(s: DemSetup) -> float:
     return 1.0 / s.first_bending_frequency
 
 
+def run_plan(scene: Scene, s: DemSetup) -> RunPlan:
+    """The level's plan (models.dem_plan.plan) with the built frame's highest frequency and
+    first bending period."""
+    return plan(scene, registry.LEVELS[s.level], s.max_frequency, guide_bending_period(s)
+                if s.model.flags[FLAG_BEAM] else 0.0)
+
+
 def run_end(scene: Scene, s: DemSetup) -> float:
     """solver.t_end, or t_end: auto (models.base.auto_t_end, with the guides' first bending
     period where they bend)."""
-    if scene.solver.t_end is not None:
-        return scene.solver.t_end
-    return auto_t_end(scene, guide_bending_period(s) if s.model.flags[FLAG_BEAM] else 0.0)
+    return run_plan(scene, s).t_end
 
 
-def _budget_hint(scene: Scene, s: DemSetup) -> str:
+def _budget_hint(scene: Scene, p: RunPlan) -> str:
     if scene.solver.t_end is None:  # what makes the run long: the physics, not the step
-        return auto_t_end_cause(scene, guide_bending_period(s) if s.model.flags[FLAG_BEAM]
-                                else 0.0)
+        return auto_t_end_cause(scene, p.guide_period)
     return f"set a shorter solver.t_end or a larger {step_key(scene)}"
 
 
 def stable_dt(scene: Scene, s: DemSetup) -> float:
-    dt = auto_dt(scene, PERIOD_FRACTION)
-    if s.model.flags[FLAG_BEAM] and s.max_frequency > 0:
-        dt = min(dt, BEAM_DT_FRACTION * 2.0 / s.max_frequency)
-    return dt
+    return run_plan(scene, s).dt_max
 
 
 def initial_state(s: DemSetup) -> Dem2dState:
@@ -360,19 +357,17 @@ def initial_state(s: DemSetup) -> Dem2dState:
 def simulate(scene: Scene, level: str) -> RunResult:
     """Run ``scene`` at ``level``; registry.Level.simulate, the entry point, has checked
     that the level runs the scene's integrator."""
-    if level not in ("dem2d", "dem-fe"):
-        raise SimulationError(f"models.dem runs dem2d or dem-fe, not {level!r}")
+    if level not in registry.LEVELS or registry.LEVELS[level].module != __name__:
+        runs = [lv.name for lv in registry.LEVELS.values() if lv.module == __name__]
+        raise SimulationError(f"models.dem runs {registry.either(runs)}, not {level!r}")
     if scene.sensor_spring and scene.solver.integrator not in ("verlet", "dopri5"):
         raise SimulationError(f"the sensor cap (sensor.stiffness, sensor.cap_mass) runs on "
                               f"verlet and dopri5 only, not {scene.solver.integrator}")
     s = setup(scene, level)
-    t_end = run_end(scene, s)
-    t_force = min(t_end, force_record_end(scene))
-    dt_max = stable_dt(scene, s)
-    dt, every = step_and_stride(scene, dt_max)
-    slow_every = every * max(1, round(scene.solver.sample_rate / scene.solver.slow_sample_rate))
-    n_steps = int(math.ceil(t_end / dt - 1e-9))
-    check_step_budget(scene, n_steps, dt, t_end, _budget_hint(scene, s))  # before the settle
+    p = run_plan(scene, s)
+    t_end, dt_max, dt, n_steps = p.t_end, p.dt_max, p.dt, p.steps
+    every, slow_every = p.strides["t"], p.strides["t_guide"]
+    check_step_budget(scene, n_steps, dt, t_end, _budget_hint(scene, p))  # before the settle
     x = initial_state(s)
     diag = {}
     if scene.solver.settle and scene.gravity > 0:
@@ -382,9 +377,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
     x.striker[:] = (x.pos[0, 1] + scene.beads.radius, -scene.striker.impact_velocity)
     x.tan_pairs[:] = 0.0
     x.tan_guides[:] = 0.0
-    n_fast = int(math.floor(t_force / (dt * every) + 1e-9)) + 1
-    n_slow = n_steps // slow_every + 1
-    out = dem2d_histories(n_fast, n_slow, s.monitor)
+    out = dem2d_histories(p.samples["t"], p.samples["t_guide"], s.monitor)
     e_in = impact_energy(scene)
     tolerance = scene.solver.energy_tolerance
     if scene.solver.integrator == "dopri5":

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from granchain.models.base import RunResult
+    from granchain.models.plan import RunPlan
     from granchain.scene import Scene
 
 
@@ -27,31 +28,83 @@ class Integrator:
     adaptive: bool  # step size chosen by an error estimate (solver.rtol, solver.atol)
 
 
+# What a level can model, named in ``Level.capabilities``. A scene needs some of them
+# (``needs``); the levels' plans and the config ask for the others:
+# curved: a chain off its axis (2-D); rigid_guides, beam_guides: a curved chain's guides,
+# rigid or bending (FE beams); sensor_cap: the sensor cap on its spring; top_plate: the
+# plate clamping the guides' tops; reports_deflection: the guides' deflection
+# (quantities.max_deflection_m); force_record_to_t_end: the force record runs to t_end
+# (else to models.base.force_record_end only).
+CAPABILITIES = frozenset({"curved", "rigid_guides", "beam_guides", "sensor_cap", "top_plate",
+                          "reports_deflection", "force_record_to_t_end"})
+
+
+def needs(straight: bool, rigid_guides: bool, sensor_cap: bool = False,
+          top_plate: bool = False) -> frozenset[str]:
+    """The capabilities a chain of this layout needs of the level that models all its
+    physics: a straight chain stays on its axis in rigid or bending guides (it loads no
+    guide); a curved one needs a 2-D level with guides of its kind (and, in bending guides,
+    the plate clamping them where there is one)."""
+    out = {"sensor_cap"} if sensor_cap else set()
+    if not straight:
+        out |= {"curved", "rigid_guides"} if rigid_guides else {"curved", "beam_guides"}
+        if top_plate and not rigid_guides:
+            out.add("top_plate")
+    return frozenset(out)
+
+
+def scene_needs(scene: Scene) -> frozenset[str]:
+    """``needs`` of the scene's layout."""
+    return needs(scene.is_straight, scene.guides.rigid, scene.sensor_spring,
+                 scene.guides.top_plate.on)
+
+
 @dataclass(frozen=True)
 class Level:
     """One model level, cheapest first in ``LEVELS``.
 
     ``module`` defines ``simulate(scene)``; a module that runs several levels takes the level's
-    name as well: ``simulate(scene, level)``.
+    name as well: ``simulate(scene, level)``. ``numerics`` (a module that imports no numba)
+    defines ``plan(scene, level) -> models.plan.RunPlan``: the level's dt rule, t_end, steps,
+    samples and histories, which the config checks at load and the level runs by.
     """
 
     name: str
     module: str
+    numerics: str
     integrators: tuple[str, ...]  # names in INTEGRATORS
     description: str
-    straight_only: bool = False  # the chain's axis is the level's only axis
-    beam_guides: bool = False  # the guides of a curved chain bend (FE beams), else rigid
+    capabilities: frozenset[str]  # of CAPABILITIES
+    # s per step of one run of the paper's chain (21 beads; dem-fe: 60 elements per guide):
+    # the medians of wall_time_s / n_steps of configs/paper.yaml swept with two workers on
+    # the project's 2-core machine while it ran other work (a quiet machine is about twice
+    # as fast: docs/performance.md); dem2d from dem-fe's by their per-step ratio there
+    # (2.78 / 3.27 us). A run's cost is taken linear in its bead count (sweep.run_cost).
+    step_cost_s: float
 
-    def covers(self, straight: bool, rigid_guides: bool) -> bool:
-        """Whether the level models all the physics of such a chain, and no more: a straight
-        chain stays on its axis in rigid or flexible guides; a curved one needs a 2-D level
-        with guides of its kind."""
-        if straight:
-            return True
-        return not self.straight_only and self.beam_guides != rigid_guides
+    def __post_init__(self) -> None:
+        unknown = sorted(self.capabilities - CAPABILITIES)
+        if unknown:
+            raise ValueError(f"level {self.name}: unknown capabilities {unknown}")
+
+    def covers(self, straight: bool, rigid_guides: bool, sensor_cap: bool = False,
+               top_plate: bool = False) -> bool:
+        """Whether the level models all the physics of such a chain, and no more: it has
+        every capability the layout needs (``needs``), and a curved chain's guides are of
+        its kind (a bending-guide level does not cover rigid guides, nor the reverse)."""
+        wanted = needs(straight, rigid_guides, sensor_cap, top_plate)
+        if not wanted <= self.capabilities:
+            return False
+        return straight or ("beam_guides" in self.capabilities) != rigid_guides
 
     def holds(self, scene: Scene) -> bool:
-        return self.covers(scene.is_straight, scene.guides.rigid)
+        return self.covers(scene.is_straight, scene.guides.rigid, scene.sensor_spring,
+                           scene.guides.top_plate.on)
+
+    def plan(self, scene: Scene) -> RunPlan:
+        """How this level would step, sample and store ``scene``, from the scene alone
+        (``numerics``' plan: nothing is built, no numba is loaded)."""
+        return importlib.import_module(self.numerics).plan(scene, self)
 
     def simulate(self, scene: Scene) -> RunResult:
         """Run one scene at this level; raises SimulationError when it cannot, or when the
@@ -60,7 +113,7 @@ class Level:
         record may not hold the peak it reports (base.check_record, which otherwise warns)."""
         from granchain.models.base import SimulationError, check_contacts, check_record
 
-        if self.straight_only and not scene.is_straight:
+        if "curved" not in self.capabilities and not scene.is_straight:
             raise SimulationError(f"solver.model: {self.name} needs a straight chain (offset 0)")
         if scene.solver.integrator not in self.integrators:
             raise SimulationError(
@@ -88,12 +141,16 @@ INTEGRATORS: dict[str, Integrator] = _register(
 )
 
 LEVELS: dict[str, Level] = _register(
-    Level("chain1d", "granchain.models.chain1d", ("verlet", "takahashi_imada", "dopri5"),
-          "the straight chain", straight_only=True),
-    Level("dem2d", "granchain.models.dem", ("verlet", "dopri5"),
-          "2-D discrete elements in rigid guides"),
-    Level("dem-fe", "granchain.models.dem", ("verlet", "dopri5"),
-          "2-D discrete elements in finite-element beam guides", beam_guides=True),
+    Level("chain1d", "granchain.models.chain1d", "granchain.models.chain1d_plan",
+          ("verlet", "takahashi_imada", "dopri5"), "the straight chain",
+          frozenset({"sensor_cap", "force_record_to_t_end"}), step_cost_s=0.19e-6),
+    Level("dem2d", "granchain.models.dem", "granchain.models.dem_plan", ("verlet", "dopri5"),
+          "2-D discrete elements in rigid guides",
+          frozenset({"curved", "rigid_guides", "sensor_cap"}), step_cost_s=5.8e-6),
+    Level("dem-fe", "granchain.models.dem", "granchain.models.dem_plan", ("verlet", "dopri5"),
+          "2-D discrete elements in finite-element beam guides",
+          frozenset({"curved", "beam_guides", "sensor_cap", "top_plate",
+                     "reports_deflection"}), step_cost_s=6.8e-6),
 )
 
 
@@ -113,7 +170,20 @@ def level_named(model: str, straight: bool, rigid_guides: bool) -> Level:
 
 def level_for(scene: Scene) -> Level:
     """The level ``scene`` runs at (solver.model auto: the cheapest that holds the scene)."""
-    return level_named(scene.solver.model, scene.is_straight, scene.guides.rigid)
+    if scene.solver.model != "auto":
+        return LEVELS[scene.solver.model]
+    return next(level for level in LEVELS.values() if level.holds(scene))
+
+
+def run_plan(scene: Scene) -> RunPlan:
+    """How ``scene``'s level would run it (``Level.plan``)."""
+    return level_for(scene).plan(scene)
+
+
+def has(level: str, capability: str) -> bool:
+    """Whether the registered level named ``level`` (a run's ``model``) has ``capability``."""
+    found = LEVELS.get(level)
+    return found is not None and capability in found.capabilities
 
 
 def levels_holding(scene: Scene) -> list[Level]:
