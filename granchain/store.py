@@ -441,7 +441,10 @@ def _write_texts(f, name: str, texts: list[bytes]) -> None:
 
 
 def _summary_array(rows: Sequence[tuple[str, dict]], fields) -> np.ndarray:
-    table = np.zeros(len(rows), dtype=np.dtype(list(fields)))
+    """The rows as a compound table of ``fields``; a text field is widened to its longest
+    value (a level name of any length is stored intact, a short one as before)."""
+    fields = [(name, _text_width(name, kind, rows)) for name, kind in fields]
+    table = np.zeros(len(rows), dtype=np.dtype(fields))
     for i, (rid, a) in enumerate(rows):
         for name, kind in fields:
             value = rid if name == "run_id" else a.get(name, _missing(kind))
@@ -449,6 +452,15 @@ def _summary_array(rows: Sequence[tuple[str, dict]], fields) -> np.ndarray:
                 value = _missing(kind)
             table[i][name] = str(value).encode() if kind.startswith("S") else value
     return table
+
+
+def _text_width(name: str, kind: str, rows: Sequence[tuple[str, dict]]) -> str:
+    """``kind``, or for a text field ("S<width>") the width of its longest value if wider."""
+    if not kind.startswith("S"):
+        return kind
+    longest = max((len(str(rid if name == "run_id" else a.get(name) or "").encode())
+                   for rid, a in rows), default=0)
+    return f"S{max(int(kind[1:] or 1), longest)}"
 
 
 def _write_tables(f, rows: Sequence[tuple[str, dict]], shards: Sequence[str] | None = None
