@@ -50,6 +50,7 @@ from granchain.scene import (
     impact_energy,
 )
 
+NAME = "chain1d"  # its name in models.registry.LEVELS
 # solver.integrator for the Takahashi-Imada scheme (core.chain1d.integrate_chain1d_ti)
 TI = "takahashi_imada"
 
@@ -109,7 +110,7 @@ def simulate(scene: Scene) -> RunResult:
                               f"verlet and dopri5 only, not {scene.solver.integrator}")
     chain = build_chain(scene)
     state = initial_state(scene, chain)
-    plan = registry.LEVELS["chain1d"].plan(scene)  # chain1d_plan.plan: dt, t_end, samples
+    plan = registry.LEVELS[NAME].plan(scene)  # chain1d_plan.plan: dt, t_end, samples
     dt, every, n_steps, n_samples = plan.dt, plan.strides["t"], plan.steps, plan.samples["t"]
     if plan.budgeted:
         hint = (auto_t_end_cause(scene) if scene.solver.t_end is None
@@ -172,7 +173,7 @@ def simulate(scene: Scene) -> RunResult:
         histories["sensor_signal"] = samples.sensor_signal.copy()
         units["sensor_signal"], time_bases["sensor_signal"] = "N", "t"
     return RunResult(
-        run_id=scene.run_id, model="chain1d", status="ok", dt=dt_used, n_steps=steps,
+        run_id=scene.run_id, model=NAME, status="ok", dt=dt_used, n_steps=steps,
         wall_time=wall, histories=histories, units=units, time_bases=time_bases,
         meta={"sample_every": every, "impact_energy_J": e_in,
               "integrator": scene.solver.integrator, "kernel_load_time_s": kernel_load,

@@ -484,5 +484,5 @@ def _failure_message(status: int, t_fail: float, dt: float, dt_max: float, scene
             f"dt for this scene is at most {dt_max:.3g} s (dt: auto)")
 
 
-__all__ = ["simulate", "setup", "initial_state", "settle", "run_end", "stable_dt",
+__all__ = ["simulate", "setup", "initial_state", "settle", "run_plan", "run_end", "stable_dt",
            "guide_frame", "contact_table", "DemSetup"]
