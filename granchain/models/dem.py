@@ -316,9 +316,11 @@ def guide_bending_period(s: DemSetup) -> float:
 
 def run_plan(scene: Scene, s: DemSetup) -> RunPlan:
     """The level's plan (models.dem_plan.plan) with the built frame's highest frequency and
-    first bending period."""
-    return plan(scene, registry.LEVELS[s.level], s.max_frequency, guide_bending_period(s)
-                if s.model.flags[FLAG_BEAM] else 0.0)
+    first bending period (none where the guides bend but are held nowhere laterally: their
+    first mode is a rigid-body one)."""
+    bending = s.model.flags[FLAG_BEAM] and s.first_bending_frequency > 0
+    return plan(scene, registry.LEVELS[s.level], s.max_frequency,
+                guide_bending_period(s) if bending else 0.0)
 
 
 def run_end(scene: Scene, s: DemSetup) -> float:

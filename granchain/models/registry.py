@@ -3,7 +3,9 @@
 The config's choices (``solver.model``, ``solver.integrator``), its check of which integrator
 runs on which level, the converge ladder's axes and the failure messages that name allowed
 values are all derived from ``LEVELS`` and ``INTEGRATORS``. Registering a level or an
-integrator here is what makes it appear in all of them.
+integrator here is what makes it appear in all of them. A level brings its own numerics
+(``Level.plan``: dt rule, t_end, samples, histories) and its capabilities, which ``auto``,
+the config's checks, the quantities and converge ask instead of naming levels.
 
 Importing this module is cheap: a level's module (and numba with it) is imported only when
 the level runs.
@@ -90,16 +92,12 @@ class Level:
     def covers(self, straight: bool, rigid_guides: bool, sensor_cap: bool = False,
                top_plate: bool = False) -> bool:
         """Whether the level models all the physics of such a chain, and no more: it has
-        every capability the layout needs (``needs``), and a curved chain's guides are of
-        its kind (a bending-guide level does not cover rigid guides, nor the reverse)."""
-        wanted = needs(straight, rigid_guides, sensor_cap, top_plate)
-        if not wanted <= self.capabilities:
-            return False
-        return straight or ("beam_guides" in self.capabilities) != rigid_guides
+        every capability the layout needs (``needs``; a bending-guide level declares no
+        rigid_guides, as rigid guides are a cheaper level's physics)."""
+        return needs(straight, rigid_guides, sensor_cap, top_plate) <= self.capabilities
 
     def holds(self, scene: Scene) -> bool:
-        return self.covers(scene.is_straight, scene.guides.rigid, scene.sensor_spring,
-                           scene.guides.top_plate.on)
+        return scene_needs(scene) <= self.capabilities
 
     def plan(self, scene: Scene) -> RunPlan:
         """How this level would step, sample and store ``scene``, from the scene alone
