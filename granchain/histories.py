@@ -3,7 +3,7 @@
 A ``History`` names its dataset, its unit, where each kernel records it (the kernel's
 output field and column, structs.py's constants; the field gives its time base, the dataset
 holding its sample times: itself for a time base, none for a value the kernel finds over
-every step), the level capabilities it needs (``level_capabilities``), the condition under
+every step), the level capabilities it needs (registry.CAPABILITIES), the condition under
 which it is written (``CONDITIONS``), and its part in the energy account and in
 ``granchain plot``. From ``HISTORIES`` follow the levels' packing into
 RunResult (``pack``), the units and time bases the store records, the output-size estimate
@@ -17,7 +17,6 @@ that they agree and that each kernel array's columns are declared once each.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -60,7 +59,7 @@ class History:
     name: str
     unit: str
     kernels: Mapping[str, Column]  # kernel -> where it records it (its time base follows)
-    needs: frozenset[str] = frozenset()  # capabilities of the level (level_capabilities)
+    needs: frozenset[str] = frozenset()  # capabilities of the level (registry.CAPABILITIES)
     written_when: str = "always"  # a key of CONDITIONS
     # values per sample; "contacts": one per contact (N + 1); "probes": one per force probe
     # other than the wall (granchain.probes)
@@ -80,29 +79,18 @@ class History:
         own name); None for a value found over every step."""
         return TIME_BASES[kernel].get(self.kernels[kernel][0])
 
+    def columns(self, scene: Scene) -> int:
+        """Values per sample in a run of ``scene``."""
+        if self.width == "contacts":
+            return scene.beads.count + 1
+        if self.width == "probes":
+            return len(_extra_probes(scene))
+        return int(self.width)
+
     def values(self, scene: Scene, kernel: str, rows: Mapping[str, int]) -> int:
         """How many values it holds, ``rows`` the sample count of each time base."""
-        if self.width == "contacts":
-            width = scene.beads.count + 1
-        elif self.width == "probes":
-            width = len(_extra_probes(scene))
-        else:
-            width = int(self.width)
         base = self.time_base(kernel)
-        return width * (rows[base] if base else 1)
-
-
-@functools.cache
-def level_capabilities(level: Level) -> frozenset[str]:
-    """The capabilities of a level, from today's Level flags (a stand-in for item 3's
-    declared set): every level has a sensor cap; the 2-D levels hold a curved chain, the
-    FE level's guides bend and carry a top plate or slider."""
-    caps = {"sensor_cap"}
-    if not level.straight_only:
-        caps.add("curved")
-    if level.beam_guides:
-        caps |= {"beam_guides", "top_plate"}
-    return frozenset(caps)
+        return self.columns(scene) * (rows[base] if base else 1)
 
 
 def kernel_of(level: Level) -> str:
@@ -116,7 +104,7 @@ def _extra_probes(scene: Scene) -> list:
 
 
 def _guides_integrated(scene: Scene, level: Level) -> bool:
-    return "beam_guides" in level_capabilities(level) and not scene.guides.rigid
+    return "beam_guides" in level.capabilities and not scene.guides.rigid
 
 
 # name -> (predicate of a scene and its level, what it means): written_when
@@ -233,7 +221,7 @@ def _candidates(kernel: str, caps: frozenset[str]) -> list[Recorded]:
 def recorded(scene: Scene, level: Level) -> list[Recorded]:
     """The histories a run of ``scene`` at ``level`` stores, as its kernel records them,
     in the order it stores them."""
-    return [r for r in _candidates(kernel_of(level), level_capabilities(level))
+    return [r for r in _candidates(kernel_of(level), level.capabilities)
             if r.history.written_when == "always"
             or CONDITIONS[r.history.written_when][0](scene, level)]
 

@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 
 from granchain.geometry import build_geometry
-from granchain.models.registry import INTEGRATORS, LEVELS, Level, level_named
+from granchain.models import registry
+from granchain.models.registry import INTEGRATORS, Level, needs
 from granchain.units import DIMENSIONS, to_si
 
 # Bumped whenever a default numerical choice that no config key records changes (the
@@ -166,7 +167,7 @@ def neutral_at(default: Any) -> Any:
 
 
 def _model_choices() -> tuple[str, ...]:
-    return ("auto", *LEVELS)
+    return ("auto", *registry.LEVELS)
 
 
 def _integrator_choices() -> tuple[str, ...]:
@@ -793,15 +794,27 @@ def nesterenko_speed(scene: Scene, peak_force: float) -> float:
 # --- the level a scene runs at (the level table: granchain.models.registry) --------------------
 
 
+def scene_needs(scene: Scene) -> frozenset[str]:
+    """The capabilities (registry.CAPABILITIES) the scene's layout needs of its level."""
+    return needs(scene.is_straight, scene.guides.rigid, scene.sensor_spring,
+                 scene.guides.top_plate.on)
+
+
+def holds(level: Level, scene: Scene) -> bool:
+    """Whether ``level`` models all of the scene's physics."""
+    return scene_needs(scene) <= level.capabilities
+
+
 def level_for(scene: Scene) -> Level:
     """The level ``scene`` runs at (solver.model auto: the cheapest that holds the scene)."""
-    return level_named(scene.solver.model, scene.is_straight, scene.guides.rigid)
+    if scene.solver.model != "auto":
+        return registry.LEVELS[scene.solver.model]
+    return next(level for level in registry.LEVELS.values() if holds(level, scene))
 
 
 def levels_holding(scene: Scene) -> list[Level]:
     """Every level that models all of the scene's physics, cheapest first."""
-    return [level for level in LEVELS.values()
-            if level.covers(scene.is_straight, scene.guides.rigid)]
+    return [level for level in registry.LEVELS.values() if holds(level, scene)]
 
 
 # --- time scales of a scene: the wave's transit, the striker's push (docs/model.md 5.3) --------
@@ -838,9 +851,6 @@ HALF_CONTACT_FACTOR = 1.4716
 # section 5.3); 1.5 also leaves every shipped scene to the force window (678 g: 1.54 ms,
 # its window closes at 1.90 ms), so their run ids and histories stay as they were.
 LOADING_MARGIN = 1.5
-# the levels whose force record runs to t_end; models.dem records forces up to
-# force_record_end only (its slow record runs on to t_end)
-FORCE_RECORD_TO_T_END = ("chain1d",)
 
 
 def guide_hertz(scene: Scene) -> float:
@@ -922,4 +932,4 @@ def loading_lengthens_record(scene: Scene) -> bool:
     t_end = scene.solver.t_end
     if t_end is None:
         return True
-    return level_for(scene).name not in FORCE_RECORD_TO_T_END and t_end > window
+    return "force_record_to_t_end" not in level_for(scene).capabilities and t_end > window

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 from granchain import histories
-from granchain.config import BYTES_PER_VALUE, run_plan
 from granchain.core import structs
 from granchain.energy import CHANNEL_TOTALS
 from granchain.histories import CHAIN1D, DEM2D, HISTORIES, History, Plot
-from granchain.models.base import simulate
+from granchain.models.base import run_plan, simulate
+from granchain.models.plan import BYTES_PER_VALUE
 from granchain.models.registry import LEVELS
 from granchain.report import runs as report_runs
 from granchain.scene import level_for

@@ -10,9 +10,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from granchain import analysis
-from granchain.models.registry import LEVELS, Level, either
+from granchain.models.plan import RunPlan
+from granchain.models.registry import LEVELS, Level, either, has
 from granchain.scene import (
-    FORCE_RECORD_TO_T_END,
     LOADING_MARGIN,
     Scene,
     Solver,
@@ -405,7 +405,7 @@ def _force_cut(scene: Scene, level: str, t: np.ndarray, why: str) -> str:
                 "with the striker's loading time) would hold it")
     else:
         hold = f"try a record twice as long, solver.t_end = {2 * end * 1e3:.4g} ms"
-        if level not in FORCE_RECORD_TO_T_END:
+        if not has(level, "force_record_to_t_end"):
             hold += (" (the 2-D levels record forces to the later of the force window's end "
                      "and the loading term: a longer analysis.window lengthens the record)")
     return (f"peak_force_N may be cut off by the end of the record: the sensor force {why} "
@@ -469,7 +469,7 @@ def simulate(scene: Scene, level: Level | None = None) -> RunResult:
     or when under t_end: auto its force record may not hold the peak it reports
     (check_record, which otherwise warns)."""
     level = level_for(scene) if level is None else level
-    if level.straight_only and not scene.is_straight:
+    if "curved" not in level.capabilities and not scene.is_straight:
         raise SimulationError(f"solver.model: {level.name} needs a straight chain (offset 0)")
     if scene.solver.integrator not in level.integrators:
         raise SimulationError(
@@ -482,6 +482,11 @@ def simulate(scene: Scene, level: Level | None = None) -> RunResult:
     check_contacts(scene, result)
     check_record(scene, result)
     return result
+
+
+def run_plan(scene: Scene) -> RunPlan:
+    """How ``scene``'s level would step, sample and store it (``Level.plan``)."""
+    return level_for(scene).plan(scene)
 
 
 def select_level(scene: Scene) -> str:
