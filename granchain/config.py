@@ -27,6 +27,7 @@ from typing import Any
 import yaml
 
 from granchain import geometry, study
+from granchain.contact_laws import LAWS, alpha_for_restitution
 from granchain.errors import GranchainError
 from granchain.models import base, registry
 from granchain.scene import (
@@ -44,9 +45,11 @@ from granchain.scene import (
     of_role,
     reduced_mass,
     replace_path,
+    role_value,
     sections,
     settings,
 )
+from granchain.scene import yield_pressure as scene_yield_pressure
 from granchain.text_files import TextFile, read_text_file
 from granchain.units import (
     DIMENSIONS,
@@ -1319,7 +1322,8 @@ def _expand(res: _Resolver, t: dict, materials: Mapping[str, Material],
     indexed = [list(enumerate(_lookup(t, key))) for key in matrix_keys]
     for combo in itertools.product(*indexed):
         picks = {key: value for key, (_, value) in zip(matrix_keys, combo, strict=True)}
-        scene = _resolve_autos(res, _build(Scene, res, t, materials, picks))
+        scene = _convert_restitution(res, _resolve_autos(res, _build(Scene, res, t, materials,
+                                                                     picks)))
         own = tuple(res.warnings[k] for k in (f"{key}[{i}]" for key, (i, _) in
                                                zip(matrix_keys, combo, strict=True))
                     if k in res.warnings)
@@ -1355,15 +1359,108 @@ def _replica(scene: Scene, k: int) -> Scene:
 ENERGY_GUARD_OFF_ABOVE = 1.0
 
 
+def _given(res: _Resolver, key: str, role: str) -> bool:
+    """Whether the config gave the per-role ``key`` for ``role`` (as a number or in a map)."""
+    typed = [res.typed.get(k) for k in (key, f"{key}.{role}")]
+    return any(v is not None and not isinstance(v, Default) for v in typed)
+
+
+def _convert_restitution(res: _Resolver, scene: Scene) -> Scene:
+    """contact.restitution into contact.alpha_n, role by role, by the role's law
+    (contact_laws.alpha_for_restitution; docs/model.md section 2.8): Hertz-Tsuji's relation
+    is the same at every speed and for every contact; a law whose e depends on the speed
+    converts at the scene's impact speed on the role's first contact (steel_steel: the
+    striker on bead 1; steel_guide: a bead on one tube). The run id holds the alpha_n."""
+    contact = scene.contact
+    if contact.restitution is None:
+        return scene
+    kinds = base.contact_kinds(scene)
+    alphas = {}
+    for role in CONTACT_ROLES:
+        e = role_value(contact.restitution, role)
+        alphas[role] = of_role(contact.alpha_n, role)
+        if e is None:
+            continue
+        key = "contact.restitution" + ("" if res.typed.get("contact.restitution") is not None
+                                       else f".{role}")
+        if _given(res, "contact.alpha_n", role):
+            raise res.fail(key, f"no contact.alpha_n for {role} as well (give its damping "
+                           "one way)", res.typed_or(key, e))
+        law = LAWS[contact.law(role)]
+        if not law.needs_yield_pressure:  # speed- and contact-independent: one reference
+            args = (1.0, 1.0, 1.0, None, e, 1.0)
+        else:
+            kind, m_eff = ((kinds[0], reduced_mass(scene.striker.mass, scene.beads.mass))
+                           if role == "steel_steel" else (kinds[3], scene.beads.mass))
+            args = (kind.radius, kind.modulus, m_eff, scene_yield_pressure(scene, role), e,
+                    scene.striker.impact_velocity)
+        try:
+            # 10 digits: the relation's accuracy, and the id robust to scipy's last bits
+            alphas[role] = float(f"{alpha_for_restitution(law.name, *args):.10g}")
+        except ValueError as exc:
+            raise res.fail(key, f"a coefficient of restitution {exc}",
+                           res.typed_or(key, e)) from None
+    values = set(alphas.values())
+    alpha_n = values.pop() if len(values) == 1 else RoleValues(**alphas)
+    return scene.replace(contact=dataclasses.replace(contact, alpha_n=alpha_n))
+
+
+def _check_laws(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
+    """Each role's normal law runs on the scene's integrator and level (the law's twin
+    declares them), with its yield pressure known; a law with a state is not carried by
+    the sensor cap's contact."""
+    for role in CONTACT_ROLES:
+        law = LAWS[scene.contact.law(role)]
+        shown_law = f"contact.normal_law {law.name} ({role})"
+        integrator = scene.solver.integrator
+        if integrator not in law.integrators:
+            allowed = " | ".join(sorted(law.integrators))
+            raise res.fail("solver.integrator", f"{allowed} with {shown_law}", integrator)
+        for i, delta in enumerate(offsets):
+            level = registry.level_named(scene.solver.model, delta == 0,
+                                         scene.guides.rigid).name
+            if level not in law.levels:
+                raise res.fail("contact.normal_law", f"hertz on {level} ({law.name} runs on "
+                               f"{' and '.join(sorted(law.levels))} only; offsets[{i}] is "
+                               f"{delta * 1e3:g} mm)", law.name)
+        if law.needs_yield_pressure:
+            if role == "steel_steel" and scene.sensor_spring:
+                raise res.fail("contact.normal_law", "hertz with sensor.stiffness and "
+                               "sensor.cap_mass set (the cap's contact is Hertz's)", law.name)
+            try:
+                scene_yield_pressure(scene, role)
+            except Unresolvable as exc:
+                raise res.fail("contact.yield_pressure", str(exc), "auto") from None
+
+
+def _law_warnings(scene: Scene) -> tuple[str, ...]:
+    """Thornton on the bead-guide role: at what force the guide contact yields (PTFE: a few
+    newtons)."""
+    law = LAWS[scene.contact.law("steel_guide")]
+    if not law.needs_yield_pressure:
+        return ()
+    try:
+        p_y = scene_yield_pressure(scene, "steel_guide")
+    except Unresolvable:  # _check_laws names the key
+        return ()
+    kind = base.contact_kinds(scene)[3]
+    p = law.params(kind.radius, kind.modulus, scene.beads.mass, 0.0, p_y)
+    f_y = law.yield_force(p)
+    return (f"contact.normal_law thornton on steel_guide: a bead-guide contact yields at "
+            f"{f_y:.3g} N (p_y = {p_y / 1e6:.3g} MPa), far below the chain's forces "
+            "(PTFE yields at a few newtons), so nearly every guide contact is plastic",)
+
+
 def _scene_warnings(res: _Resolver, scene: Scene) -> tuple[str, ...]:
+    laws = _law_warnings(scene)
     tolerance = scene.solver.energy_tolerance
     if tolerance <= ENERGY_GUARD_OFF_ABOVE:
-        return ()
+        return laws
     typed = res.typed_or("solver.energy_tolerance", tolerance)
     return (f"solver.energy_tolerance = {excerpt(str(typed), VALUE_EXCERPT)} turns the energy "
             f"guard effectively off: a run fails only once its energy has grown by more than "
             f"{tolerance:g} times the impact energy (above {ENERGY_GUARD_OFF_ABOVE:g}, more than "
-            "the impact brought in; the default is 0.05)",)
+            "the impact brought in; the default is 0.05)", *laws)
 
 
 def _check_speed(res: _Resolver, scene: Scene) -> None:
@@ -1390,6 +1487,7 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
     _check_sensor(res, scene)
     _check_viscoelastic_use(res, scene)
     _check_holder(res, scene, offsets)
+    _check_laws(res, scene, offsets)
     if analysis.arrival_at >= analysis.window:
         raise res.fail("analysis.arrival_at", f"a time shorter than analysis.window "
                        f"({shown(res.typed_or('analysis.window', analysis.window))})",

@@ -23,6 +23,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
+from granchain.analysis import yield_onset_factor
+from granchain.contact_laws import LAWS
 from granchain.units import DIMENSIONS, to_si
 
 # Bumped whenever a default numerical choice that no config key records changes (the
@@ -362,6 +364,15 @@ def of_role(value: float | RoleValues, role: str) -> float:
     return float(getattr(value, role)) if isinstance(value, RoleValues) else float(value)
 
 
+def role_value(value: Any, role: str) -> Any:
+    """``of_role`` for a key whose values are not numbers (a name, or None for auto)."""
+    return getattr(value, role) if isinstance(value, RoleValues) else value
+
+
+def unit_fraction(v: float) -> str | None:
+    return None if 0.0 < v <= 1.0 else "a coefficient of restitution in (0, 1]"
+
+
 @dataclass(frozen=True)
 class Contact:
     # a number, or a map of CONTACT_ROLES (docs/model.md section 2.5)
@@ -376,6 +387,27 @@ class Contact:
     sphere_cylinder_lambda: float = setting("dimensionless", 0.656, check=positive)
     # total (paper: K(delta_n) * total delta_t) | incremental
     tangential: str = setting("choice", "incremental", choices=("incremental", "total"))
+    # the normal law of each role (contact_laws.LAWS; docs/model.md section 2.7)
+    normal_law: str | RoleValues = setting("choice", "hertz", choices=tuple(LAWS),
+                                           roles=CONTACT_ROLES)
+    # Thornton's limiting contact pressure p_y (Pa); auto (None): C(nu) Y of the softer
+    # material (``yield_pressure``). In the run id only for a Thornton role (``canonical``).
+    yield_pressure: float | None | RoleValues = setting(
+        "pressure", "auto", check=positive, auto=True, roles=CONTACT_ROLES,
+        plausible=("1 MPa", "30 GPa"))
+    # the coefficient of restitution instead of alpha_n (docs/model.md section 2.8): config
+    # load converts it into alpha_n (config.convert_restitution), which the run id holds
+    restitution: float | None | RoleValues = setting("dimensionless", None, check=unit_fraction,
+                                                     optional=True, roles=CONTACT_ROLES,
+                                                     hashed=False)
+
+    def law(self, role: str) -> str:
+        """The normal law of the contacts of ``role`` (a contact_laws.LAWS name)."""
+        return str(role_value(self.normal_law, role))
+
+    @property
+    def laws_used(self) -> frozenset[str]:
+        return frozenset(self.law(role) for role in CONTACT_ROLES)
 
     @property
     def alpha_t(self) -> float:
@@ -567,11 +599,23 @@ def canonical(scene: Scene) -> dict[str, Any]:
     at its neutral value keeps every id, and ``auto`` shares an id with what it resolves to."""
     out: dict[str, Any] = {}
     _flatten(scene, scene, "", out)
+    _law_entries(scene, out)
     if _loading_lengthens_record(scene):
         out[RECORD_RULE_KEY] = RECORD_RULE
     out["numerics"] = NUMERICS_VERSION
     out["run_id_version"] = RUN_ID_VERSION
     return dict(sorted(out.items()))
+
+
+def _law_entries(scene: Scene, out: dict[str, Any]) -> None:
+    """contact.yield_pressure in the id only for the roles whose law needs it, as resolved
+    (auto: from the materials, whose yield_strength is not hashed), so a Hertz run keeps
+    its id whatever the key says."""
+    for key in [k for k in out if k.startswith("contact.yield_pressure")]:
+        del out[key]
+    for role in CONTACT_ROLES:
+        if LAWS[scene.contact.law(role)].needs_yield_pressure:
+            out[f"contact.yield_pressure.{role}"] = yield_pressure(scene, role)
 
 
 # The canonical form's entry for a scene whose record the striker's loading term lengthens
@@ -698,6 +742,34 @@ def bead_guide_contact_frequency(scene: Scene) -> float:
         f = 1.0 / hertz_contact_time(beads.mass, r, effective_modulus(beads.material, contact), v)
         e = viscoelastic.modulus_at(guide, f)
     return f
+
+
+def yield_onset(material: Any) -> float:
+    """p0 at which a Hertz contact on ``material`` starts to yield (Pa): C(nu) Y
+    (analysis.yield_onset_factor)."""
+    return yield_onset_factor(material.poisson_ratio) * material.yield_strength
+
+
+def role_materials(scene: Scene, role: str) -> tuple[Material, ...]:
+    """The materials the contacts of ``role`` join: steel_steel the beads, the striker and
+    the sensor face; steel_guide the beads and the guides (as contacted)."""
+    if role == "steel_guide":
+        return scene.beads.material, guide_contact_material(scene)
+    return scene.beads.material, scene.striker.material, scene.sensor
+
+
+def yield_pressure(scene: Scene, role: str) -> float:
+    """Pa: Thornton's limiting pressure of ``role``: contact.yield_pressure, or (auto) the
+    onset of yield C(nu) Y of the softest of the role's materials (docs/validity.md
+    section 3: 3.0 GPa for 440C)."""
+    given = role_value(scene.contact.yield_pressure, role)
+    if given is not None:
+        return float(given)
+    known = [m for m in role_materials(scene, role) if m.yield_strength is not None]
+    if not known:
+        names = ", ".join(m.name for m in role_materials(scene, role))
+        raise Unresolvable(f"a pressure (auto needs a yield_strength of {names})")
+    return min(yield_onset(m) for m in known)
 
 
 def guide_contact_material(scene: Scene) -> Material:

@@ -70,7 +70,8 @@ def _other(key: str, value, kind: str):
               "striker.material": "ptfe", "sensor.material": "ptfe", "guides.material":
               "steel_440c", "analysis.arrival_fraction": 0.1,
               "sensor.stiffness": 1e9, "sensor.cap_mass": 5.2e-3,
-              "analysis.sensor_bandwidth": 36e3, "analysis.signal": "transducer"}
+              "analysis.sensor_bandwidth": 36e3, "analysis.signal": "transducer",
+              "contact.yield_pressure": 2e9}
     others.update({"guides.top_plate.mass": 0.2, "guides.top_plate.inertia": 1e-4,
                    "guides.tube_angle": 0.7, "guides.top_plate.lateral_stiffness": 1e4,
                    "guides.top_plate.rotational_stiffness": 10.0,
@@ -81,7 +82,7 @@ def _other(key: str, value, kind: str):
         return not value
     if kind == "choice":
         return {"sine": "arc", "lumped": "consistent", "incremental": "total",
-                "keep": "subtract"}[value]
+                "keep": "subtract", "hertz": "thornton"}[value]
     if kind == "int":
         return value + 1
     return value * 1.5
@@ -97,7 +98,9 @@ COMPANIONS = {"guides.tube_angle": {"guides__tubes_per_side": 2},
               "guides.top_slide_force": {"guides__top_fixed": []},
               "sensor.stiffness": {"sensor__cap_mass": 5.2e-3},
               "sensor.cap_mass": {"sensor__stiffness": 1e9},
-              "analysis.sensor_bandwidth": {"analysis__signal": "transducer"}}
+              "analysis.sensor_bandwidth": {"analysis__signal": "transducer"},
+              # issue 23 item 2: p_y is in the id only where a Thornton law uses it
+              "contact.yield_pressure": {"contact__normal_law": "thornton"}}
 
 HASHED_KEYS = [(key, spec.kind) for path, key, spec in settings()
                if spec.hashed and not spec.many and key != "name"]
@@ -177,7 +180,9 @@ def test_keys_that_shape_a_sweep_leave_the_id(key, value):
     assert _scene(**{key: value}).run_id == _scene().run_id
     assert set(NOT_HASHED) == {"name", "solver.max_steps", "solver.dt_check",
                                "solver.max_output_size", "solver.max_overlap_ratio",
-                               "analysis.replicas", "analysis.replica_perturbation"}
+                               "analysis.replicas", "analysis.replica_perturbation",
+                               # issue 23 item 2: the id holds the alpha_n it converts into
+                               "contact.restitution"}
 
 
 # The neutral values of the keys of run id version 2, frozen: they are the defaults these keys

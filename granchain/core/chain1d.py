@@ -50,6 +50,7 @@ from granchain.core.dopri5 import (
     trial_step,
 )
 from granchain.core.extrema import parabolic_peak
+from granchain.core.normal_law import STATE_MAX_OVERLAP, normal_force, plastic_work
 from granchain.core.sensor import (
     cap_acceleration,
     cap_energies,
@@ -101,6 +102,36 @@ def chain1d_contacts(z, v, chain, force, power, overlap_force):
     c = nb - 1  # the last bead on the fixed sensor
     d = max(length[c] - z[c], 0.0)
     force[c], power[c], overlap_force[c] = _contact_terms(d, -v[c], a_coef[c], gamma_coef[c])
+
+
+@njit(cache=True, inline="always")
+def chain1d_contacts_laws(z, v, chain, law_state, force, power, energy):
+    """chain1d_contacts for a chain with per-contact laws (``chain.law``, core/normal_law.py):
+    force, damping power and stored energy per contact; advances each contact's law state
+    (its largest overlap, kept for every law: the max_overlap history)."""
+    length, law, params = chain.contact_length, chain.law, chain.law_params
+    nb = z.shape[0]
+    for c in range(nb):
+        if c < nb - 1:
+            d = max(length[c] - (z[c] - z[c + 1]), 0.0)
+            d_dot = v[c + 1] - v[c]
+        else:  # the last bead on the fixed sensor
+            d = max(length[c] - z[c], 0.0)
+            d_dot = -v[c]
+        f, f_el, _k, e = normal_force(law[c], params[c], law_state[c], d, d_dot)
+        law_state[c, STATE_MAX_OVERLAP] = max(law_state[c, STATE_MAX_OVERLAP], d)
+        force[c] = f
+        power[c] = (f - f_el) * d_dot
+        energy[c] = e
+
+
+@njit(cache=True, inline="always")
+def _plastic_total(chain, law_state):
+    """The work of yielding summed over the contacts (normal_law.plastic_work)."""
+    total = 0.0
+    for c in range(law_state.shape[0]):
+        total += plastic_work(chain.law[c], chain.law_params[c], law_state[c])
+    return total
 
 
 @njit(cache=True, inline="always")
@@ -252,8 +283,22 @@ def integrate_chain1d(chain, state, run, samples):
     v_predicted = np.zeros(nb)
     # dissipated energy per contact (trapezoid rule in time), summed only at samples
     dissipated = np.zeros(nb)
-    chain1d_forces(z, v, chain, inv_mass, force, power, overlap_force, accel)
-    kinetic, contact, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
+    # per-contact laws (core/normal_law.py): overlap_force then holds each contact's stored
+    # energy, so the sum's factor is 1; an all-Hertz chain takes the Hertz loop (d F_el, 2/5)
+    laws = chain.law.shape[0] > 0
+    law_state = state.law_state
+    fraction = 1.0 if laws else HERTZ_ENERGY_FRACTION
+    plastic = 0.0
+    if laws:
+        chain1d_contacts_laws(z, v, chain, law_state, force, power, overlap_force)
+        for i in range(nb):
+            accel[i] = _accel(i, force, inv_mass, gravity)
+        kinetic, _, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
+        contact = _total(overlap_force)  # overlap_force holds the energies
+        plastic = _plastic_total(chain, law_state)
+    else:
+        chain1d_forces(z, v, chain, inv_mass, force, power, overlap_force, accel)
+        kinetic, contact, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
     # the sensor cap on its spring (core.sensor), if the chain has one
     sensor = chain.sensor_cap_mass > 0.0
     k_s, m_c = chain.sensor_stiffness, chain.sensor_cap_mass
@@ -270,9 +315,10 @@ def integrate_chain1d(chain, state, run, samples):
         kinetic += cap_kinetic
         contact += cap_spring
         samples.sensor_signal[0] = cap_signal(cap, k_s)
-    energy_start = kinetic + contact + gravity_pe
+    energy_start = kinetic + contact + gravity_pe + plastic
     n_samples = samples.energy.shape[0]
     _record(0, force, kinetic, contact, gravity_pe, 0.0, samples)
+    samples.dissipated_plastic[0] = plastic
     # extrema over every step: the sensor force, and each contact's largest overlap x
     # elastic force (monotonic in the overlap; turned into overlaps once, at the end)
     peak_force = force[nb - 1]
@@ -285,7 +331,11 @@ def integrate_chain1d(chain, state, run, samples):
     half_dt = 0.5 * dt
     for step in range(1, n_steps + 1):
         _kick_drift(v, z, v_predicted, dissipated, accel, power, half_dt, dt)
-        chain1d_contacts(z, v_predicted, chain, force, power, overlap_force)
+        if laws:
+            chain1d_contacts_laws(z, v_predicted, chain, law_state, force, power,
+                                  overlap_force)
+        else:
+            chain1d_contacts(z, v_predicted, chain, force, power, overlap_force)
         if sensor:
             cap_kick_drift(cap, cap_predicted, cap_accel, half_dt, dt)
             cap_accel = cap_acceleration(
@@ -313,24 +363,32 @@ def integrate_chain1d(chain, state, run, samples):
                 contact += overlap_force[i]
                 gravity_pe += weight[i] * z[i]
                 dissipated_sum += dissipated[i]
-            contact *= HERTZ_ENERGY_FRACTION
+            contact *= fraction
             if sensor:
                 cap_kinetic, cap_spring = cap_energies(cap, k_s, m_c)
                 kinetic += cap_kinetic
                 contact += cap_spring
             total = kinetic + contact + gravity_pe + dissipated_sum
+            if laws:
+                plastic = _plastic_total(chain, law_state)
+                total += plastic
             if row < n_samples:
                 _record(row, force, kinetic, contact, gravity_pe, dissipated_sum, samples)
                 if sensor:
                     samples.sensor_signal[row] = cap_signal(cap, k_s)
+                if laws:
+                    samples.dissipated_plastic[row] = plastic
                 row += 1
             status = energy_guard(total, energy_start, allowed_drift)
             if status != STATUS_OK:
                 return status, step, row
     peak_force, peak_time = parabolic_peak(peak_before, peak_force, peak_after,
                                            not after_pending, peak_step, dt)
-    _record_extrema(peak_force, peak_time,
-                    _overlaps_of_overlap_force(overlap_force_max, chain.hertz_coef), samples)
+    if laws:
+        _record_extrema(peak_force, peak_time, law_state[:, STATE_MAX_OVERLAP].copy(), samples)
+    else:
+        _record_extrema(peak_force, peak_time,
+                        _overlaps_of_overlap_force(overlap_force_max, chain.hertz_coef), samples)
     chain1d_by_contact(dissipated, samples.dissipated_by_contact)  # the last step: a sample
     return STATUS_OK, n_steps, row
 

@@ -55,6 +55,10 @@ class Chain1d(NamedTuple):
     # 0, 0: a rigid, fixed face
     sensor_stiffness: float = 0.0
     sensor_cap_mass: float = 0.0
+    # the normal laws (core/normal_law.py): a law id and a parameter row per contact, or
+    # empty when every contact is Hertz (the kernels then take the Hertz loop above)
+    law: np.ndarray = np.zeros(0, np.int64)
+    law_params: np.ndarray = np.zeros((0, 8))
 
 
 class Chain1dState(NamedTuple):
@@ -65,6 +69,9 @@ class Chain1dState(NamedTuple):
     # (CAP_ENTRIES,): the sensor cap's displacement from its unloaded position and velocity
     # (core/sensor.py); a rigid sensor never reads or writes it
     cap: np.ndarray = np.zeros(2)
+    # (N + 1, normal_law.LAW_STATE): each contact's law state (its largest overlap); empty
+    # with Chain1d.law
+    law_state: np.ndarray = np.zeros((0, 1))
 
 
 class Chain1dFixedSteps(NamedTuple):
@@ -100,6 +107,9 @@ class Chain1dSamples(NamedTuple):
     dissipated_by_contact: np.ndarray
     # (n_samples,): what the transducer reads, k_s x the cap's compression (sensor on only)
     sensor_signal: np.ndarray
+    # (n_samples,): the work of yielding (normal_law.plastic_work, summed over the contacts);
+    # written with Chain1d.law only
+    dissipated_plastic: np.ndarray
 
 
 # columns of Chain1dSamples.energy (the gravitational energy is sum m g z, not relative to
@@ -119,7 +129,7 @@ def chain1d_samples(n_samples: int, n_contacts: int) -> Chain1dSamples:
     return Chain1dSamples(np.empty((n_samples, n_contacts)),
                           np.empty((n_samples, len(CHAIN1D_ENERGY_COLUMNS))),
                           np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES),
-                          np.zeros(OVERLAP_ENTRIES), np.zeros(n_samples))
+                          np.zeros(OVERLAP_ENTRIES), np.zeros(n_samples), np.zeros(n_samples))
 
 
 # =========================================================================================

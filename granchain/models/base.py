@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from granchain import analysis
+from granchain.contact_laws import BY_ID, HERTZ_LAW, LAW_PARAMS, LAWS
 from granchain.geometry import build_geometry
 from granchain.models.registry import level_for
 from granchain.scene import (
@@ -28,6 +29,8 @@ from granchain.scene import (
     reduced_mass,
     tsuji_coefficient,
     tube_holder_factors,
+    yield_onset,
+    yield_pressure,
 )
 
 
@@ -80,6 +83,13 @@ def max_contact_frequency(scene: Scene) -> float:
     a_max = max(bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene))
     f = peak_force_bound(scene)
     k = 1.5 * a_max ** (2.0 / 3.0) * f ** (1.0 / 3.0)  # dF/d(delta) at that force
+    laws = chain_laws(scene)
+    if laws is not None:  # a law's own bound (Thornton unloads stiffer than it loads)
+        energy = impact_energy(scene) + scene.striker.mass * scene.gravity * scene.beads.radius
+        weight = (scene.beads.count * scene.beads.mass + scene.striker.mass) * scene.gravity
+        ids, rows = laws
+        k = max(BY_ID[int(i)].stiffness_bound(row, energy, weight) for i, row in zip(
+            ids, rows, strict=True))
     m_min = min(scene.beads.mass, scene.striker.mass)
     omega = 2.0 * math.sqrt(k / m_min)
     if scene.sensor_spring:  # the cap between the bead's contact and its spring
@@ -103,6 +113,25 @@ def normal_contacts(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     m_sensor = reduced_mass(m, scene.sensor_cap_mass) if scene.sensor_spring else m
     gamma[n] = tsuji_coefficient(alpha, m_sensor, a_w)
     return a, gamma
+
+
+def chain_laws(scene: Scene) -> tuple[np.ndarray, np.ndarray] | None:
+    """The normal law ids and parameter rows (contact_laws twins) of contacts 0..N along the
+    chain, as ``normal_contacts`` orders them (their role: steel_steel), or None when they
+    are Hertz (the kernels' Hertz loop, bit for bit as before the law interface)."""
+    law = LAWS[scene.contact.law("steel_steel")]
+    if law.law_id == HERTZ_LAW.law_id:
+        return None
+    n, m, m_s = scene.beads.count, scene.beads.mass, scene.striker.mass
+    alpha = scene.contact.damping("steel_steel")[0]
+    striker, bead_bead, sensor = contact_kinds(scene)[:3]
+    p_y = yield_pressure(scene, "steel_steel")
+    m_sensor = reduced_mass(m, scene.sensor_cap_mass) if scene.sensor_spring else m
+    rows = np.empty((n + 1, LAW_PARAMS))
+    rows[:] = law.params(bead_bead.radius, bead_bead.modulus, reduced_mass(m, m), alpha, p_y)
+    rows[0] = law.params(striker.radius, striker.modulus, reduced_mass(m_s, m), alpha, p_y)
+    rows[n] = law.params(sensor.radius, sensor.modulus, m_sensor, alpha, p_y)
+    return np.full(n + 1, law.law_id, np.int64), rows
 
 
 def auto_dt(scene: Scene, fraction: float) -> float:
@@ -372,12 +401,6 @@ class ContactKind:
         strength."""
         known = [m for m in self.materials if getattr(m, "yield_strength", None) is not None]
         return min(known, key=yield_onset, default=None)
-
-
-def yield_onset(material) -> float:
-    """p0 at which a Hertz contact on ``material`` starts to yield (Pa): C(nu) Y
-    (analysis.yield_onset_factor)."""
-    return analysis.yield_onset_factor(material.poisson_ratio) * material.yield_strength
 
 
 def contact_kinds(scene: Scene) -> tuple[ContactKind, ...]:

@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from granchain.contact_laws import BY_ID, LAW_STATE, STATE_MAX_OVERLAP
 from granchain.core import load_kernel
 from granchain.core.chain1d import (
     integrate_chain1d,
@@ -40,6 +41,7 @@ from granchain.models.base import (
     auto_dt,
     auto_t_end,
     auto_t_end_cause,
+    chain_laws,
     check_step_budget,
     normal_contacts,
     sampling,
@@ -75,6 +77,10 @@ def build_chain(scene: Scene) -> Chain1d:
     length[0] = r  # striker face on the top bead
     length[n] = r  # last bead on the sensor face
     a, gamma = normal_contacts(scene)
+    laws = chain_laws(scene)
+    if laws is not None:  # a non-Hertz law (core/normal_law.py); config refuses the cap
+        return Chain1d(mass=mass, contact_length=length, hertz_coef=a, tsuji_coef=gamma,
+                       gravity=scene.gravity, law=laws[0], law_params=laws[1])
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         return Chain1d(mass=mass, contact_length=length, hertz_coef=a, tsuji_coef=gamma,
                        gravity=scene.gravity, sensor_stiffness=float(scene.sensor_stiffness),
@@ -93,13 +99,21 @@ def initial_state(scene: Scene, chain: Chain1d) -> Chain1dState:
     # the sensor face: fixed at 0, or the cap compressed by the chain's weight n m g
     cap_displacement = -n * m * g / scene.sensor_stiffness if scene.sensor_spring else 0.0
     below = cap_displacement
+    laws = chain.law.shape[0] > 0
+    preload = np.zeros((n + 1, LAW_STATE))  # the law state: each contact's largest overlap
     for c in range(n, 0, -1):  # from the sensor up; contact c carries beads 1..c
-        delta = (c * m * g / a[c]) ** (2.0 / 3.0)
+        if laws:  # the law's own loading curve (contact_laws)
+            delta = BY_ID[int(chain.law[c])].overlap_at_force(chain.law_params[c], c * m * g)
+            preload[c, STATE_MAX_OVERLAP] = delta
+        else:
+            delta = (c * m * g / a[c]) ** (2.0 / 3.0)
         z[c] = below + length[c] - delta
         below = z[c]
     z[0] = z[1] + length[0]
     v = np.zeros(n + 1)
     v[0] = -scene.striker.impact_velocity
+    if laws:
+        return Chain1dState(height=np.array(z), velocity=v, law_state=preload)
     if scene.sensor_spring:
         return Chain1dState(height=np.array(z), velocity=v, cap=np.array([cap_displacement, 0.0]))
     return Chain1dState(height=np.array(z), velocity=v)
@@ -166,9 +180,13 @@ def simulate(scene: Scene) -> RunResult:
     kinetic, contact = energy[:, CHAIN1D_KINETIC_ENERGY], energy[:, CHAIN1D_CONTACT_ENERGY]
     gravity_pe = energy[:, CHAIN1D_GRAVITY_ENERGY]
     dissipated = energy[:, CHAIN1D_DISSIPATED_ENERGY]
+    plastic = {"energy_dissipated_plastic": samples.dissipated_plastic.copy()
+               } if chain.law.shape[0] > 0 else {}
     error = kinetic + contact
     error += gravity_pe
     error += dissipated
+    if plastic:  # the work of yielding (core/normal_law.py)
+        error += samples.dissipated_plastic
     error -= error[0]
     histories = {
         "t": t,
@@ -183,8 +201,11 @@ def simulate(scene: Scene) -> RunResult:
         "step_peak_force": samples.extrema[EXTREMA_PEAK_FORCE:EXTREMA_PEAK_FORCE + 1].copy(),
         "step_peak_time": samples.extrema[EXTREMA_PEAK_TIME:EXTREMA_PEAK_TIME + 1].copy(),
         "max_overlap": samples.max_overlap.copy(),
+        **plastic,
     }
     units, time_bases = dict(_UNITS), dict(_TIME_BASES)
+    if plastic:
+        units["energy_dissipated_plastic"], time_bases["energy_dissipated_plastic"] = "J", "t"
     if scene.sensor_spring:
         histories["sensor_signal"] = samples.sensor_signal.copy()
         units["sensor_signal"], time_bases["sensor_signal"] = "N", "t"
