@@ -29,6 +29,7 @@ import pytest
 from scipy.integrate import cumulative_trapezoid
 
 from granchain.config import KNOWN_KEYS
+from granchain.contact_laws import LAWS
 from granchain.core.structs import EXTREMA_COLUMNS
 from granchain.models import RunResult, SimulationError
 from granchain.models.base import max_contact_frequency, transit_time_estimate
@@ -38,6 +39,12 @@ from tests.scenes import REDUCED_LEVELS, reduced_scene, with_solver
 
 PAIRS = level_integrator_pairs()
 PAIR_IDS = [f"{level}-{integrator}" for level, integrator in PAIRS]
+# issue 23 item 2: every normal law on every (level, integrator) its twin declares it runs on
+# (contact_laws.LAWS; the others are refused at config load, tests/test_normal_laws.py)
+LAW_RUNS = [(level, integrator, name) for level, integrator in PAIRS
+            for name, law in LAWS.items() if level in law.levels and integrator in law.integrators]
+LAW_RUN_IDS = [f"{level}-{integrator}" + ("" if name == "hertz" else f"-{name}")
+               for level, integrator, name in LAW_RUNS]
 # integrators whose step follows the error estimate, not solver.dt
 ADAPTIVE = {name for name, integrator in INTEGRATORS.items() if integrator.adaptive}
 
@@ -84,10 +91,17 @@ def run_level(level: str, scene: Scene) -> RunResult:
     return LEVELS[level].simulate(scene)
 
 
-@pytest.fixture(scope="module", params=PAIRS, ids=PAIR_IDS)
+def law_scene(level: str, integrator: str, law: str, **overrides) -> Scene:
+    """The reduced scene with ``law`` on every contact role (Hertz: the scene as it was)."""
+    if law != "hertz":
+        overrides["contact__normal_law"] = law
+    return reduced_scene(level, integrator, **overrides)
+
+
+@pytest.fixture(scope="module", params=LAW_RUNS, ids=LAW_RUN_IDS)
 def reduced(request) -> tuple[str, str, Scene, RunResult]:
-    level, integrator = request.param
-    scene = reduced_scene(level, integrator)
+    level, integrator, law = request.param
+    scene = law_scene(level, integrator, law)
     return level, integrator, scene, run_level(level, scene)
 
 
@@ -173,6 +187,13 @@ def test_energy_balance_closes(reduced):
     np.testing.assert_allclose(h["energy_error"], drift, rtol=0, atol=1e-12 * e_in)
     # ... and the wave moved energy about: the bound is not met by standing still
     assert h["energy_kinetic"].min() < 0.9 * e_in
+    # a yielding law books its plastic work in its own channel, which the account holds
+    # (the reduced striker passes the steel's yield: 7 % of the impact energy)
+    if LAWS[scene.contact.law("steel_steel")].needs_yield_pressure:
+        assert result.units["energy_dissipated_plastic"] == "J"
+        assert h["energy_dissipated_plastic"][-1] > 0.01 * e_in
+    else:
+        assert "energy_dissipated_plastic" not in h
 
 
 # --- static equilibrium before the impact ----------------------------------------------------
@@ -187,9 +208,9 @@ def test_settled_chain_is_at_rest_until_the_wave_can_arrive(reduced):
     assert drift.max() <= QUIET_FORCE * scene.beads.mass * scene.gravity
 
 
-@pytest.mark.parametrize("level, integrator", PAIRS, ids=PAIR_IDS)
-def test_straight_chain_sensor_carries_the_chain_weight(level, integrator):
-    scene = reduced_scene(level, integrator, offset=0.0)
+@pytest.mark.parametrize("level, integrator, law", LAW_RUNS, ids=LAW_RUN_IDS)
+def test_straight_chain_sensor_carries_the_chain_weight(level, integrator, law):
+    scene = law_scene(level, integrator, law, offset=0.0)
     result = run_level(level, scene)
     bead_weight = scene.beads.mass * scene.gravity
     weight = scene.beads.count * bead_weight

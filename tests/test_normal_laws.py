@@ -1,0 +1,151 @@
+"""contact.normal_law, contact.yield_pressure and contact.restitution (issue 23 item 2): the
+restitution mapping against the kernel, the run ids, and the one-line refusals."""
+
+from __future__ import annotations
+
+import pytest
+
+from granchain.config import ConfigError, apply_overrides, build_config
+from granchain.contact_laws import (
+    HERTZ_LAW,
+    THORNTON_LAW,
+    alpha_for_restitution,
+    restitution,
+)
+from granchain.core.normal_law import HERTZ, THORNTON
+from granchain.models import chain1d
+from granchain.scene import canonical
+from tests.core.test_normal_law import E_STEEL, NU, P_Y, M, R, _impact
+
+E_EFF = E_STEEL / (2 * (1 - NU**2))
+STRAIGHT = {"offsets": [0.0]}
+
+
+def scene_of(*overrides: str, raw: dict | None = None):
+    return build_config(apply_overrides(raw or STRAIGHT, overrides)).scenes[0]
+
+
+def refusal(*overrides: str, raw: dict | None = None) -> str:
+    with pytest.raises(ConfigError) as err:
+        scene_of(*overrides, raw=raw)
+    message = str(err.value)
+    assert "\n" not in message
+    return message
+
+
+@pytest.mark.parametrize("e", [0.3, 0.7, 0.95])
+def test_hertz_tsuji_restitution_round_trip_on_the_kernel(e):
+    """issue 23 item 2: alpha_n from e (scipy's DOP853 on the contact ODE) gives e back on the
+    chain1d kernel to 1e-5, at speeds a decade apart, on a flat and on a sphere: Hertz-Tsuji's
+    e(alpha) is speed- and contact-independent; and e from that alpha is e (round trip)."""
+    alpha = alpha_for_restitution("hertz", 1.0, 1.0, 1.0, None, e, 1.0)
+    p = HERTZ_LAW.params(R, E_EFF, M, alpha)
+    assert restitution(HERTZ_LAW, p, M, 0.3) == pytest.approx(e, rel=1e-8)
+    assert alpha_for_restitution("hertz", R, E_EFF, M, None, e, 3.0) == pytest.approx(
+        alpha, rel=1e-8)
+    for speed in (0.1, 1.0):
+        got, _samples, _p = _impact(HERTZ, R, E_EFF, M, None, speed, alpha=alpha)
+        assert got == pytest.approx(e, rel=1e-5)
+    got, _samples, _p = _impact(HERTZ, R / 2, E_EFF, M, M, 0.5, alpha=alpha)
+    assert got == pytest.approx(e, rel=1e-5)
+
+
+def test_thornton_restitution_depends_on_the_speed_and_maps_at_its_reference():
+    """issue 23 item 2: Thornton-Tsuji's alpha_n for e at a reference speed gives e there on
+    the kernel (1e-5), a lower e at twice the speed; an e above the undamped law's is refused."""
+    p0 = THORNTON_LAW.params(R, E_EFF, M, 0.0, P_Y)
+    v_ref = 3 * THORNTON_LAW.yield_speed(p0, M)
+    alpha = alpha_for_restitution("thornton", R, E_EFF, M, P_Y, 0.5, v_ref)
+    got, samples, _p = _impact(THORNTON, R, E_EFF, M, None, v_ref, alpha=alpha)
+    assert got == pytest.approx(0.5, rel=1e-5)
+    faster, _s, _p = _impact(THORNTON, R, E_EFF, M, None, 2 * v_ref, alpha=alpha)
+    assert faster < 0.5 - 0.03
+    top = THORNTON_LAW.restitution_undamped(p0, M, v_ref)
+    with pytest.raises(ValueError, match=f"at most {top:.4g}"):
+        alpha_for_restitution("thornton", R, E_EFF, M, P_Y, top + 0.01, v_ref)
+
+
+def test_restitution_enters_the_id_as_its_alpha_n():
+    """issue 23 item 2: a scene given contact.restitution holds the converted alpha_n (10
+    digits) and shares the run id of that alpha_n given directly; per role it converts each."""
+    scene = scene_of("contact.restitution=0.9")
+    alpha = scene.contact.alpha_n
+    assert alpha == float(f"{alpha_for_restitution('hertz', 1.0, 1.0, 1.0, None, 0.9, 1.0):.10g}")
+    assert scene.run_id == scene_of(f"contact.alpha_n={alpha!r}").run_id
+    per_role = scene_of("contact.restitution.steel_guide=0.5")
+    assert per_role.contact.damping("steel_steel")[0] == 0.01
+    assert per_role.contact.damping("steel_guide")[0] == pytest.approx(
+        alpha_for_restitution("hertz", 1.0, 1.0, 1.0, None, 0.5, 1.0), rel=1e-9)
+
+
+def test_hertz_ids_ignore_the_yield_pressure_and_thornton_ids_hold_it():
+    """issue 23 item 2: contact.yield_pressure enters the id only where a Thornton law uses it,
+    resolved (auto: C(nu) Y of the softer material, 3.02 GPa for 440C)."""
+    base = scene_of()
+    assert scene_of("contact.yield_pressure=2 GPa").run_id == base.run_id
+    thornton = scene_of("contact.normal_law.steel_steel=thornton")
+    keys = canonical(thornton)
+    assert keys["contact.yield_pressure.steel_steel"] == pytest.approx(3.019e9, rel=1e-3)
+    assert "contact.yield_pressure.steel_guide" not in keys
+    given = scene_of("contact.normal_law.steel_steel=thornton", "contact.yield_pressure=2 GPa")
+    assert canonical(given)["contact.yield_pressure.steel_steel"] == 2e9
+    assert given.run_id != thornton.run_id
+
+
+def test_thornton_on_the_guide_role_warns_that_ptfe_yields_at_a_few_newtons():
+    """issue 23 item 2: allowed, with one warning naming the guide contact's yield force."""
+    scene = scene_of("contact.normal_law.steel_guide=thornton")
+    (warning,) = [w for w in scene.warnings if "steel_guide" in w]
+    assert warning.startswith("contact.normal_law thornton on steel_guide: a bead-guide contact "
+                              "yields at 3.6 N (p_y = 18.2 MPa)")
+
+
+def test_the_law_refusals_are_one_line_naming_the_key():
+    """issue 23 item 2: alpha_n and restitution for one role; an integrator or a level the law
+    does not run on; the sensor cap; a yield pressure auto cannot resolve; e too high."""
+    assert refusal("contact.restitution=0.9", "contact.alpha_n=0.02") == (
+        "<config>: contact.restitution: expected no contact.alpha_n for steel_steel as well "
+        "(give its damping one way), got 0.9")
+    assert refusal("contact.restitution.steel_guide=0.9",
+                   "contact.alpha_n.steel_guide=0.02").startswith(
+        "<config>: contact.restitution.steel_guide: expected no contact.alpha_n for "
+        "steel_guide")
+    assert refusal("contact.normal_law=thornton", "solver.integrator=takahashi_imada") == (
+        "<config>: solver.integrator: expected verlet with contact.normal_law thornton "
+        "(steel_steel), got 'takahashi_imada'")
+    assert refusal("contact.normal_law.steel_steel=thornton", raw={"offsets": [0.0405]}) == (
+        "<config>: contact.normal_law: expected hertz on dem-fe (thornton runs on chain1d "
+        "only; offsets[0] is 40.5 mm), got 'thornton'")
+    assert refusal("contact.normal_law=thornton", "sensor.stiffness=1e9",
+                   "sensor.cap_mass=5 g") == (
+        "<config>: contact.normal_law: expected hertz with sensor.stiffness and "
+        "sensor.cap_mass set (the cap's contact is Hertz's), got 'thornton'")
+    assert refusal("contact.normal_law=thornton", "contact.restitution=0.99",
+                   "striker.impact_velocity=5") == (
+        "<config>: contact.restitution: expected a coefficient of restitution at most 0.8197 "
+        "(thornton undamped at 5 m/s), got 0.99")
+    raw = {**STRAIGHT, "materials": {"soft": {"youngs_modulus": "200 GPa",
+                                              "poisson_ratio": 0.28, "density": 7800}},
+           "beads": {"material": "soft"}, "striker": {"material": "soft"},
+           "sensor": {"material": "soft"}}
+    assert refusal("contact.normal_law=thornton", raw=raw) == (
+        "<config>: contact.yield_pressure: expected a pressure (auto needs a yield_strength "
+        "of soft, soft, soft), got 'auto'")
+
+
+def test_a_thornton_chain_closes_its_energy_account_with_plastic_work():
+    """issue 23 item 2: the paper's straight chain at 113 g with Thornton on steel: the sensor
+    peak falls below Hertz's, the plastic channel holds the work of yielding, and kinetic +
+    contact + gravity + damping + plastic stays at its start within 1e-6 of the impact."""
+    hertz = chain1d.simulate(scene_of("striker.masses=[113 g]"))
+    plastic = chain1d.simulate(scene_of("striker.masses=[113 g]",
+                                        "contact.normal_law.steel_steel=thornton"))
+    e_in = plastic.meta["impact_energy_J"]
+    h = plastic.histories
+    assert h["step_peak_force"][0] < 0.9 * hertz.histories["step_peak_force"][0]
+    assert h["energy_dissipated_plastic"][-1] > 0.1 * e_in
+    assert h["energy_dissipated_plastic"][0] == 0.0
+    account = (h["energy_kinetic"] + h["energy_contact"] + h["energy_gravity"]
+               + h["energy_dissipated"] + h["energy_dissipated_plastic"])
+    assert abs(account - account[0]).max() < 1e-6 * e_in
+    assert abs(h["energy_error"]).max() < 1e-6 * e_in
