@@ -1367,7 +1367,7 @@ def _given(res: _Resolver, key: str, role: str) -> bool:
 
 def _convert_restitution(res: _Resolver, scene: Scene) -> Scene:
     """contact.restitution into contact.alpha_n, role by role, by the role's law
-    (contact_laws.alpha_for_restitution; docs/model.md section 2.8): Hertz-Tsuji's relation
+    (contact_laws.alpha_for_restitution; docs/model.md section 2.9): Hertz-Tsuji's relation
     is the same at every speed and for every contact; a law whose e depends on the speed
     converts at the scene's impact speed on the role's first contact (steel_steel: the
     striker on bead 1; steel_guide: a bead on one tube). The run id holds the alpha_n."""

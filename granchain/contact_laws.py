@@ -185,7 +185,7 @@ def thornton_restitution(speed_ratio: float) -> float:
             * (r / (r + 2.0 * math.sqrt(6.0 / 5.0 - r * r / 5.0))) ** 0.25)
 
 
-# --- the restitution mapping (docs/model.md section 2.8) ------------------------------------
+# --- the restitution mapping (docs/model.md section 2.9) ------------------------------------
 
 
 def restitution(law: NormalLaw, p: np.ndarray, m_eff: float, speed: float) -> float:

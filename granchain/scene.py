@@ -395,7 +395,7 @@ class Contact:
     yield_pressure: float | None | RoleValues = setting(
         "pressure", "auto", check=positive, auto=True, roles=CONTACT_ROLES,
         plausible=("1 MPa", "30 GPa"))
-    # the coefficient of restitution instead of alpha_n (docs/model.md section 2.8): config
+    # the coefficient of restitution instead of alpha_n (docs/model.md section 2.9): config
     # load converts it into alpha_n (config.convert_restitution), which the run id holds
     restitution: float | None | RoleValues = setting("dimensionless", None, check=unit_fraction,
                                                      optional=True, roles=CONTACT_ROLES,

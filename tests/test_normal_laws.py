@@ -3,6 +3,13 @@ restitution mapping against the kernel, the run ids, and the one-line refusals."
 
 from __future__ import annotations
 
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
 import pytest
 
 from granchain.config import ConfigError, apply_overrides, build_config
@@ -149,3 +156,69 @@ def test_a_thornton_chain_closes_its_energy_account_with_plastic_work():
                + h["energy_dissipated"] + h["energy_dissipated_plastic"])
     assert abs(account - account[0]).max() < 1e-6 * e_in
     assert abs(h["energy_error"]).max() < 1e-6 * e_in
+
+
+TOY_KERNEL = '''
+    if law == TOY:  # the toy: Hertz with twice the twin's A
+        f, f_el, root = hertz_normal_root(delta, delta_dot, p[PARAM_HERTZ], p[PARAM_TSUJI])
+        return f, f_el, 1.5 * p[PARAM_HERTZ] * root, 0.4 * p[PARAM_HERTZ] * delta * delta * root
+    f_el, k, energy, d_max = thornton_elastic('''
+TOY_TWIN = '''
+
+@dataclass(frozen=True)
+class ToyLaw(NormalLaw):
+    def params(self, r_eff, e_eff, m_eff, alpha, yield_pressure=None):
+        return super().params(r_eff, 2.0 * e_eff, m_eff, alpha)
+
+
+TOY_LAW = ToyLaw("toy", 2, frozenset({"verlet"}), frozenset({"chain1d"}))
+'''
+TOY_PROBE = """
+import json
+from granchain.config import ConfigError, apply_overrides, build_config
+from granchain.models import chain1d
+def run(*overrides, raw=None):
+    scene = build_config(apply_overrides(raw or {"offsets": [0.0]},
+                                         ["striker.masses=[113 g]", "solver.t_end=1 ms",
+                                          "solver.dt=2 ns", *overrides])).scenes[0]
+    return chain1d.simulate(scene).histories["sensor_force"].tolist()
+try:
+    run("contact.normal_law=tooy")
+except ConfigError as exc:
+    error = str(exc)
+stiff = {"offsets": [0.0], "materials": {"steel_440c": {"youngs_modulus": 400e9}}}
+print(json.dumps({"toy": run("contact.normal_law.steel_steel=toy"),
+                  "hertz": run(raw=stiff), "error": error}))
+"""
+
+
+def test_a_toy_law_in_two_files_is_selectable_and_runs(tmp_path):
+    """issue 23 item 2: a new normal law is its kernel branch (core/normal_law.py) and its
+    twin (contact_laws.py), in a copy of the package: the config offers it, the level runs it
+    through the law interface, and (a Hertz law with twice the twin's A) it gives the Hertz
+    run with twice the modulus to 1e-9 of the peak, at an equal dt and t_end (their auto
+    rules still read the Hertz coefficients of the scene: item 1's assembly)."""
+    from tests.test_config import PACKAGE
+
+    shutil.copytree(PACKAGE, tmp_path / "granchain", ignore=shutil.ignore_patterns("__pycache__"))
+    kernel = tmp_path / "granchain" / "core" / "normal_law.py"
+    text = kernel.read_text()
+    anchor = "\n    f_el, k, energy, d_max = thornton_elastic("
+    assert text.count(anchor) == 1 and text.count("THORNTON = 1\n") == 1
+    kernel.write_text(text.replace(anchor, TOY_KERNEL, 1).replace("THORNTON = 1\n",
+                                                                "THORNTON = 1\nTOY = 2\n", 1))
+    twin = tmp_path / "granchain" / "contact_laws.py"
+    text = twin.read_text()
+    anchor = "LAWS: dict[str, NormalLaw] = {law.name: law for law in (HERTZ_LAW, THORNTON_LAW)}"
+    assert text.count(anchor) == 1
+    twin.write_text(text.replace(anchor, TOY_TWIN + anchor.replace("THORNTON_LAW)",
+                                                                  "THORNTON_LAW, TOY_LAW)"), 1))
+    env = dict(os.environ, PYTHONPATH=str(tmp_path))
+    r = subprocess.run([sys.executable, "-c", TOY_PROBE], capture_output=True, text=True,
+                       env=env, cwd=tmp_path, timeout=600)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    assert got["error"].endswith("expected one of hertz | thornton | toy, got 'tooy'")
+    toy, hertz = np.array(got["toy"]), np.array(got["hertz"])
+    assert toy.shape == hertz.shape
+    assert np.abs(toy - hertz).max() <= 1e-9 * hertz.max()

@@ -105,11 +105,11 @@ def chain1d_contacts(z, v, chain, force, power, overlap_force):
 
 
 @njit(cache=True, inline="always")
-def chain1d_contacts_laws(z, v, chain, law_state, force, power, energy):
-    """chain1d_contacts for a chain with per-contact laws (``chain.law``, core/normal_law.py):
-    force, damping power and stored energy per contact; advances each contact's law state
-    (its largest overlap, kept for every law: the max_overlap history)."""
-    length, law, params = chain.contact_length, chain.law, chain.law_params
+def chain1d_contacts_laws(z, v, chain, laws, force, power, energy):
+    """chain1d_contacts for a chain with per-contact laws (structs.Chain1dLaws,
+    core/normal_law.py): force, damping power and stored energy per contact; advances each
+    contact's law state (its largest overlap, kept for every law: the max_overlap history)."""
+    length, law, params, law_state = chain.contact_length, laws.law, laws.params, laws.state
     nb = z.shape[0]
     for c in range(nb):
         if c < nb - 1:
@@ -126,11 +126,11 @@ def chain1d_contacts_laws(z, v, chain, law_state, force, power, energy):
 
 
 @njit(cache=True, inline="always")
-def _plastic_total(chain, law_state):
+def _plastic_total(laws):
     """The work of yielding summed over the contacts (normal_law.plastic_work)."""
     total = 0.0
-    for c in range(law_state.shape[0]):
-        total += plastic_work(chain.law[c], chain.law_params[c], law_state[c])
+    for c in range(laws.state.shape[0]):
+        total += plastic_work(laws.law[c], laws.params[c], laws.state[c])
     return total
 
 
@@ -262,7 +262,7 @@ def _kick_drift(v, z, v_predicted, dissipated, accel, power, half_dt, dt):
 
 
 @njit(cache=True)
-def integrate_chain1d(chain, state, run, samples):
+def integrate_chain1d(chain, state, run, samples, laws=None):
     """Advance ``state`` (structs.Chain1dState) of ``chain`` (structs.Chain1d) by velocity
     Verlet, ``run.n_steps`` steps of ``run.dt`` (structs.Chain1dFixedSteps), in place.
 
@@ -271,7 +271,10 @@ def integrate_chain1d(chain, state, run, samples):
     run when a value is not finite or when the energy balance has drifted by more than
     ``run.energy_tolerance * run.energy_scale``. A run that returns STATUS_OK also writes
     ``samples.extrema`` and ``samples.max_overlap``: the largest sensor force (and its time)
-    and overlaps over every step, not only the sampled ones.
+    and overlaps over every step, not only the sampled ones. ``laws`` (structs.Chain1dLaws)
+    for a chain whose normal laws are not all Hertz (core/normal_law.py), advanced in place;
+    None (an all-Hertz chain) compiles the Hertz loop alone: numba prunes the ``laws is
+    None`` branches, so that kernel is the one before the law interface.
     Returns (status, steps taken, samples written).
     """
     z, v = state.height, state.velocity
@@ -284,21 +287,20 @@ def integrate_chain1d(chain, state, run, samples):
     # dissipated energy per contact (trapezoid rule in time), summed only at samples
     dissipated = np.zeros(nb)
     # per-contact laws (core/normal_law.py): overlap_force then holds each contact's stored
-    # energy, so the sum's factor is 1; an all-Hertz chain takes the Hertz loop (d F_el, 2/5)
-    laws = chain.law.shape[0] > 0
-    law_state = state.law_state
-    fraction = 1.0 if laws else HERTZ_ENERGY_FRACTION
+    # energy, so the sum's factor is 1; the Hertz loop gives d F_el (energy: 2/5 of it)
+    fraction = HERTZ_ENERGY_FRACTION
     plastic = 0.0
-    if laws:
-        chain1d_contacts_laws(z, v, chain, law_state, force, power, overlap_force)
+    if laws is None:
+        chain1d_forces(z, v, chain, inv_mass, force, power, overlap_force, accel)
+        kinetic, contact, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
+    else:
+        fraction = 1.0
+        chain1d_contacts_laws(z, v, chain, laws, force, power, overlap_force)
         for i in range(nb):
             accel[i] = _accel(i, force, inv_mass, gravity)
         kinetic, _, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
         contact = _total(overlap_force)  # overlap_force holds the energies
-        plastic = _plastic_total(chain, law_state)
-    else:
-        chain1d_forces(z, v, chain, inv_mass, force, power, overlap_force, accel)
-        kinetic, contact, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
+        plastic = _plastic_total(laws)
     # the sensor cap on its spring (core.sensor), if the chain has one
     sensor = chain.sensor_cap_mass > 0.0
     k_s, m_c = chain.sensor_stiffness, chain.sensor_cap_mass
@@ -331,11 +333,10 @@ def integrate_chain1d(chain, state, run, samples):
     half_dt = 0.5 * dt
     for step in range(1, n_steps + 1):
         _kick_drift(v, z, v_predicted, dissipated, accel, power, half_dt, dt)
-        if laws:
-            chain1d_contacts_laws(z, v_predicted, chain, law_state, force, power,
-                                  overlap_force)
-        else:
+        if laws is None:
             chain1d_contacts(z, v_predicted, chain, force, power, overlap_force)
+        else:
+            chain1d_contacts_laws(z, v_predicted, chain, laws, force, power, overlap_force)
         if sensor:
             cap_kick_drift(cap, cap_predicted, cap_accel, half_dt, dt)
             cap_accel = cap_acceleration(
@@ -369,14 +370,14 @@ def integrate_chain1d(chain, state, run, samples):
                 kinetic += cap_kinetic
                 contact += cap_spring
             total = kinetic + contact + gravity_pe + dissipated_sum
-            if laws:
-                plastic = _plastic_total(chain, law_state)
+            if laws is not None:
+                plastic = _plastic_total(laws)
                 total += plastic
             if row < n_samples:
                 _record(row, force, kinetic, contact, gravity_pe, dissipated_sum, samples)
                 if sensor:
                     samples.sensor_signal[row] = cap_signal(cap, k_s)
-                if laws:
+                if laws is not None:
                     samples.dissipated_plastic[row] = plastic
                 row += 1
             status = energy_guard(total, energy_start, allowed_drift)
@@ -384,11 +385,11 @@ def integrate_chain1d(chain, state, run, samples):
                 return status, step, row
     peak_force, peak_time = parabolic_peak(peak_before, peak_force, peak_after,
                                            not after_pending, peak_step, dt)
-    if laws:
-        _record_extrema(peak_force, peak_time, law_state[:, STATE_MAX_OVERLAP].copy(), samples)
-    else:
+    if laws is None:
         _record_extrema(peak_force, peak_time,
                         _overlaps_of_overlap_force(overlap_force_max, chain.hertz_coef), samples)
+    else:
+        _record_extrema(peak_force, peak_time, laws.state[:, STATE_MAX_OVERLAP].copy(), samples)
     chain1d_by_contact(dissipated, samples.dissipated_by_contact)  # the last step: a sample
     return STATUS_OK, n_steps, row
 

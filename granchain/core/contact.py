@@ -7,7 +7,11 @@ its elastic stiffness dF_el/dd = (3/2) A d^(1/2) (``hertz_stiffness``,
 (``hertz_energy``, ``HERTZ_ENERGY_FRACTION``).
 Tangential: Mindlin spring K = k sqrt(d) with dashpot, Coulomb-capped.
 
-What else assumes Hertz, and why (a new normal law must revisit each):
+Every normal law, this one included, is reached through core/normal_law.py's one entry
+``normal_force`` (docs/model.md section 2.7), whose HERTZ branch is ``hertz_normal_root``;
+an all-Hertz chain's kernels call the functions here directly (bit-identical, as fast).
+What else assumes Hertz, and why (a new normal law must revisit each; docs/extending.md
+"A contact law" says which run it already):
 
 * Psi-bar (analysis.transmitted_energy) is the Hertz energy of the sensor contact at the
   measured force, (2/5) A_w^(-2/3) F^(5/3), by definition: the paper's quantity, not the
@@ -21,7 +25,11 @@ What else assumes Hertz, and why (a new normal law must revisit each):
   gives a restitution independent of the impact speed for Hertz's d^(3/2) only.
 * The dt bound (models/base.py: the stiffness (3/2) A^(2/3) F^(1/3) at the peak-force
   bound, and that bound from the energy (2/5) A d^(5/2)), and the static preload of the
-  settled chain (models/chain1d.py: d = (W / A)^(2/3)) invert the Hertz force by hand.
+  settled chain (models/chain1d.py: d = (W / A)^(2/3)) invert the Hertz force by hand for
+  an all-Hertz chain; another law's twin (contact_laws.py) gives both for its own.
+* The 2-D levels (core/dem2d.py, core/dem2d_dopri5.py), chain1d's DOPRI5 kernel, the
+  sensor cap (core/sensor.py) and the 2-D settle (models/settle.py) call Hertz directly:
+  the config refuses another law there.
 """
 
 from __future__ import annotations

@@ -55,10 +55,6 @@ class Chain1d(NamedTuple):
     # 0, 0: a rigid, fixed face
     sensor_stiffness: float = 0.0
     sensor_cap_mass: float = 0.0
-    # the normal laws (core/normal_law.py): a law id and a parameter row per contact, or
-    # empty when every contact is Hertz (the kernels then take the Hertz loop above)
-    law: np.ndarray = np.zeros(0, np.int64)
-    law_params: np.ndarray = np.zeros((0, 8))
 
 
 class Chain1dState(NamedTuple):
@@ -69,9 +65,15 @@ class Chain1dState(NamedTuple):
     # (CAP_ENTRIES,): the sensor cap's displacement from its unloaded position and velocity
     # (core/sensor.py); a rigid sensor never reads or writes it
     cap: np.ndarray = np.zeros(2)
-    # (N + 1, normal_law.LAW_STATE): each contact's law state (its largest overlap); empty
-    # with Chain1d.law
-    law_state: np.ndarray = np.zeros((0, 1))
+
+
+class Chain1dLaws(NamedTuple):
+    """The contacts' normal laws (core/normal_law.py), for a chain whose laws are not all
+    Hertz; the kernels take None for an all-Hertz chain (and compile their Hertz loop alone)."""
+
+    law: np.ndarray  # (N + 1,) int64 law ids
+    params: np.ndarray  # (N + 1, normal_law.LAW_PARAMS) parameter rows
+    state: np.ndarray  # (N + 1, normal_law.LAW_STATE): the law states, advanced in place
 
 
 class Chain1dFixedSteps(NamedTuple):
@@ -108,7 +110,7 @@ class Chain1dSamples(NamedTuple):
     # (n_samples,): what the transducer reads, k_s x the cap's compression (sensor on only)
     sensor_signal: np.ndarray
     # (n_samples,): the work of yielding (normal_law.plastic_work, summed over the contacts);
-    # written with Chain1d.law only
+    # written with Chain1dLaws only
     dissipated_plastic: np.ndarray
 
 

@@ -458,6 +458,9 @@ def check_contacts(scene: Scene, result: RunResult) -> None:
             f"Hertz's small-strain validity{also}")
     for kind, p0 in zip(kinds, pressures, strict=True):
         weaker = kind.weaker_material()
+        role = "steel_guide" if kind.name == "bead_guide" else "steel_steel"
+        if LAWS[scene.contact.law(role)].needs_yield_pressure:
+            continue  # a yielding law models what the warning says Hertz leaves out
         if weaker is not None and p0 > yield_onset(weaker):
             factor = analysis.yield_onset_factor(weaker.poisson_ratio)
             result.warnings.append(

@@ -31,6 +31,7 @@ from granchain.core.structs import (
     Chain1d,
     Chain1dAdaptiveSteps,
     Chain1dFixedSteps,
+    Chain1dLaws,
     Chain1dState,
     chain1d_samples,
 )
@@ -77,10 +78,6 @@ def build_chain(scene: Scene) -> Chain1d:
     length[0] = r  # striker face on the top bead
     length[n] = r  # last bead on the sensor face
     a, gamma = normal_contacts(scene)
-    laws = chain_laws(scene)
-    if laws is not None:  # a non-Hertz law (core/normal_law.py); config refuses the cap
-        return Chain1d(mass=mass, contact_length=length, hertz_coef=a, tsuji_coef=gamma,
-                       gravity=scene.gravity, law=laws[0], law_params=laws[1])
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         return Chain1d(mass=mass, contact_length=length, hertz_coef=a, tsuji_coef=gamma,
                        gravity=scene.gravity, sensor_stiffness=float(scene.sensor_stiffness),
@@ -89,8 +86,21 @@ def build_chain(scene: Scene) -> Chain1d:
                    gravity=scene.gravity)
 
 
-def initial_state(scene: Scene, chain: Chain1d) -> Chain1dState:
-    """Positions and velocities at t = 0: chain settled (if asked), striker face just touching."""
+def build_laws(scene: Scene) -> Chain1dLaws | None:
+    """The contacts' normal laws (models.base.chain_laws) with a zero state, or None for an
+    all-Hertz chain (the kernels' Hertz loop)."""
+    laws = chain_laws(scene)
+    if laws is None:
+        return None
+    return Chain1dLaws(law=laws[0], params=laws[1],
+                       state=np.zeros((laws[0].shape[0], LAW_STATE)))
+
+
+def initial_state(scene: Scene, chain: Chain1d,
+                  laws: Chain1dLaws | None = None) -> Chain1dState:
+    """Positions and velocities at t = 0: chain settled (if asked), striker face just touching.
+    With ``laws``, each contact's preload follows its own loading curve, and its state holds
+    that overlap as the largest so far."""
     n = scene.beads.count
     length, a = chain.contact_length.tolist(), chain.hertz_coef.tolist()  # floats: fast scalars
     g = scene.gravity if scene.solver.settle else 0.0
@@ -99,12 +109,10 @@ def initial_state(scene: Scene, chain: Chain1d) -> Chain1dState:
     # the sensor face: fixed at 0, or the cap compressed by the chain's weight n m g
     cap_displacement = -n * m * g / scene.sensor_stiffness if scene.sensor_spring else 0.0
     below = cap_displacement
-    laws = chain.law.shape[0] > 0
-    preload = np.zeros((n + 1, LAW_STATE))  # the law state: each contact's largest overlap
     for c in range(n, 0, -1):  # from the sensor up; contact c carries beads 1..c
-        if laws:  # the law's own loading curve (contact_laws)
-            delta = BY_ID[int(chain.law[c])].overlap_at_force(chain.law_params[c], c * m * g)
-            preload[c, STATE_MAX_OVERLAP] = delta
+        if laws is not None:  # the law's own loading curve (contact_laws)
+            delta = BY_ID[int(laws.law[c])].overlap_at_force(laws.params[c], c * m * g)
+            laws.state[c, STATE_MAX_OVERLAP] = delta
         else:
             delta = (c * m * g / a[c]) ** (2.0 / 3.0)
         z[c] = below + length[c] - delta
@@ -112,8 +120,6 @@ def initial_state(scene: Scene, chain: Chain1d) -> Chain1dState:
     z[0] = z[1] + length[0]
     v = np.zeros(n + 1)
     v[0] = -scene.striker.impact_velocity
-    if laws:
-        return Chain1dState(height=np.array(z), velocity=v, law_state=preload)
     if scene.sensor_spring:
         return Chain1dState(height=np.array(z), velocity=v, cap=np.array([cap_displacement, 0.0]))
     return Chain1dState(height=np.array(z), velocity=v)
@@ -140,7 +146,8 @@ def simulate(scene: Scene) -> RunResult:
         raise SimulationError(f"the sensor cap (sensor.stiffness, sensor.cap_mass) runs on "
                               f"verlet and dopri5 only, not {scene.solver.integrator}")
     chain = build_chain(scene)
-    state = initial_state(scene, chain)
+    laws = build_laws(scene)  # verlet only (config refuses the rest: contact_laws twins)
+    state = initial_state(scene, chain, laws)
     dt, every, n_steps, n_samples = sampling(scene, t_end(scene), chain1d_dt(scene))
     if scene.solver.integrator != "dopri5":
         hint = (auto_t_end_cause(scene) if scene.solver.t_end is None
@@ -164,9 +171,12 @@ def simulate(scene: Scene) -> RunResult:
         fixed_step = integrate_chain1d_ti if scene.solver.integrator == TI else integrate_chain1d
         run = Chain1dFixedSteps(dt=dt, n_steps=n_steps, sample_every=every, energy_scale=e_in,
                                 energy_tolerance=tolerance)
-        kernel_load = load_kernel(fixed_step, chain, state, run, samples)
+        # verlet takes the laws (None: its Hertz loop alone); the others run Hertz only
+        args = (chain, state, run, samples) if fixed_step is integrate_chain1d_ti else (
+            chain, state, run, samples, laws)
+        kernel_load = load_kernel(fixed_step, *args)
         start = time.perf_counter()
-        status, steps, _rows = fixed_step(chain, state, run, samples)
+        status, steps, _rows = fixed_step(*args)
         wall = time.perf_counter() - start
         t_reached, dt_used = steps * dt, dt
     if status != STATUS_OK:
@@ -181,7 +191,7 @@ def simulate(scene: Scene) -> RunResult:
     gravity_pe = energy[:, CHAIN1D_GRAVITY_ENERGY]
     dissipated = energy[:, CHAIN1D_DISSIPATED_ENERGY]
     plastic = {"energy_dissipated_plastic": samples.dissipated_plastic.copy()
-               } if chain.law.shape[0] > 0 else {}
+               } if laws is not None else {}
     error = kinetic + contact
     error += gravity_pe
     error += dissipated

@@ -12,7 +12,13 @@ from granchain.contact_laws import HERTZ_LAW, THORNTON_LAW, thornton_restitution
 from granchain.core.chain1d import integrate_chain1d
 from granchain.core.contact import hertz_normal_root
 from granchain.core.normal_law import HERTZ, LAW_PARAMS, LAW_STATE, THORNTON, normal_force
-from granchain.core.structs import Chain1d, Chain1dFixedSteps, Chain1dState, chain1d_samples
+from granchain.core.structs import (
+    Chain1d,
+    Chain1dFixedSteps,
+    Chain1dLaws,
+    Chain1dState,
+    chain1d_samples,
+)
 
 R = 5e-3  # a 440C bead (docs/validity.md: p_y = C(nu) Y = 3.0 GPa)
 RHO, E_STEEL, NU = 7800.0, 200e9, 0.28
@@ -38,16 +44,17 @@ def _impact(law: int, r_eff: float, e_eff: float, m1: float, m2: float | None,
     n = mass.shape[0]
     params = np.tile(p, (n, 1))
     chain = Chain1d(mass=mass, contact_length=length, hertz_coef=np.full(n, p[0]),
-                    tsuji_coef=np.full(n, p[1]), gravity=0.0,
-                    law=np.full(n, law, np.int64), law_params=params)
-    state = Chain1dState(height=height, velocity=velocity, law_state=np.zeros((n, LAW_STATE)))
+                    tsuji_coef=np.full(n, p[1]), gravity=0.0)
+    laws = Chain1dLaws(law=np.full(n, law, np.int64), params=params,
+                       state=np.zeros((n, LAW_STATE)))
+    state = Chain1dState(height=height, velocity=velocity)
     # the run: 8 x the Hertz contact time scale (a yielding contact lasts longer)
     t_c = 8.0 * (m_eff * m_eff / (p[0] ** 2 * speed)) ** 0.2
     steps = 80000
     run = Chain1dFixedSteps(dt=t_c / steps, n_steps=steps, sample_every=steps // 4,
                             energy_scale=0.5 * m_eff * speed**2, energy_tolerance=1e-6)
     samples = chain1d_samples(5, n)
-    status, _, _ = integrate_chain1d(chain, state, run, samples)
+    status, _, _ = integrate_chain1d(chain, state, run, samples, laws)
     assert status == 0
     parting = state.velocity[1] if m2 is None else state.velocity[1] - state.velocity[2]
     return parting / speed, samples, p
