@@ -51,6 +51,14 @@ class NormalLaw:
         row[PARAM_MODULUS], row[PARAM_RADIUS] = e_eff, r_eff
         return row
 
+    def coefficient_row(self, a_coef: float) -> list[float]:
+        """A row holding only the Hertz coefficient ``a_coef``, for the loading-curve methods
+        where a site knows A alone (its float type kept: the Hertz sites' arithmetic is the
+        one they had, bit for bit)."""
+        row = [0.0] * LAW_PARAMS
+        row[PARAM_HERTZ] = a_coef
+        return row
+
     # --- the loading curve (the first approach from an unloaded contact) ------------------
 
     def force_at_overlap(self, p: np.ndarray, delta: float) -> float:

@@ -74,15 +74,16 @@ def peak_force_bound(scene: Scene) -> float:
     a_max = max(bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene))
     energy = impact_energy(scene) + scene.striker.mass * scene.gravity * scene.beads.radius
     weight = (scene.beads.count * scene.beads.mass + scene.striker.mass) * scene.gravity
-    delta = (2.5 * energy / a_max) ** 0.4 + (weight / a_max) ** (2.0 / 3.0)
-    return a_max * delta**1.5
+    row = HERTZ_LAW.coefficient_row(a_max)  # Hertz's loading curve (contact_laws)
+    delta = HERTZ_LAW.overlap_at_work(row, energy) + HERTZ_LAW.overlap_at_force(row, weight)
+    return HERTZ_LAW.force_at_overlap(row, delta)
 
 
 def max_contact_frequency(scene: Scene) -> float:
     """omega_max of the stiffest bead oscillator: a bead between two contacts at the bound."""
     a_max = max(bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene))
     f = peak_force_bound(scene)
-    k = 1.5 * a_max ** (2.0 / 3.0) * f ** (1.0 / 3.0)  # dF/d(delta) at that force
+    k = HERTZ_LAW.stiffness_at_force(HERTZ_LAW.coefficient_row(a_max), f)  # at that force
     laws = chain_laws(scene)
     if laws is not None:  # a law's own bound (Thornton unloads stiffer than it loads)
         energy = impact_energy(scene) + scene.striker.mass * scene.gravity * scene.beads.radius

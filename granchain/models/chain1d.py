@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from granchain.contact_laws import BY_ID, LAW_STATE, STATE_MAX_OVERLAP
+from granchain.contact_laws import BY_ID, HERTZ_LAW, LAW_STATE, STATE_MAX_OVERLAP
 from granchain.core import load_kernel
 from granchain.core.chain1d import (
     integrate_chain1d,
@@ -114,7 +114,7 @@ def initial_state(scene: Scene, chain: Chain1d,
             delta = BY_ID[int(laws.law[c])].overlap_at_force(laws.params[c], c * m * g)
             laws.state[c, STATE_MAX_OVERLAP] = delta
         else:
-            delta = (c * m * g / a[c]) ** (2.0 / 3.0)
+            delta = HERTZ_LAW.overlap_at_force(HERTZ_LAW.coefficient_row(a[c]), c * m * g)
         z[c] = below + length[c] - delta
         below = z[c]
     z[0] = z[1] + length[0]

@@ -19,6 +19,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from granchain import viscoelastic
+from granchain.contact_laws import HERTZ_LAW
 from granchain.core.beam import Frame
 from granchain.core.colouring import greedy_colouring
 from granchain.core.dem2d import dem2d_energy, dem2d_forces, dem2d_work
@@ -490,7 +491,8 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int) -> dict:
 
     def guess(frac: float) -> np.ndarray:
         # the 1-D preload at this fraction (contact c from the top carries c + 1 weights)
-        below = np.array([((n - i) * frac * weight / hertz[i + 1]) ** (2 / 3)
+        below = np.array([HERTZ_LAW.overlap_at_force(HERTZ_LAW.coefficient_row(hertz[i + 1]),
+                                                     (n - i) * frac * weight)
                           for i in range(n)])
         z = placed.copy()
         z[1:2 * n:2] -= np.cumsum(below[::-1])[::-1]
