@@ -26,8 +26,8 @@ HERTZ, THORNTON = 0, 1
 (PARAM_HERTZ, PARAM_TSUJI, PARAM_MODULUS, PARAM_RADIUS, PARAM_YIELD_PRESSURE,
  PARAM_YIELD_OVERLAP, PARAM_YIELD_FORCE, PARAM_PLASTIC_STIFFNESS) = range(8)
 LAW_PARAMS = 8
-STATE_MAX_OVERLAP = 0
-LAW_STATE = 1
+STATE_MAX_OVERLAP, STATE_PEAK_FORCE, STATE_PLASTIC_OVERLAP, STATE_UNLOADING_SPAN = range(4)
+LAW_STATE = 4
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,7 @@ class NormalLaw:
     law_id: int
     integrators: frozenset[str]  # solver.integrator values whose kernels run it
     levels: frozenset[str]  # model levels whose kernels run it
-    state_columns: tuple[str, ...] = ("max_overlap",)
+    state_columns: tuple[str, ...] = ("max_overlap",)  # the STATE_* its kernel branch reads
     needs_yield_pressure: bool = False
 
     def params(self, r_eff: float, e_eff: float, m_eff: float, alpha: float,
@@ -180,6 +180,7 @@ class ThorntonLaw(NormalLaw):
 HERTZ_LAW = NormalLaw("hertz", HERTZ, frozenset({"verlet", "takahashi_imada", "dopri5"}),
                       frozenset({"chain1d", "dem2d", "dem-fe"}))
 THORNTON_LAW = ThorntonLaw("thornton", THORNTON, frozenset({"verlet"}), frozenset({"chain1d"}),
+                           ("max_overlap", "peak_force", "plastic_overlap", "unloading_span"),
                            needs_yield_pressure=True)
 LAWS: dict[str, NormalLaw] = {law.name: law for law in (HERTZ_LAW, THORNTON_LAW)}
 BY_ID: dict[int, NormalLaw] = {law.law_id: law for law in LAWS.values()}

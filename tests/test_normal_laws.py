@@ -162,7 +162,7 @@ TOY_KERNEL = '''
     if law == TOY:  # the toy: Hertz with twice the twin's A
         f, f_el, root = hertz_normal_root(delta, delta_dot, p[PARAM_HERTZ], p[PARAM_TSUJI])
         return f, f_el, 1.5 * p[PARAM_HERTZ] * root, 0.4 * p[PARAM_HERTZ] * delta * delta * root
-    f_el, k, energy, d_max = thornton_elastic('''
+    f_el, k, energy = thornton_elastic('''
 TOY_TWIN = '''
 
 @dataclass(frozen=True)
@@ -203,7 +203,7 @@ def test_a_toy_law_in_two_files_is_selectable_and_runs(tmp_path):
     shutil.copytree(PACKAGE, tmp_path / "granchain", ignore=shutil.ignore_patterns("__pycache__"))
     kernel = tmp_path / "granchain" / "core" / "normal_law.py"
     text = kernel.read_text()
-    anchor = "\n    f_el, k, energy, d_max = thornton_elastic("
+    anchor = "\n    f_el, k, energy = thornton_elastic("
     assert text.count(anchor) == 1 and text.count("THORNTON = 1\n") == 1
     kernel.write_text(text.replace(anchor, TOY_KERNEL, 1).replace("THORNTON = 1\n",
                                                                 "THORNTON = 1\nTOY = 2\n", 1))

@@ -18,12 +18,12 @@ function directly (the branch on the law id is taken once per run, not per conta
 Thornton (1997), elastic-perfectly-plastic spheres: Hertz up to the limiting contact
 pressure p_y, reached at delta_y = (pi p_y / (2 E*))^2 R*, F_y = A delta_y^(3/2); beyond,
 F = F_y + pi p_y R* (delta - delta_y) while loading; unloading (and reloading up to the
-largest overlap delta_m) is Hertzian about the plastic radius R_p from the plastic overlap
-delta_p: F = (4/3) E* sqrt(R_p) (delta - delta_p)^(3/2) = F_m ((delta - delta_p) / u)^(3/2)
-with F_m the force at delta_m, the contact radius a_m^2 = (2 F_m + F_y) / (2 pi p_y),
-R_p = 4 E* a_m^3 / (3 F_m) and u = delta_m - delta_p = 3 F_m / (4 E* a_m). The plastic
-work, the area between the loading and the unloading curve, depends on delta_m alone
-(``plastic_work``).
+largest overlap delta_m, the state) is Hertzian about the plastic radius R_p from the
+plastic overlap delta_p: F = (4/3) E* sqrt(R_p) (delta - delta_p)^(3/2)
+= F_m ((delta - delta_p) / u)^(3/2), with F_m the force at delta_m, the contact radius
+a_m^2 = (2 F_m + F_y) / (2 pi p_y), R_p = 4 E* a_m^3 / (3 F_m) and
+u = delta_m - delta_p = 3 F_m / (4 E* a_m). The plastic work, the area between the loading
+and the unloading curve, depends on delta_m alone (``plastic_work``).
 """
 
 from __future__ import annotations
@@ -44,9 +44,11 @@ THORNTON = 1
 (PARAM_HERTZ, PARAM_TSUJI, PARAM_MODULUS, PARAM_RADIUS, PARAM_YIELD_PRESSURE,
  PARAM_YIELD_OVERLAP, PARAM_YIELD_FORCE, PARAM_PLASTIC_STIFFNESS) = range(8)
 LAW_PARAMS = 8
-# columns of a contact's state row: the largest overlap so far (Thornton)
-STATE_MAX_OVERLAP = 0
-LAW_STATE = 1
+# columns of a contact's state row: the largest overlap so far (every law), and Thornton's
+# unloading curve from it, kept so that a step off the loading line takes no square root:
+# F_m, delta_p and u = delta_m - delta_p (0 until the contact yields)
+STATE_MAX_OVERLAP, STATE_PEAK_FORCE, STATE_PLASTIC_OVERLAP, STATE_UNLOADING_SPAN = range(4)
+LAW_STATE = 4
 
 
 @njit(cache=True, inline="always")
@@ -59,24 +61,29 @@ def _thornton_unloading(p, d_max):
 
 
 @njit(cache=True, inline="always")
-def thornton_elastic(delta, d_max, p):
-    """(elastic force, stiffness, stored energy, new largest overlap) of Thornton's law at
-    overlap ``delta`` >= 0 after the largest overlap ``d_max``."""
-    if delta >= d_max:
-        d_max = delta
+def thornton_elastic(delta, state, p):
+    """(elastic force, stiffness, stored energy) of Thornton's law at overlap ``delta`` >= 0,
+    advancing the state row (the largest overlap and the unloading curve from it)."""
     d_y = p[PARAM_YIELD_OVERLAP]
-    if d_max <= d_y:  # elastic so far: Hertz
+    loading = delta >= state[STATE_MAX_OVERLAP]
+    if loading:
+        state[STATE_MAX_OVERLAP] = delta
+    if state[STATE_MAX_OVERLAP] <= d_y:  # elastic so far: Hertz
         root = math.sqrt(delta)
         f_el = p[PARAM_HERTZ] * delta * root
-        return f_el, 1.5 * p[PARAM_HERTZ] * root, 0.4 * delta * f_el, d_max
-    f_m, d_p, u = _thornton_unloading(p, d_max)
-    if delta >= d_max:  # loading on the plastic line; the stored part is the unloading curve's
-        return f_m, p[PARAM_PLASTIC_STIFFNESS], 0.4 * f_m * u, d_max
-    s = delta - d_p
+        return f_el, 1.5 * p[PARAM_HERTZ] * root, 0.4 * delta * f_el
+    if loading:  # on the plastic line; the stored part is the unloading curve's
+        f_m, d_p, u = _thornton_unloading(p, delta)
+        state[STATE_PEAK_FORCE] = f_m
+        state[STATE_PLASTIC_OVERLAP] = d_p
+        state[STATE_UNLOADING_SPAN] = u
+        return f_m, p[PARAM_PLASTIC_STIFFNESS], 0.4 * f_m * u
+    s = delta - state[STATE_PLASTIC_OVERLAP]
     if s <= 0.0:
-        return 0.0, 0.0, 0.0, d_max
-    f_el = f_m * (s / u) ** 1.5
-    return f_el, 1.5 * f_el / s, 0.4 * f_el * s, d_max
+        return 0.0, 0.0, 0.0
+    x = s / state[STATE_UNLOADING_SPAN]
+    f_el = state[STATE_PEAK_FORCE] * x * math.sqrt(x)
+    return f_el, 1.5 * f_el / s, 0.4 * f_el * s
 
 
 @njit(cache=True, inline="always")
@@ -90,9 +97,9 @@ def plastic_work(law, p, state):
     if d_max <= d_y:
         return 0.0
     f_y = p[PARAM_YIELD_FORCE]
-    f_m, _d_p, u = _thornton_unloading(p, d_max)
     x = d_max - d_y
-    return 0.4 * f_y * d_y + f_y * x + 0.5 * p[PARAM_PLASTIC_STIFFNESS] * x * x - 0.4 * f_m * u
+    return (0.4 * f_y * d_y + f_y * x + 0.5 * p[PARAM_PLASTIC_STIFFNESS] * x * x
+            - 0.4 * state[STATE_PEAK_FORCE] * state[STATE_UNLOADING_SPAN])
 
 
 @njit(cache=True, inline="always")
@@ -104,8 +111,7 @@ def normal_force(law, p, state, delta, delta_dot):
     if law == HERTZ:
         f, f_el, root = hertz_normal_root(delta, delta_dot, p[PARAM_HERTZ], p[PARAM_TSUJI])
         return f, f_el, 1.5 * p[PARAM_HERTZ] * root, 0.4 * p[PARAM_HERTZ] * delta * delta * root
-    f_el, k, energy, d_max = thornton_elastic(delta, state[STATE_MAX_OVERLAP], p)
-    state[STATE_MAX_OVERLAP] = d_max
+    f_el, k, energy = thornton_elastic(delta, state, p)
     f = f_el + p[PARAM_TSUJI] * math.sqrt(math.sqrt(delta)) * delta_dot
     if f < 0.0:
         f = 0.0

@@ -127,7 +127,7 @@ def test_law_layout_mirrored():
     from granchain.core import normal_law
 
     names = [n for n in dir(normal_law) if n.startswith(("PARAM_", "STATE_", "LAW_"))]
-    assert len(names) == 11
+    assert len(names) == 14
     for name in [*names, "HERTZ", "THORNTON"]:
         assert getattr(contact_laws, name) == getattr(normal_law, name), name
     assert {law.law_id for law in contact_laws.LAWS.values()} == {normal_law.HERTZ,
