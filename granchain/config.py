@@ -1645,7 +1645,9 @@ def run_plan(scene: Scene) -> RunPlan:
     if level.name == "chain1d":
         n_samples = int(math.floor(t_end / interval + 1e-9)) + 1
         steps = (n_samples - 1) * every
-        values = n_samples * (1 + 2 + (n + 1) + 5)  # t, two forces, each contact, energies
+        # t, two forces, each contact, energies (and the plastic work, where a law yields)
+        plastic = base.chain_laws(scene) is not None
+        values = n_samples * (1 + 2 + (n + 1) + 5 + plastic)
     else:
         steps = int(math.ceil(t_end / dt - 1e-9))
         slow_every = every * max(1, round(s.sample_rate / s.slow_sample_rate))

@@ -222,3 +222,16 @@ def test_a_toy_law_in_two_files_is_selectable_and_runs(tmp_path):
     toy, hertz = np.array(got["toy"]), np.array(got["hertz"])
     assert toy.shape == hertz.shape
     assert np.abs(toy - hertz).max() <= 1e-9 * hertz.max()
+
+
+def test_the_output_estimate_counts_the_plastic_history():
+    """issue 23 item 2: config.run_plan's chain1d size holds energy_dissipated_plastic where a
+    yielding law runs: exact, as the level returns its sampled histories."""
+    from granchain.config import run_plan
+
+    for overrides in ((), ("contact.normal_law.steel_steel=thornton",)):
+        scene = scene_of("striker.masses=[113 g]", *overrides)
+        result = chain1d.simulate(scene)
+        sampled = [v for k, v in result.histories.items() if result.time_bases.get(k) == "t"
+                   or k == "t"]
+        assert run_plan(scene).output_bytes == sum(np.asarray(v).nbytes for v in sampled)
