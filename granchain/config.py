@@ -1407,8 +1407,7 @@ def _convert_restitution(res: _Resolver, scene: Scene) -> Scene:
 
 def _check_laws(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
     """Each role's normal law runs on the scene's integrator and level (the law's twin
-    declares them), with its yield pressure known; a law with a state is not carried by
-    the sensor cap's contact."""
+    declares them), with its yield pressure known."""
     for role in CONTACT_ROLES:
         law = LAWS[scene.contact.law(role)]
         shown_law = f"contact.normal_law {law.name} ({role})"
@@ -1424,9 +1423,6 @@ def _check_laws(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
                                f"{' and '.join(sorted(law.levels))} only; offsets[{i}] is "
                                f"{delta * 1e3:g} mm)", law.name)
         if law.needs_yield_pressure:
-            if role == "steel_steel" and scene.sensor_spring:
-                raise res.fail("contact.normal_law", "hertz with sensor.stiffness and "
-                               "sensor.cap_mass set (the cap's contact is Hertz's)", law.name)
             try:
                 scene_yield_pressure(scene, role)
             except Unresolvable as exc:

@@ -109,7 +109,7 @@ def test_thornton_on_the_guide_role_warns_that_ptfe_yields_at_a_few_newtons():
 
 def test_the_law_refusals_are_one_line_naming_the_key():
     """issue 23 item 2: alpha_n and restitution for one role; an integrator or a level the law
-    does not run on; the sensor cap; a yield pressure auto cannot resolve; e too high."""
+    does not run on; a yield pressure auto cannot resolve; e too high."""
     assert refusal("contact.restitution=0.9", "contact.alpha_n=0.02") == (
         "<config>: contact.restitution: expected no contact.alpha_n for steel_steel as well "
         "(give its damping one way), got 0.9")
@@ -123,10 +123,6 @@ def test_the_law_refusals_are_one_line_naming_the_key():
     assert refusal("contact.normal_law.steel_steel=thornton", raw={"offsets": [0.0405]}) == (
         "<config>: contact.normal_law: expected hertz on dem-fe (thornton runs on chain1d "
         "only; offsets[0] is 40.5 mm), got 'thornton'")
-    assert refusal("contact.normal_law=thornton", "sensor.stiffness=1e9",
-                   "sensor.cap_mass=5 g") == (
-        "<config>: contact.normal_law: expected hertz with sensor.stiffness and "
-        "sensor.cap_mass set (the cap's contact is Hertz's), got 'thornton'")
     assert refusal("contact.normal_law=thornton", "contact.restitution=0.99",
                    "striker.impact_velocity=5") == (
         "<config>: contact.restitution: expected a coefficient of restitution at most 0.8197 "
@@ -235,3 +231,24 @@ def test_the_output_estimate_counts_the_plastic_history():
         sampled = [v for k, v in result.histories.items() if result.time_bases.get(k) == "t"
                    or k == "t"]
         assert run_plan(scene).output_bytes == sum(np.asarray(v).nbytes for v in sampled)
+
+
+def test_thornton_on_the_sensor_cap():
+    """issue 23 item 2: the bead-sensor contact on the cap (docs/model.md section 2.6) runs the
+    law too: below yield (14.1 g) its transducer signal is Hertz's to 1e-12 of the peak;
+    past it (678 g) the cap's contact yields, the plastic channel fills and the account
+    (with the cap's energies) closes to 1e-6 of the impact."""
+    cap = ("sensor.stiffness=1e9", "sensor.cap_mass=5.2 g")
+    for mass, yields in (("14.1 g", False), ("678 g", True)):
+        hertz = chain1d.simulate(scene_of(f"striker.masses=[{mass}]", *cap))
+        plastic = chain1d.simulate(scene_of(f"striker.masses=[{mass}]", *cap,
+                                            "contact.normal_law.steel_steel=thornton"))
+        h, e_in = plastic.histories, plastic.meta["impact_energy_J"]
+        signal, reference = h["sensor_signal"], hertz.histories["sensor_signal"]
+        assert abs(h["energy_error"]).max() < 1e-6 * e_in
+        if yields:
+            assert h["energy_dissipated_plastic"][-1] > 0.1 * e_in
+            assert signal.max() < 0.8 * reference.max()
+        else:
+            assert h["energy_dissipated_plastic"][-1] == 0.0
+            assert np.abs(signal - reference).max() <= 1e-12 * reference.max()

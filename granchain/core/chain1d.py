@@ -105,13 +105,15 @@ def chain1d_contacts(z, v, chain, force, power, overlap_force):
 
 
 @njit(cache=True, inline="always")
-def chain1d_contacts_laws(z, v, chain, laws, force, power, energy):
+def chain1d_contacts_laws(z, v, chain, laws, force, power, energy, with_cap):
     """chain1d_contacts for a chain with per-contact laws (structs.Chain1dLaws,
     core/normal_law.py): force, damping power and stored energy per contact; advances each
-    contact's law state (its largest overlap, kept for every law: the max_overlap history)."""
+    contact's law state (its largest overlap, kept for every law: the max_overlap history).
+    ``with_cap``: the last contact is left to ``_law_cap_contact`` (its state advances once,
+    on the cap)."""
     length, law, params, law_state = chain.contact_length, laws.law, laws.params, laws.state
     nb = z.shape[0]
-    for c in range(nb):
+    for c in range(nb - 1 if with_cap else nb):
         if c < nb - 1:
             d = max(length[c] - (z[c] - z[c + 1]), 0.0)
             d_dot = v[c + 1] - v[c]
@@ -123,6 +125,21 @@ def chain1d_contacts_laws(z, v, chain, laws, force, power, energy):
         force[c] = f
         power[c] = (f - f_el) * d_dot
         energy[c] = e
+
+
+@njit(cache=True, inline="always")
+def _law_cap_contact(z, v, chain, laws, cap_at, force, power, energy):
+    """The last contact by its law, the bead on the sensor cap at ``cap_at`` (position and
+    the velocity its dashpot sees; core/sensor.py); returns its force."""
+    c = z.shape[0] - 1
+    d = max(chain.contact_length[c] - (z[c] - cap_at[CAP_DISPLACEMENT]), 0.0)
+    d_dot = cap_at[CAP_VELOCITY] - v[c]
+    f, f_el, _k, e = normal_force(laws.law[c], laws.params[c], laws.state[c], d, d_dot)
+    laws.state[c, STATE_MAX_OVERLAP] = max(laws.state[c, STATE_MAX_OVERLAP], d)
+    force[c] = f
+    power[c] = (f - f_el) * d_dot
+    energy[c] = e
+    return f
 
 
 @njit(cache=True, inline="always")
@@ -290,17 +307,6 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
     # energy, so the sum's factor is 1; the Hertz loop gives d F_el (energy: 2/5 of it)
     fraction = HERTZ_ENERGY_FRACTION
     plastic = 0.0
-    if laws is None:
-        chain1d_forces(z, v, chain, inv_mass, force, power, overlap_force, accel)
-        kinetic, contact, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
-    else:
-        fraction = 1.0
-        chain1d_contacts_laws(z, v, chain, laws, force, power, overlap_force)
-        for i in range(nb):
-            accel[i] = _accel(i, force, inv_mass, gravity)
-        kinetic, _, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
-        contact = _total(overlap_force)  # overlap_force holds the energies
-        plastic = _plastic_total(laws)
     # the sensor cap on its spring (core.sensor), if the chain has one
     sensor = chain.sensor_cap_mass > 0.0
     k_s, m_c = chain.sensor_stiffness, chain.sensor_cap_mass
@@ -308,11 +314,26 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
     cap = state.cap
     cap_predicted = np.zeros(CAP_ENTRIES)
     cap_accel = 0.0
-    if sensor:
-        chain1d_cap_contact(z, v, chain, cap, force, power, overlap_force)
-        accel[nb - 1] = _accel(nb - 1, force, inv_mass, gravity)
-        cap_accel = cap_acceleration(force[nb - 1], cap, k_s, inv_cap_mass)
+    if laws is None:
+        chain1d_forces(z, v, chain, inv_mass, force, power, overlap_force, accel)
         kinetic, contact, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
+    else:
+        fraction = 1.0
+        chain1d_contacts_laws(z, v, chain, laws, force, power, overlap_force, sensor)
+        if sensor:
+            _law_cap_contact(z, v, chain, laws, cap, force, power, overlap_force)
+        for i in range(nb):
+            accel[i] = _accel(i, force, inv_mass, gravity)
+        kinetic, _, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
+        contact = _total(overlap_force)  # overlap_force holds the energies
+        plastic = _plastic_total(laws)
+    if sensor:
+        if laws is None:
+            chain1d_cap_contact(z, v, chain, cap, force, power, overlap_force)
+            accel[nb - 1] = _accel(nb - 1, force, inv_mass, gravity)
+        cap_accel = cap_acceleration(force[nb - 1], cap, k_s, inv_cap_mass)
+        if laws is None:
+            kinetic, contact, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
         cap_kinetic, cap_spring = cap_energies(cap, k_s, m_c)
         kinetic += cap_kinetic
         contact += cap_spring
@@ -336,12 +357,18 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
         if laws is None:
             chain1d_contacts(z, v_predicted, chain, force, power, overlap_force)
         else:
-            chain1d_contacts_laws(z, v_predicted, chain, laws, force, power, overlap_force)
+            chain1d_contacts_laws(z, v_predicted, chain, laws, force, power, overlap_force,
+                                  sensor)
         if sensor:
             cap_kick_drift(cap, cap_predicted, cap_accel, half_dt, dt)
-            cap_accel = cap_acceleration(
-                chain1d_cap_contact(z, v_predicted, chain, cap_predicted, force, power,
-                                    overlap_force), cap, k_s, inv_cap_mass)
+            if laws is None:
+                cap_accel = cap_acceleration(
+                    chain1d_cap_contact(z, v_predicted, chain, cap_predicted, force, power,
+                                        overlap_force), cap, k_s, inv_cap_mass)
+            else:
+                cap_accel = cap_acceleration(
+                    _law_cap_contact(z, v_predicted, chain, laws, cap_predicted, force, power,
+                                     overlap_force), cap, k_s, inv_cap_mass)
             cap[CAP_VELOCITY] += half_dt * cap_accel
         for i in range(nb):  # one pass: new accelerations, closing kick, dissipation
             accel[i] = _accel(i, force, inv_mass, gravity)

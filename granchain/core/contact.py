@@ -27,8 +27,8 @@ What else assumes Hertz, and why (a new normal law must revisit each; docs/exten
   bound, and that bound from the energy (2/5) A d^(5/2)), and the static preload of the
   settled chain (models/chain1d.py: d = (W / A)^(2/3)) invert the Hertz force by hand for
   an all-Hertz chain; another law's twin (contact_laws.py) gives both for its own.
-* The 2-D levels (core/dem2d.py, core/dem2d_dopri5.py), chain1d's DOPRI5 kernel, the
-  sensor cap (core/sensor.py) and the 2-D settle (models/settle.py) call Hertz directly:
+* The 2-D levels (core/dem2d.py, core/dem2d_dopri5.py), chain1d's DOPRI5 kernel (with
+  core/sensor.py's cap contact) and the 2-D settle (models/settle.py) call Hertz directly:
   the config refuses another law there.
 """
 
