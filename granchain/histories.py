@@ -34,7 +34,8 @@ DERIVED = "derived"
 # each kernel output field's time base (a field not here holds values found over every
 # step: extrema and max_overlap, on no time base)
 TIME_BASES: dict[str, dict[str, str]] = {
-    CHAIN1D: {"contact_force": "t", "energy": "t", "sensor_signal": "t", "probe_force": "t"},
+    CHAIN1D: {"contact_force": "t", "energy": "t", "sensor_signal": "t", "probe_force": "t",
+              "dissipated_plastic": "t"},
     DEM2D: {"fast": "t", "slow": "t_guide", "probe_force": "t"},
 }
 
@@ -113,6 +114,8 @@ CONDITIONS: dict[str, tuple[Callable[[Scene, Level], bool], str]] = {
     "sensor_cap": (lambda scene, level: scene.sensor_spring,
                    "the sensor cap is on (sensor.stiffness, sensor.cap_mass)"),
     "guides_integrated": (_guides_integrated, "the guides are elastic FE beams"),
+    "plastic": (lambda scene, level: scene.contact.law("steel_steel") != "hertz",
+                "a bead-bead contact runs a law that yields (contact.normal_law)"),
     "probes": (lambda scene, level: bool(_extra_probes(scene)),
                "a force probe other than the wall is asked for (sensors:)"),
     "viscoelastic_guides": (
@@ -158,6 +161,9 @@ HISTORIES: tuple[History, ...] = (
             energy="dissipated", splits="sliding", plot=_ENERGY),
     History("energy_dissipated_structural", "J", {DEM2D: ("slow", 8)},
             energy="dissipated", plot=_ENERGY),
+    # the work of yielding (core/normal_law.py), where a contact runs a law that yields
+    History("energy_dissipated_plastic", "J", {CHAIN1D: ("dissipated_plastic", None)},
+            written_when="plastic", energy="dissipated", plot=_ENERGY),
     History("energy_error", "J",
             {CHAIN1D: ("energy", DERIVED), DEM2D: ("slow", DERIVED)}, plot=_ENERGY),
     # what the transducer reads, k_s x the cap's compression, on the contact force's base
@@ -288,6 +294,8 @@ def pack(scene: Scene, level: Level, output: Mapping[str, Any], times: Mapping[s
             continue
         if column is None:
             out[h.name] = output[field]
+            if h.energy:  # a whole-field energy term (one column)
+                terms.append(output[field])
         else:
             out[h.name] = column_of(output[field], int(column), base is not None, h.from_start)
             if h.energy:

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from granchain.errors import GranchainError
-from granchain.scene import Field, Material, RoleValues, Scene, of_role, settings
+from granchain.scene import Field, Material, RoleValues, Scene, role_value, settings
 from granchain.units import DIMENSIONS, excerpt
 
 MATERIALS = "materials"  # materials.<name>.<property>
@@ -106,6 +106,12 @@ class KeyPath:
     def kind(self) -> str:
         return self.field.kind
 
+    def _of_role(self, value: Any, role: str) -> Any:
+        """A per-role value's entry for ``role``: a number as a float; a name (a normal law)
+        or None (auto) as it is."""
+        entry = role_value(value, role)
+        return float(entry) if self.kind in DIMENSIONS and entry is not None else entry
+
     @property
     def unit(self) -> str:
         """The SI unit of the key's values ("" for a number, a count, a name)."""
@@ -130,7 +136,7 @@ class KeyPath:
             return _as_stored(getattr(material, self.prop))
         value = get_path(scene, self.path)
         if self.role is not None:
-            return of_role(value, self.role)
+            return self._of_role(value, self.role)
         if self.index is not None:
             value = self._entry(value, scene.beads.count)
         return _as_stored(value)
@@ -152,7 +158,8 @@ class KeyPath:
         if self.role is not None:
             roles = KEYS[self.base.rpartition(".")[0]][1].roles
             current = get_path(scene, self.path)
-            values = {r: float(value) if r == self.role else of_role(current, r) for r in roles}
+            values = {r: self._of_role(value, r) if r == self.role
+                      else self._of_role(current, r) for r in roles}
             value = values[roles[0]] if len(set(values.values())) == 1 else RoleValues(**values)
         elif self.index is not None:
             count = scene.beads.count

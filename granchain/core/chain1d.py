@@ -50,6 +50,7 @@ from granchain.core.dopri5 import (
     trial_step,
 )
 from granchain.core.extrema import parabolic_peak
+from granchain.core.normal_law import STATE_MAX_OVERLAP, normal_force, plastic_work
 from granchain.core.sensor import (
     cap_acceleration,
     cap_energies,
@@ -101,6 +102,53 @@ def chain1d_contacts(z, v, chain, force, power, overlap_force):
     c = nb - 1  # the last bead on the fixed sensor
     d = max(length[c] - z[c], 0.0)
     force[c], power[c], overlap_force[c] = _contact_terms(d, -v[c], a_coef[c], gamma_coef[c])
+
+
+@njit(cache=True, inline="always")
+def chain1d_contacts_laws(z, v, chain, laws, force, power, energy, with_cap):
+    """chain1d_contacts for a chain with per-contact laws (structs.Chain1dLaws,
+    core/normal_law.py): force, damping power and stored energy per contact; advances each
+    contact's law state (its largest overlap, kept for every law: the max_overlap history).
+    ``with_cap``: the last contact is left to ``_law_cap_contact`` (its state advances once,
+    on the cap)."""
+    length, law, params, law_state = chain.contact_length, laws.law, laws.params, laws.state
+    nb = z.shape[0]
+    for c in range(nb - 1 if with_cap else nb):
+        if c < nb - 1:
+            d = max(length[c] - (z[c] - z[c + 1]), 0.0)
+            d_dot = v[c + 1] - v[c]
+        else:  # the last bead on the fixed sensor
+            d = max(length[c] - z[c], 0.0)
+            d_dot = -v[c]
+        f, f_el, _k, e = normal_force(law[c], params[c], law_state[c], d, d_dot)
+        law_state[c, STATE_MAX_OVERLAP] = max(law_state[c, STATE_MAX_OVERLAP], d)
+        force[c] = f
+        power[c] = (f - f_el) * d_dot
+        energy[c] = e
+
+
+@njit(cache=True, inline="always")
+def _law_cap_contact(z, v, chain, laws, cap_at, force, power, energy):
+    """The last contact by its law, the bead on the sensor cap at ``cap_at`` (position and
+    the velocity its dashpot sees; core/sensor.py); returns its force."""
+    c = z.shape[0] - 1
+    d = max(chain.contact_length[c] - (z[c] - cap_at[CAP_DISPLACEMENT]), 0.0)
+    d_dot = cap_at[CAP_VELOCITY] - v[c]
+    f, f_el, _k, e = normal_force(laws.law[c], laws.params[c], laws.state[c], d, d_dot)
+    laws.state[c, STATE_MAX_OVERLAP] = max(laws.state[c, STATE_MAX_OVERLAP], d)
+    force[c] = f
+    power[c] = (f - f_el) * d_dot
+    energy[c] = e
+    return f
+
+
+@njit(cache=True, inline="always")
+def _plastic_total(laws):
+    """The work of yielding summed over the contacts (normal_law.plastic_work)."""
+    total = 0.0
+    for c in range(laws.state.shape[0]):
+        total += plastic_work(laws.law[c], laws.params[c], laws.state[c])
+    return total
 
 
 @njit(cache=True, inline="always")
@@ -231,7 +279,7 @@ def _kick_drift(v, z, v_predicted, dissipated, accel, power, half_dt, dt):
 
 
 @njit(cache=True)
-def integrate_chain1d(chain, state, run, samples):
+def integrate_chain1d(chain, state, run, samples, laws=None):
     """Advance ``state`` (structs.Chain1dState) of ``chain`` (structs.Chain1d) by velocity
     Verlet, ``run.n_steps`` steps of ``run.dt`` (structs.Chain1dFixedSteps), in place.
 
@@ -240,7 +288,10 @@ def integrate_chain1d(chain, state, run, samples):
     run when a value is not finite or when the energy balance has drifted by more than
     ``run.energy_tolerance * run.energy_scale``. A run that returns STATUS_OK also writes
     ``samples.extrema`` and ``samples.max_overlap``: the largest sensor force (and its time)
-    and overlaps over every step, not only the sampled ones.
+    and overlaps over every step, not only the sampled ones. ``laws`` (structs.Chain1dLaws)
+    for a chain whose normal laws are not all Hertz (core/normal_law.py), advanced in place;
+    None (an all-Hertz chain) compiles the Hertz loop alone: numba prunes the ``laws is
+    None`` branches, so that kernel is the one before the law interface.
     Returns (status, steps taken, samples written).
     """
     z, v = state.height, state.velocity
@@ -252,8 +303,10 @@ def integrate_chain1d(chain, state, run, samples):
     v_predicted = np.zeros(nb)
     # dissipated energy per contact (trapezoid rule in time), summed only at samples
     dissipated = np.zeros(nb)
-    chain1d_forces(z, v, chain, inv_mass, force, power, overlap_force, accel)
-    kinetic, contact, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
+    # per-contact laws (core/normal_law.py): overlap_force then holds each contact's stored
+    # energy, so the sum's factor is 1; the Hertz loop gives d F_el (energy: 2/5 of it)
+    fraction = HERTZ_ENERGY_FRACTION
+    plastic = 0.0
     # the sensor cap on its spring (core.sensor), if the chain has one
     sensor = chain.sensor_cap_mass > 0.0
     k_s, m_c = chain.sensor_stiffness, chain.sensor_cap_mass
@@ -261,18 +314,34 @@ def integrate_chain1d(chain, state, run, samples):
     cap = state.cap
     cap_predicted = np.zeros(CAP_ENTRIES)
     cap_accel = 0.0
-    if sensor:
-        chain1d_cap_contact(z, v, chain, cap, force, power, overlap_force)
-        accel[nb - 1] = _accel(nb - 1, force, inv_mass, gravity)
-        cap_accel = cap_acceleration(force[nb - 1], cap, k_s, inv_cap_mass)
+    if laws is None:
+        chain1d_forces(z, v, chain, inv_mass, force, power, overlap_force, accel)
         kinetic, contact, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
+    else:
+        fraction = 1.0
+        chain1d_contacts_laws(z, v, chain, laws, force, power, overlap_force, sensor)
+        if sensor:
+            _law_cap_contact(z, v, chain, laws, cap, force, power, overlap_force)
+        for i in range(nb):
+            accel[i] = _accel(i, force, inv_mass, gravity)
+        kinetic, _, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
+        contact = _total(overlap_force)  # overlap_force holds the energies
+        plastic = _plastic_total(laws)
+    if sensor:
+        if laws is None:
+            chain1d_cap_contact(z, v, chain, cap, force, power, overlap_force)
+            accel[nb - 1] = _accel(nb - 1, force, inv_mass, gravity)
+        cap_accel = cap_acceleration(force[nb - 1], cap, k_s, inv_cap_mass)
+        if laws is None:
+            kinetic, contact, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
         cap_kinetic, cap_spring = cap_energies(cap, k_s, m_c)
         kinetic += cap_kinetic
         contact += cap_spring
         samples.sensor_signal[0] = cap_signal(cap, k_s)
-    energy_start = kinetic + contact + gravity_pe
+    energy_start = kinetic + contact + gravity_pe + plastic
     n_samples = samples.energy.shape[0]
     _record(0, force, kinetic, contact, gravity_pe, 0.0, samples)
+    samples.dissipated_plastic[0] = plastic
     # extrema over every step: the sensor force, and each contact's largest overlap x
     # elastic force (monotonic in the overlap; turned into overlaps once, at the end)
     peak_force = force[nb - 1]
@@ -285,12 +354,21 @@ def integrate_chain1d(chain, state, run, samples):
     half_dt = 0.5 * dt
     for step in range(1, n_steps + 1):
         _kick_drift(v, z, v_predicted, dissipated, accel, power, half_dt, dt)
-        chain1d_contacts(z, v_predicted, chain, force, power, overlap_force)
+        if laws is None:
+            chain1d_contacts(z, v_predicted, chain, force, power, overlap_force)
+        else:
+            chain1d_contacts_laws(z, v_predicted, chain, laws, force, power, overlap_force,
+                                  sensor)
         if sensor:
             cap_kick_drift(cap, cap_predicted, cap_accel, half_dt, dt)
-            cap_accel = cap_acceleration(
-                chain1d_cap_contact(z, v_predicted, chain, cap_predicted, force, power,
-                                    overlap_force), cap, k_s, inv_cap_mass)
+            if laws is None:
+                cap_accel = cap_acceleration(
+                    chain1d_cap_contact(z, v_predicted, chain, cap_predicted, force, power,
+                                        overlap_force), cap, k_s, inv_cap_mass)
+            else:
+                cap_accel = cap_acceleration(
+                    _law_cap_contact(z, v_predicted, chain, laws, cap_predicted, force, power,
+                                     overlap_force), cap, k_s, inv_cap_mass)
             cap[CAP_VELOCITY] += half_dt * cap_accel
         for i in range(nb):  # one pass: new accelerations, closing kick, dissipation
             accel[i] = _accel(i, force, inv_mass, gravity)
@@ -313,24 +391,32 @@ def integrate_chain1d(chain, state, run, samples):
                 contact += overlap_force[i]
                 gravity_pe += weight[i] * z[i]
                 dissipated_sum += dissipated[i]
-            contact *= HERTZ_ENERGY_FRACTION
+            contact *= fraction
             if sensor:
                 cap_kinetic, cap_spring = cap_energies(cap, k_s, m_c)
                 kinetic += cap_kinetic
                 contact += cap_spring
             total = kinetic + contact + gravity_pe + dissipated_sum
+            if laws is not None:
+                plastic = _plastic_total(laws)
+                total += plastic
             if row < n_samples:
                 _record(row, force, kinetic, contact, gravity_pe, dissipated_sum, samples)
                 if sensor:
                     samples.sensor_signal[row] = cap_signal(cap, k_s)
+                if laws is not None:
+                    samples.dissipated_plastic[row] = plastic
                 row += 1
             status = energy_guard(total, energy_start, allowed_drift)
             if status != STATUS_OK:
                 return status, step, row
     peak_force, peak_time = parabolic_peak(peak_before, peak_force, peak_after,
                                            not after_pending, peak_step, dt)
-    _record_extrema(peak_force, peak_time,
-                    _overlaps_of_overlap_force(overlap_force_max, chain.hertz_coef), samples)
+    if laws is None:
+        _record_extrema(peak_force, peak_time,
+                        _overlaps_of_overlap_force(overlap_force_max, chain.hertz_coef), samples)
+    else:
+        _record_extrema(peak_force, peak_time, laws.state[:, STATE_MAX_OVERLAP].copy(), samples)
     chain1d_by_contact(dissipated, samples.dissipated_by_contact)  # the last step: a sample
     return STATUS_OK, n_steps, row
 

@@ -67,6 +67,15 @@ class Chain1dState(NamedTuple):
     cap: np.ndarray = np.zeros(2)
 
 
+class Chain1dLaws(NamedTuple):
+    """The contacts' normal laws (core/normal_law.py), for a chain whose laws are not all
+    Hertz; the kernels take None for an all-Hertz chain (and compile their Hertz loop alone)."""
+
+    law: np.ndarray  # (N + 1,) int64 law ids
+    params: np.ndarray  # (N + 1, normal_law.LAW_PARAMS) parameter rows
+    state: np.ndarray  # (N + 1, normal_law.LAW_STATE): the law states, advanced in place
+
+
 class Chain1dFixedSteps(NamedTuple):
     """A fixed-step run (Verlet, Takahashi-Imada) and its stability guard."""
 
@@ -100,6 +109,9 @@ class Chain1dSamples(NamedTuple):
     dissipated_by_contact: np.ndarray
     # (n_samples,): what the transducer reads, k_s x the cap's compression (sensor on only)
     sensor_signal: np.ndarray
+    # (n_samples,): the work of yielding (normal_law.plastic_work, summed over the contacts);
+    # written with Chain1dLaws only
+    dissipated_plastic: np.ndarray
 
 
 # columns of Chain1dSamples.energy (the gravitational energy is sum m g z, not relative to
@@ -120,7 +132,7 @@ def chain1d_samples(n_samples: int, n_contacts: int) -> Chain1dSamples:
     return Chain1dSamples(np.empty((n_samples, n_contacts)),
                           np.empty((n_samples, CHAIN1D_ENERGY_ENTRIES)),
                           np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES),
-                          np.zeros(OVERLAP_ENTRIES), np.zeros(n_samples))
+                          np.zeros(OVERLAP_ENTRIES), np.zeros(n_samples), np.zeros(n_samples))
 
 
 # =========================================================================================

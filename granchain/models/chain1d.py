@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from granchain import probes
+from granchain.contact_laws import BY_ID, HERTZ_LAW, LAW_STATE, STATE_MAX_OVERLAP
 from granchain.core import load_kernel
 from granchain.core.chain1d import (
     integrate_chain1d,
@@ -23,6 +24,7 @@ from granchain.core.structs import (
     Chain1d,
     Chain1dAdaptiveSteps,
     Chain1dFixedSteps,
+    Chain1dLaws,
     Chain1dState,
     chain1d_samples,
 )
@@ -33,6 +35,7 @@ from granchain.models.base import (
     RunResult,
     SimulationError,
     auto_t_end_cause,
+    chain_laws,
     check_step_budget,
     normal_contacts,
     step_key,
@@ -67,8 +70,21 @@ def build_chain(scene: Scene) -> Chain1d:
                    gravity=scene.gravity)
 
 
-def initial_state(scene: Scene, chain: Chain1d) -> Chain1dState:
-    """Positions and velocities at t = 0: chain settled (if asked), striker face just touching."""
+def build_laws(scene: Scene) -> Chain1dLaws | None:
+    """The contacts' normal laws (models.base.chain_laws) with a zero state, or None for an
+    all-Hertz chain (the kernels' Hertz loop)."""
+    laws = chain_laws(scene)
+    if laws is None:
+        return None
+    return Chain1dLaws(law=laws[0], params=laws[1],
+                       state=np.zeros((laws[0].shape[0], LAW_STATE)))
+
+
+def initial_state(scene: Scene, chain: Chain1d,
+                  laws: Chain1dLaws | None = None) -> Chain1dState:
+    """Positions and velocities at t = 0: chain settled (if asked), striker face just touching.
+    With ``laws``, each contact's preload follows its own loading curve, and its state holds
+    that overlap as the largest so far."""
     n = scene.beads.count
     length, a = chain.contact_length.tolist(), chain.hertz_coef.tolist()  # floats: fast scalars
     g = scene.gravity if scene.solver.settle else 0.0
@@ -78,7 +94,11 @@ def initial_state(scene: Scene, chain: Chain1d) -> Chain1dState:
     cap_displacement = -n * m * g / scene.sensor_stiffness if scene.sensor_spring else 0.0
     below = cap_displacement
     for c in range(n, 0, -1):  # from the sensor up; contact c carries beads 1..c
-        delta = (c * m * g / a[c]) ** (2.0 / 3.0)
+        if laws is not None:  # the law's own loading curve (contact_laws)
+            delta = BY_ID[int(laws.law[c])].overlap_at_force(laws.params[c], c * m * g)
+            laws.state[c, STATE_MAX_OVERLAP] = delta
+        else:
+            delta = HERTZ_LAW.overlap_at_force(HERTZ_LAW.coefficient_row(a[c]), c * m * g)
         z[c] = below + length[c] - delta
         below = z[c]
     z[0] = z[1] + length[0]
@@ -96,7 +116,8 @@ def simulate(scene: Scene) -> RunResult:
         raise SimulationError(f"the sensor cap (sensor.stiffness, sensor.cap_mass) runs on "
                               f"verlet and dopri5 only, not {scene.solver.integrator}")
     chain = build_chain(scene)
-    state = initial_state(scene, chain)
+    laws = build_laws(scene)  # verlet only (config refuses the rest: contact_laws twins)
+    state = initial_state(scene, chain, laws)
     plan = registry.LEVELS[NAME].plan(scene)  # chain1d_plan.plan: dt, t_end, samples
     dt, every, n_steps, n_samples = plan.dt, plan.strides["t"], plan.steps, plan.samples["t"]
     if plan.budgeted:
@@ -121,9 +142,12 @@ def simulate(scene: Scene) -> RunResult:
         fixed_step = integrate_chain1d_ti if scene.solver.integrator == TI else integrate_chain1d
         run = Chain1dFixedSteps(dt=dt, n_steps=n_steps, sample_every=every, energy_scale=e_in,
                                 energy_tolerance=tolerance)
-        kernel_load = load_kernel(fixed_step, chain, state, run, samples)
+        # verlet takes the laws (None: its Hertz loop alone); the others run Hertz only
+        args = (chain, state, run, samples) if fixed_step is integrate_chain1d_ti else (
+            chain, state, run, samples, laws)
+        kernel_load = load_kernel(fixed_step, *args)
         start = time.perf_counter()
-        status, steps, _rows = fixed_step(chain, state, run, samples)
+        status, steps, _rows = fixed_step(*args)
         wall = time.perf_counter() - start
         t_reached, dt_used = steps * dt, dt
     if status != STATUS_OK:
@@ -139,6 +163,8 @@ def simulate(scene: Scene) -> RunResult:
     if probes.has_probes(scene):  # every contact is recorded: the probes read their columns
         output[probes.PROBE_HISTORY] = probes.probe_forces(
             scene, np.arange(samples.contact_force.shape[1]), samples.contact_force)
+    if laws is not None:  # the work of yielding (core/normal_law.py)
+        output["dissipated_plastic"] = samples.dissipated_plastic
     histories, units, time_bases = pack(scene, LEVELS["chain1d"], output, {"t": t},
                                         raw_energy_terms=True)
     return RunResult(
