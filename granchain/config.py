@@ -27,22 +27,23 @@ from typing import Any
 import yaml
 
 from granchain import geometry, study
+from granchain.assembly import assemble, effective_modulus, hertz_contact_time, reduced_mass
 from granchain.errors import GranchainError
 from granchain.models import base, registry
 from granchain.scene import (
     CONTACT_ROLES,
     DOFS,
+    ROLE_ALIASES,
+    Beads,
     Field,
     Material,
     RoleValues,
     Scene,
     Solver,
     Unresolvable,
-    effective_modulus,
     get_path,
-    hertz_contact_time,
     of_role,
-    reduced_mass,
+    positive,
     replace_path,
     sections,
     settings,
@@ -358,6 +359,8 @@ class _Resolver:
             raise self.fail(key, f"a value ({shown_kind})", value)
         if field.auto and value == "auto":
             return None
+        if field.per_bead and isinstance(value, (list, dict)):
+            return self._convert_per_bead(key, field, value)
         if field.many:
             items = value if isinstance(value, list) else [value]
             if not items:
@@ -380,9 +383,34 @@ class _Resolver:
             self._check_plausible(key, field, value, out)
         return out
 
+    def _convert_per_bead(self, key: str, field: Field, value: list | dict) -> PerBead:
+        """A per-bead key's list or pattern, each value read as the key's own (expanded to
+        beads.count values by ``_per_bead``, once the count is known)."""
+        single = dataclasses.replace(field, per_bead=False)
+        if isinstance(value, list):
+            if not value:
+                raise self.fail(key, "a value, a list of beads.count values or a pattern "
+                                "({repeat: [...]} | {taper: q, first: R})", value)
+            return PerBead("list", tuple(self.convert(f"{key}[{i}]", single, v)
+                                         for i, v in enumerate(value)), value)
+        if set(value) == {"repeat"} and isinstance(value["repeat"], list) and value["repeat"]:
+            cell = value["repeat"]
+            return PerBead("repeat", tuple(self.convert(f"{key}.repeat[{i}]", single, v)
+                                           for i, v in enumerate(cell)), value)
+        if set(value) == {"taper", "first"} and field.kind in DIMENSIONS:
+            ratio = self.convert(f"{key}.taper", Field("dimensionless", check=positive),
+                                 value["taper"])
+            first = self.convert(f"{key}.first", single, value["first"])
+            return PerBead("taper", (first, ratio), value)
+        shapes = "{repeat: [a, b, ...]}" + (" | {taper: q, first: R}" if field.kind in DIMENSIONS
+                                           else "")
+        raise self.fail(key, f"a value, a list of beads.count values or a pattern {shapes}",
+                        value)
+
     def _convert_roles(self, key: str, field: Field, value: dict) -> float | RoleValues:
         """A per-role key given as a map: each role's value (a role left out keeps the key's
         default); one float when the roles agree, so the map shares the scalar's run id."""
+        value = _role_names(self, value, field.roles, f"{key}.")
         for role in value:
             if role not in field.roles:
                 where = excerpt(f"{self.name(key)}.{role}", VALUE_EXCERPT)
@@ -519,9 +547,27 @@ def _suggest(key: str, options: Iterable[str]) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
+def _role_names(res: _Resolver, raw: Mapping, known: Iterable[str], prefix: str) -> Mapping:
+    """``raw`` with a role's other name (scene.ROLE_ALIASES: bead_bead, bead_guide) as the
+    role it names; both names of one role are refused."""
+    if not any(k in ROLE_ALIASES and ROLE_ALIASES[k] in known for k in raw):
+        return raw
+    out = {}
+    for k, v in raw.items():
+        name = ROLE_ALIASES.get(k, k) if k in ROLE_ALIASES and ROLE_ALIASES[k] in known else k
+        if name in out:
+            alias = next(a for a, role in ROLE_ALIASES.items() if role == name)
+            key = f"{prefix}{alias}"
+            raise ConfigError(f"{res.origins.of(key)}: {excerpt(key, VALUE_EXCERPT)}: the "
+                              f"role {prefix}{name}, given too: give one of the two")
+        out[name] = v
+    return out
+
+
 def _resolve_tree(res: _Resolver, schema: Mapping, raw: Mapping, prefix: str = "") -> dict:
     if not isinstance(raw, Mapping):
         raise res.fail(prefix.rstrip(".") or "<top level>", "a mapping of keys", raw)
+    raw = _role_names(res, raw, schema.keys(), prefix)
     for k in raw:
         if k not in schema:
             key = f"{prefix}{k}"
@@ -708,7 +754,8 @@ def resolved_value(scene: Scene, key: str,
         return of_role(get_path(scene, _PATHS[parent]), last)
     parts = key.split(".")
     if parts[0] == "materials" and len(parts) == 3:
-        used = {get_path(scene, path).name: get_path(scene, path) for path in _SCENE_MATERIALS}
+        used = {m.name: m for path in _SCENE_MATERIALS
+                for m in _as_tuple(get_path(scene, path))}
         material = used.get(parts[1]) or (materials or {}).get(parts[1])
         if material is not None and hasattr(material, parts[2]):
             value = getattr(material, parts[2])
@@ -1095,7 +1142,7 @@ def _check_viscoelastic_use(res: _Resolver, scene: Scene) -> None:
     positive relaxed modulus (fitted here, for the materials a scene uses only)."""
     from granchain import viscoelastic
 
-    for key, material in (("beads.material", scene.beads.material),
+    for key, material in (*(("beads.material", m) for m in scene.beads.materials),
                           ("striker.material", scene.striker.material),
                           ("sensor.material", scene.sensor)):
         if material.viscoelastic:
@@ -1279,6 +1326,56 @@ def _lookup(tree: Mapping[str, Any], key: str) -> Any:
     return tree
 
 
+@dataclass(frozen=True)
+class PerBead:
+    """A per-bead key's list or pattern as read (``_Resolver._convert_per_bead``)."""
+
+    form: str  # list | repeat | taper
+    values: tuple  # the list, the repeated cell, or (first, ratio)
+    typed: Any  # what the config gave
+
+
+def _per_bead(res: _Resolver, key: str, value: Any, count: int) -> Any:
+    """A per-bead key's value for ``count`` beads: the scalar as it is; a list of exactly
+    ``count`` values, a repeated cell cut where the chain ends, or a taper (bead 1 ``first``,
+    each next one ``ratio`` times the one before); one value where every bead's agrees (the
+    scalar's run id and histories)."""
+    if not isinstance(value, PerBead):
+        return value
+    if value.form == "list":
+        if len(value.values) != count:
+            expected = f"one value or a list of beads.count = {count} values"
+            raise ConfigError(f"{res.fail(key, expected, value.typed)} "
+                              f"({len(value.values)} values)")
+        beads = value.values
+    elif value.form == "repeat":
+        cell = value.values
+        beads = tuple(cell[k % len(cell)] for k in range(count))
+    else:
+        first, ratio = value.values
+        beads = [first]
+        for _ in range(count - 1):
+            beads.append(beads[-1] * ratio)
+        beads = tuple(beads)
+    return beads[0] if all(b == beads[0] for b in beads) else beads
+
+
+def _bead_masses(scene_beads: dict, res: _Resolver, key: str) -> dict:
+    """Beads whose radii or materials vary and whose mass the config did not give: each
+    mass from its material's density, rho (4/3) pi R^3; otherwise as they are."""
+    radius, material = scene_beads["radius"], scene_beads["material"]
+    if not isinstance(res.typed.get(key), Default) or not (
+            isinstance(radius, tuple) or isinstance(material, tuple)):
+        return scene_beads
+    n = scene_beads["count"]
+    radii = radius if isinstance(radius, tuple) else (radius,) * n
+    mats = material if isinstance(material, tuple) else (material,) * n
+    masses = tuple(m.density * 4.0 / 3.0 * math.pi * r**3 for r, m in zip(radii, mats,
+                                                                          strict=True))
+    return {**scene_beads, "mass": masses[0] if all(m == masses[0] for m in masses)
+            else masses}
+
+
 def _build(cls: type, res: _Resolver, tree: dict, materials: Mapping[str, Material],
            picks: Mapping[str, Any], key: str = "") -> Any:
     """One scene section from the resolved config, field by field: a setting takes its key's
@@ -1293,9 +1390,17 @@ def _build(cls: type, res: _Resolver, tree: dict, materials: Mapping[str, Materi
             continue
         full_key = key + (spec.key or f.name)
         value = picks[full_key] if spec.many else _lookup(tree, full_key)
+        if spec.per_bead:
+            value = _per_bead(res, full_key, value, values["count"])
         if spec.kind == "material":
-            value = _material(res, full_key, value, materials)
+            value = (tuple(_material(res, f"{full_key}[{i}]", v, materials)
+                           for i, v in enumerate(value)) if isinstance(value, tuple)
+                     else _material(res, full_key, value, materials))
+            if isinstance(value, tuple) and all(m == value[0] for m in value):
+                value = value[0]
         values[f.name] = value
+    if cls is Beads:
+        values = _bead_masses(values, res, f"{key}mass")
     return cls(**values)
 
 
@@ -1394,7 +1499,7 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
         raise res.fail("analysis.arrival_at", f"a time shorter than analysis.window "
                        f"({shown(res.typed_or('analysis.window', analysis.window))})",
                        res.typed_or("analysis.arrival_at", analysis.arrival_at))
-    chain_height = 2 * beads.radius * (beads.count - 1)
+    chain_height = geometry.chain_height(guides.shape, 0.0, beads.count, beads.radius)
     for i, delta in enumerate(offsets):
         typed = res.typed_or(f"offsets[{i}]", delta)
         # A half sine of N touching beads cannot bow out further than about a third of its
@@ -1404,7 +1509,7 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
                            f"an offset below {0.35 * chain_height * 1e3:.1f} mm for this chain",
                            typed)
         # centre line to the guide line (the tubes' axes, in the plane)
-        reach = geometry.guide_reach(beads.radius, guides.radius, guides.clearance,
+        reach = geometry.guide_reach(beads.largest_radius, guides.radius, guides.clearance,
                                      guides.tube_cos)
         if geometry.fold_excess(guides.shape, delta, beads.count, beads.radius, reach) >= 0.0:
             limit = geometry.folding_offset(guides.shape, delta, beads.count, beads.radius,
@@ -1455,10 +1560,12 @@ class RunPlan:
 
 def shortest_contact(scene: Scene) -> tuple[float, str]:
     """(duration, what) of the shortest contact the scene can have: the Hertz impact time
-    (scene.hertz_contact_time) of its striker on the top bead at the impact speed v, and of
+    (assembly.hertz_contact_time) of its striker on the top bead at the impact speed v, and of
     a bead on the next bead or on the sensor at the top bead's largest speed 2 M v / (M + m)
     (an elastic impact of the striker M on a free bead m)."""
     b, striker = scene.beads, scene.striker
+    if not b.uniform:
+        return _shortest_contact_of_rows(scene)
     v = striker.impact_velocity
     u = 2.0 * striker.mass / (striker.mass + b.mass) * v
     bead_pair = effective_modulus(b.material, b.material)
@@ -1472,6 +1579,27 @@ def shortest_contact(scene: Scene) -> tuple[float, str]:
          f"a bead on the sensor at {u:.3g} m/s"),
     ]
     return min(candidates)
+
+
+def _shortest_contact_of_rows(scene: Scene) -> tuple[float, str]:
+    """``shortest_contact`` of a chain of unequal beads, row by row of its assembly: the
+    striker on bead 1 at v, every other chain contact at bead 1's largest speed."""
+    x = assemble(scene)
+    v = scene.striker.impact_velocity
+    u = 2.0 * scene.striker.mass / (scene.striker.mass + float(x.mass[1])) * v
+    out = []
+    for row in range(x.count + 1):
+        speed = v if row == 0 else u
+        what = (f"the {scene.striker.mass * 1e3:g} g striker on the top bead at {v:.3g} m/s"
+                if row == 0 else f"bead {row} on the sensor at {u:.3g} m/s" if row == x.count
+                else f"bead {row} on bead {row + 1} at {u:.3g} m/s")
+        out.append((hertz_contact_time(float(x.m_eff[row]), float(x.r_eff[row]),
+                                       float(x.e_eff[row]), speed), what))
+    return min(out)
+
+
+def _as_tuple(value: Any) -> tuple:
+    return value if isinstance(value, tuple) else (value,)
 
 
 def minimum_sample_rate(scene: Scene) -> float:
@@ -1492,7 +1620,7 @@ def guide_bending_period(scene: Scene) -> float:
     g, b = scene.guides, scene.beads
     ends = (_end_condition(g.bottom_fixed), _end_condition(g.top_fixed))
     beta_l = FIRST_MODE_BETA_L.get(ends, FIRST_MODE_BETA_L.get(ends[::-1], 1.8751))
-    length = 2.0 * b.radius * b.count
+    length = b.stack_length
     m = g.material
     modulus = m.youngs_modulus
     if m.viscoelastic:  # E_inf, then the storage modulus at the mode's own frequency
@@ -1509,7 +1637,7 @@ def _beam_frequency_bound(scene: Scene) -> float:
     """rad/s: Irons' bound of the guides' elements, as models.dem's dt: auto uses it."""
     g, b = scene.guides, scene.beads
     mass = g.mass_matrix
-    length = ELEMENT_LENGTH_MARGIN * 2.0 * b.radius * b.count / g.elements
+    length = ELEMENT_LENGTH_MARGIN * b.stack_length / g.elements
     e, rho = g.material.youngs_modulus, g.material.density
     if g.material.viscoelastic:  # the instantaneous modulus E_inf + sum E_k
         from granchain import viscoelastic

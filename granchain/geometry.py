@@ -93,33 +93,63 @@ def guide_reach(radius: float, guide_radius: float, clearance: float,
     return (radius + guide_radius) * tube_cos + clearance
 
 
-def _march(curve: Curve, count: int, spacing: float) -> np.ndarray:
-    """Parameters s_k of ``count`` points on the curve with chord ``spacing``, from s = 0."""
-    if float(np.max(np.abs(curve(np.linspace(0.0, spacing * count, 7))[1]))) == 0.0:
-        return spacing * np.arange(count)  # straight
+Radii = float | tuple[float, ...]  # one bead radius, or beads 1..N's from the striker end
+
+
+def _spacing(count: int, radius: Radii) -> float | tuple[float, ...]:
+    """The chords between consecutive centres from the bottom (bead N) up: 2R for equal
+    beads (one float), else R_N + R_N-1, ..., R_2 + R_1."""
+    if not isinstance(radius, tuple):
+        return 2 * radius
+    up = radius[::-1]
+    return tuple(up[k] + up[k + 1] for k in range(count - 1))
+
+
+def _bottom(radius: Radii) -> float:
+    """The radius of the bead on the sensor face (bead N)."""
+    return radius[-1] if isinstance(radius, tuple) else radius
+
+
+def _largest(radius: Radii) -> float:
+    return max(radius) if isinstance(radius, tuple) else radius
+
+
+def _march(curve: Curve, count: int, spacing: float | tuple[float, ...]) -> np.ndarray:
+    """Parameters s_k of ``count`` points on the curve with chord ``spacing`` (one, or each
+    chord's from the first point), from s = 0."""
+    chords = spacing if isinstance(spacing, tuple) else None
+    length = math.fsum(chords) if chords is not None else spacing * count
+    if float(np.max(np.abs(curve(np.linspace(0.0, length, 7))[1]))) == 0.0:  # straight
+        if chords is None:
+            return spacing * np.arange(count)
+        return np.concatenate([[0.0], np.cumsum(chords)])
     s = [0.0]
-    for _ in range(count - 1):
+    for k in range(count - 1):
+        spacing_k = chords[k] if chords is not None else spacing
         s0 = s[-1]
         x0 = float(curve(s0)[0])
 
-        def gap(t, s0=s0, x0=x0):
-            return math.hypot(float(curve(t)[0]) - x0, t - s0) - spacing
+        def gap(t, s0=s0, x0=x0, spacing_k=spacing_k):
+            return math.hypot(float(curve(t)[0]) - x0, t - s0) - spacing_k
 
         # the chord reaches `spacing` by t = s0 + spacing; the margin keeps f(b) > 0 where
         # s0 + spacing - s0 rounds below spacing (long, nearly straight chains)
-        s.append(brentq(gap, s0 + 1e-12 * spacing, s0 + spacing * (1 + 1e-9), xtol=1e-15,
+        s.append(brentq(gap, s0 + 1e-12 * spacing_k, s0 + spacing_k * (1 + 1e-9), xtol=1e-15,
                         rtol=1e-15))
     return np.array(s)
 
 
-def chain_height(shape: str, offset: float, count: int, radius: float) -> float:
-    """H: the height between end centres so that consecutive centres are 2R apart."""
-    straight = 2 * radius * (count - 1)
+def chain_height(shape: str, offset: float, count: int, radius: Radii) -> float:
+    """H: the height between end centres so that consecutive centres are R_i + R_i+1 (2R)
+    apart."""
+    spacing = _spacing(count, radius)
+    straight = (math.fsum(spacing) if isinstance(spacing, tuple)
+                else 2 * radius * (count - 1))
     if offset == 0.0 or count < 2:
         return straight
 
     def miss(h):
-        return _march(centre_line(shape, offset, h), count, 2 * radius)[-1] - h
+        return _march(centre_line(shape, offset, h), count, spacing)[-1] - h
 
     if miss(straight) >= 0.0:  # an offset too small to shorten the chain in floating point
         return straight
@@ -144,31 +174,36 @@ def _offset_point(curve: Curve, s: float, dist: float, radius: float) -> tuple[f
     return float(x) + dist / norm, radius + s - dist * float(xp) / norm
 
 
-def build_geometry(shape: str, offset: float, count: int, radius: float, guide_radius: float,
+def build_geometry(shape: str, offset: float, count: int, radius: Radii, guide_radius: float,
                    clearance: float, elements: int, tube_cos: float = 1.0) -> ChainGeometry:
+    """The placed chain (bead N's centre R_N above the sensor face, each next one R_i +
+    R_i+1 further along the centre line) and its guides, whose lines lie at the largest
+    bead's reach (a smaller bead has the difference as clearance)."""
     h = chain_height(shape, offset, count, radius)
     curve = centre_line(shape, offset, h)
-    s = _march(curve, count, 2 * radius)
+    s = _march(curve, count, _spacing(count, radius))
     x = np.asarray(curve(s)[0], float)
-    beads = np.column_stack([x, radius + s])[::-1].copy()
-    top = h + 2 * radius
+    bottom = _bottom(radius)  # the curve's s = 0 at bead N's centre
+    beads = np.column_stack([x, bottom + s])[::-1].copy()
+    top = h + 2 * radius if not isinstance(radius, tuple) else h + radius[0] + radius[-1]
     guides = []
     monitor = 0
     for side in (-1.0, 1.0):
-        span = guide_reach(radius, guide_radius, clearance, tube_cos)
+        span = guide_reach(_largest(radius), guide_radius, clearance, tube_cos)
         dist = side * span
 
         def world_y(t, dist=dist):
-            return _offset_point(curve, t, dist, radius)[1]
+            return _offset_point(curve, t, dist, bottom)[1]
 
-        s_lo = brentq(lambda t: world_y(t), -radius - 2 * span, h, xtol=1e-15)
-        s_hi = brentq(lambda t: world_y(t) - top, 0.0, h + radius + 2 * span, xtol=1e-15)
+        reach = _largest(radius)
+        s_lo = brentq(lambda t: world_y(t), -reach - 2 * span, h, xtol=1e-15)
+        s_hi = brentq(lambda t: world_y(t) - top, 0.0, h + reach + 2 * span, xtol=1e-15)
         dense = np.linspace(s_lo, s_hi, 40 * elements + 1)
-        pts = np.array([_offset_point(curve, t, dist, radius) for t in dense])
+        pts = np.array([_offset_point(curve, t, dist, bottom) for t in dense])
         arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
         # equal arc length stations, refined on the exact offset curve
         stations = np.interp(np.linspace(0, arc[-1], elements + 1), arc, dense)
-        nodes = np.array([_offset_point(curve, t, dist, radius) for t in stations])
+        nodes = np.array([_offset_point(curve, t, dist, bottom) for t in stations])
         slope = np.asarray(curve(stations)[1], float)
         angles = np.arctan2(1.0, slope)
         guides.append((nodes, angles))

@@ -37,13 +37,13 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
-from types import SimpleNamespace
 
 import numpy as np
 
 from granchain import analysis
+from granchain.assembly import bead_sensor_hertz
 from granchain.models.base import contact_kinds, yield_onset
-from granchain.scene import SIGNAL_CHOICES, bead_sensor_hertz, impact_energy
+from granchain.scene import SIGNAL_CHOICES, Scene, from_dict, impact_energy
 
 NAN = math.nan
 PRELOAD_CHOICES = ("keep", "subtract")
@@ -318,9 +318,10 @@ def analysis_version(attrs: dict) -> int:
     return int(attrs.get("analysis_version", UNRECORDED_ANALYSIS_VERSION))
 
 
-def stored_scene(scene_json: str) -> SimpleNamespace:
-    """A stored run's scene JSON with attribute access, as the scene's helpers read it."""
-    return json.loads(scene_json, object_hook=lambda d: SimpleNamespace(**d))
+def stored_scene(scene_json: str) -> Scene:
+    """A stored run's scene JSON as the Scene it was (scene.from_dict: a key an older store
+    lacks at its neutral value), so that the assembly and the scene's helpers read it."""
+    return from_dict(json.loads(scene_json))
 
 
 def rederive(histories: dict[str, np.ndarray], scene_json: str,

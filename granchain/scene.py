@@ -122,6 +122,11 @@ class Field:
     # contact roles the key may be given per (a mapping role -> value, CONTACT_ROLES); the
     # field then holds one float when every role has the same value, else a RoleValues
     roles: tuple[str, ...] = ()
+    # a per-bead key (docs/config.md): one value, a list of beads.count values (beads 1..N
+    # from the striker end) or a pattern {repeat: [...]} / {taper: q, first: R}; the field
+    # holds one value when every bead's agrees (so it shares the scalar's run id), else a
+    # tuple of every bead's
+    per_bead: bool = False
 
     def __post_init__(self) -> None:
         if self.neutral is _SAME_AS_DEFAULT:
@@ -198,7 +203,7 @@ def auto_slide_stiffness(scene: Any) -> float:
     stiffness n E A / L of a straight guide as long as the chain (L = 2 R N): the stuck
     slider is then a fixed end to 1 %."""
     g = scene.guides
-    length = 2.0 * scene.beads.radius * scene.beads.count
+    length = scene.beads.stack_length
     return (TOP_SLIDE_STIFFNESS_FACTOR * g.tubes_per_side * g.material.youngs_modulus * g.area
             / length)
 
@@ -243,14 +248,36 @@ class Material:
 @dataclass(frozen=True)
 class Beads:
     count: int = setting("int", 21, check=at_least(1, "at least 1 bead"))
-    radius: float = setting("length", 9.53e-3, check=positive,
-                            plausible=("0.1 mm", "10 cm"))  # m
-    mass: float = setting("mass", 28.2e-3, check=positive, plausible=("10 mg", "10 kg"))  # kg
-    material: Material = setting("material", "steel_440c")
+    # each: one value, or a tuple of beads 1..N's (per_bead; granchain.assembly reads them)
+    radius: float | tuple[float, ...] = setting("length", 9.53e-3, check=positive,
+                                                plausible=("0.1 mm", "10 cm"),
+                                                per_bead=True)  # m
+    mass: float | tuple[float, ...] = setting("mass", 28.2e-3, check=positive,
+                                              plausible=("10 mg", "10 kg"), per_bead=True)  # kg
+    material: Material | tuple[Material, ...] = setting("material", "steel_440c",
+                                                        per_bead=True)
 
     @property
-    def moment_of_inertia(self) -> float:
-        return 0.4 * self.mass * self.radius**2
+    def uniform(self) -> bool:
+        """One radius, mass and material for every bead (the paper's chain)."""
+        return not any(isinstance(v, tuple) for v in (self.radius, self.mass, self.material))
+
+    @property
+    def largest_radius(self) -> float:
+        """m: the largest bead's (the guides' lines lie at its reach)."""
+        return max(self.radius) if isinstance(self.radius, tuple) else self.radius
+
+    @property
+    def materials(self) -> tuple[Material, ...]:
+        """The beads' distinct materials, in bead order."""
+        m = self.material
+        return tuple(dict.fromkeys(m)) if isinstance(m, tuple) else (m,)
+
+    @property
+    def stack_length(self) -> float:
+        """m: the beads stacked touching, 2 R N (2 sum R_i)."""
+        r = self.radius
+        return 2.0 * math.fsum(r) if isinstance(r, tuple) else 2.0 * r * self.count
 
 
 @dataclass(frozen=True)
@@ -346,6 +373,9 @@ class Guides:
 # The roles of contact.friction, contact.alpha_n and contact.alpha_t_ratio: steel_steel for
 # the bead-bead, striker and sensor contacts, steel_guide for the bead-guide contacts.
 CONTACT_ROLES = ("steel_steel", "steel_guide")
+# the roles by the contact type they are (whatever the materials): the same keys, the same
+# run ids (config: contact.alpha_n.bead_guide is contact.alpha_n.steel_guide)
+ROLE_ALIASES = {"bead_bead": "steel_steel", "bead_guide": "steel_guide"}
 
 
 @dataclass(frozen=True)
@@ -607,167 +637,71 @@ def _flatten(scene: Scene, obj: Any, prefix: str, out: dict[str, Any]) -> None:
         if dataclasses.is_dataclass(value):  # a section, or a material: each of its fields
             _flatten(scene, value, path + ".", out)
             continue
+        if isinstance(value, tuple) and value and dataclasses.is_dataclass(value[0]):
+            for k, item in enumerate(value):  # per-bead materials: each bead's fields
+                _flatten(scene, item, f"{path}[{k}].", out)
+            continue
         neutral = spec.resolved_neutral(scene) if spec else f.metadata.get("neutral",
                                                                            NO_NEUTRAL)
         if neutral is NO_NEUTRAL or value != neutral:
             out[path] = list(value) if isinstance(value, tuple) else value
 
 
-# --- contact coefficients (docs/model.md sections 2 and 3) -------------------------------------
-
-
-def effective_modulus(a: Material, b: Material) -> float:
-    """E_ij = [(1 - nu_i^2)/E_i + (1 - nu_j^2)/E_j]^-1."""
-    return 1.0 / (
-        (1 - a.poisson_ratio**2) / a.youngs_modulus + (1 - b.poisson_ratio**2) / b.youngs_modulus
-    )
-
-
-def effective_shear_modulus(a: Material, b: Material) -> float:
-    """G_ij = [(2 - nu_i)/G_i + (2 - nu_j)/G_j]^-1."""
-    return 1.0 / (
-        (2 - a.poisson_ratio) / a.shear_modulus + (2 - b.poisson_ratio) / b.shear_modulus
-    )
-
-
-def effective_radius(r_i: float, r_j: float) -> float:
-    """R_ij = R_i R_j / (R_i + R_j); math.inf is a flat face."""
-    if math.isinf(r_i):
-        return r_j
-    if math.isinf(r_j):
-        return r_i
-    return r_i * r_j / (r_i + r_j)
-
-
-def reduced_mass(m_i: float, m_j: float) -> float:
-    """m_ij = m_i m_j / (m_i + m_j); math.inf is a fixed body."""
-    if math.isinf(m_i):
-        return m_j
-    if math.isinf(m_j):
-        return m_i
-    return m_i * m_j / (m_i + m_j)
-
-
-def hertz_coefficient(r_eff: float, e_eff: float) -> float:
-    """A = (4/3) sqrt(R_ij) E_ij, so that f_n = A delta^(3/2)."""
-    return 4.0 / 3.0 * math.sqrt(r_eff) * e_eff
-
-
-def mindlin_coefficient(r_eff: float, g_eff: float) -> float:
-    """K_ij / sqrt(delta_n) = 8 sqrt(R_ij) G_ij."""
-    return 8.0 * math.sqrt(r_eff) * g_eff
-
-
-def tsuji_coefficient(alpha: float, m_eff: float, a_coef: float) -> float:
-    """gamma / delta^(1/4) = alpha sqrt(m_ij A) (convention: reduced mass m_ij,
-    docs/model.md §8)."""
-    return alpha * math.sqrt(m_eff * a_coef)
-
-
-def bead_bead_hertz(scene: Scene) -> float:
-    b = scene.beads
-    return hertz_coefficient(effective_radius(b.radius, b.radius),
-                             effective_modulus(b.material, b.material))
-
-
-def bead_striker_hertz(scene: Scene) -> float:
-    return hertz_coefficient(scene.beads.radius,
-                             effective_modulus(scene.beads.material, scene.striker.material))
-
-
-def bead_sensor_hertz(scene: Scene) -> float:
-    """A_w: the last-bead / sensor coefficient used by the transmitted energy."""
-    return hertz_coefficient(scene.beads.radius,
-                             effective_modulus(scene.beads.material, scene.sensor))
-
-
-def bead_guide_contact_frequency(scene: Scene) -> float:
-    """Hz: the frequency at which a viscoelastic guide's bead contact takes its modulus, the
-    inverse of the Hertz impact time (``hertz_contact_time``) of a bead (mass m) on the guide
-    (lambda R) at the impact speed v0, with E' at the contact's own frequency: from the storage
-    modulus at the reference frequency (or E_inf), iterated once (docs/model.md section 14)."""
-    from granchain import viscoelastic
-
-    beads, guide = scene.beads, scene.guides.material
-    r = scene.contact.sphere_cylinder_lambda * beads.radius
-    v = scene.striker.impact_velocity
-    e = guide.youngs_modulus
-    f = 0.0
-    for _ in range(2):
-        contact = dataclasses.replace(guide, youngs_modulus=e, prony=None, loss_factor=None)
-        f = 1.0 / hertz_contact_time(beads.mass, r, effective_modulus(beads.material, contact), v)
-        e = viscoelastic.modulus_at(guide, f)
-    return f
-
-
-def guide_contact_material(scene: Scene) -> Material:
-    """The guides' material as their bead contacts see it: itself if elastic; a viscoelastic
-    one's storage modulus at the contact frequency (``bead_guide_contact_frequency``)."""
-    guide = scene.guides.material
-    if not guide.viscoelastic:
-        return guide
-    from granchain import viscoelastic
-
-    e = viscoelastic.modulus_at(guide, bead_guide_contact_frequency(scene))
-    return dataclasses.replace(guide, youngs_modulus=e, prony=None, loss_factor=None,
-                               loss_band=None)
-
-
-def bead_guide_hertz(scene: Scene) -> float:
-    """B = (4/3) sqrt(lambda R) E' for the sphere-on-cylinder contact."""
-    lam = scene.contact.sphere_cylinder_lambda
-    return hertz_coefficient(lam * scene.beads.radius,
-                             effective_modulus(scene.beads.material, guide_contact_material(scene)))
-
-
-def tube_holder_factors(guides: Guides) -> tuple[float, float, float, float, float]:
-    """What the in-plane bead-guide law's coefficients are, per tube's: n tubes per side at
-    +-theta, each overlapped by the in-plane approach a times c = cos(theta), summed and
-    projected on the plane (docs/model.md section 15). Factors of (Hertz B, Tsuji gamma_n,
-    Mindlin k_t, tangential dashpot, friction mu): n c^(5/2), n c^(9/4), n c^(1/2),
-    n c^(1/4), 1 / c. All 1 for the paper's one tube per side in the plane."""
-    n, c = guides.tubes_per_side, guides.tube_cos
-    if n == 1 and c == 1.0:
-        return 1.0, 1.0, 1.0, 1.0, 1.0
-    return n * c**2.5, n * c**2.25, n * c**0.5, n * c**0.25, 1.0 / c
-
-
-def bead_bead_mindlin(scene: Scene) -> float:
-    """K / sqrt(delta) = 8 sqrt(R_ij) G_ij for two beads."""
-    b = scene.beads
-    return mindlin_coefficient(effective_radius(b.radius, b.radius),
-                               effective_shear_modulus(b.material, b.material))
-
-
-def bead_flat_mindlin(scene: Scene, flat: Material) -> float:
-    """K / sqrt(delta) for a bead on a flat face (striker or sensor): R_ij = R."""
-    return mindlin_coefficient(scene.beads.radius,
-                               effective_shear_modulus(scene.beads.material, flat))
-
-
-def bead_guide_mindlin(scene: Scene) -> float:
-    """K / sqrt(delta) = 8 sqrt(lambda R) G' for the sphere-on-cylinder contact."""
-    lam = scene.contact.sphere_cylinder_lambda
-    return mindlin_coefficient(lam * scene.beads.radius,
-                               effective_shear_modulus(scene.beads.material,
-                                                       guide_contact_material(scene)))
+# --- energies and wave speed (the contact coefficients: granchain.assembly) ----------------
 
 
 def impact_energy(scene: Scene) -> float:
     return 0.5 * scene.striker.mass * scene.striker.impact_velocity**2
 
 
-def hertz_contact_time(m_eff: float, r_eff: float, e_eff: float, v: float) -> float:
-    """Two-body Hertz contact duration t_c = 2.87 (m*^2 / (R* E*^2 v))^(1/5) (docs/model.md §8)."""
-    return 2.87 * (m_eff**2 / (r_eff * e_eff**2 * v)) ** 0.2
+def nesterenko_speed(scene: Scene, peak_force: float, bead: int = 1) -> float:
+    """Long-wave solitary-wave speed V_s of a wave with peak contact force F_m in a chain of
+    bead ``bead``'s (1..N) radius, mass and material (docs/model.md §8)."""
+    def of_bead(value: Any) -> Any:
+        return value[bead - 1] if isinstance(value, tuple) else value
 
-
-def nesterenko_speed(scene: Scene, peak_force: float) -> float:
-    """Long-wave solitary-wave speed V_s of a wave with peak contact force F_m
-    (docs/model.md §8)."""
-    m = scene.beads.material
-    a = 2 * scene.beads.radius
-    rho = scene.beads.mass / (4.0 / 3.0 * math.pi * scene.beads.radius**3)
+    m = of_bead(scene.beads.material)
+    r = of_bead(scene.beads.radius)
+    a = 2 * r
+    rho = of_bead(scene.beads.mass) / (4.0 / 3.0 * math.pi * r**3)
     return 0.6802 * (
         4 * m.youngs_modulus**2 * peak_force / (a**2 * rho**3 * (1 - m.poisson_ratio**2) ** 2)
     ) ** (1.0 / 6.0)
+
+
+def from_dict(data: dict, cls: type | None = None) -> Any:
+    """The Scene (or section ``cls``) of ``data``, a ``Scene.to_dict`` (a stored run's scene
+    JSON): lists back to tuples, role maps to RoleValues, materials and sections built; a
+    setting an older store lacks takes its neutral value (what granchain computed before the
+    key existed), SI."""
+    cls = Scene if cls is None else cls
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        spec = f.metadata.get("setting")
+        if f.name not in data:
+            if f.name in sections(cls):
+                values[f.name] = from_dict({}, sections(cls)[f.name])
+            elif spec is not None:
+                value = spec.neutral if spec.neutral is not NO_NEUTRAL else spec.default
+                if value == "auto":
+                    value = None
+                elif spec.kind in DIMENSIONS and isinstance(value, (int, float, str)):
+                    value = to_si(value, spec.kind)
+                values[f.name] = value
+            continue  # a plain field: its default
+        value = data[f.name]
+        if f.name in sections(cls):
+            value = from_dict(value, sections(cls)[f.name])
+        elif spec is not None and spec.kind == "material":
+            value = (tuple(from_dict(v, Material) for v in value) if isinstance(value, list)
+                     else from_dict(value, Material))
+        elif spec is not None and spec.roles and isinstance(value, dict):
+            value = RoleValues(**value)
+        elif isinstance(value, list):
+            value = _tuples(value)
+        values[f.name] = value
+    return cls(**values)
+
+
+def _tuples(value: Any) -> Any:
+    return tuple(_tuples(v) for v in value) if isinstance(value, list) else value

@@ -10,6 +10,7 @@ import time
 import pytest
 from click.testing import CliRunner
 
+from granchain.assembly import hertz_contact_time, reduced_mass
 from granchain.config import (
     MAX_YAML_NODES,
     ConfigError,
@@ -21,7 +22,6 @@ from granchain.config import (
     shortest_contact,
 )
 from granchain.models.base import force_window_end, max_contact_frequency
-from granchain.scene import hertz_contact_time, reduced_mass
 from granchain_cli.main import cli
 
 PAPER = "configs/paper.yaml"

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 
+from granchain.assembly import bead_guide_hertz, tsuji_coefficient
 from granchain.config import ConfigError, apply_overrides, build_config
 from granchain.core.structs import (
     GUIDE_TANGENTIAL_DAMPING,
@@ -14,7 +15,7 @@ from granchain.core.structs import (
 )
 from granchain.models.base import normal_contacts
 from granchain.models.dem import contact_table
-from granchain.scene import RoleValues, bead_guide_hertz, canonical, tsuji_coefficient
+from granchain.scene import RoleValues, canonical
 from tests.core.test_dem2d import R_G, Kernel, R
 
 CURVED = {"offsets": [40.5e-3]}
@@ -51,9 +52,9 @@ def test_the_roles_reach_the_contact_tables_of_every_level():
     assert (table.pairs[:, PAIR_TSUJI] == gamma).all()
     assert (table.pairs[:, PAIR_TANGENTIAL_DAMPING] == 10.0 * gamma).all()
     gn = tsuji_coefficient(0.4, roles.beads.mass, bead_guide_hertz(roles))
-    assert table.guide[GUIDE_TSUJI] == gn
-    assert table.guide[GUIDE_TANGENTIAL_DAMPING] == 2.0 * gn
-    assert contact_table(plain).guide[GUIDE_TSUJI] == pytest.approx(gn / 8, rel=1e-15)
+    assert (table.guide[:, GUIDE_TSUJI] == gn).all()
+    assert (table.guide[:, GUIDE_TANGENTIAL_DAMPING] == 2.0 * gn).all()
+    assert contact_table(plain).guide[0, GUIDE_TSUJI] == pytest.approx(gn / 8, rel=1e-15)
 
 
 def test_a_scalar_or_a_map_of_equal_values_keeps_the_run_id():
@@ -94,7 +95,7 @@ def test_steel_on_ptfe_restitution_maps_to_the_documented_alpha(alpha, restituti
     e = 0.6 <-> 0.40), whatever the steel contacts' alpha."""
     scene = scene_of(f"contact.alpha_n.steel_guide={alpha}")
     k = Kernel([[0.0, 1.0 + R + R_G + 1e-7]], gravity=0.0,
-               gamma_n=contact_table(scene).guide[GUIDE_TSUJI])
+               gamma_n=contact_table(scene).guide[0, GUIDE_TSUJI])
     v0 = 0.3
     k.vel[0, 1] = -v0
     k.run(1e-7, 20000)  # 2 ms: the bead-on-PTFE contact lasts 0.76 ms

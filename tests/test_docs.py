@@ -14,8 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from granchain.config import build_config
-from granchain.scene import (
+from granchain.assembly import (
     bead_bead_hertz,
     bead_bead_mindlin,
     bead_flat_mindlin,
@@ -27,6 +26,7 @@ from granchain.scene import (
     reduced_mass,
     tsuji_coefficient,
 )
+from granchain.config import build_config
 from tests.scenes import make_scene
 
 ROOT = Path(__file__).resolve().parents[1]

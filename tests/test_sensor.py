@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from granchain import analysis
+from granchain.assembly import bead_bead_hertz, bead_sensor_hertz, bead_striker_hertz
 from granchain.config import ConfigError, build_config
 from granchain.core.chain1d import integrate_chain1d
 from granchain.core.status import STATUS_OK
@@ -16,7 +17,6 @@ from granchain.core.structs import Chain1d, Chain1dFixedSteps, Chain1dState, cha
 from granchain.models import chain1d, dem
 from granchain.models.base import max_contact_frequency, peak_force_bound
 from granchain.quantities import AnalysisInputs, derive
-from granchain.scene import bead_bead_hertz, bead_sensor_hertz, bead_striker_hertz
 from tests.scenes import CONSERVATIVE, REDUCED_STRIKER_MASS, make_scene, reduced_scene
 
 # PCB 208C class values (docs/model.md section 2.6)

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from granchain.assembly import bead_striker_hertz, reduced_mass
 from granchain.core.chain1d import (
     integrate_chain1d,
     integrate_chain1d_dopri5,
@@ -34,7 +35,6 @@ from granchain.core.structs import (
 from granchain.models import chain1d as chain1d_level
 from granchain.models import dem
 from granchain.models.registry import level_for, level_integrator_pairs
-from granchain.scene import bead_striker_hertz, reduced_mass
 from tests.scenes import CONSERVATIVE, make_scene, reduced_scene, with_solver
 
 PAPER_LIGHT = 14.1e-3  # kg: the paper's lightest striker

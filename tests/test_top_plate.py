@@ -10,7 +10,7 @@ from scipy.linalg import eigh
 from granchain.config import ConfigError, build_config
 from granchain.core import top_plate
 from granchain.core.dem2d import integrate_dem2d
-from granchain.core.structs import Dem2dVerletRun, dem2d_histories
+from granchain.core.structs import BEAD_MASS, Dem2dVerletRun, dem2d_histories
 from granchain.core.top_plate import (
     TS_COUNT,
     TS_FORCE,
@@ -107,7 +107,7 @@ def _momentum_x(s, x) -> float:
     v = x.guide_vel.reshape(-1, 3)
     m = mdiag.reshape(-1, 3)[:, 0]
     guides = float(np.sum(m * (np.cos(angle) * v[:, 0] - np.sin(angle) * v[:, 1])))
-    return float(s.model.bodies.mass * x.vel[:, 0].sum()) + guides, guides
+    return float(s.model.bodies.beads[:, BEAD_MASS] @ x.vel[:, 0]) + guides, guides
 
 
 def test_momentum_of_plate_and_guides_is_conserved():

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from granchain.assembly import bead_guide_hertz
 from granchain.config import ConfigError, build_config
 from granchain.core.dem2d import dem2d_forces, dem2d_work
 from granchain.core.structs import Dem2dVelocities
 from granchain.models import dem
-from granchain.scene import bead_guide_hertz
 from tests.conftest import make_scene
 
 FOUR_TUBES = {"guides.tubes_per_side": 2, "guides.tube_angle": "45 deg"}

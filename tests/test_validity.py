@@ -11,6 +11,13 @@ import numpy as np
 import pytest
 
 from granchain import analysis, quantities
+from granchain.assembly import (
+    bead_bead_hertz,
+    bead_guide_hertz,
+    bead_sensor_hertz,
+    bead_striker_hertz,
+    hertz_coefficient,
+)
 from granchain.models import registry
 from granchain.models.base import (
     CONTACT_TYPES,
@@ -21,13 +28,6 @@ from granchain.models.base import (
     yield_onset,
 )
 from granchain.quantities import AnalysisInputs
-from granchain.scene import (
-    bead_bead_hertz,
-    bead_guide_hertz,
-    bead_sensor_hertz,
-    bead_striker_hertz,
-    hertz_coefficient,
-)
 from granchain.sweep import execute
 from tests.conftest import make_scene, reduced_scene
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from granchain import viscoelastic
+from granchain.assembly import bead_guide_contact_frequency, guide_contact_material
 from granchain.config import ConfigError, build_config
 from granchain.core.beam import build_frame, internal_force, stiffness_local
 from granchain.core.dem2d import integrate_dem2d
@@ -22,7 +23,6 @@ from granchain.core.structs import (
     dem2d_histories,
 )
 from granchain.models.dem import initial_state, setup, simulate
-from granchain.scene import bead_guide_contact_frequency, guide_contact_material
 from tests.scenes import make_scene, reduced_scene, with_solver
 
 E_INF = 0.46e9
@@ -145,7 +145,7 @@ def test_elastic_materials_are_unchanged():
 def test_contact_modulus_is_the_storage_modulus_at_the_contact_frequency():
     """issue 15 item 2: the bead-guide Hertz law takes E'(1 / t_c), t_c the Hertz impact time
     of a bead on the guide at v0 with that modulus (iterated once)."""
-    from granchain.scene import effective_modulus, hertz_contact_time
+    from granchain.assembly import effective_modulus, hertz_contact_time
 
     scene = make_scene({"guides.material": "ptfe_viscoelastic"}, offset=40.5e-3, mass=14.1e-3)
     f = bead_guide_contact_frequency(scene)
@@ -395,8 +395,8 @@ def test_the_validity_check_sees_the_guide_at_its_contact_storage_modulus():
     """issue 15 item 2: the contact diagnostics (p0 against yield) use the modulus the
     bead-guide Hertz law uses, the storage modulus at the contact's frequency, not the
     relaxed youngs_modulus of a constant-loss material."""
+    from granchain.assembly import effective_modulus
     from granchain.models.base import contact_kinds
-    from granchain.scene import effective_modulus
 
     scene = make_scene({"guides.material": "ptfe_viscoelastic"}, offset=40.5e-3, mass=14.1e-3)
     guide = {k.name: k for k in contact_kinds(scene)}["bead_guide"]

@@ -17,7 +17,7 @@ What else assumes Hertz, and why (a new normal law must revisit each):
   contact energy uses (2/5) d F_el = (2/5) K d^2 / (3/2).
 * The chain1d kernels book each contact's energy as (2/5) d F_el from the force loop
   (``HERTZ_ENERGY_FRACTION``), which holds for F_el ~ d^(3/2) only.
-* Tsuji's damping gamma d^(1/4) d' with gamma = alpha sqrt(m A) (scene.tsuji_coefficient)
+* Tsuji's damping gamma d^(1/4) d' with gamma = alpha sqrt(m A) (assembly.tsuji_coefficient)
   gives a restitution independent of the impact speed for Hertz's d^(3/2) only.
 * The dt bound (models/base.py: the stiffness (3/2) A^(2/3) F^(1/3) at the peak-force
   bound, and that bound from the energy (2/5) A d^(5/2)), and the static preload of the

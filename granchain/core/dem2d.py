@@ -72,6 +72,11 @@ from granchain.core.sensor import cap_energies, cap_signal
 from granchain.core.status import STATUS_OK, energy_guard
 from granchain.core.structs import (
     BEAD_DRAG,
+    BEAD_INERTIA,
+    BEAD_INVERSE_INERTIA,
+    BEAD_INVERSE_MASS,
+    BEAD_MASS,
+    BEAD_RADIUS,
     CAP_DISPLACEMENT,
     CAP_ENTRIES,
     CAP_VELOCITY,
@@ -261,8 +266,7 @@ def dem2d_forces(model, at, springs, dt, work):
     NaN for a single bead), the damping powers and the step's sliding and stiffness losses;
     returns the vertical force on the striker (gravity included).
     """
-    radius = model.bodies.radius
-    mass = model.bodies.mass
+    beads = model.bodies.beads
     striker_mass = model.bodies.striker_mass
     gravity = model.bodies.gravity
     cc = model.contacts.pairs
@@ -308,14 +312,14 @@ def dem2d_forces(model, at, springs, dt, work):
         pw[k] = 0.0
     for i in range(nb):
         fb[i, 0] = 0.0
-        fb[i, 1] = -mass * gravity
+        fb[i, 1] = -beads[i, BEAD_MASS] * gravity
         tb[i] = 0.0
     drag = damping[BEAD_DRAG]
     if drag > 0.0:  # viscous drag on the beads (used only to settle, as a relaxation)
         for i in range(nb):
-            fb[i, 0] -= drag * mass * vel[i, 0]
-            fb[i, 1] -= drag * mass * vel[i, 1]
-            pw[POWER_STRUCTURAL] += drag * mass * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
+            fb[i, 0] -= drag * beads[i, BEAD_MASS] * vel[i, 0]
+            fb[i, 1] -= drag * beads[i, BEAD_MASS] * vel[i, 1]
+            pw[POWER_STRUCTURAL] += drag * beads[i, BEAD_MASS] * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
     for k in range(fg.shape[0]):
         fg[k] = 0.0
     f_striker = -striker_mass * gravity
@@ -325,13 +329,14 @@ def dem2d_forces(model, at, springs, dt, work):
     sensor_overlap = 0.0
     guide_overlap = 0.0
     # striker / bead 0: n = (0, -1), t = (1, 0); the striker neither moves sideways nor spins
-    delta = radius - (st[0] - pos[0, 1])
+    r0 = beads[0, BEAD_RADIUS]
+    delta = r0 - (st[0] - pos[0, 1])
     closing = vel[0, 1] - st[1]  # st's last use, before the helper (see _pair_contact)
     fn_out[0] = 0.0
     if delta > 0.0:
         fn, _fx, fy, _ft = _pair_contact(
-            0, delta, 0.0, -1.0, vel[0, 0], closing, radius * omg[0], vel_h[0, 0], 0.0,
-            radius * omg_h[0], dt, radius, cc[0, PAIR_HERTZ], cc[0, PAIR_TSUJI],
+            0, delta, 0.0, -1.0, vel[0, 0], closing, r0 * omg[0], vel_h[0, 0], 0.0,
+            r0 * omg_h[0], dt, r0, cc[0, PAIR_HERTZ], cc[0, PAIR_TSUJI],
             cc[0, PAIR_MINDLIN], cc[0, PAIR_TANGENTIAL_DAMPING], cc[0, PAIR_FRICTION],
             friction, incremental, tan_bb, 0, fb, tb, pw, SPLIT_STRIKER_BEAD)
         fn_out[0] = fn
@@ -346,13 +351,22 @@ def dem2d_forces(model, at, springs, dt, work):
         dx = pos[i, 0] - pos[j, 0]
         dy = pos[i, 1] - pos[j, 1]
         d = math.sqrt(dx * dx + dy * dy)
-        delta = 2.0 * radius - d
+        ri = beads[i, BEAD_RADIUS]
+        rj = beads[j, BEAD_RADIUS]
+        delta = (ri + rj) - d  # ri + ri is 2 ri exactly
         fn_out[c] = 0.0
         if delta > 0.0:
+            # R_i w_i + R_j w_j; factored for equal radii, as the uniform chain always was
+            if ri == rj:
+                spin = ri * (omg[i] + omg[j])
+                half_spin = ri * (omg_h[i] + omg_h[j])
+            else:
+                spin = ri * omg[i] + rj * omg[j]
+                half_spin = ri * omg_h[i] + rj * omg_h[j]
             fn, fx, fy, ft = _pair_contact(
                 i, delta, dx / d, dy / d, vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1],
-                radius * (omg[i] + omg[j]), vel_h[i, 0] - vel_h[j, 0], vel_h[i, 1] - vel_h[j, 1],
-                radius * (omg_h[i] + omg_h[j]), dt, radius, cc[c, PAIR_HERTZ],
+                spin, vel_h[i, 0] - vel_h[j, 0], vel_h[i, 1] - vel_h[j, 1],
+                half_spin, dt, ri, cc[c, PAIR_HERTZ],
                 cc[c, PAIR_TSUJI], cc[c, PAIR_MINDLIN], cc[c, PAIR_TANGENTIAL_DAMPING],
                 cc[c, PAIR_FRICTION], friction, incremental, tan_bb, c, fb, tb, pw,
                 SPLIT_BEAD_BEAD)
@@ -360,12 +374,13 @@ def dem2d_forces(model, at, springs, dt, work):
             bead_bead_overlap = max(bead_bead_overlap, delta)
             fb[j, 0] -= fx
             fb[j, 1] -= fy
-            tb[j] -= radius * ft
+            tb[j] -= rj * ft
         else:
             clear_history(tan_bb, c)
     # last bead / sensor: n = (0, 1), t = (-1, 0); the face at the cap's height (0: fixed)
     i = nb - 1
-    delta = radius - (pos[i, 1] - cap_height)
+    rn = beads[i, BEAD_RADIUS]
+    delta = rn - (pos[i, 1] - cap_height)
     fn_out[nb] = 0.0
     # cc's last use, before the helper (see _pair_contact)
     a_coef, gamma_n, k_t, gamma_t, mu = (
@@ -373,8 +388,8 @@ def dem2d_forces(model, at, springs, dt, work):
         cc[nb, PAIR_TANGENTIAL_DAMPING], cc[nb, PAIR_FRICTION])
     if delta > 0.0:
         fn, _fx, _fy, _ft = _pair_contact(
-            i, delta, 0.0, 1.0, vel[i, 0], vel[i, 1] - cap_velocity, radius * omg[i],
-            vel_h[i, 0], vel_h[i, 1], radius * omg_h[i], dt, radius, a_coef, gamma_n, k_t,
+            i, delta, 0.0, 1.0, vel[i, 0], vel[i, 1] - cap_velocity, rn * omg[i],
+            vel_h[i, 0], vel_h[i, 1], rn * omg_h[i], dt, rn, a_coef, gamma_n, k_t,
             gamma_t, mu,
             friction, incremental, tan_bb, nb, fb, tb, pw, SPLIT_BEAD_SENSOR)
         fn_out[nb] = fn
@@ -383,12 +398,10 @@ def dem2d_forces(model, at, springs, dt, work):
         clear_history(tan_bb, nb)
     # beads / guides
     ng = guide_elems.shape[0]
-    rg = gp[GUIDE_RADIUS]
-    tube_cos = gp[GUIDE_TUBE_COS]  # tubes out of the plane: in-plane reach and lever arms
-    reach = (radius + rg) * tube_cos
-    bead_lever = radius * tube_cos
+    rg = gp[0, GUIDE_RADIUS]
+    tube_cos = gp[0, GUIDE_TUBE_COS]  # tubes out of the plane: in-plane reach and lever arms
     guide_lever = rg * tube_cos
-    guide_friction = friction and gp[GUIDE_FRICTION] > 0.0
+    guide_friction = friction and gp[0, GUIDE_FRICTION] > 0.0  # the role's mu: every bead's
     # Skip open pairs that cannot have closed yet: ``travel`` accumulates twice a bound on
     # how fast any bead and any point of a guide move (Hermite: |v| <= max nodal |v| +
     # 0.3 L max |theta'|), and a pair found open by a gap h is looked at again once the
@@ -406,10 +419,12 @@ def dem2d_forces(model, at, springs, dt, work):
             for a in range(gv.shape[0] // 3):
                 vg = max(vg, abs(gv[3 * a]) + abs(gv[3 * a + 1]))
                 wg = max(wg, abs(gv[3 * a + 2]))
-            vmax += vg + 0.3 * gp[GUIDE_LONGEST_ELEMENT] * wg
+            vmax += vg + 0.3 * gp[0, GUIDE_LONGEST_ELEMENT] * wg
         travel += 2.0 * vmax * dt
         bg_state[nk, SEARCH_TRAVEL] = travel
     for i in range(nb):
+        reach = (beads[i, BEAD_RADIUS] + rg) * tube_cos
+        bead_lever = beads[i, BEAD_RADIUS] * tube_cos
         for g in range(ng):
             k = i * ng + g
             if skip and travel < bg_state[k, SEARCH_REVISIT]:
@@ -446,9 +461,10 @@ def dem2d_forces(model, at, springs, dt, work):
             _fn, fx, fy, ft = _pair_contact(
                 i, delta, dx / d, dy / d, vel[i, 0] - cvx, vel[i, 1] - cvy,
                 bead_lever * omg[i] + guide_lever * rate, vel_h[i, 0] - hvx, vel_h[i, 1] - hvy,
-                bead_lever * omg_h[i] + guide_lever * hrate, dt, bead_lever, gp[GUIDE_HERTZ],
-                gp[GUIDE_TSUJI],
-                gp[GUIDE_MINDLIN], gp[GUIDE_TANGENTIAL_DAMPING], gp[GUIDE_FRICTION], friction,
+                bead_lever * omg_h[i] + guide_lever * hrate, dt, bead_lever, gp[i, GUIDE_HERTZ],
+                gp[i, GUIDE_TSUJI],
+                gp[i, GUIDE_MINDLIN], gp[i, GUIDE_TANGENTIAL_DAMPING], gp[i, GUIDE_FRICTION],
+                friction,
                 incremental, tan_bg, k, fb, tb, pw, SPLIT_BEAD_GUIDE)
             if beam:  # the reaction, and the tangential force's moment -R_G f_t on the beam
                 m = -guide_lever * ft if guide_friction else 0.0
@@ -500,7 +516,7 @@ def dem2d_energy(model, state, work, energies):
     contact (Hertz and tangential springs), guide strain, gravity (beads and striker, zero
     at y = 0). ``work.local_dof`` is its scratch."""
     bodies = model.bodies
-    radius = bodies.radius
+    beads = bodies.beads
     guides = model.guides
     flags = model.flags
     pos = state.pos
@@ -511,9 +527,9 @@ def dem2d_energy(model, state, work, energies):
     kinetic = 0.5 * bodies.striker_mass * st[1] * st[1]
     pg = bodies.striker_mass * bodies.gravity * st[0]
     for i in range(nb):
-        kinetic += (0.5 * bodies.mass * (state.vel[i, 0] ** 2 + state.vel[i, 1] ** 2)
-                    + 0.5 * bodies.inertia * state.spin[i] ** 2)
-        pg += bodies.mass * bodies.gravity * pos[i, 1]
+        kinetic += (0.5 * beads[i, BEAD_MASS] * (state.vel[i, 0] ** 2 + state.vel[i, 1] ** 2)
+                    + 0.5 * beads[i, BEAD_INERTIA] * state.spin[i] ** 2)
+        pg += beads[i, BEAD_MASS] * bodies.gravity * pos[i, 1]
     beam = flags[FLAG_BEAM] != 0
     if beam:
         gv = state.guide_vel
@@ -531,20 +547,20 @@ def dem2d_energy(model, state, work, energies):
         pc += cap_spring
     for c in range(nb + 1):
         if c == 0:
-            delta = radius - (st[0] - pos[0, 1])
+            delta = beads[0, BEAD_RADIUS] - (st[0] - pos[0, 1])
         elif c == nb:
-            delta = radius - (pos[nb - 1, 1] - cap_height)
+            delta = beads[nb - 1, BEAD_RADIUS] - (pos[nb - 1, 1] - cap_height)
         else:
-            delta = 2.0 * radius - math.sqrt((pos[c - 1, 0] - pos[c, 0]) ** 2
-                                             + (pos[c - 1, 1] - pos[c, 1]) ** 2)
+            delta = (beads[c - 1, BEAD_RADIUS] + beads[c, BEAD_RADIUS]) - math.sqrt(
+                (pos[c - 1, 0] - pos[c, 0]) ** 2 + (pos[c - 1, 1] - pos[c, 1]) ** 2)
         if delta > 0.0:
             pc += (hertz_energy(delta, model.contacts.pairs[c, PAIR_HERTZ])
                    + _spring_energy(state.tan_pairs, c, incremental))
     guide_elems = guides.guide_elems
     ng = guide_elems.shape[0]
     law = model.contacts.guide
-    reach = (radius + law[GUIDE_RADIUS]) * law[GUIDE_TUBE_COS]  # in-plane (tubes)
     for i in range(nb):
+        reach = (beads[i, BEAD_RADIUS] + law[i, GUIDE_RADIUS]) * law[i, GUIDE_TUBE_COS]
         for g in range(ng):
             e, xi = closest_point(state.guide_element[i, g],
                                   state.guide_search[i * ng + g, SEARCH_XI], guide_elems[g, 0],
@@ -553,7 +569,7 @@ def dem2d_energy(model, state, work, energies):
             cx, cy = curve_position(e, xi, guides.elem, q)
             delta = reach - math.sqrt((pos[i, 0] - cx) ** 2 + (pos[i, 1] - cy) ** 2)
             if delta > 0.0:
-                pc += (hertz_energy(delta, model.contacts.guide[GUIDE_HERTZ])
+                pc += (hertz_energy(delta, law[i, GUIDE_HERTZ])
                        + _spring_energy(state.tan_guides, i * ng + g, incremental))
     energies[ENERGY_KINETIC] = kinetic
     energies[ENERGY_CONTACT] = pc
@@ -726,8 +742,7 @@ def integrate_dem2d(model, state, run, out):
                            state.visco)
     half_step = Dem2dVelocities(vel, omg, gv)
     u_start = deflection_start(monitor, u)
-    inv_m = 1.0 / model.bodies.mass
-    inv_i = 1.0 / model.bodies.inertia
+    beads = model.bodies.beads
     inv_ms = 1.0 / model.bodies.striker_mass
 
     fs = dem2d_forces(model, state, half_step, 0.0, work)
@@ -735,9 +750,9 @@ def integrate_dem2d(model, state, run, out):
         prony_forces(0.0, gv, model.guides.elem_nodes, model.guides.elem, model.guides.arms,
                      state.visco, fg, work.local_dof)
     for i in range(nb):
-        acc[i, 0] = fb[i, 0] * inv_m
-        acc[i, 1] = fb[i, 1] * inv_m
-        alp[i] = tb[i] * inv_i
+        acc[i, 0] = fb[i, 0] * beads[i, BEAD_INVERSE_MASS]
+        acc[i, 1] = fb[i, 1] * beads[i, BEAD_INVERSE_MASS]
+        alp[i] = tb[i] * beads[i, BEAD_INVERSE_INERTIA]
     sa = fs * inv_ms
     plate = model.guides.top_plate
     plate_on = beam and plate.shape[0] > 0
@@ -828,9 +843,9 @@ def integrate_dem2d(model, state, run, out):
                           - deflection_sin * (u[deflection_dof + 1] - u_start_lateral))
             max_deflection = max(max_deflection, abs(deflection))
         for i in range(nb):
-            acc[i, 0] = fb[i, 0] * inv_m
-            acc[i, 1] = fb[i, 1] * inv_m
-            alp[i] = tb[i] * inv_i
+            acc[i, 0] = fb[i, 0] * beads[i, BEAD_INVERSE_MASS]
+            acc[i, 1] = fb[i, 1] * beads[i, BEAD_INVERSE_MASS]
+            alp[i] = tb[i] * beads[i, BEAD_INVERSE_INERTIA]
             vel[i, 0] += half * acc[i, 0]
             vel[i, 1] += half * acc[i, 1]
             omg[i] += half * alp[i]

@@ -55,6 +55,8 @@ from granchain.core.prony import prony_forces, prony_rates
 from granchain.core.sensor import cap_acceleration, cap_signal
 from granchain.core.status import STATUS_NONFINITE, STATUS_OK, energy_guard
 from granchain.core.structs import (
+    BEAD_INERTIA,
+    BEAD_INVERSE_MASS,
     CAP_DISPLACEMENT,
     CAP_ENTRIES,
     CAP_VELOCITY,
@@ -212,13 +214,13 @@ def _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, dy):
     if nv > 0:  # the guides' Maxwell arms at the stage's internal forces (core/prony.py)
         prony_forces(0.0, at.guide_vel, model.guides.elem_nodes, model.guides.elem,
                      model.guides.arms, at.visco, work.guide_force, work.local_dof)
-    inv_m = 1.0 / model.bodies.mass
+    beads = model.bodies.beads
     for i in range(nb):
         dy[2 * i] = vel[i, 0]
         dy[2 * i + 1] = vel[i, 1]
-        dy[o_v + 2 * i] = work.bead_force[i, 0] * inv_m
-        dy[o_v + 2 * i + 1] = work.bead_force[i, 1] * inv_m
-        dy[o_w + i] = work.bead_torque[i] / model.bodies.inertia
+        dy[o_v + 2 * i] = work.bead_force[i, 0] * beads[i, BEAD_INVERSE_MASS]
+        dy[o_v + 2 * i + 1] = work.bead_force[i, 1] * beads[i, BEAD_INVERSE_MASS]
+        dy[o_w + i] = work.bead_torque[i] / beads[i, BEAD_INERTIA]
     dy[2 * nb] = at.striker[1]
     dy[o_sv] = fs / model.bodies.striker_mass
     if beam:

@@ -131,11 +131,12 @@ def chain1d_samples(n_samples: int, n_contacts: int) -> Chain1dSamples:
 
 
 class Dem2dBodies(NamedTuple):
-    """The beads and the striker, and the gravity they fall in."""
+    """The beads (per bead, 0..nb-1 from the striker end) and the striker, and the gravity
+    they fall in."""
 
-    radius: float  # of a bead
-    mass: float  # of a bead
-    inertia: float  # a bead's moment of inertia about its centre
+    # (nb, BEAD_COLUMNS): one array, not five (each array in the struct costs the step a
+    # reference count pair per call)
+    beads: np.ndarray
     striker_mass: float
     gravity: float
     # the sensor face on a spring (core/sensor.py): its stiffness k_s and cap mass m_c;
@@ -145,7 +146,7 @@ class Dem2dBodies(NamedTuple):
 
 
 # columns of Dem2dContacts.pairs (one row per contact c) and entries of Dem2dContacts.guide
-# (one law for every bead-guide pair): Hertz A, Tsuji gamma_n, Mindlin k (K = k sqrt(d)),
+# (one row per bead: its law on either guide): Hertz A, Tsuji gamma_n, Mindlin k (K = k sqrt(d)),
 # tangential damping gamma_t, Coulomb mu; the guide's radius and its longest element
 PAIR_HERTZ, PAIR_TSUJI, PAIR_MINDLIN, PAIR_TANGENTIAL_DAMPING, PAIR_FRICTION = range(5)
 PAIR_COLUMNS = 5
@@ -161,7 +162,7 @@ class Dem2dContacts(NamedTuple):
     """The contact laws' constants (core/contact.py)."""
 
     pairs: np.ndarray  # (nb + 1, PAIR_COLUMNS): striker, bead-bead and sensor contacts
-    guide: np.ndarray  # (GUIDE_ENTRIES,): every bead-guide pair
+    guide: np.ndarray  # (nb, GUIDE_ENTRIES): bead i's pairs with the guides
 
 
 def guide_contact_law(hertz: float, tsuji: float, mindlin: float, tangential_damping: float,
@@ -178,6 +179,25 @@ def guide_contact_law(hertz: float, tsuji: float, mindlin: float, tangential_dam
     law[GUIDE_LONGEST_ELEMENT] = longest_element
     law[GUIDE_TUBE_COS] = tube_cos
     return law
+
+
+# columns of Dem2dBodies.beads: radius, mass, moment of inertia about the centre, and the
+# inverses of mass and inertia (computed once: 1 / m per bead, as the scalar was)
+BEAD_RADIUS, BEAD_MASS, BEAD_INERTIA, BEAD_INVERSE_MASS, BEAD_INVERSE_INERTIA = range(5)
+BEAD_COLUMNS = 5
+
+
+def dem2d_bodies(radius: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
+                 striker_mass: float, gravity: float) -> Dem2dBodies:
+    """Dem2dBodies of per-bead values (beads from the striker end), inverses computed once."""
+    radius, mass, inertia = (np.asarray(a, dtype=np.float64) for a in (radius, mass, inertia))
+    beads = np.empty((radius.shape[0], BEAD_COLUMNS))
+    beads[:, BEAD_RADIUS] = radius
+    beads[:, BEAD_MASS] = mass
+    beads[:, BEAD_INERTIA] = inertia
+    beads[:, BEAD_INVERSE_MASS] = 1.0 / mass
+    beads[:, BEAD_INVERSE_INERTIA] = 1.0 / inertia
+    return Dem2dBodies(beads=beads, striker_mass=float(striker_mass), gravity=float(gravity))
 
 
 # entries of Dem2dGuides.damping: Rayleigh alpha (of M) and beta (of K), and a viscous drag

@@ -10,25 +10,24 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from granchain import analysis
-from granchain.geometry import build_geometry
-from granchain.models.registry import level_for
-from granchain.scene import (
-    Scene,
-    Solver,
+from granchain.assembly import (
+    BEAD_BEAD,
+    CONTACT_TYPE_NAMES,
+    GUIDE,
+    LAW_HERTZ_A,
+    LAW_TSUJI,
+    SENSOR,
+    STRIKER_BEAD,
+    Assembly,
+    assemble,
     bead_bead_hertz,
-    bead_guide_hertz,
-    bead_sensor_hertz,
-    bead_striker_hertz,
     effective_modulus,
     effective_radius,
-    free_fall_speed,
     guide_contact_material,
-    impact_energy,
-    nesterenko_speed,
-    reduced_mass,
-    tsuji_coefficient,
-    tube_holder_factors,
 )
+from granchain.geometry import build_geometry
+from granchain.models.registry import level_for
+from granchain.scene import Scene, Solver, free_fall_speed, impact_energy, nesterenko_speed
 
 
 @dataclass
@@ -68,41 +67,53 @@ def peak_force_bound(scene: Scene) -> float:
     contact with Hertz coefficient A is at most (5 E / (2 A))^(2/5), on top of the static
     preload of the whole chain's weight.
     """
-    a_max = max(bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene))
-    energy = impact_energy(scene) + scene.striker.mass * scene.gravity * scene.beads.radius
-    weight = (scene.beads.count * scene.beads.mass + scene.striker.mass) * scene.gravity
+    x = assemble(scene)
+    a_max = _stiffest(x)
+    energy = impact_energy(scene) + scene.striker.mass * scene.gravity * float(x.radius[1])
+    weight = (bead_mass_total(x) + scene.striker.mass) * scene.gravity
     delta = (2.5 * energy / a_max) ** 0.4 + (weight / a_max) ** (2.0 / 3.0)
     return a_max * delta**1.5
 
 
 def max_contact_frequency(scene: Scene) -> float:
     """omega_max of the stiffest bead oscillator: a bead between two contacts at the bound."""
-    a_max = max(bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene))
+    x = assemble(scene)
+    a_max = _stiffest(x)
     f = peak_force_bound(scene)
     k = 1.5 * a_max ** (2.0 / 3.0) * f ** (1.0 / 3.0)  # dF/d(delta) at that force
-    m_min = min(scene.beads.mass, scene.striker.mass)
+    m_min = min(float(x.mass[1:].min()), scene.striker.mass)
     omega = 2.0 * math.sqrt(k / m_min)
     if scene.sensor_spring:  # the cap between the bead's contact and its spring
         omega = max(omega, math.sqrt((k + scene.sensor_stiffness) / scene.sensor_cap_mass))
     return omega
 
 
+def _stiffest(x: Assembly) -> float:
+    """The largest Hertz coefficient of the chain's contacts (striker, beads, sensor)."""
+    return float(x.params[x.chain, LAW_HERTZ_A].max())
+
+
+def bead_mass_total(x: Assembly) -> float:
+    """kg of every bead (N m for a uniform chain, as it always was computed)."""
+    return x.count * float(x.mass[1]) if x.uniform else math.fsum(x.mass[1:].tolist())
+
+
+def chain_path(x: Assembly) -> float:
+    """m from the striker's face to the last bead's centre: R_1 + the sum of R_i + R_i+1."""
+    r = float(x.radius[1])
+    if x.uniform:
+        return 2 * r * (x.count - 1) + r
+    beads = x.radius[1:]
+    return r + math.fsum((beads[:-1] + beads[1:]).tolist())
+
+
 def normal_contacts(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """Hertz A and Tsuji gamma / delta^(1/4) of contacts 0..N along the chain: striker-bead
     (0), bead-bead, bead-sensor (N; a fixed sensor: the effective mass is the bead's, a cap
-    on a spring: the reduced mass). Every level's contact table starts from these."""
-    n, m, m_s = scene.beads.count, scene.beads.mass, scene.striker.mass
-    alpha = scene.contact.damping("steel_steel")[0]  # every chain contact is steel on steel
-    a_bb, a_s, a_w = bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene)
-    a = np.full(n + 1, a_bb)
-    a[0] = a_s
-    a[n] = a_w
-    gamma = np.full(n + 1, tsuji_coefficient(alpha, reduced_mass(m, m), a_bb))
-    gamma[0] = tsuji_coefficient(alpha, reduced_mass(m_s, m), a_s)
-    # the sensor face: fixed (the bead's mass), or a cap of finite mass (the reduced mass)
-    m_sensor = reduced_mass(m, scene.sensor_cap_mass) if scene.sensor_spring else m
-    gamma[n] = tsuji_coefficient(alpha, m_sensor, a_w)
-    return a, gamma
+    on a spring: the reduced mass), the assembly's rows. Every level's contact table starts
+    from these."""
+    x = assemble(scene)
+    return (x.params[x.chain, LAW_HERTZ_A].copy(), x.params[x.chain, LAW_TSUJI].copy())
 
 
 def auto_dt(scene: Scene, fraction: float) -> float:
@@ -114,8 +125,8 @@ def auto_dt(scene: Scene, fraction: float) -> float:
 
 def striker_contact_force(scene: Scene) -> float:
     """Peak force of a lone striker-on-bead Hertz impact: a floor for the wave's amplitude."""
-    a = bead_striker_hertz(scene)
-    m_eff = reduced_mass(scene.striker.mass, scene.beads.mass)
+    x = assemble(scene)
+    a, m_eff = float(x.params[0, LAW_HERTZ_A]), float(x.m_eff[0])
     v = scene.striker.impact_velocity
     delta = (1.25 * m_eff * v * v / a) ** 0.4
     return a * delta**1.5
@@ -123,8 +134,18 @@ def striker_contact_force(scene: Scene) -> float:
 
 def transit_time_estimate(scene: Scene) -> float:
     """Time for the wave to cross the chain, from the Nesterenko speed at a low amplitude."""
-    path = 2 * scene.beads.radius * (scene.beads.count - 1) + scene.beads.radius
-    return path / nesterenko_speed(scene, 0.5 * striker_contact_force(scene))
+    x = assemble(scene)
+    force = 0.5 * striker_contact_force(scene)
+    if x.uniform:
+        return chain_path(x) / nesterenko_speed(scene, force)
+    # bead by bead: each centre-to-centre gap at its beads' mean speed (docs/model.md,
+    # heterogeneous geometry)
+    speeds = [nesterenko_speed(scene, force, bead=k) for k in range(1, x.count + 1)]
+    r = x.radius[1:].tolist()
+    time = r[0] / speeds[0]
+    for k in range(x.count - 1):
+        time += (r[k] + r[k + 1]) / (0.5 * (speeds[k] + speeds[k + 1]))
+    return time
 
 
 def force_window_end(scene: Scene) -> float:
@@ -151,10 +172,8 @@ FORCE_RECORD_TO_T_END = ("chain1d",)
 def guide_hertz(scene: Scene) -> float:
     """The Hertz coefficient of every bead / guide pair (N / m^1.5): one tube's, times the
     holder's factor where a side has several tubes (models.dem.contact_table)."""
-    b = bead_guide_hertz(scene)
-    if scene.guides.tubes_per_side > 1:
-        b *= tube_holder_factors(scene.guides)[0]
-    return b
+    x = assemble(scene)
+    return float(x.params[x.count + 1, LAW_HERTZ_A])
 
 
 @functools.lru_cache(maxsize=64)
@@ -183,9 +202,14 @@ def chain_spring_coefficient(scene: Scene) -> float:
     (docs/model.md section 5.3). Bending (FE) guides give way further and take the push
     themselves: the sensor's peak then comes with the wave, and the straight chain's A
     bounds the time (measured)."""
-    a_bb, a_s, a_w = bead_bead_hertz(scene), bead_striker_hertz(scene), bead_sensor_hertz(scene)
+    x = assemble(scene)
+    a = x.params[x.chain, LAW_HERTZ_A].tolist()
     n = scene.beads.count
-    compliance = (n - 1) * a_bb ** (-2.0 / 3.0) + a_s ** (-2.0 / 3.0) + a_w ** (-2.0 / 3.0)
+    if x.uniform:
+        a_bb = bead_bead_hertz(scene)
+        compliance = (n - 1) * a_bb ** (-2.0 / 3.0) + a[0] ** (-2.0 / 3.0) + a[n] ** (-2.0 / 3.0)
+    else:
+        compliance = math.fsum(c ** (-2.0 / 3.0) for c in a)
     g = scene.guides
     if g.rigid and not scene.is_straight:
         angles = _turning_angles(g.shape, scene.offset, n, scene.beads.radius, g.radius,
@@ -291,7 +315,7 @@ def auto_t_end_cause(scene: Scene, guide_period: float = 0.0) -> str:
                 "docs/model.md section 5.3): a lighter striker (striker.masses) or an "
                 "explicit solver.t_end shortens it")
     transit = transit_time_estimate(scene)
-    speed = (2 * scene.beads.radius * (scene.beads.count - 1) + scene.beads.radius) / transit
+    speed = chain_path(assemble(scene)) / transit
     return (f"t_end: auto = {_duration(t)} because the wave crosses the "
             f"{scene.beads.count}-bead chain at its Nesterenko speed {speed:.3g} m/s (a "
             f"transit of {_duration(transit)}) for an impact at "
@@ -313,9 +337,13 @@ def potential_energy_scale(scene: Scene) -> float:
     """J: the chain's and the striker's potential energy in gravity above the sensor face
     (beads at mid-height on average, the striker at the top), the largest term of a run's
     energy balance."""
-    n, m = scene.beads.count, scene.beads.mass
-    height = 2 * scene.beads.radius * n
-    return scene.gravity * height * (0.5 * n * m + scene.striker.mass)
+    x = assemble(scene)
+    n = scene.beads.count
+    if x.uniform:
+        height, mass = 2 * float(x.radius[1]) * n, 0.5 * n * float(x.mass[1])
+    else:
+        height, mass = 2 * float(x.radius[1:].sum()), 0.5 * bead_mass_total(x)
+    return scene.gravity * height * (mass + scene.striker.mass)
 
 
 # solver.energy_tolerance as declared (scene.Solver): the guard a plausible run has
@@ -381,24 +409,31 @@ def yield_onset(material) -> float:
 
 
 def contact_kinds(scene: Scene) -> tuple[ContactKind, ...]:
-    """The chain's contact types in CONTACT_TYPES order, with the R_eff and E* their Hertz
-    coefficients are built from (scene.bead_*_hertz): the striker's and the sensor's flat
-    faces on a bead (R), two beads (R / 2), a bead on a guide (the sphere-on-cylinder
-    lambda R). Reads a Scene or a stored scene's JSON alike."""
-    beads, r = scene.beads, scene.beads.radius
-    striker, sensor, guide = scene.striker.material, scene.sensor, scene.guides.material
-    if isinstance(scene, Scene):  # a viscoelastic guide at its storage modulus, as contacted
-        guide = guide_contact_material(scene)
-    return (
-        ContactKind("striker_bead", r, effective_modulus(beads.material, striker),
-                    (striker, beads.material)),
-        ContactKind("bead_bead", effective_radius(r, r),
-                    effective_modulus(beads.material, beads.material), (beads.material,)),
-        ContactKind("bead_sensor", r, effective_modulus(beads.material, sensor),
-                    (beads.material, sensor)),
-        ContactKind("bead_guide", scene.contact.sphere_cylinder_lambda * r,
-                    effective_modulus(beads.material, guide), (beads.material, guide)),
-    )
+    """The chain's contact types in CONTACT_TYPES order, each with the R_eff and E* of its
+    assembly row whose Hertz pressure at a given overlap is highest (the smallest R_eff,
+    then the largest E*; every row alike in a uniform chain): the striker's and the sensor's
+    flat faces on a bead (R), two beads (R_i R_j / (R_i + R_j)), a bead on a guide (the
+    sphere-on-cylinder lambda R, one tube's; a viscoelastic guide at its storage modulus, as
+    contacted)."""
+    x = assemble(scene)
+    kinds = []
+    for kind, name in enumerate(CONTACT_TYPE_NAMES):
+        rows = np.flatnonzero(x.kind == kind)
+        if rows.size == 0:  # one bead: no bead-bead contact; its own pair stands in
+            kinds.append(ContactKind(name, effective_radius(x.radius[1], x.radius[1]),
+                                     float(effective_modulus(*(2 * [x.materials[x.material[1]]]))),
+                                     (x.materials[x.material[1]],)))
+            continue
+        row = int(min(rows, key=lambda r: (x.r_eff[r], -x.e_eff[r])))
+        a = x.materials[x.material[x.body_i[row]]]
+        j = x.body_j[row]
+        b = (scene.sensor if j == SENSOR else guide_contact_material(scene, int(x.body_i[row]))
+             if j == GUIDE else x.materials[x.material[j]])
+        if kind == STRIKER_BEAD:  # (striker, bead), as it always was
+            a, b = x.materials[0], x.materials[x.material[1]]
+        pair = (a,) if kind == BEAD_BEAD and a == b else (a, b)
+        kinds.append(ContactKind(name, float(x.r_eff[row]), float(x.e_eff[row]), pair))
+    return tuple(kinds)
 
 
 def _mm(length: float) -> str:

@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from granchain.assembly import assemble
 from granchain.core import load_kernel
 from granchain.core.chain1d import (
     integrate_chain1d,
@@ -68,12 +69,13 @@ def chain1d_dt(scene: Scene) -> float:
 
 def build_chain(scene: Scene) -> Chain1d:
     """Masses, contact lengths and Hertz/Tsuji coefficients for bodies 0..N, contacts 0..N."""
-    n, r = scene.beads.count, scene.beads.radius
-    mass = np.full(n + 1, scene.beads.mass)
-    mass[0] = scene.striker.mass
-    length = np.full(n + 1, 2 * r)
-    length[0] = r  # striker face on the top bead
-    length[n] = r  # last bead on the sensor face
+    x = assemble(scene)
+    n = x.count
+    mass = x.mass.copy()
+    length = np.empty(n + 1)
+    length[1:n] = x.radius[1:n] + x.radius[2:]  # R_i + R_i+1 (2R: exact for equal beads)
+    length[0] = x.radius[1]  # striker face on the top bead
+    length[n] = x.radius[n]  # last bead on the sensor face
     a, gamma = normal_contacts(scene)
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         return Chain1d(mass=mass, contact_length=length, hertz_coef=a, tsuji_coef=gamma,
@@ -88,13 +90,16 @@ def initial_state(scene: Scene, chain: Chain1d) -> Chain1dState:
     n = scene.beads.count
     length, a = chain.contact_length.tolist(), chain.hertz_coef.tolist()  # floats: fast scalars
     g = scene.gravity if scene.solver.settle else 0.0
-    m = scene.beads.mass
+    x = assemble(scene)
+    # kg above each contact c: beads 1..c (c m for equal beads, as it always was computed)
+    above = ([c * float(x.mass[1]) for c in range(n + 1)] if x.uniform
+             else [0.0, *np.cumsum(x.mass[1:]).tolist()])
     z = [0.0] * (n + 1)
-    # the sensor face: fixed at 0, or the cap compressed by the chain's weight n m g
-    cap_displacement = -n * m * g / scene.sensor_stiffness if scene.sensor_spring else 0.0
+    # the sensor face: fixed at 0, or the cap compressed by the chain's weight
+    cap_displacement = -above[n] * g / scene.sensor_stiffness if scene.sensor_spring else 0.0
     below = cap_displacement
     for c in range(n, 0, -1):  # from the sensor up; contact c carries beads 1..c
-        delta = (c * m * g / a[c]) ** (2.0 / 3.0)
+        delta = (above[c] * g / a[c]) ** (2.0 / 3.0)
         z[c] = below + length[c] - delta
         below = z[c]
     z[0] = z[1] + length[0]

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from granchain import viscoelastic
+from granchain.assembly import LAW_FRICTION, LAW_HERTZ_A, assemble
 from granchain.core import load_kernel, top_plate
 from granchain.core.beam import E_L, Frame, build_frame
 from granchain.core.dem2d import integrate_dem2d
@@ -40,6 +41,7 @@ from granchain.core.dem2d_dopri5 import integrate_dem2d_dopri5
 from granchain.core.prony import arm_table, visco_state
 from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_OK, status_text
 from granchain.core.structs import (
+    BEAD_RADIUS,
     CAP_ENTRIES,
     EXTREMA_MAX_DEFLECTION,
     EXTREMA_PEAK_FORCE,
@@ -52,19 +54,16 @@ from granchain.core.structs import (
     PAIR_COLUMNS,
     PAIR_FRICTION,
     PAIR_HERTZ,
-    PAIR_MINDLIN,
-    PAIR_TANGENTIAL_DAMPING,
-    PAIR_TSUJI,
     SEARCH_XI,
     SLOW_COLUMNS,
     TANGENTIAL_COLUMNS,
-    Dem2dBodies,
     Dem2dContacts,
     Dem2dDopri5Run,
     Dem2dGuides,
     Dem2dModel,
     Dem2dState,
     Dem2dVerletRun,
+    dem2d_bodies,
     dem2d_flags,
     dem2d_histories,
     dem2d_monitor,
@@ -82,25 +81,12 @@ from granchain.models.base import (
     auto_t_end_cause,
     check_step_budget,
     force_record_end,
-    guide_hertz,
-    normal_contacts,
     step_and_stride,
     step_key,
     weak_impact_hint,
 )
 from granchain.models.settle import settle, settle_sensor_cap
-from granchain.scene import (
-    Scene,
-    auto_slide_stiffness,
-    bead_bead_mindlin,
-    bead_flat_mindlin,
-    bead_guide_hertz,
-    bead_guide_mindlin,
-    impact_energy,
-    of_role,
-    tsuji_coefficient,
-    tube_holder_factors,
-)
+from granchain.scene import Scene, auto_slide_stiffness, impact_energy
 
 DOF_INDEX = {"axial": 0, "lateral": 1, "rotation": 2}
 BEAM_DT_FRACTION = 0.5  # of the FE model's explicit stability limit 2 / omega_max
@@ -178,35 +164,16 @@ def slider_frame(scene: Scene, frame: Frame, plate: PlateModel | None
 
 
 def contact_table(scene: Scene, longest_element: float = 0.0) -> Dem2dContacts:
-    """The contact laws' constants: one row per striker / bead, bead / bead and bead /
-    sensor contact, one law for every bead / guide pair (with the guide's radius and its
-    longest element, which bounds how fast a guide point moves)."""
-    n, m = scene.beads.count, scene.beads.mass
-    c = scene.contact
-    pairs = np.zeros((n + 1, PAIR_COLUMNS))
-    a, gamma = normal_contacts(scene)
-    kt = np.full(n + 1, bead_bead_mindlin(scene))
-    kt[0] = bead_flat_mindlin(scene, scene.striker.material)
-    kt[n] = bead_flat_mindlin(scene, scene.sensor)
-    pairs[:, PAIR_HERTZ] = a
-    pairs[:, PAIR_TSUJI] = gamma
-    pairs[:, PAIR_MINDLIN] = kt
-    pairs[:, PAIR_TANGENTIAL_DAMPING] = of_role(c.alpha_t_ratio, "steel_steel") * gamma
-    pairs[:, PAIR_FRICTION] = c.mu_steel_steel
-    b = bead_guide_hertz(scene)
-    # effective mass: the bead's (our choice)
-    gn = tsuji_coefficient(of_role(c.alpha_n, "steel_guide"), m, b)
-    kt = bead_guide_mindlin(scene)
-    gt = of_role(c.alpha_t_ratio, "steel_guide") * gn
-    mu = c.mu_steel_guide
-    if scene.guides.tubes_per_side > 1:  # the laws of one tube, summed over the holder's
-        _, fgn, fkt, fgt, fmu = tube_holder_factors(scene.guides)
-        gn, kt, gt, mu = fgn * gn, fkt * kt, fgt * gt, fmu * mu
-    b = guide_hertz(scene)  # the holder's (models.base)
-    guide = guide_contact_law(hertz=b, tsuji=gn, mindlin=kt, tangential_damping=gt,
-                              friction=mu, radius=scene.guides.radius,
-                              longest_element=longest_element,
-                              tube_cos=scene.guides.tube_cos)
+    """The contact laws' constants, the assembly's rows: one row per striker / bead, bead /
+    bead and bead / sensor contact, one per bead for its pairs with the guides (with the
+    guide's radius and its longest element, which bounds how fast a guide point moves)."""
+    x = assemble(scene)
+    pairs = np.zeros((x.count + 1, PAIR_COLUMNS))
+    pairs[:, PAIR_HERTZ:PAIR_FRICTION + 1] = x.params[x.chain, LAW_HERTZ_A:LAW_FRICTION + 1]
+    guide = np.array([guide_contact_law(*row, radius=scene.guides.radius,
+                                        longest_element=longest_element,
+                                        tube_cos=scene.guides.tube_cos)
+                      for row in x.params[x.guide].tolist()])
     return Dem2dContacts(pairs=pairs, guide=guide)
 
 
@@ -271,9 +238,9 @@ def setup(scene: Scene, level: str) -> DemSetup:
                         lumped=frame.lumped,
                         rayleigh=beam and (g.rayleigh_alpha > 0 or g.rayleigh_beta > 0),
                         viscoelastic=beam and g.material.viscoelastic)
-    bodies = Dem2dBodies(radius=float(scene.beads.radius), mass=float(scene.beads.mass),
-                         inertia=float(scene.beads.moment_of_inertia),
-                         striker_mass=float(scene.striker.mass), gravity=float(scene.gravity))
+    x = assemble(scene)
+    bodies = dem2d_bodies(radius=x.radius[1:], mass=x.mass[1:], inertia=x.inertia[1:],
+                          striker_mass=scene.striker.mass, gravity=scene.gravity)
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         bodies = bodies._replace(sensor_stiffness=float(scene.sensor_stiffness),
                                  sensor_cap_mass=float(scene.sensor_cap_mass))
@@ -379,7 +346,8 @@ def simulate(scene: Scene, level: str) -> RunResult:
         diag = settle(scene, s, x)
         if scene.sensor_spring:
             diag.update(settle_sensor_cap(scene, s, x))
-    x.striker[:] = (x.pos[0, 1] + scene.beads.radius, -scene.striker.impact_velocity)
+    x.striker[:] = (x.pos[0, 1] + s.model.bodies.beads[0, BEAD_RADIUS],
+                    -scene.striker.impact_velocity)
     x.tan_pairs[:] = 0.0
     x.tan_guides[:] = 0.0
     n_fast = int(math.floor(t_force / (dt * every) + 1e-9)) + 1

@@ -11,6 +11,7 @@ docs/model.md, "Settling under gravity", is the full account.
 from __future__ import annotations
 
 import collections
+import hashlib
 import math
 from typing import Protocol
 
@@ -19,10 +20,12 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from granchain import viscoelastic
+from granchain.assembly import LAW_HERTZ_A, assemble
 from granchain.core.beam import Frame
 from granchain.core.colouring import greedy_colouring
 from granchain.core.dem2d import dem2d_energy, dem2d_forces, dem2d_work
 from granchain.core.structs import (
+    BEAD_RADIUS,
     CAP_DISPLACEMENT,
     CAP_VELOCITY,
     ENERGY_CONTACT,
@@ -31,9 +34,7 @@ from granchain.core.structs import (
     ENERGY_STRAIN,
     FLAG_BEAM,
     FLAG_FRICTION,
-    GUIDE_HERTZ,
     GUIDE_LONGEST_ELEMENT,
-    GUIDE_RADIUS,
     PAIR_HERTZ,
     Dem2dModel,
     Dem2dState,
@@ -99,7 +100,8 @@ class _Static:
         self.model = s.model._replace(flags=flags)
         self.work = dem2d_work(n, s.frame.n_dof)
         self.springs = Dem2dVelocities(x.vel, x.spin, x.guide_vel)  # dt = 0: none advance
-        self.weight = scene.beads.mass * scene.gravity
+        # a bead's weight: the residual's scale (the heaviest bead's)
+        self.weight = float(assemble(scene).mass[1:].max()) * scene.gravity
         beam = bool(flags[FLAG_BEAM])
         self.free = np.flatnonzero(s.frame.free) if beam else np.zeros(0, dtype=np.int64)
         size = 2 * n + self.free.size
@@ -108,7 +110,7 @@ class _Static:
         self.step = np.where(rotation, 1e-8, 1e-10)  # finite-difference steps: m, and rad
         # trust region: a rotation theta moves the guide's points by up to about theta L
         self.scale = np.where(rotation,
-                              float(s.model.contacts.guide[GUIDE_LONGEST_ELEMENT]), 1.0)
+                              float(s.model.contacts.guide[0, GUIDE_LONGEST_ELEMENT]), 1.0)
         self.col = np.full(s.frame.n_dof, -1, dtype=np.int64)  # DOF -> unknown (-1: fixed)
         self.col[self.free] = 2 * n + np.arange(self.free.size)
         self.size = size
@@ -157,8 +159,9 @@ class _Static:
     def overlaps(self, z: np.ndarray) -> np.ndarray:
         """Bead-bead overlaps (m; negative: open) and the last bead's on the sensor."""
         p = z[:2 * self.n].reshape(self.n, 2)
-        radius = self.s.model.bodies.radius
-        return np.append(2 * radius - np.hypot(*np.diff(p, axis=0).T), radius - p[-1, 1])
+        radius = self.s.model.bodies.beads[:, BEAD_RADIUS]
+        return np.append((radius[:-1] + radius[1:]) - np.hypot(*np.diff(p, axis=0).T),
+                         radius[-1] - p[-1, 1])
 
     def gap(self, z: np.ndarray) -> float:
         """The largest gap between consecutive beads (m): the most negative overlap."""
@@ -411,14 +414,27 @@ _SETTLED: collections.OrderedDict = collections.OrderedDict()
 
 def _settle_key(scene: Scene, s: SettleSetup, max_iter: int) -> tuple:
     """Everything the settled state depends on: the placement and the guides (offset, beads,
-    guides, as in ``_guides``), the static forces (normal Hertz coefficients of every contact
-    but the striker's, the bead-guide one, the guide radius, gravity) and whether the guides
-    are integrated. Not the striker (held out of reach), damping (velocities are zero) or
-    friction (off in the static solve)."""
+    guides, as in ``_guides``), the static model (a hash of the assembly's arrays: every
+    body and every contact law, whatever law a row has; and of the kernel's contact
+    tables), gravity and whether the guides are integrated. The hash holds more than the
+    static forces need (the striker, damping), so a sweep's strikers settle once each:
+    a few Newton solves, never a stale state."""
     contacts = s.model.contacts
+    tables = hashlib.sha256(np.ascontiguousarray(contacts.pairs[1:, PAIR_HERTZ]).tobytes()
+                            + np.ascontiguousarray(contacts.guide).tobytes()).hexdigest()
     return (scene.offset, scene.beads, scene.guides, bool(s.model.flags[FLAG_BEAM]),
-            scene.gravity, tuple(contacts.pairs[1:, PAIR_HERTZ].tolist()),
-            float(contacts.guide[GUIDE_HERTZ]), float(contacts.guide[GUIDE_RADIUS]), max_iter)
+            scene.gravity, _static_digest(scene), tables, max_iter)
+
+
+def _static_digest(scene: Scene) -> str:
+    """The assembly's bodies and the laws of the contacts the static solve sees (every row
+    but the striker's: it is held out of reach), hashed."""
+    x = assemble(scene)
+    h = hashlib.sha256()
+    for a in (x.radius[1:], x.mass[1:], x.material[1:], x.law[1:], x.params[1:, LAW_HERTZ_A],
+              x.r_eff[1:], x.e_eff[1:]):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
 
 
 def settle_cache_clear() -> None:
@@ -478,7 +494,10 @@ def _remember(key: tuple, value) -> None:
 def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int) -> dict:
     n = scene.beads.count
     hertz = s.model.contacts.pairs[:, PAIR_HERTZ]
-    weight = scene.beads.mass * scene.gravity
+    x_static = assemble(scene)
+    weight = float(x_static.mass[1:].max()) * scene.gravity
+    # kg above contact i + 1 (beads 1..i + 1), for a chain of unequal beads
+    above = np.cumsum(x_static.mass[1:])
     beam = bool(s.model.flags[FLAG_BEAM])
     first = 1.0 / RAMP_STEPS if beam else 1.0  # the first load step
     flags = s.model.flags.copy()
@@ -490,14 +509,18 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int) -> dict:
 
     def guess(frac: float) -> np.ndarray:
         # the 1-D preload at this fraction (contact c from the top carries c + 1 weights)
-        below = np.array([((n - i) * frac * weight / hertz[i + 1]) ** (2 / 3)
-                          for i in range(n)])
+        if x_static.uniform:  # the operations as they always were (the reversed weights
+            # n - i: only a starting point, which Newton leaves; kept for the bits)
+            below = np.array([((n - i) * frac * weight / hertz[i + 1]) ** (2 / 3)
+                              for i in range(n)])
+        else:
+            below = (above * (frac * scene.gravity) / hertz[1:]) ** (2 / 3)
         z = placed.copy()
         z[1:2 * n:2] -= np.cumsum(below[::-1])[::-1]
         return z
 
     z, res, iterations, steps, collapse = _continuation(p, guess, first, max_iter,
-                                                        scene.beads.radius)
+                                                        float(x_static.radius[1:].max()))
     if collapse is not None and beam:
         raise SimulationError(_buckling_message(scene, *collapse,
                                                 smallest_step=first * 0.5**RAMP_HALVINGS))
@@ -528,6 +551,7 @@ def settle_sensor_cap(scene: Scene, s: SettleSetup, x: Dem2dState) -> dict:
     z = p.z()
     tol = STATIC_TOLERANCE * p.weight
     accept = static_accept(p.n) * p.weight
+    bead_radius = float(assemble(scene).radius[1:].max())
     res = 0.0
     rounds = 0
     while rounds < SENSOR_CAP_ITERATIONS:
@@ -539,7 +563,7 @@ def settle_sensor_cap(scene: Scene, s: SettleSetup, x: Dem2dState) -> dict:
         if moved <= SENSOR_CAP_TOLERANCE * abs(w):
             break
         z, res, status, _ = _newton(p, z, tol, accept, RAMP_ITERATIONS * RAMP_FIRST,
-                                    0.05 * scene.beads.radius, scene.beads.radius)
+                                    0.05 * bead_radius, bead_radius)
         if status not in ("converged", "stalled"):
             raise SimulationError(f"settle: no static equilibrium on the sensor cap "
                                   f"(Newton {status}, residual {res / p.weight:.3g} bead "

@@ -394,6 +394,11 @@ def point_nominals(uq: Uncertainty, point: Any, base: Any) -> dict[str, float]:
             raise ConfigError(f"{base.origin(inp.where)}: {inp.where}: expected a key of one "
                               f"value, got a key whose roles differ ({shown(value)}): draw "
                               f"{roles}")
+        if isinstance(value, list):  # a per-bead key whose beads differ
+            raise ConfigError(f"{base.origin(inp.where)}: {inp.where}: expected a key of one "
+                              f"value, got a per-bead key whose beads differ "
+                              f"({shown(value)}): drawing each bead "
+                              "(per_bead) is not built yet")
         out[inp.key] = float(value)
     return out
 

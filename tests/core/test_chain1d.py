@@ -8,6 +8,13 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from granchain.assembly import (
+    bead_striker_hertz,
+    effective_modulus,
+    hertz_contact_time,
+    reduced_mass,
+    tsuji_coefficient,
+)
 from granchain.core.chain1d import (
     chain1d_contacts,
     chain1d_energy,
@@ -27,14 +34,7 @@ from granchain.core.structs import (
     chain1d_samples,
 )
 from granchain.models import chain1d
-from granchain.scene import (
-    bead_striker_hertz,
-    effective_modulus,
-    hertz_contact_time,
-    nesterenko_speed,
-    reduced_mass,
-    tsuji_coefficient,
-)
+from granchain.scene import nesterenko_speed
 from tests.conftest import CONSERVATIVE, make_scene, with_solver
 
 R, M_BEAD = 9.53e-3, 28.2e-3

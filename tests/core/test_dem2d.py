@@ -22,13 +22,13 @@ from granchain.core.structs import (
     SEARCH_XI,
     SLOW_COLUMNS,
     TANGENTIAL_COLUMNS,
-    Dem2dBodies,
     Dem2dContacts,
     Dem2dGuides,
     Dem2dModel,
     Dem2dState,
     Dem2dVelocities,
     Dem2dVerletRun,
+    dem2d_bodies,
     dem2d_flags,
     dem2d_histories,
     dem2d_monitor,
@@ -69,13 +69,15 @@ class Kernel:
                                                 self.state.spin, self.state.guide_dof)
         pairs = np.zeros((nb + 1, PAIR_COLUMNS))
         pairs[:, PAIR_HERTZ] = 1e10
-        guide = guide_contact_law(B, gamma_n, k_t, gamma_t, mu, R_G, length / elements)
+        guide = np.tile(guide_contact_law(B, gamma_n, k_t, gamma_t, mu, R_G, length / elements),
+                        (nb, 1))
         self.flags = dem2d_flags(beam=beam, incremental=True, friction=mu > 0, lumped=True,
                                  rayleigh=True)
         self.ray = np.zeros(3)  # Rayleigh alpha, beta, bead drag
         f = self.frame
         self.model = Dem2dModel(
-            Dem2dBodies(R, M, 0.4 * M * R * R, 1.0, gravity), Dem2dContacts(pairs, guide),
+            dem2d_bodies(np.full(nb, R), np.full(nb, M), np.full(nb, 0.4 * M * R * R), 1.0,
+                         gravity), Dem2dContacts(pairs, guide),
             Dem2dGuides(f.elem_nodes, f.elem, f.element_stiffness, f.element_mass,
                         f.guide_elems, f.mass_diagonal(), f.inverse_mass_diagonal(),
                         np.zeros((1, 1)), self.ray),

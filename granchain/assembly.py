@@ -1,0 +1,364 @@
+"""The assembly: a scene turned into per-body arrays and per-contact rows, the one source every
+level, the settle, the time scales, the run plan and the validity checks read (YADE's split:
+the interaction physics computed once from the two bodies' materials, the law applied per
+step by the kernels).
+
+Bodies: 0 is the striker (a flat face: radius inf), 1..N the beads numbered from the striker
+end. Contacts, in this row order: 0..N along the chain (0 striker / bead 1, c = 1..N-1 bead c
+/ bead c + 1, N bead N / sensor), then N + 1..2N the bead-guide rows (bead k / either guide,
+one tube's law summed over a side's tubes). Each row: its two bodies, type and role, effective
+radius, moduli and mass, a law id and the law's parameters (LAW_* columns).
+
+The contact coefficients of docs/model.md sections 2 and 3 live here (effective moduli,
+radius and mass; Hertz, Mindlin and Tsuji coefficients).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from granchain.scene import Guides, Material, Scene, from_dict, of_role
+
+# --- contact coefficients (docs/model.md sections 2 and 3) -------------------------------------
+
+
+def effective_modulus(a: Material, b: Material) -> float:
+    """E_ij = [(1 - nu_i^2)/E_i + (1 - nu_j^2)/E_j]^-1."""
+    return 1.0 / (
+        (1 - a.poisson_ratio**2) / a.youngs_modulus + (1 - b.poisson_ratio**2) / b.youngs_modulus
+    )
+
+
+def effective_shear_modulus(a: Material, b: Material) -> float:
+    """G_ij = [(2 - nu_i)/G_i + (2 - nu_j)/G_j]^-1."""
+    return 1.0 / (
+        (2 - a.poisson_ratio) / a.shear_modulus + (2 - b.poisson_ratio) / b.shear_modulus
+    )
+
+
+def effective_radius(r_i: float, r_j: float) -> float:
+    """R_ij = R_i R_j / (R_i + R_j); math.inf is a flat face."""
+    if math.isinf(r_i):
+        return r_j
+    if math.isinf(r_j):
+        return r_i
+    return r_i * r_j / (r_i + r_j)
+
+
+def reduced_mass(m_i: float, m_j: float) -> float:
+    """m_ij = m_i m_j / (m_i + m_j); math.inf is a fixed body."""
+    if math.isinf(m_i):
+        return m_j
+    if math.isinf(m_j):
+        return m_i
+    return m_i * m_j / (m_i + m_j)
+
+
+def hertz_coefficient(r_eff: float, e_eff: float) -> float:
+    """A = (4/3) sqrt(R_ij) E_ij, so that f_n = A delta^(3/2)."""
+    return 4.0 / 3.0 * math.sqrt(r_eff) * e_eff
+
+
+def mindlin_coefficient(r_eff: float, g_eff: float) -> float:
+    """K_ij / sqrt(delta_n) = 8 sqrt(R_ij) G_ij."""
+    return 8.0 * math.sqrt(r_eff) * g_eff
+
+
+def tsuji_coefficient(alpha: float, m_eff: float, a_coef: float) -> float:
+    """gamma / delta^(1/4) = alpha sqrt(m_ij A) (convention: reduced mass m_ij,
+    docs/model.md §8)."""
+    return alpha * math.sqrt(m_eff * a_coef)
+
+
+def hertz_contact_time(m_eff: float, r_eff: float, e_eff: float, v: float) -> float:
+    """Two-body Hertz contact duration t_c = 2.87 (m*^2 / (R* E*^2 v))^(1/5) (docs/model.md §8)."""
+    return 2.87 * (m_eff**2 / (r_eff * e_eff**2 * v)) ** 0.2
+
+
+def tube_holder_factors(guides: Guides) -> tuple[float, float, float, float, float]:
+    """What the in-plane bead-guide law's coefficients are, per tube's: n tubes per side at
+    +-theta, each overlapped by the in-plane approach a times c = cos(theta), summed and
+    projected on the plane (docs/model.md section 15). Factors of (Hertz B, Tsuji gamma_n,
+    Mindlin k_t, tangential dashpot, friction mu): n c^(5/2), n c^(9/4), n c^(1/2),
+    n c^(1/4), 1 / c. All 1 for the paper's one tube per side in the plane."""
+    n, c = guides.tubes_per_side, guides.tube_cos
+    if n == 1 and c == 1.0:
+        return 1.0, 1.0, 1.0, 1.0, 1.0
+    return n * c**2.5, n * c**2.25, n * c**0.5, n * c**0.25, 1.0 / c
+
+
+def _contact_frequency(scene: Scene, mass: float, radius: float, material: Material) -> float:
+    """Hz: the frequency at which a viscoelastic guide's contact with a bead (mass, radius,
+    material) takes its modulus, the inverse of the Hertz impact time of the bead on the
+    guide (lambda R) at the impact speed v0, with E' at the contact's own frequency: from the
+    storage modulus at the reference frequency (or E_inf), iterated once (docs/model.md
+    section 14)."""
+    from granchain import viscoelastic  # it imports the scene's materials only
+
+    guide = scene.guides.material
+    r = scene.contact.sphere_cylinder_lambda * radius
+    v = scene.striker.impact_velocity
+    e = guide.youngs_modulus
+    f = 0.0
+    for _ in range(2):
+        contact = dataclasses.replace(guide, youngs_modulus=e, prony=None, loss_factor=None)
+        f = 1.0 / hertz_contact_time(mass, r, effective_modulus(material, contact), v)
+        e = viscoelastic.modulus_at(guide, f)
+    return f
+
+
+def bead_guide_contact_frequency(scene: Scene, bead: int = 1) -> float:
+    """Hz: ``_contact_frequency`` of bead ``bead`` (1..N) on the guides."""
+    return _contact_frequency(scene, bead_value(scene.beads.mass, bead),
+                              bead_value(scene.beads.radius, bead),
+                              bead_value(scene.beads.material, bead))
+
+
+def _guide_material_for(scene: Scene, mass: float, radius: float,
+                        material: Material) -> Material:
+    guide = scene.guides.material
+    if not guide.viscoelastic:
+        return guide
+    from granchain import viscoelastic
+
+    e = viscoelastic.modulus_at(guide, _contact_frequency(scene, mass, radius, material))
+    return dataclasses.replace(guide, youngs_modulus=e, prony=None, loss_factor=None,
+                               loss_band=None)
+
+
+def guide_contact_material(scene: Scene, bead: int = 1) -> Material:
+    """The guides' material as bead ``bead``'s contact sees it: itself if elastic; a
+    viscoelastic one's storage modulus at the contact frequency."""
+    return _guide_material_for(scene, bead_value(scene.beads.mass, bead),
+                               bead_value(scene.beads.radius, bead),
+                               bead_value(scene.beads.material, bead))
+
+
+# --- per-bead values -------------------------------------------------------------------------
+
+
+def bead_value(value, bead: int):
+    """Bead ``bead``'s (1..N) value of a per-bead key: the scalar, or the tuple's entry."""
+    return value[bead - 1] if isinstance(value, tuple) else value
+
+
+def bead_values(value, count: int) -> tuple:
+    """Every bead's value of a per-bead key, beads 1..N."""
+    return tuple(value) if isinstance(value, tuple) else (value,) * count
+
+
+# --- the assembly ----------------------------------------------------------------------------
+
+# contact types (Assembly.kind) and roles (Assembly.role: the per-role contact keys)
+STRIKER_BEAD, BEAD_BEAD, BEAD_SENSOR, BEAD_GUIDE = range(4)
+CONTACT_TYPE_NAMES = ("striker_bead", "bead_bead", "bead_sensor", "bead_guide")
+ROLE_BEAD_BEAD, ROLE_BEAD_GUIDE = range(2)  # scene.CONTACT_ROLES, in order
+SENSOR, GUIDE = -1, -2  # Assembly.body_j of a contact on the sensor face or a guide
+# Assembly.law: 0 the Hertz normal law (with Tsuji damping, Mindlin tangential spring)
+LAW_HERTZ = 0
+# Assembly.params columns: Hertz A (B for a guide), Tsuji gamma_n / delta^(1/4), Mindlin
+# k_t (K = k sqrt(delta)), tangential dashpot gamma_t, Coulomb mu (as the kernels' PAIR_*)
+LAW_HERTZ_A, LAW_TSUJI, LAW_MINDLIN, LAW_TANGENTIAL_DAMPING, LAW_FRICTION = range(5)
+LAW_COLUMNS = 5
+
+
+@dataclass(frozen=True, eq=False)
+class Assembly:
+    """Per-body arrays (index 0 the striker, 1..N the beads) and per-contact rows (see the
+    module's docstring for the order)."""
+
+    radius: np.ndarray  # m; the striker's inf (a flat face)
+    mass: np.ndarray  # kg
+    inertia: np.ndarray  # kg m^2 about the centre (the striker does not spin: 0)
+    material: np.ndarray  # int, index into ``materials``
+    materials: tuple[Material, ...]  # the striker's (0), the beads', the sensor's
+    body_i: np.ndarray  # int
+    body_j: np.ndarray  # int; SENSOR, GUIDE for the faces
+    kind: np.ndarray  # int, STRIKER_BEAD ... BEAD_GUIDE
+    role: np.ndarray  # int, ROLE_*
+    r_eff: np.ndarray  # m (the guide's: lambda R, one tube's)
+    e_eff: np.ndarray  # Pa (a viscoelastic guide's at its contact frequency)
+    g_eff: np.ndarray  # Pa
+    m_eff: np.ndarray  # kg, the Tsuji damping's (a bead on a guide or fixed face: its own)
+    law: np.ndarray  # int, LAW_*
+    params: np.ndarray  # (contacts, LAW_COLUMNS)
+
+    @property
+    def count(self) -> int:
+        return self.radius.shape[0] - 1
+
+    @property
+    def chain(self) -> slice:
+        """The rows of the chain's contacts 0..N."""
+        return slice(0, self.count + 1)
+
+    @property
+    def guide(self) -> slice:
+        """The bead-guide rows, beads 1..N."""
+        return slice(self.count + 1, 2 * self.count + 1)
+
+    @property
+    def uniform(self) -> bool:
+        """Every bead alike (radius, mass, material): the paper's chain."""
+        b = slice(1, None)
+        return bool(np.all(self.radius[b] == self.radius[1])
+                    and np.all(self.mass[b] == self.mass[1])
+                    and np.all(self.material[b] == self.material[1]))
+
+    def digest(self) -> str:
+        """A hash of every static array (the settle's cache key: whatever changes a body or a
+        law changes it)."""
+        h = hashlib.sha256()
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, np.ndarray):
+                h.update(f.name.encode())
+                h.update(np.ascontiguousarray(value).tobytes())
+            else:
+                h.update(repr(value).encode())
+        return h.hexdigest()
+
+
+def _material_index(materials: list[Material], m: Material) -> int:
+    for k, known in enumerate(materials):
+        if known == m:
+            return k
+    materials.append(m)
+    return len(materials) - 1
+
+
+@functools.lru_cache(maxsize=128)
+def assemble(scene: Scene) -> Assembly:
+    """The scene's assembly (cached: a Scene is immutable)."""
+    n = scene.beads.count
+    c = scene.contact
+    radii = [float(r) for r in bead_values(scene.beads.radius, n)]
+    masses = [float(m) for m in bead_values(scene.beads.mass, n)]
+    bead_materials = bead_values(scene.beads.material, n)
+    materials: list[Material] = [scene.striker.material]
+    radius = np.array([math.inf, *radii])
+    mass = np.array([scene.striker.mass, *masses])
+    inertia = np.zeros(n + 1)
+    for k in range(n):  # as Beads.moment_of_inertia
+        inertia[k + 1] = 0.4 * masses[k] * radii[k] ** 2
+    material = np.array([0] + [_material_index(materials, m) for m in bead_materials])
+    _material_index(materials, scene.sensor)  # listed too: the per-type yield limits
+    rows = 2 * n + 1
+    body_i, body_j = np.zeros(rows, dtype=np.int64), np.zeros(rows, dtype=np.int64)
+    kind, role = np.zeros(rows, dtype=np.int64), np.zeros(rows, dtype=np.int64)
+    r_eff, e_eff, g_eff, m_eff = (np.zeros(rows) for _ in range(4))
+    params = np.zeros((rows, LAW_COLUMNS))
+    alpha, ratio = of_role(c.alpha_n, "steel_steel"), of_role(c.alpha_t_ratio, "steel_steel")
+    # the sensor face: fixed (the bead's mass), or a cap of finite mass (the reduced mass)
+    cap = scene.sensor_cap_mass if scene.sensor_spring else math.inf
+    for row in range(n + 1):
+        i, j = row, row + 1
+        if row == 0:
+            kind[row], a, b = STRIKER_BEAD, scene.striker.material, bead_materials[0]
+            # the bead's own order (bead, flat) of the coefficients before the assembly
+            a, b = b, a
+            r, m = radii[0], reduced_mass(mass[0], masses[0])
+        elif row == n:
+            kind[row], a, b = BEAD_SENSOR, bead_materials[n - 1], scene.sensor
+            j = SENSOR
+            r, m = radii[n - 1], reduced_mass(masses[n - 1], cap)
+        else:
+            kind[row], a, b = BEAD_BEAD, bead_materials[row - 1], bead_materials[row]
+            r, m = effective_radius(radii[row - 1], radii[row]), reduced_mass(masses[row - 1],
+                                                                               masses[row])
+        body_i[row], body_j[row], role[row] = i, j, ROLE_BEAD_BEAD
+        r_eff[row], e_eff[row] = r, effective_modulus(a, b)
+        g_eff[row], m_eff[row] = effective_shear_modulus(a, b), m
+        hertz = hertz_coefficient(r, e_eff[row])
+        gamma = tsuji_coefficient(alpha, m, hertz)
+        params[row] = (hertz, gamma, mindlin_coefficient(r, g_eff[row]), ratio * gamma,
+                       c.mu_steel_steel)
+    lam = c.sphere_cylinder_lambda
+    alpha_g, ratio_g = of_role(c.alpha_n, "steel_guide"), of_role(c.alpha_t_ratio, "steel_guide")
+    holder = scene.guides.tubes_per_side > 1
+    fb, fgn, fkt, fgt, fmu = tube_holder_factors(scene.guides)
+    for k in range(n):
+        row = n + 1 + k
+        guide = _guide_material_for(scene, masses[k], radii[k], bead_materials[k])
+        body_i[row], body_j[row], kind[row], role[row] = k + 1, GUIDE, BEAD_GUIDE, ROLE_BEAD_GUIDE
+        r_eff[row] = lam * radii[k]
+        e_eff[row] = effective_modulus(bead_materials[k], guide)
+        g_eff[row] = effective_shear_modulus(bead_materials[k], guide)
+        m_eff[row] = masses[k]  # effective mass: the bead's (our choice)
+        b = hertz_coefficient(r_eff[row], e_eff[row])
+        gn = tsuji_coefficient(alpha_g, masses[k], b)
+        kt = mindlin_coefficient(r_eff[row], g_eff[row])
+        gt = ratio_g * gn
+        mu = c.mu_steel_guide
+        if holder:  # the laws of one tube, summed over the holder's
+            b, gn, kt, gt, mu = fb * b, fgn * gn, fkt * kt, fgt * gt, fmu * mu
+        params[row] = (b, gn, kt, gt, mu)
+    for a in (radius, mass, inertia, material, body_i, body_j, kind, role, r_eff, e_eff, g_eff,
+              m_eff, params):
+        a.flags.writeable = False
+    return Assembly(radius=radius, mass=mass, inertia=inertia, material=material,
+                    materials=tuple(materials), body_i=body_i, body_j=body_j, kind=kind,
+                    role=role, r_eff=r_eff, e_eff=e_eff, g_eff=g_eff, m_eff=m_eff,
+                    law=np.full(rows, LAW_HERTZ, dtype=np.int64), params=params)
+
+
+def assemble_stored(scene_dict: dict) -> Assembly:
+    """The assembly of a stored run's scene (its scene JSON, as ``Scene.to_dict`` wrote it):
+    derived values of old runs recomputed from what the store holds."""
+    return assemble(from_dict(scene_dict))
+
+
+# --- the named contacts of a uniform chain (docs, tests, the derived values) -----------------
+
+
+def bead_bead_hertz(scene: Scene) -> float:
+    """A of beads 1 and 2 (of every pair in a uniform chain; of bead 1 on its twin if alone)."""
+    b = scene.beads
+    r, r2 = bead_value(b.radius, 1), bead_value(b.radius, min(2, b.count))
+    m, m2 = bead_value(b.material, 1), bead_value(b.material, min(2, b.count))
+    return hertz_coefficient(effective_radius(r, r2), effective_modulus(m, m2))
+
+
+def bead_striker_hertz(scene: Scene) -> float:
+    return float(assemble(scene).params[0, LAW_HERTZ_A])
+
+
+def bead_sensor_hertz(scene: Scene) -> float:
+    """A_w: the last-bead / sensor coefficient used by the transmitted energy."""
+    x = assemble(scene)
+    return float(x.params[x.count, LAW_HERTZ_A])
+
+
+def bead_guide_hertz(scene: Scene) -> float:
+    """B = (4/3) sqrt(lambda R) E' for bead 1's sphere-on-cylinder contact, one tube's."""
+    x = assemble(scene)
+    row = x.count + 1
+    return hertz_coefficient(x.r_eff[row], x.e_eff[row])
+
+
+def bead_bead_mindlin(scene: Scene) -> float:
+    """K / sqrt(delta) = 8 sqrt(R_ij) G_ij for two beads (the first pair)."""
+    b = scene.beads
+    r, m = bead_value(b.radius, 1), bead_value(b.material, 1)
+    r2, m2 = bead_value(b.radius, min(2, b.count)), bead_value(b.material, min(2, b.count))
+    return mindlin_coefficient(effective_radius(r, r2), effective_shear_modulus(m, m2))
+
+
+def bead_flat_mindlin(scene: Scene, flat: Material) -> float:
+    """K / sqrt(delta) for bead 1 on a flat face (striker or sensor): R_ij = R."""
+    return mindlin_coefficient(bead_value(scene.beads.radius, 1),
+                               effective_shear_modulus(bead_value(scene.beads.material, 1),
+                                                       flat))
+
+
+def bead_guide_mindlin(scene: Scene) -> float:
+    """K / sqrt(delta) = 8 sqrt(lambda R) G' for bead 1's sphere-on-cylinder contact."""
+    x = assemble(scene)
+    row = x.count + 1
+    return mindlin_coefficient(x.r_eff[row], x.g_eff[row])

@@ -1,0 +1,234 @@
+"""Heterogeneous chains (per-bead radius, mass, material) and the assembly they are built from
+(granchain.assembly; docs/model.md, "Heterogeneous geometry")."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from granchain import assembly
+from granchain.assembly import LAW_HERTZ_A, LAW_MINDLIN, LAW_TSUJI, assemble, assemble_stored
+from granchain.config import ConfigError, build_config
+from granchain.core.chain1d import integrate_chain1d
+from granchain.core.structs import Chain1dFixedSteps, chain1d_samples
+from granchain.geometry import build_geometry
+from granchain.models import chain1d, dem
+from granchain.models.base import normal_contacts
+from granchain.models.chain1d import build_chain
+from granchain.models.chain1d import initial_state as chain1d_initial_state
+from granchain.scene import from_dict
+from tests.scenes import make_scene
+
+M = 28.2e-3  # kg, the striker of the checks below
+DIMER = {"beads.count": 8, "beads.radius": {"repeat": ["9.53 mm", "6.35 mm"]}}
+TAPERED = {"beads.count": 8, "beads.radius": {"taper": 0.9, "first": "9.53 mm"}}
+
+
+def chain(pattern: dict, **more) -> object:
+    return make_scene({**pattern, "solver.t_end": "0.4 ms", **more}, mass=M)
+
+
+# --- item 1: the assembly ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("offset", [0.0, 40.5e-3])
+def test_the_paper_scene_assembles_to_the_coefficients_of_before(offset):
+    """issue 23 item 1: the assembly of a paper scene holds exactly the contact coefficients
+    the levels were built from before it (the closed forms of docs/model.md sections 2-3,
+    in the same floating-point operations)."""
+    s = make_scene(mass=M, offset=offset)
+    x = assemble(s)
+    b, r, m, n = s.beads, s.beads.radius, s.beads.mass, s.beads.count
+    e_bb = assembly.effective_modulus(b.material, b.material)
+    a_bb = assembly.hertz_coefficient(assembly.effective_radius(r, r), e_bb)
+    a_s = assembly.hertz_coefficient(r, assembly.effective_modulus(b.material,
+                                                                   s.striker.material))
+    a_w = assembly.hertz_coefficient(r, assembly.effective_modulus(b.material, s.sensor))
+    alpha = s.contact.damping("steel_steel")[0]
+    assert x.params[0, LAW_HERTZ_A] == a_s and x.params[n, LAW_HERTZ_A] == a_w
+    assert (x.params[1:n, LAW_HERTZ_A] == a_bb).all()
+    assert x.params[0, LAW_TSUJI] == assembly.tsuji_coefficient(
+        alpha, assembly.reduced_mass(M, m), a_s)
+    assert (x.params[1:n, LAW_TSUJI] == assembly.tsuji_coefficient(
+        alpha, assembly.reduced_mass(m, m), a_bb)).all()
+    assert x.params[n, LAW_TSUJI] == assembly.tsuji_coefficient(alpha, m, a_w)
+    g = s.guides.material
+    lam = s.contact.sphere_cylinder_lambda
+    b_guide = assembly.hertz_coefficient(lam * r, assembly.effective_modulus(b.material, g))
+    assert (x.params[x.guide, LAW_HERTZ_A] == b_guide).all()
+    assert (x.params[x.guide, LAW_MINDLIN] == assembly.mindlin_coefficient(
+        lam * r, assembly.effective_shear_modulus(b.material, g))).all()
+    assert (x.mass[1:] == m).all() and x.mass[0] == M
+    assert (x.inertia[1:] == 0.4 * m * r**2).all()
+    assert x.uniform and (x.law == assembly.LAW_HERTZ).all()
+    a, gamma = normal_contacts(s)
+    assert (a == x.params[x.chain, LAW_HERTZ_A]).all()
+    assert (gamma == x.params[x.chain, LAW_TSUJI]).all()
+
+
+@pytest.mark.parametrize("pattern", [{}, DIMER, TAPERED])
+def test_a_stored_scene_assembles_to_the_same_arrays(pattern):
+    """issue 23 item 1: a stored run's scene JSON (Scene.to_json, as the store keeps it)
+    builds the same Scene and the same assembly, array for array, so that derived values of
+    old runs can be recomputed."""
+    s = chain(pattern)
+    stored = json.loads(s.to_json())
+    assert from_dict(stored) == s
+    x, y = assemble(s), assemble_stored(stored)
+    assert x.digest() == y.digest()
+    for name in ("radius", "mass", "inertia", "r_eff", "e_eff", "m_eff", "params"):
+        assert np.array_equal(getattr(x, name), getattr(y, name)), name
+
+
+# --- item 7: heterogeneous chains ----------------------------------------------------------------
+
+
+def test_patterns_expand_bead_by_bead_and_masses_follow_density():
+    """issue 23 item 7: {repeat: [a, b]} cut where the chain ends, {taper: q, first: R}
+    bead k = R q^(k-1), and without a mass each bead's is rho (4/3) pi R^3."""
+    dimer = make_scene({"beads.count": 5, "beads.radius": {"repeat": ["9.53 mm", "6.35 mm"]}},
+                       mass=M)
+    assert dimer.beads.radius == (9.53e-3, 6.35e-3, 9.53e-3, 6.35e-3, 9.53e-3)
+    rho = dimer.beads.material.density
+    assert dimer.beads.mass == tuple(rho * 4 / 3 * math.pi * r**3 for r in dimer.beads.radius)
+    taper = make_scene({"beads.count": 4, "beads.radius": {"taper": 0.8, "first": "10 mm"}},
+                       mass=M)
+    assert taper.beads.radius == pytest.approx((10e-3, 8e-3, 6.4e-3, 5.12e-3), rel=1e-15)
+    given = make_scene({"beads.count": 2, "beads.radius": ["10 mm", "5 mm"],
+                        "beads.mass": ["30 g", "4 g"]}, mass=M)
+    assert given.beads.mass == (30e-3, 4e-3)
+    # materials per bead: the contact between two materials takes both
+    mixed = make_scene({"beads.count": 3, "beads.material": ["steel_440c", "ptfe",
+                                                             "steel_440c"]}, mass=M)
+    x = assemble(mixed)
+    steel, ptfe = mixed.beads.material[0], mixed.beads.material[1]
+    assert x.e_eff[1] == assembly.effective_modulus(steel, ptfe)
+    assert mixed.beads.mass[1] == pytest.approx(ptfe.density * 4 / 3 * math.pi
+                                                * mixed.beads.radius**3, rel=1e-15)
+
+
+def test_an_equal_list_is_the_scalar():
+    """issue 23 item 7: a list whose values are all equal is the scalar: the same Scene,
+    run id and histories."""
+    plain = make_scene({"beads.count": 5, "solver.t_end": "0.3 ms"}, mass=M)
+    listed = make_scene({"beads.count": 5, "solver.t_end": "0.3 ms",
+                         "beads.radius": ["9.53 mm"] * 5, "beads.mass": ["28.2 g"] * 5,
+                         "beads.material": {"repeat": ["steel_440c"]}}, mass=M)
+    assert listed == plain and listed.run_id == plain.run_id
+    a, b = chain1d.simulate(plain).histories, chain1d.simulate(listed).histories
+    assert a.keys() == b.keys()
+    assert all(np.array_equal(a[k], b[k], equal_nan=True) for k in a)
+
+
+def test_role_names_by_contact_type_share_the_run_ids():
+    """issue 23 item 7: bead_bead and bead_guide name the roles steel_steel and steel_guide
+    (the same scene and run id); both names of one role are refused."""
+    for new, old in (({"contact.alpha_n": {"bead_guide": 0.4}},
+                      {"contact.alpha_n": {"steel_guide": 0.4}}),
+                     ({"contact.friction": {"bead_bead": 0.2, "bead_guide": 0.1}},
+                      {"contact.friction": {"steel_steel": 0.2, "steel_guide": 0.1}})):
+        assert make_scene(new, mass=M).run_id == make_scene(old, mass=M).run_id
+    with pytest.raises(ConfigError, match=r"^<config>: contact\.alpha_n\.bead_guide: the role "
+                       r"contact\.alpha_n\.steel_guide, given too: give one of the two$"):
+        make_scene({"contact.alpha_n": {"bead_guide": 0.4, "steel_guide": 0.4}}, mass=M)
+
+
+@pytest.mark.parametrize(("given", "message"), [
+    ({"beads.radius": ["9.53 mm"] * 3},
+     r"^<config>: beads\.radius: expected one value or a list of beads\.count = 21 values, "
+     r"got \[9\.53 mm, 9\.53 mm, 9\.53 mm\] \(3 values\)$"),
+    ({"beads.radius": {"taper": 0.9}},
+     r"^<config>: beads\.radius: expected a value, a list of beads\.count values or a "
+     r"pattern \{repeat: \[a, b, \.\.\.\]\} \| \{taper: q, first: R\}, got \{taper: 0\.9\}$"),
+    ({"beads.material": {"taper": 0.9, "first": "ptfe"}},
+     r"^<config>: beads\.material: expected a value, a list of beads\.count values or a "
+     r"pattern \{repeat: \[a, b, \.\.\.\]\}, got \{taper: 0\.9, first: ptfe\}$"),
+    ({"beads.radius": {"repeat": ["9.53 mm", "-1 mm"]}},
+     r"^<config>: beads\.radius\.repeat\[1\]: expected a positive value, got '-1 mm'$"),
+    ({"beads.mass": []},
+     r"^<config>: beads\.mass: expected a value, a list of beads\.count values or a pattern"),
+])
+def test_a_wrong_list_or_pattern_is_refused_in_one_line(given, message):
+    """issue 23 item 7: a wrong length or pattern is refused in one line naming the key."""
+    with pytest.raises(ConfigError, match=message) as err:
+        make_scene(given, mass=M)
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("offset", [0.0, 20e-3])
+def test_unequal_beads_touch_and_the_guides_lie_at_the_largest_reach(offset):
+    """issue 23 item 7: consecutive centres R_i + R_i+1 apart on the centre line, bead N on
+    the sensor face, the guide lines at the largest R + R_G (smaller beads have clearance)."""
+    radii = (9.53e-3, 6.35e-3) * 4
+    rg = 6.35e-3
+    geo = build_geometry("sine", offset, 8, radii, rg, 0.0, 32)
+    gaps = np.hypot(*np.diff(geo.beads, axis=0).T)
+    assert np.allclose(gaps, np.add(radii[:-1], radii[1:]), rtol=0, atol=1e-12)
+    assert geo.beads[-1, 1] == pytest.approx(radii[-1], abs=1e-12)
+    assert geo.top == pytest.approx(geo.beads[0, 1] + radii[0], abs=1e-12)
+    if offset == 0.0:
+        for nodes, _ in geo.guides:
+            assert np.allclose(np.abs(nodes[:, 0]), max(radii) + rg, rtol=0, atol=1e-15)
+
+
+def _sensor(scene, level: str) -> np.ndarray:
+    return (chain1d.simulate(scene) if level == "chain1d"
+            else dem.simulate(scene, level)).histories["sensor_force"]
+
+
+@pytest.mark.parametrize("pattern", [DIMER, TAPERED], ids=["dimer", "tapered"])
+def test_a_straight_heterogeneous_chain_is_the_same_on_every_level(pattern):
+    """issue 23 item 7: a straight dimer or tapered chain gives the same sensor force on
+    chain1d, dem2d and dem-fe in rigid guides at an equal dt, within 1e-9 of the peak (the
+    chain settled by each level: exactly in 1-D, by Newton on the 2-D levels)."""
+    s = chain(pattern, **{"guides.rigid": True, "solver.dt": "5 ns"})
+    ref = _sensor(s, "chain1d")
+    peak = ref.max()
+    assert peak > 10 * ref[0]  # the wave arrived
+    for level in ("dem2d", "dem-fe"):
+        got = _sensor(s, level)
+        n = min(got.size, ref.size)
+        assert np.abs(got[:n] - ref[:n]).max() < 1e-9 * peak, level
+
+
+def test_an_undamped_dimer_conserves_energy_and_momentum_until_the_wall():
+    """issue 23 item 7: a dimer chain with damping off (alpha_n 0; friction does nothing on a
+    straight chain) keeps its energy (energy_error within 1e-6 of the impact energy), and
+    with gravity 0 its momentum sum m_i v_i (striker and beads, from the integrated state)
+    until the wave reaches the wall."""
+    s = chain(DIMER, **{"contact.alpha_n": 0.0, "gravity": 0.0,
+                        "striker.impact_velocity": 0.443})
+    run = chain1d.simulate(s)
+    h = run.histories
+    e_in = run.meta["impact_energy_J"]
+    assert np.abs(h["energy_error"]).max() < 1e-6 * e_in
+    arrival = h["t"][np.flatnonzero(h["sensor_force"] > 0.0)[0]]
+    model = build_chain(s)
+    p0 = -M * 0.443
+    for fraction in (0.3, 0.6, 0.95):  # the wave inside the chain, then almost at the wall
+        state = chain1d_initial_state(s, model)
+        steps = int(fraction * arrival / run.dt)
+        fixed = Chain1dFixedSteps(dt=run.dt, n_steps=steps, sample_every=steps,
+                                  energy_scale=e_in, energy_tolerance=1.0)
+        integrate_chain1d(model, state, fixed, chain1d_samples(2, s.beads.count + 1))
+        p = float(model.mass @ state.velocity)
+        assert abs(p - p0) < 1e-12 * abs(p0), fraction
+        assert np.abs(state.velocity[1:]).max() > 0.1 * 0.443  # the wave is under way
+
+
+def test_an_uncertainty_input_on_unequal_beads_is_refused():
+    """issue 23 item 7: an uncertainty input on a per-bead key whose beads differ is refused
+    in one line (drawing each bead, per_bead, is not built)."""
+    raw = {"name": "uq", "offsets": [0.0], "striker": {"masses": ["28.2 g"]},
+           "beads": {"count": 4, "radius": {"repeat": ["9.53 mm", "6.35 mm"]}},
+           "uncertainty": {"samples": 2, "inputs": {
+               "beads.radius": {"normal": ["nominal", "1 %"]}}}}
+    with pytest.raises(ConfigError) as info:
+        build_config(raw)
+    assert str(info.value) == (
+        "<config>: uncertainty.inputs.beads.radius: expected a key of one value, got a "
+        "per-bead key whose beads differ ([0.00953, 0.00635, 0.00953, 0.00635]): drawing "
+        "each bead (per_bead) is not built yet")
