@@ -232,3 +232,40 @@ def test_an_uncertainty_input_on_unequal_beads_is_refused():
         "<config>: uncertainty.inputs.beads.radius: expected a key of one value, got a "
         "per-bead key whose beads differ ([0.00953, 0.00635, 0.00953, 0.00635]): drawing "
         "each bead (per_bead) is not built yet")
+
+
+def test_unequal_beads_settle_under_their_own_weights():
+    """issue 23 item 7: the settle carries each bead's own weight: on a straight chain of
+    unequal masses and materials the sensor's static force is sum m_i g on every level; on
+    a curved chain of unequal masses (equal radii) dem2d and dem-fe in rigid guides settle
+    to the same state (the same static problem), and soft guides settle too."""
+    straight = make_scene({"beads.count": 5, "solver.t_end": "0.2 ms",
+                           "beads.mass": ["28.2 g", "10 g", "28.2 g", "5 g", "20 g"],
+                           "beads.material": {"repeat": ["steel_440c", "ptfe"]}}, mass=M)
+    weight = math.fsum(straight.beads.mass) * straight.gravity
+    assert _sensor(straight, "chain1d")[0] == pytest.approx(weight, rel=1e-9)
+    for level in ("dem2d", "dem-fe"):
+        assert _sensor(straight, level)[0] == pytest.approx(weight, rel=1e-6), level
+    curved = {"beads.count": 5, "solver.t_end": "0.2 ms", "guides.elements": 8,
+              "beads.mass": {"repeat": ["28.2 g", "10 g"]}}
+    rigid = make_scene({**curved, "guides.rigid": True}, mass=M, offset=4e-3)
+    f0 = {level: _sensor(rigid, level)[0] for level in ("dem2d", "dem-fe")}
+    assert f0["dem2d"] == pytest.approx(f0["dem-fe"], rel=1e-9)
+    soft = dem.simulate(make_scene(curved, mass=M, offset=4e-3), "dem-fe")
+    assert soft.meta["settle_residual"] < 1e-6
+
+
+def test_a_curved_chain_of_unequal_radii_that_settles_is_refused():
+    """issue 23 item 7 (partial): the settle does not yet find the equilibrium of a curved
+    chain whose smaller beads have clearance; such a scene is refused at load in one line,
+    and runs without the settle."""
+    dimer = {"beads.count": 5, "beads.radius": {"repeat": ["9.53 mm", "6.35 mm"]}}
+    with pytest.raises(ConfigError) as info:
+        make_scene(dimer, mass=M, offset=4e-3)
+    assert str(info.value) == (
+        "<config>: offsets[0]: expected 0 for a chain of unequal bead radii that settles (the "
+        "settle does not yet find the equilibrium of a curved chain whose smaller beads have "
+        "clearance: set solver.settle: false, or gravity: 0), got 0.004")
+    run = dem.simulate(make_scene({**dimer, "solver.settle": False, "solver.t_end": "0.3 ms",
+                                   "guides.elements": 8}, mass=M, offset=4e-3), "dem-fe")
+    assert run.status == "ok"

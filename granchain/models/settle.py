@@ -100,8 +100,11 @@ class _Static:
         self.model = s.model._replace(flags=flags)
         self.work = dem2d_work(n, s.frame.n_dof)
         self.springs = Dem2dVelocities(x.vel, x.spin, x.guide_vel)  # dt = 0: none advance
-        # a bead's weight: the residual's scale (the heaviest bead's)
-        self.weight = float(assemble(scene).mass[1:].max()) * scene.gravity
+        # a bead's weight: the residual's scale (the heaviest bead's); each bead's, for the
+        # part of gravity a load step leaves off (one scalar for equal beads, as before)
+        x = assemble(scene)
+        self.weight = float(x.mass[1:].max()) * scene.gravity
+        self.weights = self.weight if x.uniform else x.mass[1:] * scene.gravity
         beam = bool(flags[FLAG_BEAM])
         self.free = np.flatnonzero(s.frame.free) if beam else np.zeros(0, dtype=np.int64)
         size = 2 * n + self.free.size
@@ -133,7 +136,7 @@ class _Static:
         self.put(z)
         dem2d_forces(self.model, self.x, self.springs, 0.0, self.work)
         fb, fg = self.work.bead_force, self.work.guide_force
-        fb[:, 1] += (1.0 - self.frac) * self.weight  # the part of gravity not yet on
+        fb[:, 1] += (1.0 - self.frac) * self.weights  # the part of gravity not yet on
         self.evaluations += 1
         return np.concatenate([fb.ravel(), fg[self.free]])
 
@@ -143,7 +146,9 @@ class _Static:
         out = np.zeros(ENERGY_ENTRIES)
         dem2d_energy(self.model, self.x, self.work, out)
         pi = out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY]
-        return pi - (1.0 - self.frac) * self.weight * float(z[1:2 * self.n:2].sum())
+        if isinstance(self.weights, float):
+            return pi - (1.0 - self.frac) * self.weights * float(z[1:2 * self.n:2].sum())
+        return pi - (1.0 - self.frac) * float(self.weights @ z[1:2 * self.n:2])
 
     def levenberg_scale(self, hess: sp.spmatrix) -> np.ndarray:
         """|diag H|, floored per kind of unknown (lengths, rotations) at a fraction of its
