@@ -14,12 +14,15 @@ from granchain.assembly import LAW_HERTZ_A, LAW_MINDLIN, LAW_TSUJI, assemble, as
 from granchain.config import ConfigError, build_config
 from granchain.core.chain1d import integrate_chain1d
 from granchain.core.structs import Chain1dFixedSteps, chain1d_samples
+from granchain.executors import SerialExecutor
 from granchain.geometry import build_geometry
 from granchain.models import chain1d, dem
 from granchain.models.base import normal_contacts
 from granchain.models.chain1d import build_chain
 from granchain.models.chain1d import initial_state as chain1d_initial_state
 from granchain.scene import from_dict
+from granchain.store import Store
+from granchain.sweep import run_sweep
 from tests.scenes import make_scene
 
 M = 28.2e-3  # kg, the striker of the checks below
@@ -269,3 +272,21 @@ def test_a_curved_chain_of_unequal_radii_that_settles_is_refused():
     run = dem.simulate(make_scene({**dimer, "solver.settle": False, "solver.t_end": "0.3 ms",
                                    "guides.elements": 8}, mass=M, offset=4e-3), "dem-fe")
     assert run.status == "ok"
+
+
+def test_a_run_read_back_from_a_store_assembles_to_its_arrays(tmp_path):
+    """issue 23 item 1: the scene JSON a store holds for a run (dimer and uniform) builds
+    the run's assembly array for array; a key an older store lacks (sensor.stiffness, before
+    issue 18) takes its neutral value, the same assembly."""
+    config = build_config({"name": "asm", "offsets": [0.0], "striker": {"masses": ["28.2 g"]},
+                           "beads": {"count": 4, "radius": {"repeat": ["9.53 mm", "6 mm"]}},
+                           "solver": {"t_end": "0.2 ms"}})
+    path = tmp_path / "asm.h5"
+    run_sweep(config, path, SerialExecutor())
+    scene = config.scenes[0]
+    stored = Store(path).run(scene.run_id).scene
+    assert assemble_stored(stored).digest() == assemble(scene).digest()
+    older = {k: v for k, v in stored.items() if k not in ("sensor_stiffness",
+                                                         "sensor_cap_mass")}
+    assert assemble_stored(older).digest() == assemble(scene).digest()
+    assert from_dict(older).run_id == scene.run_id
