@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -199,7 +200,8 @@ def test_a_straight_heterogeneous_chain_is_the_same_on_every_level(pattern):
 
 def test_an_undamped_dimer_conserves_energy_and_momentum_until_the_wall():
     """issue 23 item 7: a dimer chain with damping off (alpha_n 0; friction does nothing on a
-    straight chain) keeps its energy (energy_error within 1e-6 of the impact energy), and
+    straight chain) keeps its energy (energy_error within 1e-6 of the impact energy on
+    chain1d, 1e-5 on dem2d and dem-fe in rigid guides at their coarser auto dt), and
     with gravity 0 its momentum sum m_i v_i (striker and beads, from the integrated state)
     until the wave reaches the wall."""
     s = chain(DIMER, **{"contact.alpha_n": 0.0, "gravity": 0.0,
@@ -208,6 +210,11 @@ def test_an_undamped_dimer_conserves_energy_and_momentum_until_the_wall():
     h = run.histories
     e_in = run.meta["impact_energy_J"]
     assert np.abs(h["energy_error"]).max() < 1e-6 * e_in
+    for level in ("dem2d", "dem-fe"):  # rigid guides: the same chain, its own account
+        other = dem.simulate(s.replace(guides=dataclasses.replace(s.guides, rigid=True)),
+                             level)
+        # at their auto dt, 1/200 of the period against chain1d's 1/1000: 25 x the error
+        assert np.abs(other.histories["energy_error"]).max() < 1e-5 * e_in, level
     arrival = h["t"][np.flatnonzero(h["sensor_force"] > 0.0)[0]]
     model = build_chain(s)
     p0 = -M * 0.443
