@@ -423,12 +423,13 @@ def dem2d_forces(model, at, springs, dt, work):
         travel += 2.0 * vmax * dt
         bg_state[nk, SEARCH_TRAVEL] = travel
     for i in range(nb):
-        reach = (beads[i, BEAD_RADIUS] + rg) * tube_cos
-        bead_lever = beads[i, BEAD_RADIUS] * tube_cos
         for g in range(ng):
             k = i * ng + g
             if skip and travel < bg_state[k, SEARCH_REVISIT]:
                 continue
+            # bead i's in-plane reach and lever arm (read past the skip: most pairs are)
+            reach = (beads[i, BEAD_RADIUS] + rg) * tube_cos
+            bead_lever = beads[i, BEAD_RADIUS] * tube_cos
             e, xi = closest_point(bg_elem[i, g], bg_state[k, SEARCH_XI], guide_elems[g, 0],
                                   guide_elems[g, 1], pos[i, 0], pos[i, 1], u, beam,
                                   elem_nodes, elem, q)
