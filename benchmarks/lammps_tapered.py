@@ -54,6 +54,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from granchain.assembly import (  # noqa: E402
+    effective_modulus,
+    effective_radius,
+    hertz_coefficient,
+    reduced_mass,
+    tsuji_coefficient,
+)
 from granchain.config import load_config  # noqa: E402
 from granchain.core.chain1d import integrate_chain1d  # noqa: E402
 from granchain.core.structs import (  # noqa: E402
@@ -63,14 +70,7 @@ from granchain.core.structs import (  # noqa: E402
     Chain1dState,
     chain1d_samples,
 )
-from granchain.scene import (  # noqa: E402
-    Material,
-    effective_modulus,
-    effective_radius,
-    hertz_coefficient,
-    reduced_mass,
-    tsuji_coefficient,
-)
+from granchain.scene import Material  # noqa: E402
 
 PAPER = ROOT / "configs" / "paper.yaml"
 

@@ -26,6 +26,7 @@ from typing import Any
 import yaml
 
 from granchain import geometry, histories, keys, study
+from granchain.assembly import assemble, effective_modulus, hertz_contact_time, reduced_mass
 from granchain.contact_laws import LAWS, alpha_for_restitution
 from granchain.models import base, registry
 from granchain.models.base import run_plan
@@ -34,6 +35,8 @@ from granchain.scene import (
     CONTACT_ROLES,
     DOFS,
     PROBE_PLACES,
+    ROLE_ALIASES,
+    Beads,
     Field,
     Material,
     Probe,
@@ -41,11 +44,9 @@ from granchain.scene import (
     Scene,
     Solver,
     Unresolvable,
-    effective_modulus,
     force_window_end,
-    hertz_contact_time,
     of_role,
-    reduced_mass,
+    positive,
     role_value,
     sections,
     settings,
@@ -291,6 +292,8 @@ class _Resolver:
             raise self.fail(key, f"a value ({shown_kind})", value)
         if field.auto and value == "auto":
             return None
+        if field.per_bead and isinstance(value, (list, dict)):
+            return self._convert_per_bead(key, field, value)
         if field.many:
             items = value if isinstance(value, list) else [value]
             if not items:
@@ -313,9 +316,34 @@ class _Resolver:
             self._check_plausible(key, field, value, out)
         return out
 
+    def _convert_per_bead(self, key: str, field: Field, value: list | dict) -> PerBead:
+        """A per-bead key's list or pattern, each value read as the key's own (expanded to
+        beads.count values by ``_per_bead``, once the count is known)."""
+        single = dataclasses.replace(field, per_bead=False)
+        if isinstance(value, list):
+            if not value:
+                raise self.fail(key, "a value, a list of beads.count values or a pattern "
+                                "({repeat: [...]} | {taper: q, first: R})", value)
+            return PerBead("list", tuple(self.convert(f"{key}[{i}]", single, v)
+                                         for i, v in enumerate(value)), value)
+        if set(value) == {"repeat"} and isinstance(value["repeat"], list) and value["repeat"]:
+            cell = value["repeat"]
+            return PerBead("repeat", tuple(self.convert(f"{key}.repeat[{i}]", single, v)
+                                           for i, v in enumerate(cell)), value)
+        if set(value) == {"taper", "first"} and field.kind in DIMENSIONS:
+            ratio = self.convert(f"{key}.taper", Field("dimensionless", check=positive),
+                                 value["taper"])
+            first = self.convert(f"{key}.first", single, value["first"])
+            return PerBead("taper", (first, ratio), value)
+        shapes = "{repeat: [a, b, ...]}" + (" | {taper: q, first: R}" if field.kind in DIMENSIONS
+                                           else "")
+        raise self.fail(key, f"a value, a list of beads.count values or a pattern {shapes}",
+                        value)
+
     def _convert_roles(self, key: str, field: Field, value: dict) -> float | RoleValues:
         """A per-role key given as a map: each role's value (a role left out keeps the key's
         default); one float when the roles agree, so the map shares the scalar's run id."""
+        value = _role_names(self, value, field.roles, f"{key}.")
         for role in value:
             if role not in field.roles:
                 where = excerpt(f"{self.name(key)}.{role}", VALUE_EXCERPT)
@@ -476,9 +504,27 @@ def text_si(text: str, kind: str) -> float:
 
 
 
+def _role_names(res: _Resolver, raw: Mapping, known: Iterable[str], prefix: str) -> Mapping:
+    """``raw`` with a role's other name (scene.ROLE_ALIASES: bead_bead, bead_guide) as the
+    role it names; both names of one role are refused."""
+    if not any(k in ROLE_ALIASES and ROLE_ALIASES[k] in known for k in raw):
+        return raw
+    out = {}
+    for k, v in raw.items():
+        name = ROLE_ALIASES.get(k, k) if k in ROLE_ALIASES and ROLE_ALIASES[k] in known else k
+        if name in out:
+            alias = next(a for a, role in ROLE_ALIASES.items() if role == name)
+            key = f"{prefix}{alias}"
+            raise ConfigError(f"{res.origins.of(key)}: {excerpt(key, VALUE_EXCERPT)}: the "
+                              f"role {prefix}{name}, given too: give one of the two")
+        out[name] = v
+    return out
+
+
 def _resolve_tree(res: _Resolver, schema: Mapping, raw: Mapping, prefix: str = "") -> dict:
     if not isinstance(raw, Mapping):
         raise res.fail(prefix.rstrip(".") or "<top level>", "a mapping of keys", raw)
+    raw = _role_names(res, raw, schema.keys(), prefix)
     for k in raw:
         if k not in schema:
             key = f"{prefix}{k}"
@@ -1020,7 +1066,7 @@ def _check_viscoelastic_use(res: _Resolver, scene: Scene) -> None:
     positive relaxed modulus (fitted here, for the materials a scene uses only)."""
     from granchain import viscoelastic
 
-    for key, material in (("beads.material", scene.beads.material),
+    for key, material in (*(("beads.material", m) for m in scene.beads.materials),
                           ("striker.material", scene.striker.material),
                           ("sensor.material", scene.sensor)):
         if material.viscoelastic:
@@ -1223,6 +1269,56 @@ def _lookup(tree: Mapping[str, Any], key: str) -> Any:
     return tree
 
 
+@dataclass(frozen=True)
+class PerBead:
+    """A per-bead key's list or pattern as read (``_Resolver._convert_per_bead``)."""
+
+    form: str  # list | repeat | taper
+    values: tuple  # the list, the repeated cell, or (first, ratio)
+    typed: Any  # what the config gave
+
+
+def _per_bead(res: _Resolver, key: str, value: Any, count: int) -> Any:
+    """A per-bead key's value for ``count`` beads: the scalar as it is; a list of exactly
+    ``count`` values, a repeated cell cut where the chain ends, or a taper (bead 1 ``first``,
+    each next one ``ratio`` times the one before); one value where every bead's agrees (the
+    scalar's run id and histories)."""
+    if not isinstance(value, PerBead):
+        return value
+    if value.form == "list":
+        if len(value.values) != count:
+            expected = f"one value or a list of beads.count = {count} values"
+            raise ConfigError(f"{res.fail(key, expected, value.typed)} "
+                              f"({len(value.values)} values)")
+        beads = value.values
+    elif value.form == "repeat":
+        cell = value.values
+        beads = tuple(cell[k % len(cell)] for k in range(count))
+    else:
+        first, ratio = value.values
+        beads = [first]
+        for _ in range(count - 1):
+            beads.append(beads[-1] * ratio)
+        beads = tuple(beads)
+    return beads[0] if all(b == beads[0] for b in beads) else beads
+
+
+def _bead_masses(scene_beads: dict, res: _Resolver, key: str) -> dict:
+    """Beads whose radii or materials vary and whose mass the config did not give: each
+    mass from its material's density, rho (4/3) pi R^3; otherwise as they are."""
+    radius, material = scene_beads["radius"], scene_beads["material"]
+    if not isinstance(res.typed.get(key), Default) or not (
+            isinstance(radius, tuple) or isinstance(material, tuple)):
+        return scene_beads
+    n = scene_beads["count"]
+    radii = radius if isinstance(radius, tuple) else (radius,) * n
+    mats = material if isinstance(material, tuple) else (material,) * n
+    masses = tuple(m.density * 4.0 / 3.0 * math.pi * r**3 for r, m in zip(radii, mats,
+                                                                          strict=True))
+    return {**scene_beads, "mass": masses[0] if all(m == masses[0] for m in masses)
+            else masses}
+
+
 def _build(cls: type, res: _Resolver, tree: dict, materials: Mapping[str, Material],
            picks: Mapping[str, Any], key: str = "") -> Any:
     """One scene section from the resolved config, field by field: a setting takes its key's
@@ -1237,9 +1333,17 @@ def _build(cls: type, res: _Resolver, tree: dict, materials: Mapping[str, Materi
             continue
         full_key = key + (spec.key or f.name)
         value = picks[full_key] if spec.many else _lookup(tree, full_key)
+        if spec.per_bead:
+            value = _per_bead(res, full_key, value, values["count"])
         if spec.kind == "material":
-            value = _material(res, full_key, value, materials)
+            value = (tuple(_material(res, f"{full_key}[{i}]", v, materials)
+                           for i, v in enumerate(value)) if isinstance(value, tuple)
+                     else _material(res, full_key, value, materials))
+            if isinstance(value, tuple) and all(m == value[0] for m in value):
+                value = value[0]
         values[f.name] = value
+    if cls is Beads:
+        values = _bead_masses(values, res, f"{key}mass")
     return cls(**values)
 
 
@@ -1431,9 +1535,15 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
         raise res.fail("analysis.arrival_at", f"a time shorter than analysis.window "
                        f"({shown(res.typed_or('analysis.window', analysis.window))})",
                        res.typed_or("analysis.arrival_at", analysis.arrival_at))
-    chain_height = 2 * beads.radius * (beads.count - 1)
+    chain_height = geometry.chain_height(guides.shape, 0.0, beads.count, beads.radius)
+    loose = isinstance(beads.radius, tuple) and scene.solver.settle and scene.gravity > 0
     for i, delta in enumerate(offsets):
         typed = res.typed_or(f"offsets[{i}]", delta)
+        if loose and delta > 0:  # tests/test_heterogeneous.py: Newton does not find it yet
+            raise res.fail(f"offsets[{i}]", "0 for a chain of unequal bead radii that settles "
+                           "(the settle does not yet find the equilibrium of a curved chain "
+                           "whose smaller beads have clearance: set solver.settle: false, or "
+                           "gravity: 0)", typed)
         # A half sine of N touching beads cannot bow out further than about a third of its
         # height before consecutive chords fold back; refuse long before that.
         if delta > 0.35 * chain_height:
@@ -1441,7 +1551,7 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
                            f"an offset below {0.35 * chain_height * 1e3:.1f} mm for this chain",
                            typed)
         # centre line to the guide line (the tubes' axes, in the plane)
-        reach = geometry.guide_reach(beads.radius, guides.radius, guides.clearance,
+        reach = geometry.guide_reach(beads.largest_radius, guides.radius, guides.clearance,
                                      guides.tube_cos)
         if geometry.fold_excess(guides.shape, delta, beads.count, beads.radius, reach) >= 0.0:
             limit = geometry.folding_offset(guides.shape, delta, beads.count, beads.radius,
@@ -1462,10 +1572,12 @@ SAMPLES_PER_BENDING_PERIOD = 20  # solver.slow_sample_rate: per first guide bend
 
 def shortest_contact(scene: Scene) -> tuple[float, str]:
     """(duration, what) of the shortest contact the scene can have: the Hertz impact time
-    (scene.hertz_contact_time) of its striker on the top bead at the impact speed v, and of
+    (assembly.hertz_contact_time) of its striker on the top bead at the impact speed v, and of
     a bead on the next bead or on the sensor at the top bead's largest speed 2 M v / (M + m)
     (an elastic impact of the striker M on a free bead m)."""
     b, striker = scene.beads, scene.striker
+    if not b.uniform:
+        return _shortest_contact_of_rows(scene)
     v = striker.impact_velocity
     u = 2.0 * striker.mass / (striker.mass + b.mass) * v
     bead_pair = effective_modulus(b.material, b.material)
@@ -1479,6 +1591,27 @@ def shortest_contact(scene: Scene) -> tuple[float, str]:
          f"a bead on the sensor at {u:.3g} m/s"),
     ]
     return min(candidates)
+
+
+def _shortest_contact_of_rows(scene: Scene) -> tuple[float, str]:
+    """``shortest_contact`` of a chain of unequal beads, row by row of its assembly: the
+    striker on bead 1 at v, every other chain contact at bead 1's largest speed."""
+    x = assemble(scene)
+    v = scene.striker.impact_velocity
+    u = 2.0 * scene.striker.mass / (scene.striker.mass + float(x.mass[1])) * v
+    out = []
+    for row in range(x.count + 1):
+        speed = v if row == 0 else u
+        what = (f"the {scene.striker.mass * 1e3:g} g striker on the top bead at {v:.3g} m/s"
+                if row == 0 else f"bead {row} on the sensor at {u:.3g} m/s" if row == x.count
+                else f"bead {row} on bead {row + 1} at {u:.3g} m/s")
+        out.append((hertz_contact_time(float(x.m_eff[row]), float(x.r_eff[row]),
+                                       float(x.e_eff[row]), speed), what))
+    return min(out)
+
+
+def _as_tuple(value: Any) -> tuple:
+    return value if isinstance(value, tuple) else (value,)
 
 
 def minimum_sample_rate(scene: Scene) -> float:

@@ -10,6 +10,7 @@ import time
 import pytest
 from click.testing import CliRunner
 
+from granchain.assembly import hertz_contact_time, reduced_mass
 from granchain.config import (
     MAX_YAML_NODES,
     ConfigError,
@@ -22,7 +23,7 @@ from granchain.config import (
 from granchain.models import dem_plan
 from granchain.models.base import max_contact_frequency
 from granchain.models.dem_plan import guide_bending_period
-from granchain.scene import force_window_end, hertz_contact_time, reduced_mass
+from granchain.scene import force_window_end
 from granchain_cli.main import cli
 
 PAPER = "configs/paper.yaml"

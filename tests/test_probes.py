@@ -14,10 +14,10 @@ import pytest
 from click.testing import CliRunner
 
 from granchain import analysis, probes, quantities
+from granchain.assembly import effective_modulus
 from granchain.config import ConfigError, build_config
 from granchain.executors import SerialExecutor
 from granchain.models import chain1d, dem
-from granchain.scene import effective_modulus
 from granchain.store import Store, check_store
 from granchain.sweep import execute, run_sweep
 from granchain_cli.main import cli

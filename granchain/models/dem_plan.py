@@ -55,7 +55,7 @@ def guide_bending_period(scene: Scene) -> float:
     g, b = scene.guides, scene.beads
     ends = (_end_condition(g.bottom_fixed), _end_condition(g.top_fixed))
     beta_l = FIRST_MODE_BETA_L.get(ends, FIRST_MODE_BETA_L.get(ends[::-1], 1.8751))
-    length = 2.0 * b.radius * b.count
+    length = b.stack_length
     m = g.material
     modulus = m.youngs_modulus
     if m.viscoelastic:  # E_inf, then the storage modulus at the mode's own frequency
@@ -73,7 +73,7 @@ def beam_frequency_bound(scene: Scene) -> float:
     frame's)."""
     g, b = scene.guides, scene.beads
     mass = g.mass_matrix
-    length = ELEMENT_LENGTH_MARGIN * 2.0 * b.radius * b.count / g.elements
+    length = ELEMENT_LENGTH_MARGIN * b.stack_length / g.elements
     e, rho = g.material.youngs_modulus, g.material.density
     if g.material.viscoelastic:  # the instantaneous modulus E_inf + sum E_k
         from granchain import viscoelastic
