@@ -1435,8 +1435,9 @@ def _convert_restitution(res: _Resolver, scene: Scene) -> Scene:
         if not law.needs_yield_pressure:  # speed- and contact-independent: one reference
             args = (1.0, 1.0, 1.0, None, e, 1.0)
         else:
-            kind, m_eff = ((kinds[0], reduced_mass(scene.striker.mass, scene.beads.mass))
-                           if role == "steel_steel" else (kinds[3], scene.beads.mass))
+            x = assemble(scene)  # the role's first contact: striker on bead 1, bead 1 on a tube
+            kind, m_eff = ((kinds[0], float(x.m_eff[0])) if role == "steel_steel"
+                           else (kinds[3], float(x.m_eff[x.count + 1])))
             args = (kind.radius, kind.modulus, m_eff, scene_yield_pressure(scene, role), e,
                     scene.striker.impact_velocity)
         try:
@@ -1486,7 +1487,8 @@ def _law_warnings(scene: Scene) -> tuple[str, ...]:
     except Unresolvable:  # _check_laws names the key
         return ()
     kind = base.contact_kinds(scene)[3]
-    p = law.params(kind.radius, kind.modulus, scene.beads.mass, 0.0, p_y)
+    x = assemble(scene)
+    p = law.params(kind.radius, kind.modulus, float(x.m_eff[x.count + 1]), 0.0, p_y)
     f_y = law.yield_force(p)
     return (f"contact.normal_law thornton on steel_guide: a bead-guide contact yields at "
             f"{f_y:.3g} N (p_y = {p_y / 1e6:.3g} MPa), far below the chain's forces "

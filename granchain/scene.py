@@ -729,9 +729,12 @@ def yield_onset(material: Any) -> float:
 def role_materials(scene: Scene, role: str) -> tuple[Material, ...]:
     """The materials the contacts of ``role`` join: steel_steel the beads, the striker and
     the sensor face; steel_guide the beads and the guides (as contacted)."""
+    beads = scene.beads.material
+    beads = tuple(dict.fromkeys(beads)) if isinstance(beads, tuple) else (beads,)  # per bead
     if role == "steel_guide":
-        return scene.beads.material, guide_contact_material(scene)
-    return scene.beads.material, scene.striker.material, scene.sensor
+        return (*beads, *(guide_contact_material(scene, k)
+                          for k in range(1, scene.beads.count + 1)))
+    return (*beads, scene.striker.material, scene.sensor)
 
 
 def yield_pressure(scene: Scene, role: str) -> float:

@@ -15,6 +15,7 @@ import pytest
 from granchain.config import ConfigError, apply_overrides, build_config
 from granchain.contact_laws import (
     HERTZ_LAW,
+    PARAM_YIELD_PRESSURE,
     THORNTON_LAW,
     alpha_for_restitution,
     restitution,
@@ -252,3 +253,28 @@ def test_thornton_on_the_sensor_cap():
         else:
             assert h["energy_dissipated_plastic"][-1] == 0.0
             assert np.abs(signal - reference).max() <= 1e-12 * reference.max()
+
+
+def test_thornton_on_a_dimer_chain_takes_each_contacts_own_coefficients():
+    """issue 23 items 2 and 7: Thornton on a chain of unequal beads (a dimer, masses from
+    density) runs (it raised a TypeError from the scalar-mass law rows), each contact's law
+    row is the twin's of that contact's own R*, E* and m* (the assembly's), and the energy
+    account closes with the plastic work in it."""
+    from granchain.assembly import assemble
+    from granchain.models.base import chain_laws
+
+    dimer = ("beads.count=8", "beads.radius={repeat: [9.53 mm, 6.35 mm]}",
+             "striker.masses=[113 g]", "contact.normal_law.steel_steel=thornton")
+    scene = scene_of(*dimer)
+    x = assemble(scene)
+    ids, rows = chain_laws(scene)
+    for c in range(x.count + 1):
+        want = THORNTON_LAW.params(float(x.r_eff[c]), float(x.e_eff[c]), float(x.m_eff[c]),
+                                   scene.contact.damping("steel_steel")[0],
+                                   rows[c][PARAM_YIELD_PRESSURE])
+        assert np.array_equal(rows[c], want)
+    assert len(set(x.r_eff[1:x.count].tolist())) == 1  # R1 R2 / (R1 + R2) at every pair
+    result = chain1d.simulate(scene)
+    h, e_in = result.histories, result.meta["impact_energy_J"]
+    assert h["energy_dissipated_plastic"][-1] > 0.0
+    assert abs(h["energy_error"]).max() < 1e-6 * e_in
