@@ -324,8 +324,9 @@ class _Resolver:
             if not value:
                 raise self.fail(key, "a value, a list of beads.count values or a pattern "
                                 "({repeat: [...]} | {taper: q, first: R})", value)
-            return PerBead("list", tuple(self.convert(f"{key}[{i}]", single, v)
-                                         for i, v in enumerate(value)), value)
+            # bead k of the list is named key[k], from 1, as the indexed key (keys.py)
+            return PerBead("list", tuple(self.convert(f"{key}[{k}]", single, v)
+                                         for k, v in enumerate(value, 1)), value)
         if set(value) == {"repeat"} and isinstance(value["repeat"], list) and value["repeat"]:
             cell = value["repeat"]
             return PerBead("repeat", tuple(self.convert(f"{key}.repeat[{i}]", single, v)
@@ -1336,8 +1337,8 @@ def _build(cls: type, res: _Resolver, tree: dict, materials: Mapping[str, Materi
         if spec.per_bead:
             value = _per_bead(res, full_key, value, values["count"])
         if spec.kind == "material":
-            value = (tuple(_material(res, f"{full_key}[{i}]", v, materials)
-                           for i, v in enumerate(value)) if isinstance(value, tuple)
+            value = (tuple(_material(res, f"{full_key}[{k}]", v, materials)
+                           for k, v in enumerate(value, 1)) if isinstance(value, tuple)
                      else _material(res, full_key, value, materials))
             if isinstance(value, tuple) and all(m == value[0] for m in value):
                 value = value[0]

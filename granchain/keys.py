@@ -10,9 +10,10 @@ whose roles differ as a role -> value map, a tuple as a list), and sets a value 
 (``dataclasses.replace`` down the path). ``stored_keys`` turns a stored scene dict into its
 config keys. Everything that maps keys, paths, units, roles or materials asks this module.
 
-Indexed keys: ``beads.radius[i]`` is entry ``i`` of the per-bead list, counted from 0 like
-every ``key[i]`` a config message names (``offsets[2]``), so it is bead ``i + 1`` of the beads
-numbered 1 to N from the striker end. Only the per-bead keys take an index (``PER_BEAD``); a
+Indexed keys: ``beads.radius[k]`` is bead ``k`` of the beads numbered 1 to N from the striker
+end, as the issue, the probes (``contact: k``, ``bead: k``) and a per-bead list's messages
+number them (``[0]`` is refused); a position in any other list (``offsets[0]``) counts from 0.
+Only the per-bead keys take an index (``PER_BEAD``: the settings declared ``per_bead``); a
 scalar per-bead value is every bead's, and setting one bead of it gives a list (a list whose
 values are all equal is the scalar again).
 
@@ -33,9 +34,6 @@ from granchain.scene import Field, Material, RoleValues, Scene, role_value, sett
 from granchain.units import DIMENSIONS, excerpt
 
 MATERIALS = "materials"  # materials.<name>.<property>
-# The config keys holding one value per bead (issue 23 item 7: a value, or a list of
-# beads.count values in bead order); only these take an index.
-PER_BEAD = ("beads.radius", "beads.mass", "beads.material")
 _INDEXED = re.compile(r"(?P<key>[^\[\]]*)\[(?P<index>[^\[\]]*)\]")
 
 
@@ -53,6 +51,9 @@ KEY_OF_PATH: dict[str, str] = {path: key for key, (path, _) in KEYS.items()}
 # the scene's material fields (their paths) and the properties of a material
 MATERIAL_PATHS: tuple[str, ...] = tuple(path for path, spec in KEYS.values()
                                         if spec.kind == "material")
+# The config keys holding one value per bead (declared per_bead: a value, or a list of
+# beads.count values in bead order); only these take an index.
+PER_BEAD: tuple[str, ...] = tuple(key for key, (_, spec) in KEYS.items() if spec.per_bead)
 MATERIAL_FIELDS: dict[str, Field] = {key: spec for _, key, spec in settings(Material)}
 
 
@@ -100,7 +101,7 @@ class KeyPath:
     role: str | None = None  # one role of a per-role key
     material: str | None = None  # materials.<name>.<prop>: the name
     prop: str | None = None  # materials.<name>.<prop>: the property
-    index: int | None = None  # a per-bead key's entry, from 0 (bead index + 1)
+    index: int | None = None  # a per-bead key's bead, numbered from 1 at the striker end
 
     @property
     def kind(self) -> str:
@@ -166,7 +167,7 @@ class KeyPath:
             current = get_path(scene, self.path)
             self._entry(current, count)
             entries = list(current) if isinstance(current, tuple) else [current] * count
-            entries[self.index] = value
+            entries[self.index - 1] = value
             value = entries[0] if all(e == entries[0] for e in entries) else tuple(entries)
         return replace_path(scene, self.path, value)
 
@@ -194,12 +195,12 @@ class KeyPath:
         return value
 
     def _entry(self, value: Any, count: int) -> Any:
-        """Entry ``index`` of a per-bead value (a scalar is every bead's)."""
-        if not 0 <= self.index < count:
-            raise KeyPathError(f"{excerpt(self.key)}: expected an index from 0 to {count - 1} "
-                               f"(beads.count is {count}; [i] is bead i + 1 from the striker "
-                               f"end), got {self.index}")
-        return value[self.index] if isinstance(value, (tuple, list)) else value
+        """Bead ``index``'s entry of a per-bead value (a scalar is every bead's)."""
+        if not 1 <= self.index <= count:
+            raise KeyPathError(f"{excerpt(self.key)}: expected a bead from 1 to {count} "
+                               f"(beads.count is {count}; bead 1 is at the striker end), got "
+                               f"{self.index}")
+        return value[self.index - 1] if isinstance(value, (tuple, list)) else value
 
 
 def _each(value: Any, change) -> Any:
@@ -231,9 +232,9 @@ def resolve(key: str, indexed: bool = True) -> KeyPath | None:
             raise KeyPathError(f"{excerpt(key)}: expected {base} without an index ({base} "
                                f"holds one value, not one per bead; per-bead keys: "
                                f"{', '.join(PER_BEAD)}), got {given}")
-        if not re.fullmatch(r"[0-9]+", m["index"].strip()):
-            raise KeyPathError(f"{excerpt(key)}: expected a whole number from 0 as the index "
-                               f"(bead i + 1 from the striker end), got {given}")
+        if not re.fullmatch(r"0*[1-9][0-9]*", m["index"].strip()):
+            raise KeyPathError(f"{excerpt(key)}: expected a bead number from 1 as the index "
+                               f"(bead 1 is at the striker end), got {given}")
         index = int(m["index"])
     parts = base.split(".")
     if parts[0] == MATERIALS:

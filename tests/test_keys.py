@@ -9,9 +9,9 @@ import json
 import pytest
 
 from granchain import keys
-from granchain.config import KNOWN_KEYS, SCHEMA, build_config
-from granchain.keys import KeyPathError, resolve, stored_keys, unit_of
-from granchain.scene import CONTACT_ROLES, Material, Probe, RoleValues
+from granchain.config import KNOWN_KEYS, SCHEMA, ConfigError, build_config
+from granchain.keys import PER_BEAD, KeyPathError, resolve, stored_keys, unit_of
+from granchain.scene import CONTACT_ROLES, Material, Probe, RoleValues, settings
 from granchain.store import Store
 from granchain.units import DIMENSIONS
 from granchain.validation.compare import scene_differences
@@ -175,30 +175,59 @@ def test_a_material_property_is_set_on_every_material_of_that_name():
 
 
 def test_an_indexed_per_bead_key_gets_and_sets_one_bead():
-    """issue 23 item 5: beads.radius[i] is entry i of the per-bead list, from 0 (bead i + 1
-    from the striker end): a scalar is every bead's; setting one bead gives a list of
+    """issue 23 item 5: beads.radius[k] is bead k, numbered from 1 at the striker end (as
+    probes number them): a scalar is every bead's; setting one bead gives a list of
     beads.count values in bead order, stored as a JSON list that the stored get reads the
     same; setting it back to the others' value is the scalar again, the same run id."""
     r = BASE.beads.radius
-    kp = resolve("beads.radius[2]")
-    assert (kp.base, kp.index, kp.path, kp.unit) == ("beads.radius", 2, "beads.radius", "m")
-    assert [resolve(f"beads.radius[{i}]").get(BASE) for i in range(4)] == [r] * 4
+    kp = resolve("beads.radius[3]")
+    assert (kp.base, kp.index, kp.path, kp.unit) == ("beads.radius", 3, "beads.radius", "m")
+    assert [resolve(f"beads.radius[{k}]").get(BASE) for k in range(1, 5)] == [r] * 4
     changed = kp.set(BASE, 5e-3)
-    assert changed.beads.radius == (r, r, 5e-3, r)
+    assert changed.beads.radius == (r, r, 5e-3, r)  # bead 3 is the third from the striker
     stored = json.loads(changed.to_json())
     assert stored["beads"]["radius"] == [r, r, 5e-3, r]
-    assert [resolve(f"beads.radius[{i}]").get_stored(stored) for i in range(4)] == \
-        [resolve(f"beads.radius[{i}]").get(changed) for i in range(4)] == [r, r, 5e-3, r]
+    assert [resolve(f"beads.radius[{k}]").get_stored(stored) for k in range(1, 5)] == \
+        [resolve(f"beads.radius[{k}]").get(changed) for k in range(1, 5)] == [r, r, 5e-3, r]
     assert resolve("beads.radius").get(changed) == [r, r, 5e-3, r]
     back = kp.set(changed, r)
     assert back.beads.radius == r and back == BASE and back.run_id == BASE.run_id
-    material = resolve("beads.material[0]").set(BASE, OTHER)
+    material = resolve("beads.material[1]").set(BASE, OTHER)
     assert material.beads.material == (OTHER, *[BASE.beads.material] * 3)
-    assert resolve("beads.material[0]").get(material) == "other"
-    assert resolve("beads.material[1]").get_stored(json.loads(material.to_json())) == \
+    assert resolve("beads.material[1]").get(material) == "other"
+    assert resolve("beads.material[2]").get_stored(json.loads(material.to_json())) == \
         "steel_440c"
     assert resolve("beads.material").get_stored(json.loads(material.to_json())) == \
         resolve("beads.material").get(material) == ["other", *["steel_440c"] * 3]
+
+
+def test_indexed_keys_round_trip_bead_by_bead_from_1():
+    """issue 23 item 5: every bead k = 1..N of every per-bead key round-trips set -> get ->
+    stored get, and bead k of the list a config gives is beads.radius[k] (the config's own
+    message for a bad entry names the same k)."""
+    radii = (1e-3, 2e-3, 3e-3, 4e-3)
+    scene = BASE
+    for k, value in enumerate(radii, 1):
+        scene = resolve(f"beads.radius[{k}]").set(scene, value)
+    assert scene.beads.radius == radii
+    stored = json.loads(scene.to_json())
+    assert [resolve(f"beads.radius[{k}]").get(scene) for k in range(1, 5)] == \
+        [resolve(f"beads.radius[{k}]").get_stored(stored) for k in range(1, 5)] == list(radii)
+    config = build_config({"beads": {"count": 4, "radius": ["1 mm", "2 mm", "3 mm", "4 mm"]}},
+                          "<t>")
+    assert [resolve(f"beads.radius[{k}]").get(config.scenes[0]) for k in range(1, 5)] == \
+        pytest.approx(list(radii))
+    with pytest.raises(ConfigError) as exc:
+        build_config({"beads": {"count": 4, "radius": ["1 mm", "2 mm", "-3 mm", "4 mm"]}},
+                     "<t>")
+    assert str(exc.value) == "<t>: beads.radius[3]: expected a positive value, got '-3 mm'"
+
+
+def test_per_bead_keys_are_the_settings_declared_per_bead():
+    """issue 23 item 5: keys.PER_BEAD follows from the scene's declarations (Field.per_bead),
+    not a list kept by hand."""
+    assert PER_BEAD == tuple(key for _, key, spec in settings() if spec.per_bead) == \
+        ("beads.radius", "beads.mass", "beads.material")
 
 
 @pytest.mark.parametrize(("key", "message"), [
@@ -209,10 +238,12 @@ def test_an_indexed_per_bead_key_gets_and_sets_one_bead():
      "contact.alpha_n.steel_guide without an index (contact.alpha_n.steel_guide holds one "
      "value, not one per bead; per-bead keys: beads.radius, beads.mass, beads.material), "
      "got [0]"),
-    ("beads.radius[x]", "beads.radius[x]: expected a whole number from 0 as the index (bead "
-                        "i + 1 from the striker end), got [x]"),
-    ("beads.radius[-1]", "beads.radius[-1]: expected a whole number from 0 as the index "
-                         "(bead i + 1 from the striker end), got [-1]"),
+    ("beads.radius[x]", "beads.radius[x]: expected a bead number from 1 as the index (bead 1 "
+                        "is at the striker end), got [x]"),
+    ("beads.radius[-1]", "beads.radius[-1]: expected a bead number from 1 as the index (bead "
+                         "1 is at the striker end), got [-1]"),
+    ("beads.radius[0]", "beads.radius[0]: expected a bead number from 1 as the index (bead 1 "
+                        "is at the striker end), got [0]"),
 ])
 def test_an_index_a_key_does_not_take_is_one_line_naming_the_key(key, message):
     """issue 23 item 5: an index on a key of one value, or an index that is not a whole
@@ -222,13 +253,13 @@ def test_an_index_a_key_does_not_take_is_one_line_naming_the_key(key, message):
     assert str(exc.value) == message
 
 
-@pytest.mark.parametrize("index", [4, 40])
+@pytest.mark.parametrize("index", [5, 40])
 def test_an_index_past_the_last_bead_is_one_line_naming_the_key(index):
     """issue 23 item 5: an index the scene's chain does not have is refused in one line
     naming the key and the beads it has, on a Scene and on a stored scene alike."""
     kp = resolve(f"beads.mass[{index}]")
-    message = (f"beads.mass[{index}]: expected an index from 0 to 3 (beads.count is 4; [i] is "
-               f"bead i + 1 from the striker end), got {index}")
+    message = (f"beads.mass[{index}]: expected a bead from 1 to 4 (beads.count is 4; bead 1 is "
+               f"at the striker end), got {index}")
     for call in (lambda: kp.get(BASE), lambda: kp.set(BASE, 1.0),
                  lambda: kp.get_stored(json.loads(BASE.to_json()))):
         with pytest.raises(KeyPathError) as exc:
