@@ -718,6 +718,10 @@ class _StudyBase:
     def origin(self, name: str) -> str:
         return self.origins.of(name)
 
+    @property
+    def bead_count(self) -> int:
+        return int(self.tree["beads"]["count"])
+
     def fail(self, name: str, expected: str, got: Any) -> ConfigError:
         return self.res.fail(name, expected, got)
 

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import math
@@ -230,8 +231,8 @@ def test_an_undamped_dimer_conserves_energy_and_momentum_until_the_wall():
 
 
 def test_an_uncertainty_input_on_unequal_beads_is_refused():
-    """issue 23 item 7: an uncertainty input on a per-bead key whose beads differ is refused
-    in one line (drawing each bead, per_bead, is not built)."""
+    """issue 23 item 7: an uncertainty input on a per-bead key whose beads differ, drawn
+    once for every bead (no per_bead), is refused in one line naming per_bead."""
     raw = {"name": "uq", "offsets": [0.0], "striker": {"masses": ["28.2 g"]},
            "beads": {"count": 4, "radius": {"repeat": ["9.53 mm", "6.35 mm"]}},
            "uncertainty": {"samples": 2, "inputs": {
@@ -240,8 +241,92 @@ def test_an_uncertainty_input_on_unequal_beads_is_refused():
         build_config(raw)
     assert str(info.value) == (
         "<config>: uncertainty.inputs.beads.radius: expected a key of one value, got a "
-        "per-bead key whose beads differ ([0.00953, 0.00635, 0.00953, 0.00635]): drawing "
-        "each bead (per_bead) is not built yet")
+        "per-bead key whose beads differ ([0.00953, 0.00635, 0.00953, 0.00635]): draw each "
+        "bead about its own value (per_bead: true)")
+
+
+# --- item 7: per-bead uncertainty draws (per_bead: true) ---------------------------------------
+
+DISORDERED = {"name": "disordered", "offsets": [0.0], "striker": {"masses": ["28.2 g"]},
+              "beads": {"count": 6}, "solver": {"t_end": "0.4 ms"},
+              "uncertainty": {"samples": 4, "seed": 3, "inputs": {
+                  "beads.radius": {"truncnormal": ["nominal", "3 %", "-10 %", "+10 %"],
+                                   "per_bead": True}}}}
+
+
+def _uq(raw: dict, **inputs) -> dict:
+    return {**raw, "uncertainty": {**raw["uncertainty"], "inputs": inputs}}  # a new section
+
+
+def test_a_per_bead_ensemble_draws_each_bead_and_its_masses_follow_density():
+    """issue 23 item 7: per_bead: true gives each scene beads.count radii, bead k the draw
+    named beads.radius[k] (stored as the scene's draws), all different, within the
+    truncnormal's bounds; with no beads.mass given each mass is its density's, as for any
+    list of radii. On a tapered chain each bead is drawn about its own radius."""
+    scenes = build_config(DISORDERED).scenes
+    assert [s.sample for s in scenes] == [0, 1, 2, 3]
+    r0 = 9.53e-3
+    for s in scenes:
+        draws = dict(s.draws)
+        assert list(draws) == [f"beads.radius[{k}]" for k in range(1, 7)]
+        assert s.beads.radius == tuple(draws.values())
+        assert len(set(s.beads.radius)) == 6
+        assert all(0.9 * r0 <= r <= 1.1 * r0 for r in s.beads.radius)
+        rho = s.beads.material.density
+        assert s.beads.mass == pytest.approx([rho * 4 / 3 * math.pi * r**3
+                                              for r in s.beads.radius], rel=1e-12)
+    assert len({s.run_id for s in scenes}) == 4
+    tapered = build_config({**DISORDERED, "beads": {"count": 6, "radius": {
+        "taper": 0.8, "first": "9.53 mm"}}}).scenes
+    for s in tapered:
+        for k, r in enumerate(s.beads.radius):
+            assert 0.9 <= r / (r0 * 0.8 ** k) <= 1.1
+
+
+def test_per_bead_draws_that_come_out_equal_are_the_scalar(monkeypatch):
+    """issue 23 item 7: a per_bead sample whose beads all draw one value is the scalar's
+    scene: the same radius (one float), the same run id as the shared draw (no per_bead) at
+    that coordinate; the draws differ only in their names (beads.radius[k] or
+    beads.radius), which the run id does not hash."""
+    from granchain.study import sensitivity
+
+    us = (0.2, 0.5, 0.9)
+    drawn = copy.deepcopy(DISORDERED)
+    shared = _uq(drawn, **{"beads.radius": {"truncnormal": ["nominal", "3 %", "-10 %",
+                                                             "+10 %"]}})
+    for raw in (drawn, shared):
+        raw["uncertainty"] |= {"samples": len(us), "sampling": "lhs"}
+    monkeypatch.setattr(sensitivity, "design",
+                        lambda uq, sens: np.array([[u] * uq.dimensions for u in us]))
+    per_bead, one = build_config(drawn).scenes, build_config(shared).scenes
+    for a, b in zip(per_bead, one, strict=True):
+        assert isinstance(a.beads.radius, float) and a.beads.radius == b.beads.radius
+        assert a.run_id == b.run_id
+        assert set(dict(a.draws).values()) == set(dict(b.draws).values())
+
+
+def test_a_disordered_chain_runs_on_chain1d_and_its_energy_account_closes():
+    """issue 23 item 7: a sample of a per_bead ensemble (six beads of drawn radii, masses by
+    density) runs on chain1d and its energy account closes (energy_error within 1e-6 of the
+    impact energy, damping on); the wave reaches the wall."""
+    scene = build_config(DISORDERED).scenes[1]
+    assert isinstance(scene.beads.radius, tuple)
+    run = chain1d.simulate(scene)
+    h = run.histories
+    assert np.abs(h["energy_error"]).max() < 1e-6 * run.meta["impact_energy_J"]
+    assert h["sensor_force"].max() > 10 * h["sensor_force"][0]
+
+
+def test_per_bead_with_a_swept_bead_count_is_refused_in_one_line():
+    """issue 23 item 7: a per_bead input has one column per bead, so a matrix axis over
+    beads.count beside it is refused in one line naming the input and the axis."""
+    raw = {**DISORDERED, "matrix": {"beads.count": [4, 6]}}
+    with pytest.raises(ConfigError) as info:
+        build_config(raw)
+    assert str(info.value) == (
+        "<config>: uncertainty.inputs.beads.radius: expected per_bead on a chain of one "
+        "beads.count (one unit-cube column per bead), got beads.count swept by "
+        "matrix.beads.count: draw each chain length in a config of its own")
 
 
 def test_unequal_beads_settle_under_their_own_weights():

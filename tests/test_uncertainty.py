@@ -152,3 +152,57 @@ def test_the_draws_do_not_depend_on_the_order_the_inputs_are_written_in():
     nominal = {"striker.drop_height": 0.01, "beads.mass": 0.0282}
     assert [a.draws(u, nominal.__getitem__, True) for u in a.unit_cube()] == \
         [b.draws(u, nominal.__getitem__, True) for u in b.unit_cube()]
+
+
+# --- issue 23 item 7: per-bead draws -----------------------------------------------------------
+
+
+def test_per_bead_draws_each_bead_independently_with_the_inputs_distribution():
+    """issue 23 item 7: an input of a per-bead key with per_bead: true has one unit-cube
+    column per bead, named beads.radius[1] ... [N] (beads from the striker end), so each bead
+    is drawn on its own: over 1024 seeded Sobol' samples every bead's mean and sd match the
+    normal's (within 0.1 % of the mean and 1 % of the sd), two beads' draws are uncorrelated
+    (|r| < 0.02), and each bead's draw is the ppf at its own column. A per-bead nominal (a
+    taper) centres each bead on its own value; without per_bead one draw is every bead's."""
+    n, mean = 5, 9.53e-3
+    uq = parse_uncertainty(_section({"beads.radius": {"normal": ["nominal", "2.1 %"],
+                                                      "per_bead": True},
+                                     "striker.drop_height": {"normal": ["nominal", "1 %"]}},
+                                    samples=1024), "s.yaml", bead_count=n)
+    columns = tuple(f"beads.radius[{k}]" for k in range(1, n + 1))
+    assert uq.keys == (*columns, "striker.drop_height") and uq.dimensions == n + 1
+    d = _draw_all(uq, {"beads.radius": mean, "striker.drop_height": 0.01})
+    cube = uq.unit_cube()
+    sd = mean * 0.021
+    for j, column in enumerate(columns):
+        assert d[column] == pytest.approx(stats.norm.ppf(cube[:, j], mean, sd), rel=1e-13)
+        assert abs(d[column].mean() - mean) < 1e-3 * mean, column
+        assert d[column].std(ddof=1) == pytest.approx(sd, rel=1e-2), column
+    r = np.corrcoef(np.array([d[c] for c in columns]))
+    assert np.abs(r[np.triu_indices(n, 1)]).max() < 0.02
+    taper = tuple(mean * 0.9 ** k for k in range(n))
+    own = _draw_all(uq, {"beads.radius": taper, "striker.drop_height": 0.01})
+    for column, centre in zip(columns, taper, strict=True):
+        assert abs(own[column].mean() - centre) < 1e-3 * centre, column
+        assert own[column].std(ddof=1) == pytest.approx(0.021 * centre, rel=1e-2), column
+    shared = parse_uncertainty(_section({"beads.radius": {"normal": ["nominal", "2.1 %"]}}),
+                               "s.yaml", bead_count=n)
+    assert shared.keys == ("beads.radius",) and shared.dimensions == 1
+
+
+@pytest.mark.parametrize(("inputs", "message"), [
+    ({"striker.drop_height": {"normal": ["nominal", "1 %"], "per_bead": True}},
+     "s.yaml: uncertainty.inputs.striker.drop_height: expected per_bead on a per-bead key "
+     "(beads.radius, beads.mass), got per_bead: true on striker.drop_height, a key of one "
+     "value"),
+    ({"beads.mass": {"normal": ["nominal", "1 %"], "per_bead": "yes"}},
+     "s.yaml: uncertainty.inputs.beads.mass.per_bead: expected true or false, got 'yes'"),
+    ({"beads.mass": {"per_bead": True}},
+     "s.yaml: uncertainty.inputs.beads.mass: expected one of {normal: [mean, sd]} | {uniform: "
+     "[lo, hi]} | {lognormal: [median, sd of ln]} | {truncnormal: [mean, sd, lo, hi]} (and "
+     "per_bead: true | false), got {per_bead: true}"),
+])
+def test_a_bad_per_bead_is_refused_in_one_line(inputs, message):
+    """issue 23 item 7: per_bead on a key of one value, a per_bead that is not true or
+    false, or a per_bead without a distribution is refused in one line naming the input."""
+    assert _refused(_section(inputs)) == message

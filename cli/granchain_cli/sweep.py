@@ -285,16 +285,19 @@ def design_lines(uq, sens) -> list[str]:
     order of the unit cube's columns."""
     from granchain.units import counted
 
-    d = len(uq.inputs)
+    d = uq.dimensions  # a per_bead input is one column per bead
+    inputs = counted(len(uq.inputs), "input") + (
+        f" ({counted(d, 'column')}: one per bead of a per_bead input)"
+        if d != len(uq.inputs) else "")
     if sens is not None:
         order = "first order, total and second order" if sens.second_order else \
             "first order and total"
         form = "N (2D + 2)" if sens.second_order else "N (D + 2)"
-        head = (f"uncertainty: {counted(d, 'input')}, Saltelli's design for Sobol' indices "
+        head = (f"uncertainty: {inputs}, Saltelli's design for Sobol' indices "
                 f"({order}): N = {sens.samples}, D = {d}, {form} = "
                 f"{counted(sens.rows(d), 'row')} per scene, seed {uq.seed}")
     else:
-        head = (f"uncertainty: {counted(d, 'input')}, {counted(uq.samples, 'sample')} per "
+        head = (f"uncertainty: {inputs}, {counted(uq.samples, 'sample')} per "
                 f"scene, sampling {uq.sampling}, seed {uq.seed}")
     return [head] + [f"  {inp.key}: {as_written(inp.typed)}" for inp in uq.inputs]
 

@@ -51,8 +51,8 @@ def store_indices(store: Any) -> pd.DataFrame:
     for raw in saltelli_configs(store.run_attrs()):
         config = build_config(raw, "<stored config>")
         sens = parse_sensitivity(raw["sensitivity"])
-        uq = uncertainty.parse_uncertainty(raw["uncertainty"], saltelli=True)
-        rows = sens.rows(len(uq.keys))
+        uq = config.study.uncertainty  # as the sweep read it (a per_bead input's columns)
+        rows = sens.rows(uq.dimensions)
         scenes = [s for s in config.scenes if s.sample >= 0]
         n_points = len(scenes) // rows
         for i in range(n_points):

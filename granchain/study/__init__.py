@@ -92,7 +92,7 @@ def design_rows(uncertainty: Any, sensitivity: Any) -> int:
     if uncertainty is None:
         return 1
     if sensitivity is not None:
-        return sensitivity.rows(len(uncertainty.inputs))
+        return sensitivity.rows(uncertainty.dimensions)
     return uncertainty.samples
 
 
@@ -134,7 +134,8 @@ def _design(sections: Mapping[str, Any], base: Base) -> tuple[Any, Any]:
             if "sensitivity" in sections else None)
     uq = parse_uncertainty(sections["uncertainty"], origins,
                            materials=tuple(getattr(base, "materials", ())),
-                           field_of=base.field, saltelli=sens is not None)
+                           field_of=base.field, saltelli=sens is not None,
+                           bead_count=base.bead_count)
     return uq, sens
 
 
@@ -148,6 +149,12 @@ def _refuse_drawn_axes(matrix: list[Any], uncertainty: Any, base: Base) -> None:
     for inp in uncertainty.inputs:
         for axis in matrix:
             for key in axis.keys:
+                if inp.per_bead and key == "beads.count":
+                    raise ConfigError(
+                        f"{base.origin(inp.where)}: {inp.where}: expected per_bead on a "
+                        f"chain of one beads.count (one unit-cube column per bead), got "
+                        f"beads.count swept by {axis.section}.beads.count: draw each "
+                        f"chain length in a config of its own")
                 if key == inp.key or key.startswith(inp.key + ".") or \
                         inp.key.startswith(key + "."):
                     raise ConfigError(

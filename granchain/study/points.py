@@ -39,12 +39,16 @@ class Point:
         return {OFFSET_KEY: self.offset, MASS_KEY: self.striker_mass, **dict(self.axes),
                 **dict(self.draws)}
 
-    def with_draws(self, draws: Mapping[str, Any], sample: int) -> Point:
+    def with_draws(self, draws: Mapping[str, Any], sample: int,
+                   values: Mapping[str, Any] | None = None) -> Point:
         """This point with ``draws`` (dotted key -> SI value) set on top of its overrides:
-        ``offsets`` and ``striker.masses`` change the point's own offset and mass."""
-        offset = draws.get(OFFSET_KEY, self.offset)
-        mass = draws.get(MASS_KEY, self.striker_mass)
-        rest = tuple((k, v) for k, v in draws.items() if k not in (OFFSET_KEY, MASS_KEY))
+        ``offsets`` and ``striker.masses`` change the point's own offset and mass.
+        ``values``: what the draws set, by config key, where they are not that (a per-bead
+        draw ``beads.radius[k]`` sets bead k of the list ``beads.radius``)."""
+        values = draws if values is None else values
+        offset = values.get(OFFSET_KEY, self.offset)
+        mass = values.get(MASS_KEY, self.striker_mass)
+        rest = tuple((k, v) for k, v in values.items() if k not in (OFFSET_KEY, MASS_KEY))
         return dataclasses.replace(self, offset=offset, striker_mass=mass,
                                    overrides=self.overrides + rest,
                                    draws=tuple(draws.items()), sample=sample)
@@ -75,6 +79,10 @@ class Base(Protocol):
     def convert(self, name: str, key: str, value: Any) -> Any:
         """``value`` of ``key`` in SI, checked as the config checks the key; errors and
         warnings name ``name``."""
+
+    @property
+    def bead_count(self) -> int:
+        """beads.count of the config (a per_bead input's unit-cube columns)."""
 
     def nominal(self, point: Point, key: str) -> Any:
         """The resolved SI value of ``key`` in the scene of ``point`` as it stands (its

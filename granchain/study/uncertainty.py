@@ -20,7 +20,10 @@ nominal value, nominal (1 + x/100)). Sample k of every scene is the unit-cube ro
 same row for every scene: common random numbers), and each input's value is its
 distribution's inverse CDF at its coordinate of u_k. An uncertain offset applies to curved
 scenes only, its distribution truncated at zero (conditioned on a positive offset, so it
-stays a monotone map of u_k).
+stays a monotone map of u_k). An input of a per-bead key given ``per_bead: true`` has one
+column of u_k per bead (``beads.radius[1]`` ... ``[N]``, beads counted from the striker end),
+each bead drawn on its own about its own nominal value (a disordered chain); without it one
+draw is every bead's.
 """
 
 from __future__ import annotations
@@ -87,10 +90,19 @@ class Input:
     distribution: str
     params: tuple[Param, ...]
     typed: Any  # the distribution as written, for messages
+    per_bead: bool = False  # each bead drawn on its own: one unit-cube column per bead
+    beads: int = 1  # its columns: beads.count with per_bead, else 1
 
     @property
     def where(self) -> str:
         return f"uncertainty.inputs.{self.key}"
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """The names of its unit-cube columns: the key, or beads.radius[1] ... [N]."""
+        if not self.per_bead:
+            return (self.key,)
+        return tuple(f"{self.key}[{k}]" for k in range(1, self.beads + 1))
 
     def frozen(self, nominal: float):
         """The scipy distribution of this input for a scene whose value of the key is
@@ -142,6 +154,19 @@ class Input:
         return ConfigError(f"{source}: {excerpt(self.where, 80)}: expected {expected}, got "
                            f"{shown(got)}{note}")
 
+    def draw(self, u: float, centre: float, source: str, sample: int) -> float:
+        """The SI value at coordinate ``u`` about the nominal ``centre``, checked as the
+        key's own check would check it."""
+        self.check_parameters(centre, source)
+        value = float(f"{float(self.ppf(np.array([u]), centre)[0]):.15g}")
+        expected = self.field.check(value) if self.field.check is not None else None
+        if expected is not None or not math.isfinite(value):
+            raise self.error(source, f"a distribution whose draws are each "
+                             f"{expected or 'finite'}", self.typed,
+                             f" (sample {sample} draws {self.si(value)} for a nominal "
+                             f"{self.si(centre)}; a truncnormal keeps draws within its bounds)")
+        return value
+
     def ppf(self, u: np.ndarray, nominal: float, curved: bool = True) -> np.ndarray:
         """The draws at unit-cube coordinates ``u`` for a scene whose value is ``nominal``
         (an offset: truncated at zero)."""
@@ -164,30 +189,38 @@ class Uncertainty:
 
     @property
     def keys(self) -> tuple[str, ...]:
-        return tuple(i.key for i in self.inputs)
+        """The unit cube's columns, in order: each input's key, or a per_bead input's
+        ``key[k]`` for beads k = 1..N (the names of the draws and of Sobol' indices)."""
+        return tuple(c for i in self.inputs for c in i.columns)
+
+    @property
+    def dimensions(self) -> int:
+        """The unit cube's columns (Saltelli's D)."""
+        return len(self.keys)
 
     def unit_cube(self) -> np.ndarray:
-        """(samples, inputs) rows u_k in (0, 1): the same for every scene of the config."""
-        return unit_cube(self.samples, len(self.inputs), self.sampling, self.seed)
+        """(samples, columns) rows u_k in (0, 1): the same for every scene of the config."""
+        return unit_cube(self.samples, self.dimensions, self.sampling, self.seed)
 
-    def draws(self, u_row: Sequence[float], nominal: Callable[[str], float], curved: bool,
+    def draws(self, u_row: Sequence[float], nominal: Callable[[str], Any], curved: bool,
               source: str = "<config>", sample: int = 0) -> tuple[tuple[str, float], ...]:
-        """(key, SI value) of every input the scene takes at row ``u_row`` (an offset: curved
-        scenes only), each value checked as the key's own check would check it."""
+        """(column, SI value) of every input the scene takes at row ``u_row`` (an offset:
+        curved scenes only), each value checked as the key's own check would check it. A
+        per_bead input's nominal is one value or one per bead; it gives one draw per bead
+        (``beads.radius[k]``) from its own column."""
+        if len(u_row) != self.dimensions:
+            raise ValueError(f"a row of {self.dimensions} columns expected, got {len(u_row)}")
         out = []
-        for inp, u in zip(self.inputs, u_row, strict=True):
+        at = 0
+        for inp in self.inputs:
+            us, at = u_row[at:at + inp.beads], at + inp.beads
             if inp.key == OFFSET_KEY and not curved:
                 continue
-            centre = nominal(inp.key)
-            inp.check_parameters(centre, source)
-            value = float(f"{float(inp.ppf(np.array([u]), centre)[0]):.15g}")
-            expected = inp.field.check(value) if inp.field.check is not None else None
-            if expected is not None or not math.isfinite(value):
-                raise inp.error(source, f"a distribution whose draws are each "
-                                f"{expected or 'finite'}", inp.typed,
-                                f" (sample {sample} draws {inp.si(value)} for a nominal "
-                                f"{inp.si(centre)}; a truncnormal keeps draws within its bounds)")
-            out.append((inp.key, value))
+            centres = nominal(inp.key)
+            if not isinstance(centres, (tuple, list)):
+                centres = (centres,) * inp.beads
+            for column, u, centre in zip(inp.columns, us, centres, strict=True):
+                out.append((column, inp.draw(u, float(centre), source, sample)))
         return tuple(out)
 
 
@@ -227,11 +260,12 @@ FieldOf = Callable[[str, str], Field]  # (name for messages, dotted key) -> its 
 
 def parse_uncertainty(raw: Any, origins: Origins | str = "<config>",
                       materials: Sequence[str] = (), field_of: FieldOf | None = None,
-                      saltelli: bool = False) -> Uncertainty:
+                      saltelli: bool = False, bead_count: int = 1) -> Uncertainty:
     """The ``uncertainty:`` section ``raw`` validated into SI. Errors are one line naming
     the file (or --set) and ``uncertainty.<key>``. ``field_of``: the config's own lookup of
     a key's Field (its errors name the key); ``saltelli``: a sensitivity section gives the
-    rows, so samples and sampling are not the section's to give."""
+    rows, so samples and sampling are not the section's to give; ``bead_count``: the
+    chain's beads.count, a per_bead input's columns."""
     origins = origins if isinstance(origins, Origins) else Origins(origins)
 
     def fail(key: str, expected: str, got: Any) -> ConfigError:
@@ -274,8 +308,8 @@ def parse_uncertainty(raw: Any, origins: Origins | str = "<config>",
                    inputs_raw)
     # columns of the unit cube in the keys' sorted order, not the mapping's: a stored config
     # (JSON with sorted keys) then draws exactly what the config drew
-    inputs = tuple(_read_input(str(key), inputs_raw[key], origins, materials, field_of)
-                   for key in sorted(inputs_raw, key=str))
+    inputs = tuple(_read_input(str(key), inputs_raw[key], origins, materials, field_of,
+                               bead_count) for key in sorted(inputs_raw, key=str))
     return Uncertainty(samples=samples, sampling=sampling, seed=seed, inputs=inputs)
 
 
@@ -287,8 +321,13 @@ def check_power_of_two(n: int, key: str, origins: Origins, why: str) -> None:
                       f"(nearest: {lower} or {2 * lower})")
 
 
+def per_bead_inputs() -> tuple[str, ...]:
+    """The per-bead keys an input may draw bead by bead (``per_bead: true``)."""
+    return tuple(k for k in keys.PER_BEAD if keys.resolve(k).kind in CONTINUOUS)
+
+
 def _read_input(key: str, value: Any, origins: Origins, materials: Sequence[str],
-                field_of: FieldOf | None) -> Input:
+                field_of: FieldOf | None, bead_count: int = 1) -> Input:
     where = f"uncertainty.inputs.{key}"
     source = origins.of(where)
     if field_of is not None and key not in ("striker.mass", "offset"):
@@ -305,10 +344,22 @@ def _read_input(key: str, value: Any, origins: Origins, materials: Sequence[str]
         raise ConfigError(f"{source}: {excerpt(where, 80)}: expected a key of a continuous "
                           f"quantity (a length, mass, modulus, ratio ...), got a key of kind "
                           f"{spec.kind}")
-    if not isinstance(value, Mapping) or len(value) != 1:
-        raise ConfigError(f"{source}: {excerpt(where, 80)}: expected {GRAMMAR}, got "
+    per_bead = value.get("per_bead", False) if isinstance(value, Mapping) else False
+    if per_bead is not False:
+        if not isinstance(per_bead, bool):
+            raise ConfigError(f"{source}: {excerpt(where, 80)}.per_bead: expected true or "
+                              f"false, got {shown(per_bead)}")
+        if key not in per_bead_inputs():
+            raise ConfigError(f"{source}: {excerpt(where, 80)}: expected per_bead on a "
+                              f"per-bead key ({', '.join(per_bead_inputs())}), got per_bead: "
+                              f"true on {excerpt(key, 80)}, a key of one value")
+    dist = {k: v for k, v in value.items() if k != "per_bead"} \
+        if isinstance(value, Mapping) else value
+    if not isinstance(dist, Mapping) or len(dist) != 1:
+        raise ConfigError(f"{source}: {excerpt(where, 80)}: expected {GRAMMAR}"
+                          f"{' (and per_bead: true | false)' * isinstance(value, Mapping)}, got "
                           f"{shown(value)}")
-    (name, params), = value.items()
+    (name, params), = dist.items()
     if name not in DISTRIBUTIONS:
         raise ConfigError(f"{source}: {excerpt(where, 80)}: expected {GRAMMAR}, got "
                           f"{shown(value)}")
@@ -322,7 +373,8 @@ def _read_input(key: str, value: Any, origins: Origins, materials: Sequence[str]
         kind = "dimensionless" if role == "sd of ln" else spec.kind
         read.append(_read_param(p, kind, is_spread, role == "sd of ln", f"{where} ({role})",
                                 source, value))
-    return Input(key=key, field=spec, distribution=name, params=tuple(read), typed=value)
+    return Input(key=key, field=spec, distribution=name, params=tuple(read), typed=value,
+                 per_bead=per_bead, beads=bead_count if per_bead else 1)
 
 
 def _read_param(p: Any, kind: str, spread: bool, log_spread: bool, where: str, source: str,
@@ -367,16 +419,20 @@ def sample_point(uq: Uncertainty, u_row: Sequence[float], k: int, point: Any,
     """Sample ``k`` (unit-cube row ``u_row``) of the matrix point ``point`` whose nominal
     values are ``nominal`` (``point_nominals``): the point with its draws (an offset: curved
     points only)."""
-    draws = uq.draws(u_row, nominal.__getitem__, point.offset > 0,
-                     base.origin("uncertainty.inputs"), k)
-    return point.with_draws(dict(draws), k)
+    draws = dict(uq.draws(u_row, nominal.__getitem__, point.offset > 0,
+                          base.origin("uncertainty.inputs"), k))
+    # a per_bead input's draws (beads.radius[k]) set its key's list of beads 1..N
+    overrides = {inp.key: [draws[c] for c in inp.columns] if inp.per_bead else draws[inp.key]
+                 for inp in uq.inputs if inp.columns[0] in draws}
+    return point.with_draws(draws, k, overrides)
 
 
-def point_nominals(uq: Uncertainty, point: Any, base: Any) -> dict[str, float]:
+def point_nominals(uq: Uncertainty, point: Any, base: Any) -> dict[str, Any]:
     """SI nominal of each uncertain key at ``point``: offsets and striker.masses the point's
     own, any other key the resolved value of its scene (no input is a matrix axis:
-    granchain.study refuses that). A per-role key whose roles differ is refused (draw one
-    role)."""
+    granchain.study refuses that); a per_bead input's a float per bead where they differ. A
+    per-role key whose roles differ is refused (draw one role), and so is a per-bead key
+    whose beads differ without per_bead (one draw for every bead would erase the pattern)."""
     own = point.values()
     out = {}
     for inp in uq.inputs:
@@ -387,10 +443,13 @@ def point_nominals(uq: Uncertainty, point: Any, base: Any) -> dict[str, float]:
                               f"value, got a key whose roles differ ({shown(value)}): draw "
                               f"{roles}")
         if isinstance(value, list):  # a per-bead key whose beads differ
-            raise ConfigError(f"{base.origin(inp.where)}: {inp.where}: expected a key of one "
-                              f"value, got a per-bead key whose beads differ "
-                              f"({shown(value)}): drawing each bead "
-                              "(per_bead) is not built yet")
+            if not inp.per_bead:
+                raise ConfigError(f"{base.origin(inp.where)}: {inp.where}: expected a key of "
+                                  f"one value, got a per-bead key whose beads differ "
+                                  f"({shown(value)}): draw each bead about its own value "
+                                  "(per_bead: true)")
+            out[inp.key] = tuple(float(v) for v in value)
+            continue
         out[inp.key] = float(value)
     return out
 
