@@ -132,6 +132,40 @@ def test_sobol_indices_of_a_stored_saltelli_design(tmp_path):
     assert len(table) == 4
 
 
+def test_a_per_bead_saltelli_design_has_a_column_per_bead(tmp_path):
+    """issue 23 item 7: a per_bead input on a chain of 5 beads is 5 of Saltelli's D columns
+    (D = 6 with the drop height: N (D + 2) = 32 rows), named beads.radius[1] ... [5]: row
+    AB_j of a base sample differs from its row A in bead j's radius alone (each bead its own
+    input); the store's summary holds each bead's draw (in m) and the indices are per bead."""
+    from granchain.report.sensitivity import store_indices
+
+    raw = _raw()
+    raw["offsets"] = [0.0]
+    raw["uncertainty"] = {"seed": 2, "inputs": {
+        "striker.drop_height": {"normal": ["nominal", "5 %"]},
+        "beads.radius": {"truncnormal": ["nominal", "2 %", "-5 %", "+5 %"], "per_bead": True}}}
+    raw["sensitivity"] = {"method": "sobol", "samples": 4}
+    config = build_config(raw)
+    columns = [f"beads.radius[{k}]" for k in range(1, 6)]
+    assert config.study.uncertainty.keys == (*columns, "striker.drop_height")
+    scenes = config.scenes
+    assert len(scenes) == 4 * (6 + 2)
+    a = scenes[0]
+    for j in range(5):  # SALib's block: A, AB_1 ... AB_D, B
+        ab = scenes[1 + j]
+        changed = [k for k in range(5) if ab.beads.radius[k] != a.beads.radius[k]]
+        assert changed == [j] and ab.striker.drop_height == a.striker.drop_height
+    run_sweep(config, tmp_path / "s.h5")
+    summary = Store(tmp_path / "s.h5").summary.set_index("run_id")
+    assert all(summary.attrs["units"][c] == "m" for c in columns)
+    for s in scenes[:8]:
+        assert list(summary.loc[s.run_id, columns]) == list(s.beads.radius)
+    indices = store_indices(Store(tmp_path / "s.h5"))
+    peak = indices[indices["quantity"] == "peak_force_N"]
+    assert list(peak["input"]) == [*columns, "striker.drop_height"]
+    assert (peak["D"] == 6).all() and (peak["runs"] == 32).all()
+
+
 @pytest.mark.parametrize(("change", "message"), [
     ({"sensitivity": {"samples": 4}, "uncertainty": None},
      "<config>: sensitivity: expected an uncertainty: section beside it, whose inputs the "
