@@ -28,6 +28,7 @@ draw is every bead's.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import warnings
@@ -106,20 +107,9 @@ class Input:
 
     def frozen(self, nominal: float):
         """The scipy distribution of this input for a scene whose value of the key is
-        ``nominal``."""
-        p = self.params
-        if self.distribution == "uniform":
-            lo, hi = p[0].value(nominal), p[1].value(nominal)
-            return stats.uniform(loc=lo, scale=hi - lo), (lo, hi)
-        centre = p[0].value(nominal)
-        spread = p[1].value(nominal, of=centre)
-        if self.distribution == "normal":
-            return stats.norm(loc=centre, scale=spread), None
-        if self.distribution == "lognormal":
-            return stats.lognorm(s=spread, scale=centre), None
-        lo, hi = p[2].value(nominal), p[3].value(nominal)
-        return stats.truncnorm((lo - centre) / spread, (hi - centre) / spread, loc=centre,
-                               scale=spread), (lo, hi)
+        ``nominal`` (and its bounds), made once per nominal: freezing one costs about 1 ms
+        and a per_bead ensemble draws beads x samples values."""
+        return _frozen(self.distribution, self.params, nominal)
 
     def check_parameters(self, nominal: float, source: str) -> None:
         """Refuse parameters that define no distribution for this nominal value."""
@@ -176,6 +166,23 @@ class Input:
             below = float(dist.cdf(0.0))
             u = below + u * (1.0 - below)
         return np.asarray(dist.ppf(u), dtype=float)
+
+
+@functools.lru_cache(maxsize=4096)
+def _frozen(distribution: str, p: tuple[Param, ...], nominal: float):
+    """``Input.frozen``, cached by the distribution, its parameters and the nominal."""
+    if distribution == "uniform":
+        lo, hi = p[0].value(nominal), p[1].value(nominal)
+        return stats.uniform(loc=lo, scale=hi - lo), (lo, hi)
+    centre = p[0].value(nominal)
+    spread = p[1].value(nominal, of=centre)
+    if distribution == "normal":
+        return stats.norm(loc=centre, scale=spread), None
+    if distribution == "lognormal":
+        return stats.lognorm(s=spread, scale=centre), None
+    lo, hi = p[2].value(nominal), p[3].value(nominal)
+    return stats.truncnorm((lo - centre) / spread, (hi - centre) / spread, loc=centre,
+                           scale=spread), (lo, hi)
 
 
 @dataclass(frozen=True)
