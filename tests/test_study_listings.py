@@ -88,3 +88,22 @@ def test_the_missing_runs_of_a_matrix_store_are_named_by_their_axis_values(tmp_p
     report.write_report(store, tmp_path / "report")
     md = (tmp_path / "report" / "report.md").read_text()
     assert all(line in md for line in expected)
+
+
+def test_the_dry_run_counts_a_per_bead_input_as_a_column_per_bead(tmp_path):
+    """issue 23 item 7: the dry run states a per_bead input's columns (one per bead) and
+    Saltelli's D and rows from them; the input is listed as written, per_bead with it."""
+    raw = {"name": "pb", "offsets": ["0 mm"], "striker": {"masses": ["28.2 g"]},
+           "beads": {"count": 4}, "solver": {"t_end": "2 ms"},
+           "uncertainty": {"seed": 3, "inputs": {
+               "beads.radius": {"normal": ["nominal", "1 %"], "per_bead": True},
+               "striker.drop_height": {"normal": ["nominal", "1 %"]}}},
+           "sensitivity": {"method": "sobol", "samples": 2}}
+    lines = _dry(tmp_path, raw)
+    at = next(i for i, line in enumerate(lines) if line.startswith("uncertainty: "))
+    assert lines[at:at + 3] == [
+        "uncertainty: 2 inputs (5 columns: one per bead of a per_bead input), Saltelli's "
+        "design for Sobol' indices (first order and total): N = 2, D = 5, N (D + 2) = 14 "
+        "rows per scene, seed 3",
+        "  beads.radius: {normal: [nominal, 1 %], per_bead: true}",
+        "  striker.drop_height: {normal: [nominal, 1 %]}"]
