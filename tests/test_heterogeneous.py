@@ -262,7 +262,8 @@ def test_a_per_bead_ensemble_draws_each_bead_and_its_masses_follow_density():
     """issue 23 item 7: per_bead: true gives each scene beads.count radii, bead k the draw
     named beads.radius[k] (stored as the scene's draws), all different, within the
     truncnormal's bounds; with no beads.mass given each mass is its density's, as for any
-    list of radii. On a tapered chain each bead is drawn about its own radius."""
+    list of radii. On a tapered chain each bead is drawn about its own radius; beads.mass
+    draws per bead the same way, the radius kept."""
     scenes = build_config(DISORDERED).scenes
     assert [s.sample for s in scenes] == [0, 1, 2, 3]
     r0 = 9.53e-3
@@ -281,6 +282,11 @@ def test_a_per_bead_ensemble_draws_each_bead_and_its_masses_follow_density():
     for s in tapered:
         for k, r in enumerate(s.beads.radius):
             assert 0.9 <= r / (r0 * 0.8 ** k) <= 1.1
+    masses = build_config(_uq(DISORDERED, **{"beads.mass": {
+        "uniform": ["-5 %", "+5 %"], "per_bead": True}})).scenes
+    for s in masses:  # a mass drawn per bead: the radius stays the scalar
+        assert s.beads.radius == r0 and s.beads.mass == tuple(dict(s.draws).values())
+        assert all(0.95 * 28.2e-3 <= m <= 1.05 * 28.2e-3 for m in s.beads.mass)
 
 
 def test_per_bead_draws_that_come_out_equal_are_the_scalar(monkeypatch):
