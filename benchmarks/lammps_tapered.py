@@ -1,4 +1,4 @@
-"""A tapered chain's wall force: granchain's chain1d kernel against LAMMPS (issue 23 item 7).
+"""A tapered chain's wall force: granchain's chain1d level against LAMMPS (issue 23 item 7).
 
     make bench-lammps
     .venv/bin/python benchmarks/lammps_tapered.py --lmp .venv-lammps/bin/lmp
@@ -9,19 +9,23 @@ wheel's ``lmp`` puts mpich's libmpi.so.12 on its own library path) and runs this
 with the project's .venv: granchain runs here, LAMMPS runs serially as a child process
 (``lmp -in``) in its own environment, and the two exchange two small text files (the
 LAMMPS input this script writes, the wall-force history LAMMPS prints). Not run by CI;
-tests/test_lammps_tapered.py checks the chain this script builds without LAMMPS.
+tests/test_lammps_tapered.py checks the chain and the LAMMPS input without LAMMPS.
 
-The chain: N steel beads numbered 1..N from the striker end, bead 1 of radius R = 9.53 mm,
-each next one q = 0.9 times the one before, masses from the density of configs/paper.yaml's
-steel_440c (E, nu from there too), a flat striker of the paper's lightest mass at the
-paper's v0, a fixed flat wall under bead N. Pure Hertz (no damping), then Tsuji damping
-alpha_n = 0.01 on every contact; no friction, g = 0, the same velocity-Verlet step dt on
-both sides, every contact just touching at t = 0. With damping the two differ at O(dt):
-LAMMPS evaluates the damping force with the half-step velocity, granchain with a
-second-order predictor of the end-of-step one (core/chain1d.py), so the damped case is
-also run at dt/2 and dt/4.
+The chain is a config, benchmarks/lammps_tapered.yaml: N = 12 steel beads numbered from the
+striker end, ``beads.radius: {taper: 0.9, first: 9.53 mm}``, masses from 440C's density, the
+paper's lightest striker (a flat face) at the paper's v0, a fixed flat sensor under bead N,
+g = 0 (LAMMPS has none) and no settle, so every contact just touches at t = 0. granchain runs
+it as any config runs: ``granchain.models.base.simulate`` on the loaded scene at the chain1d
+level, velocity Verlet at the config's fixed dt = 10 ns, the wall force its
+``sensor_force`` history. Pure Hertz (``contact.alpha_n: 0``), then Tsuji damping
+alpha_n = 0.01 on every contact. With damping the two differ at O(dt): LAMMPS evaluates the
+damping force with the half-step velocity, granchain with a second-order predictor of the
+end-of-step one (core/chain1d.py), so the damped case is also run at dt/2 and dt/4.
 
-How LAMMPS holds it (units si, atom_style sphere, pair_style granular, fix nve/sphere):
+LAMMPS gets the same chain from granchain's own arrays: the per-body radii and masses and
+the per-contact Hertz rows of ``granchain.assembly.assemble(scene)``, the initial heights of
+chain1d's ``initial_state``, the steps and sampling of the level's plan. How it holds it
+(units si, atom_style sphere, pair_style granular, fix nve/sphere):
 * bead i is atom type i, so every bead pair has its own pair_coeff: ``hertz/material E 0
   nu`` (LAMMPS forms E* and F = (4/3) E* sqrt(R*) d^(3/2) itself from 440C's E and nu);
 * the flat striker is a sphere of radius STRIKER_SPHERE_RADIUS (type N + 1) given the
@@ -47,110 +51,43 @@ import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from granchain.assembly import (  # noqa: E402
-    effective_modulus,
-    effective_radius,
-    hertz_coefficient,
-    reduced_mass,
-    tsuji_coefficient,
-)
+from granchain.assembly import LAW_HERTZ_A, assemble, effective_radius  # noqa: E402
 from granchain.config import load_config  # noqa: E402
-from granchain.core.chain1d import integrate_chain1d  # noqa: E402
-from granchain.core.structs import (  # noqa: E402
-    CHAIN1D_SENSOR_CONTACT,
-    Chain1d,
-    Chain1dFixedSteps,
-    Chain1dState,
-    chain1d_samples,
-)
-from granchain.scene import Material  # noqa: E402
+from granchain.models.base import simulate  # noqa: E402
+from granchain.models.chain1d import build_chain, initial_state  # noqa: E402
+from granchain.models.registry import LEVELS  # noqa: E402
+from granchain.scene import Scene  # noqa: E402
 
-PAPER = ROOT / "configs" / "paper.yaml"
-
-COUNT = 12  # beads
-FIRST_RADIUS = 9.53e-3  # m, bead 1 (the paper's beads)
-TAPER = 0.9  # R_{i+1} / R_i
-DT = 1e-8  # s, both sides
-T_END = 1.2e-3  # s: the wave crosses the chain and its first wall peak has passed
-SAMPLE_EVERY = 10  # steps between the compared samples
+CONFIG = ROOT / "benchmarks" / "lammps_tapered.yaml"
+LEVEL = LEVELS["chain1d"]
 STRIKER_SPHERE_RADIUS = 0.1  # m: LAMMPS's stand-in for the flat striker face
 TOLERANCE = 1e-3  # of the peak wall force: the must-show
 ALPHA_N = 0.01  # the damped case: configs/paper.yaml's contact.alpha_n on every contact
 
 
-class TaperedChain(NamedTuple):
-    """A chain at the level of granchain's model arrays: bodies 0..N (0 = the striker),
-    contacts 0..N (0 = striker face on bead 1, N = bead N on the wall)."""
-
-    radii: np.ndarray  # (N,) bead radii, bead 1 first
-    masses: np.ndarray  # (N,) bead masses
-    striker_mass: float
-    impact_velocity: float
-    hertz: np.ndarray  # (N + 1,) Hertz A_c per contact
-    contact_length: np.ndarray  # (N + 1,) the radii that meet at contact c (a face: 0)
-
-
-def tapered_radii(count: int, first: float, taper: float) -> np.ndarray:
-    """Bead 1 of radius ``first``, each next one ``taper`` times the one before."""
-    return first * taper ** np.arange(count, dtype=float)
+def tapered_scene(*overrides: str, alpha: float = 0.0, refine: int = 1) -> Scene:
+    """The one scene of benchmarks/lammps_tapered.yaml with ``overrides`` (``KEY=VALUE``, as
+    ``--set``), Tsuji ``alpha`` on every contact, and its dt divided by ``refine`` (the
+    sample times kept)."""
+    dt = load_config(CONFIG).scenes[0].solver.dt
+    scenes = load_config(CONFIG, [*overrides, f"contact.alpha_n={alpha!r}",
+                                  f"solver.dt={dt / refine!r} s"]).scenes
+    if len(scenes) != 1:
+        raise ValueError(f"{CONFIG.name} with {overrides} gives {len(scenes)} scenes, not 1")
+    return scenes[0]
 
 
-def density_masses(radii: np.ndarray, material: Material) -> np.ndarray:
-    """Solid spheres of the material's density."""
-    return material.density * 4.0 / 3.0 * math.pi * radii**3
-
-
-def chain_contacts(radii: np.ndarray, bead: Material, striker: Material,
-                   sensor: Material) -> tuple[np.ndarray, np.ndarray]:
-    """(Hertz A_c, contact length L_c) of contacts 0..N: the striker's flat face on bead 1,
-    bead c on bead c + 1, bead N on the flat sensor (granchain.scene's Hertz helpers, the
-    ones every level uses)."""
-    n = len(radii)
-    e_bb = effective_modulus(bead, bead)
-    a = np.empty(n + 1)
-    length = np.empty(n + 1)
-    a[0] = hertz_coefficient(radii[0], effective_modulus(bead, striker))
-    length[0] = radii[0]
-    for c in range(1, n):
-        a[c] = hertz_coefficient(effective_radius(radii[c - 1], radii[c]), e_bb)
-        length[c] = radii[c - 1] + radii[c]
-    a[n] = hertz_coefficient(radii[n - 1], effective_modulus(bead, sensor))
-    length[n] = radii[n - 1]
-    return a, length
-
-
-def paper_materials() -> tuple[Material, Material, Material, float, float]:
-    """configs/paper.yaml's (bead, striker, sensor) materials, its lightest striker mass and
-    its impact speed."""
-    scenes = load_config(PAPER).scenes
-    scene = min(scenes, key=lambda s: s.striker.mass)
-    return (scene.beads.material, scene.striker.material, scene.sensor,
-            scene.striker.mass, scene.striker.impact_velocity)
-
-
-def tapered_chain(count: int = COUNT, first: float = FIRST_RADIUS,
-                  taper: float = TAPER) -> tuple[TaperedChain, Material]:
-    """The benchmark's chain (module docstring), and its bead material."""
-    bead, striker, sensor, striker_mass, v0 = paper_materials()
-    radii = tapered_radii(count, first, taper)
-    a, length = chain_contacts(radii, bead, striker, sensor)
-    return TaperedChain(radii, density_masses(radii, bead), striker_mass, v0, a,
-                        length), bead
-
-
-def tsuji_coefficients(chain: TaperedChain, alpha: float) -> np.ndarray:
-    """Tsuji gamma_c / d^(1/4) = alpha sqrt(m_c A_c) of contacts 0..N, m_c the reduced mass
-    of the two bodies (the fixed wall: bead N's own), granchain's convention."""
-    bodies = np.concatenate(([chain.striker_mass], chain.masses, [math.inf]))
-    return np.array([tsuji_coefficient(alpha, reduced_mass(bodies[c], bodies[c + 1]), a)
-                     for c, a in enumerate(chain.hertz)])
+def granchain_wall_force(scene: Scene) -> tuple[np.ndarray, float]:
+    """(the wall force at the plan's samples, the kernel's wall time in s) of ``scene`` run
+    by granchain's own entry point at the chain1d level."""
+    result = simulate(scene, LEVEL)
+    return result.histories["sensor_force"], result.wall_time
 
 
 def lammps_restitution(alpha: float) -> float:
@@ -158,46 +95,6 @@ def lammps_restitution(alpha: float) -> float:
     -sqrt(5) ln e / sqrt(pi^2 + ln^2 e) x sqrt(m* F_el / d), m* the reduced mass) gives
     granchain's alpha sqrt(m* A) d^(1/4)."""
     return math.exp(-alpha * math.pi / math.sqrt(5.0 - alpha**2))
-
-
-def touching_heights(contact_length: np.ndarray) -> np.ndarray:
-    """Striker face height, then bead centre heights, wall at 0, every contact at d = 0."""
-    n = len(contact_length) - 1
-    z = np.zeros(n + 1)
-    below = 0.0
-    for c in range(n, 0, -1):
-        z[c] = below + contact_length[c]
-        below = z[c]
-    z[0] = z[1] + contact_length[0]
-    return z
-
-
-def granchain_wall_force(radii: np.ndarray, masses: np.ndarray, striker_mass: float,
-                         impact_velocity: float, hertz: np.ndarray,
-                         contact_length: np.ndarray, dt: float, n_steps: int,
-                         sample_every: int, tsuji: np.ndarray | None = None) -> np.ndarray:
-    """The wall force at steps 0, every, 2 every, ... from granchain's chain1d Verlet kernel
-    given per-body masses and per-contact Hertz and Tsuji coefficients (no Tsuji: undamped;
-    g = 0). ``radii``
-    enter through ``contact_length``; they stay in the signature for the later switch to a
-    config with ``beads.radius: {taper: q, first: R}``."""
-    assert len(radii) == len(masses) == len(hertz) - 1 == len(contact_length) - 1
-    chain = Chain1d(mass=np.concatenate(([striker_mass], masses)),
-                    contact_length=np.asarray(contact_length, dtype=float),
-                    hertz_coef=np.asarray(hertz, dtype=float),
-                    tsuji_coef=(np.zeros(len(hertz)) if tsuji is None
-                                else np.asarray(tsuji, dtype=float)), gravity=0.0)
-    velocity = np.zeros(len(masses) + 1)
-    velocity[0] = -impact_velocity
-    state = Chain1dState(height=touching_heights(chain.contact_length), velocity=velocity)
-    energy = 0.5 * striker_mass * impact_velocity**2
-    run = Chain1dFixedSteps(dt=dt, n_steps=n_steps, sample_every=sample_every,
-                            energy_scale=energy, energy_tolerance=1e-3)
-    samples = chain1d_samples(n_steps // sample_every + 1, len(hertz))
-    status, _steps, rows = integrate_chain1d(chain, state, run, samples)
-    if status != 0 or rows != samples.contact_force.shape[0]:
-        raise RuntimeError(f"granchain run failed: status {status}, {rows} rows")
-    return samples.contact_force[:, CHAIN1D_SENSOR_CONTACT].copy()
 
 
 def lammps_pair_k(hertz: float, r_i: float, r_j: float) -> float:
@@ -211,22 +108,28 @@ def _num(x: float) -> str:
     return repr(float(x))
 
 
-def lammps_input(chain: TaperedChain, bead: Material, dt: float, n_steps: int,
-                 sample_every: int, out: str, modulus_factor: float = 1.0,
-                 alpha: float = 0.0) -> str:
-    """The LAMMPS input of the same chain, printing the wall force every ``sample_every``
-    steps into ``out`` (module docstring: how LAMMPS holds the flats). ``modulus_factor``
-    scales the beads' E on the LAMMPS side only: the comparison's own sensitivity.
-    ``alpha`` > 0: Tsuji damping on every contact (``damping coeff_restitution`` at
-    lammps_restitution(alpha), ``limit_damping``: a contact never pulls, as granchain's)."""
-    n = len(chain.radii)
+def lammps_input(scene: Scene, out: str, modulus_factor: float = 1.0) -> str:
+    """The LAMMPS input of ``scene``'s chain, run at the level's dt and steps, printing the
+    wall force at the level's samples into ``out`` (module docstring: how LAMMPS holds the
+    flats). ``modulus_factor`` scales the beads' E on the LAMMPS side only: the comparison's
+    own sensitivity. The scene's alpha_n > 0: Tsuji damping on every contact (``damping
+    coeff_restitution`` at lammps_restitution(alpha), ``limit_damping``: a contact never
+    pulls, as granchain's)."""
+    x = assemble(scene)
+    plan = LEVEL.plan(scene)
+    n = x.count
+    radii, masses, hertz = x.radius[1:], x.mass[1:], x.params[x.chain, LAW_HERTZ_A]
+    bead = x.materials[int(x.material[1])]
+    if any(x.materials[int(m)] != bead for m in x.material[1:]):
+        raise ValueError("lammps_input: one bead material (its pair_coeff * *)")
+    z = initial_state(scene, build_chain(scene)).height  # striker face, bead centres
+    alpha = scene.contact.damping("steel_steel")[0]
     striker_type = n + 1
-    z = touching_heights(chain.contact_length)
     rs = STRIKER_SPHERE_RADIUS
     top = z[0] + 2 * rs + 0.01
     half = rs + 0.01
-    k_striker = lammps_pair_k(chain.hertz[0], chain.radii[0], rs)
-    k_wall = lammps_pair_k(chain.hertz[n], chain.radii[n - 1], math.inf)
+    k_striker = lammps_pair_k(hertz[0], radii[0], rs)
+    k_wall = lammps_pair_k(hertz[n], radii[n - 1], math.inf)
     e, nu = bead.youngs_modulus * modulus_factor, bead.poisson_ratio
     no_friction = "tangential linear_nohistory 0.0 0.0"
     damp = "0.0"
@@ -242,13 +145,13 @@ def lammps_input(chain: TaperedChain, bead: Material, dt: float, n_steps: int,
     ]
     for i in range(n):
         lines += [f"create_atoms {i + 1} single 0 0 {_num(z[i + 1])}",
-                  f"set atom {i + 1} diameter {_num(2 * chain.radii[i])}",
-                  f"set atom {i + 1} mass {_num(chain.masses[i])}"]
+                  f"set atom {i + 1} diameter {_num(2 * radii[i])}",
+                  f"set atom {i + 1} mass {_num(masses[i])}"]
     lines += [f"create_atoms {striker_type} single 0 0 {_num(z[0] + rs)}",
               f"set atom {striker_type} diameter {_num(2 * rs)}",
-              f"set atom {striker_type} mass {_num(chain.striker_mass)}",
+              f"set atom {striker_type} mass {_num(x.mass[0])}",
               "velocity all set 0.0 0.0 0.0",
-              f"set atom {striker_type} vz {_num(-chain.impact_velocity)}",
+              f"set atom {striker_type} vz {_num(-scene.striker.impact_velocity)}",
               "pair_style granular",
               # every bead pair (and a never-touching striker pair) from 440C's E and nu
               f"pair_coeff * * hertz/material {_num(e)} {damp} {_num(nu)} {no_friction}",
@@ -260,11 +163,11 @@ def lammps_input(chain: TaperedChain, bead: Material, dt: float, n_steps: int,
               "fix nve all nve/sphere",
               "compute wall_force all reduce sum f_wall[4]",
               "variable wall_force equal c_wall_force",
-              f"timestep {_num(dt)}",
-              f'fix out all print {sample_every} "$(step) $(v_wall_force:%.17g)" '
+              f"timestep {_num(plan.dt)}",
+              f'fix out all print {plan.strides["t"]} "$(step) $(v_wall_force:%.17g)" '
               f"file {out} screen no",
               "thermo 0",
-              f"run {n_steps}"]
+              f"run {plan.steps}"]
     return "\n".join(lines) + "\n"
 
 
@@ -296,40 +199,36 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--lmp", default=str(ROOT / ".venv-lammps" / "bin" / "lmp"),
                         help="the lmp of the LAMMPS venv (make bench-lammps builds it)")
-    parser.add_argument("--count", type=int, default=COUNT)
-    parser.add_argument("--taper", type=float, default=TAPER)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a config override of benchmarks/lammps_tapered.yaml "
+                             "(beads.count=5, say)")
     args = parser.parse_args(argv)
     command = " ".join(shlex.quote(a) for a in [sys.executable, *sys.argv])
-    chain, bead = tapered_chain(args.count, FIRST_RADIUS, args.taper)
-    n_steps = round(T_END / DT)
-    print(f"{args.count} beads, R_1 = {FIRST_RADIUS * 1e3:g} mm, q = {args.taper:g} "
-          f"(R_N = {chain.radii[-1] * 1e3:.3f} mm), masses {chain.masses[0] * 1e3:.2f}"
-          f"..{chain.masses[-1] * 1e3:.3f} g; striker {chain.striker_mass * 1e3:g} g at "
-          f"{chain.impact_velocity:.4g} m/s; dt = {DT:g} s, {n_steps} steps")
+    scene = tapered_scene(*args.set)
+    x, plan = assemble(scene), LEVEL.plan(scene)
+    dt, every = plan.dt, plan.strides["t"]
+    print(f"{' '.join([str(CONFIG.relative_to(ROOT)), *args.set])}: {x.count} beads, "
+          f"beads.radius = {scene.beads.radius[0] * 1e3:g} mm ... "
+          f"{scene.beads.radius[-1] * 1e3:.3f} mm, masses {x.mass[1] * 1e3:.2f}.."
+          f"{x.mass[-1] * 1e3:.3f} g; striker {x.mass[0] * 1e3:g} g at "
+          f"{scene.striker.impact_velocity:.4g} m/s; g = {scene.gravity:g}; "
+          f"dt = {dt:g} s, {plan.steps} steps")
     print(f"command: {command}")
     print(f"LAMMPS: {lammps_versions(args.lmp)}, serial (one process, one OpenMP thread)")
     print()
     print("| chain | peak wall force, granchain (N) | at (ms) | peak, LAMMPS (N) | "
           "max \\|F_granchain − F_LAMMPS\\| / peak | for scale: max \\|F(dt) − F(dt/2)\\| "
-          "/ peak, granchain | wall time granchain / LAMMPS (s) |")
+          "/ peak, granchain | kernel time granchain / wall time LAMMPS (s) |")
     print("|---|---|---|---|---|---|---|")
     worst = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "wall_force.txt"
         for label, alpha in (("pure Hertz", 0.0), (f"Tsuji α_n = {ALPHA_N:g}", ALPHA_N)):
-            tsuji = tsuji_coefficients(chain, alpha)
+            here = tapered_scene(*args.set, alpha=alpha)
+            ours, ours_time = granchain_wall_force(here)
+            half, _ = granchain_wall_force(tapered_scene(*args.set, alpha=alpha, refine=2))
             start = time.perf_counter()
-            ours = granchain_wall_force(chain.radii, chain.masses, chain.striker_mass,
-                                        chain.impact_velocity, chain.hertz,
-                                        chain.contact_length, DT, n_steps, SAMPLE_EVERY, tsuji)
-            ours_time = time.perf_counter() - start
-            half = granchain_wall_force(chain.radii, chain.masses, chain.striker_mass,
-                                        chain.impact_velocity, chain.hertz,
-                                        chain.contact_length, DT / 2, 2 * n_steps,
-                                        2 * SAMPLE_EVERY, tsuji)
-            start = time.perf_counter()
-            theirs = lammps_wall_force(args.lmp, lammps_input(
-                chain, bead, DT, n_steps, SAMPLE_EVERY, str(out), alpha=alpha), out)
+            theirs = lammps_wall_force(args.lmp, lammps_input(here, str(out)), out)
             theirs_time = time.perf_counter() - start
             if theirs.shape != ours.shape:
                 raise RuntimeError(f"LAMMPS wrote {theirs.shape[0]} samples, granchain "
@@ -337,24 +236,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             peak = ours.max()
             error = np.abs(ours - theirs).max() / peak
             worst = max(worst, error)
-            print(f"| {label} | {peak:.6f} | {ours.argmax() * SAMPLE_EVERY * DT * 1e3:.4f} | "
+            print(f"| {label} | {peak:.6f} | {ours.argmax() * every * dt * 1e3:.4f} | "
                   f"{theirs.max():.6f} | {error:.1e} | {np.abs(ours - half).max() / peak:.1e} "
                   f"| {ours_time:.2f} / {theirs_time:.2f} |")
             if alpha > 0.0:  # LAMMPS damps with the half-step velocity: first order in dt
                 for k in (2, 4):
-                    finer = granchain_wall_force(
-                        chain.radii, chain.masses, chain.striker_mass, chain.impact_velocity,
-                        chain.hertz, chain.contact_length, DT / k, k * n_steps,
-                        k * SAMPLE_EVERY, tsuji)
-                    theirs = lammps_wall_force(args.lmp, lammps_input(
-                        chain, bead, DT / k, k * n_steps, k * SAMPLE_EVERY, str(out),
-                        alpha=alpha), out)
+                    finer_scene = tapered_scene(*args.set, alpha=alpha, refine=k)
+                    finer, _ = granchain_wall_force(finer_scene)
+                    theirs = lammps_wall_force(args.lmp, lammps_input(finer_scene, str(out)),
+                                               out)
                     print(f"| {label}, dt/{k} on both sides | {finer.max():.6f} | | "
                           f"{theirs.max():.6f} | "
                           f"{np.abs(finer - theirs).max() / finer.max():.1e} | | |")
             if alpha == 0.0:  # the comparison's resolution: one modulus 1 % off on one side
-                stiffer = lammps_wall_force(args.lmp, lammps_input(
-                    chain, bead, DT, n_steps, SAMPLE_EVERY, str(out), 1.01), out)
+                stiffer = lammps_wall_force(args.lmp, lammps_input(here, str(out), 1.01), out)
                 print(f"| pure Hertz, LAMMPS's bead E 1 % higher (for scale) | | | "
                       f"{stiffer.max():.6f} | {np.abs(ours - stiffer).max() / peak:.1e} | | |")
     ok = worst <= TOLERANCE
