@@ -341,7 +341,8 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
     energy_start = kinetic + contact + gravity_pe + plastic
     n_samples = samples.energy.shape[0]
     _record(0, force, kinetic, contact, gravity_pe, 0.0, samples)
-    samples.dissipated_plastic[0] = plastic
+    if laws is not None:
+        laws.dissipated_plastic[0] = plastic
     # extrema over every step: the sensor force, and each contact's largest overlap x
     # elastic force (monotonic in the overlap; turned into overlaps once, at the end)
     peak_force = force[nb - 1]
@@ -405,7 +406,7 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
                 if sensor:
                     samples.sensor_signal[row] = cap_signal(cap, k_s)
                 if laws is not None:
-                    samples.dissipated_plastic[row] = plastic
+                    laws.dissipated_plastic[row] = plastic
                 row += 1
             status = energy_guard(total, energy_start, allowed_drift)
             if status != STATUS_OK:

@@ -74,6 +74,10 @@ class Chain1dLaws(NamedTuple):
     law: np.ndarray  # (N + 1,) int64 law ids
     params: np.ndarray  # (N + 1, normal_law.LAW_PARAMS) parameter rows
     state: np.ndarray  # (N + 1, normal_law.LAW_STATE): the law states, advanced in place
+    # (n_samples,): the work of yielding at each sample (normal_law.plastic_work, summed over
+    # the contacts); here, not in Chain1dSamples, so that an all-Hertz run's structures are
+    # those of before the law interface (chain1d's DOPRI5 step was 8.6 % slower with it there)
+    dissipated_plastic: np.ndarray = np.zeros(0)
 
 
 class Chain1dFixedSteps(NamedTuple):
@@ -109,9 +113,6 @@ class Chain1dSamples(NamedTuple):
     dissipated_by_contact: np.ndarray
     # (n_samples,): what the transducer reads, k_s x the cap's compression (sensor on only)
     sensor_signal: np.ndarray
-    # (n_samples,): the work of yielding (normal_law.plastic_work, summed over the contacts);
-    # written with Chain1dLaws only
-    dissipated_plastic: np.ndarray
 
 
 # columns of Chain1dSamples.energy (the gravitational energy is sum m g z, not relative to
@@ -132,7 +133,7 @@ def chain1d_samples(n_samples: int, n_contacts: int) -> Chain1dSamples:
     return Chain1dSamples(np.empty((n_samples, n_contacts)),
                           np.empty((n_samples, CHAIN1D_ENERGY_ENTRIES)),
                           np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES),
-                          np.zeros(OVERLAP_ENTRIES), np.zeros(n_samples), np.zeros(n_samples))
+                          np.zeros(OVERLAP_ENTRIES), np.zeros(n_samples))
 
 
 # =========================================================================================

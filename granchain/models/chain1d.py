@@ -131,6 +131,8 @@ def simulate(scene: Scene) -> RunResult:
                 else f"set a shorter solver.t_end or a larger {step_key(scene)}")
         check_step_budget(scene, n_steps, dt, plan.t_end, hint)
     samples = chain1d_samples(n_samples, scene.beads.count + 1)
+    if laws is not None:  # the plastic work's record, a row per sample
+        laws = laws._replace(dissipated_plastic=np.zeros(n_samples))
     e_in = impact_energy(scene)
     tolerance = scene.solver.energy_tolerance
     if scene.solver.integrator == "dopri5":
@@ -170,7 +172,7 @@ def simulate(scene: Scene) -> RunResult:
         output[probes.PROBE_HISTORY] = probes.probe_forces(
             scene, np.arange(samples.contact_force.shape[1]), samples.contact_force)
     if laws is not None:  # the work of yielding (core/normal_law.py)
-        output["dissipated_plastic"] = samples.dissipated_plastic
+        output["dissipated_plastic"] = laws.dissipated_plastic
     histories, units, time_bases = pack(scene, LEVELS["chain1d"], output, {"t": t},
                                         raw_energy_terms=True)
     return RunResult(

@@ -46,7 +46,7 @@ def _impact(law: int, r_eff: float, e_eff: float, m1: float, m2: float | None,
     chain = Chain1d(mass=mass, contact_length=length, hertz_coef=np.full(n, p[0]),
                     tsuji_coef=np.full(n, p[1]), gravity=0.0)
     laws = Chain1dLaws(law=np.full(n, law, np.int64), params=params,
-                       state=np.zeros((n, LAW_STATE)))
+                       state=np.zeros((n, LAW_STATE)), dissipated_plastic=np.zeros(5))
     state = Chain1dState(height=height, velocity=velocity)
     # the run: 8 x the Hertz contact time scale (a yielding contact lasts longer)
     t_c = 8.0 * (m_eff * m_eff / (p[0] ** 2 * speed)) ** 0.2
@@ -57,7 +57,7 @@ def _impact(law: int, r_eff: float, e_eff: float, m1: float, m2: float | None,
     status, _, _ = integrate_chain1d(chain, state, run, samples, laws)
     assert status == 0
     parting = state.velocity[1] if m2 is None else state.velocity[1] - state.velocity[2]
-    return parting / speed, samples, p
+    return parting / speed, laws, p
 
 
 @pytest.mark.parametrize("flat", [True, False], ids=["sphere-flat", "sphere-sphere"])
@@ -71,13 +71,13 @@ def test_thornton_restitution_closed_form(flat):
     m_eff = M if flat else M / 2
     v_y = THORNTON_LAW.yield_speed(THORNTON_LAW.params(r_eff, e_eff, m_eff, 0.0, P_Y), m_eff)
     for ratio in (0.5, 0.2, 0.1, 0.05):
-        e, samples, _p = _impact(THORNTON, r_eff, e_eff, M, m2, v_y / ratio)
+        e, laws, _p = _impact(THORNTON, r_eff, e_eff, M, m2, v_y / ratio)
         assert e == pytest.approx(thornton_restitution(ratio), rel=1e-6)
         work = 0.5 * m_eff * (v_y / ratio) ** 2
-        assert samples.dissipated_plastic[-1] == pytest.approx((1 - e * e) * work, rel=1e-5)
-    e, samples, _p = _impact(THORNTON, r_eff, e_eff, M, m2, 0.9 * v_y)
+        assert laws.dissipated_plastic[-1] == pytest.approx((1 - e * e) * work, rel=1e-5)
+    e, laws, _p = _impact(THORNTON, r_eff, e_eff, M, m2, 0.9 * v_y)
     assert e == pytest.approx(1.0, abs=1e-8)
-    assert samples.dissipated_plastic[-1] == 0.0
+    assert laws.dissipated_plastic[-1] == 0.0
 
 
 def test_thornton_below_yield_is_hertz_bit_for_bit():
