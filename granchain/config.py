@@ -1462,7 +1462,13 @@ def _check_laws(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
             raise res.fail("solver.integrator", f"{allowed} with {shown_law}", integrator)
         for i, delta in enumerate(offsets):
             level = registry.level_named(scene.solver.model, delta == 0, scene.guides.rigid)
-            if histories.kernel_of(level) not in law.kernels:
+            kernel = histories.kernel_of(level)
+            if role == "steel_guide" and kernel == histories.DEM2D and (
+                    kernel not in law.guide_kernels):
+                raise res.fail("contact.normal_law", f"hertz for steel_guide on {level.name} "
+                               f"(its bead-guide contacts run Hertz only; offsets[{i}] is "
+                               f"{delta * 1e3:g} mm)", law.name)
+            if kernel not in law.kernels:
                 runs_on = [lv.name for lv in registry.LEVELS.values()
                            if histories.kernel_of(lv) in law.kernels]
                 raise res.fail("contact.normal_law", f"hertz on {level.name} ({law.name} runs "

@@ -37,10 +37,13 @@ class NormalLaw:
     name: str
     law_id: int
     integrators: frozenset[str]  # solver.integrator values whose kernels run it
-    # the kernels that run it (granchain.histories: chain1d, dem2d for both 2-D levels)
+    # the kernels that run it (granchain.histories: chain1d, dem2d for both 2-D levels), on
+    # the contacts along the chain (striker, bead-bead, sensor)
     kernels: frozenset[str]
     state_columns: tuple[str, ...] = ("max_overlap",)  # the STATE_* its kernel branch reads
     needs_yield_pressure: bool = False
+    # the kernels that run it on the bead-guide contacts (chain1d has none)
+    guide_kernels: frozenset[str] = frozenset()
 
     def params(self, r_eff: float, e_eff: float, m_eff: float, alpha: float,
                yield_pressure: float | None = None) -> np.ndarray:
@@ -179,8 +182,9 @@ class ThorntonLaw(NormalLaw):
 
 
 HERTZ_LAW = NormalLaw("hertz", HERTZ, frozenset({"verlet", "takahashi_imada", "dopri5"}),
-                      frozenset({"chain1d", "dem2d"}))
-THORNTON_LAW = ThorntonLaw("thornton", THORNTON, frozenset({"verlet"}), frozenset({"chain1d"}),
+                      frozenset({"chain1d", "dem2d"}), guide_kernels=frozenset({"dem2d"}))
+THORNTON_LAW = ThorntonLaw("thornton", THORNTON, frozenset({"verlet"}),
+                           frozenset({"chain1d", "dem2d"}),
                            ("max_overlap", "peak_force", "plastic_overlap", "unloading_span"),
                            needs_yield_pressure=True)
 LAWS: dict[str, NormalLaw] = {law.name: law for law in (HERTZ_LAW, THORNTON_LAW)}

@@ -36,7 +36,7 @@ DERIVED = "derived"
 TIME_BASES: dict[str, dict[str, str]] = {
     CHAIN1D: {"contact_force": "t", "energy": "t", "sensor_signal": "t", "probe_force": "t",
               "dissipated_plastic": "t"},
-    DEM2D: {"fast": "t", "slow": "t_guide", "probe_force": "t"},
+    DEM2D: {"fast": "t", "slow": "t_guide", "probe_force": "t", "dissipated_plastic": "t_guide"},
 }
 
 
@@ -162,7 +162,8 @@ HISTORIES: tuple[History, ...] = (
     History("energy_dissipated_structural", "J", {DEM2D: ("slow", 8)},
             energy="dissipated", plot=_ENERGY),
     # the work of yielding (core/normal_law.py), where a contact runs a law that yields
-    History("energy_dissipated_plastic", "J", {CHAIN1D: ("dissipated_plastic", None)},
+    History("energy_dissipated_plastic", "J", {CHAIN1D: ("dissipated_plastic", None),
+                                               DEM2D: ("dissipated_plastic", None)},
             written_when="plastic", energy="dissipated", plot=_ENERGY),
     History("energy_error", "J",
             {CHAIN1D: ("energy", DERIVED), DEM2D: ("slow", DERIVED)}, plot=_ENERGY),

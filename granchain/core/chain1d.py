@@ -50,7 +50,7 @@ from granchain.core.dopri5 import (
     trial_step,
 )
 from granchain.core.extrema import parabolic_peak
-from granchain.core.normal_law import STATE_MAX_OVERLAP, normal_force, plastic_work
+from granchain.core.normal_law import STATE_MAX_OVERLAP, normal_force, plastic_total
 from granchain.core.sensor import (
     cap_acceleration,
     cap_energies,
@@ -140,15 +140,6 @@ def _law_cap_contact(z, v, chain, laws, cap_at, force, power, energy):
     power[c] = (f - f_el) * d_dot
     energy[c] = e
     return f
-
-
-@njit(cache=True, inline="always")
-def _plastic_total(laws):
-    """The work of yielding summed over the contacts (normal_law.plastic_work)."""
-    total = 0.0
-    for c in range(laws.state.shape[0]):
-        total += plastic_work(laws.law[c], laws.params[c], laws.state[c])
-    return total
 
 
 @njit(cache=True, inline="always")
@@ -326,7 +317,7 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
             accel[i] = _accel(i, force, inv_mass, gravity)
         kinetic, _, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
         contact = _total(overlap_force)  # overlap_force holds the energies
-        plastic = _plastic_total(laws)
+        plastic = plastic_total(laws)
     if sensor:
         if laws is None:
             chain1d_cap_contact(z, v, chain, cap, force, power, overlap_force)
@@ -398,7 +389,7 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
                 contact += cap_spring
             total = kinetic + contact + gravity_pe + dissipated_sum
             if laws is not None:
-                plastic = _plastic_total(laws)
+                plastic = plastic_total(laws)
                 total += plastic
             if row < n_samples:
                 _record(row, force, kinetic, contact, gravity_pe, dissipated_sum, samples)

@@ -67,6 +67,7 @@ from granchain.core.guide_contact import (
     curve_velocity,
     spread_point_load,
 )
+from granchain.core.normal_law import LAW_STATE, STATE_MAX_OVERLAP, normal_force, plastic_total
 from granchain.core.prony import prony_energy, prony_forces
 from granchain.core.sensor import cap_energies, cap_signal
 from granchain.core.status import STATUS_OK, energy_guard
@@ -165,10 +166,28 @@ __all__ = ["dem2d_forces", "dem2d_energy", "dem2d_work", "integrate_dem2d",
 
 
 @njit(cache=True, inline="always")
-def _pair_contact(i, delta, nx, ny, rvx, rvy, spin, hvx, hvy, half_spin, dt, radius, a_coef,
-                  gamma_n, k_t, gamma_t, mu, friction, incremental, tan, k, fb, tb, pw, split):
-    """One closed contact (overlap ``delta`` > 0) of bead i with another body j: the normal
-    (Hertz + Tsuji) and tangential (Mindlin-Coulomb) forces. Returns (f_n, f_x, f_y, f_t):
+def _closing_rate(rvx, rvy, nx, ny):
+    """The overlap's rate d' of a contact with unit normal (nx, ny) from j to i and relative
+    velocity (rvx, rvy) = v_i - v_j."""
+    return -(rvx * nx + rvy * ny)
+
+
+@njit(cache=True, inline="always")
+def _law_normal(laws, c, delta, ddot):
+    """(applied, elastic) normal force of pair contact c by its law (core/normal_law.py),
+    its state advanced (the largest overlap kept for every law, as chain1d keeps it)."""
+    fn, fel, _k, _e = normal_force(laws.law[c], laws.params[c], laws.state[c], delta, ddot)
+    laws.state[c, STATE_MAX_OVERLAP] = max(laws.state[c, STATE_MAX_OVERLAP], delta)
+    return fn, fel
+
+
+@njit(cache=True, inline="always")
+def _pair_contact(i, delta, ddot, fn, fel, nx, ny, rvx, rvy, spin, hvx, hvy, half_spin, dt,
+                  radius, k_t, gamma_t, mu, friction, incremental, tan, k, fb, tb, pw, split):
+    """One closed contact (overlap ``delta`` > 0, closing at ``ddot``) of bead i with another
+    body j, whose normal force (``fn`` applied, ``fel`` elastic: Hertz + Tsuji, or its law)
+    the caller has found: the tangential (Mindlin-Coulomb) force and the powers. Returns
+    (f_n, f_x, f_y, f_t):
     the force (f_x, f_y) on i (already added to fb[i], with the torque -R f_t to tb[i]);
     the caller applies the reaction on j. ``split``: where the contact's type books its
     own share of the powers in ``pw`` (POWER_SPLIT + type x SPLIT_PER_TYPE).
@@ -186,8 +205,6 @@ def _pair_contact(i, delta, nx, ny, rvx, rvy, spin, hvx, hvy, half_spin, dt, rad
     step), and callers read what they need before the call (an array whose last use fell
     inside it would be released there).
     """
-    ddot = -(rvx * nx + rvy * ny)
-    fn, fel = hertz_normal(delta, ddot, a_coef, gamma_n)
     fx = fn * nx
     fy = fn * ny
     xi = tan[k, TANGENTIAL_XI]
@@ -250,7 +267,7 @@ def dem2d_work(bead_count, n_dof):
 
 
 @njit(cache=True)
-def dem2d_forces(model, at, springs, dt, work):
+def dem2d_forces(model, at, springs, dt, work, laws=None):
     """All forces of ``model`` (a Dem2dModel) at the state ``at`` (a Dem2dState); its
     tangential histories advance by dt (0: no advance).
 
@@ -258,7 +275,10 @@ def dem2d_forces(model, at, springs, dt, work):
     predicted end-of-step ones); ``springs`` (Dem2dVelocities) the velocities that advance
     the tangential springs over dt (a Verlet step: the half-step ones, the midpoint rule).
     With dt = 0 pass ``at``'s own. The bead-guide search state in ``at``: dt = 0 evaluates
-    every pair (initial state, static solves).
+    every pair (initial state, static solves). ``laws`` (structs.Chain1dLaws, contacts
+    0..nb) for pair contacts whose normal laws are not all Hertz, their states advanced;
+    None (all Hertz) compiles the Hertz calls alone (numba prunes the ``laws is None``
+    branches), the kernel before the law interface. Bead-guide contacts run Hertz.
 
     Writes ``work`` (Dem2dWork): bead forces (gravity included), torques, guide nodal forces
     (contact reactions minus K u and Rayleigh damping when the guides are integrated),
@@ -334,11 +354,16 @@ def dem2d_forces(model, at, springs, dt, work):
     closing = vel[0, 1] - st[1]  # st's last use, before the helper (see _pair_contact)
     fn_out[0] = 0.0
     if delta > 0.0:
+        ddot = _closing_rate(vel[0, 0], closing, 0.0, -1.0)
+        if laws is None:
+            fn, fel = hertz_normal(delta, ddot, cc[0, PAIR_HERTZ], cc[0, PAIR_TSUJI])
+        else:
+            fn, fel = _law_normal(laws, 0, delta, ddot)
         fn, _fx, fy, _ft = _pair_contact(
-            0, delta, 0.0, -1.0, vel[0, 0], closing, r0 * omg[0], vel_h[0, 0], 0.0,
-            r0 * omg_h[0], dt, r0, cc[0, PAIR_HERTZ], cc[0, PAIR_TSUJI],
-            cc[0, PAIR_MINDLIN], cc[0, PAIR_TANGENTIAL_DAMPING], cc[0, PAIR_FRICTION],
-            friction, incremental, tan_bb, 0, fb, tb, pw, SPLIT_STRIKER_BEAD)
+            0, delta, ddot, fn, fel, 0.0, -1.0, vel[0, 0], closing, r0 * omg[0], vel_h[0, 0],
+            0.0, r0 * omg_h[0], dt, r0, cc[0, PAIR_MINDLIN], cc[0, PAIR_TANGENTIAL_DAMPING],
+            cc[0, PAIR_FRICTION], friction, incremental, tan_bb, 0, fb, tb, pw,
+            SPLIT_STRIKER_BEAD)
         fn_out[0] = fn
         f_striker -= fy
         striker_overlap = delta
@@ -363,11 +388,19 @@ def dem2d_forces(model, at, springs, dt, work):
             else:
                 spin = ri * omg[i] + rj * omg[j]
                 half_spin = ri * omg_h[i] + rj * omg_h[j]
+            nx = dx / d
+            ny = dy / d
+            rvx = vel[i, 0] - vel[j, 0]
+            rvy = vel[i, 1] - vel[j, 1]
+            ddot = _closing_rate(rvx, rvy, nx, ny)
+            if laws is None:
+                fn, fel = hertz_normal(delta, ddot, cc[c, PAIR_HERTZ], cc[c, PAIR_TSUJI])
+            else:
+                fn, fel = _law_normal(laws, c, delta, ddot)
             fn, fx, fy, ft = _pair_contact(
-                i, delta, dx / d, dy / d, vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1],
+                i, delta, ddot, fn, fel, nx, ny, rvx, rvy,
                 spin, vel_h[i, 0] - vel_h[j, 0], vel_h[i, 1] - vel_h[j, 1],
-                half_spin, dt, ri, cc[c, PAIR_HERTZ],
-                cc[c, PAIR_TSUJI], cc[c, PAIR_MINDLIN], cc[c, PAIR_TANGENTIAL_DAMPING],
+                half_spin, dt, ri, cc[c, PAIR_MINDLIN], cc[c, PAIR_TANGENTIAL_DAMPING],
                 cc[c, PAIR_FRICTION], friction, incremental, tan_bb, c, fb, tb, pw,
                 SPLIT_BEAD_BEAD)
             fn_out[c] = fn
@@ -387,10 +420,15 @@ def dem2d_forces(model, at, springs, dt, work):
         cc[nb, PAIR_HERTZ], cc[nb, PAIR_TSUJI], cc[nb, PAIR_MINDLIN],
         cc[nb, PAIR_TANGENTIAL_DAMPING], cc[nb, PAIR_FRICTION])
     if delta > 0.0:
+        rvy = vel[i, 1] - cap_velocity
+        ddot = _closing_rate(vel[i, 0], rvy, 0.0, 1.0)
+        if laws is None:
+            fn, fel = hertz_normal(delta, ddot, a_coef, gamma_n)
+        else:
+            fn, fel = _law_normal(laws, nb, delta, ddot)
         fn, _fx, _fy, _ft = _pair_contact(
-            i, delta, 0.0, 1.0, vel[i, 0], vel[i, 1] - cap_velocity, rn * omg[i],
-            vel_h[i, 0], vel_h[i, 1], rn * omg_h[i], dt, rn, a_coef, gamma_n, k_t,
-            gamma_t, mu,
+            i, delta, ddot, fn, fel, 0.0, 1.0, vel[i, 0], rvy, rn * omg[i],
+            vel_h[i, 0], vel_h[i, 1], rn * omg_h[i], dt, rn, k_t, gamma_t, mu,
             friction, incremental, tan_bb, nb, fb, tb, pw, SPLIT_BEAD_SENSOR)
         fn_out[nb] = fn
         sensor_overlap = delta
@@ -459,11 +497,16 @@ def dem2d_forces(model, at, springs, dt, work):
             if guide_friction and beam and dt > 0.0:
                 element_local_dofs(e, gv_h, elem_nodes, elem, qv)
                 hvx, hvy, hrate = curve_velocity(e, xi, elem, qv)
+            nx = dx / d
+            ny = dy / d
+            rvx = vel[i, 0] - cvx
+            rvy = vel[i, 1] - cvy
+            ddot = _closing_rate(rvx, rvy, nx, ny)
+            fn, fel = hertz_normal(delta, ddot, gp[i, GUIDE_HERTZ], gp[i, GUIDE_TSUJI])
             _fn, fx, fy, ft = _pair_contact(
-                i, delta, dx / d, dy / d, vel[i, 0] - cvx, vel[i, 1] - cvy,
+                i, delta, ddot, fn, fel, nx, ny, rvx, rvy,
                 bead_lever * omg[i] + guide_lever * rate, vel_h[i, 0] - hvx, vel_h[i, 1] - hvy,
-                bead_lever * omg_h[i] + guide_lever * hrate, dt, bead_lever, gp[i, GUIDE_HERTZ],
-                gp[i, GUIDE_TSUJI],
+                bead_lever * omg_h[i] + guide_lever * hrate, dt, bead_lever,
                 gp[i, GUIDE_MINDLIN], gp[i, GUIDE_TANGENTIAL_DAMPING], gp[i, GUIDE_FRICTION],
                 friction,
                 incremental, tan_bg, k, fb, tb, pw, SPLIT_BEAD_GUIDE)
@@ -511,11 +554,12 @@ def _rayleigh(gv, damping, k_el, elem_nodes, mdiag, m_el, lumped, fg):
 
 
 @njit(cache=True)
-def dem2d_energy(model, state, work, energies):
+def dem2d_energy(model, state, work, energies, laws=None):
     """``energies`` (ENERGY_ENTRIES) of ``model`` at ``state``: kinetic (beads, striker,
     guides: (1/2) v^T M v from the diagonal (lumped) or element by element (consistent)),
-    contact (Hertz and tangential springs), guide strain, gravity (beads and striker, zero
-    at y = 0). ``work.local_dof`` is its scratch."""
+    contact (Hertz, or the pair contacts' ``laws`` as dem2d_forces takes them, and the
+    tangential springs), guide strain, gravity (beads and striker, zero at y = 0).
+    ``work.local_dof`` is its scratch; the laws' states are read, not advanced."""
     bodies = model.bodies
     beads = bodies.beads
     guides = model.guides
@@ -546,6 +590,7 @@ def dem2d_energy(model, state, work, energies):
                                                bodies.sensor_cap_mass)
         kinetic += cap_kinetic
         pc += cap_spring
+    law_row = np.empty(LAW_STATE)
     for c in range(nb + 1):
         if c == 0:
             delta = beads[0, BEAD_RADIUS] - (st[0] - pos[0, 1])
@@ -555,8 +600,14 @@ def dem2d_energy(model, state, work, energies):
             delta = (beads[c - 1, BEAD_RADIUS] + beads[c, BEAD_RADIUS]) - math.sqrt(
                 (pos[c - 1, 0] - pos[c, 0]) ** 2 + (pos[c - 1, 1] - pos[c, 1]) ** 2)
         if delta > 0.0:
-            pc += (hertz_energy(delta, model.contacts.pairs[c, PAIR_HERTZ])
-                   + _spring_energy(state.tan_pairs, c, incremental))
+            if laws is None:
+                pc += (hertz_energy(delta, model.contacts.pairs[c, PAIR_HERTZ])
+                       + _spring_energy(state.tan_pairs, c, incremental))
+            else:  # on a copy of the state row: a sample must not advance it
+                for k in range(LAW_STATE):
+                    law_row[k] = laws.state[c, k]
+                pc += (normal_force(laws.law[c], laws.params[c], law_row, delta, 0.0)[3]
+                       + _spring_energy(state.tan_pairs, c, incremental))
     guide_elems = guides.guide_elems
     ng = guide_elems.shape[0]
     law = model.contacts.guide
@@ -685,9 +736,11 @@ def record_extrema(out, peak_force, peak_time, max_deflection, max_overlap):
 
 
 @njit(cache=True)
-def integrate_dem2d(model, state, run, out):
+def integrate_dem2d(model, state, run, out, laws=None):
     """Advance ``state`` (Dem2dState) in place ``run.n_steps`` steps of ``run.dt`` (a
-    Dem2dVerletRun) by velocity Verlet.
+    Dem2dVerletRun) by velocity Verlet. ``laws``: the pair contacts' normal laws, as
+    dem2d_forces takes them (advanced in place; their work of yielding enters the energy
+    account and ``out.dissipated_plastic``); None: all Hertz, the kernel before the laws.
 
     Histories (``out``, a Dem2dHistories): fast rows every ``run.fast_every`` steps while
     rows remain, slow rows every ``run.slow_every`` steps (both start with the initial
@@ -750,7 +803,7 @@ def integrate_dem2d(model, state, run, out):
     beads = model.bodies.beads
     inv_ms = 1.0 / model.bodies.striker_mass
 
-    fs = dem2d_forces(model, state, half_step, 0.0, work)
+    fs = dem2d_forces(model, state, half_step, 0.0, work, laws)
     if viscoelastic:
         prony_forces(0.0, gv, model.guides.elem_nodes, model.guides.elem, model.guides.arms,
                      state.visco, fg, work.local_dof)
@@ -776,8 +829,12 @@ def integrate_dem2d(model, state, run, out):
     p_old_by_contact = pw.copy()
     n_fast = out_fast.shape[0]
     n_slow = out_slow.shape[0]
-    dem2d_energy(model, state, work, en)
+    dem2d_energy(model, state, work, en, laws)
     e0 = first_samples(fn_out, en, out)
+    if laws is not None:
+        plastic = plastic_total(laws)
+        out.dissipated_plastic[0] = plastic
+        e0 += plastic
     cap_accel = 0.0
     if sensor:
         cap_accel = -(fn_out[nb] + k_s * cap_w) * inv_cap_mass  # core.sensor.cap_acceleration
@@ -825,7 +882,7 @@ def integrate_dem2d(model, state, run, out):
             cap_vp = cap_v + half * cap_accel
         cap_predicted[CAP_DISPLACEMENT] = cap_w
         cap_predicted[CAP_VELOCITY] = cap_vp
-        fs = dem2d_forces(model, predicted, half_step, dt, work)
+        fs = dem2d_forces(model, predicted, half_step, dt, work, laws)
         if viscoelastic:  # the guides' Maxwell arms, advanced over the step (core/prony.py)
             diss[DISSIPATED_VISCOELASTIC] += prony_forces(dt, gv, model.guides.elem_nodes,
                                                           model.guides.elem, model.guides.arms,
@@ -880,8 +937,13 @@ def integrate_dem2d(model, state, run, out):
         if step % slow_every == 0:
             cap[CAP_DISPLACEMENT] = cap_w
             cap[CAP_VELOCITY] = cap_v
-            dem2d_energy(model, state, work, en)
+            dem2d_energy(model, state, work, en, laws)
             total = energy_balance(en, diss)
+            if laws is not None:
+                plastic = plastic_total(laws)
+                total += plastic
+                if ks < n_slow:
+                    out.dissipated_plastic[ks] = plastic
             if ks < n_slow:
                 record_slow(out_slow, ks, guide_deflection(monitor, u, u_start), en, diss)
                 record_by_contact(out.dissipated_by_contact, diss_by_contact)

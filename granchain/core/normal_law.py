@@ -116,3 +116,12 @@ def normal_force(law, p, state, delta, delta_dot):
     if f < 0.0:
         f = 0.0
     return f, f_el, k, energy
+
+
+@njit(cache=True, inline="always")
+def plastic_total(laws):
+    """The work of yielding summed over the contacts of ``laws`` (structs.Chain1dLaws)."""
+    total = 0.0
+    for c in range(laws.state.shape[0]):
+        total += plastic_work(laws.law[c], laws.params[c], laws.state[c])
+    return total

@@ -13,6 +13,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from granchain.core.normal_law import LAW_STATE
+
 # =========================================================================================
 # what every level's kernels find over every step (not only at the samples)
 # =========================================================================================
@@ -69,11 +71,21 @@ class Chain1dState(NamedTuple):
 
 class Chain1dLaws(NamedTuple):
     """The contacts' normal laws (core/normal_law.py), for a chain whose laws are not all
-    Hertz; the kernels take None for an all-Hertz chain (and compile their Hertz loop alone)."""
+    Hertz; the kernels take None for an all-Hertz chain (and compile their Hertz loop alone).
+    Contacts 0..N in chain order: striker / bead 1, bead i / bead i + 1, bead N / sensor,
+    the chain1d contacts and the 2-D levels' pair contacts alike (core/dem2d.py)."""
 
     law: np.ndarray  # (N + 1,) int64 law ids
     params: np.ndarray  # (N + 1, normal_law.LAW_PARAMS) parameter rows
     state: np.ndarray  # (N + 1, normal_law.LAW_STATE): the law states, advanced in place
+
+
+def chain_laws_state(rows: tuple[np.ndarray, np.ndarray] | None) -> Chain1dLaws | None:
+    """Chain1dLaws with a zero state from (law ids, parameter rows) of contacts 0..N
+    (models.base.chain_laws); None (an all-Hertz chain) stays None."""
+    if rows is None:
+        return None
+    return Chain1dLaws(law=rows[0], params=rows[1], state=np.zeros((rows[0].shape[0], LAW_STATE)))
 
 
 class Chain1dFixedSteps(NamedTuple):
@@ -400,6 +412,9 @@ class Dem2dHistories(NamedTuple):
     # normal force of contact ``probe_contacts[j]`` at every fast sample; none: (0,), (n_fast, 0)
     probe_contacts: np.ndarray  # (n_probe_contacts,) int64
     probe_force: np.ndarray  # (n_fast, n_probe_contacts)
+    # (n_slow,): the work of yielding (normal_law.plastic_total) at each slow sample;
+    # written with laws only (integrate_dem2d's ``laws``)
+    dissipated_plastic: np.ndarray
 
 
 def dem2d_histories(n_fast: int, n_slow: int, monitor: np.ndarray,
@@ -410,7 +425,7 @@ def dem2d_histories(n_fast: int, n_slow: int, monitor: np.ndarray,
                           np.zeros((n_slow, SLOW_ENTRIES)), monitor,
                           np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES),
                           np.zeros((len(DISSIPATION_CHANNELS), OVERLAP_ENTRIES)),
-                          contacts, np.zeros((n_fast, contacts.shape[0])))
+                          contacts, np.zeros((n_fast, contacts.shape[0])), np.zeros(n_slow))
 
 
 class Dem2dVerletRun(NamedTuple):

@@ -13,7 +13,7 @@ import numpy as np
 
 from granchain import probes
 from granchain.assembly import assemble
-from granchain.contact_laws import BY_ID, HERTZ_LAW, LAW_STATE, STATE_MAX_OVERLAP
+from granchain.contact_laws import BY_ID, HERTZ_LAW
 from granchain.core import load_kernel
 from granchain.core.chain1d import (
     integrate_chain1d,
@@ -28,6 +28,7 @@ from granchain.core.structs import (
     Chain1dLaws,
     Chain1dState,
     chain1d_samples,
+    chain_laws_state,
 )
 from granchain.energy import by_contact_meta
 from granchain.histories import CHAIN1D, channel_totals, pack
@@ -75,18 +76,16 @@ def build_chain(scene: Scene) -> Chain1d:
 def build_laws(scene: Scene) -> Chain1dLaws | None:
     """The contacts' normal laws (models.base.chain_laws) with a zero state, or None for an
     all-Hertz chain (the kernels' Hertz loop)."""
-    laws = chain_laws(scene)
-    if laws is None:
-        return None
-    return Chain1dLaws(law=laws[0], params=laws[1],
-                       state=np.zeros((laws[0].shape[0], LAW_STATE)))
+    return chain_laws_state(chain_laws(scene))
 
 
 def initial_state(scene: Scene, chain: Chain1d,
                   laws: Chain1dLaws | None = None) -> Chain1dState:
     """Positions and velocities at t = 0: chain settled (if asked), striker face just touching.
-    With ``laws``, each contact's preload follows its own loading curve, and its state holds
-    that overlap as the largest so far."""
+    With ``laws``, each contact's preload follows its own loading curve; its state stays
+    zero, so the kernel's first evaluation loads it there (a largest overlap set here, a
+    rounding above the kernel's own, sent a preload past yield onto an unloading curve not
+    yet found: a division by zero)."""
     n = scene.beads.count
     length, a = chain.contact_length.tolist(), chain.hertz_coef.tolist()  # floats: fast scalars
     g = scene.gravity if scene.solver.settle else 0.0
@@ -102,7 +101,6 @@ def initial_state(scene: Scene, chain: Chain1d,
         weight = above[c] * g
         if laws is not None:  # the law's own loading curve (contact_laws)
             delta = BY_ID[int(laws.law[c])].overlap_at_force(laws.params[c], weight)
-            laws.state[c, STATE_MAX_OVERLAP] = delta
         else:
             delta = HERTZ_LAW.overlap_at_force(HERTZ_LAW.coefficient_row(a[c]), weight)
         z[c] = below + length[c] - delta

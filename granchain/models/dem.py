@@ -35,6 +35,7 @@ import numpy as np
 
 from granchain import probes, viscoelastic
 from granchain.assembly import LAW_FRICTION, LAW_HERTZ_A, assemble
+from granchain.contact_laws import BY_ID, PARAM_YIELD_OVERLAP
 from granchain.core import load_kernel, top_plate
 from granchain.core.beam import E_L, Frame, build_frame
 from granchain.core.dem2d import integrate_dem2d
@@ -50,12 +51,14 @@ from granchain.core.structs import (
     PAIR_HERTZ,
     SEARCH_XI,
     TANGENTIAL_COLUMNS,
+    Chain1dLaws,
     Dem2dContacts,
     Dem2dDopri5Run,
     Dem2dGuides,
     Dem2dModel,
     Dem2dState,
     Dem2dVerletRun,
+    chain_laws_state,
     dem2d_bodies,
     dem2d_flags,
     dem2d_histories,
@@ -72,6 +75,7 @@ from granchain.models.base import (
     RunResult,
     SimulationError,
     auto_t_end_cause,
+    chain_laws,
     check_step_budget,
     step_key,
     weak_impact_hint,
@@ -311,6 +315,28 @@ def initial_state(s: DemSetup) -> Dem2dState:
                       visco=visco_state(s.frame.elem_nodes.shape[0], s.model.guides.arms))
 
 
+def _check_preload(scene: Scene, s: DemSetup, x: Dem2dState, laws: Chain1dLaws | None) -> None:
+    """The settle (models.settle) solves the statics with Hertz pair contacts: a law that
+    yields is refused where the settled chain already loads a pair contact past its yield
+    overlap (below it, Thornton is Hertz and the settled state is the law's own)."""
+    if laws is None:
+        return
+    radius = s.model.bodies.beads[:, BEAD_RADIUS]
+    nb = radius.shape[0]
+    overlap = np.zeros(nb + 1)  # contact 0: the striker is placed just touching
+    overlap[1:nb] = radius[:-1] + radius[1:] - np.hypot(*np.diff(x.pos, axis=0).T)
+    overlap[nb] = radius[-1] - x.pos[-1, 1]
+    for c in range(nb + 1):
+        law = BY_ID[int(laws.law[c])]
+        d_y = laws.params[c, PARAM_YIELD_OVERLAP]
+        if law.needs_yield_pressure and overlap[c] > d_y:
+            raise SimulationError(
+                f"contact.normal_law {law.name}: the settled chain loads contact {c} to "
+                f"{overlap[c]:.3g} m, past its yield overlap {d_y:.3g} m, and the 2-D levels "
+                "settle by Hertz; set solver.settle: false or gravity: 0 (chain1d settles "
+                "on the law's loading curve)")
+
+
 def simulate(scene: Scene, level: str) -> RunResult:
     """Run ``scene`` at ``level``; base.simulate, the entry point, has checked
     that the level runs the scene's integrator."""
@@ -352,9 +378,14 @@ def simulate(scene: Scene, level: str) -> RunResult:
     else:
         run = Dem2dVerletRun(dt=dt, n_steps=n_steps, fast_every=every, slow_every=slow_every,
                              energy_scale=e_in, energy_tolerance=tolerance)
-        kernel_load = load_kernel(integrate_dem2d, s.model, x, run, out)
+        # the pair contacts' laws (None: all Hertz, the kernel's Hertz calls alone); verlet
+        # only (config refuses the rest: contact_laws twins)
+        laws = chain_laws_state(chain_laws(scene))
+        _check_preload(scene, s, x, laws)
+        args = (s.model, x, run, out, laws)
+        kernel_load = load_kernel(integrate_dem2d, *args)
         start = time.perf_counter()
-        status, steps, kf, ks = integrate_dem2d(s.model, x, run, out)
+        status, steps, kf, ks = integrate_dem2d(*args)
         wall = time.perf_counter() - start
         t_reached, dt_used = steps * dt, dt
     if status != STATUS_OK:
@@ -371,7 +402,7 @@ def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reache
     times = {"t": np.arange(fast.shape[0]) * fast_interval,
              "t_guide": np.arange(slow.shape[0]) * fast_interval * (slow_every // every)}
     output = {"fast": fast, "slow": slow, "extrema": out.extrema,
-              "max_overlap": out.max_overlap}
+              "max_overlap": out.max_overlap, "dissipated_plastic": out.dissipated_plastic[:ks]}
     if probes.has_probes(scene):  # from the contacts the kernel sampled for them
         output[probes.PROBE_HISTORY] = probes.probe_forces(scene, out.probe_contacts,
                                                            out.probe_force[:kf])

@@ -1,0 +1,82 @@
+"""Thornton's law on the 2-D levels (issue 23 item 2): the pair contacts (striker, bead-bead,
+sensor) of dem2d and dem-fe run core/normal_law.normal_force as chain1d's Verlet kernel does."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from granchain.config import apply_overrides, build_config
+from granchain.models import chain1d, dem
+from granchain.models.base import SimulationError
+
+STRAIGHT = {"offsets": [0.0]}
+# the paper's straight chain, the 113 g striker, Thornton on steel, rigid guides, one dt
+THORNTON = ("striker.masses=[113 g]", "contact.normal_law.steel_steel=thornton",
+            "guides.rigid=true", "solver.dt=5 ns")
+
+
+def scene_of(*overrides: str):
+    return build_config(apply_overrides(STRAIGHT, overrides)).scenes[0]
+
+
+@pytest.fixture(scope="module")
+def runs():
+    scene = scene_of(*THORNTON)
+    return {"chain1d": chain1d.simulate(scene),
+            **{level: dem.simulate(scene, level) for level in ("dem2d", "dem-fe")}}
+
+
+def test_a_straight_thornton_chain_is_the_same_on_every_level(runs):
+    """issue 23 item 2: a straight Thornton chain gives the same sensor force on chain1d,
+    dem2d and dem-fe in rigid guides at an equal dt, within 1e-9 of the peak, and yields
+    (its peak below Hertz's: tests/test_normal_laws.py holds the chain1d comparison)."""
+    ref = runs["chain1d"].histories["sensor_force"]
+    peak = ref.max()
+    assert peak > 10 * ref[0]  # the wave arrived
+    for level in ("dem2d", "dem-fe"):
+        got = runs[level].histories["sensor_force"]
+        n = min(got.size, ref.size)
+        assert n > 0.9 * ref.size
+        assert np.abs(got[:n] - ref[:n]).max() < 1e-9 * peak, level
+
+
+@pytest.mark.parametrize("level", ["dem2d", "dem-fe"])
+def test_a_thornton_chain_closes_its_energy_account_on_the_2d_levels(runs, level):
+    """issue 23 item 2: on the 2-D levels the plastic channel holds the work of yielding
+    (0 at the start: the settled chain is below yield; at the end the same fraction of the
+    impact as chain1d's within 1e-6), and kinetic + contact + strain + gravity + damping +
+    plastic stays at its start within 1e-6 of the impact energy."""
+    run = runs[level]
+    h = run.histories
+    e_in = run.meta["impact_energy_J"]
+    plastic = h["energy_dissipated_plastic"]
+    assert plastic.size == h["t_guide"].size
+    assert plastic[0] == 0.0
+    assert plastic[-1] > 0.1 * e_in
+    ref = runs["chain1d"].histories["energy_dissipated_plastic"][-1]
+    assert abs(plastic[-1] - ref) < 1e-6 * e_in
+    assert abs(h["energy_error"]).max() < 1e-6 * e_in
+
+
+def test_a_hertz_run_on_the_2d_levels_stores_no_plastic_history():
+    """issue 23 item 2: the plastic channel is written only where a law yields."""
+    run = dem.simulate(scene_of("guides.rigid=true", "solver.t_end=0.2 ms"), "dem2d")
+    assert "energy_dissipated_plastic" not in run.histories
+
+
+def test_a_chain_settled_past_yield_is_refused_on_the_2d_levels():
+    """issue 23 item 2: the 2-D levels settle by Hertz, so a chain whose weight already loads
+    a contact past its yield overlap is refused there in one line (chain1d settles on the
+    law's own loading curve and runs it)."""
+    scene = scene_of("contact.normal_law.steel_steel=thornton",
+                     "contact.yield_pressure=0.3 GPa", "guides.rigid=true",
+                     "solver.t_end=0.2 ms")
+    assert chain1d.simulate(scene).histories["energy_dissipated_plastic"][0] > 0.0
+    with pytest.raises(SimulationError) as err:
+        dem.simulate(scene, "dem2d")
+    message = str(err.value)
+    assert "\n" not in message
+    assert message.startswith("contact.normal_law thornton: the settled chain loads contact ")
+    assert message.endswith("and the 2-D levels settle by Hertz; set solver.settle: false or "
+                            "gravity: 0 (chain1d settles on the law's loading curve)")
