@@ -80,3 +80,23 @@ def test_a_chain_settled_past_yield_is_refused_on_the_2d_levels():
     assert message.startswith("contact.normal_law thornton: the settled chain loads contact ")
     assert message.endswith("and the 2-D levels settle by Hertz; set solver.settle: false or "
                             "gravity: 0 (chain1d settles on the law's loading curve)")
+
+
+def test_a_straight_thornton_dimer_is_the_same_on_chain1d_and_dem2d():
+    """issue 23 item 2: unequal beads (a dimer) with Thornton: each contact's law row is built
+    from its own R*, E* and m* (the assembly), so chain1d and dem2d in rigid guides at one
+    dt give the same sensor force within 1e-9 of the peak, and both yield."""
+    from tests.test_heterogeneous import DIMER, chain
+
+    s = chain(DIMER, **{"guides.rigid": True, "solver.dt": "5 ns",
+                        "contact.normal_law.steel_steel": "thornton",
+                        "striker.impact_velocity": 2.0})
+    one = chain1d.simulate(s)
+    two = dem.simulate(s, "dem2d")
+    ref, got = one.histories["sensor_force"], two.histories["sensor_force"]
+    peak = ref.max()
+    assert peak > 10 * ref[0]
+    n = min(got.size, ref.size)
+    assert np.abs(got[:n] - ref[:n]).max() < 1e-9 * peak
+    for run in (one, two):
+        assert run.histories["energy_dissipated_plastic"][-1] > 0.0

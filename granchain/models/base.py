@@ -24,7 +24,6 @@ from granchain.assembly import (
     effective_modulus,
     effective_radius,
     guide_contact_material,
-    reduced_mass,
 )
 from granchain.contact_laws import BY_ID, HERTZ_LAW, LAW_PARAMS, LAWS
 from granchain.models.plan import RunPlan
@@ -138,16 +137,13 @@ def chain_laws(scene: Scene) -> tuple[np.ndarray, np.ndarray] | None:
     law = LAWS[scene.contact.law("steel_steel")]
     if law.law_id == HERTZ_LAW.law_id:
         return None
-    n, m, m_s = scene.beads.count, scene.beads.mass, scene.striker.mass
+    x = assemble(scene)  # each contact's own R*, E* and m* (unequal beads too)
     alpha = scene.contact.damping("steel_steel")[0]
-    striker, bead_bead, sensor = contact_kinds(scene)[:3]
     p_y = yield_pressure(scene, "steel_steel")
-    m_sensor = reduced_mass(m, scene.sensor_cap_mass) if scene.sensor_spring else m
-    rows = np.empty((n + 1, LAW_PARAMS))
-    rows[:] = law.params(bead_bead.radius, bead_bead.modulus, reduced_mass(m, m), alpha, p_y)
-    rows[0] = law.params(striker.radius, striker.modulus, reduced_mass(m_s, m), alpha, p_y)
-    rows[n] = law.params(sensor.radius, sensor.modulus, m_sensor, alpha, p_y)
-    return np.full(n + 1, law.law_id, np.int64), rows
+    chain = range(x.count + 1)
+    rows = np.array([law.params(float(x.r_eff[c]), float(x.e_eff[c]), float(x.m_eff[c]), alpha,
+                                p_y) for c in chain]).reshape(len(chain), LAW_PARAMS)
+    return np.full(len(chain), law.law_id, np.int64), rows
 
 
 def auto_dt(scene: Scene, fraction: float) -> float:
