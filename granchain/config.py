@@ -1463,6 +1463,11 @@ def _check_laws(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
         for i, delta in enumerate(offsets):
             level = registry.level_named(scene.solver.model, delta == 0, scene.guides.rigid)
             kernel = histories.kernel_of(level)
+            if (role == "steel_guide" and kernel == histories.DEM2D and law is not LAWS["hertz"]
+                    and scene.guides.tubes_per_side > 1):
+                raise res.fail("contact.normal_law", f"hertz for steel_guide with "
+                               f"guides.tubes_per_side {scene.guides.tubes_per_side} (a "
+                               "holder's tube laws are summed as Hertz's only)", law.name)
             if role == "steel_guide" and kernel == histories.DEM2D and (
                     kernel not in law.guide_kernels):
                 raise res.fail("contact.normal_law", f"hertz for steel_guide on {level.name} "

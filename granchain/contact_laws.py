@@ -184,8 +184,9 @@ class ThorntonLaw(NormalLaw):
 HERTZ_LAW = NormalLaw("hertz", HERTZ, frozenset({"verlet", "takahashi_imada", "dopri5"}),
                       frozenset({"chain1d", "dem2d"}), guide_kernels=frozenset({"dem2d"}))
 THORNTON_LAW = ThorntonLaw("thornton", THORNTON, frozenset({"verlet"}),
-                           frozenset({"chain1d", "dem2d"}),
-                           ("max_overlap", "peak_force", "plastic_overlap", "unloading_span"),
+                           frozenset({"chain1d", "dem2d"}), guide_kernels=frozenset({"dem2d"}),
+                           state_columns=("max_overlap", "peak_force", "plastic_overlap",
+                                          "unloading_span"),
                            needs_yield_pressure=True)
 LAWS: dict[str, NormalLaw] = {law.name: law for law in (HERTZ_LAW, THORNTON_LAW)}
 BY_ID: dict[int, NormalLaw] = {law.law_id: law for law in LAWS.values()}

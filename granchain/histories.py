@@ -114,8 +114,10 @@ CONDITIONS: dict[str, tuple[Callable[[Scene, Level], bool], str]] = {
     "sensor_cap": (lambda scene, level: scene.sensor_spring,
                    "the sensor cap is on (sensor.stiffness, sensor.cap_mass)"),
     "guides_integrated": (_guides_integrated, "the guides are elastic FE beams"),
-    "plastic": (lambda scene, level: scene.contact.law("steel_steel") != "hertz",
-                "a bead-bead contact runs a law that yields (contact.normal_law)"),
+    "plastic": (lambda scene, level: scene.contact.law("steel_steel") != "hertz" or (
+        kernel_of(level) == DEM2D and scene.contact.law("steel_guide") != "hertz"),
+                "a bead-bead contact, or on the 2-D levels a bead-guide one, runs a law that "
+                "yields (contact.normal_law)"),
     "probes": (lambda scene, level: bool(_extra_probes(scene)),
                "a force probe other than the wall is asked for (sensors:)"),
     "viscoelastic_guides": (

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from granchain.config import apply_overrides, build_config
+from granchain.config import ConfigError, apply_overrides, build_config
 from granchain.models import chain1d, dem
 from granchain.models.base import SimulationError
 
@@ -100,3 +100,49 @@ def test_a_straight_thornton_dimer_is_the_same_on_chain1d_and_dem2d():
     assert np.abs(got[:n] - ref[:n]).max() < 1e-9 * peak
     for run in (one, two):
         assert run.histories["energy_dissipated_plastic"][-1] > 0.0
+
+
+@pytest.mark.parametrize("level", ["dem2d", "dem-fe"])
+def test_thornton_on_the_bead_guide_role_yields_and_closes_the_account(level):
+    """issue 23 item 2: Thornton on the bead-guide role (PTFE, with its warning): on the
+    reduced curved chain the guide contacts alone yield (plastic work > 0 at the end, 0 at
+    the start), and the energy account with the plastic channel closes as Hertz's does
+    (its largest error within 1e-6 of the impact energy of the Hertz run's)."""
+    from tests.scenes import reduced_scene
+
+    hertz = dem.simulate(reduced_scene(level), level)
+    scene = reduced_scene(level, contact__normal_law__steel_guide="thornton")
+    assert any(w.startswith("contact.normal_law thornton on steel_guide") for w in scene.warnings)
+    run = dem.simulate(scene, level)
+    h = run.histories
+    e_in = run.meta["impact_energy_J"]
+    assert h["energy_dissipated_plastic"][0] == 0.0
+    assert h["energy_dissipated_plastic"][-1] > 1e-3 * e_in
+    assert abs(np.abs(h["energy_error"]).max()
+               - np.abs(hertz.histories["energy_error"]).max()) < 1e-6 * e_in
+
+
+def test_a_straight_chain_never_touches_its_guides_so_a_guide_law_changes_nothing():
+    """issue 23 item 2: in straight rigid guides no bead-guide contact closes, so Thornton on
+    the bead-guide role gives Hertz's sensor force bit for bit, and no plastic work."""
+    base = ("guides.rigid=true", "solver.t_end=0.2 ms")
+    hertz = dem.simulate(scene_of(*base), "dem2d").histories
+    guide = dem.simulate(scene_of(*base, "contact.normal_law.steel_guide=thornton"),
+                         "dem2d").histories
+    assert np.array_equal(hertz["sensor_force"], guide["sensor_force"])
+    assert not guide["energy_dissipated_plastic"].any()
+
+
+@pytest.mark.parametrize("offsets", [[0.0], [0.0405]], ids=["chain1d", "dem-fe"])
+def test_thornton_with_dopri5_is_refused_on_every_level(offsets):
+    """issue 23 item 2: a law with a state runs on Verlet only (its state has no DOPRI5
+    layout): DOPRI5 with Thornton is refused in one line naming the key, on chain1d and on
+    the 2-D levels alike, whichever role runs it."""
+    for role in ("steel_steel", "steel_guide"):
+        with pytest.raises(ConfigError) as err:
+            build_config(apply_overrides({"offsets": offsets},
+                                         (f"contact.normal_law.{role}=thornton",
+                                          "solver.integrator=dopri5")))
+        assert str(err.value) == (
+            "<config>: solver.integrator: expected verlet with contact.normal_law thornton "
+            f"({role}), got 'dopri5'")

@@ -267,7 +267,7 @@ def dem2d_work(bead_count, n_dof):
 
 
 @njit(cache=True)
-def dem2d_forces(model, at, springs, dt, work, laws=None):
+def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
     """All forces of ``model`` (a Dem2dModel) at the state ``at`` (a Dem2dState); its
     tangential histories advance by dt (0: no advance).
 
@@ -278,7 +278,8 @@ def dem2d_forces(model, at, springs, dt, work, laws=None):
     every pair (initial state, static solves). ``laws`` (structs.Chain1dLaws, contacts
     0..nb) for pair contacts whose normal laws are not all Hertz, their states advanced;
     None (all Hertz) compiles the Hertz calls alone (numba prunes the ``laws is None``
-    branches), the kernel before the law interface. Bead-guide contacts run Hertz.
+    branches), the kernel before the law interface. ``guide_laws`` the same for the
+    bead-guide contacts, one row per pair k = bead x guide lines + line (None: Hertz).
 
     Writes ``work`` (Dem2dWork): bead forces (gravity included), torques, guide nodal forces
     (contact reactions minus K u and Rayleigh damping when the guides are integrated),
@@ -502,7 +503,10 @@ def dem2d_forces(model, at, springs, dt, work, laws=None):
             rvx = vel[i, 0] - cvx
             rvy = vel[i, 1] - cvy
             ddot = _closing_rate(rvx, rvy, nx, ny)
-            fn, fel = hertz_normal(delta, ddot, gp[i, GUIDE_HERTZ], gp[i, GUIDE_TSUJI])
+            if guide_laws is None:
+                fn, fel = hertz_normal(delta, ddot, gp[i, GUIDE_HERTZ], gp[i, GUIDE_TSUJI])
+            else:
+                fn, fel = _law_normal(guide_laws, k, delta, ddot)
             _fn, fx, fy, ft = _pair_contact(
                 i, delta, ddot, fn, fel, nx, ny, rvx, rvy,
                 bead_lever * omg[i] + guide_lever * rate, vel_h[i, 0] - hvx, vel_h[i, 1] - hvy,
@@ -554,11 +558,12 @@ def _rayleigh(gv, damping, k_el, elem_nodes, mdiag, m_el, lumped, fg):
 
 
 @njit(cache=True)
-def dem2d_energy(model, state, work, energies, laws=None):
+def dem2d_energy(model, state, work, energies, laws=None, guide_laws=None):
     """``energies`` (ENERGY_ENTRIES) of ``model`` at ``state``: kinetic (beads, striker,
     guides: (1/2) v^T M v from the diagonal (lumped) or element by element (consistent)),
     contact (Hertz, or the pair contacts' ``laws`` as dem2d_forces takes them, and the
-    tangential springs), guide strain, gravity (beads and striker, zero at y = 0).
+    tangential springs; the bead-guide contacts' ``guide_laws`` alike), guide strain,
+    gravity (beads and striker, zero at y = 0).
     ``work.local_dof`` is its scratch; the laws' states are read, not advanced."""
     bodies = model.bodies
     beads = bodies.beads
@@ -621,8 +626,16 @@ def dem2d_energy(model, state, work, energies, laws=None):
             cx, cy = curve_position(e, xi, guides.elem, q)
             delta = reach - math.sqrt((pos[i, 0] - cx) ** 2 + (pos[i, 1] - cy) ** 2)
             if delta > 0.0:
-                pc += (hertz_energy(delta, law[i, GUIDE_HERTZ])
-                       + _spring_energy(state.tan_guides, i * ng + g, incremental))
+                if guide_laws is None:
+                    pc += (hertz_energy(delta, law[i, GUIDE_HERTZ])
+                           + _spring_energy(state.tan_guides, i * ng + g, incremental))
+                else:  # on a copy of the state row, as the pairs
+                    k = i * ng + g
+                    for j in range(LAW_STATE):
+                        law_row[j] = guide_laws.state[k, j]
+                    pc += (normal_force(guide_laws.law[k], guide_laws.params[k], law_row, delta,
+                                        0.0)[3]
+                           + _spring_energy(state.tan_guides, k, incremental))
     energies[ENERGY_KINETIC] = kinetic
     energies[ENERGY_CONTACT] = pc
     energies[ENERGY_STRAIN] = (quadratic_energy(state.guide_dof, guides.element_stiffness,
@@ -736,11 +749,12 @@ def record_extrema(out, peak_force, peak_time, max_deflection, max_overlap):
 
 
 @njit(cache=True)
-def integrate_dem2d(model, state, run, out, laws=None):
+def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None):
     """Advance ``state`` (Dem2dState) in place ``run.n_steps`` steps of ``run.dt`` (a
     Dem2dVerletRun) by velocity Verlet. ``laws``: the pair contacts' normal laws, as
     dem2d_forces takes them (advanced in place; their work of yielding enters the energy
     account and ``out.dissipated_plastic``); None: all Hertz, the kernel before the laws.
+    ``guide_laws`` the same for the bead-guide contacts (dem2d_forces).
 
     Histories (``out``, a Dem2dHistories): fast rows every ``run.fast_every`` steps while
     rows remain, slow rows every ``run.slow_every`` steps (both start with the initial
@@ -803,7 +817,7 @@ def integrate_dem2d(model, state, run, out, laws=None):
     beads = model.bodies.beads
     inv_ms = 1.0 / model.bodies.striker_mass
 
-    fs = dem2d_forces(model, state, half_step, 0.0, work, laws)
+    fs = dem2d_forces(model, state, half_step, 0.0, work, laws, guide_laws)
     if viscoelastic:
         prony_forces(0.0, gv, model.guides.elem_nodes, model.guides.elem, model.guides.arms,
                      state.visco, fg, work.local_dof)
@@ -829,12 +843,15 @@ def integrate_dem2d(model, state, run, out, laws=None):
     p_old_by_contact = pw.copy()
     n_fast = out_fast.shape[0]
     n_slow = out_slow.shape[0]
-    dem2d_energy(model, state, work, en, laws)
+    dem2d_energy(model, state, work, en, laws, guide_laws)
     e0 = first_samples(fn_out, en, out)
+    plastic = 0.0
     if laws is not None:
-        plastic = plastic_total(laws)
-        out.dissipated_plastic[0] = plastic
-        e0 += plastic
+        plastic += plastic_total(laws)
+    if guide_laws is not None:
+        plastic += plastic_total(guide_laws)
+    out.dissipated_plastic[0] = plastic
+    e0 += plastic
     cap_accel = 0.0
     if sensor:
         cap_accel = -(fn_out[nb] + k_s * cap_w) * inv_cap_mass  # core.sensor.cap_acceleration
@@ -882,7 +899,7 @@ def integrate_dem2d(model, state, run, out, laws=None):
             cap_vp = cap_v + half * cap_accel
         cap_predicted[CAP_DISPLACEMENT] = cap_w
         cap_predicted[CAP_VELOCITY] = cap_vp
-        fs = dem2d_forces(model, predicted, half_step, dt, work, laws)
+        fs = dem2d_forces(model, predicted, half_step, dt, work, laws, guide_laws)
         if viscoelastic:  # the guides' Maxwell arms, advanced over the step (core/prony.py)
             diss[DISSIPATED_VISCOELASTIC] += prony_forces(dt, gv, model.guides.elem_nodes,
                                                           model.guides.elem, model.guides.arms,
@@ -937,10 +954,14 @@ def integrate_dem2d(model, state, run, out, laws=None):
         if step % slow_every == 0:
             cap[CAP_DISPLACEMENT] = cap_w
             cap[CAP_VELOCITY] = cap_v
-            dem2d_energy(model, state, work, en, laws)
+            dem2d_energy(model, state, work, en, laws, guide_laws)
             total = energy_balance(en, diss)
-            if laws is not None:
-                plastic = plastic_total(laws)
+            if laws is not None or guide_laws is not None:
+                plastic = 0.0
+                if laws is not None:
+                    plastic += plastic_total(laws)
+                if guide_laws is not None:
+                    plastic += plastic_total(guide_laws)
                 total += plastic
                 if ks < n_slow:
                     out.dissipated_plastic[ks] = plastic

@@ -146,6 +146,22 @@ def chain_laws(scene: Scene) -> tuple[np.ndarray, np.ndarray] | None:
     return np.full(len(chain), law.law_id, np.int64), rows
 
 
+def guide_laws(scene: Scene, lines: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The bead-guide contacts' law ids and parameter rows (role steel_guide), one per pair
+    k = bead x ``lines`` + guide line as the 2-D kernels number them, or None for Hertz.
+    One tube per side only (config refuses a holder: its summed tube laws are Hertz's)."""
+    law = LAWS[scene.contact.law("steel_guide")]
+    if law.law_id == HERTZ_LAW.law_id:
+        return None
+    x = assemble(scene)
+    alpha = scene.contact.damping("steel_guide")[0]
+    p_y = yield_pressure(scene, "steel_guide")
+    rows = np.array([law.params(float(x.r_eff[c]), float(x.e_eff[c]), float(x.m_eff[c]), alpha,
+                                p_y) for c in range(x.count + 1, 2 * x.count + 1)])
+    rows = np.repeat(rows.reshape(x.count, LAW_PARAMS), lines, axis=0)
+    return np.full(rows.shape[0], law.law_id, np.int64), rows
+
+
 def auto_dt(scene: Scene, fraction: float) -> float:
     """dt: auto = ``fraction`` (each level's own) x solver.dt_safety x the period 2 pi /
     omega_max of the stiffest oscillator (Verlet is stable for fractions below 1 / pi)."""

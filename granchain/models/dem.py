@@ -35,7 +35,7 @@ import numpy as np
 
 from granchain import probes, viscoelastic
 from granchain.assembly import LAW_FRICTION, LAW_HERTZ_A, assemble
-from granchain.contact_laws import BY_ID, PARAM_YIELD_OVERLAP
+from granchain.contact_laws import BY_ID, PARAM_YIELD_OVERLAP, STATE_MAX_OVERLAP
 from granchain.core import load_kernel, top_plate
 from granchain.core.beam import E_L, Frame, build_frame
 from granchain.core.dem2d import integrate_dem2d
@@ -77,6 +77,7 @@ from granchain.models.base import (
     auto_t_end_cause,
     chain_laws,
     check_step_budget,
+    guide_laws,
     step_key,
     weak_impact_hint,
 )
@@ -315,26 +316,32 @@ def initial_state(s: DemSetup) -> Dem2dState:
                       visco=visco_state(s.frame.elem_nodes.shape[0], s.model.guides.arms))
 
 
-def _check_preload(scene: Scene, s: DemSetup, x: Dem2dState, laws: Chain1dLaws | None) -> None:
-    """The settle (models.settle) solves the statics with Hertz pair contacts: a law that
-    yields is refused where the settled chain already loads a pair contact past its yield
-    overlap (below it, Thornton is Hertz and the settled state is the law's own)."""
-    if laws is None:
+def _check_preload(scene: Scene, s: DemSetup, x: Dem2dState, run: Dem2dVerletRun,
+                   laws: Chain1dLaws | None, guides: Chain1dLaws | None) -> None:
+    """The settle (models.settle) solves the statics by Hertz: a law that yields is refused
+    where the settled chain already loads a contact past its yield (below it, Thornton is
+    Hertz and the settled state is the law's own). The kernel's own t = 0 evaluation, no
+    step, on copies, says where."""
+    if laws is None and guides is None:
         return
-    radius = s.model.bodies.beads[:, BEAD_RADIUS]
-    nb = radius.shape[0]
-    overlap = np.zeros(nb + 1)  # contact 0: the striker is placed just touching
-    overlap[1:nb] = radius[:-1] + radius[1:] - np.hypot(*np.diff(x.pos, axis=0).T)
-    overlap[nb] = radius[-1] - x.pos[-1, 1]
-    for c in range(nb + 1):
-        law = BY_ID[int(laws.law[c])]
-        d_y = laws.params[c, PARAM_YIELD_OVERLAP]
-        if law.needs_yield_pressure and overlap[c] > d_y:
+    copies = [None if t is None else Chain1dLaws(t.law, t.params, t.state.copy())
+              for t in (laws, guides)]
+    probe = dem2d_histories(1, 1, s.monitor)
+    integrate_dem2d(s.model, Dem2dState(*(a.copy() for a in x)), run._replace(n_steps=0),
+                    probe, *copies)
+    if probe.dissipated_plastic[0] <= 0.0:
+        return
+    for t, where in zip(copies, ("contact {}", "bead-guide pair {}"), strict=True):
+        if t is None:
+            continue
+        past = np.flatnonzero(t.state[:, STATE_MAX_OVERLAP] > t.params[:, PARAM_YIELD_OVERLAP])
+        if past.size:
+            law = BY_ID[int(t.law[past[0]])]
             raise SimulationError(
-                f"contact.normal_law {law.name}: the settled chain loads contact {c} to "
-                f"{overlap[c]:.3g} m, past its yield overlap {d_y:.3g} m, and the 2-D levels "
-                "settle by Hertz; set solver.settle: false or gravity: 0 (chain1d settles "
-                "on the law's loading curve)")
+                f"contact.normal_law {law.name}: the settled chain loads {where.format(past[0])} "
+                f"past its yield overlap {t.params[past[0], PARAM_YIELD_OVERLAP]:.3g} m, and "
+                "the 2-D levels settle by Hertz; set solver.settle: false or gravity: 0 "
+                "(chain1d settles on the law's loading curve)")
 
 
 def simulate(scene: Scene, level: str) -> RunResult:
@@ -381,8 +388,9 @@ def simulate(scene: Scene, level: str) -> RunResult:
         # the pair contacts' laws (None: all Hertz, the kernel's Hertz calls alone); verlet
         # only (config refuses the rest: contact_laws twins)
         laws = chain_laws_state(chain_laws(scene))
-        _check_preload(scene, s, x, laws)
-        args = (s.model, x, run, out, laws)
+        guides = chain_laws_state(guide_laws(scene, s.model.guides.guide_elems.shape[0]))
+        _check_preload(scene, s, x, run, laws, guides)
+        args = (s.model, x, run, out, laws, guides)
         kernel_load = load_kernel(integrate_dem2d, *args)
         start = time.perf_counter()
         status, steps, kf, ks = integrate_dem2d(*args)

@@ -92,10 +92,9 @@ def run_level(level: str, scene: Scene) -> RunResult:
 
 
 def law_scene(level: str, integrator: str, law: str, **overrides) -> Scene:
-    """The reduced scene with ``law`` on the steel_steel role (Hertz: the scene as it was)."""
+    """The reduced scene with ``law`` on every contact role (Hertz: the scene as it was)."""
     if law != "hertz":
-        # the bead-guide role runs Hertz on the 2-D levels (config refuses it there)
-        overrides["contact__normal_law__steel_steel"] = law
+        overrides["contact__normal_law"] = law
     return reduced_scene(level, integrator, **overrides)
 
 
