@@ -36,7 +36,7 @@ DERIVED = "derived"
 TIME_BASES: dict[str, dict[str, str]] = {
     CHAIN1D: {"contact_force": "t", "energy": "t", "sensor_signal": "t", "probe_force": "t",
               "dissipated_plastic": "t"},
-    DEM2D: {"fast": "t", "slow": "t_guide", "probe_force": "t"},
+    DEM2D: {"fast": "t", "slow": "t_guide", "probe_force": "t", "dissipated_plastic": "t_guide"},
 }
 
 
@@ -114,8 +114,10 @@ CONDITIONS: dict[str, tuple[Callable[[Scene, Level], bool], str]] = {
     "sensor_cap": (lambda scene, level: scene.sensor_spring,
                    "the sensor cap is on (sensor.stiffness, sensor.cap_mass)"),
     "guides_integrated": (_guides_integrated, "the guides are elastic FE beams"),
-    "plastic": (lambda scene, level: scene.contact.law("steel_steel") != "hertz",
-                "a bead-bead contact runs a law that yields (contact.normal_law)"),
+    "plastic": (lambda scene, level: scene.contact.law("steel_steel") != "hertz" or (
+        kernel_of(level) == DEM2D and scene.contact.law("steel_guide") != "hertz"),
+                "a bead-bead contact, or on the 2-D levels a bead-guide one, runs a law that "
+                "yields (contact.normal_law)"),
     "probes": (lambda scene, level: bool(_extra_probes(scene)),
                "a force probe other than the wall is asked for (sensors:)"),
     "viscoelastic_guides": (
@@ -162,7 +164,8 @@ HISTORIES: tuple[History, ...] = (
     History("energy_dissipated_structural", "J", {DEM2D: ("slow", 8)},
             energy="dissipated", plot=_ENERGY),
     # the work of yielding (core/normal_law.py), where a contact runs a law that yields
-    History("energy_dissipated_plastic", "J", {CHAIN1D: ("dissipated_plastic", None)},
+    History("energy_dissipated_plastic", "J", {CHAIN1D: ("dissipated_plastic", None),
+                                               DEM2D: ("dissipated_plastic", None)},
             written_when="plastic", energy="dissipated", plot=_ENERGY),
     History("energy_error", "J",
             {CHAIN1D: ("energy", DERIVED), DEM2D: ("slow", DERIVED)}, plot=_ENERGY),
