@@ -51,22 +51,23 @@ def effective_shear_modulus(a: Material, b: Material) -> float:
     )
 
 
+def _in_series(x: float, y: float) -> float:
+    """x y / (x + y), where math.inf (a flat face, a fixed body) leaves the other."""
+    if math.isinf(x):
+        return y
+    if math.isinf(y):
+        return x
+    return x * y / (x + y)
+
+
 def effective_radius(r_i: float, r_j: float) -> float:
     """R_ij = R_i R_j / (R_i + R_j); math.inf is a flat face."""
-    if math.isinf(r_i):
-        return r_j
-    if math.isinf(r_j):
-        return r_i
-    return r_i * r_j / (r_i + r_j)
+    return _in_series(r_i, r_j)
 
 
 def reduced_mass(m_i: float, m_j: float) -> float:
     """m_ij = m_i m_j / (m_i + m_j); math.inf is a fixed body."""
-    if math.isinf(m_i):
-        return m_j
-    if math.isinf(m_j):
-        return m_i
-    return m_i * m_j / (m_i + m_j)
+    return _in_series(m_i, m_j)
 
 
 def hertz_coefficient(r_eff: float, e_eff: float) -> float:
