@@ -24,17 +24,11 @@ from typing import Any
 
 import numpy as np
 
+from granchain.roles import of_role
+
 # granchain.scene imports this module (its time scales read the assembly), so the scene's
 # dataclasses are taken as they come here: Scene, its Material and Guides
 Scene = Material = Guides = Any
-
-
-def of_role(value: Any, role: str) -> float:
-    """A per-role contact value's entry for ``role`` (scene.of_role: a RoleValues or one
-    number for every role)."""
-    return float(getattr(value, role)) if hasattr(value, role) else float(value)
-
-# --- contact coefficients (docs/model.md sections 2 and 3) -------------------------------------
 
 
 def effective_modulus(a: Material, b: Material) -> float:

@@ -31,23 +31,19 @@ from granchain.contact_laws import LAWS, alpha_for_restitution
 from granchain.models import base, registry
 from granchain.models.base import run_plan
 from granchain.models.plan import RunPlan
+from granchain.roles import CONTACT_ROLES, ROLE_ALIASES, RoleValues, of_role, role_value
 from granchain.scene import (
-    CONTACT_ROLES,
     DOFS,
     PROBE_PLACES,
-    ROLE_ALIASES,
     Beads,
     Field,
     Material,
     Probe,
-    RoleValues,
     Scene,
     Solver,
     Unresolvable,
     force_window_end,
-    of_role,
     positive,
-    role_value,
     sections,
     settings,
 )

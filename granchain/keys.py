@@ -30,7 +30,13 @@ from dataclasses import dataclass
 from typing import Any
 
 from granchain.errors import GranchainError
-from granchain.scene import Field, Material, RoleValues, Scene, role_value, settings
+from granchain.roles import RoleValues, role_value
+from granchain.scene import (
+    Field,
+    Material,
+    Scene,
+    settings,
+)
 from granchain.units import DIMENSIONS, excerpt
 
 MATERIALS = "materials"  # materials.<name>.<property>

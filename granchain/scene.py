@@ -38,6 +38,7 @@ from granchain.contact_laws import LAWS
 from granchain.geometry import build_geometry
 from granchain.models import registry
 from granchain.models.registry import INTEGRATORS, Level, needs
+from granchain.roles import CONTACT_ROLES, RoleValues, of_role, role_value
 from granchain.units import DIMENSIONS, to_si
 
 # Bumped whenever a default numerical choice that no config key records changes (the
@@ -384,31 +385,6 @@ class Guides:
 
 # The roles of contact.friction, contact.alpha_n and contact.alpha_t_ratio: steel_steel for
 # the bead-bead, striker and sensor contacts, steel_guide for the bead-guide contacts.
-CONTACT_ROLES = ("steel_steel", "steel_guide")
-# the roles by the contact type they are (whatever the materials): the same keys, the same
-# run ids (config: contact.alpha_n.bead_guide is contact.alpha_n.steel_guide)
-ROLE_ALIASES = {"bead_bead": "steel_steel", "bead_guide": "steel_guide"}
-
-
-@dataclass(frozen=True)
-class RoleValues:
-    """A per-role value of a contact key whose roles differ (one float when they agree, so a
-    map of equal values shares the run id of the scalar)."""
-
-    steel_steel: float
-    steel_guide: float
-
-
-def of_role(value: float | RoleValues, role: str) -> float:
-    """The value of a per-role contact key for ``role`` (CONTACT_ROLES)."""
-    return float(getattr(value, role)) if isinstance(value, RoleValues) else float(value)
-
-
-def role_value(value: Any, role: str) -> Any:
-    """``of_role`` for a key whose values are not numbers (a name, or None for auto)."""
-    return getattr(value, role) if isinstance(value, RoleValues) else value
-
-
 def unit_fraction(v: float) -> str | None:
     return None if 0.0 < v <= 1.0 else "a coefficient of restitution in (0, 1]"
 

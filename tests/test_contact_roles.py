@@ -15,7 +15,10 @@ from granchain.core.structs import (
 )
 from granchain.models.base import normal_contacts
 from granchain.models.dem import contact_table
-from granchain.scene import RoleValues, canonical
+from granchain.roles import RoleValues
+from granchain.scene import (
+    canonical,
+)
 from tests.core.test_dem2d import R_G, Kernel, R
 
 CURVED = {"offsets": [40.5e-3]}

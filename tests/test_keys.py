@@ -11,7 +11,12 @@ import pytest
 from granchain import keys
 from granchain.config import KNOWN_KEYS, SCHEMA, ConfigError, build_config
 from granchain.keys import PER_BEAD, KeyPathError, resolve, stored_keys, unit_of
-from granchain.scene import CONTACT_ROLES, Material, Probe, RoleValues, settings
+from granchain.roles import CONTACT_ROLES, RoleValues
+from granchain.scene import (
+    Material,
+    Probe,
+    settings,
+)
 from granchain.store import Store
 from granchain.units import DIMENSIONS
 from granchain.validation.compare import scene_differences
