@@ -1119,12 +1119,6 @@ def _check_level(res: _Resolver, solver: Solver, offsets: list[float], rigid: bo
                            f"{expected}, and offsets[{i}] is {delta * 1e3:g} mm", solver.integrator)
 
 
-# integrators that do not carry the sensor's cap (docs/model.md section 2.6), and why
-SENSOR_REFUSED = {
-    "takahashi_imada": "its stiffness product K M^-1 F has no row for the cap",
-}
-
-
 def _check_sensor(res: _Resolver, scene: Scene) -> None:
     """sensor.stiffness and sensor.cap_mass come together, on an integrator that carries them."""
     stiffness, cap_mass = scene.sensor_stiffness, scene.sensor_cap_mass
@@ -1145,10 +1139,9 @@ def _check_sensor(res: _Resolver, scene: Scene) -> None:
                        f"solver.sample_rate ({nyquist})",
                        res.typed_or("analysis.sensor_bandwidth", bandwidth))
     integrator = scene.solver.integrator
-    if scene.sensor_spring and integrator in SENSOR_REFUSED:
-        raise res.fail("solver.integrator", f"verlet or dopri5 with sensor.stiffness and "
-                       f"sensor.cap_mass set ({integrator}: {SENSOR_REFUSED[integrator]})",
-                       integrator)
+    expected = registry.sensor_cap_refusal(integrator) if scene.sensor_spring else None
+    if expected is not None:
+        raise res.fail("solver.integrator", expected, integrator)
 
 
 def _check_probes(res: _Resolver, scene: Scene) -> None:

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -15,7 +16,12 @@ from granchain.core.chain1d import integrate_chain1d
 from granchain.core.status import STATUS_OK
 from granchain.core.structs import Chain1d, Chain1dFixedSteps, Chain1dState, chain1d_samples
 from granchain.models import chain1d, chain1d_plan, dem
-from granchain.models.base import max_contact_frequency, peak_force_bound
+from granchain.models.base import (
+    SimulationError,
+    max_contact_frequency,
+    peak_force_bound,
+    simulate,
+)
 from granchain.quantities import AnalysisInputs, derive
 from tests.scenes import CONSERVATIVE, REDUCED_STRIKER_MASS, make_scene, reduced_scene
 
@@ -214,6 +220,20 @@ def test_refusals_in_one_line():
         "solver.sample_rate (500000 Hz), got '600 kHz'")
     for message in (_refusal({"sensor": {"stiffness": "1 kN/um"}}),):
         assert "\n" not in message
+
+
+def test_a_run_refuses_the_cap_on_takahashi_imada_as_the_config_does():
+    """issue 23: the sensor-cap refusal is declared once, on the integrator
+    (registry.Integrator.refuses_sensor_cap): a scene that reaches models.base.simulate
+    without the config's check gets the config's own words."""
+    scene = make_scene(SENSOR, mass=REDUCED_STRIKER_MASS)
+    scene = dataclasses.replace(scene, solver=dataclasses.replace(
+        scene.solver, integrator="takahashi_imada"))
+    with pytest.raises(SimulationError) as caught:
+        simulate(scene)
+    assert str(caught.value) == (
+        "solver.integrator must be verlet or dopri5 with sensor.stiffness and sensor.cap_mass "
+        "set (takahashi_imada: its stiffness product K M^-1 F has no row for the cap)")
 
 
 def _sensor_run(level: str, **solver: object):

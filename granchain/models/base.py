@@ -27,7 +27,7 @@ from granchain.assembly import (
 )
 from granchain.contact_laws import BY_ID, HERTZ_LAW, LAW_PARAMS, LAWS
 from granchain.models.plan import RunPlan
-from granchain.models.registry import LEVELS, Level, either, has
+from granchain.models.registry import LEVELS, Level, either, has, sensor_cap_refusal
 from granchain.scene import (
     LOADING_MARGIN,
     Scene,
@@ -535,6 +535,9 @@ def simulate(scene: Scene, level: Level | None = None) -> RunResult:
     if scene.solver.integrator not in level.integrators:
         raise SimulationError(
             f"{level.name}: solver.integrator must be {either(level.integrators)}")
+    cap_refusal = sensor_cap_refusal(scene.solver.integrator) if scene.sensor_spring else None
+    if cap_refusal is not None:
+        raise SimulationError(f"solver.integrator must be {cap_refusal}")
     module = importlib.import_module(level.module)
     if sum(other.module == level.module for other in LEVELS.values()) > 1:
         result = module.simulate(scene, level.name)

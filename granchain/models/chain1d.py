@@ -116,9 +116,6 @@ def initial_state(scene: Scene, chain: Chain1d,
 
 
 def simulate(scene: Scene) -> RunResult:
-    if scene.sensor_spring and scene.solver.integrator == TI:  # config.SENSOR_REFUSED
-        raise SimulationError(f"the sensor cap (sensor.stiffness, sensor.cap_mass) runs on "
-                              f"verlet and dopri5 only, not {scene.solver.integrator}")
     chain = build_chain(scene)
     laws = build_laws(scene)  # verlet only (config refuses the rest: contact_laws twins)
     state = initial_state(scene, chain, laws)

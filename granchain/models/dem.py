@@ -350,9 +350,6 @@ def simulate(scene: Scene, level: str) -> RunResult:
     if level not in registry.LEVELS or registry.LEVELS[level].module != __name__:
         runs = [lv.name for lv in registry.LEVELS.values() if lv.module == __name__]
         raise SimulationError(f"models.dem runs {registry.either(runs)}, not {level!r}")
-    if scene.sensor_spring and scene.solver.integrator not in ("verlet", "dopri5"):
-        raise SimulationError(f"the sensor cap (sensor.stiffness, sensor.cap_mass) runs on "
-                              f"verlet and dopri5 only, not {scene.solver.integrator}")
     s = setup(scene, level)
     p = run_plan(scene, s)
     t_end, dt_max, dt, n_steps = p.t_end, p.dt_max, p.dt, p.steps

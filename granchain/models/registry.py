@@ -25,6 +25,9 @@ class Integrator:
     name: str
     description: str
     adaptive: bool  # step size chosen by an error estimate (solver.rtol, solver.atol)
+    # why its kernels do not carry the sensor cap on its spring (docs/model.md section 2.6),
+    # or None where they do
+    refuses_sensor_cap: str | None = None
 
 
 # What a level can model, named in ``Level.capabilities``. A scene needs some of them
@@ -103,7 +106,8 @@ INTEGRATORS: dict[str, Integrator] = _register(
     Integrator("verlet", "fixed-step velocity Verlet", adaptive=False),
     Integrator("dopri5", "adaptive Dormand-Prince 5(4), the accuracy reference", adaptive=True),
     Integrator("takahashi_imada", "Verlet with a modified force and processed samples "
-               "(needs the chain's stiffness matrix)", adaptive=False),
+               "(needs the chain's stiffness matrix)", adaptive=False,
+               refuses_sensor_cap="its stiffness product K M^-1 F has no row for the cap"),
 )
 
 LEVELS: dict[str, Level] = _register(
@@ -156,6 +160,17 @@ def _runs_only_on(integrator: str) -> tuple[list[Level], str]:
     runs_on = [level for level in LEVELS.values() if integrator in level.integrators]
     where = " and ".join(f"{level.name}, {level.description}," for level in runs_on)
     return runs_on, f"({integrator} runs on {where} only)"
+
+
+def sensor_cap_refusal(integrator: str) -> str | None:
+    """What solver.integrator must be when the sensor cap is on, and why ``integrator``
+    cannot carry it; None when it can."""
+    why = INTEGRATORS[integrator].refuses_sensor_cap
+    if why is None:
+        return None
+    carrying = [name for name, i in INTEGRATORS.items() if i.refuses_sensor_cap is None]
+    return (f"{either(carrying)} with sensor.stiffness and sensor.cap_mass set "
+            f"({integrator}: {why})")
 
 
 def refusal_at_level(integrator: str, model: str) -> str | None:
