@@ -161,7 +161,9 @@ def bead_values(value, count: int) -> tuple:
 
 # contact types (Assembly.kind) and roles (Assembly.role: the per-role contact keys)
 STRIKER_BEAD, BEAD_BEAD, BEAD_SENSOR, BEAD_GUIDE = range(4)
-CONTACT_TYPE_NAMES = ("striker_bead", "bead_bead", "bead_sensor", "bead_guide")
+# their names, in the kernels' order (core/structs.py OVERLAP_*: the max_overlap and
+# dissipation-by-contact columns; tests/test_step_extrema.py pins the two equal)
+CONTACT_TYPES = ("striker_bead", "bead_bead", "bead_sensor", "bead_guide")
 ROLE_BEAD_BEAD, ROLE_BEAD_GUIDE = range(2)  # scene.CONTACT_ROLES, in order
 SENSOR, GUIDE = -1, -2  # Assembly.body_j of a contact on the sensor face or a guide
 # Assembly.law: 0 the Hertz normal law (with Tsuji damping, Mindlin tangential spring)

@@ -16,7 +16,8 @@ from collections.abc import Mapping, MutableMapping
 
 import numpy as np
 
-from granchain.core.structs import DISSIPATION_CHANNELS, OVERLAP_CONTACT_TYPES
+from granchain.assembly import CONTACT_TYPES
+from granchain.core.structs import DISSIPATION_CHANNELS
 from granchain.histories import DEM2D, channel_totals
 
 # the energy history each channel splits, on the 2-D levels (chain1d: energy_dissipated,
@@ -37,14 +38,14 @@ def by_contact_meta(split: np.ndarray, channels: tuple[str, ...] = DISSIPATION_C
     split = np.atleast_2d(np.asarray(split, dtype=float))
     return {key(channel, contact): float(split[r, c])
             for r, channel in enumerate(channels)
-            for c, contact in enumerate(OVERLAP_CONTACT_TYPES) if math.isfinite(split[r, c])}
+            for c, contact in enumerate(CONTACT_TYPES) if math.isfinite(split[r, c])}
 
 
 def split_of(attrs: Mapping[str, object]) -> dict[str, dict[str, float]]:
     """channel -> contact type -> J from a run's stored attributes (what the run has)."""
     out: dict[str, dict[str, float]] = {}
     for channel in DISSIPATION_CHANNELS:
-        for contact in OVERLAP_CONTACT_TYPES:
+        for contact in CONTACT_TYPES:
             value = attrs.get(_ATTR_PREFIX + key(channel, contact))
             if value is not None:
                 out.setdefault(channel, {})[contact] = float(value)
@@ -57,17 +58,17 @@ def format_by_contact(attrs: MutableMapping[str, object]) -> str:
     stored without it."""
     split = split_of(attrs)
     for channel in DISSIPATION_CHANNELS:
-        for contact in OVERLAP_CONTACT_TYPES:
+        for contact in CONTACT_TYPES:
             attrs.pop(_ATTR_PREFIX + key(channel, contact), None)
     if not split:
         return ""
-    width = max(len(c) for c in OVERLAP_CONTACT_TYPES) + 2
+    width = max(len(c) for c in CONTACT_TYPES) + 2
     lines = ["dissipated by contact type (mJ):",
-             "  " + " " * 12 + "".join(f"{c:>{width}}" for c in (*OVERLAP_CONTACT_TYPES,
+             "  " + " " * 12 + "".join(f"{c:>{width}}" for c in (*CONTACT_TYPES,
                                                                      "sum"))]
     for channel, row in split.items():
         cells = [f"{row[c] * 1e3:>{width}.6g}" if c in row else f"{'-':>{width}}"
-                 for c in OVERLAP_CONTACT_TYPES]
+                 for c in CONTACT_TYPES]
         total = math.fsum(row.values()) * 1e3
         lines.append(f"  {channel:<12}" + "".join(cells) + f"{total:>{width}.6g}")
     return "\n".join(lines) + "\n"

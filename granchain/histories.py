@@ -182,7 +182,7 @@ HISTORIES: tuple[History, ...] = (
             needs=frozenset({"top_plate"}), written_when="top_slider", energy="dissipated",
             plot=_ENERGY),
     # the kernel's extrema over every step (docs/accuracy.md): one value each; max_overlap
-    # one per contact type (structs.OVERLAP_CONTACT_TYPES)
+    # one per contact type (assembly.CONTACT_TYPES)
     History("step_peak_force", "N", {CHAIN1D: ("extrema", 0), DEM2D: ("extrema", 0)}),
     History("step_peak_time", "s", {CHAIN1D: ("extrema", 1), DEM2D: ("extrema", 1)}),
     History("max_overlap", "m",

@@ -21,7 +21,7 @@ ANALYSIS_VERSION.
 The histories a quantity reads are the sampled signals plus the kernels' small per-run
 extrema: ``step_peak_force`` / ``step_peak_time`` / ``step_max_deflection`` (over every step,
 so the peak force, its time and the maximum deflection do not depend on the output rate) and
-``max_overlap`` (the largest overlap of each contact type, models.base.CONTACT_TYPES), from
+``max_overlap`` (the largest overlap of each contact type, assembly.CONTACT_TYPES), from
 which the contact diagnostics come (docs/validity.md). A run stored without one of them gets
 the samples' value, or NaN for a contact diagnostic.
 

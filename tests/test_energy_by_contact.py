@@ -7,8 +7,9 @@ import math
 import pytest
 from click.testing import CliRunner
 
+from granchain.assembly import CONTACT_TYPES
 from granchain.config import build_config
-from granchain.core.structs import DISSIPATION_CHANNELS, OVERLAP_CONTACT_TYPES
+from granchain.core.structs import DISSIPATION_CHANNELS
 from granchain.energy import CHANNEL_TOTALS, format_by_contact, key, split_of
 from granchain.executors import SerialExecutor
 from granchain.models import chain1d, dem
@@ -41,7 +42,7 @@ def test_the_split_sums_to_the_totals(level, offset, overrides, integrator):
     totals = ({"normal": h["energy_dissipated"][-1]} if level == "chain1d" else
               {c: h[CHANNEL_TOTALS[c]][-1] for c in DISSIPATION_CHANNELS})
     assert set(split) == set(totals)
-    types = set(OVERLAP_CONTACT_TYPES) - ({"bead_guide"} if level == "chain1d" else set())
+    types = set(CONTACT_TYPES) - ({"bead_guide"} if level == "chain1d" else set())
     for channel, total in totals.items():
         assert set(split[channel]) == types
         assert total > 0
@@ -96,6 +97,6 @@ def test_show_prints_the_split_of_a_stored_run(tmp_path):
     at = lines.index("dissipated by contact type (mJ):")
     assert lines[at + 2].split()[0] == "normal"
     row = [float(v) for v in lines[at + 2].split()[1:]]
-    assert row == pytest.approx([stored["normal"][t] * 1e3 for t in OVERLAP_CONTACT_TYPES]
+    assert row == pytest.approx([stored["normal"][t] * 1e3 for t in CONTACT_TYPES]
                                 + [math.fsum(stored["normal"].values()) * 1e3], rel=1e-5)
     assert "meta_dissipated_normal_bead_bead_J" not in out.output

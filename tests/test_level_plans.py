@@ -90,9 +90,10 @@ def test_each_levels_plan_is_todays_numbers(name):
 def test_max_overlap_has_one_column_per_contact_type():
     """issue 23 item 3: the plans count max_overlap's columns (from the histories'
     declaration) without importing numba."""
-    from granchain.core.structs import OVERLAP_CONTACT_TYPES, OVERLAP_ENTRIES
+    from granchain.assembly import CONTACT_TYPES
+    from granchain.core.structs import OVERLAP_ENTRIES
 
-    assert declared("max_overlap").width == OVERLAP_ENTRIES == len(OVERLAP_CONTACT_TYPES)
+    assert declared("max_overlap").width == OVERLAP_ENTRIES == len(CONTACT_TYPES)
 
 
 def test_output_size_counts_each_history_by_its_time_base():

@@ -1,7 +1,7 @@
 """Extrema over every step, not only at the samples (issue 13 items 1 and 3, kernel half).
 
 The histories step_peak_force, step_peak_time (every level), step_max_deflection (dem-fe)
-and max_overlap (by contact type, in the order of models.base.CONTACT_TYPES) come from the
+and max_overlap (by contact type, in the order of assembly.CONTACT_TYPES) come from the
 kernels' state at every step (Takahashi-Imada: the processed state; DOPRI5: every accepted
 step and sample, the peak refined on the continuous extension).
 """
@@ -23,7 +23,6 @@ from granchain.core.dem2d import integrate_dem2d
 from granchain.core.dem2d_dopri5 import integrate_dem2d_dopri5
 from granchain.core.structs import (
     OVERLAP_BEAD_GUIDE,
-    OVERLAP_CONTACT_TYPES,
     OVERLAP_STRIKER_BEAD,
     Chain1dAdaptiveSteps,
     Chain1dFixedSteps,
@@ -241,11 +240,19 @@ def test_lone_hertz_impact_overlap_dem2d(dopri5):
 
 def test_max_overlap_history_by_contact_type():
     """issue 13 item 3: every level stores max_overlap (m, shape (4,), in the order of
-    models.base.CONTACT_TYPES), NaN for bead_guide on chain1d only, and each entry at
+    assembly.CONTACT_TYPES), NaN for bead_guide on chain1d only, and each entry at
     least the overlap of the sampled sensor force (bead_sensor: F = A d^(3/2))."""
+    from granchain import assembly
+    from granchain.core import structs
     from granchain.models import base
 
-    assert getattr(base, "CONTACT_TYPES", OVERLAP_CONTACT_TYPES) == OVERLAP_CONTACT_TYPES
+    # the names once (assembly), the kernels' ints the same order
+    assert assembly.CONTACT_TYPES == ("striker_bead", "bead_bead", "bead_sensor", "bead_guide")
+    assert ((assembly.STRIKER_BEAD, assembly.BEAD_BEAD, assembly.BEAD_SENSOR,
+             assembly.BEAD_GUIDE) == (structs.OVERLAP_STRIKER_BEAD,
+                                      structs.OVERLAP_BEAD_BEAD,
+                                      structs.OVERLAP_BEAD_SENSOR,
+                                      structs.OVERLAP_BEAD_GUIDE) == (0, 1, 2, 3))
     for level in ("chain1d", "dem2d", "dem-fe"):
         result = run(reduced_scene(level))
         overlap = result.histories["max_overlap"]

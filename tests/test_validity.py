@@ -84,8 +84,8 @@ def test_yield_onset_factor_is_johnsons_and_grows_with_poisson_ratio():
     assert yield_onset(ptfe) == pytest.approx(1.820 * 10e6, rel=1e-3)
     # steel on PTFE yields in the PTFE; two steels in the steel
     kinds = {k.name: k for k in contact_kinds(SCENE)}
-    assert kinds["bead_guide"].weaker_material() is ptfe
-    assert kinds["bead_bead"].weaker_material() is steel
+    assert kinds["bead_guide"].weaker_material() == ptfe  # values: the assembly is cached
+    assert kinds["bead_bead"].weaker_material() == steel
 
 
 def test_an_overlap_past_the_ratio_fails_naming_the_contact_and_by_how_much():

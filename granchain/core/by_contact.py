@@ -1,6 +1,6 @@
 """The contact dissipation by contact type (docs/model.md section 6.3): the normal dashpots,
 the tangential dashpots (with the springs' stiffness-change loss) and sliding, each split
-over the contact types of structs.OVERLAP_CONTACT_TYPES (striker_bead, bead_bead,
+over the contact types of assembly.CONTACT_TYPES (striker_bead, bead_bead,
 bead_sensor, bead_guide).
 
 The totals (DISSIPATED_*) are accumulated as before, untouched; the split is accumulated

@@ -26,8 +26,7 @@ from granchain.core.normal_law import LAW_STATE
 EXTREMA_PEAK_FORCE, EXTREMA_PEAK_TIME, EXTREMA_MAX_DEFLECTION = range(3)
 EXTREMA_ENTRIES = 3
 # entries of a max-overlap vector (the largest overlap of each contact type over the run,
-# NaN for a type the chain does not have), in the order of models.base.CONTACT_TYPES
-OVERLAP_CONTACT_TYPES = ("striker_bead", "bead_bead", "bead_sensor", "bead_guide")
+# NaN for a type the chain does not have), in the order of assembly.CONTACT_TYPES
 OVERLAP_STRIKER_BEAD, OVERLAP_BEAD_BEAD, OVERLAP_BEAD_SENSOR, OVERLAP_BEAD_GUIDE = range(4)
 OVERLAP_ENTRIES = 4
 
@@ -453,7 +452,7 @@ class Dem2dDopri5Run(NamedTuple):
 
 
 # =========================================================================================
-# the contact dissipation by contact type (OVERLAP_CONTACT_TYPES order), every level
+# the contact dissipation by contact type (assembly.CONTACT_TYPES order), every level
 # =========================================================================================
 
 # rows of Dem2dHistories.dissipated_by_contact (and of the run's energy_dissipated_by_contact

@@ -12,7 +12,7 @@ import numpy as np
 from granchain import analysis
 from granchain.assembly import (
     BEAD_BEAD,
-    CONTACT_TYPE_NAMES,
+    CONTACT_TYPES,
     GUIDE,
     LAW_HERTZ_A,
     LAW_TSUJI,
@@ -68,7 +68,6 @@ class RunResult:
 
 # Contact types in the order of the ``max_overlap`` history (m, shape (4,)): each entry is the
 # largest overlap of that type over the run, NaN for a type the level does not have.
-CONTACT_TYPES: tuple[str, ...] = ("striker_bead", "bead_bead", "bead_sensor", "bead_guide")
 
 
 class SimulationError(RuntimeError):
@@ -326,7 +325,7 @@ def contact_kinds(scene: Scene) -> tuple[ContactKind, ...]:
     contacted)."""
     x = assemble(scene)
     kinds = []
-    for kind, name in enumerate(CONTACT_TYPE_NAMES):
+    for kind, name in enumerate(CONTACT_TYPES):
         rows = np.flatnonzero(x.kind == kind)
         if rows.size == 0:  # one bead: no bead-bead contact; its own pair stands in
             kinds.append(ContactKind(name, effective_radius(x.radius[1], x.radius[1]),
