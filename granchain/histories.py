@@ -1,97 +1,54 @@
-"""Every history a run can store, declared once (docs/extending.md, "A history").
+"""Every stored history, declared once: what follows from the declaration (docs/extending.md,
+"A history").
 
-A ``History`` names its dataset, its unit, where each kernel records it (the kernel's
-output field and column, structs.py's constants; the field gives its time base, the dataset
-holding its sample times: itself for a time base, none for a value the kernel finds over
-every step), the level capabilities it needs (registry.CAPABILITIES), the condition under
-which it is written (``CONDITIONS``), and its part in the energy account and in
-``granchain plot``. From ``HISTORIES`` follow the levels' packing into
-RunResult (``pack``), the units and time bases the store records, the output-size estimate
-(``output_values``), the plot choices (``plot_choices``) and the energy channels
-(``energy_terms``, ``channel_totals``).
+The declaration itself, ``HISTORIES``, is core/history_table.py's (name, unit, where each
+kernel records it, capabilities, write condition, energy part, plot), kept in core/ because
+the kernels' column constants (core/structs.py) are numbered from it. This module adds the
+conditions under which a history is written (``CONDITIONS``) and what follows: the levels'
+packing into RunResult (``pack``), the units and time bases the store records, the
+output-size estimate (``output_values``), the plot choices (``plot_choices``) and the energy
+channels (``energy_terms``, ``channel_totals``).
 
 Importing this module is cheap (no numpy, no numba): the CLI reads the plot choices from it.
-The column numbers are structs.py's (the kernels' own ints); tests/test_histories.py checks
-that they agree and that each kernel array's columns are declared once each.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, NamedTuple
+
+from granchain.core.history_table import (
+    CHAIN1D,
+    DEM2D,
+    DERIVED,
+    HISTORIES,
+    TIME_BASES,
+    History,
+    Plot,
+    layout,
+    named_column,
+)
 
 if TYPE_CHECKING:
     from granchain.models.registry import Level
     from granchain.scene import Scene
 
-# the kernels whose output a history is read from: chain1d's Chain1dSamples, the 2-D levels'
-# Dem2dHistories (core/structs.py)
-CHAIN1D, DEM2D = "chain1d", "dem2d"
-# the column of a history no kernel column holds: the packing computes it on the rows of
-# the field it names (the time bases, energy_error)
-DERIVED = "derived"
-# each kernel output field's time base (a field not here holds values found over every
-# step: extrema and max_overlap, on no time base)
-TIME_BASES: dict[str, dict[str, str]] = {
-    CHAIN1D: {"contact_force": "t", "energy": "t", "sensor_signal": "t", "probe_force": "t",
-              "dissipated_plastic": "t"},
-    DEM2D: {"fast": "t", "slow": "t_guide", "probe_force": "t", "dissipated_plastic": "t_guide"},
-}
+__all__ = ["CHAIN1D", "DEM2D", "DERIVED", "HISTORIES", "TIME_BASES", "History", "Plot"]
 
 
-@dataclass(frozen=True)
-class Plot:
-    """A ``granchain plot --quantity`` choice: every history that names it is drawn."""
-
-    choice: str
-    label: str  # its y axis, with the unit shown
-    scale: float  # stored SI value x scale = the value drawn
-
-
-# (kernel output field, column): None for the whole field, DERIVED for a computed history
-Column = tuple[str, "int | str | None"]
+def columns(h: History, scene: Scene) -> int:
+    """Values per sample of history ``h`` in a run of ``scene``."""
+    if h.width == "contacts":
+        return scene.beads.count + 1
+    if h.width == "probes":
+        return len(_extra_probes(scene))
+    return int(h.width)
 
 
-@dataclass(frozen=True)
-class History:
-    """One stored history; see the module docstring."""
-
-    name: str
-    unit: str
-    kernels: Mapping[str, Column]  # kernel -> where it records it (its time base follows)
-    needs: frozenset[str] = frozenset()  # capabilities of the level (registry.CAPABILITIES)
-    written_when: str = "always"  # a key of CONDITIONS
-    # values per sample; "contacts": one per contact (N + 1); "probes": one per force probe
-    # other than the wall (granchain.probes)
-    width: int | str = 1
-    # the energy account: "stored" or "dissipated" enter energy_error; "" does not
-    energy: str = ""
-    splits: str = ""  # the by-contact channel it totals (granchain.energy)
-    from_start: bool = False  # stored as its change from the first sample
-    plot: Plot | None = None
-
-    def written(self, scene: Scene, level: Level) -> bool:
-        """Whether a run of ``scene`` at ``level`` stores this history."""
-        return self in written(scene, level)
-
-    def time_base(self, kernel: str) -> str | None:
-        """The dataset holding its sample times as ``kernel`` records it (a time base: its
-        own name); None for a value found over every step."""
-        return TIME_BASES[kernel].get(self.kernels[kernel][0])
-
-    def columns(self, scene: Scene) -> int:
-        """Values per sample in a run of ``scene``."""
-        if self.width == "contacts":
-            return scene.beads.count + 1
-        if self.width == "probes":
-            return len(_extra_probes(scene))
-        return int(self.width)
-
-    def values(self, scene: Scene, kernel: str, rows: Mapping[str, int]) -> int:
-        """How many values it holds, ``rows`` the sample count of each time base."""
-        base = self.time_base(kernel)
-        return self.columns(scene) * (rows[base] if base else 1)
+def values(h: History, scene: Scene, kernel: str, rows: Mapping[str, int]) -> int:
+    """How many values history ``h`` holds, ``rows`` the sample count of each time base."""
+    base = h.time_base(kernel)
+    return columns(h, scene) * (rows[base] if base else 1)
 
 
 def kernel_of(level: Level) -> str:
@@ -129,69 +86,6 @@ CONDITIONS: dict[str, tuple[Callable[[Scene, Level], bool], str]] = {
         "the integrated guides have a top slider (guides.top_slide_force)"),
 }
 
-_ENERGY = Plot("energy", "energy (mJ)", 1e3)
-
-# In the order the levels store them (the store's datasets of one run, as before). The
-# columns are structs.py's: CHAIN1D_*_CONTACT of contact_force, CHAIN1D_*_ENERGY of energy,
-# FAST_* of fast, SLOW_DEFLECTION, SLOW_ENERGY + ENERGY_*, SLOW_DISSIPATED + DISSIPATED_* of
-# slow, EXTREMA_* of extrema.
-HISTORIES: tuple[History, ...] = (
-    History("t", "s", {CHAIN1D: ("energy", DERIVED), DEM2D: ("fast", DERIVED)}),
-    History("sensor_force", "N", {CHAIN1D: ("contact_force", -1), DEM2D: ("fast", 0)},
-            plot=Plot("sensor_force", "sensor force F (N)", 1.0)),
-    History("striker_force", "N", {CHAIN1D: ("contact_force", 0), DEM2D: ("fast", 1)},
-            plot=Plot("striker_force", "striker force (N)", 1.0)),
-    History("contact_forces", "N", {CHAIN1D: ("contact_force", None)}, width="contacts"),
-    History("t_guide", "s", {DEM2D: ("slow", DERIVED)}),
-    History("guide_deflection", "m", {DEM2D: ("slow", 0)},
-            plot=Plot("guide_deflection", "guide deflection δ at mid-height (mm)", 1e3)),
-    History("energy_kinetic", "J", {CHAIN1D: ("energy", 0), DEM2D: ("slow", 1)},
-            energy="stored", plot=_ENERGY),
-    History("energy_contact", "J", {CHAIN1D: ("energy", 1), DEM2D: ("slow", 2)},
-            energy="stored", plot=_ENERGY),
-    History("energy_guide_strain", "J", {DEM2D: ("slow", 3)},
-            energy="stored", plot=_ENERGY),
-    History("energy_gravity", "J", {CHAIN1D: ("energy", 2), DEM2D: ("slow", 4)},
-            energy="stored", from_start=True, plot=_ENERGY),
-    History("energy_dissipated", "J", {CHAIN1D: ("energy", 3)}, energy="dissipated",
-            splits="normal", plot=_ENERGY),
-    History("energy_dissipated_normal", "J", {DEM2D: ("slow", 5)},
-            energy="dissipated", splits="normal", plot=_ENERGY),
-    History("energy_dissipated_tangential", "J", {DEM2D: ("slow", 6)},
-            energy="dissipated", splits="tangential", plot=_ENERGY),
-    History("energy_dissipated_sliding", "J", {DEM2D: ("slow", 7)},
-            energy="dissipated", splits="sliding", plot=_ENERGY),
-    History("energy_dissipated_structural", "J", {DEM2D: ("slow", 8)},
-            energy="dissipated", plot=_ENERGY),
-    # the work of yielding (core/normal_law.py), where a contact runs a law that yields
-    History("energy_dissipated_plastic", "J", {CHAIN1D: ("dissipated_plastic", None),
-                                               DEM2D: ("dissipated_plastic", None)},
-            written_when="plastic", energy="dissipated", plot=_ENERGY),
-    History("energy_error", "J",
-            {CHAIN1D: ("energy", DERIVED), DEM2D: ("slow", DERIVED)}, plot=_ENERGY),
-    # what the transducer reads, k_s x the cap's compression, on the contact force's base
-    History("sensor_signal", "N", {CHAIN1D: ("sensor_signal", None), DEM2D: ("fast", 2)},
-            needs=frozenset({"sensor_cap"}), written_when="sensor_cap"),
-    # the force probes other than the wall, one column each in sensors: order (granchain.probes)
-    History("probe_force", "N", {CHAIN1D: ("probe_force", None), DEM2D: ("probe_force", None)},
-            written_when="probes", width="probes"),
-    History("energy_dissipated_viscoelastic", "J", {DEM2D: ("slow", 9)},
-            needs=frozenset({"beam_guides"}), written_when="viscoelastic_guides",
-            energy="dissipated", plot=_ENERGY),
-    History("energy_dissipated_top_slider", "J", {DEM2D: ("slow", 10)},
-            needs=frozenset({"top_plate"}), written_when="top_slider", energy="dissipated",
-            plot=_ENERGY),
-    # the kernel's extrema over every step (docs/accuracy.md): one value each; max_overlap
-    # one per contact type (structs.OVERLAP_CONTACT_TYPES)
-    History("step_peak_force", "N", {CHAIN1D: ("extrema", 0), DEM2D: ("extrema", 0)}),
-    History("step_peak_time", "s", {CHAIN1D: ("extrema", 1), DEM2D: ("extrema", 1)}),
-    History("max_overlap", "m",
-            {CHAIN1D: ("max_overlap", None), DEM2D: ("max_overlap", None)}, width=4),
-    History("step_max_deflection", "m", {DEM2D: ("extrema", 2)},
-            needs=frozenset({"beam_guides"}), written_when="guides_integrated"),
-)
-
-
 def declared(name: str) -> History:
     """The declaration of history ``name`` (KeyError: none)."""
     for h in HISTORIES:
@@ -205,7 +99,7 @@ class Recorded(NamedTuple):
 
     history: History
     field: str
-    column: int | str | None
+    column: int | str | None  # its column in ``field`` (a named one resolved), None, DERIVED
     time_base: str | None
 
 
@@ -219,8 +113,13 @@ def _candidates(kernel: str, caps: frozenset[str]) -> list[Recorded]:
     sampled histories, then those found over every step (no time base)."""
     cached = _CANDIDATES.get((kernel, caps))
     if cached is None or cached[0] is not HISTORIES:  # a test may extend HISTORIES
-        rows = [Recorded(h, *h.kernels[kernel], h.time_base(kernel)) for h in HISTORIES
-                if kernel in h.kernels and h.needs <= caps]
+        number = layout(HISTORIES)[1]
+        rows = []
+        for h in HISTORIES:
+            if kernel in h.kernels and h.needs <= caps:
+                field, column = h.kernels[kernel]
+                rows.append(Recorded(h, field, number[column] if named_column(column)
+                                     else column, h.time_base(kernel)))
         cached = HISTORIES, ([r for r in rows if r.time_base]
                              + [r for r in rows if not r.time_base])
         _CANDIDATES[(kernel, caps)] = cached
@@ -253,7 +152,7 @@ def output_values(scene: Scene, level: Level, rows: Mapping[str, int]) -> int:
     """How many values a run stores: every history it writes, ``rows`` the sample count
     of each time base (``t``; ``t_guide`` on the 2-D levels)."""
     kernel = kernel_of(level)
-    return sum(h.values(scene, kernel, rows) for h in written(scene, level))
+    return sum(values(h, scene, kernel, rows) for h in written(scene, level))
 
 
 def energy_terms(kernel: str) -> list[History]:

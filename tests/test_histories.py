@@ -6,6 +6,10 @@ declaration reaches the estimate, the packing and the plot choices (issue 23 ite
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import h5py
@@ -14,6 +18,7 @@ import pytest
 
 from granchain import histories
 from granchain.core import structs
+from granchain.core.history_table import ARRAYS, layout, named_column
 from granchain.energy import CHANNEL_TOTALS
 from granchain.histories import CHAIN1D, DEM2D, HISTORIES, History, Plot
 from granchain.models.base import run_plan, simulate
@@ -119,49 +124,93 @@ def test_energy_error_is_the_drift_of_the_declared_account(stored):
                                    atol=1e-12 * scale, err_msg=case)
 
 
-def test_kernel_columns_are_the_structs_constants():
-    """issue 23 item 4: each declared kernel column is the structs.py constant the kernels
-    write, and each column of a kernel's sampled arrays is declared once."""
-    s = structs
-    want = {
-        (DEM2D, "sensor_force"): ("fast", s.FAST_SENSOR),
-        (DEM2D, "striker_force"): ("fast", s.FAST_STRIKER),
-        (DEM2D, "sensor_signal"): ("fast", s.FAST_SIGNAL),
-        (DEM2D, "guide_deflection"): ("slow", s.SLOW_DEFLECTION),
-        (DEM2D, "energy_kinetic"): ("slow", s.SLOW_ENERGY + s.ENERGY_KINETIC),
-        (DEM2D, "energy_contact"): ("slow", s.SLOW_ENERGY + s.ENERGY_CONTACT),
-        (DEM2D, "energy_guide_strain"): ("slow", s.SLOW_ENERGY + s.ENERGY_STRAIN),
-        (DEM2D, "energy_gravity"): ("slow", s.SLOW_ENERGY + s.ENERGY_GRAVITY),
-        (DEM2D, "energy_dissipated_normal"): ("slow", s.SLOW_DISSIPATED + s.DISSIPATED_NORMAL),
-        (DEM2D, "energy_dissipated_tangential"): ("slow", s.SLOW_DISSIPATED
-                                                  + s.DISSIPATED_TANGENTIAL),
-        (DEM2D, "energy_dissipated_sliding"): ("slow", s.SLOW_DISSIPATED
-                                               + s.DISSIPATED_SLIDING),
-        (DEM2D, "energy_dissipated_structural"): ("slow", s.SLOW_DISSIPATED
-                                                  + s.DISSIPATED_STRUCTURAL),
-        (DEM2D, "energy_dissipated_viscoelastic"): ("slow", s.SLOW_DISSIPATED
-                                                    + s.DISSIPATED_VISCOELASTIC),
-        (DEM2D, "energy_dissipated_top_slider"): ("slow", s.SLOW_DISSIPATED
-                                                  + s.DISSIPATED_TOP_SLIDER),
-        (DEM2D, "step_max_deflection"): ("extrema", s.EXTREMA_MAX_DEFLECTION),
-        (CHAIN1D, "sensor_force"): ("contact_force", s.CHAIN1D_SENSOR_CONTACT),
-        (CHAIN1D, "striker_force"): ("contact_force", s.CHAIN1D_STRIKER_CONTACT),
-        (CHAIN1D, "energy_kinetic"): ("energy", s.CHAIN1D_KINETIC_ENERGY),
-        (CHAIN1D, "energy_contact"): ("energy", s.CHAIN1D_CONTACT_ENERGY),
-        (CHAIN1D, "energy_gravity"): ("energy", s.CHAIN1D_GRAVITY_ENERGY),
-        (CHAIN1D, "energy_dissipated"): ("energy", s.CHAIN1D_DISSIPATED_ENERGY),
-        **{(k, "step_peak_force"): ("extrema", s.EXTREMA_PEAK_FORCE) for k in (CHAIN1D, DEM2D)},
-        **{(k, "step_peak_time"): ("extrema", s.EXTREMA_PEAK_TIME) for k in (CHAIN1D, DEM2D)},
+def test_the_kernel_columns_are_derived_from_the_declaration():
+    """issue 23 item 4: core/structs.py's column constants and array widths are the
+    declaration's numbering (history_table.layout), plain ints (numba freezes them); each
+    array's columns are 0..width-1, each declared once, its blocks contiguous (the energy and
+    dissipation vectors the 2-D kernels copy in); the arrays the kernels fill have those
+    widths; and the packing reads every named history from its derived column."""
+    constants, columns = layout(HISTORIES)
+    for name, value in constants.items():
+        assert type(getattr(structs, name)) is int and getattr(structs, name) == value, name
+    # the numbering the kernels had when each wrote its own ints (bit-identical paper runs)
+    assert (structs.FAST_SENSOR, structs.FAST_STRIKER, structs.FAST_SIGNAL,
+            structs.FAST_ENTRIES) == (0, 1, 2, 3)
+    assert (structs.SLOW_DEFLECTION, structs.SLOW_ENERGY, structs.ENERGY_ENTRIES,
+            structs.SLOW_DISSIPATED, structs.DISSIPATED_ENTRIES,
+            structs.SLOW_ENTRIES) == (0, 1, 4, 5, 6, 11)
+    assert (structs.DISSIPATED_VISCOELASTIC, structs.DISSIPATED_TOP_SLIDER) == (4, 5)
+    assert (structs.CHAIN1D_DISSIPATED_ENERGY, structs.CHAIN1D_ENERGY_ENTRIES) == (3, 4)
+    assert (structs.EXTREMA_MAX_DEFLECTION, structs.EXTREMA_ENTRIES) == (2, 3)
+    for field, (width, prefixes) in ARRAYS.items():
+        named = {c for h in HISTORIES for f, c in h.kernels.values()
+                 if f == field and named_column(c)}
+        assert sorted(columns[c] for c in named) == list(range(constants[width])), field
+        start = 0
+        for i, prefix in enumerate(prefixes):
+            block = sorted(columns[c] for c in named if c.startswith(prefix + "_"))
+            assert block == list(range(start, start + len(block))), (field, prefix)
+            if i:
+                assert constants[f"{prefixes[0]}_{prefix}"] == start
+                assert constants[f"{prefix}_ENTRIES"] == len(block)
+            start += len(block)
+    monitor = structs.dem2d_monitor(-1, 0.0)
+    out = structs.dem2d_histories(2, 3, monitor)
+    assert out.fast.shape[1] == structs.FAST_ENTRIES and out.slow.shape[1] == structs.SLOW_ENTRIES
+    assert out.extrema.shape == (structs.EXTREMA_ENTRIES,)
+    samples = structs.chain1d_samples(2, 5)
+    assert samples.energy.shape[1] == structs.CHAIN1D_ENERGY_ENTRIES
+    assert samples.extrema.shape == (structs.EXTREMA_ENTRIES,)
+    assert histories.declared("max_overlap").width == structs.OVERLAP_ENTRIES
+    # packing synthetic arrays: each named history is its derived column
+    scene, level = reduced_scene("dem-fe", **_keys({**SENSOR, **VISCO, **SLIDER})), LEVELS["dem-fe"]
+    fast = np.arange(5.0 * structs.FAST_ENTRIES).reshape(5, -1)
+    slow = np.arange(4.0 * structs.SLOW_ENTRIES).reshape(4, -1) ** 2
+    extrema = np.arange(1.0, 1.0 + structs.EXTREMA_ENTRIES)
+    output = {"fast": fast, "slow": slow, "extrema": extrema, "max_overlap": np.zeros(4),
+              "dissipated_plastic": np.zeros(4), "probe_force": np.zeros((5, 0))}
+    packed, _units, _bases = histories.pack(scene, level, output,
+                                            {"t": np.arange(5.0), "t_guide": np.arange(4.0)})
+    arrays = {"fast": fast, "slow": slow, "extrema": extrema}
+    checked = set()
+    for h in histories.written(scene, level):
+        field, column = h.kernels[DEM2D]
+        if named_column(column):
+            a = arrays[field]
+            want = a[:, columns[column]] if a.ndim == 2 else a[columns[column]:columns[column] + 1]
+            np.testing.assert_array_equal(packed[h.name], want - want[0] if h.from_start
+                                          else want, err_msg=h.name)
+            checked.add(column)
+    assert checked == {c for h in HISTORIES for k, (_f, c) in h.kernels.items()
+                       if k == DEM2D and named_column(c)}
+
+
+def test_a_new_column_gets_its_number_and_a_bad_one_is_refused_in_one_line():
+    """issue 23 item 4: a history declared with a new constant of the slow array's energy
+    block gets the block's next entry, and the dissipation block behind it moves by one (its
+    entries keep their numbers, counted from SLOW_DISSIPATED); a constant outside its array's
+    blocks, one in two arrays, a field with no layout, or an int column of a numbered array is
+    refused naming the history."""
+    toy = History("energy_toy", "J", {DEM2D: ("slow", "ENERGY_TOY")}, energy="stored")
+    constants, columns = layout((*HISTORIES, toy))
+    assert (constants["ENERGY_TOY"], constants["ENERGY_ENTRIES"]) == (4, 5)
+    assert (constants["SLOW_DISSIPATED"], constants["SLOW_ENTRIES"]) == (6, 12)
+    assert constants["DISSIPATED_TOP_SLIDER"] == structs.DISSIPATED_TOP_SLIDER
+    assert columns["ENERGY_TOY"] == 5 and columns["DISSIPATED_NORMAL"] == 6
+    bad = {
+        ("slow", "TOY_X"): "history 'bad': column 'TOY_X' of 'slow' starts with none of "
+                           "SLOW_, ENERGY_, DISSIPATED_",
+        ("fast", "ENERGY_KINETIC"): "history 'bad': column 'ENERGY_KINETIC' of 'fast' is "
+                                    "already a column of 'slow'",
+        ("motion", "MOTION_X"): "history 'bad': column 'MOTION_X' of 'motion', an array with "
+                                "no layout (expected one of fast, slow, energy, extrema)",
+        ("fast", 1): "history 'bad': column 1 of 'fast': name its constant (columns of 'fast' "
+                     "are numbered here)",
     }
-    got = {(k, h.name): col for h in HISTORIES for k, col in h.kernels.items()
-           if isinstance(col[1], int)}
-    assert got == want
-    entries = {(DEM2D, "fast"): s.FAST_ENTRIES, (DEM2D, "slow"): s.SLOW_ENTRIES,
-               (CHAIN1D, "energy"): s.CHAIN1D_ENERGY_ENTRIES}
-    for (kernel, field), n in entries.items():
-        columns = sorted(c for (k, _name), (f, c) in got.items() if (k, f) == (kernel, field))
-        assert columns == list(range(n)), (kernel, field)
-    assert histories.declared("max_overlap").width == s.OVERLAP_ENTRIES
+    for column, message in bad.items():
+        with pytest.raises(ValueError) as err:
+            layout((*HISTORIES, History("bad", "N", {DEM2D: column})))
+        assert str(err.value) == message
 
 
 def test_names_are_unique_and_channels_follow_the_declaration():
@@ -184,13 +233,13 @@ def test_names_are_unique_and_channels_follow_the_declaration():
 
 
 def test_a_toy_history_reaches_the_estimate_the_packing_and_the_plot(stored, monkeypatch):
-    """issue 23 item 4: one History added to the declaration is packed from its kernel
-    column with its unit and time base, counted by the output-size estimate (one value per
-    sample of its time base), and offered by ``granchain plot`` as a choice; a toy energy
-    joins the energy plot."""
-    toy = History("toy_force", "N", {DEM2D: ("fast", structs.FAST_STRIKER)},
+    """issue 23 item 4: one History added to the declaration alone, reading columns the
+    kernels already write (named by their constants), is packed from them with its unit and
+    time base, counted by the output-size estimate (one value per sample of its time base),
+    and offered by ``granchain plot`` as a choice; a toy energy joins the energy plot."""
+    toy = History("toy_force", "N", {DEM2D: ("fast", "FAST_STRIKER")},
                   plot=Plot("toy_force", "toy force (N)", 1.0))
-    toy_energy = History("energy_toy", "J", {DEM2D: ("slow", structs.SLOW_ENERGY)},
+    toy_energy = History("energy_toy", "J", {DEM2D: ("slow", "ENERGY_KINETIC")},
                          plot=histories.declared("energy_kinetic").plot)
     scene, _result, datasets = stored["dem2d"]
     level = LEVELS["dem2d"]
@@ -204,12 +253,80 @@ def test_a_toy_history_reaches_the_estimate_the_packing_and_the_plot(stored, mon
     packed, units, bases = histories.pack(scene, level, output,
                                           {"t": np.arange(7.0), "t_guide": np.arange(3.0)})
     np.testing.assert_array_equal(packed["toy_force"], fast[:, structs.FAST_STRIKER])
-    np.testing.assert_array_equal(packed["energy_toy"], slow[:, structs.SLOW_ENERGY])
+    np.testing.assert_array_equal(packed["energy_toy"],
+                                  slow[:, structs.SLOW_ENERGY + structs.ENERGY_KINETIC])
     assert (units["toy_force"], bases["toy_force"]) == ("N", "t")
     assert (units["energy_toy"], bases["energy_toy"]) == ("J", "t_guide")
     choices = report_runs.plotted()
     assert choices["toy_force"].histories == ("toy_force",)
     assert "energy_toy" in choices["energy"].histories
+
+
+TOY_DECLARATION = '    History("toy_energy", "J", {CHAIN1D: ("energy", "CHAIN1D_TOY_ENERGY")}),\n'
+TOY_WRITE = "    energy[row, CHAIN1D_TOY_ENERGY] = kinetic + contact\n"
+TOY_RUN = """
+import json
+import h5py
+from granchain.config import apply_overrides, build_config
+from granchain.core import structs
+from granchain.models import chain1d
+from granchain.models.base import run_plan
+from granchain.store import StoreWriter
+from granchain.sweep import scene_meta
+scene = build_config(apply_overrides({"offsets": [0.0]}, ["striker.masses=[113 g]",
+                                                         "solver.t_end=0.3 ms"])).scenes[0]
+result = chain1d.simulate(scene)
+with StoreWriter("runs.h5") as writer:
+    writer.write(result, scene.to_json(), json.dumps({}), scene_meta(scene))
+with h5py.File("runs.h5", "r") as f:
+    g = f["runs"][scene.run_id]
+    toy = g["toy_energy"]
+    print(json.dumps({
+        "constants": [structs.CHAIN1D_TOY_ENERGY, structs.CHAIN1D_ENERGY_ENTRIES],
+        "unit": toy.attrs["units"], "time_base": toy.attrs.get("time_base"),
+        "toy": toy[()].tolist(), "kinetic": g["energy_kinetic"][()].tolist(),
+        "contact": g["energy_contact"][()].tolist(), "t": g["t"].size,
+        "estimate": run_plan(scene).output_bytes,
+        "stored": sum(g[n].size * g[n].dtype.itemsize for n in g)}))
+"""
+
+
+def test_a_toy_history_of_a_new_kernel_value_is_its_declaration_and_its_write(tmp_path):
+    """issue 23 item 4: in a copy of the package, a history of a value the kernel did not
+    record is one declaration (core/history_table.py) and one write in the kernel (with its
+    import; core/chain1d.py): structs.py, untouched, gives its column (the energy array's
+    fifth) and the array's width; a chain1d run stores it with its unit (J) and time base
+    (t), its values the kernel's kinetic + contact energy at every sample, and the output-size
+    estimate still equals the bytes stored."""
+    from tests.test_config import PACKAGE
+
+    shutil.copytree(PACKAGE, tmp_path / "granchain", ignore=shutil.ignore_patterns("__pycache__"))
+    core = tmp_path / "granchain" / "core"
+    table = core / "history_table.py"
+    text = table.read_text()
+    anchor = 'written_when="guides_integrated"),\n)\n'
+    assert text.count(anchor) == 1
+    table.write_text(text.replace(anchor, anchor[:-2] + TOY_DECLARATION + ")\n", 1))
+    kernel = core / "chain1d.py"
+    text = kernel.read_text()
+    write = "    energy[row, CHAIN1D_DISSIPATED_ENERGY] = dissipated\n"
+    imported = "    CHAIN1D_DISSIPATED_ENERGY,\n"
+    assert text.count(write) == 1 and text.count(imported) == 1
+    kernel.write_text(text.replace(write, write + TOY_WRITE, 1)
+                      .replace(imported, imported + "    CHAIN1D_TOY_ENERGY,\n", 1))
+    assert (core / "structs.py").read_text() == (PACKAGE / "core" / "structs.py").read_text()
+    env = {k: v for k, v in os.environ.items() if k not in ("GRANCHAIN_CACHE_DIR",
+                                                            "NUMBA_CACHE_DIR")}
+    env["PYTHONPATH"] = str(tmp_path)
+    r = subprocess.run([sys.executable, "-c", TOY_RUN], capture_output=True, text=True,
+                       env=env, cwd=tmp_path, timeout=600)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    assert got["constants"] == [4, 5]
+    assert (got["unit"], got["time_base"]) == ("J", "t")
+    assert len(got["toy"]) == got["t"] > 2
+    np.testing.assert_array_equal(got["toy"], np.add(got["kinetic"], got["contact"]))
+    assert got["estimate"] == got["stored"]
 
 
 def _table_rows() -> list[str]:

@@ -12,9 +12,8 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import sys
 from pathlib import Path
-
-from numba.core import config as _numba_config
 
 CORE_DIR = Path(__file__).resolve().parent
 CACHE_PREFIX = "kernels-"
@@ -60,8 +59,13 @@ def kernel_cache_dir() -> Path:
 
 
 # numba reads CACHE_DIR when a kernel is decorated, so this must run before any kernel module
-# is imported; every module of this package imports this one first.
-_numba_config.CACHE_DIR = str(kernel_cache_dir())
+# is imported; every module of this package imports this one first. Through the environment,
+# which numba reads when it loads and again before each compile, so that importing a pure
+# module of this package (history_table.py, which the config reads) does not load numba;
+# directly too where numba is loaded already.
+os.environ["NUMBA_CACHE_DIR"] = str(kernel_cache_dir())
+if "numba.core.config" in sys.modules:
+    sys.modules["numba.core.config"].CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
 
 
 def load_kernel(kernel, *args) -> float:

@@ -13,18 +13,31 @@ from typing import NamedTuple
 
 import numpy as np
 
+from granchain.core.history_table import HISTORIES, layout
 from granchain.core.normal_law import LAW_STATE
+
+# The columns of the kernels' packed history arrays and their widths, numbered from the one
+# declaration of the histories (core/history_table.py, ``layout``): FAST_* and FAST_ENTRIES;
+# SLOW_DEFLECTION, SLOW_ENERGY + ENERGY_*, SLOW_DISSIPATED + DISSIPATED_* and SLOW_ENTRIES
+# (ENERGY_ENTRIES, DISSIPATED_ENTRIES: the energy and dissipation vectors copied in);
+# CHAIN1D_*_ENERGY and CHAIN1D_ENERGY_ENTRIES; EXTREMA_* and EXTREMA_ENTRIES. Module ints
+# like every constant here (numba freezes them at compile time); a history declared with a
+# new constant gets it here, the kernel's write is its one other edit.
+_COLUMN_CONSTANTS, _ = layout(HISTORIES)
+globals().update(_COLUMN_CONSTANTS)
+# the widths this module allocates with (the same ints, named for the linter)
+EXTREMA_ENTRIES, CHAIN1D_ENERGY_ENTRIES, FAST_ENTRIES, SLOW_ENTRIES = (
+    _COLUMN_CONSTANTS[name] for name in ("EXTREMA_ENTRIES", "CHAIN1D_ENERGY_ENTRIES",
+                                         "FAST_ENTRIES", "SLOW_ENTRIES"))
 
 # =========================================================================================
 # what every level's kernels find over every step (not only at the samples)
 # =========================================================================================
 
-# entries of an extrema vector (Chain1dSamples.extrema, Dem2dHistories.extrema), stored as
-# the histories step_peak_force, step_peak_time and step_max_deflection (granchain/
-# histories.py): the largest sensor force and its time, the largest |guide deflection| (0
-# without a deflection history)
-EXTREMA_PEAK_FORCE, EXTREMA_PEAK_TIME, EXTREMA_MAX_DEFLECTION = range(3)
-EXTREMA_ENTRIES = 3
+# entries of an extrema vector (Chain1dSamples.extrema, Dem2dHistories.extrema), EXTREMA_*
+# (above), stored as the histories step_peak_force, step_peak_time and step_max_deflection:
+# the largest sensor force and its time, the largest |guide deflection| (0 without a
+# deflection history)
 # entries of a max-overlap vector (the largest overlap of each contact type over the run,
 # NaN for a type the chain does not have), in the order of models.base.CONTACT_TYPES
 OVERLAP_CONTACT_TYPES = ("striker_bead", "bead_bead", "bead_sensor", "bead_guide")
@@ -127,16 +140,8 @@ class Chain1dSamples(NamedTuple):
     sensor_signal: np.ndarray
 
 
-# columns of Chain1dSamples.energy (the gravitational energy is sum m g z, not relative to
-# its start) and of Chain1dSamples.contact_force; the histories they are stored as are
-# declared in granchain/histories.py (tests/test_histories.py checks the two agree)
-CHAIN1D_KINETIC_ENERGY = 0
-CHAIN1D_CONTACT_ENERGY = 1
-CHAIN1D_GRAVITY_ENERGY = 2
-CHAIN1D_DISSIPATED_ENERGY = 3
-CHAIN1D_ENERGY_ENTRIES = 4
-CHAIN1D_STRIKER_CONTACT = 0
-CHAIN1D_SENSOR_CONTACT = -1  # the last contact
+# Chain1dSamples.energy's columns are CHAIN1D_*_ENERGY (above; the gravitational energy is
+# sum m g z, not relative to its start)
 
 
 def chain1d_samples(n_samples: int, n_contacts: int) -> Chain1dSamples:
@@ -363,10 +368,8 @@ def dem2d_work(bead_count: int, n_dof: int) -> Dem2dWork:
                      np.zeros(POWER_ALL_ENTRIES), np.zeros(6), np.zeros(6))
 
 
-# entries of an energy vector (``dem2d_energy``): kinetic (beads, striker, guides), contact
-# (Hertz and tangential springs), guide strain, gravity (zero at y = 0)
-ENERGY_KINETIC, ENERGY_CONTACT, ENERGY_STRAIN, ENERGY_GRAVITY = range(4)
-ENERGY_ENTRIES = 4
+# entries of an energy vector (``dem2d_energy``), ENERGY_* (above): kinetic (beads, striker,
+# guides), contact (Hertz and tangential springs), guide strain, gravity (zero at y = 0)
 # entries of Dem2dHistories.monitor: the DOF whose global x displacement is the guide
 # deflection (its axial DOF; < 0: none) and cos, sin of that node's frame angle
 MONITOR_DOF, MONITOR_COS, MONITOR_SIN = range(3)
@@ -381,21 +384,9 @@ def dem2d_monitor(dof: int, frame_angle: float) -> np.ndarray:
     monitor[MONITOR_COS] = math.cos(frame_angle)
     monitor[MONITOR_SIN] = math.sin(frame_angle)
     return monitor
-# columns of the fast history (forces) and of the slow one (deflection, the energies in
-# ENERGY_* order from SLOW_ENERGY, the dissipated energies from SLOW_DISSIPATED); the
-# histories they are stored as, and when, are declared in granchain/histories.py
-# (tests/test_histories.py checks the two agree)
-FAST_SENSOR, FAST_STRIKER, FAST_SIGNAL = range(3)  # FAST_SIGNAL: written with the sensor on
-FAST_ENTRIES = 3
-SLOW_DEFLECTION = 0
-SLOW_ENERGY = 1
-SLOW_DISSIPATED = SLOW_ENERGY + ENERGY_ENTRIES
-(DISSIPATED_NORMAL, DISSIPATED_TANGENTIAL, DISSIPATED_SLIDING,
- DISSIPATED_STRUCTURAL) = range(4)
-DISSIPATED_VISCOELASTIC = 4  # the guides' Maxwell arms (core/prony.py)
-DISSIPATED_TOP_SLIDER = 5  # the top slider's Coulomb work (threshold x slip)
-DISSIPATED_ENTRIES = 6
-SLOW_ENTRIES = SLOW_DISSIPATED + DISSIPATED_ENTRIES
+# the fast history's columns are FAST_* (forces; FAST_SIGNAL written with the sensor on),
+# the slow one's SLOW_DEFLECTION, the energies (ENERGY_* from SLOW_ENERGY) and the dissipated
+# energies (DISSIPATED_* from SLOW_DISSIPATED), all numbered from the declaration (above)
 
 
 class Dem2dHistories(NamedTuple):
