@@ -48,6 +48,9 @@ ARRAYS: dict[str, tuple[str, tuple[str, ...]]] = {
     "energy": ("CHAIN1D_ENERGY_ENTRIES", ("CHAIN1D",)),
     "extrema": ("EXTREMA_ENTRIES", ("EXTREMA",)),
 }
+# the contact types of a max-overlap vector and of the by-contact energy split, in order
+# (structs.OVERLAP_*): max_overlap stores one value of each
+OVERLAP_CONTACT_TYPES = ("striker_bead", "bead_bead", "bead_sensor", "bead_guide")
 
 
 @dataclass(frozen=True)
@@ -204,14 +207,15 @@ HISTORIES: tuple[History, ...] = (
             needs=frozenset({"top_plate"}), written_when="top_slider", energy="dissipated",
             plot=_ENERGY),
     # the kernel's extrema over every step (docs/accuracy.md): one value each; max_overlap
-    # one per contact type (structs.OVERLAP_CONTACT_TYPES); chain1d writes 0 in
+    # one per contact type (OVERLAP_CONTACT_TYPES); chain1d writes 0 in
     # EXTREMA_MAX_DEFLECTION (the field's one layout), not stored
     History("step_peak_force", "N", {CHAIN1D: ("extrema", "EXTREMA_PEAK_FORCE"),
                                      DEM2D: ("extrema", "EXTREMA_PEAK_FORCE")}),
     History("step_peak_time", "s", {CHAIN1D: ("extrema", "EXTREMA_PEAK_TIME"),
                                     DEM2D: ("extrema", "EXTREMA_PEAK_TIME")}),
     History("max_overlap", "m",
-            {CHAIN1D: ("max_overlap", None), DEM2D: ("max_overlap", None)}, width=4),
+            {CHAIN1D: ("max_overlap", None), DEM2D: ("max_overlap", None)},
+            width=len(OVERLAP_CONTACT_TYPES)),
     History("step_max_deflection", "m", {DEM2D: ("extrema", "EXTREMA_MAX_DEFLECTION")},
             needs=frozenset({"beam_guides"}), written_when="guides_integrated"),
 )

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from granchain.core.history_table import HISTORIES, layout
+from granchain.core.history_table import HISTORIES, OVERLAP_CONTACT_TYPES, layout
 from granchain.core.normal_law import LAW_STATE
 
 # The columns of the kernels' packed history arrays and their widths, numbered from the one
@@ -39,10 +39,10 @@ EXTREMA_ENTRIES, CHAIN1D_ENERGY_ENTRIES, FAST_ENTRIES, SLOW_ENTRIES = (
 # the largest sensor force and its time, the largest |guide deflection| (0 without a
 # deflection history)
 # entries of a max-overlap vector (the largest overlap of each contact type over the run,
-# NaN for a type the chain does not have), in the order of models.base.CONTACT_TYPES
-OVERLAP_CONTACT_TYPES = ("striker_bead", "bead_bead", "bead_sensor", "bead_guide")
+# NaN for a type the chain does not have), in the order of OVERLAP_CONTACT_TYPES (declared
+# with the max_overlap history, core/history_table.py)
 OVERLAP_STRIKER_BEAD, OVERLAP_BEAD_BEAD, OVERLAP_BEAD_SENSOR, OVERLAP_BEAD_GUIDE = range(4)
-OVERLAP_ENTRIES = 4
+OVERLAP_ENTRIES = len(OVERLAP_CONTACT_TYPES)
 
 
 # entries of a sensor cap state (core/sensor.py): displacement from the unloaded position (up
