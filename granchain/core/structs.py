@@ -1,5 +1,6 @@
 """Named kernel interfaces: the NamedTuples the kernels take instead of long positional lists,
-and the column indices of the arrays they pack, defined once for producers and readers.
+and the column indices of the arrays they pack, defined once for producers and readers (the
+history arrays' columns numbered from the histories' declaration, core/history_table.py).
 
 numba passes a NamedTuple of arrays and numbers by value (its fields are unboxed once per
 call, not per step); a kernel reads the fields by name at its top. One section per model
@@ -37,7 +38,8 @@ EXTREMA_ENTRIES, CHAIN1D_ENERGY_ENTRIES, FAST_ENTRIES, SLOW_ENTRIES = (
 # entries of an extrema vector (Chain1dSamples.extrema, Dem2dHistories.extrema), EXTREMA_*
 # (above), stored as the histories step_peak_force, step_peak_time and step_max_deflection:
 # the largest sensor force and its time, the largest |guide deflection| (0 without a
-# deflection history)
+# deflection history
+
 # entries of a max-overlap vector (the largest overlap of each contact type over the run,
 # NaN for a type the chain does not have), in the order of OVERLAP_CONTACT_TYPES (declared
 # with the max_overlap history, core/history_table.py)
