@@ -218,6 +218,8 @@ def test_names_are_unique_and_channels_follow_the_declaration():
     (granchain.energy) and the plot choices are read from it."""
     names = [h.name for h in HISTORIES]
     assert len(names) == len(set(names))
+    # the declaration (core/) names its conditions, which histories.py defines
+    assert {h.written_when for h in HISTORIES} <= set(histories.CONDITIONS)
     assert CHANNEL_TOTALS == {"normal": "energy_dissipated_normal",
                               "tangential": "energy_dissipated_tangential",
                               "sliding": "energy_dissipated_sliding"}
