@@ -6,11 +6,15 @@ step by the kernels).
 Bodies: 0 is the striker (a flat face: radius inf), 1..N the beads numbered from the striker
 end. Contacts, in this row order: 0..N along the chain (0 striker / bead 1, c = 1..N-1 bead c
 / bead c + 1, N bead N / sensor), then N + 1..2N the bead-guide rows (bead k / either guide,
-one tube's law summed over a side's tubes). Each row: its two bodies, type and role, effective
-radius, moduli and mass, a law id and the law's parameters (LAW_* columns).
+one tube's law projected over a side's tubes). Each row: its two bodies, type and role,
+effective radius, moduli and mass, its normal law's id (the role's contact.normal_law) and
+one parameter row: the law's own columns 0..LAW_PARAMS - 1 (contact_laws.PARAM_*, built by
+the law's twin: Hertz A, Tsuji gamma_n, E*, R*, and a yielding law's p_y and its derived
+constants), then the tangential columns LAW_MINDLIN, LAW_TANGENTIAL_DAMPING, LAW_FRICTION.
+The kernels' law rows are its slices (models.base.chain_laws, guide_laws).
 
 The contact coefficients of docs/model.md sections 2 and 3 live here (effective moduli,
-radius and mass; Hertz, Mindlin and Tsuji coefficients).
+radius and mass; Hertz, Mindlin and Tsuji coefficients; each role's yield pressure).
 """
 
 from __future__ import annotations
@@ -24,7 +28,10 @@ from typing import Any
 
 import numpy as np
 
-from granchain.roles import of_role
+from granchain.analysis import yield_onset_factor
+from granchain.contact_laws import LAW_PARAMS, LAWS, PARAM_HERTZ, PARAM_TSUJI
+from granchain.errors import Unresolvable
+from granchain.roles import of_role, role_value
 
 # granchain.scene imports this module (its time scales read the assembly), so the scene's
 # dataclasses are taken as they come here: Scene, its Material and Guides
@@ -85,16 +92,17 @@ def hertz_contact_time(m_eff: float, r_eff: float, e_eff: float, v: float) -> fl
     return 2.87 * (m_eff**2 / (r_eff * e_eff**2 * v)) ** 0.2
 
 
-def tube_holder_factors(guides: Guides) -> tuple[float, float, float, float, float]:
-    """What the in-plane bead-guide law's coefficients are, per tube's: n tubes per side at
-    +-theta, each overlapped by the in-plane approach a times c = cos(theta), summed and
-    projected on the plane (docs/model.md section 15). Factors of (Hertz B, Tsuji gamma_n,
-    Mindlin k_t, tangential dashpot, friction mu): n c^(5/2), n c^(9/4), n c^(1/2),
-    n c^(1/4), 1 / c. All 1 for the paper's one tube per side in the plane."""
+def tube_holder_factors(guides: Guides) -> tuple[float, float, float]:
+    """What the in-plane bead-guide law's tangential coefficients are, per tube's: n tubes
+    per side at +-theta, each overlapped by the in-plane approach a times c = cos(theta),
+    summed and projected on the plane (docs/model.md section 15). Factors of (Mindlin k_t,
+    tangential dashpot, friction mu): n c^(1/2), n c^(1/4), 1 / c; all 1 for the paper's
+    one tube per side in the plane. The normal law's columns are projected by its twin
+    (contact_laws.NormalLaw.tube_holder: Hertz B x n c^(5/2), Tsuji gamma_n x n c^(9/4))."""
     n, c = guides.tubes_per_side, guides.tube_cos
     if n == 1 and c == 1.0:
-        return 1.0, 1.0, 1.0, 1.0, 1.0
-    return n * c**2.5, n * c**2.25, n * c**0.5, n * c**0.25, 1.0 / c
+        return 1.0, 1.0, 1.0
+    return n * c**0.5, n * c**0.25, 1.0 / c
 
 
 def _contact_frequency(scene: Scene, mass: float, radius: float, material: Material) -> float:
@@ -144,6 +152,40 @@ def guide_contact_material(scene: Scene, bead: int = 1) -> Material:
                                bead_value(scene.beads.material, bead))
 
 
+# --- yield (docs/validity.md section 3; Thornton's limiting pressure) ---------------------
+
+
+def yield_onset(material: Any) -> float:
+    """p0 at which a Hertz contact on ``material`` starts to yield (Pa): C(nu) Y
+    (analysis.yield_onset_factor)."""
+    return yield_onset_factor(material.poisson_ratio) * material.yield_strength
+
+
+def role_materials(scene: Scene, role: str) -> tuple[Material, ...]:
+    """The materials the contacts of ``role`` join: steel_steel the beads, the striker and
+    the sensor face; steel_guide the beads and the guides (as contacted)."""
+    beads = scene.beads.material
+    beads = tuple(dict.fromkeys(beads)) if isinstance(beads, tuple) else (beads,)  # per bead
+    if role == "steel_guide":
+        return (*beads, *(guide_contact_material(scene, k)
+                          for k in range(1, scene.beads.count + 1)))
+    return (*beads, scene.striker.material, scene.sensor)
+
+
+def yield_pressure(scene: Scene, role: str) -> float:
+    """Pa: Thornton's limiting pressure of ``role``: contact.yield_pressure, or (auto) the
+    onset of yield C(nu) Y of the softest of the role's materials (docs/validity.md
+    section 3: 3.0 GPa for 440C)."""
+    given = role_value(scene.contact.yield_pressure, role)
+    if given is not None:
+        return float(given)
+    known = [m for m in role_materials(scene, role) if m.yield_strength is not None]
+    if not known:
+        names = ", ".join(m.name for m in role_materials(scene, role))
+        raise Unresolvable(f"a pressure (auto needs a yield_strength of {names})")
+    return min(yield_onset(m) for m in known)
+
+
 # --- per-bead values -------------------------------------------------------------------------
 
 
@@ -164,12 +206,14 @@ STRIKER_BEAD, BEAD_BEAD, BEAD_SENSOR, BEAD_GUIDE = range(4)
 CONTACT_TYPE_NAMES = ("striker_bead", "bead_bead", "bead_sensor", "bead_guide")
 ROLE_BEAD_BEAD, ROLE_BEAD_GUIDE = range(2)  # scene.CONTACT_ROLES, in order
 SENSOR, GUIDE = -1, -2  # Assembly.body_j of a contact on the sensor face or a guide
-# Assembly.law: 0 the Hertz normal law (with Tsuji damping, Mindlin tangential spring)
-LAW_HERTZ = 0
-# Assembly.params columns: Hertz A (B for a guide), Tsuji gamma_n / delta^(1/4), Mindlin
-# k_t (K = k sqrt(delta)), tangential dashpot gamma_t, Coulomb mu (as the kernels' PAIR_*)
-LAW_HERTZ_A, LAW_TSUJI, LAW_MINDLIN, LAW_TANGENTIAL_DAMPING, LAW_FRICTION = range(5)
-LAW_COLUMNS = 5
+# Assembly.law: the normal law's id (contact_laws: HERTZ, THORNTON, ...). Assembly.params
+# columns: the law's parameter row (contact_laws.PARAM_*; LAW_HERTZ_A is Hertz A, B for a
+# guide, LAW_TSUJI gamma_n / delta^(1/4)), then the tangential law's Mindlin k_t
+# (K = k sqrt(delta)), dashpot gamma_t and Coulomb mu
+LAW_HERTZ_A, LAW_TSUJI = PARAM_HERTZ, PARAM_TSUJI
+LAW_MINDLIN, LAW_TANGENTIAL_DAMPING, LAW_FRICTION = range(LAW_PARAMS, LAW_PARAMS + 3)
+LAW_COLUMNS = LAW_PARAMS + 3
+NORMAL_LAW = slice(0, LAW_PARAMS)  # the law's own columns of Assembly.params
 
 
 @dataclass(frozen=True, eq=False)
@@ -190,8 +234,8 @@ class Assembly:
     e_eff: np.ndarray  # Pa (a viscoelastic guide's at its contact frequency)
     g_eff: np.ndarray  # Pa
     m_eff: np.ndarray  # kg, the Tsuji damping's (a bead on a guide or fixed face: its own)
-    law: np.ndarray  # int, LAW_*
-    params: np.ndarray  # (contacts, LAW_COLUMNS)
+    law: np.ndarray  # int, the role's normal law id (contact_laws)
+    params: np.ndarray  # (contacts, LAW_COLUMNS): the law's row, then the tangential columns
 
     @property
     def count(self) -> int:
@@ -257,7 +301,9 @@ def assemble(scene: Scene) -> Assembly:
     body_i, body_j = np.zeros(rows, dtype=np.int64), np.zeros(rows, dtype=np.int64)
     kind, role = np.zeros(rows, dtype=np.int64), np.zeros(rows, dtype=np.int64)
     r_eff, e_eff, g_eff, m_eff = (np.zeros(rows) for _ in range(4))
+    law = np.zeros(rows, dtype=np.int64)
     params = np.zeros((rows, LAW_COLUMNS))
+    normal, p_y = _role_law(scene, "steel_steel")
     alpha, ratio = of_role(c.alpha_n, "steel_steel"), of_role(c.alpha_t_ratio, "steel_steel")
     # the sensor face: fixed (the bead's mass), or a cap of finite mass (the reduced mass)
     cap = scene.sensor_cap_mass if scene.sensor_spring else math.inf
@@ -279,14 +325,16 @@ def assemble(scene: Scene) -> Assembly:
         body_i[row], body_j[row], role[row] = i, j, ROLE_BEAD_BEAD
         r_eff[row], e_eff[row] = r, effective_modulus(a, b)
         g_eff[row], m_eff[row] = effective_shear_modulus(a, b), m
-        hertz = hertz_coefficient(r, e_eff[row])
-        gamma = tsuji_coefficient(alpha, m, hertz)
-        params[row] = (hertz, gamma, mindlin_coefficient(r, g_eff[row]), ratio * gamma,
-                       c.mu_steel_steel)
+        law[row] = normal.law_id
+        params[row, NORMAL_LAW] = normal.params(r, float(e_eff[row]), m, alpha, p_y)
+        gamma = params[row, LAW_TSUJI]
+        params[row, LAW_MINDLIN:] = (mindlin_coefficient(r, g_eff[row]), ratio * gamma,
+                                     c.mu_steel_steel)
     lam = c.sphere_cylinder_lambda
+    normal, p_y = _role_law(scene, "steel_guide")
     alpha_g, ratio_g = of_role(c.alpha_n, "steel_guide"), of_role(c.alpha_t_ratio, "steel_guide")
-    holder = scene.guides.tubes_per_side > 1
-    fb, fgn, fkt, fgt, fmu = tube_holder_factors(scene.guides)
+    tubes, cos = scene.guides.tubes_per_side, scene.guides.tube_cos
+    fkt, fgt, fmu = tube_holder_factors(scene.guides)
     for k in range(n):
         row = n + 1 + k
         guide = _guide_material_for(scene, masses[k], radii[k], bead_materials[k])
@@ -295,21 +343,30 @@ def assemble(scene: Scene) -> Assembly:
         e_eff[row] = effective_modulus(bead_materials[k], guide)
         g_eff[row] = effective_shear_modulus(bead_materials[k], guide)
         m_eff[row] = masses[k]  # effective mass: the bead's (our choice)
-        b = hertz_coefficient(r_eff[row], e_eff[row])
-        gn = tsuji_coefficient(alpha_g, masses[k], b)
+        # one tube's law, then the holder's projection of the tubes onto the plane (the
+        # law's twin: n = 1, theta = 0 leaves it)
+        tube = normal.params(float(r_eff[row]), float(e_eff[row]), masses[k], alpha_g, p_y)
+        law[row] = normal.law_id
+        params[row, NORMAL_LAW] = normal.tube_holder(tube, tubes, cos)
         kt = mindlin_coefficient(r_eff[row], g_eff[row])
-        gt = ratio_g * gn
+        gt = ratio_g * tube[PARAM_TSUJI]
         mu = c.mu_steel_guide
-        if holder:  # the laws of one tube, summed over the holder's
-            b, gn, kt, gt, mu = fb * b, fgn * gn, fkt * kt, fgt * gt, fmu * mu
-        params[row] = (b, gn, kt, gt, mu)
+        if tubes > 1:  # the tangential laws of one tube, summed over the holder's
+            kt, gt, mu = fkt * kt, fgt * gt, fmu * mu
+        params[row, LAW_MINDLIN:] = (kt, gt, mu)
     for a in (radius, mass, inertia, material, body_i, body_j, kind, role, r_eff, e_eff, g_eff,
-              m_eff, params):
+              m_eff, law, params):
         a.flags.writeable = False
     return Assembly(radius=radius, mass=mass, inertia=inertia, material=material,
                     materials=tuple(materials), body_i=body_i, body_j=body_j, kind=kind,
                     role=role, r_eff=r_eff, e_eff=e_eff, g_eff=g_eff, m_eff=m_eff,
-                    law=np.full(rows, LAW_HERTZ, dtype=np.int64), params=params)
+                    law=law, params=params)
+
+
+def _role_law(scene: Scene, role: str):
+    """(the normal law's twin of ``role``, its yield pressure or None where it needs none)."""
+    law = LAWS[scene.contact.law(role)]
+    return law, (yield_pressure(scene, role) if law.needs_yield_pressure else None)
 
 
 def chain_path(x: Assembly) -> float:

@@ -1368,8 +1368,9 @@ def _expand(res: _Resolver, t: dict, materials: Mapping[str, Material],
     indexed = [list(enumerate(_lookup(t, key))) for key in matrix_keys]
     for combo in itertools.product(*indexed):
         picks = {key: value for key, (_, value) in zip(matrix_keys, combo, strict=True)}
-        scene = _convert_restitution(res, _resolve_autos(res, _build(Scene, res, t, materials,
-                                                                     picks)))
+        scene = _check_yield_pressures(res, _resolve_autos(res, _build(Scene, res, t,
+                                                                       materials, picks)))
+        scene = _convert_restitution(res, scene)
         own = tuple(res.warnings[k] for k in (f"{key}[{i}]" for key, (i, _) in
                                                zip(matrix_keys, combo, strict=True))
                     if k in res.warnings)
@@ -1452,9 +1453,22 @@ def _convert_restitution(res: _Resolver, scene: Scene) -> Scene:
     return scene.replace(contact=dataclasses.replace(contact, alpha_n=alpha_n))
 
 
+def _check_yield_pressures(res: _Resolver, scene: Scene) -> Scene:
+    """Each role whose law needs a yield pressure has one (auto: a material's yield
+    strength), checked before anything assembles the scene (the assembly builds the laws'
+    rows with it)."""
+    for role in CONTACT_ROLES:
+        if LAWS[scene.contact.law(role)].needs_yield_pressure:
+            try:
+                scene_yield_pressure(scene, role)
+            except Unresolvable as exc:
+                raise res.fail("contact.yield_pressure", str(exc), "auto") from None
+    return scene
+
+
 def _check_laws(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
     """Each role's normal law runs on the scene's integrator and level (the law's twin
-    declares them), with its yield pressure known."""
+    declares them); its yield pressure is checked at build (``_check_yield_pressures``)."""
     for role in CONTACT_ROLES:
         law = LAWS[scene.contact.law(role)]
         shown_law = f"contact.normal_law {law.name} ({role})"
@@ -1481,11 +1495,6 @@ def _check_laws(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
                 raise res.fail("contact.normal_law", f"hertz on {level.name} ({law.name} runs "
                                f"on {' and '.join(runs_on)} only; offsets[{i}] is "
                                f"{delta * 1e3:g} mm)", law.name)
-        if law.needs_yield_pressure:
-            try:
-                scene_yield_pressure(scene, role)
-            except Unresolvable as exc:
-                raise res.fail("contact.yield_pressure", str(exc), "auto") from None
 
 
 def _law_warnings(scene: Scene) -> tuple[str, ...]:

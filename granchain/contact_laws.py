@@ -55,6 +55,21 @@ class NormalLaw:
         row[PARAM_MODULUS], row[PARAM_RADIUS] = e_eff, r_eff
         return row
 
+    def tube_holder(self, p: np.ndarray, tubes: int, cos: float) -> np.ndarray:
+        """The in-plane row of ``tubes`` tubes at +-theta (cos theta = ``cos``), each with the
+        row ``p`` and overlapped by c delta, their forces summed and projected on the plane:
+        F(delta) = n c F_tube(c delta) (docs/model.md section 15). Hertz's is Hertz with
+        A' = n c^(5/2) A (E' = n c^3 E*, R' = R*/c); Tsuji's gamma' = n c^(9/4) gamma, as
+        every law adds Tsuji's damping. n = 1, c = 1 gives ``p`` itself."""
+        row = np.array(p, dtype=float)
+        if tubes == 1 and cos == 1.0:
+            return row
+        row[PARAM_HERTZ] = tubes * cos**2.5 * row[PARAM_HERTZ]
+        row[PARAM_TSUJI] = tubes * cos**2.25 * row[PARAM_TSUJI]
+        row[PARAM_MODULUS] = tubes * cos**3 * row[PARAM_MODULUS]
+        row[PARAM_RADIUS] = row[PARAM_RADIUS] / cos
+        return row
+
     def coefficient_row(self, a_coef: float) -> list[float]:
         """A row holding only the Hertz coefficient ``a_coef``, for the loading-curve methods
         where a site knows A alone (its float type kept: the Hertz sites' arithmetic is the
@@ -118,6 +133,21 @@ class ThorntonLaw(NormalLaw):
         row[PARAM_YIELD_OVERLAP] = d_y
         row[PARAM_YIELD_FORCE] = row[PARAM_HERTZ] * d_y**1.5
         row[PARAM_PLASTIC_STIFFNESS] = math.pi * yield_pressure * r_eff
+        return row
+
+    def tube_holder(self, p: np.ndarray, tubes: int, cos: float) -> np.ndarray:
+        """Hertz's projection (A, gamma, E*, R*), and each yield column by its dimension, as
+        Thornton's law is F = E* R*^2 f(delta / R*, p_y / E*): with R' = R*/c, E' = n c^3 E*
+        and p_y' = n c^3 p_y it is n c F_tube(c delta), loading and unloading: delta_y' =
+        delta_y / c, F_y' = n c F_y, plastic stiffness n c^2 pi p_y R* (and on unloading
+        a_m' = a_m / c, u' = u / c)."""
+        row = super().tube_holder(p, tubes, cos)
+        if tubes == 1 and cos == 1.0:
+            return row
+        row[PARAM_YIELD_PRESSURE] = tubes * cos**3 * row[PARAM_YIELD_PRESSURE]
+        row[PARAM_YIELD_OVERLAP] = row[PARAM_YIELD_OVERLAP] / cos
+        row[PARAM_YIELD_FORCE] = tubes * cos * row[PARAM_YIELD_FORCE]
+        row[PARAM_PLASTIC_STIFFNESS] = tubes * cos**2 * row[PARAM_PLASTIC_STIFFNESS]
         return row
 
     def force_at_overlap(self, p: np.ndarray, delta: float) -> float:

@@ -42,10 +42,10 @@ from functools import cached_property
 import numpy as np
 
 from granchain import analysis, probes
-from granchain.assembly import bead_sensor_hertz
+from granchain.assembly import bead_sensor_hertz, yield_onset
 from granchain.models import registry
 from granchain.models.base import contact_kinds, normal_contacts
-from granchain.scene import SIGNAL_CHOICES, Probe, Scene, from_dict, impact_energy, yield_onset
+from granchain.scene import SIGNAL_CHOICES, Probe, Scene, from_dict, impact_energy
 
 NAN = math.nan
 PRELOAD_CHOICES = ("keep", "subtract")

@@ -25,16 +25,16 @@ from typing import Any
 
 import numpy as np
 
-from granchain.analysis import yield_onset_factor
 from granchain.assembly import (
     LAW_HERTZ_A,
     Assembly,
     assemble,
     bead_bead_hertz,
     chain_path,
-    guide_contact_material,
+    yield_pressure,
 )
 from granchain.contact_laws import LAWS
+from granchain.errors import Unresolvable
 from granchain.geometry import build_geometry
 from granchain.models import registry
 from granchain.models.registry import INTEGRATORS, Level, needs
@@ -92,10 +92,6 @@ def file_stem(v: str) -> str | None:
         return None
     return (f"a plain file stem (letters, digits, '.', '_' and '-', not starting with '.', "
             f"at most {NAME_MAX_LENGTH} characters)")
-
-
-class Unresolvable(ValueError):
-    """An ``auto`` rule that does not apply to the scene; its message is what was expected."""
 
 
 class _Unset:
@@ -691,40 +687,6 @@ def _flatten(scene: Scene, obj: Any, prefix: str, out: dict[str, Any]) -> None:
         if neutral is NO_NEUTRAL or value != neutral:
             out[path] = ([dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v
                           for v in value] if isinstance(value, tuple) else value)
-
-
-# --- yield (docs/validity.md section 3; Thornton's limiting pressure) ------------------------
-
-
-def yield_onset(material: Any) -> float:
-    """p0 at which a Hertz contact on ``material`` starts to yield (Pa): C(nu) Y
-    (analysis.yield_onset_factor)."""
-    return yield_onset_factor(material.poisson_ratio) * material.yield_strength
-
-
-def role_materials(scene: Scene, role: str) -> tuple[Material, ...]:
-    """The materials the contacts of ``role`` join: steel_steel the beads, the striker and
-    the sensor face; steel_guide the beads and the guides (as contacted)."""
-    beads = scene.beads.material
-    beads = tuple(dict.fromkeys(beads)) if isinstance(beads, tuple) else (beads,)  # per bead
-    if role == "steel_guide":
-        return (*beads, *(guide_contact_material(scene, k)
-                          for k in range(1, scene.beads.count + 1)))
-    return (*beads, scene.striker.material, scene.sensor)
-
-
-def yield_pressure(scene: Scene, role: str) -> float:
-    """Pa: Thornton's limiting pressure of ``role``: contact.yield_pressure, or (auto) the
-    onset of yield C(nu) Y of the softest of the role's materials (docs/validity.md
-    section 3: 3.0 GPa for 440C)."""
-    given = role_value(scene.contact.yield_pressure, role)
-    if given is not None:
-        return float(given)
-    known = [m for m in role_materials(scene, role) if m.yield_strength is not None]
-    if not known:
-        names = ", ".join(m.name for m in role_materials(scene, role))
-        raise Unresolvable(f"a pressure (auto needs a yield_strength of {names})")
-    return min(yield_onset(m) for m in known)
 
 
 # --- energies and wave speed (the contact coefficients: granchain.assembly) ----------------

@@ -14,6 +14,7 @@ import pytest
 from granchain import assembly
 from granchain.assembly import LAW_HERTZ_A, LAW_MINDLIN, LAW_TSUJI, assemble
 from granchain.config import ConfigError, build_config
+from granchain.contact_laws import HERTZ
 from granchain.core.chain1d import integrate_chain1d
 from granchain.core.structs import Chain1dFixedSteps, chain1d_samples
 from granchain.executors import SerialExecutor
@@ -68,7 +69,7 @@ def test_the_paper_scene_assembles_to_the_coefficients_of_before(offset):
         lam * r, assembly.effective_shear_modulus(b.material, g))).all()
     assert (x.mass[1:] == m).all() and x.mass[0] == M
     assert (x.inertia[1:] == 0.4 * m * r**2).all()
-    assert x.uniform and (x.law == assembly.LAW_HERTZ).all()
+    assert x.uniform and (x.law == HERTZ).all()
     a, gamma = normal_contacts(s)
     assert (a == x.params[x.chain, LAW_HERTZ_A]).all()
     assert (gamma == x.params[x.chain, LAW_TSUJI]).all()

@@ -16,6 +16,7 @@ from granchain.assembly import (
     GUIDE,
     LAW_HERTZ_A,
     LAW_TSUJI,
+    NORMAL_LAW,
     SENSOR,
     STRIKER_BEAD,
     Assembly,
@@ -24,8 +25,9 @@ from granchain.assembly import (
     effective_modulus,
     effective_radius,
     guide_contact_material,
+    yield_onset,
 )
-from granchain.contact_laws import BY_ID, HERTZ_LAW, LAW_PARAMS, LAWS
+from granchain.contact_laws import BY_ID, HERTZ_LAW, LAWS
 from granchain.models.plan import RunPlan
 from granchain.models.registry import LEVELS, Level, either, has
 from granchain.scene import (
@@ -38,8 +40,6 @@ from granchain.scene import (
     level_for,
     loading_end,
     transit_time_estimate,
-    yield_onset,
-    yield_pressure,
 )
 
 
@@ -130,36 +130,32 @@ def normal_contacts(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     return (x.params[x.chain, LAW_HERTZ_A].copy(), x.params[x.chain, LAW_TSUJI].copy())
 
 
-def chain_laws(scene: Scene) -> tuple[np.ndarray, np.ndarray] | None:
-    """The normal law ids and parameter rows (contact_laws twins) of contacts 0..N along the
-    chain, as ``normal_contacts`` orders them (their role: steel_steel), or None when they
-    are Hertz (the kernels' Hertz loop, bit for bit as before the law interface)."""
-    law = LAWS[scene.contact.law("steel_steel")]
-    if law.law_id == HERTZ_LAW.law_id:
+def _law_rows(x: Assembly, rows: slice) -> tuple[np.ndarray, np.ndarray] | None:
+    """The law ids and parameter rows (contact_laws.PARAM_*) of the assembly's ``rows``, as
+    fresh writable arrays for the kernels, or None where every one is Hertz (the kernels'
+    Hertz loop, bit for bit as before the law interface)."""
+    ids = x.law[rows]
+    if not (ids != HERTZ_LAW.law_id).any():
         return None
-    x = assemble(scene)  # each contact's own R*, E* and m* (unequal beads too)
-    alpha = scene.contact.damping("steel_steel")[0]
-    p_y = yield_pressure(scene, "steel_steel")
-    chain = range(x.count + 1)
-    rows = np.array([law.params(float(x.r_eff[c]), float(x.e_eff[c]), float(x.m_eff[c]), alpha,
-                                p_y) for c in chain]).reshape(len(chain), LAW_PARAMS)
-    return np.full(len(chain), law.law_id, np.int64), rows
+    return ids.copy(), np.ascontiguousarray(x.params[rows, NORMAL_LAW])
+
+
+def chain_laws(scene: Scene) -> tuple[np.ndarray, np.ndarray] | None:
+    """The normal law ids and parameter rows of contacts 0..N along the chain (the
+    assembly's, as ``normal_contacts`` orders them), or None when they are Hertz."""
+    x = assemble(scene)
+    return _law_rows(x, x.chain)
 
 
 def guide_laws(scene: Scene, lines: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """The bead-guide contacts' law ids and parameter rows (role steel_guide), one per pair
-    k = bead x ``lines`` + guide line as the 2-D kernels number them, or None for Hertz.
-    One tube per side only (config refuses a holder: its summed tube laws are Hertz's)."""
-    law = LAWS[scene.contact.law("steel_guide")]
-    if law.law_id == HERTZ_LAW.law_id:
-        return None
+    """The bead-guide contacts' law ids and parameter rows (the assembly's, a tube holder's
+    projected), one per pair k = bead x ``lines`` + guide line as the 2-D kernels number
+    them, or None for Hertz."""
     x = assemble(scene)
-    alpha = scene.contact.damping("steel_guide")[0]
-    p_y = yield_pressure(scene, "steel_guide")
-    rows = np.array([law.params(float(x.r_eff[c]), float(x.e_eff[c]), float(x.m_eff[c]), alpha,
-                                p_y) for c in range(x.count + 1, 2 * x.count + 1)])
-    rows = np.repeat(rows.reshape(x.count, LAW_PARAMS), lines, axis=0)
-    return np.full(rows.shape[0], law.law_id, np.int64), rows
+    rows = _law_rows(x, x.guide)
+    if rows is None:
+        return None
+    return np.repeat(rows[0], lines), np.repeat(rows[1], lines, axis=0)
 
 
 def auto_dt(scene: Scene, fraction: float) -> float:
