@@ -26,7 +26,13 @@ from typing import Any
 import yaml
 
 from granchain import geometry, histories, keys, study
-from granchain.assembly import assemble, effective_modulus, hertz_contact_time, reduced_mass
+from granchain.assembly import (
+    NORMAL_LAW,
+    assemble,
+    effective_modulus,
+    hertz_contact_time,
+    reduced_mass,
+)
 from granchain.contact_laws import LAWS, alpha_for_restitution
 from granchain.models import base, registry
 from granchain.models.base import run_plan
@@ -1479,11 +1485,6 @@ def _check_laws(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
         for i, delta in enumerate(offsets):
             level = registry.level_named(scene.solver.model, delta == 0, scene.guides.rigid)
             kernel = histories.kernel_of(level)
-            if (role == "steel_guide" and kernel == histories.DEM2D and law is not LAWS["hertz"]
-                    and scene.guides.tubes_per_side > 1):
-                raise res.fail("contact.normal_law", f"hertz for steel_guide with "
-                               f"guides.tubes_per_side {scene.guides.tubes_per_side} (a "
-                               "holder's tube laws are summed as Hertz's only)", law.name)
             if role == "steel_guide" and kernel == histories.DEM2D and (
                     kernel not in law.guide_kernels):
                 raise res.fail("contact.normal_law", f"hertz for steel_guide on {level.name} "
@@ -1499,21 +1500,26 @@ def _check_laws(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
 
 def _law_warnings(scene: Scene) -> tuple[str, ...]:
     """Thornton on the bead-guide role: at what force the guide contact yields (PTFE: a few
-    newtons)."""
+    newtons); in a tube holder, each tube's contact and the in-plane force it takes (the
+    assembly's projected row: n cos(theta) times the tube's)."""
     law = LAWS[scene.contact.law("steel_guide")]
     if not law.needs_yield_pressure:
         return ()
-    try:
-        p_y = scene_yield_pressure(scene, "steel_guide")
-    except Unresolvable:  # _check_laws names the key
-        return ()
+    p_y = scene_yield_pressure(scene, "steel_guide")  # known: _check_yield_pressures
     kind = base.contact_kinds(scene)[3]
     x = assemble(scene)
     p = law.params(kind.radius, kind.modulus, float(x.m_eff[x.count + 1]), 0.0, p_y)
     f_y = law.yield_force(p)
-    return (f"contact.normal_law thornton on steel_guide: a bead-guide contact yields at "
-            f"{f_y:.3g} N (p_y = {p_y / 1e6:.3g} MPa), far below the chain's forces "
-            "(PTFE yields at a few newtons), so nearly every guide contact is plastic",)
+    g = scene.guides
+    where, plane = "a bead-guide contact", ""
+    if g.tubes_per_side > 1:
+        where = (f"each tube's contact ({g.tubes_per_side} per side at "
+                 f"{math.degrees(g.tube_angle):g} deg)")
+        f_plane = min(law.yield_force(row) for row in x.params[x.guide, NORMAL_LAW])
+        plane = f", an in-plane bead-guide force of {f_plane:.3g} N"
+    return (f"contact.normal_law thornton on steel_guide: {where} yields at {f_y:.3g} N "
+            f"(p_y = {p_y / 1e6:.3g} MPa){plane}, far below the chain's forces (PTFE yields "
+            "at a few newtons), so nearly every guide contact is plastic",)
 
 
 def _scene_warnings(res: _Resolver, scene: Scene) -> tuple[str, ...]:
