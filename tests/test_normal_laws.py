@@ -121,11 +121,6 @@ def test_the_law_refusals_are_one_line_naming_the_key():
     assert refusal("contact.normal_law=thornton", "solver.integrator=takahashi_imada") == (
         "<config>: solver.integrator: expected verlet with contact.normal_law thornton "
         "(steel_steel), got 'takahashi_imada'")
-    assert refusal("contact.normal_law.steel_guide=thornton", "guides.tubes_per_side=2",
-                   "guides.tube_angle=45 deg", raw={"offsets": [0.0405]}) == (
-        "<config>: contact.normal_law: expected hertz for steel_guide with "
-        "guides.tubes_per_side 2 (a holder's tube laws are summed as Hertz's only), got "
-        "'thornton'")
     assert refusal("contact.normal_law=thornton", "contact.restitution=0.99",
                    "striker.impact_velocity=5") == (
         "<config>: contact.restitution: expected a coefficient of restitution at most 0.8197 "

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from granchain.assembly import NORMAL_LAW, assemble, yield_pressure
+from granchain.config import apply_overrides, build_config
 from granchain.contact_laws import (
     HERTZ_LAW,
     PARAM_YIELD_OVERLAP,
@@ -133,6 +134,21 @@ def test_the_assemblys_holder_rows_are_the_twins_projection():
     ids, rows = guide_laws(scene, 2)
     assert (ids == THORNTON).all()
     assert np.array_equal(rows, np.repeat(x.params[x.guide, NORMAL_LAW], 2, axis=0))
+
+
+def test_the_holder_the_config_refused_loads():
+    """issue 23 item 2: the paper's curved chain with Thornton on the bead-guide role in 2
+    tubes per side at 45 deg, refused before (its tube laws were summed as Hertz's), loads,
+    with the one warning of each tube's yield force and its in-plane force."""
+    raw = {"offsets": [0.0405]}
+    scene = build_config(apply_overrides(raw, (
+        "contact.normal_law.steel_guide=thornton", "guides.tubes_per_side=2",
+        "guides.tube_angle=45 deg"))).scenes[0]
+    assert scene.contact.law("steel_guide") == "thornton"
+    (warning,) = [w for w in scene.warnings if "steel_guide" in w]
+    assert warning.startswith("contact.normal_law thornton on steel_guide: each tube's contact "
+                              "(2 per side at 45 deg) yields at 3.6 N (p_y = 18.2 MPa), an "
+                              "in-plane bead-guide force of 5.09 N")
 
 
 def test_thornton_in_a_tube_holder_yields_and_closes_the_account():
