@@ -784,8 +784,9 @@ LOADING_MARGIN = 1.5
 
 
 def guide_hertz(scene: Scene) -> float:
-    """The Hertz coefficient of every bead / guide pair (N / m^1.5): one tube's, times the
-    holder's factor where a side has several tubes (models.dem.contact_table)."""
+    """The Hertz coefficient of every bead / guide pair (N / m^1.5): one tube's, projected
+    onto the plane where a side has several tubes (the assembly's row: n cos^(5/2) theta
+    times it, contact_laws.NormalLaw.tube_holder)."""
     x = assemble(scene)
     return float(x.params[x.count + 1, LAW_HERTZ_A])
 

@@ -29,9 +29,10 @@ What else assumes Hertz, and why (a new normal law must revisit each; docs/exten
   an all-Hertz chain; another law's twin (contact_laws.py) gives both for its own.
 * The 2-D levels' Verlet kernel (core/dem2d.py) runs its pair and bead-guide contacts by
   their law when given ``laws`` / ``guide_laws``; its DOPRI5 kernel (core/dem2d_dopri5.py),
-  chain1d's DOPRI5 kernel (with core/sensor.py's cap contact), a tube holder's summed
-  guide laws and the 2-D settle (models/settle.py) are Hertz's: the config refuses another
-  law there, and models.dem a chain the Hertz settle loads past yield.
+  chain1d's DOPRI5 kernel (with core/sensor.py's cap contact) and the 2-D settle
+  (models/settle.py) are Hertz's: the config refuses another law there, and models.dem a
+  chain the Hertz settle loads past yield. A tube holder's guide law is the law's own
+  projection (contact_laws.NormalLaw.tube_holder).
 """
 
 from __future__ import annotations
