@@ -135,9 +135,9 @@ def _law_rows(x: Assembly, rows: slice) -> tuple[np.ndarray, np.ndarray] | None:
     fresh writable arrays for the kernels, or None where every one is Hertz (the kernels'
     Hertz loop, bit for bit as before the law interface)."""
     ids = x.law[rows]
-    if not (ids != HERTZ_LAW.law_id).any():
+    if (ids == HERTZ_LAW.law_id).all():
         return None
-    return ids.copy(), np.ascontiguousarray(x.params[rows, NORMAL_LAW])
+    return ids.copy(), x.params[rows, NORMAL_LAW].copy()  # C order, writable
 
 
 def chain_laws(scene: Scene) -> tuple[np.ndarray, np.ndarray] | None:
