@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from granchain.assembly import NORMAL_LAW, assemble, yield_pressure
+from granchain.assembly import LAW_HERTZ_A, LAW_TSUJI, NORMAL_LAW, assemble, yield_pressure
 from granchain.config import apply_overrides, build_config
 from granchain.contact_laws import (
     HERTZ_LAW,
@@ -176,3 +176,23 @@ def test_thornton_in_a_tube_holder_yields_and_closes_the_account():
     assert "energy_dissipated_plastic" not in hertz.histories
     assert abs(np.abs(h["energy_error"]).max()
                - np.abs(hertz.histories["energy_error"]).max()) < 1e-6 * e_in
+
+
+def test_a_holders_thornton_law_below_yield_is_the_hertz_holders_bit_for_bit():
+    """issue 23 item 2: below yield Thornton is Hertz, and the projection gives Thornton's
+    A and gamma_n the Hertz holder's B_h = n c^(5/2) B and gamma_h = n c^(9/4) gamma_n as
+    the same floats: the reduced curved dem-fe chain in 2 tubes per side at 45 deg with
+    p_y = 30 GPa on the bead-guide role (no contact yields) gives the Hertz holder's sensor
+    force, guide deflection and energy error bit for bit, and no plastic work."""
+    holder = {k.replace(".", "__"): v for k, v in TUBES.items()}
+    hertz = dem.simulate(reduced_scene("dem-fe", **holder), "dem-fe").histories
+    scene = reduced_scene("dem-fe", contact__normal_law__steel_guide="thornton",
+                          contact__yield_pressure__steel_guide="30 GPa", **holder)
+    x = assemble(scene)
+    columns = [LAW_HERTZ_A, LAW_TSUJI]  # B_h, gamma_h
+    hertz_rows = assemble(reduced_scene("dem-fe", **holder)).params[x.guide][:, columns]
+    assert np.array_equal(x.params[x.guide][:, columns], hertz_rows)
+    got = dem.simulate(scene, "dem-fe").histories
+    for name in ("sensor_force", "guide_deflection", "energy_error"):
+        assert np.array_equal(got[name], hertz[name]), name
+    assert not got["energy_dissipated_plastic"].any()
