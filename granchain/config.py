@@ -1550,14 +1550,8 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
                        f"({shown(res.typed_or('analysis.window', analysis.window))})",
                        res.typed_or("analysis.arrival_at", analysis.arrival_at))
     chain_height = geometry.chain_height(guides.shape, 0.0, beads.count, beads.radius)
-    loose = isinstance(beads.radius, tuple) and scene.solver.settle and scene.gravity > 0
     for i, delta in enumerate(offsets):
         typed = res.typed_or(f"offsets[{i}]", delta)
-        if loose and delta > 0:  # tests/test_heterogeneous.py: Newton does not find it yet
-            raise res.fail(f"offsets[{i}]", "0 for a chain of unequal bead radii that settles "
-                           "(the settle does not yet find the equilibrium of a curved chain "
-                           "whose smaller beads have clearance: set solver.settle: false, or "
-                           "gravity: 0)", typed)
         # A half sine of N touching beads cannot bow out further than about a third of its
         # height before consecutive chords fold back; refuse long before that.
         if delta > 0.35 * chain_height:

@@ -26,7 +26,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
+from scipy.optimize import brentq, minimize
 
 Curve = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]  # s -> (x, dx/ds)
 
@@ -216,3 +216,118 @@ def scene_geometry(scene) -> ChainGeometry:
     g = scene.guides
     return build_geometry(g.shape, scene.offset, scene.beads.count, scene.beads.radius,
                           g.radius, g.clearance, g.elements, g.tube_cos)
+
+
+
+def _across(curve: Curve, bottom: float, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance of ``points`` (m, 2) from the centre line along its normal (+x side
+    positive, as ``_offset_point`` offsets) and that unit normal (m, 2): the closest point's
+    parameter by Newton on (p - c(s)) . c'(s) = 0 from s = y - bottom."""
+    x, y = points[:, 0], points[:, 1] - bottom
+    s = y.copy()
+    for _ in range(8):
+        f, fp = (np.asarray(a, float) for a in curve(s))
+        fpp = (np.asarray(curve(s + 1e-7)[1], float) - np.asarray(curve(s - 1e-7)[1], float)) / 2e-7
+        g = (x - f) * fp + (y - s)
+        dg = (x - f) * fpp - fp * fp - 1.0
+        s = s - g / dg
+    f, fp = (np.asarray(a, float) for a in curve(s))
+    norm = np.hypot(fp, 1.0)
+    normal = np.column_stack([1.0 / norm, -fp / norm])
+    return (x - f) * normal[:, 0] + (y - s) * normal[:, 1], normal
+
+
+def resting_placement(shape: str, offset: float, count: int, radius: Radii,
+                      guide_radius: float, clearance: float, height: float,
+                      weights: np.ndarray, tube_cos: float = 1.0) -> np.ndarray:
+    """The chain's rigid-contact rest state in its undeformed guides, centres (N, 2) top bead
+    first: the least gravity potential sum w_i y_i (``weights``: each bead's) of rigid beads
+    that neither overlap each other, the sensor face nor the guide lines (SLSQP). The settle's
+    first guess for a curved chain of unequal beads (models.settle): a bead with clearance
+    placed on the centre line has no lateral stiffness until it touches a guide, and where
+    it comes to rest (on the convex side, or across the channel near an end) is a global
+    question that Newton on the stiff contacts cannot answer by small steps.
+
+    The SLSQP start: each bead with clearance against the convex side's guide (a compressed
+    chain bulges: -sign x'' where the bead sits), bead N on the face, each next one touching
+    the one below."""
+    radii = np.array(radius if isinstance(radius, tuple) else (radius,) * count, float)
+    curve = centre_line(shape, offset, height)
+    span = guide_reach(_largest(radius), guide_radius, clearance, tube_cos)
+    gaps = span - np.array([guide_reach(r, guide_radius, 0.0, tube_cos) for r in radii])
+    bottom = float(radii[-1])
+    ds = 1e-6 * height
+
+    def track(i: int, t: float) -> tuple[float, float]:
+        at = min(max(t, 2.0 * ds), height - 2.0 * ds)  # an end of zero curvature: inside
+        bend = float(curve(at + ds)[1]) - float(curve(at - ds)[1])
+        side = -math.copysign(1.0, bend) if bend != 0.0 else 0.0
+        return _offset_point(curve, t, side * float(gaps[i]), bottom)
+
+    start = np.zeros((count, 2))
+    t = brentq(lambda u: track(count - 1, u)[1] - bottom, -height, height, xtol=1e-15)
+    start[-1] = track(count - 1, t)
+    for i in range(count - 2, -1, -1):
+        below, chord = start[i + 1], radii[i] + radii[i + 1]
+
+        def miss(u, i=i, below=below, chord=chord):
+            x, y = track(i, u)
+            return math.hypot(x - below[0], y - below[1]) - chord
+
+        t = brentq(miss, t, t + 2.0 * chord, xtol=1e-15)
+        start[i] = track(i, t)
+    scale = float(radii.max())  # unknowns in largest radii, the potential in chain weights
+    w = np.asarray(weights, float) / float(np.sum(weights))
+    chords = radii[:-1] + radii[1:]
+    pairs = np.arange(count - 1)
+
+    tight = gaps <= 1e-12 * scale  # no clearance: on the centre line (one equality, since
+    loose = ~tight  # two opposed inequalities are degenerate for SLSQP)
+    b = np.arange(count)
+
+    def cons(z):
+        p = z.reshape(count, 2) * scale
+        d = np.diff(p, axis=0)
+        across, _ = _across(curve, bottom, p)
+        return np.concatenate([(np.hypot(*d.T) - chords) / scale, (p[:, 1] - radii) / scale,
+                               ((gaps - across) / scale)[loose],
+                               ((gaps + across) / scale)[loose]])
+
+    def jac(z):
+        p = z.reshape(count, 2) * scale
+        d = np.diff(p, axis=0)
+        u = d / np.hypot(*d.T)[:, None]
+        j = np.zeros((2 * count - 1, 2 * count))
+        j[pairs, 2 * pairs + 2], j[pairs, 2 * pairs + 3] = u[:, 0], u[:, 1]
+        j[pairs, 2 * pairs], j[pairs, 2 * pairs + 1] = -u[:, 0], -u[:, 1]
+        j[count - 1 + b, 2 * b + 1] = 1.0  # every bead above the sensor face's plane
+        return np.vstack([j, -_normal_rows(p)[loose], _normal_rows(p)[loose]])
+
+    def _normal_rows(p):
+        _, normal = _across(curve, bottom, p)
+        rows = np.zeros((count, 2 * count))
+        rows[b, 2 * b], rows[b, 2 * b + 1] = normal[:, 0], normal[:, 1]
+        return rows
+
+    def centred(z):
+        return _across(curve, bottom, z.reshape(count, 2) * scale)[0][tight] / scale
+
+    def centred_jac(z):
+        return _normal_rows(z.reshape(count, 2) * scale)[tight]
+
+    constraints = [{"type": "ineq", "fun": cons, "jac": jac}]
+    if tight.any():
+        constraints.append({"type": "eq", "fun": centred, "jac": centred_jac})
+
+    objective = np.zeros(2 * count)
+    objective[1::2] = w
+    z0 = start.ravel() / scale
+    got = minimize(lambda z: float(objective @ (z - z0)), z0, jac=lambda z: objective,
+                   constraints=constraints, method="SLSQP",
+                   options={"maxiter": 1000, "ftol": 1e-14})
+    # SLSQP may end on a line-search failure at the optimum's rounding: kept when feasible
+    # (to 1e-9 radii, far below the contacts' static overlaps) and lower
+    if (cons(got.x).min() > -1e-9 and np.abs(centred(got.x)).max(initial=0.0) < 1e-9
+            and float(objective @ (got.x - z0)) < 0.0):
+        return got.x.reshape(count, 2) * scale
+    return start

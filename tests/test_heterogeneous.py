@@ -15,11 +15,18 @@ from granchain import assembly
 from granchain.assembly import LAW_HERTZ_A, LAW_MINDLIN, LAW_TSUJI, assemble
 from granchain.config import ConfigError, build_config
 from granchain.core.chain1d import integrate_chain1d
-from granchain.core.structs import Chain1dFixedSteps, chain1d_samples
+from granchain.core.dem2d import integrate_dem2d
+from granchain.core.structs import (
+    FLAG_FRICTION,
+    Chain1dFixedSteps,
+    Dem2dVerletRun,
+    chain1d_samples,
+    dem2d_histories,
+)
 from granchain.executors import SerialExecutor
 from granchain.geometry import build_geometry
-from granchain.models import chain1d, dem
-from granchain.models.base import normal_contacts
+from granchain.models import chain1d, dem, settle
+from granchain.models.base import SimulationError, normal_contacts
 from granchain.models.chain1d import build_chain
 from granchain.models.chain1d import initial_state as chain1d_initial_state
 from granchain.scene import assemble_stored, from_dict
@@ -356,19 +363,66 @@ def test_unequal_beads_settle_under_their_own_weights():
     assert soft.meta["settle_residual"] < 1e-6
 
 
-def test_a_curved_chain_of_unequal_radii_that_settles_is_refused():
-    """issue 23 item 7 (partial): the settle does not yet find the equilibrium of a curved
-    chain whose smaller beads have clearance; such a scene is refused at load in one line,
-    and runs without the settle."""
-    dimer = {"beads.count": 5, "beads.radius": {"repeat": ["9.53 mm", "6.35 mm"]}}
-    with pytest.raises(ConfigError) as info:
-        make_scene(dimer, mass=M, offset=4e-3)
-    assert str(info.value) == (
-        "<config>: offsets[0]: expected 0 for a chain of unequal bead radii that settles (the "
-        "settle does not yet find the equilibrium of a curved chain whose smaller beads have "
-        "clearance: set solver.settle: false, or gravity: 0), got 0.004")
-    run = dem.simulate(make_scene({**dimer, "solver.settle": False, "solver.t_end": "0.3 ms",
-                                   "guides.elements": 8}, mass=M, offset=4e-3), "dem-fe")
+CURVED_DIMER = {"beads.count": 5, "beads.radius": {"repeat": ["9.53 mm", "6.35 mm"]},
+                "guides.elements": 8, "solver.t_end": "0.3 ms"}
+
+
+@pytest.mark.parametrize("level", ["dem2d", "dem-fe"])
+def test_a_curved_chain_of_unequal_radii_settles_at_rest(level):
+    """issue 23 item 7: a curved dimer (its small beads with 3.2 mm clearance) settles: the
+    rigid beads' rest state (geometry.resting_placement) then Newton on the kernel's forces
+    give a stable equilibrium (residual below STATIC_ACCEPT bead weights, no negative
+    mode); every bead-bead and sensor contact is compressive and each small bead rests on a
+    guide (the guide force balancing it, pushing); from there the chain stays at rest
+    (striker away, friction on: bead speeds below 1e-4 m/s over 1 ms)."""
+    scene = make_scene({**CURVED_DIMER, "guides.rigid": level == "dem2d"}, mass=M, offset=4e-3)
+    s = dem.setup(scene, level)
+    x = dem.initial_state(s)
+    settle.settle_cache_clear()
+    diag = settle.settle(scene, s, x)
+    assert diag["settle_residual"] < settle.STATIC_ACCEPT
+    assert diag["settle_negative_modes"] == 0
+    flags = s.model.flags.copy()
+    flags[FLAG_FRICTION] = 0
+    p = settle._Static(scene, s, x, flags)
+    p.force(p.z())
+    fn = p.work.normal_force
+    assert (fn[1:] > 0.0).all()  # bead-bead and sensor contacts closed, pushing
+    weight = assemble(scene).mass[1:] * scene.gravity
+    pos = x.pos
+    for i in (1, 3):  # the small beads: the guide carries what the pairs and gravity leave
+        pairs = np.zeros(2)
+        for j, c in ((i - 1, i), (i + 1, i + 1)):
+            u = (pos[i] - pos[j]) / np.hypot(*(pos[i] - pos[j]))
+            pairs += fn[c] * u
+        guide = -(pairs + (0.0, -weight[i]))
+        assert np.hypot(*guide) > 1e-3 * weight[i]
+        assert np.abs(pos[i, 0] - s.geometry.beads[i, 0]) > 1e-3  # moved off the centre line
+    x.striker[:] = (1e3 * s.geometry.top + 1.0, 0.0)
+    dt = dem.stable_dt(scene, s)
+    steps = int(1e-3 / dt)
+    status, *_ = integrate_dem2d(s.model, x, Dem2dVerletRun(dt, steps, steps, steps, 1.0, 1e300),
+                                 dem2d_histories(1, 2, s.monitor))
+    assert status == 0 and np.abs(x.vel).max() < 1e-4
+    run = dem.simulate(scene, level)  # accepted at load now, and run from the settled state
+    assert run.meta["settle_residual"] < settle.STATIC_ACCEPT
+    assert run.histories["sensor_force"][0] == pytest.approx(weight.sum(), rel=1e-2)
+
+
+def test_a_curved_chain_whose_loose_beads_the_settle_cannot_place_fails_in_one_line():
+    """issue 23 item 7: where the settle still finds no rest state (a steep taper bent 2 cm,
+    whose last beads fold beside each other), the run fails in one line saying why and what
+    to set; it runs without the settle."""
+    taper = {"beads.count": 8, "beads.radius": {"taper": 0.9, "first": "9.53 mm"},
+             "guides.rigid": True, "solver.t_end": "0.2 ms"}
+    with pytest.raises(SimulationError) as info:
+        dem.simulate(make_scene(taper, mass=M, offset=0.02), "dem2d")
+    msg = str(info.value)
+    assert "\n" not in msg and msg.startswith(
+        "settle: no static equilibrium found for this curved chain of unequal radii")
+    assert msg.endswith("set solver.settle: false, or gravity: 0")
+    run = dem.simulate(make_scene({**taper, "solver.settle": False}, mass=M, offset=0.02),
+                       "dem2d")
     assert run.status == "ok"
 
 

@@ -42,7 +42,7 @@ from granchain.core.structs import (
     Dem2dVelocities,
 )
 from granchain.core.top_plate import TP_BASE, plate_place, top_plate_slaves
-from granchain.geometry import ChainGeometry
+from granchain.geometry import ChainGeometry, resting_placement
 from granchain.models.base import SimulationError
 from granchain.scene import Scene
 
@@ -512,6 +512,13 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int) -> dict:
     x.vel[:] = x.spin[:] = x.guide_vel[:] = 0.0
     p = _Static(scene, s, x, flags)
     placed = p.z()
+    loose = isinstance(scene.beads.radius, tuple) and scene.offset > 0.0
+    if loose:  # unequal radii, curved: the rigid beads' rest state (geometry), not the
+        # centre line, where a bead with clearance has no lateral stiffness
+        g = scene.guides
+        placed[:2 * n] = resting_placement(g.shape, scene.offset, n, scene.beads.radius,
+                                           g.radius, g.clearance, s.geometry.height,
+                                           x_static.mass[1:], g.tube_cos).ravel()
 
     def guess(frac: float) -> np.ndarray:
         # the 1-D preload at this fraction (contact c from the top carries c + 1 weights)
@@ -528,11 +535,19 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int) -> dict:
 
     z, res, iterations, steps, collapse = _continuation(p, guess, first, max_iter,
                                                         float(x_static.radius[1:].max()))
+    res = float(res / weight)
+    failed = collapse is not None or not np.isfinite(res) or res > static_accept(n)
+    if failed and loose:  # tests/test_heterogeneous.py: not a fold, the loose beads' rest
+        raise SimulationError(
+            f"settle: no static equilibrium found for this curved chain of unequal radii "
+            f"(residual {res:.3g} bead weights after {iterations} Newton iterations): from "
+            "the rigid beads' rest state Newton did not find where its loose beads rest (a "
+            "long taper, or one whose beads fold beside each other); set solver.settle: "
+            "false, or gravity: 0")
     if collapse is not None and beam:
         raise SimulationError(_buckling_message(scene, *collapse,
                                                 smallest_step=first * 0.5**RAMP_HALVINGS))
-    res = float(res / weight)
-    if collapse is not None or not np.isfinite(res) or res > static_accept(n):
+    if failed:
         raise SimulationError(f"settle: no static equilibrium found (residual {res:.3g} bead "
                               f"weights after {iterations} Newton iterations)")
     hess, _colours = p.hessian(z, p.force(z))
