@@ -3,12 +3,24 @@ sensor) of dem2d and dem-fe run core/normal_law.normal_force as chain1d's Verlet
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
+from granchain.assembly import assemble
 from granchain.config import ConfigError, apply_overrides, build_config
-from granchain.models import chain1d, dem
-from granchain.models.base import SimulationError
+from granchain.contact_laws import BY_ID
+from granchain.core.dem2d import integrate_dem2d
+from granchain.core.normal_law import PARAM_YIELD_OVERLAP, STATE_MAX_OVERLAP, plastic_total
+from granchain.core.structs import (
+    FLAG_FRICTION,
+    Dem2dVerletRun,
+    chain_laws_state,
+    dem2d_histories,
+)
+from granchain.models import chain1d, dem, settle
+from granchain.models.base import chain_laws
 
 STRAIGHT = {"offsets": [0.0]}
 # the paper's straight chain, the 113 g striker, Thornton on steel, rigid guides, one dt
@@ -65,21 +77,91 @@ def test_a_hertz_run_on_the_2d_levels_stores_no_plastic_history():
     assert "energy_dissipated_plastic" not in run.histories
 
 
-def test_a_chain_settled_past_yield_is_refused_on_the_2d_levels():
-    """issue 23 item 2: the 2-D levels settle by Hertz, so a chain whose weight already loads
-    a contact past its yield overlap is refused there in one line (chain1d settles on the
-    law's own loading curve and runs it)."""
-    scene = scene_of("contact.normal_law.steel_steel=thornton",
-                     "contact.yield_pressure=0.3 GPa", "guides.rigid=true",
-                     "solver.t_end=0.2 ms")
-    assert chain1d.simulate(scene).histories["energy_dissipated_plastic"][0] > 0.0
-    with pytest.raises(SimulationError) as err:
-        dem.simulate(scene, "dem2d")
-    message = str(err.value)
-    assert "\n" not in message
-    assert message.startswith("contact.normal_law thornton: the settled chain loads contact ")
-    assert message.endswith("and the 2-D levels settle by Hertz; set solver.settle: false or "
-                            "gravity: 0 (chain1d settles on the law's loading curve)")
+PAST_YIELD = ("contact.normal_law.steel_steel=thornton", "contact.yield_pressure=0.3 GPa",
+              "solver.t_end=0.2 ms")
+
+
+@pytest.mark.parametrize(("level", "offset"), [("dem2d", 0.0), ("dem2d", 0.0405),
+                                               ("dem-fe", 0.0405)])
+def test_a_chain_settled_past_yield_rests_on_its_loading_curve_on_the_2d_levels(level, offset):
+    """issue 23 item 2: a chain whose weight loads its contacts past yield (p_y = 0.3 GPa)
+    settles on the 2-D levels on each contact's loading curve: every settled overlap is the
+    twin's loading-curve inverse of the kernel's static force on it (1e-9), the law state
+    is what that overlap implies (largest overlap = it), the straight chain's static forces
+    are its weights; the plastic work at t = 0 (the settle's, booked in the channel's first
+    sample) is the twin's loading minus unloading area at those overlaps (1e-9, and
+    chain1d's on the straight chain); from there the chain stays at rest and yields no
+    further; the run's energy account closes (1e-5 of the impact energy: Hertz's on the
+    same scene is 6e-6)."""
+    scene = build_config(apply_overrides({"offsets": [offset]}, (
+        *PAST_YIELD, f"guides.rigid={'true' if level == 'dem2d' else 'false'}"))).scenes[0]
+    s = dem.setup(scene, level)
+    x = dem.initial_state(s)
+    laws = chain_laws_state(chain_laws(scene))
+    settle.settle_cache_clear()
+    diag = settle.settle(scene, s, x, laws=laws)
+    assert diag["settle_residual"] < settle.STATIC_ACCEPT
+    flags = s.model.flags.copy()
+    flags[FLAG_FRICTION] = 0
+    states = laws.state.copy()
+    p = settle._Static(scene, s, x, flags, laws)
+    p.force(p.z())
+    assert np.array_equal(laws.state, states)  # what the settled overlaps imply
+    fn, overlap = p.work.normal_force[1:], p.overlaps(p.z())  # contacts 1..N
+    n = scene.beads.count
+    for c in range(1, n + 1):
+        law = BY_ID[int(laws.law[c])]
+        assert overlap[c - 1] == pytest.approx(law.overlap_at_force(laws.params[c], fn[c - 1]),
+                                               rel=1e-9)
+        # (the kernel's distance and numpy's hypot differ in rounding)
+        assert laws.state[c, STATE_MAX_OVERLAP] == pytest.approx(overlap[c - 1], rel=1e-9)
+    # past yield below the top contact (which carries one bead, less on the curved chain)
+    assert (laws.state[2:, STATE_MAX_OVERLAP] > laws.params[2:, PARAM_YIELD_OVERLAP]).all()
+    if offset == 0.0:
+        weights = np.cumsum(assemble(scene).mass[1:]) * scene.gravity
+        assert fn == pytest.approx(weights, rel=1e-6)
+    areas = math.fsum(BY_ID[int(laws.law[c])].work_at_overlap(laws.params[c], overlap[c - 1])
+                      - BY_ID[int(laws.law[c])].rebound_energy(laws.params[c], overlap[c - 1])
+                      for c in range(1, n + 1))
+    assert plastic_total(laws) == pytest.approx(areas, rel=1e-9)
+    x.striker[:] = (1e3 * s.geometry.top + 1.0, 0.0)  # striker away: the chain stays put
+    dt = dem.stable_dt(scene, s)
+    steps = int(5e-4 / dt)
+    status, *_ = integrate_dem2d(s.model, x, Dem2dVerletRun(dt, steps, steps, steps, 1.0, 1e300),
+                                 dem2d_histories(1, 2, s.monitor), laws)
+    assert status == 0 and np.abs(x.vel).max() < 1e-4
+    assert plastic_total(laws) == pytest.approx(areas, rel=1e-9)
+    run = dem.simulate(scene, level)
+    h = run.histories
+    assert h["energy_dissipated_plastic"][0] == pytest.approx(areas, rel=1e-9)
+    if offset == 0.0:
+        ref = chain1d.simulate(scene).histories
+        assert h["energy_dissipated_plastic"][0] == pytest.approx(
+            ref["energy_dissipated_plastic"][0], rel=1e-9)
+    e_in = run.meta["impact_energy_J"]
+    assert h["energy_dissipated_plastic"][-1] > h["energy_dissipated_plastic"][0]
+    assert np.abs(h["energy_error"]).max() < 1e-5 * e_in
+
+
+def test_the_settled_state_is_cached_per_law():
+    """issue 23 item 2: the settle's cache key holds the contacts' law rows: the same scene
+    with Hertz and with Thornton past yield settles twice (different states), and the
+    Thornton one again comes from the cache with its law state."""
+    base = ("guides.rigid=true", "solver.t_end=0.2 ms")
+    hertz = build_config(apply_overrides(STRAIGHT, base)).scenes[0]
+    thornton = build_config(apply_overrides(STRAIGHT, (*base, *PAST_YIELD))).scenes[0]
+    settle.settle_cache_clear()
+    got = []
+    for scene in (hertz, thornton, thornton):
+        s = dem.setup(scene, "dem2d")
+        x = dem.initial_state(s)
+        laws = chain_laws_state(chain_laws(scene))
+        diag = settle.settle(scene, s, x, laws=laws)
+        got.append((diag["settle_cached"], x.pos.copy(), None if laws is None else laws.state))
+    assert [g[0] for g in got] == [0, 0, 1]
+    assert not np.array_equal(got[0][1], got[1][1])
+    assert np.array_equal(got[1][1], got[2][1]) and np.array_equal(got[1][2], got[2][2])
+    settle.settle_cache_clear()
 
 
 def test_a_straight_thornton_dimer_is_the_same_on_chain1d_and_dem2d():

@@ -35,7 +35,6 @@ import numpy as np
 
 from granchain import probes, viscoelastic
 from granchain.assembly import LAW_FRICTION, LAW_HERTZ_A, assemble
-from granchain.contact_laws import BY_ID, PARAM_YIELD_OVERLAP, STATE_MAX_OVERLAP
 from granchain.core import load_kernel, top_plate
 from granchain.core.beam import E_L, Frame, build_frame
 from granchain.core.dem2d import integrate_dem2d
@@ -51,7 +50,6 @@ from granchain.core.structs import (
     PAIR_HERTZ,
     SEARCH_XI,
     TANGENTIAL_COLUMNS,
-    Chain1dLaws,
     Dem2dContacts,
     Dem2dDopri5Run,
     Dem2dGuides,
@@ -316,34 +314,6 @@ def initial_state(s: DemSetup) -> Dem2dState:
                       visco=visco_state(s.frame.elem_nodes.shape[0], s.model.guides.arms))
 
 
-def _check_preload(scene: Scene, s: DemSetup, x: Dem2dState, run: Dem2dVerletRun,
-                   laws: Chain1dLaws | None, guides: Chain1dLaws | None) -> None:
-    """The settle (models.settle) solves the statics by Hertz: a law that yields is refused
-    where the settled chain already loads a contact past its yield (below it, Thornton is
-    Hertz and the settled state is the law's own). The kernel's own t = 0 evaluation, no
-    step, on copies, says where."""
-    if laws is None and guides is None:
-        return
-    copies = [None if t is None else Chain1dLaws(t.law, t.params, t.state.copy())
-              for t in (laws, guides)]
-    probe = dem2d_histories(1, 1, s.monitor)
-    integrate_dem2d(s.model, Dem2dState(*(a.copy() for a in x)), run._replace(n_steps=0),
-                    probe, *copies)
-    if probe.dissipated_plastic[0] <= 0.0:
-        return
-    for t, where in zip(copies, ("contact {}", "bead-guide pair {}"), strict=True):
-        if t is None:
-            continue
-        past = np.flatnonzero(t.state[:, STATE_MAX_OVERLAP] > t.params[:, PARAM_YIELD_OVERLAP])
-        if past.size:
-            law = BY_ID[int(t.law[past[0]])]
-            raise SimulationError(
-                f"contact.normal_law {law.name}: the settled chain loads {where.format(past[0])} "
-                f"past its yield overlap {t.params[past[0], PARAM_YIELD_OVERLAP]:.3g} m, and "
-                "the 2-D levels settle by Hertz; set solver.settle: false or gravity: 0 "
-                "(chain1d settles on the law's loading curve)")
-
-
 def simulate(scene: Scene, level: str) -> RunResult:
     """Run ``scene`` at ``level``; base.simulate, the entry point, has checked
     that the level runs the scene's integrator."""
@@ -359,11 +329,17 @@ def simulate(scene: Scene, level: str) -> RunResult:
     every, slow_every = p.strides["t"], p.strides["t_guide"]
     check_step_budget(scene, n_steps, dt, t_end, _budget_hint(scene, p))  # before the settle
     x = initial_state(s)
+    # the pair contacts' and the bead-guide contacts' laws (None: all Hertz, the kernel's
+    # Hertz calls alone); verlet only (config refuses the rest: contact_laws twins). The
+    # settle leaves in their states what the settled overlaps imply (past yield: the
+    # unloading curve from there), so the impact starts on the right curve.
+    laws = chain_laws_state(chain_laws(scene))
+    guides = chain_laws_state(guide_laws(scene, s.model.guides.guide_elems.shape[0]))
     diag = {}
     if scene.solver.settle and scene.gravity > 0:
-        diag = settle(scene, s, x)
+        diag = settle(scene, s, x, laws=laws, guide_laws=guides)
         if scene.sensor_spring:
-            diag.update(settle_sensor_cap(scene, s, x))
+            diag.update(settle_sensor_cap(scene, s, x, laws, guides))
     x.striker[:] = (x.pos[0, 1] + s.model.bodies.beads[0, BEAD_RADIUS],
                     -scene.striker.impact_velocity)
     x.tan_pairs[:] = 0.0
@@ -385,11 +361,6 @@ def simulate(scene: Scene, level: str) -> RunResult:
     else:
         run = Dem2dVerletRun(dt=dt, n_steps=n_steps, fast_every=every, slow_every=slow_every,
                              energy_scale=e_in, energy_tolerance=tolerance)
-        # the pair contacts' laws (None: all Hertz, the kernel's Hertz calls alone); verlet
-        # only (config refuses the rest: contact_laws twins)
-        laws = chain_laws_state(chain_laws(scene))
-        guides = chain_laws_state(guide_laws(scene, s.model.guides.guide_elems.shape[0]))
-        _check_preload(scene, s, x, run, laws, guides)
         args = (s.model, x, run, out, laws, guides)
         kernel_load = load_kernel(integrate_dem2d, *args)
         start = time.perf_counter()

@@ -21,10 +21,11 @@ from scipy.sparse.linalg import splu
 
 from granchain import viscoelastic
 from granchain.assembly import LAW_HERTZ_A, assemble
-from granchain.contact_laws import HERTZ_LAW
+from granchain.contact_laws import BY_ID, HERTZ_LAW
 from granchain.core.beam import Frame
 from granchain.core.colouring import greedy_colouring
 from granchain.core.dem2d import dem2d_energy, dem2d_forces, dem2d_work
+from granchain.core.normal_law import plastic_total
 from granchain.core.structs import (
     BEAD_RADIUS,
     CAP_DISPLACEMENT,
@@ -37,6 +38,7 @@ from granchain.core.structs import (
     FLAG_FRICTION,
     GUIDE_LONGEST_ELEMENT,
     PAIR_HERTZ,
+    Chain1dLaws,
     Dem2dModel,
     Dem2dState,
     Dem2dVelocities,
@@ -93,10 +95,20 @@ class _Static:
     Unknowns z = (bead centres, free guide DOF); the residual r(z) = bead forces and guide
     nodal forces = -dPi/dz, Pi the potential energy (contacts, guide strain, gravity). Every
     r and Pi is one ``dem2d_forces`` / ``dem2d_energy`` call (counted in ``evaluations``).
+
+    ``laws`` / ``guide_laws`` (structs.Chain1dLaws, or None: Hertz, the kernel's Hertz calls
+    as before the law interface): the contacts' own laws on their loading curves, as
+    monotone loading from the unloaded chain gives them. Each evaluation starts from a zero
+    law state, so a contact's force is its loading curve's F_load(delta) and its energy the
+    loading work W_load(delta) (the law's stored energy plus the work of yielding,
+    ``plastic_total``): Pi's gradient is still minus the forces. The states left after an
+    evaluation are the ones that overlap implies (the largest overlap, the unloading curve).
     """
 
-    def __init__(self, scene: Scene, s: SettleSetup, x: Dem2dState, flags: np.ndarray):
+    def __init__(self, scene: Scene, s: SettleSetup, x: Dem2dState, flags: np.ndarray,
+                 laws: Chain1dLaws | None = None, guide_laws: Chain1dLaws | None = None):
         self.s, self.x = s, x
+        self.laws, self.guide_laws = laws, guide_laws
         n = self.n = scene.beads.count
         self.model = s.model._replace(flags=flags)
         self.work = dem2d_work(n, s.frame.n_dof)
@@ -133,20 +145,37 @@ class _Static:
         if self.plate.size:  # the guides' top ends follow the plate
             plate_place(self.plate, self.x.guide_dof)
 
+    def _loaded(self) -> None:
+        """The laws' states from the unloaded contact (the loading curve at every call)."""
+        for t in (self.laws, self.guide_laws):
+            if t is not None:
+                t.state[:] = 0.0
+
     def force(self, z: np.ndarray) -> np.ndarray:
         self.put(z)
-        dem2d_forces(self.model, self.x, self.springs, 0.0, self.work)
+        if self.laws is None and self.guide_laws is None:
+            dem2d_forces(self.model, self.x, self.springs, 0.0, self.work)
+        else:
+            self._loaded()
+            dem2d_forces(self.model, self.x, self.springs, 0.0, self.work, self.laws,
+                         self.guide_laws)
         fb, fg = self.work.bead_force, self.work.guide_force
         fb[:, 1] += (1.0 - self.frac) * self.weights  # the part of gravity not yet on
         self.evaluations += 1
         return np.concatenate([fb.ravel(), fg[self.free]])
 
     def energy(self, z: np.ndarray) -> float:
-        self.put(z)
-        self.evaluations += 1
         out = np.zeros(ENERGY_ENTRIES)
-        dem2d_energy(self.model, self.x, self.work, out)
-        pi = out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY]
+        if self.laws is None and self.guide_laws is None:
+            self.put(z)
+            dem2d_energy(self.model, self.x, self.work, out)
+            pi = out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY]
+        else:  # the states at these overlaps, then stored energy + work of yielding
+            self.force(z)
+            dem2d_energy(self.model, self.x, self.work, out, self.laws, self.guide_laws)
+            pi = out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY] + sum(
+                plastic_total(t) for t in (self.laws, self.guide_laws) if t is not None)
+        self.evaluations += 1
         if isinstance(self.weights, float):
             return pi - (1.0 - self.frac) * self.weights * float(z[1:2 * self.n:2].sum())
         return pi - (1.0 - self.frac) * float(self.weights @ z[1:2 * self.n:2])
@@ -418,18 +447,28 @@ def _continuation(p: _Static, guess, first: float, max_iter: int, radius: float)
 _SETTLED: collections.OrderedDict = collections.OrderedDict()
 
 
-def _settle_key(scene: Scene, s: SettleSetup, max_iter: int) -> tuple:
+def _settle_key(scene: Scene, s: SettleSetup, max_iter: int, laws: Chain1dLaws | None,
+                guide_laws: Chain1dLaws | None) -> tuple:
     """Everything the settled state depends on: the placement and the guides (offset, beads,
     guides, as in ``_guides``), the static model (a hash of the assembly's arrays: every
     body and every contact law, whatever law a row has; and of the kernel's contact
-    tables), gravity and whether the guides are integrated. The hash holds more than the
+    tables; and of the law rows, ids and parameters, where a law is not Hertz: the assembly's
+    law column is Hertz's whatever the law), gravity and whether the guides are integrated.
+    The hash holds more than the
     static forces need (the striker, damping), so a sweep's strikers settle once each:
     a few Newton solves, never a stale state."""
     contacts = s.model.contacts
     tables = hashlib.sha256(np.ascontiguousarray(contacts.pairs[1:, PAIR_HERTZ]).tobytes()
                             + np.ascontiguousarray(contacts.guide).tobytes()).hexdigest()
-    return (scene.offset, scene.beads, scene.guides, bool(s.model.flags[FLAG_BEAM]),
-            scene.gravity, _static_digest(scene), tables, max_iter)
+    key = (scene.offset, scene.beads, scene.guides, bool(s.model.flags[FLAG_BEAM]),
+           scene.gravity, _static_digest(scene), tables, max_iter)
+    if laws is None and guide_laws is None:
+        return key
+    h = hashlib.sha256()
+    for t in (laws, guide_laws):
+        h.update(b"-" if t is None else np.ascontiguousarray(t.law).tobytes()
+                 + np.ascontiguousarray(t.params).tobytes())
+    return (*key, h.hexdigest())
 
 
 def _static_digest(scene: Scene) -> str:
@@ -448,10 +487,16 @@ def settle_cache_clear() -> None:
     _SETTLED.clear()
 
 
-def settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int = RAMP_ITERATIONS) -> dict:
+def settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int = RAMP_ITERATIONS,
+           laws: Chain1dLaws | None = None, guide_laws: Chain1dLaws | None = None) -> dict:
     """Static equilibrium under gravity (frictionless, striker away), in place: the beads'
     centres and the guide DOF, from the placed chain (a fresh state). Returns
     diagnostics; raises SimulationError where no equilibrium continues the load path.
+
+    ``laws`` / ``guide_laws``: the contacts' normal laws where they are not Hertz (as the
+    kernel takes them); the settle minimises on their loading curves (``_Static``) and
+    leaves in their states what the settled overlaps imply (a contact past yield on the
+    unloading curve from its settled overlap), for the run to start from.
 
     The frictionless forces are exactly minus the gradient of the potential energy
     (contacts, guide strain, gravity), so the equilibrium is its minimum. Soft guides: a
@@ -467,27 +512,31 @@ def settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int = RAMP_ITE
     """
     fresh = (np.array_equal(x.pos, s.geometry.beads) and not x.guide_dof.any()
              and np.array_equal(x.guide_element, s.start_elements))
-    key = _settle_key(scene, s, max_iter) if fresh else None
+    key = _settle_key(scene, s, max_iter, laws, guide_laws) if fresh else None
     if key is not None and key in _SETTLED:
         _SETTLED.move_to_end(key)
         got = _SETTLED[key]
         if isinstance(got, str):
             raise SimulationError(got)
-        pos, u, guide_element, guide_search, diag = got
+        pos, u, guide_element, guide_search, states, diag = got
         x.pos[:], x.guide_dof[:], x.guide_element[:], x.guide_search[:] = (
             pos, u, guide_element, guide_search)
+        for t, state in zip((laws, guide_laws), states, strict=True):
+            if t is not None:
+                t.state[:] = state
         x.vel[:] = x.spin[:] = x.guide_vel[:] = 0.0
         x.striker[:] = (1e3 * s.geometry.top + 1.0, 0.0)
         return {**diag, "settle_cached": 1}
     try:
-        diag = _settle(scene, s, x, max_iter)
+        diag = _settle(scene, s, x, max_iter, laws, guide_laws)
     except SimulationError as err:
         if key is not None:
             _remember(key, str(err))
         raise
     if key is not None:
+        states = tuple(None if t is None else t.state.copy() for t in (laws, guide_laws))
         _remember(key, (x.pos.copy(), x.guide_dof.copy(), x.guide_element.copy(),
-                        x.guide_search.copy(), diag))
+                        x.guide_search.copy(), states, diag))
     return {**diag, "settle_cached": 0}
 
 
@@ -497,7 +546,8 @@ def _remember(key: tuple, value) -> None:
         _SETTLED.popitem(last=False)
 
 
-def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int) -> dict:
+def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int,
+            laws: Chain1dLaws | None, guide_laws: Chain1dLaws | None) -> dict:
     n = scene.beads.count
     hertz = s.model.contacts.pairs[:, PAIR_HERTZ]
     x_static = assemble(scene)
@@ -510,7 +560,7 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int) -> dict:
     flags[FLAG_FRICTION] = 0
     x.striker[:] = (1e3 * s.geometry.top + 1.0, 0.0)  # striker out of reach
     x.vel[:] = x.spin[:] = x.guide_vel[:] = 0.0
-    p = _Static(scene, s, x, flags)
+    p = _Static(scene, s, x, flags, laws, guide_laws)
     placed = p.z()
     loose = isinstance(scene.beads.radius, tuple) and scene.offset > 0.0
     if loose:  # unequal radii, curved: the rigid beads' rest state (geometry), not the
@@ -522,7 +572,10 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int) -> dict:
 
     def guess(frac: float) -> np.ndarray:
         # the 1-D preload at this fraction (contact c from the top carries c + 1 weights)
-        if x_static.uniform:  # the operations as they always were (the reversed weights
+        if laws is not None:  # each contact's own loading curve (contact_laws twins)
+            below = np.array([BY_ID[int(laws.law[i + 1])].overlap_at_force(
+                laws.params[i + 1], above[i] * frac * scene.gravity) for i in range(n)])
+        elif x_static.uniform:  # the operations as they always were (the reversed weights
             # n - i: only a starting point, which Newton leaves; kept for the bits)
             below = np.array([HERTZ_LAW.overlap_at_force(
                 HERTZ_LAW.coefficient_row(hertz[i + 1]), (n - i) * frac * weight)
@@ -561,15 +614,18 @@ SENSOR_CAP_ITERATIONS = 8  # settle_sensor_cap: fixed-point rounds on the cap's 
 SENSOR_CAP_TOLERANCE = 1e-9  # ... until it moves by less than this fraction of itself
 
 
-def settle_sensor_cap(scene: Scene, s: SettleSetup, x: Dem2dState) -> dict:
+def settle_sensor_cap(scene: Scene, s: SettleSetup, x: Dem2dState,
+                      laws: Chain1dLaws | None = None,
+                      guide_laws: Chain1dLaws | None = None) -> dict:
     """The settled state ``x`` (``settle``'s, on a fixed face) moved onto the sensor cap:
     the cap compressed by the static force F0 on it, w = -F0 / k_s, and the chain in
     equilibrium on the face at w (Newton from the fixed-face state). F0 depends on w only
     through the guides (in rigid straight guides not at all), far below k_s, so the fixed
-    point w = -F0(w) / k_s converges in a few rounds. Returns diagnostics."""
+    point w = -F0(w) / k_s converges in a few rounds (on the contacts' loading curves, with
+    ``laws`` / ``guide_laws`` as ``settle`` takes them). Returns diagnostics."""
     flags = s.model.flags.copy()
     flags[FLAG_FRICTION] = 0
-    p = _Static(scene, s, x, flags)
+    p = _Static(scene, s, x, flags, laws, guide_laws)
     z = p.z()
     tol = STATIC_TOLERANCE * p.weight
     accept = static_accept(p.n) * p.weight
