@@ -409,6 +409,23 @@ def test_a_curved_chain_of_unequal_radii_settles_at_rest(level):
     assert run.histories["sensor_force"][0] == pytest.approx(weight.sum(), rel=1e-2)
 
 
+def test_the_dimer_config_chain_settles_at_the_paper_offset_in_rigid_guides():
+    """issue 23 item 7: configs/dimer.yaml's chain (20 beads, 9.53 / 4.76 mm) bent to the
+    paper's 40.5 mm in rigid guides settles from the rigid beads' rest state to a stable
+    minimum (residual below static_accept, no negative mode) in at most 12 Newton
+    iterations, every small bead moved off the centre line onto a guide."""
+    scene = make_scene({"beads.count": 20, "beads.radius": {"repeat": ["9.53 mm", "4.76 mm"]},
+                        "guides.rigid": True, "solver.t_end": "0.2 ms"}, mass=M, offset=0.0405)
+    s = dem.setup(scene, "dem2d")
+    x = dem.initial_state(s)
+    settle.settle_cache_clear()
+    diag = settle.settle(scene, s, x)
+    assert diag["settle_residual"] < settle.static_accept(20)
+    assert diag["settle_negative_modes"] == 0 and diag["settle_iterations"] <= 12
+    assert (np.abs(x.pos[1::2, 0] - s.geometry.beads[1::2, 0]) > 1e-3).all()
+    settle.settle_cache_clear()
+
+
 def test_a_curved_chain_whose_loose_beads_the_settle_cannot_place_fails_in_one_line():
     """issue 23 item 7: where the settle still finds no rest state (a steep taper bent 2 cm,
     whose last beads fold beside each other), the run fails in one line saying why and what

@@ -590,13 +590,15 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int,
                                                         float(x_static.radius[1:].max()))
     res = float(res / weight)
     failed = collapse is not None or not np.isfinite(res) or res > static_accept(n)
-    if failed and loose:  # tests/test_heterogeneous.py: not a fold, the loose beads' rest
+    if failed and loose:  # tests/test_heterogeneous.py: the loose beads' rest, not a fold
+        where = ("" if collapse is None or collapse[0] >= 1.0
+                 else f", the load path ending at {100 * collapse[0]:.2g}% of gravity")
         raise SimulationError(
             f"settle: no static equilibrium found for this curved chain of unequal radii "
-            f"(residual {res:.3g} bead weights after {iterations} Newton iterations): from "
-            "the rigid beads' rest state Newton did not find where its loose beads rest (a "
-            "long taper, or one whose beads fold beside each other); set solver.settle: "
-            "false, or gravity: 0")
+            f"(residual {res:.3g} bead weights after {iterations} Newton iterations{where}): "
+            "from the rigid beads' rest state Newton did not find where its loose beads rest "
+            "(a steep taper whose beads fold beside each other, or a load path in soft "
+            "guides it cannot follow); set solver.settle: false, or gravity: 0")
     if collapse is not None and beam:
         raise SimulationError(_buckling_message(scene, *collapse,
                                                 smallest_step=first * 0.5**RAMP_HALVINGS))
