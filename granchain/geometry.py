@@ -237,12 +237,30 @@ def _across(curve: Curve, bottom: float, points: np.ndarray) -> tuple[np.ndarray
     return (x - f) * normal[:, 0] + (y - s) * normal[:, 1], normal
 
 
+# the rows of RestingChain: bead k's contact with bead k + 1, bead k on the sensor face's
+# plane, bead k against the +x guide line, against the -x one, on the centre line (no
+# clearance: the side is the force's sign)
+REST_PAIR, REST_FACE, REST_PLUS, REST_MINUS, REST_CENTRED = range(5)
+
+
+@dataclass
+class RestingChain:
+    """``resting_placement``: the rigid beads' rest state and its contacts."""
+
+    centres: np.ndarray  # (N, 2), top bead first
+    kind: np.ndarray  # (m,) REST_* of each constraint row
+    bead: np.ndarray  # (m,) its bead (REST_PAIR: the upper of the two)
+    force: np.ndarray  # (m,) its contact force, N (>= 0; signed for REST_CENTRED)
+    jacobian: np.ndarray  # (m, 2N): d(gap of the row) / d(centres), gaps in m
+
+
 def resting_placement(shape: str, offset: float, count: int, radius: Radii,
                       guide_radius: float, clearance: float, height: float,
-                      weights: np.ndarray, tube_cos: float = 1.0) -> np.ndarray:
+                      weights: np.ndarray, tube_cos: float = 1.0) -> RestingChain:
     """The chain's rigid-contact rest state in its undeformed guides, centres (N, 2) top bead
-    first: the least gravity potential sum w_i y_i (``weights``: each bead's) of rigid beads
-    that neither overlap each other, the sensor face nor the guide lines (SLSQP). The settle's
+    first: the least gravity potential sum w_i y_i (``weights``: each bead's, N) of rigid
+    beads that neither overlap each other, the sensor face's plane nor the guide lines
+    (SLSQP), with each contact's force (its Lagrange multiplier). The settle's
     first guess for a curved chain of unequal beads (models.settle): a bead with clearance
     placed on the centre line has no lateral stiffness until it touches a guide, and where
     it comes to rest (on the convex side, or across the channel near an end) is a global
@@ -316,8 +334,13 @@ def resting_placement(shape: str, offset: float, count: int, radius: Radii,
         return _normal_rows(z.reshape(count, 2) * scale)[tight]
 
     constraints = [{"type": "ineq", "fun": cons, "jac": jac}]
-    if tight.any():
-        constraints.append({"type": "eq", "fun": centred, "jac": centred_jac})
+    if tight.any():  # (SLSQP orders the multipliers: equalities first)
+        constraints.insert(0, {"type": "eq", "fun": centred, "jac": centred_jac})
+    kind = np.concatenate([np.full(count - 1, REST_PAIR), np.full(count, REST_FACE),
+                           np.full(loose.sum(), REST_PLUS), np.full(loose.sum(), REST_MINUS)])
+    bead = np.concatenate([pairs, b, b[loose], b[loose]])
+    kind = np.concatenate([np.full(tight.sum(), REST_CENTRED), kind])
+    bead = np.concatenate([b[tight], bead])
 
     objective = np.zeros(2 * count)
     objective[1::2] = w
@@ -327,7 +350,10 @@ def resting_placement(shape: str, offset: float, count: int, radius: Radii,
                    options={"maxiter": 1000, "ftol": 1e-14})
     # SLSQP may end on a line-search failure at the optimum's rounding: kept when feasible
     # (to 1e-9 radii, far below the contacts' static overlaps) and lower
-    if (cons(got.x).min() > -1e-9 and np.abs(centred(got.x)).max(initial=0.0) < 1e-9
-            and float(objective @ (got.x - z0)) < 0.0):
-        return got.x.reshape(count, 2) * scale
-    return start
+    if not (cons(got.x).min() > -1e-9 and np.abs(centred(got.x)).max(initial=0.0) < 1e-9
+            and float(objective @ (got.x - z0)) < 0.0):  # the start, its forces unknown
+        return RestingChain(start, kind[:0], bead[:0], np.zeros(0), np.zeros((0, 2 * count)))
+    rows = [centred_jac(got.x)] if tight.any() else []
+    jacobian = np.vstack([*rows, jac(got.x)])
+    force = np.asarray(got.multipliers, float) * float(np.sum(weights))
+    return RestingChain(got.x.reshape(count, 2) * scale, kind, bead, force, jacobian)

@@ -412,7 +412,7 @@ def test_a_curved_chain_of_unequal_radii_settles_at_rest(level):
 def test_the_dimer_config_chain_settles_at_the_paper_offset_in_rigid_guides():
     """issue 23 item 7: configs/dimer.yaml's chain (20 beads, 9.53 / 4.76 mm) bent to the
     paper's 40.5 mm in rigid guides settles from the rigid beads' rest state to a stable
-    minimum (residual below static_accept, no negative mode) in at most 12 Newton
+    minimum (residual below static_accept, no negative mode) in at most 6 Newton
     iterations, every small bead moved off the centre line onto a guide."""
     scene = make_scene({"beads.count": 20, "beads.radius": {"repeat": ["9.53 mm", "4.76 mm"]},
                         "guides.rigid": True, "solver.t_end": "0.2 ms"}, mass=M, offset=0.0405)
@@ -421,23 +421,24 @@ def test_the_dimer_config_chain_settles_at_the_paper_offset_in_rigid_guides():
     settle.settle_cache_clear()
     diag = settle.settle(scene, s, x)
     assert diag["settle_residual"] < settle.static_accept(20)
-    assert diag["settle_negative_modes"] == 0 and diag["settle_iterations"] <= 12
+    assert diag["settle_negative_modes"] == 0 and diag["settle_iterations"] <= 6
     assert (np.abs(x.pos[1::2, 0] - s.geometry.beads[1::2, 0]) > 1e-3).all()
     settle.settle_cache_clear()
 
 
-def test_a_curved_chain_whose_loose_beads_the_settle_cannot_place_fails_in_one_line():
-    """issue 23 item 7: where the settle still finds no rest state (a steep taper bent 2 cm,
-    whose last beads fold beside each other), the run fails in one line saying why and what
+def test_a_curved_chain_whose_foot_folds_fails_in_one_line():
+    """issue 23 item 7: a steep taper bent 2 cm comes to rest with its last two beads side by
+    side on the sensor face (the rigid rest state says so), which the 2-D levels cannot
+    hold (bead N alone has a face contact): the run fails in one line saying why and what
     to set; it runs without the settle."""
     taper = {"beads.count": 8, "beads.radius": {"taper": 0.9, "first": "9.53 mm"},
              "guides.rigid": True, "solver.t_end": "0.2 ms"}
     with pytest.raises(SimulationError) as info:
         dem.simulate(make_scene(taper, mass=M, offset=0.02), "dem2d")
-    msg = str(info.value)
-    assert "\n" not in msg and msg.startswith(
-        "settle: no static equilibrium found for this curved chain of unequal radii")
-    assert msg.endswith("set solver.settle: false, or gravity: 0")
+    assert str(info.value) == (
+        "settle: this curved chain of unequal radii comes to rest with bead 7 beside bead 8 on "
+        "the sensor face (its foot folds: the rigid beads' rest state), which the 2-D levels "
+        "do not model (bead 8 alone touches the face); set solver.settle: false, or gravity: 0")
     run = dem.simulate(make_scene({**taper, "solver.settle": False}, mass=M, offset=0.02),
                        "dem2d")
     assert run.status == "ok"

@@ -36,6 +36,7 @@ from granchain.core.structs import (
     ENERGY_STRAIN,
     FLAG_BEAM,
     FLAG_FRICTION,
+    GUIDE_HERTZ,
     GUIDE_LONGEST_ELEMENT,
     PAIR_HERTZ,
     Chain1dLaws,
@@ -44,7 +45,14 @@ from granchain.core.structs import (
     Dem2dVelocities,
 )
 from granchain.core.top_plate import TP_BASE, plate_place, top_plate_slaves
-from granchain.geometry import ChainGeometry, resting_placement
+from granchain.geometry import (
+    REST_CENTRED,
+    REST_FACE,
+    REST_PAIR,
+    ChainGeometry,
+    RestingChain,
+    resting_placement,
+)
 from granchain.models.base import SimulationError
 from granchain.scene import Scene
 
@@ -566,11 +574,23 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int,
     if loose:  # unequal radii, curved: the rigid beads' rest state (geometry), not the
         # centre line, where a bead with clearance has no lateral stiffness
         g = scene.guides
-        placed[:2 * n] = resting_placement(g.shape, scene.offset, n, scene.beads.radius,
-                                           g.radius, g.clearance, s.geometry.height,
-                                           x_static.mass[1:], g.tube_cos).ravel()
+        rest = resting_placement(g.shape, scene.offset, n, scene.beads.radius, g.radius,
+                                 g.clearance, s.geometry.height,
+                                 x_static.mass[1:] * scene.gravity, g.tube_cos)
+        placed[:2 * n] = rest.centres.ravel()
+        lines = s.model.guides.guide_elems.shape[0]
+        beside = rest.bead[(rest.kind == REST_FACE) & (rest.bead < n - 1)
+                           & (rest.force > 1e-9 * weight)]
+        if beside.size:  # tests/test_heterogeneous.py: a rest state the kernels cannot hold
+            raise SimulationError(
+                f"settle: this curved chain of unequal radii comes to rest with bead "
+                f"{beside[0] + 1} beside bead {n} on the sensor face (its foot folds: the "
+                f"rigid beads' rest state), which the 2-D levels do not model (bead {n} alone "
+                "touches the face); set solver.settle: false, or gravity: 0")
 
     def guess(frac: float) -> np.ndarray:
+        if loose:
+            return _pressed(rest, frac, placed, s.model, laws, guide_laws, lines)
         # the 1-D preload at this fraction (contact c from the top carries c + 1 weights)
         if laws is not None:  # each contact's own loading curve (contact_laws twins)
             below = np.array([BY_ID[int(laws.law[i + 1])].overlap_at_force(
@@ -597,8 +617,8 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int,
             f"settle: no static equilibrium found for this curved chain of unequal radii "
             f"(residual {res:.3g} bead weights after {iterations} Newton iterations{where}): "
             "from the rigid beads' rest state Newton did not find where its loose beads rest "
-            "(a steep taper whose beads fold beside each other, or a load path in soft "
-            "guides it cannot follow); set solver.settle: false, or gravity: 0")
+            "(in soft guides: a load path it cannot follow); set solver.settle: false, or "
+            "gravity: 0")
     if collapse is not None and beam:
         raise SimulationError(_buckling_message(scene, *collapse,
                                                 smallest_step=first * 0.5**RAMP_HALVINGS))
@@ -610,6 +630,39 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int,
     p.force(z)  # the state (and the contact search state) at the solution, not perturbed
     return {"settle_residual": res, "settle_iterations": iterations, "settle_load_steps": steps,
             "settle_evaluations": p.evaluations, "settle_negative_modes": negative}
+
+
+def _pressed(rest: RestingChain, frac: float, placed: np.ndarray, model: Dem2dModel,
+             laws: Chain1dLaws | None, guide_laws: Chain1dLaws | None,
+             lines: int) -> np.ndarray:
+    """The rigid rest state with each contact pressed to its law's overlap at its rigid
+    force (times ``frac``): the least-squares shift of the centres that closes every
+    loaded row of ``rest`` by that overlap (the rows' gaps are linear in it), so that
+    Newton starts with every contact that carries load closed and near its force."""
+    n = rest.centres.shape[0]
+    target, rows = [], []
+    for k in np.flatnonzero(np.abs(rest.force) > 0.0):
+        kind, bead, force = int(rest.kind[k]), int(rest.bead[k]), frac * abs(rest.force[k])
+        if kind == REST_FACE and bead != n - 1:
+            continue  # no contact with the face plane but the last bead's
+        if kind in (REST_PAIR, REST_FACE):
+            c = bead + 1 if kind == REST_PAIR else n
+            law, row = ((BY_ID[int(laws.law[c])], laws.params[c]) if laws is not None else
+                        (HERTZ_LAW, HERTZ_LAW.coefficient_row(model.contacts.pairs[c, PAIR_HERTZ])))
+        else:
+            c = bead * lines
+            law, row = ((BY_ID[int(guide_laws.law[c])], guide_laws.params[c])
+                        if guide_laws is not None else
+                        (HERTZ_LAW, HERTZ_LAW.coefficient_row(model.contacts.guide[bead,
+                                                                                   GUIDE_HERTZ])))
+        delta = law.overlap_at_force(row, force)
+        rows.append(k)
+        target.append(-math.copysign(delta, rest.force[k]) if kind == REST_CENTRED else -delta)
+    z = placed.copy()
+    if rows:
+        shift = np.linalg.lstsq(rest.jacobian[rows], np.array(target), rcond=None)[0]
+        z[:2 * n] += shift
+    return z
 
 
 SENSOR_CAP_ITERATIONS = 8  # settle_sensor_cap: fixed-point rounds on the cap's compression
