@@ -22,6 +22,7 @@ from granchain.contact_laws import (
 from granchain.core.normal_law import LAW_STATE, normal_force, plastic_work
 from granchain.models import dem
 from granchain.models.base import guide_laws
+from granchain.scene import impact_energy
 from tests.scenes import TUBES, reduced_scene
 
 # one tube's contact: a 440C bead (R = 5 mm, lambda R) on a PTFE tube, its Tsuji damping on
@@ -178,21 +179,28 @@ def test_thornton_in_a_tube_holder_yields_and_closes_the_account():
                - np.abs(hertz.histories["energy_error"]).max()) < 1e-6 * e_in
 
 
-def test_a_holders_thornton_law_below_yield_is_the_hertz_holders_bit_for_bit():
+def test_a_holders_thornton_law_below_yield_is_the_hertz_holders():
     """issue 23 item 2: below yield Thornton is Hertz, and the projection gives Thornton's
     A and gamma_n the Hertz holder's B_h = n c^(5/2) B and gamma_h = n c^(9/4) gamma_n as
     the same floats: the reduced curved dem-fe chain in 2 tubes per side at 45 deg with
     p_y = 30 GPa on the bead-guide role (no contact yields) gives the Hertz holder's sensor
-    force, guide deflection and energy error bit for bit, and no plastic work."""
+    force and guide deflection within 1e-11 of their peaks and its energy error within
+    1e-11 of the impact energy, with no plastic work. Not bit for bit: a law scene settles
+    through the law entry on its loading curves (models.settle), which lands the Hertz
+    holder's static state to rounding (1e-20 m), and the run carries that rounding."""
     holder = {k.replace(".", "__"): v for k, v in TUBES.items()}
-    hertz = dem.simulate(reduced_scene("dem-fe", **holder), "dem-fe").histories
+    hertz_scene = reduced_scene("dem-fe", **holder)
+    hertz = dem.simulate(hertz_scene, "dem-fe").histories
     scene = reduced_scene("dem-fe", contact__normal_law__steel_guide="thornton",
                           contact__yield_pressure__steel_guide="30 GPa", **holder)
     x = assemble(scene)
     columns = [LAW_HERTZ_A, LAW_TSUJI]  # B_h, gamma_h
-    hertz_rows = assemble(reduced_scene("dem-fe", **holder)).params[x.guide][:, columns]
+    hertz_rows = assemble(hertz_scene).params[x.guide][:, columns]
     assert np.array_equal(x.params[x.guide][:, columns], hertz_rows)
     got = dem.simulate(scene, "dem-fe").histories
-    for name in ("sensor_force", "guide_deflection", "energy_error"):
-        assert np.array_equal(got[name], hertz[name]), name
+    for name in ("sensor_force", "guide_deflection"):
+        peak = np.max(np.abs(hertz[name]))
+        assert np.max(np.abs(got[name] - hertz[name])) <= 1e-11 * peak, name
+    impact = impact_energy(hertz_scene)
+    assert np.max(np.abs(got["energy_error"] - hertz["energy_error"])) <= 1e-11 * impact
     assert not got["energy_dissipated_plastic"].any()
