@@ -4,8 +4,9 @@ A law's twin builds its contacts' parameter rows from numbers (R*, E*, m*, alpha
 no scene, no config, so the assembly and the models both use it) and answers, on its
 loading curve, what the dt bound, the static preload, the settle and the restitution
 mapping ask: the force at an overlap, the overlap at a force, the stiffness at a force,
-the work to reach an overlap and its inverse. It also declares the integrators whose
-kernels run it and the columns of its state. ``LAWS`` maps the config's
+the work to reach an overlap and its inverse. It also declares, per kernel, the integrators
+that run it (and why one stays refused), the columns of its state and how a DOPRI5 kernel
+carries that state. ``LAWS`` maps the config's
 ``contact.normal_law`` names to the twins. Imports no numba (the config reads ``LAWS``).
 """
 
@@ -13,7 +14,8 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -29,6 +31,14 @@ LAW_PARAMS = 8
 STATE_MAX_OVERLAP, STATE_PEAK_FORCE, STATE_PLASTIC_OVERLAP, STATE_UNLOADING_SPAN = range(4)
 LAW_STATE = 4
 
+# How a DOPRI5 kernel carries a law's state row (docs/model.md section 2.7): not in the ODE
+# vector. The stages evaluate the law on a copy of the committed rows, advanced stage by
+# stage in order (loading moves the largest overlap); an accepted step commits that copy
+# (after its last stage, the FSAL one at the new y), a rejected one starts again from the
+# committed rows; the samples and the dense-output peak search evaluate on copies taken at
+# their step's start, never advancing the committed rows.
+STAGE_COPY = "stage copy committed at acceptance"
+
 
 @dataclass(frozen=True)
 class NormalLaw:
@@ -36,14 +46,22 @@ class NormalLaw:
 
     name: str
     law_id: int
-    integrators: frozenset[str]  # solver.integrator values whose kernels run it
-    # the kernels that run it (granchain.histories: chain1d, dem2d for both 2-D levels), on
-    # the contacts along the chain (striker, bead-bead, sensor)
-    kernels: frozenset[str]
+    # per kernel that runs it (granchain.histories: chain1d, dem2d for both 2-D levels) on
+    # the contacts along the chain (striker, bead-bead, sensor): the solver.integrator
+    # values whose kernel runs it
+    integrators: Mapping[str, frozenset[str]] = field(hash=False)
     state_columns: tuple[str, ...] = ("max_overlap",)  # the STATE_* its kernel branch reads
+    dopri5_state: str = STAGE_COPY  # how a DOPRI5 kernel carries the state row
     needs_yield_pressure: bool = False
     # the kernels that run it on the bead-guide contacts (chain1d has none)
     guide_kernels: frozenset[str] = frozenset()
+    # solver.integrator -> why it stays refused with this law (the config's refusal says it)
+    refused: Mapping[str, str] = field(default_factory=dict, hash=False)
+
+    @property
+    def kernels(self) -> frozenset[str]:
+        """The kernels that run it on the contacts along the chain."""
+        return frozenset(self.integrators)
 
     def params(self, r_eff: float, e_eff: float, m_eff: float, alpha: float,
                yield_pressure: float | None = None) -> np.ndarray:
@@ -181,13 +199,18 @@ class ThorntonLaw(NormalLaw):
         return math.sqrt(2.0 * super().work_at_overlap(p, p[PARAM_YIELD_OVERLAP]) / m_eff)
 
 
-HERTZ_LAW = NormalLaw("hertz", HERTZ, frozenset({"verlet", "takahashi_imada", "dopri5"}),
-                      frozenset({"chain1d", "dem2d"}), guide_kernels=frozenset({"dem2d"}))
-THORNTON_LAW = ThorntonLaw("thornton", THORNTON, frozenset({"verlet"}),
-                           frozenset({"chain1d", "dem2d"}), guide_kernels=frozenset({"dem2d"}),
-                           state_columns=("max_overlap", "peak_force", "plastic_overlap",
-                                          "unloading_span"),
-                           needs_yield_pressure=True)
+HERTZ_LAW = NormalLaw("hertz", HERTZ,
+                      {"chain1d": frozenset({"verlet", "takahashi_imada", "dopri5"}),
+                       "dem2d": frozenset({"verlet", "dopri5"})},
+                      guide_kernels=frozenset({"dem2d"}))
+THORNTON_LAW = ThorntonLaw(
+    "thornton", THORNTON,
+    {"chain1d": frozenset({"verlet", "dopri5"}), "dem2d": frozenset({"verlet"})},
+    guide_kernels=frozenset({"dem2d"}),
+    state_columns=("max_overlap", "peak_force", "plastic_overlap", "unloading_span"),
+    needs_yield_pressure=True,
+    refused={"takahashi_imada": "its processed force is fourth order for a smooth conservative "
+                                "law only; Thornton's history law is neither"})
 LAWS: dict[str, NormalLaw] = {law.name: law for law in (HERTZ_LAW, THORNTON_LAW)}
 BY_ID: dict[int, NormalLaw] = {law.law_id: law for law in LAWS.values()}
 

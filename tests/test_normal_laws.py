@@ -119,8 +119,9 @@ def test_the_law_refusals_are_one_line_naming_the_key():
         "<config>: contact.restitution.steel_guide: expected no contact.alpha_n for "
         "steel_guide")
     assert refusal("contact.normal_law=thornton", "solver.integrator=takahashi_imada") == (
-        "<config>: solver.integrator: expected verlet with contact.normal_law thornton "
-        "(steel_steel), got 'takahashi_imada'")
+        "<config>: solver.integrator: expected dopri5 | verlet with contact.normal_law "
+        "thornton (steel_steel) on chain1d (its processed force is fourth order for a smooth "
+        "conservative law only; Thornton's history law is neither), got 'takahashi_imada'")
     assert refusal("contact.normal_law.steel_guide=thornton", "guides.tubes_per_side=2",
                    "guides.tube_angle=45 deg", raw={"offsets": [0.0405]}) == (
         "<config>: contact.normal_law: expected hertz for steel_guide with "
@@ -157,6 +158,67 @@ def test_a_thornton_chain_closes_its_energy_account_with_plastic_work():
     assert abs(h["energy_error"]).max() < 1e-6 * e_in
 
 
+def test_thornton_on_chain1d_dopri5_gives_verlets_history_at_a_small_dt():
+    """issue 23 item 2: the 113 g straight chain with Thornton on steel, DOPRI5 (its law
+    state a stage copy committed at acceptance, contact_laws.STAGE_COPY) at rtol 1e-10
+    against Verlet at dt 1 ns: the sensor force within 5e-7 of its peak (measured 2.0e-7),
+    the plastic work within 3e-7 (1.0e-7), the step peak within 1e-7 (1.1e-8), and the
+    account kinetic + contact + gravity + damping + plastic closes to 1e-7 of the impact
+    (3.8e-8); at the default rtol 1e-8 it closes to 1e-6 (1.4e-7)."""
+    base = ("striker.masses=[113 g]", "contact.normal_law.steel_steel=thornton")
+    verlet = chain1d.simulate(scene_of(*base, "solver.dt=1 ns")).histories
+    for rtol, closes in (("1e-10", 1e-7), ("1e-8", 1e-6)):
+        run = chain1d.simulate(scene_of(*base, "solver.integrator=dopri5",
+                                        f"solver.rtol={rtol}"))
+        h, e_in = run.histories, run.meta["impact_energy_J"]
+        account = (h["energy_kinetic"] + h["energy_contact"] + h["energy_gravity"]
+                   + h["energy_dissipated"] + h["energy_dissipated_plastic"])
+        assert abs(account - account[0]).max() < closes * e_in
+        assert abs(h["energy_error"]).max() < closes * e_in
+        assert h["energy_dissipated_plastic"][0] == 0.0
+        if rtol == "1e-10":
+            peak = verlet["sensor_force"].max()
+            assert np.abs(h["sensor_force"] - verlet["sensor_force"]).max() < 5e-7 * peak
+            assert h["energy_dissipated_plastic"][-1] == pytest.approx(
+                verlet["energy_dissipated_plastic"][-1], rel=3e-7)
+            assert h["step_peak_force"][0] == pytest.approx(verlet["step_peak_force"][0],
+                                                            rel=1e-7)
+
+
+def test_thornton_on_the_sensor_cap_with_dopri5():
+    """issue 23 item 2: on DOPRI5 the bead-sensor contact on the cap runs the law as on
+    Verlet (the cap's contact through the law entry): past yield (678 g), at rtol 1e-10,
+    the transducer signal is Verlet's at dt 1 ns to 5e-7 of its peak (measured 2.0e-7) and
+    the plastic work to 1e-7 (1.8e-8), and the account with the cap's energies closes to
+    1e-6 of the impact (5.6e-9)."""
+    cap = ("striker.masses=[678 g]", "sensor.stiffness=1e9", "sensor.cap_mass=5.2 g",
+           "contact.normal_law.steel_steel=thornton")
+    verlet = chain1d.simulate(scene_of(*cap, "solver.dt=1 ns")).histories
+    run = chain1d.simulate(scene_of(*cap, "solver.integrator=dopri5", "solver.rtol=1e-10"))
+    h, e_in = run.histories, run.meta["impact_energy_J"]
+    assert abs(h["energy_error"]).max() < 1e-6 * e_in
+    assert h["energy_dissipated_plastic"][-1] > 0.1 * e_in
+    signal = verlet["sensor_signal"]
+    assert np.abs(h["sensor_signal"] - signal).max() < 5e-7 * signal.max()
+    assert h["energy_dissipated_plastic"][-1] == pytest.approx(
+        verlet["energy_dissipated_plastic"][-1], rel=1e-7)
+
+
+def test_the_contract_suite_runs_thornton_where_its_twin_declares():
+    """issue 23 item 2: the twin declares its integrators per kernel, and the contract suite
+    (tests/models/test_contract.py) runs those: Thornton with Verlet and DOPRI5 on chain1d,
+    Verlet on the 2-D levels, never Takahashi-Imada (its refusal above)."""
+    from tests.models.test_contract import LAW_RUNS
+
+    thornton = {(level, integrator) for level, integrator, name in LAW_RUNS
+                if name == "thornton"}
+    assert {("chain1d", "verlet"), ("chain1d", "dopri5"), ("dem2d", "verlet"),
+            ("dem-fe", "verlet")} <= thornton
+    assert not any(integrator == "takahashi_imada" for _level, integrator in thornton)
+    assert THORNTON_LAW.dopri5_state == "stage copy committed at acceptance"
+    assert set(THORNTON_LAW.refused) == {"takahashi_imada"}
+
+
 TOY_KERNEL = '''
     if law == TOY:  # the toy: Hertz with twice the twin's A
         f, f_el, root = hertz_normal_root(delta, delta_dot, p[PARAM_HERTZ], p[PARAM_TSUJI])
@@ -170,7 +232,7 @@ class ToyLaw(NormalLaw):
         return super().params(r_eff, 2.0 * e_eff, m_eff, alpha)
 
 
-TOY_LAW = ToyLaw("toy", 2, frozenset({"verlet"}), frozenset({"chain1d"}))
+TOY_LAW = ToyLaw("toy", 2, {"chain1d": frozenset({"verlet"})})
 '''
 TOY_PROBE = """
 import json

@@ -133,16 +133,15 @@ def test_a_straight_chain_never_touches_its_guides_so_a_guide_law_changes_nothin
     assert not guide["energy_dissipated_plastic"].any()
 
 
-@pytest.mark.parametrize("offsets", [[0.0], [0.0405]], ids=["chain1d", "dem-fe"])
-def test_thornton_with_dopri5_is_refused_on_every_level(offsets):
-    """issue 23 item 2: a law with a state runs on Verlet only (its state has no DOPRI5
-    layout): DOPRI5 with Thornton is refused in one line naming the key, on chain1d and on
-    the 2-D levels alike, whichever role runs it."""
+def test_thornton_with_dopri5_is_refused_on_the_2d_levels():
+    """issue 23 item 2: the 2-D DOPRI5 kernels do not carry a law's state (chain1d's does:
+    tests/test_normal_laws.py): DOPRI5 with Thornton on dem-fe is refused in one line naming
+    the key and the level, whichever role runs it."""
     for role in ("steel_steel", "steel_guide"):
         with pytest.raises(ConfigError) as err:
-            build_config(apply_overrides({"offsets": offsets},
+            build_config(apply_overrides({"offsets": [0.0405]},
                                          (f"contact.normal_law.{role}=thornton",
                                           "solver.integrator=dopri5")))
         assert str(err.value) == (
             "<config>: solver.integrator: expected verlet with contact.normal_law thornton "
-            f"({role}), got 'dopri5'")
+            f"({role}) on dem-fe, got 'dopri5'")

@@ -50,7 +50,13 @@ from granchain.core.dopri5 import (
     trial_step,
 )
 from granchain.core.extrema import parabolic_peak
-from granchain.core.normal_law import STATE_MAX_OVERLAP, normal_force, plastic_total
+from granchain.core.normal_law import (
+    LAW_STATE,
+    STATE_MAX_OVERLAP,
+    normal_force,
+    plastic_total,
+    plastic_total_of,
+)
 from granchain.core.sensor import (
     cap_acceleration,
     cap_energies,
@@ -105,13 +111,13 @@ def chain1d_contacts(z, v, chain, force, power, overlap_force):
 
 
 @njit(cache=True, inline="always")
-def chain1d_contacts_laws(z, v, chain, laws, force, power, energy, with_cap):
+def chain1d_contacts_laws(z, v, chain, laws, law_state, force, power, energy, with_cap):
     """chain1d_contacts for a chain with per-contact laws (structs.Chain1dLaws,
     core/normal_law.py): force, damping power and stored energy per contact; advances each
-    contact's law state (its largest overlap, kept for every law: the max_overlap history).
-    ``with_cap``: the last contact is left to ``_law_cap_contact`` (its state advances once,
-    on the cap)."""
-    length, law, params, law_state = chain.contact_length, laws.law, laws.params, laws.state
+    contact's law state in ``law_state`` (laws.state, or DOPRI5's working copy of it; its
+    largest overlap, kept for every law: the max_overlap history). ``with_cap``: the last
+    contact is left to ``_law_cap_contact`` (its state advances once, on the cap)."""
+    length, law, params = chain.contact_length, laws.law, laws.params
     nb = z.shape[0]
     for c in range(nb - 1 if with_cap else nb):
         if c < nb - 1:
@@ -128,14 +134,15 @@ def chain1d_contacts_laws(z, v, chain, laws, force, power, energy, with_cap):
 
 
 @njit(cache=True, inline="always")
-def _law_cap_contact(z, v, chain, laws, cap_at, force, power, energy):
-    """The last contact by its law, the bead on the sensor cap at ``cap_at`` (position and
-    the velocity its dashpot sees; core/sensor.py); returns its force."""
+def _law_cap_contact(z, v, chain, laws, law_state, cap_at, force, power, energy):
+    """The last contact by its law (its state in ``law_state``), the bead on the sensor cap
+    at ``cap_at`` (position and the velocity its dashpot sees; core/sensor.py); returns its
+    force."""
     c = z.shape[0] - 1
     d = max(chain.contact_length[c] - (z[c] - cap_at[CAP_DISPLACEMENT]), 0.0)
     d_dot = cap_at[CAP_VELOCITY] - v[c]
-    f, f_el, _k, e = normal_force(laws.law[c], laws.params[c], laws.state[c], d, d_dot)
-    laws.state[c, STATE_MAX_OVERLAP] = max(laws.state[c, STATE_MAX_OVERLAP], d)
+    f, f_el, _k, e = normal_force(laws.law[c], laws.params[c], law_state[c], d, d_dot)
+    law_state[c, STATE_MAX_OVERLAP] = max(law_state[c, STATE_MAX_OVERLAP], d)
     force[c] = f
     power[c] = (f - f_el) * d_dot
     energy[c] = e
@@ -310,9 +317,10 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
         kinetic, contact, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
     else:
         fraction = 1.0
-        chain1d_contacts_laws(z, v, chain, laws, force, power, overlap_force, sensor)
+        chain1d_contacts_laws(z, v, chain, laws, laws.state, force, power, overlap_force,
+                              sensor)
         if sensor:
-            _law_cap_contact(z, v, chain, laws, cap, force, power, overlap_force)
+            _law_cap_contact(z, v, chain, laws, laws.state, cap, force, power, overlap_force)
         for i in range(nb):
             accel[i] = _accel(i, force, inv_mass, gravity)
         kinetic, _, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
@@ -349,8 +357,8 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
         if laws is None:
             chain1d_contacts(z, v_predicted, chain, force, power, overlap_force)
         else:
-            chain1d_contacts_laws(z, v_predicted, chain, laws, force, power, overlap_force,
-                                  sensor)
+            chain1d_contacts_laws(z, v_predicted, chain, laws, laws.state, force, power,
+                                  overlap_force, sensor)
         if sensor:
             cap_kick_drift(cap, cap_predicted, cap_accel, half_dt, dt)
             if laws is None:
@@ -359,8 +367,8 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
                                         overlap_force), cap, k_s, inv_cap_mass)
             else:
                 cap_accel = cap_acceleration(
-                    _law_cap_contact(z, v_predicted, chain, laws, cap_predicted, force, power,
-                                     overlap_force), cap, k_s, inv_cap_mass)
+                    _law_cap_contact(z, v_predicted, chain, laws, laws.state, cap_predicted,
+                                     force, power, overlap_force), cap, k_s, inv_cap_mass)
             cap[CAP_VELOCITY] += half_dt * cap_accel
         for i in range(nb):  # one pass: new accelerations, closing kick, dissipation
             accel[i] = _accel(i, force, inv_mass, gravity)
@@ -689,20 +697,124 @@ def _cap_rhs(y, chain, inv_mass, force, power, overlap_force, accel, z, v, dy):
 
 
 @njit(cache=True)
+def _law_rhs(y, z_ref, chain, laws, law_state, inv_mass, force, power, energy, z, v, dy):
+    """``_chain1d_rhs`` and ``_cap_rhs`` for a chain with per-contact laws
+    (structs.Chain1dLaws): every contact, the cap's too, by its law, with its state in
+    ``law_state``, a working copy of the committed rows advanced in place
+    (contact_laws.STAGE_COPY); ``energy`` gets each contact's stored energy."""
+    nb = z_ref.shape[0]
+    for i in range(nb):
+        z[i] = z_ref[i] + y[i]
+        v[i] = y[nb + i]
+    sensor = chain.sensor_cap_mass > 0.0
+    chain1d_contacts_laws(z, v, chain, laws, law_state, force, power, energy, sensor)
+    if sensor:
+        o = _cap_offset(nb)
+        cap = y[o:o + CAP_ENTRIES]
+        contact_force = _law_cap_contact(z, v, chain, laws, law_state, cap, force, power,
+                                         energy)
+        dy[o + CAP_DISPLACEMENT] = cap[CAP_VELOCITY]
+        dy[o + CAP_VELOCITY] = cap_acceleration(contact_force, cap, chain.sensor_stiffness,
+                                                1.0 / chain.sensor_cap_mass)
+    for i in range(nb):
+        dy[i] = v[i]
+        dy[nb + i] = _accel(i, force, inv_mass, chain.gravity)
+    dy[2 * nb] = _total(power)
+    _by_contact_rates(power, dy, 2 * nb + 1)
+
+
+@njit(cache=True, inline="always")
+def _copy_rows(source, target):
+    """target[:] = source, for the law state rows (contact_laws.STAGE_COPY)."""
+    for c in range(source.shape[0]):
+        for j in range(source.shape[1]):
+            target[c, j] = source[c, j]
+
+
+@njit(cache=True, inline="always")
+def _contact_overlap(z, cap_w, chain, c):
+    """Contact c's overlap at heights z, the cap (if any) at displacement ``cap_w``, as
+    ``chain1d_contacts_laws`` and ``_law_cap_contact`` take it."""
+    nb = z.shape[0]
+    if c < nb - 1:
+        return max(chain.contact_length[c] - (z[c] - z[c + 1]), 0.0)
+    return max(chain.contact_length[c] - (z[c] - cap_w), 0.0)
+
+
+@njit(cache=True)
+def _turned_overlap(dense, z_ref, chain, c, z, search, unit_start, unit_step):
+    """The largest overlap of contact c over the step whose dense coefficients are ``dense``
+    (core.dopri5's golden search over theta in 0..1; ``z`` a work array)."""
+    nb = z_ref.shape[0]
+    o = _cap_offset(nb) + CAP_DISPLACEMENT
+    sensor = chain.sensor_cap_mass > 0.0
+    theta = golden_start(unit_start, unit_step, search)
+    for _ in range(PEAK_SEARCH_EVALUATIONS):
+        th1 = 1.0 - theta
+        for i in range(c, min(c + 2, nb)):
+            z[i] = z_ref[i] + (dense[0, i] + theta * (dense[1, i] + th1 * (dense[2, i] + theta * (
+                dense[3, i] + th1 * dense[4, i]))))
+        cap_w = 0.0
+        if sensor:
+            cap_w = dense[0, o] + theta * (dense[1, o] + th1 * (dense[2, o] + theta * (
+                dense[3, o] + th1 * dense[4, o])))
+        theta = golden_next(search, _contact_overlap(z, cap_w, chain, c))
+    return golden_best(search)[0]
+
+
+@njit(cache=True)
+def _commit_laws(dense, y, z_ref, z_end, chain, laws, law_start, law_stage, z, search,
+                 unit_start, unit_step):
+    """Commit an accepted step's law rows into ``laws.state`` (contact_laws.STAGE_COPY):
+    the stages' copy ``law_stage``, unless a contact's largest stage overlap is not its
+    overlap at the step's end ``z_end`` (it turned within the step, or a stage overshot):
+    then the rows at the step's start ``law_start``, each contact loaded to its largest
+    overlap on the dense output (order 4; a stage's own state is of order 1 only). Returns
+    whether it took the second way (the FSAL stage is then evaluated again on them)."""
+    nb = z_ref.shape[0]
+    cap_w = y[_cap_offset(nb) + CAP_DISPLACEMENT] if chain.sensor_cap_mass > 0.0 else 0.0
+    turned = False
+    for c in range(nb):
+        top = law_stage[c, STATE_MAX_OVERLAP]
+        if top > law_start[c, STATE_MAX_OVERLAP] and _contact_overlap(z_end, cap_w, chain,
+                                                                       c) < top:
+            turned = True
+    if not turned:
+        _copy_rows(law_stage, laws.state)
+        return False
+    _copy_rows(law_start, laws.state)
+    for c in range(nb):
+        if law_stage[c, STATE_MAX_OVERLAP] > law_start[c, STATE_MAX_OVERLAP]:
+            d = max(_turned_overlap(dense, z_ref, chain, c, z, search, unit_start, unit_step),
+                    _contact_overlap(z_end, cap_w, chain, c))
+            if d > laws.state[c, STATE_MAX_OVERLAP]:
+                normal_force(laws.law[c], laws.params[c], laws.state[c], d, 0.0)
+                laws.state[c, STATE_MAX_OVERLAP] = d
+    return True
+
+
+@njit(cache=True)
 def _dense_peak(pieces, piece_start, piece_step, y_sample, z_ref, chain, inv_mass, force,
-                power, overlap_force, accel, z_eval, v_eval, dy):
+                power, overlap_force, accel, z_eval, v_eval, dy, laws, law_pieces, law_scratch):
     """(largest sensor force, its time) on the continuous extension over the steps
-    ``pieces`` describe (core.dopri5, "the peak of a continuous extension")."""
+    ``pieces`` describe (core.dopri5, "the peak of a continuous extension"). With ``laws``,
+    each evaluation starts from a copy of its piece's state at the piece's start
+    (``law_pieces``) in ``law_scratch``: the committed state never moves."""
     search = np.zeros(SEARCH_ENTRIES)
     t = golden_start(piece_start, piece_step, search)
     for _ in range(PEAK_SEARCH_EVALUATIONS):
         k, theta = dense_piece(t, piece_start, piece_step)
         dense_state(pieces[k], theta, y_sample)
-        _chain1d_rhs(y_sample, z_ref, chain, inv_mass, force, power, overlap_force, accel,
-                     z_eval, v_eval, dy)
-        if chain.sensor_cap_mass > 0.0:
-            _cap_rhs(y_sample, chain, inv_mass, force, power, overlap_force, accel, z_eval,
-                     v_eval, dy)
+        if laws is None:
+            _chain1d_rhs(y_sample, z_ref, chain, inv_mass, force, power, overlap_force, accel,
+                         z_eval, v_eval, dy)
+            if chain.sensor_cap_mass > 0.0:
+                _cap_rhs(y_sample, chain, inv_mass, force, power, overlap_force, accel, z_eval,
+                         v_eval, dy)
+        else:
+            _copy_rows(law_pieces[k], law_scratch)
+            _law_rhs(y_sample, z_ref, chain, laws, law_scratch, inv_mass, force, power,
+                     overlap_force, z_eval, v_eval, dy)
         t = golden_next(search, force[force.shape[0] - 1])
     return golden_best(search)
 
@@ -718,7 +830,7 @@ def _keep_piece(pieces, piece_start, piece_step, k, dense, t_old, hs):
 
 
 @njit(cache=True)
-def integrate_chain1d_dopri5(chain, state, run, samples):
+def integrate_chain1d_dopri5(chain, state, run, samples, laws=None):
     """Adaptive DOPRI5 on the chain1d equations, ``run`` a structs.Chain1dAdaptiveSteps;
     samples from its continuous extension at multiples of ``run.sample_interval``.
 
@@ -728,7 +840,9 @@ def integrate_chain1d_dopri5(chain, state, run, samples):
     The extrema (``samples.extrema``, ``samples.max_overlap``, written by a run that returns
     STATUS_OK) are taken at every accepted step's end and every sample; the peak sensor
     force is then refined inside the steps around the largest of them, on the continuous
-    extension (``_dense_peak``).
+    extension (``_dense_peak``). ``laws`` as in ``integrate_chain1d`` (None: the Hertz
+    loop alone); their state rows are not in the ODE vector (contact_laws.STAGE_COPY):
+    ``laws.state`` holds the committed rows, the stages, samples and peak search copies.
     Returns (status, accepted steps, samples written); ``state`` holds the final state.
     """
     z, v = state.height, state.velocity
@@ -753,15 +867,36 @@ def integrate_chain1d_dopri5(chain, state, run, samples):
     force, power, overlap_force, accel, inv_mass, half_mass, weight = _workspace(chain)
     z_eval = np.zeros(nb)
     v_eval = np.zeros(nb)
-    _chain1d_rhs(y, z_ref, chain, inv_mass, force, power, overlap_force, accel, z_eval, v_eval,
-                 stages[0])
-    if sensor:
-        _cap_rhs(y, chain, inv_mass, force, power, overlap_force, accel, z_eval, v_eval,
-                 stages[0])
-    kinetic, contact, gravity_pe = _energies(z_eval, v_eval, half_mass, weight, overlap_force)
+    # per-contact laws: the stages' (then the step's samples') copy of the state rows, the
+    # rows at the accepted step's start, and at the peak pieces' starts
+    law_stage = np.zeros((nb, LAW_STATE))
+    law_start = np.zeros((nb, LAW_STATE))
+    law_pieces = np.zeros((2, nb, LAW_STATE))
+    plastic = 0.0
+    # _commit_laws's search over a step (theta in 0..1) and its work array
+    search = np.zeros(SEARCH_ENTRIES)
+    unit_start, unit_step = np.zeros(2), np.array([1.0, 0.0])
+    z_turn = np.zeros(nb)
+    if laws is None:
+        _chain1d_rhs(y, z_ref, chain, inv_mass, force, power, overlap_force, accel, z_eval,
+                     v_eval, stages[0])
+        if sensor:
+            _cap_rhs(y, chain, inv_mass, force, power, overlap_force, accel, z_eval, v_eval,
+                     stages[0])
+        kinetic, contact, gravity_pe = _energies(z_eval, v_eval, half_mass, weight,
+                                                 overlap_force)
+    else:  # t = 0 loads the committed rows (the preloads), as Verlet's first evaluation
+        _law_rhs(y, z_ref, chain, laws, laws.state, inv_mass, force, power, overlap_force,
+                 z_eval, v_eval, stages[0])
+        kinetic, _, gravity_pe = _energies(z_eval, v_eval, half_mass, weight, overlap_force)
+        contact = _total(overlap_force)  # overlap_force holds the energies
+        plastic = plastic_total(laws)
+        laws.dissipated_plastic[0] = plastic
     if sensor:
         kinetic, contact = _cap_sample(y, chain, kinetic, contact, 0, samples)
     energy_start = kinetic + contact + gravity_pe
+    if laws is not None:
+        energy_start += plastic
     _record(0, force, kinetic, contact, gravity_pe, 0.0, samples)
     peak_force = force[nb - 1]
     peak_time = 0.0
@@ -781,13 +916,19 @@ def integrate_chain1d_dopri5(chain, state, run, samples):
     row = 1
     while row < n_samples:
         last, hs = trial_step(t, h, t_final)
+        if laws is not None:  # every trial starts from the committed rows
+            _copy_rows(laws.state, law_stage)
         for stage in range(1, 7):
             stage_state(y, stages, stage, hs, y_stage)
-            _chain1d_rhs(y_stage, z_ref, chain, inv_mass, force, power, overlap_force, accel,
-                         z_eval, v_eval, stages[stage])
-            if sensor:
-                _cap_rhs(y_stage, chain, inv_mass, force, power, overlap_force, accel, z_eval,
-                         v_eval, stages[stage])
+            if laws is None:
+                _chain1d_rhs(y_stage, z_ref, chain, inv_mass, force, power, overlap_force,
+                             accel, z_eval, v_eval, stages[stage])
+                if sensor:
+                    _cap_rhs(y_stage, chain, inv_mass, force, power, overlap_force, accel,
+                             z_eval, v_eval, stages[stage])
+            else:
+                _law_rhs(y_stage, z_ref, chain, laws, law_stage, inv_mass, force, power,
+                         overlap_force, z_eval, v_eval, stages[stage])
         if sensor:
             err = _error_norm_rms_with_cap(y, y_stage, stages, hs, rtol, atol, 2 * nb + 1,
                                            cap_offset)
@@ -799,11 +940,21 @@ def integrate_chain1d_dopri5(chain, state, run, samples):
         if accepted:
             dense_coefficients(y, y_stage, stages, hs, dense)
             accept_step(y, y_stage, stages)
+            if laws is not None:  # commit the rows (after the FSAL stage at the new y);
+                # this step's samples advance a copy of the rows at its start
+                _copy_rows(laws.state, law_start)
+                if _commit_laws(dense, y, z_ref, z_eval, chain, laws, law_start, law_stage,
+                                z_turn, search, unit_start, unit_step):
+                    _law_rhs(y, z_ref, chain, laws, laws.state, inv_mass, force, power,
+                             overlap_force, z_eval, v_eval, stages[0])
+                _copy_rows(law_start, law_stage)
             t_old = t
             t = t_final if last else t + hs
             steps += 1
             if next_piece:
                 _keep_piece(pieces, piece_start, piece_step, 1, dense, t_old, hs)
+                if laws is not None:
+                    _copy_rows(law_start, law_pieces[1])
                 next_piece = False
             # the last stage's forces are those at the step's end (FSAL)
             end_force = force[nb - 1]
@@ -812,25 +963,38 @@ def integrate_chain1d_dopri5(chain, state, run, samples):
             # every sample inside this step, from the dense output
             while row < n_samples and row * sample_interval <= t * (1 + 1e-14):
                 dense_state(dense, (row * sample_interval - t_old) / hs, y_sample)
-                _chain1d_rhs(y_sample, z_ref, chain, inv_mass, force, power, overlap_force,
-                             accel, z_eval, v_eval, dy_sample)
-                if sensor:
-                    _cap_rhs(y_sample, chain, inv_mass, force, power, overlap_force, accel,
-                             z_eval, v_eval, dy_sample)
-                kinetic, contact, gravity_pe = _energies(z_eval, v_eval, half_mass, weight,
-                                                         overlap_force)
+                if laws is None:
+                    _chain1d_rhs(y_sample, z_ref, chain, inv_mass, force, power, overlap_force,
+                                 accel, z_eval, v_eval, dy_sample)
+                    if sensor:
+                        _cap_rhs(y_sample, chain, inv_mass, force, power, overlap_force, accel,
+                                 z_eval, v_eval, dy_sample)
+                    kinetic, contact, gravity_pe = _energies(z_eval, v_eval, half_mass, weight,
+                                                             overlap_force)
+                else:
+                    _law_rhs(y_sample, z_ref, chain, laws, law_stage, inv_mass, force, power,
+                             overlap_force, z_eval, v_eval, dy_sample)
+                    kinetic, _, gravity_pe = _energies(z_eval, v_eval, half_mass, weight,
+                                                       overlap_force)
+                    contact = _total(overlap_force)
                 if sensor:
                     kinetic, contact = _cap_sample(y_sample, chain, kinetic, contact, row,
                                                    samples)
                 _record(row, force, kinetic, contact, gravity_pe, y_sample[2 * nb], samples)
                 y_last_sample[:] = y_sample
                 total = kinetic + contact + gravity_pe + y_sample[2 * nb]
+                if laws is not None:
+                    plastic = plastic_total_of(laws, law_stage)
+                    laws.dissipated_plastic[row] = plastic
+                    total += plastic
                 for c in range(nb):
                     overlap_force_max[c] = max(overlap_force_max[c], overlap_force[c])
                 if force[nb - 1] > peak_force:
                     peak_force = force[nb - 1]
                     peak_time = row * sample_interval
                     _keep_piece(pieces, piece_start, piece_step, 0, dense, t_old, hs)
+                    if laws is not None:
+                        _copy_rows(law_start, law_pieces[0])
                     next_piece = True
                     piece_step[1] = 0.0
                 row += 1
@@ -841,6 +1005,8 @@ def integrate_chain1d_dopri5(chain, state, run, samples):
                 peak_force = end_force
                 peak_time = t
                 _keep_piece(pieces, piece_start, piece_step, 0, dense, t_old, hs)
+                if laws is not None:
+                    _copy_rows(law_start, law_pieces[0])
                 next_piece = True
                 piece_step[1] = 0.0
         if step_collapsed(h):
@@ -848,11 +1014,14 @@ def integrate_chain1d_dopri5(chain, state, run, samples):
     if piece_step[0] > 0.0 or piece_step[1] > 0.0:
         refined_force, refined_time = _dense_peak(
             pieces, piece_start, piece_step, y_sample, z_ref, chain, inv_mass, force, power,
-            overlap_force, accel, z_eval, v_eval, dy_sample)
+            overlap_force, accel, z_eval, v_eval, dy_sample, laws, law_pieces, law_stage)
         if refined_force > peak_force:
             peak_force, peak_time = refined_force, refined_time
-    _record_extrema(peak_force, peak_time,
-                    _overlaps_of_overlap_force(overlap_force_max, chain.hertz_coef), samples)
+    if laws is None:
+        _record_extrema(peak_force, peak_time,
+                        _overlaps_of_overlap_force(overlap_force_max, chain.hertz_coef), samples)
+    else:
+        _record_extrema(peak_force, peak_time, laws.state[:, STATE_MAX_OVERLAP].copy(), samples)
     _record_by_contact_states(y_last_sample, 2 * nb + 1, nb, samples.dissipated_by_contact)
     for i in range(nb):
         z[i] = z_ref[i] + y[i]

@@ -119,9 +119,16 @@ def normal_force(law, p, state, delta, delta_dot):
 
 
 @njit(cache=True, inline="always")
-def plastic_total(laws):
-    """The work of yielding summed over the contacts of ``laws`` (structs.Chain1dLaws)."""
+def plastic_total_of(laws, state):
+    """The work of yielding summed over the contacts of ``laws`` (structs.Chain1dLaws) with
+    the state rows ``state`` (laws.state, or a DOPRI5 kernel's copy of it)."""
     total = 0.0
-    for c in range(laws.state.shape[0]):
-        total += plastic_work(laws.law[c], laws.params[c], laws.state[c])
+    for c in range(state.shape[0]):
+        total += plastic_work(laws.law[c], laws.params[c], state[c])
     return total
+
+
+@njit(cache=True, inline="always")
+def plastic_total(laws):
+    """The work of yielding summed over the contacts of ``laws`` at their own state."""
+    return plastic_total_of(laws, laws.state)

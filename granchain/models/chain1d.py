@@ -120,7 +120,8 @@ def simulate(scene: Scene) -> RunResult:
         raise SimulationError(f"the sensor cap (sensor.stiffness, sensor.cap_mass) runs on "
                               f"verlet and dopri5 only, not {scene.solver.integrator}")
     chain = build_chain(scene)
-    laws = build_laws(scene)  # verlet only (config refuses the rest: contact_laws twins)
+    # verlet and dopri5 (config refuses takahashi_imada: the contact_laws twins)
+    laws = build_laws(scene)
     state = initial_state(scene, chain, laws)
     plan = registry.LEVELS[NAME].plan(scene)  # chain1d_plan.plan: dt, t_end, samples
     dt, every, n_steps, n_samples = plan.dt, plan.strides["t"], plan.steps, plan.samples["t"]
@@ -138,9 +139,9 @@ def simulate(scene: Scene) -> RunResult:
             sample_interval=dt * every, n_samples=n_samples, rtol=scene.solver.rtol,
             atol=scene.solver.atol, first_step=dt, energy_scale=e_in,
             energy_tolerance=tolerance)
-        kernel_load = load_kernel(integrate_chain1d_dopri5, chain, state, run, samples)
+        kernel_load = load_kernel(integrate_chain1d_dopri5, chain, state, run, samples, laws)
         start = time.perf_counter()
-        status, steps, rows = integrate_chain1d_dopri5(chain, state, run, samples)
+        status, steps, rows = integrate_chain1d_dopri5(chain, state, run, samples, laws)
         wall = time.perf_counter() - start
         t_reached = (rows - 1) * dt * every
         dt_used = t_reached / max(steps, 1)  # the mean accepted step
@@ -148,7 +149,7 @@ def simulate(scene: Scene) -> RunResult:
         fixed_step = integrate_chain1d_ti if scene.solver.integrator == TI else integrate_chain1d
         run = Chain1dFixedSteps(dt=dt, n_steps=n_steps, sample_every=every, energy_scale=e_in,
                                 energy_tolerance=tolerance)
-        # verlet takes the laws (None: its Hertz loop alone); the others run Hertz only
+        # verlet takes the laws (None: its Hertz loop alone); takahashi_imada runs Hertz only
         args = (chain, state, run, samples) if fixed_step is integrate_chain1d_ti else (
             chain, state, run, samples, laws)
         kernel_load = load_kernel(fixed_step, *args)

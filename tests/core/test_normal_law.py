@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from granchain.contact_laws import HERTZ_LAW, THORNTON_LAW, thornton_restitution
-from granchain.core.chain1d import integrate_chain1d
+from granchain.core.chain1d import integrate_chain1d, integrate_chain1d_dopri5
 from granchain.core.contact import hertz_normal_root
 from granchain.core.normal_law import HERTZ, LAW_PARAMS, LAW_STATE, THORNTON, normal_force
 from granchain.core.structs import (
     Chain1d,
+    Chain1dAdaptiveSteps,
     Chain1dFixedSteps,
     Chain1dLaws,
     Chain1dState,
@@ -27,10 +28,11 @@ P_Y = 3.0e9
 
 
 def _impact(law: int, r_eff: float, e_eff: float, m1: float, m2: float | None,
-            speed: float, alpha: float = 0.0):
-    """One impact on the chain1d kernel: a sphere of mass m1 at ``speed`` onto a flat
-    (``m2`` None: bead 1 on the fixed sensor face) or onto a sphere of mass m2 at rest, far
-    from the sensor. Returns (e, the samples, the parameter row)."""
+            speed: float, alpha: float = 0.0, integrator: str = "verlet"):
+    """One impact on the chain1d kernel of ``integrator`` (verlet, 80000 steps; dopri5, rtol
+    1e-10): a sphere of mass m1 at ``speed`` onto a flat (``m2`` None: bead 1 on the fixed
+    sensor face) or onto a sphere of mass m2 at rest, far from the sensor. Returns (e, the
+    laws, the parameter row)."""
     m_eff = m1 if m2 is None else m1 * m2 / (m1 + m2)
     twin = THORNTON_LAW if law == THORNTON else HERTZ_LAW
     p = twin.params(r_eff, e_eff, m_eff, alpha, P_Y if law == THORNTON else None)
@@ -51,31 +53,45 @@ def _impact(law: int, r_eff: float, e_eff: float, m1: float, m2: float | None,
     # the run: 8 x the Hertz contact time scale (a yielding contact lasts longer)
     t_c = 8.0 * (m_eff * m_eff / (p[0] ** 2 * speed)) ** 0.2
     steps = 80000
-    run = Chain1dFixedSteps(dt=t_c / steps, n_steps=steps, sample_every=steps // 4,
-                            energy_scale=0.5 * m_eff * speed**2, energy_tolerance=1e-6)
     samples = chain1d_samples(5, n)
-    status, _, _ = integrate_chain1d(chain, state, run, samples, laws)
+    if integrator == "dopri5":
+        run = Chain1dAdaptiveSteps(sample_interval=t_c / 4, n_samples=5, rtol=1e-10,
+                                   atol=1e-20, first_step=t_c / steps,
+                                   energy_scale=0.5 * m_eff * speed**2, energy_tolerance=1e-6)
+        status, _, _ = integrate_chain1d_dopri5(chain, state, run, samples, laws)
+    else:
+        run = Chain1dFixedSteps(dt=t_c / steps, n_steps=steps, sample_every=steps // 4,
+                                energy_scale=0.5 * m_eff * speed**2, energy_tolerance=1e-6)
+        status, _, _ = integrate_chain1d(chain, state, run, samples, laws)
     assert status == 0
     parting = state.velocity[1] if m2 is None else state.velocity[1] - state.velocity[2]
     return parting / speed, laws, p
 
 
+# Thornton's e and plastic work through each chain1d integrator that runs it (issue 23 item
+# 2: dopri5 at rtol 1e-10 measured within 6e-9 and 2.3e-8, Verlet 1e-9 and 1.5e-8)
+RESTITUTION_TOLERANCE = {"verlet": (1e-6, 1e-5), "dopri5": (1e-7, 1e-7)}
+
+
+@pytest.mark.parametrize("integrator", ["verlet", "dopri5"])
 @pytest.mark.parametrize("flat", [True, False], ids=["sphere-flat", "sphere-sphere"])
-def test_thornton_restitution_closed_form(flat):
-    """issue 23 item 2: Thornton's (1997) closed-form e(v_y / v) within 1 % (here 1e-6) over
-    a decade of impact speeds above yield, on a flat and on an equal sphere; the plastic
-    work is the impact energy e^2 does not give back, and below yield e = 1 exactly as Hertz.
-    """
+def test_thornton_restitution_closed_form(flat, integrator):
+    """issue 23 item 2: Thornton's (1997) closed-form e(v_y / v) within 1 % (here 1e-6 on
+    Verlet, 1e-7 on DOPRI5: RESTITUTION_TOLERANCE) over a decade of impact speeds above
+    yield, on a flat and on an equal sphere; the plastic work is the impact energy e^2 does
+    not give back, and below yield e = 1 exactly as Hertz."""
     e_eff = E_STEEL / (2 * (1 - NU**2))  # steel on steel, a flat or a sphere
     r_eff, m2 = (R, None) if flat else (R / 2, M)
     m_eff = M if flat else M / 2
     v_y = THORNTON_LAW.yield_speed(THORNTON_LAW.params(r_eff, e_eff, m_eff, 0.0, P_Y), m_eff)
+    e_tol, work_tol = RESTITUTION_TOLERANCE[integrator]
     for ratio in (0.5, 0.2, 0.1, 0.05):
-        e, laws, _p = _impact(THORNTON, r_eff, e_eff, M, m2, v_y / ratio)
-        assert e == pytest.approx(thornton_restitution(ratio), rel=1e-6)
+        e, laws, _p = _impact(THORNTON, r_eff, e_eff, M, m2, v_y / ratio,
+                              integrator=integrator)
+        assert e == pytest.approx(thornton_restitution(ratio), rel=e_tol)
         work = 0.5 * m_eff * (v_y / ratio) ** 2
-        assert laws.dissipated_plastic[-1] == pytest.approx((1 - e * e) * work, rel=1e-5)
-    e, laws, _p = _impact(THORNTON, r_eff, e_eff, M, m2, 0.9 * v_y)
+        assert laws.dissipated_plastic[-1] == pytest.approx((1 - e * e) * work, rel=work_tol)
+    e, laws, _p = _impact(THORNTON, r_eff, e_eff, M, m2, 0.9 * v_y, integrator=integrator)
     assert e == pytest.approx(1.0, abs=1e-8)
     assert laws.dissipated_plastic[-1] == 0.0
 
