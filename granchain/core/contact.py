@@ -27,11 +27,11 @@ What else assumes Hertz, and why (a new normal law must revisit each; docs/exten
   bound, and that bound from the energy (2/5) A d^(5/2)), and the static preload of the
   settled chain (models/chain1d.py: d = (W / A)^(2/3)) invert the Hertz force by hand for
   an all-Hertz chain; another law's twin (contact_laws.py) gives both for its own.
-* The 2-D levels' Verlet kernel (core/dem2d.py) runs its pair and bead-guide contacts by
-  their law when given ``laws`` / ``guide_laws``; its DOPRI5 kernel (core/dem2d_dopri5.py),
-  chain1d's DOPRI5 kernel (with core/sensor.py's cap contact), a tube holder's summed
-  guide laws and the 2-D settle (models/settle.py) are Hertz's: the config refuses another
-  law there, and models.dem a chain the Hertz settle loads past yield.
+* The 2-D levels' Verlet kernel (core/dem2d.py) and chain1d's Verlet and DOPRI5 kernels
+  run their contacts by their law when given ``laws`` / ``guide_laws``; the 2-D DOPRI5
+  kernel (core/dem2d_dopri5.py), a tube holder's summed guide laws and the 2-D settle
+  (models/settle.py) are Hertz's: the config refuses another law there, and models.dem a
+  chain the Hertz settle loads past yield.
 """
 
 from __future__ import annotations
