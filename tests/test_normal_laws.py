@@ -287,10 +287,12 @@ def test_a_toy_law_in_two_files_is_selectable_and_runs(tmp_path):
 
 def test_the_output_estimate_counts_the_plastic_history():
     """issue 23 item 2: config.run_plan's chain1d size holds energy_dissipated_plastic where a
-    yielding law runs: exact, every history the level returns (the declaration's)."""
+    yielding law runs: exact, every history the level returns (the declaration's), on
+    Verlet and on DOPRI5."""
     from granchain.config import run_plan
 
-    for overrides in ((), ("contact.normal_law.steel_steel=thornton",)):
+    thornton = ("contact.normal_law.steel_steel=thornton",)
+    for overrides in ((), thornton, (*thornton, "solver.integrator=dopri5")):
         scene = scene_of("striker.masses=[113 g]", *overrides)
         result = chain1d.simulate(scene)
         assert ("energy_dissipated_plastic" in result.histories) == bool(overrides)

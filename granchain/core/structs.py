@@ -77,7 +77,9 @@ class Chain1dLaws(NamedTuple):
 
     law: np.ndarray  # (N + 1,) int64 law ids
     params: np.ndarray  # (N + 1, normal_law.LAW_PARAMS) parameter rows
-    state: np.ndarray  # (N + 1, normal_law.LAW_STATE): the law states, advanced in place
+    # (N + 1, normal_law.LAW_STATE): the law states, advanced in place (DOPRI5: the rows
+    # committed at its accepted steps, contact_laws.STAGE_COPY)
+    state: np.ndarray
     # (n_samples,): the work of yielding at each sample (normal_law.plastic_work, summed over
     # the contacts); here, not in Chain1dSamples, so that an all-Hertz run's structures are
     # those of before the law interface (chain1d's DOPRI5 step was 8.6 % slower with it there)
