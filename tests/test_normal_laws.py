@@ -162,7 +162,8 @@ def test_thornton_on_chain1d_dopri5_gives_verlets_history_at_a_small_dt():
     """issue 23 item 2: the 113 g straight chain with Thornton on steel, DOPRI5 (its law
     state a stage copy committed at acceptance, contact_laws.STAGE_COPY) at rtol 1e-10
     against Verlet at dt 1 ns: the sensor force within 5e-7 of its peak (measured 2.0e-7),
-    the plastic work within 3e-7 (1.0e-7), the step peak within 1e-7 (1.1e-8), and the
+    the plastic work within 3e-7 (1.0e-7), the step peak within 1e-7 (1.1e-8), each contact
+    type's largest overlap within 1e-7 (3.3e-8), and the
     account kinetic + contact + gravity + damping + plastic closes to 1e-7 of the impact
     (3.8e-8); at the default rtol 1e-8 it closes to 1e-6 (1.4e-7)."""
     base = ("striker.masses=[113 g]", "contact.normal_law.steel_steel=thornton")
@@ -183,6 +184,9 @@ def test_thornton_on_chain1d_dopri5_gives_verlets_history_at_a_small_dt():
                 verlet["energy_dissipated_plastic"][-1], rel=3e-7)
             assert h["step_peak_force"][0] == pytest.approx(verlet["step_peak_force"][0],
                                                             rel=1e-7)
+            # the committed largest overlaps (the dense-output commit): 3.3e-8 measured
+            assert np.allclose(h["max_overlap"], verlet["max_overlap"], rtol=1e-7, atol=0.0,
+                               equal_nan=True)
 
 
 def test_thornton_on_the_sensor_cap_with_dopri5():
