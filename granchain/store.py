@@ -1168,8 +1168,9 @@ def _init_root(f, layout: str = LAYOUT, created: str | None = None) -> None:
         f.attrs[k] = v
 
 
-def _run_attrs(result, scene_json: str, config_json: str, scene_meta: dict,
-               warnings: list[str]) -> dict:
+def run_attributes(result, scene_json: str, config_json: str, scene_meta: dict,
+                   warnings: list[str]) -> dict:
+    """The attributes a run is stored with (granchain.simulate gives its Dataset the same)."""
     attrs = {
         "scene": scene_json, "config": config_json, "model": result.model,
         "status": result.status, "error": result.error, "dt_s": result.dt,
@@ -1470,8 +1471,8 @@ class StoreWriter:
             f.attrs["layout"] = JOURNAL_LAYOUT
             f.attrs["layout_version"] = LAYOUT_VERSION
             _write_group(f.create_group("run"), result,
-                         _run_attrs(result, scene_json, config_json, scene_meta,
-                                    stored_warnings), result.run_id)
+                         run_attributes(result, scene_json, config_json, scene_meta,
+                                        stored_warnings), result.run_id)
         self._statuses[result.run_id] = result.status
         self._damaged.pop(result.run_id, None)
         self.commit()

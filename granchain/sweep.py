@@ -31,15 +31,24 @@ from granchain.scene import Scene, transit_time_estimate
 from granchain.store import StoreWriter
 
 
+def run_point(scene: Scene) -> RunResult:
+    """Simulate one scene and derive what a sweep stores of it: its derived quantities and,
+    with force probes, their table. Raises what models.base.simulate raises (``execute``
+    turns that into a failed result; granchain.simulate lets it through)."""
+    result = simulate(scene)
+    result.derived = quantities.derive(result.histories, AnalysisInputs.of_scene(scene),
+                                       result.model)
+    if probes.has_probes(scene):
+        result.probe_table = quantities.probe_table(scene, result.histories)
+    return result
+
+
 def execute(scene: Scene) -> RunResult:
-    """Simulate one scene and derive its quantities; failures come back as results."""
+    """Simulate one scene and derive its quantities (``run_point``); failures come back as
+    results."""
     start = time.perf_counter()
     try:
-        result = simulate(scene)
-        result.derived = quantities.derive(result.histories, AnalysisInputs.of_scene(scene),
-                                           result.model)
-        if probes.has_probes(scene):
-            result.probe_table = quantities.probe_table(scene, result.histories)
+        result = run_point(scene)
         limit = scene.solver.max_wall_time
         elapsed = time.perf_counter() - start
         if limit is not None and elapsed > limit:
@@ -101,6 +110,11 @@ def validate(config: SweepConfig, scenes: Sequence[Scene] | None = None) -> None
                 f"got {t_end * 1e3:g} ms")
     if deferred:
         config.scenes.validated = True
+
+
+def config_text(config: SweepConfig) -> str:
+    """The config as every run of it is stored (its ``config`` attribute): JSON."""
+    return json.dumps(config.raw, sort_keys=True, default=str)
 
 
 def match_key(scene: Scene) -> str:
@@ -359,7 +373,7 @@ def run_sweep(
     if not isinstance(store, StoreWriter):
         with StoreWriter(store) as writer:
             return run_sweep(config, writer, executor, retry_failed, on_result, on_plan)
-    config_json = json.dumps(config.raw, sort_keys=True, default=str)
+    config_json = config_text(config)
     statuses = store.statuses()
     todo = plan(config, statuses, retry_failed)
     unique = len(set(run_ids(config)))

@@ -168,7 +168,7 @@ def axes_lines(cfg) -> tuple[list[str], str]:
     and the run count's line, "runs: 4 x 13 = 52", counted from the axes alone."""
     import math
 
-    from granchain.study.axes import SHOWN_VALUES, values_text
+    from granchain.study.axes import SHOWN_VALUES, cut, values_text
     from granchain.units import counted
 
     study = cfg.study
@@ -179,9 +179,7 @@ def axes_lines(cfg) -> tuple[list[str], str]:
         masses = values_text(dict.fromkeys(s.striker.mass for s in cfg.scenes), "mass")
     lines = ["axes:"]
     for key, values in (("offsets", offsets), ("striker.masses", masses)):
-        # in full as a config gives them (the paper's 13 masses), a long list cut
-        shown = values if len(values) <= 2 * SHOWN_VALUES else \
-            values[:SHOWN_VALUES - 1] + ["...", values[-1]]
+        shown = cut(values, 2 * SHOWN_VALUES)  # the paper's 13 masses in full
         lines.append(f"  {key}: {', '.join(shown)} ({counted(len(values), 'value')})")
     sizes = [str(len(offsets)), str(len(masses))]
     rows = 1

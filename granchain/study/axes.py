@@ -49,12 +49,16 @@ class Axis:
         """Each key with its values in SI units, for listings (``sweep --dry-run``)."""
         out = []
         for j, (key, kind) in enumerate(zip(self.keys, self.kinds, strict=True)):
-            values = values_text([pos[j] for pos in self.si], kind)
-            if len(values) > SHOWN_VALUES:
-                values = values[:SHOWN_VALUES - 1] + ["...", values[-1]]
+            values = cut(values_text([pos[j] for pos in self.si], kind))
             zipped = f" (zipped: {self.section})" if self.section != "matrix" else ""
             out.append(f"{key}: {', '.join(values)} ({counted(len(self), 'value')}){zipped}")
         return out
+
+
+def cut(values: list[str], longest: int = SHOWN_VALUES) -> list[str]:
+    """A listing's values: all of them up to ``longest``, else the first SHOWN_VALUES - 1,
+    "..." and the last."""
+    return values if len(values) <= longest else values[:SHOWN_VALUES - 1] + ["...", values[-1]]
 
 
 def format_value(value: Any, kind: str, digits: int = 3) -> str:
