@@ -231,6 +231,52 @@ def _roles_of(parts: list[str]) -> tuple[str, ...]:
     return path.field.roles if path is not None else ()
 
 
+def set_items(overrides: Mapping[str, Any] | Iterable[str] | None) -> list[str]:
+    """``--set`` items (KEY=VALUE) from the Python API's ``set``: a mapping {dotted key:
+    value}, a string value read as YAML as ``--set`` reads it ("2 ms", "[5, 6]"), any other
+    value (a number, list, mapping, bool, None; numpy's too) written as YAML for it; or the
+    KEY=VALUE strings themselves."""
+    if overrides is None:
+        return []
+    if isinstance(overrides, str):
+        return [overrides]
+    if not isinstance(overrides, Mapping):
+        return list(overrides)
+    items = []
+    for key, value in overrides.items():
+        if not isinstance(value, str):
+            plain = value.tolist() if hasattr(value, "tolist") else value
+            try:
+                value = yaml.safe_dump(plain, default_flow_style=True, width=10**6,
+                                       sort_keys=False).strip().removesuffix("...").strip()
+            except yaml.YAMLError:
+                raise ConfigError(f"set {key}: expected a number, string, bool, None, list or "
+                                  f"mapping, got a {type(plain).__name__}") from None
+        items.append(f"{key}={value}")
+    return items
+
+
+def config_of(config: str | Path | Mapping[str, Any] | SweepConfig,
+              overrides: Iterable[str] = ()) -> SweepConfig:
+    """A config as the Python API takes it: a path (``load_config``), a mapping (a YAML
+    file's content, named "<config>" in messages) or a SweepConfig already loaded, with
+    ``--set`` overrides applied and checked as ``load_config`` checks them."""
+    overrides = list(overrides)
+    if isinstance(config, (str, Path)):
+        return load_config(config, overrides)
+    if isinstance(config, SweepConfig):
+        if not overrides:
+            return config
+        raw, source = config.raw, config.source
+    elif isinstance(config, Mapping):
+        raw, source = dict(config), "<config>"
+    else:
+        raise ConfigError(f"config: expected a path, a mapping of keys or a loaded config, "
+                          f"got a {type(config).__name__}")
+    raw, set_by = _apply(raw, overrides)
+    return _build_config(raw, Origins(source, set_by), check=True)[0]
+
+
 def apply_overrides(raw: dict, overrides: Iterable[str]) -> dict:
     """Apply ``KEY=VALUE`` strings (dotted KEY, VALUE parsed as YAML) to a copy of ``raw``."""
     return _apply(raw, overrides)[0]

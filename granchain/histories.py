@@ -65,6 +65,9 @@ class History:
     # values per sample; "contacts": one per contact (N + 1); "probes": one per force probe
     # other than the wall (granchain.probes)
     width: int | str = 1
+    # what its columns are, a dimension of granchain.simulate's Dataset (DIMENSIONS);
+    # "": "<name>_j", numbered from 0
+    dimension: str = ""
     # the energy account: "stored" or "dissipated" enter energy_error; "" does not
     energy: str = ""
     splits: str = ""  # the by-contact channel it totals (granchain.energy)
@@ -131,6 +134,14 @@ CONDITIONS: dict[str, tuple[Callable[[Scene, Level], bool], str]] = {
 
 _ENERGY = Plot("energy", "energy (mJ)", 1e3)
 
+# History.dimension -> what its coordinate numbers or names: a contact j lies between bead j
+# and bead j + 1 (bead 0 the striker, bead N + 1 the sensor; docs/store.md); a probe is the
+# probe table's row (the config's sensors: other than the wall, in order); a contact type
+# is one of assembly.CONTACT_TYPES, in order
+DIMENSIONS = {"contact": "contact (0 striker-bead 1, N bead N-sensor)",
+              "probe": "force probe: the probe table's row",
+              "contact_type": "contact type (assembly.CONTACT_TYPES)"}
+
 # In the order the levels store them (the store's datasets of one run, as before). The
 # columns are structs.py's: CHAIN1D_*_CONTACT of contact_force, CHAIN1D_*_ENERGY of energy,
 # FAST_* of fast, SLOW_DEFLECTION, SLOW_ENERGY + ENERGY_*, SLOW_DISSIPATED + DISSIPATED_* of
@@ -141,7 +152,8 @@ HISTORIES: tuple[History, ...] = (
             plot=Plot("sensor_force", "sensor force F (N)", 1.0)),
     History("striker_force", "N", {CHAIN1D: ("contact_force", 0), DEM2D: ("fast", 1)},
             plot=Plot("striker_force", "striker force (N)", 1.0)),
-    History("contact_forces", "N", {CHAIN1D: ("contact_force", None)}, width="contacts"),
+    History("contact_forces", "N", {CHAIN1D: ("contact_force", None)}, width="contacts",
+            dimension="contact"),
     History("t_guide", "s", {DEM2D: ("slow", DERIVED)}),
     History("guide_deflection", "m", {DEM2D: ("slow", 0)},
             plot=Plot("guide_deflection", "guide deflection δ at mid-height (mm)", 1e3)),
@@ -174,7 +186,7 @@ HISTORIES: tuple[History, ...] = (
             needs=frozenset({"sensor_cap"}), written_when="sensor_cap"),
     # the force probes other than the wall, one column each in sensors: order (granchain.probes)
     History("probe_force", "N", {CHAIN1D: ("probe_force", None), DEM2D: ("probe_force", None)},
-            written_when="probes", width="probes"),
+            written_when="probes", width="probes", dimension="probe"),
     History("energy_dissipated_viscoelastic", "J", {DEM2D: ("slow", 9)},
             needs=frozenset({"beam_guides"}), written_when="viscoelastic_guides",
             energy="dissipated", plot=_ENERGY),
@@ -186,7 +198,8 @@ HISTORIES: tuple[History, ...] = (
     History("step_peak_force", "N", {CHAIN1D: ("extrema", 0), DEM2D: ("extrema", 0)}),
     History("step_peak_time", "s", {CHAIN1D: ("extrema", 1), DEM2D: ("extrema", 1)}),
     History("max_overlap", "m",
-            {CHAIN1D: ("max_overlap", None), DEM2D: ("max_overlap", None)}, width=4),
+            {CHAIN1D: ("max_overlap", None), DEM2D: ("max_overlap", None)}, width=4,
+            dimension="contact_type"),
     History("step_max_deflection", "m", {DEM2D: ("extrema", 2)},
             needs=frozenset({"beam_guides"}), written_when="guides_integrated"),
 )

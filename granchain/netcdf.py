@@ -1,6 +1,6 @@
 """A store as xarray Datasets (``store_datasets``) and as one netCDF file
-(``granchain export STORE --netcdf FILE``). Needs the optional extra: pip install
-granchain[xarray] (xarray and h5netcdf).
+(``granchain export STORE --netcdf FILE``). xarray is a core dependency; the file needs
+h5netcdf too, the optional extra: pip install granchain[xarray].
 
 * ``summary``: ``Store.summary`` over the study's axes. Dimensions ``offset_m``,
   ``striker_mass_kg``, every matrix axis key (the runs' ``axes`` attribute, named by the

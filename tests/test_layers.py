@@ -115,7 +115,7 @@ def test_the_layer_table_is_read_from_the_docs():
     existing file or folder, none listed twice."""
     layers = layer_table(DOC.read_text())
     assert layers[0] == ["cli/granchain_cli/"]
-    assert layers[1] == ["granchain/__init__.py"]
+    assert layers[1] == ["granchain/__init__.py", "granchain/api.py"]  # issue 24 item 6
     assert layers[-1] == ["granchain/core/"]
     paths = [p for items in layers for p in items]
     assert len(paths) == len(set(paths))
