@@ -238,3 +238,17 @@ def test_a_failed_run_raises_its_error(tmp_path):
         store = granchain.run_sweep(PAPER, store=tmp_path / "f.h5", set=guarded,
                                     executor="serial")
     assert store.summary["error"].tolist() == [str(err.value)]
+
+
+def test_run_sweep_progress_is_off_by_default_and_a_bar_when_asked(tmp_path, capfd):
+    """issue 24 item 6: run_sweep prints nothing by default; progress=True draws a bar
+    counting the runs to do (on stderr)."""
+    one = {"beads.count": 5, "offsets": ["0 mm"], "striker.masses": ["678 g", "14.1 g"]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        granchain.run_sweep(PAPER, store=tmp_path / "quiet.h5", set=one, executor="serial")
+        assert capfd.readouterr() == ("", "")
+        granchain.run_sweep(PAPER, store=tmp_path / "bar.h5", set=one, executor="serial",
+                            progress=True)
+    err = capfd.readouterr().err
+    assert "0 stored, running" in err and "2/2" in err
