@@ -135,6 +135,11 @@ def test_several_scenes_are_refused_naming_the_choices(monkeypatch):
         granchain.simulate(matrix)
     assert str(err.value) == ("<config>: 2 scenes, simulate runs one: choose it with "
                               "set={'matrix.beads.count': [V]} for V one of 5, 7")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        five = granchain.simulate(matrix, set={"matrix.beads.count": [5]})
+    assert five.sizes["contact"] == 5 + 1 and json.loads(five.attrs["axes"]) == {
+        "beads.count": 5}
 
 
 def test_choosing_a_scene_picks_the_sweeps_own():
