@@ -257,3 +257,24 @@ def test_run_sweep_progress_is_off_by_default_and_a_bar_when_asked(tmp_path, cap
                             progress=True)
     err = capfd.readouterr().err
     assert "0 stored, running" in err and "2/2" in err
+
+
+def test_a_replica_is_a_choice():
+    """issue 24 item 6: a config with replicas needs the replica chosen (the refusal names
+    them); replica=1 runs the sweep's replica 1 (its run id, its perturbed impact)."""
+    from granchain.api import choose_scene
+
+    replicated = {"beads.count": 5, "offsets": ["0 mm"], "striker.masses": ["678 g"],
+                  "analysis.replicas": 1}
+    with pytest.raises(ConfigError) as err:
+        granchain.simulate(PAPER, set=replicated)
+    assert str(err.value) == (f"{PAPER}: 2 scenes, simulate runs one: choose it with "
+                              "replica= one of 0, 1")
+    cfg = load_config(PAPER, [f"{k}={v}" for k, v in
+                              [("beads.count", 5), ("offsets", "[0 mm]"),
+                               ("striker.masses", "[678 g]"), ("analysis.replicas", 1)]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = granchain.simulate(cfg, replica=1)
+    assert ds.attrs["run_id"] == choose_scene(cfg, replica=1).run_id == cfg.scenes[1].run_id
+    assert ds.attrs["replica"] == 1 and ds.attrs["replica_of"] == cfg.scenes[0].run_id
