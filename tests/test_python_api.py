@@ -55,27 +55,49 @@ def test_simulate_returns_what_a_sweep_of_the_scene_stores(swept, offset):
     run's (run id, model, versions, scene and config JSON, every derived value) but for
     when and how long it ran; its derived values are the stored summary's."""
     ds = _simulated(offset)
-    run = swept.run(ds.attrs["run_id"])
     assert ds.attrs["model"] == ("chain1d" if offset == "0 mm" else "dem-fe")
+    assert_as_stored(ds, swept)
+
+
+def assert_as_stored(ds: xr.Dataset, store, other_config: bool = False) -> None:
+    """``ds`` holds its run's stored histories bit for bit (every one and no other), the
+    stored attributes but for TIMING (and the config's, ``other_config``: a scene chosen
+    from a config other than the one swept), and the stored summary's derived values."""
+    run = store.run(ds.attrs["run_id"])
     labels = {"contact", "contact_type", "probe", "sensor"}
     assert set(ds.variables) - labels == set(run.arrays)
     for name, stored in run.arrays.items():
         got = ds[name].values
         assert got.dtype == stored.dtype, name
         assert got.reshape(stored.shape).tobytes() == stored.tobytes(), name
-    stored_attrs = {k: v for k, v in run.attrs.items() if k not in TIMING}
-    mine = {k: v for k, v in ds.attrs.items() if k not in TIMING | {"run_id", "derived_units"}}
+    skip = TIMING | ({"config"} if other_config else set())
+    stored_attrs = {k: v for k, v in run.attrs.items() if k not in skip}
+    mine = {k: v for k, v in ds.attrs.items() if k not in skip | {"run_id", "derived_units"}}
     assert mine.keys() == stored_attrs.keys()
     for key, value in stored_attrs.items():
         same = (isinstance(value, float) and math.isnan(value) and math.isnan(mine[key])) \
             or mine[key] == value
         assert same, key
-    row = swept.summary.set_index("run_id").loc[ds.attrs["run_id"]]
+    row = store.summary.set_index("run_id").loc[ds.attrs["run_id"]]
     derived = json.loads(ds.attrs["derived_units"])
     shared = [k for k in derived if k in row.index]
     assert "peak_force_N" in shared and "max_deflection_m" in shared
     for key in shared:
         assert np.array_equal(ds.attrs[key], row[key], equal_nan=True), key
+
+
+def test_the_papers_heaviest_striker_at_the_largest_offset_as_a_sweep_stores_it(tmp_path):
+    """issue 24 item 6 (must show, the full scene): configs/paper.yaml's 678 g striker at
+    40.5 mm, chosen out of the 52 scenes, is the run a sweep of that scene alone stores, bit
+    for bit (the same scene JSON; the config attribute is each one's own)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = granchain.simulate(PAPER, offset="40.5 mm", mass="678 g")
+        store = granchain.run_sweep(PAPER, store=tmp_path / "heavy.h5", executor="serial",
+                                    set={"offsets": ["40.5 mm"], "striker.masses": ["678 g"]})
+    assert list(store.summary["run_id"]) == [ds.attrs["run_id"]]
+    assert ds.sizes["t"] > 1000 and ds.attrs["model"] == "dem-fe"
+    assert_as_stored(ds, store, other_config=True)
 
 
 def test_units_are_the_stores(swept):
