@@ -116,9 +116,15 @@ def choose_scene(cfg: SweepConfig, offset: float | str | None = None,
                  sample: int | None = None) -> Scene:
     """The one scene of ``cfg`` at the values given (None: any); a ConfigError naming
     the choices when none matches or several remain (one line)."""
-    if cfg.deferred:
+    if cfg.deferred:  # too many to build for a choice: narrowed in the config first
+        study = cfg.study
+        axes = [key for key, values in (("offsets", study.offsets),
+                                        ("striker.masses", study.masses)) if len(values) > 1]
+        axes += [f"matrix.{key}" if axis.section == "matrix" else axis.section.split("[")[0]
+                 for axis in study.axes for key in axis.keys]
         raise ConfigError(f"{cfg.source}: {counted(len(cfg.scenes), 'scene')}, simulate runs "
-                          "one: narrow the study's axes with set= first")
+                          f"one: narrow its axes with set= first "
+                          f"({', '.join(dict.fromkeys(axes))})")
     scenes = list(cfg.scenes)
     given = {"offset": offset, "mass": mass, "replica": replica, "sample": sample}
     for name, value in given.items():

@@ -300,3 +300,22 @@ def test_a_replica_is_a_choice():
         ds = granchain.simulate(cfg, replica=1)
     assert ds.attrs["run_id"] == choose_scene(cfg, replica=1).run_id == cfg.scenes[1].run_id
     assert ds.attrs["replica"] == 1 and ds.attrs["replica_of"] == cfg.scenes[0].run_id
+
+
+def test_a_study_too_large_to_build_is_narrowed_first(monkeypatch):
+    """issue 24 item 6: a study of more than study.FULL_CHECK_POINTS scenes (lowered to 4
+    here: 2 offsets x 3 bead counts) is refused naming the axes to narrow with set=; narrowed
+    to one scene, it runs."""
+    from granchain import study
+
+    monkeypatch.setattr(study, "FULL_CHECK_POINTS", 4)
+    big = {"name": "big", "offsets": ["0 mm", "1 mm"], "striker": {"masses": ["678 g"]},
+           "matrix": {"beads.count": [5, 6, 7]}}
+    with pytest.raises(ConfigError) as err:
+        granchain.simulate(big, offset=0)
+    assert str(err.value) == ("<config>: 6 scenes, simulate runs one: narrow its axes with "
+                              "set= first (offsets, matrix.beads.count)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = granchain.simulate(big, set={"offsets": ["0 mm"], "matrix.beads.count": [6]})
+    assert ds.sizes["contact"] == 6 + 1
