@@ -66,6 +66,14 @@ def _guides_integrated(scene: Scene, level: Level) -> bool:
 
 
 # name -> (predicate of a scene and its level, what it means): written_when
+# History.dimension -> what its coordinate numbers or names: a contact j lies between bead j
+# and bead j + 1 (bead 0 the striker, bead N + 1 the sensor; docs/store.md); a probe is the
+# probe table's row (the config's sensors: other than the wall, in order); a contact type
+# is one of assembly.CONTACT_TYPES, in order
+DIMENSIONS = {"contact": "contact (0 striker-bead 1, N bead N-sensor)",
+              "probe": "force probe: the probe table's row",
+              "contact_type": "contact type (assembly.CONTACT_TYPES)"}
+
 CONDITIONS: dict[str, tuple[Callable[[Scene, Level], bool], str]] = {
     "always": (lambda scene, level: True, "every run"),
     "sensor_cap": (lambda scene, level: scene.sensor_spring,

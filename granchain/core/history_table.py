@@ -81,6 +81,9 @@ class History:
     # values per sample; "contacts": one per contact (N + 1); "probes": one per force probe
     # other than the wall (granchain.probes)
     width: int | str = 1
+    # what its columns are, a dimension of granchain.simulate's Dataset
+    # (granchain.histories.DIMENSIONS); "": "<name>_j", numbered from 0
+    dimension: str = ""
     # the energy account: "stored" or "dissipated" enter energy_error; "" does not
     energy: str = ""
     splits: str = ""  # the by-contact channel it totals (granchain.energy)
@@ -161,7 +164,8 @@ HISTORIES: tuple[History, ...] = (
     History("striker_force", "N",
             {CHAIN1D: ("contact_force", 0), DEM2D: ("fast", "FAST_STRIKER")},
             plot=Plot("striker_force", "striker force (N)", 1.0)),
-    History("contact_forces", "N", {CHAIN1D: ("contact_force", None)}, width="contacts"),
+    History("contact_forces", "N", {CHAIN1D: ("contact_force", None)}, width="contacts",
+            dimension="contact"),
     History("t_guide", "s", {DEM2D: ("slow", DERIVED)}),
     History("guide_deflection", "m", {DEM2D: ("slow", "SLOW_DEFLECTION")},
             plot=Plot("guide_deflection", "guide deflection δ at mid-height (mm)", 1e3)),
@@ -198,7 +202,7 @@ HISTORIES: tuple[History, ...] = (
             needs=frozenset({"sensor_cap"}), written_when="sensor_cap"),
     # the force probes other than the wall, one column each in sensors: order (granchain.probes)
     History("probe_force", "N", {CHAIN1D: ("probe_force", None), DEM2D: ("probe_force", None)},
-            written_when="probes", width="probes"),
+            written_when="probes", width="probes", dimension="probe"),
     # the guides' Maxwell arms (core/prony.py)
     History("energy_dissipated_viscoelastic", "J", {DEM2D: ("slow", "DISSIPATED_VISCOELASTIC")},
             needs=frozenset({"beam_guides"}), written_when="viscoelastic_guides",
@@ -216,7 +220,7 @@ HISTORIES: tuple[History, ...] = (
                                     DEM2D: ("extrema", "EXTREMA_PEAK_TIME")}),
     History("max_overlap", "m",
             {CHAIN1D: ("max_overlap", None), DEM2D: ("max_overlap", None)},
-            width=len(CONTACT_TYPES)),
+            width=len(CONTACT_TYPES), dimension="contact_type"),
     History("step_max_deflection", "m", {DEM2D: ("extrema", "EXTREMA_MAX_DEFLECTION")},
             needs=frozenset({"beam_guides"}), written_when="guides_integrated"),
 )
