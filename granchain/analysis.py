@@ -269,3 +269,84 @@ def energy_ratios(summary, match_on: list[str]) -> np.ndarray:
         warnings.warn(f"energy_ratio: no straight run (offset 0) to match for {missing} "
                       "run(s); their ratio is NaN", stacklevel=2)
     return ratio
+
+
+# --- the wave along the chain (docs/model.md, "Wave analysis") --------------------------------
+
+# The leading pulse at a contact: its first maximum once the dynamic force has risen through
+# this fraction of the contact's largest dynamic force (the half-maximum of its front).
+WAVE_FRONT_FRACTION = 0.1
+# Contacts left out at each end of the chain by the fits: near the striker the wave is still
+# forming, near the sensor it meets its own reflection.
+WAVE_END_CONTACTS = 5
+
+
+def leading_pulse(t: np.ndarray, force: np.ndarray) -> tuple[float, float]:
+    """(time s, amplitude N) of the leading pulse at one contact: the first local maximum of
+    the dynamic force g = F - F(0) after g first reaches WAVE_FRONT_FRACTION x max g, refined
+    by the parabola through that sample and its neighbours (time and height of its vertex).
+
+    NaN, NaN when g never rises (max g <= 0) or is still rising at the last sample (the run
+    ended before the pulse's peak passed). A later, larger event (the reflection) does not
+    move the leading pulse as long as the leading pulse reaches half of it.
+    """
+    if force.size < 3:
+        return NAN, NAN
+    g = np.asarray(force, dtype=float) - float(force[0])
+    top = float(np.max(g))
+    if not top > 0:
+        return NAN, NAN
+    start = int(np.argmax(g >= WAVE_FRONT_FRACTION * top))
+    falls = np.flatnonzero(np.diff(g[start:]) < 0)
+    if falls.size == 0:
+        return NAN, NAN
+    i = start + int(falls[0])  # g[i] >= g[i - 1] and g[i + 1] < g[i]
+    if i == 0:
+        return float(t[0]), float(g[0])
+    y0, y1, y2 = g[i - 1], g[i], g[i + 1]
+    curvature = y0 - 2.0 * y1 + y2  # < 0 at a strict maximum
+    shift = 0.5 * (y0 - y2) / curvature if curvature < 0 else 0.0
+    dt = float(t[i + 1] - t[i])
+    return float(t[i] + shift * dt), float(y1 - 0.25 * (y0 - y2) * shift)
+
+
+def leading_pulses(t: np.ndarray, forces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``leading_pulse`` of each column of ``forces`` (samples x contacts): arrival times (s)
+    and amplitudes (N), one per contact."""
+    pulses = [leading_pulse(t, forces[:, j]) for j in range(forces.shape[1])]
+    times = np.array([p[0] for p in pulses], dtype=float)
+    return times, np.array([p[1] for p in pulses], dtype=float)
+
+
+def interior(contacts: np.ndarray, bead_count: int,
+             cut: int = WAVE_END_CONTACTS) -> np.ndarray:
+    """Mask of the contacts c (0..N) the fits use: cut <= c <= N - cut."""
+    c = np.asarray(contacts)
+    return (c >= cut) & (c <= bead_count - cut)
+
+
+def wave_speed(position: np.ndarray, arrival: np.ndarray) -> float:
+    """Speed of the leading pulse (m/s): 1 / the least-squares slope of its arrival time
+    against the contacts' positions along the chain (the positions are exact, the times
+    carry the error); NaN with fewer than 3 finite arrivals or a slope that is not positive."""
+    ok = np.isfinite(arrival)
+    if ok.sum() < 3:
+        return NAN
+    slope = float(np.polyfit(np.asarray(position)[ok], arrival[ok], 1)[0])
+    return 1.0 / slope if slope > 0 else NAN
+
+
+def amplitude_decay(contacts: np.ndarray, amplitude: np.ndarray) -> float:
+    """Decay rate of the leading pulse per bead: the least-squares slope b of ln A_c against
+    the contact index c (A_c ~ A_0 e^(b c); negative: the pulse weakens along the chain);
+    NaN with fewer than 3 positive amplitudes."""
+    ok = np.isfinite(amplitude) & (amplitude > 0)
+    if ok.sum() < 3:
+        return NAN
+    return float(np.polyfit(np.asarray(contacts, dtype=float)[ok], np.log(amplitude[ok]), 1)[0])
+
+
+def mean_amplitude(amplitude: np.ndarray) -> float:
+    """Mean of the finite amplitudes (N); NaN when there is none."""
+    ok = np.isfinite(amplitude)
+    return float(np.mean(amplitude[ok])) if ok.any() else NAN

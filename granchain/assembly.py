@@ -323,6 +323,13 @@ def chain_path(x: Assembly) -> float:
     return r + math.fsum((beads[:-1] + beads[1:]).tolist())
 
 
+def contact_positions(scene: Scene) -> np.ndarray:
+    """m along the chain of each contact c = 0..N from contact 0 (the striker's face on bead
+    1): contact c - 1 and c are bead c's two ends, a diameter 2 R_c apart."""
+    radii = np.array(bead_values(scene.beads.radius, scene.beads.count), dtype=float)
+    return np.concatenate(([0.0], np.cumsum(2.0 * radii)))
+
+
 # --- the named contacts of a uniform chain (docs, tests, the derived values) -----------------
 
 

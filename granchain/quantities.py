@@ -42,7 +42,7 @@ from functools import cached_property
 import numpy as np
 
 from granchain import analysis, probes
-from granchain.assembly import bead_sensor_hertz
+from granchain.assembly import bead_sensor_hertz, contact_positions
 from granchain.models import registry
 from granchain.models.base import contact_kinds, normal_contacts
 from granchain.scene import SIGNAL_CHOICES, Probe, Scene, from_dict, impact_energy, yield_onset
@@ -50,14 +50,16 @@ from granchain.scene import SIGNAL_CHOICES, Probe, Scene, from_dict, impact_ener
 NAN = math.nan
 PRELOAD_CHOICES = ("keep", "subtract")
 
-# Bumped whenever a derived quantity is added or computed differently. 3: peak force, its
+# Bumped whenever a derived quantity is added or computed differently. 4: the leading
+# pulse's speed, mean amplitude and decay per bead along the chain (wave_speed_m_s,
+# wave_amplitude_N, wave_decay_per_bead; issue 24 item 2); 3: peak force, its
 # time and max_deflection_m over every step as well as every sample (the step extrema), the
 # arrival detected on the dynamic force F - F(0) at a fraction of its peak whatever the
 # preload setting, and the contact diagnostics max_overlap_ratio, max_contact_pressure_Pa,
 # yield_onset_ratio; 2: peak_time_s, and max_deflection_m on dem-fe runs only (NaN on dem2d's
 # rigid guides); 1: the definitions of the runs stored before the version was recorded (no
 # ``analysis_version`` attribute).
-ANALYSIS_VERSION = 3
+ANALYSIS_VERSION = 4
 UNRECORDED_ANALYSIS_VERSION = 1
 
 
@@ -78,6 +80,10 @@ class AnalysisInputs:
     yield_onset: tuple[float, ...] = ()
     signal: str = "contact"  # contact | transducer (scene.SIGNAL_CHOICES)
     sensor_bandwidth: float | None = None  # Hz, the transducer's low-pass; None: none
+    # the wave analysis: each contact's position along the chain (c = 0..N, m) and the
+    # contact each probe_force column reads (-1: a bead probe, the mean of two)
+    contact_position: tuple[float, ...] = ()
+    probe_contact: tuple[int, ...] = ()
 
     @classmethod
     def of_scene(cls, scene) -> AnalysisInputs:
@@ -90,7 +96,10 @@ class AnalysisInputs:
                    tuple(k.radius for k in kinds), tuple(k.modulus for k in kinds),
                    tuple(NAN if m is None else yield_onset(m) for m in weaker),
                    # a run stored before the keys existed analysed the contact force
-                   getattr(an, "signal", "contact"), getattr(an, "sensor_bandwidth", None))
+                   getattr(an, "signal", "contact"), getattr(an, "sensor_bandwidth", None),
+                   tuple(contact_positions(scene).tolist()),
+                   tuple(p.index if p.place == "contact" else -1
+                         for p in probes.extra_probes(scene)))
 
 
 class RunSignals:
@@ -150,6 +159,12 @@ class RunSignals:
     def history(self, name: str) -> np.ndarray | None:
         return self.histories.get(name)
 
+    @cached_property
+    def wave(self) -> WaveProfile | None:
+        """The leading pulse contact by contact (``wave_profile``); None without the
+        contacts' forces or the scene's contact positions."""
+        return wave_profile(self.histories, self.inputs)
+
     def scalar(self, name: str) -> float:
         """A one-value history (a step extremum); NaN when the run has none."""
         value = self.histories.get(name)
@@ -160,6 +175,97 @@ class RunSignals:
         scene's contact geometry."""
         overlaps = self.histories.get("max_overlap")
         return overlaps if overlaps is not None and self.inputs.contact_radius else None
+
+
+@dataclass(frozen=True)
+class WaveProfile:
+    """The leading pulse at each contact whose force a run stores (docs/model.md, "Wave
+    analysis"): contact indices c (0..N), their positions along the chain (m), the pulse's
+    arrival (s: the time of its first maximum) and amplitude (N, above F(0)), and which of
+    them the fits use (analysis.interior)."""
+
+    contact: np.ndarray
+    position: np.ndarray
+    arrival: np.ndarray
+    amplitude: np.ndarray
+    fitted: np.ndarray  # bool
+
+    @property
+    def speed(self) -> float:
+        """The leading pulse's speed fitted over the interior contacts (m/s)."""
+        return analysis.wave_speed(self.position[self.fitted], self.arrival[self.fitted])
+
+    @property
+    def mean_amplitude(self) -> float:
+        """Its mean amplitude over the interior contacts (N): the speed's amplitude."""
+        return analysis.mean_amplitude(self.amplitude[self.fitted])
+
+    @property
+    def decay(self) -> float:
+        """Its amplitude's decay rate per bead over the interior contacts (1/bead)."""
+        return analysis.amplitude_decay(self.contact[self.fitted],
+                                        self.amplitude[self.fitted])
+
+    @property
+    def local_speed(self) -> np.ndarray:
+        """m/s at each contact: dx/dt of the arrivals (central differences; NaN where
+        fewer than two arrivals are known)."""
+        if self.contact.size < 2:
+            return np.full(self.contact.size, NAN)
+        return np.gradient(self.position, self.arrival)
+
+
+def wave_forces(histories: dict[str, np.ndarray],
+                inputs: AnalysisInputs) -> tuple[np.ndarray, np.ndarray] | None:
+    """(contacts c, forces samples x contacts) of every contact whose normal force the run
+    stores at solver.sample_rate: chain1d's ``contact_forces`` (every contact), else the
+    contact probes' ``probe_force`` columns with the sensor's contact N (``sensor_force``);
+    None when that is fewer than 3 contacts."""
+    every = histories.get("contact_forces")
+    if every is not None and every.ndim == 2:
+        return np.arange(every.shape[1]), every
+    n = len(inputs.contact_position) - 1
+    columns = {c: j for j, c in enumerate(inputs.probe_contact) if c >= 0}
+    probed = histories.get(probes.PROBE_HISTORY)
+    if probed is None or n < 0:
+        columns = {}
+    force = {c: probed[:, j] for c, j in columns.items()}
+    if probes.WALL_HISTORY in histories:
+        force.setdefault(n, histories[probes.WALL_HISTORY])
+    if len(force) < 3:
+        return None
+    contacts = np.array(sorted(force), dtype=np.int64)
+    return contacts, np.column_stack([force[int(c)] for c in contacts])
+
+
+def wave_profile(histories: dict[str, np.ndarray],
+                 inputs: AnalysisInputs) -> WaveProfile | None:
+    """The leading pulse at each contact the run stores the force of (``wave_forces``);
+    None without them or without the scene's contact positions."""
+    if not inputs.contact_position:
+        return None
+    found = wave_forces(histories, inputs)
+    if found is None:
+        return None
+    contacts, forces = found
+    arrival, amplitude = analysis.leading_pulses(histories["t"], forces)
+    position = np.asarray(inputs.contact_position)[contacts]
+    bead_count = len(inputs.contact_position) - 1
+    return WaveProfile(contacts, position, arrival, amplitude,
+                       analysis.interior(contacts, bead_count))
+
+
+def run_wave_profile(run) -> WaveProfile | None:
+    """A stored run's (store.StoredRun) leading pulse contact by contact, from its stored
+    histories and scene."""
+    if "scene" not in run.attrs or "t" not in run.arrays:
+        return None
+    return wave_profile(run.arrays, AnalysisInputs.of_scene(stored_scene(run.attrs["scene"])))
+
+
+def _wave(s: RunSignals, value: str) -> float:
+    wave = s.wave
+    return float(getattr(wave, value)) if wave is not None else NAN
 
 
 @dataclass(frozen=True)
@@ -298,6 +404,16 @@ QUANTITIES: tuple[Quantity, ...] = (
     Quantity("yield_onset_ratio", "1",
              "largest p0 over the onset of yield C(ν) Y of its weaker body (> 1: yields)",
              _yield_onset_ratio, column="yield_onset_ratio"),
+    Quantity("wave_speed_m_s", "m/s",
+             "leading pulse's speed along the chain, fitted over the interior contacts",
+             lambda s: _wave(s, "speed"), column="wave_speed_m_s",
+             show=Display("V wave m/s", "{:.1f}")),
+    Quantity("wave_amplitude_N", "N",
+             "leading pulse's mean amplitude F - F(0) over the interior contacts",
+             lambda s: _wave(s, "mean_amplitude"), column="wave_amplitude_N"),
+    Quantity("wave_decay_per_bead", "1",
+             "leading pulse's amplitude decay rate per bead, d ln(amplitude) / d(contact)",
+             lambda s: _wave(s, "decay"), column="wave_decay_per_bead"),
 )
 
 BY_NAME = {q.name: q for q in QUANTITIES}

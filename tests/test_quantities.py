@@ -21,7 +21,7 @@ from tests.conftest import make_scene, with_solver
 
 # The /summary fields and summary.csv columns as users read them: the existing ones stay
 # where they are; peak_time_s / peak_time_ms and the contact diagnostics (issue 13 item 3)
-# joined through the registry.
+# joined through the registry, the wave analysis's values (issue 24 item 2) after them.
 EXPECTED_SUMMARY_FIELDS = [
     ("run_id", "S16"), ("offset_m", "f8"), ("striker_mass_kg", "f8"), ("model", "S8"),
     ("status", "S8"), ("peak_force_N", "f8"), ("arrival_s", "f8"), ("impulse_Ns", "f8"),
@@ -32,7 +32,8 @@ EXPECTED_CSV = [
     "run_id", "offset_mm", "striker_mass_g", "model", "status", "peak_force_N", "arrival_ms",
     "impulse_Ns", "energy_J", "energy_ratio", "max_deflection_mm", "window_start_ms",
     "window_end_ms", "preload_N", "energy_error_rel", "peak_time_ms", "max_overlap_ratio",
-    "max_contact_pressure_GPa", "yield_onset_ratio", "dt_s", "n_steps",
+    "max_contact_pressure_GPa", "yield_onset_ratio", "wave_speed_m_s", "wave_amplitude_N",
+    "wave_decay_per_bead", "dt_s", "n_steps",
     "wall_time_s", "match_key", "error", "replica", "replica_of", "replicas_ok",
     "peak_force_N_spread", "impulse_Ns_spread", "energy_J_spread", "energy_ratio_spread",
     "max_deflection_mm_spread"]

@@ -383,6 +383,84 @@ def deflection_history(data: ReportData) -> Figure:
     return fig
 
 
+NESTERENKO_POINTS = 200  # along each drawn Nesterenko curve
+
+
+def _wave_scenes(data: ReportData, rows) -> list:
+    """The stored scene of each row (quantities.stored_scene)."""
+    from granchain.quantities import stored_scene
+
+    return [stored_scene(data.attrs[rid]["scene"]) for rid in rows["run_id"]]
+
+
+def wave_speed(data: ReportData) -> Figure:
+    """The leading pulse's speed against its amplitude (the run's wave_speed_m_s against
+    wave_amplitude_N, log-log), each run a point coloured by its impact energy, beside
+    Nesterenko's long-wave solitary-wave speed of each uniform chain the runs have; right:
+    the speed's relative difference from Nesterenko's (uniform chains)."""
+    import matplotlib
+    from matplotlib.colors import LogNorm
+    from matplotlib.ticker import ScalarFormatter
+
+    from granchain.assembly import assemble
+    from granchain.scene import impact_energy, nesterenko_speed
+
+    rows = data.ok
+    if "wave_speed_m_s" not in rows:
+        raise Skip("no runs with the leading pulse's speed")
+    rows = rows[np.isfinite(rows["wave_speed_m_s"]) & (rows["wave_amplitude_N"] > 0)]
+    if rows.empty:
+        raise Skip("no runs with the leading pulse's speed (chain1d runs, or contact "
+                   "probes on the 2-D levels)")
+    scenes = _wave_scenes(data, rows)
+    force = rows["wave_amplitude_N"].to_numpy(dtype=float)
+    speed = rows["wave_speed_m_s"].to_numpy(dtype=float)
+    energy = np.array([impact_energy(sc) for sc in scenes]) * 1e3  # mJ
+    # one curve per distinct uniform chain (its beads' radius, mass and material)
+    chains: dict[tuple, object] = {}
+    for sc in scenes:
+        if assemble(sc).uniform:
+            chains.setdefault((sc.beads.radius, sc.beads.mass, sc.beads.material), sc)
+    theory = np.array([nesterenko_speed(sc, f) if assemble(sc).uniform else np.nan
+                       for sc, f in zip(scenes, force, strict=True)])
+    cmap = matplotlib.colormaps["viridis"]
+    norm = (LogNorm(energy.min(), energy.max()) if energy.max() > energy.min()
+            else LogNorm(energy.min() / 2, energy.min() * 2))
+    with _style() as plt:
+        fig, (ax, dev) = _figure(plt, data, WIDTH, 2.9, ncols=2)
+        lo, hi = force.min() / 1.5, force.max() * 1.5
+        grid = np.geomspace(lo, hi, NESTERENKO_POINTS)
+        for i, sc in enumerate(chains.values()):
+            label = "Nesterenko $V_s$ (long wave)" + (
+                f", R = {sc.beads.radius * 1e3:g} mm" if len(chains) > 1 else "")
+            ax.plot(grid, [nesterenko_speed(sc, f) for f in grid], color="0.35",
+                    ls=LINESTYLES[i % len(LINESTYLES)], lw=1.0, label=label)
+        points = ax.scatter(force, speed, c=energy, cmap=cmap, norm=norm, s=16, zorder=3,
+                            edgecolors="0.2", linewidths=0.4, label="leading pulse (runs)")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        for formatter in (ax.yaxis.set_major_formatter, ax.yaxis.set_minor_formatter):
+            formatter(ScalarFormatter())  # less than a decade of speeds: plain m/s
+        ax.set_xlabel("leading-pulse amplitude $F_m$ (N)")
+        ax.set_ylabel("leading-pulse speed $V$ (m/s)")
+        ax.legend(loc="upper left")
+        known = np.isfinite(theory)
+        if known.any():
+            dev.scatter(force[known], (speed[known] / theory[known] - 1) * 100,
+                        c=energy[known], cmap=cmap, norm=norm, s=16, zorder=3,
+                        edgecolors="0.2", linewidths=0.4)
+        dev.axhline(0.0, color="0.35", lw=0.8, label="_Nesterenko")
+        for bound in (-3.0, 3.0):
+            dev.axhline(bound, color="0.6", lw=0.6, ls=":", label="_3 %")
+        dev.set_xscale("log")
+        dev.set_xlim(lo, hi)
+        dev.set_ylim(-5, 5)
+        dev.set_xlabel("leading-pulse amplitude $F_m$ (N)")
+        dev.set_ylabel("$V / V_s - 1$ (%)")
+        fig.colorbar(points, ax=[ax, dev], label="impact energy (mJ)", shrink=0.9)
+    return fig
+
+
 # name (file stem), title, caption in report.md; the order of the report.
 FIGURES: tuple[tuple[str, str, str], ...] = (
     ("force_profiles", "Sensor force, lightest and heaviest striker",
@@ -404,20 +482,35 @@ FIGURES: tuple[tuple[str, str, str], ...] = (
      "δ(t) of the right-hand guide at mid-height, from its position at t = 0."),
 )
 
+# Drawn only for a store whose runs have their data (no "Not drawn" line otherwise): the
+# wave's speed needs every contact's force (chain1d) or contact probes (docs/model.md).
+OPTIONAL_FIGURES: tuple[tuple[str, str, str], ...] = (
+    ("wave_speed", "Leading-pulse speed against its amplitude",
+     "Speed V of the leading pulse, fitted over the interior contacts (the chain's "
+     "first and last analysis.WAVE_END_CONTACTS left out), against its mean amplitude "
+     "F_m there, each run a point coloured by its impact energy; the line is Nesterenko's "
+     "long-wave solitary-wave speed V_s(F_m) of the chain (docs/model.md, \"Wave "
+     "analysis\"). Right: V / V_s - 1; the dotted lines are ±3 %."),
+)
+
 FUNCTIONS = {"force_profiles": force_profiles, "force_maps": force_maps,
              "transmitted_energy": transmitted_energy, "energy_ratio": energy_ratio,
-             "max_deflection": max_deflection, "deflection_history": deflection_history}
+             "max_deflection": max_deflection, "deflection_history": deflection_history,
+             "wave_speed": wave_speed}
 
 
 def write_all(data: ReportData, out: Path) -> tuple[dict[str, Path], dict[str, str]]:
-    """Save every figure that can be drawn as out/<name>.png: (written, skipped reasons)."""
+    """Save every figure that can be drawn as out/<name>.png: (written, skipped reasons; an
+    optional figure that cannot be drawn is not among them)."""
     plt = pyplot()
     written, skipped = {}, {}
-    for name, _, _ in FIGURES:
+    optional = {name for name, _, _ in OPTIONAL_FIGURES}
+    for name, _, _ in (*FIGURES, *OPTIONAL_FIGURES):
         try:
             fig = FUNCTIONS[name](data)
         except Skip as why:
-            skipped[name] = str(why)
+            if name not in optional:
+                skipped[name] = str(why)
             continue
         path = out / f"{name}.png"
         try:

@@ -18,7 +18,7 @@ from granchain.probes import PROBE_TABLE_DIGEST
 from granchain.quantities import QUANTITIES, Display, current_probe_table, probe_table_lines
 from granchain.report.axes import Key, ordered, ordered_tuples, value_text
 from granchain.report.data import ReportData, ok_rows, warnings_count_line
-from granchain.report.figures import FIGURES
+from granchain.report.figures import FIGURES, OPTIONAL_FIGURES
 from granchain.report.variants import format_value
 
 # Markdown table of the summary: (column, display), the run's then the quantities'.
@@ -60,7 +60,7 @@ def render_markdown(data: ReportData, drawn: dict[str, Path], skipped: dict[str,
     md.append(f"- {warnings_count_line(data.table)}")
     md += [f"- warning: {w}" for w in data.table.attrs.get("warnings", [])]
     md += ["", *warnings_section(data), "## Figures", "", *view_lines(data), ""]
-    for name, title, caption in FIGURES:
+    for name, title, caption in (*FIGURES, *(f for f in OPTIONAL_FIGURES if f[0] in drawn)):
         md.append(f"### {title}")
         md.append("")
         if name in drawn:

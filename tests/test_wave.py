@@ -1,0 +1,172 @@
+"""The wave analysis (issue 24 item 2): the leading pulse's arrival and amplitude at every
+contact, its speed against Nesterenko's solitary wave, its decay along the chain, and the
+report's wave-speed figure."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from granchain import analysis, quantities
+from granchain.assembly import contact_positions
+from granchain.models import chain1d
+from granchain.quantities import AnalysisInputs, derive, wave_profile
+from granchain.scene import nesterenko_speed
+from granchain.store import Store
+from granchain_cli.main import cli
+from tests.conftest import CONSERVATIVE, make_scene
+
+M_BEAD = 28.2e-3
+LONG = 80  # beads: contacts 5..75 are the interior the fits use
+# the uniform undamped chain's fitted decay per bead is ~3e-5 (the wave sheds a little into
+# its tail while it forms); 2e-4 per bead is a 1.4 % amplitude change over the interior
+UNIFORM_DECAY_TOLERANCE = 2e-4
+
+
+def long_chain(velocity: float, **more):
+    """A long uniform chain, g = 0, no damping, a half-bead striker (one solitary wave)."""
+    return make_scene({**CONSERVATIVE, "beads.count": LONG, "striker.impact_velocity": velocity,
+                       "solver.t_end": "2.5 ms", **more}, mass=0.5 * M_BEAD)
+
+
+def gaussian(t, centre, width, height):
+    return height * np.exp(-0.5 * ((t - centre) / width) ** 2)
+
+
+def test_the_leading_pulse_is_the_first_maximum_not_the_largest():
+    """issue 24 item 2: on a preload of 5 N, a 40 N pulse at 0.3 ms, then a 3x larger one
+    (a reflection) at 0.8 ms: the leading pulse is the first, its time and height from the
+    parabola through the samples at its top within 1e-3 of a sample interval and 1e-4."""
+    t = np.arange(0.0, 1.2e-3, 1e-6)
+    f = 5.0 + gaussian(t, 0.3003e-3, 30e-6, 40.0) + gaussian(t, 0.8e-3, 30e-6, 120.0)
+    time, amplitude = analysis.leading_pulse(t, f)
+    assert time == pytest.approx(0.3003e-3, abs=1e-9)
+    assert amplitude == pytest.approx(40.0, rel=1e-4)  # above F(0): the preload is not in it
+    # still rising at the run's end, and never rising: no pulse
+    assert all(math.isnan(v) for v in analysis.leading_pulse(t, t))
+    assert all(math.isnan(v) for v in analysis.leading_pulse(t, np.full(t.size, 5.0)))
+
+
+def test_fits_on_an_exact_wave():
+    """issue 24 item 2: arrivals on a line x / V and amplitudes A0 e^(b c) give back V and b
+    exactly; the interior is contacts WAVE_END_CONTACTS..N - WAVE_END_CONTACTS."""
+    c = np.arange(21)
+    x = 0.019 * c
+    assert analysis.wave_speed(x, 1e-5 + x / 456.0) == pytest.approx(456.0, rel=1e-12)
+    assert analysis.amplitude_decay(c, 300.0 * np.exp(-0.02 * c)) == pytest.approx(-0.02,
+                                                                                  rel=1e-10)
+    mask = analysis.interior(c, 20)
+    assert analysis.WAVE_END_CONTACTS == 5 and list(c[mask]) == list(range(5, 16))
+    assert math.isnan(analysis.wave_speed(x[:2], x[:2] / 456.0))  # fewer than 3 arrivals
+
+
+def test_solitary_wave_speed_against_nesterenko_over_a_decade_of_amplitudes():
+    """issue 24 item 2 (must show): on an 80-bead uniform chain, g = 0 and no damping, the
+    leading pulse's speed fitted over contacts 5-75 against its amplitude is within 3 % of
+    Nesterenko's V_s (scene.nesterenko_speed) from 30 N to 1.7 kN, a factor 60 in amplitude
+    (measured: 1.24 % faster at every amplitude, the discrete chain's known excess); its
+    amplitude is steady along the chain (decay within UNIFORM_DECAY_TOLERANCE per bead)."""
+    amplitudes, ratios = [], []
+    for velocity in (0.1, 0.443, 3.0):
+        scene = long_chain(velocity)
+        res = chain1d.simulate(scene)
+        values = derive(res.histories, AnalysisInputs.of_scene(scene), "chain1d")
+        speed, amplitude = values["wave_speed_m_s"], values["wave_amplitude_N"]
+        ratios.append(speed / nesterenko_speed(scene, amplitude))
+        amplitudes.append(amplitude)
+        assert abs(values["wave_decay_per_bead"]) < UNIFORM_DECAY_TOLERANCE
+    assert max(amplitudes) / min(amplitudes) > 50  # more than a decade
+    for ratio in ratios:
+        assert ratio == pytest.approx(1.0, abs=0.03)
+        assert 1.0 < ratio < 1.02  # faster than the long-wave limit, by about 1 %
+
+
+def test_a_tapered_chain_decays_and_its_local_speed_grows():
+    """issue 24 item 2: a chain tapered as configs/tapered.yaml (20 beads, each 0.95 the one
+    before), g = 0 and no damping, 14.1 g striker: the leading pulse's amplitude falls
+    contact by contact over the interior (measured decay -0.021 per bead, 100x the uniform
+    chain's tolerance) while the smaller beads carry it faster."""
+    scene = make_scene({**CONSERVATIVE, "beads.count": 20,
+                        "beads.radius": {"taper": 0.95, "first": "9.53 mm"}}, mass=14.1e-3)
+    res = chain1d.simulate(scene)
+    wave = wave_profile(res.histories, AnalysisInputs.of_scene(scene))
+    inner = wave.amplitude[wave.fitted]
+    assert np.all(np.diff(inner) < 0)
+    assert wave.decay < -100 * UNIFORM_DECAY_TOLERANCE
+    assert wave.decay == pytest.approx(np.log(inner[-1] / inner[0]) / (inner.size - 1),
+                                       rel=0.05)
+    local = wave.local_speed[wave.fitted]
+    assert np.all(np.diff(local) > 0)
+    # contact c sits at the sum of the diameters of beads 1..c
+    radii = np.array(scene.beads.radius)
+    np.testing.assert_allclose(contact_positions(scene)[1:], np.cumsum(2 * radii), rtol=1e-15)
+
+
+def test_contact_probes_give_the_same_wave_as_every_contact():
+    """issue 24 item 2: where a level stores only its probes' forces (the 2-D levels), the
+    wave analysis reads the contact probes and the sensor's contact: from probes on contacts
+    4..16 of a 21-bead chain its arrivals and amplitudes are exactly those of contact_forces
+    at those contacts, and the fitted values those of the same contacts' columns."""
+    probes = [{"contact": k} for k in range(4, 17, 2)] + [{"bead": 10}]
+    scene = make_scene({**CONSERVATIVE, "sensors": probes}, mass=14.1e-3)
+    res = chain1d.simulate(scene)
+    inputs = AnalysisInputs.of_scene(scene)
+    every = wave_profile(res.histories, inputs)
+    only_probes = {k: v for k, v in res.histories.items() if k != "contact_forces"}
+    probed = wave_profile(only_probes, inputs)
+    assert list(probed.contact) == [*range(4, 17, 2), 21]
+    np.testing.assert_array_equal(probed.arrival, every.arrival[probed.contact])
+    np.testing.assert_array_equal(probed.amplitude, every.amplitude[probed.contact])
+    assert list(probed.contact[probed.fitted]) == list(range(6, 17, 2))
+    assert probed.speed == analysis.wave_speed(every.position[6:17:2], every.arrival[6:17:2])
+    # without contact probes (the default [wall]): no wave values on such a level
+    bare = {k: v for k, v in only_probes.items() if k != "probe_force"}
+    assert wave_profile(bare, inputs) is None
+    assert math.isnan(derive(bare, inputs)["wave_speed_m_s"])
+
+
+@pytest.fixture(scope="module")
+def wave_store(tmp_path_factory):
+    """configs/wave_speed.yaml cut to three impact speeds and 40 beads, swept by the CLI."""
+    tmp = tmp_path_factory.mktemp("wave")
+    store = tmp / "wave.h5"
+    out = CliRunner().invoke(cli, [
+        "sweep", "configs/wave_speed.yaml", "-o", str(store), "-j", "1",
+        "--set", "beads.count=40",
+        "--set", "matrix.striker.impact_velocity={logspace: [0.1 m/s, 3 m/s, 3]}"])
+    assert out.exit_code == 0, out.output
+    return store
+
+
+def test_stored_runs_carry_the_wave_values_and_the_report_draws_them(wave_store, tmp_path):
+    """issue 24 item 2/3: each stored run's wave values (run attributes, in SI) are the wave
+    analysis of its stored contact_forces; the report draws the wave-speed figure, one point
+    per run at (wave_amplitude_N, wave_speed_m_s), and report.md shows it under its title."""
+    from granchain import report
+    from granchain.report import figures
+
+    s = Store(wave_store)
+    rids = s.run_ids()
+    assert len(rids) == 3
+    for rid in rids:
+        run = s.run(rid)
+        wave = quantities.run_wave_profile(run)
+        assert run.attrs["wave_speed_m_s"] == wave.speed
+        assert run.attrs["wave_amplitude_N"] == wave.mean_amplitude
+        assert run.attrs["wave_decay_per_bead"] == wave.decay
+    written = report.write_report(wave_store, tmp_path)
+    assert "wave_speed" in written
+    md = (tmp_path / "report.md").read_text()
+    assert "### Leading-pulse speed against its amplitude\n\n![" in md
+    fig = figures.wave_speed(report.load(wave_store))
+    ax = fig.axes[0]
+    (points,) = ax.collections
+    attrs = [s.run(rid).attrs for rid in rids]
+    expected = sorted((a["wave_amplitude_N"], a["wave_speed_m_s"]) for a in attrs)
+    assert sorted(map(tuple, points.get_offsets().tolist())) == expected
+    assert ax.get_xlabel() == "leading-pulse amplitude $F_m$ (N)"
+    assert ax.get_ylabel() == "leading-pulse speed $V$ (m/s)"
+    figures.pyplot().close(fig)
