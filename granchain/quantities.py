@@ -206,13 +206,25 @@ class WaveProfile:
         return analysis.amplitude_decay(self.contact[self.fitted],
                                         self.amplitude[self.fitted])
 
+    def rows(self) -> list[dict]:
+        """One plain row per contact (``granchain show --format json``), SI, NaN as None."""
+        def value(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        return [{"contact": int(c), "position_m": value(x), "arrival_s": value(t),
+                 "amplitude_N": value(a), "local_speed_m_s": value(v), "fitted": bool(f)}
+                for c, x, t, a, v, f in zip(self.contact, self.position, self.arrival,
+                                            self.amplitude, self.local_speed, self.fitted,
+                                            strict=True)]
+
     @property
     def local_speed(self) -> np.ndarray:
         """m/s at each contact: dx/dt of the arrivals (central differences; NaN where
         fewer than two arrivals are known)."""
         if self.contact.size < 2:
             return np.full(self.contact.size, NAN)
-        return np.gradient(self.position, self.arrival)
+        with np.errstate(divide="ignore", invalid="ignore"):  # NaN arrivals: NaN speeds
+            return np.gradient(self.position, self.arrival)
 
 
 def wave_forces(histories: dict[str, np.ndarray],
@@ -224,14 +236,11 @@ def wave_forces(histories: dict[str, np.ndarray],
     every = histories.get("contact_forces")
     if every is not None and every.ndim == 2:
         return np.arange(every.shape[1]), every
-    n = len(inputs.contact_position) - 1
-    columns = {c: j for j, c in enumerate(inputs.probe_contact) if c >= 0}
     probed = histories.get(probes.PROBE_HISTORY)
-    if probed is None or n < 0:
-        columns = {}
-    force = {c: probed[:, j] for c, j in columns.items()}
-    if probes.WALL_HISTORY in histories:
-        force.setdefault(n, histories[probes.WALL_HISTORY])
+    force = ({} if probed is None else
+             {c: probed[:, j] for j, c in enumerate(inputs.probe_contact) if c >= 0})
+    if probes.WALL_HISTORY in histories:  # the sensor's contact, c = N
+        force.setdefault(len(inputs.contact_position) - 1, histories[probes.WALL_HISTORY])
     if len(force) < 3:
         return None
     contacts = np.array(sorted(force), dtype=np.int64)

@@ -4,6 +4,7 @@ report's wave-speed figure."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -143,7 +144,8 @@ def wave_store(tmp_path_factory):
 
 def test_stored_runs_carry_the_wave_values_and_the_report_draws_them(wave_store, tmp_path):
     """issue 24 item 2/3: each stored run's wave values (run attributes, in SI) are the wave
-    analysis of its stored contact_forces; the report draws the wave-speed figure, one point
+    analysis of its stored contact_forces, which `show --format json` lists contact by
+    contact; the report draws the wave-speed figure, one point
     per run at (wave_amplitude_N, wave_speed_m_s), and report.md shows it under its title."""
     from granchain import report
     from granchain.report import figures
@@ -157,6 +159,15 @@ def test_stored_runs_carry_the_wave_values_and_the_report_draws_them(wave_store,
         assert run.attrs["wave_speed_m_s"] == wave.speed
         assert run.attrs["wave_amplitude_N"] == wave.mean_amplitude
         assert run.attrs["wave_decay_per_bead"] == wave.decay
+    # granchain show's JSON carries the per-contact arrays
+    shown = CliRunner().invoke(cli, ["show", str(wave_store), rids[0], "--format", "json"])
+    assert shown.exit_code == 0, shown.output
+    rows = json.loads(shown.output)["wave"]
+    wave = quantities.run_wave_profile(s.run(rids[0]))
+    assert [r["contact"] for r in rows] == list(range(41))
+    assert [r["arrival_s"] for r in rows] == [None if math.isnan(t) else t
+                                              for t in wave.arrival.tolist()]
+    assert [r["fitted"] for r in rows] == [5 <= c <= 35 for c in range(41)]
     written = report.write_report(wave_store, tmp_path)
     assert "wave_speed" in written
     md = (tmp_path / "report.md").read_text()

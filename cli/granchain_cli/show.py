@@ -263,6 +263,10 @@ def _one_run(s: Store, run_id: str, fmt: str) -> None:
             from granchain.probes import table_rows
             from granchain.quantities import current_probe_table
             payload["probes"] = table_rows(current_probe_table(run))
+        from granchain.quantities import run_wave_profile
+        wave = run_wave_profile(run)
+        if wave is not None:  # the leading pulse contact by contact (docs/model.md §19)
+            payload["wave"] = wave.rows()
         echo_json(payload)
         return
     click.echo(f"run {run_id}")
