@@ -386,6 +386,16 @@ def deflection_history(data: ReportData) -> Figure:
 NESTERENKO_POINTS = 200  # along each drawn Nesterenko curve
 
 
+def _plain_log(axis) -> None:
+    """A log axis labelled in plain numbers at 1, 2, 5 x 10^k (the default's minor labels
+    collide over less than a decade)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
 def _wave_scenes(data: ReportData, rows) -> list:
     """The stored scene of each row (quantities.stored_scene)."""
     from granchain.quantities import stored_scene
@@ -400,7 +410,6 @@ def wave_speed(data: ReportData) -> Figure:
     the speed's relative difference from Nesterenko's (uniform chains)."""
     import matplotlib
     from matplotlib.colors import LogNorm
-    from matplotlib.ticker import ScalarFormatter
 
     from granchain.assembly import assemble
     from granchain.scene import impact_energy, nesterenko_speed
@@ -439,8 +448,8 @@ def wave_speed(data: ReportData) -> Figure:
                             edgecolors="0.2", linewidths=0.4, label="leading pulse (runs)")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        for formatter in (ax.yaxis.set_major_formatter, ax.yaxis.set_minor_formatter):
-            formatter(ScalarFormatter())  # less than a decade of speeds: plain m/s
+        for axis in (ax.xaxis, ax.yaxis):
+            _plain_log(axis)
         ax.set_xlabel("leading-pulse amplitude $F_m$ (N)")
         ax.set_ylabel("leading-pulse speed $V$ (m/s)")
         ax.legend(loc="upper left")
@@ -453,11 +462,15 @@ def wave_speed(data: ReportData) -> Figure:
         for bound in (-3.0, 3.0):
             dev.axhline(bound, color="0.6", lw=0.6, ls=":", label="_3 %")
         dev.set_xscale("log")
+        _plain_log(dev.xaxis)
         dev.set_xlim(lo, hi)
-        dev.set_ylim(-5, 5)
+        spread = np.abs(speed[known] / theory[known] - 1) * 100 if known.any() else [0.0]
+        limit = max(5.0, 1.2 * float(np.max(spread)))  # at least the ±3 % band, every point
+        dev.set_ylim(-limit, limit)
         dev.set_xlabel("leading-pulse amplitude $F_m$ (N)")
         dev.set_ylabel("$V / V_s - 1$ (%)")
-        fig.colorbar(points, ax=[ax, dev], label="impact energy (mJ)", shrink=0.9)
+        bar = fig.colorbar(points, ax=[ax, dev], label="impact energy (mJ)", shrink=0.9)
+        _plain_log(bar.ax.yaxis)
     return fig
 
 
