@@ -181,3 +181,25 @@ def test_stored_runs_carry_the_wave_values_and_the_report_draws_them(wave_store,
     assert ax.get_xlabel() == "leading-pulse amplitude $F_m$ (N)"
     assert ax.get_ylabel() == "leading-pulse speed $V$ (m/s)"
     figures.pyplot().close(fig)
+
+
+def test_dem2d_with_contact_probes_gives_the_chain1d_wave():
+    """issue 24 item 2: on a straight 16-bead chain in rigid guides (g = 0, no damping) a
+    dem2d run with probes on contacts 5-11 gets the chain1d run's leading-pulse speed within
+    1e-5, amplitude within 3e-5 and decay within 1e-5 per bead (measured 1.9e-6, 1.0e-5 and
+    7e-8: the levels' own time steps): the 2-D levels' wave analysis reads their contact
+    probes as chain1d's reads every contact."""
+    from granchain.sweep import execute
+
+    values = {}
+    for model in ("chain1d", "dem2d"):
+        scene = make_scene({**CONSERVATIVE, "beads.count": 16, "guides.rigid": True,
+                            "solver.model": model,
+                            "sensors": [{"contact": k} for k in range(5, 12)]}, mass=14.1e-3)
+        run = execute(scene)
+        assert run.status == "ok", run.error
+        values[model] = run.derived
+    for name, rel in (("wave_speed_m_s", 1e-5), ("wave_amplitude_N", 3e-5)):
+        assert values["dem2d"][name] == pytest.approx(values["chain1d"][name], rel=rel)
+    assert values["dem2d"]["wave_decay_per_bead"] == pytest.approx(
+        values["chain1d"]["wave_decay_per_bead"], abs=1e-5)
