@@ -36,6 +36,11 @@ the sensor face, *including* the static preload of the settled chain's weight):
   type over the run (the ``max_overlap`` history): delta / R_eff, the overlap over the
   contact's effective radius, and the Hertz peak pressure p0 = (2 E* / pi) sqrt(delta / R_eff);
   p0 against the onset of yield, C(nu) Y.
+* the wave along the chain (docs/model.md section 19), from each stored contact force: the
+  leading pulse's arrival and amplitude at each contact (``leading_pulse``: the first
+  maximum of F - F(0) once it reached WAVE_FRONT_FRACTION of its largest), its speed and
+  its amplitude's decay per bead fitted over the interior contacts (WAVE_END_CONTACTS left
+  out at each end).
 
 Integrals over the window use the trapezoid rule on the sampled signal, with the window's
 edges linearly interpolated, so they converge at second order in the sample interval and

@@ -234,7 +234,9 @@ def wave_forces(histories: dict[str, np.ndarray],
     contact probes' ``probe_force`` columns with the sensor's contact N (``sensor_force``);
     None when that is fewer than 3 contacts."""
     every = histories.get("contact_forces")
-    if every is not None and every.ndim == 2:
+    samples = np.shape(histories.get("t", ()))[0]
+    # on t (solver.sample_rate), not a coarser time base
+    if every is not None and every.ndim == 2 and every.shape[0] == samples:
         return np.arange(every.shape[1]), every
     probed = histories.get(probes.PROBE_HISTORY)
     force = ({} if probed is None else
