@@ -1,10 +1,11 @@
 # The solitary wave's speed against its amplitude (issue 24 item 2; docs/results.md): a long
 # straight chain of 80 of the paper's steel beads, without gravity (no preload: Nesterenko's
 # uncompressed chain) and without damping, struck by a 14.1 g striker (half a bead's mass:
-# one compact solitary wave) at seven impact speeds from 0.1 to 3 m/s, evenly spaced in log:
-# leading-pulse amplitudes from about 20 N to about 1.7 kN, two decades. Each run's
-# wave_speed_m_s and wave_amplitude_N (the leading pulse fitted over contacts 5-75) against
-# Nesterenko's V_s: the report's wave_speed figure. chain1d, 7 runs, a few seconds.
+# one compact solitary wave) at seven impact speeds from 0.03 to 0.5 m/s, evenly spaced in
+# log: leading-pulse amplitudes from 6.8 N to 199 N, a factor 29, every contact elastic
+# (yield_onset_ratio at most 0.94; faster strikers pass the onset of yield of 440C). Each
+# run's wave_speed_m_s and wave_amplitude_N (the leading pulse fitted over contacts 5-75)
+# against Nesterenko's V_s: the report's wave_speed figure. chain1d, 7 runs, a few seconds.
 # Run: granchain sweep configs/wave_speed.yaml; granchain report results/wave_speed.h5.
 name: wave_speed
 offsets: [0 mm]
@@ -32,4 +33,4 @@ solver:
   t_end: auto
   sample_rate: 1 MHz
 matrix:
-  striker.impact_velocity: {logspace: [0.1 m/s, 3 m/s, 7]}
+  striker.impact_velocity: {logspace: [0.03 m/s, 0.5 m/s, 7]}

@@ -30,7 +30,7 @@ UNIFORM_DECAY_TOLERANCE = 2e-4
 def long_chain(velocity: float, **more):
     """A long uniform chain, g = 0, no damping, a half-bead striker (one solitary wave)."""
     return make_scene({**CONSERVATIVE, "beads.count": LONG, "striker.impact_velocity": velocity,
-                       "solver.t_end": "2.5 ms", **more}, mass=0.5 * M_BEAD)
+                       "solver.t_end": "4 ms", **more}, mass=0.5 * M_BEAD)
 
 
 def gaussian(t, centre, width, height):
@@ -67,11 +67,13 @@ def test_fits_on_an_exact_wave():
 def test_solitary_wave_speed_against_nesterenko_over_a_decade_of_amplitudes():
     """issue 24 item 2 (must show): on an 80-bead uniform chain, g = 0 and no damping, the
     leading pulse's speed fitted over contacts 5-75 against its amplitude is within 3 % of
-    Nesterenko's V_s (scene.nesterenko_speed) from 30 N to 1.7 kN, a factor 60 in amplitude
-    (measured: 1.24 % faster at every amplitude, the discrete chain's known excess); its
-    amplitude is steady along the chain (decay within UNIFORM_DECAY_TOLERANCE per bead)."""
+    Nesterenko's V_s (scene.nesterenko_speed) from 6.8 N to 199 N, a factor 29 in amplitude,
+    at impact speeds of 0.03-0.5 m/s that keep every contact elastic (yield_onset_ratio at
+    most 0.94) (measured: 1.24 % faster at every amplitude, the discrete chain's known
+    excess); its amplitude is steady along the chain (decay within UNIFORM_DECAY_TOLERANCE
+    per bead)."""
     amplitudes, ratios = [], []
-    for velocity in (0.1, 0.443, 3.0):
+    for velocity in (0.03, 0.12, 0.5):
         scene = long_chain(velocity)
         res = chain1d.simulate(scene)
         values = derive(res.histories, AnalysisInputs.of_scene(scene), "chain1d")
@@ -79,7 +81,7 @@ def test_solitary_wave_speed_against_nesterenko_over_a_decade_of_amplitudes():
         ratios.append(speed / nesterenko_speed(scene, amplitude))
         amplitudes.append(amplitude)
         assert abs(values["wave_decay_per_bead"]) < UNIFORM_DECAY_TOLERANCE
-    assert max(amplitudes) / min(amplitudes) > 50  # more than a decade
+    assert max(amplitudes) / min(amplitudes) > 20  # more than a decade
     for ratio in ratios:
         assert ratio == pytest.approx(1.0, abs=0.03)
         assert 1.0 < ratio < 1.02  # faster than the long-wave limit, by about 1 %
@@ -137,7 +139,7 @@ def wave_store(tmp_path_factory):
     out = CliRunner().invoke(cli, [
         "sweep", "configs/wave_speed.yaml", "-o", str(store), "-j", "1",
         "--set", "beads.count=40",
-        "--set", "matrix.striker.impact_velocity={logspace: [0.1 m/s, 3 m/s, 3]}"])
+        "--set", "matrix.striker.impact_velocity={logspace: [0.05 m/s, 0.5 m/s, 3]}"])
     assert out.exit_code == 0, out.output
     return store
 
