@@ -330,14 +330,21 @@ def interior(contacts: np.ndarray, bead_count: int,
     return (c >= cut) & (c <= bead_count - cut)
 
 
-def wave_speed(position: np.ndarray, arrival: np.ndarray) -> float:
-    """Speed of the leading pulse (m/s): 1 / the least-squares slope of its arrival time
-    against the contacts' positions along the chain (the positions are exact, the times
-    carry the error); NaN with fewer than 3 finite arrivals or a slope that is not positive."""
+def arrival_line(position: np.ndarray, arrival: np.ndarray) -> tuple[float, float]:
+    """(slope s/m, intercept s) of the least-squares line of the leading pulse's arrival
+    time against the contacts' positions along the chain (the positions are exact, the
+    times carry the error); NaN, NaN with fewer than 3 finite arrivals."""
     ok = np.isfinite(arrival)
     if ok.sum() < 3:
-        return NAN
-    slope = float(np.polyfit(np.asarray(position)[ok], arrival[ok], 1)[0])
+        return NAN, NAN
+    slope, intercept = np.polyfit(np.asarray(position)[ok], np.asarray(arrival)[ok], 1)
+    return float(slope), float(intercept)
+
+
+def wave_speed(position: np.ndarray, arrival: np.ndarray) -> float:
+    """Speed of the leading pulse (m/s): 1 / the slope of its ``arrival_line``; NaN with
+    fewer than 3 finite arrivals or a slope that is not positive."""
+    slope = arrival_line(position, arrival)[0]
     return 1.0 / slope if slope > 0 else NAN
 
 

@@ -196,6 +196,12 @@ class WaveProfile:
         return analysis.wave_speed(self.position[self.fitted], self.arrival[self.fitted])
 
     @property
+    def arrival_line(self) -> tuple[float, float]:
+        """(slope s/m, intercept s) of the fitted arrival time against position over the
+        interior contacts: the slope is 1 / ``speed`` (analysis.arrival_line)."""
+        return analysis.arrival_line(self.position[self.fitted], self.arrival[self.fitted])
+
+    @property
     def mean_amplitude(self) -> float:
         """Its mean amplitude over the interior contacts (N): the speed's amplitude."""
         return analysis.mean_amplitude(self.amplitude[self.fitted])
@@ -247,6 +253,48 @@ def wave_forces(histories: dict[str, np.ndarray],
         return None
     contacts = np.array(sorted(force), dtype=np.int64)
     return contacts, np.column_stack([force[int(c)] for c in contacts])
+
+
+# solver.state_sample_rate's normal force of every contact and its time base (issue 24
+# item 1): columns 0..N the chain's contacts, as chain1d's contact_forces
+STATE_FORCE_HISTORY = "contact_normal_force"
+STATE_TIME_BASE = "t_state"
+
+
+@dataclass(frozen=True)
+class ContactForces:
+    """Every contact's normal force a run stores: contacts c (0..N), their time base (s),
+    the forces (N, samples x contacts) and the history(ies) they were read from."""
+
+    contact: np.ndarray
+    t: np.ndarray
+    force: np.ndarray
+    source: str
+
+
+def contact_force_history(histories: dict[str, np.ndarray], inputs: AnalysisInputs,
+                          time_bases: dict[str, str] | None = None) -> ContactForces | None:
+    """The finest per-contact force history a run stores (the space-time diagram's data):
+    chain1d's ``contact_forces`` at solver.sample_rate (t), else ``contact_normal_force`` at
+    solver.state_sample_rate (its time base, ``t_state``), else the contact probes with the
+    sensor's contact (``wave_forces``, on t); None without any of them."""
+    t = histories.get("t")
+    every = histories.get("contact_forces")
+    if (every is not None and t is not None and np.ndim(every) == 2
+            and every.shape[0] == t.shape[0]):
+        return ContactForces(np.arange(every.shape[1]), t, every, "contact_forces")
+    state = histories.get(STATE_FORCE_HISTORY)
+    t_state = histories.get((time_bases or {}).get(STATE_FORCE_HISTORY, STATE_TIME_BASE))
+    if (state is not None and t_state is not None and np.ndim(state) == 2
+            and state.shape[0] == np.shape(t_state)[0] and state.shape[1] > 0):
+        width = len(inputs.contact_position) or state.shape[1]  # the chain's N + 1
+        return ContactForces(np.arange(min(width, state.shape[1])), t_state,
+                             state[:, :width], STATE_FORCE_HISTORY)
+    found = wave_forces(histories, inputs) if t is not None else None
+    if found is None:
+        return None
+    return ContactForces(found[0], t, found[1],
+                         f"{probes.PROBE_HISTORY} and {probes.WALL_HISTORY}")
 
 
 def wave_profile(histories: dict[str, np.ndarray],

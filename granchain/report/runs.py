@@ -106,26 +106,9 @@ def axis_labels(attrs: dict[str, dict]) -> dict[str, str]:
             for rid, v in values.items()}
 
 
-def run_figure(store: Store, run_ids: list[str], quantity: str) -> Figure:
-    """The histories ``quantity`` of the runs ``run_ids`` (full ids) of ``store``."""
-    from granchain.report.figures import CAPTION_SIZE, STYLE, WIDTH, pyplot
-
-    choices = plotted()
-    if quantity not in choices:
-        raise PlotError(f"--quantity {quantity}: expected one of {', '.join(choices)}")
-    runs = [store.run(rid) for rid in run_ids]
-    drawn = choices[quantity]
-    for run in runs:
-        if "t" not in run.arrays:
-            why = f" (status {run.status}: {one_line(run.attrs.get('error', ''))})" \
-                if run.status != "ok" else ""
-            raise PlotError(f"{store.path}: run {run.run_id} stores no time histories{why}")
-    names = {run.run_id: histories_of(run, quantity) for run in runs}
-    lacking = [rid for rid, n in names.items() if not n]
-    if lacking:
-        models = ", ".join(f"{rid} (model {store.run(rid).attrs.get('model', '?')})"
-                           for rid in lacking)
-        raise PlotError(f"{store.path}: run(s) {models} store no {drawn.what} history")
+def run_labels(runs: list[StoredRun]) -> dict[str, str]:
+    """run_id -> its label in a figure (``run_label``, + the axis values and parameter
+    variant it differs from the others in; + its id's first 8 digits when two are alike)."""
     variants = find_variants({run.run_id: run.attrs for run in runs})
     axes = axis_labels({run.run_id: run.attrs for run in runs})
     labels = {run.run_id: run_label(run.attrs, ", ".join(
@@ -133,6 +116,60 @@ def run_figure(store: Store, run_ids: list[str], quantity: str) -> Figure:
         for run in runs}
     if len(set(labels.values())) < len(labels):  # the same point twice: tell them apart
         labels = {rid: f"{label} ({rid[:8]})" for rid, label in labels.items()}
+    return labels
+
+
+def stored_runs(store: Store, run_ids: list[str]) -> list[StoredRun]:
+    """The runs ``run_ids`` (full ids) of ``store``; PlotError for one without histories."""
+    runs = [store.run(rid) for rid in run_ids]
+    for run in runs:
+        if "t" not in run.arrays:
+            why = f" (status {run.status}: {one_line(run.attrs.get('error', ''))})" \
+                if run.status != "ok" else ""
+            raise PlotError(f"{store.path}: run {run.run_id} stores no time histories{why}")
+    return runs
+
+
+def space_time_run_figure(store: Store, run_ids: list[str]) -> Figure:
+    """``granchain plot --space-time``: the space-time diagram of each run (full ids), a
+    panel each (report.space_time); PlotError naming a run without per-contact forces."""
+    from granchain.report.figures import CAPTION_SIZE, STYLE, WIDTH, pyplot
+    from granchain.report.space_time import NEEDS, run_space_time, space_time_figure
+
+    runs = stored_runs(store, run_ids)
+    labels = run_labels(runs)
+    panels = []
+    for run in runs:
+        panel = run_space_time(run, f"{labels[run.run_id]} ({run.attrs.get('model', '?')})")
+        if panel is None:
+            raise PlotError(f"{store.path}: run {run.run_id} has no per-contact force "
+                            f"history: {NEEDS}")
+        panels.append(panel)
+    with pyplot().rc_context(STYLE):
+        fig, _ = space_time_figure(panels, WIDTH if len(panels) > 1 else 3.8, 3.0)
+        fig.text(0.005, 0.998, f"store {store.path.name} · run(s) "
+                 f"{', '.join(r[:8] for r in run_ids)} · granchain {__version__}",
+                 fontsize=CAPTION_SIZE, color="0.35", ha="left", va="top")
+        fig.get_layout_engine().set(rect=(0, 0, 1, 1 - 0.1 / fig.get_figheight()))
+    return fig
+
+
+def run_figure(store: Store, run_ids: list[str], quantity: str) -> Figure:
+    """The histories ``quantity`` of the runs ``run_ids`` (full ids) of ``store``."""
+    from granchain.report.figures import CAPTION_SIZE, STYLE, WIDTH, pyplot
+
+    choices = plotted()
+    if quantity not in choices:
+        raise PlotError(f"--quantity {quantity}: expected one of {', '.join(choices)}")
+    runs = stored_runs(store, run_ids)
+    drawn = choices[quantity]
+    names = {run.run_id: histories_of(run, quantity) for run in runs}
+    lacking = [rid for rid, n in names.items() if not n]
+    if lacking:
+        models = ", ".join(f"{rid} (model {store.run(rid).attrs.get('model', '?')})"
+                           for rid in lacking)
+        raise PlotError(f"{store.path}: run(s) {models} store no {drawn.what} history")
+    labels = run_labels(runs)
     panels = (sorted({n for ns in names.values() for n in ns})
               if drawn.several and len(runs) > 1 else [None])
     plt = pyplot()
@@ -207,17 +244,21 @@ def figure_path(out: str | Path) -> tuple[Path, str]:
     return path, suffix
 
 
+SPACE_TIME = "space-time"  # write_run_figure's quantity for the space-time diagram
+
+
 def write_run_figure(store_path: str | Path, prefixes: list[str], quantity: str,
                      out: str | Path | None = None) -> Path:
-    """Draw the runs that ``prefixes`` (unique run id prefixes) name; save it (the format
-    from the file's suffix: ``figure_path``; written whole, output_files); return the file
-    written."""
+    """Draw the runs that ``prefixes`` (unique run id prefixes) name: their ``quantity``, or
+    (SPACE_TIME) their space-time diagrams; save it (the format from the file's suffix:
+    ``figure_path``; written whole, output_files); return the file written."""
     from granchain.report.figures import DPI, pyplot
 
     asked = figure_path(out) if out is not None else None  # refused before anything is read
     with Store(store_path) as store:
         run_ids = list(dict.fromkeys(store.resolve(p) for p in prefixes))
-        fig = run_figure(store, run_ids, quantity)
+        fig = (space_time_run_figure(store, run_ids) if quantity == SPACE_TIME
+               else run_figure(store, run_ids, quantity))
     try:
         path, kind = asked or (default_path(store_path, run_ids, quantity), "png")
         path.parent.mkdir(parents=True, exist_ok=True)
