@@ -474,6 +474,49 @@ def wave_speed(data: ReportData) -> Figure:
     return fig
 
 
+SPACE_TIME_PANELS = 4  # at most this many offsets in the space-time figure (evenly chosen)
+
+
+def space_time(data: ReportData) -> Figure:
+    """The space-time diagram (report.space_time) of the heaviest striker at each offset Δ
+    (the first parameter variant; at most SPACE_TIME_PANELS offsets, the smallest and the
+    largest among them), of the runs that store every contact's force."""
+    from granchain.report.runs import run_label
+    from granchain.report.space_time import run_space_time, space_time_figure
+    from granchain.store import StoreError
+
+    rows = data.history_rows()
+    if rows.empty:
+        raise Skip("no successful runs in the store")
+    rows = rows[rows["striker_mass_g"] == rows["striker_mass_g"].max()]
+    rows = rows.assign(_rank=rows["variant"].map(data.variants.rank))
+    rows = rows.sort_values(["offset_mm", "_rank"]).drop_duplicates("offset_mm")
+    panels = []
+    for _, row in rows.iterrows():
+        rid = row["run_id"]
+        try:
+            run = data.store.run(rid)
+        except StoreError:  # a damaged run: curves() says so once; no panel here
+            continue
+        title = f"{run_label(data.attrs[rid], row['variant'])} ({data.attrs[rid].get('model')})"
+        panel = run_space_time(run, title)
+        if panel is not None:
+            panels.append(panel)
+    if not panels:
+        raise Skip("no run stores every contact's force (chain1d, solver.state_sample_rate "
+                   "or contact probes)")
+    if len(panels) > SPACE_TIME_PANELS:
+        keep = np.unique(np.round(np.linspace(0, len(panels) - 1, SPACE_TIME_PANELS)))
+        panels = [panels[int(i)] for i in keep]
+    with _style() as plt:
+        def figure(nrows: int, ncols: int):
+            return _figure(plt, data, WIDTH if ncols > 1 else 3.8, 0.8 + 3.0 * nrows,
+                           ncols=ncols, nrows=nrows)
+
+        fig, _ = space_time_figure(panels, WIDTH, 3.0, figure)
+    return fig
+
+
 # name (file stem), title, caption in report.md; the order of the report.
 FIGURES: tuple[tuple[str, str, str], ...] = (
     ("force_profiles", "Sensor force, lightest and heaviest striker",
@@ -504,12 +547,20 @@ OPTIONAL_FIGURES: tuple[tuple[str, str, str], ...] = (
      "F_m there, each run a point coloured by its impact energy; the line is Nesterenko's "
      "long-wave solitary-wave speed V_s(F_m) of the chain (docs/model.md, \"Wave "
      "analysis\"). Right: V / V_s - 1; the dotted lines are ±3 %."),
+    ("space_time", "Space-time diagram, heaviest striker",
+     "Each contact's normal force (colour, N, one scale for every panel) against the "
+     "contact's index c along the chain (0: striker on bead 1, N: bead N on the sensor) and "
+     "the time since impact, one panel per offset Δ, from the finest per-contact history "
+     "the run stores (chain1d's contact_forces, the state histories' contact_normal_force, "
+     "or the contact probes with the sensor's contact). The solitary wave is the bright "
+     "line; its slope is its inverse speed. Dashed: the wave analysis's fitted arrival "
+     "line over the interior contacts, slope 1 / V (docs/model.md, \"Wave analysis\")."),
 )
 
 FUNCTIONS = {"force_profiles": force_profiles, "force_maps": force_maps,
              "transmitted_energy": transmitted_energy, "energy_ratio": energy_ratio,
              "max_deflection": max_deflection, "deflection_history": deflection_history,
-             "wave_speed": wave_speed}
+             "wave_speed": wave_speed, "space_time": space_time}
 
 
 def write_all(data: ReportData, out: Path) -> tuple[dict[str, Path], dict[str, str]]:

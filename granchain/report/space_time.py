@@ -123,6 +123,11 @@ def space_time_figure(panels: list[SpaceTime], width: float, row_height: float,
     mesh = None
     for ax, panel in zip(axes, panels, strict=False):
         mesh = draw(ax, panel, norm)
+    # one contact range on every panel: a run probed on fewer contacts shows the gap
+    low = min(cell_edges(p.forces.contact)[0] for p in panels)
+    high = max(cell_edges(p.forces.contact)[-1] for p in panels)
+    for ax in axes[:len(panels)]:
+        ax.set_xlim(low, high)
     for ax in axes[len(panels):]:
         ax.set_visible(False)
     fig.colorbar(mesh, ax=axes[:len(panels)], label=FORCE_LABEL, shrink=0.9)
