@@ -141,7 +141,8 @@ def test_the_report_draws_it_for_a_chain1d_store_and_not_for_a_2d_store(tmp_path
     assert "### Space-time diagram, heaviest striker" in md
     assert "![Space-time diagram, heaviest striker](space_time.png)" in md
     curved = make_store(tmp_path / "curved.h5", offsets_mm=(40.5,), masses_g=(14.1, 678.0))
-    written = report.write_report(curved, tmp_path / "curved")
+    with pytest.warns(UserWarning, match="no straight run"):  # a store of curved runs only
+        written = report.write_report(curved, tmp_path / "curved")
     assert "space_time" not in written
     assert not (tmp_path / "curved" / "space_time.png").exists()
     assert "pace-time" not in (tmp_path / "curved" / "report.md").read_text()
@@ -189,3 +190,34 @@ def test_state_histories_and_probes_are_read_on_their_own_time_bases(tmp_path):
         [probed, histories["sensor_force"]]))
     assert found.t is t
     assert contact_force_history({"t": t, "sensor_force": t}, probes) is None
+
+
+def test_a_2d_run_with_contact_probes_is_drawn_from_its_probe_forces(tmp_path):
+    """issue 24 item 3: a dem-fe run storing contact probes on contacts 2, 5 and 9 (the
+    stored scene's ``sensors``): the panel draws those columns and the sensor's contact
+    N = beads.count (sensor_force), exactly, each cell centred on its contact (the cells
+    meet midway between probed contacts); the axis spans every panel's contacts."""
+    raw = raw_config([40.5], [14.1], {"sensors": [{"contact": 2}, {"contact": 5},
+                                                  {"contact": 9}]})
+    (scene,) = build_config(raw).scenes
+    result = synthetic_result(scene)
+    t = result.histories["t"]
+    probed = np.column_stack([np.sin(t * k * 1e3) ** 2 for k in (1, 2, 3)])
+    result.histories["probe_force"] = probed
+    result.units["probe_force"] = "N"
+    result.time_bases["probe_force"] = "t"
+    path = tmp_path / "probed.h5"
+    with StoreWriter(path) as writer:
+        writer.write(result, scene.to_json(), json.dumps(raw), scene_meta(scene))
+    with Store(path) as s:
+        fig = space_time_run_figure(s, [scene.run_id])
+    ax = fig.axes[0]
+    (mesh,) = ax.collections
+    n = scene.beads.count
+    expected = np.column_stack([probed, result.histories["sensor_force"]])
+    np.testing.assert_array_equal(np.asarray(mesh.get_array()).reshape(expected.shape),
+                                  expected)
+    x_edges = mesh.get_coordinates()[0, :, 0]
+    np.testing.assert_allclose(x_edges, [0.5, 3.5, 7.0, (9 + n) / 2, 2 * n - (9 + n) / 2])
+    assert ax.get_xlim() == (x_edges[0], x_edges[-1])
+    pyplot().close(fig)
