@@ -221,3 +221,21 @@ def test_a_2d_run_with_contact_probes_is_drawn_from_its_probe_forces(tmp_path):
     np.testing.assert_allclose(x_edges, [0.5, 3.5, 7.0, (9 + n) / 2, 2 * n - (9 + n) / 2])
     assert ax.get_xlim() == (x_edges[0], x_edges[-1])
     pyplot().close(fig)
+
+
+def test_the_shipped_config_is_the_papers_heaviest_striker_with_every_contact_probed():
+    """issue 24 item 3: configs/space_time.yaml's two scenes are configs/paper.yaml's
+    heaviest striker at Δ = 0 and Δ = 40.5 mm in every key but the name and the sensors,
+    which probe every inner contact 1..N - 1 (the sensor's contact N is sensor_force)."""
+    from granchain.config import load_config
+    from granchain.probes import probe_contacts
+
+    paper = load_config("configs/paper.yaml").scenes
+    heaviest = max(s.striker.mass for s in paper)
+    scenes = load_config("configs/space_time.yaml").scenes
+    assert [(s.offset, s.striker.mass) for s in scenes] == [(0.0, heaviest), (0.0405, heaviest)]
+    for scene in scenes:
+        (twin,) = [p for p in paper if (p.offset, p.striker.mass) == (scene.offset, heaviest)]
+        ours, theirs = json.loads(scene.to_json()), json.loads(twin.to_json())
+        assert {k for k in ours | theirs if ours.get(k) != theirs.get(k)} == {"name", "sensors"}
+        np.testing.assert_array_equal(probe_contacts(scene), np.arange(1, scene.beads.count))
