@@ -23,17 +23,11 @@ import numpy as np
 from granchain.output_files import named
 from granchain.report.axes import Key, View, ordered, split
 from granchain.report.data import ReportData
+from granchain.report.style import CAPTION_SIZE, DPI, STYLE, WIDTH, pyplot  # noqa: F401
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-DPI = 200
-WIDTH = 7.0  # in: a two-column journal figure
-STYLE = {"font.size": 8, "axes.labelsize": 8, "axes.titlesize": 8, "legend.fontsize": 7,
-         "xtick.labelsize": 7, "ytick.labelsize": 7, "axes.grid": True, "grid.alpha": 0.3,
-         "grid.linewidth": 0.5, "legend.frameon": False, "lines.linewidth": 1.1,
-         "lines.markersize": 3.5, "axes.spines.top": False, "axes.spines.right": False}
-CAPTION_SIZE = 5.5  # pt
 MAP_SAMPLES = 480  # time samples per row of the normalised force maps
 MAP_ROWS = 64  # at most this many striker masses (rows) per force map: more are not legible
 MAP_TICKS = 16  # at most this many labelled rows
@@ -44,15 +38,6 @@ MARKERS = ("o", "s", "^", "D", "v", "P")
 
 class Skip(Exception):
     """This figure cannot be drawn from this store; the message says why."""
-
-
-def pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 @contextlib.contextmanager

@@ -133,8 +133,8 @@ def stored_runs(store: Store, run_ids: list[str]) -> list[StoredRun]:
 def space_time_run_figure(store: Store, run_ids: list[str]) -> Figure:
     """``granchain plot --space-time``: the space-time diagram of each run (full ids), a
     panel each (report.space_time); PlotError naming a run without per-contact forces."""
-    from granchain.report.figures import CAPTION_SIZE, STYLE, WIDTH, pyplot
     from granchain.report.space_time import NEEDS, run_space_time, space_time_figure
+    from granchain.report.style import CAPTION_SIZE, STYLE, WIDTH, pyplot
 
     runs = stored_runs(store, run_ids)
     labels = run_labels(runs)
@@ -156,7 +156,7 @@ def space_time_run_figure(store: Store, run_ids: list[str]) -> Figure:
 
 def run_figure(store: Store, run_ids: list[str], quantity: str) -> Figure:
     """The histories ``quantity`` of the runs ``run_ids`` (full ids) of ``store``."""
-    from granchain.report.figures import CAPTION_SIZE, STYLE, WIDTH, pyplot
+    from granchain.report.style import CAPTION_SIZE, STYLE, WIDTH, pyplot
 
     choices = plotted()
     if quantity not in choices:
@@ -252,7 +252,7 @@ def write_run_figure(store_path: str | Path, prefixes: list[str], quantity: str,
     """Draw the runs that ``prefixes`` (unique run id prefixes) name: their ``quantity``, or
     (SPACE_TIME) their space-time diagrams; save it (the format from the file's suffix:
     ``figure_path``; written whole, output_files); return the file written."""
-    from granchain.report.figures import DPI, pyplot
+    from granchain.report.style import DPI, pyplot
 
     asked = figure_path(out) if out is not None else None  # refused before anything is read
     with Store(store_path) as store:

@@ -109,7 +109,7 @@ def space_time_figure(panels: list[SpaceTime], width: float, row_height: float,
     """The panels side by side (at most 4 a row) on one colour scale with one colorbar;
     ``figure``: a callable (nrows, ncols) -> (fig, axes) making the figure (the report's
     with its caption band), else a plain constrained-layout figure."""
-    from granchain.report.figures import pyplot
+    from granchain.report.style import pyplot
 
     ncols = min(4, len(panels))
     nrows = -(-len(panels) // ncols)
