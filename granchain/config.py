@@ -1459,9 +1459,6 @@ def _check_laws(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
         law = LAWS[scene.contact.law(role)]
         shown_law = f"contact.normal_law {law.name} ({role})"
         integrator = scene.solver.integrator
-        if integrator not in law.integrators:
-            allowed = " | ".join(sorted(law.integrators))
-            raise res.fail("solver.integrator", f"{allowed} with {shown_law}", integrator)
         for i, delta in enumerate(offsets):
             level = registry.level_named(scene.solver.model, delta == 0, scene.guides.rigid)
             kernel = histories.kernel_of(level)
@@ -1481,6 +1478,10 @@ def _check_laws(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
                 raise res.fail("contact.normal_law", f"hertz on {level.name} ({law.name} runs "
                                f"on {' and '.join(runs_on)} only; offsets[{i}] is "
                                f"{delta * 1e3:g} mm)", law.name)
+            if integrator not in law.integrators[kernel]:
+                allowed = " | ".join(sorted(law.integrators[kernel]))
+                raise res.fail("solver.integrator", f"{allowed} with {shown_law} on "
+                               f"{level.name}", integrator)
         if law.needs_yield_pressure:
             try:
                 scene_yield_pressure(scene, role)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,7 +37,9 @@ class NormalLaw:
 
     name: str
     law_id: int
-    integrators: frozenset[str]  # solver.integrator values whose kernels run it
+    # per kernel (granchain.histories: chain1d, dem2d), the solver.integrator values whose
+    # kernels run it
+    integrators: Mapping[str, frozenset[str]]
     # the kernels that run it (granchain.histories: chain1d, dem2d for both 2-D levels), on
     # the contacts along the chain (striker, bead-bead, sensor)
     kernels: frozenset[str]
@@ -181,9 +184,12 @@ class ThorntonLaw(NormalLaw):
         return math.sqrt(2.0 * super().work_at_overlap(p, p[PARAM_YIELD_OVERLAP]) / m_eff)
 
 
-HERTZ_LAW = NormalLaw("hertz", HERTZ, frozenset({"verlet", "takahashi_imada", "dopri5"}),
+_EVERY_INTEGRATOR = frozenset({"verlet", "takahashi_imada", "dopri5"})
+HERTZ_LAW = NormalLaw("hertz", HERTZ, {"chain1d": _EVERY_INTEGRATOR, "dem2d": _EVERY_INTEGRATOR},
                       frozenset({"chain1d", "dem2d"}), guide_kernels=frozenset({"dem2d"}))
-THORNTON_LAW = ThorntonLaw("thornton", THORNTON, frozenset({"verlet"}),
+# DOPRI5 on dem2d carries the law state outside the ODE vector (core/dem2d_dopri5.py)
+THORNTON_LAW = ThorntonLaw("thornton", THORNTON, {"chain1d": frozenset({"verlet"}),
+                                                  "dem2d": frozenset({"verlet", "dopri5"})},
                            frozenset({"chain1d", "dem2d"}), guide_kernels=frozenset({"dem2d"}),
                            state_columns=("max_overlap", "peak_force", "plastic_overlap",
                                           "unloading_span"),

@@ -120,7 +120,7 @@ def test_the_law_refusals_are_one_line_naming_the_key():
         "steel_guide")
     assert refusal("contact.normal_law=thornton", "solver.integrator=takahashi_imada") == (
         "<config>: solver.integrator: expected verlet with contact.normal_law thornton "
-        "(steel_steel), got 'takahashi_imada'")
+        "(steel_steel) on chain1d, got 'takahashi_imada'")
     assert refusal("contact.normal_law.steel_guide=thornton", "guides.tubes_per_side=2",
                    "guides.tube_angle=45 deg", raw={"offsets": [0.0405]}) == (
         "<config>: contact.normal_law: expected hertz for steel_guide with "
@@ -170,7 +170,7 @@ class ToyLaw(NormalLaw):
         return super().params(r_eff, 2.0 * e_eff, m_eff, alpha)
 
 
-TOY_LAW = ToyLaw("toy", 2, frozenset({"verlet"}), frozenset({"chain1d"}))
+TOY_LAW = ToyLaw("toy", 2, {"chain1d": frozenset({"verlet"})}, frozenset({"chain1d"}))
 '''
 TOY_PROBE = """
 import json

@@ -133,16 +133,93 @@ def test_a_straight_chain_never_touches_its_guides_so_a_guide_law_changes_nothin
     assert not guide["energy_dissipated_plastic"].any()
 
 
-@pytest.mark.parametrize("offsets", [[0.0], [0.0405]], ids=["chain1d", "dem-fe"])
-def test_thornton_with_dopri5_is_refused_on_every_level(offsets):
-    """issue 23 item 2: a law with a state runs on Verlet only (its state has no DOPRI5
-    layout): DOPRI5 with Thornton is refused in one line naming the key, on chain1d and on
-    the 2-D levels alike, whichever role runs it."""
+def test_thornton_with_dopri5_is_refused_on_chain1d_only():
+    """issue 23 item 2: the twin declares its integrators per kernel: on chain1d DOPRI5 with
+    Thornton is refused in one line naming the key and the level, whichever role runs it; on
+    the 2-D levels (dem-fe here) it builds."""
     for role in ("steel_steel", "steel_guide"):
+        overrides = (f"contact.normal_law.{role}=thornton", "solver.integrator=dopri5")
         with pytest.raises(ConfigError) as err:
-            build_config(apply_overrides({"offsets": offsets},
-                                         (f"contact.normal_law.{role}=thornton",
-                                          "solver.integrator=dopri5")))
+            build_config(apply_overrides(STRAIGHT, overrides))
         assert str(err.value) == (
             "<config>: solver.integrator: expected verlet with contact.normal_law thornton "
-            f"({role}), got 'dopri5'")
+            f"({role}) on chain1d, got 'dopri5'")
+        scene = build_config(apply_overrides({"offsets": [0.0405]}, overrides)).scenes[0]
+        assert scene.contact.law(role) == "thornton"
+
+
+# issue 23 item 2: Thornton on the 2-D levels' DOPRI5 (core/dem2d_dopri5.py: the law state
+# on a scratch along the stages, committed at accepted steps), against Verlet at a small dt
+DOPRI5 = ("solver.integrator=dopri5",)
+
+
+@pytest.fixture(scope="module")
+def dopri5_runs():
+    return {level: dem.simulate(scene_of(*THORNTON, *DOPRI5, f"solver.model={level}"), level)
+            for level in ("dem2d", "dem-fe")}
+
+
+@pytest.mark.parametrize("level", ["dem2d", "dem-fe"])
+def test_a_straight_thornton_chain_on_dopri5_follows_verlet(runs, dopri5_runs, level):
+    """issue 23 item 2: a straight Thornton chain in rigid guides on DOPRI5 (rtol 1e-8) gives
+    Verlet's sensor force at dt = 5 ns within 1e-5 of the peak (3.7e-6 measured on dem2d:
+    Verlet's own error) and its plastic work within 3e-6 of the impact energy (of ~0.31 of
+    it; 8.6e-7 measured), and its energy account with the plastic channel closes within 1e-7
+    of the impact energy (2.2e-8 measured)."""
+    ref, run = runs[level].histories, dopri5_runs[level]
+    h, e_in = run.histories, run.meta["impact_energy_J"]
+    got, want = h["sensor_force"], ref["sensor_force"]
+    assert got.size == want.size
+    assert np.abs(got - want).max() < 1e-5 * want.max()
+    plastic = h["energy_dissipated_plastic"]
+    assert plastic[0] == 0.0 and plastic[-1] > 0.1 * e_in
+    assert abs(plastic[-1] - ref["energy_dissipated_plastic"][-1]) < 3e-6 * e_in
+    assert np.abs(h["energy_error"]).max() < 1e-7 * e_in
+
+
+@pytest.mark.parametrize("level", ["dem2d", "dem-fe"])
+def test_thornton_on_the_bead_guide_role_on_dopri5_follows_verlet(level):
+    """issue 23 item 2: on the reduced curved chain with Thornton on the bead-guide role
+    (the guide contacts yield: 5.4 % of the impact on dem2d, 1.2 % on dem-fe), DOPRI5 gives
+    Verlet's sensor force at dt = 2 ns within 5e-6 of the peak (7.5e-7 / 8.8e-7 measured)
+    and its plastic work within 1e-6 of the impact energy (2.4e-7 / 3.6e-8 measured), and
+    its energy account with the plastic channel closes within 1e-6 (the contract bound;
+    4.5e-8 / 1.7e-8 measured)."""
+    from tests.scenes import reduced_scene
+
+    guide = {"contact__normal_law__steel_guide": "thornton"}
+    verlet = dem.simulate(reduced_scene(level, solver__dt="2 ns", **guide), level).histories
+    run = dem.simulate(reduced_scene(level, "dopri5", **guide), level)
+    h, e_in = run.histories, run.meta["impact_energy_J"]
+    got, want = h["sensor_force"], verlet["sensor_force"]
+    assert got.size == want.size
+    assert np.abs(got - want).max() < 5e-6 * want.max()
+    plastic = h["energy_dissipated_plastic"]
+    assert plastic[0] == 0.0 and plastic[-1] > 1e-2 * e_in
+    assert abs(plastic[-1] - verlet["energy_dissipated_plastic"][-1]) < 1e-6 * e_in
+    assert np.abs(h["energy_error"]).max() < 1e-6 * e_in
+
+
+def test_thornton_on_the_sensor_cap_on_dopri5_follows_verlet():
+    """issue 23 item 2: the bead-sensor contact on the cap runs the law on DOPRI5 as on
+    Verlet (core/dem2d.py: the cap's contact is pair contact N): a straight dem2d chain
+    struck at 2.5 m/s, whose cap contact yields (at 0.44 m/s it does not), gives Verlet's
+    (dt = 5 ns) transducer signal within 5e-5 of its peak (1.5e-5 measured) and plastic work
+    within 3e-6 of the impact energy (of 0.77 of it; 2.7e-7 measured); the account closes
+    within 1e-7 (2.6e-9 measured)."""
+    from granchain.contact_laws import PARAM_YIELD_OVERLAP
+    from granchain.models.base import chain_laws
+
+    cap = (*THORNTON, "striker.impact_velocity=2.5", "sensor.stiffness=1e9",
+           "sensor.cap_mass=5.2 g", "solver.model=dem2d")
+    verlet = dem.simulate(scene_of(*cap), "dem2d").histories
+    scene = scene_of(*cap, *DOPRI5)
+    run = dem.simulate(scene, "dem2d")
+    h, e_in = run.histories, run.meta["impact_energy_J"]
+    _ids, rows = chain_laws(scene)
+    assert h["max_overlap"][2] > rows[-1, PARAM_YIELD_OVERLAP]  # the cap's contact yields
+    got, want = h["sensor_signal"], verlet["sensor_signal"]
+    assert np.abs(got - want).max() < 5e-5 * np.abs(want).max()
+    assert abs(h["energy_dissipated_plastic"][-1]
+               - verlet["energy_dissipated_plastic"][-1]) < 3e-6 * e_in
+    assert np.abs(h["energy_error"]).max() < 1e-7 * e_in

@@ -2,7 +2,10 @@
 
 The forces are ``core.dem2d``'s (the one contact law); the tangential histories are ODE
 states and the Coulomb cap a projection at accepted steps (docs/model.md, "DOPRI5 for the
-2-D levels").
+2-D levels"). A normal law's state rows (core/normal_law.py: Thornton's largest overlap)
+are not ODE states: the stages evaluate the law on a scratch copy of them, advanced along
+the stages in order; an accepted step commits the scratch (its last stage is at the new
+state), a rejected one recopies it from the committed rows.
 """
 
 from __future__ import annotations
@@ -51,6 +54,7 @@ from granchain.core.dopri5 import (
     step_collapsed,
     trial_step,
 )
+from granchain.core.normal_law import plastic_total
 from granchain.core.prony import prony_forces, prony_rates
 from granchain.core.sensor import cap_acceleration, cap_signal
 from granchain.core.status import STATUS_NONFINITE, STATUS_OK, energy_guard
@@ -82,6 +86,7 @@ from granchain.core.structs import (
     TANGENTIAL_STIFFNESS,
     TANGENTIAL_STIFFNESS_RATE,
     TANGENTIAL_XI,
+    Chain1dLaws,
     Dem2dState,
     Dem2dVelocities,
 )
@@ -137,6 +142,52 @@ def _cap_offset(o_e, nv):
 
 
 @njit(cache=True, inline="always")
+def _law_copy(laws):
+    """A scratch of ``laws`` (structs.Chain1dLaws): its own copy of the state rows (None for
+    None: an all-Hertz role compiles nothing of this)."""
+    if laws is None:
+        return None
+    return Chain1dLaws(laws.law, laws.params, laws.state.copy())
+
+
+@njit(cache=True, inline="always")
+def _law_set(dst, src):
+    """Copy the state rows of ``src`` into ``dst`` (nothing for None)."""
+    if dst is None:
+        return
+    dst.state[:, :] = src.state
+
+
+@njit(cache=True, inline="always")
+def _piece_states(laws):
+    """Room for the committed state rows at the start of the two peak pieces (None for
+    None)."""
+    if laws is None:
+        return None
+    return np.zeros((2, laws.state.shape[0], laws.state.shape[1]))
+
+
+@njit(cache=True, inline="always")
+def _keep_piece_state(pieces, k, laws):
+    """Keep the committed state rows of ``laws`` as peak piece ``k``'s start (nothing for
+    None)."""
+    if laws is None:
+        return
+    pieces[k, :, :] = laws.state
+
+
+@njit(cache=True, inline="always")
+def _plastic(laws, guide_laws):
+    """The work of yielding of both roles' laws (0 for None)."""
+    total = 0.0
+    if laws is not None:
+        total += plastic_total(laws)
+    if guide_laws is not None:
+        total += plastic_total(guide_laws)
+    return total
+
+
+@njit(cache=True, inline="always")
 def _tangential_rates(tan, k, incremental):
     """(d state / dt, spring power in, stiffness loss) of one contact after a law evaluation.
 
@@ -159,12 +210,14 @@ def _tangential_rates(tan, k, incremental):
 
 
 @njit(cache=True)
-def _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, dy):
+def _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, dy, laws, guide_laws):
     """dy/dt at state y; ``at`` (a Dem2dState of work arrays) and ``work`` are left at that
     state.
 
     The forces are ``dem2d_forces`` with dt = 0 (the tangential laws evaluated at the stage's
-    tangential state, Coulomb cap applied, nothing advanced), the one contact law.
+    tangential state, Coulomb cap applied, nothing advanced), the one contact law; the
+    normal laws' state rows (``laws``, ``guide_laws``: scratch copies, or None for Hertz)
+    are advanced by the evaluation.
     """
     flags = model.flags
     pos = at.pos
@@ -205,7 +258,8 @@ def _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, dy):
     if sensor:  # the face the last bead touches, at the stage's cap state
         for j in range(CAP_ENTRIES):
             at.sensor_cap[j] = y[o_c + j]
-    fs = dem2d_forces(model, at, Dem2dVelocities(vel, at.spin, at.guide_vel), 0.0, work)
+    fs = dem2d_forces(model, at, Dem2dVelocities(vel, at.spin, at.guide_vel), 0.0, work, laws,
+                      guide_laws)
     if sensor:
         dy[o_c + CAP_DISPLACEMENT] = at.sensor_cap[CAP_VELOCITY]
         dy[o_c + CAP_VELOCITY] = cap_acceleration(
@@ -270,25 +324,35 @@ def _stored_spring_energy(tan):
 
 @njit(cache=True)
 def _dense_peak(pieces, piece_start, piece_step, y, pos_ref, st_ref, u_ref, model, at, work,
-                ga, dy):
+                ga, dy, laws, guide_laws, piece_laws, piece_guide_laws):
     """(largest sensor force, its time) on the continuous extension over the steps
     ``pieces`` describe (core.dopri5, "the peak of a continuous extension"); ``y`` and the
-    arrays of ``at`` and ``work`` are its scratch."""
+    arrays of ``at`` and ``work`` are its scratch, and so are the law states of ``laws`` and
+    ``guide_laws``, set before each evaluation from the committed ones at the start of its
+    step (``piece_laws[k]``, ``piece_guide_laws[k]``; None for Hertz)."""
     fn_out = work.normal_force
     search = np.zeros(SEARCH_ENTRIES)
     t = golden_start(piece_start, piece_step, search)
     for _ in range(PEAK_SEARCH_EVALUATIONS):
         k, theta = dense_piece(t, piece_start, piece_step)
         dense_state(pieces[k], theta, y)
-        _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, dy)
+        if laws is not None:
+            laws.state[:, :] = piece_laws[k]
+        if guide_laws is not None:
+            guide_laws.state[:, :] = piece_guide_laws[k]
+        _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, dy, laws, guide_laws)
         t = golden_next(search, fn_out[fn_out.shape[0] - 1])
     return golden_best(search)
 
 
 @njit(cache=True)
-def integrate_dem2d_dopri5(model, state, run, out):
+def integrate_dem2d_dopri5(model, state, run, out, laws=None, guide_laws=None):
     """Adaptive DOPRI5 (``run``: a Dem2dDopri5Run) on the dem2d / dem-fe equations of
-    ``model``, from ``state``, landing on every sample time.
+    ``model``, from ``state``, landing on every sample time. ``laws`` and ``guide_laws``:
+    the pair and bead-guide contacts' normal laws as ``integrate_dem2d`` takes them (None:
+    Hertz, the kernel before the laws); their state rows are committed at accepted steps
+    (see the module docstring) and hold the final state; their work of yielding enters the
+    energy account and ``out.dissipated_plastic``.
 
     Fast samples (``out.fast``, as ``integrate_dem2d``) at k x ``run.sample_interval`` while
     rows remain, slow samples (``out.slow``) every ``run.slow_ratio`` fast intervals; the run
@@ -375,10 +439,21 @@ def integrate_dem2d_dopri5(model, state, run, out):
     n_fast = out_fast.shape[0]
     n_slow = out_slow.shape[0]
     m_end = max(n_fast - 1, (n_slow - 1) * slow_ratio)
+    # the stages' law states (``laws`` holds the committed ones) and the committed ones at
+    # the start of the peak pieces
+    scratch = _law_copy(laws)
+    guide_scratch = _law_copy(guide_laws)
+    piece_laws = _piece_states(laws)
+    piece_guide_laws = _piece_states(guide_laws)
 
-    _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, kst[0])
-    dem2d_energy(model, at, work, en)
+    _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, kst[0], scratch, guide_scratch)
+    _law_set(laws, scratch)
+    _law_set(guide_laws, guide_scratch)
+    dem2d_energy(model, at, work, en, laws, guide_laws)
     e0 = first_samples(fn_out, en, out)
+    plastic = _plastic(laws, guide_laws)
+    out.dissipated_plastic[0] = plastic
+    e0 += plastic
     k_s = model.bodies.sensor_stiffness
     if sensor:
         out_fast[0, FAST_SIGNAL] = cap_signal(at.sensor_cap, k_s)
@@ -406,7 +481,8 @@ def integrate_dem2d_dopri5(model, state, run, out):
             last, hs = trial_step(t, h, t_target)
             for s in range(1, 7):
                 stage_state(y, kst, s, hs, y_stage)
-                _dem2d_rhs(y_stage, pos_ref, st_ref, u_ref, model, at, work, ga, kst[s])
+                _dem2d_rhs(y_stage, pos_ref, st_ref, u_ref, model, at, work, ga, kst[s],
+                           scratch, guide_scratch)
             # max norm, tangential states left out (see the docstring)
             err = error_norm_max(y, y_stage, kst, hs, rtol, atol, o_t, o_e)
             if not math.isfinite(err):
@@ -417,16 +493,22 @@ def integrate_dem2d_dopri5(model, state, run, out):
                 if next_piece and fast:
                     dense_coefficients(y, y_stage, kst, hs, pieces[1])
                     piece_start[1], piece_step[1] = t, hs
+                    _keep_piece_state(piece_laws, 1, laws)
+                    _keep_piece_state(piece_guide_laws, 1, guide_laws)
                     next_piece = False
                 if fn_out[nb] > peak_force and fast:
                     dense_coefficients(y, y_stage, kst, hs, pieces[0])
                     piece_start[0], piece_step[0] = t, hs
+                    _keep_piece_state(piece_laws, 0, laws)
+                    _keep_piece_state(piece_guide_laws, 0, guide_laws)
                     piece_step[1] = 0.0
                     next_piece = True
                     peak_force = fn_out[nb]
                     peak_time = t + hs
                 t = t_target if last else t + hs
                 accept_step(y, y_stage, kst)
+                _law_set(laws, scratch)  # the stages' law states, the last at the new y
+                _law_set(guide_laws, guide_scratch)
                 # Coulomb cap as a projection: store the law's capped state (the last stage
                 # was evaluated at the accepted state); opened contacts forget. The rates
                 # see the state only through its capped value, so kst[0] stays valid.
@@ -439,6 +521,9 @@ def integrate_dem2d_dopri5(model, state, run, out):
                 if deflects:
                     max_deflection = max(max_deflection,
                                          abs(guide_deflection(monitor, uw, u_start)))
+            else:  # the stages start again from the committed law states
+                _law_set(scratch, laws)
+                _law_set(guide_scratch, guide_laws)
             if step_collapsed(h):
                 return STATUS_NONFINITE, steps, kf, ks, t
         # the work arrays hold the last evaluation, which is at the accepted state
@@ -448,7 +533,7 @@ def integrate_dem2d_dopri5(model, state, run, out):
                 out_fast[kf, FAST_SIGNAL] = cap_signal(at.sensor_cap, k_s)
             kf += 1
         if slow:
-            dem2d_energy(model, at, work, en)
+            dem2d_energy(model, at, work, en, laws, guide_laws)
             # the springs' work in minus their stored energy and their stiffness loss is
             # what sliding dissipated
             stored = _stored_spring_energy(tb5) + _stored_spring_energy(tg5)
@@ -460,6 +545,10 @@ def integrate_dem2d_dopri5(model, state, run, out):
             if nv > 0:
                 diss[DISSIPATED_VISCOELASTIC] = y[o_e + WORK_VISCOELASTIC]
             total = energy_balance(en, diss)
+            if laws is not None or guide_laws is not None:
+                plastic = _plastic(laws, guide_laws)
+                total += plastic
+                out.dissipated_plastic[ks] = plastic
             record_slow(out_slow, ks, guide_deflection(monitor, uw, u_start), en, diss)
             record_by_contact_states(out.dissipated_by_contact, y, o_e - DOPRI5_SPLIT_STATES,
                                      tb5, tg5)
@@ -490,9 +579,11 @@ def integrate_dem2d_dopri5(model, state, run, out):
         refine_at = Dem2dState(at.pos, at.vel, at.spin, at.striker, at.guide_dof, at.guide_vel,
                                at.tan_pairs, at.tan_guides, state.guide_element.copy(),
                                state.guide_search.copy(), at.sensor_cap, at.visco)
+        # the stages' law states are free now: the search's scratch
         refined_force, refined_time = _dense_peak(pieces, piece_start, piece_step, y_stage,
                                                   pos_ref, st_ref, u_ref, model, refine_at,
-                                                  work, ga, kst[1])
+                                                  work, ga, kst[1], scratch, guide_scratch,
+                                                  piece_laws, piece_guide_laws)
         if refined_force > peak_force:
             peak_force, peak_time = refined_force, refined_time
     record_extrema(out, peak_force, peak_time, max_deflection, overlap_max)

@@ -372,25 +372,26 @@ def simulate(scene: Scene, level: str) -> RunResult:
                           probes.probe_contacts(scene))
     e_in = impact_energy(scene)
     tolerance = scene.solver.energy_tolerance
+    verlet = Dem2dVerletRun(dt=dt, n_steps=n_steps, fast_every=every, slow_every=slow_every,
+                            energy_scale=e_in, energy_tolerance=tolerance)
+    # the pair and bead-guide contacts' laws (None: all Hertz, the kernels' Hertz calls
+    # alone); the integrators that run them: contact_laws twins (config refuses the rest)
+    laws = chain_laws_state(chain_laws(scene))
+    guides = chain_laws_state(guide_laws(scene, s.model.guides.guide_elems.shape[0]))
+    _check_preload(scene, s, x, verlet, laws, guides)
     if scene.solver.integrator == "dopri5":
         # the same sample times as Verlet's; the run ends at the last slow sample
         run = Dem2dDopri5Run(sample_interval=dt * every, slow_ratio=slow_every // every,
                              rtol=float(scene.solver.rtol), atol=float(scene.solver.atol),
                              first_step=dt, energy_scale=e_in, energy_tolerance=tolerance)
-        kernel_load = load_kernel(integrate_dem2d_dopri5, s.model, x, run, out)
+        args = (s.model, x, run, out, laws, guides)
+        kernel_load = load_kernel(integrate_dem2d_dopri5, *args)
         start = time.perf_counter()
-        status, steps, kf, ks, t_reached = integrate_dem2d_dopri5(s.model, x, run, out)
+        status, steps, kf, ks, t_reached = integrate_dem2d_dopri5(*args)
         wall = time.perf_counter() - start
         dt_used = t_reached / max(steps, 1)  # the mean accepted step
     else:
-        run = Dem2dVerletRun(dt=dt, n_steps=n_steps, fast_every=every, slow_every=slow_every,
-                             energy_scale=e_in, energy_tolerance=tolerance)
-        # the pair contacts' laws (None: all Hertz, the kernel's Hertz calls alone); verlet
-        # only (config refuses the rest: contact_laws twins)
-        laws = chain_laws_state(chain_laws(scene))
-        guides = chain_laws_state(guide_laws(scene, s.model.guides.guide_elems.shape[0]))
-        _check_preload(scene, s, x, run, laws, guides)
-        args = (s.model, x, run, out, laws, guides)
+        args = (s.model, x, verlet, out, laws, guides)
         kernel_load = load_kernel(integrate_dem2d, *args)
         start = time.perf_counter()
         status, steps, kf, ks = integrate_dem2d(*args)

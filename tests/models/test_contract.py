@@ -42,7 +42,7 @@ PAIR_IDS = [f"{level}-{integrator}" for level, integrator in PAIRS]
 # (contact_laws.LAWS; the others are refused at config load, tests/test_normal_laws.py)
 LAW_RUNS = [(level, integrator, name) for level, integrator in PAIRS
             for name, law in LAWS.items() if kernel_of(LEVELS[level]) in law.kernels
-            and integrator in law.integrators]
+            and integrator in law.integrators[kernel_of(LEVELS[level])]]
 LAW_RUN_IDS = [f"{level}-{integrator}" + ("" if name == "hertz" else f"-{name}")
                for level, integrator, name in LAW_RUNS]
 # integrators whose step follows the error estimate, not solver.dt
