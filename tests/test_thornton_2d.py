@@ -223,3 +223,25 @@ def test_thornton_on_the_sensor_cap_on_dopri5_follows_verlet():
     assert abs(h["energy_dissipated_plastic"][-1]
                - verlet["energy_dissipated_plastic"][-1]) < 3e-6 * e_in
     assert np.abs(h["energy_error"]).max() < 1e-7 * e_in
+
+
+@pytest.mark.parametrize("level", ["dem2d", "dem-fe"])
+def test_thornton_below_yield_on_dopri5_is_hertz_bit_for_bit(level):
+    """issue 23 item 2: on the reduced curved chain with Thornton on every role and a yield
+    pressure no contact reaches, DOPRI5 through the law path (scratch states along the
+    stages, committed at accepted steps, the peak search on its own scratch) takes Hertz's
+    steps: every history is Hertz's bit for bit but the stored contact energy, whose formula
+    differs by rounding (within 1e-15 of the impact energy), and no plastic work."""
+    from tests.scenes import reduced_scene
+
+    hertz = dem.simulate(reduced_scene(level, "dopri5"), level)
+    law = dem.simulate(reduced_scene(level, "dopri5", contact__normal_law="thornton",
+                                     contact__yield_pressure="1000 GPa"), level)
+    e_in = hertz.meta["impact_energy_J"]
+    assert not law.histories["energy_dissipated_plastic"].any()
+    for name, want in hertz.histories.items():
+        got = law.histories[name]
+        if name in ("energy_contact", "energy_error"):
+            assert np.abs(got - want).max() < 1e-15 * e_in, name
+        else:
+            assert np.array_equal(got, want), name
