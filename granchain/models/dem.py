@@ -338,7 +338,8 @@ def simulate(scene: Scene, level: str) -> RunResult:
     check_step_budget(scene, n_steps, dt, t_end, _budget_hint(scene, p))  # before the settle
     x = initial_state(s)
     # the pair contacts' and the bead-guide contacts' laws (None: all Hertz, the kernel's
-    # Hertz calls alone); verlet only (config refuses the rest: contact_laws twins). The
+    # Hertz calls alone); the integrators that run them: contact_laws twins (config refuses
+    # the rest). The
     # settle leaves in their states what the settled overlaps imply (past yield: the
     # unloading curve from there), so the impact starts on the right curve.
     laws = chain_laws_state(chain_laws(scene))
@@ -361,9 +362,10 @@ def simulate(scene: Scene, level: str) -> RunResult:
         run = Dem2dDopri5Run(sample_interval=dt * every, slow_ratio=slow_every // every,
                              rtol=float(scene.solver.rtol), atol=float(scene.solver.atol),
                              first_step=dt, energy_scale=e_in, energy_tolerance=tolerance)
-        kernel_load = load_kernel(integrate_dem2d_dopri5, s.model, x, run, out)
+        args = (s.model, x, run, out, laws, guides)
+        kernel_load = load_kernel(integrate_dem2d_dopri5, *args)
         start = time.perf_counter()
-        status, steps, kf, ks, t_reached = integrate_dem2d_dopri5(s.model, x, run, out)
+        status, steps, kf, ks, t_reached = integrate_dem2d_dopri5(*args)
         wall = time.perf_counter() - start
         dt_used = t_reached / max(steps, 1)  # the mean accepted step
     else:
