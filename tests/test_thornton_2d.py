@@ -312,11 +312,15 @@ def test_thornton_below_yield_on_dopri5_is_hertz_bit_for_bit(level):
     pressure no contact reaches, DOPRI5 through the law path (scratch states along the
     stages, committed at accepted steps, the peak search on its own scratch) takes Hertz's
     steps: every history is Hertz's bit for bit but the stored contact energy, whose formula
-    differs by rounding (within 1e-15 of the impact energy), and no plastic work."""
+    differs by rounding (within 1e-15 of the impact energy), and no plastic work. The settle
+    is off: a law scene settles through the law entry (models.settle), which lands Hertz's
+    static state to rounding only, and DOPRI5's step control carries that (1.7e-9 of the
+    peak on dem-fe)."""
     from tests.scenes import reduced_scene
 
-    hertz = dem.simulate(reduced_scene(level, "dopri5"), level)
-    law = dem.simulate(reduced_scene(level, "dopri5", contact__normal_law="thornton",
+    hertz = dem.simulate(reduced_scene(level, "dopri5", solver__settle=False), level)
+    law = dem.simulate(reduced_scene(level, "dopri5", solver__settle=False,
+                                     contact__normal_law="thornton",
                                      contact__yield_pressure="1000 GPa"), level)
     e_in = hertz.meta["impact_energy_J"]
     assert not law.histories["energy_dissipated_plastic"].any()
