@@ -205,8 +205,9 @@ def run_dataset(scene: Scene, result: RunResult, config_json: str) -> xr.Dataset
     its time base (``t``, ``t_guide``: coordinates with their units), a history with columns
     on a second dimension named by its declaration (histories.History.dimension:
     ``contact`` numbered 0 striker/bead 1 to N bead N/sensor, ``probe``, ``contact_type``
-    named by assembly.CONTACT_TYPES; else ``<name>_j``), a value found once over every step
-    (one column: ``step_peak_force``) a scalar; the probe table (with force probes) as
+    named by assembly.CONTACT_TYPES, ``bead`` 1 to N, ``axis`` x, y; two for a state
+    history of the 2-D levels: ``bead``, ``axis``; else ``<name>_j``), a value found once
+    over every step (one column: ``step_peak_force``) a scalar; the probe table (with force probes) as
     ``probe_<field>`` over ``sensor``; the attributes the store writes with the run
     (store.run_attributes: run id, model level, versions, scene and config JSON, every
     derived value) and ``derived_units`` (JSON: each derived value's unit, as the store's
@@ -229,10 +230,11 @@ def run_dataset(scene: Scene, result: RunResult, config_json: str) -> xr.Dataset
         dims = (base,) if base else ()
         if not base and array.shape == (1,):
             array = array[0]  # a value found once over every step
-        elif array.ndim > len(dims):
-            dim = _dimension(name)
-            dims += (dim,)
-            coords.setdefault(dim, _labels(dim, array.shape[-1]))
+        elif array.ndim > len(dims):  # its declared dimensions, as many as it has axes
+            for axis, dim in enumerate(_dimensions(name)[:array.ndim - len(dims)],
+                                       start=len(dims)):
+                dims += (dim,)
+                coords.setdefault(dim, _labels(dim, array.shape[axis]))
         data[name] = xr.Variable(dims, array, attrs)
     table = result.probe_table
     if table is not None:
@@ -249,12 +251,13 @@ def run_dataset(scene: Scene, result: RunResult, config_json: str) -> xr.Dataset
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
-def _dimension(name: str) -> str:
+def _dimensions(name: str) -> list[str]:
+    """A history's dimensions after its time base (histories.History.dimension)."""
     try:
         dim = histories.declared(name).dimension
     except KeyError:
         dim = ""
-    return dim or f"{name}_j"
+    return dim.split() or [f"{name}_j"]
 
 
 def _labels(dim: str, n: int):
@@ -262,6 +265,10 @@ def _labels(dim: str, n: int):
 
     if dim == "contact_type" and n == len(CONTACT_TYPES):
         return xr.Variable((dim,), list(CONTACT_TYPES))
+    if dim == "axis" and n == len(histories.AXES):
+        return xr.Variable((dim,), list(histories.AXES))
+    if dim == "bead":  # beads 1..N
+        return xr.Variable((dim,), np.arange(1, n + 1), {"long_name": histories.DIMENSIONS[dim]})
     meaning = histories.DIMENSIONS.get(dim, "column")
     return xr.Variable((dim,), np.arange(n), {"long_name": meaning})
 

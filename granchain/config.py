@@ -1745,6 +1745,18 @@ def _check_runs(scenes: list[Scene], res: _Resolver, size: bool = True) -> int:
                        f"at least {si_text(need, 'Hz')} ({SAMPLES_PER_CONTACT} samples across "
                        f"the shortest contact, {si_text(duration, 's')}: {what}; "
                        f"{_label(i, scenes[i])})", typed("solver.sample_rate", solver.sample_rate))
+    # the state histories: on the force samples, every k-th (models.base.state_every)
+    state_rate = solver.state_sample_rate
+    if state_rate is not None:
+        if state_rate > solver.sample_rate * (1 + 1e-12):
+            raise res.fail("solver.state_sample_rate", "at most solver.sample_rate "
+                           f"({si_text(solver.sample_rate, 'Hz')}): the state is sampled on "
+                           "the force samples", typed("solver.state_sample_rate", state_rate))
+        if solver.integrator == "takahashi_imada":
+            raise res.fail("solver.state_sample_rate", "null with solver.integrator: "
+                           "takahashi_imada (its processed output holds no state record; "
+                           "verlet or dopri5 record it)",
+                           typed("solver.state_sample_rate", state_rate))
     # each scene's level's own dt, t_end, samples and histories (models/*_plan.py)
     plans = []
     for i, sc in enumerate(scenes):

@@ -36,19 +36,27 @@ if TYPE_CHECKING:
 __all__ = ["CHAIN1D", "DEM2D", "DERIVED", "HISTORIES", "TIME_BASES", "History", "Plot"]
 
 
-def columns(h: History, scene: Scene) -> int:
-    """Values per sample of history ``h`` in a run of ``scene``."""
+def columns(h: History, scene: Scene, kernel: str = CHAIN1D) -> int:
+    """Values per sample of history ``h`` in a run of ``scene`` as ``kernel`` records it."""
     if h.width == "contacts":
         return scene.beads.count + 1
     if h.width == "probes":
         return len(_extra_probes(scene))
+    if h.width == "beads":
+        return scene.beads.count
+    if h.width == "bead_vectors":  # chain1d: along the chain; the 2-D levels: x and y
+        return scene.beads.count * (1 if kernel == CHAIN1D else 2)
+    if h.width == "guide_nodes":  # each guide's nodes (models.dem.guide_count)
+        from granchain.models.dem_plan import guide_count
+
+        return guide_count(scene) * (scene.guides.elements + 1)
     return int(h.width)
 
 
 def values(h: History, scene: Scene, kernel: str, rows: Mapping[str, int]) -> int:
     """How many values history ``h`` holds, ``rows`` the sample count of each time base."""
     base = h.time_base(kernel)
-    return columns(h, scene) * (rows[base] if base else 1)
+    return columns(h, scene, kernel) * (rows[base] if base else 1)
 
 
 def kernel_of(level: Level) -> str:
@@ -71,8 +79,14 @@ def _guides_integrated(scene: Scene, level: Level) -> bool:
 # probe table's row (the config's sensors: other than the wall, in order); a contact type
 # is one of assembly.CONTACT_TYPES, in order
 DIMENSIONS = {"contact": "contact (0 striker-bead 1, N bead N-sensor)",
+              "bead": "bead (1 at the striker end to N)",
+              "axis": "axis (x, y)",
+              "guide": "guide (models.dem: the frame's guides, in order)",
+              "node": "node along the guide (0 at the bottom; docs/store.md)",
               "probe": "force probe: the probe table's row",
               "contact_type": "contact type (assembly.CONTACT_TYPES)"}
+
+AXES = ("x", "y")  # the 2-D levels' bead_position and bead_velocity: their last axis
 
 CONDITIONS: dict[str, tuple[Callable[[Scene, Level], bool], str]] = {
     "always": (lambda scene, level: True, "every run"),
@@ -88,6 +102,12 @@ CONDITIONS: dict[str, tuple[Callable[[Scene, Level], bool], str]] = {
     "viscoelastic_guides": (
         lambda scene, level: _guides_integrated(scene, level)
         and scene.guides.material.viscoelastic, "the integrated guides are viscoelastic"),
+    "state": (lambda scene, level: scene.solver.state_sample_rate is not None,
+              "state sampling is on (solver.state_sample_rate)"),
+    "state_guides": (
+        lambda scene, level: scene.solver.state_sample_rate is not None
+        and _guides_integrated(scene, level),
+        "state sampling is on and the guides are elastic FE beams"),
     "top_slider": (
         lambda scene, level: _guides_integrated(scene, level)
         and scene.guides.top_slide_force is not None,

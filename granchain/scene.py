@@ -455,6 +455,11 @@ class Solver:
     # Hz: guide deflection and energies (dem2d, dem-fe)
     slow_sample_rate: float = setting("frequency", 20e3, check=positive,
                                       plausible=("10 Hz", "100 MHz"))
+    # Hz: the state histories (bead positions, velocities, spins, every contact's forces,
+    # dem-fe's guide displacements; docs/store.md), on t_state at every k-th force sample,
+    # k = round(sample_rate / state_sample_rate); null: off (none stored)
+    state_sample_rate: float | None = setting("frequency", None, check=positive, optional=True,
+                                              plausible=("10 Hz", "100 MHz"))
     # dem-fe, t_end auto: first-bending periods covered (0: forces)
     guide_periods: float = setting("dimensionless", 1.0, check=nonnegative)
     # on: an explicit dt larger than the output interval or past the contact's Verlet

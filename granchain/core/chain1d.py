@@ -228,6 +228,17 @@ def _record(row, force, kinetic, contact, gravity_pe, dissipated, samples):
 
 
 @njit(cache=True, inline="always")
+def _record_state(row, z, v, force, states):
+    """State row ``row`` (structs.Chain1dStates): beads 1..N, every contact's force."""
+    nb = z.shape[0]
+    for i in range(1, nb):
+        states.bead_position[row, i - 1] = z[i]
+        states.bead_velocity[row, i - 1] = v[i]
+    for c in range(nb):
+        states.contact_normal_force[row, c] = force[c]
+
+
+@njit(cache=True, inline="always")
 def _record_energy(row, kinetic, contact, gravity_pe, dissipated, samples):
     energy = samples.energy
     energy[row, CHAIN1D_KINETIC_ENERGY] = kinetic
@@ -277,7 +288,7 @@ def _kick_drift(v, z, v_predicted, dissipated, accel, power, half_dt, dt):
 
 
 @njit(cache=True)
-def integrate_chain1d(chain, state, run, samples, laws=None):
+def integrate_chain1d(chain, state, run, samples, laws=None, states=None):
     """Advance ``state`` (structs.Chain1dState) of ``chain`` (structs.Chain1d) by velocity
     Verlet, ``run.n_steps`` steps of ``run.dt`` (structs.Chain1dFixedSteps), in place.
 
@@ -289,7 +300,9 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
     and overlaps over every step, not only the sampled ones. ``laws`` (structs.Chain1dLaws)
     for a chain whose normal laws are not all Hertz (core/normal_law.py), advanced in place;
     None (an all-Hertz chain) compiles the Hertz loop alone: numba prunes the ``laws is
-    None`` branches, so that kernel is the one before the law interface.
+    None`` branches, so that kernel is the one before the law interface. ``states``
+    (structs.Chain1dStates) records the state at every ``states.every``-th sample; None
+    (state sampling off) is pruned the same way.
     Returns (status, steps taken, samples written).
     """
     z, v = state.height, state.velocity
@@ -342,6 +355,8 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
     _record(0, force, kinetic, contact, gravity_pe, 0.0, samples)
     if laws is not None:
         laws.dissipated_plastic[0] = plastic
+    if states is not None:
+        _record_state(0, z, v, force, states)
     # extrema over every step: the sensor force, and each contact's largest overlap x
     # elastic force (monotonic in the overlap; turned into overlaps once, at the end)
     peak_force = force[nb - 1]
@@ -406,6 +421,9 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
                     samples.sensor_signal[row] = cap_signal(cap, k_s)
                 if laws is not None:
                     laws.dissipated_plastic[row] = plastic
+                if states is not None:
+                    if row % states.every == 0:
+                        _record_state(row // states.every, z, v, force, states)
                 row += 1
             status = energy_guard(total, energy_start, allowed_drift)
             if status != STATUS_OK:
@@ -830,7 +848,7 @@ def _keep_piece(pieces, piece_start, piece_step, k, dense, t_old, hs):
 
 
 @njit(cache=True)
-def integrate_chain1d_dopri5(chain, state, run, samples, laws=None):
+def integrate_chain1d_dopri5(chain, state, run, samples, laws=None, states=None):
     """Adaptive DOPRI5 on the chain1d equations, ``run`` a structs.Chain1dAdaptiveSteps;
     samples from its continuous extension at multiples of ``run.sample_interval``.
 
@@ -843,6 +861,7 @@ def integrate_chain1d_dopri5(chain, state, run, samples, laws=None):
     extension (``_dense_peak``). ``laws`` as in ``integrate_chain1d`` (None: the Hertz
     loop alone); their state rows are not in the ODE vector (contact_laws.STAGE_COPY):
     ``laws.state`` holds the committed rows, the stages, samples and peak search copies.
+    ``states`` as in ``integrate_chain1d``, each row from the dense output at its sample.
     Returns (status, accepted steps, samples written); ``state`` holds the final state.
     """
     z, v = state.height, state.velocity
@@ -898,6 +917,8 @@ def integrate_chain1d_dopri5(chain, state, run, samples, laws=None):
     if laws is not None:
         energy_start += plastic
     _record(0, force, kinetic, contact, gravity_pe, 0.0, samples)
+    if states is not None:
+        _record_state(0, z_eval, v_eval, force, states)
     peak_force = force[nb - 1]
     peak_time = 0.0
     overlap_force_max = overlap_force.copy()
@@ -989,6 +1010,9 @@ def integrate_chain1d_dopri5(chain, state, run, samples, laws=None):
                     total += plastic
                 for c in range(nb):
                     overlap_force_max[c] = max(overlap_force_max[c], overlap_force[c])
+                if states is not None:  # the sample's state, from the dense output
+                    if row % states.every == 0:
+                        _record_state(row // states.every, z_eval, v_eval, force, states)
                 if force[nb - 1] > peak_force:
                     peak_force = force[nb - 1]
                     peak_time = row * sample_interval

@@ -35,6 +35,12 @@ TIME_BASES: dict[str, dict[str, str]] = {
               "dissipated_plastic": "t"},
     DEM2D: {"fast": "t", "slow": "t_guide", "probe_force": "t", "dissipated_plastic": "t_guide"},
 }
+# the state histories' fields (solver.state_sample_rate; structs.Chain1dStates and
+# Dem2dStates), each a whole array on the time base t_state, on every kernel that has it
+STATE_FIELDS = ("bead_position", "bead_velocity", "bead_spin", "contact_normal_force",
+                "contact_tangential_force", "guide_displacement")
+for _bases in TIME_BASES.values():
+    _bases.update(dict.fromkeys(STATE_FIELDS, "t_state"))
 # The kernel arrays whose columns are histories, numbered from the declaration: field ->
 # (the constant of its width, its blocks in column order). A block holds the columns whose
 # constants start with its prefix, in declaration order (the first history naming a constant
@@ -79,10 +85,14 @@ class History:
     needs: frozenset[str] = frozenset()  # capabilities of the level (registry.CAPABILITIES)
     written_when: str = "always"  # a key of granchain.histories.CONDITIONS
     # values per sample; "contacts": one per contact (N + 1); "probes": one per force probe
-    # other than the wall (granchain.probes)
+    # other than the wall (granchain.probes); "beads": one per bead (N); "bead_vectors": one
+    # per bead and axis (chain1d N, the 2-D levels N x 2); "guide_nodes": one per guide and
+    # node (granchain.histories.columns)
     width: int | str = 1
     # what its columns are, a dimension of granchain.simulate's Dataset
-    # (granchain.histories.DIMENSIONS); "": "<name>_j", numbered from 0
+    # (granchain.histories.DIMENSIONS); "": "<name>_j", numbered from 0; two names apart by
+    # a space: a history of two axes after its time base (the second on the 2-D levels only
+    # where chain1d stores one: "bead axis")
     dimension: str = ""
     # the energy account: "stored" or "dissipated" enter energy_error; "" does not
     energy: str = ""
@@ -223,4 +233,24 @@ HISTORIES: tuple[History, ...] = (
             width=len(CONTACT_TYPES), dimension="contact_type"),
     History("step_max_deflection", "m", {DEM2D: ("extrema", "EXTREMA_MAX_DEFLECTION")},
             needs=frozenset({"beam_guides"}), written_when="guides_integrated"),
+    # the state at solver.state_sample_rate (docs/store.md, "State histories"): beads 1..N,
+    # chain1d the coordinate along the chain (its height), the 2-D levels x and y
+    History("t_state", "s", {CHAIN1D: ("bead_position", DERIVED),
+                             DEM2D: ("bead_position", DERIVED)}, written_when="state"),
+    History("bead_position", "m", {CHAIN1D: ("bead_position", None),
+                                   DEM2D: ("bead_position", None)},
+            written_when="state", width="bead_vectors", dimension="bead axis"),
+    History("bead_velocity", "m/s", {CHAIN1D: ("bead_velocity", None),
+                                     DEM2D: ("bead_velocity", None)},
+            written_when="state", width="bead_vectors", dimension="bead axis"),
+    History("bead_spin", "rad/s", {DEM2D: ("bead_spin", None)}, written_when="state",
+            width="beads", dimension="bead"),
+    History("contact_normal_force", "N", {CHAIN1D: ("contact_normal_force", None),
+                                          DEM2D: ("contact_normal_force", None)},
+            written_when="state", width="contacts", dimension="contact"),
+    History("contact_tangential_force", "N", {DEM2D: ("contact_tangential_force", None)},
+            written_when="state", width="contacts", dimension="contact"),
+    History("guide_displacement", "m", {DEM2D: ("guide_displacement", None)},
+            needs=frozenset({"beam_guides"}), written_when="state_guides",
+            width="guide_nodes", dimension="guide node"),
 )

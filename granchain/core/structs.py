@@ -144,6 +144,23 @@ class Chain1dSamples(NamedTuple):
     sensor_signal: np.ndarray
 
 
+class Chain1dStates(NamedTuple):
+    """The state histories (solver.state_sample_rate): row k the state at sample k x
+    ``every`` (the first the initial state); beads 1..N, contacts 0..N."""
+
+    every: int  # samples (rows of Chain1dSamples) between two state rows
+    bead_position: np.ndarray  # (n_state, N): the height z
+    bead_velocity: np.ndarray  # (n_state, N)
+    contact_normal_force: np.ndarray  # (n_state, N + 1)
+
+
+def chain1d_states(every: int, n_state: int, bead_count: int) -> Chain1dStates:
+    """Output arrays of ``n_state`` state rows (every row written by a run that returns
+    STATUS_OK)."""
+    return Chain1dStates(every, np.empty((n_state, bead_count)),
+                         np.empty((n_state, bead_count)), np.empty((n_state, bead_count + 1)))
+
+
 # Chain1dSamples.energy's columns are CHAIN1D_*_ENERGY (above; the gravitational energy is
 # sum m g z, not relative to its start)
 

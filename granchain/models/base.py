@@ -196,6 +196,20 @@ def sampling(scene: Scene, t_end: float, dt_max: float) -> tuple[float, int, int
 
 
 
+def state_every(scene: Scene) -> int | None:
+    """Force samples (solver.sample_rate) between two state samples
+    (solver.state_sample_rate, at most the sample rate: config); None: state sampling off."""
+    rate = scene.solver.state_sample_rate
+    if rate is None:
+        return None
+    return max(1, round(scene.solver.sample_rate / rate))
+
+
+def state_rows(every: int, samples: int) -> int:
+    """State rows of a run whose time base ``t`` has ``samples`` rows: every ``every``-th."""
+    return (samples - 1) // every + 1
+
+
 def _duration(t: float) -> str:
     return f"{t:.4g} s" if t >= 1.0 else f"{t * 1e3:.4g} ms"
 

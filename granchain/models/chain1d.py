@@ -28,6 +28,7 @@ from granchain.core.structs import (
     Chain1dLaws,
     Chain1dState,
     chain1d_samples,
+    chain1d_states,
     chain_laws_state,
 )
 from granchain.energy import by_contact_meta
@@ -127,6 +128,9 @@ def simulate(scene: Scene) -> RunResult:
                 else f"set a shorter solver.t_end or a larger {step_key(scene)}")
         check_step_budget(scene, n_steps, dt, plan.t_end, hint)
     samples = chain1d_samples(n_samples, scene.beads.count + 1)
+    state_every = plan.strides["t_state"] // every if "t_state" in plan.strides else None
+    states = (None if state_every is None else  # state sampling (solver.state_sample_rate)
+              chain1d_states(state_every, plan.samples["t_state"], scene.beads.count))
     if laws is not None:  # the plastic work's record, a row per sample
         laws = laws._replace(dissipated_plastic=np.zeros(n_samples))
     e_in = impact_energy(scene)
@@ -136,9 +140,10 @@ def simulate(scene: Scene) -> RunResult:
             sample_interval=dt * every, n_samples=n_samples, rtol=scene.solver.rtol,
             atol=scene.solver.atol, first_step=dt, energy_scale=e_in,
             energy_tolerance=tolerance)
-        kernel_load = load_kernel(integrate_chain1d_dopri5, chain, state, run, samples, laws)
+        kernel_load = load_kernel(integrate_chain1d_dopri5, chain, state, run, samples, laws,
+                                  states)
         start = time.perf_counter()
-        status, steps, rows = integrate_chain1d_dopri5(chain, state, run, samples, laws)
+        status, steps, rows = integrate_chain1d_dopri5(chain, state, run, samples, laws, states)
         wall = time.perf_counter() - start
         t_reached = (rows - 1) * dt * every
         dt_used = t_reached / max(steps, 1)  # the mean accepted step
@@ -146,9 +151,11 @@ def simulate(scene: Scene) -> RunResult:
         fixed_step = integrate_chain1d_ti if scene.solver.integrator == TI else integrate_chain1d
         run = Chain1dFixedSteps(dt=dt, n_steps=n_steps, sample_every=every, energy_scale=e_in,
                                 energy_tolerance=tolerance)
-        # verlet takes the laws (None: its Hertz loop alone); takahashi_imada runs Hertz only
+        # verlet takes the laws (None: its Hertz loop alone) and the state record (None:
+        # off); takahashi_imada runs Hertz only, unsampled (config refuses its state)
         args = (chain, state, run, samples) if fixed_step is integrate_chain1d_ti else (
-            chain, state, run, samples, laws)
+            chain, state, run, samples, laws) if states is None else (
+            chain, state, run, samples, laws, states)
         kernel_load = load_kernel(fixed_step, *args)
         start = time.perf_counter()
         status, steps, _rows = fixed_step(*args)
@@ -169,7 +176,11 @@ def simulate(scene: Scene) -> RunResult:
             scene, np.arange(samples.contact_force.shape[1]), samples.contact_force)
     if laws is not None:  # the work of yielding (core/normal_law.py)
         output["dissipated_plastic"] = laws.dissipated_plastic
-    histories, units, time_bases = pack(scene, LEVELS["chain1d"], output, {"t": t},
+    times = {"t": t}
+    if states is not None:  # on t, every state_every-th sample
+        output.update(states._asdict())
+        times["t_state"] = t[::state_every].copy()
+    histories, units, time_bases = pack(scene, LEVELS["chain1d"], output, times,
                                         raw_energy_terms=True)
     return RunResult(
         run_id=scene.run_id, model=NAME, status="ok", dt=dt_used, n_steps=steps,

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from granchain.models.base import auto_dt, auto_t_end, sampling
+from granchain.models.base import auto_dt, auto_t_end, sampling, state_every, state_rows
 from granchain.models.plan import RunPlan, written
 from granchain.models.registry import INTEGRATORS, Level
 
@@ -38,9 +38,13 @@ def plan(scene: Scene, level: Level) -> RunPlan:
     bound = dt_max(scene)
     end = t_end(scene)
     dt, every, steps, n_samples = sampling(scene, end, bound)
+    strides, samples = {"t": every}, {"t": n_samples}
+    k = state_every(scene)
+    if k is not None:  # the state on t_state, every k-th sample (solver.state_sample_rate)
+        strides["t_state"], samples["t_state"] = every * k, state_rows(k, n_samples)
     return RunPlan(level=level.name, dt=dt, dt_max=bound,
                    dt_rule="solver.dt" if scene.solver.dt is not None else "solver.dt_safety",
-                   t_end=end, steps=steps, strides={"t": every}, samples={"t": n_samples},
+                   t_end=end, steps=steps, strides=strides, samples=samples,
                    histories=written(scene, level), guide_period=0.0,
                    budgeted=not INTEGRATORS[scene.solver.integrator].adaptive,
                    step_cost_s=level.step_cost_s)

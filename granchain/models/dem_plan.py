@@ -37,6 +37,14 @@ FIRST_MODE_BETA_L = {("clamped", "clamped"): 4.7300, ("clamped", "pinned"): 3.92
                      ("pinned", "pinned"): math.pi, ("clamped", "free"): 1.8751}
 
 
+GUIDES = 2  # geometry.build_geometry's guides: left (x < 0), then right
+
+
+def guide_count(scene: Scene) -> int:
+    """The guides the 2-D levels build (geometry.build_geometry: one each side)."""
+    return GUIDES
+
+
 def bends(scene: Scene, level: Level) -> bool:
     """Whether the level integrates the scene's guides as FE beams."""
     return "beam_guides" in level.capabilities and not scene.guides.rigid

@@ -35,7 +35,7 @@ def written(scene: Scene, level: Level) -> tuple[History, ...]:
     """Every history a run of ``scene`` at ``level`` writes, from their one declaration
     (granchain.histories), with its time base and its columns."""
     kernel = declared.kernel_of(level)
-    return tuple(History(h.name, h.time_base(kernel), declared.columns(h, scene))
+    return tuple(History(h.name, h.time_base(kernel), declared.columns(h, scene, kernel))
                  for h in declared.written(scene, level))
 
 
