@@ -207,8 +207,8 @@ def run_dataset(scene: Scene, result: RunResult, config_json: str) -> xr.Dataset
     ``contact`` numbered 0 striker/bead 1 to N bead N/sensor, ``probe``, ``contact_type``
     named by assembly.CONTACT_TYPES, ``bead`` 1 to N, ``axis`` x, y; two for a state
     history of the 2-D levels: ``bead``, ``axis``; else ``<name>_j``), a value found once
-    over every step (one column: ``step_peak_force``) a scalar; the probe table (with force probes) as
-    ``probe_<field>`` over ``sensor``; the attributes the store writes with the run
+    over every step (one column: ``step_peak_force``) a scalar; the probe table (with force
+    probes) as ``probe_<field>`` over ``sensor``; the attributes the store writes with the run
     (store.run_attributes: run id, model level, versions, scene and config JSON, every
     derived value) and ``derived_units`` (JSON: each derived value's unit, as the store's
     summary gives it)."""
