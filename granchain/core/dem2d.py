@@ -263,7 +263,8 @@ def dem2d_work(bead_count, n_dof):
     """Zeroed arrays for ``dem2d_forces`` to write."""
     return Dem2dWork(np.zeros((bead_count, 2)), np.zeros(bead_count), np.zeros(n_dof),
                      np.zeros(bead_count + 1), np.zeros(OVERLAP_ENTRIES),
-                     np.zeros(POWER_ALL_ENTRIES), np.zeros(6), np.zeros(6))
+                     np.zeros(POWER_ALL_ENTRIES), np.zeros(6), np.zeros(6),
+                     np.zeros(bead_count + 1))
 
 
 @njit(cache=True)
@@ -318,6 +319,7 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
     tb = work.bead_torque
     fg = work.guide_force
     fn_out = work.normal_force
+    ft_out = work.tangential_force
     overlap_max = work.max_overlap
     pw = work.power
     q = work.local_dof
@@ -354,18 +356,20 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
     delta = r0 - (st[0] - pos[0, 1])
     closing = vel[0, 1] - st[1]  # st's last use, before the helper (see _pair_contact)
     fn_out[0] = 0.0
+    ft_out[0] = 0.0
     if delta > 0.0:
         ddot = _closing_rate(vel[0, 0], closing, 0.0, -1.0)
         if laws is None:
             fn, fel = hertz_normal(delta, ddot, cc[0, PAIR_HERTZ], cc[0, PAIR_TSUJI])
         else:
             fn, fel = _law_normal(laws, 0, delta, ddot)
-        fn, _fx, fy, _ft = _pair_contact(
+        fn, _fx, fy, ft = _pair_contact(
             0, delta, ddot, fn, fel, 0.0, -1.0, vel[0, 0], closing, r0 * omg[0], vel_h[0, 0],
             0.0, r0 * omg_h[0], dt, r0, cc[0, PAIR_MINDLIN], cc[0, PAIR_TANGENTIAL_DAMPING],
             cc[0, PAIR_FRICTION], friction, incremental, tan_bb, 0, fb, tb, pw,
             SPLIT_STRIKER_BEAD)
         fn_out[0] = fn
+        ft_out[0] = ft
         f_striker -= fy
         striker_overlap = delta
     else:
@@ -381,6 +385,7 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
         rj = beads[j, BEAD_RADIUS]
         delta = (ri + rj) - d  # ri + ri is 2 ri exactly
         fn_out[c] = 0.0
+        ft_out[c] = 0.0
         if delta > 0.0:
             # R_i w_i + R_j w_j; factored for equal radii, as the uniform chain always was
             if ri == rj:
@@ -405,6 +410,7 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
                 cc[c, PAIR_FRICTION], friction, incremental, tan_bb, c, fb, tb, pw,
                 SPLIT_BEAD_BEAD)
             fn_out[c] = fn
+            ft_out[c] = ft
             bead_bead_overlap = max(bead_bead_overlap, delta)
             fb[j, 0] -= fx
             fb[j, 1] -= fy
@@ -416,6 +422,7 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
     rn = beads[i, BEAD_RADIUS]
     delta = rn - (pos[i, 1] - cap_height)
     fn_out[nb] = 0.0
+    ft_out[nb] = 0.0
     # cc's last use, before the helper (see _pair_contact)
     a_coef, gamma_n, k_t, gamma_t, mu = (
         cc[nb, PAIR_HERTZ], cc[nb, PAIR_TSUJI], cc[nb, PAIR_MINDLIN],
@@ -427,11 +434,12 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
             fn, fel = hertz_normal(delta, ddot, a_coef, gamma_n)
         else:
             fn, fel = _law_normal(laws, nb, delta, ddot)
-        fn, _fx, _fy, _ft = _pair_contact(
+        fn, _fx, _fy, ft = _pair_contact(
             i, delta, ddot, fn, fel, 0.0, 1.0, vel[i, 0], rvy, rn * omg[i],
             vel_h[i, 0], vel_h[i, 1], rn * omg_h[i], dt, rn, k_t, gamma_t, mu,
             friction, incremental, tan_bb, nb, fb, tb, pw, SPLIT_BEAD_SENSOR)
         fn_out[nb] = fn
+        ft_out[nb] = ft
         sensor_overlap = delta
     else:
         clear_history(tan_bb, nb)
@@ -697,6 +705,27 @@ def record_slow(out_slow, row, deflection, en, dissipated):
         out_slow[row, SLOW_DISSIPATED + k] = dissipated[k]
 
 
+@njit(cache=True)
+def record_state(states, row, pos, vel, spin, u, work):
+    """State row ``row`` of ``states`` (structs.Dem2dStates): the beads,
+    every contact's forces (``work``: the forces of the state), each guide node's lateral
+    DOF of ``u``."""
+    nb = pos.shape[0]
+    for i in range(nb):
+        for a in range(2):
+            states.bead_position[row, i, a] = pos[i, a]
+            states.bead_velocity[row, i, a] = vel[i, a]
+        states.bead_spin[row, i] = spin[i]
+    for c in range(nb + 1):
+        states.contact_normal_force[row, c] = work.normal_force[c]
+        states.contact_tangential_force[row, c] = work.tangential_force[c]
+    guides = states.guide_displacement
+    nodes = guides.shape[2]
+    for g in range(guides.shape[1]):
+        for j in range(nodes):
+            guides[row, g, j] = u[3 * (g * nodes + j) + 1]
+
+
 @njit(cache=True, inline="always")
 def first_samples(fn_out, en, out):
     """Row 0 of both histories, the state at t = 0 (no deflection, no dissipation yet);
@@ -749,7 +778,7 @@ def record_extrema(out, peak_force, peak_time, max_deflection, max_overlap):
 
 
 @njit(cache=True)
-def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None):
+def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=None):
     """Advance ``state`` (Dem2dState) in place ``run.n_steps`` steps of ``run.dt`` (a
     Dem2dVerletRun) by velocity Verlet. ``laws``: the pair contacts' normal laws, as
     dem2d_forces takes them (advanced in place; their work of yielding enters the energy
@@ -765,7 +794,8 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None):
     at each slow sample. A run that returns STATUS_OK also writes ``out.extrema`` and
     ``out.max_overlap``: the largest sensor force (and its time) over every step the fast
     history spans, and the largest |guide deflection| and overlaps over every step of the
-    run, not only at the samples.
+    run, not only at the samples. ``states`` (structs.Dem2dStates): the state at every
+    ``states.every``-th fast row; None (state sampling off) compiles the loop without it.
     Returns (status, steps taken, fast rows, slow rows).
     """
     dt = run.dt
@@ -852,6 +882,8 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None):
         plastic += plastic_total(guide_laws)
     out.dissipated_plastic[0] = plastic
     e0 += plastic
+    if states is not None:
+        record_state(states, 0, pos, vel, omg, u, work)
     cap_accel = 0.0
     if sensor:
         cap_accel = -(fn_out[nb] + k_s * cap_w) * inv_cap_mass  # core.sensor.cap_acceleration
@@ -950,6 +982,9 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None):
             record_fast(out, kf, fn_out)
             if sensor:
                 out_fast[kf, FAST_SIGNAL] = -k_s * cap_w  # core.sensor.cap_signal
+            if states is not None:
+                if kf % states.every == 0:
+                    record_state(states, kf // states.every, pos, vel, omg, u, work)
             kf += 1
         if step % slow_every == 0:
             cap[CAP_DISPLACEMENT] = cap_w

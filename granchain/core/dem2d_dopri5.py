@@ -33,6 +33,7 @@ from granchain.core.dem2d import (
     record_extrema,
     record_fast,
     record_slow,
+    record_state,
 )
 from granchain.core.dopri5 import (
     PEAK_SEARCH_EVALUATIONS,
@@ -286,13 +287,14 @@ def _dense_peak(pieces, piece_start, piece_step, y, pos_ref, st_ref, u_ref, mode
 
 
 @njit(cache=True)
-def integrate_dem2d_dopri5(model, state, run, out):
+def integrate_dem2d_dopri5(model, state, run, out, states=None):
     """Adaptive DOPRI5 (``run``: a Dem2dDopri5Run) on the dem2d / dem-fe equations of
     ``model``, from ``state``, landing on every sample time.
 
     Fast samples (``out.fast``, as ``integrate_dem2d``) at k x ``run.sample_interval`` while
     rows remain, slow samples (``out.slow``) every ``run.slow_ratio`` fast intervals; the run
-    ends at the last sample time. Tangential histories are ODE states (see the layout above
+    ends at the last sample time. ``states`` as in ``integrate_dem2d``, at the landed fast
+    sample times (None: off, pruned). Tangential histories are ODE states (see the layout above
     and docs/model.md, "DOPRI5 for the 2-D levels"): at each accepted step the Coulomb cap
     is applied to the stored state (a projection) and the histories of contacts that opened
     are reset. The step control is core.dopri5's (shared with chain1d's driver); the error
@@ -379,6 +381,8 @@ def integrate_dem2d_dopri5(model, state, run, out):
     _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, kst[0])
     dem2d_energy(model, at, work, en)
     e0 = first_samples(fn_out, en, out)
+    if states is not None:
+        record_state(states, 0, at.pos, at.vel, at.spin, uw, work)
     k_s = model.bodies.sensor_stiffness
     if sensor:
         out_fast[0, FAST_SIGNAL] = cap_signal(at.sensor_cap, k_s)
@@ -446,6 +450,9 @@ def integrate_dem2d_dopri5(model, state, run, out):
             record_fast(out, kf, fn_out)
             if sensor:
                 out_fast[kf, FAST_SIGNAL] = cap_signal(at.sensor_cap, k_s)
+            if states is not None:  # on the landed sample time, as the forces
+                if kf % states.every == 0:
+                    record_state(states, kf // states.every, at.pos, at.vel, at.spin, uw, work)
             kf += 1
         if slow:
             dem2d_energy(model, at, work, en)

@@ -381,12 +381,17 @@ class Dem2dWork(NamedTuple):
     power: np.ndarray  # (POWER_ALL_ENTRIES,): POWER_*, then by contact type (SPLIT_*)
     local_dof: np.ndarray  # (6,) scratch: an element's local DOF
     local_rate: np.ndarray  # (6,) scratch: their rates
+    # (nb + 1,) per contact c: f_t on its bead i (core.dem2d._pair_contact) along
+    # t = (-n_y, n_x), n the unit normal from the other body to i; i is bead c - 1 (0-based;
+    # contact 0: bead 0), the one nearer the striker (docs/store.md)
+    tangential_force: np.ndarray
 
 
 def dem2d_work(bead_count: int, n_dof: int) -> Dem2dWork:
     return Dem2dWork(np.zeros((bead_count, 2)), np.zeros(bead_count), np.zeros(n_dof),
                      np.zeros(bead_count + 1), np.zeros(OVERLAP_ENTRIES),
-                     np.zeros(POWER_ALL_ENTRIES), np.zeros(6), np.zeros(6))
+                     np.zeros(POWER_ALL_ENTRIES), np.zeros(6), np.zeros(6),
+                     np.zeros(bead_count + 1))
 
 
 # entries of an energy vector (``dem2d_energy``), ENERGY_* (above): kinetic (beads, striker,
@@ -439,6 +444,32 @@ def dem2d_histories(n_fast: int, n_slow: int, monitor: np.ndarray,
                           np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES),
                           np.zeros((len(DISSIPATION_CHANNELS), OVERLAP_ENTRIES)),
                           contacts, np.zeros((n_fast, contacts.shape[0])), np.zeros(n_slow))
+
+
+class Dem2dStates(NamedTuple):
+    """The state histories (solver.state_sample_rate): row k the state at fast sample k x
+    ``every``, the first the initial state; beads 0..nb-1, contacts 0..nb, each guide's
+    nodes bottom to top."""
+
+    every: int
+    bead_position: np.ndarray  # (n_state, nb, 2)
+    bead_velocity: np.ndarray  # (n_state, nb, 2)
+    bead_spin: np.ndarray  # (n_state, nb)
+    contact_normal_force: np.ndarray  # (n_state, nb + 1)
+    contact_tangential_force: np.ndarray  # (n_state, nb + 1): Dem2dWork.tangential_force
+    # (n_state, n_guides, nodes): the lateral DOF (nodal frame) of each node, guide g's
+    # node j at DOF 3 (g x nodes + j) + 1; (n_state, 0, 0) for rigid guides
+    guide_displacement: np.ndarray
+
+
+def dem2d_states(every: int, n_state: int, bead_count: int, n_guides: int = 0,
+                 nodes: int = 0) -> Dem2dStates:
+    """Output arrays of ``n_state`` state rows (``n_guides`` x ``nodes``: the guides' nodes
+    to record; 0: none)."""
+    return Dem2dStates(every, np.zeros((n_state, bead_count, 2)),
+                       np.zeros((n_state, bead_count, 2)), np.zeros((n_state, bead_count)),
+                       np.zeros((n_state, bead_count + 1)), np.zeros((n_state, bead_count + 1)),
+                       np.zeros((n_state, n_guides, nodes)))
 
 
 class Dem2dVerletRun(NamedTuple):

@@ -68,6 +68,7 @@ from granchain.core.structs import (
     dem2d_flags,
     dem2d_histories,
     dem2d_monitor,
+    dem2d_states,
     guide_contact_law,
     guide_damping,
 )
@@ -83,10 +84,11 @@ from granchain.models.base import (
     chain_laws,
     check_step_budget,
     guide_laws,
+    state_rows,
     step_key,
     weak_impact_hint,
 )
-from granchain.models.dem_plan import bends, plan
+from granchain.models.dem_plan import bends, guide_count, plan
 from granchain.models.plan import RunPlan
 from granchain.models.registry import LEVELS
 from granchain.models.settle import settle, settle_sensor_cap
@@ -354,6 +356,11 @@ def simulate(scene: Scene, level: str) -> RunResult:
     x.tan_guides[:] = 0.0
     out = dem2d_histories(p.samples["t"], p.samples["t_guide"], s.monitor,
                           probes.probe_contacts(scene))
+    states = None
+    if "t_state" in p.strides:  # state sampling (solver.state_sample_rate): every k-th t
+        nodes = scene.guides.elements + 1 if bends(scene, LEVELS[level]) else 0
+        states = dem2d_states(p.strides["t_state"] // every, p.samples["t_state"],
+                              scene.beads.count, guide_count(scene) if nodes else 0, nodes)
     e_in = impact_energy(scene)
     tolerance = scene.solver.energy_tolerance
     if scene.solver.integrator == "dopri5":
@@ -361,15 +368,18 @@ def simulate(scene: Scene, level: str) -> RunResult:
         run = Dem2dDopri5Run(sample_interval=dt * every, slow_ratio=slow_every // every,
                              rtol=float(scene.solver.rtol), atol=float(scene.solver.atol),
                              first_step=dt, energy_scale=e_in, energy_tolerance=tolerance)
-        kernel_load = load_kernel(integrate_dem2d_dopri5, s.model, x, run, out)
+        args = (s.model, x, run, out) if states is None else (s.model, x, run, out, states)
+        kernel_load = load_kernel(integrate_dem2d_dopri5, *args)
         start = time.perf_counter()
-        status, steps, kf, ks, t_reached = integrate_dem2d_dopri5(s.model, x, run, out)
+        status, steps, kf, ks, t_reached = integrate_dem2d_dopri5(*args)
         wall = time.perf_counter() - start
         dt_used = t_reached / max(steps, 1)  # the mean accepted step
     else:
         run = Dem2dVerletRun(dt=dt, n_steps=n_steps, fast_every=every, slow_every=slow_every,
                              energy_scale=e_in, energy_tolerance=tolerance)
         args = (s.model, x, run, out, laws, guides)
+        if states is not None:
+            args += (states,)
         kernel_load = load_kernel(integrate_dem2d, *args)
         start = time.perf_counter()
         status, steps, kf, ks = integrate_dem2d(*args)
@@ -378,11 +388,11 @@ def simulate(scene: Scene, level: str) -> RunResult:
     if status != STATUS_OK:
         raise SimulationError(_failure_message(status, t_reached, dt_used, dt_max, scene))
     return _pack(scene, level, s, dt_used, dt * every, every, slow_every, steps, t_reached,
-                 wall, out, kf, ks, e_in, {**diag, "kernel_load_time_s": kernel_load})
+                 wall, out, kf, ks, e_in, {**diag, "kernel_load_time_s": kernel_load}, states)
 
 
 def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reached, wall, out,
-          kf, ks, e_in, diag):
+          kf, ks, e_in, diag, states=None):
     """RunResult; ``dt`` is the step (DOPRI5: the mean accepted step), ``steps`` accepted;
     ``out`` the kernel's Dem2dHistories, of which ``kf`` fast and ``ks`` slow rows hold."""
     fast, slow = out.fast[:kf], out.slow[:ks]
@@ -393,6 +403,11 @@ def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reache
     if probes.has_probes(scene):  # from the contacts the kernel sampled for them
         output[probes.PROBE_HISTORY] = probes.probe_forces(scene, out.probe_contacts,
                                                            out.probe_force[:kf])
+    if states is not None:  # the rows at every states.every-th of the kf fast rows
+        rows = state_rows(states.every, kf)
+        output.update({name: value[:rows] for name, value in states._asdict().items()
+                       if name != "every"})
+        times["t_state"] = times["t"][::states.every].copy()
     histories, units, bases = pack(scene, LEVELS[level], output, times)
     meta = {"impact_energy_J": e_in, "sample_every": every, "slow_sample_every": slow_every,
             "guide_first_bending_frequency_Hz": s.first_bending_frequency,

@@ -11,7 +11,14 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-from granchain.models.base import auto_dt, auto_t_end, force_record_end, step_and_stride
+from granchain.models.base import (
+    auto_dt,
+    auto_t_end,
+    force_record_end,
+    state_every,
+    state_rows,
+    step_and_stride,
+)
 from granchain.models.plan import RunPlan, written
 
 if TYPE_CHECKING:
@@ -118,8 +125,12 @@ def plan(scene: Scene, level: Level, max_frequency: float | None = None,
     steps = int(math.ceil(end / dt - 1e-9))
     slow_every = every * max(1, round(s.sample_rate / s.slow_sample_rate))
     n_fast = int(math.floor(min(end, force_record_end(scene)) / (dt * every) + 1e-9)) + 1
+    strides = {"t": every, "t_guide": slow_every}
+    samples = {"t": n_fast, "t_guide": steps // slow_every + 1}
+    k = state_every(scene)
+    if k is not None:  # the state on t_state, every k-th force sample (solver.state_sample_rate)
+        strides["t_state"], samples["t_state"] = every * k, state_rows(k, n_fast)
     return RunPlan(level=level.name, dt=dt, dt_max=bound, dt_rule=rule, t_end=end, steps=steps,
-                   strides={"t": every, "t_guide": slow_every},
-                   samples={"t": n_fast, "t_guide": steps // slow_every + 1},
+                   strides=strides, samples=samples,
                    histories=written(scene, level), guide_period=period, budgeted=True,
                    step_cost_s=level.step_cost_s)
