@@ -267,6 +267,8 @@ def _labels(dim: str, n: int):
         return xr.Variable((dim,), list(CONTACT_TYPES))
     if dim == "axis" and n == len(histories.AXES):
         return xr.Variable((dim,), list(histories.AXES))
+    if dim == "guide" and n == len(histories.GUIDES):
+        return xr.Variable((dim,), list(histories.GUIDES))
     if dim == "bead":  # beads 1..N
         return xr.Variable((dim,), np.arange(1, n + 1), {"long_name": histories.DIMENSIONS[dim]})
     meaning = histories.DIMENSIONS.get(dim, "column")

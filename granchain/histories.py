@@ -46,10 +46,10 @@ def columns(h: History, scene: Scene, kernel: str = CHAIN1D) -> int:
         return scene.beads.count
     if h.width == "bead_vectors":  # chain1d: along the chain; the 2-D levels: x and y
         return scene.beads.count * (1 if kernel == CHAIN1D else 2)
-    if h.width == "guide_nodes":  # each guide's nodes (models.dem.guide_count)
+    if h.width == "guide_nodes":  # each guide's nodes, x and y (models.dem_plan.guide_count)
         from granchain.models.dem_plan import guide_count
 
-        return guide_count(scene) * (scene.guides.elements + 1)
+        return guide_count(scene) * (scene.guides.elements + 1) * 2
     return int(h.width)
 
 
@@ -81,12 +81,13 @@ def _guides_integrated(scene: Scene, level: Level) -> bool:
 DIMENSIONS = {"contact": "contact (0 striker-bead 1, N bead N-sensor)",
               "bead": "bead (1 at the striker end to N)",
               "axis": "axis (x, y)",
-              "guide": "guide (models.dem: the frame's guides, in order)",
+              "guide": "guide (left: x < 0, right)",
               "node": "node along the guide (0 at the bottom; docs/store.md)",
               "probe": "force probe: the probe table's row",
               "contact_type": "contact type (assembly.CONTACT_TYPES)"}
 
-AXES = ("x", "y")  # the 2-D levels' bead_position and bead_velocity: their last axis
+AXES = ("x", "y")  # the 2-D levels' bead_position, bead_velocity, guide_displacement
+GUIDES = ("left", "right")  # guide_displacement's guides (geometry.build_geometry's order)
 
 CONDITIONS: dict[str, tuple[Callable[[Scene, Level], bool], str]] = {
     "always": (lambda scene, level: True, "every run"),

@@ -708,8 +708,8 @@ def record_slow(out_slow, row, deflection, en, dissipated):
 @njit(cache=True)
 def record_state(states, row, pos, vel, spin, u, work):
     """State row ``row`` of ``states`` (structs.Dem2dStates): the beads,
-    every contact's forces (``work``: the forces of the state), each guide node's lateral
-    DOF of ``u``."""
+    every contact's forces (``work``: the forces of the state), each guide node's x, y
+    displacement from ``u``."""
     nb = pos.shape[0]
     for i in range(nb):
         for a in range(2):
@@ -719,11 +719,14 @@ def record_state(states, row, pos, vel, spin, u, work):
     for c in range(nb + 1):
         states.contact_normal_force[row, c] = work.normal_force[c]
         states.contact_tangential_force[row, c] = work.tangential_force[c]
-    guides = states.guide_displacement
-    nodes = guides.shape[2]
-    for g in range(guides.shape[1]):
+    guides, axes = states.guide_displacement, states.guide_axes
+    nodes = axes.shape[1]
+    for g in range(axes.shape[0]):
         for j in range(nodes):
-            guides[row, g, j] = u[3 * (g * nodes + j) + 1]
+            a = 3 * (g * nodes + j)  # the node's axial DOF, then its lateral one
+            c, s = axes[g, j, 0], axes[g, j, 1]
+            guides[row, g, j, 0] = c * u[a] - s * u[a + 1]
+            guides[row, g, j, 1] = s * u[a] + c * u[a + 1]
 
 
 @njit(cache=True, inline="always")

@@ -86,8 +86,8 @@ class History:
     written_when: str = "always"  # a key of granchain.histories.CONDITIONS
     # values per sample; "contacts": one per contact (N + 1); "probes": one per force probe
     # other than the wall (granchain.probes); "beads": one per bead (N); "bead_vectors": one
-    # per bead and axis (chain1d N, the 2-D levels N x 2); "guide_nodes": one per guide and
-    # node (granchain.histories.columns)
+    # per bead and axis (chain1d N, the 2-D levels N x 2); "guide_nodes": one per guide,
+    # node and axis (granchain.histories.columns)
     width: int | str = 1
     # what its columns are, a dimension of granchain.simulate's Dataset
     # (granchain.histories.DIMENSIONS); "": "<name>_j", numbered from 0; two names apart by
@@ -252,5 +252,5 @@ HISTORIES: tuple[History, ...] = (
             written_when="state", width="contacts", dimension="contact"),
     History("guide_displacement", "m", {DEM2D: ("guide_displacement", None)},
             needs=frozenset({"beam_guides"}), written_when="state_guides",
-            width="guide_nodes", dimension="guide node"),
+            width="guide_nodes", dimension="guide node axis"),
 )

@@ -457,19 +457,23 @@ class Dem2dStates(NamedTuple):
     bead_spin: np.ndarray  # (n_state, nb)
     contact_normal_force: np.ndarray  # (n_state, nb + 1)
     contact_tangential_force: np.ndarray  # (n_state, nb + 1): Dem2dWork.tangential_force
-    # (n_state, n_guides, nodes): the lateral DOF (nodal frame) of each node, guide g's
-    # node j at DOF 3 (g x nodes + j) + 1; (n_state, 0, 0) for rigid guides
+    # (n_state, n_guides, nodes, 2): each node's displacement from the frame's reference
+    # line in x and y (its nodal-frame DOF u_axial, u_lateral turned by the node's angle:
+    # the guide deflection's own formula); (n_state, 0, 0, 2) for rigid guides
     guide_displacement: np.ndarray
+    # (n_guides, nodes, 2): cos, sin of each recorded node's frame angle (beam.Frame)
+    guide_axes: np.ndarray
 
 
-def dem2d_states(every: int, n_state: int, bead_count: int, n_guides: int = 0,
-                 nodes: int = 0) -> Dem2dStates:
-    """Output arrays of ``n_state`` state rows (``n_guides`` x ``nodes``: the guides' nodes
-    to record; 0: none)."""
+def dem2d_states(every: int, n_state: int, bead_count: int,
+                 guide_axes: np.ndarray | None = None) -> Dem2dStates:
+    """Output arrays of ``n_state`` state rows; ``guide_axes`` (n_guides, nodes, 2): the
+    guides' nodes to record (None: none)."""
+    axes = np.zeros((0, 0, 2)) if guide_axes is None else np.ascontiguousarray(guide_axes)
     return Dem2dStates(every, np.zeros((n_state, bead_count, 2)),
                        np.zeros((n_state, bead_count, 2)), np.zeros((n_state, bead_count)),
                        np.zeros((n_state, bead_count + 1)), np.zeros((n_state, bead_count + 1)),
-                       np.zeros((n_state, n_guides, nodes)))
+                       np.zeros((n_state, *axes.shape)), axes)
 
 
 class Dem2dVerletRun(NamedTuple):

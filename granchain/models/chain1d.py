@@ -154,7 +154,6 @@ def simulate(scene: Scene) -> RunResult:
         # verlet takes the laws (None: its Hertz loop alone) and the state record (None:
         # off); takahashi_imada runs Hertz only, unsampled (config refuses its state)
         args = (chain, state, run, samples) if fixed_step is integrate_chain1d_ti else (
-            chain, state, run, samples, laws) if states is None else (
             chain, state, run, samples, laws, states)
         kernel_load = load_kernel(fixed_step, *args)
         start = time.perf_counter()

@@ -358,9 +358,13 @@ def simulate(scene: Scene, level: str) -> RunResult:
                           probes.probe_contacts(scene))
     states = None
     if "t_state" in p.strides:  # state sampling (solver.state_sample_rate): every k-th t
-        nodes = scene.guides.elements + 1 if bends(scene, LEVELS[level]) else 0
+        axes = None
+        if bends(scene, LEVELS[level]):  # each guide's nodes, bottom to top (guide_frame)
+            angle = s.frame.node_angle[:guide_count(scene) * (scene.guides.elements + 1)]
+            axes = np.stack([np.cos(angle), np.sin(angle)], axis=-1).reshape(
+                guide_count(scene), scene.guides.elements + 1, 2)
         states = dem2d_states(p.strides["t_state"] // every, p.samples["t_state"],
-                              scene.beads.count, guide_count(scene) if nodes else 0, nodes)
+                              scene.beads.count, axes)
     e_in = impact_energy(scene)
     tolerance = scene.solver.energy_tolerance
     if scene.solver.integrator == "dopri5":
@@ -368,7 +372,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
         run = Dem2dDopri5Run(sample_interval=dt * every, slow_ratio=slow_every // every,
                              rtol=float(scene.solver.rtol), atol=float(scene.solver.atol),
                              first_step=dt, energy_scale=e_in, energy_tolerance=tolerance)
-        args = (s.model, x, run, out) if states is None else (s.model, x, run, out, states)
+        args = (s.model, x, run, out, states)
         kernel_load = load_kernel(integrate_dem2d_dopri5, *args)
         start = time.perf_counter()
         status, steps, kf, ks, t_reached = integrate_dem2d_dopri5(*args)
@@ -377,9 +381,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
     else:
         run = Dem2dVerletRun(dt=dt, n_steps=n_steps, fast_every=every, slow_every=slow_every,
                              energy_scale=e_in, energy_tolerance=tolerance)
-        args = (s.model, x, run, out, laws, guides)
-        if states is not None:
-            args += (states,)
+        args = (s.model, x, run, out, laws, guides, states)
         kernel_load = load_kernel(integrate_dem2d, *args)
         start = time.perf_counter()
         status, steps, kf, ks = integrate_dem2d(*args)
@@ -406,7 +408,7 @@ def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reache
     if states is not None:  # the rows at every states.every-th of the kf fast rows
         rows = state_rows(states.every, kf)
         output.update({name: value[:rows] for name, value in states._asdict().items()
-                       if name != "every"})
+                       if name not in ("every", "guide_axes")})
         times["t_state"] = times["t"][::states.every].copy()
     histories, units, bases = pack(scene, LEVELS[level], output, times)
     meta = {"impact_energy_J": e_in, "sample_every": every, "slow_sample_every": slow_every,

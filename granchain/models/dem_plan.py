@@ -44,12 +44,12 @@ FIRST_MODE_BETA_L = {("clamped", "clamped"): 4.7300, ("clamped", "pinned"): 3.92
                      ("pinned", "pinned"): math.pi, ("clamped", "free"): 1.8751}
 
 
-GUIDES = 2  # geometry.build_geometry's guides: left (x < 0), then right
-
-
 def guide_count(scene: Scene) -> int:
-    """The guides the 2-D levels build (geometry.build_geometry: one each side)."""
-    return GUIDES
+    """The guides the 2-D levels build (geometry.build_geometry: one each side, left then
+    right: histories.GUIDES)."""
+    from granchain.histories import GUIDES
+
+    return len(GUIDES)
 
 
 def bends(scene: Scene, level: Level) -> bool:

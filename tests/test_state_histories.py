@@ -1,0 +1,186 @@
+"""The state histories (solver.state_sample_rate, issue 24 item 1): every level stores the
+beads' positions, velocities (and spins), every contact's forces and dem-fe's guide
+displacements on t_state, every k-th force sample; they agree with what the run stores
+already, leave the run's other histories bit for bit as they are, and the estimate counts
+them. Off (null, the default): no dataset, and the run id of today."""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from granchain import histories
+from granchain.assembly import assemble
+from granchain.config import ConfigError, build_config, check_runs
+from granchain.core.structs import MONITOR_DOF
+from granchain.models.base import run_plan, simulate
+from granchain.models.chain1d import build_chain, build_laws, initial_state
+from granchain.models.dem import setup
+from granchain.scene import level_for
+from granchain.store import StoreWriter
+from granchain.sweep import scene_meta
+from tests.scenes import reduced_scene
+
+STATE = ("bead_position", "bead_velocity", "bead_spin", "contact_normal_force",
+         "contact_tangential_force", "guide_displacement")
+RATE = "100 kHz"  # every 10th force sample at the default 1 MHz
+CASES = {"chain1d": ("chain1d", "verlet"), "chain1d-dopri5": ("chain1d", "dopri5"),
+         "dem2d": ("dem2d", "verlet"), "dem2d-dopri5": ("dem2d", "dopri5"),
+         "dem-fe": ("dem-fe", "verlet")}
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """case -> (scene on, its result, its stored datasets' bytes, the result with it off)."""
+    path = tmp_path_factory.mktemp("state") / "runs.h5"
+    out = {}
+    with StoreWriter(path) as writer:
+        for case, (level, integrator) in CASES.items():
+            scene = reduced_scene(level, integrator, solver__state_sample_rate=RATE)
+            result = simulate(scene)
+            writer.write(result, scene.to_json(), json.dumps({"case": case}), scene_meta(scene))
+            off = simulate(reduced_scene(level, integrator))
+            out[case] = [scene, result, None, off]
+    with h5py.File(path, "r") as f:
+        for case in out:
+            g = f["runs"][out[case][0].run_id]
+            out[case][2] = {name: (g[name].size * g[name].dtype.itemsize,
+                                   g[name].attrs.get("time_base")) for name in g}
+    return out
+
+
+def _common(result) -> np.ndarray:
+    """The rows of t at the state's sample times (t_state is every k-th of them)."""
+    t, ts = result.histories["t"], result.histories["t_state"]
+    rows = np.searchsorted(t, ts)
+    assert np.array_equal(t[rows], ts)  # the same floats: each t_state a sample of t
+    return rows
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_state_histories_are_stored_on_t_state_and_counted_by_the_estimate(runs, case):
+    """issue 24 item 1: the declared state histories of the level, on t_state (every 10th
+    force sample at 100 kHz), with their layout (chain1d: bead; 2-D: bead x axis, contact,
+    dem-fe's guides: guide x node x axis); the dry run's estimate is the bytes stored."""
+    scene, result, stored, _off = runs[case]
+    h, n = result.histories, scene.beads.count
+    rows = len(h["t_state"])
+    assert rows == (len(h["t"]) - 1) // 10 + 1
+    two_d = not case.startswith("chain1d")
+    want = {"bead_position": (rows, n, 2) if two_d else (rows, n),
+            "bead_velocity": (rows, n, 2) if two_d else (rows, n),
+            "contact_normal_force": (rows, n + 1)}
+    if two_d:
+        want |= {"bead_spin": (rows, n), "contact_tangential_force": (rows, n + 1)}
+    if case == "dem-fe":
+        want["guide_displacement"] = (rows, 2, scene.guides.elements + 1, 2)
+    assert {k: h[k].shape for k in STATE if k in h} == want
+    assert all(stored[k][1] == "t_state" for k in want)
+    assert run_plan(scene).output_bytes == sum(b for b, _base in stored.values())
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_state_sampling_leaves_every_other_history_bit_for_bit(runs, case):
+    """issue 24 item 1: a run with state sampling on stores, besides t_state and the state
+    histories, exactly the histories of the same run with it off, bit for bit (the record
+    does not move a step: DOPRI5 lands on no extra time); off, none of them is written."""
+    _scene, on, _stored, off = runs[case]
+    assert not set(off.histories) & {"t_state", *STATE}
+    assert set(on.histories) - set(off.histories) <= {"t_state", *STATE}
+    for name, value in off.histories.items():
+        assert np.array_equal(on.histories[name], value, equal_nan=True), name
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_the_contacts_forces_are_the_sampled_forces_at_common_times(runs, case):
+    """issue 24 item 1: contact_normal_force at t_state is the force the run stores at the
+    same sample: chain1d's contact_forces (every contact), the 2-D levels' striker_force
+    (contact 0) and sensor_force (contact N), bit for bit."""
+    _scene, result, _stored, _off = runs[case]
+    h = result.histories
+    rows = _common(result)
+    force = h["contact_normal_force"]
+    if case.startswith("chain1d"):
+        assert np.array_equal(force, h["contact_forces"][rows])
+    else:
+        assert np.array_equal(force[:, 0], h["striker_force"][rows])
+        assert np.array_equal(force[:, -1], h["sensor_force"][rows])
+        assert np.max(np.abs(h["contact_tangential_force"])) > 0.0  # friction is on
+
+
+@pytest.mark.parametrize("case", ["chain1d", "chain1d-dopri5"])
+def test_chain1d_bead_state_starts_settled_and_obeys_newton(runs, case):
+    """issue 24 item 1: chain1d's bead positions at t = 0 are the settled chain
+    (initial_state) exactly, at rest; each bead's momentum change (z up) is the impulse of
+    its two contacts less its weight, m_i (v_i(t) - v_i(0)) = int (F_i - F_{i-1}) dt - m_i g t,
+    from contact_forces at 1 MHz (trapezoid rule): within 1e-3 of the striker's impulse."""
+    scene, result, _stored, _off = runs[case]
+    h = result.histories
+    chain = build_chain(scene)
+    settled = initial_state(scene, chain, build_laws(scene)).height[1:]
+    assert np.array_equal(h["bead_position"][0], settled)
+    assert np.array_equal(h["bead_velocity"][0], np.zeros(scene.beads.count))
+    t, forces, rows = h["t"], h["contact_forces"], _common(result)
+    net = forces[:, 1:] - forces[:, :-1]  # on bead i: contact i below pushes it up
+    impulse = np.concatenate([np.zeros((1, net.shape[1])), np.cumsum(
+        0.5 * (net[1:] + net[:-1]) * np.diff(t)[:, None], axis=0)])[rows]
+    mass = assemble(scene).mass[1:]
+    momentum = mass * (h["bead_velocity"] - h["bead_velocity"][0])
+    expected = impulse - mass * scene.gravity * h["t_state"][:, None]
+    scale = np.max(np.abs(impulse))
+    assert np.max(np.abs(momentum - expected)) < 1e-3 * scale
+
+
+def test_the_2d_beads_start_settled(runs):
+    """issue 24 item 1: the 2-D beads' positions at t = 0 are those the settle leaves
+    (setup's bead centres moved by the settle: the run's initial state), at rest, spin 0."""
+    for case in ("dem2d", "dem-fe"):
+        scene, result, _stored, _off = runs[case]
+        h = result.histories
+        assert np.array_equal(h["bead_velocity"][0], np.zeros((scene.beads.count, 2)))
+        assert np.array_equal(h["bead_spin"][0], np.zeros(scene.beads.count))
+        # the chain hangs in its guides, beads a diameter apart (settled overlaps: < 1 um)
+        gap = np.hypot(*np.diff(h["bead_position"][0], axis=0).T)
+        np.testing.assert_allclose(gap, 2 * scene.beads.radius, rtol=0, atol=1e-6)
+
+
+def test_dem_fe_guide_displacement_gives_the_stored_guide_deflection(runs):
+    """issue 24 item 1: guide_displacement's x at the deflection's node (the right guide's
+    mid-height node, structs MONITOR_DOF), less its first value, is guide_deflection at
+    the common sample times (t_state and t_guide)."""
+    scene, result, _stored, _off = runs["dem-fe"]
+    h = result.histories
+    node = int(setup(scene, "dem-fe").monitor[MONITOR_DOF]) // 3
+    nodes = scene.guides.elements + 1
+    x = h["guide_displacement"][:, node // nodes, node % nodes, 0]
+    common, on_state, on_guide = np.intersect1d(h["t_state"], h["t_guide"],
+                                                return_indices=True)
+    assert len(common) >= 3
+    deflection = h["guide_deflection"][on_guide]
+    np.testing.assert_allclose(x[on_state] - x[0], deflection, rtol=0,
+                               atol=1e-9 * np.max(np.abs(deflection)))
+    assert np.max(np.abs(deflection)) > 0.0
+
+
+def test_off_keeps_the_run_id_and_the_config_refuses_what_it_cannot_record():
+    """issue 24 item 1: state_sample_rate null (the default) keeps the run id of today
+    (the key left out at its neutral value); on, it enters the id; a rate above
+    solver.sample_rate and takahashi_imada are refused in one line naming the key."""
+    base = {"name": "s", "offsets": [0.0], "beads": {"count": 5}}
+    plain = build_config(base).scenes[0]
+    off = build_config({**base, "solver": {"state_sample_rate": None}}).scenes[0]
+    on = build_config({**base, "solver": {"state_sample_rate": "100 kHz"}}).scenes[0]
+    assert off.run_id == plain.run_id != on.run_id
+    assert histories.written(off, level_for(off)) == histories.written(plain, level_for(plain))
+    with pytest.raises(ConfigError, match=r"^<config>: solver\.state_sample_rate: expected at "
+                       r"most solver\.sample_rate \(1 MHz\): the state is sampled on the "
+                       r"force samples, got 2000000\.0$"):
+        check_runs(build_config({**base, "solver": {"state_sample_rate": "2 MHz"}}))
+    with pytest.raises(ConfigError, match=r"^<config>: solver\.state_sample_rate: expected "
+                       r"null with solver\.integrator: takahashi_imada \(its processed output "
+                       r"holds no state record; verlet or dopri5 record it\), got 100000\.0$"):
+        check_runs(build_config({**base, "solver": {"state_sample_rate": "100 kHz",
+                                                    "integrator": "takahashi_imada"}}))
