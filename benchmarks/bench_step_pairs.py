@@ -12,7 +12,9 @@ runs a paper scene once to compile and settle, then ``--calls`` times, and print
 smallest kernel CPU time per step (the level's own kernel timer, read as
 ``time.process_time``). The scenes: chain1d the paper's straight chain (Delta = 0, 28.2 g,
 t_end auto), dem2d and dem-fe the paper's Delta = 40.5 mm with the 28.2 g striker, t_end
-5 ms; ``--set`` changes or adds a config value on both trees (a longer t_end, say). The two
+5 ms; ``--set`` changes or adds a config value on both trees (a longer t_end, say),
+``--this-set`` on this tree's only (``--baseline .`` then times one tree with and without
+it: solver.state_sample_rate=100kHz, say). The two
 trees alternate within each pair and the order flips from pair to pair (a drifting load
 falls on both); the median ratio per level closes the output, with the load average before
 and after.
@@ -75,6 +77,8 @@ def main() -> None:
     parser.add_argument("--calls", type=int, default=9)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="a config value on both trees' scenes (solver.t_end=20ms, say)")
+    parser.add_argument("--this-set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a config value on this tree's scenes only")
     parser.add_argument("--child", nargs=2, metavar=("TREE", "LEVEL"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -94,17 +98,18 @@ def main() -> None:
             got = {}
             order = ("baseline", "this") if pair % 2 == 0 else ("this", "baseline")
             for name in order:
+                given = args.set + (args.this_set if name == "this" else [])
                 out = subprocess.run(
                     [sys.executable, __file__, "--child", trees[name], level,
                      "--baseline", args.baseline, "--integrator", args.integrator,
-                     "--calls", str(args.calls), *(f"--set={v}" for v in args.set)],
+                     "--calls", str(args.calls), *(f"--set={v}" for v in given)],
                     capture_output=True, text=True, check=True)
                 package, value = out.stdout.split()[-2:]
                 if not package.startswith(trees[name]):
                     raise RuntimeError(f"{name}: imported {package}, not {trees[name]}'s")
                 got[name] = float(value)
             ratios.setdefault(level, []).append(got["this"] / got["baseline"])
-            what = ", ".join([args.integrator, *args.set])
+            what = ", ".join([args.integrator, *args.set, *(f"this: {v}" for v in args.this_set)])
             print(f"{level} ({what}), pair {pair + 1} ({' first, '.join(order)} "
                   f"second): baseline {got['baseline'] * 1e6:.4f} us/step, this "
                   f"{got['this'] * 1e6:.4f} us/step, ratio {ratios[level][-1]:.3f}",
@@ -112,7 +117,8 @@ def main() -> None:
     print(f"load average (1/5/15 min) after: {_load()}")
     for level, r in ratios.items():
         each = ", ".join(f"{v:.3f}" for v in r)
-        print(f"{level} ({', '.join([args.integrator, *args.set])}): median ratio this / baseline "
+        what = ", ".join([args.integrator, *args.set, *(f"this: {v}" for v in args.this_set)])
+        print(f"{level} ({what}): median ratio this / baseline "
               f"{statistics.median(r):.3f} over {len(r)} pairs ({each})")
 
 

@@ -72,7 +72,7 @@ def _other(key: str, value, kind: str):
               "sensor.stiffness": 1e9, "sensor.cap_mass": 5.2e-3,
               "analysis.sensor_bandwidth": 36e3, "analysis.signal": "transducer",
               "sensors": ["wall", {"contact": 3}],
-              "contact.yield_pressure": 2e9}
+              "contact.yield_pressure": 2e9, "solver.state_sample_rate": 1e5}
     others.update({"guides.top_plate.mass": 0.2, "guides.top_plate.inertia": 1e-4,
                    "guides.tube_angle": 0.7, "guides.top_plate.lateral_stiffness": 1e4,
                    "guides.top_plate.rotational_stiffness": 10.0,
