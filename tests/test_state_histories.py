@@ -184,3 +184,28 @@ def test_off_keeps_the_run_id_and_the_config_refuses_what_it_cannot_record():
                        r"holds no state record; verlet or dopri5 record it\), got 100000\.0$"):
         check_runs(build_config({**base, "solver": {"state_sample_rate": "100 kHz",
                                                     "integrator": "takahashi_imada"}}))
+
+
+def test_the_dataset_names_the_state_dimensions(runs):
+    """issue 24 item 1: granchain.simulate's Dataset puts the state histories on t_state
+    with their declared dimensions: bead (1..N), axis (x, y) on the 2-D levels, contact
+    (0..N), guide (left, right) x node x axis for dem-fe's guides; chain1d's one-axis
+    positions take bead alone."""
+    from granchain.api import run_dataset
+
+    dims = {}
+    for case in ("chain1d", "dem-fe"):
+        scene, result, _stored, _off = runs[case]
+        ds = run_dataset(scene, result, "{}")
+        dims[case] = {name: ds[name].dims for name in STATE if name in ds}
+        assert list(ds["bead"].values) == list(range(1, scene.beads.count + 1))
+        assert ds["t_state"].attrs["units"] == "s"
+    assert dims["chain1d"] == {"bead_position": ("t_state", "bead"),
+                               "bead_velocity": ("t_state", "bead"),
+                               "contact_normal_force": ("t_state", "contact")}
+    assert dims["dem-fe"] == {
+        "bead_position": ("t_state", "bead", "axis"), "bead_velocity": ("t_state", "bead", "axis"),
+        "bead_spin": ("t_state", "bead"), "contact_normal_force": ("t_state", "contact"),
+        "contact_tangential_force": ("t_state", "contact"),
+        "guide_displacement": ("t_state", "guide", "node", "axis")}
+    assert list(ds["axis"].values) == ["x", "y"] and list(ds["guide"].values) == ["left", "right"]
