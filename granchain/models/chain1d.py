@@ -149,6 +149,9 @@ def simulate(scene: Scene) -> RunResult:
         dt_used = t_reached / max(steps, 1)  # the mean accepted step
     else:
         fixed_step = integrate_chain1d_ti if scene.solver.integrator == TI else integrate_chain1d
+        if fixed_step is integrate_chain1d_ti and states is not None:  # config refuses it
+            raise SimulationError("solver.state_sample_rate: takahashi_imada records no "
+                                  "state (verlet or dopri5 do)")
         run = Chain1dFixedSteps(dt=dt, n_steps=n_steps, sample_every=every, energy_scale=e_in,
                                 energy_tolerance=tolerance)
         # verlet takes the laws (None: its Hertz loop alone) and the state record (None:
