@@ -209,3 +209,17 @@ def test_the_dataset_names_the_state_dimensions(runs):
         "contact_tangential_force": ("t_state", "contact"),
         "guide_displacement": ("t_state", "guide", "node", "axis")}
     assert list(ds["axis"].values) == ["x", "y"] and list(ds["guide"].values) == ["left", "right"]
+
+
+def test_the_2d_velocities_are_the_positions_rates():
+    """issue 24 item 1: on dem2d, sampled at every force sample (1 MHz), each bead's
+    position change is the time integral of its stored velocity (trapezoid rule), in x and
+    y, within 2e-4 of the largest displacement (measured 3.3e-5)."""
+    scene = reduced_scene("dem2d", solver__state_sample_rate="1 MHz")
+    h = simulate(scene).histories
+    t, x, v = h["t_state"], h["bead_position"], h["bead_velocity"]
+    assert np.array_equal(t, h["t"])
+    moved = x - x[0]
+    travelled = np.concatenate([np.zeros((1, *v.shape[1:])), np.cumsum(
+        0.5 * (v[1:] + v[:-1]) * np.diff(t)[:, None, None], axis=0)])
+    assert np.max(np.abs(moved - travelled)) < 2e-4 * np.max(np.abs(moved))
