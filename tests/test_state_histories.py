@@ -98,7 +98,8 @@ def test_state_sampling_leaves_every_other_history_bit_for_bit(runs, case):
 def test_the_contacts_forces_are_the_sampled_forces_at_common_times(runs, case):
     """issue 24 item 1: contact_normal_force at t_state is the force the run stores at the
     same sample: chain1d's contact_forces (every contact), the 2-D levels' striker_force
-    (contact 0) and sensor_force (contact N), bit for bit."""
+    (contact 0) and sensor_force (contact N), bit for bit; the 2-D tangential force is
+    Coulomb-capped by mu times that normal force, the cap reached at every contact."""
     _scene, result, _stored, _off = runs[case]
     h = result.histories
     rows = _common(result)
@@ -108,7 +109,14 @@ def test_the_contacts_forces_are_the_sampled_forces_at_common_times(runs, case):
     else:
         assert np.array_equal(force[:, 0], h["striker_force"][rows])
         assert np.array_equal(force[:, -1], h["sensor_force"][rows])
-        assert np.max(np.abs(h["contact_tangential_force"])) > 0.0  # friction is on
+        # Coulomb's cap: |f_t| <= mu f_n on every contact, reached (sliding) on each in
+        # this rattling chain; none on an open contact
+        mu = _scene.contact.mu_steel_steel
+        tangential = np.abs(h["contact_tangential_force"])
+        assert np.all(tangential <= mu * force * (1 + 1e-12))
+        assert np.all(tangential[force == 0.0] == 0.0)
+        ratio = np.max(tangential / np.where(force > 0, force, np.inf), axis=0)
+        np.testing.assert_allclose(ratio, mu, rtol=1e-9)
 
 
 @pytest.mark.parametrize("case", ["chain1d", "chain1d-dopri5"])
