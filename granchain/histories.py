@@ -46,10 +46,8 @@ def columns(h: History, scene: Scene, kernel: str = CHAIN1D) -> int:
         return scene.beads.count
     if h.width == "bead_vectors":  # chain1d: along the chain; the 2-D levels: x and y
         return scene.beads.count * (1 if kernel == CHAIN1D else 2)
-    if h.width == "guide_nodes":  # each guide's nodes, x and y (models.dem_plan.guide_count)
-        from granchain.models.dem_plan import guide_count
-
-        return guide_count(scene) * (scene.guides.elements + 1) * 2
+    if h.width == "guide_nodes":  # each guide's nodes, x and y (GUIDES: the levels' guides)
+        return len(GUIDES) * (scene.guides.elements + 1) * len(AXES)
     return int(h.width)
 
 
