@@ -155,6 +155,7 @@ class LevelCost:
     runs: int
     steps: int  # config.run_plan's estimate, summed
     seconds: float  # of one worker: steps x step_cost_s x beads / STEP_COST_BEADS
+    output_bytes: int = 0  # the histories' bytes (RunPlan.output_bytes), summed
 
 
 def run_cost(scene: Scene) -> tuple[RunPlan, float]:
@@ -166,14 +167,17 @@ def run_cost(scene: Scene) -> tuple[RunPlan, float]:
 
 def estimate_cost(scenes: Iterable[Scene]) -> list[LevelCost]:
     """The runs of ``scenes`` by model level (in the registry's order): how many, their
-    steps (models.base.run_plan) and the seconds one worker would take (run_cost)."""
+    steps (models.base.run_plan), the seconds one worker would take (run_cost) and the
+    bytes of their histories."""
     runs: dict[str, list[int]] = {}
     seconds: dict[str, float] = {}
+    size: dict[str, int] = {}
     for scene in scenes:
         plan, cost = run_cost(scene)
         runs.setdefault(plan.level, []).append(plan.steps)
         seconds[plan.level] = seconds.get(plan.level, 0.0) + cost
-    return [LevelCost(level, len(runs[level]), sum(runs[level]), seconds[level])
+        size[plan.level] = size.get(plan.level, 0) + plan.output_bytes
+    return [LevelCost(level, len(runs[level]), sum(runs[level]), seconds[level], size[level])
             for level in registry.LEVELS if level in runs]
 
 

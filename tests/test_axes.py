@@ -269,14 +269,15 @@ def test_dry_run_lists_axes_runs_levels_and_estimate(tmp_path):
         "  striker.masses: 14.1 g (1 value)",
         "  materials.ptfe.youngs_modulus: 150 MPa, 474 MPa, 1.5 GPa (3 values)",
         "runs: 2 x 1 x 3 = 6"]
-    from granchain.config import run_plan
+    from granchain.config import run_plan, si_text
     from granchain.sweep import STEP_COST_S
 
     cfg = load_config(path)
     fe = [s for s in cfg.scenes if s.offset > 0]
     steps = sum(run_plan(s).steps for s in fe)
-    assert lines[7] == (f"  dem-fe: 3 runs, 3 to do: {steps:.3g} steps, about "
-                        f"{steps * STEP_COST_S['dem-fe']:.2g} s on one worker")
+    size = si_text(sum(run_plan(s).output_bytes for s in fe), "B")
+    assert lines[7] == (f"  dem-fe: 3 runs, 3 to do: {steps:.3g} steps, {size} of histories, "
+                        f"about {steps * STEP_COST_S['dem-fe']:.2g} s on one worker")
     assert lines[6].startswith("  chain1d: 3 runs, 3 to do: ")
     assert lines[8].startswith("estimate: about ") and "on 2 workers" in lines[8]
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import yaml
 from click.testing import CliRunner
 
-from granchain.config import load_config, run_plan
+from granchain.config import load_config, run_plan, si_text
 from granchain.store import StoreWriter
 from granchain.sweep import STEP_COST_S
 from granchain_cli.main import cli
@@ -49,9 +49,10 @@ def test_a_plain_config_lists_its_axes_runs_levels_and_estimate(tmp_path):
     for line, level, runs in zip(lines[5:7], ("chain1d", "dem-fe"), (13, 39), strict=True):
         group = [s for s in scenes if (s.offset > 0) == (level == "dem-fe")]
         steps = sum(run_plan(s).steps for s in group)
+        size = si_text(sum(run_plan(s).output_bytes for s in group), "B")
         assert len(group) == runs and {run_plan(s).level for s in group} == {level}
         assert line.startswith(f"  {level}: {runs} runs, {runs} to do: {steps:.3g} steps, "
-                               "about "), line
+                               f"{size} of histories, about "), line
         seconds += steps * STEP_COST_S[level]  # 21 beads: the cost's own bead count
     assert 10 < seconds / 2 < 60  # so shown in whole seconds
     assert lines[7].startswith(f"estimate: about {seconds / 2:.0f} s on 2 workers ")

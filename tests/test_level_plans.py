@@ -12,7 +12,7 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
-from granchain.config import load_config
+from granchain.config import load_config, si_text
 from granchain.histories import declared
 from granchain.models import registry
 from granchain.models.base import run_plan, simulate
@@ -209,7 +209,8 @@ def test_the_dry_run_shows_the_toy_levels_plan(toy, tmp_path):
     r = CliRunner().invoke(cli, ["sweep", config, "-o", str(tmp_path / "toy.h5"), "--dry-run"])
     assert r.exit_code == 0, r.output
     seconds = plan.steps * 1e-3 * 5 / 21
-    assert f"  {toy.name}: 1 run, 1 to do: {plan.steps:.3g} steps, about " \
+    assert f"  {toy.name}: 1 run, 1 to do: {plan.steps:.3g} steps, " \
+        f"{si_text(plan.output_bytes, 'B')} of histories, about " \
         f"{clock_text(seconds)} on one worker" in r.stdout.splitlines()
 
 

@@ -231,3 +231,25 @@ def test_the_2d_velocities_are_the_positions_rates():
     travelled = np.concatenate([np.zeros((1, *v.shape[1:])), np.cumsum(
         0.5 * (v[1:] + v[:-1]) * np.diff(t)[:, None, None], axis=0)])
     assert np.max(np.abs(moved - travelled)) < 2e-4 * np.max(np.abs(moved))
+
+
+def test_the_dry_run_counts_the_state_histories(tmp_path):
+    """issue 24 item 1: the dry run's level line gives the histories' bytes, the state
+    histories counted (the same run_plan estimate the stored bytes equal), more than off."""
+    from click.testing import CliRunner
+
+    from granchain.config import load_config, si_text
+    from granchain_cli.main import cli
+
+    lines = {}
+    for rate in ("null", "100kHz"):
+        config = tmp_path / f"{rate}.yaml"
+        config.write_text("name: s\noffsets: [0 mm]\nstriker: {masses: [28.2 g]}\n"
+                          f"beads: {{count: 5}}\nsolver: {{state_sample_rate: {rate}}}\n")
+        r = CliRunner().invoke(cli, ["sweep", str(config), "-o", str(tmp_path / "s.h5"),
+                                     "--dry-run"])
+        assert r.exit_code == 0, r.output
+        size = run_plan(load_config(config).scenes[0]).output_bytes
+        lines[rate] = (size, [ln for ln in r.stdout.splitlines() if ln.startswith("  chain1d")])
+        assert f", {si_text(size, 'B')} of histories, " in lines[rate][1][0]
+    assert lines["100kHz"][0] > lines["null"][0]

@@ -127,11 +127,12 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
 def dry_run_listing(cfg, todo, workers: int | None, stored: PeekedStore) -> list[str]:
     """What a dry run lists after its first line: the axes (``axes_lines``), the run count
     (distinct runs where rows of an ensemble give one), the runs of each model level and
-    those to do with their steps and the wall time they would take
+    those to do with their steps, their histories' bytes and the wall time they would take
     (granchain.sweep.estimate_cost), the store's runs of this config when it exists (what a
     resume skips), and the sweep's estimated wall time."""
     import os
 
+    from granchain.config import si_text
     from granchain.sweep import estimate_cost, plan
     from granchain.units import counted
 
@@ -152,7 +153,8 @@ def dry_run_listing(cfg, todo, workers: int | None, stored: PeekedStore) -> list
             lines.append(f"  {level.level}: {counted(level.runs, 'run')}, 0 to do")
             continue
         lines.append(f"  {level.level}: {counted(level.runs, 'run')}, {cost.runs:,} to do: "
-                     f"{cost.steps:.3g} steps, about {clock_text(cost.seconds)} on one worker")
+                     f"{cost.steps:.3g} steps, {si_text(cost.output_bytes, 'B')} of histories, "
+                     f"about {clock_text(cost.seconds)} on one worker")
     if stored.exists:
         lines.append(_stored_line(stored, matrix, todo))
     n = workers or os.cpu_count() or 1
