@@ -221,7 +221,7 @@ class Assembly:
     """Per-body arrays (index 0 the striker, 1..N the beads) and per-contact rows (see the
     module's docstring for the order)."""
 
-    radius: np.ndarray  # m; the striker's inf (a flat face)
+    radius: np.ndarray  # m; the striker's inf (a flat face) or its sphere's radius
     mass: np.ndarray  # kg
     inertia: np.ndarray  # kg m^2 about the centre (the striker does not spin: 0)
     material: np.ndarray  # int, index into ``materials``
@@ -290,7 +290,7 @@ def assemble(scene: Scene) -> Assembly:
     masses = [float(m) for m in bead_values(scene.beads.mass, n)]
     bead_materials = bead_values(scene.beads.material, n)
     materials: list[Material] = [scene.striker.material]
-    radius = np.array([math.inf, *radii])
+    radius = np.array([scene.striker.contact_radius, *radii])
     mass = np.array([scene.striker.mass, *masses])
     inertia = np.zeros(n + 1)
     for k in range(n):  # as Beads.moment_of_inertia
@@ -314,6 +314,8 @@ def assemble(scene: Scene) -> Assembly:
             # the bead's own order (bead, flat) of the coefficients before the assembly
             a, b = b, a
             r, m = radii[0], reduced_mass(mass[0], masses[0])
+            if scene.striker.shape == "sphere":  # two spheres (docs/model.md section 20)
+                r = effective_radius(scene.striker.contact_radius, radii[0])
         elif row == n:
             kind[row], a, b = BEAD_SENSOR, bead_materials[n - 1], scene.sensor
             j = SENSOR

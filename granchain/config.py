@@ -1196,6 +1196,53 @@ def _check_sensor(res: _Resolver, scene: Scene) -> None:
         raise res.fail("solver.integrator", expected, integrator)
 
 
+def _check_far_end(res: _Resolver, scene: Scene) -> None:
+    """A free end (far_end: free) has no sensor face: no cap behind it, and no static state
+    under gravity (nothing below holds the chain), so no settle there."""
+    if not scene.free_end:
+        return
+    if scene.sensor_spring:
+        raise res.fail("sensor.stiffness", "null with far_end: free (a free end has no sensor "
+                       "face to carry a cap)", res.typed_or("sensor.stiffness",
+                                                            scene.sensor_stiffness))
+    if scene.solver.settle and scene.gravity > 0:
+        raise res.fail("far_end", "wall while solver.settle is on under gravity (a free end "
+                       "holds nothing up: the chain has no static state; set gravity: 0 or "
+                       "solver.settle: false)", "free")
+
+
+def _check_striker_shape(res: _Resolver, scene: Scene) -> None:
+    """striker.radius is the sphere's, and only a sphere's."""
+    striker = scene.striker
+    if striker.shape == "sphere" and striker.radius is None:
+        raise res.fail("striker.radius", "a length for striker.shape: sphere (the ball's "
+                       "radius)", None)
+    if striker.shape == "flat" and striker.radius is not None:
+        raise res.fail("striker.radius", "null for striker.shape: flat (a flat face has no "
+                       "radius; set striker.shape: sphere for a ball)",
+                       res.typed_or("striker.radius", striker.radius))
+
+
+# kg/m^3: a solid ball's plausible density, from polymers (~1000: nylon 1150, PTFE 2200)
+# to tungsten and gold (19300); striker.masses on a sphere outside it is likely a slip
+SPHERE_DENSITY_RANGE = (1000.0, 20000.0)
+
+
+def _sphere_density_warning(scene: Scene) -> tuple[str, ...]:
+    """striker.shape: sphere keeps striker.masses: warn where mass / (4/3 pi R^3) is not a
+    solid's density (SPHERE_DENSITY_RANGE)."""
+    striker = scene.striker
+    if striker.shape != "sphere" or striker.radius is None:
+        return ()
+    density = striker.mass / (4.0 / 3.0 * math.pi * striker.radius**3)
+    low, high = SPHERE_DENSITY_RANGE
+    if low <= density <= high:
+        return ()
+    return (f"striker.masses = {striker.mass * 1e3:.4g} g on a sphere of striker.radius = "
+            f"{striker.radius * 1e3:.4g} mm is a density of {density:.4g} kg/m^3, outside the "
+            f"{low:g}-{high:g} kg/m^3 of solid balls (polymers to tungsten)",)
+
+
 def _check_probes(res: _Resolver, scene: Scene) -> None:
     """Each probe's bead or contact exists: contact k in 1..N - 1, bead k in 1..N."""
     n = scene.beads.count
@@ -1565,7 +1612,7 @@ def _law_warnings(scene: Scene) -> tuple[str, ...]:
 
 
 def _scene_warnings(res: _Resolver, scene: Scene) -> tuple[str, ...]:
-    laws = _law_warnings(scene)
+    laws = _law_warnings(scene) + _sphere_density_warning(scene)
     tolerance = scene.solver.energy_tolerance
     if tolerance <= ENERGY_GUARD_OFF_ABOVE:
         return laws
@@ -1598,6 +1645,8 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
                        res.typed_or("guides.wall", guides.wall))
     _check_level(res, scene.solver, offsets, guides.rigid)
     _check_sensor(res, scene)
+    _check_far_end(res, scene)
+    _check_striker_shape(res, scene)
     _check_probes(res, scene)
     _check_viscoelastic_use(res, scene)
     _check_holder(res, scene, offsets)

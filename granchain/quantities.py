@@ -84,6 +84,9 @@ class AnalysisInputs:
     # contact each probe_force column reads (-1: a bead probe, the mean of two)
     contact_position: tuple[float, ...] = ()
     probe_contact: tuple[int, ...] = ()
+    # wall | free (scene.far_end): a free end has no sensor face, so the values read from
+    # the sensor force (F_peak, arrival, window, impulse, Ψ̄, F(0)) are NaN
+    far_end: str = "wall"
 
     @classmethod
     def of_scene(cls, scene) -> AnalysisInputs:
@@ -99,7 +102,8 @@ class AnalysisInputs:
                    getattr(an, "signal", "contact"), getattr(an, "sensor_bandwidth", None),
                    tuple(contact_positions(scene).tolist()),
                    tuple(p.index if p.place == "contact" else -1
-                         for p in probes.extra_probes(scene)))
+                         for p in probes.extra_probes(scene)),
+                   getattr(scene, "far_end", "wall"))
 
 
 class RunSignals:
@@ -125,7 +129,8 @@ class RunSignals:
         self.measured = (analysis.sensor_lowpass(self.t, histories.get("sensor_signal", contact),
                                                  inputs.sensor_bandwidth)
                          if transducer else contact)
-        self.preload = analysis.static_preload(self.measured)
+        self.wall = inputs.far_end == "wall"  # else no sensor face: nothing to analyse
+        self.preload = analysis.static_preload(self.measured) if self.wall else NAN
         self.subtract = inputs.preload == "subtract" and self.measured.size
         self.force = self.measured - self.preload if self.subtract else self.measured
         # the kernels' step extrema are the contact force's: the transducer has its samples
@@ -135,7 +140,7 @@ class RunSignals:
     @cached_property
     def peak_total(self) -> float:
         """max F over the run, preload included: every sample and every step."""
-        return analysis.peak_force(self.measured, self.step_peak)
+        return analysis.peak_force(self.measured, self.step_peak) if self.wall else NAN
 
     @cached_property
     def peak(self) -> float:
@@ -144,6 +149,8 @@ class RunSignals:
 
     @cached_property
     def peak_time(self) -> float:
+        if not self.wall:
+            return NAN
         return analysis.peak_time(self.t, self.measured, self.step_peak, self.step_peak_time)
 
     @cached_property

@@ -289,6 +289,10 @@ class Beads:
         return 2.0 * math.fsum(r) if isinstance(r, tuple) else 2.0 * r * self.count
 
 
+STRIKER_SHAPES = ("flat", "sphere")  # striker.shape
+FAR_ENDS = ("wall", "free")  # far_end: the sensor face below the last bead, or nothing
+
+
 @dataclass(frozen=True)
 class Striker:
     mass: float = setting("mass", [m * 1e-3 for m in PAPER_STRIKER_MASSES_G], check=positive,
@@ -301,6 +305,16 @@ class Striker:
                                      resolve=free_fall_speed,
                                      plausible=("1 mm/s", "100 m/s"))  # m/s
     material: Material = setting("material", "steel_440c")
+    # flat: the cylinder's flat face on bead 1; sphere: a ball of striker.radius (its mass
+    # stays striker.masses), a sphere-sphere Hertz contact (docs/model.md section 20)
+    shape: str = setting("choice", "flat", choices=STRIKER_SHAPES)
+    radius: float | None = setting("length", None, check=positive, optional=True,
+                                   plausible=("0.5 mm", "10 cm"))  # m; sphere only
+
+    @property
+    def contact_radius(self) -> float:
+        """m, the striker's radius of curvature at bead 1: inf for the flat face."""
+        return float(self.radius) if self.shape == "sphere" else math.inf
 
     @property
     def length(self) -> float:
@@ -547,6 +561,9 @@ class Scene:
     # force probes (Probe): where force histories are recorded besides the striker's;
     # [wall], the default, is today's sensor alone (no dataset added, every run id kept)
     sensors: tuple[Probe, ...] = setting("probes", ["wall"], neutral=(WALL_PROBE,))
+    # wall: the sensor face below the last bead (today); free: nothing there, the last bead
+    # has no contact beyond it (docs/model.md section 21)
+    far_end: str = setting("choice", "wall", choices=FAR_ENDS)
     guides: Guides
     contact: Contact
     solver: Solver
@@ -568,6 +585,11 @@ class Scene:
     @property
     def is_straight(self) -> bool:
         return self.offset == 0.0
+
+    @property
+    def free_end(self) -> bool:
+        """No sensor face: the last bead has no contact beyond it (far_end: free)."""
+        return self.far_end == "free"
 
     @property
     def sensor_spring(self) -> bool:

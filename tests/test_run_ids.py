@@ -72,7 +72,9 @@ def _other(key: str, value, kind: str):
               "sensor.stiffness": 1e9, "sensor.cap_mass": 5.2e-3,
               "analysis.sensor_bandwidth": 36e3, "analysis.signal": "transducer",
               "sensors": ["wall", {"contact": 3}],
-              "contact.yield_pressure": 2e9}
+              "contact.yield_pressure": 2e9,
+              # issue 24 item 5
+              "far_end": "free", "striker.shape": "sphere", "striker.radius": 9.4e-3}
     others.update({"guides.top_plate.mass": 0.2, "guides.top_plate.inertia": 1e-4,
                    "guides.tube_angle": 0.7, "guides.top_plate.lateral_stiffness": 1e4,
                    "guides.top_plate.rotational_stiffness": 10.0,
@@ -101,7 +103,11 @@ COMPANIONS = {"guides.tube_angle": {"guides__tubes_per_side": 2},
               "sensor.cap_mass": {"sensor__stiffness": 1e9},
               "analysis.sensor_bandwidth": {"analysis__signal": "transducer"},
               # issue 23 item 2: p_y is in the id only where a Thornton law uses it
-              "contact.yield_pressure": {"contact__normal_law": "thornton"}}
+              "contact.yield_pressure": {"contact__normal_law": "thornton"},
+              # issue 24 item 5: a free end settles nothing; a sphere has a radius
+              "far_end": {"solver__settle": False},
+              "striker.shape": {"striker__radius": 9.4e-3},
+              "striker.radius": {"striker__shape": "sphere"}}
 
 HASHED_KEYS = [(key, spec.kind) for path, key, spec in settings()
                if spec.hashed and not spec.many and key != "name"]

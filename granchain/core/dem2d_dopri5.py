@@ -358,10 +358,11 @@ def integrate_dem2d_dopri5(model, state, run, out):
             y[o_c + j] = state.sensor_cap[j]
     kst = np.zeros((7, n))
     y_stage = np.zeros(n)
-    # the state of each evaluation (work copies; the search state is the run's own)
+    # the state of each evaluation (work copies; the search state is the run's own; the
+    # sensor face's: the cap's, fixed at 0, or -inf for a free end)
     at = Dem2dState(np.zeros((nb, 2)), np.zeros((nb, 2)), np.zeros(nb), np.zeros(2), u.copy(),
                     gv.copy(), np.zeros_like(tan_bb), np.zeros_like(tan_bg),
-                    state.guide_element, state.guide_search, np.zeros(CAP_ENTRIES),
+                    state.guide_element, state.guide_search, state.sensor_cap.copy(),
                     state.visco.copy())
     tb5 = at.tan_pairs
     tg5 = at.tan_guides

@@ -7,6 +7,7 @@ runs ``core.chain1d`` and packs a RunResult.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -63,7 +64,9 @@ def build_chain(scene: Scene) -> Chain1d:
     length = np.empty(n + 1)
     length[1:n] = x.radius[1:n] + x.radius[2:]  # R_i + R_i+1 (2R: exact for equal beads)
     length[0] = x.radius[1]  # striker face on the top bead
-    length[n] = x.radius[n]  # last bead on the sensor face
+    # last bead on the sensor face; a free end (far_end: free) has none: a face infinitely
+    # far below never closes, so the kernels are the wall's, unchanged
+    length[n] = -math.inf if scene.free_end else x.radius[n]
     a, gamma = normal_contacts(scene)
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         return Chain1d(mass=mass, contact_length=length, hertz_coef=a, tsuji_coef=gamma,
@@ -103,7 +106,9 @@ def initial_state(scene: Scene, chain: Chain1d,
             delta = BY_ID[int(laws.law[c])].overlap_at_force(laws.params[c], weight)
         else:
             delta = HERTZ_LAW.overlap_at_force(HERTZ_LAW.coefficient_row(a[c]), weight)
-        z[c] = below + length[c] - delta
+        # a free end: the last bead where the face would be, at rest (the config refuses a
+        # settle under gravity there: nothing holds the chain)
+        z[c] = below + (x.radius[n] if c == n and scene.free_end else length[c]) - delta
         below = z[c]
     z[0] = z[1] + length[0]
     v = np.zeros(n + 1)

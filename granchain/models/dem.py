@@ -50,6 +50,7 @@ from granchain.core.prony import arm_table, visco_state
 from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_OK, status_text
 from granchain.core.structs import (
     BEAD_RADIUS,
+    CAP_DISPLACEMENT,
     CAP_ENTRIES,
     FLAG_BEAM,
     PAIR_COLUMNS,
@@ -325,6 +326,17 @@ def initial_state(s: DemSetup) -> Dem2dState:
                       visco=visco_state(s.frame.elem_nodes.shape[0], s.model.guides.arms))
 
 
+def at_impact(scene: Scene, s: DemSetup, x: Dem2dState) -> None:
+    """The settled (or placed) chain ``x`` at t = 0, in place: the striker's face touching
+    bead 1 at the impact speed, no tangential history, and a free end's face removed."""
+    if scene.free_end:  # no sensor face: one infinitely far below never closes
+        x.sensor_cap[CAP_DISPLACEMENT] = -math.inf
+    x.striker[:] = (x.pos[0, 1] + s.model.bodies.beads[0, BEAD_RADIUS],
+                    -scene.striker.impact_velocity)
+    x.tan_pairs[:] = 0.0
+    x.tan_guides[:] = 0.0
+
+
 def simulate(scene: Scene, level: str) -> RunResult:
     """Run ``scene`` at ``level``; base.simulate, the entry point, has checked
     that the level runs the scene's integrator."""
@@ -348,10 +360,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
         diag = settle(scene, s, x, laws=laws, guide_laws=guides)
         if scene.sensor_spring:
             diag.update(settle_sensor_cap(scene, s, x, laws, guides))
-    x.striker[:] = (x.pos[0, 1] + s.model.bodies.beads[0, BEAD_RADIUS],
-                    -scene.striker.impact_velocity)
-    x.tan_pairs[:] = 0.0
-    x.tan_guides[:] = 0.0
+    at_impact(scene, s, x)
     out = dem2d_histories(p.samples["t"], p.samples["t_guide"], s.monitor,
                           probes.probe_contacts(scene))
     e_in = impact_energy(scene)
