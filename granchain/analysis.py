@@ -269,7 +269,9 @@ def energy_ratios(summary, match_on: list[str]) -> np.ndarray:
         keys = pd.Index(summary[match_on[0]])
     ref = straight.reindex(keys).to_numpy(dtype=float)
     ratio = summary["energy_J"].to_numpy(dtype=float) / ref
-    missing = int(np.sum(np.isnan(ref) & (summary["status"] == "ok").to_numpy()))
+    # no straight run to match (a matched one whose Ψ̄ is NaN, as a free end's, is no slip)
+    absent = ~np.asarray(keys.isin(straight.index))
+    missing = int(np.sum(absent & (summary["status"] == "ok").to_numpy()))
     if missing:
         warnings.warn(f"energy_ratio: no straight run (offset 0) to match for {missing} "
                       "run(s); their ratio is NaN", stacklevel=2)

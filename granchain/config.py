@@ -1811,8 +1811,9 @@ def _check_runs(scenes: list[Scene], res: _Resolver, size: bool = True) -> int:
                            "samples per first bending period of the guides, estimated "
                            f"{si_text(SAMPLES_PER_BENDING_PERIOD / slow_need, 's')})",
                            typed("solver.slow_sample_rate", solver.slow_sample_rate))
-    # the analysis window against an explicit t_end
-    if solver.t_end is not None:
+    # the analysis window against an explicit t_end (a free end has no sensor force to
+    # analyse: any record length)
+    if solver.t_end is not None and not scenes[0].free_end:
         end, i = max((force_window_end(sc), i) for i, sc in enumerate(scenes))
         if solver.t_end < end:
             raise res.fail("solver.t_end",

@@ -98,6 +98,25 @@ def test_a_two_bead_cradle_keeps_momentum_and_energy_but_does_not_exchange_exact
     assert v / V == pytest.approx([0.0479, -0.0503, -0.9976], abs=2e-4)
 
 
+@pytest.mark.parametrize(("level", "integrator", "extra"), [
+    ("chain1d", "dopri5", {}),
+    ("dem2d", "dopri5", {"guides.rigid": True}),
+    ("dem-fe", "verlet", {"guides.rigid": False, "guides.elements": 8}),
+])
+def test_a_free_end_on_every_level_takes_no_force_and_keeps_the_energy(level, integrator,
+                                                                        extra):
+    """issue 24 item 5: chain1d and dem2d on DOPRI5, dem-fe on Verlet: a straight two-bead
+    chain with a free end, g = 0, no damping: no sensor force at any sample, and after the
+    collisions the impact energy is all kinetic again (1e-5: nothing stores it, nothing
+    below takes it)."""
+    scene = _free(2, level, **{"solver.integrator": integrator, "solver.t_end": "0.3 ms",
+                               **extra})
+    h = base.simulate(scene).histories
+    assert not h["sensor_force"].any()
+    e_in = 0.5 * BEAD_MASS * V * V
+    assert h["energy_kinetic"][-1] == pytest.approx(e_in, rel=1e-5)
+
+
 def test_a_free_end_records_no_sensor_force_and_refuses_the_wall_values():
     """issue 24 item 5: no sensor face, so sensor_force is zero throughout and every value
     read from it (F_peak, arrival, impulse, Ψ̄, F(0), the peak time) is NaN."""
