@@ -2,8 +2,8 @@
 # striker as a sphere of the beads' 9.53 mm radius (one more bead, 7778 kg/m^3: steel),
 # dropped from 1 cm onto the straight chain and the most curved one, against the paper's
 # flat-faced 28.2 g cylinder. The ball's contact with bead 1 is a sphere-sphere Hertz
-# contact, R* = R_s R_1 / (R_s + R_1) = R_1 / 2 (docs/model.md section 20). 2 runs, chain1d
-# and dem-fe, about 10 s. Run: granchain sweep configs/spherical_striker.yaml;
+# contact, R* = R_s R_1 / (R_s + R_1) = R_1 / 2 (docs/model.md, "The spherical striker").
+# 2 runs, chain1d and dem-fe, about 10 s. Run: granchain sweep configs/spherical_striker.yaml;
 # granchain report results/spherical_striker.h5.
 name: spherical_striker
 offsets: [0 mm, 40.5 mm]

@@ -314,7 +314,8 @@ def assemble(scene: Scene) -> Assembly:
             # the bead's own order (bead, flat) of the coefficients before the assembly
             a, b = b, a
             r, m = radii[0], reduced_mass(mass[0], masses[0])
-            if scene.striker.shape == "sphere":  # two spheres (docs/model.md section 20)
+            # a ball: two spheres (docs/model.md, "The spherical striker")
+            if scene.striker.shape == "sphere":
                 r = effective_radius(scene.striker.contact_radius, radii[0])
         elif row == n:
             kind[row], a, b = BEAD_SENSOR, bead_materials[n - 1], scene.sensor

@@ -1696,7 +1696,8 @@ def shortest_contact(scene: Scene) -> tuple[float, str]:
     u = 2.0 * striker.mass / (striker.mass + b.mass) * v
     bead_pair = effective_modulus(b.material, b.material)
     candidates = [
-        (hertz_contact_time(reduced_mass(striker.mass, b.mass), b.radius,
+        # R* of the assembly's striker row: R_1 for the flat face, R_s R_1 / (R_s + R_1)
+        (hertz_contact_time(reduced_mass(striker.mass, b.mass), float(assemble(scene).r_eff[0]),
                             effective_modulus(b.material, striker.material), v),
          f"the {striker.mass * 1e3:g} g striker on the top bead at {v:.3g} m/s"),
         (hertz_contact_time(0.5 * b.mass, 0.5 * b.radius, bead_pair, u),

@@ -306,7 +306,8 @@ class Striker:
                                      plausible=("1 mm/s", "100 m/s"))  # m/s
     material: Material = setting("material", "steel_440c")
     # flat: the cylinder's flat face on bead 1; sphere: a ball of striker.radius (its mass
-    # stays striker.masses), a sphere-sphere Hertz contact (docs/model.md section 20)
+    # stays striker.masses), a two-sphere Hertz contact (docs/model.md, "The spherical
+    # striker")
     shape: str = setting("choice", "flat", choices=STRIKER_SHAPES)
     radius: float | None = setting("length", None, check=positive, optional=True,
                                    plausible=("0.5 mm", "10 cm"))  # m; sphere only
@@ -562,7 +563,7 @@ class Scene:
     # [wall], the default, is today's sensor alone (no dataset added, every run id kept)
     sensors: tuple[Probe, ...] = setting("probes", ["wall"], neutral=(WALL_PROBE,))
     # wall: the sensor face below the last bead (today); free: nothing there, the last bead
-    # has no contact beyond it (docs/model.md section 21)
+    # has no contact beyond it (docs/model.md, "The free far end")
     far_end: str = setting("choice", "wall", choices=FAR_ENDS)
     guides: Guides
     contact: Contact

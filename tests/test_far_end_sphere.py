@@ -1,5 +1,5 @@
 """The free far end (far_end: free) and the spherical striker (striker.shape: sphere):
-issue 24 item 5 (docs/model.md sections 20 and 21)."""
+issue 24 item 5 (docs/model.md, "The free far end" and "The spherical striker")."""
 
 from __future__ import annotations
 
@@ -208,11 +208,11 @@ def test_a_sphere_striker_is_a_two_sphere_hertz_contact():
     assert x.r_eff[0] == pytest.approx(effective_radius(9.4e-3, r1), rel=1e-15)
     a, m = float(x.params[0, LAW_HERTZ_A]), float(x.m_eff[0])
     f_hertz = a * (1.25 * m * V * V / a) ** 0.6
+    t_c = hertz_contact_time(m, float(x.r_eff[0]), float(x.e_eff[0]), V)
     result = base.simulate(scene)
     t, f = result.histories["t"], result.histories["striker_force"]
     last = int(np.flatnonzero(f > 0)[-1])  # the contact opens after t = 0 (touching)
     assert f.max() == pytest.approx(f_hertz, rel=1e-3)
-    t_c = hertz_contact_time(m, float(x.r_eff[0]), float(x.e_eff[0]), V)
     # 69.0 us: between the samples at 68 and 69 us (2.87 rounds the exact 2.868 up by 7e-4)
     assert t[last] < t_c < t[last + 1] * (1 + 1e-3)
 
