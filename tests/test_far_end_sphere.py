@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from granchain.assembly import LAW_HERTZ_A, assemble, effective_radius, hertz_contact_time
-from granchain.config import ConfigError, build_config
+from granchain.config import ConfigError, build_config, check_runs
 from granchain.core.chain1d import integrate_chain1d
 from granchain.core.dem2d import integrate_dem2d
 from granchain.core.structs import (
@@ -225,3 +225,14 @@ def test_a_huge_sphere_tends_to_the_flat_striker():
     peaks = [base.simulate(s).histories["striker_force"].max() for s in (flat, huge)]
     assert peaks[1] == pytest.approx(peaks[0], rel=1e-3)
     assert peaks[1] < peaks[0]
+
+
+def test_a_free_end_takes_a_t_end_shorter_than_the_analysis_window():
+    """issue 24 item 5: a free end has no sensor force to analyse, so an explicit t_end
+    before the window's end (0.1 ms here) is accepted; with the wall it is refused."""
+    raw = {"name": "t", "offsets": [0.0], "gravity": 0, "beads": {"count": 2},
+           "striker": {"masses": [BEAD_MASS], "impact_velocity": V},
+           "solver": {"t_end": "0.1 ms", "model": "chain1d"}}
+    check_runs(build_config({**raw, "far_end": "free"}))
+    with pytest.raises(ConfigError, match="solver.t_end: expected at least"):
+        check_runs(build_config(raw))
