@@ -3,7 +3,7 @@ level, the settle, the time scales, the run plan and the validity checks read (Y
 the interaction physics computed once from the two bodies' materials, the law applied per
 step by the kernels).
 
-Bodies: 0 is the striker (a flat face: radius inf), 1..N the beads numbered from the striker
+Bodies: 0 is the striker (radius inf, a flat face; or a ball's), 1..N the beads from the striker
 end. Contacts, in this row order: 0..N along the chain (0 striker / bead 1, c = 1..N-1 bead c
 / bead c + 1, N bead N / sensor), then N + 1..2N the bead-guide rows (bead k / either guide,
 one tube's law projected over a side's tubes). Each row: its two bodies, type and role,
