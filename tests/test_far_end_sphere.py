@@ -4,10 +4,13 @@ issue 24 item 5 (docs/model.md, "The free far end" and "The spherical striker").
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
+import pandas as pd
 import pytest
 
+from granchain import analysis
 from granchain.assembly import LAW_HERTZ_A, assemble, effective_radius, hertz_contact_time
 from granchain.config import ConfigError, build_config, check_runs
 from granchain.core.chain1d import integrate_chain1d
@@ -236,3 +239,16 @@ def test_a_free_end_takes_a_t_end_shorter_than_the_analysis_window():
     check_runs(build_config({**raw, "far_end": "free"}))
     with pytest.raises(ConfigError, match="solver.t_end: expected at least"):
         check_runs(build_config(raw))
+
+
+def test_a_free_ends_energy_ratio_is_nan_without_the_missing_run_warning():
+    """issue 24 item 5: the straight twin is there (its Ψ̄ NaN): the ratio is NaN and no
+    "no straight run" warning is raised; a truly missing twin still warns."""
+    rows = pd.DataFrame({"status": ["ok", "ok"], "offset_m": [0.0, 0.01],
+                         "energy_J": [math.nan, math.nan], "match_key": ["a", "a"]})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ratio = analysis.energy_ratios(rows, ["match_key"])
+    assert np.isnan(ratio).all()
+    with pytest.warns(UserWarning, match="no straight run"):
+        analysis.energy_ratios(rows.iloc[1:], ["match_key"])
