@@ -252,3 +252,17 @@ def test_a_free_ends_energy_ratio_is_nan_without_the_missing_run_warning():
     assert np.isnan(ratio).all()
     with pytest.warns(UserWarning, match="no straight run"):
         analysis.energy_ratios(rows.iloc[1:], ["match_key"])
+
+
+def test_the_ball_is_the_same_contact_on_chain1d_and_dem2d():
+    """issue 24 item 5: a 9.4 mm ball on two beads of a straight chain with a free end: the
+    dem2d run (rigid guides, the ball guided along the axis) gives chain1d's striker force
+    history within 1e-4 of its peak (the same assembly row; measured 1.6e-5, the levels'
+    own Verlet steps)."""
+    runs = [base.simulate(_free(2, level, **{"striker.shape": "sphere",
+                                             "striker.radius": "9.4 mm",
+                                             "solver.t_end": "0.2 ms", **extra}))
+            for level, extra in (("chain1d", {}), ("dem2d", {"guides.rigid": True}))]
+    f1, f2 = (r.histories["striker_force"] for r in runs)
+    assert f1.shape == f2.shape
+    assert np.abs(f1 - f2).max() < 1e-4 * f1.max()
