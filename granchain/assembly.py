@@ -3,7 +3,7 @@ level, the settle, the time scales, the run plan and the validity checks read (Y
 the interaction physics computed once from the two bodies' materials, the law applied per
 step by the kernels).
 
-Bodies: 0 is the striker (a flat face: radius inf), 1..N the beads numbered from the striker
+Bodies: 0 is the striker (radius inf, a flat face; or a ball's), 1..N the beads from the striker
 end. Contacts, in this row order: 0..N along the chain (0 striker / bead 1, c = 1..N-1 bead c
 / bead c + 1, N bead N / sensor), then N + 1..2N the bead-guide rows (bead k / either guide,
 one tube's law projected over a side's tubes). Each row: its two bodies, type and role,
@@ -221,7 +221,7 @@ class Assembly:
     """Per-body arrays (index 0 the striker, 1..N the beads) and per-contact rows (see the
     module's docstring for the order)."""
 
-    radius: np.ndarray  # m; the striker's inf (a flat face)
+    radius: np.ndarray  # m; the striker's inf (a flat face) or its sphere's radius
     mass: np.ndarray  # kg
     inertia: np.ndarray  # kg m^2 about the centre (the striker does not spin: 0)
     material: np.ndarray  # int, index into ``materials``
@@ -290,7 +290,7 @@ def assemble(scene: Scene) -> Assembly:
     masses = [float(m) for m in bead_values(scene.beads.mass, n)]
     bead_materials = bead_values(scene.beads.material, n)
     materials: list[Material] = [scene.striker.material]
-    radius = np.array([math.inf, *radii])
+    radius = np.array([scene.striker.contact_radius, *radii])
     mass = np.array([scene.striker.mass, *masses])
     inertia = np.zeros(n + 1)
     for k in range(n):  # as Beads.moment_of_inertia
@@ -314,6 +314,9 @@ def assemble(scene: Scene) -> Assembly:
             # the bead's own order (bead, flat) of the coefficients before the assembly
             a, b = b, a
             r, m = radii[0], reduced_mass(mass[0], masses[0])
+            # a ball: two spheres (docs/model.md, "The spherical striker")
+            if scene.striker.shape == "sphere":
+                r = effective_radius(scene.striker.contact_radius, radii[0])
         elif row == n:
             kind[row], a, b = BEAD_SENSOR, bead_materials[n - 1], scene.sensor
             j = SENSOR
