@@ -77,6 +77,10 @@ def right_angle_fraction(v: float) -> str | None:
     return None if 0.0 <= v < 0.5 * math.pi else "an angle in [0, 90 deg)"
 
 
+def incline(v: float) -> str | None:
+    return None if 0.0 <= v <= 0.5 * math.pi * (1 + 1e-12) else "an angle in [0, 90 deg]"
+
+
 def at_least(n: int, what: str) -> Check:
     return lambda v: None if v >= n else what
 
@@ -188,9 +192,19 @@ def _integrator_choices() -> tuple[str, ...]:
 
 def free_fall_speed(scene: Scene) -> float:
     """``striker.impact_velocity: auto``: sqrt(2 g h)."""
-    if scene.gravity <= 0:
-        raise Unresolvable("a speed (auto = sqrt(2 g h) needs gravity > 0)")
-    return math.sqrt(2 * scene.gravity * scene.striker.drop_height)
+    if scene.gravity_along <= 0:
+        raise Unresolvable("a speed (auto = sqrt(2 g h) needs gravity > 0 along the chain)")
+    return math.sqrt(2 * scene.gravity_along * scene.striker.drop_height)
+
+
+def _cos_sin(angle: float) -> tuple[float, float]:
+    """(cos, sin) of an angle in [0, 90 deg], exact at both ends (90 deg read from a config
+    is pi/2 to rounding, whose cosine is 6e-17, not 0)."""
+    if angle == 0.0:
+        return 1.0, 0.0
+    if abs(angle - 0.5 * math.pi) <= 1e-12:
+        return 0.0, 1.0
+    return math.cos(angle), math.sin(angle)
 
 
 def auto_guide_elements(bead_count: int) -> int:
@@ -301,6 +315,10 @@ class Striker:
                                      resolve=free_fall_speed,
                                      plausible=("1 mm/s", "100 m/s"))  # m/s
     material: Material = setting("material", "steel_440c")
+    # N: a steady force held on bead 1 along the chain towards the far end through the whole
+    # run (docs/model.md section 23); 0: none
+    precompression: float = setting("force", 0.0, check=nonnegative,
+                                    plausible=("0 N", "10 kN"))
 
     @property
     def length(self) -> float:
@@ -532,6 +550,9 @@ class Scene:
                             plausible=("0 m", "1 m"))  # m, Delta; 0 = straight chain
     gravity: float = setting("acceleration", 9.81, check=nonnegative,
                              plausible=("0 m/s^2", "100 m/s^2"))  # m/s^2
+    # the chain's inclination in the bending plane from the vertical (rad; 0: vertical, the
+    # striker on top; 90 deg: horizontal, docs/model.md section 22)
+    gravity_angle: float = setting("dimensionless", 0.0, check=incline)
     beads: Beads
     striker: Striker
     sensor: Material = setting("material", "steel_440c", key="sensor.material")
@@ -579,6 +600,18 @@ class Scene:
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+
+    @property
+    def gravity_along(self) -> float:
+        """m/s^2: gravity's component along the chain, towards the far end (g cos of the
+        gravity angle; exactly g vertical and exactly 0 horizontal)."""
+        return self.gravity * _cos_sin(self.gravity_angle)[0]
+
+    @property
+    def gravity_lateral(self) -> float:
+        """m/s^2: gravity's component across the chain in the bending plane (g sin of the
+        gravity angle; exactly 0 vertical), towards the lower guide (-x)."""
+        return self.gravity * _cos_sin(self.gravity_angle)[1]
 
     @functools.cached_property
     def run_id(self) -> str:

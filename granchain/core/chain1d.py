@@ -150,11 +150,15 @@ def _law_cap_contact(z, v, chain, laws, law_state, cap_at, force, power, energy)
 
 
 @njit(cache=True, inline="always")
-def _accel(i, force, inv_mass, gravity):
-    """Acceleration of body i: contact i pushes it up, contact i - 1 down. Takes 1 / mass,
-    as the divider is shared with the two square roots per contact."""
+def _accel(i, force, inv_mass, gravity, held):
+    """Acceleration of body i: contact i pushes it up, contact i - 1 down, and bead 1 (body
+    1) also the force ``held`` on it towards the far end (the precompression; 0: exactly the
+    chain without it). Takes 1 / mass, as the divider is shared with the two square roots
+    per contact."""
     if i == 0:
         return force[0] * inv_mass[0] - gravity
+    if i == 1:
+        return (force[1] - force[0] - held) * inv_mass[1] - gravity
     return (force[i] - force[i - 1]) * inv_mass[i] - gravity
 
 
@@ -162,9 +166,9 @@ def _accel(i, force, inv_mass, gravity):
 def chain1d_forces(z, v, chain, inv_mass, force, power, overlap_force, accel):
     """chain1d_contacts, then the accelerations into ``accel``."""
     chain1d_contacts(z, v, chain, force, power, overlap_force)
-    accel[0] = _accel(0, force, inv_mass, chain.gravity)
+    accel[0] = _accel(0, force, inv_mass, chain.gravity, chain.precompression)
     for i in range(1, z.shape[0]):
-        accel[i] = _accel(i, force, inv_mass, chain.gravity)
+        accel[i] = _accel(i, force, inv_mass, chain.gravity, chain.precompression)
 
 
 @njit(cache=True, inline="always")
@@ -207,8 +211,10 @@ def _workspace(chain):
     mass factors."""
     mass = chain.mass
     nb = mass.shape[0]
+    weight = mass * chain.gravity
+    weight[1] += chain.precompression  # its potential: the held force times bead 1's height
     return (np.zeros(nb), np.zeros(nb), np.zeros(nb), np.zeros(nb), 1.0 / mass, 0.5 * mass,
-            mass * chain.gravity)
+            weight)
 
 
 @njit(cache=True, inline="always")
@@ -293,7 +299,7 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
     Returns (status, steps taken, samples written).
     """
     z, v = state.height, state.velocity
-    gravity = chain.gravity
+    gravity, held = chain.gravity, chain.precompression
     dt, n_steps, sample_every = run.dt, run.n_steps, run.sample_every
     allowed_drift = run.energy_tolerance * run.energy_scale
     nb = z.shape[0]
@@ -322,14 +328,14 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
         if sensor:
             _law_cap_contact(z, v, chain, laws, laws.state, cap, force, power, overlap_force)
         for i in range(nb):
-            accel[i] = _accel(i, force, inv_mass, gravity)
+            accel[i] = _accel(i, force, inv_mass, gravity, held)
         kinetic, _, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
         contact = _total(overlap_force)  # overlap_force holds the energies
         plastic = plastic_total(laws)
     if sensor:
         if laws is None:
             chain1d_cap_contact(z, v, chain, cap, force, power, overlap_force)
-            accel[nb - 1] = _accel(nb - 1, force, inv_mass, gravity)
+            accel[nb - 1] = _accel(nb - 1, force, inv_mass, gravity, held)
         cap_accel = cap_acceleration(force[nb - 1], cap, k_s, inv_cap_mass)
         if laws is None:
             kinetic, contact, gravity_pe = _energies(z, v, half_mass, weight, overlap_force)
@@ -371,7 +377,7 @@ def integrate_chain1d(chain, state, run, samples, laws=None):
                                      force, power, overlap_force), cap, k_s, inv_cap_mass)
             cap[CAP_VELOCITY] += half_dt * cap_accel
         for i in range(nb):  # one pass: new accelerations, closing kick, dissipation
-            accel[i] = _accel(i, force, inv_mass, gravity)
+            accel[i] = _accel(i, force, inv_mass, gravity, held)
             v[i] += half_dt * accel[i]
             dissipated[i] += half_dt * power[i]
             overlap_force_max[i] = max(overlap_force_max[i], overlap_force[i])
@@ -471,13 +477,13 @@ def _stiffness_times(x, stiff, out):
 
 
 @njit(cache=True, inline="always")
-def _kick_modified(force, power, stiff, inv_mass, gravity, eps, half_dt, accel, accel_mod, corr,
-                   v, dissipated):
+def _kick_modified(force, power, stiff, inv_mass, gravity, held, eps, half_dt, accel,
+                   accel_mod, corr, v, dissipated):
     """New accelerations from the contact forces (``accel``) and from the modified force
     F + eps J a (``accel_mod``, ``corr`` = J a per contact), then the closing half kick."""
     nb = force.shape[0]
     for i in range(nb):
-        accel[i] = _accel(i, force, inv_mass, gravity)
+        accel[i] = _accel(i, force, inv_mass, gravity, held)
     _stiffness_times(accel, stiff, corr)
     accel_mod[0] = accel[0] + eps * corr[0] * inv_mass[0]
     for i in range(1, nb):
@@ -544,7 +550,7 @@ def integrate_chain1d_ti(chain, state, run, samples):
     up to the static preload's O(dt^2 g) shift.
     """
     z, v = state.height, state.velocity
-    gravity = chain.gravity
+    gravity, held = chain.gravity, chain.precompression
     dt, n_steps, sample_every = run.dt, run.n_steps, run.sample_every
     allowed_drift = run.energy_tolerance * run.energy_scale
     nb = z.shape[0]
@@ -556,7 +562,7 @@ def integrate_chain1d_ti(chain, state, run, samples):
     dissipated = np.zeros(nb)
     eps = dt * dt / 12.0
     _contacts_with_stiffness(z, v, chain, force, power, overlap, stiff)
-    _kick_modified(force, power, stiff, inv_mass, gravity, eps, 0.0, accel, accel_mod, corr,
+    _kick_modified(force, power, stiff, inv_mass, gravity, held, eps, 0.0, accel, accel_mod, corr,
                    v, dissipated)
     energy_start = _processed_sample(0, z, v, force, overlap, stiff, corr, accel, half_mass,
                                      weight, eps, dissipated, samples)
@@ -571,7 +577,7 @@ def integrate_chain1d_ti(chain, state, run, samples):
     for step in range(1, n_steps + 1):
         _kick_drift(v, z, v_predicted, dissipated, accel_mod, power, half_dt, dt)
         _contacts_with_stiffness(z, v_predicted, chain, force, power, overlap, stiff)
-        _kick_modified(force, power, stiff, inv_mass, gravity, eps, half_dt, accel, accel_mod,
+        _kick_modified(force, power, stiff, inv_mass, gravity, held, eps, half_dt, accel, accel_mod,
                        corr, v, dissipated)
         for c in range(nb):
             overlap_max[c] = max(overlap_max[c], overlap[c])
@@ -687,7 +693,7 @@ def _cap_rhs(y, chain, inv_mass, force, power, overlap_force, accel, z, v, dy):
     o = _cap_offset(nb)
     cap = y[o:o + CAP_ENTRIES]
     contact_force = chain1d_cap_contact(z, v, chain, cap, force, power, overlap_force)
-    accel[nb - 1] = _accel(nb - 1, force, inv_mass, chain.gravity)
+    accel[nb - 1] = _accel(nb - 1, force, inv_mass, chain.gravity, chain.precompression)
     dy[2 * nb - 1] = accel[nb - 1]
     dy[2 * nb] = _total(power)
     _by_contact_rates(power, dy, 2 * nb + 1)
@@ -718,7 +724,7 @@ def _law_rhs(y, z_ref, chain, laws, law_state, inv_mass, force, power, energy, z
                                                 1.0 / chain.sensor_cap_mass)
     for i in range(nb):
         dy[i] = v[i]
-        dy[nb + i] = _accel(i, force, inv_mass, chain.gravity)
+        dy[nb + i] = _accel(i, force, inv_mass, chain.gravity, chain.precompression)
     dy[2 * nb] = _total(power)
     _by_contact_rates(power, dy, 2 * nb + 1)
 

@@ -290,6 +290,7 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
     beads = model.bodies.beads
     striker_mass = model.bodies.striker_mass
     gravity = model.bodies.gravity
+    lateral = model.bodies.gravity_lateral
     cc = model.contacts.pairs
     gp = model.contacts.guide
     elem_nodes = model.guides.elem_nodes
@@ -332,9 +333,10 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
     for k in range(POWER_ALL_ENTRIES):
         pw[k] = 0.0
     for i in range(nb):
-        fb[i, 0] = 0.0
+        fb[i, 0] = 0.0 - beads[i, BEAD_MASS] * lateral  # 0.0 - : +0.0 for a vertical chain
         fb[i, 1] = -beads[i, BEAD_MASS] * gravity
         tb[i] = 0.0
+    fb[0, 1] -= model.bodies.precompression
     drag = damping[BEAD_DRAG]
     if drag > 0.0:  # viscous drag on the beads (used only to settle, as a relaxation)
         for i in range(nb):
@@ -580,6 +582,9 @@ def dem2d_energy(model, state, work, energies, laws=None, guide_laws=None):
         kinetic += (0.5 * beads[i, BEAD_MASS] * (state.vel[i, 0] ** 2 + state.vel[i, 1] ** 2)
                     + 0.5 * beads[i, BEAD_INERTIA] * state.spin[i] ** 2)
         pg += beads[i, BEAD_MASS] * bodies.gravity * pos[i, 1]
+        if bodies.gravity_lateral != 0.0:  # an inclined chain (zero at x = 0)
+            pg += beads[i, BEAD_MASS] * bodies.gravity_lateral * pos[i, 0]
+    pg += bodies.precompression * pos[0, 1]  # the held force's potential (0 + : the same)
     beam = flags[FLAG_BEAM] != 0
     if beam:
         gv = state.guide_vel

@@ -72,6 +72,9 @@ class Chain1d(NamedTuple):
     # 0, 0: a rigid, fixed face
     sensor_stiffness: float = 0.0
     sensor_cap_mass: float = 0.0
+    # a steady force on bead 1 (body 1) towards the far end, held through the run (the
+    # precompression); 0: none
+    precompression: float = 0.0
 
 
 class Chain1dState(NamedTuple):
@@ -173,11 +176,17 @@ class Dem2dBodies(NamedTuple):
     # reference count pair per call)
     beads: np.ndarray
     striker_mass: float
-    gravity: float
+    gravity: float  # along the chain (-y); the striker, guided, feels this part alone
     # the sensor face on a spring (core/sensor.py): its stiffness k_s and cap mass m_c;
     # 0, 0: a rigid, fixed face
     sensor_stiffness: float = 0.0
     sensor_cap_mass: float = 0.0
+    # gravity across the chain in the bending plane, on the beads, towards -x (an inclined
+    # chain); 0: a vertical chain
+    gravity_lateral: float = 0.0
+    # a steady force on bead 0 towards the far end (-y), held through the run (the
+    # precompression); 0: none
+    precompression: float = 0.0
 
 
 # columns of Dem2dContacts.pairs (one row per contact c) and entries of Dem2dContacts.guide
@@ -223,7 +232,8 @@ BEAD_COLUMNS = 5
 
 
 def dem2d_bodies(radius: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
-                 striker_mass: float, gravity: float) -> Dem2dBodies:
+                 striker_mass: float, gravity: float, gravity_lateral: float = 0.0,
+                 precompression: float = 0.0) -> Dem2dBodies:
     """Dem2dBodies of per-bead values (beads from the striker end), inverses computed once."""
     radius, mass, inertia = (np.asarray(a, dtype=np.float64) for a in (radius, mass, inertia))
     beads = np.empty((radius.shape[0], BEAD_COLUMNS))
@@ -232,7 +242,9 @@ def dem2d_bodies(radius: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
     beads[:, BEAD_INERTIA] = inertia
     beads[:, BEAD_INVERSE_MASS] = 1.0 / mass
     beads[:, BEAD_INVERSE_INERTIA] = 1.0 / inertia
-    return Dem2dBodies(beads=beads, striker_mass=float(striker_mass), gravity=float(gravity))
+    return Dem2dBodies(beads=beads, striker_mass=float(striker_mass), gravity=float(gravity),
+                       gravity_lateral=float(gravity_lateral),
+                       precompression=float(precompression))
 
 
 # entries of Dem2dGuides.damping: Rayleigh alpha (of M) and beta (of K), and a viscous drag

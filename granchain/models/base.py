@@ -74,6 +74,13 @@ class SimulationError(RuntimeError):
     """A run that cannot produce a trustworthy result (blow-up, energy growth, bad setup)."""
 
 
+def static_load(scene: Scene, x) -> float:
+    """N: a bound on the static load a contact carries: the whole chain's and the striker's
+    weight (at full g, whatever the chain's inclination) and the precompression."""
+    return ((bead_mass_total(x) + scene.striker.mass) * scene.gravity
+            + scene.striker.precompression)
+
+
 def peak_force_bound(scene: Scene) -> float:
     """An upper bound on any bead contact force during the run.
 
@@ -84,7 +91,7 @@ def peak_force_bound(scene: Scene) -> float:
     x = assemble(scene)
     a_max = _stiffest(x)
     energy = impact_energy(scene) + scene.striker.mass * scene.gravity * float(x.radius[1])
-    weight = (bead_mass_total(x) + scene.striker.mass) * scene.gravity
+    weight = static_load(scene, x)
     row = HERTZ_LAW.coefficient_row(a_max)  # Hertz's loading curve (contact_laws)
     delta = HERTZ_LAW.overlap_at_work(row, energy) + HERTZ_LAW.overlap_at_force(row, weight)
     return HERTZ_LAW.force_at_overlap(row, delta)
@@ -99,7 +106,7 @@ def max_contact_frequency(scene: Scene) -> float:
     laws = chain_laws(scene)
     if laws is not None:  # a law's own bound (Thornton unloads stiffer than it loads)
         energy = impact_energy(scene) + scene.striker.mass * scene.gravity * float(x.radius[1])
-        weight = (bead_mass_total(x) + scene.striker.mass) * scene.gravity
+        weight = static_load(scene, x)
         ids, rows = laws
         k = max(BY_ID[int(i)].stiffness_bound(row, energy, weight) for i, row in zip(
             ids, rows, strict=True))
@@ -203,7 +210,7 @@ def _duration(t: float) -> str:
 def speed_key(scene: Scene) -> str:
     """The key that set the impact speed: striker.drop_height where the speed is its
     free fall sqrt(2 g h) (impact_velocity: auto), else striker.impact_velocity."""
-    if scene.gravity > 0 and scene.striker.impact_velocity == free_fall_speed(scene):
+    if scene.gravity_along > 0 and scene.striker.impact_velocity == free_fall_speed(scene):
         return "striker.drop_height"
     return "striker.impact_velocity"
 
@@ -253,7 +260,8 @@ def potential_energy_scale(scene: Scene) -> float:
         height, mass = 2 * float(x.radius[1]) * n, 0.5 * n * float(x.mass[1])
     else:
         height, mass = 2 * float(x.radius[1:].sum()), 0.5 * bead_mass_total(x)
-    return scene.gravity * height * (mass + scene.striker.mass)
+    return (scene.gravity * height * (mass + scene.striker.mass)
+            + scene.striker.precompression * height)
 
 
 # solver.energy_tolerance as declared (scene.Solver): the guard a plausible run has

@@ -1,7 +1,8 @@
 """chain1d level: a straight chain in rigid guides, one axis, normal contacts only.
 
 Builds the kernel arrays from a scene, places the chain in static equilibrium under its
-own weight (exact for a 1-D chain: contact c carries the weight of the c beads above it),
+own weight (exact for a 1-D chain: contact c carries the weight of the c beads above it,
+gravity's component along the chain, and the precompression held on bead 1),
 runs ``core.chain1d`` and packs a RunResult.
 """
 
@@ -65,12 +66,13 @@ def build_chain(scene: Scene) -> Chain1d:
     length[0] = x.radius[1]  # striker face on the top bead
     length[n] = x.radius[n]  # last bead on the sensor face
     a, gamma = normal_contacts(scene)
+    # one axis: only gravity's component along the chain acts (docs/model.md section 22)
+    loads = {"gravity": scene.gravity_along, "precompression": scene.striker.precompression}
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         return Chain1d(mass=mass, contact_length=length, hertz_coef=a, tsuji_coef=gamma,
-                       gravity=scene.gravity, sensor_stiffness=float(scene.sensor_stiffness),
-                       sensor_cap_mass=float(scene.sensor_cap_mass))
-    return Chain1d(mass=mass, contact_length=length, hertz_coef=a, tsuji_coef=gamma,
-                   gravity=scene.gravity)
+                       sensor_stiffness=float(scene.sensor_stiffness),
+                       sensor_cap_mass=float(scene.sensor_cap_mass), **loads)
+    return Chain1d(mass=mass, contact_length=length, hertz_coef=a, tsuji_coef=gamma, **loads)
 
 
 def build_laws(scene: Scene) -> Chain1dLaws | None:
@@ -88,17 +90,19 @@ def initial_state(scene: Scene, chain: Chain1d,
     yet found: a division by zero)."""
     n = scene.beads.count
     length, a = chain.contact_length.tolist(), chain.hertz_coef.tolist()  # floats: fast scalars
-    g = scene.gravity if scene.solver.settle else 0.0
+    g = scene.gravity_along if scene.solver.settle else 0.0
+    held = scene.striker.precompression if scene.solver.settle else 0.0  # on bead 1
     x = assemble(scene)
     # kg above each contact c: beads 1..c (c m for equal beads, as it always was computed)
     above = ([c * float(x.mass[1]) for c in range(n + 1)] if x.uniform
              else [0.0, *np.cumsum(x.mass[1:]).tolist()])
     z = [0.0] * (n + 1)
     # the sensor face: fixed at 0, or the cap compressed by the chain's weight
-    cap_displacement = -above[n] * g / scene.sensor_stiffness if scene.sensor_spring else 0.0
+    cap_displacement = (-(above[n] * g + held) / scene.sensor_stiffness
+                        if scene.sensor_spring else 0.0)
     below = cap_displacement
-    for c in range(n, 0, -1):  # from the sensor up; contact c carries beads 1..c
-        weight = above[c] * g
+    for c in range(n, 0, -1):  # from the sensor up; contact c carries beads 1..c and held
+        weight = above[c] * g + held
         if laws is not None:  # the law's own loading curve (contact_laws)
             delta = BY_ID[int(laws.law[c])].overlap_at_force(laws.params[c], weight)
         else:

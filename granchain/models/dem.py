@@ -238,7 +238,9 @@ def setup(scene: Scene, level: str) -> DemSetup:
                         viscoelastic=beam and g.material.viscoelastic)
     x = assemble(scene)
     bodies = dem2d_bodies(radius=x.radius[1:], mass=x.mass[1:], inertia=x.inertia[1:],
-                          striker_mass=scene.striker.mass, gravity=scene.gravity)
+                          striker_mass=scene.striker.mass, gravity=scene.gravity_along,
+                          gravity_lateral=scene.gravity_lateral,
+                          precompression=scene.striker.precompression)
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         bodies = bodies._replace(sensor_stiffness=float(scene.sensor_stiffness),
                                  sensor_cap_mass=float(scene.sensor_cap_mass))
@@ -344,7 +346,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
     laws = chain_laws_state(chain_laws(scene))
     guides = chain_laws_state(guide_laws(scene, s.model.guides.guide_elems.shape[0]))
     diag = {}
-    if scene.solver.settle and scene.gravity > 0:
+    if scene.solver.settle and (scene.gravity > 0 or scene.striker.precompression > 0):
         diag = settle(scene, s, x, laws=laws, guide_laws=guides)
         if scene.sensor_spring:
             diag.update(settle_sensor_cap(scene, s, x, laws, guides))

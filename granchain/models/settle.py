@@ -124,8 +124,14 @@ class _Static:
         # a bead's weight: the residual's scale (the heaviest bead's); each bead's, for the
         # part of gravity a load step leaves off (one scalar for equal beads, as before)
         x = assemble(scene)
-        self.weight = float(x.mass[1:].max()) * scene.gravity
-        self.weights = self.weight if x.uniform else x.mass[1:] * scene.gravity
+        self.weight = load_scale(scene, x)
+        g = scene.gravity_along  # exactly scene.gravity on a vertical chain
+        self.weights = float(x.mass[1:].max()) * g if x.uniform else x.mass[1:] * g
+        # an inclined chain's lateral weights and the held precompression: ramped with
+        # gravity (docs/model.md sections 22, 23); None: neither (the operations as before)
+        held = scene.striker.precompression
+        self.steady = None if scene.gravity_lateral == 0.0 and held == 0.0 else (
+            x.mass[1:] * scene.gravity_lateral, held)
         beam = bool(flags[FLAG_BEAM])
         self.free = np.flatnonzero(s.frame.free) if beam else np.zeros(0, dtype=np.int64)
         size = 2 * n + self.free.size
@@ -169,6 +175,9 @@ class _Static:
                          self.guide_laws)
         fb, fg = self.work.bead_force, self.work.guide_force
         fb[:, 1] += (1.0 - self.frac) * self.weights  # the part of gravity not yet on
+        if self.steady is not None:
+            fb[:, 0] += (1.0 - self.frac) * self.steady[0]
+            fb[0, 1] += (1.0 - self.frac) * self.steady[1]
         self.evaluations += 1
         return np.concatenate([fb.ravel(), fg[self.free]])
 
@@ -184,6 +193,9 @@ class _Static:
             pi = out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY] + sum(
                 plastic_total(t) for t in (self.laws, self.guide_laws) if t is not None)
         self.evaluations += 1
+        if self.steady is not None:  # the lateral weights' and the held force's parts not on
+            pi -= (1.0 - self.frac) * (float(self.steady[0] @ z[0:2 * self.n:2])
+                                       + self.steady[1] * float(z[1]))
         if isinstance(self.weights, float):
             return pi - (1.0 - self.frac) * self.weights * float(z[1:2 * self.n:2].sum())
         return pi - (1.0 - self.frac) * float(self.weights @ z[1:2 * self.n:2])
@@ -469,7 +481,8 @@ def _settle_key(scene: Scene, s: SettleSetup, max_iter: int, laws: Chain1dLaws |
     tables = hashlib.sha256(np.ascontiguousarray(contacts.pairs[1:, PAIR_HERTZ]).tobytes()
                             + np.ascontiguousarray(contacts.guide).tobytes()).hexdigest()
     key = (scene.offset, scene.beads, scene.guides, bool(s.model.flags[FLAG_BEAM]),
-           scene.gravity, _static_digest(scene), tables, max_iter)
+           scene.gravity, scene.gravity_angle, scene.striker.precompression,
+           _static_digest(scene), tables, max_iter)
     if laws is None and guide_laws is None:
         return key
     h = hashlib.sha256()
@@ -488,6 +501,13 @@ def _static_digest(scene: Scene) -> str:
               x.r_eff[1:], x.e_eff[1:]):
         h.update(np.ascontiguousarray(a).tobytes())
     return h.hexdigest()
+
+
+def load_scale(scene: Scene, x) -> float:
+    """N: the static residual's scale, the heaviest bead's weight (at full g, whatever the
+    chain's inclination), or the precompression where gravity is off."""
+    weight = float(x.mass[1:].max()) * scene.gravity
+    return weight if weight > 0.0 else scene.striker.precompression
 
 
 def settle_cache_clear() -> None:
@@ -559,7 +579,10 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int,
     n = scene.beads.count
     hertz = s.model.contacts.pairs[:, PAIR_HERTZ]
     x_static = assemble(scene)
-    weight = float(x_static.mass[1:].max()) * scene.gravity
+    weight = load_scale(scene, x_static)
+    # an inclined or precompressed chain (None: vertical, none held: as before)
+    along, held = scene.gravity_along, scene.striker.precompression
+    steady = not (scene.gravity_angle == 0.0 and held == 0.0)
     # kg above contact i + 1 (beads 1..i + 1), for a chain of unequal beads
     above = np.cumsum(x_static.mass[1:])
     beam = bool(s.model.flags[FLAG_BEAM])
@@ -592,7 +615,12 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int,
         if loose:
             return _pressed(rest, frac, placed, s.model, laws, guide_laws, lines)
         # the 1-D preload at this fraction (contact c from the top carries c + 1 weights)
-        if laws is not None:  # each contact's own loading curve (contact_laws twins)
+        if steady:  # contact i + 1 carries beads 1..i + 1 along the chain and the held force
+            load = (above * along + held) * frac
+            below = (np.array([BY_ID[int(laws.law[i + 1])].overlap_at_force(
+                laws.params[i + 1], load[i]) for i in range(n)]) if laws is not None
+                else (load / hertz[1:]) ** (2 / 3))
+        elif laws is not None:  # each contact's own loading curve (contact_laws twins)
             below = np.array([BY_ID[int(laws.law[i + 1])].overlap_at_force(
                 laws.params[i + 1], above[i] * frac * scene.gravity) for i in range(n)])
         elif x_static.uniform:  # the operations as they always were (the reversed weights
