@@ -316,7 +316,7 @@ class Striker:
                                      plausible=("1 mm/s", "100 m/s"))  # m/s
     material: Material = setting("material", "steel_440c")
     # N: a steady force held on bead 1 along the chain towards the far end through the whole
-    # run (docs/model.md section 23); 0: none
+    # run (docs/model.md section 21); 0: none
     precompression: float = setting("force", 0.0, check=nonnegative,
                                     plausible=("0 N", "10 kN"))
 
@@ -551,7 +551,7 @@ class Scene:
     gravity: float = setting("acceleration", 9.81, check=nonnegative,
                              plausible=("0 m/s^2", "100 m/s^2"))  # m/s^2
     # the chain's inclination in the bending plane from the vertical (rad; 0: vertical, the
-    # striker on top; 90 deg: horizontal, docs/model.md section 22)
+    # striker on top; 90 deg: horizontal, docs/model.md section 20)
     gravity_angle: float = setting("dimensionless", 0.0, check=incline)
     beads: Beads
     striker: Striker

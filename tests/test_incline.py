@@ -1,5 +1,5 @@
 """The chain's inclination (gravity_angle) and the static precompression held on bead 1
-(striker.precompression): docs/model.md sections 22 and 23 (issue 24 item 5)."""
+(striker.precompression): docs/model.md sections 20 and 21 (issue 24 item 5)."""
 
 from __future__ import annotations
 

@@ -66,7 +66,7 @@ def build_chain(scene: Scene) -> Chain1d:
     length[0] = x.radius[1]  # striker face on the top bead
     length[n] = x.radius[n]  # last bead on the sensor face
     a, gamma = normal_contacts(scene)
-    # one axis: only gravity's component along the chain acts (docs/model.md section 22)
+    # one axis: only gravity's component along the chain acts (docs/model.md section 20)
     loads = {"gravity": scene.gravity_along, "precompression": scene.striker.precompression}
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         return Chain1d(mass=mass, contact_length=length, hertz_coef=a, tsuji_coef=gamma,

@@ -128,7 +128,7 @@ class _Static:
         g = scene.gravity_along  # exactly scene.gravity on a vertical chain
         self.weights = float(x.mass[1:].max()) * g if x.uniform else x.mass[1:] * g
         # an inclined chain's lateral weights and the held precompression: ramped with
-        # gravity (docs/model.md sections 22, 23); None: neither (the operations as before)
+        # gravity (docs/model.md sections 20, 21); None: neither (the operations as before)
         held = scene.striker.precompression
         self.steady = None if scene.gravity_lateral == 0.0 and held == 0.0 else (
             x.mass[1:] * scene.gravity_lateral, held)
