@@ -151,3 +151,28 @@ def test_the_defaults_keep_the_run_id():
     assert plain.run_id == same.run_id
     for raw in ({"gravity_angle": "10 deg"}, {"striker.precompression": "1 N"}):
         assert make_scene({"striker.impact_velocity": 0.3, **raw}, mass=0.1).run_id != plain.run_id
+
+
+def test_the_integrators_and_the_levels_agree_on_an_inclined_precompressed_chain():
+    """issue 24 item 5: a 5-bead chain at 30 deg with 8 N held on bead 1, struck at 0.3 m/s:
+    chain1d's Verlet, DOPRI5 and Takahashi-Imada kernels (each takes the held force in its
+    own accelerations) start from the same preload, 5 m g cos 30 deg + 8 N, and give the same
+    sensor force within 1e-5 of its peak (measured 2e-6); dem2d (the beads pressed on the
+    lower guide by g sin 30 deg, guide friction on) within 1e-3 (measured 1.1e-4); every
+    run's energy account closes within 1e-5 of the impact energy."""
+    raw = {"beads.count": 5, "solver.t_end": "0.4 ms", "gravity_angle": "30 deg",
+           "striker.impact_velocity": 0.3, "striker.precompression": "8 N"}
+    runs = {integrator: chain1d.simulate(make_scene(
+        {**raw, "solver.integrator": integrator, "solver.model": "chain1d"}, mass=0.05))
+        for integrator in ("verlet", "dopri5", "takahashi_imada")}
+    runs["dem2d"] = dem.simulate(make_scene({**raw, "solver.model": "dem2d"}, mass=0.05),
+                                 "dem2d")
+    verlet = np.asarray(runs["verlet"].histories["sensor_force"])
+    assert verlet[0] == pytest.approx(5 * M_BEAD * 9.81 * math.cos(math.pi / 6) + 8.0,
+                                      rel=1e-9)
+    for name, res in runs.items():
+        force = np.asarray(res.histories["sensor_force"])
+        assert force.shape == verlet.shape
+        gap = float(np.abs(force - verlet).max() / verlet.max())
+        assert gap < (1e-3 if name == "dem2d" else 1e-5), name
+        assert abs(res.histories["energy_error"][-1]) < 1e-5 * res.meta["impact_energy_J"]
