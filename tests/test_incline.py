@@ -16,7 +16,7 @@ from granchain.models import chain1d, dem, settle
 from granchain.models.base import normal_contacts
 from granchain.quantities import AnalysisInputs, derive
 from granchain.schema import ConfigError
-from tests.conftest import CONSERVATIVE, make_scene
+from tests.conftest import CONSERVATIVE, make_scene, reduced_scene
 
 M_BEAD = 28.2e-3
 SHORT = {"beads.count": 5, "solver.t_end": "0.3 ms", "solver.dt": "5 ns"}
@@ -175,4 +175,28 @@ def test_the_integrators_and_the_levels_agree_on_an_inclined_precompressed_chain
         assert force.shape == verlet.shape
         gap = float(np.abs(force - verlet).max() / verlet.max())
         assert gap < (1e-3 if name == "dem2d" else 1e-5), name
+        assert abs(res.histories["energy_error"][-1]) < 1e-5 * res.meta["impact_energy_J"]
+
+
+def test_soft_guides_settle_a_tilted_precompressed_curved_chain():
+    """issue 24 item 5: the reduced curved chain in soft PTFE guides (dem-fe, the settle's
+    load-step continuation) tilted 30 and 90 deg with 2 N held on bead 1 settles to a
+    minimum of the energy (no negative mode) with its end beads pushed towards the lower
+    (-x) guide; horizontal, the sensor's static force is the held force within 1e-4 (the
+    weight acts across the chain; measured 1.1e-5, the curved guides' share); the impact
+    run closes its energy account within 1e-5 of the impact energy."""
+    for angle in ("30 deg", "90 deg"):
+        scene = reduced_scene("dem-fe", gravity_angle=angle, striker__precompression="2 N",
+                              striker__impact_velocity=0.3)
+        s = dem.setup(scene, "dem-fe")
+        x = dem.initial_state(s)
+        upright = dem.initial_state(dem.setup(scene.replace(gravity_angle=0.0), "dem-fe"))
+        diag = settle.settle(scene, s, x)
+        settle.settle(scene.replace(gravity_angle=0.0), dem.setup(
+            scene.replace(gravity_angle=0.0), "dem-fe"), upright)
+        assert diag["settle_negative_modes"] == 0
+        assert x.pos[0, 0] < upright.pos[0, 0] and x.pos[-1, 0] < upright.pos[-1, 0]
+        res = dem.simulate(scene, "dem-fe")
+        if angle == "90 deg":
+            assert res.histories["sensor_force"][0] == pytest.approx(2.0, rel=1e-4)
         assert abs(res.histories["energy_error"][-1]) < 1e-5 * res.meta["impact_energy_J"]
