@@ -333,10 +333,13 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
     for k in range(POWER_ALL_ENTRIES):
         pw[k] = 0.0
     for i in range(nb):
-        fb[i, 0] = 0.0 - beads[i, BEAD_MASS] * lateral  # 0.0 - : +0.0 for a vertical chain
+        fb[i, 0] = 0.0
         fb[i, 1] = -beads[i, BEAD_MASS] * gravity
         tb[i] = 0.0
-    fb[0, 1] -= model.bodies.precompression
+    if lateral != 0.0:  # an inclined chain (the vertical one's loop as it was)
+        for i in range(nb):
+            fb[i, 0] -= beads[i, BEAD_MASS] * lateral
+    fb[0, 1] -= model.bodies.precompression  # the held force (0: the same bits)
     drag = damping[BEAD_DRAG]
     if drag > 0.0:  # viscous drag on the beads (used only to settle, as a relaxation)
         for i in range(nb):
