@@ -38,7 +38,7 @@ lock:
 	rm -rf .venv-lock
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=30
 
 demo: $(STAMP)
 	$(BIN)/granchain sweep configs/paper.yaml

@@ -74,7 +74,8 @@ def _other(key: str, value, kind: str):
               "sensors": ["wall", {"contact": 3}],
               "contact.yield_pressure": 2e9, "solver.state_sample_rate": 1e5,
               # issue 24 item 5
-              "far_end": "free", "striker.shape": "sphere", "striker.radius": 9.4e-3}
+              "far_end": "free", "striker.shape": "sphere", "striker.radius": 9.4e-3,
+              "gravity_angle": 0.5, "striker.precompression": 10.0}
     others.update({"guides.top_plate.mass": 0.2, "guides.top_plate.inertia": 1e-4,
                    "guides.tube_angle": 0.7, "guides.top_plate.lateral_stiffness": 1e4,
                    "guides.top_plate.rotational_stiffness": 10.0,
