@@ -84,6 +84,7 @@ def cli(ctx: click.Context, verbose: bool) -> None:
 
 def _register() -> None:
     from granchain_cli import (
+        animate,
         calibrate,
         compare,
         converge,
@@ -95,7 +96,8 @@ def _register() -> None:
         sweep,
     )
 
-    for module in (sweep, report, show, store, converge, export, compare, plot, calibrate):
+    for module in (sweep, report, show, store, converge, export, compare, plot, calibrate,
+                   animate):
         cli.add_command(module.command)
 
 

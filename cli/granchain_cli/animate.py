@@ -1,0 +1,27 @@
+"""granchain animate STORE RUN_ID -o FILE.gif: a run's stored state as an animation."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from granchain_cli.options import OneLineCommand, store_argument
+
+
+@click.command("animate", cls=OneLineCommand)
+@store_argument
+@click.argument("run_id")
+@click.option("-o", "--output", "out", type=click.Path(dir_okay=False), required=True,
+              help="The animation file: .gif (.mp4 is refused: no pinned ffmpeg).")
+def command(store, run_id, out) -> None:
+    """Animate one run's state histories (solver.state_sample_rate): the beads to scale,
+    coloured by their larger contact normal force (N), dem-fe's guides deformed (the
+    displacement exaggerated, the factor on the frame), the sensor force with a cursor.
+
+    RUN_ID may be any unique prefix of a run id. One frame per t_state sample; prints the
+    file written (written whole: a temporary file renamed).
+    """
+    from granchain.report.animation import write_animation
+
+    click.echo(str(write_animation(store, run_id, out, progress=sys.stderr.isatty())))

@@ -1,0 +1,167 @@
+"""A run's stored state as an animation (``granchain animate``): the beads drawn to scale,
+each coloured by its larger contact normal force (viridis, a colorbar in N); on dem-fe the
+guides' deformed shape (reference line + displacement x an exaggeration stated on the
+frame); beside it the sensor force with a cursor at the frame's time, the time shown.
+One frame per stored ``t_state`` sample (docs/store.md, *State histories*). GIF only
+(PillowWriter): MP4 needs an ffmpeg binary the lock does not pin."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from granchain import output_files
+from granchain.errors import GranchainError
+from granchain.store import Store, StoredRun
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+FIGSIZE = (6.0, 4.0)  # in
+DPI = 100
+FPS = 10
+EXAGGERATION = 20.0  # guide displacement drawn x this
+
+
+class AnimationError(GranchainError):
+    """Bad input to ``granchain animate`` (one line, exit 2)."""
+
+
+@dataclass
+class Animated:
+    """The figure, its bead axes and the per-frame update (``frame(k)``) of one run."""
+
+    fig: Figure
+    ax: object
+    circles: list
+    centres: np.ndarray  # (n, N, 2) m, the drawn centres per frame
+    frames: int
+    update: object
+
+
+def output_path(out: str | Path) -> Path:
+    """The animation's file; AnimationError for a suffix other than .gif (.mp4: refused,
+    no pinned ffmpeg)."""
+    path = Path(out)
+    suffix = path.suffix.lower()
+    if suffix == ".mp4":
+        raise AnimationError(f"-o {out}: .mp4 needs an ffmpeg binary, which granchain does "
+                             "not pin (no imageio-ffmpeg in requirements.lock): write a .gif")
+    if suffix != ".gif":
+        raise AnimationError(f"-o {out}: expected a file ending in .gif (or .mp4), "
+                             f"got {path.suffix or 'no suffix'}")
+    return path
+
+
+def state_run(store: Store, run_id: str) -> StoredRun:
+    run = store.run(run_id)
+    if "t_state" not in run.arrays or "bead_position" not in run.arrays:
+        raise AnimationError(
+            f"run {run_id} has no state histories: sweep it with solver.state_sample_rate "
+            "set, e.g. --set solver.state_sample_rate=100kHz")
+    return run
+
+
+def bead_forces(normal: np.ndarray) -> np.ndarray:
+    """(n, N) each bead's larger contact normal force: bead i's contacts are i-1 and i."""
+    return np.maximum(normal[:, :-1], normal[:, 1:])
+
+
+def animated(run: StoredRun) -> Animated:
+    """The figure of ``run`` (with state histories) and its frame update."""
+    from matplotlib.patches import Circle
+
+    from granchain.assembly import assemble
+    from granchain.geometry import scene_geometry
+    from granchain.report.style import STYLE, pyplot
+    from granchain.scene import from_dict
+
+    plt = pyplot()
+    scene = from_dict(run.scene)
+    radius = assemble(scene).radius[1:]
+    a = run.arrays
+    t_state = np.asarray(a["t_state"])
+    pos = np.asarray(a["bead_position"])
+    if pos.ndim == 2:  # chain1d: the height along the chain, drawn at x = 0
+        pos = np.stack([np.zeros_like(pos), pos], axis=-1)
+    force = bead_forces(np.asarray(a["contact_normal_force"]))
+    fmax = float(force.max()) if force.size and force.max() > 0 else 1.0
+    with plt.rc_context(STYLE):
+        fig, (ax, ax_f) = plt.subplots(1, 2, figsize=FIGSIZE, dpi=DPI,
+                                       gridspec_kw={"width_ratios": [1, 1.4]})
+        ax.set_aspect("equal")
+        ax.grid(False)
+        r = float(radius.max())
+        ax.set_xlim(pos[..., 0].min() - 2 * r, pos[..., 0].max() + 2 * r)
+        ax.set_ylim(pos[..., 1].min() - 2 * r, pos[..., 1].max() + 2 * r)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)" if a["bead_position"].ndim == 3 else "z (m)")
+        cmap = plt.get_cmap("viridis")
+        norm = plt.Normalize(0.0, fmax)
+        # a white edge parts touching beads (the frame test finds each bead's disc)
+        circles = [ax.add_patch(Circle(tuple(pos[0, i]), radius[i], ec="white", lw=1.0))
+                   for i in range(pos.shape[1])]
+        fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax,
+                     label="bead's largest contact force (N)", fraction=0.08)
+        guides = []
+        disp = a.get("guide_displacement")
+        if scene.solver.model != "chain1d":
+            ref = [nodes for nodes, _ in scene_geometry(scene).guides]
+            for nodes in ref:
+                ax.plot(nodes[:, 0], nodes[:, 1], color="0.75", lw=0.6)
+            if disp is not None:
+                guides = [(ref[g], ax.plot(ref[g][:, 0], ref[g][:, 1], color="k", lw=0.8)[0])
+                          for g in range(len(ref))]
+                ax.text(0.02, 0.01, f"guide displacement ×{EXAGGERATION:g}",
+                        transform=ax.transAxes, fontsize=6)
+        clock = ax.set_title(f"t = {t_state[0] * 1e3:.3f} ms")  # laid out with its text
+        t = np.asarray(a["t"]) * 1e3
+        ax_f.plot(t, np.asarray(a["sensor_force"]), lw=0.8)
+        ax_f.set_xlabel("t (ms)")
+        ax_f.set_ylabel("sensor force (N)")
+        cursor = ax_f.axvline(t_state[0] * 1e3, color="C3", lw=0.8)
+        fig.tight_layout()
+
+    def update(k: int) -> list:
+        for i, c in enumerate(circles):
+            c.center = tuple(pos[k, i])
+            c.set_facecolor(cmap(norm(force[k, i])))
+        for g, (nodes, line) in enumerate(guides):
+            d = np.asarray(disp[k, g])
+            line.set_data(nodes[:, 0] + EXAGGERATION * d[:, 0],
+                          nodes[:, 1] + EXAGGERATION * d[:, 1])
+        cursor.set_xdata([t_state[k] * 1e3] * 2)
+        clock.set_text(f"t = {t_state[k] * 1e3:.3f} ms")
+        return circles
+
+    update(0)
+    return Animated(fig, ax, circles, pos, len(t_state), update)
+
+
+def write_animation(store_path: str | Path, prefix: str, out: str | Path,
+                    progress: bool = False) -> Path:
+    """Animate the run ``prefix`` (a unique run id prefix) names into ``out`` (.gif),
+    written whole (a temporary beside it, renamed); return the file written."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    from tqdm import tqdm
+
+    from granchain.report.style import pyplot
+
+    path = output_path(out)
+    with Store(store_path) as store:
+        run = state_run(store, store.resolve(prefix))
+    anim = animated(run)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        bar = tqdm(total=anim.frames, unit="frame", disable=not progress, leave=False)
+        movie = FuncAnimation(anim.fig, anim.update, frames=anim.frames, blit=False)
+        with output_files.replaced(path) as tmp:
+            movie.save(tmp, writer=PillowWriter(fps=FPS), dpi=DPI,
+                       progress_callback=lambda i, n: bar.update(1))
+        bar.close()
+    finally:
+        pyplot().close(anim.fig)
+    return path

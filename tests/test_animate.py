@@ -1,0 +1,134 @@
+"""granchain animate (issue 24 item 4): the frames show the stored state."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from PIL import Image, ImageSequence
+from scipy import ndimage
+
+from granchain.models.base import simulate
+from granchain.report.animation import animated, bead_forces
+from granchain.store import Store, StoreWriter
+from granchain.sweep import scene_meta
+from granchain_cli.main import cli
+from tests.scenes import reduced_scene
+
+CASES = {"chain1d": dict(beads__count=8, solver__t_end="1 ms", solver__state_sample_rate="20 kHz"),
+         "dem2d": dict(solver__t_end="0.3 ms", solver__state_sample_rate="20 kHz"),
+         "dem-fe": dict(solver__t_end="0.2 ms", solver__state_sample_rate="20 kHz")}
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory) -> tuple[Path, dict[str, str]]:
+    path = tmp_path_factory.mktemp("animate") / "runs.h5"
+    ids = {}
+    with StoreWriter(path) as writer:
+        for level, overrides in CASES.items():
+            scene = reduced_scene(level, **overrides)
+            writer.write(simulate(scene), scene.to_json(), json.dumps({"level": level}),
+                         scene_meta(scene))
+            ids[level] = scene.run_id
+        plain = reduced_scene("chain1d")
+        writer.write(simulate(plain), plain.to_json(), json.dumps({"level": "plain"}),
+                     scene_meta(plain))
+        ids["plain"] = plain.run_id
+    return path, ids
+
+
+def _disc_centres(frame: Image.Image, height: int, box) -> np.ndarray:
+    """The centres (x, y up, px) and sizes of the saturated discs (the beads) inside the
+    bead axes' pixel box ``box`` of ``frame``."""
+    rgb = np.asarray(frame.convert("RGB")).astype(float)
+    chroma = rgb.max(axis=2) - rgb.min(axis=2)
+    rows = height - np.arange(rgb.shape[0])[:, None]
+    cols = np.arange(rgb.shape[1])[None, :]
+    chroma[~((cols > box.x0) & (cols < box.x1) & (rows > box.y0) & (rows < box.y1))] = 0
+    labels, n = ndimage.label(chroma > 40)
+    centres = np.array(ndimage.center_of_mass(np.ones_like(labels), labels, range(1, n + 1)))
+    sizes = ndimage.sum(np.ones_like(labels), labels, range(1, n + 1))
+    return np.column_stack([centres[:, 1], height - centres[:, 0]]), sizes
+
+
+@pytest.mark.parametrize("level", ["chain1d", "dem2d"])
+def test_the_frames_show_the_stored_bead_positions(store, tmp_path, level):
+    """issue 24 item 4: the GIF has one frame per t_state sample, and in each frame every
+    bead's disc is centred (within 1.5 px) where bead_position at that t_state maps through
+    the axes' transform."""
+    path, ids = store
+    out = tmp_path / f"{level}.gif"
+    r = CliRunner().invoke(cli, ["animate", str(path), ids[level][:10], "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    assert r.output.strip() == str(out)
+    with Store(path) as s:
+        run = s.run(ids[level])
+    anim = animated(run)
+    width, height = anim.fig.canvas.get_width_height()
+    frames = [f.copy() for f in ImageSequence.Iterator(Image.open(out))]
+    assert len(frames) == anim.frames == run.arrays["t_state"].shape[0] > 2
+    n = anim.centres.shape[1]
+    for k in (0, anim.frames // 2, anim.frames - 1):
+        anim.update(k)
+        anim.fig.canvas.draw()  # the equal aspect is applied as the frame is drawn
+        expected = anim.ax.transData.transform(anim.centres[k])
+        found, sizes = _disc_centres(frames[k], height, anim.ax.bbox)
+        big = found[sizes > 0.5 * np.median(sizes)]
+        assert len(big) == n
+        for e in expected:
+            assert np.min(np.hypot(*(big - e).T)) < 1.5
+    assert frames[0].size == (width, height)
+
+
+def test_bead_forces_are_the_larger_of_the_two_contacts():
+    """issue 24 item 4: bead i's colour is max(contact i-1, contact i)."""
+    normal = np.array([[1.0, 5.0, 2.0, 0.0]])
+    assert bead_forces(normal).tolist() == [[5.0, 5.0, 2.0]]
+
+
+def test_dem_fe_draws_the_guides_deformed(store):
+    """issue 24 item 4: dem-fe's guide lines are the reference nodes + 20 x the stored
+    guide_displacement at the frame, and the factor is written on the frame."""
+    path, ids = store
+    with Store(path) as s:
+        run = s.run(ids["dem-fe"])
+    anim = animated(run)
+    k = anim.frames - 1
+    anim.update(k)
+    lines = [ln for ln in anim.ax.lines if ln.get_color() == "k"]
+    assert len(lines) == 2
+    disp = run.arrays["guide_displacement"][k]
+    grey = [ln for ln in anim.ax.lines if ln.get_color() == "0.75"]
+    for g in range(2):
+        np.testing.assert_allclose(lines[g].get_xdata(),
+                                   grey[g].get_xdata() + 20 * disp[g, :, 0], rtol=0, atol=1e-15)
+    assert any(t.get_text() == "guide displacement ×20" for t in anim.ax.texts)
+
+
+def test_the_refusals_are_one_line(store, tmp_path):
+    """issue 24 item 4: no state histories, an unknown run, a suffix other than .gif: one
+    line, exit 2, no file."""
+    path, ids = store
+    runner = CliRunner()
+    r = runner.invoke(cli, ["animate", str(path), ids["plain"][:10], "-o", str(tmp_path / "a.gif")])
+    assert r.exit_code == 2
+    assert r.output.strip().endswith(
+        f"run {ids['plain']} has no state histories: sweep it with solver.state_sample_rate "
+        "set, e.g. --set solver.state_sample_rate=100kHz")
+    r = runner.invoke(cli, ["animate", str(path), "zzzz", "-o", str(tmp_path / "a.gif")])
+    assert r.exit_code == 2 and len(r.output.strip().splitlines()) == 1
+    assert "zzzz" in r.output
+    chain = ids["chain1d"][:10]
+    r = runner.invoke(cli, ["animate", str(path), chain, "-o", str(tmp_path / "a.png")])
+    assert r.exit_code == 2
+    assert r.output.strip().endswith(f"-o {tmp_path / 'a.png'}: expected a file ending in .gif "
+                                     "(or .mp4), got .png")
+    r = runner.invoke(cli, ["animate", str(path), chain, "-o", str(tmp_path / "a.mp4")])
+    assert r.exit_code == 2
+    assert r.output.strip().endswith(
+        f"-o {tmp_path / 'a.mp4'}: .mp4 needs an ffmpeg binary, which granchain does not pin "
+        "(no imageio-ffmpeg in requirements.lock): write a .gif")
+    assert not list(tmp_path.iterdir())
