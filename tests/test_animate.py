@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from matplotlib import colormaps
 from PIL import Image, ImageSequence
 from scipy import ndimage
 
@@ -58,7 +59,7 @@ def _disc_centres(frame: Image.Image, height: int, box) -> np.ndarray:
 def test_the_frames_show_the_stored_bead_positions(store, tmp_path, level):
     """issue 24 item 4: the GIF has one frame per t_state sample, and in each frame every
     bead's disc is centred (within 1.5 px) where bead_position at that t_state maps through
-    the axes' transform."""
+    the axes' transform, filled with viridis at its larger contact force then."""
     path, ids = store
     out = tmp_path / f"{level}.gif"
     r = CliRunner().invoke(cli, ["animate", str(path), ids[level][:10], "-o", str(out)])
@@ -78,8 +79,14 @@ def test_the_frames_show_the_stored_bead_positions(store, tmp_path, level):
         found, sizes = _disc_centres(frames[k], height, anim.ax.bbox)
         big = found[sizes > 0.5 * np.median(sizes)]
         assert len(big) == n
-        for e in expected:
+        rgb = np.asarray(frames[k].convert("RGB")).astype(float)
+        force = bead_forces(run.arrays["contact_normal_force"])
+        cmap, top = colormaps["viridis"], force.max()
+        for i, e in enumerate(expected):
             assert np.min(np.hypot(*(big - e).T)) < 1.5
+            # its fill: the colour of its larger contact force at this frame's t_state
+            colour = rgb[int(round(height - e[1])), int(round(e[0]))] / 255
+            assert np.abs(colour - np.asarray(cmap(force[k, i] / top))[:3]).max() < 0.06
     assert frames[0].size == (width, height)
 
 
@@ -131,4 +138,8 @@ def test_the_refusals_are_one_line(store, tmp_path):
     assert r.output.strip().endswith(
         f"-o {tmp_path / 'a.mp4'}: .mp4 needs an ffmpeg binary, which granchain does not pin "
         "(no imageio-ffmpeg in requirements.lock): write a .gif")
+    r = runner.invoke(cli, ["animate", str(path), chain, "-o", str(tmp_path / "a.gif"),
+                            "--exaggeration", "0"])
+    assert r.exit_code == 2
+    assert r.output.strip().endswith("--exaggeration: expected a positive number, got 0")
     assert not list(tmp_path.iterdir())

@@ -14,7 +14,10 @@ from granchain_cli.options import OneLineCommand, store_argument
 @click.argument("run_id")
 @click.option("-o", "--output", "out", type=click.Path(dir_okay=False), required=True,
               help="The animation file: .gif (.mp4 is refused: no pinned ffmpeg).")
-def command(store, run_id, out) -> None:
+@click.option("--exaggeration", type=float, default=20.0, show_default=True,
+              help="dem-fe: the guides' displacement is drawn times this (stated on "
+                   "the frame).")
+def command(store, run_id, out, exaggeration) -> None:
     """Animate one run's state histories (solver.state_sample_rate): the beads to scale,
     coloured by their larger contact normal force (N), dem-fe's guides deformed (the
     displacement exaggerated, the factor on the frame), the sensor force with a cursor.
@@ -24,4 +27,5 @@ def command(store, run_id, out) -> None:
     """
     from granchain.report.animation import write_animation
 
-    click.echo(str(write_animation(store, run_id, out, progress=sys.stderr.isatty())))
+    click.echo(str(write_animation(store, run_id, out, progress=sys.stderr.isatty(),
+                                    exaggeration=exaggeration)))

@@ -70,8 +70,9 @@ def bead_forces(normal: np.ndarray) -> np.ndarray:
     return np.maximum(normal[:, :-1], normal[:, 1:])
 
 
-def animated(run: StoredRun) -> Animated:
-    """The figure of ``run`` (with state histories) and its frame update."""
+def animated(run: StoredRun, exaggeration: float = EXAGGERATION) -> Animated:
+    """The figure of ``run`` (with state histories) and its frame update; dem-fe's guide
+    displacement drawn x ``exaggeration``."""
     from matplotlib.patches import Circle
 
     from granchain.assembly import assemble
@@ -94,9 +95,17 @@ def animated(run: StoredRun) -> Animated:
                                        gridspec_kw={"width_ratios": [1, 1.4]})
         ax.set_aspect("equal")
         ax.grid(False)
+        disp = a.get("guide_displacement")
+        ref = ([nodes for nodes, _ in scene_geometry(scene).guides]
+               if scene.solver.model != "chain1d" else [])
+        # the limits hold every bead and every guide line drawn, in every frame
+        drawn = [pos.reshape(-1, 2)] + ref + (
+            [(np.asarray(ref)[None] + exaggeration * np.asarray(disp)).reshape(-1, 2)]
+            if disp is not None else [])
+        lo, hi = np.vstack(drawn).min(axis=0), np.vstack(drawn).max(axis=0)
         r = float(radius.max())
-        ax.set_xlim(pos[..., 0].min() - 2 * r, pos[..., 0].max() + 2 * r)
-        ax.set_ylim(pos[..., 1].min() - 2 * r, pos[..., 1].max() + 2 * r)
+        ax.set_xlim(lo[0] - 2 * r, hi[0] + 2 * r)
+        ax.set_ylim(lo[1] - 2 * r, hi[1] + 2 * r)
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)" if a["bead_position"].ndim == 3 else "z (m)")
         cmap = plt.get_cmap("viridis")
@@ -107,16 +116,13 @@ def animated(run: StoredRun) -> Animated:
         fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax,
                      label="bead's largest contact force (N)", fraction=0.08)
         guides = []
-        disp = a.get("guide_displacement")
-        if scene.solver.model != "chain1d":
-            ref = [nodes for nodes, _ in scene_geometry(scene).guides]
-            for nodes in ref:
-                ax.plot(nodes[:, 0], nodes[:, 1], color="0.75", lw=0.6)
-            if disp is not None:
-                guides = [(ref[g], ax.plot(ref[g][:, 0], ref[g][:, 1], color="k", lw=0.8)[0])
-                          for g in range(len(ref))]
-                ax.text(0.02, 0.01, f"guide displacement ×{EXAGGERATION:g}",
-                        transform=ax.transAxes, fontsize=6)
+        for nodes in ref:
+            ax.plot(nodes[:, 0], nodes[:, 1], color="0.75", lw=0.6)
+        if disp is not None:
+            guides = [(ref[g], ax.plot(ref[g][:, 0], ref[g][:, 1], color="k", lw=0.8)[0])
+                      for g in range(len(ref))]
+            ax.text(0.02, 0.01, f"guide displacement ×{exaggeration:g}",
+                    transform=ax.transAxes, fontsize=6)
         clock = ax.set_title(f"t = {t_state[0] * 1e3:.3f} ms")  # laid out with its text
         t = np.asarray(a["t"]) * 1e3
         ax_f.plot(t, np.asarray(a["sensor_force"]), lw=0.8)
@@ -131,8 +137,8 @@ def animated(run: StoredRun) -> Animated:
             c.set_facecolor(cmap(norm(force[k, i])))
         for g, (nodes, line) in enumerate(guides):
             d = np.asarray(disp[k, g])
-            line.set_data(nodes[:, 0] + EXAGGERATION * d[:, 0],
-                          nodes[:, 1] + EXAGGERATION * d[:, 1])
+            line.set_data(nodes[:, 0] + exaggeration * d[:, 0],
+                          nodes[:, 1] + exaggeration * d[:, 1])
         cursor.set_xdata([t_state[k] * 1e3] * 2)
         clock.set_text(f"t = {t_state[k] * 1e3:.3f} ms")
         return circles
@@ -142,9 +148,11 @@ def animated(run: StoredRun) -> Animated:
 
 
 def write_animation(store_path: str | Path, prefix: str, out: str | Path,
-                    progress: bool = False) -> Path:
+                    progress: bool = False, exaggeration: float = EXAGGERATION) -> Path:
     """Animate the run ``prefix`` (a unique run id prefix) names into ``out`` (.gif),
     written whole (a temporary beside it, renamed); return the file written."""
+    if not (np.isfinite(exaggeration) and exaggeration > 0):
+        raise AnimationError(f"--exaggeration: expected a positive number, got {exaggeration:g}")
     from matplotlib.animation import FuncAnimation, PillowWriter
     from tqdm import tqdm
 
@@ -153,7 +161,7 @@ def write_animation(store_path: str | Path, prefix: str, out: str | Path,
     path = output_path(out)
     with Store(store_path) as store:
         run = state_run(store, store.resolve(prefix))
-    anim = animated(run)
+    anim = animated(run, exaggeration)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         bar = tqdm(total=anim.frames, unit="frame", disable=not progress, leave=False)
