@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import imageio_ffmpeg
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -49,19 +50,36 @@ def _disc_centres(frame: Image.Image, height: int, box) -> np.ndarray:
     rows = height - np.arange(rgb.shape[0])[:, None]
     cols = np.arange(rgb.shape[1])[None, :]
     chroma[~((cols > box.x0) & (cols < box.x1) & (rows > box.y0) & (rows < box.y1))] = 0
-    labels, n = ndimage.label(chroma > 40)
+    luma = rgb @ np.array([0.299, 0.587, 0.114])  # full resolution in H.264's 4:2:0
+    disc = (chroma > 40) & (luma < 235)  # coloured, and not the white edge
+    # eroded by a pixel: an MP4's blur can bridge the white edge parting two beads
+    labels, n = ndimage.label(ndimage.binary_erosion(disc, iterations=2))
     centres = np.array(ndimage.center_of_mass(np.ones_like(labels), labels, range(1, n + 1)))
     sizes = ndimage.sum(np.ones_like(labels), labels, range(1, n + 1))
     return np.column_stack([centres[:, 1], height - centres[:, 0]]), sizes
 
 
-@pytest.mark.parametrize("level", ["chain1d", "dem2d"])
-def test_the_frames_show_the_stored_bead_positions(store, tmp_path, level):
-    """issue 24 item 4: the GIF has one frame per t_state sample, and in each frame every
-    bead's disc is centred (within 1.5 px) where bead_position at that t_state maps through
-    the axes' transform, filled with viridis at its larger contact force then."""
+def _frames(out: Path) -> list[Image.Image]:
+    if out.suffix == ".gif":
+        return [f.copy() for f in ImageSequence.Iterator(Image.open(out))]
+    reader = imageio_ffmpeg.read_frames(str(out))  # the pinned wheel's ffmpeg decodes it
+    size = next(reader)["size"]
+    return [Image.frombytes("RGB", size, bytes(f)) for f in reader]
+
+
+# the largest colour difference (0..1) a frame's encoding leaves: a GIF's 256-colour
+# palette, an H.264 MP4's lossy 4:2:0 chroma
+TOLERANCE = {".gif": 0.06, ".mp4": 0.12}
+
+
+@pytest.mark.parametrize("level,suffix", [("chain1d", ".gif"), ("dem2d", ".gif"),
+                                          ("chain1d", ".mp4")])
+def test_the_frames_show_the_stored_bead_positions(store, tmp_path, level, suffix):
+    """issue 24 item 4: the GIF (and the MP4) has one frame per t_state sample, and in each
+    frame every bead's disc is centred (within 1.5 px) where bead_position at that t_state
+    maps through the axes' transform, filled with viridis at its larger contact force then."""
     path, ids = store
-    out = tmp_path / f"{level}.gif"
+    out = tmp_path / f"{level}{suffix}"
     r = CliRunner().invoke(cli, ["animate", str(path), ids[level][:10], "-o", str(out)])
     assert r.exit_code == 0, r.output
     assert r.output.strip() == str(out)
@@ -69,7 +87,7 @@ def test_the_frames_show_the_stored_bead_positions(store, tmp_path, level):
         run = s.run(ids[level])
     anim = animated(run)
     width, height = anim.fig.canvas.get_width_height()
-    frames = [f.copy() for f in ImageSequence.Iterator(Image.open(out))]
+    frames = _frames(out)
     assert len(frames) == anim.frames == run.arrays["t_state"].shape[0] > 2
     n = anim.centres.shape[1]
     for k in (0, anim.frames // 2, anim.frames - 1):
@@ -86,7 +104,8 @@ def test_the_frames_show_the_stored_bead_positions(store, tmp_path, level):
             assert np.min(np.hypot(*(big - e).T)) < 1.5
             # its fill: the colour of its larger contact force at this frame's t_state
             colour = rgb[int(round(height - e[1])), int(round(e[0]))] / 255
-            assert np.abs(colour - np.asarray(cmap(force[k, i] / top))[:3]).max() < 0.06
+            want = np.asarray(cmap(force[k, i] / top))[:3]
+            assert np.abs(colour - want).max() < TOLERANCE[suffix]
     assert frames[0].size == (width, height)
 
 
@@ -116,8 +135,8 @@ def test_dem_fe_draws_the_guides_deformed(store):
 
 
 def test_the_refusals_are_one_line(store, tmp_path):
-    """issue 24 item 4: no state histories, an unknown run, a suffix other than .gif: one
-    line, exit 2, no file."""
+    """issue 24 item 4: no state histories, an unknown run, a suffix other than .gif or
+    .mp4, an exaggeration not positive: one line, exit 2, no file."""
     path, ids = store
     runner = CliRunner()
     r = runner.invoke(cli, ["animate", str(path), ids["plain"][:10], "-o", str(tmp_path / "a.gif")])
@@ -132,12 +151,7 @@ def test_the_refusals_are_one_line(store, tmp_path):
     r = runner.invoke(cli, ["animate", str(path), chain, "-o", str(tmp_path / "a.png")])
     assert r.exit_code == 2
     assert r.output.strip().endswith(f"-o {tmp_path / 'a.png'}: expected a file ending in .gif "
-                                     "(or .mp4), got .png")
-    r = runner.invoke(cli, ["animate", str(path), chain, "-o", str(tmp_path / "a.mp4")])
-    assert r.exit_code == 2
-    assert r.output.strip().endswith(
-        f"-o {tmp_path / 'a.mp4'}: .mp4 needs an ffmpeg binary, which granchain does not pin "
-        "(no imageio-ffmpeg in requirements.lock): write a .gif")
+                                     "or .mp4, got .png")
     r = runner.invoke(cli, ["animate", str(path), chain, "-o", str(tmp_path / "a.gif"),
                             "--exaggeration", "0"])
     assert r.exit_code == 2

@@ -22,6 +22,7 @@ COMMANDS = [
     (["calibrate"], "CONFIG DATA"),
     (["compare"], "STORE OTHER"),
     (["plot"], "STORE RUN_IDS..."),
+    (["animate"], "STORE RUN_ID"),
     (["report"], "STORE"),
     (["show"], "STORE [RUN_ID]"),
     (["export"], "STORE [RUN_ID]"),

@@ -140,6 +140,7 @@ EVERY_COMMAND = {
     "compare": ["compare", "STORE", "STORE"], "plot": ["plot", "STORE", "0"],
     "calibrate": ["calibrate", "CONFIG", "DATA", "--fit", "contact.alpha_n=0.001:0.1"],
     "store pack": ["store", "pack", "STORE", "OUT/p.h5"],
+    "animate": ["animate", "STORE", "0", "-o", "OUT/a.gif"],
 }
 
 

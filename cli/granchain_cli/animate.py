@@ -1,4 +1,4 @@
-"""granchain animate STORE RUN_ID -o FILE.gif: a run's stored state as an animation."""
+"""granchain animate STORE RUN_ID -o FILE.gif|FILE.mp4: a run's stored state animated."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ from granchain_cli.options import OneLineCommand, store_argument
 @store_argument
 @click.argument("run_id")
 @click.option("-o", "--output", "out", type=click.Path(dir_okay=False), required=True,
-              help="The animation file: .gif (.mp4 is refused: no pinned ffmpeg).")
+              help="The animation file: .gif, or .mp4 (H.264, the pinned imageio-ffmpeg's "
+                   "ffmpeg).")
 @click.option("--exaggeration", type=float, default=20.0, show_default=True,
               help="dem-fe: the guides' displacement is drawn times this (stated on "
                    "the frame).")

@@ -2,8 +2,9 @@
 each coloured by its larger contact normal force (viridis, a colorbar in N); on dem-fe the
 guides' deformed shape (reference line + displacement x an exaggeration stated on the
 frame); beside it the sensor force with a cursor at the frame's time, the time shown.
-One frame per stored ``t_state`` sample (docs/store.md, *State histories*). GIF only
-(PillowWriter): MP4 needs an ffmpeg binary the lock does not pin."""
+One frame per stored ``t_state`` sample (docs/store.md, *State histories*). GIF through
+PillowWriter; MP4 through FFMpegWriter with the ffmpeg binary of the pinned imageio-ffmpeg
+wheel (not whatever ffmpeg the PATH holds)."""
 
 from __future__ import annotations
 
@@ -43,17 +44,25 @@ class Animated:
 
 
 def output_path(out: str | Path) -> Path:
-    """The animation's file; AnimationError for a suffix other than .gif (.mp4: refused,
-    no pinned ffmpeg)."""
+    """The animation's file; AnimationError for a suffix other than .gif or .mp4."""
     path = Path(out)
-    suffix = path.suffix.lower()
-    if suffix == ".mp4":
-        raise AnimationError(f"-o {out}: .mp4 needs an ffmpeg binary, which granchain does "
-                             "not pin (no imageio-ffmpeg in requirements.lock): write a .gif")
-    if suffix != ".gif":
-        raise AnimationError(f"-o {out}: expected a file ending in .gif (or .mp4), "
+    if path.suffix.lower() not in (".gif", ".mp4"):
+        raise AnimationError(f"-o {out}: expected a file ending in .gif or .mp4, "
                              f"got {path.suffix or 'no suffix'}")
     return path
+
+
+def writer(path: Path):
+    """PillowWriter for a .gif, FFMpegWriter (H.264, the pinned wheel's ffmpeg) for .mp4."""
+    from matplotlib import rcParams
+    from matplotlib.animation import FFMpegWriter, PillowWriter
+
+    if path.suffix.lower() == ".gif":
+        return PillowWriter(fps=FPS)
+    import imageio_ffmpeg
+
+    rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
+    return FFMpegWriter(fps=FPS, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
 
 
 def state_run(store: Store, run_id: str) -> StoredRun:
@@ -153,7 +162,7 @@ def write_animation(store_path: str | Path, prefix: str, out: str | Path,
     written whole (a temporary beside it, renamed); return the file written."""
     if not (np.isfinite(exaggeration) and exaggeration > 0):
         raise AnimationError(f"--exaggeration: expected a positive number, got {exaggeration:g}")
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.animation import FuncAnimation
     from tqdm import tqdm
 
     from granchain.report.style import pyplot
@@ -167,7 +176,7 @@ def write_animation(store_path: str | Path, prefix: str, out: str | Path,
         bar = tqdm(total=anim.frames, unit="frame", disable=not progress, leave=False)
         movie = FuncAnimation(anim.fig, anim.update, frames=anim.frames, blit=False)
         with output_files.replaced(path) as tmp:
-            movie.save(tmp, writer=PillowWriter(fps=FPS), dpi=DPI,
+            movie.save(tmp, writer=writer(path), dpi=DPI,
                        progress_callback=lambda i, n: bar.update(1))
         bar.close()
     finally:
