@@ -856,6 +856,9 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
     half_step = Dem2dVelocities(vel, omg, gv)
     u_start = deflection_start(monitor, u)
     beads = model.bodies.beads
+    # contiguous copies of the per-bead inverses: the loop reads them every step
+    inv_m = beads[:, BEAD_INVERSE_MASS].copy()
+    inv_i = beads[:, BEAD_INVERSE_INERTIA].copy()
     inv_ms = 1.0 / model.bodies.striker_mass
 
     fs = dem2d_forces(model, state, half_step, 0.0, work, laws, guide_laws)
@@ -917,6 +920,8 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
     kf = 1
     ks = 1
     half = 0.5 * dt
+    to_fast = fast_every
+    to_slow = slow_every
     for step in range(1, n_steps + 1):
         for i in range(nb):
             vel[i, 0] += half * acc[i, 0]
@@ -965,9 +970,9 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
                           - deflection_sin * (u[deflection_dof + 1] - u_start_lateral))
             max_deflection = max(max_deflection, abs(deflection))
         for i in range(nb):
-            acc[i, 0] = fb[i, 0] * beads[i, BEAD_INVERSE_MASS]
-            acc[i, 1] = fb[i, 1] * beads[i, BEAD_INVERSE_MASS]
-            alp[i] = tb[i] * beads[i, BEAD_INVERSE_INERTIA]
+            acc[i, 0] = fb[i, 0] * inv_m[i]
+            acc[i, 1] = fb[i, 1] * inv_m[i]
+            alp[i] = tb[i] * inv_i[i]
             vel[i, 0] += half * acc[i, 0]
             vel[i, 1] += half * acc[i, 1]
             omg[i] += half * alp[i]
@@ -989,7 +994,13 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
         p_old[1] = pw[POWER_TANGENTIAL]
         p_old[2] = pw[POWER_STRUCTURAL]
         accumulate_by_contact(diss_by_contact, p_old_by_contact, pw, half)
-        if kf < n_fast and step % fast_every == 0:
+        # countdowns, not step % every: an integer division each step costs more
+        to_fast -= 1
+        fast_row = to_fast == 0
+        if fast_row:
+            to_fast = fast_every
+        to_slow -= 1
+        if kf < n_fast and fast_row:
             record_fast(out, kf, fn_out)
             if sensor:
                 out_fast[kf, FAST_SIGNAL] = -k_s * cap_w  # core.sensor.cap_signal
@@ -997,7 +1008,8 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
                 if kf % states.every == 0:
                     record_state(states, kf // states.every, pos, vel, omg, u, work)
             kf += 1
-        if step % slow_every == 0:
+        if to_slow == 0:
+            to_slow = slow_every
             cap[CAP_DISPLACEMENT] = cap_w
             cap[CAP_VELOCITY] = cap_v
             dem2d_energy(model, state, work, en, laws, guide_laws)
