@@ -3,28 +3,42 @@ LAMMPS: the assembly's per-contact Hertz coefficients, effective radii and conta
 the config's ``beads.radius: {taper: q, first: R}`` against the closed form of a geometric
 taper, its masses against the density, its Tsuji coefficients and their LAMMPS restitution
 against the two conventions, the granchain run's energy, and the LAMMPS input it writes
-against the same chain (issue 23 item 7).
+against the same chain (issue 23 item 7); every contact's force rebuilt from per-atom
+z-forces, the LAMMPS input asking for them, and, where .venv-lammps exists (make
+bench-lammps builds it; CI has none), the leading pulse's decay per bead against LAMMPS's
+(issue 24 item 2).
 """
 
 from __future__ import annotations
 
 import math
 import re
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from benchmarks.lammps_tapered import (
-    LEVEL,
+from benchmarks.lammps_chain import (
     STRIKER_SPHERE_RADIUS,
-    granchain_wall_force,
+    body_atom_ids,
+    contact_forces_from_atoms,
     lammps_input,
     lammps_restitution,
+    run_lammps,
+    wave_of,
+)
+from benchmarks.lammps_tapered import (
+    DECAY_TOLERANCE,
+    LEVEL,
+    ROOT,
+    granchain_wall_force,
     simulate,
     tapered_scene,
 )
 from granchain.assembly import LAW_HERTZ_A, LAW_TSUJI, assemble
 from granchain.models.chain1d import build_chain
+from granchain.quantities import AnalysisInputs, derive
 
 # benchmarks/lammps_tapered.yaml's steel_440c, written out: the closed form must not read
 # the code's
@@ -161,3 +175,91 @@ def test_granchain_side_conserves_energy_and_samples_as_lammps_prints():
     assert 0.1e-3 < arrival < force.argmax() * 1e-7
     half, _ = granchain_wall_force(tapered_scene(refine=2))
     assert np.abs(half - force).max() < 1e-5 * force.max()
+
+
+def _atom_forces(forces: np.ndarray) -> np.ndarray:
+    """The z-force on each LAMMPS atom id 1..N + 1 of a 1-D chain whose contact c (0..N)
+    pushes with forces[:, c], summed pair by pair as LAMMPS does: contact c pushes body c
+    (the striker, bead c) up and bead c + 1 down; the wall contact N pushes bead N up."""
+    n = forces.shape[1] - 1
+    atom = np.zeros_like(forces)  # column k: atom id k + 1
+    ids = body_atom_ids(n)  # body j (the striker, beads 1..N) -> atom id
+    for c in range(n + 1):
+        atom[:, ids[c] - 1] += forces[:, c]
+        if c < n:
+            atom[:, ids[c + 1] - 1] -= forces[:, c]
+    return atom
+
+
+def test_contact_forces_rebuilt_from_per_atom_forces_are_exact():
+    """issue 24 item 2: the running sum from the striker contact of the bodies' z-forces
+    (summed pair by pair, in LAMMPS's atom ids, read back in body order) gives every
+    contact's force back to round-off, on random forces of a 7-bead chain and on the
+    tapered chain's own ``contact_forces`` (granchain's run): 1e-13 of each contact's peak;
+    the last is the wall force, and the rebuilt histories give granchain's wave analysis
+    the run's own derived decay per bead (wave_decay_per_bead) to 1e-12."""
+    rng = np.random.default_rng(24)
+    synthetic = rng.uniform(0.0, 300.0, size=(50, 8))
+    scene = tapered_scene()
+    run = simulate(scene, LEVEL)
+    h = run.histories
+    for forces in (synthetic, h["contact_forces"]):
+        n = forces.shape[1] - 1
+        atoms = _atom_forces(forces)
+        body = atoms[:, [i - 1 for i in body_atom_ids(n)]]  # as the fix print's columns
+        rebuilt = contact_forces_from_atoms(body)
+        peak = np.abs(forces).max(axis=0)
+        assert (np.abs(rebuilt - forces).max(axis=0) <= 1e-13 * peak).all()
+    np.testing.assert_allclose(rebuilt[:, -1], h["sensor_force"], rtol=0, atol=1e-13 * peak[-1])
+    derived = derive(h, AnalysisInputs.of_scene(scene))["wave_decay_per_bead"]
+    assert wave_of(scene, h["t"], rebuilt).decay == pytest.approx(derived, rel=1e-12)
+    assert wave_of(scene, h["t"], h["contact_forces"]).decay == derived
+    assert derived < 0.0  # the pulse weakens down a decreasing taper
+
+
+def test_lammps_input_prints_every_body_force_at_the_sample_stride():
+    """issue 24 item 2: the LAMMPS input prints, at the level's sample stride, the step, the
+    wall force and the z-force of atom ids N + 1 (the striker), 1..N in that order, and the
+    atoms were created with those ids (the i-th create_atoms is bead i of type i at bead
+    i's height, the striker last); the map that fz[id] needs is on, and the print comes
+    after the wall fix (its forces hold the wall's)."""
+    scene = tapered_scene()
+    n = assemble(scene).count
+    text = lammps_input(scene, "out.txt")
+    line = re.search(r'fix out all print (\d+) "(.*)" file out.txt screen no', text)
+    assert int(line[1]) == LEVEL.plan(scene).strides["t"] == 10
+    fields = line[2].split()
+    assert fields[:2] == ["$(step)", "$(v_wall_force:%.17g)"]
+    assert fields[2:] == [f"$(fz[{i}]:%.17g)" for i in [n + 1, *range(1, n + 1)]]
+    created = re.findall(r"create_atoms (\d+) single 0 0 (\S+)", text)
+    assert [int(t) for t, _ in created] == [*range(1, n + 1), n + 1]
+    assert "atom_modify map array" in text
+    assert text.index("fix wall all wall/gran") < text.index("fix out all print")
+    short = lammps_input(scene, "out.txt", steps=500)
+    assert re.search(r"^run (\d+)$", short, re.M)[1] == "500"
+
+
+LMP = ROOT / ".venv-lammps" / "bin" / "lmp"
+
+
+@pytest.mark.skipif(not LMP.exists(), reason="no .venv-lammps (make bench-lammps builds it)")
+def test_tapered_decay_per_bead_against_lammps():
+    """issue 24 item 2: on the tapered chain, pure Hertz at equal dt, granchain's wave
+    analysis of LAMMPS's every-contact forces (rebuilt from its per-atom z-forces) gives
+    granchain's leading-pulse decay per bead within 2 % (the must-show; measured: equal to
+    the printed digits), every contact's amplitude within 1e-9 and every contact's history
+    within 1e-6 of its peak (measured: 2.6e-9); the rebuilt wall contact is LAMMPS's own
+    wall force to 1e-9 of its peak."""
+    scene = tapered_scene()
+    h = simulate(scene, LEVEL).histories
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "forces.txt"
+        lammps = run_lammps(str(LMP), lammps_input(scene, str(out)), out)
+    assert lammps.step.tolist() == list(range(0, 120_001, 10))
+    ours = wave_of(scene, h["t"], h["contact_forces"])
+    theirs = wave_of(scene, h["t"], lammps.contact_forces)
+    assert abs(theirs.decay - ours.decay) <= DECAY_TOLERANCE * abs(ours.decay)
+    np.testing.assert_allclose(theirs.amplitude, ours.amplitude, rtol=1e-9)
+    peak = np.abs(h["contact_forces"]).max(axis=0)
+    assert (np.abs(lammps.contact_forces - h["contact_forces"]).max(axis=0) < 1e-6 * peak).all()
+    assert np.abs(lammps.contact_forces[:, -1] - lammps.wall_force).max() < 1e-9 * peak[-1]
