@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 LOCK   := requirements.lock
 
-.PHONY: install lock test demo bench bench-store bench-deflection bench-lammps sobol lint clean
+.PHONY: install lock test demo bench bench-store bench-deflection bench-lammps bench-peers sobol lint clean
 
 # The exact versions of requirements.lock, every one (pip, the build backend, every runtime
 # and test dependency), into a venv emptied first (--clear: nothing of an older lock stays):
@@ -62,8 +62,8 @@ bench-deflection: $(STAMP)
 	$(BIN)/python benchmarks/deflection_ensemble.py --strikers heavy --replicas-heavy 100 --settings "default,dt/4"
 	$(BIN)/python benchmarks/deflection_ensemble.py --strikers heavy --replicas-heavy 800 --settings "default,mesh x2"
 
-# A tapered chain's wall force against LAMMPS (docs/accuracy.md, "A tapered chain against
-# LAMMPS"): LAMMPS's PyPI wheel with its mpi extra and the mpich wheel that extra brings
+# A tapered chain's wall force and leading pulse against LAMMPS (docs/accuracy.md, "A
+# tapered chain against LAMMPS"): LAMMPS's PyPI wheel with its mpi extra and the mpich wheel that extra brings
 # (libmpi.so.12, which the wheel's lmp puts on its library path), pinned, in a venv of its
 # own, run serially by benchmarks/lammps_tapered.py (about 1 min with the download). Not CI.
 LAMMPS_VENV := .venv-lammps
@@ -76,6 +76,12 @@ $(LAMMPS_VENV)/.installed:
 
 bench-lammps: $(STAMP) $(LAMMPS_VENV)/.installed
 	$(BIN)/python benchmarks/lammps_tapered.py --lmp $(LAMMPS_VENV)/bin/lmp
+
+# the paper's straight chain in LAMMPS and in chain1d, one run: CPU cost per step (by the
+# difference of two run lengths) and per run, and the histories' difference (issue 25 item 5;
+# docs/performance.md, "Side by side with LAMMPS")
+bench-peers: $(STAMP) $(LAMMPS_VENV)/.installed
+	$(BIN)/python benchmarks/lammps_peers.py --lmp $(LAMMPS_VENV)/bin/lmp
 
 # Sobol' indices of the energy ratio and the maximum deflection at Delta = 40.5 mm, light and
 # heavy strikers (configs/paper_sobol.yaml: Saltelli N = 64, D = 9, N (D + 2) = 704 rows per

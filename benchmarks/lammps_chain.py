@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import resource
 import subprocess
 import time
@@ -76,14 +77,21 @@ def body_atom_ids(count: int) -> list[int]:
     return [count + 1, *range(1, count + 1)]
 
 
+# what a LAMMPS run writes at the sample stride: ``print`` the step, the wall force and
+# every body's z-force (fix print: what the comparisons read); ``dump`` every atom's id and
+# z-force (dump custom: LAMMPS's cheapest per-atom text output, for the cost only); ``none``
+LAMMPS_OUTPUTS = ("print", "dump", "none")
+
+
 def lammps_input(scene: Scene, out: str, modulus_factor: float = 1.0,
-                 steps: int | None = None) -> str:
+                 steps: int | None = None, output: str = "print") -> str:
     """The LAMMPS input of ``scene``'s chain, run at the level's dt for the level's steps
     (or ``steps``), printing at the level's sample stride into ``out`` the step, the wall
-    force and every body's z-force (module docstring). ``modulus_factor`` scales the beads'
-    E on the LAMMPS side only: the comparison's own sensitivity. The scene's alpha_n > 0:
-    Tsuji damping on every contact (``damping coeff_restitution`` at
-    lammps_restitution(alpha), ``limit_damping``: a contact never pulls, as granchain's)."""
+    force and every body's z-force (module docstring; ``output``: LAMMPS_OUTPUTS).
+    ``modulus_factor`` scales the beads' E on the LAMMPS side only: the comparison's own
+    sensitivity. The scene's alpha_n > 0: Tsuji damping on every contact (``damping
+    coeff_restitution`` at lammps_restitution(alpha), ``limit_damping``: a contact never
+    pulls, as granchain's)."""
     x = assemble(scene)
     plan = LEVEL.plan(scene)
     n = x.count
@@ -105,7 +113,15 @@ def lammps_input(scene: Scene, out: str, modulus_factor: float = 1.0,
     if alpha > 0:
         damp = _num(lammps_restitution(alpha))
         no_friction = f"damping coeff_restitution {no_friction} limit_damping"
+    if output not in LAMMPS_OUTPUTS:
+        raise ValueError(f"lammps_input: output {output!r}, not one of {LAMMPS_OUTPUTS}")
     body_forces = " ".join(f"$(fz[{i}]:%.17g)" for i in body_atom_ids(n))
+    stride = plan.strides["t"]
+    writes = {"print": [f'fix out all print {stride} "$(step) $(v_wall_force:%.17g) '
+                        f'{body_forces}" file {out} screen no'],
+              "dump": [f"dump out all custom {stride} {out} id fz",
+                       "dump_modify out sort id format float %.17g"],
+              "none": []}[output]
     lines = [
         "units si", "atom_style sphere", "dimension 3", "boundary f f f",
         "atom_modify map array",
@@ -135,8 +151,7 @@ def lammps_input(scene: Scene, out: str, modulus_factor: float = 1.0,
               "variable wall_force equal c_wall_force",
               f"timestep {_num(plan.dt)}",
               # after fix wall: the printed forces hold the wall's
-              f'fix out all print {plan.strides["t"]} "$(step) $(v_wall_force:%.17g) '
-              f'{body_forces}" file {out} screen no',
+              *writes,
               "thermo 0",
               f"run {plan.steps if steps is None else steps}"]
     return "\n".join(lines) + "\n"
@@ -157,11 +172,14 @@ class LammpsRun:
     wall_force: np.ndarray  # N: the fix wall/gran's own sum
     contact_forces: np.ndarray  # N, samples x contacts 0..N (contact_forces_from_atoms)
     cpu_time: float  # s: user + system of the lmp process (start-up included)
-    wall_time: float  # s
+    wall_time: float  # s: of the lmp process
+    loop_time: float  # s: LAMMPS's own timer of its run loop (wall clock, no start-up)
 
 
-def run_lammps(lmp: str, script: str, out: Path) -> LammpsRun:
-    """Run ``script`` with the ``lmp`` of .venv-lammps, serially, one OpenMP thread."""
+def run_lammps(lmp: str, script: str, out: Path, read: bool = True) -> LammpsRun:
+    """Run ``script`` with the ``lmp`` of .venv-lammps, serially, one OpenMP thread; with
+    ``read`` (a script of output ``print``) read back what it printed into ``out``, else
+    (a timing) only its costs."""
     inp = out.with_suffix(".in")
     inp.write_text(script)
     out.unlink(missing_ok=True)  # a file of an earlier run is no answer
@@ -172,13 +190,15 @@ def run_lammps(lmp: str, script: str, out: Path) -> LammpsRun:
                           env=env, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if done.returncode != 0 or not out.exists():
+    if done.returncode != 0 or (read and not out.exists()):
         raise RuntimeError(f"LAMMPS failed ({done.returncode}): {done.stdout[-2000:]}"
                            f"{done.stderr[-2000:]}")
-    data = np.loadtxt(out, comments="#", ndmin=2)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    loop = re.search(r"^Loop time of (\S+) on 1 procs", done.stdout, re.M)
+    data = np.loadtxt(out, comments="#", ndmin=2) if read else np.zeros((0, 2))
     return LammpsRun(data[:, 0].astype(np.int64), data[:, 1],
-                     contact_forces_from_atoms(data[:, 2:]), cpu, wall)
+                     contact_forces_from_atoms(data[:, 2:]), cpu, wall,
+                     float(loop[1]) if loop else math.nan)
 
 
 def lammps_versions(lmp: str) -> str:
