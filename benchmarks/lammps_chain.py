@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import math
 import os
-import re
 import resource
 import subprocess
 import time
@@ -173,7 +172,6 @@ class LammpsRun:
     contact_forces: np.ndarray  # N, samples x contacts 0..N (contact_forces_from_atoms)
     cpu_time: float  # s: user + system of the lmp process (start-up included)
     wall_time: float  # s: of the lmp process
-    loop_time: float  # s: LAMMPS's own timer of its run loop (wall clock, no start-up)
 
 
 def run_lammps(lmp: str, script: str, out: Path, read: bool = True) -> LammpsRun:
@@ -194,11 +192,9 @@ def run_lammps(lmp: str, script: str, out: Path, read: bool = True) -> LammpsRun
         raise RuntimeError(f"LAMMPS failed ({done.returncode}): {done.stdout[-2000:]}"
                            f"{done.stderr[-2000:]}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    loop = re.search(r"^Loop time of (\S+) on 1 procs", done.stdout, re.M)
     data = np.loadtxt(out, comments="#", ndmin=2) if read else np.zeros((0, 2))
     return LammpsRun(data[:, 0].astype(np.int64), data[:, 1],
-                     contact_forces_from_atoms(data[:, 2:]), cpu, wall,
-                     float(loop[1]) if loop else math.nan)
+                     contact_forces_from_atoms(data[:, 2:]), cpu, wall)
 
 
 def lammps_versions(lmp: str) -> str:

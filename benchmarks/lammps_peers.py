@@ -23,7 +23,8 @@ between), start-up, compilation, set-up and the analysis cancelling (each length
 smallest CPU time of the repeats); the cost per run is the paper run's smallest CPU time
 whole: granchain's ``models.base.simulate`` in this process (kernels warm: compiled and
 loaded before the first timing), LAMMPS's process from its start (user + system, its
-children's counters). LAMMPS's own ``Loop time`` is shown beside it for scale.
+children's counters). Wall times (LAMMPS's own ``Loop time``, the kernel's recorded
+wall time) are left out: on this loaded machine they ran 0.4-2.5 times the CPU time.
 """
 
 from __future__ import annotations
@@ -82,12 +83,11 @@ def long_scene(mass: str) -> Scene:
     return peer_scene(mass, f"solver.t_end={LONG_FACTOR * plan.steps * plan.dt!r} s")
 
 
-def granchain_cpu(scene: Scene) -> tuple[float, float]:
-    """(CPU time s of ``models.base.simulate`` of ``scene`` at chain1d, its kernel's wall
-    time s as the run records it)."""
+def granchain_cpu(scene: Scene) -> float:
+    """CPU time (s) of ``models.base.simulate`` of ``scene`` at chain1d, in this process."""
     start = time.process_time()
-    result = simulate(scene, LEVEL)
-    return time.process_time() - start, result.wall_time
+    simulate(scene, LEVEL)
+    return time.process_time() - start
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -113,8 +113,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     simulate(scene, LEVEL)  # compile or load chain1d's kernel before any timing
     lengths = {"short": (scene, steps), "long": (longer, long_steps)}
     cpu: dict[tuple[str, str], list[float]] = {}
-    loop: dict[tuple[str, str], list[float]] = {}
-    kernel: dict[tuple[str, str], list[float]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "forces.txt"
         lammps = run_lammps(args.lmp, lammps_input(scene, str(out)), out)  # the compared
@@ -122,13 +120,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                    for o in LAMMPS_OUTPUTS for length, (_, n) in lengths.items()}
         for _ in range(args.repeats):  # the sides, outputs and lengths alternate
             for length, (here, _) in lengths.items():
-                seconds, kernel_time = granchain_cpu(here)
-                cpu.setdefault(("granchain", length), []).append(seconds)
-                kernel.setdefault(("granchain", length), []).append(kernel_time)
+                cpu.setdefault(("granchain", length), []).append(granchain_cpu(here))
                 for o in LAMMPS_OUTPUTS:
                     run = run_lammps(args.lmp, scripts[o, length], out, read=False)
                     cpu.setdefault((o, length), []).append(run.cpu_time)
-                    loop.setdefault((o, length), []).append(run.loop_time)
     h = simulate(scene, LEVEL).histories
     if lammps.step.tolist() != list(range(0, steps + 1, every)):
         raise RuntimeError("LAMMPS printed other steps than granchain's samples")
@@ -138,36 +133,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     overall = np.abs(h["contact_forces"] - lammps.contact_forces).max() / peak
     between = long_steps - steps
 
-    def per_step(times: dict, side: str) -> float:
-        return (min(times[side, "long"]) - min(times[side, "short"])) / between
+    def per_step(side: str) -> float:
+        return (min(cpu[side, "long"]) - min(cpu[side, "short"])) / between
 
     def spread(side: str) -> str:
         each = [(b - a) / between * 1e9
                 for a, b in zip(cpu[side, "short"], cpu[side, "long"], strict=True)]
         return f"{min(each):.0f}-{max(each):.0f}"
 
-    ours, ours_run = per_step(cpu, "granchain"), min(cpu["granchain", "short"])
+    ours, ours_run = per_step("granchain"), min(cpu["granchain", "short"])
     load = " ".join(Path("/proc/loadavg").read_text().split()[:3])
     print(f"\nCPU time, {args.repeats} alternating repeats of each side, output and length "
           f"(load average at the end: {load}):\n")
     print("| side | output at every sample | cost per step (ns) | per-repeat differences "
-          "(ns) | cost per run (s) | LAMMPS / chain1d per step | per run | for scale: "
-          "wall time per step (ns) of the loop alone: chain1d's kernel, LAMMPS's Loop time |")
-    print("|---|---|---|---|---|---|---|---|")
+          "(ns) | cost per run (s) | LAMMPS / chain1d per step | per run |")
+    print("|---|---|---|---|---|---|---|")
     print(f"| granchain chain1d (`models.base.simulate`, warm) | every contact's force "
           f"(`contact_forces`) and the run's other histories | {ours * 1e9:.1f} | "
-          f"{spread('granchain')} | {ours_run:.4f} | | | "
-          f"{per_step(kernel, 'granchain') * 1e9:.0f} |")
+          f"{spread('granchain')} | {ours_run:.4f} | | |")
     ratios = {}
     for o, what in zip(LAMMPS_OUTPUTS, ("every body's z-force and the wall force (`fix "
                                          "print`: what is compared)",
                                          "every atom's id and z-force (`dump custom`)",
                                          "none"), strict=True):
-        theirs, run_cost = per_step(cpu, o), min(cpu[o, "short"])
+        theirs, run_cost = per_step(o), min(cpu[o, "short"])
         ratios[o] = theirs / ours
         print(f"| LAMMPS (`lmp -in`, serial, from its start) | {what} | {theirs * 1e9:.0f} | "
-              f"{spread(o)} | {run_cost:.3f} | {ratios[o]:.0f}x | {run_cost / ours_run:.0f}x | "
-              f"{per_step(loop, o) * 1e9:.0f} |")
+              f"{spread(o)} | {run_cost:.3f} | {ratios[o]:.0f}x | {run_cost / ours_run:.0f}x |")
     ratio = ratios["print"]
     print(f"\nhistories at equal dt, the paper's run: the wall force within {wall:.1e} of its "
           f"peak; every contact's within {per_contact.max():.1e} of its own peak "
