@@ -78,10 +78,12 @@ bench-lammps: $(STAMP) $(LAMMPS_VENV)/.installed
 	$(BIN)/python benchmarks/lammps_tapered.py --lmp $(LAMMPS_VENV)/bin/lmp
 
 # the paper's straight chain in LAMMPS and in chain1d, one run: CPU cost per step (by the
-# difference of two run lengths) and per run, and the histories' difference (issue 25 item 5;
+# difference of two run lengths) and per run, and the histories' difference; then dem-fe's
+# step against a minimal numba loop of the same equations (issue 25 item 5;
 # docs/performance.md, "Side by side with LAMMPS")
 bench-peers: $(STAMP) $(LAMMPS_VENV)/.installed
 	$(BIN)/python benchmarks/lammps_peers.py --lmp $(LAMMPS_VENV)/bin/lmp
+	$(BIN)/python benchmarks/dem_fe_minimal.py
 
 # Sobol' indices of the energy ratio and the maximum deflection at Delta = 40.5 mm, light and
 # heavy strikers (configs/paper_sobol.yaml: Saltelli N = 64, D = 9, N (D + 2) = 704 rows per
