@@ -303,6 +303,24 @@ def paper_start(mass: str = "113 g"):
     return scene, s, start, dem.stable_dt(scene, s)
 
 
+def run_minimal(model, start, dt: float, n: int, every: int, skip: bool = False):
+    """(CPU time s, the sensor force every ``every`` steps, the end state) of ``n`` steps of
+    the minimal loop from a copy of ``start`` (a Dem2dState), as a hand-written loop takes
+    its arrays one by one."""
+    x = copy.deepcopy(start)
+    out = np.zeros(n // every + 1)
+    b, g, search = model.bodies, model.guides, x.guide_search
+    arrays = (x.pos, x.vel, x.spin, x.striker, x.guide_dof, x.guide_vel, b.beads,
+              model.contacts.pairs, model.contacts.guide, b.striker_mass, b.gravity,
+              bool(model.flags[FLAG_INCREMENTAL]), g.elem_nodes, g.elem, g.guide_elems,
+              g.inverse_mass_diagonal, x.tan_pairs, x.tan_guides, x.guide_element,
+              search[:-1, SEARCH_XI].copy(), dt, n, every, out, skip,
+              search[:-1, SEARCH_REVISIT].copy(), search[-1:, SEARCH_TRAVEL].copy())
+    t0 = time.process_time()
+    minimal_dem_fe(*arrays)
+    return time.process_time() - t0, out, x
+
+
 def check_model(model) -> None:
     """The minimal loop holds only this scene's physics: refuse the rest."""
     f = model.flags
@@ -334,19 +352,7 @@ def main() -> None:
         return time.process_time() - t0, out.fast[:, FAST_SENSOR]
 
     def minimal(skip: bool = False) -> tuple[float, np.ndarray]:
-        x = copy.deepcopy(start)
-        search = x.guide_search
-        out = np.zeros(n // every + 1)
-        b, g = model.bodies, model.guides
-        args_ = (x.pos, x.vel, x.spin, x.striker, x.guide_dof, x.guide_vel, b.beads,
-                 model.contacts.pairs, model.contacts.guide, b.striker_mass, b.gravity,
-                 bool(model.flags[FLAG_INCREMENTAL]), g.elem_nodes, g.elem, g.guide_elems,
-                 g.inverse_mass_diagonal, x.tan_pairs, x.tan_guides, x.guide_element,
-                 search[:-1, SEARCH_XI].copy(), dt, n, every, out, skip,
-                 search[:-1, SEARCH_REVISIT].copy(), search[-1:, SEARCH_TRAVEL].copy())
-        t0 = time.process_time()
-        minimal_dem_fe(*args_)
-        return time.process_time() - t0, out
+        return run_minimal(model, start, dt, n, every, skip)[:2]
 
     kernel(), minimal(), minimal(True)  # compile or load both
     ours = kernel()[1]
