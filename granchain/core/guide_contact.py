@@ -29,7 +29,7 @@ from granchain.core.beam import (
 __all__ = ["closest_point", "curve_position", "curve_velocity", "spread_point_load"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def closest_point(e0, xi0, first, last, sx, sy, u, deformed, elem_nodes, elem, q):
     """Closest point to (sx, sy) on the (deformed, if ``deformed``) centre line of one guide.
 
