@@ -571,13 +571,16 @@ def _rayleigh(gv, damping, k_el, elem_nodes, mdiag, m_el, lumped, fg):
 
 
 @njit(cache=True)
-def dem2d_energy(model, state, work, energies, laws=None, guide_laws=None):
+def dem2d_energy(model, state, work, energies, laws=None, guide_laws=None, skip_open=False):
     """``energies`` (ENERGY_ENTRIES) of ``model`` at ``state``: kinetic (beads, striker,
     guides: (1/2) v^T M v from the diagonal (lumped) or element by element (consistent)),
     contact (Hertz, or the pair contacts' ``laws`` as dem2d_forces takes them, and the
     tangential springs; the bead-guide contacts' ``guide_laws`` alike), guide strain,
     gravity (beads and striker, zero at y = 0).
-    ``work.local_dof`` is its scratch; the laws' states are read, not advanced."""
+    ``work.local_dof`` is its scratch; the laws' states are read, not advanced.
+    ``skip_open``: pass over the bead-guide pairs that dem2d_forces last found open by more
+    than the travel since (they hold no energy); only where ``state``'s search state is that
+    of a dem2d_forces call at the same positions, as inside integrate_dem2d."""
     bodies = model.bodies
     beads = bodies.beads
     guides = model.guides
@@ -632,9 +635,13 @@ def dem2d_energy(model, state, work, energies, laws=None, guide_laws=None):
     guide_elems = guides.guide_elems
     ng = guide_elems.shape[0]
     law = model.contacts.guide
+    search = state.guide_search
+    travel = search[nb * ng, SEARCH_TRAVEL]
     for i in range(nb):
         reach = (beads[i, BEAD_RADIUS] + law[i, GUIDE_RADIUS]) * law[i, GUIDE_TUBE_COS]
         for g in range(ng):
+            if skip_open and travel < search[i * ng + g, SEARCH_REVISIT]:
+                continue
             e, xi = closest_point(state.guide_element[i, g],
                                   state.guide_search[i * ng + g, SEARCH_XI], guide_elems[g, 0],
                                   guide_elems[g, 1], pos[i, 0], pos[i, 1], state.guide_dof,
@@ -1012,7 +1019,7 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
             to_slow = slow_every
             cap[CAP_DISPLACEMENT] = cap_w
             cap[CAP_VELOCITY] = cap_v
-            dem2d_energy(model, state, work, en, laws, guide_laws)
+            dem2d_energy(model, state, work, en, laws, guide_laws, True)
             total = energy_balance(en, diss)
             if laws is not None or guide_laws is not None:
                 plastic = 0.0

@@ -21,6 +21,8 @@ from granchain.core.structs import (
     FLAG_RAYLEIGH,
     PAIR_COLUMNS,
     PAIR_HERTZ,
+    SEARCH_REVISIT,
+    SEARCH_TRAVEL,
     SEARCH_XI,
     SLOW_DISSIPATED,
     TANGENTIAL_COLUMNS,
@@ -216,3 +218,24 @@ def test_closest_point_from_any_start_finds_the_global_minimum():
         got = math.hypot(*(p - np.array(c)))
         best = np.hypot(*(dense[:, 2:] - p).T).min()
         assert got <= best + 1e-9
+
+
+def test_energy_skipping_pairs_found_open_is_the_full_energy_bit_for_bit():
+    """The integrator's energy account passes over the bead-guide pairs the last force call
+    found open by more than the travel since (skip_open); they hold no energy, so the
+    account equals the one that searches every pair, to the bit (issue 25 item 1)."""
+    beads = [[0.0, 1.0 + R + R_G - 2e-6],     # resting on the guide
+             [0.05, 1.0 + R + R_G + 1e-2],    # 1 cm above it: open, skipped
+             [-0.05, 1.0 + R + R_G + 1e-7]]   # just open: looked at every step
+    k = Kernel(beads, beam=True, fixed=[(0, 0), (0, 1), (10, 1)])
+    k.vel[1, 1] = -0.3  # closing, but not within the run
+    k.run(2e-7, 200)
+    search = k.state.guide_search
+    travel = search[3, SEARCH_TRAVEL]
+    assert travel > 0.0 and travel < search[1, SEARCH_REVISIT]  # bead 1's pair is skipped
+    full, skipping = np.zeros(ENERGY_ENTRIES), np.zeros(ENERGY_ENTRIES)
+    work = dem2d_work(3, k.frame.n_dof)
+    dem2d_energy(k.model, k.state, work, full)
+    dem2d_energy(k.model, k.state, work, skipping, None, None, True)
+    assert full[ENERGY_CONTACT] > 0.0
+    assert np.array_equal(full, skipping)
