@@ -28,10 +28,12 @@ from numba import njit
 from scipy import sparse
 
 # Columns of the float element table ``elem`` used by the kernels.
-# E_EA, E_EI: the section's axial and bending stiffness (internal_force works in element
-# axes with them, half the arithmetic of the assembled 6x6 element stiffness).
-E_X1, E_Y1, E_C, E_S, E_L, E_RC1, E_RS1, E_RC2, E_RS2, E_SL1, E_SL2, E_EA, E_EI = range(13)
-N_ELEM_COLS = 13
+# E_EA, E_EI: the section's axial and bending stiffness; E_EA_L = EA / L and
+# E_EI_L3 = EI / L^3, divided once here rather than every step (internal_force works in
+# element axes with them, half the arithmetic of the assembled 6x6 element stiffness).
+(E_X1, E_Y1, E_C, E_S, E_L, E_RC1, E_RS1, E_RC2, E_RS2, E_SL1, E_SL2, E_EA, E_EI, E_EA_L,
+ E_EI_L3) = range(15)
+N_ELEM_COLS = 15
 
 
 def stiffness_local(ea: float, ei: float, length: float) -> np.ndarray:
@@ -281,9 +283,10 @@ def build_frame(
             ml = (mass_lumped_local if lumped else mass_consistent_local)(density * area, L)
             kes.append(t.T @ kl @ t)
             mes.append(ml if lumped else t.T @ ml @ t)
+            ea, ei = youngs_modulus * area, youngs_modulus * second_moment
             rows.append([x1[0], x1[1], math.cos(beta), math.sin(beta), L, math.cos(d1),
                          math.sin(d1), math.cos(d2), math.sin(d2), math.tan(d1), math.tan(d2),
-                         youngs_modulus * area, youngs_modulus * second_moment])
+                         ea, ei, ea / L, ei / (L * L * L)])
             en.append([base + e, base + e + 1])
         ranges.append([first, len(en)])
         all_nodes.append(pts)
@@ -408,8 +411,8 @@ def internal_force(u, elem_nodes, elem, f):
     for e in range(elem_nodes.shape[0]):
         length = elem[e, E_L]
         q0, q1, q2, q3, q4, q5 = _local_dofs(e, u, elem_nodes, elem)
-        axial = elem[e, E_EA] / length * (q0 - q3)
-        k = elem[e, E_EI] / (length * length * length)
+        axial = elem[e, E_EA_L] * (q0 - q3)
+        k = elem[e, E_EI_L3]
         w = q1 - q4
         shear = k * (12.0 * w + 6.0 * length * (q2 + q5))  # on w1; -shear on w2
         m1 = k * length * (6.0 * w + length * (4.0 * q2 + 2.0 * q5))
