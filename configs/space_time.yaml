@@ -1,8 +1,7 @@
 # The space-time diagram of docs/results.md (issue 24 item 3): configs/paper.yaml's heaviest
-# striker (678 g) on the straight chain (Delta = 0, chain1d: every contact's force stored) and
-# at the largest offset (Delta = 40.5 mm, dem-fe), with a force probe on every inner contact
-# (1..20; the sensor's contact 21 is sensor_force) so that the curved run stores every
-# contact's force too. Every other value is the paper's (configs/paper.yaml).
+# striker (678 g) on the straight chain (Delta = 0, chain1d) and at the largest offset
+# (Delta = 40.5 mm, dem-fe); every level stores every contact's force (contact_forces,
+# contacts 0..21). Every value but the name is the paper's (configs/paper.yaml).
 # Run: granchain sweep configs/space_time.yaml; granchain report results/space_time.h5
 # (its space_time figure), or granchain plot results/space_time.h5 RUN RUN --space-time.
 name: space_time
@@ -19,10 +18,6 @@ beads:
   material: steel_440c
 sensor:
   material: steel_440c
-sensors: [{contact: 1}, {contact: 2}, {contact: 3}, {contact: 4}, {contact: 5},
-          {contact: 6}, {contact: 7}, {contact: 8}, {contact: 9}, {contact: 10},
-          {contact: 11}, {contact: 12}, {contact: 13}, {contact: 14}, {contact: 15},
-          {contact: 16}, {contact: 17}, {contact: 18}, {contact: 19}, {contact: 20}]
 guides:
   material: ptfe
   radius: 6.35 mm

@@ -10,7 +10,11 @@ sensor (core/structs.py), so ``contact`` k reads contact c = k and ``bead`` k co
 and k.
 
 The probes other than the wall share one history, ``probe_force`` (samples x probes, in
-``sensors:`` order, on the time base ``t``), written only when there is one. Each probe's
+``sensors:`` order, on the time base ``t``), written only when there is one. Every level
+stores every contact's normal force (``contact_forces``, c = 0..N on ``t``), and each level
+computes ``probe_force`` from it (``probe_forces``): a contact probe's column is a copy of
+its contact's, kept so that each probe table row names its own history and a bead probe's
+mean has one. Each probe's
 derived values (peak, its time, arrival, window, ∫F dt, Ψ̄, preload) are a row of the run's
 probe table (the store's ``probes`` dataset), computed by granchain.quantities' own
 definitions on the probe's force, with Ψ̄ taken with the probe's own contact's Hertz
@@ -51,13 +55,6 @@ def contacts_of(probe: Probe, bead_count: int) -> tuple[int, ...]:
     if probe.place == "contact":
         return (probe.index,)
     return (probe.index - 1, probe.index)
-
-
-def probe_contacts(scene: Scene) -> np.ndarray:
-    """The contacts the kernels sample for the probes (sorted, each once; int64)."""
-    n = scene.beads.count
-    return np.array(sorted({c for p in extra_probes(scene) for c in contacts_of(p, n)}),
-                    dtype=np.int64)
 
 
 def probe_forces(scene: Scene, contacts: np.ndarray, forces: np.ndarray) -> np.ndarray:

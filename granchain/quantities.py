@@ -50,7 +50,10 @@ from granchain.scene import SIGNAL_CHOICES, Probe, Scene, from_dict, impact_ener
 NAN = math.nan
 PRELOAD_CHOICES = ("keep", "subtract")
 
-# Bumped whenever a derived quantity is added or computed differently. 4: the leading
+# Bumped whenever a derived quantity is added or computed differently. 5: the wave values
+# from every contact's force (contact_forces) on every level, the 2-D levels' contact-probe
+# subset no longer used (issue 24 item 2; a 2-D run stored without contact_forces gets NaN);
+# 4: the leading
 # pulse's speed, mean amplitude and decay per bead along the chain (wave_speed_m_s,
 # wave_amplitude_N, wave_decay_per_bead; issue 24 item 2); 3: peak force, its
 # time and max_deflection_m over every step as well as every sample (the step extrema), the
@@ -59,7 +62,7 @@ PRELOAD_CHOICES = ("keep", "subtract")
 # yield_onset_ratio; 2: peak_time_s, and max_deflection_m on dem-fe runs only (NaN on dem2d's
 # rigid guides); 1: the definitions of the runs stored before the version was recorded (no
 # ``analysis_version`` attribute).
-ANALYSIS_VERSION = 4
+ANALYSIS_VERSION = 5
 UNRECORDED_ANALYSIS_VERSION = 1
 
 
@@ -80,10 +83,8 @@ class AnalysisInputs:
     yield_onset: tuple[float, ...] = ()
     signal: str = "contact"  # contact | transducer (scene.SIGNAL_CHOICES)
     sensor_bandwidth: float | None = None  # Hz, the transducer's low-pass; None: none
-    # the wave analysis: each contact's position along the chain (c = 0..N, m) and the
-    # contact each probe_force column reads (-1: a bead probe, the mean of two)
+    # the wave analysis: each contact's position along the chain (c = 0..N, m)
     contact_position: tuple[float, ...] = ()
-    probe_contact: tuple[int, ...] = ()
     # wall | free (scene.far_end): a free end has no sensor face, so the values read from
     # the sensor force (F_peak, arrival, window, impulse, Ψ̄, F(0)) are NaN
     far_end: str = "wall"
@@ -101,8 +102,6 @@ class AnalysisInputs:
                    # a run stored before the keys existed analysed the contact force
                    getattr(an, "signal", "contact"), getattr(an, "sensor_bandwidth", None),
                    tuple(contact_positions(scene).tolist()),
-                   tuple(p.index if p.place == "contact" else -1
-                         for p in probes.extra_probes(scene)),
                    getattr(scene, "far_end", "wall"))
 
 
@@ -240,26 +239,16 @@ class WaveProfile:
             return np.gradient(self.position, self.arrival)
 
 
-def wave_forces(histories: dict[str, np.ndarray],
-                inputs: AnalysisInputs) -> tuple[np.ndarray, np.ndarray] | None:
-    """(contacts c, forces samples x contacts) of every contact whose normal force the run
-    stores at solver.sample_rate: chain1d's ``contact_forces`` (every contact), else the
-    contact probes' ``probe_force`` columns with the sensor's contact N (``sensor_force``);
-    None when that is fewer than 3 contacts."""
+def wave_forces(histories: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+    """(contacts c = 0..N, forces samples x contacts): every contact's normal force at
+    solver.sample_rate, the run's ``contact_forces`` (every level stores it); None for a run
+    stored without it on ``t`` (a 2-D run stored before analysis version 5)."""
     every = histories.get("contact_forces")
     samples = np.shape(histories.get("t", ()))[0]
     # on t (solver.sample_rate), not a coarser time base
-    if every is not None and every.ndim == 2 and every.shape[0] == samples:
-        return np.arange(every.shape[1]), every
-    probed = histories.get(probes.PROBE_HISTORY)
-    force = ({} if probed is None else
-             {c: probed[:, j] for j, c in enumerate(inputs.probe_contact) if c >= 0})
-    if probes.WALL_HISTORY in histories:  # the sensor's contact, c = N
-        force.setdefault(len(inputs.contact_position) - 1, histories[probes.WALL_HISTORY])
-    if len(force) < 3:
+    if every is None or np.ndim(every) != 2 or every.shape[0] != samples:
         return None
-    contacts = np.array(sorted(force), dtype=np.int64)
-    return contacts, np.column_stack([force[int(c)] for c in contacts])
+    return np.arange(every.shape[1]), every
 
 
 # solver.state_sample_rate's normal force of every contact and its time base (issue 24
@@ -282,14 +271,12 @@ class ContactForces:
 def contact_force_history(histories: dict[str, np.ndarray], inputs: AnalysisInputs,
                           time_bases: dict[str, str] | None = None) -> ContactForces | None:
     """The finest per-contact force history a run stores (the space-time diagram's data):
-    chain1d's ``contact_forces`` at solver.sample_rate (t), else ``contact_normal_force`` at
-    solver.state_sample_rate (its time base, ``t_state``), else the contact probes with the
-    sensor's contact (``wave_forces``, on t); None without any of them."""
-    t = histories.get("t")
-    every = histories.get("contact_forces")
-    if (every is not None and t is not None and np.ndim(every) == 2
-            and every.shape[0] == t.shape[0]):
-        return ContactForces(np.arange(every.shape[1]), t, every, "contact_forces")
+    ``contact_forces`` at solver.sample_rate (t, ``wave_forces``: every level), else, for a
+    2-D run stored before the levels stored it, ``contact_normal_force`` at
+    solver.state_sample_rate (its time base, ``t_state``); None without either."""
+    found = wave_forces(histories)
+    if found is not None:
+        return ContactForces(found[0], histories["t"], found[1], "contact_forces")
     state = histories.get(STATE_FORCE_HISTORY)
     t_state = histories.get((time_bases or {}).get(STATE_FORCE_HISTORY, STATE_TIME_BASE))
     if (state is not None and t_state is not None and np.ndim(state) == 2
@@ -297,11 +284,7 @@ def contact_force_history(histories: dict[str, np.ndarray], inputs: AnalysisInpu
         width = len(inputs.contact_position) or state.shape[1]  # the chain's N + 1
         return ContactForces(np.arange(min(width, state.shape[1])), t_state,
                              state[:, :width], STATE_FORCE_HISTORY)
-    found = wave_forces(histories, inputs) if t is not None else None
-    if found is None:
-        return None
-    return ContactForces(found[0], t, found[1],
-                         f"{probes.PROBE_HISTORY} and {probes.WALL_HISTORY}")
+    return None
 
 
 def wave_profile(histories: dict[str, np.ndarray],
@@ -310,7 +293,7 @@ def wave_profile(histories: dict[str, np.ndarray],
     None without them or without the scene's contact positions."""
     if not inputs.contact_position:
         return None
-    found = wave_forces(histories, inputs)
+    found = wave_forces(histories)
     if found is None:
         return None
     contacts, forces = found

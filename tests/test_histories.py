@@ -133,9 +133,9 @@ def test_the_kernel_columns_are_derived_from_the_declaration():
     constants, columns = layout(HISTORIES)
     for name, value in constants.items():
         assert type(getattr(structs, name)) is int and getattr(structs, name) == value, name
-    # the numbering the kernels had when each wrote its own ints (bit-identical paper runs)
-    assert (structs.FAST_SENSOR, structs.FAST_STRIKER, structs.FAST_SIGNAL,
-            structs.FAST_ENTRIES) == (0, 1, 2, 3)
+    # the numbering the kernels had when each wrote its own ints (bit-identical paper runs);
+    # the 2-D forces are every contact's, contact_force (issue 24 item 2)
+    assert (structs.FAST_SIGNAL, structs.FAST_ENTRIES) == (0, 1)
     assert (structs.SLOW_DEFLECTION, structs.SLOW_ENERGY, structs.ENERGY_ENTRIES,
             structs.SLOW_DISSIPATED, structs.DISSIPATED_ENTRIES,
             structs.SLOW_ENTRIES) == (0, 1, 4, 5, 6, 11)
@@ -167,7 +167,8 @@ def test_the_kernel_columns_are_derived_from_the_declaration():
     fast = np.arange(5.0 * structs.FAST_ENTRIES).reshape(5, -1)
     slow = np.arange(4.0 * structs.SLOW_ENTRIES).reshape(4, -1) ** 2
     extrema = np.arange(1.0, 1.0 + structs.EXTREMA_ENTRIES)
-    output = {"fast": fast, "slow": slow, "extrema": extrema, "max_overlap": np.zeros(4),
+    output = {"fast": fast, "contact_force": np.zeros((5, scene.beads.count + 1)),
+              "slow": slow, "extrema": extrema, "max_overlap": np.zeros(4),
               "dissipated_plastic": np.zeros(4), "probe_force": np.zeros((5, 0))}
     packed, _units, _bases = histories.pack(scene, level, output,
                                             {"t": np.arange(5.0), "t_guide": np.arange(4.0)})
@@ -239,7 +240,7 @@ def test_a_toy_history_reaches_the_estimate_the_packing_and_the_plot(stored, mon
     kernels already write (named by their constants), is packed from them with its unit and
     time base, counted by the output-size estimate (one value per sample of its time base),
     and offered by ``granchain plot`` as a choice; a toy energy joins the energy plot."""
-    toy = History("toy_force", "N", {DEM2D: ("fast", "FAST_STRIKER")},
+    toy = History("toy_force", "N", {DEM2D: ("fast", "FAST_SIGNAL")},
                   plot=Plot("toy_force", "toy force (N)", 1.0))
     toy_energy = History("energy_toy", "J", {DEM2D: ("slow", "ENERGY_KINETIC")},
                          plot=histories.declared("energy_kinetic").plot)
@@ -249,12 +250,13 @@ def test_a_toy_history_reaches_the_estimate_the_packing_and_the_plot(stored, mon
     before = run_plan(scene).output_bytes
     monkeypatch.setattr(histories, "HISTORIES", (*HISTORIES, toy, toy_energy))
     assert run_plan(scene).output_bytes == before + BYTES_PER_VALUE * (n_fast + n_slow)
-    fast = np.arange(21.0).reshape(7, structs.FAST_ENTRIES)
+    fast = np.arange(7.0 * structs.FAST_ENTRIES).reshape(7, structs.FAST_ENTRIES)
     slow = np.arange(3.0 * structs.SLOW_ENTRIES).reshape(3, structs.SLOW_ENTRIES)
-    output = {"fast": fast, "slow": slow, "extrema": np.zeros(3), "max_overlap": np.zeros(4)}
+    output = {"fast": fast, "contact_force": np.zeros((7, scene.beads.count + 1)),
+              "slow": slow, "extrema": np.zeros(3), "max_overlap": np.zeros(4)}
     packed, units, bases = histories.pack(scene, level, output,
                                           {"t": np.arange(7.0), "t_guide": np.arange(3.0)})
-    np.testing.assert_array_equal(packed["toy_force"], fast[:, structs.FAST_STRIKER])
+    np.testing.assert_array_equal(packed["toy_force"], fast[:, structs.FAST_SIGNAL])
     np.testing.assert_array_equal(packed["energy_toy"],
                                   slow[:, structs.SLOW_ENERGY + structs.ENERGY_KINETIC])
     assert (units["toy_force"], bases["toy_force"]) == ("N", "t")

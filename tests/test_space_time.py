@@ -4,7 +4,6 @@ line (issue 24 item 3)."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
@@ -107,7 +106,8 @@ def test_the_fitted_arrival_line_has_slope_one_over_the_stored_wave_speed(chain)
 def test_a_run_without_per_contact_forces_is_refused_in_one_line(tmp_path, chain,
                                                                  monkeypatch):
     """issue 24 item 3: --space-time of a run that stores no per-contact force history
-    (a 2-D run without contact probes): one line naming the run and what it needs, exit 2;
+    (neither contact_forces nor state histories: a 2-D run stored before the 2-D levels
+    stored contact_forces, issue 24 item 2): one line naming the run and what it needs, exit 2;
     --space-time with --quantity: one line; a chain1d run: the figure under reports/."""
     store = make_store(tmp_path / "curved.h5", offsets_mm=(40.5,), masses_g=(14.1,))
     rid = _only_run(store)
@@ -115,8 +115,8 @@ def test_a_run_without_per_contact_forces_is_refused_in_one_line(tmp_path, chain
     r = runner.invoke(cli, ["plot", str(store), rid[:6], "--space-time"], prog_name="granchain")
     assert (r.exit_code, r.output) == (
         2, f"granchain: error: {store}: run {rid} has no per-contact force history: "
-           "run it at chain1d, or with solver.state_sample_rate, or with sensors: contact "
-           "probes\n")
+           "run it again with this granchain (every level stores contact_forces) or with "
+           "solver.state_sample_rate\n")
     assert NEEDS in r.output
     r = runner.invoke(cli, ["plot", str(chain), "x", "--space-time", "--quantity",
                             "sensor_force"], prog_name="granchain")
@@ -148,12 +148,13 @@ def test_the_report_draws_it_for_a_chain1d_store_and_not_for_a_2d_store(tmp_path
     assert "pace-time" not in (tmp_path / "curved" / "report.md").read_text()
 
 
-def test_state_histories_and_probes_are_read_on_their_own_time_bases(tmp_path):
-    """issue 24 item 3: without contact_forces, contact_normal_force (solver
-    .state_sample_rate, issue 24 item 1) is read on its time base t_state, its columns the
-    contacts 0..N; without either, the contact probes' probe_force columns with the
-    sensor's contact N (sensor_force), on t. A hand-made store: the panel's image is the
-    stored contact_normal_force on t_state exactly."""
+def test_state_histories_are_read_on_their_own_time_base_and_probes_are_not(tmp_path):
+    """issue 24 item 3 (item 2: probes no longer): without contact_forces,
+    contact_normal_force (solver.state_sample_rate, issue 24 item 1) is read on its time
+    base t_state, its columns the contacts 0..N; the contact probes' probe_force columns
+    with sensor_force are not a per-contact history (every level stores contact_forces).
+    A hand-made store: the panel's image is the stored contact_normal_force on t_state
+    exactly."""
     raw = raw_config([40.5], [14.1])
     (scene,) = build_config(raw).scenes
     result = synthetic_result(scene)
@@ -178,57 +179,18 @@ def test_state_histories_and_probes_are_read_on_their_own_time_bases(tmp_path):
     inputs = AnalysisInputs.of_scene(scene)
     found = contact_force_history(run.arrays, inputs, run.time_bases)
     assert found.source == "contact_normal_force" and found.t is run.arrays["t_state"]
-    # contact probes on contacts 3 and 7, the sensor's contact N from sensor_force
+    # contact probes on contacts 3 and 7 with the sensor's contact N: not read
     t = result.histories["t"]
-    probed = np.column_stack([np.sin(t), np.cos(t)])
-    histories = {"t": t, "probe_force": probed, "sensor_force": result.histories["sensor_force"]}
-    probes = dataclasses.replace(inputs, probe_contact=(3, 7))
-    found = contact_force_history(histories, probes)
-    assert found.source == "probe_force and sensor_force"
-    np.testing.assert_array_equal(found.contact, [3, 7, n - 1])
-    np.testing.assert_array_equal(found.force, np.column_stack(
-        [probed, histories["sensor_force"]]))
-    assert found.t is t
-    assert contact_force_history({"t": t, "sensor_force": t}, probes) is None
+    histories = {"t": t, "probe_force": np.column_stack([np.sin(t), np.cos(t)]),
+                 "sensor_force": result.histories["sensor_force"]}
+    assert contact_force_history(histories, inputs) is None
 
 
-def test_a_2d_run_with_contact_probes_is_drawn_from_its_probe_forces(tmp_path):
-    """issue 24 item 3: a dem-fe run storing contact probes on contacts 2, 5 and 9 (the
-    stored scene's ``sensors``): the panel draws those columns and the sensor's contact
-    N = beads.count (sensor_force), exactly, each cell centred on its contact (the cells
-    meet midway between probed contacts); the axis spans every panel's contacts."""
-    raw = raw_config([40.5], [14.1], {"sensors": [{"contact": 2}, {"contact": 5},
-                                                  {"contact": 9}]})
-    (scene,) = build_config(raw).scenes
-    result = synthetic_result(scene)
-    t = result.histories["t"]
-    probed = np.column_stack([np.sin(t * k * 1e3) ** 2 for k in (1, 2, 3)])
-    result.histories["probe_force"] = probed
-    result.units["probe_force"] = "N"
-    result.time_bases["probe_force"] = "t"
-    path = tmp_path / "probed.h5"
-    with StoreWriter(path) as writer:
-        writer.write(result, scene.to_json(), json.dumps(raw), scene_meta(scene))
-    with Store(path) as s:
-        fig = space_time_run_figure(s, [scene.run_id])
-    ax = fig.axes[0]
-    (mesh,) = ax.collections
-    n = scene.beads.count
-    expected = np.column_stack([probed, result.histories["sensor_force"]])
-    np.testing.assert_array_equal(np.asarray(mesh.get_array()).reshape(expected.shape),
-                                  expected)
-    x_edges = mesh.get_coordinates()[0, :, 0]
-    np.testing.assert_allclose(x_edges, [0.5, 3.5, 7.0, (9 + n) / 2, 2 * n - (9 + n) / 2])
-    assert ax.get_xlim() == (x_edges[0], x_edges[-1])
-    pyplot().close(fig)
-
-
-def test_the_shipped_config_is_the_papers_heaviest_striker_with_every_contact_probed():
-    """issue 24 item 3: configs/space_time.yaml's two scenes are configs/paper.yaml's
-    heaviest striker at Δ = 0 and Δ = 40.5 mm in every key but the name and the sensors,
-    which probe every inner contact 1..N - 1 (the sensor's contact N is sensor_force)."""
+def test_the_shipped_config_is_the_papers_heaviest_striker():
+    """issue 24 item 3 (item 2: no probes needed): configs/space_time.yaml's two scenes are
+    configs/paper.yaml's heaviest striker at Δ = 0 and Δ = 40.5 mm in every key but the
+    name (every level stores every contact's force, contact_forces)."""
     from granchain.config import load_config
-    from granchain.probes import probe_contacts
 
     paper = load_config("configs/paper.yaml").scenes
     heaviest = max(s.striker.mass for s in paper)
@@ -237,5 +199,4 @@ def test_the_shipped_config_is_the_papers_heaviest_striker_with_every_contact_pr
     for scene in scenes:
         (twin,) = [p for p in paper if (p.offset, p.striker.mass) == (scene.offset, heaviest)]
         ours, theirs = json.loads(scene.to_json()), json.loads(twin.to_json())
-        assert {k for k in ours | theirs if ours.get(k) != theirs.get(k)} == {"name", "sensors"}
-        np.testing.assert_array_equal(probe_contacts(scene), np.arange(1, scene.beads.count))
+        assert {k for k in ours | theirs if ours.get(k) != theirs.get(k)} == {"name"}

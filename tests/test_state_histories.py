@@ -97,18 +97,15 @@ def test_state_sampling_leaves_every_other_history_bit_for_bit(runs, case):
 @pytest.mark.parametrize("case", CASES)
 def test_the_contacts_forces_are_the_sampled_forces_at_common_times(runs, case):
     """issue 24 item 1: contact_normal_force at t_state is the force the run stores at the
-    same sample: chain1d's contact_forces (every contact), the 2-D levels' striker_force
-    (contact 0) and sensor_force (contact N), bit for bit; the 2-D tangential force is
+    same sample: contact_forces (every contact, every level; issue 24 item 2), bit for bit;
+    the 2-D tangential force is
     Coulomb-capped by mu times that normal force, the cap reached at every contact."""
     _scene, result, _stored, _off = runs[case]
     h = result.histories
     rows = _common(result)
     force = h["contact_normal_force"]
-    if case.startswith("chain1d"):
-        assert np.array_equal(force, h["contact_forces"][rows])
-    else:
-        assert np.array_equal(force[:, 0], h["striker_force"][rows])
-        assert np.array_equal(force[:, -1], h["sensor_force"][rows])
+    assert np.array_equal(force, h["contact_forces"][rows])
+    if not case.startswith("chain1d"):
         # Coulomb's cap: |f_t| <= mu f_n on every contact, reached (sliding) on each in
         # this rattling chain; none on an open contact
         mu = _scene.contact.mu_steel_steel

@@ -108,27 +108,29 @@ def test_a_tapered_chain_decays_and_its_local_speed_grows():
     np.testing.assert_allclose(contact_positions(scene)[1:], np.cumsum(2 * radii), rtol=1e-15)
 
 
-def test_contact_probes_give_the_same_wave_as_every_contact():
-    """issue 24 item 2: where a level stores only its probes' forces (the 2-D levels), the
-    wave analysis reads the contact probes and the sensor's contact: from probes on contacts
-    4..16 of a 21-bead chain its arrivals and amplitudes are exactly those of contact_forces
-    at those contacts, and the fitted values those of the same contacts' columns."""
+def test_the_wave_reads_contact_forces_alone_and_probes_copy_their_columns():
+    """issue 24 item 2: the wave analysis reads every contact's force, contact_forces (every
+    level stores it), and nothing else: probes beside it change nothing, and a run stored
+    without it (a 2-D run before the 2-D levels stored it) has no wave and NaN wave values,
+    its contact probes notwithstanding. A contact probe's probe_force column is its
+    contact's contact_forces column bit for bit, a bead probe's the mean of its two."""
     probes = [{"contact": k} for k in range(4, 17, 2)] + [{"bead": 10}]
     scene = make_scene({**CONSERVATIVE, "sensors": probes}, mass=14.1e-3)
     res = chain1d.simulate(scene)
     inputs = AnalysisInputs.of_scene(scene)
     every = wave_profile(res.histories, inputs)
+    assert list(every.contact) == list(range(scene.beads.count + 1))
+    bare = make_scene(CONSERVATIVE, mass=14.1e-3)
+    alone = wave_profile(chain1d.simulate(bare).histories, AnalysisInputs.of_scene(bare))
+    np.testing.assert_array_equal(every.arrival, alone.arrival)
+    np.testing.assert_array_equal(every.amplitude, alone.amplitude)
+    forces, probed = res.histories["contact_forces"], res.histories["probe_force"]
+    for j, k in enumerate(range(4, 17, 2)):
+        np.testing.assert_array_equal(probed[:, j], forces[:, k])
+    np.testing.assert_array_equal(probed[:, -1], 0.5 * (forces[:, 9] + forces[:, 10]))
     only_probes = {k: v for k, v in res.histories.items() if k != "contact_forces"}
-    probed = wave_profile(only_probes, inputs)
-    assert list(probed.contact) == [*range(4, 17, 2), 21]
-    np.testing.assert_array_equal(probed.arrival, every.arrival[probed.contact])
-    np.testing.assert_array_equal(probed.amplitude, every.amplitude[probed.contact])
-    assert list(probed.contact[probed.fitted]) == list(range(6, 17, 2))
-    assert probed.speed == analysis.wave_speed(every.position[6:17:2], every.arrival[6:17:2])
-    # without contact probes (the default [wall]): no wave values on such a level
-    bare = {k: v for k, v in only_probes.items() if k != "probe_force"}
-    assert wave_profile(bare, inputs) is None
-    assert math.isnan(derive(bare, inputs)["wave_speed_m_s"])
+    assert wave_profile(only_probes, inputs) is None
+    assert math.isnan(derive(only_probes, inputs)["wave_speed_m_s"])
 
 
 @pytest.fixture(scope="module")
@@ -185,23 +187,39 @@ def test_stored_runs_carry_the_wave_values_and_the_report_draws_them(wave_store,
     figures.pyplot().close(fig)
 
 
-def test_dem2d_with_contact_probes_gives_the_chain1d_wave():
-    """issue 24 item 2: on a straight 16-bead chain in rigid guides (g = 0, no damping) a
-    dem2d run with probes on contacts 5-11 gets the chain1d run's leading-pulse speed within
-    1e-5, amplitude within 3e-5 and decay within 1e-5 per bead (measured 1.9e-6, 1.0e-5 and
-    7e-8: the levels' own time steps): the 2-D levels' wave analysis reads their contact
-    probes as chain1d's reads every contact."""
+# dem2d against chain1d on the same straight chain (issue 24 item 2): the levels' own time
+# steps (chain1d 45 ns, dem2d Verlet 200 ns) and the 2-D chain's tiny lateral terms part
+# them; measured on 16 beads: arrivals 1.5e-9 s apart at most (Verlet; DOPRI5 8e-11 s), the
+# speed 1.9e-6 (1.0e-7), the amplitude 1.1e-5 (5.5e-7), the decay 7.5e-11 per bead (4e-12)
+ARRIVAL_TOLERANCE = 5e-9  # s: 0.5 % of the 1 µs sample interval
+SPEED_TOLERANCE, AMPLITUDE_TOLERANCE, DECAY_TOLERANCE = 1e-5, 5e-5, 3e-7
+
+
+@pytest.mark.parametrize("integrator", ["verlet", "dopri5"])
+def test_dem2d_gets_the_chain1d_wave_from_its_own_contact_forces(integrator):
+    """issue 24 item 2: on a straight 16-bead chain in rigid guides (Δ = 0, g = 0, no
+    damping, no probes) a dem2d run, Verlet or DOPRI5, stores every contact's force at
+    solver.sample_rate and its wave analysis gets the chain1d run's leading-pulse arrival
+    at every contact 0..N within 5 ns (0.5 % of a sample), its speed within 1e-5, its
+    amplitude within 5e-5 and its decay within 3e-7 per bead: the 2-D straight chain is
+    the 1-D chain plus tiny lateral terms (measured: ARRIVAL_TOLERANCE's comment)."""
     from granchain.sweep import execute
 
-    values = {}
+    runs, waves = {}, {}
     for model in ("chain1d", "dem2d"):
         scene = make_scene({**CONSERVATIVE, "beads.count": 16, "guides.rigid": True,
-                            "solver.model": model,
-                            "sensors": [{"contact": k} for k in range(5, 12)]}, mass=14.1e-3)
+                            "solver.model": model, "solver.integrator": integrator
+                            if model == "dem2d" else "verlet"}, mass=14.1e-3)
         run = execute(scene)
         assert run.status == "ok", run.error
-        values[model] = run.derived
-    for name, rel in (("wave_speed_m_s", 1e-5), ("wave_amplitude_N", 3e-5)):
-        assert values["dem2d"][name] == pytest.approx(values["chain1d"][name], rel=rel)
-    assert values["dem2d"]["wave_decay_per_bead"] == pytest.approx(
-        values["chain1d"]["wave_decay_per_bead"], abs=1e-5)
+        assert run.histories["contact_forces"].shape == (run.histories["t"].size, 17)
+        runs[model] = run.derived
+        waves[model] = wave_profile(run.histories, AnalysisInputs.of_scene(scene))
+    one, two = waves["chain1d"], waves["dem2d"]
+    assert list(two.contact) == list(range(17)) and np.all(np.isfinite(two.arrival))
+    np.testing.assert_allclose(two.arrival, one.arrival, rtol=0, atol=ARRIVAL_TOLERANCE)
+    for name, rel in (("wave_speed_m_s", SPEED_TOLERANCE),
+                      ("wave_amplitude_N", AMPLITUDE_TOLERANCE)):
+        assert runs["dem2d"][name] == pytest.approx(runs["chain1d"][name], rel=rel)
+    assert runs["dem2d"]["wave_decay_per_bead"] == pytest.approx(
+        runs["chain1d"]["wave_decay_per_bead"], abs=DECAY_TOLERANCE)

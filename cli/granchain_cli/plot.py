@@ -20,8 +20,8 @@ QUANTITY_CHOICES = tuple(plot_choices())
 @click.option("--space-time", "space_time", is_flag=True,
               help="Draw each run's space-time diagram instead: every contact's force "
                    "against the contact's index and time, a panel per run, with the wave "
-                   "analysis's fitted arrival line (needs per-contact forces: chain1d, "
-                   "solver.state_sample_rate or contact probes).")
+                   "analysis's fitted arrival line (from contact_forces, which every "
+                   "level stores).")
 @click.option("-o", "--output", "out", type=click.Path(dir_okay=False), default=None,
               help="Figure file, its format from its suffix: one matplotlib writes (.png, "
                    ".pdf, .svg, .jpeg, ...; another is refused), none: .png is appended "

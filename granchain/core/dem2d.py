@@ -96,9 +96,7 @@ from granchain.core.structs import (
     EXTREMA_MAX_DEFLECTION,
     EXTREMA_PEAK_FORCE,
     EXTREMA_PEAK_TIME,
-    FAST_SENSOR,
     FAST_SIGNAL,
-    FAST_STRIKER,
     FLAG_BEAM,
     FLAG_FRICTION,
     FLAG_INCREMENTAL,
@@ -694,13 +692,11 @@ def energy_balance(en, dissipated):
 
 @njit(cache=True, inline="always")
 def record_fast(out, row, fn_out):
-    """A fast history row: the sensor's and the striker's contact forces, and the probes'
-    contact forces (``out.probe_contacts``; none: no work)."""
-    out.fast[row, FAST_SENSOR] = fn_out[fn_out.shape[0] - 1]
-    out.fast[row, FAST_STRIKER] = fn_out[0]
-    contacts, probes = out.probe_contacts, out.probe_force
-    for j in range(contacts.shape[0]):
-        probes[row, j] = fn_out[contacts[j]]
+    """A fast sample's forces: every contact's normal force ``fn_out`` (c = 0 the striker
+    .. nb the sensor) into row ``row`` of ``out.contact_force``."""
+    forces = out.contact_force
+    for c in range(forces.shape[1]):
+        forces[row, c] = fn_out[c]
 
 
 @njit(cache=True, inline="always")

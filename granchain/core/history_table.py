@@ -8,7 +8,7 @@ of granchain.histories.CONDITIONS), and its part in the energy account and in
 ``granchain plot``.
 
 The declaration lives in core/ because the kernels' columns are derived from it: a column
-named by a constant (``("fast", "FAST_SENSOR")``) is numbered here (``layout``), and
+named by a constant (``("fast", "FAST_SIGNAL")``) is numbered here (``layout``), and
 core/structs.py defines the constant, and each packed array's width, from that numbering.
 The kernels read those constants as plain ints (numba freezes them at compile time), and an
 edit here recompiles every kernel (the cache is keyed by every file of core/). Pure Python,
@@ -23,7 +23,8 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 # the kernels whose output a history is read from: chain1d's Chain1dSamples, the 2-D levels'
-# Dem2dHistories (core/structs.py)
+# Dem2dHistories (core/structs.py); both record every contact's normal force at each sample
+# (``contact_force``, c = 0 the striker on bead 1 .. N bead N on the sensor)
 CHAIN1D, DEM2D = "chain1d", "dem2d"
 # the column of a history no kernel column holds: the packing computes it on the rows of
 # the field it names (the time bases, energy_error)
@@ -33,7 +34,8 @@ DERIVED = "derived"
 TIME_BASES: dict[str, dict[str, str]] = {
     CHAIN1D: {"contact_force": "t", "energy": "t", "sensor_signal": "t", "probe_force": "t",
               "dissipated_plastic": "t"},
-    DEM2D: {"fast": "t", "slow": "t_guide", "probe_force": "t", "dissipated_plastic": "t_guide"},
+    DEM2D: {"fast": "t", "contact_force": "t", "slow": "t_guide", "probe_force": "t",
+            "dissipated_plastic": "t_guide"},
 }
 # the state histories' fields (solver.state_sample_rate; structs.Chain1dStates and
 # Dem2dStates), each a whole array on the time base t_state, on every kernel that has it
@@ -167,15 +169,18 @@ _ENERGY = Plot("energy", "energy (mJ)", 1e3)
 # and DISSIPATED_* of slow, CHAIN1D_*_ENERGY of chain1d's energy, EXTREMA_* of extrema.
 HISTORIES: tuple[History, ...] = (
     History("t", "s", {CHAIN1D: ("energy", DERIVED), DEM2D: ("fast", DERIVED)}),
-    # chain1d: contact -1, the last bead on the sensor
-    History("sensor_force", "N", {CHAIN1D: ("contact_force", -1), DEM2D: ("fast", "FAST_SENSOR")},
+    # contact -1, the last bead on the sensor
+    History("sensor_force", "N", {CHAIN1D: ("contact_force", -1), DEM2D: ("contact_force", -1)},
             plot=Plot("sensor_force", "sensor force F (N)", 1.0)),
-    # chain1d: contact 0, the striker on the first bead
+    # contact 0, the striker on the first bead
     History("striker_force", "N",
-            {CHAIN1D: ("contact_force", 0), DEM2D: ("fast", "FAST_STRIKER")},
+            {CHAIN1D: ("contact_force", 0), DEM2D: ("contact_force", 0)},
             plot=Plot("striker_force", "striker force (N)", 1.0)),
-    History("contact_forces", "N", {CHAIN1D: ("contact_force", None)}, width="contacts",
-            dimension="contact"),
+    # every contact's normal force at solver.sample_rate, every level (the wave analysis,
+    # the space-time diagram and the probes read it)
+    History("contact_forces", "N", {CHAIN1D: ("contact_force", None),
+                                    DEM2D: ("contact_force", None)},
+            width="contacts", dimension="contact"),
     History("t_guide", "s", {DEM2D: ("slow", DERIVED)}),
     History("guide_deflection", "m", {DEM2D: ("slow", "SLOW_DEFLECTION")},
             plot=Plot("guide_deflection", "guide deflection δ at mid-height (mm)", 1e3)),

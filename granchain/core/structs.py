@@ -422,7 +422,8 @@ def dem2d_monitor(dof: int, frame_angle: float) -> np.ndarray:
     monitor[MONITOR_COS] = math.cos(frame_angle)
     monitor[MONITOR_SIN] = math.sin(frame_angle)
     return monitor
-# the fast history's columns are FAST_* (forces; FAST_SIGNAL written with the sensor on),
+# the fast history's columns are FAST_* (FAST_SIGNAL, written with the sensor on; the forces
+# are ``contact_force``),
 # the slow one's SLOW_DEFLECTION, the energies (ENERGY_* from SLOW_ENERGY) and the dissipated
 # energies (DISSIPATED_* from SLOW_DISSIPATED), all numbered from the declaration (above)
 
@@ -438,24 +439,25 @@ class Dem2dHistories(NamedTuple):
     max_overlap: np.ndarray  # (OVERLAP_ENTRIES,)
     # (DISSIPATION_CHANNELS, OVERLAP_ENTRIES): at the last slow sample
     dissipated_by_contact: np.ndarray
-    # the force probes' contacts (granchain.probes): column j of ``probe_force`` samples the
-    # normal force of contact ``probe_contacts[j]`` at every fast sample; none: (0,), (n_fast, 0)
-    probe_contacts: np.ndarray  # (n_probe_contacts,) int64
-    probe_force: np.ndarray  # (n_fast, n_probe_contacts)
+    # (n_fast, nb + 1): every contact's normal force (Dem2dWork.normal_force, c = 0 the
+    # striker .. nb the sensor) at every fast sample, as chain1d's contact_force; the
+    # histories contact_forces, sensor_force (c = nb), striker_force (c = 0) and the probes'
+    contact_force: np.ndarray
     # (n_slow,): the work of yielding (normal_law.plastic_total) at each slow sample;
     # written with laws only (integrate_dem2d's ``laws``)
     dissipated_plastic: np.ndarray
 
 
 def dem2d_histories(n_fast: int, n_slow: int, monitor: np.ndarray,
-                    probe_contacts: np.ndarray | None = None) -> Dem2dHistories:
-    contacts = (np.zeros(0, dtype=np.int64) if probe_contacts is None
-                else np.asarray(probe_contacts, dtype=np.int64))
+                    contacts: int = 0) -> Dem2dHistories:
+    """Output arrays of ``n_fast`` fast and ``n_slow`` slow rows; ``contacts`` the chain's
+    nb + 1 contacts whose forces each fast row records (0: none, a kernel test that reads
+    no force history)."""
     return Dem2dHistories(np.zeros((n_fast, FAST_ENTRIES)),
                           np.zeros((n_slow, SLOW_ENTRIES)), monitor,
                           np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES),
                           np.zeros((len(DISSIPATION_CHANNELS), OVERLAP_ENTRIES)),
-                          contacts, np.zeros((n_fast, contacts.shape[0])), np.zeros(n_slow))
+                          np.zeros((n_fast, contacts)), np.zeros(n_slow))
 
 
 class Dem2dStates(NamedTuple):

@@ -367,7 +367,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
             diag.update(settle_sensor_cap(scene, s, x, laws, guides))
     at_impact(scene, s, x)
     out = dem2d_histories(p.samples["t"], p.samples["t_guide"], s.monitor,
-                          probes.probe_contacts(scene))
+                          scene.beads.count + 1)
     states = None
     if "t_state" in p.strides:  # state sampling (solver.state_sample_rate): every k-th t
         axes = None
@@ -412,11 +412,12 @@ def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reache
     fast, slow = out.fast[:kf], out.slow[:ks]
     times = {"t": np.arange(fast.shape[0]) * fast_interval,
              "t_guide": np.arange(slow.shape[0]) * fast_interval * (slow_every // every)}
-    output = {"fast": fast, "slow": slow, "extrema": out.extrema,
+    forces = out.contact_force[:kf]
+    output = {"fast": fast, "contact_force": forces, "slow": slow, "extrema": out.extrema,
               "max_overlap": out.max_overlap, "dissipated_plastic": out.dissipated_plastic[:ks]}
-    if probes.has_probes(scene):  # from the contacts the kernel sampled for them
-        output[probes.PROBE_HISTORY] = probes.probe_forces(scene, out.probe_contacts,
-                                                           out.probe_force[:kf])
+    if probes.has_probes(scene):  # every contact is recorded: the probes read their columns
+        output[probes.PROBE_HISTORY] = probes.probe_forces(
+            scene, np.arange(forces.shape[1]), forces)
     if states is not None:  # the rows at every states.every-th of the kf fast rows
         rows = state_rows(states.every, kf)
         output.update({name: value[:rows] for name, value in states._asdict().items()

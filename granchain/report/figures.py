@@ -404,8 +404,8 @@ def wave_speed(data: ReportData) -> Figure:
         raise Skip("no runs with the leading pulse's speed")
     rows = rows[np.isfinite(rows["wave_speed_m_s"]) & (rows["wave_amplitude_N"] > 0)]
     if rows.empty:
-        raise Skip("no runs with the leading pulse's speed (chain1d runs, or contact "
-                   "probes on the 2-D levels)")
+        raise Skip("no runs with the leading pulse's speed (every contact's force, "
+                   "contact_forces, stored by this granchain on every level)")
     scenes = _wave_scenes(data, rows)
     force = rows["wave_amplitude_N"].to_numpy(dtype=float)
     speed = rows["wave_speed_m_s"].to_numpy(dtype=float)
@@ -488,8 +488,8 @@ def space_time(data: ReportData) -> Figure:
         if panel is not None:
             panels.append(panel)
     if not panels:
-        raise Skip("no run stores every contact's force (chain1d, solver.state_sample_rate "
-                   "or contact probes)")
+        raise Skip("no run stores every contact's force (contact_forces, stored by this "
+                   "granchain on every level, or solver.state_sample_rate)")
     if len(panels) > SPACE_TIME_PANELS:
         keep = np.unique(np.round(np.linspace(0, len(panels) - 1, SPACE_TIME_PANELS)))
         panels = [panels[int(i)] for i in keep]
@@ -524,7 +524,8 @@ FIGURES: tuple[tuple[str, str, str], ...] = (
 )
 
 # Drawn only for a store whose runs have their data (no "Not drawn" line otherwise): the
-# wave's speed needs every contact's force (chain1d) or contact probes (docs/model.md).
+# wave's speed needs every contact's force, contact_forces (docs/model.md), which a 2-D run
+# stored before analysis version 5 lacks.
 OPTIONAL_FIGURES: tuple[tuple[str, str, str], ...] = (
     ("wave_speed", "Leading-pulse speed against its amplitude",
      "Speed V of the leading pulse, fitted over the interior contacts (the chain's "
@@ -536,8 +537,8 @@ OPTIONAL_FIGURES: tuple[tuple[str, str, str], ...] = (
      "Each contact's normal force (colour, N, one scale for every panel) against the "
      "contact's index c along the chain (0: striker on bead 1, N: bead N on the sensor) and "
      "the time since impact, one panel per offset Δ, from the finest per-contact history "
-     "the run stores (chain1d's contact_forces, the state histories' contact_normal_force, "
-     "or the contact probes with the sensor's contact). The solitary wave is the bright "
+     "the run stores (contact_forces, every level, or for an older 2-D run the state "
+     "histories' contact_normal_force). The solitary wave is the bright "
      "line; its slope is its inverse speed. Dashed: the wave analysis's fitted arrival "
      "line over the interior contacts, slope 1 / V (docs/model.md, \"Wave analysis\")."),
 )

@@ -38,8 +38,8 @@ FORCE_LABEL = "contact normal force $F_c$ (N)"
 CONTACT_LABEL = "contact c (0: striker–bead 1, N: bead N–sensor)"
 TIME_LABEL = "time since impact t (ms)"
 # what a run needs for a space-time diagram (the refusal of ``granchain plot --space-time``)
-NEEDS = ("run it at chain1d, or with solver.state_sample_rate, or with sensors: contact "
-         "probes")
+NEEDS = ("run it again with this granchain (every level stores contact_forces) or with "
+         "solver.state_sample_rate")
 
 
 @dataclass(frozen=True)
@@ -123,7 +123,7 @@ def space_time_figure(panels: list[SpaceTime], width: float, row_height: float,
     mesh = None
     for ax, panel in zip(axes, panels, strict=False):
         mesh = draw(ax, panel, norm)
-    # one contact range on every panel: a run probed on fewer contacts shows the gap
+    # one contact range on every panel (chains of other lengths side by side)
     low = min(cell_edges(p.forces.contact)[0] for p in panels)
     high = max(cell_edges(p.forces.contact)[-1] for p in panels)
     for ax in axes[:len(panels)]:

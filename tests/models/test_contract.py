@@ -12,7 +12,7 @@ For each (level, integrator) pair:
 * static equilibrium before the impact: the settled chain is at rest until the wave can
   reach the sensor, and a straight chain's sensor carries the chain's weight within the
   level's own settle accuracy;
-* the impulse balance, where the level records every contact's force (PER_CONTACT_LEVELS):
+* the impulse balance on the 1-D chain (PER_CONTACT_LEVELS), from every contact's force:
   each body's momentum, from the impulses of the forces on it, gives the kinetic energy the
   level reports;
 * the form of a failure: one line, "unstable run: ..." naming when and the setting to
@@ -67,8 +67,9 @@ QUIET_FORCE = 1e-6  # bead weights
 # weights, the largest over the unknowns): the sensor then carries the weight to N of them.
 EXACT_SETTLE = 1e-10  # relative
 
-# Levels whose result holds every contact's force ("contact_forces"), which the impulse
-# balance needs; the 2-D levels record the sensor's and the striker's only.
+# Levels whose bodies the impulse balance closes from every contact's force
+# ("contact_forces", which every level stores): on the 2-D levels the guides' contacts and
+# friction push the beads along the chain too.
 PER_CONTACT_LEVELS = ("chain1d",)
 # The impulse balance is sampled at every step (one sample per step: Verlet's kicks are the
 # trapezoid of the sampled forces, exact to rounding). Takahashi-Imada's recorded forces and
@@ -140,7 +141,8 @@ def test_every_history_has_a_unit_and_a_time_base_of_its_length(reduced):
                 "energy_gravity", "energy_error"}
     assert required <= h.keys()
     assert any(k.startswith("energy_dissipated") for k in h)
-    assert ("contact_forces" in h) == (level in PER_CONTACT_LEVELS)
+    # every level: every contact's force, c = 0..N (issue 24 item 2)
+    assert h["contact_forces"].shape == (h["t"].size, scene.beads.count + 1)
     assert set(result.units) == set(h)
     times = time_datasets(result)
     assert set(result.time_bases) == set(h) - times - STEP_EXTREMA
