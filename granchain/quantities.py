@@ -287,6 +287,20 @@ def contact_force_history(histories: dict[str, np.ndarray], inputs: AnalysisInpu
     return None
 
 
+def state_contact_forces(histories: dict[str, np.ndarray]) -> np.ndarray | None:
+    """Every contact's normal force (N, state samples x contacts 0..N) at each state sample
+    (``t_state``, whose values are values of ``t``, the same floats): ``contact_forces`` at
+    those rows (every level), else, for a 2-D run stored before the levels stored it, the
+    state history ``contact_normal_force``; None without either."""
+    found, t_state = wave_forces(histories), histories.get(STATE_TIME_BASE)
+    if found is not None and t_state is not None:
+        t = histories["t"]
+        rows = np.minimum(np.searchsorted(t, t_state), t.size - 1)
+        if np.array_equal(t[rows], t_state):
+            return found[1][rows]
+    return histories.get(STATE_FORCE_HISTORY)
+
+
 def wave_profile(histories: dict[str, np.ndarray],
                  inputs: AnalysisInputs) -> WaveProfile | None:
     """The leading pulse at each contact the run stores the force of (``wave_forces``);

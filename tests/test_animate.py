@@ -98,7 +98,9 @@ def test_the_frames_show_the_stored_bead_positions(store, tmp_path, level, suffi
         big = found[sizes > 0.5 * np.median(sizes)]
         assert len(big) == n
         rgb = np.asarray(frames[k].convert("RGB")).astype(float)
-        force = bead_forces(run.arrays["contact_normal_force"])
+        # the state samples' rows of contact_forces (every level; issue 24 item 2)
+        rows = np.searchsorted(run.arrays["t"], run.arrays["t_state"])
+        force = bead_forces(run.arrays["contact_forces"][rows])
         cmap, top = colormaps["viridis"], force.max()
         for i, e in enumerate(expected):
             assert np.min(np.hypot(*(big - e).T)) < 1.5

@@ -8,7 +8,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from granchain.quantities import AnalysisInputs, wave_profile
+from granchain.assembly import contact_positions
+from granchain.quantities import (
+    AnalysisInputs,
+    state_contact_forces,
+    stored_scene,
+    wave_profile,
+)
 from granchain.sweep import execute
 from tests.conftest import CONSERVATIVE, make_scene
 
@@ -53,7 +59,56 @@ def test_contact_forces_are_every_contacts_force_and_the_other_forces_its_column
                                                         + forces[:, BEAD_PROBE]))
     state = h["contact_normal_force"]
     np.testing.assert_array_equal(state, forces[::STATE_EVERY][:state.shape[0]])
+    np.testing.assert_array_equal(state_contact_forces(h), state)  # what animate colours
     assert state.shape[0] == -(-forces.shape[0] // STATE_EVERY)
     wave = wave_profile(h, AnalysisInputs.of_scene(scene))
     assert np.all(np.isfinite(wave.arrival)) and np.all(np.diff(wave.arrival) > 0)
     assert np.isfinite(run.derived["wave_speed_m_s"])
+
+
+def test_the_state_samples_forces_are_contact_forces_rows_else_the_state_history():
+    """issue 24 item 2: ``state_contact_forces`` (granchain animate's bead colours) takes
+    contact_forces at the rows of t that t_state's values are; a run stored without
+    contact_forces (a 2-D run stored before item 2) gets its contact_normal_force; t_state
+    values that are not t's are not matched to rows."""
+    t = np.arange(10) * 1e-6
+    forces = np.arange(30.0).reshape(10, 3)
+    state = -forces[::4]
+    h = {"t": t, "contact_forces": forces, "t_state": t[::4].copy(),
+         "contact_normal_force": state}
+    np.testing.assert_array_equal(state_contact_forces(h), forces[[0, 4, 8]])
+    older = {k: v for k, v in h.items() if k != "contact_forces"}
+    assert state_contact_forces(older) is state
+    assert state_contact_forces({**h, "t_state": t[::4] + 1e-7}) is state
+    assert state_contact_forces({"t": t, "contact_forces": forces}) is None
+
+
+def test_the_2d_space_time_diagram_starts_at_the_strikers_contact(tmp_path):
+    """issue 24 item 2: `granchain plot --space-time` of a stored dem2d run (12 beads in
+    rigid guides, no probes) draws its contact_forces exactly, contacts 0..N: the cells span
+    c = -0.5..N + 0.5 (the striker's contact 0 included), with the fitted arrival line of
+    its stored wave speed."""
+    from granchain.report.figures import pyplot
+    from granchain.report.runs import space_time_run_figure
+    from granchain.store import Store
+    from tests.helpers_compare import chain1d_store
+
+    path = chain1d_store(tmp_path / "dem2d.h5", "[14.1 g]", f"beads.count={BEADS}",
+                         "solver.model=dem2d", "guides.rigid=true", t_end="solver.t_end=1.6 ms")
+    with Store(path) as s:
+        (rid,) = s.run_ids()
+        fig = space_time_run_figure(s, [rid])
+        run = s.run(rid)
+    assert run.attrs["model"] == "dem2d"
+    forces = run.arrays["contact_forces"]
+    assert forces.shape == (run.arrays["t"].size, BEADS + 1)
+    (mesh,) = fig.axes[0].collections
+    np.testing.assert_array_equal(np.asarray(mesh.get_array()).reshape(forces.shape), forces)
+    x_edges = mesh.get_coordinates()[0, :, 0]
+    np.testing.assert_array_equal(x_edges, np.arange(BEADS + 2) - 0.5)
+    (line,) = fig.axes[0].get_lines()  # over the interior contacts 5..N - 5
+    np.testing.assert_array_equal(line.get_xdata(), np.arange(5, BEADS - 5 + 1))
+    position = contact_positions(stored_scene(run.attrs["scene"]))[line.get_xdata()]
+    slope = np.polyfit(position, np.asarray(line.get_ydata()) / 1e3, 1)[0]
+    assert slope == pytest.approx(1.0 / run.attrs["wave_speed_m_s"], rel=1e-9)
+    pyplot().close(fig)

@@ -133,8 +133,9 @@ def test_a_run_without_per_contact_forces_is_refused_in_one_line(tmp_path, chain
 
 def test_the_report_draws_it_for_a_chain1d_store_and_not_for_a_2d_store(tmp_path, chain):
     """issue 24 item 3: the report of a chain1d store has space_time.png under its title;
-    that of a 2-D store without contact probes has neither the figure nor a "not drawn"
-    line for it (an optional figure)."""
+    that of a 2-D store stored without contact_forces (a synthetic one, as stored before
+    issue 24 item 2) has neither the figure nor a "not drawn" line for it (an optional
+    figure)."""
     written = report.write_report(chain, tmp_path / "chain")
     assert written["space_time"].stat().st_size > 10_000
     md = (tmp_path / "chain" / "report.md").read_text()

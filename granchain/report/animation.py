@@ -86,6 +86,7 @@ def animated(run: StoredRun, exaggeration: float = EXAGGERATION) -> Animated:
 
     from granchain.assembly import assemble
     from granchain.geometry import scene_geometry
+    from granchain.quantities import state_contact_forces
     from granchain.report.style import STYLE, pyplot
     from granchain.scene import from_dict
 
@@ -97,7 +98,7 @@ def animated(run: StoredRun, exaggeration: float = EXAGGERATION) -> Animated:
     pos = np.asarray(a["bead_position"])
     if pos.ndim == 2:  # chain1d: the height along the chain, drawn at x = 0
         pos = np.stack([np.zeros_like(pos), pos], axis=-1)
-    force = bead_forces(np.asarray(a["contact_normal_force"]))
+    force = bead_forces(np.asarray(state_contact_forces(a)))
     fmax = float(force.max()) if force.size and force.max() > 0 else 1.0
     with plt.rc_context(STYLE):
         fig, (ax, ax_f) = plt.subplots(1, 2, figsize=FIGSIZE, dpi=DPI,
