@@ -43,31 +43,45 @@ def _plan_of(name: str):
     return run_plan(make_scene(MECHANISMS[name], offset=CURVED, mass=LIGHT))
 
 
+def contact_forces_bytes(samples: int, beads: int) -> int:
+    """What the 2-D levels store since issue 24 item 2: contact_forces, samples x contacts."""
+    return 8 * samples * (beads + 1)
+
+
+# the 2-D scenes' contact_forces: the paper's 21 beads (2013 samples of t; the 565 g striker
+# 1897), the reduced scenes' 5 (601)
+PAPER_FORCES, PAPER_51_FORCES = contact_forces_bytes(2013, 21), contact_forces_bytes(1897, 21)
+REDUCED_FORCES = contact_forces_bytes(601, 5)
 # (level, dt, dt rule, t_end, steps, output bytes) computed on main at ba3f7a9 by
 # config.run_plan, before the plans moved into the levels: dt and t_end as float.hex; the
-# output size as it was, plus what it did not count (the step extrema).
+# output size as it was, plus what it did not count (the step extrema) and what the 2-D
+# levels store since (contact_forces).
 TODAY = {
     "paper[0]": ("chain1d", "0x1.65e9f80f29211p-25", "solver.dt_safety",
                  "0x1.07d5bb48ada69p-9", 48288, 483120 + EXTREMA_BYTES),
     "paper[12]": ("chain1d", "0x1.65e9f80f29211p-25", "solver.dt_safety",
                   "0x1.f1117bfa535c3p-10", 45504, 455280 + EXTREMA_BYTES),
     "paper[13]": ("dem-fe", "0x1.ad7f29abcaf48p-23", "solver.dt_safety",
-                  "0x1.0193286e901e1p-4", 314423, 159016 + EXTREMA_BYTES + DEFLECTION_BYTES),
+                  "0x1.0193286e901e1p-4", 314423,
+                  159016 + EXTREMA_BYTES + DEFLECTION_BYTES + PAPER_FORCES),
     "paper[51]": ("dem-fe", "0x1.ad7f29abcaf48p-23", "solver.dt_safety",
-                  "0x1.0193286e901e1p-4", 314423, 156232 + EXTREMA_BYTES + DEFLECTION_BYTES),
+                  "0x1.0193286e901e1p-4", 314423,
+                  156232 + EXTREMA_BYTES + DEFLECTION_BYTES + PAPER_51_FORCES),
     "elements 600": ("dem-fe", "0x1.86739a3f15987p-26", "guides.elements",
                      "0x1.0193286e901e1p-4", 2766918,
-                     159016 + EXTREMA_BYTES + DEFLECTION_BYTES),
+                     159016 + EXTREMA_BYTES + DEFLECTION_BYTES + PAPER_FORCES),
     "top plate": ("dem-fe", "0x1.ad7f29abcaf48p-23", "solver.dt_safety",
-                  "0x1.1a60467053e25p-2", 1378790, 533720 + EXTREMA_BYTES + DEFLECTION_BYTES),
+                  "0x1.1a60467053e25p-2", 1378790,
+                  533720 + EXTREMA_BYTES + DEFLECTION_BYTES + PAPER_FORCES),
     "all on (plate, slider)": ("dem-fe", "0x1.1e54c672874dbp-24", "solver.dt_safety",
                                "0x1.1a60467053e25p-2", 4136369, None),
     "reduced chain1d": ("chain1d", "0x1.c41a10eabab08p-25", "solver.dt_safety",
                         "0x1.3a92a30553261p-11", 11400, 67312 + EXTREMA_BYTES),
     "reduced dem2d": ("dem2d", "0x1.0c6f7a0b5ed8dp-22", "solver.dt_safety",
-                      "0x1.3a92a30553261p-11", 2400, 15568 + EXTREMA_BYTES),
+                      "0x1.3a92a30553261p-11", 2400, 15568 + EXTREMA_BYTES + REDUCED_FORCES),
     "reduced dem-fe": ("dem-fe", "0x1.0c6f7a0b5ed8dp-22", "solver.dt_safety",
-                       "0x1.3a92a30553261p-11", 2400, 15568 + EXTREMA_BYTES + DEFLECTION_BYTES),
+                       "0x1.3a92a30553261p-11", 2400,
+                       15568 + EXTREMA_BYTES + DEFLECTION_BYTES + REDUCED_FORCES),
 }
 
 
@@ -77,7 +91,8 @@ def test_each_levels_plan_is_todays_numbers(name):
     estimated before the rules moved into the levels, bit for bit, for the paper's scenes
     and dem-fe scenes whose mesh, plate or sliders set the step or the end; the output size
     is the old one plus the step extrema it did not count (where the old estimate had no
-    other drift: no sensor cap, no viscoelastic guide, no slider)."""
+    other drift: no sensor cap, no viscoelastic guide, no slider) and, on the 2-D levels,
+    every contact's force (contact_forces, issue 24 item 2)."""
     level, dt, rule, t_end, steps, size = TODAY[name]
     plan = _plan_of(name)
     assert (plan.level, plan.dt.hex(), plan.dt_rule) == (level, dt, rule)
