@@ -112,3 +112,29 @@ def test_the_2d_space_time_diagram_starts_at_the_strikers_contact(tmp_path):
     slope = np.polyfit(position, np.asarray(line.get_ydata()) / 1e3, 1)[0]
     assert slope == pytest.approx(1.0 / run.attrs["wave_speed_m_s"], rel=1e-9)
     pyplot().close(fig)
+
+
+def test_a_2d_run_of_analysis_version_4_gets_the_wave_of_version_5(tmp_path):
+    """issue 24 item 2: ANALYSIS_VERSION is 5; a 2-D run stored under version 4 with a wave
+    speed from contact probes (here a stored 600 m/s) and no contact_forces is reported
+    with version 5's value, recomputed from its histories: NaN (the probes are no longer
+    read), the report noting one run recomputed from version 4."""
+    import h5py
+
+    from granchain import quantities, report
+    from granchain.store import _group_attrs, run_digest
+    from tests.helpers_store import make_store
+
+    assert quantities.ANALYSIS_VERSION == 5
+    path = make_store(tmp_path / "v4.h5", offsets_mm=(40.5,), masses_g=(14.1,))
+    with h5py.File(path, "r+") as f:
+        (rid,) = f["runs"]
+        g = f["runs"][rid]
+        assert "contact_forces" not in g
+        g.attrs["wave_speed_m_s"] = 600.0
+        g.attrs["analysis_version"] = 4
+        g.attrs["digest"] = run_digest(rid, _group_attrs(g))
+    with pytest.warns(UserWarning, match="no straight run"):  # a curved run only
+        table = report.load(path).table
+    assert table.attrs["recomputed"] == {4: 1}
+    assert np.isnan(table["wave_speed_m_s"].iloc[0])
