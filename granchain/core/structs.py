@@ -440,8 +440,9 @@ class Dem2dHistories(NamedTuple):
     # (DISSIPATION_CHANNELS, OVERLAP_ENTRIES): at the last slow sample
     dissipated_by_contact: np.ndarray
     # (n_fast, nb + 1): every contact's normal force (Dem2dWork.normal_force, c = 0 the
-    # striker .. nb the sensor) at every fast sample, as chain1d's contact_force; the
-    # histories contact_forces, sensor_force (c = nb), striker_force (c = 0) and the probes'
+    # striker .. nb the sensor) at every fast sample, as chain1d's contact_force: the
+    # histories contact_forces, sensor_force (c = nb) and striker_force (c = 0) and the
+    # probes' probe_force are read from it
     contact_force: np.ndarray
     # (n_slow,): the work of yielding (normal_law.plastic_total) at each slow sample;
     # written with laws only (integrate_dem2d's ``laws``)
