@@ -51,7 +51,6 @@ from granchain.core.structs import (  # noqa: E402
     BEAD_INVERSE_MASS,
     BEAD_MASS,
     BEAD_RADIUS,
-    FAST_SENSOR,
     FLAG_BEAM,
     FLAG_FRICTION,
     FLAG_INCREMENTAL,
@@ -345,11 +344,11 @@ def main() -> None:
 
     def kernel() -> tuple[float, np.ndarray]:
         x = copy.deepcopy(start)
-        out = dem2d_histories(n // every + 1, n // 1000 + 1, s.monitor)
+        out = dem2d_histories(n // every + 1, n // 1000 + 1, s.monitor, start.pos.shape[0] + 1)
         run = Dem2dVerletRun(dt, n, every, 1000, 1.0, 1e300)
         t0 = time.process_time()
         integrate_dem2d(model, x, run, out)
-        return time.process_time() - t0, out.fast[:, FAST_SENSOR]
+        return time.process_time() - t0, out.contact_force[:, -1]
 
     def minimal(skip: bool = False) -> tuple[float, np.ndarray]:
         return run_minimal(model, start, dt, n, every, skip)[:2]

@@ -13,7 +13,6 @@ import pytest
 from benchmarks.dem_fe_minimal import check_model, paper_start, run_minimal
 from granchain.core.dem2d import integrate_dem2d
 from granchain.core.structs import (
-    FAST_SENSOR,
     FLAG_RAYLEIGH,
     Dem2dVerletRun,
     dem2d_histories,
@@ -32,9 +31,9 @@ def test_the_minimal_loop_is_the_kernels_step_bit_for_bit():
     check_model(model)
     n, every = 4000, 100
     x = copy.deepcopy(start)
-    out = dem2d_histories(n // every + 1, n // 1000 + 1, s.monitor)
+    out = dem2d_histories(n // every + 1, n // 1000 + 1, s.monitor, start.pos.shape[0] + 1)
     integrate_dem2d(model, x, Dem2dVerletRun(dt, n, every, 1000, 1.0, 1e300), out)
-    kernel = out.fast[:, FAST_SENSOR]
+    kernel = out.contact_force[:, -1]
     assert kernel.max() > 10.0
     for skip in (False, True):
         _seconds, mine, y = run_minimal(model, start, dt, n, every, skip)
