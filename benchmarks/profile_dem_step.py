@@ -27,6 +27,7 @@ machine: compare parts within one run, not across runs.
 from __future__ import annotations
 
 import argparse
+import inspect
 import sys
 import time
 from pathlib import Path
@@ -86,6 +87,19 @@ def _energy_loop(model, state, work, en, repeat, skip_open):
         dem2d_energy(model, state, work, en, None, None, skip_open)
         total += en[0]
     return total
+
+
+@njit(cache=True)
+def _energy_loop_before(model, state, work, en, repeat):
+    total = 0.0
+    for _ in range(repeat):
+        dem2d_energy(model, state, work, en)
+        total += en[0]
+    return total
+
+
+# a tree before dem2d_energy's skip_open (timing an older tree side by side: --baseline)
+HAS_SKIP = "skip_open" in inspect.signature(dem2d_energy.py_func).parameters
 
 
 def _copy(state):
@@ -164,8 +178,12 @@ def main() -> None:
         "beam internal": lambda: _internal_loop(x.guide_dof, g.elem_nodes, g.elem, fg, n),
         "guide acceleration": lambda: _acceleration_loop(
             fg, g.inverse_mass_diagonal, g.mass_cholesky, lumped, ga, n),
-        "energy account, every pair": lambda: _energy_loop(model, _copy(x), work, en, n, False),
-        "energy account": lambda: _energy_loop(model, _copy(x), work, en, n, True),
+        "energy account, every pair": (
+            (lambda: _energy_loop(model, _copy(x), work, en, n, False)) if HAS_SKIP
+            else (lambda: _energy_loop_before(model, _copy(x), work, en, n))),
+        "energy account": (
+            (lambda: _energy_loop(model, _copy(x), work, en, n, True)) if HAS_SKIP
+            else (lambda: _energy_loop_before(model, _copy(x), work, en, n))),
     }
     for call in parts.values():  # compile
         call()
