@@ -11,11 +11,19 @@ store, whichever executor runs the work.
   function itself must report an overrun (``sweep.execute`` does).
 * ``lost(item, why)`` -> result: what to yield for an item whose worker died twice or went
   past its limit. Without it such an item raises ``WorkerLost``.
+
+``fn.affinity(item)`` -> a hashable key or None, when ``fn`` has that attribute: items of one
+key share what a worker caches (``sweep.execute``: the guide frames, eigen-solves and settled
+state of one row of a study, shared by its strikers). The process pool gives an item to a
+worker that ran its key when it can, and never lets a worker wait for it; the others ignore
+it. Order and assignment change no result (a cache hit is the cold value's copy).
 """
 
 from __future__ import annotations
 
+import collections
 import contextlib
+import itertools
 import multiprocessing
 import os
 import signal
@@ -33,6 +41,15 @@ Lost = Callable[[Any, str], Any]
 # A scene whose worker died this many times is reported lost rather than run again: it is
 # most likely the scene itself that kills its worker (memory, a segfault).
 MAX_ATTEMPTS = 2
+# the pool: the affinity keys a worker remembers (its caches hold 16 guide frames and settled
+# states), and how far down the queue a free worker looks for an item of one of them
+AFFINITY_MEMORY = 16
+AFFINITY_WINDOW = 64
+# BLAS threads of a pool worker, unless the environment sets them: the workers already fill
+# the cores, and the small dense solves of a run's setup (an eigen-solve of a few hundred
+# DOF) ran 10-100 times slower with OpenBLAS threads competing for them (issue 25 item 4)
+WORKER_BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+                       "MKL_NUM_THREADS": "1"}
 
 
 class WorkerLost(RuntimeError):
@@ -105,9 +122,11 @@ class _Worker:
     def __init__(self, ctx):
         self.conn, child = ctx.Pipe(duplex=True)
         self.proc = ctx.Process(target=_worker_main, args=(child,), daemon=True)
-        self.proc.start()
+        with _environment(WORKER_BLAS_THREADS):  # read by the worker's first numpy import
+            self.proc.start()
         child.close()
         self.task: tuple[int, float | None] | None = None  # (index, deadline)
+        self.keys: collections.deque = collections.deque(maxlen=AFFINITY_MEMORY)
 
     def kill(self) -> None:
         with contextlib.suppress(Exception):
@@ -124,6 +143,42 @@ class _Worker:
             self.kill()
         with contextlib.suppress(Exception):
             self.conn.close()
+
+
+@contextlib.contextmanager
+def _environment(defaults: dict[str, str]):
+    """os.environ with ``defaults`` where it has no value of its own, then as it was."""
+    added = [k for k in defaults if k not in os.environ]
+    os.environ.update({k: defaults[k] for k in added})
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
+
+
+def _pick(queue: deque, keys: list | None, w: _Worker, others: list[_Worker]) -> int:
+    """The queued item for the free worker ``w``: the first (within AFFINITY_WINDOW) of a key
+    it ran, else the first of a key no other worker ran (or of no key), else the first."""
+    if keys is None:
+        return queue.popleft()
+    theirs = {k for o in others if o is not w for k in o.keys}
+    fresh = None
+    for pos, i in enumerate(itertools.islice(queue, AFFINITY_WINDOW)):
+        key = keys[i]
+        if key is not None and key in w.keys:
+            break
+        if fresh is None and (key is None or key not in theirs):
+            fresh = pos
+    else:
+        pos = 0 if fresh is None else fresh
+    i = queue[pos]
+    del queue[pos]
+    if keys[i] is not None:
+        if keys[i] in w.keys:
+            w.keys.remove(keys[i])
+        w.keys.append(keys[i])  # the most recent last, as the caches' LRU order
+    return i
 
 
 class ProcessPoolExecutor:
@@ -155,12 +210,14 @@ class ProcessPoolExecutor:
         items = list(items)
         queue = deque(range(len(items)))
         attempts = [0] * len(items)
+        affinity = getattr(fn, "affinity", None)
+        keys = None if affinity is None else [affinity(item) for item in items]
         while len(self._pool) < min(self.workers, len(items)):
             self._spawn()
         while queue or any(w.task for w in self._pool):
             for w in self._pool:
                 if w.task is None and queue:
-                    i = queue.popleft()
+                    i = _pick(queue, keys, w, self._pool)
                     seconds = limit(items[i]) if limit is not None else None
                     w.task = (i, None if seconds is None else time.monotonic() + seconds)
                     attempts[i] += 1

@@ -64,6 +64,16 @@ def execute(scene: Scene) -> RunResult:
     return result
 
 
+def cache_group(scene: Scene) -> tuple:
+    """What the per-process caches of the 2-D levels key on first (models.dem._guides, the
+    settle's key): a study's strikers of one row share it, so the pool runs them on one
+    worker when it can (``executors``: ``fn.affinity``)."""
+    return scene.offset, scene.beads, scene.guides
+
+
+execute.affinity = cache_group
+
+
 def _failed(scene: Scene, error: str) -> RunResult:
     return RunResult(run_id=scene.run_id, model=select_level(scene), status="failed",
                      error=error)

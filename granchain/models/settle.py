@@ -38,6 +38,8 @@ from granchain.core.structs import (
     FLAG_FRICTION,
     GUIDE_HERTZ,
     GUIDE_LONGEST_ELEMENT,
+    GUIDE_RADIUS,
+    GUIDE_TUBE_COS,
     PAIR_HERTZ,
     Chain1dLaws,
     Dem2dModel,
@@ -465,6 +467,9 @@ def _continuation(p: _Static, guess, first: float, max_iter: int, radius: float)
 
 
 _SETTLED: collections.OrderedDict = collections.OrderedDict()
+# the columns of the bead-guide contact table the static forces read (Hertz's coefficient and
+# the geometry): not the damping, the tangential stiffness or the friction
+_STATIC_GUIDE = [GUIDE_HERTZ, GUIDE_RADIUS, GUIDE_LONGEST_ELEMENT, GUIDE_TUBE_COS]
 
 
 def _settle_key(scene: Scene, s: SettleSetup, max_iter: int, laws: Chain1dLaws | None,
@@ -472,14 +477,18 @@ def _settle_key(scene: Scene, s: SettleSetup, max_iter: int, laws: Chain1dLaws |
     """Everything the settled state depends on: the placement and the guides (offset, beads,
     guides, as in ``_guides``), the static model (a hash of the assembly's arrays: every
     body and every contact law, whatever law a row has; and of the kernel's contact
-    tables; and of the law rows, ids and parameters, where a law is not Hertz: the assembly's
-    law column is Hertz's whatever the law), gravity and whether the guides are integrated.
-    The hash holds more than the
-    static forces need (the striker, damping), so a sweep's strikers settle once each:
-    a few Newton solves, never a stale state."""
+    tables' static columns, ``_STATIC_GUIDE``; and of the law rows, ids and parameters, where
+    a law is not Hertz: the assembly's law column is Hertz's whatever the law), gravity and
+    whether the guides are integrated. The hash holds more than the static forces need (the
+    striker), so a sweep's strikers settle once each: a few Newton solves, never a stale
+    state. The contacts' damping and friction are left out (issue 25 item 4): the settle is
+    frictionless at rest, where a damping term is its coefficient times a zero rate (the
+    settled state is bit-identical whatever they are: tests/test_ensemble_overhead.py), so
+    the rows of a study that change only them share one settle."""
     contacts = s.model.contacts
-    tables = hashlib.sha256(np.ascontiguousarray(contacts.pairs[1:, PAIR_HERTZ]).tobytes()
-                            + np.ascontiguousarray(contacts.guide).tobytes()).hexdigest()
+    tables = hashlib.sha256(
+        np.ascontiguousarray(contacts.pairs[1:, PAIR_HERTZ]).tobytes()
+        + np.ascontiguousarray(contacts.guide[:, _STATIC_GUIDE]).tobytes()).hexdigest()
     key = (scene.offset, scene.beads, scene.guides, bool(s.model.flags[FLAG_BEAM]),
            scene.gravity, scene.gravity_angle, scene.striker.precompression,
            _static_digest(scene), tables, max_iter)

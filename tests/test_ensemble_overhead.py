@@ -1,0 +1,141 @@
+"""What an ensemble's run costs outside its kernel (issue 25 item 4): the pool's workers keep
+to one BLAS thread and run the runs that share a cache key on the worker that built it, and
+the settle's cache key leaves out the contacts' damping and friction. None of it changes a
+result: a cache hit is the cold value's copy, whatever worker or order."""
+
+from __future__ import annotations
+
+import os
+from collections import deque
+
+import numpy as np
+
+from granchain import sweep
+from granchain.executors import (
+    WORKER_BLAS_THREADS,
+    ProcessPoolExecutor,
+    SerialExecutor,
+    _pick,
+    _Worker,
+)
+from granchain.models import dem, settle
+from tests.conftest import make_scene
+
+
+def blas_environment(_x: int) -> dict[str, str | None]:
+    return {k: os.environ.get(k) for k in WORKER_BLAS_THREADS}
+
+
+def _worker(keys=()):
+    w = _Worker.__new__(_Worker)  # no process: _pick reads the keys alone
+    w.keys = deque(keys, maxlen=16)
+    return w
+
+
+def test_pool_workers_run_one_blas_thread_and_the_driver_keeps_its_environment(monkeypatch):
+    """issue 25 item 4: a worker's BLAS threads are 1 (the small dense solves of a run's
+    setup ran 10-100 times slower with OpenBLAS threads competing with the other workers),
+    unless the environment sets its own; the driver's environment is left as it was."""
+    for k in WORKER_BLAS_THREADS:
+        monkeypatch.delenv(k, raising=False)
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")  # the user's own value stays
+    ex = ProcessPoolExecutor(1)
+    try:
+        [(_, got)] = list(ex.map_unordered(blas_environment, [0]))
+    finally:
+        ex.close()
+    assert got == {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "3"}
+    assert "OPENBLAS_NUM_THREADS" not in os.environ and "OMP_NUM_THREADS" not in os.environ
+    assert os.environ["MKL_NUM_THREADS"] == "3"
+
+
+def test_a_free_worker_takes_an_item_of_its_own_key_then_a_fresh_one_then_any():
+    """issue 25 item 4: the pool's choice for a free worker (``_pick``): the first queued
+    item of a key it ran, else the first of a key no other worker ran (or of none), else the
+    first; the key it takes becomes its most recent one."""
+    keys = ["a", "b", None, "c", "b"]
+    mine, theirs = _worker(["b"]), _worker(["a", "c"])
+    queue = deque(range(5))
+    assert _pick(queue, keys, mine, [mine, theirs]) == 1  # its own key
+    assert list(queue) == [0, 2, 3, 4] and list(mine.keys) == ["b"]
+    assert _pick(queue, keys, mine, [mine, theirs]) == 4  # its own key again, further down
+    assert _pick(queue, keys, mine, [mine, theirs]) == 2  # no key: anyone's
+    assert _pick(queue, keys, mine, [mine, theirs]) == 0  # only theirs left: never waits
+    assert list(mine.keys) == ["b", "a"] and list(queue) == [3]
+    fresh = _worker()
+    assert _pick(deque([0, 3]), ["a", "b", "x", "d"], fresh, [fresh, _worker(["a"])]) == 3
+    assert list(fresh.keys) == ["d"]
+    assert _pick(deque([2, 0]), keys, fresh, [fresh]) == 2  # no affinity: the first
+    assert _pick(deque([4, 1]), None, fresh, [fresh]) == 4
+
+
+def test_a_sweep_groups_its_runs_by_the_caches_key():
+    """issue 25 item 4: ``sweep.execute`` carries the affinity the pool reads: the two strikers
+    of one row share it (offset, beads, guides); another offset or guide modulus does not."""
+    light, heavy = (make_scene({}, mass=m, offset=0.0405) for m in (0.0141, 0.678))
+    other = make_scene({"materials.ptfe.youngs_modulus": "500 MPa"}, mass=0.0141,
+                       offset=0.0405)
+    assert sweep.execute.affinity is sweep.cache_group
+    assert sweep.cache_group(light) == sweep.cache_group(heavy)
+    assert sweep.cache_group(other) != sweep.cache_group(light)
+    assert sweep.cache_group(make_scene({}, mass=0.0141, offset=0.04)) != \
+        sweep.cache_group(light)
+
+
+def _settle_once(scene):
+    s = dem.setup(scene, "dem-fe")
+    x = dem.initial_state(s)
+    diag = settle.settle(scene, s, x)
+    return (x.pos, x.guide_dof, x.guide_element, x.guide_search), diag
+
+
+def test_rows_that_change_only_damping_and_friction_share_one_settle():
+    """issue 25 item 4: the settle's cache key leaves out the contacts' damping (Tsuji, the
+    tangential one) and friction, which the frictionless settle at rest never reads: a row of
+    a study that changes only them is a cache hit, and the state it gets is the one its own
+    cold settle finds, bit for bit."""
+    base = {"solver.t_end": "3 ms"}
+    varied = {**base, "contact.alpha_n": 0.013, "contact.friction.steel_guide": 0.055,
+              "contact.friction.steel_steel": 0.11}
+    settle.settle_cache_clear()
+    _settle_once(make_scene(base, mass=0.0282, offset=0.0405))
+    hit, diag = _settle_once(make_scene(varied, mass=0.0282, offset=0.0405))
+    assert diag["settle_cached"] == 1
+    settle.settle_cache_clear()
+    cold, diag = _settle_once(make_scene(varied, mass=0.0282, offset=0.0405))
+    assert diag["settle_cached"] == 0
+    settle.settle_cache_clear()
+    assert all(np.array_equal(a, b) for a, b in zip(hit, cold, strict=True))
+
+
+def test_the_pool_with_affinity_stores_the_serial_bits(tmp_path):
+    """issue 25 item 4: a small curved study (two moduli x two strikers, its runs cut short)
+    run by the pool of 2 with affinity gives every history bit-identical to the serial run."""
+    from granchain.config import load_config
+    from granchain.store import Store
+
+    overrides = ["offsets=[40.5 mm]", "striker.masses=[14.1 g, 678 g]",
+                 "solver.t_end=2.1 ms"]
+    config = load_config("configs/paper.yaml", overrides)
+    extra = load_config("configs/paper.yaml",
+                        [*overrides, "materials.ptfe.youngs_modulus=0.5 GPa"])
+    import dataclasses
+
+    config = dataclasses.replace(config, scenes=tuple(config.scenes) + tuple(extra.scenes))
+    stores = {}
+    for name, ex in (("serial", SerialExecutor()), ("pool", ProcessPoolExecutor(2))):
+        settle.settle_cache_clear()
+        try:
+            sweep.run_sweep(config, tmp_path / f"{name}.h5", ex)
+        finally:
+            ex.close()
+        stores[name] = Store(tmp_path / f"{name}.h5")
+    settle.settle_cache_clear()
+    ids = [scene.run_id for scene in config.scenes]
+    assert len(set(ids)) == 4
+    for rid in ids:
+        a, b = stores["serial"].run(rid), stores["pool"].run(rid)
+        assert a.status == b.status == "ok"
+        assert a.arrays.keys() == b.arrays.keys()
+        for name in a.arrays:
+            assert np.array_equal(a.arrays[name], b.arrays[name]), (rid, name)
