@@ -112,6 +112,8 @@ def timed_execute(scene):
     return result
 
 
+# the pool's affinity (executors: fn.affinity), where this tree's execute has one
+timed_execute.affinity = getattr(_EXECUTE, "affinity", None)
 instrument()  # also in a spawned worker, which imports this module to unpickle timed_execute
 
 

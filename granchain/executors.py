@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import ctypes
 import itertools
 import multiprocessing
 import os
@@ -79,7 +80,9 @@ class SerialExecutor:
 
     def map_unordered(self, fn, items, limit=None, lost=None):
         for item in items:
-            yield item, fn(item)
+            with blas_threads(1):  # as a pool worker runs it (WORKER_BLAS_THREADS)
+                out = fn(item)
+            yield item, out
 
     def close(self) -> None:
         pass
@@ -157,6 +160,50 @@ def _environment(defaults: dict[str, str]):
             os.environ.pop(k, None)
 
 
+def _openblas() -> list[tuple[Callable[[], int], Callable[[int], None]]]:
+    """(get, set) of the thread count of each OpenBLAS this process has loaded (numpy's and
+    scipy's wheels each bundle their own, under their own symbol names); none off Linux."""
+    try:
+        with open("/proc/self/maps") as f:
+            paths = sorted({line.split()[-1] for line in f
+                            if "openblas" in line.lower() and line.split()[-1].startswith("/")})
+    except OSError:
+        return []
+    out = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for prefix in ("scipy_openblas", "openblas"):
+            for suffix in ("64_", ""):
+                get = getattr(lib, f"{prefix}_get_num_threads{suffix}", None)
+                put = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
+                if get is not None and put is not None:
+                    out.append((get, put))
+                    break
+            else:
+                continue
+            break
+    return out
+
+
+@contextlib.contextmanager
+def blas_threads(count: int):
+    """OpenBLAS at ``count`` threads in this process, then as it was; unless the environment
+    sets OPENBLAS_NUM_THREADS (the user's choice stands). For the serial executor, which runs
+    in the driver's process, where numpy already read the environment."""
+    libs = [] if "OPENBLAS_NUM_THREADS" in os.environ else _openblas()
+    before = [get() for get, _ in libs]
+    for _, put in libs:
+        put(count)
+    try:
+        yield
+    finally:
+        for (_, put), n in zip(libs, before, strict=True):
+            put(n)
+
+
 def _pick(queue: deque, keys: list | None, w: _Worker, others: list[_Worker]) -> int:
     """The queued item for the free worker ``w``: the first (within AFFINITY_WINDOW) of a key
     it ran, else the first of a key no other worker ran (or of no key), else the first."""
@@ -214,17 +261,21 @@ class ProcessPoolExecutor:
         keys = None if affinity is None else [affinity(item) for item in items]
         while len(self._pool) < min(self.workers, len(items)):
             self._spawn()
+
+        def dispatch(w: _Worker) -> None:
+            i = _pick(queue, keys, w, self._pool)
+            seconds = limit(items[i]) if limit is not None else None
+            w.task = (i, None if seconds is None else time.monotonic() + seconds)
+            attempts[i] += 1
+            try:
+                w.conn.send((i, fn, items[i]))
+            except (OSError, ValueError):
+                pass  # a dead worker: noticed below through its sentinel
+
         while queue or any(w.task for w in self._pool):
             for w in self._pool:
                 if w.task is None and queue:
-                    i = _pick(queue, keys, w, self._pool)
-                    seconds = limit(items[i]) if limit is not None else None
-                    w.task = (i, None if seconds is None else time.monotonic() + seconds)
-                    attempts[i] += 1
-                    try:
-                        w.conn.send((i, fn, items[i]))
-                    except (OSError, ValueError):
-                        pass  # a dead worker: noticed below through its sentinel
+                    dispatch(w)
             busy = [w for w in self._pool if w.task is not None]
             deadlines = [w.task[1] for w in busy if w.task[1] is not None]
             timeout = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
@@ -248,6 +299,8 @@ class ProcessPoolExecutor:
                             yield items[i], _lost(lost, items[i], why)
                         continue
                     w.task = None
+                    if queue:  # its next item before the driver takes this result (journals
+                        dispatch(w)  # it): the worker need not wait for the driver
                     if not ok:  # fn raised past its own guard: same as a lost item
                         yield items[index], _lost(lost, items[index], out)
                     else:

@@ -15,6 +15,7 @@ from granchain.executors import (
     WORKER_BLAS_THREADS,
     ProcessPoolExecutor,
     SerialExecutor,
+    _openblas,
     _pick,
     _Worker,
 )
@@ -139,3 +140,51 @@ def test_the_pool_with_affinity_stores_the_serial_bits(tmp_path):
         assert a.arrays.keys() == b.arrays.keys()
         for name in a.arrays:
             assert np.array_equal(a.arrays[name], b.arrays[name]), (rid, name)
+
+
+def blas_thread_counts(_x: int) -> list[int]:
+    return [get() for get, _ in _openblas()]
+
+
+def test_the_serial_executor_runs_one_blas_thread_and_restores_the_count(monkeypatch):
+    """issue 25 item 4: the serial executor runs each item with this process's OpenBLAS
+    libraries (numpy's and scipy's) at one thread, as a pool worker, and leaves them as they
+    were; an OPENBLAS_NUM_THREADS of the user's leaves them alone."""
+    libs = _openblas()
+    assert len(libs) >= 1
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    before = blas_thread_counts(0)
+    [(_, inside)] = list(SerialExecutor().map_unordered(blas_thread_counts, [0]))
+    assert inside == [1] * len(libs)
+    assert blas_thread_counts(0) == before
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    [(_, inside)] = list(SerialExecutor().map_unordered(blas_thread_counts, [0]))
+    assert inside == before
+
+
+def test_the_damped_hessian_is_scipys_sum_entry_for_entry():
+    """issue 25 item 4: the settle's H + lambda diag|H| (``settle._damped``) has the indices,
+    index pointers and values of scipy's ``H + lambda * sp.diags(scale)`` (so the same LDL^T
+    ordering and factor), exact zeros dropped alike."""
+    import scipy.sparse as sp
+
+    from granchain.core.structs import FLAG_FRICTION
+
+    scene = make_scene({"solver.t_end": "3 ms"}, mass=0.0282, offset=0.0405)
+    s = dem.setup(scene, "dem-fe")
+    x = dem.initial_state(s)
+    flags = s.model.flags.copy()
+    flags[FLAG_FRICTION] = 0
+    p = settle._Static(scene, s, x, flags)
+    p.frac = 0.125
+    z = p.z()
+    z[1:2 * p.n:2] -= 1e-6  # every bead-bead contact closed
+    h, _ = p.hessian(z, p.force(z))
+    h.data[::7] = 0.0  # exact zeros, some on the diagonal
+    assert (h.diagonal() == 0.0).any()
+    scale = p.levenberg_scale(h)
+    for lam in (1e-8, 1e-3, 10.0, 1e6):
+        want, got = (h + lam * sp.diags(scale)).tocsr(), settle._damped(h, lam, scale)
+        assert np.array_equal(want.indptr, got.indptr)
+        assert np.array_equal(want.indices, got.indices)
+        assert np.array_equal(want.data, got.data)

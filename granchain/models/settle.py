@@ -335,6 +335,21 @@ def _ldl(h: sp.spmatrix):
     return lu, negative
 
 
+def _damped(h: sp.csr_matrix, lam: float, scale: np.ndarray) -> sp.csr_matrix:
+    """``h + lam * sp.diags(scale)`` entry for entry as scipy's sum gives it (each diagonal
+    entry h_ii + lam scale_i, an entry that sums to zero dropped, the indices sorted), without
+    building the diagonal matrix and merging the two: a third of a settle's sparse algebra
+    (issue 25 item 4). ``h``: canonical CSR (``_Static.hessian``'s)."""
+    rows = np.repeat(np.arange(h.shape[0]), np.diff(h.indptr))
+    at = np.flatnonzero(h.indices == rows)
+    if at.size != h.shape[0] or not h.has_canonical_format:  # a diagonal entry missing
+        return (h + lam * sp.diags(scale)).tocsr()
+    out = h.copy()
+    out.data[at] += lam * scale
+    out.eliminate_zeros()
+    return out
+
+
 NEWTON_ROUNDING = 1e-2  # below this residual (bead weights) a Newton step is accepted when it
 # lowers the residual: the energy change is then lost in the rounding of the energy
 
@@ -381,10 +396,10 @@ def _newton(p: _Static, z: np.ndarray, tol: float, accept: float, max_iter: int,
         if r_max < tol:
             return z, r_max, "converged", iteration
         hess, _colours = p.hessian(z, r)
-        d = sp.diags(p.levenberg_scale(hess))
+        scale = p.levenberg_scale(hess)
         near = r_max < NEWTON_ROUNDING * p.weight
         while True:
-            lu, _negative = _ldl(hess + lam * d)
+            lu, _negative = _ldl(_damped(hess, lam, scale))
             if lu is not None:
                 dz = lu.solve(r)
                 big = np.abs(dz * p.scale).max() / reach
