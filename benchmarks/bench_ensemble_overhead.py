@@ -131,7 +131,8 @@ def import_seconds(repeats: int = 3) -> float:
 
 def subset(runs: int, t_end: str | None):
     """The sweep config of the design's first ``runs`` distinct dem-fe runs, and the
-    seconds its load took per row (it builds and checks every row's scene)."""
+    seconds its load took per row (it builds and checks every row's scene), and the next
+    dem-fe run of the design (to warm up on)."""
     overrides = [f"solver.t_end={t_end}"] if t_end else []
     start = time.perf_counter()
     config = load_config(CONFIG, overrides)  # builds and checks every row's scene
@@ -141,11 +142,12 @@ def subset(runs: int, t_end: str | None):
         if scene.run_id not in seen and select_level(scene) == "dem-fe":
             seen.add(scene.run_id)
             chosen.append(scene)
-        if len(chosen) == runs:
+        if len(chosen) == runs + 1:
             break
     import dataclasses
 
-    return dataclasses.replace(config, scenes=tuple(chosen[:runs])), built
+    # the last one warms this process up (numba's cache, the settle's kernels), untimed
+    return dataclasses.replace(config, scenes=tuple(chosen[:runs])), built, chosen[runs]
 
 
 def sweep_once(config, how: str, built: float) -> dict:
@@ -242,7 +244,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--json", default=None, help="also write the measurements here")
     a = ap.parse_args(argv)
     imports = import_seconds()
-    config, built = subset(a.runs, a.t_end)
+    config, built, warm = subset(a.runs, a.t_end)
+    sweep.execute(warm)
     print(f"{CONFIG.name}: the first {a.runs} distinct dem-fe runs; worker imports "
           f"{1e3 * imports:.0f} ms a process; {os.cpu_count()} cores")
     out = []

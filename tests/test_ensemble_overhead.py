@@ -188,3 +188,22 @@ def test_the_damped_hessian_is_scipys_sum_entry_for_entry():
         assert np.array_equal(want.indptr, got.indptr)
         assert np.array_equal(want.indices, got.indices)
         assert np.array_equal(want.data, got.data)
+
+
+def square(x: int) -> int:
+    return x * x
+
+
+def test_a_freed_worker_has_its_next_item_before_the_driver_sees_the_result():
+    """issue 25 item 4: the pool sends a worker its next item before it yields the worker's
+    result, so the driver's journal write of that result does not idle the worker."""
+    ex = ProcessPoolExecutor(1)
+    try:
+        results = ex.map_unordered(square, [3, 4, 5])
+        item, out = next(results)
+        [w] = ex._pool
+        assert (item, out) == (3, 9) and w.task is not None and w.task[0] == 1
+        assert list(results) == [(4, 16), (5, 25)]
+        assert w.task is None
+    finally:
+        ex.close()
