@@ -195,6 +195,7 @@ def sweep_once(config, how: str, built: float) -> dict:
             "failed": failed, "built": built}
 
 
+DESIGN_RUNS = 2688  # configs/paper_sobol.yaml's distinct runs
 PARTS = ("imports", "scenes", "guides", "setup", "settle", "kernel load", "other", "pack",
          "checks", "derive", "transfer", "journal", "commit")
 
@@ -230,6 +231,11 @@ def table(m: dict, imports: float) -> tuple[list[str], float]:
     outside = 1.0 - kernel / run
     lines.append(f"  {'outside':<12} {1e3 * (run - kernel):8.1f} ms  {100 * outside:5.1f} % "
                  f"(the run's wall time less its kernel)")
+    # the same parts in a sweep of the whole design: a worker's imports shared by its share
+    # of DESIGN_RUNS, no tail of a short sweep (workers idle at its end)
+    parts = sum(v for k, v in per.items() if k != "imports") + imports * jobs / DESIGN_RUNS
+    lines.append(f"  {'parts':<12} {1e3 * parts:8.1f} ms  {100 * parts / (parts + kernel):5.1f} % "
+                 f"(the parts, the imports over the design's {DESIGN_RUNS} runs)")
     if m["failed"]:
         lines.append(f"  failed: {m['failed']}")
     return lines, outside
