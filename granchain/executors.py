@@ -204,6 +204,13 @@ def blas_threads(count: int):
             put(n)
 
 
+def _interned(keys: Iterable[Any]) -> list[int | None]:
+    """Each key as a small int (the first of its kind's place), None as None: ``_pick``
+    compares ints, not a scene's dataclasses."""
+    ids: dict[Any, int] = {}
+    return [None if k is None else ids.setdefault(k, len(ids)) for k in keys]
+
+
 def _pick(queue: deque, keys: list | None, w: _Worker, others: list[_Worker]) -> int:
     """The queued item for the free worker ``w``: the first (within AFFINITY_WINDOW) of a key
     it ran, else the first of a key no other worker ran (or of no key), else the first."""
@@ -258,7 +265,7 @@ class ProcessPoolExecutor:
         queue = deque(range(len(items)))
         attempts = [0] * len(items)
         affinity = getattr(fn, "affinity", None)
-        keys = None if affinity is None else [affinity(item) for item in items]
+        keys = None if affinity is None else _interned(affinity(item) for item in items)
         while len(self._pool) < min(self.workers, len(items)):
             self._spawn()
 

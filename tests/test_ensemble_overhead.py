@@ -15,6 +15,7 @@ from granchain.executors import (
     WORKER_BLAS_THREADS,
     ProcessPoolExecutor,
     SerialExecutor,
+    _interned,
     _openblas,
     _pick,
     _Worker,
@@ -68,6 +69,8 @@ def test_a_free_worker_takes_an_item_of_its_own_key_then_a_fresh_one_then_any():
     assert list(fresh.keys) == ["d"]
     assert _pick(deque([2, 0]), keys, fresh, [fresh]) == 2  # no affinity: the first
     assert _pick(deque([4, 1]), None, fresh, [fresh]) == 4
+    # the pool compares the keys as the ints of their first places
+    assert _interned([("x", 1.0), None, "b", ("x", 1.0)]) == [0, None, 1, 0]
 
 
 def test_a_sweep_groups_its_runs_by_the_caches_key():

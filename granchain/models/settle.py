@@ -338,8 +338,8 @@ def _ldl(h: sp.spmatrix):
 def _damped(h: sp.csr_matrix, lam: float, scale: np.ndarray) -> sp.csr_matrix:
     """``h + lam * sp.diags(scale)`` entry for entry as scipy's sum gives it (each diagonal
     entry h_ii + lam scale_i, an entry that sums to zero dropped, the indices sorted), without
-    building the diagonal matrix and merging the two: a third of a settle's sparse algebra
-    (issue 25 item 4). ``h``: canonical CSR (``_Static.hessian``'s)."""
+    building the diagonal matrix and merging the two (issue 25 item 4). ``h``: canonical CSR
+    (``_Static.hessian``'s)."""
     rows = np.repeat(np.arange(h.shape[0]), np.diff(h.indptr))
     at = np.flatnonzero(h.indices == rows)
     if at.size != h.shape[0] or not h.has_canonical_format:  # a diagonal entry missing
