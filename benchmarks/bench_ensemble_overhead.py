@@ -3,12 +3,16 @@
 The shipped Sobol' design (configs/paper_sobol.yaml) changes the offset, the bead radius
 and the guides' modulus in every row, so no per-process cache keyed on them (guide frames
 and eigen-solves: models.dem._guides; settled states: models.settle._SETTLED) hits between
-rows; only the two strikers of one row share them. The benchmark sweeps the first RUNS
-distinct dem-fe runs of that design (its full t_end: the kernel is what the overhead is a
-fraction of) into a fresh store, in one process (serial executor) and in the pool (-j 2),
-and reports each part's seconds per run and its fraction of the run's wall time.
+rows; only the two strikers of one row (and the rows that change neither) share them. The
+benchmark sweeps the first RUNS distinct dem-fe runs of that design (its full t_end: the
+kernel is what the overhead is a fraction of), after one untimed run to warm up on, into a
+fresh store, in one process (serial executor) and in the pool (-j 2), and reports each
+part's seconds per run and its fraction of the run's wall time; "outside" (the run's wall
+time less its kernel) and "parts" (the parts' sum, a worker's imports shared by the whole
+design's runs: what a full sweep pays). docs/performance.md, "Ensembles: the cost outside
+the kernel (issue 25 item 4)".
 
-    .venv/bin/python benchmarks/bench_ensemble_overhead.py --runs 16 --jobs serial,1,2
+    .venv/bin/python benchmarks/bench_ensemble_overhead.py --runs 32 --jobs serial,2
 
 Parts (each timed by wrapping the function that does it, in the driver and in every
 worker): imports (a fresh interpreter importing what a worker imports, once per process),
