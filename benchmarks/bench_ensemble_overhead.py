@@ -161,6 +161,7 @@ def sweep_once(config, how: str, built: float) -> dict:
     jobs = 1 if serial else int(how)
     executor = SerialExecutor() if serial else ProcessPoolExecutor(jobs)
     totals: collections.Counter = collections.Counter()
+    each: list[dict] = []  # every run's worker-side parts, in the order they came back
     sweep.execute = timed_execute  # what run_sweep hands the executor
     try:
         with tempfile.TemporaryDirectory() as tmp:
@@ -172,6 +173,8 @@ def sweep_once(config, how: str, built: float) -> dict:
 
                 def write(result, *args, **kwargs):
                     totals.update(result.bench_parts)
+                    each.append({**result.bench_parts,
+                                 "settle_cached": result.meta.get("settle_cached")})
                     t = time.perf_counter()
                     pickle.loads(pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
                     totals["transfer"] += time.perf_counter() - t
@@ -195,7 +198,7 @@ def sweep_once(config, how: str, built: float) -> dict:
     totals["commit"] += driver.get("commit", 0.0)  # in the writes and at the store's close
     failed = [r.run_id for r in outcome.done if r.status != "ok"]
     return {"how": how, "jobs": jobs, "runs": len(config.scenes), "wall": wall,
-            "totals": dict(totals),
+            "totals": dict(totals), "each": each,
             "failed": failed, "built": built}
 
 
