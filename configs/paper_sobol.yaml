@@ -47,6 +47,8 @@ solver:
   dt: auto
   t_end: auto
   sample_rate: 1 MHz
+  # every contact's force on every level (contact_forces): 1.31 GB of histories in all
+  max_output_size: 2 GB
 analysis:
   window: 1.2 ms
   arrival_at: 0.45 ms

@@ -235,3 +235,21 @@ def test_loading_a_config_imports_no_model_module_nor_numba():
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
+
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", sorted((Path(__file__).resolve().parents[1] / "configs")
+                                        .glob("*.yaml")), ids=lambda p: p.name)
+def test_every_shipped_config_loads_within_its_own_output_limit(path):
+    """Every shipped config loads: the histories of its distinct runs, every level's declared
+    ones (the 2-D levels' contact_forces included), sum to no more than its own
+    solver.max_output_size; paper_sobol's 1.31 GB passes the 1 GB default, so it sets 2 GB."""
+    from granchain.models.base import run_plan
+
+    scenes = load_config(path).scenes
+    unique = {scene.run_id: scene for scene in scenes}.values()
+    total = sum(run_plan(scene).output_bytes for scene in unique)
+    assert total <= scenes[0].solver.max_output_size
+    if path.stem == "paper_sobol":
+        assert 1e9 < total < 2e9
