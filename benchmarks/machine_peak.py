@@ -8,7 +8,7 @@ the least disturbed), after a compiling call:
 
 * scalar mul-add, one dependent chain (x = a x + b): latency-bound; its time per multiply-add
   over the two instructions' latency gives the clock (Zen 3: mulsd and addsd 3 cycles each);
-* scalar mul-add, 8 independent chains: throughput-bound (numba's default IEEE mode: no
+* scalar mul-add, 12 independent chains: throughput-bound (numba's default IEEE mode: no
   FMA contraction, so a multiply and an add);
 * the same vectorised over an L1-resident array (each element 12 independent chains of 4
   updates in registers: enough in flight to fill the pipes): v = a v + b in numba's default
@@ -52,14 +52,20 @@ def chain_dependent(n, a, b):
 
 @njit(cache=True)
 def chain_independent(n, a, b):
-    x0 = 1.0
-    x1 = 1.1
-    x2 = 1.2
-    x3 = 1.3
-    x4 = 1.4
-    x5 = 1.5
-    x6 = 1.6
-    x7 = 1.7
+    """12 chains: 12 mul-adds of 3 + 3 cycles in flight fill 2 multiply and 2 add pipes
+    (16 would spill out of the 16 registers)."""
+    x0 = 1.0 + 0.0
+    x1 = 1.0 + 0.1
+    x2 = 1.0 + 0.2
+    x3 = 1.0 + 0.3
+    x4 = 1.0 + 0.4
+    x5 = 1.0 + 0.5
+    x6 = 1.0 + 0.6
+    x7 = 1.0 + 0.7
+    x8 = 1.0 + 0.8
+    x9 = 1.0 + 0.9
+    x10 = 1.0 + 1.0
+    x11 = 1.0 + 1.1
     for _ in range(n):
         x0 = a * x0 + b
         x1 = a * x1 + b
@@ -69,7 +75,12 @@ def chain_independent(n, a, b):
         x5 = a * x5 + b
         x6 = a * x6 + b
         x7 = a * x7 + b
-    return x0 + x1 + x2 + x3 + x4 + x5 + x6 + x7
+        x8 = a * x8 + b
+        x9 = a * x9 + b
+        x10 = a * x10 + b
+        x11 = a * x11 + b
+    return (x0 + x1 + x2 + x3 + x4 + x5
+            + x6 + x7 + x8 + x9 + x10 + x11)
 
 
 def _array_muladd(fastmath):
@@ -272,8 +283,8 @@ def main() -> None:
     clock = 6.0 / ns_dep  # GHz: mulsd + addsd, 3 + 3 cycles a dependent mul-add
     rows.append(("scalar mul-add, one dependent chain", 2 * n / t_dep,
                  f"{ns_dep:.3f} ns a mul-add"))
-    t = best(r, lambda: chain_independent(n, 0.999999, 1e-7))
-    rows.append(("scalar mul-add, 8 independent chains", 16 * n / t, ""))
+    t = best(r, lambda: chain_independent(n // 2, 0.999999, 1e-7))
+    rows.append(("scalar mul-add, 12 independent chains", 24 * (n // 2) / t, ""))
     x = np.random.default_rng(1).uniform(1.0, 2.0, L1_LEN)
     y = np.zeros(L1_LEN)
     rep = n // L1_LEN

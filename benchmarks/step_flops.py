@@ -390,6 +390,22 @@ def forces_counted(model, state, dt: float):
     return float(fs), plain(cw), plain(cx), TALLY.snapshot()
 
 
+def energy_counted(model, state) -> dict:
+    """The tally of one ``dem2d_energy`` call as the kernel makes it at a slow sample
+    (skip_open: the pairs the last force call found open are passed over)."""
+    from granchain.core import dem2d
+    from granchain.core.structs import ENERGY_ENTRIES, dem2d_work
+
+    x = _copy(state)
+    work = dem2d_work(x.pos.shape[0], x.guide_dof.shape[0])
+    reset()
+    m, cx, cw = counted(model, "model"), counted(x, "state"), counted(work, "work")
+    en = counted(np.zeros(ENERGY_ENTRIES), "energies")
+    with counting_kernels():
+        dem2d.dem2d_energy(m, cx, cw, en, None, None, True)
+    return TALLY.snapshot()
+
+
 def hertz_normal_counted(delta: float, ddot: float, a: float, gamma: float):
     """(force, elastic force, ops) of one ``hertz_normal`` call."""
     from granchain.core import contact
@@ -471,6 +487,15 @@ def main() -> None:
         wr += w
     print(f"  {'total':48s} {total['add']:6d} {total['mul']:6d} {total['div']:5d} "
           f"{total['sqrt']:5d} {flops(total):6d} {total['other']:6d} {rd:7d} {wr:7d}")
+    energy = energy_counted(s.model, x)
+    every = p.strides["t_guide"]
+    e_ops = Counter()
+    for c in energy["ops"].values():
+        e_ops += c
+    e_bytes = sum(energy["read"].values()) + sum(energy["written"].values())
+    print(f"  not in the step: the energy account at each slow sample (every {every} steps), "
+          f"{flops(e_ops)} flops ({e_ops['div']} div, {e_ops['sqrt']} sqrt) and {e_bytes} B "
+          f"a call: {flops(e_ops) / every:.1f} flops and {e_bytes / every:.1f} B a step")
     fp = footprint(step)
     print(f"  traffic {rd + wr} B a step ({rd} read, {wr} written); arithmetic intensity "
           f"{flops(total) / (rd + wr):.3f} flop/B; footprint (distinct bytes) "
