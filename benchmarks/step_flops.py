@@ -406,6 +406,29 @@ def energy_counted(model, state) -> dict:
     return TALLY.snapshot()
 
 
+def window(model, state, dt: float, monitor, scale: float, steps: int, every: int
+           ) -> list[dict]:
+    """The one-step count every ``every`` steps over ``steps`` compiled Verlet steps from
+    ``state`` (profile_dem_step's timed window: its contacts open and close): for each
+    sample the step's ops, bytes and pair counts."""
+    from granchain.core.dem2d import integrate_dem2d
+    from granchain.core.structs import Dem2dVerletRun, dem2d_histories
+
+    x = _copy(state)
+    run = Dem2dVerletRun(dt=dt, n_steps=every, fast_every=every + 1, slow_every=every + 1,
+                         energy_scale=scale, energy_tolerance=1e300)
+    samples = []
+    for _ in range(steps // every):
+        step = count_step(model, x, dt, monitor, scale)
+        total = Counter()
+        for c in step["ops"].values():
+            total += c
+        samples.append({"ops": total, "bytes": sum(step["read"].values())
+                        + sum(step["written"].values()), **pair_counts(step)})
+        integrate_dem2d(model, x, run, dem2d_histories(1, 1, monitor), None, None, None)
+    return samples
+
+
 def hertz_normal_counted(delta: float, ddot: float, a: float, gamma: float):
     """(force, elastic force, ops) of one ``hertz_normal`` call."""
     from granchain.core import contact
@@ -460,6 +483,8 @@ def main() -> None:
     parser.add_argument("--offset", default="40.5 mm")
     parser.add_argument("--mass", default="28.2 g")
     parser.add_argument("--at", default="0.5 ms")
+    parser.add_argument("--window", type=int, default=20000,
+                        help="steps of profile_dem_step's timed window (its --repeat)")
     a = parser.parse_args()
     scene, s, x, p = mid_impact(a.level, to_si(a.offset, "length"), to_si(a.mass, "mass"),
                                 to_si(a.at, "time"))
@@ -487,6 +512,18 @@ def main() -> None:
         wr += w
     print(f"  {'total':48s} {total['add']:6d} {total['mul']:6d} {total['div']:5d} "
           f"{total['sqrt']:5d} {flops(total):6d} {total['other']:6d} {rd:7d} {wr:7d}")
+    w = window(s.model, x, p.dt, monitor=s.monitor, scale=impact_energy(scene),
+               steps=a.window, every=a.window // 20)
+    mean = {k: float(np.mean([flops(v["ops"]) if k == "flops" else v["ops"][k]
+                              if k in OPS else v[k] for v in w]))
+            for k in ("flops", "div", "sqrt", "bytes", "searched", "closed_guide", "hertz",
+                      "newton_per_search")}
+    print(f"  over profile_dem_step's timed window ({a.window} steps from this state, "
+          f"every {a.window // 20}th step counted): {mean['flops']:.0f} flops a step "
+          f"({min(flops(v['ops']) for v in w)}-{max(flops(v['ops']) for v in w)}), "
+          f"{mean['div']:.0f} div, {mean['sqrt']:.0f} sqrt, {mean['bytes']:.0f} B; "
+          f"searched {mean['searched']:.1f}, closed bead-guide {mean['closed_guide']:.1f}, "
+          f"contact laws {mean['hertz']:.1f}, Newton {mean['newton_per_search']:.2f} a search")
     energy = energy_counted(s.model, x)
     every = p.strides["t_guide"]
     e_ops = Counter()
