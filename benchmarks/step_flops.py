@@ -1,7 +1,7 @@
 """The floating-point operations and array traffic of one dem-fe Verlet step (issue 25 item 6).
 
     .venv/bin/python benchmarks/step_flops.py [--level dem-fe] [--offset 40.5mm]
-        [--mass 28.2g] [--at 0.5ms]
+        [--mass 28.2g] [--at 0.5ms] [--window 20000]
 
 Counted, not estimated: the kernel's own source (granchain/core, unedited) is executed in
 plain Python (each numba function's ``py_func``) on the paper scene's state at ``--at``
@@ -19,6 +19,12 @@ flops: they go to the same FP ports). Traffic: bytes of array elements read and 
 the source writes the accesses (element size times count: an upper bound on the loads and
 stores the compiled code issues, which keeps some in registers), and the footprint, the
 distinct array bytes the step touches (what a cold cache would have to bring in).
+
+The step is counted at ``--at``; the impact moves on while profile_dem_step.py times
+``--repeat`` steps from there, so the same count is also taken at every (window / 20)-th
+step of a ``--window`` of steps (its default, 20000, is profile_dem_step's ``--repeat``)
+and averaged: the flops that timing actually covers. The energy account (at the slow
+samples only, not in profile_dem_step's "step") is counted apart.
 
 Division and square root by their cost: benchmarks/machine_peak.py measures their
 throughput (cycles per independent op) and latency (per dependent op) against an add's.
