@@ -1,14 +1,15 @@
 """Where a dem step's time goes, part by part (issue 25 item 1).
 
     .venv/bin/python benchmarks/profile_dem_step.py [--level dem-fe] [--offset 40.5mm]
-        [--mass 28.2g] [--at 0.5ms] [--repeat 20000] [--rounds 5]
+        [--mass 28.2g] [--at 0.5ms] [--repeat 1000] [--rounds 9]
 
 The paper scene (default: Δ = 40.5 mm, 28.2 g, dem-fe, Verlet) is set up, settled and run
 to ``--at`` (inside the impact, where the contacts are closed) exactly as
 ``granchain.models.dem.simulate`` does; from that state each part of the step is timed
 alone in a compiled loop of ``--repeat`` calls (CPU time, the smallest of ``--rounds``):
 
-* step: the whole Verlet step (integrate_dem2d for ``--repeat`` steps from the state);
+* step: the whole Verlet step (integrate_dem2d for ``--repeat`` steps from the state: keep
+  it short, 1000 steps = 0.25 ms, so the contacts stay about those the other parts see);
 * forces: dem2d_forces, every contact and the guides' internal forces;
 * forces, no bead-guide: the same on a copy of the model with no guide lines (so its
   difference from ``forces`` is the bead-guide contacts' share: search, law, spreading);
@@ -143,8 +144,8 @@ def main() -> None:
     parser.add_argument("--offset", default="40.5 mm")
     parser.add_argument("--mass", default="28.2 g")
     parser.add_argument("--at", default="0.5 ms")
-    parser.add_argument("--repeat", type=int, default=20000)
-    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--repeat", type=int, default=1000)
+    parser.add_argument("--rounds", type=int, default=9)
     a = parser.parse_args()
     offset = to_si(a.offset, "length")
     mass = to_si(a.mass, "mass")
