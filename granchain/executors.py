@@ -41,6 +41,9 @@ class WorkerLost(RuntimeError):
 
 class Executor(Protocol):
     name: str
+    # whether its workers are processes of this machine, sharing its kernel cache: a sweep
+    # then has them prepare its kernels once before the runs (sweep.prepare_sweep_kernels)
+    prepares_kernels: bool
 
     def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any],
                       limit: Limit | None = None,
@@ -59,6 +62,7 @@ class SerialExecutor:
     """In-process, one run after another: for debugging and profiling."""
 
     name = "serial"
+    prepares_kernels = False  # its one process compiles each kernel at its first run
 
     def map_unordered(self, fn, items, limit=None, lost=None):
         for item in items:
@@ -135,6 +139,7 @@ class ProcessPoolExecutor:
     """
 
     name = "pool"
+    prepares_kernels = True
 
     def __init__(self, workers: int | None = None):
         self.workers = workers or os.cpu_count() or 1
@@ -241,6 +246,9 @@ class DaskExecutor:
             raise GranchainError("--executor dask needs dask.distributed: pip install "
                                  "'granchain[dask]'") from None
         self._cluster = None
+        # a local cluster's workers share this machine's kernel cache; a scheduler's may
+        # not: each of its workers compiles, or loads, its own at its first run
+        self.prepares_kernels = address is None
         try:
             if address:
                 self._client = Client(address, timeout=connect_timeout)

@@ -24,7 +24,17 @@ from granchain.config import ConfigError, StudyScenes, SweepConfig
 from granchain.errors import GranchainError
 from granchain.executors import Executor, SerialExecutor
 from granchain.models import registry
-from granchain.models.base import RunResult, SimulationError, run_plan, select_level, simulate
+from granchain.models.base import (
+    KernelsPrepared,
+    KernelVariant,
+    RunResult,
+    SimulationError,
+    kernel_variant,
+    prepare_kernels,
+    run_plan,
+    select_level,
+    simulate,
+)
 from granchain.models.plan import RunPlan
 from granchain.quantities import AnalysisInputs
 from granchain.scene import Scene, transit_time_estimate
@@ -359,6 +369,50 @@ def _denied_why(path: Path) -> str:
     return os.strerror(errno.EROFS if read_only else errno.EACCES)
 
 
+def kernel_variants(scenes: Iterable[Scene]) -> dict[KernelVariant, Scene]:
+    """The kernel variants ``scenes`` run (models.base.kernel_variant), each with its first
+    scene, costliest level first (the registry's last), adaptive integrators first within
+    one: the order in which the workers prepare them, so that the longest compiles start
+    first."""
+    first: dict[KernelVariant, Scene] = {}
+    for scene in scenes:
+        first.setdefault(kernel_variant(scene), scene)
+    levels = list(registry.LEVELS)
+    return dict(sorted(first.items(), key=lambda item: (
+        -levels.index(item[0].level), not registry.INTEGRATORS[item[0].integrator].adaptive)))
+
+
+def _not_prepared(scene: Scene, why: str) -> KernelsPrepared:
+    return KernelsPrepared(label=kernel_variant(scene).label, compiled=(), seconds=0.0,
+                           error=why)
+
+
+def prepare_sweep_kernels(executor: Executor, scenes: Iterable[Scene],
+                          prepared: set[KernelVariant],
+                          on_kernels: Callable[[str], None] | None = None) -> None:
+    """Before the runs: have the workers load, or compile once into the kernel cache, the
+    kernels of every variant of ``scenes`` not in ``prepared`` (one worker per variant,
+    models.base.prepare_kernels), so that no two workers compile the same kernels and each
+    run loads them from the cache. ``on_kernels`` gets one line per variant compiled, and
+    one before when the cache holds no kernel at all (a first sweep: they all compile)."""
+    from granchain.core import cache_holds_kernels
+
+    todo = {v: s for v, s in kernel_variants(scenes).items() if v not in prepared}
+    if not todo:
+        return
+    say = on_kernels or (lambda line: None)
+    if not cache_holds_kernels():
+        say(f"compiling kernels for {', '.join(v.label for v in todo)} (once: later sweeps "
+            f"load them from {os.environ['NUMBA_CACHE_DIR']}) ...")
+    for _scene, done in executor.map_unordered(prepare_kernels, list(todo.values()),
+                                               lost=_not_prepared):
+        if done.error is not None:  # its runs fail with the error, or compile themselves
+            say(f"kernels for {done.label}: not prepared ({done.error})")
+        elif done.compiled:
+            say(f"compiled kernels for {done.label} in {done.seconds:.1f} s")
+    prepared.update(todo)
+
+
 def run_sweep(
     config: SweepConfig,
     store: str | Path | StoreWriter,
@@ -366,17 +420,22 @@ def run_sweep(
     retry_failed: bool = False,
     on_result: Callable[[Scene, RunResult, int, int], None] | None = None,
     on_plan: Callable[[int, int], None] | None = None,
+    on_kernels: Callable[[str], None] | None = None,
 ) -> SweepOutcome:
     """Run what the store is missing; journal each result as it arrives.
 
     ``store`` is a path, or a StoreWriter already entered (the CLI opens it first so that a
-    locked or foreign store is refused before any worker starts).
+    locked or foreign store is refused before any worker starts). An executor whose workers
+    are processes that share this machine's kernel cache (``prepares_kernels``) first
+    prepares the kernels of each batch's variants (``prepare_sweep_kernels``, which tells
+    ``on_kernels`` what it compiled).
     """
     validate(config)
     executor = executor or SerialExecutor()
     if not isinstance(store, StoreWriter):
         with StoreWriter(store) as writer:
-            return run_sweep(config, writer, executor, retry_failed, on_result, on_plan)
+            return run_sweep(config, writer, executor, retry_failed, on_result, on_plan,
+                             on_kernels)
     config_json = config_text(config)
     statuses = store.statuses()
     todo = plan(config, statuses, retry_failed)
@@ -386,9 +445,15 @@ def run_sweep(
     if on_plan is not None:
         on_plan(len(todo), outcome.skipped)
     batches = todo.batches() if isinstance(todo, Todo) else [todo]
-    results = itertools.chain.from_iterable(
-        executor.map_unordered(execute, batch, limit=wall_time_limit, lost=lost_result)
-        for batch in batches)
+    prepared: set[KernelVariant] = set()
+
+    def run_batch(batch: Sequence[Scene]) -> Iterator[tuple[Scene, RunResult]]:
+        if getattr(executor, "prepares_kernels", False) and len(batch):
+            prepare_sweep_kernels(executor, batch, prepared, on_kernels)
+        yield from executor.map_unordered(execute, batch, limit=wall_time_limit,
+                                          lost=lost_result)
+
+    results = itertools.chain.from_iterable(run_batch(batch) for batch in batches)
     for i, (scene, result) in enumerate(results, start=1):
         store.write(result, scene.to_json(), config_json, scene_meta(scene),
                     warnings=run_warnings(scene, result))

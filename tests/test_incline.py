@@ -76,7 +76,8 @@ def test_dem2d_settles_an_inclined_precompressed_chain_on_its_lower_guide():
         # which cancel), summed over the beads
         model = s.model._replace(bodies=s.model.bodies._replace(gravity_lateral=0.0))
         work = dem2d_work(5, s.frame.n_dof)
-        dem2d_forces(model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work)
+        dem2d_forces(model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work,
+                     None, None)
         theta = scene.gravity_angle
         assert work.bead_force[:, 0].sum() == pytest.approx(
             m_total * 9.81 * math.sin(theta), rel=1e-6)

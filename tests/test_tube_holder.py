@@ -31,7 +31,8 @@ def _lateral_force(s, x, bead: int, shift: float) -> float:
     x.pos[:] = s.geometry.beads
     x.pos[bead, 0] += shift
     work = dem2d_work(x.pos.shape[0], s.frame.n_dof)
-    dem2d_forces(s.model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work)
+    dem2d_forces(s.model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work,
+                 None, None)
     return float(work.bead_force[bead, 0])
 
 

@@ -77,6 +77,19 @@ class Progress:
         if result.error:
             self._print(f"  error: {one_line(result.error)}")
 
+    def note(self, line: str) -> None:
+        """A line of its own (above the bar on a terminal): what the sweep does before its
+        runs, such as compiling kernels."""
+        if self._gone:
+            return
+        if self._bar is None:
+            self._print(line)
+            return
+        try:
+            self._bar.write(line, file=self.stream)
+        except OSError:
+            self._gone = True
+
     def close(self) -> None:
         if self._bar is not None:
             bar, self._bar = self._bar, None

@@ -97,7 +97,7 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
                              on_wait=lambda msg: click.echo(msg, err=True)) as writer:
                 ex = make_executor(executor, workers, scheduler)
                 outcome = run_sweep(cfg, writer, ex, retry_failed, on_result=progress.update,
-                                    on_plan=progress.start)
+                                    on_plan=progress.start, on_kernels=progress.note)
                 ex.close()  # before the final commit: stop workers while the store is written
                 ex = None
         except (OSError, RuntimeError) as exc:  # the journal keeps every finished run

@@ -9,11 +9,14 @@ to any kernel or helper recompiles them all, and an unchanged tree reuses its ca
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import shutil
 import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 CORE_DIR = Path(__file__).resolve().parent
 CACHE_PREFIX = "kernels-"
@@ -68,14 +71,73 @@ if "numba.core.config" in sys.modules:
     sys.modules["numba.core.config"].CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
 
 
+def cache_holds_kernels() -> bool:
+    """Whether this tree's kernel cache holds any compiled kernel (numba's index files)."""
+    folder = Path(os.environ["NUMBA_CACHE_DIR"])
+    return folder.is_dir() and next(folder.rglob("*.nbi"), None) is not None
+
+
+class KernelsLoaded(Exception):  # noqa: N818 - a signal, not an error
+    """What ``load_kernel`` raises inside ``only_load_kernels()``: the run's kernels are
+    loaded (or compiled and cached) and the run stops there, before it integrates."""
+
+
+_ONLY_LOAD = False
+
+
+@contextlib.contextmanager
+def only_load_kernels() -> Iterator[None]:
+    """Within it a run stops at its ``load_kernel`` (KernelsLoaded): what it compiled on
+    its way (the settle's kernels, the integrator's) is in the cache, nothing is stepped
+    (models.base.prepare_kernels)."""
+    global _ONLY_LOAD
+    before, _ONLY_LOAD = _ONLY_LOAD, True
+    try:
+        yield
+    finally:
+        _ONLY_LOAD = before
+
+
 def load_kernel(kernel, *args) -> float:
     """Load ``kernel`` (an njit dispatcher) from the cache, or compile it, for the types of
     ``args``, the arguments it will be called with; returns the seconds that took (~0 once
-    loaded), so that a run's clock can start after it."""
+    loaded), so that a run's clock can start after it. Inside ``only_load_kernels()`` it
+    raises KernelsLoaded instead of returning."""
     import time
 
     from numba import typeof
 
     start = time.perf_counter()
     kernel.compile(tuple(typeof(arg) for arg in args))
+    if _ONLY_LOAD:
+        raise KernelsLoaded
     return time.perf_counter() - start
+
+
+def dispatchers() -> dict[str, Any]:
+    """Every numba dispatcher of this package's imported modules, by "module.name" (the
+    kernels and the helpers they call; a module not yet imported has none loaded)."""
+    if "numba" not in sys.modules:
+        return {}
+    from numba.core.dispatcher import Dispatcher
+
+    out = {}
+    for name, module in list(sys.modules.items()):
+        if name == __name__ or name.startswith(__name__ + "."):
+            for attr, value in list(vars(module).items()):
+                if isinstance(value, Dispatcher) and value.__module__ == name:
+                    out[f"{name.removeprefix(__name__ + '.')}.{attr}"] = value
+    return out
+
+
+def loaded_signatures() -> set[tuple[str, str]]:
+    """(dispatcher, argument types) of every kernel this process holds machine code for,
+    loaded from the cache or compiled."""
+    return {(name, str(sig)) for name, d in dispatchers().items() for sig in d.signatures}
+
+
+def compiled_signatures() -> set[tuple[str, str]]:
+    """(dispatcher, argument types) this process compiled because the cache lacked them
+    (numba's cache misses): empty where every kernel it ran was loaded."""
+    return {(name, str(sig)) for name, d in dispatchers().items()
+            for sig in d.stats.cache_misses}

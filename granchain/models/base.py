@@ -574,3 +574,77 @@ def select_level(scene: Scene) -> str:
     """The name of the cheapest level that holds all the physics of the scene
     (solver.model: auto), or the level the scene names."""
     return level_for(scene).name
+
+
+# --- the kernels a run compiles ----------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class KernelVariant:
+    """What sets the argument types a run's kernels are compiled for (numba compiles one
+    machine code per tuple of types): its level and integrator, and the arguments the
+    kernels take as None when off: the contacts' normal laws (None: all Hertz, the Hertz
+    loop alone), the bead-guide laws of the 2-D levels, the state record. Runs of one
+    variant load the same kernels (tests/test_cold_start.py checks it)."""
+
+    level: str
+    integrator: str
+    laws: bool
+    guide_laws: bool
+    states: bool
+
+    @property
+    def label(self) -> str:
+        """As the sweep names it: "dem-fe/verlet", "chain1d/dopri5 (normal laws, states)"."""
+        parts = [name for name, on in (("normal laws", self.laws),
+                                       ("bead-guide laws", self.guide_laws),
+                                       ("states", self.states)) if on]
+        extra = f" ({', '.join(parts)})" if parts else ""
+        return f"{self.level}/{self.integrator}{extra}"
+
+
+def kernel_variant(scene: Scene) -> KernelVariant:
+    """The kernel variant ``scene`` runs (``KernelVariant``), from the scene and its
+    assembly alone (no numba)."""
+    level = level_for(scene)
+    x = assemble(scene)
+    return KernelVariant(level=level.name, integrator=scene.solver.integrator,
+                         laws=_law_rows(x, x.chain) is not None,
+                         guide_laws=has(level.name, "curved") and _law_rows(x, x.guide)
+                         is not None,
+                         states=state_every(scene) is not None)
+
+
+@dataclass(frozen=True)
+class KernelsPrepared:
+    """What ``prepare_kernels`` did: the signatures it compiled (empty: all loaded from the
+    cache) and the seconds it took (the run's set-up and settle included)."""
+
+    label: str
+    compiled: tuple[tuple[str, str], ...]
+    seconds: float
+    error: str | None = None
+
+
+def prepare_kernels(scene: Scene) -> KernelsPrepared:
+    """Load, or compile into the cache, every kernel a run of ``scene`` calls: the run as
+    ``simulate`` makes it (its set-up and settle call their kernels), stopped at its
+    integrator's load (core.only_load_kernels; a level that loads no kernel runs to its
+    end). A scene that fails before that reports its error; its runs will say it again."""
+    import time
+
+    from granchain.core import KernelsLoaded, compiled_signatures, only_load_kernels
+
+    start = time.perf_counter()
+    before = compiled_signatures()
+    error = None
+    try:
+        with only_load_kernels():
+            simulate(scene)
+    except KernelsLoaded:
+        pass
+    except Exception as exc:  # noqa: BLE001 - reported; the sweep's own runs say why
+        error = f"{type(exc).__name__}: {exc}"
+    return KernelsPrepared(label=kernel_variant(scene).label,
+                           compiled=tuple(sorted(compiled_signatures() - before)),
+                           seconds=time.perf_counter() - start, error=error)

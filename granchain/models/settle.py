@@ -167,12 +167,11 @@ class _Static:
 
     def force(self, z: np.ndarray) -> np.ndarray:
         self.put(z)
-        if self.laws is None and self.guide_laws is None:
-            dem2d_forces(self.model, self.x, self.springs, 0.0, self.work)
-        else:
-            self._loaded()
-            dem2d_forces(self.model, self.x, self.springs, 0.0, self.work, self.laws,
-                         self.guide_laws)
+        self._loaded()
+        # the laws passed even when None: the types the integrators call these kernels
+        # with, so that their machine code is compiled once, not again for omitted laws
+        dem2d_forces(self.model, self.x, self.springs, 0.0, self.work, self.laws,
+                     self.guide_laws)
         fb, fg = self.work.bead_force, self.work.guide_force
         fb[:, 1] += (1.0 - self.frac) * self.weights  # the part of gravity not yet on
         if self.steady is not None:
@@ -185,7 +184,7 @@ class _Static:
         out = np.zeros(ENERGY_ENTRIES)
         if self.laws is None and self.guide_laws is None:
             self.put(z)
-            dem2d_energy(self.model, self.x, self.work, out)
+            dem2d_energy(self.model, self.x, self.work, out, None, None)
             pi = out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY]
         else:  # the states at these overlaps, then stored energy + work of yielding
             self.force(z)

@@ -96,13 +96,14 @@ class Kernel:
     def forces(self):
         work = dem2d_work(self.pos.shape[0], self.frame.n_dof)
         x = self.state
-        dem2d_forces(self.model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work)
+        dem2d_forces(self.model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work,
+                     None, None)
         return work.bead_force, work.bead_torque, work.guide_force
 
     def potential(self):
         out = np.zeros(ENERGY_ENTRIES)
         dem2d_energy(self.model, self.state, dem2d_work(self.pos.shape[0], self.frame.n_dof),
-                     out)
+                     out, None, None)
         return out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY]
 
 
