@@ -1,0 +1,145 @@
+"""A sweep's kernels compile once, before its runs, and only those its runs use (issue 25
+item 3).
+
+Each check runs in fresh interpreters: a child that prepares a config's kernels
+(sweep.prepare_sweep_kernels) and a child that runs its scenes, each reporting the
+(dispatcher, argument types) it holds machine code for and those it compiled (numba's cache
+misses, core.compiled_signatures). Each test has a kernel cache of its own (a fresh
+GRANCHAIN_CACHE_DIR), which no other test process writes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = "configs/smoke.yaml"  # straight chain1d, 14.1 g, 28.2 g and 678 g
+SMALL = ["beads.count=5", "solver.t_end=3 ms"]
+# the paper's matrix cut to two offsets (0: chain1d, 24.1 mm: dem-fe) and two strikers
+PAPER_CUT = ["offsets=[0 mm, 24.1 mm]", "striker.masses=[14.1 g, 678 g]",
+             "solver.t_end=3 ms"]
+DEM_KERNEL_FILES = ("dem2d", "dem2d_dopri5", "beam", "guide_contact", "top_plate", "prony",
+                    "colouring")
+
+CHILD = textwrap.dedent("""
+    import hashlib, json, sys
+    from granchain.config import load_config
+    from granchain.core import compiled_signatures, loaded_signatures
+    from granchain.executors import SerialExecutor
+    from granchain.sweep import execute, prepare_sweep_kernels
+
+    class InProcess(SerialExecutor):  # the pool's pre-pass, in this process
+        prepares_kernels = True
+
+    mode, config, overrides = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
+    scenes = list(load_config(config, overrides).scenes)
+    lines, digests = [], []
+    if "prepare" in mode:
+        prepare_sweep_kernels(InProcess(), scenes, set(), lines.append)
+    if "run" in mode:
+        for scene in scenes:
+            result = execute(scene)
+            assert result.status == "ok", result.error
+            h = hashlib.sha256()
+            for name in sorted(result.histories):
+                h.update(name.encode() + result.histories[name].tobytes())
+            digests.append(h.hexdigest())
+    print(json.dumps({"loaded": sorted(loaded_signatures()),
+                      "compiled": sorted(compiled_signatures()),
+                      "lines": lines, "digests": digests}))
+""")
+
+
+def _env(cache: Path | None) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    if cache is not None:
+        env["GRANCHAIN_CACHE_DIR"] = str(cache)
+    return env
+
+
+def _child(mode: str, config: str, overrides: list[str], cache: Path | None) -> dict:
+    r = subprocess.run([sys.executable, "-c", CHILD, mode, config, json.dumps(overrides)],
+                       capture_output=True, text=True, env=_env(cache), cwd=ROOT,
+                       timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    out["loaded"] = {tuple(x) for x in out["loaded"]}
+    out["compiled"] = {tuple(x) for x in out["compiled"]}
+    return out
+
+
+def _files(signatures: set[tuple[str, str]]) -> set[str]:
+    """The core modules (files) of these kernels."""
+    return {name.split(".")[0] for name, _ in signatures}
+
+
+def test_a_chain1d_config_compiles_its_kernels_once_and_no_dem_kernel(tmp_path):
+    """issue 25 item 3: in an empty kernel cache, preparing the smoke config (straight
+    chain1d, Verlet) compiles the kernels its runs use and none of a 2-D level's files,
+    saying so on two lines; a process started after it runs every scene and compiles
+    nothing, loading exactly the kernels (dispatchers and argument types) that a second
+    pre-pass loads (a kernel's callees compile with it and are not loaded again)."""
+    cache = tmp_path / "cache"
+    cold = _child("prepare", SMOKE, SMALL, cache)
+    assert cold["compiled"] == cold["loaded"]  # an empty cache: all of it compiled
+    assert not _files(cold["compiled"]) & set(DEM_KERNEL_FILES)
+    assert len(cold["lines"]) == 2
+    assert re.fullmatch(r"compiling kernels for chain1d/verlet \(once: later sweeps load "
+                        r"them from .*\) \.\.\.", cold["lines"][0])
+    assert re.fullmatch(r"compiled kernels for chain1d/verlet in \d+\.\d s",
+                        cold["lines"][1])
+    runs = _child("run", SMOKE, SMALL, cache)
+    assert runs["compiled"] == set()  # every kernel loaded from what the pre-pass cached
+    assert {name for name, _ in runs["loaded"]} == {"chain1d.integrate_chain1d"}
+    assert runs["loaded"] <= cold["compiled"]
+    again = _child("prepare", SMOKE, SMALL, cache)  # a warm cache: nothing to say
+    assert (again["compiled"], again["lines"]) == (set(), [])
+    assert again["loaded"] == runs["loaded"]
+
+
+def test_each_law_and_state_variant_is_prepared_apart(tmp_path):
+    """issue 25 item 3: a chain1d config with a non-Hertz normal law and the state record
+    is its own kernel variant ("chain1d/verlet (normal laws, states)"): its pre-pass
+    compiles the Verlet kernel for the laws and the states (not None), which its runs then
+    load, compiling nothing."""
+    cache = tmp_path / "cache"
+    overrides = [*SMALL, "contact.normal_law.steel_steel=thornton",
+                 "solver.state_sample_rate=100 kHz"]
+    cold = _child("prepare", SMOKE, overrides, cache)
+    assert len(cold["lines"]) == 2
+    assert re.fullmatch(r"compiled kernels for chain1d/verlet \(normal laws, states\) in "
+                        r"\d+\.\d s", cold["lines"][1])
+    runs = _child("run", SMOKE, overrides, cache)
+    assert runs["compiled"] == set()
+    ((name, signature),) = runs["loaded"]
+    assert name == "chain1d.integrate_chain1d"
+    assert "Chain1dLaws(" in signature and "Chain1dStates(" in signature
+    assert (name, signature) in cold["compiled"]
+
+
+def test_a_sweep_prepares_the_kernels_its_runs_use_with_the_same_results(tmp_path):
+    """issue 25 item 3: the paper's matrix cut to a straight and a curved offset, two
+    strikers each. In an empty cache the pre-pass compiles chain1d/verlet and
+    dem-fe/verlet and nothing of DOPRI5, one machine code of dem2d_forces and of
+    dem2d_energy (the settle calls them with the types the integrator does). Then a pre-pass
+    and the runs in one process compile nothing and load exactly what the runs alone load
+    in another; and their histories are bit-identical to those of the runs without the
+    pre-pass (whose settled states it caches in its process)."""
+    cache = tmp_path / "cache"
+    cold = _child("prepare", "configs/paper.yaml", PAPER_CUT, cache)
+    names = [name for name, _ in cold["compiled"]]
+    assert {"chain1d.integrate_chain1d", "dem2d.integrate_dem2d"} <= set(names)
+    assert names.count("dem2d.dem2d_forces") == names.count("dem2d.dem2d_energy") == 1
+    assert "dem2d_dopri5" not in _files(cold["compiled"])
+    prepared = _child("prepare run", "configs/paper.yaml", PAPER_CUT, cache)
+    alone = _child("run", "configs/paper.yaml", PAPER_CUT, cache)
+    assert prepared["compiled"] == alone["compiled"] == set()
+    assert prepared["loaded"] == alone["loaded"]
+    assert len(prepared["digests"]) == 4
+    assert prepared["digests"] == alone["digests"]
