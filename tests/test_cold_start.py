@@ -40,6 +40,14 @@ CHILD = textwrap.dedent("""
     mode, config, overrides = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
     scenes = list(load_config(config, overrides).scenes)
     lines, digests = [], []
+    if mode in ("dask", "serial"):  # a sweep into the store argv[4]
+        from granchain.executors import DaskExecutor
+        from granchain.sweep import run_sweep
+        ex = DaskExecutor(None, 2) if mode == "dask" else SerialExecutor()
+        try:
+            run_sweep(load_config(config, overrides), sys.argv[4], ex, on_kernels=lines.append)
+        finally:
+            ex.close()
     if "prepare" in mode:
         prepare_sweep_kernels(InProcess(), scenes, set(), lines.append)
     if "run" in mode:
@@ -63,8 +71,10 @@ def _env(cache: Path | None) -> dict[str, str]:
     return env
 
 
-def _child(mode: str, config: str, overrides: list[str], cache: Path | None) -> dict:
-    r = subprocess.run([sys.executable, "-c", CHILD, mode, config, json.dumps(overrides)],
+def _child(mode: str, config: str, overrides: list[str], cache: Path | None,
+           *store: str) -> dict:
+    r = subprocess.run([sys.executable, "-c", CHILD, mode, config, json.dumps(overrides),
+                        *store],
                        capture_output=True, text=True, env=_env(cache), cwd=ROOT,
                        timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
@@ -143,3 +153,21 @@ def test_a_sweep_prepares_the_kernels_its_runs_use_with_the_same_results(tmp_pat
     assert prepared["loaded"] == alone["loaded"]
     assert len(prepared["digests"]) == 4
     assert prepared["digests"] == alone["digests"]
+
+
+def test_a_local_dask_cluster_prepares_the_kernels_too(tmp_path):
+    """issue 25 item 3: a local dask cluster's workers share this machine's kernel cache, so
+    a sweep on it prepares the kernels as the pool does (one of its two workers compiles
+    chain1d/verlet, once); its store is bit-identical to a serial sweep's, which prepares
+    nothing (its one process compiles at its first run, in another empty cache). A
+    scheduler's workers, elsewhere, compile or load their own (DaskExecutor with an
+    address: prepares_kernels False; test_executors.py runs a sweep on one)."""
+    from benchmarks.compare_stores import compare
+
+    dask = _child("dask", SMOKE, SMALL, tmp_path / "cache-d", str(tmp_path / "d.h5"))
+    assert len(dask["lines"]) == 2
+    assert re.fullmatch(r"compiled kernels for chain1d/verlet in \d+\.\d s",
+                        dask["lines"][1])
+    serial = _child("serial", SMOKE, SMALL, tmp_path / "cache-s", str(tmp_path / "s.h5"))
+    assert serial["lines"] == []
+    assert compare(str(tmp_path / "s.h5"), str(tmp_path / "d.h5")) == []

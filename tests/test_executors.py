@@ -197,6 +197,8 @@ def test_dask_cluster_gives_the_same_store(dask_scheduler, serial_store, tmp_pat
                                  "--scheduler", dask_scheduler])
     assert r.exit_code == 0, r.output
     assert "3 run(s) done" in r.output
+    # a scheduler's workers compile or load their own kernels: no pre-pass (issue 25 item 3)
+    assert "kernels for" not in r.stderr
     assert_same_store(serial_store, out)
     # Resuming through dask runs nothing again.
     r = CliRunner().invoke(cli, ["sweep", SMOKE, "-o", str(out), "--executor", "dask",

@@ -70,6 +70,26 @@ def test_plain_lines_have_elapsed_eta_and_the_error_on_its_own_line():
     assert p.elapsed() == 125
 
 
+def test_a_kernel_note_is_a_line_and_the_eta_starts_after_it():
+    """issue 25 item 3: a note (the kernels a sweep compiles before its runs) is a line of
+    its own; the ETA counts the time per run from the last note, not the compile: 100 s of
+    compiling then 10 s for the first of 3 runs leaves 20 s, while the elapsed time counts
+    from the plan."""
+    out, t = io.StringIO(), FakeClock()
+    p = Progress(out, clock_s=t)
+    p.start(3, 0)
+    t.now += 100
+    p.note("compiled kernels for chain1d/verlet in 100.0 s")
+    t.now += 10
+    p.update(_scene(14.1), _result("aaaa"), 1, 3)
+    p.close()
+    assert out.getvalue().splitlines() == [
+        "3 run(s) to run",
+        "compiled kernels for chain1d/verlet in 100.0 s",
+        "[1/3] aaaa offset 0.0 mm, M 14.1 g: ok 1.50 s, elapsed 01:50, ETA 00:20",
+    ]
+
+
 def test_plain_resume_line_is_kept():
     """issue 13 item 11: a resumed sweep still says what it resumes (meaning unchanged)."""
     out = io.StringIO()

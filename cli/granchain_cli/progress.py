@@ -31,6 +31,7 @@ class Progress:
             else tty
         self._clock = clock_s
         self._started = clock_s()
+        self._runs_from = self._started  # the ETA's origin: the plan, or the last note after it
         self._bar = None
         self._gone = False  # the stream failed: progress is dropped, the sweep goes on
 
@@ -40,7 +41,7 @@ class Progress:
 
     def start(self, todo: int, skipped: int) -> None:
         """The plan: how many runs will execute, how many the store already holds."""
-        self._started = self._clock()
+        self._started = self._runs_from = self._clock()
         if skipped:
             self._print(f"resuming: {skipped} run(s) already stored, {todo} to run")
         elif not self.tty:
@@ -71,7 +72,8 @@ class Progress:
             self._bar.update(1)
             return
         elapsed = self.elapsed()
-        eta = elapsed / done * (total - done) if done else 0.0
+        # the mean time per run since the kernels were ready: a cold compile is not per run
+        eta = (self._clock() - self._runs_from) / done * (total - done) if done else 0.0
         self._print(f"[{done}/{total}] {result.run_id} {label} {result.wall_time:.2f} s, "
                     f"elapsed {clock(elapsed)}, ETA {clock(eta)}")
         if result.error:
@@ -80,6 +82,7 @@ class Progress:
     def note(self, line: str) -> None:
         """A line of its own (above the bar on a terminal): what the sweep does before its
         runs, such as compiling kernels."""
+        self._runs_from = self._clock()
         if self._gone:
             return
         if self._bar is None:

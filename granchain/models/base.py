@@ -607,12 +607,13 @@ def kernel_variant(scene: Scene) -> KernelVariant:
     """The kernel variant ``scene`` runs (``KernelVariant``), from the scene and its
     assembly alone (no numba)."""
     level = level_for(scene)
-    x = assemble(scene)
-    return KernelVariant(level=level.name, integrator=scene.solver.integrator,
-                         laws=_law_rows(x, x.chain) is not None,
-                         guide_laws=has(level.name, "curved") and _law_rows(x, x.guide)
-                         is not None,
-                         states=state_every(scene) is not None)
+    laws = guide_laws = False
+    if scene.contact.laws_used != {HERTZ_LAW.name}:  # which rows: the assembly's (1-2 ms)
+        x = assemble(scene)
+        laws = _law_rows(x, x.chain) is not None
+        guide_laws = has(level.name, "curved") and _law_rows(x, x.guide) is not None
+    return KernelVariant(level=level.name, integrator=scene.solver.integrator, laws=laws,
+                         guide_laws=guide_laws, states=state_every(scene) is not None)
 
 
 @dataclass(frozen=True)
