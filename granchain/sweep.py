@@ -7,6 +7,7 @@ whose worker dies or goes past ``solver.max_wall_time`` comes back as failed too
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import errno
 import itertools
@@ -393,23 +394,29 @@ def prepare_sweep_kernels(executor: Executor, scenes: Iterable[Scene],
     """Before the runs: have the workers load, or compile once into the kernel cache, the
     kernels of every variant of ``scenes`` not in ``prepared`` (one worker per variant,
     models.base.prepare_kernels), so that no two workers compile the same kernels and each
-    run loads them from the cache. ``on_kernels`` gets one line per variant compiled, and
-    one before when the cache holds no kernel at all (a first sweep: they all compile)."""
-    from granchain.core import cache_holds_kernels
+    run loads them from the cache; a variant whose kernels a sweep prepared before in this
+    cache (core.prepared_marker) is not prepared again. ``on_kernels`` gets one line per
+    variant compiled, and one before when the cache holds no kernel at all (a first sweep:
+    they all compile)."""
+    from granchain.core import cache_holds_kernels, prepared_marker
 
-    todo = {v: s for v, s in kernel_variants(scenes).items() if v not in prepared}
+    todo = {v: s for v, s in kernel_variants(scenes).items()
+            if v not in prepared and not prepared_marker(repr(v)).exists()}
     if not todo:
         return
     say = on_kernels or (lambda line: None)
     if not cache_holds_kernels():
         say(f"compiling kernels for {', '.join(v.label for v in todo)} (once: later sweeps "
             f"load them from {os.environ['NUMBA_CACHE_DIR']}) ...")
-    for _scene, done in executor.map_unordered(prepare_kernels, list(todo.values()),
+    for scene, done in executor.map_unordered(prepare_kernels, list(todo.values()),
                                                lost=_not_prepared):
         if done.error is not None:  # its runs fail with the error, or compile themselves
             say(f"kernels for {done.label}: not prepared ({done.error})")
-        elif done.compiled:
+            continue
+        if done.compiled:
             say(f"compiled kernels for {done.label} in {done.seconds:.1f} s")
+        with contextlib.suppress(OSError):  # a read-only cache: prepared again next time
+            prepared_marker(repr(kernel_variant(scene))).touch()
     prepared.update(todo)
 
 

@@ -84,6 +84,13 @@ def _child(mode: str, config: str, overrides: list[str], cache: Path | None,
     return out
 
 
+def _forget(cache: Path) -> None:
+    """Remove the markers of variants prepared (core.prepared_marker): the next sweep
+    prepares them again, loading their kernels from the cache."""
+    for marker in cache.rglob("prepared-*"):
+        marker.unlink()
+
+
 def _files(signatures: set[tuple[str, str]]) -> set[str]:
     """The core modules (files) of these kernels."""
     return {name.split(".")[0] for name, _ in signatures}
@@ -93,8 +100,9 @@ def test_a_chain1d_config_compiles_its_kernels_once_and_no_dem_kernel(tmp_path):
     """issue 25 item 3: in an empty kernel cache, preparing the smoke config (straight
     chain1d, Verlet) compiles the kernels its runs use and none of a 2-D level's files,
     saying so on two lines; a process started after it runs every scene and compiles
-    nothing, loading exactly the kernels (dispatchers and argument types) that a second
-    pre-pass loads (a kernel's callees compile with it and are not loaded again)."""
+    nothing. A second pre-pass does nothing (the variant is marked prepared); without the
+    mark it loads exactly the kernels (dispatchers and argument types) that the runs load (a
+    kernel's callees compile with it and are not loaded again)."""
     cache = tmp_path / "cache"
     cold = _child("prepare", SMOKE, SMALL, cache)
     assert cold["compiled"] == cold["loaded"]  # an empty cache: all of it compiled
@@ -108,7 +116,10 @@ def test_a_chain1d_config_compiles_its_kernels_once_and_no_dem_kernel(tmp_path):
     assert runs["compiled"] == set()  # every kernel loaded from what the pre-pass cached
     assert {name for name, _ in runs["loaded"]} == {"chain1d.integrate_chain1d"}
     assert runs["loaded"] <= cold["compiled"]
-    again = _child("prepare", SMOKE, SMALL, cache)  # a warm cache: nothing to say
+    again = _child("prepare", SMOKE, SMALL, cache)  # prepared before: nothing to do
+    assert (again["loaded"], again["lines"]) == (set(), [])
+    _forget(cache)  # a warm cache without the marker: loaded, nothing to say
+    again = _child("prepare", SMOKE, SMALL, cache)
     assert (again["compiled"], again["lines"]) == (set(), [])
     assert again["loaded"] == runs["loaded"]
 
@@ -147,6 +158,7 @@ def test_a_sweep_prepares_the_kernels_its_runs_use_with_the_same_results(tmp_pat
     assert {"chain1d.integrate_chain1d", "dem2d.integrate_dem2d"} <= set(names)
     assert names.count("dem2d.dem2d_forces") == names.count("dem2d.dem2d_energy") == 1
     assert "dem2d_dopri5" not in _files(cold["compiled"])
+    _forget(cache)
     prepared = _child("prepare run", "configs/paper.yaml", PAPER_CUT, cache)
     alone = _child("run", "configs/paper.yaml", PAPER_CUT, cache)
     assert prepared["compiled"] == alone["compiled"] == set()

@@ -77,6 +77,23 @@ def cache_holds_kernels() -> bool:
     return folder.is_dir() and next(folder.rglob("*.nbi"), None) is not None
 
 
+def prepared_marker(key: str) -> Path:
+    """The empty file that says a sweep's workers put the kernels of ``key`` (a kernel
+    variant, sweep.prepare_sweep_kernels) in this cache, on this machine, with this numba and
+    Python: a warm sweep then skips its pre-pass. Where it lies (the cache emptied by hand,
+    another CPU on a shared folder), each worker compiles at its first run, as without it."""
+    import importlib.metadata
+    import platform
+
+    try:
+        numba_version = importlib.metadata.version("numba")
+    except importlib.metadata.PackageNotFoundError:
+        numba_version = "?"
+    text = "\0".join((key, numba_version, sys.version, platform.node(), platform.machine()))
+    name = "prepared-" + hashlib.sha256(text.encode()).hexdigest()[:16]
+    return Path(os.environ["NUMBA_CACHE_DIR"]) / name
+
+
 class KernelsLoaded(Exception):  # noqa: N818 - a signal, not an error
     """What ``load_kernel`` raises inside ``only_load_kernels()``: the run's kernels are
     loaded (or compiled and cached) and the run stops there, before it integrates."""
