@@ -397,7 +397,8 @@ def prepare_sweep_kernels(executor: Executor, scenes: Iterable[Scene],
     run loads them from the cache; a variant whose kernels a sweep prepared before in this
     cache (core.prepared_marker) is not prepared again. ``on_kernels`` gets one line per
     variant compiled, and one before when the cache holds no kernel at all (a first sweep:
-    they all compile)."""
+    they all compile). A variant whose first scene fails before its kernels load (or whose
+    worker dies) is not marked: its runs say why, and compile their kernels themselves."""
     from granchain.core import cache_holds_kernels, prepared_marker
 
     todo = {v: s for v, s in kernel_variants(scenes).items()
@@ -410,8 +411,7 @@ def prepare_sweep_kernels(executor: Executor, scenes: Iterable[Scene],
             f"load them from {os.environ['NUMBA_CACHE_DIR']}) ...")
     for scene, done in executor.map_unordered(prepare_kernels, list(todo.values()),
                                                lost=_not_prepared):
-        if done.error is not None:  # its runs fail with the error, or compile themselves
-            say(f"kernels for {done.label}: not prepared ({done.error})")
+        if done.error is not None:  # its runs report the error, or compile their kernels
             continue
         if done.compiled:
             say(f"compiled kernels for {done.label} in {done.seconds:.1f} s")
