@@ -183,3 +183,28 @@ def test_a_local_dask_cluster_prepares_the_kernels_too(tmp_path):
     serial = _child("serial", SMOKE, SMALL, tmp_path / "cache-s", str(tmp_path / "s.h5"))
     assert serial["lines"] == []
     assert compare(str(tmp_path / "s.h5"), str(tmp_path / "d.h5")) == []
+
+
+def test_a_cold_pool_sweep_says_what_it_compiles_then_runs(tmp_path):
+    """issue 25 item 3: `granchain sweep -j 2` in an empty kernel cache (a straight chain):
+    the plan, the line that kernels compile (naming the cache), the variant compiled, then
+    the runs' lines; the same command on another store, warm, has the plan and the runs'
+    lines alone."""
+    env = _env(tmp_path / "cache")
+    lines = []
+    for store in ("a.h5", "b.h5"):
+        r = subprocess.run([sys.executable, "-c", "from granchain_cli.main import cli; cli()",
+                            "sweep", SMOKE, "-o",
+                            str(tmp_path / store), "-j", "2", "--set", SMALL[0], "--set",
+                            SMALL[1]], capture_output=True, text=True, env=env, cwd=ROOT,
+                           timeout=600)
+        assert r.returncode == 0, r.stderr[-3000:]
+        lines.append(r.stderr.splitlines())
+    cold, warm = lines
+    kernel_dir = re.escape(str(tmp_path / "cache")) + r"/kernels-[0-9a-f]{16}"
+    assert cold[0] == warm[0] == "3 run(s) to run"
+    assert re.fullmatch(rf"compiling kernels for chain1d/verlet \(once: later sweeps load "
+                        rf"them from {kernel_dir}\) \.\.\.", cold[1])
+    assert re.fullmatch(r"compiled kernels for chain1d/verlet in \d+\.\d s", cold[2])
+    assert len(cold) == 6 and len(warm) == 4
+    assert all(line.startswith("[") for line in cold[3:] + warm[1:])
