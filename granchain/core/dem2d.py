@@ -890,7 +890,11 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
     p_old_by_contact = pw.copy()
     n_fast = out_fast.shape[0]
     n_slow = out_slow.shape[0]
-    dem2d_energy(model, state, work, en, laws, guide_laws)
+    # the forces just searched every pair at these positions (or, in the loop, the step's
+    # forces at the sample's): pairs found open with a margin hold no energy. A runtime
+    # bool (a literal would compile dem2d_energy apart from the settle's call)
+    skip_open = dt > 0.0
+    dem2d_energy(model, state, work, en, laws, guide_laws, skip_open)
     e0 = first_samples(fn_out, en, out)
     plastic = 0.0
     if laws is not None:
@@ -1015,7 +1019,7 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
             to_slow = slow_every
             cap[CAP_DISPLACEMENT] = cap_w
             cap[CAP_VELOCITY] = cap_v
-            dem2d_energy(model, state, work, en, laws, guide_laws, True)
+            dem2d_energy(model, state, work, en, laws, guide_laws, skip_open)
             total = energy_balance(en, diss)
             if laws is not None or guide_laws is not None:
                 plastic = 0.0

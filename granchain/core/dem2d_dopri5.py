@@ -453,7 +453,10 @@ def integrate_dem2d_dopri5(model, state, run, out, laws=None, guide_laws=None,
     _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, kst[0], scratch, guide_scratch)
     _law_set(laws, scratch)
     _law_set(guide_laws, guide_scratch)
-    dem2d_energy(model, at, work, en, laws, guide_laws)
+    # the samples' states are interpolated: every pair is searched. A runtime False (a
+    # literal would compile dem2d_energy apart from the settle's and Verlet's call)
+    search_all = run.sample_interval < 0.0
+    dem2d_energy(model, at, work, en, laws, guide_laws, search_all)
     e0 = first_samples(fn_out, en, out)
     plastic = _plastic(laws, guide_laws)
     out.dissipated_plastic[0] = plastic
@@ -542,7 +545,7 @@ def integrate_dem2d_dopri5(model, state, run, out, laws=None, guide_laws=None,
                     record_state(states, kf // states.every, at.pos, at.vel, at.spin, uw, work)
             kf += 1
         if slow:
-            dem2d_energy(model, at, work, en, laws, guide_laws)
+            dem2d_energy(model, at, work, en, laws, guide_laws, search_all)
             # the springs' work in minus their stored energy and their stiffness loss is
             # what sliding dissipated
             stored = _stored_spring_energy(tb5) + _stored_spring_energy(tg5)

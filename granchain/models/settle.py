@@ -186,11 +186,11 @@ class _Static:
         out = np.zeros(ENERGY_ENTRIES)
         if self.laws is None and self.guide_laws is None:
             self.put(z)
-            dem2d_energy(self.model, self.x, self.work, out, None, None)
+            dem2d_energy(self.model, self.x, self.work, out, None, None, False)
             pi = out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY]
         else:  # the states at these overlaps, then stored energy + work of yielding
             self.force(z)
-            dem2d_energy(self.model, self.x, self.work, out, self.laws, self.guide_laws)
+            dem2d_energy(self.model, self.x, self.work, out, self.laws, self.guide_laws, False)
             pi = out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY] + sum(
                 plastic_total(t) for t in (self.laws, self.guide_laws) if t is not None)
         self.evaluations += 1

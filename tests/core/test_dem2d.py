@@ -105,7 +105,7 @@ class Kernel:
     def potential(self):
         out = np.zeros(ENERGY_ENTRIES)
         dem2d_energy(self.model, self.state, dem2d_work(self.pos.shape[0], self.frame.n_dof),
-                     out, None, None)
+                     out, None, None, False)
         return out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY]
 
 
@@ -236,7 +236,7 @@ def test_energy_skipping_pairs_found_open_is_the_full_energy_bit_for_bit():
     assert travel > 0.0 and travel < search[1, SEARCH_REVISIT]  # bead 1's pair is skipped
     full, skipping = np.zeros(ENERGY_ENTRIES), np.zeros(ENERGY_ENTRIES)
     work = dem2d_work(3, k.frame.n_dof)
-    dem2d_energy(k.model, k.state, work, full)
+    dem2d_energy(k.model, k.state, work, full, None, None, False)
     dem2d_energy(k.model, k.state, work, skipping, None, None, True)
     assert full[ENERGY_CONTACT] > 0.0
     assert np.array_equal(full, skipping)
