@@ -88,7 +88,8 @@ def test_a_store_larger_than_max_output_size_is_refused_unless_raised():
     """issue 13 item 1: a 1 GHz rate wrote its histories without a word."""
     paper = load_config(PAPER).scenes
     total = sum(run_plan(s).output_bytes for s in paper)
-    assert 10e6 < total < 15e6  # the paper store holds 10.5 MB
+    # the paper store holds 25.4 MB: 10.5 MB before the 2-D levels stored contact_forces
+    assert 25e6 < total < 26e6
     # chain1d 14.1 g: exact, as stored (issue 23 item 4: 483_120 before, the extrema left out)
     assert run_plan(paper[0]).output_bytes == 483_168
     message = refusal(["solver.sample_rate=1 GHz"])

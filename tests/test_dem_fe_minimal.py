@@ -32,7 +32,8 @@ def test_the_minimal_loop_is_the_kernels_step_bit_for_bit():
     n, every = 4000, 100
     x = copy.deepcopy(start)
     out = dem2d_histories(n // every + 1, n // 1000 + 1, s.monitor, start.pos.shape[0] + 1)
-    integrate_dem2d(model, x, Dem2dVerletRun(dt, n, every, 1000, 1.0, 1e300), out)
+    integrate_dem2d(model, x, Dem2dVerletRun(dt, n, every, 1000, 1.0, 1e300), out, None, None,
+                    None)
     kernel = out.contact_force[:, -1]
     assert kernel.max() > 10.0
     for skip in (False, True):

@@ -46,7 +46,7 @@ def _chain1d_momenta(scene, chunks: int = 50, steps: int = 50):
     samples = chain1d_samples(2, scene.beads.count + 1)
     momenta = [float(chain.mass @ state.velocity)]
     for _ in range(chunks):
-        integrate_chain1d(chain, state, run, samples, None)
+        integrate_chain1d(chain, state, run, samples, None, None)
         momenta.append(float(chain.mass @ state.velocity))
     return np.array(momenta), state.velocity.copy()
 
@@ -66,7 +66,7 @@ def _dem2d_momenta(scene, chunks: int = 50, steps: int = 50):
 
     momenta = [momentum()]
     for _ in range(chunks):
-        integrate_dem2d(s.model, x, run, dem2d_histories(2, 2, s.monitor), None, None)
+        integrate_dem2d(s.model, x, run, dem2d_histories(2, 2, s.monitor), None, None, None)
         momenta.append(momentum())
     return np.array(momenta), np.array([x.striker[1], *x.vel[:, 1]])
 

@@ -232,7 +232,8 @@ def test_an_undamped_dimer_conserves_energy_and_momentum_until_the_wall():
         steps = int(fraction * arrival / run.dt)
         fixed = Chain1dFixedSteps(dt=run.dt, n_steps=steps, sample_every=steps,
                                   energy_scale=e_in, energy_tolerance=1.0)
-        integrate_chain1d(model, state, fixed, chain1d_samples(2, s.beads.count + 1))
+        integrate_chain1d(model, state, fixed, chain1d_samples(2, s.beads.count + 1), None,
+                          None)
         p = float(model.mass @ state.velocity)
         assert abs(p - p0) < 1e-12 * abs(p0), fraction
         assert np.abs(state.velocity[1:]).max() > 0.1 * 0.443  # the wave is under way
@@ -403,7 +404,7 @@ def test_a_curved_chain_of_unequal_radii_settles_at_rest(level):
     dt = dem.stable_dt(scene, s)
     steps = int(1e-3 / dt)
     status, *_ = integrate_dem2d(s.model, x, Dem2dVerletRun(dt, steps, steps, steps, 1.0, 1e300),
-                                 dem2d_histories(1, 2, s.monitor))
+                                 dem2d_histories(1, 2, s.monitor), None, None, None)
     assert status == 0 and np.abs(x.vel).max() < 1e-4
     run = dem.simulate(scene, level)  # accepted at load now, and run from the settled state
     assert run.meta["settle_residual"] < settle.STATIC_ACCEPT

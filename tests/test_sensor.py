@@ -45,7 +45,7 @@ def _run_cap(mass, height, cap, gravity, periods=6.0, steps_per_period=2000):
     samples = chain1d_samples(n + 1, 2)
     run = Chain1dFixedSteps(dt=dt, n_steps=n, sample_every=1, energy_scale=1e-6,
                             energy_tolerance=1e3)
-    status, _, rows = integrate_chain1d(chain, state, run, samples)
+    status, _, rows = integrate_chain1d(chain, state, run, samples, None, None)
     assert status == STATUS_OK and rows == n + 1
     return np.arange(n + 1) * dt, samples
 

@@ -36,7 +36,7 @@ def _drift(scene, s, x, t=2e-3):
     dt = dem.stable_dt(scene, s)
     n = int(t / dt)
     status, *_ = integrate_dem2d(s.model, x, Dem2dVerletRun(dt, n, n, n, 1.0, 1e300),
-                                 dem2d_histories(1, 2, s.monitor))
+                                 dem2d_histories(1, 2, s.monitor), None, None, None)
     assert status == 0
     return float(np.abs(x.vel).max())
 

@@ -225,11 +225,11 @@ def test_lone_hertz_impact_overlap_dem2d(dopri5):
                                slow_ratio=DENSE_SAMPLES, rtol=1e-10,
                                atol=1e-14, first_step=dt, energy_scale=1.0,
                                energy_tolerance=1e300)
-        status, *_ = integrate_dem2d_dopri5(s.model, x, steps, out)
+        status, *_ = integrate_dem2d_dopri5(s.model, x, steps, out, None, None, None)
     else:
         steps = Dem2dVerletRun(dt=dt, n_steps=n_steps, fast_every=n_steps, slow_every=n_steps,
                                energy_scale=1.0, energy_tolerance=1e300)
-        status, *_ = integrate_dem2d(s.model, x, steps, out)
+        status, *_ = integrate_dem2d(s.model, x, steps, out, None, None, None)
     assert status == 0
     assert out.max_overlap[OVERLAP_STRIKER_BEAD] == pytest.approx(analytic_overlap(scene),
                                                                   rel=2e-5 if not dopri5

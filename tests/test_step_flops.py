@@ -48,7 +48,8 @@ def test_the_counted_forces_are_the_kernels_bit_for_bit(paper_mid_impact):
     fs, work, after, tally = forces_counted(model, x, dt)
     y = _copy(x)
     w = dem2d_work(y.pos.shape[0], y.guide_dof.shape[0])
-    fs_kernel = dem2d_forces(model, y, Dem2dVelocities(y.vel, y.spin, y.guide_vel), dt, w)
+    fs_kernel = dem2d_forces(model, y, Dem2dVelocities(y.vel, y.spin, y.guide_vel), dt, w,
+                             None, None)
     assert fs == fs_kernel
     for name in ("bead_force", "bead_torque", "guide_force", "normal_force",
                  "tangential_force"):

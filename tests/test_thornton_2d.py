@@ -128,7 +128,7 @@ def test_a_chain_settled_past_yield_rests_on_its_loading_curve_on_the_2d_levels(
     dt = dem.stable_dt(scene, s)
     steps = int(5e-4 / dt)
     status, *_ = integrate_dem2d(s.model, x, Dem2dVerletRun(dt, steps, steps, steps, 1.0, 1e300),
-                                 dem2d_histories(1, 2, s.monitor), laws)
+                                 dem2d_histories(1, 2, s.monitor), laws, None, None)
     assert status == 0 and np.abs(x.vel).max() < 1e-4
     assert plastic_total(laws) == pytest.approx(areas, rel=1e-9)
     run = dem.simulate(scene, level)

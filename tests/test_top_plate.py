@@ -128,7 +128,7 @@ def test_momentum_of_plate_and_guides_is_conserved():
     dt = dem.stable_dt(scene, s)
     n = int(3e-3 / dt)
     status, *_ = integrate_dem2d(s.model, x, Dem2dVerletRun(dt, n, n, n, 1.0, 1e300),
-                                 dem2d_histories(1, 2, s.monitor))
+                                 dem2d_histories(1, 2, s.monitor), None, None, None)
     assert status == 0
     total, guides = _momentum_x(s, x)
     assert abs(guides) > 1e-3  # kg m/s: the guides and plate do move sideways

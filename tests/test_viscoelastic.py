@@ -272,7 +272,7 @@ def _free_vibration(material_props: dict, periods: float = 12.0):
     out = dem2d_histories(2, n_steps // every + 1, s.monitor)
     run = Dem2dVerletRun(dt=dt, n_steps=n_steps, fast_every=n_steps, slow_every=every,
                          energy_scale=1.0, energy_tolerance=1e9)
-    status, *_ = integrate_dem2d(s.model, x, run, out)
+    status, *_ = integrate_dem2d(s.model, x, run, out, None, None, None)
     assert status == 0
     return np.arange(out.slow.shape[0]) * dt * every, out.slow[:, 0], w[0], s, out
 

@@ -57,7 +57,7 @@ def two_body_impact(m_striker: float, v: float, alpha: float, steps_per_contact:
     samples = chain1d_samples(n + 1, 2)
     run = Chain1dFixedSteps(dt=dt, n_steps=n, sample_every=1,
                             energy_scale=0.5 * m_striker * v * v, energy_tolerance=1.0)
-    status, _, _ = integrate_chain1d(chain, state, run, samples)
+    status, _, _ = integrate_chain1d(chain, state, run, samples, None, None)
     assert status == STATUS_OK
     f = samples.contact_force[:, 0]
     on = np.flatnonzero(f > 0)
@@ -169,7 +169,7 @@ def _verlet_state(scene, n_steps, dt=2e-7):
     state = chain1d.initial_state(scene, chain)
     samples = chain1d_samples(2 if n_steps else 1, state.height.size)
     status, _, _ = integrate_chain1d(chain, state, _fixed_steps(dt, n_steps, max(n_steps, 1),
-                                                                1e9), samples)
+                                                                1e9), samples, None, None)
     assert status == STATUS_OK
     return chain, state, samples.contact_force[-1], samples.energy[-1]
 
@@ -194,7 +194,7 @@ def test_contact_energy_from_the_force_loop_equals_the_direct_hertz_formula():
     samples = chain1d_samples(501, state.height.size)
     run = Chain1dAdaptiveSteps(sample_interval=1e-6, n_samples=501, rtol=1e-8, atol=1e-12,
                                first_step=1e-8, energy_scale=1.0, energy_tolerance=1e9)
-    status, _, _ = integrate_chain1d_dopri5(chain, state, run, samples)
+    status, _, _ = integrate_chain1d_dopri5(chain, state, run, samples, None, None)
     assert status == STATUS_OK
     assert samples.energy[-1, :3] == pytest.approx(_direct_energy(chain, state), rel=1e-10)
 

@@ -91,7 +91,7 @@ class Kernel:
         out = dem2d_histories(1, n_steps // slow_every + 1, dem2d_monitor(-1, 0.0))
         status, steps, _kf, ks = integrate_dem2d(
             self.model, self.state, Dem2dVerletRun(dt, n_steps, n_steps, slow_every, 1.0, 1e300),
-            out)
+            out, None, None, None)
         assert status == STATUS_OK
         return out.slow[:ks]
 

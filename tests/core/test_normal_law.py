@@ -58,11 +58,11 @@ def _impact(law: int, r_eff: float, e_eff: float, m1: float, m2: float | None,
         run = Chain1dAdaptiveSteps(sample_interval=t_c / 4, n_samples=5, rtol=1e-10,
                                    atol=1e-20, first_step=t_c / steps,
                                    energy_scale=0.5 * m_eff * speed**2, energy_tolerance=1e-6)
-        status, _, _ = integrate_chain1d_dopri5(chain, state, run, samples, laws)
+        status, _, _ = integrate_chain1d_dopri5(chain, state, run, samples, laws, None)
     else:
         run = Chain1dFixedSteps(dt=t_c / steps, n_steps=steps, sample_every=steps // 4,
                                 energy_scale=0.5 * m_eff * speed**2, energy_tolerance=1e-6)
-        status, _, _ = integrate_chain1d(chain, state, run, samples, laws)
+        status, _, _ = integrate_chain1d(chain, state, run, samples, laws, None)
     assert status == 0
     parting = state.velocity[1] if m2 is None else state.velocity[1] - state.velocity[2]
     return parting / speed, laws, p
