@@ -171,7 +171,7 @@ def test_a_local_dask_cluster_prepares_the_kernels_too(tmp_path):
     """issue 25 item 3: a local dask cluster's workers share this machine's kernel cache, so
     a sweep on it prepares the kernels as the pool does (one of its two workers compiles
     chain1d/verlet, once); its store is bit-identical to a serial sweep's, which prepares
-    nothing (its one process compiles at its first run, in another empty cache). A
+    nothing (its one process loads what the cluster compiled). A
     scheduler's workers, elsewhere, compile or load their own (DaskExecutor with an
     address: prepares_kernels False; test_executors.py runs a sweep on one)."""
     from benchmarks.compare_stores import compare
@@ -180,7 +180,7 @@ def test_a_local_dask_cluster_prepares_the_kernels_too(tmp_path):
     assert len(dask["lines"]) == 2
     assert re.fullmatch(r"compiled kernels for chain1d/verlet in \d+\.\d s",
                         dask["lines"][1])
-    serial = _child("serial", SMOKE, SMALL, tmp_path / "cache-s", str(tmp_path / "s.h5"))
+    serial = _child("serial", SMOKE, SMALL, tmp_path / "cache-d", str(tmp_path / "s.h5"))
     assert serial["lines"] == []
     assert compare(str(tmp_path / "s.h5"), str(tmp_path / "d.h5")) == []
 

@@ -238,18 +238,21 @@ def test_loading_a_config_imports_no_model_module_nor_numba():
 
 
 
+
 @pytest.mark.slow
-@pytest.mark.parametrize("path", sorted((Path(__file__).resolve().parents[1] / "configs")
-                                        .glob("*.yaml")), ids=lambda p: p.name)
-def test_every_shipped_config_loads_within_its_own_output_limit(path):
-    """Every shipped config loads: the histories of its distinct runs, every level's declared
-    ones (the 2-D levels' contact_forces included), sum to no more than its own
-    solver.max_output_size; paper_sobol's 1.31 GB passes the 1 GB default, so it sets 2 GB."""
+def test_the_sobol_design_fits_its_own_output_limit():
+    """configs/paper_sobol.yaml's histories, every level's declared ones (the 2-D levels'
+    contact_forces included), pass the 1 GB default and fit its own 2 GB: its N = 8 prefix,
+    an eighth of the design's distinct runs (Saltelli's rows of N are the first rows of 2N),
+    times 8. Loading a config checks its limit: paper_scatter is loaded here, the other
+    shipped configs where tests/test_record_end.py loads them."""
     from granchain.models.base import run_plan
 
-    scenes = load_config(path).scenes
+    path = Path(__file__).resolve().parents[1] / "configs" / "paper_sobol.yaml"
+    scenes = load_config(path, ["sensitivity.samples=8"]).scenes
     unique = {scene.run_id: scene for scene in scenes}.values()
-    total = sum(run_plan(scene).output_bytes for scene in unique)
-    assert total <= scenes[0].solver.max_output_size
-    if path.stem == "paper_sobol":
-        assert 1e9 < total < 2e9
+    assert len(unique) == 2688 // 8
+    total = 8 * sum(run_plan(scene).output_bytes for scene in unique)
+    assert scenes[0].solver.max_output_size == 2e9
+    assert 1e9 < total < 1.6e9
+    load_config(path.with_name("paper_scatter.yaml"))  # the other one test_record_end skips

@@ -164,6 +164,8 @@ def test_no_shipped_config_gets_new_ids():
         if path.stem in ("paper_sobol", "paper_scatter"):  # paper's scenes, scattered
             continue
         scenes = load_config(path).scenes
+        unique = {s.run_id: s for s in scenes}.values()  # within its own output limit
+        assert sum(run_plan(s).output_bytes for s in unique) <= scenes[0].solver.max_output_size
         grown = [s for s in scenes if RECORD_RULE_KEY in canonical(s)]
         assert not grown, path.name
         assert max(loading_end(s) / force_window_end(s) for s in scenes) < 0.85
