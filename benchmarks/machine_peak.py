@@ -29,11 +29,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
+import sys
 from pathlib import Path
 
 import numpy as np
 from numba import njit
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from benchmarks.timing import best_cpu  # noqa: E402
 
 N_SCALAR = 20_000_000
 L1_LEN = 1024  # 3 arrays x 8 KB: within a 32 KB L1d
@@ -245,12 +248,7 @@ def triad(a, b, c, s, repeat):
 
 def best(rounds: int, call) -> float:
     call()  # compile, warm the caches
-    t = np.inf
-    for _ in range(rounds):
-        start = time.process_time()
-        call()
-        t = min(t, time.process_time() - start)
-    return t
+    return best_cpu(call, rounds)
 
 
 def cpu() -> tuple[str, list[str]]:

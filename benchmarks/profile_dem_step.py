@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import inspect
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +38,7 @@ from numba import njit
 # this tree's granchain and tests, whichever is installed
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.timing import best_cpu
 from granchain.core.beam import internal_force
 from granchain.core.dem2d import dem2d_energy, dem2d_forces, guide_acceleration, integrate_dem2d
 from granchain.core.structs import (
@@ -107,15 +107,6 @@ def _copy(state):
     return type(state)(*(np.array(a, copy=True) for a in state))
 
 
-def _best(rounds: int, call) -> float:
-    best = np.inf
-    for _ in range(rounds):
-        start = time.process_time()
-        call()
-        best = min(best, time.process_time() - start)
-    return best
-
-
 def mid_impact(level: str, offset: float, mass: float, at: float):
     """(scene, setup, model state at ``at``, run plan) as models.dem.simulate reaches it."""
     scene = make_scene({"solver.integrator": "verlet", "solver.t_end": f"{at * 1e3} ms"},
@@ -138,19 +129,27 @@ def mid_impact(level: str, offset: float, mass: float, at: float):
     return scene, s, x, p
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def add_scene_options(parser: argparse.ArgumentParser) -> None:
+    """The scene and the moment ``mid_impact_of`` reads (shared with step_flops.py)."""
     parser.add_argument("--level", default="dem-fe")
     parser.add_argument("--offset", default="40.5 mm")
     parser.add_argument("--mass", default="28.2 g")
     parser.add_argument("--at", default="0.5 ms")
+
+
+def mid_impact_of(args: argparse.Namespace):
+    """``mid_impact`` of the options ``add_scene_options`` declares."""
+    return mid_impact(args.level, to_si(args.offset, "length"), to_si(args.mass, "mass"),
+                      to_si(args.at, "time"))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_scene_options(parser)
     parser.add_argument("--repeat", type=int, default=1000)
     parser.add_argument("--rounds", type=int, default=9)
     a = parser.parse_args()
-    offset = to_si(a.offset, "length")
-    mass = to_si(a.mass, "mass")
-    at = to_si(a.at, "time")
-    scene, s, x, p = mid_impact(a.level, offset, mass, at)
+    scene, s, x, p = mid_impact_of(a)
     model, dt, n = s.model, p.dt, a.repeat
     nb, nd = x.pos.shape[0], x.guide_dof.shape[0]
     no_guides = model._replace(guides=model.guides._replace(
@@ -188,7 +187,7 @@ def main() -> None:
     }
     for call in parts.values():  # compile
         call()
-    times = {name: _best(a.rounds, call) / n * 1e9 for name, call in parts.items()}
+    times = {name: best_cpu(call, a.rounds) / n * 1e9 for name, call in parts.items()}
     print(f"{a.level}, Δ = {a.offset}, {a.mass}, state at {a.at}: {nb} beads, {nd} guide DOF, "
           f"{n} calls per part, CPU time, best of {a.rounds} (ns per call)")
     for name, ns in times.items():

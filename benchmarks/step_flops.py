@@ -480,20 +480,15 @@ def footprint(tally: dict) -> dict[str, int]:
 
 
 def main() -> None:
-    from benchmarks.profile_dem_step import mid_impact
+    from benchmarks.profile_dem_step import add_scene_options, mid_impact_of
     from granchain.scene import impact_energy
-    from granchain.units import to_si
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--level", default="dem-fe")
-    parser.add_argument("--offset", default="40.5 mm")
-    parser.add_argument("--mass", default="28.2 g")
-    parser.add_argument("--at", default="0.5 ms")
+    add_scene_options(parser)
     parser.add_argument("--window", type=int, default=20000,
                         help="steps of profile_dem_step's timed window (its --repeat)")
     a = parser.parse_args()
-    scene, s, x, p = mid_impact(a.level, to_si(a.offset, "length"), to_si(a.mass, "mass"),
-                                to_si(a.at, "time"))
+    scene, s, x, p = mid_impact_of(a)
     step = count_step(s.model, x, p.dt, s.monitor, impact_energy(scene))
     pc = pair_counts(step)
     nb, nd = x.pos.shape[0], x.guide_dof.shape[0]

@@ -40,3 +40,15 @@ def timed(fn: Callable[[], Any], repeats: int, pick: Callable[[Any, float], Any]
         spent += seconds
         out.append(pick(result, seconds))
     return out
+
+
+def best_cpu(fn: Callable[[], Any], rounds: int) -> float:
+    """Smallest CPU time (s, ``time.process_time``) of ``rounds`` calls of ``fn()``: for a
+    compiled loop timed part by part on a busy machine, where another process's load should
+    not count."""
+    best = float("inf")
+    for _ in range(rounds):
+        start = time.process_time()
+        fn()
+        best = min(best, time.process_time() - start)
+    return best

@@ -241,6 +241,13 @@ def _pair_contact(i, delta, ddot, fn, fel, nx, ny, rvx, rvy, spin, hvx, hvy, hal
 
 
 @njit(cache=True, inline="always")
+def found_open(search, k, travel):
+    """Bead-guide pair k was last found open by more than the travel since: it cannot have
+    closed (dem2d_forces skips it; it holds no energy)."""
+    return travel < search[k, SEARCH_REVISIT]
+
+
+@njit(cache=True, inline="always")
 def clear_history(tan, k):
     """Forget tangential history k (the contact opened)."""
     for j in range(tan.shape[1]):
@@ -475,7 +482,7 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
     for i in range(nb):
         for g in range(ng):
             k = i * ng + g
-            if skip and travel < bg_state[k, SEARCH_REVISIT]:
+            if skip and found_open(bg_state, k, travel):
                 continue
             # bead i's in-plane reach and lever arm (read past the skip: most pairs are)
             reach = (beads[i, BEAD_RADIUS] + rg) * tube_cos
@@ -638,7 +645,7 @@ def dem2d_energy(model, state, work, energies, laws=None, guide_laws=None, skip_
     for i in range(nb):
         reach = (beads[i, BEAD_RADIUS] + law[i, GUIDE_RADIUS]) * law[i, GUIDE_TUBE_COS]
         for g in range(ng):
-            if skip_open and travel < search[i * ng + g, SEARCH_REVISIT]:
+            if skip_open and found_open(search, i * ng + g, travel):
                 continue
             e, xi = closest_point(state.guide_element[i, g],
                                   state.guide_search[i * ng + g, SEARCH_XI], guide_elems[g, 0],
