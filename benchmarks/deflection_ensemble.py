@@ -47,7 +47,9 @@ STRIKERS = {"light": "14.1 g", "heavy": "678 g"}
 SETTINGS = {"default": [], "dt/2": ["solver.dt_safety=0.5"], "dt/4": ["solver.dt_safety=0.25"],
             "mesh x2": ["guides.elements=120"], "mesh x4": ["guides.elements=240"],
             "mesh x2 dt/2": ["guides.elements=120", "solver.dt_safety=0.5"],
-            "mesh x2 dt/4": ["guides.elements=120", "solver.dt_safety=0.25"]}
+            "mesh x2 dt/4": ["guides.elements=120", "solver.dt_safety=0.25"],
+            "slow x1": ["solver.slow_dt_factor=1"], "slow x2": ["solver.slow_dt_factor=2"],
+            "slow x5": ["solver.slow_dt_factor=5"], "slow x10": ["solver.slow_dt_factor=10"]}
 DEFAULT_SETTINGS = ("default", "dt/2", "dt/4", "mesh x2", "mesh x2 dt/2")  # ~25 min, 2 cores
 PERTURBATION = 1e-4
 BLOCKS = 20

@@ -11,6 +11,9 @@ of levels with beam guides, the model levels and the sensitivity floor:
   friction the Coulomb cap's stick-slip switches at the guides' highest frequencies, and
   DOPRI5's steps shrink with the mesh, so a very tight rtol over a guide period can cost
   hours there; docs/accuracy.md);
+* ``slow``:  velocity Verlet with the slow phase's step (solver.slow_dt_factor) at 1, 2, 5
+  and 10 x dt, each held by the contacts' and the guides' limits (models.dem_plan), on the
+  scenes that have a slow phase (the guides' motion after the force record);
 * ``mesh``:  guide elements x 1/2, 1 (the default), 2, 4 (levels with beam guides: dem-fe);
 * ``model``: every model level that holds the scene (a straight chain: all three);
 * ``perturb``: the default setting with the impact speed perturbed by 1e-9 and 1e-6
@@ -50,6 +53,7 @@ QUANTITIES = tuple(q.name for q in quantities.QUANTITIES if q.converge)
 DT_SAFETY = (4.0, 2.0, 1.0, 0.5, 0.25, 0.125)
 TI_DT_SAFETY = (24.0, 16.0, 8.0, 4.0, 2.0, 1.0)
 RTOLS = (1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
+SLOW_FACTORS = (1, 2, 5, 10)
 MESH_FACTORS = (0.5, 1.0, 2.0, 4.0)
 PERTURBATIONS = (0.0, 1e-9, 1e-6)
 # An integrator's axis is its name unless named here; its dt_safety factors are DT_SAFETY
@@ -62,7 +66,9 @@ TIME_INTEGRATORS = tuple(sorted(registry.INTEGRATORS.values(), key=lambda i: i.a
 # the time axes' reference.
 FALLBACK_REFERENCE = TIME_INTEGRATORS[0].name
 TIME_AXES = tuple(AXIS_NAMES.get(i.name, i.name) for i in TIME_INTEGRATORS)
-AXES = (*TIME_AXES, "mesh", "model", "perturb")
+# axes whose rungs the time axes' reference measures
+REFERENCED_BY_TIME = (*TIME_AXES, "slow")
+AXES = (*TIME_AXES, "slow", "mesh", "model", "perturb")
 DEFAULT_AXES = AXES
 
 
@@ -88,6 +94,12 @@ def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES,
         axis = AXIS_NAMES.get(integrator.name, integrator.name)
         if axis in axes and integrator.name in level.integrators:
             rungs.extend(_time_rungs(scene, base, axis, integrator, rtols))
+    if "slow" in axes and "verlet" in level.integrators and _has_slow_phase(base, level):
+        own = scene.solver.slow_dt_factor if scene.solver.integrator == "verlet" else None
+        for f in SLOW_FACTORS:
+            rungs.append(Rung("slow", f"verlet slow x{f}",
+                              _solver(base, integrator="verlet", slow_dt_factor=f),
+                              f == own, False))
     if "mesh" in axes and "beam_guides" in level.capabilities:
         n0 = scene.guides.elements
         for f in MESH_FACTORS:
@@ -107,6 +119,13 @@ def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES,
             rungs.append(Rung("perturb", "unperturbed" if p == 0 else f"impact speed x(1+{p:g})",
                               s, False, p == 0))
     return rungs
+
+
+def _has_slow_phase(scene: Scene, level: registry.Level) -> bool:
+    """Whether Verlet's steps after the force record can grow: the plan at the largest
+    factor switches before its end."""
+    p = level.plan(_solver(scene, integrator="verlet", slow_dt_factor=SLOW_FACTORS[-1]))
+    return p.slow_multiple > 1
 
 
 def _time_rungs(scene: Scene, base: Scene, axis: str, integrator: registry.Integrator,
@@ -155,7 +174,7 @@ def run_ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES, progress=None
     table = pd.DataFrame(rows)
     for q in QUANTITIES:
         table[f"err_{q}"] = math.nan
-    table["ref_group"] = table["axis"].replace(dict.fromkeys(TIME_AXES, "time"))
+    table["ref_group"] = table["axis"].replace(dict.fromkeys(REFERENCED_BY_TIME, "time"))
     for _, group in table.groupby("ref_group"):
         ref = group[group["reference"] & (group["status"] == "ok")]
         if len(ref) > 1:  # fixed-step and adaptive finest rungs: the adaptive (last) one is
@@ -193,7 +212,7 @@ def plot_ladder(table: pd.DataFrame, title: str, path: Path) -> None:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.0, 3.6))
     ok = table[(table["status"] == "ok") & ~table["reference"] & np.isfinite(table["err_max"])]
-    markers = {"dt": "o", "ti": "v", "rtol": "s", "mesh": "^", "model": "D"}
+    markers = {"dt": "o", "ti": "v", "rtol": "s", "slow": "P", "mesh": "^", "model": "D"}
     floor = ok[(ok["axis"] == "perturb") & ok["setting"].str.contains("1e-09")]
     for value in floor["err_max"]:  # no setting can do better than this
         ax.axhline(max(value, 1e-16), color="0.4", ls=":", lw=0.8,

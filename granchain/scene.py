@@ -473,6 +473,10 @@ class Solver:
                                plausible=("1 fs", "100 us"))  # s; None = auto
     # fraction of the stiffest contact's time scale used by dt: auto
     dt_safety: float = setting("dimensionless", 1.0, check=positive)
+    # Verlet on the dem levels: the step after the force record (the guides' slow phase) as a
+    # multiple of dt, rounded down to a divisor of the slow-sample stride and held inside the
+    # contacts' and the guides' limits (models.dem_plan.slow_multiple); 1: one step throughout
+    slow_dt_factor: int = setting("int", 1, check=at_least(1, "at least 1"))
     t_end: float | None = setting("time", "auto", check=positive, auto=True,
                                   plausible=("10 us", "10 s"))  # s; None = auto
     # Hz; at least 20 samples across the shortest contact (config.minimum_sample_rate)

@@ -81,7 +81,7 @@ def test_takahashi_imada_rungs_beat_verlet_at_equal_steps_on_chain1d_only():
 @pytest.mark.parametrize("overrides, axes", [
     ({}, ["dt", "ti", "rtol", "model", "perturb"]),
     ({"offsets": ["11.4 mm"], "guides.rigid": True}, ["dt", "rtol", "perturb"]),
-    ({"offsets": ["11.4 mm"]}, ["dt", "rtol", "mesh", "perturb"]),
+    ({"offsets": ["11.4 mm"]}, ["dt", "rtol", "slow", "mesh", "perturb"]),
 ])
 def test_ladder_axes_follow_the_registered_integrators_and_levels(overrides, axes):
     # straight: chain1d runs takahashi_imada and every level holds the scene; curved: only the

@@ -15,7 +15,7 @@ from granchain_cli.options import OneLineCommand, echo_config_warnings, one_line
               help="Folder for the CSV and PNG (default: reports/<name>/converge/).")
 @click.option("--only", "only", multiple=True, metavar="RUN_ID|INDEX",
               help="Only this scene (run id, or its index in the run matrix). Repeatable.")
-@click.option("--axes", default="dt,ti,rtol,mesh,model,perturb", show_default=True,
+@click.option("--axes", default="dt,ti,rtol,slow,mesh,model,perturb", show_default=True,
               help="Comma-separated ladder axes (ti: Takahashi-Imada, chain1d only; perturb: "
                    "the sensitivity floor).")
 @click.option("--rtols", default=None, metavar="R1,R2,...",

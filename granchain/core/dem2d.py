@@ -801,9 +801,11 @@ def record_extrema(out, peak_force, peak_time, max_deflection, max_overlap):
 @njit(cache=True)
 def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=None):
     """Advance ``state`` (Dem2dState) in place ``run.n_steps`` steps of ``run.dt`` (a
-    Dem2dVerletRun) by velocity Verlet. ``laws``: the pair contacts' normal laws, as
-    dem2d_forces takes them (advanced in place; their work of yielding enters the energy
-    account and ``out.dissipated_plastic``); None: all Hertz, the kernel before the laws.
+    Dem2dVerletRun) by velocity Verlet, from ``run.switch_step`` on (a slow sample's, past the
+    fast rows) steps of ``run.slow_multiple`` x dt, every slow stride as long in time.
+    ``laws``: the pair contacts' normal laws, as dem2d_forces takes them (advanced in place;
+    their work of yielding enters the energy account and ``out.dissipated_plastic``); None:
+    all Hertz, the kernel before the laws.
     ``guide_laws`` the same for the bead-guide contacts (dem2d_forces).
 
     Histories (``out``, a Dem2dHistories): fast rows every ``run.fast_every`` steps while
@@ -823,6 +825,8 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
     n_steps = run.n_steps
     fast_every = run.fast_every
     slow_every = run.slow_every
+    switch_step = run.switch_step
+    slow_multiple = run.slow_multiple
     allowed = run.energy_tolerance * run.energy_scale
     minv_diag = model.guides.inverse_mass_diagonal
     mchol = model.guides.mass_cholesky
@@ -1044,10 +1048,15 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
             status = energy_guard(total, e0, allowed)
             if status != STATUS_OK:
                 return status, step, kf, ks
+            if step == switch_step and slow_multiple > 1:  # the slow phase's longer step
+                dt = run.dt * slow_multiple
+                half = 0.5 * dt
+                slow_every = slow_every // slow_multiple
+                to_slow = slow_every
     cap[CAP_DISPLACEMENT] = cap_w
     cap[CAP_VELOCITY] = cap_v
     overlap_max = np.array([striker_overlap, bead_bead_overlap, sensor_overlap, guide_overlap])
     peak_force, peak_time = parabolic_peak(peak_before, peak_force, peak_after,
-                                           not after_pending, peak_step, dt)
+                                           not after_pending, peak_step, run.dt)
     record_extrema(out, peak_force, peak_time, max_deflection, overlap_max)
     return STATUS_OK, n_steps, kf, ks

@@ -500,6 +500,10 @@ class Dem2dVerletRun(NamedTuple):
     slow_every: int  # steps between slow samples
     energy_scale: float  # the impact energy
     energy_tolerance: float  # the guard stops a run whose balance drifts by more (x scale)
+    # at this step (a slow sample's, after the last fast one) the step grows to
+    # slow_multiple x dt and the slow stride shrinks by as much
+    switch_step: int = 1 << 62
+    slow_multiple: int = 1
 
 
 class Dem2dDopri5Run(NamedTuple):

@@ -392,15 +392,18 @@ def simulate(scene: Scene, level: str) -> RunResult:
         dt_used = t_reached / max(steps, 1)  # the mean accepted step
     else:
         run = Dem2dVerletRun(dt=dt, n_steps=n_steps, fast_every=every, slow_every=slow_every,
-                             energy_scale=e_in, energy_tolerance=tolerance)
+                             energy_scale=e_in, energy_tolerance=tolerance,
+                             switch_step=p.switch_step, slow_multiple=p.slow_multiple)
         args = (s.model, x, run, out, laws, guides, states)
         kernel_load = load_kernel(integrate_dem2d, *args)
         start = time.perf_counter()
         status, steps, kf, ks = integrate_dem2d(*args)
         wall = time.perf_counter() - start
-        t_reached, dt_used = steps * dt, dt
+        t_reached, dt_used = p.time_at(steps), dt
     if status != STATUS_OK:
         raise SimulationError(_failure_message(status, t_reached, dt_used, dt_max, scene))
+    if p.slow_multiple > 1:
+        diag["slow_dt_s"] = dt * p.slow_multiple
     return _pack(scene, level, s, dt_used, dt * every, every, slow_every, steps, t_reached,
                  wall, out, kf, ks, e_in, {**diag, "kernel_load_time_s": kernel_load}, states)
 

@@ -30,6 +30,10 @@ BEAM_DT_FRACTION = 0.5  # of the FE model's explicit stability limit 2 / omega_m
 # Psi and momentum within 1e-4 of the DOPRI5 reference on the paper scenes, ten times
 # inside the 0.1 % target (docs/accuracy.md); half the cost of 1/400.
 PERIOD_FRACTION = 1.0 / 200.0
+# The slow phase's step (solver.slow_dt_factor) at most this fraction of the stiffest
+# contact's period (x solver.dt_safety): ten times the force window's, six times inside
+# Verlet's limit 1 / pi (docs/accuracy.md, "The slow phase's step")
+SLOW_PERIOD_FRACTION = 1.0 / 20.0
 # Irons' bound of one Euler-Bernoulli frame element of length l (core.beam): omega^2 =
 # C_AXIAL E / (rho l^2) or C_BENDING E I / (rho A l^4), lumped (HRZ) and consistent mass.
 IRONS_AXIAL = {"lumped": 4.0, "consistent": 12.0}
@@ -99,6 +103,21 @@ def beam_frequency_bound(scene: Scene) -> float:
     return math.sqrt(max(axial, bending))
 
 
+def slow_multiple(scene: Scene, dt: float, slow_every: int, beam_dt: float | None) -> int:
+    """The slow phase's step as a multiple of dt: the largest divisor of the slow stride
+    ``slow_every`` up to solver.slow_dt_factor whose step stays within SLOW_PERIOD_FRACTION
+    of the stiffest contact's period and within ``beam_dt``, the guides' explicit bound
+    (None: rigid guides); 1 off Verlet (the adaptive DOPRI5 chooses its own)."""
+    s = scene.solver
+    if s.slow_dt_factor <= 1 or s.integrator != "verlet":
+        return 1
+    limit = min(float(s.slow_dt_factor),
+                auto_dt(scene, SLOW_PERIOD_FRACTION) / dt * (1.0 + 1e-12))
+    if beam_dt is not None:
+        limit = min(limit, beam_dt / dt * (1.0 + 1e-12))
+    return max(d for d in range(1, slow_every + 1) if slow_every % d == 0 and d <= limit)
+
+
 def plan(scene: Scene, level: Level, max_frequency: float | None = None,
          guide_period: float | None = None) -> RunPlan:
     """dt = min(models.base.auto_dt at PERIOD_FRACTION, BEAM_DT_FRACTION of the beam's
@@ -111,6 +130,7 @@ def plan(scene: Scene, level: Level, max_frequency: float | None = None,
     beam = bends(scene, level)
     bound, rule = auto_dt(scene, PERIOD_FRACTION), "solver.dt_safety"
     period = 0.0
+    beam_dt = None
     if beam:
         w = beam_frequency_bound(scene) if max_frequency is None else max_frequency
         if w > 0:
@@ -126,11 +146,21 @@ def plan(scene: Scene, level: Level, max_frequency: float | None = None,
     slow_every = every * max(1, round(s.sample_rate / s.slow_sample_rate))
     n_fast = int(math.floor(min(end, force_record_end(scene)) / (dt * every) + 1e-9)) + 1
     strides = {"t": every, "t_guide": slow_every}
-    samples = {"t": n_fast, "t_guide": steps // slow_every + 1}
+    n_slow = steps // slow_every + 1
+    # the slow phase: from the first slow sample past the last fast one, m x dt a step
+    m = slow_multiple(scene, dt, slow_every, beam_dt)
+    switch = slow_every * ((n_fast - 1) * every // slow_every + 1)
+    if m > 1 and switch < steps:
+        coarse = int(math.ceil((end - switch * dt) / (m * dt) - 1e-9))
+        steps = switch + coarse
+        n_slow = switch // slow_every + coarse // (slow_every // m) + 1
+    else:
+        m, switch = 1, steps
+    samples = {"t": n_fast, "t_guide": n_slow}
     k = state_every(scene)
     if k is not None:  # the state on t_state, every k-th force sample (solver.state_sample_rate)
         strides["t_state"], samples["t_state"] = every * k, state_rows(k, n_fast)
     return RunPlan(level=level.name, dt=dt, dt_max=bound, dt_rule=rule, t_end=end, steps=steps,
                    strides=strides, samples=samples,
                    histories=written(scene, level), guide_period=period, budgeted=True,
-                   step_cost_s=level.step_cost_s)
+                   step_cost_s=level.step_cost_s, switch_step=switch, slow_multiple=m)

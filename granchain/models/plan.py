@@ -56,6 +56,13 @@ class RunPlan:
     guide_period: float  # s, the guides' first bending period (0: they do not bend)
     budgeted: bool  # the level refuses more than solver.max_steps steps before it runs
     step_cost_s: float  # s per step of the paper's 21-bead chain (sweep.run_cost)
+    switch_step: int = 0  # the step after which the steps are slow_multiple x dt (dem levels)
+    slow_multiple: int = 1
+
+    def time_at(self, steps: int) -> float:
+        """s after ``steps`` steps: dt each up to switch_step, slow_multiple x dt after."""
+        fine = min(steps, self.switch_step) if self.slow_multiple > 1 else steps
+        return (fine + (steps - fine) * self.slow_multiple) * self.dt
 
     @property
     def output_bytes(self) -> int:
