@@ -44,7 +44,8 @@ from granchain.units import DIMENSIONS, to_si
 # Bumped whenever a default numerical choice that no config key records changes (the
 # dt: auto rule, a tolerance, a key's default), so a store never mixes runs of two numerics
 # under one id.
-NUMERICS_VERSION = 4  # 4: a loading Mindlin spring steps with the midpoint stiffness, and its
+NUMERICS_VERSION = 5  # 5: Verlet's steps after the force record up to solver.slow_dt_factor
+# (5) x dt (4: a loading Mindlin spring steps with the midpoint stiffness, and its
 # energy account books the work the beads felt (3: Verlet advances the tangential springs with
 # the half-step velocity; 2: dem levels' dt: auto at 1/200 of the contact period, was 1/400)
 # The form of the run id (``canonical``). 2: the resolved scene without the keys at their
@@ -476,7 +477,7 @@ class Solver:
     # Verlet on the dem levels: the step after the force record (the guides' slow phase) as a
     # multiple of dt, rounded down to a divisor of the slow-sample stride and held inside the
     # contacts' and the guides' limits (models.dem_plan.slow_multiple); 1: one step throughout
-    slow_dt_factor: int = setting("int", 1, check=at_least(1, "at least 1"))
+    slow_dt_factor: int = setting("int", 5, check=at_least(1, "at least 1"))
     t_end: float | None = setting("time", "auto", check=positive, auto=True,
                                   plausible=("10 us", "10 s"))  # s; None = auto
     # Hz; at least 20 samples across the shortest contact (config.minimum_sample_rate)

@@ -170,8 +170,9 @@ def test_the_step_estimate_matches_the_levels_and_refuses_before_building():
     paper = load_config(PAPER).scenes
     chain = run_plan(paper[0])
     assert (chain.steps, chain.dt) == (48288, pytest.approx(4.1667e-8, rel=1e-4))  # as stored
-    curved = run_plan(paper[13])  # 11.4 mm, 14.1 g: the level takes 317,337 steps
-    assert curved.level == "dem-fe" and 0.95 * 317_337 < curved.steps <= 317_337
+    # 11.4 mm, 14.1 g: the level takes 71,668 steps (317,337 in one step throughout)
+    curved = run_plan(paper[13])
+    assert curved.level == "dem-fe" and 0.95 * 71_668 < curved.steps <= 71_668
     start = time.perf_counter()
     message = refusal(["guides.elements=100000"], PAPER)
     assert time.perf_counter() - start < 10

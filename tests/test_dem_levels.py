@@ -101,7 +101,9 @@ def test_energy_balance_closes_at_second_order_with_friction_and_damping(mass):
     assert h["energy_dissipated_tangential"][-1] > 0.0
     err_c = np.abs(h["energy_error"]).max()
     err_f = np.abs(fine.histories["energy_error"]).max()
-    assert err_c < 1e-5 * coarse.meta["impact_energy_J"]
+    # 1.4-1.5e-5: after the force record the slow phase's 5 x dt (numerics version 5; 7e-6
+    # in one step throughout), and the order is kept: the slow step halves with dt
+    assert err_c < 3e-5 * coarse.meta["impact_energy_J"]
     assert 3.0 < err_c / err_f < 5.0
 
 

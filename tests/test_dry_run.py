@@ -12,6 +12,7 @@ from granchain.config import load_config, run_plan, si_text
 from granchain.store import StoreWriter
 from granchain.sweep import STEP_COST_S
 from granchain_cli.main import cli
+from granchain_cli.sweep import clock_text
 from tests.helpers_store import make_store, raw_config
 from tests.test_store_damage import damage
 
@@ -54,8 +55,8 @@ def test_a_plain_config_lists_its_axes_runs_levels_and_estimate(tmp_path):
         assert line.startswith(f"  {level}: {runs} runs, {runs} to do: {steps:.3g} steps, "
                                f"{size} of histories, about "), line
         seconds += steps * STEP_COST_S[level]  # 21 beads: the cost's own bead count
-    assert 10 < seconds / 2 < 60  # so shown in whole seconds
-    assert lines[7].startswith(f"estimate: about {seconds / 2:.0f} s on 2 workers ")
+    assert 5 < seconds / 2 < 60  # so shown in whole seconds
+    assert lines[7].startswith(f"estimate: about {clock_text(seconds / 2)} on 2 workers ")
     assert len(lines) == 8 and not store.exists()
 
 

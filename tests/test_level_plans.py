@@ -33,14 +33,20 @@ EXTREMA_BYTES = 8 * (2 + 4)
 DEFLECTION_BYTES = 8
 
 
+# TODAY's step counts are one step throughout: numerics version 5's slow phase
+# (solver.slow_dt_factor, tests/test_slow_step.py) off
+ONE_STEP = {"solver.slow_dt_factor": 1}
+
+
 def _plan_of(name: str):
     if name.startswith("paper["):
-        return run_plan(load_config(PAPER).scenes[int(name[6:-1])])
+        return run_plan(load_config(PAPER, ["solver.slow_dt_factor=1"]).scenes[int(name[6:-1])])
     if name == "elements 600":
-        return run_plan(make_scene({"guides.elements": 600}, offset=CURVED, mass=LIGHT))
+        return run_plan(make_scene({"guides.elements": 600, **ONE_STEP}, offset=CURVED,
+                                   mass=LIGHT))
     if name.startswith("reduced "):
-        return run_plan(reduced_scene(name[8:]))
-    return run_plan(make_scene(MECHANISMS[name], offset=CURVED, mass=LIGHT))
+        return run_plan(reduced_scene(name[8:], solver__slow_dt_factor=1))
+    return run_plan(make_scene({**MECHANISMS[name], **ONE_STEP}, offset=CURVED, mass=LIGHT))
 
 
 def contact_forces_bytes(samples: int, beads: int) -> int:

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from granchain import scene as scene_module
 from granchain.config import ConfigError, load_config, run_plan
 from granchain.executors import SerialExecutor
 from granchain.models import base, chain1d_plan, dem
@@ -145,11 +146,14 @@ E2F98D4_MOVED = [  # scenes whose record it lengthens: new ids
 
 
 @pytest.mark.parametrize("mass, offset, overrides, e2f98d4", E2F98D4_KEPT + E2F98D4_MOVED)
-def test_only_scenes_whose_record_grows_get_new_ids(mass, offset, overrides, e2f98d4):
+def test_only_scenes_whose_record_grows_get_new_ids(mass, offset, overrides, e2f98d4,
+                                                   monkeypatch):
     """issue 22 item 1: the run id holds ``t_end: auto`` as a rule; the loading term enters
     the canonical form only where it lengthens what the level records (under t_end: auto,
     or on a 2-D level whose force record an explicit t_end past the window now lets run
-    on), so every other scene keeps e2f98d4's id and histories; no numerics version bump."""
+    on), so every other scene keeps e2f98d4's id and histories; no numerics version bump.
+    (Numerics version 5 changed every id since: the ids are compared under version 4.)"""
+    monkeypatch.setattr(scene_module, "NUMERICS_VERSION", 4)
     scene = make_scene(overrides, mass=mass, offset=offset)
     kept = (mass, offset, overrides, e2f98d4) in E2F98D4_KEPT
     assert (scene.run_id == e2f98d4) is kept
@@ -300,10 +304,11 @@ def test_the_deflection_record_is_checked_too():
         "peaks within the record's last 3 samples (t = 1.9 ms); solver.guide_periods = 1 "
         f"(one more first bending period, {1e3 / run.meta['guide_first_bending_frequency_Hz']:.4g}"
         " ms) would hold it"]
-    # configs/guide_modulus.yaml's softest guides (0.15 GPa), 113 g at 24.1 mm: the same run
-    soft = make_scene({"materials.ptfe.youngs_modulus": "0.15 GPa"}, mass="113 g",
-                      offset=24.1e-3)
-    assert soft.run_id == "5da736a4c5604203"
+    # configs/guide_modulus.yaml's softest guides (0.15 GPa), 113 g at 24.1 mm, one step
+    # throughout: the swing is chaotic, and the slow phase's longer step (numerics version
+    # 5) ends it elsewhere; this trajectory ends rising
+    soft = make_scene({"materials.ptfe.youngs_modulus": "0.15 GPa",
+                       "solver.slow_dt_factor": 1}, mass="113 g", offset=24.1e-3)
     run = execute(soft)
     assert run.status == "ok"
     assert [w for w in run.warnings if "cut off" in w] == [

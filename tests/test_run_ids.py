@@ -9,6 +9,7 @@ import math
 
 import pytest
 
+from granchain import scene as scene_module
 from granchain.config import build_config, load_config
 from granchain.scene import (
     NO_NEUTRAL,
@@ -291,8 +292,15 @@ PAPER_RUN_IDS = {
 }
 
 
-def test_the_paper_run_ids_are_those_of_e2f98d4():
-    """Issue 22 must-show: the 52 paper run ids pinned, not only recomputed."""
-    got = {(round(s.offset * 1e3, 4), round(s.striker.mass * 1e3, 4)): s.run_id
-           for s in load_config(PAPER).scenes}
-    assert got == PAPER_RUN_IDS
+def test_the_paper_run_ids_are_those_of_e2f98d4(monkeypatch):
+    """Issue 22 must-show: the 52 paper run ids pinned, not only recomputed. Numerics version
+    5 (the slow phase's step) changed every id, by its entry alone: under version 4 the ids
+    are e2f98d4's, and under 5 none is."""
+    def ids() -> dict:
+        return {(round(s.offset * 1e3, 4), round(s.striker.mass * 1e3, 4)): s.run_id
+                for s in load_config(PAPER).scenes}
+
+    now = ids()
+    assert not set(now.values()) & set(PAPER_RUN_IDS.values())
+    monkeypatch.setattr(scene_module, "NUMERICS_VERSION", 4)
+    assert ids() == PAPER_RUN_IDS

@@ -118,3 +118,22 @@ def test_a_hard_impact_stays_stable_at_the_longest_slow_step():
     res = execute(scene)
     assert res.status == "ok", res.error
     assert np.abs(res.histories["energy_error"]).max() < 1e-3
+
+
+def test_stiffness_proportional_damping_shrinks_the_guides_explicit_bound():
+    # beta = 1e-4 s damps the guides' highest mode (omega ~ 5e5 rad/s) at xi ~ 26: the
+    # explicit bound falls 50-fold, below the contacts' dt; the undamped bound's 0.2 us
+    # step runs away, the damped bound's holds
+    damped = {"guides.rayleigh_beta": 1e-4, "solver.t_end": "1 ms"}
+    scene = make_scene(damped, mass=113e-3, offset=40.5e-3)
+    built = dem.setup(scene, "dem-fe")
+    p = dem.run_plan(scene, built)
+    w = built.max_frequency
+    xi = 0.5 * 1e-4 * w
+    assert xi > 20
+    assert p.dt_rule == "guides.elements"
+    assert p.dt <= dem_plan.BEAM_DT_FRACTION * 2 / w * (math.sqrt(1 + xi * xi) - xi)
+    assert execute(scene).status == "ok"
+    undamped_step = make_scene({**damped, "solver.dt": "0.2 us"}, mass=113e-3, offset=40.5e-3)
+    run = execute(undamped_step)
+    assert run.status == "failed" and run.error.startswith("unstable run: ")

@@ -333,8 +333,10 @@ def test_a_large_plain_matrix_is_counted_and_deferred_with_the_paper_run_ids(tmp
         f"granchain: error: {path}: offsets, striker.masses: 2000 x 1000 = 2,000,000 runs, "
         "more than a study can hold (1,000,000); use fewer values"])
     assert seconds < 30
+    from granchain import scene as scene_module
     from tests.test_run_ids import PAPER_RUN_IDS
 
+    monkeypatch.setattr(scene_module, "NUMERICS_VERSION", 4)  # e2f98d4's (test_run_ids)
     plain = build_config(read_yaml("configs/paper.yaml")).scenes
     monkeypatch.setattr(study, "FULL_CHECK_POINTS", 10)
     cfg = load_config("configs/paper.yaml")

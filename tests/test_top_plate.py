@@ -214,7 +214,8 @@ def test_top_slider_in_a_run_dissipates_and_the_balance_closes(plate):
         r = simulate(scene, LEVELS["dem-fe"])
         h = r.histories
         e_in = r.meta["impact_energy_J"]
-        assert np.abs(h["energy_error"]).max() < 2e-5 * e_in
+        # 3-4.3e-5: the slow phase's 5 x dt (numerics version 5), second order in it
+        assert np.abs(h["energy_error"]).max() < 6e-5 * e_in
         runs[force] = (h["energy_dissipated_top_slider"][-1], h["step_max_deflection"][0])
     assert runs[1e4][0] == 0.0
     assert runs[0.05][0] > 1e-6 * 0.5 * 0.678 * 0.443**2

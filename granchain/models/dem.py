@@ -401,7 +401,8 @@ def simulate(scene: Scene, level: str) -> RunResult:
         wall = time.perf_counter() - start
         t_reached, dt_used = p.time_at(steps), dt
     if status != STATUS_OK:
-        raise SimulationError(_failure_message(status, t_reached, dt_used, dt_max, scene))
+        slow = dt * p.slow_multiple if p.slow_multiple > 1 and steps > p.switch_step else None
+        raise SimulationError(_failure_message(status, t_reached, dt_used, dt_max, scene, slow))
     if p.slow_multiple > 1:
         diag["slow_dt_s"] = dt * p.slow_multiple
     return _pack(scene, level, s, dt_used, dt * every, every, slow_every, steps, t_reached,
@@ -439,7 +440,9 @@ def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reache
                      meta=meta)
 
 
-def _failure_message(status: int, t_fail: float, dt: float, dt_max: float, scene: Scene) -> str:
+def _failure_message(status: int, t_fail: float, dt: float, dt_max: float, scene: Scene,
+                     slow: float | None = None) -> str:
+    """The one-line failure; ``slow``: the slow phase's step where the run failed in it."""
     what = status_text(status, scene.solver.energy_tolerance)
     weak = weak_impact_hint(scene) if status == STATUS_ENERGY_GROWTH else None
     if weak:
@@ -447,6 +450,11 @@ def _failure_message(status: int, t_fail: float, dt: float, dt_max: float, scene
     if scene.solver.integrator == "dopri5":
         return (f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms (DOPRI5, mean accepted step "
                 f"{dt:.3g} s); try solver.rtol below {scene.solver.rtol:g}")
+    if slow is not None:  # after the switch: the slow phase's step failed
+        return (f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms with the slow phase's step "
+                f"{slow:.3g} s (solver.slow_dt_factor {scene.solver.slow_dt_factor}); try "
+                f"solver.slow_dt_factor: 1 (a stable dt for this scene is at most "
+                f"{dt_max:.3g} s)")
     return (f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms with dt = {dt:.3g} s; a stable "
             f"dt for this scene is at most {dt_max:.3g} s (dt: auto)")
 

@@ -103,6 +103,15 @@ def beam_frequency_bound(scene: Scene) -> float:
     return math.sqrt(max(axial, bending))
 
 
+def beam_dt_bound(w: float, alpha: float, beta: float) -> float:
+    """s: BEAM_DT_FRACTION of the explicit limit of the guides' highest mode ``w`` (rad/s)
+    under Rayleigh damping (alpha, beta): h w <= 2 (sqrt(1 + xi^2) - xi), xi = (alpha / w +
+    beta w) / 2, the damping force taken at the predicted velocity as the kernels take it.
+    Undamped: 2 / w."""
+    xi = 0.5 * (alpha / w + beta * w)
+    return BEAM_DT_FRACTION * 2.0 / w * (math.sqrt(1.0 + xi * xi) - xi)
+
+
 def slow_multiple(scene: Scene, dt: float, slow_every: int, beam_dt: float | None) -> int:
     """The slow phase's step as a multiple of dt: the largest divisor of the slow stride
     ``slow_every`` up to solver.slow_dt_factor whose step stays within SLOW_PERIOD_FRACTION
@@ -115,15 +124,21 @@ def slow_multiple(scene: Scene, dt: float, slow_every: int, beam_dt: float | Non
                 auto_dt(scene, SLOW_PERIOD_FRACTION) / dt * (1.0 + 1e-12))
     if beam_dt is not None:
         limit = min(limit, beam_dt / dt * (1.0 + 1e-12))
-    return max(d for d in range(1, slow_every + 1) if slow_every % d == 0 and d <= limit)
+    # 1 where even dt passes a limit (an explicit dt: the level's own check refuses it)
+    for d in range(max(1, min(slow_every, int(limit))), 1, -1):
+        if slow_every % d == 0:
+            return d
+    return 1
 
 
 def plan(scene: Scene, level: Level, max_frequency: float | None = None,
          guide_period: float | None = None) -> RunPlan:
-    """dt = min(models.base.auto_dt at PERIOD_FRACTION, BEAM_DT_FRACTION of the beam's
-    explicit limit 2 / omega_max); t_end: auto = models.base.auto_t_end with the guides'
-    first bending period where they bend; forces sampled at solver.sample_rate up to
-    force_record_end, the guides and energies at solver.slow_sample_rate to t_end.
+    """dt = min(models.base.auto_dt at PERIOD_FRACTION, ``beam_dt_bound``: BEAM_DT_FRACTION of
+    the beam's explicit limit 2 / omega_max, less with Rayleigh damping); t_end: auto =
+    models.base.auto_t_end with the guides' first bending period where they bend; forces
+    sampled at solver.sample_rate up to force_record_end, the guides and energies at
+    solver.slow_sample_rate to t_end; after the force record, steps of ``slow_multiple`` x
+    dt.
     ``max_frequency`` (rad/s) and ``guide_period`` (s): the built frame's (models.dem), else
     estimated (``beam_frequency_bound``, ``guide_bending_period``)."""
     s = scene.solver
@@ -134,7 +149,7 @@ def plan(scene: Scene, level: Level, max_frequency: float | None = None,
     if beam:
         w = beam_frequency_bound(scene) if max_frequency is None else max_frequency
         if w > 0:
-            beam_dt = BEAM_DT_FRACTION * 2.0 / w
+            beam_dt = beam_dt_bound(w, scene.guides.rayleigh_alpha, scene.guides.rayleigh_beta)
             if beam_dt < bound:
                 bound, rule = beam_dt, "guides.elements"
         period = guide_bending_period(scene) if guide_period is None else guide_period
