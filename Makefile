@@ -60,6 +60,8 @@ bench-deflection: $(STAMP)
 	$(BIN)/python benchmarks/deflection_ensemble.py --strikers light --settings "default,dt/2,mesh x2"
 	$(BIN)/python benchmarks/deflection_ensemble.py --strikers heavy --replicas-heavy 400 --settings "default,dt/2"
 	$(BIN)/python benchmarks/deflection_ensemble.py --strikers heavy --replicas-heavy 100 --settings "default,dt/4"
+	$(BIN)/python benchmarks/deflection_ensemble.py --strikers light --settings "default,slow x1"
+	$(BIN)/python benchmarks/deflection_ensemble.py --strikers heavy --replicas-heavy 200 --settings "default,slow x1"
 	$(BIN)/python benchmarks/deflection_ensemble.py --strikers heavy --replicas-heavy 800 --settings "default,mesh x2"
 
 # A tapered chain's wall force and leading pulse against LAMMPS (docs/accuracy.md, "A
