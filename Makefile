@@ -89,7 +89,8 @@ bench-peers: $(STAMP) $(LAMMPS_VENV)/.installed
 
 # Sobol' indices of the energy ratio and the maximum deflection at Delta = 40.5 mm, light and
 # heavy strikers (configs/paper_sobol.yaml: Saltelli N = 64, D = 9, N (D + 2) = 704 rows per
-# scene, 2688 distinct runs; about 1 h on 2 loaded cores; resumable: run it again after a stop)
+# scene, 2688 distinct runs; 6 min on 2 cores under numerics version 5, docs/performance.md;
+# resumable: run it again after a stop)
 sobol: $(STAMP)
 	$(BIN)/granchain sweep configs/paper_sobol.yaml
 	$(BIN)/python -m granchain.report.sensitivity results/paper_sobol.h5 reports/paper_sobol
@@ -107,8 +108,8 @@ clean:
 # the paper's measurements, read from tests/data/yang2012_measured.csv (the repository's copy
 # of the shared data folder's file), the mechanism attribution at 40.5 mm, the two-stage
 # calibration (writes configs/calibrated.yaml) and its prediction over the paper's matrix;
-# tables and figures in docs/validation/ (about 1.5 h on a loaded 2-core machine; resumable:
-# run it again after a stop)
+# tables and figures in docs/validation/ (under numerics version 5 about 7 min on 2 cores,
+# docs/validation.md; resumable: run it again after a stop)
 .PHONY: validation
 validation: $(STAMP)
 	$(BIN)/python benchmarks/validation_study.py --steps paper,attribution,calibrate,compare

@@ -452,8 +452,8 @@ def calibrate(config: Path, data: Path, fits: list[str], out: Path, sets: list[s
               workers: int, step: float) -> dict:
     cmd = ["nice", "-n", "10", str(ROOT / ".venv/bin/granchain"), "calibrate", _rel(config),
            _rel(data), "-o", _rel(out), "--workers", str(workers), "--diff-step", f"{step:g}"]
-    if step == GUIDE_STEP:
-        cmd += ["--max-evaluations", "8"]
+    if step == GUIDE_STEP:  # the 22 evaluations of docs/validation.md's stage 2, and margin
+        cmd += ["--max-evaluations", "24"]
     for f in fits:
         cmd += ["--fit", f]
     for x in sets:

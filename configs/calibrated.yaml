@@ -2,12 +2,12 @@
 # configs/rig.yaml in two granchain calibrate stages (docs/validation.md, "c. The calibration"):
 #   stage 1 (the straight chain's data): contact.alpha_n.steel_steel = 0.04632 ± 0.0069
 #   stage 2 (below, from results/validation/rig-straight-fit.yaml = rig.yaml with stage 1's value):
-# Calibrated by granchain 0.1.0 calibrate (2026-12-15 06:28 UTC) from results/validation/rig-straight-fit.yaml
+# Calibrated by granchain 0.1.0 calibrate (2026-12-24 08:36 UTC) from results/validation/rig-straight-fit.yaml
 # against tests/data/yang2012_measured.csv: bounded least squares (trf) on 12 residuals in standard
-# uncertainties, finite-difference step 0.05 (relative); cost 166.1 -> 14.67, chi^2/dof 2.93.
+# uncertainties, finite-difference step 0.05 (relative); cost 166.2 -> 14.67, chi^2/dof 2.93.
 # Fitted (standard errors from the Jacobian at the solution, not scaled):
-#   guides.top_slide_force = 30.9751 N ± 7.3 N (bounds 1 N - 100 N)
-#   materials.ptfe_viscoelastic.loss_factor = 0.05 ± 0.047 (bounds 0.05 - 0.15)
+#   guides.top_slide_force = 30.9277 N ± 5.1 N (bounds 1 N - 100 N)
+#   materials.ptfe_viscoelastic.loss_factor = 0.05 ± 0.047 (bounds 0.05 - 0.15) at a bound
 # Below: the original config with the fitted keys set.
 # The full model of the rig of Yang, Dunatunga & Daraio (2012): the paper's model
 # (configs/paper.yaml, whose values every key not named here keeps) plus the mechanisms of the
@@ -38,7 +38,7 @@ guides:
   # a friction-limited top slider along the guides (section 16.2). No value is documented:
   # 5 N is an assumed order of magnitude (a steel linkage, friction coefficient 0.1-0.2, held
   # by a few tens of newtons), the value of issue 15's mechanism scenes (tests/scenes.py)
-  top_slide_force: 30.9751202273253 N  # calibrated (was 5 N)
+  top_slide_force: 30.9276650973509 N  # calibrated (was 5 N)
 contact:
   # steel on PTFE: restitution 0.6-0.9 typical, its middle e = 0.75 is alpha_n = 0.217
   # (section 2.5); steel on steel keeps the paper's 0.01
@@ -56,4 +56,4 @@ analysis:
   preload: subtract
 materials:
   ptfe_viscoelastic:
-    loss_factor: 0.0500000008400638  # calibrated (was 0.1)
+    loss_factor: 0.0500000421260997  # calibrated (was 0.1)
