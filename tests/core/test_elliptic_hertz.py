@@ -216,7 +216,9 @@ def test_carlson_differences_equal_ellipk_ellipe() -> None:
     """issue 26 item 1: the module's cancellation-free (K - E)/m and (E/(1-m) - K)/m (Carlson's
     R_D) equal scipy's ellipk/ellipe (parameter m = e^2) where the direct difference is exact
     enough (m >= 0.1) to 1e-13, and tend to pi/4 at the circle; B/A = curvature_ratio(m) is
-    recovered by the root find from B/A = 1 + 1e-12 to 1e6."""
+    recovered by the root find from B/A = 1 + 1e-12 to 1e6, and the solved b/a of B/A = 1e4 and
+    1e8 gives B/A back by quadrature to 1e-12 (round trips through m lose digits as m -> 1,
+    the root in b^2/a^2 does not)."""
     for m in (0.1, 0.5, 0.9, 0.999):
         k, e = ellipk(m), ellipe(m)
         b_over_a_sq = 1.0 - m
@@ -226,6 +228,12 @@ def test_carlson_differences_equal_ellipk_ellipe() -> None:
     for ratio in (1.0 + 1e-12, 1.5, 130.0, 1e6):
         m = eh.eccentricity_squared(1.0, ratio)
         assert eh.curvature_ratio(m) == pytest.approx(ratio, rel=1e-10)
+    # slender ellipses: the solved b/a gives B/A by quadrature of Johnson's integrals
+    for ratio in (1e4, 1e8):
+        sol = eh.elliptic_contact(1.0, 1.0, ratio, E_STAR)
+        k = sol.b / sol.a
+        assert _integral(1.0, k, 0.5, 1.5) / _integral(1.0, k, 1.5, 0.5) == pytest.approx(
+            ratio, rel=1e-12)
 
 
 def test_bad_geometry_and_load_messages() -> None:
