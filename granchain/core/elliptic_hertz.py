@@ -83,12 +83,12 @@ def sphere_on_tube_curvatures(radius: float, tube_radius: float,
 
 def _diff_a(m1: float) -> float:
     """(K - E)/m as a function of m1 = 1 - m = b^2/a^2 (no cancellation at m -> 0)."""
-    return elliprd(0.0, m1, 1.0) / 3.0
+    return float(elliprd(0.0, m1, 1.0)) / 3.0
 
 
 def _diff_b(m1: float) -> float:
     """(E/(1 - m) - K)/m as a function of m1 = 1 - m."""
-    return elliprd(0.0, 1.0, m1) / 3.0
+    return float(elliprd(0.0, 1.0, m1)) / 3.0
 
 
 def curvature_ratio(m: float) -> float:

@@ -189,7 +189,9 @@ def test_paper_bead_equivalent_radius_against_lambda() -> None:
     Delta), H = 2RN, N = 21: 0.4008 m), a bead on the outer tube (the surface concave along
     the axis, radius rho + R) has R_eq = 0.663539 R (lambda 1.136 % low), on the inner tube
     (convex, rho - R) 0.645648 R (lambda 1.603 % high). R_eq also equals (P / (4/3 E*
-    delta^(3/2)))^2 of the quadrature solve."""
+    delta^(3/2)))^2 of the quadrature solve. The ellipse's peak pressure is 4.806 % above the
+    lambda-sphere's (2 E*/pi) sqrt(delta / (lambda R)) at equal approach (the contact
+    diagnostics' formula, docs/model.md section 6.4), at every approach."""
     straight = eh.sphere_on_tube_curvatures(R_BEAD, R_TUBE)
     assert straight[1] / straight[0] == pytest.approx(1.0 + R_BEAD / R_TUBE, rel=1e-14)
     assert eh.eccentricity_squared(*straight) == pytest.approx(0.704045, abs=1e-6)
@@ -199,6 +201,11 @@ def test_paper_bead_equivalent_radius_against_lambda() -> None:
     _, _, delta, _ = _johnson_by_quadrature(10.0, *straight, E_STAR)
     assert (10.0 / (4.0 / 3.0 * E_STAR * delta ** 1.5)) ** 2 / R_BEAD == pytest.approx(
         lam, rel=1e-9)
+    for d in (1e-6, 3e-5):
+        sol = eh.elliptic_contact(eh.load_for_approach(d, *straight, E_STAR), *straight, E_STAR)
+        assert sol.approach == pytest.approx(d, rel=1e-13)
+        sphere_p0 = 2.0 * E_STAR / math.pi * math.sqrt(d / (LAMBDA * R_BEAD))
+        assert sol.peak_pressure / sphere_p0 == pytest.approx(1.048056, abs=1e-6)
     n = 21
     rho = (2 * R_BEAD * n) ** 2 / (math.pi ** 2 * 40.5e-3)
     assert rho == pytest.approx(0.40080, abs=1e-5)
