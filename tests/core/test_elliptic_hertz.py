@@ -188,7 +188,8 @@ def test_paper_bead_equivalent_radius_against_lambda() -> None:
     approach). With the chain's curvature at the apex of Delta = 40.5 mm (rho = H^2/(pi^2
     Delta), H = 2RN, N = 21: 0.4008 m), a bead on the outer tube (the surface concave along
     the axis, radius rho + R) has R_eq = 0.663539 R (lambda 1.136 % low), on the inner tube
-    (convex, rho - R) 0.645648 R (lambda 1.603 % high). R_eq also equals (P / (4/3 E*
+    (convex, rho - R) 0.645648 R (lambda 1.603 % high); with the model's H = 2R(N - 1),
+    0.664449 R and 0.644725 R. R_eq also equals (P / (4/3 E*
     delta^(3/2)))^2 of the quadrature solve. The ellipse's peak pressure is 4.806 % above the
     lambda-sphere's (2 E*/pi) sqrt(delta / (lambda R)) at equal approach (the contact
     diagnostics' formula, docs/model.md section 6.4), at every approach."""
@@ -217,6 +218,16 @@ def test_paper_bead_equivalent_radius_against_lambda() -> None:
     assert inner == pytest.approx(0.645648, abs=1e-6)
     assert LAMBDA / outer - 1.0 == pytest.approx(-1.136e-2, abs=1e-5)
     assert LAMBDA / inner - 1.0 == pytest.approx(1.603e-2, abs=1e-5)
+    # the model's H (docs/model.md section 4.4) is at most 2R(N - 1): rho = 0.3635 m
+    rho = (2 * R_BEAD * (n - 1)) ** 2 / (math.pi ** 2 * 40.5e-3)
+    assert eh.equivalent_radius(*eh.sphere_on_tube_curvatures(
+        R_BEAD, R_TUBE, -1.0 / (rho + R_BEAD))) / R_BEAD == pytest.approx(0.664449, abs=1e-6)
+    assert eh.equivalent_radius(*eh.sphere_on_tube_curvatures(
+        R_BEAD, R_TUBE, 1.0 / (rho - R_BEAD))) / R_BEAD == pytest.approx(0.644725, abs=1e-6)
+    # at 10 N on the straight tube (docs/model.md section 15.1's numbers)
+    sol = eh.elliptic_contact(10.0, *straight, E_STAR)
+    assert (sol.a, sol.b) == pytest.approx((0.5719e-3, 0.3111e-3), abs=1e-7)
+    assert (sol.approach, sol.peak_pressure) == pytest.approx((29.86e-6, 26.84e6), rel=2e-4)
 
 
 def test_carlson_differences_equal_ellipk_ellipe() -> None:
