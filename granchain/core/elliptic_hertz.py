@@ -20,6 +20,10 @@ With the pressure p = p0 sqrt(1 - x^2/a^2 - y^2/b^2) and 1/E* = sum (1 - nu_i^2)
 The two differences vanish like m as m -> 0 (the circular limit), so they are evaluated
 through Carlson's R_D without cancellation (DLMF 19.25.1):
 K - E = (m/3) R_D(0, 1 - m, 1),  E/(1 - m) - K = (m/3) R_D(0, 1, 1 - m).
+
+For a kernel whose contact geometry changes (a bending tube), ``equivalent_radius_table`` fits
+R_eq once, as a Chebyshev series in ln(B/A), and the njit ``equivalent_radius_fast``
+evaluates it (no scipy, no root find) to ~1e-13.
 """
 
 from __future__ import annotations
@@ -27,6 +31,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numba import njit
+from numpy.polynomial import chebyshev
 from scipy.optimize import brentq
 from scipy.special import ellipkm1, elliprd
 
@@ -36,6 +43,8 @@ __all__ = [
     "eccentricity_squared",
     "elliptic_contact",
     "equivalent_radius",
+    "equivalent_radius_fast",
+    "equivalent_radius_table",
     "hertz_stiffness",
     "load_for_approach",
     "relative_curvatures",
@@ -191,3 +200,44 @@ def load_for_approach(approach: float, a_curv: float, b_curv: float, e_star: flo
         raise ValueError(f"approach must be >= 0 m, got {approach!r}")
     return hertz_stiffness(a_curv, b_curv, e_star) * approach ** 1.5
 
+
+
+def _scaled_radius(u: float) -> float:
+    """2 sqrt(A B) R_eq at B/A = e^u: 1 at the circle, smooth in u."""
+    ratio = math.exp(u)
+    return equivalent_radius(1.0, ratio) * 2.0 * math.sqrt(ratio)
+
+
+def equivalent_radius_table(max_ratio: float = 1e4, degree: int = 32) -> np.ndarray:
+    """Chebyshev coefficients of 2 sqrt(AB) R_eq in t = 2 ln(B/A)/ln(max_ratio) - 1.
+
+    The first entry is ln(max_ratio) (the kernel's range), the rest the series. Fitted at
+    the Chebyshev nodes from the exact solver: setup-time, once per run.
+    """
+    if not max_ratio > 1.0:
+        raise ValueError(f"max_ratio must be > 1, got {max_ratio!r}")
+    u_max = math.log(max_ratio)
+    t = np.cos(np.pi * (np.arange(degree + 1) + 0.5) / (degree + 1))
+    values = [_scaled_radius(0.5 * (ti + 1.0) * u_max) for ti in t]
+    return np.concatenate(([u_max], chebyshev.chebfit(t, values, degree)))
+
+
+@njit(cache=True)
+def equivalent_radius_fast(a_curv, b_curv, table):
+    """R_eq for relative curvatures 0 < A <= B from ``equivalent_radius_table``'s series.
+
+    NaN outside the table's range (B/A > its max_ratio, or A > B): the caller chose the
+    range at setup, so a NaN here is a geometry the setup did not foresee, never a guess.
+    """
+    u = math.log(b_curv / a_curv)
+    u_max = table[0]
+    if not (0.0 <= u <= u_max):
+        return math.nan
+    t = 2.0 * u / u_max - 1.0
+    # Clenshaw's recurrence for sum c_k T_k(t)
+    b1 = 0.0
+    b2 = 0.0
+    for k in range(table.shape[0] - 1, 1, -1):
+        b1, b2 = 2.0 * t * b1 - b2 + table[k], b1
+    h = t * b1 - b2 + table[1]
+    return h / (2.0 * math.sqrt(a_curv * b_curv))

@@ -265,3 +265,21 @@ def test_bad_geometry_and_load_messages() -> None:
     with pytest.raises(ValueError, match=r"^relative curvatures must satisfy 0 < A <= B, "
                        r"got A = 2\.0, B = 1\.0$"):
         eh.equivalent_radius(2.0, 1.0)
+
+
+def test_fast_equivalent_radius_equals_the_exact_solver() -> None:
+    """issue 26 item 1: the njit Chebyshev evaluation of R_eq (``equivalent_radius_fast``,
+    for a kernel whose contact geometry changes) equals the exact solver within 1e-12 at the
+    circle, the paper's bead on straight and bent tubes, and 200 random B/A in [1, 1e4]
+    (found 2e-14), and is NaN outside its table (B/A > 1e4, A > B)."""
+    table = eh.equivalent_radius_table(max_ratio=1e4)
+    assert table[0] == pytest.approx(math.log(1e4), rel=1e-15)
+    rng = np.random.default_rng(26)
+    geoms = [(3.0, 3.0), eh.sphere_on_tube_curvatures(R_BEAD, R_TUBE),
+             eh.sphere_on_tube_curvatures(R_BEAD, R_TUBE, -1.0 / 0.41)]
+    geoms += [(52.4, 52.4 * r) for r in np.exp(rng.uniform(0.0, math.log(1e4), 200))]
+    for a_curv, b_curv in geoms:
+        assert eh.equivalent_radius_fast(a_curv, b_curv, table) == pytest.approx(
+            eh.equivalent_radius(a_curv, b_curv), rel=1e-12)
+    assert math.isnan(eh.equivalent_radius_fast(1.0, 2e4, table))
+    assert math.isnan(eh.equivalent_radius_fast(2.0, 1.0, table))
