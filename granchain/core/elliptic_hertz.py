@@ -1,8 +1,8 @@
 """Elliptical Hertz contact of two curved bodies (docs/model.md section 15.1; issue 26 item 1).
 
-Setup-time numpy/scipy, not a kernel: for a fixed contact geometry the elliptical contact is
-still P = K delta^(3/2), so a kernel needs only K (or the equivalent-sphere radius R_eq, the
-coefficient of the existing Hertz law), computed here once per contact geometry.
+The exact solver is setup-time numpy/scipy: for a fixed contact geometry the elliptical
+contact is still P = K delta^(3/2), so a kernel needs only K (or the equivalent-sphere radius
+R_eq, the coefficient of the existing Hertz law), computed here once per contact geometry.
 
 Conventions (Johnson, Contact Mechanics, 1985, sections 3.4 and 4.2). The gap between the
 undeformed surfaces is h = A x^2 + B y^2 with 0 < A <= B; the contact ellipse has semi-axes
@@ -23,7 +23,7 @@ K - E = (m/3) R_D(0, 1 - m, 1),  E/(1 - m) - K = (m/3) R_D(0, 1, 1 - m).
 
 For a kernel whose contact geometry changes (a bending tube), ``equivalent_radius_table`` fits
 R_eq once, as a Chebyshev series in ln(B/A), and the njit ``equivalent_radius_fast``
-evaluates it (no scipy, no root find) to ~1e-13.
+evaluates it (no scipy, no root find) to ~1e-14.
 """
 
 from __future__ import annotations
@@ -113,7 +113,7 @@ def _axis_ratio_sq(ratio: float) -> float:
     if ratio == 1.0:
         return 1.0
     # The root in t = ln m1 in (ln 1e-24, 0]: B/A is monotone in m1, about 1 + (3/4)(1 - m1)
-    # near the circle and ~ 1/(m1 ln(1/m1)) for a slender ellipse, so ln m1 spreads both ends.
+    # near the circle and ~ 2/(m1 ln(1/m1)) for a slender ellipse, so ln m1 spreads both ends.
     lo = math.log(_MIN_AXIS_RATIO_SQ)
     f_lo = _diff_b(_MIN_AXIS_RATIO_SQ) / _diff_a(_MIN_AXIS_RATIO_SQ) - ratio
     if f_lo < 0.0:
@@ -145,6 +145,11 @@ class EllipticContact:
     m: float
 
 
+def _check_modulus(e_star: float) -> None:
+    if not e_star > 0.0:
+        raise ValueError(f"contact modulus E* must be > 0 Pa, got {e_star!r}")
+
+
 def _shape(a_curv: float, b_curv: float) -> tuple[float, float, float]:
     """(m1, (K - E)/m, K) for the geometry: everything that does not scale with the load."""
     if not 0.0 < a_curv <= b_curv:
@@ -164,6 +169,7 @@ def elliptic_contact(load: float, a_curv: float, b_curv: float,
     """
     if not load >= 0.0:
         raise ValueError(f"normal load must be >= 0 N, got {load!r}")
+    _check_modulus(e_star)
     m1, d, k = _shape(a_curv, b_curv)
     a = (3.0 * load * d / (2.0 * math.pi * e_star * a_curv)) ** (1.0 / 3.0)
     b = a * math.sqrt(m1)
@@ -180,6 +186,7 @@ def hertz_stiffness(a_curv: float, b_curv: float, e_star: float) -> float:
     (Eliminating a between the two lines of ``elliptic_contact``.) The circle gives
     (4/3) E* sqrt(R), R = 1/(A + B).
     """
+    _check_modulus(e_star)
     _, d, k = _shape(a_curv, b_curv)
     return 2.0 * math.pi * e_star / 3.0 * math.sqrt(d / a_curv) * k ** -1.5
 

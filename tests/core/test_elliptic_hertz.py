@@ -255,8 +255,8 @@ def test_carlson_differences_equal_ellipk_ellipe() -> None:
 
 
 def test_bad_geometry_and_load_messages() -> None:
-    """issue 26 item 1: parallel cylinders (a line contact), a negative load and A > B are
-    refused with one-line messages naming the quantity and the value."""
+    """issue 26 item 1: parallel cylinders (a line contact), a negative load, A > B and a
+    zero contact modulus are refused with one-line messages naming the quantity and the value."""
     with pytest.raises(ValueError, match=r"^elliptical Hertz contact needs both relative "
                        r"curvatures positive, got A = 0 1/m, B = 166\.667 1/m"):
         eh.relative_curvatures((1 / 6e-3, 0.0), (1 / 6e-3, 0.0), 0.0)
@@ -265,6 +265,8 @@ def test_bad_geometry_and_load_messages() -> None:
     with pytest.raises(ValueError, match=r"^relative curvatures must satisfy 0 < A <= B, "
                        r"got A = 2\.0, B = 1\.0$"):
         eh.equivalent_radius(2.0, 1.0)
+    with pytest.raises(ValueError, match=r"^contact modulus E\* must be > 0 Pa, got 0\.0$"):
+        eh.load_for_approach(1e-6, 1.0, 2.0, 0.0)
 
 
 def test_fast_equivalent_radius_equals_the_exact_solver() -> None:
