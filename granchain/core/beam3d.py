@@ -1,0 +1,298 @@
+"""3-D Euler-Bernoulli frame elements and a straight tube of them (docs/model.md section
+15.1; issue 26 item 1). A building block of the future dem3d-fe level: nothing uses it yet,
+and dem-fe keeps core.beam's 2-D element.
+
+Conventions follow core.beam: SI floats in, arrays out, no units; element properties in a
+float table ``elem`` (columns E3_*); element matrices in *nodal-frame* DOF, so the end
+conditions of a tube along any direction are plain fixed DOF.
+
+Each node carries six DOF (u, v, w, theta_x, theta_y, theta_z). In element axes x runs
+from node 1 to node 2, y is the reference vector's part across x, z = x cross y. Bending
+in the x-y plane (v, theta_z = dv/dx) uses E I_z and has core.beam's sign pattern; in the
+x-z plane (w, theta_y = -dw/dx, right-handed) E I_y, with the coupling terms' signs
+flipped. Torsion theta_x: G J / L; no bending rotary inertia (Euler-Bernoulli, as core.beam),
+the torsional rotary inertia rho J_p L is kept (without it torsion would have no mass).
+
+Everything here is set-up (numpy, run once per scene): the hot-path kernels of dem3d-fe
+will read the E3_* columns.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+
+# Columns of the float element table ``elem``: node 1's position, the length, the element
+# axes' direction cosines (row-major, rows = x, y, z axes in global coordinates), the
+# section stiffnesses and masses per length, and the stiffnesses divided once by L or L^3
+# (as core.beam's E_EA_L, E_EI_L3: for a kernel working in element axes).
+(E3_X1, E3_Y1, E3_Z1, E3_L, E3_R00, E3_R01, E3_R02, E3_R10, E3_R11, E3_R12, E3_R20, E3_R21,
+ E3_R22, E3_EA, E3_GJ, E3_EIY, E3_EIZ, E3_RHO_A, E3_RHO_JP, E3_EA_L, E3_GJ_L, E3_EIY_L3,
+ E3_EIZ_L3) = range(23)
+N_ELEM3_COLS = 23
+
+DOF_PER_NODE = 6
+# End conditions by name, as DOF indices of a node's frame (axial along the tube):
+# guides.bottom_fixed / top_fixed of dem-fe in 3-D terms.
+END_DOFS: dict[str, tuple[int, ...]] = {
+    "axial": (0,),  # u along the tube
+    "lateral": (1, 2),  # both translations across it
+    "torsion": (3,),  # theta_x, the twist
+    "rotation": (4, 5),  # both bending rotations
+}
+
+
+@dataclass(frozen=True)
+class Section:
+    """A beam cross-section: m^2, m^4 (principal second moments about local y and z, the
+    St-Venant torsion constant J and the polar moment J_p = I_y + I_z of the rotary
+    inertia)."""
+
+    area: float
+    second_moment_y: float
+    second_moment_z: float
+    torsion_constant: float
+    polar_moment: float
+
+
+def circular_section(area: float, second_moment: float) -> Section:
+    """A solid or hollow circular section from its A and I (scene.Guides.area and
+    .second_moment, the same dem-fe's beams take): I_y = I_z = I, and J = J_p = 2 I, exact
+    St-Venant torsion for a circle or a circular tube (no warping)."""
+    return Section(area, second_moment, second_moment, 2.0 * second_moment,
+                   2.0 * second_moment)
+
+
+def shear_modulus(youngs_modulus: float, poisson_ratio: float) -> float:
+    """G = E / (2 (1 + nu)) of an isotropic material."""
+    return youngs_modulus / (2.0 * (1.0 + poisson_ratio))
+
+
+def _bending_block(k: float, length: float, sign: float) -> np.ndarray:
+    """(EI / L^3) times the Hermite bending stiffness of DOF (w1, t1, w2, t2); ``sign`` -1
+    where the rotation is -dw/dx (the x-z plane)."""
+    L = length
+    s = sign
+    return k * np.array([[12.0, s * 6 * L, -12.0, s * 6 * L],
+                         [s * 6 * L, 4 * L * L, -s * 6 * L, 2 * L * L],
+                         [-12.0, -s * 6 * L, 12.0, -s * 6 * L],
+                         [s * 6 * L, 2 * L * L, -s * 6 * L, 4 * L * L]])
+
+
+def _hermite_mass_block(m: float, length: float, sign: float) -> np.ndarray:
+    """(m / 420) times the Hermite consistent mass of DOF (w1, t1, w2, t2), m = rho A L."""
+    L = length
+    s = sign
+    return m / 420.0 * np.array([[156.0, s * 22 * L, 54.0, -s * 13 * L],
+                                 [s * 22 * L, 4 * L * L, s * 13 * L, -3 * L * L],
+                                 [54.0, s * 13 * L, 156.0, -s * 22 * L],
+                                 [-s * 13 * L, -3 * L * L, -s * 22 * L, 4 * L * L]])
+
+
+# Local DOF of the two bending planes, (w1, t1, w2, t2) in each: x-y (v, theta_z), sign +1;
+# x-z (w, theta_y), sign -1; and the two-node pairs of the axial and torsion DOF.
+PLANE_XY = (1, 5, 7, 11)
+PLANE_XZ = (2, 4, 8, 10)
+AXIAL = (0, 6)
+TORSION = (3, 9)
+
+
+def stiffness_local(ea: float, gj: float, eiy: float, eiz: float, length: float
+                    ) -> np.ndarray:
+    """12x12 Euler-Bernoulli frame stiffness in element-local DOF (u, v, w, tx, ty, tz) x 2."""
+    L = length
+    k = np.zeros((12, 12))
+    for idx, c in ((AXIAL, ea / L), (TORSION, gj / L)):
+        k[np.ix_(idx, idx)] = c * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    k[np.ix_(PLANE_XY, PLANE_XY)] = _bending_block(eiz / L**3, L, 1.0)
+    k[np.ix_(PLANE_XZ, PLANE_XZ)] = _bending_block(eiy / L**3, L, -1.0)
+    return k
+
+
+def mass_consistent_local(rho_a: float, rho_jp: float, length: float) -> np.ndarray:
+    """12x12 consistent mass: linear axial and torsion (rho J_p L / 6 [[2, 1], [1, 2]]),
+    Hermite cubic in both bending planes; no bending rotary inertia (as core.beam)."""
+    L = length
+    m = np.zeros((12, 12))
+    for idx, c in ((AXIAL, rho_a * L / 6.0), (TORSION, rho_jp * L / 6.0)):
+        m[np.ix_(idx, idx)] = c * np.array([[2.0, 1.0], [1.0, 2.0]])
+    m[np.ix_(PLANE_XY, PLANE_XY)] = _hermite_mass_block(rho_a * L, L, 1.0)
+    m[np.ix_(PLANE_XZ, PLANE_XZ)] = _hermite_mass_block(rho_a * L, L, -1.0)
+    return m
+
+
+def mass_lumped_local(rho_a: float, rho_jp: float, length: float) -> np.ndarray:
+    """HRZ lumped mass, core.beam's extended to 3-D: m/2 per node in each translation,
+    m L^2 / 78 in each bending rotation, rho J_p L / 2 in the twist (HRZ scaling of the
+    consistent torsion diagonal to the element's whole rotary inertia).
+
+    Translations and the two bending rotations are isotropic across the axis, so the
+    matrix is the same in any frame that shares the element's x axis.
+    """
+    m = rho_a * length
+    rot = m * length**2 / 78.0
+    node = [0.5 * m, 0.5 * m, 0.5 * m, 0.5 * rho_jp * length, rot, rot]
+    return np.diag(node * 2)
+
+
+def direction_cosines(axis: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
+    """3x3 R whose rows are the element axes x, y, z in global coordinates (local = R
+    global): x along ``axis``, y the part of ``reference`` across x (the cross-section's
+    orientation: the I_z bending plane is x-y), z = x cross y.
+
+    ``reference`` None: the global axis most nearly perpendicular to x (the first of the
+    ties), so the choice is deterministic.
+    """
+    ex = np.asarray(axis, float)
+    ex = ex / np.linalg.norm(ex)
+    if reference is None:
+        reference = np.eye(3)[int(np.argmin(np.abs(ex)))]
+    ref = np.asarray(reference, float)
+    ey = ref - ex * float(ref @ ex)
+    norm = float(np.linalg.norm(ey))
+    if norm <= 1e-8 * float(np.linalg.norm(ref)):
+        raise ValueError(f"reference vector {ref.tolist()} is parallel to the element axis "
+                         f"{ex.tolist()}: expected one across it")
+    ey = ey / norm
+    return np.vstack([ex, ey, np.cross(ex, ey)])
+
+
+def block_rotation(r: np.ndarray) -> np.ndarray:
+    """12x12 blockdiag(r, r, r, r): the translations and rotations of both nodes."""
+    t = np.zeros((12, 12))
+    for k in range(4):
+        t[3 * k:3 * k + 3, 3 * k:3 * k + 3] = r
+    return t
+
+
+@dataclass
+class Tube:
+    """A straight 3-D tube of frame elements, ready for eigen problems and for a kernel.
+
+    Node DOF are in each node's frame ``node_frames[n]`` (rows = its axes in global
+    coordinates): the tube's axes (nodal frames, core.beam's convention) or, with
+    ``nodal_frames=False``, the global axes at interior nodes and the tube's at the two end
+    nodes (where the end conditions are fixed DOF).
+    """
+
+    nodes: np.ndarray  # (n_nodes, 3) reference positions
+    axes: np.ndarray  # (3, 3) the tube's axes (direction_cosines)
+    node_frames: np.ndarray  # (n_nodes, 3, 3)
+    elem_nodes: np.ndarray  # (n_el, 2) int
+    elem: np.ndarray  # (n_el, N_ELEM3_COLS) float table
+    element_stiffness: np.ndarray  # (n_el, 12, 12) in nodal-frame DOF
+    element_mass: np.ndarray  # (n_el, 12, 12) in nodal-frame DOF (lumped or consistent)
+    stiffness: sparse.csr_matrix
+    mass: sparse.csr_matrix
+    free: np.ndarray  # (n_dof,) bool
+    lumped: bool
+
+    @property
+    def n_dof(self) -> int:
+        return DOF_PER_NODE * self.nodes.shape[0]
+
+    def eigen(self, count: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The lowest ``count`` (None: all) angular frequencies (rad/s, ascending) and mode
+        shapes (M-orthonormal, zero on fixed DOF), by dense eigh on the free DOF (set-up
+        sizes: a tube of 60 elements has 366 DOF)."""
+        from scipy.linalg import eigh
+
+        idx = np.flatnonzero(self.free)
+        k = self.stiffness[idx][:, idx].toarray()
+        m = self.mass[idx][:, idx].toarray()
+        count = idx.size if count is None else min(count, idx.size)
+        w2, vec = eigh(k, m, subset_by_index=(0, count - 1))
+        full = np.zeros((self.n_dof, count))
+        full[idx] = vec
+        return np.sqrt(np.maximum(w2, 0.0)), full
+
+    def max_frequency_bound(self) -> float:
+        """Irons' bound on omega_max (rad/s): the largest element eigenvalue, as
+        core.beam.Frame.max_frequency_bound."""
+        low = np.linalg.cholesky(self.element_mass)
+        a = np.linalg.solve(low, self.element_stiffness)
+        a = np.linalg.solve(low, np.swapaxes(a, 1, 2))
+        w2 = np.linalg.eigvalsh(0.5 * (a + np.swapaxes(a, 1, 2)))
+        return math.sqrt(max(float(w2.max()), 0.0))
+
+
+def end_dofs(names: tuple[str, ...] | list[str]) -> tuple[int, ...]:
+    """The node-frame DOF indices of the named end conditions (keys of END_DOFS)."""
+    out: list[int] = []
+    for name in names:
+        if name not in END_DOFS:
+            raise ValueError(f"end condition {name!r}: expected one of "
+                             f"{', '.join(END_DOFS)}")
+        out.extend(END_DOFS[name])
+    return tuple(sorted(set(out)))
+
+
+def build_tube(
+    start: np.ndarray,
+    axis: np.ndarray,
+    length: float,
+    elements: int,
+    youngs_modulus: float,
+    poisson_ratio: float,
+    section: Section,
+    density: float,
+    lumped: bool = True,
+    reference: np.ndarray | None = None,
+    bottom_fixed: tuple[str, ...] = (),
+    top_fixed: tuple[str, ...] = (),
+    nodal_frames: bool = True,
+) -> Tube:
+    """A straight tube from ``start`` along ``axis`` of ``elements`` equal elements.
+
+    ``bottom_fixed`` / ``top_fixed``: END_DOFS names held at the start and end node, in the
+    tube's axes (e.g. a clamp: all four; dem-fe's default top: ("lateral",)).
+    """
+    if elements < 1:
+        raise ValueError(f"elements: expected at least 1, got {elements}")
+    r = direction_cosines(axis, reference)
+    n_nodes = elements + 1
+    s = np.linspace(0.0, length, n_nodes)
+    nodes = np.asarray(start, float)[None, :] + s[:, None] * r[0][None, :]
+    frames = np.repeat((r if nodal_frames else np.eye(3))[None], n_nodes, axis=0)
+    frames[0] = frames[-1] = r  # end conditions are the tube's DOF
+    e_mod, g_mod = youngs_modulus, shear_modulus(youngs_modulus, poisson_ratio)
+    ea, gj = e_mod * section.area, g_mod * section.torsion_constant
+    eiy, eiz = e_mod * section.second_moment_y, e_mod * section.second_moment_z
+    rho_a, rho_jp = density * section.area, density * section.polar_moment
+    kes, mes, rows = [], [], []
+    for e in range(elements):
+        x1, x2 = nodes[e], nodes[e + 1]
+        le = float(np.linalg.norm(x2 - x1))
+        re = direction_cosines(x2 - x1, r[1])  # the tube's cross-section orientation
+        # local = R_e global = R_e Q_n^T nodal: T maps nodal-frame DOF to element axes
+        t = np.zeros((12, 12))
+        for k, q in enumerate((frames[e], frames[e], frames[e + 1], frames[e + 1])):
+            t[3 * k:3 * k + 3, 3 * k:3 * k + 3] = re @ q.T
+        kl = stiffness_local(ea, gj, eiy, eiz, le)
+        ml = (mass_lumped_local if lumped else mass_consistent_local)(rho_a, rho_jp, le)
+        kes.append(t.T @ kl @ t)
+        mes.append(t.T @ ml @ t)
+        rows.append([*x1, le, *re.ravel(), ea, gj, eiy, eiz, rho_a, rho_jp, ea / le,
+                     gj / le, eiy / le**3, eiz / le**3])
+    elem_nodes = np.column_stack([np.arange(elements), np.arange(1, n_nodes)]).astype(np.int64)
+    k_el, m_el = np.array(kes), np.array(mes)
+    n_dof = DOF_PER_NODE * n_nodes
+    dofs = (DOF_PER_NODE * elem_nodes[:, :, None] + np.arange(DOF_PER_NODE)).reshape(-1, 12)
+    r_idx = np.repeat(dofs, 12, axis=1).ravel()
+    c_idx = np.tile(dofs, (1, 12)).ravel()
+    free = np.ones(n_dof, dtype=bool)
+    for node, names in ((0, bottom_fixed), (n_nodes - 1, top_fixed)):
+        for d in end_dofs(names):
+            free[DOF_PER_NODE * node + d] = False
+    return Tube(nodes=nodes, axes=r, node_frames=frames, elem_nodes=elem_nodes,
+                elem=np.array(rows), element_stiffness=k_el, element_mass=m_el,
+                stiffness=_assemble(k_el, r_idx, c_idx, n_dof),
+                mass=_assemble(m_el, r_idx, c_idx, n_dof), free=free, lumped=lumped)
+
+
+def _assemble(ae: np.ndarray, rows: np.ndarray, cols: np.ndarray, n: int
+              ) -> sparse.csr_matrix:
+    return sparse.coo_matrix((ae.ravel(), (rows, cols)), shape=(n, n)).tocsr()
