@@ -266,3 +266,36 @@ def test_one_bending_plane_of_the_3d_element_is_the_2d_element():
         t = tube(40, lumped=lumped, axis=AXIS, reference=REF)
         assert t.max_frequency_bound() == pytest.approx(frame.max_frequency_bound(),
                                                         rel=1e-9)
+
+
+def test_the_element_table_rebuilds_every_element_matrix():
+    """issue 26 item 1: the E3_* columns hold all a kernel needs: from L, the direction
+    cosines and EA / L, GJ / L, E I_y / L^3, E I_z / L^3 alone, R^T k R is each element's
+    stiffness of a skew tube in global DOF (to round-off), and rho A, rho J_p its mass."""
+    t = tube(3, axis=AXIS, reference=REF, nodal_frames=False)
+    e = 1  # the interior element: both nodes in global axes
+    row = t.elem[e]
+    L = row[beam3d.E3_L]
+    r = row[beam3d.E3_R00:beam3d.E3_R22 + 1].reshape(3, 3)
+    k = beam3d.stiffness_local(row[beam3d.E3_EA_L] * L, row[beam3d.E3_GJ_L] * L,
+                               row[beam3d.E3_EIY_L3] * L**3, row[beam3d.E3_EIZ_L3] * L**3,
+                               L)
+    m = beam3d.mass_consistent_local(row[beam3d.E3_RHO_A], row[beam3d.E3_RHO_JP], L)
+    rot = beam3d.block_rotation(r)
+    for local, built in ((k, t.element_stiffness[e]), (m, t.element_mass[e])):
+        assert np.abs(rot.T @ local @ rot - built).max() < 1e-12 * np.abs(built).max()
+    assert t.elem.shape[1] == beam3d.N_ELEM3_COLS
+    assert np.allclose(t.elem[:, beam3d.E3_X1:beam3d.E3_Z1 + 1], t.nodes[:-1], rtol=0,
+                       atol=1e-15)
+
+
+def test_bad_geometry_and_end_conditions_are_refused_in_one_line():
+    """issue 26 item 1: a cross-section reference along the axis and an unknown end
+    condition name are refused with one line naming what was expected and given."""
+    with pytest.raises(ValueError, match=r"^reference vector \[0\.0, 0\.0, 2\.0\] is parallel "
+                                         r"to the element axis \[0\.0, 0\.0, 1\.0\]: expected "
+                                         r"one across it$"):
+        direction_cosines([0.0, 0.0, 1.0], [0.0, 0.0, 2.0])
+    with pytest.raises(ValueError, match=r"^end condition 'twist': expected one of axial, "
+                                         r"lateral, torsion, rotation$"):
+        tube(2, top=("twist",))
