@@ -271,7 +271,8 @@ def test_one_bending_plane_of_the_3d_element_is_the_2d_element():
 def test_the_element_table_rebuilds_every_element_matrix():
     """issue 26 item 1: the E3_* columns hold all a kernel needs: from L, the direction
     cosines and EA / L, GJ / L, E I_y / L^3, E I_z / L^3 alone, R^T k R is each element's
-    stiffness of a skew tube in global DOF (to round-off), and rho A, rho J_p its mass."""
+    stiffness of a skew tube (the interior element, global DOF) to round-off, and rho A,
+    rho J_p its consistent mass."""
     t = tube(3, axis=AXIS, reference=REF, nodal_frames=False)
     e = 1  # the interior element: both nodes in global axes
     row = t.elem[e]
