@@ -13,8 +13,8 @@ x-z plane (w, theta_y = -dw/dx, right-handed) E I_y, with the coupling terms' si
 flipped. Torsion theta_x: G J / L; no bending rotary inertia (Euler-Bernoulli, as core.beam),
 the torsional rotary inertia rho J_p L is kept (without it torsion would have no mass).
 
-Everything here is set-up (numpy, run once per scene): the hot-path kernels of dem3d-fe
-will read the E3_* columns.
+Numpy functions here are set-up (run once per scene); ``internal_force`` is the hot path
+the dem3d-fe level will call (njit, from the E3_* columns alone).
 """
 
 from __future__ import annotations
@@ -23,16 +23,21 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy import sparse
 
 # Columns of the float element table ``elem``: node 1's position, the length, the element
 # axes' direction cosines (row-major, rows = x, y, z axes in global coordinates), the
-# section stiffnesses and masses per length, and the stiffnesses divided once by L or L^3
-# (as core.beam's E_EA_L, E_EI_L3: for a kernel working in element axes).
+# section stiffnesses and masses per length, the stiffnesses divided once by L or L^3 (as
+# core.beam's E_EA_L, E_EI_L3: for a kernel working in element axes), and from E3_T1, E3_T2
+# on the 3x3 rotations (row-major) from node 1's and node 2's frame to the element axes
+# (R Q_n^T; core.beam's E_RC1..E_RS2): local = T_n nodal, for translations and rotations.
 (E3_X1, E3_Y1, E3_Z1, E3_L, E3_R00, E3_R01, E3_R02, E3_R10, E3_R11, E3_R12, E3_R20, E3_R21,
  E3_R22, E3_EA, E3_GJ, E3_EIY, E3_EIZ, E3_RHO_A, E3_RHO_JP, E3_EA_L, E3_GJ_L, E3_EIY_L3,
  E3_EIZ_L3) = range(23)
-N_ELEM3_COLS = 23
+E3_T1 = 23
+E3_T2 = 32
+N_ELEM3_COLS = 41
 
 DOF_PER_NODE = 6
 # End conditions by name, as DOF indices of a node's frame (axial along the tube):
@@ -268,15 +273,16 @@ def build_tube(
         le = float(np.linalg.norm(x2 - x1))
         re = direction_cosines(x2 - x1, r[1])  # the tube's cross-section orientation
         # local = R_e global = R_e Q_n^T nodal: T maps nodal-frame DOF to element axes
+        t1, t2 = re @ frames[e].T, re @ frames[e + 1].T
         t = np.zeros((12, 12))
-        for k, q in enumerate((frames[e], frames[e], frames[e + 1], frames[e + 1])):
-            t[3 * k:3 * k + 3, 3 * k:3 * k + 3] = re @ q.T
+        for k, q in enumerate((t1, t1, t2, t2)):
+            t[3 * k:3 * k + 3, 3 * k:3 * k + 3] = q
         kl = stiffness_local(ea, gj, eiy, eiz, le)
         ml = (mass_lumped_local if lumped else mass_consistent_local)(rho_a, rho_jp, le)
         kes.append(t.T @ kl @ t)
         mes.append(t.T @ ml @ t)
         rows.append([*x1, le, *re.ravel(), ea, gj, eiy, eiz, rho_a, rho_jp, ea / le,
-                     gj / le, eiy / le**3, eiz / le**3])
+                     gj / le, eiy / le**3, eiz / le**3, *t1.ravel(), *t2.ravel()])
     elem_nodes = np.column_stack([np.arange(elements), np.arange(1, n_nodes)]).astype(np.int64)
     k_el, m_el = np.array(kes), np.array(mes)
     n_dof = DOF_PER_NODE * n_nodes
@@ -296,3 +302,61 @@ def build_tube(
 def _assemble(ae: np.ndarray, rows: np.ndarray, cols: np.ndarray, n: int
               ) -> sparse.csr_matrix:
     return sparse.coo_matrix((ae.ravel(), (rows, cols)), shape=(n, n)).tocsr()
+
+
+# --- hot path ------------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _to_local(row, c, a0, a1, a2):
+    """The 3-vector (a0, a1, a2) of a node's frame in element axes: T_n a, T_n from column
+    ``c`` of the element table row."""
+    return (row[c] * a0 + row[c + 1] * a1 + row[c + 2] * a2,
+            row[c + 3] * a0 + row[c + 4] * a1 + row[c + 5] * a2,
+            row[c + 6] * a0 + row[c + 7] * a1 + row[c + 8] * a2)
+
+
+@njit(cache=True, inline="always")
+def _subtract_nodal(f, i, row, c, b0, b1, b2):
+    """f[i:i + 3] -= T_n^T (b0, b1, b2): an element-axes 3-vector back to the node's frame."""
+    f[i] -= row[c] * b0 + row[c + 3] * b1 + row[c + 6] * b2
+    f[i + 1] -= row[c + 1] * b0 + row[c + 4] * b1 + row[c + 7] * b2
+    f[i + 2] -= row[c + 2] * b0 + row[c + 5] * b1 + row[c + 8] * b2
+
+
+@njit(cache=True)
+def internal_force(u, elem_nodes, elem, f):
+    """f -= K u, element by element (f holds the external loads on entry), u and f in the
+    nodes' frames, six DOF per node.
+
+    The same K as the assembled ``element_stiffness = T^T k_local T``, applied as
+    T^T (k_local (T u)) with k_local's structure (axial and torsion pairs, two 4x4 bending
+    blocks), from the element table alone, as core.beam.internal_force.
+    """
+    for e in range(elem_nodes.shape[0]):
+        row = elem[e]
+        n1 = 6 * elem_nodes[e, 0]
+        n2 = 6 * elem_nodes[e, 1]
+        length = row[E3_L]
+        u1, v1, w1 = _to_local(row, E3_T1, u[n1], u[n1 + 1], u[n1 + 2])
+        x1, y1, z1 = _to_local(row, E3_T1, u[n1 + 3], u[n1 + 4], u[n1 + 5])
+        u2, v2, w2 = _to_local(row, E3_T2, u[n2], u[n2 + 1], u[n2 + 2])
+        x2, y2, z2 = _to_local(row, E3_T2, u[n2 + 3], u[n2 + 4], u[n2 + 5])
+        axial = row[E3_EA_L] * (u1 - u2)
+        twist = row[E3_GJ_L] * (x1 - x2)
+        # x-y plane (v, theta_z = dv/dx): core.beam's internal_force
+        k = row[E3_EIZ_L3]
+        d = v1 - v2
+        shear_y = k * (12.0 * d + 6.0 * length * (z1 + z2))
+        mz1 = k * length * (6.0 * d + length * (4.0 * z1 + 2.0 * z2))
+        mz2 = k * length * (6.0 * d + length * (2.0 * z1 + 4.0 * z2))
+        # x-z plane (w, theta_y = -dw/dx): the same with theta -> -theta_y
+        k = row[E3_EIY_L3]
+        d = w1 - w2
+        shear_z = k * (12.0 * d - 6.0 * length * (y1 + y2))
+        my1 = -k * length * (6.0 * d - length * (4.0 * y1 + 2.0 * y2))
+        my2 = -k * length * (6.0 * d - length * (2.0 * y1 + 4.0 * y2))
+        _subtract_nodal(f, n1, row, E3_T1, axial, shear_y, shear_z)
+        _subtract_nodal(f, n1 + 3, row, E3_T1, twist, my1, mz1)
+        _subtract_nodal(f, n2, row, E3_T2, -axial, -shear_y, -shear_z)
+        _subtract_nodal(f, n2 + 3, row, E3_T2, -twist, my2, mz2)

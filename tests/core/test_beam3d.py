@@ -285,6 +285,9 @@ def test_the_element_table_rebuilds_every_element_matrix():
     rot = beam3d.block_rotation(r)
     for local, built in ((k, t.element_stiffness[e]), (m, t.element_mass[e])):
         assert np.abs(rot.T @ local @ rot - built).max() < 1e-12 * np.abs(built).max()
+    t1 = row[beam3d.E3_T1:beam3d.E3_T1 + 9].reshape(3, 3)
+    t2 = row[beam3d.E3_T2:beam3d.E3_T2 + 9].reshape(3, 3)
+    assert np.array_equal(t1, r) and np.array_equal(t2, r)  # global frames: T_n = R
     assert t.elem.shape[1] == beam3d.N_ELEM3_COLS
     assert np.allclose(t.elem[:, beam3d.E3_X1:beam3d.E3_Z1 + 1], t.nodes[:-1], rtol=0,
                        atol=1e-15)
@@ -300,3 +303,21 @@ def test_bad_geometry_and_end_conditions_are_refused_in_one_line():
     with pytest.raises(ValueError, match=r"^end condition 'twist': expected one of axial, "
                                          r"lateral, torsion, rotation$"):
         tube(2, top=("twist",))
+
+
+def test_the_kernel_internal_force_is_the_assembled_stiffness():
+    """issue 26 item 1: the njit f -= K u from the element table equals the assembled K
+    applied to a random u to 1e-12 of |K| |u|, with nodal frames and with global DOF
+    inside, on a skew tube of a non-circular section (all four DOF groups, both planes)."""
+    sec = Section(SECTION.area, 0.8 * SECTION.second_moment_y, 1.6 * SECTION.second_moment_z,
+                  SECTION.torsion_constant, SECTION.polar_moment)
+    rng = np.random.default_rng(26)
+    for nodal in (True, False):
+        t = tube(6, axis=AXIS, reference=REF, section=sec, nodal_frames=nodal)
+        u = rng.standard_normal(t.n_dof) * 1e-4
+        load = rng.standard_normal(t.n_dof)
+        f = load.copy()
+        beam3d.internal_force(u, t.elem_nodes, t.elem, f)
+        want = load - t.stiffness @ u
+        scale = abs(t.stiffness).max() * np.abs(u).max()
+        assert np.abs(f - want).max() < 1e-12 * scale
