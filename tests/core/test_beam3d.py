@@ -88,6 +88,13 @@ def modes_by_class(t: beam3d.Tube, count: int) -> dict[str, list[float]]:
     return out
 
 
+def bending_pairs(m: dict[str, list[float]]) -> np.ndarray:
+    """The bending frequencies of both planes, sorted, as (mode, 2) pairs: for a circle
+    eigh may mix a degenerate pair's planes, so the pairs, not the planes, are compared."""
+    w = sorted(m["bend_xy"] + m["bend_xz"])
+    return np.array(w[:len(w) // 2 * 2]).reshape(-1, 2)
+
+
 def test_the_section_is_the_paper_guides_solid_circle():
     """issue 26 item 1: A and I are scene.Guides' (dem-fe's) for the paper's solid 6.35 mm
     PTFE rod; J = J_p = 2 I (a circle's St-Venant constant); G = E / (2 (1 + nu))."""
@@ -168,10 +175,11 @@ def test_clamped_pinned_modes_match_the_analytic_frame_within_1e_4():
     held at the top too (80 elements), the clamped-clamped k pi / L sqrt(G / rho)."""
     c_axial, c_torsion = math.sqrt(E / RHO), math.sqrt(shear_modulus(E, NU) / RHO)
     m = modes_by_class(tube(40), 14)
-    for plane in ("bend_xy", "bend_xz"):
-        for k in (1, 2):
-            assert m[plane][k - 1] == pytest.approx(bending(k), rel=1e-4)
-    assert m["bend_xy"][:2] == pytest.approx(m["bend_xz"][:2], rel=1e-9)
+    pairs = bending_pairs(m)
+    for k in (1, 2):
+        assert pairs[k - 1] == pytest.approx([bending(k)] * 2, rel=1e-4)
+    assert pairs[:2, 0] == pytest.approx(pairs[:2, 1], rel=1e-9)
+    assert len(m["bend_xy"]) >= 2 and len(m["bend_xz"]) >= 2  # both planes found
     assert m["axial"][0] == pytest.approx(rod(1, c_axial), rel=1e-4)
     assert m["torsion"][0] == pytest.approx(rod(1, c_torsion), rel=1e-4)
     # twice the clamped-free frequency: four times its (kh)^2 / 24 error, so 80 elements
@@ -187,7 +195,7 @@ def test_the_modal_errors_converge_at_the_expected_orders():
     elements: +(kh)^2 / 24 consistent, about -(kh)^2 / 24 lumped, bracketing the exact
     value). The lumped bending error is below the exact value, the consistent above."""
     c_axial, c_torsion = math.sqrt(E / RHO), math.sqrt(shear_modulus(E, NU) / RHO)
-    exact = {"bend_xy": bending(1), "bend_xz": bending(1), "axial": rod(1, c_axial),
+    exact = {"bend_a": bending(1), "bend_b": bending(1), "axial": rod(1, c_axial),
              "torsion": rod(1, c_torsion)}
     orders = {(False, "bend"): (15.0, 16.5), (True, "bend"): (3.9, 4.4),
               (False, "rod"): (3.9, 4.1), (True, "rod"): (3.9, 4.1)}
@@ -195,6 +203,7 @@ def test_the_modal_errors_converge_at_the_expected_orders():
         err = {name: [] for name in exact}
         for n in (4, 8, 16):
             m = modes_by_class(tube(n, lumped=lumped), 16)
+            m["bend_a"], m["bend_b"] = [[float(w)] for w in bending_pairs(m)[0]]
             for name, w in exact.items():
                 err[name].append(m[name][0] / w - 1.0)
         for name, e in err.items():
@@ -231,14 +240,15 @@ def test_the_bending_planes_are_degenerate_for_a_circle_and_split_as_sqrt_iy_ove
     its x-z partner to 1e-10, and the x-z ones are the circle's scaled by
     sqrt(I_y / I) (the mass unchanged), on a skew tube."""
     circle = modes_by_class(tube(8, axis=AXIS, reference=REF), 16)
-    assert circle["bend_xy"][:3] == pytest.approx(circle["bend_xz"][:3], rel=1e-9)
+    pairs = bending_pairs(circle)[:3]
+    assert pairs[:, 0] == pytest.approx(pairs[:, 1], rel=1e-9)
     i = SECTION.second_moment_y
     sec = Section(SECTION.area, 0.8 * i, 1.6 * i, SECTION.torsion_constant,
                   SECTION.polar_moment)
     split = modes_by_class(tube(8, axis=AXIS, reference=REF, section=sec), 16)
     xy, xz = np.array(split["bend_xy"][:3]), np.array(split["bend_xz"][:3])
     assert xy / xz == pytest.approx([math.sqrt(2.0)] * 3, rel=1e-10)
-    assert xz == pytest.approx(math.sqrt(0.8) * np.array(circle["bend_xz"][:3]), rel=1e-10)
+    assert xz == pytest.approx(math.sqrt(0.8) * pairs[:, 0], rel=1e-10)
 
 
 def test_one_bending_plane_of_the_3d_element_is_the_2d_element():
