@@ -269,11 +269,13 @@ def build_tube(
     rho_a, rho_jp = density * section.area, density * section.polar_moment
     kes, mes, rows = [], [], []
     for e in range(elements):
-        x1, x2 = nodes[e], nodes[e + 1]
-        le = float(np.linalg.norm(x2 - x1))
-        re = direction_cosines(x2 - x1, r[1])  # the tube's cross-section orientation
+        x1 = nodes[e]
+        le = float(s[e + 1] - s[e])
+        re = r  # straight: every element has the tube's axes, exactly (no round-off in T)
         # local = R_e global = R_e Q_n^T nodal: T maps nodal-frame DOF to element axes
-        t1, t2 = re @ frames[e].T, re @ frames[e + 1].T
+        # a node in the tube's axes: T_n = I exactly, so a lumped matrix stays diagonal
+        t1, t2 = (np.eye(3) if np.array_equal(q, re) else re @ q.T
+                  for q in (frames[e], frames[e + 1]))
         t = np.zeros((12, 12))
         for k, q in enumerate((t1, t1, t2, t2)):
             t[3 * k:3 * k + 3, 3 * k:3 * k + 3] = q

@@ -214,14 +214,16 @@ def test_the_modal_errors_converge_at_the_expected_orders():
 
 def test_a_tube_along_any_direction_is_the_same_tube_rotated():
     """issue 26 item 1: a tube along a skew axis with a skew cross-section reference has
-    the eigenfrequencies of the tube along z to 1e-10 (nodal frames) and 1e-9 (global
-    DOF inside, where every element matrix is rotated: dense eigh's round-off); its
-    global-DOF stiffness and consistent mass are the z tube's rotated node by node."""
+    the eigenfrequencies of the tube along z: identical in nodal frames (its matrices are
+    the z tube's, bit for bit), to 1e-11 with global DOF inside (every element matrix
+    rotated: dense eigh's round-off); its global-DOF stiffness and consistent mass are the
+    z tube's rotated node by node."""
     ref_w = tube(8).eigen(20)[0]
-    for nodal in (True, False):
-        t = tube(8, axis=AXIS, reference=REF, nodal_frames=nodal)
-        assert t.eigen(20)[0] == pytest.approx(ref_w, rel=1e-10 if nodal else 1e-9)
+    nodal = tube(8, axis=AXIS, reference=REF)
+    assert np.array_equal(nodal.stiffness.toarray(), tube(8).stiffness.toarray())
+    assert np.array_equal(nodal.eigen(20)[0], ref_w)
     t = tube(8, axis=AXIS, reference=REF, nodal_frames=False)
+    assert t.eigen(20)[0] == pytest.approx(ref_w, rel=1e-11)
     z = tube(8, nodal_frames=False, reference=[1.0, 0.0, 0.0])
     # global = Q^T nodal per node; the z tube's nodal = its own axes' frames
     rot = np.zeros((t.n_dof, t.n_dof))
