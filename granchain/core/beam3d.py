@@ -1,5 +1,5 @@
 """3-D Euler-Bernoulli frame elements and a straight tube of them (docs/model.md section
-15.1; issue 26 item 1). A building block of the future dem3d-fe level: nothing uses it yet,
+15.2; issue 26 item 1). A building block of the future dem3d-fe level: nothing uses it yet,
 and dem-fe keeps core.beam's 2-D element.
 
 Conventions follow core.beam: SI floats in, arrays out, no units; element properties in a

@@ -1,5 +1,5 @@
 """3-D Euler-Bernoulli frame elements and a straight tube (core.beam3d, docs/model.md
-section 15.1): element identities, modes against beam theory, rotation invariance, and
+section 15.2): element identities, modes against beam theory, rotation invariance, and
 consistency with core.beam's 2-D element. Every test: issue 26 item 1."""
 
 from __future__ import annotations
