@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from granchain.core.contact import hertz_normal
@@ -35,6 +36,11 @@ from granchain.core.contact import hertz_normal
 __all__ = ["H3_SPRING", "H3_XI", "H3_STIFFNESS", "HISTORY3_COLUMNS", "turn_into_plane",
            "pair_contact3d", "sphere_sphere3d", "sphere_face3d", "spring_energy3d",
            "clear_history3d"]
+
+Vec3 = tuple[float, float, float]  # numba's UniTuple(float64, 3): by value, no allocation
+# the 3-D results of pair_contact3d: force on i, f_t on i, torques on i and j, then the
+# normal and tangential damping powers and the step's sliding and stiffness losses
+Contact3d = tuple[Vec3, Vec3, Vec3, Vec3, float, float, float, float]
 
 # columns of one contact's tangential history row: the spring force vector F_s on body i
 # (3), the tangential displacement vector xi (3), the stiffness K of the last step
@@ -45,44 +51,44 @@ HISTORY3_COLUMNS = 7
 
 
 @njit(cache=True, inline="always")
-def _dot(a, b) -> float:
+def _dot(a: Vec3, b: Vec3) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 @njit(cache=True, inline="always")
-def _cross(a, b):
+def _cross(a: Vec3, b: Vec3) -> Vec3:
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 @njit(cache=True, inline="always")
-def _scaled(s: float, a):
+def _scaled(s: float, a: Vec3) -> Vec3:
     return (s * a[0], s * a[1], s * a[2])
 
 
 @njit(cache=True, inline="always")
-def _plus(a, b):
+def _plus(a: Vec3, b: Vec3) -> Vec3:
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
 @njit(cache=True, inline="always")
-def _minus(a, b):
+def _minus(a: Vec3, b: Vec3) -> Vec3:
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
 @njit(cache=True, inline="always")
-def _read3(row, col: int):
+def _read3(row: np.ndarray, col: int) -> Vec3:
     return (row[col], row[col + 1], row[col + 2])
 
 
 @njit(cache=True, inline="always")
-def _write3(row, col: int, a) -> None:
+def _write3(row: np.ndarray, col: int, a: Vec3) -> None:
     row[col] = a[0]
     row[col + 1] = a[1]
     row[col + 2] = a[2]
 
 
 @njit(cache=True, inline="always")
-def turn_into_plane(a, n):
+def turn_into_plane(a: Vec3, n: Vec3) -> Vec3:
     """``a`` turned into the plane normal to the unit ``n``: its normal component removed and
     the rest rescaled to |a| (LAMMPS pair granular's history rule). A vector along n has no
     part in the plane: it becomes 0 (the contact turned a quarter turn in a step)."""
@@ -97,16 +103,17 @@ def turn_into_plane(a, n):
 
 
 @njit(cache=True, inline="always")
-def _tangential_rate(dv, w, n):
+def _tangential_rate(dv: Vec3, w: Vec3, n: Vec3) -> Vec3:
     """u_t = dv - (dv.n) n - w x n: the tangential velocity of i's contact point against j's
     (w x n is already in the plane)."""
     return _minus(_minus(dv, _scaled(_dot(dv, n), n)), _cross(w, n))
 
 
 @njit(cache=True, inline="always")
-def pair_contact3d(delta: float, ddot: float, fn: float, fel: float, n, dv, w, dv_h, w_h,
-                   dt: float, r_i: float, r_j: float, k_t: float, gamma_t: float, mu: float,
-                   friction: bool, incremental: bool, hist):
+def pair_contact3d(delta: float, ddot: float, fn: float, fel: float, n: Vec3, dv: Vec3,
+                   w: Vec3, dv_h: Vec3, w_h: Vec3, dt: float, r_i: float, r_j: float,
+                   k_t: float, gamma_t: float, mu: float, friction: bool, incremental: bool,
+                   hist: np.ndarray) -> Contact3d:
     """One closed contact (overlap ``delta`` > 0, closing at ``ddot``) whose normal force
     (``fn`` applied, ``fel`` elastic) the caller has found: core.dem2d's ``_pair_contact`` in
     3-D. ``n``, ``dv``, ``w`` (module docstring) at the velocities the forces see; ``dv_h``,
@@ -189,14 +196,14 @@ def pair_contact3d(delta: float, ddot: float, fn: float, fel: float, n, dv, w, d
 
 
 @njit(cache=True, inline="always")
-def clear_history3d(hist) -> None:
+def clear_history3d(hist: np.ndarray) -> None:
     """Forget a contact's tangential history (it opened)."""
     for c in range(HISTORY3_COLUMNS):
         hist[c] = 0.0
 
 
 @njit(cache=True, inline="always")
-def spring_energy3d(hist, incremental: bool) -> float:
+def spring_energy3d(hist: np.ndarray, incremental: bool) -> float:
     """The energy stored in a contact's tangential spring: |F_s|^2 / (2 K) (incremental) or
     K |xi|^2 / 2 (total)."""
     k = hist[H3_STIFFNESS]
@@ -213,9 +220,10 @@ _ZERO3 = (0.0, 0.0, 0.0)
 
 
 @njit(cache=True)
-def sphere_sphere3d(x_i, x_j, v_i, v_j, w_i, w_j, v_ih, v_jh, w_ih, w_jh, r_i: float,
-                    r_j: float, a_coef: float, gamma_n: float, k_t: float, gamma_t: float,
-                    mu: float, friction: bool, incremental: bool, dt: float, hist):
+def sphere_sphere3d(x_i: Vec3, x_j: Vec3, v_i: Vec3, v_j: Vec3, w_i: Vec3, w_j: Vec3,
+                    v_ih: Vec3, v_jh: Vec3, w_ih: Vec3, w_jh: Vec3, r_i: float, r_j: float,
+                    a_coef: float, gamma_n: float, k_t: float, gamma_t: float, mu: float,
+                    friction: bool, incremental: bool, dt: float, hist: np.ndarray):
     """Sphere i on sphere j (centres ``x``, velocities ``v``, spins ``w`` at the velocities the
     forces see; ``v_ih`` ... at those that advance the spring): the geometry, Hertz-Tsuji's
     normal force (core.contact.hertz_normal, as core.dem2d's all-Hertz kernel) and
@@ -239,10 +247,11 @@ def sphere_sphere3d(x_i, x_j, v_i, v_j, w_i, w_j, v_ih, v_jh, w_ih, w_jh, r_i: f
 
 
 @njit(cache=True)
-def sphere_face3d(x_i, v_i, w_i, v_ih, w_ih, r_i: float, face_point, face_normal,
-                  face_velocity, face_velocity_h, a_coef: float, gamma_n: float, k_t: float,
+def sphere_face3d(x_i: Vec3, v_i: Vec3, w_i: Vec3, v_ih: Vec3, w_ih: Vec3, r_i: float,
+                  face_point: Vec3, face_normal: Vec3, face_velocity: Vec3,
+                  face_velocity_h: Vec3, a_coef: float, gamma_n: float, k_t: float,
                   gamma_t: float, mu: float, friction: bool, incremental: bool, dt: float,
-                  hist):
+                  hist: np.ndarray):
     """Sphere i on a flat face (the striker's or the sensor's): a point of the face, its unit
     normal towards the sphere, its (translational, spin-free) velocity at the forces' and at
     the spring's velocities. As ``sphere_sphere3d`` with R_j = 0 (the torque on the face is

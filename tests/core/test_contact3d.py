@@ -226,6 +226,42 @@ def test_the_rotated_scene_gives_the_rotated_forces_torques_and_springs():
             np.linalg.norm(r["spring"]) for r in plain)  # genuinely out of the plane
 
 
+def test_the_power_of_the_contact_forces_is_minus_fn_ddot_plus_ft_dot_the_slip_rate():
+    """issue 26 item 1 (the torques' sign in 3-D, docs/model.md section 2.4): the power of
+    the forces and torques on both spheres, f.(v_i - v_j) + tau_i.w_i + tau_j.w_j, equals
+    -f_n delta' + f_t.u_t, with u_t the contact points' relative velocity computed here
+    from v + w x r_c (r_c = -R_i n, +R_j n), to 1e-12, at every step of the 3-D scene;
+    f_t lies in the tangent plane. An open pair clears its history and returns zeros."""
+    ri, rj, n_steps = 1.0, 0.8, 300
+    dt = 1.0 / n_steps
+    hist = np.zeros(HISTORY3_COLUMNS)
+    for n in range(n_steps):
+        s, h = _skew_scene((n + 1) * dt, ri, rj), _skew_scene((n + 0.5) * dt, ri, rj)
+        res = sphere_sphere3d(_t(s["xi"]), _t(s["xj"]), _t(s["vi"]), _t(s["vj"]),
+                              _t(s["wi"]), _t(s["wj"]), _t(h["vi"]), _t(h["vj"]),
+                              _t(h["wi"]), _t(h["wj"]), ri, rj, A_COEF, GAMMA_N, K_T,
+                              GAMMA_T, MU, True, True, dt, hist)
+        force, f_t, tau_i, tau_j = (np.array(v) for v in res[2:6])
+        nrm = (s["xi"] - s["xj"]) / np.linalg.norm(s["xi"] - s["xj"])
+        slip = (s["vi"] + np.cross(s["wi"], -ri * nrm)) - (s["vj"] + np.cross(s["wj"], rj * nrm))
+        u_t = slip - (slip @ nrm) * nrm
+        ddot = -(s["vi"] - s["vj"]) @ nrm
+        power = force @ (s["vi"] - s["vj"]) + tau_i @ s["wi"] + tau_j @ s["wj"]
+        scale = abs(res[1] * ddot) + np.linalg.norm(f_t) * np.linalg.norm(u_t)
+        assert abs(power - (-res[1] * ddot + f_t @ u_t)) <= 1e-12 * scale
+        assert abs(f_t @ nrm) <= 1e-12 * np.linalg.norm(f_t)
+    # an open pair (or a sphere off its face) forgets its history, as dem2d's clear_history
+    assert np.any(hist != 0.0)
+    res = sphere_sphere3d((0.0, 2.5, 0.0), ZERO, ZERO, ZERO, ZERO, ZERO, ZERO, ZERO, ZERO,
+                          ZERO, ri, rj, A_COEF, GAMMA_N, K_T, GAMMA_T, MU, True, True, dt, hist)
+    assert res[0] < 0.0 and res[1:] == (0.0, ZERO, ZERO, ZERO, ZERO, 0.0, 0.0, 0.0, 0.0)
+    assert not np.any(hist)
+    hist[:] = 1.0
+    res = sphere_face3d((0.0, 1.5, 0.0), ZERO, ZERO, ZERO, ZERO, ri, ZERO, (0.0, 1.0, 0.0),
+                        ZERO, ZERO, A_COEF, GAMMA_N, K_T, GAMMA_T, MU, True, True, dt, hist)
+    assert res[0] < 0.0 and not np.any(hist)
+
+
 def _held(delta: float, n: np.ndarray, u_t: np.ndarray, dt: float, hist: np.ndarray,
           gamma_t: float, mu: float, r: float = 1.0):
     """``pair_contact3d`` on a pair at the exact overlap ``delta`` with normal ``n`` whose
