@@ -20,8 +20,10 @@ The tangential history of one contact is a float row (H3_* columns): the spring 
 i (the incremental form's state), the displacement xi (the total form's), and the stiffness
 K of the last step (0: a new contact). Each step, before the increment, both vectors are
 turned into the current tangent plane by LAMMPS pair granular's rule (project out the normal
-component, rescale to the old length): it keeps the stored energy, needs no stored normal,
-and in the bending plane turns the vector exactly as core.dem2d's scalar along t turns.
+component, rescale to the old length; every step, without LAMMPS's threshold): it keeps the
+stored energy, needs no stored normal, and in the bending plane turns the vector exactly as
+core.dem2d's scalar along t turns (docs/model.md section 15.3 states its first-order drift
+out of the plane of the turn, and that no twist about n is applied).
 """
 
 from __future__ import annotations
