@@ -136,6 +136,15 @@ def pair_contact3d(delta: float, ddot: float, fn: float, fel: float, n: Vec3, dv
     forces the beads felt (the turned old one and the new one) on dxi minus the change of
     the stored energy: sliding beyond the stiffness part when capped, stiffness otherwise.
     """
+    # the history is read and written unconditionally, outside the branch: numba keeps the
+    # refcount pair of an array used inside a branch of an inlined function (core.dem2d's
+    # _pair_contact measured ~30 % of a step from it)
+    spring_old = _read3(hist, H3_SPRING)
+    xi_old = _read3(hist, H3_XI)
+    k_prev = hist[H3_STIFFNESS]
+    spring = spring_old
+    xi_new = xi_old
+    k = k_prev
     f_t = (0.0, 0.0, 0.0)
     damp_power = 0.0
     sliding_loss = 0.0
@@ -143,10 +152,8 @@ def pair_contact3d(delta: float, ddot: float, fn: float, fel: float, n: Vec3, dv
     if friction and mu > 0.0:
         u_t = _tangential_rate(dv, w, n)
         step = _scaled(dt, _tangential_rate(dv_h, w_h, n))
-        spring_old = _read3(hist, H3_SPRING)
         spring_prev = turn_into_plane(spring_old, n)
-        xi = turn_into_plane(_read3(hist, H3_XI), n)
-        k_prev = hist[H3_STIFFNESS]
+        xi = turn_into_plane(xi_old, n)
         root = math.sqrt(delta)
         k = k_t * root
         xi_new = _plus(xi, step)
@@ -188,9 +195,9 @@ def pair_contact3d(delta: float, ddot: float, fn: float, fel: float, n: Vec3, dv
             stiffness_loss = loss
         f_t = _plus(spring, damp)
         damp_power = _dot(damp, u_t)
-        _write3(hist, H3_SPRING, spring)
-        _write3(hist, H3_XI, xi_new)
-        hist[H3_STIFFNESS] = k
+    _write3(hist, H3_SPRING, spring)  # a frictionless contact keeps its history
+    _write3(hist, H3_XI, xi_new)
+    hist[H3_STIFFNESS] = k
     force = _plus(_scaled(fn, n), f_t)
     arm = _cross(n, f_t)  # r_c x f_t = -R n x f_t on both bodies
     return (force, f_t, _scaled(-r_i, arm), _scaled(-r_j, arm), (fn - fel) * ddot, damp_power,

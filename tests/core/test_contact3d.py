@@ -231,7 +231,8 @@ def test_the_power_of_the_contact_forces_is_minus_fn_ddot_plus_ft_dot_the_slip_r
     the forces and torques on both spheres, f.(v_i - v_j) + tau_i.w_i + tau_j.w_j, equals
     -f_n delta' + f_t.u_t, with u_t the contact points' relative velocity computed here
     from v + w x r_c (r_c = -R_i n, +R_j n), to 1e-12, at every step of the 3-D scene;
-    f_t lies in the tangent plane. An open pair clears its history and returns zeros."""
+    f_t lies in the tangent plane. An open pair clears its history and returns zeros; a
+    frictionless one has f_t = 0 and keeps its history."""
     ri, rj, n_steps = 1.0, 0.8, 300
     dt = 1.0 / n_steps
     hist = np.zeros(HISTORY3_COLUMNS)
@@ -260,6 +261,14 @@ def test_the_power_of_the_contact_forces_is_minus_fn_ddot_plus_ft_dot_the_slip_r
     res = sphere_face3d((0.0, 1.5, 0.0), ZERO, ZERO, ZERO, ZERO, ri, ZERO, (0.0, 1.0, 0.0),
                         ZERO, ZERO, A_COEF, GAMMA_N, K_T, GAMMA_T, MU, True, True, dt, hist)
     assert res[0] < 0.0 and not np.any(hist)
+    # a frictionless contact: f_t = 0, the force f_n n, the history kept as it was
+    hist[:] = np.arange(HISTORY3_COLUMNS) + 1.0
+    for friction, mu in ((False, MU), (True, 0.0)):
+        res = sphere_sphere3d((0.0, 1.75, 0.0), ZERO, (0.1, -0.2, 0.0), ZERO, (0.0, 0.0, 3.0),
+                              ZERO, ZERO, ZERO, ZERO, ZERO, ri, rj, A_COEF, GAMMA_N, K_T,
+                              GAMMA_T, mu, friction, True, dt, hist)
+        assert res[3] == ZERO and res[2] == (0.0, res[1], 0.0) and res[7:] == (0.0, 0.0, 0.0)
+        assert np.array_equal(hist, np.arange(HISTORY3_COLUMNS) + 1.0)
 
 
 def _held(delta: float, n: np.ndarray, u_t: np.ndarray, dt: float, hist: np.ndarray,
