@@ -23,7 +23,10 @@ surface point c + R_G n; the reaction there, -F, and its moment about the centre
 (R_G n) x (-F), go to the element's 12 DOF through the same shape functions
 (work-consistent): a tangential force both bends and twists the tube.
 
-Numpy functions here are set-up; the ``@njit`` ones are hot-path, unit-free and pure.
+Numpy functions here are set-up; the ``@njit`` ones are hot-path, unit-free and pure. Only
+the small private helpers are inlined at numba's IR level: inlining the public ones too
+made the cold compile of ``tube_contact`` 9.1 s instead of 6.2 s (measured); whether the
+level's step wants them inlined is for its own timing.
 """
 
 from __future__ import annotations
@@ -58,7 +61,7 @@ def straight_tube_hertz(radius: float, tube_radius: float, e_star: float) -> flo
     return 4.0 / 3.0 * e_star * math.sqrt(equivalent_radius(a_curv, b_curv))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def element_dofs(e, u, elem_nodes, elem, q):
     """q (12,) <- element e's local DOF from the nodal-frame ``u`` (6 per node)."""
     row = elem[e]
@@ -112,7 +115,7 @@ def _local_curve(xi, length, q, with_reference):
     return pos, tan, curv
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def centre_line(e, xi, elem, q):
     """The deformed centre line of element e at xi (element-local DOF ``q``), global: its
     position, d/dxi and d2/dxi2."""
@@ -131,14 +134,14 @@ def _local_rotation(xi, length, q) -> Vec3:
     return ((1.0 - xi) * q[3] + xi * q[9], ty, tz)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def section_rotation(e, xi, elem, q) -> Vec3:
     """The section's small rotation at xi, global (twist and both bending rotations)."""
     row = elem[e]
     return _to_global(row, _local_rotation(xi, row[E3_L], q))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def centre_velocity(e, xi, elem, qv):
     """The centre line's velocity and the section's rotation rate at (e, xi), global, from
     the element-local rates ``qv`` (the same shape functions at fixed xi)."""
@@ -147,7 +150,7 @@ def centre_velocity(e, xi, elem, qv):
     return _to_global(row, vel), _to_global(row, _local_rotation(xi, row[E3_L], qv))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def closest_point(e0, xi0, first, last, s, u, elem_nodes, elem, q):
     """Closest point to ``s`` on the deformed centre line of one tube (elements
     ``first``..``last-1``): core.guide_contact.closest_point in 3-D. Newton on the squared
@@ -201,7 +204,7 @@ def closest_point(e0, xi0, first, last, s, u, elem_nodes, elem, q):
     return e, xi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def element_load(e, xi, force, moment, elem, out):
     """out (12,) <- the element-local generalised forces of a point force and moment
     (global 3-vectors) on the centre line at (e, xi): N^T, the transpose of the shape
@@ -225,7 +228,7 @@ def element_load(e, xi, force, moment, elem, out):
     out[10] = -length * h4 * f[2] + d4 * m[1]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def spread_load(e, xi, force, moment, elem_nodes, elem, p, fg):
     """fg += T^T N^T (force, moment): a point load at (e, xi) onto the nodal-frame loads;
     ``p`` (12,) is scratch."""

@@ -10,9 +10,11 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from granchain.core import beam, beam3d, guide_contact
+from granchain.core import beam, beam3d, dem2d, guide_contact
+from granchain.core.by_contact import SPLIT_BEAD_GUIDE
 from granchain.core.contact import hertz_normal
 from granchain.core.contact3d import HISTORY3_COLUMNS
+from granchain.core.structs import POWER_ALL_ENTRIES, TANGENTIAL_COLUMNS
 from granchain.core.tube_contact import (
     centre_line,
     centre_velocity,
@@ -193,9 +195,10 @@ def test_in_the_bending_plane_it_is_the_2d_guide_contact():
     """issue 26 item 1: a tube in the plane z = 0 (element y in the plane, z = e_z) with its
     DOF restricted to (u, v, theta_z) and a sphere in the plane: the element and xi of
     core.guide_contact.closest_point, its contact point and rates (curve_velocity), the
-    overlap, normal and f_n, and the nodal loads of dem2d's spread_point_load (the reaction
-    and the moment -R_G f_t) equal the 3-D ones to round-off, for the same Hertz A; every
-    out-of-plane load is exactly 0."""
+    overlap, normal, f_n, and the force and torque of dem2d's _pair_contact on the bead,
+    and the nodal loads of spread_point_load (the reaction and the moment -R_G f_t, as
+    dem2d_forces spreads them) equal the 3-D ones to round-off, for the same Hertz A and
+    tangential law; every out-of-plane load is exactly 0."""
     rng = np.random.default_rng(3)
     beta = 0.7
     ax = np.array([math.cos(beta), math.sin(beta), 0.0])
@@ -236,14 +239,22 @@ def test_in_the_bending_plane_it_is_the_2d_guide_contact():
         cv, rot = centre_velocity(e, xi, tube.elem, q)
         assert np.abs(np.array(cv) - [cvx, cvy, 0.0]).max() < 1e-14
         assert np.abs(np.array(rot) - [0.0, 0.0, rate]).max() < 1e-14
-        ddot = -((v[0] - cvx) * n[0] + (v[1] - cvy) * n[1])
-        assert abs(fn - hertz_normal(R + RG - d2, ddot, A_COEF, 0.0)[0]) <= 1e-14 * fn
-        t = np.array([-n[1], n[0], 0.0])
-        f_t = float(force @ t)
-        assert abs(force @ n - fn) < 1e-14 * fn and abs(f_t) > 0.05 * fn
+        # dem2d's bead-guide contact (tube_cos 1): its normal force and _pair_contact
+        rvx, rvy = v[0] - cvx, v[1] - cvy
+        ddot = dem2d._closing_rate(rvx, rvy, n[0], n[1])
+        fn2, fel2 = hertz_normal(R + RG - d2, ddot, A_COEF, 0.0)
+        assert abs(fn - fn2) <= 1e-14 * fn
+        spin = R * 2.0 + RG * rate
+        tan = np.zeros((1, TANGENTIAL_COLUMNS))
+        fb, tb, pw = np.zeros((1, 2)), np.zeros(1), np.zeros(POWER_ALL_ENTRIES)
+        _fn, fx, fy, ft = dem2d._pair_contact(
+            0, R + RG - d2, ddot, fn2, fel2, n[0], n[1], rvx, rvy, spin, rvx, rvy, spin, 1e-3,
+            R, 50.0, 0.0, 0.5, True, True, tan, 0, fb, tb, pw, SPLIT_BEAD_GUIDE)
+        assert np.abs(force - [fx, fy, 0.0]).max() <= 1e-14 * fn and abs(ft) > 0.05 * fn
+        assert abs(out[5][2] - tb[0]) <= 1e-14 * R * fn  # the torque on the bead
         fg2 = np.zeros(3 * (n_el + 1))
-        guide_contact.spread_point_load(e2, xi2, -force[0], -force[1], -RG * f_t,
-                                        frame.elem_nodes, frame.elem, fg2)
+        guide_contact.spread_point_load(e2, xi2, -fx, -fy, -RG * ft, frame.elem_nodes,
+                                        frame.elem, fg2)
         scale = np.abs(fg2).max()
         for a, b in ((0, 0), (1, 1), (2, 5)):
             assert np.abs(fg3[b::6] - fg2[a::3]).max() <= 1e-14 * scale
