@@ -293,3 +293,36 @@ def test_the_straight_tube_hertz_coefficient_is_johnsons_ellipse():
     e_star = 0.582e9
     a = straight_tube_hertz(9.53e-3, 6.35e-3, e_star)
     assert abs((3 * a / (4 * e_star)) ** 2 / 9.53e-3 - 0.654625) < 5e-7
+
+
+def test_at_a_kink_the_search_stops_on_the_node_and_beyond_an_end_on_the_end_point():
+    """issue 26 item 1: two straight elements meeting at an angle (a polygon tube, DOF at
+    rest): a centre on the outside of the kink, where both elements point at their shared
+    node, gets the node (from either side's element); a centre beyond the tube's end gets
+    the end point (xi = 1 on the last element) and the overlap R + R_G - |s - end|."""
+    a = _tube((0.0, 1.0, 0.0), start=(0.0, 0.0, 0.0), elements=1, length=0.5,
+              nodal_frames=True)
+    b = _tube((0.6, 0.8, 0.0), start=(0.0, 0.5, 0.0), elements=1, length=0.5,
+              nodal_frames=True)
+    elem = np.vstack([a.elem, b.elem])
+    elem_nodes = np.array([[0, 1], [1, 2]], dtype=np.int64)
+    u = np.zeros(18)
+    q = np.zeros(12)
+    node = np.array([0.0, 0.5, 0.0])
+    outside = node + 0.45 * np.array([-0.949, 0.316, 0.0])  # between the two normals
+    for e0, xi0 in ((0, 0.2), (1, 0.8)):
+        e, xi = closest_point(e0, xi0, 0, 2, outside, u, elem_nodes, elem, q)
+        pos = np.array(centre_line(e, xi, elem, q)[0])
+        assert np.abs(pos - node).max() < 1e-15
+    end = np.array([0.3, 0.9, 0.0])
+    beyond = end + 0.48 * np.array([0.6, 0.8, 0.0]) + 0.01 * np.array([0.0, 0.0, 1.0])
+    fg = np.zeros(18)
+    out = tube_contact(tuple(beyond), (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, R, 0,
+                       0.5, 0, 2, u, u, u, elem_nodes, elem, RG, A_COEF, 0.0, 50.0, 0.0, 0.5,
+                       False, True, 1e-3, np.zeros(HISTORY3_COLUMNS), np.zeros(12),
+                       np.zeros(12), fg)
+    assert out[0] == 1 and out[1] == 1.0
+    assert abs(out[2] - (R + RG - np.linalg.norm(beyond - end))) < 1e-15
+    # all of it on the end node (its DOF in the element's axes: nodal frames), no moment
+    assert np.abs(fg[:12]).max() == 0.0 and np.abs(fg[15:]).max() == 0.0
+    assert np.abs(fg[12:15] + b.axes @ np.array(out[4])).max() < 1e-15
