@@ -30,9 +30,9 @@ SECTION = beam3d.circular_section(1e-2, 1e-5)
 
 
 def _tube(axis, reference=None, start=(0.0, 0.0, 0.0), elements=3, length=1.2,
-          nodal_frames=False) -> beam3d.Tube:
+          nodal_frames=False, section=SECTION, density=1.0) -> beam3d.Tube:
     return beam3d.build_tube(np.asarray(start, float), np.asarray(axis, float), length,
-                             elements, 1.0, 0.3, SECTION, 1.0, reference=reference,
+                             elements, 1.0, 0.3, section, density, reference=reference,
                              nodal_frames=nodal_frames)
 
 
@@ -326,3 +326,66 @@ def test_at_a_kink_the_search_stops_on_the_node_and_beyond_an_end_on_the_end_poi
     # all of it on the end node (its DOF in the element's axes: nodal frames), no moment
     assert np.abs(fg[:12]).max() == 0.0 and np.abs(fg[15:]).max() == 0.0
     assert np.abs(fg[12:15] + b.axes @ np.array(out[4])).max() < 1e-15
+
+
+def _bounce_energy_error(dt: float) -> tuple[float, float]:
+    """A bead (mass 0.01) thrown obliquely at a clamped-clamped skew tube (4 elements, HRZ
+    mass, nodal frames: a diagonal M), elastic Hertz, no friction, velocity Verlet with
+    beam3d.internal_force: the largest relative deviation of the total energy over the
+    bounce and the tube's share of the energy at the end."""
+    # EI and rho A 100 times SECTION's: the same frequencies, the tube's bend under the
+    # bead far from concentric with it (a bend radius near R + R_G makes the distance flat
+    # along the tube, where the search's Gauss-Newton fallback may stop short; section 15.5)
+    tube = _tube((0.3, 1.0, -0.4), reference=(1.0, 0.0, 0.0), elements=4, length=1.0,
+                 nodal_frames=True, section=beam3d.circular_section(1e-2, 1e-3),
+                 density=100.0)
+    free = np.ones(tube.n_dof, dtype=bool)
+    free[:6] = free[-6:] = False
+    inv_m = np.where(free, 1.0 / np.where(free, tube.mass.diagonal(), 1.0), 0.0)
+    mass = 0.01
+    ax, across = tube.axes[0], tube.axes[1] + 0.5 * tube.axes[2]
+    across /= np.linalg.norm(across)
+    s = _near_point(tube, 0.45, across, R + RG + 0.01)
+    v = -0.05 * across + 0.02 * ax
+    u = np.zeros(tube.n_dof)
+    uv = np.zeros(tube.n_dof)
+
+    def forces(s, u):
+        fg = np.zeros(tube.n_dof)
+        out = tube_contact(tuple(s), (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, R, 1,
+                           0.5, 0, 4, u, uv, uv, tube.elem_nodes, tube.elem, RG, A_COEF, 0.0,
+                           0.0, 0.0, 0.0, False, True, dt, np.zeros(HISTORY3_COLUMNS),
+                           np.zeros(12), np.zeros(12), fg)
+        beam3d.internal_force(u, tube.elem_nodes, tube.elem, fg)
+        return np.array(out[4]), fg, 0.4 * A_COEF * max(out[2], 0.0) ** 2.5
+
+    def energy(s, v, u, uv, contact):
+        tube_e = 0.5 * uv @ (tube.mass @ uv) + 0.5 * u @ (tube.stiffness @ u)
+        return 0.5 * mass * v @ v + contact + tube_e, tube_e
+
+    fb, fg, contact = forces(s, u)
+    e0 = energy(s, v, u, uv, contact)[0]
+    worst = 0.0
+    for _ in range(int(round(2.5 / dt))):
+        v = v + 0.5 * dt * fb / mass
+        uv = uv + 0.5 * dt * inv_m * fg
+        s = s + dt * v
+        u = u + dt * uv
+        fb, fg, contact = forces(s, u)
+        v = v + 0.5 * dt * fb / mass
+        uv = uv + 0.5 * dt * inv_m * fg
+        total, tube_e = energy(s, v, u, uv, contact)
+        worst = max(worst, abs(total - e0) / e0)
+    assert contact == 0.0  # the bead has left the tube
+    return worst, tube_e / e0
+
+
+def test_a_bead_bouncing_off_a_flexible_tube_keeps_the_energy_to_second_order():
+    """issue 26 item 1: with beam3d's own stiffness and HRZ mass, a bead's oblique bounce on a
+    clamped-clamped skew tube (elastic Hertz, no friction) keeps the total energy to the
+    integrator's order: the largest deviation over the bounce falls by 4 (3.5-4.5) as dt
+    halves and stays below 1e-3, and the tube keeps a share of it (the coupling acts)."""
+    coarse, tube_share = _bounce_energy_error(0.004)
+    fine, _ = _bounce_energy_error(0.002)
+    assert coarse < 1e-3 and 3.5 < coarse / fine < 4.5
+    assert tube_share > 0.01
