@@ -161,8 +161,10 @@ def closest_point(e0, xi0, first, last, s, u, elem_nodes, elem, q):
     e = e0
     xi = xi0
     came_from = -1
+    loaded = e
     for walk in range(last - first + 1):
         element_dofs(e, u, elem_nodes, elem, q)
+        loaded = e
         row = elem[e]
         length = row[E3_L]
         p = _to_axes(row, (s[0] - row[E3_X1], s[1] - row[E3_X1 + 1], s[2] - row[E3_X1 + 2]))
@@ -200,7 +202,8 @@ def closest_point(e0, xi0, first, last, s, u, elem_nodes, elem, q):
         xi = 0.0
     elif xi > 1.0:
         xi = 1.0
-    element_dofs(e, u, elem_nodes, elem, q)  # the walk may have stopped on a neighbour
+    if loaded != e:  # the walk ran out of elements after stepping to a neighbour
+        element_dofs(e, u, elem_nodes, elem, q)
     return e, xi
 
 
