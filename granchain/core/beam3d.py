@@ -1,6 +1,8 @@
-"""3-D Euler-Bernoulli frame elements and a straight tube of them (docs/model.md section
-15.2; issue 26 item 1). A building block of the future dem3d-fe level: nothing uses it yet,
-and dem-fe keeps core.beam's 2-D element.
+"""3-D Euler-Bernoulli frame elements and a tube of them, straight (docs/model.md section
+15.2) or along a curved reference centre line (section 15.6: build_curved_tube,
+tube_from_line; core.beam's nodal frames and curved Hermite reference in 3-D); issue 26
+item 1. A building block of the future dem3d-fe level: nothing uses it yet, and dem-fe
+keeps core.beam's 2-D element.
 
 Conventions follow core.beam: SI floats in, arrays out, no units; element properties in a
 float table ``elem`` (columns E3_*); element matrices in *nodal-frame* DOF, so the end
@@ -21,23 +23,31 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 from scipy import sparse
+
+if TYPE_CHECKING:  # geometry3d imports this module: the type only
+    from granchain.geometry3d import TubeLine
 
 # Columns of the float element table ``elem``: node 1's position, the length, the element
 # axes' direction cosines (row-major, rows = x, y, z axes in global coordinates), the
 # section stiffnesses and masses per length, the stiffnesses divided once by L or L^3 (as
 # core.beam's E_EA_L, E_EI_L3: for a kernel working in element axes), and from E3_T1, E3_T2
 # on the 3x3 rotations (row-major) from node 1's and node 2's frame to the element axes
-# (R Q_n^T; core.beam's E_RC1..E_RS2): local = T_n nodal, for translations and rotations.
+# (R Q_n^T; core.beam's E_RC1..E_RS2): local = T_n nodal, for translations and rotations;
+# from E3_SY1 the curved reference's slopes in the chord axes at node 1 and node 2, dy/dx
+# and dz/dx of the nodal tangent (core.beam's E_SL1, E_SL2 in both bending planes; zero on
+# a straight tube: section 15.6).
 (E3_X1, E3_Y1, E3_Z1, E3_L, E3_R00, E3_R01, E3_R02, E3_R10, E3_R11, E3_R12, E3_R20, E3_R21,
  E3_R22, E3_EA, E3_GJ, E3_EIY, E3_EIZ, E3_RHO_A, E3_RHO_JP, E3_EA_L, E3_GJ_L, E3_EIY_L3,
  E3_EIZ_L3) = range(23)
 E3_T1 = 23
 E3_T2 = 32
-N_ELEM3_COLS = 41
+E3_SY1, E3_SZ1, E3_SY2, E3_SZ2 = 41, 42, 43, 44
+N_ELEM3_COLS = 45
 
 DOF_PER_NODE = 6
 # End conditions by name, as DOF indices of a node's frame (axial along the tube):
@@ -175,7 +185,8 @@ def block_rotation(r: np.ndarray) -> np.ndarray:
 
 @dataclass
 class Tube:
-    """A straight 3-D tube of frame elements, ready for eigen problems and for a kernel.
+    """A 3-D tube of frame elements (build_tube: straight; build_curved_tube: curved),
+    ready for eigen problems and for a kernel.
 
     Node DOF are in each node's frame ``node_frames[n]`` (rows = its axes in global
     coordinates): the tube's axes (nodal frames, core.beam's convention) or, with
@@ -184,8 +195,8 @@ class Tube:
     """
 
     nodes: np.ndarray  # (n_nodes, 3) reference positions
-    axes: np.ndarray  # (3, 3) the tube's axes (direction_cosines)
-    node_frames: np.ndarray  # (n_nodes, 3, 3)
+    axes: np.ndarray  # (3, 3) the tube's axes (direction_cosines); curved: node 0's frame
+    node_frames: np.ndarray  # (n_nodes, 3, 3) rows: a node's axes in global coordinates
     elem_nodes: np.ndarray  # (n_el, 2) int
     elem: np.ndarray  # (n_el, N_ELEM3_COLS) float table
     element_stiffness: np.ndarray  # (n_el, 12, 12) in nodal-frame DOF
@@ -276,15 +287,24 @@ def build_tube(
         # a node in the tube's axes: T_n = I exactly, so a lumped matrix stays diagonal
         t1, t2 = (np.eye(3) if np.array_equal(q, re) else re @ q.T
                   for q in (frames[e], frames[e + 1]))
-        t = np.zeros((12, 12))
-        for k, q in enumerate((t1, t1, t2, t2)):
-            t[3 * k:3 * k + 3, 3 * k:3 * k + 3] = q
+        t = block_rotation_pair(t1, t2)
         kl = stiffness_local(ea, gj, eiy, eiz, le)
         ml = (mass_lumped_local if lumped else mass_consistent_local)(rho_a, rho_jp, le)
         kes.append(t.T @ kl @ t)
         mes.append(t.T @ ml @ t)
         rows.append([*x1, le, *re.ravel(), ea, gj, eiy, eiz, rho_a, rho_jp, ea / le,
-                     gj / le, eiy / le**3, eiz / le**3, *t1.ravel(), *t2.ravel()])
+                     gj / le, eiy / le**3, eiz / le**3, *t1.ravel(), *t2.ravel(), 0.0, 0.0,
+                     0.0, 0.0])
+    return _finish_tube(nodes, r, frames, rows, kes, mes, lumped, bottom_fixed, top_fixed)
+
+
+def _finish_tube(nodes: np.ndarray, axes: np.ndarray, frames: np.ndarray, rows: list,
+                 kes: list, mes: list, lumped: bool, bottom_fixed: tuple[str, ...],
+                 top_fixed: tuple[str, ...]) -> Tube:
+    """Assemble a line of elements (node e to node e + 1) into a Tube; the end conditions
+    in the end nodes' frames."""
+    n_nodes = nodes.shape[0]
+    elements = n_nodes - 1
     elem_nodes = np.column_stack([np.arange(elements), np.arange(1, n_nodes)]).astype(np.int64)
     k_el, m_el = np.array(kes), np.array(mes)
     n_dof = DOF_PER_NODE * n_nodes
@@ -295,7 +315,7 @@ def build_tube(
     for node, names in ((0, bottom_fixed), (n_nodes - 1, top_fixed)):
         for d in end_dofs(names):
             free[DOF_PER_NODE * node + d] = False
-    return Tube(nodes=nodes, axes=r, node_frames=frames, elem_nodes=elem_nodes,
+    return Tube(nodes=nodes, axes=axes, node_frames=frames, elem_nodes=elem_nodes,
                 elem=np.array(rows), element_stiffness=k_el, element_mass=m_el,
                 stiffness=_assemble(k_el, r_idx, c_idx, n_dof),
                 mass=_assemble(m_el, r_idx, c_idx, n_dof), free=free, lumped=lumped)
@@ -304,6 +324,117 @@ def build_tube(
 def _assemble(ae: np.ndarray, rows: np.ndarray, cols: np.ndarray, n: int
               ) -> sparse.csr_matrix:
     return sparse.coo_matrix((ae.ravel(), (rows, cols)), shape=(n, n)).tocsr()
+
+
+def build_curved_tube(
+    nodes: np.ndarray,
+    frames: np.ndarray,
+    youngs_modulus: float,
+    poisson_ratio: float,
+    section: Section,
+    density: float,
+    lumped: bool = True,
+    element_axes: np.ndarray | None = None,
+    bottom_fixed: tuple[str, ...] = (),
+    top_fixed: tuple[str, ...] = (),
+) -> Tube:
+    """A tube along a curved reference centre line (docs/model.md section 15.6): nodes
+    (n, 3) and their frames (n, 3, 3; rows: the tangent, the section's reference vector,
+    their cross product), the 3-D twin of core.beam.build_frame's nodal frames and curved
+    Hermite reference.
+
+    Element e runs along its chord; its axes are ``element_axes[e]`` (x along the chord;
+    None: y the mean of the two nodes' reference vectors made perpendicular to it), so the
+    section's orientation follows the nodal frames. Its reference centre line is the cubic
+    Hermite interpolant of the nodal positions and tangents: in the chord axes the slopes
+    dy/dx, dz/dx of each node's tangent (columns E3_SY1..E3_SZ2). The stiffness is the
+    straight element's in the chord axes (the shallow-element approximation, as core.beam),
+    rotated into the nodal frames by T_n = R_e Q_n^T; a lumped mass stays diagonal in the
+    nodal frames (each node's twist inertia about its own tangent), as core.beam keeps the
+    HRZ diagonal. End conditions are END_DOFS names in the end nodes' frames.
+    """
+    nodes = np.asarray(nodes, float)
+    frames = np.asarray(frames, float)
+    n_nodes = nodes.shape[0]
+    if n_nodes < 2 or frames.shape != (n_nodes, 3, 3):
+        raise ValueError(f"curved tube: expected n >= 2 nodes (n, 3) and their frames "
+                         f"(n, 3, 3), got {nodes.shape} and {frames.shape}")
+    e_mod, g_mod = youngs_modulus, shear_modulus(youngs_modulus, poisson_ratio)
+    ea, gj = e_mod * section.area, g_mod * section.torsion_constant
+    eiy, eiz = e_mod * section.second_moment_y, e_mod * section.second_moment_z
+    rho_a, rho_jp = density * section.area, density * section.polar_moment
+    kes, mes, rows = [], [], []
+    for e in range(n_nodes - 1):
+        chord = nodes[e + 1] - nodes[e]
+        le = float(np.linalg.norm(chord))
+        if element_axes is None:
+            re = direction_cosines(chord, frames[e, 1] + frames[e + 1, 1])
+        else:
+            re = np.asarray(element_axes[e], float)
+        t1, t2 = re @ frames[e].T, re @ frames[e + 1].T
+        slopes = []
+        for tn in (t1, t2):  # the node's tangent in the chord axes: column 0 of T_n
+            if tn[0, 0] <= 0.0:
+                raise ValueError(f"curved tube: node tangents turn by 90 deg or more from "
+                                 f"element {e}'s chord: expected a finer mesh")
+            slopes += [tn[1, 0] / tn[0, 0], tn[2, 0] / tn[0, 0]]
+        t = block_rotation_pair(t1, t2)
+        kl = stiffness_local(ea, gj, eiy, eiz, le)
+        kes.append(t.T @ kl @ t)
+        mes.append(mass_lumped_local(rho_a, rho_jp, le) if lumped
+                   else t.T @ mass_consistent_local(rho_a, rho_jp, le) @ t)
+        rows.append([*nodes[e], le, *re.ravel(), ea, gj, eiy, eiz, rho_a, rho_jp, ea / le,
+                     gj / le, eiy / le**3, eiz / le**3, *t1.ravel(), *t2.ravel(), *slopes])
+    return _finish_tube(nodes, frames[0].copy(), frames.copy(), rows, kes, mes, lumped,
+                        bottom_fixed, top_fixed)
+
+
+def tube_from_line(line: TubeLine, youngs_modulus: float, poisson_ratio: float,
+                   section: Section, density: float, lumped: bool = True,
+                   bottom_fixed: tuple[str, ...] = (), top_fixed: tuple[str, ...] = ()
+                   ) -> Tube:
+    """One of geometry3d's holder tubes as a curved tube: its nodes, nodal frames and
+    element axes (TubeLine.element_frames: the nodes' frames turned about the bending
+    plane's normal onto the chords)."""
+    return build_curved_tube(line.nodes, line.frames, youngs_modulus, poisson_ratio,
+                             section, density, lumped=lumped,
+                             element_axes=line.element_frames(), bottom_fixed=bottom_fixed,
+                             top_fixed=top_fixed)
+
+
+def block_rotation_pair(t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
+    """12x12 blockdiag(t1, t1, t2, t2): node 1's and node 2's translations and rotations."""
+    t = np.zeros((12, 12))
+    for k, q in enumerate((t1, t1, t2, t2)):
+        t[3 * k:3 * k + 3, 3 * k:3 * k + 3] = q
+    return t
+
+
+def reference_point(elem: np.ndarray, e: int, xi: float) -> tuple[np.ndarray, np.ndarray]:
+    """The reference centre line of element e at xi (global) and its unit tangent: the
+    cubic Hermite interpolant of the nodes' positions and tangents (section 15.6)."""
+    row = elem[e]
+    length = row[E3_L]
+    r = row[E3_R00:E3_R22 + 1].reshape(3, 3)
+    x2, x3 = xi * xi, xi * xi * xi
+    h2, h4 = xi - 2 * x2 + x3, x3 - x2
+    d2, d4 = 1 - 4 * xi + 3 * x2, 3 * x2 - 2 * xi
+    local = np.array([xi * length, length * (h2 * row[E3_SY1] + h4 * row[E3_SY2]),
+                      length * (h2 * row[E3_SZ1] + h4 * row[E3_SZ2])])
+    tan = np.array([length, length * (d2 * row[E3_SY1] + d4 * row[E3_SY2]),
+                    length * (d2 * row[E3_SZ1] + d4 * row[E3_SZ2])])
+    return row[E3_X1:E3_Z1 + 1] + r.T @ local, r.T @ tan / np.linalg.norm(tan)
+
+
+def reference_frame(tube: Tube, e: int, xi: float) -> np.ndarray:
+    """The section's reference axes at (e, xi), rows as a node's frame: x the reference
+    centre line's tangent, y the linear blend of the two nodes' reference vectors made
+    perpendicular to it, so it is the nodal frame at either node (a circular section's
+    stiffness does not depend on it; a non-circular one's bending planes do)."""
+    _point, tan = reference_point(tube.elem, e, xi)
+    n1, n2 = tube.elem_nodes[e]
+    ref = (1.0 - xi) * tube.node_frames[n1, 1] + xi * tube.node_frames[n2, 1]
+    return direction_cosines(tan, ref)
 
 
 # --- hot path ------------------------------------------------------------------------------

@@ -11,9 +11,12 @@ to node 2, y, z across), from its 12 element-local DOF q = (u, v, w, tx, ty, tz)
 
 and the section's rotation (small, as the frame's) theta = ((1 - xi) tx1 + xi tx2, -z'/L,
 y'/L), ' = d/dxi: the twist is linear, as the torsion element's. Global = node 1 + R^T local
-(R the element table's direction cosines). beam3d's elements are straight, so the reference
-centre line is the chord (core.beam's curved Hermite reference, E_SL1/E_SL2, has no 3-D
-counterpart yet).
+(R the element table's direction cosines). On a curved tube (beam3d.build_curved_tube,
+section 15.6) the reference slopes of the nodal tangents in the chord axes, sy_n = dy/dx,
+sz_n = dz/dx (columns E3_SY1..E3_SZ2, zero on a straight tube), join the rotations as
+core.guide_contact's E_SL1, E_SL2 do in 2-D: L tz_n -> L (sy_n + tz_n) in y and
+-L ty_n -> L (sz_n - ty_n) in z, so the centre line is the cubic Hermite reference plus the
+Hermite displacement, and a bead at rest sees no chord facets.
 
 The bead's contact point is the closest point of that curve to its centre (Newton on the
 squared distance, warm-started, walking to neighbour elements: core.guide_contact's search).
@@ -39,6 +42,10 @@ from granchain.core.beam import hermite
 from granchain.core.beam3d import (
     E3_L,
     E3_R00,
+    E3_SY1,
+    E3_SY2,
+    E3_SZ1,
+    E3_SZ2,
     E3_T1,
     E3_T2,
     E3_X1,
@@ -92,14 +99,21 @@ def _to_axes(row, a: Vec3) -> Vec3:
 
 
 @njit(cache=True, inline="always")
-def _local_curve(xi, length, q, with_reference):
-    """The centre line's local (x, y, z) at xi, d/dxi and d2/dxi2 (module docstring);
-    ``with_reference`` False: the displacement part alone (a velocity from rates q)."""
+def _local_curve(xi, row, q, with_reference):
+    """The centre line's local (x, y, z) at xi, d/dxi and d2/dxi2 (module docstring) of
+    the element table ``row``; ``with_reference`` False: the displacement part alone (a
+    velocity from rates q)."""
+    length = row[E3_L]
     h1, h2, h3, h4, d1, d2, d3, d4 = hermite(xi)
     a1 = length * q[5]
     a2 = length * q[11]
     b1 = -length * q[4]  # theta_y = -dw/dx
     b2 = -length * q[10]
+    if with_reference:  # the curved reference's nodal slopes (zero on a straight tube)
+        a1 += length * row[E3_SY1]
+        a2 += length * row[E3_SY2]
+        b1 += length * row[E3_SZ1]
+        b2 += length * row[E3_SZ2]
     x0 = xi * length if with_reference else 0.0
     xp = q[6] - q[0] + (length if with_reference else 0.0)
     pos = (x0 + (1.0 - xi) * q[0] + xi * q[6],
@@ -120,7 +134,7 @@ def centre_line(e, xi, elem, q):
     """The deformed centre line of element e at xi (element-local DOF ``q``), global: its
     position, d/dxi and d2/dxi2."""
     row = elem[e]
-    pos, tan, curv = _local_curve(xi, row[E3_L], q, True)
+    pos, tan, curv = _local_curve(xi, row, q, True)
     g = _to_global(row, pos)
     return ((row[E3_X1] + g[0], row[E3_X1 + 1] + g[1], row[E3_X1 + 2] + g[2]),
             _to_global(row, tan), _to_global(row, curv))
@@ -146,7 +160,7 @@ def centre_velocity(e, xi, elem, qv):
     """The centre line's velocity and the section's rotation rate at (e, xi), global, from
     the element-local rates ``qv`` (the same shape functions at fixed xi)."""
     row = elem[e]
-    vel, _tan, _curv = _local_curve(xi, row[E3_L], qv, False)
+    vel, _tan, _curv = _local_curve(xi, row, qv, False)
     return _to_global(row, vel), _to_global(row, _local_rotation(xi, row[E3_L], qv))
 
 
@@ -171,7 +185,7 @@ def closest_point(e0, xi0, first, last, s, u, elem_nodes, elem, q):
         if walk > 0:  # a new element: start from the projection on its chord
             xi = min(1.0, max(0.0, (p[0] - q[0]) / (length + q[6] - q[0])))
         for _it in range(8):
-            pos, tan, curv = _local_curve(xi, length, q, True)
+            pos, tan, curv = _local_curve(xi, row, q, True)
             r0 = pos[0] - p[0]
             r1 = pos[1] - p[1]
             r2 = pos[2] - p[2]
