@@ -288,3 +288,30 @@ def test_the_section_frame_is_the_nodal_frame_at_the_nodes_and_refusals_are_one_
                             "0's chord: expected a finer mesh")
     else:
         raise AssertionError("not refused")
+
+
+def test_the_curved_tubes_mass_carries_its_whole_mass_and_lumped_stays_diagonal():
+    """issue 26 item 1: a curved tube at 45 deg (10 elements): a rigid translation a
+    (nodal DOF Q_n a) has a^T M a = rho A (sum of the chords) |a|^2 for the consistent and
+    the lumped mass (1e-13), the lumped M is diagonal in the nodal frames (section 15.6:
+    each node's twist inertia about its own tangent), and a bottom clamp and a top
+    [lateral] fix exactly the end nodes' DOF of their own (tilted) frames."""
+    holder = _holder(10)
+    line = holder.tubes[3]
+    a = np.array([0.3, -1.2, 0.7])
+    for lumped in (True, False):
+        tube = _tube(line, lumped=lumped, bottom_fixed=("axial", "lateral", "rotation",
+                                                        "torsion"), top_fixed=("lateral",))
+        u = _rigid_dofs(tube, a, np.zeros(3), np.zeros(3))
+        total = RHO * AREA * float(tube.elem[:, beam3d.E3_L].sum())
+        assert abs(u @ (tube.mass @ u) - total * (a @ a)) < 1e-13 * total * (a @ a)
+        if lumped:
+            off = tube.mass - beam3d.sparse.diags(tube.mass.diagonal())
+            assert abs(off).max() == 0.0
+        fixed = np.flatnonzero(~tube.free)
+        top = 6 * (tube.nodes.shape[0] - 1)
+        assert fixed.tolist() == [0, 1, 2, 3, 4, 5, top + 1, top + 2]
+    # the top's free u is along its own tilted tangent (the sine's end slope), not global y
+    assert np.abs(tube.node_frames[-1] - line.frames[-1]).max() == 0.0
+    assert np.abs(tube.node_frames[-1, 0] - line.tangents[-1]).max() < 1e-15
+    assert abs(line.tangents[-1, 0]) > 0.2
