@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from granchain import geometry
-from granchain.core.beam3d import direction_cosines
+from granchain.core.beam3d import Section, Tube, build_curved_tube, direction_cosines
 
 Mode = int | Callable[[np.ndarray], np.ndarray]  # k (sin(k pi u)) or shape(u), u = s / H
 
@@ -203,3 +203,16 @@ def build_holder(shape: str, offset: float, count: int, radius: geometry.Radii,
     return Holder3D(shape=shape, offset=offset, height=h, top=flat.top, bottom=bottom,
                     reach=reach, plane_reach=plane_reach, tube_angle=tube_angle, bead_s=s,
                     beads=beads, tubes=tubes)
+
+
+def tube_from_line(line: TubeLine, youngs_modulus: float, poisson_ratio: float,
+                   section: Section, density: float, lumped: bool = True,
+                   bottom_fixed: tuple[str, ...] = (), top_fixed: tuple[str, ...] = ()
+                   ) -> Tube:
+    """One of geometry3d's holder tubes as a curved tube: its nodes, nodal frames and
+    element axes (TubeLine.element_frames: the nodes' frames turned about the bending
+    plane's normal onto the chords)."""
+    return build_curved_tube(line.nodes, line.frames, youngs_modulus, poisson_ratio,
+                             section, density, lumped=lumped,
+                             element_axes=line.element_frames(), bottom_fixed=bottom_fixed,
+                             top_fixed=top_fixed)

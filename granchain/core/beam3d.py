@@ -1,8 +1,8 @@
 """3-D Euler-Bernoulli frame elements and a tube of them, straight (docs/model.md section
-15.2) or along a curved reference centre line (section 15.6: build_curved_tube,
-tube_from_line; core.beam's nodal frames and curved Hermite reference in 3-D); issue 26
-item 1. A building block of the future dem3d-fe level: nothing uses it yet, and dem-fe
-keeps core.beam's 2-D element.
+15.2) or along a curved reference centre line (section 15.6: build_curved_tube, and
+geometry3d.tube_from_line for a holder's tube; core.beam's nodal frames and curved Hermite
+reference in 3-D); issue 26 item 1. A building block of the future dem3d-fe level: nothing
+uses it yet, and dem-fe keeps core.beam's 2-D element.
 
 Conventions follow core.beam: SI floats in, arrays out, no units; element properties in a
 float table ``elem`` (columns E3_*); element matrices in *nodal-frame* DOF, so the end
@@ -23,14 +23,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 from scipy import sparse
-
-if TYPE_CHECKING:  # geometry3d imports this module: the type only
-    from granchain.geometry3d import TubeLine
 
 # Columns of the float element table ``elem``: node 1's position, the length, the element
 # axes' direction cosines (row-major, rows = x, y, z axes in global coordinates), the
@@ -387,19 +383,6 @@ def build_curved_tube(
                      gj / le, eiy / le**3, eiz / le**3, *t1.ravel(), *t2.ravel(), *slopes])
     return _finish_tube(nodes, frames[0].copy(), frames.copy(), rows, kes, mes, lumped,
                         bottom_fixed, top_fixed)
-
-
-def tube_from_line(line: TubeLine, youngs_modulus: float, poisson_ratio: float,
-                   section: Section, density: float, lumped: bool = True,
-                   bottom_fixed: tuple[str, ...] = (), top_fixed: tuple[str, ...] = ()
-                   ) -> Tube:
-    """One of geometry3d's holder tubes as a curved tube: its nodes, nodal frames and
-    element axes (TubeLine.element_frames: the nodes' frames turned about the bending
-    plane's normal onto the chords)."""
-    return build_curved_tube(line.nodes, line.frames, youngs_modulus, poisson_ratio,
-                             section, density, lumped=lumped,
-                             element_axes=line.element_frames(), bottom_fixed=bottom_fixed,
-                             top_fixed=top_fixed)
 
 
 def block_rotation_pair(t1: np.ndarray, t2: np.ndarray) -> np.ndarray:

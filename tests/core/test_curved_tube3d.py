@@ -1,4 +1,4 @@
-"""The curved reference of a 3-D tube (core.beam3d.build_curved_tube / tube_from_line and
+"""The curved reference of a 3-D tube (core.beam3d.build_curved_tube / geometry3d.tube_from_line and
 core.tube_contact on it; docs/model.md section 15.6): the 3-D twin of section 4.2's curved
 Hermite reference, on geometry3d's holder tubes."""
 
@@ -35,7 +35,7 @@ def _holder(elements: int, per_side: int = 2) -> geometry3d.Holder3D:
 
 
 def _tube(line: geometry3d.TubeLine, **kw) -> beam3d.Tube:
-    return beam3d.tube_from_line(line, E, NU, SECTION, RHO, **kw)
+    return geometry3d.tube_from_line(line, E, NU, SECTION, RHO, **kw)
 
 
 def _chord(tube: beam3d.Tube) -> np.ndarray:
