@@ -137,8 +137,8 @@ def pair_contact3d(delta: float, ddot: float, fn: float, fel: float, n: Vec3, dv
     the stored energy: sliding beyond the stiffness part when capped, stiffness otherwise.
     """
     # the history is read and written unconditionally, outside the branch: numba keeps the
-    # refcount pair of an array used inside a branch of an inlined function (core.dem2d's
-    # _pair_contact measured ~30 % of a step from it)
+    # refcount pair of an array used inside a branch of an inlined function (see
+    # core.dem2d's _pair_contact)
     spring_old = _read3(hist, H3_SPRING)
     xi_old = _read3(hist, H3_XI)
     k_prev = hist[H3_STIFFNESS]

@@ -27,9 +27,8 @@ surface point c + R_G n; the reaction there, -F, and its moment about the centre
 (work-consistent): a tangential force both bends and twists the tube.
 
 Numpy functions here are set-up; the ``@njit`` ones are hot-path, unit-free and pure. Only
-the small private helpers are inlined at numba's IR level: inlining the public ones too
-made the cold compile of ``tube_contact`` 9.1 s instead of 6.2 s (measured); whether the
-level's step wants them inlined is for its own timing.
+the small private helpers are inlined at numba's IR level, which keeps the cold compile
+short; whether the level's step wants the public ones inlined is for its own timing.
 """
 
 from __future__ import annotations
