@@ -30,6 +30,24 @@ __all__ = ["closest_point", "curve_position", "curve_velocity", "spread_point_lo
 
 
 @njit(cache=True, inline="always")
+def walk_to_neighbour(e, xi, came_from, first, last):
+    """After Newton on element ``e`` (of ``first``..``last-1``) left xi outside [0, 1]: the
+    neighbour to search next, or done. At a kink where both neighbours point at their
+    shared node (the walk would go back to ``came_from``) the answer is that node; past the
+    guide's end, or inside [0, 1], done as it stands. Returns (element, xi, came_from,
+    done); the closest-point searches of core.guide_contact and core.tube_contact share it."""
+    if xi < 0.0 and e > first:
+        if came_from == e - 1:
+            return e, 0.0, came_from, True
+        return e - 1, xi, e, False
+    if xi > 1.0 and e < last - 1:
+        if came_from == e + 1:
+            return e, 1.0, came_from, True
+        return e + 1, xi, e, False
+    return e, xi, came_from, True
+
+
+@njit(cache=True, inline="always")
 def closest_point(e0, xi0, first, last, sx, sy, u, deformed, elem_nodes, elem, q):
     """Closest point to (sx, sy) on the (deformed, if ``deformed``) centre line of one guide.
 
@@ -75,19 +93,8 @@ def closest_point(e0, xi0, first, last, sx, sy, u, deformed, elem_nodes, elem, q
             xi = min(1.5, max(-0.5, xi - step))  # past an end: the walk takes over
             if abs(step) < 1e-6:  # Newton is quadratic: xi is now good to ~1e-12
                 break
-        if xi < 0.0 and e > first:
-            if came_from == e - 1:  # both neighbours point at their shared node
-                xi = 0.0
-                break
-            came_from = e
-            e -= 1
-        elif xi > 1.0 and e < last - 1:
-            if came_from == e + 1:
-                xi = 1.0
-                break
-            came_from = e
-            e += 1
-        else:
+        e, xi, came_from, done = walk_to_neighbour(e, xi, came_from, first, last)
+        if done:
             break
     if xi < 0.0:
         xi = 0.0

@@ -54,6 +54,7 @@ from granchain.core.beam3d import (
 from granchain.core.contact import hertz_normal
 from granchain.core.contact3d import Vec3, clear_history3d, pair_contact3d
 from granchain.core.elliptic_hertz import equivalent_radius, sphere_on_tube_curvatures
+from granchain.core.guide_contact import walk_to_neighbour
 
 __all__ = ["straight_tube_hertz", "element_dofs", "centre_line", "section_rotation",
            "closest_point", "centre_velocity", "element_load", "spread_load", "tube_contact"]
@@ -197,19 +198,8 @@ def closest_point(e0, xi0, first, last, s, u, elem_nodes, elem, q):
             xi = min(1.5, max(-0.5, xi - step))  # past an end: the walk takes over
             if abs(step) < 1e-6:  # quadratic convergence: xi is now good to ~1e-12
                 break
-        if xi < 0.0 and e > first:
-            if came_from == e - 1:  # both neighbours point at their shared node
-                xi = 0.0
-                break
-            came_from = e
-            e -= 1
-        elif xi > 1.0 and e < last - 1:
-            if came_from == e + 1:
-                xi = 1.0
-                break
-            came_from = e
-            e += 1
-        else:
+        e, xi, came_from, done = walk_to_neighbour(e, xi, came_from, first, last)
+        if done:
             break
     if xi < 0.0:
         xi = 0.0
