@@ -50,7 +50,10 @@ from granchain.scene import SIGNAL_CHOICES, Probe, Scene, from_dict, impact_ener
 NAN = math.nan
 PRELOAD_CHOICES = ("keep", "subtract")
 
-# Bumped whenever a derived quantity is added or computed differently. 5: the wave values
+# Bumped whenever a derived quantity is added or computed differently. 6: the bead-guide
+# contact's max_overlap_ratio, max_contact_pressure_Pa and yield_onset_ratio per tube, at its
+# approach cos(theta) of the in-plane overlap, with the ellipse's peak pressure
+# (models.base.ContactKind; issue 26 item 1's elliptic Hertz); 5: the wave values
 # from every contact's force (contact_forces) on every level, the 2-D levels' contact-probe
 # subset no longer used (issue 24 item 2; a 2-D run stored without contact_forces gets NaN);
 # 4: the leading
@@ -62,7 +65,7 @@ PRELOAD_CHOICES = ("keep", "subtract")
 # yield_onset_ratio; 2: peak_time_s, and max_deflection_m on dem-fe runs only (NaN on dem2d's
 # rigid guides); 1: the definitions of the runs stored before the version was recorded (no
 # ``analysis_version`` attribute).
-ANALYSIS_VERSION = 5
+ANALYSIS_VERSION = 6
 UNRECORDED_ANALYSIS_VERSION = 1
 
 
@@ -88,6 +91,10 @@ class AnalysisInputs:
     # wall | free (scene.far_end): a free end has no sensor face, so the values read from
     # the sensor force (F_peak, arrival, window, impulse, Ψ̄, F(0)) are NaN
     far_end: str = "wall"
+    # per contact type: one contact's approach per unit of tracked overlap and its peak
+    # pressure's R_p (models.base.ContactKind; empty: 1 and R_eff)
+    contact_approach: tuple[float, ...] = ()
+    contact_pressure_radius: tuple[float, ...] = ()
 
     @classmethod
     def of_scene(cls, scene) -> AnalysisInputs:
@@ -102,7 +109,9 @@ class AnalysisInputs:
                    # a run stored before the keys existed analysed the contact force
                    getattr(an, "signal", "contact"), getattr(an, "sensor_bandwidth", None),
                    tuple(contact_positions(scene).tolist()),
-                   getattr(scene, "far_end", "wall"))
+                   getattr(scene, "far_end", "wall"),
+                   contact_approach=tuple(k.approach for k in kinds),
+                   contact_pressure_radius=tuple(k.pressure_radius or k.radius for k in kinds))
 
 
 class RunSignals:
@@ -388,17 +397,25 @@ def _max_deflection(s: RunSignals) -> float:
             if deflection is not None else NAN)
 
 
-def _max_overlap_ratio(s: RunSignals) -> float:
+def _approaches(s: RunSignals) -> np.ndarray | None:
+    """One contact's approach of each type at its tracked largest overlap."""
     overlaps = s.contact_overlaps()
-    return (analysis.largest(analysis.overlap_ratio(overlaps, s.inputs.contact_radius))
-            if overlaps is not None else NAN)
+    if overlaps is None:
+        return None
+    return np.asarray(overlaps, dtype=float) * np.asarray(s.inputs.contact_approach or 1.0)
+
+
+def _max_overlap_ratio(s: RunSignals) -> float:
+    approaches = _approaches(s)
+    return (analysis.largest(analysis.overlap_ratio(approaches, s.inputs.contact_radius))
+            if approaches is not None else NAN)
 
 
 def _contact_pressures(s: RunSignals) -> np.ndarray | None:
-    overlaps = s.contact_overlaps()
-    return (analysis.hertz_peak_pressure(overlaps, s.inputs.contact_radius,
-                                         s.inputs.contact_modulus)
-            if overlaps is not None else None)
+    approaches = _approaches(s)
+    return (analysis.hertz_peak_pressure(
+        approaches, s.inputs.contact_pressure_radius or s.inputs.contact_radius,
+        s.inputs.contact_modulus) if approaches is not None else None)
 
 
 def _max_contact_pressure(s: RunSignals) -> float:
@@ -459,10 +476,11 @@ QUANTITIES: tuple[Quantity, ...] = (
     Quantity("peak_time_s", "s", "time of the peak force", lambda s: s.peak_time,
              column="peak_time_ms", column_scale=1e3, stored_summary=True),
     Quantity("max_overlap_ratio", "1",
-             "largest contact overlap over its effective radius δ/R_eff, of every contact type",
+             "largest contact approach over its effective radius δ/R_eff, of every contact type",
              _max_overlap_ratio, column="max_overlap_ratio"),
     Quantity("max_contact_pressure_Pa", "Pa",
-             "largest Hertz peak pressure p0 = (2 E*/π) √(δ/R_eff), of every contact type",
+             "largest Hertz peak pressure p0 = (2 E*/π) √(δ/R_p), of every contact type "
+             "(R_p = R_eff, the ellipse's on a tube)",
              _max_contact_pressure, column="max_contact_pressure_GPa", column_scale=1e-9),
     Quantity("yield_onset_ratio", "1",
              "largest p0 over the onset of yield C(ν) Y of its weaker body (> 1: yields)",

@@ -115,9 +115,9 @@ def test_the_2d_space_time_diagram_starts_at_the_strikers_contact(tmp_path):
 
 
 def test_a_2d_run_of_analysis_version_4_gets_the_wave_of_version_5(tmp_path):
-    """issue 24 item 2: ANALYSIS_VERSION is 5; a 2-D run stored under version 4 with a wave
-    speed from contact probes (here a stored 600 m/s) and no contact_forces is reported
-    with version 5's value, recomputed from its histories: NaN (the probes are no longer
+    """issue 24 item 2: a 2-D run stored under version 4 with a wave speed from contact
+    probes (here a stored 600 m/s) and no contact_forces is reported with version 5's value
+    (and every later version's), recomputed from its histories: NaN (the probes are no longer
     read), the report noting one run recomputed from version 4."""
     import h5py
 
@@ -125,7 +125,7 @@ def test_a_2d_run_of_analysis_version_4_gets_the_wave_of_version_5(tmp_path):
     from granchain.store import _group_attrs, run_digest
     from tests.helpers_store import make_store
 
-    assert quantities.ANALYSIS_VERSION == 5
+    assert quantities.ANALYSIS_VERSION >= 5  # 6: the bead-guide pressure (test_validity)
     path = make_store(tmp_path / "v4.h5", offsets_mm=(40.5,), masses_g=(14.1,))
     with h5py.File(path, "r+") as f:
         (rid,) = f["runs"]

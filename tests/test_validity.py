@@ -18,6 +18,7 @@ from granchain.assembly import (
     bead_striker_hertz,
     hertz_coefficient,
 )
+from granchain.core import elliptic_hertz
 from granchain.models import registry
 from granchain.models.base import (
     CONTACT_TYPES,
@@ -110,7 +111,8 @@ def test_an_overlap_past_the_ratio_fails_naming_the_contact_and_by_how_much():
 def overlap_at(kind: str, pressure: float) -> float:
     """The overlap at which contact type ``kind`` of SCENE has Hertz peak pressure ``pressure``."""
     k = next(k for k in contact_kinds(SCENE) if k.name == kind)
-    return k.radius * (math.pi * pressure / (2.0 * k.modulus)) ** 2
+    return ((k.pressure_radius or k.radius) * (math.pi * pressure / (2.0 * k.modulus)) ** 2
+            / k.approach)
 
 
 def test_a_peak_pressure_past_the_onset_of_yield_warns_once_per_contact_type():
@@ -226,10 +228,48 @@ def test_a_curved_chain_checks_its_bead_guide_contacts():
     guide = contact_kinds(scene)[3]
     overlap = run.histories["max_overlap"][3]
     assert overlap > 0
-    p0 = float(analysis.hertz_peak_pressure(overlap, guide.radius, guide.modulus))
+    p0 = float(guide.peak_pressure(overlap))
     onset = yield_onset(scene.guides.material)
     assert 20e6 < p0 < 60e6 and p0 > onset  # tens of MPa, past PTFE's 18.2 MPa
     (warned,) = [w for w in run.warnings if w.startswith("bead_guide contact:")]
     assert warned == (f"bead_guide contact: Hertz peak pressure p0 = {p0 * 1e-6:.3g} MPa passes "
                       "the onset of yield of ptfe, 18.2 MPa = 1.82 x its yield strength 10 MPa: "
                       "plastic, outside the elastic Hertz law")
+
+
+@pytest.mark.parametrize("tubes", [1, 2])
+def test_bead_guide_pressure_is_the_ellipse_of_each_tube(tubes):
+    """issue 26 item 1 (found by core.elliptic_hertz): the bead-guide peak pressure is each
+    tube's elliptical Hertz contact (Johnson 4.2, the sphere on a straight cylinder) carrying
+    the force the model's law gives at that tube's approach, cos(theta) of the tracked
+    in-plane overlap; the overlap ratio is that approach over lambda R. The lambda-sphere's
+    formula read 4.8 % low on one tube, and 19 % high (1/sqrt(cos 45 deg)) on four."""
+    scene = make_scene({"guides.tubes_per_side": tubes, "guides.tube_angle": "45 deg"}
+                       if tubes > 1 else {}, mass=14.1e-3)
+    k = contact_kinds(scene)[3]
+    c = math.cos(math.radians(45.0)) if tubes > 1 else 1.0
+    assert k.approach == pytest.approx(c, rel=1e-15)
+    a_curv, b_curv = elliptic_hertz.sphere_on_tube_curvatures(scene.beads.radius,
+                                                              scene.guides.radius)
+    for overlap in (1e-6, 3e-5):
+        approach = c * overlap
+        force = hertz_coefficient(k.radius, k.modulus) * approach**1.5  # one tube's law
+        ellipse = elliptic_hertz.elliptic_contact(force, a_curv, b_curv, k.modulus)
+        assert float(k.peak_pressure(overlap)) == pytest.approx(ellipse.peak_pressure,
+                                                                rel=1e-12)
+        assert float(k.overlap_ratio(overlap)) == pytest.approx(approach / k.radius, rel=1e-15)
+        sphere = float(analysis.hertz_peak_pressure(approach, k.radius, k.modulus))
+        assert float(k.peak_pressure(overlap)) / sphere == pytest.approx(1.0484, abs=1e-4)
+    # the derived quantity reads the same geometry, from the stored scene too
+    inputs = AnalysisInputs.of_scene(quantities.stored_scene(scene.to_json()))
+    assert inputs.contact_approach[3] == k.approach
+    assert inputs.contact_pressure_radius[3] == pytest.approx(k.pressure_radius, rel=1e-15)
+    # the other types keep the circle: R_p = R_eff, approach 1
+    for other in contact_kinds(scene)[:3]:
+        assert (other.approach, other.pressure_radius) == (1.0, 0.0)
+    # past the overlap limit the message names the in-plane overlap and each tube's approach
+    overlap = 0.1 * k.radius / c
+    with pytest.raises(SimulationError) as err:
+        check_contacts(scene, result_with([0.0, 0.0, 0.0, overlap]))
+    tube = f" (each tube's approach {0.1 * k.radius * 1e3:.3g} mm)" if tubes > 1 else ""
+    assert str(err.value).startswith(f"bead_guide overlap {overlap * 1e3:.3g} mm{tube} = 0.1 of ")

@@ -44,6 +44,7 @@ __all__ = [
     "elliptic_contact",
     "equivalent_radius",
     "equivalent_radius_fast",
+    "pressure_radius",
     "equivalent_radius_table",
     "hertz_stiffness",
     "load_for_approach",
@@ -199,6 +200,18 @@ def equivalent_radius(a_curv: float, b_curv: float) -> float:
     """
     _, d, k = _shape(a_curv, b_curv)
     return math.pi ** 2 / 4.0 * d / (a_curv * k ** 3)
+
+
+def pressure_radius(a_curv: float, b_curv: float) -> float:
+    """R_p with (2 E*/pi) sqrt(delta / R_p) = p0(delta): the radius the sphere's peak
+    pressure formula needs to give the ellipse's peak pressure at approach delta. Hertz is
+    self-similar (p0 and sqrt(delta) both grow as P^(1/3)), so one R_p serves every load
+    and modulus: R_p = delta (2 E*/(pi p0))^2 at a unit load and E*. The circle gives
+    R = 1/(A + B), as ``equivalent_radius`` does; an ellipse gives less than its R_eq (a
+    higher peak pressure at the same approach).
+    """
+    c = elliptic_contact(1.0, a_curv, b_curv, 1.0)
+    return c.approach * (2.0 / (math.pi * c.peak_pressure)) ** 2
 
 
 def load_for_approach(approach: float, a_curv: float, b_curv: float, e_star: float) -> float:

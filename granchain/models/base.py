@@ -12,6 +12,7 @@ import numpy as np
 from granchain import analysis
 from granchain.assembly import (
     BEAD_BEAD,
+    BEAD_GUIDE,
     CONTACT_TYPES,
     GUIDE,
     LAW_HERTZ_A,
@@ -28,6 +29,7 @@ from granchain.assembly import (
     yield_onset,
 )
 from granchain.contact_laws import BY_ID, HERTZ_LAW, LAWS
+from granchain.core import elliptic_hertz
 from granchain.models.plan import RunPlan
 from granchain.models.registry import LEVELS, Level, either, has, sensor_cap_refusal
 from granchain.scene import (
@@ -326,6 +328,22 @@ class ContactKind:
     radius: float  # R_eff, m
     modulus: float  # E*, Pa
     materials: tuple  # the two bodies' materials (Materials, or a stored scene's namespaces)
+    # one contact's approach per unit of the overlap the kernel tracks: cos(theta) for a tube
+    # of a +-theta holder (the in-plane overlap, projected on the tube's normal), else 1
+    approach: float = 1.0
+    # R_p of p0 = (2 E*/pi) sqrt(approach / R_p): R_eff for a circle; the ellipse's for a
+    # sphere on a cylinder (core.elliptic_hertz.pressure_radius); 0: the same as radius
+    pressure_radius: float = 0.0
+
+    def overlap_ratio(self, overlap):
+        """One contact's approach over its R_eff (small-strain validity)."""
+        return analysis.overlap_ratio(np.asarray(overlap, dtype=float) * self.approach,
+                                      self.radius)
+
+    def peak_pressure(self, overlap):
+        """One contact's Hertz peak pressure at the tracked overlap (Pa)."""
+        return analysis.hertz_peak_pressure(np.asarray(overlap, dtype=float) * self.approach,
+                                            self.pressure_radius or self.radius, self.modulus)
 
     def weaker_material(self):
         """The body that yields first (lowest ``yield_onset``); None when neither has a yield
@@ -358,12 +376,32 @@ def contact_kinds(scene: Scene) -> tuple[ContactKind, ...]:
         if kind == STRIKER_BEAD:  # (striker, bead), as it always was
             a, b = x.materials[0], x.materials[x.material[1]]
         pair = (a,) if kind == BEAD_BEAD and a == b else (a, b)
-        kinds.append(ContactKind(name, float(x.r_eff[row]), float(x.e_eff[row]), pair))
+        approach, r_p = 1.0, 0.0
+        if kind == BEAD_GUIDE:
+            approach, r_p = _tube_pressure_geometry(scene, float(x.radius[x.body_i[row]]),
+                                                    float(x.r_eff[row]))
+        kinds.append(ContactKind(name, float(x.r_eff[row]), float(x.e_eff[row]), pair,
+                                 approach, r_p))
     return tuple(kinds)
+
+
+def _tube_pressure_geometry(scene: Scene, radius: float, r_eff: float) -> tuple[float, float]:
+    """(approach, R_p) of a bead of ``radius`` on one straight tube (docs/validity.md): each
+    tube's approach is cos(theta) of the in-plane overlap, and its peak pressure the ellipse's
+    (Johnson 4.2) for the force the law gives there (with r_eff = lambda R, not the exact
+    R_eq: the model transmits that force), so R_p = R_p,ellipse (R_eq / r_eff)^(1/3)."""
+    a_curv, b_curv = elliptic_hertz.sphere_on_tube_curvatures(radius, scene.guides.radius)
+    ratio = elliptic_hertz.equivalent_radius(a_curv, b_curv) / r_eff
+    return (scene.guides.tube_cos,
+            elliptic_hertz.pressure_radius(a_curv, b_curv) * ratio ** (1.0 / 3.0))
 
 
 def _mm(length: float) -> str:
     return f"{length * 1e3:.3g} mm"
+
+
+def _each_tube(kind: ContactKind, overlap: float) -> str:
+    return "" if kind.approach == 1.0 else f" (each tube's approach {_mm(overlap * kind.approach)})"
 
 
 def _pressure(p: float) -> str:
@@ -381,9 +419,8 @@ def check_contacts(scene: Scene, result: RunResult) -> None:
         return
     kinds = contact_kinds(scene)
     overlaps = np.asarray(overlaps, dtype=float)
-    ratios = analysis.overlap_ratio(overlaps, [k.radius for k in kinds])
-    pressures = analysis.hertz_peak_pressure(overlaps, [k.radius for k in kinds],
-                                             [k.modulus for k in kinds])
+    ratios = np.array([k.overlap_ratio(o) for k, o in zip(kinds, overlaps, strict=True)])
+    pressures = np.array([k.peak_pressure(o) for k, o in zip(kinds, overlaps, strict=True)])
     limit = scene.solver.max_overlap_ratio
     past = sorted((i for i in range(len(kinds)) if ratios[i] > limit), key=lambda i: -ratios[i])
     if past:
@@ -391,7 +428,8 @@ def check_contacts(scene: Scene, result: RunResult) -> None:
         also = "; also past it: " + ", ".join(
             f"{kinds[j].name} {ratios[j]:.2g}" for j in others) if others else ""
         raise SimulationError(
-            f"{kinds[i].name} overlap {_mm(overlaps[i])} = {ratios[i]:.2g} of the effective "
+            f"{kinds[i].name} overlap {_mm(overlaps[i])}{_each_tube(kinds[i], overlaps[i])} = "
+            f"{ratios[i]:.2g} of the effective "
             f"radius {_mm(kinds[i].radius)}, past solver.max_overlap_ratio = {limit:g}: outside "
             f"Hertz's small-strain validity{also}")
     for kind, p0 in zip(kinds, pressures, strict=True):
