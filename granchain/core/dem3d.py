@@ -1,0 +1,416 @@
+"""The dem3d-fe kernel: beads with three translations and three rotations between a flat
+striker and the fixed flat sensor, held by T tubes of 3-D frame elements (docs/model.md
+section 15.7; issue 26 item 1). A building block of the future dem3d-fe level: nothing
+uses it yet (no config key, model or CLI reaches it).
+
+Unit-free and pure, on core.structs3d's arrays (bodies, contacts and columns are described
+there). It puts together what sections 15.2-15.6 built and tested:
+
+* bead-bead, striker and sensor contacts: core.contact3d's ``sphere_sphere3d`` and
+  ``sphere_face3d`` (Hertz-Tsuji, the Mindlin spring a 3-D vector, the Coulomb cap);
+* every bead against every tube: core.tube_contact's ``tube_contact`` (closest point on the
+  deformed element, warm-started per pair; the reaction and its moment onto the nodes);
+* the tubes: core.beam3d's ``internal_force`` (f -= K u), a lumped (diagonal) mass, fixed
+  DOF and rigid tubes as zero inverse masses, Rayleigh damping C = alpha M + beta K.
+
+Integration: core.dem2d's scheme, velocity Verlet at a fixed step. The velocity-dependent
+forces (Tsuji and tangential dashpots, Rayleigh) see the predictor v + dt/2 a of the
+end-of-step velocity, the Mindlin springs advance with the half-step velocities (the
+midpoint rule), the damping powers are integrated by the trapezoid rule and the springs'
+sliding and stiffness losses are booked per step (core.contact3d's account); with damping
+and friction off it is plain (symplectic) velocity Verlet. The striker is guided: it moves
+along y only, and the sideways reaction of its contact goes into its guide.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from granchain.core.beam3d import internal_force
+from granchain.core.contact import hertz_energy
+from granchain.core.contact3d import sphere_face3d, sphere_sphere3d, spring_energy3d
+from granchain.core.structs3d import (
+    BEAD3_INERTIA,
+    BEAD3_MASS,
+    BEAD3_RADIUS,
+    ENERGY3_BEAD_ROTATION,
+    ENERGY3_BEAD_TRANSLATION,
+    ENERGY3_DISSIPATED_NORMAL,
+    ENERGY3_DISSIPATED_RAYLEIGH,
+    ENERGY3_DISSIPATED_SLIDING,
+    ENERGY3_DISSIPATED_TANGENTIAL,
+    ENERGY3_ENTRIES,
+    ENERGY3_ERROR,
+    ENERGY3_GRAVITY,
+    ENERGY3_HERTZ,
+    ENERGY3_SPRING,
+    ENERGY3_STRIKER,
+    ENERGY3_TUBE_KINETIC,
+    ENERGY3_TUBE_STRAIN,
+    FLAG3_FRICTION,
+    FLAG3_INCREMENTAL,
+    LAW3_FRICTION,
+    LAW3_HERTZ,
+    LAW3_MINDLIN,
+    LAW3_TANGENTIAL_DAMPING,
+    LAW3_TSUJI,
+    LOSS3_SLIDING,
+    LOSS3_STIFFNESS,
+    POWER3_ENTRIES,
+    POWER3_NORMAL,
+    POWER3_RAYLEIGH,
+    POWER3_TANGENTIAL,
+    RAYLEIGH3_MASS,
+    RAYLEIGH3_STIFFNESS,
+    Dem3dWork,
+)
+from granchain.core.tube_contact import tube_contact
+
+__all__ = ["dem3d_work", "dem3d_forces", "dem3d_energy", "integrate_dem3d"]
+
+
+@njit(cache=True)
+def dem3d_work(bead_count, tube_count, n_dof):
+    """Zeroed arrays for ``dem3d_forces`` to write (structs3d.Dem3dWork)."""
+    return Dem3dWork(np.zeros((bead_count, 3)), np.zeros((bead_count, 3)), np.zeros(n_dof),
+                     np.zeros(bead_count + 1), np.zeros(bead_count + 1),
+                     np.zeros(bead_count * tube_count), np.zeros(POWER3_ENTRIES),
+                     np.zeros(12), np.zeros(12), np.zeros(n_dof))
+
+
+@njit(cache=True, inline="always")
+def _row(a, i):
+    return (a[i, 0], a[i, 1], a[i, 2])
+
+
+@njit(cache=True, inline="always")
+def _add_row(a, i, v):
+    a[i, 0] += v[0]
+    a[i, 1] += v[1]
+    a[i, 2] += v[2]
+
+
+@njit(cache=True, inline="always")
+def _book(pw, normal_power, damp_power, sliding, stiffness):
+    """A contact's powers: dissipated normal and tangential damping power (core.contact3d
+    returns the tangential one as f_d . u_t, negative when it dissipates), the step's
+    losses."""
+    pw[POWER3_NORMAL] += normal_power
+    pw[POWER3_TANGENTIAL] -= damp_power
+    pw[LOSS3_SLIDING] += sliding
+    pw[LOSS3_STIFFNESS] += stiffness
+
+
+@njit(cache=True)
+def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, striker_vh, u,
+                 tube_vel, tube_vel_h, state, dt, work):
+    """All forces at positions ``pos``, striker face height ``striker_y`` and tube DOF ``u``,
+    with the velocities the forces see (``vel``, ``spin``, ``striker_v``, ``tube_vel``: a
+    Verlet step's predicted end-of-step ones) and those that advance the Mindlin springs
+    over dt (``*_h``: the half-step ones; dt = 0: no advance, pass the same). Advances the
+    tangential histories and the bead-tube search state of ``state`` (structs3d.Dem3dState).
+
+    Writes ``work`` (structs3d.Dem3dWork): bead forces (gravity along -y included) and
+    torques, the tubes' nodal loads (contact reactions - K u - Rayleigh), the pair contacts'
+    normal forces, every contact's overlap, the powers (POWER3_*, LOSS3_*). Returns the
+    vertical force on the striker (its weight included)."""
+    beads = model.beads
+    cc = model.pairs
+    tp = model.tube_pairs
+    elem_nodes = model.elem_nodes
+    elem = model.elem
+    tube_elems = model.tube_elems
+    tube_radius = model.tube_radius
+    gravity = model.gravity
+    friction = model.flags[FLAG3_FRICTION] != 0
+    incremental = model.flags[FLAG3_INCREMENTAL] != 0
+    tan_p = state.tan_pairs
+    tan_t = state.tan_tubes
+    search_e = state.tube_element
+    search_xi = state.tube_xi
+    fb = work.bead_force
+    tb = work.bead_torque
+    fg = work.tube_force
+    fn_out = work.normal_force
+    pair_delta = work.pair_delta
+    tube_delta = work.tube_delta
+    pw = work.power
+    q = work.local_dof
+    p = work.local_load
+    nb = pos.shape[0]
+    nt = tube_elems.shape[0]
+    for k in range(POWER3_ENTRIES):
+        pw[k] = 0.0
+    for i in range(nb):
+        fb[i, 0] = 0.0
+        fb[i, 1] = -beads[i, BEAD3_MASS] * gravity
+        fb[i, 2] = 0.0
+        tb[i, 0] = 0.0
+        tb[i, 1] = 0.0
+        tb[i, 2] = 0.0
+    for a in range(fg.shape[0]):
+        fg[a] = 0.0
+    # striker / bead 0: the face's normal -y towards the bead, no spin
+    r = beads[0, BEAD3_RADIUS]
+    (delta, fn, force, _f_t, torque, _tj, p_n, p_t, slide, stiff) = sphere_face3d(
+        _row(pos, 0), _row(vel, 0), _row(spin, 0), _row(vel_h, 0), _row(spin_h, 0), r,
+        (0.0, striker_y, 0.0), (0.0, -1.0, 0.0), (0.0, striker_v, 0.0),
+        (0.0, striker_vh, 0.0), cc[0, LAW3_HERTZ], cc[0, LAW3_TSUJI], cc[0, LAW3_MINDLIN],
+        cc[0, LAW3_TANGENTIAL_DAMPING], cc[0, LAW3_FRICTION], friction, incremental, dt,
+        tan_p[0])
+    pair_delta[0] = delta
+    fn_out[0] = fn
+    _add_row(fb, 0, force)
+    _add_row(tb, 0, torque)
+    _book(pw, p_n, p_t, slide, stiff)
+    f_striker = -model.striker_mass * gravity - force[1]
+    # bead c - 1 (i) on bead c (j)
+    for c in range(1, nb):
+        i = c - 1
+        (delta, fn, force, _f_t, torque, torque_j, p_n, p_t, slide, stiff) = sphere_sphere3d(
+            _row(pos, i), _row(pos, c), _row(vel, i), _row(vel, c), _row(spin, i),
+            _row(spin, c), _row(vel_h, i), _row(vel_h, c), _row(spin_h, i), _row(spin_h, c),
+            beads[i, BEAD3_RADIUS], beads[c, BEAD3_RADIUS], cc[c, LAW3_HERTZ],
+            cc[c, LAW3_TSUJI], cc[c, LAW3_MINDLIN], cc[c, LAW3_TANGENTIAL_DAMPING],
+            cc[c, LAW3_FRICTION], friction, incremental, dt, tan_p[c])
+        pair_delta[c] = delta
+        fn_out[c] = fn
+        _add_row(fb, i, force)
+        _add_row(fb, c, (-force[0], -force[1], -force[2]))
+        _add_row(tb, i, torque)
+        _add_row(tb, c, torque_j)
+        _book(pw, p_n, p_t, slide, stiff)
+    # the last bead on the sensor face at y = 0, normal +y
+    i = nb - 1
+    (delta, fn, force, _f_t, torque, _tj, p_n, p_t, slide, stiff) = sphere_face3d(
+        _row(pos, i), _row(vel, i), _row(spin, i), _row(vel_h, i), _row(spin_h, i),
+        beads[i, BEAD3_RADIUS], (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.0),
+        (0.0, 0.0, 0.0), cc[nb, LAW3_HERTZ], cc[nb, LAW3_TSUJI], cc[nb, LAW3_MINDLIN],
+        cc[nb, LAW3_TANGENTIAL_DAMPING], cc[nb, LAW3_FRICTION], friction, incremental, dt,
+        tan_p[nb])
+    pair_delta[nb] = delta
+    fn_out[nb] = fn
+    _add_row(fb, i, force)
+    _add_row(tb, i, torque)
+    _book(pw, p_n, p_t, slide, stiff)
+    # every bead on every tube, each search warm-started from its last answer
+    for i in range(nb):
+        s = _row(pos, i)
+        v = _row(vel, i)
+        w = _row(spin, i)
+        v_h = _row(vel_h, i)
+        w_h = _row(spin_h, i)
+        r = beads[i, BEAD3_RADIUS]
+        for t in range(nt):
+            k = i * nt + t
+            (e, xi, delta, _fn, force, torque, p_n, p_t, slide, stiff) = tube_contact(
+                s, v, w, v_h, w_h, r, search_e[k], search_xi[k], tube_elems[t, 0],
+                tube_elems[t, 1], u, tube_vel, tube_vel_h, elem_nodes, elem, tube_radius[t],
+                tp[k, LAW3_HERTZ], tp[k, LAW3_TSUJI], tp[k, LAW3_MINDLIN],
+                tp[k, LAW3_TANGENTIAL_DAMPING], tp[k, LAW3_FRICTION], friction, incremental,
+                dt, tan_t[k], q, p, fg)
+            search_e[k] = e
+            search_xi[k] = xi
+            tube_delta[k] = delta
+            _add_row(fb, i, force)
+            _add_row(tb, i, torque)
+            _book(pw, p_n, p_t, slide, stiff)
+    internal_force(u, elem_nodes, elem, fg)
+    alpha = model.rayleigh[RAYLEIGH3_MASS]
+    beta = model.rayleigh[RAYLEIGH3_STIFFNESS]
+    rayleigh = 0.0
+    if alpha > 0.0:
+        mass = model.mass_diagonal
+        for a in range(fg.shape[0]):
+            f = alpha * mass[a] * tube_vel[a]
+            fg[a] -= f
+            rayleigh += f * tube_vel[a]
+    if beta > 0.0:  # beta K v, K v element by element as the elastic force
+        kv = work.scratch
+        for a in range(kv.shape[0]):
+            kv[a] = 0.0
+        internal_force(tube_vel, elem_nodes, elem, kv)  # kv = -K v
+        for a in range(fg.shape[0]):
+            fg[a] += beta * kv[a]
+            rayleigh -= beta * kv[a] * tube_vel[a]
+    pw[POWER3_RAYLEIGH] = rayleigh
+    return f_striker
+
+
+@njit(cache=True)
+def dem3d_energy(model, state, work, dissipated, out):
+    """``out`` (ENERGY3_ENTRIES, the error left to the caller) at ``state``: kinetic energy
+    of the beads (translation, rotation), the striker and the tubes (lumped), the tubes'
+    strain (1/2) u^T K u, the contacts' Hertz energy (2/5) A delta^(5/2) from the overlaps
+    of the last dem3d_forces call (at these positions) and their springs' energy, gravity
+    (zero at y = 0), and the cumulative ``dissipated`` (normal, tangential, sliding,
+    Rayleigh). ``work.scratch`` is overwritten."""
+    beads = model.beads
+    pos = state.pos
+    vel = state.vel
+    spin = state.spin
+    nb = pos.shape[0]
+    incremental = model.flags[FLAG3_INCREMENTAL] != 0
+    translation = 0.0
+    rotation = 0.0
+    gravity = model.striker_mass * model.gravity * state.striker[0]
+    for i in range(nb):
+        translation += 0.5 * beads[i, BEAD3_MASS] * (vel[i, 0] ** 2 + vel[i, 1] ** 2
+                                                      + vel[i, 2] ** 2)
+        rotation += 0.5 * beads[i, BEAD3_INERTIA] * (spin[i, 0] ** 2 + spin[i, 1] ** 2
+                                                      + spin[i, 2] ** 2)
+        gravity += beads[i, BEAD3_MASS] * model.gravity * pos[i, 1]
+    kinetic = 0.0
+    gv = state.tube_vel
+    mass = model.mass_diagonal
+    for a in range(gv.shape[0]):
+        kinetic += 0.5 * mass[a] * gv[a] * gv[a]
+    f = work.scratch
+    for a in range(f.shape[0]):
+        f[a] = 0.0
+    u = state.tube_dof
+    internal_force(u, model.elem_nodes, model.elem, f)  # f = -K u
+    strain = 0.0
+    for a in range(f.shape[0]):
+        strain -= 0.5 * u[a] * f[a]
+    hertz = 0.0
+    spring = 0.0
+    for c in range(nb + 1):
+        delta = work.pair_delta[c]
+        if delta > 0.0:
+            hertz += hertz_energy(delta, model.pairs[c, LAW3_HERTZ])
+            spring += spring_energy3d(state.tan_pairs[c], incremental)
+    for k in range(work.tube_delta.shape[0]):
+        delta = work.tube_delta[k]
+        if delta > 0.0:
+            hertz += hertz_energy(delta, model.tube_pairs[k, LAW3_HERTZ])
+            spring += spring_energy3d(state.tan_tubes[k], incremental)
+    out[ENERGY3_BEAD_TRANSLATION] = translation
+    out[ENERGY3_BEAD_ROTATION] = rotation
+    out[ENERGY3_STRIKER] = 0.5 * model.striker_mass * state.striker[1] ** 2
+    out[ENERGY3_TUBE_KINETIC] = kinetic
+    out[ENERGY3_TUBE_STRAIN] = strain
+    out[ENERGY3_HERTZ] = hertz
+    out[ENERGY3_SPRING] = spring
+    out[ENERGY3_GRAVITY] = gravity
+    out[ENERGY3_DISSIPATED_NORMAL] = dissipated[0]
+    out[ENERGY3_DISSIPATED_TANGENTIAL] = dissipated[1]
+    out[ENERGY3_DISSIPATED_SLIDING] = dissipated[2]
+    out[ENERGY3_DISSIPATED_RAYLEIGH] = dissipated[3]
+
+
+@njit(cache=True)
+def _record(out, row, time, work, state, energy, total0):
+    """Sample ``row``: time, sensor force, striker, bead positions, the energies and the
+    error (their sum minus ``total0``)."""
+    nb = state.pos.shape[0]
+    out.time[row] = time
+    out.sensor_force[row] = work.normal_force[nb]
+    out.striker[row, 0] = state.striker[0]
+    out.striker[row, 1] = state.striker[1]
+    for i in range(nb):
+        for a in range(3):
+            out.bead_position[row, i, a] = state.pos[i, a]
+    total = 0.0
+    for k in range(ENERGY3_ERROR):
+        out.energy[row, k] = energy[k]
+        total += energy[k]
+    out.energy[row, ENERGY3_ERROR] = total - total0
+    return total
+
+
+@njit(cache=True)
+def integrate_dem3d(model, state, run, out):
+    """Advance ``state`` (structs3d.Dem3dState) in place ``run.n_steps`` steps of ``run.dt``
+    by velocity Verlet (module docstring), sampling ``out`` (structs3d.Dem3dHistories) every
+    ``run.sample_every`` steps while rows remain, row 0 the initial state. Tube DOF with a
+    zero inverse mass (fixed, or a rigid tube's) never move. Returns the rows written."""
+    dt = run.dt
+    half = 0.5 * dt
+    every = run.sample_every
+    pos, vel, spin, st = state.pos, state.vel, state.spin, state.striker
+    u, gv = state.tube_dof, state.tube_vel
+    beads = model.beads
+    minv = model.inverse_mass
+    nb = pos.shape[0]
+    nd = u.shape[0]
+    nt = model.tube_elems.shape[0]
+    work = dem3d_work(nb, nt, nd)
+    fb, tb, fg, pw = work.bead_force, work.bead_torque, work.tube_force, work.power
+    inv_m = np.empty(nb)
+    inv_i = np.empty(nb)
+    for i in range(nb):
+        inv_m[i] = 1.0 / beads[i, BEAD3_MASS]
+        inv_i[i] = 1.0 / beads[i, BEAD3_INERTIA]
+    inv_ms = 1.0 / model.striker_mass
+    acc = np.zeros((nb, 3))
+    alp = np.zeros((nb, 3))
+    vp = np.zeros((nb, 3))
+    wp = np.zeros((nb, 3))
+    ga = np.zeros(nd)
+    gvp = np.zeros(nd)
+    energy = np.zeros(ENERGY3_ENTRIES)
+    dissipated = np.zeros(4)
+    fs = dem3d_forces(model, pos, vel, spin, vel, spin, st[0], st[1], st[1], u, gv, gv, state,
+                      0.0, work)
+    for i in range(nb):
+        for a in range(3):
+            acc[i, a] = fb[i, a] * inv_m[i]
+            alp[i, a] = tb[i, a] * inv_i[i]
+    sa = fs * inv_ms
+    for a in range(nd):
+        ga[a] = minv[a] * fg[a]
+    # the damping powers at the last step's end (the trapezoid rule for their work)
+    p_normal = pw[POWER3_NORMAL]
+    p_tangential = pw[POWER3_TANGENTIAL]
+    p_rayleigh = pw[POWER3_RAYLEIGH]
+    dem3d_energy(model, state, work, dissipated, energy)
+    total0 = _record(out, 0, 0.0, work, state, energy, 0.0)
+    _record(out, 0, 0.0, work, state, energy, total0)
+    n_rows = out.time.shape[0]
+    row = 1
+    to_sample = every
+    for step in range(1, run.n_steps + 1):
+        for i in range(nb):
+            for a in range(3):
+                vel[i, a] += half * acc[i, a]
+                pos[i, a] += dt * vel[i, a]
+                vp[i, a] = vel[i, a] + half * acc[i, a]
+                spin[i, a] += half * alp[i, a]
+                wp[i, a] = spin[i, a] + half * alp[i, a]
+        st[1] += half * sa
+        st[0] += dt * st[1]
+        for a in range(nd):
+            gv[a] += half * ga[a]
+            u[a] += dt * gv[a]
+            gvp[a] = gv[a] + half * ga[a]
+        fs = dem3d_forces(model, pos, vp, wp, vel, spin, st[0], st[1] + half * sa, st[1], u,
+                          gvp, gv, state, dt, work)
+        for i in range(nb):
+            for a in range(3):
+                acc[i, a] = fb[i, a] * inv_m[i]
+                alp[i, a] = tb[i, a] * inv_i[i]
+                vel[i, a] += half * acc[i, a]
+                spin[i, a] += half * alp[i, a]
+        sa = fs * inv_ms
+        st[1] += half * sa
+        for a in range(nd):
+            ga[a] = minv[a] * fg[a]
+            gv[a] += half * ga[a]
+        dissipated[0] += half * (p_normal + pw[POWER3_NORMAL])
+        dissipated[1] += half * (p_tangential + pw[POWER3_TANGENTIAL]) + pw[LOSS3_STIFFNESS]
+        dissipated[2] += pw[LOSS3_SLIDING]
+        dissipated[3] += half * (p_rayleigh + pw[POWER3_RAYLEIGH])
+        p_normal = pw[POWER3_NORMAL]
+        p_tangential = pw[POWER3_TANGENTIAL]
+        p_rayleigh = pw[POWER3_RAYLEIGH]
+        to_sample -= 1
+        if to_sample == 0:
+            to_sample = every
+            if row < n_rows:
+                dem3d_energy(model, state, work, dissipated, energy)
+                _record(out, row, step * dt, work, state, energy, total0)
+                row += 1
+    return row
+

@@ -1,0 +1,179 @@
+"""The dem3d-fe kernel's interfaces (core/dem3d.py; docs/model.md section 15.7; issue 26
+item 1): the NamedTuples it takes, the columns of the arrays they pack, and the set-up that
+assembles a list of core.beam3d tubes into one DOF vector. A building block of the future
+dem3d-fe level: nothing uses it yet.
+
+Bodies: beads 0..N-1, top to bottom, with 3 translations and 3 rotations (spins in global
+axes: a sphere's inertia is isotropic, so no orientation is integrated); the striker, a
+flat face moving along y above bead 0; the sensor, a flat face fixed at y = 0 below bead
+N-1; T tubes of core.beam3d elements. Pair contact c = 0 is striker / bead 0, c = 1..N-1
+joins bead c-1 (body i) and bead c (body j), c = N is bead N-1 / sensor. Bead-tube pair
+k = i T + t.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from granchain.core.contact3d import HISTORY3_COLUMNS
+
+# columns of Dem3dModel.beads
+BEAD3_MASS, BEAD3_INERTIA, BEAD3_RADIUS = range(3)
+BEAD3_COLUMNS = 3
+
+# columns of a contact's law row (Dem3dModel.pairs, .tube_pairs): Hertz A, Tsuji gamma_n,
+# the Mindlin k_t (K = k_t sqrt(delta)), the tangential dashpot gamma_t (x delta^(1/4)), mu
+LAW3_HERTZ, LAW3_TSUJI, LAW3_MINDLIN, LAW3_TANGENTIAL_DAMPING, LAW3_FRICTION = range(5)
+LAW3_COLUMNS = 5
+
+# Dem3dModel.flags
+FLAG3_FRICTION, FLAG3_INCREMENTAL = range(2)
+FLAG3_ENTRIES = 2
+
+# Dem3dModel.rayleigh: the tubes' damping C = alpha M + beta K
+RAYLEIGH3_MASS, RAYLEIGH3_STIFFNESS = range(2)
+
+# columns of Dem3dHistories.energy: the energies, the cumulative dissipation, and the error
+# (the sum of all the others minus the initial total)
+(ENERGY3_BEAD_TRANSLATION, ENERGY3_BEAD_ROTATION, ENERGY3_STRIKER, ENERGY3_TUBE_KINETIC,
+ ENERGY3_TUBE_STRAIN, ENERGY3_HERTZ, ENERGY3_SPRING, ENERGY3_GRAVITY,
+ ENERGY3_DISSIPATED_NORMAL, ENERGY3_DISSIPATED_TANGENTIAL, ENERGY3_DISSIPATED_SLIDING,
+ ENERGY3_DISSIPATED_RAYLEIGH, ENERGY3_ERROR) = range(13)
+ENERGY3_ENTRIES = 13
+ENERGY3_NAMES = ("bead_translation", "bead_rotation", "striker", "tube_kinetic",
+                 "tube_strain", "hertz", "spring", "gravity", "dissipated_normal",
+                 "dissipated_tangential", "dissipated_sliding", "dissipated_rayleigh",
+                 "error")
+
+# entries of the force evaluation's power vector (Dem3dWork.power): the normal and
+# tangential damping powers dissipated, the step's sliding and stiffness losses, the tubes'
+# Rayleigh power
+POWER3_NORMAL, POWER3_TANGENTIAL, LOSS3_SLIDING, LOSS3_STIFFNESS, POWER3_RAYLEIGH = range(5)
+POWER3_ENTRIES = 5
+
+
+class Dem3dModel(NamedTuple):
+    """What the scene is (unit-free, SI in practice)."""
+
+    beads: np.ndarray  # (N, BEAD3_COLUMNS)
+    pairs: np.ndarray  # (N + 1, LAW3_COLUMNS): pair contacts 0..N
+    tube_pairs: np.ndarray  # (N T, LAW3_COLUMNS): bead i on tube t in row i T + t
+    striker_mass: float
+    gravity: float  # along -y
+    flags: np.ndarray  # (FLAG3_ENTRIES,) int
+    elem_nodes: np.ndarray  # (n_el, 2) int: every tube's elements, nodes numbered globally
+    elem: np.ndarray  # (n_el, beam3d.N_ELEM3_COLS)
+    tube_elems: np.ndarray  # (T, 2) int: tube t is elements tube_elems[t, 0]..[t, 1] - 1
+    tube_radius: np.ndarray  # (T,)
+    mass_diagonal: np.ndarray  # (n_dof,) the lumped mass (0 on fixed and rigid DOF)
+    inverse_mass: np.ndarray  # (n_dof,) 1 / mass; 0 on fixed DOF and every rigid tube's
+    rayleigh: np.ndarray  # (2,) alpha, beta (RAYLEIGH3_*)
+
+
+class Dem3dState(NamedTuple):
+    """What moves (advanced in place)."""
+
+    pos: np.ndarray  # (N, 3)
+    vel: np.ndarray  # (N, 3)
+    spin: np.ndarray  # (N, 3) angular velocities, global axes
+    striker: np.ndarray  # (2,) face height y, velocity
+    tube_dof: np.ndarray  # (n_dof,) nodal-frame displacements of every tube
+    tube_vel: np.ndarray  # (n_dof,)
+    tan_pairs: np.ndarray  # (N + 1, HISTORY3_COLUMNS) core.contact3d's H3_* rows
+    tan_tubes: np.ndarray  # (N T, HISTORY3_COLUMNS)
+    tube_element: np.ndarray  # (N T,) int: the warm start of each bead-tube search
+    tube_xi: np.ndarray  # (N T,)
+
+
+class Dem3dRun(NamedTuple):
+    dt: float
+    n_steps: int
+    sample_every: int  # steps between samples; row 0 is the initial state
+
+
+class Dem3dHistories(NamedTuple):
+    """One row per sample (row 0: t = 0)."""
+
+    time: np.ndarray  # (n_s,)
+    sensor_force: np.ndarray  # (n_s,) the normal force of pair contact N
+    striker: np.ndarray  # (n_s, 2) face height, velocity
+    bead_position: np.ndarray  # (n_s, N, 3)
+    energy: np.ndarray  # (n_s, ENERGY3_ENTRIES)
+
+
+class Dem3dWork(NamedTuple):
+    """What dem3d_forces writes (and its scratch); core.dem3d.dem3d_work makes one."""
+
+    bead_force: np.ndarray  # (N, 3), gravity included
+    bead_torque: np.ndarray  # (N, 3)
+    tube_force: np.ndarray  # (n_dof,) contact loads - K u - Rayleigh
+    normal_force: np.ndarray  # (N + 1,) pair contacts' f_n (N: the sensor)
+    pair_delta: np.ndarray  # (N + 1,) overlaps (<= 0: open)
+    tube_delta: np.ndarray  # (N T,)
+    power: np.ndarray  # (POWER3_ENTRIES,)
+    local_dof: np.ndarray  # (12,) scratch
+    local_load: np.ndarray  # (12,) scratch
+    scratch: np.ndarray  # (n_dof,)
+
+
+class Dem3dTubes(NamedTuple):
+    """Tubes assembled into one DOF vector (``assemble_tubes``)."""
+
+    elem_nodes: np.ndarray
+    elem: np.ndarray
+    tube_elems: np.ndarray
+    mass_diagonal: np.ndarray
+    inverse_mass: np.ndarray
+    dof_start: np.ndarray  # (T + 1,) tube t's DOF are dof_start[t]..dof_start[t + 1] - 1
+
+
+def assemble_tubes(tubes: list, rigid: list[bool]) -> Dem3dTubes:
+    """core.beam3d Tubes (lumped, nodal frames: a diagonal mass) one after another in one DOF
+    vector. A rigid tube's DOF never move (inverse mass 0, as a fixed DOF's), and it keeps
+    its mass out of the kinetic energy (0 there)."""
+    elem_nodes, elems, ranges, mass, inverse, starts = [], [], [], [], [], [0]
+    node0 = 0
+    el0 = 0
+    for tube, held in zip(tubes, rigid, strict=True):
+        m = tube.mass.toarray()
+        if not tube.lumped or np.count_nonzero(m - np.diag(np.diag(m))):
+            raise ValueError("tubes: expected lumped tubes with a diagonal mass (nodal frames)")
+        diag = np.diag(m).copy()
+        free = tube.free.copy()
+        if held:
+            free[:] = False
+        diag[~free] = 0.0
+        inv = np.zeros_like(diag)
+        inv[free] = 1.0 / diag[free]
+        elem_nodes.append(tube.elem_nodes + node0)
+        elems.append(tube.elem)
+        ranges.append((el0, el0 + tube.elem.shape[0]))
+        mass.append(diag)
+        inverse.append(inv)
+        node0 += tube.nodes.shape[0]
+        el0 += tube.elem.shape[0]
+        starts.append(starts[-1] + tube.n_dof)
+    return Dem3dTubes(np.ascontiguousarray(np.vstack(elem_nodes), dtype=np.int64),
+                      np.ascontiguousarray(np.vstack(elems)),
+                      np.array(ranges, dtype=np.int64), np.concatenate(mass),
+                      np.concatenate(inverse), np.array(starts, dtype=np.int64))
+
+
+def dem3d_state(pos: np.ndarray, vel: np.ndarray, spin: np.ndarray, striker: np.ndarray,
+                n_dof: int, tube_elems: np.ndarray) -> Dem3dState:
+    """A state with the tubes at rest in their reference, no tangential history, each
+    bead-tube search starting on the tube's first element."""
+    n = pos.shape[0]
+    t = tube_elems.shape[0]
+    return Dem3dState(np.array(pos, float), np.array(vel, float), np.array(spin, float),
+                      np.array(striker, float), np.zeros(n_dof), np.zeros(n_dof),
+                      np.zeros((n + 1, HISTORY3_COLUMNS)), np.zeros((n * t, HISTORY3_COLUMNS)),
+                      np.tile(tube_elems[:, 0], n).astype(np.int64), np.full(n * t, 0.5))
+
+
+def dem3d_histories(n_samples: int, bead_count: int) -> Dem3dHistories:
+    return Dem3dHistories(np.zeros(n_samples), np.zeros(n_samples), np.zeros((n_samples, 2)),
+                          np.zeros((n_samples, bead_count, 3)),
+                          np.zeros((n_samples, ENERGY3_ENTRIES)))
