@@ -1,0 +1,203 @@
+"""The dem3d-fe kernel (granchain/core/dem3d.py; docs/model.md section 15.7; issue 26 item
+1): beads with six DOF between the striker and the sensor, in four 3-D tubes.
+
+One kernel specialisation for every test (the same array types), small scenes: five beads,
+four tubes of four elements, a fraction of a millisecond."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from granchain.assembly import (
+    bead_bead_mindlin,
+    bead_flat_mindlin,
+    bead_guide_mindlin,
+    effective_modulus,
+    tsuji_coefficient,
+)
+from granchain.core.beam3d import build_curved_tube, circular_section
+from granchain.core.dem3d import integrate_dem3d
+from granchain.core.structs3d import (
+    ENERGY3_DISSIPATED_NORMAL,
+    ENERGY3_DISSIPATED_RAYLEIGH,
+    ENERGY3_DISSIPATED_SLIDING,
+    ENERGY3_DISSIPATED_TANGENTIAL,
+    ENERGY3_ERROR,
+    ENERGY3_HERTZ,
+    ENERGY3_TUBE_STRAIN,
+    Dem3dModel,
+    Dem3dRun,
+    assemble_tubes,
+    dem3d_histories,
+    dem3d_state,
+)
+from granchain.core.tube_contact import straight_tube_hertz
+from granchain.geometry3d import build_holder
+from granchain.models import chain1d
+from tests.scenes import REDUCED_OFFSET, reduced_scene
+
+CLAMP = ("axial", "lateral", "rotation", "torsion")
+THETA = math.radians(45.0)
+SPEED = 0.443  # m/s, the paper's impact speed
+# rotation by +90 deg about the chain axis y: (x, y, z) -> (z, y, -x), exact in floats
+Q90 = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+
+
+def _scene(friction=0.0):
+    return reduced_scene("chain1d", contact__friction__steel_steel=friction,
+                         contact__friction__steel_guide=friction)
+
+
+def _holder_model(s, offset=0.0, clearance=0.0, amplitude=0.0, rigid=False, friction=False,
+                  damping=False, rayleigh=(0.0, 0.0), rotation=None, positions=None,
+                  elements=4):
+    """The scene ``s``'s beads, striker and laws (the chain1d model's masses, Hertz and
+    Tsuji coefficients) in geometry3d's four tubes at 45 deg, turned by ``rotation`` about
+    the origin (it must keep y: the striker, gravity and the sensor are along y). Returns
+    (model, state arguments)."""
+    n = s.beads.count
+    chain = chain1d.build_chain(s)
+    r, rg = s.beads.radius, s.guides.radius
+    holder = build_holder("sine", offset, n, r, rg, clearance, elements, 2, THETA,
+                          out_of_plane_amplitude=amplitude)
+    q = np.eye(3) if rotation is None else rotation
+    mat = s.guides.material
+    section = circular_section(s.guides.area, s.guides.second_moment)
+    tubes = [build_curved_tube(line.nodes @ q.T, line.frames @ q.T, mat.youngs_modulus,
+                               mat.poisson_ratio, section, mat.density, lumped=True,
+                               element_axes=line.element_frames() @ q.T, bottom_fixed=CLAMP,
+                               top_fixed=("lateral",))
+             for line in holder.tubes]
+    asm = assemble_tubes(tubes, [rigid] * len(tubes))
+    m = chain.mass
+    beads = np.column_stack([m[1:], 0.4 * m[1:] * r * r, np.full(n, r)])
+    alpha_n, alpha_t = s.contact.damping("steel_steel") if damping else (0.0, 0.0)
+    k_pair = np.array([bead_flat_mindlin(s, s.striker.material)]
+                      + [bead_bead_mindlin(s)] * (n - 1) + [bead_flat_mindlin(s, s.sensor)])
+    mu = s.contact.mu_steel_steel if friction else 0.0
+    tsuji = chain.tsuji_coef if damping else np.zeros(n + 1)
+    pairs = np.column_stack([chain.hertz_coef, tsuji, k_pair,
+                             alpha_t * np.sqrt(m[1] * k_pair), np.full(n + 1, mu)])
+    e_star = effective_modulus(s.beads.material, mat)
+    a_tube = straight_tube_hertz(r, rg, e_star)
+    k_tube = bead_guide_mindlin(s)
+    tube_law = [a_tube, tsuji_coefficient(alpha_n, m[1], a_tube), k_tube,
+                alpha_t * math.sqrt(m[1] * k_tube),
+                s.contact.mu_steel_guide if friction else 0.0]
+    model = Dem3dModel(beads, pairs, np.tile(tube_law, (n * len(tubes), 1)), float(m[0]),
+                       s.gravity_along, np.array([1, 1]), asm.elem_nodes, asm.elem,
+                       asm.tube_elems, np.full(len(tubes), rg), asm.mass_diagonal,
+                       asm.inverse_mass, np.array(rayleigh, float))
+    pos = holder.beads.copy() if positions is None else positions
+    pos = pos @ q.T
+    striker = np.array([pos[0, 1] + r, -SPEED])
+    return model, (pos, np.zeros((n, 3)), np.zeros((n, 3)), striker, asm.inverse_mass.size,
+                   asm.tube_elems)
+
+
+def _run(model, state_args, dt, n_steps, every):
+    state = dem3d_state(*state_args)
+    out = dem3d_histories(n_steps // every + 1, state.pos.shape[0])
+    rows = integrate_dem3d(model, state, Dem3dRun(dt, n_steps, every), out)
+    assert rows == out.time.size
+    return out, state
+
+
+def _impact_energy(s):
+    return 0.5 * s.striker.mass * SPEED**2
+
+
+def test_a_straight_chain_in_four_rigid_tubes_with_clearance_is_chain1d():
+    """issue 26 item 1: a straight chain in four rigid tubes at 45 deg that no bead touches
+    (clearance 1 mm) is chain1d, run by the chain1d level itself on the same scene: the same
+    settled start, dt, masses, Hertz and Tsuji coefficients; friction on (mu 0.3), which a
+    straight chain never engages. The scheme and the law are the same, so the sensor force
+    histories agree to round-off (asserted 1e-12 of the peak; measured 2e-17)."""
+    s = _scene(friction=0.3)
+    ref = chain1d.simulate(s)
+    z = chain1d.initial_state(s, chain1d.build_chain(s)).height
+    n = s.beads.count
+    positions = np.column_stack([np.zeros(n), z[1:], np.zeros(n)])
+    model, args = _holder_model(s, clearance=1e-3, rigid=True, friction=True, damping=True,
+                                positions=positions)
+    args = (args[0], args[1], args[2], np.array([z[0], -s.striker.impact_velocity]),
+            *args[4:])
+    every = ref.meta["sample_every"]
+    out, state = _run(model, args, ref.dt, ref.n_steps, every)
+    force = ref.histories["sensor_force"]
+    assert np.allclose(out.time, ref.histories["t"], rtol=1e-13, atol=0.0)
+    assert np.abs(out.sensor_force - force).max() <= 1e-12 * force.max()
+    assert force.max() > 10.0 * force[0]  # the wave reached the sensor
+    # nothing left the axis, nothing touched a tube, the tubes never moved
+    assert np.abs(out.bead_position[:, :, [0, 2]]).max() == 0.0
+    assert np.abs(state.tan_tubes).max() == 0.0 and np.abs(state.tube_dof).max() == 0.0
+
+
+def test_without_damping_and_friction_the_energy_closes_at_second_order():
+    """issue 26 item 1: a bead line bent out of the plane (geometry3d's half-sine profile,
+    50 um, into the +z tubes: every interior bead starts on two elastic tubes, clamped at
+    the bottom, held laterally at the top) struck at 0.443 m/s, damping and friction off,
+    gravity on: the energy account (kinetic of beads, spins, striker and tubes, tube strain,
+    Hertz, gravity) closes to 1e-4 of the impact energy and its largest error falls by
+    3.5-4.5 as dt halves (velocity Verlet's second order; measured 7.6e-6 and 3.98)."""
+    s = _scene()
+    e_in = _impact_energy(s)
+    model, args = _holder_model(s, amplitude=50e-6)
+    errors = []
+    for dt in (2e-7, 1e-7):
+        out, state = _run(model, args, dt, int(round(3e-4 / dt)), int(round(2e-6 / dt)))
+        errors.append(np.abs(out.energy[:, ENERGY3_ERROR]).max())
+    assert errors[0] < 1e-4 * e_in
+    assert 3.5 < errors[0] / errors[1] < 4.5
+    # the tubes took part: they were strained, and they pushed the beads back to the axis
+    assert out.energy[:, ENERGY3_TUBE_STRAIN].max() > 1e-3 * e_in
+    assert out.energy[0, ENERGY3_HERTZ] > 1e-2 * e_in
+    assert np.abs(state.tube_dof).max() > 0.0
+    z = out.bead_position[:, 1:-1, 2]
+    assert np.abs(z[-1] - z[0]).max() > 0.1 * 50e-6
+
+
+def _all_on(s, rotation=None, amplitude=30e-6):
+    """A curved chain (the reduced dem2d scenes' 4 mm sine) bent out of the plane, in four
+    elastic tubes with Rayleigh damping, with friction and Tsuji damping on every contact."""
+    return _holder_model(s, offset=REDUCED_OFFSET, amplitude=amplitude, friction=True,
+                         damping=True, rayleigh=(50.0, 1e-6), rotation=rotation)
+
+
+def test_the_scene_turned_about_the_chain_axis_gives_the_turned_histories():
+    """issue 26 item 1: the whole scene (beads, the out-of-plane profile, the four curved
+    tubes with their nodal frames and element axes) turned by 90 deg about the chain axis y,
+    (x, y, z) -> (z, y, -x), with everything on (friction, Tsuji and tangential damping,
+    Rayleigh): the same sensor force and energies to round-off, the bead positions turned
+    (asserted 1e-10 of the peak force and 1e-12 of the radius; measured 9e-18 and 4e-18:
+    the turned coordinates are exact, only the order of the sums differs)."""
+    s = _scene(friction=0.3)
+    dt, n = 1e-7, 2000
+    base = _run(*_all_on(s), dt, n, 20)[0]
+    turned = _run(*_all_on(s, rotation=Q90), dt, n, 20)[0]
+    peak = base.sensor_force.max()
+    assert np.abs(turned.sensor_force - base.sensor_force).max() <= 1e-10 * peak
+    assert np.abs(turned.bead_position - base.bead_position @ Q90.T).max() <= (
+        1e-12 * s.beads.radius)
+    assert np.allclose(turned.energy, base.energy, rtol=0.0, atol=1e-10 * _impact_energy(s))
+    # the run is not trivial: the beads slid on the tubes and moved out of the plane
+    assert base.energy[-1, ENERGY3_DISSIPATED_SLIDING] > 0.0
+    assert base.energy[-1, ENERGY3_DISSIPATED_RAYLEIGH] > 0.0
+    assert np.abs(np.diff(base.bead_position[:, :, 2], axis=0)).max() > 0.0
+
+
+def test_a_symmetric_in_plane_scene_stays_in_the_plane():
+    """issue 26 item 1: beads at z = 0 on the curved centre line (4 mm sine), the four tubes
+    mirror images about z = 0, everything on (friction, damping, Rayleigh): every bead's
+    |z| stays below 1e-12 of its radius over the run (measured: exactly 0, the mirrored tubes'
+    arithmetic is the same with the signs flipped, so their z forces cancel exactly; the
+    spins stay about z alone), while the beads load the tubes in the plane."""
+    s = _scene(friction=0.3)
+    out, state = _run(*_all_on(s, amplitude=0.0), 1e-7, 2000, 20)
+    assert np.abs(out.bead_position[:, :, 2]).max() <= 1e-12 * s.beads.radius
+    assert np.abs(state.spin[:, :2]).max() <= 1e-9 * np.abs(state.spin[:, 2]).max()
+    assert out.energy[:, ENERGY3_TUBE_STRAIN].max() > 0.0
+    assert out.energy[-1, ENERGY3_DISSIPATED_NORMAL] > 0.0
+    assert out.energy[-1, ENERGY3_DISSIPATED_TANGENTIAL] > 0.0
