@@ -201,3 +201,25 @@ def test_a_symmetric_in_plane_scene_stays_in_the_plane():
     assert out.energy[:, ENERGY3_TUBE_STRAIN].max() > 0.0
     assert out.energy[-1, ENERGY3_DISSIPATED_NORMAL] > 0.0
     assert out.energy[-1, ENERGY3_DISSIPATED_TANGENTIAL] > 0.0
+
+
+def test_with_friction_and_damping_the_booked_dissipation_closes_the_account():
+    """issue 26 item 1: the curved chain bent out of the plane with everything on (Tsuji
+    and tangential dashpots, Coulomb sliding on beads and tubes, Rayleigh damping of the
+    tubes): 12 % of the impact energy is dissipated in 0.4 ms, booked by mechanism, and the
+    balance (energies plus dissipation minus the start) closes to 1e-4 of the impact energy,
+    its largest error falling by 3.5-4.5 as dt halves (measured 5.7e-6 and 4.02): the
+    springs advanced by the midpoint rule and the trapezoid of the damping powers keep the
+    scheme second order, as on dem-fe."""
+    s = _scene(friction=0.3)
+    e_in = _impact_energy(s)
+    errors = []
+    for dt in (2e-7, 1e-7):
+        out = _run(*_all_on(s), dt, int(round(4e-4 / dt)), int(round(2e-6 / dt)))[0]
+        errors.append(np.abs(out.energy[:, ENERGY3_ERROR]).max())
+    assert errors[0] < 1e-4 * e_in
+    assert 3.5 < errors[0] / errors[1] < 4.5
+    booked = out.energy[-1, [ENERGY3_DISSIPATED_NORMAL, ENERGY3_DISSIPATED_TANGENTIAL,
+                              ENERGY3_DISSIPATED_SLIDING, ENERGY3_DISSIPATED_RAYLEIGH]]
+    assert (booked > 1e-4 * e_in).all()
+    assert booked.sum() > 0.1 * e_in
