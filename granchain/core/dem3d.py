@@ -366,10 +366,11 @@ def integrate_dem3d(model, state, run, out):
     p_tangential = pw[POWER3_TANGENTIAL]
     p_rayleigh = pw[POWER3_RAYLEIGH]
     dem3d_energy(model, state, work, dissipated, energy)
-    total0 = _record(out, 0, 0.0, work, state, energy, 0.0)
-    _record(out, 0, 0.0, work, state, energy, total0)
+    row = np.int64(0)  # not a literal: one specialisation of _record
+    total0 = _record(out, row, 0.0, work, state, energy, 0.0)
+    _record(out, row, 0.0, work, state, energy, total0)
     n_rows = out.time.shape[0]
-    row = 1
+    row += 1
     to_sample = every
     for step in range(1, run.n_steps + 1):
         for i in range(nb):
