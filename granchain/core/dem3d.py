@@ -29,7 +29,12 @@ from numba import njit
 
 from granchain.core.beam3d import internal_force
 from granchain.core.contact import hertz_energy
-from granchain.core.contact3d import sphere_face3d, sphere_sphere3d, spring_energy3d
+from granchain.core.contact3d import (
+    HISTORY3_COLUMNS,
+    sphere_face3d,
+    sphere_sphere3d,
+    spring_energy3d,
+)
 from granchain.core.structs3d import (
     BEAD3_INERTIA,
     BEAD3_MASS,
@@ -336,6 +341,15 @@ def integrate_dem3d(model, state, run, out):
     nb = pos.shape[0]
     nd = u.shape[0]
     nt = model.tube_elems.shape[0]
+    # numba does not check bounds: a narrower array would be read or written past its end
+    if (model.beads.shape[0] != nb or model.pairs.shape[0] != nb + 1
+            or model.tube_pairs.shape[0] != nb * nt or state.tan_pairs.shape[0] != nb + 1
+            or state.tan_tubes.shape[0] != nb * nt or state.tube_element.shape[0] != nb * nt
+            or state.tan_pairs.shape[1] < HISTORY3_COLUMNS
+            or state.tan_tubes.shape[1] < HISTORY3_COLUMNS or model.inverse_mass.shape[0] != nd
+            or model.mass_diagonal.shape[0] != nd or out.bead_position.shape[1] != nb):
+        raise ValueError("integrate_dem3d: the model's, state's and histories' arrays do not "
+                         "have the sizes of the beads, tubes and DOF (structs3d)")
     work = dem3d_work(nb, nt, nd)
     fb, tb, fg, pw = work.bead_force, work.bead_torque, work.tube_force, work.power
     inv_m = np.empty(nb)

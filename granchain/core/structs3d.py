@@ -136,10 +136,12 @@ def assemble_tubes(tubes: list, rigid: list[bool]) -> Dem3dTubes:
     elem_nodes, elems, ranges, mass, inverse, starts = [], [], [], [], [], [0]
     node0 = 0
     el0 = 0
-    for tube, held in zip(tubes, rigid, strict=True):
+    for k, (tube, held) in enumerate(zip(tubes, rigid, strict=True)):
         m = tube.mass.toarray()
         if not tube.lumped or np.count_nonzero(m - np.diag(np.diag(m))):
-            raise ValueError("tubes: expected lumped tubes with a diagonal mass (nodal frames)")
+            kind = "a consistent mass" if not tube.lumped else "a lumped mass with 3x3 blocks"
+            raise ValueError(f"tubes: expected lumped tubes with a diagonal mass (nodal "
+                             f"frames), got {kind} in tube {k}")
         diag = np.diag(m).copy()
         free = tube.free.copy()
         if held:

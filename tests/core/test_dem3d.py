@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from granchain.assembly import (
     bead_bead_mindlin,
@@ -223,3 +224,25 @@ def test_with_friction_and_damping_the_booked_dissipation_closes_the_account():
                               ENERGY3_DISSIPATED_SLIDING, ENERGY3_DISSIPATED_RAYLEIGH]]
     assert (booked > 1e-4 * e_in).all()
     assert booked.sum() > 0.1 * e_in
+
+
+def test_tubes_without_a_diagonal_mass_and_mismatched_arrays_are_refused():
+    """issue 26 item 1: the kernel takes a diagonal (lumped, nodal-frame) tube mass: a
+    consistent one is refused in one line; arrays of the wrong sizes are refused before the
+    kernel reads past their ends."""
+    s = _scene()
+    line = build_holder("sine", 0.0, 5, s.beads.radius, s.guides.radius, 0.0, 4, 2,
+                        THETA).tubes[0]
+    mat = s.guides.material
+    section = circular_section(s.guides.area, s.guides.second_moment)
+    consistent = build_curved_tube(line.nodes, line.frames, mat.youngs_modulus,
+                                   mat.poisson_ratio, section, mat.density, lumped=False,
+                                   element_axes=line.element_frames())
+    with pytest.raises(ValueError) as err:
+        assemble_tubes([consistent], [False])
+    assert str(err.value) == ("tubes: expected lumped tubes with a diagonal mass (nodal "
+                              "frames), got a consistent mass in tube 0")
+    model, args = _holder_model(s)
+    state = dem3d_state(args[0][:4], *args[1:])  # one bead fewer than the model's
+    with pytest.raises(ValueError, match="^integrate_dem3d: the model's, state's and "):
+        integrate_dem3d(model, state, Dem3dRun(1e-7, 10, 5), dem3d_histories(3, 4))
