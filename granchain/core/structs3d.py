@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from granchain.core.beam3d import E3_L
 from granchain.core.contact3d import HISTORY3_COLUMNS
 
 # columns of Dem3dModel.beads
@@ -28,9 +29,10 @@ BEAD3_COLUMNS = 3
 LAW3_HERTZ, LAW3_TSUJI, LAW3_MINDLIN, LAW3_TANGENTIAL_DAMPING, LAW3_FRICTION = range(5)
 LAW3_COLUMNS = 5
 
-# Dem3dModel.flags
-FLAG3_FRICTION, FLAG3_INCREMENTAL = range(2)
-FLAG3_ENTRIES = 2
+# Dem3dModel.flags: friction on, the incremental tangential law (else total), and the
+# skip of open bead-tube pairs that cannot have closed (dem3d_forces)
+FLAG3_FRICTION, FLAG3_INCREMENTAL, FLAG3_SKIP_OPEN = range(3)
+FLAG3_ENTRIES = 3
 
 # Dem3dModel.rayleigh: the tubes' damping C = alpha M + beta K
 RAYLEIGH3_MASS, RAYLEIGH3_STIFFNESS = range(2)
@@ -70,6 +72,7 @@ class Dem3dModel(NamedTuple):
     mass_diagonal: np.ndarray  # (n_dof,) the lumped mass (0 on fixed and rigid DOF)
     inverse_mass: np.ndarray  # (n_dof,) 1 / mass; 0 on fixed DOF and every rigid tube's
     rayleigh: np.ndarray  # (2,) alpha, beta (RAYLEIGH3_*)
+    longest_element: float  # the tubes' longest element (the open-pair skip's speed bound)
 
 
 class Dem3dState(NamedTuple):
@@ -85,6 +88,10 @@ class Dem3dState(NamedTuple):
     tan_tubes: np.ndarray  # (N T, HISTORY3_COLUMNS)
     tube_element: np.ndarray  # (N T,) int: the warm start of each bead-tube search
     tube_xi: np.ndarray  # (N T,)
+    # the open-pair skip (FLAG3_SKIP_OPEN): the travel at which pair k must be searched
+    # again (< 0: every step), and the travel so far (1,)
+    tube_revisit: np.ndarray  # (N T,)
+    travel: np.ndarray  # (1,)
 
 
 class Dem3dRun(NamedTuple):
@@ -127,6 +134,7 @@ class Dem3dTubes(NamedTuple):
     mass_diagonal: np.ndarray
     inverse_mass: np.ndarray
     dof_start: np.ndarray  # (T + 1,) tube t's DOF are dof_start[t]..dof_start[t + 1] - 1
+    longest_element: float
 
 
 def assemble_tubes(tubes: list, rigid: list[bool]) -> Dem3dTubes:
@@ -160,7 +168,8 @@ def assemble_tubes(tubes: list, rigid: list[bool]) -> Dem3dTubes:
     return Dem3dTubes(np.ascontiguousarray(np.vstack(elem_nodes), dtype=np.int64),
                       np.ascontiguousarray(np.vstack(elems)),
                       np.array(ranges, dtype=np.int64), np.concatenate(mass),
-                      np.concatenate(inverse), np.array(starts, dtype=np.int64))
+                      np.concatenate(inverse), np.array(starts, dtype=np.int64),
+                      float(max(tube.elem[:, E3_L].max() for tube in tubes)))
 
 
 def dem3d_state(pos: np.ndarray, vel: np.ndarray, spin: np.ndarray, striker: np.ndarray,
@@ -172,7 +181,8 @@ def dem3d_state(pos: np.ndarray, vel: np.ndarray, spin: np.ndarray, striker: np.
     return Dem3dState(np.array(pos, float), np.array(vel, float), np.array(spin, float),
                       np.array(striker, float), np.zeros(n_dof), np.zeros(n_dof),
                       np.zeros((n + 1, HISTORY3_COLUMNS)), np.zeros((n * t, HISTORY3_COLUMNS)),
-                      np.tile(tube_elems[:, 0], n).astype(np.int64), np.full(n * t, 0.5))
+                      np.tile(tube_elems[:, 0], n).astype(np.int64), np.full(n * t, 0.5),
+                      np.full(n * t, -1.0), np.zeros(1))
 
 
 def dem3d_histories(n_samples: int, bead_count: int) -> Dem3dHistories:

@@ -53,7 +53,7 @@ def _scene(friction=0.0):
 
 def _holder_model(s, offset=0.0, clearance=0.0, amplitude=0.0, rigid=False, friction=False,
                   damping=False, rayleigh=(0.0, 0.0), rotation=None, positions=None,
-                  elements=4):
+                  elements=4, skip=True):
     """The scene ``s``'s beads, striker and laws (the chain1d model's masses, Hertz and
     Tsuji coefficients) in geometry3d's four tubes at 45 deg, turned by ``rotation`` about
     the origin (it must keep y: the striker, gravity and the sensor are along y). Returns
@@ -88,9 +88,9 @@ def _holder_model(s, offset=0.0, clearance=0.0, amplitude=0.0, rigid=False, fric
                 alpha_t * math.sqrt(m[1] * k_tube),
                 s.contact.mu_steel_guide if friction else 0.0]
     model = Dem3dModel(beads, pairs, np.tile(tube_law, (n * len(tubes), 1)), float(m[0]),
-                       s.gravity_along, np.array([1, 1]), asm.elem_nodes, asm.elem,
-                       asm.tube_elems, np.full(len(tubes), rg), asm.mass_diagonal,
-                       asm.inverse_mass, np.array(rayleigh, float))
+                       s.gravity_along, np.array([1, 1, int(skip)]), asm.elem_nodes,
+                       asm.elem, asm.tube_elems, np.full(len(tubes), rg), asm.mass_diagonal,
+                       asm.inverse_mass, np.array(rayleigh, float), asm.longest_element)
     pos = holder.beads.copy() if positions is None else positions
     pos = pos @ q.T
     striker = np.array([pos[0, 1] + r, -SPEED])
@@ -246,3 +246,24 @@ def test_tubes_without_a_diagonal_mass_and_mismatched_arrays_are_refused():
     state = dem3d_state(args[0][:4], *args[1:])  # one bead fewer than the model's
     with pytest.raises(ValueError, match="^integrate_dem3d: the model's, state's and "):
         integrate_dem3d(model, state, Dem3dRun(1e-7, 10, 5), dem3d_histories(3, 4))
+
+
+def test_skipping_open_tube_pairs_that_cannot_have_closed_changes_nothing():
+    """issue 26 item 1: the open-pair skip (FLAG3_SKIP_OPEN, core.dem2d's rule: a pair found
+    open by a gap h is not searched until twice the speed bound's travel has grown by h) on
+    the curved scene, everything on, where contacts open and close: the histories equal
+    the run that searches every pair every step (asserted 1e-12 of the peak force and of
+    the radius; measured bit for bit), while pairs were being skipped at the end."""
+    s = _scene(friction=0.3)
+    every, skipped = [], None
+    for skip in (False, True):
+        model, args = _holder_model(s, offset=REDUCED_OFFSET, amplitude=30e-6, friction=True,
+                                    damping=True, rayleigh=(50.0, 1e-6), skip=skip)
+        out, state = _run(model, args, 1e-7, 4000, 20)
+        every.append(out)
+        skipped = int((state.tube_revisit > state.travel[0]).sum())
+    peak = every[0].sensor_force.max()
+    assert np.abs(every[1].sensor_force - every[0].sensor_force).max() <= 1e-12 * peak
+    assert np.abs(every[1].bead_position - every[0].bead_position).max() <= (
+        1e-12 * s.beads.radius)
+    assert skipped > 0
