@@ -21,12 +21,15 @@ from granchain.assembly import (
 from granchain.core.beam3d import build_curved_tube, circular_section
 from granchain.core.dem3d import integrate_dem3d
 from granchain.core.structs3d import (
+    ENERGY3_BEAD_TRANSLATION,
     ENERGY3_DISSIPATED_NORMAL,
     ENERGY3_DISSIPATED_RAYLEIGH,
     ENERGY3_DISSIPATED_SLIDING,
     ENERGY3_DISSIPATED_TANGENTIAL,
     ENERGY3_ERROR,
+    ENERGY3_GRAVITY,
     ENERGY3_HERTZ,
+    ENERGY3_STRIKER,
     ENERGY3_TUBE_STRAIN,
     Dem3dModel,
     Dem3dRun,
@@ -115,7 +118,9 @@ def test_a_straight_chain_in_four_rigid_tubes_with_clearance_is_chain1d():
     (clearance 1 mm) is chain1d, run by the chain1d level itself on the same scene: the same
     settled start, dt, masses, Hertz and Tsuji coefficients; friction on (mu 0.3), which a
     straight chain never engages. The scheme and the law are the same, so the sensor force
-    histories agree to round-off (asserted 1e-12 of the peak; measured 2e-17)."""
+    histories agree to round-off (asserted 1e-12 of the peak; measured 2e-17), and so do
+    the energy account's terms (kinetic, Hertz, gravity, normal damping's work; asserted
+    1e-12 of the impact energy, measured 1.4e-15)."""
     s = _scene(friction=0.3)
     ref = chain1d.simulate(s)
     z = chain1d.initial_state(s, chain1d.build_chain(s)).height
@@ -131,6 +136,15 @@ def test_a_straight_chain_in_four_rigid_tubes_with_clearance_is_chain1d():
     assert np.allclose(out.time, ref.histories["t"], rtol=1e-13, atol=0.0)
     assert np.abs(out.sensor_force - force).max() <= 1e-12 * force.max()
     assert force.max() > 10.0 * force[0]  # the wave reached the sensor
+    # the same energy account, term by term (chain1d's gravity from its start)
+    h, e = ref.histories, out.energy
+    scale = _impact_energy(s)
+    for mine, theirs in ((e[:, ENERGY3_BEAD_TRANSLATION] + e[:, ENERGY3_STRIKER],
+                          h["energy_kinetic"]),
+                         (e[:, ENERGY3_HERTZ], h["energy_contact"]),
+                         (e[:, ENERGY3_GRAVITY] - e[0, ENERGY3_GRAVITY], h["energy_gravity"]),
+                         (e[:, ENERGY3_DISSIPATED_NORMAL], h["energy_dissipated"])):
+        assert np.abs(mine - theirs).max() <= 1e-12 * scale
     # nothing left the axis, nothing touched a tube, the tubes never moved
     assert np.abs(out.bead_position[:, :, [0, 2]]).max() == 0.0
     assert np.abs(state.tan_tubes).max() == 0.0 and np.abs(state.tube_dof).max() == 0.0
