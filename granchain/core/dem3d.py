@@ -35,6 +35,7 @@ from granchain.core.contact3d import (
     sphere_sphere3d,
     spring_energy3d,
 )
+from granchain.core.status import STATUS_OK, energy_guard
 from granchain.core.structs3d import (
     BEAD3_INERTIA,
     BEAD3_MASS,
@@ -355,9 +356,13 @@ def integrate_dem3d(model, state, run, out):
     """Advance ``state`` (structs3d.Dem3dState) in place ``run.n_steps`` steps of ``run.dt``
     by velocity Verlet (module docstring), sampling ``out`` (structs3d.Dem3dHistories) every
     ``run.sample_every`` steps while rows remain, row 0 the initial state. Tube DOF with a
-    zero inverse mass (fixed, or a rigid tube's) never move. Returns the rows written."""
+    zero inverse mass (fixed, or a rigid tube's) never move. The stability guard
+    (core.status.energy_guard) is checked at every sample stride: a non-finite energy or a
+    balance drifted by more than ``run.energy_tolerance * run.energy_scale`` stops the run.
+    Returns (status, steps taken, rows written)."""
     dt = run.dt
     half = 0.5 * dt
+    allowed = run.energy_tolerance * run.energy_scale
     every = run.sample_every
     pos, vel, spin, st = state.pos, state.vel, state.spin, state.striker
     u, gv = state.tube_dof, state.tube_vel
@@ -450,9 +455,16 @@ def integrate_dem3d(model, state, run, out):
         to_sample -= 1
         if to_sample == 0:
             to_sample = every
+            dem3d_energy(model, state, work, dissipated, energy)
             if row < n_rows:
-                dem3d_energy(model, state, work, dissipated, energy)
-                _record(out, row, step * dt, work, state, energy, total0)
+                total = _record(out, row, step * dt, work, state, energy, total0)
                 row += 1
-    return row
+            else:  # past the last row the guard still watches
+                total = 0.0
+                for k in range(ENERGY3_ERROR):
+                    total += energy[k]
+            status = energy_guard(total, total0, allowed)
+            if status != STATUS_OK:
+                return status, step, row
+    return STATUS_OK, run.n_steps, row
 

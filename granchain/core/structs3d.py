@@ -98,6 +98,10 @@ class Dem3dRun(NamedTuple):
     dt: float
     n_steps: int
     sample_every: int  # steps between samples; row 0 is the initial state
+    # the stability guard (core.status.energy_guard), at every sample: a non-finite energy,
+    # or a balance drifted by more than energy_tolerance x energy_scale, stops the run
+    energy_scale: float  # the impact energy
+    energy_tolerance: float
 
 
 class Dem3dHistories(NamedTuple):

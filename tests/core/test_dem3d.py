@@ -20,6 +20,7 @@ from granchain.assembly import (
 )
 from granchain.core.beam3d import build_curved_tube, circular_section
 from granchain.core.dem3d import integrate_dem3d
+from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_NONFINITE, STATUS_OK
 from granchain.core.structs3d import (
     ENERGY3_BEAD_TRANSLATION,
     ENERGY3_DISSIPATED_NORMAL,
@@ -101,11 +102,13 @@ def _holder_model(s, offset=0.0, clearance=0.0, amplitude=0.0, rigid=False, fric
                    asm.tube_elems)
 
 
-def _run(model, state_args, dt, n_steps, every):
+def _run(model, state_args, dt, n_steps, every, tolerance=1e-3):
+    """A run of ``n_steps`` that must pass the stability guard (1e-3 of the impact
+    energy by default)."""
     state = dem3d_state(*state_args)
     out = dem3d_histories(n_steps // every + 1, state.pos.shape[0])
-    rows = integrate_dem3d(model, state, Dem3dRun(dt, n_steps, every), out)
-    assert rows == out.time.size
+    run = Dem3dRun(dt, n_steps, every, 0.5 * model.striker_mass * SPEED**2, tolerance)
+    assert integrate_dem3d(model, state, run, out) == (STATUS_OK, n_steps, out.time.size)
     return out, state
 
 
@@ -259,7 +262,8 @@ def test_tubes_without_a_diagonal_mass_and_mismatched_arrays_are_refused():
     model, args = _holder_model(s)
     state = dem3d_state(args[0][:4], *args[1:])  # one bead fewer than the model's
     with pytest.raises(ValueError, match="^integrate_dem3d: the model's, state's and "):
-        integrate_dem3d(model, state, Dem3dRun(1e-7, 10, 5), dem3d_histories(3, 4))
+        integrate_dem3d(model, state, Dem3dRun(1e-7, 10, 5, 1.0, 1e-3),
+                        dem3d_histories(3, 4))
 
 
 def test_skipping_open_tube_pairs_that_cannot_have_closed_changes_nothing():
@@ -281,3 +285,27 @@ def test_skipping_open_tube_pairs_that_cannot_have_closed_changes_nothing():
     assert np.abs(every[1].bead_position - every[0].bead_position).max() <= (
         1e-12 * s.beads.radius)
     assert skipped > 0
+
+
+def test_the_stability_guard_stops_a_blown_up_or_drifting_run():
+    """issue 26 item 1: the guard (core.status.energy_guard) at every sample stride: a step
+    far beyond the tubes' stability limit (dt = 20 us against the twist's ~3 us) stops with
+    STATUS_NONFINITE or STATUS_ENERGY_GROWTH before the end; a sound run held to a
+    tolerance below its own second-order error (1e-9 of the impact energy) stops with
+    STATUS_ENERGY_GROWTH at the first sample past it, its rows up to there written."""
+    s = _scene()
+    model, args = _holder_model(s, amplitude=50e-6)
+    e_in = _impact_energy(s)
+    state = dem3d_state(*args)
+    out = dem3d_histories(101, s.beads.count)
+    status, steps, _rows = integrate_dem3d(model, state, Dem3dRun(2e-5, 1000, 10, e_in, 1e-3),
+                                           out)
+    assert status in (STATUS_NONFINITE, STATUS_ENERGY_GROWTH) and steps < 1000
+    state = dem3d_state(*args)
+    out = dem3d_histories(16, s.beads.count)
+    status, steps, rows = integrate_dem3d(model, state, Dem3dRun(2e-7, 1500, 100, e_in, 1e-9),
+                                          out)
+    assert status == STATUS_ENERGY_GROWTH and steps % 100 == 0 and steps < 1500
+    assert rows == steps // 100 + 1
+    assert np.abs(out.energy[rows - 1, ENERGY3_ERROR]) > 1e-9 * e_in
+    assert (np.abs(out.energy[:rows - 1, ENERGY3_ERROR]) <= 1e-9 * e_in).all()
