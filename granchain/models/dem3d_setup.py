@@ -1,0 +1,179 @@
+"""A scene's four-tube holder as the dem3d-fe kernel's arrays (issue 26 item 1; docs/model.md
+section 15.8). A building block of the future dem3d-fe level: no config key, level or CLI
+reaches it yet.
+
+From a Scene: the beads, striker and pair-contact laws are the assembly's (granchain.assembly,
+the rows every level integrates); the holder is geometry3d's (each side's
+``guides.tubes_per_side`` tubes at +-``guides.tube_angle``); each tube is a core.beam3d curved
+tube with the guides' section, material, mesh, end conditions and Rayleigh damping; each
+bead-tube contact is one tube's law, the sphere on a straight cylinder with the exact
+equivalent radius of its elliptical Hertz contact (core.elliptic_hertz; the bending-plane
+model's lambda R, contact.sphere_cylinder_lambda, is its fit to 0.2 %).
+
+``in_plane=True`` holds every tube node in its plane z = const: out-of-plane translation,
+out-of-plane bending rotation and twist fixed, so the tubes bend as dem-fe's guides do (the
+reduction docs/model.md section 15.8 tests against dem-fe).
+
+What the level will add is not here: the settle, plates and slider, other normal laws,
+viscoelastic tubes, consistent mass, the sensor cap, probes, the plan.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from granchain.assembly import (
+    LAW_FRICTION,
+    LAW_HERTZ_A,
+    LAW_MINDLIN,
+    LAW_TANGENTIAL_DAMPING,
+    LAW_TSUJI,
+    assemble,
+)
+from granchain.core.beam3d import DOF_PER_NODE, Tube, build_curved_tube, circular_section
+from granchain.core.beam3d import direction_cosines as frame_of
+from granchain.core.elliptic_hertz import equivalent_radius, sphere_on_tube_curvatures
+from granchain.core.structs3d import (
+    FLAG3_ENTRIES,
+    FLAG3_FRICTION,
+    FLAG3_INCREMENTAL,
+    FLAG3_SKIP_OPEN,
+    RAYLEIGH3_MASS,
+    RAYLEIGH3_STIFFNESS,
+    Dem3dModel,
+    Dem3dState,
+    Dem3dTubes,
+    assemble_tubes,
+    dem3d_state,
+)
+from granchain.geometry3d import Holder3D, build_holder, tube_from_line
+from granchain.scene import Scene
+
+# the assembly's law columns in core.structs3d's LAW3_* order
+_LAW_COLUMNS = [LAW_HERTZ_A, LAW_TSUJI, LAW_MINDLIN, LAW_TANGENTIAL_DAMPING, LAW_FRICTION]
+# dem-fe's end conditions (scene.DOFS) as core.beam3d's END_DOFS names: a 2-D clamp of the
+# rotation is both bending rotations and the twist in 3-D
+_END_DOFS_3D = {"axial": ("axial",), "lateral": ("lateral",), "rotation": ("rotation", "torsion")}
+# with frames (t, z, t x z): the DOF of a node that leave its plane z = const
+_OUT_OF_PLANE = (1, 3, 5)  # v along z, the twist, the rotation about the in-plane normal
+
+
+@dataclass(frozen=True)
+class Dem3dSetup:
+    holder: Holder3D
+    tubes: list[Tube]
+    assembled: Dem3dTubes
+    model: Dem3dModel
+    tube_lambda: float  # R_eq / R of one bead on one straight tube
+
+
+def tube_lambda(scene: Scene) -> float:
+    """R_eq / R of the sphere on one straight tube (core.elliptic_hertz: the exact equivalent
+    radius of the elliptical contact), the 3-D holder's contact.sphere_cylinder_lambda."""
+    radius = scene.beads.radius
+    return equivalent_radius(*sphere_on_tube_curvatures(radius, scene.guides.radius)) / radius
+
+
+def _refuse(scene: Scene) -> None:
+    g, c = scene.guides, scene.contact
+    radii = assemble(scene).radius[1:]
+    problems = [
+        (np.ptp(radii) > 0.0, "beads.radius: one radius for every bead"),
+        (g.tubes_per_side != 2, "guides.tubes_per_side: 2"),
+        (g.top_plate.on, "no guides.top_plate"),
+        (g.top_slide_force is not None, "no guides.top_slide_force"),
+        (g.material.viscoelastic, "an elastic guides.material"),
+        (g.mass_matrix != "lumped", "guides.mass_matrix: lumped"),
+        (scene.sensor_spring, "a fixed sensor face (no sensor.stiffness and cap_mass)"),
+        (c.law("steel_steel") != "hertz" or c.law("steel_guide") != "hertz",
+         "contact.normal_law hertz"),
+        (scene.free_end, "a sensor face under the chain"),
+    ]
+    for bad, expected in problems:
+        if bad:
+            raise ValueError(f"dem3d setup: expected {expected}")
+
+
+def _in_plane_tube(line, scene: Scene, section, bottom, top) -> Tube:
+    """A tube whose node frames are (t, z, t x z): its out-of-plane DOF are plain DOF."""
+    z = np.array([0.0, 0.0, 1.0])
+    frames = np.array([frame_of(t, z) for t in line.tangents])
+    chords = np.diff(line.nodes, axis=0)
+    axes = np.array([frame_of(c, z) for c in chords])
+    mat = scene.guides.material
+    tube = build_curved_tube(line.nodes, frames, mat.youngs_modulus, mat.poisson_ratio,
+                             section, mat.density, lumped=True, element_axes=axes,
+                             bottom_fixed=bottom, top_fixed=top)
+    free = tube.free.copy()
+    for node in range(tube.nodes.shape[0]):
+        free[[DOF_PER_NODE * node + k for k in _OUT_OF_PLANE]] = False
+    return dataclasses.replace(tube, free=free)
+
+
+def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False) -> Dem3dSetup:
+    """The kernel's model of ``scene`` in its four-tube holder (module docstring); ``rigid``
+    holds every tube still. Raises ValueError naming what the holder does not model yet."""
+    _refuse(scene)
+    g = scene.guides
+    lam = tube_lambda(scene)
+    # one tube's law with the exact equivalent radius: the assembly of the same scene with
+    # one tube in the plane (no holder projection) and that lambda
+    one_tube = scene.replace(
+        guides=dataclasses.replace(g, tubes_per_side=1, tube_angle=0.0),
+        contact=dataclasses.replace(scene.contact, sphere_cylinder_lambda=lam))
+    x = assemble(scene)
+    x1 = assemble(one_tube)
+    # geometry3d's clearance is the radial gap to each tube; the scene's is dem-fe's in-plane
+    # gap, cos(theta) of it (docs/model.md section 15.4)
+    holder = build_holder(g.shape, scene.offset, scene.beads.count, scene.beads.radius,
+                          g.radius, g.clearance / g.tube_cos, g.elements, g.tubes_per_side,
+                          g.tube_angle)
+    section = circular_section(g.area, g.second_moment)
+    bottom = tuple(d for name in g.bottom_fixed for d in _END_DOFS_3D[name])
+    top = tuple(d for name in g.top_fixed for d in _END_DOFS_3D[name])
+    mat = g.material
+    if in_plane:
+        tubes = [_in_plane_tube(line, scene, section, bottom, top) for line in holder.tubes]
+    else:
+        tubes = [tube_from_line(line, mat.youngs_modulus, mat.poisson_ratio, section,
+                                mat.density, lumped=True, bottom_fixed=bottom, top_fixed=top)
+                 for line in holder.tubes]
+    assembled = assemble_tubes(tubes, [rigid] * len(tubes))
+    t = len(tubes)
+    beads = np.column_stack([x.mass[1:], x.inertia[1:], x.radius[1:]])
+    pairs = np.ascontiguousarray(x.params[x.chain][:, _LAW_COLUMNS])
+    tube_law = x1.params[x1.guide][:, _LAW_COLUMNS]  # one row per bead
+    flags = np.zeros(FLAG3_ENTRIES, dtype=np.int64)
+    flags[FLAG3_FRICTION] = int(scene.contact.mu_steel_steel > 0
+                                or scene.contact.mu_steel_guide > 0)
+    flags[FLAG3_INCREMENTAL] = int(scene.contact.tangential == "incremental")
+    flags[FLAG3_SKIP_OPEN] = 1  # bit for bit the full search (tests/core/test_dem3d.py)
+    rayleigh = np.zeros(2)
+    rayleigh[RAYLEIGH3_MASS], rayleigh[RAYLEIGH3_STIFFNESS] = g.rayleigh_alpha, g.rayleigh_beta
+    model = Dem3dModel(
+        beads=np.ascontiguousarray(beads), pairs=pairs,
+        tube_pairs=np.ascontiguousarray(np.repeat(tube_law, t, axis=0)),
+        striker_mass=float(scene.striker.mass), gravity=float(scene.gravity_along),
+        flags=flags, elem_nodes=assembled.elem_nodes, elem=assembled.elem,
+        tube_elems=assembled.tube_elems, tube_radius=np.full(t, g.radius),
+        mass_diagonal=assembled.mass_diagonal, inverse_mass=assembled.inverse_mass,
+        rayleigh=rayleigh, longest_element=assembled.longest_element)
+    return Dem3dSetup(holder=holder, tubes=tubes, assembled=assembled, model=model,
+                      tube_lambda=lam)
+
+
+def placed_state(scene: Scene, s: Dem3dSetup, positions: np.ndarray | None = None
+                 ) -> Dem3dState:
+    """The placed chain at rest (``positions``, or the holder's bead centres), the tubes in
+    their reference, and the striker's face touching the top bead at the impact speed."""
+    pos = s.holder.beads if positions is None else np.asarray(positions, float)
+    n = pos.shape[0]
+    striker = np.array([pos[0, 1] + s.model.beads[0, 2], -scene.striker.impact_velocity])
+    return dem3d_state(pos, np.zeros((n, 3)), np.zeros((n, 3)), striker,
+                       s.assembled.inverse_mass.size, s.assembled.tube_elems)
+
+
+__all__ = ["Dem3dSetup", "holder_setup", "placed_state", "tube_lambda"]
