@@ -14,7 +14,10 @@ model's lambda R, contact.sphere_cylinder_lambda, is its fit to 0.2 %).
 out-of-plane bending rotation and twist fixed, so the tubes bend as dem-fe's guides do (the
 reduction docs/model.md section 15.8 tests against dem-fe).
 
-What the level will add is not here: the settle, plates and slider, other normal laws,
+``settle`` finds the chain's static equilibrium under gravity (core.dem3d_settle: FIRE on
+the frictionless potential), the placed or the squeezed holder's (docs/model.md 15.9).
+
+What the level will add is not here: plates and slider, other normal laws,
 viscoelastic tubes, consistent mass, the sensor cap, probes, the plan.
 """
 
@@ -33,8 +36,9 @@ from granchain.assembly import (
     LAW_TSUJI,
     assemble,
 )
-from granchain.core.beam3d import DOF_PER_NODE, Tube, build_curved_tube, circular_section
+from granchain.core.beam3d import DOF_PER_NODE, E3_L, Tube, build_curved_tube, circular_section
 from granchain.core.beam3d import direction_cosines as frame_of
+from granchain.core.dem3d_settle import SETTLE_OK, relax_dem3d
 from granchain.core.elliptic_hertz import equivalent_radius, sphere_on_tube_curvatures
 from granchain.core.structs3d import (
     FLAG3_ENTRIES,
@@ -113,9 +117,13 @@ def _in_plane_tube(line, scene: Scene, section, bottom, top) -> Tube:
     return dataclasses.replace(tube, free=free)
 
 
-def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False) -> Dem3dSetup:
+def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
+                 clearance: float | None = None) -> Dem3dSetup:
     """The kernel's model of ``scene`` in its four-tube holder (module docstring); ``rigid``
-    holds every tube still. Raises ValueError naming what the holder does not model yet."""
+    holds every tube still; ``clearance`` the radial gap between a bead and each tube
+    (negative: an interference that squeezes the beads; None: the scene's guides.clearance,
+    dem-fe's in-plane gap, over cos theta). Raises ValueError naming what the holder does
+    not model yet."""
     _refuse(scene)
     g = scene.guides
     lam = tube_lambda(scene)
@@ -128,9 +136,9 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False) -> D
     x1 = assemble(one_tube)
     # geometry3d's clearance is the radial gap to each tube; the scene's is dem-fe's in-plane
     # gap, cos(theta) of it (docs/model.md section 15.4)
+    gap = g.clearance / g.tube_cos if clearance is None else clearance
     holder = build_holder(g.shape, scene.offset, scene.beads.count, scene.beads.radius,
-                          g.radius, g.clearance / g.tube_cos, g.elements, g.tubes_per_side,
-                          g.tube_angle)
+                          g.radius, gap, g.elements, g.tubes_per_side, g.tube_angle)
     section = circular_section(g.area, g.second_moment)
     bottom = tuple(d for name in g.bottom_fixed for d in _END_DOFS_3D[name])
     top = tuple(d for name in g.top_fixed for d in _END_DOFS_3D[name])
@@ -176,4 +184,34 @@ def placed_state(scene: Scene, s: Dem3dSetup, positions: np.ndarray | None = Non
                        s.assembled.inverse_mass.size, s.assembled.tube_elems)
 
 
-__all__ = ["Dem3dSetup", "holder_setup", "placed_state", "tube_lambda"]
+# the settle's out-of-balance force, over a bead's weight, at which the chain is at rest
+SETTLE_TOLERANCE = 1e-9
+SETTLE_MAX_STEPS = 2_000_000
+SETTLE_STEP_GROWTH = 10.0  # FIRE's largest step over the first (Bitzek et al.'s dt_max)
+
+
+def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, dt: float,
+           tolerance: float = SETTLE_TOLERANCE, max_steps: int = SETTLE_MAX_STEPS) -> dict:
+    """``state`` moved to the chain's static equilibrium under gravity (frictionless, the
+    striker away), in place, from FIRE steps of dt (up to SETTLE_STEP_GROWTH dt); then the
+    striker's face on the top bead at the impact speed. Returns diagnostics; raises
+    ValueError where FIRE does not converge."""
+    flags = s.model.flags.copy()
+    flags[FLAG3_FRICTION] = 0
+    model = s.model._replace(flags=flags)
+    weight = float(s.model.beads[:, 0].min() * scene.gravity_along)
+    if weight <= 0.0:
+        raise ValueError("dem3d settle: expected gravity along the chain")
+    rotation = np.arange(s.assembled.inverse_mass.size) % DOF_PER_NODE >= 3
+    status, steps, residual = relax_dem3d(model, state, dt, SETTLE_STEP_GROWTH * dt,
+                                          max_steps, tolerance, weight,
+                                          float(s.model.elem[:, E3_L].max()), rotation)
+    if status != SETTLE_OK:
+        raise ValueError(f"dem3d settle: FIRE left an out-of-balance force of "
+                         f"{residual:.3g} bead weights after {steps} steps, expected below "
+                         f"{tolerance:g}")
+    state.striker[:] = (state.pos[0, 1] + s.model.beads[0, 2], -scene.striker.impact_velocity)
+    return {"settle_steps": steps, "settle_residual": residual}
+
+
+__all__ = ["Dem3dSetup", "holder_setup", "placed_state", "settle", "tube_lambda"]

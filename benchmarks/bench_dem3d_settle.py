@@ -1,0 +1,72 @@
+"""What the dem3d-fe settle (FIRE, core.dem3d_settle) costs, against dem-fe's Newton settle.
+
+    .venv/bin/python benchmarks/bench_dem3d_settle.py [--tolerance 1e-8]
+
+The reduced curved scene (tests/scenes.py: five beads, Δ = 4 mm, eight elements a tube,
+14.1 g), frictionless, two tubes per side at 45 deg: dem-fe's settle (models.settle), then
+FIRE with the tubes held in their planes and free; and the straight chain squeezed by tubes
+set 5 um into the beads. For each: FIRE steps, wall time, and how far the settled bead
+centres are from dem-fe's (the free tubes spread under the static load: the wedge
+compliance).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from granchain.models import dem  # noqa: E402
+from granchain.models.dem3d_setup import (  # noqa: E402
+    holder_setup,
+    placed_state,
+    settle,
+    tube_lambda,
+)
+from granchain.models.settle import settle as settle_2d  # noqa: E402
+from tests.scenes import reduced_scene  # noqa: E402
+
+COMMON = {"guides__tubes_per_side": 2, "guides__tube_angle": "45 deg",
+          "contact__friction__steel_steel": 0.0, "contact__friction__steel_guide": 0.0,
+          "mass": 14.1e-3}
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--tolerance", type=float, default=1e-8)
+    args = parser.parse_args(argv)
+    s = reduced_scene("dem-fe", **COMMON)
+    s = reduced_scene("dem-fe", contact__sphere_cylinder_lambda=tube_lambda(s), **COMMON)
+    flat = dem.setup(s, "dem-fe")
+    x = dem.initial_state(flat)
+    start = time.perf_counter()
+    diag = settle_2d(s, flat, x)
+    print(f"dem-fe Newton settle: {diag['settle_evaluations']} force evaluations, "
+          f"{time.perf_counter() - start:.2f} s (kernels compiled)")
+    dt = dem.run_plan(s, flat).dt
+    for in_plane in (True, False):
+        setup = holder_setup(s, in_plane=in_plane)
+        state = placed_state(s, setup)
+        start = time.perf_counter()
+        info = settle(s, setup, state, dt, tolerance=args.tolerance, max_steps=5_000_000)
+        wall = time.perf_counter() - start
+        print(f"FIRE, tubes {'in their planes' if in_plane else 'free'}: "
+              f"{info['settle_steps']} steps, {wall:.1f} s; max |bead - dem-fe's| = "
+              f"{np.abs(state.pos[:, :2] - x.pos).max():.2e} m, max |z| = "
+              f"{np.abs(state.pos[:, 2]).max():.1e} m")
+    straight = reduced_scene("dem-fe", offset=0.0, **COMMON)
+    setup = holder_setup(straight, clearance=-5e-6)
+    state = placed_state(straight, setup)
+    start = time.perf_counter()
+    info = settle(straight, setup, state, dt, tolerance=args.tolerance)
+    print(f"FIRE, straight chain squeezed 5 um: {info['settle_steps']} steps, "
+          f"{time.perf_counter() - start:.1f} s")
+
+
+if __name__ == "__main__":
+    main()

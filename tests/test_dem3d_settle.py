@@ -1,0 +1,127 @@
+"""The dem3d-fe chain's static equilibrium (granchain/core/dem3d_settle.py, FIRE;
+models.dem3d_setup.settle; docs/model.md section 15.9; issue 26 item 2): the settled stack,
+dem-fe's Newton settle, and the squeezed holder.
+
+The reduced scene (five beads, eight elements a tube, the 14.1 g striker), frictionless: the
+settle's potential has no friction (dem-fe's neither)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from granchain.core.dem3d import dem3d_energy, dem3d_forces, dem3d_work
+from granchain.core.structs3d import (
+    ENERGY3_ENTRIES,
+    ENERGY3_GRAVITY,
+    ENERGY3_HERTZ,
+    ENERGY3_TUBE_STRAIN,
+)
+from granchain.models import chain1d, dem
+from granchain.models.dem3d_setup import holder_setup, placed_state, settle, tube_lambda
+from granchain.models.settle import settle as settle_2d
+from tests.scenes import reduced_scene
+
+FRICTIONLESS = {"guides__tubes_per_side": 2, "guides__tube_angle": "45 deg",
+                "contact__friction__steel_steel": 0.0, "contact__friction__steel_guide": 0.0}
+LIGHT = 14.1e-3
+DT = 2.5e-7  # s: the reduced scene's dem-fe step
+
+
+def _at_rest(setup, state):
+    """(work, energies) of dem3d_forces at ``state`` with zero velocities."""
+    n, nd = state.pos.shape[0], state.tube_dof.size
+    work = dem3d_work(n, setup.model.tube_elems.shape[0], nd)
+    zero, zero_d = np.zeros((n, 3)), np.zeros(nd)
+    dem3d_forces(setup.model, state.pos, zero, zero, zero, zero, np.inf, 0.0, 0.0,
+                 state.tube_dof, zero_d, zero_d, state, 0.0, work)
+    energy = np.zeros(ENERGY3_ENTRIES)
+    dem3d_energy(setup.model, state, work, np.zeros(4), energy)
+    return work, energy
+
+
+def test_a_straight_chain_in_rigid_tubes_settles_to_chain1ds_stack():
+    """issue 26 item 2: five beads in four rigid tubes with 0.5 mm clearance settle on the
+    sensor to chain1d's settled heights (its closed-form stack: each contact carries the
+    weight above it) to 1e-12 m, on the axis, the sensor carrying the chain's weight to
+    1e-8; then the striker's face rests on the top bead at the impact speed."""
+    s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, **FRICTIONLESS)
+    setup = holder_setup(s, rigid=True, clearance=0.5e-3)
+    state = placed_state(s, setup)
+    info = settle(s, setup, state, DT)
+    heights = chain1d.initial_state(s, chain1d.build_chain(s)).height[1:]
+    assert np.abs(state.pos[:, 1] - heights).max() < 1e-12
+    assert np.abs(state.pos[:, [0, 2]]).max() == 0.0
+    work, _ = _at_rest(setup, state)
+    weight = setup.model.beads[:, 0].sum() * s.gravity_along
+    assert work.normal_force[-1] == pytest.approx(weight, rel=1e-8)
+    assert state.striker[0] == pytest.approx(state.pos[0, 1] + s.beads.radius, abs=1e-15)
+    assert state.striker[1] == -s.striker.impact_velocity
+    assert info["settle_residual"] < 1e-9
+
+
+def test_the_in_plane_holder_settles_where_dem_fe_settles():
+    """issue 26 item 2: the curved chain (Δ = 4 mm) with the tubes held in their planes,
+    frictionless, settles by FIRE where dem-fe's Newton continuation (models.settle)
+    settles it: every bead centre within 1e-9 m (measured 2.5e-10 m, both at their
+    tolerances), in the plane."""
+    s = reduced_scene("dem-fe", mass=LIGHT, **FRICTIONLESS)
+    s = reduced_scene("dem-fe", mass=LIGHT, contact__sphere_cylinder_lambda=tube_lambda(s),
+                      **FRICTIONLESS)
+    flat = dem.setup(s, "dem-fe")
+    x = dem.initial_state(flat)
+    settle_2d(s, flat, x)
+    setup = holder_setup(s, in_plane=True)
+    state = placed_state(s, setup)
+    settle(s, setup, state, DT, tolerance=1e-7)
+    assert np.abs(state.pos[:, :2] - x.pos).max() < 1e-9
+    assert np.abs(x.pos - setup.holder.beads[:, :2]).max() > 1e-6  # it did settle
+    assert np.abs(state.pos[:, 2]).max() == 0.0
+
+
+def test_an_interference_squeezes_every_bead_and_the_tubes_give():
+    """issue 26 item 2: tubes set 5 um into the beads (clearance -5 um) squeeze a straight
+    chain. Rigid tubes: every bead on the axis, each of its four contacts 5 um deep (1e-12),
+    the sensor carrying the chain's weight (1e-8: the tubes push sideways). Elastic tubes: they bend
+    outwards, every contact stays closed and shallower, the beads stay on the axis
+    (round-off), the bent tubes' tilted surfaces carry 5.3e-5 of the weight, and the
+    potential is lower than with rigid tubes (FIRE minimises it)."""
+    s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, **FRICTIONLESS)
+    interference = 5e-6
+    potentials = []
+    for rigid in (True, False):
+        setup = holder_setup(s, rigid=rigid, clearance=-interference)
+        state = placed_state(s, setup)
+        settle(s, setup, state, DT, tolerance=1e-8)
+        work, energy = _at_rest(setup, state)
+        potentials.append(energy[ENERGY3_HERTZ] + energy[ENERGY3_TUBE_STRAIN]
+                          + energy[ENERGY3_GRAVITY])
+        weight = setup.model.beads[:, 0].sum() * s.gravity_along
+        if rigid:
+            assert work.normal_force[-1] == pytest.approx(weight, rel=1e-8)
+            np.testing.assert_allclose(work.tube_delta, interference, rtol=0, atol=1e-12)
+            assert np.abs(state.pos[:, [0, 2]]).max() == 0.0
+        else:
+            assert (work.tube_delta > 0.1 * interference).all()
+            assert (work.tube_delta < 0.99 * interference).all()
+            assert np.abs(state.pos[:, [0, 2]]).max() < 1e-15
+            assert energy[ENERGY3_TUBE_STRAIN] > 0.0
+            # the bent tubes' surfaces tilt: they carry a little of the weight (5.3e-5)
+            assert 0.0 < 1.0 - work.normal_force[-1] / weight < 1e-4
+    assert potentials[1] < potentials[0]
+
+
+def test_a_settle_without_gravity_or_convergence_is_refused_in_one_line():
+    """issue 26 item 2: no gravity, nothing to settle under; FIRE out of steps: one line
+    naming the out-of-balance force left."""
+    s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, gravity=0.0,
+                      striker__impact_velocity=0.443, **FRICTIONLESS)
+    setup = holder_setup(s, rigid=True, clearance=0.5e-3)
+    with pytest.raises(ValueError, match="^dem3d settle: expected gravity along the chain$"):
+        settle(s, setup, placed_state(s, setup), DT)
+    s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, **FRICTIONLESS)
+    setup = holder_setup(s, rigid=True, clearance=0.5e-3)
+    with pytest.raises(ValueError, match=r"^dem3d settle: FIRE left an out-of-balance force "
+                                         r"of \S+ bead weights after 10 steps, expected "
+                                         r"below 1e-09$"):
+        settle(s, setup, placed_state(s, setup), DT, max_steps=10)
