@@ -1,13 +1,14 @@
 """What the dem3d-fe settle (FIRE, core.dem3d_settle) costs, against dem-fe's Newton settle.
 
-    .venv/bin/python benchmarks/bench_dem3d_settle.py [--tolerance 1e-8]
+    .venv/bin/python benchmarks/bench_dem3d_settle.py [--tolerance 1e-8] [--growth 10]
 
 The reduced curved scene (tests/scenes.py: five beads, Δ = 4 mm, eight elements a tube,
 14.1 g), frictionless, two tubes per side at 45 deg: dem-fe's settle (models.settle), then
 FIRE with the tubes held in their planes and free; and the straight chain squeezed by tubes
 set 5 um into the beads. For each: FIRE steps, wall time, and how far the settled bead
 centres are from dem-fe's (the free tubes spread under the static load: the wedge
-compliance).
+compliance). ``--growth``: FIRE's largest step over the first (dem3d_setup's
+SETTLE_STEP_GROWTH, 10).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from granchain.models import dem  # noqa: E402
+from granchain.models import dem, dem3d_setup  # noqa: E402
 from granchain.models.dem3d_setup import (  # noqa: E402
     holder_setup,
     placed_state,
@@ -39,7 +40,9 @@ COMMON = {"guides__tubes_per_side": 2, "guides__tube_angle": "45 deg",
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--tolerance", type=float, default=1e-8)
+    parser.add_argument("--growth", type=float, default=dem3d_setup.SETTLE_STEP_GROWTH)
     args = parser.parse_args(argv)
+    dem3d_setup.SETTLE_STEP_GROWTH = args.growth
     s = reduced_scene("dem-fe", **COMMON)
     s = reduced_scene("dem-fe", contact__sphere_cylinder_lambda=tube_lambda(s), **COMMON)
     flat = dem.setup(s, "dem-fe")
