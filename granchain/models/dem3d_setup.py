@@ -118,12 +118,15 @@ def _in_plane_tube(line, scene: Scene, section, bottom, top) -> Tube:
 
 
 def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
-                 clearance: float | None = None) -> Dem3dSetup:
+                 clearance: float | None = None, out_of_plane: float = 0.0,
+                 out_of_plane_mode: int = 1) -> Dem3dSetup:
     """The kernel's model of ``scene`` in its four-tube holder (module docstring); ``rigid``
     holds every tube still; ``clearance`` the radial gap between a bead and each tube
     (negative: an interference that squeezes the beads; None: the scene's guides.clearance,
-    dem-fe's in-plane gap, over cos theta). Raises ValueError naming what the holder does
-    not model yet."""
+    dem-fe's in-plane gap, over cos theta); ``out_of_plane`` the amplitude of the bead
+    centres' out-of-plane profile, sin(k pi s / H) with k = ``out_of_plane_mode``
+    (geometry3d.out_of_plane_profile; the tubes stay where they are). Raises ValueError
+    naming what the holder does not model yet."""
     _refuse(scene)
     g = scene.guides
     lam = tube_lambda(scene)
@@ -138,7 +141,9 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
     # gap, cos(theta) of it (docs/model.md section 15.4)
     gap = g.clearance / g.tube_cos if clearance is None else clearance
     holder = build_holder(g.shape, scene.offset, scene.beads.count, scene.beads.radius,
-                          g.radius, gap, g.elements, g.tubes_per_side, g.tube_angle)
+                          g.radius, gap, g.elements, g.tubes_per_side, g.tube_angle,
+                          out_of_plane_amplitude=out_of_plane,
+                          out_of_plane_mode=out_of_plane_mode)
     section = circular_section(g.area, g.second_moment)
     bottom = tuple(d for name in g.bottom_fixed for d in _END_DOFS_3D[name])
     top = tuple(d for name in g.top_fixed for d in _END_DOFS_3D[name])
