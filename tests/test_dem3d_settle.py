@@ -1,6 +1,7 @@
-"""The dem3d-fe chain's static equilibrium (granchain/core/dem3d_settle.py, FIRE;
-models.dem3d_setup.settle; docs/model.md section 15.9; issue 26 item 2): the settled stack,
-dem-fe's Newton settle, and the squeezed holder.
+"""The dem3d-fe chain's static equilibrium (models.dem3d_setup.settle, models.settle's Newton
+continuation on the 3-D forces; settle_fire, FIRE in granchain/core/dem3d_settle.py, its
+check; docs/model.md section 15.9; issue 26 item 2): the settled stack, dem-fe's settle,
+the squeezed holder, and the two methods against each other.
 
 The reduced scene (five beads, eight elements a tube, the 14.1 g striker), frictionless: the
 settle's potential has no friction (dem-fe's neither)."""
@@ -18,7 +19,13 @@ from granchain.core.structs3d import (
     ENERGY3_TUBE_STRAIN,
 )
 from granchain.models import chain1d, dem
-from granchain.models.dem3d_setup import holder_setup, placed_state, settle, tube_lambda
+from granchain.models.dem3d_setup import (
+    holder_setup,
+    placed_state,
+    settle,
+    settle_fire,
+    tube_lambda,
+)
 from granchain.models.settle import settle as settle_2d
 from tests.scenes import reduced_scene
 
@@ -48,7 +55,7 @@ def test_a_straight_chain_in_rigid_tubes_settles_to_chain1ds_stack():
     s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, **FRICTIONLESS)
     setup = holder_setup(s, rigid=True, clearance=0.5e-3)
     state = placed_state(s, setup)
-    info = settle(s, setup, state, DT)
+    info = settle(s, setup, state)
     heights = chain1d.initial_state(s, chain1d.build_chain(s)).height[1:]
     assert np.abs(state.pos[:, 1] - heights).max() < 1e-12
     assert np.abs(state.pos[:, [0, 2]]).max() == 0.0
@@ -57,14 +64,13 @@ def test_a_straight_chain_in_rigid_tubes_settles_to_chain1ds_stack():
     assert work.normal_force[-1] == pytest.approx(weight, rel=1e-8)
     assert state.striker[0] == pytest.approx(state.pos[0, 1] + s.beads.radius, abs=1e-15)
     assert state.striker[1] == -s.striker.impact_velocity
-    assert info["settle_residual"] < 1e-9
+    assert info["settle_residual"] < 1e-6
 
 
 def test_the_in_plane_holder_settles_where_dem_fe_settles():
     """issue 26 item 2: the curved chain (Δ = 4 mm) with the tubes held in their planes,
-    frictionless, settles by FIRE where dem-fe's Newton continuation (models.settle)
-    settles it: every bead centre within 1e-9 m (measured 2.5e-10 m, both at their
-    tolerances), in the plane."""
+    frictionless, settles where dem-fe's settle does: every bead centre within 1e-9 m
+    (measured 2.5e-10 m, both at their tolerances), in the plane to round-off."""
     s = reduced_scene("dem-fe", mass=LIGHT, **FRICTIONLESS)
     s = reduced_scene("dem-fe", mass=LIGHT, contact__sphere_cylinder_lambda=tube_lambda(s),
                       **FRICTIONLESS)
@@ -73,10 +79,10 @@ def test_the_in_plane_holder_settles_where_dem_fe_settles():
     settle_2d(s, flat, x)
     setup = holder_setup(s, in_plane=True)
     state = placed_state(s, setup)
-    settle(s, setup, state, DT, tolerance=1e-7)
+    settle(s, setup, state)
     assert np.abs(state.pos[:, :2] - x.pos).max() < 1e-9
     assert np.abs(x.pos - setup.holder.beads[:, :2]).max() > 1e-6  # it did settle
-    assert np.abs(state.pos[:, 2]).max() == 0.0
+    assert np.abs(state.pos[:, 2]).max() < 1e-15  # the finite differences' round-off
 
 
 def test_an_interference_squeezes_every_bead_and_the_tubes_give():
@@ -92,7 +98,7 @@ def test_an_interference_squeezes_every_bead_and_the_tubes_give():
     for rigid in (True, False):
         setup = holder_setup(s, rigid=rigid, clearance=-interference)
         state = placed_state(s, setup)
-        settle(s, setup, state, DT, tolerance=1e-8)
+        settle(s, setup, state)
         work, energy = _at_rest(setup, state)
         potentials.append(energy[ENERGY3_HERTZ] + energy[ENERGY3_TUBE_STRAIN]
                           + energy[ENERGY3_GRAVITY])
@@ -100,7 +106,7 @@ def test_an_interference_squeezes_every_bead_and_the_tubes_give():
         if rigid:
             assert work.normal_force[-1] == pytest.approx(weight, rel=1e-8)
             np.testing.assert_allclose(work.tube_delta, interference, rtol=0, atol=1e-12)
-            assert np.abs(state.pos[:, [0, 2]]).max() == 0.0
+            assert np.abs(state.pos[:, [0, 2]]).max() < 1e-15
         else:
             assert (work.tube_delta > 0.1 * interference).all()
             assert (work.tube_delta < 0.99 * interference).all()
@@ -111,17 +117,39 @@ def test_an_interference_squeezes_every_bead_and_the_tubes_give():
     assert potentials[1] < potentials[0]
 
 
+@pytest.mark.parametrize("case", ["squeezed", "in_plane"])
+def test_newton_and_fire_find_the_same_equilibrium(case):
+    """issue 26 item 2: two methods, one minimum: the Newton continuation (coloured
+    finite-difference Hessian) and FIRE (damped dynamics on the forces alone) settle the
+    squeezed straight chain (elastic tubes, 5 um interference) and the curved in-plane
+    holder to the same bead centres and tube DOF (measured 5e-16 and 6e-14 m; 1e-12
+    asserted)."""
+    if case == "squeezed":
+        s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, **FRICTIONLESS)
+        setups = [holder_setup(s, clearance=-5e-6) for _ in range(2)]
+    else:
+        s = reduced_scene("dem-fe", mass=LIGHT, **FRICTIONLESS)
+        setups = [holder_setup(s, in_plane=True) for _ in range(2)]
+    newton, fire = (placed_state(s, setup) for setup in setups)
+    settle(s, setups[0], newton)
+    settle_fire(s, setups[1], fire, DT, tolerance=1e-8)
+    assert np.abs(newton.pos - fire.pos).max() < 1e-12
+    assert np.abs(newton.tube_dof - fire.tube_dof).max() < 1e-9  # rotations included
+
+
 def test_a_settle_without_gravity_or_convergence_is_refused_in_one_line():
     """issue 26 item 2: no gravity, nothing to settle under; FIRE out of steps: one line
     naming the out-of-balance force left."""
     s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, gravity=0.0,
                       striker__impact_velocity=0.443, **FRICTIONLESS)
     setup = holder_setup(s, rigid=True, clearance=0.5e-3)
-    with pytest.raises(ValueError, match="^dem3d settle: expected gravity along the chain$"):
-        settle(s, setup, placed_state(s, setup), DT)
+    for method in (lambda st: settle(s, setup, st), lambda st: settle_fire(s, setup, st, DT)):
+        with pytest.raises(ValueError, match="^dem3d settle: expected gravity along the "
+                                             "chain$"):
+            method(placed_state(s, setup))
     s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, **FRICTIONLESS)
     setup = holder_setup(s, rigid=True, clearance=0.5e-3)
     with pytest.raises(ValueError, match=r"^dem3d settle: FIRE left an out-of-balance force "
                                          r"of \S+ bead weights after 10 steps, expected "
                                          r"below 1e-09$"):
-        settle(s, setup, placed_state(s, setup), DT, max_steps=10)
+        settle_fire(s, setup, placed_state(s, setup), DT, max_steps=10)

@@ -14,8 +14,9 @@ model's lambda R, contact.sphere_cylinder_lambda, is its fit to 0.2 %).
 out-of-plane bending rotation and twist fixed, so the tubes bend as dem-fe's guides do (the
 reduction docs/model.md section 15.8 tests against dem-fe).
 
-``settle`` finds the chain's static equilibrium under gravity (core.dem3d_settle: FIRE on
-the frictionless potential), the placed or the squeezed holder's (docs/model.md 15.9).
+``settle`` finds the chain's static equilibrium under gravity, the placed or the squeezed
+holder's, by models.settle's Newton continuation (``settle_fire``: the same by FIRE, a
+check; docs/model.md 15.9).
 
 What the level will add is not here: plates and slider, other normal laws,
 viscoelastic tubes, consistent mass, the sensor cap, probes, the plan.
@@ -27,6 +28,7 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 
 from granchain.assembly import (
     LAW_FRICTION,
@@ -38,13 +40,19 @@ from granchain.assembly import (
 )
 from granchain.core.beam3d import DOF_PER_NODE, E3_L, Tube, build_curved_tube, circular_section
 from granchain.core.beam3d import direction_cosines as frame_of
+from granchain.core.dem3d import dem3d_energy, dem3d_forces, dem3d_work
 from granchain.core.dem3d_settle import SETTLE_OK, relax_dem3d
 from granchain.core.elliptic_hertz import equivalent_radius, sphere_on_tube_curvatures
 from granchain.core.structs3d import (
+    ENERGY3_ENTRIES,
+    ENERGY3_GRAVITY,
+    ENERGY3_HERTZ,
+    ENERGY3_TUBE_STRAIN,
     FLAG3_ENTRIES,
     FLAG3_FRICTION,
     FLAG3_INCREMENTAL,
     FLAG3_SKIP_OPEN,
+    LAW3_HERTZ,
     RAYLEIGH3_MASS,
     RAYLEIGH3_STIFFNESS,
     Dem3dModel,
@@ -54,6 +62,15 @@ from granchain.core.structs3d import (
     dem3d_state,
 )
 from granchain.geometry3d import Holder3D, build_holder, tube_from_line
+from granchain.models.settle import (
+    LEVENBERG_FLOOR,
+    RAMP_ITERATIONS,
+    RAMP_STEPS,
+    fd_hessian,
+    fd_plan,
+    load_continuation,
+    static_accept,
+)
 from granchain.scene import Scene
 
 # the assembly's law columns in core.structs3d's LAW3_* order
@@ -195,12 +212,14 @@ SETTLE_MAX_STEPS = 2_000_000
 SETTLE_STEP_GROWTH = 10.0  # FIRE's largest step over the first (Bitzek et al.'s dt_max)
 
 
-def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, dt: float,
-           tolerance: float = SETTLE_TOLERANCE, max_steps: int = SETTLE_MAX_STEPS) -> dict:
-    """``state`` moved to the chain's static equilibrium under gravity (frictionless, the
-    striker away), in place, from FIRE steps of dt (up to SETTLE_STEP_GROWTH dt); then the
-    striker's face on the top bead at the impact speed. Returns diagnostics; raises
-    ValueError where FIRE does not converge."""
+def settle_fire(scene: Scene, s: Dem3dSetup, state: Dem3dState, dt: float,
+                tolerance: float = SETTLE_TOLERANCE, max_steps: int = SETTLE_MAX_STEPS
+                ) -> dict:
+    """``settle``'s equilibrium by another method, FIRE from steps of dt (up to
+    SETTLE_STEP_GROWTH dt; core.dem3d_settle): an independent check of it, ten to a
+    hundred times slower (docs/model.md section 15.9). In place, then the striker's face on
+    the top bead at the impact speed. Returns diagnostics; raises ValueError where FIRE
+    does not converge."""
     flags = s.model.flags.copy()
     flags[FLAG3_FRICTION] = 0
     model = s.model._replace(flags=flags)
@@ -219,4 +238,153 @@ def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, dt: float,
     return {"settle_steps": steps, "settle_residual": residual}
 
 
-__all__ = ["Dem3dSetup", "holder_setup", "placed_state", "settle", "tube_lambda"]
+class _Static3d:
+    """The frictionless static problem of the 3-D holder at a fraction of gravity, for
+    models.settle's Newton continuation (the same interface as its 2-D ``_Static``).
+
+    Unknowns z = (bead centres, free tube DOF); r(z) = the bead forces and tube nodal forces
+    of ``dem3d_forces`` at zero velocity = -dPi/dz, Pi = Hertz energy + tube strain +
+    gravity; the Hessian by coloured finite differences on the coupling pattern (a bead with
+    itself and its neighbours, each element's twelve DOF, each bead with its contact element
+    on each tube)."""
+
+    def __init__(self, scene: Scene, s: Dem3dSetup, state: Dem3dState):
+        self.s, self.x = s, state
+        self.n = n = scene.beads.count
+        flags = s.model.flags.copy()
+        flags[FLAG3_FRICTION] = 0
+        self.model = s.model._replace(flags=flags)
+        nd = s.assembled.inverse_mass.size
+        self.work = dem3d_work(n, s.model.tube_elems.shape[0], nd)
+        self.zero, self.zero_d = np.zeros((n, 3)), np.zeros(nd)
+        self.weights = s.model.beads[:, 0] * scene.gravity_along
+        self.weight = float(self.weights.max())
+        self.free = np.flatnonzero(s.assembled.inverse_mass > 0.0)
+        size = 3 * n + self.free.size
+        rotation = np.zeros(size, dtype=bool)
+        rotation[3 * n:] = self.free % DOF_PER_NODE >= 3
+        self.step = np.where(rotation, 1e-8, 1e-10)  # finite-difference steps: m, and rad
+        self.scale = np.where(rotation, float(s.model.elem[:, E3_L].max()), 1.0)
+        self.col = np.full(nd, -1, dtype=np.int64)
+        self.col[self.free] = 3 * n + np.arange(self.free.size)
+        self.size = size
+        self.frac = 1.0
+        self.evaluations = 0
+        self._plan_key = None
+        self._plan_value = ()
+
+    def z(self) -> np.ndarray:
+        return np.concatenate([self.x.pos.ravel(), self.x.tube_dof[self.free]])
+
+    def put(self, z: np.ndarray) -> None:
+        self.x.pos[:] = z[:3 * self.n].reshape(self.n, 3)
+        self.x.tube_dof[self.free] = z[3 * self.n:]
+
+    def _evaluate(self, z: np.ndarray) -> None:
+        self.put(z)
+        dem3d_forces(self.model, self.x.pos, self.zero, self.zero, self.zero, self.zero,
+                     np.inf, 0.0, 0.0, self.x.tube_dof, self.zero_d, self.zero_d, self.x,
+                     0.0, self.work)
+        self.evaluations += 1
+
+    def force(self, z: np.ndarray) -> np.ndarray:
+        self._evaluate(z)
+        fb = self.work.bead_force
+        fb[:, 1] += (1.0 - self.frac) * self.weights  # the part of gravity not yet on
+        return np.concatenate([fb.ravel(), self.work.tube_force[self.free]])
+
+    def energy(self, z: np.ndarray) -> float:
+        self._evaluate(z)
+        out = np.zeros(ENERGY3_ENTRIES)
+        dem3d_energy(self.model, self.x, self.work, np.zeros(4), out)
+        pi = out[ENERGY3_HERTZ] + out[ENERGY3_TUBE_STRAIN] + out[ENERGY3_GRAVITY]
+        return pi - (1.0 - self.frac) * float(self.weights @ z[1:3 * self.n:3])
+
+    def levenberg_scale(self, hess) -> np.ndarray:
+        d = np.abs(hess.diagonal())
+        rotation = self.scale != 1.0
+        for kind in (rotation, ~rotation):
+            if kind.any():
+                d[kind] = np.maximum(d[kind], LEVENBERG_FLOOR * np.median(d[kind]))
+        return d
+
+    def overlaps(self, z: np.ndarray) -> np.ndarray:
+        """Bead-bead overlaps (m; negative: open) and the last bead's on the sensor."""
+        p = z[:3 * self.n].reshape(self.n, 3)
+        radius = self.s.model.beads[:, 2]
+        return np.append((radius[:-1] + radius[1:]) - np.linalg.norm(np.diff(p, axis=0),
+                                                                      axis=1),
+                         radius[-1] - p[-1, 1])
+
+    def gap(self, z: np.ndarray) -> float:
+        return float(-self.overlaps(z)[:-1].min(initial=np.inf))
+
+    def pattern(self) -> sparse.csr_matrix:
+        n, t = self.n, self.s.model.tube_elems.shape[0]
+        b = np.arange(n)
+        own = np.column_stack([3 * b, 3 * b + 1, 3 * b + 2])
+        cliques = [own, np.hstack([own[:-1], own[1:]])]
+        elem_nodes = self.s.model.elem_nodes
+
+        def dof(nodes):  # (m, k) nodes -> (m, 6k) unknowns
+            d = DOF_PER_NODE * nodes[:, :, None] + np.arange(DOF_PER_NODE)
+            return self.col[d.reshape(nodes.shape[0], -1)]
+
+        cliques.append(dof(elem_nodes))
+        contact = self.x.tube_element.reshape(n, t)
+        for k in range(t):
+            cliques.append(np.hstack([own, dof(elem_nodes[contact[:, k]])]))
+        rows, cols = [], []
+        for c in cliques:
+            r = np.broadcast_to(c[:, :, None], c.shape + (c.shape[1],))
+            q = np.broadcast_to(c[:, None, :], c.shape + (c.shape[1],))
+            keep = (r >= 0) & (q >= 0)
+            rows.append(r[keep])
+            cols.append(q[keep])
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        p = sparse.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(self.size, self.size))
+        p.data[:] = 1.0
+        return p
+
+    def hessian(self, z: np.ndarray, r: np.ndarray):
+        key = self.x.tube_element.tobytes()
+        if self._plan_key != key:
+            self._plan_key, self._plan_value = key, fd_plan(self.pattern(), self.step)
+        return fd_hessian(self, z, r, self._plan_value, self.step)
+
+
+def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState) -> dict:
+    """``state`` moved to the static equilibrium under gravity by models.settle's Newton
+    continuation (frictionless, the striker away), in place; then the striker's face on the
+    top bead at the impact speed. Returns diagnostics; raises ValueError where the load path
+    ends or the residual stays above models.settle's acceptance."""
+    if scene.gravity_along <= 0.0:
+        raise ValueError("dem3d settle: expected gravity along the chain")
+    state.vel[:] = state.spin[:] = state.tube_vel[:] = 0.0
+    state.tan_pairs[:] = state.tan_tubes[:] = 0.0
+    p = _Static3d(scene, s, state)
+    placed = p.z()
+    hertz = s.model.pairs[:, LAW3_HERTZ]
+    n = p.n
+    above = np.cumsum(s.model.beads[:, 0])
+
+    def guess(frac: float) -> np.ndarray:  # the 1-D preload at this fraction
+        below = (above * (frac * scene.gravity_along) / hertz[1:]) ** (2 / 3)
+        z = placed.copy()
+        z[1:3 * n:3] -= np.cumsum(below[::-1])[::-1]
+        return z
+
+    z, res, iterations, steps, collapse = load_continuation(
+        p, guess, 1.0 / RAMP_STEPS, RAMP_ITERATIONS, float(s.model.beads[:, 2].max()))
+    res = float(res / p.weight)
+    if collapse is not None or not np.isfinite(res) or res > static_accept(n):
+        raise ValueError(f"dem3d settle: no static equilibrium found (residual {res:.3g} "
+                         f"bead weights after {iterations} Newton iterations)")
+    p.force(z)  # the state at the solution, not perturbed
+    state.striker[:] = (state.pos[0, 1] + s.model.beads[0, 2], -scene.striker.impact_velocity)
+    return {"settle_residual": res, "settle_iterations": iterations,
+            "settle_load_steps": steps, "settle_evaluations": p.evaluations}
+
+
+__all__ = ["Dem3dSetup", "holder_setup", "placed_state", "settle", "settle_fire",
+           "tube_lambda"]

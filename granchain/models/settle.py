@@ -277,45 +277,53 @@ class _Static:
         return top_plate_slaves(self.plate)
 
     def _plan(self) -> tuple:
-        """The finite-difference plan for the current contact elements (kept while they do
-        not change): the pattern's CSR structure, the colours, the entries each colour
-        fills, and where each entry's transpose sits."""
+        """``fd_plan`` for the current contact elements (kept while they do not change)."""
         key = self.x.guide_element.tobytes()
-        if self._plan_key == key:
-            return self._plan_value
-        p = self.pattern()
-        p.sort_indices()
-        conflict = (p @ p).tocsr()  # p is symmetric: the columns sharing a row
-        colour = greedy_colouring(conflict.indptr.astype(np.int64),
-                                   conflict.indices.astype(np.int64))
-        q = p.tocoo()  # CSR order
-        order = np.argsort(colour[q.col], kind="stable")
-        bounds = np.searchsorted(colour[q.col][order], np.arange(colour.max() + 2))
-        t = sp.csr_matrix((np.arange(1.0, q.nnz + 1), (q.col, q.row)), shape=p.shape)
-        t.sort_indices()
-        transpose = t.data.astype(np.int64) - 1
-        perturb = [np.where(colour == c, self.step, 0.0) for c in range(colour.max() + 1)]
-        self._plan_key = key
-        self._plan_value = (p.indptr, p.indices, order, bounds, q.row[order],
-                            q.col[order], transpose, perturb)
+        if self._plan_key != key:
+            self._plan_key, self._plan_value = key, fd_plan(self.pattern(), self.step)
         return self._plan_value
 
     def hessian(self, z: np.ndarray, r: np.ndarray) -> tuple[sp.csr_matrix, int]:
-        """The sparse Hessian of Pi at z (r = force(z)) by coloured finite differences.
+        """The sparse Hessian of Pi at z (r = force(z)): ``fd_hessian``."""
+        return fd_hessian(self, z, r, self._plan(), self.step)
 
-        Curtis-Powell-Reid: unknowns whose pattern columns share no row are perturbed
-        together, so one Hessian costs one force evaluation per colour (a few tens, set by
-        the local coupling, not by the bead count). Symmetrised. Returns (H, colours).
-        """
-        indptr, indices, order, bounds, rows, cols, transpose, perturb = self._plan()
-        vals = np.empty(rows.size)
-        for c, dz in enumerate(perturb):
-            df = self.force(z + dz) - r
-            sl = slice(bounds[c], bounds[c + 1])
-            vals[order[sl]] = -df[rows[sl]] / self.step[cols[sl]]
-        h = sp.csr_matrix((0.5 * (vals + vals[transpose]), indices, indptr),
-                          shape=(self.size, self.size))
-        return h, len(perturb)
+
+def fd_plan(p: sp.csr_matrix, step: np.ndarray) -> tuple:
+    """The finite-difference plan of a symmetric coupling pattern ``p``: its CSR structure,
+    the colours, the entries each colour fills, where each entry's transpose sits, and each
+    colour's perturbation (``step`` on its unknowns)."""
+    p.sort_indices()
+    conflict = (p @ p).tocsr()  # p is symmetric: the columns sharing a row
+    colour = greedy_colouring(conflict.indptr.astype(np.int64),
+                               conflict.indices.astype(np.int64))
+    q = p.tocoo()  # CSR order
+    order = np.argsort(colour[q.col], kind="stable")
+    bounds = np.searchsorted(colour[q.col][order], np.arange(colour.max() + 2))
+    t = sp.csr_matrix((np.arange(1.0, q.nnz + 1), (q.col, q.row)), shape=p.shape)
+    t.sort_indices()
+    transpose = t.data.astype(np.int64) - 1
+    perturb = [np.where(colour == c, step, 0.0) for c in range(colour.max() + 1)]
+    return (p.indptr, p.indices, order, bounds, q.row[order], q.col[order], transpose, perturb)
+
+
+def fd_hessian(problem, z: np.ndarray, r: np.ndarray, plan: tuple, step: np.ndarray
+               ) -> tuple[sp.csr_matrix, int]:
+    """The sparse Hessian of a static problem's potential at z (r = problem.force(z)) by
+    coloured finite differences on ``plan`` (``fd_plan``).
+
+    Curtis-Powell-Reid: unknowns whose pattern columns share no row are perturbed together,
+    so one Hessian costs one force evaluation per colour (a few tens, set by the local
+    coupling, not by the bead count). Symmetrised. Returns (H, colours).
+    """
+    indptr, indices, order, bounds, rows, cols, transpose, perturb = plan
+    vals = np.empty(rows.size)
+    for c, dz in enumerate(perturb):
+        df = problem.force(z + dz) - r
+        sl = slice(bounds[c], bounds[c + 1])
+        vals[order[sl]] = -df[rows[sl]] / step[cols[sl]]
+    size = r.size
+    h = sp.csr_matrix((0.5 * (vals + vals[transpose]), indices, indptr), shape=(size, size))
+    return h, len(perturb)
 
 
 def _ldl(h: sp.spmatrix):
@@ -436,7 +444,7 @@ def _newton(p: _Static, z: np.ndarray, tol: float, accept: float, max_iter: int,
     return best_z, best_r, ("stalled" if best_r < accept else "failed"), max_iter
 
 
-def _continuation(p: _Static, guess, first: float, max_iter: int, radius: float) -> tuple:
+def load_continuation(p: _Static, guess, first: float, max_iter: int, radius: float) -> tuple:
     """Follow the static state as gravity is raised in steps of ``first`` to 1, Newton at
     each load step from the previous solution (the first from ``guess(fraction)``); a step
     Newton cannot follow is halved (down to 2^-RAMP_HALVINGS of ``first``), a step it
@@ -551,7 +559,7 @@ def settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int = RAMP_ITE
 
     The frictionless forces are exactly minus the gradient of the potential energy
     (contacts, guide strain, gravity), so the equilibrium is its minimum. Soft guides: a
-    Newton continuation in the gravity fraction (``_continuation``: ``RAMP_STEPS`` load
+    Newton continuation in the gravity fraction (``load_continuation``: ``RAMP_STEPS`` load
     steps, each solved by ``_newton`` from the previous state, halved where it cannot be
     followed), which keeps to the loaded branch and finds the fold (the chain collapses);
     rigid guides: Newton at full gravity. The Hessian is sparse, by coloured finite
@@ -657,7 +665,7 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int,
         z[1:2 * n:2] -= np.cumsum(below[::-1])[::-1]
         return z
 
-    z, res, iterations, steps, collapse = _continuation(p, guess, first, max_iter,
+    z, res, iterations, steps, collapse = load_continuation(p, guess, first, max_iter,
                                                         float(x_static.radius[1:].max()))
     res = float(res / weight)
     failed = collapse is not None or not np.isfinite(res) or res > static_accept(n)
