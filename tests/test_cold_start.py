@@ -24,11 +24,14 @@ SMALL = ["beads.count=5", "solver.t_end=3 ms"]
 # the paper's matrix cut to two offsets (0: chain1d, 24.1 mm: dem-fe) and two strikers
 PAPER_CUT = ["offsets=[0 mm, 24.1 mm]", "striker.masses=[14.1 g, 678 g]",
              "solver.t_end=3 ms"]
+# plain njit helpers of the 2-D kernels, which LLVM inlines (core/contact.py says why)
+SCALAR_HELPERS = ("contact.hertz_normal", "contact.hertz_normal_root", "contact.hertz_energy",
+                  "contact.mindlin_coulomb", "dem2d._closing_rate")
 DEM_KERNEL_FILES = ("dem2d", "dem2d_dopri5", "beam", "guide_contact", "top_plate", "prony",
                     "colouring")
 
 CHILD = textwrap.dedent("""
-    import hashlib, json, sys
+    import hashlib, json, re, sys
     from granchain.config import load_config
     from granchain.core import compiled_signatures, loaded_signatures
     from granchain.executors import SerialExecutor
@@ -58,9 +61,16 @@ CHILD = textwrap.dedent("""
             for name in sorted(result.histories):
                 h.update(name.encode() + result.histories[name].tobytes())
             digests.append(h.hexdigest())
+    calls = {}  # what each dem kernel compiled here calls in its final LLVM IR
+    from granchain.core import dispatchers
+    for name, d in dispatchers().items():
+        if name in ("dem2d.dem2d_forces", "dem2d.dem2d_energy", "dem2d.integrate_dem2d"):
+            for sig in d.stats.cache_misses:
+                calls[name] = sorted(set(re.findall(r'call [^@]*@"?([A-Za-z0-9_.$]+)',
+                                                    d.inspect_llvm(sig))))
     print(json.dumps({"loaded": sorted(loaded_signatures()),
                       "compiled": sorted(compiled_signatures()),
-                      "lines": lines, "digests": digests}))
+                      "lines": lines, "digests": digests, "calls": calls}))
 """)
 
 
@@ -151,13 +161,24 @@ def test_a_sweep_prepares_the_kernels_its_runs_use_with_the_same_results(tmp_pat
     dem2d_energy (the settle calls them with the types the integrator does). Then a pre-pass
     and the runs in one process compile nothing and load exactly what the runs alone load
     in another; and their histories are bit-identical to those of the runs without the
-    pre-pass (whose settled states it caches in its process)."""
+    pre-pass (whose settled states it caches in its process). The scalar helpers of the
+    2-D kernels (SCALAR_HELPERS: issue 25 item 3, again) compile once each, on their own,
+    and no dem kernel's final LLVM IR calls them (LLVM inlined every call); _pair_contact,
+    whose arguments are arrays, has no machine code of its own (numba inlines its IR)."""
     cache = tmp_path / "cache"
     cold = _child("prepare", "configs/paper.yaml", PAPER_CUT, cache)
     names = [name for name, _ in cold["compiled"]]
     assert {"chain1d.integrate_chain1d", "dem2d.integrate_dem2d"} <= set(names)
     assert names.count("dem2d.dem2d_forces") == names.count("dem2d.dem2d_energy") == 1
     assert "dem2d_dopri5" not in _files(cold["compiled"])
+    for helper in SCALAR_HELPERS:  # machine code of its own, once, and every call inlined
+        assert names.count(helper) == 1, helper
+        short = helper.split(".")[1]
+        for kernel, called in cold["calls"].items():
+            assert not [c for c in called if short in c], (kernel, helper)
+    assert set(cold["calls"]) == {"dem2d.dem2d_forces", "dem2d.dem2d_energy",
+                                  "dem2d.integrate_dem2d"}
+    assert "dem2d._pair_contact" not in names  # its IR inlined (array arguments)
     _forget(cache)
     prepared = _child("prepare run", "configs/paper.yaml", PAPER_CUT, cache)
     alone = _child("run", "configs/paper.yaml", PAPER_CUT, cache)

@@ -40,13 +40,18 @@ import math
 
 from numba import njit
 
+# Plain njit, not inline="always": scalars in and out, so a call holds no reference counts,
+# and LLVM inlines each into its callers (the same step time). numba's IR inlining re-typed
+# them at every call site: a third of dem2d_forces' compile (docs/performance.md, "Issue 25
+# item 3, again").
+
 # --- the Hertz-Tsuji normal law: force, stiffness and stored energy -------------------------
 
 # stored energy over (overlap x elastic force): (2/5) A d^(5/2) = (2/5) d F_el
 HERTZ_ENERGY_FRACTION = 0.4
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def hertz_normal_root(delta: float, delta_dot: float, a_coef: float, gamma_coef: float):
     """``hertz_normal`` and sqrt(delta), for a caller that also needs the contact stiffness
     (``hertz_stiffness_of_root``) without a second square root."""
@@ -58,7 +63,7 @@ def hertz_normal_root(delta: float, delta_dot: float, a_coef: float, gamma_coef:
     return f, f_el, root
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def hertz_normal(delta: float, delta_dot: float, a_coef: float, gamma_coef: float):
     """Return (applied force, elastic part) for overlap ``delta`` > 0 closing at ``delta_dot``.
 
@@ -69,19 +74,19 @@ def hertz_normal(delta: float, delta_dot: float, a_coef: float, gamma_coef: floa
     return f, f_el
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def hertz_stiffness_of_root(a_coef: float, root: float) -> float:
     """Elastic stiffness dF_el/d delta = (3/2) A sqrt(delta), from ``root`` = sqrt(delta)."""
     return 1.5 * a_coef * root
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def hertz_stiffness(delta: float, a_coef: float) -> float:
     """Elastic stiffness dF_el/d delta = (3/2) A sqrt(delta) of a Hertz contact."""
     return hertz_stiffness_of_root(a_coef, math.sqrt(delta))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def hertz_energy(delta: float, a_coef: float) -> float:
     """Elastic energy (2/5) A d^(5/2) = HERTZ_ENERGY_FRACTION d F_el stored in a Hertz
     contact."""
@@ -91,7 +96,7 @@ def hertz_energy(delta: float, a_coef: float) -> float:
 # --- the Mindlin-Coulomb tangential law ------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def mindlin_coulomb(
     xi: float,
     xi_dot: float,

@@ -163,7 +163,7 @@ __all__ = ["dem2d_forces", "dem2d_energy", "dem2d_work", "integrate_dem2d",
            "fold_max", "record_extrema"]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # scalars: LLVM inlines it (core.contact says why not inline="always")
 def _closing_rate(rvx, rvy, nx, ny):
     """The overlap's rate d' of a contact with unit normal (nx, ny) from j to i and relative
     velocity (rvx, rvy) = v_i - v_j."""
