@@ -68,16 +68,18 @@ def straight_tube_hertz(radius: float, tube_radius: float, e_star: float) -> flo
     return 4.0 / 3.0 * e_star * math.sqrt(equivalent_radius(a_curv, b_curv))
 
 
-@njit(cache=True)
-def element_dofs(e, u, elem_nodes, elem, q):
-    """q (12,) <- element e's local DOF from the nodal-frame ``u`` (6 per node)."""
-    row = elem[e]
-    n1 = 6 * elem_nodes[e, 0]
-    n2 = 6 * elem_nodes[e, 1]
+@njit(cache=True, inline="always")
+def _element_dofs(row, n1, n2, u, q):
     q[0], q[1], q[2] = _to_local(row, E3_T1, u[n1], u[n1 + 1], u[n1 + 2])
     q[3], q[4], q[5] = _to_local(row, E3_T1, u[n1 + 3], u[n1 + 4], u[n1 + 5])
     q[6], q[7], q[8] = _to_local(row, E3_T2, u[n2], u[n2 + 1], u[n2 + 2])
     q[9], q[10], q[11] = _to_local(row, E3_T2, u[n2 + 3], u[n2 + 4], u[n2 + 5])
+
+
+@njit(cache=True)
+def element_dofs(e, u, elem_nodes, elem, q):
+    """q (12,) <- element e's local DOF from the nodal-frame ``u`` (6 per node)."""
+    _element_dofs(elem[e], 6 * elem_nodes[e, 0], 6 * elem_nodes[e, 1], u, q)
 
 
 @njit(cache=True, inline="always")
@@ -177,9 +179,9 @@ def closest_point(e0, xi0, first, last, s, u, elem_nodes, elem, q):
     came_from = -1
     loaded = e
     for walk in range(last - first + 1):
-        element_dofs(e, u, elem_nodes, elem, q)
-        loaded = e
         row = elem[e]
+        _element_dofs(row, 6 * elem_nodes[e, 0], 6 * elem_nodes[e, 1], u, q)
+        loaded = e
         length = row[E3_L]
         p = _to_axes(row, (s[0] - row[E3_X1], s[1] - row[E3_X1 + 1], s[2] - row[E3_X1 + 2]))
         if walk > 0:  # a new element: start from the projection on its chord
@@ -206,7 +208,7 @@ def closest_point(e0, xi0, first, last, s, u, elem_nodes, elem, q):
     elif xi > 1.0:
         xi = 1.0
     if loaded != e:  # the walk ran out of elements after stepping to a neighbour
-        element_dofs(e, u, elem_nodes, elem, q)
+        _element_dofs(elem[e], 6 * elem_nodes[e, 0], 6 * elem_nodes[e, 1], u, q)
     return e, xi
 
 
@@ -248,6 +250,57 @@ def spread_load(e, xi, force, moment, elem_nodes, elem, p, fg):
     _subtract_nodal(fg, n2 + 3, row, E3_T2, -p[9], -p[10], -p[11])
 
 
+@njit(cache=True, inline="always")
+def _local_point(xi, row, hm, q) -> Vec3:
+    """``_local_curve``'s position (with the reference) from the basis ``hm`` at xi."""
+    length = row[E3_L]
+    h1, h2, h3, h4, _d1, _d2, _d3, _d4 = hm
+    a1 = length * q[5] + length * row[E3_SY1]
+    a2 = length * q[11] + length * row[E3_SY2]
+    b1 = -length * q[4] + length * row[E3_SZ1]
+    b2 = -length * q[10] + length * row[E3_SZ2]
+    return (xi * length + (1.0 - xi) * q[0] + xi * q[6],
+            h1 * q[1] + h2 * a1 + h3 * q[7] + h4 * a2,
+            h1 * q[2] + h2 * b1 + h3 * q[8] + h4 * b2)
+
+
+@njit(cache=True, inline="always")
+def _centre_rates(xi, row, length, hm, n1, n2, uv):
+    """centre_velocity of the nodal rates ``uv`` (element_dofs' transforms, then the
+    velocity and rotation-rate sums of ``_local_curve`` and ``_local_rotation``) from the
+    basis ``hm`` at xi, in registers."""
+    h1, h2, h3, h4, d1, d2, d3, d4 = hm
+    q0, q1, q2 = _to_local(row, E3_T1, uv[n1], uv[n1 + 1], uv[n1 + 2])
+    q3, q4, q5 = _to_local(row, E3_T1, uv[n1 + 3], uv[n1 + 4], uv[n1 + 5])
+    q6, q7, q8 = _to_local(row, E3_T2, uv[n2], uv[n2 + 1], uv[n2 + 2])
+    q9, q10, q11 = _to_local(row, E3_T2, uv[n2 + 3], uv[n2 + 4], uv[n2 + 5])
+    a1 = length * q5
+    a2 = length * q11
+    b1 = -length * q4
+    b2 = -length * q10
+    vel = (0.0 + (1.0 - xi) * q0 + xi * q6, h1 * q1 + h2 * a1 + h3 * q7 + h4 * a2,
+           h1 * q2 + h2 * b1 + h3 * q8 + h4 * b2)
+    ty = -((d1 * q2 + d3 * q8) / length - d2 * q4 - d4 * q10)
+    tz = (d1 * q1 + d3 * q7) / length + d2 * q5 + d4 * q11
+    return _to_global(row, vel), _to_global(row, ((1.0 - xi) * q3 + xi * q9, ty, tz))
+
+
+@njit(cache=True, inline="always")
+def _spread(xi, row, length, hm, n1, n2, force, moment, fg):
+    """spread_load from the basis ``hm`` at xi, the element loads in registers."""
+    h1, h2, h3, h4, d1, d2, d3, d4 = hm
+    f = _to_axes(row, force)
+    m = _to_axes(row, moment)
+    _subtract_nodal(fg, n1, row, E3_T1, -((1.0 - xi) * f[0]),
+                    -(h1 * f[1] + d1 * m[2] / length), -(h1 * f[2] - d1 * m[1] / length))
+    _subtract_nodal(fg, n1 + 3, row, E3_T1, -((1.0 - xi) * m[0]),
+                    -(-length * h2 * f[2] + d2 * m[1]), -(length * h2 * f[1] + d2 * m[2]))
+    _subtract_nodal(fg, n2, row, E3_T2, -(xi * f[0]), -(h3 * f[1] + d3 * m[2] / length),
+                    -(h3 * f[2] - d3 * m[1] / length))
+    _subtract_nodal(fg, n2 + 3, row, E3_T2, -(xi * m[0]),
+                    -(-length * h4 * f[2] + d4 * m[1]), -(length * h4 * f[1] + d4 * m[2]))
+
+
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
@@ -266,18 +319,27 @@ def tube_contact(s, v, w, v_h, w_h, radius, e0, xi0, first, last, u, uv, uv_h, e
     power, tangential damping power, sliding loss, stiffness loss); an open pair clears
     ``hist`` and returns zero forces."""
     e, xi = closest_point(e0, xi0, first, last, s, u, elem_nodes, elem, q)
-    c, _tan, _curv = centre_line(e, xi, elem, q)
-    d_vec = (s[0] - c[0], s[1] - c[1], s[2] - c[2])
+    row = elem[e]
+    length = row[E3_L]
+    # one basis at xi for the point, both rates and the load (centre_line, centre_velocity
+    # and spread_load's sums, term for term: the same floats)
+    hm = hermite(xi)
+    g = _to_global(row, _local_point(xi, row, hm, q))
+    d_vec = (s[0] - (row[E3_X1] + g[0]), s[1] - (row[E3_X1 + 1] + g[1]),
+             s[2] - (row[E3_X1 + 2] + g[2]))
     d = math.sqrt(d_vec[0] * d_vec[0] + d_vec[1] * d_vec[1] + d_vec[2] * d_vec[2])
     delta = radius + tube_radius - d
     if delta <= 0.0:
         clear_history3d(hist)
         return e, xi, delta, 0.0, _ZERO3, _ZERO3, 0.0, 0.0, 0.0, 0.0
     n = (d_vec[0] / d, d_vec[1] / d, d_vec[2] / d)
-    element_dofs(e, uv, elem_nodes, elem, p)
-    cv, rate = centre_velocity(e, xi, elem, p)
-    element_dofs(e, uv_h, elem_nodes, elem, p)
-    cv_h, rate_h = centre_velocity(e, xi, elem, p)
+    n1 = 6 * elem_nodes[e, 0]
+    n2 = 6 * elem_nodes[e, 1]
+    cv, rate = _centre_rates(xi, row, length, hm, n1, n2, uv)
+    if friction and mu > 0.0:  # the half-step rates advance the spring only
+        cv_h, rate_h = _centre_rates(xi, row, length, hm, n1, n2, uv_h)
+    else:
+        cv_h, rate_h = cv, rate
     dv = (v[0] - cv[0], v[1] - cv[1], v[2] - cv[2])
     ddot = -(dv[0] * n[0] + dv[1] * n[1] + dv[2] * n[2])
     fn, fel = hertz_normal(delta, ddot, a_coef, gamma_n)
@@ -291,6 +353,6 @@ def tube_contact(s, v, w, v_h, w_h, radius, e0, xi0, first, last, u, uv, uv_h, e
         (v_h[0] - cv_h[0], v_h[1] - cv_h[1], v_h[2] - cv_h[2]), wb, dt, radius, tube_radius,
         k_t, gamma_t, mu, friction, incremental, hist)
     # torque_j = (R_G n) x (-f_t): the reaction's moment about the centre line at c
-    spread_load(e, xi, (-force[0], -force[1], -force[2]), torque_j, elem_nodes, elem, p, fg)
+    _spread(xi, row, length, hm, n1, n2, (-force[0], -force[1], -force[2]), torque_j, fg)
     return e, xi, delta, fn, force, torque_i, p_n, p_t, slide, stiff
 
