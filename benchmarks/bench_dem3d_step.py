@@ -2,6 +2,7 @@
 (issue 26: "the cost per step of dem3d-fe on the paper scene ... at most 4 times dem-fe's").
 
     .venv/bin/python benchmarks/bench_dem3d_step.py [--at 0.35ms] [--repeat 1000] [--rounds 9]
+        [--baseline COMMIT] [--pairs 11]
 
 The paper scene in the four-tube holder (Δ = 40.5 mm, 28.2 g, ``guides.tubes_per_side: 2``
 at 45 deg, unsettled: the 3-D settle is not built; 21 beads, 4 tubes of 60 elements,
@@ -21,6 +22,11 @@ parts alternated round by round so both levels see the same machine):
 * energy account: dem3d_energy (once per sample in a run);
 * closest point: core.tube_contact.closest_point for the 84 pairs (their share of a
   contact), and the Newton iterations per call it takes from the last step's answer.
+
+With ``--baseline COMMIT`` it first runs that commit's kernels (its granchain/core, as
+benchmarks/bench_dem_step.py does) and this tree's from the same state, checks that their
+histories and end states are bit-identical, and times their steps in alternating pairs
+(the median ratio new / old).
 
 A shared, busy machine: compare parts within one run, not across runs.
 """
@@ -176,11 +182,48 @@ def newton_iterations(model, before, after) -> tuple[float, int]:
     return float(np.mean(c[c < 100])), int(np.count_nonzero(c >= 100))
 
 
+def baseline(commit: str, pairs: int, scene, setup, x3, dt: float, n: int) -> None:
+    """This tree's dem3d step against ``commit``'s from ``x3``: bit-identity, then timing."""
+    import tempfile
+    import time
+
+    from benchmarks.bench_law_step import old_core
+
+    with tempfile.TemporaryDirectory() as tmp:
+        old_core(commit, Path(tmp))
+        import oldcore.dem3d as old_kernel
+
+        def run(kernel):
+            x = _copy(x3)
+            out = dem3d_histories(n // 50 + 1, scene.beads.count)
+            run_ = Dem3dRun(dt, n, 50, impact_energy(scene), 1e300)
+            t0 = time.process_time()
+            kernel(setup.model, x, run_, out)
+            return time.process_time() - t0, (*out, *x)
+
+        old, new = run(old_kernel.integrate_dem3d)[1], run(integrate_dem3d)[1]
+        same = all(np.array_equal(a, b) for a, b in zip(old, new, strict=True))
+        print(f"{commit} and this tree, {n} steps from the state: histories and end states "
+              f"{'bit-identical' if same else 'DIFFER'}")
+        ratios = []
+        for i in range(pairs):
+            if i % 2 == 0:
+                t_old, t_new = run(old_kernel.integrate_dem3d)[0], run(integrate_dem3d)[0]
+            else:
+                t_new, t_old = run(integrate_dem3d)[0], run(old_kernel.integrate_dem3d)[0]
+            ratios.append(t_new / t_old)
+            print(f"  pair {i}: old {t_old / n * 1e9:.0f} ns/step, new {t_new / n * 1e9:.0f} "
+                  f"ns/step, ratio {t_new / t_old:.3f}")
+        print(f"median ratio new / old: {np.median(ratios):.3f} over {pairs} pairs")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--at", default="0.35 ms")
     parser.add_argument("--repeat", type=int, default=1000)
     parser.add_argument("--rounds", type=int, default=9)
+    parser.add_argument("--baseline", default=None)
+    parser.add_argument("--pairs", type=int, default=11)
     a = parser.parse_args()
     at, n = to_si(a.at, "time"), a.repeat
     scene = paper_scene()
@@ -191,6 +234,8 @@ def main() -> None:
     before = _copy(x3)
     _, after, _ = dem3d_run(scene, dt, 1, 1, _copy(x3), setup)
     iterations, walks = newton_iterations(model, before, after)
+    if a.baseline:
+        baseline(a.baseline, a.pairs, scene, setup, x3, dt, 4 * n)
 
     no_tubes = model._replace(tube_elems=model.tube_elems[:0])
     flags = model.flags.copy()

@@ -11,9 +11,11 @@ from scipy.optimize import minimize_scalar
 
 from granchain import geometry, geometry3d
 from granchain.core import beam, beam3d, guide_contact
-from granchain.core.contact3d import HISTORY3_COLUMNS
+from granchain.core.contact import hertz_normal
+from granchain.core.contact3d import HISTORY3_COLUMNS, pair_contact3d
 from granchain.core.tube_contact import (
     centre_line,
+    centre_velocity,
     closest_point,
     element_dofs,
     spread_load,
@@ -315,3 +317,76 @@ def test_the_curved_tubes_mass_carries_its_whole_mass_and_lumped_stays_diagonal(
     assert np.abs(tube.node_frames[-1] - line.frames[-1]).max() == 0.0
     assert np.abs(tube.node_frames[-1, 0] - line.tangents[-1]).max() < 1e-15
     assert abs(line.tangents[-1, 0]) > 0.2
+
+
+def _composed_contact(s, v, w, v_h, w_h, e0, xi0, n_el, u, uv, uv_h, elem_nodes, elem, law,
+                      friction, dt, hist, fg):
+    """tube_contact as the composition of its public building blocks, in Python floats
+    (the kernel before issue 26's fused evaluation): closest_point, centre_line,
+    element_dofs and centre_velocity for each rate, hertz_normal, pair_contact3d,
+    spread_load."""
+    a_coef, gamma_n, k_t, gamma_t, mu = law
+    q, p = np.zeros(12), np.zeros(12)
+    e, xi = closest_point(e0, xi0, 0, n_el, s, u, elem_nodes, elem, q)
+    c = centre_line(e, xi, elem, q)[0]
+    d_vec = (s[0] - c[0], s[1] - c[1], s[2] - c[2])
+    d = math.sqrt(d_vec[0] * d_vec[0] + d_vec[1] * d_vec[1] + d_vec[2] * d_vec[2])
+    delta = R + R_G - d
+    n = (d_vec[0] / d, d_vec[1] / d, d_vec[2] / d)
+    element_dofs(e, uv, elem_nodes, elem, p)
+    cv, rate = centre_velocity(e, xi, elem, p)
+    element_dofs(e, uv_h, elem_nodes, elem, p)
+    cv_h, rate_h = centre_velocity(e, xi, elem, p)
+    dv = (v[0] - cv[0], v[1] - cv[1], v[2] - cv[2])
+    ddot = -(dv[0] * n[0] + dv[1] * n[1] + dv[2] * n[2])
+    fn, fel = hertz_normal(delta, ddot, a_coef, gamma_n)
+    wa = tuple(R * w[k] + R_G * rate[k] for k in range(3))
+    wb = tuple(R * w_h[k] + R_G * rate_h[k] for k in range(3))
+    force, _f_t, torque_i, torque_j, p_n, p_t, slide, stiff = pair_contact3d(
+        delta, ddot, fn, fel, n, dv, wa, tuple(v_h[k] - cv_h[k] for k in range(3)), wb, dt,
+        R, R_G, k_t, gamma_t, mu, friction, True, hist)
+    spread_load(e, xi, (-force[0], -force[1], -force[2]), torque_j, elem_nodes, elem, p, fg)
+    return e, xi, delta, fn, force, torque_i, p_n, p_t, slide, stiff
+
+
+def test_the_fused_contact_is_its_building_blocks_bit_for_bit():
+    """issue 26: tube_contact evaluates one Hermite basis at the contact's xi for the point,
+    both rates and the load, the rates' transforms in registers, and the half-step rates
+    only with friction (benchmarks/bench_dem3d_step.py, docs/performance.md): on a curved
+    holder tube, displaced and moving, at the forces' and the half-step rates, sticking,
+    sliding and frictionless, its results, nodal loads and history are those of the
+    building blocks composed bit for bit."""
+    holder = _holder(8)
+    tube = _tube(holder.tubes[0])
+    n_el = tube.elem_nodes.shape[0]
+    rng = np.random.default_rng(26)
+    cases = [(0.5, True), (1e-3, True), (0.0, False)]  # sticking, sliding, frictionless
+    slid = 0
+    for mu, friction in cases:
+        for bead in (5, 12):
+            u = rng.normal(scale=1e-6, size=tube.n_dof)
+            uv, uv_h = (rng.normal(scale=0.05, size=tube.n_dof) for _ in range(2))
+            # the bead 2 um into the tube, moving and spinning
+            c = np.array(centre_line(*closest_point(0, 0.5, 0, n_el, tuple(holder.beads[bead]),
+                                                    u, tube.elem_nodes, tube.elem,
+                                                    np.zeros(12)), tube.elem, np.zeros(12))[0])
+            out = holder.beads[bead] - c
+            s = tuple(c + (R + R_G - 2e-6) * out / np.linalg.norm(out))
+            v, w, v_h, w_h = (tuple(rng.normal(scale=0.1, size=3)) for _ in range(4))
+            law = (A_COEF, 5.0, 1e9, 3.0, mu)
+            hist0 = np.zeros(HISTORY3_COLUMNS)
+            hist0[:6] = rng.normal(scale=1e-3, size=6)
+            hist0[6] = 1e6
+            got_fg, want_fg = np.zeros(tube.n_dof), np.zeros(tube.n_dof)
+            got_hist, want_hist = hist0.copy(), hist0.copy()
+            got = tube_contact(s, v, w, v_h, w_h, R, 0, 0.5, 0, n_el, u, uv, uv_h,
+                               tube.elem_nodes, tube.elem, R_G, *law, friction, True, 1e-7,
+                               got_hist, np.zeros(12), np.zeros(12), got_fg)
+            want = _composed_contact(s, v, w, v_h, w_h, 0, 0.5, n_el, u, uv, uv_h,
+                                     tube.elem_nodes, tube.elem, law, friction, 1e-7,
+                                     want_hist, want_fg)
+            assert got[2] > 0.0  # closed
+            slid += got[8] > 0.0  # the sliding loss: capped
+            assert got == want
+            assert np.array_equal(got_fg, want_fg) and np.array_equal(got_hist, want_hist)
+    assert slid >= 1
