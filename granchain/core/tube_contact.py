@@ -313,7 +313,8 @@ def tube_contact(s, v, w, v_h, w_h, radius, e0, xi0, first, last, u, uv, uv_h, e
     displacements ``u``, rates ``uv`` and half-step rates ``uv_h``), searched from
     (``e0``, ``xi0``). Hertz-Tsuji normal force with ``a_coef`` (``straight_tube_hertz``),
     then core.contact3d.pair_contact3d with R_j = R_G; the reaction and its moment at the
-    tube's surface go to ``fg`` (nodal-frame loads). ``q``, ``p`` (12,) are scratch.
+    tube's surface go to ``fg`` (nodal-frame loads). ``q`` (12,) is scratch (``p`` is no
+    longer used: the rates and loads stay in registers).
 
     Returns (e, xi, delta, f_n, force on the sphere, torque on the sphere, normal damping
     power, tangential damping power, sliding loss, stiffness loss); an open pair clears
