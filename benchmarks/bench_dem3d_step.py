@@ -26,7 +26,8 @@ parts alternated round by round so both levels see the same machine):
 With ``--baseline COMMIT`` it first runs that commit's kernels (its granchain/core, as
 benchmarks/bench_dem_step.py does) and this tree's from the same state, checks that their
 histories and end states are bit-identical, and times their steps in alternating pairs
-(the median ratio new / old).
+(the median ratio new / old); the open-pair skip's bookkeeping (``tube_revisit``,
+``travel``) is left out of the comparison.
 
 A shared, busy machine: compare parts within one run, not across runs.
 """
@@ -199,12 +200,15 @@ def baseline(commit: str, pairs: int, scene, setup, x3, dt: float, n: int) -> No
             run_ = Dem3dRun(dt, n, 50, impact_energy(scene), 1e300)
             t0 = time.process_time()
             kernel(setup.model, x, run_, out)
-            return time.process_time() - t0, (*out, *x)
+            # the open-pair skip's own bookkeeping (tube_revisit, travel) is not compared
+            fields = {**out._asdict(), **x._asdict()}
+            del fields["tube_revisit"], fields["travel"]
+            return time.process_time() - t0, fields
 
         old, new = run(old_kernel.integrate_dem3d)[1], run(integrate_dem3d)[1]
-        same = all(np.array_equal(a, b) for a, b in zip(old, new, strict=True))
+        differ = [k for k in old if not np.array_equal(old[k], new[k])]
         print(f"{commit} and this tree, {n} steps from the state: histories and end states "
-              f"{'bit-identical' if same else 'DIFFER'}")
+              f"{'bit-identical' if not differ else 'DIFFER in ' + ', '.join(differ)}")
         ratios = []
         for i in range(pairs):
             if i % 2 == 0:

@@ -203,26 +203,30 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
     _add_row(tb, i, torque)
     _book(pw, p_n, p_t, slide, stiff)
     # every bead on every tube, each search warm-started from its last answer. Open pairs
-    # that cannot have closed are skipped (core.dem2d's rule): ``travel`` accumulates twice
-    # a bound on how far any bead and any point of a tube moved (the half-step velocities
-    # move them; Hermite: |v| <= max nodal |v| + L max |theta'| / 4, taken as 0.3), and a
-    # pair found open by a gap h is searched again once the travel has grown by h. Only
-    # while integrating (dt > 0).
+    # that cannot have closed are skipped (core.dem2d's rule, per bead and per tube):
+    # ``travel`` accumulates twice a bound on how far each bead (travel[i]) and any point of
+    # each tube (travel[N + t]) moved (the half-step velocities move them; Hermite: |v| <=
+    # max nodal |v| + L max |theta'| / 4, taken as 0.3), and a pair found open by a gap h is
+    # searched again once its bead's and its tube's travel have grown by h. Only while
+    # integrating (dt > 0). A tube's nodes are consecutive (structs3d.assemble_tubes).
     skip = dt > 0.0 and model.flags[FLAG3_SKIP_OPEN] != 0
     revisit = state.tube_revisit
-    travel = state.travel[0]
+    travel = state.travel
     if skip:
-        vmax = 0.0
         for i in range(nb):
-            vmax = max(vmax, abs(vel_h[i, 0]) + abs(vel_h[i, 1]) + abs(vel_h[i, 2]))
-        vg = 0.0
-        wg = 0.0
-        for a in range(0, tube_vel_h.shape[0], 6):  # |.|_1 in a node's frame bounds |.|_2
-            vg = max(vg, abs(tube_vel_h[a]) + abs(tube_vel_h[a + 1]) + abs(tube_vel_h[a + 2]))
-            wg = max(wg, abs(tube_vel_h[a + 3]) + abs(tube_vel_h[a + 4])
-                     + abs(tube_vel_h[a + 5]))
-        travel += 2.0 * (vmax + vg + 0.3 * model.longest_element * wg) * dt
-        state.travel[0] = travel
+            travel[i] += 2.0 * (abs(vel_h[i, 0]) + abs(vel_h[i, 1]) + abs(vel_h[i, 2])) * dt
+        arm = 0.3 * model.longest_element
+        for t in range(nt):
+            vg = 0.0
+            wg = 0.0
+            a_end = 6 * elem_nodes[tube_elems[t, 1] - 1, 1] + 6
+            for a in range(6 * elem_nodes[tube_elems[t, 0], 0], a_end, 6):
+                # |.|_1 in a node's frame bounds |.|_2
+                vg = max(vg, abs(tube_vel_h[a]) + abs(tube_vel_h[a + 1])
+                         + abs(tube_vel_h[a + 2]))
+                wg = max(wg, abs(tube_vel_h[a + 3]) + abs(tube_vel_h[a + 4])
+                         + abs(tube_vel_h[a + 5]))
+            travel[nb + t] += 2.0 * (vg + arm * wg) * dt
     for i in range(nb):
         s = _row(pos, i)
         v = _row(vel, i)
@@ -232,7 +236,8 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
         r = beads[i, BEAD3_RADIUS]
         for t in range(nt):
             k = i * nt + t
-            if skip and travel < revisit[k]:
+            moved = travel[i] + travel[nb + t]
+            if skip and moved < revisit[k]:
                 continue  # open by more than the travel since: its overlap stays negative
             (e, xi, delta, _fn, force, torque, p_n, p_t, slide, stiff) = tube_contact(
                 s, v, w, v_h, w_h, r, search_e[k], search_xi[k], tube_elems[t, 0],
@@ -243,7 +248,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
             search_e[k] = e
             search_xi[k] = xi
             tube_delta[k] = delta
-            revisit[k] = travel - delta if delta <= 0.0 else -1.0
+            revisit[k] = moved - delta if delta <= 0.0 else -1.0
             _add_row(fb, i, force)
             _add_row(tb, i, torque)
             _book(pw, p_n, p_t, slide, stiff)
@@ -375,7 +380,7 @@ def integrate_dem3d(model, state, run, out):
     if (model.beads.shape[0] != nb or model.pairs.shape[0] != nb + 1
             or model.tube_pairs.shape[0] != nb * nt or state.tan_pairs.shape[0] != nb + 1
             or state.tan_tubes.shape[0] != nb * nt or state.tube_element.shape[0] != nb * nt
-            or state.tube_revisit.shape[0] != nb * nt
+            or state.tube_revisit.shape[0] != nb * nt or state.travel.shape[0] != nb + nt
             or state.tan_pairs.shape[1] < HISTORY3_COLUMNS
             or state.tan_tubes.shape[1] < HISTORY3_COLUMNS or model.inverse_mass.shape[0] != nd
             or model.mass_diagonal.shape[0] != nd or out.bead_position.shape[1] != nb

@@ -88,10 +88,11 @@ class Dem3dState(NamedTuple):
     tan_tubes: np.ndarray  # (N T, HISTORY3_COLUMNS)
     tube_element: np.ndarray  # (N T,) int: the warm start of each bead-tube search
     tube_xi: np.ndarray  # (N T,)
-    # the open-pair skip (FLAG3_SKIP_OPEN): the travel at which pair k must be searched
-    # again (< 0: every step), and the travel so far (1,)
+    # the open-pair skip (FLAG3_SKIP_OPEN): the travel (its bead's plus its tube's) at
+    # which pair k must be searched again (< 0: every step), and each bead's and each
+    # tube's travel so far (beads 0..N-1, then tubes)
     tube_revisit: np.ndarray  # (N T,)
-    travel: np.ndarray  # (1,)
+    travel: np.ndarray  # (N + T,)
 
 
 class Dem3dRun(NamedTuple):
@@ -186,7 +187,7 @@ def dem3d_state(pos: np.ndarray, vel: np.ndarray, spin: np.ndarray, striker: np.
                       np.array(striker, float), np.zeros(n_dof), np.zeros(n_dof),
                       np.zeros((n + 1, HISTORY3_COLUMNS)), np.zeros((n * t, HISTORY3_COLUMNS)),
                       np.tile(tube_elems[:, 0], n).astype(np.int64), np.full(n * t, 0.5),
-                      np.full(n * t, -1.0), np.zeros(1))
+                      np.full(n * t, -1.0), np.zeros(n + t))
 
 
 def dem3d_histories(n_samples: int, bead_count: int) -> Dem3dHistories:

@@ -279,7 +279,9 @@ def test_skipping_open_tube_pairs_that_cannot_have_closed_changes_nothing():
                                     damping=True, rayleigh=(50.0, 1e-6), skip=skip)
         out, state = _run(model, args, 1e-7, 4000, 20)
         every.append(out)
-        skipped = int((state.tube_revisit > state.travel[0]).sum())
+        n = state.pos.shape[0]
+        moved = (state.travel[:n, None] + state.travel[None, n:]).ravel()  # pair i T + t
+        skipped = int((state.tube_revisit > moved).sum())
     peak = every[0].sensor_force.max()
     assert np.abs(every[1].sensor_force - every[0].sensor_force).max() <= 1e-12 * peak
     assert np.abs(every[1].bead_position - every[0].bead_position).max() <= (
