@@ -7,11 +7,12 @@
 The paper scene in the four-tube holder (Δ = 40.5 mm, 28.2 g, ``guides.tubes_per_side: 2``
 at 45 deg, unsettled: the 3-D settle is not built; 21 beads, 4 tubes of 60 elements,
 clearance 0: at 0.35 ms half the 84 bead-tube pairs are closed and the open ones are
-within a fraction of a micrometre, so most are searched every step). dem3d-fe (core.dem3d on models.dem3d_setup's arrays) and dem-fe
-(core.dem2d on models.dem's) are each run from the placed chain to ``--at`` (inside the
-impact), at dem-fe's step. From there each part is timed in a compiled loop of
-``--repeat`` calls on a copy of the state (CPU time, the smallest of ``--rounds``, the
-parts alternated round by round so both levels see the same machine):
+within a fraction of a micrometre, so most are searched every step). dem3d-fe (core.dem3d
+on models.dem3d_setup's arrays) and dem-fe (core.dem2d on models.dem's) are each run from
+the placed chain to ``--at`` (inside the impact), at dem-fe's step. From there each part
+is timed in a compiled loop of ``--repeat`` calls on a copy of the state (CPU time, the
+smallest of ``--rounds``, the parts alternated round by round so both levels see the same
+machine):
 
 * dem-fe step, dem3d step: integrate_dem2d / integrate_dem3d for ``--repeat`` steps;
 * forces: dem3d_forces at the state (every contact, the tubes' internal force);
