@@ -191,6 +191,15 @@ def _stamp_of(path: Path) -> list[int] | None:
     return None
 
 
+def _identity_of(path: Path) -> tuple[int, ...] | None:
+    """A file's inode, size, mtime and ctime: any write or rename since changes the ctime
+    (os.utime too), so a file with the same identity holds the same bytes."""
+    with contextlib.suppress(OSError):
+        st = path.stat()
+        return (st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+    return None
+
+
 def _open_h5(path: Path, mode: str, wait: float = 10.0, name: Path | None = None):
     """Open with h5py; while another process holds the file (HDF5 file locks), retry.
     ``name``: the path the user gave, for the messages."""
@@ -1188,35 +1197,118 @@ def run_attributes(result, scene_json: str, config_json: str, scene_meta: dict,
     return attrs
 
 
+# The deflate level of a run's histories (stores written before issue 25 item 4: 4; a reader
+# never needs to know). Float64 samples are mostly mantissa noise: level 4 saves 1.3 % of a
+# dem-fe run's bytes for a third more deflate time (benchmarks/bench_journal.py).
+HISTORY_DEFLATE = 1
+
+
 def _array_options(arr: np.ndarray) -> dict:
     """How a history is stored: chunked with a Fletcher-32 checksum of each chunk (every
-    array, the small ones too: HDF5 checks it on every read), gzip-4 with shuffle over 1024
-    values. A 0-d or empty array cannot be chunked: stored as it is, unchecked."""
+    array, the small ones too: HDF5 checks it on every read), gzip (HISTORY_DEFLATE) with
+    shuffle over 1024 values. A 0-d or empty array cannot be chunked: stored as it is,
+    unchecked."""
     if arr.ndim == 0 or arr.size == 0:
         return {}
     kw: dict = {"chunks": True, "fletcher32": True}
     if arr.size > 1024:
-        kw |= {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+        kw |= {"compression": "gzip", "compression_opts": HISTORY_DEFLATE, "shuffle": True}
     return kw
 
 
-def _write_group(g, result, attrs: dict, run_id: str | None = None) -> None:
+# --- attributes written without h5py's per-call overhead, and known without reading back ---
+#
+# HDF5 spends ~35 us an attribute and h5py's ``attrs[k] = v`` as much again (it guesses the
+# type, builds two HDF5 types and a dataspace, checks for an old one); a run has ~110. The
+# plain scalars a run's attributes are (str, float, int, bool) are written with the types
+# h5py's high-level call gives them, built once; HDF5 hands each back as the same Python
+# value, so the digest is computed from the values written, not from a read-back.
+# Anything else (bytes, arrays, a str holding NUL, an int outside int64) goes through h5py
+# and is read back. tests/test_store.py::test_attributes_written_fast_are_what_h5py_writes
+
+
+def _scalar_space():
+    from h5py import h5s
+
+    return h5s.create(h5s.SCALAR)
+
+
+_ATTR_TYPES: dict = {}  # numpy dtype -> (file type, memory type), as h5py builds them
+
+
+def _attr_types(dtype: np.dtype) -> tuple:
+    if dtype not in _ATTR_TYPES:
+        from h5py import h5t
+
+        _ATTR_TYPES[dtype] = (h5t.py_create(dtype, logical=True), h5t.py_create(dtype))
+    return _ATTR_TYPES[dtype]
+
+
+_INT64 = (-2**63, 2**63)
+
+
+def _plain_attr(value) -> tuple[np.ndarray, object] | None:
+    """``value`` as the 0-d array h5py would write and the value HDF5 hands back (what
+    ``_attr`` of a read gives); None for a value outside the fast path."""
+    kind = type(value)
+    if kind is str:
+        if "\x00" in value:  # HDF5 strings end at a NUL
+            return None
+        import h5py
+
+        return np.array(value, dtype=h5py.string_dtype()), value
+    if kind is float or kind is bool:
+        return np.array(value), value
+    if kind is int:
+        return (np.array(value), value) if _INT64[0] <= value < _INT64[1] else None
+    if isinstance(value, np.generic) and value.dtype.kind in "fiub":
+        return np.asarray(value), value.item()
+    return None
+
+
+def write_attrs(obj, attrs: dict) -> dict:
+    """Set ``attrs`` on a new HDF5 object (none of them there yet): the attributes h5py's
+    ``obj.attrs[k] = v`` writes, byte for byte. Returns them as a read gives them back
+    (``_group_attrs``)."""
+    from h5py import h5a
+
+    oid, space, stored = obj.id, None, {}
+    for k, v in attrs.items():
+        plain = _plain_attr(v)
+        if plain is None:
+            obj.attrs[k] = v
+            stored[k] = _attr(obj.attrs[k])
+            continue
+        data, stored[k] = plain
+        file_type, memory_type = _attr_types(data.dtype)
+        space = space or _scalar_space()
+        a = h5a.create(oid, k.encode(), file_type, space)
+        try:
+            a.write(data, mtype=memory_type)
+        finally:
+            a.close()
+    return stored
+
+
+def _write_group(g, result, attrs: dict, run_id: str | None = None) -> dict:
     """A run's histories and attributes; with ``run_id``, then its ``digest`` (of the
-    attributes as HDF5 hands them back, so every later read compares like with like)."""
+    attributes as HDF5 hands them back, so every later read compares like with like).
+    Returns the attributes as a read of the group gives them."""
     for name, arr in result.histories.items():
         arr = np.asarray(arr)
         d = g.create_dataset(name, data=arr, **_array_options(arr))
-        d.attrs["units"] = result.units.get(name, "")
+        history = {"units": result.units.get(name, "")}
         if name in result.time_bases:
-            d.attrs["time_base"] = result.time_bases[name]
+            history["time_base"] = result.time_bases[name]
+        write_attrs(d, history)
     table = getattr(result, "probe_table", None)
     if table is not None:  # a compound dataset, checksummed like the histories
         d = g.create_dataset(probes.PROBE_TABLE, data=table, chunks=True, fletcher32=True)
-        d.attrs["units"] = json.dumps(quantities.PROBE_TABLE_UNITS)
-    for k, v in attrs.items():
-        g.attrs[k] = v
+        write_attrs(d, {"units": json.dumps(quantities.PROBE_TABLE_UNITS)})
+    stored = write_attrs(g, attrs)
     if run_id is not None:
-        g.attrs["digest"] = run_digest(run_id, _group_attrs(g))
+        stored |= write_attrs(g, {"digest": run_digest(run_id, stored)})
+    return stored
 
 
 def _atomic(dest: Path, tmp: Path):
@@ -1339,6 +1431,9 @@ class StoreWriter:
         self._created: str | None = None
         self._next_seq = 0
         self._relocated = False  # a copy of STORE alone, reading its original's shards
+        # run_id -> (its journal file's identity, its attributes as written): what the commit
+        # takes instead of reading the file, while the file is the one written
+        self._journaled: dict[str, tuple[tuple[int, ...] | None, dict]] = {}
 
     # --- lock ---------------------------------------------------------------------------
 
@@ -1467,12 +1562,14 @@ class StoreWriter:
         d = journal_dir(self.target)
         d.mkdir(exist_ok=True)
         tmp = d / f".tmp-{result.run_id}-{os.getpid()}.h5"
-        with _h5_atomic(d / f"{result.run_id}.h5", tmp) as f:
-            f.attrs["layout"] = JOURNAL_LAYOUT
-            f.attrs["layout_version"] = LAYOUT_VERSION
-            _write_group(f.create_group("run"), result,
-                         run_attributes(result, scene_json, config_json, scene_meta,
-                                        stored_warnings), result.run_id)
+        dest = d / f"{result.run_id}.h5"
+        with _h5_atomic(dest, tmp) as f:
+            write_attrs(f, {"layout": JOURNAL_LAYOUT, "layout_version": LAYOUT_VERSION})
+            stored = _write_group(f.create_group("run"), result,
+                                  run_attributes(result, scene_json, config_json, scene_meta,
+                                                 stored_warnings), result.run_id)
+        # what the commit would read back from the file, while the file is the one written
+        self._journaled[result.run_id] = (_identity_of(dest), stored)
         self._statuses[result.run_id] = result.status
         self._damaged.pop(result.run_id, None)
         self.commit()
@@ -1504,8 +1601,10 @@ class StoreWriter:
             self._rewrite_index()  # before a shard of its own makes the names ambiguous
         items: list[ShardItem] = []
         for rid, p in list(files.items()):
-            with h5py.File(p, "r") as j:
-                attrs = _group_attrs(j["run"])
+            identity, attrs = self._journaled.pop(rid, (None, None))
+            if attrs is None or identity is None or identity != _identity_of(p):
+                with h5py.File(p, "r") as j:  # not journaled by this writer, or changed since
+                    attrs = _group_attrs(j["run"])
             why = attrs_problem(rid, attrs)
             if why:  # changed on disk since journaled: not committed, the run is not done
                 del files[rid]
