@@ -1290,13 +1290,39 @@ def write_attrs(obj, attrs: dict) -> dict:
     return stored
 
 
+# A history's dataset made by h5d.create with the creation property list, type and space of
+# the first one h5py's create_dataset made of the same shape, dtype and options (h5py's
+# builds them anew each time: a third of a run's dataset cost). The same file, byte for
+# byte: tests/test_journal.py::test_the_journal_file_is_byte_for_byte_what_h5py_writes
+_DATASETS: dict = {}
+_DATASETS_KEPT = 64  # distinct (shape, dtype, options): a sweep's runs share a few
+
+
+def _create_history(g, name: str, arr: np.ndarray, options: dict):
+    key = (arr.shape, arr.dtype.str, tuple(sorted(options.items())))
+    made = _DATASETS.get(key)
+    if made is None or not name.isascii() or "/" in name or arr.dtype.kind not in "fiub":
+        d = g.create_dataset(name, data=arr, **options)
+        if len(_DATASETS) >= _DATASETS_KEPT:
+            _DATASETS.clear()
+        _DATASETS[key] = (d.id.get_create_plist(), d.id.get_type(), d.id.get_space())
+        return d
+    import h5py
+    from h5py import h5d, h5s
+
+    dcpl, file_type, space = made
+    dsid = h5d.create(g.id, name.encode(), file_type, space, dcpl=dcpl)
+    dsid.write(h5s.ALL, h5s.ALL, np.ascontiguousarray(arr))
+    return h5py.Dataset(dsid)
+
+
 def _write_group(g, result, attrs: dict, run_id: str | None = None) -> dict:
     """A run's histories and attributes; with ``run_id``, then its ``digest`` (of the
     attributes as HDF5 hands them back, so every later read compares like with like).
     Returns the attributes as a read of the group gives them."""
     for name, arr in result.histories.items():
         arr = np.asarray(arr)
-        d = g.create_dataset(name, data=arr, **_array_options(arr))
+        d = _create_history(g, name, arr, _array_options(arr))
         history = {"units": result.units.get(name, "")}
         if name in result.time_bases:
             history["time_base"] = result.time_bases[name]

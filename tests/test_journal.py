@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 
 import h5py
 import numpy as np
@@ -25,6 +26,7 @@ from granchain.store import (
 )
 from granchain.sweep import scene_meta
 from tests.helpers_store import make_store, raw_config, synthetic_result
+from tests.scenes import make_scene
 from tests.test_store_integrity import flip_attribute
 
 # every kind of value a run's attributes hold, the fast path's edges, and what it leaves
@@ -176,3 +178,42 @@ def test_histories_deflate_at_level_1_and_a_level_4_store_reads_identically(tmp_
         assert _same({k: v for k, v in x.attrs.items() if k not in skip},
                      {k: v for k, v in y.attrs.items() if k not in skip})
         assert x.units == y.units and x.time_bases == y.time_bases
+
+
+def _journal_images(tmp_path, result, scene, n: int) -> list[bytes]:
+    """The journal file of ``result`` written ``n`` times over by one writer."""
+    path = tmp_path / f"s{len(list(tmp_path.iterdir()))}.h5"
+    out = []
+    with StoreWriter(path, commit_interval=1e9) as w:
+        for _ in range(n):
+            w._last_commit = time.monotonic()
+            w.write(result, scene.to_json(), "{}", scene_meta(scene), warnings=["w"])
+            out.append((journal_dir(path) / f"{result.run_id}.h5").read_bytes())
+    return out
+
+
+def test_the_journal_file_is_byte_for_byte_what_h5py_writes(tmp_path, monkeypatch):
+    """issue 25 item 4: a journal file written by the fast paths (attributes by h5a, each
+    history by h5d with the creation list, type and space of the first one h5py made of
+    its shape) is, byte for byte, the file h5py's high-level calls write (its write time
+    fixed): the layout is unchanged, for a dem-fe run with 2-D histories, the first write
+    (nothing cached) and the later ones alike."""
+    monkeypatch.setattr(time, "strftime", lambda fmt, *a: "2026-12-24T00:00:00+0000")
+    scene = make_scene(offset=40.5e-3, mass=14.1e-3)
+    result = synthetic_result(scene)
+    result.histories["contact_forces"] = np.outer(result.histories["t"], np.arange(22.0))
+    result.meta = {"settle_cached": True, "integrator": "verlet", "settle_iterations": 7}
+    store_mod._DATASETS.clear()
+    fast = _journal_images(tmp_path, result, scene, 3)
+
+    def h5py_attrs(obj, attrs):
+        for k, v in attrs.items():
+            obj.attrs[k] = v
+        return _group_attrs(obj)
+
+    monkeypatch.setattr(store_mod, "write_attrs", h5py_attrs)
+    monkeypatch.setattr(store_mod, "_create_history", lambda g, name, arr, options:
+                        g.create_dataset(name, data=arr, **options))
+    (reference,) = _journal_images(tmp_path, result, scene, 1)
+    assert len(reference) > 100_000
+    assert [image == reference for image in fast] == [True, True, True]
