@@ -318,15 +318,31 @@ class _Static:
         return h, len(perturb)
 
 
-def _ldl(h: sp.spmatrix):
+def _as_csc(h: sp.csr_matrix) -> sp.csc_matrix:
+    """``h.tocsc()`` of a symmetric matrix without the transposition: a canonical CSR matrix
+    that is exactly symmetric (the coloured Hessian is, by construction: h_ij and h_ji are
+    the same sum, 0.5 (v_ij + v_ji)) has its CSC's arrays. Else the transposition."""
+    if h.format == "csr" and h.has_canonical_format:
+        return sp.csc_matrix((h.data, h.indices, h.indptr), shape=h.shape)
+    return h.tocsc()
+
+
+def _factor(h: sp.spmatrix):
     """SuperLU of a symmetric matrix with a symmetric ordering and diagonal pivots (so an
-    LDL^T, D = diag U) and its count of negative pivots = of negative eigenvalues
+    LDL^T, D = diag U); None if it is exactly singular."""
+    try:
+        return splu(_as_csc(h), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                    options={"SymmetricMode": True})
+    except RuntimeError:  # exactly singular
+        return None
+
+
+def _ldl(h: sp.spmatrix):
+    """``_factor(h)`` and its count of negative pivots = of negative eigenvalues
     (Sylvester); a matrix that needed an off-diagonal pivot is not positive definite
     (counted as at least one). Returns (factor or None if singular, negative count)."""
-    try:
-        lu = splu(h.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                  options={"SymmetricMode": True})
-    except RuntimeError:  # exactly singular
+    lu = _factor(h)
+    if lu is None:
         return None, 1
     negative = int((lu.U.diagonal() <= 0).sum())
     if not np.array_equal(lu.perm_r, lu.perm_c):
@@ -398,7 +414,7 @@ def _newton(p: _Static, z: np.ndarray, tol: float, accept: float, max_iter: int,
         scale = p.levenberg_scale(hess)
         near = r_max < NEWTON_ROUNDING * p.weight
         while True:
-            lu, _negative = _ldl(_damped(hess, lam, scale))
+            lu = _factor(_damped(hess, lam, scale))  # no count: U not built
             if lu is not None:
                 dz = lu.solve(r)
                 big = np.abs(dz * p.scale).max() / reach
