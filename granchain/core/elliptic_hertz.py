@@ -23,7 +23,8 @@ K - E = (m/3) R_D(0, 1 - m, 1),  E/(1 - m) - K = (m/3) R_D(0, 1, 1 - m).
 
 For a kernel whose contact geometry changes (a bending tube), ``equivalent_radius_table`` fits
 R_eq once, as a Chebyshev series in ln(B/A), and the njit ``equivalent_radius_fast``
-evaluates it (no scipy, no root find) to ~1e-14.
+(core.elliptic_hertz_fast: this module loads no numba) evaluates it (no scipy, no root
+find) to ~1e-14.
 """
 
 from __future__ import annotations
@@ -32,7 +33,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from numpy.polynomial import chebyshev
 from scipy.optimize import brentq
 from scipy.special import ellipkm1, elliprd
@@ -43,7 +43,6 @@ __all__ = [
     "eccentricity_squared",
     "elliptic_contact",
     "equivalent_radius",
-    "equivalent_radius_fast",
     "pressure_radius",
     "equivalent_radius_table",
     "hertz_stiffness",
@@ -240,24 +239,3 @@ def equivalent_radius_table(max_ratio: float = 1e4, degree: int = 32) -> np.ndar
     t = np.cos(np.pi * (np.arange(degree + 1) + 0.5) / (degree + 1))
     values = [_scaled_radius(0.5 * (ti + 1.0) * u_max) for ti in t]
     return np.concatenate(([u_max], chebyshev.chebfit(t, values, degree)))
-
-
-@njit(cache=True)
-def equivalent_radius_fast(a_curv, b_curv, table):
-    """R_eq for relative curvatures 0 < A <= B from ``equivalent_radius_table``'s series.
-
-    NaN outside the table's range (B/A > its max_ratio, or A > B): the caller chose the
-    range at setup, so a NaN here is a geometry the setup did not foresee, never a guess.
-    """
-    u = math.log(b_curv / a_curv)
-    u_max = table[0]
-    if not (0.0 <= u <= u_max):
-        return math.nan
-    t = 2.0 * u / u_max - 1.0
-    # Clenshaw's recurrence for sum c_k T_k(t)
-    b1 = 0.0
-    b2 = 0.0
-    for k in range(table.shape[0] - 1, 1, -1):
-        b1, b2 = 2.0 * t * b1 - b2 + table[k], b1
-    h = t * b1 - b2 + table[1]
-    return h / (2.0 * math.sqrt(a_curv * b_curv))

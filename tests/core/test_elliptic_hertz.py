@@ -16,6 +16,7 @@ from scipy.optimize import brentq
 from scipy.special import ellipe, ellipk
 
 from granchain.core import elliptic_hertz as eh
+from granchain.core.elliptic_hertz_fast import equivalent_radius_fast
 
 E_STAR = 0.582e9  # the paper's bead-guide E' (docs/model.md section 2.2 table), Pa
 R_BEAD, R_TUBE = 9.53e-3, 6.35e-3  # the paper's bead and PTFE tube radii, m
@@ -270,10 +271,11 @@ def test_bad_geometry_and_load_messages() -> None:
 
 
 def test_fast_equivalent_radius_equals_the_exact_solver() -> None:
-    """issue 26 item 1: the njit Chebyshev evaluation of R_eq (``equivalent_radius_fast``,
-    for a kernel whose contact geometry changes) equals the exact solver within 1e-12 at the
-    circle, the paper's bead on straight and bent tubes, and 200 random B/A in [1, 1e4]
-    (found 2e-14), and is NaN outside its table (B/A > 1e4, A > B)."""
+    """issue 26 item 1: the njit Chebyshev evaluation of R_eq (core.elliptic_hertz_fast's
+    ``equivalent_radius_fast``, for a kernel whose contact geometry changes) equals the
+    exact solver within 1e-12 at the circle, the paper's bead on straight and bent tubes,
+    and 200 random B/A in [1, 1e4] (found 2e-14), and is NaN outside its table (B/A > 1e4,
+    A > B)."""
     table = eh.equivalent_radius_table(max_ratio=1e4)
     assert table[0] == pytest.approx(math.log(1e4), rel=1e-15)
     rng = np.random.default_rng(26)
@@ -281,7 +283,7 @@ def test_fast_equivalent_radius_equals_the_exact_solver() -> None:
              eh.sphere_on_tube_curvatures(R_BEAD, R_TUBE, -1.0 / 0.41)]
     geoms += [(52.4, 52.4 * r) for r in np.exp(rng.uniform(0.0, math.log(1e4), 200))]
     for a_curv, b_curv in geoms:
-        assert eh.equivalent_radius_fast(a_curv, b_curv, table) == pytest.approx(
+        assert equivalent_radius_fast(a_curv, b_curv, table) == pytest.approx(
             eh.equivalent_radius(a_curv, b_curv), rel=1e-12)
-    assert math.isnan(eh.equivalent_radius_fast(1.0, 2e4, table))
-    assert math.isnan(eh.equivalent_radius_fast(2.0, 1.0, table))
+    assert math.isnan(equivalent_radius_fast(1.0, 2e4, table))
+    assert math.isnan(equivalent_radius_fast(2.0, 1.0, table))
