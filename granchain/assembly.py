@@ -212,6 +212,9 @@ SENSOR, GUIDE = -1, -2  # Assembly.body_j of a contact on the sensor face or a g
 # (K = k sqrt(delta)), dashpot gamma_t and Coulomb mu
 LAW_HERTZ_A, LAW_TSUJI = PARAM_HERTZ, PARAM_TSUJI
 LAW_MINDLIN, LAW_TANGENTIAL_DAMPING, LAW_FRICTION = range(LAW_PARAMS, LAW_PARAMS + 3)
+# the columns a Hertz pair row hands the dem kernels, in their order: Hertz A, Tsuji gamma_n,
+# Mindlin k_t, the tangential dashpot, mu (core.structs PAIR_*, core.structs3d LAW3_*)
+HERTZ_PAIR_COLUMNS = [LAW_HERTZ_A, LAW_TSUJI, LAW_MINDLIN, LAW_TANGENTIAL_DAMPING, LAW_FRICTION]
 LAW_COLUMNS = LAW_PARAMS + 3
 NORMAL_LAW = slice(0, LAW_PARAMS)  # the law's own columns of Assembly.params
 

@@ -34,14 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from granchain import probes, viscoelastic
-from granchain.assembly import (
-    LAW_FRICTION,
-    LAW_HERTZ_A,
-    LAW_MINDLIN,
-    LAW_TANGENTIAL_DAMPING,
-    LAW_TSUJI,
-    assemble,
-)
+from granchain.assembly import HERTZ_PAIR_COLUMNS, assemble
 from granchain.core import load_kernel, top_plate
 from granchain.core.beam import E_L, Frame, build_frame
 from granchain.core.dem2d import integrate_dem2d
@@ -160,21 +153,17 @@ def slider_frame(scene: Scene, frame: Frame, plate: PlateModel | None
     return top_plate.attach_slider(frame, held, g.top_slide_force, stiffness)
 
 
-# the assembly's columns of the kernels' Hertz pair rows (PAIR_HERTZ ... PAIR_FRICTION)
-_PAIR_LAW = [LAW_HERTZ_A, LAW_TSUJI, LAW_MINDLIN, LAW_TANGENTIAL_DAMPING, LAW_FRICTION]
-
-
 def contact_table(scene: Scene, longest_element: float = 0.0) -> Dem2dContacts:
     """The contact laws' constants, the assembly's rows: one row per striker / bead, bead /
     bead and bead / sensor contact, one per bead for its pairs with the guides (with the
     guide's radius and its longest element, which bounds how fast a guide point moves)."""
     x = assemble(scene)
     pairs = np.zeros((x.count + 1, PAIR_COLUMNS))
-    pairs[:, PAIR_HERTZ:PAIR_FRICTION + 1] = x.params[x.chain][:, _PAIR_LAW]
+    pairs[:, PAIR_HERTZ:PAIR_FRICTION + 1] = x.params[x.chain][:, HERTZ_PAIR_COLUMNS]
     guide = np.array([guide_contact_law(*row, radius=scene.guides.radius,
                                         longest_element=longest_element,
                                         tube_cos=scene.guides.tube_cos)
-                      for row in x.params[x.guide][:, _PAIR_LAW].tolist()])
+                      for row in x.params[x.guide][:, HERTZ_PAIR_COLUMNS].tolist()])
     return Dem2dContacts(pairs=pairs, guide=guide)
 
 

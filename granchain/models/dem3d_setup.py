@@ -30,14 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
-from granchain.assembly import (
-    LAW_FRICTION,
-    LAW_HERTZ_A,
-    LAW_MINDLIN,
-    LAW_TANGENTIAL_DAMPING,
-    LAW_TSUJI,
-    assemble,
-)
+from granchain.assembly import HERTZ_PAIR_COLUMNS, assemble
 from granchain.core.beam3d import DOF_PER_NODE, E3_L, Tube, build_curved_tube, circular_section
 from granchain.core.beam3d import direction_cosines as frame_of
 from granchain.core.dem3d import dem3d_energy, dem3d_forces, dem3d_work
@@ -63,18 +56,17 @@ from granchain.core.structs3d import (
 )
 from granchain.geometry3d import Holder3D, build_holder, tube_from_line
 from granchain.models.settle import (
-    LEVENBERG_FLOOR,
     RAMP_ITERATIONS,
     RAMP_STEPS,
+    clique_pattern,
     fd_hessian,
     fd_plan,
+    levenberg_scale,
     load_continuation,
     static_accept,
 )
 from granchain.scene import Scene
 
-# the assembly's law columns in core.structs3d's LAW3_* order
-_LAW_COLUMNS = [LAW_HERTZ_A, LAW_TSUJI, LAW_MINDLIN, LAW_TANGENTIAL_DAMPING, LAW_FRICTION]
 # dem-fe's end conditions (scene.DOFS) as core.beam3d's END_DOFS names: a 2-D clamp of the
 # rotation is both bending rotations and the twist in 3-D
 _END_DOFS_3D = {"axial": ("axial",), "lateral": ("lateral",), "rotation": ("rotation", "torsion")}
@@ -174,8 +166,8 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
     assembled = assemble_tubes(tubes, [rigid] * len(tubes))
     t = len(tubes)
     beads = np.column_stack([x.mass[1:], x.inertia[1:], x.radius[1:]])
-    pairs = np.ascontiguousarray(x.params[x.chain][:, _LAW_COLUMNS])
-    tube_law = x1.params[x1.guide][:, _LAW_COLUMNS]  # one row per bead
+    pairs = np.ascontiguousarray(x.params[x.chain][:, HERTZ_PAIR_COLUMNS])
+    tube_law = x1.params[x1.guide][:, HERTZ_PAIR_COLUMNS]  # one row per bead
     flags = np.zeros(FLAG3_ENTRIES, dtype=np.int64)
     flags[FLAG3_FRICTION] = int(scene.contact.mu_steel_steel > 0
                                 or scene.contact.mu_steel_guide > 0)
@@ -301,12 +293,7 @@ class _Static3d:
         return pi - (1.0 - self.frac) * float(self.weights @ z[1:3 * self.n:3])
 
     def levenberg_scale(self, hess) -> np.ndarray:
-        d = np.abs(hess.diagonal())
-        rotation = self.scale != 1.0
-        for kind in (rotation, ~rotation):
-            if kind.any():
-                d[kind] = np.maximum(d[kind], LEVENBERG_FLOOR * np.median(d[kind]))
-        return d
+        return levenberg_scale(hess, self.scale != 1.0)
 
     def overlaps(self, z: np.ndarray) -> np.ndarray:
         """Bead-bead overlaps (m; negative: open) and the last bead's on the sensor."""
@@ -334,17 +321,7 @@ class _Static3d:
         contact = self.x.tube_element.reshape(n, t)
         for k in range(t):
             cliques.append(np.hstack([own, dof(elem_nodes[contact[:, k]])]))
-        rows, cols = [], []
-        for c in cliques:
-            r = np.broadcast_to(c[:, :, None], c.shape + (c.shape[1],))
-            q = np.broadcast_to(c[:, None, :], c.shape + (c.shape[1],))
-            keep = (r >= 0) & (q >= 0)
-            rows.append(r[keep])
-            cols.append(q[keep])
-        rows, cols = np.concatenate(rows), np.concatenate(cols)
-        p = sparse.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(self.size, self.size))
-        p.data[:] = 1.0
-        return p
+        return clique_pattern(cliques, self.size)
 
     def hessian(self, z: np.ndarray, r: np.ndarray):
         key = self.x.tube_element.tobytes()

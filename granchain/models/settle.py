@@ -202,15 +202,7 @@ class _Static:
         return pi - (1.0 - self.frac) * float(self.weights @ z[1:2 * self.n:2])
 
     def levenberg_scale(self, hess: sp.spmatrix) -> np.ndarray:
-        """|diag H|, floored per kind of unknown (lengths, rotations) at a fraction of its
-        median: a bead barely touching its guides has almost no stiffness of its own, and
-        without the floor no multiple of the diagonal would damp it."""
-        d = np.abs(hess.diagonal())
-        rotation = self.scale != 1.0
-        for kind in (rotation, ~rotation):
-            if kind.any():
-                d[kind] = np.maximum(d[kind], LEVENBERG_FLOOR * np.median(d[kind]))
-        return d
+        return levenberg_scale(hess, self.scale != 1.0)
 
     def overlaps(self, z: np.ndarray) -> np.ndarray:
         """Bead-bead overlaps (m; negative: open) and the last bead's on the sensor."""
@@ -250,17 +242,7 @@ class _Static:
                 cliques.append(np.column_stack([2 * b, 2 * b + 1, dof(nodes)]))
             if self.plate.size:
                 cliques.append(self._plate_clique(dof))
-        rows, cols = [], []
-        for c in cliques:
-            r = np.broadcast_to(c[:, :, None], c.shape + (c.shape[1],))
-            k = np.broadcast_to(c[:, None, :], c.shape + (c.shape[1],))
-            keep = (r >= 0) & (k >= 0)
-            rows.append(r[keep])
-            cols.append(k[keep])
-        rows, cols = np.concatenate(rows), np.concatenate(cols)
-        p = sp.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(self.size, self.size))
-        p.data[:] = 1.0  # duplicates were summed
-        return p
+        return clique_pattern(cliques, self.size)
 
     def _plate_clique(self, dof) -> np.ndarray:
         """The plate's unknowns with those its slaves (the guides' top nodes) couple to: the
@@ -286,6 +268,33 @@ class _Static:
     def hessian(self, z: np.ndarray, r: np.ndarray) -> tuple[sp.csr_matrix, int]:
         """The sparse Hessian of Pi at z (r = force(z)): ``fd_hessian``."""
         return fd_hessian(self, z, r, self._plan(), self.step)
+
+
+def levenberg_scale(hess: sp.spmatrix, rotation: np.ndarray) -> np.ndarray:
+    """|diag H|, floored per kind of unknown (lengths; rotations: ``rotation``) at a fraction
+    of its median: a bead barely touching its guides has almost no stiffness of its own, and
+    without the floor no multiple of the diagonal would damp it."""
+    d = np.abs(hess.diagonal())
+    for kind in (rotation, ~rotation):
+        if kind.any():
+            d[kind] = np.maximum(d[kind], LEVENBERG_FLOOR * np.median(d[kind]))
+    return d
+
+
+def clique_pattern(cliques: list[np.ndarray], size: int) -> sp.csr_matrix:
+    """The symmetric 0/1 pattern of ``size`` unknowns in which every row of every clique (an
+    (m, k) array of unknowns; -1: a fixed DOF, left out) couples all its entries."""
+    rows, cols = [], []
+    for c in cliques:
+        r = np.broadcast_to(c[:, :, None], c.shape + (c.shape[1],))
+        k = np.broadcast_to(c[:, None, :], c.shape + (c.shape[1],))
+        keep = (r >= 0) & (k >= 0)
+        rows.append(r[keep])
+        cols.append(k[keep])
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    p = sp.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(size, size))
+    p.data[:] = 1.0  # duplicates were summed
+    return p
 
 
 def fd_plan(p: sp.csr_matrix, step: np.ndarray) -> tuple:
