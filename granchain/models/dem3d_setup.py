@@ -193,9 +193,22 @@ def placed_state(scene: Scene, s: Dem3dSetup, positions: np.ndarray | None = Non
     their reference, and the striker's face touching the top bead at the impact speed."""
     pos = s.holder.beads if positions is None else np.asarray(positions, float)
     n = pos.shape[0]
-    striker = np.array([pos[0, 1] + s.model.beads[0, 2], -scene.striker.impact_velocity])
-    return dem3d_state(pos, np.zeros((n, 3)), np.zeros((n, 3)), striker,
-                       s.assembled.inverse_mass.size, s.assembled.tube_elems)
+    state = dem3d_state(pos, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(2),
+                        s.assembled.inverse_mass.size, s.assembled.tube_elems)
+    _strike(scene, s, state)
+    return state
+
+
+def _strike(scene: Scene, s: Dem3dSetup, state: Dem3dState) -> None:
+    """The striker's face on the top bead at the impact speed."""
+    state.striker[:] = (state.pos[0, 1] + s.model.beads[0, 2], -scene.striker.impact_velocity)
+
+
+def _frictionless(s: Dem3dSetup) -> Dem3dModel:
+    """The model with friction off: the settle's potential has none (dem-fe's neither)."""
+    flags = s.model.flags.copy()
+    flags[FLAG3_FRICTION] = 0
+    return s.model._replace(flags=flags)
 
 
 # the settle's out-of-balance force, over a bead's weight, at which the chain is at rest
@@ -212,9 +225,7 @@ def settle_fire(scene: Scene, s: Dem3dSetup, state: Dem3dState, dt: float,
     hundred times slower (docs/model.md section 15.9). In place, then the striker's face on
     the top bead at the impact speed. Returns diagnostics; raises ValueError where FIRE
     does not converge."""
-    flags = s.model.flags.copy()
-    flags[FLAG3_FRICTION] = 0
-    model = s.model._replace(flags=flags)
+    model = _frictionless(s)
     weight = float(s.model.beads[:, 0].min() * scene.gravity_along)
     if weight <= 0.0:
         raise ValueError("dem3d settle: expected gravity along the chain")
@@ -226,7 +237,7 @@ def settle_fire(scene: Scene, s: Dem3dSetup, state: Dem3dState, dt: float,
         raise ValueError(f"dem3d settle: FIRE left an out-of-balance force of "
                          f"{residual:.3g} bead weights after {steps} steps, expected below "
                          f"{tolerance:g}")
-    state.striker[:] = (state.pos[0, 1] + s.model.beads[0, 2], -scene.striker.impact_velocity)
+    _strike(scene, s, state)
     return {"settle_steps": steps, "settle_residual": residual}
 
 
@@ -243,9 +254,7 @@ class _Static3d:
     def __init__(self, scene: Scene, s: Dem3dSetup, state: Dem3dState):
         self.s, self.x = s, state
         self.n = n = scene.beads.count
-        flags = s.model.flags.copy()
-        flags[FLAG3_FRICTION] = 0
-        self.model = s.model._replace(flags=flags)
+        self.model = _frictionless(s)
         nd = s.assembled.inverse_mass.size
         self.work = dem3d_work(n, s.model.tube_elems.shape[0], nd)
         self.zero, self.zero_d = np.zeros((n, 3)), np.zeros(nd)
@@ -358,7 +367,7 @@ def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState) -> dict:
         raise ValueError(f"dem3d settle: no static equilibrium found (residual {res:.3g} "
                          f"bead weights after {iterations} Newton iterations)")
     p.force(z)  # the state at the solution, not perturbed
-    state.striker[:] = (state.pos[0, 1] + s.model.beads[0, 2], -scene.striker.impact_velocity)
+    _strike(scene, s, state)
     return {"settle_residual": res, "settle_iterations": iterations,
             "settle_load_steps": steps, "settle_evaluations": p.evaluations}
 
