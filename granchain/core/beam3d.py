@@ -476,3 +476,102 @@ def internal_force(u, elem_nodes, elem, f):
         _subtract_nodal(f, n1 + 3, row, E3_T1, twist, my1, mz1)
         _subtract_nodal(f, n2, row, E3_T2, -axial, -shear_y, -shear_z)
         _subtract_nodal(f, n2 + 3, row, E3_T2, -twist, my2, mz2)
+
+
+# --- the strain energy by mechanism (sample times) ----------------------------------------
+
+# Entries of strain_energy_by_mechanism's ``out`` (J): the tubes' strain energy split into
+# its axial, torsion and two bending parts (docs/model.md section 15.10; issue 26 item 4).
+STRAIN3_AXIAL, STRAIN3_TORSION, STRAIN3_BENDING_IN_PLANE, STRAIN3_BENDING_OUT_OF_PLANE = (
+    range(4))
+N_STRAIN3 = 4
+# Below this sin^2 of the angle between an element's axis and the plane's normal, its
+# cross-section lies in the plane: every bending direction is parallel to it.
+_NORMAL_AXIS_SIN2 = 1e-20
+
+
+@njit(cache=True, inline="always")
+def _linear_product(f1, f2, g1, g2, length):
+    """The integral over [0, L] of f g, f and g linear with end values f1, f2 and g1, g2."""
+    return length / 6.0 * (2.0 * f1 * g1 + f1 * g2 + f2 * g1 + 2.0 * f2 * g2)
+
+
+@njit(cache=True)
+def strain_energy_by_mechanism(u, elem_nodes, elem, normal, out):
+    """out[STRAIN3_*] = the strain energy 1/2 u^T K u of the elements' u (nodal-frame DOF, as
+    ``internal_force``) split by mechanism: axial, torsion, bending in the plane whose unit
+    normal is ``normal`` (global; the chain's plane x-y: (0, 0, 1); any length > 0), bending
+    out of it. ``out`` (at least 4 floats) is overwritten; no allocation.
+
+    Each element's local stiffness (``stiffness_local``) is block-diagonal in the local DOF
+    d = T u: axial (u1, u2), torsion (theta_x1, theta_x2), the x-y and the x-z bending
+    planes, so 1/2 d^T k d is the sum of the four blocks' energies exactly, and
+
+        axial   EA / (2L) (u2 - u1)^2,     torsion   GJ / (2L) (theta_x2 - theta_x1)^2,
+        bending 1/2 int_0^L (EI_z v''^2 + EI_y w''^2) dx
+
+    (Hermite cubics: v'' and w'' are linear in x, so the integral is exact from their end
+    values; it equals the two bending blocks' 1/2 d^T k d identically). The centre line's
+    curvature vector c = v'' e_y + w'' e_z lies in the cross-section's plane (across the
+    element axis e_x). The one direction of that plane parallel to the chain's plane is
+    b = e_x x n / |e_x x n| (across e_x and n); o = e_x x b is the one across it, so (b, o)
+    is an orthonormal basis of the section's plane, and c = (c.b) b + (c.o) o. The in-plane
+    bending is the part whose curvature lies in the chain's plane (along b), the
+    out-of-plane part the rest (along o). With the section's moment m = EI_z v'' e_y +
+    EI_y w'' e_z (the bending energy density 1/2 m.c),
+
+        in plane     1/2 int (m.b)(c.b) dx,      out of plane   1/2 int (m.o)(c.o) dx,
+
+    which sum to 1/2 int m.c dx exactly (b, o orthonormal). For a circular section
+    (EI_y = EI_z = EI, circular_section) m = EI c and the parts are EI/2 int (c.b)^2 and
+    EI/2 int (c.o)^2: non-negative, independent of the section's reference axes (the split
+    is the curvature's orthogonal projection, unique); the in-plane part is the energy of
+    the rotation curvature theta' = e_x x c about o, the plane's normal made perpendicular
+    to e_x (n itself for an element in the plane). When an element's local z (or y) axis is
+    along n, the split is its two blocks' energies, for any section. An element along n
+    (sin^2 of its angle to n below 1e-20) has its section in the chain's plane: all its
+    bending is counted in plane.
+
+    The elements are straight between their nodes (the chord axes, as internal_force: the
+    shallow-element stiffness of the curved tube), so b and o are constant along each.
+    """
+    nn = math.sqrt(normal[0] * normal[0] + normal[1] * normal[1] + normal[2] * normal[2])
+    g0, g1, g2 = normal[0] / nn, normal[1] / nn, normal[2] / nn
+    for k in range(N_STRAIN3):
+        out[k] = 0.0
+    for e in range(elem_nodes.shape[0]):
+        row = elem[e]
+        n1 = 6 * elem_nodes[e, 0]
+        n2 = 6 * elem_nodes[e, 1]
+        length = row[E3_L]
+        u1, v1, w1 = _to_local(row, E3_T1, u[n1], u[n1 + 1], u[n1 + 2])
+        x1, y1, z1 = _to_local(row, E3_T1, u[n1 + 3], u[n1 + 4], u[n1 + 5])
+        u2, v2, w2 = _to_local(row, E3_T2, u[n2], u[n2 + 1], u[n2 + 2])
+        x2, y2, z2 = _to_local(row, E3_T2, u[n2 + 3], u[n2 + 4], u[n2 + 5])
+        d = u2 - u1
+        out[STRAIN3_AXIAL] += 0.5 * row[E3_EA_L] * d * d
+        d = x2 - x1
+        out[STRAIN3_TORSION] += 0.5 * row[E3_GJ_L] * d * d
+        # end curvatures v'' (theta_z = v') and w'' (theta_y = -w') of the Hermite cubics
+        inv2 = 1.0 / (length * length)
+        d = 6.0 * (v2 - v1)
+        cy1 = (d - length * (4.0 * z1 + 2.0 * z2)) * inv2
+        cy2 = (-d + length * (2.0 * z1 + 4.0 * z2)) * inv2
+        d = 6.0 * (w2 - w1)
+        cz1 = (d + length * (4.0 * y1 + 2.0 * y2)) * inv2
+        cz2 = (-d - length * (2.0 * y1 + 4.0 * y2)) * inv2
+        iyy = _linear_product(cy1, cy2, cy1, cy2, length)
+        iyz = _linear_product(cy1, cy2, cz1, cz2, length)
+        izz = _linear_product(cz1, cz2, cz1, cz2, length)
+        eiy, eiz = row[E3_EIY], row[E3_EIZ]
+        # n in element axes: b = (0, -n_z, n_y) / p, o = (0, n_y, n_z) / p, p^2 = n_y^2 + n_z^2
+        ny = row[E3_R10] * g0 + row[E3_R11] * g1 + row[E3_R12] * g2
+        nz = row[E3_R20] * g0 + row[E3_R21] * g1 + row[E3_R22] * g2
+        p2 = ny * ny + nz * nz
+        if p2 <= _NORMAL_AXIS_SIN2:
+            out[STRAIN3_BENDING_IN_PLANE] += 0.5 * (eiz * iyy + eiy * izz)
+            continue
+        byy, bzz, byz = nz * nz / p2, ny * ny / p2, -ny * nz / p2  # b_y^2, b_z^2, b_y b_z
+        cross = (eiz + eiy) * byz * iyz
+        out[STRAIN3_BENDING_IN_PLANE] += 0.5 * (eiz * byy * iyy + cross + eiy * bzz * izz)
+        out[STRAIN3_BENDING_OUT_OF_PLANE] += 0.5 * (eiz * bzz * iyy - cross + eiy * byy * izz)
