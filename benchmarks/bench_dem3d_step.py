@@ -97,9 +97,10 @@ def dem3d_run(scene, dt: float, n_steps: int, every: int, state=None, setup=None
     histories). The guard is off (tolerance 1e300): a timing, not a check."""
     setup = holder_setup(scene) if setup is None else setup
     x = placed_state(scene, setup) if state is None else state
-    out = dem3d_histories(n_steps // every + 1, scene.beads.count)
-    status, _, _ = integrate_dem3d(setup.model, x, Dem3dRun(dt, n_steps, every,
-                                                            impact_energy(scene), 1e300), out)
+    out = dem3d_histories(n_steps // every + 1, n_steps // every + 1, scene.beads.count)
+    status, _, _, _ = integrate_dem3d(setup.model, x, Dem3dRun(dt, n_steps, every, every,
+                                                            impact_energy(scene), 1e300, 0, 1),
+                                   out)
     if status != 0:
         raise SystemExit(f"bench_dem3d_step: dem3d stopped with status {status}")
     return setup, x, out
@@ -197,8 +198,8 @@ def baseline(commit: str, pairs: int, scene, setup, x3, dt: float, n: int) -> No
 
         def run(kernel):
             x = _copy(x3)
-            out = dem3d_histories(n // 50 + 1, scene.beads.count)
-            run_ = Dem3dRun(dt, n, 50, impact_energy(scene), 1e300)
+            out = dem3d_histories(n // 50 + 1, n // 50 + 1, scene.beads.count)
+            run_ = Dem3dRun(dt, n, 50, 50, impact_energy(scene), 1e300, 0, 1)
             t0 = time.process_time()
             kernel(setup.model, x, run_, out)
             # the open-pair skip's own bookkeeping (tube_revisit, travel) is not compared

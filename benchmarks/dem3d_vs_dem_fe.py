@@ -45,13 +45,12 @@ def dem3d_run(scene, t_end: float, in_plane: bool) -> tuple[dict, float]:
     state = placed_state(scene, setup)
     settle(scene, setup, state)
     n_steps = int(round(t_end / dt / every)) * every
-    out = dem3d_histories(n_steps // every + 1, scene.beads.count)
-    status, _, rows = integrate_dem3d(setup.model, state,
-                                      Dem3dRun(dt, n_steps, every, impact_energy(scene), 1e-2),
-                                      out)
+    out = dem3d_histories(n_steps // every + 1, n_steps // every + 1, scene.beads.count)
+    run = Dem3dRun(dt, n_steps, every, every, impact_energy(scene), 1e-2, 0, 1)
+    status, _, rows, _ = integrate_dem3d(setup.model, state, run, out)
     if status != STATUS_OK:
         raise SystemExit(f"dem3d: the run stopped (status {status}) after {rows} samples")
-    histories = {"t": out.time[:rows], "sensor_force": out.sensor_force[:rows]}
+    histories = {"t": out.time[:rows], "sensor_force": out.contact_force[:rows, -1]}
     derived = quantities.derive(histories, quantities.AnalysisInputs.of_scene(scene))
     return derived, float(np.abs(out.bead_position[:rows, :, 2]).max())
 

@@ -52,11 +52,10 @@ def growth(mass: float, amplitude: float, t_end: float, settled: bool
         state.pos[:, 2] += out_of_plane_profile(h.bead_s, h.height, amplitude)
     every = 40
     n_steps = int(round(t_end / dt / every)) * every
-    out = dem3d_histories(n_steps // every + 1, scene.beads.count)
+    out = dem3d_histories(n_steps // every + 1, n_steps // every + 1, scene.beads.count)
     start = time.perf_counter()
-    status, _, rows = integrate_dem3d(setup.model, state,
-                                      Dem3dRun(dt, n_steps, every, impact_energy(scene), 1e-2),
-                                      out)
+    run = Dem3dRun(dt, n_steps, every, every, impact_energy(scene), 1e-2, 0, 1)
+    status, _, rows, _ = integrate_dem3d(setup.model, state, run, out)
     wall = time.perf_counter() - start
     if status != STATUS_OK:
         raise SystemExit(f"{mass * 1e3:g} g, A0 {amplitude:g} m: the run stopped (status "

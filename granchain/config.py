@@ -49,6 +49,7 @@ from granchain.scene import (
     Solver,
     Unresolvable,
     force_window_end,
+    leaves_plane,
     positive,
     sections,
     settings,
@@ -1282,6 +1283,43 @@ def _check_holder(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
     _check_top_slider(res, scene, offsets)
 
 
+def _check_holder_3d(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
+    """The 3-D holder (dem3d-fe, docs/model.md section 15.11): a scene that leaves the
+    bending plane (guides.out_of_plane: free, a negative guides.clearance, beads.out_of_plane)
+    runs there, so solver.model must be auto or dem3d-fe; a scene at dem3d-fe has only what
+    it models (models.dem3d_scope) and an interference within Hertz's validity; a negative
+    clearance nowhere else."""
+    from granchain.models import dem3d_scope
+
+    g, model = scene.guides, scene.solver.model
+    level = registry.level_named(model, scene.is_straight, g.rigid, leaves_plane(scene))
+    if "out_of_plane" not in level.capabilities:
+        three_d = [lv.name for lv in registry.LEVELS.values()
+                   if "out_of_plane" in lv.capabilities]
+        where = f"with solver.model {model} (only {registry.either(three_d)} models it)"
+        if g.clearance < 0.0:
+            raise res.fail("guides.clearance", f"a clearance >= 0 {where}: a negative one is "
+                           "an interference of the 3-D holder",
+                           res.typed_or("guides.clearance", g.clearance))
+        if g.out_of_plane == "free":
+            raise res.fail("guides.out_of_plane", f"fixed {where}", g.out_of_plane)
+        if scene.beads.out_of_plane.on:
+            key = "beads.out_of_plane.amplitude"
+            raise res.fail(key, f"0 {where}", res.typed_or(key, scene.beads.out_of_plane.amplitude))
+        return
+    integrators = level.integrators
+    if scene.solver.integrator not in integrators:
+        raise res.fail("solver.integrator", f"{registry.either(integrators)} on {level.name} "
+                       "(the 3-D holder's kernel is Verlet's)", scene.solver.integrator)
+    for key, expected, given in level.refusals(scene):
+        raise res.fail(key, expected, res.typed_or(key, given))
+    limit = dem3d_scope.interference_limit(scene)
+    if -g.clearance >= limit:
+        raise res.fail("guides.clearance", f"an interference shallower than {limit * 1e6:.4g} "
+                       "um (solver.max_overlap_ratio of a bead's R_eq on one tube)",
+                       res.typed_or("guides.clearance", g.clearance))
+
+
 def _check_top_slider(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
     """The top slider (docs/model.md section 16): not with an axially fixed top, Verlet
     only (its return mapping is a step rule), elastic guides."""
@@ -1345,7 +1383,10 @@ def _check_elastic_guides(res: _Resolver, scene: Scene, offsets: list[float], ke
     for i, delta in enumerate(offsets):
         if delta == 0.0:
             continue
-        level = registry.level_named(scene.solver.model, False, scene.guides.rigid)
+        level = registry.level_named(scene.solver.model, False, scene.guides.rigid,
+                                     leaves_plane(scene))
+        if "out_of_plane" in level.capabilities and key == "guides.tubes_per_side":
+            continue  # the 3-D holder's tubes, rigid or bending (_check_holder_3d)
         if "beam_guides" not in level.capabilities or scene.guides.rigid:
             bending = [lv.name for lv in registry.LEVELS.values()
                        if "beam_guides" in lv.capabilities]
@@ -1567,7 +1608,8 @@ def _check_laws(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
         shown_law = f"contact.normal_law {law.name} ({role})"
         integrator = scene.solver.integrator
         for i, delta in enumerate(offsets):
-            level = registry.level_named(scene.solver.model, delta == 0, scene.guides.rigid)
+            level = registry.level_named(scene.solver.model, delta == 0, scene.guides.rigid,
+                                         leaves_plane(scene))
             kernel = histories.kernel_of(level)
             if role == "steel_guide" and kernel == histories.DEM2D and (
                     kernel not in law.guide_kernels):
@@ -1650,6 +1692,7 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
     _check_probes(res, scene)
     _check_viscoelastic_use(res, scene)
     _check_holder(res, scene, offsets)
+    _check_holder_3d(res, scene, offsets)
     _check_laws(res, scene, offsets)
     if analysis.arrival_at >= analysis.window:
         raise res.fail("analysis.arrival_at", f"a time shorter than analysis.window "

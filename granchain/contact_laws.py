@@ -46,7 +46,7 @@ class NormalLaw:
 
     name: str
     law_id: int
-    # per kernel that runs it (granchain.histories: chain1d, dem2d for both 2-D levels) on
+    # per kernel that runs it (granchain.histories: chain1d, dem2d for both 2-D levels, dem3d) on
     # the contacts along the chain (striker, bead-bead, sensor): the solver.integrator
     # values whose kernel runs it
     integrators: Mapping[str, frozenset[str]] = field(hash=False)
@@ -231,8 +231,8 @@ class ThorntonLaw(NormalLaw):
 
 HERTZ_LAW = NormalLaw("hertz", HERTZ,
                       {"chain1d": frozenset({"verlet", "takahashi_imada", "dopri5"}),
-                       "dem2d": frozenset({"verlet", "dopri5"})},
-                      guide_kernels=frozenset({"dem2d"}))
+                       "dem2d": frozenset({"verlet", "dopri5"}), "dem3d": frozenset({"verlet"})},
+                      guide_kernels=frozenset({"dem2d", "dem3d"}))
 THORNTON_LAW = ThorntonLaw(
     "thornton", THORNTON,
     # DOPRI5 carries the law state outside the ODE vector (dopri5_state: STAGE_COPY)

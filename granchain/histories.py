@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 from granchain.core.history_table import (
     CHAIN1D,
     DEM2D,
+    DEM3D,
     DERIVED,
     HISTORIES,
     TIME_BASES,
@@ -33,7 +34,7 @@ if TYPE_CHECKING:
     from granchain.models.registry import Level
     from granchain.scene import Scene
 
-__all__ = ["CHAIN1D", "DEM2D", "DERIVED", "HISTORIES", "TIME_BASES", "History", "Plot"]
+__all__ = ["CHAIN1D", "DEM2D", "DEM3D", "DERIVED", "HISTORIES", "TIME_BASES", "History", "Plot"]
 
 
 def columns(h: History, scene: Scene, kernel: str = CHAIN1D) -> int:
@@ -59,7 +60,8 @@ def values(h: History, scene: Scene, kernel: str, rows: Mapping[str, int]) -> in
 
 def kernel_of(level: Level) -> str:
     """The kernel whose output a level's histories are read from."""
-    return CHAIN1D if level.module == "granchain.models.chain1d" else DEM2D
+    return {"granchain.models.chain1d": CHAIN1D,
+            "granchain.models.dem3d": DEM3D}.get(level.module, DEM2D)
 
 
 def _extra_probes(scene: Scene) -> list:

@@ -95,6 +95,8 @@ class AnalysisInputs:
     # pressure's R_p (models.base.ContactKind; empty: 1 and R_eff)
     contact_approach: tuple[float, ...] = ()
     contact_pressure_radius: tuple[float, ...] = ()
+    # m: beads.out_of_plane.amplitude, the imperfection (0: none; dem3d-fe)
+    out_of_plane_amplitude: float = 0.0
 
     @classmethod
     def of_scene(cls, scene) -> AnalysisInputs:
@@ -111,7 +113,9 @@ class AnalysisInputs:
                    tuple(contact_positions(scene).tolist()),
                    getattr(scene, "far_end", "wall"),
                    contact_approach=tuple(k.approach for k in kinds),
-                   contact_pressure_radius=tuple(k.pressure_radius or k.radius for k in kinds))
+                   contact_pressure_radius=tuple(k.pressure_radius or k.radius for k in kinds),
+                   out_of_plane_amplitude=getattr(getattr(scene.beads, "out_of_plane", None),
+                                                  "amplitude", 0.0))
 
 
 class RunSignals:
@@ -397,6 +401,16 @@ def _max_deflection(s: RunSignals) -> float:
             if deflection is not None else NAN)
 
 
+def _max_out_of_plane(s: RunSignals) -> float:
+    z = s.history("bead_out_of_plane")
+    return float(np.abs(z).max()) if z is not None and np.size(z) else NAN
+
+
+def _out_of_plane_growth(s: RunSignals) -> float:
+    amplitude = abs(s.inputs.out_of_plane_amplitude)
+    return _max_out_of_plane(s) / amplitude if amplitude > 0.0 else NAN
+
+
 def _approaches(s: RunSignals) -> np.ndarray | None:
     """One contact's approach of each type at its tracked largest overlap."""
     overlaps = s.contact_overlaps()
@@ -495,6 +509,14 @@ QUANTITIES: tuple[Quantity, ...] = (
     Quantity("wave_decay_per_bead", "1",
              "leading pulse's amplitude decay rate per bead, d ln(amplitude) / d(contact)",
              lambda s: _wave(s, "decay"), column="wave_decay_per_bead"),
+    # dem3d-fe (docs/model.md section 15.11)
+    Quantity("max_out_of_plane_m", "m", "max |z| of any bead out of the bending plane",
+             _max_out_of_plane, column="max_out_of_plane_um", column_scale=1e6,
+             needs="out_of_plane"),
+    Quantity("out_of_plane_growth", "1",
+             "max |z| of any bead over the imperfection's amplitude beads.out_of_plane",
+             _out_of_plane_growth, column="out_of_plane_growth", needs="out_of_plane",
+             show=Display("z growth", "{:.3g}")),
 )
 
 BY_NAME = {q.name: q for q in QUANTITIES}

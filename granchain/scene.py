@@ -270,6 +270,20 @@ class Material:
 
 
 @dataclass(frozen=True)
+class BeadsOutOfPlane:
+    """The bead centres' initial displacement out of the bending plane, ``amplitude`` x
+    sin(mode pi s / H) along the chain (geometry3d.out_of_plane_profile), added to the
+    settled chain at t = 0 (dem3d-fe only; docs/model.md section 15.11); off at 0."""
+
+    amplitude: float = setting("length", 0.0, plausible=("-1 mm", "1 mm"))  # m
+    mode: int = setting("int", 1, check=at_least(1, "at least 1 half-wave along the chain"))
+
+    @property
+    def on(self) -> bool:
+        return self.amplitude != 0.0
+
+
+@dataclass(frozen=True)
 class Beads:
     count: int = setting("int", 21, check=at_least(1, "at least 1 bead"))
     # each: one value, or a tuple of beads 1..N's (per_bead; granchain.assembly reads them)
@@ -280,6 +294,7 @@ class Beads:
                                               plausible=("10 mg", "10 kg"), per_bead=True)  # kg
     material: Material | tuple[Material, ...] = setting("material", "steel_440c",
                                                         per_bead=True)
+    out_of_plane: BeadsOutOfPlane
 
     @property
     def uniform(self) -> bool:
@@ -304,6 +319,7 @@ class Beads:
         return 2.0 * math.fsum(r) if isinstance(r, tuple) else 2.0 * r * self.count
 
 
+OUT_OF_PLANE = ("fixed", "free")  # guides.out_of_plane
 STRIKER_SHAPES = ("flat", "sphere")  # striker.shape
 FAR_ENDS = ("wall", "free")  # far_end: the sensor face below the last bead, or nothing
 
@@ -372,8 +388,9 @@ class Guides:
     elements: int = setting("int", "auto", check=at_least(2, "at least 2"), auto=True,
                             resolve=lambda scene: auto_guide_elements(scene.beads.count))
     shape: str = setting("choice", "sine", choices=("sine", "arc", "clamped"))
-    # m, radial gap between bead and guide at rest
-    clearance: float = setting("length", 0.0, check=nonnegative, plausible=("0 m", "1 cm"))
+    # m, radial gap between bead and guide at rest; negative (dem3d-fe only): an interference
+    # that squeezes every bead between the tubes
+    clearance: float = setting("length", 0.0, plausible=("-1 mm", "1 cm"))
     rigid: bool = setting("bool", False)
     mass_matrix: str = setting("choice", "lumped", choices=("lumped", "consistent"))
     # 1/s, mass-proportional damping
@@ -388,6 +405,10 @@ class Guides:
     tubes_per_side: int = setting("int", 1, check=at_least(1, "at least 1 tube"))
     tube_angle: float = setting("dimensionless", 0.0, check=right_angle_fraction)
     top_plate: TopPlate
+    # the tubes out of the bending plane (docs/model.md section 15.11): fixed, the
+    # bending-plane model (on dem3d-fe every tube node held in its plane); free, each tube a
+    # 3-D beam and the beads free to leave the plane (dem3d-fe)
+    out_of_plane: str = setting("choice", "fixed", choices=OUT_OF_PLANE)
     # N: a Coulomb slider along the guide axis at each guide's top end (at the plate's
     # vertical DOF with a top plate) holds below this force and slides above it; null: off
     top_slide_force: float | None = setting("force", None, check=positive, optional=True,
@@ -783,7 +804,17 @@ def nesterenko_speed(scene: Scene, peak_force: float, bead: int = 1) -> float:
 def scene_needs(scene: Scene) -> frozenset[str]:
     """The capabilities (registry.CAPABILITIES) the scene's layout needs of its level."""
     return needs(scene.is_straight, scene.guides.rigid, scene.sensor_spring,
-                 scene.guides.top_plate.on)
+                 scene.guides.top_plate.on, leaves_plane(scene))
+
+
+def leaves_plane(scene: Scene) -> bool:
+    """Whether the scene needs the 3-D holder (dem3d-fe): tubes free out of the bending
+    plane, an interference between beads and tubes, or beads placed out of the plane. (A
+    stored scene read back from before these keys lacks them: in the plane.)"""
+    g = scene.guides
+    bend = getattr(scene.beads, "out_of_plane", None)
+    return (getattr(g, "out_of_plane", "fixed") == "free" or g.clearance < 0.0
+            or getattr(bend, "amplitude", 0.0) != 0.0)
 
 
 def holds(level: Level, scene: Scene) -> bool:
@@ -799,8 +830,12 @@ def level_for(scene: Scene) -> Level:
 
 
 def levels_holding(scene: Scene) -> list[Level]:
-    """Every level that models all of the scene's physics, cheapest first."""
-    return [level for level in registry.LEVELS.values() if holds(level, scene)]
+    """Every level that models all of the scene's physics, cheapest first: a level with a
+    scope (Level.refusals: the 3-D holder) only where it models every key of the scene and
+    runs its integrator."""
+    return [level for level in registry.LEVELS.values() if holds(level, scene)
+            and (level.scope is None or (not level.refusals(scene)
+                                         and scene.solver.integrator in level.integrators))]
 
 
 # --- time scales of a scene: the wave's transit, the striker's push (docs/model.md 5.3) --------

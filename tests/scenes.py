@@ -58,13 +58,19 @@ REDUCED_LEVELS = {
     "dem-fe": {"offset": REDUCED_OFFSET,
                "overrides": {"guides.rigid": False,
                              "guides.elements": REDUCED_GUIDE_ELEMENTS}},
+    # the four-tube holder, free out of the plane
+    "dem3d-fe": {"offset": REDUCED_OFFSET,
+                 "overrides": {"guides.rigid": False, "guides.elements": REDUCED_GUIDE_ELEMENTS,
+                               "guides.tubes_per_side": 2, "guides.tube_angle": "45 deg",
+                               "guides.out_of_plane": "free"}},
 }
 
 
 def reduced_scene(level: str, integrator: str = "verlet", offset: float | None = None,
                   mass: float = REDUCED_STRIKER_MASS, **overrides: Any) -> Scene:
     """A few beads, a short run and a coarse guide mesh at ``level`` (chain1d: straight;
-    dem2d: curved in rigid guides; dem-fe: curved in soft guides), run with ``integrator``.
+    dem2d: curved in rigid guides; dem-fe: curved in soft guides; dem3d-fe: curved in the
+    four-tube holder, free out of the plane), run with ``integrator``.
 
     ``overrides`` are config keys with dots written as double underscores
     (``solver__t_end="1 ms"``); ``offset`` replaces the level's own."""

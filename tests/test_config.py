@@ -154,14 +154,18 @@ def test_solver_choices_and_integrator_checks_follow_the_model_registry():
         for integrator in registry.INTEGRATORS:
             raw = {"striker": {"masses": ["14.1 g"]},
                    "solver": {"model": level.name, "integrator": integrator}}
+            if level.scope is not None:  # dem3d-fe: the four-tube holder it models
+                raw["guides"] = {"tubes_per_side": 2, "tube_angle": "45 deg"}
             if integrator in level.integrators:
                 scene = build_config(raw).scenes[0]
                 assert level_for(scene) is level
                 continue
             with pytest.raises(ConfigError) as info:
                 build_config(raw, "cfg.yaml")
+            runs_on = " and ".join(f"{lv.name}, {lv.description}," for lv in
+                                   registry.LEVELS.values() if integrator in lv.integrators)
             assert (f"solver.integrator: expected {registry.either(level.integrators)} "
-                    f"({integrator} runs on chain1d, the straight chain, only) with "
+                    f"({integrator} runs on {runs_on} only) with "
                     f"solver.model {level.name}, got {integrator!r}") in str(info.value)
 
 
@@ -176,7 +180,10 @@ def test_auto_picks_the_cheapest_registered_level_that_holds_the_scene(offset, r
     scene = build_config({"offsets": [offset], "guides": {"rigid": rigid}}).scenes[0]
     assert level_for(scene).name == select_level(scene) == level
     holding = [lv.name for lv in levels_holding(scene)]
-    assert holding == (list(registry.LEVELS) if offset == 0 else [level])
+    # every level holds a straight chain; the 3-D holder only the four tubes it models
+    runs = [lv.name for lv in registry.LEVELS.values() if not lv.refusals(scene)]
+    assert holding == (runs if offset == 0 else [level])
+    assert runs == ["chain1d", "dem2d", "dem-fe"]
 
 
 PACKAGE = Path(granchain.__file__).resolve().parent

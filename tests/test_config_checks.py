@@ -211,7 +211,7 @@ def test_a_straight_only_level_with_an_offset_is_refused_before_anything_runs():
     message = refusal(["solver.model=chain1d", "offsets=[0 mm, 11.4 mm]"])
     assert message == (
         "--set solver.model=chain1d: solver.model: expected auto or a level that runs a "
-        "curved chain (dem2d or dem-fe; chain1d needs a straight chain) for offsets[1] = "
+        "curved chain (dem2d, dem-fe or dem3d-fe; chain1d needs a straight chain) for offsets[1] = "
         "'11.4 mm', got 'chain1d'")
     r = CliRunner().invoke(cli, ["sweep", SMOKE, "--set", "solver.model=chain1d", "--set",
                                  "offsets=[11.4 mm]", "--dry-run", "-o", "/nonexistent/x.h5"])

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 
 import numpy as np
 import pytest
@@ -45,14 +46,15 @@ def _misses(friction: bool) -> tuple[float, float]:
     misses = []
     for in_plane in (True, False):
         setup = holder_setup(s, in_plane=in_plane)
-        out = dem3d_histories(t.size, s.beads.count)
-        status, _, rows = integrate_dem3d(
+        out = dem3d_histories(t.size, t.size, s.beads.count)
+        status, _, rows, _ = integrate_dem3d(
             setup.model, placed_state(s, setup),
-            Dem3dRun(ref.dt, every * (t.size - 1), every, impact_energy(s), 1e-3), out)
+            Dem3dRun(ref.dt, every * (t.size - 1), every, every, impact_energy(s), 1e-3,
+                     0, 1), out)
         assert (status, rows) == (STATUS_OK, t.size)
         assert np.allclose(out.time, t, rtol=1e-12, atol=1e-18)
         assert np.abs(out.bead_position[:, :, 2]).max() == 0.0  # symmetric: in the plane
-        misses.append(float(np.abs(out.sensor_force - force).max() / force.max()))
+        misses.append(float(np.abs(out.contact_force[:, -1] - force).max() / force.max()))
     return misses[0], misses[1]
 
 
@@ -100,12 +102,17 @@ def test_the_tube_law_is_one_tubes_with_the_exact_equivalent_radius():
 
 
 @pytest.mark.parametrize(("override", "expected"), [
-    ({"guides__tubes_per_side": 1, "guides__tube_angle": 0.0}, "guides.tubes_per_side: 2"),
-    ({"guides__mass_matrix": "consistent"}, "guides.mass_matrix: lumped"),
-    ({"contact__normal_law__steel_guide": "thornton"}, "contact.normal_law hertz"),
+    ({"guides__tubes_per_side": 1, "guides__tube_angle": 0.0},
+     "guides.tubes_per_side: expected 2 (the four tubes at the corners of a square with "
+     "guides.tube_angle: 45 deg) on dem3d-fe (dem3d-fe does not model it yet), got 1"),
+    ({"guides__mass_matrix": "consistent"}, "guides.mass_matrix: expected lumped on dem3d-fe "
+     "(dem3d-fe does not model it yet), got 'consistent'"),
+    ({"contact__normal_law__steel_guide": "thornton"},
+     "contact.normal_law: expected hertz (steel_guide), got 'thornton'"),
 ])
 def test_what_the_holder_does_not_model_yet_is_refused_in_one_line(override, expected):
-    """issue 26 item 1: the set-up names what it does not model yet."""
+    """issue 26 item 1: the set-up names what it does not model yet (models.dem3d_scope, the
+    laws' twins)."""
     s = reduced_scene("dem-fe", mass=LIGHT, **{**HOLDER, **override})
-    with pytest.raises(ValueError, match=r"^dem3d setup: expected " + expected + "$"):
+    with pytest.raises(ValueError, match="^" + re.escape("dem3d setup: " + expected) + "$"):
         holder_setup(s)

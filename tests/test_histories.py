@@ -20,7 +20,7 @@ from granchain import histories
 from granchain.core import structs
 from granchain.core.history_table import ARRAYS, layout, named_column
 from granchain.energy import CHANNEL_TOTALS
-from granchain.histories import CHAIN1D, DEM2D, HISTORIES, History, Plot
+from granchain.histories import CHAIN1D, DEM2D, DEM3D, HISTORIES, History, Plot
 from granchain.models.base import run_plan, simulate
 from granchain.models.plan import BYTES_PER_VALUE
 from granchain.models.registry import LEVELS
@@ -226,7 +226,8 @@ def test_names_are_unique_and_channels_follow_the_declaration():
                               "sliding": "energy_dissipated_sliding"}
     assert histories.channel_totals(CHAIN1D) == {"normal": "energy_dissipated"}
     choices = report_runs.plotted()
-    assert list(choices) == ["sensor_force", "striker_force", "guide_deflection", "energy"]
+    assert list(choices) == ["sensor_force", "striker_force", "guide_deflection",
+                             "guide_deflection_out_of_plane", "energy"]
     assert choices["energy"].what == "energy_*"
     assert set(choices["energy"].histories) == {h.name for h in HISTORIES
                                                 if h.name.startswith("energy_")}
@@ -344,13 +345,14 @@ def _table_rows() -> list[str]:
     width = {1: "1", "contacts": "N + 1", "beads": "N", "bead_vectors": "N (2-D: N x 2)",
              "guide_nodes": "2 x (elements + 1) x 2"}
     return [f"| `{h.name}` | {h.unit} | {width.get(h.width, str(h.width))} | "
-            f"{base(h, CHAIN1D)} | {base(h, DEM2D)} | "
+            f"{base(h, CHAIN1D)} | {base(h, DEM2D)} | {base(h, DEM3D)} | "
             f"{histories.CONDITIONS[h.written_when][1]} |" for h in HISTORIES]
 
 
 def test_store_doc_lists_the_declared_histories():
     """issue 23 item 4: docs/store.md's table of histories is the declaration, row by row
-    (name, unit, values per sample, time base on each kernel, when written)."""
+    (name, unit, values per sample, time base on each kernel, dem3d-fe's since issue 26,
+    when written)."""
     text = (Path(__file__).resolve().parents[1] / "docs" / "store.md").read_text()
     start = text.index("<!-- histories table")
     end = text.index("<!-- end histories table -->")

@@ -33,7 +33,7 @@ EXPECTED_CSV = [
     "impulse_Ns", "energy_J", "energy_ratio", "max_deflection_mm", "window_start_ms",
     "window_end_ms", "preload_N", "energy_error_rel", "peak_time_ms", "max_overlap_ratio",
     "max_contact_pressure_GPa", "yield_onset_ratio", "wave_speed_m_s", "wave_amplitude_N",
-    "wave_decay_per_bead", "dt_s", "n_steps",
+    "wave_decay_per_bead", "max_out_of_plane_um", "out_of_plane_growth", "dt_s", "n_steps",
     "wall_time_s", "match_key", "error", "replica", "replica_of", "replicas_ok",
     "peak_force_N_spread", "impulse_Ns_spread", "energy_J_spread", "energy_ratio_spread",
     "max_deflection_mm_spread"]
@@ -66,7 +66,7 @@ def test_a_quantity_is_nan_on_the_levels_it_does_not_apply_to():
     inputs = AnalysisInputs.of_scene(make_scene(mass=14.1e-3))
     assert BY_NAME["max_deflection_m"].needs == "reports_deflection"
     assert [lv.name for lv in registry.LEVELS.values()
-            if "reports_deflection" in lv.capabilities] == ["dem-fe"]
+            if "reports_deflection" in lv.capabilities] == ["dem-fe", "dem3d-fe"]
     assert quantities.derive(histories, inputs, "dem-fe")["max_deflection_m"] == 3e-4
     rigid = quantities.derive(histories, inputs, "dem2d")  # rigid guides do not deflect
     assert np.isnan(rigid["max_deflection_m"]) and rigid["peak_force_N"] == 100.0

@@ -81,6 +81,8 @@ def _other(key: str, value, kind: str):
                    "guides.tube_angle": 0.7, "guides.top_plate.lateral_stiffness": 1e4,
                    "guides.top_plate.rotational_stiffness": 10.0,
                    "guides.top_slide_force": 5.0, "guides.top_slide_stiffness": 1e7})
+    # issue 26: the 3-D holder's keys
+    others.update({"guides.out_of_plane": "free", "beads.out_of_plane.amplitude": 1e-6})
     if key in others:
         return others[key]
     if kind == "bool":
@@ -109,7 +111,11 @@ COMPANIONS = {"guides.tube_angle": {"guides__tubes_per_side": 2},
               # issue 24 item 5: a free end settles nothing; a sphere has a radius
               "far_end": {"solver__settle": False},
               "striker.shape": {"striker__radius": 9.4e-3},
-              "striker.radius": {"striker__shape": "sphere"}}
+              "striker.radius": {"striker__shape": "sphere"},
+              # issue 26: the 3-D holder is four tubes
+              "guides.out_of_plane": {"guides__tubes_per_side": 2, "guides__tube_angle": 0.5},
+              "beads.out_of_plane.amplitude": {"guides__tubes_per_side": 2,
+                                               "guides__tube_angle": 0.5}}
 
 HASHED_KEYS = [(key, spec.kind) for path, key, spec in settings()
                if spec.hashed and not spec.many and key != "name"]

@@ -143,11 +143,11 @@ def test_a_failure_in_the_slow_phase_names_its_step_and_the_key_that_sets_it():
     from granchain.core.status import STATUS_ENERGY_GROWTH
 
     scene = make_scene({}, mass=113e-3, offset=40.5e-3)
-    message = dem._failure_message(STATUS_ENERGY_GROWTH, 30e-3, 2e-7, 2.16e-7, scene,
+    message = dem.failure_message(STATUS_ENERGY_GROWTH, 30e-3, 2e-7, 2.16e-7, scene,
                                    slow=1e-6)
     assert message.startswith("unstable run: ")
     assert "at t = 30 ms with the slow phase's step 1e-06 s (solver.slow_dt_factor 5)" in message
     assert "try solver.slow_dt_factor: 1" in message and "\n" not in message
     # inside the force window the step that failed is dt, as before
-    assert "with dt = 2e-07 s" in dem._failure_message(STATUS_ENERGY_GROWTH, 1e-3, 2e-7,
+    assert "with dt = 2e-07 s" in dem.failure_message(STATUS_ENERGY_GROWTH, 1e-3, 2e-7,
                                                        2.16e-7, scene)

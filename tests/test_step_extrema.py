@@ -131,8 +131,9 @@ def test_step_extrema_of_every_integrator_path(level, integrator):
         assert peak_time == pytest.approx(t[k] + shift * EVERY_STEP_DT, rel=1e-12)
         assert 0 <= peak - f[k] < 1e-5 * f[k] and abs(shift) <= 0.5
     adaptive = integrator == "dopri5"
-    assert ("step_max_deflection" in h) == (level == "dem-fe")
-    if level == "dem-fe":
+    bends = level in ("dem-fe", "dem3d-fe")  # the levels whose guides are FE beams here
+    assert ("step_max_deflection" in h) == bends
+    if bends:
         fine_max = np.abs(h["guide_deflection"]).max()
         assert one(coarse, "step_max_deflection") == pytest.approx(fine_max,
                                                                    rel=1e-6 if adaptive else 0)

@@ -117,7 +117,10 @@ def test_every_physical_key_declares_a_parsable_plausible_range():
         if spec.kind in DIMENSIONS and spec.kind not in ("dimensionless", "information"):
             assert spec.plausible is not None, key
             low, high = (to_si(v, spec.kind) for v in spec.plausible)
-            assert 0 <= low < high, key
+            # a signed key (issue 26: a negative guides.clearance is an interference, an
+            # imperfection either way out of the plane) spans 0; the others start at 0 or above
+            signed = key in ("guides.clearance", "beads.out_of_plane.amplitude")
+            assert (low < 0.0 < high) if signed else (0 <= low < high), key
 
 
 def test_excerpt_bounds_what_a_message_quotes():

@@ -1,7 +1,6 @@
 """The dem3d-fe kernel: beads with three translations and three rotations between a flat
 striker and the fixed flat sensor, held by T tubes of 3-D frame elements (docs/model.md
-section 15.7; issue 26 item 1). A building block of the future dem3d-fe level: nothing
-uses it yet (no config key, model or CLI reaches it).
+section 15.7; issue 26): the dem3d-fe level's (models/dem3d.py).
 
 Unit-free and pure, on core.structs3d's arrays (bodies, contacts and columns are described
 there). It puts together what sections 15.2-15.6 built and tested:
@@ -27,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from granchain.core.beam3d import internal_force
+from granchain.core.beam3d import N_STRAIN3, internal_force, strain_energy_by_mechanism
 from granchain.core.contact import hertz_energy
 from granchain.core.contact3d import (
     HISTORY3_COLUMNS,
@@ -35,7 +34,19 @@ from granchain.core.contact3d import (
     sphere_sphere3d,
     spring_energy3d,
 )
+from granchain.core.extrema import parabolic_peak
 from granchain.core.status import STATUS_OK, energy_guard
+from granchain.core.structs import (
+    EXTREMA_ENTRIES,
+    EXTREMA_MAX_DEFLECTION,
+    EXTREMA_PEAK_FORCE,
+    EXTREMA_PEAK_TIME,
+    OVERLAP_BEAD_BEAD,
+    OVERLAP_BEAD_GUIDE,
+    OVERLAP_BEAD_SENSOR,
+    OVERLAP_ENTRIES,
+    OVERLAP_STRIKER_BEAD,
+)
 from granchain.core.structs3d import (
     BEAD3_INERTIA,
     BEAD3_MASS,
@@ -65,6 +76,8 @@ from granchain.core.structs3d import (
     LAW3_TSUJI,
     LOSS3_SLIDING,
     LOSS3_STIFFNESS,
+    MONITOR3_ENTRIES,
+    MONITOR3_IN_PLANE,
     POWER3_ENTRIES,
     POWER3_NORMAL,
     POWER3_RAYLEIGH,
@@ -337,38 +350,66 @@ def dem3d_energy(model, state, work, dissipated, out):
 
 
 @njit(cache=True)
-def _record(out, row, time, work, state, energy, total0):
-    """Sample ``row``: time, sensor force, striker, bead positions, the energies and the
-    error (their sum minus ``total0``)."""
+def _record_fast(out, row, time, work, state):
+    """Fast row ``row``: time, every pair contact's normal force, striker, bead positions."""
     nb = state.pos.shape[0]
     out.time[row] = time
-    out.sensor_force[row] = work.normal_force[nb]
+    for c in range(nb + 1):
+        out.contact_force[row, c] = work.normal_force[c]
     out.striker[row, 0] = state.striker[0]
     out.striker[row, 1] = state.striker[1]
     for i in range(nb):
         for a in range(3):
             out.bead_position[row, i, a] = state.pos[i, a]
+
+
+@njit(cache=True)
+def _monitor(out, u, k):
+    """Deflection ``k`` (MONITOR3_*): the weighted sum of its tube DOF."""
+    value = 0.0
+    for j in range(out.monitor_dof.shape[1]):
+        value += out.monitor_weight[k, j] * u[out.monitor_dof[k, j]]
+    return value
+
+
+@njit(cache=True)
+def _record_slow(out, row, model, state, energy, total0, start, normal):
+    """Slow row ``row``: the energies and the error (their sum minus ``total0``), the
+    deflections from ``start``, the beads' z, the tubes' strain energy by mechanism about the
+    plane of ``normal``. Returns the sum."""
     total = 0.0
     for k in range(ENERGY3_ERROR):
         out.energy[row, k] = energy[k]
         total += energy[k]
     out.energy[row, ENERGY3_ERROR] = total - total0
+    for k in range(MONITOR3_ENTRIES):
+        out.deflection[row, k] = _monitor(out, state.tube_dof, k) - start[k]
+    for i in range(state.pos.shape[0]):
+        out.bead_out_of_plane[row, i] = state.pos[i, 2]
+    strain_energy_by_mechanism(state.tube_dof, model.elem_nodes, model.elem, normal,
+                               out.tube_strain[row])
     return total
 
 
 @njit(cache=True)
 def integrate_dem3d(model, state, run, out):
-    """Advance ``state`` (structs3d.Dem3dState) in place ``run.n_steps`` steps of ``run.dt``
-    by velocity Verlet (module docstring), sampling ``out`` (structs3d.Dem3dHistories) every
-    ``run.sample_every`` steps while rows remain, row 0 the initial state. Tube DOF with a
-    zero inverse mass (fixed, or a rigid tube's) never move. The stability guard
-    (core.status.energy_guard) is checked at every sample stride: a non-finite energy or a
-    balance drifted by more than ``run.energy_tolerance * run.energy_scale`` stops the run.
-    Returns (status, steps taken, rows written)."""
+    """Advance ``state`` (structs3d.Dem3dState) in place ``run.n_steps`` steps by velocity
+    Verlet (module docstring): steps of ``run.dt``, from ``run.switch_step`` on (a slow
+    sample's, past the fast rows) steps of ``run.slow_multiple`` x dt, every slow stride as
+    long in time. Histories (``out``, structs3d.Dem3dHistories): fast rows every
+    ``run.fast_every`` steps while rows remain, slow rows every slow stride, both from row 0,
+    the initial state; on STATUS_OK also the extrema over every step (``out.extrema``,
+    ``out.max_overlap``). Tube DOF with a zero inverse mass (fixed, or a rigid tube's) never
+    move. The stability guard (core.status.energy_guard) is checked at every slow sample: a
+    non-finite energy or a balance drifted by more than ``run.energy_tolerance *
+    run.energy_scale`` stops the run. Returns (status, steps taken, fast rows, slow rows)."""
     dt = run.dt
     half = 0.5 * dt
     allowed = run.energy_tolerance * run.energy_scale
-    every = run.sample_every
+    fast_every = run.fast_every
+    slow_every = run.slow_every
+    switch_step = run.switch_step
+    slow_multiple = run.slow_multiple
     pos, vel, spin, st = state.pos, state.vel, state.spin, state.striker
     u, gv = state.tube_dof, state.tube_vel
     beads = model.beads
@@ -384,9 +425,32 @@ def integrate_dem3d(model, state, run, out):
             or state.tan_pairs.shape[1] < HISTORY3_COLUMNS
             or state.tan_tubes.shape[1] < HISTORY3_COLUMNS or model.inverse_mass.shape[0] != nd
             or model.mass_diagonal.shape[0] != nd or out.bead_position.shape[1] != nb
+            or out.contact_force.shape[1] != nb + 1 or out.bead_out_of_plane.shape[1] != nb
+            or out.tube_strain.shape[1] < N_STRAIN3
+            or out.tube_strain.shape[0] != out.energy.shape[0]
+            or out.deflection.shape[0] != out.energy.shape[0]
+            or out.bead_out_of_plane.shape[0] != out.energy.shape[0]
+            or out.contact_force.shape[0] != out.time.shape[0]
+            or out.bead_position.shape[0] != out.time.shape[0]
+            or out.striker.shape[0] != out.time.shape[0]
+            or out.monitor_dof.shape[0] != MONITOR3_ENTRIES
+            or out.monitor_weight.shape[0] != MONITOR3_ENTRIES
+            or out.monitor_weight.shape[1] != out.monitor_dof.shape[1]
+            or out.extrema.shape[0] != EXTREMA_ENTRIES
+            or out.max_overlap.shape[0] != OVERLAP_ENTRIES
             or model.flags.shape[0] < FLAG3_ENTRIES):
         raise ValueError("integrate_dem3d: the model's, state's and histories' arrays do not "
                          "have the sizes of the beads, tubes and DOF (structs3d)")
+    for k in range(MONITOR3_ENTRIES):
+        for j in range(out.monitor_dof.shape[1]):
+            if out.monitor_dof[k, j] < 0 or out.monitor_dof[k, j] >= nd:
+                raise ValueError("integrate_dem3d: a monitor DOF outside the tubes' DOF")
+    if fast_every < 1 or slow_every < 1 or slow_every % fast_every != 0:
+        raise ValueError("integrate_dem3d: expected strides of at least 1 step, the slow one "
+                         "a multiple of the fast one")
+    if slow_multiple > 1 and slow_every % slow_multiple != 0:
+        raise ValueError("integrate_dem3d: expected a slow multiple that divides the slow "
+                         "stride")
     work = dem3d_work(nb, nt, nd)
     fb, tb, fg, pw = work.bead_force, work.bead_torque, work.tube_force, work.power
     inv_m = np.empty(nb)
@@ -417,12 +481,39 @@ def integrate_dem3d(model, state, run, out):
     p_tangential = pw[POWER3_TANGENTIAL]
     p_rayleigh = pw[POWER3_RAYLEIGH]
     dem3d_energy(model, state, work, dissipated, energy)
-    row = np.int64(0)  # not a literal: one specialisation of _record
-    total0 = _record(out, row, 0.0, work, state, energy, 0.0)
-    _record(out, row, 0.0, work, state, energy, total0)
-    n_rows = out.time.shape[0]
-    row += 1
-    to_sample = every
+    start = np.zeros(MONITOR3_ENTRIES)
+    normal = np.array([0.0, 0.0, 1.0])  # the bending plane's
+    for k in range(MONITOR3_ENTRIES):
+        start[k] = _monitor(out, u, k)
+    zero = np.int64(0)  # not a literal: one specialisation of each record
+    n_fast = out.time.shape[0]
+    n_slow = out.energy.shape[0]
+    if n_fast > 0:
+        _record_fast(out, zero, 0.0, work, state)
+    total0 = 0.0
+    for k in range(ENERGY3_ERROR):
+        total0 += energy[k]
+    if n_slow > 0:
+        _record_slow(out, zero, model, state, energy, total0, start, normal)
+    # extrema over every step, as core.dem2d keeps them
+    peak_force = work.normal_force[nb]
+    peak_step = 0
+    previous = peak_before = peak_after = peak_force
+    after_pending = False
+    max_deflection = 0.0
+    striker_overlap = work.pair_delta[0]
+    sensor_overlap = work.pair_delta[nb]
+    pair_overlap = 0.0
+    tube_overlap = 0.0
+    for c in range(1, nb):
+        pair_overlap = max(pair_overlap, work.pair_delta[c])
+    for k in range(work.tube_delta.shape[0]):
+        tube_overlap = max(tube_overlap, work.tube_delta[k])
+    last_fast_step = (n_fast - 1) * fast_every
+    kf = np.int64(1)
+    ks = np.int64(1)
+    to_fast = fast_every
+    to_slow = slow_every
     for step in range(1, run.n_steps + 1):
         for i in range(nb):
             for a in range(3):
@@ -457,19 +548,51 @@ def integrate_dem3d(model, state, run, out):
         p_normal = pw[POWER3_NORMAL]
         p_tangential = pw[POWER3_TANGENTIAL]
         p_rayleigh = pw[POWER3_RAYLEIGH]
-        to_sample -= 1
-        if to_sample == 0:
-            to_sample = every
+        sensor_force = work.normal_force[nb]
+        if sensor_force > peak_force and step <= last_fast_step:
+            peak_before, peak_force, peak_step, after_pending = previous, sensor_force, step, True
+        elif after_pending:
+            peak_after, after_pending = sensor_force, False
+        previous = sensor_force
+        striker_overlap = max(striker_overlap, work.pair_delta[0])
+        sensor_overlap = max(sensor_overlap, work.pair_delta[nb])
+        for c in range(1, nb):
+            pair_overlap = max(pair_overlap, work.pair_delta[c])
+        for k in range(work.tube_delta.shape[0]):
+            tube_overlap = max(tube_overlap, work.tube_delta[k])
+        max_deflection = max(max_deflection,
+                             abs(_monitor(out, u, MONITOR3_IN_PLANE) - start[MONITOR3_IN_PLANE]))
+        # countdowns, not step % every (core.dem2d)
+        to_fast -= 1
+        if to_fast == 0:
+            to_fast = fast_every
+            if kf < n_fast:
+                _record_fast(out, kf, step * run.dt, work, state)
+                kf += 1
+        to_slow -= 1
+        if to_slow == 0:
+            to_slow = slow_every
             dem3d_energy(model, state, work, dissipated, energy)
-            if row < n_rows:
-                total = _record(out, row, step * dt, work, state, energy, total0)
-                row += 1
+            if ks < n_slow:
+                total = _record_slow(out, ks, model, state, energy, total0, start, normal)
+                ks += 1
             else:  # past the last row the guard still watches
                 total = 0.0
                 for k in range(ENERGY3_ERROR):
                     total += energy[k]
             status = energy_guard(total, total0, allowed)
             if status != STATUS_OK:
-                return status, step, row
-    return STATUS_OK, run.n_steps, row
-
+                return status, step, kf, ks
+            if step == switch_step and slow_multiple > 1:  # the slow phase's longer step
+                dt = run.dt * slow_multiple
+                half = 0.5 * dt
+                slow_every = slow_every // slow_multiple
+                to_slow = slow_every
+    out.extrema[EXTREMA_PEAK_FORCE], out.extrema[EXTREMA_PEAK_TIME] = parabolic_peak(
+        peak_before, peak_force, peak_after, not after_pending, peak_step, run.dt)
+    out.extrema[EXTREMA_MAX_DEFLECTION] = max_deflection
+    out.max_overlap[OVERLAP_STRIKER_BEAD] = striker_overlap
+    out.max_overlap[OVERLAP_BEAD_BEAD] = pair_overlap
+    out.max_overlap[OVERLAP_BEAD_SENSOR] = sensor_overlap
+    out.max_overlap[OVERLAP_BEAD_GUIDE] = tube_overlap
+    return STATUS_OK, run.n_steps, kf, ks

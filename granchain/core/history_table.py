@@ -26,6 +26,9 @@ from dataclasses import dataclass
 # Dem2dHistories (core/structs.py); both record every contact's normal force at each sample
 # (``contact_force``, c = 0 the striker on bead 1 .. N bead N on the sensor)
 CHAIN1D, DEM2D = "chain1d", "dem2d"
+# the 3-D holder's kernel (core/dem3d.py): models/dem3d.py packs its output into one field
+# per history, named as the history, on the time bases t (contact_force) and t_guide
+DEM3D = "dem3d"
 # the column of a history no kernel column holds: the packing computes it on the rows of
 # the field it names (the time bases, energy_error)
 DERIVED = "derived"
@@ -36,6 +39,15 @@ TIME_BASES: dict[str, dict[str, str]] = {
               "dissipated_plastic": "t"},
     DEM2D: {"fast": "t", "contact_force": "t", "slow": "t_guide", "probe_force": "t",
             "dissipated_plastic": "t_guide"},
+    DEM3D: {"contact_force": "t",
+            **dict.fromkeys(("guide_deflection", "guide_deflection_out_of_plane",
+                             "bead_out_of_plane", "energy_kinetic", "energy_contact",
+                             "energy_guide_strain", "energy_gravity",
+                             "energy_dissipated_normal", "energy_dissipated_tangential",
+                             "energy_dissipated_sliding", "energy_dissipated_structural",
+                             "energy_guide_axial", "energy_guide_torsion",
+                             "energy_guide_bending_in_plane",
+                             "energy_guide_bending_out_of_plane"), "t_guide")},
 }
 # the state histories' fields (solver.state_sample_rate; structs.Chain1dStates and
 # Dem2dStates), each a whole array on the time base t_state, on every kernel that has it
@@ -168,49 +180,78 @@ _ENERGY = Plot("energy", "energy (mJ)", 1e3)
 # named columns give core/structs.py's constants: FAST_* of fast, SLOW_DEFLECTION, ENERGY_*
 # and DISSIPATED_* of slow, CHAIN1D_*_ENERGY of chain1d's energy, EXTREMA_* of extrema.
 HISTORIES: tuple[History, ...] = (
-    History("t", "s", {CHAIN1D: ("energy", DERIVED), DEM2D: ("fast", DERIVED)}),
+    History("t", "s", {CHAIN1D: ("energy", DERIVED), DEM2D: ("fast", DERIVED),
+                       DEM3D: ("contact_force", DERIVED)}),
     # contact -1, the last bead on the sensor
-    History("sensor_force", "N", {CHAIN1D: ("contact_force", -1), DEM2D: ("contact_force", -1)},
+    History("sensor_force", "N", {CHAIN1D: ("contact_force", -1), DEM2D: ("contact_force", -1),
+                                  DEM3D: ("contact_force", -1)},
             plot=Plot("sensor_force", "sensor force F (N)", 1.0)),
     # contact 0, the striker on the first bead
     History("striker_force", "N",
-            {CHAIN1D: ("contact_force", 0), DEM2D: ("contact_force", 0)},
+            {CHAIN1D: ("contact_force", 0), DEM2D: ("contact_force", 0),
+             DEM3D: ("contact_force", 0)},
             plot=Plot("striker_force", "striker force (N)", 1.0)),
     # every contact's normal force at solver.sample_rate, every level (the wave analysis,
     # the space-time diagram and the probes read it)
     History("contact_forces", "N", {CHAIN1D: ("contact_force", None),
-                                    DEM2D: ("contact_force", None)},
+                                    DEM2D: ("contact_force", None),
+                                    DEM3D: ("contact_force", None)},
             width="contacts", dimension="contact"),
-    History("t_guide", "s", {DEM2D: ("slow", DERIVED)}),
-    History("guide_deflection", "m", {DEM2D: ("slow", "SLOW_DEFLECTION")},
+    History("t_guide", "s", {DEM2D: ("slow", DERIVED), DEM3D: ("guide_deflection", DERIVED)}),
+    # dem3d-fe: the mean of the right side's tubes at their mid-height nodes, in the plane (x)
+    History("guide_deflection", "m", {DEM2D: ("slow", "SLOW_DEFLECTION"),
+                                      DEM3D: ("guide_deflection", None)},
             plot=Plot("guide_deflection", "guide deflection δ at mid-height (mm)", 1e3)),
+    # ... and out of it (z)
+    History("guide_deflection_out_of_plane", "m",
+            {DEM3D: ("guide_deflection_out_of_plane", None)}, needs=frozenset({"out_of_plane"}),
+            plot=Plot("guide_deflection_out_of_plane",
+                      "out-of-plane deflection at mid-height (µm)", 1e6)),
+    # each bead centre's z: the growth of an out-of-plane imperfection
+    History("bead_out_of_plane", "m", {DEM3D: ("bead_out_of_plane", None)},
+            needs=frozenset({"out_of_plane"}), width="beads", dimension="bead"),
     History("energy_kinetic", "J", {CHAIN1D: ("energy", "CHAIN1D_KINETIC_ENERGY"),
-                                    DEM2D: ("slow", "ENERGY_KINETIC")},
+                                    DEM2D: ("slow", "ENERGY_KINETIC"),
+                                    DEM3D: ("energy_kinetic", None)},
             energy="stored", plot=_ENERGY),
     History("energy_contact", "J", {CHAIN1D: ("energy", "CHAIN1D_CONTACT_ENERGY"),
-                                    DEM2D: ("slow", "ENERGY_CONTACT")},
+                                    DEM2D: ("slow", "ENERGY_CONTACT"),
+                                    DEM3D: ("energy_contact", None)},
             energy="stored", plot=_ENERGY),
-    History("energy_guide_strain", "J", {DEM2D: ("slow", "ENERGY_STRAIN")},
+    History("energy_guide_strain", "J", {DEM2D: ("slow", "ENERGY_STRAIN"),
+                                         DEM3D: ("energy_guide_strain", None)},
             energy="stored", plot=_ENERGY),
+    # from its first sample (dem3d-fe: as packed, a whole field)
     History("energy_gravity", "J", {CHAIN1D: ("energy", "CHAIN1D_GRAVITY_ENERGY"),
-                                    DEM2D: ("slow", "ENERGY_GRAVITY")},
+                                    DEM2D: ("slow", "ENERGY_GRAVITY"),
+                                    DEM3D: ("energy_gravity", None)},
             energy="stored", from_start=True, plot=_ENERGY),
     History("energy_dissipated", "J", {CHAIN1D: ("energy", "CHAIN1D_DISSIPATED_ENERGY")},
             energy="dissipated", splits="normal", plot=_ENERGY),
-    History("energy_dissipated_normal", "J", {DEM2D: ("slow", "DISSIPATED_NORMAL")},
+    History("energy_dissipated_normal", "J", {DEM2D: ("slow", "DISSIPATED_NORMAL"),
+                                               DEM3D: ("energy_dissipated_normal", None)},
             energy="dissipated", splits="normal", plot=_ENERGY),
-    History("energy_dissipated_tangential", "J", {DEM2D: ("slow", "DISSIPATED_TANGENTIAL")},
+    History("energy_dissipated_tangential", "J", {DEM2D: ("slow", "DISSIPATED_TANGENTIAL"),
+                                               DEM3D: ("energy_dissipated_tangential", None)},
             energy="dissipated", splits="tangential", plot=_ENERGY),
-    History("energy_dissipated_sliding", "J", {DEM2D: ("slow", "DISSIPATED_SLIDING")},
+    History("energy_dissipated_sliding", "J", {DEM2D: ("slow", "DISSIPATED_SLIDING"),
+                                               DEM3D: ("energy_dissipated_sliding", None)},
             energy="dissipated", splits="sliding", plot=_ENERGY),
-    History("energy_dissipated_structural", "J", {DEM2D: ("slow", "DISSIPATED_STRUCTURAL")},
+    History("energy_dissipated_structural", "J", {DEM2D: ("slow", "DISSIPATED_STRUCTURAL"),
+                                               DEM3D: ("energy_dissipated_structural", None)},
             energy="dissipated", plot=_ENERGY),
     # the work of yielding (core/normal_law.py), where a contact runs a law that yields
     History("energy_dissipated_plastic", "J", {CHAIN1D: ("dissipated_plastic", None),
                                                DEM2D: ("dissipated_plastic", None)},
             written_when="plastic", energy="dissipated", plot=_ENERGY),
     History("energy_error", "J",
-            {CHAIN1D: ("energy", DERIVED), DEM2D: ("slow", DERIVED)}, plot=_ENERGY),
+            {CHAIN1D: ("energy", DERIVED), DEM2D: ("slow", DERIVED),
+             DEM3D: ("guide_deflection", DERIVED)}, plot=_ENERGY),
+    # dem3d-fe: energy_guide_strain by mechanism (core.beam3d.strain_energy_by_mechanism),
+    # parts of it, outside the account
+    *(History(f"energy_guide_{part}", "J", {DEM3D: (f"energy_guide_{part}", None)},
+              needs=frozenset({"out_of_plane"}), plot=_ENERGY)
+      for part in ("axial", "torsion", "bending_in_plane", "bending_out_of_plane")),
     # what the transducer reads, k_s x the cap's compression, on the contact force's base
     History("sensor_signal", "N",
             {CHAIN1D: ("sensor_signal", None), DEM2D: ("fast", "FAST_SIGNAL")},
@@ -230,13 +271,18 @@ HISTORIES: tuple[History, ...] = (
     # one per contact type (CONTACT_TYPES); chain1d writes 0 in
     # EXTREMA_MAX_DEFLECTION (the field's one layout), not stored
     History("step_peak_force", "N", {CHAIN1D: ("extrema", "EXTREMA_PEAK_FORCE"),
-                                     DEM2D: ("extrema", "EXTREMA_PEAK_FORCE")}),
+                                     DEM2D: ("extrema", "EXTREMA_PEAK_FORCE"),
+                                     DEM3D: ("extrema", "EXTREMA_PEAK_FORCE")}),
     History("step_peak_time", "s", {CHAIN1D: ("extrema", "EXTREMA_PEAK_TIME"),
-                                    DEM2D: ("extrema", "EXTREMA_PEAK_TIME")}),
+                                    DEM2D: ("extrema", "EXTREMA_PEAK_TIME"),
+                                    DEM3D: ("extrema", "EXTREMA_PEAK_TIME")}),
+    # dem3d-fe's bead_guide: one tube's own overlap (the 2-D levels': the in-plane one)
     History("max_overlap", "m",
-            {CHAIN1D: ("max_overlap", None), DEM2D: ("max_overlap", None)},
+            {CHAIN1D: ("max_overlap", None), DEM2D: ("max_overlap", None),
+             DEM3D: ("max_overlap", None)},
             width=len(CONTACT_TYPES), dimension="contact_type"),
-    History("step_max_deflection", "m", {DEM2D: ("extrema", "EXTREMA_MAX_DEFLECTION")},
+    History("step_max_deflection", "m", {DEM2D: ("extrema", "EXTREMA_MAX_DEFLECTION"),
+                                         DEM3D: ("extrema", "EXTREMA_MAX_DEFLECTION")},
             needs=frozenset({"beam_guides"}), written_when="guides_integrated"),
     # the state at solver.state_sample_rate (docs/store.md, "State histories"): beads 1..N,
     # chain1d the coordinate along the chain (its height), the 2-D levels x and y

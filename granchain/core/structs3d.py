@@ -1,7 +1,7 @@
 """The dem3d-fe kernel's interfaces (core/dem3d.py; docs/model.md section 15.7; issue 26
 item 1): the NamedTuples it takes, the columns of the arrays they pack, and the set-up that
-assembles a list of core.beam3d tubes into one DOF vector. A building block of the future
-dem3d-fe level: nothing uses it yet.
+assembles a list of core.beam3d tubes into one DOF vector (the dem3d-fe level's,
+models/dem3d.py).
 
 Bodies: beads 0..N-1, top to bottom, with 3 translations and 3 rotations (spins in global
 axes: a sphere's inertia is isotropic, so no orientation is integrated); the striker, a
@@ -17,8 +17,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from granchain.core.beam3d import E3_L
+from granchain.core.beam3d import E3_L, N_STRAIN3
 from granchain.core.contact3d import HISTORY3_COLUMNS
+from granchain.core.structs import EXTREMA_ENTRIES, OVERLAP_ENTRIES
 
 # columns of Dem3dModel.beads
 BEAD3_MASS, BEAD3_INERTIA, BEAD3_RADIUS = range(3)
@@ -98,21 +99,45 @@ class Dem3dState(NamedTuple):
 class Dem3dRun(NamedTuple):
     dt: float
     n_steps: int
-    sample_every: int  # steps between samples; row 0 is the initial state
-    # the stability guard (core.status.energy_guard), at every sample: a non-finite energy,
-    # or a balance drifted by more than energy_tolerance x energy_scale, stops the run
+    fast_every: int  # steps between two fast rows (forces); row 0 is the initial state
+    slow_every: int  # steps between two slow rows (energies, deflections), a multiple of it
+    # the stability guard (core.status.energy_guard), at every slow sample: a non-finite
+    # energy, or a balance drifted by more than energy_tolerance x energy_scale, stops the run
     energy_scale: float  # the impact energy
     energy_tolerance: float
+    # after this step (a slow sample's, past the fast rows) the steps are slow_multiple x dt,
+    # every slow stride as long in time (models.dem_plan.slow_multiple); 1: off
+    switch_step: int
+    slow_multiple: int
+
+
+# rows of Dem3dHistories.monitor_dof and .monitor_weight: the guide deflection in the
+# bending plane (global x) and out of it (global z), each a weighted sum of tube DOF
+MONITOR3_IN_PLANE, MONITOR3_OUT_OF_PLANE = range(2)
+MONITOR3_ENTRIES = 2
 
 
 class Dem3dHistories(NamedTuple):
-    """One row per sample (row 0: t = 0)."""
+    """Fast rows (every Dem3dRun.fast_every steps while rows remain) and slow rows (every
+    slow stride to the end), both from row 0, the initial state."""
 
-    time: np.ndarray  # (n_s,)
-    sensor_force: np.ndarray  # (n_s,) the normal force of pair contact N
-    striker: np.ndarray  # (n_s, 2) face height, velocity
-    bead_position: np.ndarray  # (n_s, N, 3)
-    energy: np.ndarray  # (n_s, ENERGY3_ENTRIES)
+    time: np.ndarray  # (n_fast,)
+    contact_force: np.ndarray  # (n_fast, N + 1) pair contacts' normal forces (N: the sensor)
+    striker: np.ndarray  # (n_fast, 2) face height, velocity
+    bead_position: np.ndarray  # (n_fast, N, 3)
+    energy: np.ndarray  # (n_slow, ENERGY3_ENTRIES)
+    deflection: np.ndarray  # (n_slow, MONITOR3_ENTRIES) from the initial state
+    bead_out_of_plane: np.ndarray  # (n_slow, N): each bead's z
+    # (n_slow, beam3d.N_STRAIN3): the tubes' strain energy by mechanism (STRAIN3_*), the
+    # plane's normal global z
+    tube_strain: np.ndarray
+    monitor_dof: np.ndarray  # (MONITOR3_ENTRIES, K) int: the tube DOF each deflection sums
+    monitor_weight: np.ndarray  # (MONITOR3_ENTRIES, K)
+    # over every step of a run that returns STATUS_OK: the largest sensor force and its
+    # time within the fast rows' span (EXTREMA_*, core.structs), the largest |in-plane
+    # deflection|, and the largest overlap of each contact type (OVERLAP_*)
+    extrema: np.ndarray  # (EXTREMA_ENTRIES,)
+    max_overlap: np.ndarray  # (OVERLAP_ENTRIES,)
 
 
 class Dem3dWork(NamedTuple):
@@ -190,7 +215,18 @@ def dem3d_state(pos: np.ndarray, vel: np.ndarray, spin: np.ndarray, striker: np.
                       np.full(n * t, -1.0), np.zeros(n + t))
 
 
-def dem3d_histories(n_samples: int, bead_count: int) -> Dem3dHistories:
-    return Dem3dHistories(np.zeros(n_samples), np.zeros(n_samples), np.zeros((n_samples, 2)),
-                          np.zeros((n_samples, bead_count, 3)),
-                          np.zeros((n_samples, ENERGY3_ENTRIES)))
+def dem3d_histories(n_fast: int, n_slow: int, bead_count: int,
+                    monitor_dof: np.ndarray | None = None,
+                    monitor_weight: np.ndarray | None = None) -> Dem3dHistories:
+    """Zeroed histories; no monitor (None): both deflections 0."""
+    if monitor_dof is None:
+        monitor_dof = np.zeros((MONITOR3_ENTRIES, 1), dtype=np.int64)
+        monitor_weight = np.zeros((MONITOR3_ENTRIES, 1))
+    return Dem3dHistories(np.zeros(n_fast), np.zeros((n_fast, bead_count + 1)),
+                          np.zeros((n_fast, 2)), np.zeros((n_fast, bead_count, 3)),
+                          np.zeros((n_slow, ENERGY3_ENTRIES)),
+                          np.zeros((n_slow, MONITOR3_ENTRIES)), np.zeros((n_slow, bead_count)),
+                          np.zeros((n_slow, N_STRAIN3)),
+                          np.ascontiguousarray(monitor_dof, dtype=np.int64),
+                          np.ascontiguousarray(monitor_weight, dtype=float),
+                          np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES))

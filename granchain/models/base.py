@@ -39,6 +39,7 @@ from granchain.scene import (
     force_window_end,
     free_fall_speed,
     impact_energy,
+    leaves_plane,
     level_for,
     loading_end,
     transit_time_estimate,
@@ -376,13 +377,31 @@ def contact_kinds(scene: Scene) -> tuple[ContactKind, ...]:
         if kind == STRIKER_BEAD:  # (striker, bead), as it always was
             a, b = x.materials[0], x.materials[x.material[1]]
         pair = (a,) if kind == BEAD_BEAD and a == b else (a, b)
-        approach, r_p = 1.0, 0.0
-        if kind == BEAD_GUIDE:
+        approach, r_p, r_eff = 1.0, 0.0, float(x.r_eff[row])
+        if kind == BEAD_GUIDE and _per_tube(scene):
+            r_eff, r_p = _tube_contact_radii(scene, float(x.radius[x.body_i[row]]))
+        elif kind == BEAD_GUIDE:
             approach, r_p = _tube_pressure_geometry(scene, float(x.radius[x.body_i[row]]),
-                                                    float(x.r_eff[row]))
-        kinds.append(ContactKind(name, float(x.r_eff[row]), float(x.e_eff[row]), pair,
-                                 approach, r_p))
+                                                    r_eff)
+        kinds.append(ContactKind(name, r_eff, float(x.e_eff[row]), pair, approach, r_p))
     return tuple(kinds)
+
+
+def _per_tube(scene: Scene) -> bool:
+    """Whether the scene's level tracks each tube's own contact (dem3d-fe: its bead-guide
+    overlap is one tube's approach, its law the exact elliptical R_eq) rather than the
+    bending plane's projection."""
+    model = getattr(scene.solver, "model", "auto")
+    return has(model, "out_of_plane") if model != "auto" else leaves_plane(scene)
+
+
+def _tube_contact_radii(scene: Scene, radius: float) -> tuple[float, float]:
+    """(R_eq, R_p) of a bead of ``radius`` on one straight tube: the exact equivalent
+    radius of the elliptical contact dem3d-fe's law has, and its pressure radius
+    (core.elliptic_hertz; docs/validity.md)."""
+    a_curv, b_curv = elliptic_hertz.sphere_on_tube_curvatures(radius, scene.guides.radius)
+    return (elliptic_hertz.equivalent_radius(a_curv, b_curv),
+            elliptic_hertz.pressure_radius(a_curv, b_curv))
 
 
 def _tube_pressure_geometry(scene: Scene, radius: float, r_eff: float) -> tuple[float, float]:

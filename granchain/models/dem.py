@@ -292,7 +292,7 @@ def run_end(scene: Scene, s: DemSetup) -> float:
     return run_plan(scene, s).t_end
 
 
-def _budget_hint(scene: Scene, p: RunPlan) -> str:
+def budget_hint(scene: Scene, p: RunPlan) -> str:
     if scene.solver.t_end is None:  # what makes the run long: the physics, not the step
         return auto_t_end_cause(scene, p.guide_period)
     return f"set a shorter solver.t_end or a larger {step_key(scene)}"
@@ -340,7 +340,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
     p = run_plan(scene, s)
     t_end, dt_max, dt, n_steps = p.t_end, p.dt_max, p.dt, p.steps
     every, slow_every = p.strides["t"], p.strides["t_guide"]
-    check_step_budget(scene, n_steps, dt, t_end, _budget_hint(scene, p))  # before the settle
+    check_step_budget(scene, n_steps, dt, t_end, budget_hint(scene, p))  # before the settle
     x = initial_state(s)
     # the pair contacts' and the bead-guide contacts' laws (None: all Hertz, the kernel's
     # Hertz calls alone); the integrators that run them: contact_laws twins (config refuses
@@ -391,7 +391,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
         t_reached, dt_used = p.time_at(steps), dt
     if status != STATUS_OK:
         slow = dt * p.slow_multiple if p.slow_multiple > 1 and steps > p.switch_step else None
-        raise SimulationError(_failure_message(status, t_reached, dt_used, dt_max, scene, slow))
+        raise SimulationError(failure_message(status, t_reached, dt_used, dt_max, scene, slow))
     if p.slow_multiple > 1:
         diag["slow_dt_s"] = dt * p.slow_multiple
     return _pack(scene, level, s, dt_used, dt * every, every, slow_every, steps, t_reached,
@@ -429,7 +429,7 @@ def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reache
                      meta=meta)
 
 
-def _failure_message(status: int, t_fail: float, dt: float, dt_max: float, scene: Scene,
+def failure_message(status: int, t_fail: float, dt: float, dt_max: float, scene: Scene,
                      slow: float | None = None) -> str:
     """The one-line failure; ``slow``: the slow phase's step where the run failed in it."""
     what = status_text(status, scene.solver.energy_tolerance)

@@ -1,6 +1,5 @@
 """A scene's four-tube holder as the dem3d-fe kernel's arrays (issue 26 item 1; docs/model.md
-section 15.8). A building block of the future dem3d-fe level: no config key, level or CLI
-reaches it yet.
+section 15.8), which the dem3d-fe level (models/dem3d.py) builds and settles.
 
 From a Scene: the beads, striker and pair-contact laws are the assembly's (granchain.assembly,
 the rows every level integrates); the holder is geometry3d's (each side's
@@ -18,8 +17,9 @@ reduction docs/model.md section 15.8 tests against dem-fe).
 holder's, by models.settle's Newton continuation (``settle_fire``: the same by FIRE, a
 check; docs/model.md 15.9).
 
-What the level will add is not here: plates and slider, other normal laws,
-viscoelastic tubes, consistent mass, the sensor cap, probes, the plan.
+What the 3-D holder does not model yet (plates and slider, other normal laws, viscoelastic
+tubes, consistent mass, the sensor cap, probes, state sampling) is refused by
+models.dem3d_scope's list, at config load and again here.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import numpy as np
 from scipy import sparse
 
 from granchain.assembly import HERTZ_PAIR_COLUMNS, assemble
+from granchain.contact_laws import LAWS
 from granchain.core.beam3d import DOF_PER_NODE, E3_L, Tube, build_curved_tube, circular_section
 from granchain.core.beam3d import direction_cosines as frame_of
 from granchain.core.dem3d import dem3d_energy, dem3d_forces, dem3d_work
@@ -55,6 +56,8 @@ from granchain.core.structs3d import (
     dem3d_state,
 )
 from granchain.geometry3d import Holder3D, build_holder, tube_from_line
+from granchain.histories import DEM3D
+from granchain.models.dem3d_scope import refusals
 from granchain.models.settle import (
     RAMP_ITERATIONS,
     RAMP_STEPS,
@@ -65,6 +68,7 @@ from granchain.models.settle import (
     load_continuation,
     static_accept,
 )
+from granchain.roles import CONTACT_ROLES
 from granchain.scene import Scene
 
 # dem-fe's end conditions (scene.DOFS) as core.beam3d's END_DOFS names: a 2-D clamp of the
@@ -91,23 +95,14 @@ def tube_lambda(scene: Scene) -> float:
 
 
 def _refuse(scene: Scene) -> None:
-    g, c = scene.guides, scene.contact
-    radii = assemble(scene).radius[1:]
-    problems = [
-        (np.ptp(radii) > 0.0, "beads.radius: one radius for every bead"),
-        (g.tubes_per_side != 2, "guides.tubes_per_side: 2"),
-        (g.top_plate.on, "no guides.top_plate"),
-        (g.top_slide_force is not None, "no guides.top_slide_force"),
-        (g.material.viscoelastic, "an elastic guides.material"),
-        (g.mass_matrix != "lumped", "guides.mass_matrix: lumped"),
-        (scene.sensor_spring, "a fixed sensor face (no sensor.stiffness and cap_mass)"),
-        (c.law("steel_steel") != "hertz" or c.law("steel_guide") != "hertz",
-         "contact.normal_law hertz"),
-        (scene.free_end, "a sensor face under the chain"),
-    ]
-    for bad, expected in problems:
-        if bad:
-            raise ValueError(f"dem3d setup: expected {expected}")
+    """What the holder does not model (models.dem3d_scope, and the laws' twins), refused in
+    one line."""
+    for key, expected, given in refusals(scene):
+        raise ValueError(f"dem3d setup: {key}: expected {expected}, got {given!r}")
+    for role in CONTACT_ROLES:
+        if DEM3D not in LAWS[scene.contact.law(role)].kernels:
+            raise ValueError(f"dem3d setup: contact.normal_law: expected hertz ({role}), got "
+                             f"{scene.contact.law(role)!r}")
 
 
 def _in_plane_tube(line, scene: Scene, section, bottom, top) -> Tube:

@@ -36,18 +36,22 @@ class Integrator:
 # rigid or bending (FE beams); sensor_cap: the sensor cap on its spring; top_plate: the
 # plate clamping the guides' tops; reports_deflection: the guides' deflection
 # (quantities.max_deflection_m); force_record_to_t_end: the force record runs to t_end
-# (else to models.base.force_record_end only).
+# (else to models.base.force_record_end only); out_of_plane: beads and tubes leave the
+# bending plane (scene.leaves_plane: the 3-D holder).
 CAPABILITIES = frozenset({"curved", "rigid_guides", "beam_guides", "sensor_cap", "top_plate",
-                          "reports_deflection", "force_record_to_t_end"})
+                          "reports_deflection", "force_record_to_t_end", "out_of_plane"})
 
 
 def needs(straight: bool, rigid_guides: bool, sensor_cap: bool = False,
-          top_plate: bool = False) -> frozenset[str]:
+          top_plate: bool = False, out_of_plane: bool = False) -> frozenset[str]:
     """The capabilities a chain of this layout needs of the level that models all its
     physics: a straight chain stays on its axis in rigid or bending guides (it loads no
     guide); a curved one needs a 2-D level with guides of its kind (and, in bending guides,
-    the plate clamping them where there is one)."""
+    the plate clamping them where there is one); one that leaves the bending plane, the 3-D
+    level (straight or curved)."""
     out = {"sensor_cap"} if sensor_cap else set()
+    if out_of_plane:
+        out.add("out_of_plane")
     if not straight:
         out |= {"curved", "rigid_guides"} if rigid_guides else {"curved", "beam_guides"}
         if top_plate and not rigid_guides:
@@ -77,6 +81,9 @@ class Level:
     # as fast: docs/performance.md); dem2d from dem-fe's by their per-step ratio there
     # (2.78 / 3.27 us). A run's cost is taken linear in its bead count (sweep.run_cost).
     step_cost_s: float
+    # a module (no numba) whose refusals(scene) lists (key, expected, given) for each key of
+    # a scene the level does not model yet; None: it models every scene it holds
+    scope: str | None = None
 
     def __post_init__(self) -> None:
         unknown = sorted(self.capabilities - CAPABILITIES)
@@ -84,11 +91,16 @@ class Level:
             raise ValueError(f"level {self.name}: unknown capabilities {unknown}")
 
     def covers(self, straight: bool, rigid_guides: bool, sensor_cap: bool = False,
-               top_plate: bool = False) -> bool:
-        """Whether the level models all the physics of such a chain, and no more: it has
-        every capability the layout needs (``needs``; a bending-guide level declares no
-        rigid_guides, as rigid guides are a cheaper level's physics)."""
-        return needs(straight, rigid_guides, sensor_cap, top_plate) <= self.capabilities
+               top_plate: bool = False, out_of_plane: bool = False) -> bool:
+        """Whether the level models all the physics of such a chain: it has every capability
+        the layout needs (``needs``; auto takes the first, the cheapest, that does)."""
+        return (needs(straight, rigid_guides, sensor_cap, top_plate, out_of_plane)
+                <= self.capabilities)
+
+    def refusals(self, scene: Any) -> list[tuple[str, str, Any]]:
+        """(key, what the level expects, the value given) for each key of ``scene`` (a
+        scene.Scene) the level does not model yet (``scope``); empty: it runs the scene."""
+        return [] if self.scope is None else importlib.import_module(self.scope).refusals(scene)
 
     def plan(self, scene: Any) -> Any:
         """How this level would step, sample and store ``scene`` (a scene.Scene), from the
@@ -121,6 +133,14 @@ LEVELS: dict[str, Level] = _register(
           "2-D discrete elements in finite-element beam guides",
           frozenset({"curved", "beam_guides", "sensor_cap", "top_plate",
                      "reports_deflection"}), step_cost_s=6.8e-6),
+    # 3-D: its tubes rigid or bending, so it holds rigid_guides too (auto reaches it only
+    # for a scene that leaves the plane: dem2d and dem-fe come first); step cost: dem-fe's x
+    # the 4.6 of docs/performance.md ("Issue 26: the dem3d-fe step")
+    Level("dem3d-fe", "granchain.models.dem3d", "granchain.models.dem_plan", ("verlet",),
+          "3-D discrete elements in a four-tube holder of 3-D finite-element beams",
+          frozenset({"curved", "rigid_guides", "beam_guides", "reports_deflection",
+                     "out_of_plane"}), step_cost_s=31e-6,
+          scope="granchain.models.dem3d_scope"),
 )
 
 
@@ -130,12 +150,14 @@ def either(names: tuple[str, ...] | list[str]) -> str:
     return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " or " + names[-1]
 
 
-def level_named(model: str, straight: bool, rigid_guides: bool) -> Level:
+def level_named(model: str, straight: bool, rigid_guides: bool,
+                out_of_plane: bool = False) -> Level:
     """The level a scene of this layout runs at: ``model`` itself, or for ``auto`` the
     cheapest level that holds the scene."""
     if model != "auto":
         return LEVELS[model]
-    return next(level for level in LEVELS.values() if level.covers(straight, rigid_guides))
+    return next(level for level in LEVELS.values()
+                if level.covers(straight, rigid_guides, out_of_plane=out_of_plane))
 
 
 def has(level: str, capability: str) -> bool:

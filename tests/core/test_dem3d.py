@@ -21,6 +21,7 @@ from granchain.assembly import (
 from granchain.core.beam3d import build_curved_tube, circular_section
 from granchain.core.dem3d import integrate_dem3d
 from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_NONFINITE, STATUS_OK
+from granchain.core.structs import EXTREMA_MAX_DEFLECTION, EXTREMA_PEAK_FORCE
 from granchain.core.structs3d import (
     ENERGY3_BEAD_TRANSLATION,
     ENERGY3_DISSIPATED_NORMAL,
@@ -106,9 +107,11 @@ def _run(model, state_args, dt, n_steps, every, tolerance=1e-3):
     """A run of ``n_steps`` that must pass the stability guard (1e-3 of the impact
     energy by default)."""
     state = dem3d_state(*state_args)
-    out = dem3d_histories(n_steps // every + 1, state.pos.shape[0])
-    run = Dem3dRun(dt, n_steps, every, 0.5 * model.striker_mass * SPEED**2, tolerance)
-    assert integrate_dem3d(model, state, run, out) == (STATUS_OK, n_steps, out.time.size)
+    out = dem3d_histories(n_steps // every + 1, n_steps // every + 1, state.pos.shape[0])
+    run = Dem3dRun(dt, n_steps, every, every, 0.5 * model.striker_mass * SPEED**2, tolerance,
+                   0, 1)
+    assert integrate_dem3d(model, state, run, out) == (STATUS_OK, n_steps, out.time.size,
+                                                     out.energy.shape[0])
     return out, state
 
 
@@ -137,7 +140,7 @@ def test_a_straight_chain_in_four_rigid_tubes_with_clearance_is_chain1d():
     out, state = _run(model, args, ref.dt, ref.n_steps, every)
     force = ref.histories["sensor_force"]
     assert np.allclose(out.time, ref.histories["t"], rtol=1e-13, atol=0.0)
-    assert np.abs(out.sensor_force - force).max() <= 1e-12 * force.max()
+    assert np.abs(out.contact_force[:, -1] - force).max() <= 1e-12 * force.max()
     assert force.max() > 10.0 * force[0]  # the wave reached the sensor
     # the same energy account, term by term (chain1d's gravity from its start)
     h, e = ref.histories, out.energy
@@ -195,8 +198,8 @@ def test_the_scene_turned_about_the_chain_axis_gives_the_turned_histories():
     dt, n = 1e-7, 2000
     base = _run(*_all_on(s), dt, n, 20)[0]
     turned = _run(*_all_on(s, rotation=Q90), dt, n, 20)[0]
-    peak = base.sensor_force.max()
-    assert np.abs(turned.sensor_force - base.sensor_force).max() <= 1e-10 * peak
+    peak = base.contact_force[:, -1].max()
+    assert np.abs(turned.contact_force[:, -1] - base.contact_force[:, -1]).max() <= 1e-10 * peak
     assert np.abs(turned.bead_position - base.bead_position @ Q90.T).max() <= (
         1e-12 * s.beads.radius)
     assert np.allclose(turned.energy, base.energy, rtol=0.0, atol=1e-10 * _impact_energy(s))
@@ -262,8 +265,8 @@ def test_tubes_without_a_diagonal_mass_and_mismatched_arrays_are_refused():
     model, args = _holder_model(s)
     state = dem3d_state(args[0][:4], *args[1:])  # one bead fewer than the model's
     with pytest.raises(ValueError, match="^integrate_dem3d: the model's, state's and "):
-        integrate_dem3d(model, state, Dem3dRun(1e-7, 10, 5, 1.0, 1e-3),
-                        dem3d_histories(3, 4))
+        integrate_dem3d(model, state, Dem3dRun(1e-7, 10, 5, 5, 1.0, 1e-3, 0, 1),
+                        dem3d_histories(3, 3, 4))
 
 
 def test_skipping_open_tube_pairs_that_cannot_have_closed_changes_nothing():
@@ -282,8 +285,9 @@ def test_skipping_open_tube_pairs_that_cannot_have_closed_changes_nothing():
         n = state.pos.shape[0]
         moved = (state.travel[:n, None] + state.travel[None, n:]).ravel()  # pair i T + t
         skipped = int((state.tube_revisit > moved).sum())
-    peak = every[0].sensor_force.max()
-    assert np.abs(every[1].sensor_force - every[0].sensor_force).max() <= 1e-12 * peak
+    peak = every[0].contact_force[:, -1].max()
+    sensor = [run.contact_force[:, -1] for run in every]
+    assert np.abs(sensor[1] - sensor[0]).max() <= 1e-12 * peak
     assert np.abs(every[1].bead_position - every[0].bead_position).max() <= (
         1e-12 * s.beads.radius)
     assert skipped > 0
@@ -299,15 +303,57 @@ def test_the_stability_guard_stops_a_blown_up_or_drifting_run():
     model, args = _holder_model(s, amplitude=50e-6)
     e_in = _impact_energy(s)
     state = dem3d_state(*args)
-    out = dem3d_histories(101, s.beads.count)
-    status, steps, _rows = integrate_dem3d(model, state, Dem3dRun(2e-5, 1000, 10, e_in, 1e-3),
-                                           out)
+    out = dem3d_histories(101, 101, s.beads.count)
+    status, steps, _rows, _ = integrate_dem3d(
+        model, state, Dem3dRun(2e-5, 1000, 10, 10, e_in, 1e-3, 0, 1), out)
     assert status in (STATUS_NONFINITE, STATUS_ENERGY_GROWTH) and steps < 1000
     state = dem3d_state(*args)
-    out = dem3d_histories(16, s.beads.count)
-    status, steps, rows = integrate_dem3d(model, state, Dem3dRun(2e-7, 1500, 100, e_in, 1e-9),
-                                          out)
+    out = dem3d_histories(16, 16, s.beads.count)
+    status, steps, _, rows = integrate_dem3d(
+        model, state, Dem3dRun(2e-7, 1500, 100, 100, e_in, 1e-9, 0, 1), out)
     assert status == STATUS_ENERGY_GROWTH and steps % 100 == 0 and steps < 1500
     assert rows == steps // 100 + 1
     assert np.abs(out.energy[rows - 1, ENERGY3_ERROR]) > 1e-9 * e_in
     assert (np.abs(out.energy[:rows - 1, ENERGY3_ERROR]) <= 1e-9 * e_in).all()
+
+
+def test_two_strides_the_slow_phase_and_the_extrema_over_every_step():
+    """issue 26 item 1 (the level's sampling): the slow rows at every 4th fast stride are the
+    one-stride run's rows at those steps bit for bit, the fast rows unchanged; the in-plane
+    and out-of-plane deflections are their weighted DOF sums (here one tube's x and z DOF of
+    one node, from the start); the extrema over every step bound the samples' (the peak
+    sensor force a parabola through three steps, the overlaps by type). After the switch,
+    steps of 2 dt: the run ends at the same time in fewer steps, its energy account closed
+    to 1e-4 of the impact energy (damping and friction off)."""
+    s = _scene()
+    model, args = _holder_model(s, amplitude=50e-6)
+    e_in = _impact_energy(s)
+    dt, n, every = 1e-7, 2400, 20
+    node_dof = np.array([[6 * 3, 6 * 3 + 1, 6 * 3 + 2]] * 2, dtype=np.int64)
+    weight = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    runs = []
+    for slow in (every, 4 * every):
+        state = dem3d_state(*args)
+        out = dem3d_histories(n // every + 1, n // slow + 1, s.beads.count, node_dof, weight)
+        run = Dem3dRun(dt, n, every, slow, e_in, 1e-3, 0, 1)
+        assert integrate_dem3d(model, state, run, out) == (STATUS_OK, n, n // every + 1,
+                                                           n // slow + 1)
+        runs.append((out, state))
+    (one, _), (two, end) = runs
+    for name in ("time", "contact_force", "striker", "bead_position"):
+        assert np.array_equal(getattr(one, name), getattr(two, name)), name
+    for name in ("energy", "deflection", "bead_out_of_plane", "tube_strain"):
+        assert np.array_equal(getattr(one, name)[::4], getattr(two, name)), name
+    assert np.array_equal(two.deflection[-1], weight @ end.tube_dof[node_dof[0]])
+    assert np.abs(two.deflection).max() > 0.0
+    assert two.extrema[EXTREMA_PEAK_FORCE] >= one.contact_force[:, -1].max()
+    assert two.extrema[EXTREMA_MAX_DEFLECTION] >= np.abs(one.deflection[:, 0]).max()
+    assert (two.max_overlap > 0.0).all()
+    # the slow phase: from step 800 on, 2 dt a step (every slow stride as long in time)
+    state = dem3d_state(*args)
+    out = dem3d_histories(800 // every + 1, n // (4 * every) + 1, s.beads.count)
+    run = Dem3dRun(dt, 800 + (n - 800) // 2, every, 4 * every, e_in, 1e-3, 800, 2)
+    assert integrate_dem3d(model, state, run, out)[0] == STATUS_OK
+    assert np.abs(out.energy[:, ENERGY3_ERROR]).max() < 1e-4 * e_in
+    assert np.array_equal(out.energy[:11], two.energy[:11])  # the same up to the switch
+    assert abs(state.striker[0] - end.striker[0]) < 1e-3 * abs(end.striker[0] - args[3][0])

@@ -30,7 +30,7 @@ from scipy.integrate import cumulative_trapezoid
 
 from granchain.config import KNOWN_KEYS
 from granchain.contact_laws import LAWS
-from granchain.histories import HISTORIES, kernel_of
+from granchain.histories import HISTORIES, declared, kernel_of
 from granchain.models.base import RunResult, SimulationError, max_contact_frequency, simulate
 from granchain.models.registry import INTEGRATORS, LEVELS, level_integrator_pairs
 from granchain.scene import Scene, impact_energy, transit_time_estimate
@@ -51,10 +51,12 @@ ADAPTIVE = {name for name, integrator in INTEGRATORS.items() if integrator.adapt
 # Largest |energy account(t) - account(0)| / impact energy on the reduced scene, at dt: auto
 # (DOPRI5: rtol 1e-8). chain1d: below 1e-6 by the choice of its dt: auto (docs/model.md;
 # 1-4e-7 here); the 2-D levels with Verlet: at most 1.7e-5 over the paper's runs
-# (docs/results.md; 8.6e-6 here); with DOPRI5 ~2e-8 (docs/model.md; 1-6e-8 here).
+# (docs/results.md; 8.6e-6 here); with DOPRI5 ~2e-8 (docs/model.md; 1-6e-8 here); dem3d-fe
+# with Verlet as dem-fe (8.6e-6 here).
 ENERGY_BOUND = {("chain1d", "verlet"): 1e-6, ("chain1d", "takahashi_imada"): 1e-6,
                 ("chain1d", "dopri5"): 1e-6, ("dem2d", "verlet"): 2e-5, ("dem2d", "dopri5"): 1e-6,
-                ("dem-fe", "verlet"): 2e-5, ("dem-fe", "dopri5"): 1e-6}
+                ("dem-fe", "verlet"): 2e-5, ("dem-fe", "dopri5"): 1e-6,
+                ("dem3d-fe", "verlet"): 2e-5}
 
 # Before this fraction of the wave's transit estimate the sensor cannot feel the impact: its
 # precursor reaches 1e-9 bead weights at 0.13 of it on the reduced scenes. A settled chain
@@ -116,9 +118,10 @@ def time_datasets(result: RunResult) -> set[str]:
 
 
 def energy_account(result: RunResult) -> np.ndarray:
-    """kinetic + elastic + gravity + dissipated: the sum of the energy histories."""
-    terms = [v for k, v in result.histories.items()
-             if k.startswith("energy_") and k != "energy_error"]
+    """kinetic + elastic + gravity + dissipated: the sum of the energy histories the
+    declaration puts in the account (History.energy; not the parts of one, such as
+    dem3d-fe's strain energy by mechanism)."""
+    terms = [v for k, v in result.histories.items() if declared(k).energy]
     return np.sum(terms, axis=0)
 
 

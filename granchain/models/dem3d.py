@@ -1,0 +1,192 @@
+"""dem3d-fe: the four-tube holder in three dimensions (docs/model.md section 15.11; issue 26).
+
+scene -> models.dem3d_setup (the assembly's laws, geometry3d's tubes as core.beam3d 3-D
+beams, each bead-tube contact one tube's elliptical Hertz law) -> settle (models.dem3d_setup:
+the Newton continuation of models.settle on the 3-D static problem) -> the out-of-plane
+imperfection (beads.out_of_plane) added to the settled chain -> core.dem3d's velocity Verlet
+-> RunResult, with the histories the 2-D levels store (granchain.histories, kernel DEM3D)
+and the 3-D ones: the deflection out of the plane, each bead's z, the tubes' strain energy
+by mechanism.
+
+The numerics are dem-fe's (models.dem_plan: the dt rule, t_end: auto, the samples and the
+slow phase's longer step), with the built tubes' highest frequency and first bending period.
+guides.out_of_plane: fixed holds every tube node in its plane (the reduction to dem-fe);
+free lets the tubes bend, twist and spread out of it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from granchain.core import load_kernel
+from granchain.core.beam3d import (
+    DOF_PER_NODE,
+    STRAIN3_AXIAL,
+    STRAIN3_BENDING_IN_PLANE,
+    STRAIN3_BENDING_OUT_OF_PLANE,
+    STRAIN3_TORSION,
+)
+from granchain.core.dem3d import integrate_dem3d
+from granchain.core.status import STATUS_OK
+from granchain.core.structs3d import (
+    ENERGY3_BEAD_ROTATION,
+    ENERGY3_BEAD_TRANSLATION,
+    ENERGY3_DISSIPATED_NORMAL,
+    ENERGY3_DISSIPATED_RAYLEIGH,
+    ENERGY3_DISSIPATED_SLIDING,
+    ENERGY3_DISSIPATED_TANGENTIAL,
+    ENERGY3_GRAVITY,
+    ENERGY3_HERTZ,
+    ENERGY3_SPRING,
+    ENERGY3_STRIKER,
+    ENERGY3_TUBE_KINETIC,
+    ENERGY3_TUBE_STRAIN,
+    MONITOR3_ENTRIES,
+    MONITOR3_IN_PLANE,
+    MONITOR3_OUT_OF_PLANE,
+    Dem3dHistories,
+    Dem3dRun,
+    dem3d_histories,
+)
+from granchain.geometry3d import out_of_plane_profile
+from granchain.histories import pack
+from granchain.models.base import RunResult, SimulationError, check_step_budget
+from granchain.models.dem import budget_hint, failure_message
+from granchain.models.dem3d_setup import Dem3dSetup, holder_setup, placed_state, settle
+from granchain.models.dem_plan import plan
+from granchain.models.plan import RunPlan
+from granchain.models.registry import LEVELS
+from granchain.scene import Scene, impact_energy
+
+LEVEL = "dem3d-fe"
+
+
+def setup(scene: Scene) -> Dem3dSetup:
+    """The scene's holder (models.dem3d_setup.holder_setup): the tubes held in their planes
+    for guides.out_of_plane: fixed, rigid for guides.rigid; the beads placed in the plane
+    (their imperfection is added after the settle: ``simulate``)."""
+    return holder_setup(scene, in_plane=scene.guides.out_of_plane == "fixed",
+                        rigid=scene.guides.rigid)
+
+
+def frequencies(scene: Scene, s: Dem3dSetup) -> tuple[float, float]:
+    """(rad/s, s): Irons' bound on the tubes' highest frequency (the largest of any tube's
+    elements) and the first bending period of the slowest tube (0 for rigid tubes, whose
+    plan has no guide period)."""
+    if scene.guides.rigid:
+        return 0.0, 0.0
+    bound = max(tube.max_frequency_bound() for tube in s.tubes)
+    lowest = min(float(tube.eigen(1)[0][0]) for tube in s.tubes)
+    return bound, 2.0 * math.pi / lowest if lowest > 0.0 else 0.0
+
+
+def run_plan(scene: Scene, s: Dem3dSetup) -> RunPlan:
+    """dem-fe's plan (models.dem_plan.plan) with the built tubes' frequencies."""
+    bound, period = frequencies(scene, s)
+    return plan(scene, LEVELS[LEVEL], bound if bound > 0.0 else None, period)
+
+
+def monitor(s: Dem3dSetup) -> tuple[np.ndarray, np.ndarray]:
+    """(dof, weight) rows MONITOR3_*: the right side's tubes (x > 0) at their nodes nearest
+    mid-height, the mean of their global x (in the plane) and of their global z (out of it)
+    displacements, from the nodal-frame DOF."""
+    right = [k for k, line in enumerate(s.holder.tubes) if line.side > 0]
+    dof, weight = [], []
+    for k in right:
+        tube = s.tubes[k]
+        node = int(np.argmin(np.abs(tube.nodes[:, 1] - 0.5 * s.holder.top)))
+        first = int(s.assembled.dof_start[k]) + DOF_PER_NODE * node
+        frame = tube.node_frames[node]  # rows: the node's axes in global coordinates
+        dof.extend(first + a for a in range(3))
+        weight.append(np.stack([frame[:, 0], frame[:, 2]]) / len(right))
+    rows = np.tile(np.array(dof, dtype=np.int64), (MONITOR3_ENTRIES, 1))
+    return rows, np.hstack(weight)
+
+
+def simulate(scene: Scene) -> RunResult:
+    """Run ``scene`` at dem3d-fe (module docstring); base.simulate, the entry point, has
+    checked the level and its integrator, the config the scene's keys."""
+    s = setup(scene)
+    p = run_plan(scene, s)
+    dt, n_steps = p.dt, p.steps
+    every, slow_every = p.strides["t"], p.strides["t_guide"]
+    check_step_budget(scene, n_steps, dt, p.t_end, budget_hint(scene, p))  # before the settle
+    x = placed_state(scene, s)
+    diag: dict = {"tube_lambda": s.tube_lambda}
+    if scene.solver.settle and scene.gravity_along > 0.0:
+        try:
+            diag.update(settle(scene, s, x))
+        except ValueError as exc:
+            raise SimulationError(str(exc)) from None
+    bend = scene.beads.out_of_plane
+    if bend.on:  # the imperfection, on the settled chain (the settle would straighten it)
+        h = s.holder
+        x.pos[:, 2] += out_of_plane_profile(h.bead_s, h.height, bend.amplitude, bend.mode)
+    rows, weights = monitor(s)
+    out = dem3d_histories(p.samples["t"], p.samples["t_guide"], scene.beads.count, rows,
+                          weights)
+    e_in = impact_energy(scene)
+    run = Dem3dRun(dt, n_steps, every, slow_every, e_in, scene.solver.energy_tolerance,
+                   p.switch_step, p.slow_multiple)
+    args = (s.model, x, run, out)
+    kernel_load = load_kernel(integrate_dem3d, *args)
+    start = time.perf_counter()
+    status, steps, kf, ks = integrate_dem3d(*args)
+    wall = time.perf_counter() - start
+    if status != STATUS_OK:
+        slow = dt * p.slow_multiple if p.slow_multiple > 1 and steps > p.switch_step else None
+        raise SimulationError(failure_message(status, p.time_at(steps), dt, p.dt_max, scene,
+                                              slow))
+    if p.slow_multiple > 1:
+        diag["slow_dt_s"] = dt * p.slow_multiple
+    diag["kernel_load_time_s"] = kernel_load
+    return _pack(scene, s, p, steps, wall, out, kf, ks, e_in, diag)
+
+
+def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,
+          out: Dem3dHistories, kf: int, ks: int, e_in: float, diag: dict) -> RunResult:
+    """RunResult: the kernel's rows as one field per history (granchain.histories, DEM3D)."""
+    e, strain = out.energy[:ks], out.tube_strain[:ks]
+    every, slow_every = p.strides["t"], p.strides["t_guide"]
+    interval = p.dt * every
+    gravity = e[:, ENERGY3_GRAVITY]
+    output = {
+        "contact_force": out.contact_force[:kf],
+        "guide_deflection": out.deflection[:ks, MONITOR3_IN_PLANE].copy(),
+        "guide_deflection_out_of_plane": out.deflection[:ks, MONITOR3_OUT_OF_PLANE].copy(),
+        "bead_out_of_plane": out.bead_out_of_plane[:ks],
+        "energy_kinetic": e[:, [ENERGY3_BEAD_TRANSLATION, ENERGY3_BEAD_ROTATION,
+                                ENERGY3_STRIKER, ENERGY3_TUBE_KINETIC]].sum(axis=1),
+        "energy_contact": e[:, ENERGY3_HERTZ] + e[:, ENERGY3_SPRING],
+        "energy_guide_strain": e[:, ENERGY3_TUBE_STRAIN].copy(),
+        "energy_gravity": gravity - gravity[0],
+        "energy_dissipated_normal": e[:, ENERGY3_DISSIPATED_NORMAL].copy(),
+        "energy_dissipated_tangential": e[:, ENERGY3_DISSIPATED_TANGENTIAL].copy(),
+        "energy_dissipated_sliding": e[:, ENERGY3_DISSIPATED_SLIDING].copy(),
+        "energy_dissipated_structural": e[:, ENERGY3_DISSIPATED_RAYLEIGH].copy(),
+        "energy_guide_axial": strain[:, STRAIN3_AXIAL].copy(),
+        "energy_guide_torsion": strain[:, STRAIN3_TORSION].copy(),
+        "energy_guide_bending_in_plane": strain[:, STRAIN3_BENDING_IN_PLANE].copy(),
+        "energy_guide_bending_out_of_plane": strain[:, STRAIN3_BENDING_OUT_OF_PLANE].copy(),
+        "extrema": out.extrema,
+        "max_overlap": out.max_overlap,
+    }
+    times = {"t": np.arange(kf) * interval,
+             "t_guide": np.arange(ks) * interval * (slow_every // every)}
+    histories, units, bases = pack(scene, LEVELS[LEVEL], output, times)
+    meta = {"impact_energy_J": e_in, "sample_every": every, "slow_sample_every": slow_every,
+            "guide_first_bending_frequency_Hz": 1.0 / p.guide_period if p.guide_period else 0.0,
+            "guide_elements": scene.guides.elements, "chain_height_m": s.holder.height,
+            "t_end": p.time_at(steps), "integrator": scene.solver.integrator,
+            "beam_integrated": int(not scene.guides.rigid),
+            "mass_matrix": scene.guides.mass_matrix, "tubes": len(s.tubes),
+            "out_of_plane": scene.guides.out_of_plane, **diag}
+    return RunResult(run_id=scene.run_id, model=LEVEL, status="ok", dt=p.dt, n_steps=steps,
+                     wall_time=wall, histories=histories, units=units, time_bases=bases,
+                     meta=meta)
+
+
+__all__ = ["simulate", "setup", "run_plan", "monitor", "frequencies"]

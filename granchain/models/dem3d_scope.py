@@ -1,0 +1,63 @@
+"""What the dem3d-fe level models, and what it refuses (docs/model.md section 15.11).
+
+One list: the config refuses the rest at load (config._check_holder_3d, naming the key), and
+models.dem3d_setup refuses it again before it builds anything. The normal laws it runs are
+their twins' (contact_laws: Hertz only, the DEM3D kernel). Imports no numba: the config
+asks it for every scene.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from granchain.scene import Scene
+
+# what each refusal says is not built at this level yet
+_NOT_YET = "dem3d-fe does not model it yet"
+
+
+def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
+    """(key, what dem3d-fe expects, the value given) for every key of ``scene`` the 3-D
+    holder does not model; empty: it models the scene."""
+    from granchain.assembly import assemble
+
+    g, b = scene.guides, scene.beads
+    radii = assemble(scene).radius[1:]
+    out: list[tuple[str, str, Any]] = []
+
+    def refuse(bad: bool, key: str, expected: str, given: Any) -> None:
+        if bad:
+            out.append((key, f"{expected} on dem3d-fe ({_NOT_YET})", given))
+
+    refuse(float(radii.max() - radii.min()) > 0.0, "beads.radius", "one radius for every bead",
+           b.radius)
+    refuse(g.tubes_per_side != 2, "guides.tubes_per_side",
+           "2 (the four tubes at the corners of a square with guides.tube_angle: 45 deg)",
+           g.tubes_per_side)
+    refuse(g.top_plate.on, "guides.top_plate.mass", "null", g.top_plate.mass)
+    refuse(g.top_slide_force is not None, "guides.top_slide_force", "null", g.top_slide_force)
+    refuse(g.material.viscoelastic, "guides.material", "an elastic material", g.material.name)
+    refuse(g.mass_matrix != "lumped", "guides.mass_matrix", "lumped", g.mass_matrix)
+    refuse(scene.sensor_spring, "sensor.stiffness", "null (a fixed sensor face)",
+           scene.sensor_stiffness)
+    refuse(scene.free_end, "far_end", "wall", scene.far_end)
+    refuse(scene.striker.shape != "flat", "striker.shape", "flat", scene.striker.shape)
+    refuse(scene.striker.precompression > 0.0, "striker.precompression", "0",
+           scene.striker.precompression)
+    refuse(scene.solver.state_sample_rate is not None, "solver.state_sample_rate", "null",
+           scene.solver.state_sample_rate)
+    refuse(any(p.place != "wall" for p in scene.sensors), "sensors", "[wall]",
+           [p.place for p in scene.sensors])
+    return out
+
+
+def interference_limit(scene: Scene) -> float:
+    """m: the deepest interference (-guides.clearance) accepted, solver.max_overlap_ratio of
+    a bead's R_eq on one tube (past it the squeezed contacts leave Hertz's validity before
+    the impact)."""
+    from granchain.core.elliptic_hertz import equivalent_radius, sphere_on_tube_curvatures
+
+    r_eq = equivalent_radius(*sphere_on_tube_curvatures(scene.beads.largest_radius,
+                                                        scene.guides.radius))
+    return scene.solver.max_overlap_ratio * r_eq

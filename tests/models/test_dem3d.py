@@ -1,0 +1,182 @@
+"""The dem3d-fe level (models/dem3d.py; docs/model.md section 15.11; issue 26 items 1-4): its
+choice by auto, its refusals at config load, its reduction to dem-fe, the symmetric scene,
+the interference, the imperfection and the strain energy by mechanism. The contract every
+level keeps (energy, equilibrium, failures) is tests/models/test_contract.py's."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+from granchain import quantities
+from granchain.assembly import assemble
+from granchain.models.base import simulate
+from granchain.models.dem3d_setup import tube_lambda
+from granchain.scene import level_for
+from granchain.schema import ConfigError
+from tests.scenes import REDUCED_OFFSET, make_scene, reduced_scene
+
+HOLDER = {"guides.tubes_per_side": 2, "guides.tube_angle": "45 deg"}
+FRICTIONLESS = {"contact__friction__steel_steel": 0.0, "contact__friction__steel_guide": 0.0}
+LIGHT = 14.1e-3
+PARTS = ("energy_guide_axial", "energy_guide_torsion", "energy_guide_bending_in_plane",
+         "energy_guide_bending_out_of_plane")
+
+
+@pytest.mark.parametrize(("overrides", "offset", "level"), [
+    ({}, 40.5e-3, "dem-fe"),
+    ({"guides.out_of_plane": "free"}, 40.5e-3, "dem3d-fe"),
+    ({"guides.clearance": "-5 um"}, 40.5e-3, "dem3d-fe"),
+    ({"beads.out_of_plane.amplitude": "2 um"}, 40.5e-3, "dem3d-fe"),
+    ({"guides.rigid": True, "guides.out_of_plane": "free"}, 40.5e-3, "dem3d-fe"),
+    ({}, 0.0, "chain1d"),
+    ({"guides.out_of_plane": "free"}, 0.0, "dem3d-fe"),
+])
+def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, offset, level):
+    """issue 26 item 3: auto takes the 3-D holder only for a scene that needs it (tubes free
+    out of the plane, an interference, an out-of-plane imperfection), else the cheaper
+    levels as before, for the same four-tube holder."""
+    scene = make_scene({**HOLDER, **overrides}, mass=LIGHT, offset=offset)
+    assert level_for(scene).name == level
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    ({**HOLDER, "guides.out_of_plane": "free", "solver.model": "dem-fe"},
+     "guides.out_of_plane: expected fixed with solver.model dem-fe (only dem3d-fe models it), "
+     "got 'free'"),
+    ({**HOLDER, "guides.clearance": "-5 um", "solver.model": "dem-fe"},
+     "guides.clearance: expected a clearance >= 0 with solver.model dem-fe (only dem3d-fe "
+     "models it): a negative one is an interference of the 3-D holder, got '-5 um'"),
+    ({**HOLDER, "guides.clearance": "-1 mm"},
+     "guides.clearance: expected an interference shallower than 311.9 um "
+     "(solver.max_overlap_ratio of a bead's R_eq on one tube), got '-1 mm'"),
+    ({"guides.out_of_plane": "free"},
+     "guides.tubes_per_side: expected 2 (the four tubes at the corners of a square with "
+     "guides.tube_angle: 45 deg) on dem3d-fe (dem3d-fe does not model it yet), got 1 "
+     "(the default)"),
+    ({**HOLDER, "guides.out_of_plane": "free", "solver.integrator": "dopri5"},
+     "solver.integrator: expected verlet on dem3d-fe (the 3-D holder's kernel is Verlet's), "
+     "got 'dopri5'"),
+    ({**HOLDER, "guides.out_of_plane": "free", "solver.state_sample_rate": "100 kHz"},
+     "solver.state_sample_rate: expected null on dem3d-fe (dem3d-fe does not model it yet), "
+     "got '100 kHz'"),
+    ({**HOLDER, "guides.out_of_plane": "free", "contact.normal_law": "thornton"},
+     "contact.normal_law: expected hertz on dem3d-fe (thornton runs on chain1d and dem2d and "
+     "dem-fe only; offsets[0] is 40.5 mm), got 'thornton'"),
+])
+def test_what_dem3d_fe_does_not_model_is_refused_at_load_in_one_line(overrides, message):
+    """issue 26 items 2-3: one line naming the key, what was expected and what was given."""
+    with pytest.raises(ConfigError) as caught:
+        make_scene(overrides, mass=LIGHT, offset=40.5e-3)
+    assert str(caught.value) == "<config>: " + message
+
+
+@functools.cache
+def _in_plane_pair() -> tuple:
+    """dem-fe and dem3d-fe (guides.out_of_plane: fixed, the tubes held in their planes) on
+    the reduced four-tube scene, frictionless, settled, at the light striker; dem-fe with
+    the 3-D holder's exact lambda = R_eq / R."""
+    scene = reduced_scene("dem3d-fe", mass=LIGHT, guides__out_of_plane="fixed", **FRICTIONLESS)
+    flat = reduced_scene("dem-fe", mass=LIGHT, guides__tubes_per_side=2,
+                         guides__tube_angle="45 deg",
+                         contact__sphere_cylinder_lambda=tube_lambda(scene), **FRICTIONLESS)
+    return scene, simulate(flat), simulate(scene)
+
+
+def test_the_level_in_the_plane_is_dem_fe_within_the_projections_error():
+    """issue 26 must-show: a symmetric in-plane scene with the tubes' out-of-plane motion
+    suppressed equals dem-fe with tubes_per_side 2 at 45 deg, each settled by its own Newton
+    continuation, at the same dt: the sensor force to 1e-6 of its peak over the run
+    (measured 8.4e-8: the projection's second-order geometry, docs/model.md 15.8, and the
+    two settles' residuals of 5e-9 bead weights), the guides' deflection to 1 %; the tubes
+    neither twist nor bend out of their planes (exactly 0), and the beads leave the plane
+    by round-off only (the settle's; measured 4e-17 m)."""
+    scene, flat, solid = _in_plane_pair()
+    assert (flat.model, solid.model) == ("dem-fe", "dem3d-fe") and flat.dt == solid.dt
+    f, g = flat.histories["sensor_force"], solid.histories["sensor_force"]
+    assert f.shape == g.shape
+    assert np.abs(f - g).max() <= 1e-6 * f.max()
+    d, e = flat.histories["guide_deflection"], solid.histories["guide_deflection"]
+    assert np.abs(d - e).max() <= 1e-2 * np.abs(d).max()
+    h = solid.histories
+    assert np.abs(h["energy_guide_torsion"]).max() == 0.0
+    assert np.abs(h["energy_guide_bending_out_of_plane"]).max() == 0.0
+    assert np.abs(h["guide_deflection_out_of_plane"]).max() == 0.0
+    assert np.abs(h["bead_out_of_plane"]).max() <= 1e-12 * scene.beads.radius
+
+
+@functools.cache
+def _free(offset: float, **overrides) -> tuple:
+    scene = reduced_scene("dem3d-fe", offset=offset, **FRICTIONLESS, **overrides)
+    return scene, simulate(scene)
+
+
+def test_a_symmetric_scene_in_free_tubes_stays_in_the_plane_and_the_tubes_spread():
+    """issue 26 must-show: the curved chain in four free tubes, symmetric about its plane,
+    stays in the plane to round-off (|z| below 1e-12 of the radius; measured 5e-17 m); its
+    tubes spread out of their planes (bending out of the plane, and twist) while the side's
+    mean stays in it; the strain energy's four parts sum to energy_guide_strain (1e-12)."""
+    scene, run = _free(REDUCED_OFFSET)
+    h = run.histories
+    assert np.abs(h["bead_out_of_plane"]).max() <= 1e-12 * scene.beads.radius
+    assert np.abs(h["guide_deflection_out_of_plane"]).max() <= 1e-12 * scene.beads.radius
+    strain = h["energy_guide_strain"]
+    assert np.abs(sum(h[p] for p in PARTS) - strain).max() <= 1e-12 * strain.max()
+    assert h["energy_guide_bending_out_of_plane"].max() > 0.1 * strain.max()
+    assert h["energy_guide_torsion"].max() > 0.0
+
+
+def test_an_interference_squeezes_every_bead_and_the_tubes_carry_part_of_the_weight():
+    """issue 26 item 2: a straight chain in four free tubes set 5 um into every bead
+    (guides.clearance: -5 um), frictionless: the settled squeeze holds elastic energy in
+    the bead-tube contacts at t = 0 (the Hertz energy of 4 N contacts at about 5 um), and
+    with the tubes bowed out between their held ends the sensor carries the chain's weight
+    less what the tubes' slopes take (between 0 and 1e-3 of it; measured 1.4e-4). Without
+    the interference the sensor carries the weight to the settle's residual."""
+    for clearance, low, high in (("0 um", -1e-8, 1e-8), ("-5 um", -1e-3, 0.0)):
+        scene, run = _free(0.0, guides__clearance=clearance)
+        weight = assemble(scene).mass[1:].sum() * scene.gravity_along
+        share = run.histories["sensor_force"][0] / weight - 1.0
+        assert low <= share <= high, clearance
+    squeezed = _free(0.0, guides__clearance="-5 um")[1].histories["energy_contact"][0]
+    placed = _free(0.0, guides__clearance="0 um")[1].histories["energy_contact"][0]
+    assert squeezed > 20 * placed
+
+
+def test_an_imperfection_starts_as_its_profile_and_its_growth_is_reported():
+    """issue 26 items 2 and 5: beads.out_of_plane (1 um, the half-sine) is the beads' z at
+    t = 0 on the settled chain, exactly amplitude sin(pi s / H) (the end beads 0 to
+    round-off); the derived out_of_plane_growth is max |z| over the amplitude (>= 1)."""
+    scene, run = _free(REDUCED_OFFSET, beads__out_of_plane__amplitude="1 um")
+    z0 = run.histories["bead_out_of_plane"][0]
+    assert z0.max() == pytest.approx(1e-6, rel=1e-9)
+    assert abs(z0[0]) < 1e-15 and abs(z0[-1]) < 1e-15
+    derived = quantities.derive(run.histories, quantities.AnalysisInputs.of_scene(scene),
+                                run.model)
+    assert derived["out_of_plane_growth"] == pytest.approx(
+        np.abs(run.histories["bead_out_of_plane"]).max() / 1e-6, rel=1e-12)
+    assert derived["out_of_plane_growth"] >= 1.0
+
+
+def test_the_bead_tube_diagnostics_are_one_tubes_own_contact():
+    """issue 26 (docs/validity.md, "The 3-D holder"): on dem3d-fe the bead_guide contact
+    kind the validity checks read is one tube's: approach 1 (the overlap is the tube's own),
+    R_eff the exact elliptical R_eq (lambda 0.6546) and the ellipse's pressure radius; the
+    same holder on dem-fe keeps the projection's cos(theta) and lambda R."""
+    from granchain.core import elliptic_hertz
+    from granchain.models.base import contact_kinds
+
+    solid = make_scene({**HOLDER, "guides.out_of_plane": "free"}, mass=LIGHT, offset=40.5e-3)
+    flat = make_scene(HOLDER, mass=LIGHT, offset=40.5e-3)
+    curvatures = elliptic_hertz.sphere_on_tube_curvatures(solid.beads.radius,
+                                                          solid.guides.radius)
+    kind = contact_kinds(solid)[3]
+    assert kind.name == "bead_guide" and kind.approach == 1.0
+    assert kind.radius == pytest.approx(tube_lambda(solid) * solid.beads.radius, rel=1e-12)
+    assert kind.pressure_radius == pytest.approx(elliptic_hertz.pressure_radius(*curvatures),
+                                                 rel=1e-12)
+    projected = contact_kinds(flat)[3]
+    assert projected.approach == pytest.approx(np.cos(np.radians(45.0)), rel=1e-12)
+    assert projected.radius == pytest.approx(0.656 * flat.beads.radius, rel=1e-12)
