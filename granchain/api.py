@@ -265,8 +265,9 @@ def _labels(dim: str, n: int):
 
     if dim == "contact_type" and n == len(CONTACT_TYPES):
         return xr.Variable((dim,), list(CONTACT_TYPES))
-    if dim == "axis" and n == len(histories.AXES):
-        return xr.Variable((dim,), list(histories.AXES))
+    if dim == "axis" and n in (len(histories.AXES), len(histories.AXES3)):
+        return xr.Variable((dim,), list(histories.AXES if n == len(histories.AXES)
+                                        else histories.AXES3))
     if dim == "guide" and n == len(histories.GUIDES):
         return xr.Variable((dim,), list(histories.GUIDES))
     if dim == "bead":  # beads 1..N

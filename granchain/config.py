@@ -1318,6 +1318,15 @@ def _check_holder_3d(res: _Resolver, scene: Scene, offsets: list[float]) -> None
         raise res.fail("guides.clearance", f"an interference shallower than {limit * 1e6:.4g} "
                        "um (solver.max_overlap_ratio of a bead's R_eq on one tube)",
                        res.typed_or("guides.clearance", g.clearance))
+    # a bead moved out of the plane by A sinks A sin(theta) into the tubes on that side
+    amplitude = scene.beads.out_of_plane.amplitude
+    reach = (limit + g.clearance) / math.sin(g.tube_angle) if g.tube_angle > 0 else math.inf
+    if abs(amplitude) >= reach:
+        key = "beads.out_of_plane.amplitude"
+        raise res.fail(key, f"an amplitude below {reach * 1e6:.4g} um (a bead moved out of the "
+                       "plane by A sinks A sin(guides.tube_angle) - guides.clearance into the "
+                       "tubes on that side: past solver.max_overlap_ratio of its R_eq there)",
+                       res.typed_or(key, amplitude))
 
 
 def _check_top_slider(res: _Resolver, scene: Scene, offsets: list[float]) -> None:

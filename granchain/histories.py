@@ -45,10 +45,12 @@ def columns(h: History, scene: Scene, kernel: str = CHAIN1D) -> int:
         return len(_extra_probes(scene))
     if h.width == "beads":
         return scene.beads.count
-    if h.width == "bead_vectors":  # chain1d: along the chain; the 2-D levels: x and y
-        return scene.beads.count * (1 if kernel == CHAIN1D else 2)
+    if h.width == "bead_vectors":  # chain1d: along the chain; 2-D: x and y; dem3d-fe: x, y, z
+        return scene.beads.count * {CHAIN1D: 1, DEM3D: len(AXES3)}.get(kernel, len(AXES))
     if h.width == "guide_nodes":  # each guide's nodes, x and y (GUIDES: the levels' guides)
         return len(GUIDES) * (scene.guides.elements + 1) * len(AXES)
+    if h.width == "tube_nodes":  # dem3d-fe: each tube's nodes, x, y and z
+        return 2 * scene.guides.tubes_per_side * (scene.guides.elements + 1) * len(AXES3)
     return int(h.width)
 
 
@@ -80,13 +82,15 @@ def _guides_integrated(scene: Scene, level: Level) -> bool:
 # is one of assembly.CONTACT_TYPES, in order
 DIMENSIONS = {"contact": "contact (0 striker-bead 1, N bead N-sensor)",
               "bead": "bead (1 at the striker end to N)",
-              "axis": "axis (x, y)",
+              "axis": "axis (x, y; dem3d-fe x, y, z)",
+              "tube": "tube (geometry3d's order: left +theta, -theta, right +theta, -theta)",
               "guide": "guide (left: x < 0, right)",
               "node": "node along the guide (0 at the bottom; docs/store.md)",
               "probe": "force probe: the probe table's row",
               "contact_type": "contact type (assembly.CONTACT_TYPES)"}
 
 AXES = ("x", "y")  # the 2-D levels' bead_position, bead_velocity, guide_displacement
+AXES3 = ("x", "y", "z")  # dem3d-fe's bead_position, bead_velocity, tube_displacement
 GUIDES = ("left", "right")  # guide_displacement's guides (geometry.build_geometry's order)
 
 CONDITIONS: dict[str, tuple[Callable[[Scene, Level], bool], str]] = {

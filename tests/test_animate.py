@@ -22,7 +22,9 @@ from tests.scenes import reduced_scene
 
 CASES = {"chain1d": dict(beads__count=8, solver__t_end="1 ms", solver__state_sample_rate="20 kHz"),
          "dem2d": dict(solver__t_end="0.3 ms", solver__state_sample_rate="20 kHz"),
-         "dem-fe": dict(solver__t_end="0.2 ms", solver__state_sample_rate="20 kHz")}
+         "dem-fe": dict(solver__t_end="0.2 ms", solver__state_sample_rate="20 kHz"),
+         "dem3d-fe": dict(solver__t_end="0.2 ms", solver__state_sample_rate="20 kHz",
+                          beads__out_of_plane__amplitude="0.1 mm")}
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +75,7 @@ TOLERANCE = {".gif": 0.06, ".mp4": 0.12}
 
 
 @pytest.mark.parametrize("level,suffix", [("chain1d", ".gif"), ("dem2d", ".gif"),
-                                          ("chain1d", ".mp4")])
+                                          ("chain1d", ".mp4"), ("dem3d-fe", ".gif")])
 def test_the_frames_show_the_stored_bead_positions(store, tmp_path, level, suffix):
     """issue 24 item 4: the GIF (and the MP4) has one frame per t_state sample, and in each
     frame every bead's disc is centred (within 1.5 px) where bead_position at that t_state
@@ -159,3 +161,34 @@ def test_the_refusals_are_one_line(store, tmp_path):
     assert r.exit_code == 2
     assert r.output.strip().endswith("--exaggeration: expected a positive number, got 0")
     assert not list(tmp_path.iterdir())
+
+
+def test_dem3d_fe_is_drawn_from_the_front_and_the_side(store):
+    """issue 26 item 4: a dem3d-fe run's frame has a front view (x, y) and a side view
+    (z, y): each bead's disc at its stored (x, y) and (z, y), and in both views each of the
+    four tubes' centre lines the reference (geometry3d's holder) + 20 x the stored
+    tube_displacement at the frame."""
+    from granchain.report.animation import tube_lines
+    from granchain.scene import from_dict
+
+    path, ids = store
+    with Store(path) as s:
+        run = s.run(ids["dem3d-fe"])
+    anim = animated(run)
+    k = anim.frames - 1
+    anim.update(k)
+    pos = run.arrays["bead_position"][k]
+    assert np.array_equal([c.center for c in anim.ax.patches], pos[:, [0, 1]])
+    assert np.array_equal([c.center for c in anim.side_ax.patches], pos[:, [2, 1]])
+    assert np.ptp(pos[:, 2]) > 1e-5  # the imperfection: the side view is not a line
+    ref = tube_lines(from_dict(run.scene))
+    disp = run.arrays["tube_displacement"][k]
+    assert len(ref) == disp.shape[0] == 4
+    for axis, cols in ((anim.ax, [0, 1]), (anim.side_ax, [2, 1])):
+        deformed = [ln for ln in axis.lines if ln.get_color() == "k"]
+        assert len(deformed) == 4
+        for tube, line in enumerate(deformed):
+            want = ref[tube][:, cols] + 20 * disp[tube][:, cols]
+            np.testing.assert_allclose(np.column_stack(line.get_data()), want, rtol=0,
+                                       atol=1e-15)
+    assert np.abs(disp).max() > 0.0

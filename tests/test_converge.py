@@ -82,6 +82,9 @@ def test_takahashi_imada_rungs_beat_verlet_at_equal_steps_on_chain1d_only():
     ({}, ["dt", "ti", "rtol", "model", "perturb"]),
     ({"offsets": ["11.4 mm"], "guides.rigid": True}, ["dt", "rtol", "perturb"]),
     ({"offsets": ["11.4 mm"]}, ["dt", "rtol", "slow", "mesh", "perturb"]),
+    # issue 26 item 3: the four-tube holder in the plane is dem-fe's and dem3d-fe's
+    ({"offsets": ["11.4 mm"], "guides.tubes_per_side": 2, "guides.tube_angle": "45 deg"},
+     ["dt", "rtol", "slow", "mesh", "model", "perturb"]),
 ])
 def test_ladder_axes_follow_the_registered_integrators_and_levels(overrides, axes):
     # straight: chain1d runs takahashi_imada and every level holds the scene; curved: only the
@@ -90,5 +93,6 @@ def test_ladder_axes_follow_the_registered_integrators_and_levels(overrides, axe
     assert list(dict.fromkeys(r.axis for r in rungs)) == axes
     model = [r for r in rungs if r.axis == "model"]
     assert [(r.label, r.is_default, r.is_reference) for r in model] in (
-        [], [("chain1d", True, False), ("dem2d", False, False), ("dem-fe", False, True)])
+        [], [("chain1d", True, False), ("dem2d", False, False), ("dem-fe", False, True)],
+        [("dem-fe", True, False), ("dem3d-fe", False, True)])
     assert sum(r.is_reference for r in rungs if r.axis in ("dt", "ti", "rtol")) == 2

@@ -309,7 +309,7 @@ def test_a_toy_history_of_a_new_kernel_value_is_its_declaration_and_its_write(tm
     core = tmp_path / "granchain" / "core"
     table = core / "history_table.py"
     text = table.read_text()
-    anchor = 'dimension="guide node axis"),\n)\n'
+    anchor = 'dimension="tube node axis"),\n)\n'  # the last declaration
     assert text.count(anchor) == 1
     table.write_text(text.replace(anchor, anchor[:-2] + TOY_DECLARATION + ")\n", 1))
     kernel = core / "chain1d.py"
@@ -342,8 +342,9 @@ def _table_rows() -> list[str]:
         b = h.time_base(kernel)
         return "its own" if b == h.name else f"`{b}`" if b else "once"
 
-    width = {1: "1", "contacts": "N + 1", "beads": "N", "bead_vectors": "N (2-D: N x 2)",
-             "guide_nodes": "2 x (elements + 1) x 2"}
+    width = {1: "1", "contacts": "N + 1", "beads": "N",
+             "bead_vectors": "N (2-D: N x 2; dem3d-fe: N x 3)",
+             "guide_nodes": "2 x (elements + 1) x 2", "tube_nodes": "4 x (elements + 1) x 3"}
     return [f"| `{h.name}` | {h.unit} | {width.get(h.width, str(h.width))} | "
             f"{base(h, CHAIN1D)} | {base(h, DEM2D)} | {base(h, DEM3D)} | "
             f"{histories.CONDITIONS[h.written_when][1]} |" for h in HISTORIES]

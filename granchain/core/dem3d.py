@@ -26,7 +26,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from granchain.core.beam3d import N_STRAIN3, internal_force, strain_energy_by_mechanism
+from granchain.core.beam3d import (
+    DOF_PER_NODE,
+    N_STRAIN3,
+    internal_force,
+    strain_energy_by_mechanism,
+)
 from granchain.core.contact import hertz_energy
 from granchain.core.contact3d import (
     HISTORY3_COLUMNS,
@@ -364,6 +369,27 @@ def _record_fast(out, row, time, work, state):
 
 
 @njit(cache=True)
+def _record_state(states, row, state, work):
+    """State row ``row``: the beads, every pair contact's normal force, each recorded tube
+    node's displacement turned from its nodal frame into global axes."""
+    nb = state.pos.shape[0]
+    for i in range(nb):
+        for a in range(3):
+            states.bead_position[row, i, a] = state.pos[i, a]
+            states.bead_velocity[row, i, a] = state.vel[i, a]
+            states.bead_spin[row, i, a] = state.spin[i, a]
+    for c in range(nb + 1):
+        states.contact_normal_force[row, c] = work.normal_force[c]
+    u, frames = state.tube_dof, states.node_frames
+    for j in range(frames.shape[0]):
+        d = DOF_PER_NODE * j  # the node's translations, in its frame
+        for a in range(3):
+            states.tube_displacement[row, j, a] = (frames[j, 0, a] * u[d]
+                                                   + frames[j, 1, a] * u[d + 1]
+                                                   + frames[j, 2, a] * u[d + 2])
+
+
+@njit(cache=True)
 def _monitor(out, u, k):
     """Deflection ``k`` (MONITOR3_*): the weighted sum of its tube DOF."""
     value = 0.0
@@ -392,17 +418,19 @@ def _record_slow(out, row, model, state, energy, total0, start, normal):
 
 
 @njit(cache=True)
-def integrate_dem3d(model, state, run, out):
+def integrate_dem3d(model, state, run, out, states=None):
     """Advance ``state`` (structs3d.Dem3dState) in place ``run.n_steps`` steps by velocity
     Verlet (module docstring): steps of ``run.dt``, from ``run.switch_step`` on (a slow
     sample's, past the fast rows) steps of ``run.slow_multiple`` x dt, every slow stride as
     long in time. Histories (``out``, structs3d.Dem3dHistories): fast rows every
     ``run.fast_every`` steps while rows remain, slow rows every slow stride, both from row 0,
     the initial state; on STATUS_OK also the extrema over every step (``out.extrema``,
-    ``out.max_overlap``). Tube DOF with a zero inverse mass (fixed, or a rigid tube's) never
-    move. The stability guard (core.status.energy_guard) is checked at every slow sample: a
-    non-finite energy or a balance drifted by more than ``run.energy_tolerance *
-    run.energy_scale`` stops the run. Returns (status, steps taken, fast rows, slow rows)."""
+    ``out.max_overlap``). ``states`` (structs3d.Dem3dStates): the state at every
+    ``states.every``-th fast row; None (state sampling off) compiles the loop without it.
+    Tube DOF with a zero inverse mass (fixed, or a rigid tube's) never move. The stability
+    guard (core.status.energy_guard) is checked at every slow sample: a non-finite energy or
+    a balance drifted by more than ``run.energy_tolerance * run.energy_scale`` stops the
+    run. Returns (status, steps taken, fast rows, slow rows)."""
     dt = run.dt
     half = 0.5 * dt
     allowed = run.energy_tolerance * run.energy_scale
@@ -490,6 +518,14 @@ def integrate_dem3d(model, state, run, out):
     n_slow = out.energy.shape[0]
     if n_fast > 0:
         _record_fast(out, zero, 0.0, work, state)
+    if states is not None:
+        if (states.bead_position.shape[1] != nb or states.every < 1
+                or states.bead_position.shape[0] < (n_fast - 1) // states.every + 1
+                or states.tube_displacement.shape[1] != states.node_frames.shape[0]
+                or DOF_PER_NODE * states.node_frames.shape[0] > nd):
+            raise ValueError("integrate_dem3d: the state histories' arrays do not have the "
+                             "sizes of the beads and tube nodes (structs3d)")
+        _record_state(states, zero, state, work)
     total0 = 0.0
     for k in range(ENERGY3_ERROR):
         total0 += energy[k]
@@ -568,6 +604,9 @@ def integrate_dem3d(model, state, run, out):
             to_fast = fast_every
             if kf < n_fast:
                 _record_fast(out, kf, step * run.dt, work, state)
+                if states is not None:
+                    if kf % states.every == 0:
+                        _record_state(states, kf // states.every, state, work)
                 kf += 1
         to_slow -= 1
         if to_slow == 0:

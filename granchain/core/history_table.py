@@ -52,7 +52,7 @@ TIME_BASES: dict[str, dict[str, str]] = {
 # the state histories' fields (solver.state_sample_rate; structs.Chain1dStates and
 # Dem2dStates), each a whole array on the time base t_state, on every kernel that has it
 STATE_FIELDS = ("bead_position", "bead_velocity", "bead_spin", "contact_normal_force",
-                "contact_tangential_force", "guide_displacement")
+                "contact_tangential_force", "guide_displacement", "tube_displacement")
 for _bases in TIME_BASES.values():
     _bases.update(dict.fromkeys(STATE_FIELDS, "t_state"))
 # The kernel arrays whose columns are histories, numbered from the declaration: field ->
@@ -287,21 +287,33 @@ HISTORIES: tuple[History, ...] = (
     # the state at solver.state_sample_rate (docs/store.md, "State histories"): beads 1..N,
     # chain1d the coordinate along the chain (its height), the 2-D levels x and y
     History("t_state", "s", {CHAIN1D: ("bead_position", DERIVED),
-                             DEM2D: ("bead_position", DERIVED)}, written_when="state"),
+                             DEM2D: ("bead_position", DERIVED),
+                             DEM3D: ("bead_position", DERIVED)}, written_when="state"),
+    # dem3d-fe: x, y and z
     History("bead_position", "m", {CHAIN1D: ("bead_position", None),
-                                   DEM2D: ("bead_position", None)},
+                                   DEM2D: ("bead_position", None),
+                                   DEM3D: ("bead_position", None)},
             written_when="state", width="bead_vectors", dimension="bead axis"),
     History("bead_velocity", "m/s", {CHAIN1D: ("bead_velocity", None),
-                                     DEM2D: ("bead_velocity", None)},
+                                     DEM2D: ("bead_velocity", None),
+                                     DEM3D: ("bead_velocity", None)},
             written_when="state", width="bead_vectors", dimension="bead axis"),
     History("bead_spin", "rad/s", {DEM2D: ("bead_spin", None)}, written_when="state",
             width="beads", dimension="bead"),
+    # dem3d-fe: the spin vector, global x, y, z
+    History("bead_spin_vector", "rad/s", {DEM3D: ("bead_spin", None)}, written_when="state",
+            needs=frozenset({"out_of_plane"}), width="bead_vectors", dimension="bead axis"),
     History("contact_normal_force", "N", {CHAIN1D: ("contact_normal_force", None),
-                                          DEM2D: ("contact_normal_force", None)},
+                                          DEM2D: ("contact_normal_force", None),
+                                          DEM3D: ("contact_normal_force", None)},
             written_when="state", width="contacts", dimension="contact"),
     History("contact_tangential_force", "N", {DEM2D: ("contact_tangential_force", None)},
             written_when="state", width="contacts", dimension="contact"),
     History("guide_displacement", "m", {DEM2D: ("guide_displacement", None)},
             needs=frozenset({"beam_guides"}), written_when="state_guides",
             width="guide_nodes", dimension="guide node axis"),
+    # dem3d-fe: each tube node's displacement in global x, y, z (tubes in geometry3d's order)
+    History("tube_displacement", "m", {DEM3D: ("tube_displacement", None)},
+            needs=frozenset({"out_of_plane"}), written_when="state_guides",
+            width="tube_nodes", dimension="tube node axis"),
 )

@@ -140,6 +140,32 @@ class Dem3dHistories(NamedTuple):
     max_overlap: np.ndarray  # (OVERLAP_ENTRIES,)
 
 
+class Dem3dStates(NamedTuple):
+    """The state histories (solver.state_sample_rate): row k the state at fast row k x
+    ``every``, the first the initial state."""
+
+    every: int
+    bead_position: np.ndarray  # (n_state, N, 3)
+    bead_velocity: np.ndarray  # (n_state, N, 3)
+    bead_spin: np.ndarray  # (n_state, N, 3)
+    contact_normal_force: np.ndarray  # (n_state, N + 1)
+    # (n_state, nodes, 3): each tube node's displacement in global x, y, z (the nodes of all
+    # tubes in order, tube t's from its first); (n_state, 0, 3) for none
+    tube_displacement: np.ndarray
+    node_frames: np.ndarray  # (nodes, 3, 3) rows: each recorded node's axes, global
+
+
+def dem3d_states(every: int, n_state: int, bead_count: int,
+                 node_frames: np.ndarray | None = None) -> Dem3dStates:
+    """Output arrays of ``n_state`` state rows; ``node_frames`` the tube nodes to record
+    (None: none)."""
+    frames = np.zeros((0, 3, 3)) if node_frames is None else np.ascontiguousarray(node_frames)
+    return Dem3dStates(every, np.zeros((n_state, bead_count, 3)),
+                       np.zeros((n_state, bead_count, 3)), np.zeros((n_state, bead_count, 3)),
+                       np.zeros((n_state, bead_count + 1)),
+                       np.zeros((n_state, frames.shape[0], 3)), frames)
+
+
 class Dem3dWork(NamedTuple):
     """What dem3d_forces writes (and its scratch); core.dem3d.dem3d_work makes one."""
 

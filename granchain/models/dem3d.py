@@ -49,11 +49,13 @@ from granchain.core.structs3d import (
     MONITOR3_OUT_OF_PLANE,
     Dem3dHistories,
     Dem3dRun,
+    Dem3dStates,
     dem3d_histories,
+    dem3d_states,
 )
 from granchain.geometry3d import out_of_plane_profile
 from granchain.histories import pack
-from granchain.models.base import RunResult, SimulationError, check_step_budget
+from granchain.models.base import RunResult, SimulationError, check_step_budget, state_rows
 from granchain.models.dem import budget_hint, failure_message
 from granchain.models.dem3d_setup import Dem3dSetup, holder_setup, placed_state, settle
 from granchain.models.dem_plan import plan
@@ -128,10 +130,16 @@ def simulate(scene: Scene) -> RunResult:
     rows, weights = monitor(s)
     out = dem3d_histories(p.samples["t"], p.samples["t_guide"], scene.beads.count, rows,
                           weights)
+    states = None
+    if "t_state" in p.strides:  # state sampling (solver.state_sample_rate): every k-th t
+        frames = (None if scene.guides.rigid
+                  else np.concatenate([tube.node_frames for tube in s.tubes]))
+        states = dem3d_states(p.strides["t_state"] // every, p.samples["t_state"],
+                              scene.beads.count, frames)
     e_in = impact_energy(scene)
     run = Dem3dRun(dt, n_steps, every, slow_every, e_in, scene.solver.energy_tolerance,
                    p.switch_step, p.slow_multiple)
-    args = (s.model, x, run, out)
+    args = (s.model, x, run, out, states)
     kernel_load = load_kernel(integrate_dem3d, *args)
     start = time.perf_counter()
     status, steps, kf, ks = integrate_dem3d(*args)
@@ -143,11 +151,12 @@ def simulate(scene: Scene) -> RunResult:
     if p.slow_multiple > 1:
         diag["slow_dt_s"] = dt * p.slow_multiple
     diag["kernel_load_time_s"] = kernel_load
-    return _pack(scene, s, p, steps, wall, out, kf, ks, e_in, diag)
+    return _pack(scene, s, p, steps, wall, out, kf, ks, e_in, diag, states)
 
 
 def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,
-          out: Dem3dHistories, kf: int, ks: int, e_in: float, diag: dict) -> RunResult:
+          out: Dem3dHistories, kf: int, ks: int, e_in: float, diag: dict,
+          states: Dem3dStates | None = None) -> RunResult:
     """RunResult: the kernel's rows as one field per history (granchain.histories, DEM3D)."""
     e, strain = out.energy[:ks], out.tube_strain[:ks]
     every, slow_every = p.strides["t"], p.strides["t_guide"]
@@ -176,6 +185,15 @@ def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,
     }
     times = {"t": np.arange(kf) * interval,
              "t_guide": np.arange(ks) * interval * (slow_every // every)}
+    if states is not None:  # the rows at every states.every-th of the kf fast rows
+        rows = state_rows(states.every, kf)
+        output.update({"bead_position": states.bead_position[:rows],
+                       "bead_velocity": states.bead_velocity[:rows],
+                       "bead_spin": states.bead_spin[:rows],
+                       "contact_normal_force": states.contact_normal_force[:rows],
+                       "tube_displacement": states.tube_displacement[:rows].reshape(
+                           rows, len(s.tubes), -1, 3)})
+        times["t_state"] = times["t"][::states.every].copy()
     histories, units, bases = pack(scene, LEVELS[LEVEL], output, times)
     meta = {"impact_energy_J": e_in, "sample_every": every, "slow_sample_every": slow_every,
             "guide_first_bending_frequency_Hz": 1.0 / p.guide_period if p.guide_period else 0.0,

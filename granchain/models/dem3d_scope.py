@@ -45,8 +45,6 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
     refuse(scene.striker.shape != "flat", "striker.shape", "flat", scene.striker.shape)
     refuse(scene.striker.precompression > 0.0, "striker.precompression", "0",
            scene.striker.precompression)
-    refuse(scene.solver.state_sample_rate is not None, "solver.state_sample_rate", "null",
-           scene.solver.state_sample_rate)
     refuse(any(p.place != "wall" for p in scene.sensors), "sensors", "[wall]",
            [p.place for p in scene.sensors])
     return out

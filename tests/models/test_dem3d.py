@@ -52,6 +52,10 @@ def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, of
     ({**HOLDER, "guides.clearance": "-1 mm"},
      "guides.clearance: expected an interference shallower than 311.9 um "
      "(solver.max_overlap_ratio of a bead's R_eq on one tube), got '-1 mm'"),
+    ({**HOLDER, "beads.out_of_plane.amplitude": "0.5 mm"},
+     "beads.out_of_plane.amplitude: expected an amplitude below 441.1 um (a bead moved out of "
+     "the plane by A sinks A sin(guides.tube_angle) - guides.clearance into the tubes on that "
+     "side: past solver.max_overlap_ratio of its R_eq there), got '0.5 mm'"),
     ({"guides.out_of_plane": "free"},
      "guides.tubes_per_side: expected 2 (the four tubes at the corners of a square with "
      "guides.tube_angle: 45 deg) on dem3d-fe (dem3d-fe does not model it yet), got 1 "
@@ -59,9 +63,10 @@ def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, of
     ({**HOLDER, "guides.out_of_plane": "free", "solver.integrator": "dopri5"},
      "solver.integrator: expected verlet on dem3d-fe (the 3-D holder's kernel is Verlet's), "
      "got 'dopri5'"),
-    ({**HOLDER, "guides.out_of_plane": "free", "solver.state_sample_rate": "100 kHz"},
-     "solver.state_sample_rate: expected null on dem3d-fe (dem3d-fe does not model it yet), "
-     "got '100 kHz'"),
+    ({**HOLDER, "guides.out_of_plane": "free", "guides.top_slide_force": "5 N",
+      "guides.top_fixed": []},
+     "guides.top_slide_force: expected null on dem3d-fe (dem3d-fe does not model it yet), "
+     "got '5 N'"),
     ({**HOLDER, "guides.out_of_plane": "free", "contact.normal_law": "thornton"},
      "contact.normal_law: expected hertz on dem3d-fe (thornton runs on chain1d and dem2d and "
      "dem-fe only; offsets[0] is 40.5 mm), got 'thornton'"),
@@ -180,3 +185,53 @@ def test_the_bead_tube_diagnostics_are_one_tubes_own_contact():
     projected = contact_kinds(flat)[3]
     assert projected.approach == pytest.approx(np.cos(np.radians(45.0)), rel=1e-12)
     assert projected.radius == pytest.approx(0.656 * flat.beads.radius, rel=1e-12)
+
+
+def test_the_state_histories_are_the_runs_own_values():
+    """issue 26 item 4 (state histories on dem3d-fe): at solver.state_sample_rate the beads'
+    x, y, z and every contact's normal force are the run's: the contact forces at t_state are
+    contact_forces' rows there bit for bit, the beads' z those of bead_out_of_plane at the
+    common times, and the right tubes' mid-height nodes of tube_displacement give
+    guide_deflection and guide_deflection_out_of_plane there (their mean less the first
+    value, to 1e-12 of the largest)."""
+    scene = reduced_scene("dem3d-fe", solver__state_sample_rate="200 kHz",
+                          beads__out_of_plane__amplitude="2 um", **FRICTIONLESS)
+    run = simulate(scene)
+    h = run.histories
+    t, ts, tg = h["t"], h["t_state"], h["t_guide"]
+    assert h["bead_position"].shape == (ts.size, scene.beads.count, 3)
+    every = int(round((ts[1] - ts[0]) / (t[1] - t[0])))
+    assert np.array_equal(h["contact_normal_force"], h["contact_forces"][::every])
+    common, in_state, in_guide = np.intersect1d(np.round(ts / run.dt), np.round(tg / run.dt),
+                                                return_indices=True)
+    assert common.size > 3
+    assert np.array_equal(h["bead_position"][in_state, :, 2], h["bead_out_of_plane"][in_guide])
+    from granchain.models.dem3d import setup
+
+    s = setup(scene)
+    right = [k for k, line in enumerate(s.holder.tubes) if line.side > 0]
+    d = h["tube_displacement"]
+    for axis, name in ((0, "guide_deflection"), (2, "guide_deflection_out_of_plane")):
+        node = [int(np.argmin(np.abs(s.tubes[k].nodes[:, 1] - 0.5 * s.holder.top)))
+                for k in right]
+        mean = np.mean([d[:, k, j, axis] for k, j in zip(right, node, strict=True)], axis=0)
+        mine = (mean - mean[0])[in_state]
+        stored = h[name][in_guide]
+        assert np.abs(mine - stored).max() <= 1e-12 * max(np.abs(stored).max(), 1e-30), name
+
+
+def test_converge_compares_dem_fe_against_dem3d_fe_on_one_scene():
+    """issue 26 item 3: on the four-tube holder in the plane (guides.out_of_plane: fixed)
+    converge's model axis runs dem-fe (the default) against dem3d-fe (the reference, the
+    fuller model): the peak force within 1e-4 (measured 3e-6: lambda 0.656 against the exact
+    0.6546 and the tubes' circumferential friction, docs/model.md 15.8), the maximum
+    deflection within 5 % (1.2 %)."""
+    from granchain.converge import run_ladder
+
+    scene = reduced_scene("dem-fe", mass=LIGHT, guides__tubes_per_side=2,
+                          guides__tube_angle="45 deg")
+    table = run_ladder(scene, axes=("model",)).set_index("setting")
+    assert list(table.index) == ["dem-fe", "dem3d-fe"] and (table["status"] == "ok").all()
+    assert bool(table.loc["dem3d-fe", "reference"]) and bool(table.loc["dem-fe", "default"])
+    assert 0.0 < table.loc["dem-fe", "err_peak_force_N"] < 1e-4
+    assert 0.0 < table.loc["dem-fe", "err_max_deflection_m"] < 5e-2
