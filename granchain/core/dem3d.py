@@ -30,6 +30,7 @@ from numba import njit
 from granchain.core.beam3d import internal_force
 from granchain.core.contact import hertz_energy
 from granchain.core.contact3d import (
+    FAST3,
     HISTORY3_COLUMNS,
     sphere_face3d,
     sphere_sphere3d,
@@ -110,7 +111,7 @@ def _book(pw, normal_power, damp_power, sliding, stiffness):
     pw[LOSS3_STIFFNESS] += stiffness
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST3)
 def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, striker_vh, u,
                  tube_vel, tube_vel_h, state, dt, work):
     """All forces at positions ``pos``, striker face height ``striker_y`` and tube DOF ``u``,

@@ -169,8 +169,11 @@ def _worst(rows_a, rows_b, transform=None) -> dict[str, float]:
 def test_the_bending_plane_restriction_is_the_2d_pair_contact():
     """issue 26 item 1: in the plane z = 0 with spins along z, the 3-D law gives core.dem2d's
     normal and tangential forces, torques on both bodies, spring, displacement, stiffness,
-    powers and losses to 1e-12 relative, through loading, sticking, sliding, reversal and
-    unloading: bead-bead (equal radii, incremental; unequal, total) and bead-sensor."""
+    powers to 1e-12 relative and the losses to 1e-10, through loading, sticking, sliding,
+    reversal and unloading: bead-bead (equal radii, incremental; unequal, total) and
+    bead-sensor. The losses are differences of nearly equal energies: since the 3-D step's
+    kernels round a * b + c once (FMA, core.contact3d.FAST3) and core.dem2d's twice, their
+    round-off grows there (2.9e-12 measured; the rest 1e-13)."""
     n_steps = 400
     for ri, rj, incremental, face in ((1.0, 1.0, True, False), (1.0, 0.8, False, False),
                                       (1.0, 0.0, True, True)):
@@ -178,7 +181,9 @@ def test_the_bending_plane_restriction_is_the_2d_pair_contact():
         rows2 = _run_2d(n_steps, ri, rj, incremental, face, scene)
         rows3 = _run_3d(n_steps, ri, rj, incremental, face, scene)
         worst = _worst(rows2, rows3)
+        losses = {key: worst.pop(key) for key in ("sliding", "stiffness")}
         assert max(worst.values()) < 1e-12, (ri, rj, incremental, face, worst)
+        assert max(losses.values()) < 1e-10, (ri, rj, incremental, face, losses)
         # every phase of the law was exercised
         k = np.array([r["k"] for r in rows2])
         sliding = np.array([r["sliding"] for r in rows2]) != 0.0

@@ -349,13 +349,25 @@ def _composed_contact(s, v, w, v_h, w_h, e0, xi0, n_el, u, uv, uv_h, elem_nodes,
     return e, xi, delta, fn, force, torque_i, p_n, p_t, slide, stiff
 
 
-def test_the_fused_contact_is_its_building_blocks_bit_for_bit():
+def _close(got: float | tuple, want: float | tuple, tol: float) -> bool:
+    """|got - want| <= tol |want| (a vector: in its largest component)."""
+    if isinstance(want, tuple):
+        worst = max(abs(g - w) for g, w in zip(got, want, strict=True))
+        return worst <= tol * max(abs(w) for w in want)
+    return abs(got - want) <= tol * abs(want)
+
+
+def test_the_fused_contact_is_its_building_blocks_to_round_off():
     """issue 26: tube_contact evaluates one Hermite basis at the contact's xi for the point,
     both rates and the load, the rates' transforms in registers, and the half-step rates
     only with friction (benchmarks/bench_dem3d_step.py, docs/performance.md): on a curved
     holder tube, displaced and moving, at the forces' and the half-step rates, sticking,
     sliding and frictionless, its results, nodal loads and history are those of the
-    building blocks composed bit for bit."""
+    building blocks composed: the same element and xi, the overlap to 1e-15 (R + R_G), the
+    rest to 1e-10 relative. Bit for bit until the step's kernels took FMA contraction
+    (core.contact3d.FAST3), which rounds a * b + c once: measured 3e-16 (R + R_G) in the
+    overlap (R + R_G - d, a 2 um overlap: 4e-12 of itself), 6e-12 in the forces and nodal
+    loads, 2e-11 in the stiffness loss (a difference of nearly equal energies)."""
     holder = _holder(8)
     tube = _tube(holder.tubes[0])
     n_el = tube.elem_nodes.shape[0]
@@ -387,6 +399,9 @@ def test_the_fused_contact_is_its_building_blocks_bit_for_bit():
                                      want_hist, want_fg)
             assert got[2] > 0.0  # closed
             slid += got[8] > 0.0  # the sliding loss: capped
-            assert got == want
-            assert np.array_equal(got_fg, want_fg) and np.array_equal(got_hist, want_hist)
+            assert got[:2] == want[:2]  # the element and xi
+            assert abs(got[2] - want[2]) <= 1e-15 * (R + R_G)
+            assert all(_close(g, w, 1e-10) for g, w in zip(got[3:], want[3:], strict=True))
+            assert np.abs(got_fg - want_fg).max() <= 1e-10 * np.abs(want_fg).max()
+            assert np.abs(got_hist - want_hist).max() <= 1e-10 * np.abs(want_hist).max()
     assert slid >= 1
