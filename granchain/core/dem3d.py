@@ -111,7 +111,14 @@ def _book(pw, normal_power, damp_power, sliding, stiffness):
     pw[LOSS3_STIFFNESS] += stiffness
 
 
-@njit(cache=True, fastmath=FAST3)
+# The step's hot function (docs/performance.md, "Issue 26: the dem3d-fe step"). The contacts
+# are inlined into it (core.tube_contact); numba then increfs and decrefs every array an
+# inlined function takes, atomically, on each call: a fifth of the step. It allocates
+# nothing, and every array it touches is its caller's, so it runs without numba's reference
+# counting (``_nrt=False``, numba's own flag; a compile error here, not a wrong answer, if
+# it ever allocated). ``error_model="numpy"``: a division by zero gives inf or NaN (which the
+# energy guard stops on) instead of a Python exception's test and branch at every division.
+@njit(cache=True, fastmath=FAST3, error_model="numpy", _nrt=False)
 def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, striker_vh, u,
                  tube_vel, tube_vel_h, state, dt, work):
     """All forces at positions ``pos``, striker face height ``striker_y`` and tube DOF ``u``,
