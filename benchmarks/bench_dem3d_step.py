@@ -25,8 +25,9 @@ machine):
   contact), and the Newton iterations per call it takes from the last step's answer.
 
 With ``--baseline COMMIT`` it first runs that commit's kernels (its granchain/core, as
-benchmarks/bench_dem_step.py does) and this tree's from the same state, checks that their
-histories and end states are bit-identical, and times their steps in alternating pairs
+benchmarks/bench_dem_step.py does) and this tree's from the same state, checks whether their
+histories and end states are bit-identical (else prints, per array, the largest difference
+against the array's largest value), and times their steps in alternating pairs
 (the median ratio new / old); the open-pair skip's bookkeeping (``tube_revisit``,
 ``travel``) is left out of the comparison.
 
@@ -209,7 +210,11 @@ def baseline(commit: str, pairs: int, scene, setup, x3, dt: float, n: int) -> No
         old, new = run(old_kernel.integrate_dem3d)[1], run(integrate_dem3d)[1]
         differ = [k for k in old if not np.array_equal(old[k], new[k])]
         print(f"{commit} and this tree, {n} steps from the state: histories and end states "
-              f"{'bit-identical' if not differ else 'DIFFER in ' + ', '.join(differ)}")
+              f"{'bit-identical' if not differ else 'differ in ' + ', '.join(differ)}")
+        for k in differ:  # how far: the largest difference against the largest value
+            scale = float(np.max(np.abs(old[k]))) or 1.0
+            print(f"  {k}: max |new - old| / max |old| = "
+                  f"{float(np.max(np.abs(new[k] - old[k]))) / scale:.1e}")
         ratios = []
         for i in range(pairs):
             if i % 2 == 0:
