@@ -167,20 +167,6 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
         tb[i, 2] = 0.0
     for a in range(fg.shape[0]):
         fg[a] = 0.0
-    # striker / bead 0: the face's normal -y towards the bead, no spin
-    r = beads[0, BEAD3_RADIUS]
-    (delta, fn, force, _f_t, torque, _tj, p_n, p_t, slide, stiff) = sphere_face3d(
-        _row(pos, 0), _row(vel, 0), _row(spin, 0), _row(vel_h, 0), _row(spin_h, 0), r,
-        (0.0, striker_y, 0.0), (0.0, -1.0, 0.0), (0.0, striker_v, 0.0),
-        (0.0, striker_vh, 0.0), cc[0, LAW3_HERTZ], cc[0, LAW3_TSUJI], cc[0, LAW3_MINDLIN],
-        cc[0, LAW3_TANGENTIAL_DAMPING], cc[0, LAW3_FRICTION], friction, incremental, dt,
-        tan_p[0])
-    pair_delta[0] = delta
-    fn_out[0] = fn
-    _add_row(fb, 0, force)
-    _add_row(tb, 0, torque)
-    _book(pw, p_n, p_t, slide, stiff)
-    f_striker = -model.striker_mass * gravity - force[1]
     # bead c - 1 (i) on bead c (j)
     for c in range(1, nb):
         i = c - 1
@@ -197,19 +183,29 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
         _add_row(tb, i, torque)
         _add_row(tb, c, torque_j)
         _book(pw, p_n, p_t, slide, stiff)
-    # the last bead on the sensor face at y = 0, normal +y
-    i = nb - 1
-    (delta, fn, force, _f_t, torque, _tj, p_n, p_t, slide, stiff) = sphere_face3d(
-        _row(pos, i), _row(vel, i), _row(spin, i), _row(vel_h, i), _row(spin_h, i),
-        beads[i, BEAD3_RADIUS], (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.0),
-        (0.0, 0.0, 0.0), cc[nb, LAW3_HERTZ], cc[nb, LAW3_TSUJI], cc[nb, LAW3_MINDLIN],
-        cc[nb, LAW3_TANGENTIAL_DAMPING], cc[nb, LAW3_FRICTION], friction, incremental, dt,
-        tan_p[nb])
-    pair_delta[nb] = delta
-    fn_out[nb] = fn
-    _add_row(fb, i, force)
-    _add_row(tb, i, torque)
-    _book(pw, p_n, p_t, slide, stiff)
+    # the two faces, one call site (one inlined copy of the law): the striker's on bead 0
+    # (contact 0; its face at y = striker_y, normal -y towards the bead, no spin) and the
+    # sensor's on the last bead (contact N; at y = 0, normal +y, at rest)
+    f_striker = -model.striker_mass * gravity
+    for side in range(2):
+        i = 0 if side == 0 else nb - 1
+        c = 0 if side == 0 else nb
+        face_y = striker_y if side == 0 else 0.0
+        face_v = striker_v if side == 0 else 0.0
+        face_vh = striker_vh if side == 0 else 0.0
+        (delta, fn, force, _f_t, torque, _tj, p_n, p_t, slide, stiff) = sphere_face3d(
+            _row(pos, i), _row(vel, i), _row(spin, i), _row(vel_h, i), _row(spin_h, i),
+            beads[i, BEAD3_RADIUS], (0.0, face_y, 0.0), (0.0, 1.0 if side else -1.0, 0.0),
+            (0.0, face_v, 0.0), (0.0, face_vh, 0.0), cc[c, LAW3_HERTZ], cc[c, LAW3_TSUJI],
+            cc[c, LAW3_MINDLIN], cc[c, LAW3_TANGENTIAL_DAMPING], cc[c, LAW3_FRICTION],
+            friction, incremental, dt, tan_p[c])
+        pair_delta[c] = delta
+        fn_out[c] = fn
+        _add_row(fb, i, force)
+        _add_row(tb, i, torque)
+        _book(pw, p_n, p_t, slide, stiff)
+        if side == 0:
+            f_striker -= force[1]
     # every bead on every tube, each search warm-started from its last answer. Open pairs
     # that cannot have closed are skipped (core.dem2d's rule, per bead and per tube):
     # ``travel`` accumulates twice a bound on how far each bead (travel[i]) and any point of

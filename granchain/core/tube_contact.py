@@ -27,10 +27,11 @@ surface point c + R_G n; the reaction there, -F, and its moment about the centre
 (work-consistent): a tangential force both bends and twists the tube.
 
 Numpy functions here are set-up; the ``@njit`` ones are hot-path, unit-free and pure.
-``closest_point`` and ``tube_contact`` are inlined at numba's IR level into their caller
-(core.dem3d.dem3d_forces): an out-of-line call passes some thirty arguments, each array as
-its seven fields, through the stack, which cost the step more than the search itself
-(docs/performance.md, issue 26). The step's kernels use core.contact3d's FAST3 flags.
+``tube_contact`` is inlined at numba's IR level into its caller (core.dem3d.dem3d_forces):
+an out-of-line call passes some thirty arguments, each array as its seven fields, through
+the stack, which cost the step more than the law. ``closest_point`` is not: inlined too it
+saved 2 % of the step and cost 5 s of cold compile (docs/performance.md, issue 26). The
+step's kernels use core.contact3d's FAST3 flags.
 """
 
 from __future__ import annotations
@@ -168,7 +169,7 @@ def centre_velocity(e, xi, elem, qv):
     return _to_global(row, vel), _to_global(row, _local_rotation(xi, row[E3_L], qv))
 
 
-@njit(cache=True, fastmath=FAST3, inline="always")
+@njit(cache=True, fastmath=FAST3)
 def closest_point(e0, xi0, first, last, s, u, elem_nodes, elem, q):
     """Closest point to ``s`` on the deformed centre line of one tube (elements
     ``first``..``last-1``): core.guide_contact.closest_point in 3-D. Newton on the squared
