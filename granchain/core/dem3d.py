@@ -1,6 +1,6 @@
 """The dem3d-fe kernel: beads with three translations and three rotations between a flat
-striker and the fixed flat sensor, held by T tubes of 3-D frame elements (docs/model.md
-section 15.7; issue 26): the dem3d-fe level's (models/dem3d.py).
+striker and the flat sensor (fixed, or the cap on its spring), held by T tubes of 3-D frame
+elements (docs/model.md section 15.7; issue 26): the dem3d-fe level's (models/dem3d.py).
 
 Unit-free and pure, on core.structs3d's arrays (bodies, contacts and columns are described
 there). It puts together what sections 15.2-15.6 built and tested:
@@ -18,7 +18,9 @@ end-of-step velocity, the Mindlin springs advance with the half-step velocities 
 midpoint rule), the damping powers are integrated by the trapezoid rule and the springs'
 sliding and stiffness losses are booked per step (core.contact3d's account); with damping
 and friction off it is plain (symplectic) velocity Verlet. The striker is guided: it moves
-along y only, and the sideways reaction of its contact goes into its guide.
+along y only, and the sideways reaction of its contact goes into its guide. So is the sensor
+cap (core/sensor.py, where Dem3dModel.sensor_cap_mass > 0: m_c w'' = -F_n - k_s w, the same
+Verlet step on scalars, as core.dem2d carries it); its face is at y = w.
 """
 
 from __future__ import annotations
@@ -35,8 +37,12 @@ from granchain.core.contact3d import (
     spring_energy3d,
 )
 from granchain.core.extrema import parabolic_peak
+from granchain.core.sensor import cap_energies
 from granchain.core.status import STATUS_OK, energy_guard
 from granchain.core.structs import (
+    CAP_DISPLACEMENT,
+    CAP_ENTRIES,
+    CAP_VELOCITY,
     EXTREMA_ENTRIES,
     EXTREMA_MAX_DEFLECTION,
     EXTREMA_PEAK_FORCE,
@@ -53,6 +59,8 @@ from granchain.core.structs3d import (
     BEAD3_RADIUS,
     ENERGY3_BEAD_ROTATION,
     ENERGY3_BEAD_TRANSLATION,
+    ENERGY3_CAP_KINETIC,
+    ENERGY3_CAP_SPRING,
     ENERGY3_DISSIPATED_NORMAL,
     ENERGY3_DISSIPATED_RAYLEIGH,
     ENERGY3_DISSIPATED_SLIDING,
@@ -84,6 +92,7 @@ from granchain.core.structs3d import (
     POWER3_TANGENTIAL,
     RAYLEIGH3_MASS,
     RAYLEIGH3_STIFFNESS,
+    Dem3dState,
     Dem3dWork,
 )
 from granchain.core.tube_contact import tube_contact
@@ -130,7 +139,9 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
     with the velocities the forces see (``vel``, ``spin``, ``striker_v``, ``tube_vel``: a
     Verlet step's predicted end-of-step ones) and those that advance the Mindlin springs
     over dt (``*_h``: the half-step ones; dt = 0: no advance, pass the same). Advances the
-    tangential histories and the bead-tube search state of ``state`` (structs3d.Dem3dState).
+    tangential histories and the bead-tube search state of ``state`` (structs3d.Dem3dState);
+    the sensor face is at its ``sensor_cap``'s height and velocity (along its normal, which
+    the tangential springs do not see: the velocity the dashpot sees serves both).
 
     Writes ``work`` (structs3d.Dem3dWork): bead forces (gravity along -y included) and
     torques, the tubes' nodal loads (contact reactions - K u - Rayleigh), the pair contacts'
@@ -202,12 +213,13 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
         _add_row(tb, i, torque)
         _add_row(tb, c, torque_j)
         _book(pw, p_n, p_t, slide, stiff)
-    # the last bead on the sensor face at y = 0, normal +y
+    # the last bead on the sensor face at y = w (0: fixed), normal +y
     i = nb - 1
+    w_s, v_s = state.sensor_cap[CAP_DISPLACEMENT], state.sensor_cap[CAP_VELOCITY]
     (delta, fn, force, _f_t, torque, _tj, p_n, p_t, slide, stiff) = sphere_face3d(
         _row(pos, i), _row(vel, i), _row(spin, i), _row(vel_h, i), _row(spin_h, i),
-        beads[i, BEAD3_RADIUS], (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.0),
-        (0.0, 0.0, 0.0), cc[nb, LAW3_HERTZ], cc[nb, LAW3_TSUJI], cc[nb, LAW3_MINDLIN],
+        beads[i, BEAD3_RADIUS], (0.0, w_s, 0.0), (0.0, 1.0, 0.0), (0.0, v_s, 0.0),
+        (0.0, v_s, 0.0), cc[nb, LAW3_HERTZ], cc[nb, LAW3_TSUJI], cc[nb, LAW3_MINDLIN],
         cc[nb, LAW3_TANGENTIAL_DAMPING], cc[nb, LAW3_FRICTION], friction, incremental, dt,
         tan_p[nb])
     pair_delta[nb] = delta
@@ -291,8 +303,9 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
 def dem3d_energy(model, state, work, dissipated, out):
     """``out`` (ENERGY3_ENTRIES, the error left to the caller) at ``state``: kinetic energy
     of the beads (translation, rotation), the striker and the tubes (lumped), the tubes'
-    strain (1/2) u^T K u, the contacts' Hertz energy (2/5) A delta^(5/2) from the overlaps
-    of the last dem3d_forces call (at these positions) and their springs' energy, gravity
+    strain (1/2) u^T K u, the sensor cap's kinetic and spring energy (core.sensor), the
+    contacts' Hertz energy (2/5) A delta^(5/2) from the overlaps of the last dem3d_forces
+    call (at these positions) and their springs' energy, gravity
     (zero at y = 0), and the cumulative ``dissipated`` (normal, tangential, sliding,
     Rayleigh). ``work.scratch`` is overwritten."""
     beads = model.beads
@@ -347,6 +360,8 @@ def dem3d_energy(model, state, work, dissipated, out):
     out[ENERGY3_DISSIPATED_TANGENTIAL] = dissipated[1]
     out[ENERGY3_DISSIPATED_SLIDING] = dissipated[2]
     out[ENERGY3_DISSIPATED_RAYLEIGH] = dissipated[3]
+    out[ENERGY3_CAP_KINETIC], out[ENERGY3_CAP_SPRING] = cap_energies(
+        state.sensor_cap, model.sensor_stiffness, model.sensor_cap_mass)
 
 
 @njit(cache=True)
@@ -399,7 +414,8 @@ def integrate_dem3d(model, state, run, out):
     long in time. Histories (``out``, structs3d.Dem3dHistories): fast rows every
     ``run.fast_every`` steps while rows remain, slow rows every slow stride, both from row 0,
     the initial state; on STATUS_OK also the extrema over every step (``out.extrema``,
-    ``out.max_overlap``). Tube DOF with a zero inverse mass (fixed, or a rigid tube's) never
+    ``out.max_overlap``), and with the sensor cap its signal at the fast rows
+    (``out.sensor_signal``). Tube DOF with a zero inverse mass (fixed, or a rigid tube's) never
     move. The stability guard (core.status.energy_guard) is checked at every slow sample: a
     non-finite energy or a balance drifted by more than ``run.energy_tolerance *
     run.energy_scale`` stops the run. Returns (status, steps taken, fast rows, slow rows)."""
@@ -433,6 +449,8 @@ def integrate_dem3d(model, state, run, out):
             or out.contact_force.shape[0] != out.time.shape[0]
             or out.bead_position.shape[0] != out.time.shape[0]
             or out.striker.shape[0] != out.time.shape[0]
+            or out.sensor_signal.shape[0] != out.time.shape[0]
+            or state.sensor_cap.shape[0] != CAP_ENTRIES
             or out.monitor_dof.shape[0] != MONITOR3_ENTRIES
             or out.monitor_weight.shape[0] != MONITOR3_ENTRIES
             or out.monitor_weight.shape[1] != out.monitor_dof.shape[1]
@@ -467,8 +485,24 @@ def integrate_dem3d(model, state, run, out):
     gvp = np.zeros(nd)
     energy = np.zeros(ENERGY3_ENTRIES)
     dissipated = np.zeros(4)
-    fs = dem3d_forces(model, pos, vel, spin, vel, spin, st[0], st[1], st[1], u, gv, gv, state,
-                      0.0, work)
+    # the sensor cap (core.sensor), if there is one: scalars in the loop (core.dem2d's), the
+    # forces see it through ``predicted`` (its height, the velocity the dashpot sees), the
+    # energy through the state's array, written at each slow sample and at the end
+    cap = state.sensor_cap
+    sensor = model.sensor_cap_mass > 0.0
+    k_s = model.sensor_stiffness
+    inv_cap_mass = 1.0 / model.sensor_cap_mass if sensor else 0.0
+    cap_w, cap_v = cap[CAP_DISPLACEMENT], cap[CAP_VELOCITY]
+    cap_predicted = np.zeros(CAP_ENTRIES)
+    cap_predicted[CAP_DISPLACEMENT], cap_predicted[CAP_VELOCITY] = cap_w, cap_v
+    predicted = Dem3dState(pos, vel, spin, st, u, gv, state.tan_pairs, state.tan_tubes,
+                           state.tube_element, state.tube_xi, state.tube_revisit, state.travel,
+                           cap_predicted)
+    fs = dem3d_forces(model, pos, vel, spin, vel, spin, st[0], st[1], st[1], u, gv, gv,
+                      predicted, 0.0, work)
+    cap_accel = 0.0
+    if sensor:
+        cap_accel = -(work.normal_force[nb] + k_s * cap_w) * inv_cap_mass  # cap_acceleration
     for i in range(nb):
         for a in range(3):
             acc[i, a] = fb[i, a] * inv_m[i]
@@ -490,6 +524,8 @@ def integrate_dem3d(model, state, run, out):
     n_slow = out.energy.shape[0]
     if n_fast > 0:
         _record_fast(out, zero, 0.0, work, state)
+        if sensor:
+            out.sensor_signal[0] = -k_s * cap_w  # core.sensor.cap_signal
     total0 = 0.0
     for k in range(ENERGY3_ERROR):
         total0 += energy[k]
@@ -528,8 +564,16 @@ def integrate_dem3d(model, state, run, out):
             gv[a] += half * ga[a]
             u[a] += dt * gv[a]
             gvp[a] = gv[a] + half * ga[a]
+        if sensor:  # core.sensor.cap_kick_drift on scalars
+            cap_v += half * cap_accel
+            cap_w += dt * cap_v
+            cap_predicted[CAP_DISPLACEMENT] = cap_w
+            cap_predicted[CAP_VELOCITY] = cap_v + half * cap_accel
         fs = dem3d_forces(model, pos, vp, wp, vel, spin, st[0], st[1] + half * sa, st[1], u,
-                          gvp, gv, state, dt, work)
+                          gvp, gv, predicted, dt, work)
+        if sensor:
+            cap_accel = -(work.normal_force[nb] + k_s * cap_w) * inv_cap_mass
+            cap_v += half * cap_accel
         for i in range(nb):
             for a in range(3):
                 acc[i, a] = fb[i, a] * inv_m[i]
@@ -568,10 +612,14 @@ def integrate_dem3d(model, state, run, out):
             to_fast = fast_every
             if kf < n_fast:
                 _record_fast(out, kf, step * run.dt, work, state)
+                if sensor:
+                    out.sensor_signal[kf] = -k_s * cap_w  # core.sensor.cap_signal
                 kf += 1
         to_slow -= 1
         if to_slow == 0:
             to_slow = slow_every
+            cap[CAP_DISPLACEMENT] = cap_w
+            cap[CAP_VELOCITY] = cap_v
             dem3d_energy(model, state, work, dissipated, energy)
             if ks < n_slow:
                 total = _record_slow(out, ks, model, state, energy, total0, start, normal)
@@ -588,6 +636,8 @@ def integrate_dem3d(model, state, run, out):
                 half = 0.5 * dt
                 slow_every = slow_every // slow_multiple
                 to_slow = slow_every
+    cap[CAP_DISPLACEMENT] = cap_w
+    cap[CAP_VELOCITY] = cap_v
     out.extrema[EXTREMA_PEAK_FORCE], out.extrema[EXTREMA_PEAK_TIME] = parabolic_peak(
         peak_before, peak_force, peak_after, not after_pending, peak_step, run.dt)
     out.extrema[EXTREMA_MAX_DEFLECTION] = max_deflection

@@ -39,7 +39,7 @@ TIME_BASES: dict[str, dict[str, str]] = {
               "dissipated_plastic": "t"},
     DEM2D: {"fast": "t", "contact_force": "t", "slow": "t_guide", "probe_force": "t",
             "dissipated_plastic": "t_guide"},
-    DEM3D: {"contact_force": "t",
+    DEM3D: {"contact_force": "t", "sensor_signal": "t",
             **dict.fromkeys(("guide_deflection", "guide_deflection_out_of_plane",
                              "bead_out_of_plane", "energy_kinetic", "energy_contact",
                              "energy_guide_strain", "energy_gravity",
@@ -254,7 +254,8 @@ HISTORIES: tuple[History, ...] = (
       for part in ("axial", "torsion", "bending_in_plane", "bending_out_of_plane")),
     # what the transducer reads, k_s x the cap's compression, on the contact force's base
     History("sensor_signal", "N",
-            {CHAIN1D: ("sensor_signal", None), DEM2D: ("fast", "FAST_SIGNAL")},
+            {CHAIN1D: ("sensor_signal", None), DEM2D: ("fast", "FAST_SIGNAL"),
+             DEM3D: ("sensor_signal", None)},
             needs=frozenset({"sensor_cap"}), written_when="sensor_cap"),
     # the force probes other than the wall, one column each in sensors: order (granchain.probes)
     History("probe_force", "N", {CHAIN1D: ("probe_force", None), DEM2D: ("probe_force", None)},

@@ -5,10 +5,11 @@ models/dem3d.py).
 
 Bodies: beads 0..N-1, top to bottom, with 3 translations and 3 rotations (spins in global
 axes: a sphere's inertia is isotropic, so no orientation is integrated); the striker, a
-flat face moving along y above bead 0; the sensor, a flat face fixed at y = 0 below bead
-N-1; T tubes of core.beam3d elements. Pair contact c = 0 is striker / bead 0, c = 1..N-1
-joins bead c-1 (body i) and bead c (body j), c = N is bead N-1 / sensor. Bead-tube pair
-k = i T + t.
+flat face moving along y above bead 0; the sensor, a flat face at y = w below bead N-1
+(w = 0: fixed; the cap's displacement on its spring, core/sensor.py, where
+Dem3dModel.sensor_cap_mass > 0); T tubes of core.beam3d elements. Pair contact c = 0 is
+striker / bead 0, c = 1..N-1 joins bead c-1 (body i) and bead c (body j), c = N is bead
+N-1 / sensor. Bead-tube pair k = i T + t.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from granchain.core.beam3d import E3_L, N_STRAIN3
 from granchain.core.contact3d import HISTORY3_COLUMNS
-from granchain.core.structs import EXTREMA_ENTRIES, OVERLAP_ENTRIES
+from granchain.core.structs import CAP_ENTRIES, EXTREMA_ENTRIES, OVERLAP_ENTRIES
 
 # columns of Dem3dModel.beads
 BEAD3_MASS, BEAD3_INERTIA, BEAD3_RADIUS = range(3)
@@ -38,17 +39,19 @@ FLAG3_ENTRIES = 3
 # Dem3dModel.rayleigh: the tubes' damping C = alpha M + beta K
 RAYLEIGH3_MASS, RAYLEIGH3_STIFFNESS = range(2)
 
-# columns of Dem3dHistories.energy: the energies, the cumulative dissipation, and the error
-# (the sum of all the others minus the initial total)
+# columns of Dem3dHistories.energy: the energies (the sensor cap's kinetic and spring
+# energy 0 without a cap), the cumulative dissipation, and the error (the sum of all the
+# others minus the initial total)
 (ENERGY3_BEAD_TRANSLATION, ENERGY3_BEAD_ROTATION, ENERGY3_STRIKER, ENERGY3_TUBE_KINETIC,
  ENERGY3_TUBE_STRAIN, ENERGY3_HERTZ, ENERGY3_SPRING, ENERGY3_GRAVITY,
  ENERGY3_DISSIPATED_NORMAL, ENERGY3_DISSIPATED_TANGENTIAL, ENERGY3_DISSIPATED_SLIDING,
- ENERGY3_DISSIPATED_RAYLEIGH, ENERGY3_ERROR) = range(13)
-ENERGY3_ENTRIES = 13
+ ENERGY3_DISSIPATED_RAYLEIGH, ENERGY3_CAP_KINETIC, ENERGY3_CAP_SPRING,
+ ENERGY3_ERROR) = range(15)
+ENERGY3_ENTRIES = 15
 ENERGY3_NAMES = ("bead_translation", "bead_rotation", "striker", "tube_kinetic",
                  "tube_strain", "hertz", "spring", "gravity", "dissipated_normal",
                  "dissipated_tangential", "dissipated_sliding", "dissipated_rayleigh",
-                 "error")
+                 "cap_kinetic", "cap_spring", "error")
 
 # entries of the force evaluation's power vector (Dem3dWork.power): the normal and
 # tangential damping powers dissipated, the step's sliding and stiffness losses, the tubes'
@@ -74,6 +77,9 @@ class Dem3dModel(NamedTuple):
     inverse_mass: np.ndarray  # (n_dof,) 1 / mass; 0 on fixed DOF and every rigid tube's
     rayleigh: np.ndarray  # (2,) alpha, beta (RAYLEIGH3_*)
     longest_element: float  # the tubes' longest element (the open-pair skip's speed bound)
+    # the sensor cap on its spring (core/sensor.py): k_s and m_c; m_c = 0: a fixed face
+    sensor_stiffness: float = 0.0
+    sensor_cap_mass: float = 0.0
 
 
 class Dem3dState(NamedTuple):
@@ -94,6 +100,9 @@ class Dem3dState(NamedTuple):
     # tube's travel so far (beads 0..N-1, then tubes)
     tube_revisit: np.ndarray  # (N T,)
     travel: np.ndarray  # (N + T,)
+    # (CAP_ENTRIES,) the sensor cap's displacement w (the face's height) and velocity
+    # (structs.CAP_*; zeros for a fixed face)
+    sensor_cap: np.ndarray
 
 
 class Dem3dRun(NamedTuple):
@@ -138,6 +147,7 @@ class Dem3dHistories(NamedTuple):
     # deflection|, and the largest overlap of each contact type (OVERLAP_*)
     extrema: np.ndarray  # (EXTREMA_ENTRIES,)
     max_overlap: np.ndarray  # (OVERLAP_ENTRIES,)
+    sensor_signal: np.ndarray  # (n_fast,) the transducer's k_s (-w) (0 without a cap)
 
 
 class Dem3dWork(NamedTuple):
@@ -212,7 +222,7 @@ def dem3d_state(pos: np.ndarray, vel: np.ndarray, spin: np.ndarray, striker: np.
                       np.array(striker, float), np.zeros(n_dof), np.zeros(n_dof),
                       np.zeros((n + 1, HISTORY3_COLUMNS)), np.zeros((n * t, HISTORY3_COLUMNS)),
                       np.tile(tube_elems[:, 0], n).astype(np.int64), np.full(n * t, 0.5),
-                      np.full(n * t, -1.0), np.zeros(n + t))
+                      np.full(n * t, -1.0), np.zeros(n + t), np.zeros(CAP_ENTRIES))
 
 
 def dem3d_histories(n_fast: int, n_slow: int, bead_count: int,
@@ -229,4 +239,5 @@ def dem3d_histories(n_fast: int, n_slow: int, bead_count: int,
                           np.zeros((n_slow, N_STRAIN3)),
                           np.ascontiguousarray(monitor_dof, dtype=np.int64),
                           np.ascontiguousarray(monitor_weight, dtype=float),
-                          np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES))
+                          np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES),
+                          np.zeros(n_fast))

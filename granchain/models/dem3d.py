@@ -34,6 +34,8 @@ from granchain.core.status import STATUS_OK
 from granchain.core.structs3d import (
     ENERGY3_BEAD_ROTATION,
     ENERGY3_BEAD_TRANSLATION,
+    ENERGY3_CAP_KINETIC,
+    ENERGY3_CAP_SPRING,
     ENERGY3_DISSIPATED_NORMAL,
     ENERGY3_DISSIPATED_RAYLEIGH,
     ENERGY3_DISSIPATED_SLIDING,
@@ -153,14 +155,19 @@ def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,
     every, slow_every = p.strides["t"], p.strides["t_guide"]
     interval = p.dt * every
     gravity = e[:, ENERGY3_GRAVITY]
+    kinetic = e[:, [ENERGY3_BEAD_TRANSLATION, ENERGY3_BEAD_ROTATION, ENERGY3_STRIKER,
+                    ENERGY3_TUBE_KINETIC]].sum(axis=1)
+    contact = e[:, ENERGY3_HERTZ] + e[:, ENERGY3_SPRING]
+    if scene.sensor_spring:  # the cap's kinetic energy and its spring's, as dem-fe books them
+        kinetic += e[:, ENERGY3_CAP_KINETIC]
+        contact += e[:, ENERGY3_CAP_SPRING]
     output = {
         "contact_force": out.contact_force[:kf],
         "guide_deflection": out.deflection[:ks, MONITOR3_IN_PLANE].copy(),
         "guide_deflection_out_of_plane": out.deflection[:ks, MONITOR3_OUT_OF_PLANE].copy(),
         "bead_out_of_plane": out.bead_out_of_plane[:ks],
-        "energy_kinetic": e[:, [ENERGY3_BEAD_TRANSLATION, ENERGY3_BEAD_ROTATION,
-                                ENERGY3_STRIKER, ENERGY3_TUBE_KINETIC]].sum(axis=1),
-        "energy_contact": e[:, ENERGY3_HERTZ] + e[:, ENERGY3_SPRING],
+        "energy_kinetic": kinetic,
+        "energy_contact": contact,
         "energy_guide_strain": e[:, ENERGY3_TUBE_STRAIN].copy(),
         "energy_gravity": gravity - gravity[0],
         "energy_dissipated_normal": e[:, ENERGY3_DISSIPATED_NORMAL].copy(),
@@ -173,6 +180,7 @@ def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,
         "energy_guide_bending_out_of_plane": strain[:, STRAIN3_BENDING_OUT_OF_PLANE].copy(),
         "extrema": out.extrema,
         "max_overlap": out.max_overlap,
+        "sensor_signal": out.sensor_signal[:kf],
     }
     times = {"t": np.arange(kf) * interval,
              "t_guide": np.arange(ks) * interval * (slow_every // every)}

@@ -39,8 +39,6 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
     refuse(g.top_slide_force is not None, "guides.top_slide_force", "null", g.top_slide_force)
     refuse(g.material.viscoelastic, "guides.material", "an elastic material", g.material.name)
     refuse(g.mass_matrix != "lumped", "guides.mass_matrix", "lumped", g.mass_matrix)
-    refuse(scene.sensor_spring, "sensor.stiffness", "null (a fixed sensor face)",
-           scene.sensor_stiffness)
     refuse(scene.free_end, "far_end", "wall", scene.far_end)
     refuse(scene.striker.shape != "flat", "striker.shape", "flat", scene.striker.shape)
     refuse(scene.striker.precompression > 0.0, "striker.precompression", "0",

@@ -17,8 +17,10 @@ reduction docs/model.md section 15.8 tests against dem-fe).
 holder's, by models.settle's Newton continuation (``settle_fire``: the same by FIRE, a
 check; docs/model.md 15.9).
 
-What the 3-D holder does not model yet (plates and slider, other normal laws, viscoelastic
-tubes, consistent mass, the sensor cap, probes, state sampling) is refused by
+The sensor cap on its spring (sensor.stiffness, sensor.cap_mass; core/sensor.py) is the
+model's; ``settle`` puts it under the chain's weight as dem-fe does (models.settle's
+``sensor_cap_rounds``). What the 3-D holder does not model yet (plates and slider, other
+normal laws, viscoelastic tubes, consistent mass, probes, state sampling) is refused by
 models.dem3d_scope's list, at config load and again here.
 """
 
@@ -66,6 +68,7 @@ from granchain.models.settle import (
     fd_plan,
     levenberg_scale,
     load_continuation,
+    sensor_cap_rounds,
     static_accept,
 )
 from granchain.roles import CONTACT_ROLES
@@ -178,6 +181,9 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
         tube_elems=assembled.tube_elems, tube_radius=np.full(t, g.radius),
         mass_diagonal=assembled.mass_diagonal, inverse_mass=assembled.inverse_mass,
         rayleigh=rayleigh, longest_element=assembled.longest_element)
+    if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
+        model = model._replace(sensor_stiffness=float(scene.sensor_stiffness),
+                               sensor_cap_mass=float(scene.sensor_cap_mass))
     return Dem3dSetup(holder=holder, tubes=tubes, assembled=assembled, model=model,
                       tube_lambda=lam)
 
@@ -300,12 +306,13 @@ class _Static3d:
         return levenberg_scale(hess, self.scale != 1.0)
 
     def overlaps(self, z: np.ndarray) -> np.ndarray:
-        """Bead-bead overlaps (m; negative: open) and the last bead's on the sensor."""
+        """Bead-bead overlaps (m; negative: open) and the last bead's on the sensor (its
+        face at the cap's displacement)."""
         p = z[:3 * self.n].reshape(self.n, 3)
         radius = self.s.model.beads[:, 2]
         return np.append((radius[:-1] + radius[1:]) - np.linalg.norm(np.diff(p, axis=0),
                                                                       axis=1),
-                         radius[-1] - p[-1, 1])
+                         radius[-1] - (p[-1, 1] - self.x.sensor_cap[0]))
 
     def gap(self, z: np.ndarray) -> float:
         return float(-self.overlaps(z)[:-1].min(initial=np.inf))
@@ -336,13 +343,16 @@ class _Static3d:
 
 def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState) -> dict:
     """``state`` moved to the static equilibrium under gravity by models.settle's Newton
-    continuation (frictionless, the striker away), in place; then the striker's face on the
-    top bead at the impact speed. Returns diagnostics; raises ValueError where the load path
-    ends or the residual stays above models.settle's acceptance."""
+    continuation (frictionless, the striker away), in place, on a fixed sensor face; with the
+    sensor cap, then the cap compressed by the chain's weight and the chain in equilibrium
+    on it (models.settle.sensor_cap_rounds, dem-fe's fixed point); then the striker's face
+    on the top bead at the impact speed. Returns diagnostics; raises ValueError where the
+    load path ends or the residual stays above models.settle's acceptance."""
     if scene.gravity_along <= 0.0:
         raise ValueError("dem3d settle: expected gravity along the chain")
     state.vel[:] = state.spin[:] = state.tube_vel[:] = 0.0
     state.tan_pairs[:] = state.tan_tubes[:] = 0.0
+    state.sensor_cap[:] = 0.0
     p = _Static3d(scene, s, state)
     placed = p.z()
     hertz = s.model.pairs[:, LAW3_HERTZ]
@@ -362,9 +372,12 @@ def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState) -> dict:
         raise ValueError(f"dem3d settle: no static equilibrium found (residual {res:.3g} "
                          f"bead weights after {iterations} Newton iterations)")
     p.force(z)  # the state at the solution, not perturbed
-    _strike(scene, s, state)
-    return {"settle_residual": res, "settle_iterations": iterations,
+    diag = {"settle_residual": res, "settle_iterations": iterations,
             "settle_load_steps": steps, "settle_evaluations": p.evaluations}
+    if scene.sensor_spring:  # raises models.base.SimulationError where Newton fails there
+        diag.update(sensor_cap_rounds(scene, p, state.sensor_cap))
+    _strike(scene, s, state)
+    return diag
 
 
 __all__ = ["Dem3dSetup", "holder_setup", "placed_state", "settle", "settle_fire",

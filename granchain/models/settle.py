@@ -58,8 +58,8 @@ from granchain.geometry import (
 from granchain.models.base import SimulationError
 from granchain.scene import Scene
 
-__all__ = ["settle", "settle_sensor_cap", "settle_cache_clear", "static_accept",
-           "STATIC_ACCEPT", "RAMP_STEPS"]
+__all__ = ["settle", "settle_sensor_cap", "sensor_cap_rounds", "settle_cache_clear",
+           "static_accept", "STATIC_ACCEPT", "RAMP_STEPS"]
 
 
 class SettleSetup(Protocol):
@@ -764,7 +764,15 @@ def settle_sensor_cap(scene: Scene, s: SettleSetup, x: Dem2dState,
     ``laws`` / ``guide_laws`` as ``settle`` takes them). Returns diagnostics."""
     flags = s.model.flags.copy()
     flags[FLAG_FRICTION] = 0
-    p = _Static(scene, s, x, flags, laws, guide_laws)
+    return sensor_cap_rounds(scene, _Static(scene, s, x, flags, laws, guide_laws),
+                             x.sensor_cap)
+
+
+def sensor_cap_rounds(scene: Scene, p, cap: np.ndarray) -> dict:
+    """``settle_sensor_cap``'s fixed point on the static problem ``p`` (a 2-D ``_Static`` or
+    models.dem3d_setup's 3-D one: its state's face is at ``cap``'s displacement, its last
+    pair contact the sensor's): ``cap`` (structs.CAP_*) compressed by the static force on
+    it, the chain in equilibrium on the face there, the cap at rest. Returns diagnostics."""
     z = p.z()
     tol = STATIC_TOLERANCE * p.weight
     accept = static_accept(p.n) * p.weight
@@ -775,8 +783,8 @@ def settle_sensor_cap(scene: Scene, s: SettleSetup, x: Dem2dState,
         rounds += 1
         p.force(z)
         w = -float(p.work.normal_force[-1]) / scene.sensor_stiffness
-        moved = abs(w - x.sensor_cap[CAP_DISPLACEMENT])
-        x.sensor_cap[CAP_DISPLACEMENT] = w
+        moved = abs(w - cap[CAP_DISPLACEMENT])
+        cap[CAP_DISPLACEMENT] = w
         if moved <= SENSOR_CAP_TOLERANCE * abs(w):
             break
         z, res, status, _ = _newton(p, z, tol, accept, RAMP_ITERATIONS * RAMP_FIRST,
@@ -786,8 +794,8 @@ def settle_sensor_cap(scene: Scene, s: SettleSetup, x: Dem2dState,
                                   f"(Newton {status}, residual {res / p.weight:.3g} bead "
                                   "weights)")
     p.force(z)  # the state (and the contact search state) at the solution
-    x.sensor_cap[CAP_VELOCITY] = 0.0
-    return {"settle_sensor_cap_m": float(x.sensor_cap[CAP_DISPLACEMENT]),
+    cap[CAP_VELOCITY] = 0.0
+    return {"settle_sensor_cap_m": float(cap[CAP_DISPLACEMENT]),
             "settle_sensor_cap_rounds": rounds,
             "settle_sensor_cap_residual": float(res / p.weight)}
 
