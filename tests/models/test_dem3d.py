@@ -1,7 +1,7 @@
 """The dem3d-fe level (models/dem3d.py; docs/model.md section 15.11; issue 26 items 1-4): its
 choice by auto, its refusals at config load, its reduction to dem-fe, the symmetric scene,
-the interference, the imperfection and the strain energy by mechanism. The contract every
-level keeps (energy, equilibrium, failures) is tests/models/test_contract.py's."""
+the interference, the imperfection, the strain energy by mechanism and the sensor cap. The
+contract every level keeps (energy, equilibrium, failures) is tests/models/test_contract.py's."""
 
 from __future__ import annotations
 
@@ -12,11 +12,12 @@ import pytest
 
 from granchain import quantities
 from granchain.assembly import assemble
+from granchain.histories import declared
 from granchain.models.base import simulate
 from granchain.models.dem3d_setup import tube_lambda
 from granchain.scene import level_for
 from granchain.schema import ConfigError
-from tests.scenes import REDUCED_OFFSET, make_scene, reduced_scene
+from tests.scenes import CONSERVATIVE, REDUCED_OFFSET, make_scene, reduced_scene
 
 HOLDER = {"guides.tubes_per_side": 2, "guides.tube_angle": "45 deg"}
 FRICTIONLESS = {"contact__friction__steel_steel": 0.0, "contact__friction__steel_guide": 0.0}
@@ -180,3 +181,85 @@ def test_the_bead_tube_diagnostics_are_one_tubes_own_contact():
     projected = contact_kinds(flat)[3]
     assert projected.approach == pytest.approx(np.cos(np.radians(45.0)), rel=1e-12)
     assert projected.radius == pytest.approx(0.656 * flat.beads.radius, rel=1e-12)
+
+
+# --- the sensor cap on its spring (docs/model.md sections 2.6 and 15.11) ---------------------
+
+CAP = {"sensor__stiffness": "1 kN/um", "sensor__cap_mass": "5.2 g"}  # PCB 208C class
+
+
+@functools.cache
+def _straight_pair(settle: bool) -> tuple:
+    """dem3d-fe (four rigid tubes, free out of the plane) and chain1d on the same straight
+    reduced chain with the cap, at the same dt (their auto dt differ)."""
+    keys = {**CAP, "solver__dt": "50 ns", "solver__settle": settle}
+    solid = reduced_scene("dem3d-fe", offset=0.0, guides__rigid=True, **keys)
+    line = reduced_scene("chain1d", **keys)
+    return solid, simulate(solid), simulate(line)
+
+
+@pytest.mark.parametrize(("settle", "bound"), [(False, 1e-11), (True, 3e-10)])
+def test_a_straight_chain_on_the_cap_in_rigid_tubes_is_chain1d(settle, bound):
+    """issue 26 item 4: a straight chain in four rigid tubes on the sensor cap at dem3d-fe is
+    chain1d with the same cap on the same scene: sensor_force and sensor_signal to ``bound``
+    of their peaks at the same dt. Unsettled (gravity on, the chain placed touching):
+    round-off only (measured 2e-12). Settled: the two settles' difference (chain1d's closed
+    form, the 3-D Newton to the residual dem-fe's reaches, 1.5e-8 bead weights on the cap;
+    measured 1.2e-10). The cap starts compressed by the chain's weight, w0 = -F0 / k_s."""
+    scene, solid, line = _straight_pair(settle)
+    assert (solid.model, line.model) == ("dem3d-fe", "chain1d") and solid.dt == line.dt
+    for name in ("sensor_force", "sensor_signal"):
+        f, g = solid.histories[name], line.histories[name]
+        assert f.shape == g.shape
+        assert np.abs(f - g).max() <= bound * g.max(), name
+    h = solid.histories
+    assert h["sensor_signal"].max() > 100 * abs(h["sensor_signal"][0])  # the wave reached it
+    if settle:
+        weight = assemble(scene).mass[1:].sum() * scene.gravity_along
+        assert h["sensor_force"][0] == pytest.approx(weight, rel=1e-8)
+        assert solid.meta["settle_sensor_cap_m"] == pytest.approx(
+            -h["sensor_force"][0] / scene.sensor_stiffness, rel=1e-9)
+        assert h["sensor_signal"][0] == pytest.approx(h["sensor_force"][0], rel=1e-9)
+
+
+@pytest.mark.parametrize(("overrides", "bound"), [({}, 2e-5), (CONSERVATIVE, 1e-6)])
+def test_the_energy_account_closes_with_the_cap(overrides, bound):
+    """issue 26 item 4: the curved chain in four free tubes on the cap (damping, friction,
+    gravity and the settle on; and conservative): the cap's kinetic and spring energy are in
+    energy_kinetic and energy_contact, and the account closes within the contract's bound
+    (tests/models/test_contract.py, 2e-5 of the impact energy; measured 5.6e-7) and within
+    Verlet's accuracy for the conservative run (as tests/test_sensor.py's 2-D levels)."""
+    keys = {**CAP, **{k.replace(".", "__"): v for k, v in overrides.items()}}
+    scene = reduced_scene("dem3d-fe", **keys)
+    run = simulate(scene)
+    h = run.histories
+    terms = [v for k, v in h.items() if declared(k).energy]
+    account = np.sum(terms, axis=0)
+    e_in = run.meta["impact_energy_J"]
+    assert np.abs(account - account[0]).max() <= bound * e_in
+    np.testing.assert_allclose(h["energy_error"], account - account[0], rtol=0,
+                               atol=1e-12 * e_in)
+    assert h["sensor_signal"].shape == h["sensor_force"].shape
+    assert h["sensor_signal"].max() > 0.5 * h["sensor_force"].max()  # the cap was driven
+
+
+def test_a_cap_that_does_not_move_changes_no_float():
+    """issue 26 item 4: with the cap on but nothing pushing it (gravity off, no settle: the
+    chain placed touching at zero overlap), its w stays exactly 0 until the wave's first
+    nonzero sensor force, and every history row before that is the fixed face's (same dt)
+    bit for bit; without the cap no sensor_signal is written. (The fixed-face runs are the
+    kernel's of before the cap bit for bit: 74 histories of three reduced scenes compared
+    with 84c99af, docs/reliability.md.)"""
+    keys = {"gravity": 0.0, "solver__settle": False, "striker__impact_velocity": 0.443,
+            "solver__dt": "50 ns"}  # the cap lowers the auto dt
+    fixed = simulate(reduced_scene("dem3d-fe", **keys))
+    on = simulate(reduced_scene("dem3d-fe", **CAP, **keys))
+    assert "sensor_signal" not in fixed.histories
+    f = fixed.histories["sensor_force"]
+    first = int(np.flatnonzero(f > 0.0)[0])
+    assert first > 10
+    assert np.all(on.histories["sensor_signal"][:first] == 0.0)
+    for name, values in fixed.histories.items():
+        if fixed.time_bases.get(name) == "t":
+            assert np.array_equal(on.histories[name][:first], values[:first]), name
+    assert not np.array_equal(on.histories["sensor_force"], f)  # ... and then it moves
