@@ -263,3 +263,17 @@ def test_a_cap_that_does_not_move_changes_no_float():
         if fixed.time_bases.get(name) == "t":
             assert np.array_equal(on.histories[name][:first], values[:first]), name
     assert not np.array_equal(on.histories["sensor_force"], f)  # ... and then it moves
+
+
+def test_the_transducer_signal_feeds_the_derived_values_on_dem3d_fe():
+    """issue 26 item 4: analysis.signal: transducer is accepted at dem3d-fe with the cap and
+    analyses its sensor_signal (as on the other levels, tests/test_sensor.py): the peak is
+    the signal's samples', the preload the settled cap's k_s (-w0)."""
+    scene = reduced_scene("dem3d-fe", **CAP, analysis__signal="transducer")
+    run = simulate(scene)
+    h = run.histories
+    got = quantities.derive(h, quantities.AnalysisInputs.of_scene(scene), run.model)
+    assert got["peak_force_N"] == float(h["sensor_signal"].max())
+    assert got["preload_N"] == pytest.approx(h["sensor_signal"][0], rel=1e-12)
+    assert got["preload_N"] == pytest.approx(
+        -scene.sensor_stiffness * run.meta["settle_sensor_cap_m"], rel=1e-12)
