@@ -34,6 +34,10 @@ PARTS = ("energy_guide_axial", "energy_guide_torsion", "energy_guide_bending_in_
     ({"guides.rigid": True, "guides.out_of_plane": "free"}, 40.5e-3, "dem3d-fe"),
     ({}, 0.0, "chain1d"),
     ({"guides.out_of_plane": "free"}, 0.0, "dem3d-fe"),
+    # issue 26 item 4: the sensor cap leaves the choice as it was, and runs at dem3d-fe
+    ({"sensor.stiffness": "1 kN/um", "sensor.cap_mass": "5.2 g"}, 40.5e-3, "dem-fe"),
+    ({"sensor.stiffness": "1 kN/um", "sensor.cap_mass": "5.2 g",
+      "guides.out_of_plane": "free"}, 40.5e-3, "dem3d-fe"),
 ])
 def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, offset, level):
     """issue 26 item 3: auto takes the 3-D holder only for a scene that needs it (tubes free
