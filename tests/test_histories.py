@@ -45,6 +45,9 @@ CASES = {
     "dem-fe": ("dem-fe", {}),
     "dem-fe+sensor": ("dem-fe", SENSOR),
     "dem-fe+all": ("dem-fe", {**SENSOR, **VISCO, **SLIDER}),
+    # issue 26 item 4: the sensor cap on the 3-D holder
+    "dem3d-fe": ("dem3d-fe", {}),
+    "dem3d-fe+sensor": ("dem3d-fe", SENSOR),
 }
 
 
@@ -98,12 +101,12 @@ def test_output_size_estimate_is_the_bytes_written(stored, case):
 
 def test_optional_histories_follow_their_conditions(stored):
     """issue 23 item 4: sensor_signal only with the sensor cap, step_max_deflection only on
-    dem-fe's integrated guides, the viscoelastic and top-slider dissipations only where the
-    guides have them."""
+    dem-fe's and dem3d-fe's integrated guides, the viscoelastic and top-slider dissipations
+    only where the guides have them."""
     names = {case: set(datasets) for case, (_s, _r, datasets) in stored.items()}
     for case in CASES:
         assert ("sensor_signal" in names[case]) == ("sensor" in case or "all" in case)
-        assert ("step_max_deflection" in names[case]) == case.startswith("dem-fe")
+        assert ("step_max_deflection" in names[case]) == case.startswith(("dem-fe", "dem3d-fe"))
         for slow in ("energy_dissipated_viscoelastic", "energy_dissipated_top_slider"):
             assert (slow in names[case]) == (case == "dem-fe+all")
     slow = {n for n, (_b, _u, base) in stored["dem-fe+all"][2].items() if base == "t_guide"}
