@@ -215,7 +215,8 @@ def assemble_tubes(tubes: list, rigid: list[bool]) -> Dem3dTubes:
 def dem3d_state(pos: np.ndarray, vel: np.ndarray, spin: np.ndarray, striker: np.ndarray,
                 n_dof: int, tube_elems: np.ndarray) -> Dem3dState:
     """A state with the tubes at rest in their reference, no tangential history, each
-    bead-tube search starting on the tube's first element."""
+    bead-tube search starting on the tube's first element, the sensor cap (if any) at rest
+    unloaded (w = 0)."""
     n = pos.shape[0]
     t = tube_elems.shape[0]
     return Dem3dState(np.array(pos, float), np.array(vel, float), np.array(spin, float),

@@ -2,10 +2,11 @@
 
 scene -> models.dem3d_setup (the assembly's laws, geometry3d's tubes as core.beam3d 3-D
 beams, each bead-tube contact one tube's elliptical Hertz law) -> settle (models.dem3d_setup:
-the Newton continuation of models.settle on the 3-D static problem) -> the out-of-plane
-imperfection (beads.out_of_plane) added to the settled chain -> core.dem3d's velocity Verlet
--> RunResult, with the histories the 2-D levels store (granchain.histories, kernel DEM3D)
-and the 3-D ones: the deflection out of the plane, each bead's z, the tubes' strain energy
+the Newton continuation of models.settle on the 3-D static problem; the sensor cap, if any,
+under the chain's weight) -> the out-of-plane imperfection (beads.out_of_plane) added to the
+settled chain -> core.dem3d's velocity Verlet -> RunResult, with the histories the 2-D
+levels store (granchain.histories, kernel DEM3D; sensor_signal with the cap) and the 3-D
+ones: the deflection out of the plane, each bead's z, the tubes' strain energy
 by mechanism.
 
 The numerics are dem-fe's (models.dem_plan: the dt rule, t_end: auto, the samples and the

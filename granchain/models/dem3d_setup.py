@@ -39,6 +39,7 @@ from granchain.core.beam3d import direction_cosines as frame_of
 from granchain.core.dem3d import dem3d_energy, dem3d_forces, dem3d_work
 from granchain.core.dem3d_settle import SETTLE_OK, relax_dem3d
 from granchain.core.elliptic_hertz import equivalent_radius, sphere_on_tube_curvatures
+from granchain.core.structs import CAP_DISPLACEMENT
 from granchain.core.structs3d import (
     ENERGY3_ENTRIES,
     ENERGY3_GRAVITY,
@@ -312,7 +313,7 @@ class _Static3d:
         radius = self.s.model.beads[:, 2]
         return np.append((radius[:-1] + radius[1:]) - np.linalg.norm(np.diff(p, axis=0),
                                                                       axis=1),
-                         radius[-1] - (p[-1, 1] - self.x.sensor_cap[0]))
+                         radius[-1] - (p[-1, 1] - self.x.sensor_cap[CAP_DISPLACEMENT]))
 
     def gap(self, z: np.ndarray) -> float:
         return float(-self.overlaps(z)[:-1].min(initial=np.inf))
