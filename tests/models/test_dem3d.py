@@ -70,6 +70,14 @@ def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, of
     ({**HOLDER, "guides.out_of_plane": "free", "contact.normal_law": "thornton"},
      "contact.normal_law: expected hertz on dem3d-fe (thornton runs on chain1d and dem2d and "
      "dem-fe only; offsets[0] is 40.5 mm), got 'thornton'"),
+    # issue 26 item 4: the sensor cap runs at dem3d-fe; the config's sensor checks hold there
+    ({**HOLDER, "guides.out_of_plane": "free", "sensor.stiffness": "1 kN/um"},
+     "sensor.stiffness: expected sensor.cap_mass as well (the transducer is a cap of mass "
+     "sensor.cap_mass on a spring sensor.stiffness), or neither, got '1 kN/um'"),
+    ({**HOLDER, "guides.out_of_plane": "free", "sensor.stiffness": "1 kN/um",
+      "sensor.cap_mass": "5.2 g", "far_end": "free"},
+     "sensor.stiffness: expected null with far_end: free (a free end has no sensor face to "
+     "carry a cap), got '1 kN/um'"),
 ])
 def test_what_dem3d_fe_does_not_model_is_refused_at_load_in_one_line(overrides, message):
     """issue 26 items 2-3: one line naming the key, what was expected and what was given."""
