@@ -1611,8 +1611,8 @@ def _check_laws(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
             level = registry.level_named(scene.solver.model, delta == 0, scene.guides.rigid,
                                          leaves_plane(scene))
             kernel = histories.kernel_of(level)
-            if role == "steel_guide" and kernel == histories.DEM2D and (
-                    kernel not in law.guide_kernels):
+            if role == "steel_guide" and kernel != histories.CHAIN1D and (
+                    kernel not in law.guide_kernels):  # chain1d has no guide contacts
                 raise res.fail("contact.normal_law", f"hertz for steel_guide on {level.name} "
                                f"(its bead-guide contacts run Hertz only; offsets[{i}] is "
                                f"{delta * 1e3:g} mm)", law.name)

@@ -236,7 +236,8 @@ HERTZ_LAW = NormalLaw("hertz", HERTZ,
 THORNTON_LAW = ThorntonLaw(
     "thornton", THORNTON,
     # DOPRI5 carries the law state outside the ODE vector (dopri5_state: STAGE_COPY)
-    {"chain1d": frozenset({"verlet", "dopri5"}), "dem2d": frozenset({"verlet", "dopri5"})},
+    {"chain1d": frozenset({"verlet", "dopri5"}), "dem2d": frozenset({"verlet", "dopri5"}),
+     "dem3d": frozenset({"verlet"})},
     guide_kernels=frozenset({"dem2d"}),
     state_columns=("max_overlap", "peak_force", "plastic_overlap", "unloading_span"),
     needs_yield_pressure=True,

@@ -34,6 +34,7 @@ import numpy as np
 from numba import njit
 
 from granchain.core.contact import hertz_normal
+from granchain.core.normal_law import law_normal
 
 __all__ = ["H3_SPRING", "H3_XI", "H3_STIFFNESS", "HISTORY3_COLUMNS", "turn_into_plane",
            "pair_contact3d", "sphere_sphere3d", "sphere_face3d", "spring_energy3d",
@@ -232,12 +233,15 @@ _ZERO3 = (0.0, 0.0, 0.0)
 def sphere_sphere3d(x_i: Vec3, x_j: Vec3, v_i: Vec3, v_j: Vec3, w_i: Vec3, w_j: Vec3,
                     v_ih: Vec3, v_jh: Vec3, w_ih: Vec3, w_jh: Vec3, r_i: float, r_j: float,
                     a_coef: float, gamma_n: float, k_t: float, gamma_t: float, mu: float,
-                    friction: bool, incremental: bool, dt: float, hist: np.ndarray):
+                    friction: bool, incremental: bool, dt: float, hist: np.ndarray,
+                    laws=None, c=0):
     """Sphere i on sphere j (centres ``x``, velocities ``v``, spins ``w`` at the velocities the
     forces see; ``v_ih`` ... at those that advance the spring): the geometry, Hertz-Tsuji's
     normal force (core.contact.hertz_normal, as core.dem2d's all-Hertz kernel) and
     ``pair_contact3d``. Returns (delta, f_n, then ``pair_contact3d``'s eight results); an
-    open pair (delta <= 0) clears ``hist`` and returns zeros."""
+    open pair (delta <= 0) clears ``hist`` and returns zeros. ``laws`` (structs.Chain1dLaws):
+    the normal force is contact ``c``'s law's (core.normal_law.law_normal, its state
+    advanced) instead of Hertz's from ``a_coef``, ``gamma_n``; None compiles Hertz alone."""
     d_vec = _minus(x_i, x_j)
     d = math.sqrt(_dot(d_vec, d_vec))
     delta = (r_i + r_j) - d
@@ -247,7 +251,10 @@ def sphere_sphere3d(x_i: Vec3, x_j: Vec3, v_i: Vec3, v_j: Vec3, w_i: Vec3, w_j: 
     n = _scaled(1.0 / d, d_vec)
     dv = _minus(v_i, v_j)
     ddot = -_dot(dv, n)
-    fn, fel = hertz_normal(delta, ddot, a_coef, gamma_n)
+    if laws is None:
+        fn, fel = hertz_normal(delta, ddot, a_coef, gamma_n)
+    else:
+        fn, fel = law_normal(laws, c, delta, ddot)
     w = _plus(_scaled(r_i, w_i), _scaled(r_j, w_j))
     w_h = _plus(_scaled(r_i, w_ih), _scaled(r_j, w_jh))
     return (delta, fn) + pair_contact3d(
@@ -260,18 +267,22 @@ def sphere_face3d(x_i: Vec3, v_i: Vec3, w_i: Vec3, v_ih: Vec3, w_ih: Vec3, r_i: 
                   face_point: Vec3, face_normal: Vec3, face_velocity: Vec3,
                   face_velocity_h: Vec3, a_coef: float, gamma_n: float, k_t: float,
                   gamma_t: float, mu: float, friction: bool, incremental: bool, dt: float,
-                  hist: np.ndarray):
+                  hist: np.ndarray, laws=None, c=0):
     """Sphere i on a flat face (the striker's or the sensor's): a point of the face, its unit
     normal towards the sphere, its (translational, spin-free) velocity at the forces' and at
     the spring's velocities. As ``sphere_sphere3d`` with R_j = 0 (the torque on the face is
-    0: a flat face takes no moment from its own contact point's lever)."""
+    0: a flat face takes no moment from its own contact point's lever); ``laws``, ``c`` as
+    there."""
     delta = r_i - _dot(_minus(x_i, face_point), face_normal)
     if delta <= 0.0:
         clear_history3d(hist)
         return delta, 0.0, _ZERO3, _ZERO3, _ZERO3, _ZERO3, 0.0, 0.0, 0.0, 0.0
     dv = _minus(v_i, face_velocity)
     ddot = -_dot(dv, face_normal)
-    fn, fel = hertz_normal(delta, ddot, a_coef, gamma_n)
+    if laws is None:
+        fn, fel = hertz_normal(delta, ddot, a_coef, gamma_n)
+    else:
+        fn, fel = law_normal(laws, c, delta, ddot)
     return (delta, fn) + pair_contact3d(
         delta, ddot, fn, fel, face_normal, dv, _scaled(r_i, w_i),
         _minus(v_ih, face_velocity_h), _scaled(r_i, w_ih), dt, r_i, 0.0, k_t, gamma_t, mu,

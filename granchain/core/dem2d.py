@@ -67,7 +67,7 @@ from granchain.core.guide_contact import (
     curve_velocity,
     spread_point_load,
 )
-from granchain.core.normal_law import LAW_STATE, STATE_MAX_OVERLAP, normal_force, plastic_total
+from granchain.core.normal_law import LAW_STATE, law_normal, normal_force, plastic_total
 from granchain.core.prony import prony_energy, prony_forces
 from granchain.core.sensor import cap_energies, cap_signal
 from granchain.core.status import STATUS_OK, energy_guard
@@ -168,15 +168,6 @@ def _closing_rate(rvx, rvy, nx, ny):
     """The overlap's rate d' of a contact with unit normal (nx, ny) from j to i and relative
     velocity (rvx, rvy) = v_i - v_j."""
     return -(rvx * nx + rvy * ny)
-
-
-@njit(cache=True, inline="always")
-def _law_normal(laws, c, delta, ddot):
-    """(applied, elastic) normal force of pair contact c by its law (core/normal_law.py),
-    its state advanced (the largest overlap kept for every law, as chain1d keeps it)."""
-    fn, fel, _k, _e = normal_force(laws.law[c], laws.params[c], laws.state[c], delta, ddot)
-    laws.state[c, STATE_MAX_OVERLAP] = max(laws.state[c, STATE_MAX_OVERLAP], delta)
-    return fn, fel
 
 
 @njit(cache=True, inline="always")
@@ -372,7 +363,7 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
         if laws is None:
             fn, fel = hertz_normal(delta, ddot, cc[0, PAIR_HERTZ], cc[0, PAIR_TSUJI])
         else:
-            fn, fel = _law_normal(laws, 0, delta, ddot)
+            fn, fel = law_normal(laws, 0, delta, ddot)
         fn, _fx, fy, ft = _pair_contact(
             0, delta, ddot, fn, fel, 0.0, -1.0, vel[0, 0], closing, r0 * omg[0], vel_h[0, 0],
             0.0, r0 * omg_h[0], dt, r0, cc[0, PAIR_MINDLIN], cc[0, PAIR_TANGENTIAL_DAMPING],
@@ -412,7 +403,7 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
             if laws is None:
                 fn, fel = hertz_normal(delta, ddot, cc[c, PAIR_HERTZ], cc[c, PAIR_TSUJI])
             else:
-                fn, fel = _law_normal(laws, c, delta, ddot)
+                fn, fel = law_normal(laws, c, delta, ddot)
             fn, fx, fy, ft = _pair_contact(
                 i, delta, ddot, fn, fel, nx, ny, rvx, rvy,
                 spin, vel_h[i, 0] - vel_h[j, 0], vel_h[i, 1] - vel_h[j, 1],
@@ -443,7 +434,7 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
         if laws is None:
             fn, fel = hertz_normal(delta, ddot, a_coef, gamma_n)
         else:
-            fn, fel = _law_normal(laws, nb, delta, ddot)
+            fn, fel = law_normal(laws, nb, delta, ddot)
         fn, _fx, _fy, ft = _pair_contact(
             i, delta, ddot, fn, fel, 0.0, 1.0, vel[i, 0], rvy, rn * omg[i],
             vel_h[i, 0], vel_h[i, 1], rn * omg_h[i], dt, rn, k_t, gamma_t, mu,
@@ -524,7 +515,7 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
             if guide_laws is None:
                 fn, fel = hertz_normal(delta, ddot, gp[i, GUIDE_HERTZ], gp[i, GUIDE_TSUJI])
             else:
-                fn, fel = _law_normal(guide_laws, k, delta, ddot)
+                fn, fel = law_normal(guide_laws, k, delta, ddot)
             _fn, fx, fy, ft = _pair_contact(
                 i, delta, ddot, fn, fel, nx, ny, rvx, rvy,
                 bead_lever * omg[i] + guide_lever * rate, vel_h[i, 0] - hvx, vel_h[i, 1] - hvy,

@@ -35,6 +35,7 @@ from granchain.core.contact3d import (
     spring_energy3d,
 )
 from granchain.core.extrema import parabolic_peak
+from granchain.core.normal_law import plastic_total, stored_energy
 from granchain.core.status import STATUS_OK, energy_guard
 from granchain.core.structs import (
     EXTREMA_ENTRIES,
@@ -125,7 +126,7 @@ def _book(pw, normal_power, damp_power, sliding, stiffness):
 
 @njit(cache=True)
 def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, striker_vh, u,
-                 tube_vel, tube_vel_h, state, dt, work):
+                 tube_vel, tube_vel_h, state, dt, work, laws=None):
     """All forces at positions ``pos``, striker face height ``striker_y`` and tube DOF ``u``,
     with the velocities the forces see (``vel``, ``spin``, ``striker_v``, ``tube_vel``: a
     Verlet step's predicted end-of-step ones) and those that advance the Mindlin springs
@@ -135,7 +136,9 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
     Writes ``work`` (structs3d.Dem3dWork): bead forces (gravity along -y included) and
     torques, the tubes' nodal loads (contact reactions - K u - Rayleigh), the pair contacts'
     normal forces, every contact's overlap, the powers (POWER3_*, LOSS3_*). Returns the
-    vertical force on the striker (its weight included)."""
+    vertical force on the striker (its weight included). ``laws`` (structs.Chain1dLaws,
+    contacts 0..N): the pair contacts' normal laws, their states advanced; None (all Hertz)
+    compiles the Hertz calls alone, the kernel before the laws."""
     beads = model.beads
     cc = model.pairs
     tp = model.tube_pairs
@@ -179,7 +182,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
         (0.0, striker_y, 0.0), (0.0, -1.0, 0.0), (0.0, striker_v, 0.0),
         (0.0, striker_vh, 0.0), cc[0, LAW3_HERTZ], cc[0, LAW3_TSUJI], cc[0, LAW3_MINDLIN],
         cc[0, LAW3_TANGENTIAL_DAMPING], cc[0, LAW3_FRICTION], friction, incremental, dt,
-        tan_p[0])
+        tan_p[0], laws, 0)
     pair_delta[0] = delta
     fn_out[0] = fn
     _add_row(fb, 0, force)
@@ -194,7 +197,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
             _row(spin, c), _row(vel_h, i), _row(vel_h, c), _row(spin_h, i), _row(spin_h, c),
             beads[i, BEAD3_RADIUS], beads[c, BEAD3_RADIUS], cc[c, LAW3_HERTZ],
             cc[c, LAW3_TSUJI], cc[c, LAW3_MINDLIN], cc[c, LAW3_TANGENTIAL_DAMPING],
-            cc[c, LAW3_FRICTION], friction, incremental, dt, tan_p[c])
+            cc[c, LAW3_FRICTION], friction, incremental, dt, tan_p[c], laws, c)
         pair_delta[c] = delta
         fn_out[c] = fn
         _add_row(fb, i, force)
@@ -209,7 +212,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
         beads[i, BEAD3_RADIUS], (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.0),
         (0.0, 0.0, 0.0), cc[nb, LAW3_HERTZ], cc[nb, LAW3_TSUJI], cc[nb, LAW3_MINDLIN],
         cc[nb, LAW3_TANGENTIAL_DAMPING], cc[nb, LAW3_FRICTION], friction, incremental, dt,
-        tan_p[nb])
+        tan_p[nb], laws, nb)
     pair_delta[nb] = delta
     fn_out[nb] = fn
     _add_row(fb, i, force)
@@ -288,13 +291,15 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
 
 
 @njit(cache=True)
-def dem3d_energy(model, state, work, dissipated, out):
+def dem3d_energy(model, state, work, dissipated, out, laws=None):
     """``out`` (ENERGY3_ENTRIES, the error left to the caller) at ``state``: kinetic energy
     of the beads (translation, rotation), the striker and the tubes (lumped), the tubes'
     strain (1/2) u^T K u, the contacts' Hertz energy (2/5) A delta^(5/2) from the overlaps
     of the last dem3d_forces call (at these positions) and their springs' energy, gravity
     (zero at y = 0), and the cumulative ``dissipated`` (normal, tangential, sliding,
-    Rayleigh). ``work.scratch`` is overwritten."""
+    Rayleigh). ``work.scratch`` is overwritten. ``laws`` as dem3d_forces takes them: a pair
+    contact's energy is its law's stored elastic energy (read, not advanced; the work of
+    yielding is the caller's, normal_law.plastic_total)."""
     beads = model.beads
     pos = state.pos
     vel = state.vel
@@ -328,7 +333,10 @@ def dem3d_energy(model, state, work, dissipated, out):
     for c in range(nb + 1):
         delta = work.pair_delta[c]
         if delta > 0.0:
-            hertz += hertz_energy(delta, model.pairs[c, LAW3_HERTZ])
+            if laws is None:
+                hertz += hertz_energy(delta, model.pairs[c, LAW3_HERTZ])
+            else:
+                hertz += stored_energy(laws, c, delta)
             spring += spring_energy3d(state.tan_pairs[c], incremental)
     for k in range(work.tube_delta.shape[0]):
         delta = work.tube_delta[k]
@@ -373,14 +381,16 @@ def _monitor(out, u, k):
 
 
 @njit(cache=True)
-def _record_slow(out, row, model, state, energy, total0, start, normal):
-    """Slow row ``row``: the energies and the error (their sum minus ``total0``), the
-    deflections from ``start``, the beads' z, the tubes' strain energy by mechanism about the
-    plane of ``normal``. Returns the sum."""
+def _record_slow(out, row, model, state, energy, total0, start, normal, plastic):
+    """Slow row ``row``: the energies, the work of yielding ``plastic`` and the error (their
+    sum minus ``total0``), the deflections from ``start``, the beads' z, the tubes' strain
+    energy by mechanism about the plane of ``normal``. Returns the sum."""
     total = 0.0
     for k in range(ENERGY3_ERROR):
         out.energy[row, k] = energy[k]
         total += energy[k]
+    total += plastic
+    out.dissipated_plastic[row] = plastic
     out.energy[row, ENERGY3_ERROR] = total - total0
     for k in range(MONITOR3_ENTRIES):
         out.deflection[row, k] = _monitor(out, state.tube_dof, k) - start[k]
@@ -392,7 +402,7 @@ def _record_slow(out, row, model, state, energy, total0, start, normal):
 
 
 @njit(cache=True)
-def integrate_dem3d(model, state, run, out):
+def integrate_dem3d(model, state, run, out, laws=None):
     """Advance ``state`` (structs3d.Dem3dState) in place ``run.n_steps`` steps by velocity
     Verlet (module docstring): steps of ``run.dt``, from ``run.switch_step`` on (a slow
     sample's, past the fast rows) steps of ``run.slow_multiple`` x dt, every slow stride as
@@ -402,7 +412,10 @@ def integrate_dem3d(model, state, run, out):
     ``out.max_overlap``). Tube DOF with a zero inverse mass (fixed, or a rigid tube's) never
     move. The stability guard (core.status.energy_guard) is checked at every slow sample: a
     non-finite energy or a balance drifted by more than ``run.energy_tolerance *
-    run.energy_scale`` stops the run. Returns (status, steps taken, fast rows, slow rows)."""
+    run.energy_scale`` stops the run. ``laws``: the pair contacts' normal laws as
+    dem3d_forces takes them (advanced in place; their work of yielding enters the energy
+    account and ``out.dissipated_plastic``); None: all Hertz, the kernel before the laws.
+    Returns (status, steps taken, fast rows, slow rows)."""
     dt = run.dt
     half = 0.5 * dt
     allowed = run.energy_tolerance * run.energy_scale
@@ -430,6 +443,7 @@ def integrate_dem3d(model, state, run, out):
             or out.tube_strain.shape[0] != out.energy.shape[0]
             or out.deflection.shape[0] != out.energy.shape[0]
             or out.bead_out_of_plane.shape[0] != out.energy.shape[0]
+            or out.dissipated_plastic.shape[0] != out.energy.shape[0]
             or out.contact_force.shape[0] != out.time.shape[0]
             or out.bead_position.shape[0] != out.time.shape[0]
             or out.striker.shape[0] != out.time.shape[0]
@@ -441,6 +455,9 @@ def integrate_dem3d(model, state, run, out):
             or model.flags.shape[0] < FLAG3_ENTRIES):
         raise ValueError("integrate_dem3d: the model's, state's and histories' arrays do not "
                          "have the sizes of the beads, tubes and DOF (structs3d)")
+    if laws is not None and (laws.law.shape[0] != nb + 1 or laws.params.shape[0] != nb + 1
+                             or laws.state.shape[0] != nb + 1):
+        raise ValueError("integrate_dem3d: expected a law row per pair contact (N + 1)")
     for k in range(MONITOR3_ENTRIES):
         for j in range(out.monitor_dof.shape[1]):
             if out.monitor_dof[k, j] < 0 or out.monitor_dof[k, j] >= nd:
@@ -468,7 +485,7 @@ def integrate_dem3d(model, state, run, out):
     energy = np.zeros(ENERGY3_ENTRIES)
     dissipated = np.zeros(4)
     fs = dem3d_forces(model, pos, vel, spin, vel, spin, st[0], st[1], st[1], u, gv, gv, state,
-                      0.0, work)
+                      0.0, work, laws)
     for i in range(nb):
         for a in range(3):
             acc[i, a] = fb[i, a] * inv_m[i]
@@ -480,7 +497,10 @@ def integrate_dem3d(model, state, run, out):
     p_normal = pw[POWER3_NORMAL]
     p_tangential = pw[POWER3_TANGENTIAL]
     p_rayleigh = pw[POWER3_RAYLEIGH]
-    dem3d_energy(model, state, work, dissipated, energy)
+    dem3d_energy(model, state, work, dissipated, energy, laws)
+    plastic = 0.0
+    if laws is not None:
+        plastic = plastic_total(laws)
     start = np.zeros(MONITOR3_ENTRIES)
     normal = np.array([0.0, 0.0, 1.0])  # the bending plane's
     for k in range(MONITOR3_ENTRIES):
@@ -493,8 +513,9 @@ def integrate_dem3d(model, state, run, out):
     total0 = 0.0
     for k in range(ENERGY3_ERROR):
         total0 += energy[k]
+    total0 += plastic
     if n_slow > 0:
-        _record_slow(out, zero, model, state, energy, total0, start, normal)
+        _record_slow(out, zero, model, state, energy, total0, start, normal, plastic)
     # extrema over every step, as core.dem2d keeps them
     peak_force = work.normal_force[nb]
     peak_step = 0
@@ -529,7 +550,7 @@ def integrate_dem3d(model, state, run, out):
             u[a] += dt * gv[a]
             gvp[a] = gv[a] + half * ga[a]
         fs = dem3d_forces(model, pos, vp, wp, vel, spin, st[0], st[1] + half * sa, st[1], u,
-                          gvp, gv, state, dt, work)
+                          gvp, gv, state, dt, work, laws)
         for i in range(nb):
             for a in range(3):
                 acc[i, a] = fb[i, a] * inv_m[i]
@@ -572,14 +593,18 @@ def integrate_dem3d(model, state, run, out):
         to_slow -= 1
         if to_slow == 0:
             to_slow = slow_every
-            dem3d_energy(model, state, work, dissipated, energy)
+            dem3d_energy(model, state, work, dissipated, energy, laws)
+            if laws is not None:
+                plastic = plastic_total(laws)
             if ks < n_slow:
-                total = _record_slow(out, ks, model, state, energy, total0, start, normal)
+                total = _record_slow(out, ks, model, state, energy, total0, start, normal,
+                                     plastic)
                 ks += 1
             else:  # past the last row the guard still watches
                 total = 0.0
                 for k in range(ENERGY3_ERROR):
                     total += energy[k]
+                total += plastic
             status = energy_guard(total, total0, allowed)
             if status != STATUS_OK:
                 return status, step, kf, ks

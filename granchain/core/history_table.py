@@ -45,6 +45,7 @@ TIME_BASES: dict[str, dict[str, str]] = {
                              "energy_guide_strain", "energy_gravity",
                              "energy_dissipated_normal", "energy_dissipated_tangential",
                              "energy_dissipated_sliding", "energy_dissipated_structural",
+                             "energy_dissipated_plastic",
                              "energy_guide_axial", "energy_guide_torsion",
                              "energy_guide_bending_in_plane",
                              "energy_guide_bending_out_of_plane"), "t_guide")},
@@ -242,7 +243,8 @@ HISTORIES: tuple[History, ...] = (
             energy="dissipated", plot=_ENERGY),
     # the work of yielding (core/normal_law.py), where a contact runs a law that yields
     History("energy_dissipated_plastic", "J", {CHAIN1D: ("dissipated_plastic", None),
-                                               DEM2D: ("dissipated_plastic", None)},
+                                               DEM2D: ("dissipated_plastic", None),
+                                               DEM3D: ("energy_dissipated_plastic", None)},
             written_when="plastic", energy="dissipated", plot=_ENERGY),
     History("energy_error", "J",
             {CHAIN1D: ("energy", DERIVED), DEM2D: ("slow", DERIVED),

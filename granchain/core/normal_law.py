@@ -119,6 +119,24 @@ def normal_force(law, p, state, delta, delta_dot):
 
 
 @njit(cache=True, inline="always")
+def law_normal(laws, c, delta, ddot):
+    """(applied, elastic) normal force of contact c of ``laws`` (structs.Chain1dLaws) at
+    overlap ``delta`` > 0 closing at ``ddot``, its state advanced (the largest overlap kept
+    for every law, as chain1d keeps it): the 2-D and 3-D kernels' pair and guide contacts."""
+    fn, fel, _k, _e = normal_force(laws.law[c], laws.params[c], laws.state[c], delta, ddot)
+    laws.state[c, STATE_MAX_OVERLAP] = max(laws.state[c, STATE_MAX_OVERLAP], delta)
+    return fn, fel
+
+
+@njit(cache=True, inline="always")
+def stored_energy(laws, c, delta):
+    """The elastic energy contact c of ``laws`` stores at overlap ``delta`` > 0, on a copy
+    of its state row (an energy sample must not advance the law)."""
+    row = laws.state[c].copy()
+    return normal_force(laws.law[c], laws.params[c], row, delta, 0.0)[3]
+
+
+@njit(cache=True, inline="always")
 def plastic_total_of(laws, state):
     """The work of yielding summed over the contacts of ``laws`` (structs.Chain1dLaws) with
     the state rows ``state`` (laws.state, or a DOPRI5 kernel's copy of it)."""

@@ -138,6 +138,9 @@ class Dem3dHistories(NamedTuple):
     # deflection|, and the largest overlap of each contact type (OVERLAP_*)
     extrema: np.ndarray  # (EXTREMA_ENTRIES,)
     max_overlap: np.ndarray  # (OVERLAP_ENTRIES,)
+    # (n_slow,): the pair contacts' cumulative work of yielding (normal_law.plastic_work
+    # summed; 0 for Hertz), in the energy error's account
+    dissipated_plastic: np.ndarray
 
 
 class Dem3dWork(NamedTuple):
@@ -229,4 +232,4 @@ def dem3d_histories(n_fast: int, n_slow: int, bead_count: int,
                           np.zeros((n_slow, N_STRAIN3)),
                           np.ascontiguousarray(monitor_dof, dtype=np.int64),
                           np.ascontiguousarray(monitor_weight, dtype=float),
-                          np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES))
+                          np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES), np.zeros(n_slow))

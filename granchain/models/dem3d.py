@@ -31,6 +31,7 @@ from granchain.core.beam3d import (
 )
 from granchain.core.dem3d import integrate_dem3d
 from granchain.core.status import STATUS_OK
+from granchain.core.structs import chain_laws_state
 from granchain.core.structs3d import (
     ENERGY3_BEAD_ROTATION,
     ENERGY3_BEAD_TRANSLATION,
@@ -53,7 +54,7 @@ from granchain.core.structs3d import (
 )
 from granchain.geometry3d import out_of_plane_profile
 from granchain.histories import pack
-from granchain.models.base import RunResult, SimulationError, check_step_budget
+from granchain.models.base import RunResult, SimulationError, chain_laws, check_step_budget
 from granchain.models.dem import budget_hint, failure_message
 from granchain.models.dem3d_setup import Dem3dSetup, holder_setup, placed_state, settle
 from granchain.models.dem_plan import plan
@@ -115,10 +116,13 @@ def simulate(scene: Scene) -> RunResult:
     every, slow_every = p.strides["t"], p.strides["t_guide"]
     check_step_budget(scene, n_steps, dt, p.t_end, budget_hint(scene, p))  # before the settle
     x = placed_state(scene, s)
+    # the pair contacts' laws (None: all Hertz, the kernel's Hertz calls alone), left by the
+    # settle in the states its overlaps imply, as models.dem does
+    laws = chain_laws_state(chain_laws(scene))
     diag: dict = {"tube_lambda": s.tube_lambda}
     if scene.solver.settle and scene.gravity_along > 0.0:
         try:
-            diag.update(settle(scene, s, x))
+            diag.update(settle(scene, s, x, laws))
         except ValueError as exc:
             raise SimulationError(str(exc)) from None
     bend = scene.beads.out_of_plane
@@ -131,7 +135,7 @@ def simulate(scene: Scene) -> RunResult:
     e_in = impact_energy(scene)
     run = Dem3dRun(dt, n_steps, every, slow_every, e_in, scene.solver.energy_tolerance,
                    p.switch_step, p.slow_multiple)
-    args = (s.model, x, run, out)
+    args = (s.model, x, run, out, laws)
     kernel_load = load_kernel(integrate_dem3d, *args)
     start = time.perf_counter()
     status, steps, kf, ks = integrate_dem3d(*args)
@@ -167,6 +171,7 @@ def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,
         "energy_dissipated_tangential": e[:, ENERGY3_DISSIPATED_TANGENTIAL].copy(),
         "energy_dissipated_sliding": e[:, ENERGY3_DISSIPATED_SLIDING].copy(),
         "energy_dissipated_structural": e[:, ENERGY3_DISSIPATED_RAYLEIGH].copy(),
+        "energy_dissipated_plastic": out.dissipated_plastic[:ks],
         "energy_guide_axial": strain[:, STRAIN3_AXIAL].copy(),
         "energy_guide_torsion": strain[:, STRAIN3_TORSION].copy(),
         "energy_guide_bending_in_plane": strain[:, STRAIN3_BENDING_IN_PLANE].copy(),

@@ -37,6 +37,8 @@ from granchain.core.beam3d import direction_cosines as frame_of
 from granchain.core.dem3d import dem3d_energy, dem3d_forces, dem3d_work
 from granchain.core.dem3d_settle import SETTLE_OK, relax_dem3d
 from granchain.core.elliptic_hertz import equivalent_radius, sphere_on_tube_curvatures
+from granchain.core.normal_law import plastic_total
+from granchain.core.structs import Chain1dLaws
 from granchain.core.structs3d import (
     ENERGY3_ENTRIES,
     ENERGY3_GRAVITY,
@@ -100,7 +102,8 @@ def _refuse(scene: Scene) -> None:
     for key, expected, given in refusals(scene):
         raise ValueError(f"dem3d setup: {key}: expected {expected}, got {given!r}")
     for role in CONTACT_ROLES:
-        if DEM3D not in LAWS[scene.contact.law(role)].kernels:
+        law = LAWS[scene.contact.law(role)]
+        if DEM3D not in (law.guide_kernels if role == "steel_guide" else law.kernels):
             raise ValueError(f"dem3d setup: contact.normal_law: expected hertz ({role}), got "
                              f"{scene.contact.law(role)!r}")
 
@@ -244,10 +247,13 @@ class _Static3d:
     of ``dem3d_forces`` at zero velocity = -dPi/dz, Pi = Hertz energy + tube strain +
     gravity; the Hessian by coloured finite differences on the coupling pattern (a bead with
     itself and its neighbours, each element's twelve DOF, each bead with its contact element
-    on each tube)."""
+    on each tube). ``laws``: the pair contacts' laws on their loading curves, as
+    models.settle's 2-D problem takes them (each evaluation from a zero law state; Pi holds
+    their stored energy plus the work of yielding)."""
 
-    def __init__(self, scene: Scene, s: Dem3dSetup, state: Dem3dState):
-        self.s, self.x = s, state
+    def __init__(self, scene: Scene, s: Dem3dSetup, state: Dem3dState,
+                 laws: Chain1dLaws | None = None):
+        self.s, self.x, self.laws = s, state, laws
         self.n = n = scene.beads.count
         self.model = _frictionless(s)
         nd = s.assembled.inverse_mass.size
@@ -278,9 +284,12 @@ class _Static3d:
 
     def _evaluate(self, z: np.ndarray) -> None:
         self.put(z)
+        if self.laws is not None:  # the loading curve at every call
+            self.laws.state[:] = 0.0
+        # the laws passed even when None: the integrator's types, one compilation
         dem3d_forces(self.model, self.x.pos, self.zero, self.zero, self.zero, self.zero,
                      np.inf, 0.0, 0.0, self.x.tube_dof, self.zero_d, self.zero_d, self.x,
-                     0.0, self.work)
+                     0.0, self.work, self.laws)
         self.evaluations += 1
 
     def force(self, z: np.ndarray) -> np.ndarray:
@@ -292,8 +301,10 @@ class _Static3d:
     def energy(self, z: np.ndarray) -> float:
         self._evaluate(z)
         out = np.zeros(ENERGY3_ENTRIES)
-        dem3d_energy(self.model, self.x, self.work, np.zeros(4), out)
+        dem3d_energy(self.model, self.x, self.work, np.zeros(4), out, self.laws)
         pi = out[ENERGY3_HERTZ] + out[ENERGY3_TUBE_STRAIN] + out[ENERGY3_GRAVITY]
+        if self.laws is not None:
+            pi += plastic_total(self.laws)
         return pi - (1.0 - self.frac) * float(self.weights @ z[1:3 * self.n:3])
 
     def levenberg_scale(self, hess) -> np.ndarray:
@@ -334,16 +345,18 @@ class _Static3d:
         return fd_hessian(self, z, r, self._plan_value, self.step)
 
 
-def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState) -> dict:
+def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState,
+           laws: Chain1dLaws | None = None) -> dict:
     """``state`` moved to the static equilibrium under gravity by models.settle's Newton
     continuation (frictionless, the striker away), in place; then the striker's face on the
-    top bead at the impact speed. Returns diagnostics; raises ValueError where the load path
-    ends or the residual stays above models.settle's acceptance."""
+    top bead at the impact speed. ``laws`` (the pair contacts' laws, None: Hertz) are left
+    in the states the settled overlaps imply. Returns diagnostics; raises ValueError where
+    the load path ends or the residual stays above models.settle's acceptance."""
     if scene.gravity_along <= 0.0:
         raise ValueError("dem3d settle: expected gravity along the chain")
     state.vel[:] = state.spin[:] = state.tube_vel[:] = 0.0
     state.tan_pairs[:] = state.tan_tubes[:] = 0.0
-    p = _Static3d(scene, s, state)
+    p = _Static3d(scene, s, state, laws)
     placed = p.z()
     hertz = s.model.pairs[:, LAW3_HERTZ]
     n = p.n

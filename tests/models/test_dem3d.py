@@ -63,8 +63,8 @@ def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, of
      "solver.state_sample_rate: expected null on dem3d-fe (dem3d-fe does not model it yet), "
      "got '100 kHz'"),
     ({**HOLDER, "guides.out_of_plane": "free", "contact.normal_law": "thornton"},
-     "contact.normal_law: expected hertz on dem3d-fe (thornton runs on chain1d and dem2d and "
-     "dem-fe only; offsets[0] is 40.5 mm), got 'thornton'"),
+     "contact.normal_law: expected hertz for steel_guide on dem3d-fe (its bead-guide contacts "
+     "run Hertz only; offsets[0] is 40.5 mm), got 'thornton'"),
 ])
 def test_what_dem3d_fe_does_not_model_is_refused_at_load_in_one_line(overrides, message):
     """issue 26 items 2-3: one line naming the key, what was expected and what was given."""
