@@ -14,7 +14,7 @@ from granchain import quantities
 from granchain.assembly import assemble
 from granchain.models.base import simulate
 from granchain.models.dem3d_setup import tube_lambda
-from granchain.scene import level_for
+from granchain.scene import impact_energy, level_for
 from granchain.schema import ConfigError
 from tests.scenes import REDUCED_OFFSET, make_scene, reduced_scene
 
@@ -180,3 +180,49 @@ def test_the_bead_tube_diagnostics_are_one_tubes_own_contact():
     projected = contact_kinds(flat)[3]
     assert projected.approach == pytest.approx(np.cos(np.radians(45.0)), rel=1e-12)
     assert projected.radius == pytest.approx(0.656 * flat.beads.radius, rel=1e-12)
+
+
+THORNTON = {"contact__normal_law__steel_steel": "thornton"}
+HEAVY = 0.2  # kg: at the paper's speed every pair contact of the reduced chain yields
+
+
+def test_a_yielding_chain_in_free_tubes_books_its_plastic_work_and_closes_its_account():
+    """issue 26 item 4: the reduced curved chain in four free tubes, Thornton's law on its
+    pair contacts (striker, bead-bead, sensor), a heavy striker: it settles on the laws'
+    loading curves (below yield: Hertz's), stores energy_dissipated_plastic on t_guide,
+    non-decreasing from 0, a sizeable part of the impact energy (asserted > 5 %; measured
+    17 %), and its energy account, the work of yielding booked, closes to the contract's
+    bound, 2e-5 of the impact energy (measured 1.9e-6): the work of yielding is over 1000
+    times the bound, so an account without it could not close."""
+    scene = reduced_scene("dem3d-fe", mass=HEAVY, **THORNTON)
+    run = simulate(scene)
+    h = run.histories
+    plastic = h["energy_dissipated_plastic"]
+    assert run.time_bases["energy_dissipated_plastic"] == "t_guide"
+    assert plastic.shape == h["t_guide"].shape and plastic[0] == 0.0
+    assert np.all(np.diff(plastic) >= 0.0)
+    e_in = impact_energy(scene)
+    assert plastic[-1] > 5e-2 * e_in
+    assert np.abs(h["energy_error"]).max() <= 2e-5 * e_in < 1e-3 * plastic[-1]
+
+
+def test_in_the_plane_a_yielding_chain_is_dem_fe_with_thornton():
+    """issue 26 item 4: the in-plane pair of the reduction test above (guides.out_of_plane:
+    fixed against dem-fe's four-tube holder, frictionless, each settled by its own Newton
+    continuation) with Thornton's law on the pair contacts and a heavy striker: the sensor
+    force agrees to 1e-3 of its peak (measured 3.2e-4: the projection's error at this load,
+    Hertz's own there being 3.5e-4; at the light striker both are 8.4e-8), and so does the
+    work of yielding (asserted 1e-3 of its end value; measured 3.5e-5)."""
+    scene = reduced_scene("dem3d-fe", mass=HEAVY, guides__out_of_plane="fixed",
+                          **FRICTIONLESS, **THORNTON)
+    flat = simulate(reduced_scene("dem-fe", mass=HEAVY, guides__tubes_per_side=2,
+                                  guides__tube_angle="45 deg",
+                                  contact__sphere_cylinder_lambda=tube_lambda(scene),
+                                  **FRICTIONLESS, **THORNTON))
+    solid = simulate(scene)
+    assert flat.dt == solid.dt
+    f, g = flat.histories["sensor_force"], solid.histories["sensor_force"]
+    assert f.shape == g.shape and np.abs(f - g).max() <= 1e-3 * f.max()
+    p, q = (r.histories["energy_dissipated_plastic"] for r in (flat, solid))
+    assert p.shape == q.shape and p[-1] > 0.0
+    assert np.abs(p - q).max() <= 1e-3 * p[-1]
