@@ -221,7 +221,8 @@ def test_thornton_with_dopri5_builds_on_every_level():
     and a curved one (dem-fe) with DOPRI5 load with Thornton on either role; the one
     integrator still refused, Takahashi-Imada, is tested in tests/test_normal_laws.py."""
     assert THORNTON_LAW.integrators == {"chain1d": frozenset({"verlet", "dopri5"}),
-                                        "dem2d": frozenset({"verlet", "dopri5"})}
+                                        "dem2d": frozenset({"verlet", "dopri5"}),
+                                        "dem3d": frozenset({"verlet"})}  # issue 26 item 4
     for role in ("steel_steel", "steel_guide"):
         overrides = (f"contact.normal_law.{role}=thornton", "solver.integrator=dopri5")
         for raw in (STRAIGHT, {"offsets": [0.0405]}):
