@@ -238,7 +238,7 @@ THORNTON_LAW = ThorntonLaw(
     # DOPRI5 carries the law state outside the ODE vector (dopri5_state: STAGE_COPY)
     {"chain1d": frozenset({"verlet", "dopri5"}), "dem2d": frozenset({"verlet", "dopri5"}),
      "dem3d": frozenset({"verlet"})},
-    guide_kernels=frozenset({"dem2d"}),
+    guide_kernels=frozenset({"dem2d", "dem3d"}),
     state_columns=("max_overlap", "peak_force", "plastic_overlap", "unloading_span"),
     needs_yield_pressure=True,
     refused={"takahashi_imada": "its processed force is fourth order for a smooth conservative "

@@ -95,9 +95,9 @@ CONDITIONS: dict[str, tuple[Callable[[Scene, Level], bool], str]] = {
                    "the sensor cap is on (sensor.stiffness, sensor.cap_mass)"),
     "guides_integrated": (_guides_integrated, "the guides are elastic FE beams"),
     "plastic": (lambda scene, level: scene.contact.law("steel_steel") != "hertz" or (
-        kernel_of(level) == DEM2D and scene.contact.law("steel_guide") != "hertz"),
-                "a bead-bead contact, or on the 2-D levels a bead-guide one, runs a law that "
-                "yields (contact.normal_law)"),
+        kernel_of(level) in (DEM2D, DEM3D) and scene.contact.law("steel_guide") != "hertz"),
+                "a bead-bead contact, or on the 2-D and 3-D levels a bead-guide one, runs a "
+                "law that yields (contact.normal_law)"),
     "probes": (lambda scene, level: bool(_extra_probes(scene)),
                "a force probe other than the wall is asked for (sensors:)"),
     "viscoelastic_guides": (

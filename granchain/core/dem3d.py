@@ -126,7 +126,7 @@ def _book(pw, normal_power, damp_power, sliding, stiffness):
 
 @njit(cache=True)
 def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, striker_vh, u,
-                 tube_vel, tube_vel_h, state, dt, work, laws=None):
+                 tube_vel, tube_vel_h, state, dt, work, laws=None, guide_laws=None):
     """All forces at positions ``pos``, striker face height ``striker_y`` and tube DOF ``u``,
     with the velocities the forces see (``vel``, ``spin``, ``striker_v``, ``tube_vel``: a
     Verlet step's predicted end-of-step ones) and those that advance the Mindlin springs
@@ -138,7 +138,8 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
     normal forces, every contact's overlap, the powers (POWER3_*, LOSS3_*). Returns the
     vertical force on the striker (its weight included). ``laws`` (structs.Chain1dLaws,
     contacts 0..N): the pair contacts' normal laws, their states advanced; None (all Hertz)
-    compiles the Hertz calls alone, the kernel before the laws."""
+    compiles the Hertz calls alone, the kernel before the laws. ``guide_laws`` the same for
+    the bead-tube pairs, one row per pair k = bead x T + tube (each tube's own law)."""
     beads = model.beads
     cc = model.pairs
     tp = model.tube_pairs
@@ -260,7 +261,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
                 tube_elems[t, 1], u, tube_vel, tube_vel_h, elem_nodes, elem, tube_radius[t],
                 tp[k, LAW3_HERTZ], tp[k, LAW3_TSUJI], tp[k, LAW3_MINDLIN],
                 tp[k, LAW3_TANGENTIAL_DAMPING], tp[k, LAW3_FRICTION], friction, incremental,
-                dt, tan_t[k], q, p, fg)
+                dt, tan_t[k], q, p, fg, guide_laws, k)
             search_e[k] = e
             search_xi[k] = xi
             tube_delta[k] = delta
@@ -291,7 +292,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
 
 
 @njit(cache=True)
-def dem3d_energy(model, state, work, dissipated, out, laws=None):
+def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None):
     """``out`` (ENERGY3_ENTRIES, the error left to the caller) at ``state``: kinetic energy
     of the beads (translation, rotation), the striker and the tubes (lumped), the tubes'
     strain (1/2) u^T K u, the contacts' Hertz energy (2/5) A delta^(5/2) from the overlaps
@@ -299,7 +300,8 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None):
     (zero at y = 0), and the cumulative ``dissipated`` (normal, tangential, sliding,
     Rayleigh). ``work.scratch`` is overwritten. ``laws`` as dem3d_forces takes them: a pair
     contact's energy is its law's stored elastic energy (read, not advanced; the work of
-    yielding is the caller's, normal_law.plastic_total)."""
+    yielding is the caller's, normal_law.plastic_total); ``guide_laws`` the bead-tube
+    pairs' alike."""
     beads = model.beads
     pos = state.pos
     vel = state.vel
@@ -341,7 +343,10 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None):
     for k in range(work.tube_delta.shape[0]):
         delta = work.tube_delta[k]
         if delta > 0.0:
-            hertz += hertz_energy(delta, model.tube_pairs[k, LAW3_HERTZ])
+            if guide_laws is None:
+                hertz += hertz_energy(delta, model.tube_pairs[k, LAW3_HERTZ])
+            else:
+                hertz += stored_energy(guide_laws, k, delta)
             spring += spring_energy3d(state.tan_tubes[k], incremental)
     out[ENERGY3_BEAD_TRANSLATION] = translation
     out[ENERGY3_BEAD_ROTATION] = rotation
@@ -355,6 +360,17 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None):
     out[ENERGY3_DISSIPATED_TANGENTIAL] = dissipated[1]
     out[ENERGY3_DISSIPATED_SLIDING] = dissipated[2]
     out[ENERGY3_DISSIPATED_RAYLEIGH] = dissipated[3]
+
+
+@njit(cache=True)
+def _plastic(laws, guide_laws):
+    """The work of yielding of the pair and the bead-tube contacts (0 without laws)."""
+    total = 0.0
+    if laws is not None:
+        total += plastic_total(laws)
+    if guide_laws is not None:
+        total += plastic_total(guide_laws)
+    return total
 
 
 @njit(cache=True)
@@ -402,7 +418,7 @@ def _record_slow(out, row, model, state, energy, total0, start, normal, plastic)
 
 
 @njit(cache=True)
-def integrate_dem3d(model, state, run, out, laws=None):
+def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None):
     """Advance ``state`` (structs3d.Dem3dState) in place ``run.n_steps`` steps by velocity
     Verlet (module docstring): steps of ``run.dt``, from ``run.switch_step`` on (a slow
     sample's, past the fast rows) steps of ``run.slow_multiple`` x dt, every slow stride as
@@ -415,6 +431,7 @@ def integrate_dem3d(model, state, run, out, laws=None):
     run.energy_scale`` stops the run. ``laws``: the pair contacts' normal laws as
     dem3d_forces takes them (advanced in place; their work of yielding enters the energy
     account and ``out.dissipated_plastic``); None: all Hertz, the kernel before the laws.
+    ``guide_laws`` the same for the bead-tube pairs (dem3d_forces).
     Returns (status, steps taken, fast rows, slow rows)."""
     dt = run.dt
     half = 0.5 * dt
@@ -458,6 +475,10 @@ def integrate_dem3d(model, state, run, out, laws=None):
     if laws is not None and (laws.law.shape[0] != nb + 1 or laws.params.shape[0] != nb + 1
                              or laws.state.shape[0] != nb + 1):
         raise ValueError("integrate_dem3d: expected a law row per pair contact (N + 1)")
+    if guide_laws is not None and (guide_laws.law.shape[0] != nb * nt
+                                   or guide_laws.params.shape[0] != nb * nt
+                                   or guide_laws.state.shape[0] != nb * nt):
+        raise ValueError("integrate_dem3d: expected a law row per bead-tube pair (N x T)")
     for k in range(MONITOR3_ENTRIES):
         for j in range(out.monitor_dof.shape[1]):
             if out.monitor_dof[k, j] < 0 or out.monitor_dof[k, j] >= nd:
@@ -485,7 +506,7 @@ def integrate_dem3d(model, state, run, out, laws=None):
     energy = np.zeros(ENERGY3_ENTRIES)
     dissipated = np.zeros(4)
     fs = dem3d_forces(model, pos, vel, spin, vel, spin, st[0], st[1], st[1], u, gv, gv, state,
-                      0.0, work, laws)
+                      0.0, work, laws, guide_laws)
     for i in range(nb):
         for a in range(3):
             acc[i, a] = fb[i, a] * inv_m[i]
@@ -497,10 +518,8 @@ def integrate_dem3d(model, state, run, out, laws=None):
     p_normal = pw[POWER3_NORMAL]
     p_tangential = pw[POWER3_TANGENTIAL]
     p_rayleigh = pw[POWER3_RAYLEIGH]
-    dem3d_energy(model, state, work, dissipated, energy, laws)
-    plastic = 0.0
-    if laws is not None:
-        plastic = plastic_total(laws)
+    dem3d_energy(model, state, work, dissipated, energy, laws, guide_laws)
+    plastic = _plastic(laws, guide_laws)
     start = np.zeros(MONITOR3_ENTRIES)
     normal = np.array([0.0, 0.0, 1.0])  # the bending plane's
     for k in range(MONITOR3_ENTRIES):
@@ -550,7 +569,7 @@ def integrate_dem3d(model, state, run, out, laws=None):
             u[a] += dt * gv[a]
             gvp[a] = gv[a] + half * ga[a]
         fs = dem3d_forces(model, pos, vp, wp, vel, spin, st[0], st[1] + half * sa, st[1], u,
-                          gvp, gv, state, dt, work, laws)
+                          gvp, gv, state, dt, work, laws, guide_laws)
         for i in range(nb):
             for a in range(3):
                 acc[i, a] = fb[i, a] * inv_m[i]
@@ -593,9 +612,8 @@ def integrate_dem3d(model, state, run, out, laws=None):
         to_slow -= 1
         if to_slow == 0:
             to_slow = slow_every
-            dem3d_energy(model, state, work, dissipated, energy, laws)
-            if laws is not None:
-                plastic = plastic_total(laws)
+            dem3d_energy(model, state, work, dissipated, energy, laws, guide_laws)
+            plastic = _plastic(laws, guide_laws)
             if ks < n_slow:
                 total = _record_slow(out, ks, model, state, energy, total0, start, normal,
                                      plastic)

@@ -55,6 +55,7 @@ from granchain.core.contact import hertz_normal
 from granchain.core.contact3d import Vec3, clear_history3d, pair_contact3d
 from granchain.core.elliptic_hertz import equivalent_radius, sphere_on_tube_curvatures
 from granchain.core.guide_contact import walk_to_neighbour
+from granchain.core.normal_law import law_normal
 
 __all__ = ["straight_tube_hertz", "element_dofs", "centre_line", "section_rotation",
            "closest_point", "centre_velocity", "element_load", "spread_load", "tube_contact"]
@@ -307,7 +308,7 @@ _ZERO3 = (0.0, 0.0, 0.0)
 @njit(cache=True)
 def tube_contact(s, v, w, v_h, w_h, radius, e0, xi0, first, last, u, uv, uv_h, elem_nodes,
                  elem, tube_radius, a_coef, gamma_n, k_t, gamma_t, mu, friction,
-                 incremental, dt, hist, q, p, fg):
+                 incremental, dt, hist, q, p, fg, laws=None, k=0):
     """A sphere (centre ``s``, velocity ``v``, spin ``w``; ``v_h``, ``w_h`` the half-step
     ones that advance the spring) on one tube (elements ``first``..``last-1``, nodal
     displacements ``u``, rates ``uv`` and half-step rates ``uv_h``), searched from
@@ -318,7 +319,9 @@ def tube_contact(s, v, w, v_h, w_h, radius, e0, xi0, first, last, u, uv, uv_h, e
 
     Returns (e, xi, delta, f_n, force on the sphere, torque on the sphere, normal damping
     power, tangential damping power, sliding loss, stiffness loss); an open pair clears
-    ``hist`` and returns zero forces."""
+    ``hist`` and returns zero forces. ``laws`` (structs.Chain1dLaws): the normal force is
+    pair ``k``'s law's (core.normal_law.law_normal, its state advanced) instead of
+    Hertz-Tsuji's; None compiles Hertz alone."""
     e, xi = closest_point(e0, xi0, first, last, s, u, elem_nodes, elem, q)
     row = elem[e]
     length = row[E3_L]
@@ -343,7 +346,10 @@ def tube_contact(s, v, w, v_h, w_h, radius, e0, xi0, first, last, u, uv, uv_h, e
         cv_h, rate_h = cv, rate
     dv = (v[0] - cv[0], v[1] - cv[1], v[2] - cv[2])
     ddot = -(dv[0] * n[0] + dv[1] * n[1] + dv[2] * n[2])
-    fn, fel = hertz_normal(delta, ddot, a_coef, gamma_n)
+    if laws is None:
+        fn, fel = hertz_normal(delta, ddot, a_coef, gamma_n)
+    else:
+        fn, fel = law_normal(laws, k, delta, ddot)
     # the tube is body j: its spin is the section's rotation rate, its lever R_G
     wa = (radius * w[0] + tube_radius * rate[0], radius * w[1] + tube_radius * rate[1],
           radius * w[2] + tube_radius * rate[2])

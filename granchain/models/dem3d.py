@@ -116,13 +116,14 @@ def simulate(scene: Scene) -> RunResult:
     every, slow_every = p.strides["t"], p.strides["t_guide"]
     check_step_budget(scene, n_steps, dt, p.t_end, budget_hint(scene, p))  # before the settle
     x = placed_state(scene, s)
-    # the pair contacts' laws (None: all Hertz, the kernel's Hertz calls alone), left by the
-    # settle in the states its overlaps imply, as models.dem does
+    # the pair and the bead-tube contacts' laws (None: all Hertz, the kernel's Hertz calls
+    # alone), left by the settle in the states its overlaps imply, as models.dem does
     laws = chain_laws_state(chain_laws(scene))
+    tube_laws = chain_laws_state(s.tube_laws)
     diag: dict = {"tube_lambda": s.tube_lambda}
     if scene.solver.settle and scene.gravity_along > 0.0:
         try:
-            diag.update(settle(scene, s, x, laws))
+            diag.update(settle(scene, s, x, laws, tube_laws))
         except ValueError as exc:
             raise SimulationError(str(exc)) from None
     bend = scene.beads.out_of_plane
@@ -135,7 +136,7 @@ def simulate(scene: Scene) -> RunResult:
     e_in = impact_energy(scene)
     run = Dem3dRun(dt, n_steps, every, slow_every, e_in, scene.solver.energy_tolerance,
                    p.switch_step, p.slow_multiple)
-    args = (s.model, x, run, out, laws)
+    args = (s.model, x, run, out, laws, tube_laws)
     kernel_load = load_kernel(integrate_dem3d, *args)
     start = time.perf_counter()
     status, steps, kf, ks = integrate_dem3d(*args)

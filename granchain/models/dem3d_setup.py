@@ -60,6 +60,7 @@ from granchain.core.structs3d import (
 )
 from granchain.geometry3d import Holder3D, build_holder, tube_from_line
 from granchain.histories import DEM3D
+from granchain.models.base import guide_laws
 from granchain.models.dem3d_scope import refusals
 from granchain.models.settle import (
     RAMP_ITERATIONS,
@@ -88,6 +89,9 @@ class Dem3dSetup:
     assembled: Dem3dTubes
     model: Dem3dModel
     tube_lambda: float  # R_eq / R of one bead on one straight tube
+    # the bead-tube pairs' law ids and rows (k = bead x T + tube, each tube's own law, as
+    # tube_pairs), None where they are Hertz (models.base.guide_laws of the one-tube scene)
+    tube_laws: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def tube_lambda(scene: Scene) -> float:
@@ -183,7 +187,7 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
         mass_diagonal=assembled.mass_diagonal, inverse_mass=assembled.inverse_mass,
         rayleigh=rayleigh, longest_element=assembled.longest_element)
     return Dem3dSetup(holder=holder, tubes=tubes, assembled=assembled, model=model,
-                      tube_lambda=lam)
+                      tube_lambda=lam, tube_laws=guide_laws(one_tube, t))
 
 
 def placed_state(scene: Scene, s: Dem3dSetup, positions: np.ndarray | None = None
@@ -248,13 +252,13 @@ class _Static3d:
     of ``dem3d_forces`` at zero velocity = -dPi/dz, Pi = Hertz energy + tube strain +
     gravity; the Hessian by coloured finite differences on the coupling pattern (a bead with
     itself and its neighbours, each element's twelve DOF, each bead with its contact element
-    on each tube). ``laws``: the pair contacts' laws on their loading curves, as
-    models.settle's 2-D problem takes them (each evaluation from a zero law state; Pi holds
-    their stored energy plus the work of yielding)."""
+    on each tube). ``laws``, ``tube_laws``: the pair and the bead-tube contacts' laws on
+    their loading curves, as models.settle's 2-D problem takes them (each evaluation from a
+    zero law state; Pi holds their stored energy plus the work of yielding)."""
 
     def __init__(self, scene: Scene, s: Dem3dSetup, state: Dem3dState,
-                 laws: Chain1dLaws | None = None):
-        self.s, self.x, self.laws = s, state, laws
+                 laws: Chain1dLaws | None = None, tube_laws: Chain1dLaws | None = None):
+        self.s, self.x, self.laws, self.tube_laws = s, state, laws, tube_laws
         self.n = n = scene.beads.count
         self.model = _frictionless(s)
         nd = s.assembled.inverse_mass.size
@@ -285,12 +289,13 @@ class _Static3d:
 
     def _evaluate(self, z: np.ndarray) -> None:
         self.put(z)
-        if self.laws is not None:  # the loading curve at every call
-            self.laws.state[:] = 0.0
+        for t in (self.laws, self.tube_laws):  # the loading curve at every call
+            if t is not None:
+                t.state[:] = 0.0
         # the laws passed even when None: the integrator's types, one compilation
         dem3d_forces(self.model, self.x.pos, self.zero, self.zero, self.zero, self.zero,
                      np.inf, 0.0, 0.0, self.x.tube_dof, self.zero_d, self.zero_d, self.x,
-                     0.0, self.work, self.laws)
+                     0.0, self.work, self.laws, self.tube_laws)
         self.evaluations += 1
 
     def force(self, z: np.ndarray) -> np.ndarray:
@@ -302,10 +307,10 @@ class _Static3d:
     def energy(self, z: np.ndarray) -> float:
         self._evaluate(z)
         out = np.zeros(ENERGY3_ENTRIES)
-        dem3d_energy(self.model, self.x, self.work, np.zeros(4), out, self.laws)
-        pi = out[ENERGY3_HERTZ] + out[ENERGY3_TUBE_STRAIN] + out[ENERGY3_GRAVITY]
-        if self.laws is not None:
-            pi += plastic_total(self.laws)
+        dem3d_energy(self.model, self.x, self.work, np.zeros(4), out, self.laws,
+                     self.tube_laws)
+        pi = out[ENERGY3_HERTZ] + out[ENERGY3_TUBE_STRAIN] + out[ENERGY3_GRAVITY] + sum(
+            plastic_total(t) for t in (self.laws, self.tube_laws) if t is not None)
         return pi - (1.0 - self.frac) * float(self.weights @ z[1:3 * self.n:3])
 
     def levenberg_scale(self, hess) -> np.ndarray:
@@ -347,17 +352,18 @@ class _Static3d:
 
 
 def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState,
-           laws: Chain1dLaws | None = None) -> dict:
+           laws: Chain1dLaws | None = None, tube_laws: Chain1dLaws | None = None) -> dict:
     """``state`` moved to the static equilibrium under gravity by models.settle's Newton
     continuation (frictionless, the striker away), in place; then the striker's face on the
-    top bead at the impact speed. ``laws`` (the pair contacts' laws, None: Hertz) are left
-    in the states the settled overlaps imply. Returns diagnostics; raises ValueError where
-    the load path ends or the residual stays above models.settle's acceptance."""
+    top bead at the impact speed. ``laws`` and ``tube_laws`` (the pair and the bead-tube
+    contacts' laws, None: Hertz) are left in the states the settled overlaps imply. Returns
+    diagnostics; raises ValueError where the load path ends or the residual stays above
+    models.settle's acceptance."""
     if scene.gravity_along <= 0.0:
         raise ValueError("dem3d settle: expected gravity along the chain")
     state.vel[:] = state.spin[:] = state.tube_vel[:] = 0.0
     state.tan_pairs[:] = state.tan_tubes[:] = 0.0
-    p = _Static3d(scene, s, state, laws)
+    p = _Static3d(scene, s, state, laws, tube_laws)
     placed = p.z()
     hertz = s.model.pairs[:, LAW3_HERTZ]
     n = p.n

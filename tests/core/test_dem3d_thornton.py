@@ -12,10 +12,11 @@ import numpy as np
 from granchain.core.dem3d import integrate_dem3d
 from granchain.core.normal_law import HERTZ, LAW_PARAMS, LAW_STATE, PARAM_HERTZ, PARAM_TSUJI
 from granchain.core.status import STATUS_OK
-from granchain.core.structs import Chain1dLaws, chain_laws_state
+from granchain.core.structs import OVERLAP_BEAD_GUIDE, Chain1dLaws, chain_laws_state
 from granchain.core.structs3d import (
     ENERGY3_BEAD_TRANSLATION,
     ENERGY3_DISSIPATED_NORMAL,
+    ENERGY3_DISSIPATED_SLIDING,
     ENERGY3_ERROR,
     ENERGY3_GRAVITY,
     ENERGY3_HERTZ,
@@ -28,7 +29,7 @@ from granchain.core.structs3d import (
 )
 from granchain.models import chain1d
 from granchain.models.base import chain_laws
-from tests.core.test_dem3d import _holder_model
+from tests.core.test_dem3d import _all_on, _holder_model
 from tests.scenes import reduced_scene
 
 HEAVY = 0.2  # kg: the striker whose impact at the paper's speed yields every contact
@@ -39,12 +40,12 @@ def _scene(mass: float = HEAVY):
                          contact__friction__steel_steel=0.3, contact__friction__steel_guide=0.3)
 
 
-def _run(model, args, dt, n_steps, every, laws, tolerance=1e-3):
+def _run(model, args, dt, n_steps, every, laws, tube_laws=None, tolerance=1e-3):
     state = dem3d_state(*args)
     out = dem3d_histories(n_steps // every + 1, n_steps // every + 1, state.pos.shape[0])
     run = Dem3dRun(dt, n_steps, every, every, 0.5 * model.striker_mass * args[3][1] ** 2,
                    tolerance, 0, 1)
-    assert integrate_dem3d(model, state, run, out, laws) == (
+    assert integrate_dem3d(model, state, run, out, laws, tube_laws) == (
         STATUS_OK, n_steps, out.time.size, out.energy.shape[0])
     return out, state
 
@@ -114,20 +115,31 @@ def test_the_energy_account_closes_with_the_work_of_yielding_booked():
 
 
 def test_hertz_rows_through_the_laws_are_the_hertz_kernel_bit_for_bit():
-    """issue 26 item 4: the law path with every row Hertz's (law id HERTZ, the assembly's
-    Hertz and Tsuji coefficients) gives the kernel without laws (None: the Hertz calls
-    alone) bit for bit, every history (normal_law's Hertz branch is core.contact's Hertz
-    with the same operations), and its work of yielding is exactly 0."""
-    s = reduced_scene("chain1d", mass=HEAVY, contact__friction__steel_steel=0.3,
+    """issue 26 item 4: the law path with every row Hertz's (law id HERTZ, the model's
+    Hertz and Tsuji coefficients) on the pair and the bead-tube contacts, on
+    tests/core/test_dem3d.py's everything-on scene (a curved chain bent out of the plane
+    pressing on four elastic damped tubes, friction and damping on every contact), gives
+    the kernel without laws (None: the Hertz calls alone) bit for bit, every history
+    (normal_law's Hertz branch is core.contact's Hertz with the same operations), and its
+    work of yielding is exactly 0."""
+    s = reduced_scene("chain1d", contact__friction__steel_steel=0.3,
                       contact__friction__steel_guide=0.3)
-    ref, model, args = _straight(s, rigid=False)
+    model, args = _all_on(s)
     n = model.pairs.shape[0]
     params = np.zeros((n, LAW_PARAMS))  # only A and gamma: Hertz rows, the model's own
     params[:, PARAM_HERTZ] = model.pairs[:, LAW3_HERTZ]
     params[:, PARAM_TSUJI] = model.pairs[:, LAW3_TSUJI]
     hertz = Chain1dLaws(np.full(n, HERTZ, dtype=np.int64), params, np.zeros((n, LAW_STATE)))
-    plain, _ = _run(model, args, ref.dt, ref.n_steps, ref.meta["sample_every"], None)
-    law, _ = _run(model, args, ref.dt, ref.n_steps, ref.meta["sample_every"], hertz)
+    m = model.tube_pairs.shape[0]
+    tube_params = np.zeros((m, LAW_PARAMS))
+    tube_params[:, PARAM_HERTZ] = model.tube_pairs[:, LAW3_HERTZ]
+    tube_params[:, PARAM_TSUJI] = model.tube_pairs[:, LAW3_TSUJI]
+    tubes = Chain1dLaws(np.full(m, HERTZ, dtype=np.int64), tube_params,
+                        np.zeros((m, LAW_STATE)))
+    plain, _ = _run(model, args, 2e-7, 1000, 10, None)
+    law, _ = _run(model, args, 2e-7, 1000, 10, hertz, tubes)
+    assert plain.max_overlap[OVERLAP_BEAD_GUIDE] > 0.0  # the tubes touched
+    assert plain.energy[-1, ENERGY3_DISSIPATED_SLIDING] > 0.0
     for name in plain._fields:
         assert np.array_equal(getattr(plain, name), getattr(law, name)), name
     assert np.abs(law.dissipated_plastic).max() == 0.0

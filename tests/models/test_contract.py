@@ -30,7 +30,7 @@ from scipy.integrate import cumulative_trapezoid
 
 from granchain.config import KNOWN_KEYS
 from granchain.contact_laws import LAWS
-from granchain.histories import CHAIN1D, HISTORIES, declared, kernel_of
+from granchain.histories import HISTORIES, declared, kernel_of
 from granchain.models.base import RunResult, SimulationError, max_contact_frequency, simulate
 from granchain.models.registry import INTEGRATORS, LEVELS, level_integrator_pairs
 from granchain.scene import Scene, impact_energy, transit_time_estimate
@@ -95,14 +95,9 @@ def run_level(level: str, scene: Scene) -> RunResult:
 
 
 def law_scene(level: str, integrator: str, law: str, **overrides) -> Scene:
-    """The reduced scene with ``law`` on every contact role the level's kernel runs it on
-    (Hertz: the scene as it was): the bead-guide role too where the law's twin declares it
-    (contact_laws guide_kernels; dem3d-fe: the pair contacts only)."""
-    kernel = kernel_of(LEVELS[level])
-    if law != "hertz" and (kernel == CHAIN1D or kernel in LAWS[law].guide_kernels):
+    """The reduced scene with ``law`` on every contact role (Hertz: the scene as it was)."""
+    if law != "hertz":
         overrides["contact__normal_law"] = law
-    elif law != "hertz":
-        overrides["contact__normal_law__steel_steel"] = law
     return reduced_scene(level, integrator, **overrides)
 
 

@@ -62,9 +62,6 @@ def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, of
     ({**HOLDER, "guides.out_of_plane": "free", "solver.state_sample_rate": "100 kHz"},
      "solver.state_sample_rate: expected null on dem3d-fe (dem3d-fe does not model it yet), "
      "got '100 kHz'"),
-    ({**HOLDER, "guides.out_of_plane": "free", "contact.normal_law": "thornton"},
-     "contact.normal_law: expected hertz for steel_guide on dem3d-fe (its bead-guide contacts "
-     "run Hertz only; offsets[0] is 40.5 mm), got 'thornton'"),
 ])
 def test_what_dem3d_fe_does_not_model_is_refused_at_load_in_one_line(overrides, message):
     """issue 26 items 2-3: one line naming the key, what was expected and what was given."""
@@ -226,3 +223,33 @@ def test_in_the_plane_a_yielding_chain_is_dem_fe_with_thornton():
     p, q = (r.histories["energy_dissipated_plastic"] for r in (flat, solid))
     assert p.shape == q.shape and p[-1] > 0.0
     assert np.abs(p - q).max() <= 1e-3 * p[-1]
+
+
+def test_yielding_tube_contacts_are_each_tubes_own_law_and_close_the_account():
+    """issue 26 item 4: Thornton on the bead-tube role alone (steel_guide; the pair contacts
+    Hertz) at dem3d-fe: each bead-tube pair runs its own tube's law, the row of one tube
+    (the exact R_eq = lambda R, the tube's Hertz coefficient that the Hertz tube pairs use,
+    PTFE's yield pressure; not dem-fe's in-plane projection), one per pair k = bead x T +
+    tube; the PTFE contacts yield (at a few newtons) and their work of yielding, the only
+    one, is stored (asserted > 1e-3 of the impact energy; measured 6.7e-3) and closes the
+    account within the contract's 2e-5 (measured 8.6e-6, Hertz's own)."""
+    from granchain.contact_laws import PARAM_HERTZ, PARAM_RADIUS, PARAM_YIELD_FORCE, THORNTON
+    from granchain.core.structs3d import LAW3_HERTZ
+    from granchain.models import dem3d
+
+    scene = reduced_scene("dem3d-fe", contact__normal_law__steel_guide="thornton")
+    s = dem3d.setup(scene)
+    ids, rows = s.tube_laws
+    tubes = s.model.tube_elems.shape[0]
+    assert ids.shape == (scene.beads.count * tubes,) and (ids == THORNTON).all()
+    assert np.array_equal(rows[:, PARAM_HERTZ], s.model.tube_pairs[:, LAW3_HERTZ])
+    assert rows[:, PARAM_RADIUS] == pytest.approx(s.tube_lambda * scene.beads.radius,
+                                                  rel=1e-12)
+    assert rows[0, PARAM_YIELD_FORCE] < 10.0  # N: PTFE
+    run = simulate(scene)
+    h = run.histories
+    e_in = impact_energy(scene)
+    plastic = h["energy_dissipated_plastic"]
+    assert plastic[0] == 0.0 and np.all(np.diff(plastic) >= 0.0)
+    assert plastic[-1] > 1e-3 * e_in
+    assert np.abs(h["energy_error"]).max() <= 2e-5 * e_in
