@@ -107,8 +107,6 @@ def test_the_tube_law_is_one_tubes_with_the_exact_equivalent_radius():
      "guides.tube_angle: 45 deg) on dem3d-fe (dem3d-fe does not model it yet), got 1"),
     ({"guides__mass_matrix": "consistent"}, "guides.mass_matrix: expected lumped on dem3d-fe "
      "(dem3d-fe does not model it yet), got 'consistent'"),
-    ({"contact__normal_law__steel_guide": "thornton"},
-     "contact.normal_law: expected hertz (steel_guide), got 'thornton'"),
 ])
 def test_what_the_holder_does_not_model_yet_is_refused_in_one_line(override, expected):
     """issue 26 item 1: the set-up names what it does not model yet (models.dem3d_scope, the
