@@ -2,8 +2,8 @@
 
 One list: the config refuses the rest at load (config._check_holder_3d, naming the key), and
 models.dem3d_setup refuses it again before it builds anything. The normal laws it runs are
-their twins' (contact_laws: the DEM3D kernel; Thornton on the pair contacts only). Imports
-no numba: the config asks it for every scene.
+their twins' (contact_laws: the DEM3D kernel, and guide_kernels for the bead-tube role).
+Imports no numba: the config asks it for every scene.
 """
 
 from __future__ import annotations

@@ -17,10 +17,9 @@ reduction docs/model.md section 15.8 tests against dem-fe).
 holder's, by models.settle's Newton continuation (``settle_fire``: the same by FIRE, a
 check; docs/model.md 15.9).
 
-What the 3-D holder does not model yet (plates and slider, a bead-tube law other than
-Hertz, viscoelastic tubes, consistent mass, the sensor cap, probes, state sampling) is
-refused by models.dem3d_scope's list, at config load and again here (the laws: their
-twins' kernels).
+What the 3-D holder does not model yet (plates and slider, viscoelastic tubes, consistent
+mass, the sensor cap, probes, state sampling) is refused by models.dem3d_scope's list, at
+config load and again here (the normal laws: their twins' kernels).
 """
 
 from __future__ import annotations
