@@ -43,6 +43,7 @@ from granchain.core.contact3d import (
     spring_energy3d,
 )
 from granchain.core.extrema import parabolic_peak
+from granchain.core.normal_law import plastic_total, stored_energy
 from granchain.core.sensor import cap_energies
 from granchain.core.status import STATUS_OK, energy_guard
 from granchain.core.structs import (
@@ -147,7 +148,7 @@ def _book(pw, normal_power, damp_power, sliding, stiffness):
 # energy guard stops on) instead of a Python exception's test and branch at every division.
 @njit(cache=True, fastmath=FAST3, error_model="numpy", _nrt=False)
 def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, striker_vh, u,
-                 tube_vel, tube_vel_h, state, dt, work):
+                 tube_vel, tube_vel_h, state, dt, work, laws=None, guide_laws=None):
     """All forces at positions ``pos``, striker face height ``striker_y`` and tube DOF ``u``,
     with the velocities the forces see (``vel``, ``spin``, ``striker_v``, ``tube_vel``: a
     Verlet step's predicted end-of-step ones) and those that advance the Mindlin springs
@@ -159,7 +160,10 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
     Writes ``work`` (structs3d.Dem3dWork): bead forces (gravity along -y included) and
     torques, the tubes' nodal loads (contact reactions - K u - Rayleigh), the pair contacts'
     normal forces, every contact's overlap, the powers (POWER3_*, LOSS3_*). Returns the
-    vertical force on the striker (its weight included)."""
+    vertical force on the striker (its weight included). ``laws`` (structs.Chain1dLaws,
+    contacts 0..N): the pair contacts' normal laws, their states advanced; None (all Hertz)
+    compiles the Hertz calls alone, the kernel before the laws. ``guide_laws`` the same for
+    the bead-tube pairs, one row per pair k = bead x T + tube (each tube's own law)."""
     beads = model.beads
     cc = model.pairs
     tp = model.tube_pairs
@@ -204,7 +208,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
             _row(spin, c), _row(vel_h, i), _row(vel_h, c), _row(spin_h, i), _row(spin_h, c),
             beads[i, BEAD3_RADIUS], beads[c, BEAD3_RADIUS], cc[c, LAW3_HERTZ],
             cc[c, LAW3_TSUJI], cc[c, LAW3_MINDLIN], cc[c, LAW3_TANGENTIAL_DAMPING],
-            cc[c, LAW3_FRICTION], friction, incremental, dt, tan_p[c])
+            cc[c, LAW3_FRICTION], friction, incremental, dt, tan_p[c], laws, c)
         pair_delta[c] = delta
         fn_out[c] = fn
         _add_row(fb, i, force)
@@ -229,7 +233,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
             beads[i, BEAD3_RADIUS], (0.0, face_y, 0.0), (0.0, 1.0 if side else -1.0, 0.0),
             (0.0, face_v, 0.0), (0.0, face_vh, 0.0), cc[c, LAW3_HERTZ], cc[c, LAW3_TSUJI],
             cc[c, LAW3_MINDLIN], cc[c, LAW3_TANGENTIAL_DAMPING], cc[c, LAW3_FRICTION],
-            friction, incremental, dt, tan_p[c])
+            friction, incremental, dt, tan_p[c], laws, c)
         pair_delta[c] = delta
         fn_out[c] = fn
         _add_row(fb, i, force)
@@ -279,7 +283,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
                 tube_elems[t, 1], u, tube_vel, tube_vel_h, elem_nodes, elem, tube_radius[t],
                 tp[k, LAW3_HERTZ], tp[k, LAW3_TSUJI], tp[k, LAW3_MINDLIN],
                 tp[k, LAW3_TANGENTIAL_DAMPING], tp[k, LAW3_FRICTION], friction, incremental,
-                dt, tan_t[k], q, p, fg)
+                dt, tan_t[k], q, p, fg, guide_laws, k)
             search_e[k] = e
             search_xi[k] = xi
             tube_delta[k] = delta
@@ -310,14 +314,17 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
 
 
 @njit(cache=True)
-def dem3d_energy(model, state, work, dissipated, out):
+def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None):
     """``out`` (ENERGY3_ENTRIES, the error left to the caller) at ``state``: kinetic energy
     of the beads (translation, rotation), the striker and the tubes (lumped), the tubes'
     strain (1/2) u^T K u, the sensor cap's kinetic and spring energy (core.sensor), the
     contacts' Hertz energy (2/5) A delta^(5/2) from the overlaps of the last dem3d_forces
     call (at these positions) and their springs' energy, gravity
     (zero at y = 0), and the cumulative ``dissipated`` (normal, tangential, sliding,
-    Rayleigh). ``work.scratch`` is overwritten."""
+    Rayleigh). ``work.scratch`` is overwritten. ``laws`` as dem3d_forces takes them: a pair
+    contact's energy is its law's stored elastic energy (read, not advanced; the work of
+    yielding is the caller's, normal_law.plastic_total); ``guide_laws`` the bead-tube
+    pairs' alike."""
     beads = model.beads
     pos = state.pos
     vel = state.vel
@@ -351,12 +358,18 @@ def dem3d_energy(model, state, work, dissipated, out):
     for c in range(nb + 1):
         delta = work.pair_delta[c]
         if delta > 0.0:
-            hertz += hertz_energy(delta, model.pairs[c, LAW3_HERTZ])
+            if laws is None:
+                hertz += hertz_energy(delta, model.pairs[c, LAW3_HERTZ])
+            else:
+                hertz += stored_energy(laws, c, delta)
             spring += spring_energy3d(state.tan_pairs[c], incremental)
     for k in range(work.tube_delta.shape[0]):
         delta = work.tube_delta[k]
         if delta > 0.0:
-            hertz += hertz_energy(delta, model.tube_pairs[k, LAW3_HERTZ])
+            if guide_laws is None:
+                hertz += hertz_energy(delta, model.tube_pairs[k, LAW3_HERTZ])
+            else:
+                hertz += stored_energy(guide_laws, k, delta)
             spring += spring_energy3d(state.tan_tubes[k], incremental)
     out[ENERGY3_BEAD_TRANSLATION] = translation
     out[ENERGY3_BEAD_ROTATION] = rotation
@@ -372,6 +385,17 @@ def dem3d_energy(model, state, work, dissipated, out):
     out[ENERGY3_DISSIPATED_RAYLEIGH] = dissipated[3]
     out[ENERGY3_CAP_KINETIC], out[ENERGY3_CAP_SPRING] = cap_energies(
         state.sensor_cap, model.sensor_stiffness, model.sensor_cap_mass)
+
+
+@njit(cache=True)
+def _plastic(laws, guide_laws):
+    """The work of yielding of the pair and the bead-tube contacts (0 without laws)."""
+    total = 0.0
+    if laws is not None:
+        total += plastic_total(laws)
+    if guide_laws is not None:
+        total += plastic_total(guide_laws)
+    return total
 
 
 @njit(cache=True)
@@ -419,14 +443,16 @@ def _monitor(out, u, k):
 
 
 @njit(cache=True)
-def _record_slow(out, row, model, state, energy, total0, start, normal):
-    """Slow row ``row``: the energies and the error (their sum minus ``total0``), the
-    deflections from ``start``, the beads' z, the tubes' strain energy by mechanism about the
-    plane of ``normal``. Returns the sum."""
+def _record_slow(out, row, model, state, energy, total0, start, normal, plastic):
+    """Slow row ``row``: the energies, the work of yielding ``plastic`` and the error (their
+    sum minus ``total0``), the deflections from ``start``, the beads' z, the tubes' strain
+    energy by mechanism about the plane of ``normal``. Returns the sum."""
     total = 0.0
     for k in range(ENERGY3_ERROR):
         out.energy[row, k] = energy[k]
         total += energy[k]
+    total += plastic
+    out.dissipated_plastic[row] = plastic
     out.energy[row, ENERGY3_ERROR] = total - total0
     for k in range(MONITOR3_ENTRIES):
         out.deflection[row, k] = _monitor(out, state.tube_dof, k) - start[k]
@@ -438,7 +464,7 @@ def _record_slow(out, row, model, state, energy, total0, start, normal):
 
 
 @njit(cache=True)
-def integrate_dem3d(model, state, run, out, states=None):
+def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=None):
     """Advance ``state`` (structs3d.Dem3dState) in place ``run.n_steps`` steps by velocity
     Verlet (module docstring): steps of ``run.dt``, from ``run.switch_step`` on (a slow
     sample's, past the fast rows) steps of ``run.slow_multiple`` x dt, every slow stride as
@@ -446,12 +472,15 @@ def integrate_dem3d(model, state, run, out, states=None):
     ``run.fast_every`` steps while rows remain, slow rows every slow stride, both from row 0,
     the initial state; on STATUS_OK also the extrema over every step (``out.extrema``,
     ``out.max_overlap``), and with the sensor cap its signal at the fast rows
-    (``out.sensor_signal``). ``states`` (structs3d.Dem3dStates): the state at every
-    ``states.every``-th fast row; None (state sampling off) compiles the loop without it.
-    Tube DOF with a zero inverse mass (fixed, or a rigid tube's) never move. The stability
-    guard (core.status.energy_guard) is checked at every slow sample: a non-finite energy or
-    a balance drifted by more than ``run.energy_tolerance * run.energy_scale`` stops the
-    run. Returns (status, steps taken, fast rows, slow rows)."""
+    (``out.sensor_signal``). ``laws``: the pair contacts' normal laws as dem3d_forces takes
+    them (advanced in place; their work of yielding enters the energy account and
+    ``out.dissipated_plastic``); None: all Hertz, the kernel before the laws. ``guide_laws``
+    the same for the bead-tube pairs (dem3d_forces). ``states`` (structs3d.Dem3dStates): the
+    state at every ``states.every``-th fast row; None (state sampling off) compiles the loop
+    without it. Tube DOF with a zero inverse mass (fixed, or a rigid tube's) never move. The
+    stability guard (core.status.energy_guard) is checked at every slow sample: a non-finite
+    energy or a balance drifted by more than ``run.energy_tolerance * run.energy_scale``
+    stops the run. Returns (status, steps taken, fast rows, slow rows)."""
     dt = run.dt
     half = 0.5 * dt
     allowed = run.energy_tolerance * run.energy_scale
@@ -479,6 +508,7 @@ def integrate_dem3d(model, state, run, out, states=None):
             or out.tube_strain.shape[0] != out.energy.shape[0]
             or out.deflection.shape[0] != out.energy.shape[0]
             or out.bead_out_of_plane.shape[0] != out.energy.shape[0]
+            or out.dissipated_plastic.shape[0] != out.energy.shape[0]
             or out.contact_force.shape[0] != out.time.shape[0]
             or out.bead_position.shape[0] != out.time.shape[0]
             or out.striker.shape[0] != out.time.shape[0]
@@ -492,6 +522,13 @@ def integrate_dem3d(model, state, run, out, states=None):
             or model.flags.shape[0] < FLAG3_ENTRIES):
         raise ValueError("integrate_dem3d: the model's, state's and histories' arrays do not "
                          "have the sizes of the beads, tubes and DOF (structs3d)")
+    if laws is not None and (laws.law.shape[0] != nb + 1 or laws.params.shape[0] != nb + 1
+                             or laws.state.shape[0] != nb + 1):
+        raise ValueError("integrate_dem3d: expected a law row per pair contact (N + 1)")
+    if guide_laws is not None and (guide_laws.law.shape[0] != nb * nt
+                                   or guide_laws.params.shape[0] != nb * nt
+                                   or guide_laws.state.shape[0] != nb * nt):
+        raise ValueError("integrate_dem3d: expected a law row per bead-tube pair (N x T)")
     for k in range(MONITOR3_ENTRIES):
         for j in range(out.monitor_dof.shape[1]):
             if out.monitor_dof[k, j] < 0 or out.monitor_dof[k, j] >= nd:
@@ -532,7 +569,7 @@ def integrate_dem3d(model, state, run, out, states=None):
                            state.tube_element, state.tube_xi, state.tube_revisit, state.travel,
                            cap_predicted)
     fs = dem3d_forces(model, pos, vel, spin, vel, spin, st[0], st[1], st[1], u, gv, gv,
-                      predicted, 0.0, work)
+                      predicted, 0.0, work, laws, guide_laws)
     cap_accel = 0.0
     if sensor:
         cap_accel = -(work.normal_force[nb] + k_s * cap_w) * inv_cap_mass  # cap_acceleration
@@ -547,7 +584,8 @@ def integrate_dem3d(model, state, run, out, states=None):
     p_normal = pw[POWER3_NORMAL]
     p_tangential = pw[POWER3_TANGENTIAL]
     p_rayleigh = pw[POWER3_RAYLEIGH]
-    dem3d_energy(model, state, work, dissipated, energy)
+    dem3d_energy(model, state, work, dissipated, energy, laws, guide_laws)
+    plastic = _plastic(laws, guide_laws)
     start = np.zeros(MONITOR3_ENTRIES)
     normal = np.array([0.0, 0.0, 1.0])  # the bending plane's
     for k in range(MONITOR3_ENTRIES):
@@ -570,8 +608,9 @@ def integrate_dem3d(model, state, run, out, states=None):
     total0 = 0.0
     for k in range(ENERGY3_ERROR):
         total0 += energy[k]
+    total0 += plastic
     if n_slow > 0:
-        _record_slow(out, zero, model, state, energy, total0, start, normal)
+        _record_slow(out, zero, model, state, energy, total0, start, normal, plastic)
     # extrema over every step, as core.dem2d keeps them
     peak_force = work.normal_force[nb]
     peak_step = 0
@@ -611,7 +650,7 @@ def integrate_dem3d(model, state, run, out, states=None):
             cap_predicted[CAP_DISPLACEMENT] = cap_w
             cap_predicted[CAP_VELOCITY] = cap_v + half * cap_accel
         fs = dem3d_forces(model, pos, vp, wp, vel, spin, st[0], st[1] + half * sa, st[1], u,
-                          gvp, gv, predicted, dt, work)
+                          gvp, gv, predicted, dt, work, laws, guide_laws)
         if sensor:
             cap_accel = -(work.normal_force[nb] + k_s * cap_w) * inv_cap_mass
             cap_v += half * cap_accel
@@ -664,14 +703,17 @@ def integrate_dem3d(model, state, run, out, states=None):
             to_slow = slow_every
             cap[CAP_DISPLACEMENT] = cap_w
             cap[CAP_VELOCITY] = cap_v
-            dem3d_energy(model, state, work, dissipated, energy)
+            dem3d_energy(model, state, work, dissipated, energy, laws, guide_laws)
+            plastic = _plastic(laws, guide_laws)
             if ks < n_slow:
-                total = _record_slow(out, ks, model, state, energy, total0, start, normal)
+                total = _record_slow(out, ks, model, state, energy, total0, start, normal,
+                                     plastic)
                 ks += 1
             else:  # past the last row the guard still watches
                 total = 0.0
                 for k in range(ENERGY3_ERROR):
                     total += energy[k]
+                total += plastic
             status = energy_guard(total, total0, allowed)
             if status != STATUS_OK:
                 return status, step, kf, ks

@@ -148,6 +148,9 @@ class Dem3dHistories(NamedTuple):
     extrema: np.ndarray  # (EXTREMA_ENTRIES,)
     max_overlap: np.ndarray  # (OVERLAP_ENTRIES,)
     sensor_signal: np.ndarray  # (n_fast,) the transducer's k_s (-w) (0 without a cap)
+    # (n_slow,): the pair contacts' cumulative work of yielding (normal_law.plastic_work
+    # summed; 0 for Hertz), in the energy error's account
+    dissipated_plastic: np.ndarray
 
 
 class Dem3dStates(NamedTuple):
@@ -267,4 +270,4 @@ def dem3d_histories(n_fast: int, n_slow: int, bead_count: int,
                           np.ascontiguousarray(monitor_dof, dtype=np.int64),
                           np.ascontiguousarray(monitor_weight, dtype=float),
                           np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES),
-                          np.zeros(n_fast))
+                          np.zeros(n_fast), np.zeros(n_slow))

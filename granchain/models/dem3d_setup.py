@@ -19,9 +19,9 @@ check; docs/model.md 15.9).
 
 The sensor cap on its spring (sensor.stiffness, sensor.cap_mass; core/sensor.py) is the
 model's; ``settle`` puts it under the chain's weight as dem-fe does (models.settle's
-``sensor_cap_rounds``). What the 3-D holder does not model yet (plates and slider, other
-normal laws, viscoelastic tubes, consistent mass, probes, state sampling) is refused by
-models.dem3d_scope's list, at config load and again here.
+``sensor_cap_rounds``). What the 3-D holder does not model yet (plates and slider,
+viscoelastic tubes, consistent mass, probes) is refused by models.dem3d_scope's list, at
+config load and again here (the normal laws: their twins' kernels).
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ from granchain.core.beam3d import direction_cosines as frame_of
 from granchain.core.dem3d import dem3d_energy, dem3d_forces, dem3d_work
 from granchain.core.dem3d_settle import SETTLE_OK, relax_dem3d
 from granchain.core.elliptic_hertz import equivalent_radius, sphere_on_tube_curvatures
-from granchain.core.structs import CAP_DISPLACEMENT
+from granchain.core.normal_law import plastic_total
+from granchain.core.structs import CAP_DISPLACEMENT, Chain1dLaws
 from granchain.core.structs3d import (
     ENERGY3_ENTRIES,
     ENERGY3_GRAVITY,
@@ -60,6 +61,7 @@ from granchain.core.structs3d import (
 )
 from granchain.geometry3d import Holder3D, build_holder, tube_from_line
 from granchain.histories import DEM3D
+from granchain.models.base import guide_laws
 from granchain.models.dem3d_scope import refusals
 from granchain.models.settle import (
     RAMP_ITERATIONS,
@@ -89,6 +91,9 @@ class Dem3dSetup:
     assembled: Dem3dTubes
     model: Dem3dModel
     tube_lambda: float  # R_eq / R of one bead on one straight tube
+    # the bead-tube pairs' law ids and rows (k = bead x T + tube, each tube's own law, as
+    # tube_pairs), None where they are Hertz (models.base.guide_laws of the one-tube scene)
+    tube_laws: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def tube_lambda(scene: Scene) -> float:
@@ -104,7 +109,8 @@ def _refuse(scene: Scene) -> None:
     for key, expected, given in refusals(scene):
         raise ValueError(f"dem3d setup: {key}: expected {expected}, got {given!r}")
     for role in CONTACT_ROLES:
-        if DEM3D not in LAWS[scene.contact.law(role)].kernels:
+        law = LAWS[scene.contact.law(role)]
+        if DEM3D not in (law.guide_kernels if role == "steel_guide" else law.kernels):
             raise ValueError(f"dem3d setup: contact.normal_law: expected hertz ({role}), got "
                              f"{scene.contact.law(role)!r}")
 
@@ -186,7 +192,7 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
         model = model._replace(sensor_stiffness=float(scene.sensor_stiffness),
                                sensor_cap_mass=float(scene.sensor_cap_mass))
     return Dem3dSetup(holder=holder, tubes=tubes, assembled=assembled, model=model,
-                      tube_lambda=lam)
+                      tube_lambda=lam, tube_laws=guide_laws(one_tube, t))
 
 
 def placed_state(scene: Scene, s: Dem3dSetup, positions: np.ndarray | None = None
@@ -251,10 +257,13 @@ class _Static3d:
     of ``dem3d_forces`` at zero velocity = -dPi/dz, Pi = Hertz energy + tube strain +
     gravity; the Hessian by coloured finite differences on the coupling pattern (a bead with
     itself and its neighbours, each element's twelve DOF, each bead with its contact element
-    on each tube)."""
+    on each tube). ``laws``, ``tube_laws``: the pair and the bead-tube contacts' laws on
+    their loading curves, as models.settle's 2-D problem takes them (each evaluation from a
+    zero law state; Pi holds their stored energy plus the work of yielding)."""
 
-    def __init__(self, scene: Scene, s: Dem3dSetup, state: Dem3dState):
-        self.s, self.x = s, state
+    def __init__(self, scene: Scene, s: Dem3dSetup, state: Dem3dState,
+                 laws: Chain1dLaws | None = None, tube_laws: Chain1dLaws | None = None):
+        self.s, self.x, self.laws, self.tube_laws = s, state, laws, tube_laws
         self.n = n = scene.beads.count
         self.model = _frictionless(s)
         nd = s.assembled.inverse_mass.size
@@ -285,9 +294,13 @@ class _Static3d:
 
     def _evaluate(self, z: np.ndarray) -> None:
         self.put(z)
+        for t in (self.laws, self.tube_laws):  # the loading curve at every call
+            if t is not None:
+                t.state[:] = 0.0
+        # the laws passed even when None: the integrator's types, one compilation
         dem3d_forces(self.model, self.x.pos, self.zero, self.zero, self.zero, self.zero,
                      np.inf, 0.0, 0.0, self.x.tube_dof, self.zero_d, self.zero_d, self.x,
-                     0.0, self.work)
+                     0.0, self.work, self.laws, self.tube_laws)
         self.evaluations += 1
 
     def force(self, z: np.ndarray) -> np.ndarray:
@@ -299,8 +312,10 @@ class _Static3d:
     def energy(self, z: np.ndarray) -> float:
         self._evaluate(z)
         out = np.zeros(ENERGY3_ENTRIES)
-        dem3d_energy(self.model, self.x, self.work, np.zeros(4), out)
-        pi = out[ENERGY3_HERTZ] + out[ENERGY3_TUBE_STRAIN] + out[ENERGY3_GRAVITY]
+        dem3d_energy(self.model, self.x, self.work, np.zeros(4), out, self.laws,
+                     self.tube_laws)
+        pi = out[ENERGY3_HERTZ] + out[ENERGY3_TUBE_STRAIN] + out[ENERGY3_GRAVITY] + sum(
+            plastic_total(t) for t in (self.laws, self.tube_laws) if t is not None)
         return pi - (1.0 - self.frac) * float(self.weights @ z[1:3 * self.n:3])
 
     def levenberg_scale(self, hess) -> np.ndarray:
@@ -342,19 +357,22 @@ class _Static3d:
         return fd_hessian(self, z, r, self._plan_value, self.step)
 
 
-def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState) -> dict:
+def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState,
+           laws: Chain1dLaws | None = None, tube_laws: Chain1dLaws | None = None) -> dict:
     """``state`` moved to the static equilibrium under gravity by models.settle's Newton
     continuation (frictionless, the striker away), in place, on a fixed sensor face; with the
     sensor cap, then the cap compressed by the chain's weight and the chain in equilibrium
     on it (models.settle.sensor_cap_rounds, dem-fe's fixed point); then the striker's face
-    on the top bead at the impact speed. Returns diagnostics; raises ValueError where the
-    load path ends or the residual stays above models.settle's acceptance."""
+    on the top bead at the impact speed. ``laws`` and ``tube_laws`` (the pair and the
+    bead-tube contacts' laws, None: Hertz) are left in the states the settled overlaps
+    imply. Returns diagnostics; raises ValueError where the load path ends or the residual
+    stays above models.settle's acceptance."""
     if scene.gravity_along <= 0.0:
         raise ValueError("dem3d settle: expected gravity along the chain")
     state.vel[:] = state.spin[:] = state.tube_vel[:] = 0.0
     state.tan_pairs[:] = state.tan_tubes[:] = 0.0
     state.sensor_cap[:] = 0.0
-    p = _Static3d(scene, s, state)
+    p = _Static3d(scene, s, state, laws, tube_laws)
     placed = p.z()
     hertz = s.model.pairs[:, LAW3_HERTZ]
     n = p.n

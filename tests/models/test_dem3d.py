@@ -15,7 +15,7 @@ from granchain.assembly import assemble
 from granchain.histories import declared
 from granchain.models.base import simulate
 from granchain.models.dem3d_setup import tube_lambda
-from granchain.scene import level_for
+from granchain.scene import impact_energy, level_for
 from granchain.schema import ConfigError
 from tests.scenes import CONSERVATIVE, REDUCED_OFFSET, make_scene, reduced_scene
 
@@ -72,9 +72,6 @@ def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, of
       "guides.top_fixed": []},
      "guides.top_slide_force: expected null on dem3d-fe (dem3d-fe does not model it yet), "
      "got '5 N'"),
-    ({**HOLDER, "guides.out_of_plane": "free", "contact.normal_law": "thornton"},
-     "contact.normal_law: expected hertz on dem3d-fe (thornton runs on chain1d and dem2d and "
-     "dem-fe only; offsets[0] is 40.5 mm), got 'thornton'"),
     # issue 26 item 4: the sensor cap runs at dem3d-fe; the config's sensor checks hold there
     ({**HOLDER, "guides.out_of_plane": "free", "sensor.stiffness": "1 kN/um"},
      "sensor.stiffness: expected sensor.cap_mass as well (the transducer is a cap of mass "
@@ -344,3 +341,79 @@ def test_the_transducer_signal_feeds_the_derived_values_on_dem3d_fe():
     assert got["preload_N"] == pytest.approx(h["sensor_signal"][0], rel=1e-12)
     assert got["preload_N"] == pytest.approx(
         -scene.sensor_stiffness * run.meta["settle_sensor_cap_m"], rel=1e-12)
+
+
+THORNTON = {"contact__normal_law__steel_steel": "thornton"}
+HEAVY = 0.2  # kg: at the paper's speed every pair contact of the reduced chain yields
+
+
+def test_a_yielding_chain_in_free_tubes_books_its_plastic_work_and_closes_its_account():
+    """issue 26 item 4: the reduced curved chain in four free tubes, Thornton's law on its
+    pair contacts (striker, bead-bead, sensor), a heavy striker: it settles on the laws'
+    loading curves (below yield: Hertz's), stores energy_dissipated_plastic on t_guide,
+    non-decreasing from 0, a sizeable part of the impact energy (asserted > 5 %; measured
+    17 %), and its energy account, the work of yielding booked, closes to the contract's
+    bound, 2e-5 of the impact energy (measured 1.9e-6): the work of yielding is over 1000
+    times the bound, so an account without it could not close."""
+    scene = reduced_scene("dem3d-fe", mass=HEAVY, **THORNTON)
+    run = simulate(scene)
+    h = run.histories
+    plastic = h["energy_dissipated_plastic"]
+    assert run.time_bases["energy_dissipated_plastic"] == "t_guide"
+    assert plastic.shape == h["t_guide"].shape and plastic[0] == 0.0
+    assert np.all(np.diff(plastic) >= 0.0)
+    e_in = impact_energy(scene)
+    assert plastic[-1] > 5e-2 * e_in
+    assert np.abs(h["energy_error"]).max() <= 2e-5 * e_in < 1e-3 * plastic[-1]
+
+
+def test_in_the_plane_a_yielding_chain_is_dem_fe_with_thornton():
+    """issue 26 item 4: the in-plane pair of the reduction test above (guides.out_of_plane:
+    fixed against dem-fe's four-tube holder, frictionless, each settled by its own Newton
+    continuation) with Thornton's law on the pair contacts and a heavy striker: the sensor
+    force agrees to 1e-3 of its peak (measured 3.2e-4: the projection's error at this load,
+    Hertz's own there being 3.5e-4; at the light striker both are 8.4e-8), and so does the
+    work of yielding (asserted 1e-3 of its end value; measured 3.5e-5)."""
+    scene = reduced_scene("dem3d-fe", mass=HEAVY, guides__out_of_plane="fixed",
+                          **FRICTIONLESS, **THORNTON)
+    flat = simulate(reduced_scene("dem-fe", mass=HEAVY, guides__tubes_per_side=2,
+                                  guides__tube_angle="45 deg",
+                                  contact__sphere_cylinder_lambda=tube_lambda(scene),
+                                  **FRICTIONLESS, **THORNTON))
+    solid = simulate(scene)
+    assert flat.dt == solid.dt
+    f, g = flat.histories["sensor_force"], solid.histories["sensor_force"]
+    assert f.shape == g.shape and np.abs(f - g).max() <= 1e-3 * f.max()
+    p, q = (r.histories["energy_dissipated_plastic"] for r in (flat, solid))
+    assert p.shape == q.shape and p[-1] > 0.0
+    assert np.abs(p - q).max() <= 1e-3 * p[-1]
+
+
+def test_yielding_tube_contacts_are_each_tubes_own_law_and_close_the_account():
+    """issue 26 item 4: Thornton on the bead-tube role alone (steel_guide; the pair contacts
+    Hertz) at dem3d-fe: each bead-tube pair runs its own tube's law, the row of one tube
+    (the exact R_eq = lambda R, the tube's Hertz coefficient that the Hertz tube pairs use,
+    PTFE's yield pressure; not dem-fe's in-plane projection), one per pair k = bead x T +
+    tube; the PTFE contacts yield (at a few newtons) and their work of yielding, the only
+    one, is stored (asserted > 1e-3 of the impact energy; measured 6.7e-3) and closes the
+    account within the contract's 2e-5 (measured 8.6e-6, Hertz's own)."""
+    from granchain.contact_laws import PARAM_HERTZ, PARAM_RADIUS, PARAM_YIELD_FORCE, THORNTON
+    from granchain.core.structs3d import LAW3_HERTZ
+    from granchain.models import dem3d
+
+    scene = reduced_scene("dem3d-fe", contact__normal_law__steel_guide="thornton")
+    s = dem3d.setup(scene)
+    ids, rows = s.tube_laws
+    tubes = s.model.tube_elems.shape[0]
+    assert ids.shape == (scene.beads.count * tubes,) and (ids == THORNTON).all()
+    assert np.array_equal(rows[:, PARAM_HERTZ], s.model.tube_pairs[:, LAW3_HERTZ])
+    assert rows[:, PARAM_RADIUS] == pytest.approx(s.tube_lambda * scene.beads.radius,
+                                                  rel=1e-12)
+    assert rows[0, PARAM_YIELD_FORCE] < 10.0  # N: PTFE
+    run = simulate(scene)
+    h = run.histories
+    e_in = impact_energy(scene)
+    plastic = h["energy_dissipated_plastic"]
+    assert plastic[0] == 0.0 and np.all(np.diff(plastic) >= 0.0)
+    assert plastic[-1] > 1e-3 * e_in
+    assert np.abs(h["energy_error"]).max() <= 2e-5 * e_in
