@@ -263,7 +263,12 @@ def dem2d_work(bead_count, n_dof):
                      np.zeros(bead_count + 1))
 
 
-@njit(cache=True)
+# No reference counting (``_nrt=False``: the inlined contacts' array arguments were
+# increfed and decrefed at every pair; it allocates nothing, so an allocation added here is
+# a compile error, not a leak) and no zero test at each division (``error_model="numpy"``:
+# a division by zero gives inf or NaN, which the energy guard stops on); the floats are
+# unchanged (docs/performance.md, "Issue 25 item 1, again").
+@njit(cache=True, error_model="numpy", _nrt=False)
 def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
     """All forces of ``model`` (a Dem2dModel) at the state ``at`` (a Dem2dState); its
     tangential histories advance by dt (0: no advance).
