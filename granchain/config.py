@@ -1640,8 +1640,9 @@ def _check_laws(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
 
 def _law_warnings(scene: Scene) -> tuple[str, ...]:
     """Thornton on the bead-guide role: at what force the guide contact yields (PTFE: a few
-    newtons); in a tube holder, each tube's contact and the in-plane force it takes (the
-    assembly's projected row: n cos(theta) times the tube's)."""
+    newtons); in a tube holder, each tube's contact and, in the bending-plane model, the
+    in-plane force it takes (the assembly's projected row: n cos(theta) times the tube's;
+    dem3d-fe has no projected contact: each tube's own, with the exact R_eq)."""
     law = LAWS[scene.contact.law("steel_guide")]
     if not law.needs_yield_pressure:
         return ()
@@ -1655,8 +1656,9 @@ def _law_warnings(scene: Scene) -> tuple[str, ...]:
     if g.tubes_per_side > 1:
         where = (f"each tube's contact ({g.tubes_per_side} per side at "
                  f"{math.degrees(g.tube_angle):g} deg)")
-        f_plane = min(law.yield_force(row) for row in x.params[x.guide, NORMAL_LAW])
-        plane = f", an in-plane bead-guide force of {f_plane:.3g} N"
+        if not base.tracks_each_tube(scene):
+            f_plane = min(law.yield_force(row) for row in x.params[x.guide, NORMAL_LAW])
+            plane = f", an in-plane bead-guide force of {f_plane:.3g} N"
     return (f"contact.normal_law thornton on steel_guide: {where} yields at {f_y:.3g} N "
             f"(p_y = {p_y / 1e6:.3g} MPa){plane}, far below the chain's forces (PTFE yields "
             "at a few newtons), so nearly every guide contact is plastic",)

@@ -152,6 +152,22 @@ def test_the_holder_the_config_refused_loads():
                               "in-plane bead-guide force of 5.09 N")
 
 
+def test_on_dem3d_fe_the_warning_gives_each_tubes_own_yield_force():
+    """issue 26 item 4: the same holder at dem3d-fe (guides.out_of_plane: free) warns of each
+    tube's own yield force, from the exact R_eq its law runs with (3.58 N: lambda 0.6546
+    against the projection's 0.656), and of no in-plane force (the 3-D holder has no
+    projected contact)."""
+    raw = {"offsets": [0.0405]}
+    scene = build_config(apply_overrides(raw, (
+        "contact.normal_law.steel_guide=thornton", "guides.tubes_per_side=2",
+        "guides.tube_angle=45 deg", "guides.out_of_plane=free"))).scenes[0]
+    (warning,) = [w for w in scene.warnings if "steel_guide" in w]
+    assert warning.startswith("contact.normal_law thornton on steel_guide: each tube's contact "
+                              "(2 per side at 45 deg) yields at 3.58 N (p_y = 18.2 MPa), far "
+                              "below the chain's forces")
+    assert "in-plane" not in warning
+
+
 def test_thornton_in_a_tube_holder_yields_and_closes_the_account():
     """issue 23 item 2: the reduced curved chain in soft guides held by 2 tubes per side at
     45 deg runs with Thornton on the bead-guide role (no longer refused; the config warns at

@@ -378,7 +378,7 @@ def contact_kinds(scene: Scene) -> tuple[ContactKind, ...]:
             a, b = x.materials[0], x.materials[x.material[1]]
         pair = (a,) if kind == BEAD_BEAD and a == b else (a, b)
         approach, r_p, r_eff = 1.0, 0.0, float(x.r_eff[row])
-        if kind == BEAD_GUIDE and _per_tube(scene):
+        if kind == BEAD_GUIDE and tracks_each_tube(scene):
             r_eff, r_p = _tube_contact_radii(scene, float(x.radius[x.body_i[row]]))
         elif kind == BEAD_GUIDE:
             approach, r_p = _tube_pressure_geometry(scene, float(x.radius[x.body_i[row]]),
@@ -387,7 +387,7 @@ def contact_kinds(scene: Scene) -> tuple[ContactKind, ...]:
     return tuple(kinds)
 
 
-def _per_tube(scene: Scene) -> bool:
+def tracks_each_tube(scene: Scene) -> bool:
     """Whether the scene's level tracks each tube's own contact (dem3d-fe: its bead-guide
     overlap is one tube's approach, its law the exact elliptical R_eq) rather than the
     bending plane's projection."""
