@@ -27,6 +27,7 @@ config load and again here (the normal laws: their twins' kernels).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,6 +72,8 @@ from granchain.models.settle import (
     fd_plan,
     levenberg_scale,
     load_continuation,
+    recall,
+    remember,
     sensor_cap_rounds,
     static_accept,
 )
@@ -357,6 +360,11 @@ class _Static3d:
         return fd_hessian(self, z, r, self._plan_value, self.step)
 
 
+# the state arrays the settle writes (all but the striker's, which _strike sets after it)
+_SETTLED_FIELDS = ("pos", "vel", "spin", "tube_dof", "tube_vel", "tan_pairs", "tan_tubes",
+                   "tube_element", "tube_xi", "tube_revisit", "travel", "sensor_cap")
+
+
 def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState,
            laws: Chain1dLaws | None = None, tube_laws: Chain1dLaws | None = None) -> dict:
     """``state`` moved to the static equilibrium under gravity by models.settle's Newton
@@ -366,9 +374,62 @@ def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState,
     on the top bead at the impact speed. ``laws`` and ``tube_laws`` (the pair and the
     bead-tube contacts' laws, None: Hertz) are left in the states the settled overlaps
     imply. Returns diagnostics; raises ValueError where the load path ends or the residual
-    stays above models.settle's acceptance."""
+    stays above models.settle's acceptance.
+
+    Cached per process in models.settle's store (a sweep's strikers share one settle, as on
+    dem-fe), on everything the static problem reads (``_settle_key``), for a placed state:
+    a hit copies the stored state (or raises the stored failure)."""
     if scene.gravity_along <= 0.0:
         raise ValueError("dem3d settle: expected gravity along the chain")
+    placed = (np.array_equal(state.pos, s.holder.beads) and not state.tube_dof.any()
+              and not state.sensor_cap.any())
+    key = _settle_key(scene, s, state, laws, tube_laws) if placed else None
+    got = recall(key) if key is not None else None
+    if isinstance(got, str):
+        raise ValueError(got)
+    if got is not None:
+        arrays, law_states, diag = got
+        for name, value in zip(_SETTLED_FIELDS, arrays, strict=True):
+            getattr(state, name)[:] = value
+        for t, value in zip((laws, tube_laws), law_states, strict=True):
+            if t is not None:
+                t.state[:] = value
+        _strike(scene, s, state)
+        return {**diag, "settle_cached": 1}
+    try:
+        diag = _settle(scene, s, state, laws, tube_laws)
+    except ValueError as err:
+        if key is not None:
+            remember(key, str(err))
+        raise
+    if key is not None:
+        remember(key, (tuple(getattr(state, name).copy() for name in _SETTLED_FIELDS),
+                       tuple(None if t is None else t.state.copy() for t in (laws, tube_laws)),
+                       diag))
+    return {**diag, "settle_cached": 0}
+
+
+def _settle_key(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaws | None,
+                tube_laws: Chain1dLaws | None) -> tuple:
+    """Everything the 3-D static problem reads: the placed beads, the bodies, the contacts'
+    Hertz coefficients, the tubes (their element table, connectivity, radii and which DOF
+    move), the laws' rows, gravity along the chain and the sensor cap. Damping and friction
+    are left out: the settle is frictionless at rest."""
+    m = s.model
+    h = hashlib.sha256()
+    for a in (state.pos, m.beads, m.pairs[:, LAW3_HERTZ], m.tube_pairs[:, LAW3_HERTZ], m.elem,
+              m.elem_nodes, m.tube_radius, m.inverse_mass, m.flags):
+        h.update(np.ascontiguousarray(a).tobytes())
+    for t in (laws, tube_laws):
+        h.update(b"-" if t is None else np.ascontiguousarray(t.law).tobytes()
+                 + np.ascontiguousarray(t.params).tobytes())
+    return ("dem3d", h.hexdigest(), scene.gravity_along, m.sensor_stiffness,
+            m.sensor_cap_mass)
+
+
+def _settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaws | None,
+            tube_laws: Chain1dLaws | None) -> dict:
+    """``settle``'s solve, uncached."""
     state.vel[:] = state.spin[:] = state.tube_vel[:] = 0.0
     state.tan_pairs[:] = state.tan_tubes[:] = 0.0
     state.sensor_cap[:] = 0.0

@@ -58,8 +58,8 @@ from granchain.geometry import (
 from granchain.models.base import SimulationError
 from granchain.scene import Scene
 
-__all__ = ["settle", "settle_sensor_cap", "sensor_cap_rounds", "settle_cache_clear",
-           "static_accept", "STATIC_ACCEPT", "RAMP_STEPS"]
+__all__ = ["settle", "settle_sensor_cap", "sensor_cap_rounds", "settle_cache_clear", "recall",
+           "remember", "static_accept", "STATIC_ACCEPT", "RAMP_STEPS"]
 
 
 class SettleSetup(Protocol):
@@ -597,9 +597,8 @@ def settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int = RAMP_ITE
     fresh = (np.array_equal(x.pos, s.geometry.beads) and not x.guide_dof.any()
              and np.array_equal(x.guide_element, s.start_elements))
     key = _settle_key(scene, s, max_iter, laws, guide_laws) if fresh else None
-    if key is not None and key in _SETTLED:
-        _SETTLED.move_to_end(key)
-        got = _SETTLED[key]
+    got = recall(key) if key is not None else None
+    if got is not None:
         if isinstance(got, str):
             raise SimulationError(got)
         pos, u, guide_element, guide_search, states, diag = got
@@ -615,16 +614,27 @@ def settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int = RAMP_ITE
         diag = _settle(scene, s, x, max_iter, laws, guide_laws)
     except SimulationError as err:
         if key is not None:
-            _remember(key, str(err))
+            remember(key, str(err))
         raise
     if key is not None:
         states = tuple(None if t is None else t.state.copy() for t in (laws, guide_laws))
-        _remember(key, (x.pos.copy(), x.guide_dof.copy(), x.guide_element.copy(),
+        remember(key, (x.pos.copy(), x.guide_dof.copy(), x.guide_element.copy(),
                         x.guide_search.copy(), states, diag))
     return {**diag, "settle_cached": 0}
 
 
-def _remember(key: tuple, value) -> None:
+def recall(key: tuple):
+    """The settled state (or the failure's message) stored under ``key`` in this process,
+    marked as the latest used; None: none stored."""
+    got = _SETTLED.get(key)
+    if got is not None:
+        _SETTLED.move_to_end(key)
+    return got
+
+
+def remember(key: tuple, value) -> None:
+    """Store a settled state (or a failure's message) under ``key``, the oldest beyond
+    SETTLE_CACHE_SIZE forgotten (every level's settle: dem-fe's and dem3d-fe's)."""
     _SETTLED[key] = value
     while len(_SETTLED) > SETTLE_CACHE_SIZE:
         _SETTLED.popitem(last=False)

@@ -417,3 +417,25 @@ def test_yielding_tube_contacts_are_each_tubes_own_law_and_close_the_account():
     assert plastic[0] == 0.0 and np.all(np.diff(plastic) >= 0.0)
     assert plastic[-1] > 1e-3 * e_in
     assert np.abs(h["energy_error"]).max() <= 2e-5 * e_in
+
+
+def test_a_sweeps_strikers_share_one_settle_and_its_runs_are_unchanged_by_it():
+    """issue 26 (the 3-D settle cached per process in models.settle's store, as dem-fe's):
+    the second striker of a scene settles from the cache (settle_cached 1) and the run is
+    bit for bit the run of a fresh process's settle (the cache emptied); another holder (a
+    squeeze) is not served the first's state."""
+    from granchain.models.settle import settle_cache_clear
+
+    light = reduced_scene("dem3d-fe", mass=LIGHT)
+    heavy = reduced_scene("dem3d-fe", mass=0.113)
+    settle_cache_clear()
+    assert simulate(light).meta["settle_cached"] == 0
+    cached = simulate(heavy)
+    assert cached.meta["settle_cached"] == 1
+    settle_cache_clear()
+    fresh = simulate(heavy)
+    assert fresh.meta["settle_cached"] == 0
+    for name, value in fresh.histories.items():
+        assert np.array_equal(value, cached.histories[name]), name
+    squeezed = simulate(reduced_scene("dem3d-fe", mass=0.113, guides__clearance="-5 um"))
+    assert squeezed.meta["settle_cached"] == 0
