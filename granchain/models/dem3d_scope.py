@@ -20,18 +20,15 @@ _NOT_YET = "dem3d-fe does not model it yet"
 def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
     """(key, what dem3d-fe expects, the value given) for every key of ``scene`` the 3-D
     holder does not model; empty: it models the scene."""
-    from granchain.assembly import assemble
-
     g, b = scene.guides, scene.beads
-    radii = assemble(scene).radius[1:]
     out: list[tuple[str, str, Any]] = []
 
     def refuse(bad: bool, key: str, expected: str, given: Any) -> None:
         if bad:
             out.append((key, f"{expected} on dem3d-fe ({_NOT_YET})", given))
 
-    refuse(float(radii.max() - radii.min()) > 0.0, "beads.radius", "one radius for every bead",
-           b.radius)
+    # per-bead radii are a tuple only where they differ (equal ones load as one value)
+    refuse(isinstance(b.radius, tuple), "beads.radius", "one radius for every bead", b.radius)
     refuse(g.tubes_per_side != 2, "guides.tubes_per_side",
            "2 (the four tubes at the corners of a square with guides.tube_angle: 45 deg)",
            g.tubes_per_side)
