@@ -34,6 +34,7 @@ from granchain.core.beam3d import (
     internal_force,
     strain_energy_by_mechanism,
 )
+from granchain.core.by_contact import accumulate_by_contact, book_by_contact, record_by_contact
 from granchain.core.contact import hertz_energy
 from granchain.core.contact3d import (
     FAST3,
@@ -59,6 +60,7 @@ from granchain.core.structs import (
     OVERLAP_BEAD_SENSOR,
     OVERLAP_ENTRIES,
     OVERLAP_STRIKER_BEAD,
+    SPLIT_PER_TYPE,
 )
 from granchain.core.structs3d import (
     BEAD3_INERTIA,
@@ -93,9 +95,10 @@ from granchain.core.structs3d import (
     LOSS3_STIFFNESS,
     MONITOR3_ENTRIES,
     MONITOR3_IN_PLANE,
-    POWER3_ENTRIES,
+    POWER3_ALL_ENTRIES,
     POWER3_NORMAL,
     POWER3_RAYLEIGH,
+    POWER3_SPLIT,
     POWER3_TANGENTIAL,
     RAYLEIGH3_MASS,
     RAYLEIGH3_STIFFNESS,
@@ -112,7 +115,7 @@ def dem3d_work(bead_count, tube_count, n_dof):
     """Zeroed arrays for ``dem3d_forces`` to write (structs3d.Dem3dWork)."""
     return Dem3dWork(np.zeros((bead_count, 3)), np.zeros((bead_count, 3)), np.zeros(n_dof),
                      np.zeros(bead_count + 1), np.zeros(bead_count + 1),
-                     np.zeros(bead_count * tube_count), np.zeros(POWER3_ENTRIES),
+                     np.zeros(bead_count * tube_count), np.zeros(POWER3_ALL_ENTRIES),
                      np.zeros(12), np.zeros(12), np.zeros(n_dof))
 
 
@@ -129,14 +132,22 @@ def _add_row(a, i, v):
 
 
 @njit(cache=True, inline="always")
-def _book(pw, normal_power, damp_power, sliding, stiffness):
+def _book(pw, split, normal_power, damp_power, sliding, stiffness):
     """A contact's powers: dissipated normal and tangential damping power (core.contact3d
     returns the tangential one as f_d . u_t, negative when it dissipates), the step's
-    losses."""
+    losses; in the totals and, at ``split``, for its contact type (core.by_contact)."""
     pw[POWER3_NORMAL] += normal_power
     pw[POWER3_TANGENTIAL] -= damp_power
     pw[LOSS3_SLIDING] += sliding
     pw[LOSS3_STIFFNESS] += stiffness
+    book_by_contact(pw, split, normal_power, damp_power, sliding, stiffness)
+
+
+# where each contact type books its share in Dem3dWork.power
+_SPLIT_STRIKER = POWER3_SPLIT + OVERLAP_STRIKER_BEAD * SPLIT_PER_TYPE
+_SPLIT_PAIR = POWER3_SPLIT + OVERLAP_BEAD_BEAD * SPLIT_PER_TYPE
+_SPLIT_SENSOR = POWER3_SPLIT + OVERLAP_BEAD_SENSOR * SPLIT_PER_TYPE
+_SPLIT_TUBE = POWER3_SPLIT + OVERLAP_BEAD_GUIDE * SPLIT_PER_TYPE
 
 
 # The step's hot function (docs/performance.md, "Issue 26: the dem3d-fe step"). The contacts
@@ -189,7 +200,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
     p = work.local_load
     nb = pos.shape[0]
     nt = tube_elems.shape[0]
-    for k in range(POWER3_ENTRIES):
+    for k in range(POWER3_ALL_ENTRIES):
         pw[k] = 0.0
     for i in range(nb):
         fb[i, 0] = 0.0
@@ -215,7 +226,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
         _add_row(fb, c, (-force[0], -force[1], -force[2]))
         _add_row(tb, i, torque)
         _add_row(tb, c, torque_j)
-        _book(pw, p_n, p_t, slide, stiff)
+        _book(pw, _SPLIT_PAIR, p_n, p_t, slide, stiff)
     # the two faces, one call site (one inlined copy of the law): the striker's on bead 0
     # (contact 0; its face at y = striker_y, normal -y towards the bead, no spin) and the
     # sensor's on the last bead (contact N; at y = w, the cap's displacement (0: fixed),
@@ -238,7 +249,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
         fn_out[c] = fn
         _add_row(fb, i, force)
         _add_row(tb, i, torque)
-        _book(pw, p_n, p_t, slide, stiff)
+        _book(pw, _SPLIT_STRIKER if side == 0 else _SPLIT_SENSOR, p_n, p_t, slide, stiff)
         if side == 0:
             f_striker -= force[1]
     # every bead on every tube, each search warm-started from its last answer. Open pairs
@@ -290,7 +301,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
             revisit[k] = moved - delta if delta <= 0.0 else -1.0
             _add_row(fb, i, force)
             _add_row(tb, i, torque)
-            _book(pw, p_n, p_t, slide, stiff)
+            _book(pw, _SPLIT_TUBE, p_n, p_t, slide, stiff)
     internal_force(u, elem_nodes, elem, fg)
     alpha = model.rayleigh[RAYLEIGH3_MASS]
     beta = model.rayleigh[RAYLEIGH3_STIFFNESS]
@@ -584,6 +595,9 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     p_normal = pw[POWER3_NORMAL]
     p_tangential = pw[POWER3_TANGENTIAL]
     p_rayleigh = pw[POWER3_RAYLEIGH]
+    # the same by contact type (core.by_contact), and its powers at the last step's end
+    diss_by_contact = np.zeros(POWER3_ALL_ENTRIES)
+    p_old_by_contact = pw.copy()
     dem3d_energy(model, state, work, dissipated, energy, laws, guide_laws)
     plastic = _plastic(laws, guide_laws)
     start = np.zeros(MONITOR3_ENTRIES)
@@ -672,6 +686,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
         p_normal = pw[POWER3_NORMAL]
         p_tangential = pw[POWER3_TANGENTIAL]
         p_rayleigh = pw[POWER3_RAYLEIGH]
+        accumulate_by_contact(diss_by_contact, p_old_by_contact, pw, half, POWER3_SPLIT)
         sensor_force = work.normal_force[nb]
         if sensor_force > peak_force and step <= last_fast_step:
             peak_before, peak_force, peak_step, after_pending = previous, sensor_force, step, True
@@ -708,6 +723,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
             if ks < n_slow:
                 total = _record_slow(out, ks, model, state, energy, total0, start, normal,
                                      plastic)
+                record_by_contact(out.dissipated_by_contact, diss_by_contact, POWER3_SPLIT)
                 ks += 1
             else:  # past the last row the guard still watches
                 total = 0.0

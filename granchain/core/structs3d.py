@@ -20,7 +20,13 @@ import numpy as np
 
 from granchain.core.beam3d import E3_L, N_STRAIN3
 from granchain.core.contact3d import HISTORY3_COLUMNS
-from granchain.core.structs import CAP_ENTRIES, EXTREMA_ENTRIES, OVERLAP_ENTRIES
+from granchain.core.structs import (
+    CAP_ENTRIES,
+    DISSIPATION_CHANNELS,
+    EXTREMA_ENTRIES,
+    OVERLAP_ENTRIES,
+    SPLIT_PER_TYPE,
+)
 
 # columns of Dem3dModel.beads
 BEAD3_MASS, BEAD3_INERTIA, BEAD3_RADIUS = range(3)
@@ -58,6 +64,10 @@ ENERGY3_NAMES = ("bead_translation", "bead_rotation", "striker", "tube_kinetic",
 # Rayleigh power
 POWER3_NORMAL, POWER3_TANGENTIAL, LOSS3_SLIDING, LOSS3_STIFFNESS, POWER3_RAYLEIGH = range(5)
 POWER3_ENTRIES = 5
+# then the same four contact terms by contact type (core.by_contact's layout: type t's
+# SPLIT_* entries from POWER3_SPLIT + t SPLIT_PER_TYPE)
+POWER3_SPLIT = POWER3_ENTRIES
+POWER3_ALL_ENTRIES = POWER3_SPLIT + OVERLAP_ENTRIES * SPLIT_PER_TYPE
 
 
 class Dem3dModel(NamedTuple):
@@ -151,6 +161,9 @@ class Dem3dHistories(NamedTuple):
     # (n_slow,): the pair contacts' cumulative work of yielding (normal_law.plastic_work
     # summed; 0 for Hertz), in the energy error's account
     dissipated_plastic: np.ndarray
+    # (DISSIPATION_CHANNELS, OVERLAP_ENTRIES): the normal, tangential and sliding dissipation
+    # by contact type at the last slow sample (core.by_contact)
+    dissipated_by_contact: np.ndarray
 
 
 class Dem3dStates(NamedTuple):
@@ -188,7 +201,7 @@ class Dem3dWork(NamedTuple):
     normal_force: np.ndarray  # (N + 1,) pair contacts' f_n (N: the sensor)
     pair_delta: np.ndarray  # (N + 1,) overlaps (<= 0: open)
     tube_delta: np.ndarray  # (N T,)
-    power: np.ndarray  # (POWER3_ENTRIES,)
+    power: np.ndarray  # (POWER3_ALL_ENTRIES,): POWER3_*, then by contact type
     local_dof: np.ndarray  # (12,) scratch
     local_load: np.ndarray  # (12,) scratch
     scratch: np.ndarray  # (n_dof,)
@@ -270,4 +283,5 @@ def dem3d_histories(n_fast: int, n_slow: int, bead_count: int,
                           np.ascontiguousarray(monitor_dof, dtype=np.int64),
                           np.ascontiguousarray(monitor_weight, dtype=float),
                           np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES),
-                          np.zeros(n_fast), np.zeros(n_slow))
+                          np.zeros(n_fast), np.zeros(n_slow),
+                          np.zeros((len(DISSIPATION_CHANNELS), OVERLAP_ENTRIES)))

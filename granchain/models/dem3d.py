@@ -57,6 +57,7 @@ from granchain.core.structs3d import (
     dem3d_histories,
     dem3d_states,
 )
+from granchain.energy import by_contact_meta
 from granchain.geometry3d import out_of_plane_profile
 from granchain.histories import pack
 from granchain.models.base import (
@@ -222,7 +223,8 @@ def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,
             "t_end": p.time_at(steps), "integrator": scene.solver.integrator,
             "beam_integrated": int(not scene.guides.rigid),
             "mass_matrix": scene.guides.mass_matrix, "tubes": len(s.tubes),
-            "out_of_plane": scene.guides.out_of_plane, **diag}
+            "out_of_plane": scene.guides.out_of_plane,
+            **by_contact_meta(out.dissipated_by_contact), **diag}
     return RunResult(run_id=scene.run_id, model=LEVEL, status="ok", dt=p.dt, n_steps=steps,
                      wall_time=wall, histories=histories, units=units, time_bases=bases,
                      meta=meta)

@@ -12,6 +12,7 @@ import pytest
 
 from granchain import quantities
 from granchain.assembly import assemble
+from granchain.energy import key
 from granchain.histories import declared
 from granchain.models.base import simulate
 from granchain.models.dem3d_setup import tube_lambda
@@ -89,6 +90,7 @@ def test_what_dem3d_fe_does_not_model_is_refused_at_load_in_one_line(overrides, 
 
 
 @functools.cache
+@functools.cache
 def _in_plane_pair() -> tuple:
     """dem-fe and dem3d-fe (guides.out_of_plane: fixed, the tubes held in their planes) on
     the reduced four-tube scene, frictionless, settled, at the light striker; dem-fe with
@@ -122,9 +124,38 @@ def test_the_level_in_the_plane_is_dem_fe_within_the_projections_error():
     assert np.abs(h["bead_out_of_plane"]).max() <= 1e-12 * scene.beads.radius
 
 
+def test_the_dissipation_by_contact_type_is_dem_fes_in_the_plane():
+    """issue 26 item 4: the energy account by contact type (granchain.energy; run meta
+    dissipated_<channel>_<type>_J) on the in-plane pair: the chain's contacts' normal
+    dashpots dissipate what dem-fe's do to 1e-5 (measured 7e-7), the bead-tube ones to 1e-3
+    (measured 5.2e-4: the projection's share, as the guides' deflection's 1 %), and the
+    frictionless pair dissipates nothing tangentially on either level."""
+    _scene, flat, solid = _in_plane_pair()
+    for contact, bound in (("striker_bead", 1e-5), ("bead_bead", 1e-5), ("bead_sensor", 1e-5),
+                           ("bead_guide", 1e-3)):
+        x, y = flat.meta[key("normal", contact)], solid.meta[key("normal", contact)]
+        assert x > 0.0 and abs(y - x) <= bound * x
+        for channel in ("tangential", "sliding"):
+            assert flat.meta[key(channel, contact)] == solid.meta[key(channel, contact)] == 0
+
+
+def test_the_dissipation_by_contact_type_sums_to_each_channels_total():
+    """issue 26 item 4: with friction on, in free tubes, each channel's split over the four
+    contact types sums to the channel's dissipated energy at the last sample to rounding
+    (1e-12), and the bead-tube contacts take a share of every channel."""
+    _scene, run = _free(REDUCED_OFFSET, guides__out_of_plane="free",
+                        contact__friction__steel_steel=0.3, contact__friction__steel_guide=0.3)
+    types = ("striker_bead", "bead_bead", "bead_sensor", "bead_guide")
+    for channel in ("normal", "tangential", "sliding"):
+        total = run.histories[f"energy_dissipated_{channel}"][-1]
+        parts = [run.meta[key(channel, c)] for c in types]
+        assert total > 0.0 and abs(sum(parts) - total) <= 1e-12 * total
+        assert run.meta[key(channel, "bead_guide")] > 0.0
+
+
 @functools.cache
 def _free(offset: float, **overrides) -> tuple:
-    scene = reduced_scene("dem3d-fe", offset=offset, **FRICTIONLESS, **overrides)
+    scene = reduced_scene("dem3d-fe", offset=offset, **{**FRICTIONLESS, **overrides})
     return scene, simulate(scene)
 
 
