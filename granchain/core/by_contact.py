@@ -7,8 +7,7 @@ The totals (DISSIPATED_*) are accumulated as before, untouched; the split is acc
 beside them from the same per-contact terms, so it sums to the totals to rounding. Verlet
 (dem2d): each contact books its terms in ``Dem2dWork.power`` after POWER_ENTRIES
 (``book_by_contact``), the stepper integrates them as it does the totals
-(``accumulate_by_contact``); dem3d the same, its Dem3dWork.power after POWER3_ENTRIES
-(structs3d.POWER3_SPLIT). DOPRI5 (dem2d): DOPRI5_SPLIT_STATES extra ODE states, kept out
+(``accumulate_by_contact``). DOPRI5 (dem2d): DOPRI5_SPLIT_STATES extra ODE states, kept out
 of the error norm. chain1d: the per-contact dashpot work its kernels already keep.
 """
 
@@ -57,13 +56,12 @@ def book_by_contact(pw, split, normal_power, damp_power, sliding_loss, stiffness
 
 
 @njit(cache=True, inline="always")
-def accumulate_by_contact(diss, p_old, pw, half, first=POWER_SPLIT):
+def accumulate_by_contact(diss, p_old, pw, half):
     """One Verlet step of the split, as the stepper's totals: the dashpots' trapezoid from
     the powers ``p_old`` at the step's start (then updated) to ``pw``'s, the step's losses;
-    ``diss`` uses the same entries as ``pw``, the split's from ``first`` (dem2d's
-    POWER_SPLIT; dem3d's structs3d.POWER3_SPLIT)."""
+    ``diss`` uses the same entries as ``pw``."""
     for t in range(OVERLAP_ENTRIES):
-        b = first + t * SPLIT_PER_TYPE
+        b = POWER_SPLIT + t * SPLIT_PER_TYPE
         diss[b + SPLIT_NORMAL] += half * (p_old[b + SPLIT_NORMAL] + pw[b + SPLIT_NORMAL])
         diss[b + SPLIT_TANGENTIAL] += half * (p_old[b + SPLIT_TANGENTIAL]
                                               + pw[b + SPLIT_TANGENTIAL])
@@ -74,11 +72,10 @@ def accumulate_by_contact(diss, p_old, pw, half, first=POWER_SPLIT):
 
 
 @njit(cache=True, inline="always")
-def record_by_contact(out, diss, first=POWER_SPLIT):
-    """``out`` (DISSIPATION_CHANNELS x contact types) from the accumulated split (its
-    entries from ``first``, as accumulate_by_contact)."""
+def record_by_contact(out, diss):
+    """``out`` (DISSIPATION_CHANNELS x contact types) from the accumulated split."""
     for t in range(OVERLAP_ENTRIES):
-        b = first + t * SPLIT_PER_TYPE
+        b = POWER_SPLIT + t * SPLIT_PER_TYPE
         out[BY_CONTACT_NORMAL, t] = diss[b + SPLIT_NORMAL]
         out[BY_CONTACT_TANGENTIAL, t] = diss[b + SPLIT_TANGENTIAL]
         out[BY_CONTACT_SLIDING, t] = diss[b + SPLIT_SLIDING]

@@ -686,7 +686,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
         p_normal = pw[POWER3_NORMAL]
         p_tangential = pw[POWER3_TANGENTIAL]
         p_rayleigh = pw[POWER3_RAYLEIGH]
-        accumulate_by_contact(diss_by_contact, p_old_by_contact, pw, half, POWER3_SPLIT)
+        accumulate_by_contact(diss_by_contact, p_old_by_contact, pw, half)
         sensor_force = work.normal_force[nb]
         if sensor_force > peak_force and step <= last_fast_step:
             peak_before, peak_force, peak_step, after_pending = previous, sensor_force, step, True
@@ -723,7 +723,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
             if ks < n_slow:
                 total = _record_slow(out, ks, model, state, energy, total0, start, normal,
                                      plastic)
-                record_by_contact(out.dissipated_by_contact, diss_by_contact, POWER3_SPLIT)
+                record_by_contact(out.dissipated_by_contact, diss_by_contact)
                 ks += 1
             else:  # past the last row the guard still watches
                 total = 0.0

@@ -25,7 +25,8 @@ from granchain.core.structs import (
     DISSIPATION_CHANNELS,
     EXTREMA_ENTRIES,
     OVERLAP_ENTRIES,
-    SPLIT_PER_TYPE,
+    POWER_ALL_ENTRIES,
+    POWER_SPLIT,
 )
 
 # columns of Dem3dModel.beads
@@ -64,10 +65,12 @@ ENERGY3_NAMES = ("bead_translation", "bead_rotation", "striker", "tube_kinetic",
 # Rayleigh power
 POWER3_NORMAL, POWER3_TANGENTIAL, LOSS3_SLIDING, LOSS3_STIFFNESS, POWER3_RAYLEIGH = range(5)
 POWER3_ENTRIES = 5
-# then the same four contact terms by contact type (core.by_contact's layout: type t's
-# SPLIT_* entries from POWER3_SPLIT + t SPLIT_PER_TYPE)
-POWER3_SPLIT = POWER3_ENTRIES
-POWER3_ALL_ENTRIES = POWER3_SPLIT + OVERLAP_ENTRIES * SPLIT_PER_TYPE
+assert POWER3_ENTRIES <= POWER_SPLIT
+# then the same four contact terms by contact type at core.by_contact's place for them
+# (dem2d's POWER_SPLIT, so that its functions serve both levels: type t's SPLIT_* entries
+# from POWER_SPLIT + t SPLIT_PER_TYPE; the entries between are unused)
+POWER3_SPLIT = POWER_SPLIT
+POWER3_ALL_ENTRIES = POWER_ALL_ENTRIES
 
 
 class Dem3dModel(NamedTuple):
