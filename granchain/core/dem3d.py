@@ -72,6 +72,7 @@ from granchain.core.structs3d import (
     ENERGY3_DISSIPATED_RAYLEIGH,
     ENERGY3_DISSIPATED_SLIDING,
     ENERGY3_DISSIPATED_TANGENTIAL,
+    ENERGY3_DISSIPATED_TOP_SLIDER,
     ENERGY3_ENTRIES,
     ENERGY3_ERROR,
     ENERGY3_GRAVITY,
@@ -102,6 +103,7 @@ from granchain.core.structs3d import (
     Dem3dState,
     Dem3dWork,
 )
+from granchain.core.top_plate import TS_COUNT, TS_SLIDER0, slider_energy, slider_forces
 from granchain.core.tube_contact import tube_contact
 
 __all__ = ["dem3d_work", "dem3d_forces", "dem3d_energy", "integrate_dem3d"]
@@ -324,7 +326,9 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
     Rayleigh). ``work.scratch`` is overwritten. ``laws`` as dem3d_forces takes them: a pair
     contact's energy is its law's stored elastic energy (read, not advanced; the work of
     yielding is the caller's, normal_law.plastic_total); ``guide_laws`` the bead-tube
-    pairs' alike."""
+    pairs' alike. With top sliders (Dem3dModel.top_slider) the stick springs' energy is in
+    the tubes' strain and ``dissipated[4]`` (their Coulomb work) in
+    ENERGY3_DISSIPATED_TOP_SLIDER."""
     beads = model.beads
     pos = state.pos
     vel = state.vel
@@ -385,6 +389,9 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
     out[ENERGY3_DISSIPATED_RAYLEIGH] = dissipated[3]
     out[ENERGY3_CAP_KINETIC], out[ENERGY3_CAP_SPRING] = cap_energies(
         state.sensor_cap, model.sensor_stiffness, model.sensor_cap_mass)
+    if model.top_slider.shape[0] > 0:
+        out[ENERGY3_TUBE_STRAIN] += slider_energy(model.top_slider, u)
+        out[ENERGY3_DISSIPATED_TOP_SLIDER] = dissipated[4]
 
 
 @njit(cache=True)
@@ -451,6 +458,8 @@ def _record_slow(out, row, model, state, energy, total0, start, normal, plastic)
     for k in range(ENERGY3_ERROR):
         out.energy[row, k] = energy[k]
         total += energy[k]
+    out.energy[row, ENERGY3_DISSIPATED_TOP_SLIDER] = energy[ENERGY3_DISSIPATED_TOP_SLIDER]
+    total += energy[ENERGY3_DISSIPATED_TOP_SLIDER]
     total += plastic
     out.dissipated_plastic[row] = plastic
     out.energy[row, ENERGY3_ERROR] = total - total0
@@ -477,7 +486,10 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     ``out.dissipated_plastic``); None: all Hertz, the kernel before the laws. ``guide_laws``
     the same for the bead-tube pairs (dem3d_forces). ``states`` (structs3d.Dem3dStates): the
     state at every ``states.every``-th fast row; None (state sampling off) compiles the loop
-    without it. Tube DOF with a zero inverse mass (fixed, or a rigid tube's) never move. The
+    without it. Tube DOF with a zero inverse mass (fixed, or a rigid tube's) never move. Top
+    sliders (Dem3dModel.top_slider, core.top_plate.slider_forces) act after each force
+    evaluation, their return mapping at the end-of-step position, their slips the massless
+    DOF after the tubes'; their Coulomb work is ENERGY3_DISSIPATED_TOP_SLIDER. The
     stability guard (core.status.energy_guard) is checked at every slow sample: a non-finite
     energy or a balance drifted by more than ``run.energy_tolerance * run.energy_scale``
     stops the run. Returns (status, steps taken, fast rows, slow rows)."""
@@ -533,6 +545,13 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
         for j in range(out.monitor_dof.shape[1]):
             if out.monitor_dof[k, j] < 0 or out.monitor_dof[k, j] >= nd:
                 raise ValueError("integrate_dem3d: a monitor DOF outside the tubes' DOF")
+    if model.top_slider.shape[0] > 0:
+        for j in range(int(model.top_slider[TS_COUNT])):
+            d = int(model.top_slider[TS_SLIDER0 + 2 * j])
+            p = int(model.top_slider[TS_SLIDER0 + 2 * j + 1])
+            if d < 0 or d >= nd or p < 0 or p >= nd or minv[p] != 0.0:
+                raise ValueError("integrate_dem3d: a top slider's DOF outside the tubes' DOF, "
+                                 "or its slip not a massless DOF")
     if fast_every < 1 or slow_every < 1 or slow_every % fast_every != 0:
         raise ValueError("integrate_dem3d: expected strides of at least 1 step, the slow one "
                          "a multiple of the fast one")
@@ -554,7 +573,9 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     ga = np.zeros(nd)
     gvp = np.zeros(nd)
     energy = np.zeros(ENERGY3_ENTRIES)
-    dissipated = np.zeros(4)
+    dissipated = np.zeros(5)  # normal, tangential, sliding, Rayleigh, top sliders
+    slider = model.top_slider
+    sliders = slider.shape[0] > 0
     # the sensor cap (core.sensor), if there is one: scalars in the loop (core.dem2d's), the
     # forces see it through ``predicted`` (its height, the velocity the dashpot sees), the
     # energy through the state's array, written at each slow sample and at the end
@@ -570,6 +591,8 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
                            cap_predicted)
     fs = dem3d_forces(model, pos, vel, spin, vel, spin, st[0], st[1], st[1], u, gv, gv,
                       predicted, 0.0, work, laws, guide_laws)
+    if sliders:  # the stick springs at the start: no slip at dt = 0
+        slider_forces(slider, u, fg, False)
     cap_accel = 0.0
     if sensor:
         cap_accel = -(work.normal_force[nb] + k_s * cap_w) * inv_cap_mass  # cap_acceleration
@@ -608,6 +631,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     total0 = 0.0
     for k in range(ENERGY3_ERROR):
         total0 += energy[k]
+    total0 += energy[ENERGY3_DISSIPATED_TOP_SLIDER]
     total0 += plastic
     if n_slow > 0:
         _record_slow(out, zero, model, state, energy, total0, start, normal, plastic)
@@ -651,6 +675,8 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
             cap_predicted[CAP_VELOCITY] = cap_v + half * cap_accel
         fs = dem3d_forces(model, pos, vp, wp, vel, spin, st[0], st[1] + half * sa, st[1], u,
                           gvp, gv, predicted, dt, work, laws, guide_laws)
+        if sliders:  # the top sliders' return mapping at the end-of-step position
+            dissipated[4] += slider_forces(slider, u, fg, True)
         if sensor:
             cap_accel = -(work.normal_force[nb] + k_s * cap_w) * inv_cap_mass
             cap_v += half * cap_accel
@@ -713,6 +739,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
                 total = 0.0
                 for k in range(ENERGY3_ERROR):
                     total += energy[k]
+                total += energy[ENERGY3_DISSIPATED_TOP_SLIDER]
                 total += plastic
             status = energy_guard(total, total0, allowed)
             if status != STATUS_OK:

@@ -48,7 +48,8 @@ TIME_BASES: dict[str, dict[str, str]] = {
                              "energy_dissipated_plastic",
                              "energy_guide_axial", "energy_guide_torsion",
                              "energy_guide_bending_in_plane",
-                             "energy_guide_bending_out_of_plane"), "t_guide")},
+                             "energy_guide_bending_out_of_plane",
+                             "energy_dissipated_top_slider"), "t_guide")},
 }
 # the state histories' fields (solver.state_sample_rate; structs.Chain1dStates and
 # Dem2dStates), each a whole array on the time base t_state, on every kernel that has it
@@ -267,8 +268,10 @@ HISTORIES: tuple[History, ...] = (
             needs=frozenset({"beam_guides"}), written_when="viscoelastic_guides",
             energy="dissipated", plot=_ENERGY),
     # the top slider's Coulomb work (threshold x slip)
-    History("energy_dissipated_top_slider", "J", {DEM2D: ("slow", "DISSIPATED_TOP_SLIDER")},
-            needs=frozenset({"top_plate"}), written_when="top_slider", energy="dissipated",
+    History("energy_dissipated_top_slider", "J", {DEM2D: ("slow", "DISSIPATED_TOP_SLIDER"),
+                                                  DEM3D: ("energy_dissipated_top_slider",
+                                                          None)},
+            needs=frozenset({"beam_guides"}), written_when="top_slider", energy="dissipated",
             plot=_ENERGY),
     # the kernel's extrema over every step (docs/accuracy.md): one value each; max_overlap
     # one per contact type (CONTACT_TYPES); chain1d writes 0 in

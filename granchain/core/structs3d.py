@@ -47,11 +47,13 @@ RAYLEIGH3_MASS, RAYLEIGH3_STIFFNESS = range(2)
  ENERGY3_DISSIPATED_NORMAL, ENERGY3_DISSIPATED_TANGENTIAL, ENERGY3_DISSIPATED_SLIDING,
  ENERGY3_DISSIPATED_RAYLEIGH, ENERGY3_CAP_KINETIC, ENERGY3_CAP_SPRING,
  ENERGY3_ERROR) = range(15)
-ENERGY3_ENTRIES = 15
+# the top sliders' Coulomb work F_c sum |ds| (0 without sliders; core.top_plate)
+ENERGY3_DISSIPATED_TOP_SLIDER = 15
+ENERGY3_ENTRIES = 16
 ENERGY3_NAMES = ("bead_translation", "bead_rotation", "striker", "tube_kinetic",
                  "tube_strain", "hertz", "spring", "gravity", "dissipated_normal",
                  "dissipated_tangential", "dissipated_sliding", "dissipated_rayleigh",
-                 "cap_kinetic", "cap_spring", "error")
+                 "cap_kinetic", "cap_spring", "error", "dissipated_top_slider")
 
 # entries of the force evaluation's power vector (Dem3dWork.power): the normal and
 # tangential damping powers dissipated, the step's sliding and stiffness losses, the tubes'
@@ -80,6 +82,10 @@ class Dem3dModel(NamedTuple):
     # the sensor cap on its spring (core/sensor.py): k_s and m_c; m_c = 0: a fixed face
     sensor_stiffness: float = 0.0
     sensor_cap_mass: float = 0.0
+    # the top sliders (core.top_plate's slider table: each tube's top axial DOF held by a
+    # stick spring in series with a Coulomb element, its slip a massless DOF after the
+    # tubes'); empty: none (the kernel's slider branch never runs)
+    top_slider: np.ndarray = np.zeros(0)
 
 
 class Dem3dState(NamedTuple):

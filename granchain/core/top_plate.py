@@ -132,12 +132,11 @@ def structure_bound(frame: Frame, plate: PlateModel | None, top, slider: np.ndar
     w = 0.0
     if plate is not None:
         w = frequency_bound(plate, top.mass, top.inertia)
-    if slider.size:
-        mdiag = frame.mass.diagonal()
-        for j in range(int(slider[TS_COUNT])):
-            d = int(slider[TS_SLIDER0 + 2 * j])
-            held = top.mass + mdiag[plate.slaves * 3].sum() if plate is not None else mdiag[d]
-            w = max(w, math.sqrt(slider[TS_STIFFNESS] / held))
+    if slider.size and plate is not None:  # the plate's Y: the plate's and its slaves' mass
+        held = top.mass + frame.mass.diagonal()[plate.slaves * 3].sum()
+        w = max(w, math.sqrt(slider[TS_STIFFNESS] / held))
+    elif slider.size:
+        w = max(w, stick_bound(slider, frame.mass.diagonal()))
     return w
 
 
@@ -183,11 +182,7 @@ def attach_slider(frame: Frame, held: list[int], force: float,
     n_dof = base + 3
     grow = sparse.eye(n_dof, frame.n_dof, format="csr")
     springs = sparse.coo_matrix(([stiffness] * len(held), (held, held)), shape=(n_dof, n_dof))
-    table = np.zeros(TS_SLIDER0 + 2 * len(held))
-    table[TS_COUNT], table[TS_FORCE], table[TS_STIFFNESS] = len(held), force, stiffness
-    for k, d in enumerate(held):
-        table[TS_SLIDER0 + 2 * k] = d
-        table[TS_SLIDER0 + 2 * k + 1] = base + k
+    table = slider_table(held, [base + k for k in range(len(held))], force, stiffness)
     joined = dataclasses.replace(
         frame, nodes=np.vstack([frame.nodes, frame.nodes[-1]]),
         node_angle=np.append(frame.node_angle, 0.0),
@@ -195,6 +190,29 @@ def attach_slider(frame: Frame, held: list[int], force: float,
         mass=(grow @ frame.mass @ grow.T).tocsr(),
         free=np.concatenate([frame.free, [False, False, False]]))
     return joined, table
+
+
+def slider_table(held: list[int], slips: list[int], force: float,
+                 stiffness: float) -> np.ndarray:
+    """The slider table (TS_*): slider k holds DOF ``held[k]`` through its stick spring of
+    ``stiffness`` and Coulomb threshold ``force``, its slip the DOF ``slips[k]`` (massless,
+    fixed: the integrator leaves it to slider_forces)."""
+    table = np.zeros(TS_SLIDER0 + 2 * len(held))
+    table[TS_COUNT], table[TS_FORCE], table[TS_STIFFNESS] = len(held), force, stiffness
+    for k, (d, p) in enumerate(zip(held, slips, strict=True)):
+        table[TS_SLIDER0 + 2 * k] = d
+        table[TS_SLIDER0 + 2 * k + 1] = p
+    return table
+
+
+def stick_bound(slider: np.ndarray, mass_diagonal: np.ndarray) -> float:
+    """rad/s: the highest stick spring's frequency on the lumped mass of the DOF it holds,
+    sqrt(k_s / m_d) (0 without sliders)."""
+    w = 0.0
+    for j in range(int(slider[TS_COUNT]) if slider.size else 0):
+        held = mass_diagonal[int(slider[TS_SLIDER0 + 2 * j])]
+        w = max(w, math.sqrt(slider[TS_STIFFNESS] / held))
+    return w
 
 
 # --- hot path ------------------------------------------------------------------------------

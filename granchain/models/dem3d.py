@@ -42,6 +42,7 @@ from granchain.core.structs3d import (
     ENERGY3_DISSIPATED_RAYLEIGH,
     ENERGY3_DISSIPATED_SLIDING,
     ENERGY3_DISSIPATED_TANGENTIAL,
+    ENERGY3_DISSIPATED_TOP_SLIDER,
     ENERGY3_GRAVITY,
     ENERGY3_HERTZ,
     ENERGY3_SPRING,
@@ -57,6 +58,7 @@ from granchain.core.structs3d import (
     dem3d_histories,
     dem3d_states,
 )
+from granchain.core.top_plate import stick_bound
 from granchain.geometry3d import out_of_plane_profile
 from granchain.histories import pack
 from granchain.models.base import (
@@ -86,11 +88,14 @@ def setup(scene: Scene) -> Dem3dSetup:
 
 def frequencies(scene: Scene, s: Dem3dSetup) -> tuple[float, float]:
     """(rad/s, s): Irons' bound on the tubes' highest frequency (the largest of any tube's
-    elements) and the first bending period of the slowest tube (0 for rigid tubes, whose
-    plan has no guide period)."""
+    elements, or a top slider's stick spring on its top node: core.top_plate.stick_bound)
+    and the first bending period of the slowest tube (0 for rigid tubes, whose plan has no
+    guide period). The period is the tubes' own, with the sliders sliding (no stick
+    spring), as dem-fe's t_end takes it."""
     if scene.guides.rigid:
         return 0.0, 0.0
-    bound = max(tube.max_frequency_bound() for tube in s.tubes)
+    bound = max(max(tube.max_frequency_bound() for tube in s.tubes),
+                stick_bound(s.model.top_slider, s.model.mass_diagonal))
     lowest = min(float(tube.eigen(1)[0][0]) for tube in s.tubes)
     return bound, 2.0 * math.pi / lowest if lowest > 0.0 else 0.0
 
@@ -204,6 +209,8 @@ def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,
         "max_overlap": out.max_overlap,
         "sensor_signal": out.sensor_signal[:kf],
     }
+    if s.model.top_slider.size:  # the top sliders' Coulomb work
+        output["energy_dissipated_top_slider"] = e[:, ENERGY3_DISSIPATED_TOP_SLIDER].copy()
     times = {"t": np.arange(kf) * interval,
              "t_guide": np.arange(ks) * interval * (slow_every // every)}
     if states is not None:  # the rows at every states.every-th of the kf fast rows

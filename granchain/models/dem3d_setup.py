@@ -19,7 +19,8 @@ check; docs/model.md 15.9).
 
 The sensor cap on its spring (sensor.stiffness, sensor.cap_mass; core/sensor.py) is the
 model's; ``settle`` puts it under the chain's weight as dem-fe does (models.settle's
-``sensor_cap_rounds``). What the 3-D holder does not model yet (plates and slider,
+``sensor_cap_rounds``). The top sliders (guides.top_slide_force) hold each tube's
+top end along it (``_top_sliders``). What the 3-D holder does not model yet (the plate,
 viscoelastic tubes, consistent mass, probes) is refused by models.dem3d_scope's list, at
 config load and again here (the normal laws: their twins' kernels).
 """
@@ -60,6 +61,7 @@ from granchain.core.structs3d import (
     assemble_tubes,
     dem3d_state,
 )
+from granchain.core.top_plate import NO_PLATE, slider_forces, slider_table
 from granchain.geometry3d import Holder3D, build_holder, tube_from_line
 from granchain.histories import DEM3D
 from granchain.models.base import guide_laws
@@ -78,7 +80,7 @@ from granchain.models.settle import (
     static_accept,
 )
 from granchain.roles import CONTACT_ROLES
-from granchain.scene import Scene
+from granchain.scene import Scene, auto_slide_stiffness
 
 # dem-fe's end conditions (scene.DOFS) as core.beam3d's END_DOFS names: a 2-D clamp of the
 # rotation is both bending rotations and the twist in 3-D
@@ -173,6 +175,7 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
                  for line in holder.tubes]
     assembled = assemble_tubes(tubes, [rigid] * len(tubes))
     t = len(tubes)
+    assembled, slider = _top_sliders(scene, assembled, rigid)
     beads = np.column_stack([x.mass[1:], x.inertia[1:], x.radius[1:]])
     pairs = np.ascontiguousarray(x.params[x.chain][:, HERTZ_PAIR_COLUMNS])
     tube_law = x1.params[x1.guide][:, HERTZ_PAIR_COLUMNS]  # one row per bead
@@ -190,12 +193,40 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
         flags=flags, elem_nodes=assembled.elem_nodes, elem=assembled.elem,
         tube_elems=assembled.tube_elems, tube_radius=np.full(t, g.radius),
         mass_diagonal=assembled.mass_diagonal, inverse_mass=assembled.inverse_mass,
-        rayleigh=rayleigh, longest_element=assembled.longest_element)
+        rayleigh=rayleigh, longest_element=assembled.longest_element, top_slider=slider)
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         model = model._replace(sensor_stiffness=float(scene.sensor_stiffness),
                                sensor_cap_mass=float(scene.sensor_cap_mass))
     return Dem3dSetup(holder=holder, tubes=tubes, assembled=assembled, model=model,
                       tube_lambda=lam, tube_laws=guide_laws(one_tube, t))
+
+
+def _top_sliders(scene: Scene, assembled: Dem3dTubes, rigid: bool
+                 ) -> tuple[Dem3dTubes, np.ndarray]:
+    """The tubes with the top sliders (guides.top_slide_force; docs/model.md sections 15.11
+    and 16.2), and core.top_plate's slider table: one slider at each tube's top node's
+    axial DOF (the nodal frame's DOF 0, along the tube), each with its share of a side's
+    slider, F_c / n and k_s / n for the n = guides.tubes_per_side tubes dem-fe's one guide
+    per side stands for (so a symmetric scene is dem-fe's); the slips T massless, fixed DOF
+    appended after the tubes' (zero mass and inverse mass: the integrator leaves them to
+    the slider). None on rigid tubes (as dem-fe's rigid guides) or without the key."""
+    g = scene.guides
+    if g.top_slide_force is None or rigid:
+        return assembled, NO_PLATE
+    ends = assembled.dof_start[1:] - DOF_PER_NODE  # each tube's top node's first DOF
+    if (assembled.inverse_mass[ends] == 0.0).any():
+        raise ValueError("dem3d setup: guides.top_fixed: expected a top end free axially "
+                         "with guides.top_slide_force, got it held")
+    stiffness = g.top_slide_stiffness
+    if stiffness is None:  # auto
+        stiffness = auto_slide_stiffness(scene)
+    n = g.tubes_per_side
+    nd = int(assembled.dof_start[-1])
+    table = slider_table([int(d) for d in ends], list(range(nd, nd + ends.size)),
+                         g.top_slide_force / n, stiffness / n)
+    grow = np.zeros(ends.size)
+    return assembled._replace(mass_diagonal=np.concatenate([assembled.mass_diagonal, grow]),
+                              inverse_mass=np.concatenate([assembled.inverse_mass, grow])), table
 
 
 def placed_state(scene: Scene, s: Dem3dSetup, positions: np.ndarray | None = None
@@ -237,6 +268,9 @@ def settle_fire(scene: Scene, s: Dem3dSetup, state: Dem3dState, dt: float,
     the top bead at the impact speed. Returns diagnostics; raises ValueError where FIRE
     does not converge."""
     model = _frictionless(s)
+    if model.top_slider.size:  # core.dem3d_settle's FIRE has no stick springs
+        raise ValueError("dem3d settle: FIRE: expected no guides.top_slide_force (the check "
+                         "does not hold the top sliders' springs)")
     weight = float(s.model.beads[:, 0].min() * scene.gravity_along)
     if weight <= 0.0:
         raise ValueError("dem3d settle: expected gravity along the chain")
@@ -258,11 +292,13 @@ class _Static3d:
 
     Unknowns z = (bead centres, free tube DOF); r(z) = the bead forces and tube nodal forces
     of ``dem3d_forces`` at zero velocity = -dPi/dz, Pi = Hertz energy + tube strain +
-    gravity; the Hessian by coloured finite differences on the coupling pattern (a bead with
-    itself and its neighbours, each element's twelve DOF, each bead with its contact element
-    on each tube). ``laws``, ``tube_laws``: the pair and the bead-tube contacts' laws on
-    their loading curves, as models.settle's 2-D problem takes them (each evaluation from a
-    zero law state; Pi holds their stored energy plus the work of yielding)."""
+    gravity (+ the top sliders' stick springs, their slips held: the settle never slips, so
+    the settled preload of a top end is the spring's, as dem-fe's); the Hessian by coloured
+    finite differences on the coupling pattern (a bead with itself and its neighbours, each
+    element's twelve DOF, each bead with its contact element on each tube). ``laws``,
+    ``tube_laws``: the pair and the bead-tube contacts' laws on their loading curves, as
+    models.settle's 2-D problem takes them (each evaluation from a zero law state; Pi holds
+    their stored energy plus the work of yielding)."""
 
     def __init__(self, scene: Scene, s: Dem3dSetup, state: Dem3dState,
                  laws: Chain1dLaws | None = None, tube_laws: Chain1dLaws | None = None):
@@ -304,6 +340,8 @@ class _Static3d:
         dem3d_forces(self.model, self.x.pos, self.zero, self.zero, self.zero, self.zero,
                      np.inf, 0.0, 0.0, self.x.tube_dof, self.zero_d, self.zero_d, self.x,
                      0.0, self.work, self.laws, self.tube_laws)
+        if self.model.top_slider.size:  # the stick springs, never slipping (dem-fe's settle)
+            slider_forces(self.model.top_slider, self.x.tube_dof, self.work.tube_force, False)
         self.evaluations += 1
 
     def force(self, z: np.ndarray) -> np.ndarray:
@@ -315,7 +353,7 @@ class _Static3d:
     def energy(self, z: np.ndarray) -> float:
         self._evaluate(z)
         out = np.zeros(ENERGY3_ENTRIES)
-        dem3d_energy(self.model, self.x, self.work, np.zeros(4), out, self.laws,
+        dem3d_energy(self.model, self.x, self.work, np.zeros(5), out, self.laws,
                      self.tube_laws)
         pi = out[ENERGY3_HERTZ] + out[ENERGY3_TUBE_STRAIN] + out[ENERGY3_GRAVITY] + sum(
             plastic_total(t) for t in (self.laws, self.tube_laws) if t is not None)
@@ -418,7 +456,7 @@ def _settle_key(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaw
     m = s.model
     h = hashlib.sha256()
     for a in (state.pos, m.beads, m.pairs[:, LAW3_HERTZ], m.tube_pairs[:, LAW3_HERTZ], m.elem,
-              m.elem_nodes, m.tube_radius, m.inverse_mass, m.flags):
+              m.elem_nodes, m.tube_radius, m.inverse_mass, m.flags, m.top_slider):
         h.update(np.ascontiguousarray(a).tobytes())
     for t in (laws, tube_laws):
         h.update(b"-" if t is None else np.ascontiguousarray(t.law).tobytes()

@@ -68,10 +68,12 @@ def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, of
     ({**HOLDER, "guides.out_of_plane": "free", "solver.integrator": "dopri5"},
      "solver.integrator: expected verlet on dem3d-fe (the 3-D holder's kernel is Verlet's), "
      "got 'dopri5'"),
+    # issue 26 item 1: the top slider runs at dem3d-fe; the config's slider checks hold there
     ({**HOLDER, "guides.out_of_plane": "free", "guides.top_slide_force": "5 N",
-      "guides.top_fixed": []},
-     "guides.top_slide_force: expected null on dem3d-fe (dem3d-fe does not model it yet), "
-     "got '5 N'"),
+      "guides.top_fixed": ["lateral", "axial"]},
+     "guides.top_slide_force: expected null with guides.top_fixed holding axial (a slider "
+     "along the guide axis needs a top end free axially: drop axial from top_fixed), got "
+     "'5 N'"),
     # issue 26 item 4: the sensor cap runs at dem3d-fe; the config's sensor checks hold there
     ({**HOLDER, "guides.out_of_plane": "free", "sensor.stiffness": "1 kN/um"},
      "sensor.stiffness: expected sensor.cap_mass as well (the transducer is a cap of mass "
@@ -89,14 +91,17 @@ def test_what_dem3d_fe_does_not_model_is_refused_at_load_in_one_line(overrides, 
 
 
 @functools.cache
-def _in_plane_pair() -> tuple:
+def _in_plane_pair(**overrides) -> tuple:
     """dem-fe and dem3d-fe (guides.out_of_plane: fixed, the tubes held in their planes) on
     the reduced four-tube scene, frictionless, settled, at the light striker; dem-fe with
-    the 3-D holder's exact lambda = R_eq / R."""
-    scene = reduced_scene("dem3d-fe", mass=LIGHT, guides__out_of_plane="fixed", **FRICTIONLESS)
+    the 3-D holder's exact lambda = R_eq / R; ``overrides`` (config keys, reduced_scene's
+    spelling) on both."""
+    scene = reduced_scene("dem3d-fe", mass=LIGHT, guides__out_of_plane="fixed", **FRICTIONLESS,
+                          **overrides)
     flat = reduced_scene("dem-fe", mass=LIGHT, guides__tubes_per_side=2,
                          guides__tube_angle="45 deg",
-                         contact__sphere_cylinder_lambda=tube_lambda(scene), **FRICTIONLESS)
+                         contact__sphere_cylinder_lambda=tube_lambda(scene), **FRICTIONLESS,
+                         **overrides)
     return scene, simulate(flat), simulate(scene)
 
 
