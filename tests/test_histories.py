@@ -48,6 +48,8 @@ CASES = {
     # issue 26 item 4: the sensor cap on the 3-D holder
     "dem3d-fe": ("dem3d-fe", {}),
     "dem3d-fe+sensor": ("dem3d-fe", SENSOR),
+    # issue 26 item 1: the top slider on the 3-D holder
+    "dem3d-fe+sensor+slider": ("dem3d-fe", {**SENSOR, **SLIDER}),
 }
 
 
@@ -102,13 +104,15 @@ def test_output_size_estimate_is_the_bytes_written(stored, case):
 def test_optional_histories_follow_their_conditions(stored):
     """issue 23 item 4: sensor_signal only with the sensor cap, step_max_deflection only on
     dem-fe's and dem3d-fe's integrated guides, the viscoelastic and top-slider dissipations
-    only where the guides have them."""
+    only where the guides have them (the top slider on dem-fe and, issue 26 item 1, on
+    dem3d-fe)."""
     names = {case: set(datasets) for case, (_s, _r, datasets) in stored.items()}
     for case in CASES:
         assert ("sensor_signal" in names[case]) == ("sensor" in case or "all" in case)
         assert ("step_max_deflection" in names[case]) == case.startswith(("dem-fe", "dem3d-fe"))
-        for slow in ("energy_dissipated_viscoelastic", "energy_dissipated_top_slider"):
-            assert (slow in names[case]) == (case == "dem-fe+all")
+        assert ("energy_dissipated_viscoelastic" in names[case]) == (case == "dem-fe+all")
+        assert ("energy_dissipated_top_slider" in names[case]) == (
+            case in ("dem-fe+all", "dem3d-fe+sensor+slider"))
     slow = {n for n, (_b, _u, base) in stored["dem-fe+all"][2].items() if base == "t_guide"}
     assert len(slow | {"t_guide"}) == 13
 
