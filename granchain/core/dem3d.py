@@ -10,7 +10,9 @@ there). It puts together what sections 15.2-15.6 built and tested:
 * every bead against every tube: core.tube_contact's ``tube_contact`` (closest point on the
   deformed element, warm-started per pair; the reaction and its moment onto the nodes);
 * the tubes: core.beam3d's ``internal_force`` (f -= K u), a lumped (diagonal) mass, fixed
-  DOF and rigid tubes as zero inverse masses, Rayleigh damping C = alpha M + beta K.
+  DOF and rigid tubes as zero inverse masses, Rayleigh damping C = alpha M + beta K;
+  viscoelastic tubes' Maxwell arms (core.prony3d, where Dem3dModel.arms has rows: applied
+  by integrate_dem3d after dem3d_forces, their loss ENERGY3_DISSIPATED_VISCOELASTIC).
 
 Integration: core.dem2d's scheme, velocity Verlet at a fixed step. The velocity-dependent
 forces (Tsuji and tangential dashpots, Rayleigh) see the predictor v + dt/2 a of the
@@ -44,6 +46,12 @@ from granchain.core.contact3d import (
 )
 from granchain.core.extrema import parabolic_peak
 from granchain.core.normal_law import plastic_total, stored_energy
+from granchain.core.prony3d import (
+    VISCO3_PER_ARM,
+    prony3d_energy,
+    prony3d_energy_by_mechanism,
+    prony3d_forces,
+)
 from granchain.core.sensor import cap_energies
 from granchain.core.status import STATUS_OK, energy_guard
 from granchain.core.structs import (
@@ -72,6 +80,7 @@ from granchain.core.structs3d import (
     ENERGY3_DISSIPATED_RAYLEIGH,
     ENERGY3_DISSIPATED_SLIDING,
     ENERGY3_DISSIPATED_TANGENTIAL,
+    ENERGY3_DISSIPATED_VISCOELASTIC,
     ENERGY3_ENTRIES,
     ENERGY3_ERROR,
     ENERGY3_GRAVITY,
@@ -317,11 +326,13 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
 def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None):
     """``out`` (ENERGY3_ENTRIES, the error left to the caller) at ``state``: kinetic energy
     of the beads (translation, rotation), the striker and the tubes (lumped), the tubes'
-    strain (1/2) u^T K u, the sensor cap's kinetic and spring energy (core.sensor), the
+    strain (1/2) u^T K u (plus the Maxwell arms' springs, core.prony3d, where the model has
+    arms), the sensor cap's kinetic and spring energy (core.sensor), the
     contacts' Hertz energy (2/5) A delta^(5/2) from the overlaps of the last dem3d_forces
     call (at these positions) and their springs' energy, gravity
     (zero at y = 0), and the cumulative ``dissipated`` (normal, tangential, sliding,
-    Rayleigh). ``work.scratch`` is overwritten. ``laws`` as dem3d_forces takes them: a pair
+    Rayleigh, and a fifth entry, if given, the Maxwell arms'). ``work.scratch`` is
+    overwritten. ``laws`` as dem3d_forces takes them: a pair
     contact's energy is its law's stored elastic energy (read, not advanced; the work of
     yielding is the caller's, normal_law.plastic_total); ``guide_laws`` the bead-tube
     pairs' alike."""
@@ -353,6 +364,8 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
     strain = 0.0
     for a in range(f.shape[0]):
         strain -= 0.5 * u[a] * f[a]
+    if model.arms.shape[0] > 0:  # the Maxwell arms' springs (core.prony3d)
+        strain += prony3d_energy(model.elem, model.arms, state.visco)
     hertz = 0.0
     spring = 0.0
     for c in range(nb + 1):
@@ -383,6 +396,7 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
     out[ENERGY3_DISSIPATED_TANGENTIAL] = dissipated[1]
     out[ENERGY3_DISSIPATED_SLIDING] = dissipated[2]
     out[ENERGY3_DISSIPATED_RAYLEIGH] = dissipated[3]
+    out[ENERGY3_DISSIPATED_VISCOELASTIC] = dissipated[4] if dissipated.shape[0] > 4 else 0.0
     out[ENERGY3_CAP_KINETIC], out[ENERGY3_CAP_SPRING] = cap_energies(
         state.sensor_cap, model.sensor_stiffness, model.sensor_cap_mass)
 
@@ -448,9 +462,10 @@ def _record_slow(out, row, model, state, energy, total0, start, normal, plastic)
     sum minus ``total0``), the deflections from ``start``, the beads' z, the tubes' strain
     energy by mechanism about the plane of ``normal``. Returns the sum."""
     total = 0.0
-    for k in range(ENERGY3_ERROR):
-        out.energy[row, k] = energy[k]
-        total += energy[k]
+    for k in range(ENERGY3_ENTRIES):
+        if k != ENERGY3_ERROR:  # the entries appended past it too
+            out.energy[row, k] = energy[k]
+            total += energy[k]
     total += plastic
     out.dissipated_plastic[row] = plastic
     out.energy[row, ENERGY3_ERROR] = total - total0
@@ -460,6 +475,9 @@ def _record_slow(out, row, model, state, energy, total0, start, normal, plastic)
         out.bead_out_of_plane[row, i] = state.pos[i, 2]
     strain_energy_by_mechanism(state.tube_dof, model.elem_nodes, model.elem, normal,
                                out.tube_strain[row])
+    if model.arms.shape[0] > 0:  # the arms' springs, by mechanism as the elastic part
+        prony3d_energy_by_mechanism(model.elem, model.arms, state.visco, normal,
+                                    out.tube_strain[row])
     return total
 
 
@@ -519,7 +537,10 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
             or out.monitor_weight.shape[1] != out.monitor_dof.shape[1]
             or out.extrema.shape[0] != EXTREMA_ENTRIES
             or out.max_overlap.shape[0] != OVERLAP_ENTRIES
-            or model.flags.shape[0] < FLAG3_ENTRIES):
+            or model.flags.shape[0] < FLAG3_ENTRIES
+            or (model.arms.shape[0] > 0
+                and (state.visco.shape[0] != model.elem_nodes.shape[0]
+                     or state.visco.shape[1] != VISCO3_PER_ARM * model.arms.shape[0]))):
         raise ValueError("integrate_dem3d: the model's, state's and histories' arrays do not "
                          "have the sizes of the beads, tubes and DOF (structs3d)")
     if laws is not None and (laws.law.shape[0] != nb + 1 or laws.params.shape[0] != nb + 1
@@ -554,7 +575,8 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     ga = np.zeros(nd)
     gvp = np.zeros(nd)
     energy = np.zeros(ENERGY3_ENTRIES)
-    dissipated = np.zeros(4)
+    dissipated = np.zeros(5)  # normal, tangential, sliding, Rayleigh, the Maxwell arms
+    viscoelastic = model.arms.shape[0] > 0
     # the sensor cap (core.sensor), if there is one: scalars in the loop (core.dem2d's), the
     # forces see it through ``predicted`` (its height, the velocity the dashpot sees), the
     # energy through the state's array, written at each slow sample and at the end
@@ -567,9 +589,11 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     cap_predicted[CAP_DISPLACEMENT], cap_predicted[CAP_VELOCITY] = cap_w, cap_v
     predicted = Dem3dState(pos, vel, spin, st, u, gv, state.tan_pairs, state.tan_tubes,
                            state.tube_element, state.tube_xi, state.tube_revisit, state.travel,
-                           cap_predicted)
+                           cap_predicted, state.visco)
     fs = dem3d_forces(model, pos, vel, spin, vel, spin, st[0], st[1], st[1], u, gv, gv,
                       predicted, 0.0, work, laws, guide_laws)
+    if viscoelastic:  # the arms' forces as they stand (core.prony3d)
+        prony3d_forces(0.0, gv, model.elem_nodes, model.elem, model.arms, state.visco, fg)
     cap_accel = 0.0
     if sensor:
         cap_accel = -(work.normal_force[nb] + k_s * cap_w) * inv_cap_mass  # cap_acceleration
@@ -606,8 +630,9 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
                              "sizes of the beads and tube nodes (structs3d)")
         _record_state(states, zero, state, work)
     total0 = 0.0
-    for k in range(ENERGY3_ERROR):
-        total0 += energy[k]
+    for k in range(ENERGY3_ENTRIES):
+        if k != ENERGY3_ERROR:
+            total0 += energy[k]
     total0 += plastic
     if n_slow > 0:
         _record_slow(out, zero, model, state, energy, total0, start, normal, plastic)
@@ -651,6 +676,9 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
             cap_predicted[CAP_VELOCITY] = cap_v + half * cap_accel
         fs = dem3d_forces(model, pos, vp, wp, vel, spin, st[0], st[1] + half * sa, st[1], u,
                           gvp, gv, predicted, dt, work, laws, guide_laws)
+        if viscoelastic:  # the tubes' Maxwell arms, advanced over the step (core.prony3d)
+            dissipated[4] += prony3d_forces(dt, gv, model.elem_nodes, model.elem, model.arms,
+                                            state.visco, fg)
         if sensor:
             cap_accel = -(work.normal_force[nb] + k_s * cap_w) * inv_cap_mass
             cap_v += half * cap_accel
@@ -711,8 +739,9 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
                 ks += 1
             else:  # past the last row the guard still watches
                 total = 0.0
-                for k in range(ENERGY3_ERROR):
-                    total += energy[k]
+                for k in range(ENERGY3_ENTRIES):
+                    if k != ENERGY3_ERROR:
+                        total += energy[k]
                 total += plastic
             status = energy_guard(total, total0, allowed)
             if status != STATUS_OK:

@@ -46,6 +46,7 @@ TIME_BASES: dict[str, dict[str, str]] = {
                              "energy_dissipated_normal", "energy_dissipated_tangential",
                              "energy_dissipated_sliding", "energy_dissipated_structural",
                              "energy_dissipated_plastic",
+                             "energy_dissipated_viscoelastic",
                              "energy_guide_axial", "energy_guide_torsion",
                              "energy_guide_bending_in_plane",
                              "energy_guide_bending_out_of_plane"), "t_guide")},
@@ -263,7 +264,9 @@ HISTORIES: tuple[History, ...] = (
     History("probe_force", "N", {CHAIN1D: ("probe_force", None), DEM2D: ("probe_force", None)},
             written_when="probes", width="probes", dimension="probe"),
     # the guides' Maxwell arms (core/prony.py)
-    History("energy_dissipated_viscoelastic", "J", {DEM2D: ("slow", "DISSIPATED_VISCOELASTIC")},
+    History("energy_dissipated_viscoelastic", "J", {DEM2D: ("slow", "DISSIPATED_VISCOELASTIC"),
+                                                    DEM3D: ("energy_dissipated_viscoelastic",
+                                                            None)},
             needs=frozenset({"beam_guides"}), written_when="viscoelastic_guides",
             energy="dissipated", plot=_ENERGY),
     # the top slider's Coulomb work (threshold x slip)

@@ -20,6 +20,7 @@ import numpy as np
 
 from granchain.core.beam3d import E3_L, N_STRAIN3
 from granchain.core.contact3d import HISTORY3_COLUMNS
+from granchain.core.prony3d import ARM3_COLUMNS
 from granchain.core.structs import CAP_ENTRIES, EXTREMA_ENTRIES, OVERLAP_ENTRIES
 
 # columns of Dem3dModel.beads
@@ -47,17 +48,24 @@ RAYLEIGH3_MASS, RAYLEIGH3_STIFFNESS = range(2)
  ENERGY3_DISSIPATED_NORMAL, ENERGY3_DISSIPATED_TANGENTIAL, ENERGY3_DISSIPATED_SLIDING,
  ENERGY3_DISSIPATED_RAYLEIGH, ENERGY3_CAP_KINETIC, ENERGY3_CAP_SPRING,
  ENERGY3_ERROR) = range(15)
-ENERGY3_ENTRIES = 15
+# appended past the error (its sums skip ENERGY3_ERROR alone): the tubes' Maxwell arms'
+# dissipation (core.prony3d; 0 for elastic tubes)
+ENERGY3_DISSIPATED_VISCOELASTIC = 15
+ENERGY3_ENTRIES = 16
 ENERGY3_NAMES = ("bead_translation", "bead_rotation", "striker", "tube_kinetic",
                  "tube_strain", "hertz", "spring", "gravity", "dissipated_normal",
                  "dissipated_tangential", "dissipated_sliding", "dissipated_rayleigh",
-                 "cap_kinetic", "cap_spring", "error")
+                 "cap_kinetic", "cap_spring", "error", "dissipated_viscoelastic")
 
 # entries of the force evaluation's power vector (Dem3dWork.power): the normal and
 # tangential damping powers dissipated, the step's sliding and stiffness losses, the tubes'
 # Rayleigh power
 POWER3_NORMAL, POWER3_TANGENTIAL, LOSS3_SLIDING, LOSS3_STIFFNESS, POWER3_RAYLEIGH = range(5)
 POWER3_ENTRIES = 5
+
+# no Maxwell arms (elastic tubes): the empty arm table and arm state (core.prony3d)
+NO_ARMS3 = np.zeros((0, ARM3_COLUMNS))
+NO_VISCO3 = np.zeros((0, 0))
 
 
 class Dem3dModel(NamedTuple):
@@ -80,6 +88,9 @@ class Dem3dModel(NamedTuple):
     # the sensor cap on its spring (core/sensor.py): k_s and m_c; m_c = 0: a fixed face
     sensor_stiffness: float = 0.0
     sensor_cap_mass: float = 0.0
+    # (n_arms, prony3d.ARM3_COLUMNS): the tubes' Maxwell arms (core.prony3d, viscoelastic
+    # tubes built with E_inf); no rows: elastic tubes, the kernel's arm code never runs
+    arms: np.ndarray = NO_ARMS3
 
 
 class Dem3dState(NamedTuple):
@@ -103,6 +114,9 @@ class Dem3dState(NamedTuple):
     # (CAP_ENTRIES,) the sensor cap's displacement w (the face's height) and velocity
     # (structs.CAP_*; zeros for a fixed face)
     sensor_cap: np.ndarray
+    # (n_el, prony3d.VISCO3_PER_ARM x n_arms): the arms' internal forces (core.prony3d);
+    # zero after the settle (relaxed); (0, 0) without arms
+    visco: np.ndarray = NO_VISCO3
 
 
 class Dem3dRun(NamedTuple):
@@ -242,17 +256,20 @@ def assemble_tubes(tubes: list, rigid: list[bool]) -> Dem3dTubes:
 
 
 def dem3d_state(pos: np.ndarray, vel: np.ndarray, spin: np.ndarray, striker: np.ndarray,
-                n_dof: int, tube_elems: np.ndarray) -> Dem3dState:
+                n_dof: int, tube_elems: np.ndarray, visco: np.ndarray | None = None
+                ) -> Dem3dState:
     """A state with the tubes at rest in their reference, no tangential history, each
     bead-tube search starting on the tube's first element, the sensor cap (if any) at rest
-    unloaded (w = 0)."""
+    unloaded (w = 0); ``visco`` the Maxwell arms' state (prony3d.visco_state3d; None: no
+    arms)."""
     n = pos.shape[0]
     t = tube_elems.shape[0]
     return Dem3dState(np.array(pos, float), np.array(vel, float), np.array(spin, float),
                       np.array(striker, float), np.zeros(n_dof), np.zeros(n_dof),
                       np.zeros((n + 1, HISTORY3_COLUMNS)), np.zeros((n * t, HISTORY3_COLUMNS)),
                       np.tile(tube_elems[:, 0], n).astype(np.int64), np.full(n * t, 0.5),
-                      np.full(n * t, -1.0), np.zeros(n + t), np.zeros(CAP_ENTRIES))
+                      np.full(n * t, -1.0), np.zeros(n + t), np.zeros(CAP_ENTRIES),
+                      NO_VISCO3 if visco is None else np.ascontiguousarray(visco, float))
 
 
 def dem3d_histories(n_fast: int, n_slow: int, bead_count: int,

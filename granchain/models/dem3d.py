@@ -42,6 +42,7 @@ from granchain.core.structs3d import (
     ENERGY3_DISSIPATED_RAYLEIGH,
     ENERGY3_DISSIPATED_SLIDING,
     ENERGY3_DISSIPATED_TANGENTIAL,
+    ENERGY3_DISSIPATED_VISCOELASTIC,
     ENERGY3_GRAVITY,
     ENERGY3_HERTZ,
     ENERGY3_SPRING,
@@ -66,7 +67,7 @@ from granchain.models.base import (
     check_step_budget,
     state_rows,
 )
-from granchain.models.dem import budget_hint, failure_message
+from granchain.models.dem import _viscoelastic_frequencies, budget_hint, failure_message
 from granchain.models.dem3d_setup import Dem3dSetup, holder_setup, placed_state, settle
 from granchain.models.dem_plan import plan
 from granchain.models.plan import RunPlan
@@ -87,11 +88,14 @@ def setup(scene: Scene) -> Dem3dSetup:
 def frequencies(scene: Scene, s: Dem3dSetup) -> tuple[float, float]:
     """(rad/s, s): Irons' bound on the tubes' highest frequency (the largest of any tube's
     elements) and the first bending period of the slowest tube (0 for rigid tubes, whose
-    plan has no guide period)."""
+    plan has no guide period); viscoelastic tubes (built with E_inf) as dem-fe's guides,
+    the bound at the instantaneous modulus, the mode at the storage modulus of its own
+    frequency."""
     if scene.guides.rigid:
         return 0.0, 0.0
     bound = max(tube.max_frequency_bound() for tube in s.tubes)
     lowest = min(float(tube.eigen(1)[0][0]) for tube in s.tubes)
+    lowest, bound = _viscoelastic_frequencies(scene.guides.material, lowest, bound)
     return bound, 2.0 * math.pi / lowest if lowest > 0.0 else 0.0
 
 
@@ -196,6 +200,7 @@ def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,
         "energy_dissipated_sliding": e[:, ENERGY3_DISSIPATED_SLIDING].copy(),
         "energy_dissipated_structural": e[:, ENERGY3_DISSIPATED_RAYLEIGH].copy(),
         "energy_dissipated_plastic": out.dissipated_plastic[:ks],
+        "energy_dissipated_viscoelastic": e[:, ENERGY3_DISSIPATED_VISCOELASTIC].copy(),
         "energy_guide_axial": strain[:, STRAIN3_AXIAL].copy(),
         "energy_guide_torsion": strain[:, STRAIN3_TORSION].copy(),
         "energy_guide_bending_in_plane": strain[:, STRAIN3_BENDING_IN_PLANE].copy(),

@@ -34,7 +34,6 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
            g.tubes_per_side)
     refuse(g.top_plate.on, "guides.top_plate.mass", "null", g.top_plate.mass)
     refuse(g.top_slide_force is not None, "guides.top_slide_force", "null", g.top_slide_force)
-    refuse(g.material.viscoelastic, "guides.material", "an elastic material", g.material.name)
     refuse(g.mass_matrix != "lumped", "guides.mass_matrix", "lumped", g.mass_matrix)
     refuse(scene.free_end, "far_end", "wall", scene.far_end)
     refuse(scene.striker.shape != "flat", "striker.shape", "flat", scene.striker.shape)

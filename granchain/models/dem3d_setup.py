@@ -19,9 +19,11 @@ check; docs/model.md 15.9).
 
 The sensor cap on its spring (sensor.stiffness, sensor.cap_mass; core/sensor.py) is the
 model's; ``settle`` puts it under the chain's weight as dem-fe does (models.settle's
-``sensor_cap_rounds``). What the 3-D holder does not model yet (plates and slider,
-viscoelastic tubes, consistent mass, probes) is refused by models.dem3d_scope's list, at
-config load and again here (the normal laws: their twins' kernels).
+``sensor_cap_rounds``). A viscoelastic material's tubes are built with its relaxed modulus
+E_inf and carry its Maxwell arms (core.prony3d; the model's ``arms``, the state's ``visco``,
+zero after the settle), as dem-fe's guides. What the 3-D holder does not model yet (plates
+and slider, consistent mass, probes) is refused by models.dem3d_scope's list, at config load
+and again here (the normal laws: their twins' kernels).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
+from granchain import viscoelastic
 from granchain.assembly import HERTZ_PAIR_COLUMNS, assemble
 from granchain.contact_laws import LAWS
 from granchain.core.beam3d import DOF_PER_NODE, E3_L, Tube, build_curved_tube, circular_section
@@ -41,6 +44,7 @@ from granchain.core.dem3d import dem3d_energy, dem3d_forces, dem3d_work
 from granchain.core.dem3d_settle import SETTLE_OK, relax_dem3d
 from granchain.core.elliptic_hertz import equivalent_radius, sphere_on_tube_curvatures
 from granchain.core.normal_law import plastic_total
+from granchain.core.prony3d import arm_table3d, visco_state3d
 from granchain.core.structs import CAP_DISPLACEMENT, Chain1dLaws
 from granchain.core.structs3d import (
     ENERGY3_ENTRIES,
@@ -125,7 +129,8 @@ def _in_plane_tube(line, scene: Scene, section, bottom, top) -> Tube:
     chords = np.diff(line.nodes, axis=0)
     axes = np.array([frame_of(c, z) for c in chords])
     mat = scene.guides.material
-    tube = build_curved_tube(line.nodes, frames, mat.youngs_modulus, mat.poisson_ratio,
+    relaxed = viscoelastic.relaxed_and_arms(mat)[0]  # E_inf: the arms are core.prony3d's
+    tube = build_curved_tube(line.nodes, frames, relaxed, mat.poisson_ratio,
                              section, mat.density, lumped=True, element_axes=axes,
                              bottom_fixed=bottom, top_fixed=top)
     free = tube.free.copy()
@@ -165,10 +170,12 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
     bottom = tuple(d for name in g.bottom_fixed for d in _END_DOFS_3D[name])
     top = tuple(d for name in g.top_fixed for d in _END_DOFS_3D[name])
     mat = g.material
+    # a viscoelastic material's relaxed modulus E_inf, its arms the kernel's (core.prony3d)
+    relaxed, arms = viscoelastic.relaxed_and_arms(mat)
     if in_plane:
         tubes = [_in_plane_tube(line, scene, section, bottom, top) for line in holder.tubes]
     else:
-        tubes = [tube_from_line(line, mat.youngs_modulus, mat.poisson_ratio, section,
+        tubes = [tube_from_line(line, relaxed, mat.poisson_ratio, section,
                                 mat.density, lumped=True, bottom_fixed=bottom, top_fixed=top)
                  for line in holder.tubes]
     assembled = assemble_tubes(tubes, [rigid] * len(tubes))
@@ -190,7 +197,8 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
         flags=flags, elem_nodes=assembled.elem_nodes, elem=assembled.elem,
         tube_elems=assembled.tube_elems, tube_radius=np.full(t, g.radius),
         mass_diagonal=assembled.mass_diagonal, inverse_mass=assembled.inverse_mass,
-        rayleigh=rayleigh, longest_element=assembled.longest_element)
+        rayleigh=rayleigh, longest_element=assembled.longest_element,
+        arms=arm_table3d(() if rigid else arms, mat.poisson_ratio, section))
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         model = model._replace(sensor_stiffness=float(scene.sensor_stiffness),
                                sensor_cap_mass=float(scene.sensor_cap_mass))
@@ -205,7 +213,9 @@ def placed_state(scene: Scene, s: Dem3dSetup, positions: np.ndarray | None = Non
     pos = s.holder.beads if positions is None else np.asarray(positions, float)
     n = pos.shape[0]
     state = dem3d_state(pos, np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(2),
-                        s.assembled.inverse_mass.size, s.assembled.tube_elems)
+                        s.assembled.inverse_mass.size, s.assembled.tube_elems,
+                        visco_state3d(s.model.elem_nodes.shape[0], s.model.arms)
+                        if s.model.arms.shape[0] else None)
     _strike(scene, s, state)
     return state
 

@@ -122,6 +122,56 @@ def test_the_level_in_the_plane_is_dem_fe_within_the_projections_error():
     assert np.abs(h["bead_out_of_plane"]).max() <= 1e-12 * scene.beads.radius
 
 
+VISCO = {"guides__material": "ptfe_viscoelastic"}
+
+
+def test_in_the_plane_viscoelastic_tubes_are_dem_fe_with_viscoelastic_guides():
+    """issue 26 item 4: the in-plane pair of the reduction test above with ptfe_viscoelastic
+    tubes (each level's Maxwell arms: core.prony on dem-fe's side beams, core.prony3d on each
+    3-D tube, both built with E_inf): the sensor force agrees to 1e-6 of its peak (the
+    elastic pair's tolerance; measured 9.3e-8), the deflection to 1 % (measured 6.5e-4),
+    and the arms' dissipation, stored as energy_dissipated_viscoelastic on t_guide, to 5e-3
+    of its end value (measured 2.1e-3: the projection's geometry, as the strain energy's
+    1.9e-3); the tubes still neither twist nor bend out of their planes."""
+    scene = reduced_scene("dem3d-fe", mass=LIGHT, guides__out_of_plane="fixed", **FRICTIONLESS,
+                          **VISCO)
+    flat = simulate(reduced_scene("dem-fe", mass=LIGHT, guides__tubes_per_side=2,
+                                  guides__tube_angle="45 deg",
+                                  contact__sphere_cylinder_lambda=tube_lambda(scene),
+                                  **FRICTIONLESS, **VISCO))
+    solid = simulate(scene)
+    assert flat.dt == solid.dt
+    f, g = flat.histories["sensor_force"], solid.histories["sensor_force"]
+    assert f.shape == g.shape and np.abs(f - g).max() <= 1e-6 * f.max()
+    d, e = flat.histories["guide_deflection"], solid.histories["guide_deflection"]
+    assert np.abs(d - e).max() <= 1e-2 * np.abs(d).max()
+    p, q = (r.histories["energy_dissipated_viscoelastic"] for r in (flat, solid))
+    assert solid.time_bases["energy_dissipated_viscoelastic"] == "t_guide"
+    assert p.shape == q.shape and q[0] == 0.0 and p[-1] > 1e-4 * impact_energy(scene)
+    assert np.abs(p - q).max() <= 5e-3 * p[-1]
+    h = solid.histories
+    assert np.abs(h["energy_guide_torsion"]).max() == 0.0
+    assert np.abs(h["energy_guide_bending_out_of_plane"]).max() == 0.0
+
+
+def test_viscoelastic_free_tubes_book_their_arms_and_close_the_account():
+    """issue 26 item 4: the reduced curved chain in four free ptfe_viscoelastic tubes: the
+    arms dissipate (energy_dissipated_viscoelastic non-decreasing from 0, over 1e-3 of the
+    impact energy; measured 2.1e-3) and the account, their dissipation booked and their
+    stored energy in energy_guide_strain, closes within the contract's bound, 2e-5 of the
+    impact energy (measured 8.6e-6, as the elastic run's): over 50 times below what
+    the arms took. The strain energy's four parts, the arms' by mechanism included, sum to
+    energy_guide_strain (1e-12)."""
+    scene = reduced_scene("dem3d-fe", **VISCO)
+    h = simulate(scene).histories
+    e_in = impact_energy(scene)
+    lost = h["energy_dissipated_viscoelastic"]
+    assert lost[0] == 0.0 and np.all(np.diff(lost) >= 0.0) and lost[-1] > 1e-3 * e_in
+    assert np.abs(h["energy_error"]).max() <= 2e-5 * e_in < 2e-2 * lost[-1]
+    strain = h["energy_guide_strain"]
+    assert np.abs(sum(h[p] for p in PARTS) - strain).max() <= 1e-12 * strain.max()
+
+
 @functools.cache
 def _free(offset: float, **overrides) -> tuple:
     scene = reduced_scene("dem3d-fe", offset=offset, **FRICTIONLESS, **overrides)
