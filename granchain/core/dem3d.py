@@ -47,6 +47,7 @@ from granchain.core.contact3d import (
 from granchain.core.extrema import parabolic_peak
 from granchain.core.normal_law import plastic_total, stored_energy
 from granchain.core.prony3d import (
+    COEF3_COLUMNS,
     VISCO3_PER_ARM,
     prony3d_energy,
     prony3d_energy_by_mechanism,
@@ -577,6 +578,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     energy = np.zeros(ENERGY3_ENTRIES)
     dissipated = np.zeros(5)  # normal, tangential, sliding, Rayleigh, the Maxwell arms
     viscoelastic = model.arms.shape[0] > 0
+    arm_coef = np.full((model.arms.shape[0], COEF3_COLUMNS), -1.0)  # prony3d.arm_coefficients
     # the sensor cap (core.sensor), if there is one: scalars in the loop (core.dem2d's), the
     # forces see it through ``predicted`` (its height, the velocity the dashpot sees), the
     # energy through the state's array, written at each slow sample and at the end
@@ -593,7 +595,8 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     fs = dem3d_forces(model, pos, vel, spin, vel, spin, st[0], st[1], st[1], u, gv, gv,
                       predicted, 0.0, work, laws, guide_laws)
     if viscoelastic:  # the arms' forces as they stand (core.prony3d)
-        prony3d_forces(0.0, gv, model.elem_nodes, model.elem, model.arms, state.visco, fg)
+        prony3d_forces(0.0, gv, model.elem_nodes, model.elem, model.arms, state.visco, fg,
+                       arm_coef)
     cap_accel = 0.0
     if sensor:
         cap_accel = -(work.normal_force[nb] + k_s * cap_w) * inv_cap_mass  # cap_acceleration
@@ -678,7 +681,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
                           gvp, gv, predicted, dt, work, laws, guide_laws)
         if viscoelastic:  # the tubes' Maxwell arms, advanced over the step (core.prony3d)
             dissipated[4] += prony3d_forces(dt, gv, model.elem_nodes, model.elem, model.arms,
-                                            state.visco, fg)
+                                            state.visco, fg, arm_coef)
         if sensor:
             cap_accel = -(work.normal_force[nb] + k_s * cap_w) * inv_cap_mass
             cap_v += half * cap_accel

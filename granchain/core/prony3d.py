@@ -54,6 +54,7 @@ from granchain.core.beam3d import (
     _to_local,
     shear_modulus,
 )
+from granchain.core.contact3d import FAST3
 
 # columns of the arms' table (Dem3dModel.arms, one row per Maxwell arm): its relaxation
 # time and its section stiffnesses E_k A, G_k J, E_k I_z (the x-y plane), E_k I_y (x-z)
@@ -85,6 +86,35 @@ def arm_table3d(arms: tuple[tuple[float, float], ...], poisson_ratio: float,
 def visco_state3d(n_elements: int, arms: np.ndarray) -> np.ndarray:
     """Dem3dState.visco: every arm relaxed (zero internal forces)."""
     return np.zeros((n_elements, VISCO3_PER_ARM * arms.shape[0]))
+
+
+# columns of ``prony3d_forces``'s per-arm coefficients: the step they are for, the decay
+# exp(-dt / tau), the gain tau (1 - a) / dt and the inverse section stiffnesses
+COEF3_DT, COEF3_DECAY, COEF3_GAIN, COEF3_INV_AXIAL, COEF3_INV_TORSION, COEF3_INV_XY, \
+    COEF3_INV_XZ = range(7)
+COEF3_COLUMNS = 7
+
+
+def arm_coefficients(arms: np.ndarray) -> np.ndarray:
+    """``prony3d_forces``'s coefficient rows, one per arm, for no step yet (filled at the
+    first call, and again whenever dt changes)."""
+    return np.full((arms.shape[0], COEF3_COLUMNS), -1.0)
+
+
+@njit(cache=True)
+def _coefficients(dt, arms, coef):
+    """coef's rows for a step of dt (the exponentials once per arm and step length, not
+    per element)."""
+    for k in range(arms.shape[0]):
+        if coef[k, COEF3_DT] != dt:
+            h = dt / arms[k, ARM3_TIME]
+            coef[k, COEF3_DT] = dt
+            coef[k, COEF3_DECAY] = math.exp(-h)
+            coef[k, COEF3_GAIN] = -math.expm1(-h) / h  # tau (1 - a) / dt, for small h too
+            coef[k, COEF3_INV_AXIAL] = 1.0 / arms[k, ARM3_AXIAL]
+            coef[k, COEF3_INV_TORSION] = 1.0 / arms[k, ARM3_TORSION]
+            coef[k, COEF3_INV_XY] = 1.0 / arms[k, ARM3_BENDING_XY]
+            coef[k, COEF3_INV_XZ] = 1.0 / arms[k, ARM3_BENDING_XZ]
 
 
 @njit(cache=True, inline="always")
@@ -133,15 +163,18 @@ def _apply(row, n1, n2, axial, torque, mv1, mv2, mw1, mw2, fg):
     _subtract_nodal(fg, n2 + 3, row, E3_T2, torque, yw2, zv2)
 
 
-@njit(cache=True)
-def prony3d_forces(dt, rates, elem_nodes, elem, arms, visco, fg):
+@njit(cache=True, fastmath=FAST3)
+def prony3d_forces(dt, rates, elem_nodes, elem, arms, visco, fg, coef):
     """fg -= the arms' nodal forces after advancing them over dt (0: no advance) with the
     nodal-frame DOF rates ``rates`` (a Verlet step: the half-step velocities, so that dt
     times them is the step's displacement); returns the energy the arms dissipated over the
     step (the trapezoid of their work minus the change of their stored energy; 0 at dt = 0).
-    No allocation: element by element, the arms summed in registers."""
+    ``coef`` (``arm_coefficients``) keeps each arm's coefficients for the last dt. No
+    allocation: element by element, the arms summed in registers."""
     n_arms = arms.shape[0]
     loss = 0.0
+    if dt > 0.0:
+        _coefficients(dt, arms, coef)
     for e in range(elem_nodes.shape[0]):
         row = elem[e]
         n1 = 6 * elem_nodes[e, 0]
@@ -151,12 +184,13 @@ def prony3d_forces(dt, rates, elem_nodes, elem, arms, visco, fg):
             d_eps, d_phi, d_v1, d_v2, d_w1, d_w2 = _strains(row, rates, n1, n2, dt)
             part = 0.0
             for k in range(n_arms):
-                h = dt / arms[k, ARM3_TIME]
-                a = math.exp(-h)
-                gain = -math.expm1(-h) / h  # tau (1 - a) / dt, accurate for small h
+                a = coef[k, COEF3_DECAY]
+                gain = coef[k, COEF3_GAIN]
                 c = VISCO3_PER_ARM * k
                 k_n, k_t = arms[k, ARM3_AXIAL], arms[k, ARM3_TORSION]
                 k_v, k_w = arms[k, ARM3_BENDING_XY], arms[k, ARM3_BENDING_XZ]
+                i_n, i_t = coef[k, COEF3_INV_AXIAL], coef[k, COEF3_INV_TORSION]
+                i_v, i_w = coef[k, COEF3_INV_XY], coef[k, COEF3_INV_XZ]
                 n_o, t_o = visco[e, c], visco[e, c + 1]
                 v1_o, v2_o = visco[e, c + 2], visco[e, c + 3]
                 w1_o, w2_o = visco[e, c + 4], visco[e, c + 5]
@@ -176,12 +210,12 @@ def prony3d_forces(dt, rates, elem_nodes, elem, arms, visco, fg):
                 s_w1 += w1_n
                 s_w2 += w2_n
                 # (1/2)(s_old + s_new) dX - (s_new^2 - s_old^2) / (2 K), Gauss weights 1/2
-                part += ((n_o + n_n) * (d_eps - (n_n - n_o) / k_n)
-                         + (t_o + t_n) * (d_phi - (t_n - t_o) / k_t)
-                         + 0.5 * ((v1_o + v1_n) * (d_v1 - (v1_n - v1_o) / k_v)
-                                  + (v2_o + v2_n) * (d_v2 - (v2_n - v2_o) / k_v)
-                                  + (w1_o + w1_n) * (d_w1 - (w1_n - w1_o) / k_w)
-                                  + (w2_o + w2_n) * (d_w2 - (w2_n - w2_o) / k_w)))
+                part += ((n_o + n_n) * (d_eps - (n_n - n_o) * i_n)
+                         + (t_o + t_n) * (d_phi - (t_n - t_o) * i_t)
+                         + 0.5 * ((v1_o + v1_n) * (d_v1 - (v1_n - v1_o) * i_v)
+                                  + (v2_o + v2_n) * (d_v2 - (v2_n - v2_o) * i_v)
+                                  + (w1_o + w1_n) * (d_w1 - (w1_n - w1_o) * i_w)
+                                  + (w2_o + w2_n) * (d_w2 - (w2_n - w2_o) * i_w)))
             loss += 0.5 * row[E3_L] * part
         else:
             for k in range(n_arms):

@@ -23,6 +23,7 @@ from granchain.core.beam3d import (
     strain_energy_by_mechanism,
 )
 from granchain.core.prony3d import (
+    arm_coefficients,
     arm_table3d,
     prony3d_energy,
     prony3d_energy_by_mechanism,
@@ -67,7 +68,8 @@ def test_at_short_times_each_arm_is_the_frame_at_its_own_modulus():
     visco = visco_state3d(tube.elem.shape[0], arms)
     f, g = np.zeros(tube.n_dof), np.zeros(tube.n_dof)
     dt = 1e-6
-    loss = prony3d_forces(dt, u / dt, tube.elem_nodes, tube.elem, arms, visco, f)
+    loss = prony3d_forces(dt, u / dt, tube.elem_nodes, tube.elem, arms, visco, f,
+                          arm_coefficients(arms))
     internal_force(u, tube.elem_nodes, tube.elem, g)
     assert np.abs(f - g).max() <= 1e-13 * np.abs(g).max()
     stored = 0.5 * u @ (tube.stiffness @ u)
@@ -113,8 +115,9 @@ def test_a_held_cantilever_relaxes_as_the_prony_series(dof, mechanism):
     table = arm_table3d(arms, nu, SECTION)
     visco = visco_state3d(tube.elem.shape[0], table)
     t_r = 1e-8
+    coef = arm_coefficients(table)
     loss = prony3d_forces(t_r, u / t_r, tube.elem_nodes, tube.elem, table, visco,
-                          np.zeros(tube.n_dof))
+                          np.zeros(tube.n_dof), coef)
     t = t_r
     e_k = np.array([e for e, _ in arms])
     tau = np.array([tt for _, tt in arms])
@@ -124,7 +127,7 @@ def test_a_held_cantilever_relaxes_as_the_prony_series(dof, mechanism):
         f = np.zeros(tube.n_dof)
         internal_force(u, tube.elem_nodes, tube.elem, f)
         loss += prony3d_forces(dt, np.zeros(tube.n_dof), tube.elem_nodes, tube.elem, table,
-                               visco, f)
+                               visco, f, coef)
         t += dt
         closed = relaxed + float(np.sum(ramp * np.exp(-(t - t_r) / tau)))
         assert -f[tip] == pytest.approx(reaction * closed / relaxed, rel=1e-12)
@@ -146,9 +149,10 @@ def test_the_energy_account_with_maxwell_arms_closes_at_second_order():
     bent 50 um out of the plane into four elastic tubes at 45 deg, struck at 0.443 m/s,
     damping and friction off) with two Maxwell arms on the tubes (E_k = E and E / 2, tau_k =
     20 and 200 us: the run is 300 us): the arms dissipate (more than 1e-3 of the impact
-    energy), their stored energy is in the tubes' strain and the account, their dissipation
-    booked, closes to 1e-4 of the impact energy, its largest error falling by 3.5-4.5 as dt
-    halves (velocity Verlet's second order; the exact update's trapezoid booking)."""
+    energy; measured 5.4e-3), their stored energy is in the tubes' strain and the account,
+    their dissipation booked, closes to 1e-4 of the impact energy (measured 7.6e-6, the
+    elastic scene's), its largest error falling by 3.5-4.5 as dt halves (measured 3.98:
+    velocity Verlet's second order, the exact update's trapezoid booking)."""
     s = _scene()
     e_in = _impact_energy(s)
     model, args = _holder_model(s, amplitude=50e-6)
