@@ -20,6 +20,7 @@ import numpy as np
 
 from granchain.core.beam3d import E3_L, N_STRAIN3
 from granchain.core.contact3d import HISTORY3_COLUMNS
+from granchain.core.prony3d import ARM3_COLUMNS
 from granchain.core.structs import (
     CAP_ENTRIES,
     DISSIPATION_CHANNELS,
@@ -54,13 +55,18 @@ RAYLEIGH3_MASS, RAYLEIGH3_STIFFNESS = range(2)
  ENERGY3_DISSIPATED_NORMAL, ENERGY3_DISSIPATED_TANGENTIAL, ENERGY3_DISSIPATED_SLIDING,
  ENERGY3_DISSIPATED_RAYLEIGH, ENERGY3_CAP_KINETIC, ENERGY3_CAP_SPRING,
  ENERGY3_ERROR) = range(15)
-# the top sliders' Coulomb work F_c sum |ds| (0 without sliders; core.top_plate)
+# appended past the error (its sums skip ENERGY3_ERROR alone): the top sliders' Coulomb
+# work F_c sum |ds| (0 without sliders; core.top_plate)
 ENERGY3_DISSIPATED_TOP_SLIDER = 15
-ENERGY3_ENTRIES = 16
+# the tubes' Maxwell arms'
+# dissipation (core.prony3d; 0 for elastic tubes)
+ENERGY3_DISSIPATED_VISCOELASTIC = 16
+ENERGY3_ENTRIES = 17
 ENERGY3_NAMES = ("bead_translation", "bead_rotation", "striker", "tube_kinetic",
                  "tube_strain", "hertz", "spring", "gravity", "dissipated_normal",
                  "dissipated_tangential", "dissipated_sliding", "dissipated_rayleigh",
-                 "cap_kinetic", "cap_spring", "error", "dissipated_top_slider")
+                 "cap_kinetic", "cap_spring", "error", "dissipated_top_slider",
+                 "dissipated_viscoelastic")
 
 # entries of the force evaluation's power vector (Dem3dWork.power): the normal and
 # tangential damping powers dissipated, the step's sliding and stiffness losses, the tubes'
@@ -73,6 +79,10 @@ assert POWER3_ENTRIES <= POWER_SPLIT
 # from POWER_SPLIT + t SPLIT_PER_TYPE; the entries between are unused)
 POWER3_SPLIT = POWER_SPLIT
 POWER3_ALL_ENTRIES = POWER_ALL_ENTRIES
+
+# no Maxwell arms (elastic tubes): the empty arm table and arm state (core.prony3d)
+NO_ARMS3 = np.zeros((0, ARM3_COLUMNS))
+NO_VISCO3 = np.zeros((0, 0))
 
 
 class Dem3dModel(NamedTuple):
@@ -99,6 +109,9 @@ class Dem3dModel(NamedTuple):
     # stick spring in series with a Coulomb element, its slip a massless DOF after the
     # tubes'); empty: none (the kernel's slider branch never runs)
     top_slider: np.ndarray = np.zeros(0)
+    # (n_arms, prony3d.ARM3_COLUMNS): the tubes' Maxwell arms (core.prony3d, viscoelastic
+    # tubes built with E_inf); no rows: elastic tubes, the kernel's arm code never runs
+    arms: np.ndarray = NO_ARMS3
 
 
 class Dem3dState(NamedTuple):
@@ -122,6 +135,9 @@ class Dem3dState(NamedTuple):
     # (CAP_ENTRIES,) the sensor cap's displacement w (the face's height) and velocity
     # (structs.CAP_*; zeros for a fixed face)
     sensor_cap: np.ndarray
+    # (n_el, prony3d.VISCO3_PER_ARM x n_arms): the arms' internal forces (core.prony3d);
+    # zero after the settle (relaxed); (0, 0) without arms
+    visco: np.ndarray = NO_VISCO3
 
 
 class Dem3dRun(NamedTuple):
@@ -264,17 +280,20 @@ def assemble_tubes(tubes: list, rigid: list[bool]) -> Dem3dTubes:
 
 
 def dem3d_state(pos: np.ndarray, vel: np.ndarray, spin: np.ndarray, striker: np.ndarray,
-                n_dof: int, tube_elems: np.ndarray) -> Dem3dState:
+                n_dof: int, tube_elems: np.ndarray, visco: np.ndarray | None = None
+                ) -> Dem3dState:
     """A state with the tubes at rest in their reference, no tangential history, each
     bead-tube search starting on the tube's first element, the sensor cap (if any) at rest
-    unloaded (w = 0)."""
+    unloaded (w = 0); ``visco`` the Maxwell arms' state (prony3d.visco_state3d; None: no
+    arms)."""
     n = pos.shape[0]
     t = tube_elems.shape[0]
     return Dem3dState(np.array(pos, float), np.array(vel, float), np.array(spin, float),
                       np.array(striker, float), np.zeros(n_dof), np.zeros(n_dof),
                       np.zeros((n + 1, HISTORY3_COLUMNS)), np.zeros((n * t, HISTORY3_COLUMNS)),
                       np.tile(tube_elems[:, 0], n).astype(np.int64), np.full(n * t, 0.5),
-                      np.full(n * t, -1.0), np.zeros(n + t), np.zeros(CAP_ENTRIES))
+                      np.full(n * t, -1.0), np.zeros(n + t), np.zeros(CAP_ENTRIES),
+                      NO_VISCO3 if visco is None else np.ascontiguousarray(visco, float))
 
 
 def dem3d_histories(n_fast: int, n_slow: int, bead_count: int,
