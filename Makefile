@@ -114,3 +114,13 @@ clean:
 validation: $(STAMP)
 	$(BIN)/python benchmarks/validation_study.py --steps paper,attribution,calibrate,compare
 	$(BIN)/python benchmarks/validation_study.py --steps prediction --rel-step 5e-2
+	$(MAKE) validation3d
+
+# issue 26's study in three dimensions (docs/validation.md, "f. The study in three
+# dimensions"): the rig on dem3d-fe (configs/rig3d.yaml), the attribution of the holder's
+# mechanisms at 40.5 mm, the run-to-run spread, the two-stage calibration (writes
+# configs/calibrated3d.yaml), the comparison with the data and the prediction at 11.4 and
+# 24.1 mm and of the straight chain (budget in docs/validation.md section f; resumable)
+.PHONY: validation3d
+validation3d: $(STAMP)
+	$(BIN)/python benchmarks/validation_study3d.py --steps attribution,calibrate,spread,compare,prediction

@@ -156,8 +156,8 @@ def sweep(config: Path, store: Path, sets: list[str], workers: int) -> None:
 RUN = {"sweep": True}  # --tables-only: read the stores as they are
 
 
-def run_variant(v: Variant, workers: int) -> Path:
-    store = STORES / f"{v.name}.h5"
+def run_variant(v: Variant, workers: int, stores: Path = STORES) -> Path:
+    store = stores / f"{v.name}.h5"
     if RUN["sweep"] or not store.exists():
         sweep(v.config, store, DATA_SCENES + v.sets, workers)
     return store
@@ -229,6 +229,7 @@ def energy_split(store: Path, run_id: str) -> dict[str, float]:
             "bead_guide_tangential_sliding": guide_tangential / impact,
             "viscoelastic": last("energy_dissipated_viscoelastic") / impact,
             "top_slider": last("energy_dissipated_top_slider") / impact,
+            "plastic": last("energy_dissipated_plastic") / impact,
             "structural": last("energy_dissipated_structural") / impact,
             "stored_at_t_end": (stored + impact) / impact,
             "gravity_work": -last("energy_gravity") / impact,
@@ -246,10 +247,15 @@ ATTR_QUANTITIES = {"peak_force_N": "peak force (N)", "impulse_Ns": "∫F dt (N s
                    "energy_ratio": "energy ratio", "max_deflection_m": "max deflection (m)"}
 
 
-def step_attribution(workers: int) -> None:
+def step_attribution(workers: int, variants: list[Variant] | None = None,
+                     stores: Path = STORES, out: Path = OUT,
+                     refs: tuple[str, str] = ("rig", "paper"), title: str = "",
+                     ref_text: str | None = None) -> None:
+    """The attribution's tables and figure of ``variants`` (VARIANTS) into ``out``: each
+    "off" variant against refs[0], each "on" one against refs[1]."""
     rows, splits = [], []
-    for v in VARIANTS:
-        store = run_variant(v, workers)
+    for v in VARIANTS if variants is None else variants:
+        store = run_variant(v, workers, stores)
         table = summary_of(store)
         for mass in STRIKERS_G:
             curved = table[np.isclose(table["offset_m"], CURVED_MM * 1e-3)
@@ -271,28 +277,33 @@ def step_attribution(workers: int) -> None:
             rows.append(row)
             splits.append({"variant": v.name, "label": v.label, "striker_g": mass,
                            **energy_split(store, c["run_id"])})
-    write_csv(OUT / "attribution.csv", rows)
-    write_csv(OUT / "energy_split.csv", splits)
-    (OUT / "attribution.md").write_text(attribution_markdown(rows, splits))
-    print("wrote", (OUT / "attribution.md").relative_to(ROOT))
-    attribution_figure(rows)
+    write_csv(out / "attribution.csv", rows)
+    write_csv(out / "energy_split.csv", splits)
+    (out / "attribution.md").write_text(attribution_markdown(rows, splits, refs, *(
+        (ref_text,) if ref_text else ())))
+    print("wrote", (out / "attribution.md").relative_to(ROOT))
+    attribution_figure(rows, out / "attribution.png", title)
 
 
-def attribution_markdown(rows: list[dict], splits: list[dict]) -> str:
+def attribution_markdown(rows: list[dict], splits: list[dict],
+                         refs: tuple[str, str] = ("rig", "paper"),
+                         ref_text: str = "the full model for a mechanism off, the paper's "
+                                         "model for one on") -> str:
     """The attribution's two tables as docs/validation.md shows them: the four quantities
-    (with the change from the reference: the full model for "off", the paper's for "on"),
-    and the energy split in % of the impact energy."""
+    (with the change from the reference: refs[0], the full model, for "off", refs[1], the
+    paper's, for "on"), and the energy split in % of the impact energy (the work of
+    yielding where a model yields)."""
     ref = {(r["variant"], r["striker_g"]): r for r in rows}
     out = []
     for mass in STRIKERS_G:
         out += [f"**{mass:g} g, Δ = {CURVED_MM} mm** (change from the reference in brackets: "
-                "the full model for a mechanism off, the paper's model for one on)", "",
+                f"{ref_text})", "",
                 "| model | peak force (N) | ∫F dt (mN s) | energy ratio | max deflection (mm) |"
                 " straight peak (N) |", "|---|---|---|---|---|---|"]
         for r in rows:
             if r["striker_g"] != mass:
                 continue
-            base = ref.get(("rig" if r["group"] == "off" else "paper", mass))
+            base = ref.get((refs[0] if r["group"] == "off" else refs[1], mass))
             cells = []
             for q, scale, fmt in (("peak_force_N", 1, ".0f"), ("impulse_Ns", 1e3, ".1f"),
                                   ("energy_ratio", 1, ".3f"), ("max_deflection_m", 1e3, ".3g")):
@@ -307,18 +318,22 @@ def attribution_markdown(rows: list[dict], splits: list[dict]) -> str:
             cells.append(f"{r['straight_peak_force_N']:.0f}")
             out.append(f"| {r['label']} | " + " | ".join(cells) + " |")
         out.append("")
+    yielding = any(sp.get("plastic", 0.0) > 0.0 for sp in splits)
     out += ["Where the impact energy went over the run (% of ½ M v0²; t_end = one guide period, "
             "about 70 ms; rigid guides: 2 ms): dissipated in the chain's contacts (striker, "
             "beads, sensor), in the bead-guide normal dashpots, in the bead-guide tangential "
-            "dashpots and sliding, in the guides' Maxwell arms and in the top slider; stored "
+            "dashpots and sliding, in the guides' Maxwell arms and in the top slider"
+            + (", the work of yielding" if yielding else "") + "; stored "
             "at t_end; the work gravity did after the impact.", "",
             "| model | M (g) | chain contacts | bead-guide normal | bead-guide tangential + "
-            "sliding | viscoelastic | top slider | stored at t_end | gravity work |",
-            "|---|---|---|---|---|---|---|---|---|"]
+            "sliding | viscoelastic | top slider | " + ("yielding | " if yielding else "")
+            + "stored at t_end | gravity work |",
+            "|---|---|---|---|---|---|---|---|---|" + ("---|" if yielding else "")]
     for sp in splits:
         cells = [f"{sp[k] * 100:.1f}" for k in (
             "chain_contacts", "bead_guide_normal", "bead_guide_tangential_sliding",
-            "viscoelastic", "top_slider", "stored_at_t_end", "gravity_work")]
+            "viscoelastic", "top_slider", *(("plastic",) if yielding else ()),
+            "stored_at_t_end", "gravity_work")]
         out.append(f"| {sp['label']} | {sp['striker_g']:g} | " + " | ".join(cells) + " |")
     return "\n".join(out) + "\n"
 
@@ -327,10 +342,11 @@ ATTR_PANELS = {"peak_force_N": ("peak (N)", 1.0), "impulse_Ns": ("∫F dt (mN s)
                "energy_ratio": ("energy ratio", 1.0), "max_deflection_m": ("max δ (mm)", 1e3)}
 
 
-def attribution_figure(rows: list[dict]) -> None:
+def attribution_figure(rows: list[dict], path: Path = OUT / "attribution.png",
+                       title: str = "") -> None:
     """Each model's four quantities per striker: the reference models dark, a mechanism on
-    alone in the paper's model blue, one off alone from the full model red; the measured
-    value and its standard uncertainty as a green line and band."""
+    alone in the paper's model (or ``title``'s reference) blue, one off alone from the full
+    model red; the measured value and its standard uncertainty as a green line and band."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -362,13 +378,13 @@ def attribution_figure(rows: list[dict]) -> None:
                 ax.set_yticks(y, [r["label"] for r in sel])
         axes[0, 0].invert_yaxis()
         fig.legend(loc="lower center", ncol=1, frameon=False)
-        fig.suptitle(f"Δ = {CURVED_MM} mm. Dark: the paper's and the full model; blue: "
-                     "switched on alone in the paper's model;\nred: switched off alone from "
-                     "the full model", fontsize=7)
+        fig.suptitle(title or (f"Δ = {CURVED_MM} mm. Dark: the paper's and the full model; "
+                               "blue: switched on alone in the paper's model;\nred: switched "
+                               "off alone from the full model"), fontsize=7)
         fig.tight_layout(rect=(0, 0.03, 1, 1))
-        fig.savefig(OUT / "attribution.png", dpi=DPI // 2)
+        fig.savefig(path, dpi=DPI // 2)
         plt.close(fig)
-    print("wrote", (OUT / "attribution.png").relative_to(ROOT))
+    print("wrote", path.relative_to(ROOT))
 
 
 def comparison_figure(results: dict[str, list], path: Path) -> None:
@@ -545,26 +561,39 @@ def fit_report(calibrations: dict[Path, dict[str, str]]
     return values, cov
 
 
+PREDICTED = ("energy_ratio", "max_deflection_m")  # at the curved offsets
+STRAIGHT_PREDICTED = ("peak_force_N", "impulse_Ns")  # on the straight chain (straight=True)
+
+
 def prediction_table(store: Path) -> dict[tuple[float, float], dict[str, float]]:
     table = summary_of(store)
     out = {}
     for _, r in table.iterrows():
         key = (round(r["offset_m"] * 1e3, 1), round(r["striker_mass_kg"] * 1e3, 1))
-        out[key] = {"energy_ratio": float(r["energy_ratio"]),
-                    "max_deflection_m": float(r["max_deflection_m"])}
+        out[key] = {q: float(r[q]) for q in PREDICTED + STRAIGHT_PREDICTED}
     return out
 
 
-def step_prediction(config: Path, with_fit: bool, workers: int, rel_step: float) -> None:
-    """``config`` over the full matrix; with a fit, each fitted key stepped by ``rel_step``
-    (relative, at least 1e-2) over the predicted offsets, and the covariance propagated:
-    var = J C J^T, plus the deflection's intrinsic spread (docs/accuracy.md)."""
+def step_prediction(config: Path, with_fit: bool, workers: int, rel_step: float,
+                    stores: Path = STORES, out: Path = OUT,
+                    calibrations: dict[Path, dict[str, str]] | None = None,
+                    spread: dict[float, float] | None = None, straight: bool = False) -> None:
+    """``config`` over the full matrix; with a fit (``calibrations``' stages, CALIBRATIONS),
+    each fitted key stepped by ``rel_step`` (relative, at least 1e-2) over the predicted
+    offsets, and the covariance propagated: var = J C J^T, plus the deflection's intrinsic
+    spread (``spread``, relative sd by striker: DEFLECTION_SPREAD, docs/accuracy.md). With
+    ``straight`` also the straight chain's peak force and impulse at every striker."""
     name = config.stem
-    base_store = STORES / f"{name}-matrix.h5"
+    spread = DEFLECTION_SPREAD if spread is None else spread
+    base_store = stores / f"{name}-matrix.h5"
     if RUN["sweep"]:
         sweep(config, base_store, [], workers)
     base = prediction_table(base_store)
-    fit = fit_report(CALIBRATIONS) if with_fit else None
+    fit = fit_report(CALIBRATIONS if calibrations is None else calibrations) \
+        if with_fit else None
+    predicted = {o: PREDICTED for o in PREDICT_MM}
+    if straight:
+        predicted[0.0] = STRAIGHT_PREDICTED
     jac: dict[str, dict] = {}
     if fit:
         values, cov = fit
@@ -572,41 +601,50 @@ def step_prediction(config: Path, with_fit: bool, workers: int, rel_step: float)
             raise SystemExit("relative steps below 1e-2 give a Jacobian of noise")
         for key, value in values.items():
             h = rel_step * abs(value)
-            store = STORES / f"{name}-step-{key}.h5"
+            store = stores / f"{name}-step-{key}.h5"
             if RUN["sweep"]:
                 sweep(config, store, [f"offsets=[0 mm, {PREDICT_MM[0]} mm, {PREDICT_MM[1]} mm]",
                                       f"{key}={value + h!r}"], workers)
             stepped = prediction_table(store)
-            jac[key] = {k: {q: (stepped[k][q] - base[k][q]) / h for q in base[k]}
-                        for k in stepped if k[0] in PREDICT_MM}
+            jac[key] = {k: {q: (stepped[k][q] - base[k][q]) / h for q in predicted[k[0]]}
+                        for k in stepped if k[0] in predicted}
     rows = []
     for (offset, mass), vals in sorted(base.items()):
-        if offset not in PREDICT_MM:
+        if offset not in predicted:
             continue
         row = {"offset_mm": offset, "striker_g": mass}
-        for q, v in vals.items():
+        for q in predicted[offset]:
+            v = vals[q]
             var = 0.0
             if fit:
                 keys = list(fit[0])
                 j = np.array([jac[k][(offset, mass)][q] for k in keys])
                 var = float(j @ fit[1] @ j)
             if q == "max_deflection_m":
-                spread = DEFLECTION_SPREAD[14.1] if mass < 100 else DEFLECTION_SPREAD[678.0]
-                var += (spread * v) ** 2
+                var += (spread[14.1 if mass < 100 else 678.0] * v) ** 2
             row[q] = v
             row[q + "_u"] = math.sqrt(var)
         rows.append(row)
-    write_csv(OUT / f"prediction_{name}.csv", rows)
+    curved = [r for r in rows if r["offset_mm"] in PREDICT_MM]
+    write_csv(out / f"prediction_{name}.csv", curved)
     lines = ["| M (g) | " + " | ".join(f"Δ = {o:g} mm: energy ratio | max deflection (mm)"
                                       for o in PREDICT_MM) + " |",
              "|---|" + "---|---|" * len(PREDICT_MM)]
-    for mass in sorted({r["striker_g"] for r in rows}):
+    for mass in sorted({r["striker_g"] for r in curved}):
         cells = []
         for o in PREDICT_MM:
-            r = next(x for x in rows if x["striker_g"] == mass and x["offset_mm"] == o)
+            r = next(x for x in curved if x["striker_g"] == mass and x["offset_mm"] == o)
             cells += [f"{r['energy_ratio']:.3f} ± {r['energy_ratio_u']:.3f}",
                       f"{r['max_deflection_m'] * 1e3:.3g} ± {r['max_deflection_m_u'] * 1e3:.2g}"]
         lines.append(f"| {mass:g} | " + " | ".join(cells) + " |")
+    if straight:
+        flat = [r for r in rows if r["offset_mm"] == 0.0]
+        write_csv(out / f"prediction_{name}_straight.csv", flat)
+        lines += ["", "The straight chain (Δ = 0):", "",
+                  "| M (g) | peak force (N) | ∫F dt (mN s) |", "|---|---|---|"]
+        lines += [f"| {r['striker_g']:g} | {r['peak_force_N']:.0f} ± {r['peak_force_N_u']:.0f} "
+                  f"| {r['impulse_Ns'] * 1e3:.2f} ± {r['impulse_Ns_u'] * 1e3:.2f} |"
+                  for r in flat]
     if fit:
         lines += ["", "Sensitivities (change per +1 standard error of each key, at 678 g): "
                   + "; ".join(f"{k}: ratio {jac[k][(o, 678.0)]['energy_ratio'] * se:+.4f}, "
@@ -614,8 +652,8 @@ def step_prediction(config: Path, with_fit: bool, workers: int, rel_step: float)
                               f"(Δ = {o:g} mm)"
                               for k, se in zip(fit[0], np.sqrt(np.diag(fit[1])), strict=True)
                               for o in PREDICT_MM)]
-    (OUT / f"prediction_{name}.md").write_text("\n".join(lines) + "\n")
-    prediction_figure(base, rows, OUT / f"prediction_{name}.png")
+    (out / f"prediction_{name}.md").write_text("\n".join(lines) + "\n")
+    prediction_figure(base, curved, out / f"prediction_{name}.png")
 
 
 def prediction_figure(base: dict, rows: list[dict], path: Path) -> None:
