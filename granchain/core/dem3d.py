@@ -55,7 +55,7 @@ from granchain.core.prony3d import (
     prony3d_forces,
 )
 from granchain.core.sensor import cap_energies
-from granchain.core.status import STATUS_OK, energy_guard
+from granchain.core.status import STATUS_LEFT_HOLDER, STATUS_OK, energy_guard
 from granchain.core.structs import (
     CAP_DISPLACEMENT,
     CAP_ENTRIES,
@@ -117,7 +117,7 @@ from granchain.core.structs3d import (
     Dem3dWork,
 )
 from granchain.core.top_plate import TS_COUNT, TS_SLIDER0, slider_energy, slider_forces
-from granchain.core.tube_contact import tube_contact
+from granchain.core.tube_contact import holder_crossing, tube_contact
 
 __all__ = ["dem3d_work", "dem3d_forces", "dem3d_energy", "integrate_dem3d"]
 
@@ -520,7 +520,9 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     DOF after the tubes'; their Coulomb work is ENERGY3_DISSIPATED_TOP_SLIDER. The
     stability guard (core.status.energy_guard) is checked at every slow sample: a non-finite
     energy or a balance drifted by more than ``run.energy_tolerance * run.energy_scale``
-    stops the run. Returns (status, steps taken, fast rows, slow rows)."""
+    stops the run, and so does a bead that passed between the two tubes of a side
+    (Dem3dModel.tube_sides: core.tube_contact.holder_crossing > 0, STATUS_LEFT_HOLDER).
+    Returns (status, steps taken, fast rows, slow rows)."""
     dt = run.dt
     half = 0.5 * dt
     allowed = run.energy_tolerance * run.energy_scale
@@ -786,6 +788,13 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
                         total += energy[k]
                 total += plastic
             status = energy_guard(total, total0, allowed)
+            if status == STATUS_OK and model.tube_sides.shape[0] > 0:  # still in the holder?
+                crossing = holder_crossing(pos, state.tube_element, state.tube_xi,
+                                           model.tube_sides, u, model.elem_nodes, model.elem,
+                                           work.local_dof)[0]
+                out.holder_crossing[0] = max(out.holder_crossing[0], crossing)
+                if crossing > 0.0:
+                    status = STATUS_LEFT_HOLDER
             if status != STATUS_OK:
                 return status, step, kf, ks
             if step == switch_step and slow_multiple > 1:  # the slow phase's longer step

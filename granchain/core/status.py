@@ -10,6 +10,8 @@ STATUS_OK = 0
 STATUS_NONFINITE = 1
 STATUS_ENERGY_GROWTH = 2
 STATUS_WALL_TIME = 3
+# dem3d-fe: a bead passed between the two tubes of a side (core.tube_contact.holder_crossing)
+STATUS_LEFT_HOLDER = 4
 
 
 @njit(cache=True, inline="always")
@@ -30,4 +32,6 @@ def status_text(status: int, energy_tolerance: float) -> str:
     if status == STATUS_ENERGY_GROWTH:
         return (f"the energy balance drifted by more than {energy_tolerance:g} of the impact "
                 "energy")
+    if status == STATUS_LEFT_HOLDER:
+        return "a bead left the holder between the two tubes of a side"
     return "it stopped"

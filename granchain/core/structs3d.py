@@ -112,6 +112,9 @@ class Dem3dModel(NamedTuple):
     # (n_arms, prony3d.ARM3_COLUMNS): the tubes' Maxwell arms (core.prony3d, viscoelastic
     # tubes built with E_inf); no rows: elastic tubes, the kernel's arm code never runs
     arms: np.ndarray = NO_ARMS3
+    # (sides, 2) int: each side's two tube indices, for the holder's escape check at the
+    # slow samples (core.tube_contact.holder_crossing); no rows: no check
+    tube_sides: np.ndarray = np.zeros((0, 2), dtype=np.int64)
 
 
 class Dem3dState(NamedTuple):
@@ -189,6 +192,9 @@ class Dem3dHistories(NamedTuple):
     # (DISSIPATION_CHANNELS, OVERLAP_ENTRIES): the normal, tangential and sliding dissipation
     # by contact type at the last slow sample (core.by_contact)
     dissipated_by_contact: np.ndarray
+    # (1,): the largest core.tube_contact.holder_crossing over the slow samples (m; -inf
+    # without a check): how near a bead came to passing between the two tubes of a side
+    holder_crossing: np.ndarray
 
 
 class Dem3dStates(NamedTuple):
@@ -312,4 +318,5 @@ def dem3d_histories(n_fast: int, n_slow: int, bead_count: int,
                           np.ascontiguousarray(monitor_weight, dtype=float),
                           np.zeros(EXTREMA_ENTRIES), np.zeros(OVERLAP_ENTRIES),
                           np.zeros(n_fast), np.zeros(n_slow),
-                          np.zeros((len(DISSIPATION_CHANNELS), OVERLAP_ENTRIES)))
+                          np.zeros((len(DISSIPATION_CHANNELS), OVERLAP_ENTRIES)),
+                          np.full(1, -np.inf))

@@ -61,7 +61,8 @@ from granchain.core.guide_contact import walk_to_neighbour
 from granchain.core.normal_law import law_normal
 
 __all__ = ["straight_tube_hertz", "element_dofs", "centre_line", "section_rotation",
-           "closest_point", "centre_velocity", "element_load", "spread_load", "tube_contact"]
+           "closest_point", "centre_velocity", "element_load", "spread_load", "tube_contact",
+           "holder_crossing"]
 
 
 def straight_tube_hertz(radius: float, tube_radius: float, e_star: float) -> float:
@@ -366,3 +367,48 @@ def tube_contact(s, v, w, v_h, w_h, radius, e0, xi0, first, last, u, uv, uv_h, e
     _spread(xi, row, length, hm, n1, n2, (-force[0], -force[1], -force[2]), torque_j, fg)
     return e, xi, delta, fn, force, torque_i, p_n, p_t, slide, stiff
 
+
+@njit(cache=True)
+def holder_crossing(pos, search_e, search_xi, sides, u, elem_nodes, elem, q):
+    """(m, bead, side): how far a bead's centre has passed the line joining the centre lines
+    of the two tubes of a side (``sides``: row j the two tube indices of side j), the
+    largest over beads and sides: negative while every bead is inside the holder (a
+    centred bead of the square holder at about -(R + R_G + clearance) cos theta), positive
+    once one has passed between a side's tubes, which then push it out. Measured in the
+    cross-section through each bead's closest points on its tubes (the last search's
+    ``search_e``, ``search_xi``; pair k = bead x T + tube), outwards from the centre of all
+    of them. ``q`` (12,) is scratch."""
+    nt = search_e.shape[0] // pos.shape[0]
+    worst, worst_bead, worst_side = -math.inf, -1, -1
+    for i in range(pos.shape[0]):
+        ox = oy = oz = 0.0
+        for t in range(nt):
+            k = i * nt + t
+            element_dofs(search_e[k], u, elem_nodes, elem, q)
+            c = centre_line(search_e[k], search_xi[k], elem, q)[0]
+            ox += c[0] / nt
+            oy += c[1] / nt
+            oz += c[2] / nt
+        for j in range(sides.shape[0]):
+            k1 = i * nt + sides[j, 0]
+            k2 = i * nt + sides[j, 1]
+            element_dofs(search_e[k1], u, elem_nodes, elem, q)
+            a = centre_line(search_e[k1], search_xi[k1], elem, q)[0]
+            element_dofs(search_e[k2], u, elem_nodes, elem, q)
+            b = centre_line(search_e[k2], search_xi[k2], elem, q)[0]
+            cx, cy, cz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+            mx, my, mz = 0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), 0.5 * (a[2] + b[2])
+            # the outward normal: from the centre to the chord's midpoint, less its part
+            # along the chord
+            nx, ny, nz = mx - ox, my - oy, mz - oz
+            cc = cx * cx + cy * cy + cz * cz
+            if cc > 0.0:
+                f = (nx * cx + ny * cy + nz * cz) / cc
+                nx, ny, nz = nx - f * cx, ny - f * cy, nz - f * cz
+            norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+            if norm == 0.0:
+                continue
+            m = ((pos[i, 0] - mx) * nx + (pos[i, 1] - my) * ny + (pos[i, 2] - mz) * nz) / norm
+            if m > worst:
+                worst, worst_bead, worst_side = m, i, j
+    return worst, worst_bead, worst_side

@@ -31,7 +31,7 @@ from granchain.core.beam3d import (
     STRAIN3_TORSION,
 )
 from granchain.core.dem3d import integrate_dem3d
-from granchain.core.status import STATUS_OK
+from granchain.core.status import STATUS_LEFT_HOLDER, STATUS_OK
 from granchain.core.structs import chain_laws_state
 from granchain.core.structs3d import (
     ENERGY3_BEAD_ROTATION,
@@ -60,6 +60,7 @@ from granchain.core.structs3d import (
     dem3d_states,
 )
 from granchain.core.top_plate import stick_bound
+from granchain.core.tube_contact import holder_crossing
 from granchain.energy import by_contact_meta
 from granchain.geometry3d import out_of_plane_profile
 from granchain.histories import pack
@@ -168,6 +169,8 @@ def simulate(scene: Scene) -> RunResult:
     start = time.perf_counter()
     status, steps, kf, ks = integrate_dem3d(*args)
     wall = time.perf_counter() - start
+    if status == STATUS_LEFT_HOLDER:
+        raise SimulationError(left_holder_message(s, x, p.time_at(steps)))
     if status != STATUS_OK:
         slow = dt * p.slow_multiple if p.slow_multiple > 1 and steps > p.switch_step else None
         raise SimulationError(failure_message(status, p.time_at(steps), dt, p.dt_max, scene,
@@ -176,6 +179,19 @@ def simulate(scene: Scene) -> RunResult:
         diag["slow_dt_s"] = dt * p.slow_multiple
     diag["kernel_load_time_s"] = kernel_load
     return _pack(scene, s, p, steps, wall, out, kf, ks, e_in, diag, states)
+
+
+def left_holder_message(s: Dem3dSetup, x, t_fail: float) -> str:
+    """The one line of a run stopped because a bead passed between the two tubes of a side
+    (core.status.STATUS_LEFT_HOLDER): which bead, which side, by how much, when."""
+    m, bead, side = holder_crossing(x.pos, x.tube_element, x.tube_xi, s.model.tube_sides,
+                                    x.tube_dof, s.model.elem_nodes, s.model.elem,
+                                    np.zeros(12))
+    where = "right" if s.holder.tubes[int(s.model.tube_sides[side, 0])].side > 0 else "left"
+    return (f"bead {bead + 1} left the holder at t = {t_fail * 1e3:.4g} ms: its centre passed "
+            f"{m * 1e3:.3g} mm beyond the line between the two {where} tubes, which spread "
+            "out of the bending plane; the tubes of a side are not tied together in this "
+            "model (docs/validity.md, \"The 3-D holder\")")
 
 
 def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,
@@ -236,6 +252,7 @@ def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,
             "beam_integrated": int(not scene.guides.rigid),
             "mass_matrix": scene.guides.mass_matrix, "tubes": len(s.tubes),
             "out_of_plane": scene.guides.out_of_plane,
+            "holder_crossing_max_m": float(out.holder_crossing[0]),
             **by_contact_meta(out.dissipated_by_contact), **diag}
     return RunResult(run_id=scene.run_id, model=LEVEL, status="ok", dt=p.dt, n_steps=steps,
                      wall_time=wall, histories=histories, units=units, time_bases=bases,

@@ -201,12 +201,20 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
         tube_elems=assembled.tube_elems, tube_radius=np.full(t, g.radius),
         mass_diagonal=assembled.mass_diagonal, inverse_mass=assembled.inverse_mass,
         rayleigh=rayleigh, longest_element=assembled.longest_element, top_slider=slider,
-        arms=arm_table3d(() if rigid else arms, mat.poisson_ratio, section))
+        arms=arm_table3d(() if rigid else arms, mat.poisson_ratio, section),
+        tube_sides=tube_sides(holder))
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         model = model._replace(sensor_stiffness=float(scene.sensor_stiffness),
                                sensor_cap_mass=float(scene.sensor_cap_mass))
     return Dem3dSetup(holder=holder, tubes=tubes, assembled=assembled, model=model,
                       tube_lambda=lam, tube_laws=guide_laws(one_tube, t))
+
+
+def tube_sides(holder: Holder3D) -> np.ndarray:
+    """(sides, 2) int: the two tubes of each side with two (Dem3dModel.tube_sides: the
+    kernel's check that every bead stays between them)."""
+    pairs = [[k for k, line in enumerate(holder.tubes) if line.side == side] for side in (-1, 1)]
+    return np.array([p for p in pairs if len(p) == 2], dtype=np.int64).reshape(-1, 2)
 
 
 def _top_sliders(scene: Scene, assembled: Dem3dTubes, rigid: bool

@@ -14,7 +14,7 @@ from granchain import quantities
 from granchain.assembly import assemble
 from granchain.energy import key
 from granchain.histories import declared
-from granchain.models.base import simulate
+from granchain.models.base import SimulationError, simulate
 from granchain.models.dem3d_setup import tube_lambda
 from granchain.scene import impact_energy, level_for
 from granchain.schema import ConfigError
@@ -524,3 +524,39 @@ def test_a_sweeps_strikers_share_one_settle_and_its_runs_are_unchanged_by_it():
         assert np.array_equal(value, cached.histories[name]), name
     squeezed = simulate(reduced_scene("dem3d-fe", mass=0.113, guides__clearance="-5 um"))
     assert squeezed.meta["settle_cached"] == 0
+
+
+def test_a_centred_bead_sits_the_holders_depth_inside_its_sides():
+    """issue 26 item 4 (the validity guard): a straight chain at rest in four rigid tubes:
+    every bead's centre lies (R + R_G + c) cos theta inside the line between the two tubes
+    of each side (core.tube_contact.holder_crossing, the run's largest stored as
+    holder_crossing_max_m), to round-off."""
+    scene = reduced_scene("dem3d-fe", offset=0.0, guides__rigid=True)
+    run = simulate(scene)
+    depth = ((scene.beads.radius + scene.guides.radius + scene.guides.clearance)
+             * np.cos(scene.guides.tube_angle))
+    assert run.meta["holder_crossing_max_m"] == pytest.approx(-depth, rel=1e-12)
+
+
+def test_a_chain_that_passes_between_spreading_tubes_fails_in_one_line():
+    """issue 26 item 4 (the validity guard): the paper's model in four free PTFE tubes
+    (configs/holder3d.yaml) at 40.5 mm: under the 678 g striker the right tubes spread out
+    of the bending plane until a bead's centre passes the line between them (at about
+    32 ms); the run stops there and fails in one line naming the bead, the side and when,
+    instead of running on (and being stored as ok) with the chain outside the holder. The
+    same scene with the tubes held in their planes keeps every bead inside by more than
+    half the holder's depth."""
+    from granchain.config import load_config
+
+    free, = load_config("configs/holder3d.yaml", ["offsets=[40.5 mm]",
+                                                  "striker.masses=[678 g]"]).scenes
+    with pytest.raises(SimulationError, match=r"^bead \d+ left the holder at t = [\d.]+ ms: "
+                       r"its centre passed [\d.e-]+ mm beyond the line between the two right "
+                       r"tubes, which spread out of the bending plane"):
+        simulate(free)
+    held, = load_config("configs/holder3d.yaml", [
+        "offsets=[40.5 mm]", "striker.masses=[678 g]", "guides.out_of_plane=fixed",
+        "beads.out_of_plane.amplitude=0", "solver.model=dem3d-fe"]).scenes
+    depth = ((held.beads.radius + held.guides.radius + held.guides.clearance)
+             * np.cos(held.guides.tube_angle))
+    assert simulate(held).meta["holder_crossing_max_m"] < -0.5 * depth
