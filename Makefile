@@ -118,9 +118,10 @@ validation: $(STAMP)
 
 # issue 26's study in three dimensions (docs/validation.md, "f. The study in three
 # dimensions"): the rig on dem3d-fe (configs/rig3d.yaml), the attribution of the holder's
-# mechanisms at 40.5 mm, the run-to-run spread, the two-stage calibration (writes
-# configs/calibrated3d.yaml), the comparison with the data and the prediction at 11.4 and
-# 24.1 mm and of the straight chain (budget in docs/validation.md section f; resumable)
+# mechanisms at 40.5 mm, where the chain leaves free tubes, the two-stage calibration
+# (writes configs/calibrated3d.yaml), the run-to-run spread, the comparison with the data
+# and the prediction at 11.4 and 24.1 mm and of the straight chain (budget in
+# docs/validation.md section f; resumable)
 .PHONY: validation3d
 validation3d: $(STAMP)
-	$(BIN)/python benchmarks/validation_study3d.py --steps attribution,calibrate,spread,compare,prediction
+	$(BIN)/python benchmarks/validation_study3d.py --steps attribution,escape,calibrate,spread,compare,prediction

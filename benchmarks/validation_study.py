@@ -263,10 +263,19 @@ def step_attribution(workers: int, variants: list[Variant] | None = None,
             straight = table[np.isclose(table["offset_m"], 0.0)
                              & np.isclose(table["striker_mass_kg"], mass * 1e-3)]
             if curved.empty:
-                print(f"{v.name}: no ok run at {mass:g} g", flush=True)
+                why = failure_of(store, mass)
+                print(f"{v.name}: no ok run at {mass:g} g: {why}", flush=True)
+                if why:  # the row says so, its quantities blank
+                    rows.append({"variant": v.name, "label": v.label, "note": why,
+                                 "group": v.group, "striker_g": mass,
+                                 **{q: math.nan for q in ATTR_QUANTITIES},
+                                 "straight_peak_force_N": math.nan,
+                                 "straight_impulse_Ns": math.nan, "energy_error_rel": math.nan,
+                                 "dt_s": math.nan, "n_steps": 0, "wall_time_s": math.nan})
                 continue
             c = curved.iloc[0]
-            row = {"variant": v.name, "label": v.label, "group": v.group, "striker_g": mass,
+            row = {"variant": v.name, "label": v.label, "note": "", "group": v.group,
+                   "striker_g": mass,
                    **{q: float(c[q]) for q in ATTR_QUANTITIES},
                    "straight_peak_force_N": float(straight["peak_force_N"].iloc[0])
                    if len(straight) else math.nan,
@@ -283,6 +292,21 @@ def step_attribution(workers: int, variants: list[Variant] | None = None,
         (ref_text,) if ref_text else ())))
     print("wrote", (out / "attribution.md").relative_to(ROOT))
     attribution_figure(rows, out / "attribution.png", title)
+
+
+def failure_of(store: Path, mass: float) -> str:
+    """Why the curved run of striker ``mass`` (g) in ``store`` failed, shortly ("" if it is
+    not there): "left the holder at t = ... ms" or "failed"."""
+    st = open_store(store)
+    table = st.summary
+    rows = table[np.isclose(table["offset_m"], CURVED_MM * 1e-3)
+                 & np.isclose(table["striker_mass_kg"], mass * 1e-3)]
+    if rows.empty:
+        return ""
+    error = str(st.run(rows["run_id"].iloc[0]).attrs.get("error", ""))
+    if "left the holder" in error:
+        return "left the holder at t = " + error.split(" at t = ")[1].split(" ms")[0] + " ms"
+    return "failed"
 
 
 def attribution_markdown(rows: list[dict], splits: list[dict],
@@ -309,14 +333,16 @@ def attribution_markdown(rows: list[dict], splits: list[dict],
                                   ("energy_ratio", 1, ".3f"), ("max_deflection_m", 1e3, ".3g")):
                 v = r[q] * scale
                 cell = "–" if math.isnan(v) else f"{v:{fmt}}"
-                if base is not None and base is not r and r["group"] in ("on", "off") \
-                        and not math.isnan(v):
-                    b = base[q] * scale
+                b = math.nan if base is None else base[q] * scale
+                if base is not r and r["group"] in ("on", "off") and not math.isnan(v) \
+                        and not math.isnan(b):
                     cell += (f" ({v - b:+.3f})" if q == "energy_ratio"
                              else f" ({(v - b) / b * 100:+.0f} %)")
                 cells.append(cell)
-            cells.append(f"{r['straight_peak_force_N']:.0f}")
-            out.append(f"| {r['label']} | " + " | ".join(cells) + " |")
+            straight_peak = r["straight_peak_force_N"]
+            cells.append("–" if math.isnan(straight_peak) else f"{straight_peak:.0f}")
+            note = f": {r['note']}" if r.get("note") else ""
+            out.append(f"| {r['label']}{note} | " + " | ".join(cells) + " |")
         out.append("")
     yielding = any(sp.get("plastic", 0.0) > 0.0 for sp in splits)
     out += ["Where the impact energy went over the run (% of ½ M v0²; t_end = one guide period, "
@@ -367,6 +393,11 @@ def attribution_figure(rows: list[dict], path: Path = OUT / "attribution.png",
                 vals = np.array([r[q] for r in sel]) * scale
                 ax.barh(y, np.nan_to_num(vals), color=[colour[r["group"]] for r in sel],
                         height=0.7)
+                if j == 0:  # a failed run's row says why
+                    for k, r in enumerate(sel):
+                        if r.get("note"):
+                            ax.text(0.02, k, r["note"], transform=ax.get_yaxis_transform(),
+                                    va="center", fontsize=5, color="0.3")
                 d = data.get((keys[q], mass))
                 if d is not None:
                     dscale = scale * (1e-3 if q == "max_deflection_m" else 1.0)
@@ -374,7 +405,7 @@ def attribution_figure(rows: list[dict], path: Path = OUT / "attribution.png",
                     ax.axvspan(v - u, v + u, color="tab:green", alpha=0.25, lw=0)
                     ax.axvline(v, color="tab:green", lw=1.0,
                                label="measured ± u" if i == j == 0 else None)
-                ax.set_title(f"{title}, {mass:g} g")
+                ax.set_title(f"{title}\n{mass:g} g", fontsize=7)
                 ax.set_yticks(y, [r["label"] for r in sel])
         axes[0, 0].invert_yaxis()
         fig.legend(loc="lower center", ncol=1, frameon=False)

@@ -13,19 +13,23 @@ docs/validation.md section f):
   (configs/rig3d.yaml), each of the holder's mechanisms switched off alone from it, and
   switched on alone from the rig's model held in the plane, all on dem3d-fe; the 2-D full
   model (configs/rig.yaml at dem-fe) beside them: docs/validation/3d/attribution.*.
+* ``escape``: configs/rig3d.yaml (free tubes) over the paper's matrix at the curved offsets:
+  which strikers' chains stay in the holder and which pass between a side's spreading tubes
+  (the run fails: docs/validity.md, "The 3-D holder"): docs/validation/3d/escape.md.
 * ``spread``: the run-to-run spread of the data scenes' quantities (analysis.replicas, impact
   speeds 1e-4 apart), which the prediction's deflection uncertainty takes.
-* ``calibrate``: stage 1, the straight chain's data fit the steel contacts' damping; stage
-  2, with it fixed, all the data fit the top slider's force and the holder's fit (the
-  interference): configs/calibrated3d.yaml.
+* ``calibrate``: on the 3-D model with its tubes held in their planes (``held_text``: in
+  free tubes the heavy striker's data scene leaves the holder), stage 1, the straight
+  chain's data fit the steel contacts' damping; stage 2, with it fixed, all the data fit the
+  top slider's force and the holder's fit (the interference): configs/calibrated3d.yaml.
 * ``compare``: ``granchain compare`` of the 3-D models' stores with the data.
 * ``prediction``: configs/calibrated3d.yaml over the paper's full matrix: the energy ratio and
   maximum deflection at Delta = 11.4 and 24.1 mm and the straight chain's peak force and
   impulse at every striker, with the fit's covariance propagated:
   docs/validation/3d/prediction_calibrated3d.*.
 
-    .venv/bin/python benchmarks/validation_study3d.py [--steps attribution,spread,calibrate,
-        compare,prediction] [--workers 2] [--tables-only]
+    .venv/bin/python benchmarks/validation_study3d.py [--steps attribution,escape,calibrate,
+        spread,compare,prediction] [--workers 2] [--tables-only]
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ import numpy as np
 import validation_study as study
 from validation_study import ROOT, Variant
 
+from granchain.store import open_store
 from granchain.validation.compare import compare_with_data
 
 RIG3D = ROOT / "configs/rig3d.yaml"
@@ -132,16 +137,61 @@ def read_spread() -> dict[float, float] | None:
             / spread[f"{m:g}"]["max_deflection_m"]["mean"] for m in study.STRIKERS_G}
 
 
+def held_text() -> str:
+    """configs/rig3d.yaml with its tubes held in their planes and no imperfection (the model
+    the calibration can fit: in free tubes the heavy striker's chain leaves the holder,
+    docs/validation.md section f), on dem3d-fe whatever the fitted clearance."""
+    text = RIG3D.read_text()
+    for old, new in (("  out_of_plane: free\n", "  out_of_plane: fixed  # held (section f)\n"),
+                     ("    amplitude: 10 um\n", "    amplitude: 0 um  # none (section f)\n")):
+        if old not in text:
+            raise SystemExit(f"{RIG3D.name}: expected the line {old.strip()!r}")
+        text = text.replace(old, new)
+    return text + "solver:\n  model: dem3d-fe\n"
+
+
+def step_escape(workers: int) -> None:
+    """configs/rig3d.yaml (free tubes) over the paper's matrix at the curved offsets: which
+    strikers' chains stay in the holder (holder_crossing_max_m) and which leave it (the run
+    fails, naming when): docs/validation/3d/escape.md."""
+    store = STORES / "rig3d-matrix.h5"
+    if study.RUN["sweep"]:
+        offsets = ", ".join(f"{o:g} mm" for o in (*study.PREDICT_MM, study.CURVED_MM))
+        study.sweep(RIG3D, store, [f"offsets=[{offsets}]"], workers)
+    st = open_store(store)
+    table = st.summary
+    rows = {}
+    for _, r in table.iterrows():
+        key = (round(r["offset_m"] * 1e3, 1), round(r["striker_mass_kg"] * 1e3, 1))
+        if r["status"] == "ok":
+            m = float(st.run(r["run_id"]).attrs.get("meta_holder_crossing_max_m", math.nan))
+            rows[key] = f"in ({m * 1e3:.1f} mm)"
+        else:
+            error = str(st.run(r["run_id"]).attrs.get("error", ""))
+            t = error.split(" at t = ")[1].split(" ms")[0] if " at t = " in error else "?"
+            rows[key] = f"**out** at {t} ms" if "left the holder" in error else "failed"
+    offsets = sorted({k[0] for k in rows})
+    lines = ["| M (g) | " + " | ".join(f"Δ = {o:g} mm" for o in offsets) + " |",
+             "|---|" + "---|" * len(offsets)]
+    for mass in sorted({k[1] for k in rows}):
+        lines.append(f"| {mass:g} | " + " | ".join(rows.get((o, mass), "–") for o in offsets)
+                     + " |")
+    (OUT / "escape.md").write_text("\n".join(lines) + "\n")
+    print("wrote", (OUT / "escape.md").relative_to(ROOT))
+
+
 def step_calibrate(workers: int) -> None:
     straight = STORES / "yang2012_straight.csv"
     lines = study.DATA.read_text().splitlines()
     straight.write_text("\n".join([lines[0]] + [x for x in lines[1:]
                                                 if x.split(",")[1] == "0"]) + "\n")
     straight.with_suffix(".yaml").write_text(study.SIDECAR.read_text())
-    stage1 = study.calibrate(RIG3D, straight, [STRAIGHT_FIT], STORES / "calibration-straight",
-                             [], 1, study.STRAIGHT_STEP)
+    held = STORES / "rig3d-held.yaml"
+    held.write_text(held_text().replace("name: rig3d\n", "name: rig3d-held\n"))
+    stage1 = study.calibrate(held, straight, [STRAIGHT_FIT], STORES / "calibration-straight",
+                             [], workers, study.STRAIGHT_STEP)
     alpha = study.fitted(stage1)["contact.alpha_n.steel_steel"]
-    text = RIG3D.read_text()
+    text = held_text()
     old = "alpha_n: {steel_steel: 0.01, steel_guide: 0.217}\n"
     if old not in text:
         raise SystemExit(f"{RIG3D.name}: expected the line {old.strip()!r} for stage 1's value")
@@ -206,7 +256,7 @@ def growth_table() -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", default="attribution,spread,calibrate,compare,prediction")
+    ap.add_argument("--steps", default="attribution,escape,calibrate,spread,compare,prediction")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--rel-step", type=float, default=5e-2)
     ap.add_argument("--tables-only", action="store_true",
@@ -224,6 +274,8 @@ def main() -> None:
         elif step == "spread":
             step_spread("configs/calibrated3d.yaml" if CALIBRATED3D.exists()
                         else "configs/rig3d.yaml", args.workers)
+        elif step == "escape":
+            step_escape(args.workers)
         elif step == "calibrate":
             step_calibrate(args.workers)
         elif step == "compare":
