@@ -596,6 +596,18 @@ PREDICTED = ("energy_ratio", "max_deflection_m")  # at the curved offsets
 STRAIGHT_PREDICTED = ("peak_force_N", "impulse_Ns")  # on the straight chain (straight=True)
 
 
+def fit_bounds(calibrations: dict[Path, dict[str, str]]) -> dict[str, tuple[float, float]]:
+    """fitted key -> (lo, hi) from the stages' calibration.json (where they record them)."""
+    out = {}
+    for folder, rename in calibrations.items():
+        path = folder / "calibration.json"
+        if path.exists():
+            for k, v in json.loads(path.read_text()).get("fitted", {}).items():
+                if "lo" in v and "hi" in v:
+                    out[rename.get(k, k)] = (float(v["lo"]), float(v["hi"]))
+    return out
+
+
 def prediction_table(store: Path) -> dict[tuple[float, float], dict[str, float]]:
     table = summary_of(store)
     out = {}
@@ -610,7 +622,8 @@ def step_prediction(config: Path, with_fit: bool, workers: int, rel_step: float,
                     calibrations: dict[Path, dict[str, str]] | None = None,
                     spread: dict[float, float] | None = None, straight: bool = False) -> None:
     """``config`` over the full matrix; with a fit (``calibrations``' stages, CALIBRATIONS),
-    each fitted key stepped by ``rel_step`` (relative, at least 1e-2) over the predicted
+    each fitted key stepped by ``rel_step`` (relative, at least 1e-2, of the value or of its
+    standard error, whichever is larger) over the predicted
     offsets, and the covariance propagated: var = J C J^T, plus the deflection's intrinsic
     spread (``spread``, relative sd by striker: DEFLECTION_SPREAD, docs/accuracy.md). With
     ``straight`` also the straight chain's peak force and impulse at every striker."""
@@ -630,8 +643,14 @@ def step_prediction(config: Path, with_fit: bool, workers: int, rel_step: float,
         values, cov = fit
         if rel_step < 1e-2:
             raise SystemExit("relative steps below 1e-2 give a Jacobian of noise")
+        se = dict(zip(values, np.sqrt(np.diag(cov)), strict=True))
+        bounds = fit_bounds(CALIBRATIONS if calibrations is None else calibrations)
         for key, value in values.items():
-            h = rel_step * abs(value)
+            # relative to the value, or to its standard error where the fit put it near 0
+            # (a step of rel_step x 1e-11 m would be round-off); inwards from a bound
+            h = float(rel_step * max(abs(value), se[key]))
+            if value + h > bounds.get(key, (-math.inf, math.inf))[1]:
+                h = -h
             store = stores / f"{name}-step-{key}.h5"
             if RUN["sweep"]:
                 sweep(config, store, [f"offsets=[0 mm, {PREDICT_MM[0]} mm, {PREDICT_MM[1]} mm]",

@@ -82,6 +82,7 @@ VARIANTS = [
     Variant("rig3d-fit", "- interference", RIG3D, LEVEL + NO_FIT, "off"),
     Variant("rig3d-thornton", "- yielding steel", RIG3D, LEVEL + HERTZ, "off"),
 ]
+VARIANT = {v.name: v for v in VARIANTS}
 TITLE = (f"Δ = {study.CURVED_MM} mm. Dark: the rig's model (2-D, and in the plane on dem3d-fe) "
          "and the full 3-D model; blue: switched on alone\nin the rig's model in the plane; "
          "red: switched off alone from the full 3-D model")
@@ -92,9 +93,12 @@ TITLE = (f"Δ = {study.CURVED_MM} mm. Dark: the rig's model (2-D, and in the pla
 # chain too (the interference), so the fit names the steel_steel role
 STRAIGHT_FIT = "contact.alpha_n.steel_steel=0.005:0.077"
 # stage 2: all twelve fit the top slider's force (no documented value: 1-100 N, the 2-D
-# study's bounds) and the holder's fit: +-50 um, the tubes' radial tolerance (+-25 um) and
-# the plates' holes' positions of the same order (configs/rig3d.yaml)
-GUIDE_FITS = ["guides.top_slide_force=1 N:100 N", "guides.clearance=-50 um:50 um"]
+# study's bounds) and the holder's fit: an interference of up to 50 um, the tubes' radial
+# tolerance (+-25 um) and the plates' holes' positions of the same order
+# (configs/rig3d.yaml); a loose fit (a positive clearance) is left out: the curved chain's
+# static settle in the held 3-D holder finds no equilibrium there (at +34 um: residual
+# 2e-3 bead weights after 560 Newton iterations, docs/validation.md section f)
+GUIDE_FITS = ["guides.top_slide_force=1 N:100 N", "guides.clearance=-50 um:0 um"]
 CALIBRATIONS = {STORES / "calibration-straight": {}, STORES / "calibration": {}}
 REPLICAS = 8
 
@@ -176,6 +180,21 @@ def step_escape(workers: int) -> None:
     for mass in sorted({k[1] for k in rows}):
         lines.append(f"| {mass:g} | " + " | ".join(rows.get((o, mass), "–") for o in offsets)
                      + " |")
+    # the heavy striker's free-tube run up to 20 ms, before its chain leaves the holder: what
+    # the spreading does to the force window and the first deflection
+    window = STORES / "window-free.h5"
+    if study.RUN["sweep"]:
+        study.sweep(RIG3D, window, study.DATA_SCENES[:1] + [
+            "striker.masses=[678 g]", *VARIANT["in-plane+free"].sets, "solver.t_end=20 ms"],
+            workers)
+    w = study.summary_of(window)
+    curved = w[w["offset_m"] > 0].iloc[0]
+    crossing = float(open_store(window).run(curved["run_id"]).attrs["meta_holder_crossing_max_m"])
+    lines += ["", "678 g at 40.5 mm in free tubes up to t = 20 ms (before the chain leaves): "
+              f"peak {curved['peak_force_N']:.0f} N, ∫F dt {curved['impulse_Ns'] * 1e3:.1f} mN s, "
+              f"energy ratio {curved['energy_ratio']:.3f}, max deflection "
+              f"{curved['max_deflection_m'] * 1e3:.3g} mm, closest approach "
+              f"{crossing * 1e3:.2f} mm."]
     (OUT / "escape.md").write_text("\n".join(lines) + "\n")
     print("wrote", (OUT / "escape.md").relative_to(ROOT))
 
@@ -207,7 +226,9 @@ def step_calibrate(workers: int) -> None:
               "(docs/validation.md, \"f. The study in three dimensions\"):\n"
               f"#   stage 1 (the straight chain's data): contact.alpha_n.steel_steel = "
               f"{alpha:.4g} ± {study.stage1_se(stage1):.2g}\n#   stage 2 (below, from "
-              "results/validation/3d/rig3d-straight-fit.yaml = rig3d.yaml with stage 1's "
+              "results/validation/3d/rig3d-straight-fit.yaml = rig3d.yaml with its tubes "
+              "held in their\n#   planes, no imperfection (in free tubes the heavy "
+              "striker's data scene leaves the holder,\n#   section f), and stage 1's "
               "value):\n")
     CALIBRATED3D.write_text(header + body.replace("name: rig3d-straight-fit-calibrated",
                                                   "name: calibrated3d"))
