@@ -40,7 +40,7 @@ lock:
 # one pytest worker per core (pytest-xdist): the suite is about 17 CPU-minutes, serial it
 # would not fit CI's 15 on the 2-core machine; --durations lists the slowest tests
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n auto --dist worksteal --durations=30
+	$(BIN)/python -m pytest -q -n auto --dist worksteal --durations=60
 
 demo: $(STAMP)
 	$(BIN)/granchain sweep configs/paper.yaml

@@ -556,7 +556,8 @@ def test_a_chain_that_passes_between_spreading_tubes_fails_in_one_line():
         simulate(free)
     held, = load_config("configs/holder3d.yaml", [
         "offsets=[40.5 mm]", "striker.masses=[678 g]", "guides.out_of_plane=fixed",
-        "beads.out_of_plane.amplitude=0", "solver.model=dem3d-fe"]).scenes
+        "beads.out_of_plane.amplitude=0", "solver.model=dem3d-fe",
+        "solver.t_end=35 ms"]).scenes  # past the free run's escape
     depth = ((held.beads.radius + held.guides.radius + held.guides.clearance)
              * np.cos(held.guides.tube_angle))
     assert simulate(held).meta["holder_crossing_max_m"] < -0.5 * depth
