@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from granchain.core.history_table import CONTACT_TYPES, HISTORIES, layout
-from granchain.core.normal_law import LAW_STATE
+from granchain.core.normal_law import HERTZ, LAW_PARAMS, LAW_STATE, PARAM_HERTZ, PARAM_TSUJI
 
 # The columns of the kernels' packed history arrays and their widths, numbered from the one
 # declaration of the histories (core/history_table.py, ``layout``): FAST_* and FAST_ENTRIES;
@@ -110,6 +110,19 @@ def chain_laws_state(rows: tuple[np.ndarray, np.ndarray] | None) -> Chain1dLaws 
     if rows is None:
         return None
     return Chain1dLaws(law=rows[0], params=rows[1], state=np.zeros((rows[0].shape[0], LAW_STATE)))
+
+
+def hertz_laws_state(hertz: np.ndarray, tsuji: np.ndarray) -> Chain1dLaws:
+    """Chain1dLaws whose every row is Hertz's with these coefficients (A and gamma per
+    contact) and a zero state: the law path's twin of a kernel's Hertz calls, bit for bit
+    (tests/core/test_dem3d_thornton.py::test_hertz_rows_through_the_laws_are_the_hertz_kernel_bit_for_bit).
+    dem3d-fe passes it for its all-Hertz role beside a role with laws, so that its kernel has
+    one law variant to compile, not three."""
+    n = hertz.shape[0]
+    params = np.zeros((n, LAW_PARAMS))
+    params[:, PARAM_HERTZ] = hertz
+    params[:, PARAM_TSUJI] = tsuji
+    return Chain1dLaws(np.full(n, HERTZ, dtype=np.int64), params, np.zeros((n, LAW_STATE)))
 
 
 class Chain1dFixedSteps(NamedTuple):

@@ -32,7 +32,7 @@ from granchain.core.beam3d import (
 )
 from granchain.core.dem3d import integrate_dem3d
 from granchain.core.status import STATUS_LEFT_HOLDER, STATUS_OK
-from granchain.core.structs import chain_laws_state
+from granchain.core.structs import chain_laws_state, hertz_laws_state
 from granchain.core.structs3d import (
     ENERGY3_BEAD_ROTATION,
     ENERGY3_BEAD_TRANSLATION,
@@ -50,6 +50,8 @@ from granchain.core.structs3d import (
     ENERGY3_STRIKER,
     ENERGY3_TUBE_KINETIC,
     ENERGY3_TUBE_STRAIN,
+    LAW3_HERTZ,
+    LAW3_TSUJI,
     MONITOR3_ENTRIES,
     MONITOR3_IN_PLANE,
     MONITOR3_OUT_OF_PLANE,
@@ -142,6 +144,11 @@ def simulate(scene: Scene) -> RunResult:
     # alone), left by the settle in the states its overlaps imply, as models.dem does
     laws = chain_laws_state(chain_laws(scene))
     tube_laws = chain_laws_state(s.tube_laws)
+    if laws is None and tube_laws is not None:  # Hertz rows: one law variant of the kernel
+        laws = hertz_laws_state(s.model.pairs[:, LAW3_HERTZ], s.model.pairs[:, LAW3_TSUJI])
+    elif tube_laws is None and laws is not None:
+        tube_laws = hertz_laws_state(s.model.tube_pairs[:, LAW3_HERTZ],
+                                     s.model.tube_pairs[:, LAW3_TSUJI])
     diag: dict = {"tube_lambda": s.tube_lambda}
     if scene.solver.settle and scene.gravity_along > 0.0:
         try:

@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 from granchain.core.dem3d import integrate_dem3d
-from granchain.core.normal_law import HERTZ, LAW_PARAMS, LAW_STATE, PARAM_HERTZ, PARAM_TSUJI
+from granchain.core.normal_law import PARAM_TSUJI
 from granchain.core.status import STATUS_OK
-from granchain.core.structs import OVERLAP_BEAD_GUIDE, Chain1dLaws, chain_laws_state
+from granchain.core.structs import OVERLAP_BEAD_GUIDE, chain_laws_state, hertz_laws_state
 from granchain.core.structs3d import (
     ENERGY3_BEAD_TRANSLATION,
     ENERGY3_DISSIPATED_NORMAL,
@@ -41,6 +41,9 @@ def _scene(mass: float = HEAVY):
 
 
 def _run(model, args, dt, n_steps, every, laws, tube_laws=None, tolerance=1e-3):
+    if laws is not None and tube_laws is None:  # Hertz rows on the tubes, as models.dem3d
+        tube_laws = hertz_laws_state(model.tube_pairs[:, LAW3_HERTZ],
+                                     model.tube_pairs[:, LAW3_TSUJI])
     state = dem3d_state(*args)
     out = dem3d_histories(n_steps // every + 1, n_steps // every + 1, state.pos.shape[0])
     run = Dem3dRun(dt, n_steps, every, every, 0.5 * model.striker_mass * args[3][1] ** 2,
@@ -125,17 +128,9 @@ def test_hertz_rows_through_the_laws_are_the_hertz_kernel_bit_for_bit():
     s = reduced_scene("chain1d", contact__friction__steel_steel=0.3,
                       contact__friction__steel_guide=0.3)
     model, args = _all_on(s)
-    n = model.pairs.shape[0]
-    params = np.zeros((n, LAW_PARAMS))  # only A and gamma: Hertz rows, the model's own
-    params[:, PARAM_HERTZ] = model.pairs[:, LAW3_HERTZ]
-    params[:, PARAM_TSUJI] = model.pairs[:, LAW3_TSUJI]
-    hertz = Chain1dLaws(np.full(n, HERTZ, dtype=np.int64), params, np.zeros((n, LAW_STATE)))
-    m = model.tube_pairs.shape[0]
-    tube_params = np.zeros((m, LAW_PARAMS))
-    tube_params[:, PARAM_HERTZ] = model.tube_pairs[:, LAW3_HERTZ]
-    tube_params[:, PARAM_TSUJI] = model.tube_pairs[:, LAW3_TSUJI]
-    tubes = Chain1dLaws(np.full(m, HERTZ, dtype=np.int64), tube_params,
-                        np.zeros((m, LAW_STATE)))
+    # only A and gamma: Hertz rows, the model's own
+    hertz = hertz_laws_state(model.pairs[:, LAW3_HERTZ], model.pairs[:, LAW3_TSUJI])
+    tubes = hertz_laws_state(model.tube_pairs[:, LAW3_HERTZ], model.tube_pairs[:, LAW3_TSUJI])
     plain, _ = _run(model, args, 2e-7, 1000, 10, None)
     law, _ = _run(model, args, 2e-7, 1000, 10, hertz, tubes)
     assert plain.max_overlap[OVERLAP_BEAD_GUIDE] > 0.0  # the tubes touched
