@@ -168,13 +168,7 @@ def test_in_the_plane_viscoelastic_tubes_are_dem_fe_with_viscoelastic_guides():
     and the arms' dissipation, stored as energy_dissipated_viscoelastic on t_guide, to 5e-3
     of its end value (measured 2.1e-3: the projection's geometry, as the strain energy's
     1.9e-3); the tubes still neither twist nor bend out of their planes."""
-    scene = reduced_scene("dem3d-fe", mass=LIGHT, guides__out_of_plane="fixed", **FRICTIONLESS,
-                          **VISCO)
-    flat = simulate(reduced_scene("dem-fe", mass=LIGHT, guides__tubes_per_side=2,
-                                  guides__tube_angle="45 deg",
-                                  contact__sphere_cylinder_lambda=tube_lambda(scene),
-                                  **FRICTIONLESS, **VISCO))
-    solid = simulate(scene)
+    scene, flat, solid = _in_plane_pair(**VISCO)
     assert flat.dt == solid.dt
     f, g = flat.histories["sensor_force"], solid.histories["sensor_force"]
     assert f.shape == g.shape and np.abs(f - g).max() <= 1e-6 * f.max()
