@@ -36,7 +36,15 @@ from granchain.core.beam3d import (
     internal_force,
     strain_energy_by_mechanism,
 )
-from granchain.core.by_contact import accumulate_by_contact, book_by_contact, record_by_contact
+from granchain.core.by_contact import (
+    SPLIT_BEAD_BEAD,
+    SPLIT_BEAD_GUIDE,
+    SPLIT_BEAD_SENSOR,
+    SPLIT_STRIKER_BEAD,
+    accumulate_by_contact,
+    book_by_contact,
+    record_by_contact,
+)
 from granchain.core.contact import hertz_energy
 from granchain.core.contact3d import (
     FAST3,
@@ -69,7 +77,6 @@ from granchain.core.structs import (
     OVERLAP_BEAD_SENSOR,
     OVERLAP_ENTRIES,
     OVERLAP_STRIKER_BEAD,
-    SPLIT_PER_TYPE,
 )
 from granchain.core.structs3d import (
     BEAD3_INERTIA,
@@ -109,7 +116,6 @@ from granchain.core.structs3d import (
     POWER3_ALL_ENTRIES,
     POWER3_NORMAL,
     POWER3_RAYLEIGH,
-    POWER3_SPLIT,
     POWER3_TANGENTIAL,
     RAYLEIGH3_MASS,
     RAYLEIGH3_STIFFNESS,
@@ -154,12 +160,6 @@ def _book(pw, split, normal_power, damp_power, sliding, stiffness):
     pw[LOSS3_STIFFNESS] += stiffness
     book_by_contact(pw, split, normal_power, damp_power, sliding, stiffness)
 
-
-# where each contact type books its share in Dem3dWork.power
-_SPLIT_STRIKER = POWER3_SPLIT + OVERLAP_STRIKER_BEAD * SPLIT_PER_TYPE
-_SPLIT_PAIR = POWER3_SPLIT + OVERLAP_BEAD_BEAD * SPLIT_PER_TYPE
-_SPLIT_SENSOR = POWER3_SPLIT + OVERLAP_BEAD_SENSOR * SPLIT_PER_TYPE
-_SPLIT_TUBE = POWER3_SPLIT + OVERLAP_BEAD_GUIDE * SPLIT_PER_TYPE
 
 
 # The step's hot function (docs/performance.md, "Issue 26: the dem3d-fe step"). The contacts
@@ -238,7 +238,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
         _add_row(fb, c, (-force[0], -force[1], -force[2]))
         _add_row(tb, i, torque)
         _add_row(tb, c, torque_j)
-        _book(pw, _SPLIT_PAIR, p_n, p_t, slide, stiff)
+        _book(pw, SPLIT_BEAD_BEAD, p_n, p_t, slide, stiff)
     # the two faces, one call site (one inlined copy of the law): the striker's on bead 0
     # (contact 0; its face at y = striker_y, normal -y towards the bead, no spin) and the
     # sensor's on the last bead (contact N; at y = w, the cap's displacement (0: fixed),
@@ -261,7 +261,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
         fn_out[c] = fn
         _add_row(fb, i, force)
         _add_row(tb, i, torque)
-        _book(pw, _SPLIT_STRIKER if side == 0 else _SPLIT_SENSOR, p_n, p_t, slide, stiff)
+        _book(pw, SPLIT_STRIKER_BEAD if side == 0 else SPLIT_BEAD_SENSOR, p_n, p_t, slide, stiff)
         if side == 0:
             f_striker -= force[1]
     # every bead on every tube, each search warm-started from its last answer. Open pairs
@@ -313,7 +313,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
             revisit[k] = moved - delta if delta <= 0.0 else -1.0
             _add_row(fb, i, force)
             _add_row(tb, i, torque)
-            _book(pw, _SPLIT_TUBE, p_n, p_t, slide, stiff)
+            _book(pw, SPLIT_BEAD_GUIDE, p_n, p_t, slide, stiff)
     internal_force(u, elem_nodes, elem, fg)
     alpha = model.rayleigh[RAYLEIGH3_MASS]
     beta = model.rayleigh[RAYLEIGH3_STIFFNESS]

@@ -76,8 +76,8 @@ POWER3_ENTRIES = 5
 assert POWER3_ENTRIES <= POWER_SPLIT
 # then the same four contact terms by contact type at core.by_contact's place for them
 # (dem2d's POWER_SPLIT, so that its functions serve both levels: type t's SPLIT_* entries
-# from POWER_SPLIT + t SPLIT_PER_TYPE; the entries between are unused)
-POWER3_SPLIT = POWER_SPLIT
+# from POWER_SPLIT + t SPLIT_PER_TYPE, core.by_contact.SPLIT_*; the entries between are
+# unused)
 POWER3_ALL_ENTRIES = POWER_ALL_ENTRIES
 
 # no Maxwell arms (elastic tubes): the empty arm table and arm state (core.prony3d)
