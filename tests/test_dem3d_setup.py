@@ -105,8 +105,6 @@ def test_the_tube_law_is_one_tubes_with_the_exact_equivalent_radius():
     ({"guides__tubes_per_side": 1, "guides__tube_angle": 0.0},
      "guides.tubes_per_side: expected 2 (the four tubes at the corners of a square with "
      "guides.tube_angle: 45 deg) on dem3d-fe (dem3d-fe does not model it yet), got 1"),
-    ({"guides__mass_matrix": "consistent"}, "guides.mass_matrix: expected lumped on dem3d-fe "
-     "(dem3d-fe does not model it yet), got 'consistent'"),
 ])
 def test_what_the_holder_does_not_model_yet_is_refused_in_one_line(override, expected):
     """issue 26 item 1: the set-up names what it does not model yet (models.dem3d_scope, the
@@ -114,3 +112,46 @@ def test_what_the_holder_does_not_model_yet_is_refused_in_one_line(override, exp
     s = reduced_scene("dem-fe", mass=LIGHT, **{**HOLDER, **override})
     with pytest.raises(ValueError, match="^" + re.escape("dem3d setup: " + expected) + "$"):
         holder_setup(s)
+
+
+def test_a_consistent_holder_carries_its_tubes_mass_as_one_banded_factor():
+    """issue 26 item 1: guides.mass_matrix: consistent at dem3d-fe (refused before): the
+    model's factor (core.mass3d, 12 x n_dof: the tubes are separate blocks, each numbered
+    node by node) is the four consistent tubes' block-diagonal M on the DOF that move (L L^T
+    to 1e-12), the top sliders' massless slips decoupled after them, the diagonal M's (zero
+    where nothing moves); the top slider's stick spring is bounded on the mass its DOF alone
+    carries, 1 / (M^-1)_aa, exactly the dense sqrt(k_s (M_ff^-1)_aa) (M_aa would give a
+    lower frequency); lumped, the model's factor is empty (0, 0), the kernel's diagonal path."""
+    from scipy import sparse
+
+    from granchain.core.mass3d import held_mass
+    from granchain.core.top_plate import TS_SLIDER0, TS_STIFFNESS, stick_bound
+
+    slide = {"guides__top_slide_force": "5 N"}
+    s = holder_setup(_scene(guides__mass_matrix="consistent", **slide))
+    m = s.model
+    nd = m.inverse_mass.size
+    assert all(not t.lumped for t in s.tubes) and m.mass_cholesky.shape == (12, nd)
+    moving = m.inverse_mass > 0.0
+    full = sparse.block_diag([t.mass for t in s.tubes]).toarray()
+    tubes = full.shape[0]
+    assert nd == tubes + 4 and not moving[tubes:].any()  # the four slips
+    n = nd
+    lower = np.zeros((n, n))
+    for i in range(12):
+        lower[np.arange(i, n), np.arange(n - i)] = m.mass_cholesky[i, :n - i]
+    mine = lower @ lower.T
+    want = np.eye(n)
+    idx = np.flatnonzero(moving)
+    want[np.ix_(idx, idx)] = full[np.ix_(idx, idx)]
+    assert np.abs(mine - want).max() <= 1e-12 * np.abs(full).max()
+    np.testing.assert_array_equal(m.mass_diagonal[idx], np.diag(full)[idx])
+    assert not m.mass_diagonal[~moving].any()
+    table = m.top_slider
+    top = int(table[TS_SLIDER0])
+    k = int(np.searchsorted(idx, top))
+    exact = math.sqrt(table[TS_STIFFNESS] * np.linalg.inv(full[np.ix_(idx, idx)])[k, k])
+    bound = stick_bound(table, held_mass(m.mass_diagonal, m.mass_cholesky, [top]))
+    assert bound == pytest.approx(exact, rel=1e-10)
+    assert stick_bound(table, m.mass_diagonal) < bound
+    assert holder_setup(_scene(**slide)).model.mass_cholesky.shape == (0, 0)

@@ -93,6 +93,26 @@ MASS_BANDWIDTH = 5  # half-bandwidth of M (and K) within a guide: nodes in order
 DENSE_EIGEN_MAX = 400  # free DOF: at or below this, eigen problems use dense eigh
 
 
+def mass_cholesky_banded(mass: sparse.spmatrix, free: np.ndarray, bandwidth: int
+                         ) -> np.ndarray:
+    """Lower banded Cholesky factor L (bandwidth + 1, n_dof) of the mass ``mass`` on the
+    ``free`` DOF, the fixed DOF decoupled (their rows and columns the unit diagonal): scipy's
+    ``cholesky_banded`` lower form, ``L[i, j]`` the entry (j + i, j), as ``mass_solve``
+    applies it (``Frame.mass_cholesky_banded``; dem3d-fe's tubes, core.mass3d)."""
+    from scipy.linalg import cholesky_banded
+
+    n = free.shape[0]
+    keep = sparse.diags(free.astype(float))
+    m = (keep @ mass @ keep + sparse.diags((~free).astype(float))).tocoo()
+    if m.nnz and np.abs(m.row - m.col).max() > bandwidth:
+        raise ValueError("mass matrix is not banded: nodes must be numbered along guides")
+    ab = np.zeros((bandwidth + 1, n))
+    m = m.tocsr()
+    for i in range(bandwidth + 1):
+        ab[i, :n - i] = m.diagonal(-i)
+    return cholesky_banded(ab, lower=True)
+
+
 @dataclass
 class Frame:
     """One or more guides as a single FE model (block-diagonal), ready for the kernels.
@@ -135,17 +155,7 @@ class Frame:
         lower form); ``mass_solve`` applies it. Guides do not couple, so one factor of
         the block-diagonal M serves all of them.
         """
-        from scipy.linalg import cholesky_banded
-
-        keep = sparse.diags(self.free.astype(float))
-        m = (keep @ self.mass @ keep + sparse.diags((~self.free).astype(float))).tocoo()
-        if m.nnz and np.abs(m.row - m.col).max() > MASS_BANDWIDTH:
-            raise ValueError("mass matrix is not banded: nodes must be numbered along guides")
-        ab = np.zeros((MASS_BANDWIDTH + 1, self.n_dof))
-        m = m.tocsr()
-        for i in range(MASS_BANDWIDTH + 1):
-            ab[i, :self.n_dof - i] = m.diagonal(-i)
-        return cholesky_banded(ab, lower=True)
+        return mass_cholesky_banded(self.mass, self.free, MASS_BANDWIDTH)
 
     def _dofs(self, guide: int | None) -> np.ndarray:
         """Indices of the free DOF, of one guide only if ``guide`` is given."""

@@ -9,8 +9,9 @@ there). It puts together what sections 15.2-15.6 built and tested:
   ``sphere_face3d`` (Hertz-Tsuji, the Mindlin spring a 3-D vector, the Coulomb cap);
 * every bead against every tube: core.tube_contact's ``tube_contact`` (closest point on the
   deformed element, warm-started per pair; the reaction and its moment onto the nodes);
-* the tubes: core.beam3d's ``internal_force`` (f -= K u), a lumped (diagonal) mass, fixed
-  DOF and rigid tubes as zero inverse masses, Rayleigh damping C = alpha M + beta K;
+* the tubes: core.beam3d's ``internal_force`` (f -= K u), a lumped (diagonal) mass or a
+  consistent one (core.mass3d's banded factor, Dem3dModel.mass_cholesky), fixed DOF and
+  rigid tubes as zero inverse masses, Rayleigh damping C = alpha M + beta K;
   viscoelastic tubes' Maxwell arms (core.prony3d, where Dem3dModel.arms has rows: applied
   by integrate_dem3d after dem3d_forces, their loss ENERGY3_DISSIPATED_VISCOELASTIC).
 
@@ -54,6 +55,7 @@ from granchain.core.contact3d import (
     spring_energy3d,
 )
 from granchain.core.extrema import parabolic_peak
+from granchain.core.mass3d import subtract_mass_damping, tube_acceleration, tube_kinetic
 from granchain.core.normal_law import plastic_total, stored_energy
 from granchain.core.prony3d import (
     COEF3_COLUMNS,
@@ -318,7 +320,10 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
     alpha = model.rayleigh[RAYLEIGH3_MASS]
     beta = model.rayleigh[RAYLEIGH3_STIFFNESS]
     rayleigh = 0.0
-    if alpha > 0.0:
+    if alpha > 0.0 and model.mass_cholesky.shape[0] > 0:  # consistent: alpha L L^T v
+        rayleigh += subtract_mass_damping(model.mass_cholesky, alpha, tube_vel, work.scratch,
+                                          fg)
+    elif alpha > 0.0:
         mass = model.mass_diagonal
         for a in range(fg.shape[0]):
             f = alpha * mass[a] * tube_vel[a]
@@ -339,7 +344,8 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
 @njit(cache=True)
 def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None):
     """``out`` (ENERGY3_ENTRIES, the error left to the caller) at ``state``: kinetic energy
-    of the beads (translation, rotation), the striker and the tubes (lumped), the tubes'
+    of the beads (translation, rotation), the striker and the tubes ((1/2) v^T M v, lumped or
+    consistent: core.mass3d), the tubes'
     strain (1/2) u^T K u (plus the Maxwell arms' springs, core.prony3d, where the model has
     arms), the sensor cap's kinetic and spring energy (core.sensor), the
     contacts' Hertz energy (2/5) A delta^(5/2) from the overlaps of the last dem3d_forces
@@ -367,11 +373,8 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
         rotation += 0.5 * beads[i, BEAD3_INERTIA] * (spin[i, 0] ** 2 + spin[i, 1] ** 2
                                                       + spin[i, 2] ** 2)
         gravity += beads[i, BEAD3_MASS] * model.gravity * pos[i, 1]
-    kinetic = 0.0
-    gv = state.tube_vel
-    mass = model.mass_diagonal
-    for a in range(gv.shape[0]):
-        kinetic += 0.5 * mass[a] * gv[a] * gv[a]
+    kinetic = tube_kinetic(model.mass_diagonal, model.mass_cholesky, state.tube_vel,
+                           work.scratch)
     f = work.scratch
     for a in range(f.shape[0]):
         f[a] = 0.0
@@ -514,7 +517,9 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     ``out.dissipated_plastic``); None: all Hertz, the kernel before the laws. ``guide_laws``
     the same for the bead-tube pairs (dem3d_forces). ``states`` (structs3d.Dem3dStates): the
     state at every ``states.every``-th fast row; None (state sampling off) compiles the loop
-    without it. Tube DOF with a zero inverse mass (fixed, or a rigid tube's) never move. Top
+    without it. Tube DOF with a zero inverse mass (fixed, or a rigid tube's) never move; the
+    tubes' accelerations are M^-1 f by the diagonal or, with Dem3dModel.mass_cholesky, the
+    banded solve (core.mass3d.tube_acceleration). Top
     sliders (Dem3dModel.top_slider, core.top_plate.slider_forces) act after each force
     evaluation, their return mapping at the end-of-step position, their slips the massless
     DOF after the tubes'; their Coulomb work is ENERGY3_DISSIPATED_TOP_SLIDER. The
@@ -534,6 +539,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     u, gv = state.tube_dof, state.tube_vel
     beads = model.beads
     minv = model.inverse_mass
+    mchol = model.mass_cholesky  # (0, 0): lumped
     nb = pos.shape[0]
     nd = u.shape[0]
     nt = model.tube_elems.shape[0]
@@ -545,6 +551,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
             or state.tan_pairs.shape[1] < HISTORY3_COLUMNS
             or state.tan_tubes.shape[1] < HISTORY3_COLUMNS or model.inverse_mass.shape[0] != nd
             or model.mass_diagonal.shape[0] != nd or out.bead_position.shape[1] != nb
+            or (mchol.shape[0] > 0 and mchol.shape[1] != nd)
             or out.contact_force.shape[1] != nb + 1 or out.bead_out_of_plane.shape[1] != nb
             or out.tube_strain.shape[1] < N_STRAIN3
             or out.tube_strain.shape[0] != out.energy.shape[0]
@@ -639,8 +646,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
             acc[i, a] = fb[i, a] * inv_m[i]
             alp[i, a] = tb[i, a] * inv_i[i]
     sa = fs * inv_ms
-    for a in range(nd):
-        ga[a] = minv[a] * fg[a]
+    tube_acceleration(fg, minv, mchol, ga)
     # the damping powers at the last step's end (the trapezoid rule for their work)
     p_normal = pw[POWER3_NORMAL]
     p_tangential = pw[POWER3_TANGENTIAL]
@@ -732,8 +738,8 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
                 spin[i, a] += half * alp[i, a]
         sa = fs * inv_ms
         st[1] += half * sa
+        tube_acceleration(fg, minv, mchol, ga)
         for a in range(nd):
-            ga[a] = minv[a] * fg[a]
             gv[a] += half * ga[a]
         dissipated[0] += half * (p_normal + pw[POWER3_NORMAL])
         dissipated[1] += half * (p_tangential + pw[POWER3_TANGENTIAL]) + pw[LOSS3_STIFFNESS]

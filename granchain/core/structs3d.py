@@ -20,6 +20,7 @@ import numpy as np
 
 from granchain.core.beam3d import E3_L, N_STRAIN3
 from granchain.core.contact3d import HISTORY3_COLUMNS
+from granchain.core.mass3d import NO_MASS_CHOLESKY, grow_massless, tube_mass_cholesky
 from granchain.core.prony3d import ARM3_COLUMNS
 from granchain.core.structs import (
     CAP_ENTRIES,
@@ -115,6 +116,10 @@ class Dem3dModel(NamedTuple):
     # (sides, 2) int: each side's two tube indices, for the holder's escape check at the
     # slow samples (core.tube_contact.holder_crossing); no rows: no check
     tube_sides: np.ndarray = np.zeros((0, 2), dtype=np.int64)
+    # (12, n_dof) the consistent mass's banded Cholesky factor (core.mass3d; fixed DOF
+    # decoupled); (0, 0): a lumped mass, the diagonal above (mass_diagonal, inverse_mass:
+    # with consistent mass M's diagonal, whose zeros still mark the DOF that do not move)
+    mass_cholesky: np.ndarray = NO_MASS_CHOLESKY
 
 
 class Dem3dState(NamedTuple):
@@ -248,21 +253,27 @@ class Dem3dTubes(NamedTuple):
     inverse_mass: np.ndarray
     dof_start: np.ndarray  # (T + 1,) tube t's DOF are dof_start[t]..dof_start[t + 1] - 1
     longest_element: float
+    mass_cholesky: np.ndarray = NO_MASS_CHOLESKY  # consistent tubes' (core.mass3d)
 
 
 def assemble_tubes(tubes: list, rigid: list[bool]) -> Dem3dTubes:
-    """core.beam3d Tubes (lumped, nodal frames: a diagonal mass) one after another in one DOF
+    """core.beam3d Tubes (lumped, nodal frames: a diagonal mass; or all consistent, their M
+    as core.mass3d's banded factor, the diagonal then M's) one after another in one DOF
     vector. A rigid tube's DOF never move (inverse mass 0, as a fixed DOF's), and it keeps
     its mass out of the kinetic energy (0 there)."""
     elem_nodes, elems, ranges, mass, inverse, starts = [], [], [], [], [], [0]
     node0 = 0
     el0 = 0
+    consistent = not tubes[0].lumped
     for k, (tube, held) in enumerate(zip(tubes, rigid, strict=True)):
         m = tube.mass.toarray()
-        if not tube.lumped or np.count_nonzero(m - np.diag(np.diag(m))):
-            kind = "a consistent mass" if not tube.lumped else "a lumped mass with 3x3 blocks"
+        if tube.lumped == consistent:
+            kind = "consistent" if consistent else "lumped"
+            raise ValueError(f"tubes: expected every tube's mass {kind} as tube 0's, got "
+                             f"another in tube {k}")
+        if not consistent and np.count_nonzero(m - np.diag(np.diag(m))):
             raise ValueError(f"tubes: expected lumped tubes with a diagonal mass (nodal "
-                             f"frames), got {kind} in tube {k}")
+                             f"frames), got a lumped mass with 3x3 blocks in tube {k}")
         diag = np.diag(m).copy()
         free = tube.free.copy()
         if held:
@@ -278,11 +289,24 @@ def assemble_tubes(tubes: list, rigid: list[bool]) -> Dem3dTubes:
         node0 += tube.nodes.shape[0]
         el0 += tube.elem.shape[0]
         starts.append(starts[-1] + tube.n_dof)
+    inverse = np.concatenate(inverse)
     return Dem3dTubes(np.ascontiguousarray(np.vstack(elem_nodes), dtype=np.int64),
                       np.ascontiguousarray(np.vstack(elems)),
                       np.array(ranges, dtype=np.int64), np.concatenate(mass),
-                      np.concatenate(inverse), np.array(starts, dtype=np.int64),
-                      float(max(tube.elem[:, E3_L].max() for tube in tubes)))
+                      inverse, np.array(starts, dtype=np.int64),
+                      float(max(tube.elem[:, E3_L].max() for tube in tubes)),
+                      tube_mass_cholesky(tubes, inverse > 0.0) if consistent
+                      else NO_MASS_CHOLESKY)
+
+
+def grow_massless_dof(assembled: Dem3dTubes, count: int) -> Dem3dTubes:
+    """``assembled`` with ``count`` massless, fixed DOF appended after the tubes' (the top
+    sliders' slips): zero mass and inverse mass, decoupled in a consistent factor."""
+    grow = np.zeros(count)
+    return assembled._replace(
+        mass_diagonal=np.concatenate([assembled.mass_diagonal, grow]),
+        inverse_mass=np.concatenate([assembled.inverse_mass, grow]),
+        mass_cholesky=grow_massless(assembled.mass_cholesky, count))
 
 
 def dem3d_state(pos: np.ndarray, vel: np.ndarray, spin: np.ndarray, striker: np.ndarray,

@@ -31,6 +31,7 @@ from granchain.core.beam3d import (
     STRAIN3_TORSION,
 )
 from granchain.core.dem3d import integrate_dem3d
+from granchain.core.mass3d import held_mass
 from granchain.core.status import STATUS_LEFT_HOLDER, STATUS_OK
 from granchain.core.structs import chain_laws_state, hertz_laws_state
 from granchain.core.structs3d import (
@@ -61,7 +62,7 @@ from granchain.core.structs3d import (
     dem3d_histories,
     dem3d_states,
 )
-from granchain.core.top_plate import stick_bound
+from granchain.core.top_plate import TS_COUNT, TS_SLIDER0, stick_bound
 from granchain.core.tube_contact import holder_crossing
 from granchain.energy import by_contact_meta
 from granchain.geometry3d import out_of_plane_profile
@@ -104,7 +105,13 @@ def frequencies(scene: Scene, s: Dem3dSetup) -> tuple[float, float]:
     bound = max(tube.max_frequency_bound() for tube in s.tubes)
     lowest = min(float(tube.eigen(1)[0][0]) for tube in s.tubes)
     lowest, bound = _viscoelastic_frequencies(scene.guides.material, lowest, bound)
-    bound = max(bound, stick_bound(s.model.top_slider, s.model.mass_diagonal))
+    # a stick spring on the mass its DOF alone carries, 1 / (M^-1)_aa (core.mass3d.held_mass:
+    # the diagonal when lumped; with consistent mass M_aa would underestimate it)
+    slider = s.model.top_slider
+    held = [int(slider[TS_SLIDER0 + 2 * j]) for j in range(int(slider[TS_COUNT]))
+            ] if slider.size else []
+    bound = max(bound, stick_bound(slider, held_mass(s.model.mass_diagonal,
+                                                     s.model.mass_cholesky, held)))
     return bound, 2.0 * math.pi / lowest if lowest > 0.0 else 0.0
 
 

@@ -22,8 +22,9 @@ model's; ``settle`` puts it under the chain's weight as dem-fe does (models.sett
 ``sensor_cap_rounds``). The top sliders (guides.top_slide_force) hold each tube's
 top end along it (``_top_sliders``). A viscoelastic material's tubes are built with its
 relaxed modulus E_inf and carry its Maxwell arms (core.prony3d; the model's ``arms``, the
-state's ``visco``, zero after the settle), as dem-fe's guides. What the 3-D holder does not
-model yet (the plate, consistent mass, probes) is refused by models.dem3d_scope's list, at
+state's ``visco``, zero after the settle), as dem-fe's guides. guides.mass_matrix:
+consistent builds consistent tubes, their M the model's banded factor (core.mass3d). What
+the 3-D holder does not model yet (the plate, probes) is refused by models.dem3d_scope's list, at
 config load and again here (the normal laws: their twins' kernels).
 """
 
@@ -64,6 +65,7 @@ from granchain.core.structs3d import (
     Dem3dTubes,
     assemble_tubes,
     dem3d_state,
+    grow_massless_dof,
 )
 from granchain.core.top_plate import NO_PLATE, slider_forces, slider_table
 from granchain.geometry3d import Holder3D, build_holder, tube_from_line
@@ -133,7 +135,8 @@ def _in_plane_tube(line, scene: Scene, section, bottom, top) -> Tube:
     mat = scene.guides.material
     relaxed = viscoelastic.relaxed_and_arms(mat)[0]  # E_inf: the arms are core.prony3d's
     tube = build_curved_tube(line.nodes, frames, relaxed, mat.poisson_ratio,
-                             section, mat.density, lumped=True, element_axes=axes,
+                             section, mat.density, lumped=scene.guides.mass_matrix == "lumped",
+                             element_axes=axes,
                              bottom_fixed=bottom, top_fixed=top)
     free = tube.free.copy()
     for node in range(tube.nodes.shape[0]):
@@ -177,8 +180,9 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
     if in_plane:
         tubes = [_in_plane_tube(line, scene, section, bottom, top) for line in holder.tubes]
     else:
-        tubes = [tube_from_line(line, relaxed, mat.poisson_ratio, section,
-                                mat.density, lumped=True, bottom_fixed=bottom, top_fixed=top)
+        tubes = [tube_from_line(line, relaxed, mat.poisson_ratio, section, mat.density,
+                                lumped=g.mass_matrix == "lumped", bottom_fixed=bottom,
+                                top_fixed=top)
                  for line in holder.tubes]
     assembled = assemble_tubes(tubes, [rigid] * len(tubes))
     t = len(tubes)
@@ -202,7 +206,7 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
         mass_diagonal=assembled.mass_diagonal, inverse_mass=assembled.inverse_mass,
         rayleigh=rayleigh, longest_element=assembled.longest_element, top_slider=slider,
         arms=arm_table3d(() if rigid else arms, mat.poisson_ratio, section),
-        tube_sides=tube_sides(holder))
+        tube_sides=tube_sides(holder), mass_cholesky=assembled.mass_cholesky)
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         model = model._replace(sensor_stiffness=float(scene.sensor_stiffness),
                                sensor_cap_mass=float(scene.sensor_cap_mass))
@@ -240,9 +244,7 @@ def _top_sliders(scene: Scene, assembled: Dem3dTubes, rigid: bool
     nd = int(assembled.dof_start[-1])
     table = slider_table([int(d) for d in ends], list(range(nd, nd + ends.size)),
                          g.top_slide_force / n, stiffness / n)
-    grow = np.zeros(ends.size)
-    return assembled._replace(mass_diagonal=np.concatenate([assembled.mass_diagonal, grow]),
-                              inverse_mass=np.concatenate([assembled.inverse_mass, grow])), table
+    return grow_massless_dof(assembled, ends.size), table
 
 
 def placed_state(scene: Scene, s: Dem3dSetup, positions: np.ndarray | None = None

@@ -6,6 +6,7 @@ four tubes of four elements, a fraction of a millisecond."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -32,6 +33,7 @@ from granchain.core.structs3d import (
     ENERGY3_GRAVITY,
     ENERGY3_HERTZ,
     ENERGY3_STRIKER,
+    ENERGY3_TUBE_KINETIC,
     ENERGY3_TUBE_STRAIN,
     Dem3dModel,
     Dem3dRun,
@@ -58,11 +60,11 @@ def _scene(friction=0.0):
 
 def _holder_model(s, offset=0.0, clearance=0.0, amplitude=0.0, rigid=False, friction=False,
                   damping=False, rayleigh=(0.0, 0.0), rotation=None, positions=None,
-                  elements=4, skip=True):
+                  elements=4, skip=True, lumped=True):
     """The scene ``s``'s beads, striker and laws (the chain1d model's masses, Hertz and
     Tsuji coefficients) in geometry3d's four tubes at 45 deg, turned by ``rotation`` about
-    the origin (it must keep y: the striker, gravity and the sensor are along y). Returns
-    (model, state arguments)."""
+    the origin (it must keep y: the striker, gravity and the sensor are along y); ``lumped``
+    False: consistent tubes (core.mass3d's factor). Returns (model, state arguments)."""
     n = s.beads.count
     chain = chain1d.build_chain(s)
     r, rg = s.beads.radius, s.guides.radius
@@ -72,7 +74,7 @@ def _holder_model(s, offset=0.0, clearance=0.0, amplitude=0.0, rigid=False, fric
     mat = s.guides.material
     section = circular_section(s.guides.area, s.guides.second_moment)
     tubes = [build_curved_tube(line.nodes @ q.T, line.frames @ q.T, mat.youngs_modulus,
-                               mat.poisson_ratio, section, mat.density, lumped=True,
+                               mat.poisson_ratio, section, mat.density, lumped=lumped,
                                element_axes=line.element_frames() @ q.T, bottom_fixed=CLAMP,
                                top_fixed=("lateral",))
              for line in holder.tubes]
@@ -95,7 +97,8 @@ def _holder_model(s, offset=0.0, clearance=0.0, amplitude=0.0, rigid=False, fric
     model = Dem3dModel(beads, pairs, np.tile(tube_law, (n * len(tubes), 1)), float(m[0]),
                        s.gravity_along, np.array([1, 1, int(skip)]), asm.elem_nodes,
                        asm.elem, asm.tube_elems, np.full(len(tubes), rg), asm.mass_diagonal,
-                       asm.inverse_mass, np.array(rayleigh, float), asm.longest_element)
+                       asm.inverse_mass, np.array(rayleigh, float), asm.longest_element,
+                       mass_cholesky=asm.mass_cholesky)
     pos = holder.beads.copy() if positions is None else positions
     pos = pos @ q.T
     striker = np.array([pos[0, 1] + r, -SPEED])
@@ -180,11 +183,12 @@ def test_without_damping_and_friction_the_energy_closes_at_second_order():
     assert np.abs(z[-1] - z[0]).max() > 0.1 * 50e-6
 
 
-def _all_on(s, rotation=None, amplitude=30e-6):
+def _all_on(s, rotation=None, amplitude=30e-6, lumped=True):
     """A curved chain (the reduced dem2d scenes' 4 mm sine) bent out of the plane, in four
     elastic tubes with Rayleigh damping, with friction and Tsuji damping on every contact."""
     return _holder_model(s, offset=REDUCED_OFFSET, amplitude=amplitude, friction=True,
-                         damping=True, rayleigh=(50.0, 1e-6), rotation=rotation)
+                         damping=True, rayleigh=(50.0, 1e-6), rotation=rotation,
+                         lumped=lumped)
 
 
 def test_the_scene_turned_about_the_chain_axis_gives_the_turned_histories():
@@ -246,10 +250,47 @@ def test_with_friction_and_damping_the_booked_dissipation_closes_the_account():
     assert booked.sum() > 0.1 * e_in
 
 
-def test_tubes_without_a_diagonal_mass_and_mismatched_arrays_are_refused():
-    """issue 26 item 1: the kernel takes a diagonal (lumped, nodal-frame) tube mass: a
-    consistent one is refused in one line; arrays of the wrong sizes are refused before the
-    kernel reads past their ends."""
+@pytest.mark.parametrize("everything", [False, True])
+def test_with_consistent_tubes_the_energy_closes_at_second_order(everything):
+    """issue 26 item 1: the two scenes above with consistent tube mass (core.mass3d's banded
+    factor): damping and friction off (the bead line bent 50 um out of the plane) and
+    everything on (Tsuji, tangential dashpots, Coulomb sliding, Rayleigh alpha M + beta K
+    with the consistent M): the account closes to 1e-4 of the impact energy and its largest
+    error falls by 3.5-4.5 as dt halves (measured 3.98 and 4.02). The tubes' kinetic energy
+    is (1/2) v^T M v with the dense consistent M (1e-12), and the run is not the lumped
+    one's (the tubes' motion differs)."""
+    s = _scene(friction=0.3 if everything else 0.0)
+    e_in = _impact_energy(s)
+    model, args = (_all_on(s, lumped=False) if everything
+                   else _holder_model(s, amplitude=50e-6, lumped=False))
+    assert model.mass_cholesky.shape == (12, model.inverse_mass.size)
+    errors = []
+    for dt in (2e-7, 1e-7):
+        out, state = _run(model, args, dt, int(round(3e-4 / dt)), int(round(2e-6 / dt)))
+        errors.append(np.abs(out.energy[:, ENERGY3_ERROR]).max())
+    assert errors[0] < 1e-4 * e_in
+    assert 3.5 < errors[0] / errors[1] < 4.5
+    n = model.mass_cholesky.shape[1]
+    lower = np.zeros((n, n))
+    for i in range(12):
+        lower[np.arange(i, n), np.arange(n - i)] = model.mass_cholesky[i, :n - i]
+    v = state.tube_vel
+    assert out.energy[-1, ENERGY3_TUBE_KINETIC] == pytest.approx(
+        0.5 * v @ lower @ lower.T @ v, rel=1e-12)
+    assert out.energy[-1, ENERGY3_TUBE_KINETIC] > 1e-6 * e_in
+    if everything:
+        assert out.energy[-1, ENERGY3_DISSIPATED_RAYLEIGH] > 0.0
+    lumped_model, lumped_args = (_all_on(s) if everything
+                                 else _holder_model(s, amplitude=50e-6))
+    lumped_state = _run(lumped_model, lumped_args, 1e-7, 3000, 20)[1]
+    assert np.abs(lumped_state.tube_dof - state.tube_dof).max() > 1e-3 * np.abs(
+        state.tube_dof).max()
+
+
+def test_tubes_of_mixed_masses_and_mismatched_arrays_are_refused():
+    """issue 26 item 1: the kernel takes every tube lumped (a diagonal, nodal frames) or
+    every tube consistent (core.mass3d's factor): a mix is refused in one line; arrays of
+    the wrong sizes are refused before the kernel reads past their ends."""
     s = _scene()
     line = build_holder("sine", 0.0, 5, s.beads.radius, s.guides.radius, 0.0, 4, 2,
                         THETA).tubes[0]
@@ -259,9 +300,10 @@ def test_tubes_without_a_diagonal_mass_and_mismatched_arrays_are_refused():
                                    mat.poisson_ratio, section, mat.density, lumped=False,
                                    element_axes=line.element_frames())
     with pytest.raises(ValueError) as err:
-        assemble_tubes([consistent], [False])
-    assert str(err.value) == ("tubes: expected lumped tubes with a diagonal mass (nodal "
-                              "frames), got a consistent mass in tube 0")
+        assemble_tubes([consistent, dataclasses.replace(consistent, lumped=True)],
+                       [False, False])
+    assert str(err.value) == ("tubes: expected every tube's mass consistent as tube 0's, got "
+                              "another in tube 1")
     model, args = _holder_model(s)
     state = dem3d_state(args[0][:4], *args[1:])  # one bead fewer than the model's
     with pytest.raises(ValueError, match="^integrate_dem3d: the model's, state's and "):
