@@ -2,7 +2,7 @@
 (issue 26: "the cost per step of dem3d-fe on the paper scene ... at most 4 times dem-fe's").
 
     .venv/bin/python benchmarks/bench_dem3d_step.py [--at 0.35ms] [--repeat 1000] [--rounds 9]
-        [--baseline COMMIT] [--pairs 11]
+        [--baseline COMMIT] [--pairs 11] [--consistent]
 
 The paper scene in the four-tube holder (Δ = 40.5 mm, 28.2 g, ``guides.tubes_per_side: 2``
 at 45 deg, unsettled: the 3-D settle is not built; 21 beads, 4 tubes of 60 elements,
@@ -30,6 +30,10 @@ histories and end states are bit-identical (else prints, per array, the largest 
 against the array's largest value), and times their steps in alternating pairs
 (the median ratio new / old); the open-pair skip's bookkeeping (``tube_revisit``,
 ``travel``) is left out of the comparison.
+
+With ``--consistent`` the same scene with ``guides.mass_matrix: consistent`` (core.mass3d:
+the tubes' banded factor, the banded solve each step) is run to ``--at`` and its step and
+energy account timed beside the lumped ones, in the same alternated rounds, at the same dt.
 
 A shared, busy machine: compare parts within one run, not across runs.
 """
@@ -72,8 +76,9 @@ HOLDER = {"guides.tubes_per_side": 2, "guides.tube_angle": "45 deg", "solver.set
           "solver.model": "dem-fe", "solver.integrator": "verlet"}
 
 
-def paper_scene():
-    return make_scene(HOLDER, mass=28.2e-3, offset=40.5e-3, name="bench-dem3d")
+def paper_scene(mass_matrix: str = "lumped"):
+    return make_scene({**HOLDER, "guides.mass_matrix": mass_matrix}, mass=28.2e-3,
+                      offset=40.5e-3, name="bench-dem3d")
 
 
 def _copy(state):
@@ -235,6 +240,8 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=9)
     parser.add_argument("--baseline", default=None)
     parser.add_argument("--pairs", type=int, default=11)
+    parser.add_argument("--consistent", action="store_true",
+                        help="also time the step with consistent tube mass")
     a = parser.parse_args()
     at, n = to_si(a.at, "time"), a.repeat
     scene = paper_scene()
@@ -277,6 +284,13 @@ def main() -> None:
         "energy account": lambda: _energy_loop(model, _copy(x3), work, en, n),
         "closest point (84 pairs)": lambda: _closest_loop(model, _copy(x3), n, q),
     }
+    if a.consistent:  # the same scene with consistent tubes, from its own run to --at
+        scene_c = paper_scene("consistent")
+        setup_c, x3c, _ = dem3d_run(scene_c, dt, int(round(at / dt)), int(round(at / dt)))
+        parts["dem3d step, consistent"] = lambda: dem3d_run(scene_c, dt, n, n + 1,
+                                                            _copy(x3c), setup_c)
+        parts["energy account, consistent"] = lambda: _energy_loop(setup_c.model, _copy(x3c),
+                                                                   work, en, n)
     for call in parts.values():  # compile
         call()
     times = dict.fromkeys(parts, float("inf"))
@@ -298,6 +312,9 @@ def main() -> None:
     print(f"  Newton iterations per closest-point call from the last step's answer: "
           f"{iterations:.2f} (walks to a neighbour: {walks} of {pairs})")
     print(f"ratio dem3d / dem-fe step: {times['dem3d step'] / times['dem-fe step']:.2f}")
+    if a.consistent:
+        print(f"ratio dem3d step consistent / lumped: "
+              f"{times['dem3d step, consistent'] / times['dem3d step']:.3f}")
 
 
 if __name__ == "__main__":

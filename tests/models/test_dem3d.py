@@ -128,6 +128,32 @@ def test_the_level_in_the_plane_is_dem_fe_within_the_projections_error():
     assert np.abs(h["bead_out_of_plane"]).max() <= 1e-12 * scene.beads.radius
 
 
+def test_in_the_plane_consistent_tubes_are_dem_fe_with_consistent_guides():
+    """issue 26 item 1: guides.mass_matrix: consistent on both levels (dem3d-fe refused it
+    before; its tubes' M now core.mass3d's banded factor): the in-plane scene is dem-fe's
+    within the lumped reduction's bounds (the sensor force to 1e-6 of its peak, the
+    deflection to 1 %; measured 8.4e-8 and 7.7e-4, as lumped), at the same dt, the first
+    bending frequency (the t_end's mode, eigh with the consistent M) to 1e-9 (measured
+    1.5e-12), and the tubes stay in their planes exactly; the consistent run is not the
+    lumped one (its mode 0.2 % higher, its deflection 0.4 % apart)."""
+    scene, flat, solid = _in_plane_pair(guides__mass_matrix="consistent")
+    assert (flat.meta["mass_matrix"], solid.meta["mass_matrix"]) == ("consistent",) * 2
+    assert flat.dt == solid.dt
+    mode = "guide_first_bending_frequency_Hz"
+    assert solid.meta[mode] == pytest.approx(flat.meta[mode], rel=1e-9)
+    assert solid.meta[mode] > 1.001 * _in_plane_pair()[2].meta[mode]
+    f, g = flat.histories["sensor_force"], solid.histories["sensor_force"]
+    assert f.shape == g.shape
+    assert np.abs(f - g).max() <= 1e-6 * f.max()
+    d, e = flat.histories["guide_deflection"], solid.histories["guide_deflection"]
+    assert np.abs(d - e).max() <= 1e-2 * np.abs(d).max()
+    h = solid.histories
+    assert np.abs(h["energy_guide_bending_out_of_plane"]).max() == 0.0
+    assert np.abs(h["guide_deflection_out_of_plane"]).max() == 0.0
+    lumped = _in_plane_pair()[2].histories["guide_deflection"]
+    assert np.abs(lumped - e).max() > 1e-3 * np.abs(e).max()
+
+
 def test_the_dissipation_by_contact_type_is_dem_fes_in_the_plane():
     """issue 26 item 4: the energy account by contact type (granchain.energy; run meta
     dissipated_<channel>_<type>_J) on the in-plane pair: the chain's contacts' normal
