@@ -33,7 +33,8 @@ against the array's largest value), and times their steps in alternating pairs
 
 With ``--consistent`` the same scene with ``guides.mass_matrix: consistent`` (core.mass3d:
 the tubes' banded factor, the banded solve each step) is run to ``--at`` and its step and
-energy account timed beside the lumped ones, in the same alternated rounds, at the same dt.
+energy account timed beside the lumped ones, in the same alternated rounds, at the same dt,
+and the banded solve M^-1 f alone (core.beam.mass_solve on its factor).
 
 A shared, busy machine: compare parts within one run, not across runs.
 """
@@ -50,6 +51,7 @@ from numba import njit
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.timing import best_cpu  # noqa: E402
+from granchain.core.beam import mass_solve  # noqa: E402
 from granchain.core.beam3d import E3_X1, internal_force  # noqa: E402
 from granchain.core.dem2d import integrate_dem2d  # noqa: E402
 from granchain.core.dem3d import (  # noqa: E402
@@ -127,6 +129,17 @@ def _internal_loop(u, elem_nodes, elem, fg, repeat):
     for _ in range(repeat):
         internal_force(u, elem_nodes, elem, fg)
     return fg[0]
+
+
+@njit(cache=True)
+def _solve_loop(low, loads, repeat):
+    b = loads.copy()
+    total = 0.0
+    for _ in range(repeat):  # each from the same loads (in place, M^-1 would compound)
+        b[:] = loads
+        mass_solve(low, b)
+        total += b[0]
+    return total
 
 
 @njit(cache=True)
@@ -291,6 +304,9 @@ def main() -> None:
                                                             _copy(x3c), setup_c)
         parts["energy account, consistent"] = lambda: _energy_loop(setup_c.model, _copy(x3c),
                                                                    work, en, n)
+        loads = np.where(setup_c.model.inverse_mass > 0.0, 1.0, 0.0)
+        parts["banded solve M^-1 f"] = lambda: _solve_loop(setup_c.model.mass_cholesky,
+                                                           loads, n)
     for call in parts.values():  # compile
         call()
     times = dict.fromkeys(parts, float("inf"))

@@ -106,7 +106,7 @@ def frequencies(scene: Scene, s: Dem3dSetup) -> tuple[float, float]:
     lowest = min(float(tube.eigen(1)[0][0]) for tube in s.tubes)
     lowest, bound = _viscoelastic_frequencies(scene.guides.material, lowest, bound)
     # a stick spring on the mass its DOF alone carries, 1 / (M^-1)_aa (core.mass3d.held_mass:
-    # the diagonal when lumped; with consistent mass M_aa would underestimate it)
+    # the diagonal when lumped; with consistent mass M_aa would overstate it)
     slider = s.model.top_slider
     held = [int(slider[TS_SLIDER0 + 2 * j]) for j in range(int(slider[TS_COUNT]))
             ] if slider.size else []

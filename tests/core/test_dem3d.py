@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numba
 import numpy as np
 import pytest
 
@@ -258,7 +259,8 @@ def test_with_consistent_tubes_the_energy_closes_at_second_order(everything):
     with the consistent M): the account closes to 1e-4 of the impact energy and its largest
     error falls by 3.5-4.5 as dt halves (measured 3.98 and 4.02). The tubes' kinetic energy
     is (1/2) v^T M v with the dense consistent M (1e-12), and the run is not the lumped
-    one's (the tubes' motion differs)."""
+    one's (the tubes' motion differs), though both models are one numba type (the lumped
+    factor is an empty (0, 0) array: no second specialisation of the kernel)."""
     s = _scene(friction=0.3 if everything else 0.0)
     e_in = _impact_energy(s)
     model, args = (_all_on(s, lumped=False) if everything
@@ -282,6 +284,7 @@ def test_with_consistent_tubes_the_energy_closes_at_second_order(everything):
         assert out.energy[-1, ENERGY3_DISSIPATED_RAYLEIGH] > 0.0
     lumped_model, lumped_args = (_all_on(s) if everything
                                  else _holder_model(s, amplitude=50e-6))
+    assert numba.typeof(lumped_model) == numba.typeof(model)  # one compiled kernel for both
     lumped_state = _run(lumped_model, lumped_args, 1e-7, 3000, 20)[1]
     assert np.abs(lumped_state.tube_dof - state.tube_dof).max() > 1e-3 * np.abs(
         state.tube_dof).max()
