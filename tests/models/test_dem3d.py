@@ -391,13 +391,21 @@ def test_a_straight_chain_on_the_cap_in_rigid_tubes_is_chain1d(settle, bound):
         assert h["sensor_signal"][0] == pytest.approx(h["sensor_force"][0], rel=1e-9)
 
 
-@pytest.mark.parametrize(("overrides", "bound"), [({}, 2e-5), (CONSERVATIVE, 1e-6)])
+CONSISTENT = {"guides.mass_matrix": "consistent", "guides.rayleigh_alpha": 50.0}
+
+
+@pytest.mark.parametrize(("overrides", "bound"), [
+    ({}, 2e-5), (CONSERVATIVE, 1e-6), (CONSISTENT, 2e-5),
+    ({**CONSERVATIVE, "guides.mass_matrix": "consistent"}, 1e-6)])
 def test_the_energy_account_closes_with_the_cap(overrides, bound):
     """issue 26 item 4: the curved chain in four free tubes on the cap (damping, friction,
     gravity and the settle on; and conservative): the cap's kinetic and spring energy are in
     energy_kinetic and energy_contact, and the account closes within the contract's bound
     (tests/models/test_contract.py, 2e-5 of the impact energy; measured 5.6e-7) and within
-    Verlet's accuracy for the conservative run (as tests/test_sensor.py's 2-D levels)."""
+    Verlet's accuracy for the conservative run (as tests/test_sensor.py's 2-D levels).
+    issue 26 item 1: the same with consistent tube mass (measured 5.6e-7 and 4.8e-7 again),
+    settled, with everything on also Rayleigh alpha M u' on the consistent M (booking 5.9e-4
+    of the impact energy)."""
     keys = {**CAP, **{k.replace(".", "__"): v for k, v in overrides.items()}}
     scene = reduced_scene("dem3d-fe", **keys)
     run = simulate(scene)
@@ -410,6 +418,8 @@ def test_the_energy_account_closes_with_the_cap(overrides, bound):
                                atol=1e-12 * e_in)
     assert h["sensor_signal"].shape == h["sensor_force"].shape
     assert h["sensor_signal"].max() > 0.5 * h["sensor_force"].max()  # the cap was driven
+    if overrides is CONSISTENT:
+        assert h["energy_dissipated_structural"].max() > 1e-4 * e_in
 
 
 def test_a_cap_that_does_not_move_changes_no_float():
