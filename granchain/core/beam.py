@@ -451,15 +451,19 @@ def quadratic_energy(x, matrices, elem_nodes) -> float:
 def mass_solve(low, b):
     """b <- M^-1 b in place, M = L L^T with L lower banded (``Frame.mass_cholesky_banded``).
 
-    Forward then back substitution, O(n_dof * bandwidth).
+    Forward then back substitution, O(n_dof * bandwidth). The forward pass is by columns:
+    each finished b[j] updates the w entries below it (independent updates, where a row's
+    dot product is one dependent chain), each entry's subtractions in the same order as
+    by rows, so the same floats (tests/core/test_mass3d.py), a fifth faster (56 to 45 us
+    on dem3d-fe's paper tubes, benchmarks/bench_dem3d_step.py --consistent).
     """
     n = b.shape[0]
     w = low.shape[0] - 1
     for j in range(n):
-        s = b[j]
-        for k in range(max(0, j - w), j):
-            s -= low[j - k, k] * b[k]
-        b[j] = s / low[0, j]
+        bj = b[j] / low[0, j]
+        b[j] = bj
+        for i in range(1, min(w, n - 1 - j) + 1):
+            b[j + i] -= low[i, j] * bj
     for j in range(n - 1, -1, -1):
         s = b[j]
         for k in range(j + 1, min(n, j + w + 1)):

@@ -10,8 +10,10 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 from scipy import sparse
 
+from granchain.core.beam import mass_solve
 from granchain.core.beam3d import shear_modulus
 from granchain.core.mass3d import (
     TUBE_MASS_BANDWIDTH,
@@ -137,3 +139,42 @@ def test_the_kernels_mass_helpers_are_the_dense_algebra():
     v = np.where(lumped.inverse_mass > 0.0, rng.standard_normal(lumped.inverse_mass.size), 0.0)
     assert tube_kinetic(lumped.mass_diagonal, lumped.mass_cholesky, v, np.zeros(v.size)) == (
         sum(0.5 * lumped.mass_diagonal[k] * v[k] * v[k] for k in range(v.size)))
+
+
+@njit(cache=True)
+def _solve_by_rows(low, b):
+    """core.beam.mass_solve before its forward pass went by columns: each row's dot
+    product, then the back substitution."""
+    n = b.shape[0]
+    w = low.shape[0] - 1
+    for j in range(n):
+        s = b[j]
+        for k in range(max(0, j - w), j):
+            s -= low[j - k, k] * b[k]
+        b[j] = s / low[0, j]
+    for j in range(n - 1, -1, -1):
+        s = b[j]
+        for k in range(j + 1, min(n, j + w + 1)):
+            s -= low[k - j, j] * b[k]
+        b[j] = s / low[0, j]
+
+
+def test_the_banded_solve_by_columns_is_the_solve_by_rows_bit_for_bit():
+    """issue 26 item 1: core.beam.mass_solve's forward pass by columns does each entry's
+    subtractions in the rows' order, so dem-fe's solve is unchanged: on dem-fe's consistent
+    guides (half-bandwidth 5, scipy's Fortran-ordered factor) and on dem3d-fe's four
+    consistent tubes (11, C-ordered), random loads give the same floats bit for bit."""
+    from granchain.models import dem
+    from granchain.models.dem3d_setup import holder_setup
+    from tests.scenes import reduced_scene
+
+    two = dem.setup(reduced_scene("dem-fe", guides__mass_matrix="consistent"), "dem-fe")
+    three = holder_setup(reduced_scene("dem3d-fe", guides__mass_matrix="consistent"))
+    rng = np.random.default_rng(7)
+    for low in (two.model.guides.mass_cholesky, three.model.mass_cholesky):
+        for _ in range(3):
+            b = rng.standard_normal(low.shape[1])
+            mine, rows = b.copy(), b.copy()
+            mass_solve(low, mine)
+            _solve_by_rows(low, rows)
+            assert np.array_equal(mine, rows)
