@@ -5,6 +5,12 @@ it). numba's ``cache=True`` keys a cached kernel by its own file only, so a kern
 helper in another file changed would load stale machine code. Importing this package first
 points numba's cache at a directory named after a hash of every source file here: any edit
 to any kernel or helper recompiles them all, and an unchanged tree reuses its cache.
+
+No kernel takes a numba fastmath flag that lets LLVM change a result ("contract",
+"reassoc", ...) but those in ``FASTMATH_ALLOWED``: with such a flag what LLVM fuses can
+depend on how the code was compiled, and dem3d-fe's floats did depend on whether its kernel
+was compiled in that process or loaded from the cache (tests/core/test_kernel_cache.py;
+docs/performance.md, "Reproducible floats: no FMA contraction").
 """
 
 from __future__ import annotations
@@ -19,6 +25,9 @@ from pathlib import Path
 from typing import Any
 
 CORE_DIR = Path(__file__).resolve().parent
+# the fastmath flags a kernel may take: integrate_chain1d_ti's sample energies, a sum whose
+# order only moves the energy record at 1e-16 (its forces are bit-identical without it)
+FASTMATH_ALLOWED = {"chain1d.integrate_chain1d_ti": {"reassoc"}}
 CACHE_PREFIX = "kernels-"
 
 

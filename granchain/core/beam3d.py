@@ -28,8 +28,6 @@ import numpy as np
 from numba import njit
 from scipy import sparse
 
-from granchain.core.contact3d import FAST3
-
 # Columns of the float element table ``elem``: node 1's position, the length, the element
 # axes' direction cosines (row-major, rows = x, y, z axes in global coordinates), the
 # section stiffnesses and masses per length, the stiffnesses divided once by L or L^3 (as
@@ -442,7 +440,7 @@ def _subtract_nodal(f, i, row, c, b0, b1, b2):
     f[i + 2] -= row[c + 2] * b0 + row[c + 5] * b1 + row[c + 8] * b2
 
 
-@njit(cache=True, fastmath=FAST3)
+@njit(cache=True)
 def internal_force(u, elem_nodes, elem, f):
     """f -= K u, element by element (f holds the external loads on entry), u and f in the
     nodes' frames, six DOF per node.

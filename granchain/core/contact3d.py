@@ -52,13 +52,6 @@ H3_XI = 3
 H3_STIFFNESS = 6
 HISTORY3_COLUMNS = 7
 
-# numba's fastmath flags of the dem3d-fe step's kernels (core.dem3d.dem3d_forces and all it
-# calls, here, in core.tube_contact and core.beam3d): "contract" lets LLVM fuse a * b + c
-# into one FMA (one rounding instead of two), most of what the element transforms and the
-# contact sums are made of (docs/performance.md, issue 26). No flag that assumes finite
-# values (nnan, ninf, fast): the energy guard must still see a NaN or an inf.
-FAST3 = {"contract"}
-
 
 @njit(cache=True, inline="always")
 def _dot(a: Vec3, b: Vec3) -> float:
@@ -236,7 +229,7 @@ def spring_energy3d(hist: np.ndarray, incremental: bool) -> float:
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
-@njit(cache=True, fastmath=FAST3, inline="always")
+@njit(cache=True, inline="always")
 def sphere_sphere3d(x_i: Vec3, x_j: Vec3, v_i: Vec3, v_j: Vec3, w_i: Vec3, w_j: Vec3,
                     v_ih: Vec3, v_jh: Vec3, w_ih: Vec3, w_jh: Vec3, r_i: float, r_j: float,
                     a_coef: float, gamma_n: float, k_t: float, gamma_t: float, mu: float,
@@ -269,7 +262,7 @@ def sphere_sphere3d(x_i: Vec3, x_j: Vec3, v_i: Vec3, v_j: Vec3, w_i: Vec3, w_j: 
         mu, friction, incremental, hist)
 
 
-@njit(cache=True, fastmath=FAST3, inline="always")
+@njit(cache=True, inline="always")
 def sphere_face3d(x_i: Vec3, v_i: Vec3, w_i: Vec3, v_ih: Vec3, w_ih: Vec3, r_i: float,
                   face_point: Vec3, face_normal: Vec3, face_velocity: Vec3,
                   face_velocity_h: Vec3, a_coef: float, gamma_n: float, k_t: float,

@@ -48,7 +48,6 @@ from granchain.core.by_contact import (
 )
 from granchain.core.contact import hertz_energy
 from granchain.core.contact3d import (
-    FAST3,
     HISTORY3_COLUMNS,
     sphere_face3d,
     sphere_sphere3d,
@@ -171,7 +170,7 @@ def _book(pw, split, normal_power, damp_power, sliding, stiffness):
 # counting (``_nrt=False``, numba's own flag; a compile error here, not a wrong answer, if
 # it ever allocated). ``error_model="numpy"``: a division by zero gives inf or NaN (which the
 # energy guard stops on) instead of a Python exception's test and branch at every division.
-@njit(cache=True, fastmath=FAST3, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, striker_vh, u,
                  tube_vel, tube_vel_h, state, dt, work, laws=None, guide_laws=None):
     """All forces at positions ``pos``, striker face height ``striker_y`` and tube DOF ``u``,

@@ -54,7 +54,6 @@ from granchain.core.beam3d import (
     _to_local,
     shear_modulus,
 )
-from granchain.core.contact3d import FAST3
 
 # columns of the arms' table (Dem3dModel.arms, one row per Maxwell arm): its relaxation
 # time and its section stiffnesses E_k A, G_k J, E_k I_z (the x-y plane), E_k I_y (x-z)
@@ -163,7 +162,7 @@ def _apply(row, n1, n2, axial, torque, mv1, mv2, mw1, mw2, fg):
     _subtract_nodal(fg, n2 + 3, row, E3_T2, torque, yw2, zv2)
 
 
-@njit(cache=True, fastmath=FAST3)
+@njit(cache=True)
 def prony3d_forces(dt, rates, elem_nodes, elem, arms, visco, fg, coef):
     """fg -= the arms' nodal forces after advancing them over dt (0: no advance) with the
     nodal-frame DOF rates ``rates`` (a Verlet step: the half-step velocities, so that dt

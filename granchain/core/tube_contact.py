@@ -30,8 +30,7 @@ Numpy functions here are set-up; the ``@njit`` ones are hot-path, unit-free and 
 ``tube_contact`` is inlined at numba's IR level into its caller (core.dem3d.dem3d_forces):
 an out-of-line call passes some thirty arguments, each array as its seven fields, through
 the stack, which cost the step more than the law. ``closest_point`` is not: inlined too it
-saved 2 % of the step and cost 5 s of cold compile (docs/performance.md, issue 26). The
-step's kernels use core.contact3d's FAST3 flags.
+saved 2 % of the step and cost 5 s of cold compile (docs/performance.md, issue 26).
 """
 
 from __future__ import annotations
@@ -55,7 +54,7 @@ from granchain.core.beam3d import (
     _to_local,
 )
 from granchain.core.contact import hertz_normal
-from granchain.core.contact3d import FAST3, Vec3, clear_history3d, pair_contact3d
+from granchain.core.contact3d import Vec3, clear_history3d, pair_contact3d
 from granchain.core.elliptic_hertz import equivalent_radius, sphere_on_tube_curvatures
 from granchain.core.guide_contact import walk_to_neighbour
 from granchain.core.normal_law import law_normal
@@ -171,7 +170,7 @@ def centre_velocity(e, xi, elem, qv):
     return _to_global(row, vel), _to_global(row, _local_rotation(xi, row[E3_L], qv))
 
 
-@njit(cache=True, fastmath=FAST3)
+@njit(cache=True)
 def closest_point(e0, xi0, first, last, s, u, elem_nodes, elem, q):
     """Closest point to ``s`` on the deformed centre line of one tube (elements
     ``first``..``last-1``): core.guide_contact.closest_point in 3-D. Newton on the squared
@@ -309,7 +308,7 @@ def _spread(xi, row, length, hm, n1, n2, force, moment, fg):
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
-@njit(cache=True, fastmath=FAST3, inline="always")
+@njit(cache=True, inline="always")
 def tube_contact(s, v, w, v_h, w_h, radius, e0, xi0, first, last, u, uv, uv_h, elem_nodes,
                  elem, tube_radius, a_coef, gamma_n, k_t, gamma_t, mu, friction,
                  incremental, dt, hist, q, p, fg, laws=None, k=0):

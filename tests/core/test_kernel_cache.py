@@ -83,3 +83,22 @@ def test_every_kernel_lives_in_core():
                and re.search(r"^\s*@(numba\.)?(njit|jit|vectorize|guvectorize)\b",
                              p.read_text(), re.M)]
     assert outside == []
+
+
+def test_no_kernel_takes_a_fastmath_flag_but_the_allowed_ones():
+    """issue 25 item 3: a fastmath flag lets LLVM fuse or reorder what it finds fit, and
+    that can depend on how the code was compiled: with "contract" on dem3d-fe's kernels a
+    run's floats differed between a process that compiled its kernel and one that loaded it
+    from the cache (docs/performance.md, "Reproducible floats: no FMA contraction"). So no
+    kernel of granchain.core takes one, but core.FASTMATH_ALLOWED's (a sum of energies)."""
+    import importlib
+    import pkgutil
+
+    import granchain.core as core
+
+    for info in pkgutil.iter_modules(core.__path__):
+        importlib.import_module(f"granchain.core.{info.name}")
+    flags = {name: d.targetoptions.get("fastmath") for name, d in core.dispatchers().items()}
+    assert len(flags) > 100  # every kernel and helper seen
+    taking = {name: set(f) if not isinstance(f, bool) else f for name, f in flags.items() if f}
+    assert taking == core.FASTMATH_ALLOWED
