@@ -110,7 +110,8 @@ def mass_cholesky_banded(mass: sparse.spmatrix, free: np.ndarray, bandwidth: int
     m = m.tocsr()
     for i in range(bandwidth + 1):
         ab[i, :n - i] = m.diagonal(-i)
-    return cholesky_banded(ab, lower=True)
+    # C order, the lumped placeholder's: one numba type for both masses, one compile
+    return np.ascontiguousarray(cholesky_banded(ab, lower=True))
 
 
 @dataclass

@@ -35,7 +35,7 @@ def tube_mass_cholesky(tubes: list, free: np.ndarray) -> np.ndarray:
     extra = free.shape[0] - blocks.shape[0]
     if extra:
         blocks = sparse.block_diag([blocks, sparse.csr_matrix((extra, extra))], format="csr")
-    return np.ascontiguousarray(mass_cholesky_banded(blocks, free, TUBE_MASS_BANDWIDTH))
+    return mass_cholesky_banded(blocks, free, TUBE_MASS_BANDWIDTH)
 
 
 def grow_massless(low: np.ndarray, count: int) -> np.ndarray:
