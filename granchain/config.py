@@ -1348,6 +1348,11 @@ def _check_top_slider(res: _Resolver, scene: Scene, offsets: list[float]) -> Non
     _check_elastic_guides(res, scene, offsets, key, force)
 
 
+# the top plate's keys for its motion out of the bending plane (dem3d-fe only)
+_PLATE_3D = ("tilt_inertia", "twist_inertia", "out_of_plane_stiffness", "tilt_stiffness",
+             "twist_stiffness")
+
+
 def _check_top_plate(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
     """The top plate (docs/model.md section 16): a mass and an inertia, no fixity of the
     top ends for a DOF the plate carries, lumped guide mass, elastic guides."""
@@ -1355,7 +1360,7 @@ def _check_top_plate(res: _Resolver, scene: Scene, offsets: list[float]) -> None
     plate = guides.top_plate
     key = "guides.top_plate"
     if not plate.on:
-        for name in ("inertia", "lateral_stiffness", "rotational_stiffness"):
+        for name in ("inertia", "lateral_stiffness", "rotational_stiffness", *_PLATE_3D):
             value = getattr(plate, name)
             if value is not None and value != 0.0:
                 raise res.fail(f"{key}.{name}", f"no value without {key}.mass (the plate is "
@@ -1365,6 +1370,16 @@ def _check_top_plate(res: _Resolver, scene: Scene, offsets: list[float]) -> None
     if plate.inertia is None:
         raise res.fail(f"{key}.inertia", f"a moment of inertia (kg m^2) with {key}.mass",
                        None)
+    level = registry.level_named(scene.solver.model, scene.is_straight, guides.rigid,
+                                 leaves_plane(scene))
+    if "out_of_plane" not in level.capabilities:  # the plate's 3-D keys: dem3d-fe's
+        for name in _PLATE_3D:
+            value = getattr(plate, name)
+            if value is not None and value != 0.0:
+                raise res.fail(f"{key}.{name}", f"{'null' if 'inertia' in name else '0'} on "
+                               f"{level.name} (the plate's motion out of the bending plane "
+                               "is the 3-D holder's: solver.model dem3d-fe)",
+                               res.typed_or(f"{key}.{name}", value))
     held = [d for d in ("lateral", "rotation") if d in guides.top_fixed]
     if held:
         raise res.fail("guides.top_fixed", f"no {' or '.join(held)} with {key} (the plate "

@@ -372,6 +372,19 @@ class TopPlate:
                                        plausible=("0 N/m", "1e10 N/m"))  # N/m
     rotational_stiffness: float = setting("rotational_stiffness", 0.0, check=nonnegative,
                                           plausible=("0 N*m", "1e9 N*m"))  # N m / rad
+    # dem3d-fe only (docs/model.md section 15.13): the plate's inertia about the global x
+    # (tilt) and y (twist, the chain axis) axes through its centre, null: .inertia's; the
+    # springs on its out-of-plane translation z, its tilt and its twist
+    tilt_inertia: float | None = setting("moment_of_inertia", None, check=positive,
+                                         optional=True, plausible=("1e-7 kg*m^2", "10 kg*m^2"))
+    twist_inertia: float | None = setting("moment_of_inertia", None, check=positive,
+                                          optional=True, plausible=("1e-7 kg*m^2", "10 kg*m^2"))
+    out_of_plane_stiffness: float = setting("stiffness", 0.0, check=nonnegative,
+                                            plausible=("0 N/m", "1e10 N/m"))  # N/m
+    tilt_stiffness: float = setting("rotational_stiffness", 0.0, check=nonnegative,
+                                    plausible=("0 N*m", "1e9 N*m"))  # N m / rad
+    twist_stiffness: float = setting("rotational_stiffness", 0.0, check=nonnegative,
+                                     plausible=("0 N*m", "1e9 N*m"))  # N m / rad
 
     @property
     def on(self) -> bool:

@@ -83,6 +83,11 @@ def _other(key: str, value, kind: str):
                    "guides.top_slide_force": 5.0, "guides.top_slide_stiffness": 1e7})
     # issue 26: the 3-D holder's keys
     others.update({"guides.out_of_plane": "free", "beads.out_of_plane.amplitude": 1e-6})
+    # issue 26 item 1: the top plate's keys out of the plane (dem3d-fe)
+    others.update({"guides.top_plate.tilt_inertia": 2e-4, "guides.top_plate.twist_inertia": 3e-4,
+                   "guides.top_plate.out_of_plane_stiffness": 1e4,
+                   "guides.top_plate.tilt_stiffness": 10.0,
+                   "guides.top_plate.twist_stiffness": 10.0})
     if key in others:
         return others[key]
     if kind == "bool":
@@ -116,6 +121,12 @@ COMPANIONS = {"guides.tube_angle": {"guides__tubes_per_side": 2},
               "guides.out_of_plane": {"guides__tubes_per_side": 2, "guides__tube_angle": 0.5},
               "beads.out_of_plane.amplitude": {"guides__tubes_per_side": 2,
                                                "guides__tube_angle": 0.5}}
+# issue 26 item 1: the plate's keys out of the plane are dem3d-fe's (the 3-D holder)
+COMPANIONS.update({f"guides.top_plate.{name}": {
+    **_PLATE, "guides__tubes_per_side": 2, "guides__tube_angle": 0.5,
+    "guides__out_of_plane": "free"} for name in ("tilt_inertia", "twist_inertia",
+                                                 "out_of_plane_stiffness", "tilt_stiffness",
+                                                 "twist_stiffness")})
 
 HASHED_KEYS = [(key, spec.kind) for path, key, spec in settings()
                if spec.hashed and not spec.many and key != "name"]
@@ -129,8 +140,8 @@ def test_every_setting_tells_two_scenes_apart_and_its_default_written_out_does_n
     for part in path.split("."):
         value = getattr(value, part)
     other = _other(key, value, kind)
-    companions = COMPANIONS.get(key.rsplit(".", 1)[0] if key.startswith(
-        "guides.top_plate.") else key, {})
+    companions = COMPANIONS.get(key, COMPANIONS.get(key.rsplit(".", 1)[0] if key.startswith(
+        "guides.top_plate.") else key, {}))
     assert _scene(**{**companions, key.replace(".", "__"): other}).run_id != base.run_id, key
     written = {tuple: lambda v: [p.config_value for p in v] if key == "sensors" else list(v),
                type(None): lambda _: "auto" if spec.auto else None,

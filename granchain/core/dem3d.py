@@ -122,7 +122,16 @@ from granchain.core.structs3d import (
     Dem3dState,
     Dem3dWork,
 )
-from granchain.core.top_plate import TS_COUNT, TS_SLIDER0, slider_energy, slider_forces
+from granchain.core.top_plate import (
+    PN_BASE,
+    PN_DOF,
+    TS_COUNT,
+    TS_SLIDER0,
+    plate3d_energy,
+    plate3d_kick,
+    slider_energy,
+    slider_forces,
+)
 from granchain.core.tube_contact import holder_crossing, tube_contact
 
 __all__ = ["dem3d_work", "dem3d_forces", "dem3d_energy", "integrate_dem3d"]
@@ -351,7 +360,9 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
     yielding is the caller's, normal_law.plastic_total); ``guide_laws`` the bead-tube
     pairs' alike. With top sliders (Dem3dModel.top_slider) the stick springs' energy is in
     the tubes' strain and ``dissipated[4]`` (their Coulomb work) in
-    ENERGY3_DISSIPATED_TOP_SLIDER."""
+    ENERGY3_DISSIPATED_TOP_SLIDER. With a top plate its springs' energy is in the tubes'
+    strain, its kinetic energy in theirs (its diagonal in the mass vector, its products of
+    inertia from the plate table)."""
     beads = model.beads
     pos = state.pos
     vel = state.vel
@@ -418,6 +429,10 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
     if model.top_slider.shape[0] > 0:
         out[ENERGY3_TUBE_STRAIN] += slider_energy(model.top_slider, u)
         out[ENERGY3_DISSIPATED_TOP_SLIDER] = dissipated[4]
+    if model.top_plate.shape[0] > 0:  # the plate's springs, its products of inertia
+        spring, kinetic = plate3d_energy(model.top_plate, u, gv)
+        out[ENERGY3_TUBE_STRAIN] += spring
+        out[ENERGY3_TUBE_KINETIC] += kinetic
 
 
 @njit(cache=True)
@@ -517,7 +532,10 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     without it. Tube DOF with a zero inverse mass (fixed, or a rigid tube's) never move. Top
     sliders (Dem3dModel.top_slider, core.top_plate.slider_forces) act after each force
     evaluation, their return mapping at the end-of-step position, their slips the massless
-    DOF after the tubes'; their Coulomb work is ENERGY3_DISSIPATED_TOP_SLIDER. The
+    DOF after the tubes'; their Coulomb work is ENERGY3_DISSIPATED_TOP_SLIDER. A top plate
+    (Dem3dModel.top_plate, core.top_plate's 3-D table) takes its slaves' forces and its
+    springs after them and moves itself and its slaves (core.top_plate.plate3d_kick: their
+    inverse mass is 0). The
     stability guard (core.status.energy_guard) is checked at every slow sample: a non-finite
     energy or a balance drifted by more than ``run.energy_tolerance * run.energy_scale``
     stops the run, and so does a bead that passed between the two tubes of a side
@@ -585,6 +603,10 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
             if d < 0 or d >= nd or p < 0 or p >= nd or minv[p] != 0.0:
                 raise ValueError("integrate_dem3d: a top slider's DOF outside the tubes' DOF, "
                                  "or its slip not a massless DOF")
+    plate = model.top_plate
+    plated = plate.shape[0] > 0
+    if plated and (plate[PN_BASE] < 0 or plate[PN_BASE] + plate[PN_DOF] > nd):
+        raise ValueError("integrate_dem3d: the top plate's DOF outside the tubes' DOF")
     if fast_every < 1 or slow_every < 1 or slow_every % fast_every != 0:
         raise ValueError("integrate_dem3d: expected strides of at least 1 step, the slow one "
                          "a multiple of the fast one")
@@ -641,6 +663,8 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     sa = fs * inv_ms
     for a in range(nd):
         ga[a] = minv[a] * fg[a]
+    if plated:  # the plate's and its slaves' accelerations (core.top_plate)
+        plate3d_kick(plate, u, fg, ga, gv, 0.0)
     # the damping powers at the last step's end (the trapezoid rule for their work)
     p_normal = pw[POWER3_NORMAL]
     p_tangential = pw[POWER3_TANGENTIAL]
@@ -735,6 +759,8 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
         for a in range(nd):
             ga[a] = minv[a] * fg[a]
             gv[a] += half * ga[a]
+        if plated:  # the plate's kick, its slaves' with it (their inverse mass is 0)
+            plate3d_kick(plate, u, fg, ga, gv, half)
         dissipated[0] += half * (p_normal + pw[POWER3_NORMAL])
         dissipated[1] += half * (p_tangential + pw[POWER3_TANGENTIAL]) + pw[LOSS3_STIFFNESS]
         dissipated[2] += pw[LOSS3_SLIDING]

@@ -315,3 +315,239 @@ def slider_energy(slider, u):
         p = int(slider[TS_SLIDER0 + 2 * j + 1])
         total += 0.5 * k * (u[d] - u[p]) ** 2
     return total
+
+
+# --- the plate in 3-D (dem3d-fe; docs/model.md section 15.13) --------------------------------
+# One table for a plate of n DOF whose slaves carry n DOF per node (n = 6: global x, y, z,
+# rx, ry, rz about the centre of the tubes' reference top ends; a slave's six nodal-frame
+# DOF). Its header gives the sizes: the plate's first DOF, n, the number of slaves; then the
+# springs k (n, on the plate's own DOF), M_q^-1 (n x n row-major, zero rows and columns for
+# a fixed DOF), the plate's own mass M_p less its diagonal (n x n: the products of inertia,
+# whose kinetic energy the diagonal mass vector does not hold), then per slave its first DOF
+# and T_s (n x n row-major). The 2-D table above (TP_*) is dem-fe's and unchanged.
+PN_BASE, PN_DOF, PN_SLAVES = range(3)
+PN_SPRINGS = 3
+# the plate's DOF in 3-D (the pseudo-node's DOF 0..5)
+PLATE3_X, PLATE3_Y, PLATE3_Z, PLATE3_RX, PLATE3_RY, PLATE3_RZ = range(6)
+PLATE3_DOF = 6
+
+
+def _pn_minv(n: int) -> int:
+    return PN_SPRINGS + n
+
+
+def _pn_slave0(n: int) -> int:
+    return PN_SPRINGS + n + 2 * n * n
+
+
+def skew(d: np.ndarray) -> np.ndarray:
+    """The cross-product matrix: skew(d) @ v = d x v."""
+    return np.array([[0.0, -d[2], d[1]], [d[2], 0.0, -d[0]], [-d[1], d[0], 0.0]])
+
+
+def slave_transform3d(frame: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """T_s (6 x 6): a slave node's nodal-frame DOF from the plate's (X, phi) global, the
+    node at ``d`` from the plate's centre, ``frame`` its axes (rows, global): the node's
+    global translation X + phi x d and rotation phi, turned into its frame,
+    blockdiag(Q, Q) [[I, -skew(d)], [0, I]]."""
+    t = np.zeros((6, 6))
+    t[:3, :3] = frame
+    t[:3, 3:] = -frame @ skew(d)
+    t[3:, 3:] = frame
+    return t
+
+
+@dataclasses.dataclass
+class Plate3d:
+    """The 3-D plate's kernel table and its set-up data (``attach3d``)."""
+
+    table: np.ndarray
+    slaves: np.ndarray  # (n_slaves,) global node indices
+    transforms: np.ndarray  # (n_slaves, 6, 6)
+    free: np.ndarray  # (6,) bool: the plate's DOF that move
+    base: int  # the plate's first DOF
+    centre: np.ndarray  # (3,) the reference centre of the top ends
+    stiffness: np.ndarray  # (6,) the springs on the plate's DOF
+    own_mass: np.ndarray  # (6, 6) diag(M, M, M) + the inertia tensor
+    coupled_mass: np.ndarray  # (6, 6) M_q = own_mass + sum T_s^T M_s T_s
+
+
+def attach3d(mass_diagonal: np.ndarray, inverse_mass: np.ndarray, positions: np.ndarray,
+             frames: np.ndarray, top_nodes: list[int], mass: float, inertia: np.ndarray,
+             stiffness: np.ndarray, fixed: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, Plate3d]:
+    """The tubes' lumped mass and inverse mass with the plate's six DOF appended (a
+    pseudo-node after the tubes' DOF: its diagonal mass for the kinetic energy and the
+    Rayleigh terms, a zero inverse mass: ``plate3d_kick`` moves it) and the slaves'
+    inverse mass zeroed (the plate moves them; they keep their mass), and the plate.
+    ``positions`` (nodes, 3) and ``frames`` (nodes, 3, 3) the tube nodes' reference
+    positions and axes, ``top_nodes`` the slaves, ``inertia`` the 3 x 3 tensor (kg m^2,
+    global axes about the centre), ``stiffness`` the six springs, ``fixed`` the plate's
+    held DOF."""
+    top = np.asarray(top_nodes, dtype=np.int64)
+    centre = positions[top].mean(axis=0)
+    base = int(mass_diagonal.size)
+    n = PLATE3_DOF
+    own = np.zeros((n, n))
+    own[:3, :3] = mass * np.eye(3)
+    own[3:, 3:] = inertia
+    free = ~np.asarray(fixed, dtype=bool)
+    transforms = np.array([slave_transform3d(frames[s], positions[s] - centre) for s in top])
+    m_q = own.copy()
+    for s, t in zip(top, transforms, strict=True):
+        m_q += t.T @ np.diag(mass_diagonal[n * s:n * s + n]) @ t
+    minv = np.zeros((n, n))
+    keep = np.flatnonzero(free)
+    minv[np.ix_(keep, keep)] = np.linalg.inv(m_q[np.ix_(keep, keep)])
+    k = np.where(free, np.asarray(stiffness, dtype=float), 0.0)
+    table = np.zeros(_pn_slave0(n) + (1 + n * n) * top.size)
+    table[PN_BASE], table[PN_DOF], table[PN_SLAVES] = base, n, top.size
+    table[PN_SPRINGS:PN_SPRINGS + n] = k
+    table[_pn_minv(n):_pn_minv(n) + n * n] = minv.ravel()
+    off = own - np.diag(np.diag(own))
+    off[~free, :] = 0.0
+    off[:, ~free] = 0.0
+    table[_pn_minv(n) + n * n:_pn_slave0(n)] = off.ravel()
+    for j, (s, t) in enumerate(zip(top, transforms, strict=True)):
+        at = _pn_slave0(n) + (1 + n * n) * j
+        table[at] = n * s
+        table[at + 1:at + 1 + n * n] = t.ravel()
+    mdiag = np.concatenate([mass_diagonal, np.where(free, np.diag(own), 0.0)])
+    inv = np.concatenate([inverse_mass, np.zeros(n)])
+    for s in top:
+        inv[n * s:n * s + n] = 0.0
+    return mdiag, inv, Plate3d(table=table, slaves=top, transforms=transforms, free=free,
+                               base=base, centre=centre, stiffness=k, own_mass=own,
+                               coupled_mass=m_q)
+
+
+def plate3d_free_dof(table: np.ndarray) -> np.ndarray:
+    """The plate's DOF that move (its diagonal of M_q^-1 non-zero), from the table."""
+    if not table.size:
+        return np.zeros(0, dtype=np.int64)
+    base, n = int(table[PN_BASE]), int(table[PN_DOF])
+    minv = table[_pn_minv(n):_pn_minv(n) + n * n].reshape(n, n)
+    return base + np.flatnonzero(np.diag(minv) != 0.0)
+
+
+def plate3d_slaves(table: np.ndarray) -> np.ndarray:
+    """The slave nodes' indices, from the table."""
+    if not table.size:
+        return np.zeros(0, dtype=np.int64)
+    n = int(table[PN_DOF])
+    at = _pn_slave0(n) + (1 + n * n) * np.arange(int(table[PN_SLAVES]))
+    return table[at].astype(np.int64) // n
+
+
+def plate3d_reduction(n_dof: int, free: np.ndarray, table: np.ndarray) -> sparse.csr_matrix:
+    """T (n_dof x m): every DOF from the ``free`` ones (the tubes' moving DOF, the slaves
+    left out, and the plate's), each slave through T_s."""
+    free = np.asarray(free, dtype=np.int64)
+    col = {int(d): j for j, d in enumerate(free)}
+    rows, cols, vals = list(free), list(range(free.size)), [1.0] * free.size
+    base, n = int(table[PN_BASE]), int(table[PN_DOF])
+    for j in range(int(table[PN_SLAVES])):
+        at = _pn_slave0(n) + (1 + n * n) * j
+        d = int(table[at])
+        t = table[at + 1:at + 1 + n * n].reshape(n, n)
+        for a in range(n):
+            for b in range(n):
+                if t[a, b] != 0.0 and base + b in col:
+                    rows.append(d + a)
+                    cols.append(col[base + b])
+                    vals.append(float(t[a, b]))
+    return sparse.csr_matrix((vals, (rows, cols)), shape=(n_dof, free.size))
+
+
+def plate3d_bound(plate: Plate3d) -> float:
+    """rad/s: the plate's own spring-mass frequencies (its springs on its own mass), to add
+    to Irons' element bound."""
+    from scipy.linalg import eigh
+
+    keep = np.flatnonzero(plate.free)
+    if not keep.size or not plate.stiffness.any():
+        return 0.0
+    w2 = eigh(np.diag(plate.stiffness[keep]), plate.own_mass[np.ix_(keep, keep)],
+              eigvals_only=True)
+    return math.sqrt(max(float(w2.max()), 0.0))
+
+
+@njit(cache=True)
+def plate3d_gather(plate, u, fg):
+    """fg at the plate's DOF -= K_p q and += sum T_s^T f_s (the slaves' entries then zero):
+    the force on the plate's DOF (a static solve's residual)."""
+    base = int(plate[PN_BASE])
+    n = int(plate[PN_DOF])
+    s0 = PN_SPRINGS + n + 2 * n * n
+    for j in range(n):
+        fg[base + j] -= plate[PN_SPRINGS + j] * u[base + j]
+    for k in range(int(plate[PN_SLAVES])):
+        at = s0 + (1 + n * n) * k
+        d = int(plate[at])
+        for j in range(n):
+            acc = 0.0
+            for i in range(n):
+                acc += plate[at + 1 + n * i + j] * fg[d + i]
+            fg[base + j] += acc
+        for i in range(n):
+            fg[d + i] = 0.0
+
+
+@njit(cache=True)
+def plate3d_kick(plate, u, fg, ga, gv, half):
+    """The plate's step (after ``ga = inverse_mass * fg``, which leaves the plate's and the
+    slaves' DOF at zero): f_q = fg at the plate - K_p q + sum T_s^T f_s (the slaves'
+    entries of fg then zero), a_q = M_q^-1 f_q, ga at the slaves T_s a_q, and ``gv`` +=
+    ``half`` ga at the plate's and the slaves' DOF (half = 0: the accelerations alone)."""
+    plate3d_gather(plate, u, fg)
+    base = int(plate[PN_BASE])
+    n = int(plate[PN_DOF])
+    mi = PN_SPRINGS + n
+    s0 = PN_SPRINGS + n + 2 * n * n
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += plate[mi + n * i + j] * fg[base + j]
+        ga[base + i] = acc
+        gv[base + i] += half * acc
+    for k in range(int(plate[PN_SLAVES])):
+        at = s0 + (1 + n * n) * k
+        d = int(plate[at])
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += plate[at + 1 + n * i + j] * ga[base + j]
+            ga[d + i] = acc
+            gv[d + i] += half * acc
+
+
+@njit(cache=True)
+def plate3d_place(plate, x):
+    """x at each slave = T_s x at the plate (u_s = T_s q: a static solve sets q only)."""
+    base = int(plate[PN_BASE])
+    n = int(plate[PN_DOF])
+    s0 = PN_SPRINGS + n + 2 * n * n
+    for k in range(int(plate[PN_SLAVES])):
+        at = s0 + (1 + n * n) * k
+        d = int(plate[at])
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += plate[at + 1 + n * i + j] * x[base + j]
+            x[d + i] = acc
+
+
+@njit(cache=True)
+def plate3d_energy(plate, u, v):
+    """(the springs' stored energy 1/2 q^T K_p q, the kinetic energy of the plate's products
+    of inertia 1/2 v^T (M_p - diag M_p) v; the diagonal's is in the mass vector's sum)."""
+    base = int(plate[PN_BASE])
+    n = int(plate[PN_DOF])
+    off = PN_SPRINGS + n + n * n
+    spring = 0.0
+    kinetic = 0.0
+    for i in range(n):
+        spring += 0.5 * plate[PN_SPRINGS + i] * u[base + i] ** 2
+        for j in range(n):
+            kinetic += 0.5 * v[base + i] * plate[off + n * i + j] * v[base + j]
+    return spring, kinetic

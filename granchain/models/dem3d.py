@@ -61,7 +61,15 @@ from granchain.core.structs3d import (
     dem3d_histories,
     dem3d_states,
 )
-from granchain.core.top_plate import stick_bound
+from granchain.core.top_plate import (
+    PLATE3_DOF,
+    PLATE3_Y,
+    TS_STIFFNESS,
+    plate3d_bound,
+    plate3d_free_dof,
+    plate3d_reduction,
+    stick_bound,
+)
 from granchain.core.tube_contact import holder_crossing
 from granchain.energy import by_contact_meta
 from granchain.geometry3d import out_of_plane_profile
@@ -102,10 +110,45 @@ def frequencies(scene: Scene, s: Dem3dSetup) -> tuple[float, float]:
     if scene.guides.rigid:
         return 0.0, 0.0
     bound = max(tube.max_frequency_bound() for tube in s.tubes)
-    lowest = min(float(tube.eigen(1)[0][0]) for tube in s.tubes)
+    if s.plate is not None:  # one structure: the tubes clamped to the plate (15.13)
+        lowest = coupled_modes(s)[0][0]
+        bound = max(bound, plate3d_bound(s.plate))
+    else:
+        lowest = min(float(tube.eigen(1)[0][0]) for tube in s.tubes)
     lowest, bound = _viscoelastic_frequencies(scene.guides.material, lowest, bound)
-    bound = max(bound, stick_bound(s.model.top_slider, s.model.mass_diagonal))
+    if s.plate is not None and s.model.top_slider.size:  # the stick spring on the plate's y
+        held = s.plate.coupled_mass[PLATE3_Y, PLATE3_Y]
+        bound = max(bound, math.sqrt(s.model.top_slider[TS_STIFFNESS] / held))
+    else:
+        bound = max(bound, stick_bound(s.model.top_slider, s.model.mass_diagonal))
     return bound, 2.0 * math.pi / lowest if lowest > 0.0 else 0.0
+
+
+def coupled_modes(s: Dem3dSetup, count: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """The lowest ``count`` angular frequencies (rad/s) and mode shapes (the tubes' and the
+    plate's DOF) of the tubes and the top plate as one structure: the tubes' K and M with
+    the plate's springs and own mass, reduced by core.top_plate.plate3d_reduction (the
+    tubes' moving DOF and the plate's; the slaves through T_s; the top sliders sliding)."""
+    from scipy import sparse
+    from scipy.linalg import eigh
+    from scipy.sparse.linalg import eigsh
+
+    plate = s.plate
+    n = plate.base + PLATE3_DOF
+    own = sparse.csr_matrix(plate.own_mass)
+    k = sparse.block_diag([*(t.stiffness for t in s.tubes), sparse.diags(plate.stiffness)])
+    m = sparse.block_diag([*(t.mass for t in s.tubes), own])
+    free = np.union1d(np.flatnonzero(s.model.inverse_mass[:n] > 0.0),
+                      plate3d_free_dof(plate.table))
+    t = plate3d_reduction(n, free, plate.table)
+    kr, mr = (t.T @ k @ t).tocsc(), (t.T @ m @ t).tocsc()
+    if kr.shape[0] <= 600:
+        w2, vec = eigh(kr.toarray(), mr.toarray(), subset_by_index=(0, count - 1))
+    else:
+        w2, vec = eigsh(kr, count, mr, sigma=0.0, which="LM")
+        order = np.argsort(w2)
+        w2, vec = w2[order], vec[:, order]
+    return np.sqrt(np.maximum(w2, 0.0)), t @ vec
 
 
 def run_plan(scene: Scene, s: Dem3dSetup) -> RunPlan:
@@ -266,4 +309,4 @@ def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,
                      meta=meta)
 
 
-__all__ = ["simulate", "setup", "run_plan", "monitor", "frequencies"]
+__all__ = ["simulate", "setup", "run_plan", "monitor", "frequencies", "coupled_modes"]

@@ -20,10 +20,12 @@ check; docs/model.md 15.9).
 The sensor cap on its spring (sensor.stiffness, sensor.cap_mass; core/sensor.py) is the
 model's; ``settle`` puts it under the chain's weight as dem-fe does (models.settle's
 ``sensor_cap_rounds``). The top sliders (guides.top_slide_force) hold each tube's
-top end along it (``_top_sliders``). A viscoelastic material's tubes are built with its
+top end along it (``_top_sliders``), or the top plate's y where there is one: the plate
+(guides.top_plate; ``_top_plate``, core.top_plate.attach3d) clamps every tube's top end,
+its six DOF a pseudo-node after the tubes' DOF. A viscoelastic material's tubes are built with its
 relaxed modulus E_inf and carry its Maxwell arms (core.prony3d; the model's ``arms``, the
 state's ``visco``, zero after the settle), as dem-fe's guides. What the 3-D holder does not
-model yet (the plate, consistent mass, probes) is refused by models.dem3d_scope's list, at
+model yet (consistent mass, probes) is refused by models.dem3d_scope's list, at
 config load and again here (the normal laws: their twins' kernels).
 """
 
@@ -65,7 +67,22 @@ from granchain.core.structs3d import (
     assemble_tubes,
     dem3d_state,
 )
-from granchain.core.top_plate import NO_PLATE, slider_forces, slider_table
+from granchain.core.top_plate import (
+    NO_PLATE,
+    PLATE3_DOF,
+    PLATE3_RX,
+    PLATE3_RY,
+    PLATE3_Y,
+    PLATE3_Z,
+    Plate3d,
+    attach3d,
+    plate3d_free_dof,
+    plate3d_gather,
+    plate3d_place,
+    plate3d_slaves,
+    slider_forces,
+    slider_table,
+)
 from granchain.geometry3d import Holder3D, build_holder, tube_from_line
 from granchain.histories import DEM3D
 from granchain.models.base import guide_laws
@@ -103,6 +120,8 @@ class Dem3dSetup:
     # the bead-tube pairs' law ids and rows (k = bead x T + tube, each tube's own law, as
     # tube_pairs), None where they are Hertz (models.base.guide_laws of the one-tube scene)
     tube_laws: tuple[np.ndarray, np.ndarray] | None = None
+    # the top plate (guides.top_plate; core.top_plate.attach3d), None: none
+    plate: Plate3d | None = None
 
 
 def tube_lambda(scene: Scene) -> float:
@@ -171,6 +190,8 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
     section = circular_section(g.area, g.second_moment)
     bottom = tuple(d for name in g.bottom_fixed for d in _END_DOFS_3D[name])
     top = tuple(d for name in g.top_fixed for d in _END_DOFS_3D[name])
+    if g.top_plate.on and not rigid:  # the plate holds the top ends (_top_plate)
+        top = ()
     mat = g.material
     # a viscoelastic material's relaxed modulus E_inf, its arms the kernel's (core.prony3d)
     relaxed, arms = viscoelastic.relaxed_and_arms(mat)
@@ -182,7 +203,8 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
                  for line in holder.tubes]
     assembled = assemble_tubes(tubes, [rigid] * len(tubes))
     t = len(tubes)
-    assembled, slider = _top_sliders(scene, assembled, rigid)
+    assembled, plate = _top_plate(scene, tubes, assembled, in_plane, rigid)
+    assembled, slider = _top_sliders(scene, assembled, rigid, plate)
     beads = np.column_stack([x.mass[1:], x.inertia[1:], x.radius[1:]])
     pairs = np.ascontiguousarray(x.params[x.chain][:, HERTZ_PAIR_COLUMNS])
     tube_law = x1.params[x1.guide][:, HERTZ_PAIR_COLUMNS]  # one row per bead
@@ -202,12 +224,12 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
         mass_diagonal=assembled.mass_diagonal, inverse_mass=assembled.inverse_mass,
         rayleigh=rayleigh, longest_element=assembled.longest_element, top_slider=slider,
         arms=arm_table3d(() if rigid else arms, mat.poisson_ratio, section),
-        tube_sides=tube_sides(holder))
+        tube_sides=tube_sides(holder), top_plate=NO_PLATE if plate is None else plate.table)
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         model = model._replace(sensor_stiffness=float(scene.sensor_stiffness),
                                sensor_cap_mass=float(scene.sensor_cap_mass))
     return Dem3dSetup(holder=holder, tubes=tubes, assembled=assembled, model=model,
-                      tube_lambda=lam, tube_laws=guide_laws(one_tube, t))
+                      tube_lambda=lam, tube_laws=guide_laws(one_tube, t), plate=plate)
 
 
 def tube_sides(holder: Holder3D) -> np.ndarray:
@@ -217,27 +239,73 @@ def tube_sides(holder: Holder3D) -> np.ndarray:
     return np.array([p for p in pairs if len(p) == 2], dtype=np.int64).reshape(-1, 2)
 
 
-def _top_sliders(scene: Scene, assembled: Dem3dTubes, rigid: bool
-                 ) -> tuple[Dem3dTubes, np.ndarray]:
+def plate_inertia(scene: Scene) -> np.ndarray:
+    """kg m^2: the top plate's inertia tensor in global axes about its centre,
+    diag(J_x, J_y, J_z): guides.top_plate.tilt_inertia (about x), .twist_inertia (about the
+    chain axis y), .inertia (about the out-of-plane axis z, its 2-D meaning); a tilt or
+    twist inertia not given is .inertia's (docs/model.md section 15.13)."""
+    p = scene.guides.top_plate
+    j_z = float(p.inertia)
+    return np.diag([j_z if p.tilt_inertia is None else p.tilt_inertia,
+                    j_z if p.twist_inertia is None else p.twist_inertia, j_z])
+
+
+def plate_springs(scene: Scene) -> np.ndarray:
+    """The top plate's six springs on (x, y, z, rx, ry, rz): .lateral_stiffness on x and
+    .rotational_stiffness on rz (their 2-D meanings), .out_of_plane_stiffness on z,
+    .tilt_stiffness on rx, .twist_stiffness on ry; none on y (the chain axis: the top
+    slider's, or free)."""
+    p = scene.guides.top_plate
+    return np.array([p.lateral_stiffness, 0.0, p.out_of_plane_stiffness, p.tilt_stiffness,
+                     p.twist_stiffness, p.rotational_stiffness])
+
+
+def _top_plate(scene: Scene, tubes: list[Tube], assembled: Dem3dTubes, in_plane: bool,
+               rigid: bool) -> tuple[Dem3dTubes, Plate3d | None]:
+    """The tubes with the top plate (guides.top_plate; docs/model.md section 15.13): its six
+    DOF a pseudo-node after the tubes' DOF, every tube's top node its slave. The plate's y
+    is held where guides.top_fixed holds axial (as dem-fe's), its z, tilt and twist where
+    the tubes are held in their planes. None on rigid tubes or without a plate."""
+    g = scene.guides
+    if not g.top_plate.on or rigid:
+        return assembled, None
+    fixed = np.zeros(PLATE3_DOF, dtype=bool)
+    fixed[PLATE3_Y] = "axial" in g.top_fixed
+    if in_plane:
+        fixed[[PLATE3_Z, PLATE3_RX, PLATE3_RY]] = True
+    positions = np.concatenate([tube.nodes for tube in tubes])
+    frames = np.concatenate([tube.node_frames for tube in tubes])
+    tops = [int(d) // DOF_PER_NODE - 1 for d in assembled.dof_start[1:]]
+    mdiag, inv, plate = attach3d(assembled.mass_diagonal, assembled.inverse_mass, positions,
+                                 frames, tops, float(g.top_plate.mass), plate_inertia(scene),
+                                 plate_springs(scene), fixed)
+    return assembled._replace(mass_diagonal=mdiag, inverse_mass=inv), plate
+
+
+def _top_sliders(scene: Scene, assembled: Dem3dTubes, rigid: bool,
+                 plate: Plate3d | None = None) -> tuple[Dem3dTubes, np.ndarray]:
     """The tubes with the top sliders (guides.top_slide_force; docs/model.md sections 15.11
     and 16.2), and core.top_plate's slider table: one slider at each tube's top node's
     axial DOF (the nodal frame's DOF 0, along the tube), each with its share of a side's
     slider, F_c / n and k_s / n for the n = guides.tubes_per_side tubes dem-fe's one guide
     per side stands for (so a symmetric scene is dem-fe's); the slips T massless, fixed DOF
     appended after the tubes' (zero mass and inverse mass: the integrator leaves them to
-    the slider). None on rigid tubes (as dem-fe's rigid guides) or without the key."""
+    the slider). With a top plate one slider holds the plate's y with the whole F_c and
+    k_s, as dem-fe's. None on rigid tubes (as dem-fe's rigid guides) or without the key."""
     g = scene.guides
     if g.top_slide_force is None or rigid:
         return assembled, NO_PLATE
+    n = g.tubes_per_side
     ends = assembled.dof_start[1:] - DOF_PER_NODE  # each tube's top node's first DOF
-    if (assembled.inverse_mass[ends] == 0.0).any():
+    if plate is not None:  # the plate's y (the config refuses it held axially)
+        ends, n = np.array([plate.base + PLATE3_Y]), 1
+    elif (assembled.inverse_mass[ends] == 0.0).any():
         raise ValueError("dem3d setup: guides.top_fixed: expected a top end free axially "
                          "with guides.top_slide_force, got it held")
     stiffness = g.top_slide_stiffness
     if stiffness is None:  # auto
         stiffness = auto_slide_stiffness(scene)
-    n = g.tubes_per_side
-    nd = int(assembled.dof_start[-1])
+    nd = int(assembled.inverse_mass.size)  # after the tubes' DOF and the plate's
     table = slider_table([int(d) for d in ends], list(range(nd, nd + ends.size)),
                          g.top_slide_force / n, stiffness / n)
     grow = np.zeros(ends.size)
@@ -286,6 +354,9 @@ def settle_fire(scene: Scene, s: Dem3dSetup, state: Dem3dState, dt: float,
     the top bead at the impact speed. Returns diagnostics; raises ValueError where FIRE
     does not converge."""
     model = _frictionless(s)
+    if s.model.top_plate.size:  # nor the plate's condensation
+        raise ValueError("dem3d settle: FIRE: expected no guides.top_plate (the check does "
+                         "not move the plate's slaves)")
     if model.top_slider.size:  # core.dem3d_settle's FIRE has no stick springs
         raise ValueError("dem3d settle: FIRE: expected no guides.top_slide_force (the check "
                          "does not hold the top sliders' springs)")
@@ -328,7 +399,10 @@ class _Static3d:
         self.zero, self.zero_d = np.zeros((n, 3)), np.zeros(nd)
         self.weights = s.model.beads[:, 0] * scene.gravity_along
         self.weight = float(self.weights.max())
-        self.free = np.flatnonzero(s.assembled.inverse_mass > 0.0)
+        # the tubes' moving DOF and the plate's (its slaves follow it: ``put``)
+        self.plate = s.model.top_plate
+        self.free = np.union1d(np.flatnonzero(s.assembled.inverse_mass > 0.0),
+                               plate3d_free_dof(self.plate))
         size = 3 * n + self.free.size
         rotation = np.zeros(size, dtype=bool)
         rotation[3 * n:] = self.free % DOF_PER_NODE >= 3
@@ -348,6 +422,8 @@ class _Static3d:
     def put(self, z: np.ndarray) -> None:
         self.x.pos[:] = z[:3 * self.n].reshape(self.n, 3)
         self.x.tube_dof[self.free] = z[3 * self.n:]
+        if self.plate.size:  # the tubes' top ends follow the plate
+            plate3d_place(self.plate, self.x.tube_dof)
 
     def _evaluate(self, z: np.ndarray) -> None:
         self.put(z)
@@ -360,6 +436,8 @@ class _Static3d:
                      0.0, self.work, self.laws, self.tube_laws)
         if self.model.top_slider.size:  # the stick springs, never slipping (dem-fe's settle)
             slider_forces(self.model.top_slider, self.x.tube_dof, self.work.tube_force, False)
+        if self.plate.size:  # the slaves' forces onto the plate, its springs
+            plate3d_gather(self.plate, self.x.tube_dof, self.work.tube_force)
         self.evaluations += 1
 
     def force(self, z: np.ndarray) -> np.ndarray:
@@ -407,7 +485,19 @@ class _Static3d:
         contact = self.x.tube_element.reshape(n, t)
         for k in range(t):
             cliques.append(np.hstack([own, dof(elem_nodes[contact[:, k]])]))
+        if self.plate.size:
+            cliques.append(self._plate_clique(dof, contact))
         return clique_pattern(cliques, self.size)
+
+    def _plate_clique(self, dof, contact: np.ndarray) -> np.ndarray:
+        """The plate's unknowns with those its slaves (the tubes' top nodes) couple to: the
+        DOF of the elements at the slaves and the beads in contact with those elements."""
+        elem_nodes = self.s.model.elem_nodes
+        top = np.flatnonzero(np.isin(elem_nodes, plate3d_slaves(self.plate)).any(axis=1))
+        beads = np.flatnonzero(np.isin(contact, top).any(axis=1))
+        unknowns = [self.col[plate3d_free_dof(self.plate)], dof(elem_nodes[top]).ravel(),
+                    3 * beads, 3 * beads + 1, 3 * beads + 2]
+        return np.unique(np.concatenate(unknowns))[None, :]
 
     def hessian(self, z: np.ndarray, r: np.ndarray):
         key = self.x.tube_element.tobytes()
@@ -474,7 +564,7 @@ def _settle_key(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaw
     m = s.model
     h = hashlib.sha256()
     for a in (state.pos, m.beads, m.pairs[:, LAW3_HERTZ], m.tube_pairs[:, LAW3_HERTZ], m.elem,
-              m.elem_nodes, m.tube_radius, m.inverse_mass, m.flags, m.top_slider):
+              m.elem_nodes, m.tube_radius, m.inverse_mass, m.flags, m.top_slider, m.top_plate):
         h.update(np.ascontiguousarray(a).tobytes())
     for t in (laws, tube_laws):
         h.update(b"-" if t is None else np.ascontiguousarray(t.law).tobytes()
