@@ -123,12 +123,13 @@ from granchain.core.structs3d import (
     Dem3dWork,
 )
 from granchain.core.top_plate import (
-    PN_BASE,
-    PN_DOF,
+    TP_BASE,
+    TP_DOF,
     TS_COUNT,
     TS_SLIDER0,
-    plate3d_energy,
-    plate3d_kick,
+    plate_energy,
+    plate_kick,
+    plate_kinetic_products,
     slider_energy,
     slider_forces,
 )
@@ -430,9 +431,8 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
         out[ENERGY3_TUBE_STRAIN] += slider_energy(model.top_slider, u)
         out[ENERGY3_DISSIPATED_TOP_SLIDER] = dissipated[4]
     if model.top_plate.shape[0] > 0:  # the plate's springs, its products of inertia
-        spring, kinetic = plate3d_energy(model.top_plate, u, gv)
-        out[ENERGY3_TUBE_STRAIN] += spring
-        out[ENERGY3_TUBE_KINETIC] += kinetic
+        out[ENERGY3_TUBE_STRAIN] += plate_energy(model.top_plate, u)
+        out[ENERGY3_TUBE_KINETIC] += plate_kinetic_products(model.top_plate, gv)
 
 
 @njit(cache=True)
@@ -534,7 +534,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     evaluation, their return mapping at the end-of-step position, their slips the massless
     DOF after the tubes'; their Coulomb work is ENERGY3_DISSIPATED_TOP_SLIDER. A top plate
     (Dem3dModel.top_plate, core.top_plate's 3-D table) takes its slaves' forces and its
-    springs after them and moves itself and its slaves (core.top_plate.plate3d_kick: their
+    springs after them and moves itself and its slaves (core.top_plate.plate_kick: their
     inverse mass is 0). The
     stability guard (core.status.energy_guard) is checked at every slow sample: a non-finite
     energy or a balance drifted by more than ``run.energy_tolerance * run.energy_scale``
@@ -605,7 +605,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
                                  "or its slip not a massless DOF")
     plate = model.top_plate
     plated = plate.shape[0] > 0
-    if plated and (plate[PN_BASE] < 0 or plate[PN_BASE] + plate[PN_DOF] > nd):
+    if plated and (plate[TP_BASE] < 0 or plate[TP_BASE] + plate[TP_DOF] > nd):
         raise ValueError("integrate_dem3d: the top plate's DOF outside the tubes' DOF")
     if fast_every < 1 or slow_every < 1 or slow_every % fast_every != 0:
         raise ValueError("integrate_dem3d: expected strides of at least 1 step, the slow one "
@@ -664,7 +664,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     for a in range(nd):
         ga[a] = minv[a] * fg[a]
     if plated:  # the plate's and its slaves' accelerations (core.top_plate)
-        plate3d_kick(plate, u, fg, ga, gv, 0.0)
+        plate_kick(plate, u, fg, ga, gv, 0.0)
     # the damping powers at the last step's end (the trapezoid rule for their work)
     p_normal = pw[POWER3_NORMAL]
     p_tangential = pw[POWER3_TANGENTIAL]
@@ -760,7 +760,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
             ga[a] = minv[a] * fg[a]
             gv[a] += half * ga[a]
         if plated:  # the plate's kick, its slaves' with it (their inverse mass is 0)
-            plate3d_kick(plate, u, fg, ga, gv, half)
+            plate_kick(plate, u, fg, ga, gv, half)
         dissipated[0] += half * (p_normal + pw[POWER3_NORMAL])
         dissipated[1] += half * (p_tangential + pw[POWER3_TANGENTIAL]) + pw[LOSS3_STIFFNESS]
         dissipated[2] += pw[LOSS3_SLIDING]

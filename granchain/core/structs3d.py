@@ -115,7 +115,7 @@ class Dem3dModel(NamedTuple):
     # (sides, 2) int: each side's two tube indices, for the holder's escape check at the
     # slow samples (core.tube_contact.holder_crossing); no rows: no check
     tube_sides: np.ndarray = np.zeros((0, 2), dtype=np.int64)
-    # the top plate (core.top_plate's 3-D table, PN_*: its six DOF a pseudo-node after the
+    # the top plate (core.top_plate's table, TP_*, of six DOF: a pseudo-node after the
     # tubes' DOF, each tube's top node a slave u_s = T_s q); empty: none (the kernel's plate
     # branch never runs)
     top_plate: np.ndarray = np.zeros(0)

@@ -11,6 +11,12 @@ solves the plate's 3 x 3 mass M_q = diag(M, M, J) + sum T_s^T M_s T_s (lumped M_
 scatters the slaves' accelerations T_s a_q. The assembled K, M reduced by the same T give
 the coupled modes (``coupled_modes``).
 
+In 3-D (dem3d-fe, docs/model.md section 15.13; ``attach3d``) the plate has six DOF, global
+(x, y, z, rx, ry, rz) about the centre of the four tubes' reference top ends, each tube's
+top node a slave with its six nodal-frame DOF. One table layout and one set of kernels
+serve both: the table's header gives the plate's DOF count n (3 or 6), a slave's DOF being
+n too.
+
 Numpy functions are set-up (once per scene); the ``@njit`` ones are hot-path.
 """
 
@@ -25,16 +31,48 @@ from scipy import sparse
 
 from granchain.core.beam import Frame
 
-# the plate's DOF (the pseudo-node's DOF 0, 1, 2)
+# the plate's DOF in 2-D (the pseudo-node's DOF 0, 1, 2) and in 3-D (0..5)
 PLATE_X, PLATE_Y, PLATE_ROTATION = range(3)
-# the plate table (float): the plate's first DOF, the number of slaves, the springs (lateral
-# on x, rotational), M_q^-1 (3 x 3, row-major; zero rows and columns for a fixed DOF), then
-# per slave its first DOF and T_s (3 x 3, row-major)
-TP_BASE, TP_SLAVES, TP_K_LATERAL, TP_K_ROTATION = range(4)
-TP_MINV = 4
-TP_SLAVE0 = TP_MINV + 9
-TP_SLAVE_SIZE = 10
+PLATE3_X, PLATE3_Y, PLATE3_Z, PLATE3_RX, PLATE3_RY, PLATE3_RZ = range(6)
+PLATE3_DOF = 6
+# the plate table (float), for a plate of n DOF whose slaves carry n DOF each: the plate's
+# first DOF, n, the number of slaves; then the springs on the plate's DOF (n; in 2-D the
+# lateral on x and the rotational, none on y), M_q^-1 (n x n, row-major; zero rows and
+# columns for a fixed DOF), the plate's products of inertia (its own mass less its diagonal,
+# n x n: their kinetic energy, which the mass vector's diagonal does not hold; zero in 2-D),
+# then per slave its first DOF and T_s (n x n, row-major)
+TP_BASE, TP_DOF, TP_SLAVES = range(3)
+TP_SPRINGS = 3
 NO_PLATE = np.zeros(0)
+
+
+def _tp_minv(n: int) -> int:
+    return TP_SPRINGS + n
+
+
+def _tp_products(n: int) -> int:
+    return TP_SPRINGS + n + n * n
+
+
+def _tp_slave0(n: int) -> int:
+    return TP_SPRINGS + n + 2 * n * n
+
+
+def plate_table(base: int, springs: np.ndarray, minv: np.ndarray, products: np.ndarray,
+                slave_dofs: list[int], transforms: np.ndarray) -> np.ndarray:
+    """The plate table (TP_*) of a plate of n = len(springs) DOF from ``base``: its springs,
+    M_q^-1 and products of inertia (n x n), and each slave's first DOF and T_s (n x n)."""
+    n = len(springs)
+    table = np.zeros(_tp_slave0(n) + (1 + n * n) * len(slave_dofs))
+    table[TP_BASE], table[TP_DOF], table[TP_SLAVES] = base, n, len(slave_dofs)
+    table[TP_SPRINGS:TP_SPRINGS + n] = springs
+    table[_tp_minv(n):_tp_minv(n) + n * n] = np.asarray(minv).ravel()
+    table[_tp_products(n):_tp_slave0(n)] = np.asarray(products).ravel()
+    for k, (d, t) in enumerate(zip(slave_dofs, transforms, strict=True)):
+        at = _tp_slave0(n) + (1 + n * n) * k
+        table[at] = d
+        table[at + 1:at + 1 + n * n] = np.asarray(t).ravel()
+    return table
 
 
 def slave_transform(node: np.ndarray, angle: float, centre: np.ndarray) -> np.ndarray:
@@ -90,16 +128,8 @@ def attach(frame: Frame, top_nodes: list[int], mass: float, inertia: float,
     minv = np.zeros((3, 3))
     keep = np.flatnonzero(plate_free)
     minv[np.ix_(keep, keep)] = np.linalg.inv(m_q[np.ix_(keep, keep)])
-    table = np.zeros(TP_SLAVE0 + TP_SLAVE_SIZE * len(top_nodes))
-    table[TP_BASE] = base
-    table[TP_SLAVES] = len(top_nodes)
-    table[TP_K_LATERAL] = lateral_stiffness
-    table[TP_K_ROTATION] = rotational_stiffness
-    table[TP_MINV:TP_MINV + 9] = minv.ravel()
-    for k, (n, t) in enumerate(zip(top_nodes, transforms, strict=True)):
-        at = TP_SLAVE0 + TP_SLAVE_SIZE * k
-        table[at] = 3 * n
-        table[at + 1:at + 10] = t.ravel()
+    table = plate_table(base, np.array([lateral_stiffness, 0.0, rotational_stiffness]), minv,
+                        np.zeros((3, 3)), [3 * n for n in top_nodes], transforms)
     joined = dataclasses.replace(frame, nodes=nodes, node_angle=np.append(frame.node_angle, 0.0),
                                  stiffness=extend(frame.stiffness, plate_k),
                                  mass=extend(frame.mass, plate_m), free=free)
@@ -110,19 +140,28 @@ def attach(frame: Frame, top_nodes: list[int], mass: float, inertia: float,
 def reduction(frame: Frame, plate: PlateModel) -> sparse.csr_matrix:
     """T (n_dof x n_free): every DOF from the free ones (the guides' free DOF and the
     plate's), the slaves through T_s."""
-    free = np.flatnonzero(frame.free)
+    return plate_reduction(frame.n_dof, np.flatnonzero(frame.free), plate.table)
+
+
+def plate_reduction(n_dof: int, free: np.ndarray, table: np.ndarray) -> sparse.csr_matrix:
+    """T (n_dof x m): every DOF from the ``free`` ones (the structure's moving DOF, the
+    slaves left out, and the plate's), each slave through T_s (the plate table's)."""
+    free = np.asarray(free, dtype=np.int64)
     col = {int(d): j for j, d in enumerate(free)}
     rows = [int(d) for d in free]
     cols, vals = list(range(free.size)), [1.0] * free.size
-    for n, t in zip(plate.slaves, plate.transforms, strict=True):
-        for i in range(3):
-            for j in range(3):
-                d = plate.base + j
-                if t[i, j] != 0.0 and d in col:
-                    rows.append(3 * int(n) + i)
-                    cols.append(col[d])
+    base, n = int(table[TP_BASE]), int(table[TP_DOF])
+    for k in range(int(table[TP_SLAVES])):
+        at = _tp_slave0(n) + (1 + n * n) * k
+        first = int(table[at])
+        t = table[at + 1:at + 1 + n * n].reshape(n, n)
+        for i in range(n):
+            for j in range(n):
+                if t[i, j] != 0.0 and base + j in col:
+                    rows.append(first + i)
+                    cols.append(col[base + j])
                     vals.append(float(t[i, j]))
-    return sparse.csr_matrix((vals, (rows, cols)), shape=(frame.n_dof, free.size))
+    return sparse.csr_matrix((vals, (rows, cols)), shape=(n_dof, free.size))
 
 
 def structure_bound(frame: Frame, plate: PlateModel | None, top, slider: np.ndarray) -> float:
@@ -155,15 +194,27 @@ def coupled_modes(frame: Frame, plate: PlateModel | None, count: int = 1
 
 
 def top_plate_slaves(table: np.ndarray) -> np.ndarray:
-    """The slave nodes' indices, from the plate table."""
-    count = int(table[TP_SLAVES])
-    return np.array([int(table[TP_SLAVE0 + TP_SLAVE_SIZE * k]) // 3 for k in range(count)])
+    """The slave nodes' indices, from the plate table (empty: none)."""
+    if not table.size:
+        return np.zeros(0, dtype=np.int64)
+    n = int(table[TP_DOF])
+    at = _tp_slave0(n) + (1 + n * n) * np.arange(int(table[TP_SLAVES]))
+    return table[at].astype(np.int64) // n
+
+
+def plate_free_dof(table: np.ndarray) -> np.ndarray:
+    """The plate's DOF that move (its diagonal of M_q^-1 non-zero), from the table."""
+    if not table.size:
+        return np.zeros(0, dtype=np.int64)
+    base, n = int(table[TP_BASE]), int(table[TP_DOF])
+    minv = table[_tp_minv(n):_tp_minv(n) + n * n].reshape(n, n)
+    return base + np.flatnonzero(np.diag(minv) != 0.0)
 
 
 def frequency_bound(plate: PlateModel, mass: float, inertia: float) -> float:
     """rad/s: the plate's own spring-mass frequencies, to add to Irons' element bound."""
-    table = plate.table
-    return math.sqrt(max(table[TP_K_LATERAL] / mass, table[TP_K_ROTATION] / inertia))
+    springs = plate.table[TP_SPRINGS:]
+    return math.sqrt(max(springs[PLATE_X] / mass, springs[PLATE_ROTATION] / inertia))
 
 
 # the slider table (float): the number of sliders, the threshold force, the stick spring's
@@ -220,20 +271,24 @@ def stick_bound(slider: np.ndarray, mass_diagonal: np.ndarray) -> float:
 
 @njit(cache=True)
 def plate_forces(plate, u, fg):
-    """fg at the plate's DOF += the linkage springs' forces and the slaves' gathered nodal
+    """fg at the plate's DOF -= its springs' forces K_p q and += the slaves' gathered nodal
     forces (T_s^T f_s); the slaves' entries are then zero (they are not free)."""
     base = int(plate[TP_BASE])
-    fg[base + PLATE_X] -= plate[TP_K_LATERAL] * u[base + PLATE_X]
-    fg[base + PLATE_ROTATION] -= plate[TP_K_ROTATION] * u[base + PLATE_ROTATION]
-    for k in range(int(plate[TP_SLAVES])):
-        at = TP_SLAVE0 + TP_SLAVE_SIZE * k
+    n = int(plate[TP_DOF])
+    s0 = TP_SPRINGS + n + 2 * n * n
+    for j in range(n):
+        k = plate[TP_SPRINGS + j]
+        if k != 0.0:
+            fg[base + j] -= k * u[base + j]
+    for s in range(int(plate[TP_SLAVES])):
+        at = s0 + (1 + n * n) * s
         d = int(plate[at])
-        for j in range(3):
+        for j in range(n):
             acc = 0.0
-            for i in range(3):
-                acc += plate[at + 1 + 3 * i + j] * fg[d + i]
+            for i in range(n):
+                acc += plate[at + 1 + n * i + j] * fg[d + i]
             fg[base + j] += acc
-        for i in range(3):
+        for i in range(n):
             fg[d + i] = 0.0
 
 
@@ -241,17 +296,13 @@ def plate_forces(plate, u, fg):
 def plate_accelerate(plate, fg, ga):
     """ga at the plate's DOF = M_q^-1 f_q, at the slaves' T_s a_q (fg from plate_forces)."""
     base = int(plate[TP_BASE])
-    a0 = 0.0
-    a1 = 0.0
-    a2 = 0.0
-    for j in range(3):
-        f = fg[base + j]
-        a0 += plate[TP_MINV + j] * f
-        a1 += plate[TP_MINV + 3 + j] * f
-        a2 += plate[TP_MINV + 6 + j] * f
-    ga[base] = a0
-    ga[base + 1] = a1
-    ga[base + 2] = a2
+    n = int(plate[TP_DOF])
+    mi = TP_SPRINGS + n
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += plate[mi + n * i + j] * fg[base + j]
+        ga[base + i] = acc
     _scatter(plate, ga)
 
 
@@ -265,22 +316,62 @@ def plate_place(plate, u):
 def _scatter(plate, x):
     """x at each slave = T_s x at the plate."""
     base = int(plate[TP_BASE])
-    for k in range(int(plate[TP_SLAVES])):
-        at = TP_SLAVE0 + TP_SLAVE_SIZE * k
+    n = int(plate[TP_DOF])
+    s0 = TP_SPRINGS + n + 2 * n * n
+    for s in range(int(plate[TP_SLAVES])):
+        at = s0 + (1 + n * n) * s
         d = int(plate[at])
-        for i in range(3):
+        for i in range(n):
             acc = 0.0
-            for j in range(3):
-                acc += plate[at + 1 + 3 * i + j] * x[base + j]
+            for j in range(n):
+                acc += plate[at + 1 + n * i + j] * x[base + j]
             x[d + i] = acc
 
 
 @njit(cache=True)
 def plate_energy(plate, u):
-    """The linkage springs' stored energy."""
+    """The linkage springs' stored energy 1/2 q^T K_p q."""
     base = int(plate[TP_BASE])
-    return 0.5 * (plate[TP_K_LATERAL] * u[base + PLATE_X] ** 2
-                  + plate[TP_K_ROTATION] * u[base + PLATE_ROTATION] ** 2)
+    n = int(plate[TP_DOF])
+    total = 0.0
+    for j in range(n):
+        k = plate[TP_SPRINGS + j]
+        if k != 0.0:
+            total += 0.5 * k * u[base + j] ** 2
+    return total
+
+
+@njit(cache=True)
+def plate_kick(plate, u, fg, ga, gv, half):
+    """The plate's Verlet kick (after ``ga = inverse_mass * fg``, whose zero inverse mass at
+    the plate's and the slaves' DOF leaves them to it): plate_forces, plate_accelerate, and
+    ``gv`` += ``half`` ga at the plate's and the slaves' DOF (half = 0: the accelerations
+    alone)."""
+    plate_forces(plate, u, fg)
+    plate_accelerate(plate, fg, ga)
+    base = int(plate[TP_BASE])
+    n = int(plate[TP_DOF])
+    s0 = TP_SPRINGS + n + 2 * n * n
+    for i in range(n):
+        gv[base + i] += half * ga[base + i]
+    for s in range(int(plate[TP_SLAVES])):
+        d = int(plate[s0 + (1 + n * n) * s])
+        for i in range(n):
+            gv[d + i] += half * ga[d + i]
+
+
+@njit(cache=True)
+def plate_kinetic_products(plate, v):
+    """The kinetic energy of the plate's products of inertia, 1/2 v^T (M_p - diag M_p) v
+    (its diagonal's is in the mass vector's sum; 0 in 2-D)."""
+    base = int(plate[TP_BASE])
+    n = int(plate[TP_DOF])
+    off = TP_SPRINGS + n + n * n
+    total = 0.0
+    for i in range(n):
+        for j in range(n):
+            total += 0.5 * v[base + i] * plate[off + n * i + j] * v[base + j]
+    return total
 
 
 @njit(cache=True)
@@ -317,27 +408,7 @@ def slider_energy(slider, u):
     return total
 
 
-# --- the plate in 3-D (dem3d-fe; docs/model.md section 15.13) --------------------------------
-# One table for a plate of n DOF whose slaves carry n DOF per node (n = 6: global x, y, z,
-# rx, ry, rz about the centre of the tubes' reference top ends; a slave's six nodal-frame
-# DOF). Its header gives the sizes: the plate's first DOF, n, the number of slaves; then the
-# springs k (n, on the plate's own DOF), M_q^-1 (n x n row-major, zero rows and columns for
-# a fixed DOF), the plate's own mass M_p less its diagonal (n x n: the products of inertia,
-# whose kinetic energy the diagonal mass vector does not hold), then per slave its first DOF
-# and T_s (n x n row-major). The 2-D table above (TP_*) is dem-fe's and unchanged.
-PN_BASE, PN_DOF, PN_SLAVES = range(3)
-PN_SPRINGS = 3
-# the plate's DOF in 3-D (the pseudo-node's DOF 0..5)
-PLATE3_X, PLATE3_Y, PLATE3_Z, PLATE3_RX, PLATE3_RY, PLATE3_RZ = range(6)
-PLATE3_DOF = 6
-
-
-def _pn_minv(n: int) -> int:
-    return PN_SPRINGS + n
-
-
-def _pn_slave0(n: int) -> int:
-    return PN_SPRINGS + n + 2 * n * n
+# --- the plate in 3-D (dem3d-fe; docs/model.md section 15.13): set-up ------------------------
 
 
 def skew(d: np.ndarray) -> np.ndarray:
@@ -378,7 +449,7 @@ def attach3d(mass_diagonal: np.ndarray, inverse_mass: np.ndarray, positions: np.
              ) -> tuple[np.ndarray, np.ndarray, Plate3d]:
     """The tubes' lumped mass and inverse mass with the plate's six DOF appended (a
     pseudo-node after the tubes' DOF: its diagonal mass for the kinetic energy and the
-    Rayleigh terms, a zero inverse mass: ``plate3d_kick`` moves it) and the slaves'
+    Rayleigh terms, a zero inverse mass: ``plate_kick`` moves it) and the slaves'
     inverse mass zeroed (the plate moves them; they keep their mass), and the plate.
     ``positions`` (nodes, 3) and ``frames`` (nodes, 3, 3) the tube nodes' reference
     positions and axes, ``top_nodes`` the slaves, ``inertia`` the 3 x 3 tensor (kg m^2,
@@ -400,18 +471,10 @@ def attach3d(mass_diagonal: np.ndarray, inverse_mass: np.ndarray, positions: np.
     keep = np.flatnonzero(free)
     minv[np.ix_(keep, keep)] = np.linalg.inv(m_q[np.ix_(keep, keep)])
     k = np.where(free, np.asarray(stiffness, dtype=float), 0.0)
-    table = np.zeros(_pn_slave0(n) + (1 + n * n) * top.size)
-    table[PN_BASE], table[PN_DOF], table[PN_SLAVES] = base, n, top.size
-    table[PN_SPRINGS:PN_SPRINGS + n] = k
-    table[_pn_minv(n):_pn_minv(n) + n * n] = minv.ravel()
     off = own - np.diag(np.diag(own))
     off[~free, :] = 0.0
     off[:, ~free] = 0.0
-    table[_pn_minv(n) + n * n:_pn_slave0(n)] = off.ravel()
-    for j, (s, t) in enumerate(zip(top, transforms, strict=True)):
-        at = _pn_slave0(n) + (1 + n * n) * j
-        table[at] = n * s
-        table[at + 1:at + 1 + n * n] = t.ravel()
+    table = plate_table(base, k, minv, off, [n * int(s) for s in top], transforms)
     mdiag = np.concatenate([mass_diagonal, np.where(free, np.diag(own), 0.0)])
     inv = np.concatenate([inverse_mass, np.zeros(n)])
     for s in top:
@@ -419,44 +482,6 @@ def attach3d(mass_diagonal: np.ndarray, inverse_mass: np.ndarray, positions: np.
     return mdiag, inv, Plate3d(table=table, slaves=top, transforms=transforms, free=free,
                                base=base, centre=centre, stiffness=k, own_mass=own,
                                coupled_mass=m_q)
-
-
-def plate3d_free_dof(table: np.ndarray) -> np.ndarray:
-    """The plate's DOF that move (its diagonal of M_q^-1 non-zero), from the table."""
-    if not table.size:
-        return np.zeros(0, dtype=np.int64)
-    base, n = int(table[PN_BASE]), int(table[PN_DOF])
-    minv = table[_pn_minv(n):_pn_minv(n) + n * n].reshape(n, n)
-    return base + np.flatnonzero(np.diag(minv) != 0.0)
-
-
-def plate3d_slaves(table: np.ndarray) -> np.ndarray:
-    """The slave nodes' indices, from the table."""
-    if not table.size:
-        return np.zeros(0, dtype=np.int64)
-    n = int(table[PN_DOF])
-    at = _pn_slave0(n) + (1 + n * n) * np.arange(int(table[PN_SLAVES]))
-    return table[at].astype(np.int64) // n
-
-
-def plate3d_reduction(n_dof: int, free: np.ndarray, table: np.ndarray) -> sparse.csr_matrix:
-    """T (n_dof x m): every DOF from the ``free`` ones (the tubes' moving DOF, the slaves
-    left out, and the plate's), each slave through T_s."""
-    free = np.asarray(free, dtype=np.int64)
-    col = {int(d): j for j, d in enumerate(free)}
-    rows, cols, vals = list(free), list(range(free.size)), [1.0] * free.size
-    base, n = int(table[PN_BASE]), int(table[PN_DOF])
-    for j in range(int(table[PN_SLAVES])):
-        at = _pn_slave0(n) + (1 + n * n) * j
-        d = int(table[at])
-        t = table[at + 1:at + 1 + n * n].reshape(n, n)
-        for a in range(n):
-            for b in range(n):
-                if t[a, b] != 0.0 and base + b in col:
-                    rows.append(d + a)
-                    cols.append(col[base + b])
-                    vals.append(float(t[a, b]))
-    return sparse.csr_matrix((vals, (rows, cols)), shape=(n_dof, free.size))
 
 
 def plate3d_bound(plate: Plate3d) -> float:
@@ -470,84 +495,3 @@ def plate3d_bound(plate: Plate3d) -> float:
     w2 = eigh(np.diag(plate.stiffness[keep]), plate.own_mass[np.ix_(keep, keep)],
               eigvals_only=True)
     return math.sqrt(max(float(w2.max()), 0.0))
-
-
-@njit(cache=True)
-def plate3d_gather(plate, u, fg):
-    """fg at the plate's DOF -= K_p q and += sum T_s^T f_s (the slaves' entries then zero):
-    the force on the plate's DOF (a static solve's residual)."""
-    base = int(plate[PN_BASE])
-    n = int(plate[PN_DOF])
-    s0 = PN_SPRINGS + n + 2 * n * n
-    for j in range(n):
-        fg[base + j] -= plate[PN_SPRINGS + j] * u[base + j]
-    for k in range(int(plate[PN_SLAVES])):
-        at = s0 + (1 + n * n) * k
-        d = int(plate[at])
-        for j in range(n):
-            acc = 0.0
-            for i in range(n):
-                acc += plate[at + 1 + n * i + j] * fg[d + i]
-            fg[base + j] += acc
-        for i in range(n):
-            fg[d + i] = 0.0
-
-
-@njit(cache=True)
-def plate3d_kick(plate, u, fg, ga, gv, half):
-    """The plate's step (after ``ga = inverse_mass * fg``, which leaves the plate's and the
-    slaves' DOF at zero): f_q = fg at the plate - K_p q + sum T_s^T f_s (the slaves'
-    entries of fg then zero), a_q = M_q^-1 f_q, ga at the slaves T_s a_q, and ``gv`` +=
-    ``half`` ga at the plate's and the slaves' DOF (half = 0: the accelerations alone)."""
-    plate3d_gather(plate, u, fg)
-    base = int(plate[PN_BASE])
-    n = int(plate[PN_DOF])
-    mi = PN_SPRINGS + n
-    s0 = PN_SPRINGS + n + 2 * n * n
-    for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += plate[mi + n * i + j] * fg[base + j]
-        ga[base + i] = acc
-        gv[base + i] += half * acc
-    for k in range(int(plate[PN_SLAVES])):
-        at = s0 + (1 + n * n) * k
-        d = int(plate[at])
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += plate[at + 1 + n * i + j] * ga[base + j]
-            ga[d + i] = acc
-            gv[d + i] += half * acc
-
-
-@njit(cache=True)
-def plate3d_place(plate, x):
-    """x at each slave = T_s x at the plate (u_s = T_s q: a static solve sets q only)."""
-    base = int(plate[PN_BASE])
-    n = int(plate[PN_DOF])
-    s0 = PN_SPRINGS + n + 2 * n * n
-    for k in range(int(plate[PN_SLAVES])):
-        at = s0 + (1 + n * n) * k
-        d = int(plate[at])
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += plate[at + 1 + n * i + j] * x[base + j]
-            x[d + i] = acc
-
-
-@njit(cache=True)
-def plate3d_energy(plate, u, v):
-    """(the springs' stored energy 1/2 q^T K_p q, the kinetic energy of the plate's products
-    of inertia 1/2 v^T (M_p - diag M_p) v; the diagonal's is in the mass vector's sum)."""
-    base = int(plate[PN_BASE])
-    n = int(plate[PN_DOF])
-    off = PN_SPRINGS + n + n * n
-    spring = 0.0
-    kinetic = 0.0
-    for i in range(n):
-        spring += 0.5 * plate[PN_SPRINGS + i] * u[base + i] ** 2
-        for j in range(n):
-            kinetic += 0.5 * v[base + i] * plate[off + n * i + j] * v[base + j]
-    return spring, kinetic

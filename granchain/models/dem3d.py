@@ -66,8 +66,8 @@ from granchain.core.top_plate import (
     PLATE3_Y,
     TS_STIFFNESS,
     plate3d_bound,
-    plate3d_free_dof,
-    plate3d_reduction,
+    plate_free_dof,
+    plate_reduction,
     stick_bound,
 )
 from granchain.core.tube_contact import holder_crossing
@@ -127,7 +127,7 @@ def frequencies(scene: Scene, s: Dem3dSetup) -> tuple[float, float]:
 def coupled_modes(s: Dem3dSetup, count: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """The lowest ``count`` angular frequencies (rad/s) and mode shapes (the tubes' and the
     plate's DOF) of the tubes and the top plate as one structure: the tubes' K and M with
-    the plate's springs and own mass, reduced by core.top_plate.plate3d_reduction (the
+    the plate's springs and own mass, reduced by core.top_plate.plate_reduction (the
     tubes' moving DOF and the plate's; the slaves through T_s; the top sliders sliding)."""
     from scipy import sparse
     from scipy.linalg import eigh
@@ -139,8 +139,8 @@ def coupled_modes(s: Dem3dSetup, count: int = 1) -> tuple[np.ndarray, np.ndarray
     k = sparse.block_diag([*(t.stiffness for t in s.tubes), sparse.diags(plate.stiffness)])
     m = sparse.block_diag([*(t.mass for t in s.tubes), own])
     free = np.union1d(np.flatnonzero(s.model.inverse_mass[:n] > 0.0),
-                      plate3d_free_dof(plate.table))
-    t = plate3d_reduction(n, free, plate.table)
+                      plate_free_dof(plate.table))
+    t = plate_reduction(n, free, plate.table)
     kr, mr = (t.T @ k @ t).tocsc(), (t.T @ m @ t).tocsc()
     if kr.shape[0] <= 600:
         w2, vec = eigh(kr.toarray(), mr.toarray(), subset_by_index=(0, count - 1))

@@ -76,12 +76,12 @@ from granchain.core.top_plate import (
     PLATE3_Z,
     Plate3d,
     attach3d,
-    plate3d_free_dof,
-    plate3d_gather,
-    plate3d_place,
-    plate3d_slaves,
+    plate_forces,
+    plate_free_dof,
+    plate_place,
     slider_forces,
     slider_table,
+    top_plate_slaves,
 )
 from granchain.geometry3d import Holder3D, build_holder, tube_from_line
 from granchain.histories import DEM3D
@@ -402,7 +402,7 @@ class _Static3d:
         # the tubes' moving DOF and the plate's (its slaves follow it: ``put``)
         self.plate = s.model.top_plate
         self.free = np.union1d(np.flatnonzero(s.assembled.inverse_mass > 0.0),
-                               plate3d_free_dof(self.plate))
+                               plate_free_dof(self.plate))
         size = 3 * n + self.free.size
         rotation = np.zeros(size, dtype=bool)
         rotation[3 * n:] = self.free % DOF_PER_NODE >= 3
@@ -423,7 +423,7 @@ class _Static3d:
         self.x.pos[:] = z[:3 * self.n].reshape(self.n, 3)
         self.x.tube_dof[self.free] = z[3 * self.n:]
         if self.plate.size:  # the tubes' top ends follow the plate
-            plate3d_place(self.plate, self.x.tube_dof)
+            plate_place(self.plate, self.x.tube_dof)
 
     def _evaluate(self, z: np.ndarray) -> None:
         self.put(z)
@@ -437,7 +437,7 @@ class _Static3d:
         if self.model.top_slider.size:  # the stick springs, never slipping (dem-fe's settle)
             slider_forces(self.model.top_slider, self.x.tube_dof, self.work.tube_force, False)
         if self.plate.size:  # the slaves' forces onto the plate, its springs
-            plate3d_gather(self.plate, self.x.tube_dof, self.work.tube_force)
+            plate_forces(self.plate, self.x.tube_dof, self.work.tube_force)
         self.evaluations += 1
 
     def force(self, z: np.ndarray) -> np.ndarray:
@@ -493,9 +493,9 @@ class _Static3d:
         """The plate's unknowns with those its slaves (the tubes' top nodes) couple to: the
         DOF of the elements at the slaves and the beads in contact with those elements."""
         elem_nodes = self.s.model.elem_nodes
-        top = np.flatnonzero(np.isin(elem_nodes, plate3d_slaves(self.plate)).any(axis=1))
+        top = np.flatnonzero(np.isin(elem_nodes, top_plate_slaves(self.plate)).any(axis=1))
         beads = np.flatnonzero(np.isin(contact, top).any(axis=1))
-        unknowns = [self.col[plate3d_free_dof(self.plate)], dof(elem_nodes[top]).ravel(),
+        unknowns = [self.col[plate_free_dof(self.plate)], dof(elem_nodes[top]).ravel(),
                     3 * beads, 3 * beads + 1, 3 * beads + 2]
         return np.unique(np.concatenate(unknowns))[None, :]
 

@@ -18,7 +18,7 @@ from granchain.core.structs3d import (
     Dem3dRun,
     dem3d_histories,
 )
-from granchain.core.top_plate import PLATE3_DOF, plate3d_place
+from granchain.core.top_plate import PLATE3_DOF, plate_place
 from granchain.models import dem3d, dem3d_setup
 from granchain.models.base import simulate
 from granchain.models.dem3d_setup import holder_setup, placed_state
@@ -139,7 +139,7 @@ def _swinging(dt_fraction: float) -> tuple:
     base = s.plate.base
     q_dot = np.array([0.02, 0.01, -0.015, 0.4, -0.3, 0.5])  # m/s and rad/s
     x.tube_vel[base:base + PLATE3_DOF] = q_dot
-    plate3d_place(s.model.top_plate, x.tube_vel)  # the slaves move with it
+    plate_place(s.model.top_plate, x.tube_vel)  # the slaves move with it
     kinetic = 0.5 * q_dot @ s.plate.coupled_mass @ q_dot
     dt = dem3d.run_plan(scene, s).dt * dt_fraction
     n, every = int(round(2e-3 / dt)), 100
