@@ -1380,6 +1380,14 @@ def _check_top_plate(res: _Resolver, scene: Scene, offsets: list[float]) -> None
                                f"{level.name} (the plate's motion out of the bending plane "
                                "is the 3-D holder's: solver.model dem3d-fe)",
                                res.typed_or(f"{key}.{name}", value))
+    elif guides.out_of_plane == "fixed":  # held in the plane with the tubes: no effect
+        for name in _PLATE_3D:
+            value = getattr(plate, name)
+            if value is not None and value != 0.0:
+                raise res.fail(f"{key}.{name}", f"{'null' if 'inertia' in name else '0'} with "
+                               "guides.out_of_plane: fixed (the plate's z, tilt and twist are "
+                               "held in the plane with the tubes)",
+                               res.typed_or(f"{key}.{name}", value))
     held = [d for d in ("lateral", "rotation") if d in guides.top_fixed]
     if held:
         raise res.fail("guides.top_fixed", f"no {' or '.join(held)} with {key} (the plate "

@@ -138,7 +138,7 @@ LEVELS: dict[str, Level] = _register(
     # the 4.6 of docs/performance.md ("Issue 26: the dem3d-fe step")
     Level("dem3d-fe", "granchain.models.dem3d", "granchain.models.dem_plan", ("verlet",),
           "3-D discrete elements in a four-tube holder of 3-D finite-element beams",
-          frozenset({"curved", "rigid_guides", "beam_guides", "sensor_cap",
+          frozenset({"curved", "rigid_guides", "beam_guides", "sensor_cap", "top_plate",
                      "reports_deflection", "out_of_plane"}), step_cost_s=31e-6,
           scope="granchain.models.dem3d_scope"),
 )

@@ -22,6 +22,7 @@ from granchain.core.top_plate import PLATE3_DOF, plate_place
 from granchain.models import dem3d, dem3d_setup
 from granchain.models.base import simulate
 from granchain.models.dem3d_setup import holder_setup, placed_state
+from granchain.scene import level_for
 from granchain.schema import ConfigError
 from tests.models.test_dem3d import FRICTIONLESS, _in_plane_pair
 from tests.scenes import CONSERVATIVE, make_scene, reduced_scene
@@ -81,6 +82,9 @@ ON = {"guides.top_plate.mass": "200 g", "guides.top_plate.inertia": 1e-4,
     ({**HOLDER, **ON, "guides.top_plate.twist_inertia": "1e-4 kg*m^2"},
      "guides.top_plate.twist_inertia: expected null on dem-fe (the plate's motion out of the "
      "bending plane is the 3-D holder's: solver.model dem3d-fe), got '1e-4 kg*m^2'"),
+    ({**HOLDER, **ON, "solver.model": "dem3d-fe", "guides.top_plate.tilt_stiffness": "5 N*m"},
+     "guides.top_plate.tilt_stiffness: expected 0 with guides.out_of_plane: fixed (the plate's "
+     "z, tilt and twist are held in the plane with the tubes), got '5 N*m'"),
     ({**HOLDER, "guides.out_of_plane": "free",
       "guides.top_plate.out_of_plane_stiffness": "1e4 N/m"},
      "guides.top_plate.out_of_plane_stiffness: expected no value without "
@@ -97,6 +101,17 @@ def test_the_plates_3d_keys_are_checked_at_load_in_one_line(overrides, message):
     with pytest.raises(ConfigError) as caught:
         make_scene(overrides, mass=14.1e-3, offset=40.5e-3)
     assert str(caught.value) == "<config>: " + message
+
+
+@pytest.mark.parametrize(("overrides", "level"), [
+    ({**HOLDER, **ON}, "dem-fe"),
+    ({**HOLDER, **ON, "guides.out_of_plane": "free"}, "dem3d-fe"),
+])
+def test_auto_takes_a_plate_to_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides,
+                                                                              level):
+    """issue 26 item 1: the plate is a capability of both beam levels (top_plate): auto
+    keeps a plate in the plane at dem-fe and takes one on free tubes to dem3d-fe."""
+    assert level_for(make_scene(overrides, mass=14.1e-3, offset=40.5e-3)).name == level
 
 
 def test_the_plates_3d_keys_load_at_dem3d_fe():
