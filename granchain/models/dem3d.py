@@ -104,9 +104,11 @@ def frequencies(scene: Scene, s: Dem3dSetup) -> tuple[float, float]:
     elements, or a top slider's stick spring on its top node: core.top_plate.stick_bound)
     and the first bending period of the slowest tube (0 for rigid tubes, whose plan has no
     guide period). The period is the tubes' own, with the sliders sliding (no stick
-    spring), as dem-fe's t_end takes it. Viscoelastic tubes (built with E_inf) as dem-fe's
-    guides: the bound at the instantaneous modulus, the mode at the storage modulus of its
-    own frequency."""
+    spring), as dem-fe's t_end takes it. With a top plate the period is the coupled
+    structure's (``coupled_modes``) and the bound has the plate's own spring-mass
+    frequencies and a slider's stick spring on the plate's y. Viscoelastic tubes (built
+    with E_inf) as dem-fe's guides: the bound at the instantaneous modulus, the mode at the
+    storage modulus of its own frequency."""
     if scene.guides.rigid:
         return 0.0, 0.0
     bound = max(tube.max_frequency_bound() for tube in s.tubes)
