@@ -130,6 +130,22 @@ PLATE_3D = {**PLATE, "guides__top_plate__out_of_plane_stiffness": "2e4 N/m",
             "guides__top_plate__twist_stiffness": "5 N*m",
             "guides__top_plate__tilt_inertia": "2e-4 kg*m^2",
             "guides__top_plate__twist_inertia": "3e-4 kg*m^2"}
+
+
+def test_a_symmetric_scene_on_the_plate_stays_in_the_plane():
+    """issue 26 item 1: the curved chain in four free tubes on the plate of PLATE_3D
+    (springs and inertias out of the plane too), symmetric about its plane, settled,
+    friction on: the plate's slaves keep the symmetry, so the chain stays in the plane to
+    round-off (|z| below 1e-12 of the radius; measured 6.5e-17 m) and the right side's mean
+    out-of-plane deflection with it, while the tubes spread out of their planes (bending out
+    of the plane above a tenth of the strain energy; measured 0.43)."""
+    scene = reduced_scene("dem3d-fe", **PLATE_3D)
+    h = simulate(scene).histories
+    assert np.abs(h["bead_out_of_plane"]).max() <= 1e-12 * scene.beads.radius
+    assert np.abs(h["guide_deflection_out_of_plane"]).max() <= 1e-12 * scene.beads.radius
+    assert h["energy_guide_bending_out_of_plane"].max() > 0.1 * h["energy_guide_strain"].max()
+
+
 # a full inertia tensor (kg m^2, global axes): products of inertia the config's principal
 # moments do not give, so that the kernel's off-diagonal terms are tested too
 TENSOR = np.array([[2e-4, 3e-5, -2e-5], [3e-5, 3e-4, 1e-5], [-2e-5, 1e-5, 1e-4]])
