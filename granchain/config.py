@@ -1354,8 +1354,9 @@ _PLATE_3D = ("tilt_inertia", "twist_inertia", "out_of_plane_stiffness", "tilt_st
 
 
 def _check_top_plate(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
-    """The top plate (docs/model.md section 16): a mass and an inertia, no fixity of the
-    top ends for a DOF the plate carries, lumped guide mass, elastic guides."""
+    """The top plate (docs/model.md sections 16.1 and 15.13): a mass and an inertia, no
+    fixity of the top ends for a DOF the plate carries, lumped guide mass, elastic guides;
+    its keys out of the bending plane (_PLATE_3D) only at a 3-D level on free tubes."""
     guides = scene.guides
     plate = guides.top_plate
     key = "guides.top_plate"

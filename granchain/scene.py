@@ -360,8 +360,9 @@ class Striker:
 
 @dataclass(frozen=True)
 class TopPlate:
-    """The rigid plate both guides' top ends are clamped to, held by the linkage's springs
-    (docs/model.md section 16); off while ``mass`` is null."""
+    """The rigid plate both guides' top ends are clamped to (dem3d-fe: the four tubes'),
+    held by the linkage's springs (docs/model.md sections 16.1 and 15.13); off while
+    ``mass`` is null."""
 
     mass: float | None = setting("mass", None, check=positive, optional=True,
                                  plausible=("1 g", "100 kg"))  # kg
