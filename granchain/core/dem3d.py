@@ -123,11 +123,10 @@ from granchain.core.structs3d import (
     Dem3dWork,
 )
 from granchain.core.top_plate import (
-    TP_BASE,
-    TP_DOF,
     TS_COUNT,
     TS_SLIDER0,
     plate_energy,
+    plate_fits,
     plate_kick,
     plate_kinetic_products,
     slider_energy,
@@ -605,8 +604,9 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
                                  "or its slip not a massless DOF")
     plate = model.top_plate
     plated = plate.shape[0] > 0
-    if plated and (plate[TP_BASE] < 0 or plate[TP_BASE] + plate[TP_DOF] > nd):
-        raise ValueError("integrate_dem3d: the top plate's DOF outside the tubes' DOF")
+    if plated and not plate_fits(plate, minv):
+        raise ValueError("integrate_dem3d: the top plate's or its slaves' DOF outside the "
+                         "tubes' DOF, or not of a zero inverse mass")
     if fast_every < 1 or slow_every < 1 or slow_every % fast_every != 0:
         raise ValueError("integrate_dem3d: expected strides of at least 1 step, the slow one "
                          "a multiple of the fast one")

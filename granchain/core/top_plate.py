@@ -361,6 +361,26 @@ def plate_kick(plate, u, fg, ga, gv, half):
 
 
 @njit(cache=True)
+def plate_fits(plate, inverse_mass):
+    """Whether the plate's and its slaves' DOF lie within ``inverse_mass`` and have a zero
+    inverse mass there (plate_kick moves them; numba does not check bounds)."""
+    nd = inverse_mass.shape[0]
+    base = int(plate[TP_BASE])
+    n = int(plate[TP_DOF])
+    s0 = TP_SPRINGS + n + 2 * n * n
+    if base < 0 or base + n > nd or plate.shape[0] != s0 + (1 + n * n) * int(plate[TP_SLAVES]):
+        return False
+    for s in range(-1, int(plate[TP_SLAVES])):
+        d = base if s < 0 else int(plate[s0 + (1 + n * n) * s])
+        if d < 0 or d + n > nd:
+            return False
+        for i in range(n):
+            if inverse_mass[d + i] != 0.0:
+                return False
+    return True
+
+
+@njit(cache=True)
 def plate_kinetic_products(plate, v):
     """The kinetic energy of the plate's products of inertia, 1/2 v^T (M_p - diag M_p) v
     (its diagonal's is in the mass vector's sum; 0 in 2-D)."""

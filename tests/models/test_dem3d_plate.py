@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 
 import numpy as np
 import pytest
@@ -261,3 +262,22 @@ def test_a_heavy_stiff_plate_tends_to_the_clamped_top_ends():
         ratio = [np.abs(r.histories[name] - a).max() / reach for r in runs]
         assert ratio[0] <= bound
         assert 0.08 <= ratio[1] / ratio[0] <= 0.12
+
+
+def test_a_plate_table_that_does_not_fit_the_tubes_is_refused():
+    """issue 26 item 1: the kernel checks the plate table against the DOF before it reads
+    past an array's end (numba checks no bounds): a slave beyond the DOF, or a plate DOF of
+    a non-zero inverse mass (it would be moved twice), is refused in one line."""
+    scene = reduced_scene("dem3d-fe", **PLATE)
+    s = holder_setup(scene)
+    out = dem3d_histories(2, 2, scene.beads.count)
+    run = Dem3dRun(1e-9, 1, 1, 1, 1.0, 1e9, 0, 1)
+    message = ("integrate_dem3d: the top plate's or its slaves' DOF outside the tubes' DOF, "
+               "or not of a zero inverse mass")
+    beyond = s.model.top_plate.copy()
+    beyond[-37] = s.model.inverse_mass.size  # the last slave's first DOF
+    moved = s.model.inverse_mass.copy()
+    moved[s.plate.base] = 1.0
+    for model in (s.model._replace(top_plate=beyond), s.model._replace(inverse_mass=moved)):
+        with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+            integrate_dem3d(model, placed_state(scene, s), run, out)
