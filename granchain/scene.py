@@ -360,8 +360,9 @@ class Striker:
 
 @dataclass(frozen=True)
 class TopPlate:
-    """The rigid plate both guides' top ends are clamped to, held by the linkage's springs
-    (docs/model.md section 16); off while ``mass`` is null."""
+    """The rigid plate both guides' top ends are clamped to (dem3d-fe: the four tubes'),
+    held by the linkage's springs (docs/model.md sections 16.1 and 15.13); off while
+    ``mass`` is null."""
 
     mass: float | None = setting("mass", None, check=positive, optional=True,
                                  plausible=("1 g", "100 kg"))  # kg
@@ -372,6 +373,19 @@ class TopPlate:
                                        plausible=("0 N/m", "1e10 N/m"))  # N/m
     rotational_stiffness: float = setting("rotational_stiffness", 0.0, check=nonnegative,
                                           plausible=("0 N*m", "1e9 N*m"))  # N m / rad
+    # dem3d-fe only (docs/model.md section 15.13): the plate's inertia about the global x
+    # (tilt) and y (twist, the chain axis) axes through its centre, null: .inertia's; the
+    # springs on its out-of-plane translation z, its tilt and its twist
+    tilt_inertia: float | None = setting("moment_of_inertia", None, check=positive,
+                                         optional=True, plausible=("1e-7 kg*m^2", "10 kg*m^2"))
+    twist_inertia: float | None = setting("moment_of_inertia", None, check=positive,
+                                          optional=True, plausible=("1e-7 kg*m^2", "10 kg*m^2"))
+    out_of_plane_stiffness: float = setting("stiffness", 0.0, check=nonnegative,
+                                            plausible=("0 N/m", "1e10 N/m"))  # N/m
+    tilt_stiffness: float = setting("rotational_stiffness", 0.0, check=nonnegative,
+                                    plausible=("0 N*m", "1e9 N*m"))  # N m / rad
+    twist_stiffness: float = setting("rotational_stiffness", 0.0, check=nonnegative,
+                                     plausible=("0 N*m", "1e9 N*m"))  # N m / rad
 
     @property
     def on(self) -> bool:

@@ -120,6 +120,10 @@ class Dem3dModel(NamedTuple):
     # decoupled); (0, 0): a lumped mass, the diagonal above (mass_diagonal, inverse_mass:
     # with consistent mass M's diagonal, whose zeros still mark the DOF that do not move)
     mass_cholesky: np.ndarray = NO_MASS_CHOLESKY
+    # the top plate (core.top_plate's table, TP_*, of six DOF: a pseudo-node after the
+    # tubes' DOF, each tube's top node a slave u_s = T_s q); empty: none (the kernel's plate
+    # branch never runs)
+    top_plate: np.ndarray = np.zeros(0)
 
 
 class Dem3dState(NamedTuple):
