@@ -189,7 +189,7 @@ class Frame:
 
             w2, vec = eigh(k.toarray(), m.toarray(), subset_by_index=(0, count - 1))
         elif method == "sparse":
-            w2, vec = _eigsh_lowest(k.tocsc(), m.tocsc(), count)
+            w2, vec = eigsh_lowest(k.tocsc(), m.tocsc(), count)
         else:
             raise ValueError(f"eigen: method must be auto, dense or sparse, not {method!r}")
         full = np.zeros((self.n_dof, vec.shape[1]))
@@ -236,7 +236,7 @@ class Frame:
         return float(math.sqrt(max(float(np.max(w2)), 0.0)))
 
 
-def _eigsh_lowest(k: sparse.csc_matrix, m: sparse.csc_matrix, count: int
+def eigsh_lowest(k: sparse.csc_matrix, m: sparse.csc_matrix, count: int
                   ) -> tuple[np.ndarray, np.ndarray]:
     """The ``count`` lowest eigenpairs of K x = w^2 M x (K semi-definite, M definite).
 

@@ -141,7 +141,8 @@ def coupled_modes(s: Dem3dSetup, count: int = 1) -> tuple[np.ndarray, np.ndarray
     tubes' moving DOF and the plate's; the slaves through T_s; the top sliders sliding)."""
     from scipy import sparse
     from scipy.linalg import eigh
-    from scipy.sparse.linalg import eigsh
+
+    from granchain.core.beam import DENSE_EIGEN_MAX, eigsh_lowest
 
     plate = s.plate
     n = plate.base + PLATE3_DOF
@@ -152,12 +153,10 @@ def coupled_modes(s: Dem3dSetup, count: int = 1) -> tuple[np.ndarray, np.ndarray
                       plate_free_dof(plate.table))
     t = plate_reduction(n, free, plate.table)
     kr, mr = (t.T @ k @ t).tocsc(), (t.T @ m @ t).tocsc()
-    if kr.shape[0] <= 600:
+    if kr.shape[0] <= DENSE_EIGEN_MAX:
         w2, vec = eigh(kr.toarray(), mr.toarray(), subset_by_index=(0, count - 1))
     else:
-        w2, vec = eigsh(kr, count, mr, sigma=0.0, which="LM")
-        order = np.argsort(w2)
-        w2, vec = w2[order], vec[:, order]
+        w2, vec = eigsh_lowest(kr, mr, count)  # its fixed start: the same run every time
     return np.sqrt(np.maximum(w2, 0.0)), t @ vec
 
 

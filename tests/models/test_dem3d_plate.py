@@ -281,3 +281,22 @@ def test_a_plate_table_that_does_not_fit_the_tubes_is_refused():
     for model in (s.model._replace(top_plate=beyond), s.model._replace(inverse_mass=moved)):
         with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
             integrate_dem3d(model, placed_state(scene, s), run, out)
+
+
+def test_the_coupled_modes_of_a_large_holder_are_the_same_every_time(monkeypatch):
+    """issue 26 item 1: past core.beam.DENSE_EIGEN_MAX free DOF the plate's coupled modes
+    come from eigsh, whose default start vector is random (ARPACK's seed moves with each
+    call): with core.beam's fixed start two calls give the same bits, so t_end: auto and
+    the runs are the same every time; they equal the dense solve's to 1e-6 (measured
+    1.2e-7: dense eigh's own error, of order eps w_max^2 / w_1^2 on w^2)."""
+    import granchain.core.beam as beam
+
+    heavy = {**PLATE, "guides__top_plate__mass": "10 kg", "guides__elements": 40}
+    s = holder_setup(reduced_scene("dem3d-fe", offset=0.0, **heavy))
+    assert int((s.model.inverse_mass > 0.0).sum()) > beam.DENSE_EIGEN_MAX  # the sparse path
+    first, _ = dem3d.coupled_modes(s, 2)
+    again, _ = dem3d.coupled_modes(s, 2)
+    assert np.array_equal(first, again)
+    monkeypatch.setattr(beam, "DENSE_EIGEN_MAX", 10**9)  # the dense solve, same matrices
+    dense, _ = dem3d.coupled_modes(s, 2)
+    assert np.allclose(first, dense, rtol=1e-6, atol=0.0)
