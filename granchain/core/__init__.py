@@ -10,7 +10,8 @@ No kernel takes a numba fastmath flag that lets LLVM change a result ("contract"
 "reassoc", ...) but those in ``FASTMATH_ALLOWED``: with such a flag what LLVM fuses can
 depend on how the code was compiled, and dem3d-fe's floats did depend on whether its kernel
 was compiled in that process or loaded from the cache (tests/core/test_kernel_cache.py;
-docs/performance.md, "Reproducible floats: no FMA contraction").
+docs/performance.md, "Reproducible floats: no FMA contraction"). A kernel that wants a fused
+multiply-add writes it (core.fused.fma): the same rounding wherever it was compiled.
 """
 
 from __future__ import annotations

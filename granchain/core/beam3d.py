@@ -28,6 +28,8 @@ import numpy as np
 from numba import njit
 from scipy import sparse
 
+from granchain.core.fused import fma
+
 # Columns of the float element table ``elem``: node 1's position, the length, the element
 # axes' direction cosines (row-major, rows = x, y, z axes in global coordinates), the
 # section stiffnesses and masses per length, the stiffnesses divided once by L or L^3 (as
@@ -427,17 +429,17 @@ def reference_frame(tube: Tube, e: int, xi: float) -> np.ndarray:
 def _to_local(row, c, a0, a1, a2):
     """The 3-vector (a0, a1, a2) of a node's frame in element axes: T_n a, T_n from column
     ``c`` of the element table row."""
-    return (row[c] * a0 + row[c + 1] * a1 + row[c + 2] * a2,
-            row[c + 3] * a0 + row[c + 4] * a1 + row[c + 5] * a2,
-            row[c + 6] * a0 + row[c + 7] * a1 + row[c + 8] * a2)
+    return (fma(row[c], a0, fma(row[c + 1], a1, row[c + 2] * a2)),
+            fma(row[c + 3], a0, fma(row[c + 4], a1, row[c + 5] * a2)),
+            fma(row[c + 6], a0, fma(row[c + 7], a1, row[c + 8] * a2)))
 
 
 @njit(cache=True, inline="always")
 def _subtract_nodal(f, i, row, c, b0, b1, b2):
     """f[i:i + 3] -= T_n^T (b0, b1, b2): an element-axes 3-vector back to the node's frame."""
-    f[i] -= row[c] * b0 + row[c + 3] * b1 + row[c + 6] * b2
-    f[i + 1] -= row[c + 1] * b0 + row[c + 4] * b1 + row[c + 7] * b2
-    f[i + 2] -= row[c + 2] * b0 + row[c + 5] * b1 + row[c + 8] * b2
+    f[i] -= fma(row[c], b0, fma(row[c + 3], b1, row[c + 6] * b2))
+    f[i + 1] -= fma(row[c + 1], b0, fma(row[c + 4], b1, row[c + 7] * b2))
+    f[i + 2] -= fma(row[c + 2], b0, fma(row[c + 5], b1, row[c + 8] * b2))
 
 
 @njit(cache=True)

@@ -171,9 +171,9 @@ def test_the_bending_plane_restriction_is_the_2d_pair_contact():
     normal and tangential forces, torques on both bodies, spring, displacement, stiffness,
     powers to 1e-12 relative and the losses to 1e-10, through loading, sticking, sliding,
     reversal and unloading: bead-bead (equal radii, incremental; unequal, total) and
-    bead-sensor. The losses are differences of nearly equal energies: since the 3-D step's
-    kernels round a * b + c once (FMA, core.contact3d.FAST3) and core.dem2d's twice, their
-    round-off grows there (2.9e-12 measured; the rest 1e-13)."""
+    bead-sensor. The losses are differences of nearly equal energies, where the round-off
+    of a different order of operations grows (2.9e-12 measured while the 3-D kernels had
+    FMA contraction, since removed; the rest 1e-13)."""
     n_steps = 400
     for ri, rj, incremental, face in ((1.0, 1.0, True, False), (1.0, 0.8, False, False),
                                       (1.0, 0.0, True, True)):

@@ -364,10 +364,10 @@ def test_the_fused_contact_is_its_building_blocks_to_round_off():
     holder tube, displaced and moving, at the forces' and the half-step rates, sticking,
     sliding and frictionless, its results, nodal loads and history are those of the
     building blocks composed: the same element and xi, the overlap to 1e-15 (R + R_G), the
-    rest to 1e-10 relative. Bit for bit until the step's kernels took FMA contraction
-    (core.contact3d.FAST3), which rounds a * b + c once: measured 3e-16 (R + R_G) in the
-    overlap (R + R_G - d, a 2 um overlap: 4e-12 of itself), 6e-12 in the forces and nodal
-    loads, 2e-11 in the stiffness loss (a difference of nearly equal energies)."""
+    rest to 1e-10 relative (measured, while the step's kernels had FMA contraction, since
+    removed: 3e-16 (R + R_G) in the overlap (R + R_G - d, a 2 um overlap: 4e-12 of itself),
+    6e-12 in the forces and nodal loads, 2e-11 in the stiffness loss, a difference of nearly
+    equal energies)."""
     holder = _holder(8)
     tube = _tube(holder.tubes[0])
     n_el = tube.elem_nodes.shape[0]
