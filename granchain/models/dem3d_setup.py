@@ -509,6 +509,42 @@ class _Static3d:
         return fd_hessian(self, z, r, self._plan_value, self.step)
 
 
+LOOSE_STEPS = 8  # a loose holder's clearance is opened in this many equal steps (at most)
+
+
+def loose_gap(s: Dem3dSetup) -> float:
+    """m: the radial gap between the largest bead and every tube in the placed holder
+    (Holder3D.reach - R - R_G; > 0: a loose holder, guides.clearance > 0)."""
+    return float(s.holder.reach - s.model.beads[:, 2].max() - s.model.tube_radius.max())
+
+
+class _Opening:
+    """A loose holder's static problem as models.settle's continuation sees it, the
+    "fraction" the part of the clearance opened (gravity all on): the tubes' contact radius
+    r + (1 - fraction) gap, so fraction 0 is the snug holder (every bead touching every
+    tube at placement) and 1 the real one (exactly r). Why: from the placed chain in a loose
+    holder no bead touches a tube, and a curved chain of beads on normal contacts alone is a
+    mechanism (its Hessian singular across the chain, its compression a negative lateral
+    stiffness), so Newton's first load step wanders (docs/model.md section 15.9)."""
+
+    def __init__(self, p: _Static3d, tube_radius: np.ndarray, gap: float):
+        self.p, self.radius, self.gap_m = p, tube_radius, gap
+        self._frac = 0.0
+
+    def __getattr__(self, name: str):
+        return getattr(self.p, name)
+
+    @property
+    def frac(self) -> float:
+        return self._frac
+
+    @frac.setter
+    def frac(self, value: float) -> None:
+        self._frac = value
+        r = self.radius if value == 1.0 else self.radius + (1.0 - value) * self.gap_m
+        self.p.model = self.p.model._replace(tube_radius=r.copy())
+
+
 # the state arrays the settle writes (all but the striker's, which _strike sets after it)
 _SETTLED_FIELDS = ("pos", "vel", "spin", "tube_dof", "tube_vel", "tan_pairs", "tan_tubes",
                    "tube_element", "tube_xi", "tube_revisit", "travel", "sensor_cap")
@@ -594,8 +630,19 @@ def _settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaws | 
         z[1:3 * n:3] -= np.cumsum(below[::-1])[::-1]
         return z
 
+    radius = float(s.model.beads[:, 2].max())
+    gap = loose_gap(s)
+    if gap > 0.0:  # a loose holder: gravity on in the snug one, then the gap opened
+        p.model = p.model._replace(tube_radius=s.model.tube_radius + gap)
     z, res, iterations, steps, collapse = load_continuation(
-        p, guess, 1.0 / RAMP_STEPS, RAMP_ITERATIONS, float(s.model.beads[:, 2].max()))
+        p, guess, 1.0 / RAMP_STEPS, RAMP_ITERATIONS, radius)
+    if gap > 0.0 and collapse is None:
+        opening = _Opening(p, s.model.tube_radius, gap)
+        z, res, more, more_steps, collapse = load_continuation(
+            opening, lambda _frac: z, 1.0 / LOOSE_STEPS, RAMP_ITERATIONS, radius)
+        iterations, steps = iterations + more, steps + more_steps
+        if collapse is not None:
+            collapse = (collapse[0], f"{collapse[1]} opening the clearance")
     res = float(res / p.weight)
     if collapse is not None or not np.isfinite(res) or res > static_accept(n):
         raise ValueError(f"dem3d settle: no static equilibrium found (residual {res:.3g} "
