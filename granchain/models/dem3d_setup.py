@@ -510,11 +510,14 @@ class _Static3d:
 
 
 LOOSE_STEPS = 8  # a loose holder's clearance is opened in this many equal steps (at most)
+# m: a gap below this is a snug holder (the gravity ramp as before): reach - R - R_G of a
+# zero clearance rounds to ~1e-19 m, and a nanometre is far below the contacts' µm overlaps
+LOOSE_MIN = 1e-9
 
 
 def loose_gap(s: Dem3dSetup) -> float:
     """m: the radial gap between the largest bead and every tube in the placed holder
-    (Holder3D.reach - R - R_G; > 0: a loose holder, guides.clearance > 0)."""
+    (Holder3D.reach - R - R_G; above LOOSE_MIN: a loose holder, guides.clearance > 0)."""
     return float(s.holder.reach - s.model.beads[:, 2].max() - s.model.tube_radius.max())
 
 
@@ -632,11 +635,11 @@ def _settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaws | 
 
     radius = float(s.model.beads[:, 2].max())
     gap = loose_gap(s)
-    if gap > 0.0:  # a loose holder: gravity on in the snug one, then the gap opened
+    if gap > LOOSE_MIN:  # a loose holder: gravity on in the snug one, then the gap opened
         p.model = p.model._replace(tube_radius=s.model.tube_radius + gap)
     z, res, iterations, steps, collapse = load_continuation(
         p, guess, 1.0 / RAMP_STEPS, RAMP_ITERATIONS, radius)
-    if gap > 0.0 and collapse is None:
+    if gap > LOOSE_MIN and collapse is None:
         opening = _Opening(p, s.model.tube_radius, gap)
         z, res, more, more_steps, collapse = load_continuation(
             opening, lambda _frac: z, 1.0 / LOOSE_STEPS, RAMP_ITERATIONS, radius)
