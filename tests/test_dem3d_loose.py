@@ -14,7 +14,7 @@ import pytest
 
 from granchain.core.dem3d import dem3d_forces, dem3d_work
 from granchain.core.structs3d import LAW3_HERTZ
-from granchain.models import chain1d
+from granchain.models import chain1d, dem3d_setup
 from granchain.models.dem3d_setup import (
     _Static3d,
     holder_setup,
@@ -129,3 +129,29 @@ def test_the_loose_settle_is_deterministic():
         out.append((state.pos.copy(), state.tube_dof.copy()))
     assert np.array_equal(out[0][0], out[1][0])
     assert np.array_equal(out[0][1], out[1][1])
+
+
+def test_a_loose_settle_that_cannot_open_the_gap_says_where_in_one_line(monkeypatch):
+    """issue 26 item 2: where the continuation cannot open the clearance (here made to fail
+    at a quarter of it), the settle's one line names the clearance and how far it opened."""
+    real = dem3d_setup.load_continuation
+    calls = []
+
+    def failing(p, guess, first, max_iter, radius):
+        calls.append(first)
+        out = real(p, guess, first, max_iter, radius)
+        return out if len(calls) == 1 else (out[0], 1.0, 3, 1, (0.25, "failed"))
+
+    monkeypatch.setattr(dem3d_setup, "load_continuation", failing)
+    s = reduced_scene("dem3d-fe", offset=0.0, mass=LIGHT, **FRICTIONLESS)
+    setup = holder_setup(s, rigid=True, clearance=GAP)
+    settle_cache_clear()  # the straight test's settle is cached; this failure would be
+    try:
+        with pytest.raises(ValueError, match=r"^dem3d settle: no static equilibrium found "
+                                             r"opening the 30 um clearance, at 7\.5 um "
+                                             r"\(residual \S+ bead weights after \d+ Newton "
+                                             r"iterations\)$"):
+            settle(s, setup, placed_state(s, setup))
+    finally:
+        settle_cache_clear()
+    assert calls == [1.0 / RAMP_STEPS, 1.0 / dem3d_setup.LOOSE_STEPS]

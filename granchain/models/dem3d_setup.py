@@ -644,12 +644,16 @@ def _settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaws | 
         z, res, more, more_steps, collapse = load_continuation(
             opening, lambda _frac: z, 1.0 / LOOSE_STEPS, RAMP_ITERATIONS, radius)
         iterations, steps = iterations + more, steps + more_steps
-        if collapse is not None:
-            collapse = (collapse[0], f"{collapse[1]} opening the clearance")
+        where = "" if collapse is None else (
+            f" opening the {gap * 1e6:.3g} um clearance, at {collapse[0] * gap * 1e6:.3g} um")
+    elif gap > LOOSE_MIN:
+        where = f" in the snug holder at {collapse[0]:.3g} of gravity"
+    else:
+        where = ""
     res = float(res / p.weight)
     if collapse is not None or not np.isfinite(res) or res > static_accept(n):
-        raise ValueError(f"dem3d settle: no static equilibrium found (residual {res:.3g} "
-                         f"bead weights after {iterations} Newton iterations)")
+        raise ValueError(f"dem3d settle: no static equilibrium found{where} (residual "
+                         f"{res:.3g} bead weights after {iterations} Newton iterations)")
     p.force(z)  # the state at the solution, not perturbed
     diag = {"settle_residual": res, "settle_iterations": iterations,
             "settle_load_steps": steps, "settle_evaluations": p.evaluations}
