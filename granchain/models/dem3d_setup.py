@@ -527,7 +527,7 @@ class _Opening:
     r + (1 - fraction) gap, so fraction 0 is the snug holder (every bead touching every
     tube at placement) and 1 the real one (exactly r). Why: from the placed chain in a loose
     holder no bead touches a tube, and a curved chain of beads on normal contacts alone is a
-    mechanism (its Hessian singular across the chain, its compression a negative lateral
+    mechanism (its Hessian indefinite across the chain, its compression a negative lateral
     stiffness), so Newton's first load step wanders (docs/model.md section 15.9)."""
 
     def __init__(self, p: _Static3d, tube_radius: np.ndarray, gap: float):
@@ -640,9 +640,9 @@ def _settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaws | 
     z, res, iterations, steps, collapse = load_continuation(
         p, guess, 1.0 / RAMP_STEPS, RAMP_ITERATIONS, radius)
     if gap > LOOSE_MIN and collapse is None:
-        opening = _Opening(p, s.model.tube_radius, gap)
+        opening, snug = _Opening(p, s.model.tube_radius, gap), z
         z, res, more, more_steps, collapse = load_continuation(
-            opening, lambda _frac: z, 1.0 / LOOSE_STEPS, RAMP_ITERATIONS, radius)
+            opening, lambda _frac: snug, 1.0 / LOOSE_STEPS, RAMP_ITERATIONS, radius)
         iterations, steps = iterations + more, steps + more_steps
         where = "" if collapse is None else (
             f" opening the {gap * 1e6:.3g} um clearance, at {collapse[0] * gap * 1e6:.3g} um")
