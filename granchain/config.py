@@ -1348,6 +1348,32 @@ def _check_top_slider(res: _Resolver, scene: Scene, offsets: list[float]) -> Non
     _check_elastic_guides(res, scene, offsets, key, force)
 
 
+def _check_ties(res: _Resolver, scene: Scene) -> None:
+    """The ties between a side's tubes (docs/model.md section 15.15): a stiffness with a
+    count and none without; only on a 3-D level with guides.out_of_plane: free and elastic
+    tubes (in the plane, or on rigid tubes, there is nothing for them to hold)."""
+    g = scene.guides
+    ties = g.ties
+    if not ties.on:
+        if ties.stiffness is not None:
+            raise res.fail("guides.ties.stiffness", "null without guides.ties.count (the ties "
+                           "are off at count 0)", res.typed_or("guides.ties.stiffness",
+                                                               ties.stiffness))
+        return
+    key = "guides.ties.count"
+    level = registry.level_named(scene.solver.model, scene.is_straight, g.rigid,
+                                 leaves_plane(scene))
+    if "out_of_plane" not in level.capabilities or g.out_of_plane != "free" or g.rigid:
+        raise res.fail(key, "0 unless the level is dem3d-fe with guides.out_of_plane: free and "
+                       "guides.rigid: false (the ties hold a side's tubes out of the plane)",
+                       res.typed_or(key, ties.count))
+    if ties.stiffness is None:
+        raise res.fail("guides.ties.stiffness", f"a stiffness (N/m) with {key} > 0", None)
+    if ties.count >= g.elements:
+        raise res.fail(key, f"at most guides.elements - 1 = {g.elements - 1} (each tie on its "
+                       "own interior node)", res.typed_or(key, ties.count))
+
+
 # the top plate's keys for its motion out of the bending plane (dem3d-fe only)
 _PLATE_3D = ("tilt_inertia", "twist_inertia", "out_of_plane_stiffness", "tilt_stiffness",
              "twist_stiffness")
@@ -1728,6 +1754,7 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
     _check_viscoelastic_use(res, scene)
     _check_holder(res, scene, offsets)
     _check_holder_3d(res, scene, offsets)
+    _check_ties(res, scene)
     _check_laws(res, scene, offsets)
     if analysis.arrival_at >= analysis.window:
         raise res.fail("analysis.arrival_at", f"a time shorter than analysis.window "

@@ -393,6 +393,22 @@ class TopPlate:
 
 
 @dataclass(frozen=True)
+class Ties:
+    """Ties between the two tubes of each side (spacers or sleeves; dem3d-fe with
+    guides.out_of_plane: free only; docs/model.md section 15.15): ``count`` ties per side at
+    the tube nodes nearest the heights j / (count + 1) of the tube, j = 1..count, each a
+    linear 3-D spring of ``stiffness`` on the two nodes' relative translation; off at 0."""
+
+    count: int = setting("int", 0, check=at_least(0, "at least 0 (0: no ties)"))
+    stiffness: float | None = setting("stiffness", None, check=positive, optional=True,
+                                      plausible=("1 N/m", "1e12 N/m"))  # N/m, per tie
+
+    @property
+    def on(self) -> bool:
+        return self.count > 0
+
+
+@dataclass(frozen=True)
 class Guides:
     material: Material = setting("material", "ptfe")
     # m, outer radius of the tube
@@ -431,6 +447,8 @@ class Guides:
     # auto_slide_stiffness, TOP_SLIDE_STIFFNESS_FACTOR x the guide's axial stiffness)
     top_slide_stiffness: float | None = setting("stiffness", "auto", check=positive, auto=True,
                                                 plausible=("1 N/m", "1e12 N/m"))
+    # ties between a side's two tubes (dem3d-fe, free tubes; docs/model.md section 15.15)
+    ties: Ties
 
     @property
     def tube_cos(self) -> float:

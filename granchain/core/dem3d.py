@@ -123,6 +123,7 @@ from granchain.core.structs3d import (
     Dem3dState,
     Dem3dWork,
 )
+from granchain.core.tie3d import tie_energy, tie_forces, ties_fit
 from granchain.core.top_plate import (
     TS_COUNT,
     TS_SLIDER0,
@@ -365,7 +366,8 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
     yielding is the caller's, normal_law.plastic_total); ``guide_laws`` the bead-tube
     pairs' alike. With top sliders (Dem3dModel.top_slider) the stick springs' energy is in
     the tubes' strain and ``dissipated[4]`` (their Coulomb work) in
-    ENERGY3_DISSIPATED_TOP_SLIDER. With a top plate its springs' energy is in the tubes'
+    ENERGY3_DISSIPATED_TOP_SLIDER; the ties' springs (Dem3dModel.ties) in the tubes' strain.
+    With a top plate its springs' energy is in the tubes'
     strain, its kinetic energy in theirs (its diagonal in the mass vector, its products of
     inertia from the plate table)."""
     beads = model.beads
@@ -434,6 +436,8 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
     if model.top_plate.shape[0] > 0:  # the plate's springs, its products of inertia
         out[ENERGY3_TUBE_STRAIN] += plate_energy(model.top_plate, u)
         out[ENERGY3_TUBE_KINETIC] += plate_kinetic_products(model.top_plate, state.tube_vel)
+    if model.ties.shape[0] > 0:  # the ties' springs (core.tie3d)
+        out[ENERGY3_TUBE_STRAIN] += tie_energy(model.ties, u)
 
 
 @njit(cache=True)
@@ -538,7 +542,8 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     DOF after the tubes'; their Coulomb work is ENERGY3_DISSIPATED_TOP_SLIDER. A top plate
     (Dem3dModel.top_plate, core.top_plate's 3-D table) takes its slaves' forces and its
     springs after them and moves itself and its slaves (core.top_plate.plate_kick: their
-    inverse mass is 0). The
+    inverse mass is 0). Ties between a side's tubes (Dem3dModel.ties, core.tie3d) add their
+    springs' forces there too, their energy in the tubes' strain. The
     stability guard (core.status.energy_guard) is checked at every slow sample: a non-finite
     energy or a balance drifted by more than ``run.energy_tolerance * run.energy_scale``
     stops the run, and so does a bead that passed between the two tubes of a side
@@ -613,6 +618,10 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     if plated and not plate_fits(plate, minv):
         raise ValueError("integrate_dem3d: the top plate's or its slaves' DOF outside the "
                          "tubes' DOF, or not of a zero inverse mass")
+    ties = model.ties
+    tied = ties.shape[0] > 0
+    if tied and not ties_fit(ties, nd):
+        raise ValueError("integrate_dem3d: a tie's nodes outside the tubes' DOF")
     if fast_every < 1 or slow_every < 1 or slow_every % fast_every != 0:
         raise ValueError("integrate_dem3d: expected strides of at least 1 step, the slow one "
                          "a multiple of the fast one")
@@ -659,6 +668,8 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     if viscoelastic:  # the arms' forces as they stand (core.prony3d)
         prony3d_forces(0.0, gv, model.elem_nodes, model.elem, model.arms, state.visco, fg,
                        arm_coef)
+    if tied:  # the ties between a side's tubes (core.tie3d)
+        tie_forces(ties, u, fg)
     cap_accel = 0.0
     if sensor:
         cap_accel = -(work.normal_force[nb] + k_s * cap_w) * inv_cap_mass  # cap_acceleration
@@ -750,6 +761,8 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
         if viscoelastic:  # the tubes' Maxwell arms, advanced over the step (core.prony3d)
             dissipated[5] += prony3d_forces(dt, gv, model.elem_nodes, model.elem, model.arms,
                                             state.visco, fg, arm_coef)
+        if tied:  # the ties between a side's tubes (core.tie3d)
+            tie_forces(ties, u, fg)
         if sensor:
             cap_accel = -(work.normal_force[nb] + k_s * cap_w) * inv_cap_mass
             cap_v += half * cap_accel

@@ -30,6 +30,7 @@ from granchain.core.structs import (
     POWER_ALL_ENTRIES,
     POWER_SPLIT,
 )
+from granchain.core.tie3d import NO_TIES3
 
 # columns of Dem3dModel.beads
 BEAD3_MASS, BEAD3_INERTIA, BEAD3_RADIUS = range(3)
@@ -124,6 +125,9 @@ class Dem3dModel(NamedTuple):
     # tubes' DOF, each tube's top node a slave u_s = T_s q); empty: none (the kernel's plate
     # branch never runs)
     top_plate: np.ndarray = np.zeros(0)
+    # (ties, tie3d.TIE3_COLUMNS): the ties between a side's tubes (core.tie3d); no rows: none
+    # (the kernel's tie branch never runs)
+    ties: np.ndarray = NO_TIES3
 
 
 class Dem3dState(NamedTuple):

@@ -62,6 +62,7 @@ from granchain.core.structs3d import (
     dem3d_histories,
     dem3d_states,
 )
+from granchain.core.tie3d import TIE3_DOF_A, TIE3_DOF_B, tie_bound, tie_stiffness
 from granchain.core.top_plate import (
     PLATE3_DOF,
     PLATE3_Y,
@@ -118,6 +119,8 @@ def frequencies(scene: Scene, s: Dem3dSetup) -> tuple[float, float]:
     if s.plate is not None:  # one structure: the tubes clamped to the plate (15.13)
         lowest = coupled_modes(s)[0][0]
         bound = max(bound, plate3d_bound(s.plate))
+    elif s.model.ties.size:  # one structure: the tubes tied (15.15)
+        lowest = coupled_modes(s)[0][0]
     else:
         lowest = min(float(tube.eigen(1)[0][0]) for tube in s.tubes)
     lowest, bound = _viscoelastic_frequencies(scene.guides.material, lowest, bound)
@@ -131,6 +134,12 @@ def frequencies(scene: Scene, s: Dem3dSetup) -> tuple[float, float]:
                 ] if slider.size else []
         bound = max(bound, stick_bound(slider, held_mass(s.model.mass_diagonal,
                                                          s.model.mass_cholesky, held)))
+    if s.model.ties.size:  # each tie on its two nodes' held masses (core.tie3d.tie_bound)
+        ties = s.model.ties
+        nodes = ties[:, [TIE3_DOF_A, TIE3_DOF_B]].astype(np.int64).ravel()
+        held = [int(d) + a for d in nodes for a in range(3)]
+        bound = max(bound, tie_bound(ties, held_mass(s.model.mass_diagonal,
+                                                     s.model.mass_cholesky, held)))
     return bound, 2.0 * math.pi / lowest if lowest > 0.0 else 0.0
 
 
@@ -138,20 +147,28 @@ def coupled_modes(s: Dem3dSetup, count: int = 1) -> tuple[np.ndarray, np.ndarray
     """The lowest ``count`` angular frequencies (rad/s) and mode shapes (the tubes' and the
     plate's DOF) of the tubes and the top plate as one structure: the tubes' K and M with
     the plate's springs and own mass, reduced by core.top_plate.plate_reduction (the
-    tubes' moving DOF and the plate's; the slaves through T_s; the top sliders sliding)."""
+    tubes' moving DOF and the plate's; the slaves through T_s; the top sliders sliding);
+    with ties (core.tie3d) their springs in K; ties without a plate: the tubes' moving
+    DOF."""
     from scipy import sparse
     from scipy.linalg import eigh
 
     from granchain.core.beam import DENSE_EIGEN_MAX, eigsh_lowest
 
     plate = s.plate
-    n = plate.base + PLATE3_DOF
-    own = sparse.csr_matrix(plate.own_mass)
-    k = sparse.block_diag([*(t.stiffness for t in s.tubes), sparse.diags(plate.stiffness)])
-    m = sparse.block_diag([*(t.mass for t in s.tubes), own])
-    free = np.union1d(np.flatnonzero(s.model.inverse_mass[:n] > 0.0),
-                      plate_free_dof(plate.table))
-    t = plate_reduction(n, free, plate.table)
+    ks, ms = [t.stiffness for t in s.tubes], [t.mass for t in s.tubes]
+    if plate is None:  # the tubes tied (15.15) without a plate
+        n = sum(t.n_dof for t in s.tubes)
+        free = np.flatnonzero(s.model.inverse_mass[:n] > 0.0)
+        t = sparse.identity(n, format="csr")[:, free]
+    else:
+        n = plate.base + PLATE3_DOF
+        ks, ms = [*ks, sparse.diags(plate.stiffness)], [*ms, sparse.csr_matrix(plate.own_mass)]
+        free = np.union1d(np.flatnonzero(s.model.inverse_mass[:n] > 0.0),
+                          plate_free_dof(plate.table))
+        t = plate_reduction(n, free, plate.table)
+    k = sparse.block_diag(ks) + tie_stiffness(s.model.ties, n)  # with the ties' springs
+    m = sparse.block_diag(ms)
     kr, mr = (t.T @ k @ t).tocsc(), (t.T @ m @ t).tocsc()
     if kr.shape[0] <= DENSE_EIGEN_MAX:
         w2, vec = eigh(kr.toarray(), mr.toarray(), subset_by_index=(0, count - 1))
@@ -249,8 +266,11 @@ def left_holder_message(s: Dem3dSetup, x, t_fail: float) -> str:
     where = "right" if s.holder.tubes[int(s.model.tube_sides[side, 0])].side > 0 else "left"
     return (f"bead {bead + 1} left the holder at t = {t_fail * 1e3:.4g} ms: its centre passed "
             f"{m * 1e3:.3g} mm beyond the line between the two {where} tubes, which spread "
-            "out of the bending plane; the tubes of a side are not tied together in this "
-            "model (docs/validity.md, \"The 3-D holder\")")
+            "out of the bending plane; " + (
+                f"{int(s.model.ties.shape[0]) // s.model.tube_sides.shape[0]} ties per side "
+                "did not hold them" if s.model.ties.size else
+                "the tubes of a side are not tied together (guides.ties)")
+            + " (docs/validity.md, \"The 3-D holder\")")
 
 
 def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,

@@ -69,6 +69,7 @@ from granchain.core.structs3d import (
     dem3d_state,
     grow_massless_dof,
 )
+from granchain.core.tie3d import NO_TIES3, tie_forces, tie_nodes, tie_table
 from granchain.core.top_plate import (
     NO_PLATE,
     PLATE3_DOF,
@@ -229,12 +230,30 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
         rayleigh=rayleigh, longest_element=assembled.longest_element, top_slider=slider,
         arms=arm_table3d(() if rigid else arms, mat.poisson_ratio, section),
         tube_sides=tube_sides(holder), mass_cholesky=assembled.mass_cholesky,
-        top_plate=NO_PLATE if plate is None else plate.table)
+        top_plate=NO_PLATE if plate is None else plate.table,
+        ties=_ties(scene, holder, tubes, assembled))
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         model = model._replace(sensor_stiffness=float(scene.sensor_stiffness),
                                sensor_cap_mass=float(scene.sensor_cap_mass))
     return Dem3dSetup(holder=holder, tubes=tubes, assembled=assembled, model=model,
                       tube_lambda=lam, tube_laws=guide_laws(one_tube, t), plate=plate)
+
+
+def _ties(scene: Scene, holder: Holder3D, tubes: list[Tube], assembled: Dem3dTubes
+          ) -> np.ndarray:
+    """core.tie3d's table of guides.ties (docs/model.md section 15.15): on each side
+    guides.ties.count ties between its two tubes, at the same node of each (core.tie3d.
+    tie_nodes), of guides.ties.stiffness each; no rows without ties."""
+    ties = scene.guides.ties
+    if not ties.on:
+        return NO_TIES3
+    dofs, frames = [], []
+    for a, b in tube_sides(holder):
+        for node in tie_nodes(ties.count, tubes[a].elem_nodes.shape[0]):
+            dofs.append(tuple(int(assembled.dof_start[k]) + DOF_PER_NODE * node
+                              for k in (a, b)))
+            frames.append((tubes[a].node_frames[node], tubes[b].node_frames[node]))
+    return tie_table(dofs, frames, float(ties.stiffness))
 
 
 def tube_sides(holder: Holder3D) -> np.ndarray:
@@ -360,6 +379,9 @@ def settle_fire(scene: Scene, s: Dem3dSetup, state: Dem3dState, dt: float,
     if s.model.top_plate.size:  # nor the plate's condensation
         raise ValueError("dem3d settle: FIRE: expected no guides.top_plate (the check does "
                          "not move the plate's slaves)")
+    if model.ties.size:  # nor the ties (core.tie3d)
+        raise ValueError("dem3d settle: FIRE: expected no guides.ties (the check does not "
+                         "hold the ties' springs)")
     if model.top_slider.size:  # core.dem3d_settle's FIRE has no stick springs
         raise ValueError("dem3d settle: FIRE: expected no guides.top_slide_force (the check "
                          "does not hold the top sliders' springs)")
@@ -439,6 +461,8 @@ class _Static3d:
                      0.0, self.work, self.laws, self.tube_laws)
         if self.model.top_slider.size:  # the stick springs, never slipping (dem-fe's settle)
             slider_forces(self.model.top_slider, self.x.tube_dof, self.work.tube_force, False)
+        if self.model.ties.size:  # the ties' springs (core.tie3d)
+            tie_forces(self.model.ties, self.x.tube_dof, self.work.tube_force)
         if self.plate.size:  # the slaves' forces onto the plate, its springs
             plate_forces(self.plate, self.x.tube_dof, self.work.tube_force)
         self.evaluations += 1
@@ -490,6 +514,8 @@ class _Static3d:
             cliques.append(np.hstack([own, dof(elem_nodes[contact[:, k]])]))
         if self.plate.size:
             cliques.append(self._plate_clique(dof, contact))
+        if self.model.ties.size:  # each tie's two nodes (core.tie3d)
+            cliques.append(dof(self.model.ties[:, :2].astype(np.int64) // DOF_PER_NODE))
         return clique_pattern(cliques, self.size)
 
     def _plate_clique(self, dof, contact: np.ndarray) -> np.ndarray:
@@ -567,7 +593,8 @@ def _settle_key(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaw
     m = s.model
     h = hashlib.sha256()
     for a in (state.pos, m.beads, m.pairs[:, LAW3_HERTZ], m.tube_pairs[:, LAW3_HERTZ], m.elem,
-              m.elem_nodes, m.tube_radius, m.inverse_mass, m.flags, m.top_slider, m.top_plate):
+              m.elem_nodes, m.tube_radius, m.inverse_mass, m.flags, m.top_slider, m.top_plate,
+              m.ties):
         h.update(np.ascontiguousarray(a).tobytes())
     for t in (laws, tube_laws):
         h.update(b"-" if t is None else np.ascontiguousarray(t.law).tobytes()

@@ -1,0 +1,238 @@
+"""Ties between a side's two tubes on dem3d-fe (guides.ties; core/tie3d.py; docs/model.md
+section 15.15; issue 26 item 1): a linear 3-D spring between one node of each tube, on the
+two nodes' relative translation in global axes."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+from granchain.core.beam3d import build_tube, circular_section, internal_force
+from granchain.core.dem3d import dem3d_energy, dem3d_work, integrate_dem3d
+from granchain.core.status import STATUS_OK
+from granchain.core.structs3d import (
+    ENERGY3_ENTRIES,
+    ENERGY3_ERROR,
+    ENERGY3_TUBE_STRAIN,
+    Dem3dRun,
+    assemble_tubes,
+    dem3d_histories,
+)
+from granchain.core.tie3d import (
+    NO_TIES3,
+    TIE3_DOF_A,
+    TIE3_DOF_B,
+    tie_energy,
+    tie_forces,
+    tie_nodes,
+    tie_relative,
+    tie_stiffness,
+    tie_table,
+)
+from granchain.models import dem3d
+from granchain.models.dem3d_setup import holder_setup, placed_state
+from granchain.schema import ConfigError
+from tests.models.test_dem3d import FRICTIONLESS, HOLDER, LIGHT
+from tests.scenes import CONSERVATIVE, make_scene, reduced_scene
+
+E, NU, RADIUS, LENGTH, ELEMENTS = 1e9, 0.3, 5e-3, 0.3, 6
+
+
+def _cantilevers(k: float, node: int) -> tuple:
+    """Two straight cantilevers along y (clamped at y = 0, free at the top), 10 mm apart in
+    x, their nodal frames rolled 45 deg from each other about the axis (so the tie's turn
+    into global axes is exercised), tied at ``node``: (assembled tubes, tie table, EI)."""
+    area, inertia = np.pi * RADIUS**2, np.pi * RADIUS**4 / 4.0
+    section = circular_section(area, inertia)
+    clamp = ("axial", "lateral", "torsion", "rotation")
+    tubes = [build_tube(np.array([x, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]), LENGTH, ELEMENTS,
+                        E, NU, section, 1000.0, reference=ref, bottom_fixed=clamp)
+             for x, ref in ((0.0, np.array([0.0, 0.0, 1.0])),
+                            (1e-2, np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)))]
+    assembled = assemble_tubes(tubes, [False, False])
+    n_a = tubes[0].n_dof
+    table = tie_table([(6 * node, n_a + 6 * node)],
+                      [(tubes[0].node_frames[node], tubes[1].node_frames[node])], k)
+    return tubes, assembled, table, E * inertia
+
+
+@pytest.mark.parametrize("k", [1e2, 1e4, 1e6])
+def test_two_tied_cantilevers_deflect_as_beam_theory_with_the_tie_in_series(k):
+    """issue 26 item 1: two straight cantilevers tied at the node at height a, a load P out
+    of their plane (global z) on tube A there: beam theory's flexibility f = a^3 / 3 EI of
+    each with the tie in series gives delta_A = f P (1 + k f) / (1 + 2 k f) and delta_B =
+    k f^2 P / (1 + 2 k f) (exact for the cubic elements' nodal loads; asserted 1e-9) with
+    K = the tubes' + core.tie3d.tie_stiffness; at that solution the kernel's forces
+    (beam3d.internal_force + tie3d.tie_forces) balance the load (1e-9 of P), and the
+    tie's energy (1/2) k |d|^2 is (1/2) u^T K_tie u (1e-12)."""
+    node = 4
+    tubes, assembled, table, ei = _cantilevers(k, node)
+    n = assembled.inverse_mass.size
+    a = LENGTH * node / ELEMENTS
+    p = 2.0
+    k_full = (np.block([[tubes[0].stiffness.toarray(), np.zeros((n // 2, n // 2))],
+                        [np.zeros((n // 2, n // 2)), tubes[1].stiffness.toarray()]])
+              + tie_stiffness(table, n).toarray())
+    force = np.zeros(n)
+    force[6 * node:6 * node + 3] = tubes[0].node_frames[node] @ np.array([0.0, 0.0, p])
+    free = assembled.inverse_mass > 0.0
+    u = np.zeros(n)
+    u[free] = np.linalg.solve(k_full[np.ix_(free, free)], force[free])
+    f = a**3 / (3.0 * ei)
+    z = [tubes[t].node_frames[node].T @ u[t * n // 2 + 6 * node:t * n // 2 + 6 * node + 3]
+         for t in (0, 1)]
+    assert z[0][2] == pytest.approx(f * p * (1 + k * f) / (1 + 2 * k * f), rel=1e-9)
+    assert z[1][2] == pytest.approx(k * f * f * p / (1 + 2 * k * f), rel=1e-9)
+    assert np.abs(z[0][:2]).max() <= 1e-9 * z[0][2]
+    g = force.copy()
+    internal_force(u, assembled.elem_nodes, assembled.elem, g)
+    tie_forces(table, u, g)
+    assert np.abs(g[free]).max() <= 1e-9 * p
+    k_tie = tie_stiffness(table, n)
+    assert tie_energy(table, u) == pytest.approx(0.5 * u @ (k_tie @ u), rel=1e-12)
+
+
+def test_a_stiff_tie_moves_the_two_nodes_together_as_one_over_k():
+    """issue 26 item 1: in the series model the tied nodes' relative displacement is
+    f P / (1 + 2 k f), so past the tubes' own stiffness 1 / f it falls as P / 2k: k |d|
+    tends to P / 2 (asserted within 1e-3 at k = 1e4 / f; measured 5e-5), the two nodes
+    moving as one (a rigid spacer), and ten times k takes a tenth of |d| (asserted 0.1 within
+    1e-3)."""
+    node, p = 3, 1.0
+    rel = []
+    for factor in (1e4, 1e5):
+        tubes, assembled, _table, ei = _cantilevers(1.0, node)
+        f = (LENGTH * node / ELEMENTS) ** 3 / (3.0 * ei)
+        k = factor / f
+        tubes, assembled, table, _ = _cantilevers(k, node)
+        n = assembled.inverse_mass.size
+        k_full = (np.block([[tubes[0].stiffness.toarray(), np.zeros((n // 2, n // 2))],
+                            [np.zeros((n // 2, n // 2)), tubes[1].stiffness.toarray()]])
+                  + tie_stiffness(table, n).toarray())
+        force = np.zeros(n)
+        force[6 * node:6 * node + 3] = tubes[0].node_frames[node] @ np.array([0.0, 0.0, p])
+        free = assembled.inverse_mass > 0.0
+        u = np.zeros(n)
+        u[free] = np.linalg.solve(k_full[np.ix_(free, free)], force[free])
+        d = np.linalg.norm(tie_relative(table, u)[0])
+        assert k * d == pytest.approx(0.5 * p, rel=1e-3)
+        rel.append(d)
+    assert rel[1] / rel[0] == pytest.approx(0.1, rel=1e-3)
+
+
+def test_the_ties_are_placed_at_the_nodes_nearest_equal_spacing():
+    """issue 26 item 1: count ties per side at the nodes nearest j / (count + 1) of the
+    tube; on the reduced holder (8 elements) two ties per side at nodes 3 and 5 of each
+    side's two tubes, the same node of both, 2 sides x 2 rows."""
+    assert tie_nodes(1, 60) == [30]
+    assert tie_nodes(3, 8) == [2, 4, 6]
+    scene = reduced_scene("dem3d-fe", guides__ties__count=2, guides__ties__stiffness="1e5 N/m")
+    s = holder_setup(scene)
+    table = s.model.ties
+    assert table.shape[0] == 4
+    starts = s.assembled.dof_start
+    for row in table:
+        a, b = int(row[TIE3_DOF_A]), int(row[TIE3_DOF_B])
+        ta, tb = (int(np.searchsorted(starts, d, side="right")) - 1 for d in (a, b))
+        assert s.holder.tubes[ta].side == s.holder.tubes[tb].side and ta != tb
+        assert (a - starts[ta]) // 6 == (b - starts[tb]) // 6 in (3, 5)
+
+
+@functools.cache
+def _released(dt_fraction: float, k: float = 1e5) -> tuple:
+    """The reduced holder's four free tubes (no gravity, damping or friction, the beads
+    clear of them and of the striker) tied at mid-height (one tie per side of ``k``), one
+    right tube bent out of its plane by a sine of 0.2 mm in global z and released from rest,
+    the other three straight: 2 ms of the kernel at ``dt_fraction`` of the plan's dt.
+    (histories, setup, start state's tube DOF, end tube DOF)."""
+    cons = {key.replace(".", "__"): v for key, v in CONSERVATIVE.items()}
+    scene = reduced_scene("dem3d-fe", guides__ties__count=1,
+                          guides__ties__stiffness=f"{k} N/m", **FRICTIONLESS, **cons)
+    s = holder_setup(scene, clearance=1e-3)
+    x = placed_state(scene, s)
+    x.striker[:] = (x.pos[0, 1] + s.model.beads[0, 2] + 1e-3, 0.0)
+    t = next(k for k, line in enumerate(s.holder.tubes) if line.side > 0)
+    tube = s.tubes[t]
+    first = int(s.assembled.dof_start[t])
+    h = tube.nodes[:, 1] / tube.nodes[-1, 1]
+    for j, frame in enumerate(tube.node_frames):
+        x.tube_dof[first + 6 * j:first + 6 * j + 3] = frame @ np.array(
+            [0.0, 0.0, 2e-4 * np.sin(np.pi * h[j])])
+    x.tube_dof[s.model.inverse_mass == 0.0] = 0.0
+    start = x.tube_dof.copy()
+    dt = dem3d.run_plan(scene, s).dt * dt_fraction
+    n, every = int(round(2e-3 / dt)), 100
+    out = dem3d_histories(n // every + 1, n // every + 1, scene.beads.count)
+    status = integrate_dem3d(s.model, x, Dem3dRun(dt, n, every, every, 1.0, 1e9, 0, 1), out)
+    assert status[0] == STATUS_OK
+    return out, s, start, x.tube_dof.copy()
+
+
+def test_the_energy_account_with_ties_closes_to_second_order():
+    """issue 26 item 1: damping, friction and gravity off, the released tubes' energy
+    (kinetic + strain with the ties' springs) closes to Verlet's order: the error falls by
+    4 when dt halves (asserted 3.5-4.5; measured 3.97), within 5e-4 of the initial strain
+    energy at the plan's dt (measured 3.0e-4; the same scene untied 3.1e-4: the sine's
+    high modes, not the tie); the initial strain energy is the tubes' (1/2) u^T K u plus the ties'
+    (1/2) k |d|^2 exactly as dem3d_energy books it (1e-12), and the tie carries energy into
+    the tied partner: the right side's other tube moves (its largest DOF at the end over 1 %
+    of the bent tube's start)."""
+    (coarse, s, start, end), (fine, *_) = _released(1.0), _released(0.5)
+    e0 = coarse.energy[0, ENERGY3_TUBE_STRAIN]
+    errors = [np.abs(o.energy[:, ENERGY3_ERROR]).max() / e0 for o in (coarse, fine)]
+    assert errors[0] <= 5e-4
+    assert 3.5 <= errors[0] / errors[1] <= 4.5
+    x = placed_state(reduced_scene("dem3d-fe"), s)
+    x.tube_dof[:] = start
+    nb = x.pos.shape[0]
+    work = dem3d_work(nb, s.model.tube_elems.shape[0], start.size)
+    untied = np.zeros(ENERGY3_ENTRIES)
+    dem3d_energy(s.model._replace(ties=NO_TIES3), x, work, np.zeros(6), untied)
+    assert e0 == pytest.approx(untied[ENERGY3_TUBE_STRAIN]
+                               + tie_energy(s.model.ties, start), rel=1e-12)
+    right = [k for k, line in enumerate(s.holder.tubes) if line.side > 0]
+    other = right[1]
+    lo, hi = s.assembled.dof_start[other], s.assembled.dof_start[other + 1]
+    assert np.abs(end[lo:hi]).max() > 1e-2 * np.abs(start).max()
+
+
+def test_ties_raise_the_step_bound_by_their_spring_mass_frequency():
+    """issue 26 item 1: the plan's frequency bound is the tubes' Irons bound or the ties'
+    sqrt(k (1/m_a + 1/m_b)) on the tied nodes' translational masses (each node's smallest
+    of three, lumped: 1 / (M^-1)_aa with consistent mass), whichever is larger: a soft tie
+    leaves the bound as it was, a stiff one sets it (its largest over the ties, 1e-12)."""
+    base = reduced_scene("dem3d-fe")
+    bound0, _ = dem3d.frequencies(base, dem3d.setup(base))
+    soft = reduced_scene("dem3d-fe", guides__ties__count=1, guides__ties__stiffness="1 N/m")
+    assert dem3d.frequencies(soft, dem3d.setup(soft))[0] == bound0
+    stiff = reduced_scene("dem3d-fe", guides__ties__count=1, guides__ties__stiffness="1e10 N/m")
+    s = dem3d.setup(stiff)
+    masses = [[s.model.mass_diagonal[int(row[c]):int(row[c]) + 3].min()
+               for c in (TIE3_DOF_A, TIE3_DOF_B)] for row in s.model.ties]
+    assert dem3d.frequencies(stiff, s)[0] == pytest.approx(
+        max(np.sqrt(1e10 * (1 / m_a + 1 / m_b)) for m_a, m_b in masses), rel=1e-12)
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    ({"guides.ties.count": 1, "guides.ties.stiffness": "1e5 N/m"},
+     "guides.ties.count: expected 0 unless the level is dem3d-fe with guides.out_of_plane: "
+     "free and guides.rigid: false (the ties hold a side's tubes out of the plane), got 1"),
+    ({**HOLDER, "guides.out_of_plane": "free", "guides.ties.stiffness": "1e5 N/m"},
+     "guides.ties.stiffness: expected null without guides.ties.count (the ties are off at "
+     "count 0), got '1e5 N/m'"),
+    ({**HOLDER, "guides.out_of_plane": "free", "guides.ties.count": 2},
+     "guides.ties.stiffness: expected a stiffness (N/m) with guides.ties.count > 0, got null"),
+    ({**HOLDER, "guides.out_of_plane": "free", "guides.elements": 4, "guides.ties.count": 4,
+      "guides.ties.stiffness": 1e5},
+     "guides.ties.count: expected at most guides.elements - 1 = 3 (each tie on its own "
+     "interior node), got 4"),
+])
+def test_ties_where_they_do_not_apply_are_refused_in_one_line(overrides, message):
+    """issue 26 item 1: one line naming the key, what was expected and what was given."""
+    with pytest.raises(ConfigError) as caught:
+        make_scene(overrides, mass=LIGHT, offset=40.5e-3)
+    assert str(caught.value) == "<config>: " + message
+
+
