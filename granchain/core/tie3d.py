@@ -50,8 +50,8 @@ def tie_table(dofs: list[tuple[int, int]], frames: list[tuple[np.ndarray, np.nda
 
 def tie_nodes(count: int, elements: int) -> list[int]:
     """The tube nodes (0: the bottom, ``elements``: the top) of ``count`` ties equally
-    spaced between the tube's ends: the nodes nearest the heights j / (count + 1) of the
-    tube, j = 1..count (round half to even)."""
+    spaced between the tube's ends: the nodes nearest j / (count + 1) of the tube's length,
+    j = 1..count (round half to even; the nodes are equally spaced along the tube)."""
     return [round(j * elements / (count + 1)) for j in range(1, count + 1)]
 
 

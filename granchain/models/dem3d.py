@@ -62,7 +62,13 @@ from granchain.core.structs3d import (
     dem3d_histories,
     dem3d_states,
 )
-from granchain.core.tie3d import TIE3_DOF_A, TIE3_DOF_B, tie_bound, tie_stiffness
+from granchain.core.tie3d import (
+    TIE3_DOF_A,
+    TIE3_DOF_B,
+    TIE3_STIFFNESS,
+    tie_bound,
+    tie_stiffness,
+)
 from granchain.core.top_plate import (
     PLATE3_DOF,
     PLATE3_Y,
@@ -266,11 +272,18 @@ def left_holder_message(s: Dem3dSetup, x, t_fail: float) -> str:
     where = "right" if s.holder.tubes[int(s.model.tube_sides[side, 0])].side > 0 else "left"
     return (f"bead {bead + 1} left the holder at t = {t_fail * 1e3:.4g} ms: its centre passed "
             f"{m * 1e3:.3g} mm beyond the line between the two {where} tubes, which spread "
-            "out of the bending plane; " + (
-                f"{int(s.model.ties.shape[0]) // s.model.tube_sides.shape[0]} ties per side "
-                "did not hold them" if s.model.ties.size else
-                "the tubes of a side are not tied together (guides.ties)")
-            + " (docs/validity.md, \"The 3-D holder\")")
+            f"out of the bending plane; {_ties_held(s)} (docs/validity.md, \"The 3-D "
+            "holder\")")
+
+
+def _ties_held(s: Dem3dSetup) -> str:
+    """What held a side's tubes together, for left_holder_message."""
+    ties = s.model.ties
+    if not ties.size:
+        return "the tubes of a side are not tied together (guides.ties)"
+    n = int(ties.shape[0]) // s.model.tube_sides.shape[0]
+    return (f"{n} tie{'s' if n != 1 else ''} per side of {ties[0, TIE3_STIFFNESS]:g} N/m "
+            "did not hold them (guides.ties)")
 
 
 def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,

@@ -32,6 +32,7 @@ from granchain.core.tie3d import (
     tie_table,
 )
 from granchain.models import dem3d
+from granchain.models.base import SimulationError, simulate
 from granchain.models.dem3d_setup import holder_setup, placed_state
 from granchain.schema import ConfigError
 from tests.models.test_dem3d import FRICTIONLESS, HOLDER, LIGHT
@@ -236,3 +237,38 @@ def test_ties_where_they_do_not_apply_are_refused_in_one_line(overrides, message
     assert str(caught.value) == "<config>: " + message
 
 
+
+
+def _holder(*overrides: str):
+    """configs/holder3d.yaml's paper model in four free tubes, 678 g at 40.5 mm."""
+    from granchain.config import load_config
+
+    scene, = load_config("configs/holder3d.yaml", ["offsets=[40.5 mm]", "striker.masses=[678 g]",
+                                                   *overrides]).scenes
+    return scene
+
+
+def test_a_mid_height_tie_holds_the_heavy_strikers_chain_in_the_holder():
+    """issue 26 item 1: the scene whose untied tubes let bead 10 out at 31.55 ms (tests/
+    models/test_dem3d.py::test_a_chain_that_passes_between_spreading_tubes_fails_in_one_
+    line): one tie per side at mid-height of 1e4 N/m (13 x the tube's own out-of-plane
+    stiffness there, 780 N/m) holds the chain over the whole record: every bead stays more
+    than 3/4 of the holder's depth inside the line between each side's tubes (measured
+    9.3 of 11.2 mm), and the maximum deflection is the tubes-held-in-plane run's within 10 %
+    (measured 4.92 against 5.11 mm). A tie of 1e2 N/m (0.13 x) only delays the escape (past
+    33 ms; measured 35.1 ms), and the message names the ties that did not hold."""
+    tied = _holder("guides.ties.count=1", "guides.ties.stiffness=1e4 N/m")
+    run = simulate(tied)
+    g = tied.guides
+    depth = (tied.beads.radius + g.radius + g.clearance) * np.cos(g.tube_angle)
+    assert run.meta["holder_crossing_max_m"] < -0.75 * depth
+    t_end = dem3d.run_plan(tied, dem3d.setup(tied)).t_end
+    assert run.histories["t_guide"][-1] == pytest.approx(t_end, abs=1e-3 * t_end)
+    held = simulate(_holder("guides.out_of_plane=fixed", "beads.out_of_plane.amplitude=0",
+                            "solver.model=dem3d-fe"))
+    assert np.abs(run.histories["guide_deflection"]).max() == pytest.approx(
+        np.abs(held.histories["guide_deflection"]).max(), rel=0.1)
+    with pytest.raises(SimulationError, match=r"^bead \d+ left the holder at t = ([\d.]+) ms: "
+                       r".*; 1 tie per side of 100 N/m did not hold them \(guides.ties\)") as e:
+        simulate(_holder("guides.ties.count=1", "guides.ties.stiffness=1e2 N/m"))
+    assert float(str(e.value).split("t = ")[1].split(" ms")[0]) > 33.0
