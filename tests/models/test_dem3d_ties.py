@@ -272,3 +272,31 @@ def test_a_mid_height_tie_holds_the_heavy_strikers_chain_in_the_holder():
                        r".*; 1 tie per side of 100 N/m did not hold them \(guides.ties\)") as e:
         simulate(_holder("guides.ties.count=1", "guides.ties.stiffness=1e2 N/m"))
     assert float(str(e.value).split("t = ")[1].split(" ms")[0]) > 33.0
+
+
+def _tied_relative(k: float) -> float:
+    """m: the largest relative translation of any tie's two nodes over the reduced curved
+    scene's run (200 g striker, one tie per side of ``k``), from the state histories."""
+    scene = reduced_scene("dem3d-fe", mass=0.2, guides__ties__count=1,
+                          guides__ties__stiffness=f"{k} N/m",
+                          solver__state_sample_rate="400 kHz")
+    s = dem3d.setup(scene)
+    d = simulate(scene).histories["tube_displacement"]  # (rows, tubes, nodes, 3), global
+    starts = s.assembled.dof_start
+    largest = 0.0
+    for row in s.model.ties:
+        dofs = [int(row[TIE3_DOF_A]), int(row[TIE3_DOF_B])]
+        ta, tb = (int(np.searchsorted(starts, x, side="right")) - 1 for x in dofs)
+        na, nb = (dofs[0] - starts[ta]) // 6, (dofs[1] - starts[tb]) // 6
+        largest = max(largest, np.linalg.norm(d[:, ta, na] - d[:, tb, nb], axis=1).max())
+    return largest
+
+
+def test_in_a_run_a_stiff_tie_holds_its_nodes_together_as_one_over_k():
+    """issue 26 item 1: the reduced curved chain under a 200 g striker, its tubes spreading
+    out of their planes, one tie per side far stiffer than a tube (1e7 and 1e8 N/m against
+    a tube's ~1e5 N/m): the tied nodes' largest relative translation over the run falls as
+    1/k, ten times k a tenth of it (asserted 0.09-0.11; measured 0.099, the tie's force
+    k |d| ~ 37 N at both)."""
+    soft, stiff = _tied_relative(1e7), _tied_relative(1e8)
+    assert 0.09 <= stiff / soft <= 0.11
