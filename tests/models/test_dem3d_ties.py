@@ -300,3 +300,37 @@ def test_in_a_run_a_stiff_tie_holds_its_nodes_together_as_one_over_k():
     k |d| ~ 37 N at both)."""
     soft, stiff = _tied_relative(1e7), _tied_relative(1e8)
     assert 0.09 <= stiff / soft <= 0.11
+
+
+
+def test_the_settles_force_is_its_potentials_gradient_with_ties():
+    """issue 26 item 1: the settle's static problem (models.dem3d_setup._Static3d) holds the
+    ties in both its residual and its potential: at the placed chain with one tied node
+    moved (its tie stretched), the residual on that node's translations is -dPi/du by
+    central differences (1e-6 of the largest), and it differs from the untied problem's by
+    the tie's force k d turned into the node's frame (1e-9 of it)."""
+    import dataclasses
+
+    from granchain.models.dem3d_setup import _Static3d
+
+    scene = reduced_scene("dem3d-fe", guides__ties__count=1, guides__ties__stiffness="1e6 N/m")
+    s = holder_setup(scene)
+    a = int(s.model.ties[0, TIE3_DOF_A])
+    residuals, grads = [], []
+    for setup in (s, dataclasses.replace(s, model=s.model._replace(ties=NO_TIES3))):
+        p = _Static3d(scene, setup, placed_state(scene, setup))
+        z = p.z()
+        cols = p.col[a:a + 3]
+        z[cols] += np.array([1e-6, -2e-6, 3e-6])
+        residuals.append(p.force(z)[cols])
+        h = 1e-9
+        grads.append(np.array([(p.energy(z + h * e) - p.energy(z - h * e)) / (2 * h)
+                               for e in np.eye(z.size)[cols]]))
+    for r, g in zip(residuals, grads, strict=True):
+        assert np.abs(r + g).max() <= 1e-6 * np.abs(r).max()
+    u = np.zeros(s.assembled.inverse_mass.size)
+    u[a:a + 3] = [1e-6, -2e-6, 3e-6]
+    tie = np.zeros_like(u)
+    tie_forces(s.model.ties, u, tie)
+    assert np.abs(residuals[0] - residuals[1] - tie[a:a + 3]).max() <= 1e-9 * np.abs(
+        tie[a:a + 3]).max()
