@@ -106,6 +106,17 @@ def _in_plane_pair(**overrides) -> tuple:
     return scene, simulate(flat), simulate(scene)
 
 
+def _assert_in_plane_is_dem_fe(flat, solid) -> np.ndarray:
+    """The in-plane pair's bounds: dem3d-fe's sensor force within 1e-6 of dem-fe's peak and
+    its guides' deflection within 1 %; returns dem3d-fe's deflection history."""
+    f, g = flat.histories["sensor_force"], solid.histories["sensor_force"]
+    assert f.shape == g.shape
+    assert np.abs(f - g).max() <= 1e-6 * f.max()
+    d, e = flat.histories["guide_deflection"], solid.histories["guide_deflection"]
+    assert np.abs(d - e).max() <= 1e-2 * np.abs(d).max()
+    return e
+
+
 def test_the_level_in_the_plane_is_dem_fe_within_the_projections_error():
     """issue 26 must-show: a symmetric in-plane scene with the tubes' out-of-plane motion
     suppressed equals dem-fe with tubes_per_side 2 at 45 deg, each settled by its own Newton
@@ -116,11 +127,7 @@ def test_the_level_in_the_plane_is_dem_fe_within_the_projections_error():
     by round-off only (the settle's; measured 4e-17 m)."""
     scene, flat, solid = _in_plane_pair()
     assert (flat.model, solid.model) == ("dem-fe", "dem3d-fe") and flat.dt == solid.dt
-    f, g = flat.histories["sensor_force"], solid.histories["sensor_force"]
-    assert f.shape == g.shape
-    assert np.abs(f - g).max() <= 1e-6 * f.max()
-    d, e = flat.histories["guide_deflection"], solid.histories["guide_deflection"]
-    assert np.abs(d - e).max() <= 1e-2 * np.abs(d).max()
+    _assert_in_plane_is_dem_fe(flat, solid)
     h = solid.histories
     assert np.abs(h["energy_guide_torsion"]).max() == 0.0
     assert np.abs(h["energy_guide_bending_out_of_plane"]).max() == 0.0
@@ -142,11 +149,7 @@ def test_in_the_plane_consistent_tubes_are_dem_fe_with_consistent_guides():
     mode = "guide_first_bending_frequency_Hz"
     assert solid.meta[mode] == pytest.approx(flat.meta[mode], rel=1e-9)
     assert solid.meta[mode] > 1.001 * _in_plane_pair()[2].meta[mode]
-    f, g = flat.histories["sensor_force"], solid.histories["sensor_force"]
-    assert f.shape == g.shape
-    assert np.abs(f - g).max() <= 1e-6 * f.max()
-    d, e = flat.histories["guide_deflection"], solid.histories["guide_deflection"]
-    assert np.abs(d - e).max() <= 1e-2 * np.abs(d).max()
+    e = _assert_in_plane_is_dem_fe(flat, solid)
     h = solid.histories
     assert np.abs(h["energy_guide_bending_out_of_plane"]).max() == 0.0
     assert np.abs(h["guide_deflection_out_of_plane"]).max() == 0.0

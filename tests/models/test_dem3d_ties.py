@@ -59,6 +59,22 @@ def _cantilevers(k: float, node: int) -> tuple:
     return tubes, assembled, table, E * inertia
 
 
+def _static_tied(tubes, assembled, table, node: int, p: float):
+    """The two tied cantilevers' static displacement u under a load p across tube 0 at
+    ``node`` (out of its plane: its frame's z), by a dense solve of K + K_tie on the free
+    DOF; with the load and the free mask."""
+    n = assembled.inverse_mass.size
+    k_full = (np.block([[tubes[0].stiffness.toarray(), np.zeros((n // 2, n // 2))],
+                        [np.zeros((n // 2, n // 2)), tubes[1].stiffness.toarray()]])
+              + tie_stiffness(table, n).toarray())
+    force = np.zeros(n)
+    force[6 * node:6 * node + 3] = tubes[0].node_frames[node] @ np.array([0.0, 0.0, p])
+    free = assembled.inverse_mass > 0.0
+    u = np.zeros(n)
+    u[free] = np.linalg.solve(k_full[np.ix_(free, free)], force[free])
+    return u, force, free
+
+
 @pytest.mark.parametrize("k", [1e2, 1e4, 1e6])
 def test_two_tied_cantilevers_deflect_as_beam_theory_with_the_tie_in_series(k):
     """issue 26 item 1: two straight cantilevers tied at the node at height a, a load P out
@@ -73,14 +89,7 @@ def test_two_tied_cantilevers_deflect_as_beam_theory_with_the_tie_in_series(k):
     n = assembled.inverse_mass.size
     a = LENGTH * node / ELEMENTS
     p = 2.0
-    k_full = (np.block([[tubes[0].stiffness.toarray(), np.zeros((n // 2, n // 2))],
-                        [np.zeros((n // 2, n // 2)), tubes[1].stiffness.toarray()]])
-              + tie_stiffness(table, n).toarray())
-    force = np.zeros(n)
-    force[6 * node:6 * node + 3] = tubes[0].node_frames[node] @ np.array([0.0, 0.0, p])
-    free = assembled.inverse_mass > 0.0
-    u = np.zeros(n)
-    u[free] = np.linalg.solve(k_full[np.ix_(free, free)], force[free])
+    u, force, free = _static_tied(tubes, assembled, table, node, p)
     f = a**3 / (3.0 * ei)
     z = [tubes[t].node_frames[node].T @ u[t * n // 2 + 6 * node:t * n // 2 + 6 * node + 3]
          for t in (0, 1)]
@@ -108,15 +117,7 @@ def test_a_stiff_tie_moves_the_two_nodes_together_as_one_over_k():
         f = (LENGTH * node / ELEMENTS) ** 3 / (3.0 * ei)
         k = factor / f
         tubes, assembled, table, _ = _cantilevers(k, node)
-        n = assembled.inverse_mass.size
-        k_full = (np.block([[tubes[0].stiffness.toarray(), np.zeros((n // 2, n // 2))],
-                            [np.zeros((n // 2, n // 2)), tubes[1].stiffness.toarray()]])
-                  + tie_stiffness(table, n).toarray())
-        force = np.zeros(n)
-        force[6 * node:6 * node + 3] = tubes[0].node_frames[node] @ np.array([0.0, 0.0, p])
-        free = assembled.inverse_mass > 0.0
-        u = np.zeros(n)
-        u[free] = np.linalg.solve(k_full[np.ix_(free, free)], force[free])
+        u, _force, _free = _static_tied(tubes, assembled, table, node, p)
         d = np.linalg.norm(tie_relative(table, u)[0])
         assert k * d == pytest.approx(0.5 * p, rel=1e-3)
         rel.append(d)
