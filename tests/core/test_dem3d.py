@@ -170,12 +170,7 @@ def test_without_damping_and_friction_the_energy_closes_at_second_order():
     s = _scene()
     e_in = _impact_energy(s)
     model, args = _holder_model(s, amplitude=50e-6)
-    errors = []
-    for dt in (2e-7, 1e-7):
-        out, state = _run(model, args, dt, int(round(3e-4 / dt)), int(round(2e-6 / dt)))
-        errors.append(np.abs(out.energy[:, ENERGY3_ERROR]).max())
-    assert errors[0] < 1e-4 * e_in
-    assert 3.5 < errors[0] / errors[1] < 4.5
+    out, state = _closes_at_second_order(model, args, e_in, 3e-4)
     # the tubes took part: they were strained, and they pushed the beads back to the axis
     assert out.energy[:, ENERGY3_TUBE_STRAIN].max() > 1e-3 * e_in
     assert out.energy[0, ENERGY3_HERTZ] > 1e-2 * e_in
@@ -190,6 +185,18 @@ def _all_on(s, rotation=None, amplitude=30e-6, lumped=True):
     return _holder_model(s, offset=REDUCED_OFFSET, amplitude=amplitude, friction=True,
                          damping=True, rayleigh=(50.0, 1e-6), rotation=rotation,
                          lumped=lumped)
+
+
+def _closes_at_second_order(model, args, e_in: float, t_end: float):
+    """Runs to ``t_end`` at dt = 0.2 and 0.1 us: the energy account's largest error under
+    1e-4 of ``e_in`` and falling 3.5-4.5 times as dt halves; the finer run's (out, state)."""
+    errors = []
+    for dt in (2e-7, 1e-7):
+        out, state = _run(model, args, dt, int(round(t_end / dt)), int(round(2e-6 / dt)))
+        errors.append(np.abs(out.energy[:, ENERGY3_ERROR]).max())
+    assert errors[0] < 1e-4 * e_in
+    assert 3.5 < errors[0] / errors[1] < 4.5
+    return out, state
 
 
 def test_the_scene_turned_about_the_chain_axis_gives_the_turned_histories():
@@ -239,12 +246,7 @@ def test_with_friction_and_damping_the_booked_dissipation_closes_the_account():
     scheme second order, as on dem-fe."""
     s = _scene(friction=0.3)
     e_in = _impact_energy(s)
-    errors = []
-    for dt in (2e-7, 1e-7):
-        out = _run(*_all_on(s), dt, int(round(4e-4 / dt)), int(round(2e-6 / dt)))[0]
-        errors.append(np.abs(out.energy[:, ENERGY3_ERROR]).max())
-    assert errors[0] < 1e-4 * e_in
-    assert 3.5 < errors[0] / errors[1] < 4.5
+    out = _closes_at_second_order(*_all_on(s), e_in, 4e-4)[0]
     booked = out.energy[-1, [ENERGY3_DISSIPATED_NORMAL, ENERGY3_DISSIPATED_TANGENTIAL,
                               ENERGY3_DISSIPATED_SLIDING, ENERGY3_DISSIPATED_RAYLEIGH]]
     assert (booked > 1e-4 * e_in).all()
@@ -266,12 +268,7 @@ def test_with_consistent_tubes_the_energy_closes_at_second_order(everything):
     model, args = (_all_on(s, lumped=False) if everything
                    else _holder_model(s, amplitude=50e-6, lumped=False))
     assert model.mass_cholesky.shape == (12, model.inverse_mass.size)
-    errors = []
-    for dt in (2e-7, 1e-7):
-        out, state = _run(model, args, dt, int(round(3e-4 / dt)), int(round(2e-6 / dt)))
-        errors.append(np.abs(out.energy[:, ENERGY3_ERROR]).max())
-    assert errors[0] < 1e-4 * e_in
-    assert 3.5 < errors[0] / errors[1] < 4.5
+    out, state = _closes_at_second_order(model, args, e_in, 3e-4)
     n = model.mass_cholesky.shape[1]
     lower = np.zeros((n, n))
     for i in range(12):
