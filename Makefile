@@ -121,7 +121,9 @@ validation: $(STAMP)
 # mechanisms at 40.5 mm, where the chain leaves free tubes, the two-stage calibration
 # (writes configs/calibrated3d.yaml), the run-to-run spread, the comparison with the data
 # and the prediction at 11.4 and 24.1 mm and of the straight chain (budget in
-# docs/validation.md section f; resumable)
+# docs/validation.md section f; resumable); then the same on the holder whose side pairs
+# are tied (section f.6: writes configs/calibrated3d_tied.yaml)
 .PHONY: validation3d
 validation3d: $(STAMP)
 	$(BIN)/python benchmarks/validation_study3d.py --steps attribution,escape,calibrate,spread,compare,prediction
+	$(BIN)/python benchmarks/validation_study3d.py --holder tied --steps attribution,calibrate,spread,prediction,compare

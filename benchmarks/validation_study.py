@@ -388,7 +388,7 @@ def attribution_figure(rows: list[dict], path: Path = OUT / "attribution.png",
         for i, mass in enumerate(STRIKERS_G):
             sel = [r for r in rows if r["striker_g"] == mass]
             y = np.arange(len(sel))
-            for j, (q, (title, scale)) in enumerate(ATTR_PANELS.items()):
+            for j, (q, (panel, scale)) in enumerate(ATTR_PANELS.items()):
                 ax = axes[i, j]
                 vals = np.array([r[q] for r in sel]) * scale
                 ax.barh(y, np.nan_to_num(vals), color=[colour[r["group"]] for r in sel],
@@ -405,7 +405,7 @@ def attribution_figure(rows: list[dict], path: Path = OUT / "attribution.png",
                     ax.axvspan(v - u, v + u, color="tab:green", alpha=0.25, lw=0)
                     ax.axvline(v, color="tab:green", lw=1.0,
                                label="measured ± u" if i == j == 0 else None)
-                ax.set_title(f"{title}\n{mass:g} g", fontsize=7)
+                ax.set_title(f"{panel}\n{mass:g} g", fontsize=7)
                 ax.set_yticks(y, [r["label"] for r in sel])
         axes[0, 0].invert_yaxis()
         fig.legend(loc="lower center", ncol=1, frameon=False)

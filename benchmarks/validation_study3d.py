@@ -28,8 +28,15 @@ docs/validation.md section f):
   impulse at every striker, with the fit's covariance propagated:
   docs/validation/3d/prediction_calibrated3d.*.
 
+With ``--holder tied`` the same steps (but the escape map) on the holder whose side pairs are
+tied (docs/validation.md section f.6): configs/rig3d.yaml plus one tie per side (TIES: an
+assumed stiffness, not fitted: docs/model.md section 15.15), the attribution's variants
+against that full model, the calibration on it with its tubes free and the clearance's
+range reaching a loose fit, into results/validation/3d/tied/, docs/validation/3d/tied/
+and configs/calibrated3d_tied.yaml.
+
     .venv/bin/python benchmarks/validation_study3d.py [--steps attribution,escape,calibrate,
-        spread,compare,prediction] [--workers 2] [--tables-only]
+        spread,compare,prediction] [--holder untied|tied] [--workers 2] [--tables-only]
 """
 
 from __future__ import annotations
@@ -38,6 +45,9 @@ import argparse
 import json
 import math
 import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import validation_study as study
@@ -83,6 +93,32 @@ VARIANTS = [
     Variant("rig3d-thornton", "- yielding steel", RIG3D, LEVEL + HERTZ, "off"),
 ]
 VARIANT = {v.name: v for v in VARIANTS}
+
+# the tied holder (section f.6): one tie per side at mid-height. Its stiffness is not measured
+# (no drawing of the holder): 1e3 N/m, about the tube's own out-of-plane stiffness there (780
+# N/m), is the smallest of f.2's table that holds the heavy striker's chain; the variant
+# "ties 100 times stiffer" says how much the assumption moves
+TIE_COUNT, TIE_STIFFNESS = 1, "1e3 N/m"
+TIES = [f"guides.ties.count={TIE_COUNT}", f"guides.ties.stiffness={TIE_STIFFNESS}"]
+STIFF_TIES = [f"guides.ties.count={TIE_COUNT}", "guides.ties.stiffness=1e5 N/m"]
+TIED_VARIANTS = [
+    VARIANT["rig-dem-fe"],
+    VARIANT["in-plane"],
+    Variant("in-plane+free+ties", "+ tubes free, tied", RIG3D,
+            LEVEL + FREE + PERFECT + NO_FIT + HERTZ + TIES, "on"),
+    Variant("rig3d-tied", "full 3-D model, tied (rig3d.yaml + ties)", RIG3D, LEVEL + TIES,
+            "full"),
+    Variant("rig3d-tied-stiff", "ties 100 times stiffer (1e5 N/m)", RIG3D, LEVEL + STIFF_TIES,
+            "off"),
+    Variant("rig3d-untied", "- ties (rig3d.yaml)", RIG3D, LEVEL, "off"),
+    Variant("rig3d-tied-imperfect", "- imperfection", RIG3D, LEVEL + PERFECT + TIES, "off"),
+    Variant("rig3d-tied-free", "- out of the plane (tubes held, no imperfection, no ties)",
+            RIG3D, LEVEL + IN_PLANE + PERFECT, "off"),
+    Variant("rig3d-tied-fit", "- interference", RIG3D, LEVEL + NO_FIT + TIES, "off"),
+    Variant("rig3d-tied-loose", "interference -> 10 um loose", RIG3D,
+            LEVEL + ["guides.clearance=10 um"] + TIES, "off"),
+    Variant("rig3d-tied-thornton", "- yielding steel", RIG3D, LEVEL + HERTZ + TIES, "off"),
+]
 TITLE = (f"Δ = {study.CURVED_MM} mm. Dark: the rig's model (2-D, and in the plane on dem3d-fe) "
          "and the full 3-D model; blue: switched on alone\nin the rig's model in the plane; "
          "red: switched off alone from the full 3-D model")
@@ -99,41 +135,45 @@ STRAIGHT_FIT = "contact.alpha_n.steel_steel=0.005:0.077"
 # static settle in the held 3-D holder finds no equilibrium there (at +34 um: residual
 # 2e-3 bead weights after 560 Newton iterations, docs/validation.md section f)
 GUIDE_FITS = ["guides.top_slide_force=1 N:100 N", "guides.clearance=-50 um:0 um"]
-CALIBRATIONS = {STORES / "calibration-straight": {}, STORES / "calibration": {}}
+# the tied holder's fit reaches a loose one: the tubes' radial tolerance either way (a loose
+# holder settles since docs/model.md section 15.9's continuation)
+TIED_GUIDE_FITS = ["guides.top_slide_force=1 N:100 N", "guides.clearance=-50 um:50 um"]
 REPLICAS = 8
 
 
-def step_attribution(workers: int) -> None:
-    study.step_attribution(workers, VARIANTS, STORES, OUT, ("rig3d", "in-plane"), TITLE,
-                           "the full 3-D model for a mechanism off, the rig's model in the "
-                           "plane on dem3d-fe for one on")
+def step_attribution(workers: int, holder: Holder) -> None:
+    full = "the full 3-D model" if holder.name == "untied" else "the full tied 3-D model"
+    study.step_attribution(workers, holder.variants, holder.stores, holder.out, holder.refs,
+                           TITLE.replace("the full 3-D model", full),
+                           f"{full} for a mechanism off, the rig's model in the plane on "
+                           "dem3d-fe for one on")
 
 
-def step_spread(config: str, workers: int) -> None:
+def step_spread(config: Path, workers: int, holder: Holder) -> None:
     """The run-to-run spread over REPLICAS replicas at the data's curved scenes (light and
-    heavy striker): each quantity's mean and sd, docs/validation/3d/spread.json."""
-    store = STORES / "spread.h5"
+    heavy striker): each quantity's mean and sd, spread.json in the holder's tables."""
+    store = holder.stores / "spread.h5"
     masses = ", ".join(f"{m:g} g" for m in study.STRIKERS_G)
     if study.RUN["sweep"]:
-        study.sweep(ROOT / config, store, [f"offsets=[{study.CURVED_MM} mm]",
+        study.sweep(config, store, [f"offsets=[{study.CURVED_MM} mm]",
                                            f"striker.masses=[{masses}]",
                                            f"analysis.replicas={REPLICAS}"], workers)
     table = study.summary_of(store)
-    out: dict = {"config": config, "replicas": REPLICAS}
+    out: dict = {"config": str(config.relative_to(ROOT)), "replicas": REPLICAS}
     for mass in study.STRIKERS_G:
         rows = table[np.isclose(table["striker_mass_kg"], mass * 1e-3)]
         out[f"{mass:g}"] = {q: {"mean": float(rows[q].mean()),
                                 "sd": float(rows[q].std(ddof=1)), "n": int(len(rows))}
                             for q in ("max_deflection_m", "peak_force_N", "impulse_Ns",
                                       "out_of_plane_growth") if q in rows}
-    path = OUT / "spread.json"
+    path = holder.out / "spread.json"
     path.write_text(json.dumps(out, indent=1) + "\n")
     print("wrote", path.relative_to(ROOT))
 
 
-def read_spread() -> dict[float, float] | None:
+def read_spread(holder: Holder) -> dict[float, float] | None:
     """The maximum deflection's relative sd by striker from spread.json (None: not run)."""
-    path = OUT / "spread.json"
+    path = holder.out / "spread.json"
     if not path.exists():
         return None
     spread = json.loads(path.read_text())
@@ -152,6 +192,54 @@ def held_text() -> str:
             raise SystemExit(f"{RIG3D.name}: expected the line {old.strip()!r}")
         text = text.replace(old, new)
     return text + "solver:\n  model: dem3d-fe\n"
+
+
+def tied_text() -> str:
+    """configs/rig3d.yaml with TIES between each side's tubes (free tubes, the imperfection
+    kept): the model the tied study fits (section f.6)."""
+    text = RIG3D.read_text()
+    old = "  clearance: -10 um\n"
+    if old not in text:
+        raise SystemExit(f"{RIG3D.name}: expected the line {old.strip()!r}")
+    ties = (f"  # one tie per side at mid-height, {TIE_STIFFNESS}: assumed, not measured "
+            "(docs/validation.md f.6)\n"
+            f"  ties: {{count: {TIE_COUNT}, stiffness: {TIE_STIFFNESS}}}\n")
+    return text.replace(old, old + ties) + "solver:\n  model: dem3d-fe\n"
+
+
+@dataclass(frozen=True)
+class Holder:
+    """One model of the holder the study runs: its attribution's variants and references,
+    the config text the calibration fits and its fitted keys, where its stores, tables and
+    calibrated config go."""
+
+    name: str
+    variants: list[Variant]
+    refs: tuple[str, str]
+    fit_text: Callable[[], str]
+    guide_fits: list[str]
+    stores: Path
+    out: Path
+    calibrated: Path
+    fit_note: str  # the calibrated config's header: what stage 2 started from
+
+    @property
+    def calibrations(self) -> dict[Path, dict[str, str]]:
+        return {self.stores / "calibration-straight": {}, self.stores / "calibration": {}}
+
+
+HOLDERS = {
+    "untied": Holder("untied", VARIANTS, ("rig3d", "in-plane"), held_text, GUIDE_FITS, STORES,
+                     OUT, CALIBRATED3D,
+                     "rig3d.yaml with its tubes held in their\n#   planes, no imperfection (in "
+                     "free tubes the heavy striker's data scene leaves the holder,\n#   section "
+                     "f)"),
+    "tied": Holder("tied", TIED_VARIANTS, ("rig3d-tied", "in-plane"), tied_text,
+                   TIED_GUIDE_FITS, STORES / "tied", OUT / "tied",
+                   ROOT / "configs/calibrated3d_tied.yaml",
+                   f"rig3d.yaml with one tie of {TIE_STIFFNESS} per\n#   side, its tubes free "
+                   "(section f.6)"),
+}
 
 
 def step_escape(workers: int) -> None:
@@ -199,68 +287,78 @@ def step_escape(workers: int) -> None:
     print("wrote", (OUT / "escape.md").relative_to(ROOT))
 
 
-def step_calibrate(workers: int) -> None:
-    straight = STORES / "yang2012_straight.csv"
+def step_calibrate(workers: int, holder: Holder) -> None:
+    stores = holder.stores
+    straight = stores / "yang2012_straight.csv"
     lines = study.DATA.read_text().splitlines()
     straight.write_text("\n".join([lines[0]] + [x for x in lines[1:]
                                                 if x.split(",")[1] == "0"]) + "\n")
     straight.with_suffix(".yaml").write_text(study.SIDECAR.read_text())
-    held = STORES / "rig3d-held.yaml"
-    held.write_text(held_text().replace("name: rig3d\n", "name: rig3d-held\n"))
-    stage1 = study.calibrate(held, straight, [STRAIGHT_FIT], STORES / "calibration-straight",
+    base = stores / f"rig3d-{holder.name}.yaml"
+    base.write_text(holder.fit_text().replace("name: rig3d\n", f"name: rig3d-{holder.name}\n"))
+    stage1 = study.calibrate(base, straight, [STRAIGHT_FIT], stores / "calibration-straight",
                              [], workers, study.STRAIGHT_STEP)
     alpha = study.fitted(stage1)["contact.alpha_n.steel_steel"]
-    text = held_text()
+    text = holder.fit_text()
     old = "alpha_n: {steel_steel: 0.01, steel_guide: 0.217}\n"
     if old not in text:
         raise SystemExit(f"{RIG3D.name}: expected the line {old.strip()!r} for stage 1's value")
     text = text.replace(old, f"alpha_n: {{steel_steel: {alpha:.4g}, steel_guide: 0.217}}  # "
                         "steel_steel fitted to the straight chain (docs/validation.md f)\n")
-    stage_config = STORES / "rig3d-straight-fit.yaml"
+    stage_config = stores / "rig3d-straight-fit.yaml"
     stage_config.write_text(text.replace("name: rig3d\n", "name: rig3d-straight-fit\n"))
-    study.calibrate(stage_config, study.DATA, GUIDE_FITS, STORES / "calibration", [], workers,
-                    study.GUIDE_STEP)
-    body = (STORES / "calibration" / "calibrated.yaml").read_text()
-    header = ("# configs/calibrated3d.yaml: written by benchmarks/validation_study3d.py --steps "
-              "calibrate from\n# configs/rig3d.yaml in two granchain calibrate stages "
-              "(docs/validation.md, \"f. The study in three dimensions\"):\n"
+    study.calibrate(stage_config, study.DATA, holder.guide_fits, stores / "calibration", [],
+                    workers, study.GUIDE_STEP)
+    body = (stores / "calibration" / "calibrated.yaml").read_text()
+    name = holder.calibrated.stem
+    header = (f"# configs/{holder.calibrated.name}: written by benchmarks/validation_study3d.py "
+              f"--steps calibrate --holder {holder.name} from\n# configs/rig3d.yaml in two "
+              "granchain calibrate stages (docs/validation.md, \"f. The study in three "
+              "dimensions\"):\n"
               f"#   stage 1 (the straight chain's data): contact.alpha_n.steel_steel = "
               f"{alpha:.4g} ± {study.stage1_se(stage1):.2g}\n#   stage 2 (below, from "
-              "results/validation/3d/rig3d-straight-fit.yaml = rig3d.yaml with its tubes "
-              "held in their\n#   planes, no imperfection (in free tubes the heavy "
-              "striker's data scene leaves the holder,\n#   section f), and stage 1's "
+              f"{stage_config.relative_to(ROOT)} = {holder.fit_note}, and stage 1's "
               "value):\n")
-    CALIBRATED3D.write_text(header + body.replace("name: rig3d-straight-fit-calibrated",
-                                                  "name: calibrated3d"))
-    print("wrote", CALIBRATED3D.relative_to(ROOT))
+    holder.calibrated.write_text(header + body.replace("name: rig3d-straight-fit-calibrated",
+                                                       f"name: {name}"))
+    print("wrote", holder.calibrated.relative_to(ROOT))
 
 
-MODELS = {"rig-dem-fe": ("full 2-D model (dem-fe)", STORES / "rig-dem-fe.h5"),
-          "rig3d": ("full 3-D model (rig3d.yaml)", STORES / "rig3d.h5"),
-          "calibrated3d": ("calibrated 3-D", STORES / "calibrated3d-matrix.h5"),
-          "calibrated": ("calibrated 2-D (dem-fe)", study.STORES / "calibrated-matrix.h5")}
+MODELS = {
+    "untied": {"rig-dem-fe": ("full 2-D model (dem-fe)", STORES / "rig-dem-fe.h5"),
+               "rig3d": ("full 3-D model (rig3d.yaml)", STORES / "rig3d.h5"),
+               "calibrated3d": ("calibrated 3-D", STORES / "calibrated3d-matrix.h5"),
+               "calibrated": ("calibrated 2-D (dem-fe)",
+                              study.STORES / "calibrated-matrix.h5")},
+    "tied": {"rig-dem-fe": ("full 2-D model (dem-fe)", STORES / "tied" / "rig-dem-fe.h5"),
+             "rig3d-tied": ("full 3-D model, tied", STORES / "tied" / "rig3d-tied.h5"),
+             "calibrated3d_tied": ("calibrated 3-D, tied",
+                                   STORES / "tied" / "calibrated3d_tied-matrix.h5"),
+             "calibrated3d": ("calibrated 3-D, held", STORES / "calibrated3d-matrix.h5"),
+             "calibrated": ("calibrated 2-D (dem-fe)", study.STORES / "calibrated-matrix.h5")},
+}
 
 
-def step_compare() -> None:
+def step_compare(holder: Holder) -> None:
     results = {}
-    for name, (label, store) in MODELS.items():
+    for name, (label, store) in MODELS[holder.name].items():
         if store.exists():
-            c = compare_with_data(study._rel(store), study._rel(study.DATA),
-                                  study._rel(OUT / f"compare_{name}"))
+            out = holder.out / f"compare_{name}"
+            c = compare_with_data(study._rel(store), study._rel(study.DATA), study._rel(out))
             print("\n".join(c.lines))
-            for png in (OUT / f"compare_{name}").glob("*.png"):
+            for png in out.glob("*.png"):
                 png.unlink()  # the table only: one figure of them all below
             results[label] = c.rows
     if results:
-        study.comparison_figure(results, OUT / "model_vs_data.png")
+        study.comparison_figure(results, holder.out / "model_vs_data.png")
 
 
-def growth_table() -> str:
+def growth_table(holder: Holder) -> str:
     """The imperfection's growth (out_of_plane_growth) and the largest out-of-plane bead
     displacement of every variant with an imperfection, light and heavy striker."""
     lines = ["| model | M (g) | Δ (mm) | max bead |z| (µm) | growth |", "|---|---|---|---|---|"]
-    for v in VARIANTS:
-        store = STORES / f"{v.name}.h5"
+    for v in holder.variants:
+        store = holder.stores / f"{v.name}.h5"
         if not store.exists():
             continue
         table = study.summary_of(store)
@@ -278,32 +376,39 @@ def growth_table() -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", default="attribution,escape,calibrate,spread,compare,prediction")
+    ap.add_argument("--holder", choices=sorted(HOLDERS), default="untied",
+                    help="the untied holder (sections f.1-f.4) or the tied one (f.6)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--rel-step", type=float, default=5e-2)
     ap.add_argument("--tables-only", action="store_true",
                     help="write the tables and figures from the stores as they are")
     args = ap.parse_args()
+    holder = HOLDERS[args.holder]
     study.RUN["sweep"] = not args.tables_only
     os.chdir(ROOT)
-    STORES.mkdir(parents=True, exist_ok=True)
-    OUT.mkdir(parents=True, exist_ok=True)
+    holder.stores.mkdir(parents=True, exist_ok=True)
+    holder.out.mkdir(parents=True, exist_ok=True)
     for step in args.steps.split(","):
         if step == "attribution":
-            step_attribution(args.workers)
-            (OUT / "growth.md").write_text(growth_table())
-            print("wrote", (OUT / "growth.md").relative_to(ROOT))
+            step_attribution(args.workers, holder)
+            (holder.out / "growth.md").write_text(growth_table(holder))
+            print("wrote", (holder.out / "growth.md").relative_to(ROOT))
         elif step == "spread":
-            step_spread("configs/calibrated3d.yaml" if CALIBRATED3D.exists()
-                        else "configs/rig3d.yaml", args.workers)
+            step_spread(holder.calibrated if holder.calibrated.exists() else RIG3D,
+                        args.workers, holder)
         elif step == "escape":
+            if holder.name != "untied":
+                raise SystemExit("the escape map is the untied holder's (section f.2); the "
+                                 "tied holder's matrix is its prediction step's")
             step_escape(args.workers)
         elif step == "calibrate":
-            step_calibrate(args.workers)
+            step_calibrate(args.workers, holder)
         elif step == "compare":
-            step_compare()
+            step_compare(holder)
         elif step == "prediction":
-            study.step_prediction(CALIBRATED3D, True, args.workers, args.rel_step, STORES, OUT,
-                                  CALIBRATIONS, read_spread(), straight=True)
+            study.step_prediction(holder.calibrated, True, args.workers, args.rel_step,
+                                  holder.stores, holder.out, holder.calibrations,
+                                  read_spread(holder), straight=True)
         else:
             raise SystemExit(f"unknown step {step!r}")
 
