@@ -222,6 +222,9 @@ class Holder:
     out: Path
     calibrated: Path
     fit_note: str  # the calibrated config's header: what stage 2 started from
+    # assumptions no key of the fit covers, each a label and its --set: the prediction
+    # matrix again with it changed, the fitted keys as fitted (step_assumptions)
+    assumptions: tuple[tuple[str, tuple[str, ...]], ...] = ()
 
     @property
     def calibrations(self) -> dict[Path, dict[str, str]]:
@@ -238,8 +241,47 @@ HOLDERS = {
                    TIED_GUIDE_FITS, STORES / "tied", OUT / "tied",
                    ROOT / "configs/calibrated3d_tied.yaml",
                    f"rig3d.yaml with one tie of {TIE_STIFFNESS} per\n#   side, its tubes free "
-                   "(section f.6)"),
+                   "(section f.6)",
+                   (("ties 100 times stiffer (1e5 N/m)", tuple(STIFF_TIES)),)),
 }
+
+
+def step_assumptions(workers: int, holder: Holder) -> None:
+    """The prediction's offsets again with each of ``holder.assumptions`` changed (the fitted
+    keys as fitted): how far a choice the data do not fix moves each prediction, beside
+    (not inside) the fit's uncertainty: prediction_<config>_assumptions.md."""
+    if not holder.assumptions:
+        return
+    name = holder.calibrated.stem
+    base = study.prediction_table(holder.stores / f"{name}-matrix.h5")
+    offsets = ", ".join(f"{o:g} mm" for o in (0.0, *study.PREDICT_MM))
+    lines = []
+    for i, (label, sets) in enumerate(holder.assumptions):
+        store = holder.stores / f"{name}-assumption-{i}.h5"
+        if study.RUN["sweep"]:
+            study.sweep(holder.calibrated, store, [f"offsets=[{offsets}]", *sets], workers)
+        changed = study.prediction_table(store)
+        lines += [f"**{label}** ({', '.join(sets)}; change from the prediction):", "",
+                  "| M (g) | " + " | ".join(f"Δ = {o:g} mm: energy ratio | max deflection"
+                                          for o in study.PREDICT_MM)
+                  + " | straight: peak force | ∫F dt |",
+                  "|---|" + "---|---|" * len(study.PREDICT_MM) + "---|---|"]
+        for mass in sorted({k[1] for k in changed}):
+            cells = []
+            for o in study.PREDICT_MM:
+                a, b = base[(o, mass)], changed.get((o, mass))
+                cells += ["failed", "–"] if b is None else [
+                    f"{b['energy_ratio'] - a['energy_ratio']:+.3f}",
+                    f"{(b['max_deflection_m'] / a['max_deflection_m'] - 1) * 100:+.0f} %"]
+            a, b = base[(0.0, mass)], changed.get((0.0, mass))
+            cells += ["failed", "–"] if b is None else [
+                f"{(b['peak_force_N'] / a['peak_force_N'] - 1) * 100:+.1f} %",
+                f"{(b['impulse_Ns'] / a['impulse_Ns'] - 1) * 100:+.1f} %"]
+            lines.append(f"| {mass:g} | " + " | ".join(cells) + " |")
+        lines.append("")
+    path = holder.out / f"prediction_{name}_assumptions.md"
+    path.write_text("\n".join(lines))
+    print("wrote", path.relative_to(ROOT))
 
 
 def step_escape(workers: int) -> None:
@@ -409,6 +451,7 @@ def main() -> None:
             study.step_prediction(holder.calibrated, True, args.workers, args.rel_step,
                                   holder.stores, holder.out, holder.calibrations,
                                   read_spread(holder), straight=True)
+            step_assumptions(args.workers, holder)
         else:
             raise SystemExit(f"unknown step {step!r}")
 
