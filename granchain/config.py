@@ -437,6 +437,8 @@ class _Resolver:
             return self._read_band(key, value)
         if kind == "probes":
             return self._read_probes(key, value)
+        if kind == "lengths":
+            return self._read_lengths(key, value)
         if kind == "dofs":
             items = value if isinstance(value, (list, tuple)) else [value]
             if any(not isinstance(v, str) or v not in DOFS for v in items):
@@ -468,6 +470,14 @@ class _Resolver:
                                 arm)
             arms.append((e, tau))
         return tuple(arms)
+
+    def _read_lengths(self, key: str, value: Any) -> tuple[float, ...]:
+        """[l_1, l_2, ...]: a non-empty list of lengths, each read as a length key's value
+        (a string with its unit, or SI metres) and named key[i]."""
+        if not isinstance(value, list) or not value:
+            raise self.fail(key, "a non-empty list of lengths (e.g. [120 mm, 240 mm])", value)
+        item = Field("length", plausible=("1 mm", "10 m"))
+        return tuple(self.convert(f"{key}[{i}]", item, v) for i, v in enumerate(value))
 
     def _read_probes(self, key: str, value: Any) -> tuple[Probe, ...]:
         """sensors: a non-empty list of places, each wall, {contact: k} or {bead: k} (k an
@@ -1348,30 +1358,82 @@ def _check_top_slider(res: _Resolver, scene: Scene, offsets: list[float]) -> Non
     _check_elastic_guides(res, scene, offsets, key, force)
 
 
-def _check_ties(res: _Resolver, scene: Scene) -> None:
+def _check_ties(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
     """The ties between a side's tubes (docs/model.md section 15.15): a stiffness with a
-    count and none without; only on a 3-D level with guides.out_of_plane: free and elastic
-    tubes (in the plane, or on rigid tubes, there is nothing for them to hold)."""
+    count or positions and none without; only on a 3-D level with guides.out_of_plane: free
+    and elastic tubes (in the plane, or on rigid tubes, there is nothing for them to hold);
+    each tie on its own interior node (positions: at each offset, on each side's tubes)."""
     g = scene.guides
     ties = g.ties
     if not ties.on:
         if ties.stiffness is not None:
-            raise res.fail("guides.ties.stiffness", "null without guides.ties.count (the ties "
-                           "are off at count 0)", res.typed_or("guides.ties.stiffness",
-                                                               ties.stiffness))
+            raise res.fail("guides.ties.stiffness", "null without guides.ties.count or "
+                           "guides.ties.positions (the ties are off at count 0)",
+                           res.typed_or("guides.ties.stiffness", ties.stiffness))
         return
-    key = "guides.ties.count"
+    key = "guides.ties.count" if ties.positions is None else "guides.ties.positions"
     level = registry.level_named(scene.solver.model, scene.is_straight, g.rigid,
                                  leaves_plane(scene))
     if "out_of_plane" not in level.capabilities or g.out_of_plane != "free" or g.rigid:
-        raise res.fail(key, "0 unless the level is dem3d-fe with guides.out_of_plane: free and "
-                       "guides.rigid: false (the ties hold a side's tubes out of the plane)",
-                       res.typed_or(key, ties.count))
+        no = "0" if ties.positions is None else "null"
+        raise res.fail(key, f"{no} unless the level is dem3d-fe with guides.out_of_plane: free "
+                       "and guides.rigid: false (the ties hold a side's tubes out of the plane)",
+                       res.typed_or(key, ties.positions or ties.count))
     if ties.stiffness is None:
-        raise res.fail("guides.ties.stiffness", f"a stiffness (N/m) with {key} > 0", None)
-    if ties.count >= g.elements:
-        raise res.fail(key, f"at most guides.elements - 1 = {g.elements - 1} (each tie on its "
-                       "own interior node)", res.typed_or(key, ties.count))
+        what = f"{key} > 0" if ties.positions is None else key
+        raise res.fail("guides.ties.stiffness", f"a stiffness (N/m) with {what}", None)
+    if ties.positions is None:
+        if ties.count >= g.elements:
+            raise res.fail(key, f"at most guides.elements - 1 = {g.elements - 1} (each tie on "
+                           "its own interior node)", res.typed_or(key, ties.count))
+        return
+    n = len(ties.positions)
+    given = res.typed.get("guides.ties.count")
+    if given is not None and not isinstance(given, Default) and ties.count != n:
+        raise res.fail("guides.ties.count", f"{n} (len(guides.ties.positions)) or no value "
+                       "with guides.ties.positions", res.typed_or("guides.ties.count",
+                                                                  ties.count))
+    _check_tie_positions(res, scene, offsets)
+
+
+def _check_tie_positions(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
+    """guides.ties.positions at each offset on each side's tubes (the two sides of a curved
+    chain differ in length): each inside (0, the tube's length), each on its own interior
+    node (core.tie3d.tie_nodes_at: the nearest)."""
+    from granchain.core.tie3d import tie_nodes_at, tube_length
+
+    g = scene.guides
+    positions = g.ties.positions
+    key = "guides.ties.positions"
+    for offset in dict.fromkeys(offsets or [scene.offset]):
+        flat = geometry.build_geometry(g.shape, offset, scene.beads.count, scene.beads.radius,
+                                       g.radius, g.clearance, g.elements, g.tube_cos)
+        where = f" at offset {offset * 1e3:g} mm" if offset != 0.0 else ""
+        sides = [(f"the {side} tubes' {tube_length(nodes) * 1e3:.4g} mm{where}",
+                  tube_length(nodes)) for side, (nodes, _angles) in zip(("left", "right"),
+                                                                        flat.guides,
+                                                                        strict=True)]
+        for tube, length in sides:
+            for i, p in enumerate(positions):
+                if not 0.0 < p < length:
+                    raise res.fail(f"{key}[{i}]", f"a length between 0 and {tube} (measured "
+                                   "along the tube from its bottom end)",
+                                   res.typed_or(f"{key}[{i}]", p))
+        for tube, length in sides:
+            nodes = tie_nodes_at(positions, length, g.elements)
+            for i, node in enumerate(nodes):
+                if not 1 <= node <= g.elements - 1:
+                    raise res.fail(f"{key}[{i}]", f"a length nearest an interior node of "
+                                   f"{tube} in {g.elements} elements (this one is nearest the "
+                                   f"{'bottom' if node < 1 else 'top'} end's; each tie on its "
+                                   "own interior node)",
+                                   res.typed_or(f"{key}[{i}]", positions[i]))
+                j = nodes.index(node)
+                if j != i:
+                    raise res.fail(f"{key}[{i}]", f"a length nearest another node than "
+                                   f"{key}[{j}]'s (both snap to node {node} of {tube} in "
+                                   f"{g.elements} elements; each tie on its own node)",
+                                   res.typed_or(f"{key}[{i}]", positions[i]))
 
 
 # the top plate's keys for its motion out of the bending plane (dem3d-fe only)
@@ -1754,7 +1816,7 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
     _check_viscoelastic_use(res, scene)
     _check_holder(res, scene, offsets)
     _check_holder_3d(res, scene, offsets)
-    _check_ties(res, scene)
+    _check_ties(res, scene, offsets)
     _check_laws(res, scene, offsets)
     if analysis.arrival_at >= analysis.window:
         raise res.fail("analysis.arrival_at", f"a time shorter than analysis.window "

@@ -116,7 +116,8 @@ class Field:
 
     kind: str  # a units.DIMENSIONS kind, or int | str | bool | choice | dofs | material |
     # prony (a list of [modulus, time] pairs) | frequency_band ([f_lo, f_hi]) | probes (a
-    # list of wall | {contact: k} | {bead: k}, read into Probe)
+    # list of wall | {contact: k} | {bead: k}, read into Probe) | lengths (a non-empty list
+    # of lengths, read into a tuple of metres)
     default: Any = None  # the config's value when the key is not given (raw: SI, "auto")
     check: Check | None = None
     # a zero-argument function where the choices come from a registry, read when asked
@@ -396,16 +397,25 @@ class TopPlate:
 class Ties:
     """Ties between the two tubes of each side (spacers or sleeves; dem3d-fe with
     guides.out_of_plane: free only; docs/model.md section 15.15): ``count`` ties per side at
-    the tube nodes nearest the heights j / (count + 1) of the tube, j = 1..count, each a
-    linear 3-D spring of ``stiffness`` on the two nodes' relative translation; off at 0."""
+    the tube nodes nearest the heights j / (count + 1) of the tube, j = 1..count, or one at
+    the node nearest each of ``positions`` (m along the tube from its bottom end), each a
+    linear 3-D spring of ``stiffness`` on the two nodes' relative translation; off at 0
+    without positions."""
 
     count: int = setting("int", 0, check=at_least(0, "at least 0 (0: no ties)"))
     stiffness: float | None = setting("stiffness", None, check=positive, optional=True,
                                       plausible=("1 N/m", "1e12 N/m"))  # N/m, per tie
+    # m along each tube from its bottom end (null: count's equal spacing)
+    positions: tuple[float, ...] | None = setting("lengths", None, optional=True)
+
+    @property
+    def per_side(self) -> int:
+        """The ties on each side: len(positions) where given, else count."""
+        return len(self.positions) if self.positions is not None else self.count
 
     @property
     def on(self) -> bool:
-        return self.count > 0
+        return self.per_side > 0
 
 
 @dataclass(frozen=True)

@@ -62,6 +62,8 @@ def _another(kp, value):
         return (1.0, 10.0)
     if kind == "probes":
         return (Probe("wall", 0), Probe("contact", 1))
+    if kind == "lengths":
+        return (0.1, 0.25)
     assert kind in DIMENSIONS, kind
     return 1.0 if value is None else 1.5 * value + 1.0
 

@@ -89,6 +89,7 @@ def _other(key: str, value, kind: str):
                    "guides.top_plate.tilt_stiffness": 10.0,
                    "guides.top_plate.twist_stiffness": 10.0})
     others["guides.ties.stiffness"] = 1e5  # issue 26 item 1: the ties between a side's tubes
+    others["guides.ties.positions"] = [0.1, 0.25]
     if key in others:
         return others[key]
     if kind == "bool":
@@ -131,7 +132,8 @@ COMPANIONS.update({f"guides.top_plate.{name}": {
 # issue 26 item 1: the ties are dem3d-fe's on free tubes, a count with a stiffness
 _FREE = {"guides__tubes_per_side": 2, "guides__tube_angle": 0.5, "guides__out_of_plane": "free"}
 COMPANIONS.update({"guides.ties.count": {**_FREE, "guides__ties__stiffness": 1e5},
-                   "guides.ties.stiffness": {**_FREE, "guides__ties__count": 1}})
+                   "guides.ties.stiffness": {**_FREE, "guides__ties__count": 1},
+                   "guides.ties.positions": {**_FREE, "guides__ties__stiffness": 1e5}})
 
 HASHED_KEYS = [(key, spec.kind) for path, key, spec in settings()
                if spec.hashed and not spec.many and key != "name"]

@@ -55,6 +55,22 @@ def tie_nodes(count: int, elements: int) -> list[int]:
     return [round(j * elements / (count + 1)) for j in range(1, count + 1)]
 
 
+def tie_nodes_at(positions: tuple[float, ...] | list[float], length: float,
+                 elements: int) -> list[int]:
+    """The tube nodes of ties at ``positions`` (m along the tube from its bottom end) on a
+    tube of ``length`` (m: the sum of its elements' chords) and ``elements`` elements: each
+    the node nearest it, round(position / length * elements) (round half to even, as
+    ``tie_nodes``; the nodes are equally spaced along the tube). Positions j / (count + 1)
+    of the length give ``tie_nodes(count, elements)``'s nodes (but at a node's exact
+    midpoint, where round-off may pick either)."""
+    return [round(p / length * elements) for p in positions]
+
+
+def tube_length(nodes: np.ndarray) -> float:
+    """m: a tube's length along its nodes (n, 2 or 3), the sum of its elements' chords."""
+    return float(np.linalg.norm(np.diff(np.asarray(nodes, float), axis=0), axis=1).sum())
+
+
 @njit(cache=True)
 def _relative(table, j, u, d):
     """d (3,) = F_a^T u_a - F_b^T u_b of tie j: the relative translation in global axes."""

@@ -69,7 +69,14 @@ from granchain.core.structs3d import (
     dem3d_state,
     grow_massless_dof,
 )
-from granchain.core.tie3d import NO_TIES3, tie_forces, tie_nodes, tie_table
+from granchain.core.tie3d import (
+    NO_TIES3,
+    tie_forces,
+    tie_nodes,
+    tie_nodes_at,
+    tie_table,
+    tube_length,
+)
 from granchain.core.top_plate import (
     NO_PLATE,
     PLATE3_DOF,
@@ -242,14 +249,24 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
 def _ties(scene: Scene, holder: Holder3D, tubes: list[Tube], assembled: Dem3dTubes
           ) -> np.ndarray:
     """core.tie3d's table of guides.ties (docs/model.md section 15.15): on each side
-    guides.ties.count ties between its two tubes, at the same node of each (core.tie3d.
-    tie_nodes), of guides.ties.stiffness each; no rows without ties."""
+    guides.ties.count ties between its two tubes (core.tie3d.tie_nodes), or one at the node
+    nearest each of guides.ties.positions along the side's tubes (core.tie3d.tie_nodes_at),
+    at the same node of each, of guides.ties.stiffness each; no rows without ties."""
     ties = scene.guides.ties
     if not ties.on:
         return NO_TIES3
     dofs, frames = [], []
     for a, b in tube_sides(holder):
-        for node in tie_nodes(ties.count, tubes[a].elem_nodes.shape[0]):
+        elements = tubes[a].elem_nodes.shape[0]
+        if ties.positions is None:
+            nodes = tie_nodes(ties.count, elements)
+        else:
+            nodes = tie_nodes_at(ties.positions, tube_length(holder.tubes[a].nodes), elements)
+            if len(set(nodes)) < len(nodes) or min(nodes) < 1 or max(nodes) >= elements:
+                raise ValueError(f"dem3d setup: guides.ties.positions: expected positions on "
+                                 f"distinct interior nodes of the {elements} elements, got "
+                                 f"nodes {nodes}")
+        for node in nodes:
             dofs.append(tuple(int(assembled.dof_start[k]) + DOF_PER_NODE * node
                               for k in (a, b)))
             frames.append((tubes[a].node_frames[node], tubes[b].node_frames[node]))

@@ -27,9 +27,11 @@ from granchain.core.tie3d import (
     tie_energy,
     tie_forces,
     tie_nodes,
+    tie_nodes_at,
     tie_relative,
     tie_stiffness,
     tie_table,
+    tube_length,
 )
 from granchain.models import dem3d
 from granchain.models.base import SimulationError, simulate
@@ -59,10 +61,11 @@ def _cantilevers(k: float, node: int) -> tuple:
     return tubes, assembled, table, E * inertia
 
 
-def _static_tied(tubes, assembled, table, node: int, p: float):
+def _static_tied(tubes, assembled, table, node: int, p: float, load_node: int | None = None):
     """The two tied cantilevers' static displacement u under a load p across tube 0 at
-    ``node`` (out of its plane: its frame's z), by a dense solve of K + K_tie on the free
-    DOF; with the load and the free mask."""
+    ``load_node`` (default: the tie's ``node``; out of its plane: its frame's z), by a dense
+    solve of K + K_tie on the free DOF; with the load and the free mask."""
+    node = node if load_node is None else load_node
     n = assembled.inverse_mass.size
     k_full = (np.block([[tubes[0].stiffness.toarray(), np.zeros((n // 2, n // 2))],
                         [np.zeros((n // 2, n // 2)), tubes[1].stiffness.toarray()]])
@@ -104,6 +107,45 @@ def test_two_tied_cantilevers_deflect_as_beam_theory_with_the_tie_in_series(k):
     assert tie_energy(table, u) == pytest.approx(0.5 * u @ (k_tie @ u), rel=1e-12)
 
 
+@pytest.mark.parametrize("k", [1e2, 1e4, 1e6])
+def test_a_tie_below_the_load_deflects_as_beam_theory_with_the_tie_in_series(k):
+    """guides.ties.positions: two straight cantilevers (length L) tied at the node its snap
+    puts 100 mm up (core.tie3d.tie_nodes_at: node 2 of 6, a = L / 3, neither the tip nor
+    the middle), a load P out of their plane at tube A's tip. With the flexibilities of a
+    cantilever, f_aa = a^3 / 3EI, f_aL = a^2 (3L - a) / 6EI (Maxwell: at a for a load at L,
+    and at L for a load at a), f_LL = L^3 / 3EI, the tie's force T on B (its stretch
+    d = delta_A(a) - delta_B(a) = P f_aL - 2 T f_aa, T = k d) is
+
+        T = k f_aL P / (1 + 2 k f_aa),
+
+    and delta_A(L) = f_LL P - f_aL T, delta_B(L) = f_aL T, delta_A(a) = f_aL P - f_aa T,
+    delta_B(a) = f_aa T (exact for the cubic elements' nodal loads; asserted 1e-9), the
+    tie's k |d| is T (1e-9), and the kernel's forces balance the load (1e-9 of P)."""
+    node, = tie_nodes_at([0.1], LENGTH, ELEMENTS)
+    assert node == 2
+    tip = ELEMENTS
+    tubes, assembled, table, ei = _cantilevers(k, node)
+    n = assembled.inverse_mass.size
+    a, length, p = LENGTH * node / ELEMENTS, LENGTH, 2.0
+    u, force, free = _static_tied(tubes, assembled, table, node, p, load_node=tip)
+    f_aa, f_al, f_ll = a**3 / (3 * ei), a * a * (3 * length - a) / (6 * ei), length**3 / (3 * ei)
+    t = k * f_al * p / (1 + 2 * k * f_aa)
+
+    def z(tube, j):
+        first = tube * n // 2 + 6 * j
+        return (tubes[tube].node_frames[j].T @ u[first:first + 3])[2]
+
+    assert z(0, tip) == pytest.approx(f_ll * p - f_al * t, rel=1e-9)
+    assert z(1, tip) == pytest.approx(f_al * t, rel=1e-9)
+    assert z(0, node) == pytest.approx(f_al * p - f_aa * t, rel=1e-9)
+    assert z(1, node) == pytest.approx(f_aa * t, rel=1e-9)
+    assert k * np.linalg.norm(tie_relative(table, u)[0]) == pytest.approx(t, rel=1e-9)
+    g = force.copy()
+    internal_force(u, assembled.elem_nodes, assembled.elem, g)
+    tie_forces(table, u, g)
+    assert np.abs(g[free]).max() <= 1e-9 * p
+
+
 def test_a_stiff_tie_moves_the_two_nodes_together_as_one_over_k():
     """issue 26 item 1: in the series model the tied nodes' relative displacement is
     f P / (1 + 2 k f), so past the tubes' own stiffness 1 / f it falls as P / 2k: k |d|
@@ -140,6 +182,93 @@ def test_the_ties_are_placed_at_the_nodes_nearest_equal_spacing():
         ta, tb = (int(np.searchsorted(starts, d, side="right")) - 1 for d in (a, b))
         assert s.holder.tubes[ta].side == s.holder.tubes[tb].side and ta != tb
         assert (a - starts[ta]) // 6 == (b - starts[tb]) // 6 in (3, 5)
+
+
+def test_positions_at_equal_spacing_are_counts_ties_bit_for_bit():
+    """guides.ties.positions: ties at j / (count + 1) of the (left) tube's length are
+    count's: on the reduced curved holder (8 elements; the left tubes 95.59 mm, the right
+    95.54 mm) positions L / 3 and 2 L / 3 give count 2's table and histories bit for bit
+    (both snap to nodes 3 and 5 on each side), and positions 25 mm and 60 mm the nodes 2 and
+    5 (round(p / L * 8), core.tie3d.tie_nodes_at) on each side's two tubes, whose run is
+    not count's."""
+    tie = {"guides__ties__stiffness": "1e5 N/m"}
+    counted = reduced_scene("dem3d-fe", guides__ties__count=2, **tie)
+    s = holder_setup(counted)
+    length = tube_length(s.holder.tubes[0].nodes)
+    placed = reduced_scene("dem3d-fe", guides__ties__positions=[length / 3, 2 * length / 3],
+                           **tie)
+    assert placed.run_id != counted.run_id
+    assert np.array_equal(holder_setup(placed).model.ties, s.model.ties)
+    a, b = simulate(counted), simulate(placed)
+    assert a.histories.keys() == b.histories.keys()
+    for name in a.histories:
+        assert np.array_equal(a.histories[name], b.histories[name], equal_nan=True), name
+    other = reduced_scene("dem3d-fe", guides__ties__positions=["25 mm", 0.06], **tie)
+    t = holder_setup(other)
+    starts = t.assembled.dof_start
+    nodes = [[(int(row[c]) - starts[int(np.searchsorted(starts, row[c], side="right")) - 1])
+              // 6 for c in (TIE3_DOF_A, TIE3_DOF_B)] for row in t.model.ties]
+    assert nodes == [[2, 2], [5, 5], [2, 2], [5, 5]]
+    assert not np.array_equal(simulate(other).histories["guide_deflection_out_of_plane"],
+                              a.histories["guide_deflection_out_of_plane"])
+
+
+_FREE = {**HOLDER, "guides.out_of_plane": "free", "guides.elements": 8}
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    ({**_FREE, "guides.ties.positions": ["500 mm"], "guides.ties.stiffness": "1e5 N/m"},
+     "guides.ties.positions[0]: expected a length between 0 and the left tubes' 400.3 mm "
+     "(measured along the tube from its bottom end), got '500 mm'"),
+    ({**_FREE, "guides.ties.positions": [0.05, "-1 mm"], "guides.ties.stiffness": 1e5},
+     "guides.ties.positions[1]: expected a length between 0 and the left tubes' 400.3 mm "
+     "(measured along the tube from its bottom end), got '-1 mm'"),
+    ({**_FREE, "guides.ties.positions": ["100 mm", "110 mm"], "guides.ties.stiffness": 1e5},
+     "guides.ties.positions[1]: expected a length nearest another node than "
+     "guides.ties.positions[0]'s (both snap to node 2 of the left tubes' 400.3 mm in 8 "
+     "elements; each tie on its own node), got '110 mm'"),
+    ({**_FREE, "guides.ties.positions": ["390 mm"], "guides.ties.stiffness": 1e5},
+     "guides.ties.positions[0]: expected a length nearest an interior node of the left "
+     "tubes' 400.3 mm in 8 elements (this one is nearest the top end's; each tie on its own "
+     "interior node), got '390 mm'"),
+    ({**_FREE, "guides.ties.positions": ["100 mm"], "guides.ties.count": 2,
+      "guides.ties.stiffness": 1e5},
+     "guides.ties.count: expected 1 (len(guides.ties.positions)) or no value with "
+     "guides.ties.positions, got 2"),
+    ({**_FREE, "guides.ties.positions": ["100 mm"]},
+     "guides.ties.stiffness: expected a stiffness (N/m) with guides.ties.positions, got null"),
+    ({**_FREE, "guides.ties.positions": [], "guides.ties.stiffness": 1e5},
+     "guides.ties.positions: expected a non-empty list of lengths (e.g. [120 mm, 240 mm]), "
+     "got []"),
+    ({"guides.ties.positions": ["100 mm"], "guides.ties.stiffness": 1e5},
+     "guides.ties.positions: expected null unless the level is dem3d-fe with "
+     "guides.out_of_plane: free and guides.rigid: false (the ties hold a side's tubes out of "
+     "the plane), got [100 mm]"),
+])
+def test_tie_positions_that_cannot_be_placed_are_refused_in_one_line(overrides, message):
+    """guides.ties.positions: outside (0, the tube's length), two on one node, one nearest
+    an end node, a count that disagrees, no stiffness, an empty list, a level without
+    free tubes: one line naming the key, what was expected and what was given."""
+    with pytest.raises(ConfigError) as caught:
+        make_scene(overrides, mass=LIGHT)
+    assert str(caught.value) == "<config>: " + message
+
+
+def test_tie_positions_are_checked_at_every_offset_on_each_sides_tubes():
+    """guides.ties.positions: the two sides of a curved chain differ in length, and each
+    offset's tubes are checked: at 40.5 mm the paper chain's left (outer) tubes are
+    401.5 mm, its right (inner) ones 400.9 mm, so 401.2 mm is refused naming the right
+    tubes at that offset; positions with count given as len(positions) load."""
+    tie = {**_FREE, "guides.ties.stiffness": 1e5}
+    with pytest.raises(ConfigError) as caught:
+        make_scene({**tie, "guides.ties.positions": ["401.2 mm"]}, mass=LIGHT, offset=40.5e-3)
+    assert str(caught.value) == (
+        "<config>: guides.ties.positions[0]: expected a length between 0 and the right tubes' "
+        "400.9 mm at offset 40.5 mm (measured along the tube from its bottom end), got "
+        "'401.2 mm'")
+    scene = make_scene({**tie, "guides.ties.positions": ["100 mm", "300 mm"],
+                        "guides.ties.count": 2}, mass=LIGHT, offset=40.5e-3)
+    assert scene.guides.ties.positions == (0.1, 0.3) and scene.guides.ties.per_side == 2
 
 
 @functools.cache
@@ -222,8 +351,8 @@ def test_ties_raise_the_step_bound_by_their_spring_mass_frequency():
      "guides.ties.count: expected 0 unless the level is dem3d-fe with guides.out_of_plane: "
      "free and guides.rigid: false (the ties hold a side's tubes out of the plane), got 1"),
     ({**HOLDER, "guides.out_of_plane": "free", "guides.ties.stiffness": "1e5 N/m"},
-     "guides.ties.stiffness: expected null without guides.ties.count (the ties are off at "
-     "count 0), got '1e5 N/m'"),
+     "guides.ties.stiffness: expected null without guides.ties.count or guides.ties.positions "
+     "(the ties are off at count 0), got '1e5 N/m'"),
     ({**HOLDER, "guides.out_of_plane": "free", "guides.ties.count": 2},
      "guides.ties.stiffness: expected a stiffness (N/m) with guides.ties.count > 0, got null"),
     ({**HOLDER, "guides.out_of_plane": "free", "guides.elements": 4, "guides.ties.count": 4,
