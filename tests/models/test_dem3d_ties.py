@@ -119,7 +119,8 @@ def test_a_tie_below_the_load_deflects_as_beam_theory_with_the_tie_in_series(k):
         T = k f_aL P / (1 + 2 k f_aa),
 
     and delta_A(L) = f_LL P - f_aL T, delta_B(L) = f_aL T, delta_A(a) = f_aL P - f_aa T,
-    delta_B(a) = f_aa T (exact for the cubic elements' nodal loads; asserted 1e-9), the
+    delta_B(a) = f_aa T (exact for the cubic elements' nodal loads; asserted 1e-9,
+    measured 2.2e-13 at most over k = 1e2, 1e4, 1e6 N/m: T 0.48, 3.73, 4.00 N), the
     tie's k |d| is T (1e-9), and the kernel's forces balance the load (1e-9 of P)."""
     node, = tie_nodes_at([0.1], LENGTH, ELEMENTS)
     assert node == 2
@@ -271,19 +272,42 @@ def test_tie_positions_are_checked_at_every_offset_on_each_sides_tubes():
     assert scene.guides.ties.positions == (0.1, 0.3) and scene.guides.ties.per_side == 2
 
 
-@functools.cache
-def _released(dt_fraction: float, k: float = 1e5) -> tuple:
-    """The reduced holder's four free tubes (no gravity, damping or friction, the beads
-    clear of them and of the striker) tied at mid-height (one tie per side of ``k``), one
-    right tube bent out of its plane by a sine of 0.2 mm in global z and released from rest,
-    the other three straight: 2 ms of the kernel at ``dt_fraction`` of the plan's dt.
-    (histories, setup, start state's tube DOF, end tube DOF)."""
+# the combinations with the ties (docs/model.md 15.13, 15.14): a top plate on springs in
+# its six DOF (tests/models/test_dem3d_plate.py's PLATE_3D), consistent tube mass
+COMBINED = {"": {},
+            "plate": {"guides__top_fixed": (), "guides__top_plate__mass": "200 g",
+                      "guides__top_plate__inertia": "1e-4 kg*m^2",
+                      "guides__top_plate__lateral_stiffness": "1e4 N/m",
+                      "guides__top_plate__rotational_stiffness": "10 N*m",
+                      "guides__top_plate__out_of_plane_stiffness": "2e4 N/m",
+                      "guides__top_plate__tilt_stiffness": "20 N*m",
+                      "guides__top_plate__twist_stiffness": "5 N*m"},
+            "consistent": {"guides__mass_matrix": "consistent"}}
+
+
+def _conservative(combo: str = "", k: float = 1e5):
+    """The reduced holder's four free tubes, no gravity, damping or friction, one tie per
+    side of ``k`` at mid-height, with COMBINED[combo]; its setup with the beads 1 mm clear
+    of the tubes, and its placed state with the striker 1 mm clear of the chain."""
     cons = {key.replace(".", "__"): v for key, v in CONSERVATIVE.items()}
     scene = reduced_scene("dem3d-fe", guides__ties__count=1,
-                          guides__ties__stiffness=f"{k} N/m", **FRICTIONLESS, **cons)
+                          guides__ties__stiffness=f"{k} N/m", **FRICTIONLESS, **cons,
+                          **COMBINED[combo])
     s = holder_setup(scene, clearance=1e-3)
     x = placed_state(scene, s)
     x.striker[:] = (x.pos[0, 1] + s.model.beads[0, 2] + 1e-3, 0.0)
+    return scene, s, x
+
+
+@functools.cache
+def _released(dt_fraction: float, k: float = 1e5, combo: str = "") -> tuple:
+    """The reduced holder's four free tubes (no gravity, damping or friction, the beads
+    clear of them and of the striker) tied at mid-height (one tie per side of ``k``), with
+    COMBINED[combo], one right tube bent out of its plane by a sine of 0.2 mm in global z
+    and released from rest, the other three straight: 2 ms of the kernel at
+    ``dt_fraction`` of the plan's dt. (histories, setup, start state's tube DOF, end tube
+    DOF)."""
+    scene, s, x = _conservative(combo, k)
     t = next(k for k, line in enumerate(s.holder.tubes) if line.side > 0)
     tube = s.tubes[t]
     first = int(s.assembled.dof_start[t])
@@ -301,7 +325,8 @@ def _released(dt_fraction: float, k: float = 1e5) -> tuple:
     return out, s, start, x.tube_dof.copy()
 
 
-def test_the_energy_account_with_ties_closes_to_second_order():
+@pytest.mark.parametrize("combo", ["", "plate", "consistent"])
+def test_the_energy_account_with_ties_closes_to_second_order(combo):
     """issue 26 item 1: damping, friction and gravity off, the released tubes' energy
     (kinetic + strain with the ties' springs) closes to Verlet's order: the error falls by
     4 when dt halves (asserted 3.5-4.5; measured 3.97), within 5e-4 of the initial strain
@@ -309,11 +334,16 @@ def test_the_energy_account_with_ties_closes_to_second_order():
     high modes, not the tie); the initial strain energy is the tubes' (1/2) u^T K u plus the ties'
     (1/2) k |d|^2 exactly as dem3d_energy books it (1e-12), and the tie carries energy into
     the tied partner: the right side's other tube moves (its largest DOF at the end over 1 %
-    of the bent tube's start)."""
-    (coarse, s, start, end), (fine, *_) = _released(1.0), _released(0.5)
+    of the bent tube's start). The same with the ties on a top plate in its six DOF
+    (section 15.13; measured ratio 3.93, error 2.6e-4; the plate's z moves, 2.6 % of the
+    bent tube's start) and with consistent tube mass (15.14; ratio 3.97, error 1.28e-3,
+    asserted 2e-3: the same scene with a 1e-9 N/m tie 1.33e-3, the consistent mass's
+    higher modes at the plan's dt, not the tie)."""
+    (coarse, s, start, end), (fine, *_) = _released(1.0, combo=combo), _released(0.5,
+                                                                                 combo=combo)
     e0 = coarse.energy[0, ENERGY3_TUBE_STRAIN]
     errors = [np.abs(o.energy[:, ENERGY3_ERROR]).max() / e0 for o in (coarse, fine)]
-    assert errors[0] <= 5e-4
+    assert errors[0] <= (2e-3 if combo == "consistent" else 5e-4)
     assert 3.5 <= errors[0] / errors[1] <= 4.5
     x = placed_state(reduced_scene("dem3d-fe"), s)
     x.tube_dof[:] = start
@@ -327,6 +357,65 @@ def test_the_energy_account_with_ties_closes_to_second_order():
     other = right[1]
     lo, hi = s.assembled.dof_start[other], s.assembled.dof_start[other + 1]
     assert np.abs(end[lo:hi]).max() > 1e-2 * np.abs(start).max()
+    if combo == "plate":  # the tied tubes swing the plate out of the plane (its z)
+        assert abs(end[s.plate.base + 2]) > 1e-2 * np.abs(start).max()
+
+
+def _quarter_period(combo: str, ties: bool = True) -> dict:
+    """The conservative reduced holder with COMBINED[combo] and one 1e4 N/m tie per side
+    started at rest in the lowest coupled mode (models.dem3d.coupled_modes: the tubes' K
+    with the ties' k A^T A, and the plate's, on their M) whose ties carry over 5 % of its
+    strain energy (and which moves the plate, with one: its translation over 1 % of the
+    tubes' largest), 10 um at its largest translation, run by the kernel (with the ties'
+    forces, or without them: ``ties`` false) for a quarter of its period at about the
+    plan's dt: the mode's frequency, the ties' share, the plate's translation, the steps,
+    the expected error |cos(n theta)| of Verlet's exact discrete solution cos(n theta) u_0
+    (2 sin(theta / 2) = w dt) and the error |u(n dt)| / |u_0|."""
+    scene, s, x = _conservative(combo, 1e4)
+    w, vec = dem3d.coupled_modes(s, 12)
+    tubes = s.assembled.dof_start[-1]  # the tubes' DOF (then the plate's)
+    g = np.zeros(vec.shape[0])
+    for j in range(w.size):
+        v = vec[:, j] / np.abs(vec[:tubes, j].reshape(-1, 6)[:, :3]).max()
+        g[:] = 0.0
+        internal_force(v, s.assembled.elem_nodes, s.assembled.elem, g)
+        tie = tie_energy(s.model.ties, v)
+        share = tie / (tie - 0.5 * v @ g)
+        plate = np.abs(v[tubes:tubes + 3]).max() if s.plate is not None else 1.0
+        if share > 0.05 and plate > 1e-2:
+            break
+    u0 = 1e-5 * v
+    x.tube_dof[:] = u0
+    x.tube_vel[:] = 0.0
+    quarter = 0.5 * np.pi / w[j]
+    n = int(np.ceil(quarter / dem3d.run_plan(scene, s).dt))
+    model = s.model if ties else s.model._replace(ties=NO_TIES3)
+    out = dem3d_histories(2, 2, scene.beads.count)
+    status = integrate_dem3d(model, x, Dem3dRun(quarter / n, n, n, n, 1.0, 1e9, 0, 1), out)
+    assert status[0] == STATUS_OK
+    theta = 2.0 * np.arcsin(0.5 * w[j] * quarter / n)
+    return {"w": w[j], "share": share, "plate": plate, "mode": j, "steps": n,
+            "expected": abs(np.cos(n * theta)),
+            "error": np.linalg.norm(x.tube_dof) / np.linalg.norm(u0)}
+
+
+@pytest.mark.parametrize("combo", ["plate", "consistent"])
+def test_the_kernel_swings_in_the_coupled_mode_of_the_tied_tubes(combo):
+    """issue 26 item 1: the ties with a top plate in its six DOF (docs/model.md 15.13) and
+    with consistent tube mass (15.14): started at rest in the lowest coupled mode of the
+    tubes, the ties' springs and the plate (the modal problem t_end's period comes from)
+    whose ties carry over 5 % of its strain energy (measured 7.5 %, the plate's z 9.8 % of
+    the largest translation: mode 3 at 83.7 Hz; consistent: 22 %, mode 5 at 300 Hz), the
+    kernel's own forces (beam3d's internal force, tie3d's, the plate's slaves; lumped or
+    consistent mass) take the tubes through zero a quarter period later as Verlet's exact
+    discrete solution cos(n theta) u_0 of that mode does (2 sin(theta / 2) = w dt): |u| /
+    |u_0| is |cos(n theta)| within 1 % (measured 1.126e-9 against 1.131e-9, and 1.4538e-8
+    against 1.4537e-8), so the mode and its frequency are the kernel's; without the ties'
+    forces in the kernel the same start is off by over 0.03 (measured 0.060 and 0.136)."""
+    tied, untied = _quarter_period(combo), _quarter_period(combo, ties=False)
+    assert tied["error"] == pytest.approx(tied["expected"], rel=1e-2)
+    assert tied["error"] <= 1e-6
+    assert untied["error"] >= 0.03
 
 
 def test_ties_raise_the_step_bound_by_their_spring_mass_frequency():
