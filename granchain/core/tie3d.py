@@ -10,6 +10,10 @@ in every direction (isotropic), acts at rest from the reference (so it holds the
 reference spacing), carries no moment, and is undamped. A very stiff tie makes the two nodes
 move together: a rigid spacer.
 
+Where: ``tie_nodes`` (guides.ties.count, equally spaced) or ``tie_nodes_at``
+(guides.ties.positions, each the node nearest a length along the tube), the same node of a
+side's two tubes.
+
 The table (``tie_table``) has one row per tie, TIE3_COLUMNS float64: the two nodes' first
 DOF, k, then F_a and F_b row by row; no rows: no ties, and the driver
 (core.dem3d.integrate_dem3d) never calls ``tie_forces``, so one compiled kernel serves

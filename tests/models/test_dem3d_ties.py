@@ -257,8 +257,8 @@ def test_tie_positions_that_cannot_be_placed_are_refused_in_one_line(overrides, 
 
 def test_tie_positions_are_checked_at_every_offset_on_each_sides_tubes():
     """guides.ties.positions: the two sides of a curved chain differ in length, and each
-    offset's tubes are checked: at 40.5 mm the paper chain's left (outer) tubes are
-    401.5 mm, its right (inner) ones 400.9 mm, so 401.2 mm is refused naming the right
+    offset's tubes are checked: at 40.5 mm the paper chain's left tubes are 401.5 mm, its
+    right ones 400.9 mm (both 400.3 mm straight), so 401.2 mm is refused naming the right
     tubes at that offset; positions with count given as len(positions) load."""
     tie = {**_FREE, "guides.ties.stiffness": 1e5}
     with pytest.raises(ConfigError) as caught:
