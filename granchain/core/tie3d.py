@@ -10,6 +10,10 @@ in every direction (isotropic), acts at rest from the reference (so it holds the
 reference spacing), carries no moment, and is undamped. A very stiff tie makes the two nodes
 move together: a rigid spacer.
 
+Where: ``tie_nodes`` (guides.ties.count, equally spaced) or ``tie_nodes_at``
+(guides.ties.positions, each the node nearest a length along the tube), the same node of a
+side's two tubes.
+
 The table (``tie_table``) has one row per tie, TIE3_COLUMNS float64: the two nodes' first
 DOF, k, then F_a and F_b row by row; no rows: no ties, and the driver
 (core.dem3d.integrate_dem3d) never calls ``tie_forces``, so one compiled kernel serves
@@ -53,6 +57,22 @@ def tie_nodes(count: int, elements: int) -> list[int]:
     spaced between the tube's ends: the nodes nearest j / (count + 1) of the tube's length,
     j = 1..count (round half to even; the nodes are equally spaced along the tube)."""
     return [round(j * elements / (count + 1)) for j in range(1, count + 1)]
+
+
+def tie_nodes_at(positions: tuple[float, ...] | list[float], length: float,
+                 elements: int) -> list[int]:
+    """The tube nodes of ties at ``positions`` (m along the tube from its bottom end) on a
+    tube of ``length`` (m: the sum of its elements' chords) and ``elements`` elements: each
+    the node nearest it, round(position / length * elements) (round half to even, as
+    ``tie_nodes``; the nodes are equally spaced along the tube). Positions j / (count + 1)
+    of the length give ``tie_nodes(count, elements)``'s nodes (but at a node's exact
+    midpoint, where round-off may pick either)."""
+    return [round(p / length * elements) for p in positions]
+
+
+def tube_length(nodes: np.ndarray) -> float:
+    """m: a tube's length along its nodes (n, 2 or 3), the sum of its elements' chords."""
+    return float(np.linalg.norm(np.diff(np.asarray(nodes, float), axis=0), axis=1).sum())
 
 
 @njit(cache=True)
