@@ -470,3 +470,22 @@ def mass_solve(low, b):
         for k in range(j + 1, min(n, j + w + 1)):
             s -= low[k - j, j] * b[k]
         b[j] = s / low[0, j]
+
+
+@njit(cache=True)
+def guide_acceleration(fg, minv_diag, mchol, lumped, ga):
+    """ga = M^-1 fg on the free DOF, 0 on fixed DOF (where ``minv_diag`` is 0): the guides'
+    and the 3-D tubes' accelerations.
+
+    Lumped: the diagonal ``minv_diag``. Consistent: a banded solve with the Cholesky factor
+    ``mchol`` (``Frame.mass_cholesky_banded``, core.mass3d for the tubes: fixed DOF
+    decoupled, so their zeroed load gives zero acceleration).
+    """
+    nd = fg.shape[0]
+    if lumped:
+        for a in range(nd):
+            ga[a] = minv_diag[a] * fg[a]
+        return
+    for a in range(nd):
+        ga[a] = fg[a] if minv_diag[a] != 0.0 else 0.0
+    mass_solve(mchol, ga)

@@ -45,8 +45,8 @@ from numba import njit
 
 from granchain.core.beam import (
     element_local_dofs,
+    guide_acceleration,
     internal_force,
-    mass_solve,
     quadratic_energy,
     subtract_matrix_product,
 )
@@ -158,7 +158,7 @@ from granchain.core.top_plate import (
 )
 
 __all__ = ["dem2d_forces", "dem2d_energy", "dem2d_work", "integrate_dem2d",
-           "guide_acceleration", "clear_history", "energy_balance", "record_fast",
+           "clear_history", "energy_balance", "record_fast",
            "record_slow", "first_samples", "deflection_start", "guide_deflection",
            "fold_max", "record_extrema"]
 
@@ -671,24 +671,6 @@ def dem2d_energy(model, state, work, energies, laws=None, guide_laws=None, skip_
     if beam and guides.top_slider.shape[0] > 0:
         energies[ENERGY_STRAIN] += slider_energy(guides.top_slider, state.guide_dof)
     energies[ENERGY_GRAVITY] = pg
-
-
-@njit(cache=True)
-def guide_acceleration(fg, minv_diag, mchol, lumped, ga):
-    """ga = M^-1 fg on the free DOF, 0 on fixed DOF (where ``minv_diag`` is 0).
-
-    Lumped: the diagonal ``minv_diag``. Consistent: a banded solve with the Cholesky factor
-    ``mchol`` (``beam.Frame.mass_cholesky_banded``: fixed DOF decoupled, so their zeroed
-    load gives zero acceleration).
-    """
-    nd = fg.shape[0]
-    if lumped:
-        for a in range(nd):
-            ga[a] = minv_diag[a] * fg[a]
-        return
-    for a in range(nd):
-        ga[a] = fg[a] if minv_diag[a] != 0.0 else 0.0
-    mass_solve(mchol, ga)
 
 
 @njit(cache=True, inline="always")

@@ -15,6 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
+from granchain.core.beam import guide_acceleration
 from granchain.core.by_contact import (
     DOPRI5_SPLIT_STATES,
     add_spring_rates,
@@ -31,7 +32,6 @@ from granchain.core.dem2d import (
     energy_balance,
     first_samples,
     fold_max,
-    guide_acceleration,
     guide_deflection,
     record_extrema,
     record_fast,

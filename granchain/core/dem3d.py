@@ -31,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from granchain.core.beam import guide_acceleration
 from granchain.core.beam3d import (
     DOF_PER_NODE,
     N_STRAIN3,
@@ -54,7 +55,7 @@ from granchain.core.contact3d import (
     spring_energy3d,
 )
 from granchain.core.extrema import parabolic_peak
-from granchain.core.mass3d import subtract_mass_damping, tube_acceleration, tube_kinetic
+from granchain.core.mass3d import subtract_mass_damping, tube_kinetic
 from granchain.core.normal_law import plastic_total, stored_energy
 from granchain.core.prony3d import (
     COEF3_COLUMNS,
@@ -536,7 +537,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     state at every ``states.every``-th fast row; None (state sampling off) compiles the loop
     without it. Tube DOF with a zero inverse mass (fixed, or a rigid tube's) never move; the
     tubes' accelerations are M^-1 f by the diagonal or, with Dem3dModel.mass_cholesky, the
-    banded solve (core.mass3d.tube_acceleration). Top
+    banded solve (core.beam.guide_acceleration). Top
     sliders (Dem3dModel.top_slider, core.top_plate.slider_forces) act after each force
     evaluation, their return mapping at the end-of-step position, their slips the massless
     DOF after the tubes'; their Coulomb work is ENERGY3_DISSIPATED_TOP_SLIDER. A top plate
@@ -678,7 +679,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
             acc[i, a] = fb[i, a] * inv_m[i]
             alp[i, a] = tb[i, a] * inv_i[i]
     sa = fs * inv_ms
-    tube_acceleration(fg, minv, mchol, ga)
+    guide_acceleration(fg, minv, mchol, mchol.shape[0] == 0, ga)
     if plated:  # the plate's and its slaves' accelerations (core.top_plate)
         plate_kick(plate, u, fg, ga, gv, 0.0)
     # the damping powers at the last step's end (the trapezoid rule for their work)
@@ -774,7 +775,7 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
                 spin[i, a] += half * alp[i, a]
         sa = fs * inv_ms
         st[1] += half * sa
-        tube_acceleration(fg, minv, mchol, ga)
+        guide_acceleration(fg, minv, mchol, mchol.shape[0] == 0, ga)
         for a in range(nd):
             gv[a] += half * ga[a]
         if plated:  # the plate's kick, its slaves' with it (their inverse mass is 0)

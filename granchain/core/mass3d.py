@@ -20,7 +20,7 @@ import numpy as np
 from numba import njit
 from scipy import sparse
 
-from granchain.core.beam import mass_cholesky_banded, mass_solve
+from granchain.core.beam import mass_cholesky_banded
 from granchain.core.beam3d import DOF_PER_NODE
 
 TUBE_MASS_BANDWIDTH = 2 * DOF_PER_NODE - 1  # one element couples its two nodes' 12 DOF
@@ -69,20 +69,6 @@ def held_mass(mass_diagonal: np.ndarray, low: np.ndarray, dofs) -> np.ndarray:
 
 
 # --- hot path ------------------------------------------------------------------------------
-
-
-@njit(cache=True)
-def tube_acceleration(fg, minv, low, ga):
-    """ga = M^-1 fg, zero on the DOF that do not move (``minv`` 0: fixed, rigid, a slip):
-    the diagonal when ``low`` is empty, else the banded solve (core.beam.mass_solve)."""
-    nd = fg.shape[0]
-    if low.shape[0] == 0:
-        for a in range(nd):
-            ga[a] = minv[a] * fg[a]
-        return
-    for a in range(nd):
-        ga[a] = fg[a] if minv[a] != 0.0 else 0.0
-    mass_solve(low, ga)
 
 
 @njit(cache=True)

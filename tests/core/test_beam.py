@@ -213,8 +213,7 @@ def test_vectorised_irons_bound_equals_the_per_element_eigenvalues():
 
 
 def test_banded_consistent_mass_solve_equals_the_dense_solve():
-    from granchain.core.beam import MASS_BANDWIDTH, mass_solve
-    from granchain.core.dem2d import guide_acceleration
+    from granchain.core.beam import MASS_BANDWIDTH, guide_acceleration, mass_solve
 
     frame = _two_guides(lumped=False)
     low = frame.mass_cholesky_banded()

@@ -13,13 +13,12 @@ import pytest
 from numba import njit
 from scipy import sparse
 
-from granchain.core.beam import mass_solve
+from granchain.core.beam import guide_acceleration, mass_solve
 from granchain.core.beam3d import shear_modulus
 from granchain.core.mass3d import (
     TUBE_MASS_BANDWIDTH,
     held_mass,
     subtract_mass_damping,
-    tube_acceleration,
     tube_kinetic,
 )
 from granchain.core.structs3d import assemble_tubes, grow_massless_dof
@@ -116,7 +115,7 @@ def test_the_kernels_mass_helpers_are_the_dense_algebra():
     rng = np.random.default_rng(3)
     f = rng.standard_normal(nd)
     ga = np.zeros(nd)
-    tube_acceleration(f, minv, low, ga)
+    guide_acceleration(f, minv, low, False, ga)
     assert np.abs(ga[~free]).max() == 0.0
     np.testing.assert_allclose(ga[free], np.linalg.solve(m, f[free]), rtol=1e-10, atol=0.0)
     v = np.where(free, rng.standard_normal(nd), 0.0)
