@@ -126,4 +126,4 @@ validation: $(STAMP)
 .PHONY: validation3d
 validation3d: $(STAMP)
 	$(BIN)/python benchmarks/validation_study3d.py --steps attribution,escape,calibrate,spread,compare,prediction
-	$(BIN)/python benchmarks/validation_study3d.py --holder tied --steps attribution,calibrate,spread,prediction,compare
+	$(BIN)/python benchmarks/validation_study3d.py --holder tied --steps attribution,calibrate,slice,spread,prediction,compare

@@ -23,6 +23,8 @@ docs/validation.md section f):
   chain's data fit the steel contacts' damping; stage 2, with it fixed, all the data fit the
   top slider's force and the holder's fit (the interference): configs/calibrated3d.yaml.
 * ``compare``: ``granchain compare`` of the 3-D models' stores with the data.
+* ``slice`` (the tied holder's): the fit's cost along the clearance, the other keys as
+  fitted: clearance_slice.md.
 * ``prediction``: configs/calibrated3d.yaml over the paper's full matrix: the energy ratio and
   maximum deflection at Delta = 11.4 and 24.1 mm and the straight chain's peak force and
   impulse at every striker, with the fit's covariance propagated:
@@ -32,7 +34,8 @@ With ``--holder tied`` the same steps (but the escape map) on the holder whose s
 tied (docs/validation.md section f.6): configs/rig3d.yaml plus one tie per side (TIES: an
 assumed stiffness, not fitted: docs/model.md section 15.15), the attribution's variants
 against that full model, the calibration on it with its tubes free and the clearance's
-range reaching a loose fit, into results/validation/3d/tied/, docs/validation/3d/tied/
+range reaching a loose fit, the prediction with the assumptions no fitted key covers beside
+it (``step_assumptions``), into results/validation/3d/tied/, docs/validation/3d/tied/
 and configs/calibrated3d_tied.yaml.
 
     .venv/bin/python benchmarks/validation_study3d.py [--steps attribution,escape,calibrate,
@@ -242,8 +245,42 @@ HOLDERS = {
                    ROOT / "configs/calibrated3d_tied.yaml",
                    f"rig3d.yaml with one tie of {TIE_STIFFNESS} per\n#   side, its tubes free "
                    "(section f.6)",
-                   (("ties 100 times stiffer (1e5 N/m)", tuple(STIFF_TIES)),)),
+                   (("ties 100 times stiffer (1e5 N/m)", tuple(STIFF_TIES)),
+                    # the cost is flat on the loose side (step_slice): a loose holder fits
+                    # the data within a cost of 1 of the fitted interference
+                    ("a loose holder, +15 um (the cost's flat side)",
+                     ("guides.clearance=15 um",)))),
 }
+
+
+SLICE_UM = (-40, -25, -15, -10, -5, 0, 5, 15, 30, 50)
+
+
+def step_slice(workers: int, holder: Holder) -> None:
+    """The fit's cost along the clearance (SLICE_UM, within stage 2's bounds), the other keys
+    as fitted: whether the data have a second minimum the local fit did not reach, a loose
+    one in particular. One store per value at the data's scenes; the cost is the
+    calibration's, 1/2 sum z^2 over the twelve measurements: clearance_slice.md."""
+    lines = ["| guides.clearance (µm) | cost ½ Σ z² | largest \\|z\\| but the heavy peaks |",
+             "|---|---|---|"]
+    for um in SLICE_UM:
+        store = holder.stores / f"slice-clearance-{um:+d}um.h5"
+        if study.RUN["sweep"]:
+            study.sweep(holder.calibrated, store, study.DATA_SCENES
+                        + [f"guides.clearance={um} um"], workers)
+        rows = compare_with_data(study._rel(store), study._rel(study.DATA),
+                                 study._rel(holder.stores / f"slice-clearance-{um:+d}um")).rows
+        z = [(r.measurement.name, r.measurement.keys["striker.masses"],
+              r.difference / r.uncertainty) for r in rows if r.status == "ok"]
+        if len(z) != len(rows):
+            lines.append(f"| {um:+d} | – ({len(rows) - len(z)} of {len(rows)} not compared) | – |")
+            continue
+        others = [abs(v) for q, m, v in z if not (q == "peak_force" and m > 0.1)]
+        lines.append(f"| {um:+d} | {0.5 * sum(v * v for _, _, v in z):.1f} | "
+                     f"{max(others):.2f} |")
+    path = holder.out / "clearance_slice.md"
+    path.write_text("\n".join(lines) + "\n")
+    print("wrote", path.relative_to(ROOT))
 
 
 def step_assumptions(workers: int, holder: Holder) -> None:
@@ -445,6 +482,8 @@ def main() -> None:
             step_escape(args.workers)
         elif step == "calibrate":
             step_calibrate(args.workers, holder)
+        elif step == "slice":
+            step_slice(args.workers, holder)
         elif step == "compare":
             step_compare(holder)
         elif step == "prediction":
