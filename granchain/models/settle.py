@@ -502,6 +502,17 @@ def load_continuation(p: _Static, guess, first: float, max_iter: int, radius: fl
         steps += 1
         if p.gap(z_new) > COLLAPSE_GAP * radius:  # an equilibrium, but the chain came apart
             status = "collapsed"
+        if status not in ("converged", "stalled", "collapsed") and z is not None \
+                and df <= first * 0.5 ** RAMP_HALVINGS:
+            # the shortest step Newton did not follow in max_iter: the last chance is as
+            # many iterations as the first step gets (a long chain's slow convergence, not
+            # a lost load path: that fails again here)
+            z_new, res_new, status, it = _newton(p, z, tol, accept, max_iter * RAMP_FIRST,
+                                                 0.05 * radius, radius)
+            iterations += it
+            steps += 1
+            if p.gap(z_new) > COLLAPSE_GAP * radius:
+                status = "collapsed"
         if status in ("converged", "stalled"):
             z, res, done = z_new, res_new, frac
             if it <= RAMP_EASY:  # an easy step: try a longer one (up to the first)
