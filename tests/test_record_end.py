@@ -305,17 +305,23 @@ def test_the_deflection_record_is_checked_too():
         f"(one more first bending period, {1e3 / run.meta['guide_first_bending_frequency_Hz']:.4g}"
         " ms) would hold it"]
     # configs/guide_modulus.yaml's softest guides (0.15 GPa), 113 g at 24.1 mm, one step
-    # throughout: the swing is chaotic, and the slow phase's longer step (numerics version
-    # 5) ends it elsewhere; this trajectory ends rising
+    # throughout: the swing beats and is chaotic, so whether this record ends rising
+    # depends on the machine's floats (it did on the CI machine of 2026-12-24, at 0.95 of
+    # its maximum; on an AMD EPYC it does not). What holds on any machine: the run's
+    # warning is exactly what its own stored record says, with the guide_periods hint (the
+    # rising branch itself: ::test_record_cut_tells_a_cut_record_from_a_tail)
     soft = make_scene({"materials.ptfe.youngs_modulus": "0.15 GPa",
                        "solver.slow_dt_factor": 1}, mass="113 g", offset=24.1e-3)
     run = execute(soft)
     assert run.status == "ok"
-    assert [w for w in run.warnings if "cut off" in w] == [
-        "max_deflection_m may be cut off by the end of the record: the guide deflection is "
-        "still rising at its end, at 0.95 of its maximum (its last 20% 0.14 of the maximum "
-        "above the 20% before) (t = 114.7 ms); solver.guide_periods = 2 (one more first "
-        "bending period, 114.7 ms) would hold it"]
+    h = run.histories
+    why = record_cut(h["t_guide"], np.abs(h["guide_deflection"]), base.DEFLECTION_RISING_FRACTION,
+                     float(np.ravel(h["step_max_deflection"])[0]))
+    period = 1e3 / run.meta["guide_first_bending_frequency_Hz"]
+    assert [w for w in run.warnings if "cut off" in w] == ([] if why is None else [
+        f"max_deflection_m may be cut off by the end of the record: the guide deflection {why} "
+        f"(t = {h['t_guide'][-1] * 1e3:.4g} ms); solver.guide_periods = 2 (one more first "
+        f"bending period, {period:.4g} ms) would hold it"])
 
 
 PAPER_NEAREST = [  # (mass, offset): the paper's runs nearest the thresholds at e2f98d4
