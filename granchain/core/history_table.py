@@ -39,7 +39,7 @@ TIME_BASES: dict[str, dict[str, str]] = {
               "dissipated_plastic": "t"},
     DEM2D: {"fast": "t", "contact_force": "t", "slow": "t_guide", "probe_force": "t",
             "dissipated_plastic": "t_guide"},
-    DEM3D: {"contact_force": "t", "sensor_signal": "t",
+    DEM3D: {"contact_force": "t", "sensor_signal": "t", "probe_force": "t",
             **dict.fromkeys(("guide_deflection", "guide_deflection_out_of_plane",
                              "bead_out_of_plane", "energy_kinetic", "energy_contact",
                              "energy_guide_strain", "energy_gravity",
@@ -262,7 +262,8 @@ HISTORIES: tuple[History, ...] = (
              DEM3D: ("sensor_signal", None)},
             needs=frozenset({"sensor_cap"}), written_when="sensor_cap"),
     # the force probes other than the wall, one column each in sensors: order (granchain.probes)
-    History("probe_force", "N", {CHAIN1D: ("probe_force", None), DEM2D: ("probe_force", None)},
+    History("probe_force", "N", {CHAIN1D: ("probe_force", None), DEM2D: ("probe_force", None),
+                                 DEM3D: ("probe_force", None)},
             written_when="probes", width="probes", dimension="probe"),
     # the guides' Maxwell arms (core/prony.py)
     History("energy_dissipated_viscoelastic", "J", {DEM2D: ("slow", "DISSIPATED_VISCOELASTIC"),

@@ -36,8 +36,6 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
     refuse(scene.striker.shape != "flat", "striker.shape", "flat", scene.striker.shape)
     refuse(scene.striker.precompression > 0.0, "striker.precompression", "0",
            scene.striker.precompression)
-    refuse(any(p.place != "wall" for p in scene.sensors), "sensors", "[wall]",
-           [p.place for p in scene.sensors])
     return out
 
 

@@ -26,7 +26,7 @@ its six DOF a pseudo-node after the tubes' DOF. A viscoelastic material's tubes 
 relaxed modulus E_inf and carry its Maxwell arms (core.prony3d; the model's ``arms``, the
 state's ``visco``, zero after the settle), as dem-fe's guides. guides.mass_matrix:
 consistent builds consistent tubes, their M the model's banded factor (core.mass3d). What
-the 3-D holder does not model yet (probes, per-bead radii, ...) is refused by
+the 3-D holder does not model yet (per-bead radii, a free far end, ...) is refused by
 models.dem3d_scope's list, at config load and again here (the normal laws: their twins' kernels).
 """
 
