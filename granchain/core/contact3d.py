@@ -37,8 +37,8 @@ from granchain.core.contact import hertz_normal
 from granchain.core.normal_law import law_normal
 
 __all__ = ["H3_SPRING", "H3_XI", "H3_STIFFNESS", "HISTORY3_COLUMNS", "turn_into_plane",
-           "pair_contact3d", "sphere_sphere3d", "sphere_face3d", "spring_energy3d",
-           "clear_history3d"]
+           "pair_contact3d", "sphere_sphere3d", "sphere_face3d", "ball_face3d",
+           "spring_energy3d", "clear_history3d"]
 
 Vec3 = tuple[float, float, float]  # numba's UniTuple(float64, 3): by value, no allocation
 # the 3-D results of pair_contact3d: force on i, f_t on i, torques on i and j, then the
@@ -287,3 +287,26 @@ def sphere_face3d(x_i: Vec3, v_i: Vec3, w_i: Vec3, v_ih: Vec3, w_ih: Vec3, r_i: 
         delta, ddot, fn, fel, face_normal, dv, _scaled(r_i, w_i),
         _minus(v_ih, face_velocity_h), _scaled(r_i, w_ih), dt, r_i, 0.0, k_t, gamma_t, mu,
         friction, incremental, hist)
+
+
+@njit(cache=True, inline="always")
+def ball_face3d(x_i: Vec3, face_point: Vec3, face_normal: Vec3, ball_radius: float
+                ) -> tuple[Vec3, Vec3]:
+    """The face that a ball of ``ball_radius`` (0: a flat face) presents to sphere i
+    (centre ``x_i``): the ball's lowest point along the face's unit normal is ``face_point``
+    (its centre at face_point - ball_radius face_normal), and its tangent plane at its point
+    nearest x_i is returned as (a point of it, its unit normal towards i). Passed to
+    ``sphere_face3d`` with the ball's translational velocity, that plane's contact is
+    ``sphere_sphere3d``'s of sphere i on a sphere j of ``ball_radius`` that does not spin:
+    delta = R_i + R_j - d, the normal along the line of centres, the tangential rate
+    dv - (dv.n) n - R_i w_i x n, the torque on i -R_i n x f_t (a guided ball takes no
+    moment and no sideways motion: its guide the rest). A flat face, or a ball at
+    infinity (an open contact; the settle's striker), is returned unchanged."""
+    if ball_radius > 0.0:
+        c = _minus(face_point, _scaled(ball_radius, face_normal))
+        d_vec = _minus(x_i, c)
+        d = math.sqrt(_dot(d_vec, d_vec))
+        if d > 0.0 and d < math.inf:
+            n = _scaled(1.0 / d, d_vec)
+            return _plus(c, _scaled(ball_radius, n)), n
+    return face_point, face_normal

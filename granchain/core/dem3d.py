@@ -1,12 +1,15 @@
-"""The dem3d-fe kernel: beads with three translations and three rotations between a flat
-striker and the flat sensor (fixed, or the cap on its spring), held by T tubes of 3-D frame
-elements (docs/model.md section 15.7; issue 26): the dem3d-fe level's (models/dem3d.py).
+"""The dem3d-fe kernel: beads with three translations and three rotations between the
+striker (a flat face, or a ball of Dem3dModel.striker_radius) and the flat sensor (fixed, or
+the cap on its spring), held by T tubes of 3-D frame elements (docs/model.md section 15.7;
+issue 26): the dem3d-fe level's (models/dem3d.py).
 
 Unit-free and pure, on core.structs3d's arrays (bodies, contacts and columns are described
 there). It puts together what sections 15.2-15.6 built and tested:
 
 * bead-bead, striker and sensor contacts: core.contact3d's ``sphere_sphere3d`` and
-  ``sphere_face3d`` (Hertz-Tsuji, the Mindlin spring a 3-D vector, the Coulomb cap);
+  ``sphere_face3d`` (Hertz-Tsuji, the Mindlin spring a 3-D vector, the Coulomb cap); a
+  ball striker's is ``sphere_face3d`` on its tangent plane (``ball_face3d``), which is
+  ``sphere_sphere3d``'s contact of a sphere that does not spin;
 * every bead against every tube: core.tube_contact's ``tube_contact`` (closest point on the
   deformed element, warm-started per pair; the reaction and its moment onto the nodes);
 * the tubes: core.beam3d's ``internal_force`` (f -= K u), a lumped (diagonal) mass or a
@@ -50,6 +53,7 @@ from granchain.core.by_contact import (
 from granchain.core.contact import hertz_energy
 from granchain.core.contact3d import (
     HISTORY3_COLUMNS,
+    ball_face3d,
     sphere_face3d,
     sphere_sphere3d,
     spring_energy3d,
@@ -184,7 +188,8 @@ def _book(pw, split, normal_power, damp_power, sliding, stiffness):
 @njit(cache=True, error_model="numpy", _nrt=False)
 def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, striker_vh, u,
                  tube_vel, tube_vel_h, state, dt, work, laws=None, guide_laws=None):
-    """All forces at positions ``pos``, striker face height ``striker_y`` and tube DOF ``u``,
+    """All forces at positions ``pos``, striker face height ``striker_y`` (a ball's lowest
+    point, its centre Dem3dModel.striker_radius above on the axis) and tube DOF ``u``,
     with the velocities the forces see (``vel``, ``spin``, ``striker_v``, ``tube_vel``: a
     Verlet step's predicted end-of-step ones) and those that advance the Mindlin springs
     over dt (``*_h``: the half-step ones; dt = 0: no advance, pass the same). Advances the
@@ -256,6 +261,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
     # sensor's on the last bead (contact N; at y = w, the cap's displacement (0: fixed),
     # normal +y, moving with the cap along y only)
     f_striker = -model.striker_mass * gravity
+    striker_radius = model.striker_radius
     w_s, v_s = state.sensor_cap[CAP_DISPLACEMENT], state.sensor_cap[CAP_VELOCITY]
     for side in range(2):
         i = 0 if side == 0 else nb - 1
@@ -263,9 +269,15 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
         face_y = striker_y if side == 0 else w_s
         face_v = striker_v if side == 0 else v_s
         face_vh = striker_vh if side == 0 else v_s
+        # a ball striker (Dem3dModel.striker_radius > 0): its tangent plane at its point
+        # nearest the bead, sphere_sphere3d's contact of a spin-free sphere (ball_face3d);
+        # the flat face (0) and the sensor's as they were
+        point, face_normal = ball_face3d(
+            _row(pos, i), (0.0, face_y, 0.0), (0.0, 1.0 if side else -1.0, 0.0),
+            striker_radius if side == 0 else 0.0)
         (delta, fn, force, _f_t, torque, _tj, p_n, p_t, slide, stiff) = sphere_face3d(
             _row(pos, i), _row(vel, i), _row(spin, i), _row(vel_h, i), _row(spin_h, i),
-            beads[i, BEAD3_RADIUS], (0.0, face_y, 0.0), (0.0, 1.0 if side else -1.0, 0.0),
+            beads[i, BEAD3_RADIUS], point, face_normal,
             (0.0, face_v, 0.0), (0.0, face_vh, 0.0), cc[c, LAW3_HERTZ], cc[c, LAW3_TSUJI],
             cc[c, LAW3_MINDLIN], cc[c, LAW3_TANGENTIAL_DAMPING], cc[c, LAW3_FRICTION],
             friction, incremental, dt, tan_p[c], laws, c)

@@ -5,7 +5,8 @@ models/dem3d.py).
 
 Bodies: beads 0..N-1, top to bottom, with 3 translations and 3 rotations (spins in global
 axes: a sphere's inertia is isotropic, so no orientation is integrated); the striker, a
-flat face moving along y above bead 0; the sensor, a flat face at y = w below bead N-1
+flat face (or a ball of Dem3dModel.striker_radius, its lowest point the striker's y) moving
+along y above bead 0; the sensor, a flat face at y = w below bead N-1
 (w = 0: fixed; the cap's displacement on its spring, core/sensor.py, where
 Dem3dModel.sensor_cap_mass > 0); T tubes of core.beam3d elements. Pair contact c = 0 is
 striker / bead 0, c = 1..N-1 joins bead c-1 (body i) and bead c (body j), c = N is bead
@@ -128,6 +129,10 @@ class Dem3dModel(NamedTuple):
     # (ties, tie3d.TIE3_COLUMNS): the ties between a side's tubes (core.tie3d); no rows: none
     # (the kernel's tie branch never runs)
     ties: np.ndarray = NO_TIES3
+    # m: the striker's radius at bead 0, a ball's (striker.shape: sphere; the contact is
+    # core.contact3d.ball_face3d's, sphere_sphere3d's of a spin-free sphere); 0: the flat
+    # face. A run-time value: both are one numba type, one kernel
+    striker_radius: float = 0.0
 
 
 class Dem3dState(NamedTuple):

@@ -33,7 +33,6 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
            "2 (the four tubes at the corners of a square with guides.tube_angle: 45 deg)",
            g.tubes_per_side)
     refuse(scene.free_end, "far_end", "wall", scene.far_end)
-    refuse(scene.striker.shape != "flat", "striker.shape", "flat", scene.striker.shape)
     refuse(scene.striker.precompression > 0.0, "striker.precompression", "0",
            scene.striker.precompression)
     refuse(any(p.place != "wall" for p in scene.sensors), "sensors", "[wall]",

@@ -239,6 +239,8 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
         tube_sides=tube_sides(holder), mass_cholesky=assembled.mass_cholesky,
         top_plate=NO_PLATE if plate is None else plate.table,
         ties=_ties(scene, holder, tubes, assembled))
+    if scene.striker.shape == "sphere":  # a ball (docs/model.md section 15.11)
+        model = model._replace(striker_radius=float(scene.striker.radius))
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         model = model._replace(sensor_stiffness=float(scene.sensor_stiffness),
                                sensor_cap_mass=float(scene.sensor_cap_mass))
@@ -367,8 +369,16 @@ def placed_state(scene: Scene, s: Dem3dSetup, positions: np.ndarray | None = Non
 
 
 def _strike(scene: Scene, s: Dem3dSetup, state: Dem3dState) -> None:
-    """The striker's face on the top bead at the impact speed."""
-    state.striker[:] = (state.pos[0, 1] + s.model.beads[0, 2], -scene.striker.impact_velocity)
+    """The striker's face on the top bead at the impact speed: the flat face at the bead's
+    top, a ball (Dem3dModel.striker_radius R_s) touching it along its guide, the chain's
+    axis: its lowest point lower by (R_s + R) - sqrt((R_s + R)^2 - r^2) for the bead's
+    distance r from the axis (0, the flat face's height, for a bead on it)."""
+    top = state.pos[0, 1] + s.model.beads[0, 2]
+    reach = s.model.striker_radius + s.model.beads[0, 2]
+    if s.model.striker_radius > 0.0:
+        r2 = state.pos[0, 0] ** 2 + state.pos[0, 2] ** 2
+        top -= r2 / (reach + np.sqrt(reach * reach - r2))  # the lift, without cancellation
+    state.striker[:] = (top, -scene.striker.impact_velocity)
 
 
 def _frictionless(s: Dem3dSetup) -> Dem3dModel:
