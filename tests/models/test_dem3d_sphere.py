@@ -67,8 +67,9 @@ def test_the_balls_contact_is_sphere_sphere3d_of_a_guided_ball_that_does_not_spi
     for _ in range(20):
         x.pos[:] += dt * vel
         y_s += dt * v_s
+        # the laws passed as None, as the settle passes them: its compiled call
         fs = dem3d_forces(m, x.pos, vel, spin, vel, spin, y_s, v_s, v_s, x.tube_dof, zero_d,
-                          zero_d, x, dt, work)
+                          zero_d, x, dt, work, None, None)
         res = sphere_sphere3d(
             tuple(x.pos[0]), (0.0, y_s + m.striker_radius, 0.0), tuple(vel[0]),
             (0.0, v_s, 0.0), tuple(spin[0]), (0.0, 0.0, 0.0), tuple(vel[0]), (0.0, v_s, 0.0),
