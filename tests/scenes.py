@@ -41,6 +41,11 @@ def with_solver(scene: Scene, **changes: Any) -> Scene:
 # Damping, friction and gravity off, the paper's impact speed: the energy stays in the chain.
 CONSERVATIVE = {"contact.alpha_n": 0.0, "gravity": 0.0, "striker.impact_velocity": 0.443}
 
+# Friction off on every role (the 3-D holder's reductions and energy checks), and the
+# light striker (kg) they use.
+FRICTIONLESS = {"contact__friction__steel_steel": 0.0, "contact__friction__steel_guide": 0.0}
+LIGHT = 14.1e-3
+
 # The reduced scenes: five beads (a 76 mm chain), a short run, a coarse guide mesh. Each is
 # the cheapest scene on which its level does everything it does on the paper's scenes:
 # chain1d settles and carries a wave to the sensor; dem2d settles a curved chain in rigid

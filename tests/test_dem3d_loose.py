@@ -29,10 +29,8 @@ from granchain.models.settle import (
     load_continuation,
     settle_cache_clear,
 )
-from tests.scenes import reduced_scene
+from tests.scenes import FRICTIONLESS, LIGHT, reduced_scene
 
-FRICTIONLESS = {"contact__friction__steel_steel": 0.0, "contact__friction__steel_guide": 0.0}
-LIGHT = 14.1e-3
 GAP = 30e-6  # m: the radial gap between a bead and each tube
 
 

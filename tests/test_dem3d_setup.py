@@ -22,11 +22,9 @@ from granchain.core.tube_contact import straight_tube_hertz
 from granchain.models import dem
 from granchain.models.dem3d_setup import holder_setup, placed_state, tube_lambda
 from granchain.scene import impact_energy
-from tests.scenes import reduced_scene
+from tests.scenes import FRICTIONLESS, LIGHT, reduced_scene
 
 HOLDER = {"guides__tubes_per_side": 2, "guides__tube_angle": "45 deg", "solver__settle": False}
-FRICTIONLESS = {"contact__friction__steel_steel": 0.0, "contact__friction__steel_guide": 0.0}
-LIGHT = 14.1e-3
 
 
 def _scene(**overrides):

@@ -18,11 +18,16 @@ from granchain.models.base import SimulationError, simulate
 from granchain.models.dem3d_setup import tube_lambda
 from granchain.scene import impact_energy, level_for
 from granchain.schema import ConfigError
-from tests.scenes import CONSERVATIVE, REDUCED_OFFSET, make_scene, reduced_scene
+from tests.scenes import (
+    CONSERVATIVE,
+    FRICTIONLESS,
+    LIGHT,
+    REDUCED_OFFSET,
+    make_scene,
+    reduced_scene,
+)
 
 HOLDER = {"guides.tubes_per_side": 2, "guides.tube_angle": "45 deg"}
-FRICTIONLESS = {"contact__friction__steel_steel": 0.0, "contact__friction__steel_guide": 0.0}
-LIGHT = 14.1e-3
 PARTS = ("energy_guide_axial", "energy_guide_torsion", "energy_guide_bending_in_plane",
          "energy_guide_bending_out_of_plane")
 

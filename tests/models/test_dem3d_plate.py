@@ -25,8 +25,8 @@ from granchain.models.base import simulate
 from granchain.models.dem3d_setup import holder_setup, placed_state
 from granchain.scene import level_for
 from granchain.schema import ConfigError
-from tests.models.test_dem3d import FRICTIONLESS, _in_plane_pair
-from tests.scenes import CONSERVATIVE, make_scene, reduced_scene
+from tests.models.test_dem3d import _in_plane_pair
+from tests.scenes import CONSERVATIVE, FRICTIONLESS, make_scene, reduced_scene
 
 # a plate on the linkage's springs: its mass and inertia about z, the lateral and in-plane
 # rotational springs (the 2-D keys), the top ends free (the plate carries them)

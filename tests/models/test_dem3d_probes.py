@@ -18,15 +18,13 @@ from granchain.executors import SerialExecutor
 from granchain.models.dem3d_setup import tube_lambda
 from granchain.store import Store, check_store
 from granchain.sweep import execute, run_sweep
-from tests.scenes import REDUCED_BEADS, reduced_scene
+from tests.scenes import FRICTIONLESS, LIGHT, REDUCED_BEADS, reduced_scene
 
 N = REDUCED_BEADS
 # every kind of probe: contacts along the chain, inner beads, and the end beads whose
 # outer contact is the striker's (bead 1) and the wall's (bead N)
 SENSORS = ["wall", {"contact": 1}, {"contact": 2}, {"contact": 3}, {"contact": N - 1},
            {"bead": 1}, {"bead": 3}, {"bead": N}]
-FRICTIONLESS = {"contact__friction__steel_steel": 0.0, "contact__friction__steel_guide": 0.0}
-LIGHT = 14.1e-3
 # each probe's window inside the reduced scene's 0.6 ms run, so its Ψ̄ and ∫F dt are numbers
 WINDOW = {"analysis__window": "0.2 ms", "analysis__arrival_at": "0 s"}
 

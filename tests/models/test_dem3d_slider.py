@@ -24,8 +24,8 @@ from granchain.models import dem3d
 from granchain.models.base import simulate
 from granchain.models.dem3d_setup import holder_setup, placed_state
 from granchain.scene import auto_slide_stiffness
-from tests.models.test_dem3d import FRICTIONLESS, _in_plane_pair
-from tests.scenes import CONSERVATIVE, reduced_scene
+from tests.models.test_dem3d import _in_plane_pair
+from tests.scenes import CONSERVATIVE, FRICTIONLESS, reduced_scene
 
 HEAVY = 0.2  # kg
 STUCK = "1e4 N"  # far above any axial load of the reduced scene (its peak force ~1.2 kN)

@@ -25,10 +25,8 @@ from granchain.core.structs3d import (
 )
 from granchain.models.base import simulate
 from granchain.models.dem3d_setup import holder_setup, placed_state, tube_lambda
-from tests.scenes import CONSERVATIVE, reduced_scene
+from tests.scenes import CONSERVATIVE, FRICTIONLESS, LIGHT, reduced_scene
 
-FRICTIONLESS = {"contact__friction__steel_steel": 0.0, "contact__friction__steel_guide": 0.0}
-LIGHT = 14.1e-3
 BEAD_RADIUS = 9.53e-3  # m: the reduced scene's beads (the paper's)
 
 

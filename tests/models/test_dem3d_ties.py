@@ -37,8 +37,8 @@ from granchain.models import dem3d
 from granchain.models.base import SimulationError, simulate
 from granchain.models.dem3d_setup import holder_setup, placed_state
 from granchain.schema import ConfigError
-from tests.models.test_dem3d import FRICTIONLESS, HOLDER, LIGHT
-from tests.scenes import CONSERVATIVE, make_scene, reduced_scene
+from tests.models.test_dem3d import HOLDER
+from tests.scenes import CONSERVATIVE, FRICTIONLESS, LIGHT, make_scene, reduced_scene
 
 E, NU, RADIUS, LENGTH, ELEMENTS = 1e9, 0.3, 5e-3, 0.3, 6
 
