@@ -15,6 +15,8 @@ results/validation/, which runs only what the store still lacks):
   paper-missing mechanisms switched on alone from the paper's model: peak force, energy
   ratio, impulse, maximum deflection and the energy account's split of where the impact
   energy went: docs/validation/attribution.csv, attribution.png, energy_split.csv.
+* ``attribution-figure``: attribution.png redrawn from the committed attribution.csv (no
+  store needed; also in benchmarks/validation_study3d.py).
 * ``prediction``: a config (configs/calibrated.yaml, else configs/rig.yaml) over the paper's
   full matrix, and the energy ratio and maximum deflection at Delta = 11.4 and 24.1 mm, with
   the fit's covariance (from the calibration's report, when there is one) propagated by
@@ -366,6 +368,16 @@ def attribution_markdown(rows: list[dict], splits: list[dict],
 
 ATTR_PANELS = {"peak_force_N": ("peak (N)", 1.0), "impulse_Ns": ("∫F dt (mN s)", 1e3),
                "energy_ratio": ("energy ratio", 1.0), "max_deflection_m": ("max δ (mm)", 1e3)}
+
+
+def attribution_figure_from_csv(out: Path = OUT, title: str = "") -> None:
+    """attribution.png redrawn from the committed attribution.csv in ``out`` (no store
+    needed): the rows as step_attribution wrote them."""
+    text = ("variant", "label", "note", "group")
+    with (out / "attribution.csv").open(newline="") as f:
+        rows = [{k: v if k in text else float(v or "nan") for k, v in r.items()}
+                for r in csv.DictReader(f)]
+    attribution_figure(rows, out / "attribution.png", title)
 
 
 def attribution_figure(rows: list[dict], path: Path = OUT / "attribution.png",
@@ -780,6 +792,8 @@ def main() -> None:
             step_paper(args.workers)
         elif step == "attribution":
             step_attribution(args.workers)
+        elif step == "attribution-figure":
+            attribution_figure_from_csv()
         elif step == "compare":
             step_compare()
         elif step == "calibrate":

@@ -472,6 +472,10 @@ def main() -> None:
             step_attribution(args.workers, holder)
             (holder.out / "growth.md").write_text(growth_table(holder))
             print("wrote", (holder.out / "growth.md").relative_to(ROOT))
+        elif step == "attribution-figure":
+            full = "the full 3-D model" if holder.name == "untied" else "the full tied 3-D model"
+            study.attribution_figure_from_csv(holder.out, TITLE.replace("the full 3-D model",
+                                                                        full))
         elif step == "spread":
             step_spread(holder.calibrated if holder.calibrated.exists() else RIG3D,
                         args.workers, holder)
