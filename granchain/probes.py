@@ -57,6 +57,13 @@ def contacts_of(probe: Probe, bead_count: int) -> tuple[int, ...]:
     return (probe.index - 1, probe.index)
 
 
+def add_probe_history(scene: Scene, output: dict, forces: np.ndarray) -> None:
+    """``output[PROBE_HISTORY]`` from a level's every-contact record ``forces`` (samples x
+    contacts c = 0..N), where the scene has probes besides the wall (every level's)."""
+    if has_probes(scene):
+        output[PROBE_HISTORY] = probe_forces(scene, np.arange(forces.shape[1]), forces)
+
+
 def probe_forces(scene: Scene, contacts: np.ndarray, forces: np.ndarray) -> np.ndarray:
     """``probe_force`` (samples x extra probes) from ``forces``, whose column j is the normal
     force of contact ``contacts[j]``: a contact probe's column copied, a bead probe's the

@@ -182,9 +182,7 @@ def simulate(scene: Scene) -> RunResult:
     output = {"contact_force": samples.contact_force, "energy": samples.energy,
               "extrema": samples.extrema, "max_overlap": samples.max_overlap,
               "sensor_signal": samples.sensor_signal}
-    if probes.has_probes(scene):  # every contact is recorded: the probes read their columns
-        output[probes.PROBE_HISTORY] = probes.probe_forces(
-            scene, np.arange(samples.contact_force.shape[1]), samples.contact_force)
+    probes.add_probe_history(scene, output, samples.contact_force)
     if laws is not None:  # the work of yielding (core/normal_law.py)
         output["dissipated_plastic"] = laws.dissipated_plastic
     times = {"t": t}

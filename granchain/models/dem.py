@@ -408,9 +408,7 @@ def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reache
     forces = out.contact_force[:kf]
     output = {"fast": fast, "contact_force": forces, "slow": slow, "extrema": out.extrema,
               "max_overlap": out.max_overlap, "dissipated_plastic": out.dissipated_plastic[:ks]}
-    if probes.has_probes(scene):  # every contact is recorded: the probes read their columns
-        output[probes.PROBE_HISTORY] = probes.probe_forces(
-            scene, np.arange(forces.shape[1]), forces)
+    probes.add_probe_history(scene, output, forces)
     if states is not None:  # the rows at every states.every-th of the kf fast rows
         rows = state_rows(states.every, kf)
         output.update({name: value[:rows] for name, value in states._asdict().items()

@@ -324,10 +324,7 @@ def _pack(scene: Scene, s: Dem3dSetup, p: RunPlan, steps: int, wall: float,
         "max_overlap": out.max_overlap,
         "sensor_signal": out.sensor_signal[:kf],
     }
-    if probes.has_probes(scene):  # every contact is recorded: the probes read their columns
-        forces = output["contact_force"]
-        output[probes.PROBE_HISTORY] = probes.probe_forces(
-            scene, np.arange(forces.shape[1]), forces)
+    probes.add_probe_history(scene, output, output["contact_force"])
     if s.model.top_slider.size:  # the top sliders' Coulomb work
         output["energy_dissipated_top_slider"] = e[:, ENERGY3_DISSIPATED_TOP_SLIDER].copy()
     times = {"t": np.arange(kf) * interval,
