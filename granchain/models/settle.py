@@ -494,31 +494,27 @@ def load_continuation(p: _Static, guess, first: float, max_iter: int, radius: fl
         tol = (STATIC_TOLERANCE if last else ramp) * weight
         accept = (static_accept(p.n) if last else ramp) * weight
         # the first step starts from the placed chain, every bead just touching both
-        # guides (no lateral stiffness yet): it may take longer
-        z_new, res_new, status, it = _newton(
-            p, guess(frac) if z is None else z, tol, accept,
-            max_iter * (RAMP_FIRST if z is None else 1), 0.05 * radius, radius)
-        iterations += it
-        steps += 1
-        if p.gap(z_new) > COLLAPSE_GAP * radius:  # an equilibrium, but the chain came apart
-            status = "collapsed"
-        if status not in ("converged", "stalled", "collapsed") and z is not None \
-                and df <= first * 0.5 ** RAMP_HALVINGS:
-            # the shortest step Newton did not follow in max_iter: the last chance is as
-            # many iterations as the first step gets (a long chain's slow convergence, not
-            # a lost load path: that fails again here)
-            z_new, res_new, status, it = _newton(p, z, tol, accept, max_iter * RAMP_FIRST,
-                                                 0.05 * radius, radius)
+        # guides (no lateral stiffness yet): it may take longer; so may the shortest step,
+        # once, when Newton did not follow it in max_iter (a long chain's slow
+        # convergence, not a lost load path: that fails again)
+        shortest = df <= first * 0.5 ** RAMP_HALVINGS
+        budgets = (RAMP_FIRST,) if z is None else (1, RAMP_FIRST) if shortest else (1,)
+        for budget in budgets:
+            z_new, res_new, status, it = _newton(
+                p, guess(frac) if z is None else z, tol, accept, max_iter * budget,
+                0.05 * radius, radius)
             iterations += it
             steps += 1
-            if p.gap(z_new) > COLLAPSE_GAP * radius:
+            if p.gap(z_new) > COLLAPSE_GAP * radius:  # an equilibrium, but the chain came apart
                 status = "collapsed"
+            if status != "failed":
+                break
         if status in ("converged", "stalled"):
             z, res, done = z_new, res_new, frac
             if it <= RAMP_EASY:  # an easy step: try a longer one (up to the first)
                 df = min(first, 2.0 * df)
             continue
-        if df <= first * 0.5 ** RAMP_HALVINGS:
+        if shortest:
             return z_new, res_new, iterations, steps, (frac, status)
         df *= 0.5
     return z, res, iterations, steps, None
