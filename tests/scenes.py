@@ -12,6 +12,7 @@ from typing import Any
 
 from granchain.config import build_config
 from granchain.scene import Scene
+from granchain.schema import ConfigError
 
 
 def make_scene(overrides: dict[str, Any] | None = None, mass: float | None = None,
@@ -31,6 +32,16 @@ def make_scene(overrides: dict[str, Any] | None = None, mass: float | None = Non
     if len(scenes) != 1:
         raise ValueError(f"make_scene builds one scene, the overrides give {len(scenes)}")
     return scenes[0]
+
+
+def refusal(overrides: dict[str, Any], mass: float | None = None, offset: float = 0.0) -> str:
+    """The one-line ConfigError ``make_scene(overrides, mass, offset)`` raises (the config's
+    refusal of a key, in the refusal tests); a scene that loads fails the test."""
+    try:
+        make_scene(overrides, mass=mass, offset=offset)
+    except ConfigError as caught:
+        return str(caught)
+    raise AssertionError(f"{overrides}: expected a ConfigError, the scene loaded")
 
 
 def with_solver(scene: Scene, **changes: Any) -> Scene:

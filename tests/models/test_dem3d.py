@@ -17,7 +17,6 @@ from granchain.histories import declared
 from granchain.models.base import SimulationError, simulate
 from granchain.models.dem3d_setup import tube_lambda
 from granchain.scene import impact_energy, level_for
-from granchain.schema import ConfigError
 from tests.scenes import (
     CONSERVATIVE,
     FRICTIONLESS,
@@ -25,6 +24,7 @@ from tests.scenes import (
     REDUCED_OFFSET,
     make_scene,
     reduced_scene,
+    refusal,
 )
 
 HOLDER = {"guides.tubes_per_side": 2, "guides.tube_angle": "45 deg"}
@@ -91,9 +91,7 @@ def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, of
 ])
 def test_what_dem3d_fe_does_not_model_is_refused_at_load_in_one_line(overrides, message):
     """issue 26 items 2-3: one line naming the key, what was expected and what was given."""
-    with pytest.raises(ConfigError) as caught:
-        make_scene(overrides, mass=LIGHT, offset=40.5e-3)
-    assert str(caught.value) == "<config>: " + message
+    assert refusal(overrides, mass=LIGHT, offset=40.5e-3) == "<config>: " + message
 
 
 @functools.cache

@@ -24,9 +24,8 @@ from granchain.models import dem3d, dem3d_setup
 from granchain.models.base import simulate
 from granchain.models.dem3d_setup import holder_setup, placed_state
 from granchain.scene import level_for
-from granchain.schema import ConfigError
 from tests.models.test_dem3d import _in_plane_pair
-from tests.scenes import CONSERVATIVE, FRICTIONLESS, make_scene, reduced_scene
+from tests.scenes import CONSERVATIVE, FRICTIONLESS, make_scene, reduced_scene, refusal
 
 # a plate on the linkage's springs: its mass and inertia about z, the lateral and in-plane
 # rotational springs (the 2-D keys), the top ends free (the plate carries them)
@@ -99,9 +98,7 @@ ON = {"guides.top_plate.mass": "200 g", "guides.top_plate.inertia": 1e-4,
 def test_the_plates_3d_keys_are_checked_at_load_in_one_line(overrides, message):
     """issue 26 item 1: the plate's keys out of the plane are dem3d-fe's; the 2-D checks
     hold at dem3d-fe (one line naming the key, what was expected and what was given)."""
-    with pytest.raises(ConfigError) as caught:
-        make_scene(overrides, mass=14.1e-3, offset=40.5e-3)
-    assert str(caught.value) == "<config>: " + message
+    assert refusal(overrides, mass=14.1e-3, offset=40.5e-3) == "<config>: " + message
 
 
 @pytest.mark.parametrize(("overrides", "level"), [

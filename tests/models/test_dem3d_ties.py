@@ -38,7 +38,7 @@ from granchain.models.base import SimulationError, simulate
 from granchain.models.dem3d_setup import holder_setup, placed_state
 from granchain.schema import ConfigError
 from tests.models.test_dem3d import HOLDER
-from tests.scenes import CONSERVATIVE, FRICTIONLESS, LIGHT, make_scene, reduced_scene
+from tests.scenes import CONSERVATIVE, FRICTIONLESS, LIGHT, make_scene, reduced_scene, refusal
 
 E, NU, RADIUS, LENGTH, ELEMENTS = 1e9, 0.3, 5e-3, 0.3, 6
 
@@ -250,9 +250,7 @@ def test_tie_positions_that_cannot_be_placed_are_refused_in_one_line(overrides, 
     """guides.ties.positions: outside (0, the tube's length), two on one node, one nearest
     an end node, a count that disagrees, no stiffness, an empty list, a level without
     free tubes: one line naming the key, what was expected and what was given."""
-    with pytest.raises(ConfigError) as caught:
-        make_scene(overrides, mass=LIGHT)
-    assert str(caught.value) == "<config>: " + message
+    assert refusal(overrides, mass=LIGHT) == "<config>: " + message
 
 
 def test_tie_positions_are_checked_at_every_offset_on_each_sides_tubes():
@@ -451,9 +449,7 @@ def test_ties_raise_the_step_bound_by_their_spring_mass_frequency():
 ])
 def test_ties_where_they_do_not_apply_are_refused_in_one_line(overrides, message):
     """issue 26 item 1: one line naming the key, what was expected and what was given."""
-    with pytest.raises(ConfigError) as caught:
-        make_scene(overrides, mass=LIGHT, offset=40.5e-3)
-    assert str(caught.value) == "<config>: " + message
+    assert refusal(overrides, mass=LIGHT, offset=40.5e-3) == "<config>: " + message
 
 
 
