@@ -145,11 +145,9 @@ REPLICAS = 8
 
 
 def step_attribution(workers: int, holder: Holder) -> None:
-    full = "the full 3-D model" if holder.name == "untied" else "the full tied 3-D model"
     study.step_attribution(workers, holder.variants, holder.stores, holder.out, holder.refs,
-                           TITLE.replace("the full 3-D model", full),
-                           f"{full} for a mechanism off, the rig's model in the plane on "
-                           "dem3d-fe for one on")
+                           holder.title, f"{holder.full_model} for a mechanism off, the rig's "
+                           "model in the plane on dem3d-fe for one on")
 
 
 def step_spread(config: Path, workers: int, holder: Holder) -> None:
@@ -228,6 +226,15 @@ class Holder:
     # assumptions no key of the fit covers, each a label and its --set: the prediction
     # matrix again with it changed, the fitted keys as fitted (step_assumptions)
     assumptions: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+    @property
+    def full_model(self) -> str:
+        return "the full 3-D model" if self.name == "untied" else "the full tied 3-D model"
+
+    @property
+    def title(self) -> str:
+        """The attribution figure's title."""
+        return TITLE.replace("the full 3-D model", self.full_model)
 
     @property
     def calibrations(self) -> dict[Path, dict[str, str]]:
@@ -473,9 +480,7 @@ def main() -> None:
             (holder.out / "growth.md").write_text(growth_table(holder))
             print("wrote", (holder.out / "growth.md").relative_to(ROOT))
         elif step == "attribution-figure":
-            full = "the full 3-D model" if holder.name == "untied" else "the full tied 3-D model"
-            study.attribution_figure_from_csv(holder.out, TITLE.replace("the full 3-D model",
-                                                                        full))
+            study.attribution_figure_from_csv(holder.out, holder.title)
         elif step == "spread":
             step_spread(holder.calibrated if holder.calibrated.exists() else RIG3D,
                         args.workers, holder)
