@@ -9,12 +9,13 @@ beads' own radius."""
 from __future__ import annotations
 
 import functools
+import math
 
 import numba
 import numpy as np
 import pytest
 
-from granchain.core.contact3d import HISTORY3_COLUMNS, sphere_sphere3d
+from granchain.core.contact3d import HISTORY3_COLUMNS, ball_face3d, sphere_sphere3d
 from granchain.core.dem3d import dem3d_forces, dem3d_work
 from granchain.core.structs3d import (
     LAW3_FRICTION,
@@ -107,6 +108,23 @@ def _miss(radius: float) -> float:
     f, g = flat.histories["sensor_force"], solid.histories["sensor_force"]
     assert f.shape == g.shape and flat.dt == solid.dt
     return float(np.abs(f - g).max() / f.max())
+
+
+def test_a_flat_face_passes_through_ball_face3d_unchanged():
+    """issue 26 item 4: the flat striker (radius 0) and a ball at infinity (the settle's
+    open striker) get the face they gave, the same floats, so flat-striker runs are today's;
+    a ball's plane is tangent to it at its point nearest the bead, its normal the line of
+    centres (unit, to 1e-15)."""
+    bead, point, normal = (3e-5, -0.02, -1e-5), (0.0, 0.01, 0.0), (0.0, -1.0, 0.0)
+    assert ball_face3d(bead, point, normal, 0.0) == (point, normal)
+    assert ball_face3d(bead, (0.0, math.inf, 0.0), normal, 0.01) == ((0.0, math.inf, 0.0),
+                                                                     normal)
+    radius = 0.01
+    plane, n = ball_face3d(bead, point, normal, radius)
+    centre = np.array(point) - radius * np.array(normal)
+    line = np.array(bead) - centre
+    np.testing.assert_allclose(n, line / np.linalg.norm(line), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(plane, centre + radius * np.array(n), rtol=0, atol=1e-15)
 
 
 def test_in_the_plane_the_ball_is_dem_fes_ball_but_for_the_tilt_dem_fe_leaves_out():
