@@ -750,12 +750,15 @@ NOT_HASHED = tuple(path for path, _, spec in settings() if not spec.hashed)
 
 def canonical(scene: Scene) -> dict[str, Any]:
     """What the run id hashes: the resolved scene as dotted field paths -> SI values, sorted,
-    without the fields that do not change a run's result (``hashed=False``) and without the
-    settings at their neutral value; ``RECORD_RULE_KEY`` where a heavy striker's loading
+    without the fields that do not change a run's result (``hashed=False``), without the
+    settings at their neutral value and without guides.ties.count where positions give it;
+    ``RECORD_RULE_KEY`` where a heavy striker's loading
     term lengthens the record (issue 22); then the numerics and run id versions. So a key added
     at its neutral value keeps every id, and ``auto`` shares an id with what it resolves to."""
     out: dict[str, Any] = {}
     _flatten(scene, scene, "", out)
+    if scene.guides.ties.positions is not None:  # count is len(positions) (config._check_ties)
+        out.pop("guides.ties.count", None)
     _law_entries(scene, out)
     if _loading_lengthens_record(scene):
         out[RECORD_RULE_KEY] = RECORD_RULE

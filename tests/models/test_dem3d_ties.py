@@ -257,7 +257,8 @@ def test_tie_positions_are_checked_at_every_offset_on_each_sides_tubes():
     """guides.ties.positions: the two sides of a curved chain differ in length, and each
     offset's tubes are checked: at 40.5 mm the paper chain's left tubes are 401.5 mm, its
     right ones 400.9 mm (both 400.3 mm straight), so 401.2 mm is refused naming the right
-    tubes at that offset; positions with count given as len(positions) load."""
+    tubes at that offset; positions with count given as len(positions) load, as the same
+    run (one run id with count and without)."""
     tie = {**_FREE, "guides.ties.stiffness": 1e5}
     with pytest.raises(ConfigError) as caught:
         make_scene({**tie, "guides.ties.positions": ["401.2 mm"]}, mass=LIGHT, offset=40.5e-3)
@@ -268,6 +269,9 @@ def test_tie_positions_are_checked_at_every_offset_on_each_sides_tubes():
     scene = make_scene({**tie, "guides.ties.positions": ["100 mm", "300 mm"],
                         "guides.ties.count": 2}, mass=LIGHT, offset=40.5e-3)
     assert scene.guides.ties.positions == (0.1, 0.3) and scene.guides.ties.per_side == 2
+    alone = make_scene({**tie, "guides.ties.positions": ["100 mm", "300 mm"]}, mass=LIGHT,
+                       offset=40.5e-3)
+    assert alone.run_id == scene.run_id
 
 
 # the combinations with the ties (docs/model.md 15.13, 15.14): a top plate on springs in
