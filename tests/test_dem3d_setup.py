@@ -122,7 +122,7 @@ def test_a_consistent_holder_carries_its_tubes_mass_as_one_banded_factor():
     lower frequency); lumped, the model's factor is empty (0, 0), the kernel's diagonal path."""
     from scipy import sparse
 
-    from granchain.core.mass3d import held_mass
+    from granchain.core.beam import held_mass
     from granchain.core.top_plate import TS_SLIDER0, TS_STIFFNESS, stick_bound
 
     slide = {"guides__top_slide_force": "5 N"}

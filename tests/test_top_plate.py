@@ -239,3 +239,36 @@ def test_slider_config_is_checked_at_load(extra, key, expected):
         build_config(raw, "c.yaml")
     text = str(err.value)
     assert text.startswith(f"c.yaml: {key}: ") and expected in text and "\n" not in text
+
+
+def test_the_stick_spring_is_bounded_on_the_mass_its_dof_alone_carries_with_consistent_mass():
+    """dem-fe's explicit bound (models.dem._guides) with a top slider on consistent guide
+    mass: the stick spring's frequency on the mass its DOF alone carries, 1 / (M_ff^-1)_aa
+    (core.beam.held_mass from the banded factor), exactly the dense sqrt(k_s (M_ff^-1)_aa)
+    (the larger of the two guides' sliders);
+    M_aa, the diagonal, would give a lower frequency (and a step too long for it). A stick
+    spring 300 x auto's makes it the bound; lumped, the two masses are the diagonal's."""
+    from scipy import sparse
+
+    from granchain.scene import auto_slide_stiffness
+    from tests.scenes import reduced_scene
+
+    for mass in ("consistent", "lumped"):
+        keys = {"guides__mass_matrix": mass, "guides__top_fixed": ["lateral"],
+                "guides__top_slide_force": "5 N"}
+        stiff = 300 * auto_slide_stiffness(reduced_scene("dem-fe", **keys))
+        scene = reduced_scene("dem-fe", guides__top_slide_stiffness=stiff, **keys)
+        _geometry, frame, _w, bound, _mchol, _table, slider = dem._guides(
+            scene.offset, scene.beads, scene.guides)
+        free = np.flatnonzero(frame.free)
+        m = sparse.csr_matrix(frame.mass)[free][:, free].toarray()
+        held = np.searchsorted(free, slider[TS_SLIDER0::2].astype(int))  # one per guide
+        assert held.size == slider[TS_COUNT] == 2
+        exact = math.sqrt(slider[TS_STIFFNESS] * np.linalg.inv(m)[held, held].max())
+        diagonal = math.sqrt(slider[TS_STIFFNESS] / m[held, held].min())
+        assert exact > frame.max_frequency_bound()
+        assert bound == pytest.approx(exact, rel=1e-10)
+        if mass == "consistent":
+            assert diagonal < 0.99 * exact
+        else:
+            assert diagonal == pytest.approx(exact, rel=1e-12)

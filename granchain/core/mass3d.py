@@ -49,25 +49,6 @@ def grow_massless(low: np.ndarray, count: int) -> np.ndarray:
     return grown
 
 
-def held_mass(mass_diagonal: np.ndarray, low: np.ndarray, dofs) -> np.ndarray:
-    """(n_dof,) the mass diagonal with, at ``dofs``, the mass a spring on that DOF alone
-    sees, 1 / (M^-1)_aa: unchanged when lumped (M^-1 is the inverse diagonal); with
-    consistent mass larger than M_aa, since (M^-1)_aa >= 1 / M_aa, so M_aa would
-    overestimate the held mass and underestimate the spring's frequency
-    (core.top_plate.stick_bound takes this as its held mass)."""
-    if low.size == 0:
-        return mass_diagonal
-    from scipy.linalg import cho_solve_banded
-
-    out = mass_diagonal.copy()
-    for a in dofs:
-        if mass_diagonal[a] > 0.0:
-            e = np.zeros(mass_diagonal.shape[0])
-            e[a] = 1.0
-            out[a] = 1.0 / cho_solve_banded((low, True), e)[a]
-    return out
-
-
 # --- hot path ------------------------------------------------------------------------------
 
 

@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 from scipy import sparse
 
-from granchain.core.beam import Frame
+from granchain.core.beam import Frame, held_mass
 
 # the plate's DOF in 2-D (the pseudo-node's DOF 0, 1, 2) and in 3-D (0..5)
 PLATE_X, PLATE_Y, PLATE_ROTATION = range(3)
@@ -164,10 +164,13 @@ def plate_reduction(n_dof: int, free: np.ndarray, table: np.ndarray) -> sparse.c
     return sparse.csr_matrix((vals, (rows, cols)), shape=(n_dof, free.size))
 
 
-def structure_bound(frame: Frame, plate: PlateModel | None, top, slider: np.ndarray) -> float:
+def structure_bound(frame: Frame, plate: PlateModel | None, top, slider: np.ndarray,
+                    mass_cholesky: np.ndarray) -> float:
     """rad/s: what the plate and the stick springs add to Irons' element bound: the plate's
     own spring-mass frequencies, and a stick spring on the mass it holds (the plate's, or
-    the top node's lumped mass)."""
+    the mass its DOF alone carries, core.beam.held_mass: the top node's lumped mass, or
+    1 / (M^-1)_aa from ``mass_cholesky``, the frame's banded factor, with consistent mass;
+    empty when lumped)."""
     w = 0.0
     if plate is not None:
         w = frequency_bound(plate, top.mass, top.inertia)
@@ -175,7 +178,8 @@ def structure_bound(frame: Frame, plate: PlateModel | None, top, slider: np.ndar
         held = top.mass + frame.mass.diagonal()[plate.slaves * 3].sum()
         w = max(w, math.sqrt(slider[TS_STIFFNESS] / held))
     elif slider.size:
-        w = max(w, stick_bound(slider, frame.mass.diagonal()))
+        dofs = [int(slider[TS_SLIDER0 + 2 * j]) for j in range(int(slider[TS_COUNT]))]
+        w = max(w, stick_bound(slider, held_mass(frame.mass.diagonal(), mass_cholesky, dofs)))
     return w
 
 

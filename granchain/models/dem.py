@@ -191,11 +191,11 @@ def _guides(offset: float, beads, guides) -> tuple:
         # t_end: the first mode with the sliders sliding (the longer period of the two)
         w = float(top_plate.coupled_modes(frame, plate)[0][0])
         frame = sliding
-        bound = max(frame.max_frequency_bound(), top_plate.structure_bound(
-            frame, plate, guides.top_plate, slider))
         table = NO_PLATE if plate is None else plate.table
         lumped = frame.lumped or plate is not None  # a plate needs lumped mass (config)
         mchol = np.zeros((1, 1)) if lumped else frame.mass_cholesky_banded()
+        bound = max(frame.max_frequency_bound(), top_plate.structure_bound(
+            frame, plate, guides.top_plate, slider, np.zeros((0, 0)) if lumped else mchol))
         w, bound = _viscoelastic_frequencies(guides.material, w, bound)
         return geometry, frame, w, bound, mchol, table, slider
     # the guides do not couple through the frame: the lowest mode of either (the inner,

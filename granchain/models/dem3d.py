@@ -24,6 +24,7 @@ import numpy as np
 
 from granchain import probes
 from granchain.core import load_kernel
+from granchain.core.beam import held_mass
 from granchain.core.beam3d import (
     DOF_PER_NODE,
     STRAIN3_AXIAL,
@@ -32,7 +33,6 @@ from granchain.core.beam3d import (
     STRAIN3_TORSION,
 )
 from granchain.core.dem3d import integrate_dem3d
-from granchain.core.mass3d import held_mass
 from granchain.core.status import STATUS_LEFT_HOLDER, STATUS_OK
 from granchain.core.structs import chain_laws_state, hertz_laws_state
 from granchain.core.structs3d import (
@@ -135,7 +135,7 @@ def frequencies(scene: Scene, s: Dem3dSetup) -> tuple[float, float]:
     if s.plate is not None and slider.size:  # the stick spring on the plate's y
         held = s.plate.coupled_mass[PLATE3_Y, PLATE3_Y]
         bound = max(bound, math.sqrt(slider[TS_STIFFNESS] / held))
-    else:  # on the mass its DOF alone carries, 1 / (M^-1)_aa (core.mass3d.held_mass: the
+    else:  # on the mass its DOF alone carries, 1 / (M^-1)_aa (core.beam.held_mass: the
         # diagonal when lumped; with consistent mass M_aa would overstate it)
         held = [int(slider[TS_SLIDER0 + 2 * j]) for j in range(int(slider[TS_COUNT]))
                 ] if slider.size else []

@@ -13,11 +13,10 @@ import pytest
 from numba import njit
 from scipy import sparse
 
-from granchain.core.beam import guide_acceleration, mass_solve
+from granchain.core.beam import guide_acceleration, held_mass, mass_solve
 from granchain.core.beam3d import shear_modulus
 from granchain.core.mass3d import (
     TUBE_MASS_BANDWIDTH,
-    held_mass,
     subtract_mass_damping,
     tube_kinetic,
 )
