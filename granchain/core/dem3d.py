@@ -1,7 +1,8 @@
 """The dem3d-fe kernel: beads with three translations and three rotations between the
 striker (a flat face, or a ball of Dem3dModel.striker_radius) and the flat sensor (fixed, or
-the cap on its spring), held by T tubes of 3-D frame elements (docs/model.md section 15.7;
-issue 26): the dem3d-fe level's (models/dem3d.py).
+the cap on its spring; a free end's face at y = -inf, which never closes), held by T tubes
+of 3-D frame elements (docs/model.md section 15.7; issue 26): the dem3d-fe level's
+(models/dem3d.py).
 
 Unit-free and pure, on core.structs3d's arrays (bodies, contacts and columns are described
 there). It puts together what sections 15.2-15.6 built and tested:
@@ -441,8 +442,13 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
     out[ENERGY3_DISSIPATED_SLIDING] = dissipated[2]
     out[ENERGY3_DISSIPATED_RAYLEIGH] = dissipated[3]
     out[ENERGY3_DISSIPATED_VISCOELASTIC] = dissipated[5] if dissipated.shape[0] > 5 else 0.0
-    out[ENERGY3_CAP_KINETIC], out[ENERGY3_CAP_SPRING] = cap_energies(
-        state.sensor_cap, model.sensor_stiffness, model.sensor_cap_mass)
+    if model.sensor_cap_mass > 0.0:  # the cap (core.sensor); a fixed face has none, and a
+        # free end's face at -inf (far_end: free) none either: 0 x inf would be NaN
+        out[ENERGY3_CAP_KINETIC], out[ENERGY3_CAP_SPRING] = cap_energies(
+            state.sensor_cap, model.sensor_stiffness, model.sensor_cap_mass)
+    else:
+        out[ENERGY3_CAP_KINETIC] = 0.0
+        out[ENERGY3_CAP_SPRING] = 0.0
     if model.top_slider.shape[0] > 0:
         out[ENERGY3_TUBE_STRAIN] += slider_energy(model.top_slider, u)
         out[ENERGY3_DISSIPATED_TOP_SLIDER] = dissipated[4]
@@ -737,6 +743,8 @@ def integrate_dem3d(model, state, run, out, laws=None, guide_laws=None, states=N
     max_deflection = 0.0
     striker_overlap = work.pair_delta[0]
     sensor_overlap = work.pair_delta[nb]
+    if sensor_overlap == -np.inf:  # a free end's face at -inf (far_end: free): no contact,
+        sensor_overlap = 0.0  # and dem-fe's 0 as its largest overlap (every later one -inf)
     pair_overlap = 0.0
     tube_overlap = 0.0
     for c in range(1, nb):

@@ -372,7 +372,11 @@ def _strike(scene: Scene, s: Dem3dSetup, state: Dem3dState) -> None:
     """The striker's face on the top bead at the impact speed: the flat face at the bead's
     top, a ball (Dem3dModel.striker_radius R_s) touching it along its guide, the chain's
     axis: its lowest point lower by (R_s + R) - sqrt((R_s + R)^2 - r^2) for the bead's
-    distance r from the axis (0, the flat face's height, for a bead on it)."""
+    distance r from the axis (0, the flat face's height, for a bead on it). A free end
+    (far_end: free) has no sensor face: one infinitely far below never closes (dem-fe's
+    models.dem.at_impact; core.contact3d.sphere_face3d's overlap there is -inf, its force 0)."""
+    if scene.free_end:
+        state.sensor_cap[CAP_DISPLACEMENT] = -np.inf
     top = state.pos[0, 1] + s.model.beads[0, 2]
     reach = s.model.striker_radius + s.model.beads[0, 2]
     if s.model.striker_radius > 0.0:
@@ -415,6 +419,9 @@ def settle_fire(scene: Scene, s: Dem3dSetup, state: Dem3dState, dt: float,
     weight = float(s.model.beads[:, 0].min() * scene.gravity_along)
     if weight <= 0.0:
         raise ValueError("dem3d settle: expected gravity along the chain")
+    if scene.free_end:
+        raise ValueError("dem3d settle: expected far_end: wall (a free end has no static state "
+                         "under gravity)")
     rotation = np.arange(s.assembled.inverse_mass.size) % DOF_PER_NODE >= 3
     status, steps, residual = relax_dem3d(model, state, dt, SETTLE_STEP_GROWTH * dt,
                                           max_steps, tolerance, weight,
@@ -622,6 +629,9 @@ def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState,
     a hit copies the stored state (or raises the stored failure)."""
     if scene.gravity_along <= 0.0:
         raise ValueError("dem3d settle: expected gravity along the chain")
+    if scene.free_end:  # the config refuses it (nothing below holds the chain up)
+        raise ValueError("dem3d settle: expected far_end: wall (a free end has no static state "
+                         "under gravity)")
     placed = (np.array_equal(state.pos, s.holder.beads) and not state.tube_dof.any()
               and not state.sensor_cap.any())
     key = _settle_key(scene, s, state, laws, tube_laws) if placed else None
