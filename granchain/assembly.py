@@ -106,16 +106,17 @@ def tube_holder_factors(guides: Guides) -> tuple[float, float, float]:
     return n * c**0.5, n * c**0.25, 1.0 / c
 
 
-def _contact_frequency(scene: Scene, mass: float, radius: float, material: Material) -> float:
-    """Hz: the frequency at which a viscoelastic guide's contact with a bead (mass, radius,
-    material) takes its modulus, the inverse of the Hertz impact time of the bead on the
-    guide (lambda R) at the impact speed v0, with E' at the contact's own frequency: from the
-    storage modulus at the reference frequency (or E_inf), iterated once (docs/model.md
-    section 14)."""
+def _contact_frequency(scene: Scene, mass: float, radius: float, material: Material,
+                       bead: int) -> float:
+    """Hz: the frequency at which a viscoelastic guide's contact with bead ``bead`` (1..N;
+    its mass, radius, material) takes its modulus, the inverse of the Hertz impact time of
+    the bead on the guide (lambda R, the bead's lambda: ``sphere_lambda``) at the impact
+    speed v0, with E' at the contact's own frequency: from the storage modulus at the
+    reference frequency (or E_inf), iterated once (docs/model.md section 14)."""
     from granchain import viscoelastic  # it imports the scene's materials only
 
     guide = scene.guides.material
-    r = scene.contact.sphere_cylinder_lambda * radius
+    r = sphere_lambda(scene, bead) * radius
     v = scene.striker.impact_velocity
     e = guide.youngs_modulus
     f = 0.0
@@ -130,17 +131,17 @@ def bead_guide_contact_frequency(scene: Scene, bead: int = 1) -> float:
     """Hz: ``_contact_frequency`` of bead ``bead`` (1..N) on the guides."""
     return _contact_frequency(scene, bead_value(scene.beads.mass, bead),
                               bead_value(scene.beads.radius, bead),
-                              bead_value(scene.beads.material, bead))
+                              bead_value(scene.beads.material, bead), bead)
 
 
 def _guide_material_for(scene: Scene, mass: float, radius: float,
-                        material: Material) -> Material:
+                        material: Material, bead: int) -> Material:
     guide = scene.guides.material
     if not guide.viscoelastic:
         return guide
     from granchain import viscoelastic
 
-    e = viscoelastic.modulus_at(guide, _contact_frequency(scene, mass, radius, material))
+    e = viscoelastic.modulus_at(guide, _contact_frequency(scene, mass, radius, material, bead))
     return dataclasses.replace(guide, youngs_modulus=e, prony=None, loss_factor=None,
                                loss_band=None)
 
@@ -150,7 +151,7 @@ def guide_contact_material(scene: Scene, bead: int = 1) -> Material:
     viscoelastic one's storage modulus at the contact frequency."""
     return _guide_material_for(scene, bead_value(scene.beads.mass, bead),
                                bead_value(scene.beads.radius, bead),
-                               bead_value(scene.beads.material, bead))
+                               bead_value(scene.beads.material, bead), bead)
 
 
 # --- yield (docs/validity.md section 3; Thornton's limiting pressure) ---------------------
@@ -198,6 +199,14 @@ def bead_value(value, bead: int):
 def bead_values(value, count: int) -> tuple:
     """Every bead's value of a per-bead key, beads 1..N."""
     return tuple(value) if isinstance(value, tuple) else (value,) * count
+
+
+def sphere_lambda(scene: Scene, bead: int) -> float:
+    """lambda of bead ``bead``'s (1..N) sphere-on-cylinder contact, R_eff = lambda R:
+    contact.sphere_cylinder_lambda, the config's one value; a tuple of one per bead where a
+    level builds it so (dem3d-fe's one-tube law: the exact R_eq / R of each bead's radius,
+    models.dem3d_setup.tube_lambda)."""
+    return bead_value(scene.contact.sphere_cylinder_lambda, bead)
 
 
 # --- the assembly ----------------------------------------------------------------------------
@@ -343,9 +352,9 @@ def assemble(scene: Scene) -> Assembly:
     fkt, fgt, fmu = tube_holder_factors(scene.guides)
     for k in range(n):
         row = n + 1 + k
-        guide = _guide_material_for(scene, masses[k], radii[k], bead_materials[k])
+        guide = _guide_material_for(scene, masses[k], radii[k], bead_materials[k], k + 1)
         body_i[row], body_j[row], kind[row], role[row] = k + 1, GUIDE, BEAD_GUIDE, ROLE_BEAD_GUIDE
-        r_eff[row] = lam * radii[k]
+        r_eff[row] = bead_value(lam, k + 1) * radii[k]  # the bead's lambda (sphere_lambda)
         e_eff[row] = effective_modulus(bead_materials[k], guide)
         g_eff[row] = effective_shear_modulus(bead_materials[k], guide)
         m_eff[row] = masses[k]  # effective mass: the bead's (our choice)

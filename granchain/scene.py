@@ -493,7 +493,10 @@ class Contact:
                                     key="friction.steel_steel")
     mu_steel_guide: float = setting("dimensionless", 0.04, check=nonnegative,
                                     key="friction.steel_guide")
-    sphere_cylinder_lambda: float = setting("dimensionless", 0.656, check=positive)
+    # one value from the config; a tuple of one per bead only as a level builds it (dem3d-fe's
+    # one-tube law, models.dem3d_setup.tube_lambda; read per bead by assembly.sphere_lambda)
+    sphere_cylinder_lambda: float | tuple[float, ...] = setting("dimensionless", 0.656,
+                                                                check=positive)
     # total (paper: K(delta_n) * total delta_t) | incremental
     tangential: str = setting("choice", "incremental", choices=("incremental", "total"))
     # the normal law of each role (contact_laws.LAWS; docs/model.md section 2.7)

@@ -225,7 +225,9 @@ def simulate(scene: Scene) -> RunResult:
     elif tube_laws is None and laws is not None:
         tube_laws = hertz_laws_state(s.model.tube_pairs[:, LAW3_HERTZ],
                                      s.model.tube_pairs[:, LAW3_TSUJI])
-    diag: dict = {"tube_lambda": s.tube_lambda}
+    lam = s.tube_lambda  # per-bead radii: each bead's own (its range: meta holds scalars)
+    diag: dict = ({"tube_lambda": lam} if not isinstance(lam, tuple)
+                  else {"tube_lambda_min": min(lam), "tube_lambda_max": max(lam)})
     if scene.solver.settle and scene.gravity_along > 0.0:
         try:
             diag.update(settle(scene, s, x, laws, tube_laws))

@@ -27,8 +27,16 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
         if bad:
             out.append((key, f"{expected} on dem3d-fe ({_NOT_YET})", given))
 
-    # per-bead radii are a tuple only where they differ (equal ones load as one value)
-    refuse(isinstance(b.radius, tuple), "beads.radius", "one radius for every bead", b.radius)
+    # per-bead radii are a tuple only where they differ (equal ones load as one value); a
+    # straight chain, or a curved one not settled under gravity, runs with them. The 3-D
+    # settle has no counterpart of the 2-D one's rest placement of beads with clearance
+    # (geometry.resting_placement): from the centre line a smaller bead of a curved chain has
+    # no lateral stiffness until it touches a tube, and its Newton continuation wanders
+    refuse(isinstance(b.radius, tuple) and scene.offset != 0.0 and scene.solver.settle
+           and scene.gravity_along > 0.0, "beads.radius",
+           "one radius for every bead of a curved chain settled under gravity (the 2-D "
+           "levels' rest placement of beads with clearance, geometry.resting_placement, has "
+           "no 3-D settle yet; set solver.settle: false, or gravity: 0)", b.radius)
     refuse(g.tubes_per_side != 2, "guides.tubes_per_side",
            "2 (the four tubes at the corners of a square with guides.tube_angle: 45 deg)",
            g.tubes_per_side)
@@ -40,7 +48,11 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
 def interference_limit(scene: Scene) -> float:
     """m: the deepest interference (-guides.clearance) accepted, solver.max_overlap_ratio of
     a bead's R_eq on one tube (past it the squeezed contacts leave Hertz's validity before
-    the impact)."""
+    the impact). The largest bead's: the tubes lie at its reach (geometry3d), so with
+    per-bead radii a bead of radius R_i sinks R_max - R_i less, and its own bound
+    ratio R_eq(R_i) is lower than the largest's by less than that (dR_eq / dR < 1: at most
+    0.77 for beads of 2 to 20 mm on the paper's 6.35 mm tube), so the largest bead's is the
+    binding one (and so for beads.out_of_plane's amplitude, config._check_holder_3d)."""
     from granchain.core.elliptic_hertz import equivalent_radius, sphere_on_tube_curvatures
 
     r_eq = equivalent_radius(*sphere_on_tube_curvatures(scene.beads.largest_radius,

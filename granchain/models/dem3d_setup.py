@@ -25,8 +25,11 @@ top end along it (``_top_sliders``), or the top plate's y where there is one: th
 its six DOF a pseudo-node after the tubes' DOF. A viscoelastic material's tubes are built with its
 relaxed modulus E_inf and carry its Maxwell arms (core.prony3d; the model's ``arms``, the
 state's ``visco``, zero after the settle), as dem-fe's guides. guides.mass_matrix:
-consistent builds consistent tubes, their M the model's banded factor (core.mass3d). What
-the 3-D holder does not model yet (per-bead radii, a free far end, ...) is refused by
+consistent builds consistent tubes, their M the model's banded factor (core.mass3d).
+Per-bead radii: each bead's tube law has its own exact R_eq (``tube_lambda``, one lambda per
+bead), the tubes at the largest bead's reach (geometry3d). A free far end (far_end: free):
+the sensor face infinitely far below (``_strike``). What the 3-D holder does not model yet
+(a curved chain of mixed radii settled under gravity, a precompression, ...) is refused by
 models.dem3d_scope's list, at config load and again here (the normal laws: their twins' kernels).
 """
 
@@ -126,7 +129,9 @@ class Dem3dSetup:
     tubes: list[Tube]
     assembled: Dem3dTubes
     model: Dem3dModel
-    tube_lambda: float  # R_eq / R of one bead on one straight tube
+    # R_eq / R of one bead on one straight tube; one per bead (a tuple) where beads.radius
+    # is (per-bead radii: each bead's own, ``tube_lambda``)
+    tube_lambda: float | tuple[float, ...]
     # the bead-tube pairs' law ids and rows (k = bead x T + tube, each tube's own law, as
     # tube_pairs), None where they are Hertz (models.base.guide_laws of the one-tube scene)
     tube_laws: tuple[np.ndarray, np.ndarray] | None = None
@@ -134,11 +139,19 @@ class Dem3dSetup:
     plate: Plate3d | None = None
 
 
-def tube_lambda(scene: Scene) -> float:
+def tube_lambda(scene: Scene) -> float | tuple[float, ...]:
     """R_eq / R of the sphere on one straight tube (core.elliptic_hertz: the exact equivalent
-    radius of the elliptical contact), the 3-D holder's contact.sphere_cylinder_lambda."""
+    radius of the elliptical contact), the 3-D holder's contact.sphere_cylinder_lambda; with
+    per-bead radii (beads.radius a tuple) a tuple of each bead's own (R_eq / R depends on R),
+    which the assembly takes per bead (assembly.sphere_lambda)."""
     radius = scene.beads.radius
-    return equivalent_radius(*sphere_on_tube_curvatures(radius, scene.guides.radius)) / radius
+    if isinstance(radius, tuple):
+        return tuple(_lambda_of(r, scene.guides.radius) for r in radius)
+    return _lambda_of(radius, scene.guides.radius)
+
+
+def _lambda_of(radius: float, tube_radius: float) -> float:
+    return equivalent_radius(*sphere_on_tube_curvatures(radius, tube_radius)) / radius
 
 
 def _refuse(scene: Scene) -> None:
@@ -185,7 +198,8 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
     g = scene.guides
     lam = tube_lambda(scene)
     # one tube's law with the exact equivalent radius: the assembly of the same scene with
-    # one tube in the plane (no holder projection) and that lambda
+    # one tube in the plane (no holder projection) and that lambda (each bead's own, rows
+    # per bead, where the radii differ)
     one_tube = scene.replace(
         guides=dataclasses.replace(g, tubes_per_side=1, tube_angle=0.0),
         contact=dataclasses.replace(scene.contact, sphere_cylinder_lambda=lam))
