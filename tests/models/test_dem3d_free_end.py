@@ -122,3 +122,20 @@ def test_a_free_ends_sensor_values_are_dem_fes_nan():
     for k in both:
         if not math.isnan(want[k]):
             assert got[k] == pytest.approx(want[k], rel=1e-3, abs=1e-12), k
+
+
+def test_a_free_end_changes_no_float_until_the_wall_would_push():
+    """The face at -inf changes nothing the wall's face at rest does not: the free-end run
+    and the wall run of the same straight chain (same dt) write every fast history bit for
+    bit until the wall's first nonzero sensor force (the wave's arrival), then differ (the
+    last bead leaves). The guards in core.dem3d (the cap's energies only with a cap, the
+    sensor overlap's start) are on this path for both."""
+    scene, solid, _line = _straight_pair()
+    wall = simulate(scene.replace(far_end="wall"))
+    f = wall.histories["sensor_force"]
+    first = int(np.flatnonzero(f > 0.0)[0])
+    assert first > 10
+    for name, values in wall.histories.items():
+        if wall.time_bases.get(name) == "t":
+            assert np.array_equal(solid.histories[name][:first], values[:first]), name
+    assert not np.array_equal(solid.histories["contact_forces"], wall.histories["contact_forces"])
