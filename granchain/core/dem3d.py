@@ -197,10 +197,11 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
     the sensor face is at its ``sensor_cap``'s height and velocity (along its normal, which
     the tangential springs do not see: the velocity the dashpot sees serves both).
 
-    Writes ``work`` (structs3d.Dem3dWork): bead forces (gravity along -y included) and
-    torques, the tubes' nodal loads (contact reactions - K u - Rayleigh), the pair contacts'
-    normal forces, every contact's overlap, the powers (POWER3_*, LOSS3_*). Returns the
-    vertical force on the striker (its weight included). ``laws`` (structs.Chain1dLaws,
+    Writes ``work`` (structs3d.Dem3dWork): bead forces (gravity along -y included, and on
+    bead 0 the held precompression Dem3dModel.precompression along -y) and torques, the
+    tubes' nodal loads (contact reactions - K u - Rayleigh), the pair contacts' normal
+    forces, every contact's overlap, the powers (POWER3_*, LOSS3_*). Returns the vertical
+    force on the striker (its weight included). ``laws`` (structs.Chain1dLaws,
     contacts 0..N): the pair contacts' normal laws, their states advanced; None (all Hertz)
     compiles the Hertz calls alone, the kernel before the laws. ``guide_laws`` the same for
     the bead-tube pairs, one row per pair k = bead x T + tube (each tube's own law)."""
@@ -238,6 +239,7 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
         tb[i, 0] = 0.0
         tb[i, 1] = 0.0
         tb[i, 2] = 0.0
+    fb[0, 1] -= model.precompression  # the held force along -y (0: the same bits)
     for a in range(fg.shape[0]):
         fg[a] = 0.0
     # bead c - 1 (i) on bead c (j)
@@ -372,7 +374,8 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
     arms), the sensor cap's kinetic and spring energy (core.sensor), the
     contacts' Hertz energy (2/5) A delta^(5/2) from the overlaps of the last dem3d_forces
     call (at these positions) and their springs' energy, gravity
-    (zero at y = 0), and the cumulative ``dissipated`` (normal, tangential, sliding,
+    (zero at y = 0; with it the held precompression's potential, F0 times bead 0's height,
+    as core.dem2d books it), and the cumulative ``dissipated`` (normal, tangential, sliding,
     Rayleigh, then, if given, the top sliders' and the Maxwell arms'). ``work.scratch`` is
     overwritten. ``laws`` as dem3d_forces takes them: a pair
     contact's energy is its law's stored elastic energy (read, not advanced; the work of
@@ -398,6 +401,7 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
         rotation += 0.5 * beads[i, BEAD3_INERTIA] * (spin[i, 0] ** 2 + spin[i, 1] ** 2
                                                       + spin[i, 2] ** 2)
         gravity += beads[i, BEAD3_MASS] * model.gravity * pos[i, 1]
+    gravity += model.precompression * pos[0, 1]  # the held force's potential (0 + : the same)
     kinetic = tube_kinetic(model.mass_diagonal, model.mass_cholesky, state.tube_vel,
                            work.scratch)
     f = work.scratch
