@@ -138,14 +138,15 @@ def test_newton_and_fire_find_the_same_equilibrium(case):
 
 
 def test_a_settle_without_gravity_or_convergence_is_refused_in_one_line():
-    """issue 26 item 2: no gravity, nothing to settle under; FIRE out of steps: one line
-    naming the out-of-balance force left."""
+    """issue 26 item 2: no gravity and no held force, nothing to settle under; FIRE out of
+    steps: one line naming the out-of-balance force left."""
     s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, gravity=0.0,
                       striker__impact_velocity=0.443, **FRICTIONLESS)
     setup = holder_setup(s, rigid=True, clearance=0.5e-3)
     for method in (lambda st: settle(s, setup, st), lambda st: settle_fire(s, setup, st, DT)):
-        with pytest.raises(ValueError, match="^dem3d settle: expected gravity along the "
-                                             "chain$"):
+        with pytest.raises(ValueError, match=r"^dem3d settle: expected gravity along the "
+                                             r"chain or a precompression "
+                                             r"\(striker\.precompression\)$"):
             method(placed_state(s, setup))
     s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, **FRICTIONLESS)
     setup = holder_setup(s, rigid=True, clearance=0.5e-3)

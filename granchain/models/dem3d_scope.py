@@ -33,8 +33,6 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
            "2 (the four tubes at the corners of a square with guides.tube_angle: 45 deg)",
            g.tubes_per_side)
     refuse(scene.free_end, "far_end", "wall", scene.far_end)
-    refuse(scene.striker.precompression > 0.0, "striker.precompression", "0",
-           scene.striker.precompression)
     return out
 
 

@@ -13,9 +13,10 @@ model's lambda R, contact.sphere_cylinder_lambda, is its fit to 0.2 %).
 out-of-plane bending rotation and twist fixed, so the tubes bend as dem-fe's guides do (the
 reduction docs/model.md section 15.8 tests against dem-fe).
 
-``settle`` finds the chain's static equilibrium under gravity, the placed or the squeezed
-holder's, by models.settle's Newton continuation (``settle_fire``: the same by FIRE, a
-check; docs/model.md 15.9).
+``settle`` finds the chain's static equilibrium under gravity and the held precompression
+(striker.precompression, Dem3dModel.precompression; at g = 0 under it alone), the placed or
+the squeezed holder's, by models.settle's Newton continuation (``settle_fire``: the same by
+FIRE, a check; docs/model.md 15.9).
 
 The sensor cap on its spring (sensor.stiffness, sensor.cap_mass; core/sensor.py) is the
 model's; ``settle`` puts it under the chain's weight as dem-fe does (models.settle's
@@ -414,8 +415,10 @@ def settle_fire(scene: Scene, s: Dem3dSetup, state: Dem3dState, dt: float,
         raise ValueError("dem3d settle: FIRE: expected no guides.top_slide_force (the check "
                          "does not hold the top sliders' springs)")
     weight = float(s.model.beads[:, 0].min() * scene.gravity_along)
+    if weight <= 0.0:  # the held force alone: the residual's scale (as ``settle``'s)
+        weight = float(s.model.precompression)
     if weight <= 0.0:
-        raise ValueError("dem3d settle: expected gravity along the chain")
+        raise ValueError(NOTHING_TO_SETTLE)
     rotation = np.arange(s.assembled.inverse_mass.size) % DOF_PER_NODE >= 3
     status, steps, residual = relax_dem3d(model, state, dt, SETTLE_STEP_GROWTH * dt,
                                           max_steps, tolerance, weight,
@@ -434,8 +437,9 @@ class _Static3d:
 
     Unknowns z = (bead centres, free tube DOF); r(z) = the bead forces and tube nodal forces
     of ``dem3d_forces`` at zero velocity = -dPi/dz, Pi = Hertz energy + tube strain +
-    gravity (+ the top sliders' stick springs, their slips held: the settle never slips, so
-    the settled preload of a top end is the spring's, as dem-fe's); the Hessian by coloured
+    gravity (with the held precompression's F0 y_1, ramped with gravity) (+ the top
+    sliders' stick springs, their slips held: the settle never slips, so the settled
+    preload of a top end is the spring's, as dem-fe's); the Hessian by coloured
     finite differences on the coupling pattern (a bead with itself and its neighbours, each
     element's twelve DOF, each bead with its contact element on each tube). ``laws``,
     ``tube_laws``: the pair and the bead-tube contacts' laws on their loading curves, as
@@ -451,7 +455,12 @@ class _Static3d:
         self.work = dem3d_work(n, s.model.tube_elems.shape[0], nd)
         self.zero, self.zero_d = np.zeros((n, 3)), np.zeros(nd)
         self.weights = s.model.beads[:, 0] * scene.gravity_along
-        self.weight = float(self.weights.max())
+        # the held precompression on bead 1, ramped with gravity (2-D's ``_Static.steady``)
+        self.held = float(s.model.precompression)
+        # the residual's scale: a bead's weight, or the held force where gravity is off
+        # (models.settle.load_scale's rule)
+        weight = float(self.weights.max())
+        self.weight = weight if weight > 0.0 else self.held
         # the tubes' moving DOF and the plate's (its slaves follow it: ``put``)
         self.plate = s.model.top_plate
         self.free = np.union1d(np.flatnonzero(s.assembled.inverse_mass > 0.0),
@@ -499,6 +508,8 @@ class _Static3d:
         self._evaluate(z)
         fb = self.work.bead_force
         fb[:, 1] += (1.0 - self.frac) * self.weights  # the part of gravity not yet on
+        if self.held > 0.0:  # and of the held force
+            fb[0, 1] += (1.0 - self.frac) * self.held
         return np.concatenate([fb.ravel(), self.work.tube_force[self.free]])
 
     def energy(self, z: np.ndarray) -> float:
@@ -508,6 +519,8 @@ class _Static3d:
                      self.tube_laws)
         pi = out[ENERGY3_HERTZ] + out[ENERGY3_TUBE_STRAIN] + out[ENERGY3_GRAVITY] + sum(
             plastic_total(t) for t in (self.laws, self.tube_laws) if t is not None)
+        if self.held > 0.0:  # the held force's part not on (its potential F0 y_1 is in Pi)
+            pi -= (1.0 - self.frac) * self.held * float(z[1])
         return pi - (1.0 - self.frac) * float(self.weights @ z[1:3 * self.n:3])
 
     def levenberg_scale(self, hess) -> np.ndarray:
@@ -602,6 +615,10 @@ class _Opening:
         self.p.model = self.p.model._replace(tube_radius=r.copy())
 
 
+# with neither gravity along the chain nor a held force the chain has no static state
+NOTHING_TO_SETTLE = ("dem3d settle: expected gravity along the chain or a precompression "
+                     "(striker.precompression)")
+
 # the state arrays the settle writes (all but the striker's, which _strike sets after it)
 _SETTLED_FIELDS = ("pos", "vel", "spin", "tube_dof", "tube_vel", "tan_pairs", "tan_tubes",
                    "tube_element", "tube_xi", "tube_revisit", "travel", "sensor_cap")
@@ -609,20 +626,21 @@ _SETTLED_FIELDS = ("pos", "vel", "spin", "tube_dof", "tube_vel", "tan_pairs", "t
 
 def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState,
            laws: Chain1dLaws | None = None, tube_laws: Chain1dLaws | None = None) -> dict:
-    """``state`` moved to the static equilibrium under gravity by models.settle's Newton
-    continuation (frictionless, the striker away), in place, on a fixed sensor face; with the
-    sensor cap, then the cap compressed by the chain's weight and the chain in equilibrium
-    on it (models.settle.sensor_cap_rounds, dem-fe's fixed point); then the striker's face
-    on the top bead at the impact speed. ``laws`` and ``tube_laws`` (the pair and the
-    bead-tube contacts' laws, None: Hertz) are left in the states the settled overlaps
-    imply. Returns diagnostics; raises ValueError where the load path ends or the residual
-    stays above models.settle's acceptance.
+    """``state`` moved to the static equilibrium under gravity and the held precompression
+    F0 (Dem3dModel.precompression, on bead 1 along the chain; at g = 0 under F0 alone) by
+    models.settle's Newton continuation (frictionless, the striker away), in place, on a
+    fixed sensor face; with the sensor cap, then the cap compressed by the chain's weight
+    and F0 and the chain in equilibrium on it (models.settle.sensor_cap_rounds, dem-fe's
+    fixed point); then the striker's face on the top bead at the impact speed. ``laws``
+    and ``tube_laws`` (the pair and the bead-tube contacts' laws, None: Hertz) are left in
+    the states the settled overlaps imply. Returns diagnostics; raises ValueError where the
+    load path ends or the residual stays above models.settle's acceptance.
 
     Cached per process in models.settle's store (a sweep's strikers share one settle, as on
     dem-fe), on everything the static problem reads (``_settle_key``), for a placed state:
     a hit copies the stored state (or raises the stored failure)."""
-    if scene.gravity_along <= 0.0:
-        raise ValueError("dem3d settle: expected gravity along the chain")
+    if scene.gravity_along <= 0.0 and s.model.precompression <= 0.0:
+        raise ValueError(NOTHING_TO_SETTLE)
     placed = (np.array_equal(state.pos, s.holder.beads) and not state.tube_dof.any()
               and not state.sensor_cap.any())
     key = _settle_key(scene, s, state, laws, tube_laws) if placed else None
@@ -655,8 +673,8 @@ def _settle_key(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaw
                 tube_laws: Chain1dLaws | None) -> tuple:
     """Everything the 3-D static problem reads: the placed beads, the bodies, the contacts'
     Hertz coefficients, the tubes (their element table, connectivity, radii and which DOF
-    move), the laws' rows, gravity along the chain and the sensor cap. Damping and friction
-    are left out: the settle is frictionless at rest."""
+    move), the laws' rows, gravity along the chain, the held precompression and the sensor
+    cap. Damping and friction are left out: the settle is frictionless at rest."""
     m = s.model
     h = hashlib.sha256()
     for a in (state.pos, m.beads, m.pairs[:, LAW3_HERTZ], m.tube_pairs[:, LAW3_HERTZ], m.elem,
@@ -666,8 +684,8 @@ def _settle_key(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaw
     for t in (laws, tube_laws):
         h.update(b"-" if t is None else np.ascontiguousarray(t.law).tobytes()
                  + np.ascontiguousarray(t.params).tobytes())
-    return ("dem3d", h.hexdigest(), scene.gravity_along, m.sensor_stiffness,
-            m.sensor_cap_mass)
+    return ("dem3d", h.hexdigest(), scene.gravity_along, m.precompression,
+            m.sensor_stiffness, m.sensor_cap_mass)
 
 
 def _settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaws | None,
@@ -681,9 +699,13 @@ def _settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaws | 
     hertz = s.model.pairs[:, LAW3_HERTZ]
     n = p.n
     above = np.cumsum(s.model.beads[:, 0])
+    held = s.model.precompression
 
     def guess(frac: float) -> np.ndarray:  # the 1-D preload at this fraction
-        below = (above * (frac * scene.gravity_along) / hertz[1:]) ** (2 / 3)
+        if held > 0.0:  # contact c carries the beads above it and the held force (2-D's)
+            below = ((above * scene.gravity_along + held) * frac / hertz[1:]) ** (2 / 3)
+        else:  # the operations as before F0
+            below = (above * (frac * scene.gravity_along) / hertz[1:]) ** (2 / 3)
         z = placed.copy()
         z[1:3 * n:3] -= np.cumsum(below[::-1])[::-1]
         return z
