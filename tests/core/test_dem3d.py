@@ -131,13 +131,35 @@ def test_a_straight_chain_in_four_rigid_tubes_with_clearance_is_chain1d():
     histories agree to round-off (asserted 1e-12 of the peak; measured 2e-17), and so do
     the energy account's terms (kinetic, Hertz, gravity, normal damping's work; asserted
     1e-12 of the impact energy, measured 1.4e-15)."""
-    s = _scene(friction=0.3)
+    _straight_is_chain1d(_scene(friction=0.3))
+
+
+def test_a_precompressed_straight_chain_in_four_rigid_tubes_is_chain1d():
+    """issue 26 item 4 (striker.precompression, docs/model.md section 23): the same chain
+    with F0 = 10 N (36 bead weights) held on bead 1 towards the sensor, as the kernel's
+    Dem3dModel.precompression and as chain1d's, from chain1d's settled start (every contact
+    at F0 + c m g): the sensor force to 1e-12 of its peak and the energy terms to 1e-12 of
+    the impact energy again (measured 1.8e-17 and 8e-14: the gravity term, with the held
+    force's potential F0 y_1 in it as chain1d's, is 155 impact energies, so its round-off
+    is larger); the sensor starts at N m g + F0 (1e-11; measured 1.7e-13)."""
+    plain = _scene(friction=0.3)
+    s = plain.replace(striker=dataclasses.replace(plain.striker, precompression=10.0))
+    out = _straight_is_chain1d(s)
+    weight = chain1d.build_chain(s).mass[1:].sum() * s.gravity_along
+    assert out.contact_force[0, -1] == pytest.approx(weight + 10.0, rel=1e-11)
+
+
+def _straight_is_chain1d(s):
+    """The straight chain of scene ``s`` (reduced, chain1d's) in four rigid tubes 1 mm clear
+    of every bead, from chain1d's settled start, against the chain1d level's run of ``s``
+    (the bounds of the test above); the kernel's histories."""
     ref = chain1d.simulate(s)
     z = chain1d.initial_state(s, chain1d.build_chain(s)).height
     n = s.beads.count
     positions = np.column_stack([np.zeros(n), z[1:], np.zeros(n)])
     model, args = _holder_model(s, clearance=1e-3, rigid=True, friction=True, damping=True,
                                 positions=positions)
+    model = model._replace(precompression=float(s.striker.precompression))
     args = (args[0], args[1], args[2], np.array([z[0], -s.striker.impact_velocity]),
             *args[4:])
     every = ref.meta["sample_every"]
@@ -158,6 +180,7 @@ def test_a_straight_chain_in_four_rigid_tubes_with_clearance_is_chain1d():
     # nothing left the axis, nothing touched a tube, the tubes never moved
     assert np.abs(out.bead_position[:, :, [0, 2]]).max() == 0.0
     assert np.abs(state.tan_tubes).max() == 0.0 and np.abs(state.tube_dof).max() == 0.0
+    return out
 
 
 def test_without_damping_and_friction_the_energy_closes_at_second_order():
@@ -177,6 +200,25 @@ def test_without_damping_and_friction_the_energy_closes_at_second_order():
     assert np.abs(state.tube_dof).max() > 0.0
     z = out.bead_position[:, 1:-1, 2]
     assert np.abs(z[-1] - z[0]).max() > 0.1 * 50e-6
+
+
+def test_with_a_held_precompression_the_energy_closes_at_second_order():
+    """issue 26 item 4 (striker.precompression, docs/model.md section 23): the scene above
+    (damping and friction off, the bead line bent 50 um into the +z tubes) with F0 = 10 N
+    held on bead 1 along -y from t = 0 (a step load on the placed chain): the account, the
+    held force's potential F0 y_1 in its gravity term, closes to 1e-4 of the impact energy
+    and its largest error falls by 3.5-4.5 as dt halves (measured 8.1e-6 and 3.98, F0 = 0's
+    7.6e-6 and 3.98); without that term it would miss by the held force's work, over 1e-2
+    of the impact energy (measured 5.7e-2)."""
+    s = _scene()
+    e_in = _impact_energy(s)
+    held = 10.0
+    model, args = _holder_model(s, amplitude=50e-6)
+    out, _ = _closes_at_second_order(model._replace(precompression=held), args, e_in, 3e-4)
+    # the held force did work: bead 1 moved along it, and the account needs it
+    work = held * (out.bead_position[:, 0, 1] - out.bead_position[0, 0, 1])
+    assert np.abs(work).max() > 1e-2 * e_in
+    assert np.abs(out.energy[:, ENERGY3_ERROR] - work).max() > 1e-2 * e_in
 
 
 def _all_on(s, rotation=None, amplitude=30e-6, lumped=True):

@@ -428,6 +428,41 @@ def test_the_energy_account_closes_with_the_cap(overrides, bound):
         assert h["energy_dissipated_structural"].max() > 1e-4 * e_in
 
 
+@pytest.mark.parametrize(("overrides", "bound"), [
+    ({}, 1e-9),
+    ({"gravity": 0.0, "striker__impact_velocity": 0.443}, 1e-9),
+    (CAP, 1e-8)], ids=["vertical", "g = 0", "cap"])
+def test_a_precompressed_chain_settles_with_every_contact_carrying_the_held_force(
+        overrides, bound):
+    """issue 26 item 4 (striker.precompression, docs/model.md section 23): a straight chain
+    in four rigid tubes with F0 = 12 N held on bead 1 settles (the 3-D settle: F0 ramped
+    with gravity; at g = 0 under F0 alone, its residual's scale F0) with every bead contact
+    c carrying F0 + c m g at t = 0, and the analysis's preload (preload_N, the sensor's
+    static force) N m g + F0: to ``bound`` (the settles' own, as the straight chain's
+    stack and the cap's: measured 1.2e-10 under gravity and 1.3e-10 at g = 0 on the fixed
+    face, 1.4e-9 on the cap, whose rounds end at 6e-8 bead weights). On the cap its settled
+    compression is w0 = -(N m g + F0) / k_s and the transducer's signal starts at it (both
+    1.0e-9). The run's energy account, the held force's work in it, closes within the
+    contract's bound (2e-5 of the impact energy; measured 7.0e-6 at most, damping on)."""
+    held = 12.0
+    scene = reduced_scene("dem3d-fe", offset=0.0, guides__rigid=True,
+                          striker__precompression=f"{held} N", **overrides)
+    run = simulate(scene)
+    h = run.histories
+    m = assemble(scene).mass[1]
+    want = held + scene.gravity_along * m * np.arange(1, scene.beads.count + 1)
+    assert h["contact_forces"][0, 1:] == pytest.approx(want, rel=bound)
+    got = quantities.derive(h, quantities.AnalysisInputs.of_scene(scene), run.model)
+    assert got["preload_N"] == pytest.approx(want[-1], rel=bound)
+    if scene.sensor_spring:
+        assert run.meta["settle_sensor_cap_m"] == pytest.approx(
+            -want[-1] / scene.sensor_stiffness, rel=bound)
+        assert h["sensor_signal"][0] == pytest.approx(want[-1], rel=bound)
+    e_in = run.meta["impact_energy_J"]
+    assert np.abs(h["energy_error"]).max() <= 2e-5 * e_in
+    assert h["sensor_force"].max() > 1.5 * want[-1]  # the wave reached the sensor
+
+
 def test_a_cap_that_does_not_move_changes_no_float():
     """issue 26 item 4: with the cap on but nothing pushing it (gravity off, no settle: the
     chain placed touching at zero overlap), its w stays exactly 0 until the wave's first
