@@ -133,8 +133,9 @@ class Dem3dModel(NamedTuple):
     # core.contact3d.ball_face3d's, sphere_sphere3d's of a spin-free sphere); 0: the flat
     # face. A run-time value: both are one numba type, one kernel
     striker_radius: float = 0.0
-    # N: the precompression F0 held on bead 0 (bead 1 of the chain) along the chain towards
-    # the sensor, -y (striker.precompression; docs/model.md section 23), in dem3d_forces and
+    # N: the precompression F0 held on bead 0 (bead 1 of the chain) towards the sensor along
+    # -y, the striker's guide, as dem2d's (striker.precompression; docs/model.md section
+    # 23), in dem3d_forces and
     # in the energy's potential (F0 times bead 0's height); 0: none (the same bits). A float
     # always: one numba type, one kernel
     precompression: float = 0.0
