@@ -1209,7 +1209,8 @@ def _check_sensor(res: _Resolver, scene: Scene) -> None:
 
 def _check_far_end(res: _Resolver, scene: Scene) -> None:
     """A free end (far_end: free) has no sensor face: no cap behind it, and no static state
-    under gravity (nothing below holds the chain), so no settle there."""
+    under gravity or a held precompression (nothing below holds the chain), so no settle
+    there."""
     if not scene.free_end:
         return
     if scene.sensor_spring:
@@ -1220,6 +1221,10 @@ def _check_far_end(res: _Resolver, scene: Scene) -> None:
         raise res.fail("far_end", "wall while solver.settle is on under gravity (a free end "
                        "holds nothing up: the chain has no static state; set gravity: 0 or "
                        "solver.settle: false)", "free")
+    if scene.solver.settle and scene.striker.precompression > 0:
+        raise res.fail("far_end", "wall while solver.settle is on with striker.precompression "
+                       "(a free end holds nothing against the held force: the chain has no "
+                       "static state; set solver.settle: false for a step load)", "free")
 
 
 def _check_striker_shape(res: _Resolver, scene: Scene) -> None:

@@ -156,6 +156,11 @@ def _refusal(overrides: dict) -> str:
      "nothing up: the chain has no static state; set gravity: 0 or solver.settle: false), "
      "got 'free'"),
     ({"far_end": "free", "gravity": 0, "striker.impact_velocity": V,
+      "striker.precompression": "5 N"},
+     "far_end: expected wall while solver.settle is on with striker.precompression (a free "
+     "end holds nothing against the held force: the chain has no static state; set "
+     "solver.settle: false for a step load), got 'free'"),
+    ({"far_end": "free", "gravity": 0, "striker.impact_velocity": V,
       "sensor.stiffness": "10 kN/um",
       "sensor.cap_mass": "50 g"},
      "sensor.stiffness: expected null with far_end: free (a free end has no sensor face to "
