@@ -28,15 +28,18 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
             out.append((key, f"{expected} on dem3d-fe ({_NOT_YET})", given))
 
     # per-bead radii are a tuple only where they differ (equal ones load as one value); a
-    # straight chain, or a curved one not settled under gravity, runs with them. The 3-D
-    # settle has no counterpart of the 2-D one's rest placement of beads with clearance
-    # (geometry.resting_placement): from the centre line a smaller bead of a curved chain has
-    # no lateral stiffness until it touches a tube, and its Newton continuation wanders
+    # straight chain, or a curved one not settled (no gravity, no held force), runs with
+    # them. The 3-D settle has no counterpart of the 2-D one's rest placement of beads with
+    # clearance (geometry.resting_placement): from the centre line a smaller bead of a
+    # curved chain has no lateral stiffness until it touches a tube, and its Newton
+    # continuation wanders
+    loaded = scene.gravity_along > 0.0 or scene.striker.precompression > 0.0  # it settles
     refuse(isinstance(b.radius, tuple) and scene.offset != 0.0 and scene.solver.settle
-           and scene.gravity_along > 0.0, "beads.radius",
-           "one radius for every bead of a curved chain settled under gravity (the 2-D "
-           "levels' rest placement of beads with clearance, geometry.resting_placement, has "
-           "no 3-D settle yet; set solver.settle: false, or gravity: 0)", b.radius)
+           and loaded, "beads.radius",
+           "one radius for every bead of a curved chain settled under gravity or a "
+           "precompression (the 2-D levels' rest placement of beads with clearance, "
+           "geometry.resting_placement, has no 3-D settle yet; set solver.settle: false, or "
+           "gravity: 0 without a precompression)", b.radius)
     refuse(g.tubes_per_side != 2, "guides.tubes_per_side",
            "2 (the four tubes at the corners of a square with guides.tube_angle: 45 deg)",
            g.tubes_per_side)

@@ -143,17 +143,21 @@ def test_a_curved_chain_of_mixed_radii_settled_under_gravity_is_refused_in_one_l
     geometry.resting_placement, has no 3-D counterpart: from the centre line a smaller bead
     has no lateral stiffness until it touches a tube, and Newton wanders: measured, a
     residual of 2.8e-3 bead weights after 608 iterations) is refused at load naming the key;
-    the same chain straight, or not settled, loads."""
+    the same chain straight, or not settled, loads; at g = 0 with a precompression, which
+    the settle holds, it is refused too."""
     keys = {"beads.count": 5, "beads.radius": {"repeat": ["9.53 mm", "6.35 mm"]},
             "guides.tubes_per_side": 2, "guides.tube_angle": "45 deg",
             "guides.out_of_plane": "free"}
     assert refusal(keys, mass=LIGHT, offset=4e-3) == (
         "<config>: beads.radius: expected one radius for every bead of a curved chain settled "
-        "under gravity (the 2-D levels' rest placement of beads with clearance, "
-        "geometry.resting_placement, has no 3-D settle yet; set solver.settle: false, or "
-        "gravity: 0) on dem3d-fe (dem3d-fe does not model it yet), got "
-        "(0.00953, 0.00635, 0.00953, 0.00635, 0.00953)")
+        "under gravity or a precompression (the 2-D levels' rest placement of beads with "
+        "clearance, geometry.resting_placement, has no 3-D settle yet; set solver.settle: "
+        "false, or gravity: 0 without a precompression) on dem3d-fe (dem3d-fe does not model "
+        "it yet), got (0.00953, 0.00635, 0.00953, 0.00635, 0.00953)")
     still = {"gravity": 0.0, "striker.impact_velocity": 0.443}
+    # at g = 0 a held force settles the chain too (docs/model.md section 23): refused alike
+    assert refusal({**keys, **still, "striker.precompression": "2 N"}, mass=LIGHT,
+                   offset=4e-3).startswith("<config>: beads.radius: expected one radius")
     for more, offset in (({}, 0.0), ({"solver.settle": False}, 4e-3), (still, 4e-3)):
         assert level_for(make_scene({**keys, **more}, mass=LIGHT, offset=offset)).name == (
             "dem3d-fe")
