@@ -102,7 +102,8 @@ def test_the_tube_law_is_one_tubes_with_the_exact_equivalent_radius():
 @pytest.mark.parametrize(("override", "expected"), [
     ({"guides__tubes_per_side": 1, "guides__tube_angle": 0.0},
      "guides.tubes_per_side: expected 2 (the four tubes at the corners of a square with "
-     "guides.tube_angle: 45 deg) on dem3d-fe (dem3d-fe does not model it yet), got 1"),
+     "guides.tube_angle: 45 deg) on dem3d-fe (one tube a side in the bending plane holds no "
+     "bead out of it: a bead moved along z only opens its contacts), got 1"),
 ])
 def test_what_the_holder_does_not_model_yet_is_refused_in_one_line(override, expected):
     """issue 26 item 1: the set-up names what it does not model yet (models.dem3d_scope, the

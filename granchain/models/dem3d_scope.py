@@ -23,9 +23,9 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
     g, b = scene.guides, scene.beads
     out: list[tuple[str, str, Any]] = []
 
-    def refuse(bad: bool, key: str, expected: str, given: Any) -> None:
+    def refuse(bad: bool, key: str, expected: str, given: Any, why: str = _NOT_YET) -> None:
         if bad:
-            out.append((key, f"{expected} on dem3d-fe ({_NOT_YET})", given))
+            out.append((key, f"{expected} on dem3d-fe ({why})", given))
 
     # per-bead radii are a tuple only where they differ (equal ones load as one value); a
     # straight chain, or a curved one not settled (no gravity, no held force), runs with
@@ -40,9 +40,11 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
            "precompression (the 2-D levels' rest placement of beads with clearance, "
            "geometry.resting_placement, has no 3-D settle yet; set solver.settle: false, or "
            "gravity: 0 without a precompression)", b.radius)
-    refuse(g.tubes_per_side != 2, "guides.tubes_per_side",
-           "2 (the four tubes at the corners of a square with guides.tube_angle: 45 deg)",
-           g.tubes_per_side)
+    four = "2 (the four tubes at the corners of a square with guides.tube_angle: 45 deg)"
+    refuse(g.tubes_per_side == 1, "guides.tubes_per_side", four, g.tubes_per_side,
+           "one tube a side in the bending plane holds no bead out of it: a bead moved along "
+           "z only opens its contacts")
+    refuse(g.tubes_per_side > 2, "guides.tubes_per_side", four, g.tubes_per_side)
     return out
 
 

@@ -69,7 +69,8 @@ def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, of
      "side: past solver.max_overlap_ratio of its R_eq there), got '0.5 mm'"),
     ({"guides.out_of_plane": "free"},
      "guides.tubes_per_side: expected 2 (the four tubes at the corners of a square with "
-     "guides.tube_angle: 45 deg) on dem3d-fe (dem3d-fe does not model it yet), got 1 "
+     "guides.tube_angle: 45 deg) on dem3d-fe (one tube a side in the bending plane holds no "
+     "bead out of it: a bead moved along z only opens its contacts), got 1 "
      "(the default)"),
     ({**HOLDER, "guides.out_of_plane": "free", "solver.integrator": "dopri5"},
      "solver.integrator: expected verlet on dem3d-fe (the 3-D holder's kernel is Verlet's), "
