@@ -24,41 +24,10 @@ import numpy as np
 from numba import njit
 
 from granchain.config import load_config
-from granchain.core.beam3d import (
-    E3_EA_L,
-    E3_EIY_L3,
-    E3_EIZ_L3,
-    E3_GJ_L,
-    E3_L,
-    E3_T1,
-    E3_T2,
-    _to_local,
-    internal_force,
-)
+from granchain.core.beam3d import E3_T1, E3_T2, element_end_loads, internal_force
 from granchain.core.fused import fma
 from granchain.models.dem3d_setup import holder_setup
 
-
-@njit(cache=False, inline="always")
-def _local(row, u, n1, n2):
-    length = row[E3_L]
-    u1, v1, w1 = _to_local(row, E3_T1, u[n1], u[n1 + 1], u[n1 + 2])
-    x1, y1, z1 = _to_local(row, E3_T1, u[n1 + 3], u[n1 + 4], u[n1 + 5])
-    u2, v2, w2 = _to_local(row, E3_T2, u[n2], u[n2 + 1], u[n2 + 2])
-    x2, y2, z2 = _to_local(row, E3_T2, u[n2 + 3], u[n2 + 4], u[n2 + 5])
-    axial = row[E3_EA_L] * (u1 - u2)
-    twist = row[E3_GJ_L] * (x1 - x2)
-    k = row[E3_EIZ_L3]
-    d = v1 - v2
-    shear_y = k * (12.0 * d + 6.0 * length * (z1 + z2))
-    mz1 = k * length * (6.0 * d + length * (4.0 * z1 + 2.0 * z2))
-    mz2 = k * length * (6.0 * d + length * (2.0 * z1 + 4.0 * z2))
-    k = row[E3_EIY_L3]
-    d = w1 - w2
-    shear_z = k * (12.0 * d - 6.0 * length * (y1 + y2))
-    my1 = -k * length * (6.0 * d - length * (4.0 * y1 + 2.0 * y2))
-    my2 = -k * length * (6.0 * d - length * (2.0 * y1 + 4.0 * y2))
-    return axial, twist, shear_y, shear_z, my1, mz1, my2, mz2
 
 @njit(cache=False, inline="always")
 def _back(row, c, b0, b1, b2):
@@ -77,7 +46,7 @@ def carried(u, elem_nodes, elem, f):
         row = elem[e]
         n1 = 6 * elem_nodes[e, 0]
         n2 = 6 * elem_nodes[e, 1]
-        axial, twist, shear_y, shear_z, my1, mz1, my2, mz2 = _local(row, u, n1, n2)
+        axial, twist, shear_y, shear_z, my1, mz1, my2, mz2 = element_end_loads(row, u, n1, n2)
         a0, a1, a2 = _back(row, E3_T1, axial, shear_y, shear_z)
         a3, a4, a5 = _back(row, E3_T1, twist, my1, mz1)
         if carry:

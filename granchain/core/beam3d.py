@@ -442,6 +442,34 @@ def _subtract_nodal(f, i, row, c, b0, b1, b2):
     f[i + 2] -= fma(row[c + 2], b0, fma(row[c + 5], b1, row[c + 8] * b2))
 
 
+@njit(cache=True, inline="always")
+def element_end_loads(row, u, n1, n2):
+    """k_local (T u) of one element (its table row, its nodes' DOF from n1 and n2), in
+    element axes: the axial force, the twist, the two shears and the end moments
+    (axial, twist, shear_y, shear_z, my1, mz1, my2, mz2), node 1's; node 2's are the
+    negated force and twist and its own moments."""
+    length = row[E3_L]
+    u1, v1, w1 = _to_local(row, E3_T1, u[n1], u[n1 + 1], u[n1 + 2])
+    x1, y1, z1 = _to_local(row, E3_T1, u[n1 + 3], u[n1 + 4], u[n1 + 5])
+    u2, v2, w2 = _to_local(row, E3_T2, u[n2], u[n2 + 1], u[n2 + 2])
+    x2, y2, z2 = _to_local(row, E3_T2, u[n2 + 3], u[n2 + 4], u[n2 + 5])
+    axial = row[E3_EA_L] * (u1 - u2)
+    twist = row[E3_GJ_L] * (x1 - x2)
+    # x-y plane (v, theta_z = dv/dx): core.beam's internal_force
+    k = row[E3_EIZ_L3]
+    d = v1 - v2
+    shear_y = k * (12.0 * d + 6.0 * length * (z1 + z2))
+    mz1 = k * length * (6.0 * d + length * (4.0 * z1 + 2.0 * z2))
+    mz2 = k * length * (6.0 * d + length * (2.0 * z1 + 4.0 * z2))
+    # x-z plane (w, theta_y = -dw/dx): the same with theta -> -theta_y
+    k = row[E3_EIY_L3]
+    d = w1 - w2
+    shear_z = k * (12.0 * d - 6.0 * length * (y1 + y2))
+    my1 = -k * length * (6.0 * d - length * (4.0 * y1 + 2.0 * y2))
+    my2 = -k * length * (6.0 * d - length * (2.0 * y1 + 4.0 * y2))
+    return axial, twist, shear_y, shear_z, my1, mz1, my2, mz2
+
+
 @njit(cache=True)
 def internal_force(u, elem_nodes, elem, f):
     """f -= K u, element by element (f holds the external loads on entry), u and f in the
@@ -455,25 +483,7 @@ def internal_force(u, elem_nodes, elem, f):
         row = elem[e]
         n1 = 6 * elem_nodes[e, 0]
         n2 = 6 * elem_nodes[e, 1]
-        length = row[E3_L]
-        u1, v1, w1 = _to_local(row, E3_T1, u[n1], u[n1 + 1], u[n1 + 2])
-        x1, y1, z1 = _to_local(row, E3_T1, u[n1 + 3], u[n1 + 4], u[n1 + 5])
-        u2, v2, w2 = _to_local(row, E3_T2, u[n2], u[n2 + 1], u[n2 + 2])
-        x2, y2, z2 = _to_local(row, E3_T2, u[n2 + 3], u[n2 + 4], u[n2 + 5])
-        axial = row[E3_EA_L] * (u1 - u2)
-        twist = row[E3_GJ_L] * (x1 - x2)
-        # x-y plane (v, theta_z = dv/dx): core.beam's internal_force
-        k = row[E3_EIZ_L3]
-        d = v1 - v2
-        shear_y = k * (12.0 * d + 6.0 * length * (z1 + z2))
-        mz1 = k * length * (6.0 * d + length * (4.0 * z1 + 2.0 * z2))
-        mz2 = k * length * (6.0 * d + length * (2.0 * z1 + 4.0 * z2))
-        # x-z plane (w, theta_y = -dw/dx): the same with theta -> -theta_y
-        k = row[E3_EIY_L3]
-        d = w1 - w2
-        shear_z = k * (12.0 * d - 6.0 * length * (y1 + y2))
-        my1 = -k * length * (6.0 * d - length * (4.0 * y1 + 2.0 * y2))
-        my2 = -k * length * (6.0 * d - length * (2.0 * y1 + 4.0 * y2))
+        axial, twist, shear_y, shear_z, my1, mz1, my2, mz2 = element_end_loads(row, u, n1, n2)
         _subtract_nodal(f, n1, row, E3_T1, axial, shear_y, shear_z)
         _subtract_nodal(f, n1 + 3, row, E3_T1, twist, my1, mz1)
         _subtract_nodal(f, n2, row, E3_T2, -axial, -shear_y, -shear_z)
