@@ -198,7 +198,8 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
     the sensor face is at its ``sensor_cap``'s height and velocity (along its normal, which
     the tangential springs do not see: the velocity the dashpot sees serves both).
 
-    Writes ``work`` (structs3d.Dem3dWork): bead forces (gravity along -y included, and on
+    Writes ``work`` (structs3d.Dem3dWork): bead forces (gravity along -y included, its
+    lateral part Dem3dModel.gravity_lateral along -x on a tilted chain, and on
     bead 0 the held precompression Dem3dModel.precompression along -y) and torques, the
     tubes' nodal loads (contact reactions - K u - Rayleigh), the pair contacts' normal
     forces, every contact's overlap, the powers (POWER3_*, LOSS3_*). Returns the vertical
@@ -241,6 +242,10 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
         tb[i, 1] = 0.0
         tb[i, 2] = 0.0
     fb[0, 1] -= model.precompression  # the held force along -y (0: the same bits)
+    lateral = model.gravity_lateral
+    if lateral != 0.0:  # a tilted chain: g sin(theta) on each bead towards -x (as dem2d)
+        for i in range(nb):
+            fb[i, 0] -= beads[i, BEAD3_MASS] * lateral
     for a in range(fg.shape[0]):
         fg[a] = 0.0
     # bead c - 1 (i) on bead c (j)
@@ -375,8 +380,9 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
     arms), the sensor cap's kinetic and spring energy (core.sensor), the
     contacts' Hertz energy (2/5) A delta^(5/2) from the overlaps of the last dem3d_forces
     call (at these positions) and their springs' energy, gravity
-    (zero at y = 0; with it the held precompression's potential, F0 times bead 0's height,
-    as core.dem2d books it), and the cumulative ``dissipated`` (normal, tangential, sliding,
+    (zero at y = 0, and at x = 0 for its lateral part m g_l x on a tilted chain; with it
+    the held precompression's potential, F0 times bead 0's height, as core.dem2d books
+    both), and the cumulative ``dissipated`` (normal, tangential, sliding,
     Rayleigh, then, if given, the top sliders' and the Maxwell arms'). ``work.scratch`` is
     overwritten. ``laws`` as dem3d_forces takes them: a pair
     contact's energy is its law's stored elastic energy (read, not advanced; the work of
@@ -402,6 +408,8 @@ def dem3d_energy(model, state, work, dissipated, out, laws=None, guide_laws=None
         rotation += 0.5 * beads[i, BEAD3_INERTIA] * (spin[i, 0] ** 2 + spin[i, 1] ** 2
                                                       + spin[i, 2] ** 2)
         gravity += beads[i, BEAD3_MASS] * model.gravity * pos[i, 1]
+        if model.gravity_lateral != 0.0:  # a tilted chain (zero at x = 0; as dem2d)
+            gravity += beads[i, BEAD3_MASS] * model.gravity_lateral * pos[i, 0]
     gravity += model.precompression * pos[0, 1]  # the held force's potential (0 + : the same)
     kinetic = tube_kinetic(model.mass_diagonal, model.mass_cholesky, state.tube_vel,
                            work.scratch)

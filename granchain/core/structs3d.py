@@ -139,6 +139,12 @@ class Dem3dModel(NamedTuple):
     # in the energy's potential (F0 times bead 0's height); 0: none (the same bits). A float
     # always: one numba type, one kernel
     precompression: float = 0.0
+    # m/s^2: gravity across the chain in the bending plane, g sin(gravity_angle) towards -x
+    # (Scene.gravity_lateral; docs/model.md section 22), on every bead (not the striker,
+    # guided along the chain), in dem3d_forces and in the energy's potential (m g_l x), as
+    # dem2d's Dem2dBodies.gravity_lateral; 0: a vertical chain (the same bits: both places
+    # guarded). A float always: one numba type, one kernel
+    gravity_lateral: float = 0.0
 
 
 class Dem3dState(NamedTuple):

@@ -254,7 +254,8 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
         tube_sides=tube_sides(holder), mass_cholesky=assembled.mass_cholesky,
         top_plate=NO_PLATE if plate is None else plate.table,
         ties=_ties(scene, holder, tubes, assembled),
-        precompression=float(scene.striker.precompression))  # on bead 1, along -y
+        precompression=float(scene.striker.precompression),  # on bead 1, along -y
+        gravity_lateral=float(scene.gravity_lateral))  # on every bead, along -x
     if scene.striker.shape == "sphere":  # a ball (docs/model.md section 15.11)
         model = model._replace(striker_radius=float(scene.striker.radius))
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
