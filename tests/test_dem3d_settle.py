@@ -144,8 +144,8 @@ def test_a_settle_without_gravity_or_convergence_is_refused_in_one_line():
                       striker__impact_velocity=0.443, **FRICTIONLESS)
     setup = holder_setup(s, rigid=True, clearance=0.5e-3)
     for method in (lambda st: settle(s, setup, st), lambda st: settle_fire(s, setup, st, DT)):
-        with pytest.raises(ValueError, match=r"^dem3d settle: expected gravity along the "
-                                             r"chain or a precompression "
+        with pytest.raises(ValueError, match=r"^dem3d settle: expected gravity \(along or "
+                                             r"across the chain\) or a precompression "
                                              r"\(striker\.precompression\)$"):
             method(placed_state(s, setup))
     s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, **FRICTIONLESS)

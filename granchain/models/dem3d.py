@@ -2,8 +2,9 @@
 
 scene -> models.dem3d_setup (the assembly's laws, geometry3d's tubes as core.beam3d 3-D
 beams, each bead-tube contact one tube's elliptical Hertz law) -> settle (models.dem3d_setup:
-the Newton continuation of models.settle on the 3-D static problem, under gravity and the
-held precompression striker.precompression; the sensor cap, if any, under the chain's
+the Newton continuation of models.settle on the 3-D static problem, under gravity (along
+the chain and, tilted by gravity_angle, across it) and the held precompression
+striker.precompression; the sensor cap, if any, under the chain's
 weight and the held force) -> the out-of-plane imperfection (beads.out_of_plane) added to the
 settled chain -> core.dem3d's velocity Verlet -> RunResult, with the histories the 2-D
 levels store (granchain.histories, kernel DEM3D; sensor_signal with the cap) and the 3-D
@@ -229,10 +230,10 @@ def simulate(scene: Scene) -> RunResult:
     lam = s.tube_lambda  # per-bead radii: each bead's own (its range: meta holds scalars)
     diag: dict = ({"tube_lambda": lam} if not isinstance(lam, tuple)
                   else {"tube_lambda_min": min(lam), "tube_lambda_max": max(lam)})
-    # settled under gravity and the held precompression, or the held force alone at g = 0
-    # (dem-fe's rule, docs/model.md section 23)
-    if scene.solver.settle and (scene.gravity_along > 0.0
-                                or scene.striker.precompression > 0.0):
+    # settled under gravity (along the chain and, tilted, across it: a horizontal chain
+    # under its lateral weights) and the held precompression, or the held force alone at
+    # g = 0 (dem-fe's rule, models.dem.initial_state; docs/model.md sections 22, 23)
+    if scene.solver.settle and (scene.gravity > 0.0 or scene.striker.precompression > 0.0):
         try:
             diag.update(settle(scene, s, x, laws, tube_laws))
         except ValueError as exc:

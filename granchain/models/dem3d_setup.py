@@ -434,6 +434,8 @@ def settle_fire(scene: Scene, s: Dem3dSetup, state: Dem3dState, dt: float,
         raise ValueError("dem3d settle: FIRE: expected no guides.top_slide_force (the check "
                          "does not hold the top sliders' springs)")
     weight = float(s.model.beads[:, 0].min() * scene.gravity_along)
+    if scene.gravity_angle != 0.0:  # a tilted chain: a bead's whole weight (as ``settle``'s)
+        weight = float(s.model.beads[:, 0].min() * scene.gravity)
     if weight <= 0.0:  # the held force alone: the residual's scale (as ``settle``'s)
         weight = float(s.model.precompression)
     if weight <= 0.0:
@@ -458,7 +460,8 @@ class _Static3d:
 
     Unknowns z = (bead centres, free tube DOF); r(z) = the bead forces and tube nodal forces
     of ``dem3d_forces`` at zero velocity = -dPi/dz, Pi = Hertz energy + tube strain +
-    gravity (with the held precompression's F0 y_1, ramped with gravity) (+ the top
+    gravity (on a tilted chain its lateral part m g_l x too, and the held
+    precompression's F0 y_1, both ramped with gravity) (+ the top
     sliders' stick springs, their slips held: the settle never slips, so the settled
     preload of a top end is the spring's, as dem-fe's); the Hessian by coloured
     finite differences on the coupling pattern (a bead with itself and its neighbours, each
@@ -478,9 +481,15 @@ class _Static3d:
         self.weights = s.model.beads[:, 0] * scene.gravity_along
         # the held precompression on bead 1, ramped with gravity (2-D's ``_Static.steady``)
         self.held = float(s.model.precompression)
-        # the residual's scale: a bead's weight, or the held force where gravity is off
+        # a tilted chain's lateral weights along -x, ramped with gravity (2-D's
+        # ``_Static.steady``); None: a vertical chain (the operations as before)
+        lateral = s.model.gravity_lateral
+        self.lateral = None if lateral == 0.0 else s.model.beads[:, 0] * lateral
+        # the residual's scale: a bead's weight (a tilted chain's whole weight, at full g
+        # whatever the inclination), or the held force where gravity is off
         # (models.settle.load_scale's rule)
-        weight = float(self.weights.max())
+        weight = float(self.weights.max() if scene.gravity_angle == 0.0
+                       else s.model.beads[:, 0].max() * scene.gravity)
         self.weight = weight if weight > 0.0 else self.held
         # the tubes' moving DOF and the plate's (its slaves follow it: ``put``)
         self.plate = s.model.top_plate
@@ -531,6 +540,8 @@ class _Static3d:
         fb[:, 1] += (1.0 - self.frac) * self.weights  # the part of gravity not yet on
         if self.held > 0.0:  # and of the held force
             fb[0, 1] += (1.0 - self.frac) * self.held
+        if self.lateral is not None:  # and of the lateral weights
+            fb[:, 0] += (1.0 - self.frac) * self.lateral
         return np.concatenate([fb.ravel(), self.work.tube_force[self.free]])
 
     def energy(self, z: np.ndarray) -> float:
@@ -542,6 +553,8 @@ class _Static3d:
             plastic_total(t) for t in (self.laws, self.tube_laws) if t is not None)
         if self.held > 0.0:  # the held force's part not on (its potential F0 y_1 is in Pi)
             pi -= (1.0 - self.frac) * self.held * float(z[1])
+        if self.lateral is not None:  # the lateral weights' part not on (m g_l x is in Pi)
+            pi -= (1.0 - self.frac) * float(self.lateral @ z[0:3 * self.n:3])
         return pi - (1.0 - self.frac) * float(self.weights @ z[1:3 * self.n:3])
 
     def levenberg_scale(self, hess) -> np.ndarray:
@@ -636,9 +649,10 @@ class _Opening:
         self.p.model = self.p.model._replace(tube_radius=r.copy())
 
 
-# with neither gravity along the chain nor a held force the chain has no static state
-NOTHING_TO_SETTLE = ("dem3d settle: expected gravity along the chain or a precompression "
-                     "(striker.precompression)")
+# with no gravity (along or across the chain) and no held force there is nothing to settle
+# under
+NOTHING_TO_SETTLE = ("dem3d settle: expected gravity (along or across the chain) or a "
+                     "precompression (striker.precompression)")
 # nor with a free end: nothing below holds the chain against its load
 FREE_END_UNSETTLED = ("dem3d settle: expected far_end: wall (a free end has no static state "
                       "under gravity or a precompression)")
@@ -650,8 +664,10 @@ _SETTLED_FIELDS = ("pos", "vel", "spin", "tube_dof", "tube_vel", "tan_pairs", "t
 
 def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState,
            laws: Chain1dLaws | None = None, tube_laws: Chain1dLaws | None = None) -> dict:
-    """``state`` moved to the static equilibrium under gravity and the held precompression
-    F0 (Dem3dModel.precompression, on bead 1 along the chain; at g = 0 under F0 alone) by
+    """``state`` moved to the static equilibrium under gravity (on a tilted chain its part
+    across the chain too, Dem3dModel.gravity_lateral, pressing the beads towards -x) and the
+    held precompression F0 (Dem3dModel.precompression, on bead 1 along the chain; at g = 0
+    under F0 alone; a horizontal chain under its lateral weights and F0, if any) by
     models.settle's Newton continuation (frictionless, the striker away), in place, on a
     fixed sensor face; with the sensor cap, then the cap compressed by the chain's weight
     and F0 and the chain in equilibrium on it (models.settle.sensor_cap_rounds, dem-fe's
@@ -663,7 +679,8 @@ def settle(scene: Scene, s: Dem3dSetup, state: Dem3dState,
     Cached per process in models.settle's store (a sweep's strikers share one settle, as on
     dem-fe), on everything the static problem reads (``_settle_key``), for a placed state:
     a hit copies the stored state (or raises the stored failure)."""
-    if scene.gravity_along <= 0.0 and s.model.precompression <= 0.0:
+    if (scene.gravity_along <= 0.0 and s.model.gravity_lateral <= 0.0
+            and s.model.precompression <= 0.0):
         raise ValueError(NOTHING_TO_SETTLE)
     if scene.free_end:  # the config refuses it (nothing below holds the chain up)
         raise ValueError(FREE_END_UNSETTLED)
@@ -699,8 +716,8 @@ def _settle_key(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaw
                 tube_laws: Chain1dLaws | None) -> tuple:
     """Everything the 3-D static problem reads: the placed beads, the bodies, the contacts'
     Hertz coefficients, the tubes (their element table, connectivity, radii and which DOF
-    move), the laws' rows, gravity along the chain, the held precompression and the sensor
-    cap. Damping and friction are left out: the settle is frictionless at rest."""
+    move), the laws' rows, gravity along and across the chain, the held precompression and
+    the sensor cap. Damping and friction are left out: the settle is frictionless at rest."""
     m = s.model
     h = hashlib.sha256()
     for a in (state.pos, m.beads, m.pairs[:, LAW3_HERTZ], m.tube_pairs[:, LAW3_HERTZ], m.elem,
@@ -710,7 +727,7 @@ def _settle_key(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaw
     for t in (laws, tube_laws):
         h.update(b"-" if t is None else np.ascontiguousarray(t.law).tobytes()
                  + np.ascontiguousarray(t.params).tobytes())
-    return ("dem3d", h.hexdigest(), scene.gravity_along, m.precompression,
+    return ("dem3d", h.hexdigest(), scene.gravity_along, m.gravity_lateral, m.precompression,
             m.sensor_stiffness, m.sensor_cap_mass)
 
 
