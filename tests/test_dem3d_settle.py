@@ -17,6 +17,7 @@ from granchain.core.structs3d import (
     ENERGY3_GRAVITY,
     ENERGY3_HERTZ,
     ENERGY3_TUBE_STRAIN,
+    LAW3_HERTZ,
 )
 from granchain.models import chain1d, dem
 from granchain.models.dem3d_setup import (
@@ -65,6 +66,51 @@ def test_a_straight_chain_in_rigid_tubes_settles_to_chain1ds_stack():
     assert state.striker[0] == pytest.approx(state.pos[0, 1] + s.beads.radius, abs=1e-15)
     assert state.striker[1] == -s.striker.impact_velocity
     assert info["settle_residual"] < 1e-6
+
+
+@pytest.mark.parametrize(("angle", "clearance"), [
+    ("60 deg", 0.0), ("60 deg", 0.5e-3), ("90 deg", 0.0)], ids=["snug", "loose", "horizontal"])
+def test_a_tilted_straight_chain_rests_on_its_lower_tubes(angle, clearance):
+    """docs/model.md section 22 (gravity_angle at dem3d-fe): five beads in four rigid tubes,
+    tilted (60 deg, snug and with 0.5 mm clearance; 90 deg, horizontal, no precompression:
+    the beads touch at zero force, as on dem-fe), settled (the lateral weights ramped with
+    the axial ones): each bead rests on the two lower (-x) tubes alone, the upper two open,
+    and the sum over its tube contacts of the reactions A delta^(3/2) along their normals
+    (the tube's axis to the bead's centre) balances its lateral weight m g sin(angle) to the
+    settle's tolerance, 1e-6 bead weights (measured 1.3e-11, 1.9e-8, 1.2e-11 of m g sin);
+    nothing leaves the plane (the holder is symmetric about z = 0): the reactions' z parts
+    cancel (7.9e-10 of m g sin at most) and every centre is at |z| < 1e-12 R (1.4e-15 m at
+    most); the loose chain crossed its gap (x = -0.72 mm); the sensor carries N m g
+    cos(angle) (1e-8 rel, measured 1.7e-9 and 9.4e-11; at 90 deg exactly 0)."""
+    s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, gravity_angle=angle,
+                      striker__impact_velocity=0.3, **FRICTIONLESS)
+    setup = holder_setup(s, rigid=True, clearance=clearance)
+    state = placed_state(s, setup)
+    settle(s, setup, state)
+    work, _ = _at_rest(setup, state)
+    m = setup.model.beads[:, 0]
+    tubes = setup.holder.tubes
+    lower = np.array([line.nodes[0, 0] < 0.0 for line in tubes])
+    assert lower.sum() == 2
+    delta = work.tube_delta.reshape(s.beads.count, len(tubes))
+    assert (delta[:, lower] > 0.0).all() and (delta[:, ~lower] < 0.0).all()
+    reaction = np.zeros((s.beads.count, 2))
+    for i, row in enumerate(delta):
+        for t, line in enumerate(tubes):
+            if row[t] > 0.0:
+                normal = state.pos[i, [0, 2]] - line.nodes[0, [0, 2]]
+                reaction[i] += (setup.model.tube_pairs[i * len(tubes) + t, LAW3_HERTZ]
+                                * row[t] ** 1.5 * normal / np.linalg.norm(normal))
+    lateral = m * s.gravity_lateral
+    assert np.abs(reaction[:, 0] - lateral).max() < 1e-6 * m.max() * s.gravity
+    assert np.abs(reaction[:, 1]).max() < 1e-6 * m.max() * s.gravity
+    assert np.abs(state.pos[:, 2]).max() < 1e-12 * s.beads.radius
+    assert (state.pos[:, 0] < -clearance).all()  # across the gap, onto the lower tubes
+    along = m.sum() * s.gravity_along
+    if along > 0.0:
+        assert work.normal_force[-1] == pytest.approx(along, rel=1e-8)
+    else:
+        assert work.normal_force[-1] == 0.0
 
 
 def test_the_in_plane_holder_settles_where_dem_fe_settles():

@@ -221,6 +221,29 @@ def test_with_a_held_precompression_the_energy_closes_at_second_order():
     assert np.abs(out.energy[:, ENERGY3_ERROR] - work).max() > 1e-2 * e_in
 
 
+def test_on_a_tilted_chain_the_energy_closes_at_second_order():
+    """docs/model.md section 22 (gravity_angle at dem3d-fe): the scene above (damping and
+    friction off, the bead line bent 50 um into the +z tubes) tilted by 60 deg: g cos 60 deg
+    along the chain (Dem3dModel.gravity, the striker's too) and g sin 60 deg across it on
+    every bead towards -x (Dem3dModel.gravity_lateral) from t = 0, on the placed chain: the
+    account, the lateral potential m g_l x in its gravity term, closes to 1e-4 of the impact
+    energy and its largest error falls by 3.5-4.5 as dt halves (measured 7.6e-6 and 3.98);
+    the beads moved towards -x (by up to 0.38 um), and without that term the account would
+    miss by the lateral weights' work, over ten times the finer run's largest error
+    (measured 7.8e-5 of the impact energy against 1.9e-6)."""
+    s = _scene().replace(gravity_angle=math.radians(60.0))
+    assert s.gravity_along == pytest.approx(0.5 * s.gravity, rel=1e-12)
+    e_in = _impact_energy(s)
+    model, args = _holder_model(s, amplitude=50e-6)
+    model = model._replace(gravity_lateral=s.gravity_lateral)
+    out, _ = _closes_at_second_order(model, args, e_in, 3e-4)
+    x = out.bead_position[:, :, 0]
+    assert x.max() <= 0.0 and x.min() < -1e-7  # pressed towards the lower tubes
+    work = s.gravity_lateral * ((x - x[0]) * model.beads[:, 0]).sum(axis=1)
+    error = np.abs(out.energy[:, ENERGY3_ERROR]).max()
+    assert np.abs(out.energy[:, ENERGY3_ERROR] - work).max() > 10.0 * error
+
+
 def _all_on(s, rotation=None, amplitude=30e-6, lumped=True):
     """A curved chain (the reduced dem2d scenes' 4 mm sine) bent out of the plane, in four
     elastic tubes with Rayleigh damping, with friction and Tsuji damping on every contact."""

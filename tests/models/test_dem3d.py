@@ -5,6 +5,7 @@ contract every level keeps (energy, equilibrium, failures) is tests/models/test_
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import numpy as np
@@ -14,8 +15,11 @@ from granchain import quantities
 from granchain.assembly import assemble
 from granchain.energy import key
 from granchain.histories import declared
+from granchain.models import dem, dem3d
 from granchain.models.base import SimulationError, simulate
-from granchain.models.dem3d_setup import tube_lambda
+from granchain.models.dem3d_setup import placed_state, tube_lambda
+from granchain.models.dem3d_setup import settle as settle_3d
+from granchain.models.settle import settle as settle_2d
 from granchain.scene import impact_energy, level_for
 from tests.scenes import (
     CONSERVATIVE,
@@ -94,18 +98,24 @@ def test_what_dem3d_fe_does_not_model_is_refused_at_load_in_one_line(overrides, 
     assert refusal(overrides, mass=LIGHT, offset=40.5e-3) == "<config>: " + message
 
 
-@functools.cache
-def _in_plane_pair(**overrides) -> tuple:
-    """dem-fe and dem3d-fe (guides.out_of_plane: fixed, the tubes held in their planes) on
-    the reduced four-tube scene, frictionless, settled, at the light striker; dem-fe with
-    the 3-D holder's exact lambda = R_eq / R; ``overrides`` (config keys, reduced_scene's
-    spelling) on both."""
+def _in_plane_scenes(**overrides) -> tuple:
+    """(dem3d-fe's, dem-fe's) scene of ``_in_plane_pair``."""
     scene = reduced_scene("dem3d-fe", mass=LIGHT, guides__out_of_plane="fixed", **FRICTIONLESS,
                           **overrides)
     flat = reduced_scene("dem-fe", mass=LIGHT, guides__tubes_per_side=2,
                          guides__tube_angle="45 deg",
                          contact__sphere_cylinder_lambda=tube_lambda(scene), **FRICTIONLESS,
                          **overrides)
+    return scene, flat
+
+
+@functools.cache
+def _in_plane_pair(**overrides) -> tuple:
+    """dem-fe and dem3d-fe (guides.out_of_plane: fixed, the tubes held in their planes) on
+    the reduced four-tube scene, frictionless, settled, at the light striker; dem-fe with
+    the 3-D holder's exact lambda = R_eq / R; ``overrides`` (config keys, reduced_scene's
+    spelling) on both."""
+    scene, flat = _in_plane_scenes(**overrides)
     return scene, simulate(flat), simulate(scene)
 
 
@@ -136,6 +146,46 @@ def test_the_level_in_the_plane_is_dem_fe_within_the_projections_error():
     assert np.abs(h["energy_guide_bending_out_of_plane"]).max() == 0.0
     assert np.abs(h["guide_deflection_out_of_plane"]).max() == 0.0
     assert np.abs(h["bead_out_of_plane"]).max() <= 1e-12 * scene.beads.radius
+
+
+def test_in_the_plane_a_tilted_chain_is_dem_fe_tilted():
+    """docs/model.md section 22 (gravity_angle at dem3d-fe): the in-plane pair above tilted
+    by 30 deg (gravity g cos 30 deg along the chain, g sin 30 deg across it towards -x, the
+    beads' Dem3dModel.gravity_lateral) is dem-fe's tilted chain with tubes_per_side 2 at
+    45 deg and the same lambda, each settled by its own continuation (the lateral weights
+    ramped with the axial ones), at the same dt: the sensor force within 1e-6 of its peak,
+    the guides' deflection within 1 % (the reduction's bounds; measured 9.2e-8 and 7.4e-4),
+    both runs' accounts within the contract's 2e-5 of the impact energy (7.6e-6, the
+    lateral weights' work in it). The settled beads agree:
+    every centre (x and y) within 1e-9 m of dem-fe's (measured 5.0e-10 m), in the plane to
+    round-off, every bead moved towards the lower (-x) tubes from where the vertical chain
+    settles by over 1e-6 m (measured 1.2-5.8e-6 m); the settle with the lateral part
+    dropped (the kernel before it) misses dem-fe's x by over 1e-6 m (measured 5.6e-6 m)."""
+    scene, flat_scene = _in_plane_scenes(gravity_angle="30 deg")
+    _scene, flat, solid = _in_plane_pair(gravity_angle="30 deg")
+    assert scene.gravity_lateral == pytest.approx(0.5 * scene.gravity, rel=1e-12)
+    assert flat.dt == solid.dt
+    _assert_in_plane_is_dem_fe(flat, solid)
+    for run in (flat, solid):
+        assert np.abs(run.histories["energy_error"]).max() <= 2e-5 * run.meta["impact_energy_J"]
+    # the settled states (each level's settle cache holds them: the runs' own)
+    s2 = dem.setup(flat_scene, "dem-fe")
+    x2 = dem.initial_state(s2)
+    settle_2d(flat_scene, s2, x2)
+    s3 = dem3d.setup(scene)
+    x3 = placed_state(scene, s3)
+    settle_3d(scene, s3, x3)
+    assert np.abs(x3.pos[:, :2] - x2.pos).max() < 1e-9
+    assert np.abs(x3.pos[:, 2]).max() < 1e-12 * scene.beads.radius
+    upright = scene.replace(gravity_angle=0.0)
+    s0 = dem3d.setup(upright)
+    x0 = placed_state(upright, s0)
+    settle_3d(upright, s0, x0)
+    assert (x3.pos[:, 0] - x0.pos[:, 0] < -1e-6).all()
+    dropped = dataclasses.replace(s3, model=s3.model._replace(gravity_lateral=0.0))
+    xd = placed_state(scene, dropped)
+    settle_3d(scene, dropped, xd)
+    assert np.abs(xd.pos[:, 0] - x2.pos[:, 0]).max() > 1e-6
 
 
 def test_in_the_plane_consistent_tubes_are_dem_fe_with_consistent_guides():
