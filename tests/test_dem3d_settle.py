@@ -163,18 +163,22 @@ def test_an_interference_squeezes_every_bead_and_the_tubes_give():
     assert potentials[1] < potentials[0]
 
 
+@pytest.mark.parametrize("angle", ["0 deg", "60 deg"])
 @pytest.mark.parametrize("case", ["squeezed", "in_plane"])
-def test_newton_and_fire_find_the_same_equilibrium(case):
+def test_newton_and_fire_find_the_same_equilibrium(case, angle):
     """issue 26 item 2: two methods, one minimum: the Newton continuation (coloured
     finite-difference Hessian) and FIRE (damped dynamics on the forces alone) settle the
     squeezed straight chain (elastic tubes, 5 um interference) and the curved in-plane
     holder to the same bead centres and tube DOF (measured 5e-16 and 6e-14 m; 1e-12
-    asserted)."""
+    asserted); so they do tilted 60 deg (docs/model.md section 22: the lateral weights
+    ramped in Newton's continuation, on from the start in FIRE's dynamics; measured 7.9e-14
+    and 5.7e-14 m, the tube DOF 2.6e-12)."""
     if case == "squeezed":
-        s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, **FRICTIONLESS)
+        s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, gravity_angle=angle,
+                          **FRICTIONLESS)
         setups = [holder_setup(s, clearance=-5e-6) for _ in range(2)]
     else:
-        s = reduced_scene("dem-fe", mass=LIGHT, **FRICTIONLESS)
+        s = reduced_scene("dem-fe", mass=LIGHT, gravity_angle=angle, **FRICTIONLESS)
         setups = [holder_setup(s, in_plane=True) for _ in range(2)]
     newton, fire = (placed_state(s, setup) for setup in setups)
     settle(s, setups[0], newton)
