@@ -33,7 +33,7 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
     # clearance (geometry.resting_placement): from the centre line a smaller bead of a
     # curved chain has no lateral stiffness until it touches a tube, and its Newton
     # continuation wanders
-    loaded = scene.gravity_along > 0.0 or scene.striker.precompression > 0.0  # it settles
+    loaded = scene.gravity > 0.0 or scene.striker.precompression > 0.0  # it settles
     refuse(isinstance(b.radius, tuple) and scene.offset != 0.0 and scene.solver.settle
            and loaded, "beads.radius",
            "one radius for every bead of a curved chain settled under gravity or a "

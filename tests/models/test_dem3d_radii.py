@@ -144,7 +144,7 @@ def test_a_curved_chain_of_mixed_radii_settled_under_gravity_is_refused_in_one_l
     has no lateral stiffness until it touches a tube, and Newton wanders: measured, a
     residual of 2.8e-3 bead weights after 608 iterations) is refused at load naming the key;
     the same chain straight, or not settled, loads; at g = 0 with a precompression, which
-    the settle holds, it is refused too."""
+    the settle holds, and horizontal (its weight across the tubes), it is refused too."""
     keys = {"beads.count": 5, "beads.radius": {"repeat": ["9.53 mm", "6.35 mm"]},
             "guides.tubes_per_side": 2, "guides.tube_angle": "45 deg",
             "guides.out_of_plane": "free"}
@@ -158,6 +158,10 @@ def test_a_curved_chain_of_mixed_radii_settled_under_gravity_is_refused_in_one_l
     # at g = 0 a held force settles the chain too (docs/model.md section 23): refused alike
     assert refusal({**keys, **still, "striker.precompression": "2 N"}, mass=LIGHT,
                    offset=4e-3).startswith("<config>: beads.radius: expected one radius")
+    # and a horizontal chain, which settles under its weight across the tubes
+    assert refusal({**keys, "gravity_angle": "90 deg", "striker.impact_velocity": 0.443},
+                   mass=LIGHT, offset=4e-3).startswith(
+        "<config>: beads.radius: expected one radius")
     for more, offset in (({}, 0.0), ({"solver.settle": False}, 4e-3), (still, 4e-3)):
         assert level_for(make_scene({**keys, **more}, mass=LIGHT, offset=offset)).name == (
             "dem3d-fe")
