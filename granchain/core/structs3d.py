@@ -135,9 +135,8 @@ class Dem3dModel(NamedTuple):
     striker_radius: float = 0.0
     # N: the precompression F0 held on bead 0 (bead 1 of the chain) towards the sensor along
     # -y, the striker's guide, as dem2d's (striker.precompression; docs/model.md section
-    # 23), in dem3d_forces and
-    # in the energy's potential (F0 times bead 0's height); 0: none (the same bits). A float
-    # always: one numba type, one kernel
+    # 23), in dem3d_forces and in the energy's potential (F0 times bead 0's height); 0: none
+    # (the same bits). A float always: one numba type, one kernel
     precompression: float = 0.0
     # m/s^2: gravity across the chain in the bending plane, g sin(gravity_angle) towards -x
     # (Scene.gravity_lateral; docs/model.md section 22), on every bead (not the striker,
