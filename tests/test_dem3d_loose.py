@@ -148,7 +148,8 @@ def test_a_loose_settle_that_cannot_open_the_gap_says_where_in_one_line(monkeypa
         with pytest.raises(ValueError, match=r"^dem3d settle: no static equilibrium found "
                                              r"opening the 30 um clearance, at 7\.5 um "
                                              r"\(residual \S+ bead weights after \d+ Newton "
-                                             r"iterations\)$"):
+                                             r"iterations\); set solver\.settle: false to "
+                                             r"start from the placed chain$"):
             settle(s, setup, placed_state(s, setup))
     finally:
         settle_cache_clear()

@@ -204,3 +204,33 @@ def test_a_settle_without_gravity_or_convergence_is_refused_in_one_line():
                                          r"of \S+ bead weights after 10 steps, expected "
                                          r"below 1e-09$"):
         settle_fire(s, setup, placed_state(s, setup), DT, max_steps=10)
+
+
+def test_a_horizontal_curved_chain_settles_under_a_held_force_and_fails_without_naming_it():
+    """A curved chain lying horizontal (gravity_angle 90 deg) has no load along it: its beads
+    rest on the lower tubes and nothing holds the chain in its curve, so the 3-D settle
+    finds no equilibrium (Newton leaves 1.3e-3 bead weights) and its one line names the way
+    out, striker.precompression; with 2 N held it settles (4e-10 bead weights, 21
+    iterations), and the sensor carries the held force plus at most the weights' components
+    along the chain: |F_N - F0| <= sum_i m g |sin phi_i|, phi_i the chain's slope at bead i
+    (measured 3.1e-5 N against the bound's 0.16 N)."""
+    s = reduced_scene("dem3d-fe", gravity_angle="90 deg", striker__impact_velocity=0.3)
+    setup = holder_setup(s)
+    with pytest.raises(ValueError) as caught:
+        settle(s, setup, placed_state(s, setup))
+    assert str(caught.value).startswith("dem3d settle: no static equilibrium found")
+    assert str(caught.value).endswith(
+        "; a curved chain with no load along it (horizontal, no striker.precompression) has "
+        "nothing holding it in its curve: set striker.precompression, or solver.settle: false")
+    held = reduced_scene("dem3d-fe", gravity_angle="90 deg", striker__impact_velocity=0.3,
+                         striker__precompression="2 N")
+    setup = holder_setup(held)
+    state = placed_state(held, setup)
+    assert settle(held, setup, state)["settle_residual"] < 1e-6
+    work, _ = _at_rest(setup, state)
+    chain = np.diff(state.pos[:, :2], axis=0)
+    slope = np.abs(chain[:, 0]) / np.linalg.norm(chain, axis=1)
+    m = setup.model.beads[:, 0]
+    bound = (m[1:] * held.gravity * slope).sum() + m[0] * held.gravity * slope[0]
+    assert abs(work.normal_force[-1] - 2.0) <= bound
+    assert bound < 0.5  # the weights' axial share is small beside the held force

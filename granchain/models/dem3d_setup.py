@@ -649,8 +649,19 @@ class _Opening:
         self.p.model = self.p.model._replace(tube_radius=r.copy())
 
 
-# with no gravity (along or across the chain) and no held force there is nothing to settle
-# under
+def _unsettled_hint(scene: Scene) -> str:
+    """The way out of a failed 3-D settle: a curved chain with no load along it (horizontal,
+    no precompression) has nothing to hold it in its curve, which a held force gives;
+    otherwise the placed chain (no settle)."""
+    if scene.offset != 0.0 and scene.gravity_along <= 0.0 and (
+            scene.striker.precompression <= 0.0):
+        return ("; a curved chain with no load along it (horizontal, no "
+                "striker.precompression) has nothing holding it in its curve: set "
+                "striker.precompression, or solver.settle: false")
+    return "; set solver.settle: false to start from the placed chain"
+
+
+# with no gravity (along or across the chain) and no held force there is nothing to settle under
 NOTHING_TO_SETTLE = ("dem3d settle: expected gravity (along or across the chain) or a "
                      "precompression (striker.precompression)")
 # nor with a free end: nothing below holds the chain against its load
@@ -773,7 +784,8 @@ def _settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaws | 
     res = float(res / p.weight)
     if collapse is not None or not np.isfinite(res) or res > static_accept(n):
         raise ValueError(f"dem3d settle: no static equilibrium found{where} (residual "
-                         f"{res:.3g} bead weights after {iterations} Newton iterations)")
+                         f"{res:.3g} bead weights after {iterations} Newton iterations)"
+                         f"{_unsettled_hint(scene)}")
     p.force(z)  # the state at the solution, not perturbed
     diag = {"settle_residual": res, "settle_iterations": iterations,
             "settle_load_steps": steps, "settle_evaluations": p.evaluations}
