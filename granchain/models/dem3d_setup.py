@@ -30,7 +30,7 @@ consistent builds consistent tubes, their M the model's banded factor (core.mass
 Per-bead radii: each bead's tube law has its own exact R_eq (``tube_lambda``, one lambda per
 bead), the tubes at the largest bead's reach (geometry3d). A free far end (far_end: free):
 the sensor face infinitely far below (``_strike``). What the 3-D holder does not model yet
-(a curved chain of mixed radii settled under gravity, a precompression, ...) is refused by
+(a curved chain of mixed radii that settles, more than two tubes a side, ...) is refused by
 models.dem3d_scope's list, at config load and again here (the normal laws: their twins' kernels).
 """
 
@@ -109,6 +109,7 @@ from granchain.models.settle import (
     fd_plan,
     levenberg_scale,
     load_continuation,
+    load_scale,
     recall,
     remember,
     sensor_cap_rounds,
@@ -485,12 +486,9 @@ class _Static3d:
         # ``_Static.steady``); None: a vertical chain (the operations as before)
         lateral = s.model.gravity_lateral
         self.lateral = None if lateral == 0.0 else s.model.beads[:, 0] * lateral
-        # the residual's scale: a bead's weight (a tilted chain's whole weight, at full g
-        # whatever the inclination), or the held force where gravity is off
-        # (models.settle.load_scale's rule)
-        weight = float(self.weights.max() if scene.gravity_angle == 0.0
-                       else s.model.beads[:, 0].max() * scene.gravity)
-        self.weight = weight if weight > 0.0 else self.held
+        # the residual's scale: the heaviest bead's whole weight, or the held force where
+        # gravity is off (the 2-D settles')
+        self.weight = load_scale(scene, s.model.beads[:, 0])
         # the tubes' moving DOF and the plate's (its slaves follow it: ``put``)
         self.plate = s.model.top_plate
         self.free = np.union1d(np.flatnonzero(s.assembled.inverse_mass > 0.0),

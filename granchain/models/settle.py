@@ -126,7 +126,7 @@ class _Static:
         # a bead's weight: the residual's scale (the heaviest bead's); each bead's, for the
         # part of gravity a load step leaves off (one scalar for equal beads, as before)
         x = assemble(scene)
-        self.weight = load_scale(scene, x)
+        self.weight = load_scale(scene, x.mass[1:])
         g = scene.gravity_along  # exactly scene.gravity on a vertical chain
         self.weights = float(x.mass[1:].max()) * g if x.uniform else x.mass[1:] * g
         # an inclined chain's lateral weights and the held precompression: ramped with
@@ -566,10 +566,11 @@ def _static_digest(scene: Scene) -> str:
     return h.hexdigest()
 
 
-def load_scale(scene: Scene, x) -> float:
-    """N: the static residual's scale, the heaviest bead's weight (at full g, whatever the
-    chain's inclination), or the precompression where gravity is off."""
-    weight = float(x.mass[1:].max()) * scene.gravity
+def load_scale(scene: Scene, masses: np.ndarray) -> float:
+    """N: the static residual's scale, the heaviest bead's weight (``masses``: the beads',
+    at full g, whatever the chain's inclination), or the precompression where gravity is
+    off (the 2-D settles' and dem3d-fe's)."""
+    weight = float(masses.max()) * scene.gravity
     return weight if weight > 0.0 else scene.striker.precompression
 
 
@@ -652,7 +653,7 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int,
     n = scene.beads.count
     hertz = s.model.contacts.pairs[:, PAIR_HERTZ]
     x_static = assemble(scene)
-    weight = load_scale(scene, x_static)
+    weight = load_scale(scene, x_static.mass[1:])
     # an inclined or precompressed chain (None: vertical, none held: as before)
     along, held = scene.gravity_along, scene.striker.precompression
     steady = not (scene.gravity_angle == 0.0 and held == 0.0)
