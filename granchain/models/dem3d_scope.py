@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from granchain.scene import Scene
 
-# what each refusal says is not built at this level yet
+# what a refusal with no reason of its own says
 _NOT_YET = "dem3d-fe does not model it yet"
 
 
@@ -44,7 +44,11 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
     refuse(g.tubes_per_side == 1, "guides.tubes_per_side", four, g.tubes_per_side,
            "one tube a side in the bending plane holds no bead out of it: a bead moved along "
            "z only opens its contacts")
-    refuse(g.tubes_per_side > 2, "guides.tubes_per_side", four, g.tubes_per_side)
+    # dem-fe's n tubes a side are n / 2 pairs at the one +-tube_angle, summed in the plane;
+    # the 3-D holder places each tube, and no key gives a second pair its own angle
+    refuse(g.tubes_per_side > 2, "guides.tubes_per_side", four, g.tubes_per_side,
+           "the 3-D holder places each tube, and a side's third tube would lie in one at "
+           "+-guides.tube_angle: no key gives a second pair its own angle")
     return out
 
 

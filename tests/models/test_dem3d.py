@@ -76,6 +76,11 @@ def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, of
      "guides.tube_angle: 45 deg) on dem3d-fe (one tube a side in the bending plane holds no "
      "bead out of it: a bead moved along z only opens its contacts), got 1 "
      "(the default)"),
+    ({**HOLDER, "guides.out_of_plane": "free", "guides.tubes_per_side": 4},
+     "guides.tubes_per_side: expected 2 (the four tubes at the corners of a square with "
+     "guides.tube_angle: 45 deg) on dem3d-fe (the 3-D holder places each tube, and a side's "
+     "third tube would lie in one at +-guides.tube_angle: no key gives a second pair its own "
+     "angle), got 4"),
     ({**HOLDER, "guides.out_of_plane": "free", "solver.integrator": "dopri5"},
      "solver.integrator: expected verlet on dem3d-fe (the 3-D holder's kernel is Verlet's), "
      "got 'dopri5'"),
