@@ -1492,13 +1492,6 @@ def _check_top_plate(res: _Resolver, scene: Scene, offsets: list[float]) -> None
     if guides.mass_matrix != "lumped":
         raise res.fail("guides.mass_matrix", f"lumped with {key} (the plate condenses the "
                        "guides' lumped top-node masses)", guides.mass_matrix)
-    if guides.material.viscoelastic:
-        # the Maxwell arms act on the elements' own end DOF, which the plate condenses away:
-        # together they do not conserve energy (3e-2 of the impact energy), so not yet
-        raise res.fail(f"{key}.mass", f"null with the viscoelastic guide material "
-                       f"{guides.material.name!r} (the Maxwell arms do not follow the "
-                       "plate's condensed top nodes yet)", res.typed_or(f"{key}.mass",
-                                                                        plate.mass))
     _check_elastic_guides(res, scene, offsets, f"{key}.mass", plate.mass)
 
 

@@ -156,9 +156,6 @@ def test_energy_balance_closes_with_the_plate():
      "guides.top_fixed", "expected no rotation with guides.top_plate"),
     ({"top_plate": {"mass": "1 g", "inertia": 1e-6}, "top_fixed": [], "rigid": True},
      "guides.top_plate.mass", "exists only where the guides are elastic"),
-    ({"top_plate": {"mass": "1 g", "inertia": 1e-6}, "top_fixed": [],
-      "material": "ptfe_viscoelastic"},
-     "guides.top_plate.mass", "expected null with the viscoelastic guide material"),
 ])
 def test_plate_config_is_checked_at_load(guides, key, expected):
     """issue 15 item 3: a plate and a fixity for the same DOF, a plate without its inertia,

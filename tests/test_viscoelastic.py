@@ -363,6 +363,43 @@ def test_energy_balance_closes_at_second_order_with_viscoelastic_guides():
     assert abs(losses[1] - losses[2]) < 1e-5 * losses[2]
 
 
+# a top plate on the linkage's springs (tests/test_top_plate.py's), reduced_scene's spelling
+PLATE = {"guides__top_fixed": (), "guides__top_plate__mass": "200 g",
+         "guides__top_plate__inertia": "1e-4 kg*m^2",
+         "guides__top_plate__lateral_stiffness": "1e4 N/m",
+         "guides__top_plate__rotational_stiffness": "10 N*m"}
+
+
+def test_the_top_plate_takes_the_arms_forces_on_its_top_nodes():
+    """docs/model.md section 16.1: viscoelastic guides clamped to a top plate. The arms'
+    forces on the guides' top nodes go to the plate (core.top_plate.plate_gather, after the
+    arms, in Verlet's step and in DOPRI5's stage); left on the condensed top nodes they were
+    lost, and the balance missed (measured without the gather: 3.8e-3 of the impact energy
+    here at 2e-7 s, 1.1e-2 on the paper scene at 113 g over 5 ms; DOPRI5's 5.3e-4 at 0.6 ms).
+    Everything on, as the plate-free test above: the error falls about 4 times per halving
+    of dt (asserted > 3; measured 4.04, 4.02), below 2e-5 of the impact energy at 2e-7 s
+    (measured 5.5e-6), the arms dissipating over a thousand times that; DOPRI5 over the
+    first 0.6 ms books Verlet's loss (1e-4) and closes its balance to rtol's order (1e-7;
+    measured 3.9e-9)."""
+    runs = []
+    for f in (2.0, 1.0, 0.5):
+        scene = reduced_scene("dem-fe", guides__material="ptfe_viscoelastic",
+                              solver__t_end="2 ms", **PLATE)
+        runs.append(simulate(with_solver(scene, dt=2e-7 * f), "dem-fe"))
+    errors = [np.abs(r.histories["energy_error"]).max() / r.meta["impact_energy_J"]
+              for r in runs]
+    assert errors[0] / errors[1] > 3.0 and errors[1] / errors[2] > 3.0
+    assert errors[1] < 2e-5
+    loss = runs[1].histories["energy_dissipated_viscoelastic"][-1]
+    assert loss > 1e3 * errors[1] * runs[1].meta["impact_energy_J"]
+    short = [simulate(reduced_scene("dem-fe", integrator, guides__material="ptfe_viscoelastic",
+                                    **PLATE), "dem-fe") for integrator in ("verlet", "dopri5")]
+    verlet, dopri = (r.histories["energy_dissipated_viscoelastic"][-1] for r in short)
+    assert verlet > 0.0 and dopri == pytest.approx(verlet, rel=1e-4)
+    dopri = short[1]
+    assert np.abs(dopri.histories["energy_error"]).max() < 1e-7 * dopri.meta["impact_energy_J"]
+
+
 def test_dopri5_carries_the_arms_as_ode_states():
     """issue 15 item 2: DOPRI5 on the same scene books the same viscoelastic loss as
     Verlet (to their accuracies) and closes its balance to rtol's order."""

@@ -153,6 +153,7 @@ from granchain.core.top_plate import (
     plate_accelerate,
     plate_energy,
     plate_forces,
+    plate_gather,
     slider_energy,
     slider_forces,
 )
@@ -854,16 +855,18 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
     inv_ms = 1.0 / model.bodies.striker_mass
 
     fs = dem2d_forces(model, state, half_step, 0.0, work, laws, guide_laws)
+    plate = model.guides.top_plate
+    plate_on = beam and plate.shape[0] > 0
     if viscoelastic:
         prony_forces(0.0, gv, model.guides.elem_nodes, model.guides.elem, model.guides.arms,
                      state.visco, fg, work.local_dof)
+        if plate_on:  # the arms' forces on the plate's slaves go to the plate
+            plate_gather(plate, fg)
     for i in range(nb):
         acc[i, 0] = fb[i, 0] * beads[i, BEAD_INVERSE_MASS]
         acc[i, 1] = fb[i, 1] * beads[i, BEAD_INVERSE_MASS]
         alp[i] = tb[i] * beads[i, BEAD_INVERSE_INERTIA]
     sa = fs * inv_ms
-    plate = model.guides.top_plate
-    plate_on = beam and plate.shape[0] > 0
     if beam:
         guide_acceleration(fg, minv_diag, mchol, lumped, ga)
         if plate_on:
@@ -948,6 +951,8 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
             diss[DISSIPATED_VISCOELASTIC] += prony_forces(dt, gv, model.guides.elem_nodes,
                                                           model.guides.elem, model.guides.arms,
                                                           state.visco, fg, work.local_dof)
+            if plate_on:
+                plate_gather(plate, fg)
         sensor_force = fn_out[nb]
         if sensor:
             cap_accel = -(sensor_force + k_s * cap_w) * inv_cap_mass

@@ -91,7 +91,7 @@ from granchain.core.structs import (
     Dem2dState,
     Dem2dVelocities,
 )
-from granchain.core.top_plate import plate_accelerate
+from granchain.core.top_plate import plate_accelerate, plate_gather
 
 __all__ = ["integrate_dem2d_dopri5"]
 
@@ -269,6 +269,8 @@ def _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, dy, laws, guide_l
     if nv > 0:  # the guides' Maxwell arms at the stage's internal forces (core/prony.py)
         prony_forces(0.0, at.guide_vel, model.guides.elem_nodes, model.guides.elem,
                      model.guides.arms, at.visco, work.guide_force, work.local_dof)
+        if beam and model.guides.top_plate.shape[0] > 0:  # the arms' share on the plate
+            plate_gather(model.guides.top_plate, work.guide_force)
     beads = model.bodies.beads
     for i in range(nb):
         dy[2 * i] = vel[i, 0]

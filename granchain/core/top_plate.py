@@ -279,11 +279,25 @@ def plate_forces(plate, u, fg):
     forces (T_s^T f_s); the slaves' entries are then zero (they are not free)."""
     base = int(plate[TP_BASE])
     n = int(plate[TP_DOF])
-    s0 = TP_SPRINGS + n + 2 * n * n
     for j in range(n):
         k = plate[TP_SPRINGS + j]
         if k != 0.0:
             fg[base + j] -= k * u[base + j]
+    _gather(plate, fg)
+
+
+@njit(cache=True)
+def plate_gather(plate, fg):
+    """fg at the plate's DOF += the slaves' nodal forces (T_s^T f_s), the slaves' entries
+    then zero: for forces added after plate_forces (the guides' Maxwell arms)."""
+    _gather(plate, fg)
+
+
+@njit(cache=True, inline="always")
+def _gather(plate, fg):
+    base = int(plate[TP_BASE])
+    n = int(plate[TP_DOF])
+    s0 = TP_SPRINGS + n + 2 * n * n
     for s in range(int(plate[TP_SLAVES])):
         at = s0 + (1 + n * n) * s
         d = int(plate[at])

@@ -70,6 +70,25 @@ def test_in_the_plane_the_slider_on_the_plate_is_dem_fes():
     assert a[-1] > 0.0 and np.abs(a - b).max() <= 2e-3 * a[-1]
 
 
+def test_in_the_plane_the_plate_on_viscoelastic_tubes_is_dem_fes():
+    """docs/model.md 16.1: ptfe_viscoelastic tubes clamped to the plate, the in-plane pair
+    above: the arms' forces on the tubes' top nodes reach the plate on both levels (dem-fe
+    gathers them after its arms, core.top_plate.plate_gather; dem3d-fe's plate kick comes
+    after its arms), so the sensor force (1e-6 of its peak; measured 9.3e-8), the
+    deflection (1 %; 6.5e-4) and the arms' loss (5e-3 of its end value, the viscoelastic
+    pair's tolerance; 2.0e-3) agree, and each account closes within 2e-5 of the impact
+    energy (6.4e-6 both)."""
+    _scene, flat, solid = _in_plane_pair(**PLATE, guides__material="ptfe_viscoelastic")
+    f, g = flat.histories["sensor_force"], solid.histories["sensor_force"]
+    assert flat.dt == solid.dt and np.abs(f - g).max() <= 1e-6 * f.max()
+    d, e = flat.histories["guide_deflection"], solid.histories["guide_deflection"]
+    assert np.abs(d - e).max() <= 1e-2 * np.abs(d).max()
+    p, q = (r.histories["energy_dissipated_viscoelastic"] for r in (flat, solid))
+    assert p[-1] > 0.0 and np.abs(p - q).max() <= 5e-3 * p[-1]
+    for run in (flat, solid):
+        assert abs(run.histories["energy_error"]).max() <= 2e-5 * run.meta["impact_energy_J"]
+
+
 HOLDER = {"guides.tubes_per_side": 2, "guides.tube_angle": "45 deg"}
 ON = {"guides.top_plate.mass": "200 g", "guides.top_plate.inertia": 1e-4,
       "guides.top_fixed": []}
