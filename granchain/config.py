@@ -1825,6 +1825,9 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
         typed = res.typed_or(f"offsets[{i}]", delta)
         # A half sine of N touching beads cannot bow out further than about a third of its
         # height before consecutive chords fold back; refuse long before that.
+        if delta > 0.0 and beads.count < 2:
+            raise res.fail(f"offsets[{i}]", "0 for a single bead (beads.count: 1 has no "
+                           "chain to curve)", typed)
         if delta > 0.35 * chain_height:
             raise res.fail(f"offsets[{i}]",
                            f"an offset below {0.35 * chain_height * 1e3:.1f} mm for this chain",

@@ -51,6 +51,9 @@ BAD_CONFIGS = [
     ("materials:\n  steel_440c: {poisson_ratio: 0.6}\n", "Poisson ratio in (-1, 0.5)"),
     ("offsets: [500 mm]\n", "offsets[0]: expected an offset below"),
     ("beads: {count: 2}\noffsets: [5 mm]\n", "the inner guide would fold over itself"),
+    ("beads: {count: 1}\noffsets: [0 mm, 40.5 mm]\n",
+     "offsets[1]: expected 0 for a single bead (beads.count: 1 has no chain to curve), got "
+     "'40.5 mm'"),
     ("analysis: {replicas: -1}\n", "analysis.replicas: expected"),
     ("solver: {max_steps: 0}\n", "solver.max_steps: expected"),
     ("offsets: [0 mm, 11.4 mm]\nsolver: {integrator: takahashi_imada}\n",
