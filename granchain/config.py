@@ -1489,9 +1489,6 @@ def _check_top_plate(res: _Resolver, scene: Scene, offsets: list[float]) -> None
                        f"{key}.lateral_stiffness and .rotational_stiffness; its limits are "
                        "those fixities): write top_fixed: [] or [axial]",
                        res.typed_or("guides.top_fixed", list(guides.top_fixed)))
-    if guides.mass_matrix != "lumped":
-        raise res.fail("guides.mass_matrix", f"lumped with {key} (the plate condenses the "
-                       "guides' lumped top-node masses)", guides.mass_matrix)
     _check_elastic_guides(res, scene, offsets, f"{key}.mass", plate.mass)
 
 

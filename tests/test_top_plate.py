@@ -9,6 +9,7 @@ from scipy.linalg import eigh
 
 from granchain.config import ConfigError, build_config
 from granchain.core import top_plate
+from granchain.core.beam import guide_acceleration
 from granchain.core.dem2d import integrate_dem2d
 from granchain.core.structs import BEAD_MASS, Dem2dVerletRun, dem2d_histories
 from granchain.core.top_plate import (
@@ -22,11 +23,14 @@ from granchain.models import dem
 from granchain.models.base import simulate
 from granchain.models.registry import LEVELS
 from tests.conftest import make_scene
+from tests.scenes import reduced_scene, with_solver
 
 MASS, INERTIA, K_LATERAL, K_ROTATION = 0.2, 2e-4, 1e4, 10.0
 PLATE = {"guides.top_plate.mass": f"{MASS} kg", "guides.top_plate.inertia": f"{INERTIA} kg*m^2",
          "guides.top_plate.lateral_stiffness": f"{K_LATERAL} N/m",
          "guides.top_plate.rotational_stiffness": f"{K_ROTATION} N*m", "guides.top_fixed": []}
+# the same plate in reduced_scene's spelling
+REDUCED_PLATE = {k.replace(".", "__"): v for k, v in PLATE.items()}
 
 
 def _independent_modes(nodes_per_guide: list[np.ndarray], ea: float, ei: float, rho_a: float,
@@ -143,6 +147,48 @@ def test_energy_balance_closes_with_the_plate():
     error = np.abs(r.histories["energy_error"]).max() / r.meta["impact_energy_J"]
     assert error < 2e-5
     assert r.meta["settle_residual"] < 1e-4
+
+
+def _reduced_solve_error(s, plate_table, rng) -> float:
+    """The kernel's guide accelerations (the gather, the banded solve, plate_accelerate) for
+    random loads on the moving DOF and the slaves, against T (T^T M T)^-1 T^T f by a dense
+    solve (T: core.top_plate.plate_reduction); the largest difference over the largest."""
+    frame, g = s.frame, s.model.guides
+    slaves = top_plate.top_plate_slaves(plate_table)
+    f = np.where(frame.free, rng.standard_normal(frame.n_dof), 0.0)
+    for node in slaves:
+        f[3 * node:3 * node + 3] = rng.standard_normal(3)
+    fg = f.copy()
+    top_plate.plate_forces(plate_table, np.zeros(frame.n_dof), fg)
+    ga = np.zeros(frame.n_dof)
+    guide_acceleration(fg, g.inverse_mass_diagonal, g.mass_cholesky, frame.lumped, ga)
+    top_plate.plate_accelerate(plate_table, fg, ga)
+    t = top_plate.plate_reduction(frame.n_dof, np.flatnonzero(frame.free), plate_table)
+    ref = t @ np.linalg.solve((t.T @ frame.mass @ t).toarray(), t.T @ f)
+    return float(np.abs(ga - ref).max() / np.abs(ref).max())
+
+
+def test_with_consistent_mass_the_plate_step_solves_the_reduced_mass():
+    """docs/model.md 16.1: with consistent guide mass the top nodes' mass couples to their
+    neighbours', so the plate is solved with the reduced mass T^T M T (the plate's Schur
+    complement, core.top_plate.coupling_tail: the banded solve and a rank-3 correction).
+    The kernel's accelerations for random loads are the dense reduced solve's within 1e-12
+    (measured 3.7e-15), and the lumped plate's too (its M_q, no tail). The reduced
+    consistent scene's balance closes at second order (asserted > 3.5 per dt halving;
+    measured 4.04, 4.02), within 1e-5 of the impact energy at 2e-7 s (5.5e-6)."""
+    rng = np.random.default_rng(1)
+    for mass in ("consistent", "lumped"):
+        s = dem.setup(reduced_scene("dem-fe", guides__mass_matrix=mass, **REDUCED_PLATE),
+                      "dem-fe")
+        assert (s.model.guides.top_plate.size > top_plate._tp_end(3, 2)) == (mass != "lumped")
+        assert _reduced_solve_error(s, s.model.guides.top_plate, rng) <= 1e-12
+    errors = []
+    for f in (2.0, 1.0, 0.5):
+        scene = reduced_scene("dem-fe", guides__mass_matrix="consistent", solver__t_end="2 ms",
+                              **REDUCED_PLATE)
+        r = simulate(with_solver(scene, dt=2e-7 * f), LEVELS["dem-fe"])
+        errors.append(np.abs(r.histories["energy_error"]).max() / r.meta["impact_energy_J"])
+    assert errors[0] / errors[1] > 3.5 and errors[1] / errors[2] > 3.5 and errors[1] < 1e-5
 
 
 @pytest.mark.parametrize("guides, key, expected", [
@@ -269,3 +315,27 @@ def test_the_stick_spring_is_bounded_on_the_mass_its_dof_alone_carries_with_cons
             assert diagonal < 0.99 * exact
         else:
             assert diagonal == pytest.approx(exact, rel=1e-12)
+
+
+def test_a_slider_on_the_plate_is_bounded_on_what_the_plates_y_alone_holds():
+    """The stick spring on the plate's Y (a slider with a plate), consistent guide mass:
+    bounded on 1 / (M_r^-1)_YY of the reduced mass T^T M T (the table's S^-1), exactly the
+    dense sqrt(k_s (M_r^-1)_YY); the lumped plate's bound keeps its M + the slaves' axial
+    masses. A stick spring 3000 x auto's makes it the bound (the plate is heavy)."""
+    from scipy import sparse
+
+    from granchain.scene import auto_slide_stiffness
+
+    keys = {"guides__mass_matrix": "consistent", "guides__top_slide_force": "5 N",
+            **REDUCED_PLATE}
+    stiff = 3000 * auto_slide_stiffness(reduced_scene("dem-fe", **keys))
+    scene = reduced_scene("dem-fe", guides__top_slide_stiffness=stiff, **keys)
+    _geometry, frame, _w, bound, _mchol, table, slider = dem._guides(
+        scene.offset, scene.beads, scene.guides)
+    t = top_plate.plate_reduction(frame.n_dof, np.flatnonzero(frame.free), table)
+    reduced = (t.T @ sparse.csr_matrix(frame.mass) @ t).toarray()
+    y = np.flatnonzero(np.flatnonzero(frame.free) == int(table[top_plate.TP_BASE])
+                       + top_plate.PLATE_Y)[0]
+    exact = math.sqrt(slider[TS_STIFFNESS] * np.linalg.inv(reduced)[y, y])
+    assert exact > frame.max_frequency_bound()
+    assert bound == pytest.approx(exact, rel=1e-10)

@@ -154,6 +154,8 @@ from granchain.core.top_plate import (
     plate_energy,
     plate_forces,
     plate_gather,
+    plate_own_kinetic,
+    plate_own_mass_damping,
     slider_energy,
     slider_forces,
 )
@@ -543,6 +545,10 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
                 gv, damping, model.guides.element_stiffness, elem_nodes,
                 model.guides.mass_diagonal, model.guides.element_mass,
                 flags[FLAG_LUMPED] != 0, fg)
+            if flags[FLAG_LUMPED] == 0 and model.guides.top_plate.shape[0] > 0:
+                pw[POWER_STRUCTURAL] += plate_own_mass_damping(
+                    model.guides.top_plate, model.guides.mass_diagonal,
+                    damping[RAYLEIGH_MASS], gv, fg)
         if model.guides.top_slider.shape[0] > 0:  # Coulomb sliders at the top ends
             pw[LOSS_TOP_SLIDER] += slider_forces(model.guides.top_slider, u, fg, dt > 0.0)
         if model.guides.top_plate.shape[0] > 0:  # the guides' top ends on one plate
@@ -609,6 +615,8 @@ def dem2d_energy(model, state, work, energies, laws=None, guide_laws=None, skip_
                 kinetic += 0.5 * guides.mass_diagonal[a] * gv[a] * gv[a]
         else:  # the same element-by-element quadratic form as the strain energy
             kinetic += quadratic_energy(gv, guides.element_mass, guides.elem_nodes)
+            if guides.top_plate.shape[0] > 0:  # the plate's own mass, no element's
+                kinetic += plate_own_kinetic(guides.top_plate, guides.mass_diagonal, gv)
     pc = 0.0
     cap_height = state.sensor_cap[CAP_DISPLACEMENT]  # 0 for a fixed face
     if bodies.sensor_cap_mass > 0.0:

@@ -40,7 +40,10 @@ PLATE3_DOF = 6
 # lateral on x and the rotational, none on y), M_q^-1 (n x n, row-major; zero rows and
 # columns for a fixed DOF), the plate's products of inertia (its own mass less its diagonal,
 # n x n: their kinetic energy, which the mass vector's diagonal does not hold; zero in 2-D),
-# then per slave its first DOF and T_s (n x n, row-major)
+# then per slave its first DOF and T_s (n x n, row-major). With consistent guide mass a tail
+# follows (``coupling_tail``): the rows r of the coupling blocks, Y (r x n), the count c of
+# the slaves' DOF, W (r x c) and Z^-1 (c x c), for plate_accelerate's solve of the reduced
+# mass (docs/model.md section 16.1); a lumped plate's table has none
 TP_BASE, TP_DOF, TP_SLAVES = range(3)
 TP_SPRINGS = 3
 NO_PLATE = np.zeros(0)
@@ -58,12 +61,21 @@ def _tp_slave0(n: int) -> int:
     return TP_SPRINGS + n + 2 * n * n
 
 
+def _tp_end(n: int, slaves: int) -> int:
+    return _tp_slave0(n) + (1 + n * n) * slaves
+
+
 def plate_table(base: int, springs: np.ndarray, minv: np.ndarray, products: np.ndarray,
-                slave_dofs: list[int], transforms: np.ndarray) -> np.ndarray:
+                slave_dofs: list[int], transforms: np.ndarray,
+                tail: np.ndarray | None = None) -> np.ndarray:
     """The plate table (TP_*) of a plate of n = len(springs) DOF from ``base``: its springs,
-    M_q^-1 and products of inertia (n x n), and each slave's first DOF and T_s (n x n)."""
+    M_q^-1 and products of inertia (n x n), each slave's first DOF and T_s (n x n), and
+    with consistent guide mass the coupling ``tail`` (``coupling_tail``)."""
     n = len(springs)
-    table = np.zeros(_tp_slave0(n) + (1 + n * n) * len(slave_dofs))
+    end = _tp_end(n, len(slave_dofs))
+    table = np.zeros(end + (0 if tail is None else tail.size))
+    if tail is not None:
+        table[end:] = tail
     table[TP_BASE], table[TP_DOF], table[TP_SLAVES] = base, n, len(slave_dofs)
     table[TP_SPRINGS:TP_SPRINGS + n] = springs
     table[_tp_minv(n):_tp_minv(n) + n * n] = np.asarray(minv).ravel()
@@ -121,20 +133,75 @@ def attach(frame: Frame, top_nodes: list[int], mass: float, inertia: float,
     for n in top_nodes:
         free[3 * n:3 * n + 3] = False
     plate_free = free[base:].copy()
-    mdiag = frame.mass.diagonal()
-    m_q = np.diag([mass, mass, inertia])
-    for n, t in zip(top_nodes, transforms, strict=True):
-        m_q += t.T @ np.diag(mdiag[3 * n:3 * n + 3]) @ t
+    own = np.diag([mass, mass, inertia])
+    tail = None
+    if frame.lumped:
+        mdiag = frame.mass.diagonal()
+        m_q = own.copy()
+        for n, t in zip(top_nodes, transforms, strict=True):
+            m_q += t.T @ np.diag(mdiag[3 * n:3 * n + 3]) @ t
+    else:  # the reduced consistent mass: the plate's Schur complement (coupling_tail)
+        moving = np.concatenate([frame.free, [False] * 3])
+        m_q, tail = coupling_tail(grow @ frame.mass @ grow.T, moving,
+                                  [3 * n for n in top_nodes], transforms, own)
     minv = np.zeros((3, 3))
     keep = np.flatnonzero(plate_free)
     minv[np.ix_(keep, keep)] = np.linalg.inv(m_q[np.ix_(keep, keep)])
     table = plate_table(base, np.array([lateral_stiffness, 0.0, rotational_stiffness]), minv,
-                        np.zeros((3, 3)), [3 * n for n in top_nodes], transforms)
+                        np.zeros((3, 3)), [3 * n for n in top_nodes], transforms, tail)
     joined = dataclasses.replace(frame, nodes=nodes, node_angle=np.append(frame.node_angle, 0.0),
                                  stiffness=extend(frame.stiffness, plate_k),
                                  mass=extend(frame.mass, plate_m), free=free)
     return joined, PlateModel(table=table, slaves=np.array(top_nodes), transforms=transforms,
                               free=plate_free, base=base)
+
+
+def coupling_tail(mass: sparse.spmatrix, moving: np.ndarray, slave_dofs: list[int],
+                  transforms: np.ndarray, own: np.ndarray, solve_full=None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """With consistent guide mass: (S, the table's tail) of the reduced mass T^T M T
+    (unknowns: the guides' moving DOF less the slaves, r, and the plate's q; u_s = T_s q):
+
+        [[M_rr, C], [C^T, M_qq]],  C = M_rs T_s,  M_qq = own + sum T_s^T M_ss' T_s'
+
+    solved by the plate's Schur complement S = M_qq - C^T Y, Y = M_rr^-1 C (precomputed),
+    so a step is the banded solve and a rank-n correction: a_q = S^-1 (f_q - Y^T f),
+    a_r = M_rr^-1 f_r - Y a_q (the caller's minv is S^-1 on the plate's free DOF).
+
+    ``mass`` the guides' M (n_dof square, the plate's DOF without mass), ``moving`` the DOF
+    that move (the slaves included), ``own`` the plate's own n x n mass. ``solve_full``:
+    None when the kernel's banded factor is M_rr's (dem-fe: the slaves are not free in its
+    frame); else x -> M_mm^-1 x on the moving DOF (dem3d-fe: its factor is the whole
+    moving M, for the kinetic energy and the Rayleigh term), and the tail also carries
+    W = M_mm^-1 E_s and Z^-1 = (E_s^T W)^-1, which take the slaves' part out of that
+    solve: M_rr^-1 f_r = z_r - W_r Z^-1 z_s with z = M_mm^-1 f (f zero at the slaves)."""
+    from scipy.sparse.linalg import splu
+
+    n = own.shape[0]
+    n_dof = mass.shape[0]
+    mass = sparse.csr_matrix(mass)
+    slaves = np.concatenate([np.arange(d, d + n) for d in slave_dofs])
+    rest = np.flatnonzero(moving & ~np.isin(np.arange(n_dof), slaves))
+    c = np.zeros((n_dof, n))
+    m_q = np.array(own, dtype=float)
+    for d, t in zip(slave_dofs, transforms, strict=True):
+        c[rest] += mass[rest][:, d:d + n].toarray() @ t
+        for e, t2 in zip(slave_dofs, transforms, strict=True):
+            m_q += t.T @ mass[d:d + n][:, e:e + n].toarray() @ t2
+    y = np.zeros((n_dof, n))
+    y[rest] = splu(sparse.csc_matrix(mass[rest][:, rest])).solve(c[rest])
+    m_q -= c[rest].T @ y[rest]
+    parts = [[float(n_dof)], y.ravel()]
+    if solve_full is None:
+        parts.append([0.0])
+    else:
+        e_s = np.zeros((n_dof, slaves.size))
+        e_s[slaves, np.arange(slaves.size)] = 1.0
+        w = solve_full(e_s)
+        z_inv = np.linalg.inv(w[slaves])
+        w[~np.isin(np.arange(n_dof), rest)] = 0.0  # only the moving non-slave rows move
+        parts += [[float(slaves.size)], w.ravel(), z_inv.ravel()]
+    return m_q, np.concatenate(parts)
 
 
 def reduction(frame: Frame, plate: PlateModel) -> sparse.csr_matrix:
@@ -175,7 +242,10 @@ def structure_bound(frame: Frame, plate: PlateModel | None, top, slider: np.ndar
     if plate is not None:
         w = frequency_bound(plate, top.mass, top.inertia)
     if slider.size and plate is not None:  # the plate's Y: the plate's and its slaves' mass
-        held = top.mass + frame.mass.diagonal()[plate.slaves * 3].sum()
+        if frame.lumped:
+            held = top.mass + frame.mass.diagonal()[plate.slaves * 3].sum()
+        else:  # what a spring on Y alone holds of the reduced mass: 1 / (S^-1)_YY
+            held = 1.0 / plate_inverse_mass(plate.table)[PLATE_Y, PLATE_Y]
         w = max(w, math.sqrt(slider[TS_STIFFNESS] / held))
     elif slider.size:
         dofs = [int(slider[TS_SLIDER0 + 2 * j]) for j in range(int(slider[TS_COUNT]))]
@@ -204,6 +274,14 @@ def top_plate_slaves(table: np.ndarray) -> np.ndarray:
     n = int(table[TP_DOF])
     at = _tp_slave0(n) + (1 + n * n) * np.arange(int(table[TP_SLAVES]))
     return table[at].astype(np.int64) // n
+
+
+def plate_inverse_mass(table: np.ndarray) -> np.ndarray:
+    """(n, n) the plate's inverse mass from the table: M_q^-1, or with consistent guide
+    mass the reduced mass's S^-1 (``coupling_tail``); zero rows and columns where held.
+    1 / its diagonal entry is the mass a spring on that DOF alone holds."""
+    n = int(table[TP_DOF])
+    return table[_tp_minv(n):_tp_minv(n) + n * n].reshape(n, n)
 
 
 def plate_free_dof(table: np.ndarray) -> np.ndarray:
@@ -312,9 +390,14 @@ def _gather(plate, fg):
 
 @njit(cache=True)
 def plate_accelerate(plate, fg, ga):
-    """ga at the plate's DOF = M_q^-1 f_q, at the slaves' T_s a_q (fg from plate_forces)."""
+    """ga at the plate's DOF = M_q^-1 f_q, at the slaves' T_s a_q (fg from plate_forces);
+    with consistent guide mass (a table with a tail) the reduced mass's solve, ga holding
+    the banded solve's M^-1 f on entry (``_accelerate_coupled``)."""
     base = int(plate[TP_BASE])
     n = int(plate[TP_DOF])
+    if plate.shape[0] > _table_end(plate):
+        _accelerate_coupled(plate, fg, ga, ga, 0.0, False)
+        return
     mi = TP_SPRINGS + n
     for i in range(n):
         acc = 0.0
@@ -322,6 +405,72 @@ def plate_accelerate(plate, fg, ga):
             acc += plate[mi + n * i + j] * fg[base + j]
         ga[base + i] = acc
     _scatter(plate, ga)
+
+
+@njit(cache=True, inline="always")
+def _table_end(plate):
+    n = int(plate[TP_DOF])
+    return TP_SPRINGS + n + 2 * n * n + (1 + n * n) * int(plate[TP_SLAVES])
+
+
+@njit(cache=True)
+def _accelerate_coupled(plate, fg, ga, gv, half, kick):
+    """The reduced consistent mass's solve (``coupling_tail``): ga on entry the banded
+    solve's z = M^-1 f (f zero at the slaves and the plate); W Z^-1 z_s taken out of the
+    moving rows where the factor couples the slaves (dem3d-fe), then a_q = S^-1 (f_q - Y^T
+    f), the slaves' T_s a_q, and a_r -= Y a_q. ``kick``: every change of a row's ga also
+    moves gv by ``half`` of it (the rows were kicked with the banded solve's ga)."""
+    base = int(plate[TP_BASE])
+    n = int(plate[TP_DOF])
+    slaves = int(plate[TP_SLAVES])
+    s0 = TP_SPRINGS + n + 2 * n * n
+    end = _table_end(plate)
+    rows = int(plate[end])
+    y0 = end + 1
+    c_at = y0 + rows * n
+    count = int(plate[c_at])
+    if count > 0:
+        w0 = c_at + 1
+        z0 = w0 + rows * count
+        t = np.empty(count)
+        for c in range(count):
+            acc = 0.0
+            for k in range(count):
+                d = int(plate[s0 + (1 + n * n) * (k // n)]) + k % n
+                acc += plate[z0 + count * c + k] * ga[d]
+            t[c] = acc
+        for r in range(rows):
+            acc = 0.0
+            for c in range(count):
+                acc += plate[w0 + count * r + c] * t[c]
+            ga[r] -= acc
+            if kick:
+                gv[r] -= half * acc
+    fq = np.empty(n)
+    for j in range(n):
+        acc = fg[base + j]
+        for r in range(rows):
+            acc -= plate[y0 + n * r + j] * fg[r]
+        fq[j] = acc
+    mi = TP_SPRINGS + n
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += plate[mi + n * i + j] * fq[j]
+        ga[base + i] = acc
+    for s in range(slaves):
+        d = int(plate[s0 + (1 + n * n) * s])
+        for i in range(n):
+            if kick:
+                gv[d + i] -= half * ga[d + i]  # plate_kick adds the scattered half kick
+    _scatter(plate, ga)
+    for r in range(rows):
+        acc = 0.0
+        for j in range(n):
+            acc += plate[y0 + n * r + j] * ga[base + j]
+        ga[r] -= acc
+        if kick:
+            gv[r] -= half * acc
 
 
 @njit(cache=True)
@@ -366,7 +515,10 @@ def plate_kick(plate, u, fg, ga, gv, half):
     ``gv`` += ``half`` ga at the plate's and the slaves' DOF (half = 0: the accelerations
     alone)."""
     plate_forces(plate, u, fg)
-    plate_accelerate(plate, fg, ga)
+    if plate.shape[0] > _table_end(plate):  # consistent mass: the moving rows too
+        _accelerate_coupled(plate, fg, ga, gv, half, True)
+    else:
+        plate_accelerate(plate, fg, ga)
     base = int(plate[TP_BASE])
     n = int(plate[TP_DOF])
     s0 = TP_SPRINGS + n + 2 * n * n
@@ -386,8 +538,16 @@ def plate_fits(plate, inverse_mass):
     base = int(plate[TP_BASE])
     n = int(plate[TP_DOF])
     s0 = TP_SPRINGS + n + 2 * n * n
-    if base < 0 or base + n > nd or plate.shape[0] != s0 + (1 + n * n) * int(plate[TP_SLAVES]):
+    end = s0 + (1 + n * n) * int(plate[TP_SLAVES])
+    if base < 0 or base + n > nd or plate.shape[0] < end:
         return False
+    if plate.shape[0] > end:  # the coupling tail: Y (r x n), then W (r x c), Z^-1 (c x c)
+        r = int(plate[end])  # r <= nd: DOF after the plate's (the sliders' slips) couple none
+        if r > nd or plate.shape[0] < end + 2 + r * n:
+            return False
+        c = int(plate[end + 1 + r * n])
+        if plate.shape[0] != end + 2 + r * n + (r * c + c * c if c > 0 else 0):
+            return False
     for s in range(-1, int(plate[TP_SLAVES])):
         d = base if s < 0 else int(plate[s0 + (1 + n * n) * s])
         if d < 0 or d + n > nd:
@@ -396,6 +556,31 @@ def plate_fits(plate, inverse_mass):
             if inverse_mass[d + i] != 0.0:
                 return False
     return True
+
+
+@njit(cache=True)
+def plate_own_kinetic(plate, mass_diagonal, v):
+    """The plate's own kinetic energy from its diagonal mass at its DOF, (1/2) m_a v_a^2:
+    with consistent guide mass the element-by-element kinetic energy has no plate term."""
+    base = int(plate[TP_BASE])
+    total = 0.0
+    for j in range(int(plate[TP_DOF])):
+        total += 0.5 * mass_diagonal[base + j] * v[base + j] * v[base + j]
+    return total
+
+
+@njit(cache=True)
+def plate_own_mass_damping(plate, mass_diagonal, alpha, v, fg):
+    """fg at the plate's DOF -= alpha m_a v_a (Rayleigh's mass term on the plate's own mass,
+    which the lumped diagonal carries and the guides' element masses do not); returns its
+    power."""
+    base = int(plate[TP_BASE])
+    power = 0.0
+    for j in range(int(plate[TP_DOF])):
+        f = alpha * mass_diagonal[base + j] * v[base + j]
+        fg[base + j] -= f
+        power += f * v[base + j]
+    return power
 
 
 @njit(cache=True)
@@ -483,8 +668,9 @@ class Plate3d:
 
 def attach3d(mass_diagonal: np.ndarray, inverse_mass: np.ndarray, positions: np.ndarray,
              frames: np.ndarray, top_nodes: list[int], mass: float, inertia: np.ndarray,
-             stiffness: np.ndarray, fixed: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray, Plate3d]:
+             stiffness: np.ndarray, fixed: np.ndarray,
+             tube_mass: sparse.spmatrix | None = None
+             ) -> tuple[np.ndarray, np.ndarray, Plate3d, np.ndarray | None]:
     """The tubes' lumped mass and inverse mass with the plate's six DOF appended (a
     pseudo-node after the tubes' DOF: its diagonal mass for the kinetic energy and the
     Rayleigh terms, a zero inverse mass: ``plate_kick`` moves it) and the slaves'
@@ -492,7 +678,11 @@ def attach3d(mass_diagonal: np.ndarray, inverse_mass: np.ndarray, positions: np.
     ``positions`` (nodes, 3) and ``frames`` (nodes, 3, 3) the tube nodes' reference
     positions and axes, ``top_nodes`` the slaves, ``inertia`` the 3 x 3 tensor (kg m^2,
     global axes about the centre), ``stiffness`` the six springs, ``fixed`` the plate's
-    held DOF."""
+    held DOF. ``tube_mass``: the tubes' consistent M (None: lumped); then the last item is
+    the banded factor of M and the plate's own mass together (the kinetic energy's and the
+    Rayleigh term's, core.mass3d; the plate's products of inertia are in it, so the table
+    carries none) and the table the coupling tail of the reduced mass (``coupling_tail``);
+    lumped: None."""
     top = np.asarray(top_nodes, dtype=np.int64)
     centre = positions[top].mean(axis=0)
     base = int(mass_diagonal.size)
@@ -502,24 +692,63 @@ def attach3d(mass_diagonal: np.ndarray, inverse_mass: np.ndarray, positions: np.
     own[3:, 3:] = inertia
     free = ~np.asarray(fixed, dtype=bool)
     transforms = np.array([slave_transform3d(frames[s], positions[s] - centre) for s in top])
-    m_q = own.copy()
-    for s, t in zip(top, transforms, strict=True):
-        m_q += t.T @ np.diag(mass_diagonal[n * s:n * s + n]) @ t
-    minv = np.zeros((n, n))
     keep = np.flatnonzero(free)
-    minv[np.ix_(keep, keep)] = np.linalg.inv(m_q[np.ix_(keep, keep)])
+    slave_dofs = [n * int(s) for s in top]
+    tail = low = None
+    if tube_mass is None:
+        m_q = own.copy()
+        for s, t in zip(top, transforms, strict=True):
+            m_q += t.T @ np.diag(mass_diagonal[n * s:n * s + n]) @ t
+        schur = m_q
+    else:
+        m_q, schur, tail, low = _consistent3d(tube_mass, inverse_mass, own, free, slave_dofs,
+                                              transforms)
+    minv = np.zeros((n, n))
+    minv[np.ix_(keep, keep)] = np.linalg.inv(schur[np.ix_(keep, keep)])
     k = np.where(free, np.asarray(stiffness, dtype=float), 0.0)
     off = own - np.diag(np.diag(own))
     off[~free, :] = 0.0
     off[:, ~free] = 0.0
-    table = plate_table(base, k, minv, off, [n * int(s) for s in top], transforms)
+    if tube_mass is not None:  # the factor holds the whole tensor
+        off[:] = 0.0
+    table = plate_table(base, k, minv, off, slave_dofs, transforms, tail)
     mdiag = np.concatenate([mass_diagonal, np.where(free, np.diag(own), 0.0)])
     inv = np.concatenate([inverse_mass, np.zeros(n)])
     for s in top:
         inv[n * s:n * s + n] = 0.0
     return mdiag, inv, Plate3d(table=table, slaves=top, transforms=transforms, free=free,
                                base=base, centre=centre, stiffness=k, own_mass=own,
-                               coupled_mass=m_q)
+                               coupled_mass=m_q), low
+
+
+def _consistent3d(tube_mass: sparse.spmatrix, inverse_mass: np.ndarray, own: np.ndarray,
+                  free: np.ndarray, slave_dofs: list[int], transforms: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """attach3d with consistent tube mass: (M_q = own + sum T_s^T M_ss T_s, the Schur
+    complement S, the coupling tail, the banded factor of blockdiag(M, the plate's own
+    mass on its free DOF) with the fixed DOF decoupled)."""
+    from scipy.linalg import cho_solve_banded
+
+    from granchain.core.beam import mass_cholesky_banded
+    from granchain.core.mass3d import TUBE_MASS_BANDWIDTH
+
+    n = own.shape[0]
+    plate_m = np.where(np.outer(free, free), own, 0.0)
+    whole = sparse.block_diag([tube_mass, sparse.csr_matrix(plate_m)], format="csr")
+    moving = np.concatenate([inverse_mass != 0.0, free])
+    low = mass_cholesky_banded(whole, moving, TUBE_MASS_BANDWIDTH)
+    tubes_only = sparse.block_diag([tube_mass, sparse.csr_matrix((n, n))], format="csr")
+
+    def solve_full(x: np.ndarray) -> np.ndarray:
+        return cho_solve_banded((low, True), x)
+
+    m_q = own.copy()
+    for d, t in zip(slave_dofs, transforms, strict=True):
+        m_q += t.T @ tube_mass[d:d + n][:, d:d + n].toarray() @ t
+    tube_moving = np.concatenate([inverse_mass != 0.0, np.zeros(n, dtype=bool)])
+    schur, tail = coupling_tail(tubes_only, tube_moving, slave_dofs, transforms, own,
+                                solve_full)
+    return m_q, schur, tail, low
 
 
 def plate3d_bound(plate: Plate3d) -> float:

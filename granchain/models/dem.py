@@ -192,7 +192,7 @@ def _guides(offset: float, beads, guides) -> tuple:
         w = float(top_plate.coupled_modes(frame, plate)[0][0])
         frame = sliding
         table = NO_PLATE if plate is None else plate.table
-        lumped = frame.lumped or plate is not None  # a plate needs lumped mass (config)
+        lumped = frame.lumped
         mchol = np.zeros((1, 1)) if lumped else frame.mass_cholesky_banded()
         bound = max(frame.max_frequency_bound(), top_plate.structure_bound(
             frame, plate, guides.top_plate, slider, np.zeros((0, 0)) if lumped else mchol))

@@ -80,6 +80,7 @@ from granchain.core.top_plate import (
     TS_STIFFNESS,
     plate3d_bound,
     plate_free_dof,
+    plate_inverse_mass,
     plate_reduction,
     stick_bound,
 )
@@ -135,7 +136,8 @@ def frequencies(scene: Scene, s: Dem3dSetup) -> tuple[float, float]:
     lowest, bound = _viscoelastic_frequencies(scene.guides.material, lowest, bound)
     slider = s.model.top_slider
     if s.plate is not None and slider.size:  # the stick spring on the plate's y
-        held = s.plate.coupled_mass[PLATE3_Y, PLATE3_Y]
+        held = (s.plate.coupled_mass[PLATE3_Y, PLATE3_Y] if s.model.mass_cholesky.size == 0
+                else 1.0 / plate_inverse_mass(s.plate.table)[PLATE3_Y, PLATE3_Y])
         bound = max(bound, math.sqrt(slider[TS_STIFFNESS] / held))
     else:  # on the mass its DOF alone carries, 1 / (M^-1)_aa (core.beam.held_mass: the
         # diagonal when lumped; with consistent mass M_aa would overstate it)

@@ -337,10 +337,17 @@ def _top_plate(scene: Scene, tubes: list[Tube], assembled: Dem3dTubes, in_plane:
     positions = np.concatenate([tube.nodes for tube in tubes])
     frames = np.concatenate([tube.node_frames for tube in tubes])
     tops = [int(d) // DOF_PER_NODE - 1 for d in assembled.dof_start[1:]]
-    mdiag, inv, plate = attach3d(assembled.mass_diagonal, assembled.inverse_mass, positions,
-                                 frames, tops, float(g.top_plate.mass), plate_inertia(scene),
-                                 plate_springs(scene), fixed)
-    return assembled._replace(mass_diagonal=mdiag, inverse_mass=inv), plate
+    consistent = assembled.mass_cholesky.size > 0
+    tube_mass = (sparse.block_diag([tube.mass for tube in tubes], format="csr") if consistent
+                 else None)
+    mdiag, inv, plate, low = attach3d(assembled.mass_diagonal, assembled.inverse_mass,
+                                      positions, frames, tops, float(g.top_plate.mass),
+                                      plate_inertia(scene), plate_springs(scene), fixed,
+                                      tube_mass)
+    assembled = assembled._replace(mass_diagonal=mdiag, inverse_mass=inv)
+    if low is not None:  # the tubes' and the plate's own mass (core.top_plate.attach3d)
+        assembled = assembled._replace(mass_cholesky=low)
+    return assembled, plate
 
 
 def _top_sliders(scene: Scene, assembled: Dem3dTubes, rigid: bool,

@@ -89,6 +89,71 @@ def test_in_the_plane_the_plate_on_viscoelastic_tubes_is_dem_fes():
         assert abs(run.histories["energy_error"]).max() <= 2e-5 * run.meta["impact_energy_J"]
 
 
+def test_with_consistent_mass_the_plate_kick_solves_the_reduced_mass():
+    """docs/model.md 16.1 at dem3d-fe: consistent tubes on the plate. The kernel's factor is
+    the tubes' M with the plate's own tensor (for the kinetic energy and the Rayleigh term,
+    the slaves coupled to their neighbours), so the plate's solve first takes the slaves'
+    part out of the banded solve (W Z^-1 z_s) and then solves the plate's Schur complement
+    (core.top_plate.coupling_tail). For random loads on the moving DOF the kick's
+    accelerations (core.top_plate.plate_kick after guide_acceleration and the half kick of
+    every DOF, as integrate_dem3d) are T (T^T M T)^-1 T^T f by a dense solve within 1e-12
+    (measured 4.8e-15), every DOF's velocity moved by half of it (2.4e-15), and the
+    factor's kinetic energy of any T-shaped velocity is 1/2 v^T M v with the plate's
+    products of inertia (2.2e-16)."""
+    from scipy import sparse
+
+    from granchain.core import top_plate
+    from granchain.core.beam import guide_acceleration
+    from granchain.core.mass3d import tube_kinetic
+
+    s = holder_setup(reduced_scene("dem3d-fe", guides__mass_matrix="consistent", **PLATE))
+    m, table = s.model, s.model.top_plate
+    nd = m.inverse_mass.size
+    assert top_plate.plate_fits(table, m.inverse_mass)
+    n = s.plate.base + PLATE3_DOF
+    free = np.union1d(np.flatnonzero(m.inverse_mass[:n] > 0.0),
+                      top_plate.plate_free_dof(table))
+    t = top_plate.plate_reduction(n, free, table)
+    mass = sparse.block_diag([tube.mass for tube in s.tubes]
+                             + [sparse.csr_matrix(s.plate.own_mass)]).tocsr()
+    rng = np.random.default_rng(2)
+    moving = np.zeros(nd, dtype=bool)
+    moving[free] = True
+    for node in s.plate.slaves:
+        moving[6 * node:6 * node + 6] = True
+    f = np.where(moving, rng.standard_normal(nd), 0.0)
+    fg, ga, gv = f.copy(), np.zeros(nd), np.zeros(nd)
+    guide_acceleration(fg, m.inverse_mass, m.mass_cholesky, False, ga)
+    gv += 0.5 * ga
+    top_plate.plate_kick(table, np.zeros(nd), fg, ga, gv, 0.5)
+    ref = t @ np.linalg.solve((t.T @ mass @ t).toarray(), t.T @ f[:n])
+    assert np.abs(ga[:n] - ref).max() <= 1e-12 * np.abs(ref).max()
+    assert np.abs(gv[:n] - 0.5 * ref).max() <= 1e-12 * np.abs(ref).max()
+    v = np.zeros(nd)
+    v[:n] = t @ rng.standard_normal(t.shape[1])
+    kinetic = (tube_kinetic(m.mass_diagonal, m.mass_cholesky, v, np.zeros(nd))
+               + top_plate.plate_kinetic_products(table, v))
+    assert kinetic == pytest.approx(0.5 * v[:n] @ (mass @ v[:n]), rel=1e-12)
+
+
+def test_in_the_plane_the_plate_on_consistent_tubes_is_dem_fes():
+    """docs/model.md 16.1: consistent tubes clamped to the plate, the in-plane pair: dem-fe
+    (its frame's factor without the slaves, the plate's Schur complement) and dem3d-fe (the
+    factor with the slaves and the plate's tensor, W Z^-1 taking the slaves out) agree as
+    the consistent pair without a plate does: the sensor force to 1e-6 of its peak
+    (measured 8.4e-8), the deflection to 1 % (7.6e-4), the coupled first frequency to
+    1e-3 (6.7e-12), the dt; each account within 2e-5 of the impact energy (6.4e-6)."""
+    _scene, flat, solid = _in_plane_pair(**PLATE, guides__mass_matrix="consistent")
+    f, g = flat.histories["sensor_force"], solid.histories["sensor_force"]
+    assert flat.dt == solid.dt and np.abs(f - g).max() <= 1e-6 * f.max()
+    d, e = flat.histories["guide_deflection"], solid.histories["guide_deflection"]
+    assert np.abs(d - e).max() <= 1e-2 * np.abs(d).max()
+    w = [r.meta["guide_first_bending_frequency_Hz"] for r in (flat, solid)]
+    assert abs(w[1] - w[0]) <= 1e-3 * w[0]
+    for run in (flat, solid):
+        assert abs(run.histories["energy_error"]).max() <= 2e-5 * run.meta["impact_energy_J"]
+
+
 HOLDER = {"guides.tubes_per_side": 2, "guides.tube_angle": "45 deg"}
 ON = {"guides.top_plate.mass": "200 g", "guides.top_plate.inertia": 1e-4,
       "guides.top_fixed": []}
@@ -169,13 +234,14 @@ TENSOR = np.array([[2e-4, 3e-5, -2e-5], [3e-5, 3e-4, 1e-5], [-2e-5, 1e-5, 1e-4]]
 
 
 @functools.cache
-def _swinging(dt_fraction: float) -> tuple:
+def _swinging(dt_fraction: float, mass_matrix: str = "lumped") -> tuple:
     """The reduced holder's four free tubes on the plate of PLATE_3D with TENSOR's inertia
     (no gravity, no damping, no friction, the beads clear of the tubes and of the striker),
     the plate set swinging in its six DOF from the unstrained tubes: the kernel run of 2 ms
     at ``dt_fraction`` of the plan's dt. (histories, the plate's initial kinetic energy)."""
     cons = {k.replace(".", "__"): v for k, v in CONSERVATIVE.items()}
-    scene = reduced_scene("dem3d-fe", **FRICTIONLESS, **cons, **PLATE_3D)
+    scene = reduced_scene("dem3d-fe", **FRICTIONLESS, **cons, **PLATE_3D,
+                          guides__mass_matrix=mass_matrix)
     saved = dem3d_setup.plate_inertia
     dem3d_setup.plate_inertia = lambda _scene: TENSOR
     try:
@@ -197,15 +263,18 @@ def _swinging(dt_fraction: float) -> tuple:
     return out, kinetic
 
 
-def test_the_energy_account_with_the_plate_closes_to_second_order():
+@pytest.mark.parametrize("mass_matrix", ["lumped", "consistent"])
+def test_the_energy_account_with_the_plate_closes_to_second_order(mass_matrix):
     """issue 26 item 1: damping, friction and gravity off, the tubes and the plate swinging
     in all six DOF (a full inertia tensor, springs on five DOF): the account (the tubes' and
     the plate's kinetic energy, its products of inertia included, the tubes' strain and the
     plate's springs) closes to Verlet's order: the error falls by 4 when dt halves
     (asserted 3.5-4.5), below 1e-4 of the energy at the plan's dt. At t = 0 the kinetic
     energy is 1/2 q'^T M_q q' with M_q the plate's own mass and its slaves' (to 1e-12):
-    the kernel's sum over the slaves' lumped masses and the plate's tensor."""
-    (coarse, e0), (fine, _) = _swinging(1.0), _swinging(0.5)
+    the kernel's sum over the slaves' lumped masses and the plate's tensor. With consistent
+    tube mass (docs/model.md 16.1: the reduced mass's solve; the kinetic energy from the
+    factor of the tubes' M and the plate's tensor) the same: 4.00, 1.2e-16."""
+    (coarse, e0), (fine, _) = _swinging(1.0, mass_matrix), _swinging(0.5, mass_matrix)
     assert abs(coarse.energy[0, ENERGY3_TUBE_KINETIC] - e0) <= 1e-12 * e0
     errors = [np.abs(o.energy[:, ENERGY3_ERROR]).max() / e0 for o in (coarse, fine)]
     assert errors[0] <= 1e-4
