@@ -24,7 +24,7 @@ from granchain.models import dem3d, dem3d_setup
 from granchain.models.base import simulate
 from granchain.models.dem3d_setup import holder_setup, placed_state
 from granchain.scene import level_for
-from tests.models.test_dem3d import _in_plane_pair
+from tests.models.test_dem3d import _assert_in_plane_is_dem_fe, _in_plane_pair
 from tests.scenes import CONSERVATIVE, FRICTIONLESS, make_scene, reduced_scene, refusal
 
 # a plate on the linkage's springs: its mass and inertia about z, the lateral and in-plane
@@ -79,10 +79,8 @@ def test_in_the_plane_the_plate_on_viscoelastic_tubes_is_dem_fes():
     pair's tolerance; 2.0e-3) agree, and each account closes within 2e-5 of the impact
     energy (6.4e-6 both)."""
     _scene, flat, solid = _in_plane_pair(**PLATE, guides__material="ptfe_viscoelastic")
-    f, g = flat.histories["sensor_force"], solid.histories["sensor_force"]
-    assert flat.dt == solid.dt and np.abs(f - g).max() <= 1e-6 * f.max()
-    d, e = flat.histories["guide_deflection"], solid.histories["guide_deflection"]
-    assert np.abs(d - e).max() <= 1e-2 * np.abs(d).max()
+    assert flat.dt == solid.dt
+    _assert_in_plane_is_dem_fe(flat, solid)
     p, q = (r.histories["energy_dissipated_viscoelastic"] for r in (flat, solid))
     assert p[-1] > 0.0 and np.abs(p - q).max() <= 5e-3 * p[-1]
     for run in (flat, solid):
@@ -144,10 +142,8 @@ def test_in_the_plane_the_plate_on_consistent_tubes_is_dem_fes():
     (measured 8.4e-8), the deflection to 1 % (7.6e-4), the coupled first frequency to
     1e-3 (6.7e-12), the dt; each account within 2e-5 of the impact energy (6.4e-6)."""
     _scene, flat, solid = _in_plane_pair(**PLATE, guides__mass_matrix="consistent")
-    f, g = flat.histories["sensor_force"], solid.histories["sensor_force"]
-    assert flat.dt == solid.dt and np.abs(f - g).max() <= 1e-6 * f.max()
-    d, e = flat.histories["guide_deflection"], solid.histories["guide_deflection"]
-    assert np.abs(d - e).max() <= 1e-2 * np.abs(d).max()
+    assert flat.dt == solid.dt
+    _assert_in_plane_is_dem_fe(flat, solid)
     w = [r.meta["guide_first_bending_frequency_Hz"] for r in (flat, solid)]
     assert abs(w[1] - w[0]) <= 1e-3 * w[0]
     for run in (flat, solid):
