@@ -256,7 +256,8 @@ class RestingChain:
 
 def resting_placement(shape: str, offset: float, count: int, radius: Radii,
                       guide_radius: float, clearance: float, height: float,
-                      weights: np.ndarray, tube_cos: float = 1.0) -> RestingChain:
+                      weights: np.ndarray, tube_cos: float = 1.0,
+                      gaps: np.ndarray | None = None) -> RestingChain:
     """The chain's rigid-contact rest state in its undeformed guides, centres (N, 2) top bead
     first: the least gravity potential sum w_i y_i (``weights``: each bead's, N) of rigid
     beads that neither overlap each other, the sensor face's plane nor the guide lines
@@ -268,11 +269,20 @@ def resting_placement(shape: str, offset: float, count: int, radius: Radii,
 
     The SLSQP start: each bead with clearance against the convex side's guide (a compressed
     chain bulges: -sign x'' where the bead sits), bead N on the face, each next one touching
-    the one below."""
+    the one below.
+
+    ``gaps``: each bead's in-plane distance from the centre line at which it touches a
+    guide line (N, m), where the holder's own (the 3-D four-tube holder's, geometry3d's
+    ``plane_gaps``, which is not this projection for a bead smaller than the largest);
+    None: the bending-plane model's, the guide line at the largest bead's reach less each
+    bead's own (``guide_reach`` with ``tube_cos``)."""
     radii = np.array(radius if isinstance(radius, tuple) else (radius,) * count, float)
     curve = centre_line(shape, offset, height)
-    span = guide_reach(_largest(radius), guide_radius, clearance, tube_cos)
-    gaps = span - np.array([guide_reach(r, guide_radius, 0.0, tube_cos) for r in radii])
+    if gaps is None:
+        span = guide_reach(_largest(radius), guide_radius, clearance, tube_cos)
+        gaps = span - np.array([guide_reach(r, guide_radius, 0.0, tube_cos) for r in radii])
+    else:
+        gaps = np.asarray(gaps, float)
     bottom = float(radii[-1])
     ds = 1e-6 * height
 

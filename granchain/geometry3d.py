@@ -205,6 +205,28 @@ def build_holder(shape: str, offset: float, count: int, radius: geometry.Radii,
                     beads=beads, tubes=tubes)
 
 
+def plane_gaps(holder: Holder3D, radius: geometry.Radii, count: int,
+               guide_radius: float) -> np.ndarray:
+    """(N,) m: how far each bead's centre moves in the bending plane, across the centre
+    line, before it touches a side's tubes (both at once: they sit at +-d sin(theta) out of
+    the plane, d cos(theta) from the centre line in it): a_i = d cos(theta) -
+    sqrt((R_i + R_G)^2 - d^2 sin^2(theta)), the rigid beads' in-plane clearance of this
+    holder (geometry.resting_placement's ``gaps``). Not the bending-plane projection's
+    d cos(theta) - (R_i + R_G) cos(theta) but for the largest bead at zero clearance (a
+    smaller bead sinks between the two tubes: first order in its radial gap,
+    d - R_i - R_G, times sin^2(theta) / cos(theta)). Raises ValueError where a bead would
+    pass between a side's two tubes (R_i + R_G <= d sin(theta))."""
+    radii = np.array(radius if isinstance(radius, tuple) else (radius,) * count, float)
+    out = _height(1, holder.reach, holder.tube_angle)  # d sin(theta), 0.0 in the plane
+    small = radii + guide_radius <= out
+    if small.any():
+        i = int(np.flatnonzero(small)[0])
+        raise ValueError(f"beads.radius: expected every bead wider than the gap between a "
+                         f"side's two tubes (R + R_G above d sin(theta) = {out * 1e3:.4g} mm), "
+                         f"got bead {i + 1} of {radii[i] * 1e3:.4g} mm")
+    return holder.plane_reach - np.sqrt((radii + guide_radius) ** 2 - out * out)
+
+
 def tube_from_line(line: TubeLine, youngs_modulus: float, poisson_ratio: float,
                    section: Section, density: float, lumped: bool = True,
                    bottom_fixed: tuple[str, ...] = (), top_fixed: tuple[str, ...] = ()

@@ -676,14 +676,11 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int,
                                  x_static.mass[1:] * scene.gravity, g.tube_cos)
         placed[:2 * n] = rest.centres.ravel()
         lines = s.model.guides.guide_elems.shape[0]
-        beside = rest.bead[(rest.kind == REST_FACE) & (rest.bead < n - 1)
-                           & (rest.force > 1e-9 * weight)]
-        if beside.size:  # tests/test_heterogeneous.py: a rest state the kernels cannot hold
-            raise SimulationError(
-                f"settle: this curved chain of unequal radii comes to rest with bead "
-                f"{beside[0] + 1} beside bead {n} on the sensor face (its foot folds: the "
-                f"rigid beads' rest state), which the 2-D levels do not model (bead {n} alone "
-                "touches the face); set solver.settle: false, or gravity: 0")
+        beside = folded_foot(rest, weight)
+        if beside is not None:  # tests/test_heterogeneous.py: a rest state the kernels
+            # cannot hold
+            raise SimulationError(FOOT_FOLDS.format(head="settle", bead=beside, n=n,
+                                                    level="the 2-D levels do"))
 
     def guess(frac: float) -> np.ndarray:
         if loose:
@@ -734,19 +731,32 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int,
             "settle_evaluations": p.evaluations, "settle_negative_modes": negative}
 
 
+# a rigid rest state with a bead beside the last one on the sensor face: no level's kernel
+# holds it (bead N alone has a face contact), each level's settle refuses it in one line
+FOOT_FOLDS = ("{head}: this curved chain of unequal radii comes to rest with bead {bead} "
+              "beside bead {n} on the sensor face (its foot folds: the rigid beads' rest "
+              "state), which {level} not model (bead {n} alone touches the face); set "
+              "solver.settle: false, or gravity: 0")
+
+
+def folded_foot(rest: RestingChain, weight: float) -> int | None:
+    """The first bead (1-based) but the last that the rigid rest state ``rest`` sets on the
+    sensor face with a force above 1e-9 ``weight`` (FOOT_FOLDS); None: bead N alone."""
+    n = rest.centres.shape[0]
+    beside = rest.bead[(rest.kind == REST_FACE) & (rest.bead < n - 1)
+                       & (rest.force > 1e-9 * weight)]
+    return int(beside[0]) + 1 if beside.size else None
+
+
 def _pressed(rest: RestingChain, frac: float, placed: np.ndarray, model: Dem2dModel,
              laws: Chain1dLaws | None, guide_laws: Chain1dLaws | None,
              lines: int) -> np.ndarray:
-    """The rigid rest state with each contact pressed to its law's overlap at its rigid
-    force (times ``frac``): the least-squares shift of the centres that closes every
-    loaded row of ``rest`` by that overlap (the rows' gaps are linear in it), so that
-    Newton starts with every contact that carries load closed and near its force."""
+    """The rigid rest state pressed into the bending-plane model's contacts at ``frac`` of
+    its rigid forces (``pressed_shift``; each row's law: the pair's, the sensor's, bead i's
+    first guide line's)."""
     n = rest.centres.shape[0]
-    target, rows = [], []
-    for k in np.flatnonzero(np.abs(rest.force) > 0.0):
-        kind, bead, force = int(rest.kind[k]), int(rest.bead[k]), frac * abs(rest.force[k])
-        if kind == REST_FACE and bead != n - 1:
-            continue  # no contact with the face plane but the last bead's
+
+    def closure(kind: int, bead: int, force: float) -> float:
         if kind in (REST_PAIR, REST_FACE):
             c = bead + 1 if kind == REST_PAIR else n
             law, row = ((BY_ID[int(laws.law[c])], laws.params[c]) if laws is not None else
@@ -757,14 +767,35 @@ def _pressed(rest: RestingChain, frac: float, placed: np.ndarray, model: Dem2dMo
                         if guide_laws is not None else
                         (HERTZ_LAW, HERTZ_LAW.coefficient_row(model.contacts.guide[bead,
                                                                                    GUIDE_HERTZ])))
-        delta = law.overlap_at_force(row, force)
-        rows.append(k)
-        target.append(-math.copysign(delta, rest.force[k]) if kind == REST_CENTRED else -delta)
+        return law.overlap_at_force(row, force)
+
     z = placed.copy()
-    if rows:
-        shift = np.linalg.lstsq(rest.jacobian[rows], np.array(target), rcond=None)[0]
+    shift = pressed_shift(rest, frac, closure)
+    if shift is not None:
         z[:2 * n] += shift
     return z
+
+
+def pressed_shift(rest: RestingChain, frac: float, closure) -> np.ndarray | None:
+    """The rigid rest state with each contact pressed to its law's overlap at its rigid
+    force (times ``frac``): the least-squares shift (2N: x, y of each centre) that closes
+    every loaded row of ``rest`` by that overlap (the rows' gaps are linear in it), so that
+    Newton starts with every contact that carries load closed and near its force; None:
+    no row carries load. ``closure(kind, bead, force)``: how far the row's gap closes (m)
+    at that force, the level's contact law (the 2-D guide line's, ``_pressed``; dem3d-fe's
+    two tubes of a side, models.dem3d_setup). The one rule of every level's rest start."""
+    n = rest.centres.shape[0]
+    target, rows = [], []
+    for k in np.flatnonzero(np.abs(rest.force) > 0.0):
+        kind, bead, force = int(rest.kind[k]), int(rest.bead[k]), frac * abs(rest.force[k])
+        if kind == REST_FACE and bead != n - 1:
+            continue  # no contact with the face plane but the last bead's
+        delta = closure(kind, bead, force)
+        rows.append(k)
+        target.append(-math.copysign(delta, rest.force[k]) if kind == REST_CENTRED else -delta)
+    if not rows:
+        return None
+    return np.linalg.lstsq(rest.jacobian[rows], np.array(target), rcond=None)[0]
 
 
 SENSOR_CAP_ITERATIONS = 8  # settle_sensor_cap: fixed-point rounds on the cap's compression
