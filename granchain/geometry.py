@@ -359,9 +359,12 @@ def resting_placement(shape: str, offset: float, count: int, radius: Radii,
                    constraints=constraints, method="SLSQP",
                    options={"maxiter": 1000, "ftol": 1e-14})
     # SLSQP may end on a line-search failure at the optimum's rounding: kept when feasible
-    # (to 1e-9 radii, far below the contacts' static overlaps) and lower
+    # (to 1e-9 radii, far below the contacts' static overlaps) and lower, or where SLSQP
+    # found the start itself the optimum (a KKT point: its multipliers are the forces; a
+    # curved dimer's start, its small beads on the convex side, often is)
     if not (cons(got.x).min() > -1e-9 and np.abs(centred(got.x)).max(initial=0.0) < 1e-9
-            and float(objective @ (got.x - z0)) < 0.0):  # the start, its forces unknown
+            and (float(objective @ (got.x - z0)) < 0.0 or got.success)):  # the start, its
+        # forces unknown
         return RestingChain(start, kind[:0], bead[:0], np.zeros(0), np.zeros((0, 2 * count)))
     rows = [centred_jac(got.x)] if tight.any() else []
     jacobian = np.vstack([*rows, jac(got.x)])

@@ -50,7 +50,9 @@ from granchain.core.top_plate import TP_BASE, plate_place, top_plate_slaves
 from granchain.geometry import (
     REST_CENTRED,
     REST_FACE,
+    REST_MINUS,
     REST_PAIR,
+    REST_PLUS,
     ChainGeometry,
     RestingChain,
     resting_placement,
@@ -756,7 +758,7 @@ def _pressed(rest: RestingChain, frac: float, placed: np.ndarray, model: Dem2dMo
     first guide line's)."""
     n = rest.centres.shape[0]
 
-    def closure(kind: int, bead: int, force: float) -> float:
+    def closure(kind: int, bead: int, force: float, _side: int) -> float:
         if kind in (REST_PAIR, REST_FACE):
             c = bead + 1 if kind == REST_PAIR else n
             law, row = ((BY_ID[int(laws.law[c])], laws.params[c]) if laws is not None else
@@ -781,8 +783,9 @@ def pressed_shift(rest: RestingChain, frac: float, closure) -> np.ndarray | None
     force (times ``frac``): the least-squares shift (2N: x, y of each centre) that closes
     every loaded row of ``rest`` by that overlap (the rows' gaps are linear in it), so that
     Newton starts with every contact that carries load closed and near its force; None:
-    no row carries load. ``closure(kind, bead, force)``: how far the row's gap closes (m)
-    at that force, the level's contact law (the 2-D guide line's, ``_pressed``; dem3d-fe's
+    no row carries load. ``closure(kind, bead, force, side)``: how far the row's gap
+    closes (m) at that force (a guide row's ``side`` the guide it presses, +-1; 0
+    otherwise), the level's contact law (the 2-D guide line's, ``_pressed``; dem3d-fe's
     two tubes of a side, models.dem3d_setup). The one rule of every level's rest start."""
     n = rest.centres.shape[0]
     target, rows = [], []
@@ -790,9 +793,16 @@ def pressed_shift(rest: RestingChain, frac: float, closure) -> np.ndarray | None
         kind, bead, force = int(rest.kind[k]), int(rest.bead[k]), frac * abs(rest.force[k])
         if kind == REST_FACE and bead != n - 1:
             continue  # no contact with the face plane but the last bead's
-        delta = closure(kind, bead, force)
+        # the guide side the row presses (+1: +x, -1: -x; a centred bead's: its force's, a
+        # positive multiplier of its across = 0 row the -x guide pushing it; 0: not a guide)
+        side = (1 if kind == REST_PLUS else -1 if kind == REST_MINUS else
+                (-1 if rest.force[k] > 0.0 else 1) if kind == REST_CENTRED else 0)
+        delta = closure(kind, bead, force, side)
         rows.append(k)
-        target.append(-math.copysign(delta, rest.force[k]) if kind == REST_CENTRED else -delta)
+        # a centred bead's row is signed: the force's side (a closure may be negative where
+        # a level's contact surface lies off the rest state's line: copysign(1, f) delta)
+        target.append(-math.copysign(1.0, rest.force[k]) * delta if kind == REST_CENTRED
+                      else -delta)
     if not rows:
         return None
     return np.linalg.lstsq(rest.jacobian[rows], np.array(target), rcond=None)[0]
