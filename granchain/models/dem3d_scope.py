@@ -8,6 +8,7 @@ Imports no numba: the config asks it for every scene.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -20,31 +21,31 @@ _NOT_YET = "dem3d-fe does not model it yet"
 def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
     """(key, what dem3d-fe expects, the value given) for every key of ``scene`` the 3-D
     holder does not model; empty: it models the scene."""
-    g, b = scene.guides, scene.beads
+    g = scene.guides
     out: list[tuple[str, str, Any]] = []
 
     def refuse(bad: bool, key: str, expected: str, given: Any, why: str = _NOT_YET) -> None:
         if bad:
             out.append((key, f"{expected} on dem3d-fe ({why})", given))
 
-    # per-bead radii are a tuple only where they differ (equal ones load as one value); a
-    # straight chain, or a curved one not settled (no gravity, no held force), runs with
-    # them. The 3-D settle has no counterpart of the 2-D one's rest placement of beads with
-    # clearance (geometry.resting_placement): from the centre line a smaller bead of a
-    # curved chain has no lateral stiffness until it touches a tube, and its Newton
-    # continuation wanders
-    loaded = scene.gravity > 0.0 or scene.striker.precompression > 0.0  # it settles
-    refuse(isinstance(b.radius, tuple) and scene.offset != 0.0 and scene.solver.settle
-           and loaded, "beads.radius",
-           "one radius for every bead of a curved chain settled under gravity or a "
-           "precompression (the 2-D levels' rest placement of beads with clearance, "
-           "geometry.resting_placement, has no 3-D settle yet; set solver.settle: false, or "
-           "gravity: 0 without a precompression)", b.radius)
+    # per-bead radii (a tuple where they differ) run on every scene: a curved chain that
+    # settles starts from the rigid beads' rest state (models.dem3d_setup._rest_start)
     four = "2 (the four tubes at the corners of a square with guides.tube_angle: 45 deg)"
     refuse(g.tubes_per_side == 1, "guides.tubes_per_side", four, g.tubes_per_side,
            "one tube a side in the bending plane holds no bead out of it: a bead moved along "
            "z only opens its contacts")
     refuse(g.tubes_per_side > 2, "guides.tubes_per_side", four, g.tubes_per_side)
+    # a bead narrower than the gap between a side's two tubes (R + R_G at most d sin(theta),
+    # d = R_max + R_G + the radial clearance, geometry3d) passes between them out of the
+    # holder: per-bead radii only (the largest bead is d - clearance from every tube axis)
+    if isinstance(scene.beads.radius, tuple) and g.tubes_per_side == 2:
+        lift = (scene.beads.largest_radius + g.radius + g.clearance / g.tube_cos) * math.sin(
+            g.tube_angle)
+        small = min(scene.beads.radius)
+        refuse(small + g.radius <= lift, "beads.radius",
+               f"every bead's radius above d sin(theta) - R_G = {(lift - g.radius) * 1e3:.4g} "
+               "mm (narrower, a bead passes between a side's two tubes, out of the holder)",
+               scene.beads.radius, "the four-tube holder does not hold it")
     return out
 
 

@@ -28,16 +28,19 @@ relaxed modulus E_inf and carry its Maxwell arms (core.prony3d; the model's ``ar
 state's ``visco``, zero after the settle), as dem-fe's guides. guides.mass_matrix:
 consistent builds consistent tubes, their M the model's banded factor (core.mass3d).
 Per-bead radii: each bead's tube law has its own exact R_eq (``tube_lambda``, one lambda per
-bead), the tubes at the largest bead's reach (geometry3d). A free far end (far_end: free):
-the sensor face infinitely far below (``_strike``). What the 3-D holder does not model yet
-(a curved chain of mixed radii that settles, more than two tubes a side, ...) is refused by
-models.dem3d_scope's list, at config load and again here (the normal laws: their twins' kernels).
+bead), the tubes at the largest bead's reach (geometry3d); a curved chain of them settles
+from the rigid beads' rest state (``_rest_start``). A free far end (far_end: free): the
+sensor face infinitely far below (``_strike``). What the 3-D holder does not model yet (one
+or more than two tubes a side, a bead narrow enough to pass between a side's two tubes, ...)
+is refused by models.dem3d_scope's list, at config load and again here (the normal laws:
+their twins' kernels).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,7 +48,7 @@ from scipy import sparse
 
 from granchain import viscoelastic
 from granchain.assembly import HERTZ_PAIR_COLUMNS, assemble
-from granchain.contact_laws import LAWS
+from granchain.contact_laws import BY_ID, HERTZ_LAW, LAWS
 from granchain.core.beam3d import DOF_PER_NODE, E3_L, Tube, build_curved_tube, circular_section
 from granchain.core.beam3d import direction_cosines as frame_of
 from granchain.core.dem3d import dem3d_energy, dem3d_forces, dem3d_work
@@ -97,19 +100,23 @@ from granchain.core.top_plate import (
     slider_table,
     top_plate_slaves,
 )
-from granchain.geometry3d import Holder3D, build_holder, tube_from_line
+from granchain.geometry import REST_FACE, REST_PAIR, resting_placement
+from granchain.geometry3d import Holder3D, build_holder, plane_gaps, tube_from_line
 from granchain.histories import DEM3D
 from granchain.models.base import guide_laws
 from granchain.models.dem3d_scope import refusals
 from granchain.models.settle import (
+    FOOT_FOLDS,
     RAMP_ITERATIONS,
     RAMP_STEPS,
     clique_pattern,
     fd_hessian,
     fd_plan,
+    folded_foot,
     levenberg_scale,
     load_continuation,
     load_scale,
+    pressed_shift,
     recall,
     remember,
     sensor_cap_rounds,
@@ -763,6 +770,20 @@ def _settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaws | 
         return z
 
     radius = float(s.model.beads[:, 2].max())
+    rest = _rest_start(scene, s, p, placed, laws, tube_laws)
+    if rest is not None:  # unequal radii, curved: from the rigid beads' rest state in the
+        # real holder (its gaps the smaller beads'), pressed into the contacts
+        z, res, iterations, steps, collapse = load_continuation(
+            p, rest, 1.0 / RAMP_STEPS, RAMP_ITERATIONS, radius)
+        res = float(res / p.weight)
+        if collapse is not None or not np.isfinite(res) or res > static_accept(n):
+            where = ("" if collapse is None or collapse[0] >= 1.0
+                     else f", the load path ending at {100 * collapse[0]:.2g}% of the load")
+            raise ValueError(f"dem3d settle: no static equilibrium found for this curved "
+                             f"chain of unequal radii from the rigid beads' rest state "
+                             f"(residual {res:.3g} bead weights after {iterations} Newton "
+                             f"iterations{where}){_unsettled_hint(scene)}")
+        return _settled(scene, s, state, p, z, res, iterations, steps)
     gap = loose_gap(s)
     if gap > LOOSE_MIN:  # a loose holder: gravity on in the snug one, then the gap opened
         p.model = p.model._replace(tube_radius=s.model.tube_radius + gap)
@@ -784,6 +805,13 @@ def _settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaws | 
         raise ValueError(f"dem3d settle: no static equilibrium found{where} (residual "
                          f"{res:.3g} bead weights after {iterations} Newton iterations)"
                          f"{_unsettled_hint(scene)}")
+    return _settled(scene, s, state, p, z, res, iterations, steps)
+
+
+def _settled(scene: Scene, s: Dem3dSetup, state: Dem3dState, p: _Static3d, z: np.ndarray,
+             res: float, iterations: int, steps: int) -> dict:
+    """The solution ``z`` in ``state``, the sensor cap under it, the striker on it, and the
+    settle's diagnostics."""
     p.force(z)  # the state at the solution, not perturbed
     diag = {"settle_residual": res, "settle_iterations": iterations,
             "settle_load_steps": steps, "settle_evaluations": p.evaluations}
@@ -791,6 +819,91 @@ def _settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaws | 
         diag.update(sensor_cap_rounds(scene, p, state.sensor_cap))
     _strike(scene, s, state)
     return diag
+
+
+def _polyline_distance(points: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """(m,) the distance of each of ``points`` (m, 3) from the polyline through ``nodes``
+    (k, 3): its nearest straight segment's nearest point."""
+    a, d = nodes[:-1], np.diff(nodes, axis=0)
+    rel = points[:, None, :] - a[None, :, :]
+    t = np.clip((rel * d).sum(axis=2) / (d * d).sum(axis=1), 0.0, 1.0)
+    return np.linalg.norm(rel - t[:, :, None] * d[None, :, :], axis=2).min(axis=1)
+
+
+def _rest_start(scene: Scene, s: Dem3dSetup, p: _Static3d, placed: np.ndarray,
+                laws: Chain1dLaws | None, tube_laws: Chain1dLaws | None):
+    """A curved chain of unequal radii's first guess (docs/model.md section 15.9), as the
+    2-D settle's (models.settle ``_settle``, its ``loose`` branch): the rigid beads' rest
+    state in the undeformed holder (geometry.resting_placement, SLSQP: each bead's
+    clearance the 3-D holder's own, geometry3d.plane_gaps; the potential the beads' weights
+    along the chain and the held force on bead 1), which lies in the bending plane: the
+    holder is symmetric about z = 0 (each side's tubes at +-theta, gravity and the held
+    force in the plane). Its centres' x, y replace the placed chain's, z kept (0, or
+    beads.out_of_plane's profile: the imperfection stays in the start, and Newton finds
+    where it rests; the level adds beads.out_of_plane after the settle, so its start is in
+    the plane); each load step's guess presses it into its contacts at that fraction
+    (models.settle.pressed_shift, the 2-D rule): a pair's and the sensor's law at the rest
+    force, a tube row's force F shared by the side's two tubes, each F / (2 cos phi_i),
+    closing the in-plane gap by its overlap / cos phi_i (cos phi_i = sqrt((R_i + R_G)^2 -
+    d^2 sin^2 theta) / (R_i + R_G), the contact's angle to the plane), less the overlap the
+    kernel's contact already sees there at rest (its tubes' cubic centre lines part from
+    the exact axes the rest state touches where an inner tube turns tight). No start but
+    the 1-D preload (None) for equal radii, a straight chain, or no load along the chain
+    (horizontal, nothing held: the centre line, as before, and its hint). Raises ValueError
+    where the rest state's foot folds (FOOT_FOLDS)."""
+    radius = scene.beads.radius
+    n = p.n
+    weights = s.model.beads[:, 0] * scene.gravity_along
+    weights[0] += s.model.precompression
+    if not isinstance(radius, tuple) or scene.offset == 0.0 or not weights.sum() > 0.0:
+        return None
+    g = scene.guides
+    gaps = plane_gaps(s.holder, radius, n, g.radius)
+    rest = resting_placement(g.shape, scene.offset, n, radius, g.radius, g.clearance,
+                             s.holder.height, weights, gaps=gaps)
+    beside = folded_foot(rest, p.weight)
+    if beside is not None:
+        raise ValueError(FOOT_FOLDS.format(head="dem3d settle", bead=beside, n=n,
+                                           level="dem3d-fe does"))
+    t = len(s.tubes)
+    out = s.holder.reach * math.sin(s.holder.tube_angle)  # the tubes' z, d sin(theta)
+    wide = s.model.beads[:, 2] + g.radius
+    cos_phi = np.sqrt(wide * wide - out * out) / wide
+    sides = 2 if out > 0.0 else 1  # the tubes a bead touches on one side
+    # each bead's overlap with a side's tubes at the rest state as the kernel's contact
+    # sees them (its cubic centre lines, not the exact axes the rest state touches: they
+    # part where the inner tubes turn tight, near the fold), taken off the press
+    start = placed.copy()
+    start[:3 * n].reshape(n, 3)[:, :2] = rest.centres
+    probe = start.copy()
+    probe[:3 * n].reshape(n, 3)[:, 2] = 0.0  # in the plane (beads.out_of_plane's aside)
+    p.force(probe)
+    seen = p.work.tube_delta.reshape(n, t)
+    first = {side: next(k for k, line in enumerate(s.holder.tubes) if line.side == side)
+             for side in (-1, 1)}
+    offset = {side: seen[:, k].copy() for side, k in first.items()}
+
+    def closure(kind: int, bead: int, force: float, side: int) -> float:
+        if kind in (REST_PAIR, REST_FACE):
+            c = bead + 1 if kind == REST_PAIR else n
+            law, row = ((BY_ID[int(laws.law[c])], laws.params[c]) if laws is not None else
+                        (HERTZ_LAW, HERTZ_LAW.coefficient_row(s.model.pairs[c, LAW3_HERTZ])))
+            return law.overlap_at_force(row, force)
+        c = bead * t  # every tube of a bead has its law (holder_setup)
+        law, row = ((BY_ID[int(tube_laws.law[c])], tube_laws.params[c])
+                    if tube_laws is not None else
+                    (HERTZ_LAW, HERTZ_LAW.coefficient_row(s.model.tube_pairs[c, LAW3_HERTZ])))
+        return (law.overlap_at_force(row, force / (sides * cos_phi[bead]))
+                - float(offset[side][bead])) / cos_phi[bead]
+
+    def guess(frac: float) -> np.ndarray:
+        z = start.copy()
+        shift = pressed_shift(rest, frac, closure)
+        if shift is not None:
+            z[:3 * n].reshape(n, 3)[:, :2] += shift.reshape(n, 2)
+        return z
+
+    return guess
 
 
 __all__ = ["Dem3dSetup", "holder_setup", "placed_state", "settle", "settle_fire",
