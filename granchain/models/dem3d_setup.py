@@ -821,15 +821,6 @@ def _settled(scene: Scene, s: Dem3dSetup, state: Dem3dState, p: _Static3d, z: np
     return diag
 
 
-def _polyline_distance(points: np.ndarray, nodes: np.ndarray) -> np.ndarray:
-    """(m,) the distance of each of ``points`` (m, 3) from the polyline through ``nodes``
-    (k, 3): its nearest straight segment's nearest point."""
-    a, d = nodes[:-1], np.diff(nodes, axis=0)
-    rel = points[:, None, :] - a[None, :, :]
-    t = np.clip((rel * d).sum(axis=2) / (d * d).sum(axis=1), 0.0, 1.0)
-    return np.linalg.norm(rel - t[:, :, None] * d[None, :, :], axis=2).min(axis=1)
-
-
 def _rest_start(scene: Scene, s: Dem3dSetup, p: _Static3d, placed: np.ndarray,
                 laws: Chain1dLaws | None, tube_laws: Chain1dLaws | None):
     """A curved chain of unequal radii's first guess (docs/model.md section 15.9), as the
