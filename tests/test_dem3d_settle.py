@@ -78,6 +78,9 @@ def test_a_tilted_straight_chain_rests_on_its_lower_tubes(angle, clearance):
     and the sum over its tube contacts of the reactions A delta^(3/2) along their normals
     (the tube's axis to the bead's centre) balances its lateral weight m g sin(angle) to the
     settle's tolerance, 1e-6 bead weights (measured 1.3e-11, 1.9e-8, 1.2e-11 of m g sin);
+    the settled state is a minimum of the energy (settle_negative_modes 0) but for the
+    horizontal chain's one free direction along it (1; 0 under a held force:
+    ::test_a_horizontal_straight_chain_under_a_held_force_is_a_minimum);
     nothing leaves the plane (the holder is symmetric about z = 0): the reactions' z parts
     cancel (7.9e-10 of m g sin at most) and every centre is at |z| < 1e-12 R (1.4e-15 m at
     most); the loose chain crossed its gap (x = -0.72 mm); the sensor carries N m g
@@ -86,8 +89,11 @@ def test_a_tilted_straight_chain_rests_on_its_lower_tubes(angle, clearance):
                       striker__impact_velocity=0.3, **FRICTIONLESS)
     setup = holder_setup(s, rigid=True, clearance=clearance)
     state = placed_state(s, setup)
-    settle(s, setup, state)
+    info = settle(s, setup, state)
     work, _ = _at_rest(setup, state)
+    # a minimum of the energy, but horizontal: its beads touch at zero force, so nothing
+    # holds the chain's position along it (one non-positive mode, as dem-fe's, section 22)
+    assert info["settle_negative_modes"] == (1 if angle == "90 deg" else 0)
     m = setup.model.beads[:, 0]
     tubes = setup.holder.tubes
     lower = np.array([line.nodes[0, 0] < 0.0 for line in tubes])
@@ -111,6 +117,18 @@ def test_a_tilted_straight_chain_rests_on_its_lower_tubes(angle, clearance):
         assert work.normal_force[-1] == pytest.approx(along, rel=1e-8)
     else:
         assert work.normal_force[-1] == 0.0
+
+
+def test_a_horizontal_straight_chain_under_a_held_force_is_a_minimum():
+    """docs/model.md section 12, settle_negative_modes at dem3d-fe: the horizontal straight
+    chain of the test above with 2 N held along it (striker.precompression) is held along
+    the chain too: its settled state's Hessian has no non-positive mode (0, as dem-fe's
+    precompressed horizontal chain)."""
+    s = reduced_scene("dem-fe", offset=0.0, mass=LIGHT, gravity_angle="90 deg",
+                      striker__impact_velocity=0.3, striker__precompression="2 N",
+                      **FRICTIONLESS)
+    setup = holder_setup(s, rigid=True)
+    assert settle(s, setup, placed_state(s, setup))["settle_negative_modes"] == 0
 
 
 def test_the_in_plane_holder_settles_where_dem_fe_settles():

@@ -116,6 +116,7 @@ from granchain.models.settle import (
     levenberg_scale,
     load_continuation,
     load_scale,
+    negative_modes,
     pressed_shift,
     recall,
     remember,
@@ -680,6 +681,9 @@ NOTHING_TO_SETTLE = ("dem3d settle: expected gravity (along or across the chain)
 FREE_END_UNSETTLED = ("dem3d settle: expected far_end: wall (a free end has no static state "
                       "under gravity or a precompression)")
 
+# the contact searches' warm starts and the open-pair skip's bookkeeping, which every force
+# evaluation moves
+_SEARCH_FIELDS = ("tube_element", "tube_xi", "tube_revisit", "travel")
 # the state arrays the settle writes (all but the striker's, which _strike sets after it)
 _SETTLED_FIELDS = ("pos", "vel", "spin", "tube_dof", "tube_vel", "tan_pairs", "tan_tubes",
                    "tube_element", "tube_xi", "tube_revisit", "travel", "sensor_cap")
@@ -818,10 +822,19 @@ def _settle(scene: Scene, s: Dem3dSetup, state: Dem3dState, laws: Chain1dLaws | 
 def _settled(scene: Scene, s: Dem3dSetup, state: Dem3dState, p: _Static3d, z: np.ndarray,
              res: float, iterations: int, steps: int) -> dict:
     """The solution ``z`` in ``state``, the sensor cap under it, the striker on it, and the
-    settle's diagnostics."""
+    settle's diagnostics, with its Hessian's non-positive modes (models.settle's
+    negative_modes; 0: a minimum of the energy)."""
+    # the Hessian's perturbed evaluations move the contact searches' warm starts: restored,
+    # so that the state at the solution is the one the settle left (the same bits)
+    search = [getattr(state, name).copy() for name in _SEARCH_FIELDS]
+    hess, _colours = p.hessian(z, p.force(z))
+    negative = negative_modes(hess)
+    for name, saved in zip(_SEARCH_FIELDS, search, strict=True):
+        getattr(state, name)[:] = saved
     p.force(z)  # the state at the solution, not perturbed
     diag = {"settle_residual": res, "settle_iterations": iterations,
-            "settle_load_steps": steps, "settle_evaluations": p.evaluations}
+            "settle_load_steps": steps, "settle_evaluations": p.evaluations,
+            "settle_negative_modes": negative}
     if scene.sensor_spring:  # raises models.base.SimulationError where Newton fails there
         diag.update(sensor_cap_rounds(scene, p, state.sensor_cap))
     _strike(scene, s, state)

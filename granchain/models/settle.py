@@ -369,6 +369,13 @@ def _ldl(h: sp.spmatrix):
     return lu, negative
 
 
+def negative_modes(hess: sp.spmatrix) -> int:
+    """The count of the static Hessian's non-positive modes at a settled state (``_ldl``'s
+    negative pivots): 0 a minimum of the energy (stable); above 0 a saddle, or a direction
+    nothing holds (docs/model.md section 12: ``settle_negative_modes``)."""
+    return _ldl(hess)[1]
+
+
 def _damped(h: sp.csr_matrix, lam: float, scale: np.ndarray) -> sp.csr_matrix:
     """``h + lam * sp.diags(scale)`` entry for entry as scipy's sum gives it (each diagonal
     entry h_ii + lam scale_i, an entry that sums to zero dropped, the indices sorted), without
@@ -727,7 +734,7 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int,
         raise SimulationError(f"settle: no static equilibrium found (residual {res:.3g} bead "
                               f"weights after {iterations} Newton iterations)")
     hess, _colours = p.hessian(z, p.force(z))
-    negative = _ldl(hess)[1]  # 0: a minimum of the energy (stable); > 0: a saddle
+    negative = negative_modes(hess)
     p.force(z)  # the state (and the contact search state) at the solution, not perturbed
     return {"settle_residual": res, "settle_iterations": iterations, "settle_load_steps": steps,
             "settle_evaluations": p.evaluations, "settle_negative_modes": negative}
