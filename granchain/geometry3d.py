@@ -1,6 +1,6 @@
 """The four-tube holder's reference geometry in 3-D (docs/model.md section 15.4; issue 26
-item 1). A building block of the future dem3d-fe level: nothing uses it yet, and dem-fe
-keeps geometry.py's bending-plane guides.
+item 1): the dem3d-fe level's holder (models.dem3d_setup builds it); dem-fe keeps
+geometry.py's bending-plane guides.
 
 Coordinates as geometry.py: x horizontal (the chain bows towards +x), y up, the sensor face
 at y = 0, and z out of the bending plane. The chain's centre line is geometry.centre_line's

@@ -1,8 +1,8 @@
 """The pair contact in 3-D: Hertz-Mindlin with Tsuji damping and a Coulomb cap between two
 spheres, or a sphere and a flat face (docs/model.md section 15.3; issue 26 item 1).
 
-A building block of the future dem3d-fe level: nothing uses it yet; dem-fe keeps
-core.dem2d's ``_pair_contact``. It is that law lifted to 3-D, the same law: restricted to
+The dem3d-fe level's pair contact (core.dem3d inlines it); dem-fe keeps core.dem2d's
+``_pair_contact``. It is that law lifted to 3-D, the same law: restricted to
 the bending plane (positions and velocities with z = 0, spins along z) it gives core.dem2d's
 forces, torques, spring and losses to round-off (tests/core/test_contact3d.py).
 
