@@ -19,7 +19,8 @@ machine):
 * forces, no bead-tube: the same with no tube in ``tube_elems`` (the internal force kept),
   so its difference from ``forces`` is the 84 bead-tube contacts' share;
 * forces, frictionless: friction off (the Mindlin-Coulomb share);
-* tube internal force: core.beam3d.internal_force (f -= K u, 240 elements);
+* tube internal force: core.beam3d.internal_force_lanes (f -= K u, 240 elements, vectorised
+  across elements: the step's), and ", scalar": internal_force (the same floats);
 * energy account: dem3d_energy (once per sample in a run);
 * closest point: core.tube_contact.closest_point for the 84 pairs (their share of a
   contact), and the Newton iterations per call it takes from the last step's answer.
@@ -52,7 +53,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.timing import best_cpu  # noqa: E402
 from granchain.core.beam import mass_solve  # noqa: E402
-from granchain.core.beam3d import E3_X1, internal_force  # noqa: E402
+from granchain.core.beam3d import E3_X1, internal_force, internal_force_lanes  # noqa: E402
 from granchain.core.dem2d import integrate_dem2d  # noqa: E402
 from granchain.core.dem3d import (  # noqa: E402
     dem3d_energy,
@@ -128,6 +129,13 @@ def _forces_loop(model, state, repeat, dt, work):
 def _internal_loop(u, elem_nodes, elem, fg, repeat):
     for _ in range(repeat):
         internal_force(u, elem_nodes, elem, fg)
+    return fg[0]
+
+
+@njit(cache=True)
+def _lanes_loop(u, elem_nodes, lanes, fg, repeat):
+    for _ in range(repeat):
+        internal_force_lanes(u, elem_nodes, lanes, fg)
     return fg[0]
 
 
@@ -292,8 +300,10 @@ def main() -> None:
         "forces": lambda: _forces_loop(model, _copy(x3), n, dt, work),
         "forces, no bead-tube": lambda: _forces_loop(no_tubes, _copy(x3), n, dt, work),
         "forces, frictionless": lambda: _forces_loop(frictionless, _copy(x3), n, dt, work),
-        "tube internal force": lambda: _internal_loop(x3.tube_dof, model.elem_nodes,
-                                                      model.elem, fg, n),
+        "tube internal force": lambda: _lanes_loop(x3.tube_dof, model.elem_nodes,
+                                                   model.elem_lanes, fg, n),
+        "tube internal force, scalar": lambda: _internal_loop(x3.tube_dof, model.elem_nodes,
+                                                              model.elem, fg, n),
         "energy account": lambda: _energy_loop(model, _copy(x3), work, en, n),
         "closest point (84 pairs)": lambda: _closest_loop(model, _copy(x3), n, q),
     }

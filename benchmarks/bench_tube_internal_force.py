@@ -9,10 +9,12 @@ rewrites, timed alternately in one process on the paper holder's 240 elements
   one store (no store-to-load chain between elements), bit-identical to the kernel's;
 * dense: each element's 12 x 12 stiffness in nodal-frame DOF, precomputed (T^T k T), and a
   plain matrix-vector product (144 multiply-adds against the kernel's ~100 on its structure),
-  equal to round-off.
+  equal to round-off;
+* lanes: core.beam3d.internal_force_lanes, the element table as structure of arrays and the
+  loads vectorised across elements, bit-identical (adopted: dem3d_forces calls it).
 
 Prints each variant's time per call (median and least over the rounds) and its ratio to the
-kernel's, pairwise. Neither is adopted (docs/performance.md).
+kernel's, pairwise. Carried and dense are not adopted (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -24,7 +26,14 @@ import numpy as np
 from numba import njit
 
 from granchain.config import load_config
-from granchain.core.beam3d import E3_T1, E3_T2, element_end_loads, internal_force
+from granchain.core.beam3d import (
+    E3_T1,
+    E3_T2,
+    element_end_loads,
+    element_lanes,
+    internal_force,
+    internal_force_lanes,
+)
 from granchain.core.fused import fma
 from granchain.models.dem3d_setup import holder_setup
 
@@ -92,6 +101,11 @@ def dense(u, elem_nodes, ke, f):
 
 
 @njit(cache=False)
+def lanes(u, elem_nodes, table, f):
+    internal_force_lanes(u, elem_nodes, table, f)
+
+
+@njit(cache=False)
 def _repeat(fn, u, elem_nodes, table, f, reps):
     for _ in range(reps):
         fn(u, elem_nodes, table, f)
@@ -125,13 +139,15 @@ def main() -> None:
     u = np.random.default_rng(1).standard_normal(n) * 1e-5
     ke = _dense_matrices(model)
     variants = {"kernel": (internal_force, model.elem), "carried": (carried, model.elem),
-                "dense": (dense, ke)}
+                "dense": (dense, ke),
+                "lanes": (lanes, element_lanes(model.elem, model.elem_nodes))}
     out = {name: np.zeros(n) for name in variants}
     for name, (fn, table) in variants.items():
         fn(u, model.elem_nodes, table, out[name])
     ref = out["kernel"]
     print(f"{model.elem_nodes.shape[0]} elements; carried bit-identical: "
-          f"{np.array_equal(out['carried'], ref)}; dense within "
+          f"{np.array_equal(out['carried'], ref)}; lanes bit-identical: "
+          f"{np.array_equal(out['lanes'], ref)}; dense within "
           f"{np.abs(out['dense'] - ref).max() / np.abs(ref).max():.1e} of the largest load")
     for name, (fn, table) in variants.items():
         _repeat(fn, u, model.elem_nodes, table, out[name], 10)

@@ -490,6 +490,128 @@ def internal_force(u, elem_nodes, elem, f):
         _subtract_nodal(f, n2 + 3, row, E3_T2, -twist, my2, mz2)
 
 
+# --- the same internal force, vectorised across elements ----------------------------------
+#
+# internal_force is scalar code, about 19 ns an element on the AMD EPYC of
+# docs/performance.md (section "Issue 26: the dem3d-fe step"). ``internal_force_lanes``
+# computes the same f -= K u bit for bit in three passes over a structure-of-arrays copy of
+# the element table (``element_lanes``, built once at set-up): (1) each element's nodal DOF
+# gathered into the table's lanes, (2) every element's twelve nodal-frame end loads, each
+# with exactly internal_force's operations in its order (so the same floats), in a loop
+# over lanes that LLVM vectorises across elements (no index is read from memory in it, and
+# every row is one array at a constant distance, so it needs no run-time alias check), (3)
+# the loads subtracted from f element by element in internal_force's order (each entry of
+# f gets the same subtractions in the same order: the same floats).
+#
+# The flat table: blocks of LANES elements, each block's rows LANES long (element e is lane
+# e % LANES of block e // LANES; the last block padded with zero elements, whose loads are
+# zero and never subtracted): the columns of ``elem`` the force reads, then the gathered
+# DOF (node 1's six, node 2's six), then the end loads (node 1's six, node 2's six).
+LANES = 16
+(LANE_L, LANE_EA_L, LANE_GJ_L, LANE_EIY_L3, LANE_EIZ_L3) = range(5)
+LANE_T1 = 5
+LANE_T2 = 14
+LANE_DOF = 23
+LANE_LOAD = 35
+LANE_ROWS = 47
+_LANE_COLUMNS = (E3_L, E3_EA_L, E3_GJ_L, E3_EIY_L3, E3_EIZ_L3, *range(E3_T1, E3_T1 + 9),
+                 *range(E3_T2, E3_T2 + 9))
+_LANE_BLOCK = LANE_ROWS * LANES
+# Indices masked to 32 bits: numba wraps a negative index around, a compare and a select at
+# each access unless LLVM can prove the index non-negative, which it cannot for one read
+# from memory; masked, it can (every index here is far below 2**32: element_lanes checks).
+_INDEX_MASK = 0xFFFFFFFF
+
+
+def element_lanes(elem: np.ndarray, elem_nodes: np.ndarray) -> np.ndarray:
+    """The flat structure-of-arrays table (and scratch) of ``internal_force_lanes`` for the
+    element table ``elem`` (columns E3_*) of elements ``elem_nodes`` (set-up, once)."""
+    n_el = elem.shape[0]
+    if elem_nodes.shape != (n_el, 2) or (n_el and (int(elem_nodes.min()) < 0 or 6 * int(
+            elem_nodes.max()) + 12 >= 2**31)):
+        raise ValueError(f"element_lanes: expected {n_el} elements' two node indices in "
+                         f"[0, 2**31 / 6), got {elem_nodes.shape}")
+    blocks = -(-n_el // LANES)
+    table = np.zeros((blocks * LANES, LANE_ROWS))
+    table[:n_el, :len(_LANE_COLUMNS)] = elem[:, list(_LANE_COLUMNS)]
+    return np.ascontiguousarray(table.reshape(blocks, LANES, LANE_ROWS).transpose(0, 2, 1)
+                                ).ravel()
+
+
+@njit(cache=True, inline="always")
+def _lane_to_local(t, o, c, a0, a1, a2):
+    """_to_local of lane row offset ``o`` (T_n from lane row ``c``)."""
+    return (fma(t[o + c * LANES], a0, fma(t[o + (c + 1) * LANES], a1,
+                                          t[o + (c + 2) * LANES] * a2)),
+            fma(t[o + (c + 3) * LANES], a0, fma(t[o + (c + 4) * LANES], a1,
+                                                t[o + (c + 5) * LANES] * a2)),
+            fma(t[o + (c + 6) * LANES], a0, fma(t[o + (c + 7) * LANES], a1,
+                                                t[o + (c + 8) * LANES] * a2)))
+
+
+@njit(cache=True, inline="always")
+def _lane_nodal(t, o, c, k, b0, b1, b2):
+    """Lane rows LANE_LOAD + k .. + 2 = T_n^T (b0, b1, b2): _subtract_nodal's operand."""
+    t[o + (LANE_LOAD + k) * LANES] = fma(t[o + c * LANES], b0, fma(
+        t[o + (c + 3) * LANES], b1, t[o + (c + 6) * LANES] * b2))
+    t[o + (LANE_LOAD + k + 1) * LANES] = fma(t[o + (c + 1) * LANES], b0, fma(
+        t[o + (c + 4) * LANES], b1, t[o + (c + 7) * LANES] * b2))
+    t[o + (LANE_LOAD + k + 2) * LANES] = fma(t[o + (c + 2) * LANES], b0, fma(
+        t[o + (c + 5) * LANES], b1, t[o + (c + 8) * LANES] * b2))
+
+
+@njit(cache=True)
+def internal_force_lanes(u, elem_nodes, lanes, f):
+    """``internal_force(u, elem_nodes, elem, f)`` bit for bit (f -= K u), from
+    ``lanes = element_lanes(elem, elem_nodes)``, whose scratch rows it overwrites."""
+    ne = elem_nodes.shape[0]
+    for e in range(ne):  # (1) gather
+        n1 = (6 * elem_nodes[e, 0]) & _INDEX_MASK
+        n2 = (6 * elem_nodes[e, 1]) & _INDEX_MASK
+        o = ((e // LANES) * _LANE_BLOCK + e % LANES + LANE_DOF * LANES) & _INDEX_MASK
+        for j in range(6):
+            lanes[o + j * LANES] = u[n1 + j]
+        for j in range(6):
+            lanes[o + (6 + j) * LANES] = u[n2 + j]
+    t = lanes
+    for b in range(lanes.shape[0] // _LANE_BLOCK):  # (2) element_end_loads, vectorised
+        for lane in range(LANES):
+            o = b * _LANE_BLOCK + lane
+            g = o + LANE_DOF * LANES
+            length = t[o + LANE_L * LANES]
+            u1, v1, w1 = _lane_to_local(t, o, LANE_T1, t[g], t[g + LANES], t[g + 2 * LANES])
+            x1, y1, z1 = _lane_to_local(t, o, LANE_T1, t[g + 3 * LANES], t[g + 4 * LANES],
+                                        t[g + 5 * LANES])
+            u2, v2, w2 = _lane_to_local(t, o, LANE_T2, t[g + 6 * LANES], t[g + 7 * LANES],
+                                        t[g + 8 * LANES])
+            x2, y2, z2 = _lane_to_local(t, o, LANE_T2, t[g + 9 * LANES], t[g + 10 * LANES],
+                                        t[g + 11 * LANES])
+            axial = t[o + LANE_EA_L * LANES] * (u1 - u2)
+            twist = t[o + LANE_GJ_L * LANES] * (x1 - x2)
+            k = t[o + LANE_EIZ_L3 * LANES]
+            d = v1 - v2
+            shear_y = k * (12.0 * d + 6.0 * length * (z1 + z2))
+            mz1 = k * length * (6.0 * d + length * (4.0 * z1 + 2.0 * z2))
+            mz2 = k * length * (6.0 * d + length * (2.0 * z1 + 4.0 * z2))
+            k = t[o + LANE_EIY_L3 * LANES]
+            d = w1 - w2
+            shear_z = k * (12.0 * d - 6.0 * length * (y1 + y2))
+            my1 = -k * length * (6.0 * d - length * (4.0 * y1 + 2.0 * y2))
+            my2 = -k * length * (6.0 * d - length * (2.0 * y1 + 4.0 * y2))
+            _lane_nodal(t, o, LANE_T1, 0, axial, shear_y, shear_z)
+            _lane_nodal(t, o, LANE_T1, 3, twist, my1, mz1)
+            _lane_nodal(t, o, LANE_T2, 6, -axial, -shear_y, -shear_z)
+            _lane_nodal(t, o, LANE_T2, 9, -twist, my2, mz2)
+    for e in range(ne):  # (3) scatter, in internal_force's order
+        n1 = (6 * elem_nodes[e, 0]) & _INDEX_MASK
+        n2 = (6 * elem_nodes[e, 1]) & _INDEX_MASK
+        o = ((e // LANES) * _LANE_BLOCK + e % LANES + LANE_LOAD * LANES) & _INDEX_MASK
+        for j in range(6):
+            f[n1 + j] -= lanes[o + j * LANES]
+        for j in range(6):
+            f[n2 + j] -= lanes[o + (6 + j) * LANES]
+
+
 # --- the strain energy by mechanism (sample times) ----------------------------------------
 
 # Entries of strain_energy_by_mechanism's ``out`` (J): the tubes' strain energy split into

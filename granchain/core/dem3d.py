@@ -40,6 +40,7 @@ from granchain.core.beam3d import (
     DOF_PER_NODE,
     N_STRAIN3,
     internal_force,
+    internal_force_lanes,
     strain_energy_by_mechanism,
 )
 from granchain.core.by_contact import (
@@ -346,7 +347,11 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
             _add_row(fb, i, force)
             _add_row(tb, i, torque)
             _book(pw, SPLIT_BEAD_GUIDE, p_n, p_t, slide, stiff)
-    internal_force(u, elem_nodes, elem, fg)
+    lanes = model.elem_lanes
+    if lanes.shape[0] > 0:  # the same floats, vectorised across elements
+        internal_force_lanes(u, elem_nodes, lanes, fg)
+    else:
+        internal_force(u, elem_nodes, elem, fg)
     alpha = model.rayleigh[RAYLEIGH3_MASS]
     beta = model.rayleigh[RAYLEIGH3_STIFFNESS]
     rayleigh = 0.0
@@ -363,7 +368,10 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
         kv = work.scratch
         for a in range(kv.shape[0]):
             kv[a] = 0.0
-        internal_force(tube_vel, elem_nodes, elem, kv)  # kv = -K v
+        if lanes.shape[0] > 0:  # kv = -K v
+            internal_force_lanes(tube_vel, elem_nodes, lanes, kv)
+        else:
+            internal_force(tube_vel, elem_nodes, elem, kv)
         for a in range(fg.shape[0]):
             fg[a] += beta * kv[a]
             rayleigh -= beta * kv[a] * tube_vel[a]

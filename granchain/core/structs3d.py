@@ -86,6 +86,8 @@ POWER3_ALL_ENTRIES = POWER_ALL_ENTRIES
 # no Maxwell arms (elastic tubes): the empty arm table and arm state (core.prony3d)
 NO_ARMS3 = np.zeros((0, ARM3_COLUMNS))
 NO_VISCO3 = np.zeros((0, 0))
+# no structure-of-arrays element table (Dem3dModel.elem_lanes): the scalar internal force
+NO_LANES = np.zeros(0)
 
 
 class Dem3dModel(NamedTuple):
@@ -144,6 +146,11 @@ class Dem3dModel(NamedTuple):
     # dem2d's Dem2dBodies.gravity_lateral; 0: a vertical chain (the same bits: both places
     # guarded). A float always: one numba type, one kernel
     gravity_lateral: float = 0.0
+    # core.beam3d.element_lanes(elem, elem_nodes): the element table as structure of arrays
+    # and its scratch, for internal_force_lanes (bit for bit internal_force, vectorised
+    # across elements: docs/performance.md, "Issue 26: the dem3d-fe step"); dem3d_forces
+    # writes its scratch rows. Empty: dem3d_forces calls internal_force on ``elem``
+    elem_lanes: np.ndarray = NO_LANES
 
 
 class Dem3dState(NamedTuple):

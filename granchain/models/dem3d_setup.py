@@ -46,7 +46,14 @@ from scipy import sparse
 from granchain import viscoelastic
 from granchain.assembly import HERTZ_PAIR_COLUMNS, assemble
 from granchain.contact_laws import LAWS
-from granchain.core.beam3d import DOF_PER_NODE, E3_L, Tube, build_curved_tube, circular_section
+from granchain.core.beam3d import (
+    DOF_PER_NODE,
+    E3_L,
+    Tube,
+    build_curved_tube,
+    circular_section,
+    element_lanes,
+)
 from granchain.core.beam3d import direction_cosines as frame_of
 from granchain.core.dem3d import dem3d_energy, dem3d_forces, dem3d_work
 from granchain.core.dem3d_settle import SETTLE_OK, relax_dem3d
@@ -256,7 +263,8 @@ def holder_setup(scene: Scene, in_plane: bool = False, rigid: bool = False,
         top_plate=NO_PLATE if plate is None else plate.table,
         ties=_ties(scene, holder, tubes, assembled),
         precompression=float(scene.striker.precompression),  # on bead 1, along -y
-        gravity_lateral=float(scene.gravity_lateral))  # on every bead, along -x
+        gravity_lateral=float(scene.gravity_lateral),  # on every bead, along -x
+        elem_lanes=element_lanes(assembled.elem, assembled.elem_nodes))  # vectorised K u
     if scene.striker.shape == "sphere":  # a ball (docs/model.md section 15.11)
         model = model._replace(striker_radius=float(scene.striker.radius))
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)

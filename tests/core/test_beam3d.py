@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from scipy import sparse
 from scipy.optimize import brentq
 
 from granchain.core import beam, beam3d
@@ -333,3 +334,40 @@ def test_the_kernel_internal_force_is_the_assembled_stiffness():
         want = load - t.stiffness @ u
         scale = abs(t.stiffness).max() * np.abs(u).max()
         assert np.abs(f - want).max() < 1e-12 * scale
+
+
+def test_the_vectorised_internal_force_is_the_kernels_bit_for_bit():
+    """docs/performance.md "Issue 26: the dem3d-fe step": internal_force_lanes (the element
+    table as structure of arrays, the loads vectorised across elements, then subtracted in
+    the kernel's order) gives internal_force's f bit for bit, and so the assembled K u to
+    1e-12 of |K| |u|: a skew tube of a non-circular section with nodal frames and with
+    global DOF inside, 6 elements (one block of LANES, padded) and 37 (three); two such
+    tubes numbered one after the other (a node gap between them, as assemble_tubes'); twice
+    on the same table (its scratch rows overwritten)."""
+    sec = Section(SECTION.area, 0.8 * SECTION.second_moment_y, 1.6 * SECTION.second_moment_z,
+                  SECTION.torsion_constant, SECTION.polar_moment)
+    rng = np.random.default_rng(27)
+    for nodal in (True, False):
+        for n in (6, 37):
+            t = tube(n, axis=AXIS, reference=REF, section=sec, nodal_frames=nodal)
+            other = tube(n + 3, axis=REF, reference=AXIS, section=sec, nodal_frames=nodal)
+            k = t.stiffness
+            cases = [(t.elem_nodes, t.elem, t.n_dof, k),
+                     (np.vstack([t.elem_nodes, other.elem_nodes + t.nodes.shape[0]]),
+                      np.vstack([t.elem, other.elem]), t.n_dof + other.n_dof,
+                      sparse.block_diag([k, other.stiffness]).tocsr())]
+            for elem_nodes, elem, n_dof, stiffness in cases:
+                lanes = beam3d.element_lanes(elem, elem_nodes)
+                assert lanes.size % (beam3d.LANES * beam3d.LANE_ROWS) == 0
+                for _ in range(2):
+                    u = rng.standard_normal(n_dof) * 1e-4
+                    load = rng.standard_normal(n_dof)
+                    want, got = load.copy(), load.copy()
+                    beam3d.internal_force(u, elem_nodes, elem, want)
+                    beam3d.internal_force_lanes(u, elem_nodes, lanes, got)
+                    assert np.array_equal(got, want)
+                    scale = abs(stiffness).max() * np.abs(u).max()
+                    assert np.abs(got - (load - stiffness @ u)).max() < 1e-12 * scale
+    with pytest.raises(ValueError, match="element_lanes: expected 6 elements") as err:
+        beam3d.element_lanes(t.elem[:6], t.elem_nodes[:5])
+    assert "\n" not in str(err.value)

@@ -20,7 +20,7 @@ from granchain.assembly import (
     effective_modulus,
     tsuji_coefficient,
 )
-from granchain.core.beam3d import build_curved_tube, circular_section
+from granchain.core.beam3d import build_curved_tube, circular_section, element_lanes
 from granchain.core.dem3d import integrate_dem3d
 from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_NONFINITE, STATUS_OK
 from granchain.core.structs import EXTREMA_MAX_DEFLECTION, EXTREMA_PEAK_FORCE
@@ -36,6 +36,7 @@ from granchain.core.structs3d import (
     ENERGY3_STRIKER,
     ENERGY3_TUBE_KINETIC,
     ENERGY3_TUBE_STRAIN,
+    NO_LANES,
     Dem3dModel,
     Dem3dRun,
     assemble_tubes,
@@ -61,11 +62,12 @@ def _scene(friction=0.0):
 
 def _holder_model(s, offset=0.0, clearance=0.0, amplitude=0.0, rigid=False, friction=False,
                   damping=False, rayleigh=(0.0, 0.0), rotation=None, positions=None,
-                  elements=4, skip=True, lumped=True):
+                  elements=4, skip=True, lumped=True, lanes=True):
     """The scene ``s``'s beads, striker and laws (the chain1d model's masses, Hertz and
     Tsuji coefficients) in geometry3d's four tubes at 45 deg, turned by ``rotation`` about
     the origin (it must keep y: the striker, gravity and the sensor are along y); ``lumped``
-    False: consistent tubes (core.mass3d's factor). Returns (model, state arguments)."""
+    False: consistent tubes (core.mass3d's factor); ``lanes`` False: no structure-of-arrays
+    element table (the kernel's scalar internal force). Returns (model, state arguments)."""
     n = s.beads.count
     chain = chain1d.build_chain(s)
     r, rg = s.beads.radius, s.guides.radius
@@ -99,7 +101,9 @@ def _holder_model(s, offset=0.0, clearance=0.0, amplitude=0.0, rigid=False, fric
                        s.gravity_along, np.array([1, 1, int(skip)]), asm.elem_nodes,
                        asm.elem, asm.tube_elems, np.full(len(tubes), rg), asm.mass_diagonal,
                        asm.inverse_mass, np.array(rayleigh, float), asm.longest_element,
-                       mass_cholesky=asm.mass_cholesky)
+                       mass_cholesky=asm.mass_cholesky,
+                       elem_lanes=element_lanes(asm.elem, asm.elem_nodes) if lanes
+                       else NO_LANES)
     pos = holder.beads.copy() if positions is None else positions
     pos = pos @ q.T
     striker = np.array([pos[0, 1] + r, -SPEED])
@@ -398,6 +402,27 @@ def test_skipping_open_tube_pairs_that_cannot_have_closed_changes_nothing():
     assert np.abs(every[1].bead_position - every[0].bead_position).max() <= (
         1e-12 * s.beads.radius)
     assert skipped > 0
+
+
+def test_the_vectorised_internal_force_changes_nothing():
+    """docs/performance.md "Issue 26: the dem3d-fe step": dem3d_forces with the element
+    table as structure of arrays (Dem3dModel.elem_lanes: core.beam3d.internal_force_lanes,
+    for K u and for the Rayleigh K v) against the scalar internal_force (no lanes), on the
+    curved scene with everything on (friction, Tsuji damping, Rayleigh alpha and beta),
+    five elements a tube (20, two blocks of lanes, the last padded): every history and the
+    end state bit for bit."""
+    s = _scene(friction=0.3)
+    runs = []
+    for lanes in (False, True):
+        model, args = _holder_model(s, offset=REDUCED_OFFSET, amplitude=30e-6, friction=True,
+                                    damping=True, rayleigh=(50.0, 1e-6), elements=5,
+                                    lanes=lanes)
+        assert (model.elem_lanes.size > 0) == lanes
+        out, state = _run(model, args, 1e-7, 2000, 20)
+        runs.append({**out._asdict(), **state._asdict()})
+    assert runs[1]["contact_force"][:, -1].max() > 0.0
+    for name, want in runs[0].items():
+        assert np.array_equal(runs[1][name], want), name
 
 
 def test_the_stability_guard_stops_a_blown_up_or_drifting_run():
