@@ -519,8 +519,9 @@ _LANE_COLUMNS = (E3_L, E3_EA_L, E3_GJ_L, E3_EIY_L3, E3_EIZ_L3, *range(E3_T1, E3_
 _LANE_BLOCK = LANE_ROWS * LANES
 # Indices masked to 32 bits: numba wraps a negative index around, a compare and a select at
 # each access unless LLVM can prove the index non-negative, which it cannot for one read
-# from memory; masked, it can (every index here is far below 2**32: element_lanes checks).
-_INDEX_MASK = 0xFFFFFFFF
+# from memory; masked, it can (every DOF index is far below 2**32: element_lanes checks the
+# tables it builds; core.tube_contact masks its node offsets the same way).
+INDEX_MASK = 0xFFFFFFFF
 
 
 def element_lanes(elem: np.ndarray, elem_nodes: np.ndarray) -> np.ndarray:
@@ -563,12 +564,16 @@ def _lane_nodal(t, o, c, k, b0, b1, b2):
 @njit(cache=True)
 def internal_force_lanes(u, elem_nodes, lanes, f):
     """``internal_force(u, elem_nodes, elem, f)`` bit for bit (f -= K u), from
-    ``lanes = element_lanes(elem, elem_nodes)``, whose scratch rows it overwrites."""
+    ``lanes = element_lanes(elem, elem_nodes)``, whose scratch rows it overwrites. A table
+    too short for ``elem_nodes`` (Dem3dModel.elem_lanes left empty) raises ValueError."""
     ne = elem_nodes.shape[0]
+    if lanes.shape[0] < (ne + LANES - 1) // LANES * _LANE_BLOCK:
+        raise ValueError("internal_force_lanes: the lanes table is shorter than its "
+                         "elements need: expected core.beam3d.element_lanes(elem, elem_nodes)")
     for e in range(ne):  # (1) gather
-        n1 = (6 * elem_nodes[e, 0]) & _INDEX_MASK
-        n2 = (6 * elem_nodes[e, 1]) & _INDEX_MASK
-        o = ((e // LANES) * _LANE_BLOCK + e % LANES + LANE_DOF * LANES) & _INDEX_MASK
+        n1 = (6 * elem_nodes[e, 0]) & INDEX_MASK
+        n2 = (6 * elem_nodes[e, 1]) & INDEX_MASK
+        o = ((e // LANES) * _LANE_BLOCK + e % LANES + LANE_DOF * LANES) & INDEX_MASK
         for j in range(6):
             lanes[o + j * LANES] = u[n1 + j]
         for j in range(6):
@@ -603,9 +608,9 @@ def internal_force_lanes(u, elem_nodes, lanes, f):
             _lane_nodal(t, o, LANE_T2, 6, -axial, -shear_y, -shear_z)
             _lane_nodal(t, o, LANE_T2, 9, -twist, my2, mz2)
     for e in range(ne):  # (3) scatter, in internal_force's order
-        n1 = (6 * elem_nodes[e, 0]) & _INDEX_MASK
-        n2 = (6 * elem_nodes[e, 1]) & _INDEX_MASK
-        o = ((e // LANES) * _LANE_BLOCK + e % LANES + LANE_LOAD * LANES) & _INDEX_MASK
+        n1 = (6 * elem_nodes[e, 0]) & INDEX_MASK
+        n2 = (6 * elem_nodes[e, 1]) & INDEX_MASK
+        o = ((e // LANES) * _LANE_BLOCK + e % LANES + LANE_LOAD * LANES) & INDEX_MASK
         for j in range(6):
             f[n1 + j] -= lanes[o + j * LANES]
         for j in range(6):

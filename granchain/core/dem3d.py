@@ -347,31 +347,30 @@ def dem3d_forces(model, pos, vel, spin, vel_h, spin_h, striker_y, striker_v, str
             _add_row(fb, i, force)
             _add_row(tb, i, torque)
             _book(pw, SPLIT_BEAD_GUIDE, p_n, p_t, slide, stiff)
+    # f -= K u, then (beta > 0) the Rayleigh K v into the scratch, from one call site (LLVM
+    # inlines it: one copy of its vectorised loops compiled, not two); internal_force's
+    # floats, vectorised across elements (core.beam3d.internal_force_lanes)
     lanes = model.elem_lanes
-    if lanes.shape[0] > 0:  # the same floats, vectorised across elements
-        internal_force_lanes(u, elem_nodes, lanes, fg)
-    else:
-        internal_force(u, elem_nodes, elem, fg)
     alpha = model.rayleigh[RAYLEIGH3_MASS]
     beta = model.rayleigh[RAYLEIGH3_STIFFNESS]
     rayleigh = 0.0
-    if alpha > 0.0 and model.mass_cholesky.shape[0] > 0:  # consistent: alpha L L^T v
-        rayleigh += subtract_mass_damping(model.mass_cholesky, alpha, tube_vel, work.scratch,
-                                          fg)
-    elif alpha > 0.0:
-        mass = model.mass_diagonal
-        for a in range(fg.shape[0]):
-            f = alpha * mass[a] * tube_vel[a]
-            fg[a] -= f
-            rayleigh += f * tube_vel[a]
-    if beta > 0.0:  # beta K v, K v element by element as the elastic force
-        kv = work.scratch
-        for a in range(kv.shape[0]):
-            kv[a] = 0.0
-        if lanes.shape[0] > 0:  # kv = -K v
-            internal_force_lanes(tube_vel, elem_nodes, lanes, kv)
-        else:
-            internal_force(tube_vel, elem_nodes, elem, kv)
+    kv = work.scratch
+    for which in range(2):
+        if which == 1:
+            if alpha > 0.0 and model.mass_cholesky.shape[0] > 0:  # consistent: alpha L L^T v
+                rayleigh += subtract_mass_damping(model.mass_cholesky, alpha, tube_vel, kv, fg)
+            elif alpha > 0.0:
+                mass = model.mass_diagonal
+                for a in range(fg.shape[0]):
+                    f = alpha * mass[a] * tube_vel[a]
+                    fg[a] -= f
+                    rayleigh += f * tube_vel[a]
+            if not beta > 0.0:
+                break
+            for a in range(kv.shape[0]):  # beta K v, K v element by element as K u
+                kv[a] = 0.0
+        internal_force_lanes(tube_vel if which else u, elem_nodes, lanes, kv if which else fg)
+    if beta > 0.0:  # kv = -K v
         for a in range(fg.shape[0]):
             fg[a] += beta * kv[a]
             rayleigh -= beta * kv[a] * tube_vel[a]

@@ -86,7 +86,7 @@ POWER3_ALL_ENTRIES = POWER_ALL_ENTRIES
 # no Maxwell arms (elastic tubes): the empty arm table and arm state (core.prony3d)
 NO_ARMS3 = np.zeros((0, ARM3_COLUMNS))
 NO_VISCO3 = np.zeros((0, 0))
-# no structure-of-arrays element table (Dem3dModel.elem_lanes): the scalar internal force
+# no structure-of-arrays element table (Dem3dModel.elem_lanes): dem3d_forces refuses it
 NO_LANES = np.zeros(0)
 
 
@@ -149,7 +149,7 @@ class Dem3dModel(NamedTuple):
     # core.beam3d.element_lanes(elem, elem_nodes): the element table as structure of arrays
     # and its scratch, for internal_force_lanes (bit for bit internal_force, vectorised
     # across elements: docs/performance.md, "Issue 26: the dem3d-fe step"); dem3d_forces
-    # writes its scratch rows. Empty: dem3d_forces calls internal_force on ``elem``
+    # writes its scratch rows. Required by dem3d_forces (left empty, it raises ValueError)
     elem_lanes: np.ndarray = NO_LANES
 
 

@@ -20,8 +20,13 @@ from granchain.assembly import (
     effective_modulus,
     tsuji_coefficient,
 )
-from granchain.core.beam3d import build_curved_tube, circular_section, element_lanes
-from granchain.core.dem3d import integrate_dem3d
+from granchain.core.beam3d import (
+    build_curved_tube,
+    circular_section,
+    element_lanes,
+    internal_force,
+)
+from granchain.core.dem3d import dem3d_forces, dem3d_work, integrate_dem3d
 from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_NONFINITE, STATUS_OK
 from granchain.core.structs import EXTREMA_MAX_DEFLECTION, EXTREMA_PEAK_FORCE
 from granchain.core.structs3d import (
@@ -62,12 +67,11 @@ def _scene(friction=0.0):
 
 def _holder_model(s, offset=0.0, clearance=0.0, amplitude=0.0, rigid=False, friction=False,
                   damping=False, rayleigh=(0.0, 0.0), rotation=None, positions=None,
-                  elements=4, skip=True, lumped=True, lanes=True):
+                  elements=4, skip=True, lumped=True):
     """The scene ``s``'s beads, striker and laws (the chain1d model's masses, Hertz and
     Tsuji coefficients) in geometry3d's four tubes at 45 deg, turned by ``rotation`` about
     the origin (it must keep y: the striker, gravity and the sensor are along y); ``lumped``
-    False: consistent tubes (core.mass3d's factor); ``lanes`` False: no structure-of-arrays
-    element table (the kernel's scalar internal force). Returns (model, state arguments)."""
+    False: consistent tubes (core.mass3d's factor). Returns (model, state arguments)."""
     n = s.beads.count
     chain = chain1d.build_chain(s)
     r, rg = s.beads.radius, s.guides.radius
@@ -102,8 +106,7 @@ def _holder_model(s, offset=0.0, clearance=0.0, amplitude=0.0, rigid=False, fric
                        asm.elem, asm.tube_elems, np.full(len(tubes), rg), asm.mass_diagonal,
                        asm.inverse_mass, np.array(rayleigh, float), asm.longest_element,
                        mass_cholesky=asm.mass_cholesky,
-                       elem_lanes=element_lanes(asm.elem, asm.elem_nodes) if lanes
-                       else NO_LANES)
+                       elem_lanes=element_lanes(asm.elem, asm.elem_nodes))
     pos = holder.beads.copy() if positions is None else positions
     pos = pos @ q.T
     striker = np.array([pos[0, 1] + r, -SPEED])
@@ -404,25 +407,39 @@ def test_skipping_open_tube_pairs_that_cannot_have_closed_changes_nothing():
     assert skipped > 0
 
 
-def test_the_vectorised_internal_force_changes_nothing():
-    """docs/performance.md "Issue 26: the dem3d-fe step": dem3d_forces with the element
-    table as structure of arrays (Dem3dModel.elem_lanes: core.beam3d.internal_force_lanes,
-    for K u and for the Rayleigh K v) against the scalar internal_force (no lanes), on the
-    curved scene with everything on (friction, Tsuji damping, Rayleigh alpha and beta),
-    five elements a tube (20, two blocks of lanes, the last padded): every history and the
-    end state bit for bit."""
+def test_the_step_takes_the_tubes_internal_force_bit_for_bit_from_the_lanes():
+    """docs/performance.md "Issue 26: the dem3d-fe step": dem3d_forces' tube loads, with no
+    bead-tube pair, are the scalar kernel's -K u + beta (-K v) bit for bit
+    (core.beam3d.internal_force, then the Rayleigh sum in the kernel's order) from the
+    model's structure-of-arrays table (Dem3dModel.elem_lanes: internal_force_lanes, both
+    calls) on the curved scene's tubes, five elements each (20: two blocks of lanes, the
+    last padded), at a random u and v; a model without the table is refused in one line."""
     s = _scene(friction=0.3)
-    runs = []
-    for lanes in (False, True):
-        model, args = _holder_model(s, offset=REDUCED_OFFSET, amplitude=30e-6, friction=True,
-                                    damping=True, rayleigh=(50.0, 1e-6), elements=5,
-                                    lanes=lanes)
-        assert (model.elem_lanes.size > 0) == lanes
-        out, state = _run(model, args, 1e-7, 2000, 20)
-        runs.append({**out._asdict(), **state._asdict()})
-    assert runs[1]["contact_force"][:, -1].max() > 0.0
-    for name, want in runs[0].items():
-        assert np.array_equal(runs[1][name], want), name
+    beta = 1e-6
+    model, args = _holder_model(s, offset=REDUCED_OFFSET, amplitude=30e-6, friction=True,
+                                damping=True, rayleigh=(0.0, beta), elements=5)
+    model = model._replace(tube_elems=model.tube_elems[:0])  # no bead-tube contact
+    state = dem3d_state(*args)
+    n, nd = state.pos.shape[0], state.tube_dof.size
+    rng = np.random.default_rng(5)
+    u, v = rng.standard_normal(nd) * 1e-6, rng.standard_normal(nd) * 1e-3
+    work = dem3d_work(n, 0, nd)
+
+    def forces(m):
+        return dem3d_forces(m, state.pos, state.vel, state.spin, state.vel, state.spin,
+                            state.striker[0], state.striker[1], state.striker[1], u, v, v,
+                            state, 0.0, work)
+
+    forces(model)
+    want, kv = np.zeros(nd), np.zeros(nd)
+    internal_force(u, model.elem_nodes, model.elem, want)
+    internal_force(v, model.elem_nodes, model.elem, kv)
+    want += beta * kv
+    assert np.abs(want).max() > 0.0
+    assert np.array_equal(work.tube_force, want)
+    with pytest.raises(ValueError, match="expected core.beam3d.element_lanes") as err:
+        forces(model._replace(elem_lanes=NO_LANES))
+    assert "\n" not in str(err.value)
 
 
 def test_the_stability_guard_stops_a_blown_up_or_drifting_run():
