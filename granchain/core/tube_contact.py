@@ -50,6 +50,7 @@ from granchain.core.beam3d import (
     E3_T1,
     E3_T2,
     E3_X1,
+    INDEX_MASK,
     _subtract_nodal,
     _to_local,
 )
@@ -184,7 +185,8 @@ def closest_point(e0, xi0, first, last, s, u, elem_nodes, elem, q):
     loaded = e
     for walk in range(last - first + 1):
         row = elem[e]
-        _element_dofs(row, 6 * elem_nodes[e, 0], 6 * elem_nodes[e, 1], u, q)
+        _element_dofs(row, (6 * elem_nodes[e, 0]) & INDEX_MASK,
+                      (6 * elem_nodes[e, 1]) & INDEX_MASK, u, q)
         loaded = e
         length = row[E3_L]
         p = _to_axes(row, (s[0] - row[E3_X1], s[1] - row[E3_X1 + 1], s[2] - row[E3_X1 + 2]))
@@ -212,7 +214,8 @@ def closest_point(e0, xi0, first, last, s, u, elem_nodes, elem, q):
     elif xi > 1.0:
         xi = 1.0
     if loaded != e:  # the walk ran out of elements after stepping to a neighbour
-        _element_dofs(elem[e], 6 * elem_nodes[e, 0], 6 * elem_nodes[e, 1], u, q)
+        _element_dofs(elem[e], (6 * elem_nodes[e, 0]) & INDEX_MASK,
+                      (6 * elem_nodes[e, 1]) & INDEX_MASK, u, q)
     return e, xi
 
 
@@ -340,8 +343,8 @@ def tube_contact(s, v, w, v_h, w_h, radius, e0, xi0, first, last, u, uv, uv_h, e
         clear_history3d(hist)
         return e, xi, delta, 0.0, _ZERO3, _ZERO3, 0.0, 0.0, 0.0, 0.0
     n = (d_vec[0] / d, d_vec[1] / d, d_vec[2] / d)
-    n1 = 6 * elem_nodes[e, 0]
-    n2 = 6 * elem_nodes[e, 1]
+    n1 = (6 * elem_nodes[e, 0]) & INDEX_MASK  # non-negative: no wrap-around code
+    n2 = (6 * elem_nodes[e, 1]) & INDEX_MASK
     cv, rate = _centre_rates(xi, row, length, hm, n1, n2, uv)
     if friction and mu > 0.0:  # the half-step rates advance the spring only
         cv_h, rate_h = _centre_rates(xi, row, length, hm, n1, n2, uv_h)
