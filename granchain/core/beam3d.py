@@ -1,8 +1,8 @@
 """3-D Euler-Bernoulli frame elements and a tube of them, straight (docs/model.md section
 15.2) or along a curved reference centre line (section 15.6: build_curved_tube, and
 geometry3d.tube_from_line for a holder's tube; core.beam's nodal frames and curved Hermite
-reference in 3-D); issue 26 item 1. A building block of the future dem3d-fe level: nothing
-uses it yet, and dem-fe keeps core.beam's 2-D element.
+reference in 3-D); issue 26 item 1. The dem3d-fe level's tubes; dem-fe keeps core.beam's
+2-D element.
 
 Conventions follow core.beam: SI floats in, arrays out, no units; element properties in a
 float table ``elem`` (columns E3_*); element matrices in *nodal-frame* DOF, so the end

@@ -1,6 +1,6 @@
 """The dem3d-fe chain's static equilibrium: the minimum of its potential energy by FIRE
-(docs/model.md section 15.9; issue 26 item 2). A building block of the future dem3d-fe
-level's settle: nothing calls it but models.dem3d_setup.
+(docs/model.md section 15.9; issue 26 item 2). The dem3d-fe level's settle kernel,
+called by models.dem3d_setup.
 
 The frictionless forces of core.dem3d.dem3d_forces at zero velocity (no dashpot, no Rayleigh
 force, no spring advance: dt = 0) are minus the gradient of the potential (the contacts'

@@ -1,6 +1,6 @@
 """The bead-tube contact in 3-D on a deformed core.beam3d tube (docs/model.md section 15.5;
-issue 26 item 1). A building block of the future dem3d-fe level: nothing uses it yet, and
-dem-fe keeps core.guide_contact's 2-D bead-guide contact, which this lifts to 3-D.
+issue 26 item 1). The dem3d-fe level's bead-tube contact (core.dem3d calls it); dem-fe
+keeps core.guide_contact's 2-D bead-guide contact, which this lifts to 3-D.
 
 The tube's centre line inside element e, in the element's axes (core.beam3d: x from node 1
 to node 2, y, z across), from its 12 element-local DOF q = (u, v, w, tx, ty, tz) x 2:
