@@ -257,7 +257,8 @@ class RestingChain:
 def resting_placement(shape: str, offset: float, count: int, radius: Radii,
                       guide_radius: float, clearance: float, height: float,
                       weights: np.ndarray, tube_cos: float = 1.0,
-                      gaps: np.ndarray | None = None) -> RestingChain:
+                      gaps: np.ndarray | None = None,
+                      lateral: np.ndarray | None = None) -> RestingChain:
     """The chain's rigid-contact rest state in its undeformed guides, centres (N, 2) top bead
     first: the least gravity potential sum w_i y_i (``weights``: each bead's, N) of rigid
     beads that neither overlap each other, the sensor face's plane nor the guide lines
@@ -275,7 +276,9 @@ def resting_placement(shape: str, offset: float, count: int, radius: Radii,
     guide line (N, m), where the holder's own (the 3-D four-tube holder's, geometry3d's
     ``plane_gaps``, which is not this projection for a bead smaller than the largest);
     None: the bending-plane model's, the guide line at the largest bead's reach less each
-    bead's own (``guide_reach`` with ``tube_cos``)."""
+    bead's own (``guide_reach`` with ``tube_cos``). ``lateral``: each bead's load across
+    the chain towards -x (N; a tilted chain's m g sin of the tilt), its potential
+    sum l_i x_i; None: none."""
     radii = np.array(radius if isinstance(radius, tuple) else (radius,) * count, float)
     curve = centre_line(shape, offset, height)
     if gaps is None:
@@ -305,7 +308,9 @@ def resting_placement(shape: str, offset: float, count: int, radius: Radii,
         t = brentq(miss, t, t + 2.0 * chord, xtol=1e-15)
         start[i] = track(i, t)
     scale = float(radii.max())  # unknowns in largest radii, the potential in chain weights
-    w = np.asarray(weights, float) / float(np.sum(weights))
+    across_load = np.zeros(count) if lateral is None else np.asarray(lateral, float)
+    total = float(np.sum(weights)) + float(np.sum(np.abs(across_load)))
+    w = np.asarray(weights, float) / total
     chords = radii[:-1] + radii[1:]
     pairs = np.arange(count - 1)
 
@@ -354,6 +359,7 @@ def resting_placement(shape: str, offset: float, count: int, radius: Radii,
 
     objective = np.zeros(2 * count)
     objective[1::2] = w
+    objective[0::2] = across_load / total
     z0 = start.ravel() / scale
     got = minimize(lambda z: float(objective @ (z - z0)), z0, jac=lambda z: objective,
                    constraints=constraints, method="SLSQP",
@@ -368,5 +374,5 @@ def resting_placement(shape: str, offset: float, count: int, radius: Radii,
         return RestingChain(start, kind[:0], bead[:0], np.zeros(0), np.zeros((0, 2 * count)))
     rows = [centred_jac(got.x)] if tight.any() else []
     jacobian = np.vstack([*rows, jac(got.x)])
-    force = np.asarray(got.multipliers, float) * float(np.sum(weights))
+    force = np.asarray(got.multipliers, float) * total
     return RestingChain(got.x.reshape(count, 2) * scale, kind, bead, force, jacobian)

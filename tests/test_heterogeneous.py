@@ -7,11 +7,12 @@ import copy
 import dataclasses
 import json
 import math
+import warnings
 
 import numpy as np
 import pytest
 
-from granchain import assembly
+from granchain import assembly, geometry
 from granchain.assembly import LAW_HERTZ_A, LAW_MINDLIN, LAW_TSUJI, assemble
 from granchain.config import ConfigError, build_config
 from granchain.contact_laws import HERTZ
@@ -409,6 +410,55 @@ def test_a_curved_chain_of_unequal_radii_settles_at_rest(level):
     run = dem.simulate(scene, level)  # accepted at load now, and run from the settled state
     assert run.meta["settle_residual"] < settle.STATIC_ACCEPT
     assert run.histories["sensor_force"][0] == pytest.approx(weight.sum(), rel=1e-2)
+
+
+@pytest.mark.parametrize("keys", [
+    {"gravity": 0.0, "striker.impact_velocity": 0.3, "striker.precompression": "2 N"},
+    {"gravity_angle": "60 deg"}], ids=["held_force_at_g0", "tilted_60"])
+def test_a_curved_chain_of_unequal_radii_rests_under_what_loads_it_along_the_chain(keys):
+    """The 2-D rest state's potential is what loads the chain along it, dem3d-fe's rule:
+    the weights along the chain (m g cos of the tilt) and the held force on bead 1. At g = 0
+    under a held 2 N the weights alone are zero, and the rest state divided by their sum
+    (a RuntimeWarning, a NaN objective, the centre line as the start): now it starts from
+    the rigid beads' rest state under F0, with no warning (warnings are errors here), and
+    settles to a stable equilibrium (residual below STATIC_ACCEPT, no negative mode), each
+    small bead off the centre line on a guide, every bead-bead and sensor contact
+    compressive. Tilted 60 deg the weights across the chain (m g sin of the tilt, towards
+    -x) are in the potential too (``lateral``): without them the rigid start put the small
+    beads on the convex side and Newton failed (residual 1.5e-3 bead weights after 592
+    iterations); with them 3 iterations (2 under the held force). The rest state is a KKT
+    point: its rigid forces (the multipliers) times the constraints' Jacobian are the loads
+    on every bead, across and along, to 1e-12 of their sum (measured 2.5e-14)."""
+    scene = make_scene({**CURVED_DIMER, "guides.rigid": True, **keys}, mass=M, offset=4e-3)
+    s = dem.setup(scene, "dem2d")
+    x = dem.initial_state(s)
+    settle.settle_cache_clear()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        diag = settle.settle(scene, s, x)
+    assert diag["settle_residual"] < settle.STATIC_ACCEPT
+    assert diag["settle_negative_modes"] == 0
+    flags = s.model.flags.copy()
+    flags[FLAG_FRICTION] = 0
+    p = settle._Static(scene, s, x, flags)
+    p.force(p.z())
+    assert (p.work.normal_force[1:] > 0.0).all()
+    for i in (1, 3):
+        assert np.abs(x.pos[i, 0] - s.geometry.beads[i, 0]) > 1e-3
+    n = scene.beads.count
+    load = assemble(scene).mass[1:] * scene.gravity_along
+    load[0] += scene.striker.precompression
+    g = scene.guides
+    across = assemble(scene).mass[1:] * scene.gravity_lateral
+    rest = geometry.resting_placement(g.shape, scene.offset, n, scene.beads.radius, g.radius,
+                                      g.clearance, s.geometry.height, load, g.tube_cos,
+                                      lateral=across)
+    assert rest.force.size > 0  # the start's forces are known: a KKT point
+    balance = rest.force @ rest.jacobian  # the potential's gradient, (x, y) per bead
+    expected = np.zeros(2 * n)
+    expected[0::2], expected[1::2] = across, load
+    assert np.abs(balance - expected).max() < 1e-12 * (load.sum() + across.sum())
+    settle.settle_cache_clear()
 
 
 def test_the_dimer_config_chain_settles_at_the_paper_offset_in_rigid_guides():

@@ -868,7 +868,9 @@ def _rest_start(scene: Scene, s: Dem3dSetup, p: _Static3d, placed: np.ndarray,
     kernel's contact already sees there at rest (its tubes' cubic centre lines part from
     the exact axes the rest state touches where an inner tube turns tight). No start but
     the 1-D preload (None) for equal radii, a straight chain, or no load along the chain
-    (horizontal, nothing held: the centre line, as before, and its hint). Raises ValueError
+    (horizontal, nothing held: the centre line, as before, and its hint). A tilted chain's
+    weights across it (m g sin of the tilt, towards -x) are in the rest state's potential
+    too. Raises ValueError
     where the rest state's foot folds (FOOT_FOLDS)."""
     radius = scene.beads.radius
     n = p.n
@@ -879,7 +881,8 @@ def _rest_start(scene: Scene, s: Dem3dSetup, p: _Static3d, placed: np.ndarray,
     g = scene.guides
     gaps = plane_gaps(s.holder, radius, n, g.radius)
     rest = resting_placement(g.shape, scene.offset, n, radius, g.radius, g.clearance,
-                             s.holder.height, weights, gaps=gaps)
+                             s.holder.height, weights, gaps=gaps,
+                             lateral=s.model.beads[:, 0] * s.model.gravity_lateral)
     beside = folded_foot(rest, p.weight)
     if beside is not None:
         raise ValueError(FOOT_FOLDS.format(head="dem3d settle", bead=beside, n=n,

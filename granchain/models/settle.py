@@ -676,13 +676,19 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int,
     x.vel[:] = x.spin[:] = x.guide_vel[:] = 0.0
     p = _Static(scene, s, x, flags, laws, guide_laws)
     placed = p.z()
-    loose = isinstance(scene.beads.radius, tuple) and scene.offset > 0.0
+    # the rest state's potential: the weights along the chain and the held force on bead 1,
+    # the weights across it (models.dem3d_setup's rule); nothing along the chain
+    # (horizontal, nothing held): no rest state
+    rest_weights = x_static.mass[1:] * along
+    rest_weights[0] += held
+    loose = (isinstance(scene.beads.radius, tuple) and scene.offset > 0.0
+             and rest_weights.sum() > 0.0)
     if loose:  # unequal radii, curved: the rigid beads' rest state (geometry), not the
         # centre line, where a bead with clearance has no lateral stiffness
         g = scene.guides
         rest = resting_placement(g.shape, scene.offset, n, scene.beads.radius, g.radius,
-                                 g.clearance, s.geometry.height,
-                                 x_static.mass[1:] * scene.gravity, g.tube_cos)
+                                 g.clearance, s.geometry.height, rest_weights, g.tube_cos,
+                                 lateral=x_static.mass[1:] * scene.gravity_lateral)
         placed[:2 * n] = rest.centres.ravel()
         lines = s.model.guides.guide_elems.shape[0]
         beside = folded_foot(rest, weight)

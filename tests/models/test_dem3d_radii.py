@@ -233,6 +233,29 @@ def test_a_curved_chain_of_mixed_radii_settles_from_the_rigid_beads_rest_state(h
     assert np.abs(tubes[:, 2]).max() < 1e-6 * scale
 
 
+def test_a_tilted_curved_chain_of_mixed_radii_settles_with_its_weights_across_it():
+    """The rest state's potential holds the weights across a tilted chain too (m g sin of
+    the tilt on each bead towards -x, geometry.resting_placement's ``lateral``; the 2-D
+    levels' rule, tests/test_heterogeneous.py): the curved dimer tilted 60 deg settles at
+    dem3d-fe to a stable equilibrium (residual below 1e-6 bead weights, measured 2.9e-7,
+    17 Newton iterations; 18 from the axial weights alone, to the same centres), every
+    bead's net force within 1e-6 of the load scale, every pair and the sensor compressive,
+    each small bead pressed by its tubes with more than a tenth of its weight, the chain in
+    the plane to round-off."""
+    scene, setup, state, info = _settled(gravity_angle="60 deg")
+    assert info["settle_residual"] < 1e-6 and info["settle_negative_modes"] == 0
+    m = setup.model.beads[:, 0]
+    scale = m.max() * scene.gravity
+    fn, net, tubes = _tube_reactions(scene, setup, state)  # tubes: less the weights along
+    assert np.abs(net).max() < 1e-6 * scale
+    assert (fn[1:] > 0.0).all()
+    lateral = np.zeros_like(tubes)
+    lateral[:, 0] = -m * scene.gravity_lateral  # _tube_reactions leaves it in
+    for i in (1, 3):
+        assert np.linalg.norm(tubes[i] - lateral[i]) > 0.1 * m[i] * scene.gravity
+    assert np.abs(state.pos[:, 2]).max() < 1e-15
+
+
 def test_in_the_plane_newton_from_the_rest_state_is_fire_from_the_placed_chain():
     """The in-plane reduction (tubes held in their planes) of the curved dimer: Newton's
     continuation from the rigid beads' rest state and FIRE's damped dynamics from the
