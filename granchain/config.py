@@ -1333,6 +1333,25 @@ def _check_holder_3d(res: _Resolver, scene: Scene, offsets: list[float]) -> None
         raise res.fail("guides.clearance", f"an interference shallower than {limit * 1e6:.4g} "
                        "um (solver.max_overlap_ratio of a bead's R_eq on one tube)",
                        res.typed_or("guides.clearance", g.clearance))
+    # the profile sin(k pi s / H) is sampled at the bead centres, zero at both end beads
+    # (geometry3d.out_of_plane_profile): with no bead between them, or k past the N - 2
+    # interior beads' resolution (k = N - 1 is zero at every bead of a straight chain, a
+    # higher k repeats a lower one), the chain would start short of the amplitude it is
+    # stored under, and out_of_plane_growth divides by that amplitude
+    bend = scene.beads.out_of_plane
+    count = scene.beads.count
+    if bend.on and count <= 2:
+        key = "beads.out_of_plane.amplitude"
+        raise res.fail(key, f"0 for beads.count: {count} (the profile sin(k pi s / H) is zero "
+                       "at both end beads: no bead between them to move out of the plane)",
+                       res.typed_or(key, bend.amplitude))
+    if bend.on and bend.mode > count - 2:
+        key = "beads.out_of_plane.mode"
+        waves = "half-waves" if count > 3 else "half-wave"
+        raise res.fail(key, f"at most beads.count - 2 = {count - 2} {waves} (sin(k pi s / H) "
+                       f"at the {count} bead centres: k = {count - 1} is zero at every bead of a "
+                       "straight chain, and a higher k repeats a lower one)",
+                       res.typed_or(key, bend.mode))
     # a bead moved out of the plane by A sinks A sin(theta) into the tubes on that side
     amplitude = scene.beads.out_of_plane.amplitude
     reach = (limit + g.clearance) / math.sin(g.tube_angle) if g.tube_angle > 0 else math.inf

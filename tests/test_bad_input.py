@@ -74,6 +74,12 @@ BAD_CONFIGS = [
     ("name: 2024-01-05\n", "quote it"),
     ("name: a\nname: b\n", "duplicate key 'name' (first on line 1)"),
     ("offsets: [0 mm, 11.4 mm]\nsolver: {model: chain1d}\n", "chain1d needs a straight chain"),
+    # dem3d-fe: an imperfection with no bead between the end beads (was: zero, or NaN at one
+    # bead, stored under the amplitude)
+    ("offsets: [0 mm]\nbeads: {count: 2, out_of_plane: {amplitude: 1 um}}\n"
+     "guides: {tubes_per_side: 2, tube_angle: 45 deg}\nsolver: {slow_sample_rate: 100 kHz}\n",
+     "beads.out_of_plane.amplitude: expected 0 for beads.count: 2 (the profile sin(k pi s / H) "
+     "is zero at both end beads: no bead between them to move out of the plane), got '1 um'"),
 ]
 
 

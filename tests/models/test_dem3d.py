@@ -98,6 +98,12 @@ def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, of
       "sensor.cap_mass": "5.2 g", "far_end": "free"},
      "sensor.stiffness: expected null with far_end: free (a free end has no sensor face to "
      "carry a cap), got '1 kN/um'"),
+    # a mode the 21 beads do not resolve: k = N - 1 is zero at every bead of a straight chain
+    # (1.4 % of the amplitude on the reduced curved chain's 5 beads), stored under the amplitude
+    ({**HOLDER, "beads.out_of_plane.amplitude": "1 um", "beads.out_of_plane.mode": 20},
+     "beads.out_of_plane.mode: expected at most beads.count - 2 = 19 half-waves (sin(k pi s / "
+     "H) at the 21 bead centres: k = 20 is zero at every bead of a straight chain, and a "
+     "higher k repeats a lower one), got 20"),
 ])
 def test_what_dem3d_fe_does_not_model_is_refused_at_load_in_one_line(overrides, message):
     """issue 26 items 2-3: one line naming the key, what was expected and what was given."""
