@@ -38,15 +38,26 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
            "+-guides.tube_angle: no key gives a second pair its own angle")
     # a bead narrower than the gap between a side's two tubes (R + R_G at most d sin(theta),
     # d = R_max + R_G + the radial clearance, geometry3d) passes between them out of the
-    # holder: per-bead radii only (the largest bead is d - clearance from every tube axis)
-    if isinstance(scene.beads.radius, tuple) and g.tubes_per_side == 2:
-        lift = (scene.beads.largest_radius + g.radius + g.clearance / g.tube_cos) * math.sin(
-            g.tube_angle)
-        small = min(scene.beads.radius)
-        refuse(small + g.radius <= lift, "beads.radius",
-               f"every bead's radius above d sin(theta) - R_G = {(lift - g.radius) * 1e3:.4g} "
-               "mm (narrower, a bead passes between a side's two tubes, out of the holder)",
-               scene.beads.radius, "the four-tube holder does not hold it")
+    # holder: a smaller bead of per-bead radii, or every bead where the radial clearance
+    # c / cos(theta) reaches (R + R_G)(1 / sin(theta) - 1) (a loose holder's beads are
+    # held only below that: 4.65 mm at 45 deg, 42.5 um at 80 deg, paper's bead and tube)
+    if g.tubes_per_side == 2:
+        sin = math.sin(g.tube_angle)
+        lift = (scene.beads.largest_radius + g.radius + g.clearance / g.tube_cos) * sin
+        if isinstance(scene.beads.radius, tuple):
+            small = min(scene.beads.radius)
+            refuse(small + g.radius <= lift, "beads.radius",
+                   f"every bead's radius above d sin(theta) - R_G = {(lift - g.radius) * 1e3:.4g}"
+                   " mm (narrower, a bead passes between a side's two tubes, out of the holder)",
+                   scene.beads.radius, "the four-tube holder does not hold it")
+        else:
+            reach = scene.beads.radius + g.radius
+            widest = reach * (1.0 - sin) / sin * g.tube_cos
+            refuse(reach <= lift, "guides.clearance",
+                   f"a clearance below (R + R_G)(1 / sin(theta) - 1) cos(theta) = "
+                   f"{widest * 1e3:.4g} mm at guides.tube_angle {math.degrees(g.tube_angle):.4g}"
+                   " deg (wider, every bead passes between a side's two tubes, out of the "
+                   "holder)", g.clearance, "the four-tube holder does not hold it")
     return out
 
 

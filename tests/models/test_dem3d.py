@@ -104,10 +104,44 @@ def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, of
      "beads.out_of_plane.mode: expected at most beads.count - 2 = 19 half-waves (sin(k pi s / "
      "H) at the 21 bead centres: k = 20 is zero at every bead of a straight chain, and a "
      "higher k repeats a lower one), got 20"),
+    # a loose holder whose uniform beads pass between a side's two tubes (was: the settle's
+    # "no static equilibrium found opening the 576 um clearance", unsettled stored as ok)
+    ({**HOLDER, "guides.out_of_plane": "free", "guides.tube_angle": "80 deg",
+      "guides.clearance": "0.1 mm"},
+     "guides.clearance: expected a clearance below (R + R_G)(1 / sin(theta) - 1) cos(theta) = "
+     "0.04254 mm at guides.tube_angle 80 deg (wider, every bead passes between a side's two "
+     "tubes, out of the holder) on dem3d-fe (the four-tube holder does not hold it), got "
+     "'0.1 mm'"),
 ])
 def test_what_dem3d_fe_does_not_model_is_refused_at_load_in_one_line(overrides, message):
     """issue 26 items 2-3: one line naming the key, what was expected and what was given."""
     assert refusal(overrides, mass=LIGHT, offset=40.5e-3) == "<config>: " + message
+
+
+def test_the_holders_bounds_on_a_mode_and_a_clearance_are_where_the_geometry_puts_them():
+    """beads.out_of_plane.mode: k = N - 2 loads and moves a bead by the full amplitude; k =
+    N - 1 (refused) is zero at every bead of the straight chain. guides.clearance on uniform
+    beads at 45 deg: below the bound a bead is held (R + R_G above d sin(theta), d = R + R_G +
+    c / cos(theta)), at 4.7 mm it is refused and would pass between a side's two tubes."""
+    from granchain.geometry3d import build_holder
+
+    n, amplitude = 21, 1e-6
+    scene = make_scene({**HOLDER, "beads.out_of_plane.amplitude": "1 um",
+                        "beads.out_of_plane.mode": n - 2}, mass=LIGHT)
+    assert scene.beads.out_of_plane.mode == n - 2
+    for mode, peak in ((n - 2, amplitude), (n - 1, 0.0)):
+        holder = build_holder("sine", 0.0, n, 9.53e-3, 6.35e-3, 0.0, 8, 2, np.pi / 4,
+                              amplitude, mode)
+        assert np.abs(holder.beads[:, 2]).max() == pytest.approx(peak, abs=1e-18)
+    reach, sin = 9.53e-3 + 6.35e-3, np.sin(np.pi / 4)
+    held = make_scene({**HOLDER, "guides.out_of_plane": "free", "guides.clearance": "4.6 mm"},
+                      mass=LIGHT)
+    assert reach > (reach + held.guides.clearance / held.guides.tube_cos) * sin
+    assert reach <= (reach + 4.7e-3 / np.cos(np.pi / 4)) * sin
+    assert refusal({**HOLDER, "guides.out_of_plane": "free", "guides.clearance": "4.7 mm"},
+                   mass=LIGHT).startswith("<config>: guides.clearance: expected a clearance "
+                                          "below (R + R_G)(1 / sin(theta) - 1) cos(theta) = "
+                                          "4.651 mm at guides.tube_angle 45 deg")
 
 
 def _in_plane_scenes(**overrides) -> tuple:
