@@ -1294,6 +1294,12 @@ def _check_holder(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
                        typed_angle)
     if n > 1:
         _check_elastic_guides(res, scene, offsets, "guides.tubes_per_side", n)
+        from granchain.models.dem3d_scope import between_tubes
+
+        escape = between_tubes(scene)  # every level with the tubes: no level models it
+        if escape is not None:
+            key, expected, given = escape
+            raise res.fail(key, f"{expected}, which no level models", res.typed_or(key, given))
     _check_top_plate(res, scene, offsets)
     _check_top_slider(res, scene, offsets)
 

@@ -80,6 +80,13 @@ BAD_CONFIGS = [
      "guides: {tubes_per_side: 2, tube_angle: 45 deg}\nsolver: {slow_sample_rate: 100 kHz}\n",
      "beads.out_of_plane.amplitude: expected 0 for beads.count: 2 (the profile sin(k pi s / H) "
      "is zero at both end beads: no bead between them to move out of the plane), got '1 um'"),
+    # dem-fe's guide line stands for a side's two tubes: a clearance that lets every bead
+    # pass between them is a holder no level models (was: loaded and run in the plane)
+    ("offsets: [11.4 mm]\nguides: {tubes_per_side: 2, tube_angle: 80 deg, clearance: 0.1 mm}\n"
+     "solver: {model: dem-fe}\n",
+     "guides.clearance: expected a clearance below (R + R_G)(1 / sin(theta) - 1) cos(theta) = "
+     "0.04254 mm at guides.tube_angle 80 deg (wider, every bead passes between a side's two "
+     "tubes, out of the holder), which no level models, got '0.1 mm'"),
 ]
 
 

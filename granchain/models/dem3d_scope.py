@@ -36,29 +36,40 @@ def refusals(scene: Scene) -> list[tuple[str, str, Any]]:
     refuse(g.tubes_per_side > 2, "guides.tubes_per_side", four, g.tubes_per_side,
            "the 3-D holder places each tube, and a side's third tube would lie in one at "
            "+-guides.tube_angle: no key gives a second pair its own angle")
-    # a bead narrower than the gap between a side's two tubes (R + R_G at most d sin(theta),
-    # d = R_max + R_G + the radial clearance, geometry3d) passes between them out of the
-    # holder: a smaller bead of per-bead radii, or every bead where the radial clearance
-    # c / cos(theta) reaches (R + R_G)(1 / sin(theta) - 1) (a loose holder's beads are
-    # held only below that: 4.65 mm at 45 deg, 42.5 um at 80 deg, paper's bead and tube)
-    if g.tubes_per_side == 2:
-        sin = math.sin(g.tube_angle)
-        lift = (scene.beads.largest_radius + g.radius + g.clearance / g.tube_cos) * sin
-        if isinstance(scene.beads.radius, tuple):
-            small = min(scene.beads.radius)
-            refuse(small + g.radius <= lift, "beads.radius",
-                   f"every bead's radius above d sin(theta) - R_G = {(lift - g.radius) * 1e3:.4g}"
-                   " mm (narrower, a bead passes between a side's two tubes, out of the holder)",
-                   scene.beads.radius, "the four-tube holder does not hold it")
-        else:
-            reach = scene.beads.radius + g.radius
-            widest = reach * (1.0 - sin) / sin * g.tube_cos
-            refuse(reach <= lift, "guides.clearance",
-                   f"a clearance below (R + R_G)(1 / sin(theta) - 1) cos(theta) = "
-                   f"{widest * 1e3:.4g} mm at guides.tube_angle {math.degrees(g.tube_angle):.4g}"
-                   " deg (wider, every bead passes between a side's two tubes, out of the "
-                   "holder)", g.clearance, "the four-tube holder does not hold it")
+    escape = between_tubes(scene)
+    if escape is not None:
+        refuse(True, *escape, "the four-tube holder does not hold it")
     return out
+
+
+def between_tubes(scene: Scene) -> tuple[str, str, Any] | None:
+    """(key, what is expected, the value given) where a bead passes between a side's two
+    tubes at +-guides.tube_angle, out of the holder, on every level that has them (dem-fe's
+    guide line stands for the pair; dem3d-fe places both); None: every bead is held.
+
+    A bead is held while R + R_G exceeds d sin(theta), d = R_max + R_G + c / cos(theta) the
+    tube axes' distance from the chain's centre line (c the in-plane clearance): a smaller
+    bead of per-bead radii, or every bead where c reaches (R + R_G)(1 / sin(theta) - 1)
+    cos(theta) (4.65 mm at 45 deg, 42.5 um at 80 deg on the paper's bead and tube)."""
+    g = scene.guides
+    if g.tubes_per_side < 2:
+        return None
+    sin = math.sin(g.tube_angle)
+    lift = (scene.beads.largest_radius + g.radius + g.clearance / g.tube_cos) * sin
+    if isinstance(scene.beads.radius, tuple):
+        if min(scene.beads.radius) + g.radius > lift:
+            return None
+        return ("beads.radius", f"every bead's radius above d sin(theta) - R_G = "
+                f"{(lift - g.radius) * 1e3:.4g} mm (narrower, a bead passes between a side's "
+                "two tubes, out of the holder)", scene.beads.radius)
+    reach = scene.beads.radius + g.radius
+    if reach > lift:
+        return None
+    widest = reach * (1.0 - sin) / sin * g.tube_cos
+    return ("guides.clearance", f"a clearance below (R + R_G)(1 / sin(theta) - 1) cos(theta) = "
+            f"{widest * 1e3:.4g} mm at guides.tube_angle {math.degrees(g.tube_angle):.4g} deg "
+            "(wider, every bead passes between a side's two tubes, out of the holder)",
+            g.clearance)
 
 
 def interference_limit(scene: Scene) -> float:

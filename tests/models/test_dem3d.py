@@ -110,8 +110,7 @@ def test_auto_picks_dem3d_fe_only_where_the_scene_leaves_the_plane(overrides, of
       "guides.clearance": "0.1 mm"},
      "guides.clearance: expected a clearance below (R + R_G)(1 / sin(theta) - 1) cos(theta) = "
      "0.04254 mm at guides.tube_angle 80 deg (wider, every bead passes between a side's two "
-     "tubes, out of the holder) on dem3d-fe (the four-tube holder does not hold it), got "
-     "'0.1 mm'"),
+     "tubes, out of the holder), which no level models, got '0.1 mm'"),
 ])
 def test_what_dem3d_fe_does_not_model_is_refused_at_load_in_one_line(overrides, message):
     """issue 26 items 2-3: one line naming the key, what was expected and what was given."""
