@@ -73,8 +73,49 @@ def test_the_image_is_the_stored_contact_forces_cell_for_cell(chain):
     assert ax.get_xlabel().startswith("contact c (0: striker")
     speed = run.attrs["wave_speed_m_s"]
     assert ax.get_title() == ("straight (Δ = 0), M = 14.1 g (chain1d)\n"
-                              f"fitted arrival (dashed): V = {speed:.4g} m/s")
+                              f"V = {speed:.4g} m/s (dashed)")
     pyplot().close(fig)
+
+
+def test_side_by_side_panels_label_once_and_no_text_overlaps(chain):
+    """Four panels on a 7 in page in the figures' style, the report's titles (offset and
+    level) and ``plot --space-time``'s longer ones (offset, striker, level, wrapped at
+    their commas): each panel's title (and the wave speed) inside its own column, no two
+    titles overlapping, every text inside the figure; the time axis labelled on the first
+    panel only, each panel's contact axis short ("contact c") and the contacts keyed once
+    in the figure's title, with what the panels share (the striker)."""
+    from granchain.report.space_time import CONTACT_KEY, run_space_time, space_time_figure
+    from granchain.report.style import STYLE, WIDTH
+
+    with Store(chain) as s:
+        run = s.run(_only_run(chain))
+        short = [run_space_time(run, f"Δ = {d} mm, dem-fe") for d in ("11.4", "24.1", "40.5")]
+        short.insert(0, run_space_time(run, "straight (Δ = 0), chain1d"))
+        long = [run_space_time(run, f"Δ = {d} mm, M = 678 g, replica 3 (dem3d-fe)")
+                for d in ("11.4", "24.1", "40.5", "100.5")]
+    for panels in (short, long):
+        with pyplot().rc_context(STYLE):
+            fig, axes = space_time_figure(panels, WIDTH, 3.0,
+                                          title="M = 678 g (the heaviest striker)")
+            _assert_laid_out(fig, axes)
+        assert [ax.get_ylabel() for ax in axes] == ["time since impact t (ms)", "", "", ""]
+        assert {ax.get_xlabel() for ax in axes} == {"contact c"}
+        assert fig._suptitle.get_text() == (
+            f"M = 678 g (the heaviest striker); contact {CONTACT_KEY}")
+        pyplot().close(fig)
+
+
+def _assert_laid_out(fig, axes) -> None:
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    box = fig.bbox
+    titles = [ax.title.get_window_extent(renderer) for ax in axes]
+    for left, right in zip(titles, titles[1:], strict=False):
+        assert left.x1 < right.x0  # side by side, apart
+    texts = [*titles, fig._suptitle.get_window_extent(renderer),
+             *(ax.xaxis.label.get_window_extent(renderer) for ax in axes)]
+    for t in texts:
+        assert box.x0 <= t.x0 and t.x1 <= box.x1 and box.y0 <= t.y0 and t.y1 <= box.y1
 
 
 def test_the_fitted_arrival_line_has_slope_one_over_the_stored_wave_speed(chain):

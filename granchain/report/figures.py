@@ -483,7 +483,9 @@ def space_time(data: ReportData) -> Figure:
             run = data.store.run(rid)
         except StoreError:  # a damaged run: curves() says so once; no panel here
             continue
-        title = f"{run_label(data.attrs[rid], row['variant'])} ({data.attrs[rid].get('model')})"
+        # one striker in every panel (the figure's title): each panel its offset and level
+        title = f"{run_label(data.attrs[rid], row['variant'], mass=False)}, " \
+            f"{data.attrs[rid].get('model')}"
         panel = run_space_time(run, title)
         if panel is not None:
             panels.append(panel)
@@ -498,7 +500,8 @@ def space_time(data: ReportData) -> Figure:
             return _figure(plt, data, WIDTH if ncols > 1 else 3.8, 0.8 + 3.0 * nrows,
                            ncols=ncols, nrows=nrows)
 
-        fig, _ = space_time_figure(panels, WIDTH, 3.0, figure)
+        fig, _ = space_time_figure(panels, WIDTH, 3.0, figure, title=(
+            f"M = {rows['striker_mass_g'].max():g} g (the heaviest striker)"))
     return fig
 
 

@@ -75,11 +75,13 @@ def histories_of(run: StoredRun, quantity: str) -> list[str]:
             and run.arrays[n].shape[:1] == run.arrays[run.time_base(n)].shape]
 
 
-def run_label(point: dict, variant: str) -> str:
-    """"Δ = 40.5 mm, M = 14.1 g" (+ replica / sample, + the variant's values)."""
+def run_label(point: dict, variant: str, mass: bool = True) -> str:
+    """"Δ = 40.5 mm, M = 14.1 g" (+ replica / sample, + the variant's values); ``mass``
+    False: without the striker's mass (a figure whose panels share one)."""
     offset = point.get("offset_m", 0.0) * 1e3
-    parts = ["straight (Δ = 0)" if offset == 0 else f"Δ = {offset:g} mm",
-             f"M = {point.get('striker_mass_kg', 0.0) * 1e3:g} g"]
+    parts = ["straight (Δ = 0)" if offset == 0 else f"Δ = {offset:g} mm"]
+    if mass:
+        parts.append(f"M = {point.get('striker_mass_kg', 0.0) * 1e3:g} g")
     if int(point.get("replica", 0) or 0):
         parts.append(f"replica {int(point['replica'])}")
     if int(point.get("sample", -1) if point.get("sample") is not None else -1) >= 0:

@@ -35,7 +35,8 @@ if TYPE_CHECKING:
 TIME_SCALE = 1e3  # s -> ms
 COLORMAP = "viridis"  # perceptually uniform; bright = large force
 FORCE_LABEL = "contact normal force $F_c$ (N)"
-CONTACT_LABEL = "contact c (0: striker–bead 1, N: bead N–sensor)"
+CONTACT_KEY = "0: striker–bead 1, N: bead N–sensor"
+CONTACT_LABEL = f"contact c ({CONTACT_KEY})"
 TIME_LABEL = "time since impact t (ms)"
 # what a run needs for a space-time diagram (the refusal of ``granchain plot --space-time``)
 NEEDS = ("run it again with this granchain (every level stores contact_forces) or with "
@@ -83,9 +84,26 @@ def shared_norm(panels: list[SpaceTime]) -> Normalize:
     return Normalize(low, high if high > low else low + 1.0)
 
 
-def draw(ax: Axes, panel: SpaceTime, norm: Normalize) -> QuadMesh:
+def wrap_title(title: str, chars: int) -> str:
+    """``title``'s lines broken at their ", " to at most ``chars`` characters where they can
+    be (a part longer than that stays whole)."""
+    out = []
+    for line in title.split("\n"):
+        parts = line.split(", ")
+        row = parts[0]
+        for part in parts[1:]:
+            if len(row) + 2 + len(part) <= chars:
+                row += ", " + part
+            else:
+                out.append(row + ",")
+                row = part
+        out.append(row)
+    return "\n".join(out)
+
+
+def draw(ax: Axes, panel: SpaceTime, norm: Normalize, chars: int = 1000) -> QuadMesh:
     """The image (contact along x, time up; each cell centred on its contact and sample),
-    the fitted arrival line and the labels, on ``ax``."""
+    the fitted arrival line and the labels, on ``ax``; the title wrapped to ``chars``."""
     f = panel.forces
     mesh = ax.pcolormesh(cell_edges(f.contact), cell_edges(f.t * TIME_SCALE), f.force,
                          cmap=COLORMAP, norm=norm, shading="flat", rasterized=True)
@@ -96,19 +114,21 @@ def draw(ax: Axes, panel: SpaceTime, norm: Normalize) -> QuadMesh:
         fitted = wave.fitted
         ax.plot(wave.contact[fitted], (intercept + slope * wave.position[fitted]) * TIME_SCALE,
                 color="white", lw=0.7, ls="--", label="fitted arrival")
-        title += f"\nfitted arrival (dashed): V = {wave.speed:.4g} m/s"
+        title += f"\nV = {wave.speed:.4g} m/s (dashed)"
     ax.grid(False)
     ax.set_xlabel(CONTACT_LABEL)
     ax.set_ylabel(TIME_LABEL)
-    ax.set_title(title)
+    ax.set_title(wrap_title(title, chars))
     return mesh
 
 
 def space_time_figure(panels: list[SpaceTime], width: float, row_height: float,
-                      figure=None) -> tuple[Figure, list[Axes]]:
+                      figure=None, title: str = "") -> tuple[Figure, list[Axes]]:
     """The panels side by side (at most 4 a row) on one colour scale with one colorbar;
     ``figure``: a callable (nrows, ncols) -> (fig, axes) making the figure (the report's
-    with its caption band), else a plain constrained-layout figure."""
+    with its caption band), else a plain constrained-layout figure. ``title``: the
+    figure's, what its panels share; side by side it also keys the contacts, each panel's
+    axes labelled short (a panel is too narrow for the full labels)."""
     from granchain.report.style import pyplot
 
     ncols = min(4, len(panels))
@@ -121,8 +141,11 @@ def space_time_figure(panels: list[SpaceTime], width: float, row_height: float,
         fig, axes = figure(nrows, ncols)
     norm = shared_norm(panels)
     mesh = None
+    # a title line's room: the panel's width less the colorbar's share, ~0.6 em a character
+    size = axes[0].title.get_fontsize()
+    chars = int((width - 0.9) / ncols * 72 / (0.6 * size))
     for ax, panel in zip(axes, panels, strict=False):
-        mesh = draw(ax, panel, norm)
+        mesh = draw(ax, panel, norm, chars)
     # one contact range on every panel (chains of other lengths side by side)
     low = min(cell_edges(p.forces.contact)[0] for p in panels)
     high = max(cell_edges(p.forces.contact)[-1] for p in panels)
@@ -130,5 +153,13 @@ def space_time_figure(panels: list[SpaceTime], width: float, row_height: float,
         ax.set_xlim(low, high)
     for ax in axes[len(panels):]:
         ax.set_visible(False)
+    if ncols > 1:
+        for i, ax in enumerate(axes[:len(panels)]):
+            ax.set_xlabel("contact c")
+            if i % ncols:
+                ax.set_ylabel("")
+        title = f"{title}; contact {CONTACT_KEY}" if title else f"contact {CONTACT_KEY}"
+    if title:
+        fig.suptitle(title, fontsize=axes[0].title.get_fontsize())
     fig.colorbar(mesh, ax=axes[:len(panels)], label=FORCE_LABEL, shrink=0.9)
     return fig, axes[:len(panels)]
