@@ -158,6 +158,47 @@ def shards_dir(path: str | Path) -> Path:
     return p.with_name(p.name + ".shards")
 
 
+def _is_a_store_file(path: Path) -> bool:
+    """An existing file that is a granchain store (a layout-2 index, a pack, a layout-1
+    store): its shards or journal folder beside it, or its root's layout attribute."""
+    if not path.is_file():
+        return False
+    if shards_dir(path).is_dir() or journal_dir(path).is_dir():
+        return True
+    import h5py
+
+    try:
+        if not h5py.is_hdf5(path):
+            return False
+        with h5py.File(path, "r", locking=False) as f:
+            return _attr(f.attrs.get("layout")) in (LAYOUT, SHARD_LAYOUT, JOURNAL_LAYOUT)
+    except (OSError, ValueError):  # unreadable: not known to be a store
+        return False
+
+
+def refuse_writing_over_a_store(option: str, out: str | Path, store: str | Path) -> None:
+    """An output ``out`` (given as ``option``, e.g. ``--csv``) that would replace stored runs
+    is refused in one line before anything is written: the store ``store`` being read (or
+    its symlink's target), a file of its shards or journal folder, its lock, or any other
+    granchain store. An export renames its file over what is there (output_files), so
+    ``export STORE --netcdf STORE`` replaced the store's index with the netCDF file."""
+    dst, target = Path(out).resolve(), Path(store).resolve()
+    what = None
+    if dst == target:
+        what = f"the store {store} itself"
+    elif dst.parent == shards_dir(target):
+        what = f"a shard of the store {store}"
+    elif dst.parent == journal_dir(target):
+        what = f"a journal run of the store {store}"
+    elif dst == lock_path(target):
+        what = f"the lock file of the store {store}"
+    elif _is_a_store_file(dst):  # another store, or a shard or journal run of one
+        what = f"the granchain store file {out}"
+    if what is not None:
+        raise StoreError(f"{option} {out}: expected a file that is no part of a granchain "
+                         f"store, got {what} (writing there would replace its runs)")
+
+
 def _journal_files(path: Path) -> dict[str, Path]:
     """Complete journal runs (``<run_id>.h5``); ``.tmp-`` files are unfinished writes."""
     d = journal_dir(path)

@@ -266,3 +266,65 @@ def test_store_is_a_context_manager_that_sees_later_commits(tmp_path):
         assert s._held is not held and s.run_ids() == sorted([first.run_id, second.run_id])
     assert not held.id.valid and s._held is None  # closed on leaving the block
     assert Store(path).run(first.run_id).status == "ok"
+
+
+def test_show_filtered_to_no_stored_point_says_what_is_stored(store):
+    """--offset or --mass alone filters the summary; at no stored point it printed
+    "(no runs stored)" for a store of 9 runs, exit 0. Now one line naming the point asked
+    for and what is stored, exit 2, in every format."""
+    runner = CliRunner()
+    cases = [
+        (["--offset", "5mm"], "no run at Δ = 5 mm; offsets stored: 0, 11.4, 40.5 mm"),
+        (["--mass", "20g", "--format", "csv"],
+         "no run at M = 20 g; striker masses stored: 14.1, 113, 678 g"),
+        (["--mass", "0.02", "--format", "json"],
+         "no run at M = 20 g; striker masses stored: 14.1, 113, 678 g"),
+    ]
+    for extra, message in cases:
+        bad = runner.invoke(cli, ["show", str(store), *extra])
+        assert bad.exit_code == 2, bad.output
+        assert bad.output.strip().splitlines() == [f"granchain: error: {store}: {message}"]
+    out = runner.invoke(cli, ["show", str(store), "--offset", "11.4mm"])
+    assert out.exit_code == 0 and "(no runs stored)" not in out.output, out.output
+
+
+def test_an_export_over_a_store_is_refused_and_nothing_stored_is_lost(tmp_path):
+    """export renames its file over what is there: `export S --netcdf S` replaced the
+    store's index with the netCDF file (show: "not a granchain store"), `--csv` onto a shard
+    lost its runs. An output that is the store, its shard, journal run or lock, or another
+    store, is refused in one line, exit 2, every file left byte for byte."""
+    s = make_store(tmp_path / "s.h5", (0.0,), (14.1, 113.0))
+    other = make_store(tmp_path / "other.h5", (0.0,), (678.0,))
+    (tmp_path / "link.h5").symlink_to("s.h5")
+    with Store(s) as st:
+        ids = sorted(st.run_attrs())
+    shard = sorted((tmp_path / "s.h5.shards").iterdir())[0]
+    lock = tmp_path / "s.h5.lock"
+    lock.touch()
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    why = "(writing there would replace its runs)"
+    cases = [
+        (["export", s, "--netcdf", s], f"--netcdf {s}", f"the store {s} itself"),
+        (["export", s, ids[0], "--csv", s], f"--csv {s}", f"the store {s} itself"),
+        (["export", tmp_path / "link.h5", "--netcdf", s], f"--netcdf {s}",
+         f"the store {tmp_path / 'link.h5'} itself"),
+        (["export", s, ids[0], "--csv", shard], f"--csv {shard}", f"a shard of the store {s}"),
+        (["export", s, ids[0], "--csv", lock], f"--csv {lock}",
+         f"the lock file of the store {s}"),
+        (["export", s, "--netcdf", other], f"--netcdf {other}",
+         f"the granchain store file {other}"),
+    ]
+    runner = CliRunner()
+    for args, given, what in cases:
+        bad = runner.invoke(cli, [str(a) for a in args])
+        assert bad.exit_code == 2, bad.output
+        assert bad.output.strip().splitlines() == [
+            f"granchain: error: {given}: expected a file that is no part of a granchain "
+            f"store, got {what} {why}"]
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
+    with Store(s) as st:
+        assert sorted(st.run_attrs()) == ids and st.run(ids[0]).arrays["t"].size
+    ok = runner.invoke(cli, ["export", str(s), "--netcdf", str(tmp_path / "s.nc")])
+    assert ok.exit_code == 0, ok.output  # a new file, and again over the export it wrote
+    assert runner.invoke(cli, ["export", str(s), "--netcdf", str(tmp_path / "s.nc")]
+                         ).exit_code == 0

@@ -35,11 +35,14 @@ def command(store, run_id, offset, mass, replica, csv_path, netcdf_path, partial
     the runs that read in full: a run of a damaged store that cannot be read is left out
     of every group and named, and the export exits 1 (0 with --partial).
     """
-    from granchain.store import Store
+    from granchain.store import Store, refuse_writing_over_a_store
 
     if csv_path is None and netcdf_path is None:
         raise UsageLine("granchain export: give --csv FILE (one run) or --netcdf FILE "
                         "(see: granchain export --help)")
+    for option, path in (("--csv", csv_path), ("--netcdf", netcdf_path)):
+        if path is not None:
+            refuse_writing_over_a_store(option, path, store)
     chosen = run_id is not None or offset is not None or mass is not None
     left_out: dict[str, str] = {}
     with Store(store) as s:

@@ -195,6 +195,7 @@ def _summary(s: Store, offset: float | None, mass: float | None, fmt: str) -> No
     from granchain.report.data import (
         completeness,
         newest_numerics,
+        nothing_selected,
         older_numerics_note,
         recomputed_note,
         select_runs,
@@ -202,7 +203,7 @@ def _summary(s: Store, offset: float | None, mass: float | None, fmt: str) -> No
         warning_groups,
         warnings_count_line,
     )
-    from granchain.store import with_axis_columns
+    from granchain.store import StoreError, with_axis_columns
 
     attrs, older = newest_numerics(s.run_attrs())
     with warnings.catch_warnings():
@@ -211,6 +212,8 @@ def _summary(s: Store, offset: float | None, mass: float | None, fmt: str) -> No
     study = study_columns(table, attrs)
     shown = select_runs(table, offset, mass, None) if offset is not None or mass is not None \
         else table
+    if len(table) and not len(shown):  # a filter at no stored point: not "(no runs stored)"
+        raise StoreError(nothing_selected(s.path, table, offset, mass, None))
     if fmt == "csv":
         click.echo(shown.to_csv(index=False), nl=False)
         return

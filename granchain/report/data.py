@@ -760,6 +760,27 @@ def select_runs(table: pd.DataFrame, offset: float | None = None, mass: float | 
     return table[keep]
 
 
+def nothing_selected(path, table: pd.DataFrame, offset: float | None, mass: float | None,
+                     replica: int | None = 0) -> str:
+    """The one line for an --offset and/or --mass (m, kg) at which ``table`` (a summary
+    table) holds no run: the point asked for, and what is stored (the striker masses at the
+    offset when it has runs, else the offsets; the masses when only a mass was asked)."""
+    point = ", ".join(([f"Δ = {offset * 1e3:g} mm"] if offset is not None else [])
+                      + ([f"M = {mass * 1e3:g} g"] if mass is not None else []))
+    point += f", replica {replica}" if replica else ""
+    at_offset = select_runs(table, offset, None, replica) if offset is not None else table
+    if offset is not None and mass is not None and len(at_offset):
+        masses = ", ".join(f"{m:g}" for m in sorted(set(at_offset["striker_mass_g"])))
+        held = f"striker masses at Δ = {offset * 1e3:g} mm: {masses} g"
+    elif offset is None:
+        masses = ", ".join(f"{m:g}" for m in sorted(set(table["striker_mass_g"])))
+        held = f"striker masses stored: {masses or 'none'} g"
+    else:
+        offsets = ", ".join(f"{o:g}" for o in sorted(set(table["offset_mm"])))
+        held = f"offsets stored: {offsets or 'none'} mm"
+    return f"{path}: no run at {point}; {held}"
+
+
 def select_run(store: Store, run_id: str | None = None, offset: float | None = None,
                mass: float | None = None, replica: int = 0) -> str:
     """One run of ``store``: by a unique prefix of its id, or by its offset (m) and striker
@@ -778,14 +799,7 @@ def select_run(store: Store, run_id: str | None = None, offset: float | None = N
     if len(hits) == 1:
         return str(hits["run_id"].iloc[0])
     if len(hits) == 0:
-        at_offset = select_runs(table, offset, None, replica)
-        if len(at_offset):
-            masses = ", ".join(f"{m:g}" for m in sorted(set(at_offset["striker_mass_g"])))
-            held = f"striker masses at Δ = {offset * 1e3:g} mm: {masses} g"
-        else:
-            offsets = ", ".join(f"{o:g}" for o in sorted(set(table["offset_mm"])))
-            held = f"offsets stored: {offsets or 'none'} mm"
-        raise StoreError(f"{store.path}: no run at {point}; {held}")
+        raise StoreError(nothing_selected(store.path, table, offset, mass, replica))
     listed = "; ".join(f"{r.run_id} ({r.variant or r.status})" for r in hits.itertuples())
     raise StoreError(f"{store.path}: {len(hits)} runs at {point}: {listed}; give the run id "
                      "(a unique prefix is enough)")
