@@ -192,3 +192,19 @@ def test_dem3d_fe_is_drawn_from_the_front_and_the_side(store):
             np.testing.assert_allclose(np.column_stack(line.get_data()), want, rtol=0,
                                        atol=1e-15)
     assert np.abs(disp).max() > 0.0
+
+
+def test_a_failed_run_is_named_as_failed_not_as_missing_its_state(tmp_path):
+    """A failed run has no histories at all: its refusal says so with its error, as plot's
+    and export's do, not "sweep it with solver.state_sample_rate set" (which it may have)."""
+    from tests.helpers_store import FAILED_ERROR, make_store
+
+    path = make_store(tmp_path / "f.h5", (0.0,), (14.1,), failed=[(0.0, 14.1)])
+    with Store(path) as s:
+        (rid,) = s.run_attrs()
+    r = CliRunner().invoke(cli, ["animate", str(path), rid[:8], "-o", str(tmp_path / "a.gif")])
+    assert r.exit_code == 2
+    assert r.output.strip().splitlines() == [
+        f"granchain: error: {path}: run {rid} stores no time histories (status failed: "
+        f"{FAILED_ERROR})"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.h5", "f.h5.lock", "f.h5.shards"]

@@ -235,3 +235,23 @@ def test_a_varying_key_is_matched_and_drawn_against(tmp_path):
     (series,) = fig.axes[0].containers
     np.testing.assert_array_equal(np.asarray(series.lines[0].get_xdata(), float), [5.0, 9.81])
     assert fig.axes[0].get_xlabel() == "gravity (m/s²)"
+
+
+def test_a_matched_scene_whose_run_failed_is_said_to_be_not_compared(stores, tmp_path):
+    """A matched pair with a failed run printed a row of '-' and nothing else, as if the
+    quantities were merely undefined; now a line names the failed runs and where to read
+    their errors (the table's status columns hold it too)."""
+    a, _ = stores
+    failed = chain1d_store(tmp_path / "f.h5", "[14.1 g]", "solver.integrator=dopri5",
+                           "solver.rtol=1")
+    with Store(failed) as s:
+        (rid,) = s.run_attrs()
+        assert s.run_attrs()[rid]["status"] == "failed"
+    r = invoke("compare", failed, a, "-o", tmp_path / "out")
+    assert r.exit_code == 0, r.output
+    assert f"not compared ('-'): 1 matched run(s) of {failed} failed ({rid}); their errors: " \
+           f"granchain store check {failed}" in r.output.splitlines()
+    table = pd.read_csv(tmp_path / "out" / "compare.csv")
+    assert list(table["status"]) == ["failed"] and list(table["status_other"]) == ["ok"]
+    r = invoke("compare", a, a, "-o", tmp_path / "same")
+    assert "not compared" not in r.output

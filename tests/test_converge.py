@@ -96,3 +96,22 @@ def test_ladder_axes_follow_the_registered_integrators_and_levels(overrides, axe
         [], [("chain1d", True, False), ("dem2d", False, False), ("dem-fe", False, True)],
         [("dem-fe", True, False), ("dem3d-fe", False, True)])
     assert sum(r.is_reference for r in rungs if r.axis in ("dt", "ti", "rtol")) == 2
+
+
+@pytest.mark.parametrize("axes", ["", " , ", "dt,foo"])
+def test_converge_refuses_an_empty_or_unknown_axes_list_in_one_line(axes, tmp_path):
+    """An empty --axes (or only commas) ran no rung and died in a pandas KeyError on the
+    empty table; now it is refused like an unknown axis name: one line, exit 2, no folder."""
+    from click.testing import CliRunner
+
+    from granchain_cli.main import cli
+
+    out = tmp_path / "converge"
+    r = CliRunner().invoke(cli, ["converge", "configs/smoke.yaml", "--axes", axes,
+                                 "-o", str(out)])
+    got = "foo" if "foo" in axes else axes
+    assert r.exit_code == 2, r.output
+    assert r.output.strip().splitlines() == [
+        "granchain: error: --axes: expected names from dt, ti, rtol, slow, mesh, model, "
+        f"perturb, got {got!r}"]
+    assert not out.exists()

@@ -408,3 +408,25 @@ def test_a_saltelli_store_gets_its_sobol_indices_in_the_report(tmp_path):
     md = written["report"].read_text()
     assert "## Sensitivity" in md
     assert all(f"![{name}]({written[name].name})" in md for name in charts)
+
+
+def test_options_that_leave_no_key_for_the_series_are_one_line(tmp_path):
+    """On runs differing in offset and striker mass only, --facet takes one and --x the
+    other: no key was left for the series and make_view died of StopIteration (a
+    traceback). Now one line naming what each option took, exit 2, nothing written."""
+    store = make_store(tmp_path / "classic.h5", (0.0, 40.5), (14.1, 678.0))
+    for options, taken in (({"facet": "striker.mass"}, "--facet striker.mass, --x offset"),
+                           ({"facet": "offset", "x": "striker.mass"},
+                            "--x striker.mass, --facet offset")):
+        message = (f"{store}: --series: expected a key the other options leave, got none "
+                   f"({taken}; the runs' keys are only offset, striker.mass): leave out "
+                   "--facet")
+        with pytest.raises(GranchainError) as err:
+            report.load(store, **options)
+        assert str(err.value) == message
+        args = [f"--{k}={v}" for k, v in options.items()]
+        out = tmp_path / "r"
+        result = CliRunner().invoke(cli, ["report", str(store), *args, "-o", str(out)])
+        assert result.exit_code == 2
+        assert result.output.strip().splitlines() == [f"granchain: error: {message}"]
+        assert not out.exists()

@@ -43,7 +43,7 @@ def command(config, out_dir, only, axes, rtols, overrides) -> None:
             picked.extend(match)
         scenes = picked
     wanted = tuple(a.strip() for a in axes.split(",") if a.strip())
-    bad = [a for a in wanted if a not in AXES]
+    bad = [a for a in wanted if a not in AXES] or ([] if wanted else [axes])
     if bad:
         raise ConfigError(f"--axes: expected names from {', '.join(AXES)}, got {bad[0]!r}")
     tolerances = RTOLS

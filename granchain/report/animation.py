@@ -18,6 +18,7 @@ import numpy as np
 
 from granchain import output_files
 from granchain.errors import GranchainError
+from granchain.report.data import one_line
 from granchain.store import Store, StoredRun
 
 if TYPE_CHECKING:
@@ -72,6 +73,9 @@ def writer(path: Path):
 
 def state_run(store: Store, run_id: str) -> StoredRun:
     run = store.run(run_id)
+    if run.status != "ok" and "t" not in run.arrays:  # failed: no state to ask a sweep for
+        raise AnimationError(f"{store.path}: run {run_id} stores no time histories (status "
+                             f"{run.status}: {one_line(run.attrs.get('error', ''))})")
     if "t_state" not in run.arrays or "bead_position" not in run.arrays:
         raise AnimationError(
             f"run {run_id} has no state histories: sweep it with solver.state_sample_rate "

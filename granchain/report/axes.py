@@ -142,8 +142,14 @@ def make_view(table: pd.DataFrame, keys: tuple[str, ...], where: str, x: str | N
                  (("--x", x), ("--series", series), ("--facet", facet)) if k}
     for opt, default in (("--x", DEFAULT_X), ("--series", DEFAULT_SERIES)):
         if opt not in canonical:  # the default, or the other classic axis when it is taken
-            canonical[opt] = next(k for k in (default, *CLASSIC, *keys)
-                                  if k not in canonical.values())
+            free = [k for k in (default, *CLASSIC, *keys) if k not in canonical.values()]
+            if not free:  # e.g. --facet striker.mass on runs differing in offset and mass
+                taken = ", ".join(f"{o} {k}" for o, k in canonical.items())
+                raise GranchainError(f"{where}: {opt}: expected a key the other options "
+                                     f"leave, got none ({taken}; the runs' keys are only "
+                                     f"{', '.join(available(table, keys))}): leave out "
+                                     "--facet")
+            canonical[opt] = free[0]
     resolved = {opt: resolve(k, table, keys, opt, where) for opt, k in canonical.items()}
     names = [k.key for k in resolved.values()]
     for k in resolved.values():

@@ -301,6 +301,15 @@ def format_comparison(c: Comparison) -> str:
     for cells in [header, *rows]:
         lines.append("  ".join(x.ljust(w) if i == 0 else x.rjust(w)
                                for i, (x, w) in enumerate(zip(cells, widths, strict=True))))
+    for name, col in ((str(c.store), "run_id"), (str(c.other), "run_id_other")):
+        status = "status" if col == "run_id" else "status_other"
+        failed = [r[col] for r in c.table.to_dict(orient="records") if r[status] != "ok"]
+        if failed:  # its '-' above is no difference of 0: the run has no values
+            from granchain.store import listing
+
+            lines.append(f"not compared ('-'): {len(failed)} matched run(s) of {name} "
+                         f"failed ({listing(failed, 4)}); their errors: granchain store "
+                         f"check {name}")
     for store, rows_ in c.unmatched.groupby("store", sort=False):
         lines.append(f"unmatched in {store}: {len(rows_)} run(s)")
         for r in rows_.itertuples():
