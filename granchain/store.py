@@ -241,6 +241,28 @@ def _identity_of(path: Path) -> tuple[int, ...] | None:
     return None
 
 
+def _refuse_a_text_file(path: Path, shown) -> None:
+    """A StoreError for a file of text given as a store (a CSV, a config: ``sweep -o
+    data.csv``), which is no damaged store to salvage: no shards or journal beside it, and
+    its first 4 kB UTF-8 without a NUL (an HDF5 file's first bytes hold several)."""
+    if shards_dir(path).is_dir() or journal_dir(path).is_dir():
+        return
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return
+    if not head or b"\0" in head:
+        return
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        if exc.start < len(head) - 3:  # not merely a character cut at 4 kB
+            return
+    raise StoreError(f"{shown}: not a granchain store (a text file; a store is an HDF5 file "
+                     "such as results/paper.h5)")
+
+
 def _open_h5(path: Path, mode: str, wait: float = 10.0, name: Path | None = None):
     """Open with h5py; while another process holds the file (HDF5 file locks), retry.
     ``name``: the path the user gave, for the messages."""
@@ -260,6 +282,7 @@ def _open_h5(path: Path, mode: str, wait: float = 10.0, name: Path | None = None
                 time.sleep(0.05)
                 continue
             if "signature" in text or "truncated" in text or "file image" in text:
+                _refuse_a_text_file(path, shown)
                 what = "truncated or corrupted" if path.stat().st_size else "empty"
                 raise StoreError(f"{shown}: not a readable HDF5 file ({what}); see what can be "
                                  f"saved with: granchain store check {shown}") from None
@@ -1543,6 +1566,8 @@ class StoreWriter:
             self._lock_fd = None
 
     def __enter__(self) -> StoreWriter:
+        if self.target.is_file():  # refused before its lock file is made beside it
+            _refuse_a_text_file(self.target, self.path)
         self._lock()
         try:
             self._open()  # read-only: a refused store is untouched

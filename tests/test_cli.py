@@ -152,6 +152,35 @@ def test_a_trailing_slash_store_is_a_directory(tmp_path):
     assert not Path(d).exists()
 
 
+def test_a_text_file_given_as_a_store_is_named_as_text_and_left_alone(tmp_path):
+    """`sweep -o data.csv`, `calibrate --store data.csv`, `show data.csv`: a text file is no
+    damaged store, so not "truncated or corrupted; see what can be saved with: granchain
+    store check"; and the writer made data.csv.lock beside it, calibrate an empty output
+    folder, before refusing. Now one line, exit 2, nothing beside the file, the file kept."""
+    data = tmp_path / "data.csv"
+    data.write_text("quantity,offset_mm,striker_mass_g,value,std,unit\n"
+                    "peak_force,0,14.1,234,10,N\n")
+    text = data.read_bytes()
+    line = (f"granchain: error: {data}: not a granchain store (a text file; a store is an "
+            "HDF5 file such as results/paper.h5)")
+    for args in (["sweep", SMOKE, "-o", str(data)], ["sweep", SMOKE, "-o", str(data), "--dry-run"],
+                 ["show", str(data)], ["report", str(data), "-o", str(tmp_path / "r")],
+                 ["calibrate", SMOKE, str(data), "--fit", "contact.alpha_n=0.005:0.2",
+                  "--store", str(data), "-o", str(tmp_path / "cal")]):
+        _one_line(run(args), line)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["data.csv"]
+    assert data.read_bytes() == text
+    empty, binary = tmp_path / "empty.h5", tmp_path / "cut.h5"
+    empty.touch()
+    binary.write_bytes(bytes(range(256)) * 4)  # garbled bytes: store check is the advice
+    _one_line(run(["show", str(binary)]),
+              f"granchain: error: {binary}: not a readable HDF5 file (truncated or corrupted); "
+              f"see what can be saved with: granchain store check {binary}")
+    _one_line(run(["show", str(empty)]),
+              f"granchain: error: {empty}: not a readable HDF5 file (empty); see what can be "
+              f"saved with: granchain store check {empty}")
+
+
 WARNINGS = ("striker.masses[0]: 14.1 kg is implausible beside beads of 28 g",
             "solver.energy_tolerance = 1e+300: the energy guard is effectively off")
 

@@ -530,10 +530,10 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
     out = Path(out_dir)
     store = Path(store_path) if store_path is not None else out / STORE_NAME
     check_store_writable(store)
-    out.mkdir(parents=True, exist_ok=True)
     executor = executor or SerialExecutor()
     scale = np.array([k.scale for k in keys])
     with StoreWriter(store, wait=wait) as writer:
+        out.mkdir(parents=True, exist_ok=True)  # a store refused (locked, not one): no folder
         model = Model(config_path, overrides, data, keys, writer, executor, on_evaluation,
                       max_evaluations)
         start = model.evaluate([k.start for k in keys])
