@@ -328,3 +328,27 @@ def test_an_export_over_a_store_is_refused_and_nothing_stored_is_lost(tmp_path):
     assert ok.exit_code == 0, ok.output  # a new file, and again over the export it wrote
     assert runner.invoke(cli, ["export", str(s), "--netcdf", str(tmp_path / "s.nc")]
                          ).exit_code == 0
+
+
+def test_replica_without_offset_and_mass_is_refused_not_ignored(store, table, tmp_path):
+    """--replica chooses among the replicas of an --offset/--mass point; with RUN_ID, or
+    with neither or one of them, it was silently ignored (`show S --replica 3` listed every
+    run, `export S ID --replica 3` exported ID). Now one line, exit 2, nothing written."""
+    runner = CliRunner()
+    rid = _id_at(table, 40.5, 14.1)
+    out = tmp_path / "r.csv"
+    for command, extra in (("show", ["--replica", "3"]), ("show", [rid, "--replica", "3"]),
+                           ("show", ["--mass", "14.1g", "--replica", "0"]),
+                           ("export", [rid, "--replica", "3", "--csv", str(out)]),
+                           ("export", ["--replica", "1", "--netcdf", str(tmp_path / "r.nc")])):
+        r = runner.invoke(cli, [command, str(store), *extra])
+        given = extra[extra.index("--replica") + 1]
+        assert r.exit_code == 2, r.output
+        assert r.output.strip().splitlines() == [
+            f"granchain: error: granchain {command}: --replica {given}: expected with both "
+            "--offset and --mass (it chooses a replica of their point), got it without them "
+            f"(see: granchain {command} --help)"]
+    assert not list(tmp_path.iterdir())
+    ok = runner.invoke(cli, ["show", str(store), "--offset", "40.5mm", "--mass", "14.1g",
+                             "--replica", "0"])
+    assert ok.exit_code == 0 and ok.output.startswith(f"run {rid}\n"), ok.output

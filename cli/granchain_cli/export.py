@@ -7,7 +7,7 @@ import sys
 import click
 
 from granchain_cli.options import OneLineCommand, UsageLine, store_argument
-from granchain_cli.show import pick_run, selection_options
+from granchain_cli.show import check_replica, pick_run, selection_options
 
 
 @click.command("export", cls=OneLineCommand)
@@ -40,6 +40,8 @@ def command(store, run_id, offset, mass, replica, csv_path, netcdf_path, partial
     if csv_path is None and netcdf_path is None:
         raise UsageLine("granchain export: give --csv FILE (one run) or --netcdf FILE "
                         "(see: granchain export --help)")
+    if run_id is None:
+        check_replica("export", replica, offset, mass)
     for option, path in (("--csv", csv_path), ("--netcdf", netcdf_path)):
         if path is not None:
             refuse_writing_over_a_store(option, path, store)

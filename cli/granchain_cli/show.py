@@ -46,25 +46,36 @@ def _quantity(kind: str):
 
 def selection_options(command):
     """--offset, --mass and --replica: a run by its point in the matrix."""
-    command = click.option("--replica", type=click.IntRange(min=0), default=0,
-                           show_default=True,
-                           help="With --offset and --mass: the replica number (0: the "
-                                "configured scene).")(command)
+    command = click.option("--replica", type=click.IntRange(min=0), default=None,
+                           help="With --offset and --mass: the replica number (default 0: "
+                                "the configured scene).")(command)
     command = click.option("--mass", callback=_quantity("mass"), metavar="MASS",
                            help="Striker mass, e.g. 14.1g (a bare number is in kg).")(command)
     return click.option("--offset", callback=_quantity("length"), metavar="LENGTH",
                         help="Offset Δ, e.g. 40.5mm (a bare number is in m).")(command)
 
 
+def check_replica(command: str, replica: int | None, offset: float | None,
+                  mass: float | None) -> int:
+    """The replica number (0 when not given); --replica without both --offset and --mass
+    (with RUN_ID, or filtering the summary) chose nothing and was ignored: one line."""
+    if replica is not None and (offset is None or mass is None):
+        raise UsageLine(f"granchain {command}: --replica {replica}: expected with both "
+                        "--offset and --mass (it chooses a replica of their point), got it "
+                        f"without them (see: granchain {command} --help)")
+    return replica or 0
+
+
 def pick_run(store: Store, command: str, run_id: str | None, offset: float | None,
-             mass: float | None, replica: int) -> str:
+             mass: float | None, replica: int | None) -> str:
     """The run id a command's RUN_ID prefix or --offset/--mass choose (one line if not one)."""
     from granchain.report.data import select_run
 
     if run_id is not None and (offset is not None or mass is not None):
         raise UsageLine(f"granchain {command}: give RUN_ID or --offset/--mass, not both "
                         f"(see: granchain {command} --help)")
-    return select_run(store, run_id, offset, mass, replica)
+    return select_run(store, run_id, offset, mass, check_replica(command, replica, offset,
+                                                                 mass))
 
 
 def show_columns(study: Sequence[tuple[str, str, bool]] = ()
@@ -184,6 +195,8 @@ def command(store, run_id, offset, mass, replica, fmt) -> None:
     """
     from granchain.store import Store
 
+    if run_id is None:
+        check_replica("show", replica, offset, mass)
     with Store(store) as s:
         if run_id is None and (offset is None or mass is None):
             _summary(s, offset, mass, fmt)
