@@ -211,6 +211,10 @@ def test_bad_x_key_writes_nothing(stores, tmp_path):
     assert (r.exit_code, r.output) == (2, "granchain: error: --x gravity: expected one of "
                                           "striker_mass_kg, offset_m\n")
     assert not (tmp_path / "out").exists()
+    r = invoke("compare", a, b, "-o", tmp_path / "out", "--x", "")  # was: the default drawn
+    assert (r.exit_code, r.output) == (2, "granchain: error: --x '': expected one of "
+                                          "striker_mass_kg, offset_m\n")
+    assert not (tmp_path / "out").exists()
 
 
 def test_a_varying_key_is_matched_and_drawn_against(tmp_path):

@@ -227,6 +227,8 @@ def test_variants_become_series_of_their_key(tmp_path):
     ({"series": "beads.count"},
      "--series 'beads.count' is not a key of this store's runs; available: offset, "
      f"striker.mass, {MODULUS}"),
+    ({"x": ""},  # an empty key: it drew the default
+     f"--x '' is not a key of this store's runs; available: offset, striker.mass, {MODULUS}"),
     ({"x": MODULUS, "facet": "materials.ptfe.youngs_modulus"},
      f"--x and --facet name the same key '{MODULUS}'; give each option another key"),
 ])

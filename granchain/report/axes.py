@@ -139,7 +139,7 @@ def make_view(table: pd.DataFrame, keys: tuple[str, ...], where: str, x: str | N
     default, striker mass along x and one series per offset). A key named twice is an
     error of one line."""
     canonical = {o: ALIASES.get(k.strip(), k.strip()) for o, k in
-                 (("--x", x), ("--series", series), ("--facet", facet)) if k}
+                 (("--x", x), ("--series", series), ("--facet", facet)) if k is not None}
     for opt, default in (("--x", DEFAULT_X), ("--series", DEFAULT_SERIES)):
         if opt not in canonical:  # the default, or the other classic axis when it is taken
             free = [k for k in (default, *CLASSIC, *keys) if k not in canonical.values()]

@@ -354,9 +354,10 @@ def comparison_figure(c: Comparison, x: str | None = None) -> Figure:
     from granchain.report.figures import MARKERS, STYLE, WIDTH, pyplot
     from granchain.report.figures import _mass_axis as mass_axis
 
-    x = x or default_x(c)
+    x = default_x(c) if x is None else x
     if x not in x_choices(c):
-        raise CompareError(f"--x {x}: expected one of {', '.join(x_choices(c))}")
+        raise CompareError(f"--x {x if x.strip() else repr(x)}: expected one of "
+                           f"{', '.join(x_choices(c))}")
     xcol = _column(x)
     series_keys = [_column(k) for k in x_choices(c) if k != x]
     drawn = [q for q in QUANTITIES if np.isfinite(c.table[f"{q.column}_rel"]).any()]
@@ -455,9 +456,10 @@ def write_comparison(c: Comparison, out_dir: str | Path, x: str | None = None
     """compare.csv (every matched scene), unmatched.csv and compare.png into ``out_dir``."""
     from granchain.report.figures import DPI, pyplot
 
-    x = x or default_x(c)
+    x = default_x(c) if x is None else x
     if x not in x_choices(c):  # before anything is written
-        raise CompareError(f"--x {x}: expected one of {', '.join(x_choices(c))}")
+        raise CompareError(f"--x {x if x.strip() else repr(x)}: expected one of "
+                           f"{', '.join(x_choices(c))}")
     out = Path(out_dir)
     names = {"table": "compare.csv", "unmatched": "unmatched.csv", "figure": "compare.png"}
     fig = comparison_figure(c, x)
