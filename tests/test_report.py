@@ -292,8 +292,9 @@ def test_cli_report_show_and_export(partial_store, tmp_path):
     assert one.exit_code == 0 and f"error: {FAILED_ERROR}" in one.output
     assert "histories: none stored" in one.output
     bad = runner.invoke(cli, ["export", str(partial_store), failed_id, "--csv",
-                              str(tmp_path / "f.csv")])
+                              str(tmp_path / "new" / "f.csv")])
     assert bad.exit_code == 2 and "stores no time histories" in bad.output
+    assert not (tmp_path / "new").exists()  # the folder was made before the refusal
 
 
 def test_export_csv_round_trips_the_arrays(full_store, tmp_path):

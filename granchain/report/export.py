@@ -27,7 +27,6 @@ def export_csv(store_path: str | Path, run_id: str, path: str | Path) -> list[Pa
     """
     run = Store(store_path).run(run_id)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     if DEFAULT_TIME_BASE not in run.arrays:
         why = f" (status {run.status}: {one_line(run.attrs.get('error', ''))})" \
             if run.status != "ok" else ""
@@ -60,7 +59,8 @@ def export_csv(store_path: str | Path, run_id: str, path: str | Path) -> list[Pa
         target = path if base == DEFAULT_TIME_BASE else path.with_name(f"{path.stem}.{base}.csv")
         tables.append((target, columns))
     # each file under a temporary name, all renamed once all are written (a full disk or
-    # Ctrl-C leaves neither: output_files)
+    # Ctrl-C leaves neither: output_files); the folder only once the run has read in full
+    path.parent.mkdir(parents=True, exist_ok=True)
     with contextlib.ExitStack() as stack:
         for target, columns in tables:
             write_exact_csv(stack.enter_context(output_files.replaced(target)), columns)
