@@ -1864,6 +1864,8 @@ def check_store(path: str | Path) -> CheckReport:
     rep = CheckReport(p, False, "", "", [], {}, {}, [])
     if not target.exists() and not journal_dir(target).is_dir() and not _shard_files(target):
         raise StoreError(f"{p}: store not found")
+    if target.is_file():  # a CSV or a config: nothing to check or salvage (one line, exit 2)
+        _refuse_a_text_file(target, p)
     try:
         cat = _read_catalog(target, p)
     except LayoutError as exc:

@@ -156,7 +156,8 @@ def test_a_text_file_given_as_a_store_is_named_as_text_and_left_alone(tmp_path):
     """`sweep -o data.csv`, `calibrate --store data.csv`, `show data.csv`: a text file is no
     damaged store, so not "truncated or corrupted; see what can be saved with: granchain
     store check"; and the writer made data.csv.lock beside it, calibrate an empty output
-    folder, before refusing. Now one line, exit 2, nothing beside the file, the file kept."""
+    folder, before refusing; `store check --salvage` of it wrote an empty store. Now one
+    line, exit 2, nothing beside the file, the file kept."""
     data = tmp_path / "data.csv"
     data.write_text("quantity,offset_mm,striker_mass_g,value,std,unit\n"
                     "peak_force,0,14.1,234,10,N\n")
@@ -166,7 +167,10 @@ def test_a_text_file_given_as_a_store_is_named_as_text_and_left_alone(tmp_path):
     for args in (["sweep", SMOKE, "-o", str(data)], ["sweep", SMOKE, "-o", str(data), "--dry-run"],
                  ["show", str(data)], ["report", str(data), "-o", str(tmp_path / "r")],
                  ["calibrate", SMOKE, str(data), "--fit", "contact.alpha_n=0.005:0.2",
-                  "--store", str(data), "-o", str(tmp_path / "cal")]):
+                  "--store", str(data), "-o", str(tmp_path / "cal")],
+                 ["store", "check", str(data)],  # was: exit 1, "save the intact runs with"
+                 ["store", "check", str(data), "--salvage", str(tmp_path / "new.h5")],
+                 ["store", "pack", str(data), str(tmp_path / "p.h5")]):
         _one_line(run(args), line)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["data.csv"]
     assert data.read_bytes() == text
