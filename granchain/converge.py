@@ -121,6 +121,32 @@ def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES,
     return rungs
 
 
+def applying_axes(scene: Scene, rtols: tuple[float, ...] = RTOLS) -> tuple[str, ...]:
+    """The axes of AXES with at least one rung for ``scene`` at its level (slow and mesh
+    only where the guides are beams, ti only on chain1d, model where levels hold it)."""
+    return tuple(a for a in AXES if ladder(scene, (a,), rtols))
+
+
+def check_axes(scenes: list[Scene], axes: tuple[str, ...],
+               rtols: tuple[float, ...] = RTOLS) -> list[Scene]:
+    """The scenes with at least one rung of ``axes``; a ConfigError in one line, naming the
+    axes each level has, when none has any (``--axes slow`` on a chain1d scene ran nothing
+    and died on the empty table)."""
+    from granchain.config import ConfigError
+
+    kept, has = [], {}
+    for scene in scenes:
+        applying = applying_axes(scene, rtols)
+        has.setdefault(level_for(scene).name, applying)
+        if set(applying) & set(axes):
+            kept.append(scene)
+    if not kept:
+        levels = "; ".join(f"{name}: {', '.join(a)}" for name, a in has.items())
+        raise ConfigError(f"--axes: expected an axis with rungs at the scenes' level "
+                          f"({levels}), got {','.join(axes)!r}")
+    return kept
+
+
 def _has_slow_phase(scene: Scene, level: registry.Level) -> bool:
     """Whether Verlet's steps after the force record can grow: the plan at the largest
     factor switches before its end."""

@@ -115,3 +115,22 @@ def test_converge_refuses_an_empty_or_unknown_axes_list_in_one_line(axes, tmp_pa
         "granchain: error: --axes: expected names from dt, ti, rtol, slow, mesh, model, "
         f"perturb, got {got!r}"]
     assert not out.exists()
+
+
+@pytest.mark.parametrize("axes", ["slow", "mesh,slow"])
+def test_converge_with_no_axis_for_the_scenes_level_is_one_line(axes, tmp_path):
+    """--axes slow (or mesh) on chain1d scenes, whose level has neither: no rung ran and
+    the empty table died in a pandas KeyError (a traceback, exit 1). Now one line naming
+    the axes the level has, exit 2, before the folder is made."""
+    from click.testing import CliRunner
+
+    from granchain_cli.main import cli
+
+    out = tmp_path / "converge"
+    r = CliRunner().invoke(cli, ["converge", "configs/smoke.yaml", "--axes", axes,
+                                 "-o", str(out)])
+    assert r.exit_code == 2, r.output
+    assert r.output.strip().splitlines() == [
+        "granchain: error: --axes: expected an axis with rungs at the scenes' level "
+        f"(chain1d: dt, ti, rtol, model, perturb), got {axes!r}"]
+    assert not out.exists()

@@ -26,7 +26,7 @@ def command(config, out_dir, only, axes, rtols, overrides) -> None:
     """Run a ladder of settings per scene and measure cost against error."""
     from granchain import output_files
     from granchain.config import ConfigError, load_config
-    from granchain.converge import AXES, RTOLS
+    from granchain.converge import AXES, RTOLS, check_axes
 
     cfg = load_config(config, overrides)
     echo_config_warnings(cfg.warnings)
@@ -55,6 +55,14 @@ def command(config, out_dir, only, axes, rtols, overrides) -> None:
         if not tolerances or min(tolerances) <= 0:
             raise ConfigError(f"--rtols: expected positive numbers separated by commas, got "
                               f"{rtols!r}")
+    kept = check_axes(scenes, wanted, tolerances)  # before the folder: nothing to run
+    kept_ids = {s.run_id for s in kept}
+    for scene in scenes:
+        if scene.run_id not in kept_ids:
+            click.echo(f"[offset {scene.offset * 1e3:.1f} mm, M {scene.striker.mass * 1e3:.1f} "
+                       f"g] skipped: no rung of --axes {','.join(wanted)} on its level",
+                       err=True)
+    scenes = kept
     with output_files.folder(out_dir or Path("reports") / cfg.name / "converge") as out:
         _ladders(cfg, scenes, wanted, tolerances, out)
 
