@@ -195,9 +195,19 @@ def test_bad_fits_are_refused_with_one_line(tmp_path, fit, message):
 def test_a_finite_difference_step_below_one_percent_is_refused(tmp_path):
     """issue 17 item 3: the maximum deflection is chaotic at small perturbations (a 1e-9
     change of impact speed moves it by up to 0.74 %): a step below 1e-2 is refused."""
-    with pytest.raises(CalibrationError, match=r"^--diff-step: expected a relative step of at "
-                                               r"least 0\.01 .*got 1e-08$"):
+    with pytest.raises(CalibrationError, match=r"^--diff-step: expected a finite relative "
+                                               r"step of at least 0\.01 .*got 1e-08$"):
         calibrate("x.yaml", "x.csv", FITS, tmp_path, diff_step=1e-8)
+    # inf ran the start, then stepped the key to -inf: "--set contact.alpha_n=-inf: ..."
+    for step in ("inf", "nan"):
+        r = CliRunner().invoke(cli, ["calibrate", "configs/smoke.yaml", "x.csv", "--fit", FITS[0],
+                                     "--diff-step", step, "-o", str(tmp_path / "out")])
+        assert r.exit_code == 2
+        assert r.output.strip().splitlines() == [
+            "granchain: error: --diff-step: expected a finite relative step of at least 0.01 "
+            "(the maximum deflection is chaotic at smaller perturbations: docs/validation.md), "
+            f"got {step}"]
+    assert not list(tmp_path.iterdir())
 
 
 def test_the_command_line_resumes_and_reports_the_fit(noise_free):

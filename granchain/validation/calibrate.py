@@ -510,8 +510,8 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
     from granchain.sweep import check_store_writable
 
     config_path = str(config_path)
-    if not diff_step >= MIN_DIFF_STEP:
-        raise CalibrationError(f"--diff-step: expected a relative step of at least "
+    if not MIN_DIFF_STEP <= diff_step < math.inf:  # inf: a step to -inf, refused mid-fit
+        raise CalibrationError(f"--diff-step: expected a finite relative step of at least "
                                f"{MIN_DIFF_STEP:g} (the maximum deflection is chaotic at "
                                f"smaller perturbations: docs/validation.md), got {diff_step:g}")
     if not 0.0 < cost_tolerance < 1.0:
