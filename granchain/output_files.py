@@ -23,7 +23,7 @@ import os
 import shutil
 import signal
 import stat
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 # the signals deferred while a folder's files are renamed into place (Ctrl-C, SIGTERM, SIGHUP)
@@ -218,6 +218,25 @@ def _in_dest(exc: OSError, stage: Path, dest: Path) -> OSError:
     exc.filename = str(name if name is not None else dest)
     exc.filename2 = None  # a failed rename into place: the file it was to become
     return exc
+
+
+def refuse_replacing_inputs(option: str, out_dir: str | Path, names: Iterable[str],
+                            inputs: dict[str, str | Path]) -> None:
+    """A GranchainError in one line, before anything runs, when a file a command writes into
+    ``out_dir`` (``names``) is one of its ``inputs`` (label: path): `calibrate
+    DIR/calibrated.yaml data.csv -o DIR` replaced the config it was given with its result
+    (and deleted it when it wrote none)."""
+    from granchain.errors import GranchainError
+
+    out = Path(out_dir).resolve()
+    given = {label: Path(path).resolve() for label, path in inputs.items()}
+    for name in names:
+        for label, path in given.items():
+            if path == out / name:
+                raise GranchainError(
+                    f"{option} {out_dir}: expected a folder whose outputs replace none of the "
+                    f"inputs, got the folder of {label} {inputs[label]} (its {name} is one of "
+                    "the outputs); give another folder")
 
 
 @contextlib.contextmanager

@@ -9,6 +9,7 @@ import dataclasses
 import json
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -543,3 +544,25 @@ def test_calibrate_bookkeeping_is_per_distinct_scene_not_per_row(tmp_path, monke
         seen.append((dict(counts), result.evaluations, list(result.values)))
     assert seen[0] == seen[1]
     assert seen[0][0]["model values"] == 4 * 3  # four measurements, three evaluations
+
+
+def test_an_output_folder_that_would_replace_the_config_is_refused(tmp_path):
+    """`calibrate DIR/calibrated.yaml data.csv -o DIR` (calibrating again from a calibrated
+    config, as configs/calibrated.yaml) replaced the config it was given with its result,
+    and deleted it where it wrote none (an undetermined key). Now one line before anything
+    runs, exit 2, the config byte for byte, no store made."""
+    config = tmp_path / "calibrated.yaml"
+    config.write_text(Path("configs/smoke.yaml").read_text())
+    data = tmp_path / "data.csv"
+    data.write_text("quantity,offset_mm,striker_mass_g,value,std,unit\n"
+                    "peak_force,0,14.1,234,10,N\n")
+    before = config.read_bytes()
+    r = CliRunner().invoke(cli, ["calibrate", str(config), str(data), "--fit",
+                                 "contact.alpha_n=0.005:0.2", "-o", str(tmp_path)],
+                           prog_name="granchain")
+    assert r.exit_code == 2
+    assert r.stderr == (f"granchain: error: -o {tmp_path}: expected a folder whose outputs "
+                        f"replace none of the inputs, got the folder of CONFIG {config} (its "
+                        "calibrated.yaml is one of the outputs); give another folder\n")
+    assert config.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["calibrated.yaml", "data.csv"]

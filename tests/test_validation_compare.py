@@ -403,3 +403,26 @@ def test_matching_against_many_runs_is_an_index_lookup(tmp_path, monkeypatch):
     assert len(calls) <= 4 * 2001
     assert found[-1].why.startswith("no run at striker 5000.5 g (those at offset 40.5 mm "
                                     "have striker 10 g; striker 11 g; ")
+
+
+def test_compare_refuses_a_folder_whose_table_would_replace_the_data(straight_store, tmp_path):
+    """`compare STORE DIR/data_comparison.csv -o DIR` (comparing again against a table it
+    wrote, or a data file so named) renamed its table over the measured data. Now one line
+    before anything is read, exit 2, the data byte for byte."""
+    from click.testing import CliRunner
+
+    from granchain_cli.main import cli
+
+    folder = tmp_path / "out"
+    folder.mkdir()
+    data = folder / "data_comparison.csv"
+    data.write_text(HEADER + ROWS)
+    before = data.read_bytes()
+    r = CliRunner().invoke(cli, ["compare", str(straight_store), str(data), "-o", str(folder)],
+                           prog_name="granchain")
+    assert (r.exit_code, r.stderr) == (
+        2, f"granchain: error: -o {folder}: expected a folder whose outputs replace none of "
+           f"the inputs, got the folder of OTHER {data} (its data_comparison.csv is one of the "
+           "outputs); give another folder\n")
+    assert data.read_bytes() == before and sorted(p.name for p in folder.iterdir()) == [
+        "data_comparison.csv"]

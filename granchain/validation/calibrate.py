@@ -27,7 +27,7 @@ import numpy as np
 from granchain.config import ConfigError, SweepConfig, apply_overrides, load_config, parse_yaml
 from granchain.errors import GranchainError
 from granchain.executors import Executor, SerialExecutor
-from granchain.output_files import replaced_folder
+from granchain.output_files import refuse_replacing_inputs, replaced_folder
 from granchain.sweep import match_key, run_sweep
 from granchain.units import DIMENSIONS, UnitError, a_kind, excerpt, to_si
 from granchain.validation.compare import (
@@ -35,6 +35,8 @@ from granchain.validation.compare import (
     OK,
     PRINTED_ROWS,
     PRINTED_UNCOMPARED,
+    TABLE_CSV,
+    TABLE_MD,
     Candidate,
     ComparedRow,
     Evaluator,
@@ -528,6 +530,10 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
                        for i in start_scenes.matches})
     _check_count(keys, independent, data)
     out = Path(out_dir)
+    refuse_replacing_inputs("-o", out, (CALIBRATED_NAME, REPORT_NAME, RESULT_NAME, TABLE_CSV,
+                                        TABLE_MD),
+                            {"CONFIG": config_path, "DATA": data_path,
+                             "DATA's sidecar": Path(data_path).with_suffix(".yaml")})
     store = Path(store_path) if store_path is not None else out / STORE_NAME
     check_store_writable(store)
     executor = executor or SerialExecutor()

@@ -22,7 +22,7 @@ import numpy as np
 
 from granchain import analysis
 from granchain.keys import flat_stored, stored_key
-from granchain.output_files import named, replaced_folder
+from granchain.output_files import named, refuse_replacing_inputs, replaced_folder
 from granchain.quantities import BY_NAME, AnalysisInputs, RunSignals, stored_scene
 from granchain.scene import Scene, is_hashed
 from granchain.validation.data import (
@@ -425,6 +425,9 @@ def compare_with_data(store_path: str | Path, data_path: str | Path,
     GranchainError (one line)."""
     from granchain.store import Store
 
+    refuse_replacing_inputs("-o", out_dir, (TABLE_CSV, TABLE_MD),
+                            {"OTHER": data_path,
+                             "OTHER's sidecar": Path(data_path).with_suffix(".yaml")})
     data = load_data(data_path)
     with Store(store_path) as store:
         candidates = stored_candidates(store.run_attrs())
