@@ -158,6 +158,47 @@ def shards_dir(path: str | Path) -> Path:
     return p.with_name(p.name + ".shards")
 
 
+def _is_a_store_file(path: Path) -> bool:
+    """An existing file that is a granchain store (a layout-2 index, a pack, a layout-1
+    store): its shards or journal folder beside it, or its root's layout attribute."""
+    if not path.is_file():
+        return False
+    if shards_dir(path).is_dir() or journal_dir(path).is_dir():
+        return True
+    import h5py
+
+    try:
+        if not h5py.is_hdf5(path):
+            return False
+        with h5py.File(path, "r", locking=False) as f:
+            return _attr(f.attrs.get("layout")) in (LAYOUT, SHARD_LAYOUT, JOURNAL_LAYOUT)
+    except (OSError, ValueError):  # unreadable: not known to be a store
+        return False
+
+
+def refuse_writing_over_a_store(option: str, out: str | Path, store: str | Path) -> None:
+    """An output ``out`` (given as ``option``, e.g. ``--csv``) that would replace stored runs
+    is refused in one line before anything is written: the store ``store`` being read (or
+    its symlink's target), a file of its shards or journal folder, its lock, or any other
+    granchain store. An export renames its file over what is there (output_files), so
+    ``export STORE --netcdf STORE`` replaced the store's index with the netCDF file."""
+    dst, target = Path(out).resolve(), Path(store).resolve()
+    what = None
+    if dst == target:
+        what = f"the store {store} itself"
+    elif dst.parent == shards_dir(target):
+        what = f"a shard of the store {store}"
+    elif dst.parent == journal_dir(target):
+        what = f"a journal run of the store {store}"
+    elif dst == lock_path(target):
+        what = f"the lock file of the store {store}"
+    elif _is_a_store_file(dst):  # another store, or a shard or journal run of one
+        what = f"the granchain store file {out}"
+    if what is not None:
+        raise StoreError(f"{option} {out}: expected a file that is no part of a granchain "
+                         f"store, got {what} (writing there would replace its runs)")
+
+
 def _journal_files(path: Path) -> dict[str, Path]:
     """Complete journal runs (``<run_id>.h5``); ``.tmp-`` files are unfinished writes."""
     d = journal_dir(path)
@@ -200,6 +241,28 @@ def _identity_of(path: Path) -> tuple[int, ...] | None:
     return None
 
 
+def _refuse_a_text_file(path: Path, shown) -> None:
+    """A StoreError for a file of text given as a store (a CSV, a config: ``sweep -o
+    data.csv``), which is no damaged store to salvage: no shards or journal beside it, and
+    its first 4 kB UTF-8 without a NUL (an HDF5 file's first bytes hold several)."""
+    if shards_dir(path).is_dir() or journal_dir(path).is_dir():
+        return
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return
+    if not head or b"\0" in head:
+        return
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        if exc.start < len(head) - 3:  # not merely a character cut at 4 kB
+            return
+    raise StoreError(f"{shown}: not a granchain store (a text file; a store is an HDF5 file "
+                     "such as results/paper.h5)")
+
+
 def _open_h5(path: Path, mode: str, wait: float = 10.0, name: Path | None = None):
     """Open with h5py; while another process holds the file (HDF5 file locks), retry.
     ``name``: the path the user gave, for the messages."""
@@ -219,6 +282,7 @@ def _open_h5(path: Path, mode: str, wait: float = 10.0, name: Path | None = None
                 time.sleep(0.05)
                 continue
             if "signature" in text or "truncated" in text or "file image" in text:
+                _refuse_a_text_file(path, shown)
                 what = "truncated or corrupted" if path.stat().st_size else "empty"
                 raise StoreError(f"{shown}: not a readable HDF5 file ({what}); see what can be "
                                  f"saved with: granchain store check {shown}") from None
@@ -1502,6 +1566,8 @@ class StoreWriter:
             self._lock_fd = None
 
     def __enter__(self) -> StoreWriter:
+        if self.target.is_file():  # refused before its lock file is made beside it
+            _refuse_a_text_file(self.target, self.path)
         self._lock()
         try:
             self._open()  # read-only: a refused store is untouched
@@ -1798,6 +1864,8 @@ def check_store(path: str | Path) -> CheckReport:
     rep = CheckReport(p, False, "", "", [], {}, {}, [])
     if not target.exists() and not journal_dir(target).is_dir() and not _shard_files(target):
         raise StoreError(f"{p}: store not found")
+    if target.is_file():  # a CSV or a config: nothing to check or salvage (one line, exit 2)
+        _refuse_a_text_file(target, p)
     try:
         cat = _read_catalog(target, p)
     except LayoutError as exc:

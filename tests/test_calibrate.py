@@ -9,6 +9,7 @@ import dataclasses
 import json
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -195,9 +196,19 @@ def test_bad_fits_are_refused_with_one_line(tmp_path, fit, message):
 def test_a_finite_difference_step_below_one_percent_is_refused(tmp_path):
     """issue 17 item 3: the maximum deflection is chaotic at small perturbations (a 1e-9
     change of impact speed moves it by up to 0.74 %): a step below 1e-2 is refused."""
-    with pytest.raises(CalibrationError, match=r"^--diff-step: expected a relative step of at "
-                                               r"least 0\.01 .*got 1e-08$"):
+    with pytest.raises(CalibrationError, match=r"^--diff-step: expected a finite relative "
+                                               r"step of at least 0\.01 .*got 1e-08$"):
         calibrate("x.yaml", "x.csv", FITS, tmp_path, diff_step=1e-8)
+    # inf ran the start, then stepped the key to -inf: "--set contact.alpha_n=-inf: ..."
+    for step in ("inf", "nan"):
+        r = CliRunner().invoke(cli, ["calibrate", "configs/smoke.yaml", "x.csv", "--fit", FITS[0],
+                                     "--diff-step", step, "-o", str(tmp_path / "out")])
+        assert r.exit_code == 2
+        assert r.output.strip().splitlines() == [
+            "granchain: error: --diff-step: expected a finite relative step of at least 0.01 "
+            "(the maximum deflection is chaotic at smaller perturbations: docs/validation.md), "
+            f"got {step}"]
+    assert not list(tmp_path.iterdir())
 
 
 def test_the_command_line_resumes_and_reports_the_fit(noise_free):
@@ -533,3 +544,25 @@ def test_calibrate_bookkeeping_is_per_distinct_scene_not_per_row(tmp_path, monke
         seen.append((dict(counts), result.evaluations, list(result.values)))
     assert seen[0] == seen[1]
     assert seen[0][0]["model values"] == 4 * 3  # four measurements, three evaluations
+
+
+def test_an_output_folder_that_would_replace_the_config_is_refused(tmp_path):
+    """`calibrate DIR/calibrated.yaml data.csv -o DIR` (calibrating again from a calibrated
+    config, as configs/calibrated.yaml) replaced the config it was given with its result,
+    and deleted it where it wrote none (an undetermined key). Now one line before anything
+    runs, exit 2, the config byte for byte, no store made."""
+    config = tmp_path / "calibrated.yaml"
+    config.write_text(Path("configs/smoke.yaml").read_text())
+    data = tmp_path / "data.csv"
+    data.write_text("quantity,offset_mm,striker_mass_g,value,std,unit\n"
+                    "peak_force,0,14.1,234,10,N\n")
+    before = config.read_bytes()
+    r = CliRunner().invoke(cli, ["calibrate", str(config), str(data), "--fit",
+                                 "contact.alpha_n=0.005:0.2", "-o", str(tmp_path)],
+                           prog_name="granchain")
+    assert r.exit_code == 2
+    assert r.stderr == (f"granchain: error: -o {tmp_path}: expected a folder whose outputs "
+                        f"replace none of the inputs, got the folder of CONFIG {config} (its "
+                        "calibrated.yaml is one of the outputs); give another folder\n")
+    assert config.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["calibrated.yaml", "data.csv"]

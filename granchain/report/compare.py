@@ -301,6 +301,15 @@ def format_comparison(c: Comparison) -> str:
     for cells in [header, *rows]:
         lines.append("  ".join(x.ljust(w) if i == 0 else x.rjust(w)
                                for i, (x, w) in enumerate(zip(cells, widths, strict=True))))
+    for name, col in ((str(c.store), "run_id"), (str(c.other), "run_id_other")):
+        status = "status" if col == "run_id" else "status_other"
+        failed = [r[col] for r in c.table.to_dict(orient="records") if r[status] != "ok"]
+        if failed:  # its '-' above is no difference of 0: the run has no values
+            from granchain.store import listing
+
+            lines.append(f"not compared ('-'): {len(failed)} matched run(s) of {name} "
+                         f"failed ({listing(failed, 4)}); their errors: granchain store "
+                         f"check {name}")
     for store, rows_ in c.unmatched.groupby("store", sort=False):
         lines.append(f"unmatched in {store}: {len(rows_)} run(s)")
         for r in rows_.itertuples():
@@ -345,9 +354,10 @@ def comparison_figure(c: Comparison, x: str | None = None) -> Figure:
     from granchain.report.figures import MARKERS, STYLE, WIDTH, pyplot
     from granchain.report.figures import _mass_axis as mass_axis
 
-    x = x or default_x(c)
+    x = default_x(c) if x is None else x
     if x not in x_choices(c):
-        raise CompareError(f"--x {x}: expected one of {', '.join(x_choices(c))}")
+        raise CompareError(f"--x {x if x.strip() else repr(x)}: expected one of "
+                           f"{', '.join(x_choices(c))}")
     xcol = _column(x)
     series_keys = [_column(k) for k in x_choices(c) if k != x]
     drawn = [q for q in QUANTITIES if np.isfinite(c.table[f"{q.column}_rel"]).any()]
@@ -446,9 +456,10 @@ def write_comparison(c: Comparison, out_dir: str | Path, x: str | None = None
     """compare.csv (every matched scene), unmatched.csv and compare.png into ``out_dir``."""
     from granchain.report.figures import DPI, pyplot
 
-    x = x or default_x(c)
+    x = default_x(c) if x is None else x
     if x not in x_choices(c):  # before anything is written
-        raise CompareError(f"--x {x}: expected one of {', '.join(x_choices(c))}")
+        raise CompareError(f"--x {x if x.strip() else repr(x)}: expected one of "
+                           f"{', '.join(x_choices(c))}")
     out = Path(out_dir)
     names = {"table": "compare.csv", "unmatched": "unmatched.csv", "figure": "compare.png"}
     fig = comparison_figure(c, x)

@@ -27,7 +27,7 @@ import numpy as np
 from granchain.config import ConfigError, SweepConfig, apply_overrides, load_config, parse_yaml
 from granchain.errors import GranchainError
 from granchain.executors import Executor, SerialExecutor
-from granchain.output_files import replaced_folder
+from granchain.output_files import refuse_replacing_inputs, replaced_folder
 from granchain.sweep import match_key, run_sweep
 from granchain.units import DIMENSIONS, UnitError, a_kind, excerpt, to_si
 from granchain.validation.compare import (
@@ -35,6 +35,8 @@ from granchain.validation.compare import (
     OK,
     PRINTED_ROWS,
     PRINTED_UNCOMPARED,
+    TABLE_CSV,
+    TABLE_MD,
     Candidate,
     ComparedRow,
     Evaluator,
@@ -510,8 +512,8 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
     from granchain.sweep import check_store_writable
 
     config_path = str(config_path)
-    if not diff_step >= MIN_DIFF_STEP:
-        raise CalibrationError(f"--diff-step: expected a relative step of at least "
+    if not MIN_DIFF_STEP <= diff_step < math.inf:  # inf: a step to -inf, refused mid-fit
+        raise CalibrationError(f"--diff-step: expected a finite relative step of at least "
                                f"{MIN_DIFF_STEP:g} (the maximum deflection is chaotic at "
                                f"smaller perturbations: docs/validation.md), got {diff_step:g}")
     if not 0.0 < cost_tolerance < 1.0:
@@ -528,12 +530,16 @@ def calibrate(config_path: str | Path, data_path: str | Path, fits: Sequence[str
                        for i in start_scenes.matches})
     _check_count(keys, independent, data)
     out = Path(out_dir)
+    refuse_replacing_inputs("-o", out, (CALIBRATED_NAME, REPORT_NAME, RESULT_NAME, TABLE_CSV,
+                                        TABLE_MD),
+                            {"CONFIG": config_path, "DATA": data_path,
+                             "DATA's sidecar": Path(data_path).with_suffix(".yaml")})
     store = Path(store_path) if store_path is not None else out / STORE_NAME
     check_store_writable(store)
-    out.mkdir(parents=True, exist_ok=True)
     executor = executor or SerialExecutor()
     scale = np.array([k.scale for k in keys])
     with StoreWriter(store, wait=wait) as writer:
+        out.mkdir(parents=True, exist_ok=True)  # a store refused (locked, not one): no folder
         model = Model(config_path, overrides, data, keys, writer, executor, on_evaluation,
                       max_evaluations)
         start = model.evaluate([k.start for k in keys])
