@@ -100,6 +100,9 @@ def ladder(scene: Scene, axes: tuple[str, ...] = DEFAULT_AXES,
             rungs.append(Rung("slow", f"verlet slow x{f}",
                               _solver(base, integrator="verlet", slow_dt_factor=f),
                               f == own, False))
+    timed = [r for r in rungs if r.axis in REFERENCED_BY_TIME]
+    if timed and not any(r.is_reference for r in timed):  # e.g. --axes ti or slow alone
+        rungs.append(_time_reference(scene, base, level, rtols))
     if "mesh" in axes and "beam_guides" in level.capabilities:
         n0 = scene.guides.elements
         for f in MESH_FACTORS:
@@ -168,6 +171,19 @@ def _time_rungs(scene: Scene, base: Scene, axis: str, integrator: registry.Integ
                  _solver(base, integrator=name, dt=None, dt_safety=f * scene.solver.dt_safety),
                  f == 1.0 and is_current, f == factors[-1] and name == FALLBACK_REFERENCE)
             for f in factors]
+
+
+def _time_reference(scene: Scene, base: Scene, level: registry.Level,
+                    rtols: tuple[float, ...]) -> Rung:
+    """The time axes' reference rung alone (the finest adaptive rung, else the finest
+    Verlet rung), for a ladder whose time-referenced axes do not include it."""
+    for integrator in reversed(TIME_INTEGRATORS):  # the adaptive ones first
+        if integrator.name in level.integrators and (
+                integrator.adaptive or integrator.name == FALLBACK_REFERENCE):
+            axis = AXIS_NAMES.get(integrator.name, integrator.name)
+            finest = _time_rungs(scene, base, axis, integrator, rtols)[-1]
+            return dataclasses.replace(finest, is_default=False)
+    raise ValueError(f"{level.name}: no integrator for the time axes' reference")
 
 
 def _rel(value: float, ref: float, floor: float = 0.0) -> float:

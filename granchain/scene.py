@@ -550,7 +550,7 @@ class Solver:
     sample_rate: float = setting("frequency", 1e6, check=positive,
                                  plausible=("10 kHz", "100 MHz"))
     settle: bool = setting("bool", True)
-    rtol: float = setting("dimensionless", 1e-8, check=positive)
+    rtol: float = setting("dimensionless", 1e-8, check=unit_interval)  # relative: below 1
     atol: float = setting("dimensionless", 1e-12, check=positive)
     # stability guard: allowed energy growth, fraction of the input
     energy_tolerance: float = setting("dimensionless", 0.05, check=positive)

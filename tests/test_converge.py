@@ -134,3 +134,61 @@ def test_converge_with_no_axis_for_the_scenes_level_is_one_line(axes, tmp_path):
         "granchain: error: --axes: expected an axis with rungs at the scenes' level "
         f"(chain1d: dt, ti, rtol, model, perturb), got {axes!r}"]
     assert not out.exists()
+
+
+def test_an_axis_without_its_reference_gets_the_time_axes_reference():
+    """--axes ti alone (or slow alone) had no reference rung: every error NaN, an empty
+    figure. The ladder now appends the time axes' reference, the finest DOPRI5 rung, as it
+    is when the rtol axis runs: Takahashi-Imada's errors against it are finite and fall
+    with every smaller dt, by more than 1e3 over its six rungs (undamped; measured 3.0e-6 at
+    dt x24 to 1.7e-9 at x1, as with the rtol axis run: the same reference)."""
+    table = run_ladder(make_scene({"contact.alpha_n": 0.0}, mass=113e-3), axes=("ti",))
+    assert (table["status"] == "ok").all()
+    assert list(table.loc[table["reference"], "setting"]) == ["dopri5 rtol 1e-11"]
+    ti = table[table["axis"] == "ti"]
+    err = ti["err_peak_force_N"].to_numpy()
+    assert np.isfinite(err).all()
+    assert np.all(np.diff(err) < 0) and err[0] > 1e3 * err[-1], err
+    curved = make_scene({"offsets": ["11.4 mm"]}, mass=113e-3)
+    rungs = ladder(curved, axes=("slow",))
+    assert [r.axis for r in rungs] == ["slow"] * 4 + ["rtol"]
+    assert rungs[-1].is_reference and rungs[-1].label == "dopri5 rtol 1e-11"
+
+
+@pytest.mark.parametrize("rtols", ["1,1e-6", "2", "1e-6,0"])
+def test_converge_refuses_tolerances_outside_0_1_in_one_line(rtols, tmp_path):
+    """A relative tolerance of 1 or more ran rungs that all failed; refused before anything
+    runs (solver.rtol likewise, at load: a fraction in (0, 1))."""
+    from click.testing import CliRunner
+
+    from granchain.config import ConfigError
+    from granchain_cli.main import cli
+
+    out = tmp_path / "converge"
+    r = CliRunner().invoke(cli, ["converge", "configs/smoke.yaml", "--rtols", rtols,
+                                 "-o", str(out)])
+    assert r.exit_code == 2, r.output
+    assert r.output.strip().splitlines() == [
+        "granchain: error: --rtols: expected relative tolerances in (0, 1) separated by "
+        f"commas, got {rtols!r}"]
+    assert not out.exists()
+    with pytest.raises(ConfigError, match=r"solver.rtol: expected a fraction in \(0, 1\)"):
+        make_scene({"solver.rtol": 1.0}, mass=113e-3)
+
+
+def test_a_scene_named_twice_by_only_runs_once(tmp_path):
+    """--only 0 --only 0 ran the ladder twice and wrote each rung twice to converge.csv; a
+    scene is now picked once, so the table has one row per rung and its errors are the
+    rungs' against their own reference (the finest tolerance: 0)."""
+    import pandas as pd
+    from click.testing import CliRunner
+
+    from granchain_cli.main import cli
+
+    out = tmp_path / "converge"
+    r = CliRunner().invoke(cli, ["converge", "configs/smoke.yaml", "--only", "0", "--only", "0",
+                                 "--axes", "rtol", "--rtols", "1e-6,1e-8", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    table = pd.read_csv(out / "converge.csv")
+    assert list(table["setting"]) == ["dopri5 rtol 1e-06", "dopri5 rtol 1e-08"]
+    assert table["err_peak_force_N"].iloc[1] == 0.0 < table["err_peak_force_N"].iloc[0]

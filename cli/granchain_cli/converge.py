@@ -40,7 +40,8 @@ def command(config, out_dir, only, axes, rtols, overrides) -> None:
             if not match:
                 raise ConfigError(f"--only: expected a run id or an index below {len(scenes)}, "
                                   f"got {key!r}")
-            picked.extend(match)
+            ids = {p.run_id for p in picked}  # a scene named twice runs once
+            picked.extend(m for m in match if m.run_id not in ids)
         scenes = picked
     wanted = tuple(a.strip() for a in axes.split(",") if a.strip())
     bad = [a for a in wanted if a not in AXES] or ([] if wanted else [axes])
@@ -52,9 +53,9 @@ def command(config, out_dir, only, axes, rtols, overrides) -> None:
             tolerances = tuple(float(r) for r in rtols.split(",") if r.strip())
         except ValueError:
             tolerances = ()
-        if not tolerances or min(tolerances) <= 0:
-            raise ConfigError(f"--rtols: expected positive numbers separated by commas, got "
-                              f"{rtols!r}")
+        if not tolerances or min(tolerances) <= 0 or max(tolerances) >= 1:
+            raise ConfigError(f"--rtols: expected relative tolerances in (0, 1) separated by "
+                              f"commas, got {rtols!r}")
     kept = check_axes(scenes, wanted, tolerances)  # before the folder: nothing to run
     kept_ids = {s.run_id for s in kept}
     for scene in scenes:
