@@ -153,6 +153,9 @@ def _row(text: str) -> str:
      "{csv}: line 1: column 'contact.alpha': unknown column, expected quantity, value, std, "
      "unit, source, offset_<unit>, striker_mass_<unit> or a dotted config key (did you mean "
      "'contact.alpha_n'?)"),
+    ("quantity;offset_mm;value;unit\npeak_force;0;234;N\n", PAPER_YAML,
+     "{csv}: line 1: one column 'quantity;offset_mm;value;unit', its names separated by ';': "
+     "expected a comma-separated file (export it as CSV with ',' between cells)"),
     ("quantity,offset_mm,unit\npeak_force,0,N\n", PAPER_YAML,
      "{csv}: line 1: no column 'value' (the columns are quantity, value, unit, the scene "
      "keys, std and source)"),

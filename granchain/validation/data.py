@@ -259,6 +259,12 @@ def _read_csv(p: Path, text: str) -> tuple[list[str], dict[int, _Column | None],
             cells = line.split(",")
         parsed.append((n, [c.strip() for c in cells]))
     (header_line, header), rows = parsed[0], parsed[1:]
+    other = next((sep for sep in (";", "\t", "|") if len(header) == 1 and sep in header[0]),
+                 None)
+    if other is not None:  # a spreadsheet's export in another locale
+        raise DataError(f"{p}: line {header_line}: one column {header[0]!r}, its names "
+                        f"separated by {other!r}: expected a comma-separated file (export it "
+                        "as CSV with ',' between cells)")
     seen: set[str] = set()
     columns: dict[int, _Column | None] = {}
     for i, name in enumerate(header):
