@@ -246,8 +246,7 @@ def test_a_matched_scene_whose_run_failed_is_said_to_be_not_compared(stores, tmp
     quantities were merely undefined; now a line names the failed runs and where to read
     their errors (the table's status columns hold it too)."""
     a, _ = stores
-    failed = chain1d_store(tmp_path / "f.h5", "[14.1 g]", "solver.integrator=dopri5",
-                           "solver.rtol=1")
+    failed = chain1d_store(tmp_path / "f.h5", "[14.1 g]", "solver.max_wall_time=1 us")
     with Store(failed) as s:
         (rid,) = s.run_attrs()
         assert s.run_attrs()[rid]["status"] == "failed"

@@ -92,7 +92,7 @@ def test_foreign_or_newer_store_is_refused_untouched(tmp_path, attrs, message):
 def test_damaged_file_gives_one_clear_line(tmp_path, smoke_store, damage):
     path = tmp_path / "bad.h5"
     data = smoke_store.read_bytes()
-    path.write_bytes({"truncate": data[: len(data) // 2], "garbage": b"not hdf5 " * 100,
+    path.write_bytes({"truncate": data[: len(data) // 2], "garbage": b"not hdf5 \x00\xff" * 100,
                       "empty": b""}[damage])
     with pytest.raises(StoreError, match="not a readable HDF5 file"):
         Store(path)
