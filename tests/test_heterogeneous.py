@@ -370,15 +370,10 @@ CURVED_DIMER = {"beads.count": 5, "beads.radius": {"repeat": ["9.53 mm", "6.35 m
                 "guides.elements": 8, "solver.t_end": "0.3 ms"}
 
 
-@pytest.mark.parametrize("level", ["dem2d", "dem-fe"])
-def test_a_curved_chain_of_unequal_radii_settles_at_rest(level):
-    """issue 23 item 7: a curved dimer (its small beads with 3.2 mm clearance) settles: the
-    rigid beads' rest state (geometry.resting_placement) then Newton on the kernel's forces
-    give a stable equilibrium (residual below STATIC_ACCEPT bead weights, no negative
-    mode); every bead-bead and sensor contact is compressive and each small bead rests on a
-    guide (the guide force balancing it, pushing); from there the chain stays at rest
-    (striker away, friction on: bead speeds below 1e-4 m/s over 1 ms)."""
-    scene = make_scene({**CURVED_DIMER, "guides.rigid": level == "dem2d"}, mass=M, offset=4e-3)
+def _settled_at_rest(scene, level: str) -> tuple:
+    """(setup, settled state, frictionless normal forces) of ``scene`` at ``level``: a stable
+    equilibrium (residual below STATIC_ACCEPT, no negative mode), every bead-bead and sensor
+    contact closed and pushing."""
     s = dem.setup(scene, level)
     x = dem.initial_state(s)
     settle.settle_cache_clear()
@@ -389,8 +384,21 @@ def test_a_curved_chain_of_unequal_radii_settles_at_rest(level):
     flags[FLAG_FRICTION] = 0
     p = settle._Static(scene, s, x, flags)
     p.force(p.z())
-    fn = p.work.normal_force
-    assert (fn[1:] > 0.0).all()  # bead-bead and sensor contacts closed, pushing
+    fn = p.work.normal_force.copy()
+    assert (fn[1:] > 0.0).all()
+    return s, x, fn
+
+
+@pytest.mark.parametrize("level", ["dem2d", "dem-fe"])
+def test_a_curved_chain_of_unequal_radii_settles_at_rest(level):
+    """issue 23 item 7: a curved dimer (its small beads with 3.2 mm clearance) settles: the
+    rigid beads' rest state (geometry.resting_placement) then Newton on the kernel's forces
+    give a stable equilibrium (residual below STATIC_ACCEPT bead weights, no negative
+    mode); every bead-bead and sensor contact is compressive and each small bead rests on a
+    guide (the guide force balancing it, pushing); from there the chain stays at rest
+    (striker away, friction on: bead speeds below 1e-4 m/s over 1 ms)."""
+    scene = make_scene({**CURVED_DIMER, "guides.rigid": level == "dem2d"}, mass=M, offset=4e-3)
+    s, x, fn = _settled_at_rest(scene, level)
     weight = assemble(scene).mass[1:] * scene.gravity
     pos = x.pos
     for i in (1, 3):  # the small beads: the guide carries what the pairs and gravity leave
@@ -430,19 +438,9 @@ def test_a_curved_chain_of_unequal_radii_rests_under_what_loads_it_along_the_cha
     point: its rigid forces (the multipliers) times the constraints' Jacobian are the loads
     on every bead, across and along, to 1e-12 of their sum (measured 2.5e-14)."""
     scene = make_scene({**CURVED_DIMER, "guides.rigid": True, **keys}, mass=M, offset=4e-3)
-    s = dem.setup(scene, "dem2d")
-    x = dem.initial_state(s)
-    settle.settle_cache_clear()
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        diag = settle.settle(scene, s, x)
-    assert diag["settle_residual"] < settle.STATIC_ACCEPT
-    assert diag["settle_negative_modes"] == 0
-    flags = s.model.flags.copy()
-    flags[FLAG_FRICTION] = 0
-    p = settle._Static(scene, s, x, flags)
-    p.force(p.z())
-    assert (p.work.normal_force[1:] > 0.0).all()
+        s, x, _ = _settled_at_rest(scene, "dem2d")
     for i in (1, 3):
         assert np.abs(x.pos[i, 0] - s.geometry.beads[i, 0]) > 1e-3
     n = scene.beads.count
