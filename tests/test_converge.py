@@ -98,23 +98,28 @@ def test_ladder_axes_follow_the_registered_integrators_and_levels(overrides, axe
     assert sum(r.is_reference for r in rungs if r.axis in ("dt", "ti", "rtol")) == 2
 
 
-@pytest.mark.parametrize("axes", ["", " , ", "dt,foo"])
-def test_converge_refuses_an_empty_or_unknown_axes_list_in_one_line(axes, tmp_path):
-    """An empty --axes (or only commas) ran no rung and died in a pandas KeyError on the
-    empty table; now it is refused like an unknown axis name: one line, exit 2, no folder."""
+def _refused(tmp_path, *options: str) -> list[str]:
+    """converge configs/smoke.yaml with ``options``: its output lines, after asserting exit 2
+    and that no output folder was made (refused before anything runs)."""
     from click.testing import CliRunner
 
     from granchain_cli.main import cli
 
     out = tmp_path / "converge"
-    r = CliRunner().invoke(cli, ["converge", "configs/smoke.yaml", "--axes", axes,
-                                 "-o", str(out)])
-    got = "foo" if "foo" in axes else axes
+    r = CliRunner().invoke(cli, ["converge", "configs/smoke.yaml", *options, "-o", str(out)])
     assert r.exit_code == 2, r.output
-    assert r.output.strip().splitlines() == [
+    assert not out.exists()
+    return r.output.strip().splitlines()
+
+
+@pytest.mark.parametrize("axes", ["", " , ", "dt,foo"])
+def test_converge_refuses_an_empty_or_unknown_axes_list_in_one_line(axes, tmp_path):
+    """An empty --axes (or only commas) ran no rung and died in a pandas KeyError on the
+    empty table; now it is refused like an unknown axis name: one line, exit 2, no folder."""
+    got = "foo" if "foo" in axes else axes
+    assert _refused(tmp_path, "--axes", axes) == [
         "granchain: error: --axes: expected names from dt, ti, rtol, slow, mesh, model, "
         f"perturb, got {got!r}"]
-    assert not out.exists()
 
 
 @pytest.mark.parametrize("axes", ["slow", "mesh,slow"])
@@ -122,18 +127,9 @@ def test_converge_with_no_axis_for_the_scenes_level_is_one_line(axes, tmp_path):
     """--axes slow (or mesh) on chain1d scenes, whose level has neither: no rung ran and
     the empty table died in a pandas KeyError (a traceback, exit 1). Now one line naming
     the axes the level has, exit 2, before the folder is made."""
-    from click.testing import CliRunner
-
-    from granchain_cli.main import cli
-
-    out = tmp_path / "converge"
-    r = CliRunner().invoke(cli, ["converge", "configs/smoke.yaml", "--axes", axes,
-                                 "-o", str(out)])
-    assert r.exit_code == 2, r.output
-    assert r.output.strip().splitlines() == [
+    assert _refused(tmp_path, "--axes", axes) == [
         "granchain: error: --axes: expected an axis with rungs at the scenes' level "
         f"(chain1d: dt, ti, rtol, model, perturb), got {axes!r}"]
-    assert not out.exists()
 
 
 def test_an_axis_without_its_reference_gets_the_time_axes_reference():
@@ -159,19 +155,11 @@ def test_an_axis_without_its_reference_gets_the_time_axes_reference():
 def test_converge_refuses_tolerances_outside_0_1_in_one_line(rtols, tmp_path):
     """A relative tolerance of 1 or more ran rungs that all failed; refused before anything
     runs (solver.rtol likewise, at load: a fraction in (0, 1))."""
-    from click.testing import CliRunner
-
     from granchain.config import ConfigError
-    from granchain_cli.main import cli
 
-    out = tmp_path / "converge"
-    r = CliRunner().invoke(cli, ["converge", "configs/smoke.yaml", "--rtols", rtols,
-                                 "-o", str(out)])
-    assert r.exit_code == 2, r.output
-    assert r.output.strip().splitlines() == [
+    assert _refused(tmp_path, "--rtols", rtols) == [
         "granchain: error: --rtols: expected relative tolerances in (0, 1) separated by "
         f"commas, got {rtols!r}"]
-    assert not out.exists()
     with pytest.raises(ConfigError, match=r"solver.rtol: expected a fraction in \(0, 1\)"):
         make_scene({"solver.rtol": 1.0}, mass=113e-3)
 
