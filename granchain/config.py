@@ -342,6 +342,7 @@ class _Resolver:
         if field.auto and value == "auto":
             return None
         if field.per_bead and isinstance(value, (list, dict)):
+            self.typed[key] = value
             return self._convert_per_bead(key, field, value)
         if field.many:
             items = value if isinstance(value, list) else [value]
@@ -1575,7 +1576,31 @@ def _per_bead(res: _Resolver, key: str, value: Any, count: int) -> Any:
         for _ in range(count - 1):
             beads.append(beads[-1] * ratio)
         beads = tuple(beads)
+        _check_taper(res, key, beads, value.typed)
     return beads[0] if all(b == beads[0] for b in beads) else beads
+
+
+def _check_taper(res: _Resolver, key: str, beads: tuple[float, ...], typed: Any) -> None:
+    """A taper's beads: each a positive finite value (q^(N-1) neither overflowing nor
+    underflowing), the first outside the key's plausible range warned of (the last bead is
+    as much a value of the key as ``first``)."""
+    section, leaf = key.split(".")
+    field = SCHEMA[section][leaf]
+    for k, bead in enumerate(beads, 1):
+        if not (math.isfinite(bead) and bead > 0.0):
+            raise res.fail(f"{key}.taper", f"a ratio q giving every bead a positive finite "
+                           f"{leaf} (first q^(k - 1); bead {k} of beads.count = {len(beads)} "
+                           f"is {bead!r})", typed)
+    if field.plausible is None:
+        return
+    low, high = (text_si(t, field.kind) for t in field.plausible)
+    for k, bead in enumerate(beads, 1):
+        if not low <= bead <= high:
+            res.warnings[f"{key}.taper"] = (
+                f"{res.name(key)}: bead {k} = {format_si(bead, field.kind)} (first x taper^"
+                f"{k - 1}) is outside the plausible range {field.plausible[0]} - "
+                f"{field.plausible[1]} for this key")
+            return
 
 
 def _bead_masses(scene_beads: dict, res: _Resolver, key: str) -> dict:
@@ -1588,8 +1613,20 @@ def _bead_masses(scene_beads: dict, res: _Resolver, key: str) -> dict:
     n = scene_beads["count"]
     radii = radius if isinstance(radius, tuple) else (radius,) * n
     mats = material if isinstance(material, tuple) else (material,) * n
-    masses = tuple(m.density * 4.0 / 3.0 * math.pi * r**3 for r, m in zip(radii, mats,
-                                                                          strict=True))
+    rkey = key.removesuffix("mass") + "radius"
+
+    def mass(r: float, m: Material) -> float:
+        try:
+            return m.density * 4.0 / 3.0 * math.pi * r**3
+        except OverflowError:  # R^3 past floating range
+            return math.inf
+
+    masses = tuple(mass(r, m) for r, m in zip(radii, mats, strict=True))
+    if not all(math.isfinite(m) and m > 0.0 for m in masses):
+        k = next(k for k, m in enumerate(masses, 1) if not (math.isfinite(m) and m > 0.0))
+        raise res.fail(rkey, "radii whose beads' masses rho (4/3) pi R^3 are positive and "
+                       f"finite (bead {k}'s is not; or give beads.mass)",
+                       res.typed_or(rkey, radius))
     return {**scene_beads, "mass": masses[0] if all(m == masses[0] for m in masses)
             else masses}
 
@@ -1648,7 +1685,10 @@ def _expand(res: _Resolver, t: dict, materials: Mapping[str, Material],
         own = tuple(res.warnings[k] for k in (f"{key}[{i}]" for key, (i, _) in
                                                zip(matrix_keys, combo, strict=True))
                     if k in res.warnings)
-        base.append(scene.replace(warnings=common + own + _scene_warnings(res, scene)))
+        tapered = tuple(w for key, w in res.warnings.items()  # _check_taper's, at _build
+                        if key.endswith(".taper") and w not in common)
+        base.append(scene.replace(warnings=common + tapered + own
+                                  + _scene_warnings(res, scene)))
     res.offsets = t["offsets"]
     _check_scene(res, base[0], t["offsets"])
     for scene in base:
@@ -1857,7 +1897,14 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
         # centre line to the guide line (the tubes' axes, in the plane)
         reach = geometry.guide_reach(beads.largest_radius, guides.radius, guides.clearance,
                                      guides.tube_cos)
-        if geometry.fold_excess(guides.shape, delta, beads.count, beads.radius, reach) >= 0.0:
+        try:
+            excess = geometry.fold_excess(guides.shape, delta, beads.count, beads.radius, reach)
+        except (ArithmeticError, ValueError) as exc:  # a chain kilometres high, or more
+            raise res.fail("beads.radius", "radii whose chain's curved shape can be computed "
+                           f"({type(exc).__name__}: {excerpt(str(exc), VALUE_EXCERPT)} at "
+                           f"offsets[{i}]; check the values outside their plausible range)",
+                           res.typed_or("beads.radius", beads.radius)) from None
+        if excess >= 0.0:
             limit = geometry.folding_offset(guides.shape, delta, beads.count, beads.radius,
                                             reach)
             raise res.fail(f"offsets[{i}]",

@@ -133,9 +133,13 @@ def _march(curve: Curve, count: int, spacing: float | tuple[float, ...]) -> np.n
             return math.hypot(float(curve(t)[0]) - x0, t - s0) - spacing_k
 
         # the chord reaches `spacing` by t = s0 + spacing; the margin keeps f(b) > 0 where
-        # s0 + spacing - s0 rounds below spacing (long, nearly straight chains)
-        s.append(brentq(gap, s0 + 1e-12 * spacing_k, s0 + spacing_k * (1 + 1e-9), xtol=1e-15,
-                        rtol=1e-15))
+        # s0 + spacing - s0 rounds below spacing (long, nearly straight chains), widened where
+        # s0 is so much longer than this chord that 1e-9 of it is below s0's rounding (a
+        # steep taper's short top chords on kilometres of chain below them)
+        b = s0 + spacing_k * (1 + 1e-9)
+        if gap(b) <= 0.0:
+            b = s0 + spacing_k + 4 * math.ulp(s0)
+        s.append(brentq(gap, s0 + 1e-12 * spacing_k, b, xtol=1e-15, rtol=1e-15))
     return np.array(s)
 
 

@@ -87,7 +87,29 @@ BAD_CONFIGS = [
      "guides.clearance: expected a clearance below (R + R_G)(1 / sin(theta) - 1) cos(theta) = "
      "0.04254 mm at guides.tube_angle 80 deg (wider, every bead passes between a side's two "
      "tubes, out of the holder), which no level models, got '0.1 mm'"),
+    # a taper's beads: q^(N-1) past floating range (was: loaded, a bead of radius inf or 0),
+    # a chain whose curved shape cannot be computed (was: a scipy ValueError or an
+    # OverflowError traceback from the geometry)
+    ("beads:\n  radius: {taper: 1e20, first: 9.53 mm}\noffsets: [0 mm]\n",
+     "beads.radius.taper: expected a ratio q giving every bead a positive finite radius "
+     "(first q^(k - 1); bead 17 of beads.count = 21 is inf)"),
+    ("beads:\n  radius: {taper: 1e-20, first: 9.53 mm}\noffsets: [0 mm]\n",
+     "bead 18 of beads.count = 21 is 0.0), got {taper: 1e-20, first: 9.53 mm}"),
+    ("beads:\n  radius: {taper: 1e9, first: 9.53 mm}\noffsets: [11.4 mm]\n",
+     "beads.radius: expected radii whose beads' masses rho (4/3) pi R^3 are positive and "
+     "finite (bead 13's is not; or give beads.mass), got {taper: 1e9, first: 9.53 mm}"),
+    ("beads:\n  radius: {taper: 1e9, first: 9.53 mm}\n  mass: 28.2 g\noffsets: [11.4 mm]\n",
+     "beads.radius: expected radii whose chain's curved shape can be computed (OverflowError"),
+    ("beads:\n  radius: {taper: 3, first: 9.53 mm}\noffsets: [11.4 mm]\n",
+     "(note: beads.radius: bead 4 = 0.25731 m (first x taper^3) is outside the plausible range"),
 ]
+
+
+def test_a_tapers_beads_outside_the_plausible_range_warn():
+    cfg = build_config({"beads": {"count": 5, "radius": {"taper": 0.3, "first": "9.53 mm"}},
+                        "offsets": ["0 mm"], "striker": {"masses": ["14.1 g"]}}, "t.yaml")
+    assert ("beads.radius: bead 5 = 7.7193e-05 m (first x taper^4) is outside the plausible "
+            "range 0.1 mm - 10 cm for this key") in cfg.scenes[0].warnings
 
 
 @pytest.mark.parametrize("text, needle", BAD_CONFIGS)
