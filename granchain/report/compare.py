@@ -301,12 +301,12 @@ def format_comparison(c: Comparison) -> str:
     for cells in [header, *rows]:
         lines.append("  ".join(x.ljust(w) if i == 0 else x.rjust(w)
                                for i, (x, w) in enumerate(zip(cells, widths, strict=True))))
-    for name, col in ((str(c.store), "run_id"), (str(c.other), "run_id_other")):
-        status = "status" if col == "run_id" else "status_other"
-        failed = [r[col] for r in c.table.to_dict(orient="records") if r[status] != "ok"]
-        if failed:  # its '-' above is no difference of 0: the run has no values
-            from granchain.store import listing
+    from granchain.store import listing
 
+    for name, col, status in ((c.store, "run_id", "status"),
+                              (c.other, "run_id_other", "status_other")):
+        failed = list(c.table.loc[c.table[status] != "ok", col])
+        if failed:  # its '-' above is no difference of 0: the run has no values
             lines.append(f"not compared ('-'): {len(failed)} matched run(s) of {name} "
                          f"failed ({listing(failed, 4)}); their errors: granchain store "
                          f"check {name}")
@@ -336,6 +336,16 @@ def x_choices(c: Comparison) -> tuple[str, ...]:
     return ("striker_mass_kg", "offset_m", *c.varying)
 
 
+def chosen_x(c: Comparison, x: str | None) -> str:
+    """--x as given (None: default_x), CompareError in one line when it is not one of
+    x_choices (an empty one quoted, so that it shows)."""
+    x = default_x(c) if x is None else x
+    if x not in x_choices(c):
+        raise CompareError(f"--x {x if x.strip() else repr(x)}: expected one of "
+                           f"{', '.join(x_choices(c))}")
+    return x
+
+
 def default_x(c: Comparison) -> str:
     """The key with the most distinct values among the matched scenes (mass on a tie)."""
     counts = {x: c.table[_column(x)].nunique() for x in x_choices(c)}
@@ -354,10 +364,7 @@ def comparison_figure(c: Comparison, x: str | None = None) -> Figure:
     from granchain.report.figures import MARKERS, STYLE, WIDTH, pyplot
     from granchain.report.figures import _mass_axis as mass_axis
 
-    x = default_x(c) if x is None else x
-    if x not in x_choices(c):
-        raise CompareError(f"--x {x if x.strip() else repr(x)}: expected one of "
-                           f"{', '.join(x_choices(c))}")
+    x = chosen_x(c, x)
     xcol = _column(x)
     series_keys = [_column(k) for k in x_choices(c) if k != x]
     drawn = [q for q in QUANTITIES if np.isfinite(c.table[f"{q.column}_rel"]).any()]
@@ -456,10 +463,7 @@ def write_comparison(c: Comparison, out_dir: str | Path, x: str | None = None
     """compare.csv (every matched scene), unmatched.csv and compare.png into ``out_dir``."""
     from granchain.report.figures import DPI, pyplot
 
-    x = default_x(c) if x is None else x
-    if x not in x_choices(c):  # before anything is written
-        raise CompareError(f"--x {x if x.strip() else repr(x)}: expected one of "
-                           f"{', '.join(x_choices(c))}")
+    x = chosen_x(c, x)  # before anything is written
     out = Path(out_dir)
     names = {"table": "compare.csv", "unmatched": "unmatched.csv", "figure": "compare.png"}
     fig = comparison_figure(c, x)
