@@ -127,6 +127,7 @@ from granchain.models.settle import (
     pressed_shift,
     recall,
     remember,
+    rest_loads,
     sensor_cap_rounds,
     static_accept,
 )
@@ -874,15 +875,13 @@ def _rest_start(scene: Scene, s: Dem3dSetup, p: _Static3d, placed: np.ndarray,
     where the rest state's foot folds (FOOT_FOLDS)."""
     radius = scene.beads.radius
     n = p.n
-    weights = s.model.beads[:, 0] * scene.gravity_along
-    weights[0] += s.model.precompression
-    if not isinstance(radius, tuple) or scene.offset == 0.0 or not weights.sum() > 0.0:
+    loads = rest_loads(scene, s.model.beads[:, 0])
+    if loads is None:
         return None
     g = scene.guides
     gaps = plane_gaps(s.holder, radius, n, g.radius)
     rest = resting_placement(g.shape, scene.offset, n, radius, g.radius, g.clearance,
-                             s.holder.height, weights, gaps=gaps,
-                             lateral=s.model.beads[:, 0] * s.model.gravity_lateral)
+                             s.holder.height, loads[0], gaps=gaps, lateral=loads[1])
     beside = folded_foot(rest, p.weight)
     if beside is not None:
         raise ValueError(FOOT_FOLDS.format(head="dem3d settle", bead=beside, n=n,

@@ -583,6 +583,19 @@ def load_scale(scene: Scene, masses: np.ndarray) -> float:
     return weight if weight > 0.0 else scene.striker.precompression
 
 
+def rest_loads(scene: Scene, masses: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The loads of a curved chain of unequal radii's rigid rest state
+    (geometry.resting_placement's ``weights`` and ``lateral``, N each; ``masses`` the
+    beads'): the weights along the chain with the held force on bead 1, and the weights
+    across it; None where there is no rest state to find: equal radii, a straight chain, or
+    nothing along the chain (horizontal, nothing held). The 2-D settles' and dem3d-fe's."""
+    along = masses * scene.gravity_along
+    along[0] += scene.striker.precompression
+    if not isinstance(scene.beads.radius, tuple) or scene.offset == 0.0 or not along.sum() > 0:
+        return None
+    return along, masses * scene.gravity_lateral
+
+
 def settle_cache_clear() -> None:
     """Forget the settled states of this process."""
     _SETTLED.clear()
@@ -676,19 +689,14 @@ def _settle(scene: Scene, s: SettleSetup, x: Dem2dState, max_iter: int,
     x.vel[:] = x.spin[:] = x.guide_vel[:] = 0.0
     p = _Static(scene, s, x, flags, laws, guide_laws)
     placed = p.z()
-    # the rest state's potential: the weights along the chain and the held force on bead 1,
-    # the weights across it (models.dem3d_setup's rule); nothing along the chain
-    # (horizontal, nothing held): no rest state
-    rest_weights = x_static.mass[1:] * along
-    rest_weights[0] += held
-    loose = (isinstance(scene.beads.radius, tuple) and scene.offset > 0.0
-             and rest_weights.sum() > 0.0)
+    loads = rest_loads(scene, x_static.mass[1:])
+    loose = loads is not None
     if loose:  # unequal radii, curved: the rigid beads' rest state (geometry), not the
         # centre line, where a bead with clearance has no lateral stiffness
         g = scene.guides
         rest = resting_placement(g.shape, scene.offset, n, scene.beads.radius, g.radius,
-                                 g.clearance, s.geometry.height, rest_weights, g.tube_cos,
-                                 lateral=x_static.mass[1:] * scene.gravity_lateral)
+                                 g.clearance, s.geometry.height, loads[0], g.tube_cos,
+                                 lateral=loads[1])
         placed[:2 * n] = rest.centres.ravel()
         lines = s.model.guides.guide_elems.shape[0]
         beside = folded_foot(rest, weight)
