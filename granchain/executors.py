@@ -24,13 +24,14 @@ from __future__ import annotations
 import collections
 import contextlib
 import ctypes
+import importlib
 import itertools
 import multiprocessing
 import os
 import signal
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from multiprocessing.connection import wait as mp_wait
 from typing import Any, Protocol
 
@@ -67,6 +68,12 @@ class Executor(Protocol):
                       limit: Limit | None = None,
                       lost: Lost | None = None) -> Iterator[tuple[Any, Any]]: ...
 
+    def start(self, preload: Sequence[str] = ()) -> None:
+        """Start the workers now (they import ``preload``) instead of at the first map, so
+        that their start-up overlaps the driver's own work before it; a no-op where the
+        workers are not this executor's to start."""
+        ...
+
     def close(self) -> None: ...
 
 
@@ -88,6 +95,9 @@ class SerialExecutor:
                 out = fn(item)
             yield item, out
 
+    def start(self, preload: Sequence[str] = ()) -> None:
+        pass  # its one process: nothing to start
+
     def close(self) -> None:
         pass
 
@@ -95,8 +105,9 @@ class SerialExecutor:
 # --- local process pool ----------------------------------------------------------------------
 
 
-def _worker_main(conn) -> None:
-    """A pool worker: receive (index, fn, item), send back (index, ok, result or error)."""
+def _worker_main(conn, preload: Sequence[str] = ()) -> None:
+    """A pool worker: import ``preload``, then receive (index, fn, item), send back (index,
+    ok, result or error)."""
     # Ctrl-C, and the SIGHUP of a closed terminal, go to the whole process group; the driver
     # alone decides how to stop (it commits, then stops its workers).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -107,6 +118,9 @@ def _worker_main(conn) -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     if os.getppid() == 1:
         return
+    for module in preload:  # a module that fails here fails again, reported, in its item
+        with contextlib.suppress(Exception):
+            importlib.import_module(module)
     while True:
         try:
             msg = conn.recv()
@@ -126,9 +140,9 @@ def _worker_main(conn) -> None:
 
 
 class _Worker:
-    def __init__(self, ctx):
+    def __init__(self, ctx, preload: Sequence[str] = ()):
         self.conn, child = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        self.proc = ctx.Process(target=_worker_main, args=(child, tuple(preload)), daemon=True)
         with _environment(WORKER_BLAS_THREADS):  # read by the worker's first numpy import
             self.proc.start()
         child.close()
@@ -142,9 +156,12 @@ class _Worker:
         with contextlib.suppress(Exception):
             self.conn.close()
 
-    def stop(self) -> None:
+    def ask_to_stop(self) -> None:
         with contextlib.suppress(Exception):
             self.conn.send(None)
+
+    def stop(self) -> None:
+        """After ``ask_to_stop``: wait for it to exit (2 s at most), else kill it."""
         self.proc.join(timeout=2)
         if self.proc.is_alive():
             self.kill()
@@ -255,9 +272,18 @@ class ProcessPoolExecutor:
         # spawn: workers start clean (no inherited HDF5 handles or numba threads).
         self._ctx = multiprocessing.get_context("spawn")
         self._pool: list[_Worker] = []
+        self._preload: tuple[str, ...] = ()
+
+    def start(self, preload: Sequence[str] = ()) -> None:
+        """Spawn every worker now, each importing ``preload`` (and so does a worker spawned
+        later in place of a lost one) while the driver goes on: a sweep starts them before
+        it loads its config, and its first runs need not wait for a worker's imports."""
+        self._preload = tuple(preload)
+        while len(self._pool) < self.workers:
+            self._spawn()
 
     def _spawn(self) -> _Worker:
-        w = _Worker(self._ctx)
+        w = _Worker(self._ctx, self._preload)
         self._pool.append(w)
         return w
 
@@ -325,8 +351,11 @@ class ProcessPoolExecutor:
                                           f"{seconds:g} s; its worker was stopped")
 
     def close(self) -> None:
-        for w in list(self._pool):
-            if w.task is None:
+        idle = [w for w in self._pool if w.task is None]
+        for w in idle:  # all asked first: they exit side by side
+            w.ask_to_stop()
+        for w in self._pool:
+            if w in idle:
                 w.stop()
             else:
                 w.kill()  # busy on a run nobody waits for any more
@@ -396,6 +425,9 @@ class DaskExecutor:
         finally:
             for future in futures:
                 future.cancel()
+
+    def start(self, preload: Sequence[str] = ()) -> None:
+        pass  # its workers are the cluster's, started with it
 
     def close(self) -> None:
         with contextlib.suppress(Exception):

@@ -54,6 +54,13 @@ def run_point(scene: Scene) -> RunResult:
     return result
 
 
+def worker_imports() -> tuple[str, ...]:
+    """What a pool worker of a sweep imports when it starts (executors' ``start``): this
+    module, which its first item unpickles, and every level's (numba and its kernels'
+    modules with them), about 0.7 s, paid while the driver loads the config."""
+    return (__name__, *dict.fromkeys(level.module for level in registry.LEVELS.values()))
+
+
 def execute(scene: Scene) -> RunResult:
     """Simulate one scene and derive its quantities (``run_point``); failures come back as
     results."""
@@ -442,7 +449,7 @@ def run_sweep(
     """Run what the store is missing; journal each result as it arrives.
 
     ``store`` is a path, or a StoreWriter already entered (the CLI opens it first so that a
-    locked or foreign store is refused before any worker starts). An executor whose workers
+    locked or foreign store is refused before any run starts). An executor whose workers
     are processes that share this machine's kernel cache (``prepares_kernels``) first
     prepares the kernels of each batch's variants (``prepare_sweep_kernels``, which tells
     ``on_kernels`` what it compiled).

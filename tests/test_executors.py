@@ -48,6 +48,44 @@ def process_id(x: int) -> tuple[int, int]:
     return x, os.getpid()
 
 
+def modules_loaded(names: tuple[str, ...]) -> tuple[int, list[str]]:
+    return os.getpid(), [name for name in names if name in sys.modules]
+
+
+def test_a_pool_started_early_has_imported_its_preload_before_its_first_item():
+    """``start`` spawns every worker at once, each importing the modules it is given before
+    it takes an item (a sweep's run path, while the driver loads the config), and a worker
+    spawned in place of a lost one imports them too."""
+    preload = ("granchain.sweep", "granchain.models.dem")
+    ex = ProcessPoolExecutor(2)
+    try:
+        ex.start(preload)
+        assert len(ex._pool) == 2 and all(w.proc.is_alive() for w in ex._pool)
+        started = {w.proc.pid for w in ex._pool}
+        out = dict(ex.map_unordered(kill_self_on_two, range(4), lost=lambda x, why: why))
+        assert "killed by SIGKILL" in out[2]  # its worker replaced, and the replacement...
+        seen = [pid_modules for _, pid_modules in ex.map_unordered(modules_loaded,
+                                                                  [preload] * 6)]
+    finally:
+        ex.close()
+    assert all(modules == list(preload) for _, modules in seen)
+    assert {pid for pid, _ in seen} - started  # ... is a new process that imported them
+    assert not ex._pool
+
+
+def test_a_sweep_refused_at_load_leaves_no_worker_behind(tmp_path):
+    """The sweep's pool starts before the config loads: a refused config stops it."""
+    import multiprocessing
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\noffsets: [1 parsec]\n")
+    result = CliRunner().invoke(cli, ["sweep", str(bad), "-o", str(tmp_path / "s.h5"),
+                                      "-j", "2"])
+    assert result.exit_code == 2 and "offsets" in result.output
+    assert multiprocessing.active_children() == []
+    assert not (tmp_path / "s.h5").exists()
+
+
 def test_pool_survives_a_worker_killed_by_sigkill():
     ex = ProcessPoolExecutor(2)
     try:

@@ -55,73 +55,82 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
         run_sweep,
         stored_failures,
         validate,
+        worker_imports,
     )
     from granchain.units import counted
     from granchain_cli.progress import Progress, clock
 
     check_executor("sweep", executor, scheduler)
-    cfg = load_config(config, overrides)
-    validate(cfg, cfg.checked_scenes)  # a deferred study: the sweep validates every scene
-    echo_config_warnings(cfg.warnings)
-    store = store or str(Path("results") / f"{cfg.name}.h5")
-    check_store_writable(store)
-    if dry_run:
-        stored = _peek_store(store)
-        if cfg.deferred:
-            for line in deferred_listing(cfg, workers, stored, store):
+    # a pool's workers start now, importing the run path while the config loads
+    ex = None if dry_run else make_executor(executor, workers, scheduler)
+    try:
+        if ex is not None:
+            ex.start(worker_imports())
+        cfg = load_config(config, overrides)
+        validate(cfg, cfg.checked_scenes)  # a deferred study: the sweep validates every scene
+        echo_config_warnings(cfg.warnings)
+        store = store or str(Path("results") / f"{cfg.name}.h5")
+        check_store_writable(store)
+        if dry_run:
+            stored = _peek_store(store)
+            if cfg.deferred:
+                for line in deferred_listing(cfg, workers, stored, store):
+                    click.echo(line)
+                return
+            todo = plan(cfg, stored.statuses, retry_failed)
+            unique = len(set(run_ids(cfg)))
+            failed_before = stored_failures(cfg, stored.statuses, todo)
+            failed_note = f", {len(failed_before)} of them failed (run them again with " \
+                "--retry-failed)" if failed_before else ""
+            click.echo(f"{store}: {counted(len(todo), 'run')} to do, "
+                       f"{unique - len(todo):,} already stored (of {unique:,}){failed_note}")
+            for line in dry_run_listing(cfg, todo, workers, stored):
                 click.echo(line)
             return
-        todo = plan(cfg, stored.statuses, retry_failed)
-        unique = len(set(run_ids(cfg)))
-        failed_before = stored_failures(cfg, stored.statuses, todo)
-        failed_note = f", {len(failed_before)} of them failed (run them again with " \
-            "--retry-failed)" if failed_before else ""
-        click.echo(f"{store}: {counted(len(todo), 'run')} to do, {unique - len(todo):,} already "
-                   f"stored (of {unique:,}){failed_note}")
-        for line in dry_run_listing(cfg, todo, workers, stored):
-            click.echo(line)
-        return
-    if cfg.deferred:  # before the store is locked and workers started
-        click.echo(f"{store}: {counted(len(cfg.scenes), 'run')} of a matrix of more than "
-                   f"{FULL_CHECK_POINTS:,} points: building and checking every one before "
-                   "running any (docs/config.md, section 5)")
-        validate(cfg)
-    resume = resume_command(drop=("--retry-failed",))
-    progress = Progress()
-    ex = None
-    # the workers are stopped (finally, below) and the store committed before the message
-    with stopping(f"every finished run is saved in {store}; resume with: {resume}",
-                  progress.close):
-        try:
-            with StoreWriter(store, wait=wait, commit_interval=commit_interval,
-                             on_wait=lambda msg: click.echo(msg, err=True)) as writer:
-                ex = make_executor(executor, workers, scheduler)
-                outcome = run_sweep(cfg, writer, ex, retry_failed, on_result=progress.update,
-                                    on_plan=progress.start, on_kernels=progress.note)
-                ex.close()  # before the final commit: stop workers while the store is written
-                ex = None
-        except (OSError, RuntimeError) as exc:  # the journal keeps every finished run
-            if as_os_error(exc) is None:
-                raise
-            progress.close()
-            raise GranchainError(f"{os_error_text(_first_os_error(exc))} (writing the store "
-                                 f"{store}); every finished run is saved: fix that, then "
-                                 f"resume with: {resume}") from exc
-        finally:
-            if ex is not None:
-                ex.close()
-    progress.close()
-    failed, failed_before = outcome.failed, outcome.stored_failed
-    before = f" ({len(failed_before)} failed)" if failed_before else ""
-    click.echo(f"{store}: {len(outcome.done)} run(s) done, {outcome.skipped} already stored"
-               f"{before}, {len(failed)} failed, elapsed {clock(progress.elapsed())}")
-    if outcome.all_failed:
-        earlier = f" ({len(failed_before)} of them stored as failed by an earlier sweep)" \
-            if failed_before else ""
-        click.echo(f"{outcome.all_failed} run(s) failed{earlier}: see their errors with: "
-                   f"granchain store check {store}; run them again with: {resume} "
-                   f"--retry-failed", err=True)
-        sys.exit(1)
+        if cfg.deferred:  # before the store is locked
+            click.echo(f"{store}: {counted(len(cfg.scenes), 'run')} of a matrix of more than "
+                       f"{FULL_CHECK_POINTS:,} points: building and checking every one before "
+                       "running any (docs/config.md, section 5)")
+            validate(cfg)
+        resume = resume_command(drop=("--retry-failed",))
+        progress = Progress()
+        # the workers are stopped (finally, below) and the store committed before the message
+        with stopping(f"every finished run is saved in {store}; resume with: {resume}",
+                      progress.close):
+            try:
+                with StoreWriter(store, wait=wait, commit_interval=commit_interval,
+                                 on_wait=lambda msg: click.echo(msg, err=True)) as writer:
+                    outcome = run_sweep(cfg, writer, ex, retry_failed,
+                                        on_result=progress.update, on_plan=progress.start,
+                                        on_kernels=progress.note)
+                    ex.close()  # before the final commit: stop workers while it is written
+                    ex = None
+            except (OSError, RuntimeError) as exc:  # the journal keeps every finished run
+                if as_os_error(exc) is None:
+                    raise
+                progress.close()
+                raise GranchainError(f"{os_error_text(_first_os_error(exc))} (writing the "
+                                     f"store {store}); every finished run is saved: fix "
+                                     f"that, then resume with: {resume}") from exc
+            finally:
+                if ex is not None:
+                    ex.close()
+                    ex = None
+        progress.close()
+        failed, failed_before = outcome.failed, outcome.stored_failed
+        before = f" ({len(failed_before)} failed)" if failed_before else ""
+        click.echo(f"{store}: {len(outcome.done)} run(s) done, {outcome.skipped} already "
+                   f"stored{before}, {len(failed)} failed, elapsed {clock(progress.elapsed())}")
+        if outcome.all_failed:
+            earlier = f" ({len(failed_before)} of them stored as failed by an earlier sweep)" \
+                if failed_before else ""
+            click.echo(f"{outcome.all_failed} run(s) failed{earlier}: see their errors with: "
+                       f"granchain store check {store}; run them again with: {resume} "
+                       f"--retry-failed", err=True)
+            sys.exit(1)
+    finally:
+        if ex is not None:  # a refusal before the runs: its workers stop
+            ex.close()
 
 
 def dry_run_listing(cfg, todo, workers: int | None, stored: PeekedStore) -> list[str]:
