@@ -32,6 +32,7 @@ from granchain.models.base import (
     SimulationError,
     kernel_variant,
     prepare_kernels,
+    prepare_parts,
     run_plan,
     select_level,
     simulate,
@@ -400,8 +401,15 @@ def kernel_variants(scenes: Iterable[Scene]) -> dict[KernelVariant, Scene]:
         -levels.index(item[0].level), not registry.INTEGRATORS[item[0].integrator].adaptive)))
 
 
-def _not_prepared(scene: Scene, why: str) -> KernelsPrepared:
-    return KernelsPrepared(label=kernel_variant(scene).label, compiled=(), seconds=0.0,
+PART_ORDER = ("integrator", "first", "all", "settle")  # the pre-pass's queue, by part
+
+
+def _prepare_part(job: tuple[Scene, str]) -> KernelsPrepared:
+    return prepare_kernels(*job)
+
+
+def _not_prepared(job: tuple[Scene, str], why: str) -> KernelsPrepared:
+    return KernelsPrepared(label=kernel_variant(job[0]).label, compiled=(), seconds=0.0,
                            error=why)
 
 
@@ -409,13 +417,16 @@ def prepare_sweep_kernels(executor: Executor, scenes: Iterable[Scene],
                           prepared: set[KernelVariant],
                           on_kernels: Callable[[str], None] | None = None) -> None:
     """Before the runs: have the workers load, or compile once into the kernel cache, the
-    kernels of every variant of ``scenes`` not in ``prepared`` (one worker per variant,
-    models.base.prepare_kernels), so that no two workers compile the same kernels and each
-    run loads them from the cache; a variant whose kernels a sweep prepared before in this
-    cache (core.prepared_marker) is not prepared again. ``on_kernels`` gets one line per
-    variant compiled, and one before when the cache holds no kernel at all (a first sweep:
-    they all compile). A variant whose first scene fails before its kernels load (or whose
-    worker dies) is not marked: its runs say why, and compile their kernels themselves."""
+    kernels of every variant of ``scenes`` not in ``prepared`` (models.base.prepare_kernels),
+    so that no two workers compile the same kernels and each run loads them from the cache;
+    a variant whose kernels a sweep prepared before in this cache (core.prepared_marker) is
+    not prepared again. One worker per variant, or with two workers or more one per part
+    of it (models.base.prepare_parts: a settled dem run's integrator on one, its energy
+    kernel and its settle's on another), queued by part (PART_ORDER) then costliest variant
+    first. ``on_kernels`` gets one line per variant compiled (its longest part's seconds),
+    and one before when the cache holds no kernel at all (a first sweep: they all compile).
+    A variant with a part whose scene fails before its kernels load (or whose worker dies)
+    is not marked: its runs say why, and compile their kernels themselves."""
     from granchain.core import cache_holds_kernels, prepared_marker
 
     todo = {v: s for v, s in kernel_variants(scenes).items()
@@ -426,14 +437,22 @@ def prepare_sweep_kernels(executor: Executor, scenes: Iterable[Scene],
     if not cache_holds_kernels():
         say(f"compiling kernels for {', '.join(v.label for v in todo)} (once: later sweeps "
             f"load them from {os.environ['NUMBA_CACHE_DIR']}) ...")
-    for scene, done in executor.map_unordered(prepare_kernels, list(todo.values()),
-                                               lost=_not_prepared):
-        if done.error is not None:  # its runs report the error, or compile their kernels
-            continue
-        if done.compiled:
-            say(f"compiled kernels for {done.label} in {done.seconds:.1f} s")
+    split = getattr(executor, "workers", 1) > 1
+    parts = {v: prepare_parts(s) if split else ("all",) for v, s in todo.items()}
+    jobs = sorted(((v, part) for v in todo for part in parts[v]),
+                  key=lambda job: PART_ORDER.index(job[1]))  # stable: costliest first
+    variant_of = {id(todo[v]): v for v in todo}
+    done: dict[KernelVariant, list[KernelsPrepared]] = {v: [] for v in todo}
+    for (scene, _), out in executor.map_unordered(
+            _prepare_part, [(todo[v], part) for v, part in jobs], lost=_not_prepared):
+        v = variant_of[id(scene)]
+        done[v].append(out)
+        if len(done[v]) < len(parts[v]) or any(o.error is not None for o in done[v]):
+            continue  # a failed part: its runs report the error, or compile their kernels
+        if any(o.compiled for o in done[v]):
+            say(f"compiled kernels for {v.label} in {max(o.seconds for o in done[v]):.1f} s")
         with contextlib.suppress(OSError):  # a read-only cache: prepared again next time
-            prepared_marker(repr(kernel_variant(scene))).touch()
+            prepared_marker(repr(v)).touch()
     prepared.update(todo)
 
 

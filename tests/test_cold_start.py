@@ -40,6 +40,9 @@ CHILD = textwrap.dedent("""
     class InProcess(SerialExecutor):  # the pool's pre-pass, in this process
         prepares_kernels = True
 
+    class InProcessOfTwo(InProcess):  # ... as a pool of two splits it (models.base parts)
+        workers = 2
+
     mode, config, overrides = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
     scenes = list(load_config(config, overrides).scenes)
     lines, digests = [], []
@@ -51,8 +54,13 @@ CHILD = textwrap.dedent("""
             run_sweep(load_config(config, overrides), sys.argv[4], ex, on_kernels=lines.append)
         finally:
             ex.close()
+    if mode.startswith("part:"):  # one part of the first scene that has parts
+        from granchain.models.base import prepare_kernels, prepare_parts
+        scene = next(s for s in scenes if prepare_parts(s) != ("all",))
+        assert prepare_kernels(scene, mode[5:]).error is None
     if "prepare" in mode:
-        prepare_sweep_kernels(InProcess(), scenes, set(), lines.append)
+        ex = InProcessOfTwo() if "of two" in mode else InProcess()
+        prepare_sweep_kernels(ex, scenes, set(), lines.append)
     if "run" in mode:
         for scene in scenes:
             result = execute(scene)
@@ -186,6 +194,33 @@ def test_a_sweep_prepares_the_kernels_its_runs_use_with_the_same_results(tmp_pat
     assert prepared["loaded"] == alone["loaded"]
     assert len(prepared["digests"]) == 4
     assert prepared["digests"] == alone["digests"]
+
+
+def test_a_settled_dem_variant_is_prepared_in_parts_that_compile_each_kernel_once(tmp_path):
+    """issue 25 item 3, on two workers: a settled dem-fe variant is prepared in three parts
+    (models.base.prepare_parts), "first" (the energy kernel alone), "integrator" (the run
+    without its settle: the force kernel, then the Verlet kernel, which meets the energy
+    kernel after it and loads it) and "settle" (the settle's own kernels, stopped before
+    the integrator's load). Each in a fresh process, one after the other in an empty
+    cache: each compiles only what no part before it did, no signature twice, and together
+    what the pre-pass of a pool of two compiles (queued by part, in one process); the runs
+    then compile nothing, and the pre-pass says one line for the variant."""
+    curved = ["offsets=[24.1 mm]", "striker.masses=[14.1 g]", "solver.t_end=3 ms"]
+    cache = tmp_path / "cache"
+    parts = {part: _child(f"part:{part}", "configs/paper.yaml", curved, cache)["compiled"]
+             for part in ("first", "integrator", "settle")}
+    names = {part: {name for name, _ in compiled} for part, compiled in parts.items()}
+    kernels = {"dem2d.dem2d_forces", "dem2d.dem2d_energy", "dem2d.integrate_dem2d"}
+    assert names["first"] & kernels == {"dem2d.dem2d_energy"}
+    assert names["integrator"] & kernels == {"dem2d.dem2d_forces", "dem2d.integrate_dem2d"}
+    assert not names["settle"] & kernels and "colouring.greedy_colouring" in names["settle"]
+    union = set().union(*parts.values())
+    assert sum(len(compiled) for compiled in parts.values()) == len(union)
+    assert _child("run", "configs/paper.yaml", curved, cache)["compiled"] == set()
+    pool = _child("prepare of two", "configs/paper.yaml", curved, tmp_path / "cache-pool")
+    assert pool["compiled"] == union
+    assert len(pool["lines"]) == 2
+    assert re.fullmatch(r"compiled kernels for dem-fe/verlet in \d+\.\d s", pool["lines"][1])
 
 
 def test_a_local_dask_cluster_prepares_the_kernels_too(tmp_path):

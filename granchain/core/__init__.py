@@ -109,31 +109,34 @@ class KernelsLoaded(Exception):  # noqa: N818 - a signal, not an error
     loaded (or compiled and cached) and the run stops there, before it integrates."""
 
 
-_ONLY_LOAD = False
+_ONLY_LOAD: str | None = None  # None, "through" or "before" (only_load_kernels)
 
 
 @contextlib.contextmanager
-def only_load_kernels() -> Iterator[None]:
+def only_load_kernels(before: bool = False) -> Iterator[None]:
     """Within it a run stops at its ``load_kernel`` (KernelsLoaded): what it compiled on
     its way (the settle's kernels, the integrator's) is in the cache, nothing is stepped
-    (models.base.prepare_kernels)."""
+    (models.base.prepare_kernels). ``before``: it stops before that load, so that the
+    integrator's kernel is left to another worker's compile."""
     global _ONLY_LOAD
-    before, _ONLY_LOAD = _ONLY_LOAD, True
+    was, _ONLY_LOAD = _ONLY_LOAD, "before" if before else "through"
     try:
         yield
     finally:
-        _ONLY_LOAD = before
+        _ONLY_LOAD = was
 
 
 def load_kernel(kernel, *args) -> float:
     """Load ``kernel`` (an njit dispatcher) from the cache, or compile it, for the types of
     ``args``, the arguments it will be called with; returns the seconds that took (~0 once
     loaded), so that a run's clock can start after it. Inside ``only_load_kernels()`` it
-    raises KernelsLoaded instead of returning."""
+    raises KernelsLoaded instead of returning (before the load, with ``before``)."""
     import time
 
     from numba import typeof
 
+    if _ONLY_LOAD == "before":
+        raise KernelsLoaded
     start = time.perf_counter()
     kernel.compile(tuple(typeof(arg) for arg in args))
     if _ONLY_LOAD:

@@ -37,7 +37,7 @@ from granchain import probes, viscoelastic
 from granchain.assembly import HERTZ_PAIR_COLUMNS, assemble
 from granchain.core import load_kernel, top_plate
 from granchain.core.beam import E_L, Frame, build_frame
-from granchain.core.dem2d import integrate_dem2d
+from granchain.core.dem2d import dem2d_energy, dem2d_work, integrate_dem2d
 from granchain.core.dem2d_dopri5 import integrate_dem2d_dopri5
 from granchain.core.prony import arm_table, visco_state
 from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_OK, status_text
@@ -45,6 +45,7 @@ from granchain.core.structs import (
     BEAD_RADIUS,
     CAP_DISPLACEMENT,
     CAP_ENTRIES,
+    ENERGY_ENTRIES,
     FLAG_BEAM,
     PAIR_COLUMNS,
     PAIR_FRICTION,
@@ -330,6 +331,26 @@ def at_impact(scene: Scene, s: DemSetup, x: Dem2dState) -> None:
     x.tan_guides[:] = 0.0
 
 
+def settles(scene: Scene) -> bool:
+    """Whether a run of ``scene`` settles its chain before the impact (under gravity or a
+    held force)."""
+    return scene.solver.settle and (scene.gravity > 0 or scene.striker.precompression > 0)
+
+
+def compile_first(scene: Scene, level: str) -> None:
+    """Load, or compile into the cache, the energy kernel a run of ``scene`` calls, for the
+    types its settle and its integrator call it with, and nothing else first: the pre-pass
+    of a pool (models.base.prepare_kernels, part "first") does this on one worker while
+    another compiles the force kernel and then the integrator, which meets this kernel
+    after the force kernel's few seconds and then loads it."""
+    s = setup(scene, level)
+    x = initial_state(s)
+    laws = chain_laws_state(chain_laws(scene))
+    guides = chain_laws_state(guide_laws(scene, s.model.guides.guide_elems.shape[0]))
+    work = dem2d_work(scene.beads.count, s.frame.n_dof)
+    load_kernel(dem2d_energy, s.model, x, work, np.zeros(ENERGY_ENTRIES), laws, guides, False)
+
+
 def simulate(scene: Scene, level: str) -> RunResult:
     """Run ``scene`` at ``level``; base.simulate, the entry point, has checked
     that the level runs the scene's integrator."""
@@ -350,7 +371,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
     laws = chain_laws_state(chain_laws(scene))
     guides = chain_laws_state(guide_laws(scene, s.model.guides.guide_elems.shape[0]))
     diag = {}
-    if scene.solver.settle and (scene.gravity > 0 or scene.striker.precompression > 0):
+    if settles(scene):
         diag = settle(scene, s, x, laws=laws, guide_laws=guides)
         if scene.sensor_spring:
             diag.update(settle_sensor_cap(scene, s, x, laws, guides))
