@@ -66,6 +66,7 @@ from granchain.schema import (
     _suggest,
     shown,
 )
+from granchain.study.axes import refuse_replicas
 from granchain.text_files import TextFile, read_text_file
 from granchain.units import (
     DIMENSIONS,
@@ -666,12 +667,19 @@ def _build_config(raw: dict, origins: Origins,
         return _build_study(raw, body, given, origins, check)
     materials_raw = body.pop("materials", {}) or {}
     tree = _resolve_tree(res, SCHEMA, body)
+    _refuse_replicas(res, len(tree["offsets"]) * len(tree["striker"]["masses"]),
+                     tree["analysis"]["replicas"])
     materials = _resolve_materials(res, materials_raw)
     scenes = tuple(_expand(res, tree, materials))
     config = SweepConfig(name=tree["name"], source=origins.source, raw=raw, scenes=scenes)
     if check:
         _checked(res, lambda: check_runs(config, res))
     return config, res
+
+
+def _refuse_replicas(res: _Resolver, scenes: int, replicas: int) -> None:
+    """Before any scene is built (study.axes.refuse_replicas)."""
+    refuse_replicas(res.origins.of("analysis.replicas"), scenes, replicas)
 
 
 def _plain_count(body: Mapping[str, Any]) -> int:
@@ -898,6 +906,7 @@ def _build_study(raw: dict, body: dict, given: dict, origins: Origins,
     base = _StudyBase(body, origins)
     plan = study.expand(given, base)
     _refuse_set_axes(origins, plan)
+    _refuse_replicas(base.res, plan.count, base.tree["analysis"]["replicas"])
     checked: list[Scene] = []
     if plan.deferred:
         base.share_full_build = False

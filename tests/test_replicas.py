@@ -4,14 +4,17 @@ quantity's intrinsic spread, carried through the matrix, the store and the repor
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 import pytest
 
-from granchain.config import build_config
+from granchain import study
+from granchain.config import ConfigError, _StudyBase, build_config
 from granchain.report import data, markdown
 from granchain.store import Store
 from granchain.sweep import run_sweep
+from tests.helpers_child import run_measured
 from tests.scenes import make_scene
 
 
@@ -38,6 +41,45 @@ def test_replicas_leave_the_configured_run_ids_alone_and_follow_the_matrix():
         assert s.striker.impact_velocity == pytest.approx(v0 * (1 + (k + 1) * 1e-9), rel=1e-15)
         unperturbed = s.replace(striker=plain[base].striker, replica=0, replica_of="")
         assert unperturbed.run_id == plain[base].run_id and unperturbed == with_two[base]
+
+
+def test_replicas_past_the_study_limit_are_refused_before_any_scene_is_built(monkeypatch):
+    """analysis.replicas had no bound: 1e8 replicas of 3 scenes built every replica scene
+    (GBs, no answer). scenes x (1 + replicas) past study MAX_POINTS (lowered to 12 here)
+    is one line naming analysis.replicas, the count and the limit, before any scene of a
+    plain config, a study or a deferred study is built; at the limit the config loads."""
+    monkeypatch.setattr(study.axes, "MAX_POINTS", 12)
+    assert len(build_config(_raw(2)).scenes) == 12  # 4 scenes x 3: at the limit
+    builds = []
+    monkeypatch.setattr(_StudyBase, "_build", lambda self, *a: builds.append(1))
+    monkeypatch.setattr("granchain.config._expand", lambda *a, **k: builds.append(1))
+    cases = [(_raw(3), "4 scenes x (1 + 3 replicas) = 16 runs"),
+             (_raw(1) | {"matrix": {"beads.count": [5, 6]}},
+              "8 scenes x (1 + 1 replicas) = 16 runs")]
+    for deferred in (False, True):  # a deferred study: StudyScenes, built on demand
+        monkeypatch.setattr(study, "FULL_CHECK_POINTS", 2 if deferred else 10_000)
+        for raw, count in cases:
+            start = time.perf_counter()
+            with pytest.raises(ConfigError) as exc:
+                build_config(raw)
+            assert time.perf_counter() - start < 5
+            assert str(exc.value) == (f"<config>: analysis.replicas: {count}, more than a "
+                                      "study can hold (12); use fewer replicas")
+    assert not builds
+
+
+def test_the_cli_refuses_a_hundred_million_replicas_in_one_line():
+    """`granchain sweep configs/smoke.yaml --dry-run --set analysis.replicas=100000000` hung
+    building 3e8 scenes: now one line naming the key, the count and the limit, exit 2,
+    within seconds (a child, so that a hang fails on its timeout)."""
+    code, lines, seconds, _ = run_measured(
+        "sweep", "configs/smoke.yaml", "--dry-run", "--set", "analysis.replicas=100000000",
+        timeout=60)
+    assert (code, lines) == (2, [
+        "granchain: error: --set analysis.replicas=100000000: analysis.replicas: 3 scenes x "
+        "(1 + 100,000,000 replicas) = 300,000,003 runs, more than a study can hold "
+        "(1,000,000); use fewer replicas"])
+    assert seconds < 30
 
 
 def test_spread_of_the_momentum_follows_hertz_scaling(tmp_path):

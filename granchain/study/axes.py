@@ -24,7 +24,7 @@ from granchain.units import DIMENSIONS, counted, excerpt, si_text
 
 RANGES = ("linspace", "logspace")
 MAX_AXIS_VALUES = 10_000  # values of one axis
-MAX_POINTS = 1_000_000  # scenes of one study (before replicas)
+MAX_POINTS = 1_000_000  # scenes of one study (before replicas); with them: refuse_replicas
 SHOWN_VALUES = 8  # values an axis listing shows before "..."
 
 
@@ -265,6 +265,18 @@ def refuse_size(axes: list[Axis], base: Base, rows: int = 1, what: str = "sample
         section, fewer = "offsets, striker.masses", "values"
     raise ConfigError(f"{base.source}: {section}: {sizes} = {count:,} runs, more than a study "
                       f"can hold ({MAX_POINTS:,}); use fewer {fewer}")
+
+
+def refuse_replicas(origin: str, scenes: int, replicas: int) -> None:
+    """``scenes`` (the matrix or study, before replicas) x (1 + analysis.replicas) past
+    MAX_POINTS is refused from the counts alone: every replica is a scene built and held at
+    load, so 1e8 replicas took GBs and never returned."""
+    runs = scenes * (1 + replicas)
+    if runs <= MAX_POINTS:
+        return
+    raise ConfigError(f"{origin}: analysis.replicas: {scenes:,} scenes x (1 + {replicas:,} "
+                      f"replicas) = {runs:,} runs, more than a study can hold "
+                      f"({MAX_POINTS:,}); use fewer replicas")
 
 
 def matrix_index(positions: Sequence[int], sizes: Sequence[int]) -> int:
