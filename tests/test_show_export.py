@@ -352,3 +352,27 @@ def test_replica_without_offset_and_mass_is_refused_not_ignored(store, table, tm
     ok = runner.invoke(cli, ["show", str(store), "--offset", "40.5mm", "--mass", "14.1g",
                              "--replica", "0"])
     assert ok.exit_code == 0 and ok.output.startswith(f"run {rid}\n"), ok.output
+
+
+def test_a_replica_the_point_does_not_have_names_the_replicas_it_has(tmp_path):
+    """`show S --offset X --mass M --replica N` at a stored point without replica N listed
+    the stored offsets (as if the point were missing): now one line naming the replicas
+    stored at that point, exit 2 (show and export)."""
+    path = make_store(tmp_path / "replicas.h5", (0.0, 40.5), (14.1,),
+                      extra={"analysis": {"replicas": 2}})
+    runner = CliRunner()
+    for command in (["show"], ["export"]):
+        extra = ["--csv", str(tmp_path / "r.csv")] if command == ["export"] else []
+        r = runner.invoke(cli, [*command, str(path), "--offset", "40.5mm", "--mass", "14.1g",
+                                "--replica", "5", *extra])
+        assert r.exit_code == 2, r.output
+        assert r.output.strip().splitlines() == [
+            f"granchain: error: {path}: no run at Δ = 40.5 mm, M = 14.1 g, replica 5; "
+            "replicas stored at that point: 0, 1, 2"]
+    ok = runner.invoke(cli, ["show", str(path), "--offset", "40.5mm", "--mass", "14.1g",
+                             "--replica", "2"])
+    assert ok.exit_code == 0 and ok.output.startswith("run "), ok.output
+    missing = runner.invoke(cli, ["show", str(path), "--offset", "5mm", "--mass", "14.1g",
+                                  "--replica", "1"])
+    assert "no run at Δ = 5 mm, M = 14.1 g, replica 1; offsets stored: 0, 40.5 mm" \
+        in missing.output

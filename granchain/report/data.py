@@ -768,6 +768,13 @@ def nothing_selected(path, table: pd.DataFrame, offset: float | None, mass: floa
     point = ", ".join(([f"Δ = {offset * 1e3:g} mm"] if offset is not None else [])
                       + ([f"M = {mass * 1e3:g} g"] if mass is not None else []))
     point += f", replica {replica}" if replica else ""
+    if offset is not None and mass is not None and replica is not None:
+        # the point is stored, not this replica of it: its replicas, not the offsets
+        stored = select_runs(table, offset, mass, None)
+        if len(stored):
+            numbers = ", ".join(str(int(r)) for r in sorted(set(stored["replica"])))
+            return (f"{path}: no run at Δ = {offset * 1e3:g} mm, M = {mass * 1e3:g} g, replica "
+                    f"{replica}; replicas stored at that point: {numbers}")
     at_offset = select_runs(table, offset, None, replica) if offset is not None else table
     if offset is not None and mass is not None and len(at_offset):
         masses = ", ".join(f"{m:g}" for m in sorted(set(at_offset["striker_mass_g"])))
