@@ -546,9 +546,10 @@ class _Resolver:
 
     def _check_plausible(self, key: str, field: Field, typed: Any, si: float) -> None:
         low, high = field.plausible
-        if text_si(low, field.kind) <= si <= text_si(high, field.kind):
+        kind = "dimensionless" if field.kind == "int" else field.kind  # a count has no unit
+        if text_si(low, kind) <= si <= text_si(high, kind):
             return
-        unit = DIMENSIONS[field.kind][0]
+        unit = DIMENSIONS[kind][0]
         bare = not isinstance(typed, str) or not split_quantity(typed.strip())[1]
         as_typed = format_si(si, field.kind) if bare else excerpt(typed.strip(), VALUE_EXCERPT)
         note = f"; a bare number is read in SI ({unit})" if bare and unit else ""
@@ -2070,6 +2071,8 @@ def _check_runs(scenes: list[Scene], res: _Resolver, size: bool = True) -> int:
                            "samples per first bending period of the guides, estimated "
                            f"{si_text(SAMPLES_PER_BENDING_PERIOD / slow_need, 's')})",
                            typed("solver.slow_sample_rate", solver.slow_sample_rate))
+    _check_state_rows(res, scenes, plans)
+    _check_stable_step(res, scenes, plans)
     # the analysis window against an explicit t_end (a free end has no sensor force to
     # analyse: any record length)
     if solver.t_end is not None and not scenes[0].free_end:
@@ -2106,6 +2109,52 @@ def _check_runs(scenes: list[Scene], res: _Resolver, size: bool = True) -> int:
         _check_output_size(res, solver, total, len(scenes),
                            (scenes[largest[1]], plans[largest[1]]) if one_too_long else None)
     return total
+
+
+def _check_state_rows(res: _Resolver, scenes: list[Scene], plans: list[RunPlan]) -> None:
+    """solver.state_sample_rate so low that t_state holds the state at t = 0 alone (one
+    row over the force record it samples: 10 Hz on the paper's 2 ms): a record of nothing
+    that moved, refused with the rate that gives every scene two rows (rounded up, so that
+    the rate as shown gives them)."""
+    solver = scenes[0].solver
+    if solver.state_sample_rate is None:
+        return
+    short = [(plan.samples["t"], i) for i, plan in enumerate(plans)
+             if plan.samples.get("t_state", 2) < 2 and plan.samples["t"] >= 2]
+    if not short:
+        return
+    samples, i = min(short)
+    need = solver.sample_rate / (samples - 1)
+    scale = 10.0 ** (math.floor(math.log10(need)) - 2)
+    record = (samples - 1) * plans[i].strides["t"] * plans[i].dt
+    raise res.fail("solver.state_sample_rate",
+                   f"at least {si_text(math.ceil(need / scale) * scale, 'Hz')}, two state "
+                   f"samples over the {si_text(record, 's')} force record the state is "
+                   f"sampled on ({_label(i, scenes[i])}; below it the state at t = 0 alone)",
+                   res.typed_or("solver.state_sample_rate", solver.state_sample_rate))
+
+
+def _check_stable_step(res: _Resolver, scenes: list[Scene], plans: list[RunPlan]) -> None:
+    """dt: auto of a fixed-step integrator past its stability limit 2 / omega_max on the
+    stiffest contact oscillator, as an explicit solver.dt is refused: a solver.dt_safety so
+    large that neither the output interval nor the guides hold the step (a stiff sensor cap,
+    which the contact times behind the sample rate leave out) would run unstable; the slow
+    phase's step (slow_multiple x dt) too."""
+    solver = scenes[0].solver
+    if solver.dt is not None or registry.INTEGRATORS[solver.integrator].adaptive:
+        return
+    for i, (sc, plan) in enumerate(zip(scenes, plans, strict=True)):
+        limit = 2.0 / base.max_contact_frequency(sc)
+        step = plan.dt * plan.slow_multiple
+        if step <= limit:
+            continue
+        which = (f"the slow phase's step {plan.slow_multiple} x dt = {step:.3g} s"
+                 if plan.slow_multiple > 1 else f"dt = {step:.3g} s")
+        raise res.fail("solver.dt_safety",
+                       f"a smaller value: {which} passes the stability limit 2 / omega_max = "
+                       f"{limit:.3g} s of {solver.integrator} on the stiffest contact "
+                       f"oscillator ({_label(i, sc)}; the default 1 keeps dt at most 1/200 "
+                       "of its period, chain1d's 1/1000)", _typed_rule(res, plan, sc))
 
 
 def _t_end_cause(scene: Scene, plan: RunPlan) -> str:

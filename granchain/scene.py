@@ -86,6 +86,29 @@ def at_least(n: int, what: str) -> Check:
     return lambda v: None if v >= n else what
 
 
+# contact.sphere_cylinder_lambda: lambda R is the radius of the sphere whose law on a flat
+# stands for the bead on the outside of a tube (docs/model.md section 3). A convex tube is
+# never flatter than a flat: lambda is 1 on a flat, 0.72 on a tube of the bead's radius,
+# 0.38 of a tenth of it (core.elliptic_hertz.equivalent_radius); above 1 it describes no
+# sphere on a tube.
+def sphere_cylinder_factor(v: float) -> str | None:
+    return None if 0.0 < v <= 1.0 else "a factor in (0, 1] (1: a flat guide)"
+
+
+# solver.max_overlap_ratio: past delta / R_eff = 1 the contact radius sqrt(R_eff delta)
+# reaches R_eff itself and the parabolic gap Hertz assumes is half the sphere's true one:
+# the guard no longer guards anything (docs/validity.md section 1).
+MAX_OVERLAP_RATIO_LIMIT = 1.0
+
+
+def overlap_ratio(v: float) -> str | None:
+    if 0.0 < v <= MAX_OVERLAP_RATIO_LIMIT:
+        return None
+    return (f"a fraction of the effective radius in (0, {MAX_OVERLAP_RATIO_LIMIT:g}] (at "
+            f"{MAX_OVERLAP_RATIO_LIMIT:g} the contact radius reaches the effective radius: no "
+            "Hertz contact is left; the default 0.05 keeps small strain)")
+
+
 NAME_MAX_LENGTH = 100
 _FILE_STEM = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
 
@@ -485,18 +508,26 @@ def unit_fraction(v: float) -> str | None:
 @dataclass(frozen=True)
 class Contact:
     # a number, or a map of CONTACT_ROLES (docs/model.md section 2.5)
+    # e depends on alpha_n alone (docs/model.md section 2.5): 0.986 at 0.01, 0.6 at 0.4, 0.33
+    # at 1 (lossier than steel or PTFE contacts), 0.01 at 10: any value >= 0 is a contact,
+    # past 1 an unusual one (a warning)
     alpha_n: float | RoleValues = setting("dimensionless", 0.01, check=nonnegative,
-                                          roles=CONTACT_ROLES)
+                                          roles=CONTACT_ROLES, plausible=("0", "1"))
+    # the tangential dashpot is capped with the spring at mu f_n (section 2.3), so any ratio
+    # stays bounded; past 100 (ten times the paper's) an unusual one
     alpha_t_ratio: float | RoleValues = setting("dimensionless", 10.0, check=nonnegative,
-                                                roles=CONTACT_ROLES)
+                                                roles=CONTACT_ROLES, plausible=("0", "100"))
+    # Coulomb coefficients: dry steel on steel 0.1-0.8, PTFE on steel 0.04-0.2; a larger mu
+    # is a contact that seldom slides (a limit, not an error): a warning past 1
     mu_steel_steel: float = setting("dimensionless", 0.099, check=nonnegative,
-                                    key="friction.steel_steel")
+                                    key="friction.steel_steel", plausible=("0", "1"))
     mu_steel_guide: float = setting("dimensionless", 0.04, check=nonnegative,
-                                    key="friction.steel_guide")
+                                    key="friction.steel_guide", plausible=("0", "1"))
     # one value from the config; a tuple of one per bead only as a level builds it (dem3d-fe's
-    # one-tube law, models.dem3d_setup.tube_lambda; read per bead by assembly.sphere_lambda)
-    sphere_cylinder_lambda: float | tuple[float, ...] = setting("dimensionless", 0.656,
-                                                                check=positive)
+    # one-tube law, models.dem3d_setup.tube_lambda; read per bead by assembly.sphere_lambda).
+    # Below 0.2 (a tube a hundredth of the bead's radius): a warning
+    sphere_cylinder_lambda: float | tuple[float, ...] = setting(
+        "dimensionless", 0.656, check=sphere_cylinder_factor, plausible=("0.2", "1"))
     # total (paper: K(delta_n) * total delta_t) | incremental
     tangential: str = setting("choice", "incremental", choices=("incremental", "total"))
     # the normal law of each role (contact_laws.LAWS; docs/model.md section 2.7)
@@ -539,11 +570,16 @@ class Solver:
     dt: float | None = setting("time", "auto", check=positive, auto=True,
                                plausible=("1 fs", "100 us"))  # s; None = auto
     # fraction of the stiffest contact's time scale used by dt: auto
-    dt_safety: float = setting("dimensionless", 1.0, check=positive)
+    # (past Verlet's stability limit: refused, config._check_stable_step; past 30, above
+    # converge's coarsest rung, 24: a warning)
+    dt_safety: float = setting("dimensionless", 1.0, check=positive, plausible=("0.01", "30"))
     # Verlet on the dem levels: the step after the force record (the guides' slow phase) as a
     # multiple of dt, rounded down to a divisor of the slow-sample stride and held inside the
     # contacts' and the guides' limits (models.dem_plan.slow_multiple); 1: one step throughout
-    slow_dt_factor: int = setting("int", 5, check=at_least(1, "at least 1"))
+    # contacts' and the guides' limits cap it, so a large factor only asks for those limits:
+    # past 100 (twice the paper's slow-sample stride, 50) a warning, likely a slip
+    slow_dt_factor: int = setting("int", 5, check=at_least(1, "at least 1"),
+                                  plausible=("1", "100"))
     t_end: float | None = setting("time", "auto", check=positive, auto=True,
                                   plausible=("10 us", "10 s"))  # s; None = auto
     # Hz; at least 20 samples across the shortest contact (config.minimum_sample_rate)
@@ -577,7 +613,10 @@ class Solver:
     max_steps: int = setting("int", 500_000_000, check=at_least(1, "at least 1"), hashed=False)
     # a run whose largest contact overlap passes this fraction of the contact's effective
     # radius fails (docs/validity.md); unhashed: it decides a run's status, not its histories
-    max_overlap_ratio: float = setting("dimensionless", 0.05, check=positive, hashed=False)
+    # Past 0.2 the parabolic gap is 5 % off at the contact's edge, (a/R)^2 / 4: runs outside
+    # small strain could be stored as ok (a warning); past 1 refused (overlap_ratio)
+    max_overlap_ratio: float = setting("dimensionless", 0.05, check=overlap_ratio, hashed=False,
+                                       plausible=("0.001", "0.2"))
 
 
 SIGNAL_CHOICES = ("contact", "transducer")  # analysis.signal

@@ -332,3 +332,85 @@ def test_every_message_shows_at_most_an_excerpt_of_a_value():
         with pytest.raises(ConfigError) as info:
             build_config(raw, "cfg.yaml")
         assert len(str(info.value)) < 300, str(info.value)[:400]
+
+
+# --- keys that loaded silently at absurd values ---------------------------------------------
+
+UNUSUAL = [  # (--set, the warning): a contact or a step unusual, not outside the model
+    ("contact.alpha_n=1e30", "contact.alpha_n = 1e+30 is outside the plausible range 0 - 1"),
+    ("contact.alpha_n={steel_guide: 5}",
+     "contact.alpha_n.steel_guide = 5 is outside the plausible range 0 - 1"),
+    ("contact.alpha_t_ratio=1e6",
+     "contact.alpha_t_ratio = 1e+06 is outside the plausible range 0 - 100"),
+    ("contact.friction.steel_steel=2",
+     "contact.friction.steel_steel = 2 is outside the plausible range 0 - 1"),
+    ("contact.friction.steel_guide=1e9",
+     "contact.friction.steel_guide = 1e+09 is outside the plausible range 0 - 1"),
+    ("contact.sphere_cylinder_lambda=0.1",
+     "contact.sphere_cylinder_lambda = 0.1 is outside the plausible range 0.2 - 1"),
+    ("solver.max_overlap_ratio=0.5",
+     "solver.max_overlap_ratio = 0.5 is outside the plausible range 0.001 - 0.2"),
+    ("solver.slow_dt_factor=1000000000",
+     "solver.slow_dt_factor = 1e+09 is outside the plausible range 1 - 100"),
+    ("solver.dt_safety=100", "solver.dt_safety = 100 is outside the plausible range 0.01 - 30"),
+]
+
+
+@pytest.mark.parametrize(("item", "warning"), UNUSUAL, ids=[u[0].split("=")[0] for u in UNUSUAL])
+def test_an_unusual_contact_or_step_value_warns_naming_the_key(item, warning):
+    """These keys loaded silently at any value >= 0 (alpha_n 1e30, mu 1e9, a slow-step factor
+    of 1e9). Each is still a model (more damping, a contact that seldom slides, a step the
+    stability limits cap), so a value past its plausible range warns, naming the key, and
+    leaves the run ids alone; the defaults warn of nothing."""
+    cfg = load_config(SMOKE, [item])
+    assert cfg.warnings == (f"{warning} for this key",)
+    plain = load_config(SMOKE)
+    assert plain.warnings == ()
+    if not item.startswith("solver.max_overlap_ratio"):  # unhashed: the same runs
+        return
+    assert [s.run_id for s in cfg.scenes] == [s.run_id for s in plain.scenes]
+
+
+def test_a_value_outside_the_models_validity_is_refused_naming_the_key():
+    """solver.max_overlap_ratio = 1e9 switched the overlap guard off: a run outside Hertz's
+    small strain was stored as ok; sphere_cylinder_lambda 1e9 described no sphere on a tube.
+    Both are one line naming the key; 1 (the contact radius at the effective radius; a flat
+    guide) still loads."""
+    assert refusal(["solver.max_overlap_ratio=1e9"]) == (
+        "--set solver.max_overlap_ratio=1e9: solver.max_overlap_ratio: expected a fraction of "
+        "the effective radius in (0, 1] (at 1 the contact radius reaches the effective "
+        "radius: no Hertz contact is left; the default 0.05 keeps small strain), got '1e9'")
+    assert refusal(["contact.sphere_cylinder_lambda=1e9"]) == (
+        "--set contact.sphere_cylinder_lambda=1e9: contact.sphere_cylinder_lambda: expected a "
+        "factor in (0, 1] (1: a flat guide), got '1e9'")
+    for item in ("solver.max_overlap_ratio=1", "contact.sphere_cylinder_lambda=1"):
+        load_config(SMOKE, [item])
+
+
+def test_a_state_rate_that_records_only_the_start_is_refused_with_the_rate_that_does():
+    """solver.state_sample_rate = 10 Hz loaded: every k = 100,000th force sample of a 2 ms
+    record is t = 0 alone. Now refused with the rate giving two state samples in every
+    scene, rounded up so that the rate shown loads."""
+    message = refusal(["solver.state_sample_rate=10 Hz"], PAPER)
+    assert message.startswith("--set solver.state_sample_rate=10 Hz: solver.state_sample_rate: "
+                              "expected at least 528 Hz, two state samples over the 1.9 ms "
+                              "force record the state is sampled on (scene 11: ")
+    assert message.endswith("below it the state at t = 0 alone), got '10 Hz'")
+    cfg = load_config(PAPER, ["solver.state_sample_rate=528 Hz"])
+    assert min(run_plan(s).samples["t_state"] for s in cfg.scenes) == 2
+
+
+def test_a_dt_safety_past_the_stability_limit_is_refused_naming_the_key():
+    """solver.dt_safety = 1e9 with a stiff sensor cap (whose oscillator the contact times
+    behind the sample rate leave out) loaded with dt = 1 us, five times Verlet's limit 2 /
+    omega_max: refused as an explicit dt past it is. The output interval caps dt, so on the
+    paper's scenes the same dt_safety only warns."""
+    cap = ["sensor.stiffness=1e11 N/m", "sensor.cap_mass=1 g"]
+    assert refusal([*cap, "solver.dt_safety=1e9"]) == (
+        "--set solver.dt_safety=1e9: solver.dt_safety: expected a smaller value: dt = 1e-06 s "
+        "passes the stability limit 2 / omega_max = 2e-07 s of verlet on the stiffest contact "
+        "oscillator (scene 0: offset 0 mm, striker 14.1 g; the default 1 keeps dt at most "
+        "1/200 of its period, chain1d's 1/1000), got '1e9'")
+    load_config(SMOKE, cap)
+    assert load_config(SMOKE, ["solver.dt_safety=1e9"]).warnings == (
+        "solver.dt_safety = 1e+09 is outside the plausible range 0.01 - 30 for this key",)
