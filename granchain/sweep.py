@@ -401,7 +401,7 @@ def kernel_variants(scenes: Iterable[Scene]) -> dict[KernelVariant, Scene]:
         -levels.index(item[0].level), not registry.INTEGRATORS[item[0].integrator].adaptive)))
 
 
-PART_ORDER = ("integrator", "first", "all", "settle")  # the pre-pass's queue, by part
+PART_ORDER = ("integrator", "first", "all")  # the pre-pass's queue, by part
 
 
 def _prepare_part(job: tuple[Scene, str]) -> KernelsPrepared:
@@ -421,10 +421,11 @@ def prepare_sweep_kernels(executor: Executor, scenes: Iterable[Scene],
     so that no two workers compile the same kernels and each run loads them from the cache;
     a variant whose kernels a sweep prepared before in this cache (core.prepared_marker) is
     not prepared again. One worker per variant, or with two workers or more one per part
-    of it (models.base.prepare_parts: a settled dem run's integrator on one, its energy
-    kernel and its settle's on another), queued by part (PART_ORDER) then costliest variant
-    first. ``on_kernels`` gets one line per variant compiled (its longest part's seconds),
-    and one before when the cache holds no kernel at all (a first sweep: they all compile).
+    of it (models.base.prepare_parts: a settled dem run's integrator and settle on one, its
+    kernels that call no force kernel on another), queued by part (PART_ORDER) then
+    costliest variant first. ``on_kernels`` gets one line per variant compiled (its longest
+    part's seconds), and one before when the cache holds no kernel at all (a first sweep:
+    they all compile).
     A variant with a part whose scene fails before its kernels load (or whose worker dies)
     is not marked: its runs say why, and compile their kernels themselves."""
     from granchain.core import cache_holds_kernels, prepared_marker

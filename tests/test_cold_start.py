@@ -197,25 +197,26 @@ def test_a_sweep_prepares_the_kernels_its_runs_use_with_the_same_results(tmp_pat
 
 
 def test_a_settled_dem_variant_is_prepared_in_parts_that_compile_each_kernel_once(tmp_path):
-    """issue 25 item 3, on two workers: a settled dem-fe variant is prepared in three parts
-    (models.base.prepare_parts), "first" (the energy kernel alone), "integrator" (the run
-    without its settle: the force kernel, then the Verlet kernel, which meets the energy
-    kernel after it and loads it) and "settle" (the settle's own kernels, stopped before
-    the integrator's load). Each in a fresh process, one after the other in an empty
-    cache: each compiles only what no part before it did, no signature twice, and together
-    what the pre-pass of a pool of two compiles (queued by part, in one process); the runs
-    then compile nothing, and the pre-pass says one line for the variant."""
+    """issue 25 item 3, on two workers: a settled dem-fe variant is prepared in two parts
+    (models.base.prepare_parts), "first" (the kernels that call no force kernel: the energy
+    kernel and the settle's colouring) and "integrator" (the run without its settle, the
+    force kernel then the Verlet kernel, which meets the energy kernel after it and loads
+    it; then the settle's kernels). Each in a fresh process, "first" then "integrator", in
+    an empty cache: "integrator" compiles none of what "first" did, no signature twice,
+    and together what the pre-pass of a pool of two compiles (queued by part, in one
+    process); the runs then compile nothing, and the pre-pass says one line for the
+    variant."""
     curved = ["offsets=[24.1 mm]", "striker.masses=[14.1 g]", "solver.t_end=3 ms"]
     cache = tmp_path / "cache"
     parts = {part: _child(f"part:{part}", "configs/paper.yaml", curved, cache)["compiled"]
-             for part in ("first", "integrator", "settle")}
+             for part in ("first", "integrator")}
     names = {part: {name for name, _ in compiled} for part, compiled in parts.items()}
-    kernels = {"dem2d.dem2d_forces", "dem2d.dem2d_energy", "dem2d.integrate_dem2d"}
-    assert names["first"] & kernels == {"dem2d.dem2d_energy"}
+    kernels = {"dem2d.dem2d_forces", "dem2d.dem2d_energy", "dem2d.integrate_dem2d",
+               "colouring.greedy_colouring"}
+    assert names["first"] & kernels == {"dem2d.dem2d_energy", "colouring.greedy_colouring"}
     assert names["integrator"] & kernels == {"dem2d.dem2d_forces", "dem2d.integrate_dem2d"}
-    assert not names["settle"] & kernels and "colouring.greedy_colouring" in names["settle"]
-    union = set().union(*parts.values())
-    assert sum(len(compiled) for compiled in parts.values()) == len(union)
+    assert not parts["first"] & parts["integrator"]
+    union = parts["first"] | parts["integrator"]
     assert _child("run", "configs/paper.yaml", curved, cache)["compiled"] == set()
     pool = _child("prepare of two", "configs/paper.yaml", curved, tmp_path / "cache-pool")
     assert pool["compiled"] == union

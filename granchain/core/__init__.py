@@ -126,6 +126,14 @@ def only_load_kernels(before: bool = False) -> Iterator[None]:
         _ONLY_LOAD = was
 
 
+def compile_for(kernel, *args) -> None:
+    """Load ``kernel`` (an njit dispatcher) from the cache, or compile it, for the types of
+    ``args``, without calling it."""
+    from numba import typeof
+
+    kernel.compile(tuple(typeof(arg) for arg in args))
+
+
 def load_kernel(kernel, *args) -> float:
     """Load ``kernel`` (an njit dispatcher) from the cache, or compile it, for the types of
     ``args``, the arguments it will be called with; returns the seconds that took (~0 once
@@ -133,12 +141,10 @@ def load_kernel(kernel, *args) -> float:
     raises KernelsLoaded instead of returning (before the load, with ``before``)."""
     import time
 
-    from numba import typeof
-
     if _ONLY_LOAD == "before":
         raise KernelsLoaded
     start = time.perf_counter()
-    kernel.compile(tuple(typeof(arg) for arg in args))
+    compile_for(kernel, *args)
     if _ONLY_LOAD:
         raise KernelsLoaded
     return time.perf_counter() - start

@@ -3,6 +3,7 @@ check of a run's contacts against the Hertz model's validity (docs/validity.md).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib
 import math
@@ -687,16 +688,16 @@ class KernelsPrepared:
 
 def prepare_parts(scene: Scene) -> tuple[str, ...]:
     """The parts ``prepare_kernels`` can take ``scene``'s kernels in, on as many workers:
-    ("all",), or for a run that settles on a level whose module compiles a kernel ``first``
-    ("integrator", "first", "settle"): the integrator's compile, which takes the force
-    kernel's first, on one worker, the level's ``compile_first`` and then the settle's
-    kernels on another (sweep.prepare_sweep_kernels), so that the force and the energy
-    kernels, each compiled once, compile side by side."""
+    ("all",), or for a run that settles on a level whose module compiles kernels ``first``
+    ("integrator", "first"): on one worker the integrator's kernels, the force kernel's
+    first, then the settle's; on another the level's ``compile_first`` (those kernels of
+    the settle and the integrator that call no force kernel: the energy kernel), which the
+    first worker meets after the force kernel's seconds and loads (sweep.prepare_sweep_kernels)."""
     level = level_for(scene)
     module = importlib.import_module(level.module)
     if not hasattr(module, "compile_first") or not module.settles(scene):
         return ("all",)
-    return ("integrator", "first", "settle")
+    return ("integrator", "first")
 
 
 def prepare_kernels(scene: Scene, part: str = "all") -> KernelsPrepared:
@@ -704,10 +705,9 @@ def prepare_kernels(scene: Scene, part: str = "all") -> KernelsPrepared:
     ``simulate`` makes it (its set-up and settle call their kernels), stopped at its
     integrator's load (core.only_load_kernels; a level that loads no kernel runs to its
     end). A scene that fails before that reports its error; its runs will say it again.
-    ``part`` (``prepare_parts``): "all"; "integrator", the integrator's kernels alone (the
-    run without its settle: the same argument types); "first", the level's
-    ``compile_first``; "settle", the set-up's and the settle's, stopped before the
-    integrator's load."""
+    ``part`` (``prepare_parts``): "all"; "integrator", the integrator's kernels first (the
+    run without its settle: the same argument types), then the settle's (the run stopped
+    before the integrator's load); "first", the level's ``compile_first``."""
     import time
 
     from granchain.core import KernelsLoaded, compiled_signatures, only_load_kernels
@@ -719,11 +719,14 @@ def prepare_kernels(scene: Scene, part: str = "all") -> KernelsPrepared:
         if part == "first":
             level = level_for(scene)
             importlib.import_module(level.module).compile_first(scene, level.name)
+        elif part == "integrator":
+            unsettled = scene.replace(solver=dataclasses.replace(scene.solver, settle=False))
+            for run, settle_only in ((unsettled, False), (scene, True)):
+                with contextlib.suppress(KernelsLoaded), only_load_kernels(before=settle_only):
+                    simulate(run)
         else:
-            run = scene.replace(solver=dataclasses.replace(scene.solver, settle=False)) \
-                if part == "integrator" else scene
-            with only_load_kernels(before=part == "settle"):
-                simulate(run)
+            with only_load_kernels():
+                simulate(scene)
     except KernelsLoaded:
         pass
     except Exception as exc:  # noqa: BLE001 - reported; the sweep's own runs say why

@@ -37,7 +37,7 @@ from granchain import probes, viscoelastic
 from granchain.assembly import HERTZ_PAIR_COLUMNS, assemble
 from granchain.core import load_kernel, top_plate
 from granchain.core.beam import E_L, Frame, build_frame
-from granchain.core.dem2d import dem2d_energy, dem2d_work, integrate_dem2d
+from granchain.core.dem2d import integrate_dem2d
 from granchain.core.dem2d_dopri5 import integrate_dem2d_dopri5
 from granchain.core.prony import arm_table, visco_state
 from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_OK, status_text
@@ -45,7 +45,6 @@ from granchain.core.structs import (
     BEAD_RADIUS,
     CAP_DISPLACEMENT,
     CAP_ENTRIES,
-    ENERGY_ENTRIES,
     FLAG_BEAM,
     PAIR_COLUMNS,
     PAIR_FRICTION,
@@ -86,7 +85,7 @@ from granchain.models.base import (
 from granchain.models.dem_plan import bends, guide_count, plan
 from granchain.models.plan import RunPlan
 from granchain.models.registry import LEVELS
-from granchain.models.settle import settle, settle_sensor_cap
+from granchain.models.settle import compile_without_forces, settle, settle_sensor_cap
 from granchain.scene import Scene, auto_slide_stiffness, impact_energy
 
 DOF_INDEX = {"axial": 0, "lateral": 1, "rotation": 2}
@@ -338,17 +337,16 @@ def settles(scene: Scene) -> bool:
 
 
 def compile_first(scene: Scene, level: str) -> None:
-    """Load, or compile into the cache, the energy kernel a run of ``scene`` calls, for the
-    types its settle and its integrator call it with, and nothing else first: the pre-pass
+    """Load, or compile into the cache, the kernels a run of ``scene`` calls that call no
+    force kernel, for the types its settle and its integrator call them with: the energy
+    kernel and the settle's colouring (models.settle.compile_without_forces). The pre-pass
     of a pool (models.base.prepare_kernels, part "first") does this on one worker while
-    another compiles the force kernel and then the integrator, which meets this kernel
-    after the force kernel's few seconds and then loads it."""
+    another compiles the force kernel, then the integrator, which meets these after the
+    force kernel's few seconds and loads them."""
     s = setup(scene, level)
-    x = initial_state(s)
     laws = chain_laws_state(chain_laws(scene))
     guides = chain_laws_state(guide_laws(scene, s.model.guides.guide_elems.shape[0]))
-    work = dem2d_work(scene.beads.count, s.frame.n_dof)
-    load_kernel(dem2d_energy, s.model, x, work, np.zeros(ENERGY_ENTRIES), laws, guides, False)
+    compile_without_forces(s, initial_state(s), laws, guides)
 
 
 def simulate(scene: Scene, level: str) -> RunResult:

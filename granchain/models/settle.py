@@ -22,6 +22,7 @@ from scipy.sparse.linalg import splu
 from granchain import viscoelastic
 from granchain.assembly import LAW_HERTZ_A, assemble
 from granchain.contact_laws import BY_ID, HERTZ_LAW
+from granchain.core import compile_for
 from granchain.core.beam import Frame
 from granchain.core.colouring import greedy_colouring
 from granchain.core.dem2d import dem2d_energy, dem2d_forces, dem2d_work
@@ -60,8 +61,9 @@ from granchain.geometry import (
 from granchain.models.base import SimulationError
 from granchain.scene import Scene
 
-__all__ = ["settle", "settle_sensor_cap", "sensor_cap_rounds", "settle_cache_clear", "recall",
-           "remember", "static_accept", "STATIC_ACCEPT", "RAMP_STEPS"]
+__all__ = ["settle", "compile_without_forces", "settle_sensor_cap", "sensor_cap_rounds",
+           "settle_cache_clear", "recall", "remember", "static_accept", "STATIC_ACCEPT",
+           "RAMP_STEPS"]
 
 
 class SettleSetup(Protocol):
@@ -297,6 +299,20 @@ def clique_pattern(cliques: list[np.ndarray], size: int) -> sp.csr_matrix:
     p = sp.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(size, size))
     p.data[:] = 1.0  # duplicates were summed
     return p
+
+
+def compile_without_forces(s: SettleSetup, x: Dem2dState, laws: Chain1dLaws | None,
+                           guide_laws: Chain1dLaws | None) -> None:
+    """Load, or compile into the cache, the kernels the settle and the 2-D integrators call
+    that call no force kernel, for the types they call them with (nothing is evaluated):
+    the energy kernel (``_Static.energy``'s call) and the colouring of the finite-difference
+    plan (``fd_plan``'s). The pool's pre-pass compiles these on one worker while another
+    compiles the force kernel (models.base.prepare_parts)."""
+    work = dem2d_work(x.pos.shape[0], s.frame.n_dof)
+    for kernel, args in ((dem2d_energy, (s.model, x, work, np.zeros(ENERGY_ENTRIES), laws,
+                                         guide_laws, False)),
+                         (greedy_colouring, (np.zeros(1, np.int64), np.zeros(0, np.int64)))):
+        compile_for(kernel, *args)
 
 
 def fd_plan(p: sp.csr_matrix, step: np.ndarray) -> tuple:
