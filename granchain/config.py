@@ -1907,6 +1907,8 @@ def _check_scene(res: _Resolver, scene: Scene, offsets: list[float]) -> None:
         # centre line to the guide line (the tubes' axes, in the plane)
         reach = geometry.guide_reach(beads.largest_radius, guides.radius, guides.clearance,
                                      guides.tube_cos)
+        if geometry.surely_unfolded(guides.shape, delta, beads.count, beads.radius, reach):
+            continue  # the march's answer is known: no fold
         try:
             excess = geometry.fold_excess(guides.shape, delta, beads.count, beads.radius, reach)
         except (ArithmeticError, ValueError) as exc:  # a chain kilometres high, or more

@@ -77,6 +77,27 @@ def fold_excess(shape: str, offset: float, count: int, radius: float, reach: flo
     return max_curvature(shape, offset, h) * reach - 1.0
 
 
+SURELY_UNFOLDED_LENGTH = 100.0  # m: chains longer than this always get the march
+
+
+def surely_unfolded(shape: str, offset: float, count: int, radius: Radii,
+                    reach: float) -> bool:
+    """Whether the centre line is sure not to fold at ``reach`` (``fold_excess`` < 0)
+    without marching the beads: a sine or clamped line's slope is at most pi d / H, so the
+    chords' sum L <= H sqrt(1 + (pi d / H)^2) gives H >= sqrt(L^2 - (pi d)^2), and the
+    curvature, which falls with H, is at most its value there. False where that bound says
+    nothing (an arc, whose end slopes it does not bound; a chain of more than
+    SURELY_UNFOLDED_LENGTH, marched as before, whose march may fail)."""
+    if shape not in ("sine", "clamped") or offset == 0.0 or count < 2:
+        return False
+    spacing = _spacing(count, radius)
+    length = math.fsum(spacing) if isinstance(spacing, tuple) else spacing * (count - 1)
+    if not length <= SURELY_UNFOLDED_LENGTH or not length > math.pi * offset:
+        return False
+    lowest = math.sqrt(length * length - (math.pi * offset) ** 2)
+    return max_curvature(shape, offset, lowest) * reach < 1.0
+
+
 def folding_offset(shape: str, above: float, count: int, radius: float, reach: float) -> float:
     """The offset (below ``above``, where the guides fold) at which the centre line's largest
     curvature reaches 1 / ``reach``: the largest offset whose guides stay simple curves."""
