@@ -91,6 +91,14 @@ def _contact_terms(d, d_dot, a_coef, gamma_coef):
 
 
 @njit(cache=True, inline="always")
+def _elastic_terms(d, d_dot, a_coef):
+    """``_contact_terms`` where gamma is 0, bit for bit (f_el + 0 is f_el, f_el >= 0)
+    without the damping's square root."""
+    f_el = a_coef * d * math.sqrt(d)
+    return f_el, (f_el - f_el) * d_dot, d * f_el
+
+
+@njit(cache=True, inline="always")
 def chain1d_contacts(z, v, chain, force, power, overlap_force):
     """Per contact of ``chain`` (structs.Chain1d) at heights z, velocities v: force, damping
     power and overlap * elastic force.
@@ -101,10 +109,16 @@ def chain1d_contacts(z, v, chain, force, power, overlap_force):
     """
     length, a_coef, gamma_coef = chain.contact_length, chain.hertz_coef, chain.tsuji_coef
     nb = z.shape[0]
-    for c in range(nb - 1):
-        d = max(length[c] - (z[c] - z[c + 1]), 0.0)
-        force[c], power[c], overlap_force[c] = _contact_terms(d, v[c + 1] - v[c], a_coef[c],
-                                                              gamma_coef[c])
+    if chain.damped:
+        for c in range(nb - 1):
+            d = max(length[c] - (z[c] - z[c + 1]), 0.0)
+            force[c], power[c], overlap_force[c] = _contact_terms(d, v[c + 1] - v[c],
+                                                                  a_coef[c], gamma_coef[c])
+    else:
+        for c in range(nb - 1):
+            d = max(length[c] - (z[c] - z[c + 1]), 0.0)
+            force[c], power[c], overlap_force[c] = _elastic_terms(d, v[c + 1] - v[c],
+                                                                  a_coef[c])
     c = nb - 1  # the last bead on the fixed sensor
     d = max(length[c] - z[c], 0.0)
     force[c], power[c], overlap_force[c] = _contact_terms(d, -v[c], a_coef[c], gamma_coef[c])
@@ -373,6 +387,7 @@ def integrate_chain1d(chain, state, run, samples, laws=None, states=None):
     overlap_force_max = overlap_force.copy()
     row = 1
     half_dt = 0.5 * dt
+    until_sample = sample_every  # a countdown, not step % sample_every: a division a step
     for step in range(1, n_steps + 1):
         _kick_drift(v, z, v_predicted, dissipated, accel, power, half_dt, dt)
         if laws is None:
@@ -391,8 +406,15 @@ def integrate_chain1d(chain, state, run, samples, laws=None, states=None):
                     _law_cap_contact(z, v_predicted, chain, laws, laws.state, cap_predicted,
                                      force, power, overlap_force), cap, k_s, inv_cap_mass)
             cap[CAP_VELOCITY] += half_dt * cap_accel
-        for i in range(nb):  # one pass: new accelerations, closing kick, dissipation
+        # one pass: new accelerations, closing kick, dissipation; the striker and bead 1
+        # (_accel's two branches) apart, so that the rest is one loop without a branch
+        for i in range(min(2, nb)):
             accel[i] = _accel(i, force, inv_mass, gravity, held)
+            v[i] += half_dt * accel[i]
+            dissipated[i] += half_dt * power[i]
+            overlap_force_max[i] = max(overlap_force_max[i], overlap_force[i])
+        for i in range(2, nb):
+            accel[i] = (force[i] - force[i - 1]) * inv_mass[i] - gravity
             v[i] += half_dt * accel[i]
             dissipated[i] += half_dt * power[i]
             overlap_force_max[i] = max(overlap_force_max[i], overlap_force[i])
@@ -402,7 +424,9 @@ def integrate_chain1d(chain, state, run, samples, laws=None, states=None):
         elif after_pending:
             peak_after, after_pending = sensor_force, False
         previous = sensor_force
-        if step % sample_every == 0:
+        until_sample -= 1
+        if until_sample == 0:
+            until_sample = sample_every
             kinetic = 0.0
             contact = 0.0
             gravity_pe = 0.0
@@ -592,6 +616,7 @@ def integrate_chain1d_ti(chain, state, run, samples):
     n_samples = samples.energy.shape[0]
     row = 1
     half_dt = 0.5 * dt
+    until_sample = sample_every  # a countdown (integrate_chain1d)
     for step in range(1, n_steps + 1):
         _kick_drift(v, z, v_predicted, dissipated, accel_mod, power, half_dt, dt)
         _contacts_with_stiffness(z, v_predicted, chain, force, power, overlap, stiff)
@@ -605,7 +630,9 @@ def integrate_chain1d_ti(chain, state, run, samples):
         elif after_pending:
             peak_after, after_pending = sensor_force, False
         previous = sensor_force
-        if step % sample_every == 0 and row < n_samples:
+        until_sample -= 1
+        if until_sample == 0 and row < n_samples:
+            until_sample = sample_every
             total = _processed_sample(row, z, v, force, overlap, stiff, corr, accel, half_mass,
                                       weight, eps, dissipated, samples)
             row += 1

@@ -75,6 +75,8 @@ class Chain1d(NamedTuple):
     # a steady force on bead 1 (body 1) towards the far end, held through the run (the
     # precompression); 0: none
     precompression: float = 0.0
+    # False: every tsuji_coef is 0 (no damping), and the contact loop skips its square root
+    damped: bool = True
 
 
 class Chain1dState(NamedTuple):

@@ -71,7 +71,8 @@ def build_chain(scene: Scene) -> Chain1d:
     length[n] = -math.inf if scene.free_end else x.radius[n]
     a, gamma = normal_contacts(scene)
     # one axis: only gravity's component along the chain acts (docs/model.md section 22)
-    loads = {"gravity": scene.gravity_along, "precompression": scene.striker.precompression}
+    loads = {"gravity": scene.gravity_along, "precompression": scene.striker.precompression,
+             "damped": bool(np.any(gamma != 0.0))}
     if scene.sensor_spring:  # the sensor cap on its spring (docs/model.md section 2.6)
         return Chain1d(mass=mass, contact_length=length, hertz_coef=a, tsuji_coef=gamma,
                        sensor_stiffness=float(scene.sensor_stiffness),

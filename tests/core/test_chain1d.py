@@ -213,6 +213,42 @@ def test_contacts_are_branch_free_zero_when_open():
     assert work[1] == pytest.approx(1e-6 * force[1], rel=1e-12) and power[1] == 0.0
 
 
+def test_an_undamped_chain_skips_the_dampings_root_bit_for_bit():
+    """Without damping (every Tsuji coefficient 0: Chain1d.damped False, as build_chain sets
+    it) the contact loop leaves out the damping's square root and gives, bit for bit and
+    with the same signed zeros, what the damped loop gives at gamma = 0: open, closing and
+    opening contacts; and a whole undamped run's histories are the same either way."""
+    rng = np.random.default_rng(7)
+    n = 23
+    spacing = rng.uniform(0.01895, 0.01905, n - 1)  # about half the contacts overlapping
+    z = np.concatenate([np.cumsum(spacing[::-1])[::-1], [0.0]]) + 0.01899
+    v = rng.normal(0.0, 0.4, n)
+    base = dict(mass=np.ones(n), contact_length=np.full(n, 0.019),
+                hertz_coef=rng.uniform(1e9, 2e10, n), tsuji_coef=np.zeros(n), gravity=9.81)
+    out = {}
+    for damped in (True, False):
+        arrays = [np.full(n, np.nan) for _ in range(3)]
+        chain1d_contacts(z, v, Chain1d(**base, damped=damped), *arrays)
+        out[damped] = arrays
+    for a, b in zip(out[True], out[False], strict=True):
+        assert a.tobytes() == b.tobytes()
+    assert (out[False][0] > 0).sum() > 3 and (out[False][0] == 0).sum() > 3
+    assert np.signbit(out[False][1]).any()  # the opening contacts' -0.0 power, kept
+    scene = make_scene({"contact.alpha_n": 0.0}, mass=113e-3)
+    chain = chain1d.build_chain(scene)
+    assert not chain.damped and chain1d.build_chain(make_scene({}, mass=113e-3)).damped
+    histories = []
+    for c in (chain, chain._replace(damped=True)):
+        state = chain1d.initial_state(scene, c)
+        samples = chain1d_samples(201, scene.beads.count + 1)
+        run = Chain1dFixedSteps(dt=5e-8, n_steps=4000, sample_every=20, energy_scale=1.0,
+                                energy_tolerance=1e9)
+        assert integrate_chain1d(c, state, run, samples, None, None)[0] == STATUS_OK
+        histories.append(samples.contact_force.tobytes() + samples.energy.tobytes()
+                         + state.height.tobytes())
+    assert histories[0] == histories[1]
+
+
 @pytest.mark.parametrize("kernel", [integrate_chain1d, integrate_chain1d_ti])
 def test_impulse_balance_with_gravity_and_damping(kernel):
     # Takahashi-Imada: the sum over bodies of its modified force telescopes to the sensor's
