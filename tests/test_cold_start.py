@@ -199,10 +199,11 @@ def test_a_sweep_prepares_the_kernels_its_runs_use_with_the_same_results(tmp_pat
 def test_a_settled_dem_variant_is_prepared_in_parts_that_compile_each_kernel_once(tmp_path):
     """issue 25 item 3, on two workers: a settled dem-fe variant is prepared in two parts
     (models.base.prepare_parts), "first" (the kernels that call no force kernel: the energy
-    kernel and the settle's colouring) and "integrator" (the run without its settle, the
-    force kernel then the Verlet kernel, which meets the energy kernel after it and loads
-    it; then the settle's kernels). Each in a fresh process, "first" then "integrator", in
-    an empty cache: "integrator" compiles none of what "first" did, no signature twice,
+    kernel, the settle's colouring, the Verlet kernel's own callees) and "integrator" (the
+    run without its settle, the force kernel then the Verlet kernel, which meets those after
+    it and loads them; then the settle's kernels). Each in a fresh process, "first" then
+    "integrator", in an empty cache: "integrator" compiles no kernel "first" did (by name:
+    "first" compiled them for the argument types the integrator calls them with),
     and together what the pre-pass of a pool of two compiles (queued by part, in one
     process); the runs then compile nothing, and the pre-pass says one line for the
     variant."""
@@ -212,10 +213,11 @@ def test_a_settled_dem_variant_is_prepared_in_parts_that_compile_each_kernel_onc
              for part in ("first", "integrator")}
     names = {part: {name for name, _ in compiled} for part, compiled in parts.items()}
     kernels = {"dem2d.dem2d_forces", "dem2d.dem2d_energy", "dem2d.integrate_dem2d",
-               "colouring.greedy_colouring"}
-    assert names["first"] & kernels == {"dem2d.dem2d_energy", "colouring.greedy_colouring"}
+               "colouring.greedy_colouring", "prony.prony_forces", "top_plate.plate_gather",
+               "beam.guide_acceleration", "top_plate.plate_accelerate"}
+    assert names["first"] & kernels == kernels - {"dem2d.dem2d_forces", "dem2d.integrate_dem2d"}
     assert names["integrator"] & kernels == {"dem2d.dem2d_forces", "dem2d.integrate_dem2d"}
-    assert not parts["first"] & parts["integrator"]
+    assert not names["first"] & names["integrator"]  # by name: the same signatures
     union = parts["first"] | parts["integrator"]
     assert _child("run", "configs/paper.yaml", curved, cache)["compiled"] == set()
     pool = _child("prepare of two", "configs/paper.yaml", curved, tmp_path / "cache-pool")

@@ -691,8 +691,9 @@ def prepare_parts(scene: Scene) -> tuple[str, ...]:
     ("all",), or for a run that settles on a level whose module compiles kernels ``first``
     ("integrator", "first"): on one worker the integrator's kernels, the force kernel's
     first, then the settle's; on another the level's ``compile_first`` (those kernels of
-    the settle and the integrator that call no force kernel: the energy kernel), which the
-    first worker meets after the force kernel's seconds and loads (sweep.prepare_sweep_kernels)."""
+    the settle and the integrator that call no force kernel: the energy kernel, the
+    integrator's own callees), which the first worker meets after the force kernel's seconds
+    and loads (sweep.prepare_sweep_kernels)."""
     level = level_for(scene)
     module = importlib.import_module(level.module)
     if not hasattr(module, "compile_first") or not module.settles(scene):

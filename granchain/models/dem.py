@@ -35,11 +35,11 @@ import numpy as np
 
 from granchain import probes, viscoelastic
 from granchain.assembly import HERTZ_PAIR_COLUMNS, assemble
-from granchain.core import load_kernel, top_plate
-from granchain.core.beam import E_L, Frame, build_frame
-from granchain.core.dem2d import integrate_dem2d
+from granchain.core import compile_for, load_kernel, top_plate
+from granchain.core.beam import E_L, Frame, build_frame, guide_acceleration
+from granchain.core.dem2d import dem2d_work, integrate_dem2d
 from granchain.core.dem2d_dopri5 import integrate_dem2d_dopri5
-from granchain.core.prony import arm_table, visco_state
+from granchain.core.prony import arm_table, prony_forces, visco_state
 from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_OK, status_text
 from granchain.core.structs import (
     BEAD_RADIUS,
@@ -339,14 +339,27 @@ def settles(scene: Scene) -> bool:
 def compile_first(scene: Scene, level: str) -> None:
     """Load, or compile into the cache, the kernels a run of ``scene`` calls that call no
     force kernel, for the types its settle and its integrator call them with: the energy
-    kernel and the settle's colouring (models.settle.compile_without_forces). The pre-pass
+    kernel and the settle's colouring (models.settle.compile_without_forces), then the
+    Verlet kernel's own callees (the arms' forces, the plate's gather and solve, the guides'
+    accelerations: its compile meets them right after the force kernel's). The pre-pass
     of a pool (models.base.prepare_kernels, part "first") does this on one worker while
     another compiles the force kernel, then the integrator, which meets these after the
     force kernel's few seconds and loads them."""
     s = setup(scene, level)
     laws = chain_laws_state(chain_laws(scene))
     guides = chain_laws_state(guide_laws(scene, s.model.guides.guide_elems.shape[0]))
-    compile_without_forces(s, initial_state(s), laws, guides)
+    x = initial_state(s)
+    compile_without_forces(s, x, laws, guides)
+    if scene.solver.integrator == "verlet":  # the Verlet kernel's callees after the forces
+        g, work = s.model.guides, dem2d_work(scene.beads.count, s.frame.n_dof)
+        fg, ga = work.guide_force, np.zeros(s.frame.n_dof)
+        for kernel, args in ((prony_forces, (0.0, x.guide_vel, g.elem_nodes, g.elem, g.arms,
+                                             x.visco, fg, work.local_dof)),
+                             (top_plate.plate_gather, (g.top_plate, fg)),
+                             (guide_acceleration, (fg, g.inverse_mass_diagonal,
+                                                   g.mass_cholesky, True, ga)),
+                             (top_plate.plate_accelerate, (g.top_plate, fg, ga))):
+            compile_for(kernel, *args)
 
 
 def simulate(scene: Scene, level: str) -> RunResult:
