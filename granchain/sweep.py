@@ -425,9 +425,9 @@ def prepare_sweep_kernels(executor: Executor, scenes: Iterable[Scene],
     kernels that call no force kernel on another), queued by part (PART_ORDER) then
     costliest variant first. ``on_kernels`` gets one line per variant compiled (its longest
     part's seconds), and one before when the cache holds no kernel at all (a first sweep:
-    they all compile).
-    A variant with a part whose scene fails before its kernels load (or whose worker dies)
-    is not marked: its runs say why, and compile their kernels themselves."""
+    they all compile). A variant with a part whose scene fails before its kernels load (or
+    whose worker dies) is not marked: its runs say why, and compile their kernels
+    themselves."""
     from granchain.core import cache_holds_kernels, prepared_marker
 
     todo = {v: s for v, s in kernel_variants(scenes).items()
@@ -442,11 +442,10 @@ def prepare_sweep_kernels(executor: Executor, scenes: Iterable[Scene],
     parts = {v: prepare_parts(s) if split else ("all",) for v, s in todo.items()}
     jobs = sorted(((v, part) for v in todo for part in parts[v]),
                   key=lambda job: PART_ORDER.index(job[1]))  # stable: costliest first
-    variant_of = {id(todo[v]): v for v in todo}
     done: dict[KernelVariant, list[KernelsPrepared]] = {v: [] for v in todo}
     for (scene, _), out in executor.map_unordered(
             _prepare_part, [(todo[v], part) for v, part in jobs], lost=_not_prepared):
-        v = variant_of[id(scene)]
+        v = kernel_variant(scene)
         done[v].append(out)
         if len(done[v]) < len(parts[v]) or any(o.error is not None for o in done[v]):
             continue  # a failed part: its runs report the error, or compile their kernels
