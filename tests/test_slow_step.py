@@ -139,6 +139,23 @@ def test_stiffness_proportional_damping_shrinks_the_guides_explicit_bound():
     assert run.status == "failed" and run.error.startswith("unstable run: ")
 
 
+def test_a_run_damped_past_the_undamped_bound_says_so_not_that_its_dt_was_too_long():
+    """contact.alpha_n 100 (a warning at load: past 1) makes dem-fe's Verlet step unstable
+    inside the undamped contacts' bound that dt: auto keeps: the failure says the damping,
+    and what to change, instead of a bound its dt already met; the default's is as before."""
+    from granchain.core.status import STATUS_ENERGY_GROWTH
+
+    hard = make_scene({"contact.alpha_n": 100.0}, mass=678e-3, offset=40.5e-3)
+    run = execute(hard)
+    assert run.status == "failed", run.status
+    assert "inside the undamped contacts' stable step" in run.error
+    assert "contact.alpha_n 100 damps them" in run.error
+    assert "try solver.dt_safety below 1" in run.error and "\n" not in run.error
+    plain = dem.failure_message(STATUS_ENERGY_GROWTH, 1e-3, 2e-7, 2.16e-7,
+                                make_scene({}, mass=113e-3, offset=40.5e-3))
+    assert plain.endswith("a stable dt for this scene is at most 2.16e-07 s (dt: auto)")
+
+
 def test_a_failure_in_the_slow_phase_names_its_step_and_the_key_that_sets_it():
     from granchain.core.status import STATUS_ENERGY_GROWTH
 

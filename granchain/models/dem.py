@@ -86,6 +86,7 @@ from granchain.models.dem_plan import bends, guide_count, plan
 from granchain.models.plan import RunPlan
 from granchain.models.registry import LEVELS
 from granchain.models.settle import compile_without_forces, settle, settle_sensor_cap
+from granchain.roles import CONTACT_ROLES, of_role
 from granchain.scene import Scene, auto_slide_stiffness, impact_energy
 
 DOF_INDEX = {"axial": 0, "lateral": 1, "rotation": 2}
@@ -459,6 +460,11 @@ def _pack(scene, level, s, dt, fast_interval, every, slow_every, steps, t_reache
                      meta=meta)
 
 
+# contact.alpha_n past this (its plausible range's top) can make the explicit step unstable
+# below the undamped contacts' bound, which dt: auto and the failure's hint are
+HARD_DAMPING = 1.0
+
+
 def failure_message(status: int, t_fail: float, dt: float, dt_max: float, scene: Scene,
                      slow: float | None = None) -> str:
     """The one-line failure; ``slow``: the slow phase's step where the run failed in it."""
@@ -474,6 +480,12 @@ def failure_message(status: int, t_fail: float, dt: float, dt_max: float, scene:
                 f"{slow:.3g} s (solver.slow_dt_factor {scene.solver.slow_dt_factor}); try "
                 f"solver.slow_dt_factor: 1 (a stable dt for this scene is at most "
                 f"{dt_max:.3g} s)")
+    damping = max(of_role(scene.contact.alpha_n, role) for role in CONTACT_ROLES)
+    if dt <= dt_max and damping > HARD_DAMPING:  # the bound is the undamped contacts'
+        return (f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms with dt = {dt:.3g} s, "
+                f"inside the undamped contacts' stable step {dt_max:.3g} s: contact.alpha_n "
+                f"{damping:g} damps them harder than an explicit step that long can follow "
+                "(past 1); try solver.dt_safety below 1, or a smaller contact.alpha_n")
     return (f"unstable run: {what} at t = {t_fail * 1e3:.4g} ms with dt = {dt:.3g} s; a stable "
             f"dt for this scene is at most {dt_max:.3g} s (dt: auto)")
 
