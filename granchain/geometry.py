@@ -90,8 +90,7 @@ def surely_unfolded(shape: str, offset: float, count: int, radius: Radii,
     SURELY_UNFOLDED_LENGTH, marched as before, whose march may fail)."""
     if shape not in ("sine", "clamped") or offset == 0.0 or count < 2:
         return False
-    spacing = _spacing(count, radius)
-    length = math.fsum(spacing) if isinstance(spacing, tuple) else spacing * (count - 1)
+    length = straight_height(count, radius)
     if not length <= SURELY_UNFOLDED_LENGTH or not length > math.pi * offset:
         return False
     lowest = math.sqrt(length * length - (math.pi * offset) ** 2)
@@ -164,12 +163,17 @@ def _march(curve: Curve, count: int, spacing: float | tuple[float, ...]) -> np.n
     return np.array(s)
 
 
+def straight_height(count: int, radius: Radii) -> float:
+    """The height between end centres of the straight chain: its chords' sum."""
+    spacing = _spacing(count, radius)
+    return math.fsum(spacing) if isinstance(spacing, tuple) else 2 * radius * (count - 1)
+
+
 def chain_height(shape: str, offset: float, count: int, radius: Radii) -> float:
     """H: the height between end centres so that consecutive centres are R_i + R_i+1 (2R)
     apart."""
     spacing = _spacing(count, radius)
-    straight = (math.fsum(spacing) if isinstance(spacing, tuple)
-                else 2 * radius * (count - 1))
+    straight = straight_height(count, radius)
     if offset == 0.0 or count < 2:
         return straight
 

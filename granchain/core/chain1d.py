@@ -413,8 +413,8 @@ def integrate_chain1d(chain, state, run, samples, laws=None, states=None):
             v[i] += half_dt * accel[i]
             dissipated[i] += half_dt * power[i]
             overlap_force_max[i] = max(overlap_force_max[i], overlap_force[i])
-        for i in range(2, nb):
-            accel[i] = (force[i] - force[i - 1]) * inv_mass[i] - gravity
+        for i in range(2, nb):  # i > 1: LLVM folds _accel's two branches away
+            accel[i] = _accel(i, force, inv_mass, gravity, held)
             v[i] += half_dt * accel[i]
             dissipated[i] += half_dt * power[i]
             overlap_force_max[i] = max(overlap_force_max[i], overlap_force[i])
