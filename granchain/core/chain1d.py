@@ -125,6 +125,21 @@ def chain1d_contacts(z, v, chain, force, power, overlap_force):
 
 
 @njit(cache=True, inline="always")
+def _elastic_contacts(z, chain, force, overlap_force):
+    """``chain1d_contacts`` of an undamped chain (every tsuji_coef 0) for a Verlet step that
+    books no damping power: the forces and overlap x elastic force alone, bit for bit the
+    same (f_el + 0 is f_el), the sensor contact's too."""
+    length, a_coef = chain.contact_length, chain.hertz_coef
+    nb = z.shape[0]
+    for c in range(nb):
+        lower = z[c + 1] if c + 1 < nb else 0.0  # the last bead on the fixed sensor
+        d = max(length[c] - (z[c] - lower), 0.0)
+        f_el = a_coef[c] * d * math.sqrt(d)
+        force[c] = f_el
+        overlap_force[c] = d * f_el
+
+
+@njit(cache=True, inline="always")
 def chain1d_contacts_laws(z, v, chain, laws, law_state, force, power, energy, with_cap):
     """chain1d_contacts for a chain with per-contact laws (structs.Chain1dLaws,
     core/normal_law.py): force, damping power and stored energy per contact; advances each
@@ -296,6 +311,24 @@ def _overlaps_of_overlap_force(overlap_force, a_coef):
 
 
 @njit(cache=True, inline="always")
+def _drift(v, z, accel, half_dt, dt):
+    """``_kick_drift`` of an undamped chain: no predictor, no damping power to book."""
+    for i in range(v.shape[0]):
+        v[i] += half_dt * accel[i]
+        z[i] += dt * v[i]
+
+
+@njit(cache=True, inline="always")
+def _closing_kick(i, force, inv_mass, gravity, held, half_dt, accel, v, overlap_force,
+                  overlap_force_max):
+    """Body i's new acceleration and closing half kick; its contact's largest overlap x
+    elastic force so far."""
+    accel[i] = _accel(i, force, inv_mass, gravity, held)
+    v[i] += half_dt * accel[i]
+    overlap_force_max[i] = max(overlap_force_max[i], overlap_force[i])
+
+
+@njit(cache=True, inline="always")
 def _kick_drift(v, z, v_predicted, dissipated, accel, power, half_dt, dt):
     """The opening half kick and the drift of a Verlet step; ``v_predicted`` gets the
     predictor of v(t + dt) for the velocity-dependent damping force, ``dissipated`` the
@@ -388,13 +421,20 @@ def integrate_chain1d(chain, state, run, samples, laws=None, states=None):
     row = 1
     half_dt = 0.5 * dt
     until_sample = sample_every  # a countdown, not step % sample_every: a division a step
+    # an undamped Hertz chain on a rigid sensor books no damping power: its dissipation
+    # stays exactly 0 (the sum of +0 and the -0 of (f_el - f_el) d' is +0), so skip it
+    lean = laws is None and not sensor and not chain.damped
     for step in range(1, n_steps + 1):
-        _kick_drift(v, z, v_predicted, dissipated, accel, power, half_dt, dt)
-        if laws is None:
-            chain1d_contacts(z, v_predicted, chain, force, power, overlap_force)
+        if lean:
+            _drift(v, z, accel, half_dt, dt)
+            _elastic_contacts(z, chain, force, overlap_force)
         else:
-            chain1d_contacts_laws(z, v_predicted, chain, laws, laws.state, force, power,
-                                  overlap_force, sensor)
+            _kick_drift(v, z, v_predicted, dissipated, accel, power, half_dt, dt)
+            if laws is None:
+                chain1d_contacts(z, v_predicted, chain, force, power, overlap_force)
+            else:
+                chain1d_contacts_laws(z, v_predicted, chain, laws, laws.state, force, power,
+                                      overlap_force, sensor)
         if sensor:
             cap_kick_drift(cap, cap_predicted, cap_accel, half_dt, dt)
             if laws is None:
@@ -408,16 +448,22 @@ def integrate_chain1d(chain, state, run, samples, laws=None, states=None):
             cap[CAP_VELOCITY] += half_dt * cap_accel
         # one pass: new accelerations, closing kick, dissipation; the striker and bead 1
         # (_accel's two branches) apart, so that the rest is one loop without a branch
-        for i in range(min(2, nb)):
-            accel[i] = _accel(i, force, inv_mass, gravity, held)
-            v[i] += half_dt * accel[i]
-            dissipated[i] += half_dt * power[i]
-            overlap_force_max[i] = max(overlap_force_max[i], overlap_force[i])
-        for i in range(2, nb):  # i > 1: LLVM folds _accel's two branches away
-            accel[i] = _accel(i, force, inv_mass, gravity, held)
-            v[i] += half_dt * accel[i]
-            dissipated[i] += half_dt * power[i]
-            overlap_force_max[i] = max(overlap_force_max[i], overlap_force[i])
+        if lean:
+            for i in range(min(2, nb)):
+                _closing_kick(i, force, inv_mass, gravity, held, half_dt, accel, v,
+                              overlap_force, overlap_force_max)
+            for i in range(2, nb):  # i > 1: LLVM folds _accel's two branches away
+                _closing_kick(i, force, inv_mass, gravity, held, half_dt, accel, v,
+                              overlap_force, overlap_force_max)
+        else:
+            for i in range(min(2, nb)):
+                _closing_kick(i, force, inv_mass, gravity, held, half_dt, accel, v,
+                              overlap_force, overlap_force_max)
+                dissipated[i] += half_dt * power[i]
+            for i in range(2, nb):
+                _closing_kick(i, force, inv_mass, gravity, held, half_dt, accel, v,
+                              overlap_force, overlap_force_max)
+                dissipated[i] += half_dt * power[i]
         sensor_force = force[nb - 1]
         if sensor_force > peak_force:
             peak_before, peak_force, peak_step, after_pending = previous, sensor_force, step, True

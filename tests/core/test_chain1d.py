@@ -217,7 +217,10 @@ def test_an_undamped_chain_skips_the_dampings_root_bit_for_bit():
     """Without damping (every Tsuji coefficient 0: Chain1d.damped False, as build_chain sets
     it) the contact loop leaves out the damping's square root and gives, bit for bit and
     with the same signed zeros, what the damped loop gives at gamma = 0: open, closing and
-    opening contacts; and a whole undamped run's histories are the same either way."""
+    opening contacts; and a whole undamped run (whose Verlet step then also skips the
+    velocity predictor and the booking of a damping power that is exactly 0) is the same
+    either way: histories, extrema, largest overlaps, dissipation by contact, final state;
+    with the sensor face and with a free end."""
     rng = np.random.default_rng(7)
     n = 23
     spacing = rng.uniform(0.01895, 0.01905, n - 1)  # about half the contacts overlapping
@@ -237,16 +240,22 @@ def test_an_undamped_chain_skips_the_dampings_root_bit_for_bit():
     scene = make_scene({"contact.alpha_n": 0.0}, mass=113e-3)
     chain = chain1d.build_chain(scene)
     assert not chain.damped and chain1d.build_chain(make_scene({}, mass=113e-3)).damped
-    histories = []
-    for c in (chain, chain._replace(damped=True)):
-        state = chain1d.initial_state(scene, c)
-        samples = chain1d_samples(201, scene.beads.count + 1)
-        run = Chain1dFixedSteps(dt=5e-8, n_steps=4000, sample_every=20, energy_scale=1.0,
-                                energy_tolerance=1e9)
-        assert integrate_chain1d(c, state, run, samples, None, None)[0] == STATUS_OK
-        histories.append(samples.contact_force.tobytes() + samples.energy.tobytes()
-                         + state.height.tobytes())
-    assert histories[0] == histories[1]
+    free = make_scene({"contact.alpha_n": 0.0, "far_end": "free", "solver.settle": False},
+                      mass=113e-3)
+    for case in (scene, free):
+        chain = chain1d.build_chain(case)
+        histories = []
+        for c in (chain, chain._replace(damped=True)):
+            state = chain1d.initial_state(case, c)
+            samples = chain1d_samples(201, case.beads.count + 1)
+            run = Chain1dFixedSteps(dt=5e-8, n_steps=4000, sample_every=20, energy_scale=1.0,
+                                    energy_tolerance=1e9)
+            assert integrate_chain1d(c, state, run, samples, None, None)[0] == STATUS_OK
+            histories.append(b"".join(np.ascontiguousarray(a).tobytes() for a in (
+                samples.contact_force, samples.energy, samples.extrema, samples.max_overlap,
+                samples.dissipated_by_contact, state.height, state.velocity)))
+        assert histories[0] == histories[1]
+        assert samples.contact_force[:, 0].max() > 0  # the striker hit the chain
 
 
 @pytest.mark.parametrize("kernel", [integrate_chain1d, integrate_chain1d_ti])
