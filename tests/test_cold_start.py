@@ -18,6 +18,11 @@ import sys
 import textwrap
 from pathlib import Path
 
+from granchain.config import load_config
+from granchain.core.chain1d import runs_undamped
+from granchain.models import chain1d
+from granchain.models.base import kernel_variant
+
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = "configs/smoke.yaml"  # straight chain1d, 14.1 g, 28.2 g and 678 g
 SMALL = ["beads.count=5", "solver.t_end=3 ms"]
@@ -159,6 +164,25 @@ def test_each_law_and_state_variant_is_prepared_apart(tmp_path):
     ((name, signature),) = runs["loaded"]
     assert name == "chain1d.integrate_chain1d"
     assert "Chain1dLaws(" in signature and "Chain1dStates(" in signature
+    assert (name, signature) in cold["compiled"]
+
+
+def test_an_undamped_chain_is_its_own_variant_prepared_apart(tmp_path):
+    """An undamped all-Hertz chain (contact.alpha_n 0) on a rigid sensor runs
+    core.chain1d.integrate_chain1d_undamped ("chain1d/verlet (undamped)"): its pre-pass
+    compiles that kernel, which its runs load, compiling nothing; the scene's variant
+    agrees with the built chain's runs_undamped."""
+    scene = load_config(ROOT / SMOKE, [*SMALL, "contact.alpha_n=0"]).scenes[0]
+    assert kernel_variant(scene).undamped
+    assert runs_undamped(chain1d.build_chain(scene), None)
+    cache = tmp_path / "cache"
+    cold = _child("prepare", SMOKE, [*SMALL, "contact.alpha_n=0"], cache)
+    assert re.fullmatch(r"compiled kernels for chain1d/verlet \(undamped\) in \d+\.\d s",
+                        cold["lines"][1])
+    runs = _child("run", SMOKE, [*SMALL, "contact.alpha_n=0"], cache)
+    assert runs["compiled"] == set()
+    ((name, signature),) = runs["loaded"]
+    assert name == "chain1d.integrate_chain1d_undamped"
     assert (name, signature) in cold["compiled"]
 
 

@@ -340,6 +340,12 @@ def _kick_drift(v, z, v_predicted, dissipated, accel, power, half_dt, dt):
         dissipated[i] += half_dt * power[i]
 
 
+def runs_undamped(chain, laws) -> bool:
+    """Whether ``integrate_chain1d_undamped`` runs ``chain``: all Hertz (``laws`` None),
+    undamped (every tsuji_coef 0) and on a rigid sensor."""
+    return laws is None and not chain.damped and chain.sensor_cap_mass <= 0.0
+
+
 @njit(cache=True)
 def integrate_chain1d(chain, state, run, samples, laws=None, states=None):
     """Advance ``state`` (structs.Chain1dState) of ``chain`` (structs.Chain1d) by velocity
@@ -358,6 +364,25 @@ def integrate_chain1d(chain, state, run, samples, laws=None, states=None):
     (state sampling off) is pruned the same way.
     Returns (status, steps taken, samples written).
     """
+    return _verlet(chain, state, run, samples, laws, states, False)
+
+
+@njit(cache=True)
+def integrate_chain1d_undamped(chain, state, run, samples, states=None):
+    """``integrate_chain1d`` of a chain that ``runs_undamped``, bit for bit: its step takes
+    no velocity predictor and books no damping power (exactly 0). Any other chain raises
+    ValueError: its damping or its sensor cap would be left out."""
+    if chain.damped or chain.sensor_cap_mass > 0.0:
+        raise ValueError("integrate_chain1d_undamped: a damped chain or one on a sensor cap "
+                         "(expected runs_undamped(chain, None))")
+    return _verlet(chain, state, run, samples, None, states, True)
+
+
+@njit(cache=True)
+def _verlet(chain, state, run, samples, laws, states, undamped):
+    """``integrate_chain1d`` (``undamped``: ``integrate_chain1d_undamped``). Each of the two
+    is this function's only caller in its machine code, so LLVM inlines it there and folds
+    the constant ``undamped``: the step loop keeps one path's branches."""
     z, v = state.height, state.velocity
     gravity, held = chain.gravity, chain.precompression
     dt, n_steps, sample_every = run.dt, run.n_steps, run.sample_every
@@ -421,11 +446,10 @@ def integrate_chain1d(chain, state, run, samples, laws=None, states=None):
     row = 1
     half_dt = 0.5 * dt
     until_sample = sample_every  # a countdown, not step % sample_every: a division a step
-    # an undamped Hertz chain on a rigid sensor books no damping power: its dissipation
-    # stays exactly 0 (the sum of +0 and the -0 of (f_el - f_el) d' is +0), so skip it
-    lean = laws is None and not sensor and not chain.damped
+    # an undamped chain books no damping power: its dissipation stays exactly 0 (the sum
+    # of +0 and the -0 of (f_el - f_el) d' is +0)
     for step in range(1, n_steps + 1):
-        if lean:
+        if undamped:
             _drift(v, z, accel, half_dt, dt)
             _elastic_contacts(z, chain, force, overlap_force)
         else:
@@ -448,7 +472,7 @@ def integrate_chain1d(chain, state, run, samples, laws=None, states=None):
             cap[CAP_VELOCITY] += half_dt * cap_accel
         # one pass: new accelerations, closing kick, dissipation; the striker and bead 1
         # (_accel's two branches) apart, so that the rest is one loop without a branch
-        if lean:
+        if undamped:
             for i in range(min(2, nb)):
                 _closing_kick(i, force, inv_mass, gravity, held, half_dt, accel, v,
                               overlap_force, overlap_force_max)

@@ -34,6 +34,7 @@ from granchain.contact_laws import BY_ID, HERTZ_LAW, LAWS
 from granchain.core import elliptic_hertz
 from granchain.models.plan import RunPlan
 from granchain.models.registry import LEVELS, Level, either, has, sensor_cap_refusal
+from granchain.roles import of_role
 from granchain.scene import (
     LOADING_MARGIN,
     Scene,
@@ -651,13 +652,16 @@ class KernelVariant:
     laws: bool
     guide_laws: bool
     states: bool
+    # chain1d's Verlet kernel of an undamped chain (core.chain1d.runs_undamped)
+    undamped: bool = False
 
     @property
     def label(self) -> str:
         """As the sweep names it: "dem-fe/verlet", "chain1d/dopri5 (normal laws, states)"."""
         parts = [name for name, on in (("normal laws", self.laws),
                                        ("bead-guide laws", self.guide_laws),
-                                       ("states", self.states)) if on]
+                                       ("states", self.states),
+                                       ("undamped", self.undamped)) if on]
         extra = f" ({', '.join(parts)})" if parts else ""
         return f"{self.level}/{self.integrator}{extra}"
 
@@ -671,8 +675,14 @@ def kernel_variant(scene: Scene) -> KernelVariant:
         x = assemble(scene)
         laws = _law_rows(x, x.chain) is not None
         guide_laws = has(level.name, "curved") and _law_rows(x, x.guide) is not None
+    # core.chain1d.runs_undamped from the scene: the chain's Tsuji coefficients are
+    # alpha sqrt(m A), 0 exactly where the chain role's alpha_n is
+    undamped = (level.name == "chain1d" and scene.solver.integrator == "verlet" and not laws
+                and not scene.sensor_spring
+                and of_role(scene.contact.alpha_n, "steel_steel") == 0.0)
     return KernelVariant(level=level.name, integrator=scene.solver.integrator, laws=laws,
-                         guide_laws=guide_laws, states=state_every(scene) is not None)
+                         guide_laws=guide_laws, states=state_every(scene) is not None,
+                         undamped=undamped)
 
 
 @dataclass(frozen=True)

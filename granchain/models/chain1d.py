@@ -21,6 +21,8 @@ from granchain.core.chain1d import (
     integrate_chain1d,
     integrate_chain1d_dopri5,
     integrate_chain1d_ti,
+    integrate_chain1d_undamped,
+    runs_undamped,
 )
 from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_OK, status_text
 from granchain.core.structs import (
@@ -168,6 +170,8 @@ def simulate(scene: Scene) -> RunResult:
         # off); takahashi_imada runs Hertz only, unsampled (config refuses its state)
         args = (chain, state, run, samples) if fixed_step is integrate_chain1d_ti else (
             chain, state, run, samples, laws, states)
+        if fixed_step is integrate_chain1d and runs_undamped(chain, laws):
+            fixed_step, args = integrate_chain1d_undamped, (chain, state, run, samples, states)
         kernel_load = load_kernel(fixed_step, *args)
         start = time.perf_counter()
         status, steps, _rows = fixed_step(*args)

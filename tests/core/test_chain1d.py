@@ -21,6 +21,8 @@ from granchain.core.chain1d import (
     integrate_chain1d,
     integrate_chain1d_dopri5,
     integrate_chain1d_ti,
+    integrate_chain1d_undamped,
+    runs_undamped,
 )
 from granchain.core.status import STATUS_OK
 from granchain.core.structs import (
@@ -217,10 +219,10 @@ def test_an_undamped_chain_skips_the_dampings_root_bit_for_bit():
     """Without damping (every Tsuji coefficient 0: Chain1d.damped False, as build_chain sets
     it) the contact loop leaves out the damping's square root and gives, bit for bit and
     with the same signed zeros, what the damped loop gives at gamma = 0: open, closing and
-    opening contacts; and a whole undamped run (whose Verlet step then also skips the
-    velocity predictor and the booking of a damping power that is exactly 0) is the same
-    either way: histories, extrema, largest overlaps, dissipation by contact, final state;
-    with the sensor face and with a free end."""
+    opening contacts; and a whole undamped run by integrate_chain1d_undamped (whose step
+    also skips the velocity predictor and the booking of a damping power that is exactly 0)
+    is integrate_chain1d's, damped flag on or off: histories, extrema, largest overlaps,
+    dissipation by contact, final state; with the sensor face and with a free end."""
     rng = np.random.default_rng(7)
     n = 23
     spacing = rng.uniform(0.01895, 0.01905, n - 1)  # about half the contacts overlapping
@@ -244,18 +246,35 @@ def test_an_undamped_chain_skips_the_dampings_root_bit_for_bit():
                       mass=113e-3)
     for case in (scene, free):
         chain = chain1d.build_chain(case)
+        assert runs_undamped(chain, None)
         histories = []
-        for c in (chain, chain._replace(damped=True)):
+        for c, kernel in ((chain, integrate_chain1d_undamped), (chain, integrate_chain1d),
+                          (chain._replace(damped=True), integrate_chain1d)):
             state = chain1d.initial_state(case, c)
             samples = chain1d_samples(201, case.beads.count + 1)
             run = Chain1dFixedSteps(dt=5e-8, n_steps=4000, sample_every=20, energy_scale=1.0,
                                     energy_tolerance=1e9)
-            assert integrate_chain1d(c, state, run, samples, None, None)[0] == STATUS_OK
+            assert kernel(c, state, run, samples, None)[0] == STATUS_OK
             histories.append(b"".join(np.ascontiguousarray(a).tobytes() for a in (
                 samples.contact_force, samples.energy, samples.extrema, samples.max_overlap,
                 samples.dissipated_by_contact, state.height, state.velocity)))
-        assert histories[0] == histories[1]
+        assert histories[0] == histories[1] == histories[2]
         assert samples.contact_force[:, 0].max() > 0  # the striker hit the chain
+
+
+def test_the_undamped_kernel_refuses_a_chain_whose_damping_or_cap_it_would_leave_out():
+    """integrate_chain1d_undamped drops the damping's terms and runs the rigid sensor's
+    contact: a damped chain, or one on a sensor cap, raises instead of losing them."""
+    for overrides in ({}, {"contact.alpha_n": 0.0, "sensor.stiffness": 1e8,
+                           "sensor.cap_mass": 0.01}):
+        scene = make_scene(overrides, mass=113e-3)
+        chain = chain1d.build_chain(scene)
+        assert not runs_undamped(chain, None)
+        run = Chain1dFixedSteps(dt=5e-8, n_steps=10, sample_every=5, energy_scale=1.0,
+                                energy_tolerance=1e9)
+        with pytest.raises(ValueError, match="expected runs_undamped"):
+            integrate_chain1d_undamped(chain, chain1d.initial_state(scene, chain), run,
+                                       chain1d_samples(3, scene.beads.count + 1), None)
 
 
 @pytest.mark.parametrize("kernel", [integrate_chain1d, integrate_chain1d_ti])
