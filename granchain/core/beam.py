@@ -451,6 +451,139 @@ def internal_force(u, elem_nodes, elem, f):
         subtract_local(e, f, elem_nodes, elem, axial, shear, m1, -axial, -shear, m2)
 
 
+# --- the same internal force, vectorised across elements ----------------------------------
+#
+# core.beam3d's scheme for the tubes (docs/performance.md "The internal force vectorised
+# across elements"), in 2-D: ``internal_force_lanes`` computes internal_force's f -= K u
+# bit for bit in three passes over a structure-of-arrays copy of the element table
+# (``element_lanes``, built once at set-up): (1) each element's six nodal DOF gathered into
+# its lane, (2) every element's six nodal-frame end loads, with internal_force's operations
+# in its order (plain multiplies and adds, no fma: the same floats), in a loop LLVM
+# vectorises across elements (no index read from memory in it, every row at a constant
+# distance in one array: no run-time alias check), (3) the loads subtracted from f element
+# by element in internal_force's order (each f entry's subtractions in the same order; a
+# node shared by consecutive elements kept in registers between them, stored once).
+#
+# The flat table: blocks of LANES elements, each block's rows LANES long (element e is lane
+# e % LANES of block e // LANES; the last block padded with zero elements, whose loads are
+# zero and never subtracted): the columns of ``elem`` the force reads, then the gathered
+# DOF (node 1's three, node 2's three), then the end loads (the same order).
+LANES = 16
+(LANE_L, LANE_EA_L, LANE_EI_L3, LANE_RC1, LANE_RS1, LANE_RC2, LANE_RS2) = range(7)
+LANE_DOF = 7
+LANE_LOAD = 13
+LANE_ROWS = 19
+_LANE_COLUMNS = (E_L, E_EA_L, E_EI_L3, E_RC1, E_RS1, E_RC2, E_RS2)
+_LANE_BLOCK = LANE_ROWS * LANES
+# Indices masked to 32 bits, as core.beam3d's: numba wraps a negative index around (a
+# compare and a select at each access) unless LLVM can prove it non-negative, which it
+# cannot for one read from memory; masked, it can (element_lanes checks the bound).
+INDEX_MASK = 0xFFFFFFFF
+# no structure-of-arrays table (Dem2dGuides.elem_lanes): internal_force_lanes refuses it
+NO_LANES = np.zeros(0)
+
+
+def element_lanes(elem: np.ndarray, elem_nodes: np.ndarray) -> np.ndarray:
+    """The flat structure-of-arrays table (and scratch) of ``internal_force_lanes`` for the
+    element table ``elem`` (columns E_*) of elements ``elem_nodes`` (set-up, once a model:
+    each call overwrites the scratch rows)."""
+    n_el = elem.shape[0]
+    if elem_nodes.shape != (n_el, 2) or (n_el and (int(elem_nodes.min()) < 0 or 3 * int(
+            elem_nodes.max()) + 6 >= 2**31)):
+        raise ValueError(f"element_lanes: expected {n_el} elements' two node indices in "
+                         f"[0, 2**31 / 3), got {elem_nodes.shape}")
+    blocks = -(-n_el // LANES)
+    table = np.zeros((blocks * LANES, LANE_ROWS))
+    table[:n_el, :len(_LANE_COLUMNS)] = elem[:, list(_LANE_COLUMNS)]
+    return np.ascontiguousarray(table.reshape(blocks, LANES, LANE_ROWS).transpose(0, 2, 1)
+                                ).ravel()
+
+
+@njit(cache=True)
+def internal_force_lanes(u, elem_nodes, lanes, f):
+    """``internal_force(u, elem_nodes, elem, f)`` bit for bit (f -= K u), from
+    ``lanes = element_lanes(elem, elem_nodes)``, whose scratch rows it overwrites. A table
+    too short for ``elem_nodes`` (Dem2dGuides.elem_lanes left empty) raises ValueError."""
+    ne = elem_nodes.shape[0]
+    if lanes.shape[0] < (ne + LANES - 1) // LANES * _LANE_BLOCK:
+        raise ValueError("internal_force_lanes: the lanes table is shorter than its "
+                         "elements need: expected core.beam.element_lanes(elem, elem_nodes)")
+    for e in range(ne):  # (1) gather
+        n1 = (3 * elem_nodes[e, 0]) & INDEX_MASK
+        n2 = (3 * elem_nodes[e, 1]) & INDEX_MASK
+        o = ((e // LANES) * _LANE_BLOCK + e % LANES + LANE_DOF * LANES) & INDEX_MASK
+        for j in range(3):
+            lanes[o + j * LANES] = u[n1 + j]
+        for j in range(3):
+            lanes[o + (3 + j) * LANES] = u[n2 + j]
+    t = lanes
+    for b in range(lanes.shape[0] // _LANE_BLOCK):  # (2) the end loads, vectorised
+        for lane in range(LANES):
+            o = b * _LANE_BLOCK + lane
+            g = o + LANE_DOF * LANES
+            length = t[o + LANE_L * LANES]
+            c1 = t[o + LANE_RC1 * LANES]
+            s1 = t[o + LANE_RS1 * LANES]
+            c2 = t[o + LANE_RC2 * LANES]
+            s2 = t[o + LANE_RS2 * LANES]
+            a1 = t[g]  # _local_dofs
+            b1 = t[g + LANES]
+            a2 = t[g + 3 * LANES]
+            b2 = t[g + 4 * LANES]
+            q0 = c1 * a1 - s1 * b1
+            q1 = s1 * a1 + c1 * b1
+            q2 = t[g + 2 * LANES]
+            q3 = c2 * a2 - s2 * b2
+            q4 = s2 * a2 + c2 * b2
+            q5 = t[g + 5 * LANES]
+            axial = t[o + LANE_EA_L * LANES] * (q0 - q3)  # internal_force
+            k = t[o + LANE_EI_L3 * LANES]
+            w = q1 - q4
+            shear = k * (12.0 * w + 6.0 * length * (q2 + q5))
+            m1 = k * length * (6.0 * w + length * (4.0 * q2 + 2.0 * q5))
+            m2 = k * length * (6.0 * w + length * (2.0 * q2 + 4.0 * q5))
+            f3 = -axial
+            f4 = -shear
+            h = o + LANE_LOAD * LANES  # subtract_local's operands
+            t[h] = c1 * axial + s1 * shear
+            t[h + LANES] = c1 * shear - s1 * axial
+            t[h + 2 * LANES] = m1
+            t[h + 3 * LANES] = c2 * f3 + s2 * f4
+            t[h + 4 * LANES] = c2 * f4 - s2 * f3
+            t[h + 5 * LANES] = m2
+    # (3) scatter, in internal_force's order. Node 2's new entries are held in registers
+    # (p0, p1, p2 for the DOF from ``held``) and stored once the next element has
+    # subtracted its node 1's, when that is the same node (consecutive elements of a
+    # guide): one store and no store-to-load wait per shared entry, the same subtractions
+    # in the same order (held entries are stored before f is touched anywhere else).
+    held = -1
+    p0 = p1 = p2 = 0.0
+    for e in range(ne):
+        n1 = (3 * elem_nodes[e, 0]) & INDEX_MASK
+        n2 = (3 * elem_nodes[e, 1]) & INDEX_MASK
+        o = ((e // LANES) * _LANE_BLOCK + e % LANES + LANE_LOAD * LANES) & INDEX_MASK
+        if n1 == held:
+            f[n1] = p0 - lanes[o]
+            f[n1 + 1] = p1 - lanes[o + LANES]
+            f[n1 + 2] = p2 - lanes[o + 2 * LANES]
+        else:
+            if held >= 0:
+                f[held] = p0
+                f[held + 1] = p1
+                f[held + 2] = p2
+            f[n1] -= lanes[o]
+            f[n1 + 1] -= lanes[o + LANES]
+            f[n1 + 2] -= lanes[o + 2 * LANES]
+        p0 = f[n2] - lanes[o + 3 * LANES]
+        p1 = f[n2 + 1] - lanes[o + 4 * LANES]
+        p2 = f[n2 + 2] - lanes[o + 5 * LANES]
+        held = n2
+    if held >= 0:
+        f[held] = p0
+        f[held + 1] = p1
+        f[held + 2] = p2
+
+
 @njit(cache=True)
 def quadratic_energy(x, matrices, elem_nodes) -> float:
     """(1/2) x^T A x, A assembled from the element ``matrices``, element by element: the

@@ -8,7 +8,17 @@ import math
 import numpy as np
 import pytest
 
-from granchain.core.beam import build_frame, hermite, internal_force, quadratic_energy
+from granchain.core.beam import (
+    LANE_ROWS,
+    LANES,
+    NO_LANES,
+    build_frame,
+    element_lanes,
+    hermite,
+    internal_force,
+    internal_force_lanes,
+    quadratic_energy,
+)
 
 E, R_G, RHO = 0.46e9, 6.35e-3, 4302.0
 AREA = math.pi * R_G**2
@@ -266,3 +276,61 @@ def test_internal_force_in_element_axes_equals_the_assembled_stiffness():
     internal_force(u, s.frame.elem_nodes, s.frame.elem, f)
     expected = s.frame.stiffness @ u
     assert np.abs(-f - expected).max() < 1e-12 * np.abs(expected).max()
+
+
+def _wide_values(rng, n):
+    """n floats of either sign over 10^-310 (subnormal) to 10^100, with zeros of both signs."""
+    out = rng.choice([-1.0, 1.0], n) * rng.uniform(1.0, 10.0, n) * 10.0 ** rng.integers(
+        -310, 100, n).astype(float)
+    out[rng.integers(0, n, max(1, n // 20))] = 0.0
+    out[rng.integers(0, n, max(1, n // 20))] = -0.0
+    return out
+
+
+def test_the_vectorised_internal_force_is_the_kernels_bit_for_bit():
+    """docs/performance.md "The guides' internal force vectorised across elements":
+    internal_force_lanes (the element table as structure of arrays, the end loads
+    vectorised across elements, then subtracted in the kernel's order) gives
+    internal_force's f bit for bit (signed zeros and subnormals included) on the paper
+    frame's table as dem.setup builds it (120 elements: 7.5 blocks of LANES, the last one
+    padded), on a two-guide frame of 2 x 8 (one full block) and 2 x 13 elements (26: the
+    second block padded), the same elements in reverse (no node shared by consecutive
+    elements: the scatter holds nothing over) and one element alone; u and the loads f
+    starts from random over 10^-310 to 10^100 of either sign, twice on the same table (its
+    scratch rows overwritten). A table shorter than its elements need is refused in one
+    line."""
+    from granchain.models import dem
+    from tests.conftest import make_scene
+
+    s = dem.setup(make_scene({}, mass=28.2e-3, offset=40.5e-3), "dem-fe")
+    paper = s.frame
+    assert paper.elem.shape[0] == 120 and 120 % LANES
+    assert np.array_equal(s.model.guides.elem_lanes, element_lanes(paper.elem,
+                                                                   paper.elem_nodes))
+    cases = [(paper.elem_nodes, paper.elem, s.model.guides.elem_lanes)]
+    for n in (8, 13):
+        frame = _two_guides(True, n)
+        cases.append((frame.elem_nodes, frame.elem, None))
+        cases.append((frame.elem_nodes[::-1].copy(), frame.elem[::-1].copy(), None))
+        cases.append((frame.elem_nodes[3:4].copy(), frame.elem[3:4].copy(), None))
+    rng = np.random.default_rng(25)
+    for elem_nodes, elem, lanes in cases:
+        if lanes is None:
+            lanes = element_lanes(elem, elem_nodes)
+        n_el = elem.shape[0]
+        assert lanes.size == -(-n_el // LANES) * LANES * LANE_ROWS
+        n_dof = 3 * int(elem_nodes.max()) + 3
+        for _ in range(2):
+            u = _wide_values(rng, n_dof)
+            load = _wide_values(rng, n_dof)
+            want, got = load.copy(), load.copy()
+            internal_force(u, elem_nodes, elem, want)
+            internal_force_lanes(u, elem_nodes, lanes, got)
+            assert np.all(np.isfinite(want)) and np.any(want != load)
+            assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
+    with pytest.raises(ValueError, match="expected core.beam.element_lanes") as err:
+        internal_force_lanes(u, elem_nodes, NO_LANES, got)
+    assert "\n" not in str(err.value)
+    with pytest.raises(ValueError, match="element_lanes: expected 2 elements") as err:
+        element_lanes(paper.elem[:2], paper.elem_nodes[:3])
+    assert "\n" not in str(err.value)
