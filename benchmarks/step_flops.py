@@ -271,6 +271,7 @@ PARTS = {
     "element_local_dofs": "element-local rates (contact)",
     "spread_point_load": "spread the reaction to the nodes",
     "internal_force": "beam internal force K u",
+    "internal_force_lanes": "beam internal force K u, vectorised (the step's)",
     "guide_acceleration": "guide acceleration M^-1 f",
 }
 BODIES = {"integrate_dem2d", "dem2d_forces"}
@@ -387,7 +388,7 @@ def forces_counted(model, state, dt: float):
     from granchain.core.structs import Dem2dVelocities, dem2d_work
 
     x = _copy(state)
-    work = dem2d_work(x.pos.shape[0], x.guide_dof.shape[0])
+    work = dem2d_work(x.pos.shape[0], x.guide_dof.shape[0], model.guides)
     reset()
     m, cx, cw = counted(model, "model"), counted(x, "state"), counted(work, "work")
     springs = Dem2dVelocities(cx.vel, cx.spin, cx.guide_vel)
@@ -403,7 +404,7 @@ def energy_counted(model, state) -> dict:
     from granchain.core.structs import ENERGY_ENTRIES, dem2d_work
 
     x = _copy(state)
-    work = dem2d_work(x.pos.shape[0], x.guide_dof.shape[0])
+    work = dem2d_work(x.pos.shape[0], x.guide_dof.shape[0], model.guides)
     reset()
     m, cx, cw = counted(model, "model"), counted(x, "state"), counted(work, "work")
     en = counted(np.zeros(ENERGY_ENTRIES), "energies")

@@ -75,7 +75,7 @@ def test_dem2d_settles_an_inclined_precompressed_chain_on_its_lower_guide():
         # the forces without the lateral weights: the guides' reactions (and the pairs',
         # which cancel), summed over the beads
         model = s.model._replace(bodies=s.model.bodies._replace(gravity_lateral=0.0))
-        work = dem2d_work(5, s.frame.n_dof)
+        work = dem2d_work(5, s.frame.n_dof, model.guides)
         dem2d_forces(model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work,
                      None, None)
         theta = scene.gravity_angle

@@ -47,7 +47,7 @@ def test_the_counted_forces_are_the_kernels_bit_for_bit(paper_mid_impact):
     model, x, dt = paper_mid_impact
     fs, work, after, tally = forces_counted(model, x, dt)
     y = _copy(x)
-    w = dem2d_work(y.pos.shape[0], y.guide_dof.shape[0])
+    w = dem2d_work(y.pos.shape[0], y.guide_dof.shape[0], model.guides)
     fs_kernel = dem2d_forces(model, y, Dem2dVelocities(y.vel, y.spin, y.guide_vel), dt, w,
                              None, None)
     assert fs == fs_kernel
@@ -87,10 +87,14 @@ def test_hertz_normal_is_its_hand_count():
 def test_beam_internal_force_is_its_hand_count(paper_mid_impact):
     """issue 25 item 6: K u element by element as beam.internal_force writes it costs, per
     element, 33 multiplies and 22 adds (to local axes 8 + 4, axial 1 + 1, bending 16 + 7,
-    back to nodal axes and subtracted 8 + 10) and 2 negations: the count of the paper's
-    120 elements is exactly 120 times that."""
+    back to nodal axes 8 + 4, subtracted 6) and 2 negations. The step's
+    beam.internal_force_lanes does the same for each of the paper's 120 elements, and the
+    8 padding lanes of its last block of 16 all but the 6 subtractions (their loads are
+    never subtracted)."""
     model, x, dt = paper_mid_impact
     _fs, _work, _after, tally = forces_counted(model, x, dt)
     n = model.guides.elem_nodes.shape[0]
     assert n == 120
-    assert tally["ops"]["internal_force"] == Counter(mul=33 * n, add=22 * n, other=2 * n)
+    pad = 128 - n
+    assert tally["ops"]["internal_force_lanes"] == Counter(
+        mul=33 * (n + pad), add=22 * n + 16 * pad, other=2 * (n + pad))

@@ -30,7 +30,7 @@ def _lateral_force(s, x, bead: int, shift: float) -> float:
     """x force on ``bead`` moved ``shift`` towards the right guide (guides undeformed)."""
     x.pos[:] = s.geometry.beads
     x.pos[bead, 0] += shift
-    work = dem2d_work(x.pos.shape[0], s.frame.n_dof)
+    work = dem2d_work(x.pos.shape[0], s.frame.n_dof, s.model.guides)
     dem2d_forces(s.model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work,
                  None, None)
     return float(work.bead_force[bead, 0])

@@ -456,54 +456,66 @@ def internal_force(u, elem_nodes, elem, f):
 # core.beam3d's scheme for the tubes (docs/performance.md "The internal force vectorised
 # across elements"), in 2-D: ``internal_force_lanes`` computes internal_force's f -= K u
 # bit for bit in three passes over a structure-of-arrays copy of the element table
-# (``element_lanes``, built once at set-up): (1) each element's six nodal DOF gathered into
-# its lane, (2) every element's six nodal-frame end loads, with internal_force's operations
-# in its order (plain multiplies and adds, no fma: the same floats), in a loop LLVM
-# vectorises across elements (no index read from memory in it, every row at a constant
-# distance in one array: no run-time alias check), (3) the loads subtracted from f element
-# by element in internal_force's order (each f entry's subtractions in the same order; a
-# node shared by consecutive elements kept in registers between them, stored once).
+# (``element_lanes``, built with the kernels' scratch, Dem2dWork.guide_lanes): (1) each
+# element's six nodal DOF gathered into its lane, (2) every element's six nodal-frame end
+# loads, with internal_force's operations in its order (plain multiplies and adds, no fma:
+# the same floats), in a loop LLVM vectorises across elements (no index read from memory
+# in it, every row at a constant distance in one array: no run-time alias check), (3) the
+# loads subtracted from f element by element in internal_force's order (each f entry's
+# subtractions in the same order; a node shared by consecutive elements kept in registers
+# between them, stored once).
 #
 # The flat table: blocks of LANES elements, each block's rows LANES long (element e is lane
 # e % LANES of block e // LANES; the last block padded with zero elements, whose loads are
-# zero and never subtracted): the columns of ``elem`` the force reads, then the gathered
-# DOF (node 1's three, node 2's three), then the end loads (the same order).
+# zero and never subtracted): the columns of ``elem`` the force reads, then six scratch
+# rows, which hold the gathered DOF (node 1's three, node 2's three) and then, each lane
+# overwriting its own, the end loads in the same order (13 rows where separate load rows
+# would make 19: a smaller table, as fast alone).
 LANES = 16
 (LANE_L, LANE_EA_L, LANE_EI_L3, LANE_RC1, LANE_RS1, LANE_RC2, LANE_RS2) = range(7)
 LANE_DOF = 7
-LANE_LOAD = 13
-LANE_ROWS = 19
-_LANE_COLUMNS = (E_L, E_EA_L, E_EI_L3, E_RC1, E_RS1, E_RC2, E_RS2)
+LANE_LOAD = LANE_DOF
+LANE_ROWS = 13
 _LANE_BLOCK = LANE_ROWS * LANES
 # Indices masked to 32 bits, as core.beam3d's: numba wraps a negative index around (a
 # compare and a select at each access) unless LLVM can prove it non-negative, which it
 # cannot for one read from memory; masked, it can (element_lanes checks the bound).
 INDEX_MASK = 0xFFFFFFFF
-# no structure-of-arrays table (Dem2dGuides.elem_lanes): internal_force_lanes refuses it
+# no structure-of-arrays table: internal_force_lanes refuses it
 NO_LANES = np.zeros(0)
 
 
-def element_lanes(elem: np.ndarray, elem_nodes: np.ndarray) -> np.ndarray:
+@njit(cache=True)
+def element_lanes(elem, elem_nodes):
     """The flat structure-of-arrays table (and scratch) of ``internal_force_lanes`` for the
-    element table ``elem`` (columns E_*) of elements ``elem_nodes`` (set-up, once a model:
-    each call overwrites the scratch rows)."""
+    element table ``elem`` (columns E_*) of elements ``elem_nodes``: njit, so that the
+    kernels build it with their scratch (dem2d_work), about a microsecond for the paper's
+    120 elements."""
     n_el = elem.shape[0]
-    if elem_nodes.shape != (n_el, 2) or (n_el and (int(elem_nodes.min()) < 0 or 3 * int(
-            elem_nodes.max()) + 6 >= 2**31)):
-        raise ValueError(f"element_lanes: expected {n_el} elements' two node indices in "
-                         f"[0, 2**31 / 3), got {elem_nodes.shape}")
-    blocks = -(-n_el // LANES)
-    table = np.zeros((blocks * LANES, LANE_ROWS))
-    table[:n_el, :len(_LANE_COLUMNS)] = elem[:, list(_LANE_COLUMNS)]
-    return np.ascontiguousarray(table.reshape(blocks, LANES, LANE_ROWS).transpose(0, 2, 1)
-                                ).ravel()
+    if elem_nodes.shape[0] != n_el or elem_nodes.shape[1] != 2:
+        raise ValueError("element_lanes: expected two node indices for each row of elem")
+    for e in range(n_el):
+        for k in range(2):
+            if elem_nodes[e, k] < 0 or 3 * elem_nodes[e, k] + 6 >= 2**31:
+                raise ValueError("element_lanes: a node index outside [0, 2**31 / 3)")
+    table = np.zeros((n_el + LANES - 1) // LANES * _LANE_BLOCK)
+    for e in range(n_el):
+        o = (e // LANES) * _LANE_BLOCK + e % LANES
+        table[o + LANE_L * LANES] = elem[e, E_L]
+        table[o + LANE_EA_L * LANES] = elem[e, E_EA_L]
+        table[o + LANE_EI_L3 * LANES] = elem[e, E_EI_L3]
+        table[o + LANE_RC1 * LANES] = elem[e, E_RC1]
+        table[o + LANE_RS1 * LANES] = elem[e, E_RS1]
+        table[o + LANE_RC2 * LANES] = elem[e, E_RC2]
+        table[o + LANE_RS2 * LANES] = elem[e, E_RS2]
+    return table
 
 
 @njit(cache=True)
 def internal_force_lanes(u, elem_nodes, lanes, f):
     """``internal_force(u, elem_nodes, elem, f)`` bit for bit (f -= K u), from
     ``lanes = element_lanes(elem, elem_nodes)``, whose scratch rows it overwrites. A table
-    too short for ``elem_nodes`` (Dem2dGuides.elem_lanes left empty) raises ValueError."""
+    too short for ``elem_nodes`` (NO_LANES, say) raises ValueError."""
     ne = elem_nodes.shape[0]
     if lanes.shape[0] < (ne + LANES - 1) // LANES * _LANE_BLOCK:
         raise ValueError("internal_force_lanes: the lanes table is shorter than its "
@@ -544,7 +556,7 @@ def internal_force_lanes(u, elem_nodes, lanes, f):
             m2 = k * length * (6.0 * w + length * (2.0 * q2 + 4.0 * q5))
             f3 = -axial
             f4 = -shear
-            h = o + LANE_LOAD * LANES  # subtract_local's operands
+            h = o + LANE_LOAD * LANES  # subtract_local's operands, over the lane's DOF
             t[h] = c1 * axial + s1 * shear
             t[h + LANES] = c1 * shear - s1 * axial
             t[h + 2 * LANES] = m1

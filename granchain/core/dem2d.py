@@ -44,9 +44,10 @@ import numpy as np
 from numba import njit
 
 from granchain.core.beam import (
+    element_lanes,
     element_local_dofs,
     guide_acceleration,
-    internal_force,
+    internal_force_lanes,
     quadratic_energy,
     subtract_matrix_product,
 )
@@ -258,12 +259,13 @@ def _spring_energy(tan, k, incremental):
 
 
 @njit(cache=True)
-def dem2d_work(bead_count, n_dof):
-    """Zeroed arrays for ``dem2d_forces`` to write."""
+def dem2d_work(bead_count, n_dof, guides):
+    """Zeroed arrays for ``dem2d_forces`` to write, and the structure-of-arrays copy of the
+    ``guides``' (Dem2dGuides) element table its K u reads."""
     return Dem2dWork(np.zeros((bead_count, 2)), np.zeros(bead_count), np.zeros(n_dof),
                      np.zeros(bead_count + 1), np.zeros(OVERLAP_ENTRIES),
                      np.zeros(POWER_ALL_ENTRIES), np.zeros(6), np.zeros(6),
-                     np.zeros(bead_count + 1))
+                     np.zeros(bead_count + 1), element_lanes(guides.elem, guides.elem_nodes))
 
 
 # No reference counting (``_nrt=False``: the inlined contacts' array arguments were
@@ -539,7 +541,8 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
     overlap_max[OVERLAP_BEAD_SENSOR] = sensor_overlap
     overlap_max[OVERLAP_BEAD_GUIDE] = guide_overlap
     if beam:
-        internal_force(u, elem_nodes, elem, fg)
+        # internal_force's floats, vectorised across elements
+        internal_force_lanes(u, elem_nodes, work.guide_lanes, fg)
         if flags[FLAG_RAYLEIGH] != 0:
             pw[POWER_STRUCTURAL] += _rayleigh(
                 gv, damping, model.guides.element_stiffness, elem_nodes,
@@ -826,7 +829,7 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
     beam = flags[FLAG_BEAM] != 0
     lumped = flags[FLAG_LUMPED] != 0
     viscoelastic = beam and flags[FLAG_VISCOELASTIC] != 0
-    work = dem2d_work(nb, nd)
+    work = dem2d_work(nb, nd, model.guides)
     fb = work.bead_force
     tb = work.bead_torque
     fg = work.guide_force

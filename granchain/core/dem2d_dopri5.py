@@ -436,7 +436,7 @@ def integrate_dem2d_dopri5(model, state, run, out, laws=None, guide_laws=None,
     tb5 = at.tan_pairs
     tg5 = at.tan_guides
     uw = at.guide_dof
-    work = dem2d_work(nb, nd)
+    work = dem2d_work(nb, nd, model.guides)
     fn_out = work.normal_force
     ga = np.zeros(nd)
     en = np.zeros(ENERGY_ENTRIES)

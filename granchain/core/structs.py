@@ -412,13 +412,22 @@ class Dem2dWork(NamedTuple):
     # t = (-n_y, n_x), n the unit normal from the other body to i; i is bead c - 1 (0-based;
     # contact 0: bead 0), the one nearer the striker (docs/store.md)
     tangential_force: np.ndarray
+    # beam.element_lanes(guides.elem, guides.elem_nodes): the guides' element table as
+    # structure of arrays, and the scratch of the vectorised K u (beam.internal_force_lanes).
+    # Here, the last field of the last struct dem2d_forces takes, not in Dem2dGuides: a
+    # field there moved every argument after it and cost the Verlet step 9 % (LLVM's code
+    # for integrate_dem2d; docs/performance.md "The guides' internal force vectorised")
+    guide_lanes: np.ndarray
 
 
-def dem2d_work(bead_count: int, n_dof: int) -> Dem2dWork:
+def dem2d_work(bead_count: int, n_dof: int, guides: Dem2dGuides) -> Dem2dWork:
+    """core.dem2d.dem2d_work's arrays, from Python."""
+    from granchain.core.beam import element_lanes
+
     return Dem2dWork(np.zeros((bead_count, 2)), np.zeros(bead_count), np.zeros(n_dof),
                      np.zeros(bead_count + 1), np.zeros(OVERLAP_ENTRIES),
                      np.zeros(POWER_ALL_ENTRIES), np.zeros(6), np.zeros(6),
-                     np.zeros(bead_count + 1))
+                     np.zeros(bead_count + 1), element_lanes(guides.elem, guides.elem_nodes))
 
 
 # entries of an energy vector (``dem2d_energy``), ENERGY_* (above): kinetic (beads, striker,

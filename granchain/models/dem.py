@@ -352,7 +352,8 @@ def compile_first(scene: Scene, level: str) -> None:
     x = initial_state(s)
     compile_without_forces(s, x, laws, guides)
     if scene.solver.integrator == "verlet":  # the Verlet kernel's callees after the forces
-        g, work = s.model.guides, dem2d_work(scene.beads.count, s.frame.n_dof)
+        g = s.model.guides
+        work = dem2d_work(scene.beads.count, s.frame.n_dof, g)
         fg, ga = work.guide_force, np.zeros(s.frame.n_dof)
         for kernel, args in ((prony_forces, (0.0, x.guide_vel, g.elem_nodes, g.elem, g.arms,
                                              x.visco, fg, work.local_dof)),

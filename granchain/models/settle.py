@@ -125,7 +125,7 @@ class _Static:
         self.laws, self.guide_laws = laws, guide_laws
         n = self.n = scene.beads.count
         self.model = s.model._replace(flags=flags)
-        self.work = dem2d_work(n, s.frame.n_dof)
+        self.work = dem2d_work(n, s.frame.n_dof, s.model.guides)
         self.springs = Dem2dVelocities(x.vel, x.spin, x.guide_vel)  # dt = 0: none advance
         # a bead's weight: the residual's scale (the heaviest bead's); each bead's, for the
         # part of gravity a load step leaves off (one scalar for equal beads, as before)
@@ -308,7 +308,7 @@ def compile_without_forces(s: SettleSetup, x: Dem2dState, laws: Chain1dLaws | No
     the energy kernel (``_Static.energy``'s call) and the colouring of the finite-difference
     plan (``fd_plan``'s). The pool's pre-pass compiles these on one worker while another
     compiles the force kernel (models.base.prepare_parts)."""
-    work = dem2d_work(x.pos.shape[0], s.frame.n_dof)
+    work = dem2d_work(x.pos.shape[0], s.frame.n_dof, s.model.guides)
     for kernel, args in ((dem2d_energy, (s.model, x, work, np.zeros(ENERGY_ENTRIES), laws,
                                          guide_laws, False)),
                          (greedy_colouring, (np.zeros(1, np.int64), np.zeros(0, np.int64)))):

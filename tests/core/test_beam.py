@@ -292,22 +292,22 @@ def test_the_vectorised_internal_force_is_the_kernels_bit_for_bit():
     internal_force_lanes (the element table as structure of arrays, the end loads
     vectorised across elements, then subtracted in the kernel's order) gives
     internal_force's f bit for bit (signed zeros and subnormals included) on the paper
-    frame's table as dem.setup builds it (120 elements: 7.5 blocks of LANES, the last one
-    padded), on a two-guide frame of 2 x 8 (one full block) and 2 x 13 elements (26: the
-    second block padded), the same elements in reverse (no node shared by consecutive
-    elements: the scatter holds nothing over) and one element alone; u and the loads f
-    starts from random over 10^-310 to 10^100 of either sign, twice on the same table (its
-    scratch rows overwritten). A table shorter than its elements need is refused in one
-    line."""
+    frame's table as the kernels' work arrays hold it (dem2d_work: 120 elements, 7.5 blocks
+    of LANES, the last one padded), on a two-guide frame of 2 x 8 (one full block) and
+    2 x 13 elements (26: the second block padded), the same elements in reverse (no node
+    shared by consecutive elements: the scatter holds nothing over) and one element alone;
+    u and the loads f starts from random over 10^-310 to 10^100 of either sign, twice on
+    the same table (its scratch rows overwritten). A table shorter than its elements need,
+    and node indices that are not two an element, are refused in one line."""
+    from granchain.core.structs import dem2d_work
     from granchain.models import dem
     from tests.conftest import make_scene
 
     s = dem.setup(make_scene({}, mass=28.2e-3, offset=40.5e-3), "dem-fe")
     paper = s.frame
     assert paper.elem.shape[0] == 120 and 120 % LANES
-    assert np.array_equal(s.model.guides.elem_lanes, element_lanes(paper.elem,
-                                                                   paper.elem_nodes))
-    cases = [(paper.elem_nodes, paper.elem, s.model.guides.elem_lanes)]
+    work = dem2d_work(s.geometry.beads.shape[0], paper.n_dof, s.model.guides)
+    cases = [(paper.elem_nodes, paper.elem, work.guide_lanes)]
     for n in (8, 13):
         frame = _two_guides(True, n)
         cases.append((frame.elem_nodes, frame.elem, None))
@@ -331,6 +331,6 @@ def test_the_vectorised_internal_force_is_the_kernels_bit_for_bit():
     with pytest.raises(ValueError, match="expected core.beam.element_lanes") as err:
         internal_force_lanes(u, elem_nodes, NO_LANES, got)
     assert "\n" not in str(err.value)
-    with pytest.raises(ValueError, match="element_lanes: expected 2 elements") as err:
+    with pytest.raises(ValueError, match="element_lanes: expected two node indices") as err:
         element_lanes(paper.elem[:2], paper.elem_nodes[:3])
     assert "\n" not in str(err.value)

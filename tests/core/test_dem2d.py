@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from granchain.core.beam import build_frame
+from granchain.core.beam import NO_LANES, build_frame, internal_force
 from granchain.core.dem2d import dem2d_energy, dem2d_forces, dem2d_work, integrate_dem2d
 from granchain.core.status import STATUS_OK
 from granchain.core.structs import (
@@ -96,7 +96,7 @@ class Kernel:
         return out.slow[:ks]
 
     def forces(self):
-        work = dem2d_work(self.pos.shape[0], self.frame.n_dof)
+        work = dem2d_work(self.pos.shape[0], self.frame.n_dof, self.model.guides)
         x = self.state
         dem2d_forces(self.model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work,
                      None, None)
@@ -104,7 +104,8 @@ class Kernel:
 
     def potential(self):
         out = np.zeros(ENERGY_ENTRIES)
-        dem2d_energy(self.model, self.state, dem2d_work(self.pos.shape[0], self.frame.n_dof),
+        dem2d_energy(self.model, self.state, dem2d_work(self.pos.shape[0], self.frame.n_dof,
+                                                                self.model.guides),
                      out, None, None, False)
         return out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY]
 
@@ -131,6 +132,28 @@ def test_bead_on_flexible_beam_deflects_it_by_beam_theory():
     drop = R + R_G + 1.0 - k.pos[0, 1]
     assert drop == pytest.approx(beam + (M * G / B) ** (2 / 3), rel=1e-3)
     assert -k.u[3 * (n // 2) + 1] == pytest.approx(beam, rel=1e-3)
+
+
+def test_the_step_takes_the_guides_internal_force_bit_for_bit_from_the_lanes():
+    """docs/performance.md "The guides' internal force vectorised across elements": with no
+    bead on the guide, dem2d_forces' guide loads are core.beam.internal_force's -K u bit
+    for bit, from the work's structure-of-arrays table (Dem2dWork.guide_lanes, built by
+    dem2d_work: internal_force_lanes) on a guide of 21 elements (two blocks of lanes, the
+    second padded), at a random u; a work without the table is refused in one line."""
+    k = Kernel([[0.0, 1.5]], elements=21, beam=True)  # the bead far above the guide
+    u = np.random.default_rng(21).standard_normal(k.frame.n_dof) * 1e-4
+    k.u[:] = u
+    _fb, _tb, fg = k.forces()
+    want = np.zeros(k.frame.n_dof)
+    internal_force(u, k.frame.elem_nodes, k.frame.elem, want)
+    assert np.abs(want).max() > 0.0
+    assert np.array_equal(fg.view(np.uint64), want.view(np.uint64))
+    x = k.state
+    work = dem2d_work(1, k.frame.n_dof, k.model.guides)._replace(guide_lanes=NO_LANES)
+    with pytest.raises(ValueError, match="expected core.beam.element_lanes") as err:
+        dem2d_forces(k.model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work,
+                     None, None)
+    assert "\n" not in str(err.value)
 
 
 def test_forces_are_minus_the_energy_gradient():
@@ -235,7 +258,7 @@ def test_energy_skipping_pairs_found_open_is_the_full_energy_bit_for_bit():
     travel = search[3, SEARCH_TRAVEL]
     assert travel > 0.0 and travel < search[1, SEARCH_REVISIT]  # bead 1's pair is skipped
     full, skipping = np.zeros(ENERGY_ENTRIES), np.zeros(ENERGY_ENTRIES)
-    work = dem2d_work(3, k.frame.n_dof)
+    work = dem2d_work(3, k.frame.n_dof, k.model.guides)
     dem2d_energy(k.model, k.state, work, full, None, None, False)
     dem2d_energy(k.model, k.state, work, skipping, None, None, True)
     assert full[ENERGY_CONTACT] > 0.0
