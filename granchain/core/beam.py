@@ -485,7 +485,7 @@ INDEX_MASK = 0xFFFFFFFF
 NO_LANES = np.zeros(0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined into dem2d_work: no compile of its own there
 def element_lanes(elem, elem_nodes):
     """The flat structure-of-arrays table (and scratch) of ``internal_force_lanes`` for the
     element table ``elem`` (columns E_*) of elements ``elem_nodes``: njit, so that the
