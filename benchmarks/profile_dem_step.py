@@ -14,7 +14,8 @@ alone in a compiled loop of ``--repeat`` calls (CPU time, the smallest of ``--ro
 * forces, no bead-guide: the same on a copy of the model with no guide lines (so its
   difference from ``forces`` is the bead-guide contacts' share: search, law, spreading);
 * forces, frictionless: the same with friction off (the Mindlin-Coulomb share);
-* beam internal: core.beam.internal_force alone;
+* beam internal: the guides' K u alone as the step takes it (core.beam.internal_force_lanes;
+  internal_force in a tree before it), and "beam internal, scalar": internal_force;
 * guide acceleration: M^-1 f (lumped: a product; consistent: a banded solve);
 * energy account: dem2d_energy as the kernel calls it at each slow sample (skip_open: the
   bead-guide pairs found open with a margin are not searched), and with every pair searched.
@@ -40,6 +41,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.timing import best_cpu
 from granchain.core.beam import internal_force
+
+try:
+    from granchain.core.beam import internal_force_lanes
+except ImportError:  # a tree before it (this script copied into an archive)
+    internal_force_lanes = None
 from granchain.core.dem2d import dem2d_energy, dem2d_forces, guide_acceleration, integrate_dem2d
 from granchain.core.structs import (
     ENERGY_ENTRIES,
@@ -72,6 +78,14 @@ def _internal_loop(u, elem_nodes, elem, fg, repeat):
     for _ in range(repeat):
         internal_force(u, elem_nodes, elem, fg)
     return fg[0]
+
+
+if internal_force_lanes is not None:
+    @njit(cache=True)
+    def _lanes_loop(u, elem_nodes, lanes, fg, repeat):
+        for _ in range(repeat):
+            internal_force_lanes(u, elem_nodes, lanes, fg)
+        return fg[0]
 
 
 @njit(cache=True)
@@ -164,7 +178,9 @@ def main() -> None:
         out = dem2d_histories(1, 1, s.monitor)
         integrate_dem2d(model, _copy(x), run, out, None, None, None)
 
-    work = dem2d_work(nb, nd)
+    # the K u's lanes table is the work's (a tree before it: dem2d_work(nb, nd))
+    work = (dem2d_work(nb, nd, model.guides) if internal_force_lanes is not None
+            else dem2d_work(nb, nd))
     fg = np.zeros(nd)
     ga = np.zeros(nd)
     en = np.zeros(ENERGY_ENTRIES)
@@ -175,7 +191,12 @@ def main() -> None:
         "forces": lambda: _forces_loop(model, _copy(x), n, dt, work),
         "forces, no bead-guide": lambda: _forces_loop(no_guides, _copy(x), n, dt, work),
         "forces, frictionless": lambda: _forces_loop(frictionless, _copy(x), n, dt, work),
-        "beam internal": lambda: _internal_loop(x.guide_dof, g.elem_nodes, g.elem, fg, n),
+        "beam internal": (
+            (lambda: _lanes_loop(x.guide_dof, g.elem_nodes, work.guide_lanes, fg, n))
+            if internal_force_lanes is not None
+            else (lambda: _internal_loop(x.guide_dof, g.elem_nodes, g.elem, fg, n))),
+        "beam internal, scalar": lambda: _internal_loop(x.guide_dof, g.elem_nodes, g.elem,
+                                                        fg, n),
         "guide acceleration": lambda: _acceleration_loop(
             fg, g.inverse_mass_diagonal, g.mass_cholesky, lumped, ga, n),
         "energy account, every pair": (
