@@ -414,9 +414,9 @@ class Dem2dWork(NamedTuple):
     tangential_force: np.ndarray
     # beam.element_lanes(guides.elem, guides.elem_nodes): the guides' element table as
     # structure of arrays, and the scratch of the vectorised K u (beam.internal_force_lanes).
-    # Here, the last field of the last struct dem2d_forces takes, not in Dem2dGuides: a
-    # field there moved every argument after it and cost the Verlet step 9 % (LLVM's code
-    # for integrate_dem2d; docs/performance.md "The guides' internal force vectorised")
+    # The last field of the last struct dem2d_forces takes, not a Dem2dGuides field: there
+    # it moved every argument after it, and the step measured no faster than before
+    # (docs/performance.md "The guides' internal force vectorised across elements")
     guide_lanes: np.ndarray
 
 
