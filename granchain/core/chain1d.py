@@ -134,9 +134,7 @@ def _elastic_contacts(z, chain, force, overlap_force):
     for c in range(nb):
         lower = z[c + 1] if c + 1 < nb else 0.0  # the last bead on the fixed sensor
         d = max(length[c] - (z[c] - lower), 0.0)
-        f_el = a_coef[c] * d * math.sqrt(d)
-        force[c] = f_el
-        overlap_force[c] = d * f_el
+        force[c], _, overlap_force[c] = _elastic_terms(d, 0.0, a_coef[c])
 
 
 @njit(cache=True, inline="always")
@@ -322,7 +320,7 @@ def _drift(v, z, accel, half_dt, dt):
 def _closing_kick(i, force, inv_mass, gravity, held, half_dt, accel, v, overlap_force,
                   overlap_force_max):
     """Body i's new acceleration and closing half kick; its contact's largest overlap x
-    elastic force so far."""
+    elastic force so far (the dissipation, where booked, is the caller's)."""
     accel[i] = _accel(i, force, inv_mass, gravity, held)
     v[i] += half_dt * accel[i]
     overlap_force_max[i] = max(overlap_force_max[i], overlap_force[i])
@@ -472,21 +470,15 @@ def _verlet(chain, state, run, samples, laws, states, undamped):
             cap[CAP_VELOCITY] += half_dt * cap_accel
         # one pass: new accelerations, closing kick, dissipation; the striker and bead 1
         # (_accel's two branches) apart, so that the rest is one loop without a branch
-        if undamped:
-            for i in range(min(2, nb)):
-                _closing_kick(i, force, inv_mass, gravity, held, half_dt, accel, v,
-                              overlap_force, overlap_force_max)
-            for i in range(2, nb):  # i > 1: LLVM folds _accel's two branches away
-                _closing_kick(i, force, inv_mass, gravity, held, half_dt, accel, v,
-                              overlap_force, overlap_force_max)
-        else:
-            for i in range(min(2, nb)):
-                _closing_kick(i, force, inv_mass, gravity, held, half_dt, accel, v,
-                              overlap_force, overlap_force_max)
+        for i in range(min(2, nb)):
+            _closing_kick(i, force, inv_mass, gravity, held, half_dt, accel, v,
+                          overlap_force, overlap_force_max)
+            if not undamped:
                 dissipated[i] += half_dt * power[i]
-            for i in range(2, nb):
-                _closing_kick(i, force, inv_mass, gravity, held, half_dt, accel, v,
-                              overlap_force, overlap_force_max)
+        for i in range(2, nb):  # i > 1: LLVM folds _accel's two branches away
+            _closing_kick(i, force, inv_mass, gravity, held, half_dt, accel, v,
+                          overlap_force, overlap_force_max)
+            if not undamped:
                 dissipated[i] += half_dt * power[i]
         sensor_force = force[nb - 1]
         if sensor_force > peak_force:
