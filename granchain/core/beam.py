@@ -27,6 +27,8 @@ import numpy as np
 from numba import njit
 from scipy import sparse
 
+from granchain.core.lanes import INDEX_MASK, LANES, gather_node_dofs
+
 # Columns of the float element table ``elem`` used by the kernels.
 # E_EA, E_EI: the section's axial and bending stiffness; E_EA_L = EA / L and
 # E_EI_L3 = EI / L^3, divided once here rather than every step (internal_force works in
@@ -471,18 +473,11 @@ def internal_force(u, elem_nodes, elem, f):
 # rows, which hold the gathered DOF (node 1's three, node 2's three) and then, each lane
 # overwriting its own, the end loads in the same order (13 rows where separate load rows
 # would make 19: a smaller table, as fast alone).
-LANES = 16
 (LANE_L, LANE_EA_L, LANE_EI_L3, LANE_RC1, LANE_RS1, LANE_RC2, LANE_RS2) = range(7)
 LANE_DOF = 7
 LANE_LOAD = LANE_DOF
 LANE_ROWS = 13
 _LANE_BLOCK = LANE_ROWS * LANES
-# Indices masked to 32 bits, as core.beam3d's: numba wraps a negative index around (a
-# compare and a select at each access) unless LLVM can prove it non-negative, which it
-# cannot for one read from memory; masked, it can (element_lanes checks the bound).
-INDEX_MASK = 0xFFFFFFFF
-# no structure-of-arrays table: internal_force_lanes refuses it
-NO_LANES = np.zeros(0)
 
 
 @njit(cache=True, inline="always")  # inlined into dem2d_work: no compile of its own there
@@ -520,14 +515,7 @@ def internal_force_lanes(u, elem_nodes, lanes, f):
     if lanes.shape[0] < (ne + LANES - 1) // LANES * _LANE_BLOCK:
         raise ValueError("internal_force_lanes: the lanes table is shorter than its "
                          "elements need: expected core.beam.element_lanes(elem, elem_nodes)")
-    for e in range(ne):  # (1) gather
-        n1 = (3 * elem_nodes[e, 0]) & INDEX_MASK
-        n2 = (3 * elem_nodes[e, 1]) & INDEX_MASK
-        o = ((e // LANES) * _LANE_BLOCK + e % LANES + LANE_DOF * LANES) & INDEX_MASK
-        for j in range(3):
-            lanes[o + j * LANES] = u[n1 + j]
-        for j in range(3):
-            lanes[o + (3 + j) * LANES] = u[n2 + j]
+    gather_node_dofs(u, elem_nodes, lanes, 3, _LANE_BLOCK, LANE_DOF)  # (1) gather
     t = lanes
     for b in range(lanes.shape[0] // _LANE_BLOCK):  # (2) the end loads, vectorised
         for lane in range(LANES):

@@ -29,6 +29,7 @@ from numba import njit
 from scipy import sparse
 
 from granchain.core.fused import fma
+from granchain.core.lanes import INDEX_MASK, LANES, gather_node_dofs
 
 # Columns of the float element table ``elem``: node 1's position, the length, the element
 # axes' direction cosines (row-major, rows = x, y, z axes in global coordinates), the
@@ -507,7 +508,6 @@ def internal_force(u, elem_nodes, elem, f):
 # e % LANES of block e // LANES; the last block padded with zero elements, whose loads are
 # zero and never subtracted): the columns of ``elem`` the force reads, then the gathered
 # DOF (node 1's six, node 2's six), then the end loads (node 1's six, node 2's six).
-LANES = 16
 (LANE_L, LANE_EA_L, LANE_GJ_L, LANE_EIY_L3, LANE_EIZ_L3) = range(5)
 LANE_T1 = 5
 LANE_T2 = 14
@@ -517,11 +517,6 @@ LANE_ROWS = 47
 _LANE_COLUMNS = (E3_L, E3_EA_L, E3_GJ_L, E3_EIY_L3, E3_EIZ_L3, *range(E3_T1, E3_T1 + 9),
                  *range(E3_T2, E3_T2 + 9))
 _LANE_BLOCK = LANE_ROWS * LANES
-# Indices masked to 32 bits: numba wraps a negative index around, a compare and a select at
-# each access unless LLVM can prove the index non-negative, which it cannot for one read
-# from memory; masked, it can (every DOF index is far below 2**32: element_lanes checks the
-# tables it builds; core.tube_contact masks its node offsets the same way).
-INDEX_MASK = 0xFFFFFFFF
 
 
 def element_lanes(elem: np.ndarray, elem_nodes: np.ndarray) -> np.ndarray:
@@ -570,14 +565,7 @@ def internal_force_lanes(u, elem_nodes, lanes, f):
     if lanes.shape[0] < (ne + LANES - 1) // LANES * _LANE_BLOCK:
         raise ValueError("internal_force_lanes: the lanes table is shorter than its "
                          "elements need: expected core.beam3d.element_lanes(elem, elem_nodes)")
-    for e in range(ne):  # (1) gather
-        n1 = (6 * elem_nodes[e, 0]) & INDEX_MASK
-        n2 = (6 * elem_nodes[e, 1]) & INDEX_MASK
-        o = ((e // LANES) * _LANE_BLOCK + e % LANES + LANE_DOF * LANES) & INDEX_MASK
-        for j in range(6):
-            lanes[o + j * LANES] = u[n1 + j]
-        for j in range(6):
-            lanes[o + (6 + j) * LANES] = u[n2 + j]
+    gather_node_dofs(u, elem_nodes, lanes, 6, _LANE_BLOCK, LANE_DOF)  # (1) gather
     t = lanes
     for b in range(lanes.shape[0] // _LANE_BLOCK):  # (2) element_end_loads, vectorised
         for lane in range(LANES):

@@ -21,6 +21,7 @@ import numpy as np
 
 from granchain.core.beam3d import E3_L, N_STRAIN3
 from granchain.core.contact3d import HISTORY3_COLUMNS
+from granchain.core.lanes import NO_LANES  # Dem3dModel.elem_lanes' default: refused
 from granchain.core.mass3d import NO_MASS_CHOLESKY, grow_massless, tube_mass_cholesky
 from granchain.core.prony3d import ARM3_COLUMNS
 from granchain.core.structs import (
@@ -86,8 +87,6 @@ POWER3_ALL_ENTRIES = POWER_ALL_ENTRIES
 # no Maxwell arms (elastic tubes): the empty arm table and arm state (core.prony3d)
 NO_ARMS3 = np.zeros((0, ARM3_COLUMNS))
 NO_VISCO3 = np.zeros((0, 0))
-# no structure-of-arrays element table (Dem3dModel.elem_lanes): dem3d_forces refuses it
-NO_LANES = np.zeros(0)
 
 
 class Dem3dModel(NamedTuple):

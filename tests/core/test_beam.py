@@ -10,8 +10,6 @@ import pytest
 
 from granchain.core.beam import (
     LANE_ROWS,
-    LANES,
-    NO_LANES,
     build_frame,
     element_lanes,
     hermite,
@@ -19,6 +17,7 @@ from granchain.core.beam import (
     internal_force_lanes,
     quadratic_energy,
 )
+from granchain.core.lanes import LANES, NO_LANES
 
 E, R_G, RHO = 0.46e9, 6.35e-3, 4302.0
 AREA = math.pi * R_G**2

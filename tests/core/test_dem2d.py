@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from granchain.core.beam import NO_LANES, build_frame, internal_force
+from granchain.core.beam import build_frame, internal_force
 from granchain.core.dem2d import dem2d_energy, dem2d_forces, dem2d_work, integrate_dem2d
+from granchain.core.lanes import NO_LANES
 from granchain.core.status import STATUS_OK
 from granchain.core.structs import (
     BEAD_DRAG,
