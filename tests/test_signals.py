@@ -10,12 +10,14 @@ import shlex
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
 import pytest
 
 from granchain.store import Store, check_store, journal_dir
+from granchain_cli import stopping
 from tests.test_sweep_resume import (
     GRANCHAIN,
     LONG,
@@ -233,3 +235,34 @@ def test_ctrl_c_while_a_report_is_written_leaves_no_partial_report(tmp_path):
     assert proc.returncode == 130, err
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+class _Finaliser:
+    """What a stop signal can land in: its handler then raises inside ``__del__`` (CI saw it
+    inside a WeakValueDictionary's callback), where Python prints the exception as ignored
+    and goes on."""
+
+    def __del__(self) -> None:
+        stopping._on_stop_signal(signal.SIGHUP, None)
+
+
+@pytest.mark.parametrize("next_run", [True, False])
+def test_a_stop_lost_in_a_finaliser_still_stops_the_command(monkeypatch, capsys, next_run):
+    """A SIGHUP whose exception Python swallowed (raised in a __del__) still ends the
+    command, with its store committed by the block's own context managers: at the next
+    per-run callback (``checked``), or where the block ends; on_stop runs, the one line,
+    exit 129; and the command's signal handlers are restored."""
+    monkeypatch.setattr(sys, "unraisablehook", lambda unraisable: None)
+    before = signal.getsignal(signal.SIGHUP)
+    closed, after = [], []
+    with pytest.raises(SystemExit) as stop:
+        with stopping.stopping("saved", lambda: closed.append(True)):
+            _Finaliser()  # dropped at once: the handler runs in its __del__, swallowed
+            if next_run:
+                stopping.checked(lambda: None)()
+            after.append(True)
+    assert stop.value.code == 128 + signal.SIGHUP and closed == [True]
+    assert after == ([] if next_run else [True])
+    assert capsys.readouterr().err.splitlines()[-1] == (
+        "hung up (SIGHUP: the terminal closed): saved")
+    assert signal.getsignal(signal.SIGHUP) == before and not stopping._received

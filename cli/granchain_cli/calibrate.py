@@ -16,7 +16,7 @@ from granchain_cli.options import (
     set_option,
     wait_option,
 )
-from granchain_cli.stopping import resume_command, stopping
+from granchain_cli.stopping import checked, resume_command, stopping
 
 
 @click.command("calibrate", cls=OneLineCommand)
@@ -90,7 +90,7 @@ def command(config, data, fits, out_dir, store, diff_step, max_evaluations, cost
     with stopping(f"every finished run is saved in {store}; resume with: {resume_command()}"):
         try:
             result = calibrate(config, data, fits, out, ex, overrides, store, diff_step,
-                               max_evaluations, on_evaluation=tell, wait=wait,
+                               max_evaluations, on_evaluation=checked(tell), wait=wait,
                                cost_tolerance=COST_TOLERANCE if cost_tolerance is None
                                else cost_tolerance, allow_undetermined=allow_undetermined)
         finally:  # the store is committed by then; the message follows

@@ -26,10 +26,32 @@ class Stopped(BaseException):
         self.signum = signum
 
 
+# The stop signals received in the block: Python swallows an exception the handler raises
+# while a weakref callback or a __del__ runs ("Exception ignored in ..."), and the command
+# would go on; raise_if_stopped raises it again.
+_received: list[int] = []
+
+
 def _on_stop_signal(signum, frame) -> None:
     for other in STOP_SIGNALS:  # a second signal must not cut the closing commit short
         signal.signal(other, signal.SIG_IGN)
+    _received.append(signum)
     raise Stopped(signum)
+
+
+def raise_if_stopped() -> None:
+    """Raise Stopped for a stop signal received in the block whose exception was lost."""
+    if _received:
+        raise Stopped(_received[0])
+
+
+def checked(callback: Callable[..., None]) -> Callable[..., None]:
+    """``callback``, then ``raise_if_stopped``: a command's per-run callback, so that a lost
+    stop ends it after the run it reports instead of after every run."""
+    def call(*args, **kwargs) -> None:
+        callback(*args, **kwargs)
+        raise_if_stopped()
+    return call
 
 
 def _catch_stop_signals() -> dict[int, object]:
@@ -55,14 +77,17 @@ def stopping(saved: str, on_stop: Callable[[], None] = lambda: None) -> Iterator
     (close a progress bar, stop the workers), then the one line "WHAT: SAVED" on stderr
     ("interrupted", "terminated", "hung up ..."), exit 130 / 143 / 129."""
     previous = _catch_stop_signals()
+    _received.clear()
     try:
         yield
+        raise_if_stopped()  # a lost stop at the block's end: the same exit
     except (KeyboardInterrupt, Stopped) as exc:
         on_stop()
         stopped = isinstance(exc, Stopped)
         tell(f"\n{STOP_SIGNALS[exc.signum] if stopped else 'interrupted'}: {saved}")
         sys.exit(128 + (exc.signum if stopped else signal.SIGINT))
     finally:
+        _received.clear()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
 

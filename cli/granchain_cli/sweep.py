@@ -19,7 +19,7 @@ from granchain_cli.options import (
     set_option,
     wait_option,
 )
-from granchain_cli.stopping import resume_command, stopping
+from granchain_cli.stopping import checked, resume_command, stopping
 
 
 @click.command("sweep", cls=OneLineCommand)
@@ -101,7 +101,8 @@ def command(config, store, workers, executor, scheduler, retry_failed, wait, dry
                 with StoreWriter(store, wait=wait, commit_interval=commit_interval,
                                  on_wait=lambda msg: click.echo(msg, err=True)) as writer:
                     outcome = run_sweep(cfg, writer, ex, retry_failed,
-                                        on_result=progress.update, on_plan=progress.start,
+                                        on_result=checked(progress.update),
+                                        on_plan=progress.start,
                                         on_kernels=progress.note)
                     ex.close()  # before the final commit: stop workers while it is written
                     ex = None
