@@ -266,3 +266,82 @@ def test_a_stop_lost_in_a_finaliser_still_stops_the_command(monkeypatch, capsys,
     assert capsys.readouterr().err.splitlines()[-1] == (
         "hung up (SIGHUP: the terminal closed): saved")
     assert signal.getsignal(signal.SIGHUP) == before and not stopping._received
+
+
+@pytest.fixture
+def python_sigint():
+    """SIGINT's handler Python's own (``default_int_handler``) for the test, as in a command
+    started from a terminal; the one before put back."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
+class _CtrlCFinaliser:
+    """A real SIGINT delivered while a ``__del__`` runs: its handler's KeyboardInterrupt is
+    raised there (``raise_signal`` runs the handler before it returns), and Python prints it
+    as ignored and goes on."""
+
+    def __del__(self) -> None:
+        signal.raise_signal(signal.SIGINT)
+
+
+@pytest.mark.parametrize("next_run", [True, False])
+def test_a_ctrl_c_lost_in_a_finaliser_still_stops_the_command(monkeypatch, capsys, python_sigint,
+                                                              next_run):
+    """A Ctrl-C whose KeyboardInterrupt Python swallowed (raised in a __del__) still ends
+    the command like any Ctrl-C: at the next per-run callback (``checked``), or where the
+    block ends; on_stop runs, the one line "interrupted: ...", exit 130; and SIGINT's handler
+    is Python's own again after the block."""
+    monkeypatch.setattr(sys, "unraisablehook", lambda unraisable: None)
+    closed, after = [], []
+    with pytest.raises(SystemExit) as stop:
+        with stopping.stopping("saved", lambda: closed.append(True)):
+            _CtrlCFinaliser()  # dropped at once: SIGINT in its __del__, swallowed
+            if next_run:
+                stopping.checked(lambda: None)()
+            after.append(True)
+    assert stop.value.code == 128 + signal.SIGINT and closed == [True]
+    assert after == ([] if next_run else [True])
+    assert capsys.readouterr().err.splitlines()[-1] == "interrupted: saved"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert not stopping._received
+
+
+@pytest.mark.parametrize("first", [signal.SIGINT, signal.SIGHUP], ids=["SIGINT", "SIGHUP"])
+def test_of_two_lost_signals_the_first_decides_the_exit(monkeypatch, capsys, python_sigint,
+                                                        first):
+    """A Ctrl-C and a SIGHUP both swallowed in finalisers: the one received first names the
+    stop and its exit (130 or 129)."""
+    monkeypatch.setattr(sys, "unraisablehook", lambda unraisable: None)
+    with pytest.raises(SystemExit) as stop:
+        with stopping.stopping("saved"):
+            for lost in ((_CtrlCFinaliser, _Finaliser) if first == signal.SIGINT
+                         else (_Finaliser, _CtrlCFinaliser)):
+                lost()
+    assert stop.value.code == 128 + first
+    assert capsys.readouterr().err.splitlines()[-1] == (
+        "interrupted: saved" if first == signal.SIGINT
+        else "hung up (SIGHUP: the terminal closed): saved")
+
+
+def _own_sigint(signum, frame) -> None:
+    _own_sigint.calls.append(signum)
+
+
+@pytest.mark.parametrize("handler", [signal.SIG_IGN, _own_sigint], ids=["SIG_IGN", "own"])
+def test_a_sigint_handler_not_pythons_own_is_left_alone(handler):
+    """SIGINT ignored (SIG_IGN), or handled by the caller's own handler, when the block
+    starts stays so through the block and after it: a SIGINT in the block is theirs (ignored,
+    or their handler's call), is not recorded, and the block ends normally."""
+    _own_sigint.calls = []
+    before = signal.signal(signal.SIGINT, handler)
+    try:
+        with stopping.stopping("saved"):
+            assert signal.getsignal(signal.SIGINT) is handler
+            signal.raise_signal(signal.SIGINT)
+            assert not stopping._received
+        assert signal.getsignal(signal.SIGINT) is handler
+    finally:
+        signal.signal(signal.SIGINT, before)
+    assert _own_sigint.calls == ([] if handler is signal.SIG_IGN else [signal.SIGINT])

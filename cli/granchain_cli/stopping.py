@@ -1,5 +1,10 @@
 """Stopping a command that runs scenes (sweep, calibrate) cleanly: Ctrl-C, SIGTERM or SIGHUP
-ends it with its store committed, one line saying how to resume, and exit 128 + signal."""
+ends it with its store committed, one line saying how to resume, and exit 128 + signal.
+
+Each of the three (Ctrl-C when its handler was Python's own) is recorded as it arrives and
+raised again after the next run's report (``checked``) or at the block's end: Python drops
+an exception a signal handler raises inside a ``__del__`` or a weakref callback ("Exception
+ignored in ..."), and the command would otherwise run on and exit 0."""
 
 from __future__ import annotations
 
@@ -26,10 +31,17 @@ class Stopped(BaseException):
         self.signum = signum
 
 
-# The stop signals received in the block: Python swallows an exception the handler raises
-# while a weakref callback or a __del__ runs ("Exception ignored in ..."), and the command
-# would go on; raise_if_stopped raises it again.
+# The stop signals and SIGINTs received in the block, in order: Python swallows an exception
+# a handler raises while a weakref callback or a __del__ runs ("Exception ignored in ..."),
+# and the command would go on; raise_if_stopped raises the first one's again.
 _received: list[int] = []
+
+
+def _on_sigint(signum, frame) -> None:
+    # Python's default_int_handler, recorded. A second Ctrl-C raises again, as it did
+    # before: a commit it cuts short leaves the journal, which the next run commits.
+    _received.append(signum)
+    raise KeyboardInterrupt
 
 
 def _on_stop_signal(signum, frame) -> None:
@@ -40,8 +52,11 @@ def _on_stop_signal(signum, frame) -> None:
 
 
 def raise_if_stopped() -> None:
-    """Raise Stopped for a stop signal received in the block whose exception was lost."""
+    """Raise again the exception of the first signal received in the block (it may have been
+    lost): KeyboardInterrupt for SIGINT, Stopped for SIGTERM or SIGHUP."""
     if _received:
+        if _received[0] == signal.SIGINT:
+            raise KeyboardInterrupt
         raise Stopped(_received[0])
 
 
@@ -56,11 +71,15 @@ def checked(callback: Callable[..., None]) -> Callable[..., None]:
 
 def _catch_stop_signals() -> dict[int, object]:
     """Install the handler for every stop signal not ignored (``nohup`` ignores SIGHUP: the
-    command then goes on without its terminal, as asked); returns the previous handlers."""
+    command then goes on without its terminal, as asked), and the recording SIGINT handler in
+    place of Python's default one (SIG_IGN, or a handler of the caller's, is theirs); returns
+    the previous handlers."""
     previous = {}
     for signum in STOP_SIGNALS:
         if signal.getsignal(signum) is not signal.SIG_IGN:
             previous[signum] = signal.signal(signum, _on_stop_signal)
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        previous[signal.SIGINT] = signal.signal(signal.SIGINT, _on_sigint)
     return previous
 
 
@@ -72,10 +91,11 @@ def tell(message: str) -> None:
 
 @contextlib.contextmanager
 def stopping(saved: str, on_stop: Callable[[], None] = lambda: None) -> Iterator[None]:
-    """The block with SIGTERM and SIGHUP trapped. Ctrl-C, SIGTERM or SIGHUP in it (once the
-    block's own context managers, a StoreWriter, have committed on the way out): ``on_stop()``
-    (close a progress bar, stop the workers), then the one line "WHAT: SAVED" on stderr
-    ("interrupted", "terminated", "hung up ..."), exit 130 / 143 / 129."""
+    """The block with SIGTERM and SIGHUP trapped and SIGINT recorded. Ctrl-C, SIGTERM or
+    SIGHUP in it (once the block's own context managers, a StoreWriter, have committed on the
+    way out): ``on_stop()`` (close a progress bar, stop the workers), then the one line
+    "WHAT: SAVED" on stderr ("interrupted", "terminated", "hung up ..."), exit 130 / 143 / 129.
+    """
     previous = _catch_stop_signals()
     _received.clear()
     try:
