@@ -134,6 +134,16 @@ def compile_for(kernel, *args) -> None:
     kernel.compile(tuple(typeof(arg) for arg in args))
 
 
+def compiled_entry(kernel, *args):
+    """``kernel``'s machine code for the types of ``args``, loaded or compiled as
+    ``compile_for`` does, as a callable that takes arguments of exactly those types without
+    numba's type resolution at each call (a struct's types are resolved anew every call:
+    about 7 µs of a settle's 10 µs force evaluation). Only for arguments of those types."""
+    from numba import typeof
+
+    return kernel.compile(tuple(typeof(arg) for arg in args))
+
+
 def load_kernel(kernel, *args) -> float:
     """Load ``kernel`` (an njit dispatcher) from the cache, or compile it, for the types of
     ``args``, the arguments it will be called with; returns the seconds that took (~0 once

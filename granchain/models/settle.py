@@ -22,7 +22,7 @@ from scipy.sparse.linalg import splu
 from granchain import viscoelastic
 from granchain.assembly import LAW_HERTZ_A, assemble
 from granchain.contact_laws import BY_ID, HERTZ_LAW
-from granchain.core import compile_for
+from granchain.core import compile_for, compiled_entry
 from granchain.core.beam import Frame
 from granchain.core.colouring import greedy_colouring
 from granchain.core.dem2d import dem2d_energy, dem2d_forces, dem2d_work
@@ -153,6 +153,10 @@ class _Static:
         self.plate = s.model.guides.top_plate if beam else np.zeros(0)
         self.frac = 1.0
         self.evaluations = 0
+        # the laws passed even when None: the types the integrators call these kernels with,
+        # so that their machine code is compiled once, not again for omitted laws
+        self._forces = compiled_entry(dem2d_forces, self.model, self.x, self.springs, 0.0,
+                                      self.work, laws, guide_laws)
         self._plan_key = None
         self._plan_value = ()
 
@@ -174,9 +178,7 @@ class _Static:
     def force(self, z: np.ndarray) -> np.ndarray:
         self.put(z)
         self._loaded()
-        # the laws passed even when None: the types the integrators call these kernels
-        # with, so that their machine code is compiled once, not again for omitted laws
-        dem2d_forces(self.model, self.x, self.springs, 0.0, self.work, self.laws,
+        self._forces(self.model, self.x, self.springs, 0.0, self.work, self.laws,
                      self.guide_laws)
         fb, fg = self.work.bead_force, self.work.guide_force
         fb[:, 1] += (1.0 - self.frac) * self.weights  # the part of gravity not yet on
@@ -317,20 +319,21 @@ def compile_without_forces(s: SettleSetup, x: Dem2dState, laws: Chain1dLaws | No
 
 def fd_plan(p: sp.csr_matrix, step: np.ndarray) -> tuple:
     """The finite-difference plan of a symmetric coupling pattern ``p``: its CSR structure,
-    the colours, the entries each colour fills, where each entry's transpose sits, and each
-    colour's perturbation (``step`` on its unknowns)."""
+    the colours, the entries each colour fills (in colour order, with each one's colour),
+    where each entry's transpose sits, and each colour's perturbation (``step`` on its
+    unknowns)."""
     p.sort_indices()
     conflict = (p @ p).tocsr()  # p is symmetric: the columns sharing a row
     colour = greedy_colouring(conflict.indptr.astype(np.int64),
                                conflict.indices.astype(np.int64))
     q = p.tocoo()  # CSR order
     order = np.argsort(colour[q.col], kind="stable")
-    bounds = np.searchsorted(colour[q.col][order], np.arange(colour.max() + 2))
     t = sp.csr_matrix((np.arange(1.0, q.nnz + 1), (q.col, q.row)), shape=p.shape)
     t.sort_indices()
     transpose = t.data.astype(np.int64) - 1
     perturb = [np.where(colour == c, step, 0.0) for c in range(colour.max() + 1)]
-    return (p.indptr, p.indices, order, bounds, q.row[order], q.col[order], transpose, perturb)
+    return (p.indptr, p.indices, order, colour[q.col][order], q.row[order], q.col[order],
+            transpose, perturb)
 
 
 def fd_hessian(problem, z: np.ndarray, r: np.ndarray, plan: tuple, step: np.ndarray
@@ -342,12 +345,10 @@ def fd_hessian(problem, z: np.ndarray, r: np.ndarray, plan: tuple, step: np.ndar
     so one Hessian costs one force evaluation per colour (a few tens, set by the local
     coupling, not by the bead count). Symmetrised. Returns (H, colours).
     """
-    indptr, indices, order, bounds, rows, cols, transpose, perturb = plan
+    indptr, indices, order, entry_colour, rows, cols, transpose, perturb = plan
+    differences = np.array([problem.force(z + dz) - r for dz in perturb])
     vals = np.empty(rows.size)
-    for c, dz in enumerate(perturb):
-        df = problem.force(z + dz) - r
-        sl = slice(bounds[c], bounds[c + 1])
-        vals[order[sl]] = -df[rows[sl]] / step[cols[sl]]
+    vals[order] = -differences[entry_colour, rows] / step[cols]
     size = r.size
     h = sp.csr_matrix((0.5 * (vals + vals[transpose]), indices, indptr), shape=(size, size))
     return h, len(perturb)
