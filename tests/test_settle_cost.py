@@ -126,3 +126,32 @@ def test_the_settles_residuals_and_hessian_are_those_of_the_dispatched_kernel_bi
                          (entry.guide_laws, dispatched.guide_laws)):
         if mine is not None:
             assert all(a.tobytes() == b.tobytes() for a, b in zip(mine, theirs, strict=True))
+
+
+def test_the_3d_settles_residuals_are_those_of_the_dispatched_kernel_bit_for_bit():
+    """issue 25 item 4: the 3-D holder's static residual through the force kernel's compiled
+    entry, and its coloured Hessian filled in one assignment, are float for float those of
+    ``dem3d_forces`` called through numba's dispatcher (two tubes a side, every bead
+    pressed, half of gravity on)."""
+    from granchain.core.dem3d import dem3d_forces
+    from granchain.models import dem3d_setup
+
+    scene = make_scene({"guides.tubes_per_side": 2, "guides.tube_angle": "45 deg",
+                        "solver.t_end": "3 ms"}, mass=28.2e-3, offset=40.5e-3)
+    s = dem3d_setup.holder_setup(scene)
+    x = dem3d_setup.placed_state(scene, s)
+    entry = dem3d_setup._Static3d(scene, s, x)
+    dispatched = dem3d_setup._Static3d(scene, s, _copied(x))
+    # the dispatcher instead of the compiled entry, for the same arguments
+    dispatched._forces = lambda *args: dem3d_forces(*args)
+    for p in (entry, dispatched):
+        p.frac = 0.5
+    z = entry.z()
+    z[1:3 * entry.n:3] -= 1e-6 * np.arange(1, entry.n + 1)
+    r = entry.force(z)
+    assert r.tobytes() == dispatched.force(z).tobytes()
+    h, _ = entry.hessian(z, r)
+    d, _ = dispatched.hessian(z, r)
+    assert all(getattr(h, k).tobytes() == getattr(d, k).tobytes()
+               for k in ("data", "indices", "indptr"))
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(entry.x, dispatched.x, strict=True))

@@ -49,6 +49,7 @@ from scipy import sparse
 from granchain import viscoelastic
 from granchain.assembly import HERTZ_PAIR_COLUMNS, assemble
 from granchain.contact_laws import BY_ID, HERTZ_LAW, LAWS
+from granchain.core import compiled_entry
 from granchain.core.beam3d import (
     DOF_PER_NODE,
     E3_L,
@@ -529,6 +530,12 @@ class _Static3d:
         self.evaluations = 0
         self._plan_key = None
         self._plan_value = ()
+        # the laws passed even when None: the integrator's types, one compilation; through
+        # the compiled entry (no type resolution of the structs at each call)
+        self._force_args = (self.model, self.x.pos, self.zero, self.zero, self.zero,
+                            self.zero, np.inf, 0.0, 0.0, self.x.tube_dof, self.zero_d,
+                            self.zero_d, self.x, 0.0, self.work, self.laws, self.tube_laws)
+        self._forces = compiled_entry(dem3d_forces, *self._force_args)
 
     def z(self) -> np.ndarray:
         return np.concatenate([self.x.pos.ravel(), self.x.tube_dof[self.free]])
@@ -544,10 +551,7 @@ class _Static3d:
         for t in (self.laws, self.tube_laws):  # the loading curve at every call
             if t is not None:
                 t.state[:] = 0.0
-        # the laws passed even when None: the integrator's types, one compilation
-        dem3d_forces(self.model, self.x.pos, self.zero, self.zero, self.zero, self.zero,
-                     np.inf, 0.0, 0.0, self.x.tube_dof, self.zero_d, self.zero_d, self.x,
-                     0.0, self.work, self.laws, self.tube_laws)
+        self._forces(*self._force_args)
         if self.model.top_slider.size:  # the stick springs, never slipping (dem-fe's settle)
             slider_forces(self.model.top_slider, self.x.tube_dof, self.work.tube_force, False)
         if self.model.ties.size:  # the ties' springs (core.tie3d)
