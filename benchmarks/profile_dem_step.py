@@ -55,8 +55,12 @@ from granchain.core.structs import (
     Dem2dVerletRun,
     chain_laws_state,
     dem2d_histories,
-    dem2d_work,
 )
+
+try:
+    from granchain.core.dem2d import dem2d_work
+except ImportError:  # a tree with core.structs' Python twin only
+    from granchain.core.structs import dem2d_work
 from granchain.models import dem
 from granchain.models.base import chain_laws, guide_laws
 from granchain.scene import impact_energy

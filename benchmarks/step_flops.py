@@ -385,7 +385,8 @@ def forces_counted(model, state, dt: float):
     """``dem2d_forces`` on a counted copy of ``state`` (springs: its own velocities):
     (returned striker force, work arrays as floats, state after, tally)."""
     from granchain.core import dem2d
-    from granchain.core.structs import Dem2dVelocities, dem2d_work
+    from granchain.core.dem2d import dem2d_work
+    from granchain.core.structs import Dem2dVelocities
 
     x = _copy(state)
     work = dem2d_work(x.pos.shape[0], x.guide_dof.shape[0], model.guides)
@@ -401,7 +402,8 @@ def energy_counted(model, state) -> dict:
     """The tally of one ``dem2d_energy`` call as the kernel makes it at a slow sample
     (skip_open: the pairs the last force call found open are passed over)."""
     from granchain.core import dem2d
-    from granchain.core.structs import ENERGY_ENTRIES, dem2d_work
+    from granchain.core.dem2d import dem2d_work
+    from granchain.core.structs import ENERGY_ENTRIES
 
     x = _copy(state)
     work = dem2d_work(x.pos.shape[0], x.guide_dof.shape[0], model.guides)

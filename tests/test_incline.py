@@ -10,8 +10,8 @@ import pytest
 
 from granchain import analysis
 from granchain.assembly import contact_positions
-from granchain.core.dem2d import dem2d_forces
-from granchain.core.structs import Dem2dVelocities, dem2d_work
+from granchain.core.dem2d import dem2d_forces, dem2d_work
+from granchain.core.structs import Dem2dVelocities
 from granchain.models import chain1d, dem, settle
 from granchain.models.base import normal_contacts
 from granchain.quantities import AnalysisInputs, derive

@@ -14,14 +14,13 @@ import pytest
 from benchmarks.profile_dem_step import mid_impact
 from benchmarks.step_flops import flops, forces_counted, hertz_normal_counted, pair_counts
 from granchain.core.contact import hertz_normal
-from granchain.core.dem2d import dem2d_forces
+from granchain.core.dem2d import dem2d_forces, dem2d_work
 from granchain.core.structs import (
     BEAD_RADIUS,
     CAP_DISPLACEMENT,
     SEARCH_REVISIT,
     SEARCH_TRAVEL,
     Dem2dVelocities,
-    dem2d_work,
 )
 
 

@@ -420,16 +420,6 @@ class Dem2dWork(NamedTuple):
     guide_lanes: np.ndarray
 
 
-def dem2d_work(bead_count: int, n_dof: int, guides: Dem2dGuides) -> Dem2dWork:
-    """core.dem2d.dem2d_work's arrays, from Python."""
-    from granchain.core.beam import element_lanes
-
-    return Dem2dWork(np.zeros((bead_count, 2)), np.zeros(bead_count), np.zeros(n_dof),
-                     np.zeros(bead_count + 1), np.zeros(OVERLAP_ENTRIES),
-                     np.zeros(POWER_ALL_ENTRIES), np.zeros(6), np.zeros(6),
-                     np.zeros(bead_count + 1), element_lanes(guides.elem, guides.elem_nodes))
-
-
 # entries of an energy vector (``dem2d_energy``), ENERGY_* (above): kinetic (beads, striker,
 # guides), contact (Hertz and tangential springs), guide strain, gravity (zero at y = 0)
 # entries of Dem2dHistories.monitor: the DOF whose global x displacement is the guide

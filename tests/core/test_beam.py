@@ -298,7 +298,7 @@ def test_the_vectorised_internal_force_is_the_kernels_bit_for_bit():
     u and the loads f starts from random over 10^-310 to 10^100 of either sign, twice on
     the same table (its scratch rows overwritten). A table shorter than its elements need,
     and node indices that are not two an element, are refused in one line."""
-    from granchain.core.structs import dem2d_work
+    from granchain.core.dem2d import dem2d_work
     from granchain.models import dem
     from tests.conftest import make_scene
 
