@@ -214,7 +214,8 @@ def _pair_contact(i, delta, ddot, fn, fel, nx, ny, rvx, rvy, spin, hvx, hvy, hal
         step = (-hvx * ny + hvy * nx - half_spin) * dt
         ft, xi, spring, k_spring, sliding_loss, stiffness_loss, damp = mindlin_coulomb(
             xi, xidot, step, delta, k_t, gamma_t, mu, fn, incremental, spring, k_spring)
-        stiffness_rate = 0.5 * ddot / delta  # K'/K = delta' / (2 delta)
+        if dt == 0.0:  # K'/K = delta' / (2 delta): the DOPRI5 driver's ODE form reads it
+            stiffness_rate = 0.5 * ddot / delta
         damp_power = damp * xidot
         fx -= ft * ny
         fy += ft * nx
