@@ -75,9 +75,19 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--runs", type=int, default=40)
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir())
                     / "granchain-bench-journal-run.pkl", help="the computed run, kept here")
+    ap.add_argument("--no-deflate", action="store_true",
+                    help="the histories chunked and checksummed but not deflated (to size "
+                         "the deflate's share of a write; not a store granchain writes)")
     a = ap.parse_args(argv)
+    if a.no_deflate:
+        from granchain import store
+
+        kept = store._array_options
+        store._array_options = lambda arr: {k: v for k, v in kept(arr).items()
+                                            if k in ("chunks", "fletcher32")}
     m = measure(a.runs, a.cache)
-    print(f"{Path.cwd().name}: write {1e3 * m['write_median']:.1f} ms median "
+    how = " (no deflate)" if a.no_deflate else ""
+    print(f"{Path.cwd().name}{how}: write {1e3 * m['write_median']:.1f} ms median "
           f"({1e3 * m['write_min']:.1f} least, CPU {1e3 * m['write_cpu']:.1f}), "
           f"commit {1e3 * m['commit_median']:.1f} ms a run; a run's bytes: journal "
           f"{m['journal_bytes']:.0f}, shard {m['shard_bytes']:.0f}; load "
