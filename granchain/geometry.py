@@ -203,6 +203,18 @@ def _offset_point(curve: Curve, s: float, dist: float, radius: float) -> tuple[f
     return float(x) + dist / norm, radius + s - dist * float(xp) / norm
 
 
+def _offset_points(curve: Curve, s: np.ndarray, dist: float, radius: float) -> np.ndarray:
+    """(len(s), 2): ``_offset_point`` at each of ``s``, the floats it gives, with the curve
+    evaluated on the whole array (numpy's sin and cos give an array's elements as they give
+    each one alone) and math.hypot, which numpy's hypot does not match bit for bit, kept
+    per point."""
+    x, xp = curve(s)
+    x = np.asarray(x, float)
+    xp = np.asarray(xp, float)
+    norm = np.array([math.hypot(v, 1.0) for v in xp.tolist()])
+    return np.column_stack([x + dist / norm, radius + s - dist * xp / norm])
+
+
 def build_geometry(shape: str, offset: float, count: int, radius: Radii, guide_radius: float,
                    clearance: float, elements: int, tube_cos: float = 1.0) -> ChainGeometry:
     """The placed chain (bead N's centre R_N above the sensor face, each next one R_i +
@@ -228,11 +240,11 @@ def build_geometry(shape: str, offset: float, count: int, radius: Radii, guide_r
         s_lo = brentq(lambda t: world_y(t), -reach - 2 * span, h, xtol=1e-15)
         s_hi = brentq(lambda t: world_y(t) - top, 0.0, h + reach + 2 * span, xtol=1e-15)
         dense = np.linspace(s_lo, s_hi, 40 * elements + 1)
-        pts = np.array([_offset_point(curve, t, dist, bottom) for t in dense])
+        pts = _offset_points(curve, dense, dist, bottom)
         arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
         # equal arc length stations, refined on the exact offset curve
         stations = np.interp(np.linspace(0, arc[-1], elements + 1), arc, dense)
-        nodes = np.array([_offset_point(curve, t, dist, bottom) for t in stations])
+        nodes = _offset_points(curve, stations, dist, bottom)
         slope = np.asarray(curve(stations)[1], float)
         angles = np.arctan2(1.0, slope)
         guides.append((nodes, angles))

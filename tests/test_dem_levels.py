@@ -54,6 +54,26 @@ def test_geometry_beads_touch_and_guides_are_offset(shape):
             assert math.hypot(p[0] - c[0], p[1] - c[1]) == pytest.approx(r + rg, abs=1e-7)
 
 
+@pytest.mark.parametrize("shape", ["sine", "arc", "clamped"])
+@pytest.mark.parametrize("offset", [0.0, 11.4e-3, PAPER_DELTA])
+def test_the_guides_offset_points_are_each_points_own_bit_for_bit(shape, offset):
+    """issue 25 item 4: the guide lines' points, the centre line evaluated on the whole
+    array at once (geometry._offset_points), are the floats of each point evaluated alone
+    (geometry._offset_point), on either side; and each lies the offset distance from its
+    centre-line point, along the normal (the offset curve's definition)."""
+    from granchain.geometry import _offset_point, _offset_points, centre_line
+
+    curve = centre_line(shape, offset, 0.39)
+    s = np.linspace(-0.02, 0.41, 2401)
+    for dist in (-0.0159, 0.0159):
+        together = _offset_points(curve, s, dist, 9.53e-3)
+        alone = np.array([_offset_point(curve, t, dist, 9.53e-3) for t in s])
+        assert together.tobytes() == alone.tobytes()
+        x, _slope = curve(s)
+        centre = np.column_stack([np.asarray(x, float) + 0.0 * s, 9.53e-3 + s])
+        assert np.allclose(np.hypot(*(together - centre).T), abs(dist), rtol=0, atol=1e-12)
+
+
 def test_straight_height_is_21_diameters():
     assert build_geometry("sine", 0.0, 21, 9.53e-3, 6.35e-3, 0.0, 40).top == pytest.approx(
         0.40026)
