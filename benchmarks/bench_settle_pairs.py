@@ -1,6 +1,6 @@
-"""The settle's CPU time, this tree against another, in alternating pairs of fresh processes
-(a shared, busy machine: CPU time, not wall time), with a digest of the settled states so
-that a change claimed bit-identical shows it.
+"""The settle's and the guides' set-up CPU time, this tree against another, in alternating
+pairs of fresh processes (a shared, busy machine: CPU time, not wall time), with a digest of
+the settled states and guide geometry so that a change claimed bit-identical shows it.
 
     mkdir DIR && git archive 530f7c5 | tar -x -C DIR
     .venv/bin/python benchmarks/bench_settle_pairs.py --baseline DIR [--pairs 2] [--calls 7]
@@ -9,7 +9,9 @@ Each process imports granchain from its tree, settles each scene once (compile, 
 then ``--calls`` times with the settle cache cleared, and prints the smallest CPU time per
 scene: the paper's curved chain at Δ = 11.4, 24.1 and 40.5 mm (dem-fe, 28.2 g: a Sobol'
 row settles once for each new offset, radius or modulus), and its 3-D holder with two
-tubes a side at 40.5 mm (dem3d-fe). The trees alternate within each pair and the order
+tubes a side at 40.5 mm (dem3d-fe); and the guides' build (``models.dem._guides``:
+geometry, FE frame, eigen-solves, its cache cleared), summed over the first ten distinct
+guide keys of the Sobol' design at N = 8. The trees alternate within each pair and the order
 flips from pair to pair; the median ratio per scene closes the output.
 """
 
@@ -24,7 +26,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENES = ("dem-fe 11.4 mm", "dem-fe 24.1 mm", "dem-fe 40.5 mm", "dem3d-fe 40.5 mm")
+SCENES = ("dem-fe 11.4 mm", "dem-fe 24.1 mm", "dem-fe 40.5 mm", "dem3d-fe 40.5 mm",
+          "guides, 10 Sobol' rows")
 
 
 def child(tree: str, calls: int) -> None:
@@ -64,8 +67,31 @@ def child(tree: str, calls: int) -> None:
             return time.process_time() - start, x
         return once
 
+    def guides():
+        from granchain.config import load_config
+        from granchain.models.base import select_level
+
+        config = load_config(Path(tree) / "configs" / "paper_sobol.yaml",
+                             ["sensitivity.samples=8"])
+        keys = {}
+        for scene in config.scenes:
+            if select_level(scene) == "dem-fe":
+                keys.setdefault((scene.offset, scene.beads, scene.guides), scene)
+        rows = list(keys)[:10]
+
+        def once():
+            seconds, built = 0.0, []
+            for key in rows:
+                dem._guides.cache_clear()
+                start = time.process_time()
+                geometry = dem._guides(*key)[0]
+                seconds += time.process_time() - start
+                built += [geometry.beads] + [a for pair in geometry.guides for a in pair]
+            return seconds, built
+        return once
+
     for name, once in zip(SCENES, (planar(11.4e-3), planar(24.1e-3), planar(40.5e-3),
-                                   holder(40.5e-3)), strict=True):
+                                   holder(40.5e-3), guides()), strict=True):
         settle.settle_cache_clear()
         once()
         best, state = np.inf, None
