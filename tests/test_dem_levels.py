@@ -70,7 +70,7 @@ def test_the_guides_offset_points_are_each_points_own_bit_for_bit(shape, offset)
         alone = np.array([_offset_point(curve, t, dist, 9.53e-3) for t in s])
         assert together.tobytes() == alone.tobytes()
         x, _slope = curve(s)
-        centre = np.column_stack([np.asarray(x, float) + 0.0 * s, 9.53e-3 + s])
+        centre = np.column_stack([np.asarray(x, float), 9.53e-3 + s])
         assert np.allclose(np.hypot(*(together - centre).T), abs(dist), rtol=0, atol=1e-12)
 
 
