@@ -22,7 +22,9 @@ table), settle, kernel load (numba's cache), kernel, pack (``_pack``), checks (t
 contact and record checks of ``models.base.simulate``), derive (``quantities.derive``),
 other (the rest of ``sweep.execute``: plan, state allocation), transfer (pickling the
 scene to a worker and its result back: measured by pickling them in the driver), journal
-(``StoreWriter.write`` without its commit), commit (``StoreWriter.commit``).
+build (a pool worker's ``store.journal_image`` of its run: ``sweep.Journaled``), journal
+(the driver's ``StoreWriter.write``, or in the pool ``write_image``, without its commit),
+commit (``StoreWriter.commit``).
 
 In the pool the run's wall time is the sweep's wall time times the workers over the runs;
 its worker-side parts come back with each result (an attribute the driver reads before
@@ -91,6 +93,16 @@ def instrument() -> None:
     _wrap(base, "check_record", "checks")
     _wrap(quantities, "derive", "derive")
     _wrap(StoreWriter, "commit", "commit")
+    if hasattr(sweep, "Journaled"):  # a pool worker builds its run's journal file
+        _wrap(sweep, "journal_image", "journal build")
+        call = sweep.Journaled.__call__
+        if getattr(call, "__wrapped_part__", None) is None:
+            def journaled(self, scene):
+                result, image = call(self, scene)
+                result.bench_parts.update(take())  # the journal build, in this worker
+                return result, image
+            journaled.__wrapped_part__ = "journaled"
+            sweep.Journaled.__call__ = journaled
 
 
 def take() -> dict[str, float]:
@@ -169,23 +181,27 @@ def sweep_once(config, how: str, built: float) -> dict:
             take()
             start = time.perf_counter()
             with StoreWriter(store) as writer:
-                original_write = writer.write
-
-                def write(result, *args, **kwargs):
+                def reported(scene, result, *_counts):
                     totals.update(result.bench_parts)
                     each.append({**result.bench_parts,
                                  "settle_cached": result.meta.get("settle_cached")})
                     t = time.perf_counter()
                     pickle.loads(pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
                     totals["transfer"] += time.perf_counter() - t
-                    committed = _SPENT["commit"]
-                    t = time.perf_counter()
-                    original_write(result, *args, **kwargs)
-                    totals["journal"] += time.perf_counter() - t - (_SPENT["commit"]
-                                                                    - committed)
 
-                writer.write = write
-                outcome = sweep.run_sweep(config, writer, executor)
+                def journaled(original):  # the driver's journal write, less its commit
+                    def write(*args, **kwargs):
+                        committed = _SPENT["commit"]
+                        t = time.perf_counter()
+                        original(*args, **kwargs)
+                        totals["journal"] += time.perf_counter() - t - (_SPENT["commit"]
+                                                                        - committed)
+                    return write
+
+                writer.write = journaled(writer.write)
+                if hasattr(writer, "write_image"):  # a pool worker built the file
+                    writer.write_image = journaled(writer.write_image)
+                outcome = sweep.run_sweep(config, writer, executor, on_result=reported)
             wall = time.perf_counter() - start
             driver = take()
     finally:
@@ -204,7 +220,7 @@ def sweep_once(config, how: str, built: float) -> dict:
 
 DESIGN_RUNS = 2688  # configs/paper_sobol.yaml's distinct runs
 PARTS = ("imports", "scenes", "guides", "setup", "settle", "kernel load", "other", "pack",
-         "checks", "derive", "transfer", "journal", "commit")
+         "checks", "derive", "transfer", "journal build", "journal", "commit")
 
 
 def table(m: dict, imports: float) -> tuple[list[str], float]:
@@ -224,6 +240,7 @@ def table(m: dict, imports: float) -> tuple[list[str], float]:
         "checks": t.get("checks", 0.0) / n,
         "derive": t.get("derive", 0.0) / n,
         "transfer": 0.0 if serial else t.get("transfer", 0.0) / n,
+        "journal build": t.get("journal build", 0.0) / n,  # in a pool worker
         "journal": t.get("journal", 0.0) / n,
         "commit": t.get("commit", 0.0) / n,
     }

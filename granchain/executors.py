@@ -1,8 +1,9 @@
 """Executors: where the runs of a sweep execute. One small interface, several backends.
 
 An executor maps a picklable function over items and yields ``(item, result)`` pairs in
-completion order. Workers only compute and return arrays; the driver alone writes the
-store, whichever executor runs the work.
+completion order. Workers compute and return arrays (a local pool's also the bytes of each
+run's journal file: ``journals``); the driver alone writes the store, whichever executor
+runs the work.
 
 ``map_unordered(fn, items, limit=None, lost=None)``:
 
@@ -63,6 +64,9 @@ class Executor(Protocol):
     # whether its workers are processes of this machine, sharing its kernel cache: a sweep
     # then has them prepare its kernels once before the runs (sweep.prepare_sweep_kernels)
     prepares_kernels: bool
+    # whether its workers share this machine's clock and versions: a sweep then has them build
+    # their runs' journal files and the driver only writes the bytes (sweep.Journaled)
+    journals: bool
 
     def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any],
                       limit: Limit | None = None,
@@ -88,6 +92,7 @@ class SerialExecutor:
 
     name = "serial"
     prepares_kernels = False  # its one process compiles each kernel at its first run
+    journals = False  # its one process is the driver
 
     def map_unordered(self, fn, items, limit=None, lost=None):
         for item in items:
@@ -266,6 +271,7 @@ class ProcessPoolExecutor:
 
     name = "pool"
     prepares_kernels = True
+    journals = True  # its workers build their runs' journal files (sweep.Journaled)
 
     def __init__(self, workers: int | None = None):
         self.workers = workers or os.cpu_count() or 1
@@ -383,6 +389,7 @@ class DaskExecutor:
     """
 
     name = "dask"
+    journals = False  # a scheduler's workers may be other machines: the driver journals
 
     def __init__(self, address: str | None = None, workers: int | None = None,
                  connect_timeout: float = 20.0):

@@ -126,23 +126,32 @@ def write_bytes(dest: str | Path, data, tmp: Path | None = None) -> None:
 
 
 @contextlib.contextmanager
-def hdf5_file(dest: str | Path, tmp: Path | None = None) -> Iterator:
-    """An h5py.File built in memory (HDF5's core driver, no backing store) and written whole
-    to ``dest`` when the block ends: the disk sees one ``write_bytes``, never a write by
-    libhdf5. Memory: twice the file's size while its image is taken (HDF5's buffer and the
-    image), once while it is written."""
+def hdf5_image(name: str | Path) -> Iterator:
+    """An h5py.File built in memory (HDF5's core driver, no backing store; ``name`` only
+    labels it); when the block ends, ``image[0]`` of the yielded (file, image) holds the
+    bytes a file written whole would hold. Memory: twice the file's size while its image is
+    taken (HDF5's buffer and the image)."""
     import h5py
 
     # a name HDF5 never opens on disk, unique among the files open in this process
-    f = h5py.File(f"{dest}.in-memory-{os.getpid()}-{next(_IN_MEMORY)}", "w", driver="core",
+    f = h5py.File(f"{name}.in-memory-{os.getpid()}-{next(_IN_MEMORY)}", "w", driver="core",
                   backing_store=False)
+    image: list = []
     try:
-        yield f
+        yield f, image
         f.flush()
-        image = f.id.get_file_image()
+        image.append(f.id.get_file_image())
     finally:
         f.close()
-    write_bytes(dest, image, tmp)
+
+
+@contextlib.contextmanager
+def hdf5_file(dest: str | Path, tmp: Path | None = None) -> Iterator:
+    """An h5py.File built in memory (``hdf5_image``) and written whole to ``dest`` when the
+    block ends: the disk sees one ``write_bytes``, never a write by libhdf5."""
+    with hdf5_image(dest) as (f, image):
+        yield f
+    write_bytes(dest, image[0], tmp)
 
 
 _IN_MEMORY = itertools.count()

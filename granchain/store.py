@@ -1494,6 +1494,31 @@ def _shard_name(seq: int) -> str:
 
 
 
+@dataclass(frozen=True)
+class JournalImage:
+    """A run's journal file as bytes (``journal_image``), with what ``StoreWriter.write_image``
+    keeps for its commit: the attributes the file holds (as a read gives them back) and the
+    run's status."""
+
+    run_id: str
+    status: str
+    image: bytes
+    stored: dict
+
+
+def journal_image(result, scene_json: str, config_json: str, scene_meta: dict,
+                  warnings: Sequence[str] | None = None) -> JournalImage:
+    """A run's journal file built in memory (its histories deflated, its digest taken): the
+    bytes ``StoreWriter.write`` writes. ``warnings`` as ``StoreWriter.write`` takes them."""
+    stored_warnings = list(result.warnings if warnings is None else warnings)
+    with output_files.hdf5_image(result.run_id) as (f, image):
+        write_attrs(f, {"layout": JOURNAL_LAYOUT, "layout_version": LAYOUT_VERSION})
+        stored = _write_group(f.create_group("run"), result,
+                              run_attributes(result, scene_json, config_json, scene_meta,
+                                             stored_warnings), result.run_id)
+    return JournalImage(result.run_id, result.status, image[0], stored)
+
+
 class StoreWriter:
     """The single writer of a store (the sweep driver). Use as a context manager.
 
@@ -1650,20 +1675,21 @@ class StoreWriter:
         ``warnings``: the run's warnings as stored (the driver: the scene's, then the
         run's); None stores ``result.warnings``.
         """
-        stored_warnings = list(result.warnings if warnings is None else warnings)
+        journal_dir(self.target).mkdir(exist_ok=True)
+        self.write_image(journal_image(result, scene_json, config_json, scene_meta, warnings))
+
+    def write_image(self, journal: JournalImage) -> None:
+        """Journal one run durably from its journal file's bytes (``journal_image``, which a
+        pool worker builds for the driver: the driver only writes them)."""
         d = journal_dir(self.target)
         d.mkdir(exist_ok=True)
-        tmp = d / f".tmp-{result.run_id}-{os.getpid()}.h5"
-        dest = d / f"{result.run_id}.h5"
-        with _h5_atomic(dest, tmp) as f:
-            write_attrs(f, {"layout": JOURNAL_LAYOUT, "layout_version": LAYOUT_VERSION})
-            stored = _write_group(f.create_group("run"), result,
-                                  run_attributes(result, scene_json, config_json, scene_meta,
-                                                 stored_warnings), result.run_id)
+        dest = d / f"{journal.run_id}.h5"
+        output_files.write_bytes(dest, journal.image,
+                                 d / f".tmp-{journal.run_id}-{os.getpid()}.h5")
         # what the commit would read back from the file, while the file is the one written
-        self._journaled[result.run_id] = (_identity_of(dest), stored)
-        self._statuses[result.run_id] = result.status
-        self._damaged.pop(result.run_id, None)
+        self._journaled[journal.run_id] = (_identity_of(dest), journal.stored)
+        self._statuses[journal.run_id] = journal.status
+        self._damaged.pop(journal.run_id, None)
         self.commit()
 
     # --- commit -------------------------------------------------------------------------

@@ -40,7 +40,7 @@ from granchain.models.base import (
 from granchain.models.plan import RunPlan
 from granchain.quantities import AnalysisInputs
 from granchain.scene import Scene, transit_time_estimate
-from granchain.store import StoreWriter
+from granchain.store import JournalImage, StoreWriter, journal_image
 
 
 def run_point(scene: Scene) -> RunResult:
@@ -91,6 +91,24 @@ def cache_group(scene: Scene) -> tuple:
 
 
 execute.affinity = cache_group
+
+
+class Journaled:
+    """``run`` (``execute``), then the run's journal file built where it ran
+    (store.journal_image: its histories deflated, its digest taken): a local pool's worker
+    returns (result, image), and the driver only writes the bytes, so that a second worker
+    is not held up by one driver's deflate (docs/performance.md, "Scaling limits"). The same
+    bytes as the driver would write; ``written_at`` and ``versions()`` are the worker's, on
+    the same machine as the driver's."""
+
+    def __init__(self, run: Callable[[Scene], RunResult], config_json: str):
+        self.run, self.config_json = run, config_json
+        self.affinity = getattr(run, "affinity", None)
+
+    def __call__(self, scene: Scene) -> tuple[RunResult, JournalImage]:
+        result = self.run(scene)
+        return result, journal_image(result, scene.to_json(), self.config_json,
+                                     scene_meta(scene), run_warnings(scene, result))
 
 
 def _failed(scene: Scene, error: str) -> RunResult:
@@ -490,16 +508,24 @@ def run_sweep(
     batches = todo.batches() if isinstance(todo, Todo) else [todo]
     prepared: set[KernelVariant] = set()
 
+    # a local pool's workers build their runs' journal files (Journaled); serial and dask:
+    # the driver does (a dask worker's clock and versions are not the driver's machine's)
+    fn = Journaled(execute, config_json) if getattr(executor, "journals", False) else execute
+
     def run_batch(batch: Sequence[Scene]) -> Iterator[tuple[Scene, RunResult]]:
         if getattr(executor, "prepares_kernels", False) and len(batch):
             prepare_sweep_kernels(executor, batch, prepared, on_kernels)
-        yield from executor.map_unordered(execute, batch, limit=wall_time_limit,
-                                          lost=lost_result)
+        yield from executor.map_unordered(fn, batch, limit=wall_time_limit, lost=lost_result)
 
     results = itertools.chain.from_iterable(run_batch(batch) for batch in batches)
-    for i, (scene, result) in enumerate(results, start=1):
-        store.write(result, scene.to_json(), config_json, scene_meta(scene),
-                    warnings=run_warnings(scene, result))
+    for i, (scene, out) in enumerate(results, start=1):
+        if isinstance(out, tuple):  # (result, its journal file): Journaled's
+            result, image = out
+            store.write_image(image)
+        else:  # a result to journal here (and a lost item's, whatever the executor)
+            result = out
+            store.write(result, scene.to_json(), config_json, scene_meta(scene),
+                        warnings=run_warnings(scene, result))
         # reported only once it is durable in the journal; its histories are in the store, not
         # held here (a sweep of 10^6 runs would hold them all)
         outcome.done.append(dataclasses.replace(result, histories={}))

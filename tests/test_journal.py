@@ -217,3 +217,40 @@ def test_the_journal_file_is_byte_for_byte_what_h5py_writes(tmp_path, monkeypatc
     (reference,) = _journal_images(tmp_path, result, scene, 1)
     assert len(reference) > 100_000
     assert [image == reference for image in fast] == [True, True, True]
+
+
+def _image_in_a_worker(result, scene_json: str, meta: dict) -> bytes:
+    """journal_image in a spawned process (a pool worker's), its write time fixed."""
+    time.strftime = lambda fmt, *a: "2026-12-24T00:00:00+0000"
+    return store_mod.journal_image(result, scene_json, "{}", meta, ["w"]).image
+
+
+def test_a_journal_file_built_in_a_worker_is_the_drivers_byte_for_byte(tmp_path, monkeypatch):
+    """issue 25 item 4: the journal file a pool worker builds (store.journal_image in another
+    process, as sweep.Journaled runs it) and the driver writes (StoreWriter.write_image) is,
+    byte for byte, the file the driver writes itself (StoreWriter.write), its write time
+    fixed; the commit then keeps the attributes the worker read back, as a read of the file
+    gives them."""
+    import concurrent.futures
+    import multiprocessing
+
+    monkeypatch.setattr(time, "strftime", lambda fmt, *a: "2026-12-24T00:00:00+0000")
+    scene = make_scene(offset=40.5e-3, mass=14.1e-3)
+    result = synthetic_result(scene)
+    result.histories["contact_forces"] = np.outer(result.histories["t"], np.arange(22.0))
+    (driver,) = _journal_images(tmp_path, result, scene, 1)
+    with concurrent.futures.ProcessPoolExecutor(
+            1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        image = pool.submit(_image_in_a_worker, result, scene.to_json(),
+                            scene_meta(scene)).result()
+    assert len(image) > 100_000 and image == driver
+    path = tmp_path / "w.h5"
+    with StoreWriter(path, commit_interval=1e9) as w:
+        w._last_commit = time.monotonic()
+        journal = store_mod.journal_image(result, scene.to_json(), "{}", scene_meta(scene),
+                                          ["w"])
+        w.write_image(journal)
+        assert (journal_dir(path) / f"{result.run_id}.h5").read_bytes() == driver
+        with h5py.File(journal_dir(path) / f"{result.run_id}.h5", "r") as f:
+            assert _same(_group_attrs(f["run"]), journal.stored)
+    assert Store(path).run(result.run_id).attrs["status"] == result.status
