@@ -1675,7 +1675,7 @@ class StoreWriter:
         ``warnings``: the run's warnings as stored (the driver: the scene's, then the
         run's); None stores ``result.warnings``.
         """
-        journal_dir(self.target).mkdir(exist_ok=True)
+        journal_dir(self.target).mkdir(exist_ok=True)  # before the build, as it always was
         self.write_image(journal_image(result, scene_json, config_json, scene_meta, warnings))
 
     def write_image(self, journal: JournalImage) -> None:

@@ -107,8 +107,14 @@ class Journaled:
 
     def __call__(self, scene: Scene) -> tuple[RunResult, JournalImage]:
         result = self.run(scene)
-        return result, journal_image(result, scene.to_json(), self.config_json,
-                                     scene_meta(scene), run_warnings(scene, result))
+        return result, journal_image(result, *journal_fields(scene, result, self.config_json))
+
+
+def journal_fields(scene: Scene, result: RunResult, config_json: str) -> tuple:
+    """What a run is journaled with besides its result (StoreWriter.write's and
+    store.journal_image's arguments): the scene, the sweep's config, the scene's meta and
+    the run's warnings as stored; one place for the worker's journal and the driver's."""
+    return scene.to_json(), config_json, scene_meta(scene), run_warnings(scene, result)
 
 
 def _failed(scene: Scene, error: str) -> RunResult:
@@ -524,8 +530,7 @@ def run_sweep(
             store.write_image(image)
         else:  # a result to journal here (and a lost item's, whatever the executor)
             result = out
-            store.write(result, scene.to_json(), config_json, scene_meta(scene),
-                        warnings=run_warnings(scene, result))
+            store.write(result, *journal_fields(scene, result, config_json))
         # reported only once it is durable in the journal; its histories are in the store, not
         # held here (a sweep of 10^6 runs would hold them all)
         outcome.done.append(dataclasses.replace(result, histories={}))
