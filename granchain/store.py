@@ -55,6 +55,7 @@ import numpy as np
 
 from granchain import output_files, probes, quantities
 from granchain.errors import GranchainError
+from granchain.filtered_chunks import deflate, write_chunks
 from granchain.keys import unit_of
 from granchain.output_files import fsync_dir as _fsync_dir
 from granchain.scene import NUMERICS_VERSION, RUN_ID_VERSION
@@ -1265,6 +1266,7 @@ def run_attributes(result, scene_json: str, config_json: str, scene_meta: dict,
 # never needs to know). Float64 samples are mostly mantissa noise: level 4 saves 1.3 % of a
 # dem-fe run's bytes for a third more deflate time (benchmarks/bench_journal.py).
 HISTORY_DEFLATE = 1
+_history_deflate = deflate  # ISA-L's at level 1 (zlib's streams); a test puts zlib's here
 
 
 def _array_options(arr: np.ndarray) -> dict:
@@ -1356,8 +1358,10 @@ def write_attrs(obj, attrs: dict) -> dict:
 
 # A history's dataset made by h5d.create with the creation property list, type and space of
 # the first one h5py's create_dataset made of the same shape, dtype and options (h5py's
-# builds them anew each time: a third of a run's dataset cost). The same file, byte for
-# byte: tests/test_journal.py::test_the_journal_file_is_byte_for_byte_what_h5py_writes
+# builds them anew each time: a third of a run's dataset cost); a deflated one's chunks
+# filtered here (filtered_chunks: ISA-L's deflate). With zlib's deflate, the file h5py's
+# high-level calls write, byte for byte:
+# tests/test_journal.py::test_the_journal_file_holds_what_h5py_writes_chunk_for_chunk
 _DATASETS: dict = {}
 _DATASETS_KEPT = 64  # distinct (shape, dtype, options): a sweep's runs share a few
 
@@ -1365,18 +1369,28 @@ _DATASETS_KEPT = 64  # distinct (shape, dtype, options): a sweep's runs share a 
 def _create_history(g, name: str, arr: np.ndarray, options: dict):
     key = (arr.shape, arr.dtype.str, tuple(sorted(options.items())))
     made = _DATASETS.get(key)
-    if made is None or not name.isascii() or "/" in name or arr.dtype.kind not in "fiub":
-        d = g.create_dataset(name, data=arr, **options)
+    numeric = arr.dtype.kind in "fiub"
+    deflated = numeric and "compression" in options  # its chunks filtered here
+    if made is None or not name.isascii() or "/" in name or not numeric:
+        if deflated:
+            d = g.create_dataset(name, shape=arr.shape, dtype=arr.dtype, **options)
+            write_chunks(d.id, arr, d.chunks, HISTORY_DEFLATE, _history_deflate)
+        else:
+            d = g.create_dataset(name, data=arr, **options)
         if len(_DATASETS) >= _DATASETS_KEPT:
             _DATASETS.clear()
-        _DATASETS[key] = (d.id.get_create_plist(), d.id.get_type(), d.id.get_space())
+        _DATASETS[key] = (d.id.get_create_plist(), d.id.get_type(), d.id.get_space(),
+                          d.chunks)
         return d
     import h5py
     from h5py import h5d, h5s
 
-    dcpl, file_type, space = made
+    dcpl, file_type, space, chunks = made
     dsid = h5d.create(g.id, name.encode(), file_type, space, dcpl=dcpl)
-    dsid.write(h5s.ALL, h5s.ALL, np.ascontiguousarray(arr))
+    if deflated:
+        write_chunks(dsid, arr, chunks, HISTORY_DEFLATE, _history_deflate)
+    else:
+        dsid.write(h5s.ALL, h5s.ALL, np.ascontiguousarray(arr))
     return h5py.Dataset(dsid)
 
 

@@ -5,9 +5,11 @@ arrays; a journal file changed after its write is read again; a failed write lea
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import time
+import zlib
 
 import h5py
 import numpy as np
@@ -192,17 +194,53 @@ def _journal_images(tmp_path, result, scene, n: int) -> list[bytes]:
     return out
 
 
-def test_the_journal_file_is_byte_for_byte_what_h5py_writes(tmp_path, monkeypatch):
+def _contents(image: bytes) -> dict:
+    """Every object of an HDF5 file image: a group's attributes; a dataset's attributes,
+    type, shape, chunk shape, filters and each chunk's stored bytes (its data if not
+    chunked)."""
+    def attrs(obj) -> dict:  # comparable: NaN as NaN, -0.0 apart from 0.0, arrays by bytes
+        return {k: (type(v).__name__, getattr(v, "dtype", None),
+                    v.tobytes() if isinstance(v, np.ndarray) else repr(v))
+                for k, v in _group_attrs(obj).items()}
+
+    out = {}
+    with h5py.File(io.BytesIO(image), "r") as f:
+        def visit(name, obj):
+            entry = {"attrs": attrs(obj)}
+            if isinstance(obj, h5py.Dataset):
+                entry |= {"type": (obj.dtype.str, obj.shape, obj.chunks, obj.compression,
+                                   obj.compression_opts, obj.shuffle, obj.fletcher32)}
+                if obj.chunks is None:
+                    entry["data"] = obj[()].tobytes()
+                else:
+                    entry["chunks"] = [obj.id.read_direct_chunk(obj.id.get_chunk_info(i)
+                                                                .chunk_offset)
+                                       for i in range(obj.id.get_num_chunks())]
+            out[name] = entry
+        out["/"] = {"attrs": attrs(f)}
+        f.visititems(visit)
+    return out
+
+
+def test_the_journal_file_holds_what_h5py_writes_chunk_for_chunk(tmp_path, monkeypatch):
     """issue 25 item 4: a journal file written by the fast paths (attributes by h5a, each
     history by h5d with the creation list, type and space of the first one h5py made of
-    its shape) is, byte for byte, the file h5py's high-level calls write (its write time
-    fixed): the layout is unchanged, for a dem-fe run with 2-D histories, the first write
-    (nothing cached) and the later ones alike."""
+    its shape, its chunks filtered by filtered_chunks, here with zlib's deflate) holds what
+    the file h5py's high-level calls write holds (its write time fixed): every group's and
+    dataset's attributes, every dataset's type, shape, chunks and filters, and every stored
+    chunk byte for byte (only where in the file the chunks sit differs: HDF5's pipeline
+    places them when the dataset closes, after its attributes), for a dem-fe run with 2-D
+    histories, the first write (nothing cached) and the later ones alike. With ISA-L's
+    deflate (the default) the same, but for the chunks' bytes: the values read back bit
+    for bit."""
     monkeypatch.setattr(time, "strftime", lambda fmt, *a: "2026-12-24T00:00:00+0000")
     scene = make_scene(offset=40.5e-3, mass=14.1e-3)
     result = synthetic_result(scene)
     result.histories["contact_forces"] = np.outer(result.histories["t"], np.arange(22.0))
     result.meta = {"settle_cached": True, "integrator": "verlet", "settle_iterations": 7}
+    store_mod._DATASETS.clear()
+    isal = _journal_images(tmp_path, result, scene, 1)[0]
+    monkeypatch.setattr(store_mod, "_history_deflate", zlib.compress)
     store_mod._DATASETS.clear()
     fast = _journal_images(tmp_path, result, scene, 3)
 
@@ -216,7 +254,15 @@ def test_the_journal_file_is_byte_for_byte_what_h5py_writes(tmp_path, monkeypatc
                         g.create_dataset(name, data=arr, **options))
     (reference,) = _journal_images(tmp_path, result, scene, 1)
     assert len(reference) > 100_000
-    assert [image == reference for image in fast] == [True, True, True]
+    expected = _contents(reference)
+    assert sum(len(e.get("chunks", ())) for e in expected.values()) > 20
+    assert [_contents(image) == expected for image in fast] == [True, True, True]
+    got = _contents(isal)
+    assert {k: {**e, "chunks": None} for k, e in got.items()} == {
+        k: {**e, "chunks": None} for k, e in expected.items()}
+    with h5py.File(io.BytesIO(isal), "r") as a, h5py.File(io.BytesIO(reference), "r") as b:
+        names = [k for k, e in expected.items() if "chunks" in e]
+        assert all(a[k][()].tobytes() == b[k][()].tobytes() for k in names)
 
 
 def _image_in_a_worker(result, scene_json: str, meta: dict) -> bytes:
