@@ -166,9 +166,10 @@ def test_the_serial_executor_runs_one_blas_thread_and_restores_the_count(monkeyp
 
 
 def test_the_damped_hessian_is_scipys_sum_entry_for_entry():
-    """issue 25 item 4: the settle's H + lambda diag|H| (``settle._damped``) has the indices,
-    index pointers and values of scipy's ``H + lambda * sp.diags(scale)`` (so the same LDL^T
-    ordering and factor), exact zeros dropped alike."""
+    """issue 25 item 4: the settle's H + lambda diag|H| (``settle._damped``, the CSC SuperLU
+    factors) has the indices, index pointers and values of scipy's
+    ``(H + lambda * sp.diags(scale)).tocsc()`` (so the same LDL^T ordering and factor),
+    exact zeros dropped alike, and its levenberg scale's medians are np.median's."""
     import scipy.sparse as sp
 
     from granchain.core.structs import FLAG_FRICTION
@@ -183,11 +184,19 @@ def test_the_damped_hessian_is_scipys_sum_entry_for_entry():
     z = p.z()
     z[1:2 * p.n:2] -= 1e-6  # every bead-bead contact closed
     h, _ = p.hessian(z, p.force(z))
-    h.data[::7] = 0.0  # exact zeros, some on the diagonal
+    rows = np.repeat(np.arange(h.shape[0]), np.diff(h.indptr))
+    h.data[(rows + h.indices) % 7 == 0] = 0.0  # exact zeros, symmetric, some on the diagonal
     assert (h.diagonal() == 0.0).any()
     scale = p.levenberg_scale(h)
+    d = np.abs(h.diagonal())
+    rotation = p.scale != 1.0
+    for kind in (rotation, ~rotation):
+        assert settle._median(d[kind]) == np.median(d[kind])
+        assert settle._median(d[kind][1:]) == np.median(d[kind][1:])  # odd and even counts
+    assert np.isnan(settle._median(np.array([1.0, np.nan, 2.0])))
     for lam in (1e-8, 1e-3, 10.0, 1e6):
-        want, got = (h + lam * sp.diags(scale)).tocsr(), settle._damped(h, lam, scale)
+        want, got = (h + lam * sp.diags(scale)).tocsc(), settle._damped(h, lam, scale)
+        assert got.format == "csc" and settle._as_csc(got) is got
         assert np.array_equal(want.indptr, got.indptr)
         assert np.array_equal(want.indices, got.indices)
         assert np.array_equal(want.data, got.data)

@@ -147,6 +147,9 @@ class _Static:
         # trust region: a rotation theta moves the guide's points by up to about theta L
         self.scale = np.where(rotation,
                               float(s.model.contacts.guide[0, GUIDE_LONGEST_ELEMENT]), 1.0)
+        radius = s.model.bodies.beads[:, BEAD_RADIUS]
+        self.touching = radius[:-1] + radius[1:]  # the centre distance of two beads touching
+        self.last_radius = radius[-1]
         self.col = np.full(s.frame.n_dof, -1, dtype=np.int64)  # DOF -> unknown (-1: fixed)
         self.col[self.free] = 2 * n + np.arange(self.free.size)
         self.size = size
@@ -159,6 +162,7 @@ class _Static:
                                       self.work, laws, guide_laws)
         self._plan_key = None
         self._plan_value = ()
+        self._law_states = [t.state for t in (laws, guide_laws) if t is not None]
 
     def z(self) -> np.ndarray:
         return np.concatenate([self.x.pos.ravel(), self.x.guide_dof[self.free]])
@@ -169,24 +173,22 @@ class _Static:
         if self.plate.size:  # the guides' top ends follow the plate
             plate_place(self.plate, self.x.guide_dof)
 
-    def _loaded(self) -> None:
-        """The laws' states from the unloaded contact (the loading curve at every call)."""
-        for t in (self.laws, self.guide_laws):
-            if t is not None:
-                t.state[:] = 0.0
-
     def force(self, z: np.ndarray) -> np.ndarray:
         self.put(z)
-        self._loaded()
+        for state in self._law_states:  # from the unloaded contact: the loading curve
+            state[:] = 0.0
         self._forces(self.model, self.x, self.springs, 0.0, self.work, self.laws,
                      self.guide_laws)
-        fb, fg = self.work.bead_force, self.work.guide_force
+        fb = self.work.bead_force
         fb[:, 1] += (1.0 - self.frac) * self.weights  # the part of gravity not yet on
         if self.steady is not None:
             fb[:, 0] += (1.0 - self.frac) * self.steady[0]
             fb[0, 1] += (1.0 - self.frac) * self.steady[1]
         self.evaluations += 1
-        return np.concatenate([fb.ravel(), fg[self.free]])
+        out = np.empty(self.size)
+        out[:2 * self.n] = fb.ravel()
+        self.work.guide_force.take(self.free, out=out[2 * self.n:])
+        return out
 
     def energy(self, z: np.ndarray) -> float:
         out = np.zeros(ENERGY_ENTRIES)
@@ -213,9 +215,11 @@ class _Static:
     def overlaps(self, z: np.ndarray) -> np.ndarray:
         """Bead-bead overlaps (m; negative: open) and the last bead's on the sensor."""
         p = z[:2 * self.n].reshape(self.n, 2)
-        radius = self.s.model.bodies.beads[:, BEAD_RADIUS]
-        return np.append((radius[:-1] + radius[1:]) - np.hypot(*np.diff(p, axis=0).T),
-                         radius[-1] - p[-1, 1])
+        d = p[1:] - p[:-1]
+        out = np.empty(self.n)
+        np.subtract(self.touching, np.hypot(d[:, 0], d[:, 1]), out=out[:-1])
+        out[-1] = self.last_radius - p[-1, 1]
+        return out
 
     def gap(self, z: np.ndarray) -> float:
         """The largest gap between consecutive beads (m): the most negative overlap."""
@@ -283,8 +287,21 @@ def levenberg_scale(hess: sp.spmatrix, rotation: np.ndarray) -> np.ndarray:
     d = np.abs(hess.diagonal())
     for kind in (rotation, ~rotation):
         if kind.any():
-            d[kind] = np.maximum(d[kind], LEVENBERG_FLOOR * np.median(d[kind]))
+            d[kind] = np.maximum(d[kind], LEVENBERG_FLOOR * _median(d[kind]))
     return d
+
+
+def _median(v: np.ndarray) -> float:
+    """``np.median(v)`` of a non-empty 1-D array, the same float (the middle value, or the
+    mean of the middle two: their sum halved, as np.mean takes it), without np.median's
+    generic reduction (a tenth of a settle's Python); a NaN: np.median's own."""
+    if not np.isfinite(v).all():
+        return float(np.median(v))
+    half = v.size // 2
+    if v.size % 2:
+        return float(np.partition(v, half)[half])
+    low, high = np.partition(v, (half - 1, half))[half - 1:half + 1]
+    return float((low + high) / 2.0)
 
 
 def clique_pattern(cliques: list[np.ndarray], size: int) -> sp.csr_matrix:
@@ -346,7 +363,9 @@ def fd_hessian(problem, z: np.ndarray, r: np.ndarray, plan: tuple, step: np.ndar
     coupling, not by the bead count). Symmetrised. Returns (H, colours).
     """
     indptr, indices, order, entry_colour, rows, cols, transpose, perturb = plan
-    differences = np.array([problem.force(z + dz) - r for dz in perturb])
+    differences = np.empty((len(perturb), r.size))
+    for colour, dz in enumerate(perturb):
+        np.subtract(problem.force(z + dz), r, out=differences[colour])
     vals = np.empty(rows.size)
     vals[order] = -differences[entry_colour, rows] / step[cols]
     size = r.size
@@ -393,19 +412,27 @@ def negative_modes(hess: sp.spmatrix) -> int:
     return _ldl(hess)[1]
 
 
-def _damped(h: sp.csr_matrix, lam: float, scale: np.ndarray) -> sp.csr_matrix:
-    """``h + lam * sp.diags(scale)`` entry for entry as scipy's sum gives it (each diagonal
-    entry h_ii + lam scale_i, an entry that sums to zero dropped, the indices sorted), without
-    building the diagonal matrix and merging the two (issue 25 item 4). ``h``: canonical CSR
-    (``_Static.hessian``'s)."""
-    rows = np.repeat(np.arange(h.shape[0]), np.diff(h.indptr))
+def _damped(h: sp.csr_matrix, lam: float, scale: np.ndarray) -> sp.csc_matrix:
+    """``h + lam * sp.diags(scale)`` as the CSC SuperLU takes, entry for entry as scipy's
+    sum and ``tocsc()`` give it (each diagonal entry h_ij + lam scale_i, every entry that is
+    zero dropped, the indices sorted), without building the diagonal matrix, merging the
+    two or transposing (issue 25 item 4). ``h``: canonical CSR and exactly symmetric
+    (``fd_hessian``'s), so the sum's CSR arrays are its CSC's (``_as_csc``)."""
+    n = h.shape[0]
+    rows = np.repeat(np.arange(n), np.diff(h.indptr))
     at = np.flatnonzero(h.indices == rows)
-    if at.size != h.shape[0] or not h.has_canonical_format:  # a diagonal entry missing
-        return (h + lam * sp.diags(scale)).tocsr()
-    out = h.copy()
-    out.data[at] += lam * scale
-    out.eliminate_zeros()
-    return out
+    if at.size != n or not h.has_canonical_format:  # a diagonal entry missing
+        return (h + lam * sp.diags(scale)).tocsc()
+    data = h.data.copy()
+    data[at] += lam * scale
+    indices, indptr = h.indices, h.indptr
+    zero = data == 0.0
+    if zero.any():  # as eliminate_zeros: symmetric, as h and the diagonal are
+        keep = ~zero
+        data, indices = data[keep], indices[keep]
+        kept = np.diff(indptr) - np.bincount(rows[zero], minlength=n)
+        indptr = np.concatenate(([0], np.cumsum(kept))).astype(h.indptr.dtype)
+    return sp.csc_matrix((data, indices, indptr), shape=h.shape)
 
 
 NEWTON_ROUNDING = 1e-2  # below this residual (bead weights) a Newton step is accepted when it
