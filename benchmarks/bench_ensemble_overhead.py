@@ -124,6 +124,7 @@ def timed_execute(scene):
     parts["execute"] = time.perf_counter() - start
     parts["kernel"] = result.wall_time if result.status == "ok" else 0.0
     parts["kernel load"] = float(result.meta.get("kernel_load_time_s", 0.0))
+    parts["process"] = os.getpid()  # which worker: its first run pays its one-time costs
     result.bench_parts = parts
     return result
 
@@ -182,7 +183,8 @@ def sweep_once(config, how: str, built: float) -> dict:
             start = time.perf_counter()
             with StoreWriter(store) as writer:
                 def reported(scene, result, *_counts):
-                    totals.update(result.bench_parts)
+                    totals.update({k: v for k, v in result.bench_parts.items()
+                                   if k != "process"})
                     each.append({**result.bench_parts,
                                  "settle_cached": result.meta.get("settle_cached")})
                     t = time.perf_counter()
@@ -260,6 +262,28 @@ def table(m: dict, imports: float) -> tuple[list[str], float]:
     parts = sum(v for k, v in per.items() if k != "imports") + imports * jobs / DESIGN_RUNS
     lines.append(f"  {'parts':<12} {1e3 * parts:8.1f} ms  {100 * parts / (parts + kernel):5.1f} % "
                  f"(the parts, the imports over the design's {DESIGN_RUNS} runs)")
+    # a long sweep's steady state: each worker's first run (its kernels loaded, the settle's
+    # entry compiled, h5py's first file) left out of the worker-side parts
+    seen, steady = set(), []
+    for e in m["each"]:
+        if e.get("process") in seen:
+            steady.append(e)
+        seen.add(e.get("process"))
+    if steady:
+        worker = ("setup+guides", "settle", "kernel load", "pack", "checks", "derive",
+                  "journal build")
+        mean = {k: sum(e.get(k, 0.0) for e in steady) / len(steady)
+                for k in (*worker, "execute", "kernel")}
+        inside = ("setup+guides", "settle", "kernel", "kernel load", "pack", "checks",
+                  "derive")
+        driver = sum(per[k] for k in ("scenes", "transfer", "journal", "commit"))
+        steady_parts = (sum(mean[k] for k in worker) + mean["execute"]
+                        - sum(mean[k] for k in inside) + driver + imports * jobs / DESIGN_RUNS)
+        lines.append(f"  {'steady':<12} {1e3 * steady_parts:8.1f} ms  "
+                     f"{100 * steady_parts / (steady_parts + mean['kernel']):5.1f} % (the parts "
+                     f"without each worker's first run: {len(steady)} runs, kernel "
+                     f"{1e3 * mean['kernel']:.0f} ms, settle {1e3 * mean['settle']:.1f} ms, "
+                     f"journal build {1e3 * mean['journal build']:.1f} ms)")
     if m["failed"]:
         lines.append(f"  failed: {m['failed']}")
     return lines, outside

@@ -760,7 +760,13 @@ class Scene:
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
     def replace(self, **changes) -> Scene:
-        return dataclasses.replace(self, **changes)
+        """A copy with ``changes``; where they are all to unhashed fields (a study's axes,
+        draws and sample, a replica's origin, the warnings), it is the same run: its run id
+        comes along instead of being hashed again."""
+        new = dataclasses.replace(self, **changes)
+        if "run_id" in self.__dict__ and not any(is_hashed(_FIELDS[k]) for k in changes):
+            new.__dict__["run_id"] = self.run_id
+        return new
 
 
 # --- the declarations, walked ----------------------------------------------------------------
@@ -788,6 +794,7 @@ def settings(cls: type | None = None, path: str = "",
 
 
 NOT_HASHED = tuple(path for path, _, spec in settings() if not spec.hashed)
+_FIELDS = {f.name: f for f in dataclasses.fields(Scene)}
 
 
 def canonical(scene: Scene) -> dict[str, Any]:

@@ -328,3 +328,18 @@ def test_the_paper_run_ids_are_those_of_e2f98d4(monkeypatch):
     assert not set(now.values()) & set(PAPER_RUN_IDS.values())
     monkeypatch.setattr(scene_module, "NUMERICS_VERSION", 4)
     assert ids() == PAPER_RUN_IDS
+
+
+def test_a_copy_changing_unhashed_fields_keeps_the_id_and_one_changing_a_hashed_one_hashes_anew():
+    """``Scene.replace`` carries the run id over where every change is to an unhashed field
+    (a study's axes, draws and sample: the same run) and it is the id the copy would hash
+    itself; a change to a hashed field hashes the copy anew, and the ids differ."""
+    scene = load_config(PAPER).scenes[7]
+    copy = scene.replace(axes=(("offset", 1.0),), draws=(("x", 2.0),), sample=3,
+                         warnings=("w",))
+    assert "run_id" in copy.__dict__ and copy.run_id == scene.run_id
+    fresh = dataclasses.replace(copy)  # nothing carried: hashed from its fields
+    assert "run_id" not in fresh.__dict__ and fresh.run_id == scene.run_id
+    moved = scene.replace(offset=scene.offset + 1e-3)
+    assert "run_id" not in moved.__dict__ and moved.run_id != scene.run_id
+    assert moved.run_id == dataclasses.replace(moved).run_id
