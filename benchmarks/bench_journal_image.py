@@ -2,7 +2,7 @@
 same image with HDF5's own filter pipeline (zlib), alternated in one process (issue 25
 item 4).
 
-The first run of each level of configs/paper.yaml (chain1d, dem2d, dem-fe; computed once,
+The first run of each level of configs/paper.yaml (chain1d and dem-fe; computed once,
 kept in ``--cache``) is journaled ``--images`` times by each way in turn
 (``store.journal_image``, the bytes a pool worker builds): "pipeline" is the store as it was
 before granchain filtered the chunks (each history's dataset made with its data through
