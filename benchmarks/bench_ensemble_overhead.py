@@ -9,8 +9,10 @@ kernel is what the overhead is a fraction of), after one untimed run to warm up 
 fresh store, in one process (serial executor) and in the pool (-j 2), and reports each
 part's seconds per run and its fraction of the run's wall time; "outside" (the run's wall
 time less its kernel) and "parts" (the parts' sum, a worker's imports shared by the whole
-design's runs: what a full sweep pays). docs/performance.md, "Ensembles: the cost outside
-the kernel (issue 25 item 4)".
+design's runs: what a full sweep pays) and "steady" (the parts without each worker's first
+run, whose kernel load, settle-entry compile and first HDF5 file a full sweep pays once per
+worker, not once per 32 runs). docs/performance.md, "Ensembles: the cost outside the
+kernel (issue 25 item 4)".
 
     .venv/bin/python benchmarks/bench_ensemble_overhead.py --runs 32 --jobs serial,2
 
