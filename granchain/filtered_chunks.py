@@ -20,7 +20,7 @@ import numpy as np
 
 try:  # ISA-L (python-isal): the same zlib streams, several times faster at low levels
     from isal.isal_zlib import compress as _isal_compress
-except ImportError:  # pragma: no cover - a platform without its wheel: zlib's
+except ImportError:  # a platform without its wheel: zlib's (tests/test_filtered_chunks.py)
     _isal_compress = None
 
 Deflate = Callable[[bytes, int], bytes]

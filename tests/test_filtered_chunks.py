@@ -66,6 +66,31 @@ def test_chunks_filtered_with_zlib_are_hdf5s_own_byte_for_byte(shape, chunks):
         assert mine.id.read_direct_chunk(offset) == ref.id.read_direct_chunk(offset)
 
 
+@pytest.mark.parametrize("dtype", [">f8", "<i4", "u1", "?"])
+def test_chunks_of_other_types_filtered_with_zlib_are_hdf5s_own_byte_for_byte(dtype):
+    """The same for big-endian floats, 4-byte ints, bytes and booleans (a 1-byte element's
+    shuffle leaves its bytes as they are), an edge chunk padded."""
+    rng = np.random.default_rng(11)
+    a = (rng.standard_normal((20001, 3)) * 50).astype(dtype)
+    f = h5py.File(io.BytesIO(), "w")
+    ref = f.create_dataset("ref", data=a, **PIPELINE)
+    mine = f.create_dataset("mine", shape=a.shape, dtype=a.dtype, **PIPELINE)
+    write_chunks(mine.id, a, mine.chunks, 1, zlib.compress)
+    assert ref.dtype == mine.dtype == a.dtype and ref.id.get_num_chunks() > 1
+    for i in range(ref.id.get_num_chunks()):
+        offset = ref.id.get_chunk_info(i).chunk_offset
+        assert mine.id.read_direct_chunk(offset) == ref.id.read_direct_chunk(offset)
+    assert np.array_equal(mine[()], a)
+
+
+def test_without_isal_the_deflate_is_zlibs(monkeypatch):
+    """A platform without python-isal's wheel: every level is zlib's own stream."""
+    monkeypatch.setattr(filtered_chunks, "_isal_compress", None)
+    data = np.random.default_rng(4).standard_normal(3000).cumsum().tobytes()
+    assert all(filtered_chunks.deflate(data, level) == zlib.compress(data, level)
+               for level in range(10))
+
+
 def test_chunks_deflated_by_isal_read_back_bit_for_bit_and_are_checked():
     """The default deflate (ISA-L's where installed) gives chunks h5py inflates to the
     history bit for bit (int and float, 1-D and 2-D); HDF5 checks their sums: one stored
