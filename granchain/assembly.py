@@ -293,9 +293,15 @@ def _material_index(materials: list[Material], m: Material) -> int:
     return len(materials) - 1
 
 
-@functools.lru_cache(maxsize=128)
 def assemble(scene: Scene) -> Assembly:
-    """The scene's assembly (cached: a Scene is immutable)."""
+    """The scene's assembly, kept with the scene (``Scene.derived``; a copy changing only
+    unhashed fields keeps it) and across equal scenes (``_assemble``'s cache): a Scene is
+    immutable, and its assembly is never written to."""
+    return scene.derived("assembly", _assemble)
+
+
+@functools.lru_cache(maxsize=128)
+def _assemble(scene: Scene) -> Assembly:
     n = scene.beads.count
     c = scene.contact
     radii = [float(r) for r in bead_values(scene.beads.radius, n)]

@@ -759,14 +759,28 @@ class Scene:
         blob = json.dumps(canonical(self), separators=(",", ":"), default=repr)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
+    def derived(self, name: str, compute: Callable[[Scene], Any]) -> Any:
+        """``compute(self)``, kept with the scene under ``name`` (a Scene is immutable): a
+        value of its hashed fields alone, which a copy changing only unhashed fields keeps
+        (``replace``) and a pickle leaves out (``__getstate__``)."""
+        kept = self.__dict__
+        if name not in kept:
+            kept[name] = compute(self)
+        return kept[name]
+
     def replace(self, **changes) -> Scene:
         """A copy with ``changes``; where they are all to unhashed fields (a study's axes,
         draws and sample, a replica's origin, the warnings), it is the same run: its run id
-        comes along instead of being hashed again."""
+        and what ``derived`` kept come along instead of being computed again."""
         new = dataclasses.replace(self, **changes)
-        if "run_id" in self.__dict__ and not any(is_hashed(_FIELDS[k]) for k in changes):
-            new.__dict__["run_id"] = self.run_id
+        if not any(is_hashed(_FIELDS[k]) for k in changes):
+            new.__dict__.update({k: v for k, v in self.__dict__.items() if k not in _FIELDS})
         return new
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The fields and the run id: what ``derived`` kept is recomputed where it is
+        needed, not shipped to a worker with the scene."""
+        return {k: v for k, v in self.__dict__.items() if k in _FIELDS or k == "run_id"}
 
 
 # --- the declarations, walked ----------------------------------------------------------------

@@ -343,3 +343,32 @@ def test_a_copy_changing_unhashed_fields_keeps_the_id_and_one_changing_a_hashed_
     moved = scene.replace(offset=scene.offset + 1e-3)
     assert "run_id" not in moved.__dict__ and moved.run_id != scene.run_id
     assert moved.run_id == dataclasses.replace(moved).run_id
+
+
+def test_what_a_scene_keeps_is_its_own_and_a_pickle_leaves_it_out():
+    """``Scene.derived`` values (the assembly, the run plan) are those a fresh copy
+    computes; a copy changing unhashed fields shares them, one changing a hashed field
+    computes its own; a pickle carries the fields and the run id only."""
+    import pickle
+
+    import numpy as np
+
+    from granchain.assembly import _assemble, assemble
+    from granchain.models.base import _plan, run_plan
+
+    scene = load_config(PAPER).scenes[30]
+    asm, plan = assemble(scene), run_plan(scene)
+    fresh = dataclasses.replace(scene)
+    assert plan == _plan(fresh)
+    assert all(np.array_equal(getattr(asm, f.name), getattr(_assemble.__wrapped__(fresh),
+                                                           f.name))
+               for f in dataclasses.fields(asm))
+    copy = scene.replace(axes=(("offset", 1.0),), sample=2)
+    assert assemble(copy) is asm and run_plan(copy) is plan
+    heavier = scene.replace(striker=dataclasses.replace(scene.striker,
+                                                        mass=2 * scene.striker.mass))
+    assert "assembly" not in heavier.__dict__ and "run_plan" not in heavier.__dict__
+    assert float(assemble(heavier).mass[0]) == 2 * float(asm.mass[0])
+    back = pickle.loads(pickle.dumps(scene))
+    assert back == scene and back.run_id == scene.run_id
+    assert "assembly" not in back.__dict__ and "run_plan" not in back.__dict__

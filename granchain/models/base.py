@@ -626,7 +626,12 @@ def simulate(scene: Scene, level: Level | None = None) -> RunResult:
 
 
 def run_plan(scene: Scene) -> RunPlan:
-    """How ``scene``'s level would step, sample and store it (``Level.plan``)."""
+    """How ``scene``'s level would step, sample and store it (``Level.plan``), kept with
+    the scene (``Scene.derived``: the load checks it, the sweep prices it)."""
+    return scene.derived("run_plan", _plan)
+
+
+def _plan(scene: Scene) -> RunPlan:
     return level_for(scene).plan(scene)
 
 
