@@ -959,7 +959,12 @@ def striker_contact_force(scene: Scene) -> float:
 
 
 def transit_time_estimate(scene: Scene) -> float:
-    """Time for the wave to cross the chain, from the Nesterenko speed at a low amplitude."""
+    """Time for the wave to cross the chain, from the Nesterenko speed at a low amplitude
+    (kept with the scene: the record's end, its rule and the plan each ask for it)."""
+    return scene.derived("transit_time", _transit_time)
+
+
+def _transit_time(scene: Scene) -> float:
     x = assemble(scene)
     force = 0.5 * striker_contact_force(scene)
     if x.uniform:
