@@ -346,29 +346,29 @@ def test_a_copy_changing_unhashed_fields_keeps_the_id_and_one_changing_a_hashed_
 
 
 def test_what_a_scene_keeps_is_its_own_and_a_pickle_leaves_it_out():
-    """``Scene.derived`` values (the assembly, the run plan) are those a fresh copy
-    computes; a copy changing unhashed fields shares them, one changing a hashed field
+    """``Scene.derived`` values (the assembly, the wave's transit time) are those a fresh
+    copy computes; a copy changing unhashed fields shares them, one changing a hashed field
     computes its own; a pickle carries the fields and the run id only."""
     import pickle
 
     import numpy as np
 
     from granchain.assembly import _assemble, assemble
-    from granchain.models.base import _plan, run_plan
+    from granchain.scene import _transit_time, transit_time_estimate
 
     scene = load_config(PAPER).scenes[30]
-    asm, plan = assemble(scene), run_plan(scene)
+    asm, transit = assemble(scene), transit_time_estimate(scene)
     fresh = dataclasses.replace(scene)
-    assert plan == _plan(fresh)
+    assert transit == _transit_time(fresh)
     assert all(np.array_equal(getattr(asm, f.name), getattr(_assemble.__wrapped__(fresh),
                                                            f.name))
                for f in dataclasses.fields(asm))
     copy = scene.replace(axes=(("offset", 1.0),), sample=2)
-    assert assemble(copy) is asm and run_plan(copy) is plan
+    assert assemble(copy) is asm and copy.__dict__["transit_time"] == transit
     heavier = scene.replace(striker=dataclasses.replace(scene.striker,
                                                         mass=2 * scene.striker.mass))
-    assert "assembly" not in heavier.__dict__ and "run_plan" not in heavier.__dict__
+    assert "assembly" not in heavier.__dict__ and "transit_time" not in heavier.__dict__
     assert float(assemble(heavier).mass[0]) == 2 * float(asm.mass[0])
     back = pickle.loads(pickle.dumps(scene))
     assert back == scene and back.run_id == scene.run_id
-    assert "assembly" not in back.__dict__ and "run_plan" not in back.__dict__
+    assert "assembly" not in back.__dict__ and "transit_time" not in back.__dict__

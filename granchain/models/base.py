@@ -626,12 +626,9 @@ def simulate(scene: Scene, level: Level | None = None) -> RunResult:
 
 
 def run_plan(scene: Scene) -> RunPlan:
-    """How ``scene``'s level would step, sample and store it (``Level.plan``), kept with
-    the scene (``Scene.derived``: the load checks it, the sweep prices it)."""
-    return scene.derived("run_plan", _plan)
-
-
-def _plan(scene: Scene) -> RunPlan:
+    """How ``scene``'s level would step, sample and store it (``Level.plan``). Not kept
+    with the scene (``Scene.derived``): it reads the level table and the histories'
+    declaration too, which an extender may change."""
     return level_for(scene).plan(scene)
 
 
