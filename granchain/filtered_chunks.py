@@ -4,10 +4,10 @@ shuffle, deflate and Fletcher-32, the pipeline a history's dataset declares (sto
 
 Any HDF5 reader decodes the chunks with its own filters (a deflate stream is a deflate
 stream, whichever library wrote it; HDF5 checks the Fletcher-32 sum on every read). With
-zlib as the deflate the file is the one HDF5's own pipeline writes, byte for byte
+zlib as the deflate every chunk is the one HDF5's own pipeline stores, byte for byte
 (tests/test_filtered_chunks.py). ISA-L compresses a dem-fe run's histories at level 1 about
-five times faster than zlib to about the same size (docs/performance.md, "The journal's
-deflate by ISA-L").
+five times faster than zlib to about the same size (docs/performance.md, "The histories'
+deflate by ISA-L, the settle's glue, the study's ids").
 """
 
 from __future__ import annotations

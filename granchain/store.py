@@ -1359,8 +1359,8 @@ def write_attrs(obj, attrs: dict) -> dict:
 # A history's dataset made by h5d.create with the creation property list, type and space of
 # the first one h5py's create_dataset made of the same shape, dtype and options (h5py's
 # builds them anew each time: a third of a run's dataset cost); a deflated one's chunks
-# filtered here (filtered_chunks: ISA-L's deflate). With zlib's deflate, the file h5py's
-# high-level calls write, byte for byte:
+# filtered here (filtered_chunks: ISA-L's deflate). With zlib's deflate, the file holds
+# what h5py's high-level calls write, every chunk byte for byte:
 # tests/test_journal.py::test_the_journal_file_holds_what_h5py_writes_chunk_for_chunk
 _DATASETS: dict = {}
 _DATASETS_KEPT = 64  # distinct (shape, dtype, options): a sweep's runs share a few
@@ -1370,11 +1370,14 @@ def _create_history(g, name: str, arr: np.ndarray, options: dict):
     key = (arr.shape, arr.dtype.str, tuple(sorted(options.items())))
     made = _DATASETS.get(key)
     numeric = arr.dtype.kind in "fiub"
-    deflated = numeric and "compression" in options  # its chunks filtered here
+    # the pipeline filtered_chunks writes (_array_options' for a long history): filtered here
+    deflated = numeric and options.get("compression") == "gzip" and bool(
+        options.get("shuffle") and options.get("fletcher32"))
+    level = options.get("compression_opts")
     if made is None or not name.isascii() or "/" in name or not numeric:
         if deflated:
             d = g.create_dataset(name, shape=arr.shape, dtype=arr.dtype, **options)
-            write_chunks(d.id, arr, d.chunks, HISTORY_DEFLATE, _history_deflate)
+            write_chunks(d.id, arr, d.chunks, level, _history_deflate)
         else:
             d = g.create_dataset(name, data=arr, **options)
         if len(_DATASETS) >= _DATASETS_KEPT:
@@ -1388,7 +1391,7 @@ def _create_history(g, name: str, arr: np.ndarray, options: dict):
     dcpl, file_type, space, chunks = made
     dsid = h5d.create(g.id, name.encode(), file_type, space, dcpl=dcpl)
     if deflated:
-        write_chunks(dsid, arr, chunks, HISTORY_DEFLATE, _history_deflate)
+        write_chunks(dsid, arr, chunks, level, _history_deflate)
     else:
         dsid.write(h5s.ALL, h5s.ALL, np.ascontiguousarray(arr))
     return h5py.Dataset(dsid)
