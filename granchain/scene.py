@@ -342,6 +342,23 @@ class Beads:
         r = self.radius
         return 2.0 * math.fsum(r) if isinstance(r, tuple) else 2.0 * r * self.count
 
+    @property
+    def shape(self) -> BeadShape:
+        return BeadShape(self.count, self.radius)
+
+
+@dataclass(frozen=True)
+class BeadShape:
+    """What the guides' build (models.dem._guides: the chain's geometry, the frame, a top
+    slider's stiffness) reads of the beads: their count and radii, not their masses or
+    materials, so that a study's row changing only those shares the build
+    (sweep.cache_group). Anything else of the beads read there fails loudly."""
+
+    count: int
+    radius: float | tuple[float, ...]
+    largest_radius = Beads.largest_radius
+    stack_length = Beads.stack_length
+
 
 OUT_OF_PLANE = ("fixed", "free")  # guides.out_of_plane
 STRIKER_SHAPES = ("flat", "sphere")  # striker.shape

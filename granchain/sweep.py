@@ -84,10 +84,11 @@ def execute(scene: Scene) -> RunResult:
 
 
 def cache_group(scene: Scene) -> tuple:
-    """What the per-process caches of the 2-D levels key on first (models.dem._guides, the
-    settle's key): a study's strikers of one row share it, so the pool runs them on one
-    worker when it can (``executors``: ``fn.affinity``)."""
-    return scene.offset, scene.beads, scene.guides
+    """What the per-process caches of the 2-D levels key on first (models.dem._guides: the
+    offset, the beads' shape, the guides; the settle's key starts there): a
+    study's strikers of one row share it, and the rows changing only the beads' mass, so
+    the pool runs them on one worker when it can (``executors``: ``fn.affinity``)."""
+    return scene.offset, scene.beads.shape, scene.guides
 
 
 execute.affinity = cache_group

@@ -86,6 +86,34 @@ def test_a_sweep_groups_its_runs_by_the_caches_key():
         sweep.cache_group(light)
 
 
+def test_rows_that_change_only_the_beads_mass_share_one_guides_build():
+    """issue 25 item 4: the guides' build (models.dem._guides) keys on the beads' count and
+    radii (``Beads.shape``), not their mass: a row changing only the mass is a cache hit and
+    groups with its row for the pool, and what it gets is its own cold build, bit for bit;
+    a row changing the radius is not."""
+    base = {"solver.t_end": "3 ms"}
+    light = make_scene(base, mass=0.0282, offset=0.0405)
+    massive = make_scene({**base, "beads.mass": "30 g"}, mass=0.0282, offset=0.0405)
+    wider = make_scene({**base, "beads.radius": "9.6 mm"}, mass=0.0282, offset=0.0405)
+    assert sweep.cache_group(massive) == sweep.cache_group(light)
+    assert sweep.cache_group(wider) != sweep.cache_group(light)
+    dem._guides.cache_clear()
+    dem.setup(light, "dem-fe")
+    hit = dem.setup(massive, "dem-fe")
+    assert dem._guides.cache_info().misses == 1
+    dem.setup(wider, "dem-fe")
+    assert dem._guides.cache_info().misses == 2
+    dem._guides.cache_clear()
+    cold = dem.setup(massive, "dem-fe")
+    assert np.array_equal(hit.geometry.beads, cold.geometry.beads)
+    assert all(np.array_equal(a, b) for p, q in zip(hit.geometry.guides, cold.geometry.guides,
+                                                   strict=True) for a, b in zip(p, q, strict=True))
+    assert hit.frame.n_dof == cold.frame.n_dof
+    assert np.array_equal(hit.frame.free, cold.frame.free)
+    assert hit.frame.eigen(1, guide=0)[0][0] == cold.frame.eigen(1, guide=0)[0][0]
+    assert np.array_equal(hit.model.bodies.beads, cold.model.bodies.beads)
+
+
 def _settle_once(scene):
     s = dem.setup(scene, "dem-fe")
     x = dem.initial_state(s)

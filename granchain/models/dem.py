@@ -219,7 +219,7 @@ def _viscoelastic_frequencies(material, w: float, w_bound: float) -> tuple[float
 
 
 def setup(scene: Scene, level: str) -> DemSetup:
-    geometry, frame, w1, w_bound, mchol, plate, slider = _guides(scene.offset, scene.beads,
+    geometry, frame, w1, w_bound, mchol, plate, slider = _guides(scene.offset, scene.beads.shape,
                                                                  scene.guides)
     g = scene.guides
     beam = bends(scene, registry.LEVELS[level])
