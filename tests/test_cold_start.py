@@ -34,6 +34,13 @@ SCALAR_HELPERS = ("contact.hertz_normal", "contact.hertz_normal_root", "contact.
                   "contact.mindlin_coulomb", "dem2d._closing_rate")
 DEM_KERNEL_FILES = ("dem2d", "dem2d_dopri5", "beam", "guide_contact", "top_plate", "prony",
                     "colouring")
+# what only the guides' mechanisms call (core.dem2d: ``mechanisms`` None compiles none of it)
+MECHANISM_KERNELS = {"prony.prony_forces", "prony.prony_energy", "top_plate.plate_gather",
+                     "top_plate.plate_accelerate", "top_plate.plate_forces",
+                     "top_plate.plate_energy", "top_plate.slider_forces",
+                     "top_plate.slider_energy", "top_plate.plate_own_kinetic",
+                     "top_plate.plate_own_mass_damping", "dem2d._rayleigh",
+                     "beam.guide_acceleration", "beam.mass_solve"}
 
 CHILD = textwrap.dedent("""
     import hashlib, json, re, sys
@@ -196,7 +203,9 @@ def test_a_sweep_prepares_the_kernels_its_runs_use_with_the_same_results(tmp_pat
     pre-pass (whose settled states it caches in its process). The scalar helpers of the
     2-D kernels (SCALAR_HELPERS: issue 25 item 3, again) compile once each, on their own,
     and no dem kernel's final LLVM IR calls them (LLVM inlined every call); _pair_contact,
-    whose arguments are arrays, has no machine code of its own (numba inlines its IR)."""
+    whose arguments are arrays, has no machine code of its own (numba inlines its IR).
+    The paper's scene has none of the guides' mechanisms, so its kernels are the plain
+    chain's: none of the mechanisms' kernels is compiled (MECHANISM_KERNELS)."""
     cache = tmp_path / "cache"
     cold = _child("prepare", "configs/paper.yaml", PAPER_CUT, cache)
     names = [name for name, _ in cold["compiled"]]
@@ -211,6 +220,7 @@ def test_a_sweep_prepares_the_kernels_its_runs_use_with_the_same_results(tmp_pat
     assert set(cold["calls"]) == {"dem2d.dem2d_forces", "dem2d.dem2d_energy",
                                   "dem2d.integrate_dem2d"}
     assert "dem2d._pair_contact" not in names  # its IR inlined (array arguments)
+    assert not set(names) & MECHANISM_KERNELS
     _forget(cache)
     prepared = _child("prepare run", "configs/paper.yaml", PAPER_CUT, cache)
     alone = _child("run", "configs/paper.yaml", PAPER_CUT, cache)
@@ -237,8 +247,7 @@ def test_a_settled_dem_variant_is_prepared_in_parts_that_compile_each_kernel_onc
              for part in ("first", "integrator")}
     names = {part: {name for name, _ in compiled} for part, compiled in parts.items()}
     kernels = {"dem2d.dem2d_forces", "dem2d.dem2d_energy", "dem2d.integrate_dem2d",
-               "colouring.greedy_colouring", "prony.prony_forces", "top_plate.plate_gather",
-               "beam.guide_acceleration", "top_plate.plate_accelerate"}
+               "colouring.greedy_colouring", "beam.lumped_acceleration"}
     assert names["first"] & kernels == kernels - {"dem2d.dem2d_forces", "dem2d.integrate_dem2d"}
     assert names["integrator"] & kernels == {"dem2d.dem2d_forces", "dem2d.integrate_dem2d"}
     assert not names["first"] & names["integrator"]  # by name: the same signatures

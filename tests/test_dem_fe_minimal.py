@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from benchmarks.dem_fe_minimal import check_model, paper_start, run_minimal
-from granchain.core.dem2d import integrate_dem2d
+from granchain.core.dem2d import integrate_dem2d, mechanisms_of
 from granchain.core.structs import (
     FLAG_RAYLEIGH,
     Dem2dVerletRun,
@@ -33,7 +33,7 @@ def test_the_minimal_loop_is_the_kernels_step_bit_for_bit():
     x = copy.deepcopy(start)
     out = dem2d_histories(n // every + 1, n // 1000 + 1, s.monitor, start.pos.shape[0] + 1)
     integrate_dem2d(model, x, Dem2dVerletRun(dt, n, every, 1000, 1.0, 1e300), out, None, None,
-                    None)
+                    None, mechanisms_of(model))
     kernel = out.contact_force[:, -1]
     assert kernel.max() > 10.0
     for skip in (False, True):

@@ -14,7 +14,7 @@ from granchain import analysis
 from granchain.assembly import LAW_HERTZ_A, assemble, effective_radius, hertz_contact_time
 from granchain.config import ConfigError, build_config, check_runs
 from granchain.core.chain1d import integrate_chain1d
-from granchain.core.dem2d import integrate_dem2d
+from granchain.core.dem2d import integrate_dem2d, mechanisms_of
 from granchain.core.structs import (
     Chain1dFixedSteps,
     Dem2dVerletRun,
@@ -66,7 +66,8 @@ def _dem2d_momenta(scene, chunks: int = 50, steps: int = 50):
 
     momenta = [momentum()]
     for _ in range(chunks):
-        integrate_dem2d(s.model, x, run, dem2d_histories(2, 2, s.monitor), None, None, None)
+        integrate_dem2d(s.model, x, run, dem2d_histories(2, 2, s.monitor), None, None, None,
+                        mechanisms_of(s.model))
         momenta.append(momentum())
     return np.array(momenta), np.array([x.striker[1], *x.vel[:, 1]])
 

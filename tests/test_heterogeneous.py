@@ -17,7 +17,7 @@ from granchain.assembly import LAW_HERTZ_A, LAW_MINDLIN, LAW_TSUJI, assemble
 from granchain.config import ConfigError, build_config
 from granchain.contact_laws import HERTZ
 from granchain.core.chain1d import integrate_chain1d
-from granchain.core.dem2d import integrate_dem2d
+from granchain.core.dem2d import integrate_dem2d, mechanisms_of
 from granchain.core.structs import (
     FLAG_FRICTION,
     Chain1dFixedSteps,
@@ -413,7 +413,8 @@ def test_a_curved_chain_of_unequal_radii_settles_at_rest(level):
     dt = dem.stable_dt(scene, s)
     steps = int(1e-3 / dt)
     status, *_ = integrate_dem2d(s.model, x, Dem2dVerletRun(dt, steps, steps, steps, 1.0, 1e300),
-                                 dem2d_histories(1, 2, s.monitor), None, None, None)
+                                 dem2d_histories(1, 2, s.monitor), None, None, None,
+                                 mechanisms_of(s.model))
     assert status == 0 and np.abs(x.vel).max() < 1e-4
     run = dem.simulate(scene, level)  # accepted at load now, and run from the settled state
     assert run.meta["settle_residual"] < settle.STATIC_ACCEPT

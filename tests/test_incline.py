@@ -10,7 +10,7 @@ import pytest
 
 from granchain import analysis
 from granchain.assembly import contact_positions
-from granchain.core.dem2d import dem2d_forces, dem2d_work
+from granchain.core.dem2d import dem2d_forces, dem2d_work, mechanisms_of
 from granchain.core.structs import Dem2dVelocities
 from granchain.models import chain1d, dem, settle
 from granchain.models.base import normal_contacts
@@ -77,7 +77,7 @@ def test_dem2d_settles_an_inclined_precompressed_chain_on_its_lower_guide():
         model = s.model._replace(bodies=s.model.bodies._replace(gravity_lateral=0.0))
         work = dem2d_work(5, s.frame.n_dof, model.guides)
         dem2d_forces(model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work,
-                     None, None)
+                     None, None, mechanisms_of(model))
         theta = scene.gravity_angle
         assert work.bead_force[:, 0].sum() == pytest.approx(
             m_total * 9.81 * math.sin(theta), rel=1e-6)

@@ -10,7 +10,7 @@ on what it depends on, not on the striker.
 import numpy as np
 import pytest
 
-from granchain.core.dem2d import integrate_dem2d
+from granchain.core.dem2d import integrate_dem2d, mechanisms_of
 from granchain.core.structs import FLAG_FRICTION, Dem2dVerletRun, dem2d_histories
 from granchain.models import dem, settle
 from granchain.models.base import SimulationError
@@ -36,7 +36,8 @@ def _drift(scene, s, x, t=2e-3):
     dt = dem.stable_dt(scene, s)
     n = int(t / dt)
     status, *_ = integrate_dem2d(s.model, x, Dem2dVerletRun(dt, n, n, n, 1.0, 1e300),
-                                 dem2d_histories(1, 2, s.monitor), None, None, None)
+                                 dem2d_histories(1, 2, s.monitor), None, None, None,
+                                 mechanisms_of(s.model))
     assert status == 0
     return float(np.abs(x.vel).max())
 

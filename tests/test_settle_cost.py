@@ -63,7 +63,7 @@ def _dispatched_force(p: settle._Static, z: np.ndarray) -> np.ndarray:
     for t in (p.laws, p.guide_laws):  # the loading curve: from the unloaded contact
         if t is not None:
             t.state[:] = 0.0
-    dem2d_forces(p.model, p.x, p.springs, 0.0, p.work, p.laws, p.guide_laws)
+    dem2d_forces(p.model, p.x, p.springs, 0.0, p.work, p.laws, p.guide_laws, p.mechanisms)
     fb, fg = p.work.bead_force, p.work.guide_force
     fb[:, 1] += (1.0 - p.frac) * p.weights
     if p.steady is not None:

@@ -19,7 +19,7 @@ from granchain.core.chain1d import (
     integrate_chain1d_dopri5,
     integrate_chain1d_ti,
 )
-from granchain.core.dem2d import integrate_dem2d
+from granchain.core.dem2d import integrate_dem2d, mechanisms_of
 from granchain.core.dem2d_dopri5 import integrate_dem2d_dopri5
 from granchain.core.structs import (
     OVERLAP_BEAD_GUIDE,
@@ -226,11 +226,13 @@ def test_lone_hertz_impact_overlap_dem2d(dopri5):
                                slow_ratio=DENSE_SAMPLES, rtol=1e-10,
                                atol=1e-14, first_step=dt, energy_scale=1.0,
                                energy_tolerance=1e300)
-        status, *_ = integrate_dem2d_dopri5(s.model, x, steps, out, None, None, None)
+        status, *_ = integrate_dem2d_dopri5(s.model, x, steps, out, None, None, None,
+                                            mechanisms_of(s.model))
     else:
         steps = Dem2dVerletRun(dt=dt, n_steps=n_steps, fast_every=n_steps, slow_every=n_steps,
                                energy_scale=1.0, energy_tolerance=1e300)
-        status, *_ = integrate_dem2d(s.model, x, steps, out, None, None, None)
+        status, *_ = integrate_dem2d(s.model, x, steps, out, None, None, None,
+                                     mechanisms_of(s.model))
     assert status == 0
     assert out.max_overlap[OVERLAP_STRIKER_BEAD] == pytest.approx(analytic_overlap(scene),
                                                                   rel=2e-5 if not dopri5

@@ -14,7 +14,7 @@ import pytest
 from benchmarks.profile_dem_step import mid_impact
 from benchmarks.step_flops import flops, forces_counted, hertz_normal_counted, pair_counts
 from granchain.core.contact import hertz_normal
-from granchain.core.dem2d import dem2d_forces, dem2d_work
+from granchain.core.dem2d import dem2d_forces, dem2d_work, mechanisms_of
 from granchain.core.structs import (
     BEAD_RADIUS,
     CAP_DISPLACEMENT,
@@ -48,7 +48,7 @@ def test_the_counted_forces_are_the_kernels_bit_for_bit(paper_mid_impact):
     y = _copy(x)
     w = dem2d_work(y.pos.shape[0], y.guide_dof.shape[0], model.guides)
     fs_kernel = dem2d_forces(model, y, Dem2dVelocities(y.vel, y.spin, y.guide_vel), dt, w,
-                             None, None)
+                             None, None, mechanisms_of(model))
     assert fs == fs_kernel
     for name in ("bead_force", "bead_torque", "guide_force", "normal_force",
                  "tangential_force"):

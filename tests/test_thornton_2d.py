@@ -11,7 +11,7 @@ import pytest
 from granchain.assembly import assemble
 from granchain.config import apply_overrides, build_config
 from granchain.contact_laws import BY_ID, THORNTON_LAW
-from granchain.core.dem2d import integrate_dem2d
+from granchain.core.dem2d import integrate_dem2d, mechanisms_of
 from granchain.core.normal_law import PARAM_YIELD_OVERLAP, STATE_MAX_OVERLAP, plastic_total
 from granchain.core.structs import (
     FLAG_FRICTION,
@@ -128,7 +128,8 @@ def test_a_chain_settled_past_yield_rests_on_its_loading_curve_on_the_2d_levels(
     dt = dem.stable_dt(scene, s)
     steps = int(5e-4 / dt)
     status, *_ = integrate_dem2d(s.model, x, Dem2dVerletRun(dt, steps, steps, steps, 1.0, 1e300),
-                                 dem2d_histories(1, 2, s.monitor), laws, None, None)
+                                 dem2d_histories(1, 2, s.monitor), laws, None, None,
+                                 mechanisms_of(s.model))
     assert status == 0 and np.abs(x.vel).max() < 1e-4
     assert plastic_total(laws) == pytest.approx(areas, rel=1e-9)
     run = dem.simulate(scene, level)

@@ -10,7 +10,7 @@ from scipy.linalg import eigh
 from granchain.config import ConfigError, build_config
 from granchain.core import top_plate
 from granchain.core.beam import guide_acceleration
-from granchain.core.dem2d import integrate_dem2d
+from granchain.core.dem2d import integrate_dem2d, mechanisms_of
 from granchain.core.structs import BEAD_MASS, Dem2dVerletRun, dem2d_histories
 from granchain.core.top_plate import (
     TS_COUNT,
@@ -132,7 +132,8 @@ def test_momentum_of_plate_and_guides_is_conserved():
     dt = dem.stable_dt(scene, s)
     n = int(3e-3 / dt)
     status, *_ = integrate_dem2d(s.model, x, Dem2dVerletRun(dt, n, n, n, 1.0, 1e300),
-                                 dem2d_histories(1, 2, s.monitor), None, None, None)
+                                 dem2d_histories(1, 2, s.monitor), None, None, None,
+                                 mechanisms_of(s.model))
     assert status == 0
     total, guides = _momentum_x(s, x)
     assert abs(guides) > 1e-3  # kg m/s: the guides and plate do move sideways

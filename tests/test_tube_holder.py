@@ -13,7 +13,7 @@ from scipy.optimize import brentq
 
 from granchain.assembly import bead_guide_hertz
 from granchain.config import ConfigError, build_config
-from granchain.core.dem2d import dem2d_forces, dem2d_work
+from granchain.core.dem2d import dem2d_forces, dem2d_work, mechanisms_of
 from granchain.core.structs import Dem2dVelocities
 from granchain.models import dem
 from tests.conftest import make_scene
@@ -32,7 +32,7 @@ def _lateral_force(s, x, bead: int, shift: float) -> float:
     x.pos[bead, 0] += shift
     work = dem2d_work(x.pos.shape[0], s.frame.n_dof, s.model.guides)
     dem2d_forces(s.model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work,
-                 None, None)
+                 None, None, mechanisms_of(s.model))
     return float(work.bead_force[bead, 0])
 
 

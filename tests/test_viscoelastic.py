@@ -12,7 +12,7 @@ from granchain import viscoelastic
 from granchain.assembly import bead_guide_contact_frequency, guide_contact_material
 from granchain.config import ConfigError, build_config
 from granchain.core.beam import build_frame, internal_force, stiffness_local
-from granchain.core.dem2d import integrate_dem2d
+from granchain.core.dem2d import integrate_dem2d, mechanisms_of
 from granchain.core.prony import arm_table, prony_energy, prony_forces, visco_state
 from granchain.core.structs import (
     DISSIPATED_VISCOELASTIC,
@@ -272,7 +272,7 @@ def _free_vibration(material_props: dict, periods: float = 12.0):
     out = dem2d_histories(2, n_steps // every + 1, s.monitor)
     run = Dem2dVerletRun(dt=dt, n_steps=n_steps, fast_every=n_steps, slow_every=every,
                          energy_scale=1.0, energy_tolerance=1e9)
-    status, *_ = integrate_dem2d(s.model, x, run, out, None, None, None)
+    status, *_ = integrate_dem2d(s.model, x, run, out, None, None, None, mechanisms_of(s.model))
     assert status == 0
     return np.arange(out.slow.shape[0]) * dt * every, out.slow[:, 0], w[0], s, out
 

@@ -626,6 +626,13 @@ def mass_solve(low, b):
 
 
 @njit(cache=True)
+def lumped_acceleration(fg, minv_diag, ga):
+    """ga = M^-1 fg of a lumped mass: the inverse diagonal ``minv_diag`` (0 on fixed DOF)."""
+    for a in range(fg.shape[0]):
+        ga[a] = minv_diag[a] * fg[a]
+
+
+@njit(cache=True)
 def guide_acceleration(fg, minv_diag, mchol, lumped, ga):
     """ga = M^-1 fg on the free DOF, 0 on fixed DOF (where ``minv_diag`` is 0): the guides'
     and the 3-D tubes' accelerations.
@@ -634,11 +641,9 @@ def guide_acceleration(fg, minv_diag, mchol, lumped, ga):
     ``mchol`` (``Frame.mass_cholesky_banded``, core.mass3d for the tubes: fixed DOF
     decoupled, so their zeroed load gives zero acceleration).
     """
-    nd = fg.shape[0]
     if lumped:
-        for a in range(nd):
-            ga[a] = minv_diag[a] * fg[a]
+        lumped_acceleration(fg, minv_diag, ga)
         return
-    for a in range(nd):
+    for a in range(fg.shape[0]):
         ga[a] = fg[a] if minv_diag[a] != 0.0 else 0.0
     mass_solve(mchol, ga)

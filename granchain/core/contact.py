@@ -96,7 +96,9 @@ def hertz_energy(delta: float, a_coef: float) -> float:
 # --- the Mindlin-Coulomb tangential law ------------------------------------------------------
 
 
-@njit(cache=True)
+# forceinline (LLVM's alwaysinline, not numba's IR inlining): LLVM's own cost model left a
+# bead-guide call of it un-inlined in the plain chain's dem2d_forces (a 1.2x slower step)
+@njit(cache=True, forceinline=True)
 def mindlin_coulomb(
     xi: float,
     xi_dot: float,

@@ -48,6 +48,7 @@ from granchain.core.beam import (
     element_local_dofs,
     guide_acceleration,
     internal_force_lanes,
+    lumped_acceleration,
     quadratic_energy,
     subtract_matrix_product,
 )
@@ -259,6 +260,31 @@ def _spring_energy(tan, k, incremental):
     return 0.5 * tan[k, TANGENTIAL_STIFFNESS] * tan[k, TANGENTIAL_XI] ** 2
 
 
+@njit(cache=True, inline="always")
+def has_mechanisms(model):
+    """Whether ``model`` has a part the plain chain's kernels (``mechanisms`` None) leave
+    out: integrated guides with Rayleigh damping, Maxwell arms, a top plate or slider, or a
+    consistent mass."""
+    flags = model.flags
+    return flags[FLAG_BEAM] != 0 and (
+        flags[FLAG_RAYLEIGH] != 0 or flags[FLAG_VISCOELASTIC] != 0 or flags[FLAG_LUMPED] == 0
+        or model.guides.top_plate.shape[0] > 0 or model.guides.top_slider.shape[0] > 0)
+
+
+@njit(cache=True, inline="always")
+def refuse_plain(model):
+    """Raise if the plain chain's kernels are given a ``model`` that has mechanisms."""
+    if has_mechanisms(model):
+        raise ValueError("the guides' mechanisms (Rayleigh damping, Maxwell arms, a top "
+                         "plate or slider, a consistent mass) need mechanisms=True")
+
+
+def mechanisms_of(model) -> bool | None:
+    """The kernels' ``mechanisms`` argument for ``model`` (a Dem2dModel): True if it has
+    mechanisms (``has_mechanisms``), None for the plain chain."""
+    return True if has_mechanisms.py_func(model) else None
+
+
 @njit(cache=True)
 def dem2d_work(bead_count, n_dof, guides):
     """Zeroed arrays for ``dem2d_forces`` to write, and the structure-of-arrays copy of the
@@ -275,7 +301,7 @@ def dem2d_work(bead_count, n_dof, guides):
 # a division by zero gives inf or NaN, which the energy guard stops on); the floats are
 # unchanged (docs/performance.md, "Issue 25 item 1, again").
 @njit(cache=True, error_model="numpy", _nrt=False)
-def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
+def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None, mechanisms=True):
     """All forces of ``model`` (a Dem2dModel) at the state ``at`` (a Dem2dState); its
     tangential histories advance by dt (0: no advance).
 
@@ -288,6 +314,9 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
     None (all Hertz) compiles the Hertz calls alone (numba prunes the ``laws is None``
     branches), the kernel before the law interface. ``guide_laws`` the same for the
     bead-guide contacts, one row per pair k = bead x guide lines + line (None: Hertz).
+    ``mechanisms``: None for a plain chain (no Rayleigh damping, Maxwell arms, top plate or
+    slider, or consistent guide mass: ``refuse_plain``), whose kernels numba compiles
+    without those parts' code (it prunes the ``mechanisms is None`` branches); True else.
 
     Writes ``work`` (Dem2dWork): bead forces (gravity included), torques, guide nodal forces
     (contact reactions minus K u and Rayleigh damping when the guides are integrated),
@@ -339,6 +368,8 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
     beam = flags[FLAG_BEAM] != 0
     incremental = flags[FLAG_INCREMENTAL] != 0
     friction = flags[FLAG_FRICTION] != 0
+    if mechanisms is None:
+        refuse_plain(model)
     for k in range(POWER_ALL_ENTRIES):
         pw[k] = 0.0
     for i in range(nb):
@@ -544,19 +575,20 @@ def dem2d_forces(model, at, springs, dt, work, laws=None, guide_laws=None):
     if beam:
         # internal_force's floats, vectorised across elements
         internal_force_lanes(u, elem_nodes, work.guide_lanes, fg)
-        if flags[FLAG_RAYLEIGH] != 0:
-            pw[POWER_STRUCTURAL] += _rayleigh(
-                gv, damping, model.guides.element_stiffness, elem_nodes,
-                model.guides.mass_diagonal, model.guides.element_mass,
-                flags[FLAG_LUMPED] != 0, fg)
-            if flags[FLAG_LUMPED] == 0 and model.guides.top_plate.shape[0] > 0:
-                pw[POWER_STRUCTURAL] += plate_own_mass_damping(
-                    model.guides.top_plate, model.guides.mass_diagonal,
-                    damping[RAYLEIGH_MASS], gv, fg)
-        if model.guides.top_slider.shape[0] > 0:  # Coulomb sliders at the top ends
-            pw[LOSS_TOP_SLIDER] += slider_forces(model.guides.top_slider, u, fg, dt > 0.0)
-        if model.guides.top_plate.shape[0] > 0:  # the guides' top ends on one plate
-            plate_forces(model.guides.top_plate, u, fg)
+        if mechanisms is not None:
+            if flags[FLAG_RAYLEIGH] != 0:
+                pw[POWER_STRUCTURAL] += _rayleigh(
+                    gv, damping, model.guides.element_stiffness, elem_nodes,
+                    model.guides.mass_diagonal, model.guides.element_mass,
+                    flags[FLAG_LUMPED] != 0, fg)
+                if flags[FLAG_LUMPED] == 0 and model.guides.top_plate.shape[0] > 0:
+                    pw[POWER_STRUCTURAL] += plate_own_mass_damping(
+                        model.guides.top_plate, model.guides.mass_diagonal,
+                        damping[RAYLEIGH_MASS], gv, fg)
+            if model.guides.top_slider.shape[0] > 0:  # Coulomb sliders at the top ends
+                pw[LOSS_TOP_SLIDER] += slider_forces(model.guides.top_slider, u, fg, dt > 0.0)
+            if model.guides.top_plate.shape[0] > 0:  # the guides' top ends on one plate
+                plate_forces(model.guides.top_plate, u, fg)
     return f_striker
 
 
@@ -583,7 +615,8 @@ def _rayleigh(gv, damping, k_el, elem_nodes, mdiag, m_el, lumped, fg):
 
 
 @njit(cache=True)
-def dem2d_energy(model, state, work, energies, laws=None, guide_laws=None, skip_open=False):
+def dem2d_energy(model, state, work, energies, laws=None, guide_laws=None, skip_open=False,
+                 mechanisms=True):
     """``energies`` (ENERGY_ENTRIES) of ``model`` at ``state``: kinetic (beads, striker,
     guides: (1/2) v^T M v from the diagonal (lumped) or element by element (consistent)),
     contact (Hertz, or the pair contacts' ``laws`` as dem2d_forces takes them, and the
@@ -592,7 +625,10 @@ def dem2d_energy(model, state, work, energies, laws=None, guide_laws=None, skip_
     ``work.local_dof`` is its scratch; the laws' states are read, not advanced.
     ``skip_open``: pass over the bead-guide pairs that dem2d_forces last found open by more
     than the travel since (they hold no energy); only where ``state``'s search state is that
-    of a dem2d_forces call at the same positions, as inside integrate_dem2d."""
+    of a dem2d_forces call at the same positions, as inside integrate_dem2d.
+    ``mechanisms`` as dem2d_forces takes it."""
+    if mechanisms is None:
+        refuse_plain(model)
     bodies = model.bodies
     beads = bodies.beads
     guides = model.guides
@@ -617,7 +653,7 @@ def dem2d_energy(model, state, work, energies, laws=None, guide_laws=None, skip_
         if flags[FLAG_LUMPED] != 0:
             for a in range(gv.shape[0]):
                 kinetic += 0.5 * guides.mass_diagonal[a] * gv[a] * gv[a]
-        else:  # the same element-by-element quadratic form as the strain energy
+        elif mechanisms is not None:  # the same quadratic form as the strain energy
             kinetic += quadratic_energy(gv, guides.element_mass, guides.elem_nodes)
             if guides.top_plate.shape[0] > 0:  # the plate's own mass, no element's
                 kinetic += plate_own_kinetic(guides.top_plate, guides.mass_diagonal, gv)
@@ -677,12 +713,13 @@ def dem2d_energy(model, state, work, energies, laws=None, guide_laws=None, skip_
     energies[ENERGY_CONTACT] = pc
     energies[ENERGY_STRAIN] = (quadratic_energy(state.guide_dof, guides.element_stiffness,
                                                 guides.elem_nodes) if beam else 0.0)
-    if beam and flags[FLAG_VISCOELASTIC] != 0:  # the Maxwell arms' springs
-        energies[ENERGY_STRAIN] += prony_energy(guides.elem, guides.arms, state.visco)
-    if beam and guides.top_plate.shape[0] > 0:
-        energies[ENERGY_STRAIN] += plate_energy(guides.top_plate, state.guide_dof)
-    if beam and guides.top_slider.shape[0] > 0:
-        energies[ENERGY_STRAIN] += slider_energy(guides.top_slider, state.guide_dof)
+    if mechanisms is not None:
+        if beam and flags[FLAG_VISCOELASTIC] != 0:  # the Maxwell arms' springs
+            energies[ENERGY_STRAIN] += prony_energy(guides.elem, guides.arms, state.visco)
+        if beam and guides.top_plate.shape[0] > 0:
+            energies[ENERGY_STRAIN] += plate_energy(guides.top_plate, state.guide_dof)
+        if beam and guides.top_slider.shape[0] > 0:
+            energies[ENERGY_STRAIN] += slider_energy(guides.top_slider, state.guide_dof)
     energies[ENERGY_GRAVITY] = pg
 
 
@@ -790,7 +827,8 @@ def record_extrema(out, peak_force, peak_time, max_deflection, max_overlap):
 
 
 @njit(cache=True)
-def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=None):
+def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=None,
+                    mechanisms=True):
     """Advance ``state`` (Dem2dState) in place ``run.n_steps`` steps of ``run.dt`` (a
     Dem2dVerletRun) by velocity Verlet, from ``run.switch_step`` on (a slow sample's, past the
     fast rows) steps of ``run.slow_multiple`` x dt, every slow stride as long in time.
@@ -810,8 +848,11 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
     history spans, and the largest |guide deflection| and overlaps over every step of the
     run, not only at the samples. ``states`` (structs.Dem2dStates): the state at every
     ``states.every``-th fast row; None (state sampling off) compiles the loop without it.
+    ``mechanisms`` as dem2d_forces takes it (None: the plain chain, its guides lumped).
     Returns (status, steps taken, fast rows, slow rows).
     """
+    if mechanisms is None:
+        refuse_plain(model)
     dt = run.dt
     n_steps = run.n_steps
     fast_every = run.fast_every
@@ -866,23 +907,27 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
     inv_i = beads[:, BEAD_INVERSE_INERTIA].copy()
     inv_ms = 1.0 / model.bodies.striker_mass
 
-    fs = dem2d_forces(model, state, half_step, 0.0, work, laws, guide_laws)
+    fs = dem2d_forces(model, state, half_step, 0.0, work, laws, guide_laws, mechanisms)
     plate = model.guides.top_plate
     plate_on = beam and plate.shape[0] > 0
-    if viscoelastic:
-        prony_forces(0.0, gv, model.guides.elem_nodes, model.guides.elem, model.guides.arms,
-                     state.visco, fg, work.local_dof)
-        if plate_on:  # the arms' forces on the plate's slaves go to the plate
-            plate_gather(plate, fg)
+    if mechanisms is not None:
+        if viscoelastic:
+            prony_forces(0.0, gv, model.guides.elem_nodes, model.guides.elem,
+                         model.guides.arms, state.visco, fg, work.local_dof)
+            if plate_on:  # the arms' forces on the plate's slaves go to the plate
+                plate_gather(plate, fg)
     for i in range(nb):
         acc[i, 0] = fb[i, 0] * beads[i, BEAD_INVERSE_MASS]
         acc[i, 1] = fb[i, 1] * beads[i, BEAD_INVERSE_MASS]
         alp[i] = tb[i] * beads[i, BEAD_INVERSE_INERTIA]
     sa = fs * inv_ms
     if beam:
-        guide_acceleration(fg, minv_diag, mchol, lumped, ga)
-        if plate_on:
-            plate_accelerate(plate, fg, ga)
+        if mechanisms is None:
+            lumped_acceleration(fg, minv_diag, ga)
+        else:
+            guide_acceleration(fg, minv_diag, mchol, lumped, ga)
+            if plate_on:
+                plate_accelerate(plate, fg, ga)
     # the damping powers at the last step's end (trapezoid rule for their work)
     p_old = np.zeros(3)
     p_old[0] = pw[POWER_NORMAL]
@@ -898,7 +943,7 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
     # forces at the sample's): pairs found open with a margin hold no energy. A runtime
     # bool (a literal would compile dem2d_energy apart from the settle's call)
     skip_open = dt > 0.0
-    dem2d_energy(model, state, work, en, laws, guide_laws, skip_open)
+    dem2d_energy(model, state, work, en, laws, guide_laws, skip_open, mechanisms)
     e0 = first_samples(fn_out, en, out)
     plastic = 0.0
     if laws is not None:
@@ -958,13 +1003,14 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
             cap_vp = cap_v + half * cap_accel
         cap_predicted[CAP_DISPLACEMENT] = cap_w
         cap_predicted[CAP_VELOCITY] = cap_vp
-        fs = dem2d_forces(model, predicted, half_step, dt, work, laws, guide_laws)
-        if viscoelastic:  # the guides' Maxwell arms, advanced over the step (core/prony.py)
-            diss[DISSIPATED_VISCOELASTIC] += prony_forces(dt, gv, model.guides.elem_nodes,
-                                                          model.guides.elem, model.guides.arms,
-                                                          state.visco, fg, work.local_dof)
-            if plate_on:
-                plate_gather(plate, fg)
+        fs = dem2d_forces(model, predicted, half_step, dt, work, laws, guide_laws, mechanisms)
+        if mechanisms is not None:
+            if viscoelastic:  # the guides' Maxwell arms, advanced over the step (core/prony.py)
+                diss[DISSIPATED_VISCOELASTIC] += prony_forces(
+                    dt, gv, model.guides.elem_nodes, model.guides.elem, model.guides.arms,
+                    state.visco, fg, work.local_dof)
+                if plate_on:
+                    plate_gather(plate, fg)
         sensor_force = fn_out[nb]
         if sensor:
             cap_accel = -(sensor_force + k_s * cap_w) * inv_cap_mass
@@ -992,9 +1038,12 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
         sa = fs * inv_ms
         st[1] += half * sa
         if beam:
-            guide_acceleration(fg, minv_diag, mchol, lumped, ga)
-            if plate_on:
-                plate_accelerate(plate, fg, ga)
+            if mechanisms is None:
+                lumped_acceleration(fg, minv_diag, ga)
+            else:
+                guide_acceleration(fg, minv_diag, mchol, lumped, ga)
+                if plate_on:
+                    plate_accelerate(plate, fg, ga)
             for a in range(nd):
                 gv[a] += half * ga[a]
         diss[DISSIPATED_NORMAL] += half * (p_old[0] + pw[POWER_NORMAL])
@@ -1025,7 +1074,7 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
             to_slow = slow_every
             cap[CAP_DISPLACEMENT] = cap_w
             cap[CAP_VELOCITY] = cap_v
-            dem2d_energy(model, state, work, en, laws, guide_laws, skip_open)
+            dem2d_energy(model, state, work, en, laws, guide_laws, skip_open, mechanisms)
             total = energy_balance(en, diss)
             if laws is not None or guide_laws is not None:
                 plastic = 0.0

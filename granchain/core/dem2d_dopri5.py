@@ -211,7 +211,8 @@ def _tangential_rates(tan, k, incremental):
 
 
 @njit(cache=True)
-def _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, dy, laws, guide_laws):
+def _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, dy, laws, guide_laws,
+               mechanisms):
     """dy/dt at state y; ``at`` (a Dem2dState of work arrays) and ``work`` are left at that
     state.
 
@@ -260,7 +261,7 @@ def _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, dy, laws, guide_l
         for j in range(CAP_ENTRIES):
             at.sensor_cap[j] = y[o_c + j]
     fs = dem2d_forces(model, at, Dem2dVelocities(vel, at.spin, at.guide_vel), 0.0, work, laws,
-                      guide_laws)
+                      guide_laws, mechanisms)
     if sensor:
         dy[o_c + CAP_DISPLACEMENT] = at.sensor_cap[CAP_VELOCITY]
         dy[o_c + CAP_VELOCITY] = cap_acceleration(
@@ -327,7 +328,7 @@ def _stored_spring_energy(tan):
 
 @njit(cache=True)
 def _dense_peak(pieces, piece_start, piece_step, y, pos_ref, st_ref, u_ref, model, at, work,
-                ga, dy, laws, guide_laws, piece_laws, piece_guide_laws):
+                ga, dy, laws, guide_laws, piece_laws, piece_guide_laws, mechanisms):
     """(largest sensor force, its time) on the continuous extension over the steps
     ``pieces`` describe (core.dopri5, "the peak of a continuous extension"); ``y`` and the
     arrays of ``at`` and ``work`` are its scratch, and so are the law states of ``laws`` and
@@ -343,14 +344,15 @@ def _dense_peak(pieces, piece_start, piece_step, y, pos_ref, st_ref, u_ref, mode
             laws.state[:, :] = piece_laws[k]
         if guide_laws is not None:
             guide_laws.state[:, :] = piece_guide_laws[k]
-        _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, dy, laws, guide_laws)
+        _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, dy, laws, guide_laws,
+                   mechanisms)
         t = golden_next(search, fn_out[fn_out.shape[0] - 1])
     return golden_best(search)
 
 
 @njit(cache=True)
 def integrate_dem2d_dopri5(model, state, run, out, laws=None, guide_laws=None,
-                           states=None):
+                           states=None, mechanisms=True):
     """Adaptive DOPRI5 (``run``: a Dem2dDopri5Run) on the dem2d / dem-fe equations of
     ``model``, from ``state``, landing on every sample time. ``laws`` and ``guide_laws``:
     the pair and bead-guide contacts' normal laws as ``integrate_dem2d`` takes them (None:
@@ -361,7 +363,9 @@ def integrate_dem2d_dopri5(model, state, run, out, laws=None, guide_laws=None,
     Fast samples (``out.fast``, as ``integrate_dem2d``) at k x ``run.sample_interval`` while
     rows remain, slow samples (``out.slow``) every ``run.slow_ratio`` fast intervals; the run
     ends at the last sample time. ``states`` as in ``integrate_dem2d``, at the landed fast
-    sample times (None: off, pruned). Tangential histories are ODE states (see the layout above
+    sample times (None: off, pruned). ``mechanisms`` as ``integrate_dem2d`` takes it (passed
+    to the forces and the energy; this driver's own arms and plate code is compiled either
+    way). Tangential histories are ODE states (see the layout above
     and docs/model.md, "DOPRI5 for the 2-D levels"): at each accepted step the Coulomb cap
     is applied to the stored state (a projection) and the histories of contacts that opened
     are reset. The step control is core.dopri5's (shared with chain1d's driver); the error
@@ -452,13 +456,14 @@ def integrate_dem2d_dopri5(model, state, run, out, laws=None, guide_laws=None,
     piece_laws = _piece_states(laws)
     piece_guide_laws = _piece_states(guide_laws)
 
-    _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, kst[0], scratch, guide_scratch)
+    _dem2d_rhs(y, pos_ref, st_ref, u_ref, model, at, work, ga, kst[0], scratch, guide_scratch,
+               mechanisms)
     _law_set(laws, scratch)
     _law_set(guide_laws, guide_scratch)
     # the samples' states are interpolated: every pair is searched. A runtime False (a
     # literal would compile dem2d_energy apart from the settle's and Verlet's call)
     search_all = run.sample_interval < 0.0
-    dem2d_energy(model, at, work, en, laws, guide_laws, search_all)
+    dem2d_energy(model, at, work, en, laws, guide_laws, search_all, mechanisms)
     e0 = first_samples(fn_out, en, out)
     plastic = _plastic(laws, guide_laws)
     out.dissipated_plastic[0] = plastic
@@ -493,7 +498,7 @@ def integrate_dem2d_dopri5(model, state, run, out, laws=None, guide_laws=None,
             for s in range(1, 7):
                 stage_state(y, kst, s, hs, y_stage)
                 _dem2d_rhs(y_stage, pos_ref, st_ref, u_ref, model, at, work, ga, kst[s],
-                           scratch, guide_scratch)
+                           scratch, guide_scratch, mechanisms)
             # max norm, tangential states left out (see the docstring)
             err = error_norm_max(y, y_stage, kst, hs, rtol, atol, o_t, o_e)
             if not math.isfinite(err):
@@ -547,7 +552,7 @@ def integrate_dem2d_dopri5(model, state, run, out, laws=None, guide_laws=None,
                     record_state(states, kf // states.every, at.pos, at.vel, at.spin, uw, work)
             kf += 1
         if slow:
-            dem2d_energy(model, at, work, en, laws, guide_laws, search_all)
+            dem2d_energy(model, at, work, en, laws, guide_laws, search_all, mechanisms)
             # the springs' work in minus their stored energy and their stiffness loss is
             # what sliding dissipated
             stored = _stored_spring_energy(tb5) + _stored_spring_energy(tg5)
@@ -597,7 +602,7 @@ def integrate_dem2d_dopri5(model, state, run, out, laws=None, guide_laws=None,
         refined_force, refined_time = _dense_peak(pieces, piece_start, piece_step, y_stage,
                                                   pos_ref, st_ref, u_ref, model, refine_at,
                                                   work, ga, kst[1], scratch, guide_scratch,
-                                                  piece_laws, piece_guide_laws)
+                                                  piece_laws, piece_guide_laws, mechanisms)
         if refined_force > peak_force:
             peak_force, peak_time = refined_force, refined_time
     record_extrema(out, peak_force, peak_time, max_deflection, overlap_max)

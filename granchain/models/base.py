@@ -656,6 +656,9 @@ class KernelVariant:
     states: bool
     # chain1d's Verlet kernel of an undamped chain (core.chain1d.runs_undamped)
     undamped: bool = False
+    # the 2-D kernels with the guides' mechanisms (core.dem2d: ``mechanisms`` True; False:
+    # the plain chain's kernels, compiled without their code)
+    mechanisms: bool = False
 
     @property
     def label(self) -> str:
@@ -663,14 +666,16 @@ class KernelVariant:
         parts = [name for name, on in (("normal laws", self.laws),
                                        ("bead-guide laws", self.guide_laws),
                                        ("states", self.states),
-                                       ("undamped", self.undamped)) if on]
+                                       ("undamped", self.undamped),
+                                       ("mechanisms", self.mechanisms)) if on]
         extra = f" ({', '.join(parts)})" if parts else ""
         return f"{self.level}/{self.integrator}{extra}"
 
 
 def kernel_variant(scene: Scene) -> KernelVariant:
     """The kernel variant ``scene`` runs (``KernelVariant``), from the scene and its
-    assembly alone (no numba)."""
+    assembly alone (nothing compiled; the level's module, if it says which runs take the
+    guides' mechanisms, ``kernel_mechanisms``, is imported)."""
     level = level_for(scene)
     laws = guide_laws = False
     if scene.contact.laws_used != {HERTZ_LAW.name}:  # which rows: the assembly's (1-2 ms)
@@ -682,9 +687,11 @@ def kernel_variant(scene: Scene) -> KernelVariant:
     undamped = (level.name == "chain1d" and scene.solver.integrator == "verlet" and not laws
                 and not scene.sensor_spring
                 and of_role(scene.contact.alpha_n, "steel_steel") == 0.0)
+    hook = getattr(importlib.import_module(level.module), "kernel_mechanisms", None)
     return KernelVariant(level=level.name, integrator=scene.solver.integrator, laws=laws,
                          guide_laws=guide_laws, states=state_every(scene) is not None,
-                         undamped=undamped)
+                         undamped=undamped,
+                         mechanisms=hook is not None and hook(scene, level.name))
 
 
 @dataclass(frozen=True)

@@ -36,8 +36,8 @@ import numpy as np
 from granchain import probes, viscoelastic
 from granchain.assembly import HERTZ_PAIR_COLUMNS, assemble
 from granchain.core import compile_for, load_kernel, top_plate
-from granchain.core.beam import E_L, Frame, build_frame, guide_acceleration
-from granchain.core.dem2d import dem2d_work, integrate_dem2d
+from granchain.core.beam import E_L, Frame, build_frame, guide_acceleration, lumped_acceleration
+from granchain.core.dem2d import dem2d_work, integrate_dem2d, mechanisms_of
 from granchain.core.dem2d_dopri5 import integrate_dem2d_dopri5
 from granchain.core.prony import arm_table, prony_forces, visco_state
 from granchain.core.status import STATUS_ENERGY_GROWTH, STATUS_OK, status_text
@@ -218,6 +218,19 @@ def _viscoelastic_frequencies(material, w: float, w_bound: float) -> tuple[float
     return w, w_bound * math.sqrt(viscoelastic.instantaneous_modulus(material) / relaxed)
 
 
+def kernel_mechanisms(scene: Scene, level: str) -> bool:
+    """Whether a run of ``scene`` at ``level`` calls the kernels with ``mechanisms`` (True:
+    its guides are integrated with Rayleigh damping, Maxwell arms, a top plate or slider,
+    or a consistent mass), from the scene alone: what ``core.dem2d.mechanisms_of`` finds
+    in the model ``setup`` builds (models.base.kernel_variant's key for the pre-pass)."""
+    if not bends(scene, registry.LEVELS[level]):
+        return False
+    g = scene.guides
+    return bool(g.rayleigh_alpha > 0 or g.rayleigh_beta > 0 or g.material.viscoelastic
+                or g.mass_matrix != "lumped" or g.top_plate.on
+                or g.top_slide_force is not None)
+
+
 def setup(scene: Scene, level: str) -> DemSetup:
     geometry, frame, w1, w_bound, mchol, plate, slider = _guides(scene.offset, scene.beads.shape,
                                                                  scene.guides)
@@ -350,17 +363,21 @@ def compile_first(scene: Scene, level: str) -> None:
     laws = chain_laws_state(chain_laws(scene))
     guides = chain_laws_state(guide_laws(scene, s.model.guides.guide_elems.shape[0]))
     x = initial_state(s)
-    compile_without_forces(s, x, laws, guides)
+    mechanisms = mechanisms_of(s.model)
+    compile_without_forces(s, x, laws, guides, mechanisms)
     if scene.solver.integrator == "verlet":  # the Verlet kernel's callees after the forces
         g = s.model.guides
         work = dem2d_work(scene.beads.count, s.frame.n_dof, g)
         fg, ga = work.guide_force, np.zeros(s.frame.n_dof)
-        for kernel, args in ((prony_forces, (0.0, x.guide_vel, g.elem_nodes, g.elem, g.arms,
-                                             x.visco, fg, work.local_dof)),
-                             (top_plate.plate_gather, (g.top_plate, fg)),
-                             (guide_acceleration, (fg, g.inverse_mass_diagonal,
-                                                   g.mass_cholesky, True, ga)),
-                             (top_plate.plate_accelerate, (g.top_plate, fg, ga))):
+        callees = [(lumped_acceleration, (fg, g.inverse_mass_diagonal, ga))]
+        if mechanisms is not None:  # the plain chain's kernel calls none of these
+            callees = [(prony_forces, (0.0, x.guide_vel, g.elem_nodes, g.elem, g.arms,
+                                       x.visco, fg, work.local_dof)),
+                       (top_plate.plate_gather, (g.top_plate, fg)),
+                       (guide_acceleration, (fg, g.inverse_mass_diagonal, g.mass_cholesky,
+                                             True, ga)),
+                       (top_plate.plate_accelerate, (g.top_plate, fg, ga))]
+        for kernel, args in callees:
             compile_for(kernel, *args)
 
 
@@ -407,7 +424,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
         run = Dem2dDopri5Run(sample_interval=dt * every, slow_ratio=slow_every // every,
                              rtol=float(scene.solver.rtol), atol=float(scene.solver.atol),
                              first_step=dt, energy_scale=e_in, energy_tolerance=tolerance)
-        args = (s.model, x, run, out, laws, guides, states)
+        args = (s.model, x, run, out, laws, guides, states, mechanisms_of(s.model))
         kernel_load = load_kernel(integrate_dem2d_dopri5, *args)
         start = time.perf_counter()
         status, steps, kf, ks, t_reached = integrate_dem2d_dopri5(*args)
@@ -417,7 +434,7 @@ def simulate(scene: Scene, level: str) -> RunResult:
         run = Dem2dVerletRun(dt=dt, n_steps=n_steps, fast_every=every, slow_every=slow_every,
                              energy_scale=e_in, energy_tolerance=tolerance,
                              switch_step=p.switch_step, slow_multiple=p.slow_multiple)
-        args = (s.model, x, run, out, laws, guides, states)
+        args = (s.model, x, run, out, laws, guides, states, mechanisms_of(s.model))
         kernel_load = load_kernel(integrate_dem2d, *args)
         start = time.perf_counter()
         status, steps, kf, ks = integrate_dem2d(*args)

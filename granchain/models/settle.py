@@ -25,7 +25,7 @@ from granchain.contact_laws import BY_ID, HERTZ_LAW
 from granchain.core import compile_for, compiled_entry
 from granchain.core.beam import Frame
 from granchain.core.colouring import greedy_colouring
-from granchain.core.dem2d import dem2d_energy, dem2d_forces, dem2d_work
+from granchain.core.dem2d import dem2d_energy, dem2d_forces, dem2d_work, mechanisms_of
 from granchain.core.normal_law import plastic_total
 from granchain.core.structs import (
     BEAD_RADIUS,
@@ -158,8 +158,9 @@ class _Static:
         self.evaluations = 0
         # the laws passed even when None: the types the integrators call these kernels with,
         # so that their machine code is compiled once, not again for omitted laws
+        self.mechanisms = mechanisms_of(self.model)
         self._forces = compiled_entry(dem2d_forces, self.model, self.x, self.springs, 0.0,
-                                      self.work, laws, guide_laws)
+                                      self.work, laws, guide_laws, self.mechanisms)
         self._plan_key = None
         self._plan_value = ()
         self._law_states = [t.state for t in (laws, guide_laws) if t is not None]
@@ -178,7 +179,7 @@ class _Static:
         for state in self._law_states:  # from the unloaded contact: the loading curve
             state[:] = 0.0
         self._forces(self.model, self.x, self.springs, 0.0, self.work, self.laws,
-                     self.guide_laws)
+                     self.guide_laws, self.mechanisms)
         fb = self.work.bead_force
         fb[:, 1] += (1.0 - self.frac) * self.weights  # the part of gravity not yet on
         if self.steady is not None:
@@ -194,11 +195,13 @@ class _Static:
         out = np.zeros(ENERGY_ENTRIES)
         if self.laws is None and self.guide_laws is None:
             self.put(z)
-            dem2d_energy(self.model, self.x, self.work, out, None, None, False)
+            dem2d_energy(self.model, self.x, self.work, out, None, None, False,
+                         self.mechanisms)
             pi = out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY]
         else:  # the states at these overlaps, then stored energy + work of yielding
             self.force(z)
-            dem2d_energy(self.model, self.x, self.work, out, self.laws, self.guide_laws, False)
+            dem2d_energy(self.model, self.x, self.work, out, self.laws, self.guide_laws, False,
+                         self.mechanisms)
             pi = out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY] + sum(
                 plastic_total(t) for t in (self.laws, self.guide_laws) if t is not None)
         self.evaluations += 1
@@ -321,7 +324,7 @@ def clique_pattern(cliques: list[np.ndarray], size: int) -> sp.csr_matrix:
 
 
 def compile_without_forces(s: SettleSetup, x: Dem2dState, laws: Chain1dLaws | None,
-                           guide_laws: Chain1dLaws | None) -> None:
+                           guide_laws: Chain1dLaws | None, mechanisms: bool | None) -> None:
     """Load, or compile into the cache, the kernels the settle and the 2-D integrators call
     that call no force kernel, for the types they call them with (nothing is evaluated):
     the energy kernel (``_Static.energy``'s call) and the colouring of the finite-difference
@@ -329,7 +332,7 @@ def compile_without_forces(s: SettleSetup, x: Dem2dState, laws: Chain1dLaws | No
     compiles the force kernel (models.base.prepare_parts)."""
     work = dem2d_work(x.pos.shape[0], s.frame.n_dof, s.model.guides)
     for kernel, args in ((dem2d_energy, (s.model, x, work, np.zeros(ENERGY_ENTRIES), laws,
-                                         guide_laws, False)),
+                                         guide_laws, False, mechanisms)),
                          (greedy_colouring, (np.zeros(1, np.int64), np.zeros(0, np.int64)))):
         compile_for(kernel, *args)
 

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from granchain.core.beam import build_frame, internal_force
-from granchain.core.dem2d import dem2d_energy, dem2d_forces, dem2d_work, integrate_dem2d
+from granchain.core.dem2d import (
+    dem2d_energy,
+    dem2d_forces,
+    dem2d_work,
+    integrate_dem2d,
+    mechanisms_of,
+)
 from granchain.core.lanes import NO_LANES
 from granchain.core.status import STATUS_OK
 from granchain.core.structs import (
@@ -92,7 +98,7 @@ class Kernel:
         out = dem2d_histories(1, n_steps // slow_every + 1, dem2d_monitor(-1, 0.0))
         status, steps, _kf, ks = integrate_dem2d(
             self.model, self.state, Dem2dVerletRun(dt, n_steps, n_steps, slow_every, 1.0, 1e300),
-            out, None, None, None)
+            out, None, None, None, mechanisms_of(self.model))
         assert status == STATUS_OK
         return out.slow[:ks]
 
@@ -100,14 +106,14 @@ class Kernel:
         work = dem2d_work(self.pos.shape[0], self.frame.n_dof, self.model.guides)
         x = self.state
         dem2d_forces(self.model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work,
-                     None, None)
+                     None, None, mechanisms_of(self.model))
         return work.bead_force, work.bead_torque, work.guide_force
 
     def potential(self):
         out = np.zeros(ENERGY_ENTRIES)
         dem2d_energy(self.model, self.state, dem2d_work(self.pos.shape[0], self.frame.n_dof,
                                                                 self.model.guides),
-                     out, None, None, False)
+                     out, None, None, False, mechanisms_of(self.model))
         return out[ENERGY_CONTACT] + out[ENERGY_STRAIN] + out[ENERGY_GRAVITY]
 
 
@@ -153,7 +159,7 @@ def test_the_step_takes_the_guides_internal_force_bit_for_bit_from_the_lanes():
     work = dem2d_work(1, k.frame.n_dof, k.model.guides)._replace(guide_lanes=NO_LANES)
     with pytest.raises(ValueError, match="expected core.beam.element_lanes") as err:
         dem2d_forces(k.model, x, Dem2dVelocities(x.vel, x.spin, x.guide_vel), 0.0, work,
-                     None, None)
+                     None, None, mechanisms_of(k.model))
     assert "\n" not in str(err.value)
 
 
