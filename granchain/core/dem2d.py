@@ -826,6 +826,18 @@ def record_extrema(out, peak_force, peak_time, max_deflection, max_overlap):
         out.max_overlap[k] = max_overlap[k]
 
 
+@njit(cache=True, inline="always")
+def _accelerate_guides(fg, minv_diag, mchol, lumped, plate, plate_on, ga, mechanisms):
+    """ga = M^-1 fg, the top plate's rows too (integrate_dem2d's two calls; ``mechanisms``
+    None: the plain chain's lumped mass alone)."""
+    if mechanisms is None:
+        lumped_acceleration(fg, minv_diag, ga)
+    else:
+        guide_acceleration(fg, minv_diag, mchol, lumped, ga)
+        if plate_on:
+            plate_accelerate(plate, fg, ga)
+
+
 @njit(cache=True)
 def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=None,
                     mechanisms=True):
@@ -922,12 +934,7 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
         alp[i] = tb[i] * beads[i, BEAD_INVERSE_INERTIA]
     sa = fs * inv_ms
     if beam:
-        if mechanisms is None:
-            lumped_acceleration(fg, minv_diag, ga)
-        else:
-            guide_acceleration(fg, minv_diag, mchol, lumped, ga)
-            if plate_on:
-                plate_accelerate(plate, fg, ga)
+        _accelerate_guides(fg, minv_diag, mchol, lumped, plate, plate_on, ga, mechanisms)
     # the damping powers at the last step's end (trapezoid rule for their work)
     p_old = np.zeros(3)
     p_old[0] = pw[POWER_NORMAL]
@@ -1038,12 +1045,7 @@ def integrate_dem2d(model, state, run, out, laws=None, guide_laws=None, states=N
         sa = fs * inv_ms
         st[1] += half * sa
         if beam:
-            if mechanisms is None:
-                lumped_acceleration(fg, minv_diag, ga)
-            else:
-                guide_acceleration(fg, minv_diag, mchol, lumped, ga)
-                if plate_on:
-                    plate_accelerate(plate, fg, ga)
+            _accelerate_guides(fg, minv_diag, mchol, lumped, plate, plate_on, ga, mechanisms)
             for a in range(nd):
                 gv[a] += half * ga[a]
         diss[DISSIPATED_NORMAL] += half * (p_old[0] + pw[POWER_NORMAL])
