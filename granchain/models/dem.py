@@ -369,8 +369,9 @@ def compile_first(scene: Scene, level: str) -> None:
         g = s.model.guides
         work = dem2d_work(scene.beads.count, s.frame.n_dof, g)
         fg, ga = work.guide_force, np.zeros(s.frame.n_dof)
-        callees = [(lumped_acceleration, (fg, g.inverse_mass_diagonal, ga))]
-        if mechanisms is not None:  # the plain chain's kernel calls none of these
+        if mechanisms is None:  # the plain chain's kernel: its lumped mass alone
+            callees = [(lumped_acceleration, (fg, g.inverse_mass_diagonal, ga))]
+        else:
             callees = [(prony_forces, (0.0, x.guide_vel, g.elem_nodes, g.elem, g.arms,
                                        x.visco, fg, work.local_dof)),
                        (top_plate.plate_gather, (g.top_plate, fg)),
